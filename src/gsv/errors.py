@@ -1,0 +1,125 @@
+"""The gsv exception hierarchy.
+
+Every error gsv raises on purpose derives from :class:`GSVError`, and also from the built-in
+exception a Python programmer would expect, so ``except KeyError`` keeps working::
+
+    GSVError
+    ├── UnknownNodeError            (KeyError)     a node name the graph does not hold
+    ├── UnknownEdgeError            (KeyError)     an edge the graph does not hold
+    ├── NoPathError                 (LookupError)  no derivation joins two nodes
+    │   └── NoAcceptableDerivationError            paths exist, but ``accept`` rejected them all
+    ├── InvalidRelationshipError    (ValueError)   a value of the wrong relationship type
+    │   └── InvalidValueError                      a value that breaks its type's invariants
+    │       ├── NonFiniteError                     NaN or inf in an input
+    │       ├── ShapeError                         wrong array shape
+    │       │   └── BatchShapeError                batch shapes that do not broadcast
+    │       ├── NotOnManifoldError                 non-unit quaternion, non-orthonormal matrix
+    │       └── CovarianceError                    covariance not symmetric or not PSD
+    ├── TopologyError               (ValueError)   self-edge, bad node name, composite cycle
+    ├── TimeRequiredError           (ValueError)   ``t=None`` on a path with time-varying edges
+    ├── InvalidTimeError            (ValueError)   NaN time, samples out of order, wrong value
+    └── TimelineRangeError          (ValueError)   a time outside a timeline's coverage
+        ├── TimelineBackwardError                  before the first sample
+        └── TimelineForwardError                   after the last sample
+
+Messages say what was expected, what was given, and what exists.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "BatchShapeError",
+    "CovarianceError",
+    "GSVError",
+    "InvalidRelationshipError",
+    "InvalidTimeError",
+    "InvalidValueError",
+    "NoAcceptableDerivationError",
+    "NoPathError",
+    "NonFiniteError",
+    "NotOnManifoldError",
+    "ShapeError",
+    "TimeRequiredError",
+    "TimelineBackwardError",
+    "TimelineForwardError",
+    "TimelineRangeError",
+    "TopologyError",
+    "UnknownEdgeError",
+    "UnknownNodeError",
+]
+
+
+class GSVError(Exception):
+    """Base class of every error gsv raises on purpose."""
+
+    def __str__(self) -> str:
+        # KeyError's __str__ quotes its argument; keep messages readable for every subclass.
+        return str(self.args[0]) if self.args else ""
+
+
+class UnknownNodeError(GSVError, KeyError):
+    """A node name that the graph does not hold."""
+
+
+class UnknownEdgeError(GSVError, KeyError):
+    """An edge that the graph does not hold (already removed, or from another graph)."""
+
+
+class NoPathError(GSVError, LookupError):
+    """No derivation joins the two nodes."""
+
+
+class NoAcceptableDerivationError(NoPathError):
+    """Derivations exist, but the pass/fail criterion rejected every one that was tried."""
+
+
+class InvalidRelationshipError(GSVError, ValueError):
+    """A relationship value of the wrong type for a GSV, or otherwise unusable."""
+
+
+class InvalidValueError(InvalidRelationshipError):
+    """A value that breaks the invariants of its relationship type."""
+
+
+class NonFiniteError(InvalidValueError):
+    """NaN or inf where a finite number is required."""
+
+
+class ShapeError(InvalidValueError):
+    """An array of the wrong shape."""
+
+
+class BatchShapeError(ShapeError):
+    """Batch shapes that cannot be broadcast together."""
+
+
+class NotOnManifoldError(InvalidValueError):
+    """A rotation that is not one: a non-unit quaternion or a non-orthonormal matrix."""
+
+
+class CovarianceError(InvalidValueError):
+    """A covariance that is not symmetric, or not positive semi-definite."""
+
+
+class TopologyError(GSVError, ValueError):
+    """A change the graph's structure forbids: a self-edge, a bad node name, a composite cycle."""
+
+
+class TimeRequiredError(GSVError, ValueError):
+    """``t=None`` was given for a query whose path has time-varying edges."""
+
+
+class InvalidTimeError(GSVError, ValueError):
+    """A time that cannot be used: NaN or inf, or a sample older than the latest one."""
+
+
+class TimelineRangeError(GSVError, ValueError):
+    """A query time outside a timeline's coverage."""
+
+
+class TimelineBackwardError(TimelineRangeError):
+    """A query time before a timeline's first sample."""
+
+
+class TimelineForwardError(TimelineRangeError):
+    """A query time after a timeline's last sample."""

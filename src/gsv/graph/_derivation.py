@@ -1,0 +1,206 @@
+"""Derivations: a path through a GSV, evaluated by composing its hops.
+
+Covariance propagation (first order, every relationship type). A path of hops with factors
+``F_i`` (the edge's value, or its inverse for a hop walked backward) has prefix products
+``P_i = F_1 @ ... @ F_i``. With ``(Ja_k, Jb_k)`` the Jacobians of ``P_{k-1} @ F_k`` with respect
+to its two operands and ``D_i`` the identity (forward hop) or the inverse's Jacobian (backward
+hop), the Jacobian of the result with respect to edge ``i``'s stored perturbation is::
+
+    J_i = Ja_n ... Ja_{i+1} · Jb_i · D_i
+
+For ``Transform`` (left perturbation) that is ``+Ad(P_{i-1})`` for a forward hop and
+``-Ad(P_i)`` for a backward hop. The derived covariance is ``Σ = J Σ_joint Jᵀ``, where
+``Σ_joint`` holds each edge's covariance on its diagonal and the GSV's dependencies
+(cross-covariances ``E[ξ_a ξ_bᵀ]`` between edges, for their stored directions) off it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import UnknownEdgeError
+from ..relations import Relationship
+from ._edge import Hop
+
+if TYPE_CHECKING:
+    from ._gsv import GSV
+
+FloatArray = NDArray[np.float64]
+DependencyTable = Mapping[tuple[int, int], FloatArray]
+
+
+def evaluate_hops(
+    cls: type[Relationship],
+    hops: tuple[Hop, ...],
+    t: Any,
+    deps: DependencyTable,
+) -> Relationship:
+    """Compose the hops at time ``t`` with first-order covariance propagation (see module doc)."""
+    n = len(hops)
+    if n == 0:
+        shape = () if t is None else np.shape(t)
+        return cls.identity(shape)
+    stored = [h.edge.value_at(t) for h in hops]
+    factors = [
+        s._params if h.forward else h.edge.value_at(t, inverted=True)._params
+        for h, s in zip(hops, stored, strict=True)
+    ]
+    known = all(s._known for s in stored)
+    prefix = [factors[0]]
+    for k in range(1, n):
+        prefix.append(cls.compose_params(prefix[-1], factors[k]))
+    result = prefix[-1]
+    pair_deps = _path_dependencies(hops, deps)
+    cov: FloatArray | None = None
+    if pair_deps or any(s._cov is not None for s in stored):
+        cov = _propagate(cls, hops, stored, factors, prefix, pair_deps)
+    if not known or np.any(np.isnan(result)):
+        mask = np.zeros(result.shape[: result.ndim - len(cls.param_shape)], dtype=bool)
+        for s in stored:
+            mask = mask | ~s.known
+        axes = tuple(range(-len(cls.param_shape), 0))
+        for f in factors:
+            mask = mask | np.any(np.isnan(f), axis=axes)
+        out = cls._new(np.array(result), cov, False)
+        return out._mark_unknown(mask)
+    return cls._new(result if n > 1 else np.array(result), cov, True)
+
+
+def _path_dependencies(
+    hops: tuple[Hop, ...], deps: DependencyTable
+) -> list[tuple[int, int, FloatArray]]:
+    """Cross-covariances between edges of the path: (i, j, C_ij) with i < j (hop indices)."""
+    if not deps:
+        return []
+    out = []
+    ids = [h.edge.id for h in hops]
+    for i in range(len(ids)):
+        for j in range(i + 1, len(ids)):
+            a, b = ids[i], ids[j]
+            if a < b:
+                c = deps.get((a, b))
+                if c is not None:
+                    out.append((i, j, c))
+            else:
+                c = deps.get((b, a))
+                if c is not None:
+                    out.append((i, j, np.swapaxes(c, -1, -2)))
+    return out
+
+
+def _propagate(
+    cls: type[Relationship],
+    hops: tuple[Hop, ...],
+    stored: list[Relationship],
+    factors: list[FloatArray],
+    prefix: list[FloatArray],
+    pair_deps: list[tuple[int, int, FloatArray]],
+) -> FloatArray:
+    n = len(hops)
+    d = cls.dof
+    ident = cls.identity_params()
+    jac: list[FloatArray] = [np.empty(0)] * n
+    suffix: FloatArray | None = None  # Ja_n ... Ja_{i+1}
+    for i in range(n - 1, -1, -1):
+        before = prefix[i - 1] if i > 0 else ident
+        ja, jb = cls.compose_jacobians(before, factors[i])
+        ji = jb if hops[i].forward else jb @ cls.inverse_jacobian(stored[i]._params)
+        if suffix is not None:
+            ji = suffix @ ji
+        jac[i] = ji
+        if not _is_identity(ja, d):
+            suffix = ja if suffix is None else suffix @ ja
+    batch = prefix[-1].shape[: prefix[-1].ndim - len(cls.param_shape)]
+    cov = np.zeros(batch + (d, d))
+    for i, s in enumerate(stored):
+        if s._cov is not None:
+            cov = cov + jac[i] @ s._cov @ np.swapaxes(jac[i], -1, -2)
+    for i, j, c in pair_deps:
+        term = jac[i] @ c @ np.swapaxes(jac[j], -1, -2)
+        cov = cov + term + np.swapaxes(term, -1, -2)
+    out: FloatArray = 0.5 * (cov + np.swapaxes(cov, -1, -2))
+    return out
+
+
+def _is_identity(j: FloatArray, d: int) -> bool:
+    return bool(np.array_equal(j, np.broadcast_to(np.eye(d), j.shape)))
+
+
+def most_certain(d: Derivation) -> float:
+    """The default utility: minus the trace of the derived covariance (the sum of its variances;
+    for ``Transform`` m² and rad² added as numbers), averaged over a batch of times. An unknown
+    value scores ``-inf``."""
+    v = d.value
+    if not v.is_known:
+        return float("-inf")
+    if v._cov is None:
+        return 0.0
+    return -float(np.mean(np.trace(v._cov, axis1=-2, axis2=-1)))
+
+
+class Derivation:
+    """A path between two nodes of a GSV, and the derived relationship along it at a time.
+
+    ``hops`` are the edges walked (each forward, or backward = inverted), ``path`` the nodes,
+    ``value`` the derived relationship at ``t`` with its covariance. ``evaluate(t)`` re-evaluates
+    the same path at another time (float or array) without searching the graph again.
+    """
+
+    __slots__ = ("_value", "frm", "gsv", "hops", "t", "to", "utility")
+
+    def __init__(self, gsv: GSV, frm: str, to: str, hops: tuple[Hop, ...], t: Any) -> None:
+        self.gsv = gsv
+        self.frm = frm
+        self.to = to
+        self.hops = hops
+        self.t = t
+        self.utility: float | None = None
+        self._value = self._eval(t)
+
+    def _eval(self, t: Any) -> Relationship:
+        for h in self.hops:
+            if h.edge.gsv is None:
+                raise UnknownEdgeError(
+                    f"derivation {self.frm!r}→{self.to!r} uses edge {h.edge.label()}, which was "
+                    "removed from its GSV; query the GSV again for a new derivation"
+                )
+        return evaluate_hops(self.gsv.relation_type, self.hops, t, self.gsv._dependency_table())
+
+    @property
+    def value(self) -> Relationship:
+        """The derived relationship ``R_frm_to`` at the query time ``t``."""
+        return self._value
+
+    @property
+    def path(self) -> tuple[str, ...]:
+        """The nodes visited, ``frm`` first and ``to`` last."""
+        return (self.frm, *(h.end for h in self.hops))
+
+    @property
+    def edges(self) -> tuple[Any, ...]:
+        return tuple(h.edge for h in self.hops)
+
+    @property
+    def gsvs(self) -> tuple[str, ...]:
+        """Names of the basis GSVs each hop's edge came from."""
+        return tuple(h.edge.gsv_name for h in self.hops)
+
+    def __len__(self) -> int:
+        return len(self.hops)
+
+    def evaluate(self, t: Any = None) -> Relationship:
+        """The derived relationship along the same path at ``t`` (float or array of times)."""
+        return self._eval(t)
+
+    def __repr__(self) -> str:
+        hops = ", ".join(repr(h) for h in self.hops) or "identity"
+        u = "" if self.utility is None else f", utility={self.utility:.6g}"
+        return f"Derivation({' → '.join(self.path)}: {hops}{u})"
+
+
+Utility = Callable[[Derivation], float]
+Accept = Callable[[Derivation], bool]

@@ -1,0 +1,613 @@
+"""Graph state variables: basis GSVs, composites, and the queries they share.
+
+A GSV's nodes are names (points of reference); each direct relationship is an :class:`Edge`
+from ``frm`` to ``to`` holding ``R_frm_to``. Queries derive the relationship between any two nodes
+by composing along a path (inverting edges walked backwards), and arbitrate between alternative
+derivations exactly as section 5 of Bennett & Rasmussen (2002): an optional pass/fail criterion
+``accept``, a utility function (higher is better; default :func:`most_certain`), and the ``n``
+best, alone or together.
+
+Candidate paths come from :func:`gsv.graph._search.simple_paths` (Yen's algorithm, fewest hops
+first), at most ``max_paths`` of them; the returned list says how many were tried and whether
+the enumeration was exhaustive. Path lists are cached per node pair, keyed by the topology
+version, so they never go stale; values are evaluated at every query.
+
+Every mutation validates first and changes nothing when it raises.
+"""
+
+from __future__ import annotations
+
+import difflib
+from abc import ABC, abstractmethod
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import numpy as np
+
+from ..errors import (
+    InvalidRelationshipError,
+    NoAcceptableDerivationError,
+    NoPathError,
+    TimelineRangeError,
+    TopologyError,
+    UnknownEdgeError,
+    UnknownNodeError,
+)
+from ..relations import Relationship
+from ..relations._checks import as_float_array, check_finite, check_spd
+from ..timelines import StateVariable
+from ._derivation import Accept, DependencyTable, Derivation, Utility, most_certain
+from ._edge import Edge, Hop
+from ._search import Adjacency, component, simple_paths
+
+#: Default bound on the number of candidate paths a query enumerates and evaluates.
+DEFAULT_MAX_PATHS = 64
+
+_PATH_CACHE_SIZE = 4096
+
+
+class Derivations(list[Derivation]):
+    """The derivations a query returns, best first, with how the choice was made.
+
+    ``tried``: candidate paths evaluated; ``rejected``: how many ``accept`` refused;
+    ``unavailable``: how many had no value at the query time (outside a timeline's coverage);
+    ``exhaustive``: False when more paths exist beyond ``max_paths``.
+    """
+
+    tried: int
+    rejected: int
+    unavailable: int
+    exhaustive: bool
+
+
+class GSV(ABC):
+    """What every graph state variable offers: its nodes and edges, and derivation queries."""
+
+    name: str
+    relation_type: type[Relationship]
+
+    def __init__(self, name: str, relation_type: type[Relationship]) -> None:
+        if not isinstance(name, str) or not name:
+            raise TopologyError(f"a GSV name must be a non-empty string; got {name!r}")
+        if not (isinstance(relation_type, type) and issubclass(relation_type, Relationship)):
+            raise InvalidRelationshipError(
+                f"GSV {name!r}: relation_type must be a Relationship subclass such as "
+                f"gsv.Transform or gsv.Offset; got {relation_type!r}"
+            )
+        self.name = name
+        self.relation_type = relation_type
+        self._path_cache: dict[tuple[str, str, int], tuple[Any, list[tuple[Hop, ...]], bool]] = {}
+
+    # ------------------------------------------------------------------ to be provided
+    @abstractmethod
+    def _version_key(self) -> Any:
+        """(abstract)"""
+
+    @abstractmethod
+    def _adjacency(self) -> Adjacency:
+        """(abstract)"""
+
+    @abstractmethod
+    def _dependency_table(self) -> DependencyTable:
+        """(abstract)"""
+
+    @abstractmethod
+    def _basis_gsvs(self) -> list[BasisGSV]:
+        """(abstract)"""
+
+    # ------------------------------------------------------------------ structure
+    @property
+    def nodes(self) -> tuple[str, ...]:
+        """Node names, in the order they were first added."""
+        return tuple(self._adjacency().keys())
+
+    @property
+    def edges(self) -> tuple[Edge, ...]:
+        """Every edge, in the order added (constituents in order for a composite)."""
+        out: list[Edge] = []
+        for b in self._basis_gsvs():
+            out.extend(b._edges.values())
+        return tuple(out)
+
+    def has_node(self, node: str) -> bool:
+        return node in self._adjacency()
+
+    def __contains__(self, node: object) -> bool:
+        return isinstance(node, str) and node in self._adjacency()
+
+    def edges_of(self, node: str) -> tuple[Edge, ...]:
+        """The edges touching ``node``."""
+        self._check_node(node)
+        return tuple(e for e, _, _ in self._adjacency()[node])
+
+    def dependency(self, e1: Edge, e2: Edge) -> np.ndarray[Any, np.dtype[np.float64]] | None:
+        """The cross-covariance ``E[xi_e1 xi_e2^T]`` if one was set, else None."""
+        table = self._dependency_table()
+        if e1.id < e2.id:
+            return table.get((e1.id, e2.id))
+        c = table.get((e2.id, e1.id))
+        return None if c is None else np.swapaxes(c, -1, -2)
+
+    def _check_node(self, node: Any) -> None:
+        adj = self._adjacency()
+        if isinstance(node, str) and node in adj:
+            return
+        known = list(adj.keys())
+        close = difflib.get_close_matches(str(node), known, n=3) if isinstance(node, str) else []
+        hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
+        shown = ", ".join(known[:20]) + (f" (+{len(known) - 20} more)" if len(known) > 20 else "")
+        raise UnknownNodeError(
+            f"Unknown node {node!r} in GSV {self.name!r}{hint} "
+            f"Known nodes: {shown if known else '(none)'}"
+        )
+
+    # ------------------------------------------------------------------ queries
+    def relationship(
+        self,
+        frm: str,
+        to: str,
+        t: Any = None,
+        accept: Accept | None = None,
+        utility: Utility | None = None,
+        *,
+        max_paths: int = DEFAULT_MAX_PATHS,
+    ) -> Relationship:
+        """``R_frm_to`` at ``t`` along the best derivation (see :meth:`derivations`)."""
+        return self.derivations(
+            frm, to, t, n=1, accept=accept, utility=utility, max_paths=max_paths
+        )[0].value
+
+    def derivation(
+        self,
+        frm: str,
+        to: str,
+        t: Any = None,
+        accept: Accept | None = None,
+        utility: Utility | None = None,
+        *,
+        max_paths: int = DEFAULT_MAX_PATHS,
+    ) -> Derivation:
+        """The best derivation from ``frm`` to ``to``; keep it to re-evaluate without search."""
+        return self.derivations(
+            frm, to, t, n=1, accept=accept, utility=utility, max_paths=max_paths
+        )[0]
+
+    def derivations(
+        self,
+        frm: str,
+        to: str,
+        t: Any = None,
+        n: int = 1,
+        accept: Accept | None = None,
+        utility: Utility | None = None,
+        *,
+        max_paths: int = DEFAULT_MAX_PATHS,
+    ) -> Derivations:
+        """The ``n`` best derivations of ``R_frm_to`` at ``t``, best first.
+
+        Candidates are simple paths, fewest hops first, at most ``max_paths``. Each is evaluated
+        at ``t``; ``accept(d) -> bool`` drops those that fail; the rest are ranked by
+        ``utility(d) -> float`` (higher is better; default: most certain, i.e. smallest covariance
+        trace), ties broken by fewer hops, then by enumeration order. A candidate with an edge
+        that has no value at ``t`` (outside its timeline) is skipped.
+        """
+        self._check_node(frm)
+        self._check_node(to)
+        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+            raise ValueError(f"n must be a positive integer (how many derivations); got {n!r}")
+        if isinstance(max_paths, bool) or not isinstance(max_paths, int) or max_paths < 1:
+            raise ValueError(f"max_paths must be a positive integer; got {max_paths!r}")
+        if frm == to:
+            d = Derivation(self, frm, to, (), t)
+            d.utility = (utility or most_certain)(d)
+            out = Derivations([d])
+            out.tried, out.rejected, out.unavailable, out.exhaustive = 1, 0, 0, True
+            return out
+        paths, exhaustive = self._paths(frm, to, max_paths)
+        if not paths:
+            self._raise_no_path(frm, to)
+        score = utility or most_certain
+        ranked: list[tuple[float, int, int, Derivation]] = []
+        rejected = unavailable = 0
+        first_range_error: TimelineRangeError | None = None
+        for idx, hops in enumerate(paths):
+            try:
+                d = Derivation(self, frm, to, hops, t)
+            except TimelineRangeError as exc:
+                unavailable += 1
+                first_range_error = first_range_error or exc
+                continue
+            if accept is not None and not accept(d):
+                rejected += 1
+                continue
+            u = _as_utility(score(d))
+            d.utility = u
+            ranked.append((-u, len(hops), idx, d))
+        if not ranked:
+            if rejected == 0 and first_range_error is not None:
+                raise first_range_error
+            more = "" if exhaustive else f" (the first {max_paths}; raise max_paths to try more)"
+            skipped = f"; {unavailable} had no value at t" if unavailable else ""
+            raise NoAcceptableDerivationError(
+                f"accept rejected all {rejected} derivations tried from {frm!r} to {to!r} in "
+                f"GSV {self.name!r}{more}{skipped}"
+            )
+        ranked.sort(key=lambda r: (r[0], r[1], r[2]))
+        out = Derivations(r[3] for r in ranked[:n])
+        out.tried, out.rejected, out.unavailable = len(paths), rejected, unavailable
+        out.exhaustive = exhaustive
+        return out
+
+    def _paths(self, frm: str, to: str, max_paths: int) -> tuple[list[tuple[Hop, ...]], bool]:
+        key = (frm, to, max_paths)
+        version = self._version_key()
+        hit = self._path_cache.get(key)
+        if hit is not None and hit[0] == version:
+            return hit[1], hit[2]
+        gen = simple_paths(self._adjacency(), frm, to)
+        paths: list[tuple[Hop, ...]] = []
+        exhaustive = True
+        for p in gen:
+            if len(paths) == max_paths:
+                exhaustive = False
+                break
+            paths.append(p)
+        if len(self._path_cache) >= _PATH_CACHE_SIZE:
+            self._path_cache.clear()
+        self._path_cache[key] = (version, paths, exhaustive)
+        return paths, exhaustive
+
+    def _raise_no_path(self, frm: str, to: str) -> None:
+        adj = self._adjacency()
+        a = component(adj, frm)
+        b = component(adj, to)
+        raise NoPathError(
+            f"No path from {frm!r} to {to!r} in GSV {self.name!r}: they are in different "
+            f"components ({frm!r} in one of {len(a)} node{'s' * (len(a) != 1)}, {to!r} in one of "
+            f"{len(b)} node{'s' * (len(b) != 1)}); add an edge joining them"
+        )
+
+    def components(self) -> list[set[str]]:
+        """The connected components, as sets of node names."""
+        adj = self._adjacency()
+        seen: set[str] = set()
+        out = []
+        for node in adj:
+            if node not in seen:
+                c = component(adj, node)
+                seen |= c
+                out.append(c)
+        return out
+
+    # ------------------------------------------------------------------ dependencies
+    def _validate_dependency(
+        self, e1: Edge, e2: Edge, cross_covariance: Any
+    ) -> np.ndarray[Any, np.dtype[np.float64]]:
+        for e in (e1, e2):
+            if not isinstance(e, Edge):
+                raise UnknownEdgeError(f"set_dependency takes edges; got {type(e).__name__}")
+            if e.gsv is None or e.gsv not in self._basis_gsvs():
+                raise UnknownEdgeError(
+                    f"edge {e.label()} is not in GSV {self.name!r}; dependencies join edges of "
+                    "the GSV they are set on"
+                )
+        if e1 is e2:
+            raise TopologyError(
+                f"set_dependency needs two different edges; {e1.label()} was given twice "
+                "(an edge's own uncertainty is its covariance)"
+            )
+        d = self.relation_type.dof
+        c = as_float_array(cross_covariance, "cross_covariance")
+        if d == 1 and c.shape == ():
+            c = c.reshape(1, 1)
+        if c.shape != (d, d):
+            raise InvalidRelationshipError(
+                f"cross_covariance: expected shape ({d}, {d}) for {self.relation_type.__name__} "
+                f"edges, got {c.shape}"
+            )
+        check_finite(c, "cross_covariance")
+        s1, s2 = e1.source, e2.source
+        if isinstance(s1, Relationship) and isinstance(s2, Relationship):
+            joint = np.block([[s1.covariance, c], [c.T, s2.covariance]])
+            check_spd(joint, f"joint covariance of {e1.label()} and {e2.label()} with this "
+                      "dependency")
+        out = np.array(c)
+        out.flags.writeable = False
+        return out
+
+    def __repr__(self) -> str:
+        adj = self._adjacency()
+        return (
+            f"{type(self).__name__}({self.name!r}, {self.relation_type.__name__}, "
+            f"{len(adj)} nodes, {len(self.edges)} edges)"
+        )
+
+
+class BasisGSV(GSV):
+    """A graph of direct relationships estimated in this deployment.
+
+    ``add_edge(frm, to, source)`` adds ``R_frm_to`` (a constant value of the GSV's relationship
+    type, or a :class:`~gsv.StateVariable` of it) and creates missing nodes; several edges may join
+    the same two nodes. Nodes and edges can be added and removed at any time.
+    """
+
+    def __init__(self, name: str, relation_type: type[Relationship]) -> None:
+        super().__init__(name, relation_type)
+        self._adj: dict[str, list[tuple[Edge, str, bool]]] = {}
+        self._edges: dict[int, Edge] = {}
+        self._deps: dict[tuple[int, int], np.ndarray[Any, np.dtype[np.float64]]] = {}
+        self._version = 0
+
+    def _version_key(self) -> Any:
+        return (id(self), self._version)
+
+    def _adjacency(self) -> Adjacency:
+        return self._adj
+
+    def _dependency_table(self) -> DependencyTable:
+        return self._deps
+
+    def _basis_gsvs(self) -> list[BasisGSV]:
+        return [self]
+
+    def add_node(self, node: str) -> str:
+        """Add an isolated node (no-op if present); edges create their nodes themselves."""
+        _check_node_name(node)
+        if node not in self._adj:
+            self._adj[node] = []
+            self._version += 1
+        return node
+
+    def add_edge(
+        self,
+        frm: str,
+        to: str,
+        source: Relationship | StateVariable[Any],
+        *,
+        name: str | None = None,
+    ) -> Edge:
+        """Add the direct relationship ``R_frm_to`` (the state of ``to`` relative to ``frm``)."""
+        _check_node_name(frm)
+        _check_node_name(to)
+        if frm == to:
+            raise TopologyError(
+                f"self-edge {frm!r}→{to!r} rejected: a node's relationship to itself is always "
+                "the identity"
+            )
+        self._check_source(frm, to, source)
+        edge = Edge(frm, to, source, self, name)
+        self._adj.setdefault(frm, []).append((edge, to, True))
+        self._adj.setdefault(to, []).append((edge, frm, False))
+        self._edges[edge.id] = edge
+        self._version += 1
+        return edge
+
+    def _check_source(self, frm: str, to: str, source: Any) -> None:
+        rt = self.relation_type
+        if isinstance(source, StateVariable):
+            if source.relation_type is not rt:
+                raise InvalidRelationshipError(
+                    f"GSV {self.name!r} holds {rt.__name__} relationships; state variable "
+                    f"{source.name!r} for edge {frm}→{to} holds {source.relation_type.__name__}"
+                )
+            return
+        if not isinstance(source, Relationship):
+            raise InvalidRelationshipError(
+                f"edge {frm}→{to}: the source must be a {rt.__name__} value or a "
+                f"gsv.StateVariable; got {type(source).__name__}"
+            )
+        if type(source) is not rt:
+            raise InvalidRelationshipError(
+                f"GSV {self.name!r} holds {rt.__name__} relationships; got "
+                f"{type(source).__name__} for edge {frm}→{to}"
+            )
+        if not source.single:
+            raise InvalidRelationshipError(
+                f"edge {frm}→{to}: a constant source must be a single value (batch shape ()), "
+                f"got batch shape {source.shape}; use a StateVariable for values over time"
+            )
+        if not source.is_known:
+            raise InvalidRelationshipError(
+                f"edge {frm}→{to}: a direct relationship must be known; leave the edge out instead"
+            )
+
+    def remove_edge(self, edge: Edge) -> None:
+        """Remove an edge (and its dependencies); its nodes stay."""
+        if not isinstance(edge, Edge) or self._edges.get(edge.id) is not edge:
+            what = edge.label() if isinstance(edge, Edge) else repr(edge)
+            raise UnknownEdgeError(
+                f"edge {what} is not in GSV {self.name!r} (already removed, or from another "
+                f"GSV); it has {len(self._edges)} edges"
+            )
+        self._adj[edge.frm] = [x for x in self._adj[edge.frm] if x[0] is not edge]
+        self._adj[edge.to] = [x for x in self._adj[edge.to] if x[0] is not edge]
+        del self._edges[edge.id]
+        for key in [k for k in self._deps if edge.id in k]:
+            del self._deps[key]
+        edge._owner = None
+        self._version += 1
+
+    def remove_node(self, node: str) -> None:
+        """Remove a node and every edge touching it."""
+        self._check_node(node)
+        for edge, _, _ in list(self._adj[node]):
+            if edge.id in self._edges:
+                self.remove_edge(edge)
+        del self._adj[node]
+        self._version += 1
+
+    def set_dependency(self, e1: Edge, e2: Edge, cross_covariance: Any) -> None:
+        """Set the constant cross-covariance ``E[xi_e1 xi_e2^T]`` between two of its edges."""
+        c = self._validate_dependency(e1, e2, cross_covariance)
+        _store_dependency(self._deps, e1, e2, c)
+        self._version += 1
+
+    def remove_dependency(self, e1: Edge, e2: Edge) -> None:
+        key = (min(e1.id, e2.id), max(e1.id, e2.id))
+        if key not in self._deps:
+            raise UnknownEdgeError(
+                f"no dependency between {e1.label()} and {e2.label()} in GSV {self.name!r}"
+            )
+        del self._deps[key]
+        self._version += 1
+
+
+class CompositeGSV(GSV):
+    """A GSV made of other GSVs of the same relationship type, linked by nodes they share.
+
+    Constituents may be basis GSVs or composites, to any depth. Changes in a constituent are
+    visible at once. Dependencies between edges of *different* constituents are none by default
+    (separate estimators); ``set_dependency`` on the composite adds them.
+    """
+
+    def __init__(self, name: str, constituents: Iterable[GSV]) -> None:
+        cons = list(constituents)
+        rt = _common_type(name, cons)
+        super().__init__(name, rt)
+        _check_constituents(self, cons)
+        self._constituents: list[GSV] = cons
+        self._deps: dict[tuple[int, int], np.ndarray[Any, np.dtype[np.float64]]] = {}
+        self._version = 0
+        self._adj_cache: tuple[Any, Adjacency] | None = None
+        self._dep_cache: tuple[Any, DependencyTable] | None = None
+
+    @property
+    def constituents(self) -> tuple[GSV, ...]:
+        return tuple(self._constituents)
+
+    def add_constituent(self, gsv: GSV) -> None:
+        """Link another GSV of the same relationship type into this composite."""
+        if not isinstance(gsv, GSV):
+            raise TopologyError(f"a constituent must be a GSV; got {type(gsv).__name__}")
+        if gsv.relation_type is not self.relation_type:
+            raise InvalidRelationshipError(
+                f"composite {self.name!r} holds {self.relation_type.__name__} relationships; "
+                f"GSV {gsv.name!r} holds {gsv.relation_type.__name__}"
+            )
+        _check_constituents(self, [*self._constituents, gsv])
+        self._constituents.append(gsv)
+        self._version += 1
+
+    def remove_constituent(self, gsv: GSV) -> None:
+        if gsv not in self._constituents:
+            raise TopologyError(f"GSV {gsv.name!r} is not a constituent of {self.name!r}")
+        self._constituents.remove(gsv)
+        self._version += 1
+
+    def _version_key(self) -> Any:
+        return (id(self), self._version, tuple(c._version_key() for c in self._constituents))
+
+    def _basis_gsvs(self) -> list[BasisGSV]:
+        out: list[BasisGSV] = []
+        for c in self._constituents:
+            for b in c._basis_gsvs():
+                if b not in out:
+                    out.append(b)
+        return out
+
+    def _adjacency(self) -> Adjacency:
+        key = self._version_key()
+        if self._adj_cache is not None and self._adj_cache[0] == key:
+            return self._adj_cache[1]
+        adj: dict[str, list[tuple[Edge, str, bool]]] = {}
+        for b in self._basis_gsvs():
+            for node, lst in b._adj.items():
+                adj.setdefault(node, []).extend(lst)
+        self._adj_cache = (key, adj)
+        return adj
+
+    def _dependency_table(self) -> DependencyTable:
+        key = self._version_key()
+        if self._dep_cache is not None and self._dep_cache[0] == key:
+            return self._dep_cache[1]
+        table: dict[tuple[int, int], np.ndarray[Any, np.dtype[np.float64]]] = {}
+        for c in self._constituents:
+            table.update(c._dependency_table())
+        table.update(self._deps)
+        self._dep_cache = (key, table)
+        return table
+
+    def set_dependency(self, e1: Edge, e2: Edge, cross_covariance: Any) -> None:
+        """Set a cross-covariance between two edges anywhere in this composite."""
+        c = self._validate_dependency(e1, e2, cross_covariance)
+        _store_dependency(self._deps, e1, e2, c)
+        self._version += 1
+
+
+def _store_dependency(
+    table: dict[tuple[int, int], np.ndarray[Any, np.dtype[np.float64]]],
+    e1: Edge,
+    e2: Edge,
+    c: np.ndarray[Any, np.dtype[np.float64]],
+) -> None:
+    if e1.id < e2.id:
+        table[(e1.id, e2.id)] = c
+    else:
+        t = np.array(c.T)
+        t.flags.writeable = False
+        table[(e2.id, e1.id)] = t
+
+
+def _check_node_name(node: Any) -> None:
+    if not isinstance(node, str) or not node:
+        raise TopologyError(f"a node name must be a non-empty string; got {node!r}")
+
+
+def _common_type(name: str, cons: Sequence[GSV]) -> type[Relationship]:
+    if not cons:
+        raise TopologyError(f"composite {name!r} needs at least one constituent GSV")
+    for c in cons:
+        if not isinstance(c, GSV):
+            raise TopologyError(
+                f"composite {name!r}: constituents must be GSVs; got {type(c).__name__}"
+            )
+    rt = cons[0].relation_type
+    for c in cons[1:]:
+        if c.relation_type is not rt:
+            raise InvalidRelationshipError(
+                f"composite {name!r}: constituents must share one relationship type; "
+                f"{cons[0].name!r} holds {rt.__name__}, {c.name!r} holds "
+                f"{c.relation_type.__name__}"
+            )
+    return rt
+
+
+def _descendants(g: GSV) -> list[GSV]:
+    out: list[GSV] = []
+    if isinstance(g, CompositeGSV):
+        for c in g._constituents:
+            out.append(c)
+            out.extend(_descendants(c))
+    return out
+
+
+def _check_constituents(self: CompositeGSV, cons: Sequence[GSV]) -> None:
+    for i, c in enumerate(cons):
+        if c is self or self in _descendants(c):
+            raise TopologyError(
+                f"composite {self.name!r} cannot contain itself (through {c.name!r})"
+            )
+        if any(c is d for d in cons[:i]):
+            raise TopologyError(f"composite {self.name!r}: GSV {c.name!r} is listed twice")
+
+
+def _as_utility(u: Any) -> float:
+    arr = np.asarray(u, dtype=np.float64)
+    if arr.size != 1:
+        raise ValueError(
+            f"utility must return one number per derivation; got an array of shape {arr.shape} "
+            "(reduce it over the batch, e.g. with np.mean)"
+        )
+    val = float(arr.reshape(()))
+    if np.isnan(val):
+        raise ValueError("utility returned NaN; return -inf for a derivation to rank last")
+    return val
+
+
+__all__ = [
+    "DEFAULT_MAX_PATHS",
+    "GSV",
+    "BasisGSV",
+    "CompositeGSV",
+    "Derivations",
+]

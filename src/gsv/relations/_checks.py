@@ -1,0 +1,120 @@
+"""Validation helpers used by public constructors (internal code takes the unchecked path)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import BatchShapeError, CovarianceError, NonFiniteError, ShapeError
+
+FloatArray = NDArray[np.float64]
+
+#: Relative tolerance of the symmetry and positive-semi-definiteness checks of covariances.
+COVARIANCE_RTOL = 1e-9
+
+
+def fmt_shape(shape: tuple[int, ...]) -> str:
+    return "(" + ", ".join(str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+
+
+def as_float_array(x: Any, name: str) -> FloatArray:
+    """Convert to a float64 array, with an actionable message when that is impossible."""
+    try:
+        arr = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(
+            f"{name} must be an array of numbers; got {type(x).__name__}: {exc}"
+        ) from None
+    return arr
+
+
+def check_trailing(arr: FloatArray, trailing: tuple[int, ...], name: str) -> tuple[int, ...]:
+    """Check ``arr.shape == batch + trailing``; return the batch shape."""
+    k = len(trailing)
+    if arr.ndim < k or tuple(arr.shape[arr.ndim - k :]) != trailing:
+        expected = "(..., " + ", ".join(str(s) for s in trailing) + ")" if k else "(...)"
+        raise ShapeError(f"{name}: expected shape {expected}, got {fmt_shape(arr.shape)}")
+    return tuple(arr.shape[: arr.ndim - k])
+
+
+def check_finite(arr: FloatArray, name: str) -> None:
+    if not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr))[0]
+        raise NonFiniteError(
+            f"{name} contains NaN or inf (first at index {tuple(int(i) for i in bad)}); "
+            "every number must be finite. To state that a relationship is unknown, use "
+            "the type's .unknown() constructor."
+        )
+
+
+def broadcast_batch(a: tuple[int, ...], b: tuple[int, ...], what: str) -> tuple[int, ...]:
+    try:
+        return tuple(np.broadcast_shapes(a, b))
+    except ValueError:
+        raise BatchShapeError(
+            f"{what}: batch shapes {fmt_shape(a)} and {fmt_shape(b)} do not broadcast together"
+        ) from None
+
+
+def check_covariance(
+    cov: Any, dof: int, batch: tuple[int, ...], name: str = "covariance"
+) -> FloatArray | None:
+    """Validate a covariance of shape (..., dof, dof); return it broadcast to ``batch``.
+
+    Returns ``None`` when the covariance is ``None`` or exactly zero (the fast path).
+    """
+    if cov is None:
+        return None
+    c = as_float_array(cov, name)
+    cbatch = check_trailing(c, (dof, dof), name)
+    check_finite(c, name)
+    try:
+        full = broadcast_batch(cbatch, batch, name)
+    except BatchShapeError:
+        raise BatchShapeError(
+            f"{name}: batch shape {fmt_shape(cbatch)} does not match the value's batch shape "
+            f"{fmt_shape(batch)}"
+        ) from None
+    if full != batch:
+        raise BatchShapeError(
+            f"{name}: batch shape {fmt_shape(cbatch)} does not match the value's batch shape "
+            f"{fmt_shape(batch)}"
+        )
+    if not np.any(c):
+        return None
+    check_spd(c, name)
+    sym = 0.5 * (c + np.swapaxes(c, -1, -2))
+    out: FloatArray = np.array(np.broadcast_to(sym, batch + (dof, dof)))
+    return out
+
+
+def check_spd(c: FloatArray, name: str) -> None:
+    """Raise CovarianceError unless every matrix in ``c`` is symmetric positive semi-definite."""
+    scale = np.maximum(np.max(np.abs(c), axis=(-1, -2), keepdims=True), 1e-300)
+    asym = np.max(np.abs(c - np.swapaxes(c, -1, -2)) / scale)
+    if asym > COVARIANCE_RTOL:
+        idx = np.unravel_index(
+            int(np.argmax(np.abs(c - np.swapaxes(c, -1, -2)))), c.shape
+        )
+        raise CovarianceError(
+            f"{name} is not symmetric: |C - C^T| reaches {asym:.3g} of its largest entry at "
+            f"index {tuple(int(i) for i in idx)} (tolerance {COVARIANCE_RTOL:g})"
+        )
+    eig = np.linalg.eigvalsh(0.5 * (c + np.swapaxes(c, -1, -2)))
+    lo = eig[..., 0]
+    tol = -COVARIANCE_RTOL * np.maximum(np.abs(eig[..., -1]), 1e-300)
+    if np.any(lo < tol):
+        where = np.argwhere(lo < tol)[0] if lo.ndim else ()
+        raise CovarianceError(
+            f"{name} is not positive semi-definite: smallest eigenvalue "
+            f"{float(lo[tuple(where)]):.6g}"
+            + (f" at batch index {tuple(int(i) for i in where)}" if lo.ndim else "")
+            + "; a covariance must have no negative eigenvalues"
+        )
+
+
+def readonly(a: FloatArray) -> FloatArray:
+    a.flags.writeable = False
+    return a

@@ -1,0 +1,129 @@
+"""Link: connectivity and data rate between two nodes of a network."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..errors import CovarianceError, InvalidValueError
+from ._base import Relationship
+from ._checks import FloatArray, as_float_array, broadcast_batch, check_finite
+
+
+class Link(Relationship):
+    """A batch of communication links ``L_A_B``: can A reach B, and at what data rate.
+
+    - Composing takes the bottleneck: ``(L_A_B @ L_B_C).rate == min(rates)``; a rate of 0 means
+      not connected, so anything composed with a disconnected link is disconnected.
+    - A one-way link has no inverse: ``.inv()`` is *unknown* (``known == False``) unless the link
+      was declared ``symmetric=True``; composing with unknown gives unknown.
+    - The identity (a node to itself) has unlimited rate (``inf``) and is symmetric.
+    - The variance is the rate's; at a bottleneck it is the limiting link's (first order).
+
+    Invariants: rate finite and >= 0 for constructed links; variance >= 0; read-only arrays.
+    Parameters are ``(rate, symmetric)``, symmetric being 0.0 or 1.0.
+    """
+
+    param_shape = (2,)
+    dof = 1
+    __slots__ = ()
+
+    @classmethod
+    def identity_params(cls) -> FloatArray:
+        return np.array([np.inf, 1.0])
+
+    @classmethod
+    def compose_params(cls, a: FloatArray, b: FloatArray) -> FloatArray:
+        rate = np.minimum(a[..., 0], b[..., 0])
+        sym = a[..., 1] * b[..., 1]
+        return np.stack([rate, sym], axis=-1)
+
+    @classmethod
+    def inverse_params(cls, a: FloatArray) -> FloatArray:
+        out: FloatArray = np.where(a[..., 1:2] == 1.0, a, np.nan)
+        return out
+
+    @classmethod
+    def perturb(cls, p: FloatArray, delta: FloatArray) -> FloatArray:
+        rate = p[..., 0] + delta[..., 0]
+        return np.stack([rate, np.broadcast_to(p[..., 1], rate.shape)], axis=-1)
+
+    @classmethod
+    def difference(cls, p: FloatArray, q: FloatArray) -> FloatArray:
+        d: FloatArray = (q[..., 0] - p[..., 0])[..., None]
+        return np.where(np.isinf(q[..., :1]) & np.isinf(p[..., :1]), 0.0, d)
+
+    @classmethod
+    def compose_jacobians(cls, a: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
+        first = (a[..., 0] <= b[..., 0]).astype(float)[..., None, None]
+        return first, 1.0 - first
+
+    @classmethod
+    def inverse_jacobian(cls, a: FloatArray) -> FloatArray:
+        out: FloatArray = np.where(a[..., 1] == 1.0, 1.0, np.nan)[..., None, None]
+        return out
+
+    @classmethod
+    def check_params(cls, p: FloatArray) -> FloatArray:
+        if np.any(p[..., 0] < 0):
+            raise InvalidValueError(f"Link rate must be >= 0; got {float(np.min(p[..., 0])):.6g}")
+        if np.any((p[..., 1] != 0.0) & (p[..., 1] != 1.0)):
+            raise InvalidValueError("Link symmetric flag must be 0.0 or 1.0")
+        return p
+
+    def __init__(self, rate: Any, variance: Any = 0.0, symmetric: Any = False) -> None:
+        r = as_float_array(rate, "Link rate")
+        check_finite(r, "Link rate")
+        var = as_float_array(variance, "Link variance")
+        check_finite(var, "Link variance")
+        sym = np.asarray(symmetric, dtype=bool).astype(np.float64)
+        batch = broadcast_batch(r.shape, var.shape, "Link rate and variance")
+        batch = broadcast_batch(batch, sym.shape, "Link rate and symmetric flag")
+        if np.any(var < 0):
+            raise CovarianceError(f"Link variance must be >= 0; got {float(np.min(var)):.6g}")
+        p = np.stack([np.broadcast_to(r, batch), np.broadcast_to(sym, batch)], axis=-1)
+        self.check_params(p)
+        cov = None if not np.any(var) else np.array(np.broadcast_to(var, batch))[..., None, None]
+        p.flags.writeable = False
+        if cov is not None:
+            cov.flags.writeable = False
+        self._params = p
+        self._cov = cov
+        self._known = True
+
+    @classmethod
+    def disconnected(cls, shape: tuple[int, ...] = ()) -> Link:
+        """No connection at all (rate 0), exactly known."""
+        p = np.zeros(tuple(shape) + (2,))
+        return cls._new(p, None)
+
+    @property
+    def rate(self) -> FloatArray:
+        """Data rate, shape (...); 0 = not connected, NaN = unknown."""
+        return self._params[..., 0]
+
+    @property
+    def variance(self) -> FloatArray:
+        """Variance of the rate, shape (...)."""
+        return self.covariance[..., 0, 0]
+
+    @property
+    def symmetric(self) -> np.ndarray[Any, np.dtype[np.bool_]]:
+        """True where the link works both ways (its inverse is itself)."""
+        out: np.ndarray[Any, np.dtype[np.bool_]] = self._params[..., 1] == 1.0
+        return out
+
+    @property
+    def connected(self) -> np.ndarray[Any, np.dtype[np.bool_]]:
+        """True where known and the rate is above 0."""
+        out: np.ndarray[Any, np.dtype[np.bool_]] = np.nan_to_num(self._params[..., 0]) > 0
+        return out
+
+    def _repr_body(self) -> str:
+        if self.single:
+            if not self.is_known:
+                return "unknown"
+            kind = "symmetric" if bool(self.symmetric) else "one-way"
+            return f"rate={float(self.rate):.6g}, variance={float(self.variance):.6g}, {kind}"
+        return super()._repr_body()

@@ -1,0 +1,107 @@
+"""SE(3) helpers on plain arrays: hat, adjoint, exp and log in the (rho, phi) tangent order.
+
+A tangent vector is xi = (rho, phi): translation part first, rotation vector second.
+``exp(xi) = [[Exp(phi), J_l(phi) rho], [0, 1]]`` where ``J_l`` is SO(3)'s left Jacobian.
+SO(3)'s Exp/Log come from ``scipy.spatial.transform.Rotation``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ._checks import FloatArray
+
+_SMALL = 1e-5
+
+
+def hat(v: FloatArray) -> FloatArray:
+    """Skew matrix of (..., 3) vectors: ``hat(a) @ b == cross(a, b)``."""
+    out = np.zeros(v.shape[:-1] + (3, 3))
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    out[..., 0, 1] = -z
+    out[..., 0, 2] = y
+    out[..., 1, 0] = z
+    out[..., 1, 2] = -x
+    out[..., 2, 0] = -y
+    out[..., 2, 1] = x
+    return out
+
+
+def adjoint(m: FloatArray) -> FloatArray:
+    """Ad(T) = [[C, t^ C], [0, C]] for (..., 4, 4) matrices; (..., 6, 6)."""
+    c = m[..., :3, :3]
+    t = m[..., :3, 3]
+    out = np.zeros(m.shape[:-2] + (6, 6))
+    out[..., :3, :3] = c
+    out[..., 3:, 3:] = c
+    out[..., :3, 3:] = hat(t) @ c
+    return out
+
+
+def inverse(m: FloatArray) -> FloatArray:
+    """Closed-form inverse of (..., 4, 4) rigid transforms."""
+    out = np.zeros(m.shape)
+    rt = np.swapaxes(m[..., :3, :3], -1, -2)
+    out[..., :3, :3] = rt
+    out[..., :3, 3] = -np.einsum("...ij,...j->...i", rt, m[..., :3, 3])
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def _so3_matrix(phi: FloatArray) -> FloatArray:
+    flat = phi.reshape(-1, 3)
+    mats: FloatArray = Rotation.from_rotvec(flat).as_matrix()
+    return mats.reshape(phi.shape[:-1] + (3, 3))
+
+
+def _so3_log(c: FloatArray) -> FloatArray:
+    flat = c.reshape(-1, 3, 3)
+    vec: FloatArray = Rotation.from_matrix(flat).as_rotvec()
+    return vec.reshape(c.shape[:-2] + (3,))
+
+
+def left_jacobian(phi: FloatArray) -> FloatArray:
+    """SO(3) left Jacobian J_l(phi), (..., 3, 3)."""
+    theta = np.linalg.norm(phi, axis=-1)[..., None, None]
+    k = hat(phi)
+    k2 = k @ k
+    small = theta < _SMALL
+    ts = np.where(small, 1.0, theta)
+    a = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(ts)) / ts**2)
+    b = np.where(small, 1.0 / 6.0 - theta**2 / 120.0, (ts - np.sin(ts)) / ts**3)
+    out: FloatArray = np.eye(3) + a * k + b * k2
+    return out
+
+
+def left_jacobian_inverse(phi: FloatArray) -> FloatArray:
+    """Inverse of SO(3)'s left Jacobian, (..., 3, 3)."""
+    theta = np.linalg.norm(phi, axis=-1)[..., None, None]
+    k = hat(phi)
+    k2 = k @ k
+    small = theta < _SMALL
+    ts = np.where(small, 1.0, theta)
+    c = np.where(
+        small,
+        1.0 / 12.0 + theta**2 / 720.0,
+        1.0 / ts**2 - 1.0 / (2.0 * ts * np.tan(0.5 * ts)),
+    )
+    out: FloatArray = np.eye(3) - 0.5 * k + c * k2
+    return out
+
+
+def exp(xi: FloatArray) -> FloatArray:
+    """SE(3) exponential of (..., 6) tangent vectors (rho, phi); (..., 4, 4)."""
+    rho, phi = xi[..., :3], xi[..., 3:]
+    out = np.zeros(xi.shape[:-1] + (4, 4))
+    out[..., :3, :3] = _so3_matrix(phi)
+    out[..., :3, 3] = np.einsum("...ij,...j->...i", left_jacobian(phi), rho)
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def log(m: FloatArray) -> FloatArray:
+    """SE(3) logarithm of (..., 4, 4) transforms; (..., 6) tangent vectors (rho, phi)."""
+    phi = _so3_log(m[..., :3, :3])
+    rho = np.einsum("...ij,...j->...i", left_jacobian_inverse(phi), m[..., :3, 3])
+    return np.concatenate([rho, phi], axis=-1)

@@ -1,0 +1,236 @@
+"""Transform: a batch of 6-DOF rigid transforms (SE(3)) with covariance."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..errors import NotOnManifoldError
+from . import _se3
+from ._base import Relationship
+from ._checks import (
+    FloatArray,
+    as_float_array,
+    broadcast_batch,
+    check_covariance,
+    check_finite,
+    check_trailing,
+    readonly,
+)
+
+#: How far a rotation may be from orthonormal (max |R^T R - I|) or a quaternion from unit norm.
+ROTATION_TOL = 1e-6
+
+
+class Transform(Relationship):
+    """A batch of rigid transforms ``T_A_B``: the pose of frame B expressed in frame A.
+
+    Notation conventions
+    --------------------
+    - ``T_A_B`` maps coordinates of a point given in B into A: ``p_A = T_A_B.apply(p_B)``.
+    - Composition reads so that inner frames cancel: ``T_A_C = T_A_B @ T_B_C``;
+      ``T_B_A = T_A_B.inv()``.
+    - Quaternions are scalar-last ``(x, y, z, w)``; ``rotation`` is a SciPy ``Rotation``.
+    - The covariance is 6x6 over the tangent vector ``xi = (rho, phi)``, translation first, with a
+      *left* perturbation ``T = Exp(xi) @ T_mean``: the perturbation lives in frame A.
+      ``@`` propagates it to first order treating its operands as independent; ``inv()`` is exact.
+
+    Invariants: parameters are (..., 4, 4) homogeneous matrices with an orthonormal, right-handed
+    rotation block and last row (0, 0, 0, 1); arrays are read-only.
+    """
+
+    param_shape = (4, 4)
+    dof = 6
+    __slots__ = ()
+
+    # ------------------------------------------------------------------ core
+    @classmethod
+    def identity_params(cls) -> FloatArray:
+        return np.eye(4)
+
+    @classmethod
+    def compose_params(cls, a: FloatArray, b: FloatArray) -> FloatArray:
+        out: FloatArray = a @ b
+        return out
+
+    @classmethod
+    def inverse_params(cls, a: FloatArray) -> FloatArray:
+        return _se3.inverse(a)
+
+    @classmethod
+    def perturb(cls, p: FloatArray, delta: FloatArray) -> FloatArray:
+        out: FloatArray = _se3.exp(delta) @ p
+        return out
+
+    @classmethod
+    def difference(cls, p: FloatArray, q: FloatArray) -> FloatArray:
+        return _se3.log(q @ _se3.inverse(p))
+
+    @classmethod
+    def compose_jacobians(cls, a: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
+        # Left perturbation: Exp(da) A Exp(db) B = Exp(da) Exp(Ad(A) db) A B.
+        jb = _se3.adjoint(a)
+        batch = np.broadcast_shapes(a.shape[:-2], b.shape[:-2])
+        ja = np.broadcast_to(np.eye(6), batch + (6, 6))
+        return ja, np.broadcast_to(jb, batch + (6, 6))
+
+    @classmethod
+    def inverse_jacobian(cls, a: FloatArray) -> FloatArray:
+        out: FloatArray = -_se3.adjoint(_se3.inverse(a))
+        return out
+
+    @classmethod
+    def interpolate_params(cls, a: FloatArray, b: FloatArray, s: FloatArray) -> FloatArray:
+        """Linear in translation, geodesic (slerp) in rotation, as ROS tf2."""
+        w = s[..., None]
+        ra = a[..., :3, :3]
+        rel = np.swapaxes(ra, -1, -2) @ b[..., :3, :3]
+        flat = rel.reshape(-1, 3, 3)
+        rv = Rotation.from_matrix(flat).as_rotvec().reshape(rel.shape[:-2] + (3,))
+        step = Rotation.from_rotvec((w * rv).reshape(-1, 3)).as_matrix()
+        out = np.zeros(np.broadcast_shapes(a.shape, b.shape, s.shape + (4, 4)))
+        out[..., :3, :3] = ra @ step.reshape(out.shape[:-2] + (3, 3))
+        out[..., :3, 3] = a[..., :3, 3] + w * (b[..., :3, 3] - a[..., :3, 3])
+        out[..., 3, 3] = 1.0
+        return out
+
+    @classmethod
+    def check_params(cls, p: FloatArray) -> FloatArray:
+        bottom = p[..., 3, :]
+        off = float(np.max(np.abs(bottom - np.array([0.0, 0.0, 0.0, 1.0])), initial=0.0))
+        if off > 1e-9:
+            raise NotOnManifoldError(
+                f"last row of a homogeneous transform must be (0, 0, 0, 1); it is off by {off:.3g}"
+            )
+        c = _check_rotation_matrix(p[..., :3, :3], "rotation block")
+        out = np.array(p)
+        out[..., :3, :3] = c
+        out[..., 3, :] = (0.0, 0.0, 0.0, 1.0)
+        return out
+
+    # ------------------------------------------------------------------ constructors
+    def __init__(self, matrix: Any, covariance: Any = None) -> None:
+        super().__init__(matrix, covariance)
+
+    @classmethod
+    def from_matrix(cls, m: Any, covariance: Any = None) -> Transform:
+        """From (..., 4, 4) homogeneous matrices (validated: orthonormal rotation block)."""
+        return cls(m, covariance)
+
+    @classmethod
+    def from_components(
+        cls,
+        translation: Any = (0.0, 0.0, 0.0),
+        rotation: Any = None,
+        covariance: Any = None,
+    ) -> Transform:
+        """From a translation (..., 3) and a rotation: a SciPy ``Rotation`` or (..., 4) quaternions
+        ``(x, y, z, w)``. ``None`` means no rotation. Quaternions must be unit within 1e-6."""
+        t = as_float_array(translation, "translation")
+        tbatch = check_trailing(t, (3,), "translation")
+        check_finite(t, "translation")
+        if rotation is None:
+            c = np.eye(3)
+            rbatch: tuple[int, ...] = ()
+        elif isinstance(rotation, Rotation):
+            c = np.asarray(rotation.as_matrix())
+            rbatch = tuple(c.shape[:-2])
+        else:
+            q = as_float_array(rotation, "rotation quaternion")
+            rbatch = check_trailing(q, (4,), "rotation quaternion (x, y, z, w)")
+            check_finite(q, "rotation quaternion")
+            norm = np.linalg.norm(q, axis=-1)
+            off = float(np.max(np.abs(norm - 1.0), initial=0.0))
+            if off > ROTATION_TOL:
+                raise NotOnManifoldError(
+                    f"rotation quaternion is not unit: its norm is off from 1 by {off:.3g} "
+                    f"(tolerance {ROTATION_TOL:g}); quaternions are (x, y, z, w), scalar last"
+                )
+            c = Rotation.from_quat(q.reshape(-1, 4)).as_matrix().reshape(rbatch + (3, 3))
+        batch = broadcast_batch(tbatch, rbatch, "translation and rotation")
+        m = np.zeros(batch + (4, 4))
+        m[..., :3, :3] = c
+        m[..., :3, 3] = t
+        m[..., 3, 3] = 1.0
+        cov = check_covariance(covariance, 6, batch, "Transform covariance")
+        return cls._new(m, None if cov is None else readonly(cov))
+
+    @classmethod
+    def exp(cls, xi: Any, covariance: Any = None) -> Transform:
+        """``Exp(xi)`` of (..., 6) tangent vectors ``(rho, phi)``."""
+        x = as_float_array(xi, "tangent vector")
+        batch = check_trailing(x, (6,), "tangent vector (rho, phi)")
+        check_finite(x, "tangent vector")
+        cov = check_covariance(covariance, 6, batch, "Transform covariance")
+        return cls._new(_se3.exp(x), cov)
+
+    # ------------------------------------------------------------------ readers
+    @property
+    def translation(self) -> FloatArray:
+        """Translation of B's origin in A, (..., 3)."""
+        return self._params[..., :3, 3]
+
+    @property
+    def rotation(self) -> Rotation:
+        """Rotation from B's axes to A's, as a SciPy ``Rotation`` with the batch shape."""
+        return Rotation.from_matrix(self._params[..., :3, :3])
+
+    def as_matrix(self) -> FloatArray:
+        """A copy of the (..., 4, 4) homogeneous matrices."""
+        return np.array(self._params)
+
+    def as_quat(self) -> FloatArray:
+        """Rotation quaternions (..., 4), scalar last ``(x, y, z, w)``."""
+        out: FloatArray = np.asarray(self.rotation.as_quat())
+        return out
+
+    def log(self) -> FloatArray:
+        """Tangent vectors ``(rho, phi)`` with ``Transform.exp(T.log()) == T``, (..., 6)."""
+        return _se3.log(self._params)
+
+    def adjoint(self) -> FloatArray:
+        """``Ad(T) = [[C, t^ C], [0, C]]``, (..., 6, 6)."""
+        return _se3.adjoint(self._params)
+
+    def apply(self, points: Any) -> FloatArray:
+        """Map points given in B into A: ``p_A = R p_B + t``; (..., 3) broadcast with the batch."""
+        p = as_float_array(points, "points")
+        check_trailing(p, (3,), "points")
+        broadcast_batch(self.shape, p.shape[:-1], "Transform.apply")
+        out: FloatArray = (
+            np.einsum("...ij,...j->...i", self._params[..., :3, :3], p) + self._params[..., :3, 3]
+        )
+        return out
+
+    def rotate(self, vectors: Any) -> FloatArray:
+        """Express free vectors (directions, velocities) given in B in A: ``v_A = R v_B``."""
+        v = as_float_array(vectors, "vectors")
+        check_trailing(v, (3,), "vectors")
+        broadcast_batch(self.shape, v.shape[:-1], "Transform.rotate")
+        out: FloatArray = np.einsum("...ij,...j->...i", self._params[..., :3, :3], v)
+        return out
+
+    def _repr_body(self) -> str:
+        with np.printoptions(precision=6, suppress=True, threshold=12):
+            if not self.is_known and self.single:
+                return "unknown"
+            t = np.array2string(self.translation, separator=", ").replace("\n", "")
+            q = np.array2string(self.as_quat(), separator=", ").replace("\n", "")
+            return f"translation={t}, quat_xyzw={q}"
+
+
+def _check_rotation_matrix(c: FloatArray, name: str) -> FloatArray:
+    """Check orthonormality and handedness; return the nearest rotation matrices."""
+    err = np.abs(np.swapaxes(c, -1, -2) @ c - np.eye(3))
+    off = float(np.max(err, initial=0.0))
+    if off > ROTATION_TOL:
+        raise NotOnManifoldError(
+            f"{name} is not orthonormal: max |R^T R - I| = {off:.3g} (tolerance {ROTATION_TOL:g})"
+        )
+    det = np.linalg.det(c)
+    if np.any(det < 0):
+        raise NotOnManifoldError(f"{name} has determinant {float(np.min(det)):.3g}: a reflection")
+    out: FloatArray = Rotation.from_matrix(c.reshape(-1, 3, 3)).as_matrix().reshape(c.shape)
+    return out
