@@ -1,0 +1,66 @@
+"""A relationship type that gsv does not ship: a planar pose (x, y, heading).
+
+It shows the whole of what a new relationship type needs: ``param_shape``, ``dof`` and the core
+of identity, compose and inverse, written as vectorized functions of parameter arrays with leading
+batch axes. Covariance propagation uses gsv's numeric Jacobians (central differences in the default
+additive chart), so a ``Pose2D`` GSV propagates uncertainty and dependencies like any built-in type.
+
+The heading is not wrapped to (-pi, pi] inside the parameters, so the additive chart is exact;
+read the wrapped angle from ``heading``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+import gsv
+
+
+class Pose2D(gsv.Relationship):
+    """Planar pose of B in A: ``(x, y, theta)``; covariance over ``(x, y, theta)``."""
+
+    param_shape = (3,)
+    dof = 3
+    __slots__ = ()
+
+    @classmethod
+    def identity_params(cls) -> np.ndarray:
+        return np.zeros(3)
+
+    @classmethod
+    def compose_params(cls, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+        x = a[..., 0] + c * b[..., 0] - s * b[..., 1]
+        y = a[..., 1] + s * b[..., 0] + c * b[..., 1]
+        th = a[..., 2] + b[..., 2]
+        return np.stack(np.broadcast_arrays(x, y, th), axis=-1)
+
+    @classmethod
+    def inverse_params(cls, a: np.ndarray) -> np.ndarray:
+        c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+        x = -(c * a[..., 0] + s * a[..., 1])
+        y = -(-s * a[..., 0] + c * a[..., 1])
+        return np.stack([x, y, -a[..., 2]], axis=-1)
+
+    @classmethod
+    def from_xyt(cls, x: Any, y: Any, theta: Any, covariance: Any = None) -> Pose2D:
+        return cls(np.stack(np.broadcast_arrays(*map(np.asarray, (x, y, theta))), -1), covariance)
+
+    @property
+    def heading(self) -> np.ndarray:
+        return np.angle(np.exp(1j * self.params[..., 2]))
+
+
+def main() -> None:
+    g = gsv.BasisGSV("floor plan", Pose2D)
+    g.add_edge("map", "robot", Pose2D.from_xyt(2.0, 1.0, np.pi / 2, np.diag([0.01, 0.01, 0.001])))
+    g.add_edge("robot", "lidar", Pose2D.from_xyt(0.2, 0.0, 0.0))
+    d = g.derivation("lidar", "map")
+    print(d)
+    print("map relative to lidar:", d.value.params, "\ncovariance:\n", d.value.covariance)
+
+
+if __name__ == "__main__":
+    main()

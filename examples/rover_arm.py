@@ -1,0 +1,164 @@
+"""The rover-arm example of Bennett & Rasmussen (2002), figures 3 and 5.
+
+A rover (body frame A) has an arm: upper arm B, forearm C, end effector D. A rock E was located by
+binocular vision relative to the rover body (A→E); the end effector's proximity sensor measures
+the rock directly (D→E). The relationship d = T_D_E has two derivations:
+
+    D→E directly                         (proximity sensor, BGSV3)
+    D→C→B→A→E                            T_C_D⁻¹ @ T_B_C⁻¹ @ T_A_B⁻¹ @ T_A_E
+
+Four constituent GSVs of one composite, "frames":
+
+    PGSV1  ground-estimated navigation: Sun→Earth, Sun→Mars, Mars→landing site
+           (a proxy GSV in a real deployment; a basis GSV stands in for it here)
+    BGSV2  rover navigation: landing site→A (rover location), A→E (rock by vision)
+    BGSV3  proximity sensor: D→E
+    BGSV4  arm kinematics: A→B, B→C, C→D, and A→antenna
+
+Arbitration (the default utility: the most certain derivation, i.e. the smallest covariance
+trace) picks the proximity sensor when the end effector is close to the rock and the sensor's
+uncertainty is small, and the kinematic chain otherwise.
+
+Run it with ``make demo``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+import gsv
+
+DEG = np.pi / 180.0
+
+
+def _cov(sigma_t: float, sigma_r_deg: float) -> np.ndarray:
+    """Diagonal 6x6 covariance over (rho, phi): translation sigma in m, rotation sigma in deg."""
+    return np.diag([sigma_t**2] * 3 + [(sigma_r_deg * DEG) ** 2] * 3)
+
+
+# Arm geometry (metres, degrees) and its uncertainties.
+T_A_B = gsv.Transform.from_components(
+    [0.50, 0.00, 0.30], Rotation.from_euler("z", 30, degrees=True), _cov(0.001, 0.2)
+)
+T_B_C = gsv.Transform.from_components(
+    [0.40, 0.00, 0.00], Rotation.from_euler("y", 20, degrees=True), _cov(0.001, 0.2)
+)
+T_C_D = gsv.Transform.from_components(
+    [0.35, 0.00, 0.00], Rotation.from_euler("y", 45, degrees=True), _cov(0.001, 0.2)
+)
+#: Rock located by binocular vision relative to the rover body.
+T_A_E = gsv.Transform.from_components(
+    [0.95, 0.55, -0.35], Rotation.from_euler("z", -10, degrees=True), _cov(0.02, 0.5)
+)
+#: What the proximity sensor measures: the rock relative to the end effector, 3 mm off truth.
+TRUE_T_D_E = T_C_D.inv() @ T_B_C.inv() @ T_A_B.inv() @ T_A_E
+PROXIMITY_BIAS = np.array([0.003, 0.0, 0.0])
+
+
+@dataclass
+class RoverArm:
+    frames: gsv.CompositeGSV
+    pgsv1: gsv.BasisGSV
+    bgsv2: gsv.BasisGSV
+    bgsv3: gsv.BasisGSV
+    bgsv4: gsv.BasisGSV
+    proximity: gsv.Edge
+
+
+def build(proximity_sigma: float = 0.001) -> RoverArm:
+    """The composite of figure 5; ``proximity_sigma`` is the sensor's translation sigma (m)."""
+    pgsv1 = gsv.BasisGSV("PGSV1", gsv.Transform)
+    pgsv1.add_edge("Sun", "Earth", gsv.Transform.from_components([1.496e11, 0.0, 0.0]))
+    pgsv1.add_edge("Sun", "Mars", gsv.Transform.from_components([-1.6e11, 1.7e11, 0.0]))
+    pgsv1.add_edge(
+        "Mars",
+        "landing site",
+        gsv.Transform.from_components(
+            [3.3895e6, 0.0, 0.0], Rotation.from_euler("y", 90, degrees=True)
+        ),
+    )
+
+    bgsv2 = gsv.BasisGSV("BGSV2", gsv.Transform)
+    bgsv2.add_edge(
+        "landing site",
+        "A",
+        gsv.Transform.from_components(
+            [120.0, -35.0, 0.0], Rotation.from_euler("z", 75, degrees=True), _cov(0.5, 1.0)
+        ),
+        name="rover location",
+    )
+    bgsv2.add_edge("A", "E", T_A_E, name="rock by vision")
+
+    bgsv3 = gsv.BasisGSV("BGSV3", gsv.Transform)
+    measured = gsv.Transform.from_components(
+        TRUE_T_D_E.translation + PROXIMITY_BIAS,
+        TRUE_T_D_E.rotation,
+        _cov(proximity_sigma, 0.2),
+    )
+    proximity = bgsv3.add_edge("D", "E", measured, name="proximity sensor")
+
+    bgsv4 = gsv.BasisGSV("BGSV4", gsv.Transform)
+    bgsv4.add_edge("A", "B", T_A_B, name="shoulder")
+    bgsv4.add_edge("B", "C", T_B_C, name="elbow")
+    bgsv4.add_edge("C", "D", T_C_D, name="wrist")
+    bgsv4.add_edge(
+        "A", "antenna", gsv.Transform.from_components([-0.3, 0.2, 0.8]), name="antenna mast"
+    )
+
+    frames = gsv.CompositeGSV("frames", [pgsv1, bgsv2, bgsv3, bgsv4])
+    return RoverArm(frames, pgsv1, bgsv2, bgsv3, bgsv4, proximity)
+
+
+def position_sigma_mm(t: gsv.Transform) -> float:
+    """Root of the translation block's trace, in mm (the 3-D position uncertainty)."""
+    return float(np.sqrt(np.trace(t.covariance[:3, :3]))) * 1e3
+
+
+def main() -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console(width=130)
+    console.print(
+        "[bold]gsv demo: the rover-arm example[/bold] (Bennett & Rasmussen 2002, figs. 3 and 5)"
+    )
+    console.print(
+        "Relationship d = T_D_E: the rock E relative to the end effector D. Composite 'frames' of "
+        "PGSV1, BGSV2, BGSV3, BGSV4.\nDefault arbitration: the most certain derivation (largest "
+        "utility = -trace of the derived covariance), ties by fewer hops.\n"
+    )
+    for label, sigma in (("end effector far from the rock", 0.05), ("close to the rock", 0.001)):
+        arm = build(proximity_sigma=sigma)
+        ds = arm.frames.derivations("D", "E", n=5)
+        table = Table(title=f"{label}: proximity sensor sigma = {sigma * 1e3:g} mm per axis")
+        for col in ("rank", "path", "hops (edge [GSV], ⁻¹ = inverted)", "translation (mm)",
+                    "σ position (mm)", "utility"):
+            table.add_column(col)
+        for rank, d in enumerate(ds, 1):
+            v = d.value
+            assert isinstance(v, gsv.Transform)
+            table.add_row(
+                str(rank) + (" ✔" if rank == 1 else ""),
+                "→".join(d.path),
+                "\n".join(repr(h) for h in d.hops),
+                np.array2string(v.translation * 1e3, precision=1, separator=", "),
+                f"{position_sigma_mm(v):.2f}",
+                f"{d.utility:.3e}",
+            )
+        console.print(table)
+        best = ds[0]
+        other = ds[1]
+        assert best.utility is not None and other.utility is not None
+        console.print(
+            f"Chosen: {'→'.join(best.path)} ({len(best)} hop{'s' * (len(best) != 1)}), because its "
+            f"covariance trace {-best.utility:.3e} is smaller than {-other.utility:.3e} for "
+            f"{'→'.join(other.path)}. Tried {ds.tried} candidate paths (exhaustive: "
+            f"{ds.exhaustive}).\n"
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,58 @@
+"""Random relationship values for property tests, for every relationship type."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+import gsv
+from pose2d import Pose2D
+
+BATCH_SHAPES = [(), (1,), (3, 2)]
+
+
+def random_spd(rng: np.random.Generator, shape: tuple[int, ...], d: int, scale: float) -> np.ndarray:
+    a = rng.normal(size=(*shape, d, d)) * scale
+    return a @ np.swapaxes(a, -1, -2) + np.eye(d) * scale**2 * 0.1
+
+
+def random_transform(
+    rng: np.random.Generator, shape: tuple[int, ...], cov: bool = True, near_identity: bool = False
+) -> gsv.Transform:
+    n = int(np.prod(shape)) if shape else 1
+    scale = 1e-3 if near_identity else 1.0
+    rv = rng.normal(size=(n, 3)) * (1e-4 if near_identity else 1.0)
+    q = Rotation.from_rotvec(rv).as_quat().reshape((*shape, 4))
+    t = rng.normal(size=(*shape, 3)) * scale
+    c = random_spd(rng, shape, 6, 0.05) if cov else None
+    return gsv.Transform.from_components(t, q, c)
+
+
+def random_offset(rng: np.random.Generator, shape: tuple[int, ...], cov: bool = True) -> gsv.Offset:
+    v = rng.normal(size=shape) * 10
+    var = rng.uniform(0.01, 1.0, size=shape) if cov else 0.0
+    return gsv.Offset(v, var)
+
+
+def random_link(rng: np.random.Generator, shape: tuple[int, ...], cov: bool = True) -> gsv.Link:
+    r = rng.uniform(1, 100, size=shape)
+    var = rng.uniform(0.01, 1.0, size=shape) if cov else 0.0
+    return gsv.Link(r, var, symmetric=True)
+
+
+def random_pose2d(rng: np.random.Generator, shape: tuple[int, ...], cov: bool = True) -> Pose2D:
+    p = rng.normal(size=(*shape, 3))
+    c = random_spd(rng, shape, 3, 0.1) if cov else None
+    return Pose2D(p, c)
+
+
+MAKERS: dict[type, Callable[..., gsv.Relationship]] = {
+    gsv.Transform: random_transform,
+    gsv.Offset: random_offset,
+    gsv.Link: random_link,
+    Pose2D: random_pose2d,
+}
+GROUP_TYPES = [gsv.Transform, gsv.Offset, Pose2D]
+ALL_TYPES = [*GROUP_TYPES, gsv.Link]

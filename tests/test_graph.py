@@ -1,0 +1,293 @@
+"""Basis and composite GSVs: topology, types, linking, nesting, dependencies, derivations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from helpers import random_spd, random_transform
+from hypothesis import given
+from hypothesis import strategies as st
+
+import gsv
+from gsv.graph._derivation import evaluate_hops
+from gsv.relations._base import _numeric_jacobian
+
+
+def T(x=0.0, y=0.0, z=0.0, cov=None):
+    return gsv.Transform.from_components([x, y, z], covariance=cov)
+
+
+def test_add_edges_creates_nodes_and_parallel_edges():
+    g = gsv.BasisGSV("g", gsv.Transform)
+    e1 = g.add_edge("A", "B", T(1))
+    e2 = g.add_edge("A", "B", T(1.1))
+    assert (e1.frm, e1.to) == ("A", "B")
+    assert g.nodes == ("A", "B")
+    assert g.edges == (e1, e2)
+    assert e1 is not e2
+    ds = g.derivations("A", "B", n=5)
+    assert len(ds) == 2
+    assert {d.hops[0].edge for d in ds} == {e1, e2}
+
+
+def test_derived_relationship_walks_edges_backwards():
+    g = gsv.BasisGSV("g", gsv.Transform)
+    g.add_edge("A", "B", T(1))
+    g.add_edge("C", "B", T(0, 2))
+    d = g.derivation("A", "C")
+    assert d.path == ("A", "B", "C")
+    assert [h.forward for h in d.hops] == [True, False]
+    assert np.allclose(d.value.translation, [1, -2, 0])
+    assert np.allclose(g.relationship("C", "A").translation, [-1, 2, 0])
+
+
+def test_identity_between_a_node_and_itself():
+    g = gsv.BasisGSV("g", gsv.Offset)
+    g.add_edge("A", "B", gsv.Offset(3.0, 1.0))
+    r = g.relationship("A", "A")
+    assert float(r.value) == 0.0 and float(r.variance) == 0.0
+    assert g.derivation("B", "B").path == ("B",)
+
+
+def test_relationship_and_inverse_cancel():
+    rng = np.random.default_rng(5)
+    g = gsv.BasisGSV("g", gsv.Transform)
+    for i in range(5):
+        g.add_edge(f"n{i}", f"n{i + 1}", random_transform(rng, ()))
+    ab = g.relationship("n0", "n5")
+    ba = g.relationship("n5", "n0")
+    assert (ab @ ba).with_covariance(None).allclose(gsv.Transform.identity(), atol=1e-10)
+    # the derived inverse has exactly the inverse's covariance
+    assert np.allclose(ba.covariance, ab.inv().covariance, atol=1e-12)
+
+
+def test_dynamic_topology():
+    g = gsv.BasisGSV("g", gsv.Offset)
+    e1 = g.add_edge("A", "B", gsv.Offset(1.0))
+    g.add_edge("B", "C", gsv.Offset(2.0))
+    assert float(g.relationship("A", "C").value) == 3.0
+    e3 = g.add_edge("A", "C", gsv.Offset(2.9, 0.0))
+    assert len(g.derivations("A", "C", n=3)) == 2
+    g.remove_edge(e3)
+    assert len(g.derivations("A", "C", n=3)) == 1
+    g.remove_node("B")
+    assert g.nodes == ("A", "C")
+    assert e1.gsv is None and g.edges == ()
+    with pytest.raises(gsv.NoPathError):
+        g.relationship("A", "C")
+    g.add_node("D")
+    assert "D" in g.nodes
+    g.add_edge("C", "D", gsv.Offset(5.0))
+    g.add_edge("A", "D", gsv.Offset(1.0))
+    assert float(g.relationship("A", "C").value) == -4.0
+
+
+def test_same_node_in_gsvs_of_different_types():
+    frames = gsv.BasisGSV("frames", gsv.Transform)
+    volts = gsv.BasisGSV("volts", gsv.Offset)
+    net = gsv.BasisGSV("net", gsv.Link)
+    frames.add_edge("body", "gyro", T(0.1))
+    volts.add_edge("ground", "gyro", gsv.Offset(5.0))
+    net.add_edge("bus", "gyro", gsv.Link(1e6, symmetric=True))
+    assert "gyro" in frames and "gyro" in volts and "gyro" in net
+    assert float(net.relationship("gyro", "bus").rate) == 1e6
+
+
+def test_link_gsv_bottleneck_and_one_way():
+    net = gsv.BasisGSV("net", gsv.Link)
+    net.add_edge("lander", "orbiter", gsv.Link(2e6, symmetric=True))
+    net.add_edge("orbiter", "DSN", gsv.Link(1e5))  # one way: orbiter can send to Earth only
+    down = net.relationship("lander", "DSN")
+    assert float(down.rate) == 1e5 and bool(down.connected)
+    up = net.relationship("DSN", "lander")
+    assert not up.is_known and not bool(up.connected)
+
+
+def test_composite_links_constituents_and_sees_changes():
+    a = gsv.BasisGSV("a", gsv.Offset)
+    b = gsv.BasisGSV("b", gsv.Offset)
+    a.add_edge("X", "Y", gsv.Offset(1.0))
+    b.add_edge("Y", "Z", gsv.Offset(2.0))
+    c = gsv.CompositeGSV("c", [a, b])
+    assert set(c.nodes) == {"X", "Y", "Z"}
+    d = c.derivation("X", "Z")
+    assert d.gsvs == ("a", "b")
+    assert float(d.value.value) == 3.0
+    e = b.add_edge("Z", "W", gsv.Offset(4.0))  # a change in a constituent is visible at once
+    assert float(c.relationship("X", "W").value) == 7.0
+    b.remove_edge(e)
+    with pytest.raises(gsv.UnknownNodeError):
+        c.relationship("X", "Q")
+    assert "W" in c.nodes  # the node stays in b
+    with pytest.raises(gsv.NoPathError):
+        c.relationship("X", "W")
+
+
+def test_nested_composites_to_depth():
+    leaves = []
+    for i in range(6):
+        g = gsv.BasisGSV(f"g{i}", gsv.Offset)
+        g.add_edge(f"n{i}", f"n{i + 1}", gsv.Offset(float(i)))
+        leaves.append(g)
+    inner = gsv.CompositeGSV("inner", leaves[:2])
+    mid = gsv.CompositeGSV("mid", [inner, leaves[2]])
+    outer = gsv.CompositeGSV("outer", [mid, gsv.CompositeGSV("other", leaves[3:])])
+    assert float(outer.relationship("n0", "n6").value) == sum(range(6))
+    assert outer.derivation("n0", "n6").gsvs == tuple(f"g{i}" for i in range(6))
+    leaves[0].add_edge("n0", "n6", gsv.Offset(15.0, 1.0))
+    assert len(outer.derivations("n0", "n6", n=4)) == 2
+
+
+def test_composite_shares_constituents_without_duplicating_edges():
+    a = gsv.BasisGSV("a", gsv.Offset)
+    a.add_edge("X", "Y", gsv.Offset(1.0))
+    c1 = gsv.CompositeGSV("c1", [a])
+    c2 = gsv.CompositeGSV("c2", [a, c1])
+    assert len(c2.edges) == 1
+    assert len(c2.derivations("X", "Y", n=5)) == 1
+
+
+def test_composite_add_and_remove_constituent():
+    a = gsv.BasisGSV("a", gsv.Offset)
+    b = gsv.BasisGSV("b", gsv.Offset)
+    a.add_edge("X", "Y", gsv.Offset(1.0))
+    b.add_edge("Y", "Z", gsv.Offset(1.0))
+    c = gsv.CompositeGSV("c", [a])
+    with pytest.raises(gsv.UnknownNodeError):
+        c.relationship("X", "Z")
+    c.add_constituent(b)
+    assert float(c.relationship("X", "Z").value) == 2.0
+    c.remove_constituent(b)
+    assert "Z" not in c.nodes
+    outer = gsv.CompositeGSV("outer", [c])
+    with pytest.raises(gsv.TopologyError, match="cannot contain itself"):
+        c.add_constituent(outer)
+    assert c.constituents == (a,)
+
+
+@st.composite
+def chains(draw):
+    n = draw(st.integers(1, 5))
+    forward = draw(st.lists(st.booleans(), min_size=n, max_size=n))
+    seed = draw(st.integers(0, 2**32 - 1))
+    return n, forward, seed
+
+
+@given(chains())
+def test_derived_covariance_against_numeric_jacobian_with_dependencies(case):
+    """Σ = J Σ_joint Jᵀ over a path with inverted hops and cross-covariances, J by finite
+    differences of the whole composition with respect to each stored edge."""
+    n, forward, seed = case
+    rng = np.random.default_rng(seed)
+    joint = random_spd(rng, (), 6 * n, 0.03)
+    g = gsv.BasisGSV("g", gsv.Transform)
+    means, edges = [], []
+    for i in range(n):
+        m = random_transform(rng, (), cov=False)
+        means.append(m)
+        c = joint[6 * i : 6 * i + 6, 6 * i : 6 * i + 6]
+        a, b = f"n{i}", f"n{i + 1}"
+        edges.append(g.add_edge(a, b, m.with_covariance(c)) if forward[i] else
+                     g.add_edge(b, a, m.with_covariance(c)))
+    for i in range(n):
+        for j in range(i + 1, n):
+            g.set_dependency(edges[i], edges[j], joint[6 * i : 6 * i + 6, 6 * j : 6 * j + 6])
+    d = g.derivation("n0", f"n{n}")
+
+    def compose(params_list):
+        out = np.eye(4)
+        for i, p in enumerate(params_list):
+            out = out @ (p if forward[i] else gsv.Transform.inverse_params(p))
+        return out
+
+    jac = []
+    for i in range(n):
+        def f(x, i=i):
+            ps = [np.broadcast_to(m.params, x.shape) for m in means]
+            ps[i] = x
+            out = np.eye(4)
+            for k, p in enumerate(ps):
+                out = out @ (p if forward[k] else gsv.Transform.inverse_params(p))
+            return out
+        jac.append(_numeric_jacobian(gsv.Transform, f, means[i].params))
+    J = np.concatenate(jac, axis=1)
+    assert np.allclose(d.value.params, compose([m.params for m in means]), atol=1e-12)
+    assert np.allclose(d.value.covariance, J @ joint @ J.T, atol=1e-7)
+    # The convention's closed form: forward J_i = Ad(P_{i-1}), backward J_i = -Ad(P_i)
+    prefix = np.eye(4)
+    for i in range(n):
+        f_i = means[i].params if forward[i] else gsv.Transform.inverse_params(means[i].params)
+        before = prefix
+        prefix = prefix @ f_i
+        ad = gsv.Transform._new(before if forward[i] else prefix, None).adjoint()
+        assert np.allclose(jac[i], ad if forward[i] else -ad, atol=1e-6)
+
+
+def test_scalar_dependency_subtraction_example():
+    """Paper section 5: A • B = A - B has variance σA² + σB² - 2 cov(A, B)."""
+    g = gsv.BasisGSV("v", gsv.Offset)
+    a = g.add_edge("ref", "A", gsv.Offset(5.0, 0.04))
+    b = g.add_edge("ref", "B", gsv.Offset(3.0, 0.09))
+    g.set_dependency(a, b, 0.02)
+    r = g.relationship("B", "A")  # V_B_A = value(A) - value(B) = A - B
+    assert float(r.value) == pytest.approx(2.0)
+    assert float(r.variance) == pytest.approx(0.04 + 0.09 - 2 * 0.02)
+    assert np.allclose(g.dependency(b, a), [[0.02]])
+    g.remove_dependency(a, b)
+    assert float(g.relationship("B", "A").variance) == pytest.approx(0.13)
+
+
+def test_composite_dependency_across_constituents():
+    g1 = gsv.BasisGSV("g1", gsv.Offset)
+    g2 = gsv.BasisGSV("g2", gsv.Offset)
+    a = g1.add_edge("ref", "A", gsv.Offset(5.0, 0.04))
+    b = g2.add_edge("ref", "B", gsv.Offset(3.0, 0.09))
+    c = gsv.CompositeGSV("c", [g1, g2])
+    assert float(c.relationship("B", "A").variance) == pytest.approx(0.13)  # independent
+    with pytest.raises(gsv.UnknownEdgeError):
+        g1.set_dependency(a, b, 0.01)  # b is not in g1
+    c.set_dependency(a, b, 0.01)
+    assert float(c.relationship("B", "A").variance) == pytest.approx(0.11)
+
+
+def test_evaluate_reuses_the_path():
+    g = gsv.BasisGSV("g", gsv.Offset)
+    g.add_edge("A", "B", gsv.Offset(1.0))
+    sv = gsv.StateVariable("drift", gsv.Offset)
+    sv.update(0.0, gsv.Offset(0.0))
+    sv.update(10.0, gsv.Offset(10.0))
+    g.add_edge("B", "C", sv)
+    d = g.derivation("A", "C", t=2.0)
+    assert float(d.value.value) == pytest.approx(3.0)
+    batch = d.evaluate(np.array([0.0, 5.0, 10.0]))
+    assert batch.shape == (3,)
+    assert np.allclose(batch.value, [1.0, 6.0, 11.0])
+    with pytest.raises(gsv.TimeRequiredError, match="time-varying"):
+        g.relationship("A", "C")
+
+
+def test_derivation_of_removed_edge_refuses_to_evaluate():
+    g = gsv.BasisGSV("g", gsv.Offset)
+    e = g.add_edge("A", "B", gsv.Offset(1.0))
+    d = g.derivation("A", "B")
+    g.remove_edge(e)
+    with pytest.raises(gsv.UnknownEdgeError, match="was removed"):
+        d.evaluate()
+
+
+def test_repr_lists_hops_and_gsvs():
+    a = gsv.BasisGSV("arm", gsv.Transform)
+    a.add_edge("A", "B", T(1), name="shoulder")
+    b = gsv.BasisGSV("nav", gsv.Transform)
+    b.add_edge("A", "E", T(2))
+    c = gsv.CompositeGSV("frames", [a, b])
+    d = c.derivation("B", "E")
+    text = repr(d)
+    assert "B → A → E" in text
+    assert "A→B 'shoulder'⁻¹ [arm]" in text and "A→E [nav]" in text
+    assert "BasisGSV('arm', Transform, 2 nodes, 1 edges)" == repr(a)
+
+
+def test_evaluate_hops_of_empty_path_is_identity_batch():
+    v = evaluate_hops(gsv.Transform, (), np.zeros(4), {})
+    assert v.shape == (4,)

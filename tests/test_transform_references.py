@@ -1,0 +1,110 @@
+"""Transform checked against outside references: SciPy, pytransform3d, Monte Carlo."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from helpers import BATCH_SHAPES, random_spd, random_transform
+from hypothesis import given
+from hypothesis import strategies as st
+from pytransform3d import transformations as pt
+from pytransform3d.transform_manager import TransformManager
+from scipy.spatial.transform import RigidTransform, Rotation
+
+import gsv
+
+seeds = st.integers(min_value=0, max_value=2**32 - 1)
+
+
+@pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
+@given(seed=seeds)
+def test_against_scipy(shape, seed):
+    rng = np.random.default_rng(seed)
+    a = random_transform(rng, shape, cov=False)
+    b = random_transform(rng, shape, cov=False)
+    ra = RigidTransform.from_matrix(a.as_matrix().reshape(-1, 4, 4))
+    rb = RigidTransform.from_matrix(b.as_matrix().reshape(-1, 4, 4))
+    assert np.allclose((a @ b).as_matrix().reshape(-1, 4, 4), (ra * rb).as_matrix(), atol=1e-12)
+    assert np.allclose(a.inv().as_matrix().reshape(-1, 4, 4), ra.inv().as_matrix(), atol=1e-12)
+    pts = rng.normal(size=(*shape, 3))
+    assert np.allclose(a.apply(pts).reshape(-1, 3), ra.apply(pts.reshape(-1, 3)), atol=1e-12)
+    vec = rng.normal(size=(*shape, 3))
+    rot = Rotation.from_matrix(a.as_matrix()[..., :3, :3].reshape(-1, 3, 3))
+    assert np.allclose(a.rotate(vec).reshape(-1, 3), rot.apply(vec.reshape(-1, 3)), atol=1e-12)
+    # from_components with a SciPy Rotation and with (x, y, z, w) quaternions agree
+    q = a.as_quat()
+    t2 = gsv.Transform.from_components(a.translation, q)
+    assert t2.allclose(a, atol=1e-12)
+    assert np.allclose(a.rotation.as_quat(), q)
+
+
+@pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
+@given(seed=seeds)
+def test_against_pytransform3d(shape, seed):
+    """pytransform3d's A2B maps points in A into B; gsv's T_B_A does the same."""
+    rng = np.random.default_rng(seed)
+    T_A_B = random_transform(rng, shape, cov=False)
+    T_B_C = random_transform(rng, shape, cov=False)
+    m_ab = T_A_B.as_matrix().reshape(-1, 4, 4)
+    m_bc = T_B_C.as_matrix().reshape(-1, 4, 4)
+    got = (T_A_B @ T_B_C).as_matrix().reshape(-1, 4, 4)
+    inv = T_A_B.inv().as_matrix().reshape(-1, 4, 4)
+    for k in range(m_ab.shape[0]):
+        # C2A = concat(C2B, B2A): first C→B (= T_B_C), then B→A (= T_A_B)
+        assert np.allclose(got[k], pt.concat(m_bc[k], m_ab[k]), atol=1e-12)
+        assert np.allclose(inv[k], pt.invert_transform(m_ab[k]), atol=1e-12)
+        pq = pt.pq_from_transform(m_ab[k])  # (x, y, z, qw, qx, qy, qz)
+        t = gsv.Transform.from_components(pq[:3], np.r_[pq[4:], pq[3]])
+        assert np.allclose(t.as_matrix(), m_ab[k], atol=1e-12)
+
+
+def test_chain_against_transform_manager():
+    rng = np.random.default_rng(11)
+    tm = TransformManager()
+    g = gsv.BasisGSV("chain", gsv.Transform)
+    for i in range(10):
+        t = random_transform(rng, (), cov=False)
+        # an edge f{i}→f{i+1} holds T_fi_fi+1: maps points in f{i+1} to f{i}: "f{i+1}2f{i}"
+        tm.add_transform(f"f{i + 1}", f"f{i}", t.as_matrix())
+        if i % 3 == 1:
+            g.add_edge(f"f{i + 1}", f"f{i}", t.inv())  # stored backwards, walked inverted
+        else:
+            g.add_edge(f"f{i}", f"f{i + 1}", t)
+    # T_f0_f10 maps f10 points into f0: pytransform3d's "f10" → "f0"
+    expected = tm.get_transform("f10", "f0")
+    assert np.allclose(g.relationship("f0", "f10").as_matrix(), expected, atol=1e-10)
+    assert np.allclose(g.relationship("f10", "f0").as_matrix(), tm.get_transform("f0", "f10"),
+                       atol=1e-10)
+
+
+def test_first_order_covariance_against_monte_carlo():
+    """A 3-edge chain with one inverted hop and correlated edges, sub-degree errors: the
+    first-order derived covariance matches 2e5 Monte Carlo samples (whitened eigenvalues within
+    3%)."""
+    rng = np.random.default_rng(2024)
+    means = [random_transform(rng, (), cov=False) for _ in range(3)]
+    joint = random_spd(rng, (), 18, 0.004)  # correlated errors of all three edges
+    g = gsv.BasisGSV("mc", gsv.Transform)
+    edges = [
+        g.add_edge("A", "B", means[0].with_covariance(joint[0:6, 0:6])),
+        g.add_edge("C", "B", means[1].with_covariance(joint[6:12, 6:12])),  # walked backward
+        g.add_edge("C", "D", means[2].with_covariance(joint[12:18, 12:18])),
+    ]
+    for i in range(3):
+        for j in range(i + 1, 3):
+            g.set_dependency(edges[i], edges[j], joint[6 * i : 6 * i + 6, 6 * j : 6 * j + 6])
+    d = g.derivation("A", "D")
+    assert [h.forward for h in d.hops] == [True, False, True]
+    n = 200_000
+    xi = rng.multivariate_normal(np.zeros(18), joint, size=n)
+    samples = [
+        gsv.Transform.exp(xi[:, 6 * i : 6 * i + 6]) @ means[i] for i in range(3)
+    ]
+    result = samples[0] @ samples[1].inv() @ samples[2]
+    mean = means[0] @ means[1].inv() @ means[2]
+    err = (result @ mean.inv().broadcast_to((n,))).log()  # left perturbation of each sample
+    sample_cov = np.cov(err.T)
+    predicted = d.value.covariance
+    w = np.linalg.inv(np.linalg.cholesky(predicted))
+    eig = np.linalg.eigvalsh(w @ sample_cov @ w.T)
+    assert np.all(np.abs(eig - 1) < 0.03), eig
