@@ -5,15 +5,17 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+from pose2d import Pose2D
 from scipy.spatial.transform import Rotation
 
 import gsv
-from pose2d import Pose2D
 
 BATCH_SHAPES = [(), (1,), (3, 2)]
 
 
-def random_spd(rng: np.random.Generator, shape: tuple[int, ...], d: int, scale: float) -> np.ndarray:
+def random_spd(
+    rng: np.random.Generator, shape: tuple[int, ...], d: int, scale: float
+) -> np.ndarray:
     a = rng.normal(size=(*shape, d, d)) * scale
     return a @ np.swapaxes(a, -1, -2) + np.eye(d) * scale**2 * 0.1
 

@@ -285,7 +285,7 @@ def test_repr_lists_hops_and_gsvs():
     text = repr(d)
     assert "B → A → E" in text
     assert "A→B 'shoulder'⁻¹ [arm]" in text and "A→E [nav]" in text
-    assert "BasisGSV('arm', Transform, 2 nodes, 1 edges)" == repr(a)
+    assert repr(a) == "BasisGSV('arm', Transform, 2 nodes, 1 edges)"
 
 
 def test_evaluate_hops_of_empty_path_is_identity_batch():

@@ -144,7 +144,7 @@ class StateVariable(Generic[R]):
                 f"StateVariable {self.name!r} has no samples yet; cannot answer t={_fmt(tt)}"
             )
         times = self._times[:n]
-        lo, hi = times[0], times[n - 1]
+        lo, hi = float(times[0]), float(times[n - 1])
         if np.any(tt < lo):
             raise TimelineBackwardError(
                 f"StateVariable {self.name!r}: t={_fmt(tt[tt < lo])} is before its coverage "
@@ -173,7 +173,9 @@ class StateVariable(Generic[R]):
         return cls._new(np.ascontiguousarray(p), c)
 
     def __repr__(self) -> str:
-        span = f", t=[{self._times[0]!r}, {self._times[self._n - 1]!r}]" if self._n else ""
+        span = ""
+        if self._n:
+            span = f", t=[{float(self._times[0])!r}, {float(self._times[self._n - 1])!r}]"
         return (
             f"StateVariable({self.name!r}, {self.relation_type.__name__}, "
             f"{self._n} samples{span})"

@@ -1,0 +1,108 @@
+"""The public contract of CONVENTIONS.md, exercised as written there."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation, Slerp
+
+import gsv
+
+
+def test_values_contract():
+    x, y, z = 1.0, 2.0, 3.0
+    T = gsv.Transform.from_components(translation=[x, y, z], rotation=Rotation.from_euler(
+        "z", 90, degrees=True), covariance=None)
+    T2 = gsv.Transform.from_components(translation=np.zeros((5, 3)),
+                                       rotation=[0, 0, 0, 1], covariance=np.eye(6) * 1e-4)
+    assert T2.shape == (5,) and T2.covariance.shape == (5, 6, 6)
+    M = gsv.Transform.from_matrix(T.as_matrix(), covariance=None)
+    assert M.allclose(T)
+    assert gsv.Transform.from_matrix(np.tile(np.eye(4), (4, 1, 1))).shape == (4,)
+    assert gsv.Transform.identity().allclose(gsv.Transform.from_matrix(np.eye(4)))
+    assert T.translation.shape == (3,)
+    assert isinstance(T.rotation, Rotation)
+    assert T.as_matrix().shape == (4, 4)
+    assert T.covariance.shape == (6, 6) and not T.covariance.any()
+    p_B = np.array([1.0, 0.0, 0.0])
+    assert np.allclose(T.apply(p_B), [1.0, 3.0, 3.0])  # rotate x into y, then translate
+    T_A_B, T_B_C = T, gsv.Transform.from_components([1, 0, 0])
+    assert np.allclose((T_A_B @ T_B_C).translation, [1.0, 3.0, 3.0])
+    assert (T.inv() @ T).allclose(gsv.Transform.identity(), atol=1e-12)
+    V = gsv.Offset(5.0, variance=0.0)
+    assert float(V.value) == 5.0 and float(V.variance) == 0.0
+    V1, V2 = gsv.Offset(1.0, 0.1), gsv.Offset(2.0, 0.2)
+    assert float((V1 @ V2).value) == 3.0 and float(V1.inv().value) == -1.0
+
+
+def test_direction_convention_rover_arm_formula():
+    rng = np.random.default_rng(0)
+    vals = {k: gsv.Transform.from_components(rng.normal(size=3), Rotation.random(rng=rng))
+            for k in ("AB", "BC", "CD", "AE")}
+    g = gsv.BasisGSV("arm", gsv.Transform)
+    for k, v in vals.items():
+        g.add_edge(k[0], k[1], v)
+    T_D_E = vals["CD"].inv() @ vals["BC"].inv() @ vals["AB"].inv() @ vals["AE"]
+    assert g.relationship("D", "E").allclose(T_D_E, atol=1e-12)
+
+
+def test_graph_contract():
+    g = gsv.BasisGSV("arm", gsv.Transform)
+    e = g.add_edge("A", "B", gsv.Transform.from_components([1, 0, 0], covariance=np.eye(6) * 1e-4))
+    assert (e.frm, e.to) == ("A", "B")
+    e2 = g.add_edge("B", "C", gsv.Transform.from_components([0, 1, 0], covariance=np.eye(6) * 1e-4))
+    g.add_edge("C", "D", gsv.Transform.identity())
+    g.add_edge("D", "E", gsv.Transform.identity())
+    g.set_dependency(e, e2, np.eye(6) * 5e-5)
+    assert g.nodes == ("A", "B", "C", "D", "E")
+    assert len(g.edges) == 4
+    r = g.relationship("D", "E", t=None, accept=None, utility=None)
+    assert isinstance(r, gsv.Transform)
+    ds = g.derivations("A", "E", t=None, n=1, accept=None, utility=None)
+    assert isinstance(ds, list) and ds[0].path == ("A", "B", "C", "D", "E")
+    assert isinstance(ds[0].value, gsv.Transform)
+    assert ds[0].evaluate(None).allclose(ds[0].value)
+    g.remove_edge(e)
+    g.remove_node("B")
+    assert "B" not in g.nodes
+    g2 = gsv.BasisGSV("nav", gsv.Transform)
+    g2.add_edge("E", "F", gsv.Transform.identity())
+    c = gsv.CompositeGSV("frames", [g, g2])
+    c2 = gsv.CompositeGSV("all", [c])
+    assert c2.derivations("C", "F")[0].path == ("C", "D", "E", "F")
+
+
+def test_state_variable_contract():
+    sv = gsv.StateVariable("arm.shoulder", gsv.Transform)
+    r0, r1 = Rotation.from_euler("z", 0, degrees=True), Rotation.from_euler("z", 90, degrees=True)
+    sv.update(0.0, gsv.Transform.from_components([0, 0, 0], r0, np.eye(6) * 1e-4))
+    sv.update(2.0, gsv.Transform.from_components([2, 0, 0], r1, np.eye(6) * 3e-4))
+    v = sv.at(0.5)
+    assert np.allclose(v.translation, [0.5, 0, 0])
+    slerp = Slerp([0.0, 2.0], Rotation.concatenate([r0, r1]))
+    assert np.allclose(v.rotation.as_matrix(), slerp([0.5]).as_matrix()[0], atol=1e-12)
+    assert np.allclose(v.covariance, np.eye(6) * 1.5e-4)
+    times = np.linspace(0, 2, 7)
+    batch = sv.at(times)
+    assert batch.shape == (7,)
+    for i, t in enumerate(times):
+        assert sv.at(t).allclose(batch[i], atol=0)  # batch equals scalar queries exactly
+    g = gsv.BasisGSV("arm", gsv.Transform)
+    g.add_edge("A", "B", sv)
+    g.add_edge("B", "C", gsv.Transform.from_components([0, 1, 0]))
+    assert g.relationship("A", "C", t=times).shape == (7,)
+    assert np.allclose(g.relationship("A", "C", t=2.0).translation, [1.0, 0.0, 0.0], atol=1e-12)
+    with pytest.raises(gsv.TimelineRangeError):
+        g.relationship("A", "C", t=3.0)
+    with pytest.raises(gsv.TimeRequiredError):
+        g.relationship("A", "C")
+
+
+def test_state_variable_many_samples():
+    sv = gsv.StateVariable("clock", gsv.Offset)
+    n = 100_000
+    for i in range(n):
+        sv.update(float(i), gsv.Offset(2.0 * i))
+    assert len(sv) == n
+    q = np.random.default_rng(0).uniform(0, n - 1, 1000)
+    assert np.allclose(sv.at(q).value, 2.0 * q)

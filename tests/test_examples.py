@@ -1,0 +1,158 @@
+"""The paper's examples, run as tests with asserted numbers."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rover_arm
+import voltage
+from pose2d import Pose2D
+from scipy.spatial.transform import Rotation
+
+import gsv
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def matrix(t, axis, deg):
+    m = np.eye(4)
+    m[:3, :3] = Rotation.from_euler(axis, deg, degrees=True).as_matrix()
+    m[:3, 3] = t
+    return m
+
+
+def ad(m):
+    c, t = m[:3, :3], m[:3, 3]
+    hat = np.array([[0, -t[2], t[1]], [t[2], 0, -t[0]], [-t[1], t[0], 0]])
+    out = np.zeros((6, 6))
+    out[:3, :3] = out[3:, 3:] = c
+    out[:3, 3:] = hat @ c
+    return out
+
+
+# Independent numpy construction of the kinematic chain D→C→B→A→E.
+M_AB = matrix([0.50, 0.0, 0.30], "z", 30)
+M_BC = matrix([0.40, 0.0, 0.0], "y", 20)
+M_CD = matrix([0.35, 0.0, 0.0], "y", 45)
+M_AE = matrix([0.95, 0.55, -0.35], "z", -10)
+INV = np.linalg.inv
+M_DE = INV(M_CD) @ INV(M_BC) @ INV(M_AB) @ M_AE
+
+
+def chain_covariance():
+    """Σ = Σ_i J_i Σ_i J_iᵀ, backward hops J_i = -Ad(P_i), the forward last hop Ad(P_3)."""
+    arm = rover_arm._cov(0.001, 0.2)
+    vision = rover_arm._cov(0.02, 0.5)
+    p1 = INV(M_CD)
+    p2 = p1 @ INV(M_BC)
+    p3 = p2 @ INV(M_AB)
+    total = np.zeros((6, 6))
+    for p in (p1, p2, p3):
+        total += ad(p) @ arm @ ad(p).T
+    total += ad(p3) @ vision @ ad(p3).T
+    return total
+
+
+def test_rover_arm_two_derivations_with_numbers():
+    arm = rover_arm.build(proximity_sigma=0.001)
+    ds = arm.frames.derivations("D", "E", n=5)
+    assert sorted(d.path for d in ds) == [("D", "C", "B", "A", "E"), ("D", "E")]
+    assert ds.exhaustive and ds.tried == 2
+    chain = next(d for d in ds if len(d) == 4)
+    direct = next(d for d in ds if len(d) == 1)
+    assert chain.gsvs == ("BGSV4", "BGSV4", "BGSV4", "BGSV2")
+    assert [h.forward for h in chain.hops] == [False, False, False, True]
+    assert direct.gsvs == ("BGSV3",)
+    assert np.allclose(chain.value.as_matrix(), M_DE, atol=1e-12)
+    assert np.allclose(chain.value.translation * 1e3, [453.5, 251.3, -282.3], atol=0.05)
+    assert np.allclose(chain.value.covariance, chain_covariance(), atol=1e-12)
+    assert np.trace(chain.value.covariance) == pytest.approx(1.819e-3, rel=1e-3)
+    # the proximity measurement: truth + 3 mm along x of D
+    assert np.allclose(direct.value.translation, M_DE[:3, 3] + [0.003, 0, 0], atol=1e-12)
+    # The composite links across all four constituents: the rock relative to the Sun. With the
+    # 1 mm proximity sensor, the arm plus sensor locate the rock better than vision does.
+    sun_rock = arm.frames.derivations("Sun", "E", n=2)
+    assert sun_rock[0].gsvs == ("PGSV1", "PGSV1", "BGSV2", "BGSV4", "BGSV4", "BGSV4", "BGSV3")
+    assert sun_rock[1].gsvs == ("PGSV1", "PGSV1", "BGSV2", "BGSV2")
+
+
+def test_rover_arm_arbitration_switch():
+    """Proximity sensor chosen iff its covariance trace is below the arm chain's."""
+    chain_trace = np.trace(chain_covariance())
+    rot_var = 3 * (0.2 * np.pi / 180) ** 2
+    threshold = np.sqrt((chain_trace - rot_var) / 3)  # sensor sigma where traces are equal
+    assert threshold == pytest.approx(0.02437, abs=1e-5)
+    close = rover_arm.build(proximity_sigma=threshold * 0.99)
+    far = rover_arm.build(proximity_sigma=threshold * 1.01)
+    assert close.frames.derivation("D", "E").path == ("D", "E")
+    assert far.frames.derivation("D", "E").path == ("D", "C", "B", "A", "E")
+    # by a pass/fail criterion instead: the sensor is out of range, never use it
+    ok = close.frames.derivation("D", "E", accept=lambda d: close.proximity not in d.edges)
+    assert ok.path == ("D", "C", "B", "A", "E")
+
+
+def test_rover_arm_topology_change_switches_path():
+    arm = rover_arm.build(proximity_sigma=0.001)
+    assert arm.frames.derivation("D", "E").path == ("D", "E")
+    arm.bgsv3.remove_edge(arm.proximity)  # sensor out of range: the edge goes away
+    assert arm.frames.derivation("D", "E").path == ("D", "C", "B", "A", "E")
+
+
+def test_voltage_example():
+    p = voltage.build()
+    r = p.gsv.relationship("spacecraft ground", "grid")
+    assert float(r.value) == pytest.approx(1202.5)
+    assert float(r.variance) == pytest.approx(0.05**2 + 2.0**2)
+    back = p.gsv.relationship("grid", "spacecraft ground")
+    assert float(back.value) == pytest.approx(-1202.5)
+    assert float(back.variance) == pytest.approx(float(r.variance))
+    # B - A with the shared A-to-D bias: σA² + σB² - 2 cov(A, B)
+    h = p.gsv.relationship("chassis", "heater return")
+    assert float(h.value) == pytest.approx(25.5)
+    assert float(h.variance) == pytest.approx(0.05**2 + 0.08**2 - 2 * 0.003)
+    # the grid relative to the heater return crosses both correlated edges, one inverted
+    gh = p.gsv.relationship("heater return", "grid")
+    assert float(gh.value) == pytest.approx(1202.5 - 28.0)
+    assert float(gh.variance) == pytest.approx(0.08**2 + 0.05**2 + 2.0**2 - 2 * 0.003)
+
+
+def test_pose2d_user_type_in_a_gsv():
+    rng = np.random.default_rng(0)
+    g = gsv.BasisGSV("plan", Pose2D)
+    cov = np.diag([0.01, 0.02, 0.001])
+    g.add_edge("map", "robot", Pose2D.from_xyt(2.0, 1.0, np.pi / 2, cov))
+    g.add_edge("robot", "lidar", Pose2D.from_xyt(0.2, 0.0, 0.0))
+    v = g.relationship("lidar", "map")
+    assert np.allclose(v.params, [-1.2, 2.0, -np.pi / 2], atol=1e-12)
+    # Monte Carlo reference for the propagated covariance (numeric Jacobians inside gsv)
+    n = 200_000
+    samples = Pose2D._new(
+        np.array([2.0, 1.0, np.pi / 2]) + rng.multivariate_normal(np.zeros(3), cov, n), None
+    )
+    lidar = Pose2D.from_xyt(0.2, 0.0, 0.0)
+    mc = (samples @ lidar).inv().params
+    assert np.allclose(np.cov(mc.T), v.covariance, rtol=0.05, atol=2e-5)
+    with pytest.raises(gsv.InvalidRelationshipError):
+        g.add_edge("map", "x", gsv.Offset(1.0))
+
+
+@pytest.mark.parametrize("script", ["rover_arm.py", "voltage.py", "pose2d.py"])
+def test_example_scripts_run(script):
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / script)], capture_output=True, text=True,
+        check=True,
+    )
+    assert "→" in out.stdout
+
+
+def test_demo_output_names_the_choice_and_why():
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "rover_arm.py")], capture_output=True, text=True,
+        check=True,
+    ).stdout
+    assert out.count("Chosen: D→C→B→A→E") == 1 and out.count("Chosen: D→E") == 1
+    assert "covariance trace" in out

@@ -1,0 +1,102 @@
+"""Path enumeration: Yen's algorithm against brute force, and boundedness on cyclic graphs."""
+
+from __future__ import annotations
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+import gsv
+from gsv.graph import _search
+from gsv.graph._search import simple_paths
+
+
+def brute_force(adj, src, dst):
+    out = []
+
+    def walk(node, visited, hops):
+        if node == dst:
+            out.append(tuple(hops))
+            return
+        for edge, nbr, fwd in adj.get(node, ()):
+            if nbr not in visited:
+                walk(nbr, visited | {nbr}, [*hops, (edge.id, fwd)])
+
+    walk(src, {src}, [])
+    return out
+
+
+@st.composite
+def multigraphs(draw):
+    n = draw(st.integers(2, 6))
+    pairs = st.tuples(st.integers(0, n - 1), st.integers(0, n - 1)).filter(lambda p: p[0] != p[1])
+    edges = draw(st.lists(pairs, min_size=1, max_size=10))
+    return n, edges
+
+
+@given(multigraphs())
+def test_yen_enumerates_exactly_the_simple_paths_fewest_hops_first(case):
+    n, edges = case
+    g = gsv.BasisGSV("g", gsv.Offset)
+    for i in range(n):
+        g.add_node(f"n{i}")
+    for a, b in edges:
+        g.add_edge(f"n{a}", f"n{b}", gsv.Offset(1.0))
+    adj = g._adjacency()
+    got = [tuple((h.edge.id, h.forward) for h in p) for p in simple_paths(adj, "n0", f"n{n - 1}")]
+    expected = brute_force(adj, "n0", f"n{n - 1}")
+    assert sorted(got) == sorted(expected)
+    assert len(set(got)) == len(got)
+    lengths = [len(p) for p in got]
+    assert lengths == sorted(lengths)
+    for p in simple_paths(adj, "n0", f"n{n - 1}"):
+        nodes = ["n0"] + [h.end for h in p]
+        assert len(set(nodes)) == len(nodes)  # simple: no node (hence no edge) twice
+
+
+def grid(k: int) -> gsv.BasisGSV:
+    g = gsv.BasisGSV("grid", gsv.Offset)
+    for i in range(k):
+        for j in range(k):
+            if i + 1 < k:
+                g.add_edge(f"{i},{j}", f"{i + 1},{j}", gsv.Offset(1.0, 0.01))
+            if j + 1 < k:
+                g.add_edge(f"{i},{j}", f"{i},{j + 1}", gsv.Offset(1.0, 0.01))
+    return g
+
+
+def test_enumeration_is_bounded_on_a_graph_with_many_cycles(monkeypatch):
+    """A 12x12 grid has astronomically many simple corner-to-corner paths (more than 10^20);
+    a query enumerates only max_paths of them, shortest first, and says it was not exhaustive.
+    The work is bounded: at most 1 + K·L breadth-first searches for K paths of length <= L."""
+    calls = []
+    real = _search.shortest_path
+
+    def counting(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(_search, "shortest_path", counting)
+    g = grid(12)
+    ds = g.derivations("0,0", "11,11", n=3, max_paths=20)
+    assert ds.tried == 20 and not ds.exhaustive
+    assert all(len(d) == 22 for d in ds)  # the shortest corner-to-corner paths have 22 hops
+    assert len(calls) <= 1 + 21 * 22
+
+
+def test_paths_are_cached_by_topology_version():
+    g = grid(4)
+    first = g._paths("0,0", "3,3", 10)
+    assert g._paths("0,0", "3,3", 10)[0] is first[0]
+    g.add_edge("0,0", "3,3", gsv.Offset(6.0))
+    again = g._paths("0,0", "3,3", 10)
+    assert again[0] is not first[0]
+    assert len(again[0][0]) == 1  # the new direct edge is now the shortest path
+
+
+@pytest.mark.parametrize("k", [3, 4])
+def test_every_path_found_when_limit_allows(k):
+    g = grid(k)
+    ds = g.derivations("0,0", f"{k - 1},{k - 1}", n=10_000, max_paths=100_000)
+    assert ds.exhaustive
+    assert len(ds) == len(brute_force(g._adjacency(), "0,0", f"{k - 1},{k - 1}"))
