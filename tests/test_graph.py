@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import random_spd, random_transform
+from helpers import ALL_TYPES, MAKERS, random_spd, random_transform
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -291,3 +291,44 @@ def test_repr_lists_hops_and_gsvs():
 def test_evaluate_hops_of_empty_path_is_identity_batch():
     v = evaluate_hops(gsv.Transform, (), np.zeros(4), {})
     assert v.shape == (4,)
+
+
+@pytest.mark.parametrize("cls", ALL_TYPES, ids=lambda c: c.__name__)
+@given(chains())
+def test_derived_covariance_every_type(cls, case):
+    """For every relationship type: the derived value equals the composition of the hops, and its
+    covariance equals J Σ_joint Jᵀ with J from central differences of the whole path."""
+    n, forward, seed = case
+    rng = np.random.default_rng(seed)
+    d = cls.dof
+    joint = random_spd(rng, (), d * n, 0.1)
+    g = gsv.BasisGSV("g", cls)
+    means, edges = [], []
+    for i in range(n):
+        m = MAKERS[cls](rng, (), cov=False)
+        means.append(m)
+        c = joint[d * i : d * i + d, d * i : d * i + d]
+        a, b = f"n{i}", f"n{i + 1}"
+        src = cls._new(np.array(m.params), np.array(c))
+        edges.append(g.add_edge(a, b, src) if forward[i] else g.add_edge(b, a, src))
+    for i in range(n):
+        for j in range(i + 1, n):
+            g.set_dependency(edges[i], edges[j], joint[d * i : d * i + d, d * j : d * j + d])
+    got = g.relationship("n0", f"n{n}")
+
+    def compose(ps):
+        out = cls.identity_params()
+        for k, p in enumerate(ps):
+            out = cls.compose_params(out, p if forward[k] else cls.inverse_params(p))
+        return out
+
+    jac = []
+    for i in range(n):
+        def f(x, i=i):
+            ps = [np.broadcast_to(m.params, x.shape) for m in means]
+            ps[i] = x
+            return compose(ps)
+        jac.append(_numeric_jacobian(cls, f, means[i].params))
+    J = np.concatenate(jac, axis=1)
+    assert np.allclose(got.params, compose([m.params for m in means]), atol=1e-10)
+    assert np.allclose(got.covariance, J @ joint @ J.T, atol=1e-6)
