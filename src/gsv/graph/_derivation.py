@@ -56,8 +56,22 @@ def evaluate_hops(
     result = prefix[-1]
     pair_deps = _path_dependencies(hops, deps)
     cov: FloatArray | None = None
-    if pair_deps or any(s._cov is not None for s in stored):
-        cov = _propagate(cls, hops, stored, factors, prefix, pair_deps)
+    rate: FloatArray | None = None
+    need_cov = bool(pair_deps) or any(s._cov is not None for s in stored)
+    # Rates: constant edges are constant in time (zero rate); a time-varying edge without a rate
+    # leaves the derived rate untracked.
+    need_rate = any(s._rate is not None for s in stored) and all(
+        s._rate is not None or h.edge.is_constant for h, s in zip(hops, stored, strict=True)
+    )
+    if need_cov or need_rate:
+        jac = _path_jacobians(cls, hops, stored, factors, prefix)
+        if need_cov:
+            cov = _covariance(cls, jac, stored, pair_deps, result)
+        if need_rate:
+            rate = sum(
+                (_mv(j, s._rate) for j, s in zip(jac, stored, strict=True) if s._rate is not None),
+                start=np.zeros(_batch(cls, result) + (cls.dof,)),
+            )
     if not known or np.any(np.isnan(result)):
         mask = np.zeros(result.shape[: result.ndim - len(cls.param_shape)], dtype=bool)
         for s in stored:
@@ -65,9 +79,9 @@ def evaluate_hops(
         axes = tuple(range(-len(cls.param_shape), 0))
         for f in factors:
             mask = mask | np.any(np.isnan(f), axis=axes)
-        out = cls._new(np.array(result), cov, False)
+        out = cls._new(np.array(result), cov, False, rate)
         return out._mark_unknown(mask)
-    return cls._new(result if n > 1 else np.array(result), cov, True)
+    return cls._new(result if n > 1 else np.array(result), cov, True, rate)
 
 
 def _path_dependencies(
@@ -92,14 +106,23 @@ def _path_dependencies(
     return out
 
 
-def _propagate(
+def _batch(cls: type[Relationship], p: FloatArray) -> tuple[int, ...]:
+    return tuple(p.shape[: p.ndim - len(cls.param_shape)])
+
+
+def _mv(m: FloatArray, v: FloatArray) -> FloatArray:
+    out: FloatArray = (m @ v[..., None])[..., 0]
+    return out
+
+
+def _path_jacobians(
     cls: type[Relationship],
     hops: tuple[Hop, ...],
     stored: list[Relationship],
     factors: list[FloatArray],
     prefix: list[FloatArray],
-    pair_deps: list[tuple[int, int, FloatArray]],
-) -> FloatArray:
+) -> list[FloatArray]:
+    """J_i: derivative of the path's result with respect to edge i's stored perturbation."""
     n = len(hops)
     d = cls.dof
     ident = cls.identity_params()
@@ -114,8 +137,19 @@ def _propagate(
         jac[i] = ji
         if not _is_identity(ja, d):
             suffix = ja if suffix is None else suffix @ ja
-    batch = prefix[-1].shape[: prefix[-1].ndim - len(cls.param_shape)]
-    cov = np.zeros(batch + (d, d))
+    return jac
+
+
+def _covariance(
+    cls: type[Relationship],
+    jac: list[FloatArray],
+    stored: list[Relationship],
+    pair_deps: list[tuple[int, int, FloatArray]],
+    result: FloatArray,
+) -> FloatArray:
+    """Σ = J Σ_joint Jᵀ, with the cross blocks of the dependencies."""
+    d = cls.dof
+    cov = np.zeros(_batch(cls, result) + (d, d))
     for i, s in enumerate(stored):
         if s._cov is not None:
             cov = cov + jac[i] @ s._cov @ np.swapaxes(jac[i], -1, -2)

@@ -23,6 +23,14 @@ Invariants of every value: parameters have shape ``batch + param_shape``; the co
 ``batch + (dof, dof)`` and is symmetric positive semi-definite; arrays are read-only; an
 *unknown* value (no information at all, e.g. the inverse of a one-way link) has NaN parameters and
 NaN covariance and ``known == False``; anything composed with an unknown value is unknown.
+
+Rates. A value may carry its time derivative as a tangent vector ``derivative`` (..., dof) in the same
+chart as the covariance: ``R(t + dt) = perturb(R(t), rate * dt)`` to first order. Because the
+chart's Jacobians are exactly the derivatives of composition and inversion, rates propagate
+exactly through ``@`` and ``.inv()``: ``rate(a @ b) = Ja rate(a) + Jb rate(b)`` and
+``rate(a.inv()) = Ji rate(a)``. A value whose rate is not tracked has ``rate is None``; ``@`` gives
+a rate only when both operands have one. (For ``Transform``, read it as ``velocity`` and
+``angular_velocity``.)
 """
 
 from __future__ import annotations
@@ -38,6 +46,7 @@ from ._checks import (
     broadcast_batch,
     check_covariance,
     check_finite,
+    check_rate,
     check_trailing,
     fmt_shape,
     readonly,
@@ -61,11 +70,12 @@ class Relationship:
     param_shape: ClassVar[tuple[int, ...]] = ()
     dof: ClassVar[int] = 0
 
-    __slots__ = ("_cov", "_known", "_params")
+    __slots__ = ("_cov", "_known", "_params", "_rate")
 
     _params: FloatArray
     _cov: FloatArray | None
     _known: bool
+    _rate: FloatArray | None
 
     # ------------------------------------------------------------------ core (subclass supplies)
     @classmethod
@@ -133,7 +143,7 @@ class Relationship:
         return out
 
     # ------------------------------------------------------------------ construction
-    def __init__(self, params: Any, covariance: Any = None) -> None:
+    def __init__(self, params: Any, covariance: Any = None, derivative: Any = None) -> None:
         cls = type(self)
         p = as_float_array(params, f"{cls.__name__} parameters")
         batch = check_trailing(p, cls.param_shape, f"{cls.__name__} parameters")
@@ -143,24 +153,36 @@ class Relationship:
         self._params = readonly(p)
         self._cov = None if cov is None else readonly(cov)
         self._known = True
+        self._rate = check_rate(derivative, cls.dof, batch, f"{cls.__name__} derivative")
 
     @classmethod
-    def _new(cls: type[R], params: FloatArray, cov: FloatArray | None, known: bool = True) -> R:
+    def _new(
+        cls: type[R],
+        params: FloatArray,
+        cov: FloatArray | None,
+        known: bool = True,
+        rate: FloatArray | None = None,
+    ) -> R:
         """Unchecked fast constructor for internal use."""
         obj = object.__new__(cls)
         params.flags.writeable = False
         if cov is not None:
             cov.flags.writeable = False
+        if rate is not None:
+            rate.flags.writeable = False
         obj._params = params
         obj._cov = cov
         obj._known = known
+        obj._rate = rate
         return obj
 
     @classmethod
-    def from_params(cls: type[R], params: Any, covariance: Any = None) -> R:
+    def from_params(
+        cls: type[R], params: Any, covariance: Any = None, derivative: Any = None
+    ) -> R:
         """Build from parameters (validated)."""
         obj = object.__new__(cls)
-        Relationship.__init__(obj, params, covariance)
+        Relationship.__init__(obj, params, covariance, derivative)
         return obj
 
     @classmethod
@@ -226,14 +248,30 @@ class Relationship:
         """False when the value is exactly known (zero covariance)."""
         return self._cov is not None
 
+    @property
+    def derivative(self) -> FloatArray | None:
+        """Time derivative (rate) as a tangent vector (..., dof) in the covariance's chart, or
+        None when the rate is not tracked."""
+        return self._rate
+
+    @property
+    def has_derivative(self) -> bool:
+        return self._rate is not None
+
+    def with_derivative(self: R, rate: Any) -> R:
+        """The same value with a (validated) tangent rate (..., dof); None drops the rate."""
+        r = check_rate(rate, self.dof, self.shape, f"{type(self).__name__} derivative")
+        return type(self)._new(self._params, self._cov, self._known, r)
+
     def __getitem__(self: R, index: Any) -> R:
         if self.single:
             raise TypeError(f"a single {type(self).__name__} cannot be indexed")
         p = np.array(self._params[index])
         c = None if self._cov is None else np.array(self._cov[index])
+        r = None if self._rate is None else np.array(self._rate[index])
         if p.ndim < len(self.param_shape):
             raise IndexError("index must select along the batch axes only")
-        return type(self)._new(p, c, self._known)
+        return type(self)._new(p, c, self._known, r)
 
     @classmethod
     def stack(cls: type[R], values: list[R]) -> R:
@@ -248,7 +286,9 @@ class Relationship:
             c = None
         else:
             c = np.stack([v.covariance for v in values])
-        return cls._new(p, c, all(v._known for v in values))
+        rates = [v._rate for v in values]
+        r = None if any(x is None for x in rates) else np.stack(rates)  # type: ignore[arg-type]
+        return cls._new(p, c, all(v._known for v in values), r)
 
     def broadcast_to(self: R, shape: tuple[int, ...]) -> R:
         """The same value repeated to batch ``shape``."""
@@ -259,13 +299,18 @@ class Relationship:
             if self._cov is None
             else np.array(np.broadcast_to(self._cov, shape + (self.dof, self.dof)))
         )
-        return type(self)._new(p, c, self._known)
+        r = (
+            None
+            if self._rate is None
+            else np.array(np.broadcast_to(self._rate, shape + (self.dof,)))
+        )
+        return type(self)._new(p, c, self._known, r)
 
     def with_covariance(self: R, covariance: Any) -> R:
         """The same value with another (validated) covariance."""
         name = f"{type(self).__name__} covariance"
         cov = check_covariance(covariance, self.dof, self.shape, name)
-        return type(self)._new(self._params.copy(), cov, self._known)
+        return type(self)._new(self._params.copy(), cov, self._known, self._rate)
 
     # ------------------------------------------------------------------ algebra
     def __matmul__(self: R, other: object) -> R:
@@ -277,14 +322,20 @@ class Relationship:
         p = cls.compose_params(self._params, other._params)
         known = self._known and other._known
         cov: FloatArray | None = None
-        if self._cov is not None or other._cov is not None:
+        rate: FloatArray | None = None
+        with_rate = self._rate is not None and other._rate is not None
+        if self._cov is not None or other._cov is not None or with_rate:
             ja, jb = cls.compose_jacobians(self._params, other._params)
-            cov = np.zeros(p.shape[: p.ndim - len(cls.param_shape)] + (cls.dof, cls.dof))
-            if self._cov is not None:
-                cov = cov + ja @ self._cov @ np.swapaxes(ja, -1, -2)
-            if other._cov is not None:
-                cov = cov + jb @ other._cov @ np.swapaxes(jb, -1, -2)
-        out = cls._new(p, cov, known)
+            if self._cov is not None or other._cov is not None:
+                cov = np.zeros(p.shape[: p.ndim - len(cls.param_shape)] + (cls.dof, cls.dof))
+                if self._cov is not None:
+                    cov = cov + ja @ self._cov @ np.swapaxes(ja, -1, -2)
+                if other._cov is not None:
+                    cov = cov + jb @ other._cov @ np.swapaxes(jb, -1, -2)
+            if with_rate:
+                assert self._rate is not None and other._rate is not None
+                rate = _mv(ja, self._rate) + _mv(jb, other._rate)
+        out = cls._new(p, cov, known, rate)
         if not known:
             out = out._mark_unknown(~self.known | ~other.known)
         return out
@@ -294,10 +345,14 @@ class Relationship:
         cls = type(self)
         p = cls.inverse_params(self._params)
         cov: FloatArray | None = None
-        if self._cov is not None:
+        rate: FloatArray | None = None
+        if self._cov is not None or self._rate is not None:
             j = cls.inverse_jacobian(self._params)
-            cov = j @ self._cov @ np.swapaxes(j, -1, -2)
-        out = cls._new(p, cov, self._known and not np.any(np.isnan(p)))
+            if self._cov is not None:
+                cov = j @ self._cov @ np.swapaxes(j, -1, -2)
+            if self._rate is not None:
+                rate = _mv(j, self._rate)
+        out = cls._new(p, cov, self._known and not np.any(np.isnan(p)), rate)
         if not out._known:
             out = out._mark_unknown(~out.known)
         return out
@@ -306,12 +361,16 @@ class Relationship:
         """Make parameters and covariance NaN where ``mask`` (batch shape) is True."""
         mask = np.broadcast_to(mask, self.shape)
         if not np.any(mask):
-            return type(self)._new(self._params, self._cov, True)
+            return type(self)._new(self._params, self._cov, True, self._rate)
         p = np.array(self._params)
         p[mask] = np.nan
         c = np.array(self.covariance if self._cov is None else self._cov)
         c[mask] = np.nan
-        return type(self)._new(p, c, False)
+        r = None
+        if self._rate is not None:
+            r = np.array(self._rate)
+            r[mask] = np.nan
+        return type(self)._new(p, c, False, r)
 
     def allclose(self, other: Relationship, atol: float = 1e-9, rtol: float = 0.0) -> bool:
         """True when parameters (and covariances) agree within tolerances."""
@@ -330,6 +389,12 @@ class Relationship:
     def _repr_body(self) -> str:
         with np.printoptions(precision=6, suppress=True, threshold=20):
             return np.array2string(self._params, separator=", ").replace("\n", "")
+
+
+def _mv(m: FloatArray, v: FloatArray) -> FloatArray:
+    """Batched matrix-vector product (..., n, n) x (..., n)."""
+    out: FloatArray = (m @ v[..., None])[..., 0]
+    return out
 
 
 def _numeric_jacobian(

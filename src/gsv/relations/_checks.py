@@ -90,6 +90,23 @@ def check_covariance(
     return out
 
 
+def check_rate(rate: Any, dof: int, batch: tuple[int, ...], name: str) -> FloatArray | None:
+    """Validate a tangent rate of shape (..., dof) broadcast to ``batch``; None passes through."""
+    if rate is None:
+        return None
+    r = as_float_array(rate, name)
+    rbatch = check_trailing(r, (dof,), name)
+    check_finite(r, name)
+    if broadcast_batch(rbatch, batch, name) != batch:
+        raise BatchShapeError(
+            f"{name}: batch shape {fmt_shape(rbatch)} does not match the value's batch shape "
+            f"{fmt_shape(batch)}"
+        )
+    out = np.array(np.broadcast_to(r, batch + (dof,)))
+    out.flags.writeable = False
+    return out
+
+
 def check_spd(c: FloatArray, name: str) -> None:
     """Raise CovarianceError unless every matrix in ``c`` is symmetric positive semi-definite."""
     scale = np.maximum(np.max(np.abs(c), axis=(-1, -2), keepdims=True), 1e-300)

@@ -91,6 +91,7 @@ class Link(Relationship):
         self._params = p
         self._cov = cov
         self._known = True
+        self._rate = None
 
     @classmethod
     def disconnected(cls, shape: tuple[int, ...] = ()) -> Link:

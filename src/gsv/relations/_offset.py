@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import CovarianceError
 from ._base import Relationship
-from ._checks import FloatArray, as_float_array, broadcast_batch, check_finite
+from ._checks import FloatArray, as_float_array, broadcast_batch, check_finite, check_rate
 
 
 class Offset(Relationship):
@@ -47,7 +47,7 @@ class Offset(Relationship):
     def inverse_jacobian(cls, a: FloatArray) -> FloatArray:
         return -np.ones(a.shape[:-1] + (1, 1))
 
-    def __init__(self, value: Any, variance: Any = 0.0) -> None:
+    def __init__(self, value: Any, variance: Any = 0.0, rate: Any = None) -> None:
         v = as_float_array(value, "Offset value")
         check_finite(v, "Offset value")
         var = as_float_array(variance, "Offset variance")
@@ -69,6 +69,16 @@ class Offset(Relationship):
         self._params = p
         self._cov = cov
         self._known = True
+        self._rate = None
+        if rate is not None:
+            r = as_float_array(rate, "Offset rate")
+            check_finite(r, "Offset rate")
+            self._rate = check_rate(r[..., None], 1, batch, "Offset rate")
+
+    @property
+    def rate(self) -> FloatArray | None:
+        """d value / dt, shape (...), or None when not tracked."""
+        return None if self._rate is None else self._rate[..., 0]
 
     @property
     def value(self) -> FloatArray:

@@ -16,6 +16,7 @@ from ._checks import (
     broadcast_batch,
     check_covariance,
     check_finite,
+    check_rate,
     check_trailing,
     readonly,
 )
@@ -36,6 +37,10 @@ class Transform(Relationship):
     - The covariance is 6x6 over the tangent vector ``xi = (rho, phi)``, translation first, with a
       *left* perturbation ``T = Exp(xi) @ T_mean``: the perturbation lives in frame A.
       ``@`` propagates it to first order treating its operands as independent; ``inv()`` is exact.
+    - Rates (optional): ``velocity`` is d(translation)/dt, the velocity of B's origin relative to
+      A, in A's axes; ``angular_velocity`` is B's angular velocity relative to A, in A's axes
+      (``dC/dt = hat(w) C``). They are stored as the left tangent rate
+      ``derivative = (v - w x t, w)`` and propagate exactly through ``@`` and ``inv()``.
 
     Invariants: parameters are (..., 4, 4) homogeneous matrices with an orthonormal, right-handed
     rotation block and last row (0, 0, 0, 1); arrays are read-only.
@@ -111,8 +116,8 @@ class Transform(Relationship):
         return out
 
     # ------------------------------------------------------------------ constructors
-    def __init__(self, matrix: Any, covariance: Any = None) -> None:
-        super().__init__(matrix, covariance)
+    def __init__(self, matrix: Any, covariance: Any = None, derivative: Any = None) -> None:
+        super().__init__(matrix, covariance, derivative)
 
     @classmethod
     def from_matrix(cls, m: Any, covariance: Any = None) -> Transform:
@@ -125,9 +130,13 @@ class Transform(Relationship):
         translation: Any = (0.0, 0.0, 0.0),
         rotation: Any = None,
         covariance: Any = None,
+        velocity: Any = None,
+        angular_velocity: Any = None,
     ) -> Transform:
         """From a translation (..., 3) and a rotation: a SciPy ``Rotation`` or (..., 4) quaternions
-        ``(x, y, z, w)``. ``None`` means no rotation. Quaternions must be unit within 1e-6."""
+        ``(x, y, z, w)``. ``None`` means no rotation. Quaternions must be unit within 1e-6.
+        ``velocity`` and ``angular_velocity`` (..., 3), in A's axes, give the rate; if one is
+        given the other defaults to zero."""
         t = as_float_array(translation, "translation")
         tbatch = check_trailing(t, (3,), "translation")
         check_finite(t, "translation")
@@ -155,7 +164,20 @@ class Transform(Relationship):
         m[..., :3, 3] = t
         m[..., 3, 3] = 1.0
         cov = check_covariance(covariance, 6, batch, "Transform covariance")
-        return cls._new(m, None if cov is None else readonly(cov))
+        rate = None
+        if velocity is not None or angular_velocity is not None:
+            v = as_float_array(0.0 if velocity is None else velocity, "velocity")
+            w = as_float_array(0.0 if angular_velocity is None else angular_velocity,
+                               "angular_velocity")
+            v = np.broadcast_to(v, v.shape if v.ndim else (3,))
+            w = np.broadcast_to(w, w.shape if w.ndim else (3,))
+            check_trailing(v, (3,), "velocity")
+            check_trailing(w, (3,), "angular_velocity")
+            check_finite(v, "velocity")
+            check_finite(w, "angular_velocity")
+            eta = np.concatenate(np.broadcast_arrays(v - np.cross(w, t), w), axis=-1)
+            rate = check_rate(eta, 6, batch, "Transform rate")
+        return cls._new(m, None if cov is None else readonly(cov), True, rate)
 
     @classmethod
     def exp(cls, xi: Any, covariance: Any = None) -> Transform:
@@ -171,6 +193,26 @@ class Transform(Relationship):
     def translation(self) -> FloatArray:
         """Translation of B's origin in A, (..., 3)."""
         return self._params[..., :3, 3]
+
+    @property
+    def velocity(self) -> FloatArray | None:
+        """d(translation)/dt in A's axes, (..., 3); None when the rate is not tracked."""
+        if self._rate is None:
+            return None
+        out: FloatArray = self._rate[..., :3] + np.cross(self._rate[..., 3:], self.translation)
+        return out
+
+    @property
+    def angular_velocity(self) -> FloatArray | None:
+        """Angular velocity of B relative to A in A's axes, (..., 3); None when not tracked."""
+        return None if self._rate is None else self._rate[..., 3:]
+
+    def as_state(self) -> FloatArray:
+        """Position and velocity of B's origin in A, (..., 6), like a SPICE state vector."""
+        v = self.velocity
+        if v is None:
+            raise ValueError("this Transform does not carry a rate; no velocity to report")
+        return np.concatenate([self.translation, v], axis=-1)
 
     @property
     def rotation(self) -> Rotation:
