@@ -27,6 +27,7 @@ from .errors import (
     TopologyError,
     UnknownEdgeError,
     UnknownNodeError,
+    WriteAccessError,
 )
 from .graph import (
     GSV,
@@ -39,7 +40,20 @@ from .graph import (
     most_certain,
 )
 from .relations import Link, Offset, Relationship, Transform
-from .timelines import StateVariable
+from .timelines import (
+    ChebyshevTimeline,
+    ConstantRateRotation,
+    ConstantTimeline,
+    DerivedStateVariable,
+    KeplerConic,
+    PiecewiseTimeline,
+    PolynomialTimeline,
+    ProxyStateVariable,
+    SampledTimeline,
+    StateVariable,
+    Timeline,
+    Writer,
+)
 
 __version__ = "0.1.0"
 
@@ -47,26 +61,36 @@ __all__ = [
     "GSV",
     "BasisGSV",
     "BatchShapeError",
+    "ChebyshevTimeline",
     "CompositeGSV",
+    "ConstantRateRotation",
+    "ConstantTimeline",
     "CovarianceError",
     "Derivation",
     "Derivations",
+    "DerivedStateVariable",
     "Edge",
     "GSVError",
     "Hop",
     "InvalidRelationshipError",
     "InvalidTimeError",
     "InvalidValueError",
+    "KeplerConic",
     "Link",
     "NoAcceptableDerivationError",
     "NoPathError",
     "NonFiniteError",
     "NotOnManifoldError",
     "Offset",
+    "PiecewiseTimeline",
+    "PolynomialTimeline",
+    "ProxyStateVariable",
     "Relationship",
+    "SampledTimeline",
     "ShapeError",
     "StateVariable",
     "TimeRequiredError",
+    "Timeline",
     "TimelineBackwardError",
     "TimelineForwardError",
     "TimelineRangeError",
@@ -74,6 +98,8 @@ __all__ = [
     "Transform",
     "UnknownEdgeError",
     "UnknownNodeError",
+    "WriteAccessError",
+    "Writer",
     "__version__",
     "most_certain",
 ]

@@ -17,6 +17,7 @@ exception a Python programmer would expect, so ``except KeyError`` keeps working
     │       └── CovarianceError                    covariance not symmetric or not PSD
     ├── TopologyError               (ValueError)   self-edge, bad node name, composite cycle
     ├── TimeRequiredError           (ValueError)   ``t=None`` on a path with time-varying edges
+    ├── WriteAccessError            (PermissionError)  a write by a non-owner, to a proxy or derived
     ├── InvalidTimeError            (ValueError)   NaN time, samples out of order, wrong value
     └── TimelineRangeError          (ValueError)   a time outside a timeline's coverage
         ├── TimelineBackwardError                  before the first sample
@@ -46,6 +47,7 @@ __all__ = [
     "TopologyError",
     "UnknownEdgeError",
     "UnknownNodeError",
+    "WriteAccessError",
 ]
 
 
@@ -107,6 +109,11 @@ class TopologyError(GSVError, ValueError):
 
 class TimeRequiredError(GSVError, ValueError):
     """``t=None`` was given for a query whose path has time-varying edges."""
+
+
+class WriteAccessError(GSVError, PermissionError):
+    """A write that the state variable's role forbids: by a non-owner, or to a proxy or derived
+    state variable."""
 
 
 class InvalidTimeError(GSVError, ValueError):

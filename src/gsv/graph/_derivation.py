@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from ..errors import UnknownEdgeError
 from ..relations import Relationship
+from ..timelines import as_times
 from ._edge import Hop
 
 if TYPE_CHECKING:
@@ -38,15 +39,28 @@ def evaluate_hops(
     hops: tuple[Hop, ...],
     t: Any,
     deps: DependencyTable,
+    predicted: list[np.ndarray[Any, np.dtype[np.bool_]]] | None = None,
 ) -> Relationship:
-    """Compose the hops at time ``t`` with first-order covariance propagation (see module doc)."""
+    """Compose the hops at time ``t`` with first-order covariance propagation (see module doc).
+    Where an edge answered from a prediction, its mask is appended to ``predicted``."""
     n = len(hops)
     if n == 0:
         shape = () if t is None else np.shape(t)
         return cls.identity(shape)
-    stored = [h.edge.value_at(t) for h in hops]
+    samples = [h.edge.sample(t) for h in hops]
+    stored = [s for s, _ in samples]
+    if predicted is not None:
+        for _, p in samples:
+            if p is not None:
+                predicted.append(p)
     factors = [
-        s._params if h.forward else h.edge.value_at(t, inverted=True)._params
+        s._params
+        if h.forward
+        else (
+            h.edge.inverse_constant()._params
+            if h.edge.is_constant
+            else cls.inverse_params(s._params)
+        )
         for h, s in zip(hops, stored, strict=True)
     ]
     known = all(s._known for s in stored)
@@ -184,7 +198,7 @@ class Derivation:
     the same path at another time (float or array) without searching the graph again.
     """
 
-    __slots__ = ("_value", "frm", "gsv", "hops", "t", "to", "utility")
+    __slots__ = ("_predicted", "_value", "frm", "gsv", "hops", "t", "to", "utility")
 
     def __init__(self, gsv: GSV, frm: str, to: str, hops: tuple[Hop, ...], t: Any) -> None:
         self.gsv = gsv
@@ -193,16 +207,33 @@ class Derivation:
         self.hops = hops
         self.t = t
         self.utility: float | None = None
-        self._value = self._eval(t)
+        self._value, self._predicted = self._eval(t)
 
-    def _eval(self, t: Any) -> Relationship:
+    def _eval(self, t: Any) -> tuple[Relationship, np.ndarray[Any, np.dtype[np.bool_]] | bool]:
         for h in self.hops:
             if h.edge.gsv is None:
                 raise UnknownEdgeError(
                     f"derivation {self.frm!r}→{self.to!r} uses edge {h.edge.label()}, which was "
                     "removed from its GSV; query the GSV again for a new derivation"
                 )
-        return evaluate_hops(self.gsv.relation_type, self.hops, t, self.gsv._dependency_table())
+        if t is not None:
+            t = as_times(t, f"derivation {self.frm!r}→{self.to!r}")
+        masks: list[np.ndarray[Any, np.dtype[np.bool_]]] = []
+        value = evaluate_hops(
+            self.gsv.relation_type, self.hops, t, self.gsv._dependency_table(), masks
+        )
+        if not masks:
+            return value, False
+        out = np.zeros(np.shape(t), dtype=bool)
+        for m in masks:
+            out = out | m
+        return value, out
+
+    @property
+    def predicted(self) -> np.ndarray[Any, np.dtype[np.bool_]] | bool:
+        """Where the value at the query time came from a prediction (beyond an estimate
+        history) on some edge of the path; False when nowhere."""
+        return self._predicted
 
     @property
     def value(self) -> Relationship:
@@ -228,7 +259,7 @@ class Derivation:
 
     def evaluate(self, t: Any = None) -> Relationship:
         """The derived relationship along the same path at ``t`` (float or array of times)."""
-        return self._eval(t)
+        return self._eval(t)[0]
 
     def __repr__(self) -> str:
         hops = ", ".join(repr(h) for h in self.hops) or "identity"

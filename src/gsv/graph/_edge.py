@@ -5,9 +5,13 @@ from __future__ import annotations
 import itertools
 from typing import TYPE_CHECKING, Any, NamedTuple
 
+import numpy as np
+
 from ..errors import TimeRequiredError
 from ..relations import Relationship
-from ..timelines import StateVariable
+from ..timelines import StateVariable, Timeline, as_times
+
+Source = Relationship | StateVariable[Any] | Timeline
 
 if TYPE_CHECKING:
     from ._gsv import BasisGSV
@@ -18,7 +22,8 @@ _ids = itertools.count()
 class Edge:
     """A direct relationship ``R_frm_to`` of a basis GSV: the state of ``to`` relative to ``frm``.
 
-    Its ``source`` is a constant relationship value or a :class:`~gsv.StateVariable`. Edges are
+    Its ``source`` is a constant relationship value, a :class:`~gsv.StateVariable` (basis, proxy
+    or derived) or a :class:`~gsv.timelines.Timeline`; edges see updates at once. Edges are
     compared by identity: two edges between the same nodes (two sensors of one relationship) are
     different edges.
     """
@@ -26,8 +31,7 @@ class Edge:
     __slots__ = ("_inv", "_owner", "frm", "id", "name", "source", "to")
 
     def __init__(
-        self, frm: str, to: str, source: Relationship | StateVariable[Any], owner: BasisGSV,
-        name: str | None,
+        self, frm: str, to: str, source: Source, owner: BasisGSV, name: str | None,
     ) -> None:
         self.frm = frm
         self.to = to
@@ -50,22 +54,47 @@ class Edge:
     def is_constant(self) -> bool:
         return isinstance(self.source, Relationship)
 
-    def value_at(self, t: Any, *, inverted: bool = False) -> Relationship:
-        """The direct relationship at time ``t`` (``None`` only for constant edges)."""
+    @property
+    def version(self) -> int:
+        """The source's version (0 for a constant): it changes whenever the edge's values do."""
+        src = self.source
+        return 0 if isinstance(src, Relationship) else src.version
+
+    def inverse_constant(self) -> Relationship:
+        """The inverse of a constant source (computed once)."""
+        assert isinstance(self.source, Relationship)
+        if self._inv is None:
+            self._inv = self.source.inv()
+        return self._inv
+
+    def sample(self, t: Any) -> tuple[Relationship, np.ndarray[Any, np.dtype[np.bool_]] | None]:
+        """The direct relationship at ``t`` and where it was predicted (None: nowhere)."""
         src = self.source
         if isinstance(src, Relationship):
-            if not inverted:
-                return src
-            if self._inv is None:
-                self._inv = src.inv()
-            return self._inv
+            return src, None
         if t is None:
             raise TimeRequiredError(
                 f"t=None, but edge {self.label()} is time-varying ({src!r}); pass t= "
                 "(seconds on the graph's clock)"
             )
-        v: Relationship = src.at(t)
+        tt = t if isinstance(t, np.ndarray) and t.dtype == np.float64 else as_times(t, "query")
+        v, predicted = src._query(tt)
+        return v, (predicted if np.any(predicted) else None)
+
+    def value_at(self, t: Any, *, inverted: bool = False) -> Relationship:
+        """The direct relationship at time ``t`` (``None`` only for constant edges)."""
+        if inverted and isinstance(self.source, Relationship):
+            return self.inverse_constant()
+        v = self.sample(t)[0]
         return v.inv() if inverted else v
+
+    def covers(self, t: Any) -> np.ndarray[Any, np.dtype[np.bool_]]:
+        """Where the edge has a value at ``t``."""
+        src = self.source
+        tt = as_times(t, "query")
+        if isinstance(src, Relationship):
+            return np.ones(tt.shape, dtype=bool)
+        return src.covers(tt)
 
     def label(self) -> str:
         tag = f" {self.name!r}" if self.name else ""

@@ -35,9 +35,9 @@ from ..errors import (
 )
 from ..relations import Relationship
 from ..relations._checks import as_float_array, check_finite, check_spd
-from ..timelines import StateVariable
+from ..timelines import StateVariable, Timeline
 from ._derivation import Accept, DependencyTable, Derivation, Utility, most_certain
-from ._edge import Edge, Hop
+from ._edge import Edge, Hop, Source
 from ._search import Adjacency, component, simple_paths
 
 #: Default bound on the number of candidate paths a query enumerates and evaluates.
@@ -362,7 +362,7 @@ class BasisGSV(GSV):
         self,
         frm: str,
         to: str,
-        source: Relationship | StateVariable[Any],
+        source: Source,
         *,
         name: str | None = None,
     ) -> Edge:
@@ -384,17 +384,18 @@ class BasisGSV(GSV):
 
     def _check_source(self, frm: str, to: str, source: Any) -> None:
         rt = self.relation_type
-        if isinstance(source, StateVariable):
+        if isinstance(source, StateVariable | Timeline):
             if source.relation_type is not rt:
+                kind = "state variable" if isinstance(source, StateVariable) else "timeline"
                 raise InvalidRelationshipError(
-                    f"GSV {self.name!r} holds {rt.__name__} relationships; state variable "
+                    f"GSV {self.name!r} holds {rt.__name__} relationships; {kind} "
                     f"{source.name!r} for edge {frm}→{to} holds {source.relation_type.__name__}"
                 )
             return
         if not isinstance(source, Relationship):
             raise InvalidRelationshipError(
-                f"edge {frm}→{to}: the source must be a {rt.__name__} value or a "
-                f"gsv.StateVariable; got {type(source).__name__}"
+                f"edge {frm}→{to}: the source must be a {rt.__name__} value, a "
+                f"gsv.StateVariable or a timeline; got {type(source).__name__}"
             )
         if type(source) is not rt:
             raise InvalidRelationshipError(

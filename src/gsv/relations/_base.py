@@ -24,8 +24,8 @@ Invariants of every value: parameters have shape ``batch + param_shape``; the co
 *unknown* value (no information at all, e.g. the inverse of a one-way link) has NaN parameters and
 NaN covariance and ``known == False``; anything composed with an unknown value is unknown.
 
-Rates. A value may carry its time derivative as a tangent vector ``derivative`` (..., dof) in the same
-chart as the covariance: ``R(t + dt) = perturb(R(t), rate * dt)`` to first order. Because the
+Rates. A value may carry its time derivative as a tangent vector ``derivative`` (..., dof) in the
+same chart as the covariance: ``R(t + dt) = perturb(R(t), rate * dt)`` to first order. Because the
 chart's Jacobians are exactly the derivatives of composition and inversion, rates propagate
 exactly through ``@`` and ``.inv()``: ``rate(a @ b) = Ja rate(a) + Jb rate(b)`` and
 ``rate(a.inv()) = Ji rate(a)``. A value whose rate is not tracked has ``rate is None``; ``@`` gives
@@ -141,6 +141,40 @@ class Relationship:
         w = s.reshape(s.shape + (1,) * len(cls.param_shape))
         out: FloatArray = a + w * (b - a)
         return out
+
+    @classmethod
+    def interpolation_derivative(
+        cls, a: FloatArray, b: FloatArray, s: FloatArray, dt: FloatArray
+    ) -> FloatArray:
+        """Tangent rate of ``interpolate_params(a, b, s)`` for samples ``dt`` seconds apart
+        (default: central differences of the interpolant in the chart)."""
+        h = 1e-6
+        p = cls.interpolate_params(a, b, s)
+        fwd = cls.difference(p, cls.interpolate_params(a, b, s + h))
+        bwd = cls.difference(p, cls.interpolate_params(a, b, s - h))
+        out: FloatArray = (fwd - bwd) / (2 * h * dt[..., None])
+        return out
+
+    @classmethod
+    def hermite_params(
+        cls,
+        a: FloatArray,
+        b: FloatArray,
+        ra: FloatArray,
+        rb: FloatArray,
+        s: FloatArray,
+        dt: FloatArray,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Cubic Hermite interpolation between samples with tangent rates ``ra``, ``rb``:
+        ``(params, tangent rate)`` at fraction ``s``. The default works in the additive chart."""
+        size = int(np.prod(cls.param_shape))
+        if size != cls.dof:
+            raise TypeError(f"{cls.__name__} does not define hermite_params()")
+        k = len(cls.param_shape)
+        fa = a.reshape(a.shape[: a.ndim - k] + (size,))
+        fb = b.reshape(b.shape[: b.ndim - k] + (size,))
+        val, der = hermite(fa, fb, ra, rb, s, dt)
+        return val.reshape(val.shape[:-1] + cls.param_shape), der
 
     # ------------------------------------------------------------------ construction
     def __init__(self, params: Any, covariance: Any = None, derivative: Any = None) -> None:
@@ -389,6 +423,26 @@ class Relationship:
     def _repr_body(self) -> str:
         with np.printoptions(precision=6, suppress=True, threshold=20):
             return np.array2string(self._params, separator=", ").replace("\n", "")
+
+
+def hermite(
+    p0: FloatArray, p1: FloatArray, v0: FloatArray, v1: FloatArray, s: FloatArray, dt: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Cubic Hermite on vectors (..., n): value and time derivative at fraction ``s`` of an
+    interval of ``dt`` seconds, with end values p0, p1 and end time-derivatives v0, v1."""
+    w = s[..., None]
+    h = dt[..., None]
+    h00 = 2 * w**3 - 3 * w**2 + 1
+    h10 = w**3 - 2 * w**2 + w
+    h01 = -2 * w**3 + 3 * w**2
+    h11 = w**3 - w**2
+    d00 = 6 * w**2 - 6 * w
+    d10 = 3 * w**2 - 4 * w + 1
+    d01 = -6 * w**2 + 6 * w
+    d11 = 3 * w**2 - 2 * w
+    val = h00 * p0 + h10 * h * v0 + h01 * p1 + h11 * h * v1
+    der = (d00 * p0 + d01 * p1) / h + d10 * v0 + d11 * v1
+    return val, der
 
 
 def _mv(m: FloatArray, v: FloatArray) -> FloatArray:

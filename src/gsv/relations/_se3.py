@@ -49,13 +49,13 @@ def inverse(m: FloatArray) -> FloatArray:
     return out
 
 
-def _so3_matrix(phi: FloatArray) -> FloatArray:
+def so3_exp(phi: FloatArray) -> FloatArray:
     flat = phi.reshape(-1, 3)
     mats: FloatArray = Rotation.from_rotvec(flat).as_matrix()
     return mats.reshape(phi.shape[:-1] + (3, 3))
 
 
-def _so3_log(c: FloatArray) -> FloatArray:
+def so3_log(c: FloatArray) -> FloatArray:
     flat = c.reshape(-1, 3, 3)
     vec: FloatArray = Rotation.from_matrix(flat).as_rotvec()
     return vec.reshape(c.shape[:-2] + (3,))
@@ -94,7 +94,7 @@ def exp(xi: FloatArray) -> FloatArray:
     """SE(3) exponential of (..., 6) tangent vectors (rho, phi); (..., 4, 4)."""
     rho, phi = xi[..., :3], xi[..., 3:]
     out = np.zeros(xi.shape[:-1] + (4, 4))
-    out[..., :3, :3] = _so3_matrix(phi)
+    out[..., :3, :3] = so3_exp(phi)
     out[..., :3, 3] = np.einsum("...ij,...j->...i", left_jacobian(phi), rho)
     out[..., 3, 3] = 1.0
     return out
@@ -102,6 +102,6 @@ def exp(xi: FloatArray) -> FloatArray:
 
 def log(m: FloatArray) -> FloatArray:
     """SE(3) logarithm of (..., 4, 4) transforms; (..., 6) tangent vectors (rho, phi)."""
-    phi = _so3_log(m[..., :3, :3])
+    phi = so3_log(m[..., :3, :3])
     rho = np.einsum("...ij,...j->...i", left_jacobian_inverse(phi), m[..., :3, 3])
     return np.concatenate([rho, phi], axis=-1)

@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 
 from ..errors import NotOnManifoldError
 from . import _se3
-from ._base import Relationship
+from ._base import Relationship, hermite
 from ._checks import (
     FloatArray,
     as_float_array,
@@ -100,6 +100,56 @@ class Transform(Relationship):
         out[..., :3, 3] = a[..., :3, 3] + w * (b[..., :3, 3] - a[..., :3, 3])
         out[..., 3, 3] = 1.0
         return out
+
+    @classmethod
+    def interpolation_derivative(
+        cls, a: FloatArray, b: FloatArray, s: FloatArray, dt: FloatArray
+    ) -> FloatArray:
+        """Exact rate of the linear + slerp interpolant: v = (t1 - t0)/dt, w = C0 phi / dt."""
+        ra = a[..., :3, :3]
+        rel = np.swapaxes(ra, -1, -2) @ b[..., :3, :3]
+        rv = _se3.so3_log(rel)
+        h = dt[..., None]
+        w = np.einsum("...ij,...j->...i", ra, rv) / h
+        v = (b[..., :3, 3] - a[..., :3, 3]) / h
+        pos = a[..., :3, 3] + s[..., None] * (b[..., :3, 3] - a[..., :3, 3])
+        return np.concatenate([v - np.cross(w, pos), w], axis=-1)
+
+    @classmethod
+    def hermite_params(
+        cls,
+        a: FloatArray,
+        b: FloatArray,
+        ra: FloatArray,
+        rb: FloatArray,
+        s: FloatArray,
+        dt: FloatArray,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Cubic Hermite in translation (with the samples' velocities) and in the rotation vector
+        relative to the first sample's attitude (with the samples' angular velocities)."""
+        t0, t1 = a[..., :3, 3], b[..., :3, 3]
+        w0, w1 = ra[..., 3:], rb[..., 3:]
+        v0 = ra[..., :3] + np.cross(w0, t0)
+        v1 = rb[..., :3] + np.cross(w1, t1)
+        pos, vel = hermite(t0, t1, v0, v1, s, dt)
+        c0, c1 = a[..., :3, :3], b[..., :3, :3]
+        rel = np.swapaxes(c0, -1, -2) @ c1
+        phi1 = _se3.so3_log(rel)
+        # body-frame rates as derivatives of the rotation vector phi(t), C(t) = C0 Exp(phi(t))
+        dphi0 = np.einsum("...ji,...j->...i", c0, w0)
+        jr_inv1 = np.swapaxes(_se3.left_jacobian_inverse(phi1), -1, -2)
+        dphi1 = np.einsum("...ij,...j->...i", jr_inv1, np.einsum("...ji,...j->...i", c1, w1))
+        zero = np.zeros_like(phi1)
+        phi, dphi = hermite(zero, phi1, dphi0, dphi1, s, dt)
+        shape = np.broadcast_shapes(a.shape, b.shape, s.shape + (4, 4))
+        c = c0 @ _se3.so3_exp(phi)
+        out = np.zeros(shape)
+        out[..., :3, :3] = c
+        out[..., :3, 3] = pos
+        out[..., 3, 3] = 1.0
+        jr = np.swapaxes(_se3.left_jacobian(phi), -1, -2)
+        w = np.einsum("...ij,...j->...i", c, np.einsum("...ij,...j->...i", jr, dphi))
+        return out, np.concatenate([vel - np.cross(w, pos), w], axis=-1)
 
     @classmethod
     def check_params(cls, p: FloatArray) -> FloatArray:

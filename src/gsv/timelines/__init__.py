@@ -1,5 +1,36 @@
 """Timelines and state variables: relationships as functions of time."""
 
-from ._state_variable import StateVariable, as_times
+from ._analytic import (
+    ChebyshevTimeline,
+    ConstantRateRotation,
+    ConstantTimeline,
+    PiecewiseTimeline,
+    PolynomialTimeline,
+)
+from ._kepler import KeplerConic
+from ._sampled import SampledTimeline
+from ._state_variable import (
+    DerivedStateVariable,
+    ProxyStateVariable,
+    SampleRecord,
+    StateVariable,
+    Writer,
+)
+from ._timeline import Timeline, as_times
 
-__all__ = ["StateVariable", "as_times"]
+__all__ = [
+    "ChebyshevTimeline",
+    "ConstantRateRotation",
+    "ConstantTimeline",
+    "DerivedStateVariable",
+    "KeplerConic",
+    "PiecewiseTimeline",
+    "PolynomialTimeline",
+    "ProxyStateVariable",
+    "SampleRecord",
+    "SampledTimeline",
+    "StateVariable",
+    "Timeline",
+    "Writer",
+    "as_times",
+]
