@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import UnknownEdgeError
+from ..errors import TimelineRangeError, UnknownEdgeError
 from ..relations import Relationship
 from ..timelines import as_times
 from ._edge import Hop
@@ -40,6 +40,7 @@ def evaluate_hops(
     t: Any,
     deps: DependencyTable,
     predicted: list[np.ndarray[Any, np.dtype[np.bool_]]] | None = None,
+    hop_times: tuple[float | None, ...] | None = None,
 ) -> Relationship:
     """Compose the hops at time ``t`` with first-order covariance propagation (see module doc).
     Where an edge answered from a prediction, its mask is appended to ``predicted``."""
@@ -47,7 +48,10 @@ def evaluate_hops(
     if n == 0:
         shape = () if t is None else np.shape(t)
         return cls.identity(shape)
-    samples = [h.edge.sample(t) for h in hops]
+    if hop_times is None:
+        samples = [h.edge.sample(t) for h in hops]
+    else:
+        samples = [h.edge.sample(ht) for h, ht in zip(hops, hop_times, strict=True)]
     stored = [s for s, _ in samples]
     if predicted is not None:
         for _, p in samples:
@@ -96,6 +100,29 @@ def evaluate_hops(
         out = cls._new(np.array(result), cov, False, rate)
         return out._mark_unknown(mask)
     return cls._new(result if n > 1 else np.array(result), cov, True, rate)
+
+
+def edge_span(edge: Any) -> tuple[float, float] | None:
+    """(first, last) time an edge has data; None for a constant edge."""
+    src = edge.source
+    if isinstance(src, Relationship):
+        return None
+    lo, hi = src.coverage
+    return float(lo), float(hi)
+
+
+def latest_common_time(hops: tuple[Hop, ...]) -> float | None:
+    spans = [s for s in (edge_span(h.edge) for h in hops) if s is not None]
+    if not spans:
+        return None
+    lo = max(s[0] for s in spans)
+    hi = min(s[1] for s in spans)
+    if hi < lo:
+        raise TimelineRangeError(
+            "the edges of this path have no time in common: their data spans do not overlap "
+            f"(latest start {lo!r} > earliest end {hi!r})"
+        )
+    return hi
 
 
 def _path_dependencies(
@@ -198,18 +225,30 @@ class Derivation:
     the same path at another time (float or array) without searching the graph again.
     """
 
-    __slots__ = ("_predicted", "_value", "frm", "gsv", "hops", "t", "to", "utility")
+    __slots__ = ("_predicted", "_value", "frm", "gsv", "hops", "stamps", "t", "to", "utility")
 
-    def __init__(self, gsv: GSV, frm: str, to: str, hops: tuple[Hop, ...], t: Any) -> None:
+    def __init__(
+        self,
+        gsv: GSV,
+        frm: str,
+        to: str,
+        hops: tuple[Hop, ...],
+        t: Any,
+        stamps: tuple[float | None, ...] | None = None,
+    ) -> None:
         self.gsv = gsv
         self.frm = frm
         self.to = to
         self.hops = hops
         self.t = t
+        #: per-hop times when each edge was evaluated at its own time (latest-data queries)
+        self.stamps = stamps
         self.utility: float | None = None
-        self._value, self._predicted = self._eval(t)
+        self._value, self._predicted = self._eval(t, stamps)
 
-    def _eval(self, t: Any) -> tuple[Relationship, np.ndarray[Any, np.dtype[np.bool_]] | bool]:
+    def _eval(
+        self, t: Any, stamps: tuple[float | None, ...] | None = None
+    ) -> tuple[Relationship, np.ndarray[Any, np.dtype[np.bool_]] | bool]:
         for h in self.hops:
             if h.edge.gsv is None:
                 raise UnknownEdgeError(
@@ -220,7 +259,7 @@ class Derivation:
             t = as_times(t, f"derivation {self.frm!r}→{self.to!r}")
         masks: list[np.ndarray[Any, np.dtype[np.bool_]]] = []
         value = evaluate_hops(
-            self.gsv.relation_type, self.hops, t, self.gsv._dependency_table(), masks
+            self.gsv.relation_type, self.hops, t, self.gsv._dependency_table(), masks, stamps
         )
         if not masks:
             return value, False
@@ -260,6 +299,12 @@ class Derivation:
     def evaluate(self, t: Any = None) -> Relationship:
         """The derived relationship along the same path at ``t`` (float or array of times)."""
         return self._eval(t)[0]
+
+    def latest_common_time(self) -> float | None:
+        """The latest time at which every edge of the path has data (tf2's ``Time(0)``);
+        None for a path of constant edges. Raises TimelineRangeError if the edges' coverages
+        do not overlap."""
+        return latest_common_time(self.hops)
 
     def __repr__(self) -> str:
         hops = ", ".join(repr(h) for h in self.hops) or "identity"

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import difflib
 from abc import ABC, abstractmethod
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 import numpy as np
@@ -35,8 +35,17 @@ from ..errors import (
 )
 from ..relations import Relationship
 from ..relations._checks import as_float_array, check_finite, check_spd
-from ..timelines import StateVariable, Timeline
-from ._derivation import Accept, DependencyTable, Derivation, Utility, most_certain
+from ..timelines import StateVariable, Timeline, as_times
+from ..timelines._timeline import merge
+from ._derivation import (
+    Accept,
+    DependencyTable,
+    Derivation,
+    Utility,
+    edge_span,
+    latest_common_time,
+    most_certain,
+)
 from ._edge import Edge, Hop, Source
 from ._search import Adjacency, component, simple_paths
 
@@ -151,8 +160,17 @@ class GSV(ABC):
         utility: Utility | None = None,
         *,
         max_paths: int = DEFAULT_MAX_PATHS,
+        per_time: bool = False,
     ) -> Relationship:
-        """``R_frm_to`` at ``t`` along the best derivation (see :meth:`derivations`)."""
+        """``R_frm_to`` at ``t`` along the best derivation (see :meth:`derivations`).
+
+        For an array of times, by default one derivation serves all the times (it must have data
+        at every one; its utility is averaged over them). With ``per_time=True`` the choice is
+        made at each time among the derivations with data there, and the values are merged; then
+        ``accept`` and ``utility`` may return one value per time.
+        """
+        if per_time and t is not None and np.ndim(t) > 0:
+            return self._relationship_per_time(frm, to, t, accept, utility, max_paths)
         return self.derivations(
             frm, to, t, n=1, accept=accept, utility=utility, max_paths=max_paths
         )[0].value
@@ -191,6 +209,83 @@ class GSV(ABC):
         trace), ties broken by fewer hops, then by enumeration order. A candidate with an edge
         that has no value at ``t`` (outside its timeline) is skipped.
         """
+        return self._arbitrate(
+            frm, to, n, accept, utility, max_paths,
+            lambda hops: Derivation(self, frm, to, hops, t),
+        )
+
+    def derivations_latest(
+        self,
+        frm: str,
+        to: str,
+        n: int = 1,
+        accept: Accept | None = None,
+        utility: Utility | None = None,
+        *,
+        per_edge: bool = False,
+        max_paths: int = DEFAULT_MAX_PATHS,
+    ) -> Derivations:
+        """Derivations from the latest data. With ``per_edge=False`` (tf2's ``Time(0)``), each
+        candidate is evaluated at the latest time all its edges have data (``d.t``). With
+        ``per_edge=True``, every edge gives its own latest value, and ``d.stamps`` reports the
+        time used for each hop (what ros2/geometry2#981 asks for)."""
+
+        def build(hops: tuple[Hop, ...]) -> Derivation:
+            if per_edge:
+                stamps = tuple(
+                    None if (sp := edge_span(h.edge)) is None else sp[1] for h in hops
+                )
+                return Derivation(self, frm, to, hops, None, stamps)
+            return Derivation(self, frm, to, hops, latest_common_time(hops))
+
+        return self._arbitrate(frm, to, n, accept, utility, max_paths, build)
+
+    def relationship_latest(
+        self,
+        frm: str,
+        to: str,
+        accept: Accept | None = None,
+        utility: Utility | None = None,
+        *,
+        per_edge: bool = False,
+        max_paths: int = DEFAULT_MAX_PATHS,
+    ) -> tuple[Relationship, float | tuple[float | None, ...] | None]:
+        """``(value, time)`` from the latest data: the latest common time of the chosen path,
+        or with ``per_edge=True`` the per-hop stamps used."""
+        d = self.derivations_latest(
+            frm, to, 1, accept, utility, per_edge=per_edge, max_paths=max_paths
+        )[0]
+        return d.value, (d.stamps if per_edge else d.t)
+
+    def relationship_across_times(
+        self,
+        frm: str,
+        t_frm: Any,
+        to: str,
+        t_to: Any,
+        fixed: str,
+        accept: Accept | None = None,
+        utility: Utility | None = None,
+    ) -> Relationship:
+        """"Time travel", like tf2's advanced lookup: ``to`` as it was at ``t_to`` relative to
+        ``frm`` as it is at ``t_frm``, through the node ``fixed`` assumed not to move between the
+        two times: ``R_frm_fixed(t_frm) @ R_fixed_to(t_to)``. The two halves are combined as
+        independent (exact when no edge appears in both)."""
+        self._check_node(fixed)
+        a = self.relationship(frm, fixed, t_frm, accept, utility)
+        b = self.relationship(fixed, to, t_to, accept, utility)
+        return a @ b
+
+    def _arbitrate(
+        self,
+        frm: str,
+        to: str,
+        n: int,
+        accept: Accept | None,
+        utility: Utility | None,
+        max_paths: int,
+        build: Callable[[tuple[Hop, ...]], Derivation],
+    ) -> Derivations:
         self._check_node(frm)
         self._check_node(to)
         if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
@@ -198,7 +293,7 @@ class GSV(ABC):
         if isinstance(max_paths, bool) or not isinstance(max_paths, int) or max_paths < 1:
             raise ValueError(f"max_paths must be a positive integer; got {max_paths!r}")
         if frm == to:
-            d = Derivation(self, frm, to, (), t)
+            d = build(())
             d.utility = (utility or most_certain)(d)
             out = Derivations([d])
             out.tried, out.rejected, out.unavailable, out.exhaustive = 1, 0, 0, True
@@ -212,7 +307,7 @@ class GSV(ABC):
         first_range_error: TimelineRangeError | None = None
         for idx, hops in enumerate(paths):
             try:
-                d = Derivation(self, frm, to, hops, t)
+                d = build(hops)
             except TimelineRangeError as exc:
                 unavailable += 1
                 first_range_error = first_range_error or exc
@@ -237,6 +332,74 @@ class GSV(ABC):
         out.tried, out.rejected, out.unavailable = len(paths), rejected, unavailable
         out.exhaustive = exhaustive
         return out
+
+    def _relationship_per_time(
+        self,
+        frm: str,
+        to: str,
+        t: Any,
+        accept: Accept | None,
+        utility: Utility | None,
+        max_paths: int,
+    ) -> Relationship:
+        self._check_node(frm)
+        self._check_node(to)
+        tt = as_times(t, "relationship")
+        if frm == to:
+            return self.relation_type.identity(tt.shape)
+        paths, _ = self._paths(frm, to, max_paths)
+        if not paths:
+            self._raise_no_path(frm, to)
+        best_u = np.full(tt.shape, -np.inf)
+        best_len = np.full(tt.shape, np.iinfo(np.int64).max)
+        choice = np.full(tt.shape, -1)
+        found: dict[int, tuple[np.ndarray[Any, np.dtype[np.bool_]], Relationship]] = {}
+        for idx, hops in enumerate(paths):
+            avail = np.ones(tt.shape, dtype=bool)
+            for h in hops:
+                avail &= h.edge.covers(tt)
+            if not np.any(avail):
+                continue
+            d = Derivation(self, frm, to, hops, tt[avail])
+            ok = np.ones(d.value.shape, dtype=bool)
+            if accept is not None:
+                ok = np.broadcast_to(np.asarray(accept(d), dtype=bool), d.value.shape)
+            if utility is None:
+                u = _per_time_certainty(d.value)
+            else:
+                u = np.broadcast_to(np.asarray(utility(d), dtype=np.float64), d.value.shape)
+                if np.any(np.isnan(u)):
+                    raise ValueError("utility returned NaN; return -inf to rank a value last")
+            u = np.where(ok, u, -np.inf)
+            cur_u, cur_len = best_u[avail], best_len[avail]
+            better = ok & ((u > cur_u) | ((u == cur_u) & (len(hops) < cur_len)))
+            if not np.any(better):
+                continue
+            sub_choice = choice[avail]
+            sub_choice[better] = idx
+            choice[avail] = sub_choice
+            cur_u[better] = u[better]
+            best_u[avail] = cur_u
+            cur_len[better] = len(hops)
+            best_len[avail] = cur_len
+            found[idx] = (avail, d.value)
+        if np.any(choice < 0):
+            missing = tt[choice < 0]
+            raise NoAcceptableDerivationError(
+                f"no acceptable derivation from {frm!r} to {to!r} has data at "
+                f"t={float(np.ravel(missing)[0])!r} ({missing.size} of {tt.size} times); "
+                f"{len(paths)} candidate paths tried"
+            )
+        parts = []
+        for idx, (avail, value) in found.items():
+            pick = choice[avail] == idx
+            if np.any(pick):
+                mask = np.zeros(tt.shape, dtype=bool)
+                sub_mask = mask[avail]
+                sub_mask[pick] = True
+                mask[avail] = sub_mask
+                parts.append((mask, value[pick] if value.shape != () else value))
+        return merge(self.relation_type, tt.shape, parts)
 
     def _paths(self, frm: str, to: str, max_paths: int) -> tuple[list[tuple[Hop, ...]], bool]:
         key = (frm, to, max_paths)
@@ -590,6 +753,13 @@ def _check_constituents(self: CompositeGSV, cons: Sequence[GSV]) -> None:
             )
         if any(c is d for d in cons[:i]):
             raise TopologyError(f"composite {self.name!r}: GSV {c.name!r} is listed twice")
+
+
+def _per_time_certainty(v: Relationship) -> np.ndarray[Any, np.dtype[np.float64]]:
+    """Per-time default utility: minus the covariance trace; -inf where unknown."""
+    u = np.zeros(v.shape) if v._cov is None else -np.trace(v._cov, axis1=-2, axis2=-1)
+    out: np.ndarray[Any, np.dtype[np.float64]] = np.where(v.known, u, -np.inf)
+    return out
 
 
 def _as_utility(u: Any) -> float:
