@@ -12,7 +12,7 @@ from ._sampled import SampledTimeline
 from ._state_variable import (
     DerivedStateVariable,
     ProxyStateVariable,
-    SampleRecord,
+    ReplicationBatch,
     StateVariable,
     Writer,
 )
@@ -27,7 +27,7 @@ __all__ = [
     "PiecewiseTimeline",
     "PolynomialTimeline",
     "ProxyStateVariable",
-    "SampleRecord",
+    "ReplicationBatch",
     "SampledTimeline",
     "StateVariable",
     "Timeline",

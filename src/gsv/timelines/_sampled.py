@@ -82,8 +82,79 @@ class SampledTimeline(Timeline):
         self._params = np.empty((cap, *relation_type.param_shape))
         self._cov: FloatArray | None = None
         self._rate: FloatArray | None = None
+        self._seqs = np.zeros(cap, dtype=np.int64)  # replication sequence number per sample
+        self._counter = 0
 
     # ------------------------------------------------------------------ writing
+    def extend(self, times: Any, values: Relationship) -> None:
+        """Append many samples at once: ``times`` (N,) strictly increasing and after the latest
+        sample, ``values`` a batch of N values. Validated as a whole; nothing is added on error."""
+        tt = as_times(times, f"{self.name}.update_many")
+        rt = self.relation_type
+        if type(values) is not rt:
+            raise InvalidRelationshipError(
+                f"{self.name} holds {rt.__name__} values; got {type(values).__name__}"
+            )
+        if tt.ndim != 1 or values.shape != tt.shape:
+            raise InvalidRelationshipError(
+                f"{self.name}.update_many: expected N times and a batch of N values; got times "
+                f"of shape {tt.shape} and values of batch shape {values.shape}"
+            )
+        if not values.is_known:
+            raise InvalidRelationshipError(f"{self.name}.update_many: estimates must be known")
+        if self.interpolation == "hermite" and values._rate is None:
+            raise InvalidRelationshipError(
+                f"{self.name} interpolates with cubic Hermite, which needs each sample's rate"
+            )
+        last = self._times[self._hi - 1] if self._hi > self._lo else -np.inf
+        if len(tt) and (np.any(np.diff(tt) <= 0) or tt[0] <= last):
+            raise InvalidTimeError(
+                f"{self.name}.update_many: times must increase strictly and come after the "
+                f"latest sample t={float(last)!r}"
+            )
+        n = len(tt)
+        while len(self._times) - self._hi < n:
+            self._grow(extra=n)
+        sl = slice(self._hi, self._hi + n)
+        d = rt.dof
+        if values._cov is not None and self._cov is None:
+            self._cov = np.zeros((len(self._times), d, d))
+        if values._rate is not None and self._rate is None:
+            self._rate = np.zeros((len(self._times), d))
+        self._times[sl] = tt
+        self._params[sl] = values._params
+        if self._cov is not None:
+            self._cov[sl] = values.covariance
+        if self._rate is not None:
+            self._rate[sl] = 0.0 if values._rate is None else values._rate
+        self._seqs[sl] = np.arange(self._counter + 1, self._counter + n + 1)
+        self._counter += n
+        self._hi += n
+        self._trim()
+        self._version += 1
+
+    def replication_batch(self, since: int) -> tuple[int, int, FloatArray, FloatArray,
+                                                     FloatArray | None, FloatArray | None]:
+        """Samples changed after sequence number ``since``, in sequence order:
+        ``(since, through, times, params, covariances, rates)``."""
+        seqs = self._seqs[self._lo : self._hi]
+        idx = np.nonzero(seqs > since)[0]
+        idx = idx[np.argsort(seqs[idx], kind="stable")]
+        j = self._lo + idx
+        return (
+            since,
+            self._counter,
+            np.array(self._times[j]),
+            np.array(self._params[j]),
+            None if self._cov is None else np.array(self._cov[j]),
+            None if self._rate is None else np.array(self._rate[j]),
+        )
+
+    @property
+    def sequence(self) -> int:
+        """How many samples were recorded (or replaced) so far: the replication counter."""
+        return self._counter
+
     def append(self, t: Any, value: Relationship) -> None:
         """Record ``value`` at time ``t`` (validated; a rejected sample changes nothing)."""
         tf = self._check_sample(t, value)
@@ -144,10 +215,12 @@ class SampledTimeline(Timeline):
             self._cov[i] = value.covariance
         if self._rate is not None:
             self._rate[i] = 0.0 if value._rate is None else value._rate
+        self._counter += 1
+        self._seqs[i] = self._counter
 
-    def _grow(self) -> None:
+    def _grow(self, extra: int = 0) -> None:
         n = self._hi - self._lo
-        cap = max(16, 2 * n)
+        cap = max(16, 2 * n, n + 2 * extra)
         sl = slice(self._lo, self._hi)
         times = np.empty(cap)
         times[:n] = self._times[sl]
@@ -161,7 +234,9 @@ class SampledTimeline(Timeline):
             rate = np.zeros((cap, self._rate.shape[1]))
             rate[:n] = self._rate[sl]
             self._rate = rate
-        self._times, self._params = times, params
+        seqs = np.zeros(cap, dtype=np.int64)
+        seqs[:n] = self._seqs[sl]
+        self._times, self._params, self._seqs = times, params, seqs
         self._lo, self._hi = 0, n
 
     def _replace_or_insert(self, tf: float, value: Relationship) -> None:
@@ -174,7 +249,7 @@ class SampledTimeline(Timeline):
             self._grow()
             times = self._times[self._lo : self._hi]
         i = self._lo + j
-        for arr in (self._times, self._params, self._cov, self._rate):
+        for arr in (self._times, self._params, self._cov, self._rate, self._seqs):
             if arr is not None:
                 arr[i + 1 : self._hi + 1] = arr[i : self._hi].copy()
         self._hi += 1

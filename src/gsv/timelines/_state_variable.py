@@ -8,8 +8,9 @@ Three roles, as in the Mission Data System:
   write is refused with :class:`~gsv.errors.WriteAccessError`.
 - **proxy** (:class:`ProxyStateVariable`): a read-only copy of a basis state variable estimated in
   another deployment. Updates arrive only through the replication API: the basis side's
-  ``replication_records(since)`` produces numbered records, the proxy's ``receive(records)``
-  applies them in order (a transport carries them in between).
+  ``replication_batch(since)`` gives the samples recorded after sequence number ``since``, the
+  proxy's ``receive(batch)`` applies them (a transport carries batches in between); a batch that
+  does not follow what the proxy already holds is refused as a gap.
 - **derived** (:class:`DerivedStateVariable`): computed by a function of other state variables
   at the query time (a centre-of-mass offset from a dry-mass parameter and a propellant state).
   Cycles among derived state variables are rejected.
@@ -20,13 +21,18 @@ Every state variable has a ``version`` that increases on every change of what it
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Generic, Literal, TypeVar
 
 import numpy as np
 
-from ..errors import InvalidRelationshipError, InvalidTimeError, TopologyError, WriteAccessError
+from ..errors import (
+    InvalidRelationshipError,
+    InvalidTimeError,
+    TopologyError,
+    WriteAccessError,
+)
 from ..relations import Relationship
 from ._sampled import Interpolation, OnDuplicate, SampledTimeline
 from ._timeline import (
@@ -46,14 +52,21 @@ _tokens = itertools.count(1)
 
 
 @dataclass(frozen=True)
-class SampleRecord:
-    """One replicated estimate: sequence number, time, parameters, covariance and rate."""
+class ReplicationBatch:
+    """The samples a basis state variable recorded after sequence number ``since``, through
+    ``through``: times (N,), parameters, and covariances and rates (None when not tracked)."""
 
-    seq: int
-    t: float
+    name: str
+    relation: str
+    since: int
+    through: int
+    times: FloatArray
     params: FloatArray
-    covariance: FloatArray | None
-    derivative: FloatArray | None
+    covariances: FloatArray | None
+    derivatives: FloatArray | None
+
+    def __len__(self) -> int:
+        return len(self.times)
 
 
 class StateVariable(Generic[R]):
@@ -112,8 +125,6 @@ class StateVariable(Generic[R]):
             timeline.name = f"StateVariable {name!r}"
         self.timeline = timeline
         self._writer: Writer[R] | None = None
-        self._seq = 0
-        self._log: list[SampleRecord] = []
 
     # ------------------------------------------------------------------ writing
     def claim_writer(self, estimator: str) -> Writer[R]:
@@ -139,32 +150,35 @@ class StateVariable(Generic[R]):
                 f"StateVariable {self.name!r} is written only by estimator "
                 f"{self._writer.estimator!r}; use its Writer handle (claim_writer returned it)"
             )
-        self._append(t, value)
+        self._sampled().append(t, value)
 
-    def _append(self, t: float, value: R) -> None:
+    def update_many(self, times: Any, values: R) -> None:
+        """Record N estimates at once (times strictly increasing, values a batch of N)."""
+        if self._writer is not None:
+            raise WriteAccessError(
+                f"StateVariable {self.name!r} is written only by estimator "
+                f"{self._writer.estimator!r}; use its Writer handle (claim_writer returned it)"
+            )
+        self._sampled().extend(times, values)
+
+    def _sampled(self) -> SampledTimeline:
         tl = self.timeline
         if not isinstance(tl, SampledTimeline):
             raise WriteAccessError(
                 f"StateVariable {self.name!r} holds an analytic {type(tl).__name__}; it takes "
                 "no samples"
             )
-        tl.append(t, value)
-        self._seq += 1
-        self._log.append(
-            SampleRecord(
-                self._seq,
-                float(t),
-                np.array(value._params),
-                None if value._cov is None else np.array(value._cov),
-                None if value._rate is None else np.array(value._rate),
-            )
-        )
+        return tl
 
-    def replication_records(self, since: int = 0) -> list[SampleRecord]:
-        """The updates after sequence number ``since``, for a proxy elsewhere to ``receive``."""
-        if since < 0 or since > self._seq:
-            raise ValueError(f"since must be in [0, {self._seq}]; got {since}")
-        return self._log[since:]
+    def replication_batch(self, since: int = 0) -> ReplicationBatch:
+        """The samples recorded after sequence number ``since``, for a proxy to ``receive``."""
+        tl = self._sampled()
+        if since < 0 or since > tl.sequence:
+            raise ValueError(f"since must be in [0, {tl.sequence}]; got {since}")
+        s, through, times, params, cov, rates = tl.replication_batch(since)
+        return ReplicationBatch(
+            self.name, self.relation_type.__name__, s, through, times, params, cov, rates
+        )
 
     # ------------------------------------------------------------------ reading
     @property
@@ -241,12 +255,10 @@ class Writer(Generic[R]):
         self._token = token
 
     def update(self, t: float, value: R) -> None:
-        sv = self.state_variable
-        if sv._writer is not self:
-            raise WriteAccessError(
-                f"this writer for StateVariable {sv.name!r} was revoked"
-            )  # pragma: no cover - handles are never revoked today
-        sv._append(t, value)
+        self.state_variable._sampled().append(t, value)
+
+    def update_many(self, times: Any, values: R) -> None:
+        self.state_variable._sampled().extend(times, values)
 
     def __repr__(self) -> str:
         return f"Writer({self.state_variable.name!r}, estimator={self.estimator!r})"
@@ -271,10 +283,12 @@ class ProxyStateVariable(StateVariable[R]):
             name,
             relation_type,
             interpolation=interpolation,
+            on_duplicate="replace",
             window=window,
             extrapolation=extrapolation,
         )
         self.source = source
+        self._received = 0
 
     def update(self, t: float, value: R) -> None:
         raise WriteAccessError(
@@ -290,39 +304,42 @@ class ProxyStateVariable(StateVariable[R]):
 
     @property
     def received(self) -> int:
-        """Sequence number of the last record applied."""
-        return self._seq
+        """Sequence number of the source's state this proxy mirrors (ask for batches since it)."""
+        return self._received
 
-    def receive(self, records: Iterable[SampleRecord]) -> int:
-        """Apply replicated records in order; returns how many were new. Records already applied
-        are skipped; a gap in the sequence is refused (nothing of the batch is applied)."""
-        batch = sorted(records, key=lambda r: r.seq)
-        expected = self._seq + 1
-        fresh = [r for r in batch if r.seq >= expected]
-        for i, r in enumerate(fresh):
-            if r.seq != expected + i:
-                raise InvalidTimeError(
-                    f"ProxyStateVariable {self.name!r}: replication gap, expected record "
-                    f"{expected + i}, got {r.seq}; ask the source for records since {self._seq}"
-                )
-        cls = self.relation_type
-        values = []
-        for r in fresh:
-            v = cls.from_params(r.params, r.covariance, r.derivative)
-            values.append((r.t, v))
-        # validate the times as a whole before applying any
-        times = np.array([t for t, _ in values])
-        tl = self.timeline
-        assert isinstance(tl, SampledTimeline)
-        last = tl.coverage[1] if len(tl) else -np.inf
-        if len(times) and (np.any(np.diff(times) <= 0) or times[0] <= last):
-            raise InvalidTimeError(
-                f"ProxyStateVariable {self.name!r}: replicated samples are not in increasing "
-                "time order"
+    def receive(self, batch: ReplicationBatch) -> int:
+        """Apply a replication batch; returns how many samples it added or replaced.
+
+        The batch must start at or before what the proxy holds (``batch.since <=
+        received``), else it is a gap and is refused whole; a batch already applied adds nothing.
+        Samples are validated as a whole before any is applied.
+        """
+        if not isinstance(batch, ReplicationBatch):
+            raise InvalidRelationshipError(
+                f"ProxyStateVariable {self.name!r}.receive takes a ReplicationBatch; got "
+                f"{type(batch).__name__}"
             )
-        for t, v in values:
-            super()._append(t, v)
-        return len(fresh)
+        if batch.relation != self.relation_type.__name__:
+            raise InvalidRelationshipError(
+                f"ProxyStateVariable {self.name!r} holds {self.relation_type.__name__}; the "
+                f"batch holds {batch.relation}"
+            )
+        if batch.since > self._received:
+            raise InvalidTimeError(
+                f"ProxyStateVariable {self.name!r}: replication gap, the batch starts after "
+                f"sequence {batch.since} but this proxy holds only up to {self._received}; ask "
+                f"the source for replication_batch(since={self._received})"
+            )
+        if batch.through <= self._received or len(batch) == 0:
+            self._received = max(self._received, batch.through)
+            return 0
+        cls = self.relation_type
+        values = cls.from_params(batch.params, batch.covariances, batch.derivatives)
+        tl = self._sampled()
+        for i, t in enumerate(batch.times):
+            tl.append(float(t), values[i])
+        self._received = batch.through
+        return len(batch)
 
 
 class DerivedStateVariable(StateVariable[R]):

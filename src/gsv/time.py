@@ -1,0 +1,131 @@
+"""Time helpers: UTC ISO-8601 strings and astropy times to and from TDB seconds past J2000.
+
+gsv's space examples count time as TDB seconds past J2000 TDB (SPICE's "ephemeris time", ET).
+These helpers convert with pyerfa (the IAU SOFA library, as astropy uses it), an optional extra:
+``pip install graph-state-variables[time]``. The core of gsv does not need them.
+
+Precision: a float64 ET resolves about 0.1 µs at 30 years from J2000 (|ET| ~ 9.5e8 s; one unit in
+the last place is 1.2e-7 s), and about 1 ns within a day of J2000. TDB − TT is computed at the
+geocentre (the ~1.7 ms periodic term; topocentric terms, below 2 µs, are left out).
+
+    >>> et = from_iso("2000-01-01T11:58:55.816Z")   # J2000 TDB, written in UTC (to 1 ms)
+    >>> abs(et) < 1e-3
+    True
+    >>> to_iso(0.0, digits=3)
+    '2000-01-01T11:58:55.816Z'
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import InvalidTimeError
+
+__all__ = ["J2000_JD", "from_astropy", "from_iso", "to_astropy", "to_iso"]
+
+#: Julian date of J2000.0 (2000-01-01T12:00:00 TDB).
+J2000_JD = 2451545.0
+_DAY = 86400.0
+_ISO = re.compile(
+    r"^\s*(\d{4})-(\d{2})-(\d{2})[T ](\d{2}):(\d{2}):(\d{2}(?:\.\d*)?)\s*(?:Z|UTC|\+00:00)?\s*$"
+)
+
+
+def _erfa() -> Any:
+    try:
+        import erfa
+    except ModuleNotFoundError:  # pragma: no cover - depends on the environment
+        raise ModuleNotFoundError(
+            "gsv.time needs pyerfa: pip install 'graph-state-variables[time]' (or pyerfa)"
+        ) from None
+    return erfa
+
+
+def _parse(s: str) -> tuple[int, int, int, int, int, float]:
+    m = _ISO.match(s)
+    if not m:
+        raise InvalidTimeError(
+            f"not an ISO-8601 UTC time: {s!r}; expected 'YYYY-MM-DDTHH:MM:SS[.fff][Z]'"
+        )
+    y, mo, d, h, mi = (int(m.group(i)) for i in range(1, 6))
+    return y, mo, d, h, mi, float(m.group(6))
+
+
+def _utc_jd_to_et(u1: NDArray[np.float64], u2: NDArray[np.float64]) -> NDArray[np.float64]:
+    erfa = _erfa()
+    a1, a2 = erfa.utctai(u1, u2)
+    t1, t2 = erfa.taitt(a1, a2)
+    dtr = erfa.dtdb(t1, t2, 0.0, 0.0, 0.0, 0.0)
+    b1, b2 = erfa.tttdb(t1, t2, dtr)
+    out: NDArray[np.float64] = ((b1 - J2000_JD) + b2) * _DAY
+    return out
+
+
+def from_iso(s: str | Any) -> float | NDArray[np.float64]:
+    """TDB seconds past J2000 from a UTC ISO-8601 string (or an array of them). Leap seconds
+    (``23:59:60``) are accepted."""
+    erfa = _erfa()
+    strings = np.asarray(s, dtype=object)
+    flat = [_parse(str(x)) for x in strings.ravel()]
+    try:
+        d1, d2 = erfa.dtf2d(
+            "UTC",
+            np.array([f[0] for f in flat]),
+            np.array([f[1] for f in flat]),
+            np.array([f[2] for f in flat]),
+            np.array([f[3] for f in flat]),
+            np.array([f[4] for f in flat]),
+            np.array([f[5] for f in flat]),
+        )
+    except erfa.ErfaError as exc:
+        raise InvalidTimeError(f"invalid UTC time {s!r}: {exc}") from None
+    et = _utc_jd_to_et(d1, d2).reshape(strings.shape)
+    return float(et) if et.ndim == 0 else et
+
+
+def to_iso(et: Any, digits: int = 6) -> str | NDArray[np.str_]:
+    """UTC ISO-8601 strings (``...Z``) from TDB seconds past J2000 (scalar or array)."""
+    erfa = _erfa()
+    e = np.asarray(et, dtype=np.float64)
+    if not np.all(np.isfinite(e)):
+        raise InvalidTimeError("to_iso: times must be finite")
+    b1 = np.full(e.shape, J2000_JD)
+    b2 = e / _DAY
+    # TDB -> TT needs TDB-TT, evaluated (to well under a ns) at TT ~ TDB
+    dtr = erfa.dtdb(b1, b2, 0.0, 0.0, 0.0, 0.0)
+    t1, t2 = erfa.tdbtt(b1, b2, dtr)
+    a1, a2 = erfa.tttai(t1, t2)
+    u1, u2 = erfa.taiutc(a1, a2)
+    iy, im, iday, ihmsf = erfa.d2dtf("UTC", digits, u1, u2)
+    h, mi, sec, frac = ihmsf["h"], ihmsf["m"], ihmsf["s"], ihmsf["f"]
+    out = np.array(
+        [
+            f"{y:04d}-{mo:02d}-{d:02d}T{hh:02d}:{mm:02d}:{ss:02d}"
+            + (f".{ff:0{digits}d}" if digits > 0 else "")
+            + "Z"
+            for y, mo, d, hh, mm, ss, ff in zip(
+                np.ravel(iy), np.ravel(im), np.ravel(iday), np.ravel(h), np.ravel(mi),
+                np.ravel(sec), np.ravel(frac), strict=True,
+            )
+        ]
+    ).reshape(e.shape)
+    return str(out) if out.ndim == 0 else out
+
+
+def from_astropy(time: Any) -> float | NDArray[np.float64]:
+    """TDB seconds past J2000 from an ``astropy.time.Time`` (any scale)."""
+    tdb = time.tdb
+    et = ((tdb.jd1 - J2000_JD) + tdb.jd2) * _DAY
+    return float(et) if np.ndim(et) == 0 else np.asarray(et, dtype=np.float64)
+
+
+def to_astropy(et: Any) -> Any:
+    """An ``astropy.time.Time`` in the TDB scale from TDB seconds past J2000."""
+    from astropy.time import Time
+
+    e = np.asarray(et, dtype=np.float64)
+    return Time(np.full(e.shape, J2000_JD), e / _DAY, format="jd", scale="tdb")
