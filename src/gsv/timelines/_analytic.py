@@ -373,6 +373,8 @@ class PiecewiseTimeline(Timeline):
         return inside
 
     def _inside(self, tt: FloatArray) -> Relationship:
+        if tt.ndim == 0:
+            return self._inside(tt.reshape(1))[0]
         idx = np.clip(np.searchsorted(self._starts, tt, side="right") - 1, 0, len(self.pieces) - 1)
         gap = tt > self._ends[idx]
         if np.any(gap):

@@ -318,6 +318,9 @@ class SampledTimeline(Timeline):
         ahead = tt > hi
         if not np.any(ahead):
             return super()._query(tt)
+        if tt.ndim == 0:
+            v, p = self._query(tt.reshape(1))
+            return v[0], p[0]
         cls = self.relation_type
         pred_value, _ = self.prediction._query(tt[ahead])
         rest = ~ahead

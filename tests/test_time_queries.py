@@ -1,0 +1,221 @@
+"""Time-varying queries: rates through chains, arbitration at a time, latest data, time travel."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+import gsv
+from gsv.timelines import (
+    ChebyshevTimeline,
+    ConstantRateRotation,
+    KeplerConic,
+    SampledTimeline,
+)
+
+MU_MARS = 4.282837e13
+
+
+def mixed_chain(flip):
+    """Mars inertial → (conic) spacecraft → (Chebyshev) platform → (sampled, Hermite) gimbal →
+    (constant-rate) instrument, plus a Mars-fixed frame by constant-rate rotation; ``flip`` says
+    which edges are stored backwards (walked inverted)."""
+    rng = np.random.default_rng(5)
+    conic = KeplerConic([3.9e6, 2e5, -1e5], [150.0, 3200.0, 400.0], 0.0, MU_MARS)
+    cheb = ChebyshevTimeline(gsv.Transform, -100.0, 50.0, rng.normal(size=(8, 6, 3)) * 2.0,
+                             rotation=Rotation.from_euler("y", 15, degrees=True))
+    samp = SampledTimeline(gsv.Transform, interpolation="hermite")
+    for k, t in enumerate(np.linspace(-100.0, 300.0, 9)):
+        samp.append(t, gsv.Transform.from_components(
+            rng.normal(size=3), Rotation.from_rotvec([0.1 * k, 0.05, -0.02 * k]),
+            velocity=rng.normal(size=3) * 0.1, angular_velocity=rng.normal(size=3) * 0.01))
+    lin = SampledTimeline(gsv.Transform)
+    for k, t in enumerate(np.linspace(-100.0, 300.0, 7)):
+        lin.append(t, gsv.Transform.from_components(rng.normal(size=3) * 0.1,
+                                                    Rotation.from_rotvec([0.0, 0.03 * k, 0.0])))
+    spin = ConstantRateRotation(Rotation.random(rng=rng), [0.01, -0.02, 0.05], 0.0,
+                                translation=[0.3, 0.1, 0.0])
+    mars_fixed = ConstantRateRotation(Rotation.identity(), [0.0, 0.0, 7.088e-5], 0.0)
+    g = gsv.BasisGSV("mixed", gsv.Transform)
+    chain = [("MCI", "sc", conic), ("sc", "platform", cheb), ("platform", "gimbal", samp),
+             ("gimbal", "arm", lin), ("arm", "instrument", spin), ("MCMF", "MCI", mars_fixed)]
+    for (a, b, tl), f in zip(chain, flip, strict=True):
+        if f:
+            # store the inverse relationship as a derived state variable: R_b_a = R_a_b⁻¹
+            src = gsv.DerivedStateVariable(
+                f"{b}->{a}", gsv.Transform,
+                [gsv.StateVariable(f"{a}->{b}", gsv.Transform, timeline=tl)],
+                lambda t, x: x.inv())
+            g.add_edge(b, a, src)
+        else:
+            g.add_edge(a, b, tl)
+    g.add_edge("instrument", "boresight", gsv.Transform.from_components([0, 0, 0.2]))
+    return g
+
+
+def fd_rate(d, t, h):
+    """Left tangent rate of the derivation's value by central differences."""
+    T0 = d.evaluate(t).with_covariance(None).with_derivative(None)
+    Tp = d.evaluate(t + h).with_covariance(None).with_derivative(None)
+    Tm = d.evaluate(t - h).with_covariance(None).with_derivative(None)
+    return ((Tp @ T0.inv()).log() - (Tm @ T0.inv()).log()) / (2 * h)
+
+
+@given(flip=st.lists(st.booleans(), min_size=6, max_size=6),
+       t=st.floats(-90.0, 290.0))
+def test_rates_of_derived_transforms_match_finite_differences(flip, t):
+    g = mixed_chain(flip)
+    d = g.derivation("MCMF", "boresight", t=t)
+    assert len(d) == 7
+    knots = np.r_[np.linspace(-100.0, 300.0, 9), np.linspace(-100.0, 300.0, 7),
+                  -100.0 + 50.0 * np.arange(9)]
+    h = 1e-3
+    if np.min(np.abs(knots - t)) < 2 * h:  # the sampled interpolants' rates jump at knots
+        t = t + 5 * h
+    rate = d.evaluate(t).derivative
+    fd = fd_rate(d, t, h)
+    assert np.linalg.norm(rate - fd) / np.linalg.norm(rate) < 1e-6
+    assert np.linalg.norm(rate[3:] - fd[3:]) / np.linalg.norm(rate[3:]) < 1e-6
+    # velocity and angular velocity of the boresight relative to Mars-fixed, by differences of
+    # the composed pose itself
+    v = d.evaluate(t)
+    dp = (d.evaluate(t + h).translation - d.evaluate(t - h).translation) / (2 * h)
+    assert np.linalg.norm(v.velocity - dp) / np.linalg.norm(dp) < 1e-6
+
+
+def test_batch_rates_equal_scalar_rates():
+    g = mixed_chain([False, True, False, True, False, True])
+    d = g.derivation("MCMF", "boresight", t=0.0)
+    times = np.linspace(-50, 250, 11)
+    batch = d.evaluate(times)
+    for i, t in enumerate(times):
+        one = d.evaluate(t)
+        assert np.array_equal(one.params, batch.params[i])
+        assert np.allclose(one.derivative, batch.derivative[i], rtol=0, atol=1e-12)
+
+
+def test_offset_rates_compose():
+    g = gsv.BasisGSV("clocks", gsv.Offset)
+    a = gsv.timelines.PolynomialTimeline(gsv.Offset, [1e-3, 2e-6], 0.0)
+    b = gsv.timelines.PolynomialTimeline(gsv.Offset, [5e-4, -1e-6, 1e-9], 0.0)
+    g.add_edge("UTC", "spacecraft clock", a)
+    g.add_edge("ground clock", "spacecraft clock", b)
+    v = g.relationship("UTC", "ground clock", t=100.0)
+    assert float(v.value) == pytest.approx((1e-3 + 2e-4) - (5e-4 - 1e-4 + 1e-5))
+    assert float(v.rate) == pytest.approx(2e-6 - (-1e-6 + 2e-7))
+
+
+def approach():
+    """An end effector approaching a rock: the arm chain always, the proximity sensor only in
+    the last 10 s, where it is far more certain."""
+    g = gsv.BasisGSV("approach", gsv.Transform)
+    arm = gsv.StateVariable("arm", gsv.Transform)
+    prox = gsv.StateVariable("proximity", gsv.Transform)
+    for t in np.arange(0.0, 31.0):
+        arm.update(t, gsv.Transform.from_components([1.0 - t / 30, 0, 0],
+                                                    covariance=np.eye(6) * 1e-4))
+    for t in np.arange(20.0, 31.0):
+        prox.update(t, gsv.Transform.from_components([1.0 - t / 30 + 0.001, 0, 0],
+                                                     covariance=np.eye(6) * 1e-7))
+    g.add_edge("effector", "rock", arm, name="arm chain")
+    g.add_edge("effector", "rock", prox, name="proximity sensor")
+    return g
+
+
+def test_arbitration_per_time():
+    g = approach()
+    times = np.array([5.0, 15.0, 25.0, 30.0])
+    # one path for all the times: only the arm covers all of them
+    one = g.derivations("effector", "rock", t=times, n=2)
+    assert len(one) == 1 and one.unavailable == 1
+    assert one[0].hops[0].edge.name == "arm chain"
+    # per-time choice: the sensor wherever it has data
+    v = g.relationship("effector", "rock", t=times, per_time=True)
+    assert np.allclose(v.covariance[:, 0, 0], [1e-4, 1e-4, 1e-7, 1e-7])
+    assert np.allclose(v.translation[:, 0], 1.0 - times / 30 + np.array([0, 0, 0.001, 0.001]))
+    # per-time with a criterion: never the sensor beyond 28 s (say it saturates)
+    crit = g.relationship(
+        "effector", "rock", t=times, per_time=True,
+        accept=lambda d: (d.hops[0].edge.name != "proximity sensor") | (d.t <= 28.0),
+    )
+    assert np.allclose(crit.covariance[:, 0, 0], [1e-4, 1e-4, 1e-7, 1e-4])
+    with pytest.raises(gsv.NoAcceptableDerivationError, match="has data at t=5.0"):
+        g.relationship("effector", "rock", t=times, per_time=True,
+                       accept=lambda d: d.hops[0].edge.name == "proximity sensor")
+
+
+def test_latest_common_time_and_per_edge_latest():
+    g = gsv.BasisGSV("tf", gsv.Offset)
+    a = gsv.StateVariable("a", gsv.Offset)
+    b = gsv.StateVariable("b", gsv.Offset)
+    for t in (0.0, 1.0, 2.0, 3.0):
+        a.update(t, gsv.Offset(t))
+    for t in (0.5, 1.5):
+        b.update(t, gsv.Offset(10 * t))
+    g.add_edge("x", "y", a)
+    g.add_edge("y", "z", b)
+    g.add_edge("z", "w", gsv.Offset(100.0))
+    value, t = g.relationship_latest("x", "w")
+    assert t == 1.5  # tf2's Time(0): the latest time every edge has data
+    assert float(value.value) == pytest.approx(1.5 + 15.0 + 100.0)
+    value, stamps = g.relationship_latest("x", "w", per_edge=True)
+    assert stamps == (3.0, 1.5, None)  # each edge's own latest sample; None: constant
+    assert float(value.value) == pytest.approx(3.0 + 15.0 + 100.0)
+    d = g.derivation("x", "w", t=1.0)
+    assert d.latest_common_time() == 1.5
+    c = gsv.StateVariable("c", gsv.Offset)
+    c.update(10.0, gsv.Offset(0.0))
+    c.update(11.0, gsv.Offset(0.0))
+    g.add_edge("w", "v", c)
+    with pytest.raises(gsv.TimelineRangeError, match="no time in common"):
+        g.relationship_latest("x", "v")
+
+
+def test_time_travel_like_tf2():
+    """Where was the object seen by the camera at t1, relative to the camera at t2? Through the
+    odometry frame, assumed fixed."""
+    g = gsv.BasisGSV("tf", gsv.Transform)
+    base = gsv.StateVariable("odom->base", gsv.Transform)
+    for t in np.arange(0.0, 11.0):
+        base.update(t, gsv.Transform.from_components([t, 0.0, 0.0],
+                                                     Rotation.from_euler("z", 3 * t, degrees=True)))
+    g.add_edge("odom", "base", base)
+    g.add_edge("base", "camera", gsv.Transform.from_components([0.2, 0.0, 0.5]))
+    g.add_edge("camera", "object", gsv.Transform.from_components([2.0, 0.0, 0.0]))
+    got = g.relationship_across_times("camera", 8.0, "object", 3.0, fixed="odom")
+    expected = g.relationship("camera", "odom", t=8.0) @ g.relationship("odom", "object", t=3.0)
+    assert got.allclose(expected, atol=1e-12)
+    # the object was 2 m ahead of the camera at t=3; the robot drove 5 m and turned 15° since
+    T_odom_cam3 = g.relationship("odom", "camera", t=3.0)
+    p_odom = T_odom_cam3.apply([2.0, 0.0, 0.0])
+    assert np.allclose(got.translation, g.relationship("camera", "odom", t=8.0).apply(p_odom))
+
+
+def test_time_required_and_out_of_range_in_queries():
+    g = approach()
+    with pytest.raises(gsv.TimeRequiredError, match="pass t="):
+        g.relationship("effector", "rock")
+    with pytest.raises(gsv.TimelineForwardError, match="after its coverage"):
+        g.relationship("effector", "rock", t=40.0)
+    with pytest.raises(gsv.InvalidTimeError):
+        g.relationship("effector", "rock", t=np.nan)
+
+
+def test_time_helpers_against_astropy():
+    time = pytest.importorskip("astropy.time")
+    import gsv.time as gt
+
+    iso = ["2026-12-12T07:00:00.123456Z", "2016-12-31T23:59:60.5Z", "1977-09-05T12:56:00Z",
+           "2000-01-01T11:58:55.816Z"]
+    et = gt.from_iso(iso)
+    ref = time.Time([s.rstrip("Z") for s in iso], scale="utc")
+    assert np.allclose(et, gt.from_astropy(ref), atol=1e-6, rtol=0)
+    assert abs(et[3]) < 1e-3  # J2000 TDB
+    assert gt.to_iso(et[0]) == iso[0]
+    assert gt.to_iso(et[1]) == "2016-12-31T23:59:60.500000Z"  # the leap second survives
+    assert np.allclose(gt.from_astropy(gt.to_astropy(et)), et, atol=1e-6)
+    with pytest.raises(gsv.InvalidTimeError, match="ISO-8601"):
+        gt.from_iso("12/12/2026")

@@ -1,0 +1,436 @@
+"""Timelines and state variables: interpolation against tf2, every timeline kind, batch queries."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+import gsv
+from gsv.timelines import (
+    ChebyshevTimeline,
+    ConstantRateRotation,
+    ConstantTimeline,
+    DerivedStateVariable,
+    KeplerConic,
+    PiecewiseTimeline,
+    PolynomialTimeline,
+    ProxyStateVariable,
+    SampledTimeline,
+)
+
+FIXTURES = Path(__file__).resolve().parent / "fixtures"
+SYSTEM_PYTHON = "/usr/bin/python3"
+MU_MARS = 4.282837e13
+
+
+def has_system_tf2() -> bool:
+    try:
+        return subprocess.run(
+            [SYSTEM_PYTHON, "-c", "import tf2_py, rospy, geometry_msgs.msg"],
+            capture_output=True, timeout=60,
+        ).returncode == 0
+    except (OSError, subprocess.SubprocessError):
+        return False
+
+
+def chain_from_reference(data) -> gsv.BasisGSV:
+    g = gsv.BasisGSV("tf", gsv.Transform)
+    for e in data["edges"]:
+        sv = gsv.StateVariable(f"{e['frm']}->{e['to']}", gsv.Transform)
+        for s in e["samples"]:
+            sv.update(s["ns"] * 1e-9, gsv.Transform.from_components(s["translation"], s["quat"]))
+        g.add_edge(e["frm"], e["to"], sv)
+    return g
+
+
+def compare_with_tf2(data):
+    g = chain_from_reference(data)
+    times = np.array([q["ns"] for q in data["lookups"]]) * 1e-9
+    got = g.relationship("f0", "f10", t=times)
+    exp_t = np.array([q["translation"] for q in data["lookups"]])
+    exp_r = Rotation.from_quat([q["quat"] for q in data["lookups"]]).as_matrix()
+    assert got.shape == (1000,)
+    assert np.max(np.abs(got.translation - exp_t)) < 1e-9
+    assert np.max(np.abs(got.as_matrix()[:, :3, :3] - exp_r)) < 1e-9
+
+
+def test_interpolation_equals_tf2_fixture():
+    """Values generated with tf2's BufferCore (tests/fixtures/tf2_reference.py) at 1000 random
+    times over a 10-edge chain; gsv agrees to 1e-9."""
+    compare_with_tf2(json.loads((FIXTURES / "tf2_chain10.json").read_text()))
+
+
+@pytest.mark.skipif(not has_system_tf2(), reason="Debian python3-tf2 not installed")
+def test_interpolation_equals_tf2_live():
+    out = subprocess.run(
+        [SYSTEM_PYTHON, str(FIXTURES / "tf2_reference.py")], capture_output=True, text=True,
+        check=True, timeout=300,
+    )
+    compare_with_tf2(json.loads(out.stdout))
+
+
+# ---------------------------------------------------------------------- every timeline kind
+
+
+def _transform_samples(n=8, seed=0, rates=False):
+    rng = np.random.default_rng(seed)
+    times = np.sort(rng.uniform(0, 10, n))
+    vals = []
+    for _ in range(n):
+        kw = {}
+        if rates:
+            kw = {"velocity": rng.normal(size=3), "angular_velocity": rng.normal(size=3) * 0.3}
+        vals.append(gsv.Transform.from_components(
+            rng.normal(size=3), Rotation.random(rng=rng), np.eye(6) * rng.uniform(0.01, 0.1),
+            **kw))
+    return times, vals
+
+
+def sampled(interpolation, rates=False):
+    tl = SampledTimeline(gsv.Transform, interpolation=interpolation)
+    for t, v in zip(*_transform_samples(rates=rates), strict=True):
+        tl.append(t, v)
+    return tl
+
+
+def _cheb():
+    rng = np.random.default_rng(3)
+    return ChebyshevTimeline(gsv.Transform, 0.0, 2.0, rng.normal(size=(5, 7, 3)) * 1e3)
+
+
+def _kinds():
+    rng = np.random.default_rng(9)
+    conic = KeplerConic([3.6e6, 1e5, 0.0], [100.0, 3300.0, 500.0], 0.0, MU_MARS)
+    hyper = KeplerConic([3.6e6, 1e5, 0.0], [100.0, 6000.0, 500.0], 0.0, MU_MARS)
+    poly = PolynomialTimeline(gsv.Transform, rng.normal(size=(4, 3)), 1.0, start=0.0, end=10.0,
+                              rotation=Rotation.from_euler("x", 20, degrees=True))
+    poly_offset = PolynomialTimeline(gsv.Offset, [1e-3, 2e-6, 3e-9], 0.0, covariance=1e-8)
+    spin = ConstantRateRotation(Rotation.random(rng=rng), [0.0, 0.0, 7.088e-5], 0.0,
+                                translation=[1.0, 2.0, 3.0])
+    const = ConstantTimeline(gsv.Transform.from_components([1, 2, 3]), start=0.0, end=10.0)
+    piece = PiecewiseTimeline([
+        PolynomialTimeline(gsv.Transform, [[0, 0, 0], [1, 0, 0]], 0.0, start=0.0, end=4.0),
+        PolynomialTimeline(gsv.Transform, [[4, 0, 0], [0, 1, 0]], 4.0, start=4.0, end=10.0),
+    ])
+    predicted = SampledTimeline(gsv.Transform, prediction=conic)
+    for t, v in zip(*_transform_samples(), strict=True):
+        predicted.append(t - 20.0, v)  # estimates in [-20, -10], prediction beyond
+    base = gsv.StateVariable("prop", gsv.Offset)
+    for k in range(11):
+        base.update(float(k), gsv.Offset(100.0 - 3 * k, 0.01))
+    derived = DerivedStateVariable(
+        "com", gsv.Offset, [base], lambda t, m: gsv.Offset._new(m.params * 0.01, None)
+    )
+    return {
+        "linear": sampled("linear"),
+        "hold": sampled("hold"),
+        "hermite": sampled("hermite", rates=True),
+        "chebyshev": _cheb(),
+        "conic": conic,
+        "hyperbola": hyper,
+        "polynomial": poly,
+        "polynomial offset": poly_offset,
+        "constant rate": spin,
+        "constant": const,
+        "piecewise": piece,
+        "with prediction": predicted,
+        "derived": derived,
+    }
+
+
+@pytest.mark.parametrize("kind", list(_kinds()))
+def test_batch_equals_scalar_queries(kind):
+    tl = _kinds()[kind]
+    lo, hi = tl.coverage
+    lo, hi = max(lo, -20.0), min(hi, 10.0)
+    if kind == "with prediction":
+        hi = 15.0
+    times = np.random.default_rng(1).uniform(lo, hi, 50)
+    batch = tl.at(times)
+    assert batch.shape == (50,)
+    for i, t in enumerate(times):
+        one = tl.at(t)
+        assert one.shape == ()
+        assert np.array_equal(one.params, batch.params[i]), kind
+        assert np.array_equal(one.covariance, batch.covariance[i]), kind
+        if batch.derivative is not None:
+            assert np.array_equal(one.derivative, batch.derivative[i]), kind
+    # and a 2-D array of times keeps its shape
+    assert tl.at(times.reshape(5, 10)).shape == (5, 10)
+
+
+def test_prediction_answers_ahead_and_says_so():
+    tl = _kinds()["with prediction"]
+    last = tl.coverage[1]
+    times = np.array([tl.coverage[0], last, last + 1e-3, 3.0])
+    assert tl.predicted(times).tolist() == [False, False, True, True]
+    conic = tl.prediction
+    assert tl.at(3.0).allclose(conic.at(3.0).with_covariance(None), atol=1e-6)
+    sv = gsv.StateVariable("orbit", gsv.Transform, prediction=conic)
+    sv.update(-5.0, gsv.Transform.identity())
+    g = gsv.BasisGSV("nav", gsv.Transform)
+    g.add_edge("Mars", "sc", sv)
+    d = g.derivation("Mars", "sc", t=np.array([-5.0, 100.0]))
+    assert d.predicted.tolist() == [False, True]
+    assert g.derivation("Mars", "sc", t=-5.0).predicted is False
+    with pytest.raises(gsv.TimelineBackwardError):
+        sv.at(-6.0)
+
+
+def test_linear_interpolation_is_slerp_and_covariance_linear():
+    r0, r1 = Rotation.from_euler("z", 10, degrees=True), Rotation.from_euler("xz", [40, 100],
+                                                                              degrees=True)
+    tl = SampledTimeline(gsv.Transform)
+    tl.append(0.0, gsv.Transform.from_components([0, 0, 0], r0, np.eye(6) * 1.0))
+    tl.append(4.0, gsv.Transform.from_components([4, 8, 0], r1, np.eye(6) * 3.0))
+    v = tl.at(1.0)
+    from scipy.spatial.transform import Slerp
+    expected = Slerp([0, 4], Rotation.concatenate([r0, r1]))([1.0])
+    assert np.allclose(v.rotation.as_matrix(), expected.as_matrix()[0], atol=1e-14)
+    assert np.allclose(v.translation, [1, 2, 0])
+    assert np.allclose(v.covariance, np.eye(6) * 1.5)
+    # the interpolant's rate: constant velocity, constant angular velocity
+    assert np.allclose(v.velocity, [1, 2, 0])
+    rel = (r0.inv() * r1).as_rotvec()
+    assert np.allclose(v.angular_velocity, r0.apply(rel) / 4.0)
+
+
+def test_hold_interpolation_and_hold_extrapolation():
+    tl = SampledTimeline(gsv.Offset, interpolation="hold", extrapolation="hold")
+    tl.append(0.0, gsv.Offset(1.0))
+    tl.append(2.0, gsv.Offset(5.0))
+    assert np.allclose(tl.at([-1.0, 0.0, 1.9, 2.0, 7.0]).value, [1, 1, 1, 5, 5])
+    assert np.all(tl.at([-1.0, 7.0]).derivative == 0)
+
+
+def test_hermite_reproduces_a_cubic_exactly():
+    f = np.poly1d([0.5, -1.0, 2.0, 3.0])
+    df = f.deriv()
+    tl = SampledTimeline(gsv.Offset, interpolation="hermite")
+    for t in (0.0, 1.5, 4.0):
+        tl.append(t, gsv.Offset(f(t), rate=df(t)))
+    q = np.linspace(0, 4, 17)
+    v = tl.at(q)
+    assert np.allclose(v.value, f(q), atol=1e-12)
+    assert np.allclose(v.rate, df(q), atol=1e-12)
+
+
+def test_replace_policy_window_and_many_samples():
+    tl = SampledTimeline(gsv.Offset, on_duplicate="replace")
+    for t in (0.0, 1.0, 3.0):
+        tl.append(t, gsv.Offset(t))
+    tl.append(1.0, gsv.Offset(10.0))  # replace
+    tl.append(2.0, gsv.Offset(20.0))  # insert in order
+    assert tl.times.tolist() == [0.0, 1.0, 2.0, 3.0]
+    assert np.allclose(tl.at([1.0, 2.0]).value, [10.0, 20.0])
+    win = SampledTimeline(gsv.Offset, window=5.0)
+    for k in range(100):
+        win.append(float(k), gsv.Offset(float(k)))
+    assert win.coverage == (94.0, 99.0)
+    with pytest.raises(gsv.TimelineBackwardError):
+        win.at(90.0)
+    sv = gsv.StateVariable("clock", gsv.Offset)
+    n = 1_000_000
+    sv.update_many(np.arange(n, dtype=float), gsv.Offset(np.arange(n) * 2.0))
+    assert len(sv) == n
+    q = np.random.default_rng(0).uniform(0, n - 1, 100_000)
+    assert np.allclose(sv.at(q).value, 2 * q)
+    assert float(sv.latest().value) == 2 * (n - 1)
+
+
+def test_chebyshev_against_numpy_and_type3():
+    rng = np.random.default_rng(4)
+    coef = rng.normal(size=(3, 6, 3))
+    tl = ChebyshevTimeline(gsv.Transform, 100.0, 10.0, coef)
+    t = np.array([100.0, 104.2, 115.0, 129.9, 130.0])
+    v = tl.at(t)
+    for k, tk in enumerate(t):
+        r = min(int((tk - 100.0) // 10.0), 2)
+        tau = (tk - (100.0 + 10.0 * r + 5.0)) / 5.0
+        expect = [np.polynomial.chebyshev.chebval(tau, coef[r, :, j]) for j in range(3)]
+        dexp = [np.polynomial.chebyshev.chebval(
+            tau, np.polynomial.chebyshev.chebder(coef[r, :, j])) / 5.0 for j in range(3)]
+        assert np.allclose(v.translation[k], expect, atol=1e-12)
+        assert np.allclose(v.velocity[k], dexp, atol=1e-12)
+    vcoef = rng.normal(size=(3, 4, 3))
+    t3 = ChebyshevTimeline(gsv.Transform, 100.0, 10.0, coef, velocity_coefficients=vcoef)
+    tau = (104.2 - 105.0) / 5.0
+    assert np.allclose(t3.at(104.2).velocity,
+                       [np.polynomial.chebyshev.chebval(tau, vcoef[0, :, j]) for j in range(3)])
+
+
+def test_chebyshev_against_jplephem_de421():
+    """Load the Earth-Moon barycenter relative to the Solar System barycenter from JPL's DE421
+    (the de421 package, jplephem's format) record for record; compare with jplephem."""
+    de421 = pytest.importorskip("de421")
+    jplephem = pytest.importorskip("jplephem")
+    eph = jplephem.Ephemeris(de421)
+    coefficients = eph.load("earthmoon")  # (records, 3, n) km, records of equal length
+    n_rec = coefficients.shape[0]
+    span_days = eph.jomega - eph.jalpha
+    init = (eph.jalpha - 2451545.0) * 86400.0
+    intlen = span_days / n_rec * 86400.0
+    coef = np.transpose(coefficients, (0, 2, 1))
+    tl = ChebyshevTimeline(gsv.Transform, init, intlen, coef, position_scale=1000.0,
+                           name="EMB wrt SSB (DE421)")
+    et = np.linspace(-3e8, 6e8, 300)  # 1990 to 2019
+    v = tl.at(et)
+    pos, vel = eph.position_and_velocity("earthmoon", np.full(et.shape, 2451545.0), et / 86400.0)
+    # jplephem forms its record offset in days from 1900 (~36 552 d), which resolves 6.3e-7 s:
+    # 1.9 cm of the barycenter's 30 km/s. The bound is the reference's time resolution; against
+    # numpy's chebval (test above) gsv agrees to 1e-12.
+    assert np.max(np.abs(v.translation - pos.T * 1000.0)) < 0.05
+    assert np.max(np.abs(v.velocity - vel.T * 1000.0 / 86400.0)) < 1e-8
+
+
+def test_conic_against_spice():
+    sp = pytest.importorskip("spiceypy")
+    el = np.array([3.7e6, 0.2, 0.4, 1.1, 0.7, 0.3, 50.0, MU_MARS])
+    tl = KeplerConic.from_elements(el)
+    times = np.array([50.0, 500.0, 5000.0, -3000.0, 1e6])
+    v = tl.at(times)
+    for k, t in enumerate(times):
+        s = sp.conics(el, t)
+        assert np.allclose(v.translation[k], s[:3], atol=1e-5)
+        assert np.allclose(v.velocity[k], s[3:], atol=1e-8)
+    hyper = np.array([3.7e6, 1.8, 0.4, 1.1, 0.7, 0.3, 50.0, MU_MARS])
+    s = sp.conics(hyper, 4000.0)
+    assert np.allclose(KeplerConic.from_elements(hyper).at(4000.0).translation, s[:3], atol=1e-5)
+    r0 = np.array([3.7e6, 0.0, 0.0])
+    v0 = np.array([0.0, np.sqrt(2 * MU_MARS / 3.7e6), 0.0])  # parabola
+    s = sp.prop2b(MU_MARS, np.r_[r0, v0], 2000.0)
+    p = KeplerConic.from_state(r0, v0, 0.0, MU_MARS).at(2000.0)
+    assert np.allclose(p.translation, s[:3], atol=1e-5)
+    assert np.allclose(p.velocity, s[3:], atol=1e-8)
+    with pytest.raises(gsv.InvalidValueError, match="parabolic"):
+        KeplerConic.from_elements([3.7e6, 1.0, 0, 0, 0, 0, 0, MU_MARS])
+
+
+def test_constant_rate_rotation():
+    w = np.array([0.0, 0.0, 0.1])
+    tl = ConstantRateRotation(Rotation.identity(), w, 0.0, translation=[1.0, 0.0, 0.0])
+    v = tl.at(np.pi / 0.2)  # a quarter turn
+    assert np.allclose(v.rotation.as_matrix(), Rotation.from_euler("z", 90, degrees=True)
+                       .as_matrix(), atol=1e-12)
+    assert np.allclose(v.angular_velocity, w) and np.allclose(v.velocity, 0)
+
+
+def test_piecewise_gap_raises():
+    tl = PiecewiseTimeline([
+        ConstantTimeline(gsv.Offset(1.0), start=0.0, end=1.0, name="a"),
+        ConstantTimeline(gsv.Offset(2.0), start=2.0, end=3.0, name="b"),
+    ])
+    assert np.allclose(tl.at([0.5, 2.5]).value, [1.0, 2.0])
+    with pytest.raises(gsv.TimelineRangeError, match="gap between pieces 'a'"):
+        tl.at(1.5)
+    with pytest.raises(ValueError, match="overlap"):
+        PiecewiseTimeline([ConstantTimeline(gsv.Offset(1.0), start=0.0, end=2.0),
+                           ConstantTimeline(gsv.Offset(1.0), start=1.0, end=3.0)])
+
+
+# ---------------------------------------------------------------------- roles
+
+
+def test_basis_writer_token():
+    sv = gsv.StateVariable("attitude", gsv.Transform)
+    sv.update(0.0, gsv.Transform.identity())  # open until claimed
+    w = sv.claim_writer("attitude estimator")
+    w.update(1.0, gsv.Transform.identity())
+    with pytest.raises(gsv.WriteAccessError, match="written only by estimator 'attitude est"):
+        sv.update(2.0, gsv.Transform.identity())
+    with pytest.raises(gsv.WriteAccessError, match="already has a writer"):
+        sv.claim_writer("rogue")
+    assert len(sv) == 2 and sv.writer == "attitude estimator"
+
+
+def test_proxy_replication():
+    basis = gsv.StateVariable("rover.location", gsv.Transform)
+    rng = np.random.default_rng(2)
+    for k in range(5):
+        basis.update(float(k), gsv.Transform.from_components(rng.normal(size=3),
+                                                             covariance=np.eye(6) * 0.1))
+    proxy = ProxyStateVariable("rover.location", gsv.Transform, source="rover")
+    with pytest.raises(gsv.WriteAccessError, match="read-only copy"):
+        proxy.update(9.0, gsv.Transform.identity())
+    first = basis.replication_batch(0)
+    assert proxy.receive(first) == 5
+    for k in range(5, 8):
+        basis.update(float(k), gsv.Transform.from_components(rng.normal(size=3)))
+    late = basis.replication_batch(7)  # made for a proxy that already had 7
+    with pytest.raises(gsv.InvalidTimeError, match="replication gap"):
+        proxy.receive(late)
+    assert proxy.receive(basis.replication_batch(proxy.received)) == 3
+    assert proxy.receive(basis.replication_batch(0)) == 0  # already applied
+    q = np.linspace(0, 7, 29)
+    assert proxy.at(q).allclose(basis.at(q), atol=0)
+
+
+def test_derived_state_variable_and_cycles():
+    dry = gsv.StateVariable("dry com", gsv.Offset)
+    dry.update(0.0, gsv.Offset(1.20))
+    dry.update(100.0, gsv.Offset(1.20))
+    prop = gsv.StateVariable("propellant mass", gsv.Offset)
+    prop.update(0.0, gsv.Offset(300.0))
+    prop.update(100.0, gsv.Offset(100.0))
+
+    def com(t, d, p):  # centre-of-mass offset: dry part shifted by the propellant's lever arm
+        m_dry = 500.0
+        return gsv.Offset._new((d.params * m_dry + p.params * 0.8) / (m_dry + p.params), None)
+
+    c = DerivedStateVariable("com offset", gsv.Offset, [dry, prop], com)
+    assert float(c.at(0.0).value) == pytest.approx((1.2 * 500 + 300 * 0.8) / 800)
+    v0 = c.version
+    prop.update(200.0, gsv.Offset(50.0))
+    assert c.version > v0
+    with pytest.raises(gsv.WriteAccessError):
+        c.update(1.0, gsv.Offset(1.0))
+    c2 = DerivedStateVariable("c2", gsv.Offset, [c], lambda t, x: x)
+    with pytest.raises(gsv.TopologyError, match="cycle"):
+        c.set_inputs([dry, c2])
+    assert c.inputs == (dry, prop)
+
+
+def test_bad_time_inputs():
+    sv = gsv.StateVariable("x", gsv.Transform)
+    with pytest.raises(gsv.InvalidTimeError, match="finite"):
+        sv.update(float("nan"), gsv.Transform.identity())
+    with pytest.raises(gsv.InvalidTimeError, match="string"):
+        sv.update("2026-01-01", gsv.Transform.identity())
+    sv.update(1.0, gsv.Transform.identity())
+    with pytest.raises(gsv.InvalidTimeError, match="strictly increasing"):
+        sv.update(0.5, gsv.Transform.identity())
+    with pytest.raises(gsv.InvalidTimeError, match="strictly increasing"):
+        sv.update(1.0, gsv.Transform.identity())
+    with pytest.raises(gsv.InvalidRelationshipError, match="holds Transform values; got Link"):
+        sv.update(2.0, gsv.Link(1.0))
+    sv.update(2.0, gsv.Transform.identity())
+    with pytest.raises(gsv.TimelineBackwardError,
+                       match=r"StateVariable 'x': t=0\.0 is before its coverage \[1\.0, 2\.0\]"):
+        sv.at(0.0)
+    with pytest.raises(gsv.TimelineForwardError, match=r"t=3\.5 is after its coverage"):
+        sv.at(3.5)
+    with pytest.raises(gsv.InvalidTimeError):
+        sv.at([1.5, np.nan])
+    h = SampledTimeline(gsv.Transform, interpolation="hermite")
+    with pytest.raises(gsv.InvalidRelationshipError, match="needs each sample's rate"):
+        h.append(0.0, gsv.Transform.identity())
+    assert len(sv) == 2
+
+
+def test_edges_accept_timelines_and_see_updates():
+    g = gsv.BasisGSV("g", gsv.Offset)
+    sv = gsv.StateVariable("v", gsv.Offset)
+    sv.update(0.0, gsv.Offset(1.0))
+    sv.update(1.0, gsv.Offset(2.0))
+    g.add_edge("A", "B", sv)
+    g.add_edge("B", "C", PolynomialTimeline(gsv.Offset, [0.0, 1.0], 0.0))
+    assert float(g.relationship("A", "C", t=0.5).value) == pytest.approx(2.0)
+    sv.update(2.0, gsv.Offset(3.0))
+    assert float(g.relationship("A", "C", t=2.0).value) == pytest.approx(5.0)
+    with pytest.raises(gsv.InvalidRelationshipError, match="timeline"):
+        g.add_edge("C", "D", PolynomialTimeline(gsv.Transform, [[0, 0, 0]], 0.0))
