@@ -140,13 +140,16 @@ def test_pose2d_user_type_in_a_gsv():
         g.add_edge("map", "x", gsv.Offset(1.0))
 
 
-@pytest.mark.parametrize("script", ["rover_arm.py", "voltage.py", "pose2d.py"])
+@pytest.mark.parametrize("script", ["rover_arm.py", "voltage.py", "pose2d.py", "rover_traverse.py",
+                                    "interplanetary.py"])
 def test_example_scripts_run(script):
     out = subprocess.run(
         [sys.executable, str(ROOT / "examples" / script)], capture_output=True, text=True,
         check=True,
     )
-    assert "→" in out.stdout
+    expected = {"rover_arm.py": "Chosen:", "voltage.py": "±", "pose2d.py": "covariance",
+                "rover_traverse.py": "1000 waypoints", "interplanetary.py": "wrt Mars"}
+    assert expected[script] in out.stdout
 
 
 def test_demo_output_names_the_choice_and_why():
