@@ -1,8 +1,8 @@
 """gsv benchmarks against its peers, measured in the same run (`make bench`).
 
-Each row: median time per call over several repeats, for gsv and each peer, and the ratio
-peer / gsv (above 1: gsv is faster). Results are printed and saved as JSON under
-benchmarks/results/ with a description of the machine.
+Each case prints the median time per call for gsv and each peer, and the ratio peer / gsv
+(above 1: gsv is faster). Results are saved as JSON under benchmarks/results/ with a description
+of the machine. tf2 runs under the system python3 (Debian python3-tf2) in a subprocess.
 """
 
 from __future__ import annotations
@@ -12,68 +12,166 @@ import os
 import platform
 import subprocess
 import sys
+import tempfile
 import timeit
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 import gsv
 
 HERE = Path(__file__).resolve().parent
 REPEATS = 7
 SYSTEM_PYTHON = "/usr/bin/python3"
+N_TIMES = 100_000
 
 
-def median_per_call(fn, number: int) -> float:
-    times = timeit.repeat(fn, number=number, repeat=REPEATS)
+def median_per_call(fn, number: int, repeats: int = REPEATS) -> float:
+    times = timeit.repeat(fn, number=number, repeat=repeats)
     return sorted(times)[len(times) // 2] / number
 
 
+def run_tf2(case: str, data: Path | None = None) -> dict | None:
+    cmd = [SYSTEM_PYTHON, str(HERE / "peer_tf2.py"), case, str(REPEATS)]
+    if data is not None:
+        cmd.append(str(data))
+    try:
+        out = subprocess.run(cmd, capture_output=True, text=True, check=True, timeout=900)
+    except (OSError, subprocess.SubprocessError) as exc:
+        print(f"  tf2 peer unavailable ({exc}); run benchmarks/setup_peers.sh", file=sys.stderr)
+        return None
+    res: dict = json.loads(out.stdout)
+    return res
+
+
+def table(title: str, rows: list[tuple[str, float | None, str]], ref: float) -> None:
+    print(f"\n{title}\n")
+    print(f"  {'implementation':58s} {'median':>12s} {'peer/gsv':>9s}")
+    for name, t, note in rows:
+        if t is None:
+            print(f"  {name:58s} {'skipped':>12s}")
+            continue
+        unit = f"{t * 1e6:9.2f} µs" if t < 1e-2 else f"{t * 1e3:9.2f} ms"
+        print(f"  {name:58s} {unit:>12s} {t / ref:8.2f}x {note}")
+
+
+# ---------------------------------------------------------------------- case 1: constant chain
+
+
 def chain_values() -> list[gsv.Transform]:
-    # The same values as peer_tf2.py: translation (0.1 (i + 1), 0.05, 0), ~5.7° about z.
     q = np.array([0.0, 0.0, 0.0499792, 0.9987503])
     q /= np.linalg.norm(q)
     return [gsv.Transform.from_components([0.1 * (i + 1), 0.05, 0.0], q) for i in range(10)]
 
 
-def bench_gsv_chain10() -> dict:
+def case_constant_chain() -> dict[str, Any]:
+    from pytransform3d.transform_manager import TransformManager
+
     g = gsv.BasisGSV("chain", gsv.Transform)
     for i, t in enumerate(chain_values()):
         g.add_edge(f"f{i}", f"f{i + 1}", t)
-    result = g.relationship("f0", "f10")
+    ref = g.relationship("f0", "f10").translation
     d = g.derivation("f0", "f10")
-    return {
-        "query_s": median_per_call(lambda: g.relationship("f0", "f10"), 2000),
-        "evaluate_s": median_per_call(d.evaluate, 2000),
-        "translation": result.translation.tolist(),
-    }
+    gsv_q = median_per_call(lambda: g.relationship("f0", "f10"), 2000)
+    gsv_e = median_per_call(d.evaluate, 2000)
+    rows: list[tuple[str, float | None, str]] = [
+        ("gsv relationship() (path cached, compose at each query)", gsv_q, ""),
+        ("gsv Derivation.evaluate() (no search)", gsv_e, ""),
+    ]
+    tf2 = run_tf2("chain10")
+    note = "" if tf2 is None or np.allclose(tf2["translation"], ref, atol=1e-6) else "DIFFERS"
+    rows.append(("tf2 BufferCore.lookup_transform_core", tf2 and tf2["per_call_s"], note))
+    for check in (False, True):
+        tm = TransformManager(strict_check=check, check=check)
+        for i, t in enumerate(chain_values()):
+            tm.add_transform(f"f{i + 1}", f"f{i}", t.as_matrix())
+        ok = np.allclose(tm.get_transform("f10", "f0")[:3, 3], ref)
+        t_pt = median_per_call(lambda tm=tm: tm.get_transform("f10", "f0"), 500 if check else 2000)
+        label = "default checks" if check else "checks off"
+        rows.append((f"pytransform3d TransformManager ({label})", t_pt, "" if ok else "DIFFERS"))
+    table("10-edge chain of constant Transform edges, one query", rows, gsv_q)
+    return {"rows": rows}
 
 
-def bench_pytransform3d_chain10(check: bool) -> dict:
-    from pytransform3d.transform_manager import TransformManager
-
-    tm = TransformManager(strict_check=check, check=check)
-    for i, t in enumerate(chain_values()):
-        # T_fi_fi+1 maps points in f{i+1} into f{i}: pytransform3d's "f{i+1}" → "f{i}"
-        tm.add_transform(f"f{i + 1}", f"f{i}", t.as_matrix())
-    m = tm.get_transform("f10", "f0")
-    return {
-        "query_s": median_per_call(lambda: tm.get_transform("f10", "f0"), 500 if check else 2000),
-        "translation": m[:3, 3].tolist(),
-    }
+# ---------------------------------------------------------------------- cases 2-3: time-varying
 
 
-def bench_tf2_chain10() -> dict | None:
-    try:
-        out = subprocess.run(
-            [SYSTEM_PYTHON, str(HERE / "peer_tf2.py"), "chain10", str(REPEATS)],
-            capture_output=True, text=True, check=True, timeout=300,
-        )
-    except (OSError, subprocess.SubprocessError) as exc:
-        print(f"tf2 peer unavailable ({exc}); run benchmarks/setup_peers.sh", file=sys.stderr)
-        return None
-    res: dict = json.loads(out.stdout)
-    return res
+def time_varying_data(seed: int = 7, samples: int = 100) -> dict[str, Any]:
+    rng = np.random.default_rng(seed)
+    edges = []
+    for i in range(10):
+        ns = np.sort(rng.choice(np.arange(0, 100_000_000_000, 1000), samples, replace=False))
+        ns[0], ns[-1] = 0, 100_000_000_000
+        rot = Rotation.from_rotvec(np.cumsum(rng.normal(size=(samples, 3)) * 0.2, axis=0))
+        trans = np.cumsum(rng.normal(size=(samples, 3)) * 0.1, axis=0)
+        edges.append({"frm": f"f{i}", "to": f"f{i + 1}", "ns": ns.tolist(),
+                      "translation": trans.tolist(), "quat": rot.as_quat().tolist()})
+    query_ns = np.sort(rng.integers(1, 99_999_999_999, N_TIMES))
+    return {"edges": edges, "query_ns": query_ns.tolist()}
+
+
+def case_time_varying() -> dict[str, Any]:
+    from pytransform3d.transform_manager import NumpyTimeseriesTransform, TemporalTransformManager
+
+    data = time_varying_data()
+    g = gsv.BasisGSV("tv", gsv.Transform)
+    ttm = TemporalTransformManager()
+    for e in data["edges"]:
+        sv = gsv.StateVariable(f"{e['frm']}->{e['to']}", gsv.Transform)
+        t = np.array(e["ns"]) * 1e-9
+        sv.update_many(t, gsv.Transform.from_components(np.array(e["translation"]),
+                                                        np.array(e["quat"])))
+        g.add_edge(e["frm"], e["to"], sv)
+        q = np.array(e["quat"])
+        pqs = np.hstack([np.array(e["translation"]), q[:, 3:], q[:, :3]])  # (x,y,z,qw,qx,qy,qz)
+        ttm.add_transform(e["to"], e["frm"], NumpyTimeseriesTransform(t, pqs))
+    times = np.array(data["query_ns"]) * 1e-9
+    d = g.derivation("f0", "f10", t=float(times[0]))
+    state = {"i": 0}
+
+    def one() -> None:
+        i = state["i"]
+        state["i"] = (i + 1) % N_TIMES
+        g.relationship("f0", "f10", t=float(times[i]))
+
+    gsv_one = median_per_call(one, 2000)
+    gsv_eval_one = median_per_call(lambda: d.evaluate(float(times[state["i"]])), 2000)
+    gsv_all = median_per_call(lambda: d.evaluate(times), 1, 3)
+    first = d.evaluate(times[:5]).translation
+    with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
+        json.dump(data, f)
+        path = Path(f.name)
+    tf2 = run_tf2("chain10_tv", path)
+    path.unlink()
+    agrees = "" if tf2 is None or np.allclose(tf2["first"], first, atol=1e-9) else "DIFFERS"
+    pt_one = median_per_call(lambda: ttm.get_transform_at_time("f10", "f0", float(times[7])), 50)
+    pt_all = median_per_call(lambda: ttm.get_transform_at_time("f10", "f0", times), 1, 3)
+    # the numpy floor: composing ten precomputed (N, 4, 4) stacks
+    stacks = [g.edges[i].source.at(times).as_matrix() for i in range(10)]
+
+    def floor() -> None:
+        m = stacks[0]
+        for s in stacks[1:]:
+            m = m @ s
+    np_floor = median_per_call(floor, 1, 5)
+    rows1 = [
+        ("gsv relationship(t) (path cached)", gsv_one, ""),
+        ("gsv Derivation.evaluate(t)", gsv_eval_one, ""),
+        ("tf2 lookup_transform_core at a random time", tf2 and tf2["per_call_s"], agrees),
+        ("pytransform3d TemporalTransformManager (ScLERP)", pt_one, "other interpolation"),
+    ]
+    table("10-edge time-varying chain (100 samples per edge), one query at a random time",
+          rows1, gsv_one)
+    rows2 = [
+        ("gsv Derivation.evaluate(times), one call", gsv_all, ""),
+        ("tf2, a Python loop of lookups", tf2 and tf2["all_times_s"], agrees),
+        ("pytransform3d TemporalTransformManager, one call", pt_all, "other interpolation"),
+        ("numpy floor: compose ten precomputed (N, 4, 4) stacks", np_floor, ""),
+    ]
+    table(f"the same chain at {N_TIMES:,} times", rows2, gsv_all)
+    return {"single": rows1, "batch": rows2}
 
 
 def machine() -> dict:
@@ -88,33 +186,11 @@ def machine() -> dict:
 
 
 def main() -> None:
-    g = bench_gsv_chain10()
-    peers = {
-        "tf2 lookup_transform_core (C++, from Python)": bench_tf2_chain10(),
-        "pytransform3d TransformManager (checks off)": bench_pytransform3d_chain10(False),
-        "pytransform3d TransformManager (default checks)": bench_pytransform3d_chain10(True),
-    }
-    ref = np.array(g["translation"])
-    rows = [("gsv relationship() (search cached + compose)", g["query_s"]),
-            ("gsv Derivation.evaluate() (no search)", g["evaluate_s"])]
-    print("\n10-edge chain of constant Transform edges, one query (median per call)\n")
-    print(f"{'implementation':52s} {'time':>10s} {'peer/gsv query':>15s} {'peer/gsv eval':>14s}")
-    for name, t in rows:
-        print(f"{name:52s} {t * 1e6:8.2f} µs")
-    results = {"case": "chain10_constant_one_query", "gsv": g, "peers": {}, "machine": machine()}
-    for name, res in peers.items():
-        if res is None:
-            print(f"{name:52s} {'skipped':>10s}")
-            continue
-        same = np.allclose(res["translation"], ref, atol=1e-6)
-        t = res["per_call_s"] if "per_call_s" in res else res["query_s"]
-        print(
-            f"{name:52s} {t * 1e6:8.2f} µs {t / g['query_s']:14.2f}x {t / g['evaluate_s']:13.2f}x"
-            + ("" if same else "  (RESULT DIFFERS)")
-        )
-        results["peers"][name] = {"per_call_s": t, "agrees": bool(same)}
-    out = HERE / "results" / "chain10.json"
-    out.write_text(json.dumps(results, indent=2) + "\n")
+    results = {"machine": machine()}
+    results["chain10_constant"] = case_constant_chain()
+    results["chain10_time_varying"] = case_time_varying()
+    out = HERE / "results" / "latest.json"
+    out.write_text(json.dumps(results, indent=2, default=str) + "\n")
     print(f"\nratio > 1: gsv faster. Saved {out.relative_to(HERE.parent)}")
 
 

@@ -81,7 +81,9 @@ def evaluate_hops(
     need_rate = any(s._rate is not None for s in stored) and all(
         s._rate is not None or h.edge.is_constant for h, s in zip(hops, stored, strict=True)
     )
-    if need_cov or need_rate:
+    if need_rate and not need_cov and cls.left_jacobian_is_identity:
+        rate = _path_rate(cls, hops, stored, factors, prefix)
+    elif need_cov or need_rate:
         jac = _path_jacobians(cls, hops, stored, factors, prefix)
         if need_cov:
             cov = _covariance(cls, jac, stored, pair_deps, result)
@@ -153,6 +155,26 @@ def _batch(cls: type[Relationship], p: FloatArray) -> tuple[int, ...]:
 
 def _mv(m: FloatArray, v: FloatArray) -> FloatArray:
     out: FloatArray = (m @ v[..., None])[..., 0]
+    return out
+
+
+def _path_rate(
+    cls: type[Relationship],
+    hops: tuple[Hop, ...],
+    stored: list[Relationship],
+    factors: list[FloatArray],
+    prefix: list[FloatArray],
+) -> FloatArray:
+    """Σ_i J_i η_i when d(a@b)/da = I: each hop's rate transported by its prefix."""
+    total: FloatArray | None = None
+    for i, (h, s) in enumerate(zip(hops, stored, strict=True)):
+        if s._rate is None:
+            continue
+        eta = s._rate if h.forward else cls.transport_inverse(s._params, s._rate)
+        moved = eta if i == 0 else cls.transport(prefix[i - 1], factors[i], eta)
+        total = moved if total is None else total + moved
+    assert total is not None
+    out: FloatArray = np.broadcast_to(total, _batch(cls, prefix[-1]) + (cls.dof,)).copy()
     return out
 
 

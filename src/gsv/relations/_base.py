@@ -156,6 +156,38 @@ class Relationship:
         return out
 
     @classmethod
+    def interval_data(cls, a: FloatArray, b: FloatArray) -> FloatArray | None:
+        """Data about the interval between consecutive samples that interpolation reuses (computed
+        once per interval by sampled timelines); default None."""
+        return None
+
+    @classmethod
+    def interpolate_interval(
+        cls,
+        a: FloatArray,
+        b: FloatArray,
+        data: FloatArray | None,
+        s: FloatArray,
+        dt: FloatArray,
+    ) -> tuple[FloatArray, FloatArray]:
+        """``(params, tangent rate)`` of the linear interpolant at fraction ``s``."""
+        return cls.interpolate_params(a, b, s), cls.interpolation_derivative(a, b, s, dt)
+
+    @classmethod
+    def transport(cls, before: FloatArray, factor: FloatArray, v: FloatArray) -> FloatArray:
+        """``Jb v``: how a tangent vector ``v`` of ``factor`` moves ``before @ factor``."""
+        return _mv(cls.compose_jacobians(before, factor)[1], v)
+
+    @classmethod
+    def transport_inverse(cls, a: FloatArray, v: FloatArray) -> FloatArray:
+        """``Ji v``: how a tangent vector ``v`` of ``a`` moves ``a.inv()``."""
+        return _mv(cls.inverse_jacobian(a), v)
+
+    #: True when d(a @ b)/da is the identity (left-perturbation Lie groups, additive types):
+    #: derivations then transport rates with ``transport`` alone.
+    left_jacobian_is_identity: ClassVar[bool] = False
+
+    @classmethod
     def hermite_params(
         cls,
         a: FloatArray,

@@ -38,6 +38,17 @@ class Offset(Relationship):
         out: FloatArray = -a
         return out
 
+    left_jacobian_is_identity = True
+
+    @classmethod
+    def transport(cls, before: FloatArray, factor: FloatArray, v: FloatArray) -> FloatArray:
+        return v
+
+    @classmethod
+    def transport_inverse(cls, a: FloatArray, v: FloatArray) -> FloatArray:
+        out: FloatArray = -v
+        return out
+
     @classmethod
     def compose_jacobians(cls, a: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
         one = np.ones(np.broadcast_shapes(a.shape[:-1], b.shape[:-1]) + (1, 1))

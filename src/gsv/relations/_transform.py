@@ -115,6 +115,55 @@ class Transform(Relationship):
         pos = a[..., :3, 3] + s[..., None] * (b[..., :3, 3] - a[..., :3, 3])
         return np.concatenate([v - np.cross(w, pos), w], axis=-1)
 
+    left_jacobian_is_identity = True
+
+    @classmethod
+    def interval_data(cls, a: FloatArray, b: FloatArray) -> FloatArray:
+        """Rotation vector from sample a's attitude to b's, in a's axes: Log(C_aᵀ C_b)."""
+        return _se3.so3_log(np.swapaxes(a[..., :3, :3], -1, -2) @ b[..., :3, :3])
+
+    @classmethod
+    def interpolate_interval(
+        cls,
+        a: FloatArray,
+        b: FloatArray,
+        data: FloatArray | None,
+        s: FloatArray,
+        dt: FloatArray,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Linear translation and slerp rotation (as tf2), with the interpolant's exact rate."""
+        phi = cls.interval_data(a, b) if data is None else data
+        w_s = s[..., None]
+        ca = a[..., :3, :3]
+        out = np.empty(np.broadcast_shapes(a.shape, b.shape, s.shape + (4, 4)))
+        out[..., :3, :3] = ca @ _se3.so3_exp(w_s * phi)
+        pos = a[..., :3, 3] + w_s * (b[..., :3, 3] - a[..., :3, 3])
+        out[..., :3, 3] = pos
+        out[..., 3, :3] = 0.0
+        out[..., 3, 3] = 1.0
+        h = dt[..., None]
+        w = np.einsum("...ij,...j->...i", ca, phi) / h
+        v = (b[..., :3, 3] - a[..., :3, 3]) / h
+        return out, np.concatenate([v - np.cross(w, pos), w], axis=-1)
+
+    @classmethod
+    def transport(cls, before: FloatArray, factor: FloatArray, v: FloatArray) -> FloatArray:
+        """``Ad(before) v`` without forming 6x6 matrices."""
+        c = before[..., :3, :3]
+        t = before[..., :3, 3]
+        rho = np.einsum("...ij,...j->...i", c, v[..., :3])
+        phi = np.einsum("...ij,...j->...i", c, v[..., 3:])
+        return np.concatenate([rho + np.cross(t, phi), phi], axis=-1)
+
+    @classmethod
+    def transport_inverse(cls, a: FloatArray, v: FloatArray) -> FloatArray:
+        """``-Ad(a⁻¹) v``."""
+        ct = np.swapaxes(a[..., :3, :3], -1, -2)
+        t_inv = -np.einsum("...ij,...j->...i", ct, a[..., :3, 3])
+        rho = np.einsum("...ij,...j->...i", ct, v[..., :3])
+        phi = np.einsum("...ij,...j->...i", ct, v[..., 3:])
+        return -np.concatenate([rho + np.cross(t_inv, phi), phi], axis=-1)
+
     @classmethod
     def hermite_params(
         cls,

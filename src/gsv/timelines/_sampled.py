@@ -84,6 +84,10 @@ class SampledTimeline(Timeline):
         self._rate: FloatArray | None = None
         self._seqs = np.zeros(cap, dtype=np.int64)  # replication sequence number per sample
         self._counter = 0
+        # per-interval interpolation data (Transform: the relative rotation vector), computed
+        # lazily once per interval; valid for intervals starting below _iv_upto
+        self._iv: FloatArray | None = None
+        self._iv_upto = 0
 
     # ------------------------------------------------------------------ writing
     def extend(self, times: Any, values: Relationship) -> None:
@@ -238,10 +242,12 @@ class SampledTimeline(Timeline):
         seqs[:n] = self._seqs[sl]
         self._times, self._params, self._seqs = times, params, seqs
         self._lo, self._hi = 0, n
+        self._iv, self._iv_upto = None, 0
 
     def _replace_or_insert(self, tf: float, value: Relationship) -> None:
         times = self._times[self._lo : self._hi]
         j = int(np.searchsorted(times, tf))
+        self._iv, self._iv_upto = None, 0
         if j < len(times) and times[j] == tf:
             self._store(self._lo + j, tf, value)
             return
@@ -359,13 +365,31 @@ class SampledTimeline(Timeline):
             assert rates is not None
             p, r = cls.hermite_params(a, b, rates[i], rates[i + 1], s, dt)
         else:
-            p = cls.interpolate_params(a, b, s)
-            r = cls.interpolation_derivative(a, b, s, dt)
+            p, r = cls.interpolate_interval(a, b, self._interval_data(i), s, dt)
         c = None
         if cov is not None:
             w = s[..., None, None]
             c = cov[i] + w * (cov[i + 1] - cov[i])
         return cls._new(np.ascontiguousarray(p), c, True, np.ascontiguousarray(r))
+
+
+    def _interval_data(self, i: np.ndarray[Any, np.dtype[np.intp]]) -> FloatArray | None:
+        """Interpolation data of intervals ``i`` (relative to the live samples), cached."""
+        cls = self.relation_type
+        lo, hi = self._lo, self._hi
+        start = max(self._iv_upto, lo)
+        if start < hi - 1:
+            fresh = cls.interval_data(self._params[start : hi - 1], self._params[start + 1 : hi])
+            if fresh is None:
+                return None
+            if self._iv is None or self._iv.shape[0] != len(self._times):
+                self._iv = np.zeros((len(self._times), *fresh.shape[1:]))
+            self._iv[start : hi - 1] = fresh
+            self._iv_upto = hi - 1
+        if self._iv is None:
+            return None
+        out: FloatArray = self._iv[lo + i]
+        return out
 
 
 def _first(tt: FloatArray) -> float:
