@@ -22,7 +22,8 @@ def _msg(frm, to, t, q, stamp=None):
     if stamp is not None:
         m.header.stamp = rospy.Time(0, stamp)
     m.transform.translation.x, m.transform.translation.y, m.transform.translation.z = t
-    m.transform.rotation.x, m.transform.rotation.y, m.transform.rotation.z, m.transform.rotation.w = q
+    r = m.transform.rotation
+    r.x, r.y, r.z, r.w = q
     return m
 
 
@@ -55,7 +56,7 @@ def chain10_tv(repeats, data_path):
         data = json.load(f)
     buf = tf2_py.BufferCore(rospy.Duration(1e6))
     for e in data["edges"]:
-        for ns, t, q in zip(e["ns"], e["translation"], e["quat"]):
+        for ns, t, q in zip(e["ns"], e["translation"], e["quat"], strict=True):
             buf.set_transform(_msg(e["frm"], e["to"], t, q, ns), "bench")
     stamps = [rospy.Time(0, ns) for ns in data["query_ns"]]
     n = len(stamps)
