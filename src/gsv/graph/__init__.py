@@ -1,19 +1,45 @@
 """Graphs of relationships and derivations along their paths."""
 
+from ._analysis import (
+    Budget,
+    BudgetTerm,
+    ConsistencyReport,
+    Fusion,
+    Residual,
+    budget,
+    compare,
+    consistency_report,
+    fundamental_cycles,
+    fuse,
+)
 from ._derivation import Derivation, most_certain
 from ._edge import Edge, Hop
 from ._gsv import DEFAULT_MAX_PATHS, GSV, BasisGSV, CompositeGSV, Derivations
+from ._points import Point, Tensor, Vector
 from ._search import shortest_path, simple_paths
 
 __all__ = [
     "DEFAULT_MAX_PATHS",
     "GSV",
     "BasisGSV",
+    "Budget",
+    "BudgetTerm",
     "CompositeGSV",
+    "ConsistencyReport",
     "Derivation",
     "Derivations",
     "Edge",
+    "Fusion",
     "Hop",
+    "Point",
+    "Residual",
+    "Tensor",
+    "Vector",
+    "budget",
+    "compare",
+    "consistency_report",
+    "fundamental_cycles",
+    "fuse",
     "most_certain",
     "shortest_path",
     "simple_paths",

@@ -41,6 +41,9 @@ def evaluate_hops(
     deps: DependencyTable,
     predicted: list[np.ndarray[Any, np.dtype[np.bool_]]] | None = None,
     hop_times: tuple[float | None, ...] | None = None,
+    method: str = "first",
+    samples: int = 100_000,
+    seed: Any = None,
 ) -> Relationship:
     """Compose the hops at time ``t`` with first-order covariance propagation (see module doc).
     Where an edge answered from a prediction, its mask is appended to ``predicted``."""
@@ -49,12 +52,12 @@ def evaluate_hops(
         shape = () if t is None else np.shape(t)
         return cls.identity(shape)
     if hop_times is None:
-        samples = [h.edge.sample(t) for h in hops]
+        sampled = [h.edge.sample(t) for h in hops]
     else:
-        samples = [h.edge.sample(ht) for h, ht in zip(hops, hop_times, strict=True)]
-    stored = [s for s, _ in samples]
+        sampled = [h.edge.sample(ht) for h, ht in zip(hops, hop_times, strict=True)]
+    stored = [s for s, _ in sampled]
     if predicted is not None:
-        for _, p in samples:
+        for _, p in sampled:
             if p is not None:
                 predicted.append(p)
     factors = [
@@ -72,7 +75,7 @@ def evaluate_hops(
     for k in range(1, n):
         prefix.append(cls.compose_params(prefix[-1], factors[k]))
     result = prefix[-1]
-    pair_deps = _path_dependencies(hops, deps)
+    pair_deps = _path_dependencies(hops, deps, stored)
     cov: FloatArray | None = None
     rate: FloatArray | None = None
     need_cov = bool(pair_deps) or any(s._cov is not None for s in stored)
@@ -92,6 +95,8 @@ def evaluate_hops(
                 (_mv(j, s._rate) for j, s in zip(jac, stored, strict=True) if s._rate is not None),
                 start=np.zeros(_batch(cls, result) + (cls.dof,)),
             )
+    if method != "first":
+        cov = _other_method(cls, hops, stored, pair_deps, result, method, samples, seed)
     if not known or np.any(np.isnan(result)):
         mask = np.zeros(result.shape[: result.ndim - len(cls.param_shape)], dtype=bool)
         for s in stored:
@@ -128,17 +133,24 @@ def latest_common_time(hops: tuple[Hop, ...]) -> float | None:
 
 
 def _path_dependencies(
-    hops: tuple[Hop, ...], deps: DependencyTable
+    hops: tuple[Hop, ...], deps: DependencyTable, stored: list[Relationship] | None = None
 ) -> list[tuple[int, int, FloatArray]]:
-    """Cross-covariances between edges of the path: (i, j, C_ij) with i < j (hop indices)."""
-    if not deps:
-        return []
-    out = []
+    """Cross-covariances between the hops' edges: (i, j, C_ij) with i < j (hop indices). An edge
+    walked twice (a closed walk comparing two derivations) is perfectly correlated with itself:
+    its block is its own covariance."""
     ids = [h.edge.id for h in hops]
+    repeated = len(set(ids)) < len(ids)
+    if not deps and not repeated:
+        return []
+    out: list[tuple[int, int, FloatArray]] = []
     for i in range(len(ids)):
         for j in range(i + 1, len(ids)):
             a, b = ids[i], ids[j]
-            if a < b:
+            if a == b:
+                own = None if stored is None else stored[i]._cov
+                if own is not None:
+                    out.append((i, j, own))
+            elif a < b:
                 c = deps.get((a, b))
                 if c is not None:
                     out.append((i, j, c))
@@ -156,6 +168,32 @@ def _batch(cls: type[Relationship], p: FloatArray) -> tuple[int, ...]:
 def _mv(m: FloatArray, v: FloatArray) -> FloatArray:
     out: FloatArray = (m @ v[..., None])[..., 0]
     return out
+
+
+def _other_method(
+    cls: type[Relationship],
+    hops: tuple[Hop, ...],
+    stored: list[Relationship],
+    pair_deps: list[tuple[int, int, FloatArray]],
+    result: FloatArray,
+    method: str,
+    samples: int,
+    seed: Any,
+) -> FloatArray | None:
+    from ._methods import check_fourth_order, fourth_order_path, monte_carlo_path
+
+    if method == "fourth":
+        check_fourth_order(cls, pair_deps)
+        if not any(s._cov is not None for s in stored):
+            return None
+        return fourth_order_path(hops, stored)
+    if method == "monte_carlo":
+        if isinstance(samples, bool) or not isinstance(samples, int) or samples < 2:
+            raise ValueError(f"samples must be an integer >= 2; got {samples!r}")
+        if not (pair_deps or any(s._cov is not None for s in stored)):
+            return None
+        return monte_carlo_path(cls, hops, stored, pair_deps, result, samples, seed)
+    raise ValueError(f"method must be 'first', 'fourth' or 'monte_carlo'; got {method!r}")
 
 
 def _path_rate(
@@ -269,7 +307,12 @@ class Derivation:
         self._value, self._predicted = self._eval(t, stamps)
 
     def _eval(
-        self, t: Any, stamps: tuple[float | None, ...] | None = None
+        self,
+        t: Any,
+        stamps: tuple[float | None, ...] | None = None,
+        method: str = "first",
+        samples: int = 100_000,
+        seed: Any = None,
     ) -> tuple[Relationship, np.ndarray[Any, np.dtype[np.bool_]] | bool]:
         for h in self.hops:
             if h.edge.gsv is None:
@@ -281,7 +324,8 @@ class Derivation:
             t = as_times(t, f"derivation {self.frm!r}→{self.to!r}")
         masks: list[np.ndarray[Any, np.dtype[np.bool_]]] = []
         value = evaluate_hops(
-            self.gsv.relation_type, self.hops, t, self.gsv._dependency_table(), masks, stamps
+            self.gsv.relation_type, self.hops, t, self.gsv._dependency_table(), masks, stamps,
+            method, samples, seed,
         )
         if not masks:
             return value, False
@@ -318,9 +362,27 @@ class Derivation:
     def __len__(self) -> int:
         return len(self.hops)
 
-    def evaluate(self, t: Any = None) -> Relationship:
-        """The derived relationship along the same path at ``t`` (float or array of times)."""
-        return self._eval(t)[0]
+    def evaluate(
+        self,
+        t: Any = None,
+        *,
+        method: str = "first",
+        samples: int = 100_000,
+        seed: Any = None,
+    ) -> Relationship:
+        """The derived relationship along the same path at ``t`` (float or array of times).
+
+        ``method`` chooses the covariance propagation: ``"first"`` (default, first order with
+        dependencies), ``"fourth"`` (Barfoot's fourth-order SE(3) compounding, independent edges)
+        or ``"monte_carlo"`` (``samples`` draws of the edges' joint distribution, ``seed``)."""
+        return self._eval(t, self.stamps if t is None else None, method, samples, seed)[0]
+
+    def budget(self, t: Any = None) -> Any:
+        """The uncertainty budget: each edge's and each dependency's share of the derived
+        covariance at ``t`` (default: the query time). See :func:`gsv.graph.budget`."""
+        from ._analysis import budget
+
+        return budget(self, t)
 
     def latest_common_time(self) -> float | None:
         """The latest time at which every edge of the path has data (tf2's ``Time(0)``);

@@ -161,6 +161,9 @@ class GSV(ABC):
         *,
         max_paths: int = DEFAULT_MAX_PATHS,
         per_time: bool = False,
+        method: str = "first",
+        samples: int = 100_000,
+        seed: Any = None,
     ) -> Relationship:
         """``R_frm_to`` at ``t`` along the best derivation (see :meth:`derivations`).
 
@@ -168,12 +171,21 @@ class GSV(ABC):
         at every one; its utility is averaged over them). With ``per_time=True`` the choice is
         made at each time among the derivations with data there, and the values are merged; then
         ``accept`` and ``utility`` may return one value per time.
+
+        ``method`` (``"first"``, ``"fourth"``, ``"monte_carlo"``) recomputes the chosen
+        derivation's covariance (see :meth:`Derivation.evaluate`); arbitration itself uses the
+        first-order covariance.
         """
         if per_time and t is not None and np.ndim(t) > 0:
+            if method != "first":
+                raise ValueError("per_time arbitration propagates covariance to first order only")
             return self._relationship_per_time(frm, to, t, accept, utility, max_paths)
-        return self.derivations(
+        best = self.derivations(
             frm, to, t, n=1, accept=accept, utility=utility, max_paths=max_paths
-        )[0].value
+        )[0]
+        if method == "first":
+            return best.value
+        return best.evaluate(t, method=method, samples=samples, seed=seed)
 
     def derivation(
         self,
@@ -275,6 +287,52 @@ class GSV(ABC):
         a = self.relationship(frm, fixed, t_frm, accept, utility)
         b = self.relationship(fixed, to, t_to, accept, utility)
         return a @ b
+
+    def fuse(
+        self,
+        frm: str,
+        to: str,
+        t: Any = None,
+        n: int = DEFAULT_MAX_PATHS,
+        accept: Accept | None = None,
+        *,
+        max_paths: int = DEFAULT_MAX_PATHS,
+    ) -> Any:
+        """Fuse up to ``n`` derivations of ``R_frm_to`` (those ``accept`` passes) into one
+        estimate, accounting for shared edges and dependencies (see :func:`gsv.graph.fuse`)."""
+        from ._analysis import fuse
+
+        ds = self.derivations(frm, to, t, n=n, accept=accept, max_paths=max_paths)
+        return fuse(list(ds))
+
+    def express(
+        self,
+        quantity: Any,
+        node: str,
+        t: Any = None,
+        accept: Accept | None = None,
+        utility: Utility | None = None,
+    ) -> Any:
+        """A :class:`~gsv.Point`, :class:`~gsv.Vector` or :class:`~gsv.Tensor` given in its
+        node's frame, expressed in ``node``'s frame at ``t`` with its uncertainty (the transform
+        ``T_node_quantitynode`` comes from the best derivation)."""
+        from ..relations import Transform
+        from ._points import express
+
+        if self.relation_type is not Transform:
+            raise InvalidRelationshipError(
+                f"express needs a Transform GSV; {self.name!r} holds {self.relation_type.__name__}"
+            )
+        T = self.relationship(node, quantity.node, t, accept, utility)
+        assert isinstance(T, Transform)
+        return express(quantity, T, node)
+
+    def consistency_report(self, t: Any = None, alpha: float = 0.01) -> Any:
+        """Residuals of every independent cycle at ``t``, the inconsistent ones, and the edges
+        most likely at fault (see :func:`gsv.graph.consistency_report`)."""
+        from ._analysis import consistency_report
+
+        return consistency_report(self, t, alpha)
 
     def _arbitrate(
         self,

@@ -1,8 +1,9 @@
 """Relationship types: the algebra (values, composition, inversion, uncertainty)."""
 
 from ._base import Relationship
+from ._gain import Gain
 from ._link import Link
 from ._offset import Offset
 from ._transform import Transform
 
-__all__ = ["Link", "Offset", "Relationship", "Transform"]
+__all__ = ["Gain", "Link", "Offset", "Relationship", "Transform"]

@@ -1,0 +1,409 @@
+"""Using uncertainty: budgets, fusion of derivations, and loop consistency.
+
+All three work on the *linearization* of derivations: each derivation's Jacobians ``J_i`` with
+respect to the stored perturbation of every edge it uses, and the joint covariance of those edges
+(their covariances and the GSV's dependencies), exactly as first-order propagation does.
+
+- :func:`budget`: the derived covariance split into one term per edge (``J_i Σ_i J_iᵀ``) and one
+  per dependency (``J_i C_ij J_jᵀ + transpose``); the terms add up to the derived covariance.
+- :func:`fuse`: the best linear unbiased combination of several derivations of the same
+  relationship, with the correlation their shared edges and dependencies introduce.
+- :func:`compare` and :func:`consistency_report`: residuals of cycles (or of two derivations of
+  one relationship) with their Mahalanobis distance under the propagated covariance, and a ranking
+  of the edges most likely at fault.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.stats import chi2
+
+from ..errors import InvalidRelationshipError
+from ..relations import Relationship
+from ..timelines import as_times
+from ._derivation import Derivation, _path_jacobians
+from ._edge import Edge, Hop
+
+if TYPE_CHECKING:
+    from ._gsv import GSV
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass
+class Linearization:
+    """Jacobians of a derivation's value with respect to its edges' stored perturbations."""
+
+    value: Relationship
+    edges: list[Edge]
+    jacobians: list[FloatArray]  # one (..., d, d) per entry of ``edges`` (summed when repeated)
+    stored: list[Relationship]
+
+
+def linearize(d: Derivation, t: Any = None) -> Linearization:
+    gsv = d.gsv
+    cls = gsv.relation_type
+    tt = d.t if t is None else as_times(t, "linearize")
+    value = d.evaluate(tt)
+    if not d.hops:
+        return Linearization(value, [], [], [])
+    stored = [h.edge.value_at(tt) for h in d.hops]
+    factors = [
+        s._params if h.forward else cls.inverse_params(s._params)
+        for h, s in zip(d.hops, stored, strict=True)
+    ]
+    prefix = [factors[0]]
+    for f in factors[1:]:
+        prefix.append(cls.compose_params(prefix[-1], f))
+    jac = _path_jacobians(cls, d.hops, stored, factors, prefix)
+    edges: list[Edge] = []
+    jacs: list[FloatArray] = []
+    st: list[Relationship] = []
+    for h, j, s in zip(d.hops, jac, stored, strict=True):
+        if h.edge in edges:
+            k = edges.index(h.edge)
+            jacs[k] = jacs[k] + j
+        else:
+            edges.append(h.edge)
+            jacs.append(j)
+            st.append(s)
+    return Linearization(value, edges, jacs, st)
+
+
+def _joint(gsv: GSV, edges: list[Edge], stored: list[Relationship]) -> FloatArray:
+    d = gsv.relation_type.dof
+    n = len(edges)
+    batch = np.broadcast_shapes(*(s.shape for s in stored)) if stored else ()
+    joint = np.zeros(batch + (n * d, n * d))
+    for i, s in enumerate(stored):
+        joint[..., i * d : (i + 1) * d, i * d : (i + 1) * d] = s.covariance
+    for i in range(n):
+        for j in range(i + 1, n):
+            c = gsv.dependency(edges[i], edges[j])
+            if c is not None:
+                joint[..., i * d : (i + 1) * d, j * d : (j + 1) * d] = c
+                joint[..., j * d : (j + 1) * d, i * d : (i + 1) * d] = np.swapaxes(c, -1, -2)
+    return joint
+
+
+# ---------------------------------------------------------------------- budget
+
+
+@dataclass
+class BudgetTerm:
+    """One contribution to a derived covariance: an edge's own uncertainty, or a dependency."""
+
+    kind: str  # "edge" or "dependency"
+    edges: tuple[Edge, ...]
+    covariance: FloatArray
+    trace: float
+    fraction: float
+
+    @property
+    def label(self) -> str:
+        return " & ".join(e.label() for e in self.edges)
+
+
+@dataclass
+class Budget:
+    """The terms of a derived covariance, largest trace first; they add up to ``covariance``."""
+
+    derivation: Derivation
+    covariance: FloatArray
+    terms: list[BudgetTerm] = field(default_factory=list)
+
+    def __str__(self) -> str:
+        total = float(np.mean(np.trace(self.covariance, axis1=-2, axis2=-1)))
+        lines = [f"uncertainty budget of {' → '.join(self.derivation.path)} "
+                 f"(trace {total:.4g}):"]
+        for term in self.terms:
+            lines.append(f"  {term.fraction * 100:6.1f}%  {term.trace:+.4g}  {term.kind:10s} "
+                         f"{term.label}")
+        return "\n".join(lines)
+
+
+def budget(d: Derivation, t: Any = None) -> Budget:
+    """Split ``d``'s derived covariance at ``t`` into per-edge and per-dependency terms."""
+    lin = linearize(d, t)
+    cov = lin.value.covariance
+    total = float(np.mean(np.trace(cov, axis1=-2, axis2=-1)))
+    terms: list[BudgetTerm] = []
+    for e, j, s in zip(lin.edges, lin.jacobians, lin.stored, strict=True):
+        if s._cov is None:
+            continue
+        c = j @ s._cov @ np.swapaxes(j, -1, -2)
+        terms.append(_term("edge", (e,), c, total))
+    for a in range(len(lin.edges)):
+        for b in range(a + 1, len(lin.edges)):
+            dep = d.gsv.dependency(lin.edges[a], lin.edges[b])
+            if dep is None:
+                continue
+            c = lin.jacobians[a] @ dep @ np.swapaxes(lin.jacobians[b], -1, -2)
+            terms.append(_term("dependency", (lin.edges[a], lin.edges[b]),
+                               c + np.swapaxes(c, -1, -2), total))
+    terms.sort(key=lambda x: -abs(x.trace))
+    return Budget(d, cov, terms)
+
+
+def _term(kind: str, edges: tuple[Edge, ...], c: FloatArray, total: float) -> BudgetTerm:
+    tr = float(np.mean(np.trace(c, axis1=-2, axis2=-1)))
+    return BudgetTerm(kind, edges, c, tr, tr / total if total else 0.0)
+
+
+# ---------------------------------------------------------------------- fusion
+
+
+@dataclass
+class Fusion:
+    """The fused estimate of one relationship from several derivations."""
+
+    value: Relationship
+    derivations: list[Derivation]
+    weights: list[FloatArray]  # (..., d, d) gain applied to each derivation's residual
+    chi2: FloatArray  # consistency of the derivations with one another
+    dof: int
+
+    @property
+    def p_value(self) -> FloatArray:
+        out: FloatArray = chi2.sf(self.chi2, max(self.dof, 1))
+        return out
+
+
+def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:
+    """Best linear unbiased estimate from derivations of the same relationship, weighting each by
+    its information and accounting for the correlation of shared edges and dependencies.
+
+    Works in the tangent space at the most certain derivation's value (first order); the result
+    carries the fused covariance ``(Hᵀ S⁻¹ H)⁻¹``.
+    """
+    if len(derivations) < 1:
+        raise ValueError("fuse needs at least one derivation")
+    first = derivations[0]
+    for d in derivations[1:]:
+        if (d.frm, d.to) != (first.frm, first.to) or d.gsv is not first.gsv:
+            raise InvalidRelationshipError(
+                "fuse combines derivations of one relationship from one GSV; got "
+                f"{first.frm!r}→{first.to!r} and {d.frm!r}→{d.to!r}"
+            )
+    gsv = first.gsv
+    cls = gsv.relation_type
+    dof = cls.dof
+    lins = [linearize(d, t) for d in derivations]
+    traces = [float(np.mean(np.trace(x.value.covariance, axis1=-2, axis2=-1))) for x in lins]
+    ref = lins[int(np.argmin(traces))].value
+    edges: list[Edge] = []
+    stored: list[Relationship] = []
+    for x in lins:
+        for e, s in zip(x.edges, x.stored, strict=True):
+            if e not in edges:
+                edges.append(e)
+                stored.append(s)
+    m = len(lins)
+    batch = ref.shape
+    big_j = np.zeros(batch + (m * dof, len(edges) * dof))
+    z = np.zeros(batch + (m * dof,))
+    for k, x in enumerate(lins):
+        for e, j in zip(x.edges, x.jacobians, strict=True):
+            c = edges.index(e)
+            big_j[..., k * dof : (k + 1) * dof, c * dof : (c + 1) * dof] = j
+        z[..., k * dof : (k + 1) * dof] = cls.difference(ref._params, x.value._params)
+    joint = _joint(gsv, edges, stored)
+    s_mat = big_j @ joint @ np.swapaxes(big_j, -1, -2)
+    s_inv = np.linalg.pinv(s_mat, hermitian=True)
+    h = np.tile(np.eye(dof), (m, 1))
+    info = h.T @ s_inv @ h
+    p = np.linalg.pinv(info, hermitian=True)
+    gain = p @ h.T @ s_inv  # (..., d, m·d)
+    delta = (gain @ z[..., None])[..., 0]
+    fused_params = cls.perturb(ref._params, delta)
+    p_sym: FloatArray = np.asarray(0.5 * (p + np.swapaxes(p, -1, -2)), dtype=np.float64)
+    fused = cls._new(np.array(fused_params), p_sym, True)
+    resid = z - (h @ delta[..., None])[..., 0]
+    chi = np.einsum("...i,...ij,...j->...", resid, s_inv, resid)
+    weights = [gain[..., :, k * dof : (k + 1) * dof] for k in range(m)]
+    return Fusion(fused, list(derivations), weights, chi, (m - 1) * dof)
+
+
+# ---------------------------------------------------------------------- consistency
+
+
+@dataclass
+class Residual:
+    """How far a closed loop (or two derivations of one relationship) is from agreeing."""
+
+    hops: tuple[Hop, ...]
+    residual: FloatArray  # tangent vector (..., d); zero for perfect agreement
+    covariance: FloatArray  # its propagated covariance (..., d, d)
+    mahalanobis2: FloatArray  # squared Mahalanobis distance
+    dof: int
+    p_value: FloatArray
+
+    @property
+    def edges(self) -> tuple[Edge, ...]:
+        out: list[Edge] = []
+        for h in self.hops:
+            if h.edge not in out:
+                out.append(h.edge)
+        return tuple(out)
+
+    def consistent(self, alpha: float = 0.01) -> NDArray[np.bool_]:
+        out: NDArray[np.bool_] = np.asarray(self.p_value >= alpha)
+        return out
+
+    def __str__(self) -> str:
+        m2 = np.ravel(self.mahalanobis2)
+        pv = np.ravel(self.p_value)
+        loop = ", ".join(repr(h) for h in self.hops)
+        return f"d² = {float(m2[0]):.3g} (dof {self.dof}, p = {float(pv[0]):.3g}) over {loop}"
+
+
+def loop_residual(gsv: GSV, start: str, hops: tuple[Hop, ...], t: Any = None) -> Residual:
+    """Residual of a closed walk ``start`` → ... → ``start`` (identity expected)."""
+    d = Derivation(gsv, start, start, hops, None if t is None else as_times(t, "loop"))
+    v = d.value
+    cls = gsv.relation_type
+    r = cls.difference(np.broadcast_to(cls.identity_params(), v._params.shape), v._params)
+    cov = v.covariance
+    cinv = np.linalg.pinv(cov, hermitian=True)
+    rank = int(np.max(np.linalg.matrix_rank(cov, hermitian=True))) if np.any(cov) else 0
+    m2 = np.einsum("...i,...ij,...j->...", r, cinv, r)
+    pv = chi2.sf(m2, max(rank, 1)) if rank else np.where(np.abs(m2) > 0, 0.0, 1.0)
+    if rank == 0:
+        exact = np.all(np.abs(r) < 1e-9, axis=-1)
+        m2 = np.where(exact, 0.0, np.inf)
+        pv = np.where(exact, 1.0, 0.0)
+    return Residual(hops, r, cov, np.asarray(m2), rank, np.asarray(pv))
+
+
+def compare(d1: Derivation, d2: Derivation, t: Any = None) -> Residual:
+    """Residual between two derivations of one relationship: the loop ``d1`` then ``d2``
+    backwards. Shared edges cancel exactly, so only their independent parts count."""
+    if (d1.frm, d1.to) != (d2.frm, d2.to):
+        raise InvalidRelationshipError(
+            f"compare needs derivations of one relationship; got {d1.frm!r}→{d1.to!r} and "
+            f"{d2.frm!r}→{d2.to!r}"
+        )
+    back = tuple(Hop(h.edge, not h.forward) for h in reversed(d2.hops))
+    tt = d1.t if t is None else t
+    return loop_residual(d1.gsv, d1.frm, d1.hops + back, tt)
+
+
+def fundamental_cycles(gsv: GSV, exclude: frozenset[int] = frozenset()) -> list[
+    tuple[str, tuple[Hop, ...]]
+]:
+    """A cycle basis: a breadth-first spanning forest, and one cycle per edge outside it."""
+    adj = gsv._adjacency()
+    parent: dict[str, tuple[str, Hop] | None] = {}
+    depth: dict[str, int] = {}
+    tree_edges: set[int] = set()
+    for root in adj:
+        if root in parent:
+            continue
+        parent[root] = None
+        depth[root] = 0
+        queue = deque([root])
+        while queue:
+            u = queue.popleft()
+            for e, v, fwd in adj[u]:
+                if e.id in exclude or v in parent:
+                    continue
+                parent[v] = (u, Hop(e, fwd))
+                depth[v] = depth[u] + 1
+                tree_edges.add(e.id)
+                queue.append(v)
+    cycles = []
+    seen: set[int] = set()
+    for u in adj:
+        for e, v, fwd in adj[u]:
+            if e.id in exclude or e.id in tree_edges or e.id in seen:
+                continue
+            seen.add(e.id)
+            # walk u → ... → v in the tree, then the edge back v → u
+            up_u: list[Hop] = []  # hops from u up to the common ancestor
+            down_v: list[Hop] = []  # hops from the ancestor down to v
+            a, b = u, v
+            while depth[a] > depth[b]:
+                pa = parent[a]
+                assert pa is not None
+                up_u.append(Hop(pa[1].edge, not pa[1].forward))
+                a = pa[0]
+            while depth[b] > depth[a]:
+                pb = parent[b]
+                assert pb is not None
+                down_v.append(pb[1])
+                b = pb[0]
+            while a != b:
+                pa, pb = parent[a], parent[b]
+                assert pa is not None and pb is not None
+                up_u.append(Hop(pa[1].edge, not pa[1].forward))
+                down_v.append(pb[1])
+                a, b = pa[0], pb[0]
+            closing = Hop(e, not fwd)  # from v back to u
+            cycles.append((u, (*up_u, *reversed(down_v), closing)))
+    return cycles
+
+
+@dataclass
+class ConsistencyReport:
+    """Cycle residuals of a GSV at a time, the inconsistent ones, and the suspected edges."""
+
+    cycles: list[Residual]
+    alpha: float
+    suspects: list[tuple[Edge, float]]  # edge, inconsistency explained by removing it
+
+    @property
+    def inconsistent(self) -> list[Residual]:
+        return [c for c in self.cycles if not bool(np.all(c.consistent(self.alpha)))]
+
+    def __str__(self) -> str:
+        lines = [f"{len(self.cycles)} independent cycles, {len(self.inconsistent)} inconsistent "
+                 f"at alpha = {self.alpha:g}"]
+        for c in self.inconsistent:
+            lines.append(f"  inconsistent: {c}")
+        if self.suspects:
+            lines.append("  edges most likely at fault (excess d² removed by dropping the edge):")
+            for e, score in self.suspects[:5]:
+                lines.append(f"    {score:10.3g}  {e.label()}")
+        return "\n".join(lines)
+
+
+def consistency_report(gsv: GSV, t: Any = None, alpha: float = 0.01) -> ConsistencyReport:
+    """Check every independent cycle of the graph at ``t`` and rank suspect edges.
+
+    A cycle is inconsistent when its residual's p-value (chi² of the squared Mahalanobis
+    distance) is below ``alpha``. Suspects: for each edge on an inconsistent cycle, the graph is
+    checked again without it; the score is how much of the total excess d² (above each cycle's
+    degrees of freedom) disappears. The edge whose removal explains the most ranks first.
+    """
+    cycles = [loop_residual(gsv, s, hops, t) for s, hops in fundamental_cycles(gsv)]
+    report = ConsistencyReport(cycles, alpha, [])
+    bad = report.inconsistent
+    if not bad:
+        return report
+    base = _excess(cycles)
+    candidates: list[Edge] = []
+    for c in bad:
+        for e in c.edges:
+            if e not in candidates:
+                candidates.append(e)
+    scores = []
+    for e in candidates:
+        without = [loop_residual(gsv, s, hops, t)
+                   for s, hops in fundamental_cycles(gsv, frozenset({e.id}))]
+        scores.append((e, base - _excess(without)))
+    scores.sort(key=lambda x: -x[1])
+    report.suspects = scores
+    return report
+
+
+def _excess(cycles: list[Residual]) -> float:
+    total = 0.0
+    for c in cycles:
+        m2 = float(np.mean(np.minimum(c.mahalanobis2, 1e12)))
+        total += max(0.0, m2 - c.dof)
+    return total

@@ -1,0 +1,169 @@
+"""Higher-accuracy covariance propagation along a derivation (``method=``).
+
+- ``"first"`` (default): the first-order formula of the module ``_derivation``; any relationship
+  type, with dependencies.
+- ``"fourth"``: Barfoot & Furgale's fourth-order compounding of SE(3) poses (IEEE T-RO 30(3),
+  2014, section III-C) applied hop by hop, for ``Transform`` paths whose edges are independent
+  (no dependency between edges of the path). Inverted hops are exact (adjoint). The paper's
+  convention is gsv's: left perturbation, translation first.
+- ``"monte_carlo"``: sample the joint distribution of the path's edges (their covariances *and*
+  dependencies), compose each sample along the path, and take the sample covariance of the
+  result's perturbation; vectorized over samples, seeded. Exact in the limit of many samples for
+  any type.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import InvalidRelationshipError
+from ..relations import Relationship, Transform, _se3
+from ._edge import Hop
+
+FloatArray = NDArray[np.float64]
+
+#: Largest samples × times product a Monte Carlo evaluation accepts (memory guard).
+MAX_MC_DRAWS = 20_000_000
+
+
+def _op1(a: FloatArray) -> FloatArray:
+    """Barfoot's <<A>> = -tr(A) 1 + A, batched (..., 3, 3)."""
+    tr = np.trace(a, axis1=-2, axis2=-1)[..., None, None]
+    out: FloatArray = -tr * np.eye(3) + a
+    return out
+
+
+def _op2(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Barfoot's <<A, B>> = <<A>> <<B>> + <<B A>>."""
+    out: FloatArray = _op1(a) @ _op1(b) + _op1(b @ a)
+    return out
+
+
+def compound_fourth_order(
+    m1: FloatArray, c1: FloatArray, m2: FloatArray, c2: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Mean and covariance of ``T1 @ T2`` for independent left-perturbed poses, to fourth order.
+
+    ``c1``, ``c2``: (..., 6, 6) over (rho, phi). Returns (..., 4, 4) and (..., 6, 6).
+    """
+    ad = _se3.adjoint(m1)
+    c2p = ad @ c2 @ np.swapaxes(ad, -1, -2)
+    s1_rr, s1_rp, s1_pp = c1[..., :3, :3], c1[..., :3, 3:], c1[..., 3:, 3:]
+    s2_rr, s2_rp, s2_pp = c2p[..., :3, :3], c2p[..., :3, 3:], c2p[..., 3:, 3:]
+    z = np.zeros(np.broadcast_shapes(c1.shape, c2p.shape)[:-2] + (3, 3))
+
+    def a_block(pp: FloatArray, rp: FloatArray) -> FloatArray:
+        top = np.concatenate([_op1(pp), _op1(rp + np.swapaxes(rp, -1, -2))], axis=-1)
+        bottom = np.concatenate([z, _op1(pp)], axis=-1)
+        return np.concatenate([np.broadcast_to(top, z.shape[:-2] + (3, 6)),
+                               np.broadcast_to(bottom, z.shape[:-2] + (3, 6))], axis=-2)
+
+    a1 = a_block(s1_pp, s1_rp)
+    a2 = a_block(s2_pp, s2_rp)
+    t = np.swapaxes
+    b_rr = (_op2(s1_pp, s2_rr) + _op2(t(s1_rp, -1, -2), s2_rp) + _op2(s1_rp, t(s2_rp, -1, -2))
+            + _op2(s1_rr, s2_pp))
+    b_rp = _op2(s1_pp, t(s2_rp, -1, -2)) + _op2(t(s1_rp, -1, -2), s2_pp)
+    b_pp = _op2(s1_pp, s2_pp)
+    b = np.concatenate([
+        np.concatenate([b_rr, b_rp], axis=-1),
+        np.concatenate([t(b_rp, -1, -2), b_pp], axis=-1),
+    ], axis=-2)
+    cov = (c1 + c2p
+           + (a1 @ c2p + c2p @ t(a1, -1, -2) + a2 @ c1 + c1 @ t(a2, -1, -2)) / 12.0
+           + b / 4.0)
+    out: FloatArray = 0.5 * (cov + t(cov, -1, -2))
+    return m1 @ m2, out
+
+
+def fourth_order_path(hops: tuple[Hop, ...], stored: list[Relationship]) -> FloatArray:
+    """The derived covariance of a ``Transform`` path by fourth-order compounding hop by hop."""
+    mean: FloatArray | None = None
+    cov: FloatArray | None = None
+    for h, s in zip(hops, stored, strict=True):
+        f = s if h.forward else s.inv()
+        fc = f.covariance
+        if mean is None:
+            mean, cov = f.params, fc
+            continue
+        assert cov is not None
+        mean, cov = compound_fourth_order(mean, cov, f.params, fc)
+    assert cov is not None
+    return cov
+
+
+def joint_covariance(
+    cls: type[Relationship],
+    hops: tuple[Hop, ...],
+    stored: list[Relationship],
+    pair_deps: list[tuple[int, int, FloatArray]],
+) -> FloatArray:
+    """The joint covariance of the path's edges (stored directions), (..., n·dof, n·dof)."""
+    d = cls.dof
+    n = len(hops)
+    batch = np.broadcast_shapes(*(s.shape for s in stored))
+    joint = np.zeros(batch + (n * d, n * d))
+    for i, s in enumerate(stored):
+        joint[..., i * d : (i + 1) * d, i * d : (i + 1) * d] = s.covariance
+    for i, j, c in pair_deps:
+        joint[..., i * d : (i + 1) * d, j * d : (j + 1) * d] = c
+        joint[..., j * d : (j + 1) * d, i * d : (i + 1) * d] = np.swapaxes(c, -1, -2)
+    return joint
+
+
+def _sqrt_psd(c: FloatArray) -> FloatArray:
+    """A matrix square root L with L Lᵀ = c for PSD (possibly singular) c."""
+    w, v = np.linalg.eigh(c)
+    out: FloatArray = v * np.sqrt(np.clip(w, 0.0, None))[..., None, :]
+    return out
+
+
+def monte_carlo_path(
+    cls: type[Relationship],
+    hops: tuple[Hop, ...],
+    stored: list[Relationship],
+    pair_deps: list[tuple[int, int, FloatArray]],
+    nominal: FloatArray,
+    samples: int,
+    seed: Any,
+) -> FloatArray:
+    """Sample covariance of the derived relationship's perturbation about the nominal value."""
+    n = len(hops)
+    d = cls.dof
+    joint = joint_covariance(cls, hops, stored, pair_deps)
+    batch = joint.shape[:-2]
+    if samples * max(1, int(np.prod(batch))) > MAX_MC_DRAWS:
+        raise InvalidRelationshipError(
+            f"method='monte_carlo' with {samples} samples at {int(np.prod(batch))} times exceeds "
+            f"{MAX_MC_DRAWS} draws; use fewer samples or times"
+        )
+    rng = np.random.default_rng(seed)
+    z = rng.standard_normal((samples, *batch, n * d))
+    xi = np.einsum("...ij,s...j->s...i", _sqrt_psd(joint), z)
+    result: FloatArray | None = None
+    for i, (h, s) in enumerate(zip(hops, stored, strict=True)):
+        p = cls.perturb(np.broadcast_to(s.params, (samples, *batch) + cls.param_shape),
+                        xi[..., i * d : (i + 1) * d])
+        f = p if h.forward else cls.inverse_params(p)
+        result = f if result is None else cls.compose_params(result, f)
+    assert result is not None
+    dev = cls.difference(np.broadcast_to(nominal, result.shape), result)  # (S, ..., d)
+    dev = dev - dev.mean(axis=0)
+    cov: FloatArray = np.einsum("s...i,s...j->...ij", dev, dev) / (samples - 1)
+    return cov
+
+
+def check_fourth_order(cls: type[Relationship], pair_deps: list[Any]) -> None:
+    if cls is not Transform:
+        raise InvalidRelationshipError(
+            f"method='fourth' is SE(3) compounding; this GSV holds {cls.__name__} (use 'first' "
+            "or 'monte_carlo')"
+        )
+    if pair_deps:
+        raise InvalidRelationshipError(
+            "method='fourth' assumes independent edges, but this path has "
+            f"{len(pair_deps)} dependencies between its edges; use method='monte_carlo'"
+        )
