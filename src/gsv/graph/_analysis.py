@@ -43,6 +43,7 @@ class Linearization:
     edges: list[Edge]
     jacobians: list[FloatArray]  # one (..., d, d) per entry of ``edges`` (summed when repeated)
     stored: list[Relationship]
+    t: Any = None
 
 
 def linearize(d: Derivation, t: Any = None) -> Linearization:
@@ -51,7 +52,7 @@ def linearize(d: Derivation, t: Any = None) -> Linearization:
     tt = d.t if t is None else as_times(t, "linearize")
     value = d.evaluate(tt)
     if not d.hops:
-        return Linearization(value, [], [], [])
+        return Linearization(value, [], [], [], tt)
     stored = [h.edge.value_at(tt) for h in d.hops]
     factors = [
         s._params if h.forward else cls.inverse_params(s._params)
@@ -72,10 +73,10 @@ def linearize(d: Derivation, t: Any = None) -> Linearization:
             edges.append(h.edge)
             jacs.append(j)
             st.append(s)
-    return Linearization(value, edges, jacs, st)
+    return Linearization(value, edges, jacs, st, tt)
 
 
-def _joint(gsv: GSV, edges: list[Edge], stored: list[Relationship]) -> FloatArray:
+def _joint(gsv: GSV, edges: list[Edge], stored: list[Relationship], t: Any) -> FloatArray:
     d = gsv.relation_type.dof
     n = len(edges)
     batch = np.broadcast_shapes(*(s.shape for s in stored)) if stored else ()
@@ -84,7 +85,7 @@ def _joint(gsv: GSV, edges: list[Edge], stored: list[Relationship]) -> FloatArra
         joint[..., i * d : (i + 1) * d, i * d : (i + 1) * d] = s.covariance
     for i in range(n):
         for j in range(i + 1, n):
-            c = gsv.dependency(edges[i], edges[j])
+            c = gsv.dependency(edges[i], edges[j], t)
             if c is not None:
                 joint[..., i * d : (i + 1) * d, j * d : (j + 1) * d] = c
                 joint[..., j * d : (j + 1) * d, i * d : (i + 1) * d] = np.swapaxes(c, -1, -2)
@@ -140,7 +141,7 @@ def budget(d: Derivation, t: Any = None) -> Budget:
         terms.append(_term("edge", (e,), c, total))
     for a in range(len(lin.edges)):
         for b in range(a + 1, len(lin.edges)):
-            dep = d.gsv.dependency(lin.edges[a], lin.edges[b])
+            dep = d.gsv.dependency(lin.edges[a], lin.edges[b], lin.t)
             if dep is None:
                 continue
             c = lin.jacobians[a] @ dep @ np.swapaxes(lin.jacobians[b], -1, -2)
@@ -212,7 +213,7 @@ def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:
             c = edges.index(e)
             big_j[..., k * dof : (k + 1) * dof, c * dof : (c + 1) * dof] = j
         z[..., k * dof : (k + 1) * dof] = cls.difference(ref._params, x.value._params)
-    joint = _joint(gsv, edges, stored)
+    joint = _joint(gsv, edges, stored, lins[0].t)
     s_mat = big_j @ joint @ np.swapaxes(big_j, -1, -2)
     s_inv = np.linalg.pinv(s_mat, hermitian=True)
     h = np.tile(np.eye(dof), (m, 1))

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import TimelineRangeError, UnknownEdgeError
+from ..errors import TimelineRangeError, TimeRequiredError, UnknownEdgeError
 from ..relations import Relationship
 from ..timelines import as_times
 from ._edge import Hop
@@ -75,7 +75,7 @@ def evaluate_hops(
     for k in range(1, n):
         prefix.append(cls.compose_params(prefix[-1], factors[k]))
     result = prefix[-1]
-    pair_deps = _path_dependencies(hops, deps, stored)
+    pair_deps = _path_dependencies(hops, deps, stored, t)
     cov: FloatArray | None = None
     rate: FloatArray | None = None
     need_cov = bool(pair_deps) or any(s._cov is not None for s in stored)
@@ -133,7 +133,10 @@ def latest_common_time(hops: tuple[Hop, ...]) -> float | None:
 
 
 def _path_dependencies(
-    hops: tuple[Hop, ...], deps: DependencyTable, stored: list[Relationship] | None = None
+    hops: tuple[Hop, ...],
+    deps: DependencyTable,
+    stored: list[Relationship] | None = None,
+    t: Any = None,
 ) -> list[tuple[int, int, FloatArray]]:
     """Cross-covariances between the hops' edges: (i, j, C_ij) with i < j (hop indices). An edge
     walked twice (a closed walk comparing two derivations) is perfectly correlated with itself:
@@ -151,13 +154,26 @@ def _path_dependencies(
                 if own is not None:
                     out.append((i, j, own))
             elif a < b:
-                c = deps.get((a, b))
+                c = _resolve(deps.get((a, b)), t, hops[i], hops[j])
                 if c is not None:
                     out.append((i, j, c))
             else:
-                c = deps.get((b, a))
+                c = _resolve(deps.get((b, a)), t, hops[i], hops[j])
                 if c is not None:
                     out.append((i, j, np.swapaxes(c, -1, -2)))
+    return out
+
+
+def _resolve(c: Any, t: Any, hi: Hop, hj: Hop) -> FloatArray | None:
+    """A dependency's value at ``t`` (constant, or a MatrixTimeline)."""
+    if c is None or isinstance(c, np.ndarray):
+        return c
+    if t is None:
+        raise TimeRequiredError(
+            f"t=None, but the dependency between {hi.edge.label()} and {hj.edge.label()} is "
+            "time-varying; pass t="
+        )
+    out: FloatArray = c.at(t)
     return out
 
 

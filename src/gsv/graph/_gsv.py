@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import (
+    CovarianceError,
     InvalidRelationshipError,
     NoAcceptableDerivationError,
     NoPathError,
@@ -35,7 +36,7 @@ from ..errors import (
 )
 from ..relations import Relationship
 from ..relations._checks import as_float_array, check_finite, check_spd
-from ..timelines import StateVariable, Timeline, as_times
+from ..timelines import MatrixTimeline, StateVariable, Timeline, as_times
 from ..timelines._timeline import merge
 from ._derivation import (
     Accept,
@@ -129,13 +130,19 @@ class GSV(ABC):
         self._check_node(node)
         return tuple(e for e, _, _ in self._adjacency()[node])
 
-    def dependency(self, e1: Edge, e2: Edge) -> np.ndarray[Any, np.dtype[np.float64]] | None:
-        """The cross-covariance ``E[xi_e1 xi_e2^T]`` if one was set, else None."""
+    def dependency(self, e1: Edge, e2: Edge, t: Any = None) -> Any:
+        """The cross-covariance ``E[xi_e1 xi_e2^T]`` if one was set, else None; a time-varying
+        one is evaluated at ``t`` (or returned as its MatrixTimeline when ``t`` is None)."""
         table = self._dependency_table()
-        if e1.id < e2.id:
-            return table.get((e1.id, e2.id))
-        c = table.get((e2.id, e1.id))
-        return None if c is None else np.swapaxes(c, -1, -2)
+        flip = e1.id > e2.id
+        c = table.get((e2.id, e1.id) if flip else (e1.id, e2.id))
+        if c is None:
+            return None
+        if isinstance(c, MatrixTimeline):
+            if t is None:
+                return c
+            c = c.at(t)
+        return np.swapaxes(c, -1, -2) if flip else c
 
     def _check_node(self, node: Any) -> None:
         adj = self._adjacency()
@@ -501,9 +508,7 @@ class GSV(ABC):
         return out
 
     # ------------------------------------------------------------------ dependencies
-    def _validate_dependency(
-        self, e1: Edge, e2: Edge, cross_covariance: Any
-    ) -> np.ndarray[Any, np.dtype[np.float64]]:
+    def _validate_dependency(self, e1: Edge, e2: Edge, cross_covariance: Any) -> Any:
         for e in (e1, e2):
             if not isinstance(e, Edge):
                 raise UnknownEdgeError(f"set_dependency takes edges; got {type(e).__name__}")
@@ -518,6 +523,13 @@ class GSV(ABC):
                 "(an edge's own uncertainty is its covariance)"
             )
         d = self.relation_type.dof
+        if isinstance(cross_covariance, MatrixTimeline):
+            if cross_covariance.shape != (d, d):
+                raise InvalidRelationshipError(
+                    f"cross_covariance timeline: expected ({d}, {d}) matrices for "
+                    f"{self.relation_type.__name__} edges, got {cross_covariance.shape}"
+                )
+            return cross_covariance
         c = as_float_array(cross_covariance, "cross_covariance")
         if d == 1 and c.shape == ():
             c = c.reshape(1, 1)
@@ -532,9 +544,56 @@ class GSV(ABC):
             joint = np.block([[s1.covariance, c], [c.T, s2.covariance]])
             check_spd(joint, f"joint covariance of {e1.label()} and {e2.label()} with this "
                       "dependency")
+            self._validate_group(e1, e2, c)
         out = np.array(c)
         out.flags.writeable = False
         return out
+
+    def _validate_group(self, e1: Edge, e2: Edge, c: np.ndarray[Any, np.dtype[np.float64]]) -> None:
+        """The joint covariance of every constant edge linked to e1 and e2 by dependencies,
+        with the new one, must stay positive semi-definite."""
+        table = dict(self._dependency_table())
+        key = (min(e1.id, e2.id), max(e1.id, e2.id))
+        table[key] = c if e1.id < e2.id else c.T
+        by_id = {e.id: e for e in self.edges}
+        group = [e1.id]
+        queue = [e1.id, e2.id]
+        seen = {e1.id}
+        while queue:
+            cur = queue.pop()
+            if cur not in seen:
+                seen.add(cur)
+                group.append(cur)
+            for a, b in table:
+                other = b if a == cur else a if b == cur else None
+                if other is not None and other not in seen and other not in queue:
+                    queue.append(other)
+        edges = [by_id[i] for i in group if i in by_id]
+        if len(edges) <= 2 or not all(isinstance(e.source, Relationship) for e in edges):
+            return
+        d = self.relation_type.dof
+        n = len(edges)
+        joint = np.zeros((n * d, n * d))
+        for i, e in enumerate(edges):
+            src = e.source
+            assert isinstance(src, Relationship)
+            joint[i * d : (i + 1) * d, i * d : (i + 1) * d] = src.covariance
+            for j in range(i + 1, n):
+                f = edges[j]
+                cij = table.get((e.id, f.id)) if e.id < f.id else None
+                if cij is None and e.id > f.id:
+                    cji = table.get((f.id, e.id))
+                    cij = None if cji is None else np.asarray(cji).T
+                if cij is not None and not isinstance(cij, MatrixTimeline):
+                    joint[i * d : (i + 1) * d, j * d : (j + 1) * d] = cij
+                    joint[j * d : (j + 1) * d, i * d : (i + 1) * d] = np.asarray(cij).T
+        lo = float(np.linalg.eigvalsh(joint)[0])
+        if lo < -1e-9 * max(1.0, float(np.max(np.abs(joint)))):
+            raise CovarianceError(
+                f"the dependency between {e1.label()} and {e2.label()} makes the joint "
+                f"covariance of the {n} correlated edges indefinite (smallest eigenvalue "
+                f"{lo:.3g}); edges: " + ", ".join(e.label() for e in edges)
+            )
 
     def __repr__(self) -> str:
         adj = self._adjacency()

@@ -8,6 +8,7 @@ from ._analytic import (
     PolynomialTimeline,
 )
 from ._kepler import KeplerConic
+from ._matrix import MatrixTimeline
 from ._sampled import SampledTimeline
 from ._state_variable import (
     DerivedStateVariable,
@@ -24,6 +25,7 @@ __all__ = [
     "ConstantTimeline",
     "DerivedStateVariable",
     "KeplerConic",
+    "MatrixTimeline",
     "PiecewiseTimeline",
     "PolynomialTimeline",
     "ProxyStateVariable",

@@ -1,0 +1,65 @@
+"""A timeline of matrices: time-varying dependencies (cross-covariances between edges)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..errors import InvalidTimeError, ShapeError, TimelineBackwardError, TimelineForwardError
+from ..relations._checks import as_float_array, check_finite
+from ._timeline import FloatArray, as_times
+
+
+class MatrixTimeline:
+    """Matrices sampled in time, ``matrices[k]`` at ``times[k]``, linearly interpolated.
+
+    Used for time-varying dependencies: ``g.set_dependency(e1, e2, MatrixTimeline(t, C))``.
+    Outside ``[times[0], times[-1]]`` it raises :class:`~gsv.errors.TimelineRangeError`.
+    """
+
+    def __init__(self, times: Any, matrices: Any, *, name: str = "cross-covariance") -> None:
+        t = as_times(times, name)
+        m = as_float_array(matrices, f"{name} matrices")
+        if t.ndim != 1 or len(t) < 1:
+            raise ShapeError(f"{name}: expected a 1-D array of times, got shape {t.shape}")
+        if m.ndim != 3 or m.shape[0] != len(t) or m.shape[1] != m.shape[2]:
+            raise ShapeError(
+                f"{name}: expected matrices of shape ({len(t)}, d, d), got {m.shape}"
+            )
+        check_finite(m, f"{name} matrices")
+        if np.any(np.diff(t) <= 0):
+            raise InvalidTimeError(f"{name}: times must increase strictly")
+        self.name = name
+        self.times = t
+        self.matrices = m
+        self.version = 0
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (int(self.matrices.shape[1]), int(self.matrices.shape[2]))
+
+    @property
+    def coverage(self) -> tuple[float, float]:
+        return float(self.times[0]), float(self.times[-1])
+
+    def at(self, t: Any) -> FloatArray:
+        tt = as_times(t, f"{self.name}.at")
+        lo, hi = self.coverage
+        if np.any(tt < lo):
+            raise TimelineBackwardError(f"{self.name}: t={float(np.min(tt))!r} is before its "
+                                        f"coverage [{lo!r}, {hi!r}]")
+        if np.any(tt > hi):
+            raise TimelineForwardError(f"{self.name}: t={float(np.max(tt))!r} is after its "
+                                       f"coverage [{lo!r}, {hi!r}]")
+        n = len(self.times)
+        if n == 1:
+            return np.array(np.broadcast_to(self.matrices[0], tt.shape + self.shape))
+        i = np.clip(np.searchsorted(self.times, tt, side="right") - 1, 0, n - 2)
+        s = ((tt - self.times[i]) / (self.times[i + 1] - self.times[i]))[..., None, None]
+        out: FloatArray = self.matrices[i] + s * (self.matrices[i + 1] - self.matrices[i])
+        return out
+
+    def __repr__(self) -> str:
+        lo, hi = self.coverage
+        return f"MatrixTimeline({self.name!r}, {len(self.times)} samples, [{lo}, {hi}])"
