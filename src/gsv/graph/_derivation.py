@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import TimelineRangeError, TimeRequiredError, UnknownEdgeError
+from ..errors import CovarianceError, TimelineRangeError, TimeRequiredError, UnknownEdgeError
 from ..relations import Relationship
 from ..timelines import as_times
 from ._edge import Hop
@@ -44,6 +44,7 @@ def evaluate_hops(
     method: str = "first",
     samples: int = 100_000,
     seed: Any = None,
+    validate_joint: bool = False,
 ) -> Relationship:
     """Compose the hops at time ``t`` with first-order covariance propagation (see module doc).
     Where an edge answered from a prediction, its mask is appended to ``predicted``."""
@@ -76,6 +77,8 @@ def evaluate_hops(
         prefix.append(cls.compose_params(prefix[-1], factors[k]))
     result = prefix[-1]
     pair_deps = _path_dependencies(hops, deps, stored, t)
+    if validate_joint and pair_deps:
+        _check_joint(cls, hops, stored, pair_deps)
     cov: FloatArray | None = None
     rate: FloatArray | None = None
     need_cov = bool(pair_deps) or any(s._cov is not None for s in stored)
@@ -162,6 +165,49 @@ def _path_dependencies(
                 if c is not None:
                     out.append((i, j, np.swapaxes(c, -1, -2)))
     return out
+
+
+def _check_joint(
+    cls: type[Relationship],
+    hops: tuple[Hop, ...],
+    stored: list[Relationship],
+    pair_deps: list[tuple[int, int, FloatArray]],
+) -> None:
+    """The joint covariance of the path's edges with its dependencies must be PSD; otherwise
+    name the dependency whose removal restores it."""
+    ids = [h.edge.id for h in hops]
+    cross = [(i, j, c) for i, j, c in pair_deps if ids[i] != ids[j]]
+    if not cross:
+        return
+
+    def smallest(deps: list[tuple[int, int, FloatArray]]) -> float:
+        d = cls.dof
+        n = len(hops)
+        batch = np.broadcast_shapes(*(s.shape for s in stored), *(c.shape[:-2] for *_, c in deps))
+        joint = np.zeros(batch + (n * d, n * d))
+        for k, s in enumerate(stored):
+            if ids.index(ids[k]) == k:
+                joint[..., k * d : (k + 1) * d, k * d : (k + 1) * d] = s.covariance
+        for i, j, c in deps:
+            joint[..., i * d : (i + 1) * d, j * d : (j + 1) * d] = c
+            joint[..., j * d : (j + 1) * d, i * d : (i + 1) * d] = np.swapaxes(c, -1, -2)
+        eig = np.linalg.eigvalsh(joint)
+        scale = np.maximum(np.abs(eig[..., -1]), 1e-300)
+        return float(np.min(eig[..., 0] / scale))
+
+    if smallest(cross) >= -1e-9:
+        return
+    culprits = [
+        f"{hops[i].edge.label()} & {hops[j].edge.label()}"
+        for k, (i, j, _) in enumerate(cross)
+        if smallest(cross[:k] + cross[k + 1 :]) >= -1e-9
+    ]
+    named = "; removing any one of: " + ", ".join(culprits) + " restores it" if culprits else ""
+    raise CovarianceError(
+        "the joint covariance of this derivation's edges with their dependencies is not "
+        f"positive semi-definite{named}. Dependencies set one at a time are only checked pair "
+        "by pair; set a correlated group with set_dependencies to check it as a whole."
+    )
 
 
 def _resolve(c: Any, t: Any, hi: Hop, hj: Hop) -> FloatArray | None:
@@ -339,10 +385,22 @@ class Derivation:
         if t is not None:
             t = as_times(t, f"derivation {self.frm!r}→{self.to!r}")
         masks: list[np.ndarray[Any, np.dtype[np.bool_]]] = []
-        value = evaluate_hops(
-            self.gsv.relation_type, self.hops, t, self.gsv._dependency_table(), masks, stamps,
-            method, samples, seed,
+        gsv = self.gsv
+        key = tuple(h.edge.id for h in self.hops)
+        version = gsv._version_key()
+        table = gsv._dependency_table()
+        constant = all(h.edge.is_constant for h in self.hops) and all(
+            isinstance(v, np.ndarray) for v in table.values()
         )
+        validate = not (constant and gsv._joint_checked.get(key) == version)
+        value = evaluate_hops(
+            gsv.relation_type, self.hops, t, table, masks, stamps,
+            method, samples, seed, validate,
+        )
+        if constant and validate:
+            if len(gsv._joint_checked) > 4096:
+                gsv._joint_checked.clear()
+            gsv._joint_checked[key] = version
         if not masks:
             return value, False
         out = np.zeros(np.shape(t), dtype=bool)

@@ -87,6 +87,8 @@ class GSV(ABC):
         self.name = name
         self.relation_type = relation_type
         self._path_cache: dict[tuple[str, str, int], tuple[Any, list[tuple[Hop, ...]], bool]] = {}
+        #: joint covariances of constant paths already checked, keyed by edge ids -> version
+        self._joint_checked: dict[tuple[int, ...], Any] = {}
 
     # ------------------------------------------------------------------ to be provided
     @abstractmethod
@@ -544,30 +546,34 @@ class GSV(ABC):
             joint = np.block([[s1.covariance, c], [c.T, s2.covariance]])
             check_spd(joint, f"joint covariance of {e1.label()} and {e2.label()} with this "
                       "dependency")
-            self._validate_group(e1, e2, c)
         out = np.array(c)
         out.flags.writeable = False
         return out
 
-    def _validate_group(self, e1: Edge, e2: Edge, c: np.ndarray[Any, np.dtype[np.float64]]) -> None:
-        """The joint covariance of every constant edge linked to e1 and e2 by dependencies,
-        with the new one, must stay positive semi-definite."""
-        table = dict(self._dependency_table())
-        key = (min(e1.id, e2.id), max(e1.id, e2.id))
-        table[key] = c if e1.id < e2.id else c.T
+    def _validate_group(
+        self, table: dict[tuple[int, int], Any], new: list[tuple[Edge, Edge]]
+    ) -> None:
+        """With the dependencies in ``table``, the joint covariance of every constant edge linked
+        by them to a new dependency's edges must be positive semi-definite."""
         by_id = {e.id: e for e in self.edges}
-        group = [e1.id]
-        queue = [e1.id, e2.id]
-        seen = {e1.id}
+        for e1, e2 in new:
+            self._check_group(table, by_id, e1, e2)
+
+    def _check_group(
+        self, table: dict[tuple[int, int], Any], by_id: dict[int, Edge], e1: Edge, e2: Edge
+    ) -> None:
+        group: list[int] = []
+        queue = [e1.id]
         while queue:
             cur = queue.pop()
-            if cur not in seen:
-                seen.add(cur)
-                group.append(cur)
+            if cur in group:
+                continue
+            group.append(cur)
             for a, b in table:
-                other = b if a == cur else a if b == cur else None
-                if other is not None and other not in seen and other not in queue:
-                    queue.append(other)
+                if a == cur and b not in group:
+                    queue.append(b)
+                elif b == cur and a not in group:
+                    queue.append(a)
         edges = [by_id[i] for i in group if i in by_id]
         if len(edges) <= 2 or not all(isinstance(e.source, Relationship) for e in edges):
             return
@@ -718,9 +724,25 @@ class BasisGSV(GSV):
         self._version += 1
 
     def set_dependency(self, e1: Edge, e2: Edge, cross_covariance: Any) -> None:
-        """Set the constant cross-covariance ``E[xi_e1 xi_e2^T]`` between two of its edges."""
+        """Set the cross-covariance ``E[xi_e1 xi_e2^T]`` between two of its edges (constant, or
+        a :class:`~gsv.timelines.MatrixTimeline`). The pair's joint covariance is checked here;
+        the joint covariance of a whole derivation is checked when it is assembled. To check a
+        group of dependencies as a whole on insertion, use :meth:`set_dependencies`."""
         c = self._validate_dependency(e1, e2, cross_covariance)
         _store_dependency(self._deps, e1, e2, c)
+        self._version += 1
+
+    def set_dependencies(self, dependencies: dict[tuple[Edge, Edge], Any]) -> None:
+        """Set several dependencies at once, validated together: every group of constant edges
+        they correlate must have a positive semi-definite joint covariance. All or nothing."""
+        checked = [(e1, e2, self._validate_dependency(e1, e2, c))
+                   for (e1, e2), c in dependencies.items()]
+        table = dict(self._dependency_table())
+        for e1, e2, c in checked:
+            _store_dependency(table, e1, e2, c)
+        self._validate_group(table, [(e1, e2) for e1, e2, _ in checked])
+        for e1, e2, c in checked:
+            _store_dependency(self._deps, e1, e2, c)
         self._version += 1
 
     def remove_dependency(self, e1: Edge, e2: Edge) -> None:
