@@ -19,6 +19,10 @@ Arbitration (the default utility: the most certain derivation, i.e. the smallest
 trace) picks the proximity sensor when the end effector is close to the rock and the sensor's
 uncertainty is small, and the kinematic chain otherwise.
 
+With ``adc_bias`` (rad), the three arm joints share an A-to-D converter bias (paper, section 5,
+"Dependencies"): each joint angle error gets a common component, so the arm edges are correlated;
+``set_dependencies`` records the cross-covariances and every derivation through the arm uses them.
+
 Run it with ``make demo``.
 """
 
@@ -66,10 +70,18 @@ class RoverArm:
     bgsv3: gsv.BasisGSV
     bgsv4: gsv.BasisGSV
     proximity: gsv.Edge
+    arm_edges: tuple[gsv.Edge, ...] = ()
 
 
-def build(proximity_sigma: float = 0.001) -> RoverArm:
-    """The composite of figure 5; ``proximity_sigma`` is the sensor's translation sigma (m)."""
+def joint_direction(t: gsv.Transform, axis: np.ndarray) -> np.ndarray:
+    """The left perturbation ``xi`` of ``T_from_to`` per radian of joint-angle error about ``axis``
+    (in the "from" frame, through the "to" origin): ``(-axis x t, axis)``."""
+    return np.concatenate([-np.cross(axis, t.translation), axis])
+
+
+def build(proximity_sigma: float = 0.001, adc_bias: float = 0.0) -> RoverArm:
+    """The composite of figure 5; ``proximity_sigma`` is the sensor's translation sigma (m);
+    ``adc_bias`` the sigma (rad) of a joint-angle bias common to the three arm joints."""
     pgsv1 = gsv.BasisGSV("PGSV1", gsv.Transform)
     pgsv1.add_edge("Sun", "Earth", gsv.Transform.from_components([1.496e11, 0.0, 0.0]))
     pgsv1.add_edge("Sun", "Mars", gsv.Transform.from_components([-1.6e11, 1.7e11, 0.0]))
@@ -101,15 +113,26 @@ def build(proximity_sigma: float = 0.001) -> RoverArm:
     proximity = bgsv3.add_edge("D", "E", measured, name="proximity sensor")
 
     bgsv4 = gsv.BasisGSV("BGSV4", gsv.Transform)
-    bgsv4.add_edge("A", "B", T_A_B, name="shoulder")
-    bgsv4.add_edge("B", "C", T_B_C, name="elbow")
-    bgsv4.add_edge("C", "D", T_C_D, name="wrist")
+    joints = [(T_A_B, [0.0, 0.0, 1.0]), (T_B_C, [0.0, 1.0, 0.0]), (T_C_D, [0.0, 1.0, 0.0])]
+    g = [joint_direction(t, np.array(ax)) for t, ax in joints]
+    values = [t.with_covariance(t.covariance + adc_bias**2 * np.outer(gi, gi))
+              for (t, _), gi in zip(joints, g, strict=True)]
+    arm = (
+        bgsv4.add_edge("A", "B", values[0], name="shoulder"),
+        bgsv4.add_edge("B", "C", values[1], name="elbow"),
+        bgsv4.add_edge("C", "D", values[2], name="wrist"),
+    )
+    if adc_bias:
+        bgsv4.set_dependencies({
+            (arm[i], arm[j]): adc_bias**2 * np.outer(g[i], g[j])
+            for i in range(3) for j in range(i + 1, 3)
+        })
     bgsv4.add_edge(
         "A", "antenna", gsv.Transform.from_components([-0.3, 0.2, 0.8]), name="antenna mast"
     )
 
     frames = gsv.CompositeGSV("frames", [pgsv1, bgsv2, bgsv3, bgsv4])
-    return RoverArm(frames, pgsv1, bgsv2, bgsv3, bgsv4, proximity)
+    return RoverArm(frames, pgsv1, bgsv2, bgsv3, bgsv4, proximity, arm)
 
 
 def position_sigma_mm(t: gsv.Transform) -> float:
@@ -158,6 +181,27 @@ def main() -> None:
             f"{'→'.join(other.path)}. Tried {ds.tried} candidate paths (exhaustive: "
             f"{ds.exhaustive}).\n"
         )
+
+    console.print("[bold]Uncertainty: a common A-to-D bias of 0.3° on all three arm joints[/bold]")
+    arm = build(proximity_sigma=0.002, adc_bias=np.radians(0.3))
+    chain = arm.frames.derivation("D", "E", accept=lambda d: len(d) > 1)
+    direct = arm.frames.derivation("D", "E", accept=lambda d: len(d) == 1)
+    console.print(str(chain.budget()))
+    fused = arm.frames.fuse("D", "E")
+    assert isinstance(fused.value, gsv.Transform)
+    console.print(
+        f"\nFused estimate of T_D_E from both derivations: σ position "
+        f"{position_sigma_mm(fused.value):.2f} mm (proximity alone "
+        f"{position_sigma_mm(direct.value):.2f} mm, arm chain {position_sigma_mm(chain.value):.2f}"
+        f" mm); derivations agree: p = {float(fused.p_value):.3f}"
+    )
+    console.print("\n[bold]Consistency report of the composite[/bold]")
+    console.print(str(arm.frames.consistency_report()))
+    arm.bgsv2.remove_edge(next(e for e in arm.bgsv2.edges if e.name == "rock by vision"))
+    arm.bgsv2.add_edge("A", "E", T_A_E @ gsv.Transform.from_components([0.12, 0.0, 0.0]),
+                       name="rock by vision (12 cm off)")
+    console.print("…after a 12 cm error in the vision estimate of the rock:")
+    console.print(str(arm.frames.consistency_report()))
 
 
 if __name__ == "__main__":

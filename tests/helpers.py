@@ -50,11 +50,18 @@ def random_pose2d(rng: np.random.Generator, shape: tuple[int, ...], cov: bool = 
     return Pose2D(p, c)
 
 
+def random_gain(rng: np.random.Generator, shape: tuple[int, ...], cov: bool = True) -> gsv.Gain:
+    g = rng.uniform(0.01, 100.0, size=shape)
+    var = rng.uniform(0.001, 0.1, size=shape) if cov else 0.0
+    return gsv.Gain(g, var)
+
+
 MAKERS: dict[type, Callable[..., gsv.Relationship]] = {
+    gsv.Gain: random_gain,
     gsv.Transform: random_transform,
     gsv.Offset: random_offset,
     gsv.Link: random_link,
     Pose2D: random_pose2d,
 }
-GROUP_TYPES = [gsv.Transform, gsv.Offset, Pose2D]
+GROUP_TYPES = [gsv.Transform, gsv.Offset, gsv.Gain, Pose2D]
 ALL_TYPES = [*GROUP_TYPES, gsv.Link]

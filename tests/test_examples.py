@@ -141,14 +141,15 @@ def test_pose2d_user_type_in_a_gsv():
 
 
 @pytest.mark.parametrize("script", ["rover_arm.py", "voltage.py", "pose2d.py", "rover_traverse.py",
-                                    "interplanetary.py"])
+                                    "interplanetary.py", "lander_torque.py"])
 def test_example_scripts_run(script):
     out = subprocess.run(
         [sys.executable, str(ROOT / "examples" / script)], capture_output=True, text=True,
         check=True,
     )
     expected = {"rover_arm.py": "Chosen:", "voltage.py": "±", "pose2d.py": "covariance",
-                "rover_traverse.py": "1000 waypoints", "interplanetary.py": "wrt Mars"}
+                "rover_traverse.py": "1000 waypoints", "interplanetary.py": "wrt Mars",
+                "lander_torque.py": "net torque about COM"}
     assert expected[script] in out.stdout
 
 
@@ -159,3 +160,5 @@ def test_demo_output_names_the_choice_and_why():
     ).stdout
     assert out.count("Chosen: D→C→B→A→E") == 1 and out.count("Chosen: D→E") == 1
     assert "covariance trace" in out
+    assert "uncertainty budget" in out and "Consistency report" in out
+    assert "edges most likely at fault" in out

@@ -202,11 +202,13 @@ def _check_joint(
         for k, (i, j, _) in enumerate(cross)
         if smallest(cross[:k] + cross[k + 1 :]) >= -1e-9
     ]
-    named = "; removing any one of: " + ", ".join(culprits) + " restores it" if culprits else ""
+    involved = ", ".join(f"{hops[i].edge.label()} & {hops[j].edge.label()}" for i, j, _ in cross)
+    named = ("; removing any one of these restores it: " + ", ".join(culprits)) if culprits else ""
     raise CovarianceError(
         "the joint covariance of this derivation's edges with their dependencies is not "
-        f"positive semi-definite{named}. Dependencies set one at a time are only checked pair "
-        "by pair; set a correlated group with set_dependencies to check it as a whole."
+        f"positive semi-definite (dependencies on the path: {involved}){named}. Dependencies "
+        "set one at a time are only checked pair by pair; set a correlated group with "
+        "set_dependencies to check it as a whole."
     )
 
 

@@ -1,0 +1,431 @@
+"""Uncertainty and dependencies: Monte Carlo references, higher-order propagation, conversions,
+budgets, fusion, loop consistency, points of reference."""
+
+from __future__ import annotations
+
+import lander_torque as lt
+import numpy as np
+import pytest
+import rover_arm
+from helpers import random_spd, random_transform
+from pytransform3d.uncertainty import concat_globally_uncertain_transforms
+from scipy.spatial.transform import Rotation
+
+import gsv
+import gsv.covariance as gc
+from gsv.graph._methods import compound_fourth_order
+
+DEG = np.pi / 180
+
+
+def whitened_error(predicted: np.ndarray, sample: np.ndarray) -> float:
+    """Largest |eigenvalue - 1| of the sample covariance whitened by the predicted one."""
+    w = np.linalg.inv(np.linalg.cholesky(predicted))
+    return float(np.max(np.abs(np.linalg.eigvalsh(w @ sample @ w.T) - 1.0)))
+
+
+# ---------------------------------------------------------------------- Monte Carlo references
+
+
+def correlated_chain(seed: int = 11, n: int = 5, inverted: int = 2, scale: float = 0.002):
+    """A 5-edge Transform chain, one edge stored backwards, all edge errors correlated."""
+    rng = np.random.default_rng(seed)
+    means = [random_transform(rng, (), cov=False) for _ in range(n)]
+    joint = random_spd(rng, (), 6 * n, scale)  # sub-degree: rotation sigmas ~0.5°
+    g = gsv.BasisGSV("chain", gsv.Transform)
+    edges = []
+    for i, m in enumerate(means):
+        c = joint[6 * i : 6 * i + 6, 6 * i : 6 * i + 6]
+        if i == inverted:
+            edges.append(g.add_edge(f"n{i + 1}", f"n{i}", m.with_covariance(c)))
+        else:
+            edges.append(g.add_edge(f"n{i}", f"n{i + 1}", m.with_covariance(c)))
+    g.set_dependencies({(edges[i], edges[j]): joint[6 * i : 6 * i + 6, 6 * j : 6 * j + 6]
+                        for i in range(n) for j in range(i + 1, n)})
+    return g, means, joint, edges
+
+
+def mc_chain(means, joint, inverted, n_samples, seed=5):
+    rng = np.random.default_rng(seed)
+    xi = rng.multivariate_normal(np.zeros(len(joint)), joint, size=n_samples)
+    result = None
+    for i, m in enumerate(means):
+        s = gsv.Transform.exp(xi[:, 6 * i : 6 * i + 6]) @ m
+        f = s.inv() if i == inverted else s
+        result = f if result is None else result @ f
+    mean = None
+    for i, m in enumerate(means):
+        f = m.inv() if i == inverted else m
+        mean = f if mean is None else mean @ f
+    err = (result @ mean.inv().broadcast_to((n_samples,))).log()
+    return np.cov(err.T)
+
+
+def test_transform_chain_against_monte_carlo_within_2_percent():
+    g, means, joint, _ = correlated_chain()
+    d = g.derivation("n0", "n5")
+    assert [h.forward for h in d.hops] == [True, True, False, True, True]
+    rot_sigma = np.sqrt(np.diag(joint)[3::6])
+    assert np.all(rot_sigma < 1 * DEG)  # sub-degree
+    sample = mc_chain(means, joint, 2, 400_000)
+    assert whitened_error(d.value.covariance, sample) < 0.02
+    # the Monte Carlo method of gsv itself agrees with the same reference
+    mc = d.evaluate(method="monte_carlo", samples=400_000, seed=1).covariance
+    assert whitened_error(mc, sample) < 0.02
+
+
+def test_the_checks_can_fail():
+    """Dropping the dependencies, or +Ad for the inverted hop, misses the same reference."""
+    g, means, joint, edges = correlated_chain()
+    sample = mc_chain(means, joint, 2, 400_000)
+    independent = gsv.BasisGSV("independent", gsv.Transform)
+    for e in edges:
+        independent.add_edge(e.frm, e.to, e.source)
+    no_deps = independent.derivation("n0", "n5").value.covariance
+    assert whitened_error(no_deps, sample) > 0.1
+    # +Ad instead of -Ad for the inverted hop: J_i = +Ad(P_i)
+    d = g.derivation("n0", "n5")
+    prefix = np.eye(4)
+    jac = []
+    for h in d.hops:
+        v = h.edge.source
+        f = v.params if h.forward else v.inv().params
+        before = prefix
+        prefix = prefix @ f
+        jac.append(gsv.Transform._new(before if h.forward else prefix, None).adjoint())
+    order = [edges.index(h.edge) for h in d.hops]
+    J = np.concatenate([jac[order.index(k)] for k in range(5)], axis=1)
+    wrong = J @ joint @ J.T
+    assert whitened_error(wrong, sample) > 0.1
+    jac[2] = -jac[2]
+    J = np.concatenate([jac[order.index(k)] for k in range(5)], axis=1)
+    assert whitened_error(J @ joint @ J.T, sample) < 0.02  # with the minus sign it matches
+
+
+def test_paper_scalar_example_against_monte_carlo():
+    """A • B = A - B: σ² = σA² + σB² - 2 cov(A, B)."""
+    g = gsv.BasisGSV("v", gsv.Offset)
+    a = g.add_edge("ref", "A", gsv.Offset(5.0, 0.04))
+    b = g.add_edge("ref", "B", gsv.Offset(3.0, 0.09))
+    g.set_dependency(a, b, 0.05)
+    r = g.relationship("B", "A")
+    rng = np.random.default_rng(3)
+    s = rng.multivariate_normal([5.0, 3.0], [[0.04, 0.05], [0.05, 0.09]], size=1_000_000)
+    mc = np.var(s[:, 0] - s[:, 1])
+    assert abs(float(r.variance) / mc - 1) < 0.02
+    assert float(r.variance) == pytest.approx(0.04 + 0.09 - 0.1)
+    # without the dependency the variance is 0.13: far outside
+    g.remove_dependency(a, b)
+    assert abs(float(g.relationship("B", "A").variance) / mc - 1) > 0.5
+
+
+def test_voltage_chain_three_correlations_against_monte_carlo():
+    g = gsv.BasisGSV("v", gsv.Offset)
+    e1 = g.add_edge("ground", "bus", gsv.Offset(28.0, 0.05))
+    e2 = g.add_edge("chassis", "bus", gsv.Offset(27.5, 0.04))  # walked backwards
+    e3 = g.add_edge("chassis", "grid", gsv.Offset(1200.0, 0.2))
+    cov = np.array([[0.05, 0.03, 0.02], [0.03, 0.04, -0.01], [0.02, -0.01, 0.2]])
+    g.set_dependencies({(e1, e2): cov[0, 1], (e1, e3): cov[0, 2], (e2, e3): cov[1, 2]})
+    d = g.derivation("ground", "grid")
+    assert [h.forward for h in d.hops] == [True, False, True]
+    rng = np.random.default_rng(8)
+    s = rng.multivariate_normal([28.0, 27.5, 1200.0], cov, size=1_000_000)
+    derived = s[:, 0] - s[:, 1] + s[:, 2]
+    assert abs(float(d.value.variance) / np.var(derived) - 1) < 0.02
+    assert float(d.value.value) == pytest.approx(1200.5)
+    mc = d.evaluate(method="monte_carlo", samples=200_000, seed=2)
+    assert abs(float(mc.variance) / np.var(derived) - 1) < 0.02
+
+
+# ---------------------------------------------------------------------- higher order
+
+
+def test_fourth_order_matches_pytransform3d():
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        t1 = random_transform(rng, ())
+        t2 = random_transform(rng, ())
+        c1 = random_spd(rng, (), 6, 0.1)
+        c2 = random_spd(rng, (), 6, 0.1)
+        m, c = compound_fourth_order(t1.params, c1, t2.params, c2)
+        # pytransform3d's A2B is gsv's T_B_A: T_1_2 is its "2 → 1", and B2C is left-multiplied
+        m_pt, c_pt = concat_globally_uncertain_transforms(
+            t2.params, gc.to_pytransform3d(t2, c2), t1.params, gc.to_pytransform3d(t1, c1))
+        assert np.allclose(m, m_pt)
+        assert np.allclose(c, gc.from_pytransform3d(t1 @ t2, c_pt), atol=1e-14)
+
+
+def test_fourth_order_closer_to_monte_carlo_at_ten_degrees():
+    big = np.diag([0.1**2] * 3 + [(10 * DEG) ** 2] * 3)
+    g = gsv.BasisGSV("g", gsv.Transform)
+    g.add_edge("A", "B", gsv.Transform.from_components(
+        [1.0, 2.0, 0.0], Rotation.from_euler("z", 40, degrees=True), big))
+    g.add_edge("C", "B", gsv.Transform.from_components(
+        [0.5, -1.0, 2.0], Rotation.from_euler("x", 30, degrees=True), big * 1.5))
+    g.add_edge("C", "D", gsv.Transform.from_components(
+        [2.0, 0.0, 1.0], Rotation.from_euler("y", -20, degrees=True), big))
+    d = g.derivation("A", "D")
+    mc = d.evaluate(method="monte_carlo", samples=400_000, seed=3).covariance
+    first = whitened_error(d.value.covariance, mc)
+    fourth = whitened_error(d.evaluate(method="fourth").covariance, mc)
+    assert fourth < first
+    assert first > 0.02  # first order is visibly off at 10°
+    with pytest.raises(gsv.InvalidRelationshipError, match="independent edges"):
+        g.set_dependency(g.edges[0], g.edges[1], np.eye(6) * 1e-4)
+        d.evaluate(method="fourth")
+    volts = gsv.BasisGSV("v", gsv.Offset)
+    volts.add_edge("a", "b", gsv.Offset(1.0, 1.0))
+    with pytest.raises(gsv.InvalidRelationshipError, match="SE\\(3\\)"):
+        volts.derivation("a", "b").evaluate(method="fourth")
+    with pytest.raises(ValueError, match="method must be"):
+        volts.derivation("a", "b").evaluate(method="second")
+
+
+# ---------------------------------------------------------------------- conversions
+
+
+def test_right_perturbation_conversion_by_sampling():
+    rng = np.random.default_rng(6)
+    T = random_transform(rng, (), cov=False)
+    c_right = random_spd(rng, (), 6, 0.01)
+    xi_r = rng.multivariate_normal(np.zeros(6), c_right, size=200_000)
+    samples = T.broadcast_to((200_000,)) @ gsv.Transform.exp(xi_r)  # T Exp(xi_r)
+    left = (samples @ T.inv().broadcast_to((200_000,))).log()
+    assert whitened_error(gc.from_right(T, c_right), np.cov(left.T)) < 0.02
+    c_left = gc.from_right(T, c_right)
+    assert np.allclose(gc.to_right(T, c_left), c_right)
+    assert np.allclose(gc.from_gtsam(T, gc.to_gtsam(T, c_left)), c_left)
+    assert np.allclose(gc.from_manif(T, gc.to_manif(T, c_left)), c_left)
+    assert np.allclose(gc.swap_order(gc.swap_order(c_left)), c_left)
+    assert np.allclose(gc.to_gtsam(T, c_left)[:3, :3], c_right[3:, 3:])  # (omega, v) first
+
+
+def test_ros_pose_covariance_by_sampling():
+    """ROS: position additive in the parent frame, rotation about the fixed axes."""
+    rng = np.random.default_rng(7)
+    T = random_transform(rng, (), cov=False)
+    c = random_spd(rng, (), 6, 0.01)
+    xi = rng.multivariate_normal(np.zeros(6), c, size=200_000)
+    s = gsv.Transform.exp(xi) @ T.broadcast_to((200_000,))
+    dpos = s.translation - T.translation
+    drot = (s.rotation * T.rotation.inv()).as_rotvec()
+    ros = gc.to_ros_pose_covariance(T, c)
+    assert whitened_error(ros, np.cov(np.hstack([dpos, drot]).T)) < 0.03
+    assert np.allclose(gc.from_ros_pose_covariance(T, ros.ravel()), c)
+
+
+# ---------------------------------------------------------------------- Gain
+
+
+def test_gain_is_exact_in_log_form():
+    amp = gsv.Gain.from_db(30.0, 0.5)
+    cable = gsv.Gain.from_db(-2.0, 0.2)
+    chain = amp @ cable
+    assert float(chain.db) == pytest.approx(28.0)
+    assert float(chain.db_std) == pytest.approx(np.hypot(0.5, 0.2))
+    assert float(chain.linear) == pytest.approx(10 ** 2.8)
+    assert float(amp.inv().db) == pytest.approx(-30.0)
+    # exact, not first order: the log-normal product's median and spread
+    rng = np.random.default_rng(1)
+    la = rng.normal(np.log(10**3), amp.db_std / (10 / np.log(10)), 1_000_000)
+    lc = rng.normal(np.log(10**-0.2), cable.db_std / (10 / np.log(10)), 1_000_000)
+    assert np.median(np.exp(la + lc)) == pytest.approx(float(chain.linear), rel=2e-3)
+    with pytest.raises(gsv.InvalidValueError, match="> 0"):
+        gsv.Gain(-1.0)
+
+
+# ---------------------------------------------------------------------- using uncertainty
+
+
+def test_arbitration_by_certainty_with_correlated_arm_joints():
+    """A common A-to-D bias correlates the arm joints; the chain's uncertainty grows, so the
+    proximity sensor wins at a sigma where it lost without the bias."""
+    base = rover_arm.build(proximity_sigma=0.0244)
+    biased = rover_arm.build(proximity_sigma=0.0244, adc_bias=np.radians(2.0))
+    assert base.frames.derivation("D", "E").path == ("D", "C", "B", "A", "E")
+    assert biased.frames.derivation("D", "E").path == ("D", "E")
+    chain = biased.frames.derivation("D", "E", accept=lambda d: len(d) == 4)
+    indep = gsv.CompositeGSV("indep", [biased.pgsv1, biased.bgsv2, biased.bgsv3])
+    arm = gsv.BasisGSV("arm, no dependencies", gsv.Transform)
+    for e in biased.arm_edges:
+        arm.add_edge(e.frm, e.to, e.source)
+    indep.add_constituent(arm)
+    no_dep = indep.derivation("D", "E", accept=lambda d: len(d) == 4)
+    # the correlated bias adds up along the chain: more than the independent sum
+    assert np.trace(chain.value.covariance) > np.trace(no_dep.value.covariance)
+
+
+def test_budget_adds_up():
+    g, *_ = correlated_chain()
+    d = g.derivation("n0", "n5")
+    b = d.budget()
+    total = sum(t.covariance for t in b.terms)
+    assert np.allclose(total, d.value.covariance, atol=1e-12)
+    assert sum(t.fraction for t in b.terms) == pytest.approx(1.0)
+    assert len([t for t in b.terms if t.kind == "edge"]) == 5
+    assert len([t for t in b.terms if t.kind == "dependency"]) == 10
+    assert "uncertainty budget" in str(b)
+
+
+def test_budget_names_the_estimate_to_improve():
+    g = gsv.BasisGSV("v", gsv.Offset)
+    g.add_edge("a", "b", gsv.Offset(1.0, 0.01))
+    big = g.add_edge("b", "c", gsv.Offset(1.0, 0.5))
+    g.add_edge("c", "d", gsv.Offset(1.0, 0.02))
+    b = g.derivation("a", "d").budget()
+    assert b.terms[0].edges == (big,)
+    assert b.terms[0].fraction == pytest.approx(0.5 / 0.53)
+
+
+def test_fusion_known_answers():
+    g = gsv.BasisGSV("v", gsv.Offset)
+    g.add_edge("A", "B", gsv.Offset(1.0, 0.2))
+    g.add_edge("A", "B", gsv.Offset(1.4, 0.2))
+    f = g.fuse("A", "B")
+    assert float(f.value.variance) == pytest.approx(0.1)  # half of each
+    assert float(f.value.value) == pytest.approx(1.2)
+    # a shared edge is not double counted: A→B (var 2) then two equal B→C branches (var 1)
+    h = gsv.BasisGSV("h", gsv.Offset)
+    h.add_edge("A", "B", gsv.Offset(1.0, 2.0))
+    h.add_edge("B", "C", gsv.Offset(1.0, 1.0))
+    h.add_edge("B", "C", gsv.Offset(1.0, 1.0))
+    assert float(h.fuse("A", "C").value.variance) == pytest.approx(2.5)
+    # Transform: two independent equal measurements of one pose
+    t = gsv.BasisGSV("t", gsv.Transform)
+    c = np.diag([1e-4] * 3 + [1e-5] * 3)
+    t.add_edge("a", "b", gsv.Transform.from_components([1.0, 0.0, 0.0], covariance=c))
+    t.add_edge("a", "b", gsv.Transform.from_components([1.002, 0.0, 0.0], covariance=c))
+    ft = t.fuse("a", "b")
+    assert np.allclose(ft.value.covariance, c / 2, rtol=1e-6)
+    assert np.allclose(ft.value.translation, [1.001, 0, 0], atol=1e-9)
+    assert 0.0 < float(ft.p_value) <= 1.0
+
+
+def grid_graph(k=3, corrupt=None, seed=0):
+    rng = np.random.default_rng(seed)
+    g = gsv.BasisGSV("grid", gsv.Transform)
+    pos = {}
+    for i in range(k):
+        for j in range(k):
+            pos[(i, j)] = np.array([i * 2.0, j * 2.0, 0.0])
+    cov = np.diag([1e-4] * 3 + [1e-6] * 3)
+    target = None
+    for i in range(k):
+        for j in range(k):
+            for di, dj in ((1, 0), (0, 1)):
+                if i + di < k and j + dj < k:
+                    a, b = (i, j), (i + di, j + dj)
+                    off = pos[b] - pos[a] + rng.normal(size=3) * 1e-3
+                    if (a, b) == corrupt:
+                        off = off + np.array([0.3, 0.0, 0.0])
+                    e = g.add_edge(f"{a}", f"{b}",
+                                   gsv.Transform.from_components(off, covariance=cov))
+                    if (a, b) == corrupt:
+                        target = e
+    return g, target
+
+
+def test_loop_consistency_ranks_the_corrupted_edge_first():
+    clean, _ = grid_graph()
+    report = clean.consistency_report()
+    assert len(report.cycles) == 4 and not report.inconsistent
+    bad, target = grid_graph(corrupt=((1, 1), (2, 1)))
+    report = bad.consistency_report()
+    assert len(report.inconsistent) >= 1
+    assert report.suspects[0][0] is target
+    assert "edges most likely at fault" in str(report)
+
+
+def test_compare_two_derivations():
+    arm = rover_arm.build(proximity_sigma=0.001)
+    ds = arm.frames.derivations("D", "E", n=2)
+    r = gsv.compare(ds[0], ds[1])
+    assert r.dof == 6 and bool(r.consistent())
+    # the residual is the loop D→E→A→B→C→D: the proximity bias shows up in it
+    assert np.linalg.norm(r.residual[:3]) == pytest.approx(0.003, rel=0.2)
+    # shared edges cancel: a derivation compared with itself is exactly consistent
+    same = gsv.compare(ds[1], ds[1])
+    assert np.allclose(same.residual, 0) and float(same.mahalanobis2) == pytest.approx(0, abs=1e-9)
+
+
+def test_points_vectors_tensors_of_reference():
+    rng = np.random.default_rng(9)
+    g = gsv.BasisGSV("frames", gsv.Transform)
+    T = gsv.Transform.from_components([1.0, 2.0, 3.0], Rotation.from_euler("z", 30, degrees=True),
+                                      np.diag([1e-4] * 3 + [1e-4] * 3))
+    g.add_edge("A", "B", T)
+    p = g.express(gsv.Point("B", [1.0, 0.0, 0.0], np.eye(3) * 1e-4), "A")
+    assert np.allclose(p.coords, T.apply([1.0, 0.0, 0.0]))
+    v = g.express(gsv.Vector("B", [0.0, 1.0, 0.0]), "A")
+    assert np.allclose(v.components, T.rotate([0.0, 1.0, 0.0]))
+    inertia = np.diag([10.0, 20.0, 30.0])
+    ten = g.express(gsv.Tensor("B", inertia), "A")
+    r = T.rotation.as_matrix()
+    assert np.allclose(ten.matrix, r @ inertia @ r.T)
+    # Monte Carlo check of the point's covariance
+    n = 200_000
+    xi = rng.multivariate_normal(np.zeros(6), T.covariance, n)
+    pb = rng.multivariate_normal([1.0, 0.0, 0.0], np.eye(3) * 1e-4, n)
+    Ts = gsv.Transform.exp(xi) @ T.with_covariance(None).broadcast_to((n,))
+    assert whitened_error(p.covariance, np.cov(Ts.apply(pb).T)) < 0.02
+    vs = Ts.rotate([0.0, 1.0, 0.0])
+    assert np.allclose(np.cov(vs.T), v.covariance, atol=3e-6)
+    with pytest.raises(gsv.InvalidRelationshipError):
+        gsv.BasisGSV("v", gsv.Offset).express(gsv.Point("a", [0, 0, 0]), "a")
+
+
+def test_lander_torque_example():
+    lander = lt.build()
+    levels = np.array([1.0, 0.0, 1.0, 0.0])
+    for t in (0.0, 60.0, 120.0):
+        tau = lt.torques(lander, t, levels)
+        assert np.allclose(tau.sum(axis=0), [0.0, 0.0, 2 * lt.THRUST * lt.RADIUS], atol=1e-9)
+        # RT1 by hand: COM from the masses, the thruster from its calibration
+        m = float(lander.propellant.at(t).value)
+        com = (lt.DRY_MASS * lt.DRY_COM + m * lt.TANK) / (lt.DRY_MASS + m)
+        rt1 = lander.frames.relationship("SC", "RT1")
+        arm = rt1.translation - com
+        force = rt1.rotate([0.0, 0.0, 1.0])
+        assert np.allclose(tau[0], np.cross(arm, force) * lt.THRUST, atol=1e-12)
+    # a single thruster: its torque has a yaw component and the COM lever arm changes with fuel
+    one = np.array([1.0, 0.0, 0.0, 0.0])
+    t0, t1 = lt.torques(lander, 0.0, one)[0], lt.torques(lander, 120.0, one)[0]
+    assert not np.allclose(t0, t1)
+    assert np.linalg.norm(t0[:2]) > 1.0  # the thruster sits above the COM: pitch/roll too
+    arm = lander.frames.express(gsv.Point("RT1", [0, 0, 0]), "COM", t=0.0)
+    assert np.all(np.sqrt(np.diag(arm.covariance)) < 0.005)
+
+
+def test_dependency_validation():
+    g = gsv.BasisGSV("v", gsv.Offset)
+    a = g.add_edge("r", "a", gsv.Offset(1.0, 1.0))
+    b = g.add_edge("a", "b", gsv.Offset(1.0, 1.0))
+    c = g.add_edge("b", "c", gsv.Offset(1.0, 1.0))
+    with pytest.raises(gsv.CovarianceError, match="joint covariance of r→a"):
+        g.set_dependency(a, b, 1.5)
+    # each pair is valid, the three together are not (correlations 0.9, 0.9, -0.9)
+    with pytest.raises(gsv.CovarianceError, match="3 correlated edges indefinite"):
+        g.set_dependencies({(a, b): 0.9, (a, c): 0.9, (b, c): -0.9})
+    assert g.dependency(a, b) is None  # all or nothing
+    g.set_dependency(a, b, 0.9)
+    g.set_dependency(a, c, 0.9)
+    g.set_dependency(b, c, -0.9)  # accepted pair by pair ...
+    assert float(g.relationship("r", "b").variance) == pytest.approx(2 + 2 * 0.9)
+    with pytest.raises(gsv.CovarianceError, match="not positive semi-definite .* a→b"):
+        g.relationship("r", "c")  # ... and refused when a derivation assembles all three
+    g.remove_dependency(b, c)
+    with pytest.raises(gsv.CovarianceError, match="removing any one of these restores it"):
+        g.relationship("r", "c")  # 0.9 and 0.9 with b, c uncorrelated: still impossible
+    g.remove_dependency(a, c)
+    assert float(g.relationship("r", "c").variance) == pytest.approx(3 + 2 * 0.9)
+
+
+def test_time_varying_dependency():
+    g = gsv.BasisGSV("v", gsv.Offset)
+    a = g.add_edge("r", "a", gsv.Offset(1.0, 1.0))
+    b = g.add_edge("r", "b", gsv.Offset(1.0, 1.0))
+    g.set_dependency(a, b, gsv.timelines.MatrixTimeline([0.0, 10.0], [[[0.0]], [[0.8]]]))
+    v = g.relationship("a", "b", t=np.array([0.0, 5.0, 10.0]))
+    assert np.allclose(v.variance, [2.0, 1.2, 0.4])
+    with pytest.raises(gsv.TimeRequiredError, match="time-varying"):
+        g.relationship("a", "b")
