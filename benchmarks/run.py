@@ -174,6 +174,47 @@ def case_time_varying() -> dict[str, Any]:
     return {"single": rows1, "batch": rows2}
 
 
+def case_covariance() -> dict[str, Any]:
+    """Covariance propagation over a 10-edge correlated time-varying chain, against the same
+    chain without covariance (the value-only query)."""
+    data = time_varying_data(seed=11)
+    rng = np.random.default_rng(3)
+    values = gsv.BasisGSV("values", gsv.Transform)
+    covs = gsv.BasisGSV("covariances", gsv.Transform)
+    edges = []
+    for e in data["edges"]:
+        t = np.array(e["ns"]) * 1e-9
+        trans, quat = np.array(e["translation"]), np.array(e["quat"])
+        sv = gsv.StateVariable(f"{e['frm']}->{e['to']}", gsv.Transform)
+        sv.update_many(t, gsv.Transform.from_components(trans, quat))
+        values.add_edge(e["frm"], e["to"], sv)
+        a = rng.normal(size=(6, 6)) * 0.01
+        c = np.broadcast_to(a @ a.T + np.eye(6) * 1e-5, (len(t), 6, 6))
+        svc = gsv.StateVariable(f"{e['frm']}->{e['to']} (cov)", gsv.Transform)
+        svc.update_many(t, gsv.Transform.from_components(trans, quat, c))
+        edges.append(covs.add_edge(e["frm"], e["to"], svc))
+    covs.set_dependencies({(edges[i], edges[i + 1]): np.eye(6) * 2e-6 for i in range(9)})
+    times = np.array(data["query_ns"]) * 1e-9
+    dv = values.derivation("f0", "f10", t=float(times[0]))
+    dc = covs.derivation("f0", "f10", t=float(times[0]))
+    v1 = median_per_call(lambda: dv.evaluate(float(times[3])), 500)
+    c1 = median_per_call(lambda: dc.evaluate(float(times[3])), 500)
+    vn = median_per_call(lambda: dv.evaluate(times), 1, 3)
+    cn = median_per_call(lambda: dc.evaluate(times), 1, 3)
+    rows = [
+        ("value only, one time", v1, ""),
+        ("with covariance and 9 dependencies, one time", c1, ""),
+        (f"value only, {N_TIMES:,} times", vn, ""),
+        (f"with covariance and 9 dependencies, {N_TIMES:,} times", cn, ""),
+    ]
+    print("\n10-edge correlated chain: covariance propagation cost (ratio to value-only)\n")
+    print(f"  {'query':58s} {'median':>12s} {'ratio':>9s}")
+    for (name, t, _), ref in zip(rows, (v1, v1, vn, vn), strict=True):
+        unit = f"{t * 1e6:9.2f} µs" if t < 1e-2 else f"{t * 1e3:9.2f} ms"
+        print(f"  {name:58s} {unit:>12s} {t / ref:8.2f}x")
+    return {"rows": rows}
+
+
 def machine() -> dict:
     return {
         "python": sys.version.split()[0],
@@ -189,6 +230,7 @@ def main() -> None:
     results = {"machine": machine()}
     results["chain10_constant"] = case_constant_chain()
     results["chain10_time_varying"] = case_time_varying()
+    results["chain10_covariance"] = case_covariance()
     out = HERE / "results" / "latest.json"
     out.write_text(json.dumps(results, indent=2, default=str) + "\n")
     print(f"\nratio > 1: gsv faster. Saved {out.relative_to(HERE.parent)}")

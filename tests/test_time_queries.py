@@ -219,3 +219,18 @@ def test_time_helpers_against_astropy():
     assert np.allclose(gt.from_astropy(gt.to_astropy(et)), et, atol=1e-6)
     with pytest.raises(gsv.InvalidTimeError, match="ISO-8601"):
         gt.from_iso("12/12/2026")
+
+
+def test_chunked_batches_equal_unchunked(monkeypatch):
+    """Large batches are evaluated in chunks; the result is the same as in one piece."""
+    from gsv.graph import _derivation
+
+    g = mixed_chain([False, True, False, False, True, False])
+    d = g.derivation("MCMF", "boresight", t=0.0)
+    times = np.linspace(-90.0, 290.0, 3000)
+    monkeypatch.setattr(_derivation, "CHUNK", 1000)
+    chunked = d.evaluate(times)
+    monkeypatch.setattr(_derivation, "CHUNK", 10**9)
+    whole = d.evaluate(times)
+    assert np.array_equal(chunked.params, whole.params)
+    assert np.array_equal(chunked.derivative, whole.derivative)

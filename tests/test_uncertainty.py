@@ -124,7 +124,7 @@ def test_voltage_chain_three_correlations_against_monte_carlo():
     e1 = g.add_edge("ground", "bus", gsv.Offset(28.0, 0.05))
     e2 = g.add_edge("chassis", "bus", gsv.Offset(27.5, 0.04))  # walked backwards
     e3 = g.add_edge("chassis", "grid", gsv.Offset(1200.0, 0.2))
-    cov = np.array([[0.05, 0.03, 0.02], [0.03, 0.04, -0.01], [0.02, -0.01, 0.2]])
+    cov = np.array([[0.05, 0.02, 0.05], [0.02, 0.04, -0.03], [0.05, -0.03, 0.2]])
     g.set_dependencies({(e1, e2): cov[0, 1], (e1, e3): cov[0, 2], (e2, e3): cov[1, 2]})
     d = g.derivation("ground", "grid")
     assert [h.forward for h in d.hops] == [True, False, True]
@@ -135,6 +135,13 @@ def test_voltage_chain_three_correlations_against_monte_carlo():
     assert float(d.value.value) == pytest.approx(1200.5)
     mc = d.evaluate(method="monte_carlo", samples=200_000, seed=2)
     assert abs(float(mc.variance) / np.var(derived) - 1) < 0.02
+    # the same check fails without the dependencies, or with +1 for the inverted hop
+    no_deps = 0.05 + 0.04 + 0.2
+    assert abs(no_deps / np.var(derived) - 1) > 0.05
+    j_wrong = np.array([1.0, 1.0, 1.0])  # +J for the backward hop
+    assert abs(j_wrong @ cov @ j_wrong / np.var(derived) - 1) > 0.05
+    j_right = np.array([1.0, -1.0, 1.0])
+    assert abs(j_right @ cov @ j_right / float(d.value.variance) - 1) < 1e-12
 
 
 # ---------------------------------------------------------------------- higher order

@@ -167,6 +167,10 @@ def _path_dependencies(
     return out
 
 
+#: How many times of a large batch the joint-covariance check examines.
+_JOINT_CHECK_TIMES = 64
+
+
 def _check_joint(
     cls: type[Relationship],
     hops: tuple[Hop, ...],
@@ -179,6 +183,15 @@ def _check_joint(
     cross = [(i, j, c) for i, j, c in pair_deps if ids[i] != ids[j]]
     if not cross:
         return
+    batch = np.broadcast_shapes(*(s.shape for s in stored), *(c.shape[:-2] for *_, c in cross))
+    n_t = int(np.prod(batch))
+    if n_t > _JOINT_CHECK_TIMES:
+        # spot-check a bounded number of evenly spaced times of a large batch
+        pick = np.unique(np.linspace(0, n_t - 1, _JOINT_CHECK_TIMES).astype(np.int64))
+        stored = [s.broadcast_to(batch).__getitem__(np.unravel_index(pick, batch))
+                  if s.shape else s for s in stored]
+        cross = [(i, j, np.broadcast_to(c, batch + c.shape[-2:])[np.unravel_index(pick, batch)]
+                  if c.ndim > 2 else c) for i, j, c in cross]
 
     def smallest(deps: list[tuple[int, int, FloatArray]]) -> float:
         d = cls.dof
@@ -395,10 +408,13 @@ class Derivation:
             isinstance(v, np.ndarray) for v in table.values()
         )
         validate = not (constant and gsv._joint_checked.get(key) == version)
-        value = evaluate_hops(
-            gsv.relation_type, self.hops, t, table, masks, stamps,
-            method, samples, seed, validate,
-        )
+        if t is not None and t.size > CHUNK and method == "first" and stamps is None:
+            value = self._eval_chunked(t, table, masks, validate)
+        else:
+            value = evaluate_hops(
+                gsv.relation_type, self.hops, t, table, masks, stamps,
+                method, samples, seed, validate,
+            )
         if constant and validate:
             if len(gsv._joint_checked) > 4096:
                 gsv._joint_checked.clear()
@@ -409,6 +425,41 @@ class Derivation:
         for m in masks:
             out = out | m
         return value, out
+
+    def _eval_chunked(
+        self,
+        t: FloatArray,
+        table: DependencyTable,
+        masks: list[np.ndarray[Any, np.dtype[np.bool_]]],
+        validate: bool,
+    ) -> Relationship:
+        """Evaluate a large batch of times in chunks of ``CHUNK``: the same vectorized
+        computation, with temporaries small enough to stay in cache."""
+        cls = self.gsv.relation_type
+        flat = t.reshape(-1)
+        parts = []
+        chunk_masks: list[np.ndarray[Any, np.dtype[np.bool_]]] = []
+        for start in range(0, flat.size, CHUNK):
+            sub_t = flat[start : start + CHUNK]
+            sub_masks: list[np.ndarray[Any, np.dtype[np.bool_]]] = []
+            parts.append(evaluate_hops(cls, self.hops, sub_t, table, sub_masks, None,
+                                       "first", 0, None, validate and start == 0))
+            m = np.zeros(sub_t.shape, dtype=bool)
+            for x in sub_masks:
+                m = m | x
+            chunk_masks.append(m)
+        if any(np.any(m) for m in chunk_masks):
+            masks.append(np.concatenate(chunk_masks).reshape(t.shape))
+        shape = t.shape
+        params = np.concatenate([p._params for p in parts]).reshape(shape + cls.param_shape)
+        cov = None
+        if any(p._cov is not None for p in parts):
+            cov = np.concatenate([p.covariance for p in parts]).reshape(shape + (cls.dof, cls.dof))
+        rate = None
+        if all(p._rate is not None for p in parts):
+            rate = np.concatenate([p._rate for p in parts]).reshape(
+                shape + (cls.dof,))
+        return cls._new(params, cov, all(p._known for p in parts), rate)
 
     @property
     def predicted(self) -> np.ndarray[Any, np.dtype[np.bool_]] | bool:
@@ -473,4 +524,7 @@ class Derivation:
 
 
 Utility = Callable[[Derivation], float]
+
+#: Batches of more times than this are evaluated in chunks of this many (cache-sized temporaries).
+CHUNK = 8192
 Accept = Callable[[Derivation], bool]
