@@ -401,13 +401,16 @@ class Derivation:
             t = as_times(t, f"derivation {self.frm!r}→{self.to!r}")
         masks: list[np.ndarray[Any, np.dtype[np.bool_]]] = []
         gsv = self.gsv
-        key = tuple(h.edge.id for h in self.hops)
-        version = gsv._version_key()
         table = gsv._dependency_table()
-        constant = all(h.edge.is_constant for h in self.hops) and all(
-            isinstance(v, np.ndarray) for v in table.values()
-        )
-        validate = not (constant and gsv._joint_checked.get(key) == version)
+        constant = False
+        validate = False
+        if table:  # the joint covariance needs checking only where dependencies exist
+            key = tuple(h.edge.id for h in self.hops)
+            version = gsv._version_key()
+            constant = all(h.edge.is_constant for h in self.hops) and all(
+                isinstance(v, np.ndarray) for v in table.values()
+            )
+            validate = not (constant and gsv._joint_checked.get(key) == version)
         if t is not None and t.size > CHUNK and method == "first" and stamps is None:
             value = self._eval_chunked(t, table, masks, validate)
         else:
