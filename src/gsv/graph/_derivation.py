@@ -16,6 +16,7 @@ For ``Transform`` (left perturbation) that is ``+Ad(P_{i-1})`` for a forward hop
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any
 
@@ -362,7 +363,19 @@ class Derivation:
     the same path at another time (float or array) without searching the graph again.
     """
 
-    __slots__ = ("_predicted", "_value", "frm", "gsv", "hops", "stamps", "t", "to", "utility")
+    __slots__ = (
+        "_plan",
+        "_plan_key",
+        "_predicted",
+        "_value",
+        "frm",
+        "gsv",
+        "hops",
+        "stamps",
+        "t",
+        "to",
+        "utility",
+    )
 
     def __init__(
         self,
@@ -381,6 +394,8 @@ class Derivation:
         #: per-hop times when each edge was evaluated at its own time (latest-data queries)
         self.stamps = stamps
         self.utility: float | None = None
+        self._plan: tuple[Hop, ...] = hops
+        self._plan_key: Any = None
         self._value, self._predicted = self._eval(t, stamps)
 
     def _eval(
@@ -411,8 +426,13 @@ class Derivation:
                 isinstance(v, np.ndarray) for v in table.values()
             )
             validate = not (constant and gsv._joint_checked.get(key) == version)
-        if t is not None and t.size > CHUNK and method == "first" and stamps is None:
-            value = self._eval_chunked(t, table, masks, validate)
+        if method == "first" and stamps is None:
+            plan = self._compiled(table)
+            if t is not None and t.size > CHUNK:
+                value = self._eval_chunked(t, table, masks, validate, plan)
+            else:
+                value = evaluate_hops(gsv.relation_type, plan, t, table, masks, None,
+                                      "first", samples, seed, validate)
         else:
             value = evaluate_hops(
                 gsv.relation_type, self.hops, t, table, masks, stamps,
@@ -429,12 +449,53 @@ class Derivation:
             out = out | m
         return value, out
 
+    @property
+    def is_valid(self) -> bool:
+        """True while every edge of the path is still in its GSV. Changes elsewhere in the graph
+        (other edges, nodes, constituents) and new values of the path's own state variables
+        never invalidate a derivation: it reads its edges' sources live at every evaluation."""
+        return all(h.edge.gsv is not None for h in self.hops)
+
+    def _compiled(self, table: DependencyTable) -> tuple[Hop, ...]:
+        """The evaluation plan: runs of consecutive constant edges that no dependency touches are
+        pre-composed once (with their covariance) into one factor; other hops stay live. Rebuilt
+        when the GSV's version changes (a dependency may have been set on a run's edge)."""
+        if not self.gsv.cache:
+            return self.hops
+        key = self.gsv._version_key()
+        if self._plan_key == key:
+            return self._plan
+        dep_ids = {i for pair in table for i in pair}
+        plan: list[Hop] = []
+        run: list[Hop] = []
+        cls = self.gsv.relation_type
+
+        def flush() -> None:
+            if len(run) >= 2:
+                value = evaluate_hops(cls, tuple(run), None, {})
+                plan.append(Hop(FrozenRun(tuple(run), value), True))  # type: ignore[arg-type]
+            else:
+                plan.extend(run)
+            run.clear()
+
+        for h in self.hops:
+            if h.edge.is_constant and h.edge.id not in dep_ids:
+                run.append(h)
+            else:
+                flush()
+                plan.append(h)
+        flush()
+        self._plan = tuple(plan)
+        self._plan_key = key
+        return self._plan
+
     def _eval_chunked(
         self,
         t: FloatArray,
         table: DependencyTable,
         masks: list[np.ndarray[Any, np.dtype[np.bool_]]],
         validate: bool,
+        plan: tuple[Hop, ...],
     ) -> Relationship:
         """Evaluate a large batch of times in chunks of ``CHUNK``: the same vectorized
         computation, with temporaries small enough to stay in cache."""
@@ -445,7 +506,7 @@ class Derivation:
         for start in range(0, flat.size, CHUNK):
             sub_t = flat[start : start + CHUNK]
             sub_masks: list[np.ndarray[Any, np.dtype[np.bool_]]] = []
-            parts.append(evaluate_hops(cls, self.hops, sub_t, table, sub_masks, None,
+            parts.append(evaluate_hops(cls, plan, sub_t, table, sub_masks, None,
                                        "first", 0, None, validate and start == 0))
             m = np.zeros(sub_t.shape, dtype=bool)
             for x in sub_masks:
@@ -530,4 +591,35 @@ Utility = Callable[[Derivation], float]
 
 #: Batches of more times than this are evaluated in chunks of this many (cache-sized temporaries).
 CHUNK = 8192
+
+_frozen_ids = itertools.count(-1, -1)
+
+
+class FrozenRun:
+    """A run of constant, independent hops composed once; stands in for them in a plan."""
+
+    __slots__ = ("_inv", "hops", "id", "value")
+
+    def __init__(self, hops: tuple[Hop, ...], value: Relationship) -> None:
+        self.hops = hops
+        self.value = value
+        self.id = next(_frozen_ids)
+        self._inv: Relationship | None = None
+
+    is_constant = True
+
+    @property
+    def gsv(self) -> Any:
+        return self.hops[0].edge.gsv
+
+    def sample(self, t: Any) -> tuple[Relationship, None]:
+        return self.value, None
+
+    def inverse_constant(self) -> Relationship:
+        if self._inv is None:
+            self._inv = self.value.inv()
+        return self._inv
+
+    def label(self) -> str:
+        return "[" + ", ".join(repr(h) for h in self.hops) + "]"
 Accept = Callable[[Derivation], bool]

@@ -89,6 +89,9 @@ class GSV(ABC):
         self._path_cache: dict[tuple[str, str, int], tuple[Any, list[tuple[Hop, ...]], bool]] = {}
         #: joint covariances of constant paths already checked, keyed by edge ids -> version
         self._joint_checked: dict[tuple[int, ...], Any] = {}
+        self._result_cache: dict[tuple[str, str, int, int], tuple[Any, Derivations]] = {}
+        #: set False to bypass every cache (path lists, results, compiled plans), for testing
+        self.cache = True
 
     # ------------------------------------------------------------------ to be provided
     @abstractmethod
@@ -230,6 +233,22 @@ class GSV(ABC):
         trace), ties broken by fewer hops, then by enumeration order. A candidate with an edge
         that has no value at ``t`` (outside its timeline) is skipped.
         """
+        if t is None and accept is None and utility is None and self.cache:
+            # t=None means every candidate is constant: the answer changes only with the GSV's
+            # version, so it is cached under it.
+            key = (frm, to, n, max_paths)
+            version = self._version_key()
+            hit = self._result_cache.get(key)
+            if hit is not None and hit[0] == version:
+                return _copy_derivations(hit[1])
+            res = self._arbitrate(
+                frm, to, n, None, None, max_paths,
+                lambda hops: Derivation(self, frm, to, hops, None),
+            )
+            if len(self._result_cache) >= _PATH_CACHE_SIZE:
+                self._result_cache.clear()
+            self._result_cache[key] = (version, res)
+            return _copy_derivations(res)
         return self._arbitrate(
             frm, to, n, accept, utility, max_paths,
             lambda hops: Derivation(self, frm, to, hops, t),
@@ -472,7 +491,7 @@ class GSV(ABC):
         key = (frm, to, max_paths)
         version = self._version_key()
         hit = self._path_cache.get(key)
-        if hit is not None and hit[0] == version:
+        if hit is not None and hit[0] == version and self.cache:
             return hit[1], hit[2]
         gen = simple_paths(self._adjacency(), frm, to)
         paths: list[tuple[Hop, ...]] = []
@@ -892,6 +911,14 @@ def _check_constituents(self: CompositeGSV, cons: Sequence[GSV]) -> None:
             )
         if any(c is d for d in cons[:i]):
             raise TopologyError(f"composite {self.name!r}: GSV {c.name!r} is listed twice")
+
+
+def _copy_derivations(d: Derivations) -> Derivations:
+    out = Derivations(d)
+    out.tried, out.rejected, out.unavailable, out.exhaustive = (
+        d.tried, d.rejected, d.unavailable, d.exhaustive
+    )
+    return out
 
 
 def _per_time_certainty(v: Relationship) -> np.ndarray[Any, np.dtype[np.float64]]:

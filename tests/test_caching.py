@@ -1,0 +1,131 @@
+"""Caches never change an answer; invalidation is exact."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import gsv
+
+NODES = [f"n{i}" for i in range(6)]
+
+ops = st.lists(
+    st.one_of(
+        st.tuples(st.just("add"), st.sampled_from(NODES), st.sampled_from(NODES),
+                  st.floats(-5, 5), st.floats(0.01, 1.0)),
+        st.tuples(st.just("remove"), st.integers(0, 50)),
+        st.tuples(st.just("dep"), st.integers(0, 50), st.integers(0, 50), st.floats(-0.4, 0.4)),
+        st.tuples(st.just("update"), st.floats(-1, 1)),
+        st.tuples(st.just("query"), st.sampled_from(NODES), st.sampled_from(NODES),
+                  st.floats(0.0, 10.0)),
+    ),
+    min_size=5, max_size=40,
+)
+
+
+def answer(g, frm, to, t, cache):
+    g.cache = cache
+    try:
+        ds = g.derivations(frm, to, t=t, n=3)
+        out = [(d.path, np.array(d.value.params), np.array(d.value.covariance)) for d in ds]
+        const = g.derivations(frm, to, n=2) if all(
+            e.is_constant for d in ds for e in d.edges) else None
+        if const is not None:
+            out += [(d.path, np.array(d.value.params)) for d in const]
+        return out
+    except gsv.GSVError as exc:
+        return type(exc).__name__
+    finally:
+        g.cache = True
+
+
+@settings(max_examples=60, deadline=None)
+@given(ops)
+def test_results_identical_with_and_without_caches(sequence):
+    g = gsv.BasisGSV("g", gsv.Offset)
+    sv = gsv.StateVariable("drift", gsv.Offset)
+    sv.update(0.0, gsv.Offset(0.0, 0.1))
+    sv.update(10.0, gsv.Offset(1.0, 0.1))
+    g.add_edge("n0", "n5", sv)
+    k = 10.0
+    for op in sequence:
+        if op[0] == "add" and op[1] != op[2]:
+            g.add_edge(op[1], op[2], gsv.Offset(op[3], op[4]))
+        elif op[0] == "remove" and g.edges:
+            g.remove_edge(g.edges[op[1] % len(g.edges)])
+        elif op[0] == "dep" and len(g.edges) >= 2:
+            a, b = g.edges[op[1] % len(g.edges)], g.edges[op[2] % len(g.edges)]
+            if a is not b and a.is_constant and b.is_constant:
+                sa, sb = float(a.source.variance), float(b.source.variance)
+                try:
+                    g.set_dependency(a, b, op[3] * np.sqrt(sa * sb))
+                except gsv.CovarianceError:
+                    pass
+        elif op[0] == "update":
+            k += 1.0
+            sv.update(k, gsv.Offset(op[1], 0.1))
+        elif op[0] == "query" and op[1] in g and op[2] in g:
+            cached = answer(g, op[1], op[2], op[3], True)
+            again = answer(g, op[1], op[2], op[3], True)
+            fresh = answer(g, op[1], op[2], op[3], False)
+            for x in (again, fresh):
+                assert type(x) is type(cached)
+                if isinstance(cached, str):
+                    assert x == cached
+                else:
+                    assert len(x) == len(cached)
+                    for u, v in zip(cached, x, strict=True):
+                        assert u[0] == v[0]
+                        for a, b in zip(u[1:], v[1:], strict=True):
+                            assert np.allclose(a, b, atol=1e-12, equal_nan=True)
+
+
+def test_invalidation_is_exact():
+    g = gsv.BasisGSV("g", gsv.Transform)
+    e1 = g.add_edge("a", "b", gsv.Transform.from_components([1, 0, 0]))
+    e2 = g.add_edge("b", "c", gsv.Transform.from_components([0, 1, 0]))
+    other = g.add_edge("x", "y", gsv.Transform.identity())
+    sv = gsv.StateVariable("c->d", gsv.Transform)
+    sv.update(0.0, gsv.Transform.identity())
+    sv.update(1.0, gsv.Transform.from_components([0, 0, 2]))
+    g.add_edge("c", "d", sv)
+    d = g.derivation("a", "d", t=0.5)
+    # changes off the path keep the derivation valid and its value unchanged
+    g.remove_edge(other)
+    g.add_edge("y", "z", gsv.Transform.identity())
+    g.add_node("island")
+    assert d.is_valid
+    assert np.allclose(d.evaluate(0.5).translation, [1, 1, 1])
+    # a new sample of an edge on the path is seen at once (no stale value)
+    sv.update(2.0, gsv.Transform.from_components([0, 0, 4]))
+    assert np.allclose(d.evaluate(1.5).translation, [1, 1, 3])
+    # a dependency set on the path's constant edges re-plans the pre-composed run
+    g2 = gsv.BasisGSV("g2", gsv.Offset)
+    a = g2.add_edge("p", "q", gsv.Offset(1.0, 1.0))
+    b = g2.add_edge("q", "r", gsv.Offset(1.0, 1.0))
+    d2 = g2.derivation("p", "r")
+    assert float(d2.evaluate().variance) == 2.0
+    g2.set_dependency(a, b, 0.5)
+    assert float(d2.evaluate().variance) == 3.0
+    assert float(g2.relationship("p", "r").variance) == 3.0
+    # removing an edge of the path invalidates it; the query re-derives
+    g.remove_edge(e2)
+    assert not d.is_valid
+    g.add_edge("b", "c", gsv.Transform.from_components([0, 5, 0]))
+    assert np.allclose(g.relationship("a", "d", t=0.5).translation, [1, 5, 1])
+    del e1
+
+
+def test_constant_runs_are_precomposed():
+    g = gsv.BasisGSV("chain", gsv.Transform)
+    for i in range(10):
+        g.add_edge(f"f{i}", f"f{i + 1}", gsv.Transform.from_components([1.0, 0, 0],
+                                                                      covariance=np.eye(6) * 1e-4))
+    d = g.derivation("f0", "f10")
+    plan = d._compiled(g._dependency_table())
+    assert len(plan) == 1  # one frozen factor
+    g.cache = False
+    uncached = d.evaluate()
+    g.cache = True
+    assert d.evaluate().allclose(uncached, atol=1e-15)
