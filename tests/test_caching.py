@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -58,10 +60,8 @@ def test_results_identical_with_and_without_caches(sequence):
             a, b = g.edges[op[1] % len(g.edges)], g.edges[op[2] % len(g.edges)]
             if a is not b and a.is_constant and b.is_constant:
                 sa, sb = float(a.source.variance), float(b.source.variance)
-                try:
+                with contextlib.suppress(gsv.CovarianceError):
                     g.set_dependency(a, b, op[3] * np.sqrt(sa * sb))
-                except gsv.CovarianceError:
-                    pass
         elif op[0] == "update":
             k += 1.0
             sv.update(k, gsv.Offset(op[1], 0.1))
