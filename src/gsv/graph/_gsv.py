@@ -20,6 +20,7 @@ from __future__ import annotations
 import difflib
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -48,7 +49,14 @@ from ._derivation import (
     most_certain,
 )
 from ._edge import Edge, Hop, Source
-from ._search import Adjacency, component, simple_paths
+from ._search import (
+    Adjacency,
+    PartialPath,
+    SearchStats,
+    best_first_paths,
+    component,
+    simple_paths,
+)
 
 #: Default bound on the number of candidate paths a query enumerates and evaluates.
 DEFAULT_MAX_PATHS = 64
@@ -56,18 +64,44 @@ DEFAULT_MAX_PATHS = 64
 _PATH_CACHE_SIZE = 4096
 
 
+@dataclass
+class Candidate:
+    """One candidate path of a query and what arbitration made of it."""
+
+    path: tuple[str, ...]
+    hops: tuple[Hop, ...]
+    status: str  # "accepted", "rejected by accept", "no data at t"
+    utility: float | None
+    detail: str
+    rank: int | None = None
+
+
 class Derivations(list[Derivation]):
     """The derivations a query returns, best first, with how the choice was made.
 
     ``tried``: candidate paths evaluated; ``rejected``: how many ``accept`` refused;
     ``unavailable``: how many had no value at the query time (outside a timeline's coverage);
-    ``exhaustive``: False when more paths exist beyond ``max_paths``.
+    ``exhaustive``: False when more paths exist beyond ``max_paths``; ``candidates``: every
+    candidate with its status, utility and rank; ``search_stats``: what a hinted search explored.
     """
 
     tried: int
     rejected: int
     unavailable: int
     exhaustive: bool
+    candidates: list[Candidate]
+    search_stats: SearchStats | None = None
+
+    def explain(self) -> str:
+        """Why each candidate was accepted (and ranked), rejected, or had no data."""
+        lines = [f"{self.tried} candidate paths (exhaustive: {self.exhaustive})"]
+        for c in getattr(self, "candidates", []):
+            u = "" if c.utility is None else f"utility {c.utility:.6g}"
+            rank = f"rank {c.rank}" if c.rank is not None else ""
+            chosen = " ← chosen" if c.rank == 1 else ""
+            extra = f" ({c.detail})" if c.detail else ""
+            lines.append(f"  {' → '.join(c.path):40s} {c.status:20s} {u:22s} {rank}{chosen}{extra}")
+        return "\n".join(lines)
 
 
 class GSV(ABC):
@@ -176,6 +210,7 @@ class GSV(ABC):
         method: str = "first",
         samples: int = 100_000,
         seed: Any = None,
+        **hints: Any,
     ) -> Relationship:
         """``R_frm_to`` at ``t`` along the best derivation (see :meth:`derivations`).
 
@@ -193,7 +228,7 @@ class GSV(ABC):
                 raise ValueError("per_time arbitration propagates covariance to first order only")
             return self._relationship_per_time(frm, to, t, accept, utility, max_paths)
         best = self.derivations(
-            frm, to, t, n=1, accept=accept, utility=utility, max_paths=max_paths
+            frm, to, t, n=1, accept=accept, utility=utility, max_paths=max_paths, **hints
         )[0]
         if method == "first":
             return best.value
@@ -208,10 +243,12 @@ class GSV(ABC):
         utility: Utility | None = None,
         *,
         max_paths: int = DEFAULT_MAX_PATHS,
+        **hints: Any,
     ) -> Derivation:
-        """The best derivation from ``frm`` to ``to``; keep it to re-evaluate without search."""
+        """The best derivation from ``frm`` to ``to``; keep it to re-evaluate without search.
+        ``hints`` are those of :meth:`derivations` (search, screen, priority, avoid, prefer)."""
         return self.derivations(
-            frm, to, t, n=1, accept=accept, utility=utility, max_paths=max_paths
+            frm, to, t, n=1, accept=accept, utility=utility, max_paths=max_paths, **hints
         )[0]
 
     def derivations(
@@ -224,6 +261,11 @@ class GSV(ABC):
         utility: Utility | None = None,
         *,
         max_paths: int = DEFAULT_MAX_PATHS,
+        search: Any = None,
+        screen: Callable[[PartialPath], bool] | None = None,
+        priority: Callable[[PartialPath], float] | None = None,
+        avoid: Iterable[Any] = (),
+        prefer: Iterable[Any] = (),
     ) -> Derivations:
         """The ``n`` best derivations of ``R_frm_to`` at ``t``, best first.
 
@@ -231,8 +273,24 @@ class GSV(ABC):
         at ``t``; ``accept(d) -> bool`` drops those that fail; the rest are ranked by
         ``utility(d) -> float`` (higher is better; default: most certain, i.e. smallest covariance
         trace), ties broken by fewer hops, then by enumeration order. A candidate with an edge
-        that has no value at ``t`` (outside its timeline) is skipped.
+        that has no value at ``t`` (outside its timeline) is skipped. ``.explain()`` on the
+        result says why each candidate was accepted, rejected or ranked.
+
+        Search hints (paper section 5): ``screen(partial) -> bool`` drops partial paths (and all
+        their extensions); ``priority(partial) -> float`` orders their exploration, lower first
+        (an A* cost); ``avoid`` and ``prefer`` take nodes, edges or constituent GSVs (avoid
+        screens them out; prefer explores through them first). ``search`` is a user algorithm:
+        an object with ``paths(gsv, frm, to, t=..., screen=..., priority=...)`` yielding paths as
+        tuples of hops.
         """
+        hinted = search is not None or screen or priority or avoid or prefer
+        if hinted:
+            return self._arbitrate(
+                frm, to, n, accept, utility, max_paths,
+                lambda hops: Derivation(self, frm, to, hops, t),
+                self._hinted_paths(frm, to, t, max_paths, search, screen, priority, avoid,
+                                   prefer),
+            )
         if t is None and accept is None and utility is None and self.cache:
             # t=None means every candidate is constant: the answer changes only with the GSV's
             # version, so it is cached under it.
@@ -362,6 +420,77 @@ class GSV(ABC):
 
         return consistency_report(self, t, alpha)
 
+    def _hinted_paths(
+        self,
+        frm: str,
+        to: str,
+        t: Any,
+        max_paths: int,
+        search: Any,
+        screen: Callable[[PartialPath], bool] | None,
+        priority: Callable[[PartialPath], float] | None,
+        avoid: Iterable[Any],
+        prefer: Iterable[Any],
+    ) -> Callable[[], tuple[list[tuple[Hop, ...]], bool, SearchStats]]:
+        avoid_t = tuple(avoid)
+        prefer_t = tuple(prefer)
+
+        def touches(hop: Hop, items: tuple[Any, ...]) -> bool:
+            e = hop.edge
+            for x in items:
+                if isinstance(x, str):
+                    if x in (e.frm, e.to):
+                        return True
+                elif isinstance(x, Edge):
+                    if x is e:
+                        return True
+                elif isinstance(x, GSV):
+                    if e.gsv in x._basis_gsvs():
+                        return True
+                else:
+                    raise TypeError(
+                        f"avoid/prefer take node names, edges or GSVs; got {type(x).__name__}"
+                    )
+            return False
+
+        scr = screen
+        if avoid_t:
+            def scr(p: PartialPath) -> bool:
+                assert p.hop is not None
+                if touches(p.hop, avoid_t):
+                    return False
+                return screen(p) if screen is not None else True
+        prio = priority
+        if prefer_t:
+            base = priority or (lambda p: float(len(p)))
+
+            def prio(p: PartialPath) -> float:
+                bonus = sum(1 for h in p.hops if touches(h, prefer_t))
+                return base(p) - 1.0 * bonus  # a preferred hop costs nothing
+
+        def source() -> tuple[list[tuple[Hop, ...]], bool, SearchStats]:
+            stats = SearchStats()
+            if search is not None:
+                gen: Iterable[tuple[Hop, ...]] = search.paths(
+                    self, frm, to, t=t, screen=scr, priority=prio
+                )
+            else:
+                gen = best_first_paths(
+                    self._adjacency(), frm, to, t=t,
+                    sample=lambda hop, tt: hop.edge.value_at(tt, inverted=not hop.forward),
+                    screen=scr, priority=prio, stats=stats,
+                )
+            paths: list[tuple[Hop, ...]] = []
+            exhaustive = True
+            for p in gen:
+                if len(paths) == max_paths:
+                    exhaustive = False
+                    break
+                paths.append(tuple(p))
+            return paths, exhaustive, stats
+
+        return source
+
     def _arbitrate(
         self,
         frm: str,
@@ -371,6 +500,7 @@ class GSV(ABC):
         utility: Utility | None,
         max_paths: int,
         build: Callable[[tuple[Hop, ...]], Derivation],
+        source: Callable[[], tuple[list[tuple[Hop, ...]], bool, SearchStats]] | None = None,
     ) -> Derivations:
         self._check_node(frm)
         self._check_node(to)
@@ -384,26 +514,40 @@ class GSV(ABC):
             out = Derivations([d])
             out.tried, out.rejected, out.unavailable, out.exhaustive = 1, 0, 0, True
             return out
-        paths, exhaustive = self._paths(frm, to, max_paths)
+        stats = None
+        if source is None:
+            paths, exhaustive = self._paths(frm, to, max_paths)
+        else:
+            paths, exhaustive, stats = source()
         if not paths:
+            if source is not None and frm in self and to in self:
+                raise NoPathError(
+                    f"No path from {frm!r} to {to!r} in GSV {self.name!r} passes the search "
+                    f"hints ({stats.screened if stats else 0} partial paths screened out)"
+                )
             self._raise_no_path(frm, to)
         score = utility or most_certain
         ranked: list[tuple[float, int, int, Derivation]] = []
         rejected = unavailable = 0
         first_range_error: TimelineRangeError | None = None
+        log: list[Candidate] = []
         for idx, hops in enumerate(paths):
+            nodes = (frm, *(h.end for h in hops))
             try:
                 d = build(hops)
             except TimelineRangeError as exc:
                 unavailable += 1
                 first_range_error = first_range_error or exc
+                log.append(Candidate(nodes, hops, "no data at t", None, str(exc)))
                 continue
             if accept is not None and not accept(d):
                 rejected += 1
+                log.append(Candidate(nodes, hops, "rejected by accept", None, ""))
                 continue
             u = _as_utility(score(d))
             d.utility = u
             ranked.append((-u, len(hops), idx, d))
+            log.append(Candidate(nodes, hops, "accepted", u, ""))
         if not ranked:
             if rejected == 0 and first_range_error is not None:
                 raise first_range_error
@@ -417,6 +561,13 @@ class GSV(ABC):
         out = Derivations(r[3] for r in ranked[:n])
         out.tried, out.rejected, out.unavailable = len(paths), rejected, unavailable
         out.exhaustive = exhaustive
+        rank_of = {id(r[3]): k + 1 for k, r in enumerate(ranked)}
+        by_hops = {r[3].hops: r[3] for r in ranked}
+        for c in log:
+            if c.status == "accepted":
+                c.rank = rank_of[id(by_hops[c.hops])]
+        out.candidates = log
+        out.search_stats = stats
         return out
 
     def _relationship_per_time(
@@ -918,6 +1069,8 @@ def _copy_derivations(d: Derivations) -> Derivations:
     out.tried, out.rejected, out.unavailable, out.exhaustive = (
         d.tried, d.rejected, d.unavailable, d.exhaustive
     )
+    out.candidates = list(getattr(d, "candidates", []))
+    out.search_stats = d.search_stats
     return out
 
 

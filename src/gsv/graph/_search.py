@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import heapq
 from collections import deque
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
 
 from ._edge import Edge, Hop
 
@@ -108,3 +110,128 @@ def component(adj: Adjacency, node: str) -> set[str]:
                 seen.add(nbr)
                 queue.append(nbr)
     return seen
+
+
+# ---------------------------------------------------------------------- best-first with hints
+
+
+class PartialPath:
+    """A path under construction, given to search hints: its ``hops``, ``nodes``, end ``node``,
+    and its relationship so far, ``value`` (composed on demand, at the query time)."""
+
+    __slots__ = ("_nodes", "_sample", "_value", "frm", "hop", "parent", "t")
+
+    def __init__(
+        self,
+        frm: str,
+        parent: PartialPath | None,
+        hop: Hop | None,
+        t: Any,
+        sample: Callable[[Hop, Any], Any],
+    ) -> None:
+        self.frm = frm
+        self.parent = parent
+        self.hop = hop
+        self.t = t
+        self._sample = sample
+        self._value: Any = None
+        self._nodes: frozenset[str] | None = None
+
+    @property
+    def node(self) -> str:
+        return self.frm if self.hop is None else self.hop.end
+
+    @property
+    def hops(self) -> tuple[Hop, ...]:
+        out: list[Hop] = []
+        p: PartialPath | None = self
+        while p is not None and p.hop is not None:
+            out.append(p.hop)
+            p = p.parent
+        return tuple(reversed(out))
+
+    @property
+    def nodes(self) -> frozenset[str]:
+        if self._nodes is None:
+            base = frozenset({self.frm}) if self.parent is None else self.parent.nodes
+            self._nodes = base | {self.node}
+        return self._nodes
+
+    def __len__(self) -> int:
+        n = 0
+        p: PartialPath | None = self
+        while p is not None and p.hop is not None:
+            n += 1
+            p = p.parent
+        return n
+
+    @property
+    def value(self) -> Any:
+        """The relationship from ``frm`` to ``node`` along this partial path."""
+        if self._value is None:
+            assert self.hop is not None
+            factor = self._sample(self.hop, self.t)
+            self._value = factor if self.parent is None or self.parent.hop is None else (
+                self.parent.value @ factor)
+        return self._value
+
+
+@dataclass
+class SearchStats:
+    """What a search did: partial paths expanded (popped), generated (pushed), screened out."""
+
+    expanded: int = 0
+    generated: int = 0
+    screened: int = 0
+
+
+def best_first_paths(
+    adj: Adjacency,
+    src: str,
+    dst: str,
+    *,
+    t: Any,
+    sample: Callable[[Hop, Any], Any],
+    screen: Callable[[PartialPath], bool] | None = None,
+    priority: Callable[[PartialPath], float] | None = None,
+    stats: SearchStats | None = None,
+    max_expansions: int = 1_000_000,
+    first_visit_only: bool = False,
+) -> Iterator[tuple[Hop, ...]]:
+    """Simple paths from ``src`` to ``dst``, explored best first.
+
+    ``priority(partial) -> float``: lower is explored first (default: the number of hops).
+    ``screen(partial) -> bool``: partial paths for which it returns False are dropped with
+    everything beyond them. With ``first_visit_only`` each node is expanded once (A*: with a
+    consistent priority such as cost so far plus an admissible heuristic, the first complete path
+    is the best one).
+    """
+    st = stats if stats is not None else SearchStats()
+    prio = priority or (lambda p: float(len(p)))
+    root = PartialPath(src, None, None, t, sample)
+    heap: list[tuple[float, int, PartialPath]] = [(0.0, 0, root)]
+    counter = 1
+    closed: set[str] = set()
+    while heap:
+        _, _, p = heapq.heappop(heap)
+        node = p.node
+        if node == dst and p.hop is not None:
+            yield p.hops
+            continue
+        if first_visit_only:
+            if node in closed:
+                continue
+            closed.add(node)
+        st.expanded += 1
+        if st.expanded > max_expansions:
+            return
+        for edge, nbr, fwd in adj.get(node, ()):
+            if nbr in p.nodes or (first_visit_only and nbr in closed):
+                continue
+            child = PartialPath(src, p, Hop(edge, fwd), t, sample)
+            if screen is not None and not screen(child):
+                st.screened += 1
+                continue
+            st.generated += 1
+            heapq.heappush(heap, (float(prio(child)), counter, child))
+            counter += 1
