@@ -141,7 +141,8 @@ def test_pose2d_user_type_in_a_gsv():
 
 
 @pytest.mark.parametrize("script", ["rover_arm.py", "voltage.py", "pose2d.py", "rover_traverse.py",
-                                    "interplanetary.py", "lander_torque.py"])
+                                    "interplanetary.py", "lander_torque.py",
+                                    "traversability.py"])
 def test_example_scripts_run(script):
     out = subprocess.run(
         [sys.executable, str(ROOT / "examples" / script)], capture_output=True, text=True,
@@ -149,7 +150,8 @@ def test_example_scripts_run(script):
     )
     expected = {"rover_arm.py": "Chosen:", "voltage.py": "±", "pose2d.py": "covariance",
                 "rover_traverse.py": "1000 waypoints", "interplanetary.py": "wrt Mars",
-                "lander_torque.py": "net torque about COM"}
+                "lander_torque.py": "net torque about COM",
+                "traversability.py": "best route"}
     assert expected[script] in out.stdout
 
 

@@ -40,6 +40,7 @@ from .graph import (
     Edge,
     Fusion,
     Hop,
+    ImplicitGSV,
     Point,
     Residual,
     Tensor,
@@ -48,7 +49,7 @@ from .graph import (
     fuse,
     most_certain,
 )
-from .relations import Gain, Link, Offset, Relationship, Transform
+from .relations import Gain, Link, Offset, Relationship, Transform, Traversability
 from .timelines import (
     ChebyshevTimeline,
     ConstantRateRotation,
@@ -85,6 +86,7 @@ __all__ = [
     "GSVError",
     "Gain",
     "Hop",
+    "ImplicitGSV",
     "InvalidRelationshipError",
     "InvalidTimeError",
     "InvalidValueError",
@@ -112,6 +114,7 @@ __all__ = [
     "TimelineRangeError",
     "TopologyError",
     "Transform",
+    "Traversability",
     "UnknownEdgeError",
     "UnknownNodeError",
     "Vector",

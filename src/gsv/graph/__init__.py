@@ -15,6 +15,7 @@ from ._analysis import (
 from ._derivation import Derivation, most_certain
 from ._edge import Edge, Hop
 from ._gsv import DEFAULT_MAX_PATHS, GSV, BasisGSV, CompositeGSV, Derivations
+from ._implicit import EdgeProvider, ImplicitGSV
 from ._points import Point, Tensor, Vector
 from ._search import shortest_path, simple_paths
 
@@ -29,8 +30,10 @@ __all__ = [
     "Derivation",
     "Derivations",
     "Edge",
+    "EdgeProvider",
     "Fusion",
     "Hop",
+    "ImplicitGSV",
     "Point",
     "Residual",
     "Tensor",

@@ -5,5 +5,6 @@ from ._gain import Gain
 from ._link import Link
 from ._offset import Offset
 from ._transform import Transform
+from ._traversability import Traversability
 
-__all__ = ["Gain", "Link", "Offset", "Relationship", "Transform"]
+__all__ = ["Gain", "Link", "Offset", "Relationship", "Transform", "Traversability"]

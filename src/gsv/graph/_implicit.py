@@ -1,0 +1,139 @@
+"""Implicit graphs: direct relationships computed on demand (paper section 5).
+
+"A GSV may represent direct relationships as queries on the derived state, rather than by
+storing each direct relationship." An :class:`ImplicitGSV` asks an *edge provider* for the edges
+leaving a node only when a search reaches that node, so a graph of millions of nodes (every cell
+of an elevation map) is never materialized.
+
+The provider protocol::
+
+    class Provider:
+        def edges_from(self, node) -> Iterable[tuple[node, Relationship]]:
+            '''The moves out of ``node``: (neighbour, R_node_neighbour).'''
+        def has_node(self, node) -> bool: ...
+        version: int            # optional: bump when the underlying state changes
+
+Nodes may be any hashable (a grid cell ``(i, j)``). Edges are walked forward only (as provided);
+a relationship type with an inverse can still be queried backwards by providing both moves.
+Provided edges are cached per node until the provider's version changes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from typing import Any, Protocol
+
+from ..errors import InvalidRelationshipError, UnknownNodeError
+from ..relations import Relationship
+from ._derivation import DependencyTable
+from ._edge import Edge
+from ._gsv import GSV, BasisGSV
+
+
+class EdgeProvider(Protocol):
+    def edges_from(self, node: Any) -> Iterable[tuple[Any, Relationship]]: ...
+
+    def has_node(self, node: Any) -> bool: ...
+
+
+class _LazyAdjacency(Mapping[Any, Sequence[tuple[Edge, Any, bool]]]):
+    def __init__(self, owner: ImplicitGSV) -> None:
+        self._owner = owner
+        self._cache: dict[Any, list[tuple[Edge, Any, bool]]] = {}
+
+    def __getitem__(self, node: Any) -> list[tuple[Edge, Any, bool]]:
+        hit = self._cache.get(node)
+        if hit is not None:
+            return hit
+        owner = self._owner
+        if not owner.provider.has_node(node):
+            raise KeyError(node)
+        out = []
+        rt = owner.relation_type
+        for nbr, value in owner.provider.edges_from(node):
+            if type(value) is not rt:
+                raise InvalidRelationshipError(
+                    f"implicit GSV {owner.name!r} holds {rt.__name__}; its provider gave "
+                    f"{type(value).__name__} for {node!r}→{nbr!r}"
+                )
+            e = Edge(node, nbr, value, owner._anchor, None)
+            out.append((e, nbr, True))
+        if len(self._cache) >= owner.cache_nodes:
+            self._cache.clear()
+        self._cache[node] = out
+        return out
+
+    def get(self, node: Any, default: Any = None) -> Any:
+        try:
+            return self[node]
+        except KeyError:
+            return default
+
+    def __contains__(self, node: object) -> bool:
+        return self._owner.provider.has_node(node)
+
+    def __iter__(self) -> Iterator[Any]:
+        raise TypeError(
+            f"implicit GSV {self._owner.name!r} computes its edges on demand and does not "
+            "enumerate its nodes"
+        )
+
+    def __len__(self) -> int:
+        raise TypeError(f"implicit GSV {self._owner.name!r} does not count its nodes")
+
+
+class ImplicitGSV(GSV):
+    """A GSV whose direct relationships come from an :class:`EdgeProvider` on demand."""
+
+    def __init__(
+        self,
+        name: str,
+        relation_type: type[Relationship],
+        provider: EdgeProvider,
+        *,
+        cache_nodes: int = 1_000_000,
+    ) -> None:
+        super().__init__(name, relation_type)
+        self.provider = provider
+        self.cache_nodes = cache_nodes
+        self._adj = _LazyAdjacency(self)
+        self._seen_version = getattr(provider, "version", 0)
+        # provided edges need a basis GSV as their owner, for labels and validity
+        self._anchor = BasisGSV(name, relation_type)
+
+    def _version_key(self) -> Any:
+        return (id(self), getattr(self.provider, "version", 0))
+
+    def _adjacency(self) -> _LazyAdjacency:
+        v = getattr(self.provider, "version", 0)
+        if v != self._seen_version:
+            self._adj = _LazyAdjacency(self)
+            self._seen_version = v
+        return self._adj
+
+    def _dependency_table(self) -> DependencyTable:
+        return {}
+
+    def _basis_gsvs(self) -> list[BasisGSV]:
+        return []
+
+    def has_node(self, node: Any) -> bool:
+        return bool(self.provider.has_node(node))
+
+    def __contains__(self, node: object) -> bool:
+        return bool(self.provider.has_node(node))
+
+    def _check_node(self, node: Any) -> None:
+        if not self.provider.has_node(node):
+            raise UnknownNodeError(f"Unknown node {node!r} in implicit GSV {self.name!r}")
+
+    def _raise_no_path(self, frm: str, to: str) -> None:
+        from ..errors import NoPathError
+
+        raise NoPathError(
+            f"No path from {frm!r} to {to!r} in implicit GSV {self.name!r} was found by the search"
+        )
+
+    def __repr__(self) -> str:
+        rt = self.relation_type.__name__
+        return f"ImplicitGSV({self.name!r}, {rt}, provider={self.provider!r})"
