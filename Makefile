@@ -24,6 +24,7 @@ demo: $(STAMP)
 
 bench: $(STAMP)
 	bash benchmarks/setup_peers.sh
+	$(PY) -m pip install --quiet -e '.[test,bench]'
 	$(PY) benchmarks/run.py
 
 clean:

@@ -82,7 +82,36 @@ def chain10_tv(repeats, data_path):
     return {"per_call_s": single, "all_times_s": all_times, "n_times": n, "first": check}
 
 
+def tree1000(repeats, data_path):
+    import time
+
+    import rospy
+    import tf2_py
+
+    with open(data_path) as f:
+        data = json.load(f)
+    parents, trans = data["parents"], data["translations"]
+    pairs = data["pairs"]
+    t0 = time.perf_counter()
+    buf = tf2_py.BufferCore(rospy.Duration(10.0))
+    for i, p in enumerate(parents, start=1):
+        buf.set_transform_static(_msg(f"n{p}", f"n{i}", trans[i - 1], (0.0, 0.0, 0.0, 1.0)),
+                                 "bench")
+    buf.lookup_transform_core("n0", f"n{len(parents)}", rospy.Time(0))
+    build_first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for a, b in pairs:
+        buf.lookup_transform_core(f"n{a}", f"n{b}", rospy.Time(0))
+    cold = (time.perf_counter() - t0) / len(pairs)  # tf2 has no cache: every query walks
+    a, b = pairs[0]
+    warm = median(timeit.repeat(
+        lambda: buf.lookup_transform_core(f"n{a}", f"n{b}", rospy.Time(0)),
+        number=2000, repeat=repeats), 2000)
+    return {"build_first_s": build_first, "cold_s": cold, "warm_s": warm}
+
+
 if __name__ == "__main__":
     case, repeats = sys.argv[1], int(sys.argv[2])
     data = sys.argv[3] if len(sys.argv) > 3 else None
-    print(json.dumps({"chain10": chain10, "chain10_tv": chain10_tv}[case](repeats, data)))
+    cases = {"chain10": chain10, "chain10_tv": chain10_tv, "tree1000": tree1000}
+    print(json.dumps(cases[case](repeats, data)))

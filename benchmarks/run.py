@@ -7,6 +7,7 @@ of the machine. tf2 runs under the system python3 (Debian python3-tf2) in a subp
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import platform
@@ -215,6 +216,178 @@ def case_covariance() -> dict[str, Any]:
     return {"rows": rows}
 
 
+def random_tree(n: int = 1000, seed: int = 2) -> dict[str, Any]:
+    rng = np.random.default_rng(seed)
+    parents = [int(rng.integers(0, i)) for i in range(1, n)]
+    trans = rng.normal(size=(n - 1, 3)).tolist()
+    pairs = [tuple(int(x) for x in rng.choice(n, 2, replace=False)) for _ in range(200)]
+    return {"parents": parents, "translations": trans, "pairs": pairs}
+
+
+def case_tree() -> dict[str, Any]:
+    """Add 1000 edges then the first query; a random 1000-node tree, cold and warm queries."""
+    import time
+
+    from astropy.coordinates import BaseCoordinateFrame, StaticMatrixTransform, TransformGraph
+    from pytransform3d.transform_manager import TransformManager
+
+    data = random_tree()
+    parents, trans, pairs = data["parents"], data["translations"], data["pairs"]
+    n = len(parents) + 1
+    last = f"n{n - 1}"
+    rows_build: list[tuple[str, float | None, str]] = []
+    rows_cold: list[tuple[str, float | None, str]] = []
+    rows_warm: list[tuple[str, float | None, str]] = []
+
+    t0 = time.perf_counter()
+    g = gsv.BasisGSV("tree", gsv.Transform)
+    for i, p in enumerate(parents, start=1):
+        g.add_edge(f"n{p}", f"n{i}", gsv.Transform.from_components(trans[i - 1]))
+    g.relationship("n0", last)
+    rows_build.append(("gsv: 999 add_edge + first relationship()", time.perf_counter() - t0, ""))
+    t0 = time.perf_counter()
+    for a, b in pairs:
+        g.relationship(f"n{a}", f"n{b}", max_paths=1)
+    rows_cold.append(("gsv (path search per new pair, max_paths=1)",
+                      (time.perf_counter() - t0) / len(pairs), ""))
+    a, b = pairs[0]
+    rows_warm.append(("gsv (cached)", median_per_call(
+        lambda: g.relationship(f"n{a}", f"n{b}", max_paths=1), 2000), ""))
+
+    t0 = time.perf_counter()
+    tm = TransformManager(strict_check=False, check=False)
+    for i, p in enumerate(parents, start=1):
+        m = np.eye(4)
+        m[:3, 3] = trans[i - 1]
+        tm.add_transform(f"n{i}", f"n{p}", m)
+    tm.get_transform(last, "n0")
+    rows_build.append(("pytransform3d TransformManager (checks off)",
+                       time.perf_counter() - t0, ""))
+    t0 = time.perf_counter()
+    for a, b in pairs:
+        tm.get_transform(f"n{b}", f"n{a}")
+    rows_cold.append(("pytransform3d", (time.perf_counter() - t0) / len(pairs), ""))
+    rows_warm.append(("pytransform3d", median_per_call(
+        lambda: tm.get_transform(f"n{pairs[0][1]}", f"n{pairs[0][0]}"), 500), ""))
+
+    classes = [type(f"F{i}", (BaseCoordinateFrame,), {}) for i in range(n)]
+    t0 = time.perf_counter()
+    ag = TransformGraph()
+    for i, p in enumerate(parents, start=1):
+        StaticMatrixTransform(np.eye(3), classes[p], classes[i], register_graph=ag)
+    ag.get_transform(classes[0], classes[n - 1])
+    rows_build.append(("astropy TransformGraph (rotation-only matrices)",
+                       time.perf_counter() - t0, ""))
+    t0 = time.perf_counter()
+    for a, b in pairs:
+        ag.get_transform(classes[a], classes[b])
+    rows_cold.append(("astropy", (time.perf_counter() - t0) / len(pairs), ""))
+    rows_warm.append(("astropy (composite cached)", median_per_call(
+        lambda: ag.get_transform(classes[pairs[0][0]], classes[pairs[0][1]]), 2000), ""))
+
+    with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
+        json.dump(data, f)
+        path = Path(f.name)
+    tf2 = run_tf2("tree1000", path)
+    path.unlink()
+    rows_build.append(("tf2 BufferCore (static)", tf2 and tf2["build_first_s"], ""))
+    rows_cold.append(("tf2 (no cache: every query walks the tree)", tf2 and tf2["cold_s"], ""))
+    rows_warm.append(("tf2", tf2 and tf2["warm_s"], ""))
+    table("add 999 edges to a 1000-node tree, then the first query", rows_build,
+          rows_build[0][1] or 1.0)
+    table("random 1000-node tree: cold queries (a new pair each time)", rows_cold,
+          rows_cold[0][1] or 1.0)
+    table("random 1000-node tree: warm query (the same pair again)", rows_warm,
+          rows_warm[0][1] or 1.0)
+    return {"build": rows_build, "cold": rows_cold, "warm": rows_warm}
+
+
+def case_n_best() -> dict[str, Any]:
+    """n = 3 best derivations in a 1000-node graph with 3000 edges."""
+    import networkx as nx
+
+    rng = np.random.default_rng(5)
+    n = 1000
+    g = gsv.BasisGSV("graph", gsv.Transform)
+    ng = nx.MultiGraph()
+    mats: dict[int, np.ndarray] = {}
+    parents = [int(rng.integers(0, i)) for i in range(1, n)]
+    pairs = [(p, i) for i, p in enumerate(parents, start=1)]
+    while len(pairs) < 3000:
+        a, b = (int(x) for x in rng.choice(n, 2, replace=False))
+        pairs.append((a, b))
+    for k, (a, b) in enumerate(pairs):
+        t = gsv.Transform.from_components(rng.normal(size=3))
+        g.add_edge(f"n{a}", f"n{b}", t)
+        ng.add_edge(a, b, key=k)
+        mats[k] = t.as_matrix()
+    queries = [tuple(int(x) for x in rng.choice(n, 2, replace=False)) for _ in range(20)]
+
+    def gsv_query() -> None:
+        for a, b in queries:
+            g.cache = False
+            g.derivations(f"n{a}", f"n{b}", n=3, max_paths=3)
+        g.cache = True
+
+    def nx_query() -> None:
+        gs = nx.Graph(ng)  # shortest_simple_paths needs a simple graph
+        for a, b in queries:
+            for _, path in zip(range(3), nx.shortest_simple_paths(gs, a, b), strict=False):
+                m = np.eye(4)
+                for u, v in itertools.pairwise(path):
+                    k = next(iter(ng.get_edge_data(u, v)))
+                    m = m @ mats[k]  # (direction ignored: an upper bound on work)
+    t_g = median_per_call(gsv_query, 1, 3) / len(queries)
+    t_n = median_per_call(nx_query, 1, 3) / len(queries)
+    rows = [("gsv derivations(n=3, max_paths=3), caches off", t_g, ""),
+            ("networkx shortest_simple_paths (3) + composing", t_n, "")]
+    table("n = 3 best derivations, 1000 nodes, 3000 edges (per query)", rows, t_g)
+    return {"rows": rows}
+
+
+def case_traversability(n: int = 1000) -> dict[str, Any]:
+    import time
+
+    import networkx as nx
+
+    sys.path.insert(0, str(HERE.parent / "examples"))
+    import traversability as tv
+
+    g, emap = tv.build(n)
+    t0 = time.perf_counter()
+    search = tv.GridAStar()
+    d = g.derivation((0, 0), (n - 1, n - 1), search=search)
+    t_gsv = time.perf_counter() - t0
+    cost_gsv = float(d.value.cost)  # type: ignore[attr-defined]
+    h = emap.heights
+    t0 = time.perf_counter()
+    G = nx.DiGraph()
+    for i in range(n):
+        for j in range(n):
+            for di, dj in tv.MOVES:
+                a, b = i + di, j + dj
+                if 0 <= a < n and 0 <= b < n:
+                    c = tv.move_cost(float(h[a, b] - h[i, j]))
+                    if c is not None:
+                        G.add_edge((i, j), (a, b), weight=c)
+    t_build = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    goal = (n - 1, n - 1)
+    path = nx.astar_path(G, (0, 0), goal, heuristic=lambda u, v: tv.CELL * (
+        abs(u[0] - v[0]) + abs(u[1] - v[1])), weight="weight")
+    t_astar = time.perf_counter() - t0
+    cost_nx = sum(G[u][v]["weight"] for u, v in itertools.pairwise(path))
+    same = "" if abs(cost_nx - cost_gsv) < 1e-6 else f"COST DIFFERS ({cost_nx} vs {cost_gsv})"
+    rows = [
+        (f"gsv ImplicitGSV + A* search, {search.expanded} cells expanded, no edges", t_gsv, same),
+        ("networkx: build the explicit grid (4 moves per cell)", t_build, ""),
+        ("networkx astar_path on it", t_astar, ""),
+        ("networkx total", t_build + t_astar, ""),
+    ]
+    table(f"{n}×{n} traversability route", rows, t_gsv)
+    return {"rows": rows}
+
+
 def machine() -> dict:
     return {
         "python": sys.version.split()[0],
@@ -231,6 +404,9 @@ def main() -> None:
     results["chain10_constant"] = case_constant_chain()
     results["chain10_time_varying"] = case_time_varying()
     results["chain10_covariance"] = case_covariance()
+    results["tree1000"] = case_tree()
+    results["n_best"] = case_n_best()
+    results["traversability"] = case_traversability()
     out = HERE / "results" / "latest.json"
     out.write_text(json.dumps(results, indent=2, default=str) + "\n")
     print(f"\nratio > 1: gsv faster. Saved {out.relative_to(HERE.parent)}")

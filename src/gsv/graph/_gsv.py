@@ -81,7 +81,8 @@ class Derivations(list[Derivation]):
 
     ``tried``: candidate paths evaluated; ``rejected``: how many ``accept`` refused;
     ``unavailable``: how many had no value at the query time (outside a timeline's coverage);
-    ``exhaustive``: False when more paths exist beyond ``max_paths``; ``candidates``: every
+    ``exhaustive``: True when every simple path was enumerated (False when the enumeration
+    stopped at ``max_paths``, whether or not more paths exist); ``candidates``: every
     candidate with its status, utility and rank; ``search_stats``: what a hinted search explored.
     """
 
@@ -481,12 +482,13 @@ class GSV(ABC):
                     screen=scr, priority=prio, stats=stats,
                 )
             paths: list[tuple[Hop, ...]] = []
-            exhaustive = True
+            exhaustive = False
             for p in gen:
-                if len(paths) == max_paths:
-                    exhaustive = False
-                    break
                 paths.append(tuple(p))
+                if len(paths) == max_paths:
+                    break
+            else:
+                exhaustive = True
             return paths, exhaustive, stats
 
         return source
@@ -646,12 +648,13 @@ class GSV(ABC):
             return hit[1], hit[2]
         gen = simple_paths(self._adjacency(), frm, to)
         paths: list[tuple[Hop, ...]] = []
-        exhaustive = True
+        exhaustive = False  # True only when the enumeration ran out before max_paths
         for p in gen:
-            if len(paths) == max_paths:
-                exhaustive = False
-                break
             paths.append(p)
+            if len(paths) == max_paths:
+                break
+        else:
+            exhaustive = True
         if len(self._path_cache) >= _PATH_CACHE_SIZE:
             self._path_cache.clear()
         self._path_cache[key] = (version, paths, exhaustive)

@@ -33,29 +33,62 @@ def shortest_path(
     banned_edges: frozenset[int] | set[int] = frozenset(),
     banned_nodes: frozenset[str] | set[str] = frozenset(),
 ) -> list[Hop] | None:
-    """Fewest-hop path from ``src`` to ``dst`` avoiding the banned edges (ids) and nodes."""
+    """Fewest-hop path from ``src`` to ``dst`` avoiding the banned edges (ids) and nodes.
+
+    Bidirectional breadth-first search: the two frontiers grow level by level, the smaller one
+    first, until they meet; this explores far fewer nodes than a one-sided search. Ties are
+    broken deterministically (adjacency order)."""
     if src == dst:
         return []
-    parent: dict[str, tuple[str, Hop]] = {}
-    seen = {src} | set(banned_nodes)
-    queue = deque([src])
-    while queue:
-        node = queue.popleft()
-        for edge, nbr, fwd in adj.get(node, ()):
-            if nbr in seen or edge.id in banned_edges:
-                continue
-            seen.add(nbr)
-            parent[nbr] = (node, Hop(edge, fwd))
-            if nbr == dst:
-                hops: list[Hop] = []
-                cur = dst
-                while cur != src:
-                    prev, hop = parent[cur]
-                    hops.append(hop)
-                    cur = prev
-                hops.reverse()
-                return hops
-            queue.append(nbr)
+    if src in banned_nodes or dst in banned_nodes:
+        return None
+    # forward parents: node -> (previous node, hop into node); backward: node -> (next, hop out)
+    fwd_parent: dict[str, tuple[str, Hop] | None] = {src: None}
+    bwd_parent: dict[str, tuple[str, Hop] | None] = {dst: None}
+    fwd_depth = {src: 0}
+    bwd_depth = {dst: 0}
+    fwd_frontier = [src]
+    bwd_frontier = [dst]
+    while fwd_frontier and bwd_frontier:
+        forward = len(fwd_frontier) <= len(bwd_frontier)
+        frontier = fwd_frontier if forward else bwd_frontier
+        mine = fwd_parent if forward else bwd_parent
+        depth = fwd_depth if forward else bwd_depth
+        other_depth = bwd_depth if forward else fwd_depth
+        nxt: list[str] = []
+        meet: str | None = None
+        best = -1
+        # expand the whole level; among the meetings keep the shortest (first found on ties)
+        for node in frontier:
+            d_node = depth[node] + 1
+            for edge, nbr, fwd in adj.get(node, ()):
+                if nbr in mine or nbr in banned_nodes or edge.id in banned_edges:
+                    continue
+                # a hop walked from node to nbr; the backward search stores the hop nbr -> node
+                mine[nbr] = (node, Hop(edge, fwd) if forward else Hop(edge, not fwd))
+                depth[nbr] = d_node
+                if nbr in other_depth:
+                    total = d_node + other_depth[nbr]
+                    if meet is None or total < best:
+                        meet, best = nbr, total
+                    continue
+                nxt.append(nbr)
+        if meet is not None:
+            hops: list[Hop] = []
+            cur = meet
+            while (pf := fwd_parent[cur]) is not None:
+                hops.append(pf[1])
+                cur = pf[0]
+            hops.reverse()
+            cur = meet
+            while (pb := bwd_parent[cur]) is not None:
+                hops.append(pb[1])
+                cur = pb[0]
+            return hops
+        if forward:
+            fwd_frontier = nxt
+        else:
+            bwd_frontier = nxt
     return None
 
 
