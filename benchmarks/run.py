@@ -92,6 +92,16 @@ def case_constant_chain() -> dict[str, Any]:
         t_pt = median_per_call(lambda tm=tm: tm.get_transform("f10", "f0"), 500 if check else 2000)
         label = "default checks" if check else "checks off"
         rows.append((f"pytransform3d TransformManager ({label})", t_pt, "" if ok else "DIFFERS"))
+    from astropy.coordinates import BaseCoordinateFrame, StaticMatrixTransform, TransformGraph
+
+    ag = TransformGraph()
+    frames = [type(f"C{i}", (BaseCoordinateFrame,), {}) for i in range(11)]
+    for i, t in enumerate(chain_values()):
+        StaticMatrixTransform(t.as_matrix()[:3, :3], frames[i + 1], frames[i], register_graph=ag)
+    ag.get_transform(frames[10], frames[0])
+    t_ap = median_per_call(lambda: ag.get_transform(frames[10], frames[0]), 2000)
+    rows.append(("astropy TransformGraph.get_transform (composite cached; rotations only)",
+                 t_ap, ""))
     table("10-edge chain of constant Transform edges, one query", rows, gsv_q)
     return {"rows": rows}
 
