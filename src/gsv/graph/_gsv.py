@@ -224,6 +224,11 @@ class GSV(ABC):
         derivation's covariance (see :meth:`Derivation.evaluate`); arbitration itself uses the
         first-order covariance.
         """
+        if (t is None and accept is None and utility is None and not hints and method == "first"
+                and self.cache):
+            hit = self._result_cache.get((frm, to, 1, max_paths))
+            if hit is not None and hit[0] == self._version_key():
+                return hit[1][0].value  # the cached answer of an all-constant query
         if per_time and t is not None and np.ndim(t) > 0:
             if method != "first":
                 raise ValueError("per_time arbitration propagates covariance to first order only")
@@ -798,7 +803,8 @@ class BasisGSV(GSV):
         self._version = 0
 
     def _version_key(self) -> Any:
-        return (id(self), self._version)
+        # caches keyed by it live on this GSV, so the counter alone identifies a state
+        return self._version
 
     def _adjacency(self) -> Adjacency:
         return self._adj
@@ -971,7 +977,7 @@ class CompositeGSV(GSV):
         self._version += 1
 
     def _version_key(self) -> Any:
-        return (id(self), self._version, tuple(c._version_key() for c in self._constituents))
+        return (self._version, tuple(c._version_key() for c in self._constituents))
 
     def _basis_gsvs(self) -> list[BasisGSV]:
         out: list[BasisGSV] = []

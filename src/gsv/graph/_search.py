@@ -43,8 +43,9 @@ def shortest_path(
     if src in banned_nodes or dst in banned_nodes:
         return None
     # forward parents: node -> (previous node, hop into node); backward: node -> (next, hop out)
-    fwd_parent: dict[str, tuple[str, Hop] | None] = {src: None}
-    bwd_parent: dict[str, tuple[str, Hop] | None] = {dst: None}
+    # parents: node -> (neighbour towards the root, edge, direction of the hop as walked)
+    fwd_parent: dict[str, tuple[str, Edge, bool] | None] = {src: None}
+    bwd_parent: dict[str, tuple[str, Edge, bool] | None] = {dst: None}
     fwd_depth = {src: 0}
     bwd_depth = {dst: 0}
     fwd_frontier = [src]
@@ -65,7 +66,7 @@ def shortest_path(
                 if nbr in mine or nbr in banned_nodes or edge.id in banned_edges:
                     continue
                 # a hop walked from node to nbr; the backward search stores the hop nbr -> node
-                mine[nbr] = (node, Hop(edge, fwd) if forward else Hop(edge, not fwd))
+                mine[nbr] = (node, edge, fwd if forward else not fwd)
                 depth[nbr] = d_node
                 if nbr in other_depth:
                     total = d_node + other_depth[nbr]
@@ -77,12 +78,12 @@ def shortest_path(
             hops: list[Hop] = []
             cur = meet
             while (pf := fwd_parent[cur]) is not None:
-                hops.append(pf[1])
+                hops.append(Hop(pf[1], pf[2]))
                 cur = pf[0]
             hops.reverse()
             cur = meet
             while (pb := bwd_parent[cur]) is not None:
-                hops.append(pb[1])
+                hops.append(Hop(pb[1], pb[2]))
                 cur = pb[0]
             return hops
         if forward:
