@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -100,3 +101,31 @@ def test_every_path_found_when_limit_allows(k):
     ds = g.derivations("0,0", f"{k - 1},{k - 1}", n=10_000, max_paths=100_000)
     assert ds.exhaustive
     assert len(ds) == len(brute_force(g._adjacency(), "0,0", f"{k - 1},{k - 1}"))
+
+
+@given(st.integers(2, 60), st.integers(0, 2**31 - 1), st.booleans())
+def test_tree_fast_path_equals_search(n, seed, add_cycle):
+    """In a tree component the only path is found by walking to the common ancestor; with a
+    cycle the graph is searched. Both agree with the search without caches."""
+    rng = np.random.default_rng(seed)
+    g = gsv.BasisGSV("tree", gsv.Offset)
+    for i in range(1, n):
+        p = int(rng.integers(0, i))
+        if rng.random() < 0.5:
+            g.add_edge(f"n{p}", f"n{i}", gsv.Offset(float(i)))
+        else:
+            g.add_edge(f"n{i}", f"n{p}", gsv.Offset(float(i)))
+    if add_cycle and n > 2:
+        g.add_edge("n0", f"n{n - 1}", gsv.Offset(0.5))
+    g.add_node("alone")
+    for _ in range(5):
+        a, b = (f"n{int(x)}" for x in rng.choice(n, 2, replace=False))
+        fast = g.derivations(a, b, n=2)
+        g.cache = False
+        slow = g.derivations(a, b, n=2)
+        g.cache = True
+        assert [d.path for d in fast] == [d.path for d in slow]
+        assert np.allclose([float(d.value.value) for d in fast],
+                           [float(d.value.value) for d in slow])
+    with pytest.raises(gsv.NoPathError):
+        g.relationship("n0", "alone")

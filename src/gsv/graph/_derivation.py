@@ -465,6 +465,13 @@ class Derivation:
         key = self.gsv._version_key()
         if self._plan_key == key:
             return self._plan
+        if self._plan_key is None:
+            # the first evaluation (at the query) runs the hops as they are; the plan pays off
+            # from the second one on
+            self._plan_key = ("first", key)
+            return self.hops
+        if self._plan_key == ("first", key) and self._plan is not self.hops:
+            return self._plan
         dep_ids = {i for pair in table for i in pair}
         plan: list[Hop] = []
         run: list[Hop] = []

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import difflib
 from abc import ABC, abstractmethod
+from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -62,6 +63,14 @@ from ._search import (
 DEFAULT_MAX_PATHS = 64
 
 _PATH_CACHE_SIZE = 4096
+
+
+@dataclass
+class _Forest:
+    parent: dict[str, tuple[str, Edge, bool] | None]
+    depth: dict[str, int]
+    root_of: dict[str, str]
+    extra: dict[str, int]
 
 
 @dataclass
@@ -127,6 +136,7 @@ class GSV(ABC):
         self._result_cache: dict[tuple[str, str, int, int], tuple[Any, Derivations]] = {}
         #: set False to bypass every cache (path lists, results, compiled plans), for testing
         self.cache = True
+        self._forest_cache: tuple[Any, _Forest | None] | None = None
 
     # ------------------------------------------------------------------ to be provided
     @abstractmethod
@@ -651,6 +661,11 @@ class GSV(ABC):
         hit = self._path_cache.get(key)
         if hit is not None and hit[0] == version and self.cache:
             return hit[1], hit[2]
+        tree = self._tree_path(frm, to) if self.cache else None
+        if tree is not None:
+            found = [tree[0]] if tree[0] is not None else []
+            self._path_cache[key] = (version, found, True)
+            return found, True
         gen = simple_paths(self._adjacency(), frm, to)
         paths: list[tuple[Hop, ...]] = []
         exhaustive = False  # True only when the enumeration ran out before max_paths
@@ -664,6 +679,77 @@ class GSV(ABC):
             self._path_cache.clear()
         self._path_cache[key] = (version, paths, exhaustive)
         return paths, exhaustive
+
+    def _forest(self) -> _Forest | None:
+        """A breadth-first spanning forest of the graph, rebuilt when the version changes:
+        parent pointers and depths, and for each component how many edges lie off the tree."""
+        version = self._version_key()
+        if self._forest_cache is not None and self._forest_cache[0] == version:
+            return self._forest_cache[1]
+        adj = self._adjacency()
+        parent: dict[str, tuple[str, Edge, bool] | None] = {}
+        depth: dict[str, int] = {}
+        root_of: dict[str, str] = {}
+        extra: dict[str, int] = {}
+        for root in adj:
+            if root in parent:
+                continue
+            parent[root] = None
+            depth[root] = 0
+            root_of[root] = root
+            n_edges = 0
+            n_nodes = 1
+            queue = deque([root])
+            while queue:
+                u = queue.popleft()
+                for e, v, fwd in adj[u]:
+                    n_edges += 1
+                    if v not in parent:
+                        parent[v] = (u, e, fwd)
+                        depth[v] = depth[u] + 1
+                        root_of[v] = root
+                        n_nodes += 1
+                        queue.append(v)
+            extra[root] = n_edges // 2 - (n_nodes - 1)  # each edge is listed at both ends
+        forest = _Forest(parent, depth, root_of, extra)
+        self._forest_cache = (version, forest)
+        return forest
+
+    def _tree_path(self, frm: str, to: str) -> tuple[tuple[Hop, ...] | None] | None:
+        """When ``frm`` and ``to`` lie in a tree component (no cycles), its only simple path,
+        walked up to the common ancestor and down (O(depth)); ``(None,)`` when they are in
+        different components; None when the component has cycles (search needed)."""
+        forest = self._forest()
+        if forest is None:
+            return None
+        ra, rb = forest.root_of.get(frm), forest.root_of.get(to)
+        if ra is None or rb is None:
+            return None
+        if ra != rb:
+            return (None,)
+        if forest.extra[ra] != 0:
+            return None
+        up: list[Hop] = []
+        down: list[Hop] = []
+        a, b = frm, to
+        par, dep = forest.parent, forest.depth
+        while dep[a] > dep[b]:
+            pa = par[a]
+            assert pa is not None
+            up.append(Hop(pa[1], not pa[2]))
+            a = pa[0]
+        while dep[b] > dep[a]:
+            pb = par[b]
+            assert pb is not None
+            down.append(Hop(pb[1], pb[2]))
+            b = pb[0]
+        while a != b:
+            pa, pb = par[a], par[b]
+            assert pa is not None and pb is not None
+            up.append(Hop(pa[1], not pa[2]))
+            down.append(Hop(pb[1], pb[2]))
+            a, b = pa[0], pb[0]
+        return (tuple(up + down[::-1]),)
 
     def _raise_no_path(self, frm: str, to: str) -> None:
         adj = self._adjacency()

@@ -127,6 +127,9 @@ class ImplicitGSV(GSV):
         if not self.provider.has_node(node):
             raise UnknownNodeError(f"Unknown node {node!r} in implicit GSV {self.name!r}")
 
+    def _forest(self) -> None:
+        return None  # an implicit graph is never enumerated
+
     def _raise_no_path(self, frm: str, to: str) -> None:
         from ..errors import NoPathError
 
