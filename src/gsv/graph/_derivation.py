@@ -85,11 +85,14 @@ def evaluate_hops(
     need_cov = bool(pair_deps) or any(s._cov is not None for s in stored)
     # Rates: constant edges are constant in time (zero rate); a time-varying edge without a rate
     # leaves the derived rate untracked.
-    need_rate = any(s._rate is not None for s in stored) and all(
-        s._rate is not None or h.edge.is_constant for h, s in zip(hops, stored, strict=True)
+    need_rate = any(s._rate_src is not None for s in stored) and all(
+        s._rate_src is not None or h.edge.is_constant for h, s in zip(hops, stored, strict=True)
     )
+    lazy_rate: Callable[[], FloatArray] | None = None
     if need_rate and not need_cov and cls.left_jacobian_is_identity:
-        rate = _path_rate(cls, hops, stored, factors, prefix)
+        # the rate is computed only if it is read
+        def lazy_rate() -> FloatArray:
+            return _path_rate(cls, hops, stored, factors, prefix)
     elif need_cov or need_rate:
         jac = _path_jacobians(cls, hops, stored, factors, prefix)
         if need_cov:
@@ -108,9 +111,10 @@ def evaluate_hops(
         axes = tuple(range(-len(cls.param_shape), 0))
         for f in factors:
             mask = mask | np.any(np.isnan(f), axis=axes)
-        out = cls._new(np.array(result), cov, False, rate)
+        out = cls._new(np.array(result), cov, False, rate if lazy_rate is None else lazy_rate())
         return out._mark_unknown(mask)
-    return cls._new(result if n > 1 else np.array(result), cov, True, rate)
+    return cls._new(result if n > 1 else np.array(result), cov, True,
+                    rate if lazy_rate is None else lazy_rate)
 
 
 def edge_span(edge: Any) -> tuple[float, float] | None:
@@ -510,11 +514,16 @@ class Derivation:
         flat = t.reshape(-1)
         parts = []
         chunk_masks: list[np.ndarray[Any, np.dtype[np.bool_]]] = []
+        deferred = False
         for start in range(0, flat.size, CHUNK):
             sub_t = flat[start : start + CHUNK]
             sub_masks: list[np.ndarray[Any, np.dtype[np.bool_]]] = []
-            parts.append(evaluate_hops(cls, plan, sub_t, table, sub_masks, None,
-                                       "first", 0, None, validate and start == 0))
+            part = evaluate_hops(cls, plan, sub_t, table, sub_masks, None,
+                                 "first", 0, None, validate and start == 0)
+            if part._rate_src is not None and not isinstance(part._rate_src, np.ndarray):
+                part._rate_src = None  # free the chunk's intermediates now; see below
+                deferred = True
+            parts.append(part)
             m = np.zeros(sub_t.shape, dtype=bool)
             for x in sub_masks:
                 m = m | x
@@ -526,10 +535,24 @@ class Derivation:
         cov = None
         if any(p._cov is not None for p in parts):
             cov = np.concatenate([p.covariance for p in parts]).reshape(shape + (cls.dof, cls.dof))
-        rate = None
-        if all(p._rate is not None for p in parts):
-            rate = np.concatenate([p._rate for p in parts]).reshape(
-                shape + (cls.dof,))
+        rate: Callable[[], FloatArray] | None = None
+        if not deferred and all(p._rate_src is not None for p in parts):
+            eager = [p._rate_src for p in parts if isinstance(p._rate_src, np.ndarray)]
+            rate_all = np.concatenate(eager).reshape(shape + (cls.dof,))
+            return cls._new(params, cov, all(p._known for p in parts), rate_all)
+        if deferred:
+            # deferred rates would keep every chunk's intermediates alive: keep only the times,
+            # and recompute chunk by chunk if the rate is read (from the edges' current data)
+            hops = plan
+
+            def rate() -> FloatArray:
+                out = []
+                for start in range(0, flat.size, CHUNK):
+                    v = evaluate_hops(cls, hops, flat[start : start + CHUNK], table)
+                    r = v._rate
+                    assert r is not None
+                    out.append(r)
+                return np.concatenate(out).reshape(shape + (cls.dof,))
         return cls._new(params, cov, all(p._known for p in parts), rate)
 
     @property

@@ -70,12 +70,31 @@ class Relationship:
     param_shape: ClassVar[tuple[int, ...]] = ()
     dof: ClassVar[int] = 0
 
-    __slots__ = ("_cov", "_known", "_params", "_rate")
+    __slots__ = ("_cov", "_known", "_params", "_rate_src")
 
     _params: FloatArray
     _cov: FloatArray | None
     _known: bool
-    _rate: FloatArray | None
+    _rate_src: FloatArray | Callable[[], FloatArray] | None
+
+    @property
+    def _rate(self) -> FloatArray | None:
+        """The tangent rate, computed on first access when it was deferred."""
+        src = self._rate_src
+        if src is None or isinstance(src, np.ndarray):
+            return src
+        value = src()
+        value.flags.writeable = False
+        self._rate_src = value
+        return value
+
+    @_rate.setter
+    def _rate(self, value: FloatArray | Callable[[], FloatArray] | None) -> None:
+        self._rate_src = value
+
+    @property
+    def _has_rate(self) -> bool:
+        return self._rate_src is not None
 
     # ------------------------------------------------------------------ core (subclass supplies)
     @classmethod
@@ -227,19 +246,20 @@ class Relationship:
         params: FloatArray,
         cov: FloatArray | None,
         known: bool = True,
-        rate: FloatArray | None = None,
+        rate: FloatArray | Callable[[], FloatArray] | None = None,
     ) -> R:
-        """Unchecked fast constructor for internal use."""
+        """Unchecked fast constructor for internal use. ``rate`` may be a zero-argument
+        function: the rate is then computed only if it is read."""
         obj = object.__new__(cls)
         params.flags.writeable = False
         if cov is not None:
             cov.flags.writeable = False
-        if rate is not None:
+        if isinstance(rate, np.ndarray):
             rate.flags.writeable = False
         obj._params = params
         obj._cov = cov
         obj._known = known
-        obj._rate = rate
+        obj._rate_src = rate
         return obj
 
     @classmethod
@@ -322,7 +342,7 @@ class Relationship:
 
     @property
     def has_derivative(self) -> bool:
-        return self._rate is not None
+        return self._rate_src is not None
 
     def with_derivative(self: R, rate: Any) -> R:
         """The same value with a (validated) tangent rate (..., dof); None drops the rate."""
@@ -389,7 +409,7 @@ class Relationship:
         known = self._known and other._known
         cov: FloatArray | None = None
         rate: FloatArray | None = None
-        with_rate = self._rate is not None and other._rate is not None
+        with_rate = self._rate_src is not None and other._rate_src is not None
         if self._cov is not None or other._cov is not None or with_rate:
             ja, jb = cls.compose_jacobians(self._params, other._params)
             if self._cov is not None or other._cov is not None:
@@ -412,7 +432,7 @@ class Relationship:
         p = cls.inverse_params(self._params)
         cov: FloatArray | None = None
         rate: FloatArray | None = None
-        if self._cov is not None or self._rate is not None:
+        if self._cov is not None or self._rate_src is not None:
             j = cls.inverse_jacobian(self._params)
             if self._cov is not None:
                 cov = j @ self._cov @ np.swapaxes(j, -1, -2)

@@ -137,14 +137,12 @@ class Transform(Relationship):
         ca = a[..., :3, :3]
         out = np.empty(np.broadcast_shapes(a.shape, b.shape, s.shape + (4, 4)))
         out[..., :3, :3] = ca @ _se3.so3_exp(w_s * phi)
-        pos = a[..., :3, 3] + w_s * (b[..., :3, 3] - a[..., :3, 3])
+        step = b[..., :3, 3] - a[..., :3, 3]
+        pos = a[..., :3, 3] + w_s * step
         out[..., :3, 3] = pos
         out[..., 3, :3] = 0.0
         out[..., 3, 3] = 1.0
-        h = dt[..., None]
-        w = np.einsum("...ij,...j->...i", ca, phi) / h
-        v = (b[..., :3, 3] - a[..., :3, 3]) / h
-        return out, np.concatenate([v - np.cross(w, pos), w], axis=-1)
+        return out, _slerp_rate(ca, phi, step, pos, dt)
 
     @classmethod
     def transport(cls, before: FloatArray, factor: FloatArray, v: FloatArray) -> FloatArray:
@@ -360,6 +358,21 @@ class Transform(Relationship):
             t = np.array2string(self.translation, separator=", ").replace("\n", "")
             q = np.array2string(self.as_quat(), separator=", ").replace("\n", "")
             return f"translation={t}, quat_xyzw={q}"
+
+
+def _slerp_rate(
+    ca: FloatArray, phi: FloatArray, step: FloatArray, pos: FloatArray, dt: FloatArray
+) -> Any:
+    """The rate of the linear + slerp interpolant, computed only when it is read."""
+
+    def rate() -> FloatArray:
+        h = dt[..., None]
+        w = np.einsum("...ij,...j->...i", ca, phi) / h
+        v = step / h
+        out: FloatArray = np.concatenate([v - np.cross(w, pos), w], axis=-1)
+        return out
+
+    return rate
 
 
 def _check_rotation_matrix(c: FloatArray, name: str) -> FloatArray:

@@ -106,7 +106,7 @@ class SampledTimeline(Timeline):
             )
         if not values.is_known:
             raise InvalidRelationshipError(f"{self.name}.update_many: estimates must be known")
-        if self.interpolation == "hermite" and values._rate is None:
+        if self.interpolation == "hermite" and not values._has_rate:
             raise InvalidRelationshipError(
                 f"{self.name} interpolates with cubic Hermite, which needs each sample's rate"
             )
@@ -192,7 +192,7 @@ class SampledTimeline(Timeline):
             )
         if not value.is_known:
             raise InvalidRelationshipError(f"{self.name}.update: an estimate must be known")
-        if self.interpolation == "hermite" and value._rate is None:
+        if self.interpolation == "hermite" and not value._has_rate:
             raise InvalidRelationshipError(
                 f"{self.name} interpolates with cubic Hermite, which needs each sample's rate; "
                 "give the value a rate (e.g. Transform.from_components(..., velocity=..., "
@@ -370,7 +370,7 @@ class SampledTimeline(Timeline):
         if cov is not None:
             w = s[..., None, None]
             c = cov[i] + w * (cov[i + 1] - cov[i])
-        return cls._new(np.ascontiguousarray(p), c, True, np.ascontiguousarray(r))
+        return cls._new(np.ascontiguousarray(p), c, True, r)
 
 
     def _interval_data(self, i: np.ndarray[Any, np.dtype[np.intp]]) -> FloatArray | None:

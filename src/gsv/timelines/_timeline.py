@@ -169,7 +169,7 @@ def merge(
     """Scatter values computed on disjoint masks into one value of batch ``shape``."""
     params = np.zeros(shape + cls.param_shape)
     any_cov = any(v._cov is not None for _, v in parts)
-    all_rate = all(v._rate is not None for _, v in parts)
+    all_rate = all(v._has_rate for _, v in parts)
     cov = np.zeros(shape + (cls.dof, cls.dof)) if any_cov else None
     rate = np.zeros(shape + (cls.dof,)) if all_rate else None
     known = True
