@@ -78,7 +78,7 @@ def case_constant_chain() -> dict[str, Any]:
     gsv_q = median_per_call(lambda: g.relationship("f0", "f10"), 2000)
     gsv_e = median_per_call(d.evaluate, 2000)
     rows: list[tuple[str, float | None, str]] = [
-        ("gsv relationship() (path cached, compose at each query)", gsv_q, ""),
+        ("gsv relationship() (answer cached under the GSV version)", gsv_q, ""),
         ("gsv Derivation.evaluate() (no search)", gsv_e, ""),
     ]
     tf2 = run_tf2("chain10")
