@@ -348,7 +348,12 @@ class SampledTimeline(Timeline):
                 c = np.array(np.broadcast_to(self._cov[self._lo], tt.shape + self._cov.shape[1:]))
             r = np.zeros(tt.shape + (cls.dof,))
             return cls._new(p, c, True, r)
-        i = np.clip(np.searchsorted(times, tt, side="right") - 1, 0, n - 2)
+        i: np.ndarray[Any, np.dtype[np.intp]]
+        if tt.ndim == 0:
+            k = min(max(int(np.searchsorted(times, tt, side="right")) - 1, 0), n - 2)
+            i = np.asarray(k, dtype=np.intp)
+        else:
+            i = np.clip(np.searchsorted(times, tt, side="right") - 1, 0, n - 2)
         t0 = times[i]
         dt = times[i + 1] - t0
         s = (tt - t0) / dt

@@ -122,6 +122,8 @@ class Timeline(ABC):
     def _query(self, tt: FloatArray) -> tuple[Relationship, BoolArray]:
         """Value and predicted mask at validated times, applying the extrapolation policy."""
         lo, hi = self.coverage
+        if tt.ndim == 0 and lo <= float(tt) <= hi:  # the common scalar case, without reductions
+            return self._inside(tt), _FALSE
         before = tt < lo
         after = tt > hi
         none = np.zeros(tt.shape, dtype=bool)
@@ -152,6 +154,10 @@ class Timeline(ABC):
     def __repr__(self) -> str:
         lo, hi = self.coverage
         return f"{type(self).__name__}({self.name!r}, {self.relation_type.__name__}, [{lo}, {hi}])"
+
+
+_FALSE: BoolArray = np.zeros((), dtype=bool)
+_FALSE.flags.writeable = False
 
 
 def _fmt(t: FloatArray) -> str:
