@@ -6,12 +6,12 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import CovarianceError, InvalidValueError
-from ._base import Relationship
-from ._checks import FloatArray, as_float_array, broadcast_batch, check_finite
+from ..errors import InvalidValueError
+from ._checks import FloatArray, as_float_array, check_finite
+from ._scalar import AdditiveScalar
 
 
-class Gain(Relationship):
+class Gain(AdditiveScalar):
     """A batch of linear gains ``G_A_B = level(B) / level(A)`` (amplifier power ratios, antenna
     and path gains, attenuations).
 
@@ -24,42 +24,7 @@ class Gain(Relationship):
     Invariants: gain > 0 and finite, log-variance >= 0; read-only arrays.
     """
 
-    param_shape = (1,)
-    dof = 1
-    left_jacobian_is_identity = True
     __slots__ = ()
-
-    @classmethod
-    def identity_params(cls) -> FloatArray:
-        return np.zeros(1)
-
-    @classmethod
-    def compose_params(cls, a: FloatArray, b: FloatArray) -> FloatArray:
-        out: FloatArray = a + b
-        return out
-
-    @classmethod
-    def inverse_params(cls, a: FloatArray) -> FloatArray:
-        out: FloatArray = -a
-        return out
-
-    @classmethod
-    def compose_jacobians(cls, a: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
-        one = np.ones(np.broadcast_shapes(a.shape[:-1], b.shape[:-1]) + (1, 1))
-        return one, one
-
-    @classmethod
-    def inverse_jacobian(cls, a: FloatArray) -> FloatArray:
-        return -np.ones(a.shape[:-1] + (1, 1))
-
-    @classmethod
-    def transport(cls, before: FloatArray, factor: FloatArray, v: FloatArray) -> FloatArray:
-        return v
-
-    @classmethod
-    def transport_inverse(cls, a: FloatArray, v: FloatArray) -> FloatArray:
-        out: FloatArray = -v
-        return out
 
     def __init__(self, gain: Any, log_variance: Any = 0.0) -> None:
         g = as_float_array(gain, "Gain")
@@ -69,20 +34,7 @@ class Gain(Relationship):
                 f"a Gain must be > 0 (a linear ratio); got {float(np.min(g)):.6g}; for a loss of "
                 "x dB use Gain.from_db(-x)"
             )
-        var = as_float_array(log_variance, "Gain log_variance")
-        check_finite(var, "Gain log_variance")
-        if np.any(var < 0):
-            raise CovarianceError(f"Gain log_variance must be >= 0; got {float(np.min(var)):.6g}")
-        batch = broadcast_batch(g.shape, var.shape, "Gain and log_variance")
-        p = np.log(np.broadcast_to(g, batch))[..., None]
-        cov = None if not np.any(var) else np.array(np.broadcast_to(var, batch))[..., None, None]
-        p.flags.writeable = False
-        if cov is not None:
-            cov.flags.writeable = False
-        self._params = p
-        self._cov = cov
-        self._known = True
-        self._rate = None
+        self._set_scalar(np.log(g), log_variance, "ln(Gain)", "Gain log_variance")
 
     @classmethod
     def from_db(cls, db: Any, db_std: Any = 0.0) -> Gain:

@@ -1,0 +1,79 @@
+"""The additive scalar core shared by Offset, Gain (in log form) and Traversability."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..errors import CovarianceError
+from ._base import Relationship
+from ._checks import FloatArray, as_float_array, broadcast_batch, check_finite
+
+
+class AdditiveScalar(Relationship):
+    """One scalar parameter per value; ``@`` adds, the identity is 0, ``.inv()`` negates
+    (subclasses may refuse an inverse). Jacobians are exactly 1 (and -1 for the inverse)."""
+
+    param_shape = (1,)
+    dof = 1
+    left_jacobian_is_identity = True
+    __slots__ = ()
+
+    @classmethod
+    def identity_params(cls) -> FloatArray:
+        return np.zeros(1)
+
+    @classmethod
+    def compose_params(cls, a: FloatArray, b: FloatArray) -> FloatArray:
+        out: FloatArray = a + b
+        return out
+
+    @classmethod
+    def inverse_params(cls, a: FloatArray) -> FloatArray:
+        out: FloatArray = -a
+        return out
+
+    @classmethod
+    def compose_jacobians(cls, a: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
+        one = np.ones(np.broadcast_shapes(a.shape[:-1], b.shape[:-1]) + (1, 1))
+        return one, one
+
+    @classmethod
+    def inverse_jacobian(cls, a: FloatArray) -> FloatArray:
+        return -np.ones(a.shape[:-1] + (1, 1))
+
+    @classmethod
+    def transport(cls, before: FloatArray, factor: FloatArray, v: FloatArray) -> FloatArray:
+        return v
+
+    @classmethod
+    def transport_inverse(cls, a: FloatArray, v: FloatArray) -> FloatArray:
+        out: FloatArray = -v
+        return out
+
+    def _set_scalar(
+        self, param: Any, variance: Any, what: str, what_var: str
+    ) -> tuple[int, ...]:
+        """Validate and store one parameter and its variance per value; returns the batch."""
+        p = as_float_array(param, what)
+        check_finite(p, what)
+        var = as_float_array(variance, what_var)
+        check_finite(var, what_var)
+        batch = broadcast_batch(p.shape, var.shape, f"{what} and {what_var}")
+        if var.shape not in (batch, ()):
+            raise CovarianceError(
+                f"{what_var}: batch shape {var.shape} does not match the value's {p.shape}"
+            )
+        if np.any(var < 0):
+            raise CovarianceError(f"{what_var} must be >= 0; got {float(np.min(var)):.6g}")
+        params = np.array(np.broadcast_to(p, batch))[..., None]
+        cov = None if not np.any(var) else np.array(np.broadcast_to(var, batch))[..., None, None]
+        params.flags.writeable = False
+        if cov is not None:
+            cov.flags.writeable = False
+        self._params = params
+        self._cov = cov
+        self._known = True
+        self._rate = None
+        return tuple(batch)
