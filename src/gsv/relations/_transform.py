@@ -135,7 +135,9 @@ class Transform(Relationship):
         phi = cls.interval_data(a, b) if data is None else data
         w_s = s[..., None]
         ca = a[..., :3, :3]
-        out = np.empty(np.broadcast_shapes(a.shape, b.shape, s.shape + (4, 4)))
+        shape = a.shape if a.shape == b.shape else np.broadcast_shapes(a.shape, b.shape)
+        out = np.empty(np.broadcast_shapes(shape, s.shape + (4, 4)) if s.shape + (4, 4) != shape
+                       else shape)
         out[..., :3, :3] = ca @ _se3.so3_exp(w_s * phi)
         step = b[..., :3, 3] - a[..., :3, 3]
         pos = a[..., :3, 3] + w_s * step

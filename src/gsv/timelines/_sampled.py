@@ -375,7 +375,7 @@ class SampledTimeline(Timeline):
         if cov is not None:
             w = s[..., None, None]
             c = cov[i] + w * (cov[i + 1] - cov[i])
-        return cls._new(np.ascontiguousarray(p), c, True, r)
+        return cls._new(p if p.flags.c_contiguous else np.ascontiguousarray(p), c, True, r)
 
 
     def _interval_data(self, i: np.ndarray[Any, np.dtype[np.intp]]) -> FloatArray | None:
