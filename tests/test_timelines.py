@@ -434,3 +434,17 @@ def test_edges_accept_timelines_and_see_updates():
     assert float(g.relationship("A", "C", t=2.0).value) == pytest.approx(5.0)
     with pytest.raises(gsv.InvalidRelationshipError, match="timeline"):
         g.add_edge("C", "D", PolynomialTimeline(gsv.Transform, [[0, 0, 0]], 0.0))
+
+
+def test_path_of_interpolated_edges_batch_equals_scalar_exactly():
+    """At one time a derivation interpolates all its linear edges in one vectorized call; the
+    result equals the batch-of-times evaluation bit for bit."""
+    data = json.loads((FIXTURES / "tf2_chain10.json").read_text())
+    g = chain_from_reference(data)
+    times = np.array([q["ns"] for q in data["lookups"]])[:200] * 1e-9
+    d = g.derivation("f0", "f10", t=float(times[0]))
+    batch = d.evaluate(times)
+    for i, t in enumerate(times):
+        one = d.evaluate(float(t))
+        assert np.array_equal(one.params, batch.params[i])
+        assert np.array_equal(one.derivative, batch.derivative[i])

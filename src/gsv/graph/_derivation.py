@@ -53,7 +53,9 @@ def evaluate_hops(
     if n == 0:
         shape = () if t is None else np.shape(t)
         return cls.identity(shape)
-    if hop_times is None:
+    if hop_times is None and t is not None and np.ndim(t) == 0:
+        sampled = _sample_one_time(cls, hops, t)
+    elif hop_times is None:
         sampled = [h.edge.sample(t) for h in hops]
     else:
         sampled = [h.edge.sample(ht) for h, ht in zip(hops, hop_times, strict=True)]
@@ -138,6 +140,30 @@ def latest_common_time(hops: tuple[Hop, ...]) -> float | None:
             f"(latest start {lo!r} > earliest end {hi!r})"
         )
     return hi
+
+
+def _sample_one_time(
+    cls: type[Relationship], hops: tuple[Hop, ...], t: Any
+) -> list[tuple[Relationship, Any]]:
+    """Sample every hop at one time; linearly interpolated edges are interpolated together in
+    one vectorized call (identical arithmetic to a batch of times)."""
+    tt = t if isinstance(t, np.ndarray) else np.asarray(t, dtype=np.float64)
+    out: list[Any] = [None] * len(hops)
+    parts: list[tuple[Any, ...]] = []
+    where: list[tuple[int, Any]] = []
+    for k, h in enumerate(hops):
+        src = getattr(h.edge, "source", None)
+        get = getattr(src, "_linear_parts", None)
+        pieces = get(tt) if get is not None else None
+        if pieces is None or getattr(src, "relation_type", None) is not cls:
+            out[k] = h.edge.sample(t)
+        else:
+            parts.append(pieces[:5])
+            where.append((k, pieces[5]))
+    if parts:
+        for (k, cov), (p, r) in zip(where, cls.interpolate_many(parts), strict=True):
+            out[k] = (cls._new(p, cov, True, r), None)
+    return out
 
 
 def _path_dependencies(

@@ -193,6 +193,13 @@ class Relationship:
         return cls.interpolate_params(a, b, s), cls.interpolation_derivative(a, b, s, dt)
 
     @classmethod
+    def interpolate_many(cls, parts: list[tuple[Any, ...]]) -> list[tuple[FloatArray, Any]]:
+        """``interpolate_interval`` for several independent intervals (one per edge of a path, at
+        one time): ``parts`` are ``(a, b, data, s, dt)``. Types override it to vectorize across
+        the edges; the results must equal one ``interpolate_interval`` per part exactly."""
+        return [cls.interpolate_interval(a, b, data, s, dt) for a, b, data, s, dt in parts]
+
+    @classmethod
     def transport(cls, before: FloatArray, factor: FloatArray, v: FloatArray) -> FloatArray:
         """``Jb v``: how a tangent vector ``v`` of ``factor`` moves ``before @ factor``."""
         return _mv(cls.compose_jacobians(before, factor)[1], v)

@@ -147,6 +147,29 @@ class Transform(Relationship):
         return out, _slerp_rate(ca, phi, step, pos, dt)
 
     @classmethod
+    def interpolate_many(cls, parts: list[tuple[Any, ...]]) -> list[tuple[FloatArray, Any]]:
+        """Slerp several edges at one time with one SciPy call and one stacked product: the
+        same element-wise arithmetic as a batch of times, so the results are identical."""
+        if len(parts) < 2 or any(p[0].shape != (4, 4) for p in parts):
+            return super().interpolate_many(parts)
+        phis = []
+        for a, b, data, s, _ in parts:
+            phi = cls.interval_data(a, b) if data is None else data
+            phis.append((s[..., None] * phi, phi))
+        rot = np.stack([p[0][:3, :3] for p in parts]) @ _se3.so3_exp(np.stack([x for x, _ in phis]))
+        out = []
+        for k, (a, b, _, s, dt) in enumerate(parts):
+            m = np.empty((4, 4))
+            m[:3, :3] = rot[k]
+            step = b[..., :3, 3] - a[..., :3, 3]
+            pos = a[..., :3, 3] + s[..., None] * step
+            m[:3, 3] = pos
+            m[3, :3] = 0.0
+            m[3, 3] = 1.0
+            out.append((m, _slerp_rate(a[..., :3, :3], phis[k][1], step, pos, dt)))
+        return out
+
+    @classmethod
     def transport(cls, before: FloatArray, factor: FloatArray, v: FloatArray) -> FloatArray:
         """``Ad(before) v`` without forming 6x6 matrices."""
         c = before[..., :3, :3]

@@ -378,6 +378,30 @@ class SampledTimeline(Timeline):
         return cls._new(p if p.flags.c_contiguous else np.ascontiguousarray(p), c, True, r)
 
 
+    def _linear_parts(self, tt: FloatArray) -> tuple[Any, ...] | None:
+        """For one time inside the samples, with linear interpolation: ``(a, b, data, s, dt,
+        covariance)``, what the interpolation needs, so that a derivation can interpolate several
+        edges in one vectorized call (``Relationship.interpolate_many``). None otherwise."""
+        n = self._hi - self._lo
+        if self.interpolation != "linear" or n < 2 or tt.ndim != 0:
+            return None
+        sl = slice(self._lo, self._hi)
+        times = self._times[sl]
+        tf = float(tt)
+        if not float(times[0]) <= tf <= float(times[-1]):
+            return None
+        k = min(max(int(np.searchsorted(times, tt, side="right")) - 1, 0), n - 2)
+        i = np.asarray(k, dtype=np.intp)
+        t0 = times[i]
+        dt = times[i + 1] - t0
+        s = (tt - t0) / dt
+        params = self._params[sl]
+        c = None
+        if self._cov is not None:
+            cov = self._cov[sl]
+            c = cov[i] + s[..., None, None] * (cov[i + 1] - cov[i])
+        return params[i], params[i + 1], self._interval_data(i), s, dt, c
+
     def _interval_data(self, i: np.ndarray[Any, np.dtype[np.intp]]) -> FloatArray | None:
         """Interpolation data of intervals ``i`` (relative to the live samples), cached."""
         cls = self.relation_type

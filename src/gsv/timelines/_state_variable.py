@@ -231,6 +231,10 @@ class StateVariable(Generic[R]):
     def _query(self, tt: FloatArray) -> tuple[Relationship, BoolArray]:
         return self.timeline._query(tt)
 
+    def _linear_parts(self, tt: FloatArray) -> tuple[Any, ...] | None:
+        tl = self.timeline
+        return tl._linear_parts(tt) if isinstance(tl, SampledTimeline) else None
+
     def __repr__(self) -> str:
         tl = self.timeline
         if isinstance(tl, SampledTimeline):
@@ -422,6 +426,9 @@ class DerivedStateVariable(StateVariable[R]):
 
     def predicted(self, t: Any) -> BoolArray:
         return self._query(as_times(t, f"DerivedStateVariable {self.name!r}.predicted"))[1]
+
+    def _linear_parts(self, tt: FloatArray) -> tuple[Any, ...] | None:
+        return None  # computed by its function, not interpolated
 
     def _query(self, tt: FloatArray) -> tuple[Relationship, BoolArray]:
         values = []
