@@ -100,10 +100,15 @@ def evaluate_hops(
         if need_cov:
             cov = _covariance(cls, jac, stored, pair_deps, result)
         if need_rate:
-            rate = sum(
-                (_mv(j, s._rate) for j, s in zip(jac, stored, strict=True) if s._rate is not None),
-                start=np.zeros(_batch(cls, result) + (cls.dof,)),
-            )
+            batch_shape = _batch(cls, result)
+
+            def lazy_rate() -> FloatArray:
+                total: FloatArray = np.zeros(batch_shape + (cls.dof,))
+                for j, s in zip(jac, stored, strict=True):
+                    r = s._rate
+                    if r is not None:
+                        total = total + _mv(j, r)
+                return total
     if method != "first":
         cov = _other_method(cls, hops, stored, pair_deps, result, method, samples, seed)
     if not known or np.any(np.isnan(result)):
