@@ -229,7 +229,9 @@ def _check_joint(
         cross = [(i, j, np.broadcast_to(c, batch + c.shape[-2:])[np.unravel_index(pick, batch)]
                   if c.ndim > 2 else c) for i, j, c in cross]
 
-    def smallest(deps: list[tuple[int, int, FloatArray]]) -> float:
+    def smallest(deps: list[tuple[int, int, FloatArray]], fast: bool = False) -> float:
+        """Smallest eigenvalue relative to the largest (>= -1e-9: PSD). With ``fast``, a
+        Cholesky factorization with a 1e-9 relative jitter answers "PSD" cheaply when it can."""
         d = cls.dof
         n = len(hops)
         batch = np.broadcast_shapes(*(s.shape for s in stored), *(c.shape[:-2] for *_, c in deps))
@@ -240,11 +242,19 @@ def _check_joint(
         for i, j, c in deps:
             joint[..., i * d : (i + 1) * d, j * d : (j + 1) * d] = c
             joint[..., j * d : (j + 1) * d, i * d : (i + 1) * d] = np.swapaxes(c, -1, -2)
+        if fast:
+            diag = np.diagonal(joint, axis1=-2, axis2=-1)
+            jitter = 1e-9 * np.max(np.abs(diag), axis=-1, keepdims=True) + 1e-300
+            try:
+                np.linalg.cholesky(joint + jitter[..., None] * np.eye(n * d))
+                return 0.0
+            except np.linalg.LinAlgError:
+                pass
         eig = np.linalg.eigvalsh(joint)
         scale = np.maximum(np.abs(eig[..., -1]), 1e-300)
         return float(np.min(eig[..., 0] / scale))
 
-    if smallest(cross) >= -1e-9:
+    if smallest(cross, fast=True) >= -1e-9:
         return
     culprits = [
         f"{hops[i].edge.label()} & {hops[j].edge.label()}"
