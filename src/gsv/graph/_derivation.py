@@ -27,6 +27,7 @@ from ..errors import CovarianceError, TimelineRangeError, TimeRequiredError, Unk
 from ..relations import Relationship
 from ..timelines import as_times
 from ._edge import Hop
+from ._methods import check_fourth_order, fourth_order_path, joint_covariance, monte_carlo_path
 
 if TYPE_CHECKING:
     from ._gsv import GSV
@@ -231,22 +232,15 @@ def _check_joint(
 
     def smallest(deps: list[tuple[int, int, FloatArray]], fast: bool = False) -> float:
         """Smallest eigenvalue relative to the largest (>= -1e-9: PSD). With ``fast``, a
-        Cholesky factorization with a 1e-9 relative jitter answers "PSD" cheaply when it can."""
-        d = cls.dof
-        n = len(hops)
-        batch = np.broadcast_shapes(*(s.shape for s in stored), *(c.shape[:-2] for *_, c in deps))
-        joint = np.zeros(batch + (n * d, n * d))
-        for k, s in enumerate(stored):
-            if ids.index(ids[k]) == k:
-                joint[..., k * d : (k + 1) * d, k * d : (k + 1) * d] = s.covariance
-        for i, j, c in deps:
-            joint[..., i * d : (i + 1) * d, j * d : (j + 1) * d] = c
-            joint[..., j * d : (j + 1) * d, i * d : (i + 1) * d] = np.swapaxes(c, -1, -2)
+        Cholesky factorization with a 1e-9 relative jitter answers "PSD" cheaply when it can.
+        (A repeated edge enters as an independent copy: that does not change PSD-ness.)"""
+        joint = joint_covariance(cls, hops, stored, deps)
+        n_d = joint.shape[-1]
         if fast:
             diag = np.diagonal(joint, axis1=-2, axis2=-1)
             jitter = 1e-9 * np.max(np.abs(diag), axis=-1, keepdims=True) + 1e-300
             try:
-                np.linalg.cholesky(joint + jitter[..., None] * np.eye(n * d))
+                np.linalg.cholesky(joint + jitter[..., None] * np.eye(n_d))
                 return 0.0
             except np.linalg.LinAlgError:
                 pass
@@ -303,8 +297,6 @@ def _other_method(
     samples: int,
     seed: Any,
 ) -> FloatArray | None:
-    from ._methods import check_fourth_order, fourth_order_path, monte_carlo_path
-
     if method == "fourth":
         check_fourth_order(cls, pair_deps)
         if not any(s._cov is not None for s in stored):
@@ -515,8 +507,6 @@ class Derivation:
             # from the second one on
             self._plan_key = ("first", key)
             return self.hops
-        if self._plan_key == ("first", key) and self._plan is not self.hops:
-            return self._plan
         dep_ids = {i for pair in table for i in pair}
         plan: list[Hop] = []
         run: list[Hop] = []

@@ -36,10 +36,11 @@ from ..errors import (
     UnknownEdgeError,
     UnknownNodeError,
 )
-from ..relations import Relationship
+from ..relations import Relationship, Transform
 from ..relations._checks import as_float_array, check_finite, check_spd
 from ..timelines import MatrixTimeline, StateVariable, Timeline, as_times
 from ..timelines._timeline import merge
+from ._analysis import consistency_report, fuse
 from ._derivation import (
     Accept,
     DependencyTable,
@@ -50,6 +51,7 @@ from ._derivation import (
     most_certain,
 )
 from ._edge import Edge, Hop, Source
+from ._points import express
 from ._search import (
     Adjacency,
     PartialPath,
@@ -402,8 +404,6 @@ class GSV(ABC):
     ) -> Any:
         """Fuse up to ``n`` derivations of ``R_frm_to`` (those ``accept`` passes) into one
         estimate, accounting for shared edges and dependencies (see :func:`gsv.graph.fuse`)."""
-        from ._analysis import fuse
-
         ds = self.derivations(frm, to, t, n=n, accept=accept, max_paths=max_paths)
         return fuse(list(ds))
 
@@ -418,9 +418,6 @@ class GSV(ABC):
         """A :class:`~gsv.Point`, :class:`~gsv.Vector` or :class:`~gsv.Tensor` given in its
         node's frame, expressed in ``node``'s frame at ``t`` with its uncertainty (the transform
         ``T_node_quantitynode`` comes from the best derivation)."""
-        from ..relations import Transform
-        from ._points import express
-
         if self.relation_type is not Transform:
             raise InvalidRelationshipError(
                 f"express needs a Transform GSV; {self.name!r} holds {self.relation_type.__name__}"
@@ -432,8 +429,6 @@ class GSV(ABC):
     def consistency_report(self, t: Any = None, alpha: float = 0.01) -> Any:
         """Residuals of every independent cycle at ``t``, the inconsistent ones, and the edges
         most likely at fault (see :func:`gsv.graph.consistency_report`)."""
-        from ._analysis import consistency_report
-
         return consistency_report(self, t, alpha)
 
     def _hinted_paths(

@@ -104,7 +104,7 @@ def joint_covariance(
     """The joint covariance of the path's edges (stored directions), (..., n·dof, n·dof)."""
     d = cls.dof
     n = len(hops)
-    batch = np.broadcast_shapes(*(s.shape for s in stored))
+    batch = np.broadcast_shapes(*(s.shape for s in stored), *(c.shape[:-2] for *_, c in pair_deps))
     joint = np.zeros(batch + (n * d, n * d))
     for i, s in enumerate(stored):
         joint[..., i * d : (i + 1) * d, i * d : (i + 1) * d] = s.covariance

@@ -135,15 +135,7 @@ class Transform(Relationship):
         phi = cls.interval_data(a, b) if data is None else data
         w_s = s[..., None]
         ca = a[..., :3, :3]
-        shape = a.shape if a.shape == b.shape else np.broadcast_shapes(a.shape, b.shape)
-        out = np.empty(np.broadcast_shapes(shape, s.shape + (4, 4)) if s.shape + (4, 4) != shape
-                       else shape)
-        out[..., :3, :3] = ca @ _se3.so3_exp(w_s * phi)
-        step = b[..., :3, 3] - a[..., :3, 3]
-        pos = a[..., :3, 3] + w_s * step
-        out[..., :3, 3] = pos
-        out[..., 3, :3] = 0.0
-        out[..., 3, 3] = 1.0
+        out, step, pos = _slerp_assemble(a, b, s, ca @ _se3.so3_exp(w_s * phi))
         return out, _slerp_rate(ca, phi, step, pos, dt)
 
     @classmethod
@@ -159,13 +151,7 @@ class Transform(Relationship):
         rot = np.stack([p[0][:3, :3] for p in parts]) @ _se3.so3_exp(np.stack([x for x, _ in phis]))
         out = []
         for k, (a, b, _, s, dt) in enumerate(parts):
-            m = np.empty((4, 4))
-            m[:3, :3] = rot[k]
-            step = b[..., :3, 3] - a[..., :3, 3]
-            pos = a[..., :3, 3] + s[..., None] * step
-            m[:3, 3] = pos
-            m[3, :3] = 0.0
-            m[3, 3] = 1.0
+            m, step, pos = _slerp_assemble(a, b, s, rot[k])
             out.append((m, _slerp_rate(a[..., :3, :3], phis[k][1], step, pos, dt)))
         return out
 
@@ -383,6 +369,21 @@ class Transform(Relationship):
             t = np.array2string(self.translation, separator=", ").replace("\n", "")
             q = np.array2string(self.as_quat(), separator=", ").replace("\n", "")
             return f"translation={t}, quat_xyzw={q}"
+
+
+def _slerp_assemble(
+    a: FloatArray, b: FloatArray, s: FloatArray, rot: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The interpolated matrices from their rotation block: translation linear between the
+    samples. Returns them with the step and position the rate needs."""
+    step = b[..., :3, 3] - a[..., :3, 3]
+    pos = a[..., :3, 3] + s[..., None] * step
+    out = np.empty(rot.shape[:-2] + (4, 4))
+    out[..., :3, :3] = rot
+    out[..., :3, 3] = pos
+    out[..., 3, :3] = 0.0
+    out[..., 3, 3] = 1.0
+    return out, step, pos
 
 
 def _slerp_rate(

@@ -22,17 +22,18 @@ import numpy as np
 from ..errors import InvalidRelationshipError, ShapeError, TimelineRangeError
 from ..relations import Offset, Relationship, Transform, _se3
 from ..relations._checks import as_float_array, check_finite, check_trailing
-from ._timeline import BoolArray, Extrapolation, FloatArray, Timeline, as_times, merge
+from ._timeline import (
+    BoolArray,
+    Extrapolation,
+    FloatArray,
+    Timeline,
+    WindowedTimeline,
+    as_times,
+    merge,
+)
 
 
-def _window(start: float, end: float, name: str) -> tuple[float, float]:
-    s, e = float(start), float(end)
-    if np.isnan(s) or np.isnan(e) or not s <= e:
-        raise ValueError(f"{name}: coverage window must have start <= end; got [{s}, {e}]")
-    return s, e
-
-
-class ConstantTimeline(Timeline):
+class ConstantTimeline(WindowedTimeline):
     """One value over ``[start, end]`` (default: all time), with zero rate."""
 
     def __init__(
@@ -50,18 +51,14 @@ class ConstantTimeline(Timeline):
             )
         super().__init__(type(value), name=name, extrapolation=extrapolation)
         self.value = value
-        self._cov = _window(start, end, name)
-
-    @property
-    def coverage(self) -> tuple[float, float]:
-        return self._cov
+        self._set_window(start, end)
 
     def _inside(self, tt: FloatArray) -> Relationship:
         v = self.value.broadcast_to(tt.shape)
         return type(v)._new(v._params, v._cov, True, np.zeros(tt.shape + (v.dof,)))
 
 
-class ConstantRateRotation(Timeline):
+class ConstantRateRotation(WindowedTimeline):
     """``T_A_B(t)``: rotation ``Exp(w (t - epoch)) C0`` with ``w`` the constant angular velocity
     of B relative to A in A's axes (rad/s), and a fixed translation."""
 
@@ -90,11 +87,7 @@ class ConstantRateRotation(Timeline):
         self.epoch = float(as_times(epoch, f"{name} epoch"))
         self.angular_velocity = w
         self._t0 = t0
-        self._cov = _window(start, end, name)
-
-    @property
-    def coverage(self) -> tuple[float, float]:
-        return self._cov
+        self._set_window(start, end)
 
     def _inside(self, tt: FloatArray) -> Relationship:
         dt = (tt - self.epoch)[..., None]
@@ -151,7 +144,7 @@ def _fixed_rotation(rotation: Any) -> FloatArray | None:
     return out
 
 
-class PolynomialTimeline(Timeline):
+class PolynomialTimeline(WindowedTimeline):
     """``x(t) = sum_k coefficients[k] (t - epoch)^k`` over ``[start, end]``.
 
     ``coefficients`` has shape ``(degree + 1, 3)`` for a ``Transform`` translation (with a fixed
@@ -185,11 +178,7 @@ class PolynomialTimeline(Timeline):
         self.epoch = float(as_times(epoch, f"{name} epoch"))
         self._rotation = _fixed_rotation(rotation)
         self._covariance = _checked_cov(relation_type, covariance, name)
-        self._cov = _window(start, end, name)
-
-    @property
-    def coverage(self) -> tuple[float, float]:
-        return self._cov
+        self._set_window(start, end)
 
     def _inside(self, tt: FloatArray) -> Relationship:
         x, v = _horner(self.coefficients, tt - self.epoch)

@@ -19,7 +19,7 @@ import numpy as np
 from ..errors import InvalidValueError
 from ..relations import Transform
 from ..relations._checks import as_float_array, check_finite, check_trailing
-from ._timeline import Extrapolation, FloatArray, Timeline, as_times
+from ._timeline import Extrapolation, FloatArray, WindowedTimeline, as_times
 
 
 def stumpff(z: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -126,7 +126,7 @@ def state_from_elements(elts: FloatArray) -> tuple[FloatArray, FloatArray, float
     return rot @ r_pf, rot @ v_pf, t0, mu
 
 
-class KeplerConic(Timeline):
+class KeplerConic(WindowedTimeline):
     """Two-body motion of B about A as a ``Transform`` timeline: the translation is B's position
     relative to A, the rate its velocity, the rotation the identity (B's axes parallel to A's).
     Exact in value and rate at every time (universal-variable propagation)."""
@@ -160,7 +160,7 @@ class KeplerConic(Timeline):
         self.velocity = v
         self.epoch = float(as_times(epoch, f"{name} epoch"))
         self.mu = float(mu)
-        self._window = (float(start), float(end))
+        self._set_window(start, end)
         self._covariance = None
         if covariance is not None:
             self._covariance = Transform.identity().with_covariance(covariance)._cov
@@ -183,10 +183,6 @@ class KeplerConic(Timeline):
         check_finite(e, "conic elements")
         r, v, t0, mu = state_from_elements(e)
         return cls(r, v, t0, mu, **kwargs)
-
-    @property
-    def coverage(self) -> tuple[float, float]:
-        return self._window
 
     def _inside(self, tt: FloatArray) -> Transform:
         r, v = propagate(self.position, self.velocity, self.mu, tt - self.epoch)

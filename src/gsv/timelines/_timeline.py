@@ -160,6 +160,22 @@ _FALSE: BoolArray = np.zeros((), dtype=bool)
 _FALSE.flags.writeable = False
 
 
+class WindowedTimeline(Timeline):
+    """A timeline whose content covers a fixed window ``[start, end]`` (default: all time)."""
+
+    _span: tuple[float, float]
+
+    def _set_window(self, start: float, end: float) -> None:
+        s, e = float(start), float(end)
+        if np.isnan(s) or np.isnan(e) or not s <= e:
+            raise ValueError(f"{self.name}: coverage window must have start <= end; got [{s}, {e}]")
+        self._span = (s, e)
+
+    @property
+    def coverage(self) -> tuple[float, float]:
+        return self._span
+
+
 def _fmt(t: FloatArray) -> str:
     flat = np.ravel(t)
     if flat.size == 1:
