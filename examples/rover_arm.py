@@ -202,6 +202,13 @@ def main() -> None:
                        name="rock by vision (12 cm off)")
     console.print("…after a 12 cm error in the vision estimate of the rock:")
     console.print(str(arm.frames.consistency_report()))
+    console.print(
+        "One cycle cannot tell its edges apart, so every edge on it scores the same. A second, "
+        "independent estimate of the rock (another camera) adds a cycle, and the faulty edge "
+        "stands out:"
+    )
+    arm.bgsv2.add_edge("A", "E", T_A_E.with_covariance(_cov(0.02, 0.5)), name="rock by camera 2")
+    console.print(str(arm.frames.consistency_report()))
 
 
 if __name__ == "__main__":

@@ -164,3 +164,6 @@ def test_demo_output_names_the_choice_and_why():
     assert "covariance trace" in out
     assert "uncertainty budget" in out and "Consistency report" in out
     assert "edges most likely at fault" in out
+    # with the second camera's cycle, the corrupted vision edge ranks first
+    last_ranking = out.rsplit("edges most likely at fault", 1)[1].splitlines()[1]
+    assert "12 cm off" in last_ranking
