@@ -1,15 +1,17 @@
-# gsv developer commands. Each target bootstraps .venv itself.
+# gsv developer commands. Each target bootstraps its virtual environment itself.
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+# 'make test' and CI install the versions main was tested with (constraints.txt)
+PIP_CONSTRAINTS := -c constraints.txt
 
-.PHONY: test demo bench lint clean
+.PHONY: test demo bench lint clean test-latest test-min constraints
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test]'
+	$(PY) -m pip install --quiet $(PIP_CONSTRAINTS) -e '.[test]'
 	touch $(STAMP)
 
 lint: $(STAMP)
@@ -24,8 +26,29 @@ demo: $(STAMP)
 
 bench: $(STAMP)
 	bash benchmarks/setup_peers.sh
-	$(PY) -m pip install --quiet -e '.[test,bench]'
+	$(PY) -m pip install --quiet $(PIP_CONSTRAINTS) -e '.[test,bench]'
 	$(PY) benchmarks/run.py
 
+# The suite against the newest releases of everything (no constraints), in .venv-latest.
+test-latest:
+	rm -rf .venv-latest
+	$(PYTHON) -m venv .venv-latest
+	.venv-latest/bin/python -m pip install --quiet --upgrade pip
+	.venv-latest/bin/python -m pip install --quiet --upgrade -e '.[test]'
+	.venv-latest/bin/python -m pytest -q -p no:cacheprovider
+
+# The suite against the declared minimum versions (constraints-min.txt), in .venv-min.
+test-min:
+	rm -rf .venv-min
+	$(PYTHON) -m venv .venv-min
+	.venv-min/bin/python -m pip install --quiet --upgrade pip
+	.venv-min/bin/python -m pip install --quiet -c constraints-min.txt -e '.[test]'
+	.venv-min/bin/python -m pytest -q -p no:cacheprovider
+
+# Refresh constraints.txt from the newest releases once test-latest and test-min have passed.
+constraints: test-latest test-min
+	{ sed -n '1,2p' constraints.txt; .venv-latest/bin/python -m pip freeze --exclude-editable \
+	  | grep -v '^-e'; } > constraints.txt.new && mv constraints.txt.new constraints.txt
+
 clean:
-	rm -rf $(VENV) build dist .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) .venv-latest .venv-min build dist .pytest_cache .mypy_cache .ruff_cache

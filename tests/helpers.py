@@ -65,3 +65,17 @@ MAKERS: dict[type, Callable[..., gsv.Relationship]] = {
 }
 GROUP_TYPES = [gsv.Transform, gsv.Offset, gsv.Gain, Pose2D]
 ALL_TYPES = [*GROUP_TYPES, gsv.Link]
+
+
+def assert_ulps_close(a: object, b: object, ulps: float = 16, what: str = "") -> None:
+    """``a`` and ``b`` agree to within ``ulps`` units in the last place of the larger entry of
+    ``a`` (the arrays' own scale). For two computations that the design makes arithmetically
+    alike but that may run different machine code (SIMD loops on arrays, scalar loops on one
+    element; BLAS or not), so a test never depends on the CPU or the numpy build."""
+    x = np.asarray(a, dtype=np.float64)
+    y = np.asarray(b, dtype=np.float64)
+    assert x.shape == y.shape, f"{what}: shapes {x.shape} and {y.shape}"
+    scale = float(np.max(np.abs(x))) if x.size else 0.0
+    tol = ulps * np.finfo(np.float64).eps * max(scale, np.finfo(np.float64).tiny)
+    err = float(np.max(np.abs(x - y))) if x.size else 0.0
+    assert err <= tol, f"{what}: differ by {err:.3g} > {ulps} ulps of {scale:.3g} ({tol:.3g})"

@@ -5,6 +5,7 @@ from __future__ import annotations
 import interplanetary as ip
 import numpy as np
 import rover_traverse as rt
+from helpers import assert_ulps_close
 
 import gsv
 
@@ -39,7 +40,7 @@ def test_rover_traverse_1000_waypoints():
     assert np.allclose(d.value.covariance[-1], cov_end, rtol=1e-9, atol=1e-12)
     # the same at a single time, and batch equals scalar
     one = g.relationship("landing site", "rover", t=float(times[3]))
-    assert np.array_equal(one.params, d.value.params[3])
+    assert_ulps_close(one.params, d.value.params[3])
     # the position uncertainty grows along the chain: at w500 it is below the rover's
     half = g.relationship("landing site", "w500")
     assert np.trace(half.covariance[:3, :3]) < np.trace(d.value.covariance[-1][:3, :3])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import assert_ulps_close
 from hypothesis import given
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
@@ -93,7 +94,7 @@ def test_batch_rates_equal_scalar_rates():
     batch = d.evaluate(times)
     for i, t in enumerate(times):
         one = d.evaluate(t)
-        assert np.array_equal(one.params, batch.params[i])
+        assert_ulps_close(one.params, batch.params[i])
         assert np.allclose(one.derivative, batch.derivative[i], rtol=0, atol=1e-12)
 
 
@@ -232,5 +233,5 @@ def test_chunked_batches_equal_unchunked(monkeypatch):
     chunked = d.evaluate(times)
     monkeypatch.setattr(_derivation, "CHUNK", 10**9)
     whole = d.evaluate(times)
-    assert np.array_equal(chunked.params, whole.params)
-    assert np.array_equal(chunked.derivative, whole.derivative)
+    assert_ulps_close(chunked.params, whole.params)
+    assert_ulps_close(chunked.derivative, whole.derivative)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import assert_ulps_close
 from scipy.spatial.transform import Rotation
 
 import gsv
@@ -156,10 +157,10 @@ def test_batch_equals_scalar_queries(kind):
     for i, t in enumerate(times):
         one = tl.at(t)
         assert one.shape == ()
-        assert np.array_equal(one.params, batch.params[i]), kind
-        assert np.array_equal(one.covariance, batch.covariance[i]), kind
+        assert_ulps_close(one.params, batch.params[i], what=kind)
+        assert_ulps_close(one.covariance, batch.covariance[i], what=kind)
         if batch.derivative is not None:
-            assert np.array_equal(one.derivative, batch.derivative[i]), kind
+            assert_ulps_close(one.derivative, batch.derivative[i], what=kind)
     # and a 2-D array of times keeps its shape
     assert tl.at(times.reshape(5, 10)).shape == (5, 10)
 
@@ -436,9 +437,9 @@ def test_edges_accept_timelines_and_see_updates():
         g.add_edge("C", "D", PolynomialTimeline(gsv.Transform, [[0, 0, 0]], 0.0))
 
 
-def test_path_of_interpolated_edges_batch_equals_scalar_exactly():
+def test_path_of_interpolated_edges_batch_equals_scalar():
     """At one time a derivation interpolates all its linear edges in one vectorized call; the
-    result equals the batch-of-times evaluation bit for bit."""
+    result equals the batch-of-times evaluation to a few ulps."""
     data = json.loads((FIXTURES / "tf2_chain10.json").read_text())
     g = chain_from_reference(data)
     times = np.array([q["ns"] for q in data["lookups"]])[:200] * 1e-9
@@ -446,5 +447,5 @@ def test_path_of_interpolated_edges_batch_equals_scalar_exactly():
     batch = d.evaluate(times)
     for i, t in enumerate(times):
         one = d.evaluate(float(t))
-        assert np.array_equal(one.params, batch.params[i])
-        assert np.array_equal(one.derivative, batch.derivative[i])
+        assert_ulps_close(one.params, batch.params[i])
+        assert_ulps_close(one.derivative, batch.derivative[i])

@@ -9,9 +9,12 @@ variables) → ``gsv.graph`` (GSVs, derivations, arbitration).
 """
 
 from .errors import (
+    ArgumentTypeError,
     BatchShapeError,
+    CallbackError,
     CovarianceError,
     GSVError,
+    InvalidArgumentError,
     InvalidRelationshipError,
     InvalidTimeError,
     InvalidValueError,
@@ -19,6 +22,7 @@ from .errors import (
     NonFiniteError,
     NoPathError,
     NotOnManifoldError,
+    SearchBudgetError,
     ShapeError,
     TimelineBackwardError,
     TimelineForwardError,
@@ -69,9 +73,11 @@ __version__ = "0.1.0"
 
 __all__ = [
     "GSV",
+    "ArgumentTypeError",
     "BasisGSV",
     "BatchShapeError",
     "Budget",
+    "CallbackError",
     "ChebyshevTimeline",
     "CompositeGSV",
     "ConsistencyReport",
@@ -87,6 +93,7 @@ __all__ = [
     "Gain",
     "Hop",
     "ImplicitGSV",
+    "InvalidArgumentError",
     "InvalidRelationshipError",
     "InvalidTimeError",
     "InvalidValueError",
@@ -104,6 +111,7 @@ __all__ = [
     "Relationship",
     "Residual",
     "SampledTimeline",
+    "SearchBudgetError",
     "ShapeError",
     "StateVariable",
     "Tensor",

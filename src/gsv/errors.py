@@ -8,6 +8,12 @@ exception a Python programmer would expect, so ``except KeyError`` keeps working
     ├── UnknownEdgeError            (KeyError)     an edge the graph does not hold
     ├── NoPathError                 (LookupError)  no derivation joins two nodes
     │   └── NoAcceptableDerivationError            paths exist, but ``accept`` rejected them all
+    ├── InvalidArgumentError        (ValueError)   an argument outside its domain (n=0, method='x')
+    ├── ArgumentTypeError           (TypeError)    an argument of the wrong kind (a list as a node)
+    ├── CallbackError               (ValueError)   user code (accept, utility, search, a user
+    │                                              type's hooks) returned something unusable
+    ├── SearchBudgetError           (LookupError)  a search stopped at its budget before it could
+    │                                              say whether a path exists
     ├── InvalidRelationshipError    (ValueError)   a value of the wrong relationship type
     │   └── InvalidValueError                      a value that breaks its type's invariants
     │       ├── NonFiniteError                     NaN or inf in an input
@@ -23,15 +29,23 @@ exception a Python programmer would expect, so ``except KeyError`` keeps working
         ├── TimelineBackwardError                  before the first sample
         └── TimelineForwardError                   after the last sample
 
-Messages say what was expected, what was given, and what exists.
+Messages say what was expected, what was given, and what exists. Some errors also carry the
+facts as attributes, for programs that handle them: :class:`UnknownNodeError` has ``node`` and
+``suggestions``; :class:`TimelineRangeError` has ``timeline``, ``coverage`` and ``times``;
+:class:`SearchBudgetError` has ``explored`` and ``budget``.
+
+A call that raises any of these changed nothing.
 """
 
 from __future__ import annotations
 
 __all__ = [
+    "ArgumentTypeError",
     "BatchShapeError",
+    "CallbackError",
     "CovarianceError",
     "GSVError",
+    "InvalidArgumentError",
     "InvalidRelationshipError",
     "InvalidTimeError",
     "InvalidValueError",
@@ -39,6 +53,7 @@ __all__ = [
     "NoPathError",
     "NonFiniteError",
     "NotOnManifoldError",
+    "SearchBudgetError",
     "ShapeError",
     "TimeRequiredError",
     "TimelineBackwardError",
@@ -60,7 +75,16 @@ class GSVError(Exception):
 
 
 class UnknownNodeError(GSVError, KeyError):
-    """A node name that the graph does not hold."""
+    """A node name that the graph does not hold.
+
+    ``node`` is the name given; ``suggestions`` the closest known names (possibly empty)."""
+
+    def __init__(
+        self, message: str, *, node: object = None, suggestions: tuple[str, ...] = ()
+    ) -> None:
+        super().__init__(message)
+        self.node = node
+        self.suggestions = tuple(suggestions)
 
 
 class UnknownEdgeError(GSVError, KeyError):
@@ -73,6 +97,32 @@ class NoPathError(GSVError, LookupError):
 
 class NoAcceptableDerivationError(NoPathError):
     """Derivations exist, but the pass/fail criterion rejected every one that was tried."""
+
+
+class InvalidArgumentError(GSVError, ValueError):
+    """An argument outside its domain: ``n=0``, ``max_paths=0``, ``method='bogus'``, an empty
+    list where one item at least is needed."""
+
+
+class ArgumentTypeError(GSVError, TypeError):
+    """An argument of the wrong kind: a list where a node name belongs, a string for a number."""
+
+
+class CallbackError(GSVError, ValueError):
+    """User code returned something gsv cannot use: ``accept`` returning NaN, ``utility``
+    returning None, a ``search=`` path that does not join the query's nodes, a user type's
+    ``compose_params`` returning the wrong shape."""
+
+
+class SearchBudgetError(GSVError, LookupError):
+    """A search stopped at its budget before it could tell whether a path exists.
+
+    ``explored`` is how many partial paths it expanded; ``budget`` the limit it reached."""
+
+    def __init__(self, message: str, *, explored: int = 0, budget: int = 0) -> None:
+        super().__init__(message)
+        self.explored = explored
+        self.budget = budget
 
 
 class InvalidRelationshipError(GSVError, ValueError):
@@ -121,7 +171,23 @@ class InvalidTimeError(GSVError, ValueError):
 
 
 class TimelineRangeError(GSVError, ValueError):
-    """A query time outside a timeline's coverage."""
+    """A query time outside a timeline's coverage.
+
+    ``timeline`` is the timeline's name, ``coverage`` its ``(start, end)`` and ``times`` the
+    query times that fell outside (a read-only array), when known."""
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        timeline: str | None = None,
+        coverage: tuple[float, float] | None = None,
+        times: object = None,
+    ) -> None:
+        super().__init__(message)
+        self.timeline = timeline
+        self.coverage = coverage
+        self.times = times
 
 
 class TimelineBackwardError(TimelineRangeError):

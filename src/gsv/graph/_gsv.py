@@ -206,7 +206,8 @@ class GSV(ABC):
         shown = ", ".join(known[:20]) + (f" (+{len(known) - 20} more)" if len(known) > 20 else "")
         raise UnknownNodeError(
             f"Unknown node {node!r} in GSV {self.name!r}{hint} "
-            f"Known nodes: {shown if known else '(none)'}"
+            f"Known nodes: {shown if known else '(none)'}",
+            node=node, suggestions=tuple(close),
         )
 
     # ------------------------------------------------------------------ queries

@@ -67,14 +67,19 @@ def propagate(
         w = np.arctan(np.cbrt(np.tan(s_)))
         chi = np.sqrt(p) * 2 / np.tan(2 * w)
     chi = np.where(dt == 0, 0.0, chi)
+    # Newton on the universal Kepler equation. Each time stops on its own: once its step is
+    # below tolerance it is frozen, so a time gets the same iterations alone and in a batch.
+    active = np.ones(dt.shape, dtype=bool)
     for _ in range(60):
         z = alpha * chi**2
         c, s = stumpff(z)
         r = chi**2 * c + rv / sqmu * chi * (1 - z * s) + rn * (1 - z * c)
         f = rv / sqmu * chi**2 * c + (1 - alpha * rn) * chi**3 * s + rn * chi - sqmu * dt
         step = f / r
-        chi = chi - step
-        if np.all(np.abs(step) <= 1e-13 * np.maximum(1.0, np.abs(chi))):
+        new = chi - step
+        chi = np.where(active, new, chi)
+        active = active & ~(np.abs(step) <= 1e-13 * np.maximum(1.0, np.abs(new)))
+        if not np.any(active):
             break
     z = alpha * chi**2
     c, s = stumpff(z)

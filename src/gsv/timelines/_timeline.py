@@ -142,13 +142,19 @@ class Timeline(ABC):
     def _raise_range(self, tt: FloatArray, before: BoolArray, after: BoolArray) -> None:
         lo, hi = self.coverage
         if np.any(before):
+            out = np.array(tt[before])
+            out.flags.writeable = False
             raise TimelineBackwardError(
                 f"{self.name}: t={_fmt(tt[before])} is before its coverage [{lo!r}, {hi!r}] "
-                f"(by {lo - float(np.min(tt[before])):.6g} s)"
+                f"(by {lo - float(np.min(tt[before])):.6g} s)",
+                timeline=self.name, coverage=(float(lo), float(hi)), times=out,
             )
+        out = np.array(tt[after])
+        out.flags.writeable = False
         raise TimelineForwardError(
             f"{self.name}: t={_fmt(tt[after])} is after its coverage [{lo!r}, {hi!r}] "
-            f"(by {float(np.max(tt[after])) - hi:.6g} s)"
+            f"(by {float(np.max(tt[after])) - hi:.6g} s)",
+            timeline=self.name, coverage=(float(lo), float(hi)), times=out,
         )
 
     def __repr__(self) -> str:
