@@ -234,6 +234,26 @@ class Relationship:
         val, der = hermite(fa, fb, ra, rb, s, dt)
         return val.reshape(val.shape[:-1] + cls.param_shape), der
 
+    # ------------------------------------------------------------------ domain defaults
+    #: How a sampled timeline interpolates values of this type unless told otherwise:
+    #: ``"linear"`` (``interpolate_params``: linear, slerp for rotations) or ``"hold"`` (the
+    #: latest sample until the next one; for types whose values do not blend, such as links).
+    default_interpolation: ClassVar[str] = "linear"
+
+    @classmethod
+    def default_utility(cls, value: Relationship) -> FloatArray:
+        """The default arbitration utility of a derived value, per time (batch shape; higher is
+        better; ``-inf`` where unknown). The base: *most certain*, minus the covariance trace."""
+        if value._cov is None:
+            u: FloatArray = np.zeros(value.shape)
+        else:
+            u = -np.trace(value._cov, axis1=-2, axis2=-1)
+        out: FloatArray = np.where(value.known, u, -np.inf)
+        return out
+
+    #: A line saying what ``default_utility`` prefers, for docs and ``explain()``.
+    default_utility_doc: ClassVar[str] = "most certain (smallest covariance trace)"
+
     # ------------------------------------------------------------------ construction
     def __init__(self, params: Any, covariance: Any = None, derivative: Any = None) -> None:
         cls = type(self)
