@@ -254,6 +254,16 @@ class Relationship:
     #: A line saying what ``default_utility`` prefers, for docs and ``explain()``.
     default_utility_doc: ClassVar[str] = "most certain (smallest covariance trace)"
 
+    @classmethod
+    def uncertainty_terms(
+        cls, params: FloatArray, covariance: FloatArray
+    ) -> list[tuple[str, float, str]]:
+        """The uncertainty of one value (``params`` of shape ``param_shape``, ``covariance``
+        (dof, dof)) as ``(quantity, standard deviation, unit)`` in the type's own units, for
+        budgets, ``explain()`` and reprs. The base: one entry per tangent coordinate, unitless."""
+        var = np.clip(np.diagonal(np.asarray(covariance, dtype=np.float64)), 0.0, None)
+        return [(f"xi[{i}]", float(np.sqrt(v)), "") for i, v in enumerate(var)]
+
     # ------------------------------------------------------------------ construction
     def __init__(self, params: Any, covariance: Any = None, derivative: Any = None) -> None:
         cls = type(self)
