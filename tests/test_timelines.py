@@ -449,3 +449,136 @@ def test_path_of_interpolated_edges_batch_equals_scalar():
         one = d.evaluate(float(t))
         assert_ulps_close(one.params, batch.params[i])
         assert_ulps_close(one.derivative, batch.derivative[i])
+
+
+# ---------------------------------------------------------------------- time inputs
+
+
+@pytest.mark.parametrize("kind", list(_kinds()))
+@pytest.mark.parametrize("t,error,match", [
+    (True, gsv.ArgumentTypeError, "bool"),
+    (np.array([1.0, 0.0]) > 0.5, gsv.ArgumentTypeError, "bool"),
+    (np.datetime64("2026-01-01T00:00:00"), gsv.ArgumentTypeError, "gsv.time"),
+    (np.array(["2026-01-01"], dtype="datetime64[D]"), gsv.ArgumentTypeError, "gsv.time"),
+    (np.timedelta64(5, "s"), gsv.ArgumentTypeError, "datetime"),
+    (1.0 + 2.0j, gsv.ArgumentTypeError, "complex"),
+    (np.array([1.0, None], dtype=object), gsv.ArgumentTypeError, "not numbers"),
+    (None, gsv.ArgumentTypeError, "NoneType"),
+    ("12.5", gsv.InvalidTimeError, "string"),
+    (np.array(["1.0"]), gsv.ArgumentTypeError, "not numbers"),
+    (np.array([1.0, np.inf]), gsv.InvalidTimeError, "finite"),
+])
+def test_times_of_the_wrong_kind_are_refused(kind, t, error, match):
+    tl = _kinds()[kind]
+    with pytest.raises(error, match=match):
+        tl.at(t)
+
+
+@pytest.mark.parametrize("kind", list(_kinds()))
+@pytest.mark.parametrize("shape", [(0,), (0, 3)])
+def test_no_times_give_an_empty_batch(kind, shape):
+    tl = _kinds()[kind]
+    v = tl.at(np.zeros(shape))
+    assert isinstance(v, tl.relation_type) and v.shape == shape
+    assert v.covariance.shape == shape + (v.dof, v.dof)
+    assert tl.predicted(np.zeros(shape)).shape == shape
+    assert tl.at([]).shape == (0,)
+
+
+def test_numpy_numbers_are_times_and_an_empty_state_variable_answers_no_times():
+    sv = gsv.StateVariable("x", gsv.Offset)
+    assert sv.at(np.array([])).shape == (0,)
+    sv.update(np.float32(1.0), gsv.Offset(1.0))
+    sv.update(np.int64(2), gsv.Offset(2.0))
+    assert float(sv.at(np.float64(1.5)).value) == 1.5
+
+
+# ---------------------------------------------------------------------- conic uncertainty
+
+
+def _fd_stm(r0, v0, dt):
+    from gsv.timelines._kepler import propagate
+    x0 = np.concatenate([r0, v0])
+    out = np.zeros(dt.shape + (6, 6))
+    for j in range(6):
+        h = 1e-2 if j < 3 else 1e-5
+        xp, xm = x0.copy(), x0.copy()
+        xp[j] += h
+        xm[j] -= h
+        sp = np.concatenate(propagate(xp[:3], xp[3:], MU_MARS, dt), axis=-1)
+        sm = np.concatenate(propagate(xm[:3], xm[3:], MU_MARS, dt), axis=-1)
+        out[..., :, j] = (sp - sm) / (2 * h)
+    return out
+
+
+CONICS = {
+    "ellipse": ([3.6e6, 1e5, 0.0], [100.0, 3300.0, 500.0]),
+    "hyperbola": ([3.6e6, 1e5, 0.0], [100.0, 6000.0, 500.0]),
+    "parabola": ([3.6e6, 0.0, 0.0], [0.0, float(np.sqrt(2 * MU_MARS / 3.6e6)), 0.0]),
+}
+
+
+@pytest.mark.parametrize("conic", list(CONICS))
+def test_state_transition_matrix_against_finite_differences(conic):
+    from gsv.timelines._kepler import state_transition
+    r0, v0 = (np.array(x) for x in CONICS[conic])
+    dt = np.array([[1e-20, 100.0, 5000.0], [-3000.0, 2e4, 1e5]])  # batch shape (2, 3)
+    phi = state_transition(r0, v0, MU_MARS, dt)
+    assert phi.shape == (2, 3, 6, 6)
+    fd = _fd_stm(r0, v0, dt)
+    scale = np.max(np.abs(fd), axis=(-2, -1), keepdims=True)
+    assert np.max(np.abs(phi - fd) / scale) < 1e-6
+    assert np.allclose(phi[0, 0], np.eye(6) + np.diag(np.full(3, 1e-20), 3), atol=1e-15)
+
+
+def test_conic_state_covariance_against_monte_carlo():
+    r0, v0 = (np.array(x) for x in CONICS["ellipse"])
+    rng = np.random.default_rng(11)
+    a = rng.normal(size=(6, 6)) * np.r_[np.full(3, 30.0), np.full(3, 0.05)][:, None]
+    sigma0 = a @ a.T
+    conic = KeplerConic(r0, v0, 100.0, MU_MARS, state_covariance=sigma0)
+    times = np.array([100.0, 1500.0, 6000.0])
+    value = conic.at(times)
+    full = conic.state_covariance_at(times)
+    # Monte Carlo: propagate sampled initial states (linear regime: small errors)
+    from gsv.timelines._kepler import propagate
+    n = 4000
+    x = rng.multivariate_normal(np.r_[r0, v0], sigma0, size=n)
+    states = np.stack([np.concatenate(propagate(xi[:3], xi[3:], MU_MARS, times - 100.0), -1)
+                       for xi in x])  # (n, 3, 6): a bounded loop over samples, in the test only
+    mc = np.einsum("nti,ntj->tij", states - states.mean(0), states - states.mean(0)) / (n - 1)
+    for k in range(3):
+        sd = np.sqrt(np.diag(full[k]))
+        corr_err = np.abs(mc[k] - full[k]) / np.outer(sd, sd)
+        assert np.max(corr_err) < 0.1  # ~5 sigma of a 4000-sample estimate
+    assert np.allclose(value.covariance[..., :3, :3], full[..., :3, :3])
+    assert np.all(value.covariance[..., 3:, :] == 0) and np.all(value.covariance[..., :, 3:] == 0)
+    assert np.allclose(full[0], sigma0)
+    assert np.allclose(value.position_covariance() if hasattr(value, "position_covariance")
+                       else value.covariance[..., :3, :3], full[..., :3, :3])
+
+
+def test_conic_covariance_that_cannot_be_meant_is_refused():
+    r0, v0 = CONICS["ellipse"]
+    od = np.diag([1e6, 1e6, 1e6, 1e-2, 1e-2, 1e-2])  # position/velocity, misread as (rho, phi)
+    with pytest.raises(gsv.CovarianceError, match="state_covariance="):
+        KeplerConic(r0, v0, 0.0, MU_MARS, covariance=od)
+    with pytest.raises(gsv.InvalidArgumentError, match="not both"):
+        KeplerConic(r0, v0, 0.0, MU_MARS, covariance=np.zeros((6, 6)), state_covariance=od)
+    rho = np.diag([1e6, 1e6, 1e6, 0.0, 0.0, 0.0])
+    c = KeplerConic(r0, v0, 0.0, MU_MARS, covariance=rho)  # constant, as documented
+    assert np.array_equal(c.at(0.0).covariance, c.at(5e4).covariance)
+
+
+@pytest.mark.parametrize("conic", list(CONICS))
+@pytest.mark.parametrize("dt", [1e-20, 1e-12, -1e-15, 1e-9, -1e-6])
+def test_conic_next_to_its_epoch(conic, dt):
+    r0, v0 = (np.array(x) for x in CONICS[conic])
+    epoch = 250.0 if conic != "parabola" else 0.0
+    tl = KeplerConic(r0, v0, epoch, MU_MARS)
+    v = tl.at(epoch + dt)
+    t_eff = (epoch + dt) - epoch  # what the time resolves to next to the epoch
+    acc = MU_MARS / np.linalg.norm(r0) ** 2
+    assert np.all(np.isfinite(v.translation))
+    assert np.max(np.abs(v.translation - (r0 + v0 * t_eff))) <= 1e-9 + acc * t_eff**2
+    assert np.max(np.abs(v.velocity - v0)) <= 1e-12 + 2 * acc * abs(t_eff)

@@ -9,6 +9,10 @@
   only; velocity is the series' derivative) and 3 (separate velocity series), so that
   ephemerides can be loaded record for record.
 - :class:`PiecewiseTimeline`: segments joined over coverage windows; a time in a gap raises.
+
+Every array given to a constructor is copied (read-only), so changing the caller's array later
+changes nothing. ``covariance=`` is one constant covariance of the type's tangent vector
+(``Transform``: ``(ρ, φ)``, left perturbation), the same at every time.
 """
 
 from __future__ import annotations
@@ -19,7 +23,13 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InvalidRelationshipError, ShapeError, TimelineRangeError
+from ..errors import (
+    ArgumentTypeError,
+    InvalidArgumentError,
+    InvalidRelationshipError,
+    ShapeError,
+    TimelineRangeError,
+)
 from ..relations import Offset, Relationship, Transform, _se3
 from ..relations._checks import as_float_array, check_finite, check_trailing
 from ._timeline import (
@@ -29,6 +39,8 @@ from ._timeline import (
     Timeline,
     WindowedTimeline,
     as_times,
+    check_number,
+    frozen,
     merge,
 )
 
@@ -85,7 +97,7 @@ class ConstantRateRotation(WindowedTimeline):
         if w.ndim != 1:
             raise ShapeError(f"{name}: expected one angular velocity, shape (3,)")
         self.epoch = float(as_times(epoch, f"{name} epoch"))
-        self.angular_velocity = w
+        self.angular_velocity = frozen(w)
         self._t0 = t0
         self._set_window(start, end)
 
@@ -174,7 +186,7 @@ class PolynomialTimeline(WindowedTimeline):
                 f"{name}: expected coefficients of shape (degree + 1, {k}), got {c.shape}"
             )
         check_finite(c, "coefficients")
-        self.coefficients = c
+        self.coefficients = frozen(c)
         self.epoch = float(as_times(epoch, f"{name} epoch"))
         self._rotation = _fixed_rotation(rotation)
         self._covariance = _checked_cov(relation_type, covariance, name)
@@ -189,8 +201,15 @@ def _checked_cov(relation_type: type[Relationship], cov: Any, name: str) -> Floa
     if cov is None:
         return None
     value = relation_type.identity()
-    out = value.with_covariance(cov if relation_type is not Offset else np.reshape(cov, (1, 1)))
-    return out._cov
+    if relation_type is Offset:
+        c = as_float_array(cov, f"{name}: covariance (variance of the Offset)")
+        if c.size != 1:
+            raise ShapeError(
+                f"{name}: an Offset covariance is one variance (a number); got shape {c.shape}"
+            )
+        cov = np.reshape(c, (1, 1))
+    out = value.with_covariance(cov)
+    return None if out._cov is None else frozen(out._cov)
 
 
 def _horner(c: FloatArray, x: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -264,28 +283,34 @@ class ChebyshevTimeline(Timeline):
         c = as_float_array(coefficients, "coefficients")
         if k == 1 and c.ndim == 2:
             c = c[..., None]
-        if c.ndim != 3 or c.shape[2] != k:
-            raise ShapeError(f"{name}: expected coefficients of shape (records, n, {k}), got "
-                             f"{c.shape}")
+        if c.ndim != 3 or c.shape[2] != k or c.shape[0] < 1 or c.shape[1] < 1:
+            raise ShapeError(f"{name}: expected coefficients of shape (records, n, {k}) with at "
+                             f"least one record of at least one coefficient, got {c.shape}")
         check_finite(c, "coefficients")
         vc = None
         if velocity_coefficients is not None:
             vc = as_float_array(velocity_coefficients, "velocity_coefficients")
             if k == 1 and vc.ndim == 2:
                 vc = vc[..., None]
-            if vc.shape[0] != c.shape[0] or vc.ndim != 3 or vc.shape[2] != k:
+            if vc.ndim != 3 or vc.shape[0] != c.shape[0] or vc.shape[2] != k or vc.shape[1] < 1:
                 raise ShapeError(
                     f"{name}: velocity_coefficients must have shape (records, m, {k}) with "
                     f"{c.shape[0]} records, got {vc.shape}"
                 )
             check_finite(vc, "velocity_coefficients")
-        if not (np.isfinite(intlen) and intlen > 0):
-            raise ValueError(f"{name}: intlen must be a positive number of seconds")
+        il = check_number(intlen, f"{name}: intlen (seconds per record)")
+        if not il > 0:
+            raise InvalidArgumentError(
+                f"{name}: intlen must be a positive number of seconds per record; got {il!r}"
+            )
+        scale = check_number(position_scale, f"{name}: position_scale")
+        if scale == 0:
+            raise InvalidArgumentError(f"{name}: position_scale must be nonzero; got 0")
         self.init = float(as_times(init, f"{name} init"))
-        self.intlen = float(intlen)
-        self.coefficients = c
-        self.velocity_coefficients = vc
-        self.position_scale = float(position_scale)
+        self.intlen = il
+        self.coefficients = frozen(c)
+        self.velocity_coefficients = None if vc is None else frozen(vc)
+        self.position_scale = scale
         self._rotation = _fixed_rotation(rotation)
         self._covariance = _checked_cov(relation_type, covariance, name)
 
@@ -322,12 +347,20 @@ class PiecewiseTimeline(Timeline):
         name: str = "piecewise",
         extrapolation: Extrapolation = "raise",
     ) -> None:
+        if isinstance(pieces, Timeline | str) or not isinstance(pieces, Sequence):
+            raise ArgumentTypeError(
+                f"{name}: pieces must be a list of timelines; got {type(pieces).__name__}"
+            )
+        pieces = list(pieces)
         if not pieces:
-            raise ValueError(f"{name}: needs at least one piece")
-        rt = pieces[0].relation_type
+            raise InvalidArgumentError(f"{name}: needs at least one piece; got none")
         for p in pieces:
             if not isinstance(p, Timeline):
-                raise InvalidRelationshipError(f"{name}: pieces must be timelines; got {p!r}")
+                raise ArgumentTypeError(
+                    f"{name}: pieces must be timelines; got {type(p).__name__} {p!r}"
+                )
+        rt = pieces[0].relation_type
+        for p in pieces:
             if p.relation_type is not rt:
                 raise InvalidRelationshipError(
                     f"{name}: pieces must share one relationship type; {rt.__name__} and "
@@ -336,7 +369,7 @@ class PiecewiseTimeline(Timeline):
         ordered = sorted(pieces, key=lambda p: p.coverage[0])
         for a, b in itertools.pairwise(ordered):
             if b.coverage[0] < a.coverage[1]:
-                raise ValueError(
+                raise InvalidArgumentError(
                     f"{name}: pieces {a.name!r} {a.coverage} and {b.name!r} {b.coverage} overlap"
                 )
         super().__init__(rt, name=name, extrapolation=extrapolation)

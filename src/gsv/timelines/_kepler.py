@@ -8,6 +8,16 @@ Elements follow SPICE's ``conics``: ``(rp, ecc, inc, lnode, argp, m0, t0, mu)`` 
 distance, eccentricity, inclination, longitude of the ascending node, argument of periapsis, mean
 anomaly at epoch ``t0``, gravitational parameter (radians, metres and seconds, or any consistent
 units).
+
+Uncertainty: ``state_covariance=`` is an orbit-determination covariance of B's position and
+velocity relative to A at the epoch (6×6, metres and m/s, order ``(x, y, z, vx, vy, vz)``). It is
+propagated with the two-body state transition matrix ``Φ(t) = ∂(r, v)(t)/∂(r0, v0)``, obtained by
+differentiating the universal-variable propagation itself (complex step: exact to rounding),
+vectorized over the query times: ``Σ(t) = Φ(t) Σ0 Φ(t)ᵀ``. Its position block becomes the
+``Transform``'s translation covariance (ρ; a conic's rotation is exactly known, so the φ block
+is zero); the full 6×6 is :meth:`KeplerConic.state_covariance_at`. ``covariance=`` instead is a
+constant ``(ρ, φ)`` Transform covariance, the same at every time; its φ rows and columns must be
+zero (a conic's axes are A's axes exactly).
 """
 
 from __future__ import annotations
@@ -16,18 +26,22 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InvalidValueError
+from ..errors import CovarianceError, InvalidArgumentError, InvalidValueError
 from ..relations import Transform
-from ..relations._checks import as_float_array, check_finite, check_trailing
-from ._timeline import Extrapolation, FloatArray, WindowedTimeline, as_times
+from ..relations._checks import as_float_array, check_covariance, check_finite, check_trailing
+from ._timeline import Extrapolation, FloatArray, WindowedTimeline, as_times, check_number, frozen
+
+ComplexArray = np.ndarray[Any, np.dtype[np.complex128]]
 
 
-def stumpff(z: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Stumpff functions C(z), S(z), with series near z = 0."""
+def stumpff(z: Any) -> tuple[Any, Any]:
+    """Stumpff functions C(z), S(z), with series near z = 0 (real or complex ``z``; the branch
+    follows the real part)."""
     c = np.empty_like(z)
     s = np.empty_like(z)
-    pos = z > 1e-6
-    neg = z < -1e-6
+    zr = np.real(z)
+    pos = zr > 1e-6
+    neg = zr < -1e-6
     mid = ~(pos | neg)
     sz = np.sqrt(z[pos])
     c[pos] = (1 - np.cos(sz)) / z[pos]
@@ -45,21 +59,35 @@ def propagate(
     r0: FloatArray, v0: FloatArray, mu: float, dt: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
     """Two-body state after ``dt`` (...) from (r0, v0) (3,): positions and velocities (..., 3)."""
+    r, v, _, _ = _propagate(r0, v0, mu, dt)
+    return r, v
+
+
+def _propagate(
+    r0: FloatArray, v0: FloatArray, mu: float, dt: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """``propagate``, also returning the universal anomaly and the number of periods removed."""
     rn = float(np.linalg.norm(r0))
     vn2 = float(v0 @ v0)
     sqmu = np.sqrt(mu)
     alpha = 2.0 / rn - vn2 / mu  # 1/a
     rv = float(r0 @ v0)
     dt = np.asarray(dt, dtype=np.float64)
+    periods = np.zeros(dt.shape)
     if alpha > 1e-12:  # ellipse: reduce modulo the period
         period = 2 * np.pi / np.sqrt(mu * alpha**3)
-        dt = dt - period * np.round(dt / period)
+        periods = np.round(dt / period)
+        dt = dt - period * periods
         chi = sqmu * dt * alpha
-    elif alpha < -1e-12:  # hyperbola (Vallado's starting value)
+    elif alpha < -1e-12:  # hyperbola (Vallado's starting value, far from the epoch)
         a = 1.0 / alpha
         sgn = np.where(dt >= 0, 1.0, -1.0)
         arg = (-2 * mu * alpha * dt) / (rv + sgn * np.sqrt(-mu * a) * (1 - rn * alpha))
         chi = sgn * np.sqrt(-a) * np.log(np.maximum(arg, 1e-300))
+        # near the epoch Vallado's log is of a vanishing number (3e13 m off at 1e-20 s): there
+        # the first-order anomaly chi = sqrt(mu) dt / r0 is the right start
+        near = np.abs(dt) * sqmu / rn * np.sqrt(-alpha) < 0.5
+        chi = np.where(near, sqmu * dt / rn, chi)
     else:  # parabola
         h = np.linalg.norm(np.cross(r0, v0))
         p = h**2 / mu
@@ -90,7 +118,51 @@ def propagate(
     fdot = sqmu / (r * rn) * (alpha * chi**3 * s - chi)
     gdot = 1 - chi**2 / r * c
     v_vec = fdot[..., None] * r0 + gdot[..., None] * v0
-    return r_vec, v_vec
+    return r_vec, v_vec, chi, periods
+
+
+def state_transition(r0: FloatArray, v0: FloatArray, mu: float, dt: FloatArray) -> FloatArray:
+    """The two-body state transition matrix ``Φ = ∂(r, v)(t0 + dt) / ∂(r0, v0)``, (..., 6, 6).
+
+    Complex-step differentiation of the universal-variable propagation: the six perturbed
+    initial states ``x0 + i h e_j`` are propagated together (Newton's iterations continued in
+    complex arithmetic from the converged real anomaly), and ``Φ[:, j] = Im(x(t)) / h``; no
+    subtraction, so the result is exact to rounding for any ``h`` small enough."""
+    dt = np.asarray(dt, dtype=np.float64)
+    _, _, chi_real, periods = _propagate(r0, v0, mu, dt)
+    x0 = np.concatenate([r0, v0])
+    h = 1e-20 * np.maximum(np.abs(x0), 1.0)
+    xc: ComplexArray = x0[None, :] + 1j * np.diag(h)  # (6, 6): row j perturbs component j
+    extra = (1,) * dt.ndim
+    rc = xc[:, :3].reshape((6, *extra, 3))
+    vc = xc[:, 3:].reshape((6, *extra, 3))
+    rn = np.sqrt(np.sum(rc * rc, axis=-1))
+    vn2 = np.sum(vc * vc, axis=-1)
+    rv = np.sum(rc * vc, axis=-1)
+    sqmu = np.sqrt(mu)
+    alpha = 2.0 / rn - vn2 / mu
+    dtc: Any = dt + 0j
+    if float(np.real(alpha).flat[0]) > 1e-12:  # the same periods removed as the real solution
+        dtc = dt - periods * (2 * np.pi / np.sqrt(mu * alpha**3))
+    chi: ComplexArray = chi_real + 0j * alpha
+    for _ in range(3):  # from the converged real anomaly: the imaginary part in one step
+        z = alpha * chi**2
+        c, s = stumpff(z)
+        r = chi**2 * c + rv / sqmu * chi * (1 - z * s) + rn * (1 - z * c)
+        f = rv / sqmu * chi**2 * c + (1 - alpha * rn) * chi**3 * s + rn * chi - sqmu * dtc
+        chi = chi - f / r
+    z = alpha * chi**2
+    c, s = stumpff(z)
+    f = 1 - chi**2 / rn * c
+    g = dtc - chi**3 / sqmu * s
+    r_vec = f[..., None] * rc + g[..., None] * vc
+    r = np.sqrt(np.sum(r_vec * r_vec, axis=-1))
+    fdot = sqmu / (r * rn) * (alpha * chi**3 * s - chi)
+    gdot = 1 - chi**2 / r * c
+    v_vec = fdot[..., None] * rc + gdot[..., None] * vc
+    state = np.concatenate([r_vec, v_vec], axis=-1)  # (6, ..., 6): [perturbation j, ..., i]
+    phi: FloatArray = np.moveaxis(np.imag(state) / h.reshape((6, *extra, 1)), 0, -1)
+    return phi
 
 
 def state_from_elements(elts: FloatArray) -> tuple[FloatArray, FloatArray, float, float]:
@@ -146,6 +218,7 @@ class KeplerConic(WindowedTimeline):
         start: float = -np.inf,
         end: float = np.inf,
         covariance: Any = None,
+        state_covariance: Any = None,
         name: str = "conic",
         extrapolation: Extrapolation = "raise",
     ) -> None:
@@ -157,18 +230,62 @@ class KeplerConic(WindowedTimeline):
             check_finite(arr, what)
             if arr.ndim != 1:
                 raise InvalidValueError(f"{name}: expected one {what}, shape (3,)")
-        if not (np.isfinite(mu) and mu > 0):
+        mu_f = check_number(mu, f"{name}: mu (gravitational parameter, m^3/s^2)")
+        if not mu_f > 0:
             raise InvalidValueError(f"{name}: mu must be positive; got {mu!r}")
         if np.linalg.norm(r) == 0 or np.linalg.norm(np.cross(r, v)) == 0:
             raise InvalidValueError(f"{name}: a rectilinear or zero-radius state is not a conic")
-        self.position = r
-        self.velocity = v
-        self.epoch = float(as_times(epoch, f"{name} epoch"))
-        self.mu = float(mu)
+        epoch_f = float(as_times(epoch, f"{name} epoch"))
         self._set_window(start, end)
-        self._covariance = None
+        if covariance is not None and state_covariance is not None:
+            raise InvalidArgumentError(
+                f"{name}: give covariance= (a constant (rho, phi) Transform covariance) or "
+                "state_covariance= (a position/velocity covariance at the epoch), not both"
+            )
+        cov = None
         if covariance is not None:
-            self._covariance = Transform.identity().with_covariance(covariance)._cov
+            cov = Transform.identity().with_covariance(covariance)._cov
+            assert cov is not None or np.all(np.asarray(covariance) == 0)
+            if cov is not None and np.any(cov[3:, :] != 0) | np.any(cov[:, 3:] != 0):
+                raise CovarianceError(
+                    f"{name}: covariance= is a constant Transform covariance over (rho, phi); a "
+                    "conic's rotation is exactly known (B's axes are A's), so its phi rows and "
+                    "columns must be zero. For an orbit-determination covariance of position "
+                    "and velocity (m, m/s) pass state_covariance=, which is propagated in time"
+                )
+        state_cov = None
+        if state_covariance is not None:
+            state_cov = check_covariance(
+                state_covariance, 6, (), f"{name}: state_covariance (position m, velocity m/s)"
+            )
+            if state_cov is None:
+                state_cov = np.zeros((6, 6))
+        self.position = frozen(r)
+        self.velocity = frozen(v)
+        self.epoch = epoch_f
+        self.mu = mu_f
+        self._covariance = None if cov is None else frozen(cov)
+        self._state_covariance = None if state_cov is None else frozen(state_cov)
+
+    @property
+    def state_covariance(self) -> FloatArray | None:
+        """The position/velocity covariance at the epoch (6×6, m and m/s), if given."""
+        return self._state_covariance
+
+    def state_covariance_at(self, t: Any) -> FloatArray:
+        """The propagated position/velocity covariance ``Φ(t) Σ0 Φ(t)ᵀ`` (..., 6, 6) at ``t``
+        (zero when none was given)."""
+        tt = as_times(t, f"{self.name}.state_covariance_at")
+        self._query(tt)  # the coverage policy, as at()
+        return self._propagated(np.clip(tt, *self.coverage) if self.extrapolation == "hold"
+                                else tt)
+
+    def _propagated(self, tt: FloatArray) -> FloatArray:
+        if self._state_covariance is None:
+            return np.zeros(tt.shape + (6, 6))
+        phi = state_transition(self.position, self.velocity, self.mu, tt - self.epoch)
+        out: FloatArray = phi @ self._state_covariance @ np.swapaxes(phi, -1, -2)
+        return 0.5 * (out + np.swapaxes(out, -1, -2))
 
     @classmethod
     def from_state(
@@ -198,4 +315,8 @@ class KeplerConic(WindowedTimeline):
         cov = None if self._covariance is None else np.array(
             np.broadcast_to(self._covariance, tt.shape + (6, 6))
         )
+        if self._state_covariance is not None:
+            # T = Exp((rho, 0)) T̄ with an identity rotation: rho is the position error exactly
+            cov = np.zeros(tt.shape + (6, 6))
+            cov[..., :3, :3] = self._propagated(tt)[..., :3, :3]
         return Transform._new(m, cov, True, np.concatenate([v, np.zeros_like(v)], axis=-1))

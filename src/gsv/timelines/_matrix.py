@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import InvalidTimeError, ShapeError, TimelineBackwardError, TimelineForwardError
 from ..relations._checks import as_float_array, check_finite
-from ._timeline import FloatArray, as_times
+from ._timeline import FloatArray, as_times, frozen
 
 
 class MatrixTimeline:
@@ -31,8 +31,8 @@ class MatrixTimeline:
         if np.any(np.diff(t) <= 0):
             raise InvalidTimeError(f"{name}: times must increase strictly")
         self.name = name
-        self.times = t
-        self.matrices = m
+        self.times = frozen(t)
+        self.matrices = frozen(m)
         self.version = 0
 
     @property

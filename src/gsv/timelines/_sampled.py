@@ -1,13 +1,17 @@
 """Sampled timelines: a value history of estimates ``(t, value)``.
 
-Storage is a set of growable arrays (capacity doubling: amortized O(1) append; 10^6 samples are
-a few tens of MB for ``Transform``), lookup is a binary search (O(log n)) vectorized over all query
-times at once.
+Storage is a set of growable arrays (capacity doubling: amortized O(1) append, also under a
+``window``), lookup is a binary search (O(log n)) vectorized over all query times at once.
+Memory: a ``Transform`` sample takes 144 B (time, 4×4 matrix, sequence number), 432 B with a
+6×6 covariance, 480 B with covariance and rate; so 10⁶ samples with covariance take about
+0.43 GB (up to twice that while the arrays have room to grow).
 
-Interpolation between samples (``interpolation=``):
+Interpolation between samples (``interpolation=``; by default the relationship type's
+``default_interpolation``: ``"linear"`` unless the type says otherwise, e.g. ``"hold"`` for
+values that do not blend):
 
-- ``"linear"`` (default): the type's ``interpolate_params`` — for ``Transform`` linear in
-  translation and slerp in rotation, exactly as ROS tf2 — and the interpolant's exact rate;
+- ``"linear"``: the type's ``interpolate_params`` — for ``Transform`` linear in translation and
+  slerp in rotation, exactly as ROS tf2 — and the interpolant's exact rate;
 - ``"hold"``: zero-order hold, the latest sample at or before ``t`` (its rate if it has one,
   else zero);
 - ``"hermite"``: cubic Hermite using the rates the samples carry (``update`` requires them).
@@ -16,26 +20,105 @@ Covariances interpolate linearly in every mode (held in ``"hold"``).
 
 Samples must come in strictly increasing time (``on_duplicate="error"``, the default: a clear
 :class:`~gsv.errors.InvalidTimeError`). With ``on_duplicate="replace"``, a sample at an existing
-time replaces it and an older sample is inserted in order (O(n) for an insertion).
+time replaces it and an older sample is inserted in order (O(n): the history is copied).
 
 ``window=`` keeps only the samples of the last ``window`` seconds (like tf2's cache time), for
 long-running processes. ``prediction=`` is a timeline that answers times after the last sample
 (for example a conic or polynomial propagation from the last estimate); those answers are flagged
 in ``predicted``. ``extrapolation="hold"`` holds the end values instead of raising.
+
+Concurrency: one writer, any number of readers. Everything a reader needs (the arrays, the first
+and one-past-last live sample, the replication counter, the version) is one immutable
+``_Snapshot`` published by a single attribute assignment; a reader takes it once per query.
+Appends write only slots beyond the published count and publish afterwards; growth, insertion
+and replacement build new arrays; a window drop only advances the snapshot's start. Data a
+published snapshot can see is never written again, so a reader never sees a half-made sample.
 """
 
 from __future__ import annotations
 
-from typing import Any, Literal
+import sys
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
-from ..errors import InvalidRelationshipError, InvalidTimeError, TimelineForwardError
+from ..errors import (
+    InvalidArgumentError,
+    InvalidRelationshipError,
+    InvalidTimeError,
+    TimelineForwardError,
+    WriteAccessError,
+)
 from ..relations import Relationship
-from ._timeline import BoolArray, Extrapolation, FloatArray, Timeline, as_times, merge
+from ._timeline import (
+    BoolArray,
+    Extrapolation,
+    FloatArray,
+    Timeline,
+    as_times,
+    check_number,
+    empty_value,
+    merge,
+)
 
 Interpolation = Literal["linear", "hold", "hermite"]
 OnDuplicate = Literal["error", "replace"]
+IntArray = np.ndarray[Any, np.dtype[np.intp]]
+
+_INTERPOLATIONS = ("linear", "hold", "hermite")
+
+#: Readers fill a per-interval interpolation cache (``Transform``: the relative rotation vector).
+#: With the GIL, a reader's writes to it are ordered; on free-threaded CPython it is bypassed
+#: (each query computes what it needs) so that no reader depends on another's writes.
+_CACHE_INTERVALS = bool(getattr(sys, "_is_gil_enabled", lambda: True)())
+
+
+def check_interpolation(interpolation: Any, relation_type: type[Relationship], name: str) -> str:
+    if interpolation is None:
+        interpolation = getattr(relation_type, "default_interpolation", "linear")
+        if interpolation not in _INTERPOLATIONS:
+            raise InvalidArgumentError(
+                f"{name}: {relation_type.__name__}.default_interpolation must be 'linear', "
+                f"'hold' or 'hermite'; got {interpolation!r}"
+            )
+    if not isinstance(interpolation, str) or interpolation not in _INTERPOLATIONS:
+        raise InvalidArgumentError(
+            f"{name}: interpolation must be 'linear', 'hold' or 'hermite'; got {interpolation!r}"
+        )
+    return interpolation
+
+
+class _Store:
+    """Capacity buffers shared by successive snapshots. Slots at or beyond a snapshot's ``hi``
+    are invisible to its readers; the writer fills slots only there."""
+
+    __slots__ = ("cov", "iv", "params", "rate", "seqs", "times")
+
+    def __init__(self, cap: int, cls: type[Relationship], cov: bool, rate: bool) -> None:
+        d = cls.dof
+        self.times = np.empty(cap)
+        self.params = np.empty((cap, *cls.param_shape))
+        self.cov: FloatArray | None = np.zeros((cap, d, d)) if cov else None
+        self.rate: FloatArray | None = np.zeros((cap, d)) if rate else None
+        self.seqs = np.zeros(cap, dtype=np.int64)
+        # interval cache, (data, filled) published together; readers fill it lazily
+        self.iv: tuple[FloatArray, BoolArray] | None = None
+
+    @property
+    def capacity(self) -> int:
+        return len(self.times)
+
+
+class _Snapshot(NamedTuple):
+    """What a reader sees: live samples ``store[lo:hi]``, published as one object."""
+
+    store: _Store
+    lo: int
+    hi: int
+    counter: int  # replication sequence: samples recorded (or replaced) so far
+    dropped: int  # highest sequence number that fell out of the window (0: none)
+    ordered: bool  # sequence numbers increase along the live samples (appends only)
+    version: int
 
 
 class SampledTimeline(Timeline):
@@ -46,21 +129,24 @@ class SampledTimeline(Timeline):
         relation_type: type[Relationship],
         *,
         name: str = "timeline",
-        interpolation: Interpolation = "linear",
+        interpolation: Interpolation | None = None,
         on_duplicate: OnDuplicate = "error",
         window: float | None = None,
         extrapolation: Extrapolation = "raise",
         prediction: Timeline | None = None,
     ) -> None:
         super().__init__(relation_type, name=name, extrapolation=extrapolation)
-        if interpolation not in ("linear", "hold", "hermite"):
-            raise ValueError(
-                f"interpolation must be 'linear', 'hold' or 'hermite'; got {interpolation!r}"
+        interp = check_interpolation(interpolation, relation_type, name)
+        if not isinstance(on_duplicate, str) or on_duplicate not in ("error", "replace"):
+            raise InvalidArgumentError(
+                f"{name}: on_duplicate must be 'error' or 'replace'; got {on_duplicate!r}"
             )
-        if on_duplicate not in ("error", "replace"):
-            raise ValueError(f"on_duplicate must be 'error' or 'replace'; got {on_duplicate!r}")
-        if window is not None and not (np.isfinite(window) and window > 0):
-            raise ValueError(f"window must be a positive number of seconds; got {window!r}")
+        if window is not None:
+            window = check_number(window, f"{name}: window (seconds of history to keep)")
+            if not window > 0:
+                raise InvalidArgumentError(
+                    f"{name}: window must be a positive number of seconds; got {window!r}"
+                )
         if prediction is not None:
             if not isinstance(prediction, Timeline):
                 raise InvalidRelationshipError(
@@ -71,28 +157,49 @@ class SampledTimeline(Timeline):
                     f"{name}: prediction holds {prediction.relation_type.__name__}, this "
                     f"timeline {relation_type.__name__}"
                 )
-        self.interpolation: Interpolation = interpolation
+        self.interpolation: Interpolation = interp  # type: ignore[assignment]
         self.on_duplicate: OnDuplicate = on_duplicate
         self.window = window
         self.prediction = prediction
-        cap = 16
-        self._lo = 0  # first live sample (samples before it fell out of the window)
-        self._hi = 0  # one past the last sample
-        self._times = np.empty(cap)
-        self._params = np.empty((cap, *relation_type.param_shape))
-        self._cov: FloatArray | None = None
-        self._rate: FloatArray | None = None
-        self._seqs = np.zeros(cap, dtype=np.int64)  # replication sequence number per sample
-        self._counter = 0
-        # per-interval interpolation data (Transform: the relative rotation vector), computed
-        # lazily once per interval; valid for intervals starting below _iv_upto
-        self._iv: FloatArray | None = None
-        self._iv_upto = 0
+        base = Relationship.interval_data.__func__  # type: ignore[attr-defined]
+        self._has_iv = getattr(relation_type.interval_data, "__func__", None) is not base
+        self._owner: str | None = None  # the state variable that writes it, if any
+        self._snap = _Snapshot(_Store(16, relation_type, False, False), 0, 0, 0, 0, True, 0)
+
+    # ------------------------------------------------------------------ ownership
+    def _adopt(self, owner: str) -> None:
+        """Make ``owner`` (a state variable) the only way in: public writes are then refused."""
+        if self._owner is not None:
+            raise WriteAccessError(
+                f"{self.name} already belongs to {self._owner}; a sampled timeline is written "
+                "by exactly one state variable"
+            )
+        self._owner = owner
+
+    def _refuse_if_owned(self) -> None:
+        if self._owner is not None:
+            raise WriteAccessError(
+                f"{self.name} belongs to {self._owner}; write through its update() (or the "
+                "Writer its claim_writer returned), not through the timeline"
+            )
+
+    @property
+    def version(self) -> int:
+        return self._snap.version
 
     # ------------------------------------------------------------------ writing
     def extend(self, times: Any, values: Relationship) -> None:
         """Append many samples at once: ``times`` (N,) strictly increasing and after the latest
         sample, ``values`` a batch of N values. Validated as a whole; nothing is added on error."""
+        self._refuse_if_owned()
+        self._extend(times, values)
+
+    def append(self, t: Any, value: Relationship) -> None:
+        """Record ``value`` at time ``t`` (validated; a rejected sample changes nothing)."""
+        self._refuse_if_owned()
+        self._append(t, value)
+
+    def _extend(self, times: Any, values: Relationship) -> None:
         tt = as_times(times, f"{self.name}.update_many")
         rt = self.relation_type
         if type(values) is not rt:
@@ -110,62 +217,65 @@ class SampledTimeline(Timeline):
             raise InvalidRelationshipError(
                 f"{self.name} interpolates with cubic Hermite, which needs each sample's rate"
             )
-        last = self._times[self._hi - 1] if self._hi > self._lo else -np.inf
+        snap = self._snap
+        last = snap.store.times[snap.hi - 1] if snap.hi > snap.lo else -np.inf
         if len(tt) and (np.any(np.diff(tt) <= 0) or tt[0] <= last):
             raise InvalidTimeError(
                 f"{self.name}.update_many: times must increase strictly and come after the "
                 f"latest sample t={float(last)!r}"
             )
+        if len(tt) == 0:
+            return
+        self._append_arrays(snap, tt, values._params, values._cov, values._rate)
+
+    def _append_arrays(
+        self,
+        snap: _Snapshot,
+        tt: FloatArray,
+        params: FloatArray,
+        cov: FloatArray | None,
+        rate: FloatArray | None,
+    ) -> None:
+        """Append validated samples after the latest one, then publish (vectorized)."""
         n = len(tt)
-        while len(self._times) - self._hi < n:
-            self._grow(extra=n)
-        sl = slice(self._hi, self._hi + n)
-        d = rt.dof
-        if values._cov is not None and self._cov is None:
-            self._cov = np.zeros((len(self._times), d, d))
-        if values._rate is not None and self._rate is None:
-            self._rate = np.zeros((len(self._times), d))
-        self._times[sl] = tt
-        self._params[sl] = values._params
-        if self._cov is not None:
-            self._cov[sl] = values.covariance
-        if self._rate is not None:
-            self._rate[sl] = 0.0 if values._rate is None else values._rate
-        self._seqs[sl] = np.arange(self._counter + 1, self._counter + n + 1)
-        self._counter += n
-        self._hi += n
-        self._trim()
-        self._version += 1
+        store, lo, hi = snap.store, snap.lo, snap.hi
+        need_cov = cov is not None and store.cov is None
+        need_rate = rate is not None and store.rate is None
+        if store.capacity - hi < n or need_cov or need_rate:
+            store, lo, hi = self._regrow(snap, n, need_cov, need_rate)
+        sl = slice(hi, hi + n)
+        store.times[sl] = tt
+        store.params[sl] = params
+        if store.cov is not None:
+            store.cov[sl] = 0.0 if cov is None else cov
+        if store.rate is not None:
+            store.rate[sl] = 0.0 if rate is None else rate
+        store.seqs[sl] = np.arange(snap.counter + 1, snap.counter + n + 1)
+        self._publish(snap, store, lo, hi + n, snap.counter + n, snap.ordered)
 
-    def replication_batch(self, since: int) -> tuple[int, int, FloatArray, FloatArray,
-                                                     FloatArray | None, FloatArray | None]:
-        """Samples changed after sequence number ``since``, in sequence order:
-        ``(since, through, times, params, covariances, rates)``."""
-        seqs = self._seqs[self._lo : self._hi]
-        idx = np.nonzero(seqs > since)[0]
-        idx = idx[np.argsort(seqs[idx], kind="stable")]
-        j = self._lo + idx
-        return (
-            since,
-            self._counter,
-            np.array(self._times[j]),
-            np.array(self._params[j]),
-            None if self._cov is None else np.array(self._cov[j]),
-            None if self._rate is None else np.array(self._rate[j]),
-        )
-
-    @property
-    def sequence(self) -> int:
-        """How many samples were recorded (or replaced) so far: the replication counter."""
-        return self._counter
-
-    def append(self, t: Any, value: Relationship) -> None:
-        """Record ``value`` at time ``t`` (validated; a rejected sample changes nothing)."""
+    def _append(self, t: Any, value: Relationship) -> None:
         tf = self._check_sample(t, value)
-        n = self._hi - self._lo
-        last = self._times[self._hi - 1] if n else -np.inf
+        snap = self._snap
+        store, hi = snap.store, snap.hi
+        last = store.times[hi - 1] if hi > snap.lo else -np.inf
         if tf > last:
-            self._push(tf, value)
+            cov, rate = value._cov, value._rate
+            if (hi == store.capacity or (cov is not None and store.cov is None)
+                    or (rate is not None and store.rate is None)):
+                self._append_arrays(snap, np.array([tf]), value._params[None],
+                                    None if cov is None else cov[None],
+                                    None if rate is None else rate[None])
+                return
+            # the hot path: fill slot hi (invisible to readers), then publish
+            store.times[hi] = tf
+            store.params[hi] = value._params
+            if store.cov is not None:
+                store.cov[hi] = 0.0 if cov is None else cov
+            if store.rate is not None:
+                store.rate[hi] = 0.0 if rate is None else rate
+            seq = snap.counter + 1
+            store.seqs[hi] = seq
+            self._publish(snap, store, snap.lo, hi + 1, seq, snap.ordered)
         elif self.on_duplicate == "error":
             raise InvalidTimeError(
                 f"{self.name}: sample at t={tf!r} is not after the latest sample "
@@ -173,9 +283,124 @@ class SampledTimeline(Timeline):
                 "create the state variable with on_duplicate='replace')"
             )
         else:
-            self._replace_or_insert(tf, value)
-        self._trim()
-        self._version += 1
+            self._merge(np.array([tf]), value._params[None],
+                        None if value._cov is None else value._cov[None],
+                        None if value._rate is None else value._rate[None])
+
+    def _merge(
+        self, tt: FloatArray, params: FloatArray, cov: FloatArray | None, rate: FloatArray | None
+    ) -> None:
+        """Add validated samples in any time order, a later one replacing an earlier one at the
+        same time (batch order, after the history): new arrays, then publish. O(n log n)."""
+        snap = self._snap
+        store, lo, hi = snap.store, snap.lo, snap.hi
+        after = hi == lo or tt[0] > store.times[hi - 1]
+        if after and (len(tt) == 1 or bool(np.all(np.diff(tt) > 0))):
+            self._append_arrays(snap, tt, params, cov, rate)
+            return
+        m = len(tt)
+        all_t = np.concatenate([store.times[lo:hi], tt])
+        order = np.lexsort((np.arange(len(all_t)), all_t))  # by time, then history first
+        st = all_t[order]
+        keep = np.ones(len(st), dtype=bool)
+        keep[:-1] = st[1:] != st[:-1]  # the last of equal times wins
+        idx = order[keep]
+        k = len(idx)
+        with_cov = store.cov is not None or cov is not None
+        with_rate = store.rate is not None or rate is not None
+        new = _Store(max(16, 2 * k), self.relation_type, with_cov, with_rate)
+        new.times[:k] = all_t[idx]
+        new.params[:k] = np.concatenate([store.params[lo:hi], params])[idx]
+        d = self.relation_type.dof
+        if new.cov is not None:
+            old_c = store.cov[lo:hi] if store.cov is not None else np.zeros((hi - lo, d, d))
+            add_c = cov if cov is not None else np.zeros((m, d, d))
+            new.cov[:k] = np.concatenate([old_c, add_c])[idx]
+        if new.rate is not None:
+            old_r = store.rate[lo:hi] if store.rate is not None else np.zeros((hi - lo, d))
+            add_r = rate if rate is not None else np.zeros((m, d))
+            new.rate[:k] = np.concatenate([old_r, add_r])[idx]
+        seqs = np.concatenate([store.seqs[lo:hi],
+                               np.arange(snap.counter + 1, snap.counter + m + 1)])[idx]
+        new.seqs[:k] = seqs
+        ordered = bool(np.all(np.diff(seqs) > 0))
+        self._publish(snap, new, 0, k, snap.counter + m, ordered)
+
+    def _publish(
+        self, snap: _Snapshot, store: _Store, lo: int, hi: int, counter: int, ordered: bool
+    ) -> None:
+        """Drop what fell out of the window (advance ``lo``), then publish one new snapshot."""
+        dropped = snap.dropped
+        if self.window is not None and hi > lo:
+            cutoff = store.times[hi - 1] - self.window
+            if store.times[lo] < cutoff:  # else nothing to drop: O(1)
+                k = int(np.searchsorted(store.times[lo:hi], cutoff, side="left"))
+                dropped = max(dropped, int(np.max(store.seqs[lo : lo + k])))
+                lo += k
+        self._snap = _Snapshot(store, lo, hi, counter, dropped, ordered, snap.version + 1)
+
+    def _regrow(
+        self, snap: _Snapshot, extra: int, cov: bool, rate: bool
+    ) -> tuple[_Store, int, int]:
+        """New arrays holding the live samples, with room for ``extra`` more (doubling)."""
+        old, lo, hi = snap.store, snap.lo, snap.hi
+        n = hi - lo
+        cap = max(16, 2 * n, n + extra)
+        new = _Store(cap, self.relation_type, cov or old.cov is not None,
+                     rate or old.rate is not None)
+        new.times[:n] = old.times[lo:hi]
+        new.params[:n] = old.params[lo:hi]
+        if old.cov is not None and new.cov is not None:
+            new.cov[:n] = old.cov[lo:hi]
+        if old.rate is not None and new.rate is not None:
+            new.rate[:n] = old.rate[lo:hi]
+        new.seqs[:n] = old.seqs[lo:hi]
+        iv = old.iv
+        if iv is not None:
+            data = np.empty((cap, *iv[0].shape[1:]))
+            filled = np.zeros(cap, dtype=bool)
+            data[:n] = iv[0][lo:hi]
+            filled[: max(n - 1, 0)] = iv[1][lo : max(hi - 1, lo)]
+            new.iv = (data, filled)
+        return new, 0, n
+
+    def replication_batch(
+        self, since: int, *, allow_lost: bool = False
+    ) -> tuple[int, int, FloatArray, FloatArray, FloatArray | None, FloatArray | None]:
+        """Samples changed after sequence number ``since``, in sequence order:
+        ``(since, through, times, params, covariances, rates)`` (read-only copies).
+
+        Raises :class:`~gsv.errors.InvalidArgumentError` when the window already dropped
+        samples recorded after ``since`` (the batch would hide a gap), unless ``allow_lost``."""
+        snap = self._snap
+        if snap.dropped > since and not allow_lost:
+            raise InvalidArgumentError(
+                f"{self.name}: samples with sequence numbers in ({since}, {snap.dropped}] fell "
+                f"out of its window ({self.window} s) before they were replicated; a batch "
+                f"since {since} would leave a silent gap. Replicate more often than the window, "
+                "or pass allow_lost=True to send what is left"
+            )
+        store, lo, hi = snap.store, snap.lo, snap.hi
+        seqs = store.seqs[lo:hi]
+        if snap.ordered:
+            j = lo + int(np.searchsorted(seqs, since, side="right"))
+            sel: IntArray | slice = slice(j, hi)
+        else:
+            idx = np.nonzero(seqs > since)[0]
+            sel = lo + idx[np.argsort(seqs[idx], kind="stable")]
+        return (
+            since,
+            snap.counter,
+            _ro(store.times[sel]),
+            _ro(store.params[sel]),
+            None if store.cov is None else _ro(store.cov[sel]),
+            None if store.rate is None else _ro(store.rate[sel]),
+        )
+
+    @property
+    def sequence(self) -> int:
+        """How many samples were recorded (or replaced) so far: the replication counter."""
+        return self._snap.counter
 
     def _check_sample(self, t: Any, value: Relationship) -> float:
         tt = as_times(t, f"{self.name}.update")
@@ -200,90 +425,23 @@ class SampledTimeline(Timeline):
             )
         return float(tt)
 
-    def _push(self, tf: float, value: Relationship) -> None:
-        if self._hi == len(self._times):
-            self._grow()
-        i = self._hi
-        self._store(i, tf, value)
-        self._hi += 1
-
-    def _store(self, i: int, tf: float, value: Relationship) -> None:
-        d = self.relation_type.dof
-        if value._cov is not None and self._cov is None:
-            self._cov = np.zeros((len(self._times), d, d))
-        if value._rate is not None and self._rate is None:
-            self._rate = np.zeros((len(self._times), d))
-        self._times[i] = tf
-        self._params[i] = value._params
-        if self._cov is not None:
-            self._cov[i] = value.covariance
-        if self._rate is not None:
-            self._rate[i] = 0.0 if value._rate is None else value._rate
-        self._counter += 1
-        self._seqs[i] = self._counter
-
-    def _grow(self, extra: int = 0) -> None:
-        n = self._hi - self._lo
-        cap = max(16, 2 * n, n + 2 * extra)
-        sl = slice(self._lo, self._hi)
-        times = np.empty(cap)
-        times[:n] = self._times[sl]
-        params = np.empty((cap, *self.relation_type.param_shape))
-        params[:n] = self._params[sl]
-        if self._cov is not None:
-            cov = np.zeros((cap, *self._cov.shape[1:]))
-            cov[:n] = self._cov[sl]
-            self._cov = cov
-        if self._rate is not None:
-            rate = np.zeros((cap, self._rate.shape[1]))
-            rate[:n] = self._rate[sl]
-            self._rate = rate
-        seqs = np.zeros(cap, dtype=np.int64)
-        seqs[:n] = self._seqs[sl]
-        self._times, self._params, self._seqs = times, params, seqs
-        self._lo, self._hi = 0, n
-        self._iv, self._iv_upto = None, 0
-
-    def _replace_or_insert(self, tf: float, value: Relationship) -> None:
-        times = self._times[self._lo : self._hi]
-        j = int(np.searchsorted(times, tf))
-        self._iv, self._iv_upto = None, 0
-        if j < len(times) and times[j] == tf:
-            self._store(self._lo + j, tf, value)
-            return
-        if self._hi == len(self._times):
-            self._grow()
-            times = self._times[self._lo : self._hi]
-        i = self._lo + j
-        for arr in (self._times, self._params, self._cov, self._rate, self._seqs):
-            if arr is not None:
-                arr[i + 1 : self._hi + 1] = arr[i : self._hi].copy()
-        self._hi += 1
-        self._store(i, tf, value)
-
-    def _trim(self) -> None:
-        if self.window is None or self._hi == self._lo:
-            return
-        cutoff = self._times[self._hi - 1] - self.window
-        k = int(np.searchsorted(self._times[self._lo : self._hi], cutoff, side="left"))
-        self._lo += k
-
     # ------------------------------------------------------------------ reading
     def __len__(self) -> int:
-        return self._hi - self._lo
+        snap = self._snap
+        return snap.hi - snap.lo
 
     @property
     def times(self) -> FloatArray:
         """Sample times (a read-only copy)."""
-        out = np.array(self._times[self._lo : self._hi])
-        out.flags.writeable = False
-        return out
+        snap = self._snap
+        return _ro(snap.store.times[snap.lo : snap.hi])
 
     @property
     def coverage(self) -> tuple[float, float]:
-        if self._hi == self._lo:
+        snap = self._snap
+        if snap.hi == snap.lo:
             raise TimelineForwardError(f"{self.name} has no samples yet")
-        return float(self._times[self._lo]), float(self._times[self._hi - 1])
+        return float(snap.store.times[snap.lo]), float(snap.store.times[snap.hi - 1])
 
     @property
     def latest_time(self) -> float:
@@ -292,63 +450,79 @@ class SampledTimeline(Timeline):
 
     def latest(self) -> Relationship:
         """The last sample, without searching the history."""
-        if self._hi == self._lo:
+        snap = self._snap
+        if snap.hi == snap.lo:
             raise TimelineForwardError(f"{self.name} has no samples yet")
-        i = self._hi - 1
+        i = snap.hi - 1
+        store = snap.store
         cls = self.relation_type
-        cov = None if self._cov is None else np.array(self._cov[i])
-        rate = None if self._rate is None else np.array(self._rate[i])
-        return cls._new(np.array(self._params[i]), cov, True, rate)
+        cov = None if store.cov is None else np.array(store.cov[i])
+        rate = None if store.rate is None else np.array(store.rate[i])
+        return cls._new(np.array(store.params[i]), cov, True, rate)
 
     def covers(self, t: Any) -> BoolArray:
         tt = as_times(t, f"{self.name}.covers")
-        if self._hi == self._lo:
+        snap = self._snap
+        if snap.hi == snap.lo:
             return np.zeros(tt.shape, dtype=bool)
-        if self.prediction is not None:
-            lo, hi = self.coverage
-            pred = self.prediction.covers(tt)
-            out: BoolArray = ((tt >= lo) & (tt <= hi)) | ((tt > hi) & pred)
+        lo, hi = float(snap.store.times[snap.lo]), float(snap.store.times[snap.hi - 1])
+        if self.prediction is None:
             if self.extrapolation == "hold":
-                out = out | (tt < lo)
-            return out
-        return super().covers(tt)
+                return np.ones(tt.shape, dtype=bool)
+            inside: BoolArray = (tt >= lo) & (tt <= hi)
+            return inside
+        out: BoolArray = ((tt >= lo) & (tt <= hi)) | ((tt > hi) & self.prediction.covers(tt))
+        if self.extrapolation == "hold":
+            out = out | (tt < lo)
+        return out
 
     def _query(self, tt: FloatArray) -> tuple[Relationship, BoolArray]:
-        if self._hi == self._lo:
+        snap = self._snap  # one snapshot for the whole query
+        if tt.size == 0:
+            return empty_value(self.relation_type, tt.shape), np.zeros(tt.shape, dtype=bool)
+        if snap.hi == snap.lo:
             raise TimelineForwardError(
                 f"{self.name} has no samples yet; cannot answer t={_first(tt)!r}"
             )
+        times = snap.store.times
+        span = (float(times[snap.lo]), float(times[snap.hi - 1]))
+
+        def inside(x: FloatArray) -> Relationship:
+            return self._interpolate(snap, x)
+
         if self.prediction is None:
-            return super()._query(tt)
-        hi = self.coverage[1]
-        ahead = tt > hi
+            return self._policy(tt, span, inside)
+        ahead = tt > span[1]
         if not np.any(ahead):
-            return super()._query(tt)
+            return self._policy(tt, span, inside)
         if tt.ndim == 0:
-            v, p = self._query(tt.reshape(1))
-            return v[0], p[0]
-        cls = self.relation_type
+            pv, _ = self.prediction._query(tt)
+            return pv, np.ones((), dtype=bool)
         pred_value, _ = self.prediction._query(tt[ahead])
         rest = ~ahead
         parts: list[tuple[BoolArray, Relationship]] = [(ahead, pred_value)]
         if np.any(rest):
-            parts.append((rest, super()._query(tt[rest])[0]))
-        return merge(cls, tt.shape, parts), ahead
+            parts.append((rest, self._policy(tt[rest], span, inside)[0]))
+        return merge(self.relation_type, tt.shape, parts), ahead
 
     def _inside(self, tt: FloatArray) -> Relationship:
+        return self._interpolate(self._snap, tt)
+
+    def _interpolate(self, snap: _Snapshot, tt: FloatArray) -> Relationship:
         cls = self.relation_type
-        sl = slice(self._lo, self._hi)
-        times = self._times[sl]
-        params = self._params[sl]
+        store = snap.store
+        sl = slice(snap.lo, snap.hi)
+        times = store.times[sl]
+        params = store.params[sl]
         n = len(times)
         if n == 1:
             p = np.array(np.broadcast_to(params[0], tt.shape + cls.param_shape))
             c = None
-            if self._cov is not None:
-                c = np.array(np.broadcast_to(self._cov[self._lo], tt.shape + self._cov.shape[1:]))
+            if store.cov is not None:
+                c = np.array(np.broadcast_to(store.cov[snap.lo], tt.shape + store.cov.shape[1:]))
             r = np.zeros(tt.shape + (cls.dof,))
             return cls._new(p, c, True, r)
-        i: np.ndarray[Any, np.dtype[np.intp]]
+        i: IntArray
         if tt.ndim == 0:
             k = min(max(int(np.searchsorted(times, tt, side="right")) - 1, 0), n - 2)
             i = np.asarray(k, dtype=np.intp)
@@ -358,8 +532,8 @@ class SampledTimeline(Timeline):
         dt = times[i + 1] - t0
         s = (tt - t0) / dt
         a, b = params[i], params[i + 1]
-        cov = None if self._cov is None else self._cov[sl]
-        rates = None if self._rate is None else self._rate[sl]
+        cov = None if store.cov is None else store.cov[sl]
+        rates = None if store.rate is None else store.rate[sl]
         if self.interpolation == "hold":
             j = np.where(s >= 1.0, i + 1, i)
             p = np.array(params[j])
@@ -370,23 +544,24 @@ class SampledTimeline(Timeline):
             assert rates is not None
             p, r = cls.hermite_params(a, b, rates[i], rates[i + 1], s, dt)
         else:
-            p, r = cls.interpolate_interval(a, b, self._interval_data(i), s, dt)
+            p, r = cls.interpolate_interval(a, b, self._interval_data(snap, i), s, dt)
         c = None
         if cov is not None:
             w = s[..., None, None]
             c = cov[i] + w * (cov[i + 1] - cov[i])
         return cls._new(p if p.flags.c_contiguous else np.ascontiguousarray(p), c, True, r)
 
-
     def _linear_parts(self, tt: FloatArray) -> tuple[Any, ...] | None:
         """For one time inside the samples, with linear interpolation: ``(a, b, data, s, dt,
         covariance)``, what the interpolation needs, so that a derivation can interpolate several
         edges in one vectorized call (``Relationship.interpolate_many``). None otherwise."""
-        n = self._hi - self._lo
+        snap = self._snap
+        n = snap.hi - snap.lo
         if self.interpolation != "linear" or n < 2 or tt.ndim != 0:
             return None
-        sl = slice(self._lo, self._hi)
-        times = self._times[sl]
+        store = snap.store
+        sl = slice(snap.lo, snap.hi)
+        times = store.times[sl]
         tf = float(tt)
         if not float(times[0]) <= tf <= float(times[-1]):
             return None
@@ -395,30 +570,62 @@ class SampledTimeline(Timeline):
         t0 = times[i]
         dt = times[i + 1] - t0
         s = (tt - t0) / dt
-        params = self._params[sl]
+        params = store.params[sl]
         c = None
-        if self._cov is not None:
-            cov = self._cov[sl]
+        if store.cov is not None:
+            cov = store.cov[sl]
             c = cov[i] + s[..., None, None] * (cov[i + 1] - cov[i])
-        return params[i], params[i + 1], self._interval_data(i), s, dt, c
+        return params[i], params[i + 1], self._interval_data(snap, i), s, dt, c
 
-    def _interval_data(self, i: np.ndarray[Any, np.dtype[np.intp]]) -> FloatArray | None:
-        """Interpolation data of intervals ``i`` (relative to the live samples), cached."""
+    def _interval_data(self, snap: _Snapshot, i: IntArray) -> FloatArray | None:
+        """Interpolation data of intervals ``i`` (relative to the snapshot's live samples),
+        computed for the queried intervals only and cached in the snapshot's store."""
+        if not self._has_iv:
+            return None
         cls = self.relation_type
-        lo, hi = self._lo, self._hi
-        start = max(self._iv_upto, lo)
-        if start < hi - 1:
-            fresh = cls.interval_data(self._params[start : hi - 1], self._params[start + 1 : hi])
+        store = snap.store
+        j = snap.lo + i
+        p = store.params
+        cache = store.iv if _CACHE_INTERVALS else None
+        if j.ndim == 0:
+            jj = int(j)
+            if cache is not None and cache[1][jj]:
+                hit: FloatArray = cache[0][jj]
+                return hit
+            fresh = cls.interval_data(p[jj], p[jj + 1])
+            if fresh is None or not _CACHE_INTERVALS:
+                return fresh
+            if cache is None:
+                cache = (np.empty((store.capacity, *fresh.shape)),
+                         np.zeros(store.capacity, dtype=bool))
+                store.iv = cache
+            cache[0][jj] = fresh  # data first, then the flag that says it is there
+            cache[1][jj] = True
+            return fresh
+        need = np.unique(j) if cache is None else np.unique(j[~cache[1][j]])
+        if len(need):
+            fresh = cls.interval_data(p[need], p[need + 1])
             if fresh is None:
                 return None
-            if self._iv is None or self._iv.shape[0] != len(self._times):
-                self._iv = np.zeros((len(self._times), *fresh.shape[1:]))
-            self._iv[start : hi - 1] = fresh
-            self._iv_upto = hi - 1
-        if self._iv is None:
-            return None
-        out: FloatArray = self._iv[lo + i]
+            if not _CACHE_INTERVALS:
+                pos = np.searchsorted(need, j)
+                out_direct: FloatArray = fresh[pos]
+                return out_direct
+            if cache is None:
+                cache = (np.empty((store.capacity, *fresh.shape[1:])),
+                         np.zeros(store.capacity, dtype=bool))
+                store.iv = cache
+            cache[0][need] = fresh
+            cache[1][need] = True
+        assert cache is not None
+        out: FloatArray = cache[0][j]
         return out
+
+
+def _ro(a: FloatArray) -> FloatArray:
+    out = np.array(a)
+    out.flags.writeable = False
+    return out
 
 
 def _first(tt: FloatArray) -> float:

@@ -5,12 +5,15 @@ Three roles, as in the Mission Data System:
 - **basis** (:class:`StateVariable`): estimated here. Exactly one writer, its estimator, may
   update it. Until a writer claims it, ``update`` is open (convenient for scripts and tests);
   ``claim_writer(estimator)`` returns the one :class:`Writer` handle, and from then on every other
-  write is refused with :class:`~gsv.errors.WriteAccessError`.
+  write is refused with :class:`~gsv.errors.WriteAccessError`. The sampled timeline inside is
+  reachable (``sv.timeline``) for reading only: its ``append``/``extend`` refuse writes, a
+  ``Writer`` cannot be made except by ``claim_writer``, and each write checks the handle's token.
 - **proxy** (:class:`ProxyStateVariable`): a read-only copy of a basis state variable estimated in
   another deployment. Updates arrive only through the replication API: the basis side's
   ``replication_batch(since)`` gives the samples recorded after sequence number ``since``, the
-  proxy's ``receive(batch)`` applies them (a transport carries batches in between); a batch that
-  does not follow what the proxy already holds is refused as a gap.
+  proxy's ``receive(batch)`` validates a batch as a whole and applies all of it or nothing; a
+  batch that does not follow what the proxy already holds is refused as a gap, and a basis whose
+  ``window`` dropped samples the proxy never got refuses to make a batch that would hide it.
 - **derived** (:class:`DerivedStateVariable`): computed by a function of other state variables
   at the query time (a centre-of-mass offset from a dry-mass parameter and a propellant state).
   Cycles among derived state variables are rejected.
@@ -28,8 +31,12 @@ from typing import Any, Generic, Literal, TypeVar
 import numpy as np
 
 from ..errors import (
+    ArgumentTypeError,
+    CallbackError,
+    InvalidArgumentError,
     InvalidRelationshipError,
     InvalidTimeError,
+    ShapeError,
     TopologyError,
     WriteAccessError,
 )
@@ -41,6 +48,7 @@ from ._timeline import (
     FloatArray,
     Timeline,
     as_times,
+    empty_value,
     is_relationship_type,
 )
 
@@ -49,6 +57,7 @@ R = TypeVar("R", bound=Relationship)
 Role = Literal["basis", "proxy", "derived"]
 
 _tokens = itertools.count(1)
+_WRITER_KEY = object()  # only claim_writer holds it: a Writer cannot be made from outside
 
 
 @dataclass(frozen=True)
@@ -64,6 +73,14 @@ class ReplicationBatch:
     params: FloatArray
     covariances: FloatArray | None
     derivatives: FloatArray | None
+
+    def __post_init__(self) -> None:
+        for f in ("times", "params", "covariances", "derivatives"):
+            a = getattr(self, f)
+            if isinstance(a, np.ndarray) and a.flags.writeable:
+                a = np.array(a)
+                a.flags.writeable = False
+                object.__setattr__(self, f, a)
 
     def __len__(self) -> int:
         return len(self.times)
@@ -86,7 +103,7 @@ class StateVariable(Generic[R]):
         relation_type: type[R],
         *,
         timeline: Timeline | None = None,
-        interpolation: Interpolation = "linear",
+        interpolation: Interpolation | None = None,
         on_duplicate: OnDuplicate = "error",
         window: float | None = None,
         extrapolation: Extrapolation = "raise",
@@ -121,10 +138,31 @@ class StateVariable(Generic[R]):
                 f"StateVariable {name!r} holds {relation_type.__name__}; its timeline holds "
                 f"{timeline.relation_type.__name__}"
             )
+        elif isinstance(timeline, SampledTimeline) and timeline._owner is not None:
+            raise WriteAccessError(
+                f"StateVariable {name!r}: its timeline already belongs to {timeline._owner}; "
+                "a sampled timeline is written by exactly one state variable"
+            )
         else:
             timeline.name = f"StateVariable {name!r}"
-        self.timeline = timeline
+        if isinstance(timeline, SampledTimeline):
+            timeline._adopt(f"StateVariable {name!r}")
+        self._timeline = timeline
         self._writer: Writer[R] | None = None
+        self._token = 0  # the claimed writer's token (0: none)
+
+    @property
+    def timeline(self) -> Timeline:
+        """The timeline this state variable holds, for reading (a sampled one refuses
+        ``append``/``extend``: write through ``update`` or the claimed ``Writer``)."""
+        return self._timeline
+
+    @timeline.setter
+    def timeline(self, value: Any) -> None:
+        raise WriteAccessError(
+            f"StateVariable {self.name!r}: its timeline cannot be replaced; make a new state "
+            "variable instead"
+        )
 
     # ------------------------------------------------------------------ writing
     def claim_writer(self, estimator: str) -> Writer[R]:
@@ -134,8 +172,16 @@ class StateVariable(Generic[R]):
                 f"StateVariable {self.name!r} already has a writer, estimator "
                 f"{self._writer.estimator!r}; a state is estimated by exactly one estimator"
             )
-        w: Writer[R] = Writer(self, estimator, next(_tokens))
+        if not isinstance(estimator, str) or not estimator:
+            raise ArgumentTypeError(
+                f"StateVariable {self.name!r}.claim_writer: estimator must be a non-empty "
+                f"string naming it; got {estimator!r}"
+            )
+        self._sampled()
+        token = next(_tokens)
+        w: Writer[R] = Writer(self, estimator, token, _key=_WRITER_KEY)
         self._writer = w
+        self._token = token
         return w
 
     @property
@@ -150,7 +196,7 @@ class StateVariable(Generic[R]):
                 f"StateVariable {self.name!r} is written only by estimator "
                 f"{self._writer.estimator!r}; use its Writer handle (claim_writer returned it)"
             )
-        self._sampled().append(t, value)
+        self._sampled()._append(t, value)
 
     def update_many(self, times: Any, values: R) -> None:
         """Record N estimates at once (times strictly increasing, values a batch of N)."""
@@ -159,10 +205,19 @@ class StateVariable(Generic[R]):
                 f"StateVariable {self.name!r} is written only by estimator "
                 f"{self._writer.estimator!r}; use its Writer handle (claim_writer returned it)"
             )
-        self._sampled().extend(times, values)
+        self._sampled()._extend(times, values)
+
+    def _write(self, writer: Writer[R], token: int) -> SampledTimeline:
+        """The timeline, for a write by ``writer`` holding ``token`` (checked on every write)."""
+        if writer is not self._writer or token != self._token or token == 0:
+            raise WriteAccessError(
+                f"StateVariable {self.name!r}: this Writer is not its claimed writer"
+                + (f" (estimator {self._writer.estimator!r} is)" if self._writer else "")
+            )
+        return self._sampled()
 
     def _sampled(self) -> SampledTimeline:
-        tl = self.timeline
+        tl = self._timeline
         if not isinstance(tl, SampledTimeline):
             raise WriteAccessError(
                 f"StateVariable {self.name!r} holds an analytic {type(tl).__name__}; it takes "
@@ -170,12 +225,25 @@ class StateVariable(Generic[R]):
             )
         return tl
 
-    def replication_batch(self, since: int = 0) -> ReplicationBatch:
-        """The samples recorded after sequence number ``since``, for a proxy to ``receive``."""
+    def replication_batch(self, since: int = 0, *, allow_lost: bool = False) -> ReplicationBatch:
+        """The samples recorded after sequence number ``since``, for a proxy to ``receive``.
+
+        If this state variable's ``window`` already dropped samples recorded after ``since``,
+        the batch would hide a gap: :class:`~gsv.errors.InvalidArgumentError` names the lost
+        sequence range, unless ``allow_lost=True`` (send what is left)."""
         tl = self._sampled()
+        if isinstance(since, bool) or not isinstance(since, int | np.integer):
+            raise ArgumentTypeError(
+                f"StateVariable {self.name!r}.replication_batch: since must be an integer "
+                f"sequence number; got {type(since).__name__} {since!r}"
+            )
+        since = int(since)
         if since < 0 or since > tl.sequence:
-            raise ValueError(f"since must be in [0, {tl.sequence}]; got {since}")
-        s, through, times, params, cov, rates = tl.replication_batch(since)
+            raise InvalidArgumentError(
+                f"StateVariable {self.name!r}.replication_batch: since must be in "
+                f"[0, {tl.sequence}] (a sequence number it has reached); got {since}"
+            )
+        s, through, times, params, cov, rates = tl.replication_batch(since, allow_lost=allow_lost)
         return ReplicationBatch(
             self.name, self.relation_type.__name__, s, through, times, params, cov, rates
         )
@@ -183,34 +251,38 @@ class StateVariable(Generic[R]):
     # ------------------------------------------------------------------ reading
     @property
     def version(self) -> int:
-        return self.timeline.version
+        return self._timeline.version
 
     @property
     def is_constant(self) -> bool:
         return False
 
     def __len__(self) -> int:
-        tl = self.timeline
+        tl = self._timeline
         return len(tl) if isinstance(tl, SampledTimeline) else 0
 
     @property
     def times(self) -> FloatArray:
-        tl = self.timeline
+        """Sample times (read-only copy)."""
+        tl = self._timeline
         if not isinstance(tl, SampledTimeline):
-            raise TypeError(f"StateVariable {self.name!r} holds no samples")
+            raise InvalidRelationshipError(
+                f"StateVariable {self.name!r} holds an analytic {type(tl).__name__}; it has no "
+                "sample times"
+            )
         return tl.times
 
     @property
     def coverage(self) -> tuple[float, float]:
-        return self.timeline.coverage
+        return self._timeline.coverage
 
     def latest_time(self) -> float:
         """Time of the latest estimate (the end of coverage for analytic timelines)."""
-        return self.timeline.coverage[1]
+        return self._timeline.coverage[1]
 
     def latest(self) -> R:
         """The latest estimate ("now"), without a search of the history."""
-        tl = self.timeline
+        tl = self._timeline
         if isinstance(tl, SampledTimeline):
             v: R = tl.latest()  # type: ignore[assignment]
             return v
@@ -218,25 +290,25 @@ class StateVariable(Generic[R]):
 
     def at(self, t: Any) -> R:
         """The value at ``t`` (float, or array of times: batch shape ``t.shape``)."""
-        v: R = self.timeline.at(t)  # type: ignore[assignment]
+        v: R = self._timeline.at(t)  # type: ignore[assignment]
         return v
 
     def predicted(self, t: Any) -> BoolArray:
         """True where ``at(t)`` comes from the prediction rather than from estimates."""
-        return self.timeline.predicted(t)
+        return self._timeline.predicted(t)
 
     def covers(self, t: Any) -> BoolArray:
-        return self.timeline.covers(t)
+        return self._timeline.covers(t)
 
     def _query(self, tt: FloatArray) -> tuple[Relationship, BoolArray]:
-        return self.timeline._query(tt)
+        return self._timeline._query(tt)
 
     def _linear_parts(self, tt: FloatArray) -> tuple[Any, ...] | None:
-        tl = self.timeline
+        tl = self._timeline
         return tl._linear_parts(tt) if isinstance(tl, SampledTimeline) else None
 
     def __repr__(self) -> str:
-        tl = self.timeline
+        tl = self._timeline
         if isinstance(tl, SampledTimeline):
             span = ""
             if len(tl):
@@ -251,18 +323,34 @@ class StateVariable(Generic[R]):
 
 
 class Writer(Generic[R]):
-    """The one handle through which an estimator updates its basis state variable."""
+    """The one handle through which an estimator updates its basis state variable.
 
-    def __init__(self, sv: StateVariable[R], estimator: str, token: int) -> None:
-        self.state_variable = sv
+    Made only by :meth:`StateVariable.claim_writer`; every write checks that this handle's token
+    is the one the state variable issued."""
+
+    __slots__ = ("_sv", "_token", "estimator")
+
+    def __init__(
+        self, sv: StateVariable[R], estimator: str, token: int, *, _key: object = None
+    ) -> None:
+        if _key is not _WRITER_KEY:
+            raise WriteAccessError(
+                "a Writer is made only by StateVariable.claim_writer(estimator), which makes "
+                "that estimator the state variable's one writer"
+            )
+        self._sv = sv
         self.estimator = estimator
         self._token = token
 
+    @property
+    def state_variable(self) -> StateVariable[R]:
+        return self._sv
+
     def update(self, t: float, value: R) -> None:
-        self.state_variable._sampled().append(t, value)
+        self._sv._write(self, self._token)._append(t, value)
 
     def update_many(self, times: Any, values: R) -> None:
-        self.state_variable._sampled().extend(times, values)
+        self._sv._write(self, self._token)._extend(times, values)
 
     def __repr__(self) -> str:
         return f"Writer({self.state_variable.name!r}, estimator={self.estimator!r})"
@@ -279,7 +367,7 @@ class ProxyStateVariable(StateVariable[R]):
         relation_type: type[R],
         *,
         source: str = "remote",
-        interpolation: Interpolation = "linear",
+        interpolation: Interpolation | None = None,
         window: float | None = None,
         extrapolation: Extrapolation = "raise",
     ) -> None:
@@ -300,6 +388,9 @@ class ProxyStateVariable(StateVariable[R]):
             f"{self.source!r}; updates arrive only through receive(records)"
         )
 
+    def update_many(self, times: Any, values: R) -> None:
+        self.update(0.0, values)
+
     def claim_writer(self, estimator: str) -> Writer[R]:
         raise WriteAccessError(
             f"ProxyStateVariable {self.name!r} has no local writer; its estimator runs in "
@@ -314,36 +405,87 @@ class ProxyStateVariable(StateVariable[R]):
     def receive(self, batch: ReplicationBatch) -> int:
         """Apply a replication batch; returns how many samples it added or replaced.
 
-        The batch must start at or before what the proxy holds (``batch.since <=
-        received``), else it is a gap and is refused whole; a batch already applied adds nothing.
-        Samples are validated as a whole before any is applied.
+        The batch is validated as a whole first (its state variable's name and type; sequence
+        numbers ``0 <= since <= through`` with at most ``through - since`` samples; times
+        finite, one per sample; parameters, covariances and rates of the type's shapes and
+        valid), then applied all at once (vectorized) or not at all. It must start at or before
+        what the proxy holds (``batch.since <= received``), else it is a gap and is refused
+        whole; a batch already applied adds nothing.
         """
+        what = f"ProxyStateVariable {self.name!r}.receive"
         if not isinstance(batch, ReplicationBatch):
-            raise InvalidRelationshipError(
-                f"ProxyStateVariable {self.name!r}.receive takes a ReplicationBatch; got "
-                f"{type(batch).__name__}"
+            raise ArgumentTypeError(f"{what} takes a ReplicationBatch; got {type(batch).__name__}")
+        if batch.name != self.name:
+            raise InvalidArgumentError(
+                f"{what}: the batch is of state variable {batch.name!r}, this proxy mirrors "
+                f"{self.name!r}"
             )
         if batch.relation != self.relation_type.__name__:
             raise InvalidRelationshipError(
                 f"ProxyStateVariable {self.name!r} holds {self.relation_type.__name__}; the "
                 f"batch holds {batch.relation}"
             )
-        if batch.since > self._received:
+        for f in ("since", "through"):
+            x = getattr(batch, f)
+            if isinstance(x, bool) or not isinstance(x, int | np.integer) or x < 0:
+                raise InvalidArgumentError(
+                    f"{what}: batch.{f} must be a sequence number (an integer >= 0); got {x!r}"
+                )
+        since, through = int(batch.since), int(batch.through)
+        if through < since:
+            raise InvalidArgumentError(
+                f"{what}: batch.through ({through}) is before batch.since ({since})"
+            )
+        tt, params, cov, rate = self._checked_arrays(batch, what)
+        if len(tt) > through - since:
+            raise InvalidArgumentError(
+                f"{what}: a batch from sequence {since} through {through} holds at most "
+                f"{through - since} samples; got {len(tt)}"
+            )
+        if since > self._received:
             raise InvalidTimeError(
                 f"ProxyStateVariable {self.name!r}: replication gap, the batch starts after "
-                f"sequence {batch.since} but this proxy holds only up to {self._received}; ask "
+                f"sequence {since} but this proxy holds only up to {self._received}; ask "
                 f"the source for replication_batch(since={self._received})"
             )
-        if batch.through <= self._received or len(batch) == 0:
-            self._received = max(self._received, batch.through)
+        if through <= self._received or len(tt) == 0:
+            self._received = max(self._received, through)
             return 0
+        self._sampled()._merge(tt, params, cov, rate)
+        self._received = through
+        return len(tt)
+
+    def _checked_arrays(
+        self, batch: ReplicationBatch, what: str
+    ) -> tuple[FloatArray, FloatArray, FloatArray | None, FloatArray | None]:
         cls = self.relation_type
-        values = cls.from_params(batch.params, batch.covariances, batch.derivatives)
-        tl = self._sampled()
-        for i, t in enumerate(batch.times):
-            tl.append(float(t), values[i])
-        self._received = batch.through
-        return len(batch)
+        tt = as_times(batch.times, f"{what}: batch.times")
+        if tt.ndim != 1:
+            raise ShapeError(f"{what}: batch.times must have shape (N,); got {tt.shape}")
+        n = len(tt)
+        for f, arr, trailing in (
+            ("params", batch.params, cls.param_shape),
+            ("covariances", batch.covariances, (cls.dof, cls.dof)),
+            ("derivatives", batch.derivatives, (cls.dof,)),
+        ):
+            if arr is None and f != "params":
+                continue
+            shape = np.shape(arr)  # type: ignore[arg-type]
+            if tuple(shape) != (n, *trailing):
+                raise ShapeError(
+                    f"{what}: batch.{f} must have shape {(n, *trailing)} ({n} samples of "
+                    f"{cls.__name__}); got {tuple(shape)}"
+                )
+        try:
+            values = cls.from_params(batch.params, batch.covariances, batch.derivatives)
+        except InvalidRelationshipError as exc:
+            raise type(exc)(f"{what}: the batch holds invalid values: {exc}") from None
+        if self._sampled().interpolation == "hermite" and not values._has_rate:
+            raise InvalidRelationshipError(
+                f"{what}: this proxy interpolates with cubic Hermite, which needs each "
+                "sample's rate; the batch has none"
+            )
+        return tt, values._params, values._cov, values._rate
 
 
 class DerivedStateVariable(StateVariable[R]):
@@ -364,6 +506,12 @@ class DerivedStateVariable(StateVariable[R]):
         function: Callable[..., R],
     ) -> None:
         super().__init__(name, relation_type)
+        if not callable(function):
+            raise ArgumentTypeError(
+                f"DerivedStateVariable {name!r}: function must be callable as "
+                f"function(t, *input_values) -> {relation_type.__name__}; got "
+                f"{type(function).__name__}"
+            )
         self._inputs: tuple[StateVariable[Any], ...] = ()
         self.function = function
         self._own_version = 0
@@ -375,6 +523,11 @@ class DerivedStateVariable(StateVariable[R]):
 
     def set_inputs(self, inputs: Sequence[StateVariable[Any]]) -> None:
         """Rebind the inputs; a cycle among derived state variables is refused."""
+        if isinstance(inputs, StateVariable | str) or not isinstance(inputs, Sequence):
+            raise ArgumentTypeError(
+                f"DerivedStateVariable {self.name!r}: inputs must be a list of state "
+                f"variables; got {type(inputs).__name__}"
+            )
         inputs = tuple(inputs)
         for x in inputs:
             if not isinstance(x, StateVariable):
@@ -395,6 +548,9 @@ class DerivedStateVariable(StateVariable[R]):
         raise WriteAccessError(
             f"DerivedStateVariable {self.name!r} is computed from its inputs; it takes no updates"
         )
+
+    def update_many(self, times: Any, values: R) -> None:
+        self.update(0.0, values)
 
     def claim_writer(self, estimator: str) -> Writer[R]:
         raise WriteAccessError(f"DerivedStateVariable {self.name!r} is computed; no writer")
@@ -431,6 +587,8 @@ class DerivedStateVariable(StateVariable[R]):
         return None  # computed by its function, not interpolated
 
     def _query(self, tt: FloatArray) -> tuple[Relationship, BoolArray]:
+        if tt.size == 0:
+            return empty_value(self.relation_type, tt.shape), np.zeros(tt.shape, dtype=bool)
         values = []
         predicted = np.zeros(tt.shape, dtype=bool)
         for x in self._inputs:
@@ -439,12 +597,24 @@ class DerivedStateVariable(StateVariable[R]):
             predicted |= p
         out = self.function(tt, *values)
         if type(out) is not self.relation_type:
-            raise InvalidRelationshipError(
+            raise CallbackError(
                 f"DerivedStateVariable {self.name!r}: function returned {type(out).__name__}, "
                 f"expected {self.relation_type.__name__}"
             )
         if out.shape != tt.shape:
-            out = out.broadcast_to(tt.shape)
+            try:
+                out = out.broadcast_to(tt.shape)
+            except (ValueError, InvalidRelationshipError):
+                raise CallbackError(
+                    f"DerivedStateVariable {self.name!r}: function returned batch shape "
+                    f"{out.shape} for times of shape {tt.shape}"
+                ) from None
+        if out._known and not (np.all(np.isfinite(out._params))
+                               and (out._cov is None or np.all(np.isfinite(out._cov)))):
+            raise CallbackError(
+                f"DerivedStateVariable {self.name!r}: function returned a known value with NaN "
+                "or inf; return finite numbers, or the type's .unknown() for no information"
+            )
         return out, predicted
 
     def __repr__(self) -> str:

@@ -17,12 +17,15 @@ Sampled timelines add a third: a *prediction* timeline answers times after the l
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import (
+    ArgumentTypeError,
+    InvalidArgumentError,
     InvalidRelationshipError,
     InvalidTimeError,
     TimelineBackwardError,
@@ -39,23 +42,101 @@ def is_relationship_type(x: Any) -> bool:
     return isinstance(x, type) and issubclass(x, Relationship)
 
 
+_KIND = "a time must be a number of seconds (float) or an array of them"
+
+
 def as_times(t: Any, what: str) -> FloatArray:
-    """Validate query or sample times: float64, finite."""
+    """Validate query or sample times: float64 seconds, finite; a new read-only array.
+
+    Refused with :class:`~gsv.errors.ArgumentTypeError`: bools (``t=True`` is not 1 s),
+    ``numpy.datetime64`` / ``timedelta64`` (no epoch or scale; convert with :mod:`gsv.time`),
+    complex numbers, ``None`` and arrays of other objects. A string raises
+    :class:`~gsv.errors.InvalidTimeError` (convert ISO-8601 with ``gsv.time.from_iso``). A
+    zero-length array is a valid batch of no times.
+    """
     if isinstance(t, str | bytes):
         raise InvalidTimeError(
-            f"{what}: a time must be a number of seconds (float) or an array of them; got a "
-            "string (convert ISO-8601 with gsv.time.from_iso)"
+            f"{what}: {_KIND}; got a string (convert ISO-8601 with gsv.time.from_iso)"
         )
-    try:
-        arr = np.asarray(t, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InvalidTimeError(
-            f"{what}: a time must be a number of seconds (float) or an array of them; "
-            f"got {type(t).__name__}"
-        ) from None
-    if not np.all(np.isfinite(arr)):
+    if isinstance(t, float | int) and not isinstance(t, bool):  # the common scalar case
+        out = np.array(t, dtype=np.float64)
+    else:
+        src = t if isinstance(t, np.ndarray | np.generic) else None
+        if src is None:
+            try:
+                src = np.asarray(t)
+            except (TypeError, ValueError):
+                raise ArgumentTypeError(f"{what}: {_KIND}; got {type(t).__name__}") from None
+        kind = src.dtype.kind
+        if kind == "b":
+            raise ArgumentTypeError(
+                f"{what}: {_KIND}; got a bool (True is not a time; pass seconds as a float)"
+            )
+        if kind in "mM":
+            raise ArgumentTypeError(
+                f"{what}: {_KIND}; got numpy {src.dtype} (a datetime has no clock or epoch "
+                "here: convert it to seconds on the graph's clock, e.g. with "
+                "gsv.time.from_iso or gsv.time.from_astropy)"
+            )
+        if kind not in "iuf":
+            if kind == "c":
+                got = "a complex number"
+            elif kind in "OSUV":
+                got = f"{type(t).__name__} of {src.dtype} (not numbers)"
+            else:
+                got = f"{type(t).__name__} of dtype {src.dtype}"
+            raise ArgumentTypeError(f"{what}: {_KIND}; got {got}")
+        out = np.array(src, dtype=np.float64)
+    if out.ndim == 0:
+        if not np.isfinite(float(out)):
+            raise InvalidTimeError(f"{what}: times must be finite; got {float(out)!r}")
+    elif not np.all(np.isfinite(out)):
         raise InvalidTimeError(f"{what}: times must be finite; got NaN or inf")
-    return arr
+    out.flags.writeable = False
+    return out
+
+
+def check_extrapolation(extrapolation: Any, name: str) -> Extrapolation:
+    if not isinstance(extrapolation, str) or extrapolation not in ("raise", "hold"):
+        raise InvalidArgumentError(
+            f"{name}: extrapolation must be 'raise' or 'hold'; got {extrapolation!r}"
+        )
+    return "raise" if extrapolation == "raise" else "hold"
+
+
+def check_name(name: Any, what: str) -> str:
+    if not isinstance(name, str):
+        raise ArgumentTypeError(f"{what}: name must be a string; got {type(name).__name__}")
+    return name
+
+
+def frozen(a: FloatArray) -> FloatArray:
+    """A read-only copy of ``a`` (arrays taken from callers are copied at the boundary)."""
+    out = np.array(a, dtype=np.float64, copy=True)
+    out.flags.writeable = False
+    return out
+
+
+def check_number(x: Any, what: str, *, positive: bool = False, allow_zero: bool = True) -> float:
+    """A finite real number (numpy numbers welcome, bools refused)."""
+    if isinstance(x, bool | np.bool_) or not isinstance(x, int | float | np.integer | np.floating):
+        raise ArgumentTypeError(f"{what} must be a real number; got {type(x).__name__} {x!r}")
+    f = float(x)
+    if not np.isfinite(f):
+        raise InvalidArgumentError(f"{what} must be finite; got {f!r}")
+    if positive and not (f > 0 or (allow_zero and f == 0)):
+        raise InvalidArgumentError(
+            f"{what} must be {'>= 0' if allow_zero else 'positive'}; got {f!r}"
+        )
+    return f
+
+
+def empty_value(cls: type[Relationship], shape: tuple[int, ...]) -> Relationship:
+    """The answer to a query at no times: a value of batch shape ``shape`` (size 0)."""
+    return cls._new(
+        np.zeros(shape + cls.param_shape), np.zeros(shape + (cls.dof, cls.dof)), True,
+        np.zeros(shape + (cls.dof,)),
+    )
 
 
 class Timeline(ABC):
@@ -76,11 +157,9 @@ class Timeline(ABC):
             raise InvalidRelationshipError(
                 f"{name}: relation_type must be a Relationship subclass; got {relation_type!r}"
             )
-        if extrapolation not in ("raise", "hold"):
-            raise ValueError(f"extrapolation must be 'raise' or 'hold'; got {extrapolation!r}")
         self.relation_type = relation_type
-        self.name = name
-        self.extrapolation = extrapolation
+        self.name = check_name(name, "timeline")
+        self.extrapolation = check_extrapolation(extrapolation, name)
         self._version = 0
 
     # ------------------------------------------------------------------ to provide
@@ -121,26 +200,39 @@ class Timeline(ABC):
 
     def _query(self, tt: FloatArray) -> tuple[Relationship, BoolArray]:
         """Value and predicted mask at validated times, applying the extrapolation policy."""
-        lo, hi = self.coverage
+        if tt.size == 0:
+            return empty_value(self.relation_type, tt.shape), np.zeros(tt.shape, dtype=bool)
+        return self._policy(tt, self.coverage, self._inside)
+
+    def _policy(
+        self,
+        tt: FloatArray,
+        span: tuple[float, float],
+        inside: Callable[[FloatArray], Relationship],
+    ) -> tuple[Relationship, BoolArray]:
+        """Answer ``tt`` from ``inside`` over ``span``, applying the extrapolation policy."""
+        lo, hi = span
         if tt.ndim == 0 and lo <= float(tt) <= hi:  # the common scalar case, without reductions
-            return self._inside(tt), _FALSE
+            return inside(tt), _FALSE
         before = tt < lo
         after = tt > hi
         none = np.zeros(tt.shape, dtype=bool)
         if not (np.any(before) or np.any(after)):
-            return self._inside(tt), none
+            return inside(tt), none
         if self.extrapolation == "raise":
-            self._raise_range(tt, before, after)
+            self._raise_range(tt, before, after, span)
         clipped = np.clip(tt, lo, hi)
-        value = self._inside(clipped)
+        value = inside(clipped)
         if value._rate is not None:
             rate = np.array(value._rate)
             rate[before | after] = 0.0
             value = type(value)._new(value._params, value._cov, value._known, rate)
         return value, none
 
-    def _raise_range(self, tt: FloatArray, before: BoolArray, after: BoolArray) -> None:
-        lo, hi = self.coverage
+    def _raise_range(
+        self, tt: FloatArray, before: BoolArray, after: BoolArray, span: tuple[float, float]
+    ) -> None:
+        lo, hi = span
         if np.any(before):
             out = np.array(tt[before])
             out.flags.writeable = False
@@ -172,14 +264,27 @@ class WindowedTimeline(Timeline):
     _span: tuple[float, float]
 
     def _set_window(self, start: float, end: float) -> None:
-        s, e = float(start), float(end)
-        if np.isnan(s) or np.isnan(e) or not s <= e:
-            raise ValueError(f"{self.name}: coverage window must have start <= end; got [{s}, {e}]")
+        s = _bound(start, f"{self.name}: start")
+        e = _bound(end, f"{self.name}: end")
+        if not s <= e:
+            raise InvalidArgumentError(
+                f"{self.name}: coverage window must have start <= end; got [{s}, {e}]"
+            )
         self._span = (s, e)
 
     @property
     def coverage(self) -> tuple[float, float]:
         return self._span
+
+
+def _bound(x: Any, what: str) -> float:
+    """A window bound: a real number, possibly infinite (not NaN, not a bool)."""
+    if isinstance(x, bool | np.bool_) or not isinstance(x, int | float | np.integer | np.floating):
+        raise ArgumentTypeError(f"{what} must be a number of seconds; got {type(x).__name__}")
+    f = float(x)
+    if np.isnan(f):
+        raise InvalidArgumentError(f"{what} must be a number of seconds; got NaN")
+    return f
 
 
 def _fmt(t: FloatArray) -> str:
