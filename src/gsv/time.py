@@ -23,7 +23,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import InvalidTimeError
+from .errors import ArgumentTypeError, InvalidArgumentError, InvalidTimeError
+from .timelines._timeline import as_times
 
 __all__ = ["J2000_JD", "from_astropy", "from_iso", "to_astropy", "to_iso"]
 
@@ -89,10 +90,18 @@ def from_iso(s: str | Any) -> float | NDArray[np.float64]:
 
 def to_iso(et: Any, digits: int = 6) -> str | NDArray[np.str_]:
     """UTC ISO-8601 strings (``...Z``) from TDB seconds past J2000 (scalar or array)."""
+    if isinstance(digits, bool) or not isinstance(digits, int | np.integer):
+        raise ArgumentTypeError(
+            f"to_iso: digits must be an integer (decimals of the seconds); got "
+            f"{type(digits).__name__} {digits!r}"
+        )
+    if not 0 <= int(digits) <= 9:
+        raise InvalidArgumentError(
+            f"to_iso: digits must be in [0, 9] (decimals of the seconds); got {digits}"
+        )
+    digits = int(digits)
     erfa = _erfa()
-    e = np.asarray(et, dtype=np.float64)
-    if not np.all(np.isfinite(e)):
-        raise InvalidTimeError("to_iso: times must be finite")
+    e = as_times(et, "to_iso")
     b1 = np.full(e.shape, J2000_JD)
     b2 = e / _DAY
     # TDB -> TT needs TDB-TT, evaluated (to well under a ns) at TT ~ TDB
@@ -118,6 +127,10 @@ def to_iso(et: Any, digits: int = 6) -> str | NDArray[np.str_]:
 
 def from_astropy(time: Any) -> float | NDArray[np.float64]:
     """TDB seconds past J2000 from an ``astropy.time.Time`` (any scale)."""
+    if not all(hasattr(time, a) for a in ("tdb", "jd1", "jd2")):
+        raise ArgumentTypeError(
+            f"from_astropy takes an astropy.time.Time; got {type(time).__name__}"
+        )
     tdb = time.tdb
     et = ((tdb.jd1 - J2000_JD) + tdb.jd2) * _DAY
     return float(et) if np.ndim(et) == 0 else np.asarray(et, dtype=np.float64)
@@ -127,5 +140,5 @@ def to_astropy(et: Any) -> Any:
     """An ``astropy.time.Time`` in the TDB scale from TDB seconds past J2000."""
     from astropy.time import Time
 
-    e = np.asarray(et, dtype=np.float64)
+    e = as_times(et, "to_astropy")
     return Time(np.full(e.shape, J2000_JD), e / _DAY, format="jd", scale="tdb")

@@ -33,6 +33,7 @@ import numpy as np
 from ..errors import (
     ArgumentTypeError,
     CallbackError,
+    GSVError,
     InvalidArgumentError,
     InvalidRelationshipError,
     InvalidTimeError,
@@ -531,7 +532,7 @@ class DerivedStateVariable(StateVariable[R]):
         inputs = tuple(inputs)
         for x in inputs:
             if not isinstance(x, StateVariable):
-                raise InvalidRelationshipError(
+                raise ArgumentTypeError(
                     f"DerivedStateVariable {self.name!r}: inputs must be state variables; got "
                     f"{type(x).__name__}"
                 )
@@ -595,7 +596,15 @@ class DerivedStateVariable(StateVariable[R]):
             v, p = x._query(tt)
             values.append(v)
             predicted |= p
-        out = self.function(tt, *values)
+        try:
+            out = self.function(tt, *values)
+        except GSVError:
+            raise
+        except Exception as exc:
+            raise CallbackError(
+                f"DerivedStateVariable {self.name!r}: its function raised "
+                f"{type(exc).__name__}: {exc}"
+            ) from exc
         if type(out) is not self.relation_type:
             raise CallbackError(
                 f"DerivedStateVariable {self.name!r}: function returned {type(out).__name__}, "
