@@ -37,6 +37,7 @@ published snapshot can see is never written again, so a reader never sees a half
 
 from __future__ import annotations
 
+import math
 import sys
 from typing import Any, Literal, NamedTuple
 
@@ -332,10 +333,16 @@ class SampledTimeline(Timeline):
         """Drop what fell out of the window (advance ``lo``), then publish one new snapshot."""
         dropped = snap.dropped
         if self.window is not None and hi > lo:
-            cutoff = store.times[hi - 1] - self.window
-            if store.times[lo] < cutoff:  # else nothing to drop: O(1)
-                k = int(np.searchsorted(store.times[lo:hi], cutoff, side="left"))
-                dropped = max(dropped, int(np.max(store.seqs[lo : lo + k])))
+            times = store.times
+            cutoff = times[hi - 1] - self.window
+            if times[lo] < cutoff:  # else nothing to drop: O(1)
+                if times[lo + 1] >= cutoff:  # the steady state: one sample out, one in
+                    k = 1
+                else:
+                    k = int(np.searchsorted(times[lo:hi], cutoff, side="left"))
+                seqs = store.seqs
+                last = int(seqs[lo + k - 1]) if ordered else int(np.max(seqs[lo : lo + k]))
+                dropped = max(dropped, last)
                 lo += k
         self._snap = _Snapshot(store, lo, hi, counter, dropped, ordered, snap.version + 1)
 
@@ -356,11 +363,11 @@ class SampledTimeline(Timeline):
             new.rate[:n] = old.rate[lo:hi]
         new.seqs[:n] = old.seqs[lo:hi]
         iv = old.iv
-        if iv is not None:
+        if iv is not None:  # keep what readers computed: flags first, then the data they flag
             data = np.empty((cap, *iv[0].shape[1:]))
             filled = np.zeros(cap, dtype=bool)
-            data[:n] = iv[0][lo:hi]
             filled[: max(n - 1, 0)] = iv[1][lo : max(hi - 1, lo)]
+            data[:n] = iv[0][lo:hi]
             new.iv = (data, filled)
         return new, 0, n
 
@@ -403,9 +410,13 @@ class SampledTimeline(Timeline):
         return self._snap.counter
 
     def _check_sample(self, t: Any, value: Relationship) -> float:
-        tt = as_times(t, f"{self.name}.update")
-        if tt.ndim != 0:
-            raise InvalidTimeError(f"{self.name}.update takes one time; got shape {tt.shape}")
+        if type(t) is float and math.isfinite(t):  # the hot path
+            tf = t
+        else:
+            tt = as_times(t, f"{self.name}.update")
+            if tt.ndim != 0:
+                raise InvalidTimeError(f"{self.name}.update takes one time; got shape {tt.shape}")
+            tf = float(tt)
         rt = self.relation_type
         if type(value) is not rt:
             raise InvalidRelationshipError(
@@ -423,7 +434,7 @@ class SampledTimeline(Timeline):
                 "give the value a rate (e.g. Transform.from_components(..., velocity=..., "
                 "angular_velocity=...))"
             )
-        return float(tt)
+        return tf
 
     # ------------------------------------------------------------------ reading
     def __len__(self) -> int:
