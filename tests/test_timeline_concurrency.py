@@ -8,6 +8,7 @@ an interval's interpolation data is computed) and show the other thread's answer
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import threading
 
@@ -77,14 +78,13 @@ def test_readers_and_one_writer_stress(window, fast_switching):
         rng = np.random.default_rng(seed)
         local = []
         try:
-            for _ in range(150):  # bounded
+            for _ in range(300):  # bounded
                 lo, hi = sv.coverage
                 t = rng.uniform(lo, hi, size=int(rng.integers(1, 4)))
                 t = t if rng.random() < 0.5 else t[:1].reshape(())
-                try:
+                # the window may move on past t: refused then, never answered wrongly
+                with contextlib.suppress(gsv.TimelineBackwardError):
                     local.append((t, sv.at(t)))
-                except gsv.TimelineBackwardError:
-                    pass  # the window moved on past t: refused, never answered wrongly
         except BaseException as exc:  # pragma: no cover - reported below
             errors.append(exc)
         answers.extend(local)

@@ -582,3 +582,60 @@ def test_conic_next_to_its_epoch(conic, dt):
     assert np.all(np.isfinite(v.translation))
     assert np.max(np.abs(v.translation - (r0 + v0 * t_eff))) <= 1e-9 + acc * t_eff**2
     assert np.max(np.abs(v.velocity - v0)) <= 1e-12 + 2 * acc * abs(t_eff)
+
+
+# ---------------------------------------------------------------------- scale
+
+
+def test_a_window_keeps_memory_flat_and_drops_in_order():
+    sv = gsv.StateVariable("w", gsv.Offset, window=10.0)
+    caps = []
+    for k in range(5000):
+        sv.update(k * 0.1, gsv.Offset(k * 0.1, 0.01))
+        caps.append(sv.timeline._snap.store.capacity)
+    assert len(sv) == 101 and sv.coverage == pytest.approx((489.9, 499.9))
+    assert max(caps[1000:]) <= 2 * 101 + 16  # arrays do not grow with the history
+    q = np.linspace(*sv.coverage, 41)
+    assert np.allclose(sv.at(q).value, q)
+
+
+def test_update_many_takes_no_spare_capacity():
+    sv = gsv.StateVariable("m", gsv.Transform)
+    n = 1000
+    sv.update_many(np.arange(float(n)), gsv.Transform.from_components(
+        np.zeros((n, 3)), covariance=np.broadcast_to(np.eye(6), (n, 6, 6))))
+    store = sv.timeline._snap.store
+    assert store.capacity == n
+    per_sample = (store.times.nbytes + store.params.nbytes + store.cov.nbytes
+                  + store.seqs.nbytes) / n
+    assert per_sample == 432  # what docs/timelines.md says
+
+
+def test_a_query_computes_interpolation_data_only_for_its_intervals(monkeypatch):
+    sv = gsv.StateVariable("big", gsv.Transform)
+    n = 50_000
+    t = np.arange(float(n))
+    sv.update_many(t, gsv.Transform.from_components(
+        np.zeros((n, 3)), Rotation.from_rotvec(np.outer(t * 1e-3, [0, 0, 1]))))
+    seen = []
+    original = gsv.Transform.interval_data.__func__
+
+    def counting(cls, a, b):
+        seen.append(a.shape[:-2])
+        return original(cls, a, b)
+
+    monkeypatch.setattr(gsv.Transform, "interval_data", classmethod(counting))
+    v = sv.at(1234.5)
+    assert seen == [()]  # one interval, not 50 000
+    assert np.isclose(v.rotation.as_rotvec()[2], 1.2345)
+    sv.at(1234.25)
+    assert len(seen) == 1  # cached
+    sv.at(np.array([10.5, 10.75, 20.5]))
+    assert seen[1] == (2,)  # once per distinct interval
+
+
+def test_chebyshev_position_scale_must_be_finite():
+    with pytest.raises(gsv.InvalidArgumentError, match="finite"):
+        ChebyshevTimeline(gsv.Transform, 0.0, 1.0, np.zeros((1, 2, 3)), position_scale=np.nan)
+    ok = ChebyshevTimeline(gsv.Transform, 0.0, 1.0, np.ones((1, 1, 3)), position_scale=1e3)
+    assert np.allclose(ok.at(0.5).translation, 1e3)

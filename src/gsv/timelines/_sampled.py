@@ -72,6 +72,7 @@ _INTERPOLATIONS = ("linear", "hold", "hermite")
 #: With the GIL, a reader's writes to it are ordered; on free-threaded CPython it is bypassed
 #: (each query computes what it needs) so that no reader depends on another's writes.
 _CACHE_INTERVALS = bool(getattr(sys, "_is_gil_enabled", lambda: True)())
+_PAGE = 1024  # intervals per cache page
 
 
 def check_interpolation(interpolation: Any, relation_type: type[Relationship], name: str) -> str:
@@ -102,8 +103,9 @@ class _Store:
         self.cov: FloatArray | None = np.zeros((cap, d, d)) if cov else None
         self.rate: FloatArray | None = np.zeros((cap, d)) if rate else None
         self.seqs = np.zeros(cap, dtype=np.int64)
-        # interval cache, (data, filled) published together; readers fill it lazily
-        self.iv: tuple[FloatArray, BoolArray] | None = None
+        # interval cache of single-time queries: page -> (data, filled), filled in lazily by
+        # readers (data first, then the flag), pages made on first use
+        self.iv: dict[int, tuple[FloatArray, BoolArray]] = {}
 
     @property
     def capacity(self) -> int:
@@ -362,14 +364,7 @@ class SampledTimeline(Timeline):
         if old.rate is not None and new.rate is not None:
             new.rate[:n] = old.rate[lo:hi]
         new.seqs[:n] = old.seqs[lo:hi]
-        iv = old.iv
-        if iv is not None:  # keep what readers computed: flags first, then the data they flag
-            data = np.empty((cap, *iv[0].shape[1:]))
-            filled = np.zeros(cap, dtype=bool)
-            filled[: max(n - 1, 0)] = iv[1][lo : max(hi - 1, lo)]
-            data[:n] = iv[0][lo:hi]
-            new.iv = (data, filled)
-        return new, 0, n
+        return new, 0, n  # the interval cache starts afresh (readers refill what they use)
 
     def replication_batch(
         self, since: int, *, allow_lost: bool = False
@@ -590,47 +585,33 @@ class SampledTimeline(Timeline):
 
     def _interval_data(self, snap: _Snapshot, i: IntArray) -> FloatArray | None:
         """Interpolation data of intervals ``i`` (relative to the snapshot's live samples),
-        computed for the queried intervals only and cached in the snapshot's store."""
+        computed for the queried intervals only: for one time, cached in pages of the snapshot's
+        store; for an array of times, computed once per distinct interval (vectorized)."""
         if not self._has_iv:
             return None
         cls = self.relation_type
         store = snap.store
         j = snap.lo + i
         p = store.params
-        cache = store.iv if _CACHE_INTERVALS else None
-        if j.ndim == 0:
-            jj = int(j)
-            if cache is not None and cache[1][jj]:
-                hit: FloatArray = cache[0][jj]
-                return hit
-            fresh = cls.interval_data(p[jj], p[jj + 1])
-            if fresh is None or not _CACHE_INTERVALS:
-                return fresh
-            if cache is None:
-                cache = (np.empty((store.capacity, *fresh.shape)),
-                         np.zeros(store.capacity, dtype=bool))
-                store.iv = cache
-            cache[0][jj] = fresh  # data first, then the flag that says it is there
-            cache[1][jj] = True
-            return fresh
-        need = np.unique(j) if cache is None else np.unique(j[~cache[1][j]])
-        if len(need):
+        if j.ndim != 0:
+            need, pos = np.unique(j, return_inverse=True)
             fresh = cls.interval_data(p[need], p[need + 1])
-            if fresh is None:
-                return None
-            if not _CACHE_INTERVALS:
-                pos = np.searchsorted(need, j)
-                out_direct: FloatArray = fresh[pos]
-                return out_direct
-            if cache is None:
-                cache = (np.empty((store.capacity, *fresh.shape[1:])),
-                         np.zeros(store.capacity, dtype=bool))
-                store.iv = cache
-            cache[0][need] = fresh
-            cache[1][need] = True
-        assert cache is not None
-        out: FloatArray = cache[0][j]
-        return out
+            return None if fresh is None else fresh[pos.reshape(j.shape)]
+        jj = int(j)
+        page, off = divmod(jj, _PAGE)
+        entry = store.iv.get(page) if _CACHE_INTERVALS else None
+        if entry is not None and entry[1][off]:
+            hit: FloatArray = entry[0][off]
+            return hit
+        one = cls.interval_data(p[jj], p[jj + 1])
+        if one is None or not _CACHE_INTERVALS:
+            return one
+        if entry is None:
+            made = (np.empty((_PAGE, *one.shape)), np.zeros(_PAGE, dtype=bool))
+            entry = store.iv.setdefault(page, made)  # atomic: one page wins, all use it
+        entry[0][off] = one  # data first, then the flag that says it is there
+        entry[1][off] = True
+        return one
 
 
 def _ro(a: FloatArray) -> FloatArray:
