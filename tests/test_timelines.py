@@ -626,12 +626,13 @@ def test_a_query_computes_interpolation_data_only_for_its_intervals(monkeypatch)
 
     monkeypatch.setattr(gsv.Transform, "interval_data", classmethod(counting))
     v = sv.at(1234.5)
-    assert seen == [()]  # one interval, not 50 000
+    assert seen == [(1024,)]  # one page of intervals, not 50 000
     assert np.isclose(v.rotation.as_rotvec()[2], 1.2345)
     sv.at(1234.25)
+    sv.at(1100.5)  # same page
     assert len(seen) == 1  # cached
-    sv.at(np.array([10.5, 10.75, 20.5]))
-    assert seen[1] == (2,)  # once per distinct interval
+    sv.at(np.array([10.5, 10.75, 20.5, 1300.5, 3000.5]))  # pages 0, 1 (cached) and 2
+    assert seen[1:] == [(1024,), (1024,)]
 
 
 def test_chebyshev_position_scale_must_be_finite():

@@ -585,33 +585,70 @@ class SampledTimeline(Timeline):
 
     def _interval_data(self, snap: _Snapshot, i: IntArray) -> FloatArray | None:
         """Interpolation data of intervals ``i`` (relative to the snapshot's live samples),
-        computed for the queried intervals only: for one time, cached in pages of the snapshot's
-        store; for an array of times, computed once per distinct interval (vectorized)."""
+        computed for the queried intervals only, and cached in pages of 1024 intervals of the
+        snapshot's store: a miss computes the page's missing intervals in one vectorized call
+        (a loop over the pages a query touches, never over its times)."""
         if not self._has_iv:
             return None
         cls = self.relation_type
         store = snap.store
         j = snap.lo + i
         p = store.params
-        if j.ndim != 0:
+        if not _CACHE_INTERVALS:
             need, pos = np.unique(j, return_inverse=True)
             fresh = cls.interval_data(p[need], p[need + 1])
             return None if fresh is None else fresh[pos.reshape(j.shape)]
-        jj = int(j)
-        page, off = divmod(jj, _PAGE)
-        entry = store.iv.get(page) if _CACHE_INTERVALS else None
-        if entry is not None and entry[1][off]:
+        if j.ndim == 0:
+            jj = int(j)
+            page, off = divmod(jj, _PAGE)
+            entry = store.iv.get(page)
+            if entry is None or not entry[1][off]:
+                entry = self._fill_page(snap, page, entry)
+                if entry is None:
+                    return None
             hit: FloatArray = entry[0][off]
             return hit
-        one = cls.interval_data(p[jj], p[jj + 1])
-        if one is None or not _CACHE_INTERVALS:
+        pages = np.unique(j // _PAGE)
+        entries = []
+        for page in pages.tolist():  # the pages this query touches
+            entry = store.iv.get(page)
+            if entry is not None:
+                first = page * _PAGE
+                inside = j[(j >= first) & (j < first + _PAGE)] - first
+                if not np.all(entry[1][inside]):
+                    entry = None
+            if entry is None:
+                entry = self._fill_page(snap, page, store.iv.get(page))
+                if entry is None:
+                    return None
+            entries.append(entry[0])
+        if len(entries) == 1:
+            one: FloatArray = entries[0][j - int(pages[0]) * _PAGE]
             return one
+        which = np.searchsorted(pages, j // _PAGE)
+        out: FloatArray = np.stack(entries)[which, j % _PAGE]
+        return out
+
+    def _fill_page(
+        self, snap: _Snapshot, page: int, entry: tuple[FloatArray, BoolArray] | None
+    ) -> tuple[FloatArray, BoolArray] | None:
+        """Compute the intervals of cache ``page`` that this snapshot has and the page lacks."""
+        store = snap.store
+        first = page * _PAGE
+        k = np.arange(max(first, snap.lo), min(first + _PAGE, snap.hi - 1))
+        if entry is not None:
+            k = k[~entry[1][k - first]]
+            if len(k) == 0:  # another reader filled it meanwhile
+                return entry
+        fresh = self.relation_type.interval_data(store.params[k], store.params[k + 1])
+        if fresh is None:
+            return None
         if entry is None:
-            made = (np.empty((_PAGE, *one.shape)), np.zeros(_PAGE, dtype=bool))
+            made = (np.empty((_PAGE, *fresh.shape[1:])), np.zeros(_PAGE, dtype=bool))
             entry = store.iv.setdefault(page, made)  # atomic: one page wins, all use it
-        entry[0][off] = one  # data first, then the flag that says it is there
-        entry[1][off] = True
-        return one
+        entry[0][k - first] = fresh  # data first, then the flags that say it is there
+        entry[1][k - first] = True
+        return entry
 
 
 def _ro(a: FloatArray) -> FloatArray:
