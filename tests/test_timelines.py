@@ -631,8 +631,8 @@ def test_a_query_computes_interpolation_data_only_for_its_intervals(monkeypatch)
     sv.at(1234.25)
     sv.at(1100.5)  # same page
     assert len(seen) == 1  # cached
-    sv.at(np.array([10.5, 10.75, 20.5, 1300.5, 3000.5]))  # pages 0, 1 (cached) and 2
-    assert seen[1:] == [(1024,), (1024,)]
+    sv.at(np.array([10.5, 10.75, 20.5, 1300.5, 3000.5, 3000.75]))
+    assert seen[1:] == [(3,)]  # intervals 10, 20 and 3000 once each; 1300 was cached
 
 
 def test_chebyshev_position_scale_must_be_finite():

@@ -586,8 +586,9 @@ class SampledTimeline(Timeline):
     def _interval_data(self, snap: _Snapshot, i: IntArray) -> FloatArray | None:
         """Interpolation data of intervals ``i`` (relative to the snapshot's live samples),
         computed for the queried intervals only, and cached in pages of 1024 intervals of the
-        snapshot's store: a miss computes the page's missing intervals in one vectorized call
-        (a loop over the pages a query touches, never over its times)."""
+        snapshot's store (24 B per cached interval for ``Transform``). A single-time miss fills
+        the page's missing intervals in one vectorized call; an array of times computes the
+        distinct intervals it lacks in one call."""
         if not self._has_iv:
             return None
         cls = self.relation_type
@@ -608,25 +609,41 @@ class SampledTimeline(Timeline):
                     return None
             hit: FloatArray = entry[0][off]
             return hit
-        pages = np.unique(j // _PAGE)
-        entries = []
-        for page in pages.tolist():  # the pages this query touches
+        # an array of times: compute the distinct intervals no page has yet, in one call, and
+        # file them in their pages (a loop over the pages the query touches, never its times)
+        need = np.unique(j)
+        pages, starts = np.unique(need // _PAGE, return_index=True)
+        ends = np.append(starts[1:], len(need))
+        entries: list[tuple[FloatArray, BoolArray] | None] = []
+        missing = []
+        for page, a, b in zip(pages.tolist(), starts.tolist(), ends.tolist(), strict=True):
             entry = store.iv.get(page)
-            if entry is not None:
-                first = page * _PAGE
-                inside = j[(j >= first) & (j < first + _PAGE)] - first
-                if not np.all(entry[1][inside]):
-                    entry = None
-            if entry is None:
-                entry = self._fill_page(snap, page, store.iv.get(page))
+            here = need[a:b]
+            entries.append(entry)
+            missing.append(here if entry is None else here[~entry[1][here - page * _PAGE]])
+        lacking = np.concatenate(missing)
+        if len(lacking):
+            fresh = cls.interval_data(p[lacking], p[lacking + 1])
+            if fresh is None:
+                return None
+            c = 0
+            for n_, (page, miss) in enumerate(zip(pages.tolist(), missing, strict=True)):
+                if len(miss) == 0:
+                    continue
+                entry = entries[n_]
                 if entry is None:
-                    return None
-            entries.append(entry[0])
-        if len(entries) == 1:
-            one: FloatArray = entries[0][j - int(pages[0]) * _PAGE]
+                    made = (np.empty((_PAGE, *fresh.shape[1:])), np.zeros(_PAGE, dtype=bool))
+                    entry = store.iv.setdefault(page, made)
+                    entries[n_] = entry
+                entry[0][miss - page * _PAGE] = fresh[c : c + len(miss)]  # data, then flags
+                entry[1][miss - page * _PAGE] = True
+                c += len(miss)
+        data = [e[0] for e in entries if e is not None]
+        if len(data) == 1:
+            one: FloatArray = data[0][j - int(pages[0]) * _PAGE]
             return one
         which = np.searchsorted(pages, j // _PAGE)
-        out: FloatArray = np.stack(entries)[which, j % _PAGE]
+        out: FloatArray = np.stack(data)[which, j % _PAGE]
         return out
 
     def _fill_page(
