@@ -37,7 +37,8 @@ def wrong(t, value):
     t = np.asarray(t, dtype=float)
     m = value.as_matrix()
     dx = np.abs(m[..., 0, 3] - t)
-    da = np.abs(np.arctan2(m[..., 1, 0], m[..., 0, 0]) - t * W)
+    d = np.arctan2(m[..., 1, 0], m[..., 0, 0]) - t * W
+    da = np.abs((d + np.pi) % (2 * np.pi) - np.pi)
     return float(np.max(np.maximum(dx, da)))
 
 
@@ -230,3 +231,22 @@ def test_replay_first_covariance_while_reading(monkeypatch):
     release.set()
     th.join(WAIT)
     assert np.allclose(sv.at(2.5).covariance, np.eye(6) * 1e-4)
+
+
+def test_without_the_interval_cache_answers_agree(monkeypatch):
+    """Free-threaded builds bypass the readers' interval cache; the answers are the same."""
+    from gsv.timelines import _sampled
+
+    sv = _filled(3000)
+    q = np.random.default_rng(4).uniform(0.0, 1499.5, 200)
+    cached = sv.at(q)
+    one = sv.at(q[0])
+    monkeypatch.setattr(_sampled, "_CACHE_INTERVALS", False)
+    fresh = gsv.StateVariable("replay2", gsv.Transform)
+    fresh.update_many(np.arange(3000) * 0.5, pose(np.arange(3000) * 0.5))
+    assert fresh.timeline._snap.store.iv == {}
+    direct = fresh.at(q)
+    assert fresh.timeline._snap.store.iv == {}  # nothing cached
+    assert np.allclose(direct.params, cached.params, rtol=0, atol=1e-12)
+    assert np.allclose(fresh.at(q[0]).params, one.params, rtol=0, atol=1e-12)
+    assert wrong(q, direct) < 1e-9
