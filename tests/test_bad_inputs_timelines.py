@@ -148,6 +148,8 @@ ROWS = [
         "already has a writer", PermissionError),
     Row("claim with a non-string", lambda w: w.sv.claim_writer(3), gsv.ArgumentTypeError,
         "non-empty string", TE),
+    Row("claim with an empty name", lambda w: w.sv.claim_writer(""), gsv.InvalidArgumentError,
+        "non-empty string", V),
     Row("claim an analytic state variable", lambda w: gsv.StateVariable(
         "k", gsv.Offset, timeline=PolynomialTimeline(gsv.Offset, [1.0], 0.0)).claim_writer("e"),
         gsv.WriteAccessError, "takes no samples", PermissionError),
@@ -198,6 +200,8 @@ ROWS = [
     Row("at ragged list", lambda w: w.sv.at([[1.0], [1.0, 2.0]]), gsv.ArgumentTypeError,
         "list", TE),
     Row("at inf", lambda w: w.sv.at(np.inf), gsv.InvalidTimeError, "finite", V),
+    Row("at an int too large for a float", lambda w: w.sv.at(10**400), gsv.InvalidTimeError,
+        "finite", V),
     Row("at outside coverage", lambda w: w.vsv.at(-1.0), gsv.TimelineBackwardError,
         "before its coverage", V),
     Row("at with no samples", lambda w: _sv().at(1.0), gsv.TimelineForwardError,

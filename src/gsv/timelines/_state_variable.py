@@ -173,10 +173,15 @@ class StateVariable(Generic[R]):
                 f"StateVariable {self.name!r} already has a writer, estimator "
                 f"{self._writer.estimator!r}; a state is estimated by exactly one estimator"
             )
-        if not isinstance(estimator, str) or not estimator:
+        if not isinstance(estimator, str):
             raise ArgumentTypeError(
                 f"StateVariable {self.name!r}.claim_writer: estimator must be a non-empty "
-                f"string naming it; got {estimator!r}"
+                f"string naming it; got {type(estimator).__name__} {estimator!r}"
+            )
+        if not estimator:
+            raise InvalidArgumentError(
+                f"StateVariable {self.name!r}.claim_writer: estimator must be a non-empty "
+                "string naming it; got ''"
             )
         self._sampled()
         token = next(_tokens)

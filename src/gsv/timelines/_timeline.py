@@ -59,7 +59,10 @@ def as_times(t: Any, what: str) -> FloatArray:
             f"{what}: {_KIND}; got a string (convert ISO-8601 with gsv.time.from_iso)"
         )
     if isinstance(t, float | int) and not isinstance(t, bool):  # the common scalar case
-        out = np.array(t, dtype=np.float64)
+        try:
+            out = np.array(t, dtype=np.float64)
+        except OverflowError:
+            raise InvalidTimeError(f"{what}: times must be finite; got {t!r:.40}") from None
     else:
         src = t if isinstance(t, np.ndarray | np.generic) else None
         if src is None:
@@ -117,17 +120,16 @@ def frozen(a: FloatArray) -> FloatArray:
     return out
 
 
-def check_number(x: Any, what: str, *, positive: bool = False, allow_zero: bool = True) -> float:
+def check_number(x: Any, what: str) -> float:
     """A finite real number (numpy numbers welcome, bools refused)."""
     if isinstance(x, bool | np.bool_) or not isinstance(x, int | float | np.integer | np.floating):
         raise ArgumentTypeError(f"{what} must be a real number; got {type(x).__name__} {x!r}")
-    f = float(x)
+    try:
+        f = float(x)
+    except OverflowError:
+        f = float("inf")
     if not np.isfinite(f):
         raise InvalidArgumentError(f"{what} must be finite; got {f!r}")
-    if positive and not (f > 0 or (allow_zero and f == 0)):
-        raise InvalidArgumentError(
-            f"{what} must be {'>= 0' if allow_zero else 'positive'}; got {f!r}"
-        )
     return f
 
 
