@@ -136,8 +136,10 @@ def build(proximity_sigma: float = 0.001, adc_bias: float = 0.0) -> RoverArm:
 
 
 def position_sigma_mm(t: gsv.Transform) -> float:
-    """Root of the translation block's trace, in mm (the 3-D position uncertainty)."""
-    return float(np.sqrt(np.trace(t.covariance[:3, :3]))) * 1e3
+    """The 3-D RMS uncertainty of E's position in D, in mm: the root of the trace of
+    ``position_covariance()``. (Not the covariance's first block, which is rho: the position also
+    moves with the attitude error, by ``t x phi``.)"""
+    return float(np.sqrt(np.trace(t.position_covariance()))) * 1e3
 
 
 def main() -> None:

@@ -167,3 +167,28 @@ def test_demo_output_names_the_choice_and_why():
     # with the second camera's cycle, the corrupted vision edge ranks first
     last_ranking = out.rsplit("edges most likely at fault", 1)[1].splitlines()[1]
     assert "12 cm off" in last_ranking
+
+
+def test_demo_sigma_position_is_the_true_position_sigma():
+    """The demo's "σ position" column is the position of E in D, not the rho block (issue 8:
+    it printed 1.73 mm where the truth is 3.40 mm). Reference: Monte Carlo of the sensor's
+    left perturbation T = Exp(xi) T_mean."""
+    arm = rover_arm.build(proximity_sigma=0.001)
+    direct = arm.frames.derivation("D", "E")
+    assert direct.path == ("D", "E")
+    v = direct.value
+    rng = np.random.default_rng(8)
+    xi = rng.multivariate_normal(np.zeros(6), v.covariance, 200_000)
+    pos = (gsv.Transform.exp(xi) @ v.with_covariance(None)).translation
+    mc = float(np.sqrt(np.trace(np.cov(pos.T)))) * 1e3
+    assert rover_arm.position_sigma_mm(v) == pytest.approx(mc, rel=0.01)
+    assert rover_arm.position_sigma_mm(v) == pytest.approx(3.39, abs=0.01)
+    naive = float(np.sqrt(np.trace(v.covariance[:3, :3]))) * 1e3
+    assert naive == pytest.approx(1.73, abs=0.01)  # what the rho block would have said
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "rover_arm.py")], capture_output=True, text=True,
+        check=True,
+    ).stdout
+    close = out.split("close to the rock", 1)[1]
+    row = next(line for line in close.splitlines() if "'proximity sensor'" in line)
+    assert "3.40" in row and "1.73" not in out

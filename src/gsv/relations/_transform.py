@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..errors import NotOnManifoldError
+from ..errors import BatchShapeError, InvalidArgumentError, NotOnManifoldError
 from . import _se3
 from ._base import Relationship, hermite
 from ._checks import (
@@ -18,6 +18,7 @@ from ._checks import (
     check_finite,
     check_rate,
     check_trailing,
+    fmt_shape,
     readonly,
 )
 
@@ -37,6 +38,10 @@ class Transform(Relationship):
     - The covariance is 6x6 over the tangent vector ``xi = (rho, phi)``, translation first, with a
       *left* perturbation ``T = Exp(xi) @ T_mean``: the perturbation lives in frame A.
       ``@`` propagates it to first order treating its operands as independent; ``inv()`` is exact.
+      Its first 3x3 block is *rho*, **not** the position uncertainty of B in A: read that with
+      ``position_covariance()`` / ``position_std()``, the attitude (``phi``, about A's axes) with
+      ``attitude_covariance()`` / ``attitude_std()``; state them with the constructors'
+      ``position_std=`` / ``attitude_std=`` (or ``position_covariance=`` / ``attitude_covariance=``).
     - Rates (optional): ``velocity`` is d(translation)/dt, the velocity of B's origin relative to
       A, in A's axes; ``angular_velocity`` is B's angular velocity relative to A, in A's axes
       (``dC/dt = hat(w) C``). They are stored as the left tangent rate
@@ -228,9 +233,28 @@ class Transform(Relationship):
         super().__init__(matrix, covariance, derivative)
 
     @classmethod
-    def from_matrix(cls, m: Any, covariance: Any = None) -> Transform:
-        """From (..., 4, 4) homogeneous matrices (validated: orthonormal rotation block)."""
-        return cls(m, covariance)
+    def from_matrix(
+        cls,
+        m: Any,
+        covariance: Any = None,
+        *,
+        position_std: Any = None,
+        attitude_std: Any = None,
+        position_covariance: Any = None,
+        attitude_covariance: Any = None,
+    ) -> Transform:
+        """From (..., 4, 4) homogeneous matrices (validated: orthonormal rotation block).
+
+        The uncertainty is either ``covariance`` (over ``xi = (rho, phi)``) or the pose
+        uncertainty keywords of :meth:`from_components`."""
+        if not _any_pose_uncertainty(position_std, attitude_std, position_covariance,
+                                     attitude_covariance):
+            return cls(m, covariance)
+        _refuse_both(covariance)
+        exact = cls(m)
+        cov = pose_uncertainty_to_xi(exact.translation, exact.shape, position_std, attitude_std,
+                                     position_covariance, attitude_covariance)
+        return cls._new(np.array(exact._params), cov)
 
     @classmethod
     def from_components(
@@ -240,11 +264,33 @@ class Transform(Relationship):
         covariance: Any = None,
         velocity: Any = None,
         angular_velocity: Any = None,
+        *,
+        position_std: Any = None,
+        attitude_std: Any = None,
+        position_covariance: Any = None,
+        attitude_covariance: Any = None,
     ) -> Transform:
         """From a translation (..., 3) and a rotation: a SciPy ``Rotation`` or (..., 4) quaternions
         ``(x, y, z, w)``. ``None`` means no rotation. Quaternions must be unit within 1e-6.
         ``velocity`` and ``angular_velocity`` (..., 3), in A's axes, give the rate; if one is
-        given the other defaults to zero."""
+        given the other defaults to zero.
+
+        The uncertainty is stated one of two ways, never both:
+
+        - ``covariance`` (..., 6, 6) over the tangent vector ``xi = (rho, phi)`` of the left
+          perturbation ``T = Exp(xi) T_mean``. Its first block is *rho*, not the position:
+          the position error is ``rho - t x phi`` (see :meth:`position_covariance`).
+        - the pose uncertainty: ``position_std`` (scalar or (..., 3), metres, per axis of A) or
+          ``position_covariance`` (..., 3, 3), the uncertainty of B's origin in A; and
+          ``attitude_std`` (scalar or (..., 3), radians) or ``attitude_covariance``
+          (..., 3, 3), the rotation error ``phi`` in A's axes (``C = Exp(phi) C_mean``). The
+          two are independent; either may be left out (zero). They are converted exactly to
+          the ``xi`` covariance by ``rho = dt + t x phi``.
+
+        >>> T = Transform.from_components([2.0, 0, 0], position_std=0.01, attitude_std=0.001)
+        >>> bool(np.allclose(T.position_std(), 0.01)), bool(np.allclose(T.attitude_std(), 0.001))
+        (True, True)
+        """
         t = as_float_array(translation, "translation")
         tbatch = check_trailing(t, (3,), "translation")
         check_finite(t, "translation")
@@ -271,7 +317,13 @@ class Transform(Relationship):
         m[..., :3, :3] = c
         m[..., :3, 3] = t
         m[..., 3, 3] = 1.0
-        cov = check_covariance(covariance, 6, batch, "Transform covariance")
+        if _any_pose_uncertainty(position_std, attitude_std, position_covariance,
+                                 attitude_covariance):
+            _refuse_both(covariance)
+            cov = pose_uncertainty_to_xi(np.broadcast_to(t, batch + (3,)), batch, position_std,
+                                         attitude_std, position_covariance, attitude_covariance)
+        else:
+            cov = check_covariance(covariance, 6, batch, "Transform covariance")
         rate = None
         if velocity is not None or angular_velocity is not None:
             v = as_float_array(0.0 if velocity is None else velocity, "velocity")
@@ -301,6 +353,40 @@ class Transform(Relationship):
     def translation(self) -> FloatArray:
         """Translation of B's origin in A, (..., 3)."""
         return self._params[..., :3, 3]
+
+    def position_covariance(self) -> FloatArray:
+        """Covariance of the position of B's origin in A (in A's axes, m²), (..., 3, 3).
+
+        This is **not** the first 3x3 block of :attr:`covariance`: under the left perturbation
+        ``T = Exp(xi) T_mean`` with ``xi = (rho, phi)``, the position is
+        ``t = t_mean + rho - t_mean x phi`` to first order, so its covariance is ``M Σ Mᵀ`` with
+        ``M = [I, -hat(t_mean)]``. NaN where the value is unknown; zero when exactly known."""
+        cov = self.covariance
+        m = np.zeros(self.shape + (3, 6))
+        m[..., :, :3] = np.eye(3)
+        m[..., :, 3:] = -_se3.hat(self.translation)
+        out: FloatArray = m @ cov @ np.swapaxes(m, -1, -2)
+        return readonly(0.5 * (out + np.swapaxes(out, -1, -2)))
+
+    def attitude_covariance(self) -> FloatArray:
+        """Covariance of the attitude error ``phi`` (rad²), (..., 3, 3): the rotation vector of
+        ``C C_meanᵀ``, a small rotation about **A's axes** (the left perturbation's ``phi``
+        block of :attr:`covariance`)."""
+        return readonly(np.array(self.covariance[..., 3:, 3:]))
+
+    def position_std(self) -> FloatArray:
+        """Standard deviation of B's position in A per axis of A (m), (..., 3): the root of the
+        diagonal of :meth:`position_covariance`. ``sqrt(sum(position_std()**2))`` is the 3-D
+        RMS position error."""
+        out: FloatArray = np.sqrt(np.clip(np.diagonal(self.position_covariance(), 0, -2, -1),
+                                          0.0, None))
+        return readonly(out)
+
+    def attitude_std(self) -> FloatArray:
+        """Standard deviation of the attitude error about each of A's axes (rad), (..., 3)."""
+        out: FloatArray = np.sqrt(np.clip(np.diagonal(self.attitude_covariance(), 0, -2, -1),
+                                          0.0, None))
+        return readonly(out)
 
     @property
     def velocity(self) -> FloatArray | None:
@@ -369,6 +455,77 @@ class Transform(Relationship):
             t = np.array2string(self.translation, separator=", ").replace("\n", "")
             q = np.array2string(self.as_quat(), separator=", ").replace("\n", "")
             return f"translation={t}, quat_xyzw={q}"
+
+
+def _any_pose_uncertainty(*args: Any) -> bool:
+    return any(a is not None for a in args)
+
+
+def _refuse_both(covariance: Any) -> None:
+    if covariance is not None:
+        raise InvalidArgumentError(
+            "give the uncertainty either as covariance= (over xi = (rho, phi)) or as "
+            "position_std= / attitude_std= / position_covariance= / attitude_covariance=, "
+            "not both"
+        )
+
+
+def _block(std: Any, cov: Any, batch: tuple[int, ...], what: str, unit: str) -> FloatArray:
+    """A (batch, 3, 3) covariance from ``{what}_std`` (scalar or (..., 3)) or
+    ``{what}_covariance`` (..., 3, 3); zero when neither is given."""
+    if std is not None and cov is not None:
+        raise InvalidArgumentError(
+            f"give {what}_std= or {what}_covariance=, not both"
+        )
+    if cov is not None:
+        c = check_covariance(cov, 3, batch, f"{what}_covariance")
+        return np.zeros(batch + (3, 3)) if c is None else c
+    if std is None:
+        return np.zeros(batch + (3, 3))
+    s = as_float_array(std, f"{what}_std")
+    check_finite(s, f"{what}_std")
+    if s.ndim == 0:
+        s = np.broadcast_to(s, (3,))
+    sbatch = check_trailing(s, (3,), f"{what}_std ({unit}; a scalar or per axis (..., 3))")
+    if broadcast_batch(sbatch, batch, f"{what}_std") != batch:
+        raise BatchShapeError(
+            f"{what}_std: batch shape {fmt_shape(sbatch)} does not match the value's batch "
+            f"shape {fmt_shape(batch)}"
+        )
+    if np.any(s < 0):
+        raise InvalidArgumentError(
+            f"{what}_std must be >= 0 ({unit}); got {float(np.min(s)):.6g}"
+        )
+    var = np.broadcast_to(s**2, batch + (3,))
+    out: FloatArray = var[..., :, None] * np.eye(3)
+    return out
+
+
+def pose_uncertainty_to_xi(
+    t: FloatArray,
+    batch: tuple[int, ...],
+    position_std: Any,
+    attitude_std: Any,
+    position_covariance: Any,
+    attitude_covariance: Any,
+) -> FloatArray | None:
+    """The (rho, phi) covariance of a pose whose position (of B in A) and attitude (phi, about
+    A's axes) errors are independent with the given covariances: ``rho = dt + hat(t) phi``,
+    so ``Σ_xi = N diag(P, Q) Nᵀ`` with ``N = [[I, hat(t)], [0, I]]``. None when all zero."""
+    p = _block(position_std, position_covariance, batch, "position", "m")
+    q = _block(attitude_std, attitude_covariance, batch, "attitude", "rad")
+    h = _se3.hat(np.broadcast_to(t, batch + (3,)))
+    hq = h @ q
+    out = np.zeros(batch + (6, 6))
+    out[..., :3, :3] = p + hq @ np.swapaxes(h, -1, -2)
+    out[..., :3, 3:] = hq
+    out[..., 3:, :3] = np.swapaxes(hq, -1, -2)
+    out[..., 3:, 3:] = q
+    if not np.any(out):
+        return None
+    out = 0.5 * (out + np.swapaxes(out, -1, -2))
+    check_finite(out, "Transform covariance (from the pose uncertainty)")
+    return readonly(out)
 
 
 def _slerp_assemble(

@@ -1,0 +1,158 @@
+"""A pose covariance nobody can misread: position and attitude readers and constructors of
+``Transform``, checked against Monte Carlo samples of the left perturbation T = Exp(xi) T_mean,
+at batch shapes (), (1,) and (3, 2)."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+from helpers import BATCH_SHAPES, random_spd
+from scipy.spatial.transform import Rotation
+
+import gsv
+
+N = 40_000  # samples per batch element: sample covariances to ~1.5 %
+
+
+def _random_pose(rng: np.random.Generator, shape: tuple[int, ...]) -> gsv.Transform:
+    n = int(np.prod(shape)) if shape else 1
+    q = Rotation.random(n, rng=rng).as_quat().reshape((*shape, 4))
+    t = rng.normal(size=(*shape, 3)) * 3.0  # far from A's origin: the attitude term matters
+    cov = random_spd(rng, shape, 6, 1e-3)
+    return gsv.Transform.from_components(t, q, cov)
+
+
+def _samples(rng: np.random.Generator, T: gsv.Transform) -> gsv.Transform:
+    """N draws of Exp(xi) T_mean with xi ~ N(0, Σ): batch (N, *shape)."""
+    chol = np.linalg.cholesky(T.covariance + 1e-30 * np.eye(6))
+    z = rng.normal(size=(N, *T.shape, 6))
+    xi = np.einsum("...ij,...j->...i", chol, z)
+    return gsv.Transform.exp(xi) @ T.with_covariance(None)
+
+
+def _sample_cov(x: np.ndarray) -> np.ndarray:
+    d = x - x.mean(axis=0)
+    return np.einsum("n...i,n...j->...ij", d, d) / (len(x) - 1)
+
+
+def _close(mc: np.ndarray, model: np.ndarray, rel: float = 0.04) -> bool:
+    scale = np.max(np.abs(np.diagonal(model, 0, -2, -1)), axis=-1)[..., None, None]
+    return bool(np.all(np.abs(mc - model) <= rel * scale))
+
+
+@pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
+def test_position_covariance_against_monte_carlo(shape):
+    rng = np.random.default_rng(81)
+    T = _random_pose(rng, shape)
+    s = _samples(rng, T)
+    mc_pos = _sample_cov(s.translation)
+    pc = T.position_covariance()
+    assert pc.shape == (*shape, 3, 3)
+    assert _close(mc_pos, pc)
+    # the test can fail: the rho block is not the position covariance here
+    assert not _close(mc_pos, T.covariance[..., :3, :3])
+    # attitude: phi = Log(C Cmeanᵀ), a rotation about A's axes
+    c = s.as_matrix()[..., :3, :3] @ np.swapaxes(T.as_matrix()[..., :3, :3], -1, -2)
+    phi = Rotation.from_matrix(c.reshape(-1, 3, 3)).as_rotvec().reshape((N, *shape, 3))
+    ac = T.attitude_covariance()
+    assert ac.shape == (*shape, 3, 3)
+    assert _close(_sample_cov(phi), ac)
+    assert np.allclose(T.position_std(), np.sqrt(np.diagonal(pc, 0, -2, -1)))
+    assert np.allclose(T.attitude_std(), np.sqrt(np.diagonal(ac, 0, -2, -1)))
+    assert T.position_std().shape == T.attitude_std().shape == (*shape, 3)
+
+
+@pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
+def test_constructor_states_position_and_attitude(shape):
+    """``position_std`` / ``attitude_std`` mean what they say: samples of the constructed value
+    have those standard deviations, with position and attitude errors uncorrelated."""
+    rng = np.random.default_rng(82)
+    n = int(np.prod(shape)) if shape else 1
+    t = rng.normal(size=(*shape, 3)) * 5.0
+    q = Rotation.random(n, rng=rng).as_quat().reshape((*shape, 4))
+    ps = np.array([0.01, 0.02, 0.03])
+    T = gsv.Transform.from_components(t, q, position_std=ps, attitude_std=0.004)
+    s = _samples(rng, T)
+    pos_err = s.translation - T.translation
+    c = s.as_matrix()[..., :3, :3] @ np.swapaxes(T.as_matrix()[..., :3, :3], -1, -2)
+    phi = Rotation.from_matrix(c.reshape(-1, 3, 3)).as_rotvec().reshape((N, *shape, 3))
+    joint = _sample_cov(np.concatenate([pos_err, phi], axis=-1))
+    stated = np.broadcast_to(np.diag(np.concatenate([ps**2, np.full(3, 0.004**2)])),
+                             (*shape, 6, 6))
+    # per block, relative to that block's own scale
+    assert _close(joint[..., :3, :3], stated[..., :3, :3])
+    assert _close(joint[..., 3:, 3:], stated[..., 3:, 3:])
+    assert np.all(np.abs(joint[..., :3, 3:]) < 0.05 * 0.03 * 0.004)
+    assert np.allclose(T.position_std(), np.broadcast_to(ps, (*shape, 3)), rtol=1e-9)
+    assert np.allclose(T.attitude_std(), 0.004, rtol=1e-9)
+
+
+@pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
+def test_covariance_keywords_round_trip(shape):
+    rng = np.random.default_rng(83)
+    T0 = _random_pose(rng, shape)
+    p = random_spd(rng, shape, 3, 0.01)
+    a = random_spd(rng, shape, 3, 0.001)
+    for build in (
+        lambda **kw: gsv.Transform.from_components(T0.translation, T0.rotation, **kw),
+        lambda **kw: gsv.Transform.from_matrix(T0.as_matrix(), **kw),
+    ):
+        T = build(position_covariance=p, attitude_covariance=a)
+        assert T.shape == shape
+        assert np.allclose(T.position_covariance(), p, atol=1e-15)
+        assert np.allclose(T.attitude_covariance(), a, atol=1e-15)
+        # the same value through covariance=: the conversion is the exact inverse of the reader
+        again = gsv.Transform.from_components(T0.translation, T0.rotation, T.covariance)
+        assert np.allclose(again.position_covariance(), p, atol=1e-15)
+        only_att = build(attitude_std=[0.01, 0.0, 0.02])
+        assert np.allclose(only_att.position_covariance(), 0.0, atol=1e-18)
+        assert np.allclose(only_att.attitude_std(), [0.01, 0.0, 0.02])
+
+
+def test_exact_and_unknown_values():
+    T = gsv.Transform.from_components([1.0, 2.0, 3.0])
+    assert np.all(T.position_covariance() == 0) and np.all(T.attitude_std() == 0)
+    assert not gsv.Transform.from_components([1, 2, 3], position_std=0.0).has_covariance
+    u = gsv.Transform.unknown((2,))
+    assert np.all(np.isnan(u.position_covariance())) and np.all(np.isnan(u.attitude_std()))
+
+
+def test_readers_follow_inversion_and_composition():
+    """After inv() the position is A's origin in B: check it against Monte Carlo too."""
+    rng = np.random.default_rng(84)
+    T = gsv.Transform.from_components([4.0, -1.0, 2.0], Rotation.random(rng=rng),
+                                      position_std=0.02, attitude_std=0.01)
+    inv = T.inv()
+    s = _samples(rng, T)
+    origin_a_in_b = s.inv().translation
+    assert _close(_sample_cov(origin_a_in_b), inv.position_covariance())
+
+
+def test_the_readers_are_read_only():
+    T = gsv.Transform.from_components([1.0, 0, 0], position_std=0.1)
+    for arr in (T.position_covariance(), T.attitude_covariance(), T.position_std(),
+                T.attitude_std()):
+        with pytest.raises(ValueError):
+            arr[...] = 0.0
+
+
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        ({"covariance": np.eye(6), "position_std": 0.1}, "not both"),
+        ({"position_std": 0.1, "position_covariance": np.eye(3)}, "not both"),
+        ({"attitude_std": 0.1, "attitude_covariance": np.eye(3)}, "not both"),
+        ({"position_std": -0.1}, ">= 0"),
+        ({"position_std": [0.1, 0.2]}, "(..., 3)"),
+        ({"attitude_covariance": np.eye(6)}, "(..., 3, 3)"),
+        ({"attitude_covariance": -np.eye(3)}, "positive semi-definite"),
+        ({"position_std": np.nan}, "nan"),
+        ({"position_std": "big"}, "array of numbers"),
+    ],
+)
+def test_refusals(kwargs, match):
+    with pytest.raises(gsv.GSVError, match=r"(?i)" + re.escape(match)) as info:
+        gsv.Transform.from_components([1.0, 0.0, 0.0], **kwargs)
+    assert isinstance(info.value, ValueError)
