@@ -204,3 +204,114 @@ def test_foreign_operands_not_implemented():
     with pytest.raises(TypeError):
         gsv.Transform.identity() @ gsv.Offset(1.0)
     assert gsv.Transform.identity().__matmul__(3) is NotImplemented
+
+
+# ---------------------------------------------------------------------- per-type domain defaults
+SCALAR_STD_TYPES = [gsv.Offset, gsv.Link, gsv.Traversability]
+
+
+@pytest.mark.parametrize("cls", SCALAR_STD_TYPES, ids=lambda c: c.__name__)
+@pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
+def test_std_and_variance_keywords_agree(cls, shape):
+    rng = np.random.default_rng(11)
+    x = rng.uniform(1.0, 5.0, size=shape)
+    s = rng.uniform(0.1, 2.0, size=shape)
+    by_std = cls(x, std=s)
+    by_var = cls(x, variance=s**2)
+    assert by_std.shape == shape
+    assert np.allclose(by_std.covariance, by_var.covariance, rtol=1e-14, atol=0)
+    assert np.allclose(cls(x, s**2).covariance, by_var.covariance, rtol=0, atol=0)  # positional
+    assert not cls(x).has_covariance
+    with pytest.raises(gsv.InvalidArgumentError, match="not both"):
+        cls(x, variance=s**2, std=s)
+    with pytest.raises(gsv.CovarianceError, match=">= 0"):
+        cls(x, std=-s - 1.0)
+
+
+@pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
+def test_gain_uncertainty_is_named_as_log(shape):
+    rng = np.random.default_rng(12)
+    g = rng.uniform(0.1, 10.0, size=shape)
+    sd = rng.uniform(0.1, 2.0, size=shape)
+    a = gsv.Gain(g, db_std=sd)
+    b = gsv.Gain(g, log_variance=(sd * np.log(10) / 10) ** 2)
+    c = gsv.Gain.from_db(10 * np.log10(g), sd)
+    assert np.allclose(a.db_std, sd) and np.allclose(b.db_std, sd) and np.allclose(c.db_std, sd)
+    assert np.allclose(c.linear, g)
+    for kw in ({"variance": 0.1}, {"std": 0.1}, {"log_variance": 0.1, "db_std": 0.1}):
+        with pytest.raises(gsv.InvalidArgumentError):
+            gsv.Gain(g, **kw)
+
+
+def _value_of(cls, rng, shape):
+    if cls is gsv.Traversability:
+        return gsv.Traversability(rng.uniform(0.0, 9.0, size=shape), rng.uniform(0.1, 1, shape))
+    return make(cls, rng, shape)
+
+
+@pytest.mark.parametrize("cls", [*ALL_TYPES, gsv.Traversability], ids=lambda c: c.__name__)
+@pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
+def test_default_utility_per_type(cls, shape):
+    """Link: the data rate; Traversability: minus the cost; the others: minus the covariance
+    trace. Always per time (the batch shape), and -inf where unknown."""
+    rng = np.random.default_rng(13)
+    v = _value_of(cls, rng, shape)
+    u = cls.default_utility(v)
+    assert np.shape(u) == shape
+    if cls is gsv.Link:
+        expected = v.rate
+    elif cls is gsv.Traversability:
+        expected = -v.cost
+    else:
+        expected = -np.trace(v.covariance, axis1=-2, axis2=-1)
+    assert np.allclose(u, expected, rtol=1e-15, atol=0)
+    assert np.all(cls.default_utility(cls.unknown(shape)) == -np.inf)
+    assert isinstance(cls.default_utility_doc, str) and cls.default_utility_doc
+
+
+def test_link_prefers_the_fast_relay_over_an_exact_slow_direct_link():
+    direct = gsv.Link(8e3, symmetric=True)
+    relay = gsv.Link(1e6, symmetric=True) @ gsv.Link(2e6, symmetric=True)
+    assert gsv.Link.default_utility(relay) > gsv.Link.default_utility(direct)
+    cheap = gsv.Traversability(3.0) @ gsv.Traversability(4.0)
+    assert gsv.Traversability.default_utility(cheap) > gsv.Traversability.default_utility(
+        gsv.Traversability(9.0)
+    )
+
+
+def test_default_interpolation_per_type():
+    assert gsv.Link.default_interpolation == "hold"
+    for cls in (gsv.Transform, gsv.Offset, gsv.Gain, gsv.Traversability, gsv.Relationship):
+        assert cls.default_interpolation == "linear"
+
+
+@pytest.mark.parametrize("cls", [*ALL_TYPES, gsv.Traversability], ids=lambda c: c.__name__)
+def test_uncertainty_terms_in_the_types_units(cls):
+    rng = np.random.default_rng(14)
+    v = _value_of(cls, rng, ())
+    terms = cls.uncertainty_terms(v.params, v.covariance)
+    assert all(isinstance(q, str) and isinstance(s, float) and isinstance(u, str)
+               for q, s, u in terms)
+    units = {gsv.Transform: ["m", "rad"], gsv.Offset: ["V"], gsv.Gain: ["dB"],
+             gsv.Link: ["bit/s"], gsv.Traversability: [""]}
+    if cls in units:
+        assert [u for _, _, u in terms] == units[cls]
+    if cls is gsv.Transform:
+        assert terms[0][1] == pytest.approx(float(np.sqrt(np.trace(v.position_covariance()))))
+        assert terms[1][1] == pytest.approx(float(np.sqrt(np.trace(v.attitude_covariance()))))
+    elif cls is gsv.Gain:
+        assert terms[0][1] == pytest.approx(float(v.db_std))
+    elif cls.dof == 1:
+        assert terms[0][1] == pytest.approx(float(np.sqrt(v.covariance[0, 0])))
+    else:
+        assert len(terms) == cls.dof
+    exact = cls.identity()
+    assert all(s == 0.0 for _, s, _ in cls.uncertainty_terms(exact.params, exact.covariance))
+
+
+def test_offset_time_derivative_is_named_derivative():
+    o = gsv.Offset([1.0, 2.0], 0.1, derivative=[0.5, -0.5])
+    assert o.derivative.shape == (2, 1)
+    assert np.allclose(o.derivative[..., 0], [0.5, -0.5])
+    assert not hasattr(o, "rate")  # Link.rate is a data rate; Offset has no .rate
+    assert np.allclose((o @ o).derivative[..., 0], [1.0, -1.0])

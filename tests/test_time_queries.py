@@ -106,7 +106,7 @@ def test_offset_rates_compose():
     g.add_edge("ground clock", "spacecraft clock", b)
     v = g.relationship("UTC", "ground clock", t=100.0)
     assert float(v.value) == pytest.approx((1e-3 + 2e-4) - (5e-4 - 1e-4 + 1e-5))
-    assert float(v.rate) == pytest.approx(2e-6 - (-1e-6 + 2e-7))
+    assert float(v.derivative[..., 0]) == pytest.approx(2e-6 - (-1e-6 + 2e-7))
 
 
 def approach():

@@ -214,11 +214,11 @@ def test_hermite_reproduces_a_cubic_exactly():
     df = f.deriv()
     tl = SampledTimeline(gsv.Offset, interpolation="hermite")
     for t in (0.0, 1.5, 4.0):
-        tl.append(t, gsv.Offset(f(t), rate=df(t)))
+        tl.append(t, gsv.Offset(f(t), derivative=df(t)))
     q = np.linspace(0, 4, 17)
     v = tl.at(q)
     assert np.allclose(v.value, f(q), atol=1e-12)
-    assert np.allclose(v.rate, df(q), atol=1e-12)
+    assert np.allclose(v.derivative[..., 0], df(q), atol=1e-12)
 
 
 def test_replace_policy_window_and_many_samples():

@@ -28,9 +28,10 @@ Rates. A value may carry its time derivative as a tangent vector ``derivative`` 
 same chart as the covariance: ``R(t + dt) = perturb(R(t), rate * dt)`` to first order. Because the
 chart's Jacobians are exactly the derivatives of composition and inversion, rates propagate
 exactly through ``@`` and ``.inv()``: ``rate(a @ b) = Ja rate(a) + Jb rate(b)`` and
-``rate(a.inv()) = Ji rate(a)``. A value whose rate is not tracked has ``rate is None``; ``@`` gives
-a rate only when both operands have one. (For ``Transform``, read it as ``velocity`` and
-``angular_velocity``.)
+``rate(a.inv()) = Ji rate(a)``. A value whose rate is not tracked has ``derivative is None``;
+``@`` gives a rate only when both operands have one. ``derivative`` is the one name of the time
+derivative on every type (for ``Transform``, also read as ``velocity`` and ``angular_velocity``;
+``Link.rate`` is a data rate, not a time derivative).
 """
 
 from __future__ import annotations

@@ -6,9 +6,12 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InvalidValueError
+from ..errors import CovarianceError, InvalidArgumentError, InvalidValueError
 from ._checks import FloatArray, as_float_array, check_finite
-from ._scalar import AdditiveScalar
+from ._scalar import AdditiveScalar, scalar_std
+
+#: dB per neper of power: 10 / ln(10); a dB standard deviation is this times ln's.
+DB_PER_LN = 10.0 / np.log(10.0)
 
 
 class Gain(AdditiveScalar):
@@ -21,12 +24,30 @@ class Gain(AdditiveScalar):
     gain can never become negative. ``db`` reads the gain as a power ratio in decibels
     (``10 log10``); beside it, the dB ``Offset`` is the additive view of the same quantity.
 
+    The uncertainty is named for what it is: ``log_variance=`` (the variance of ``ln(gain)``)
+    or ``db_std=`` (the standard deviation in dB), never both; neither means exactly known.
+    ``variance=`` and ``std=`` are refused, since a "variance of a gain" could mean either.
+
     Invariants: gain > 0 and finite, log-variance >= 0; read-only arrays.
     """
 
     __slots__ = ()
 
-    def __init__(self, gain: Any, log_variance: Any = 0.0) -> None:
+    def __init__(
+        self,
+        gain: Any,
+        log_variance: Any = None,
+        *,
+        db_std: Any = None,
+        variance: Any = None,
+        std: Any = None,
+    ) -> None:
+        if variance is not None or std is not None:
+            raise InvalidArgumentError(
+                "a Gain's uncertainty is log-normal: give log_variance= (the variance of "
+                "ln(gain)) or db_std= (dB), not "
+                + ("variance=" if variance is not None else "std=")
+            )
         g = as_float_array(gain, "Gain")
         check_finite(g, "Gain")
         if np.any(g <= 0):
@@ -34,14 +55,35 @@ class Gain(AdditiveScalar):
                 f"a Gain must be > 0 (a linear ratio); got {float(np.min(g)):.6g}; for a loss of "
                 "x dB use Gain.from_db(-x)"
             )
-        self._set_scalar(np.log(g), log_variance, "ln(Gain)", "Gain log_variance")
+        self._init_log(np.log(g), log_variance, db_std)
+
+    def _init_log(self, lg: Any, log_variance: Any, db_std: Any) -> None:
+        if db_std is not None:
+            if log_variance is not None:
+                raise InvalidArgumentError("Gain: give log_variance= or db_std=, not both")
+            s = as_float_array(db_std, "Gain db_std")
+            check_finite(s, "Gain db_std")
+            if np.any(s < 0):
+                raise CovarianceError(f"Gain db_std must be >= 0 dB; got {float(np.min(s)):.6g}")
+            log_variance = (s / DB_PER_LN) ** 2
+        lv = 0.0 if log_variance is None else log_variance
+        self._set_scalar(lg, lv, "ln(Gain)", "Gain log_variance")
 
     @classmethod
     def from_db(cls, db: Any, db_std: Any = 0.0) -> Gain:
         """From a power ratio in dB and its standard deviation in dB."""
         d = as_float_array(db, "gain in dB")
-        s = as_float_array(db_std, "gain std in dB")
-        return cls(10.0 ** (d / 10.0), (s / (10.0 / np.log(10.0))) ** 2)
+        check_finite(d, "gain in dB")
+        obj = object.__new__(cls)
+        obj._init_log(d / DB_PER_LN, None, db_std)
+        return obj
+
+    @classmethod
+    def uncertainty_terms(
+        cls, params: FloatArray, covariance: FloatArray
+    ) -> list[tuple[str, float, str]]:
+        """``[("gain", std in dB, "dB")]``."""
+        return [("gain", float(scalar_std(covariance) * DB_PER_LN), "dB")]
 
     @property
     def linear(self) -> FloatArray:
@@ -52,7 +94,7 @@ class Gain(AdditiveScalar):
     @property
     def db(self) -> FloatArray:
         """The gain as a power ratio in dB, shape (...)."""
-        out: FloatArray = self._params[..., 0] * (10.0 / np.log(10.0))
+        out: FloatArray = self._params[..., 0] * DB_PER_LN
         return out
 
     @property
@@ -63,7 +105,7 @@ class Gain(AdditiveScalar):
     @property
     def db_std(self) -> FloatArray:
         """Standard deviation in dB, shape (...)."""
-        out: FloatArray = np.sqrt(self.log_variance) * (10.0 / np.log(10.0))
+        out: FloatArray = np.sqrt(self.log_variance) * DB_PER_LN
         return out
 
     def _repr_body(self) -> str:

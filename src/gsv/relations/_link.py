@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from ..errors import CovarianceError, InvalidValueError
 from ._base import Relationship
 from ._checks import FloatArray, as_float_array, broadcast_batch, check_finite
+from ._scalar import scalar_std, variance_from
 
 
 class Link(Relationship):
@@ -19,7 +20,12 @@ class Link(Relationship):
     - A one-way link has no inverse: ``.inv()`` is *unknown* (``known == False``) unless the link
       was declared ``symmetric=True``; composing with unknown gives unknown.
     - The identity (a node to itself) has unlimited rate (``inf``) and is symmetric.
-    - The variance is the rate's; at a bottleneck it is the limiting link's (first order).
+    - The variance is the rate's (bit/s)²; at a bottleneck it is the limiting link's (first
+      order). Give it as ``variance=`` or ``std=`` (bit/s), never both.
+    - Domain defaults: a derivation's default utility is its data rate (the fastest route wins,
+      unknown is ``-inf``); a sampled timeline of links *holds* each sample until the next one
+      (a link is up or down, never half up), and ``interpolate_params`` itself holds the earlier
+      sample, so every interpolated value keeps the invariants.
 
     Invariants: rate finite and >= 0 for constructed links; variance >= 0; read-only arrays.
     Parameters are ``(rate, symmetric)``, symmetric being 0.0 or 1.0.
@@ -28,6 +34,50 @@ class Link(Relationship):
     param_shape = (2,)
     dof = 1
     __slots__ = ()
+
+    default_interpolation: ClassVar[str] = "hold"
+    default_utility_doc: ClassVar[str] = "highest data rate (bit/s)"
+
+    @classmethod
+    def default_utility(cls, value: Relationship) -> FloatArray:
+        """The data rate (bit/s) per time; ``-inf`` where unknown."""
+        rate = value._params[..., 0]
+        out: FloatArray = np.where(np.isnan(rate), -np.inf, rate)
+        return out
+
+    @classmethod
+    def uncertainty_terms(
+        cls, params: FloatArray, covariance: FloatArray
+    ) -> list[tuple[str, float, str]]:
+        """``[("rate", std, "bit/s")]``."""
+        return [("rate", scalar_std(covariance), "bit/s")]
+
+    @classmethod
+    def interpolate_params(cls, a: FloatArray, b: FloatArray, s: FloatArray) -> FloatArray:
+        """Hold: the earlier sample ``a`` for ``s < 1``, ``b`` at ``s >= 1``."""
+        w = s.reshape(s.shape + (1,))
+        out: FloatArray = np.where(w >= 1.0, b, a)
+        return out
+
+    @classmethod
+    def interpolation_derivative(
+        cls, a: FloatArray, b: FloatArray, s: FloatArray, dt: FloatArray
+    ) -> FloatArray:
+        """A held value does not change: zero."""
+        return np.zeros(np.broadcast_shapes(a.shape[:-1], b.shape[:-1], s.shape) + (1,))
+
+    @classmethod
+    def hermite_params(
+        cls,
+        a: FloatArray,
+        b: FloatArray,
+        ra: FloatArray,
+        rb: FloatArray,
+        s: FloatArray,
+        dt: FloatArray,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Links do not blend: Hermite interpolation holds too."""
+        return cls.interpolate_params(a, b, s), cls.interpolation_derivative(a, b, s, dt)
 
     @classmethod
     def identity_params(cls) -> FloatArray:
@@ -72,10 +122,12 @@ class Link(Relationship):
             raise InvalidValueError("Link symmetric flag must be 0.0 or 1.0")
         return p
 
-    def __init__(self, rate: Any, variance: Any = 0.0, symmetric: Any = False) -> None:
+    def __init__(
+        self, rate: Any, variance: Any = None, symmetric: Any = False, *, std: Any = None
+    ) -> None:
         r = as_float_array(rate, "Link rate")
         check_finite(r, "Link rate")
-        var = as_float_array(variance, "Link variance")
+        var = as_float_array(variance_from(variance, std, "Link", "bit/s"), "Link variance")
         check_finite(var, "Link variance")
         sym = np.asarray(symmetric, dtype=bool).astype(np.float64)
         batch = broadcast_batch(r.shape, var.shape, "Link rate and variance")

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from ._checks import FloatArray, as_float_array, check_finite, check_rate
-from ._scalar import AdditiveScalar
+from ._scalar import AdditiveScalar, scalar_std, variance_from
 
 
 class Offset(AdditiveScalar):
@@ -16,22 +16,36 @@ class Offset(AdditiveScalar):
     ``@`` adds (``V_A_C = V_A_B @ V_B_C``), ``.inv()`` negates, the identity is 0. The variance is
     a scalar per value (shape ``(...)``); composing independent offsets adds variances.
 
+    The uncertainty is given as ``variance=`` (unit²) or ``std=`` (unit), never both; neither
+    means exactly known. ``derivative=`` (shape ``(...)``) is the time derivative d value/dt,
+    read back as ``.derivative`` (``(..., 1)``, the tangent rate every type has). ``unit`` names
+    the unit in budgets and ``explain()`` (volts; a subclass may say otherwise, e.g.
+    ``class ClockOffset(gsv.Offset): unit = "s"``).
+
     Invariants: value and variance are finite, variance >= 0; arrays are read-only.
     """
 
     __slots__ = ()
 
-    def __init__(self, value: Any, variance: Any = 0.0, rate: Any = None) -> None:
-        batch = self._set_scalar(value, variance, "Offset value", "Offset variance")
-        if rate is not None:
-            r = as_float_array(rate, "Offset rate")
-            check_finite(r, "Offset rate")
-            self._rate = check_rate(r[..., None], 1, batch, "Offset rate")
+    #: The unit of the value, for budgets and explanations.
+    unit: ClassVar[str] = "V"
 
-    @property
-    def rate(self) -> FloatArray | None:
-        """d value / dt, shape (...), or None when not tracked."""
-        return None if self._rate is None else self._rate[..., 0]
+    def __init__(
+        self, value: Any, variance: Any = None, *, std: Any = None, derivative: Any = None
+    ) -> None:
+        var = variance_from(variance, std, "Offset", self.unit)
+        batch = self._set_scalar(value, var, "Offset value", "Offset variance")
+        if derivative is not None:
+            r = as_float_array(derivative, "Offset derivative")
+            check_finite(r, "Offset derivative")
+            self._rate = check_rate(r[..., None], 1, batch, "Offset derivative (shape (...))")
+
+    @classmethod
+    def uncertainty_terms(
+        cls, params: FloatArray, covariance: FloatArray
+    ) -> list[tuple[str, float, str]]:
+        """``[("value", std, unit)]``."""
+        return [("value", scalar_std(covariance), cls.unit)]
 
     @property
     def value(self) -> FloatArray:

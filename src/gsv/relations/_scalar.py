@@ -6,9 +6,34 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import CovarianceError
+from ..errors import CovarianceError, InvalidArgumentError
 from ._base import Relationship
 from ._checks import FloatArray, as_float_array, broadcast_batch, check_finite
+
+
+def scalar_std(covariance: Any) -> float:
+    """The standard deviation of a one-dof value from its (1, 1) covariance (NaN if unknown)."""
+    var = np.asarray(covariance, dtype=np.float64).reshape(-1)[0]
+    return float(np.sqrt(np.clip(var, 0.0, None)))
+
+
+def variance_from(variance: Any, std: Any, what: str, unit: str = "") -> Any:
+    """The variance stated as ``variance=`` or ``std=`` (never both; 0 when neither), validated:
+    finite numbers, ``std >= 0``. The variance's own checks follow in ``_set_scalar``."""
+    if std is None:
+        return 0.0 if variance is None else variance
+    if variance is not None:
+        raise InvalidArgumentError(
+            f"{what}: give variance= or std=, not both (got variance={variance!r}, std={std!r})"
+        )
+    s = as_float_array(std, f"{what} std")
+    check_finite(s, f"{what} std")
+    if np.any(s < 0):
+        raise CovarianceError(
+            f"{what} std must be >= 0{' (' + unit + ')' if unit else ''}; "
+            f"got {float(np.min(s)):.6g}"
+        )
+    return s**2
 
 
 class AdditiveScalar(Relationship):

@@ -41,7 +41,8 @@ class Transform(Relationship):
       Its first 3x3 block is *rho*, **not** the position uncertainty of B in A: read that with
       ``position_covariance()`` / ``position_std()``, the attitude (``phi``, about A's axes) with
       ``attitude_covariance()`` / ``attitude_std()``; state them with the constructors'
-      ``position_std=`` / ``attitude_std=`` (or ``position_covariance=`` / ``attitude_covariance=``).
+      ``position_std=`` / ``attitude_std=`` (or ``position_covariance=`` /
+      ``attitude_covariance=``).
     - Rates (optional): ``velocity`` is d(translation)/dt, the velocity of B's origin relative to
       A, in A's axes; ``angular_velocity`` is B's angular velocity relative to A, in A's axes
       (``dC/dt = hat(w) C``). They are stored as the left tangent rate
@@ -213,6 +214,24 @@ class Transform(Relationship):
         jr = np.swapaxes(_se3.left_jacobian(phi), -1, -2)
         w = np.einsum("...ij,...j->...i", c, np.einsum("...ij,...j->...i", jr, dphi))
         return out, np.concatenate([vel - np.cross(w, pos), w], axis=-1)
+
+    @classmethod
+    def uncertainty_terms(
+        cls, params: FloatArray, covariance: FloatArray
+    ) -> list[tuple[str, float, str]]:
+        """``[("position", σ, "m"), ("attitude", σ, "rad")]``: the 3-D RMS errors, roots of the
+        traces of the position covariance of B in A (not the rho block) and of the attitude
+        (phi) covariance."""
+        c = np.asarray(covariance, dtype=np.float64)
+        m = np.zeros((3, 6))
+        m[:, :3] = np.eye(3)
+        m[:, 3:] = -_se3.hat(np.asarray(params, dtype=np.float64)[:3, 3])
+        pos = float(np.trace(m @ c @ m.T))
+        att = float(np.trace(c[3:, 3:]))
+        return [
+            ("position", float(np.sqrt(np.clip(pos, 0.0, None))), "m"),
+            ("attitude", float(np.sqrt(np.clip(att, 0.0, None))), "rad"),
+        ]
 
     @classmethod
     def check_params(cls, p: FloatArray) -> FloatArray:

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from ..errors import InvalidValueError
+from ._base import Relationship
 from ._checks import FloatArray, as_float_array, check_finite
-from ._scalar import AdditiveScalar
+from ._scalar import AdditiveScalar, scalar_std, variance_from
 
 
 class Traversability(AdditiveScalar):
@@ -16,12 +17,30 @@ class Traversability(AdditiveScalar):
 
     ``@`` adds costs along a route; the identity is 0. Traversability is direction-dependent
     (downhill is not uphill), so there is no general inverse: ``.inv()`` is *unknown*. An
-    impassable move is unknown too, and a route through it is unknown. The variance is the cost's.
+    impassable move is unknown too, and a route through it is unknown. The variance is the cost's,
+    given as ``variance=`` or ``std=`` (never both). A derivation's default utility is minus its
+    cost: the cheapest route wins.
 
     Invariants: cost finite and >= 0, variance >= 0; read-only arrays.
     """
 
     __slots__ = ()
+
+    default_utility_doc: ClassVar[str] = "lowest cost"
+
+    @classmethod
+    def default_utility(cls, value: Relationship) -> FloatArray:
+        """Minus the cost per time; ``-inf`` where unknown (impassable)."""
+        cost = value._params[..., 0]
+        out: FloatArray = np.where(np.isnan(cost), -np.inf, -cost)
+        return out
+
+    @classmethod
+    def uncertainty_terms(
+        cls, params: FloatArray, covariance: FloatArray
+    ) -> list[tuple[str, float, str]]:
+        """``[("cost", std, "")]`` (costs carry the user's own unit)."""
+        return [("cost", scalar_std(covariance), "")]
 
     @classmethod
     def inverse_params(cls, a: FloatArray) -> FloatArray:
@@ -33,11 +52,12 @@ class Traversability(AdditiveScalar):
             raise InvalidValueError(f"a traversal cost must be >= 0; got {float(np.min(p)):.6g}")
         return p
 
-    def __init__(self, cost: Any, variance: Any = 0.0) -> None:
+    def __init__(self, cost: Any, variance: Any = None, *, std: Any = None) -> None:
+        var = variance_from(variance, std, "traversal cost")
         c = as_float_array(cost, "traversal cost")
         check_finite(c, "traversal cost")
         self.check_params(c)
-        self._set_scalar(c, variance, "traversal cost", "traversal cost variance")
+        self._set_scalar(c, var, "traversal cost", "traversal cost variance")
 
     @property
     def cost(self) -> FloatArray:
