@@ -1,39 +1,80 @@
-"""The algebraic laws, for every relationship type and batch shape (), (1,) and (3, 2)."""
+"""The algebraic laws, for every relationship type (Traversability and the user type Pose2D too),
+batch shapes (), (1,) and (3, 2), generic and near-identity samples; interpolated values; checks
+of user types' results; per-type domain defaults."""
 
 from __future__ import annotations
+
+import re
 
 import numpy as np
 import pytest
 from helpers import ALL_TYPES, BATCH_SHAPES, GROUP_TYPES, MAKERS
 from hypothesis import given
 from hypothesis import strategies as st
+from pose2d import Pose2D
 
 import gsv
 from gsv.relations._base import _numeric_jacobian
 
 seeds = st.integers(min_value=0, max_value=2**32 - 1)
+#: Half the examples draw values near the identity (tiny rotations, offsets, log-gains...), where
+#: small-angle series and cancellations live.
+near = st.booleans()
+
+#: Every type: the built-ins, Traversability (no inverse) and the user type Pose2D.
+AXIOM_TYPES = [*ALL_TYPES, gsv.Traversability]
+INVERTIBLE = [c for c in AXIOM_TYPES if c is not gsv.Traversability]
+
+
+def _ids(x):
+    return x.__name__ if isinstance(x, type) else str(x)
+
 
 type_shape = pytest.mark.parametrize(
-    "cls,shape",
-    [(c, s) for c in ALL_TYPES for s in BATCH_SHAPES],
-    ids=lambda x: x.__name__ if isinstance(x, type) else str(x),
+    "cls,shape", [(c, s) for c in AXIOM_TYPES for s in BATCH_SHAPES], ids=_ids
+)
+invertible_shape = pytest.mark.parametrize(
+    "cls,shape", [(c, s) for c in INVERTIBLE for s in BATCH_SHAPES], ids=_ids
 )
 group_shape = pytest.mark.parametrize(
-    "cls,shape",
-    [(c, s) for c in GROUP_TYPES for s in BATCH_SHAPES],
-    ids=lambda x: x.__name__ if isinstance(x, type) else str(x),
+    "cls,shape", [(c, s) for c in GROUP_TYPES for s in BATCH_SHAPES], ids=_ids
 )
 
 
-def make(cls, rng, shape, cov=True):
+def _random_traversability(rng, shape, cov=True):
+    c = rng.uniform(0.0, 9.0, size=shape)
+    return gsv.Traversability(c, rng.uniform(0.01, 1.0, size=shape) if cov else None)
+
+
+def _near_identity(cls, rng, shape, cov=True):
+    """A value within ~1e-6 of the identity (the covariance keeps its ordinary size)."""
+    from helpers import random_transform
+
+    if cls is gsv.Transform:
+        return random_transform(rng, shape, cov=cov, near_identity=True)
+    if cls is gsv.Link:  # the identity's rate is inf: no finite link is near it
+        return MAKERS[cls](rng, shape, cov=cov)
+    base = MAKERS[cls](rng, shape, cov=cov) if cls in MAKERS else _random_traversability(
+        rng, shape, cov)
+    tiny = cls.identity_params() + 1e-6 * rng.normal(size=(*shape, *cls.param_shape))
+    if cls is gsv.Traversability:
+        tiny = np.abs(tiny)
+    return cls.from_params(tiny, base.covariance if cov else None)
+
+
+def make(cls, rng, shape, cov=True, near_identity=False):
+    if near_identity:
+        return _near_identity(cls, rng, shape, cov)
+    if cls is gsv.Traversability:
+        return _random_traversability(rng, shape, cov)
     return MAKERS[cls](rng, shape, cov=cov)
 
 
 @type_shape
-@given(seed=seeds)
-def test_closure(cls, shape, seed):
+@given(seed=seeds, near=near)
+def test_closure(cls, shape, seed, near):
     rng = np.random.default_rng(seed)
-    a, b = make(cls, rng, shape), make(cls, rng, shape)
+    a, b = make(cls, rng, shape, near_identity=near), make(cls, rng, shape, near_identity=near)
     c = a @ b
     assert type(c) is cls
     assert c.shape == shape
@@ -45,10 +86,10 @@ def test_closure(cls, shape, seed):
 
 
 @type_shape
-@given(seed=seeds)
-def test_identity(cls, shape, seed):
+@given(seed=seeds, near=near)
+def test_identity(cls, shape, seed, near):
     rng = np.random.default_rng(seed)
-    a = make(cls, rng, shape)
+    a = make(cls, rng, shape, near_identity=near)
     ident = cls.identity()
     assert (ident @ a).allclose(a, atol=1e-9)
     assert (a @ ident).allclose(a, atol=1e-9)
@@ -57,28 +98,28 @@ def test_identity(cls, shape, seed):
 
 
 @group_shape
-@given(seed=seeds)
-def test_inverse_group(cls, shape, seed):
+@given(seed=seeds, near=near)
+def test_inverse_group(cls, shape, seed, near):
     rng = np.random.default_rng(seed)
-    a = make(cls, rng, shape, cov=False)
+    a = make(cls, rng, shape, cov=False, near_identity=near)
     assert (a @ a.inv()).allclose(cls.identity(shape), atol=1e-10)
     assert (a.inv() @ a).allclose(cls.identity(shape), atol=1e-10)
 
 
-@type_shape
-@given(seed=seeds)
-def test_inverse_laws(cls, shape, seed):
+@invertible_shape
+@given(seed=seeds, near=near)
+def test_inverse_laws(cls, shape, seed, near):
     rng = np.random.default_rng(seed)
-    a, b = make(cls, rng, shape), make(cls, rng, shape)
+    a, b = make(cls, rng, shape, near_identity=near), make(cls, rng, shape, near_identity=near)
     assert a.inv().inv().allclose(a, atol=1e-9)
     assert (a @ b).inv().allclose(b.inv() @ a.inv(), atol=1e-8)
 
 
 @type_shape
-@given(seed=seeds)
-def test_associativity(cls, shape, seed):
+@given(seed=seeds, near=near)
+def test_associativity(cls, shape, seed, near):
     rng = np.random.default_rng(seed)
-    a, b, c = (make(cls, rng, shape) for _ in range(3))
+    a, b, c = (make(cls, rng, shape, near_identity=near) for _ in range(3))
     left = (a @ b) @ c
     right = a @ (b @ c)
     assert np.allclose(left.params, right.params, atol=1e-10)
@@ -86,17 +127,20 @@ def test_associativity(cls, shape, seed):
 
 
 @type_shape
-@given(seed=seeds)
-def test_compose_covariance_against_numeric_jacobian(cls, shape, seed):
+@given(seed=seeds, near=near)
+def test_compose_covariance_against_numeric_jacobian(cls, shape, seed, near):
     """Σ(a@b) = Ja Σa Jaᵀ + Jb Σb Jbᵀ with Ja, Jb from central differences in the type's chart."""
     rng = np.random.default_rng(seed)
-    a, b = make(cls, rng, shape), make(cls, rng, shape)
+    a, b = make(cls, rng, shape, near_identity=near), make(cls, rng, shape, near_identity=near)
     ja = _numeric_jacobian(cls, cls.compose_params, a.params, b.params)
     jb = _numeric_jacobian(cls, lambda x, y: cls.compose_params(y, x), b.params, a.params)
     expected = ja @ a.covariance @ np.swapaxes(ja, -1, -2) + jb @ b.covariance @ np.swapaxes(
         jb, -1, -2
     )
     assert np.allclose((a @ b).covariance, expected, atol=1e-7)
+    if cls not in INVERTIBLE:
+        assert not np.any(a.inv().known)
+        return
     ji = _numeric_jacobian(cls, cls.inverse_params, a.params)
     assert np.allclose(a.inv().covariance, ji @ a.covariance @ np.swapaxes(ji, -1, -2), atol=1e-7)
 
@@ -150,7 +194,7 @@ def test_transform_inverse_jacobian_sign():
 
 
 def test_unknown_propagates():
-    for cls in ALL_TYPES:
+    for cls in AXIOM_TYPES:
         rng = np.random.default_rng(1)
         a = make(cls, rng, (3,))
         u = cls.unknown((3,))
@@ -200,9 +244,13 @@ def test_values_are_immutable():
         o.value[...] = 2.0
 
 
-def test_foreign_operands_not_implemented():
-    with pytest.raises(TypeError):
+def test_foreign_operands():
+    """Another relationship type: InvalidRelationshipError naming both; anything else:
+    NotImplemented, so Python raises its TypeError (the operator protocol)."""
+    with pytest.raises(gsv.InvalidRelationshipError, match="Transform with an Offset"):
         gsv.Transform.identity() @ gsv.Offset(1.0)
+    with pytest.raises(TypeError):
+        gsv.Transform.identity() @ 3
     assert gsv.Transform.identity().__matmul__(3) is NotImplemented
 
 
@@ -315,3 +363,175 @@ def test_offset_time_derivative_is_named_derivative():
     assert np.allclose(o.derivative[..., 0], [0.5, -0.5])
     assert not hasattr(o, "rate")  # Link.rate is a data rate; Offset has no .rate
     assert np.allclose((o @ o).derivative[..., 0], [1.0, -1.0])
+
+
+# ---------------------------------------------------------------------- interpolated values
+def _interp_pair(cls, rng, shape, near_identity):
+    a = make(cls, rng, shape, near_identity=near_identity)
+    b = make(cls, rng, shape, near_identity=near_identity)
+    if cls is gsv.Link:  # mixed flags: one-way and symmetric samples next to each other
+        a = gsv.Link(a.rate, a.variance, symmetric=rng.uniform(size=shape) < 0.5)
+        b = gsv.Link(b.rate, b.variance, symmetric=rng.uniform(size=shape) < 0.5)
+    return a, b
+
+
+def _assert_invariants(cls, params, cov=None, rate=None):
+    """Re-validate through the public constructor (shape, finiteness, the type's check_params,
+    PSD covariance), plus the exact invariants the tolerance of the constructor would hide."""
+    v = cls.from_params(params, cov, rate)
+    if cls is gsv.Transform:
+        c = params[..., :3, :3]
+        assert np.allclose(np.swapaxes(c, -1, -2) @ c, np.eye(3), atol=1e-12)
+        assert np.allclose(np.linalg.norm(v.as_quat(), axis=-1), 1.0, atol=1e-12)
+        assert np.allclose(np.linalg.det(c), 1.0, atol=1e-12)
+    if cls is gsv.Link:
+        assert np.all(np.isin(params[..., 1], (0.0, 1.0)))
+    return v
+
+
+@type_shape
+@given(seed=seeds, near=near)
+def test_interpolated_values_keep_the_types_invariants(cls, shape, seed, near):
+    """interpolate_params, interpolate_interval and hermite_params give valid values of the
+    type for every fraction s in [0, 1] (unit quaternions, Link flags 0 or 1, cost >= 0, PSD
+    covariance), and reproduce the samples at s = 0 and s = 1."""
+    rng = np.random.default_rng(seed)
+    a, b = _interp_pair(cls, rng, shape, near)
+    s = rng.uniform(0.0, 1.0, size=shape)
+    dt = rng.uniform(0.1, 10.0, size=shape)
+    p = cls.interpolate_params(a.params, b.params, s)
+    w = s[..., None, None]
+    cov = (1 - w) * a.covariance + w * b.covariance  # timelines blend covariances linearly
+    v = _assert_invariants(cls, p, cov)
+    assert v.shape == shape
+    data = cls.interval_data(a.params, b.params)
+    p2, rate = cls.interpolate_interval(a.params, b.params, data, s, dt)
+    rate = rate() if callable(rate) else rate
+    _assert_invariants(cls, p2, None, rate)
+    assert np.allclose(p2, p, atol=1e-12)
+    for end, want in ((0.0, a), (1.0, b)):
+        pe = cls.interpolate_params(a.params, b.params, np.full(shape, end))
+        assert np.allclose(pe, want.params, atol=1e-12)
+    ra = rng.normal(size=(*shape, cls.dof))
+    rb = rng.normal(size=(*shape, cls.dof))
+    ph, rh = cls.hermite_params(a.params, b.params, ra, rb, s, dt)
+    _assert_invariants(cls, ph, None, rh)
+
+
+def test_link_interpolation_holds_the_earlier_sample():
+    """The 0.25 symmetric flag of issue 8: a one-way and a symmetric link a quarter apart."""
+    a = gsv.Link(8e3).params
+    b = gsv.Link(1e6, symmetric=True).params
+    s = np.array([0.0, 0.25, 0.999, 1.0])
+    p = gsv.Link.interpolate_params(a, b, s)
+    assert p.tolist() == [[8e3, 0.0]] * 3 + [[1e6, 1.0]]
+    assert np.all(gsv.Link.interpolation_derivative(a, b, s, np.ones(4)) == 0.0)
+
+
+# ---------------------------------------------------------------------- user types checked
+class _WrongShape(Pose2D):
+    __slots__ = ()
+
+    @classmethod
+    def compose_params(cls, a, b):
+        return super().compose_params(a, b)[..., :2]
+
+
+class _NaNCompose(Pose2D):
+    __slots__ = ()
+
+    @classmethod
+    def compose_params(cls, a, b):
+        return super().compose_params(a, b) * np.nan
+
+
+class _InfInverse(Pose2D):
+    __slots__ = ()
+
+    @classmethod
+    def inverse_params(cls, a):
+        return np.full(a.shape, np.inf)
+
+
+class _NaNInverse(Pose2D):
+    __slots__ = ()
+
+    @classmethod
+    def inverse_params(cls, a):
+        return np.full(a.shape, np.nan)  # the type says: no inverse (unknown)
+
+
+class _BadIdentity(Pose2D):
+    __slots__ = ()
+
+    @classmethod
+    def identity_params(cls):
+        return np.zeros(2)
+
+
+class _NaNIdentity(Pose2D):
+    __slots__ = ()
+
+    @classmethod
+    def identity_params(cls):
+        return np.full(3, np.nan)
+
+
+class _TextCompose(Pose2D):
+    __slots__ = ()
+
+    @classmethod
+    def compose_params(cls, a, b):
+        return "oops"
+
+
+class _BadJacobians(Pose2D):
+    __slots__ = ()
+
+    @classmethod
+    def compose_jacobians(cls, a, b):
+        return np.eye(2), np.eye(2)
+
+
+class _Volts(gsv.Offset):
+    """A built-in subclass that changes no core hook stays on the fast path."""
+
+    __slots__ = ()
+    unit = "mV"
+
+
+def test_user_types_are_marked():
+    for cls in (gsv.Transform, gsv.Offset, gsv.Gain, gsv.Link, gsv.Traversability, _Volts):
+        assert cls._user_type is False, cls
+    for cls in (Pose2D, _WrongShape, _NaNCompose, _InfInverse, _BadIdentity, _BadJacobians):
+        assert cls._user_type is True, cls
+
+
+@pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
+@pytest.mark.parametrize(
+    "cls,call,match",
+    [
+        (_WrongShape, lambda a, b: a @ b, "_WrongShape.compose_params() returned shape"),
+        (_NaNCompose, lambda a, b: a @ b, "_NaNCompose.compose_params() returned NaN"),
+        (_TextCompose, lambda a, b: a @ b, "must return an array of numbers"),
+        (_InfInverse, lambda a, b: a.inv(), "_InfInverse.inverse_params() returned inf"),
+        (_BadJacobians, lambda a, b: a @ b, "_BadJacobians.compose_jacobians() returned shape"),
+        (_BadIdentity, lambda a, b: type(a).identity(a.shape), "identity_params() returned shape"),
+        (_NaNIdentity, lambda a, b: type(a).identity(a.shape), "identity must be known"),
+        (_WrongShape, lambda a, b: type(a)._checked_compose(a.params, b.params), "returned shape"),
+    ],
+    ids=lambda x: x.__name__ if isinstance(x, type) else None,
+)
+def test_user_type_results_are_validated(cls, call, match, shape):
+    rng = np.random.default_rng(5)
+    a = cls(rng.normal(size=(*shape, 3)), np.eye(3) * 0.01)
+    b = cls(rng.normal(size=(*shape, 3)))
+    with pytest.raises(gsv.CallbackError, match=re.escape(match)):
+        call(a, b)
+
+
+def test_user_type_nan_inverse_means_unknown():
+    a = _NaNInverse([1.0, 2.0, 0.3], np.eye(3) * 0.01)
+    inv = a.inv()
+    assert not inv.is_known and np.all(np.isnan(inv.covariance))
+    assert not (inv @ a).is_known  # unknown composed with known: unknown, not an error

@@ -36,13 +36,23 @@ derivative on every type (for ``Transform``, also read as ``velocity`` and ``ang
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 
+from ..errors import (
+    ArgumentTypeError,
+    BatchShapeError,
+    CallbackError,
+    InvalidArgumentError,
+    InvalidRelationshipError,
+    NonFiniteError,
+)
 from ._checks import (
     FloatArray,
+    IndexOutOfRangeError,
     as_float_array,
     broadcast_batch,
     check_covariance,
@@ -97,21 +107,119 @@ class Relationship:
     def _has_rate(self) -> bool:
         return self._rate_src is not None
 
+    #: True for a relationship type whose core (identity, compose, inverse or their Jacobians)
+    #: comes from user code, outside gsv: what those hooks return is then validated on every
+    #: public ``@``, ``.inv()`` and ``identity()``, and by the ``_checked_*`` class methods the
+    #: graph layer calls. gsv's own types skip the checks (their hot path stays bare).
+    _user_type: ClassVar[bool] = False
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        hooks = ("identity_params", "compose_params", "inverse_params", "compose_jacobians",
+                 "inverse_jacobian")
+        cls._user_type = any(
+            not _owner(cls, h).__module__.startswith("gsv.") for h in hooks
+        )
+
+    # ------------------------------------------------------------------ checked core
+    @classmethod
+    def _checked_identity(cls) -> FloatArray:
+        """``identity_params()``, validated for user types (shape ``param_shape``, no NaN)."""
+        p = cls.identity_params()
+        if not cls._user_type:
+            return p
+        out = _as_result(cls, "identity_params", p, cls.param_shape)
+        if np.any(np.isnan(out)):
+            raise CallbackError(
+                f"{cls.__name__}.identity_params() returned NaN; the identity must be known"
+            )
+        return out
+
+    @classmethod
+    def _checked_compose(cls, a: FloatArray, b: FloatArray) -> FloatArray:
+        """``compose_params(a, b)``, validated for user types: the broadcast batch shape plus
+        ``param_shape``, and finite wherever both operands are (NaN only where one is unknown)."""
+        p = cls.compose_params(a, b)
+        if not cls._user_type:
+            return p
+        k = len(cls.param_shape)
+        batch = np.broadcast_shapes(a.shape[: a.ndim - k], b.shape[: b.ndim - k])
+        out = _as_result(cls, "compose_params", p, batch + cls.param_shape)
+        bad = _nonfinite_rows(out, k) & _finite_rows(a, k) & _finite_rows(b, k)
+        if np.any(bad):
+            raise CallbackError(
+                f"{cls.__name__}.compose_params() returned NaN or inf for finite operands"
+                f"{_where(bad)}; a composition of known values must be finite"
+            )
+        return out
+
+    @classmethod
+    def _checked_inverse(cls, a: FloatArray) -> FloatArray:
+        """``inverse_params(a)``, validated for user types: ``a``'s shape; NaN means unknown,
+        inf where ``a`` is finite is refused."""
+        p = cls.inverse_params(a)
+        if not cls._user_type:
+            return p
+        k = len(cls.param_shape)
+        out = _as_result(cls, "inverse_params", p, a.shape)
+        bad = np.any(np.isinf(out), axis=tuple(range(out.ndim - k, out.ndim))) & _finite_rows(
+            a, k
+        )
+        if np.any(bad):
+            raise CallbackError(
+                f"{cls.__name__}.inverse_params() returned inf for a finite value{_where(bad)}; "
+                "return NaN where the inverse is unknown"
+            )
+        return out
+
+    @classmethod
+    def _checked_compose_jacobians(
+        cls, a: FloatArray, b: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """``compose_jacobians(a, b)``, validated for user types: each (batch, dof, dof)."""
+        ja, jb = cls.compose_jacobians(a, b)
+        if not cls._user_type:
+            return ja, jb
+        k = len(cls.param_shape)
+        batch = np.broadcast_shapes(a.shape[: a.ndim - k], b.shape[: b.ndim - k])
+        shape = batch + (cls.dof, cls.dof)
+        return (_as_result(cls, "compose_jacobians", ja, shape, broadcast=True),
+                _as_result(cls, "compose_jacobians", jb, shape, broadcast=True))
+
+    @classmethod
+    def _checked_inverse_jacobian(cls, a: FloatArray) -> FloatArray:
+        """``inverse_jacobian(a)``, validated for user types: (batch, dof, dof)."""
+        j = cls.inverse_jacobian(a)
+        if not cls._user_type:
+            return j
+        k = len(cls.param_shape)
+        shape = a.shape[: a.ndim - k] + (cls.dof, cls.dof)
+        return _as_result(cls, "inverse_jacobian", j, shape, broadcast=True)
+
     # ------------------------------------------------------------------ core (subclass supplies)
     @classmethod
     def identity_params(cls) -> FloatArray:
         """Parameters of the identity relationship, shape ``param_shape``."""
-        raise TypeError(f"{cls.__name__} does not define identity_params()")
+        raise ArgumentTypeError(
+            f"{cls.__name__} does not define identity_params(), part of the core every "
+            "relationship type supplies (see gsv.Relationship)"
+        )
 
     @classmethod
     def compose_params(cls, a: FloatArray, b: FloatArray) -> FloatArray:
         """Parameters of ``a @ b``; broadcast over leading batch axes."""
-        raise TypeError(f"{cls.__name__} does not define compose_params()")
+        raise ArgumentTypeError(
+            f"{cls.__name__} does not define compose_params(), part of the core every relationship "
+            "type supplies (see gsv.Relationship)"
+        )
 
     @classmethod
     def inverse_params(cls, a: FloatArray) -> FloatArray:
         """Parameters of ``a.inv()``; NaN where the inverse is unknown."""
-        raise TypeError(f"{cls.__name__} does not define inverse_params()")
+        raise ArgumentTypeError(
+            f"{cls.__name__} does not define inverse_params(), part of the core every relationship "
+            "type supplies (see gsv.Relationship)"
+        )
 
     # ------------------------------------------------------------------ derived (may override)
     @classmethod
@@ -124,7 +232,7 @@ class Relationship:
         """Apply a tangent perturbation ``delta`` (..., dof) to parameters ``p``."""
         size = int(np.prod(cls.param_shape))
         if size != cls.dof:
-            raise TypeError(
+            raise ArgumentTypeError(
                 f"{cls.__name__}: the default chart adds delta to the parameters, which needs "
                 f"prod(param_shape) == dof ({size} != {cls.dof}); define perturb() and difference()"
             )
@@ -228,7 +336,11 @@ class Relationship:
         ``(params, tangent rate)`` at fraction ``s``. The default works in the additive chart."""
         size = int(np.prod(cls.param_shape))
         if size != cls.dof:
-            raise TypeError(f"{cls.__name__} does not define hermite_params()")
+            raise InvalidArgumentError(
+                f"{cls.__name__} does not support Hermite interpolation: it defines no "
+                "hermite_params() and its parameters are not its tangent space "
+                f"(prod(param_shape) = {size} != dof = {cls.dof}); use 'linear' or 'hold'"
+            )
         k = len(cls.param_shape)
         fa = a.reshape(a.shape[: a.ndim - k] + (size,))
         fb = b.reshape(b.shape[: b.ndim - k] + (size,))
@@ -312,14 +424,16 @@ class Relationship:
     @classmethod
     def identity(cls: type[R], shape: tuple[int, ...] = ()) -> R:
         """The identity relationship (exactly known), broadcast to batch ``shape``."""
-        p = np.array(np.broadcast_to(cls.identity_params(), tuple(shape) + cls.param_shape))
+        shp = _check_shape_arg(shape, f"{cls.__name__}.identity")
+        p = np.array(np.broadcast_to(cls._checked_identity(), shp + cls.param_shape))
         return cls._new(p, None)
 
     @classmethod
     def unknown(cls: type[R], shape: tuple[int, ...] = ()) -> R:
         """A relationship about which nothing is known (NaN parameters, ``known == False``)."""
-        p = np.full(tuple(shape) + cls.param_shape, np.nan)
-        c = np.full(tuple(shape) + (cls.dof, cls.dof), np.nan)
+        shp = _check_shape_arg(shape, f"{cls.__name__}.unknown")
+        p = np.full(shp + cls.param_shape, np.nan)
+        c = np.full(shp + (cls.dof, cls.dof), np.nan)
         return cls._new(p, c, known=False)
 
     # ------------------------------------------------------------------ readers
@@ -340,7 +454,9 @@ class Relationship:
 
     def __len__(self) -> int:
         if self.single:
-            raise TypeError(f"a single {type(self).__name__} has no len()")
+            raise ArgumentTypeError(
+                f"a single {type(self).__name__} has no len(); only a batch (shape (n, ...)) has"
+            )
         return self.shape[0]
 
     @property
@@ -388,36 +504,79 @@ class Relationship:
         return type(self)._new(self._params, self._cov, self._known, r)
 
     def __getitem__(self: R, index: Any) -> R:
+        """Index along the batch axes only (integers, slices, boolean or integer arrays)."""
+        name = type(self).__name__
         if self.single:
-            raise TypeError(f"a single {type(self).__name__} cannot be indexed")
-        p = np.array(self._params[index])
-        c = None if self._cov is None else np.array(self._cov[index])
-        r = None if self._rate is None else np.array(self._rate[index])
-        if p.ndim < len(self.param_shape):
-            raise IndexError("index must select along the batch axes only")
+            raise ArgumentTypeError(f"a single {name} cannot be indexed; only a batch can")
+        shape = self.shape
+        try:
+            flat = np.arange(int(np.prod(shape))).reshape(shape)[index]
+        except IndexError as exc:
+            raise IndexOutOfRangeError(
+                f"{name} index {index!r} does not fit the batch shape {fmt_shape(shape)}: {exc}"
+            ) from None
+        except (TypeError, ValueError) as exc:
+            raise ArgumentTypeError(
+                f"{name} index must be integers, slices or arrays along the batch axes "
+                f"{fmt_shape(shape)}; got {index!r}: {exc}"
+            ) from None
+        flat = np.asarray(flat)
+        n = self.dof
+        p = np.array(self._params.reshape((-1, *self.param_shape))[flat])
+        c = None if self._cov is None else np.array(self._cov.reshape(-1, n, n)[flat])
+        r = None if self._rate is None else np.array(self._rate.reshape(-1, n)[flat])
         return type(self)._new(p, c, self._known, r)
 
     @classmethod
-    def stack(cls: type[R], values: list[R]) -> R:
-        """Stack single values (or batches of one shape) along a new leading axis."""
-        if not values:
-            raise ValueError("stack() needs at least one value")
-        for v in values:
-            if type(v) is not cls:
-                raise TypeError(f"stack(): expected {cls.__name__} values, got {type(v).__name__}")
-        p = np.stack([v._params for v in values])
-        if all(v._cov is None for v in values):
-            c = None
-        else:
-            c = np.stack([v.covariance for v in values])
-        rates = [v._rate for v in values]
-        r = None if any(x is None for x in rates) else np.stack(rates)  # type: ignore[arg-type]
-        return cls._new(p, c, all(v._known for v in values), r)
+    def stack(cls: type[R], values: Any) -> R:
+        """Stack values of one type and batch shape along a new leading axis.
+        ``Relationship.stack`` takes the type of the first value."""
+        try:
+            items = list(values)
+        except TypeError:
+            raise ArgumentTypeError(
+                f"stack() needs a list of relationship values; got {type(values).__name__}"
+            ) from None
+        if not items:
+            raise InvalidArgumentError("stack() needs at least one value; got an empty list")
+        kind: type[R] = type(items[0]) if cls is Relationship else cls
+        for i, v in enumerate(items):
+            if not isinstance(v, Relationship):
+                raise ArgumentTypeError(
+                    f"stack(): item {i} is a {type(v).__name__}, not a {kind.__name__}"
+                )
+            if type(v) is not kind:
+                raise InvalidRelationshipError(
+                    f"stack(): expected {kind.__name__} values, item {i} is a "
+                    f"{type(v).__name__}"
+                )
+        shapes = {v.shape for v in items}
+        if len(shapes) > 1:
+            raise BatchShapeError(
+                "stack(): every value must have the same batch shape; got "
+                + ", ".join(sorted(fmt_shape(x) for x in shapes))
+            )
+        p = np.stack([v._params for v in items])
+        covs = None if all(v._cov is None for v in items) else [v.covariance for v in items]
+        c = None if covs is None else np.stack(covs)
+        rates = [v._rate for v in items]
+        r = None if any(x is None for x in rates) else np.stack(rates)
+        out = kind._new(p, c, all(v._known for v in items), r)
+        if not out._known:
+            out = out._mark_unknown(~out.known)
+        return out
 
-    def broadcast_to(self: R, shape: tuple[int, ...]) -> R:
+    def broadcast_to(self: R, shape: Any) -> R:
         """The same value repeated to batch ``shape``."""
-        shape = tuple(shape)
-        p = np.array(np.broadcast_to(self._params, shape + self.param_shape))
+        shape = _check_shape_arg(shape, f"{type(self).__name__}.broadcast_to")
+        try:
+            np.broadcast_shapes(self.shape, shape)
+            p = np.array(np.broadcast_to(self._params, shape + self.param_shape))
+        except ValueError:
+            raise BatchShapeError(
+                f"{type(self).__name__}.broadcast_to: batch shape {fmt_shape(self.shape)} "
+                f"cannot be broadcast to {fmt_shape(shape)}"
+            ) from None
         c = (
             None
             if self._cov is None
@@ -439,17 +598,21 @@ class Relationship:
     # ------------------------------------------------------------------ algebra
     def __matmul__(self: R, other: object) -> R:
         if type(other) is not type(self):
+            if isinstance(other, Relationship):
+                raise InvalidRelationshipError(
+                    f"cannot compose {_a(type(self).__name__)} with {_a(type(other).__name__)}: "
+                    "both operands of @ must be of the same relationship type"
+                )
             return NotImplemented
-        assert isinstance(other, Relationship)
         broadcast_batch(self.shape, other.shape, f"{type(self).__name__} @ {type(other).__name__}")
         cls = type(self)
-        p = cls.compose_params(self._params, other._params)
+        p = cls._checked_compose(self._params, other._params)
         known = self._known and other._known
         cov: FloatArray | None = None
         rate: FloatArray | None = None
         with_rate = self._rate_src is not None and other._rate_src is not None
         if self._cov is not None or other._cov is not None or with_rate:
-            ja, jb = cls.compose_jacobians(self._params, other._params)
+            ja, jb = cls._checked_compose_jacobians(self._params, other._params)
             if self._cov is not None or other._cov is not None:
                 cov = np.zeros(p.shape[: p.ndim - len(cls.param_shape)] + (cls.dof, cls.dof))
                 if self._cov is not None:
@@ -459,6 +622,7 @@ class Relationship:
             if with_rate:
                 assert self._rate is not None and other._rate is not None
                 rate = _mv(ja, self._rate) + _mv(jb, other._rate)
+        _check_finite_result(cls, "@", p, cov, self, other)
         out = cls._new(p, cov, known, rate)
         if not known:
             out = out._mark_unknown(~self.known | ~other.known)
@@ -467,15 +631,16 @@ class Relationship:
     def inv(self: R) -> R:
         """The inverse relationship: ``R_A_B.inv()`` is ``R_B_A``."""
         cls = type(self)
-        p = cls.inverse_params(self._params)
+        p = cls._checked_inverse(self._params)
         cov: FloatArray | None = None
         rate: FloatArray | None = None
         if self._cov is not None or self._rate_src is not None:
-            j = cls.inverse_jacobian(self._params)
+            j = cls._checked_inverse_jacobian(self._params)
             if self._cov is not None:
                 cov = j @ self._cov @ np.swapaxes(j, -1, -2)
             if self._rate is not None:
                 rate = _mv(j, self._rate)
+        _check_finite_result(cls, ".inv()", p, cov, self)
         out = cls._new(p, cov, self._known and not np.any(np.isnan(p)), rate)
         if not out._known:
             out = out._mark_unknown(~out.known)
@@ -563,3 +728,125 @@ def _numeric_jacobian(
     dm = cls.difference(y0e, f(xm, *oe))
     j: FloatArray = np.swapaxes((dp - dm) / (2 * h), -1, -2)
     return j
+
+
+def _a(name: str) -> str:
+    return ("an " if name[:1] in "AEIOU" else "a ") + name
+
+
+def _owner(cls: type, name: str) -> type:
+    """The class of ``cls``'s MRO that defines attribute ``name``."""
+    for k in cls.__mro__:
+        if name in k.__dict__:
+            return k
+    return cls
+
+
+def _as_result(
+    cls: type[Relationship], hook: str, value: Any, shape: tuple[int, ...], broadcast: bool = False
+) -> FloatArray:
+    """A user hook's result as a float64 array of ``shape`` (CallbackError otherwise)."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise CallbackError(
+            f"{cls.__name__}.{hook}() must return an array of numbers; got "
+            f"{type(value).__name__}"
+        ) from None
+    if broadcast and arr.shape != shape:
+        with contextlib.suppress(ValueError):
+            arr = np.broadcast_to(arr, shape)
+    if arr.shape != shape:
+        raise CallbackError(
+            f"{cls.__name__}.{hook}() returned shape {fmt_shape(arr.shape)}; expected "
+            f"{fmt_shape(shape)} (batch shape plus "
+            + (f"param_shape {fmt_shape(cls.param_shape)})" if not broadcast
+               else f"(dof, dof) = ({cls.dof}, {cls.dof}))")
+        )
+    return arr
+
+
+def _finite_rows(x: FloatArray, k: int) -> np.ndarray[Any, np.dtype[np.bool_]]:
+    """Per batch element: True where all of the trailing ``k`` axes are finite."""
+    out: np.ndarray[Any, np.dtype[np.bool_]] = np.all(
+        np.isfinite(x), axis=tuple(range(x.ndim - k, x.ndim))
+    )
+    return out
+
+
+def _nonfinite_rows(x: FloatArray, k: int) -> np.ndarray[Any, np.dtype[np.bool_]]:
+    return ~_finite_rows(x, k)
+
+
+def _where(mask: np.ndarray[Any, np.dtype[np.bool_]]) -> str:
+    if mask.ndim == 0:
+        return ""
+    return f" (first at batch index {tuple(int(i) for i in np.argwhere(mask)[0])})"
+
+
+def _check_finite_result(
+    cls: type[Relationship],
+    op: str,
+    p: FloatArray,
+    cov: FloatArray | None,
+    *operands: Relationship,
+) -> None:
+    """A value is finite, or explicitly unknown, never a known value holding inf or NaN.
+
+    Raise where the result of ``op`` is not finite although every operand is finite there
+    (an overflow, or a user hook returning NaN); NaN parameters from ``.inv()`` mean unknown
+    (the type's own statement) and pass. A bare sum is the fast path."""
+    if np.isfinite(np.sum(p)) and (cov is None or np.isfinite(np.sum(cov))):
+        return
+    k = len(cls.param_shape)
+    batch = p.shape[: p.ndim - k]
+    ok_in = np.ones(batch, dtype=bool)
+    for o in operands:
+        ok_in &= np.broadcast_to(_finite_rows(o._params, k), batch)
+        if o._cov is not None:
+            ok_in &= np.broadcast_to(_finite_rows(o._cov, 2), batch)
+    p_bad = _nonfinite_rows(p, k)
+    if op == ".inv()":
+        p_bad = np.any(np.isinf(p), axis=tuple(range(p.ndim - k, p.ndim)))
+    unknown_out = np.any(np.isnan(p), axis=tuple(range(p.ndim - k, p.ndim)))
+    c_bad = (np.zeros(batch, dtype=bool) if cov is None
+             else _nonfinite_rows(cov, 2) & ~unknown_out)
+    bad = (p_bad | c_bad) & ok_in
+    if not np.any(bad):
+        return
+    names = " @ ".join(type(o).__name__ for o in operands) if op == "@" else (
+        f"{cls.__name__}.inv()")
+    if cls._user_type and np.any(p_bad & ok_in):
+        hook = "compose_params" if op == "@" else "inverse_params"
+        raise CallbackError(
+            f"{cls.__name__}.{hook}() returned a non-finite value for finite operands"
+            f"{_where(bad)}"
+        )
+    what = "parameters" if np.any(p_bad & ok_in) else "covariance"
+    raise NonFiniteError(
+        f"{names} overflowed: the result's {what} are not finite{_where(bad)} although the "
+        "operands are; a known value must be finite (rescale the units, e.g. metres to "
+        "kilometres, or state the relationship as unknown)"
+    )
+
+
+def _check_shape_arg(shape: Any, what: str) -> tuple[int, ...]:
+    """A batch shape argument: a tuple (or one) of non-negative integers."""
+    items = (shape,) if isinstance(shape, int | np.integer) else shape
+    try:
+        out = tuple(items)
+    except TypeError:
+        raise ArgumentTypeError(
+            f"{what}: shape must be a tuple of non-negative integers; got "
+            f"{type(shape).__name__}"
+        ) from None
+    for n in out:
+        if isinstance(n, bool) or not isinstance(n, int | np.integer):
+            raise ArgumentTypeError(
+                f"{what}: shape must be a tuple of non-negative integers; got {shape!r}"
+            )
+        if n < 0:
+            raise InvalidArgumentError(
+                f"{what}: shape must be a tuple of non-negative integers; got {shape!r}"
+            )
+    return tuple(int(n) for n in out)

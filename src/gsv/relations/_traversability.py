@@ -52,6 +52,23 @@ class Traversability(AdditiveScalar):
             raise InvalidValueError(f"a traversal cost must be >= 0; got {float(np.min(p)):.6g}")
         return p
 
+    @classmethod
+    def hermite_params(
+        cls,
+        a: FloatArray,
+        b: FloatArray,
+        ra: FloatArray,
+        rb: FloatArray,
+        s: FloatArray,
+        dt: FloatArray,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Cubic Hermite, floored at zero: the cubic may overshoot below 0 between two costs,
+        and a cost is never negative (its rate is 0 where the floor holds it)."""
+        val, der = super().hermite_params(a, b, ra, rb, s, dt)
+        low = val < 0.0
+        out: FloatArray = np.where(low, 0.0, val)
+        return out, np.where(low, 0.0, der)
+
     def __init__(self, cost: Any, variance: Any = None, *, std: Any = None) -> None:
         var = variance_from(variance, std, "traversal cost")
         c = as_float_array(cost, "traversal cost")
