@@ -113,6 +113,10 @@ class Relationship:
     #: graph layer calls. gsv's own types skip the checks (their hot path stays bare).
     _user_type: ClassVar[bool] = False
 
+    #: Largest finite magnitude of a parameter (``Gain``: ln of the largest float, beyond which
+    #: its linear ratio overflows); results beyond it count as non-finite.
+    _param_bound: ClassVar[float] = np.inf
+
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
         hooks = ("identity_params", "compose_params", "inverse_params", "compose_jacobians",
@@ -543,12 +547,12 @@ class Relationship:
         for i, v in enumerate(items):
             if not isinstance(v, Relationship):
                 raise ArgumentTypeError(
-                    f"stack(): item {i} is a {type(v).__name__}, not a {kind.__name__}"
+                    f"stack(): item {i} is {_a(type(v).__name__)}, not {_a(kind.__name__)}"
                 )
             if type(v) is not kind:
                 raise InvalidRelationshipError(
-                    f"stack(): expected {kind.__name__} values, item {i} is a "
-                    f"{type(v).__name__}"
+                    f"stack(): expected {kind.__name__} values, item {i} is "
+                    f"{_a(type(v).__name__)}"
                 )
         shapes = {v.shape for v in items}
         if len(shapes) > 1:
@@ -606,8 +610,20 @@ class Relationship:
             return NotImplemented
         broadcast_batch(self.shape, other.shape, f"{type(self).__name__} @ {type(other).__name__}")
         cls = type(self)
-        p = cls._checked_compose(self._params, other._params)
+        with np.errstate(over="ignore", invalid="ignore"):
+            p, cov, rate = self._compose_with(other)
+        _check_finite_result(cls, "@", p, cov, self, other)
         known = self._known and other._known
+        out = cls._new(p, cov, known, rate)
+        if not known:
+            out = out._mark_unknown(~self.known | ~other.known)
+        return out
+
+    def _compose_with(
+        self, other: Relationship
+    ) -> tuple[FloatArray, FloatArray | None, FloatArray | None]:
+        cls = type(self)
+        p = cls._checked_compose(self._params, other._params)
         cov: FloatArray | None = None
         rate: FloatArray | None = None
         with_rate = self._rate_src is not None and other._rate_src is not None
@@ -622,24 +638,21 @@ class Relationship:
             if with_rate:
                 assert self._rate is not None and other._rate is not None
                 rate = _mv(ja, self._rate) + _mv(jb, other._rate)
-        _check_finite_result(cls, "@", p, cov, self, other)
-        out = cls._new(p, cov, known, rate)
-        if not known:
-            out = out._mark_unknown(~self.known | ~other.known)
-        return out
+        return p, cov, rate
 
     def inv(self: R) -> R:
         """The inverse relationship: ``R_A_B.inv()`` is ``R_B_A``."""
         cls = type(self)
-        p = cls._checked_inverse(self._params)
         cov: FloatArray | None = None
         rate: FloatArray | None = None
-        if self._cov is not None or self._rate_src is not None:
-            j = cls._checked_inverse_jacobian(self._params)
-            if self._cov is not None:
-                cov = j @ self._cov @ np.swapaxes(j, -1, -2)
-            if self._rate is not None:
-                rate = _mv(j, self._rate)
+        with np.errstate(over="ignore", invalid="ignore"):
+            p = cls._checked_inverse(self._params)
+            if self._cov is not None or self._rate_src is not None:
+                j = cls._checked_inverse_jacobian(self._params)
+                if self._cov is not None:
+                    cov = j @ self._cov @ np.swapaxes(j, -1, -2)
+                if self._rate is not None:
+                    rate = _mv(j, self._rate)
         _check_finite_result(cls, ".inv()", p, cov, self)
         out = cls._new(p, cov, self._known and not np.any(np.isnan(p)), rate)
         if not out._known:
@@ -663,6 +676,11 @@ class Relationship:
 
     def allclose(self, other: Relationship, atol: float = 1e-9, rtol: float = 0.0) -> bool:
         """True when parameters (and covariances) agree within tolerances."""
+        for tol, name in ((atol, "atol"), (rtol, "rtol")):
+            if isinstance(tol, bool) or not isinstance(tol, int | float | np.integer | np.floating):
+                raise ArgumentTypeError(f"allclose(): {name} must be a number; got {tol!r}")
+            if not tol >= 0:
+                raise InvalidArgumentError(f"allclose(): {name} must be >= 0; got {tol!r}")
         if type(other) is not type(self):
             return False
         if not np.allclose(self._params, other._params, atol=atol, rtol=rtol, equal_nan=True):
@@ -731,7 +749,7 @@ def _numeric_jacobian(
 
 
 def _a(name: str) -> str:
-    return ("an " if name[:1] in "AEIOU" else "a ") + name
+    return ("an " if name[:1].upper() in "AEIOU" else "a ") + name
 
 
 def _owner(cls: type, name: str) -> type:
@@ -796,7 +814,12 @@ def _check_finite_result(
     Raise where the result of ``op`` is not finite although every operand is finite there
     (an overflow, or a user hook returning NaN); NaN parameters from ``.inv()`` mean unknown
     (the type's own statement) and pass. A bare sum is the fast path."""
-    if np.isfinite(np.sum(p)) and (cov is None or np.isfinite(np.sum(cov))):
+    bound = cls._param_bound
+    if (
+        np.isfinite(np.sum(p))
+        and (cov is None or np.isfinite(np.sum(cov)))
+        and (bound == np.inf or np.max(np.abs(p), initial=0.0) <= bound)
+    ):
         return
     k = len(cls.param_shape)
     batch = p.shape[: p.ndim - k]
@@ -805,7 +828,10 @@ def _check_finite_result(
         ok_in &= np.broadcast_to(_finite_rows(o._params, k), batch)
         if o._cov is not None:
             ok_in &= np.broadcast_to(_finite_rows(o._cov, 2), batch)
+    axes = tuple(range(p.ndim - k, p.ndim))
     p_bad = _nonfinite_rows(p, k)
+    if bound != np.inf:
+        p_bad = p_bad | np.any(np.abs(p) > bound, axis=axes)
     if op == ".inv()":
         p_bad = np.any(np.isinf(p), axis=tuple(range(p.ndim - k, p.ndim)))
     unknown_out = np.any(np.isnan(p), axis=tuple(range(p.ndim - k, p.ndim)))
@@ -822,9 +848,9 @@ def _check_finite_result(
             f"{cls.__name__}.{hook}() returned a non-finite value for finite operands"
             f"{_where(bad)}"
         )
-    what = "parameters" if np.any(p_bad & ok_in) else "covariance"
+    what = "parameters are" if np.any(p_bad & ok_in) else "covariance is"
     raise NonFiniteError(
-        f"{names} overflowed: the result's {what} are not finite{_where(bad)} although the "
+        f"{names} overflowed: the result's {what} not finite{_where(bad)} although the "
         "operands are; a known value must be finite (rescale the units, e.g. metres to "
         "kilometres, or state the relationship as unknown)"
     )

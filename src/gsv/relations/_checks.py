@@ -31,6 +31,8 @@ def fmt_shape(shape: tuple[int, ...]) -> str:
 
 def as_float_array(x: Any, name: str) -> FloatArray:
     """Convert to a float64 array, with an actionable message when that is impossible."""
+    if isinstance(x, np.ndarray) and x.dtype.kind == "c":
+        raise ShapeError(f"{name} must be an array of real numbers; got a complex array")
     try:
         arr = np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError) as exc:

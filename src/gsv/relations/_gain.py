@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -32,6 +32,9 @@ class Gain(AdditiveScalar):
     """
 
     __slots__ = ()
+
+    #: ln of the largest finite float: beyond it the linear gain overflows (or underflows to 0).
+    _param_bound: ClassVar[float] = float(np.log(np.finfo(np.float64).max))
 
     def __init__(
         self,
@@ -65,8 +68,16 @@ class Gain(AdditiveScalar):
             check_finite(s, "Gain db_std")
             if np.any(s < 0):
                 raise CovarianceError(f"Gain db_std must be >= 0 dB; got {float(np.min(s)):.6g}")
-            log_variance = (s / DB_PER_LN) ** 2
+            with np.errstate(over="ignore"):
+                log_variance = (s / DB_PER_LN) ** 2
+            check_finite(log_variance, "Gain db_std squared (the log-variance)")
         lv = 0.0 if log_variance is None else log_variance
+        lga = np.asarray(lg, dtype=np.float64)
+        if np.any(np.abs(lga) > self._param_bound):
+            raise InvalidValueError(
+                f"a Gain must be a finite ratio > 0: {float(np.max(np.abs(lga)) * DB_PER_LN):.6g} "
+                f"dB is beyond the float range (±{self._param_bound * DB_PER_LN:.0f} dB)"
+            )
         self._set_scalar(lg, lv, "ln(Gain)", "Gain log_variance")
 
     @classmethod

@@ -6,7 +6,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ..errors import CovarianceError, InvalidValueError
+from ..errors import ArgumentTypeError, CovarianceError, InvalidValueError
 from ._base import Relationship
 from ._checks import FloatArray, as_float_array, broadcast_batch, check_finite
 from ._scalar import scalar_std, variance_from
@@ -129,7 +129,14 @@ class Link(Relationship):
         check_finite(r, "Link rate")
         var = as_float_array(variance_from(variance, std, "Link", "bit/s"), "Link variance")
         check_finite(var, "Link variance")
-        sym = np.asarray(symmetric, dtype=bool).astype(np.float64)
+        sym_in = np.asarray(symmetric)
+        if sym_in.dtype.kind not in "biuf" or (
+            sym_in.dtype.kind != "b" and np.any((sym_in != 0) & (sym_in != 1))
+        ):
+            raise ArgumentTypeError(
+                f"Link symmetric must be True or False (or an array of them); got {symmetric!r}"
+            )
+        sym = sym_in.astype(bool).astype(np.float64)
         batch = broadcast_batch(r.shape, var.shape, "Link rate and variance")
         batch = broadcast_batch(batch, sym.shape, "Link rate and symmetric flag")
         if np.any(var < 0):

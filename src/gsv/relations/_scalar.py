@@ -33,7 +33,10 @@ def variance_from(variance: Any, std: Any, what: str, unit: str = "") -> Any:
             f"{what} std must be >= 0{' (' + unit + ')' if unit else ''}; "
             f"got {float(np.min(s)):.6g}"
         )
-    return s**2
+    with np.errstate(over="ignore"):
+        var = s**2
+    check_finite(var, f"{what} std squared (the variance)")
+    return var
 
 
 class AdditiveScalar(Relationship):

@@ -7,7 +7,12 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..errors import BatchShapeError, InvalidArgumentError, NotOnManifoldError
+from ..errors import (
+    BatchShapeError,
+    InvalidArgumentError,
+    InvalidRelationshipError,
+    NotOnManifoldError,
+)
 from . import _se3
 from ._base import Relationship, hermite
 from ._checks import (
@@ -354,6 +359,13 @@ class Transform(Relationship):
             check_trailing(w, (3,), "angular_velocity")
             check_finite(v, "velocity")
             check_finite(w, "angular_velocity")
+            for x, name in ((v, "velocity"), (w, "angular_velocity")):
+                xb = x.shape[:-1]
+                if broadcast_batch(xb, batch, name) != batch:
+                    raise BatchShapeError(
+                        f"{name}: batch shape {fmt_shape(xb)} does not match the value's batch "
+                        f"shape {fmt_shape(batch)}"
+                    )
             eta = np.concatenate(np.broadcast_arrays(v - np.cross(w, t), w), axis=-1)
             rate = check_rate(eta, 6, batch, "Transform rate")
         return cls._new(m, None if cov is None else readonly(cov), True, rate)
@@ -424,7 +436,10 @@ class Transform(Relationship):
         """Position and velocity of B's origin in A, (..., 6), like a SPICE state vector."""
         v = self.velocity
         if v is None:
-            raise ValueError("this Transform does not carry a rate; no velocity to report")
+            raise InvalidRelationshipError(
+                "this Transform does not carry a rate, so it has no velocity to report; build it "
+                "with velocity= (from_components) or read it from a timeline that tracks rates"
+            )
         return np.concatenate([self.translation, v], axis=-1)
 
     @property
@@ -453,6 +468,7 @@ class Transform(Relationship):
         """Map points given in B into A: ``p_A = R p_B + t``; (..., 3) broadcast with the batch."""
         p = as_float_array(points, "points")
         check_trailing(p, (3,), "points")
+        check_finite(p, "points")
         broadcast_batch(self.shape, p.shape[:-1], "Transform.apply")
         out: FloatArray = (
             np.einsum("...ij,...j->...i", self._params[..., :3, :3], p) + self._params[..., :3, 3]
@@ -463,6 +479,7 @@ class Transform(Relationship):
         """Express free vectors (directions, velocities) given in B in A: ``v_A = R v_B``."""
         v = as_float_array(vectors, "vectors")
         check_trailing(v, (3,), "vectors")
+        check_finite(v, "vectors")
         broadcast_batch(self.shape, v.shape[:-1], "Transform.rotate")
         out: FloatArray = np.einsum("...ij,...j->...i", self._params[..., :3, :3], v)
         return out
@@ -515,7 +532,9 @@ def _block(std: Any, cov: Any, batch: tuple[int, ...], what: str, unit: str) -> 
         raise InvalidArgumentError(
             f"{what}_std must be >= 0 ({unit}); got {float(np.min(s)):.6g}"
         )
-    var = np.broadcast_to(s**2, batch + (3,))
+    with np.errstate(over="ignore"):
+        var = np.broadcast_to(s**2, batch + (3,))
+    check_finite(var, f"{what}_std squared (the variance)")
     out: FloatArray = var[..., :, None] * np.eye(3)
     return out
 
@@ -534,9 +553,10 @@ def pose_uncertainty_to_xi(
     p = _block(position_std, position_covariance, batch, "position", "m")
     q = _block(attitude_std, attitude_covariance, batch, "attitude", "rad")
     h = _se3.hat(np.broadcast_to(t, batch + (3,)))
-    hq = h @ q
     out = np.zeros(batch + (6, 6))
-    out[..., :3, :3] = p + hq @ np.swapaxes(h, -1, -2)
+    with np.errstate(over="ignore", invalid="ignore"):
+        hq = h @ q
+        out[..., :3, :3] = p + hq @ np.swapaxes(h, -1, -2)
     out[..., :3, 3:] = hq
     out[..., 3:, :3] = np.swapaxes(hq, -1, -2)
     out[..., 3:, 3:] = q

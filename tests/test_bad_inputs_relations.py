@@ -1,0 +1,196 @@
+"""The bad-input catalogue, relations part: relationship values, their algebra and the covariance
+conversions (see ``catalogue.py``). Every row raises a specific gsv error that is also the
+builtin a Python programmer expects, with a message saying what was expected and what was given.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from catalogue import Row, check, rows_params
+from scipy.spatial.transform import Rotation
+
+import gsv
+from gsv import covariance as conv
+
+T = gsv.Transform.from_components
+I6 = np.eye(6)
+
+
+def _batch(n: int = 2) -> gsv.Transform:
+    return T(np.zeros((n, 3)))
+
+
+ROWS: list[Row] = [
+    # ---------------------------------------------------------------- Transform constructors
+    Row("translation wrong shape", lambda w: T([1.0, 2.0]), gsv.ShapeError,
+        "expected shape (..., 3), got (2,)", ValueError),
+    Row("translation strings", lambda w: T(["a", "b", "c"]), gsv.ShapeError,
+        "must be an array of numbers", ValueError),
+    Row("translation NaN", lambda w: T([np.nan, 0.0, 0.0]), gsv.NonFiniteError,
+        "contains NaN or inf", ValueError),
+    Row("quaternion not unit", lambda w: T([0, 0, 0], [0, 0, 0, 2.0]), gsv.NotOnManifoldError,
+        "not unit", ValueError),
+    Row("quaternion zero", lambda w: T([0, 0, 0], [0, 0, 0, 0.0]), gsv.NotOnManifoldError,
+        "not unit", ValueError),
+    Row("quaternion wrong shape", lambda w: T([0, 0, 0], [0, 0, 1.0]), gsv.ShapeError,
+        "expected shape (..., 4)", ValueError),
+    Row("rotation of another kind", lambda w: T([0, 0, 0], {"yaw": 1.0}), gsv.ShapeError,
+        "must be an array of numbers; got dict", ValueError),
+    Row("translation and rotation batches", lambda w: T(np.zeros((2, 3)), Rotation.random(3)),
+        gsv.BatchShapeError, "do not broadcast", ValueError),
+    Row("covariance wrong shape", lambda w: T([0, 0, 0], covariance=np.eye(5)), gsv.ShapeError,
+        "expected shape (..., 6, 6), got (5, 5)", ValueError),
+    Row("covariance not PSD", lambda w: T([0, 0, 0], covariance=-I6), gsv.CovarianceError,
+        "not positive semi-definite", ValueError),
+    Row("covariance not symmetric", lambda w: T([0, 0, 0], covariance=I6 + np.triu(I6 + 1, 1)),
+        gsv.CovarianceError, "not symmetric", ValueError),
+    Row("covariance NaN", lambda w: T([0, 0, 0], covariance=np.full((6, 6), np.nan)),
+        gsv.NonFiniteError, "NaN or inf", ValueError),
+    Row("covariance batch mismatch", lambda w: T(np.zeros((2, 3)), covariance=np.stack([I6] * 3)),
+        gsv.BatchShapeError, "does not match the value's batch shape (2,)", ValueError),
+    Row("covariance a string", lambda w: T([0, 0, 0], covariance="big"), gsv.ShapeError,
+        "must be an array of numbers", ValueError),
+    Row("velocity batch mismatch", lambda w: T(np.zeros((2, 3)), velocity=np.zeros((3, 3))),
+        gsv.BatchShapeError, "velocity", ValueError),
+    Row("velocity wrong shape", lambda w: T([0, 0, 0], velocity=[1.0, 2.0]), gsv.ShapeError,
+        "velocity: expected shape (..., 3)", ValueError),
+    Row("covariance and position_std", lambda w: T([0, 0, 0], covariance=I6, position_std=0.1),
+        gsv.InvalidArgumentError, "not both", ValueError),
+    Row("position_std and position_covariance",
+        lambda w: T([0, 0, 0], position_std=0.1, position_covariance=np.eye(3)),
+        gsv.InvalidArgumentError, "position_std= or position_covariance=", ValueError),
+    Row("position_std negative", lambda w: T([0, 0, 0], position_std=-0.1),
+        gsv.InvalidArgumentError, "position_std must be >= 0", ValueError),
+    Row("attitude_std wrong shape", lambda w: T([0, 0, 0], attitude_std=[0.1, 0.2]),
+        gsv.ShapeError, "attitude_std", ValueError),
+    Row("attitude_covariance not PSD", lambda w: T([0, 0, 0], attitude_covariance=-np.eye(3)),
+        gsv.CovarianceError, "attitude_covariance is not positive semi-definite", ValueError),
+    Row("position_std overflows", lambda w: T([0, 0, 0], position_std=1e200),
+        gsv.NonFiniteError, "position_std squared", ValueError),
+    Row("from_matrix not rigid", lambda w: gsv.Transform.from_matrix(np.diag([2.0, 1, 1, 1])),
+        gsv.NotOnManifoldError, "not orthonormal", ValueError),
+    Row("from_matrix reflection", lambda w: gsv.Transform.from_matrix(np.diag([-1.0, 1, 1, 1])),
+        gsv.NotOnManifoldError, "reflection", ValueError),
+    Row("from_matrix last row", lambda w: gsv.Transform.from_matrix(np.eye(4) + np.eye(4, k=-3)),
+        gsv.NotOnManifoldError, "last row", ValueError),
+    Row("from_matrix 3x3", lambda w: gsv.Transform.from_matrix(np.eye(3)), gsv.ShapeError,
+        "expected shape (..., 4, 4), got (3, 3)", ValueError),
+    Row("exp wrong shape", lambda w: gsv.Transform.exp([1.0, 2.0, 3.0]), gsv.ShapeError,
+        "expected shape (..., 6)", ValueError),
+    # ---------------------------------------------------------------- Transform use
+    Row("apply wrong shape", lambda w: w.sv.latest().apply([1.0, 2.0]), gsv.ShapeError,
+        "points: expected shape (..., 3), got (2,)", ValueError),
+    Row("apply NaN point", lambda w: w.sv.latest().apply([np.nan, 0, 0]), gsv.NonFiniteError,
+        "points contains NaN", ValueError),
+    Row("apply batch mismatch", lambda w: _batch(2).apply(np.zeros((3, 3))), gsv.BatchShapeError,
+        "do not broadcast", ValueError),
+    Row("rotate wrong shape", lambda w: w.sv.latest().rotate([1.0, 2.0]), gsv.ShapeError,
+        "vectors: expected shape (..., 3)", ValueError),
+    Row("as_state without rate", lambda w: T([1.0, 0, 0]).as_state(),
+        gsv.InvalidRelationshipError, "does not carry a rate", ValueError),
+    Row("Transform @ Offset", lambda w: w.sv.latest() @ gsv.Offset(1.0),
+        gsv.InvalidRelationshipError, "cannot compose a Transform with an Offset", ValueError),
+    Row("Link @ Gain", lambda w: gsv.Link(1.0) @ gsv.Gain(2.0), gsv.InvalidRelationshipError,
+        "Link with a Gain", ValueError),
+    Row("batches that do not broadcast", lambda w: gsv.Offset([1.0, 2]) @ gsv.Offset([1.0, 2, 3]),
+        gsv.BatchShapeError, "(2,) and (3,) do not broadcast", ValueError),
+    Row("composition overflow", lambda w: T([1e308, 0, 0]) @ T([1e308, 0, 0]),
+        gsv.NonFiniteError, "overflowed", ValueError),
+    Row("variance overflow", lambda w: gsv.Offset(1.0, 1e308) @ gsv.Offset(1.0, 1e308),
+        gsv.NonFiniteError, "covariance is not finite", ValueError),
+    Row("inverse covariance overflow", lambda w: T([1e200, 0, 0], covariance=I6 * 1e200).inv(),
+        gsv.NonFiniteError, "Transform.inv() overflowed", ValueError),
+    # ---------------------------------------------------------------- batches
+    Row("stack empty", lambda w: gsv.Relationship.stack([]), gsv.InvalidArgumentError,
+        "at least one value", ValueError),
+    Row("stack mixed types", lambda w: gsv.Transform.stack([w.sv.latest(), gsv.Offset(1.0)]),
+        gsv.InvalidRelationshipError, "item 1 is an Offset", ValueError),
+    Row("stack a number", lambda w: gsv.Transform.stack([w.sv.latest(), 3]),
+        gsv.ArgumentTypeError, "item 1 is an int", TypeError),
+    Row("stack shapes differ", lambda w: gsv.Offset.stack([gsv.Offset([1.0, 2]), gsv.Offset(1.0)]),
+        gsv.BatchShapeError, "same batch shape", ValueError),
+    Row("index a single value", lambda w: w.sv.latest()[0], gsv.ArgumentTypeError,
+        "cannot be indexed", TypeError),
+    Row("index out of range", lambda w: w.sv.at(np.array([1.0, 2.0]))[5], gsv.InvalidArgumentError,
+        "does not fit the batch shape (2,)", IndexError),
+    Row("index into parameters", lambda w: _batch(2)[0, 0], gsv.InvalidArgumentError,
+        "too many indices", IndexError),
+    Row("len of a single value", lambda w: len(gsv.Offset(1.0)), gsv.ArgumentTypeError,
+        "has no len()", TypeError),
+    Row("identity negative shape", lambda w: gsv.Transform.identity((-1,)),
+        gsv.InvalidArgumentError, "non-negative integers", ValueError),
+    Row("unknown float shape", lambda w: gsv.Offset.unknown((2.5,)), gsv.ArgumentTypeError,
+        "non-negative integers", TypeError),
+    Row("broadcast_to incompatible", lambda w: gsv.Offset([1.0, 2.0]).broadcast_to((3,)),
+        gsv.BatchShapeError, "cannot be broadcast to (3,)", ValueError),
+    Row("with_covariance wrong shape", lambda w: w.sv.latest().with_covariance(np.eye(3)),
+        gsv.ShapeError, "expected shape (..., 6, 6)", ValueError),
+    Row("allclose atol a string", lambda w: gsv.Offset(1.0).allclose(gsv.Offset(1.0), atol="x"),
+        gsv.ArgumentTypeError, "atol must be a number", TypeError),
+    # ---------------------------------------------------------------- scalar types
+    Row("Gain negative", lambda w: gsv.Gain(-1.0), gsv.InvalidValueError, "must be > 0",
+        ValueError),
+    Row("Gain zero", lambda w: gsv.Gain(0.0), gsv.InvalidValueError, "must be > 0", ValueError),
+    Row("Gain variance keyword", lambda w: gsv.Gain(2.0, variance=0.1), gsv.InvalidArgumentError,
+        "log_variance=", ValueError),
+    Row("Gain both log_variance and db_std", lambda w: gsv.Gain(2.0, 0.1, db_std=0.5),
+        gsv.InvalidArgumentError, "not both", ValueError),
+    Row("Gain beyond float range", lambda w: gsv.Gain.from_db(1e308), gsv.InvalidValueError,
+        "beyond the float range", ValueError),
+    Row("Gain product overflows", lambda w: gsv.Gain(1e308) @ gsv.Gain(1e308),
+        gsv.NonFiniteError, "overflowed", ValueError),
+    Row("Gain negative db_std", lambda w: gsv.Gain.from_db(3.0, -1.0), gsv.CovarianceError,
+        "db_std must be >= 0", ValueError),
+    Row("Link negative rate", lambda w: gsv.Link(rate=-1.0), gsv.InvalidValueError,
+        "rate must be >= 0", ValueError),
+    Row("Link infinite rate", lambda w: gsv.Link(np.inf), gsv.NonFiniteError, "NaN or inf",
+        ValueError),
+    Row("Link symmetric a string", lambda w: gsv.Link(1.0, symmetric="yes"),
+        gsv.ArgumentTypeError, "True or False", TypeError),
+    Row("Link negative std", lambda w: gsv.Link(1.0, std=-2.0), gsv.CovarianceError,
+        "std must be >= 0", ValueError),
+    Row("Offset variance and std", lambda w: gsv.Offset(1.0, variance=0.1, std=0.3),
+        gsv.InvalidArgumentError, "not both", ValueError),
+    Row("Offset negative variance", lambda w: gsv.Offset(1.0, -1.0), gsv.CovarianceError,
+        "must be >= 0", ValueError),
+    Row("Offset complex array", lambda w: gsv.Offset(np.array([1 + 2j])), gsv.ShapeError,
+        "real numbers", ValueError),
+    Row("Offset value a string", lambda w: gsv.Offset("x"), gsv.ShapeError,
+        "array of numbers", ValueError),
+    Row("Offset derivative batch", lambda w: gsv.Offset([1.0, 2.0], derivative=[1.0, 2, 3]),
+        gsv.BatchShapeError, "derivative", ValueError),
+    Row("Traversability negative", lambda w: gsv.Traversability(-1.0), gsv.InvalidValueError,
+        "cost must be >= 0", ValueError),
+    Row("Traversability variance and std", lambda w: gsv.Traversability(1.0, 0.1, std=0.1),
+        gsv.InvalidArgumentError, "not both", ValueError),
+    Row("Link hermite through the base", lambda w: gsv.Relationship.hermite_params.__func__(
+        gsv.Link, np.zeros(2), np.zeros(2), np.zeros(1), np.zeros(1), np.zeros(()), np.ones(())),
+        gsv.InvalidArgumentError, "does not support Hermite", ValueError),
+    # ---------------------------------------------------------------- covariance conversions
+    Row("conversion wrong covariance shape", lambda w: conv.to_gtsam(w.sv.latest(), np.eye(3)),
+        gsv.ShapeError, "expected shape (..., 6, 6)", ValueError),
+    Row("conversion mean not a Transform", lambda w: conv.to_gtsam(gsv.Offset(1.0), I6),
+        gsv.ArgumentTypeError, "to_gtsam: the first argument must be the gsv.Transform",
+        TypeError),
+    Row("conversion mean missing", lambda w: conv.to_ros_pose_covariance(None, I6),
+        gsv.ArgumentTypeError, "got NoneType", TypeError),
+    Row("conversion NaN covariance", lambda w: conv.from_manif(w.sv.latest(), I6 * np.nan),
+        gsv.NonFiniteError, "NaN or inf", ValueError),
+    Row("conversion batch mismatch", lambda w: conv.from_gtsam(_batch(2), np.stack([I6] * 3)),
+        gsv.BatchShapeError, "(2,) and the covariance's (3,)", ValueError),
+    Row("ROS covariance 35 values", lambda w: conv.from_ros_pose_covariance(w.sv.latest(),
+                                                                            np.zeros(35)),
+        gsv.ShapeError, "expected 36 values", ValueError),
+    Row("pytransform3d covariance shape", lambda w: conv.to_pytransform3d(w.sv.latest(),
+                                                                          np.eye(5)),
+        gsv.ShapeError, "(5, 5)", ValueError),
+]
+
+
+@rows_params(ROWS)
+def test_bad_input(row: Row) -> None:
+    check(row)
+
+
+def test_catalogue_is_large_enough() -> None:
+    assert len(ROWS) >= 35
