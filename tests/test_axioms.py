@@ -535,3 +535,80 @@ def test_user_type_nan_inverse_means_unknown():
     inv = a.inv()
     assert not inv.is_known and np.all(np.isnan(inv.covariance))
     assert not (inv @ a).is_known  # unknown composed with known: unknown, not an error
+
+
+# ---------------------------------------------------------------------- non-finite results
+def _huge(cls, shape, where):
+    """A batch of finite values of ``cls`` whose composition with itself overflows at batch
+    index ``where`` only (its parameters there are near the float range)."""
+    rng = np.random.default_rng(21)
+    v = make(cls, rng, shape, cov=False)
+    p = np.array(v.params)
+    if cls is gsv.Transform:  # no rotation there, so the translations add
+        p[where] = np.eye(4)
+        p[where + (0, 3)] = 1e308
+    elif cls is Pose2D:
+        p[where] = [1e308, 0.0, 0.0]
+    elif cls is gsv.Gain:
+        p[where + (0,)] = 0.9 * gsv.Gain._param_bound
+    else:  # Offset, Traversability, Pose2D: the first parameter adds under composition
+        p[where + (0,)] = 1e308
+    return cls.from_params(p)
+
+
+OVERFLOW_TYPES = [gsv.Transform, gsv.Offset, gsv.Gain, gsv.Traversability, Pose2D]
+
+
+@pytest.mark.parametrize("cls", OVERFLOW_TYPES, ids=_ids)
+@pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
+def test_overflow_is_an_error_never_a_known_inf(cls, shape):
+    """Composition overflow: an error naming the operation (a user type's hook: CallbackError),
+    never inf reported as known. Link cannot overflow (its composition is a minimum)."""
+    where = tuple(s - 1 for s in shape)
+    big = _huge(cls, shape, where)
+    with pytest.raises((gsv.NonFiniteError, gsv.CallbackError), match="finite") as info:
+        big @ big
+    assert isinstance(info.value, ValueError)
+    # elsewhere in the batch, and with unknown operands, nothing is raised
+    if shape:
+        ok = np.ones(shape, dtype=bool)
+        ok[where] = False
+        assert np.all(np.isfinite((big[ok] @ big[ok]).params))
+    u = cls.unknown(shape)
+    assert not np.any((big @ u).known)
+
+
+@pytest.mark.parametrize("cls", [gsv.Transform, gsv.Offset, gsv.Gain, gsv.Link,
+                                 gsv.Traversability], ids=_ids)
+@pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
+def test_covariance_overflow_is_an_error(cls, shape):
+    rng = np.random.default_rng(22)
+    v = make(cls, rng, shape, cov=False)
+    huge = np.broadcast_to(np.eye(cls.dof) * 7e307, (*shape, cls.dof, cls.dof))
+    if cls is gsv.Link:  # the bottleneck takes one variance: no sum to overflow
+        w = v.with_covariance(huge)
+        assert np.all(np.isfinite((w @ w).covariance))
+        return
+    if cls is gsv.Transform:  # Ad(T) Σ Ad(T)ᵀ with a far translation overflows
+        p = np.array(v.params)
+        p[..., 0, 3] = 1e200
+        v = gsv.Transform.from_params(p)
+        huge = huge * 1e-108
+    w = v.with_covariance(huge)
+    with pytest.raises(gsv.NonFiniteError, match="covariance is not finite"):
+        w @ w @ w
+
+
+def test_inverse_overflow_and_require_finite_hook():
+    # values at the edge of the float range are valid and build without numpy warnings
+    assert gsv.Transform.identity().with_covariance(np.eye(6) * 1.7e308).has_covariance
+    assert float(gsv.Offset(1e308, 1.7e308).variance) == 1.7e308
+    t = gsv.Transform.from_components([1e200, 0.0, 0.0], covariance=np.eye(6) * 1e200)
+    with pytest.raises(gsv.NonFiniteError, match=r"Transform.inv\(\) overflowed"):
+        t.inv()
+    ok = gsv.Offset(1.0)
+    gsv.Offset._require_finite(np.array([2.0]), None, ok, ok)  # finite: no error
+    with pytest.raises(gsv.NonFiniteError, match="derivation A→B"):
+        gsv.Offset._require_finite(np.array([np.inf]), None, ok, ok, op="derivation A→B")
+    # NaN from an unknown operand is unknown, not an error
+    gsv.Offset._require_finite(np.array([np.nan]), None, ok, gsv.Offset.unknown())

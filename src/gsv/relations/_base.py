@@ -24,6 +24,13 @@ Invariants of every value: parameters have shape ``batch + param_shape``; the co
 *unknown* value (no information at all, e.g. the inverse of a one-way link) has NaN parameters and
 NaN covariance and ``known == False``; anything composed with an unknown value is unknown.
 
+Non-finite results. A value is finite or explicitly unknown, never *known* and non-finite: where
+``@`` or ``.inv()`` of finite operands gives inf or NaN (an overflow: translations near 1e308,
+variances beyond float range, a Gain beyond ±3083 dB) gsv raises ``NonFiniteError``; where a user
+type's ``compose_params`` returns NaN or inf for finite operands it raises ``CallbackError``. NaN
+from ``inverse_params`` is the type saying "no inverse" and gives an unknown value, as does any
+composition with an unknown value.
+
 Rates. A value may carry its time derivative as a tangent vector ``derivative`` (..., dof) in the
 same chart as the covariance: ``R(t + dt) = perturb(R(t), rate * dt)`` to first order. Because the
 chart's Jacobians are exactly the derivatives of composition and inversion, rates propagate
@@ -199,6 +206,18 @@ class Relationship:
         k = len(cls.param_shape)
         shape = a.shape[: a.ndim - k] + (cls.dof, cls.dof)
         return _as_result(cls, "inverse_jacobian", j, shape, broadcast=True)
+
+    @classmethod
+    def _require_finite(
+        cls, params: FloatArray, covariance: FloatArray | None, *operands: Relationship,
+        op: str = "@",
+    ) -> None:
+        """Raise NonFiniteError (CallbackError for a user type's parameters) where a result
+        computed from ``operands`` holds inf or NaN although the operands are finite there: a
+        value is finite or explicitly unknown, never known and non-finite. ``op`` names the
+        operation in the message ("@", ".inv()", or e.g. "derivation D→C→B"); the graph layer
+        calls this on derived values. Cheap when everything is finite (one isfinite per array)."""
+        _check_finite_result(cls, op, params, covariance, *operands)
 
     # ------------------------------------------------------------------ core (subclass supplies)
     @classmethod
@@ -813,11 +832,11 @@ def _check_finite_result(
 
     Raise where the result of ``op`` is not finite although every operand is finite there
     (an overflow, or a user hook returning NaN); NaN parameters from ``.inv()`` mean unknown
-    (the type's own statement) and pass. A bare sum is the fast path."""
+    (the type's own statement) and pass. One isfinite per array is the fast path."""
     bound = cls._param_bound
     if (
-        np.isfinite(np.sum(p))
-        and (cov is None or np.isfinite(np.sum(cov)))
+        np.isfinite(p).all()
+        and (cov is None or np.isfinite(cov).all())
         and (bound == np.inf or np.max(np.abs(p), initial=0.0) <= bound)
     ):
         return
@@ -840,8 +859,12 @@ def _check_finite_result(
     bad = (p_bad | c_bad) & ok_in
     if not np.any(bad):
         return
-    names = " @ ".join(type(o).__name__ for o in operands) if op == "@" else (
-        f"{cls.__name__}.inv()")
+    if op == "@":
+        names = " @ ".join(type(o).__name__ for o in operands)
+    elif op == ".inv()":
+        names = f"{cls.__name__}.inv()"
+    else:
+        names = op
     if cls._user_type and np.any(p_bad & ok_in):
         hook = "compose_params" if op == "@" else "inverse_params"
         raise CallbackError(

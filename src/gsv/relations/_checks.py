@@ -96,8 +96,9 @@ def check_covariance(
         )
     if not np.any(c):
         return None
-    check_spd(c, name)
-    sym = 0.5 * (c + np.swapaxes(c, -1, -2))
+    with np.errstate(over="ignore", invalid="ignore"):
+        check_spd(c, name)
+    sym = 0.5 * c + 0.5 * np.swapaxes(c, -1, -2)
     out: FloatArray = np.array(np.broadcast_to(sym, batch + (dof, dof)))
     return out
 
@@ -131,14 +132,21 @@ def check_spd(c: FloatArray, name: str) -> None:
             f"{name} is not symmetric: |C - C^T| reaches {asym:.3g} of its largest entry at "
             f"index {tuple(int(i) for i in idx)} (tolerance {COVARIANCE_RTOL:g})"
         )
-    eig = np.linalg.eigvalsh(0.5 * (c + np.swapaxes(c, -1, -2)))
+    # eigenvalues of the matrices scaled to a largest entry of 1 (no overflow near 1e308)
+    cn = c / scale
+    try:
+        eig = np.linalg.eigvalsh(0.5 * cn + 0.5 * np.swapaxes(cn, -1, -2))
+    except np.linalg.LinAlgError:
+        raise CovarianceError(
+            f"{name}: its eigenvalues could not be computed; it is not a usable covariance"
+        ) from None
     lo = eig[..., 0]
     tol = -COVARIANCE_RTOL * np.maximum(np.abs(eig[..., -1]), 1e-300)
     if np.any(lo < tol):
         where = np.argwhere(lo < tol)[0] if lo.ndim else ()
         raise CovarianceError(
             f"{name} is not positive semi-definite: smallest eigenvalue "
-            f"{float(lo[tuple(where)]):.6g}"
+            f"{float((lo * scale[..., 0, 0])[tuple(where)]):.6g}"
             + (f" at batch index {tuple(int(i) for i in where)}" if lo.ndim else "")
             + "; a covariance must have no negative eigenvalues"
         )
