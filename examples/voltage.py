@@ -32,11 +32,11 @@ class Power:
 def build() -> Power:
     g = gsv.BasisGSV("voltages", gsv.Offset)
     chassis = g.add_edge(
-        "spacecraft ground", "chassis", gsv.Offset(CHASSIS[0], CHASSIS[1] ** 2), name="chassis"
+        "spacecraft ground", "chassis", gsv.Offset(CHASSIS[0], std=CHASSIS[1]), name="chassis"
     )
-    grid = g.add_edge("chassis", "grid", gsv.Offset(GRID[0], GRID[1] ** 2), name="HV grid")
+    grid = g.add_edge("chassis", "grid", gsv.Offset(GRID[0], std=GRID[1]), name="HV grid")
     heater = g.add_edge(
-        "spacecraft ground", "heater return", gsv.Offset(HEATER[0], HEATER[1] ** 2),
+        "spacecraft ground", "heater return", gsv.Offset(HEATER[0], std=HEATER[1]),
         name="heater return",
     )
     g.set_dependency(chassis, heater, COV_CHASSIS_HEATER)

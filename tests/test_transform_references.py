@@ -12,6 +12,7 @@ from pytransform3d.transform_manager import TransformManager
 from scipy.spatial.transform import RigidTransform, Rotation
 
 import gsv
+from gsv import covariance as conv
 
 seeds = st.integers(min_value=0, max_value=2**32 - 1)
 
@@ -108,3 +109,23 @@ def test_first_order_covariance_against_monte_carlo():
     w = np.linalg.inv(np.linalg.cholesky(predicted))
     eig = np.linalg.eigvalsh(w @ sample_cov @ w.T)
     assert np.all(np.abs(eig - 1) < 0.03), eig
+
+
+@pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
+def test_position_covariance_is_the_ros_position_block(shape):
+    """ROS ``PoseWithCovariance`` states the position additively in the parent frame, so its
+    first 3x3 block is the position covariance of B in A: ``position_covariance()`` must equal
+    it, and the attitude block is the same phi (fixed parent axes) as ``attitude_covariance()``.
+    Reference: the ROS conversion and a Monte Carlo of T = Exp(xi) T_mean."""
+    rng = np.random.default_rng(31)
+    T = random_transform(rng, shape)
+    ros = conv.to_ros_pose_covariance(T, T.covariance)
+    assert np.allclose(T.position_covariance(), ros[..., :3, :3], atol=1e-14)
+    assert np.allclose(T.attitude_covariance(), ros[..., 3:, 3:], atol=1e-14)
+    back = gsv.Transform.from_components(
+        T.translation, T.rotation, position_covariance=ros[..., :3, :3],
+        attitude_covariance=ros[..., 3:, 3:],
+    )
+    if np.allclose(ros[..., :3, 3:], 0.0):  # independent errors: the constructor is exact
+        assert np.allclose(back.covariance, T.covariance, atol=1e-14)
+    assert np.allclose(back.position_covariance(), ros[..., :3, :3], atol=1e-14)
