@@ -44,6 +44,7 @@ derivative on every type (for ``Transform``, also read as ``velocity`` and ``ang
 from __future__ import annotations
 
 import contextlib
+import math
 from collections.abc import Callable
 from typing import Any, ClassVar, TypeVar
 
@@ -216,8 +217,10 @@ class Relationship:
         computed from ``operands`` holds inf or NaN although the operands are finite there: a
         value is finite or explicitly unknown, never known and non-finite. ``op`` names the
         operation in the message ("@", ".inv()", or e.g. "derivation D→C→B"); the graph layer
-        calls this on derived values. Cheap when everything is finite (one isfinite per array)."""
-        _check_finite_result(cls, op, params, covariance, *operands)
+        calls this on derived values. Cheap when everything is finite (one sum per array)."""
+        with np.errstate(over="ignore", invalid="ignore"):
+            if not _quick_finite(cls, params, covariance):
+                _check_finite_result(cls, op, params, covariance, *operands)
 
     # ------------------------------------------------------------------ core (subclass supplies)
     @classmethod
@@ -631,7 +634,8 @@ class Relationship:
         cls = type(self)
         with np.errstate(over="ignore", invalid="ignore"):
             p, cov, rate = self._compose_with(other)
-        _check_finite_result(cls, "@", p, cov, self, other)
+            if not _quick_finite(cls, p, cov):
+                _check_finite_result(cls, "@", p, cov, self, other)
         known = self._known and other._known
         out = cls._new(p, cov, known, rate)
         if not known:
@@ -672,7 +676,8 @@ class Relationship:
                     cov = j @ self._cov @ np.swapaxes(j, -1, -2)
                 if self._rate is not None:
                     rate = _mv(j, self._rate)
-        _check_finite_result(cls, ".inv()", p, cov, self)
+            if not _quick_finite(cls, p, cov):
+                _check_finite_result(cls, ".inv()", p, cov, self)
         out = cls._new(p, cov, self._known and not np.any(np.isnan(p)), rate)
         if not out._known:
             out = out._mark_unknown(~out.known)
@@ -821,6 +826,17 @@ def _where(mask: np.ndarray[Any, np.dtype[np.bool_]]) -> str:
     return f" (first at batch index {tuple(int(i) for i in np.argwhere(mask)[0])})"
 
 
+def _quick_finite(cls: type[Relationship], p: FloatArray, cov: FloatArray | None) -> bool:
+    """True when the result is certainly finite (and within the type's bound): one sum per
+    array (call under ``np.errstate(invalid="ignore")``: a sum of +inf and -inf is NaN). A
+    false alarm (finite entries whose sum overflows) only costs the exact check."""
+    total = float(p.sum()) if cov is None else float(p.sum()) + float(cov.sum())
+    if not math.isfinite(total):
+        return False
+    bound = cls._param_bound
+    return bound == math.inf or float(np.max(np.abs(p), initial=0.0)) <= bound
+
+
 def _check_finite_result(
     cls: type[Relationship],
     op: str,
@@ -832,14 +848,8 @@ def _check_finite_result(
 
     Raise where the result of ``op`` is not finite although every operand is finite there
     (an overflow, or a user hook returning NaN); NaN parameters from ``.inv()`` mean unknown
-    (the type's own statement) and pass. One isfinite per array is the fast path."""
+    (the type's own statement) and pass. Callers take :func:`_quick_finite` first."""
     bound = cls._param_bound
-    if (
-        np.isfinite(p).all()
-        and (cov is None or np.isfinite(cov).all())
-        and (bound == np.inf or np.max(np.abs(p), initial=0.0) <= bound)
-    ):
-        return
     k = len(cls.param_shape)
     batch = p.shape[: p.ndim - k]
     ok_in = np.ones(batch, dtype=bool)
