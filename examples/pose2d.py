@@ -45,6 +45,16 @@ class Pose2D(gsv.Relationship):
         return np.stack([x, y, -a[..., 2]], axis=-1)
 
     @classmethod
+    def uncertainty_terms(
+        cls, params: np.ndarray, covariance: np.ndarray
+    ) -> list[tuple[str, float, str]]:
+        """Budgets and ``explain()`` in the pose's own units (optional: the base class reports
+        one unitless term per tangent coordinate)."""
+        sd = np.sqrt(np.clip(np.diagonal(covariance), 0.0, None))
+        units = (("x", "m"), ("y", "m"), ("heading", "rad"))
+        return [(q, float(v), u) for (q, u), v in zip(units, sd, strict=True)]
+
+    @classmethod
     def from_xyt(cls, x: Any, y: Any, theta: Any, covariance: Any = None) -> Pose2D:
         return cls(np.stack(np.broadcast_arrays(*map(np.asarray, (x, y, theta))), -1), covariance)
 

@@ -341,7 +341,7 @@ def test_uncertainty_terms_in_the_types_units(cls):
     assert all(isinstance(q, str) and isinstance(s, float) and isinstance(u, str)
                for q, s, u in terms)
     units = {gsv.Transform: ["m", "rad"], gsv.Offset: ["V"], gsv.Gain: ["dB"],
-             gsv.Link: ["bit/s"], gsv.Traversability: [""]}
+             gsv.Link: ["bit/s"], gsv.Traversability: [""], Pose2D: ["m", "m", "rad"]}
     if cls in units:
         assert [u for _, _, u in terms] == units[cls]
     if cls is gsv.Transform:
