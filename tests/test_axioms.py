@@ -612,3 +612,23 @@ def test_inverse_overflow_and_require_finite_hook():
         gsv.Offset._require_finite(np.array([np.inf]), None, ok, ok, op="derivation A→B")
     # NaN from an unknown operand is unknown, not an error
     gsv.Offset._require_finite(np.array([np.nan]), None, ok, gsv.Offset.unknown())
+
+
+# ---------------------------------------------------------------------- indexing batches
+@pytest.mark.parametrize("cls", AXIOM_TYPES, ids=_ids)
+def test_indexing_selects_batch_axes_only(cls):
+    rng = np.random.default_rng(23)
+    v = make(cls, rng, (3, 2))
+    k = len(cls.param_shape)
+    for index, batch in ((0, (2,)), ((1, 1), ()), ((..., 0), (3,)), (slice(1, None), (2, 2)),
+                         ((None, 0), (1, 2)), (np.array([True, False, True]), (2, 2))):
+        w = v[index]
+        assert w.shape == batch, index
+        full = np.arange(6).reshape(3, 2)[index]
+        flat = v.params.reshape((6, *cls.param_shape))
+        assert np.array_equal(w.params, flat[full]), index
+        assert np.array_equal(w.covariance, v.covariance.reshape(6, cls.dof, cls.dof)[full])
+    assert len(list(v)) == 3 and all(x.shape == (2,) for x in v)  # iteration stops
+    with pytest.raises(gsv.InvalidArgumentError) as info:
+        v[(0, 0) + (0,) * k]
+    assert isinstance(info.value, IndexError)

@@ -535,8 +535,11 @@ class Relationship:
         if self.single:
             raise ArgumentTypeError(f"a single {name} cannot be indexed; only a batch can")
         shape = self.shape
+        idx = _batch_index(index, len(shape), name, shape)
         try:
-            flat = np.arange(int(np.prod(shape))).reshape(shape)[index]
+            p = np.array(self._params[idx])
+            c = None if self._cov is None else np.array(self._cov[idx])
+            r = None if self._rate is None else np.array(self._rate[idx])
         except IndexError as exc:
             raise IndexOutOfRangeError(
                 f"{name} index {index!r} does not fit the batch shape {fmt_shape(shape)}: {exc}"
@@ -546,11 +549,6 @@ class Relationship:
                 f"{name} index must be integers, slices or arrays along the batch axes "
                 f"{fmt_shape(shape)}; got {index!r}: {exc}"
             ) from None
-        flat = np.asarray(flat)
-        n = self.dof
-        p = np.array(self._params.reshape((-1, *self.param_shape))[flat])
-        c = None if self._cov is None else np.array(self._cov.reshape(-1, n, n)[flat])
-        r = None if self._rate is None else np.array(self._rate.reshape(-1, n)[flat])
         return type(self)._new(p, c, self._known, r)
 
     @classmethod
@@ -887,6 +885,33 @@ def _check_finite_result(
         "operands are; a known value must be finite (rescale the units, e.g. metres to "
         "kilometres, or state the relationship as unknown)"
     )
+
+
+def _batch_index(index: Any, ndim: int, name: str, shape: tuple[int, ...]) -> Any:
+    """``index`` as a tuple that consumes batch axes only: an Ellipsis expands over the batch
+    axes (not the parameter axes); more indices than batch axes are refused."""
+    idx = index if isinstance(index, tuple) else (index,)
+
+    def consumed(i: Any) -> int:
+        if i is None or i is Ellipsis or isinstance(i, bool):
+            return 0
+        if isinstance(i, np.ndarray | list) and np.asarray(i).dtype == bool:
+            return int(np.asarray(i).ndim)
+        return 1
+
+    used = sum(consumed(i) for i in idx)
+    n_ell = sum(1 for i in idx if i is Ellipsis)
+    if n_ell > 1:
+        raise IndexOutOfRangeError(f"{name} index {index!r} has more than one Ellipsis")
+    if used > ndim:
+        raise IndexOutOfRangeError(
+            f"{name} index {index!r} does not fit the batch shape {fmt_shape(shape)}: too many "
+            f"indices ({used} for {ndim} batch axes; parameters cannot be indexed)"
+        )
+    if n_ell:
+        pos = next(k for k, i in enumerate(idx) if i is Ellipsis)
+        idx = idx[:pos] + (slice(None),) * (ndim - used) + idx[pos + 1 :]
+    return idx
 
 
 def _check_shape_arg(shape: Any, what: str) -> tuple[int, ...]:
