@@ -1,39 +1,80 @@
-"""The algebraic laws, for every relationship type and batch shape (), (1,) and (3, 2)."""
+"""The algebraic laws, for every relationship type (Traversability and the user type Pose2D too),
+batch shapes (), (1,) and (3, 2), generic and near-identity samples; interpolated values; checks
+of user types' results; per-type domain defaults."""
 
 from __future__ import annotations
+
+import re
 
 import numpy as np
 import pytest
 from helpers import ALL_TYPES, BATCH_SHAPES, GROUP_TYPES, MAKERS
 from hypothesis import given
 from hypothesis import strategies as st
+from pose2d import Pose2D
 
 import gsv
 from gsv.relations._base import _numeric_jacobian
 
 seeds = st.integers(min_value=0, max_value=2**32 - 1)
+#: Half the examples draw values near the identity (tiny rotations, offsets, log-gains...), where
+#: small-angle series and cancellations live.
+near = st.booleans()
+
+#: Every type: the built-ins, Traversability (no inverse) and the user type Pose2D.
+AXIOM_TYPES = [*ALL_TYPES, gsv.Traversability]
+INVERTIBLE = [c for c in AXIOM_TYPES if c is not gsv.Traversability]
+
+
+def _ids(x):
+    return x.__name__ if isinstance(x, type) else str(x)
+
 
 type_shape = pytest.mark.parametrize(
-    "cls,shape",
-    [(c, s) for c in ALL_TYPES for s in BATCH_SHAPES],
-    ids=lambda x: x.__name__ if isinstance(x, type) else str(x),
+    "cls,shape", [(c, s) for c in AXIOM_TYPES for s in BATCH_SHAPES], ids=_ids
+)
+invertible_shape = pytest.mark.parametrize(
+    "cls,shape", [(c, s) for c in INVERTIBLE for s in BATCH_SHAPES], ids=_ids
 )
 group_shape = pytest.mark.parametrize(
-    "cls,shape",
-    [(c, s) for c in GROUP_TYPES for s in BATCH_SHAPES],
-    ids=lambda x: x.__name__ if isinstance(x, type) else str(x),
+    "cls,shape", [(c, s) for c in GROUP_TYPES for s in BATCH_SHAPES], ids=_ids
 )
 
 
-def make(cls, rng, shape, cov=True):
+def _random_traversability(rng, shape, cov=True):
+    c = rng.uniform(0.0, 9.0, size=shape)
+    return gsv.Traversability(c, rng.uniform(0.01, 1.0, size=shape) if cov else None)
+
+
+def _near_identity(cls, rng, shape, cov=True):
+    """A value within ~1e-6 of the identity (the covariance keeps its ordinary size)."""
+    from helpers import random_transform
+
+    if cls is gsv.Transform:
+        return random_transform(rng, shape, cov=cov, near_identity=True)
+    if cls is gsv.Link:  # the identity's rate is inf: no finite link is near it
+        return MAKERS[cls](rng, shape, cov=cov)
+    base = MAKERS[cls](rng, shape, cov=cov) if cls in MAKERS else _random_traversability(
+        rng, shape, cov)
+    tiny = cls.identity_params() + 1e-6 * rng.normal(size=(*shape, *cls.param_shape))
+    if cls is gsv.Traversability:
+        tiny = np.abs(tiny)
+    return cls.from_params(tiny, base.covariance if cov else None)
+
+
+def make(cls, rng, shape, cov=True, near_identity=False):
+    if near_identity:
+        return _near_identity(cls, rng, shape, cov)
+    if cls is gsv.Traversability:
+        return _random_traversability(rng, shape, cov)
     return MAKERS[cls](rng, shape, cov=cov)
 
 
 @type_shape
-@given(seed=seeds)
-def test_closure(cls, shape, seed):
+@given(seed=seeds, near=near)
+def test_closure(cls, shape, seed, near):
     rng = np.random.default_rng(seed)
-    a, b = make(cls, rng, shape), make(cls, rng, shape)
+    a, b = make(cls, rng, shape, near_identity=near), make(cls, rng, shape, near_identity=near)
     c = a @ b
     assert type(c) is cls
     assert c.shape == shape
@@ -45,10 +86,10 @@ def test_closure(cls, shape, seed):
 
 
 @type_shape
-@given(seed=seeds)
-def test_identity(cls, shape, seed):
+@given(seed=seeds, near=near)
+def test_identity(cls, shape, seed, near):
     rng = np.random.default_rng(seed)
-    a = make(cls, rng, shape)
+    a = make(cls, rng, shape, near_identity=near)
     ident = cls.identity()
     assert (ident @ a).allclose(a, atol=1e-9)
     assert (a @ ident).allclose(a, atol=1e-9)
@@ -57,28 +98,28 @@ def test_identity(cls, shape, seed):
 
 
 @group_shape
-@given(seed=seeds)
-def test_inverse_group(cls, shape, seed):
+@given(seed=seeds, near=near)
+def test_inverse_group(cls, shape, seed, near):
     rng = np.random.default_rng(seed)
-    a = make(cls, rng, shape, cov=False)
+    a = make(cls, rng, shape, cov=False, near_identity=near)
     assert (a @ a.inv()).allclose(cls.identity(shape), atol=1e-10)
     assert (a.inv() @ a).allclose(cls.identity(shape), atol=1e-10)
 
 
-@type_shape
-@given(seed=seeds)
-def test_inverse_laws(cls, shape, seed):
+@invertible_shape
+@given(seed=seeds, near=near)
+def test_inverse_laws(cls, shape, seed, near):
     rng = np.random.default_rng(seed)
-    a, b = make(cls, rng, shape), make(cls, rng, shape)
+    a, b = make(cls, rng, shape, near_identity=near), make(cls, rng, shape, near_identity=near)
     assert a.inv().inv().allclose(a, atol=1e-9)
     assert (a @ b).inv().allclose(b.inv() @ a.inv(), atol=1e-8)
 
 
 @type_shape
-@given(seed=seeds)
-def test_associativity(cls, shape, seed):
+@given(seed=seeds, near=near)
+def test_associativity(cls, shape, seed, near):
     rng = np.random.default_rng(seed)
-    a, b, c = (make(cls, rng, shape) for _ in range(3))
+    a, b, c = (make(cls, rng, shape, near_identity=near) for _ in range(3))
     left = (a @ b) @ c
     right = a @ (b @ c)
     assert np.allclose(left.params, right.params, atol=1e-10)
@@ -86,17 +127,20 @@ def test_associativity(cls, shape, seed):
 
 
 @type_shape
-@given(seed=seeds)
-def test_compose_covariance_against_numeric_jacobian(cls, shape, seed):
+@given(seed=seeds, near=near)
+def test_compose_covariance_against_numeric_jacobian(cls, shape, seed, near):
     """Σ(a@b) = Ja Σa Jaᵀ + Jb Σb Jbᵀ with Ja, Jb from central differences in the type's chart."""
     rng = np.random.default_rng(seed)
-    a, b = make(cls, rng, shape), make(cls, rng, shape)
+    a, b = make(cls, rng, shape, near_identity=near), make(cls, rng, shape, near_identity=near)
     ja = _numeric_jacobian(cls, cls.compose_params, a.params, b.params)
     jb = _numeric_jacobian(cls, lambda x, y: cls.compose_params(y, x), b.params, a.params)
     expected = ja @ a.covariance @ np.swapaxes(ja, -1, -2) + jb @ b.covariance @ np.swapaxes(
         jb, -1, -2
     )
     assert np.allclose((a @ b).covariance, expected, atol=1e-7)
+    if cls not in INVERTIBLE:
+        assert not np.any(a.inv().known)
+        return
     ji = _numeric_jacobian(cls, cls.inverse_params, a.params)
     assert np.allclose(a.inv().covariance, ji @ a.covariance @ np.swapaxes(ji, -1, -2), atol=1e-7)
 
@@ -150,7 +194,7 @@ def test_transform_inverse_jacobian_sign():
 
 
 def test_unknown_propagates():
-    for cls in ALL_TYPES:
+    for cls in AXIOM_TYPES:
         rng = np.random.default_rng(1)
         a = make(cls, rng, (3,))
         u = cls.unknown((3,))
@@ -200,7 +244,391 @@ def test_values_are_immutable():
         o.value[...] = 2.0
 
 
-def test_foreign_operands_not_implemented():
-    with pytest.raises(TypeError):
+def test_foreign_operands():
+    """Another relationship type: InvalidRelationshipError naming both; anything else:
+    NotImplemented, so Python raises its TypeError (the operator protocol)."""
+    with pytest.raises(gsv.InvalidRelationshipError, match="Transform with an Offset"):
         gsv.Transform.identity() @ gsv.Offset(1.0)
+    with pytest.raises(TypeError):
+        gsv.Transform.identity() @ 3
     assert gsv.Transform.identity().__matmul__(3) is NotImplemented
+
+
+# ---------------------------------------------------------------------- per-type domain defaults
+SCALAR_STD_TYPES = [gsv.Offset, gsv.Link, gsv.Traversability]
+
+
+@pytest.mark.parametrize("cls", SCALAR_STD_TYPES, ids=lambda c: c.__name__)
+@pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
+def test_std_and_variance_keywords_agree(cls, shape):
+    rng = np.random.default_rng(11)
+    x = rng.uniform(1.0, 5.0, size=shape)
+    s = rng.uniform(0.1, 2.0, size=shape)
+    by_std = cls(x, std=s)
+    by_var = cls(x, variance=s**2)
+    assert by_std.shape == shape
+    assert np.allclose(by_std.covariance, by_var.covariance, rtol=1e-14, atol=0)
+    assert np.allclose(cls(x, s**2).covariance, by_var.covariance, rtol=0, atol=0)  # positional
+    assert not cls(x).has_covariance
+    with pytest.raises(gsv.InvalidArgumentError, match="not both"):
+        cls(x, variance=s**2, std=s)
+    with pytest.raises(gsv.CovarianceError, match=">= 0"):
+        cls(x, std=-s - 1.0)
+
+
+@pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
+def test_gain_uncertainty_is_named_as_log(shape):
+    rng = np.random.default_rng(12)
+    g = rng.uniform(0.1, 10.0, size=shape)
+    sd = rng.uniform(0.1, 2.0, size=shape)
+    a = gsv.Gain(g, db_std=sd)
+    b = gsv.Gain(g, log_variance=(sd * np.log(10) / 10) ** 2)
+    c = gsv.Gain.from_db(10 * np.log10(g), sd)
+    assert np.allclose(a.db_std, sd) and np.allclose(b.db_std, sd) and np.allclose(c.db_std, sd)
+    assert np.allclose(c.linear, g)
+    for kw in ({"variance": 0.1}, {"std": 0.1}, {"log_variance": 0.1, "db_std": 0.1}):
+        with pytest.raises(gsv.InvalidArgumentError):
+            gsv.Gain(g, **kw)
+
+
+def _value_of(cls, rng, shape):
+    if cls is gsv.Traversability:
+        return gsv.Traversability(rng.uniform(0.0, 9.0, size=shape), rng.uniform(0.1, 1, shape))
+    return make(cls, rng, shape)
+
+
+@pytest.mark.parametrize("cls", [*ALL_TYPES, gsv.Traversability], ids=lambda c: c.__name__)
+@pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
+def test_default_utility_per_type(cls, shape):
+    """Link: the data rate; Traversability: minus the cost; the others: minus the covariance
+    trace. Always per time (the batch shape), and -inf where unknown."""
+    rng = np.random.default_rng(13)
+    v = _value_of(cls, rng, shape)
+    u = cls.default_utility(v)
+    assert np.shape(u) == shape
+    if cls is gsv.Link:
+        expected = v.rate
+    elif cls is gsv.Traversability:
+        expected = -v.cost
+    else:
+        expected = -np.trace(v.covariance, axis1=-2, axis2=-1)
+    assert np.allclose(u, expected, rtol=1e-15, atol=0)
+    assert np.all(cls.default_utility(cls.unknown(shape)) == -np.inf)
+    assert isinstance(cls.default_utility_doc, str) and cls.default_utility_doc
+
+
+def test_link_prefers_the_fast_relay_over_an_exact_slow_direct_link():
+    direct = gsv.Link(8e3, symmetric=True)
+    relay = gsv.Link(1e6, symmetric=True) @ gsv.Link(2e6, symmetric=True)
+    assert gsv.Link.default_utility(relay) > gsv.Link.default_utility(direct)
+    cheap = gsv.Traversability(3.0) @ gsv.Traversability(4.0)
+    assert gsv.Traversability.default_utility(cheap) > gsv.Traversability.default_utility(
+        gsv.Traversability(9.0)
+    )
+
+
+def test_default_interpolation_per_type():
+    assert gsv.Link.default_interpolation == "hold"
+    for cls in (gsv.Transform, gsv.Offset, gsv.Gain, gsv.Traversability, gsv.Relationship):
+        assert cls.default_interpolation == "linear"
+
+
+@pytest.mark.parametrize("cls", [*ALL_TYPES, gsv.Traversability], ids=lambda c: c.__name__)
+def test_uncertainty_terms_in_the_types_units(cls):
+    rng = np.random.default_rng(14)
+    v = _value_of(cls, rng, ())
+    terms = cls.uncertainty_terms(v.params, v.covariance)
+    assert all(isinstance(q, str) and isinstance(s, float) and isinstance(u, str)
+               for q, s, u in terms)
+    units = {gsv.Transform: ["m", "rad"], gsv.Offset: ["V"], gsv.Gain: ["dB"],
+             gsv.Link: ["bit/s"], gsv.Traversability: [""], Pose2D: ["m", "m", "rad"]}
+    if cls in units:
+        assert [u for _, _, u in terms] == units[cls]
+    if cls is gsv.Transform:
+        assert terms[0][1] == pytest.approx(float(np.sqrt(np.trace(v.position_covariance()))))
+        assert terms[1][1] == pytest.approx(float(np.sqrt(np.trace(v.attitude_covariance()))))
+    elif cls is gsv.Gain:
+        assert terms[0][1] == pytest.approx(float(v.db_std))
+    elif cls.dof == 1:
+        assert terms[0][1] == pytest.approx(float(np.sqrt(v.covariance[0, 0])))
+    else:
+        assert len(terms) == cls.dof
+    exact = cls.identity()
+    assert all(s == 0.0 for _, s, _ in cls.uncertainty_terms(exact.params, exact.covariance))
+
+
+def test_offset_time_derivative_is_named_derivative():
+    o = gsv.Offset([1.0, 2.0], 0.1, derivative=[0.5, -0.5])
+    assert o.derivative.shape == (2, 1)
+    assert np.allclose(o.derivative[..., 0], [0.5, -0.5])
+    assert not hasattr(o, "rate")  # Link.rate is a data rate; Offset has no .rate
+    assert np.allclose((o @ o).derivative[..., 0], [1.0, -1.0])
+
+
+# ---------------------------------------------------------------------- interpolated values
+def _interp_pair(cls, rng, shape, near_identity):
+    a = make(cls, rng, shape, near_identity=near_identity)
+    b = make(cls, rng, shape, near_identity=near_identity)
+    if cls is gsv.Link:  # mixed flags: one-way and symmetric samples next to each other
+        a = gsv.Link(a.rate, a.variance, symmetric=rng.uniform(size=shape) < 0.5)
+        b = gsv.Link(b.rate, b.variance, symmetric=rng.uniform(size=shape) < 0.5)
+    return a, b
+
+
+def _assert_invariants(cls, params, cov=None, rate=None):
+    """Re-validate through the public constructor (shape, finiteness, the type's check_params,
+    PSD covariance), plus the exact invariants the tolerance of the constructor would hide."""
+    v = cls.from_params(params, cov, rate)
+    if cls is gsv.Transform:
+        c = params[..., :3, :3]
+        assert np.allclose(np.swapaxes(c, -1, -2) @ c, np.eye(3), atol=1e-12)
+        assert np.allclose(np.linalg.norm(v.as_quat(), axis=-1), 1.0, atol=1e-12)
+        assert np.allclose(np.linalg.det(c), 1.0, atol=1e-12)
+    if cls is gsv.Link:
+        assert np.all(np.isin(params[..., 1], (0.0, 1.0)))
+    return v
+
+
+@type_shape
+@given(seed=seeds, near=near)
+def test_interpolated_values_keep_the_types_invariants(cls, shape, seed, near):
+    """interpolate_params, interpolate_interval and hermite_params give valid values of the
+    type for every fraction s in [0, 1] (unit quaternions, Link flags 0 or 1, cost >= 0, PSD
+    covariance), and reproduce the samples at s = 0 and s = 1."""
+    rng = np.random.default_rng(seed)
+    a, b = _interp_pair(cls, rng, shape, near)
+    s = rng.uniform(0.0, 1.0, size=shape)
+    dt = rng.uniform(0.1, 10.0, size=shape)
+    p = cls.interpolate_params(a.params, b.params, s)
+    w = s[..., None, None]
+    cov = (1 - w) * a.covariance + w * b.covariance  # timelines blend covariances linearly
+    v = _assert_invariants(cls, p, cov)
+    assert v.shape == shape
+    data = cls.interval_data(a.params, b.params)
+    p2, rate = cls.interpolate_interval(a.params, b.params, data, s, dt)
+    rate = rate() if callable(rate) else rate
+    _assert_invariants(cls, p2, None, rate)
+    assert np.allclose(p2, p, atol=1e-12)
+    for end, want in ((0.0, a), (1.0, b)):
+        pe = cls.interpolate_params(a.params, b.params, np.full(shape, end))
+        assert np.allclose(pe, want.params, atol=1e-12)
+    ra = rng.normal(size=(*shape, cls.dof))
+    rb = rng.normal(size=(*shape, cls.dof))
+    ph, rh = cls.hermite_params(a.params, b.params, ra, rb, s, dt)
+    _assert_invariants(cls, ph, None, rh)
+
+
+def test_link_interpolation_holds_the_earlier_sample():
+    """The 0.25 symmetric flag of issue 8: a one-way and a symmetric link a quarter apart."""
+    a = gsv.Link(8e3).params
+    b = gsv.Link(1e6, symmetric=True).params
+    s = np.array([0.0, 0.25, 0.999, 1.0])
+    p = gsv.Link.interpolate_params(a, b, s)
+    assert p.tolist() == [[8e3, 0.0]] * 3 + [[1e6, 1.0]]
+    assert np.all(gsv.Link.interpolation_derivative(a, b, s, np.ones(4)) == 0.0)
+
+
+# ---------------------------------------------------------------------- user types checked
+class _WrongShape(Pose2D):
+    __slots__ = ()
+
+    @classmethod
+    def compose_params(cls, a, b):
+        return super().compose_params(a, b)[..., :2]
+
+
+class _NaNCompose(Pose2D):
+    __slots__ = ()
+
+    @classmethod
+    def compose_params(cls, a, b):
+        return super().compose_params(a, b) * np.nan
+
+
+class _InfInverse(Pose2D):
+    __slots__ = ()
+
+    @classmethod
+    def inverse_params(cls, a):
+        return np.full(a.shape, np.inf)
+
+
+class _NaNInverse(Pose2D):
+    __slots__ = ()
+
+    @classmethod
+    def inverse_params(cls, a):
+        return np.full(a.shape, np.nan)  # the type says: no inverse (unknown)
+
+
+class _BadIdentity(Pose2D):
+    __slots__ = ()
+
+    @classmethod
+    def identity_params(cls):
+        return np.zeros(2)
+
+
+class _NaNIdentity(Pose2D):
+    __slots__ = ()
+
+    @classmethod
+    def identity_params(cls):
+        return np.full(3, np.nan)
+
+
+class _TextCompose(Pose2D):
+    __slots__ = ()
+
+    @classmethod
+    def compose_params(cls, a, b):
+        return "oops"
+
+
+class _BadJacobians(Pose2D):
+    __slots__ = ()
+
+    @classmethod
+    def compose_jacobians(cls, a, b):
+        return np.eye(2), np.eye(2)
+
+
+class _Volts(gsv.Offset):
+    """A built-in subclass that changes no core hook stays on the fast path."""
+
+    __slots__ = ()
+    unit = "mV"
+
+
+def test_user_types_are_marked():
+    for cls in (gsv.Transform, gsv.Offset, gsv.Gain, gsv.Link, gsv.Traversability, _Volts):
+        assert cls._user_type is False, cls
+    for cls in (Pose2D, _WrongShape, _NaNCompose, _InfInverse, _BadIdentity, _BadJacobians):
+        assert cls._user_type is True, cls
+
+
+@pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
+@pytest.mark.parametrize(
+    "cls,call,match",
+    [
+        (_WrongShape, lambda a, b: a @ b, "_WrongShape.compose_params() returned shape"),
+        (_NaNCompose, lambda a, b: a @ b, "_NaNCompose.compose_params() returned NaN"),
+        (_TextCompose, lambda a, b: a @ b, "must return an array of numbers"),
+        (_InfInverse, lambda a, b: a.inv(), "_InfInverse.inverse_params() returned inf"),
+        (_BadJacobians, lambda a, b: a @ b, "_BadJacobians.compose_jacobians() returned shape"),
+        (_BadIdentity, lambda a, b: type(a).identity(a.shape), "identity_params() returned shape"),
+        (_NaNIdentity, lambda a, b: type(a).identity(a.shape), "identity must be known"),
+        (_WrongShape, lambda a, b: type(a)._checked_compose(a.params, b.params), "returned shape"),
+    ],
+    ids=lambda x: x.__name__ if isinstance(x, type) else None,
+)
+def test_user_type_results_are_validated(cls, call, match, shape):
+    rng = np.random.default_rng(5)
+    a = cls(rng.normal(size=(*shape, 3)), np.eye(3) * 0.01)
+    b = cls(rng.normal(size=(*shape, 3)))
+    with pytest.raises(gsv.CallbackError, match=re.escape(match)):
+        call(a, b)
+
+
+def test_user_type_nan_inverse_means_unknown():
+    a = _NaNInverse([1.0, 2.0, 0.3], np.eye(3) * 0.01)
+    inv = a.inv()
+    assert not inv.is_known and np.all(np.isnan(inv.covariance))
+    assert not (inv @ a).is_known  # unknown composed with known: unknown, not an error
+
+
+# ---------------------------------------------------------------------- non-finite results
+def _huge(cls, shape, where):
+    """A batch of finite values of ``cls`` whose composition with itself overflows at batch
+    index ``where`` only (its parameters there are near the float range)."""
+    rng = np.random.default_rng(21)
+    v = make(cls, rng, shape, cov=False)
+    p = np.array(v.params)
+    if cls is gsv.Transform:  # no rotation there, so the translations add
+        p[where] = np.eye(4)
+        p[where + (0, 3)] = 1e308
+    elif cls is Pose2D:
+        p[where] = [1e308, 0.0, 0.0]
+    elif cls is gsv.Gain:
+        p[where + (0,)] = 0.9 * gsv.Gain._param_bound
+    else:  # Offset, Traversability, Pose2D: the first parameter adds under composition
+        p[where + (0,)] = 1e308
+    return cls.from_params(p)
+
+
+OVERFLOW_TYPES = [gsv.Transform, gsv.Offset, gsv.Gain, gsv.Traversability, Pose2D]
+
+
+@pytest.mark.parametrize("cls", OVERFLOW_TYPES, ids=_ids)
+@pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
+def test_overflow_is_an_error_never_a_known_inf(cls, shape):
+    """Composition overflow: an error naming the operation (a user type's hook: CallbackError),
+    never inf reported as known. Link cannot overflow (its composition is a minimum)."""
+    where = tuple(s - 1 for s in shape)
+    big = _huge(cls, shape, where)
+    with pytest.raises((gsv.NonFiniteError, gsv.CallbackError), match="finite") as info:
+        big @ big
+    assert isinstance(info.value, ValueError)
+    # elsewhere in the batch, and with unknown operands, nothing is raised
+    if shape:
+        ok = np.ones(shape, dtype=bool)
+        ok[where] = False
+        assert np.all(np.isfinite((big[ok] @ big[ok]).params))
+    u = cls.unknown(shape)
+    assert not np.any((big @ u).known)
+
+
+@pytest.mark.parametrize("cls", [gsv.Transform, gsv.Offset, gsv.Gain, gsv.Link,
+                                 gsv.Traversability], ids=_ids)
+@pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
+def test_covariance_overflow_is_an_error(cls, shape):
+    rng = np.random.default_rng(22)
+    v = make(cls, rng, shape, cov=False)
+    huge = np.broadcast_to(np.eye(cls.dof) * 7e307, (*shape, cls.dof, cls.dof))
+    if cls is gsv.Link:  # the bottleneck takes one variance: no sum to overflow
+        w = v.with_covariance(huge)
+        assert np.all(np.isfinite((w @ w).covariance))
+        return
+    if cls is gsv.Transform:  # Ad(T) Σ Ad(T)ᵀ with a far translation overflows
+        p = np.array(v.params)
+        p[..., 0, 3] = 1e200
+        v = gsv.Transform.from_params(p)
+        huge = huge * 1e-108
+    w = v.with_covariance(huge)
+    with pytest.raises(gsv.NonFiniteError, match="covariance is not finite"):
+        w @ w @ w
+
+
+def test_inverse_overflow_and_require_finite_hook():
+    # values at the edge of the float range are valid and build without numpy warnings
+    assert gsv.Transform.identity().with_covariance(np.eye(6) * 1.7e308).has_covariance
+    assert float(gsv.Offset(1e308, 1.7e308).variance) == 1.7e308
+    t = gsv.Transform.from_components([1e200, 0.0, 0.0], covariance=np.eye(6) * 1e200)
+    with pytest.raises(gsv.NonFiniteError, match=r"Transform.inv\(\) overflowed"):
+        t.inv()
+    ok = gsv.Offset(1.0)
+    gsv.Offset._require_finite(np.array([2.0]), None, ok, ok)  # finite: no error
+    with pytest.raises(gsv.NonFiniteError, match="derivation A→B"):
+        gsv.Offset._require_finite(np.array([np.inf]), None, ok, ok, op="derivation A→B")
+    # NaN from an unknown operand is unknown, not an error
+    gsv.Offset._require_finite(np.array([np.nan]), None, ok, gsv.Offset.unknown())
+
+
+# ---------------------------------------------------------------------- indexing batches
+@pytest.mark.parametrize("cls", AXIOM_TYPES, ids=_ids)
+def test_indexing_selects_batch_axes_only(cls):
+    rng = np.random.default_rng(23)
+    v = make(cls, rng, (3, 2))
+    k = len(cls.param_shape)
+    for index, batch in ((0, (2,)), ((1, 1), ()), ((..., 0), (3,)), (slice(1, None), (2, 2)),
+                         ((None, 0), (1, 2)), (np.array([True, False, True]), (2, 2))):
+        w = v[index]
+        assert w.shape == batch, index
+        full = np.arange(6).reshape(3, 2)[index]
+        flat = v.params.reshape((6, *cls.param_shape))
+        assert np.array_equal(w.params, flat[full]), index
+        assert np.array_equal(w.covariance, v.covariance.reshape(6, cls.dof, cls.dof)[full])
+    assert len(list(v)) == 3 and all(x.shape == (2,) for x in v)  # iteration stops
+    with pytest.raises(gsv.InvalidArgumentError) as info:
+        v[(0, 0) + (0,) * k]
+    assert isinstance(info.value, IndexError)
