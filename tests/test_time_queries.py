@@ -235,3 +235,105 @@ def test_chunked_batches_equal_unchunked(monkeypatch):
     whole = d.evaluate(times)
     assert_ulps_close(chunked.params, whole.params)
     assert_ulps_close(chunked.derivative, whole.derivative)
+
+
+# ------------------------------------------------------------- batch shape of constant paths
+
+CONSTANT_TYPES = [gsv.Transform, gsv.Offset, gsv.Gain, gsv.Link, gsv.Traversability, "Pose2D"]
+
+
+def _one(cls, rng):
+    """A single value of ``cls`` with covariance (and a state variable of such values)."""
+    from helpers import MAKERS
+
+    if cls is gsv.Traversability:
+        return gsv.Traversability(rng.uniform(1.0, 5.0), rng.uniform(0.01, 0.1))
+    return MAKERS[cls](rng, ())
+
+
+def _type(name):
+    if name == "Pose2D":
+        from pose2d import Pose2D
+
+        return Pose2D
+    return name
+
+
+def _batch_graph(cls, rng, mixed):
+    """A→B→C→D of constants (D→E sampled when ``mixed``), each with covariance."""
+    g = gsv.BasisGSV("batch", cls)
+    for a, b in (("A", "B"), ("B", "C"), ("C", "D")):
+        g.add_edge(a, b, _one(cls, rng))
+    if mixed:
+        sv = gsv.StateVariable("D.E", cls)
+        for t in (-1.0, 0.0, 10.0):
+            sv.update(t, _one(cls, rng))
+        g.add_edge("D", "E", sv)
+    return g
+
+
+@pytest.mark.parametrize("name", CONSTANT_TYPES, ids=lambda c: getattr(c, "__name__", c))
+@pytest.mark.parametrize("shape", [(), (1,), (3, 2), (0,)])
+@pytest.mark.parametrize("mixed", [False, True], ids=["constant", "mixed"])
+def test_an_array_of_times_gives_its_batch_axis(name, shape, mixed):
+    """CONVENTIONS: an array of times gives that batch axis, even on a path of constants; the
+    value at each time is the one at a scalar time (first query, compiled plan, chunked)."""
+    from gsv.graph import _derivation
+
+    cls = _type(name)
+    g = _batch_graph(cls, np.random.default_rng(3), mixed)
+    to = "E" if mixed else "D"
+    times = np.linspace(0.5, 9.5, int(np.prod(shape))).reshape(shape) if shape else 2.0
+    one = g.relationship("A", to, t=2.0)
+    if shape == (0,):
+        # an empty array of times: an empty batch (the query itself, which arbitrates on a
+        # utility over no times, is the query's business; a derivation evaluates at no times)
+        d = g.derivation("A", to, t=2.0)
+        got = [d.evaluate(times), d.evaluate(times), d.evaluate(times)]
+    else:
+        d = g.derivation("A", to, t=times)
+        # the query, the first evaluation, the compiled plan (constant runs frozen)
+        got = [g.relationship("A", to, t=times), d.value, d.evaluate(times), d.evaluate(times)]
+    again = got[-1]
+    for x in got:
+        assert x.shape == shape
+        assert x.params.shape == shape + cls.param_shape
+        assert x.covariance.shape == shape + (cls.dof, cls.dof)
+        assert x.known.shape == shape
+        assert not x.params.flags.writeable and not x.covariance.flags.writeable
+        if not mixed and shape:
+            flat_p = x.params.reshape((-1,) + cls.param_shape)
+            flat_c = x.covariance.reshape((-1, cls.dof, cls.dof))
+            # (a compiled plan pre-composes the constants: numeric Jacobians of a user type
+            # are then taken about other points, so agreement is to their accuracy)
+            assert np.allclose(flat_p, one.params, rtol=1e-12, atol=1e-12)
+            assert np.allclose(flat_c, one.covariance, rtol=1e-8, atol=1e-12)
+    if shape == (3, 2):
+        orig = _derivation.CHUNK
+        try:
+            _derivation.CHUNK = 4
+            chunked = d.evaluate(times)
+        finally:
+            _derivation.CHUNK = orig
+        assert chunked.shape == shape
+        assert np.allclose(chunked.params, again.params, rtol=1e-12, atol=1e-12)
+        assert np.allclose(chunked.covariance, again.covariance, rtol=1e-8, atol=1e-12)
+
+
+def test_constant_path_with_rates_broadcasts_the_rate():
+    g = gsv.BasisGSV("rates", gsv.Offset)
+    g.add_edge("a", "b", gsv.Offset(1.0, 0.01).with_derivative([0.5]))
+    g.add_edge("b", "c", gsv.Offset(2.0, 0.01).with_derivative([0.25]))
+    v = g.relationship("a", "c", t=np.array([1.0, 2.0, 3.0]))
+    assert v.shape == (3,)
+    assert np.allclose(v.derivative, 0.75) and v.derivative.shape == (3, 1)
+
+
+def test_per_time_arbitration_on_constant_candidates():
+    """per_time=True with candidates of constant edges (shape () before the fix: IndexError)."""
+    g = gsv.BasisGSV("two", gsv.Offset)
+    g.add_edge("a", "b", gsv.Offset(1.0, 0.04))
+    g.add_edge("a", "b", gsv.Offset(1.1, 0.01))
+    v = g.relationship("a", "b", t=np.array([0.0, 1.0, 2.0]), per_time=True)
+    assert v.shape == (3,)
+    assert np.allclose(v.value, 1.1) and np.allclose(v.variance, 0.01)

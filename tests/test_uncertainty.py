@@ -436,3 +436,56 @@ def test_time_varying_dependency():
     assert np.allclose(v.variance, [2.0, 1.2, 0.4])
     with pytest.raises(gsv.TimeRequiredError, match="time-varying"):
         g.relationship("a", "b")
+
+
+def _mixed_fourth_graph(scale):
+    """constant (with covariance) → sampled (with covariance) → constant stored backwards."""
+    rng = np.random.default_rng(21)
+    g = gsv.BasisGSV("mixed", gsv.Transform)
+    g.add_edge("A", "B", random_transform(rng, ()).with_covariance(random_spd(rng, (), 6, scale)))
+    sv = gsv.StateVariable("B.C", gsv.Transform)
+    times = np.arange(0.0, 11.0)
+    vals = random_transform(rng, (11,), cov=False)
+    sv.update_many(times, vals.with_covariance(random_spd(rng, (11,), 6, scale)))
+    g.add_edge("B", "C", sv)
+    g.add_edge("D", "C", random_transform(rng, ()).with_covariance(random_spd(rng, (), 6, scale)))
+    return g
+
+
+@pytest.mark.parametrize("shape", [(), (1,), (3,), (3, 2)])
+def test_fourth_order_on_mixed_constant_and_sampled_paths(shape):
+    """A constant edge before a sampled one at a batch of times (a raw numpy error before): the
+    batch equals each time alone, pytransform3d's compounding of the same factors, and the
+    first-order result at small σ."""
+    g = _mixed_fourth_graph(0.01)
+    times = np.linspace(0.5, 9.5, int(np.prod(shape))).reshape(shape) if shape else 4.25
+    d = g.derivation("A", "D", t=times)
+    fourth = d.evaluate(times, method="fourth").covariance
+    assert fourth.shape == shape + (6, 6)
+    first = d.value.covariance
+    assert np.max(np.abs(fourth - first)) < 0.01 * np.max(np.abs(first))
+    flat_t = np.ravel(times)
+    flat_c = fourth.reshape(-1, 6, 6)
+    for k, t in enumerate(flat_t):
+        alone = d.evaluate(float(t), method="fourth").covariance
+        assert np.allclose(flat_c[k], alone, rtol=1e-10, atol=1e-16)
+        # pytransform3d, hop by hop (its A2B is gsv's T_B_A, so the later factor comes first)
+        factors = [h.edge.value_at(float(t), inverted=not h.forward) for h in d.hops]
+        mean, cov = factors[0].with_covariance(None), factors[0].covariance
+        for f in factors[1:]:
+            m_pt, c_pt = concat_globally_uncertain_transforms(
+                f.params, gc.to_pytransform3d(f, f.covariance),
+                mean.params, gc.to_pytransform3d(mean, cov))
+            mean = mean @ f.with_covariance(None)
+            assert np.allclose(m_pt, mean.params)
+            cov = gc.from_pytransform3d(mean, c_pt)
+        assert np.allclose(flat_c[k], cov, rtol=1e-8, atol=1e-14)
+
+
+def test_fourth_order_differs_from_first_at_large_sigma_on_mixed_paths():
+    """The check above can fail: at 0.3 (rad, m) scale the two methods part."""
+    g = _mixed_fourth_graph(0.3)
+    times = np.array([1.0, 2.0])
+    d = g.derivation("A", "D", t=times)
+    fourth = d.evaluate(times, method="fourth").covariance
+    assert np.max(np.abs(fourth - d.value.covariance)) > 0.01 * np.max(np.abs(d.value.covariance))

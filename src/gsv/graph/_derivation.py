@@ -112,6 +112,19 @@ def evaluate_hops(
                 return total
     if method != "first":
         cov = _other_method(cls, hops, stored, pair_deps, result, method, samples, seed)
+    # An array of times always gives that batch axis, even where every edge is constant.
+    target = _query_shape(t, hop_times)
+    have = _batch(cls, result)
+    spread = False
+    if have != target:
+        target = np.broadcast_shapes(have, target)
+        if have != target:
+            result = np.broadcast_to(result, target + cls.param_shape)
+            spread = True
+            if cov is not None:
+                cov = np.broadcast_to(cov, target + (cls.dof, cls.dof))
+            if lazy_rate is not None:
+                lazy_rate = _broadcast_rate(lazy_rate, target + (cls.dof,))
     if not known or np.any(np.isnan(result)):
         mask = np.zeros(result.shape[: result.ndim - len(cls.param_shape)], dtype=bool)
         for s in stored:
@@ -121,8 +134,26 @@ def evaluate_hops(
             mask = mask | np.any(np.isnan(f), axis=axes)
         out = cls._new(np.array(result), cov, False, rate if lazy_rate is None else lazy_rate())
         return out._mark_unknown(mask)
-    return cls._new(result if n > 1 else np.array(result), cov, True,
+    return cls._new(result if n > 1 or spread else np.array(result), cov, True,
                     rate if lazy_rate is None else lazy_rate)
+
+
+def _query_shape(t: Any, hop_times: tuple[float | None, ...] | None) -> tuple[int, ...]:
+    """The batch shape the query's times ask for: ``()`` for a scalar time or ``t=None``."""
+    if hop_times is None:
+        return () if t is None else tuple(np.shape(t))
+    shapes = [np.shape(ht) for ht in hop_times if ht is not None]
+    return tuple(np.broadcast_shapes(*shapes)) if shapes else ()
+
+
+def _broadcast_rate(
+    f: Callable[[], FloatArray], shape: tuple[int, ...]
+) -> Callable[[], FloatArray]:
+    def rate() -> FloatArray:
+        out: FloatArray = np.array(np.broadcast_to(f(), shape))
+        return out
+
+    return rate
 
 
 def edge_span(edge: Any) -> tuple[float, float] | None:

@@ -56,10 +56,13 @@ def compound_fourth_order(
     z = np.zeros(np.broadcast_shapes(c1.shape, c2p.shape)[:-2] + (3, 3))
 
     def a_block(pp: FloatArray, rp: FloatArray) -> FloatArray:
-        top = np.concatenate([_op1(pp), _op1(rp + np.swapaxes(rp, -1, -2))], axis=-1)
-        bottom = np.concatenate([z, _op1(pp)], axis=-1)
-        return np.concatenate([np.broadcast_to(top, z.shape[:-2] + (3, 6)),
-                               np.broadcast_to(bottom, z.shape[:-2] + (3, 6))], axis=-2)
+        # each operand's blocks broadcast to the common batch first (a constant edge has batch
+        # (), a sampled one (N,))
+        o_pp = np.broadcast_to(_op1(pp), z.shape)
+        o_rp = np.broadcast_to(_op1(rp + np.swapaxes(rp, -1, -2)), z.shape)
+        top = np.concatenate([o_pp, o_rp], axis=-1)
+        bottom = np.concatenate([z, o_pp], axis=-1)
+        return np.concatenate([top, bottom], axis=-2)
 
     a1 = a_block(s1_pp, s1_rp)
     a2 = a_block(s2_pp, s2_rp)
