@@ -337,3 +337,96 @@ def test_per_time_arbitration_on_constant_candidates():
     v = g.relationship("a", "b", t=np.array([0.0, 1.0, 2.0]), per_time=True)
     assert v.shape == (3,)
     assert np.allclose(v.value, 1.1) and np.allclose(v.variance, 0.01)
+
+
+# ------------------------------------------------------------- time travel against Monte Carlo
+
+def _whitened(predicted, sample):
+    w = np.linalg.inv(np.linalg.cholesky(predicted))
+    return float(np.max(np.abs(np.linalg.eigvalsh(w @ sample @ w.T) - 1.0)))
+
+
+def _tf2_robot(dependency=False):
+    """odom→base sampled (with covariance), base→camera and base→lidar constant mounts with
+    covariance; with ``dependency``, the two mounts are correlated (one calibration) and the
+    camera mount is correlated with the odometry."""
+    g = gsv.BasisGSV("tf", gsv.Transform)
+    base = gsv.StateVariable("odom->base", gsv.Transform)
+    times = np.arange(0.0, 11.0)
+    c_odom = np.diag([4e-4, 4e-4, 1e-4, 1e-5, 1e-5, 4e-4])
+    base.update_many(times, gsv.Transform.from_components(
+        np.stack([times, 0.1 * times**2 / 10, np.zeros(11)], axis=-1),
+        Rotation.from_euler("z", 3 * times[:, None], degrees=True),
+        np.broadcast_to(c_odom, (11, 6, 6)) * (1 + times[:, None, None] / 10)))
+    e_odom = g.add_edge("odom", "base", base)
+    c_cam = np.diag([1e-4, 2e-4, 1e-4, 3e-4, 2e-4, 1e-4])
+    e_cam = g.add_edge("base", "camera", gsv.Transform.from_components(
+        [0.2, 0.1, 0.5], Rotation.from_euler("xyz", [5, -10, 20], degrees=True), c_cam))
+    e_lidar = g.add_edge("base", "lidar", gsv.Transform.from_components(
+        [-0.1, 0.0, 0.7], Rotation.from_euler("y", 8, degrees=True), c_cam * 0.5))
+    cross = {}
+    if dependency:
+        cross = {(e_cam, e_lidar): np.diag([4e-5, 6e-5, 3e-5, 1e-4, 6e-5, 3e-5]),
+                 (e_odom, e_cam): np.diag([2e-5, 0.0, 0.0, 0.0, 0.0, 2e-5])}
+        g.set_dependencies(cross)
+    return g, (e_odom, e_cam, e_lidar), cross
+
+
+def _mc_across(g, edges, cross, frm, t1, to, t0, n, seed):
+    """Seeded vectorized Monte Carlo of frm@t1 vs to@t0 through odom: the constant mounts are one
+    draw each, the odometry at t1 and at t0 two independent draws (each correlated with the
+    camera mount as its dependency says)."""
+    e_odom, e_cam, e_lidar = edges
+    o1, o0 = e_odom.value_at(t1), e_odom.value_at(t0)
+    cam, lidar = e_cam.source, e_lidar.source
+    blocks = [cam.covariance, lidar.covariance, o1.covariance, o0.covariance]
+    joint = np.zeros((24, 24))
+    for k, c in enumerate(blocks):
+        joint[6 * k : 6 * k + 6, 6 * k : 6 * k + 6] = c
+    key = {e_cam: 0, e_lidar: 1}
+    for (a, b), c in cross.items():
+        rows = [key[a]] if a in key else [2, 3]
+        for r in rows:
+            q = key[b]
+            joint[6 * r : 6 * r + 6, 6 * q : 6 * q + 6] = c
+            joint[6 * q : 6 * q + 6, 6 * r : 6 * r + 6] = np.asarray(c).T
+    rng = np.random.default_rng(seed)
+    xi = rng.multivariate_normal(np.zeros(24), joint, size=n)
+
+    def draw(v, k):
+        nominal = v.with_covariance(None).broadcast_to((n,))
+        return gsv.Transform.exp(xi[:, 6 * k : 6 * k + 6]) @ nominal
+
+    mounts = {"camera": draw(cam, 0), "lidar": draw(lidar, 1)}
+    odom1, odom0 = draw(o1, 2), draw(o0, 3)
+    sample = mounts[frm].inv() @ odom1.inv() @ odom0 @ mounts[to]
+    mean = (cam if frm == "camera" else lidar).with_covariance(None).inv() \
+        @ o1.with_covariance(None).inv() @ o0.with_covariance(None) \
+        @ (cam if to == "camera" else lidar).with_covariance(None)
+    err = (sample @ mean.inv().broadcast_to((n,))).log()
+    return mean, np.cov(err.T)
+
+
+@pytest.mark.parametrize("case", ["shared mount", "two mounts, dependencies"])
+def test_time_travel_covariance_against_monte_carlo(case):
+    """camera now vs camera 10 s ago through odom: the mount is on both halves and is one random
+    variable; combining the halves as independent (the old way) counted it twice."""
+    dep = case != "shared mount"
+    g, edges, cross = _tf2_robot(dependency=dep)
+    frm, to = ("camera", "camera") if not dep else ("camera", "lidar")
+    t1, t0 = 10.0, 0.0
+    got = g.relationship_across_times(frm, t1, to, t0, fixed="odom")
+    mean, sample = _mc_across(g, edges, cross, frm, t1, to, t0, 400_000, seed=12)
+    assert got.with_covariance(None).allclose(mean, atol=1e-12)
+    assert _whitened(got.covariance, sample) < 0.02
+    old = g.relationship(frm, "odom", t=t1) @ g.relationship("odom", to, t=t0)
+    assert _whitened(old.covariance, sample) > 0.1  # the old way was off
+    # a batch of times equals each time alone, and repeats of equal times cancel exactly
+    batch = g.relationship_across_times(frm, np.array([10.0, 5.0]), to, np.array([0.0, 5.0]),
+                                        fixed="odom")
+    assert batch.shape == (2,)
+    assert np.allclose(batch.covariance[0], got.covariance, rtol=1e-12, atol=1e-18)
+    if not dep:
+        # same time: camera→base→odom→base→camera is the identity, exactly known
+        assert np.allclose(batch.params[1], np.eye(4), atol=1e-12)
+        assert np.allclose(batch.covariance[1], 0.0, atol=1e-15)

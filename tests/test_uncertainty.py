@@ -489,3 +489,33 @@ def test_fourth_order_differs_from_first_at_large_sigma_on_mixed_paths():
     d = g.derivation("A", "D", t=times)
     fourth = d.evaluate(times, method="fourth").covariance
     assert np.max(np.abs(fourth - d.value.covariance)) > 0.01 * np.max(np.abs(d.value.covariance))
+
+
+@pytest.mark.parametrize("shape", [(), (1,), (3, 2)])
+def test_points_vectors_tensors_copy_and_freeze_their_inputs(shape):
+    rng = np.random.default_rng(2)
+    coords = rng.normal(size=(*shape, 3))
+    cov3 = random_spd(rng, shape, 3, 0.01)
+    mat = rng.normal(size=(*shape, 3, 3))
+    cov9 = random_spd(rng, shape, 9, 0.01)
+    made = [gsv.Point("B", coords, cov3), gsv.Vector("B", coords, cov3),
+            gsv.Tensor("B", mat, cov9)]
+    keep = [x.copy() for x in (coords, cov3, mat, cov9)]
+    g = gsv.BasisGSV("frames", gsv.Transform)
+    g.add_edge("A", "B", random_transform(rng, ()))
+    before = [g.express(q, "A") for q in made]
+    for x in (coords, cov3, mat, cov9):
+        x[...] = 7.0  # the caller's arrays change ...
+    for q, (a, c) in zip(made, [(keep[0], keep[1]), (keep[0], keep[1]), (keep[2], keep[3])],
+                         strict=True):
+        arrays = [getattr(q, n) for n in ("coords", "components", "matrix") if hasattr(q, n)]
+        assert np.array_equal(arrays[0], a) and np.array_equal(q.covariance, c)  # ... not these
+        for arr in (arrays[0], q.covariance):
+            assert not arr.flags.writeable
+            with pytest.raises(ValueError, match="read-only"):
+                arr[...] = 0.0
+    after = [g.express(q, "A") for q in made]
+    for b, a in zip(before, after, strict=True):
+        assert np.array_equal(b.covariance, a.covariance)
+        out = next(getattr(a, n) for n in ("coords", "components", "matrix") if hasattr(a, n))
+        assert not out.flags.writeable and not a.covariance.flags.writeable

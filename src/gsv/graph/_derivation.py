@@ -80,7 +80,7 @@ def evaluate_hops(
     for k in range(1, n):
         prefix.append(cls.compose_params(prefix[-1], factors[k]))
     result = prefix[-1]
-    pair_deps = _path_dependencies(hops, deps, stored, t)
+    pair_deps = _path_dependencies(hops, deps, stored, t, hop_times)
     if validate_joint and pair_deps:
         _check_joint(cls, hops, stored, pair_deps)
     cov: FloatArray | None = None
@@ -156,6 +156,23 @@ def _broadcast_rate(
     return rate
 
 
+def across_times(first: Derivation, t_first: Any, second: Derivation, t_second: Any) -> Any:
+    """``first`` (ending where ``second`` starts) at ``t_first`` composed with ``second`` at
+    ``t_second``, as one walk with per-hop times: shared edges and dependencies between the two
+    halves are accounted for (see :func:`_path_dependencies` for the rule across times)."""
+    gsv = first.gsv
+    hops = first.hops + second.hops
+    for h in hops:
+        if h.edge.gsv is None:
+            raise UnknownEdgeError(
+                f"edge {h.edge.label()} was removed from its GSV during the query"
+            )
+    times = (t_first,) * len(first.hops) + (t_second,) * len(second.hops)
+    table = gsv._dependency_table()
+    return evaluate_hops(gsv.relation_type, hops, None, table, None, times,
+                         validate_joint=bool(table))
+
+
 def edge_span(edge: Any) -> tuple[float, float] | None:
     """(first, last) time an edge has data; None for a constant edge."""
     src = edge.source
@@ -208,10 +225,18 @@ def _path_dependencies(
     deps: DependencyTable,
     stored: list[Relationship] | None = None,
     t: Any = None,
+    hop_times: tuple[Any, ...] | None = None,
 ) -> list[tuple[int, int, FloatArray]]:
     """Cross-covariances between the hops' edges: (i, j, C_ij) with i < j (hop indices). An edge
     walked twice (a closed walk comparing two derivations) is perfectly correlated with itself:
-    its block is its own covariance."""
+    its block is its own covariance.
+
+    With per-hop times (``hop_times``: latest data per edge, time travel) a constant edge is one
+    random variable at every time, but a time-varying edge's values at two *different* times are
+    separate estimates, taken as independent; a dependency between two edges is their
+    cross-covariance at one time, so it applies when either edge is constant (at the other's
+    time) or when both are evaluated at the same time, and is dropped between two time-varying
+    edges evaluated at different times."""
     ids = [h.edge.id for h in hops]
     repeated = len(set(ids)) < len(ids)
     if not deps and not repeated:
@@ -220,19 +245,40 @@ def _path_dependencies(
     for i in range(len(ids)):
         for j in range(i + 1, len(ids)):
             a, b = ids[i], ids[j]
+            same: Any = True
+            ti = tj = t
+            if hop_times is not None:
+                ti, tj = hop_times[i], hop_times[j]
+                ci, cj = hops[i].edge.is_constant, hops[j].edge.is_constant
+                same = True if (ci or cj) else _same_times(ti, tj)
+                if same is False:
+                    continue
+                ti = tj = tj if ci else ti
             if a == b:
                 own = None if stored is None else stored[i]._cov
-                if own is not None:
-                    out.append((i, j, own))
+                c = own
             elif a < b:
-                c = _resolve(deps.get((a, b)), t, hops[i], hops[j])
-                if c is not None:
-                    out.append((i, j, c))
+                c = _resolve(deps.get((a, b)), ti, hops[i], hops[j])
             else:
-                c = _resolve(deps.get((b, a)), t, hops[i], hops[j])
-                if c is not None:
-                    out.append((i, j, np.swapaxes(c, -1, -2)))
+                c = _resolve(deps.get((b, a)), ti, hops[i], hops[j])
+                c = None if c is None else np.swapaxes(c, -1, -2)
+            if c is not None:
+                if same is not True:  # equal at some times of a batch only
+                    c = np.where(same[..., None, None], c, 0.0)
+                out.append((i, j, c))
     return out
+
+
+def _same_times(ti: Any, tj: Any) -> Any:
+    """True, False, or a boolean array: where two hops' times are equal."""
+    if ti is None or tj is None:
+        return ti is None and tj is None
+    eq = np.equal(ti, tj)
+    if bool(np.all(eq)):
+        return True
+    if not bool(np.any(eq)):
+        return False
+    return eq
 
 
 #: How many times of a large batch the joint-covariance check examines.

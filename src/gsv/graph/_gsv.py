@@ -386,12 +386,23 @@ class GSV(ABC):
     ) -> Relationship:
         """"Time travel", like tf2's advanced lookup: ``to`` as it was at ``t_to`` relative to
         ``frm`` as it is at ``t_frm``, through the node ``fixed`` assumed not to move between the
-        two times: ``R_frm_fixed(t_frm) @ R_fixed_to(t_to)``. The two halves are combined as
-        independent (exact when no edge appears in both)."""
+        two times: ``R_frm_fixed(t_frm) @ R_fixed_to(t_to)``, each half the best derivation at its
+        time (``accept``, ``utility``).
+
+        The two halves are composed as one walk with a time per hop, so the covariance is exact
+        to first order where they share edges: a constant edge on both halves (a camera's mount
+        seen now and 10 s ago) is one random variable, perfectly correlated with itself, and the
+        GSV's dependencies between the halves' edges count. A time-varying edge on both halves
+        at two different times counts as two independent estimates (docs/uncertainty.md, "Time
+        travel")."""
+        from ._derivation import across_times
+
         self._check_node(fixed)
-        a = self.relationship(frm, fixed, t_frm, accept, utility)
-        b = self.relationship(fixed, to, t_to, accept, utility)
-        return a @ b
+        t1 = None if t_frm is None else as_times(t_frm, "relationship_across_times t_frm")
+        t2 = None if t_to is None else as_times(t_to, "relationship_across_times t_to")
+        a = self.derivation(frm, fixed, t1, accept, utility)
+        b = self.derivation(fixed, to, t2, accept, utility)
+        return across_times(a, t1, b, t2)
 
     def fuse(
         self,
@@ -423,7 +434,9 @@ class GSV(ABC):
             raise InvalidRelationshipError(
                 f"express needs a Transform GSV; {self.name!r} holds {self.relation_type.__name__}"
             )
-        T = self.relationship(node, quantity.node, t, accept, utility)
+        from ._points import check_quantity
+
+        T = self.relationship(node, check_quantity(quantity).node, t, accept, utility)
         assert isinstance(T, Transform)
         return express(quantity, T, node)
 

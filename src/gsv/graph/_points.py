@@ -21,29 +21,59 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import InvalidRelationshipError, ShapeError
+from ..errors import ArgumentTypeError, BatchShapeError
 from ..relations import Transform
-from ..relations._checks import as_float_array, check_finite, check_spd
+from ..relations._checks import (
+    as_float_array,
+    check_finite,
+    check_spd,
+    check_trailing,
+    fmt_shape,
+)
 from ..relations._se3 import hat
 
 FloatArray = NDArray[np.float64]
 
 
 def _arr(x: Any, trailing: tuple[int, ...], name: str) -> FloatArray:
-    a = as_float_array(x, name)
-    if a.shape[a.ndim - len(trailing) :] != trailing:
-        raise ShapeError(f"{name}: expected shape (..., {', '.join(map(str, trailing))}), got "
-                         f"{a.shape}")
+    """A validated private copy of ``x`` (..., *trailing), read-only: the caller's array is never
+    aliased, so changing it later changes nothing here."""
+    if isinstance(x, (str, bytes)) or x is None:
+        raise ArgumentTypeError(
+            f"{name}: expected an array of numbers of shape (..., "
+            f"{', '.join(map(str, trailing))}), got {type(x).__name__} {x!r}"
+        )
+    a = np.array(as_float_array(x, name), dtype=np.float64)  # a copy, always
+    check_trailing(a, trailing, name)
     check_finite(a, name)
+    a.flags.writeable = False
     return a
 
 
-def _cov(c: Any, n: int, name: str) -> FloatArray | None:
+def _cov(c: Any, n: int, batch: tuple[int, ...], name: str) -> FloatArray | None:
     if c is None:
         return None
     a = _arr(c, (n, n), name)
+    cbatch = a.shape[:-2]
+    try:
+        full = np.broadcast_shapes(cbatch, batch)
+    except ValueError:
+        full = None
+    if full != batch:
+        raise BatchShapeError(
+            f"{name}: batch shape {fmt_shape(cbatch)} does not match the batch shape "
+            f"{fmt_shape(batch)} of the quantity it belongs to"
+        )
     check_spd(a, name)
     return a
+
+
+def _node(node: Any, what: str) -> str:
+    if not isinstance(node, str):
+        raise ArgumentTypeError(
+            f"{what}: the node must be a node name (str); got {type(node).__name__} {node!r}"
+        )
+    return node
 
 
 @dataclass(frozen=True)
@@ -55,9 +85,11 @@ class Point:
     covariance: FloatArray | None = None
 
     def __init__(self, node: str, coords: Any, covariance: Any = None) -> None:
-        object.__setattr__(self, "node", node)
-        object.__setattr__(self, "coords", _arr(coords, (3,), "point coordinates"))
-        object.__setattr__(self, "covariance", _cov(covariance, 3, "point covariance"))
+        object.__setattr__(self, "node", _node(node, "Point"))
+        p = _arr(coords, (3,), "point coordinates")
+        object.__setattr__(self, "coords", p)
+        object.__setattr__(self, "covariance", _cov(covariance, 3, p.shape[:-1],
+                                                    "point covariance"))
 
 
 @dataclass(frozen=True)
@@ -69,9 +101,11 @@ class Vector:
     covariance: FloatArray | None = None
 
     def __init__(self, node: str, components: Any, covariance: Any = None) -> None:
-        object.__setattr__(self, "node", node)
-        object.__setattr__(self, "components", _arr(components, (3,), "vector components"))
-        object.__setattr__(self, "covariance", _cov(covariance, 3, "vector covariance"))
+        object.__setattr__(self, "node", _node(node, "Vector"))
+        v = _arr(components, (3,), "vector components")
+        object.__setattr__(self, "components", v)
+        object.__setattr__(self, "covariance", _cov(covariance, 3, v.shape[:-1],
+                                                    "vector covariance"))
 
 
 @dataclass(frozen=True)
@@ -84,12 +118,24 @@ class Tensor:
     covariance: FloatArray | None = None
 
     def __init__(self, node: str, matrix: Any, covariance: Any = None) -> None:
-        object.__setattr__(self, "node", node)
-        object.__setattr__(self, "matrix", _arr(matrix, (3, 3), "tensor"))
-        object.__setattr__(self, "covariance", _cov(covariance, 9, "tensor covariance"))
+        object.__setattr__(self, "node", _node(node, "Tensor"))
+        m = _arr(matrix, (3, 3), "tensor")
+        object.__setattr__(self, "matrix", m)
+        object.__setattr__(self, "covariance", _cov(covariance, 9, m.shape[:-2],
+                                                    "tensor covariance"))
 
 
 Quantity = Point | Vector | Tensor
+
+
+def check_quantity(quantity: Any) -> Quantity:
+    """``quantity`` if it is a Point, Vector or Tensor; ArgumentTypeError otherwise."""
+    if not isinstance(quantity, (Point, Vector, Tensor)):
+        raise ArgumentTypeError(
+            "express takes a gsv Point, Vector or Tensor (e.g. gsv.Point('camera', [x, y, z])); "
+            f"got {type(quantity).__name__} {quantity!r:.80}"
+        )
+    return quantity
 
 
 def express(quantity: Quantity, T_new_old: Transform, new_node: str) -> Quantity:
@@ -126,7 +172,7 @@ def express(quantity: Quantity, T_new_old: Transform, new_node: str) -> Quantity
             cov9 = term if cov9 is None else cov9 + term
         sym = None if cov9 is None else 0.5 * (cov9 + np.swapaxes(cov9, -1, -2))
         return Tensor(new_node, m, sym)
-    raise InvalidRelationshipError(
+    raise ArgumentTypeError(
         f"express takes a gsv Point, Vector or Tensor; got {type(quantity).__name__}"
     )
 
