@@ -156,7 +156,9 @@ def _broadcast_rate(
     return rate
 
 
-def across_times(first: Derivation, t_first: Any, second: Derivation, t_second: Any) -> Any:
+def across_times(
+    first: Derivation, t_first: Any, second: Derivation, t_second: Any
+) -> Relationship:
     """``first`` (ending where ``second`` starts) at ``t_first`` composed with ``second`` at
     ``t_second``, as one walk with per-hop times: shared edges and dependencies between the two
     halves are accounted for (see :func:`_path_dependencies` for the rule across times)."""
