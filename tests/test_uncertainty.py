@@ -7,7 +7,8 @@ import lander_torque as lt
 import numpy as np
 import pytest
 import rover_arm
-from helpers import random_spd, random_transform
+from helpers import ALL_TYPES, MAKERS, random_spd, random_transform
+from pose2d import Pose2D
 from pytransform3d.uncertainty import concat_globally_uncertain_transforms
 from scipy.spatial.transform import Rotation
 
@@ -519,3 +520,92 @@ def test_points_vectors_tensors_copy_and_freeze_their_inputs(shape):
         assert np.array_equal(b.covariance, a.covariance)
         out = next(getattr(a, n) for n in ("coords", "components", "matrix") if hasattr(a, n))
         assert not out.flags.writeable and not a.covariance.flags.writeable
+
+
+# ---------------------------------------------------------------------- printouts in units
+
+
+class _UnitPose(Pose2D):
+    """A user type stating its uncertainty in its own units."""
+
+    __slots__ = ()
+
+    @classmethod
+    def uncertainty_terms(cls, params, covariance):
+        var = np.clip(np.diagonal(covariance), 0.0, None)
+        return [("x", float(np.sqrt(var[0])), "m"), ("y", float(np.sqrt(var[1])), "m"),
+                ("heading", float(np.degrees(np.sqrt(var[2]))), "deg")]
+
+
+def _unit_chain(cls):
+    g = gsv.BasisGSV("plan", cls)
+    a = g.add_edge("map", "robot", cls(np.array([2.0, 1.0, 0.3]), np.diag([0.04, 0.0, 0.0])))
+    b = g.add_edge("robot", "lidar", cls(np.array([0.2, 0.0, 0.0]),
+                                         np.diag([0.0, 0.0, 1e-4])))
+    tiny = g.add_edge("lidar", "beam", cls(np.array([1.0, 0.0, 0.0]), np.eye(3) * 1e-40))
+    return g, a, b, tiny
+
+
+def test_budget_prints_in_the_types_units_and_hides_zero_terms():
+    g, *_ = _unit_chain(_UnitPose)
+    d = g.derivation("map", "beam")
+    text = str(d.budget())
+    lines = text.splitlines()
+    line_a = next(x for x in lines if "map→robot" in x)
+    line_b = next(x for x in lines if "robot→lidar" in x)
+    # map→robot is uncertain in x only: its y and heading terms are zero and not printed
+    assert "x 0.2 m" in line_a and "y " not in line_a and "heading" not in line_a
+    # robot→lidar: a heading of 0.573° and, moved by the map→robot heading, some x and y
+    assert f"heading {np.degrees(0.01):.4g} deg" in line_b
+    assert not any("lidar→beam" in x for x in lines)  # 1e-40: numerically zero
+    assert "1 term numerically zero, not shown" in text
+    assert "xi[" not in text
+    # the total in the header, in units: σ of the derived value
+    v = d.value
+    heading = np.degrees(np.sqrt(v.covariance[2, 2]))
+    assert f"heading {heading:.4g} deg" in lines[0]
+
+
+def test_budget_base_terms_are_per_coordinate():
+    g, *_ = _unit_chain(Pose2D)
+    text = str(g.derivation("map", "beam").budget())
+    assert "xi[0] 0.2" in text and "xi[2] 0.01" in text
+    assert "1 term numerically zero" in text
+
+
+@pytest.mark.parametrize("cls", ALL_TYPES, ids=lambda c: c.__name__)
+@pytest.mark.parametrize("shape", [(), (3, 2)])
+def test_printouts_use_each_types_uncertainty_terms(cls, shape):
+    """Budget, fusion and consistency printouts name each quantity of the type's own
+    uncertainty_terms (whatever units the type chooses) and nothing else."""
+    rng = np.random.default_rng(8)
+    g = gsv.BasisGSV("g", cls)
+    sv = gsv.StateVariable("sv", cls)
+    for t in (0.0, 10.0):
+        sv.update(t, MAKERS[cls](rng, ()))
+    g.add_edge("a", "b", MAKERS[cls](rng, ()))
+    g.add_edge("b", "c", sv)
+    g.add_edge("a", "c", MAKERS[cls](rng, ()))
+    times = np.linspace(1.0, 9.0, int(np.prod(shape))).reshape(shape) if shape else 5.0
+    d = g.derivation("a", "c", t=times, accept=lambda d: len(d) == 2)
+    v = d.value
+    flat_p = v.params.reshape((-1,) + cls.param_shape)
+    flat_c = v.covariance.reshape((-1, cls.dof, cls.dof))
+    terms = cls.uncertainty_terms(flat_p[0], flat_c[0])
+    names = [q for q, std, _ in terms if std > 0]
+    text = str(d.budget())
+    head = text.splitlines()[0]
+    for q, _, unit in terms:
+        if q in names:
+            assert q in head and (unit in head)
+    fused = str(g.fuse("a", "c", t=times))
+    assert fused.startswith("fusion of 2 derivations of a → c")
+    for q in names:
+        assert q in fused
+    report = str(g.consistency_report(t=times, alpha=0.9999999))  # every cycle inconsistent
+    line = next(x for x in report.splitlines() if "inconsistent:" in x)
+    ident = np.broadcast_to(cls.identity_params(), flat_c.shape[:1] + cls.param_shape)
+    cycle = g.consistency_report(t=times, alpha=0.9999999).cycles[0]
+    rc = cycle.covariance.reshape((-1, cls.dof, cls.dof))
+    for q, std, _ in cls.uncertainty_terms(ident[0], rc[0]):
+        assert (q in line) == (std > 0)

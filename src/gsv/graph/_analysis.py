@@ -92,6 +92,78 @@ def _joint(gsv: GSV, edges: list[Edge], stored: list[Relationship], t: Any) -> F
     return joint
 
 
+# ---------------------------------------------------------------------- printing in units
+
+#: A printed quantity whose variance is below this fraction of the total's is numerically zero.
+ZERO_RTOL = 1e-12
+
+#: How many times of a batch a printout reads (evenly spaced); their variances are averaged.
+_PRINT_TIMES = 64
+
+Terms = list[tuple[str, float, str]]
+
+
+def variances_in_units(
+    cls: type[Relationship], params: FloatArray, cov: FloatArray
+) -> list[tuple[str, float, str]]:
+    """``(quantity, variance, unit)`` of a value (or a covariance contribution) through the
+    type's :meth:`~gsv.Relationship.uncertainty_terms`, averaged over a batch (at most
+    ``_PRINT_TIMES`` evenly spaced times). Only PSD covariances go in (the variances of a
+    type's quantities are read linearly from its covariance, then square-rooted)."""
+    nd = len(cls.param_shape)
+    batch = params.shape[: params.ndim - nd]
+    cbatch = cov.shape[:-2]
+    shape = tuple(np.broadcast_shapes(batch, cbatch))
+    p = np.broadcast_to(params, shape + cls.param_shape).reshape((-1,) + cls.param_shape)
+    c = np.broadcast_to(cov, shape + cov.shape[-2:]).reshape((-1,) + cov.shape[-2:])
+    n = p.shape[0]
+    if n == 0:
+        return []
+    pick = np.unique(np.linspace(0, n - 1, min(n, _PRINT_TIMES)).astype(np.int64))
+    names: list[tuple[str, str]] | None = None
+    total: list[float] = []
+    for k in pick:
+        if not np.all(np.isfinite(c[k])):
+            continue
+        terms = cls.uncertainty_terms(np.asarray(p[k]), np.asarray(c[k]))
+        if names is None:
+            names = [(q, u) for q, _, u in terms]
+            total = [0.0] * len(terms)
+        if len(terms) != len(total):
+            continue
+        for i, (_, std, _) in enumerate(terms):
+            total[i] += float(std) ** 2
+    if names is None:
+        return []
+    m = float(len(pick))
+    return [(q, v / m, u) for (q, u), v in zip(names, total, strict=True)]
+
+
+def _fmt_std(name: str, var: float, unit: str, signed: bool = False) -> str:
+    sign = ("+" if var >= 0 else "-") if signed else ""
+    return f"{name} {sign}{np.sqrt(abs(var)):.4g}{' ' + unit if unit else ''}"
+
+
+def _fmt_terms(
+    rows: list[tuple[str, float, str]], totals: list[tuple[str, float, str]], signed: bool = False
+) -> str:
+    """The quantities of ``rows`` that are not numerically zero relative to ``totals``."""
+    out = []
+    for (name, var, unit), (_, tot, _) in zip(rows, totals, strict=False):
+        if abs(var) <= ZERO_RTOL * abs(tot) or var == 0.0:
+            continue
+        out.append(_fmt_std(name, var, unit, signed))
+    return ", ".join(out)
+
+
+def _fmt_value(cls: type[Relationship], params: FloatArray, cov: FloatArray) -> str:
+    """σ of each quantity of a value, in the type's units, numerically zero ones left out."""
+    rows = variances_in_units(cls, params, cov)
+    biggest = max((abs(v) for _, v, _ in rows), default=0.0)
+    shown = [r for r in rows if abs(r[1]) > ZERO_RTOL * biggest and r[1] != 0.0]
+    return ", ".join(_fmt_std(*r) for r in shown) or "exactly known"
+
+
 # ---------------------------------------------------------------------- budget
 
 
@@ -117,14 +189,48 @@ class Budget:
     derivation: Derivation
     covariance: FloatArray
     terms: list[BudgetTerm] = field(default_factory=list)
+    #: parameters of the derived value at the budget's time (for printing in its units)
+    value_params: FloatArray | None = None
 
     def __str__(self) -> str:
-        total = float(np.mean(np.trace(self.covariance, axis1=-2, axis2=-1)))
-        lines = [f"uncertainty budget of {' → '.join(self.derivation.path)} "
-                 f"(trace {total:.4g}):"]
+        """Each term in the derived value's units (the type's ``uncertainty_terms``): an edge's
+        standard deviation; a dependency's ``±√|variance it adds or removes|``. Terms and
+        quantities that are numerically zero relative to the total are not printed."""
+        d = self.derivation
+        cls = d.gsv.relation_type
+        params = self.value_params if self.value_params is not None else d.value.params
+        totals = variances_in_units(cls, params, self.covariance)
+        trace = float(np.mean(np.trace(self.covariance, axis1=-2, axis2=-1)))
+        lines = [f"uncertainty budget of {' → '.join(d.path)} "
+                 f"(σ {_fmt_value(cls, params, self.covariance)}):"]
+        own = {t.edges[0]: t.covariance for t in self.terms if t.kind == "edge"}
+        hidden = 0
         for term in self.terms:
-            lines.append(f"  {term.fraction * 100:6.1f}%  {term.trace:+.4g}  {term.kind:10s} "
-                         f"{term.label}")
+            if abs(term.trace) <= ZERO_RTOL * abs(trace):
+                hidden += 1
+                continue
+            if term.kind == "edge":
+                rows = variances_in_units(cls, params, term.covariance)
+                text = _fmt_terms(rows, totals)
+            else:
+                # a dependency term is indefinite; with its two edges' terms it is PSD, and the
+                # variances read from a covariance are linear in it
+                zero = np.zeros_like(term.covariance)
+                a = own.get(term.edges[0], zero)
+                b = own.get(term.edges[1], zero)
+                both = variances_in_units(cls, params, a + b + term.covariance)
+                va = variances_in_units(cls, params, a)
+                vb = variances_in_units(cls, params, b)
+                rows = [(q, x - y - z, u) for (q, x, u), (_, y, _), (_, z, _)
+                        in zip(both, va, vb, strict=True)]
+                text = _fmt_terms(rows, totals, signed=True)
+            if not text:
+                hidden += 1
+                continue
+            lines.append(f"  {term.fraction * 100:7.1f}%  {term.kind:10s} {term.label}: {text}")
+        if hidden:
+            lines.append(f"  ({hidden} term{'s' if hidden > 1 else ''} numerically zero, "
+                         "not shown)")
         return "\n".join(lines)
 
 
@@ -148,7 +254,7 @@ def budget(d: Derivation, t: Any = None) -> Budget:
             terms.append(_term("dependency", (lin.edges[a], lin.edges[b]),
                                c + np.swapaxes(c, -1, -2), total))
     terms.sort(key=lambda x: -abs(x.trace))
-    return Budget(d, cov, terms)
+    return Budget(d, cov, terms, lin.value.params)
 
 
 def _term(kind: str, edges: tuple[Edge, ...], c: FloatArray, total: float) -> BudgetTerm:
@@ -173,6 +279,19 @@ class Fusion:
     def p_value(self) -> FloatArray:
         out: FloatArray = chi2.sf(self.chi2, max(self.dof, 1))
         return out
+
+    def __str__(self) -> str:
+        """The fused value's σ in its type's units and how well the derivations agree."""
+        v = self.value
+        first = self.derivations[0]
+        cls = type(v)
+        chi = np.ravel(self.chi2)
+        pv = np.ravel(self.p_value)
+        where = "" if chi.size <= 1 else f" (first of {chi.size} times)"
+        agree = (f"χ² = {float(chi[0]):.4g} (dof {self.dof}, p = {float(pv[0]):.3g}){where}"
+                 if chi.size else "no times")
+        return (f"fusion of {len(self.derivations)} derivations of {first.frm} → {first.to}: "
+                f"σ {_fmt_value(cls, v.params, v.covariance)}; {agree}")
 
 
 def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:
@@ -243,6 +362,7 @@ class Residual:
     mahalanobis2: FloatArray  # squared Mahalanobis distance
     dof: int
     p_value: FloatArray
+    relation_type: type[Relationship] | None = None
 
     @property
     def edges(self) -> tuple[Edge, ...]:
@@ -260,7 +380,16 @@ class Residual:
         m2 = np.ravel(self.mahalanobis2)
         pv = np.ravel(self.p_value)
         loop = ", ".join(repr(h) for h in self.hops)
-        return f"d² = {float(m2[0]):.3g} (dof {self.dof}, p = {float(pv[0]):.3g}) over {loop}"
+        if not m2.size:
+            return f"no times, over {loop}"
+        sigma = ""
+        cls = self.relation_type
+        if cls is not None:
+            ident = np.broadcast_to(cls.identity_params(), self.covariance.shape[:-2]
+                                    + cls.param_shape)
+            sigma = f", residual σ {_fmt_value(cls, ident, self.covariance)}"
+        return (f"d² = {float(m2[0]):.3g} (dof {self.dof}, p = {float(pv[0]):.3g}{sigma}) "
+                f"over {loop}")
 
 
 def loop_residual(gsv: GSV, start: str, hops: tuple[Hop, ...], t: Any = None) -> Residual:
@@ -278,7 +407,7 @@ def loop_residual(gsv: GSV, start: str, hops: tuple[Hop, ...], t: Any = None) ->
         exact = np.all(np.abs(r) < 1e-9, axis=-1)
         m2 = np.where(exact, 0.0, np.inf)
         pv = np.where(exact, 1.0, 0.0)
-    return Residual(hops, r, cov, np.asarray(m2), rank, np.asarray(pv))
+    return Residual(hops, r, cov, np.asarray(m2), rank, np.asarray(pv), cls)
 
 
 def compare(d1: Derivation, d2: Derivation, t: Any = None) -> Residual:
