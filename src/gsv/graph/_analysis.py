@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.stats import chi2
 
-from ..errors import InvalidRelationshipError
+from ..errors import ArgumentTypeError, InvalidArgumentError
 from ..relations import Relationship
 from ..timelines import as_times
 from ._derivation import Derivation, _path_jacobians
@@ -236,6 +236,7 @@ class Budget:
 
 def budget(d: Derivation, t: Any = None) -> Budget:
     """Split ``d``'s derived covariance at ``t`` into per-edge and per-dependency terms."""
+    _check_derivation(d, "budget")
     lin = linearize(d, t)
     cov = lin.value.covariance
     total = float(np.mean(np.trace(cov, axis1=-2, axis2=-1)))
@@ -301,15 +302,34 @@ def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:
     Works in the tangent space at the most certain derivation's value (first order); the result
     carries the fused covariance ``(Hᵀ S⁻¹ H)⁻¹``.
     """
+    given: Any = derivations
+    if not isinstance(given, (list, tuple)):
+        raise ArgumentTypeError(
+            "fuse takes a list of Derivations (e.g. g.derivations(frm, to, n=4)); got "
+            f"{type(given).__name__}"
+        )
     if len(derivations) < 1:
-        raise ValueError("fuse needs at least one derivation")
+        raise InvalidArgumentError(
+            "fuse needs at least one derivation (a list of Derivations of one relationship); "
+            "got an empty list"
+        )
+    for d in derivations:
+        _check_derivation(d, "fuse")
     first = derivations[0]
     for d in derivations[1:]:
-        if (d.frm, d.to) != (first.frm, first.to) or d.gsv is not first.gsv:
-            raise InvalidRelationshipError(
+        if d.gsv is not first.gsv:
+            raise InvalidArgumentError(
+                "fuse combines derivations of one relationship from one GSV; got derivations "
+                f"from {first.gsv.name!r} ({first.gsv.relation_type.__name__}) and "
+                f"{d.gsv.name!r} ({d.gsv.relation_type.__name__})"
+            )
+        if (d.frm, d.to) != (first.frm, first.to):
+            raise InvalidArgumentError(
                 "fuse combines derivations of one relationship from one GSV; got "
                 f"{first.frm!r}→{first.to!r} and {d.frm!r}→{d.to!r}"
             )
+    if t is not None:
+        t = as_times(t, "fuse")
     gsv = first.gsv
     cls = gsv.relation_type
     dof = cls.dof
@@ -373,6 +393,8 @@ class Residual:
         return tuple(out)
 
     def consistent(self, alpha: float = 0.01) -> NDArray[np.bool_]:
+        """Where the p-value is at least ``alpha`` (a significance level, 0 < alpha < 1)."""
+        alpha = check_alpha(alpha)
         out: NDArray[np.bool_] = np.asarray(self.p_value >= alpha)
         return out
 
@@ -413,8 +435,15 @@ def loop_residual(gsv: GSV, start: str, hops: tuple[Hop, ...], t: Any = None) ->
 def compare(d1: Derivation, d2: Derivation, t: Any = None) -> Residual:
     """Residual between two derivations of one relationship: the loop ``d1`` then ``d2``
     backwards. Shared edges cancel exactly, so only their independent parts count."""
+    _check_derivation(d1, "compare")
+    _check_derivation(d2, "compare")
+    if d1.gsv is not d2.gsv:
+        raise InvalidArgumentError(
+            f"compare needs two derivations from one GSV; got {d1.gsv.name!r} and "
+            f"{d2.gsv.name!r}"
+        )
     if (d1.frm, d1.to) != (d2.frm, d2.to):
-        raise InvalidRelationshipError(
+        raise InvalidArgumentError(
             f"compare needs derivations of one relationship; got {d1.frm!r}→{d1.to!r} and "
             f"{d2.frm!r}→{d2.to!r}"
         )
@@ -510,6 +539,13 @@ def consistency_report(gsv: GSV, t: Any = None, alpha: float = 0.01) -> Consiste
     checked again without it; the score is how much of the total excess d² (above each cycle's
     degrees of freedom) disappears. The edge whose removal explains the most ranks first.
     """
+    from ._gsv import GSV
+
+    if not isinstance(gsv, GSV):
+        raise ArgumentTypeError(
+            f"consistency_report takes a GSV; got {type(gsv).__name__}"
+        )
+    alpha = check_alpha(alpha)
     cycles = [loop_residual(gsv, s, hops, t) for s, hops in fundamental_cycles(gsv)]
     report = ConsistencyReport(cycles, alpha, [])
     bad = report.inconsistent
@@ -529,6 +565,29 @@ def consistency_report(gsv: GSV, t: Any = None, alpha: float = 0.01) -> Consiste
     scores.sort(key=lambda x: -x[1])
     report.suspects = scores
     return report
+
+
+def check_alpha(alpha: Any) -> float:
+    """A significance level: a real number strictly between 0 and 1."""
+    if isinstance(alpha, bool) or not isinstance(alpha, (int, float, np.integer, np.floating)):
+        raise ArgumentTypeError(
+            f"alpha must be a number between 0 and 1 (a significance level, e.g. 0.01); got "
+            f"{type(alpha).__name__} {alpha!r}"
+        )
+    if not 0.0 < float(alpha) < 1.0:
+        raise InvalidArgumentError(
+            f"alpha must be between 0 and 1, exclusive (a significance level, e.g. 0.01); got "
+            f"{alpha!r}"
+        )
+    return float(alpha)
+
+
+def _check_derivation(d: Any, what: str) -> None:
+    if not isinstance(d, Derivation):
+        raise ArgumentTypeError(
+            f"{what} takes Derivations (from g.derivation or g.derivations); got "
+            f"{type(d).__name__}"
+        )
 
 
 def _excess(cycles: list[Residual]) -> float:

@@ -23,7 +23,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import CovarianceError, TimelineRangeError, TimeRequiredError, UnknownEdgeError
+from ..errors import (
+    ArgumentTypeError,
+    CovarianceError,
+    InvalidArgumentError,
+    TimelineRangeError,
+    TimeRequiredError,
+    UnknownEdgeError,
+)
 from ..relations import Relationship
 from ..timelines import as_times
 from ._edge import Hop
@@ -381,13 +388,47 @@ def _other_method(
         if not any(s._cov is not None for s in stored):
             return None
         return fourth_order_path(hops, stored)
-    if method == "monte_carlo":
-        if isinstance(samples, bool) or not isinstance(samples, int) or samples < 2:
-            raise ValueError(f"samples must be an integer >= 2; got {samples!r}")
-        if not (pair_deps or any(s._cov is not None for s in stored)):
-            return None
-        return monte_carlo_path(cls, hops, stored, pair_deps, result, samples, seed)
-    raise ValueError(f"method must be 'first', 'fourth' or 'monte_carlo'; got {method!r}")
+    check_method(method, samples, seed)
+    if not (pair_deps or any(s._cov is not None for s in stored)):
+        return None
+    return monte_carlo_path(cls, hops, stored, pair_deps, result, int(samples), seed)
+
+
+METHODS = ("first", "fourth", "monte_carlo")
+
+
+def check_method(method: Any, samples: Any = 100_000, seed: Any = None) -> None:
+    """Validate ``method=``, and for ``"monte_carlo"`` ``samples=`` and ``seed=``, before any
+    work is done (InvalidArgumentError / ArgumentTypeError)."""
+    if not isinstance(method, str):
+        raise ArgumentTypeError(
+            f"method must be a string, one of {', '.join(map(repr, METHODS))}; got "
+            f"{type(method).__name__} {method!r}"
+        )
+    if method not in METHODS:
+        raise InvalidArgumentError(
+            f"method must be one of {', '.join(map(repr, METHODS))}; got {method!r}"
+        )
+    if method != "monte_carlo":
+        return
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)):
+        raise ArgumentTypeError(
+            f"samples must be an integer >= 2 (how many Monte Carlo draws); got "
+            f"{type(samples).__name__} {samples!r}"
+        )
+    if samples < 2:
+        raise InvalidArgumentError(
+            f"samples must be an integer >= 2 (how many Monte Carlo draws); got {samples!r}"
+        )
+    if seed is not None and (isinstance(seed, bool) or not isinstance(
+            seed, (int, np.integer, np.random.Generator, np.random.SeedSequence,
+                   np.random.BitGenerator))):
+        raise ArgumentTypeError(
+            "seed must be None, a non-negative integer, a numpy SeedSequence, BitGenerator or "
+            f"Generator; got {type(seed).__name__} {seed!r}"
+        )
+    if isinstance(seed, (int, np.integer)) and seed < 0:
+        raise InvalidArgumentError(f"seed must be a non-negative integer; got {seed!r}")
 
 
 def _path_rate(
@@ -522,6 +563,8 @@ class Derivation:
         samples: int = 100_000,
         seed: Any = None,
     ) -> tuple[Relationship, np.ndarray[Any, np.dtype[np.bool_]] | bool]:
+        if method != "first":
+            check_method(method, samples, seed)
         for h in self.hops:
             if h.edge.gsv is None:
                 raise UnknownEdgeError(

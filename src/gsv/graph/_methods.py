@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import InvalidRelationshipError
+from ..errors import InvalidArgumentError, InvalidRelationshipError
 from ..relations import Relationship, Transform, _se3
 from ._edge import Hop
 
@@ -139,7 +139,7 @@ def monte_carlo_path(
     joint = joint_covariance(cls, hops, stored, pair_deps)
     batch = joint.shape[:-2]
     if samples * max(1, int(np.prod(batch))) > MAX_MC_DRAWS:
-        raise InvalidRelationshipError(
+        raise InvalidArgumentError(
             f"method='monte_carlo' with {samples} samples at {int(np.prod(batch))} times exceeds "
             f"{MAX_MC_DRAWS} draws; use fewer samples or times"
         )

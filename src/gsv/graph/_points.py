@@ -140,6 +140,12 @@ def check_quantity(quantity: Any) -> Quantity:
 
 def express(quantity: Quantity, T_new_old: Transform, new_node: str) -> Quantity:
     """``quantity`` (given in ``T_new_old``'s "old" frame) expressed in ``new_node``."""
+    check_quantity(quantity)
+    if not isinstance(T_new_old, Transform):
+        raise ArgumentTypeError(
+            f"express needs a gsv.Transform T_new_old; got {type(T_new_old).__name__}"
+        )
+    _node(new_node, "express")
     c = T_new_old.params[..., :3, :3]
     sig_t = T_new_old._cov
     if isinstance(quantity, Point):
