@@ -609,3 +609,112 @@ def test_printouts_use_each_types_uncertainty_terms(cls, shape):
     rc = cycle.covariance.reshape((-1, cls.dof, cls.dof))
     for q, std, _ in cls.uncertainty_terms(ident[0], rc[0]):
         assert (q in line) == (std > 0)
+
+
+# ---------------------------------------------------------------------- fourth order stays PSD
+
+
+def _ill_conditioned(rng, lo, hi):
+    q, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    c = q @ np.diag(10 ** rng.uniform(lo, hi, 6)) @ q.T
+    return 0.5 * (c + c.T)
+
+
+def _fourth_chain(rng, covs):
+    g = gsv.BasisGSV("g", gsv.Transform)
+    for i, c in enumerate(covs):
+        g.add_edge(f"n{i}", f"n{i + 1}", random_transform(rng, (), cov=False).with_covariance(c))
+    return g.derivation("n0", f"n{len(covs)}")
+
+
+def test_fourth_order_covariances_are_psd_or_refused():
+    """200 seeded cases with eigenvalues spanning 1e-20..1 (19 indefinite results before): each
+    result is PSD (Cholesky succeeds) or refused with CovarianceError naming the remedy."""
+    rng = np.random.default_rng(0)
+    ok = refused = 0
+    for _ in range(200):
+        d = _fourth_chain(rng, [_ill_conditioned(rng, -20, 0) for _ in range(3)])
+        try:
+            c = d.evaluate(method="fourth").covariance
+        except gsv.CovarianceError as e:
+            assert "not positive semi-definite" in str(e) and "monte_carlo" in str(e)
+            refused += 1
+            continue
+        assert np.linalg.eigvalsh(c)[0] >= 0.0
+        np.linalg.cholesky(c)
+        ok += 1
+    assert refused >= 5 and ok >= 150  # both branches run
+
+
+def test_fourth_order_round_off_is_clipped():
+    """Rank-deficient inputs at small σ: round-off makes some results slightly indefinite
+    (-1e-16 of the largest eigenvalue); they are clipped, changing nothing that matters."""
+    rng = np.random.default_rng(3)
+    clipped = 0
+    for _ in range(120):
+        covs = []
+        for _ in range(2):
+            v = rng.normal(size=(6, 2)) * 10 ** rng.uniform(-8, -3)
+            covs.append(v @ v.T)
+        d = _fourth_chain(rng, covs)
+        factors = [h.edge.source for h in d.hops]
+        _, raw = compound_fourth_order(factors[0].params, factors[0].covariance,
+                                       factors[1].params, factors[1].covariance)
+        c = d.evaluate(method="fourth").covariance
+        if np.linalg.eigvalsh(raw)[0] < 0:
+            clipped += 1
+        assert np.linalg.eigvalsh(c)[0] >= 0.0
+        assert np.max(np.abs(c - raw)) <= 1e-12 * np.max(np.abs(raw))
+    assert clipped >= 3
+
+
+@pytest.mark.parametrize("shape", [(), (1,), (3, 2)])
+def test_project_psd(shape):
+    from gsv.graph._methods import project_psd
+
+    rng = np.random.default_rng(5)
+    q, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    w = np.array([1.0, 0.5, 1e-3, 1e-8, 0.0, -1e-13])
+    c = np.broadcast_to(q @ np.diag(w) @ q.T, (*shape, 6, 6))
+    p = project_psd(c, "test")
+    assert p.shape == c.shape
+    assert np.all(np.linalg.eigvalsh(p)[..., 0] >= 0.0)
+    assert np.max(np.abs(p - c)) < 1e-12
+    good = random_spd(rng, shape, 6, 0.1)
+    assert np.array_equal(project_psd(good, "test"), 0.5 * (good + np.swapaxes(good, -1, -2)))
+    w[-1] = -1e-6
+    with pytest.raises(gsv.CovarianceError, match="smallest eigenvalue -1e-06"):
+        project_psd(np.broadcast_to(q @ np.diag(w) @ q.T, (*shape, 6, 6)), "test")
+
+
+@pytest.mark.parametrize("shape", [(), (1,), (3, 2)])
+def test_fusion_of_exact_estimates(shape):
+    """Two exactly known estimates that disagree: chi² = inf, p = 0, inconsistent (it was 0).
+    Exact estimates that agree: chi² = 0. Disagreement in an exactly known direction only
+    (Transform: exact rotation, uncertain translation) is caught too."""
+    times = np.linspace(0.0, 1.0, int(np.prod(shape))).reshape(shape) if shape else 0.5
+
+    def two(first, second, cls=gsv.Offset):
+        g = gsv.BasisGSV("g", cls)
+        g.add_edge("A", "B", first)
+        g.add_edge("A", "B", second)
+        g.add_edge("A", "C", first)  # a time-free third node keeps the paths constant
+        return g.fuse("A", "B", t=times)
+
+    bad = two(gsv.Offset(1.0), gsv.Offset(1.5))
+    assert np.shape(bad.chi2) == shape
+    assert np.all(np.isinf(bad.chi2)) and np.all(bad.p_value == 0.0)
+    assert not np.any(bad.consistent())
+    good = two(gsv.Offset(1.0), gsv.Offset(1.0))
+    assert np.all(good.chi2 == 0.0) and np.all(good.consistent())
+    # exact in rotation, uncertain in translation: rotations that disagree
+    c = np.diag([1e-4] * 3 + [0.0] * 3)
+    T = gsv.Transform.from_components
+    rot = two(T([1.0, 0, 0], covariance=c),
+              T([1.0, 0, 0], Rotation.from_euler("z", 1, degrees=True), covariance=c),
+              gsv.Transform)
+    assert np.all(np.isinf(rot.chi2))
+    # ... and translations that differ within their uncertainty are fine
+    ok = two(T([1.0, 0, 0], covariance=c), T([1.01, 0, 0], covariance=c), gsv.Transform)
+    assert np.all(np.isfinite(ok.chi2)) and np.allclose(ok.chi2, 0.01**2 / 2e-4)
+    assert "χ² = inf" in str(bad)

@@ -266,9 +266,19 @@ def _term(kind: str, edges: tuple[Edge, ...], c: FloatArray, total: float) -> Bu
 # ---------------------------------------------------------------------- fusion
 
 
+#: A residual of fused derivations beyond this (times the values' scale, at least 1) where their
+#: covariance is zero is a disagreement of exactly known estimates: chi² = inf.
+FUSE_EXACT_ATOL = 1e-12
+
+
 @dataclass
 class Fusion:
-    """The fused estimate of one relationship from several derivations."""
+    """The fused estimate of one relationship from several derivations.
+
+    ``chi2`` (per time) says how well they agree: chi²-distributed with ``dof`` degrees of
+    freedom when they are consistent; ``inf`` when derivations that are exactly known (in some
+    direction) disagree there, so that ``p_value`` is 0 and :meth:`consistent` False. The fused
+    value is then the most certain derivation's, moved by the uncertain ones only."""
 
     value: Relationship
     derivations: list[Derivation]
@@ -279,6 +289,13 @@ class Fusion:
     @property
     def p_value(self) -> FloatArray:
         out: FloatArray = chi2.sf(self.chi2, max(self.dof, 1))
+        return out
+
+    def consistent(self, alpha: float = 0.01) -> NDArray[np.bool_]:
+        """Where the derivations agree at significance ``alpha`` (p-value >= alpha); False
+        where exactly known derivations disagree."""
+        alpha = check_alpha(alpha)
+        out: NDArray[np.bool_] = np.asarray(self.p_value >= alpha)
         return out
 
     def __str__(self) -> str:
@@ -365,6 +382,12 @@ def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:
     fused = cls._new(np.array(fused_params), p_sym, True)
     resid = z - (h @ delta[..., None])[..., 0]
     chi = np.einsum("...i,...ij,...j->...", resid, s_inv, resid)
+    # Disagreement where the derivations are exactly known (outside the range of S) has no
+    # finite Mahalanobis distance: chi² = inf, p = 0. (Without this, pinv would give 0.)
+    outside = resid - (s_mat @ (s_inv @ resid[..., None]))[..., 0]
+    scale = max(1.0, float(np.max(np.abs(ref._params)))) if ref._params.size else 1.0
+    exact_miss = np.linalg.norm(outside, axis=-1) > FUSE_EXACT_ATOL * scale
+    chi = np.where(exact_miss, np.inf, chi)
     weights = [gain[..., :, k * dof : (k + 1) * dof] for k in range(m)]
     return Fusion(fused, list(derivations), weights, chi, (m - 1) * dof)
 

@@ -17,6 +17,7 @@ For ``Transform`` (left perturbation) that is ``+Ad(P_{i-1})`` for a forward hop
 from __future__ import annotations
 
 import itertools
+import warnings
 from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any
 
@@ -25,8 +26,10 @@ from numpy.typing import NDArray
 
 from ..errors import (
     ArgumentTypeError,
+    CallbackError,
     CovarianceError,
     InvalidArgumentError,
+    NonFiniteError,
     TimelineRangeError,
     TimeRequiredError,
     UnknownEdgeError,
@@ -56,7 +59,37 @@ def evaluate_hops(
     validate_joint: bool = False,
 ) -> Relationship:
     """Compose the hops at time ``t`` with first-order covariance propagation (see module doc).
-    Where an edge answered from a prediction, its mask is appended to ``predicted``."""
+    Where an edge answered from a prediction, its mask is appended to ``predicted``.
+
+    A result that is not finite is unknown where unknown inputs explain it, and otherwise a
+    :class:`~gsv.NonFiniteError` naming the path (an overflow, or a user type's hook returning
+    NaN or inf) — also when numpy's floating-point warnings are errors."""
+    mark = 0 if predicted is None else len(predicted)
+    args = (cls, hops, t, deps, predicted, hop_times, method, samples, seed, validate_joint)
+    try:
+        return _evaluate_hops(*args)
+    except (RuntimeWarning, FloatingPointError):
+        # numpy's overflow/invalid warnings raised as errors: evaluate again quietly and say
+        # what went wrong in gsv's terms
+        if predicted is not None:
+            del predicted[mark:]
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return _evaluate_hops(*args)
+
+
+def _evaluate_hops(
+    cls: type[Relationship],
+    hops: tuple[Hop, ...],
+    t: Any,
+    deps: DependencyTable,
+    predicted: list[np.ndarray[Any, np.dtype[np.bool_]]] | None = None,
+    hop_times: tuple[float | None, ...] | None = None,
+    method: str = "first",
+    samples: int = 100_000,
+    seed: Any = None,
+    validate_joint: bool = False,
+) -> Relationship:
     n = len(hops)
     if n == 0:
         shape = () if t is None else np.shape(t)
@@ -87,6 +120,12 @@ def evaluate_hops(
     for k in range(1, n):
         prefix.append(cls.compose_params(prefix[-1], factors[k]))
     result = prefix[-1]
+    nd = len(cls.param_shape)
+    if result.shape[result.ndim - nd :] != cls.param_shape or result.ndim < nd:
+        raise CallbackError(
+            f"{cls.__name__}.compose_params returned parameters of shape {result.shape} along "
+            f"{_describe(hops)}; expected (..., {', '.join(map(str, cls.param_shape))})"
+        )
     pair_deps = _path_dependencies(hops, deps, stored, t, hop_times)
     if validate_joint and pair_deps:
         _check_joint(cls, hops, stored, pair_deps)
@@ -132,17 +171,54 @@ def evaluate_hops(
                 cov = np.broadcast_to(cov, target + (cls.dof, cls.dof))
             if lazy_rate is not None:
                 lazy_rate = _broadcast_rate(lazy_rate, target + (cls.dof,))
-    if not known or np.any(np.isnan(result)):
-        mask = np.zeros(result.shape[: result.ndim - len(cls.param_shape)], dtype=bool)
+    # (a sum is non-finite when any entry is; a finite sum that overflows is checked in full)
+    finite = bool(np.isfinite(np.sum(result))) and (cov is None or bool(np.isfinite(np.sum(cov))))
+    if not known or not finite:
+        mask = np.zeros(result.shape[: result.ndim - nd], dtype=bool)
         for s in stored:
             mask = mask | ~s.known
-        axes = tuple(range(-len(cls.param_shape), 0))
+        axes = tuple(range(-nd, 0))
         for f in factors:
             mask = mask | np.any(np.isnan(f), axis=axes)
+        # NaN or inf that unknown inputs do not explain: an overflow, or a user type's hook
+        bad = ~np.all(np.isfinite(result), axis=axes)
+        if cov is not None:
+            bad = bad | ~np.all(np.isfinite(cov), axis=(-2, -1))
+        bad = bad & ~mask
+        if np.any(bad):
+            raise _non_finite(cls, hops, bad, result, cov)
+        if known and not np.any(mask):
+            return cls._new(result if n > 1 or spread else np.array(result), cov, True,
+                            rate if lazy_rate is None else lazy_rate)
         out = cls._new(np.array(result), cov, False, rate if lazy_rate is None else lazy_rate())
         return out._mark_unknown(mask)
     return cls._new(result if n > 1 or spread else np.array(result), cov, True,
                     rate if lazy_rate is None else lazy_rate)
+
+
+def _describe(hops: tuple[Hop, ...]) -> str:
+    """The path of ``hops`` for messages (frozen runs by their hops)."""
+    return "the path " + ", ".join(
+        repr(h) if hasattr(h.edge, "frm") else h.edge.label() for h in hops
+    )
+
+
+def _non_finite(
+    cls: type[Relationship],
+    hops: tuple[Hop, ...],
+    bad: np.ndarray[Any, np.dtype[np.bool_]],
+    result: FloatArray,
+    cov: FloatArray | None,
+) -> NonFiniteError:
+    where = np.argwhere(bad)[0] if bad.ndim else ()
+    at = f" at batch index {tuple(int(i) for i in where)}" if bad.ndim else ""
+    p_bad = not bool(np.all(np.isfinite(result[tuple(where)])))
+    what = "parameters" if p_bad else "covariance"
+    return NonFiniteError(
+        f"composing {_describe(hops)} ({cls.__name__}) gave non-finite {what}{at} from known, "
+        "finite edge values: an overflow, or a relationship type's compose_params / Jacobians "
+        "returning NaN or inf. A derived value is never reported known with NaN or inf inside."
+    )
 
 
 def _query_shape(t: Any, hop_times: tuple[float | None, ...] | None) -> tuple[int, ...]:

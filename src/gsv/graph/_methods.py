@@ -19,8 +19,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import InvalidArgumentError, InvalidRelationshipError
+from ..errors import CovarianceError, InvalidArgumentError, InvalidRelationshipError
 from ..relations import Relationship, Transform, _se3
+from ..relations._checks import COVARIANCE_RTOL
 from ._edge import Hop
 
 FloatArray = NDArray[np.float64]
@@ -95,7 +96,45 @@ def fourth_order_path(hops: tuple[Hop, ...], stored: list[Relationship]) -> Floa
         assert cov is not None
         mean, cov = compound_fourth_order(mean, cov, f.params, fc)
     assert cov is not None
-    return cov
+    return project_psd(cov, "method='fourth'")
+
+
+#: Negative eigenvalues down to this fraction of the largest are round-off, clipped to zero (the
+#: tolerance gsv's own covariance checks accept); beyond it a result is refused.
+PSD_RTOL = COVARIANCE_RTOL
+
+
+def project_psd(cov: FloatArray, what: str) -> FloatArray:
+    """``cov`` (..., d, d) made positive semi-definite: symmetrized, and eigenvalues below a
+    floor of a few ulps of the largest (``d * eps``, above the round-off of rebuilding the matrix,
+    so that any later eigen-decomposition sees it PSD) raised to that floor, provided they are
+    within round-off of zero (>= -PSD_RTOL times the largest). A matrix whose eigenvalues are all
+    above the floor comes back unchanged (symmetrized). A larger negative eigenvalue raises
+    CovarianceError: the fourth-order series is then outside its range of validity."""
+    sym: FloatArray = 0.5 * (cov + np.swapaxes(cov, -1, -2))
+    w, v = np.linalg.eigh(sym)
+    top = np.maximum(np.abs(w[..., -1:]), np.finfo(np.float64).tiny)
+    lowest = w[..., 0] / top[..., 0]
+    floor_rel = cov.shape[-1] * np.finfo(np.float64).eps
+    if np.all(lowest >= floor_rel):
+        return sym
+    if np.any(lowest < -PSD_RTOL):
+        k = int(np.argmin(lowest))
+        where = np.unravel_index(k, lowest.shape) if lowest.ndim else ()
+        at = f" at batch index {tuple(int(i) for i in where)}" if lowest.ndim else ""
+        raise CovarianceError(
+            f"{what}: the fourth-order series gives a covariance that is not positive "
+            f"semi-definite{at} (smallest eigenvalue {float(np.min(lowest)):.3g} of the largest, "
+            f"beyond round-off {PSD_RTOL:g}): the edges' uncertainty is too large for the "
+            "truncated series; use method='monte_carlo' (or 'first')"
+        )
+    floor = floor_rel * top
+    raised = np.maximum(w, floor)
+    out: FloatArray = (v * raised[..., None, :]) @ np.swapaxes(v, -1, -2)
+    out = 0.5 * (out + np.swapaxes(out, -1, -2))
+    fine = (lowest >= floor_rel)[..., None, None]  # the others stay as they were
+    result: FloatArray = np.where(fine, sym, out)
+    return result
 
 
 def joint_covariance(
