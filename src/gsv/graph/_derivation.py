@@ -17,6 +17,7 @@ For ``Transform`` (left perturbation) that is ``+Ad(P_{i-1})`` for a forward hop
 from __future__ import annotations
 
 import itertools
+import math
 import warnings
 from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any
@@ -172,7 +173,7 @@ def _evaluate_hops(
             if lazy_rate is not None:
                 lazy_rate = _broadcast_rate(lazy_rate, target + (cls.dof,))
     # (a sum is non-finite when any entry is; a finite sum that overflows is checked in full)
-    finite = bool(np.isfinite(np.sum(result))) and (cov is None or bool(np.isfinite(np.sum(cov))))
+    finite = math.isfinite(result.sum()) and (cov is None or math.isfinite(cov.sum()))
     if not known or not finite:
         mask = np.zeros(result.shape[: result.ndim - nd], dtype=bool)
         for s in stored:
@@ -224,6 +225,8 @@ def _non_finite(
 def _query_shape(t: Any, hop_times: tuple[float | None, ...] | None) -> tuple[int, ...]:
     """The batch shape the query's times ask for: ``()`` for a scalar time or ``t=None``."""
     if hop_times is None:
+        if isinstance(t, np.ndarray):
+            return tuple(t.shape)
         return () if t is None else tuple(np.shape(t))
     shapes = [np.shape(ht) for ht in hop_times if ht is not None]
     return tuple(np.broadcast_shapes(*shapes)) if shapes else ()
