@@ -430,3 +430,16 @@ def test_time_travel_covariance_against_monte_carlo(case):
         # same time: camera→base→odom→base→camera is the identity, exactly known
         assert np.allclose(batch.params[1], np.eye(4), atol=1e-12)
         assert np.allclose(batch.covariance[1], 0.0, atol=1e-15)
+
+
+def test_time_travel_through_an_end_node():
+    """``fixed`` equal to ``frm`` or ``to``: one half is the identity; arrays of times keep their
+    batch axis."""
+    g, _, _ = _tf2_robot()
+    a = g.relationship_across_times("odom", 8.0, "camera", 3.0, fixed="odom")
+    assert a.allclose(g.relationship("odom", "camera", t=3.0), atol=1e-12)
+    b = g.relationship_across_times("camera", 8.0, "odom", 3.0, fixed="odom")
+    assert b.allclose(g.relationship("camera", "odom", t=8.0), atol=1e-12)
+    c = g.relationship_across_times("odom", np.array([1.0, 2.0]), "odom", np.array([3.0, 4.0]),
+                                    fixed="odom")
+    assert c.shape == (2,) and np.allclose(c.params, np.eye(4))

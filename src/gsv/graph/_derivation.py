@@ -93,8 +93,7 @@ def _evaluate_hops(
 ) -> Relationship:
     n = len(hops)
     if n == 0:
-        shape = () if t is None else np.shape(t)
-        return cls.identity(shape)
+        return cls.identity(_query_shape(t, hop_times))
     if hop_times is None and t is not None and np.ndim(t) == 0:
         sampled = _sample_one_time(cls, hops, t)
     elif hop_times is None:
@@ -257,8 +256,11 @@ def across_times(
             )
     times = (t_first,) * len(first.hops) + (t_second,) * len(second.hops)
     table = gsv._dependency_table()
-    return evaluate_hops(gsv.relation_type, hops, None, table, None, times,
-                         validate_joint=bool(table))
+    value = evaluate_hops(gsv.relation_type, hops, None, table, None, times,
+                          validate_joint=bool(table))
+    # the batch of both times, also when one half (or both) is the identity
+    target = tuple(np.broadcast_shapes(value.shape, np.shape(t_first), np.shape(t_second)))
+    return value if value.shape == target else value.broadcast_to(target)
 
 
 def edge_span(edge: Any) -> tuple[float, float] | None:
@@ -827,7 +829,14 @@ class Derivation:
 
         ``method`` chooses the covariance propagation: ``"first"`` (default, first order with
         dependencies), ``"fourth"`` (Barfoot's fourth-order SE(3) compounding, independent edges)
-        or ``"monte_carlo"`` (``samples`` draws of the edges' joint distribution, ``seed``)."""
+        or ``"monte_carlo"`` (``samples`` draws of the edges' joint distribution, ``seed``).
+
+        An array of times of shape ``S`` gives a value of batch shape ``S`` (also on a path of
+        constant edges); a scalar time gives ``()``. Arguments are checked first
+        (:class:`~gsv.InvalidArgumentError`, :class:`~gsv.ArgumentTypeError`); a fourth-order
+        covariance too far from positive semi-definite raises :class:`~gsv.CovarianceError`;
+        a result that is not finite without unknown inputs to explain it raises
+        :class:`~gsv.NonFiniteError`."""
         return self._eval(t, self.stamps if t is None else None, method, samples, seed)[0]
 
     def budget(self, t: Any = None) -> Any:
