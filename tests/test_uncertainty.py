@@ -7,7 +7,8 @@ import lander_torque as lt
 import numpy as np
 import pytest
 import rover_arm
-from helpers import random_spd, random_transform
+from helpers import ALL_TYPES, MAKERS, random_spd, random_transform
+from pose2d import Pose2D
 from pytransform3d.uncertainty import concat_globally_uncertain_transforms
 from scipy.spatial.transform import Rotation
 
@@ -436,3 +437,284 @@ def test_time_varying_dependency():
     assert np.allclose(v.variance, [2.0, 1.2, 0.4])
     with pytest.raises(gsv.TimeRequiredError, match="time-varying"):
         g.relationship("a", "b")
+
+
+def _mixed_fourth_graph(scale):
+    """constant (with covariance) → sampled (with covariance) → constant stored backwards."""
+    rng = np.random.default_rng(21)
+    g = gsv.BasisGSV("mixed", gsv.Transform)
+    g.add_edge("A", "B", random_transform(rng, ()).with_covariance(random_spd(rng, (), 6, scale)))
+    sv = gsv.StateVariable("B.C", gsv.Transform)
+    times = np.arange(0.0, 11.0)
+    vals = random_transform(rng, (11,), cov=False)
+    sv.update_many(times, vals.with_covariance(random_spd(rng, (11,), 6, scale)))
+    g.add_edge("B", "C", sv)
+    g.add_edge("D", "C", random_transform(rng, ()).with_covariance(random_spd(rng, (), 6, scale)))
+    return g
+
+
+@pytest.mark.parametrize("shape", [(), (1,), (3,), (3, 2)])
+def test_fourth_order_on_mixed_constant_and_sampled_paths(shape):
+    """A constant edge before a sampled one at a batch of times (a raw numpy error before): the
+    batch equals each time alone, pytransform3d's compounding of the same factors, and the
+    first-order result at small σ."""
+    g = _mixed_fourth_graph(0.01)
+    times = np.linspace(0.5, 9.5, int(np.prod(shape))).reshape(shape) if shape else 4.25
+    d = g.derivation("A", "D", t=times)
+    fourth = d.evaluate(times, method="fourth").covariance
+    assert fourth.shape == shape + (6, 6)
+    first = d.value.covariance
+    assert np.max(np.abs(fourth - first)) < 0.01 * np.max(np.abs(first))
+    flat_t = np.ravel(times)
+    flat_c = fourth.reshape(-1, 6, 6)
+    for k, t in enumerate(flat_t):
+        alone = d.evaluate(float(t), method="fourth").covariance
+        assert np.allclose(flat_c[k], alone, rtol=1e-10, atol=1e-16)
+        # pytransform3d, hop by hop (its A2B is gsv's T_B_A, so the later factor comes first)
+        factors = [h.edge.value_at(float(t), inverted=not h.forward) for h in d.hops]
+        mean, cov = factors[0].with_covariance(None), factors[0].covariance
+        for f in factors[1:]:
+            m_pt, c_pt = concat_globally_uncertain_transforms(
+                f.params, gc.to_pytransform3d(f, f.covariance),
+                mean.params, gc.to_pytransform3d(mean, cov))
+            mean = mean @ f.with_covariance(None)
+            assert np.allclose(m_pt, mean.params)
+            cov = gc.from_pytransform3d(mean, c_pt)
+        assert np.allclose(flat_c[k], cov, rtol=1e-8, atol=1e-14)
+
+
+def test_fourth_order_differs_from_first_at_large_sigma_on_mixed_paths():
+    """The check above can fail: at 0.3 (rad, m) scale the two methods part."""
+    g = _mixed_fourth_graph(0.3)
+    times = np.array([1.0, 2.0])
+    d = g.derivation("A", "D", t=times)
+    fourth = d.evaluate(times, method="fourth").covariance
+    assert np.max(np.abs(fourth - d.value.covariance)) > 0.01 * np.max(np.abs(d.value.covariance))
+
+
+@pytest.mark.parametrize("shape", [(), (1,), (3, 2)])
+def test_points_vectors_tensors_copy_and_freeze_their_inputs(shape):
+    rng = np.random.default_rng(2)
+    coords = rng.normal(size=(*shape, 3))
+    cov3 = random_spd(rng, shape, 3, 0.01)
+    mat = rng.normal(size=(*shape, 3, 3))
+    cov9 = random_spd(rng, shape, 9, 0.01)
+    made = [gsv.Point("B", coords, cov3), gsv.Vector("B", coords, cov3),
+            gsv.Tensor("B", mat, cov9)]
+    keep = [x.copy() for x in (coords, cov3, mat, cov9)]
+    g = gsv.BasisGSV("frames", gsv.Transform)
+    g.add_edge("A", "B", random_transform(rng, ()))
+    before = [g.express(q, "A") for q in made]
+    for x in (coords, cov3, mat, cov9):
+        x[...] = 7.0  # the caller's arrays change ...
+    for q, (a, c) in zip(made, [(keep[0], keep[1]), (keep[0], keep[1]), (keep[2], keep[3])],
+                         strict=True):
+        arrays = [getattr(q, n) for n in ("coords", "components", "matrix") if hasattr(q, n)]
+        assert np.array_equal(arrays[0], a) and np.array_equal(q.covariance, c)  # ... not these
+        for arr in (arrays[0], q.covariance):
+            assert not arr.flags.writeable
+            with pytest.raises(ValueError, match="read-only"):
+                arr[...] = 0.0
+    after = [g.express(q, "A") for q in made]
+    for b, a in zip(before, after, strict=True):
+        assert np.array_equal(b.covariance, a.covariance)
+        out = next(getattr(a, n) for n in ("coords", "components", "matrix") if hasattr(a, n))
+        assert not out.flags.writeable and not a.covariance.flags.writeable
+
+
+# ---------------------------------------------------------------------- printouts in units
+
+
+class _UnitPose(Pose2D):
+    """A user type stating its uncertainty in its own units."""
+
+    __slots__ = ()
+
+    @classmethod
+    def uncertainty_terms(cls, params, covariance):
+        var = np.clip(np.diagonal(covariance), 0.0, None)
+        return [("x", float(np.sqrt(var[0])), "m"), ("y", float(np.sqrt(var[1])), "m"),
+                ("heading", float(np.degrees(np.sqrt(var[2]))), "deg")]
+
+
+def _unit_chain(cls):
+    g = gsv.BasisGSV("plan", cls)
+    a = g.add_edge("map", "robot", cls(np.array([2.0, 1.0, 0.3]), np.diag([0.04, 0.0, 0.0])))
+    b = g.add_edge("robot", "lidar", cls(np.array([0.2, 0.0, 0.0]),
+                                         np.diag([0.0, 0.0, 1e-4])))
+    tiny = g.add_edge("lidar", "beam", cls(np.array([1.0, 0.0, 0.0]), np.eye(3) * 1e-40))
+    return g, a, b, tiny
+
+
+def test_budget_prints_in_the_types_units_and_hides_zero_terms():
+    g, *_ = _unit_chain(_UnitPose)
+    d = g.derivation("map", "beam")
+    text = str(d.budget())
+    lines = text.splitlines()
+    line_a = next(x for x in lines if "map→robot" in x)
+    line_b = next(x for x in lines if "robot→lidar" in x)
+    # map→robot is uncertain in x only: its y and heading terms are zero and not printed
+    assert "x 0.2 m" in line_a and "y " not in line_a and "heading" not in line_a
+    # robot→lidar: a heading of 0.573° and, moved by the map→robot heading, some x and y
+    assert f"heading {np.degrees(0.01):.4g} deg" in line_b
+    assert not any("lidar→beam" in x for x in lines)  # 1e-40: numerically zero
+    assert "1 term numerically zero, not shown" in text
+    assert "xi[" not in text
+    # the total in the header, in units: σ of the derived value
+    v = d.value
+    heading = np.degrees(np.sqrt(v.covariance[2, 2]))
+    assert f"heading {heading:.4g} deg" in lines[0]
+
+
+def test_budget_base_terms_are_per_coordinate():
+    g, *_ = _unit_chain(Pose2D)
+    text = str(g.derivation("map", "beam").budget())
+    assert "xi[0] 0.2" in text and "xi[2] 0.01" in text
+    assert "1 term numerically zero" in text
+
+
+@pytest.mark.parametrize("cls", ALL_TYPES, ids=lambda c: c.__name__)
+@pytest.mark.parametrize("shape", [(), (3, 2)])
+def test_printouts_use_each_types_uncertainty_terms(cls, shape):
+    """Budget, fusion and consistency printouts name each quantity of the type's own
+    uncertainty_terms (whatever units the type chooses) and nothing else."""
+    rng = np.random.default_rng(8)
+    g = gsv.BasisGSV("g", cls)
+    sv = gsv.StateVariable("sv", cls)
+    for t in (0.0, 10.0):
+        sv.update(t, MAKERS[cls](rng, ()))
+    g.add_edge("a", "b", MAKERS[cls](rng, ()))
+    g.add_edge("b", "c", sv)
+    g.add_edge("a", "c", MAKERS[cls](rng, ()))
+    times = np.linspace(1.0, 9.0, int(np.prod(shape))).reshape(shape) if shape else 5.0
+    d = g.derivation("a", "c", t=times, accept=lambda d: len(d) == 2)
+    v = d.value
+    flat_p = v.params.reshape((-1,) + cls.param_shape)
+    flat_c = v.covariance.reshape((-1, cls.dof, cls.dof))
+    terms = cls.uncertainty_terms(flat_p[0], flat_c[0])
+    names = [q for q, std, _ in terms if std > 0]
+    text = str(d.budget())
+    head = text.splitlines()[0]
+    for q, _, unit in terms:
+        if q in names:
+            assert q in head and (unit in head)
+    fused = str(g.fuse("a", "c", t=times))
+    assert fused.startswith("fusion of 2 derivations of a → c")
+    for q in names:
+        assert q in fused
+    report = str(g.consistency_report(t=times, alpha=0.9999999))  # every cycle inconsistent
+    line = next(x for x in report.splitlines() if "inconsistent:" in x)
+    ident = np.broadcast_to(cls.identity_params(), flat_c.shape[:1] + cls.param_shape)
+    cycle = g.consistency_report(t=times, alpha=0.9999999).cycles[0]
+    rc = cycle.covariance.reshape((-1, cls.dof, cls.dof))
+    for q, std, _ in cls.uncertainty_terms(ident[0], rc[0]):
+        assert (q in line) == (std > 0)
+
+
+# ---------------------------------------------------------------------- fourth order stays PSD
+
+
+def _ill_conditioned(rng, lo, hi):
+    q, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    c = q @ np.diag(10 ** rng.uniform(lo, hi, 6)) @ q.T
+    return 0.5 * (c + c.T)
+
+
+def _fourth_chain(rng, covs):
+    g = gsv.BasisGSV("g", gsv.Transform)
+    for i, c in enumerate(covs):
+        g.add_edge(f"n{i}", f"n{i + 1}", random_transform(rng, (), cov=False).with_covariance(c))
+    return g.derivation("n0", f"n{len(covs)}")
+
+
+def test_fourth_order_covariances_are_psd_or_refused():
+    """200 seeded cases with eigenvalues spanning 1e-20..1 (19 indefinite results before): each
+    result is PSD (Cholesky succeeds) or refused with CovarianceError naming the remedy."""
+    rng = np.random.default_rng(0)
+    ok = refused = 0
+    for _ in range(200):
+        d = _fourth_chain(rng, [_ill_conditioned(rng, -20, 0) for _ in range(3)])
+        try:
+            c = d.evaluate(method="fourth").covariance
+        except gsv.CovarianceError as e:
+            assert "not positive semi-definite" in str(e) and "monte_carlo" in str(e)
+            refused += 1
+            continue
+        assert np.linalg.eigvalsh(c)[0] >= 0.0
+        np.linalg.cholesky(c)
+        ok += 1
+    assert refused >= 5 and ok >= 150  # both branches run
+
+
+def test_fourth_order_round_off_is_clipped():
+    """Rank-deficient inputs at small σ: round-off makes some results slightly indefinite
+    (-1e-16 of the largest eigenvalue); they are clipped, changing nothing that matters."""
+    rng = np.random.default_rng(3)
+    clipped = 0
+    for _ in range(120):
+        covs = []
+        for _ in range(2):
+            v = rng.normal(size=(6, 2)) * 10 ** rng.uniform(-8, -3)
+            covs.append(v @ v.T)
+        d = _fourth_chain(rng, covs)
+        factors = [h.edge.source for h in d.hops]
+        _, raw = compound_fourth_order(factors[0].params, factors[0].covariance,
+                                       factors[1].params, factors[1].covariance)
+        c = d.evaluate(method="fourth").covariance
+        if np.linalg.eigvalsh(raw)[0] < 0:
+            clipped += 1
+        assert np.linalg.eigvalsh(c)[0] >= 0.0
+        assert np.max(np.abs(c - raw)) <= 1e-12 * np.max(np.abs(raw))
+    assert clipped >= 3
+
+
+@pytest.mark.parametrize("shape", [(), (1,), (3, 2)])
+def test_project_psd(shape):
+    from gsv.graph._methods import project_psd
+
+    rng = np.random.default_rng(5)
+    q, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    w = np.array([1.0, 0.5, 1e-3, 1e-8, 0.0, -1e-13])
+    c = np.broadcast_to(q @ np.diag(w) @ q.T, (*shape, 6, 6))
+    p = project_psd(c, "test")
+    assert p.shape == c.shape
+    assert np.all(np.linalg.eigvalsh(p)[..., 0] >= 0.0)
+    assert np.max(np.abs(p - c)) < 1e-12
+    good = random_spd(rng, shape, 6, 0.1)
+    assert np.array_equal(project_psd(good, "test"), 0.5 * (good + np.swapaxes(good, -1, -2)))
+    w[-1] = -1e-6
+    with pytest.raises(gsv.CovarianceError, match="smallest eigenvalue -1e-06"):
+        project_psd(np.broadcast_to(q @ np.diag(w) @ q.T, (*shape, 6, 6)), "test")
+
+
+@pytest.mark.parametrize("shape", [(), (1,), (3, 2)])
+def test_fusion_of_exact_estimates(shape):
+    """Two exactly known estimates that disagree: chi² = inf, p = 0, inconsistent (it was 0).
+    Exact estimates that agree: chi² = 0. Disagreement in an exactly known direction only
+    (Transform: exact rotation, uncertain translation) is caught too."""
+    times = np.linspace(0.0, 1.0, int(np.prod(shape))).reshape(shape) if shape else 0.5
+
+    def two(first, second, cls=gsv.Offset):
+        g = gsv.BasisGSV("g", cls)
+        g.add_edge("A", "B", first)
+        g.add_edge("A", "B", second)
+        g.add_edge("A", "C", first)  # a time-free third node keeps the paths constant
+        return g.fuse("A", "B", t=times)
+
+    bad = two(gsv.Offset(1.0), gsv.Offset(1.5))
+    assert np.shape(bad.chi2) == shape
+    assert np.all(np.isinf(bad.chi2)) and np.all(bad.p_value == 0.0)
+    assert not np.any(bad.consistent())
+    good = two(gsv.Offset(1.0), gsv.Offset(1.0))
+    assert np.all(good.chi2 == 0.0) and np.all(good.consistent())
+    # exact in rotation, uncertain in translation: rotations that disagree
+    c = np.diag([1e-4] * 3 + [0.0] * 3)
+    T = gsv.Transform.from_components
+    rot = two(T([1.0, 0, 0], covariance=c),
+              T([1.0, 0, 0], Rotation.from_euler("z", 1, degrees=True), covariance=c),
+              gsv.Transform)
+    assert np.all(np.isinf(rot.chi2))
+    # ... and translations that differ within their uncertainty are fine
+    ok = two(T([1.0, 0, 0], covariance=c), T([1.01, 0, 0], covariance=c), gsv.Transform)
+    assert np.all(np.isfinite(ok.chi2)) and np.allclose(ok.chi2, 0.01**2 / 2e-4)
+    assert "χ² = inf" in str(bad)

@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.stats import chi2
 
-from ..errors import InvalidRelationshipError
+from ..errors import ArgumentTypeError, InvalidArgumentError
 from ..relations import Relationship
 from ..timelines import as_times
 from ._derivation import Derivation, _path_jacobians
@@ -92,6 +92,78 @@ def _joint(gsv: GSV, edges: list[Edge], stored: list[Relationship], t: Any) -> F
     return joint
 
 
+# ---------------------------------------------------------------------- printing in units
+
+#: A printed quantity whose variance is below this fraction of the total's is numerically zero.
+ZERO_RTOL = 1e-12
+
+#: How many times of a batch a printout reads (evenly spaced); their variances are averaged.
+_PRINT_TIMES = 64
+
+Terms = list[tuple[str, float, str]]
+
+
+def variances_in_units(
+    cls: type[Relationship], params: FloatArray, cov: FloatArray
+) -> list[tuple[str, float, str]]:
+    """``(quantity, variance, unit)`` of a value (or a covariance contribution) through the
+    type's :meth:`~gsv.Relationship.uncertainty_terms`, averaged over a batch (at most
+    ``_PRINT_TIMES`` evenly spaced times). Only PSD covariances go in (the variances of a
+    type's quantities are read linearly from its covariance, then square-rooted)."""
+    nd = len(cls.param_shape)
+    batch = params.shape[: params.ndim - nd]
+    cbatch = cov.shape[:-2]
+    shape = tuple(np.broadcast_shapes(batch, cbatch))
+    p = np.broadcast_to(params, shape + cls.param_shape).reshape((-1,) + cls.param_shape)
+    c = np.broadcast_to(cov, shape + cov.shape[-2:]).reshape((-1,) + cov.shape[-2:])
+    n = p.shape[0]
+    if n == 0:
+        return []
+    pick = np.unique(np.linspace(0, n - 1, min(n, _PRINT_TIMES)).astype(np.int64))
+    names: list[tuple[str, str]] | None = None
+    total: list[float] = []
+    for k in pick:
+        if not np.all(np.isfinite(c[k])):
+            continue
+        terms = cls.uncertainty_terms(np.asarray(p[k]), np.asarray(c[k]))
+        if names is None:
+            names = [(q, u) for q, _, u in terms]
+            total = [0.0] * len(terms)
+        if len(terms) != len(total):
+            continue
+        for i, (_, std, _) in enumerate(terms):
+            total[i] += float(std) ** 2
+    if names is None:
+        return []
+    m = float(len(pick))
+    return [(q, v / m, u) for (q, u), v in zip(names, total, strict=True)]
+
+
+def _fmt_std(name: str, var: float, unit: str, signed: bool = False) -> str:
+    sign = ("+" if var >= 0 else "-") if signed else ""
+    return f"{name} {sign}{np.sqrt(abs(var)):.4g}{' ' + unit if unit else ''}"
+
+
+def _fmt_terms(
+    rows: list[tuple[str, float, str]], totals: list[tuple[str, float, str]], signed: bool = False
+) -> str:
+    """The quantities of ``rows`` that are not numerically zero relative to ``totals``."""
+    out = []
+    for (name, var, unit), (_, tot, _) in zip(rows, totals, strict=False):
+        if abs(var) <= ZERO_RTOL * abs(tot) or var == 0.0:
+            continue
+        out.append(_fmt_std(name, var, unit, signed))
+    return ", ".join(out)
+
+
+def _fmt_value(cls: type[Relationship], params: FloatArray, cov: FloatArray) -> str:
+    """σ of each quantity of a value, in the type's units, numerically zero ones left out."""
+    rows = variances_in_units(cls, params, cov)
+    biggest = max((abs(v) for _, v, _ in rows), default=0.0)
+    shown = [r for r in rows if abs(r[1]) > ZERO_RTOL * biggest and r[1] != 0.0]
+    return ", ".join(_fmt_std(*r) for r in shown) or "exactly known"
+
+
 # ---------------------------------------------------------------------- budget
 
 
@@ -117,19 +189,54 @@ class Budget:
     derivation: Derivation
     covariance: FloatArray
     terms: list[BudgetTerm] = field(default_factory=list)
+    #: parameters of the derived value at the budget's time (for printing in its units)
+    value_params: FloatArray | None = None
 
     def __str__(self) -> str:
-        total = float(np.mean(np.trace(self.covariance, axis1=-2, axis2=-1)))
-        lines = [f"uncertainty budget of {' → '.join(self.derivation.path)} "
-                 f"(trace {total:.4g}):"]
+        """Each term in the derived value's units (the type's ``uncertainty_terms``): an edge's
+        standard deviation; a dependency's ``±√|variance it adds or removes|``. Terms and
+        quantities that are numerically zero relative to the total are not printed."""
+        d = self.derivation
+        cls = d.gsv.relation_type
+        params = self.value_params if self.value_params is not None else d.value.params
+        totals = variances_in_units(cls, params, self.covariance)
+        trace = float(np.mean(np.trace(self.covariance, axis1=-2, axis2=-1)))
+        lines = [f"uncertainty budget of {' → '.join(d.path)} "
+                 f"(σ {_fmt_value(cls, params, self.covariance)}):"]
+        own = {t.edges[0]: t.covariance for t in self.terms if t.kind == "edge"}
+        hidden = 0
         for term in self.terms:
-            lines.append(f"  {term.fraction * 100:6.1f}%  {term.trace:+.4g}  {term.kind:10s} "
-                         f"{term.label}")
+            if abs(term.trace) <= ZERO_RTOL * abs(trace):
+                hidden += 1
+                continue
+            if term.kind == "edge":
+                rows = variances_in_units(cls, params, term.covariance)
+                text = _fmt_terms(rows, totals)
+            else:
+                # a dependency term is indefinite; with its two edges' terms it is PSD, and the
+                # variances read from a covariance are linear in it
+                zero = np.zeros_like(term.covariance)
+                a = own.get(term.edges[0], zero)
+                b = own.get(term.edges[1], zero)
+                both = variances_in_units(cls, params, a + b + term.covariance)
+                va = variances_in_units(cls, params, a)
+                vb = variances_in_units(cls, params, b)
+                rows = [(q, x - y - z, u) for (q, x, u), (_, y, _), (_, z, _)
+                        in zip(both, va, vb, strict=True)]
+                text = _fmt_terms(rows, totals, signed=True)
+            if not text:
+                hidden += 1
+                continue
+            lines.append(f"  {term.fraction * 100:7.1f}%  {term.kind:10s} {term.label}: {text}")
+        if hidden:
+            lines.append(f"  ({hidden} term{'s' if hidden > 1 else ''} numerically zero, "
+                         "not shown)")
         return "\n".join(lines)
 
 
 def budget(d: Derivation, t: Any = None) -> Budget:
     """Split ``d``'s derived covariance at ``t`` into per-edge and per-dependency terms."""
+    _check_derivation(d, "budget")
     lin = linearize(d, t)
     cov = lin.value.covariance
     total = float(np.mean(np.trace(cov, axis1=-2, axis2=-1)))
@@ -148,7 +255,7 @@ def budget(d: Derivation, t: Any = None) -> Budget:
             terms.append(_term("dependency", (lin.edges[a], lin.edges[b]),
                                c + np.swapaxes(c, -1, -2), total))
     terms.sort(key=lambda x: -abs(x.trace))
-    return Budget(d, cov, terms)
+    return Budget(d, cov, terms, lin.value.params)
 
 
 def _term(kind: str, edges: tuple[Edge, ...], c: FloatArray, total: float) -> BudgetTerm:
@@ -159,9 +266,19 @@ def _term(kind: str, edges: tuple[Edge, ...], c: FloatArray, total: float) -> Bu
 # ---------------------------------------------------------------------- fusion
 
 
+#: A residual of fused derivations beyond this (times the values' scale, at least 1) where their
+#: covariance is zero is a disagreement of exactly known estimates: chi² = inf.
+FUSE_EXACT_ATOL = 1e-12
+
+
 @dataclass
 class Fusion:
-    """The fused estimate of one relationship from several derivations."""
+    """The fused estimate of one relationship from several derivations.
+
+    ``chi2`` (per time) says how well they agree: chi²-distributed with ``dof`` degrees of
+    freedom when they are consistent; ``inf`` when derivations that are exactly known (in some
+    direction) disagree there, so that ``p_value`` is 0 and :meth:`consistent` False. The fused
+    value is then the most certain derivation's, moved by the uncertain ones only."""
 
     value: Relationship
     derivations: list[Derivation]
@@ -174,6 +291,26 @@ class Fusion:
         out: FloatArray = chi2.sf(self.chi2, max(self.dof, 1))
         return out
 
+    def consistent(self, alpha: float = 0.01) -> NDArray[np.bool_]:
+        """Where the derivations agree at significance ``alpha`` (p-value >= alpha); False
+        where exactly known derivations disagree."""
+        alpha = check_alpha(alpha)
+        out: NDArray[np.bool_] = np.asarray(self.p_value >= alpha)
+        return out
+
+    def __str__(self) -> str:
+        """The fused value's σ in its type's units and how well the derivations agree."""
+        v = self.value
+        first = self.derivations[0]
+        cls = type(v)
+        chi = np.ravel(self.chi2)
+        pv = np.ravel(self.p_value)
+        where = "" if chi.size <= 1 else f" (first of {chi.size} times)"
+        agree = (f"χ² = {float(chi[0]):.4g} (dof {self.dof}, p = {float(pv[0]):.3g}){where}"
+                 if chi.size else "no times")
+        return (f"fusion of {len(self.derivations)} derivations of {first.frm} → {first.to}: "
+                f"σ {_fmt_value(cls, v.params, v.covariance)}; {agree}")
+
 
 def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:
     """Best linear unbiased estimate from derivations of the same relationship, weighting each by
@@ -182,15 +319,34 @@ def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:
     Works in the tangent space at the most certain derivation's value (first order); the result
     carries the fused covariance ``(Hᵀ S⁻¹ H)⁻¹``.
     """
+    given: Any = derivations
+    if not isinstance(given, (list, tuple)):
+        raise ArgumentTypeError(
+            "fuse takes a list of Derivations (e.g. g.derivations(frm, to, n=4)); got "
+            f"{type(given).__name__}"
+        )
     if len(derivations) < 1:
-        raise ValueError("fuse needs at least one derivation")
+        raise InvalidArgumentError(
+            "fuse needs at least one derivation (a list of Derivations of one relationship); "
+            "got an empty list"
+        )
+    for d in derivations:
+        _check_derivation(d, "fuse")
     first = derivations[0]
     for d in derivations[1:]:
-        if (d.frm, d.to) != (first.frm, first.to) or d.gsv is not first.gsv:
-            raise InvalidRelationshipError(
+        if d.gsv is not first.gsv:
+            raise InvalidArgumentError(
+                "fuse combines derivations of one relationship from one GSV; got derivations "
+                f"from {first.gsv.name!r} ({first.gsv.relation_type.__name__}) and "
+                f"{d.gsv.name!r} ({d.gsv.relation_type.__name__})"
+            )
+        if (d.frm, d.to) != (first.frm, first.to):
+            raise InvalidArgumentError(
                 "fuse combines derivations of one relationship from one GSV; got "
                 f"{first.frm!r}→{first.to!r} and {d.frm!r}→{d.to!r}"
             )
+    if t is not None:
+        t = as_times(t, "fuse")
     gsv = first.gsv
     cls = gsv.relation_type
     dof = cls.dof
@@ -226,6 +382,12 @@ def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:
     fused = cls._new(np.array(fused_params), p_sym, True)
     resid = z - (h @ delta[..., None])[..., 0]
     chi = np.einsum("...i,...ij,...j->...", resid, s_inv, resid)
+    # Disagreement where the derivations are exactly known (outside the range of S) has no
+    # finite Mahalanobis distance: chi² = inf, p = 0. (Without this, pinv would give 0.)
+    outside = resid - (s_mat @ (s_inv @ resid[..., None]))[..., 0]
+    scale = max(1.0, float(np.max(np.abs(ref._params)))) if ref._params.size else 1.0
+    exact_miss = np.linalg.norm(outside, axis=-1) > FUSE_EXACT_ATOL * scale
+    chi = np.where(exact_miss, np.inf, chi)
     weights = [gain[..., :, k * dof : (k + 1) * dof] for k in range(m)]
     return Fusion(fused, list(derivations), weights, chi, (m - 1) * dof)
 
@@ -243,6 +405,7 @@ class Residual:
     mahalanobis2: FloatArray  # squared Mahalanobis distance
     dof: int
     p_value: FloatArray
+    relation_type: type[Relationship] | None = None
 
     @property
     def edges(self) -> tuple[Edge, ...]:
@@ -253,6 +416,8 @@ class Residual:
         return tuple(out)
 
     def consistent(self, alpha: float = 0.01) -> NDArray[np.bool_]:
+        """Where the p-value is at least ``alpha`` (a significance level, 0 < alpha < 1)."""
+        alpha = check_alpha(alpha)
         out: NDArray[np.bool_] = np.asarray(self.p_value >= alpha)
         return out
 
@@ -260,7 +425,16 @@ class Residual:
         m2 = np.ravel(self.mahalanobis2)
         pv = np.ravel(self.p_value)
         loop = ", ".join(repr(h) for h in self.hops)
-        return f"d² = {float(m2[0]):.3g} (dof {self.dof}, p = {float(pv[0]):.3g}) over {loop}"
+        if not m2.size:
+            return f"no times, over {loop}"
+        sigma = ""
+        cls = self.relation_type
+        if cls is not None:
+            ident = np.broadcast_to(cls.identity_params(), self.covariance.shape[:-2]
+                                    + cls.param_shape)
+            sigma = f", residual σ {_fmt_value(cls, ident, self.covariance)}"
+        return (f"d² = {float(m2[0]):.3g} (dof {self.dof}, p = {float(pv[0]):.3g}{sigma}) "
+                f"over {loop}")
 
 
 def loop_residual(gsv: GSV, start: str, hops: tuple[Hop, ...], t: Any = None) -> Residual:
@@ -278,14 +452,21 @@ def loop_residual(gsv: GSV, start: str, hops: tuple[Hop, ...], t: Any = None) ->
         exact = np.all(np.abs(r) < 1e-9, axis=-1)
         m2 = np.where(exact, 0.0, np.inf)
         pv = np.where(exact, 1.0, 0.0)
-    return Residual(hops, r, cov, np.asarray(m2), rank, np.asarray(pv))
+    return Residual(hops, r, cov, np.asarray(m2), rank, np.asarray(pv), cls)
 
 
 def compare(d1: Derivation, d2: Derivation, t: Any = None) -> Residual:
     """Residual between two derivations of one relationship: the loop ``d1`` then ``d2``
     backwards. Shared edges cancel exactly, so only their independent parts count."""
+    _check_derivation(d1, "compare")
+    _check_derivation(d2, "compare")
+    if d1.gsv is not d2.gsv:
+        raise InvalidArgumentError(
+            f"compare needs two derivations from one GSV; got {d1.gsv.name!r} and "
+            f"{d2.gsv.name!r}"
+        )
     if (d1.frm, d1.to) != (d2.frm, d2.to):
-        raise InvalidRelationshipError(
+        raise InvalidArgumentError(
             f"compare needs derivations of one relationship; got {d1.frm!r}→{d1.to!r} and "
             f"{d2.frm!r}→{d2.to!r}"
         )
@@ -381,6 +562,13 @@ def consistency_report(gsv: GSV, t: Any = None, alpha: float = 0.01) -> Consiste
     checked again without it; the score is how much of the total excess d² (above each cycle's
     degrees of freedom) disappears. The edge whose removal explains the most ranks first.
     """
+    from ._gsv import GSV
+
+    if not isinstance(gsv, GSV):
+        raise ArgumentTypeError(
+            f"consistency_report takes a GSV; got {type(gsv).__name__}"
+        )
+    alpha = check_alpha(alpha)
     cycles = [loop_residual(gsv, s, hops, t) for s, hops in fundamental_cycles(gsv)]
     report = ConsistencyReport(cycles, alpha, [])
     bad = report.inconsistent
@@ -400,6 +588,29 @@ def consistency_report(gsv: GSV, t: Any = None, alpha: float = 0.01) -> Consiste
     scores.sort(key=lambda x: -x[1])
     report.suspects = scores
     return report
+
+
+def check_alpha(alpha: Any) -> float:
+    """A significance level: a real number strictly between 0 and 1."""
+    if isinstance(alpha, bool) or not isinstance(alpha, (int, float, np.integer, np.floating)):
+        raise ArgumentTypeError(
+            f"alpha must be a number between 0 and 1 (a significance level, e.g. 0.01); got "
+            f"{type(alpha).__name__} {alpha!r}"
+        )
+    if not 0.0 < float(alpha) < 1.0:
+        raise InvalidArgumentError(
+            f"alpha must be between 0 and 1, exclusive (a significance level, e.g. 0.01); got "
+            f"{alpha!r}"
+        )
+    return float(alpha)
+
+
+def _check_derivation(d: Any, what: str) -> None:
+    if not isinstance(d, Derivation):
+        raise ArgumentTypeError(
+            f"{what} takes Derivations (from g.derivation or g.derivations); got "
+            f"{type(d).__name__}"
+        )
 
 
 def _excess(cycles: list[Residual]) -> float:

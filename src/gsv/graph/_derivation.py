@@ -17,13 +17,24 @@ For ``Transform`` (left perturbation) that is ``+Ad(P_{i-1})`` for a forward hop
 from __future__ import annotations
 
 import itertools
+import math
+import warnings
 from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import CovarianceError, TimelineRangeError, TimeRequiredError, UnknownEdgeError
+from ..errors import (
+    ArgumentTypeError,
+    CallbackError,
+    CovarianceError,
+    InvalidArgumentError,
+    NonFiniteError,
+    TimelineRangeError,
+    TimeRequiredError,
+    UnknownEdgeError,
+)
 from ..relations import Relationship
 from ..timelines import as_times
 from ._edge import Hop
@@ -49,11 +60,40 @@ def evaluate_hops(
     validate_joint: bool = False,
 ) -> Relationship:
     """Compose the hops at time ``t`` with first-order covariance propagation (see module doc).
-    Where an edge answered from a prediction, its mask is appended to ``predicted``."""
+    Where an edge answered from a prediction, its mask is appended to ``predicted``.
+
+    A result that is not finite is unknown where unknown inputs explain it, and otherwise a
+    :class:`~gsv.NonFiniteError` naming the path (an overflow, or a user type's hook returning
+    NaN or inf) — also when numpy's floating-point warnings are errors."""
+    mark = 0 if predicted is None else len(predicted)
+    args = (cls, hops, t, deps, predicted, hop_times, method, samples, seed, validate_joint)
+    try:
+        return _evaluate_hops(*args)
+    except (RuntimeWarning, FloatingPointError):
+        # numpy's overflow/invalid warnings raised as errors: evaluate again quietly and say
+        # what went wrong in gsv's terms
+        if predicted is not None:
+            del predicted[mark:]
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return _evaluate_hops(*args)
+
+
+def _evaluate_hops(
+    cls: type[Relationship],
+    hops: tuple[Hop, ...],
+    t: Any,
+    deps: DependencyTable,
+    predicted: list[np.ndarray[Any, np.dtype[np.bool_]]] | None = None,
+    hop_times: tuple[float | None, ...] | None = None,
+    method: str = "first",
+    samples: int = 100_000,
+    seed: Any = None,
+    validate_joint: bool = False,
+) -> Relationship:
     n = len(hops)
     if n == 0:
-        shape = () if t is None else np.shape(t)
-        return cls.identity(shape)
+        return cls.identity(_query_shape(t, hop_times))
     if hop_times is None and t is not None and np.ndim(t) == 0:
         sampled = _sample_one_time(cls, hops, t)
     elif hop_times is None:
@@ -80,7 +120,13 @@ def evaluate_hops(
     for k in range(1, n):
         prefix.append(cls.compose_params(prefix[-1], factors[k]))
     result = prefix[-1]
-    pair_deps = _path_dependencies(hops, deps, stored, t)
+    nd = len(cls.param_shape)
+    if result.shape[result.ndim - nd :] != cls.param_shape or result.ndim < nd:
+        raise CallbackError(
+            f"{cls.__name__}.compose_params returned parameters of shape {result.shape} along "
+            f"{_describe(hops)}; expected (..., {', '.join(map(str, cls.param_shape))})"
+        )
+    pair_deps = _path_dependencies(hops, deps, stored, t, hop_times)
     if validate_joint and pair_deps:
         _check_joint(cls, hops, stored, pair_deps)
     cov: FloatArray | None = None
@@ -112,17 +158,109 @@ def evaluate_hops(
                 return total
     if method != "first":
         cov = _other_method(cls, hops, stored, pair_deps, result, method, samples, seed)
-    if not known or np.any(np.isnan(result)):
-        mask = np.zeros(result.shape[: result.ndim - len(cls.param_shape)], dtype=bool)
+    # An array of times always gives that batch axis, even where every edge is constant.
+    target = _query_shape(t, hop_times)
+    have = _batch(cls, result)
+    spread = False
+    if have != target:
+        target = np.broadcast_shapes(have, target)
+        if have != target:
+            result = np.broadcast_to(result, target + cls.param_shape)
+            spread = True
+            if cov is not None:
+                cov = np.broadcast_to(cov, target + (cls.dof, cls.dof))
+            if lazy_rate is not None:
+                lazy_rate = _broadcast_rate(lazy_rate, target + (cls.dof,))
+    # (a sum is non-finite when any entry is; a finite sum that overflows is checked in full)
+    finite = math.isfinite(result.sum()) and (cov is None or math.isfinite(cov.sum()))
+    if not known or not finite:
+        mask = np.zeros(result.shape[: result.ndim - nd], dtype=bool)
         for s in stored:
             mask = mask | ~s.known
-        axes = tuple(range(-len(cls.param_shape), 0))
+        axes = tuple(range(-nd, 0))
         for f in factors:
             mask = mask | np.any(np.isnan(f), axis=axes)
+        # NaN or inf that unknown inputs do not explain: an overflow, or a user type's hook
+        bad = ~np.all(np.isfinite(result), axis=axes)
+        if cov is not None:
+            bad = bad | ~np.all(np.isfinite(cov), axis=(-2, -1))
+        bad = bad & ~mask
+        if np.any(bad):
+            raise _non_finite(cls, hops, bad, result, cov)
+        if known and not np.any(mask):
+            return cls._new(result if n > 1 or spread else np.array(result), cov, True,
+                            rate if lazy_rate is None else lazy_rate)
         out = cls._new(np.array(result), cov, False, rate if lazy_rate is None else lazy_rate())
         return out._mark_unknown(mask)
-    return cls._new(result if n > 1 else np.array(result), cov, True,
+    return cls._new(result if n > 1 or spread else np.array(result), cov, True,
                     rate if lazy_rate is None else lazy_rate)
+
+
+def _describe(hops: tuple[Hop, ...]) -> str:
+    """The path of ``hops`` for messages (frozen runs by their hops)."""
+    return "the path " + ", ".join(
+        repr(h) if hasattr(h.edge, "frm") else h.edge.label() for h in hops
+    )
+
+
+def _non_finite(
+    cls: type[Relationship],
+    hops: tuple[Hop, ...],
+    bad: np.ndarray[Any, np.dtype[np.bool_]],
+    result: FloatArray,
+    cov: FloatArray | None,
+) -> NonFiniteError:
+    where = np.argwhere(bad)[0] if bad.ndim else ()
+    at = f" at batch index {tuple(int(i) for i in where)}" if bad.ndim else ""
+    p_bad = not bool(np.all(np.isfinite(result[tuple(where)])))
+    what = "parameters" if p_bad else "covariance"
+    return NonFiniteError(
+        f"composing {_describe(hops)} ({cls.__name__}) gave non-finite {what}{at} from known, "
+        "finite edge values: an overflow, or a relationship type's compose_params / Jacobians "
+        "returning NaN or inf. A derived value is never reported known with NaN or inf inside."
+    )
+
+
+def _query_shape(t: Any, hop_times: tuple[float | None, ...] | None) -> tuple[int, ...]:
+    """The batch shape the query's times ask for: ``()`` for a scalar time or ``t=None``."""
+    if hop_times is None:
+        if isinstance(t, np.ndarray):
+            return tuple(t.shape)
+        return () if t is None else tuple(np.shape(t))
+    shapes = [np.shape(ht) for ht in hop_times if ht is not None]
+    return tuple(np.broadcast_shapes(*shapes)) if shapes else ()
+
+
+def _broadcast_rate(
+    f: Callable[[], FloatArray], shape: tuple[int, ...]
+) -> Callable[[], FloatArray]:
+    def rate() -> FloatArray:
+        out: FloatArray = np.array(np.broadcast_to(f(), shape))
+        return out
+
+    return rate
+
+
+def across_times(
+    first: Derivation, t_first: Any, second: Derivation, t_second: Any
+) -> Relationship:
+    """``first`` (ending where ``second`` starts) at ``t_first`` composed with ``second`` at
+    ``t_second``, as one walk with per-hop times: shared edges and dependencies between the two
+    halves are accounted for (see :func:`_path_dependencies` for the rule across times)."""
+    gsv = first.gsv
+    hops = first.hops + second.hops
+    for h in hops:
+        if h.edge.gsv is None:
+            raise UnknownEdgeError(
+                f"edge {h.edge.label()} was removed from its GSV during the query"
+            )
+    times = (t_first,) * len(first.hops) + (t_second,) * len(second.hops)
+    table = gsv._dependency_table()
+    value = evaluate_hops(gsv.relation_type, hops, None, table, None, times,
+                          validate_joint=bool(table))
+    # the batch of both times, also when one half (or both) is the identity
+    target = tuple(np.broadcast_shapes(value.shape, np.shape(t_first), np.shape(t_second)))
+    return value if value.shape == target else value.broadcast_to(target)
 
 
 def edge_span(edge: Any) -> tuple[float, float] | None:
@@ -177,10 +315,18 @@ def _path_dependencies(
     deps: DependencyTable,
     stored: list[Relationship] | None = None,
     t: Any = None,
+    hop_times: tuple[Any, ...] | None = None,
 ) -> list[tuple[int, int, FloatArray]]:
     """Cross-covariances between the hops' edges: (i, j, C_ij) with i < j (hop indices). An edge
     walked twice (a closed walk comparing two derivations) is perfectly correlated with itself:
-    its block is its own covariance."""
+    its block is its own covariance.
+
+    With per-hop times (``hop_times``: latest data per edge, time travel) a constant edge is one
+    random variable at every time, but a time-varying edge's values at two *different* times are
+    separate estimates, taken as independent; a dependency between two edges is their
+    cross-covariance at one time, so it applies when either edge is constant (at the other's
+    time) or when both are evaluated at the same time, and is dropped between two time-varying
+    edges evaluated at different times."""
     ids = [h.edge.id for h in hops]
     repeated = len(set(ids)) < len(ids)
     if not deps and not repeated:
@@ -189,19 +335,40 @@ def _path_dependencies(
     for i in range(len(ids)):
         for j in range(i + 1, len(ids)):
             a, b = ids[i], ids[j]
+            same: Any = True
+            ti = tj = t
+            if hop_times is not None:
+                ti, tj = hop_times[i], hop_times[j]
+                ci, cj = hops[i].edge.is_constant, hops[j].edge.is_constant
+                same = True if (ci or cj) else _same_times(ti, tj)
+                if same is False:
+                    continue
+                ti = tj = tj if ci else ti
             if a == b:
                 own = None if stored is None else stored[i]._cov
-                if own is not None:
-                    out.append((i, j, own))
+                c = own
             elif a < b:
-                c = _resolve(deps.get((a, b)), t, hops[i], hops[j])
-                if c is not None:
-                    out.append((i, j, c))
+                c = _resolve(deps.get((a, b)), ti, hops[i], hops[j])
             else:
-                c = _resolve(deps.get((b, a)), t, hops[i], hops[j])
-                if c is not None:
-                    out.append((i, j, np.swapaxes(c, -1, -2)))
+                c = _resolve(deps.get((b, a)), ti, hops[i], hops[j])
+                c = None if c is None else np.swapaxes(c, -1, -2)
+            if c is not None:
+                if same is not True:  # equal at some times of a batch only
+                    c = np.where(same[..., None, None], c, 0.0)
+                out.append((i, j, c))
     return out
+
+
+def _same_times(ti: Any, tj: Any) -> Any:
+    """True, False, or a boolean array: where two hops' times are equal."""
+    if ti is None or tj is None:
+        return ti is None and tj is None
+    eq = np.equal(ti, tj)
+    if bool(np.all(eq)):
+        return True
+    if not bool(np.any(eq)):
+        return False
+    return eq
 
 
 #: How many times of a large batch the joint-covariance check examines.
@@ -302,13 +469,47 @@ def _other_method(
         if not any(s._cov is not None for s in stored):
             return None
         return fourth_order_path(hops, stored)
-    if method == "monte_carlo":
-        if isinstance(samples, bool) or not isinstance(samples, int) or samples < 2:
-            raise ValueError(f"samples must be an integer >= 2; got {samples!r}")
-        if not (pair_deps or any(s._cov is not None for s in stored)):
-            return None
-        return monte_carlo_path(cls, hops, stored, pair_deps, result, samples, seed)
-    raise ValueError(f"method must be 'first', 'fourth' or 'monte_carlo'; got {method!r}")
+    check_method(method, samples, seed)
+    if not (pair_deps or any(s._cov is not None for s in stored)):
+        return None
+    return monte_carlo_path(cls, hops, stored, pair_deps, result, int(samples), seed)
+
+
+METHODS = ("first", "fourth", "monte_carlo")
+
+
+def check_method(method: Any, samples: Any = 100_000, seed: Any = None) -> None:
+    """Validate ``method=``, and for ``"monte_carlo"`` ``samples=`` and ``seed=``, before any
+    work is done (InvalidArgumentError / ArgumentTypeError)."""
+    if not isinstance(method, str):
+        raise ArgumentTypeError(
+            f"method must be a string, one of {', '.join(map(repr, METHODS))}; got "
+            f"{type(method).__name__} {method!r}"
+        )
+    if method not in METHODS:
+        raise InvalidArgumentError(
+            f"method must be one of {', '.join(map(repr, METHODS))}; got {method!r}"
+        )
+    if method != "monte_carlo":
+        return
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)):
+        raise ArgumentTypeError(
+            f"samples must be an integer >= 2 (how many Monte Carlo draws); got "
+            f"{type(samples).__name__} {samples!r}"
+        )
+    if samples < 2:
+        raise InvalidArgumentError(
+            f"samples must be an integer >= 2 (how many Monte Carlo draws); got {samples!r}"
+        )
+    if seed is not None and (isinstance(seed, bool) or not isinstance(
+            seed, (int, np.integer, np.random.Generator, np.random.SeedSequence,
+                   np.random.BitGenerator))):
+        raise ArgumentTypeError(
+            "seed must be None, a non-negative integer, a numpy SeedSequence, BitGenerator or "
+            f"Generator; got {type(seed).__name__} {seed!r}"
+        )
+    if isinstance(seed, (int, np.integer)) and seed < 0:
+        raise InvalidArgumentError(f"seed must be a non-negative integer; got {seed!r}")
 
 
 def _path_rate(
@@ -443,6 +644,8 @@ class Derivation:
         samples: int = 100_000,
         seed: Any = None,
     ) -> tuple[Relationship, np.ndarray[Any, np.dtype[np.bool_]] | bool]:
+        if method != "first":
+            check_method(method, samples, seed)
         for h in self.hops:
             if h.edge.gsv is None:
                 raise UnknownEdgeError(
@@ -626,7 +829,14 @@ class Derivation:
 
         ``method`` chooses the covariance propagation: ``"first"`` (default, first order with
         dependencies), ``"fourth"`` (Barfoot's fourth-order SE(3) compounding, independent edges)
-        or ``"monte_carlo"`` (``samples`` draws of the edges' joint distribution, ``seed``)."""
+        or ``"monte_carlo"`` (``samples`` draws of the edges' joint distribution, ``seed``).
+
+        An array of times of shape ``S`` gives a value of batch shape ``S`` (also on a path of
+        constant edges); a scalar time gives ``()``. Arguments are checked first
+        (:class:`~gsv.InvalidArgumentError`, :class:`~gsv.ArgumentTypeError`); a fourth-order
+        covariance too far from positive semi-definite raises :class:`~gsv.CovarianceError`;
+        a result that is not finite without unknown inputs to explain it raises
+        :class:`~gsv.NonFiniteError`."""
         return self._eval(t, self.stamps if t is None else None, method, samples, seed)[0]
 
     def budget(self, t: Any = None) -> Any:
