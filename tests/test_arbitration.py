@@ -99,3 +99,136 @@ def test_arbitration_at_a_time_skips_paths_without_data():
     far = g.derivations("A", "B", t=10.0, n=2)
     assert len(far) == 1 and far.unavailable == 1
     assert float(far[0].value.variance) == 1.0
+
+
+# ---------------------------------------------------------------- what user code returns
+BATCHES = [(), (1,), (3, 2)]
+
+
+def _times(shape):
+    return 2.0 + np.arange(int(np.prod(shape)), dtype=float).reshape(shape) * 0.5 if shape else 2.5
+
+
+@pytest.mark.parametrize("shape", BATCHES)
+@pytest.mark.parametrize("bad", [float("nan"), None, "yes", 0.5, 2, np.array([True, False])],
+                         ids=["nan", "none", "str", "half", "two", "array"])
+def test_accept_must_return_a_bool(triangle, shape, bad):
+    g, _ = triangle
+    with pytest.raises(gsv.CallbackError, match="accept must return True or False"):
+        g.relationship("A", "C", t=_times(shape), accept=lambda d: bad)
+
+
+@pytest.mark.parametrize("good", [True, np.True_, 1, np.array(True), np.array([True])])
+def test_accept_bool_likes_are_accepted(triangle, good):
+    g, _ = triangle
+    assert float(g.relationship("A", "C", accept=lambda d: good).value) == pytest.approx(2.9)
+
+
+@pytest.mark.parametrize("shape", BATCHES)
+@pytest.mark.parametrize("bad,match", [(None, "must return a number"),
+                                       (float("nan"), "NaN"),
+                                       ("high", "must return a number"),
+                                       (np.array([1.0, 2.0]), "one number")],
+                         ids=["none", "nan", "str", "array"])
+def test_utility_must_return_a_number(triangle, shape, bad, match):
+    g, _ = triangle
+    with pytest.raises(gsv.CallbackError, match=match):
+        g.relationship("A", "C", t=_times(shape), utility=lambda d: bad)
+
+
+def _mixed():
+    """V_A_B: a constant, uncertain edge (var 0.5) and a precise sensor with data on [2, 6]
+    only (var 0.01); V_B_C constant."""
+    g = gsv.BasisGSV("v", gsv.Offset)
+    g.add_edge("A", "B", gsv.Offset(1.0, 0.5))
+    sv = gsv.StateVariable("sensor", gsv.Offset)
+    sv.update_many(np.array([2.0, 6.0]), gsv.Offset(np.array([1.2, 1.6]), 0.01))
+    g.add_edge("A", "B", sv)
+    g.add_edge("B", "C", gsv.Offset(0.25))
+    return g
+
+
+def _oracle(t):
+    """V_A_C per time: the sensor (linear 1.2 -> 1.6) where it has data, else the constant."""
+    t = np.asarray(t, dtype=float)
+    inside = (t >= 2.0) & (t <= 6.0)
+    sensor = 1.2 + 0.1 * (t - 2.0)
+    return np.where(inside, sensor, 1.0) + 0.25, np.where(inside, 0.01, 0.5)
+
+
+@pytest.mark.parametrize("shape", [(1,), (4,), (3, 2), (0,)])
+def test_per_time_mixes_constant_and_sampled_candidates(shape):
+    g = _mixed()
+    t = np.linspace(0.0, 8.0, int(np.prod(shape))).reshape(shape)
+    v = g.relationship("A", "C", t=t, per_time=True)
+    value, var = _oracle(t)
+    assert v.shape == shape
+    np.testing.assert_allclose(v.value, value, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(v.variance, var, rtol=0, atol=1e-12)
+    # a per-time utility that prefers the constant edge everywhere
+    def constant_first(d):
+        return np.zeros(d.value.shape) if d.edges[0].is_constant else np.full(d.value.shape, -1.0)
+
+    u = g.relationship("A", "C", t=t, per_time=True, utility=constant_first)
+    np.testing.assert_allclose(u.value, np.full(shape, 1.25), atol=1e-12)
+
+
+def test_per_time_callbacks_are_checked():
+    g = _mixed()
+    t = np.array([1.0, 3.0, 5.0])
+    with pytest.raises(gsv.CallbackError, match="shape"):
+        g.relationship("A", "C", t=t, per_time=True, accept=lambda d: np.ones(7, dtype=bool))
+    with pytest.raises(gsv.CallbackError, match="True or False"):
+        g.relationship("A", "C", t=t, per_time=True, accept=lambda d: np.nan)
+    with pytest.raises(gsv.CallbackError, match="NaN"):
+        g.relationship("A", "C", t=t, per_time=True,
+                       utility=lambda d: np.full(d.value.shape, np.nan))
+    with pytest.raises(gsv.CallbackError):
+        g.relationship("A", "C", t=t, per_time=True, utility=lambda d: None)
+
+
+def test_zero_times_give_an_empty_batch():
+    """An empty array of times is a batch of zero times: each derivation's value has batch
+    shape (0,), the default utility ties (fewest hops wins), per_time merges nothing."""
+    g = _mixed()
+    empty = np.array([])
+    ds = g.derivations("A", "C", t=empty, n=2)
+    sampled = [d for d in ds if not d.edges[0].is_constant]
+    assert len(ds) == 2 and sampled[0].value.shape == (0,)
+    # (a path of constant edges answers with batch shape () until evaluate_hops gives it the
+    # times' axis; arbitration copes with both)
+    assert all(np.size(d.value.params) <= 1 for d in ds)
+    assert sampled[0].utility == 0.0  # no times: nothing to average, no NaN
+    assert g.relationship("A", "C", t=empty).shape == (0,)
+    assert g.relationship("A", "C", t=empty, per_time=True).shape == (0,)
+
+
+class _Search:
+    def __init__(self, make):
+        self.make = make
+
+    def paths(self, g, frm, to, t=None, screen=None, priority=None):
+        yield self.make(g)
+
+
+def test_search_paths_are_checked(triangle):
+    g, _ = triangle
+    other = gsv.BasisGSV("other", gsv.Offset)
+    foreign = other.add_edge("A", "C", gsv.Offset(9.0))
+    by_name = {(e.frm, e.to): e for e in g.edges}
+    ab, bc = by_name[("A", "B")], by_name[("B", "C")]
+    cases = [
+        (lambda g: (gsv.Hop(ab, True),), "ends at 'B'"),
+        (lambda g: (gsv.Hop(bc, True), gsv.Hop(ab, True)), "not consecutive"),
+        (lambda g: (gsv.Hop(foreign, True),), "hop 0"),
+        (lambda g: ("A", "C"), "hop 0"),
+        (lambda g: (), "empty path"),
+        (lambda g: 42, "tuples of hops"),
+    ]
+    for make, match in cases:
+        with pytest.raises(gsv.CallbackError, match=match):
+            g.relationship("A", "C", search=_Search(make))
+    ok = g.relationship("A", "C", search=_Search(lambda g: ((ab, True), (bc, True))))
+    assert float(ok.value) == pytest.approx(3.1)
+    with pytest.raises(gsv.ArgumentTypeError, match="paths"):
+        g.relationship("A", "C", search=object())

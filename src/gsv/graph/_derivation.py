@@ -381,15 +381,16 @@ def _is_identity(j: FloatArray, d: int) -> bool:
 
 
 def most_certain(d: Derivation) -> float:
-    """The default utility: minus the trace of the derived covariance (the sum of its variances;
-    for ``Transform`` m² and rad² added as numbers), averaged over a batch of times. An unknown
-    value scores ``-inf``."""
-    v = d.value
-    if not v.is_known:
-        return float("-inf")
-    if v._cov is None:
+    """The *most certain* utility: minus the trace of the derived covariance (the sum of its
+    variances; for ``Transform`` m² and rad² added as numbers), averaged over a batch of times.
+    An unknown value scores ``-inf``; an empty batch of times scores 0. It is the default of
+    Transform, Offset and Gain GSVs (each type's default is its ``default_utility``)."""
+    u = Relationship.default_utility(d.value)
+    if u.size == 0:
         return 0.0
-    return -float(np.mean(np.trace(v._cov, axis1=-2, axis2=-1)))
+    if np.any(u == -np.inf):
+        return float("-inf")
+    return float(np.mean(u))
 
 
 class Derivation:

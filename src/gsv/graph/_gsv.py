@@ -4,8 +4,10 @@ A GSV's nodes are names (points of reference); each direct relationship is an :c
 from ``frm`` to ``to`` holding ``R_frm_to``. Queries derive the relationship between any two nodes
 by composing along a path (inverting edges walked backwards), and arbitrate between alternative
 derivations exactly as section 5 of Bennett & Rasmussen (2002): an optional pass/fail criterion
-``accept``, a utility function (higher is better; default :func:`most_certain`), and the ``n``
-best, alone or together.
+``accept``, a utility function (higher is better; default: the relationship type's
+``default_utility``, e.g. :func:`most_certain` for Transform), and the ``n`` best, alone or
+together. What user code returns (``accept``, ``utility``, ``search``, ``screen``, ``priority``)
+is checked: anything unusable raises :class:`gsv.CallbackError`.
 
 Candidate paths come from :func:`gsv.graph._search.simple_paths` (Yen's algorithm, fewest hops
 first), at most ``max_paths`` of them; the returned list says how many were tried and whether
@@ -18,19 +20,25 @@ Every mutation validates first and changes nothing when it raises.
 from __future__ import annotations
 
 import difflib
+import itertools
+import threading
 from abc import ABC, abstractmethod
-from collections import deque
-from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
-from typing import Any
+from collections import OrderedDict, deque
+from collections.abc import Callable, Hashable, Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Generic, TypeVar
 
 import numpy as np
 
 from ..errors import (
+    ArgumentTypeError,
+    CallbackError,
     CovarianceError,
+    InvalidArgumentError,
     InvalidRelationshipError,
     NoAcceptableDerivationError,
     NoPathError,
+    SearchBudgetError,
     TimelineRangeError,
     TopologyError,
     UnknownEdgeError,
@@ -48,7 +56,6 @@ from ._derivation import (
     Utility,
     edge_span,
     latest_common_time,
-    most_certain,
 )
 from ._edge import Edge, Hop, Source
 from ._points import express
@@ -64,7 +71,60 @@ from ._search import (
 #: Default bound on the number of candidate paths a query enumerates and evaluates.
 DEFAULT_MAX_PATHS = 64
 
-_PATH_CACHE_SIZE = 4096
+#: Default budget of a hinted (best-first) search: partial paths it may expand before it stops
+#: and says so (:class:`gsv.SearchBudgetError` when it found no path yet).
+DEFAULT_SEARCH_BUDGET = 100_000
+
+#: Entries each per-GSV cache keeps (path lists, constant results, checked joint covariances),
+#: least recently used forgotten first. A cache entry is a few hundred bytes plus its paths.
+CACHE_SIZE = 4096
+
+_METHODS = ("first", "fourth", "monte_carlo")
+
+K = TypeVar("K", bound=Hashable)
+V = TypeVar("V")
+
+
+class LRUCache(Generic[K, V]):
+    """A bounded mapping that forgets its least recently used entry beyond ``maxsize``.
+
+    Every operation holds the cache's own lock, so concurrent queries may share it (an
+    ``OrderedDict`` reordered by two threads at once is not safe). This is the one cache class of
+    the graph module: path lists, constant results and joint-covariance checks all use it."""
+
+    __slots__ = ("_data", "_lock", "maxsize")
+
+    def __init__(self, maxsize: int = CACHE_SIZE) -> None:
+        self.maxsize = maxsize
+        self._data: OrderedDict[K, V] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, key: K, default: V | None = None) -> V | None:
+        with self._lock:
+            try:
+                value = self._data[key]
+            except KeyError:
+                return default
+            self._data.move_to_end(key)
+            return value
+
+    def __setitem__(self, key: K, value: V) -> None:
+        with self._lock:
+            self._data[key] = value
+            self._data.move_to_end(key)
+            while len(self._data) > self.maxsize:
+                self._data.popitem(last=False)
+
+    def __contains__(self, key: object) -> bool:
+        with self._lock:
+            return key in self._data
+
+    def __len__(self) -> int:
+        return len(self._data)
+
+    def clear(self) -> None:
+        with self._lock:
+            self._data.clear()
 
 
 @dataclass
@@ -132,10 +192,12 @@ class GSV(ABC):
             )
         self.name = name
         self.relation_type = relation_type
-        self._path_cache: dict[tuple[str, str, int], tuple[Any, list[tuple[Hop, ...]], bool]] = {}
+        self._path_cache: LRUCache[tuple[str, str, int], tuple[Any, list[tuple[Hop, ...]], bool]]
+        self._path_cache = LRUCache()
         #: joint covariances of constant paths already checked, keyed by edge ids -> version
-        self._joint_checked: dict[tuple[int, ...], Any] = {}
-        self._result_cache: dict[tuple[str, str, int, int], tuple[Any, Derivations]] = {}
+        self._joint_checked: LRUCache[tuple[int, ...], Any] = LRUCache()
+        self._result_cache: LRUCache[tuple[str, str, int, int], tuple[Any, Derivations]]
+        self._result_cache = LRUCache()
         #: set False to bypass every cache (path lists, results, compiled plans), for testing
         self.cache = True
         self._forest_cache: tuple[Any, _Forest | None] | None = None
@@ -200,13 +262,21 @@ class GSV(ABC):
         adj = self._adjacency()
         if isinstance(node, str) and node in adj:
             return
-        known = list(adj.keys())
-        close = difflib.get_close_matches(str(node), known, n=3) if isinstance(node, str) else []
+        if not isinstance(node, str):
+            raise ArgumentTypeError(
+                f"a node of GSV {self.name!r} is a name (a string); got {_show(node)}"
+            )
+        close = _suggestions(node, adj)
         hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
-        shown = ", ".join(known[:20]) + (f" (+{len(known) - 20} more)" if len(known) > 20 else "")
+        count = len(adj)
+        try:
+            first = list(itertools.islice(adj, 20))
+        except RuntimeError:  # resized by another thread; the message only shows examples
+            first = []
+        shown = ", ".join(first) + (f" (+{count - len(first)} more)" if count > len(first) else "")
         raise UnknownNodeError(
             f"Unknown node {node!r} in GSV {self.name!r}{hint} "
-            f"Known nodes: {shown if known else '(none)'}",
+            f"Known nodes: {shown if count else '(none)'}",
             node=node, suggestions=tuple(close),
         )
 
@@ -231,21 +301,33 @@ class GSV(ABC):
         For an array of times, by default one derivation serves all the times (it must have data
         at every one; its utility is averaged over them). With ``per_time=True`` the choice is
         made at each time among the derivations with data there, and the values are merged; then
-        ``accept`` and ``utility`` may return one value per time.
+        ``accept`` and ``utility`` may return one value per time (a bool or number, or an array
+        of the batch shape), and the default utility is the type's ``default_utility`` per time.
 
         ``method`` (``"first"``, ``"fourth"``, ``"monte_carlo"``) recomputes the chosen
         derivation's covariance (see :meth:`Derivation.evaluate`); arbitration itself uses the
-        first-order covariance.
+        first-order covariance. An empty array of times gives a value of batch shape ``(0,)``.
         """
+        _node_arg(frm, "frm")
+        _node_arg(to, "to")
+        max_paths = _count(max_paths, "max_paths", "how many candidate paths to try")
+        _check_method(method, samples)
+        if not isinstance(per_time, bool | np.bool_):
+            raise ArgumentTypeError(f"per_time must be True or False; got {_show(per_time)}")
         if (t is None and accept is None and utility is None and not hints and method == "first"
                 and self.cache):
             hit = self._result_cache.get((frm, to, 1, max_paths))
             if hit is not None and hit[0] == self._version_key():
                 return hit[1][0].value  # the cached answer of an all-constant query
-        if per_time and t is not None and np.ndim(t) > 0:
+        if per_time:
             if method != "first":
-                raise ValueError("per_time arbitration propagates covariance to first order only")
-            return self._relationship_per_time(frm, to, t, accept, utility, max_paths)
+                raise InvalidArgumentError(
+                    "per_time=True arbitrates with first-order covariances and merges the "
+                    f"chosen values; it cannot recompute them with method={method!r}. Use "
+                    "method='first', or choose one derivation (per_time=False)"
+                )
+            if t is not None and np.ndim(t) > 0:
+                return self._relationship_per_time(frm, to, t, accept, utility, max_paths, hints)
         best = self.derivations(
             frm, to, t, n=1, accept=accept, utility=utility, max_paths=max_paths, **hints
         )[0]
@@ -265,7 +347,8 @@ class GSV(ABC):
         **hints: Any,
     ) -> Derivation:
         """The best derivation from ``frm`` to ``to``; keep it to re-evaluate without search.
-        ``hints`` are those of :meth:`derivations` (search, screen, priority, avoid, prefer)."""
+        ``hints`` are those of :meth:`derivations` (search, screen, priority, avoid, prefer,
+        search_budget)."""
         return self.derivations(
             frm, to, t, n=1, accept=accept, utility=utility, max_paths=max_paths, **hints
         )[0]
@@ -285,30 +368,44 @@ class GSV(ABC):
         priority: Callable[[PartialPath], float] | None = None,
         avoid: Iterable[Any] = (),
         prefer: Iterable[Any] = (),
+        search_budget: int = DEFAULT_SEARCH_BUDGET,
     ) -> Derivations:
         """The ``n`` best derivations of ``R_frm_to`` at ``t``, best first.
 
         Candidates are simple paths, fewest hops first, at most ``max_paths``. Each is evaluated
         at ``t``; ``accept(d) -> bool`` drops those that fail; the rest are ranked by
-        ``utility(d) -> float`` (higher is better; default: most certain, i.e. smallest covariance
-        trace), ties broken by fewer hops, then by enumeration order. A candidate with an edge
-        that has no value at ``t`` (outside its timeline) is skipped. ``.explain()`` on the
-        result says why each candidate was accepted, rejected or ranked.
+        ``utility(d) -> float`` (higher is better; default: the relationship type's
+        ``default_utility``, averaged over a batch of times: most certain for Transform, Offset
+        and Gain, highest rate for Link, lowest cost for Traversability), ties broken by fewer
+        hops, then by enumeration order. A candidate with an edge that has no value at ``t``
+        (outside its timeline) is skipped. ``.explain()`` on the result says why each candidate
+        was accepted, rejected or ranked. ``accept`` must return a bool and ``utility`` a number
+        (not NaN, not None): anything else raises :class:`gsv.CallbackError`.
 
         Search hints (paper section 5): ``screen(partial) -> bool`` drops partial paths (and all
         their extensions); ``priority(partial) -> float`` orders their exploration, lower first
         (an A* cost); ``avoid`` and ``prefer`` take nodes, edges or constituent GSVs (avoid
-        screens them out; prefer explores through them first). ``search`` is a user algorithm:
-        an object with ``paths(gsv, frm, to, t=..., screen=..., priority=...)`` yielding paths as
-        tuples of hops.
+        removes exactly the paths touching them; prefer explores through them first); names
+        and edges the GSV does not hold are refused. ``search`` is a user algorithm: an object
+        with ``paths(gsv, frm, to, t=..., screen=..., priority=...)`` yielding paths as tuples
+        of hops joining ``frm`` to ``to`` (checked). A best-first search (screen, priority,
+        prefer) expands at most ``search_budget`` partial paths; when it stops there before
+        finding a path it raises :class:`gsv.SearchBudgetError` rather than claiming that no
+        path exists (with paths found, they are returned with ``exhaustive=False``).
         """
-        hinted = search is not None or screen or priority or avoid or prefer
+        _node_arg(frm, "frm")
+        _node_arg(to, "to")
+        n = _count(n, "n", "how many derivations")
+        max_paths = _count(max_paths, "max_paths", "how many candidate paths to try")
+        search_budget = _count(search_budget, "search_budget", "partial paths a search expands")
+        hinted = (search is not None or screen is not None or priority is not None
+                  or _nonempty(avoid) or _nonempty(prefer))
         if hinted:
             return self._arbitrate(
                 frm, to, n, accept, utility, max_paths,
                 lambda hops: Derivation(self, frm, to, hops, t),
                 self._hinted_paths(frm, to, t, max_paths, search, screen, priority, avoid,
-                                   prefer),
+                                   prefer, search_budget),
             )
         if t is None and accept is None and utility is None and self.cache:
             # t=None means every candidate is constant: the answer changes only with the GSV's
@@ -322,8 +419,6 @@ class GSV(ABC):
                 frm, to, n, None, None, max_paths,
                 lambda hops: Derivation(self, frm, to, hops, None),
             )
-            if len(self._result_cache) >= _PATH_CACHE_SIZE:
-                self._result_cache.clear()
             self._result_cache[key] = (version, res)
             return _copy_derivations(res)
         return self._arbitrate(
@@ -443,66 +538,204 @@ class GSV(ABC):
         priority: Callable[[PartialPath], float] | None,
         avoid: Iterable[Any],
         prefer: Iterable[Any],
+        budget: int = DEFAULT_SEARCH_BUDGET,
     ) -> Callable[[], tuple[list[tuple[Hop, ...]], bool, SearchStats]]:
-        avoid_t = tuple(avoid)
-        prefer_t = tuple(prefer)
-
-        def touches(hop: Hop, items: tuple[Any, ...]) -> bool:
-            e = hop.edge
-            for x in items:
-                if isinstance(x, str):
-                    if x in (e.frm, e.to):
-                        return True
-                elif isinstance(x, Edge):
-                    if x is e:
-                        return True
-                elif isinstance(x, GSV):
-                    if e.gsv in x._basis_gsvs():
-                        return True
-                else:
-                    raise TypeError(
-                        f"avoid/prefer take node names, edges or GSVs; got {type(x).__name__}"
-                    )
-            return False
+        """The candidate paths of a hinted query, validated before any search starts."""
+        self._check_node(frm)
+        self._check_node(to)
+        if search is not None and not callable(getattr(search, "paths", None)):
+            raise ArgumentTypeError(
+                "search must be an object with a paths(gsv, frm, to, t=..., screen=..., "
+                f"priority=...) method yielding paths; got {_show(search)}"
+            )
+        for name, fn in (("screen", screen), ("priority", priority)):
+            if fn is not None and not callable(fn):
+                raise ArgumentTypeError(
+                    f"{name} must be a function of a partial path; got {_show(fn)}"
+                )
+        banned = self._resolve_hint_items(avoid, "avoid")
+        liked = self._resolve_hint_items(prefer, "prefer")
+        for end in (frm, to):
+            if end in banned.nodes:
+                raise InvalidArgumentError(
+                    f"avoid names {end!r}, an end of the query {frm!r}→{to!r}: every path "
+                    "touches it"
+                )
+        user_screen = screen
+        if user_screen is not None:
+            def checked_screen(p: PartialPath) -> bool:
+                return _bool_result(user_screen(p), "screen", p)
+            screen = checked_screen
+        user_priority = priority
+        if user_priority is not None:
+            def checked_priority(p: PartialPath) -> float:
+                return _number_result(user_priority(p), "priority", p)
+            priority = checked_priority
 
         scr = screen
-        if avoid_t:
+        if banned:
             def scr(p: PartialPath) -> bool:
                 assert p.hop is not None
-                if touches(p.hop, avoid_t):
+                if banned.touches(p.hop):
                     return False
                 return screen(p) if screen is not None else True
         prio = priority
-        if prefer_t:
+        if liked:
             base = priority or (lambda p: float(len(p)))
 
             def prio(p: PartialPath) -> float:
-                bonus = sum(1 for h in p.hops if touches(h, prefer_t))
-                return base(p) - 1.0 * bonus  # a preferred hop costs nothing
+                assert p.hop is not None
+                parent = 0.0 if p.parent is None else p.parent.bonus
+                p.bonus = parent + (1.0 if liked.touches(p.hop) else 0.0)
+                return base(p) - p.bonus  # a preferred hop costs nothing
 
         def source() -> tuple[list[tuple[Hop, ...]], bool, SearchStats]:
             stats = SearchStats()
+            gen: Iterable[Any]
             if search is not None:
-                gen: Iterable[tuple[Hop, ...]] = search.paths(
-                    self, frm, to, t=t, screen=scr, priority=prio
-                )
+                gen = search.paths(self, frm, to, t=t, screen=scr, priority=prio)
+            elif screen is None and priority is None and not liked:
+                # avoid only: remove exactly the paths through what it names (Yen, fewest hops)
+                gen = simple_paths(self._adjacency(), frm, to, banned.edge_ids, banned.nodes)
             else:
+                adj = self._adjacency()
                 gen = best_first_paths(
-                    self._adjacency(), frm, to, t=t,
+                    adj, frm, to, t=t,
                     sample=lambda hop, tt: hop.edge.value_at(tt, inverted=not hop.forward),
-                    screen=scr, priority=prio, stats=stats,
+                    screen=scr, priority=prio, stats=stats, max_expansions=budget,
+                    # hops lower-bounded by the undirected distance to ``to`` (an admissible,
+                    # consistent A* heuristic: same order, far fewer expansions); needs the
+                    # edges listed at both ends, which an implicit graph does not do
+                    heuristic=prio is None and isinstance(adj, dict),
                 )
             paths: list[tuple[Hop, ...]] = []
             exhaustive = False
-            for p in gen:
-                paths.append(tuple(p))
+            try:
+                iterator = iter(gen)
+            except TypeError:
+                raise CallbackError(
+                    f"search.paths must return an iterable of paths; got {_show(gen)}"
+                ) from None
+            for p in iterator:
+                paths.append(self._checked_path(p, frm, to) if search is not None else tuple(p))
                 if len(paths) == max_paths:
                     break
             else:
-                exhaustive = True
+                exhaustive = not stats.budget_hit
+            if stats.budget_hit and not paths:
+                raise SearchBudgetError(
+                    f"the search from {frm!r} to {to!r} in GSV {self.name!r} stopped at its "
+                    f"budget of {budget} expanded partial paths before finding a path "
+                    f"({stats.screened} screened out); a path may exist: raise search_budget=, "
+                    "or give a priority that leads to the goal (an A* cost)",
+                    explored=stats.expanded, budget=budget,
+                )
             return paths, exhaustive, stats
 
         return source
+
+    def _resolve_hint_items(self, items: Any, what: str) -> _HintSet:
+        """Check ``avoid``/``prefer`` items: node names of this GSV, its edges, or GSVs that are
+        this one or its constituents; anything else is refused before the search starts."""
+        if isinstance(items, str | Edge | GSV):
+            items = (items,)
+        try:
+            seq = tuple(items)
+        except TypeError:
+            raise ArgumentTypeError(
+                f"{what} takes a list of node names, edges or GSVs; got {_show(items)}"
+            ) from None
+        out = _HintSet()
+        bases = None
+        for x in seq:
+            if isinstance(x, str):
+                if x not in self:
+                    try:
+                        self._check_node(x)
+                    except UnknownNodeError as exc:
+                        raise UnknownNodeError(
+                            f"{what}: {exc}", node=exc.node, suggestions=exc.suggestions
+                        ) from None
+                out.nodes.add(x)
+            elif isinstance(x, Edge):
+                bases = self._basis_gsvs() if bases is None else bases
+                owner = x.gsv
+                if owner is None or not any(owner is b for b in bases) or \
+                        owner._edges.get(x.id) is not x:
+                    raise UnknownEdgeError(
+                        f"{what}: edge {x.label()} is not in GSV {self.name!r} (removed, or of "
+                        "another GSV)"
+                    )
+                out.edge_ids.add(x.id)
+            elif isinstance(x, GSV):
+                bases = self._basis_gsvs() if bases is None else bases
+                mine = x._basis_gsvs()
+                if x is not self and not (mine and all(any(m is b for b in bases)
+                                                       for m in mine)):
+                    raise InvalidArgumentError(
+                        f"{what}: GSV {x.name!r} is not part of GSV {self.name!r}; its "
+                        "constituents are: " + ", ".join(repr(b.name) for b in bases)
+                    )
+                for b in mine:
+                    out.edge_ids.update(b._edges.copy())
+            else:
+                raise ArgumentTypeError(
+                    f"{what} takes node names, edges or GSVs; got {_show(x)}"
+                )
+        return out
+
+    def _checked_path(self, p: Any, frm: str, to: str) -> tuple[Hop, ...]:
+        """A path yielded by a user ``search``: a sequence of hops of this GSV, each starting
+        where the previous one ended, from ``frm`` to ``to``."""
+        try:
+            raw = tuple(p)
+        except TypeError:
+            raise CallbackError(
+                f"search.paths must yield paths (tuples of hops); got {_show(p)}"
+            ) from None
+        if not raw:
+            raise CallbackError(
+                f"search.paths yielded an empty path for {frm!r}→{to!r} (two different nodes)"
+            )
+        hops: list[Hop] = []
+        bases = self._basis_gsvs()
+        at = frm
+        for k, h in enumerate(raw):
+            if not isinstance(h, Hop):
+                if (isinstance(h, tuple) and len(h) == 2 and isinstance(h[0], Edge)
+                        and isinstance(h[1], bool | np.bool_)):
+                    h = Hop(h[0], bool(h[1]))
+                else:
+                    raise CallbackError(
+                        f"search.paths yielded a path whose hop {k} is {_show(h)}, not a "
+                        "gsv.Hop (edge, forward)"
+                    )
+            e = h.edge
+            if not isinstance(e, Edge):
+                raise CallbackError(
+                    f"search.paths: hop {k} holds {_show(e)}, not an edge of GSV {self.name!r}"
+                )
+            owner = e.gsv
+            ok = owner is not None and (
+                any(owner is b for b in bases) or owner is getattr(self, "_anchor", None))
+            if not ok:
+                raise CallbackError(
+                    f"search.paths yielded hop {k}, {h!r}, whose edge is not in GSV "
+                    f"{self.name!r} (removed, or of another GSV)"
+                )
+            if h.start != at:
+                raise CallbackError(
+                    f"search.paths yielded a path whose hops are not consecutive: hop {k}, "
+                    f"{h!r}, starts at {h.start!r}, but the path so far ends at {at!r} "
+                    f"(a path {frm!r}→{to!r})"
+                )
+            at = h.end
+            hops.append(h)
+        if at != to:
+            raise CallbackError(
+                f"search.paths yielded a path from {frm!r} that ends at {at!r}, not {to!r}"
+            )
+        return tuple(hops)
 
     def _arbitrate(
         self,
@@ -515,15 +748,21 @@ class GSV(ABC):
         build: Callable[[tuple[Hop, ...]], Derivation],
         source: Callable[[], tuple[list[tuple[Hop, ...]], bool, SearchStats]] | None = None,
     ) -> Derivations:
+        _node_arg(frm, "frm")
+        _node_arg(to, "to")
+        n = _count(n, "n", "how many derivations")
+        max_paths = _count(max_paths, "max_paths", "how many candidate paths to try")
+        for name, fn in (("accept", accept), ("utility", utility)):
+            if fn is not None and not callable(fn):
+                raise ArgumentTypeError(
+                    f"{name} must be a function of a derivation; got {_show(fn)}"
+                )
         self._check_node(frm)
         self._check_node(to)
-        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
-            raise ValueError(f"n must be a positive integer (how many derivations); got {n!r}")
-        if isinstance(max_paths, bool) or not isinstance(max_paths, int) or max_paths < 1:
-            raise ValueError(f"max_paths must be a positive integer; got {max_paths!r}")
+        score = self._scorer(utility)
         if frm == to:
             d = build(())
-            d.utility = (utility or most_certain)(d)
+            d.utility = score(d)
             out = Derivations([d])
             out.tried, out.rejected, out.unavailable, out.exhaustive = 1, 0, 0, True
             return out
@@ -539,7 +778,6 @@ class GSV(ABC):
                     f"hints ({stats.screened if stats else 0} partial paths screened out)"
                 )
             self._raise_no_path(frm, to)
-        score = utility or most_certain
         ranked: list[tuple[float, int, int, Derivation]] = []
         rejected = unavailable = 0
         first_range_error: TimelineRangeError | None = None
@@ -553,11 +791,11 @@ class GSV(ABC):
                 first_range_error = first_range_error or exc
                 log.append(Candidate(nodes, hops, "no data at t", None, str(exc)))
                 continue
-            if accept is not None and not accept(d):
+            if accept is not None and not _bool_result(accept(d), "accept", d):
                 rejected += 1
                 log.append(Candidate(nodes, hops, "rejected by accept", None, ""))
                 continue
-            u = _as_utility(score(d))
+            u = score(d)
             d.utility = u
             ranked.append((-u, len(hops), idx, d))
             log.append(Candidate(nodes, hops, "accepted", u, ""))
@@ -583,6 +821,26 @@ class GSV(ABC):
         out.search_stats = stats
         return out
 
+    def _scorer(self, utility: Utility | None) -> Callable[[Derivation], float]:
+        """One number per derivation, higher is better: the user's ``utility`` (checked), or the
+        relationship type's ``default_utility`` averaged over the batch of times (an empty batch
+        scores 0, so ties go to the fewest hops)."""
+        if utility is not None:
+            user = utility
+            return lambda d: _number_result(user(d), "utility", d)
+        rt = self.relation_type
+
+        def default(d: Derivation) -> float:
+            u = _per_time_result(rt.default_utility(d.value), f"{rt.__name__}.default_utility",
+                                 d.value.shape, d, number=True)
+            if u.size == 0:
+                return 0.0
+            if np.all(u == -np.inf):
+                return float("-inf")
+            return float(np.mean(u))
+
+        return default
+
     def _relationship_per_time(
         self,
         frm: str,
@@ -591,15 +849,39 @@ class GSV(ABC):
         accept: Accept | None,
         utility: Utility | None,
         max_paths: int,
+        hints: dict[str, Any] | None = None,
     ) -> Relationship:
+        for name, fn in (("accept", accept), ("utility", utility)):
+            if fn is not None and not callable(fn):
+                raise ArgumentTypeError(
+                    f"{name} must be a function of a derivation; got {_show(fn)}"
+                )
         self._check_node(frm)
         self._check_node(to)
         tt = as_times(t, "relationship")
+        source = None
+        if hints:
+            unknown = set(hints) - {"search", "screen", "priority", "avoid", "prefer",
+                                    "search_budget"}
+            if unknown:
+                raise ArgumentTypeError(
+                    f"relationship() got unexpected keyword arguments {sorted(unknown)}"
+                )
+            budget = _count(hints.get("search_budget", DEFAULT_SEARCH_BUDGET), "search_budget",
+                            "partial paths a search expands")
+            source = self._hinted_paths(
+                frm, to, tt, max_paths, hints.get("search"), hints.get("screen"),
+                hints.get("priority"), hints.get("avoid", ()), hints.get("prefer", ()), budget,
+            )
         if frm == to:
             return self.relation_type.identity(tt.shape)
-        paths, _ = self._paths(frm, to, max_paths)
+        if source is None:
+            paths, _ = self._paths(frm, to, max_paths)
+        else:
+            paths = source()[0]
         if not paths:
             self._raise_no_path(frm, to)
+        rt = self.relation_type
         best_u = np.full(tt.shape, -np.inf)
         best_len = np.full(tt.shape, np.iinfo(np.int64).max)
         choice = np.full(tt.shape, -1)
@@ -611,15 +893,17 @@ class GSV(ABC):
             if not np.any(avail):
                 continue
             d = Derivation(self, frm, to, hops, tt[avail])
-            ok = np.ones(d.value.shape, dtype=bool)
+            sub = (int(np.count_nonzero(avail)),)
+            # a path of constant edges may answer with batch shape (): give it the times' axis
+            value = d.value if d.value.shape == sub else d.value.broadcast_to(sub)
+            ok = np.ones(sub, dtype=bool)
             if accept is not None:
-                ok = np.broadcast_to(np.asarray(accept(d), dtype=bool), d.value.shape)
+                ok = _per_time_result(accept(d), "accept", sub, d, number=False)
             if utility is None:
-                u = _per_time_certainty(d.value)
+                u = _per_time_result(rt.default_utility(value), f"{rt.__name__}.default_utility",
+                                     sub, d, number=True)
             else:
-                u = np.broadcast_to(np.asarray(utility(d), dtype=np.float64), d.value.shape)
-                if np.any(np.isnan(u)):
-                    raise ValueError("utility returned NaN; return -inf to rank a value last")
+                u = _per_time_result(utility(d), "utility", sub, d, number=True)
             u = np.where(ok, u, -np.inf)
             cur_u, cur_len = best_u[avail], best_len[avail]
             better = ok & ((u > cur_u) | ((u == cur_u) & (len(hops) < cur_len)))
@@ -632,7 +916,7 @@ class GSV(ABC):
             best_u[avail] = cur_u
             cur_len[better] = len(hops)
             best_len[avail] = cur_len
-            found[idx] = (avail, d.value)
+            found[idx] = (avail, value)
         if np.any(choice < 0):
             missing = tt[choice < 0]
             raise NoAcceptableDerivationError(
@@ -648,7 +932,7 @@ class GSV(ABC):
                 sub_mask = mask[avail]
                 sub_mask[pick] = True
                 mask[avail] = sub_mask
-                parts.append((mask, value[pick] if value.shape != () else value))
+                parts.append((mask, value[pick]))
         return merge(self.relation_type, tt.shape, parts)
 
     def _paths(self, frm: str, to: str, max_paths: int) -> tuple[list[tuple[Hop, ...]], bool]:
@@ -671,8 +955,6 @@ class GSV(ABC):
                 break
         else:
             exhaustive = True
-        if len(self._path_cache) >= _PATH_CACHE_SIZE:
-            self._path_cache.clear()
         self._path_cache[key] = (version, paths, exhaustive)
         return paths, exhaustive
 
@@ -1165,24 +1447,182 @@ def _copy_derivations(d: Derivations) -> Derivations:
     return out
 
 
-def _per_time_certainty(v: Relationship) -> np.ndarray[Any, np.dtype[np.float64]]:
-    """Per-time default utility: minus the covariance trace; -inf where unknown."""
-    u = np.zeros(v.shape) if v._cov is None else -np.trace(v._cov, axis1=-2, axis2=-1)
-    out: np.ndarray[Any, np.dtype[np.float64]] = np.where(v.known, u, -np.inf)
-    return out
+#: Graphs of at most this many nodes are searched whole for did-you-mean suggestions (difflib);
+#: larger ones only for names one edit away (bounded work whatever the graph's size).
+_SUGGEST_ALL = 2000
+_ALPHABET = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-./: "
 
 
-def _as_utility(u: Any) -> float:
-    arr = np.asarray(u, dtype=np.float64)
+def _suggestions(name: str, adj: Any) -> list[str]:
+    """Up to three known names close to ``name``."""
+    if len(adj) <= _SUGGEST_ALL:
+        try:
+            known = list(adj)
+        except RuntimeError:
+            return []
+        return difflib.get_close_matches(name, known, n=3)
+    if len(name) > 64:
+        return []
+    letters = sorted(set(_ALPHABET) | set(name))
+    cands = {name.lower(), name.upper(), name.title(), name.swapcase()}
+    for i in range(len(name) + 1):
+        head, tail = name[:i], name[i:]
+        if tail:
+            cands.add(head + tail[1:])  # deletion
+            if len(tail) > 1:
+                cands.add(head + tail[1] + tail[0] + tail[2:])  # transposition
+        for c in letters:
+            cands.add(head + c + tail)  # insertion
+            if tail:
+                cands.add(head + c + tail[1:])  # substitution
+    found = [c for c in cands if c != name and c in adj]
+    return difflib.get_close_matches(name, found, n=3, cutoff=0.0)
+
+
+@dataclass
+class _HintSet:
+    """What ``avoid`` or ``prefer`` names: node names, edge ids, ids of basis GSVs."""
+
+    nodes: set[str] = field(default_factory=set)
+    edge_ids: set[int] = field(default_factory=set)
+
+    def __bool__(self) -> bool:
+        return bool(self.nodes or self.edge_ids)
+
+    def touches(self, hop: Hop) -> bool:
+        e = hop.edge
+        return e.id in self.edge_ids or e.frm in self.nodes or e.to in self.nodes
+
+
+def _show(x: Any) -> str:
+    """A short description of a value for an error message."""
+    if isinstance(x, np.ndarray):
+        return f"an array of shape {x.shape} and dtype {x.dtype}"
+    text = repr(x)
+    if len(text) > 60:
+        text = text[:57] + "..."
+    return f"{type(x).__name__} {text}"
+
+
+def _node_arg(node: Any, what: str) -> None:
+    """A node argument must be hashable (a name); the GSV checks that it holds it."""
+    if isinstance(node, str):
+        return
+    try:
+        hash(node)
+    except TypeError:
+        raise ArgumentTypeError(
+            f"{what} must be a node name (a string); got {_show(node)}"
+        ) from None
+
+
+def _count(x: Any, name: str, what: str) -> int:
+    """A positive integer argument (numpy integers welcome, bools refused)."""
+    if isinstance(x, bool | np.bool_) or not isinstance(x, int | np.integer):
+        raise ArgumentTypeError(f"{name} must be a positive integer ({what}); got {_show(x)}")
+    if x < 1:
+        raise InvalidArgumentError(f"{name} must be a positive integer ({what}); got {x!r}")
+    return int(x)
+
+
+def _check_method(method: Any, samples: Any) -> None:
+    if not isinstance(method, str) or method not in _METHODS:
+        raise InvalidArgumentError(
+            f"method must be one of {', '.join(repr(m) for m in _METHODS)}; got {method!r}"
+        )
+    if method == "monte_carlo" and (
+        isinstance(samples, bool | np.bool_) or not isinstance(samples, int | np.integer)
+        or samples < 2
+    ):
+        raise InvalidArgumentError(
+            f"samples must be an integer >= 2 (Monte Carlo draws); got {samples!r}"
+        )
+
+
+def _nonempty(items: Any) -> bool:
+    if items is None:
+        return False
+    if isinstance(items, tuple | list | set | frozenset):
+        return len(items) > 0
+    return True  # anything else is resolved (and checked) as hints
+
+
+def _bool_result(r: Any, who: str, about: Any) -> bool:
+    """What ``accept`` or ``screen`` returned, as a bool; NaN, None, numbers other than 0 and 1
+    and arrays of more than one value are refused."""
+    if isinstance(r, bool | np.bool_):
+        return bool(r)
+    if isinstance(r, int | np.integer) and r in (0, 1):
+        return bool(r)
+    if isinstance(r, np.ndarray) and r.dtype == np.bool_ and r.size == 1:
+        return bool(r.reshape(()))
+    raise CallbackError(
+        f"{who} must return True or False; it returned {_show(r)} for {about!r}"
+    )
+
+
+def _number_result(r: Any, who: str, about: Any) -> float:
+    """What ``utility`` or ``priority`` returned, as one float; None, NaN, strings and arrays of
+    more than one value are refused (-inf ranks a derivation last)."""
+    if r is None or isinstance(r, str | bytes):
+        raise CallbackError(
+            f"{who} must return a number (higher is better; -inf ranks last); it returned "
+            f"{_show(r)} for {about!r}"
+        )
+    try:
+        arr = np.asarray(r, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise CallbackError(
+            f"{who} must return a number; it returned {_show(r)} for {about!r}"
+        ) from None
     if arr.size != 1:
-        raise ValueError(
-            f"utility must return one number per derivation; got an array of shape {arr.shape} "
-            "(reduce it over the batch, e.g. with np.mean)"
+        raise CallbackError(
+            f"{who} must return one number per derivation; got an array of shape {arr.shape} "
+            f"for {about!r} (reduce it over the batch, e.g. with np.mean, or use per_time=True)"
         )
     val = float(arr.reshape(()))
     if np.isnan(val):
-        raise ValueError("utility returned NaN; return -inf for a derivation to rank last")
+        raise CallbackError(
+            f"{who} returned NaN for {about!r}; return -inf for a derivation to rank last"
+        )
     return val
+
+
+def _per_time_result(
+    r: Any, who: str, shape: tuple[int, ...], about: Any, *, number: bool
+) -> np.ndarray[Any, Any]:
+    """A per-time callback result (a scalar, or an array broadcasting to the batch ``shape``
+    without changing it) as an array of ``shape``: floats without NaN, or bools."""
+    if r is None or isinstance(r, str | bytes):
+        raise CallbackError(f"{who} returned {_show(r)} for {about!r}")
+    try:
+        arr = np.asarray(r)
+    except (TypeError, ValueError):
+        raise CallbackError(f"{who} returned {_show(r)} for {about!r}") from None
+    try:
+        ok_shape = np.broadcast_shapes(arr.shape, shape) == shape
+    except ValueError:
+        ok_shape = False
+    if not ok_shape:
+        raise CallbackError(
+            f"{who} returned an array of shape {arr.shape}; expected one value, or one per time "
+            f"(shape {shape}), for {about!r}"
+        )
+    if number:
+        if arr.dtype.kind not in "biuf":
+            raise CallbackError(f"{who} must return numbers; it returned {_show(r)}")
+        out = np.broadcast_to(arr.astype(np.float64, copy=False), shape)
+        if np.any(np.isnan(out)):
+            raise CallbackError(
+                f"{who} returned NaN for {about!r}; return -inf to rank a value last"
+            )
+        return out
+    if arr.dtype == np.bool_ or (arr.dtype.kind in "iu" and np.all((arr == 0) | (arr == 1))):
+        return np.broadcast_to(arr.astype(bool, copy=False), shape)
+    raise CallbackError(
+        f"{who} must return True or False (or one per time); it returned {_show(r)} for "
+        f"{about!r}"
+    )
 
 
 __all__ = [

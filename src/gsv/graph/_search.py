@@ -97,26 +97,39 @@ def _key(hops: Sequence[Hop]) -> tuple[tuple[int, bool], ...]:
     return tuple((h.edge.id, h.forward) for h in hops)
 
 
-def simple_paths(adj: Adjacency, src: str, dst: str) -> Iterator[tuple[Hop, ...]]:
-    """Yield the simple paths from ``src`` to ``dst``, fewest hops first (Yen's algorithm)."""
-    first = shortest_path(adj, src, dst)
+def simple_paths(
+    adj: Adjacency,
+    src: str,
+    dst: str,
+    banned_edges: frozenset[int] | set[int] = frozenset(),
+    banned_nodes: frozenset[str] | set[str] = frozenset(),
+) -> Iterator[tuple[Hop, ...]]:
+    """Yield the simple paths from ``src`` to ``dst``, fewest hops first (Yen's algorithm),
+    leaving out exactly the paths through ``banned_edges`` (ids) or ``banned_nodes``.
+
+    Spur searches start at the node where a path deviated from the path it was derived from
+    (Lawler's refinement: earlier spurs were searched for that parent already)."""
+    first = shortest_path(adj, src, dst, banned_edges, banned_nodes)
     if first is None:
         return
     accepted: list[list[Hop]] = [first]
+    deviation: list[int] = [0]
     seen = {_key(first)}
     yield tuple(first)
-    candidates: list[tuple[int, int, list[Hop]]] = []
+    candidates: list[tuple[int, int, list[Hop], int]] = []
     counter = 0
+    base_nodes = set(banned_nodes)
     while True:
         prev = accepted[-1]
         nodes = [src] + [h.end for h in prev]
-        for i in range(len(prev)):
+        for i in range(deviation[-1], len(prev)):
             root = prev[:i]
             root_key = _key(root)
-            banned_edges = {
+            banned = {
                 p[i].edge.id for p in accepted if len(p) > i and _key(p[:i]) == root_key
             }
-            spur = shortest_path(adj, nodes[i], dst, banned_edges, set(nodes[:i]))
+            banned.update(banned_edges)
+            spur = shortest_path(adj, nodes[i], dst, banned, base_nodes | set(nodes[:i]))
             if spur is None:
                 continue
             path = root + spur
@@ -124,12 +137,13 @@ def simple_paths(adj: Adjacency, src: str, dst: str) -> Iterator[tuple[Hop, ...]
             if key in seen:
                 continue
             seen.add(key)
-            heapq.heappush(candidates, (len(path), counter, path))
+            heapq.heappush(candidates, (len(path), counter, path, i))
             counter += 1
         if not candidates:
             return
-        _, _, best = heapq.heappop(candidates)
+        _, _, best, dev = heapq.heappop(candidates)
         accepted.append(best)
+        deviation.append(dev)
         yield tuple(best)
 
 
@@ -153,7 +167,7 @@ class PartialPath:
     """A path under construction, given to search hints: its ``hops``, ``nodes``, end ``node``,
     and its relationship so far, ``value`` (composed on demand, at the query time)."""
 
-    __slots__ = ("_nodes", "_sample", "_value", "frm", "hop", "parent", "t")
+    __slots__ = ("_nodes", "_sample", "_value", "bonus", "frm", "hop", "parent", "t")
 
     def __init__(
         self,
@@ -170,6 +184,8 @@ class PartialPath:
         self._sample = sample
         self._value: Any = None
         self._nodes: frozenset[str] | None = None
+        #: preferred hops so far (set by a ``prefer`` hint's priority)
+        self.bonus = 0.0
 
     @property
     def node(self) -> str:
@@ -212,11 +228,35 @@ class PartialPath:
 
 @dataclass
 class SearchStats:
-    """What a search did: partial paths expanded (popped), generated (pushed), screened out."""
+    """What a search did: partial paths expanded (popped), generated (pushed), screened out, and
+    whether it stopped at its budget (``budget_hit``)."""
 
     expanded: int = 0
     generated: int = 0
     screened: int = 0
+    budget_hit: bool = False
+
+
+def distances_to(adj: Adjacency, dst: str, limit: int) -> tuple[dict[str, int], int]:
+    """Hop distances to ``dst`` (edges walked either way) by breadth-first search, level by
+    level until ``limit`` nodes are labelled: ``(distance, floor)``, where every unlabelled node
+    is at least ``floor`` hops away. ``min(distance.get(n, floor))`` is then a consistent lower
+    bound on the hops from any node to ``dst``."""
+    dist = {dst: 0}
+    level = [dst]
+    d = 0
+    while level:
+        if len(dist) >= limit:
+            return dist, d + 1
+        d += 1
+        nxt: list[str] = []
+        for node in level:
+            for _, nbr, _ in adj.get(node, ()):
+                if nbr not in dist:
+                    dist[nbr] = d
+                    nxt.append(nbr)
+        level = nxt
+    return dist, 1 << 30  # every node reachable is labelled; the rest cannot reach dst
 
 
 def best_first_paths(
@@ -229,8 +269,9 @@ def best_first_paths(
     screen: Callable[[PartialPath], bool] | None = None,
     priority: Callable[[PartialPath], float] | None = None,
     stats: SearchStats | None = None,
-    max_expansions: int = 1_000_000,
+    max_expansions: int = 100_000,
     first_visit_only: bool = False,
+    heuristic: bool = False,
 ) -> Iterator[tuple[Hop, ...]]:
     """Simple paths from ``src`` to ``dst``, explored best first.
 
@@ -238,12 +279,29 @@ def best_first_paths(
     ``screen(partial) -> bool``: partial paths for which it returns False are dropped with
     everything beyond them. With ``first_visit_only`` each node is expanded once (A*: with a
     consistent priority such as cost so far plus an admissible heuristic, the first complete path
-    is the best one).
+    is the best one). With ``heuristic`` (default priority only) the hops so far plus a lower
+    bound on the hops still needed order the search: paths still come fewest hops first, but
+    only partial paths that can lead to the goal that soon are expanded; ties go deeper first.
+
+    At most ``max_expansions`` partial paths are expanded; then the search stops and sets
+    ``stats.budget_hit`` (it did not prove that no more paths exist).
     """
     st = stats if stats is not None else SearchStats()
-    prio = priority or (lambda p: float(len(p)))
+    if heuristic and priority is None:
+        dist, floor = distances_to(adj, dst, max(1024, max_expansions))
+        if src not in dist and floor >= 1 << 30:
+            return  # not connected
+
+        def key(p: PartialPath) -> tuple[float, float]:
+            n = len(p)
+            return (float(n + dist.get(p.node, floor)), -float(n))
+    else:
+        prio = priority or (lambda p: float(len(p)))
+
+        def key(p: PartialPath) -> tuple[float, float]:
+            return (float(prio(p)), 0.0)
     root = PartialPath(src, None, None, t, sample)
-    heap: list[tuple[float, int, PartialPath]] = [(0.0, 0, root)]
+    heap: list[tuple[tuple[float, float], int, PartialPath]] = [((0.0, 0.0), 0, root)]
     counter = 1
     closed: set[str] = set()
     while heap:
@@ -256,9 +314,10 @@ def best_first_paths(
             if node in closed:
                 continue
             closed.add(node)
-        st.expanded += 1
-        if st.expanded > max_expansions:
+        if st.expanded >= max_expansions:
+            st.budget_hit = True
             return
+        st.expanded += 1
         for edge, nbr, fwd in adj.get(node, ()):
             if nbr in p.nodes or (first_visit_only and nbr in closed):
                 continue
@@ -267,5 +326,5 @@ def best_first_paths(
                 st.screened += 1
                 continue
             st.generated += 1
-            heapq.heappush(heap, (float(prio(child)), counter, child))
+            heapq.heappush(heap, (key(child), counter, child))
             counter += 1
