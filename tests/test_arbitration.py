@@ -232,3 +232,66 @@ def test_search_paths_are_checked(triangle):
     assert float(ok.value) == pytest.approx(3.1)
     with pytest.raises(gsv.ArgumentTypeError, match="paths"):
         g.relationship("A", "C", search=object())
+
+
+# ---------------------------------------------------------------- per-type default utilities
+class RateLink(gsv.Link):
+    """A Link whose default arbitration prefers the highest rate (what gsv.Link declares)."""
+
+    default_utility_doc = "highest rate"
+
+    @classmethod
+    def default_utility(cls, value):
+        return np.where(value.known, value.params[..., 0], -np.inf)
+
+
+def _network(kind):
+    g = gsv.BasisGSV("net", kind)
+    g.add_edge("ground", "relay", kind(1e6, symmetric=True))
+    g.add_edge("relay", "rover", kind(2e6, symmetric=True))
+    g.add_edge("ground", "rover", kind(8e3, symmetric=True), name="direct")
+    return g
+
+
+def test_arbitration_uses_the_types_default_utility():
+    g = _network(RateLink)
+    best = g.derivation("ground", "rover")
+    assert best.path == ("ground", "relay", "rover")
+    assert best.utility == pytest.approx(1e6)
+    assert float(g.relationship("ground", "rover").rate) == pytest.approx(1e6)
+    ds = g.derivations("ground", "rover", n=2)
+    assert [d.utility for d in ds] == pytest.approx([1e6, 8e3])
+    assert "utility: highest rate (default)" in ds.explain()
+    # a user utility still overrides the default
+    assert g.derivation("ground", "rover", utility=lambda d: -len(d)).path == ("ground", "rover")
+
+
+def test_default_utility_is_averaged_over_times_and_applied_per_time():
+    g = gsv.BasisGSV("net", RateLink)
+    g.add_edge("a", "b", RateLink(5e5, symmetric=True))  # always there
+    sv = gsv.StateVariable("pass", RateLink, interpolation="hold")
+    sv.update_many(np.array([0.0, 10.0, 20.0]),
+                   RateLink(np.array([2e6, 1e5, 2e6]), symmetric=True))
+    g.add_edge("a", "b", sv)
+    t = np.array([1.0, 12.0, 15.0])  # the pass gives 2e6, 1e5, 1e5: mean 7e5 > 5e5
+    d = g.derivation("a", "b", t=t)
+    assert d.edges[0] is not g.edges[0]
+    assert d.utility == pytest.approx(np.mean([2e6, 1e5, 1e5]))
+    per = g.relationship("a", "b", t=t, per_time=True)  # the best link at each time
+    np.testing.assert_allclose(per.rate, [2e6, 5e5, 5e5])
+
+
+def test_most_certain_keeps_its_meaning():
+    g = _network(gsv.Link)
+    d = g.derivation("ground", "rover", utility=gsv.most_certain)
+    # exact links: most certain ties at 0, fewest hops wins (the 8 kbps direct link)
+    assert d.path == ("ground", "rover") and d.utility == 0.0
+
+
+@pytest.mark.skipif(gsv.Link.default_utility.__func__  # type: ignore[attr-defined]
+                    is gsv.Relationship.default_utility.__func__,  # type: ignore[attr-defined]
+                    reason="gsv.Link's own default utility (highest rate) is not on this branch")
+def test_links_prefer_the_highest_rate_by_default():
+    g = _network(gsv.Link)
+    assert g.derivation("ground", "rover").path == ("ground", "relay", "rover")
+    assert float(g.relationship("ground", "rover").rate) == pytest.approx(1e6)

@@ -163,10 +163,13 @@ class Derivations(list[Derivation]):
     exhaustive: bool
     candidates: list[Candidate]
     search_stats: SearchStats | None = None
+    #: what the utility measured: the type's ``default_utility_doc``, or "user utility"
+    utility_doc: str = "user utility"
 
     def explain(self) -> str:
         """Why each candidate was accepted (and ranked), rejected, or had no data."""
-        lines = [f"{self.tried} candidate paths (exhaustive: {self.exhaustive})"]
+        lines = [f"{self.tried} candidate paths (exhaustive: {self.exhaustive}); utility: "
+                 f"{self.utility_doc}"]
         for c in getattr(self, "candidates", []):
             u = "" if c.utility is None else f"utility {c.utility:.6g}"
             rank = f"rank {c.rank}" if c.rank is not None else ""
@@ -819,6 +822,8 @@ class GSV(ABC):
                 c.rank = rank_of[id(by_hops[c.hops])]
         out.candidates = log
         out.search_stats = stats
+        if utility is None:
+            out.utility_doc = f"{self.relation_type.default_utility_doc} (default)"
         return out
 
     def _scorer(self, utility: Utility | None) -> Callable[[Derivation], float]:
@@ -1444,6 +1449,7 @@ def _copy_derivations(d: Derivations) -> Derivations:
     )
     out.candidates = list(getattr(d, "candidates", []))
     out.search_stats = d.search_stats
+    out.utility_doc = d.utility_doc
     return out
 
 
