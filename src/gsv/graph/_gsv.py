@@ -237,6 +237,7 @@ class GSV(ABC):
         return tuple(out)
 
     def has_node(self, node: str) -> bool:
+        _node_arg(node, "node")
         return node in self._adjacency()
 
     def __contains__(self, node: object) -> bool:
@@ -250,6 +251,8 @@ class GSV(ABC):
     def dependency(self, e1: Edge, e2: Edge, t: Any = None) -> Any:
         """The cross-covariance ``E[xi_e1 xi_e2^T]`` if one was set, else None; a time-varying
         one is evaluated at ``t`` (or returned as its MatrixTimeline when ``t`` is None)."""
+        _edge_arg(e1, "dependency")
+        _edge_arg(e2, "dependency")
         table = self._dependency_table()
         flip = e1.id > e2.id
         c = table.get((e2.id, e1.id) if flip else (e1.id, e2.id))
@@ -313,6 +316,7 @@ class GSV(ABC):
         """
         _node_arg(frm, "frm")
         _node_arg(to, "to")
+        _check_hint_names(hints, "relationship")
         max_paths = _count(max_paths, "max_paths", "how many candidate paths to try")
         _check_method(method, samples)
         if not isinstance(per_time, bool | np.bool_):
@@ -352,6 +356,7 @@ class GSV(ABC):
         """The best derivation from ``frm`` to ``to``; keep it to re-evaluate without search.
         ``hints`` are those of :meth:`derivations` (search, screen, priority, avoid, prefer,
         search_budget)."""
+        _check_hint_names(hints, "derivation")
         return self.derivations(
             frm, to, t, n=1, accept=accept, utility=utility, max_paths=max_paths, **hints
         )[0]
@@ -444,6 +449,8 @@ class GSV(ABC):
         candidate is evaluated at the latest time all its edges have data (``d.t``). With
         ``per_edge=True``, every edge gives its own latest value, and ``d.stamps`` reports the
         time used for each hop (what ros2/geometry2#981 asks for)."""
+        if not isinstance(per_edge, bool | np.bool_):
+            raise ArgumentTypeError(f"per_edge must be True or False; got {_show(per_edge)}")
 
         def build(hops: tuple[Hop, ...]) -> Derivation:
             if per_edge:
@@ -520,6 +527,11 @@ class GSV(ABC):
         if self.relation_type is not Transform:
             raise InvalidRelationshipError(
                 f"express needs a Transform GSV; {self.name!r} holds {self.relation_type.__name__}"
+            )
+        if not isinstance(getattr(quantity, "node", None), str):
+            raise ArgumentTypeError(
+                "express takes a gsv.Point, gsv.Vector or gsv.Tensor (which knows its node); "
+                f"got {_show(quantity)}"
             )
         T = self.relationship(node, quantity.node, t, accept, utility)
         assert isinstance(T, Transform)
@@ -866,12 +878,7 @@ class GSV(ABC):
         tt = as_times(t, "relationship")
         source = None
         if hints:
-            unknown = set(hints) - {"search", "screen", "priority", "avoid", "prefer",
-                                    "search_budget"}
-            if unknown:
-                raise ArgumentTypeError(
-                    f"relationship() got unexpected keyword arguments {sorted(unknown)}"
-                )
+            _check_hint_names(hints, "relationship")
             budget = _count(hints.get("search_budget", DEFAULT_SEARCH_BUDGET), "search_budget",
                             "partial paths a search expands")
             source = self._hinted_paths(
@@ -1059,8 +1066,7 @@ class GSV(ABC):
     # ------------------------------------------------------------------ dependencies
     def _validate_dependency(self, e1: Edge, e2: Edge, cross_covariance: Any) -> Any:
         for e in (e1, e2):
-            if not isinstance(e, Edge):
-                raise UnknownEdgeError(f"set_dependency takes edges; got {type(e).__name__}")
+            _edge_arg(e, "set_dependency")
             if e.gsv is None or e.gsv not in self._basis_gsvs():
                 raise UnknownEdgeError(
                     f"edge {e.label()} is not in GSV {self.name!r}; dependencies join edges of "
@@ -1203,6 +1209,8 @@ class BasisGSV(GSV):
         """Add the direct relationship ``R_frm_to`` (the state of ``to`` relative to ``frm``)."""
         _check_node_name(frm)
         _check_node_name(to)
+        if name is not None and not isinstance(name, str):
+            raise ArgumentTypeError(f"an edge's name must be a string or None; got {_show(name)}")
         if frm == to:
             raise TopologyError(
                 f"self-edge {frm!r}→{to!r} rejected: a node's relationship to itself is always "
@@ -1248,11 +1256,11 @@ class BasisGSV(GSV):
 
     def remove_edge(self, edge: Edge) -> None:
         """Remove an edge (and its dependencies); its nodes stay."""
-        if not isinstance(edge, Edge) or self._edges.get(edge.id) is not edge:
-            what = edge.label() if isinstance(edge, Edge) else repr(edge)
+        _edge_arg(edge, "remove_edge")
+        if self._edges.get(edge.id) is not edge:
             raise UnknownEdgeError(
-                f"edge {what} is not in GSV {self.name!r} (already removed, or from another "
-                f"GSV); it has {len(self._edges)} edges"
+                f"edge {edge.label()} is not in GSV {self.name!r} (already removed, or from "
+                f"another GSV); it has {len(self._edges)} edges"
             )
         self._adj[edge.frm] = [x for x in self._adj[edge.frm] if x[0] is not edge]
         self._adj[edge.to] = [x for x in self._adj[edge.to] if x[0] is not edge]
@@ -1283,6 +1291,16 @@ class BasisGSV(GSV):
     def set_dependencies(self, dependencies: dict[tuple[Edge, Edge], Any]) -> None:
         """Set several dependencies at once, validated together: every group of constant edges
         they correlate must have a positive semi-definite joint covariance. All or nothing."""
+        if not isinstance(dependencies, dict):
+            raise ArgumentTypeError(
+                "set_dependencies takes a dict {(edge1, edge2): cross_covariance}; got "
+                f"{_show(dependencies)}"
+            )
+        for key in dependencies:
+            if not (isinstance(key, tuple) and len(key) == 2):
+                raise ArgumentTypeError(
+                    f"set_dependencies: each key must be a pair of edges; got {_show(key)}"
+                )
         checked = [(e1, e2, self._validate_dependency(e1, e2, c))
                    for (e1, e2), c in dependencies.items()]
         table = dict(self._dependency_table())
@@ -1294,6 +1312,8 @@ class BasisGSV(GSV):
         self._version += 1
 
     def remove_dependency(self, e1: Edge, e2: Edge) -> None:
+        _edge_arg(e1, "remove_dependency")
+        _edge_arg(e2, "remove_dependency")
         key = (min(e1.id, e2.id), max(e1.id, e2.id))
         if key not in self._deps:
             raise UnknownEdgeError(
@@ -1312,7 +1332,18 @@ class CompositeGSV(GSV):
     """
 
     def __init__(self, name: str, constituents: Iterable[GSV]) -> None:
-        cons = list(constituents)
+        if isinstance(constituents, GSV):
+            raise ArgumentTypeError(
+                f"composite {name!r}: constituents must be a list of GSVs; got one GSV "
+                f"({constituents.name!r}): write [{constituents.name}]"
+            )
+        try:
+            cons = list(constituents)
+        except TypeError:
+            raise ArgumentTypeError(
+                f"composite {name!r}: constituents must be a list of GSVs; got "
+                f"{_show(constituents)}"
+            ) from None
         rt = _common_type(name, cons)
         super().__init__(name, rt)
         _check_constituents(self, cons)
@@ -1329,7 +1360,7 @@ class CompositeGSV(GSV):
     def add_constituent(self, gsv: GSV) -> None:
         """Link another GSV of the same relationship type into this composite."""
         if not isinstance(gsv, GSV):
-            raise TopologyError(f"a constituent must be a GSV; got {type(gsv).__name__}")
+            raise ArgumentTypeError(f"a constituent must be a GSV; got {_show(gsv)}")
         if gsv.relation_type is not self.relation_type:
             raise InvalidRelationshipError(
                 f"composite {self.name!r} holds {self.relation_type.__name__} relationships; "
@@ -1340,7 +1371,9 @@ class CompositeGSV(GSV):
         self._version += 1
 
     def remove_constituent(self, gsv: GSV) -> None:
-        if gsv not in self._constituents:
+        if not isinstance(gsv, GSV):
+            raise ArgumentTypeError(f"a constituent is a GSV; got {_show(gsv)}")
+        if not any(gsv is c for c in self._constituents):
             raise TopologyError(f"GSV {gsv.name!r} is not a constituent of {self.name!r}")
         self._constituents.remove(gsv)
         self._version += 1
@@ -1409,8 +1442,8 @@ def _common_type(name: str, cons: Sequence[GSV]) -> type[Relationship]:
         raise TopologyError(f"composite {name!r} needs at least one constituent GSV")
     for c in cons:
         if not isinstance(c, GSV):
-            raise TopologyError(
-                f"composite {name!r}: constituents must be GSVs; got {type(c).__name__}"
+            raise ArgumentTypeError(
+                f"composite {name!r}: constituents must be GSVs; got {_show(c)}"
             )
     rt = cons[0].relation_type
     for c in cons[1:]:
@@ -1520,6 +1553,27 @@ def _node_arg(node: Any, what: str) -> None:
         raise ArgumentTypeError(
             f"{what} must be a node name (a string); got {_show(node)}"
         ) from None
+
+
+_HINTS = ("search", "screen", "priority", "avoid", "prefer", "search_budget")
+
+
+def _check_hint_names(hints: dict[str, Any], where: str) -> None:
+    for k in hints:
+        if k not in _HINTS:
+            close = difflib.get_close_matches(k, _HINTS, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ArgumentTypeError(
+                f"{where}() got an unexpected keyword argument {k!r}{hint} (search hints: "
+                f"{', '.join(_HINTS)})"
+            )
+
+
+def _edge_arg(e: Any, where: str) -> None:
+    if not isinstance(e, Edge):
+        raise ArgumentTypeError(
+            f"{where} takes edges (what add_edge returned, or from gsv.edges); got {_show(e)}"
+        )
 
 
 def _count(x: Any, name: str, what: str) -> int:

@@ -20,10 +20,13 @@ Provided edges are cached per node until the provider's version changes.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from typing import Any, Protocol
 
-from ..errors import InvalidRelationshipError, UnknownNodeError
+import numpy as np
+
+from ..errors import ArgumentTypeError, CallbackError, InvalidArgumentError, UnknownNodeError
 from ..relations import Relationship
 from ._derivation import DependencyTable
 from ._edge import Edge
@@ -50,17 +53,32 @@ class _LazyAdjacency(Mapping[Any, Sequence[tuple[Edge, Any, bool]]]):
             raise KeyError(node)
         out = []
         rt = owner.relation_type
-        for nbr, value in owner.provider.edges_from(node):
+        got = owner.provider.edges_from(node)
+        try:
+            moves = list(got)
+        except TypeError:
+            raise CallbackError(
+                f"implicit GSV {owner.name!r}: provider.edges_from({node!r}) must return an "
+                f"iterable of (neighbour, {rt.__name__}) pairs; got {type(got).__name__}"
+            ) from None
+        for move in moves:
+            if not (isinstance(move, tuple) and len(move) == 2):
+                raise CallbackError(
+                    f"implicit GSV {owner.name!r}: provider.edges_from({node!r}) must yield "
+                    f"(neighbour, {rt.__name__}) pairs; got {move!r:.60}"
+                )
+            nbr, value = move
             if type(value) is not rt:
-                raise InvalidRelationshipError(
+                raise CallbackError(
                     f"implicit GSV {owner.name!r} holds {rt.__name__}; its provider gave "
                     f"{type(value).__name__} for {node!r}→{nbr!r}"
                 )
             e = Edge(node, nbr, value, owner._anchor, None)
             out.append((e, nbr, True))
-        if len(self._cache) >= owner.cache_nodes:
-            self._cache.clear()
-        self._cache[node] = out
+        with owner._lock:
+            while len(self._cache) >= owner.cache_nodes:
+                self._cache.pop(next(iter(self._cache)))  # the oldest entry
+            self._cache[node] = out
         return out
 
     def get(self, node: Any, default: Any = None) -> Any:
@@ -73,13 +91,13 @@ class _LazyAdjacency(Mapping[Any, Sequence[tuple[Edge, Any, bool]]]):
         return self._owner.provider.has_node(node)
 
     def __iter__(self) -> Iterator[Any]:
-        raise TypeError(
+        raise ArgumentTypeError(
             f"implicit GSV {self._owner.name!r} computes its edges on demand and does not "
             "enumerate its nodes"
         )
 
     def __len__(self) -> int:
-        raise TypeError(f"implicit GSV {self._owner.name!r} does not count its nodes")
+        raise ArgumentTypeError(f"implicit GSV {self._owner.name!r} does not count its nodes")
 
 
 class ImplicitGSV(GSV):
@@ -93,9 +111,26 @@ class ImplicitGSV(GSV):
         *,
         cache_nodes: int = 1_000_000,
     ) -> None:
+        for method in ("edges_from", "has_node"):
+            if not callable(getattr(provider, method, None)):
+                raise ArgumentTypeError(
+                    f"implicit GSV {name!r}: the provider must have edges_from(node) and "
+                    f"has_node(node) methods; {type(provider).__name__} has no {method}()"
+                )
+        if isinstance(cache_nodes, bool) or not isinstance(cache_nodes, int | np.integer):
+            raise ArgumentTypeError(
+                f"cache_nodes must be a positive integer (nodes whose edges are kept); got "
+                f"{cache_nodes!r}"
+            )
+        if cache_nodes < 1:
+            raise InvalidArgumentError(
+                f"cache_nodes must be a positive integer (nodes whose edges are kept); got "
+                f"{cache_nodes!r}"
+            )
         super().__init__(name, relation_type)
+        self._lock = threading.Lock()
         self.provider = provider
-        self.cache_nodes = cache_nodes
+        self.cache_nodes = int(cache_nodes)
         self._adj = _LazyAdjacency(self)
         self._seen_version = getattr(provider, "version", 0)
         # provided edges need a basis GSV as their owner, for labels and validity
@@ -118,14 +153,30 @@ class ImplicitGSV(GSV):
         return []
 
     def has_node(self, node: Any) -> bool:
-        return bool(self.provider.has_node(node))
+        return self._has(node)
 
     def __contains__(self, node: object) -> bool:
+        try:
+            return self._has(node)
+        except ArgumentTypeError:
+            return False
+
+    def _has(self, node: Any) -> bool:
+        try:
+            hash(node)
+        except TypeError:
+            raise ArgumentTypeError(
+                f"a node of implicit GSV {self.name!r} must be hashable (a name, a grid cell "
+                f"tuple); got {type(node).__name__} {node!r:.60}"
+            ) from None
         return bool(self.provider.has_node(node))
 
     def _check_node(self, node: Any) -> None:
-        if not self.provider.has_node(node):
-            raise UnknownNodeError(f"Unknown node {node!r} in implicit GSV {self.name!r}")
+        if not self._has(node):
+            raise UnknownNodeError(
+                f"Unknown node {node!r} in implicit GSV {self.name!r} (its provider's "
+                "has_node says so)", node=node,
+            )
 
     def _forest(self) -> None:
         return None  # an implicit graph is never enumerated

@@ -207,6 +207,14 @@ class PartialPath:
             self._nodes = base | {self.node}
         return self._nodes
 
+    @property
+    def nodes_in_order(self) -> tuple[str, ...]:
+        """The nodes visited so far, ``frm`` first."""
+        return (self.frm, *(h.end for h in self.hops))
+
+    def __repr__(self) -> str:
+        return "PartialPath(" + " → ".join(map(repr, self.nodes_in_order)) + ")"
+
     def __len__(self) -> int:
         n = 0
         p: PartialPath | None = self
