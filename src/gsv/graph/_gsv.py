@@ -65,6 +65,8 @@ from ._search import (
     SearchStats,
     best_first_paths,
     component,
+    fewest_hop_paths,
+    shortest_path,
     simple_paths,
 )
 
@@ -80,6 +82,15 @@ DEFAULT_SEARCH_BUDGET = 100_000
 CACHE_SIZE = 4096
 
 _METHODS = ("first", "fourth", "monte_carlo")
+
+def _enumeration_budget(max_paths: int) -> int:
+    """Expansions the A* enumeration of candidate paths may take before Yen's algorithm is used
+    instead (generous for a grid: a few per path; dead-end-rich graphs fall back quickly)."""
+    return 2000 + 100 * max_paths
+
+
+#: How many times a query restarts when a concurrent removal took an edge of its candidates.
+_RETRIES = 4
 
 K = TypeVar("K", bound=Hashable)
 V = TypeVar("V")
@@ -226,14 +237,14 @@ class GSV(ABC):
     @property
     def nodes(self) -> tuple[str, ...]:
         """Node names, in the order they were first added."""
-        return tuple(self._adjacency().keys())
+        return tuple(_snapshot(self._adjacency()))
 
     @property
     def edges(self) -> tuple[Edge, ...]:
         """Every edge, in the order added (constituents in order for a composite)."""
         out: list[Edge] = []
         for b in self._basis_gsvs():
-            out.extend(b._edges.values())
+            out.extend(b._edges.copy().values())
         return tuple(out)
 
     def has_node(self, node: str) -> bool:
@@ -246,7 +257,7 @@ class GSV(ABC):
     def edges_of(self, node: str) -> tuple[Edge, ...]:
         """The edges touching ``node``."""
         self._check_node(node)
-        return tuple(e for e, _, _ in self._adjacency()[node])
+        return tuple(e for e, _, _ in self._adjacency().get(node, ()))
 
     def dependency(self, e1: Edge, e2: Edge, t: Any = None) -> Any:
         """The cross-covariance ``E[xi_e1 xi_e2^T]`` if one was set, else None; a time-varying
@@ -314,6 +325,15 @@ class GSV(ABC):
         derivation's covariance (see :meth:`Derivation.evaluate`); arbitration itself uses the
         first-order covariance. An empty array of times gives a value of batch shape ``(0,)``.
         """
+        if (t is None and accept is None and utility is None and not hints and method == "first"
+                and per_time is False and self.cache and type(max_paths) is int):
+            # the cached answer of an all-constant query (only valid arguments were cached)
+            try:
+                hit = self._result_cache.get((frm, to, 1, max_paths))
+            except TypeError:  # unhashable: refused below
+                hit = None
+            if hit is not None and hit[0] == self._version_key():
+                return hit[1][0].value
         _node_arg(frm, "frm")
         _node_arg(to, "to")
         _check_hint_names(hints, "relationship")
@@ -321,11 +341,6 @@ class GSV(ABC):
         _check_method(method, samples)
         if not isinstance(per_time, bool | np.bool_):
             raise ArgumentTypeError(f"per_time must be True or False; got {_show(per_time)}")
-        if (t is None and accept is None and utility is None and not hints and method == "first"
-                and self.cache):
-            hit = self._result_cache.get((frm, to, 1, max_paths))
-            if hit is not None and hit[0] == self._version_key():
-                return hit[1][0].value  # the cached answer of an all-constant query
         if per_time:
             if method != "first":
                 raise InvalidArgumentError(
@@ -763,6 +778,29 @@ class GSV(ABC):
         build: Callable[[tuple[Hop, ...]], Derivation],
         source: Callable[[], tuple[list[tuple[Hop, ...]], bool, SearchStats]] | None = None,
     ) -> Derivations:
+        """Arbitrate among the candidates; if another thread removed an edge of a candidate
+        while this query ran, the query runs again on the new topology (a few times at most)."""
+        for attempt in range(_RETRIES):
+            version = self._version_key()
+            try:
+                return self._arbitrate_once(frm, to, n, accept, utility, max_paths, build,
+                                            source)
+            except UnknownEdgeError:
+                if attempt == _RETRIES - 1 or self._version_key() == version:
+                    raise
+        raise AssertionError("unreachable")  # pragma: no cover
+
+    def _arbitrate_once(
+        self,
+        frm: str,
+        to: str,
+        n: int,
+        accept: Accept | None,
+        utility: Utility | None,
+        max_paths: int,
+        build: Callable[[tuple[Hop, ...]], Derivation],
+        source: Callable[[], tuple[list[tuple[Hop, ...]], bool, SearchStats]] | None = None,
+    ) -> Derivations:
         _node_arg(frm, "frm")
         _node_arg(to, "to")
         n = _count(n, "n", "how many derivations")
@@ -848,8 +886,11 @@ class GSV(ABC):
         rt = self.relation_type
 
         def default(d: Derivation) -> float:
-            u = _per_time_result(rt.default_utility(d.value), f"{rt.__name__}.default_utility",
-                                 d.value.shape, d, number=True)
+            raw = rt.default_utility(d.value)
+            # one per time of the batch (a constant path's value may carry the batch in its
+            # covariance only): any shape is averaged
+            u = _per_time_result(raw, f"{rt.__name__}.default_utility", np.shape(raw), d,
+                                 number=True)
             if u.size == 0:
                 return 0.0
             if np.all(u == -np.inf):
@@ -958,15 +999,20 @@ class GSV(ABC):
             found = [tree[0]] if tree[0] is not None else []
             self._path_cache[key] = (version, found, True)
             return found, True
-        gen = simple_paths(self._adjacency(), frm, to)
-        paths: list[tuple[Hop, ...]] = []
-        exhaustive = False  # True only when the enumeration ran out before max_paths
-        for p in gen:
-            paths.append(p)
-            if len(paths) == max_paths:
-                break
+        adj = self._adjacency()
+        fast = fewest_hop_paths(adj, frm, to, max_paths, _enumeration_budget(max_paths)) \
+            if isinstance(adj, dict) else None
+        if fast is not None:
+            paths, exhaustive = fast
         else:
-            exhaustive = True
+            paths = []
+            exhaustive = False  # True only when the enumeration ran out before max_paths
+            for p in simple_paths(adj, frm, to):
+                paths.append(p)
+                if len(paths) == max_paths:
+                    break
+            else:
+                exhaustive = True
         self._path_cache[key] = (version, paths, exhaustive)
         return paths, exhaustive
 
@@ -1041,14 +1087,22 @@ class GSV(ABC):
             a, b = pa[0], pb[0]
         return (tuple(up + down[::-1]),)
 
+    def _component_size(self, node: str) -> int | None:
+        """The size of ``node``'s component when known without a search (else None)."""
+        return None
+
     def _raise_no_path(self, frm: str, to: str) -> None:
         adj = self._adjacency()
-        a = component(adj, frm)
-        b = component(adj, to)
+        a = self._component_size(frm)
+        if a is None:
+            a = len(component(adj, frm))
+        b = self._component_size(to)
+        if b is None:
+            b = len(component(adj, to))
         raise NoPathError(
             f"No path from {frm!r} to {to!r} in GSV {self.name!r}: they are in different "
-            f"components ({frm!r} in one of {len(a)} node{'s' * (len(a) != 1)}, {to!r} in one of "
-            f"{len(b)} node{'s' * (len(b) != 1)}); add an edge joining them"
+            f"components ({frm!r} in one of {a} node{'s' * (a != 1)}, {to!r} in one of "
+            f"{b} node{'s' * (b != 1)}); add an edge joining them"
         )
 
     def components(self) -> list[set[str]]:
@@ -1056,7 +1110,7 @@ class GSV(ABC):
         adj = self._adjacency()
         seen: set[str] = set()
         out = []
-        for node in adj:
+        for node in _snapshot(adj):
             if node not in seen:
                 c = component(adj, node)
                 seen |= c
@@ -1167,15 +1221,33 @@ class BasisGSV(GSV):
 
     ``add_edge(frm, to, source)`` adds ``R_frm_to`` (a constant value of the GSV's relationship
     type, or a :class:`~gsv.StateVariable` of it) and creates missing nodes; several edges may join
-    the same two nodes. Nodes and edges can be added and removed at any time.
+    the same two nodes. Nodes and edges can be added and removed at any time, from any thread
+    (see docs/concurrency.md).
+
+    Concurrency by design: mutations hold the GSV's lock (one at a time) and publish every change
+    by replacing, never mutating, what readers read: a node's adjacency is a tuple replaced whole,
+    the dependency table a dict replaced whole; the version is bumped last. Queries take no lock.
+
+    Scale: the connected components (their nodes and edge counts) are maintained as edges come
+    and go, at the cost of the smaller side of a merge or split, so a query in a tree component
+    takes its only path by a bidirectional search, whatever the size of the graph.
     """
 
     def __init__(self, name: str, relation_type: type[Relationship]) -> None:
         super().__init__(name, relation_type)
-        self._adj: dict[str, list[tuple[Edge, str, bool]]] = {}
+        self._adj: dict[str, tuple[tuple[Edge, str, bool], ...]] = {}
         self._edges: dict[int, Edge] = {}
         self._deps: dict[tuple[int, int], np.ndarray[Any, np.dtype[np.float64]]] = {}
         self._version = 0
+        self._lock = threading.RLock()
+        #: writers in progress (0 or 1): readers trust the component tables only when it is 0
+        #: and the version did not move while they looked
+        self._busy = 0
+        self._comp_of: dict[str, int] = {}
+        self._comps: dict[int, _Component] = {}
+        self._comp_ids = itertools.count()
+        #: work counters (nodes visited by topology maintenance and tree searches), for tests
+        self.stats = {"component_visits": 0, "tree_searches": 0}
 
     def _version_key(self) -> Any:
         # caches keyed by it live on this GSV, so the counter alone identifies a state
@@ -1193,10 +1265,21 @@ class BasisGSV(GSV):
     def add_node(self, node: str) -> str:
         """Add an isolated node (no-op if present); edges create their nodes themselves."""
         _check_node_name(node)
-        if node not in self._adj:
-            self._adj[node] = []
-            self._version += 1
+        with self._lock:
+            if node not in self._adj:
+                self._busy += 1
+                try:
+                    self._new_node(node)
+                finally:
+                    self._version += 1
+                    self._busy -= 1
         return node
+
+    def _new_node(self, node: str) -> None:
+        cid = next(self._comp_ids)
+        self._comps[cid] = _Component({node}, 0)
+        self._comp_of[node] = cid
+        self._adj[node] = ()
 
     def add_edge(
         self,
@@ -1218,11 +1301,58 @@ class BasisGSV(GSV):
             )
         self._check_source(frm, to, source)
         edge = Edge(frm, to, source, self, name)
-        self._adj.setdefault(frm, []).append((edge, to, True))
-        self._adj.setdefault(to, []).append((edge, frm, False))
-        self._edges[edge.id] = edge
-        self._version += 1
+        with self._lock:
+            self._busy += 1
+            try:
+                for node in (frm, to):
+                    if node not in self._adj:
+                        self._new_node(node)
+                self._edges[edge.id] = edge
+                adj = self._adj
+                adj[frm] = (*adj[frm], (edge, to, True))
+                adj[to] = (*adj[to], (edge, frm, False))
+                self._join(frm, to)
+            finally:
+                self._version += 1
+                self._busy -= 1
         return edge
+
+    def _join(self, a: str, b: str) -> None:
+        """Component bookkeeping for a new edge a–b: one more edge inside a component, or two
+        components merged (the smaller relabelled)."""
+        ca, cb = self._comp_of[a], self._comp_of[b]
+        if ca == cb:
+            self._comps[ca].edges += 1
+            return
+        big, small = (ca, cb) if len(self._comps[ca].nodes) >= len(self._comps[cb].nodes) else (
+            cb, ca)
+        moved = self._comps.pop(small)
+        keep = self._comps[big]
+        for node in moved.nodes:
+            self._comp_of[node] = big
+        self.stats["component_visits"] += len(moved.nodes)
+        keep.nodes |= moved.nodes
+        keep.edges += moved.edges + 1
+
+    def _split(self, a: str, b: str) -> None:
+        """Component bookkeeping after removing an edge a–b: still connected (one edge fewer), or
+        split, the side found first to be closed off moving to a new component. Two
+        breadth-first searches take turns, so the work is bounded by the smaller side (or by
+        the detour that keeps a and b connected)."""
+        cid = self._comp_of[a]
+        comp = self._comps[cid]
+        side, visits = _closed_side(self._adj, a, b)
+        self.stats["component_visits"] += visits
+        if side is None:
+            comp.edges -= 1
+            return
+        inner = sum(len(self._adj[n]) for n in side) // 2
+        new = next(self._comp_ids)
+        self._comps[new] = _Component(side, inner)
+        for node in side:
+            self._comp_of[node] = new
+        comp.nodes -= side
+        comp.edges -= inner + 1
 
     def _check_source(self, frm: str, to: str, source: Any) -> None:
         rt = self.relation_type
@@ -1257,27 +1387,49 @@ class BasisGSV(GSV):
     def remove_edge(self, edge: Edge) -> None:
         """Remove an edge (and its dependencies); its nodes stay."""
         _edge_arg(edge, "remove_edge")
-        if self._edges.get(edge.id) is not edge:
-            raise UnknownEdgeError(
-                f"edge {edge.label()} is not in GSV {self.name!r} (already removed, or from "
-                f"another GSV); it has {len(self._edges)} edges"
-            )
-        self._adj[edge.frm] = [x for x in self._adj[edge.frm] if x[0] is not edge]
-        self._adj[edge.to] = [x for x in self._adj[edge.to] if x[0] is not edge]
+        with self._lock:
+            if self._edges.get(edge.id) is not edge:
+                raise UnknownEdgeError(
+                    f"edge {edge.label()} is not in GSV {self.name!r} (already removed, or from "
+                    f"another GSV); it has {len(self._edges)} edges"
+                )
+            self._busy += 1
+            try:
+                self._drop_edge(edge)
+            finally:
+                self._version += 1
+                self._busy -= 1
+
+    def _drop_edge(self, edge: Edge) -> None:
+        adj = self._adj
+        adj[edge.frm] = tuple(x for x in adj[edge.frm] if x[0] is not edge)
+        adj[edge.to] = tuple(x for x in adj[edge.to] if x[0] is not edge)
+        if any(edge.id in k for k in self._deps):
+            self._deps = {k: v for k, v in self._deps.items() if edge.id not in k}
         del self._edges[edge.id]
-        for key in [k for k in self._deps if edge.id in k]:
-            del self._deps[key]
+        self._split(edge.frm, edge.to)
         edge._owner = None
-        self._version += 1
 
     def remove_node(self, node: str) -> None:
         """Remove a node and every edge touching it."""
         self._check_node(node)
-        for edge, _, _ in list(self._adj[node]):
-            if edge.id in self._edges:
-                self.remove_edge(edge)
-        del self._adj[node]
-        self._version += 1
+        with self._lock:
+            if node not in self._adj:
+                self._check_node(node)  # removed meanwhile by another thread
+            self._busy += 1
+            try:
+                for edge, _, _ in self._adj[node]:
+                    if self._edges.get(edge.id) is edge:
+                        self._drop_edge(edge)
+                del self._adj[node]
+                cid = self._comp_of.pop(node)
+                comp = self._comps[cid]
+                comp.nodes.discard(node)
+                if not comp.nodes:
+                    del self._comps[cid]
+            finally:
+                self._version += 1
+                self._busy -= 1
 
     def set_dependency(self, e1: Edge, e2: Edge, cross_covariance: Any) -> None:
         """Set the cross-covariance ``E[xi_e1 xi_e2^T]`` between two of its edges (constant, or
@@ -1285,8 +1437,11 @@ class BasisGSV(GSV):
         the joint covariance of a whole derivation is checked when it is assembled. To check a
         group of dependencies as a whole on insertion, use :meth:`set_dependencies`."""
         c = self._validate_dependency(e1, e2, cross_covariance)
-        _store_dependency(self._deps, e1, e2, c)
-        self._version += 1
+        with self._lock:
+            deps = dict(self._deps)
+            _store_dependency(deps, e1, e2, c)
+            self._deps = deps
+            self._version += 1
 
     def set_dependencies(self, dependencies: dict[tuple[Edge, Edge], Any]) -> None:
         """Set several dependencies at once, validated together: every group of constant edges
@@ -1303,24 +1458,54 @@ class BasisGSV(GSV):
                 )
         checked = [(e1, e2, self._validate_dependency(e1, e2, c))
                    for (e1, e2), c in dependencies.items()]
-        table = dict(self._dependency_table())
-        for e1, e2, c in checked:
-            _store_dependency(table, e1, e2, c)
-        self._validate_group(table, [(e1, e2) for e1, e2, _ in checked])
-        for e1, e2, c in checked:
-            _store_dependency(self._deps, e1, e2, c)
-        self._version += 1
+        with self._lock:
+            table = dict(self._deps)
+            for e1, e2, c in checked:
+                _store_dependency(table, e1, e2, c)
+            self._validate_group(table, [(e1, e2) for e1, e2, _ in checked])
+            self._deps = table
+            self._version += 1
 
     def remove_dependency(self, e1: Edge, e2: Edge) -> None:
         _edge_arg(e1, "remove_dependency")
         _edge_arg(e2, "remove_dependency")
         key = (min(e1.id, e2.id), max(e1.id, e2.id))
-        if key not in self._deps:
-            raise UnknownEdgeError(
-                f"no dependency between {e1.label()} and {e2.label()} in GSV {self.name!r}"
-            )
-        del self._deps[key]
-        self._version += 1
+        with self._lock:
+            if key not in self._deps:
+                raise UnknownEdgeError(
+                    f"no dependency between {e1.label()} and {e2.label()} in GSV {self.name!r}"
+                )
+            self._deps = {k: v for k, v in self._deps.items() if k != key}
+            self._version += 1
+
+    # ------------------------------------------------------------------ paths in trees
+    def _tree_path(self, frm: str, to: str) -> tuple[tuple[Hop, ...] | None] | None:
+        """From the component tables: ``(None,)`` when ``frm`` and ``to`` are in different
+        components, ``(path,)`` when they share a tree component (its only simple path, by a
+        bidirectional search), None when their component has cycles (or a writer is busy)."""
+        version = self._version
+        if self._busy:
+            return None
+        ca, cb = self._comp_of.get(frm), self._comp_of.get(to)
+        comp = self._comps.get(ca) if ca is not None else None
+        if ca is None or cb is None or comp is None:
+            return None
+        if ca != cb:
+            out: tuple[tuple[Hop, ...] | None] | None = (None,)
+        elif comp.edges == len(comp.nodes) - 1:
+            self.stats["tree_searches"] += 1
+            hops = shortest_path(self._adj, frm, to)
+            out = None if hops is None else (tuple(hops),)
+        else:
+            out = None
+        if self._busy or self._version != version:
+            return None  # the tables moved while we read them: search instead
+        return out
+
+    def _component_size(self, node: str) -> int | None:
+        cid = self._comp_of.get(node)
+        comp = None if cid is None else self._comps.get(cid)
+        return None if comp is None else len(comp.nodes)
 
 
 class CompositeGSV(GSV):
@@ -1348,6 +1533,7 @@ class CompositeGSV(GSV):
         super().__init__(name, rt)
         _check_constituents(self, cons)
         self._constituents: list[GSV] = cons
+        self._lock = threading.RLock()
         self._deps: dict[tuple[int, int], np.ndarray[Any, np.dtype[np.float64]]] = {}
         self._version = 0
         self._adj_cache: tuple[Any, Adjacency] | None = None
@@ -1366,17 +1552,19 @@ class CompositeGSV(GSV):
                 f"composite {self.name!r} holds {self.relation_type.__name__} relationships; "
                 f"GSV {gsv.name!r} holds {gsv.relation_type.__name__}"
             )
-        _check_constituents(self, [*self._constituents, gsv])
-        self._constituents.append(gsv)
-        self._version += 1
+        with self._lock:
+            _check_constituents(self, [*self._constituents, gsv])
+            self._constituents = [*self._constituents, gsv]
+            self._version += 1
 
     def remove_constituent(self, gsv: GSV) -> None:
         if not isinstance(gsv, GSV):
             raise ArgumentTypeError(f"a constituent is a GSV; got {_show(gsv)}")
-        if not any(gsv is c for c in self._constituents):
-            raise TopologyError(f"GSV {gsv.name!r} is not a constituent of {self.name!r}")
-        self._constituents.remove(gsv)
-        self._version += 1
+        with self._lock:
+            if not any(gsv is c for c in self._constituents):
+                raise TopologyError(f"GSV {gsv.name!r} is not a constituent of {self.name!r}")
+            self._constituents = [c for c in self._constituents if c is not gsv]
+            self._version += 1
 
     def _version_key(self) -> Any:
         return (self._version, tuple(c._version_key() for c in self._constituents))
@@ -1393,10 +1581,11 @@ class CompositeGSV(GSV):
         key = self._version_key()
         if self._adj_cache is not None and self._adj_cache[0] == key:
             return self._adj_cache[1]
-        adj: dict[str, list[tuple[Edge, str, bool]]] = {}
+        merged: dict[str, list[tuple[Edge, str, bool]]] = {}
         for b in self._basis_gsvs():
-            for node, lst in b._adj.items():
-                adj.setdefault(node, []).extend(lst)
+            for node, lst in b._adj.copy().items():
+                merged.setdefault(node, []).extend(lst)
+        adj = {node: tuple(lst) for node, lst in merged.items()}
         self._adj_cache = (key, adj)
         return adj
 
@@ -1414,8 +1603,49 @@ class CompositeGSV(GSV):
     def set_dependency(self, e1: Edge, e2: Edge, cross_covariance: Any) -> None:
         """Set a cross-covariance between two edges anywhere in this composite."""
         c = self._validate_dependency(e1, e2, cross_covariance)
-        _store_dependency(self._deps, e1, e2, c)
-        self._version += 1
+        with self._lock:
+            deps = dict(self._deps)
+            _store_dependency(deps, e1, e2, c)
+            self._deps = deps
+            self._version += 1
+
+
+@dataclass
+class _Component:
+    """A connected component of a basis GSV: its nodes and how many edges it holds."""
+
+    nodes: set[str]
+    edges: int
+
+
+def _closed_side(adj: Adjacency, a: str, b: str) -> tuple[set[str] | None, int]:
+    """Whether ``a`` and ``b`` are connected: ``(None, visits)`` if so, else ``(side, visits)``
+    with the nodes of the side that was closed off first. Two breadth-first searches take one
+    node each in turn, so the work is at most twice the smaller side (or the detour)."""
+    seen = ({a}, {b})
+    queues = (deque([a]), deque([b]))
+    visits = 0
+    while True:
+        for k in (0, 1):
+            mine, other, q = seen[k], seen[1 - k], queues[k]
+            u = q.popleft()
+            visits += 1
+            for _, v, _ in adj.get(u, ()):
+                if v in other:
+                    return None, visits
+                if v not in mine:
+                    mine.add(v)
+                    q.append(v)
+            if not q:
+                return mine, visits
+
+
+def _snapshot(adj: Any) -> list[Any]:
+    """The keys of an adjacency mapping, copied at once (``dict.copy`` is atomic, also on
+    free-threaded CPython); iterating a dict another thread grows would raise."""
+    if isinstance(adj, dict):
+        return list(adj.copy())
+    return list(adj)
 
 
 def _store_dependency(

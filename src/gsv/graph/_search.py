@@ -115,6 +115,15 @@ def simple_paths(
     accepted: list[list[Hop]] = [first]
     deviation: list[int] = [0]
     seen = {_key(first)}
+    # root prefix (as a key) -> ids of the edges accepted paths take right after it
+    after: dict[tuple[tuple[int, bool], ...], set[int]] = {}
+
+    def record(path: list[Hop]) -> None:
+        key = _key(path)
+        for i in range(len(path)):
+            after.setdefault(key[:i], set()).add(key[i][0])
+
+    record(first)
     yield tuple(first)
     candidates: list[tuple[int, int, list[Hop], int]] = []
     counter = 0
@@ -122,12 +131,10 @@ def simple_paths(
     while True:
         prev = accepted[-1]
         nodes = [src] + [h.end for h in prev]
+        prev_key = _key(prev)
         for i in range(deviation[-1], len(prev)):
             root = prev[:i]
-            root_key = _key(root)
-            banned = {
-                p[i].edge.id for p in accepted if len(p) > i and _key(p[:i]) == root_key
-            }
+            banned = set(after.get(prev_key[:i], ()))
             banned.update(banned_edges)
             spur = shortest_path(adj, nodes[i], dst, banned, base_nodes | set(nodes[:i]))
             if spur is None:
@@ -144,6 +151,7 @@ def simple_paths(
         _, _, best, dev = heapq.heappop(candidates)
         accepted.append(best)
         deviation.append(dev)
+        record(best)
         yield tuple(best)
 
 
@@ -167,7 +175,7 @@ class PartialPath:
     """A path under construction, given to search hints: its ``hops``, ``nodes``, end ``node``,
     and its relationship so far, ``value`` (composed on demand, at the query time)."""
 
-    __slots__ = ("_nodes", "_sample", "_value", "bonus", "frm", "hop", "parent", "t")
+    __slots__ = ("_nodes", "_sample", "_value", "bonus", "depth", "frm", "hop", "parent", "t")
 
     def __init__(
         self,
@@ -186,6 +194,8 @@ class PartialPath:
         self._nodes: frozenset[str] | None = None
         #: preferred hops so far (set by a ``prefer`` hint's priority)
         self.bonus = 0.0
+        #: hops so far
+        self.depth: int = 0 if parent is None or hop is None else parent.depth + 1
 
     @property
     def node(self) -> str:
@@ -216,12 +226,7 @@ class PartialPath:
         return "PartialPath(" + " → ".join(map(repr, self.nodes_in_order)) + ")"
 
     def __len__(self) -> int:
-        n = 0
-        p: PartialPath | None = self
-        while p is not None and p.hop is not None:
-            n += 1
-            p = p.parent
-        return n
+        return self.depth
 
     @property
     def value(self) -> Any:
@@ -243,6 +248,8 @@ class SearchStats:
     generated: int = 0
     screened: int = 0
     budget_hit: bool = False
+    #: True when the search ran out of partial paths (every path was found)
+    exhausted: bool = False
 
 
 def distances_to(adj: Adjacency, dst: str, limit: int) -> tuple[dict[str, int], int]:
@@ -298,10 +305,11 @@ def best_first_paths(
     if heuristic and priority is None:
         dist, floor = distances_to(adj, dst, max(1024, max_expansions))
         if src not in dist and floor >= 1 << 30:
+            st.exhausted = True
             return  # not connected
 
         def key(p: PartialPath) -> tuple[float, float]:
-            n = len(p)
+            n = p.depth
             return (float(n + dist.get(p.node, floor)), -float(n))
     else:
         prio = priority or (lambda p: float(len(p)))
@@ -336,3 +344,29 @@ def best_first_paths(
             st.generated += 1
             heapq.heappush(heap, (key(child), counter, child))
             counter += 1
+    st.exhausted = True
+
+
+def _no_value(hop: Hop, t: Any) -> Any:
+    raise AssertionError("the default enumeration never composes values")
+
+
+def fewest_hop_paths(
+    adj: Adjacency, src: str, dst: str, max_paths: int, budget: int
+) -> tuple[list[tuple[Hop, ...]], bool] | None:
+    """The first ``max_paths`` simple paths, fewest hops first, by an A* enumeration whose
+    lower bound is the exact hop distance to ``dst`` (one breadth-first search): only partial
+    paths on the way to a path of the current length are expanded, so a grid with thousands of
+    equally short paths costs a few expansions per path (Yen's algorithm would run a full
+    search per spur node). ``(paths, exhaustive)``, or None when ``budget`` expansions were not
+    enough (dead ends the lower bound cannot see): then use :func:`simple_paths`."""
+    st = SearchStats()
+    out: list[tuple[Hop, ...]] = []
+    for p in best_first_paths(adj, src, dst, t=None, sample=_no_value, stats=st,
+                              max_expansions=budget, heuristic=True):
+        out.append(p)
+        if len(out) == max_paths:
+            return out, False
+    if st.budget_hit:
+        return None
+    return out, True
