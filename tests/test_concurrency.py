@@ -1,0 +1,205 @@
+"""Concurrency at the graph level (docs/concurrency.md): queries from many threads while one
+writer per state variable appends and another thread changes the topology.
+
+The stress test is bounded (about a second) and checks every answer after the fact against an
+oracle; the replay forces, deterministically, the interleaving that used to make a reader raise
+``RuntimeError: dictionary changed size during iteration``."""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import gsv
+
+
+def _chain():
+    """V_A_D = 1 + 2 + s(t), with s(t) = 3 t written by one writer (exact under linear
+    interpolation); a second route A -> E -> D exists only while the topology thread adds it,
+    and is never better (it is much less certain)."""
+    g = gsv.BasisGSV("chain", gsv.Offset)
+    g.add_edge("A", "B", gsv.Offset(1.0, 1e-4))
+    g.add_edge("B", "C", gsv.Offset(2.0, 1e-4))
+    sv = gsv.StateVariable("C.D", gsv.Offset)
+    sv.update_many(np.array([0.0, 0.01]), gsv.Offset(np.array([0.0, 0.03]), 1e-6))
+    g.add_edge("C", "D", sv)
+    return g, sv
+
+
+def _oracle(t):
+    return 3.0 + 3.0 * np.asarray(t)
+
+
+@pytest.fixture
+def fast_switching():
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-5)  # many more thread switches than the default 5 ms
+    yield
+    sys.setswitchinterval(old)
+
+
+def test_stress_readers_writer_and_topology(fast_switching):
+    g, sv = _chain()
+    comp = gsv.CompositeGSV("all", [g])
+    stop = threading.Event()
+    errors: list[BaseException] = []
+    answers: list[tuple[float, float, float]] = []
+    batches: list[tuple[np.ndarray, np.ndarray]] = []
+    lock = threading.Lock()
+
+    def guarded(fn):
+        def run():
+            try:
+                fn()
+            except BaseException as exc:  # reported after the join
+                errors.append(exc)
+                stop.set()
+        return run
+
+    def writer():
+        k = 2
+        while not stop.is_set() and k < 200_000:
+            t = k * 0.01
+            sv.update(t, gsv.Offset(3.0 * t, 1e-6))
+            k += 1
+
+    def topology():
+        rng = np.random.default_rng(1)
+        k = 0
+        while not stop.is_set() and k < 200_000:
+            k += 1
+            e1 = g.add_edge("A", "E", gsv.Offset(0.5, 10.0))
+            e2 = g.add_edge("E", "D", gsv.Offset(0.5, 10.0))
+            x = g.add_edge(f"X{k}", f"Y{k}", gsv.Offset(1.0))  # unrelated
+            if rng.random() < 0.5:
+                g.remove_edge(e1)
+                g.remove_edge(e2)
+            else:
+                g.remove_node("E")
+            g.remove_node(f"X{k}")
+            g.remove_edge(x) if x.gsv is not None else None
+            g.remove_node(f"Y{k}")
+
+    def reader(seed, graph):
+        rng = np.random.default_rng(seed)
+        k = 0
+        while not stop.is_set() and k < 200_000:
+            k += 1
+            hi = sv.latest_time()
+            t = float(rng.uniform(0.0, hi))
+            v = graph.relationship("A", "D", t=t)
+            ts = rng.uniform(0.0, hi, 4)
+            vb = graph.relationship("A", "D", t=ts)
+            with lock:
+                answers.append((t, float(v.value), float(v.variance)))
+                batches.append((ts, np.array(vb.value)))
+
+    threads = [threading.Thread(target=guarded(writer)),
+               threading.Thread(target=guarded(topology))]
+    threads += [threading.Thread(target=guarded(lambda s=s: reader(s, g))) for s in range(3)]
+    threads.append(threading.Thread(target=guarded(lambda: reader(99, comp))))
+    for th in threads:
+        th.start()
+    time.sleep(1.0)
+    stop.set()
+    for th in threads:
+        th.join(timeout=30)
+    assert not any(th.is_alive() for th in threads)
+    assert not errors, f"{len(errors)} thread(s) raised: {errors[0]!r}"
+    assert len(answers) > 20 and len(batches) > 20
+    t, value, var = (np.array(c) for c in zip(*answers, strict=True))
+    np.testing.assert_allclose(value, _oracle(t), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(var, 2e-4 + 1e-6, rtol=1e-9)  # always the certain chain
+    for ts, vb in batches:
+        np.testing.assert_allclose(vb, _oracle(ts), rtol=0, atol=1e-9)
+
+
+class _Hook(str):
+    """A node name whose hash runs ``Hook.action`` once: the hash is computed inside a reader's
+    loops (BFS and forest building), so the action lands exactly where another thread's
+    mutation would interleave."""
+
+    action = None
+
+    def __hash__(self) -> int:
+        act, _Hook.action = _Hook.action, None
+        if act is not None:
+            act()
+        return str.__hash__(self)
+
+    __eq__ = str.__eq__
+
+
+@pytest.mark.parametrize("kind", ["basis", "composite"])
+def test_replay_topology_change_inside_a_query(kind):
+    """Replay: while a query walks the graph, another "thread" adds nodes and edges. This used
+    to raise RuntimeError (dictionary changed size during iteration) in the spanning-forest
+    build; now readers never iterate a container a writer mutates."""
+    g = gsv.BasisGSV("g", gsv.Offset)
+    hook = _Hook("C")
+    g.add_edge("A", "B", gsv.Offset(1.0))
+    g.add_edge("B", hook, gsv.Offset(2.0))
+    g.add_edge(hook, "D", gsv.Offset(3.0))
+    graph = g if kind == "basis" else gsv.CompositeGSV("c", [g])
+
+    def intrude():
+        for k in range(20):
+            g.add_edge(f"new{k}", f"new{k + 1}", gsv.Offset(1.0))
+        g.add_node("lonely")
+
+    _Hook.action = intrude
+    v = graph.relationship("A", "D")
+    assert _Hook.action is None, "the replay must actually have run inside the query"
+    assert float(v.value) == pytest.approx(6.0)
+    assert "new20" in graph.nodes and "lonely" in graph.nodes
+    # and removal inside a query
+    _Hook.action = lambda: g.remove_node("new3")
+    assert float(graph.relationship("D", "A").value) == pytest.approx(-6.0)
+
+
+def test_replay_edge_removed_between_search_and_evaluation():
+    """A query whose candidate edge is removed while it runs answers on the new topology (it
+    restarts), instead of failing with "uses edge ... which was removed"."""
+    g = gsv.BasisGSV("g", gsv.Offset)
+    g.add_edge("A", "B", gsv.Offset(1.0, 0.1))
+    doomed = g.add_edge("A", "B", gsv.Offset(1.5, 0.01))  # the better one
+    calls = []
+
+    def accept(d):
+        calls.append(d)
+        if len(calls) == 1:
+            g.remove_edge(doomed)  # another thread removes it now
+        return True
+
+    v = g.relationship("A", "B", accept=accept)
+    assert float(v.value) == pytest.approx(1.0)  # the remaining edge
+
+
+def test_lru_cache_is_shared_safely(fast_switching):
+    """Many threads reading and writing one bounded cache: never above its bound, no error."""
+    from gsv.graph._gsv import LRUCache
+
+    cache: LRUCache[int, int] = LRUCache(64)
+    errors = []
+
+    def work(seed):
+        try:
+            rng = np.random.default_rng(seed)
+            for k in rng.integers(0, 500, 5000):
+                cache[int(k)] = int(k)
+                got = cache.get(int(k) ^ 1)
+                assert got is None or got == int(k) ^ 1
+                assert len(cache) <= 65
+        except BaseException as exc:
+            errors.append(exc)
+
+    threads = [threading.Thread(target=work, args=(s,)) for s in range(4)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert not errors and len(cache) <= 64
