@@ -129,3 +129,43 @@ def test_constant_runs_are_precomposed():
     uncached = d.evaluate()
     g.cache = True
     assert d.evaluate().allclose(uncached, atol=1e-15)
+
+
+# ---------------------------------------------------------------- bounded caches
+def test_every_cache_is_bounded_under_many_distinct_queries():
+    """Distinct queries (tree pairs, cyclic pairs, constant results) never grow a cache beyond
+    its bound; the bound is the documented CACHE_SIZE unless changed."""
+    from gsv.graph._gsv import CACHE_SIZE
+
+    g = gsv.BasisGSV("many", gsv.Offset)
+    for i in range(1, 120):
+        g.add_edge(f"t{i // 2}", f"t{i}", gsv.Offset(1.0, 0.01))
+    for i in range(30):
+        g.add_edge(f"c{i}", f"c{(i + 1) % 30}", gsv.Offset(1.0, 0.01))
+    g.add_edge("e1", "e2", gsv.Offset(0.5, 0.1))
+    g.add_edge("e2", "e3", gsv.Offset(0.5, 0.1))
+    g.set_dependency(*g.edges[-2:], 0.001)
+    caches = (g._path_cache, g._result_cache, g._joint_checked)
+    assert all(c.maxsize == CACHE_SIZE for c in caches)
+    for c in caches:
+        c.maxsize = 40
+    seen = 0
+    for k in range(400):
+        a, b = k % 120, (k * 37 + 1) % 120
+        if a != b:
+            g.relationship(f"t{a}", f"t{b}")
+            g.relationship(f"c{a % 30}", f"c{b % 30}", max_paths=1 + k % 5)
+            seen += 1
+        g.relationship("e1", "e3", t=float(k))
+        assert all(len(c) <= 40 for c in caches)
+    assert seen > 300 and len(g._path_cache) == 40
+
+
+def test_lru_keeps_what_is_used():
+    from gsv.graph._gsv import LRUCache
+
+    c: LRUCache[str, int] = LRUCache(3)
+    c["a"], c["b"], c["c"] = 1, 2, 3
+    assert c.get("a") == 1  # a is now the most recently used
+    c["d"] = 4
+    assert "b" not in c and "a" in c and len(c) == 3

@@ -109,3 +109,73 @@ def test_explain():
     assert statuses == ["accepted", "accepted", "rejected by accept"]
     assert [c.rank for c in ds.candidates if c.status == "accepted"] == [2, 1]
     assert np.isclose(ds[0].utility, -0.2)
+
+
+# ---------------------------------------------------------------- hints never lose a path
+def _all_paths(g, frm, to, **hints):
+    ds = g.derivations(frm, to, n=10_000, max_paths=10_000, **hints)
+    assert ds.exhaustive
+    return {d.hops for d in ds}
+
+
+@pytest.mark.parametrize("kind", ["avoid", "screen", "prefer"])
+def test_a_hint_removes_exactly_the_paths_that_fail_it(kind):
+    """On a small grid with a shortcut, every simple path is enumerated: a hint leaves out
+    exactly the paths through what it names (prefer leaves out none)."""
+    g = grid(3)
+    g.add_edge("0,0", "2,2", gsv.Offset(2.0, 1.0), name="shortcut")
+    everything = _all_paths(g, "0,0", "2,2")
+    assert len(everything) > 10
+    hint = {"avoid": {"avoid": ["1,1"]}, "screen": {"screen": lambda p: p.node != "1,1"},
+            "prefer": {"prefer": ["1,1"]}}[kind]
+    kept = _all_paths(g, "0,0", "2,2", **hint)
+    through = {p for p in everything if any("1,1" in (h.edge.frm, h.edge.to) for h in p)}
+    assert kept == (everything if kind == "prefer" else everything - through)
+
+
+def test_harmless_hint_on_a_large_grid_finds_the_path():
+    g = grid(12)
+    g.add_edge("0,0", "11,11", gsv.Offset(22.0, 50.0), name="shortcut")
+    for hint in ({"avoid": ["5,0"]}, {"screen": lambda p: p.node != "5,0"},
+                 {"prefer": ["1,0"]}):
+        ds = g.derivations("0,0", "11,11", **hint)
+        assert ds.tried == 64 and not ds.exhaustive
+        assert len(ds[0]) == 22 and float(ds[0].value.value) == pytest.approx(22.0)
+        lengths = [len(c.path) - 1 for c in ds.candidates]
+        assert lengths == sorted(lengths) and lengths[0] == 1  # fewest hops first
+    ds = g.derivations("0,0", "11,11", prefer=["1,0"], max_paths=2)
+    assert all(("1,0" in d.path) for d in ds if len(d) > 1)  # preferred explored first
+    assert ds.search_stats.expanded < 1000
+
+
+def test_search_budget_is_reported_not_taken_for_no_path():
+    g = grid(6)
+    away = lambda p: -float(len(p))  # noqa: E731 - a priority that wanders (deepest first)
+    with pytest.raises(gsv.SearchBudgetError) as info:
+        g.derivations("0,0", "5,5", priority=lambda p: 0.0, screen=lambda p: True,
+                      search_budget=3)
+    assert info.value.explored == 3 and info.value.budget == 3
+    assert isinstance(info.value, LookupError) and not isinstance(info.value, gsv.NoPathError)
+    ds = g.derivations("0,0", "5,5", priority=away, search_budget=200)
+    assert len(ds) == 1 and not ds.exhaustive and ds.search_stats.budget_hit
+
+
+def test_default_enumeration_matches_yen():
+    """The A* enumeration of candidates gives the same paths as Yen's algorithm, fewest hops
+    first, on random multigraphs (every path, in nondecreasing length)."""
+    from gsv.graph._search import fewest_hop_paths, simple_paths
+
+    rng = np.random.default_rng(7)
+    for _ in range(15):
+        g = gsv.BasisGSV("r", gsv.Offset)
+        n = int(rng.integers(4, 8))
+        for _ in range(int(rng.integers(n, 2 * n))):
+            a, b = rng.choice(n, 2, replace=False)
+            g.add_edge(f"v{a}", f"v{b}", gsv.Offset(1.0))
+        if "v0" not in g or f"v{n - 1}" not in g:
+            continue
+        yen = list(simple_paths(g._adjacency(), "v0", f"v{n - 1}"))
+        fast = fewest_hop_paths(g._adjacency(), "v0", f"v{n - 1}", 10_000, 100_000)
+        assert fast is not None and fast[1]
+        assert {tuple(p) for p in fast[0]} == {tuple(p) for p in yen}
+        assert [len(p) for p in fast[0]] == sorted(len(p) for p in yen)

@@ -625,18 +625,31 @@ class GSV(ABC):
             if search is not None:
                 gen = search.paths(self, frm, to, t=t, screen=scr, priority=prio)
             elif screen is None and priority is None and not liked:
-                # avoid only: remove exactly the paths through what it names (Yen, fewest hops)
-                gen = simple_paths(self._adjacency(), frm, to, banned.edge_ids, banned.nodes)
+                # avoid only: exactly the paths through what it names are left out; fewest hops
+                # first, by the A* enumeration (Yen's algorithm if that runs out of budget)
+                adj = self._adjacency()
+                fast = fewest_hop_paths(adj, frm, to, max_paths, _enumeration_budget(max_paths),
+                                        banned.edge_ids, banned.nodes) \
+                    if isinstance(adj, dict) else None
+                if fast is not None:
+                    return fast[0], fast[1], stats
+                gen = simple_paths(adj, frm, to, banned.edge_ids, banned.nodes)
             else:
                 adj = self._adjacency()
+                both_ends = isinstance(adj, dict)
+                # prefer without a user priority: order by non-preferred hops, with an exact
+                # 0-1 lower bound (same order as before, far fewer expansions)
+                by_cost = bool(liked) and priority is None and both_ends
                 gen = best_first_paths(
                     adj, frm, to, t=t,
                     sample=lambda hop, tt: hop.edge.value_at(tt, inverted=not hop.forward),
-                    screen=scr, priority=prio, stats=stats, max_expansions=budget,
+                    screen=scr, priority=None if by_cost else prio, stats=stats,
+                    max_expansions=budget,
                     # hops lower-bounded by the undirected distance to ``to`` (an admissible,
                     # consistent A* heuristic: same order, far fewer expansions); needs the
                     # edges listed at both ends, which an implicit graph does not do
-                    heuristic=prio is None and isinstance(adj, dict),
+                    heuristic=(prio is None or by_cost) and both_ends,
+                    hop_cost=(lambda h: 0.0 if liked.touches(h) else 1.0) if by_cost else None,
                 )
             paths: list[tuple[Hop, ...]] = []
             exhaustive = False

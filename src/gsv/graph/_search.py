@@ -252,11 +252,53 @@ class SearchStats:
     exhausted: bool = False
 
 
-def distances_to(adj: Adjacency, dst: str, limit: int) -> tuple[dict[str, int], int]:
+def _weighted_distances_to(
+    adj: Adjacency,
+    dst: str,
+    limit: int,
+    skip: frozenset[str] | set[str],
+    hop_cost: Callable[[Hop], float],
+) -> tuple[dict[str, int], int]:
+    """As :func:`distances_to` with hops costing 0 or 1 (a 0-1 breadth-first search); the
+    costs must not depend on the direction a hop is walked."""
+    dist: dict[str, int] = {dst: 0}
+    done: set[str] = set()
+    queue: deque[tuple[int, str]] = deque([(0, dst)])
+    while queue:
+        d, node = queue.popleft()
+        if node in done:
+            continue
+        if len(done) >= limit:
+            return {n: dist[n] for n in done}, d  # final labels only; the rest are >= d
+        done.add(node)
+        for edge, nbr, fwd in adj.get(node, ()):
+            if nbr in skip or nbr in done:
+                continue
+            w = 0 if hop_cost(Hop(edge, not fwd)) == 0 else 1
+            if d + w < dist.get(nbr, 1 << 30):
+                dist[nbr] = d + w
+                if w == 0:
+                    queue.appendleft((d, nbr))
+                else:
+                    queue.append((d + 1, nbr))
+    return {n: dist[n] for n in done}, 1 << 30
+
+
+def distances_to(
+    adj: Adjacency,
+    dst: str,
+    limit: int,
+    skip: frozenset[str] | set[str] = frozenset(),
+    hop_cost: Callable[[Hop], float] | None = None,
+) -> tuple[dict[str, int], int]:
     """Hop distances to ``dst`` (edges walked either way) by breadth-first search, level by
-    level until ``limit`` nodes are labelled: ``(distance, floor)``, where every unlabelled node
-    is at least ``floor`` hops away. ``min(distance.get(n, floor))`` is then a consistent lower
-    bound on the hops from any node to ``dst``."""
+    level until ``limit`` nodes are labelled, never through the nodes in ``skip`` (the search's
+    start, which no extension of a partial path revisits, and banned nodes): ``(distance,
+    floor)``, where every unlabelled node is at least ``floor`` hops away.
+    ``distance.get(n, floor)`` is then a consistent lower bound on the hops still needed from
+    ``n`` by any simple path that does not pass through ``skip``."""
+    if hop_cost is not None:
+        return _weighted_distances_to(adj, dst, limit, skip, hop_cost)
     dist = {dst: 0}
     level = [dst]
     d = 0
@@ -267,7 +309,7 @@ def distances_to(adj: Adjacency, dst: str, limit: int) -> tuple[dict[str, int], 
         nxt: list[str] = []
         for node in level:
             for _, nbr, _ in adj.get(node, ()):
-                if nbr not in dist:
+                if nbr not in dist and nbr not in skip:
                     dist[nbr] = d
                     nxt.append(nbr)
         level = nxt
@@ -287,6 +329,9 @@ def best_first_paths(
     max_expansions: int = 100_000,
     first_visit_only: bool = False,
     heuristic: bool = False,
+    banned_nodes: frozenset[str] | set[str] = frozenset(),
+    banned_edges: frozenset[int] | set[int] = frozenset(),
+    hop_cost: Callable[[Hop], float] | None = None,
 ) -> Iterator[tuple[Hop, ...]]:
     """Simple paths from ``src`` to ``dst``, explored best first.
 
@@ -298,18 +343,31 @@ def best_first_paths(
     bound on the hops still needed order the search: paths still come fewest hops first, but
     only partial paths that can lead to the goal that soon are expanded; ties go deeper first.
 
+    ``hop_cost(hop)`` (0 or 1, with ``heuristic``): the cost paths are ordered by instead of
+    their hops (a preferred hop costs 0).
+
+    ``banned_nodes`` and ``banned_edges`` (ids) are never walked (exactly the paths through
+    them are left out).
+
     At most ``max_expansions`` partial paths are expanded; then the search stops and sets
     ``stats.budget_hit`` (it did not prove that no more paths exist).
     """
     st = stats if stats is not None else SearchStats()
     if heuristic and priority is None:
-        dist, floor = distances_to(adj, dst, max(1024, max_expansions))
-        if src not in dist and floor >= 1 << 30:
+        dist, floor = distances_to(adj, dst, max(1024, max_expansions),
+                                   {src, *banned_nodes}, hop_cost)
+        if floor >= 1 << 30 and not any(
+                nbr in dist or nbr == dst for _, nbr, _ in adj.get(src, ())):
             st.exhausted = True
             return  # not connected
 
         def key(p: PartialPath) -> tuple[float, float]:
             n = p.depth
+            if hop_cost is not None:
+                assert p.hop is not None
+                base = 0.0 if p.parent is None else p.parent.bonus
+                p.bonus = base + hop_cost(p.hop)  # the cost so far
+                return (p.bonus + dist.get(p.node, floor), -float(n))
             return (float(n + dist.get(p.node, floor)), -float(n))
     else:
         prio = priority or (lambda p: float(len(p)))
@@ -337,6 +395,9 @@ def best_first_paths(
         for edge, nbr, fwd in adj.get(node, ()):
             if nbr in p.nodes or (first_visit_only and nbr in closed):
                 continue
+            if (banned_nodes or banned_edges) and (
+                    nbr in banned_nodes or edge.id in banned_edges):
+                continue
             child = PartialPath(src, p, Hop(edge, fwd), t, sample)
             if screen is not None and not screen(child):
                 st.screened += 1
@@ -352,7 +413,13 @@ def _no_value(hop: Hop, t: Any) -> Any:
 
 
 def fewest_hop_paths(
-    adj: Adjacency, src: str, dst: str, max_paths: int, budget: int
+    adj: Adjacency,
+    src: str,
+    dst: str,
+    max_paths: int,
+    budget: int,
+    banned_edges: frozenset[int] | set[int] = frozenset(),
+    banned_nodes: frozenset[str] | set[str] = frozenset(),
 ) -> tuple[list[tuple[Hop, ...]], bool] | None:
     """The first ``max_paths`` simple paths, fewest hops first, by an A* enumeration whose
     lower bound is the exact hop distance to ``dst`` (one breadth-first search): only partial
@@ -363,7 +430,8 @@ def fewest_hop_paths(
     st = SearchStats()
     out: list[tuple[Hop, ...]] = []
     for p in best_first_paths(adj, src, dst, t=None, sample=_no_value, stats=st,
-                              max_expansions=budget, heuristic=True):
+                              max_expansions=budget, heuristic=True,
+                              banned_nodes=banned_nodes, banned_edges=banned_edges):
         out.append(p)
         if len(out) == max_paths:
             return out, False

@@ -1,0 +1,95 @@
+"""Work counters, not times: topology changes, queries and unknown-node errors cost what the path
+(or the name) costs, not what the graph costs."""
+
+from __future__ import annotations
+
+import pytest
+
+import gsv
+from gsv.graph._gsv import _SUGGEST_ALL
+
+
+class CountingDict(dict):
+    """An adjacency that counts the lookups made in it."""
+
+    lookups = 0
+
+    def get(self, key, default=None):
+        CountingDict.lookups += 1
+        return super().get(key, default)
+
+    def __contains__(self, key):
+        CountingDict.lookups += 1
+        return super().__contains__(key)
+
+    def __getitem__(self, key):
+        CountingDict.lookups += 1
+        return super().__getitem__(key)
+
+
+def _chain(n):
+    g = gsv.BasisGSV("chain", gsv.Offset)
+    for i in range(n - 1):
+        g.add_edge(f"n{i}", f"n{i + 1}", gsv.Offset(1.0, 0.01))
+    g._adj = CountingDict(g._adj)
+    return g
+
+
+def _work_after_changes(n):
+    """Counters for: a first query, then five rounds of (add a leaf edge, query, remove it,
+    query), in the middle of a chain of ``n`` nodes."""
+    g = _chain(n)
+    mid = 200
+    out = []
+    CountingDict.lookups = 0
+    assert float(g.relationship(f"n{mid}", f"n{mid + 6}").value) == pytest.approx(6.0)
+    out.append(("first query", CountingDict.lookups))
+    for k in range(5):
+        before = dict(g.stats)
+        CountingDict.lookups = 0
+        e = g.add_edge(f"n{mid + 3}", f"leaf{k}", gsv.Offset(1.0))
+        assert float(g.relationship(f"n{mid}", f"leaf{k}").value) == pytest.approx(4.0)
+        g.remove_edge(e)
+        assert float(g.relationship(f"n{mid}", f"n{mid + 6}").value) == pytest.approx(6.0)
+        out.append((f"round {k}", CountingDict.lookups,
+                    g.stats["component_visits"] - before["component_visits"]))
+    return out
+
+
+def test_topology_changes_and_queries_do_not_grow_with_the_graph():
+    small = _work_after_changes(400)
+    large = _work_after_changes(6000)
+    assert small == large  # identical work, 15 times more nodes
+    for row in small[1:]:
+        assert row[1] < 60 and row[2] <= 4  # a few lookups and relabels per change
+
+
+def test_adding_a_cycle_and_splitting_costs_the_smaller_side():
+    g = _chain(3000)
+    before = g.stats["component_visits"]
+    e = g.add_edge("n10", "n14", gsv.Offset(4.0))  # a cycle: no relabelling
+    assert g.stats["component_visits"] == before
+    assert len(g.derivations("n10", "n14", n=2)) == 2
+    g.remove_edge(e)  # still connected through the chain: found by a short detour search
+    assert g.stats["component_visits"] - before < 20
+    cut = next(x for x in g.edges if (x.frm, x.to) == ("n2990", "n2991"))
+    before = g.stats["component_visits"]
+    g.remove_edge(cut)  # splits off 9 nodes: only they are visited and relabelled
+    assert g.stats["component_visits"] - before < 40
+    with pytest.raises(gsv.NoPathError, match="one of 2991 nodes.*one of 9 nodes"):
+        g.relationship("n0", "n2999")
+
+
+@pytest.mark.parametrize("n", [_SUGGEST_ALL + 500, 6 * _SUGGEST_ALL])
+def test_unknown_node_error_does_bounded_work(n):
+    g = gsv.BasisGSV("big", gsv.Offset)
+    for i in range(n):
+        g.add_node(f"node{i}")
+    g._adj = CountingDict(g._adj)
+    CountingDict.lookups = 0
+    with pytest.raises(gsv.UnknownNodeError) as info:
+        g.relationship("node1", "nod1234")
+    assert "node1234" in info.value.suggestions  # one edit away
+    assert CountingDict.lookups < 3000  # independent of n (a fixed set of candidate names)
+    with pytest.raises(gsv.UnknownNodeError, match=f"\\(\\+{n - 20} more\\)"):
+        g.relationship("node1", "zzzz")
