@@ -14,13 +14,23 @@ from ._analysis import (
 )
 from ._derivation import Derivation, most_certain
 from ._edge import Edge, Hop
-from ._gsv import DEFAULT_MAX_PATHS, GSV, BasisGSV, CompositeGSV, Derivations
+from ._gsv import (
+    CACHE_SIZE,
+    DEFAULT_MAX_PATHS,
+    DEFAULT_SEARCH_BUDGET,
+    GSV,
+    BasisGSV,
+    CompositeGSV,
+    Derivations,
+)
 from ._implicit import EdgeProvider, ImplicitGSV
 from ._points import Point, Tensor, Vector
 from ._search import shortest_path, simple_paths
 
 __all__ = [
+    "CACHE_SIZE",
     "DEFAULT_MAX_PATHS",
+    "DEFAULT_SEARCH_BUDGET",
     "GSV",
     "BasisGSV",
     "Budget",

@@ -9,10 +9,16 @@ derivations exactly as section 5 of Bennett & Rasmussen (2002): an optional pass
 together. What user code returns (``accept``, ``utility``, ``search``, ``screen``, ``priority``)
 is checked: anything unusable raises :class:`gsv.CallbackError`.
 
-Candidate paths come from :func:`gsv.graph._search.simple_paths` (Yen's algorithm, fewest hops
-first), at most ``max_paths`` of them; the returned list says how many were tried and whether
-the enumeration was exhaustive. Path lists are cached per node pair, keyed by the topology
-version, so they never go stale; values are evaluated at every query.
+Candidate paths are simple paths, fewest hops first, at most ``max_paths`` of them: in a tree
+component the only one (by a bidirectional search), otherwise by an A* enumeration with exact
+hop distances (:func:`gsv.graph._search.fewest_hop_paths`), falling back to Yen's algorithm
+(:func:`gsv.graph._search.simple_paths`) on graphs full of dead ends. The returned list says how
+many were tried and whether the enumeration was exhaustive. Path lists and constant results
+are cached per node pair in bounded LRU caches (:data:`CACHE_SIZE` entries each), keyed by the
+topology version, so they never go stale; values are evaluated at every query.
+
+Thread safety: see docs/concurrency.md (queries from any thread, topology changes from any
+thread, one writer per state variable).
 
 Every mutation validates first and changes nothing when it raises.
 """
@@ -941,6 +947,25 @@ class GSV(ABC):
             )
         if frm == to:
             return self.relation_type.identity(tt.shape)
+        for attempt in range(_RETRIES):
+            version = self._version_key()
+            try:
+                return self._per_time_once(frm, to, tt, accept, utility, max_paths, source)
+            except UnknownEdgeError:  # a concurrent removal took a candidate's edge
+                if attempt == _RETRIES - 1 or self._version_key() == version:
+                    raise
+        raise AssertionError("unreachable")  # pragma: no cover
+
+    def _per_time_once(
+        self,
+        frm: str,
+        to: str,
+        tt: np.ndarray[Any, np.dtype[np.float64]],
+        accept: Accept | None,
+        utility: Utility | None,
+        max_paths: int,
+        source: Callable[[], tuple[list[tuple[Hop, ...]], bool, SearchStats]] | None,
+    ) -> Relationship:
         if source is None:
             paths, _ = self._paths(frm, to, max_paths)
         else:
@@ -1929,7 +1954,9 @@ def _per_time_result(
 
 
 __all__ = [
+    "CACHE_SIZE",
     "DEFAULT_MAX_PATHS",
+    "DEFAULT_SEARCH_BUDGET",
     "GSV",
     "BasisGSV",
     "CompositeGSV",

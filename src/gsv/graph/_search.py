@@ -10,6 +10,11 @@ ties in a deterministic order (edge insertion order), using Yen's k-shortest-pat
 breadth-first search for each spur. Finding the k-th path costs at most ``L`` breadth-first searches
 (``L`` its length), each O(V + E), so enumerating the first K paths is O(K·L·(V + E)) however
 many cycles the graph has; it never lists all simple paths first.
+
+:func:`fewest_hop_paths` gives the same paths in the same (nondecreasing) length order by an A*
+enumeration whose lower bound is the exact hop distance to ``dst``: on a grid with thousands of
+equally short paths it costs a few expansions per path instead of a search per spur node.
+:func:`best_first_paths` serves search hints, with a budget of expansions it reports reaching.
 """
 
 from __future__ import annotations
