@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 import gsv
@@ -93,3 +94,47 @@ def test_unknown_node_error_does_bounded_work(n):
     assert CountingDict.lookups < 3000  # independent of n (a fixed set of candidate names)
     with pytest.raises(gsv.UnknownNodeError, match=f"\\(\\+{n - 20} more\\)"):
         g.relationship("node1", "zzzz")
+
+
+def _check_tables(g):
+    """The incrementally kept components and forest agree with a recomputation from scratch."""
+    comps = g.components()
+    assert sorted(map(sorted, comps)) == sorted(sorted(c.nodes) for c in g._comps.values())
+    for c in g._comps.values():
+        edges = {e.id for n in c.nodes for e, _, _ in g._adj[n]}
+        assert c.edges == len(edges)
+    rng = np.random.default_rng(len(g.nodes))
+    nodes = g.nodes
+    for _ in range(20):
+        a, b = (nodes[int(i)] for i in rng.integers(0, len(nodes), 2))
+        ca = g._comps[g._comp_of[a]]
+        if a == b or g._comp_of[a] != g._comp_of[b] or ca.edges != len(ca.nodes) - 1:
+            continue
+        walked = g._tree_path(a, b)
+        if walked is None:  # a stale forest is repaired, then used
+            walked = g._tree_path(a, b)
+        assert walked is not None and walked[0] is not None
+        hops = walked[0]
+        assert hops[0].start == a and hops[-1].end == b
+        assert all(h.end == k.start for h, k in zip(hops, hops[1:], strict=False))
+        assert len({h.end for h in hops}) == len(hops)  # simple: the only path of a tree
+
+
+def test_incremental_components_agree_with_a_recomputation():
+    rng = np.random.default_rng(3)
+    g = gsv.BasisGSV("churn", gsv.Offset)
+    live = []
+    for step in range(400):
+        r = rng.random()
+        if r < 0.55 or len(live) < 3:
+            a, b = (f"v{int(i)}" for i in rng.choice(40, 2, replace=False))
+            live.append(g.add_edge(a, b, gsv.Offset(1.0)))
+        elif r < 0.93:
+            g.remove_edge(live.pop(int(rng.integers(len(live)))))
+        else:
+            node = g.nodes[int(rng.integers(len(g.nodes)))]
+            g.remove_node(node)
+            live = [e for e in live if e.gsv is not None]
+        if step % 10 == 0:
+            _check_tables(g)
+    _check_tables(g)

@@ -72,7 +72,6 @@ from ._search import (
     best_first_paths,
     component,
     fewest_hop_paths,
-    shortest_path,
     simple_paths,
 )
 
@@ -1284,6 +1283,10 @@ class BasisGSV(GSV):
         self._comp_of: dict[str, int] = {}
         self._comps: dict[int, _Component] = {}
         self._comp_ids = itertools.count()
+        #: a spanning forest kept with the components: node -> (neighbour towards the root, edge,
+        #: whether the hop neighbour -> node is forward), and depths (consistent differences)
+        self._parent: dict[str, tuple[str, Edge, bool] | None] = {}
+        self._depth: dict[str, int] = {}
         #: work counters (nodes visited by topology maintenance and tree searches), for tests
         self.stats = {"component_visits": 0, "tree_searches": 0}
 
@@ -1317,6 +1320,8 @@ class BasisGSV(GSV):
         cid = next(self._comp_ids)
         self._comps[cid] = _Component({node}, 0)
         self._comp_of[node] = cid
+        self._parent[node] = None
+        self._depth[node] = 0
         self._adj[node] = ()
 
     def add_edge(
@@ -1349,21 +1354,23 @@ class BasisGSV(GSV):
                 adj = self._adj
                 adj[frm] = (*adj[frm], (edge, to, True))
                 adj[to] = (*adj[to], (edge, frm, False))
-                self._join(frm, to)
+                self._join(frm, to, edge)
             finally:
                 self._version += 1
                 self._busy -= 1
         return edge
 
-    def _join(self, a: str, b: str) -> None:
+    def _join(self, a: str, b: str, edge: Edge) -> None:
         """Component bookkeeping for a new edge a–b: one more edge inside a component, or two
-        components merged (the smaller relabelled)."""
+        components merged (the smaller relabelled and re-rooted under the new edge)."""
         ca, cb = self._comp_of[a], self._comp_of[b]
         if ca == cb:
             self._comps[ca].edges += 1
             return
-        big, small = (ca, cb) if len(self._comps[ca].nodes) >= len(self._comps[cb].nodes) else (
-            cb, ca)
+        if len(self._comps[ca].nodes) >= len(self._comps[cb].nodes):
+            big, small, g_end, s_end = ca, cb, a, b
+        else:
+            big, small, g_end, s_end = cb, ca, b, a
         moved = self._comps.pop(small)
         keep = self._comps[big]
         for node in moved.nodes:
@@ -1371,26 +1378,58 @@ class BasisGSV(GSV):
         self.stats["component_visits"] += len(moved.nodes)
         keep.nodes |= moved.nodes
         keep.edges += moved.edges + 1
+        keep.dirty = keep.dirty or moved.dirty
+        if not keep.dirty:
+            # hang the smaller part from the new edge: a breadth-first spanning tree of it
+            self._parent[s_end] = (g_end, edge, edge.frm == g_end)
+            self._depth[s_end] = self._depth[g_end] + 1
+            self._span(s_end, edge)
 
-    def _split(self, a: str, b: str) -> None:
+    def _span(self, start: str, skip: Edge | None) -> None:
+        """Parent pointers and depths for the nodes reachable from ``start`` (already placed),
+        breadth first, not through ``skip``."""
+        seen = {start}
+        queue = deque([start])
+        parent, depth = self._parent, self._depth
+        while queue:
+            u = queue.popleft()
+            for e, v, fwd in self._adj[u]:
+                if e is skip or v in seen:
+                    continue
+                seen.add(v)
+                parent[v] = (u, e, fwd)
+                depth[v] = depth[u] + 1
+                queue.append(v)
+
+    def _split(self, a: str, b: str, edge: Edge) -> None:
         """Component bookkeeping after removing an edge a–b: still connected (one edge fewer), or
         split, the side found first to be closed off moving to a new component. Two
         breadth-first searches take turns, so the work is bounded by the smaller side (or by
         the detour that keeps a and b connected)."""
         cid = self._comp_of[a]
         comp = self._comps[cid]
+        pa, pb = self._parent.get(a), self._parent.get(b)
+        child = a if pa is not None and pa[1] is edge else (
+            b if pb is not None and pb[1] is edge else None)
+        if child is None and not comp.dirty:
+            comp.edges -= 1  # an edge off the spanning tree: never a bridge
+            return
         side, visits = _closed_side(self._adj, a, b)
         self.stats["component_visits"] += visits
         if side is None:
             comp.edges -= 1
+            comp.dirty = True  # a tree edge with a detour: the forest needs a repair
             return
         inner = sum(len(self._adj[n]) for n in side) // 2
         new = next(self._comp_ids)
-        self._comps[new] = _Component(side, inner)
+        self._comps[new] = _Component(side, inner, comp.dirty)
         for node in side:
             self._comp_of[node] = new
         comp.nodes -= side
         comp.edges -= inner + 1
+        # the child's subtree is its own tree now, rooted at the child (depths stay consistent)
+        if child is not None:
+            self._parent[child] = None
 
     def _check_source(self, frm: str, to: str, source: Any) -> None:
         rt = self.relation_type
@@ -1445,7 +1484,7 @@ class BasisGSV(GSV):
         if any(edge.id in k for k in self._deps):
             self._deps = {k: v for k, v in self._deps.items() if edge.id not in k}
         del self._edges[edge.id]
-        self._split(edge.frm, edge.to)
+        self._split(edge.frm, edge.to, edge)
         edge._owner = None
 
     def remove_node(self, node: str) -> None:
@@ -1460,6 +1499,8 @@ class BasisGSV(GSV):
                     if self._edges.get(edge.id) is edge:
                         self._drop_edge(edge)
                 del self._adj[node]
+                self._parent.pop(node, None)
+                self._depth.pop(node, None)
                 cid = self._comp_of.pop(node)
                 comp = self._comps[cid]
                 comp.nodes.discard(node)
@@ -1531,14 +1572,63 @@ class BasisGSV(GSV):
         if ca != cb:
             out: tuple[tuple[Hop, ...] | None] | None = (None,)
         elif comp.edges == len(comp.nodes) - 1:
+            if comp.dirty:
+                self._repair(ca)
+                return None
             self.stats["tree_searches"] += 1
-            hops = shortest_path(self._adj, frm, to)
-            out = None if hops is None else (tuple(hops),)
+            out = self._walk(frm, to, len(comp.nodes))
         else:
             out = None
         if self._busy or self._version != version:
             return None  # the tables moved while we read them: search instead
         return out
+
+    def _walk(self, frm: str, to: str, bound: int) -> tuple[tuple[Hop, ...]] | None:
+        """Up the spanning forest from both nodes to their common ancestor (O(depth)); None if
+        the pointers do not lead there within ``bound`` steps (a writer moved them)."""
+        par, dep = self._parent, self._depth
+        up: list[Hop] = []
+        down: list[Hop] = []
+        a, b = frm, to
+        try:
+            for _ in range(2 * bound + 2):
+                if a == b:
+                    return (tuple(up + down[::-1]),)
+                da, db = dep[a], dep[b]
+                if da >= db:
+                    pa = par[a]
+                    if pa is None:
+                        return None
+                    up.append(Hop(pa[1], not pa[2]))
+                    a = pa[0]
+                if db > da or (da == db and a != b):
+                    pb = par[b]
+                    if pb is None:
+                        return None
+                    down.append(Hop(pb[1], pb[2]))
+                    b = pb[0]
+        except KeyError:
+            return None
+        return None
+
+    def _repair(self, cid: int) -> None:
+        """Rebuild the spanning forest of a component whose tree edge was removed while a detour
+        kept it connected (O(component), once, when it is next queried as a tree)."""
+        with self._lock:
+            comp = self._comps.get(cid)
+            if comp is None or not comp.dirty:
+                return
+            self._busy += 1
+            try:
+                root = next(iter(comp.nodes))
+                self._parent[root] = None
+                self._depth[root] = 0
+                self._span(root, None)
+                self.stats["component_visits"] += len(comp.nodes)
+                comp.dirty = False
+            finally:
+                self._version += 1
+                self._busy -= 1
 
     def _component_size(self, node: str) -> int | None:
         cid = self._comp_of.get(node)
@@ -1654,6 +1744,8 @@ class _Component:
 
     nodes: set[str]
     edges: int
+    #: its part of the spanning forest is stale (rebuilt when next needed)
+    dirty: bool = False
 
 
 def _closed_side(adj: Adjacency, a: str, b: str) -> tuple[set[str] | None, int]:
