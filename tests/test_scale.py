@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -116,7 +118,7 @@ def _check_tables(g):
         assert walked is not None and walked[0] is not None
         hops = walked[0]
         assert hops[0].start == a and hops[-1].end == b
-        assert all(h.end == k.start for h, k in zip(hops, hops[1:], strict=False))
+        assert all(h.end == k.start for h, k in itertools.pairwise(hops))
         assert len({h.end for h in hops}) == len(hops)  # simple: the only path of a tree
 
 
