@@ -140,3 +140,16 @@ def test_incremental_components_agree_with_a_recomputation():
         if step % 10 == 0:
             _check_tables(g)
     _check_tables(g)
+
+
+def test_one_loop_in_a_large_tree_costs_the_loop_not_the_tree():
+    """A component of cycle rank r has at most 2**r simple paths between two nodes: once they
+    are found the enumeration is exhaustive, without searching the rest of the tree."""
+    small, large = _chain(3000), _chain(6000)
+    for g in (small, large):
+        g.add_edge("n100", "n110", gsv.Offset(10.0, 5.0))
+        CountingDict.lookups = 0
+        ds = g.derivations("n102", "n108", n=2)
+        assert ds.exhaustive and ds.tried == 2
+        g.work = CountingDict.lookups
+    assert small.work == large.work

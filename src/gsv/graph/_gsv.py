@@ -1037,7 +1037,9 @@ class GSV(ABC):
             self._path_cache[key] = (version, found, True)
             return found, True
         adj = self._adjacency()
-        fast = fewest_hop_paths(adj, frm, to, max_paths, _enumeration_budget(max_paths)) \
+        rank = self._cycle_rank(frm)
+        fast = fewest_hop_paths(adj, frm, to, max_paths, _enumeration_budget(max_paths),
+                                at_most=None if rank is None or rank > 30 else 2**rank) \
             if isinstance(adj, dict) else None
         if fast is not None:
             paths, exhaustive = fast
@@ -1126,6 +1128,10 @@ class GSV(ABC):
 
     def _component_size(self, node: str) -> int | None:
         """The size of ``node``'s component when known without a search (else None)."""
+        return None
+
+    def _cycle_rank(self, node: str) -> int | None:
+        """Independent cycles of ``node``'s component (edges - nodes + 1), when known."""
         return None
 
     def _raise_no_path(self, frm: str, to: str) -> None:
@@ -1629,6 +1635,17 @@ class BasisGSV(GSV):
             finally:
                 self._version += 1
                 self._busy -= 1
+
+    def _cycle_rank(self, node: str) -> int | None:
+        version = self._version
+        if self._busy:
+            return None
+        cid = self._comp_of.get(node)
+        comp = None if cid is None else self._comps.get(cid)
+        rank = None if comp is None else comp.edges - len(comp.nodes) + 1
+        if self._busy or self._version != version:
+            return None
+        return rank
 
     def _component_size(self, node: str) -> int | None:
         cid = self._comp_of.get(node)

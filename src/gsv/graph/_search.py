@@ -257,6 +257,11 @@ class SearchStats:
     exhausted: bool = False
 
 
+#: Nodes a best-first search labels with exact distances to its goal (bounded work per query;
+#: the rest get the radius reached, still a consistent lower bound).
+_DISTANCE_LABELS = 2048
+
+
 def _weighted_distances_to(
     adj: Adjacency,
     dst: str,
@@ -359,8 +364,8 @@ def best_first_paths(
     """
     st = stats if stats is not None else SearchStats()
     if heuristic and priority is None:
-        dist, floor = distances_to(adj, dst, max(1024, max_expansions),
-                                   {src, *banned_nodes}, hop_cost)
+        # a bounded lower-bound search: labels beyond it fall back to an admissible floor
+        dist, floor = distances_to(adj, dst, _DISTANCE_LABELS, {src, *banned_nodes}, hop_cost)
         if floor >= 1 << 30 and not any(
                 nbr in dist or nbr == dst for _, nbr, _ in adj.get(src, ())):
             st.exhausted = True
@@ -425,19 +430,26 @@ def fewest_hop_paths(
     budget: int,
     banned_edges: frozenset[int] | set[int] = frozenset(),
     banned_nodes: frozenset[str] | set[str] = frozenset(),
+    at_most: int | None = None,
 ) -> tuple[list[tuple[Hop, ...]], bool] | None:
     """The first ``max_paths`` simple paths, fewest hops first, by an A* enumeration whose
     lower bound is the exact hop distance to ``dst`` (one breadth-first search): only partial
     paths on the way to a path of the current length are expanded, so a grid with thousands of
     equally short paths costs a few expansions per path (Yen's algorithm would run a full
     search per spur node). ``(paths, exhaustive)``, or None when ``budget`` expansions were not
-    enough (dead ends the lower bound cannot see): then use :func:`simple_paths`."""
+    enough (dead ends the lower bound cannot see): then use :func:`simple_paths`.
+
+    ``at_most``: how many simple paths can exist at all (``2**r`` in a component of cycle rank
+    ``r``: two paths differ by an element of the cycle space); once that many are found the
+    enumeration is known to be exhaustive without searching the rest of the graph."""
     st = SearchStats()
     out: list[tuple[Hop, ...]] = []
     for p in best_first_paths(adj, src, dst, t=None, sample=_no_value, stats=st,
                               max_expansions=budget, heuristic=True,
                               banned_nodes=banned_nodes, banned_edges=banned_edges):
         out.append(p)
+        if at_most is not None and len(out) >= at_most:
+            return out, True
         if len(out) == max_paths:
             return out, False
     if st.budget_hit:
