@@ -804,9 +804,17 @@ class GSV(ABC):
                 return self._arbitrate_once(frm, to, n, accept, utility, max_paths, build,
                                             source)
             except UnknownEdgeError:
+                self._settle()
                 if attempt == _RETRIES - 1 or self._version_key() == version:
                     raise
         raise AssertionError("unreachable")  # pragma: no cover
+
+    def _settle(self) -> None:
+        """Wait until no writer of this GSV's basis graphs is half-way through a change (they
+        hold their lock while they write), so the version read next is the new one."""
+        for b in self._basis_gsvs():
+            with b._lock:
+                pass
 
     def _arbitrate_once(
         self,
@@ -951,6 +959,7 @@ class GSV(ABC):
             try:
                 return self._per_time_once(frm, to, tt, accept, utility, max_paths, source)
             except UnknownEdgeError:  # a concurrent removal took a candidate's edge
+                self._settle()
                 if attempt == _RETRIES - 1 or self._version_key() == version:
                     raise
         raise AssertionError("unreachable")  # pragma: no cover
@@ -1038,9 +1047,14 @@ class GSV(ABC):
             return found, True
         adj = self._adjacency()
         rank = self._cycle_rank(frm)
+        at_most = None if rank is None or rank > 30 else 2**rank
         fast = fewest_hop_paths(adj, frm, to, max_paths, _enumeration_budget(max_paths),
-                                at_most=None if rank is None or rank > 30 else 2**rank) \
-            if isinstance(adj, dict) else None
+                                at_most=at_most) if isinstance(adj, dict) else None
+        if at_most is not None and fast is not None and (
+                self._cycle_rank(frm) != rank or self._version_key() != version):
+            # the topology moved during the enumeration: the bound may not hold for what it
+            # saw, so enumerate again without it
+            fast = fewest_hop_paths(adj, frm, to, max_paths, _enumeration_budget(max_paths))
         if fast is not None:
             paths, exhaustive = fast
         else:
