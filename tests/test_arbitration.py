@@ -295,3 +295,11 @@ def test_links_prefer_the_highest_rate_by_default():
     g = _network(gsv.Link)
     assert g.derivation("ground", "rover").path == ("ground", "relay", "rover")
     assert float(g.relationship("ground", "rover").rate) == pytest.approx(1e6)
+
+
+def test_numpy_integers_are_valid_counts(triangle):
+    g, _ = triangle
+    ds = g.derivations("A", "C", n=np.int64(2), max_paths=np.int64(8))
+    assert len(ds) == 2 and ds.tried == 3
+    assert float(g.relationship("A", "C", max_paths=np.int32(1)).value) == pytest.approx(3.0)
+    assert len(g.derivations("A", "C", avoid=["D"], search_budget=np.int64(50), n=3)) == 2
