@@ -99,3 +99,207 @@ def test_arbitration_at_a_time_skips_paths_without_data():
     far = g.derivations("A", "B", t=10.0, n=2)
     assert len(far) == 1 and far.unavailable == 1
     assert float(far[0].value.variance) == 1.0
+
+
+# ---------------------------------------------------------------- what user code returns
+BATCHES = [(), (1,), (3, 2)]
+
+
+def _times(shape):
+    return 2.0 + np.arange(int(np.prod(shape)), dtype=float).reshape(shape) * 0.5 if shape else 2.5
+
+
+@pytest.mark.parametrize("shape", BATCHES)
+@pytest.mark.parametrize("bad", [float("nan"), None, "yes", 0.5, 2, np.array([True, False])],
+                         ids=["nan", "none", "str", "half", "two", "array"])
+def test_accept_must_return_a_bool(triangle, shape, bad):
+    g, _ = triangle
+    with pytest.raises(gsv.CallbackError, match="accept must return True or False"):
+        g.relationship("A", "C", t=_times(shape), accept=lambda d: bad)
+
+
+@pytest.mark.parametrize("good", [True, np.True_, 1, np.array(True), np.array([True])])
+def test_accept_bool_likes_are_accepted(triangle, good):
+    g, _ = triangle
+    assert float(g.relationship("A", "C", accept=lambda d: good).value) == pytest.approx(2.9)
+
+
+@pytest.mark.parametrize("shape", BATCHES)
+@pytest.mark.parametrize("bad,match", [(None, "must return a number"),
+                                       (float("nan"), "NaN"),
+                                       ("high", "must return a number"),
+                                       (np.array([1.0, 2.0]), "one number")],
+                         ids=["none", "nan", "str", "array"])
+def test_utility_must_return_a_number(triangle, shape, bad, match):
+    g, _ = triangle
+    with pytest.raises(gsv.CallbackError, match=match):
+        g.relationship("A", "C", t=_times(shape), utility=lambda d: bad)
+
+
+def _mixed():
+    """V_A_B: a constant, uncertain edge (var 0.5) and a precise sensor with data on [2, 6]
+    only (var 0.01); V_B_C constant."""
+    g = gsv.BasisGSV("v", gsv.Offset)
+    g.add_edge("A", "B", gsv.Offset(1.0, 0.5))
+    sv = gsv.StateVariable("sensor", gsv.Offset)
+    sv.update_many(np.array([2.0, 6.0]), gsv.Offset(np.array([1.2, 1.6]), 0.01))
+    g.add_edge("A", "B", sv)
+    g.add_edge("B", "C", gsv.Offset(0.25))
+    return g
+
+
+def _oracle(t):
+    """V_A_C per time: the sensor (linear 1.2 -> 1.6) where it has data, else the constant."""
+    t = np.asarray(t, dtype=float)
+    inside = (t >= 2.0) & (t <= 6.0)
+    sensor = 1.2 + 0.1 * (t - 2.0)
+    return np.where(inside, sensor, 1.0) + 0.25, np.where(inside, 0.01, 0.5)
+
+
+@pytest.mark.parametrize("shape", [(1,), (4,), (3, 2), (0,)])
+def test_per_time_mixes_constant_and_sampled_candidates(shape):
+    g = _mixed()
+    t = np.linspace(0.0, 8.0, int(np.prod(shape))).reshape(shape)
+    v = g.relationship("A", "C", t=t, per_time=True)
+    value, var = _oracle(t)
+    assert v.shape == shape
+    np.testing.assert_allclose(v.value, value, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(v.variance, var, rtol=0, atol=1e-12)
+    # a per-time utility that prefers the constant edge everywhere
+    def constant_first(d):
+        return np.zeros(d.value.shape) if d.edges[0].is_constant else np.full(d.value.shape, -1.0)
+
+    u = g.relationship("A", "C", t=t, per_time=True, utility=constant_first)
+    np.testing.assert_allclose(u.value, np.full(shape, 1.25), atol=1e-12)
+
+
+def test_per_time_callbacks_are_checked():
+    g = _mixed()
+    t = np.array([1.0, 3.0, 5.0])
+    with pytest.raises(gsv.CallbackError, match="shape"):
+        g.relationship("A", "C", t=t, per_time=True, accept=lambda d: np.ones(7, dtype=bool))
+    with pytest.raises(gsv.CallbackError, match="True or False"):
+        g.relationship("A", "C", t=t, per_time=True, accept=lambda d: np.nan)
+    with pytest.raises(gsv.CallbackError, match="NaN"):
+        g.relationship("A", "C", t=t, per_time=True,
+                       utility=lambda d: np.full(d.value.shape, np.nan))
+    with pytest.raises(gsv.CallbackError):
+        g.relationship("A", "C", t=t, per_time=True, utility=lambda d: None)
+
+
+def test_zero_times_give_an_empty_batch():
+    """An empty array of times is a batch of zero times: each derivation's value has batch
+    shape (0,), the default utility ties (fewest hops wins), per_time merges nothing."""
+    g = _mixed()
+    empty = np.array([])
+    ds = g.derivations("A", "C", t=empty, n=2)
+    sampled = [d for d in ds if not d.edges[0].is_constant]
+    assert len(ds) == 2 and sampled[0].value.shape == (0,)
+    # (a path of constant edges answers with batch shape () until evaluate_hops gives it the
+    # times' axis; arbitration copes with both)
+    assert all(np.size(d.value.params) <= 1 for d in ds)
+    assert sampled[0].utility == 0.0  # no times: nothing to average, no NaN
+    assert g.relationship("A", "C", t=empty).shape == (0,)
+    assert g.relationship("A", "C", t=empty, per_time=True).shape == (0,)
+
+
+class _Search:
+    def __init__(self, make):
+        self.make = make
+
+    def paths(self, g, frm, to, t=None, screen=None, priority=None):
+        yield self.make(g)
+
+
+def test_search_paths_are_checked(triangle):
+    g, _ = triangle
+    other = gsv.BasisGSV("other", gsv.Offset)
+    foreign = other.add_edge("A", "C", gsv.Offset(9.0))
+    by_name = {(e.frm, e.to): e for e in g.edges}
+    ab, bc = by_name[("A", "B")], by_name[("B", "C")]
+    cases = [
+        (lambda g: (gsv.Hop(ab, True),), "ends at 'B'"),
+        (lambda g: (gsv.Hop(bc, True), gsv.Hop(ab, True)), "not consecutive"),
+        (lambda g: (gsv.Hop(foreign, True),), "hop 0"),
+        (lambda g: ("A", "C"), "hop 0"),
+        (lambda g: (), "empty path"),
+        (lambda g: 42, "tuples of hops"),
+    ]
+    for make, match in cases:
+        with pytest.raises(gsv.CallbackError, match=match):
+            g.relationship("A", "C", search=_Search(make))
+    ok = g.relationship("A", "C", search=_Search(lambda g: ((ab, True), (bc, True))))
+    assert float(ok.value) == pytest.approx(3.1)
+    with pytest.raises(gsv.ArgumentTypeError, match="paths"):
+        g.relationship("A", "C", search=object())
+
+
+# ---------------------------------------------------------------- per-type default utilities
+class RateLink(gsv.Link):
+    """A Link whose default arbitration prefers the highest rate (what gsv.Link declares)."""
+
+    default_utility_doc = "highest rate"
+
+    @classmethod
+    def default_utility(cls, value):
+        return np.where(value.known, value.params[..., 0], -np.inf)
+
+
+def _network(kind):
+    g = gsv.BasisGSV("net", kind)
+    g.add_edge("ground", "relay", kind(1e6, symmetric=True))
+    g.add_edge("relay", "rover", kind(2e6, symmetric=True))
+    g.add_edge("ground", "rover", kind(8e3, symmetric=True), name="direct")
+    return g
+
+
+def test_arbitration_uses_the_types_default_utility():
+    g = _network(RateLink)
+    best = g.derivation("ground", "rover")
+    assert best.path == ("ground", "relay", "rover")
+    assert best.utility == pytest.approx(1e6)
+    assert float(g.relationship("ground", "rover").rate) == pytest.approx(1e6)
+    ds = g.derivations("ground", "rover", n=2)
+    assert [d.utility for d in ds] == pytest.approx([1e6, 8e3])
+    assert "utility: highest rate (default)" in ds.explain()
+    # a user utility still overrides the default
+    assert g.derivation("ground", "rover", utility=lambda d: -len(d)).path == ("ground", "rover")
+
+
+def test_default_utility_is_averaged_over_times_and_applied_per_time():
+    g = gsv.BasisGSV("net", RateLink)
+    g.add_edge("a", "b", RateLink(5e5, symmetric=True))  # always there
+    sv = gsv.StateVariable("pass", RateLink, interpolation="hold")
+    sv.update_many(np.array([0.0, 10.0, 20.0]),
+                   RateLink(np.array([2e6, 1e5, 2e6]), symmetric=True))
+    g.add_edge("a", "b", sv)
+    t = np.array([1.0, 12.0, 15.0])  # the pass gives 2e6, 1e5, 1e5: mean 7e5 > 5e5
+    d = g.derivation("a", "b", t=t)
+    assert d.edges[0] is not g.edges[0]
+    assert d.utility == pytest.approx(np.mean([2e6, 1e5, 1e5]))
+    per = g.relationship("a", "b", t=t, per_time=True)  # the best link at each time
+    np.testing.assert_allclose(per.rate, [2e6, 5e5, 5e5])
+
+
+def test_most_certain_keeps_its_meaning():
+    g = _network(gsv.Link)
+    d = g.derivation("ground", "rover", utility=gsv.most_certain)
+    # exact links: most certain ties at 0, fewest hops wins (the 8 kbps direct link)
+    assert d.path == ("ground", "rover") and d.utility == 0.0
+
+
+@pytest.mark.skipif(gsv.Link.default_utility.__func__  # type: ignore[attr-defined]
+                    is gsv.Relationship.default_utility.__func__,  # type: ignore[attr-defined]
+                    reason="gsv.Link's own default utility (highest rate) is not on this branch")
+def test_links_prefer_the_highest_rate_by_default():
+    g = _network(gsv.Link)
+    assert g.derivation("ground", "rover").path == ("ground", "relay", "rover")
+    assert float(g.relationship("ground", "rover").rate) == pytest.approx(1e6)
+
+
+def test_numpy_integers_are_valid_counts(triangle):
+    g, _ = triangle
+    ds = g.derivations("A", "C", n=np.int64(2), max_paths=np.int64(8))
+    assert len(ds) == 2 and ds.tried == 3
+    assert float(g.relationship("A", "C", max_paths=np.int32(1)).value) == pytest.approx(3.0)
+    assert len(g.derivations("A", "C", avoid=["D"], search_budget=np.int64(50), n=3)) == 2

@@ -10,6 +10,11 @@ ties in a deterministic order (edge insertion order), using Yen's k-shortest-pat
 breadth-first search for each spur. Finding the k-th path costs at most ``L`` breadth-first searches
 (``L`` its length), each O(V + E), so enumerating the first K paths is O(K·L·(V + E)) however
 many cycles the graph has; it never lists all simple paths first.
+
+:func:`fewest_hop_paths` gives the same paths in the same (nondecreasing) length order by an A*
+enumeration whose lower bound is the exact hop distance to ``dst``: on a grid with thousands of
+equally short paths it costs a few expansions per path instead of a search per spur node.
+:func:`best_first_paths` serves search hints, with a budget of expansions it reports reaching.
 """
 
 from __future__ import annotations
@@ -97,26 +102,46 @@ def _key(hops: Sequence[Hop]) -> tuple[tuple[int, bool], ...]:
     return tuple((h.edge.id, h.forward) for h in hops)
 
 
-def simple_paths(adj: Adjacency, src: str, dst: str) -> Iterator[tuple[Hop, ...]]:
-    """Yield the simple paths from ``src`` to ``dst``, fewest hops first (Yen's algorithm)."""
-    first = shortest_path(adj, src, dst)
+def simple_paths(
+    adj: Adjacency,
+    src: str,
+    dst: str,
+    banned_edges: frozenset[int] | set[int] = frozenset(),
+    banned_nodes: frozenset[str] | set[str] = frozenset(),
+) -> Iterator[tuple[Hop, ...]]:
+    """Yield the simple paths from ``src`` to ``dst``, fewest hops first (Yen's algorithm),
+    leaving out exactly the paths through ``banned_edges`` (ids) or ``banned_nodes``.
+
+    Spur searches start at the node where a path deviated from the path it was derived from
+    (Lawler's refinement: earlier spurs were searched for that parent already)."""
+    first = shortest_path(adj, src, dst, banned_edges, banned_nodes)
     if first is None:
         return
     accepted: list[list[Hop]] = [first]
+    deviation: list[int] = [0]
     seen = {_key(first)}
+    # root prefix (as a key) -> ids of the edges accepted paths take right after it
+    after: dict[tuple[tuple[int, bool], ...], set[int]] = {}
+
+    def record(path: list[Hop]) -> None:
+        key = _key(path)
+        for i in range(len(path)):
+            after.setdefault(key[:i], set()).add(key[i][0])
+
+    record(first)
     yield tuple(first)
-    candidates: list[tuple[int, int, list[Hop]]] = []
+    candidates: list[tuple[int, int, list[Hop], int]] = []
     counter = 0
+    base_nodes = set(banned_nodes)
     while True:
         prev = accepted[-1]
         nodes = [src] + [h.end for h in prev]
-        for i in range(len(prev)):
+        prev_key = _key(prev)
+        for i in range(deviation[-1], len(prev)):
             root = prev[:i]
-            root_key = _key(root)
-            banned_edges = {
-                p[i].edge.id for p in accepted if len(p) > i and _key(p[:i]) == root_key
-            }
-            spur = shortest_path(adj, nodes[i], dst, banned_edges, set(nodes[:i]))
+            banned = set(after.get(prev_key[:i], ()))
+            banned.update(banned_edges)
+            spur = shortest_path(adj, nodes[i], dst, banned, base_nodes | set(nodes[:i]))
             if spur is None:
                 continue
             path = root + spur
@@ -124,12 +149,14 @@ def simple_paths(adj: Adjacency, src: str, dst: str) -> Iterator[tuple[Hop, ...]
             if key in seen:
                 continue
             seen.add(key)
-            heapq.heappush(candidates, (len(path), counter, path))
+            heapq.heappush(candidates, (len(path), counter, path, i))
             counter += 1
         if not candidates:
             return
-        _, _, best = heapq.heappop(candidates)
+        _, _, best, dev = heapq.heappop(candidates)
         accepted.append(best)
+        deviation.append(dev)
+        record(best)
         yield tuple(best)
 
 
@@ -153,7 +180,7 @@ class PartialPath:
     """A path under construction, given to search hints: its ``hops``, ``nodes``, end ``node``,
     and its relationship so far, ``value`` (composed on demand, at the query time)."""
 
-    __slots__ = ("_nodes", "_sample", "_value", "frm", "hop", "parent", "t")
+    __slots__ = ("_nodes", "_sample", "_value", "bonus", "depth", "frm", "hop", "parent", "t")
 
     def __init__(
         self,
@@ -170,6 +197,10 @@ class PartialPath:
         self._sample = sample
         self._value: Any = None
         self._nodes: frozenset[str] | None = None
+        #: preferred hops so far (set by a ``prefer`` hint's priority)
+        self.bonus = 0.0
+        #: hops so far
+        self.depth: int = 0 if parent is None or hop is None else parent.depth + 1
 
     @property
     def node(self) -> str:
@@ -191,13 +222,16 @@ class PartialPath:
             self._nodes = base | {self.node}
         return self._nodes
 
+    @property
+    def nodes_in_order(self) -> tuple[str, ...]:
+        """The nodes visited so far, ``frm`` first."""
+        return (self.frm, *(h.end for h in self.hops))
+
+    def __repr__(self) -> str:
+        return "PartialPath(" + " → ".join(map(repr, self.nodes_in_order)) + ")"
+
     def __len__(self) -> int:
-        n = 0
-        p: PartialPath | None = self
-        while p is not None and p.hop is not None:
-            n += 1
-            p = p.parent
-        return n
+        return self.depth
 
     @property
     def value(self) -> Any:
@@ -212,11 +246,84 @@ class PartialPath:
 
 @dataclass
 class SearchStats:
-    """What a search did: partial paths expanded (popped), generated (pushed), screened out."""
+    """What a search did: partial paths expanded (popped), generated (pushed), screened out, and
+    whether it stopped at its budget (``budget_hit``)."""
 
     expanded: int = 0
     generated: int = 0
     screened: int = 0
+    budget_hit: bool = False
+    #: True when the search ran out of partial paths (every path was found)
+    exhausted: bool = False
+
+
+#: Nodes a best-first search labels with exact distances to its goal (bounded work per query;
+#: the rest get the radius reached, still a consistent lower bound).
+_DISTANCE_LABELS = 2048
+
+
+def _weighted_distances_to(
+    adj: Adjacency,
+    dst: str,
+    limit: int,
+    skip: frozenset[str] | set[str],
+    hop_cost: Callable[[Hop], float],
+) -> tuple[dict[str, int], int]:
+    """As :func:`distances_to` with hops costing 0 or 1 (a 0-1 breadth-first search); the
+    costs must not depend on the direction a hop is walked."""
+    dist: dict[str, int] = {dst: 0}
+    done: set[str] = set()
+    queue: deque[tuple[int, str]] = deque([(0, dst)])
+    while queue:
+        d, node = queue.popleft()
+        if node in done:
+            continue
+        if len(done) >= limit:
+            return {n: dist[n] for n in done}, d  # final labels only; the rest are >= d
+        done.add(node)
+        for edge, nbr, fwd in adj.get(node, ()):
+            if nbr in skip or nbr in done:
+                continue
+            w = 0 if hop_cost(Hop(edge, not fwd)) == 0 else 1
+            if d + w < dist.get(nbr, 1 << 30):
+                dist[nbr] = d + w
+                if w == 0:
+                    queue.appendleft((d, nbr))
+                else:
+                    queue.append((d + 1, nbr))
+    return {n: dist[n] for n in done}, 1 << 30
+
+
+def distances_to(
+    adj: Adjacency,
+    dst: str,
+    limit: int,
+    skip: frozenset[str] | set[str] = frozenset(),
+    hop_cost: Callable[[Hop], float] | None = None,
+) -> tuple[dict[str, int], int]:
+    """Hop distances to ``dst`` (edges walked either way) by breadth-first search, level by
+    level until ``limit`` nodes are labelled, never through the nodes in ``skip`` (the search's
+    start, which no extension of a partial path revisits, and banned nodes): ``(distance,
+    floor)``, where every unlabelled node is at least ``floor`` hops away.
+    ``distance.get(n, floor)`` is then a consistent lower bound on the hops still needed from
+    ``n`` by any simple path that does not pass through ``skip``."""
+    if hop_cost is not None:
+        return _weighted_distances_to(adj, dst, limit, skip, hop_cost)
+    dist = {dst: 0}
+    level = [dst]
+    d = 0
+    while level:
+        if len(dist) >= limit:
+            return dist, d + 1
+        d += 1
+        nxt: list[str] = []
+        for node in level:
+            for _, nbr, _ in adj.get(node, ()):
+                if nbr not in dist and nbr not in skip:
+                    dist[nbr] = d
+                    nxt.append(nbr)
+        level = nxt
+    return dist, 1 << 30  # every node reachable is labelled; the rest cannot reach dst
 
 
 def best_first_paths(
@@ -229,8 +336,12 @@ def best_first_paths(
     screen: Callable[[PartialPath], bool] | None = None,
     priority: Callable[[PartialPath], float] | None = None,
     stats: SearchStats | None = None,
-    max_expansions: int = 1_000_000,
+    max_expansions: int = 100_000,
     first_visit_only: bool = False,
+    heuristic: bool = False,
+    banned_nodes: frozenset[str] | set[str] = frozenset(),
+    banned_edges: frozenset[int] | set[int] = frozenset(),
+    hop_cost: Callable[[Hop], float] | None = None,
 ) -> Iterator[tuple[Hop, ...]]:
     """Simple paths from ``src`` to ``dst``, explored best first.
 
@@ -238,12 +349,43 @@ def best_first_paths(
     ``screen(partial) -> bool``: partial paths for which it returns False are dropped with
     everything beyond them. With ``first_visit_only`` each node is expanded once (A*: with a
     consistent priority such as cost so far plus an admissible heuristic, the first complete path
-    is the best one).
+    is the best one). With ``heuristic`` (default priority only) the hops so far plus a lower
+    bound on the hops still needed order the search: paths still come fewest hops first, but
+    only partial paths that can lead to the goal that soon are expanded; ties go deeper first.
+
+    ``hop_cost(hop)`` (0 or 1, with ``heuristic``): the cost paths are ordered by instead of
+    their hops (a preferred hop costs 0).
+
+    ``banned_nodes`` and ``banned_edges`` (ids) are never walked (exactly the paths through
+    them are left out).
+
+    At most ``max_expansions`` partial paths are expanded; then the search stops and sets
+    ``stats.budget_hit`` (it did not prove that no more paths exist).
     """
     st = stats if stats is not None else SearchStats()
-    prio = priority or (lambda p: float(len(p)))
+    if heuristic and priority is None:
+        # a bounded lower-bound search: labels beyond it fall back to an admissible floor
+        dist, floor = distances_to(adj, dst, _DISTANCE_LABELS, {src, *banned_nodes}, hop_cost)
+        if floor >= 1 << 30 and not any(
+                nbr in dist or nbr == dst for _, nbr, _ in adj.get(src, ())):
+            st.exhausted = True
+            return  # not connected
+
+        def key(p: PartialPath) -> tuple[float, float]:
+            n = p.depth
+            if hop_cost is not None:
+                assert p.hop is not None
+                base = 0.0 if p.parent is None else p.parent.bonus
+                p.bonus = base + hop_cost(p.hop)  # the cost so far
+                return (p.bonus + dist.get(p.node, floor), -float(n))
+            return (float(n + dist.get(p.node, floor)), -float(n))
+    else:
+        prio = priority or (lambda p: float(len(p)))
+
+        def key(p: PartialPath) -> tuple[float, float]:
+            return (float(prio(p)), 0.0)
     root = PartialPath(src, None, None, t, sample)
-    heap: list[tuple[float, int, PartialPath]] = [(0.0, 0, root)]
+    heap: list[tuple[tuple[float, float], int, PartialPath]] = [((0.0, 0.0), 0, root)]
     counter = 1
     closed: set[str] = set()
     while heap:
@@ -256,16 +398,60 @@ def best_first_paths(
             if node in closed:
                 continue
             closed.add(node)
-        st.expanded += 1
-        if st.expanded > max_expansions:
+        if st.expanded >= max_expansions:
+            st.budget_hit = True
             return
+        st.expanded += 1
         for edge, nbr, fwd in adj.get(node, ()):
             if nbr in p.nodes or (first_visit_only and nbr in closed):
+                continue
+            if (banned_nodes or banned_edges) and (
+                    nbr in banned_nodes or edge.id in banned_edges):
                 continue
             child = PartialPath(src, p, Hop(edge, fwd), t, sample)
             if screen is not None and not screen(child):
                 st.screened += 1
                 continue
             st.generated += 1
-            heapq.heappush(heap, (float(prio(child)), counter, child))
+            heapq.heappush(heap, (key(child), counter, child))
             counter += 1
+    st.exhausted = True
+
+
+def _no_value(hop: Hop, t: Any) -> Any:
+    raise AssertionError("the default enumeration never composes values")
+
+
+def fewest_hop_paths(
+    adj: Adjacency,
+    src: str,
+    dst: str,
+    max_paths: int,
+    budget: int,
+    banned_edges: frozenset[int] | set[int] = frozenset(),
+    banned_nodes: frozenset[str] | set[str] = frozenset(),
+    at_most: int | None = None,
+) -> tuple[list[tuple[Hop, ...]], bool] | None:
+    """The first ``max_paths`` simple paths, fewest hops first, by an A* enumeration whose
+    lower bound is the exact hop distance to ``dst`` (one breadth-first search): only partial
+    paths on the way to a path of the current length are expanded, so a grid with thousands of
+    equally short paths costs a few expansions per path (Yen's algorithm would run a full
+    search per spur node). ``(paths, exhaustive)``, or None when ``budget`` expansions were not
+    enough (dead ends the lower bound cannot see): then use :func:`simple_paths`.
+
+    ``at_most``: how many simple paths can exist at all (``2**r`` in a component of cycle rank
+    ``r``: two paths differ by an element of the cycle space); once that many are found the
+    enumeration is known to be exhaustive without searching the rest of the graph."""
+    st = SearchStats()
+    out: list[tuple[Hop, ...]] = []
+    for p in best_first_paths(adj, src, dst, t=None, sample=_no_value, stats=st,
+                              max_expansions=budget, heuristic=True,
+                              banned_nodes=banned_nodes, banned_edges=banned_edges):
+        out.append(p)
+        if at_most is not None and len(out) >= at_most:
+            return out, True
+        if len(out) == max_paths:
+            return out, False
+    if st.budget_hit:
+        return None
+    return out, True
