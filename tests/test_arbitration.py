@@ -288,9 +288,6 @@ def test_most_certain_keeps_its_meaning():
     assert d.path == ("ground", "rover") and d.utility == 0.0
 
 
-@pytest.mark.skipif(gsv.Link.default_utility.__func__  # type: ignore[attr-defined]
-                    is gsv.Relationship.default_utility.__func__,  # type: ignore[attr-defined]
-                    reason="gsv.Link's own default utility (highest rate) is not on this branch")
 def test_links_prefer_the_highest_rate_by_default():
     g = _network(gsv.Link)
     assert g.derivation("ground", "rover").path == ("ground", "relay", "rover")
