@@ -9,6 +9,7 @@ exception a Python programmer would expect, so ``except KeyError`` keeps working
     ├── NoPathError                 (LookupError)  no derivation joins two nodes
     │   └── NoAcceptableDerivationError            paths exist, but ``accept`` rejected them all
     ├── InvalidArgumentError        (ValueError)   an argument outside its domain (n=0, method='x')
+    │   └── IndexOutOfRangeError    (IndexError)   an index outside a batch
     ├── ArgumentTypeError           (TypeError)    an argument of the wrong kind (a list as a node)
     ├── CallbackError               (ValueError)   user code (accept, utility, search, a user
     │                                              type's hooks) returned something unusable
@@ -45,6 +46,7 @@ __all__ = [
     "CallbackError",
     "CovarianceError",
     "GSVError",
+    "IndexOutOfRangeError",
     "InvalidArgumentError",
     "InvalidRelationshipError",
     "InvalidTimeError",
@@ -102,6 +104,10 @@ class NoAcceptableDerivationError(NoPathError):
 class InvalidArgumentError(GSVError, ValueError):
     """An argument outside its domain: ``n=0``, ``max_paths=0``, ``method='bogus'``, an empty
     list where one item at least is needed."""
+
+
+class IndexOutOfRangeError(InvalidArgumentError, IndexError):
+    """An index outside a batch (also an IndexError, so iteration over a batch stops)."""
 
 
 class ArgumentTypeError(GSVError, TypeError):

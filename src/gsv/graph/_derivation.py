@@ -604,7 +604,6 @@ class Derivation:
 
     __slots__ = (
         "_plan",
-        "_plan_key",
         "_predicted",
         "_value",
         "frm",
@@ -633,8 +632,9 @@ class Derivation:
         #: per-hop times when each edge was evaluated at its own time (latest-data queries)
         self.stamps = stamps
         self.utility: float | None = None
-        self._plan: tuple[Hop, ...] = hops
-        self._plan_key: Any = None
+        #: (version key, plan), published as one tuple so concurrent readers never pair a
+        #: plan with another version's key; None before the first evaluation
+        self._plan: tuple[Any, tuple[Hop, ...]] | None = None
         self._value, self._predicted = self._eval(t, stamps)
 
     def _eval(
@@ -657,18 +657,20 @@ class Derivation:
             t = as_times(t, f"derivation {self.frm!r}→{self.to!r}")
         masks: list[np.ndarray[Any, np.dtype[np.bool_]]] = []
         gsv = self.gsv
+        # the version first, then the table: a plan compiled from a newer table under an older
+        # version is merely rebuilt next time, never a stale plan kept under a newer version
+        version = gsv._version_key()
         table = gsv._dependency_table()
         constant = False
         validate = False
         if table:  # the joint covariance needs checking only where dependencies exist
             key = tuple(h.edge.id for h in self.hops)
-            version = gsv._version_key()
             constant = all(h.edge.is_constant for h in self.hops) and all(
                 isinstance(v, np.ndarray) for v in table.values()
             )
             validate = not (constant and gsv._joint_checked.get(key) == version)
         if method == "first" and stamps is None:
-            plan = self._compiled(table)
+            plan = self._compiled(table, version)
             if t is not None and t.size > CHUNK:
                 value = self._eval_chunked(t, table, masks, validate, plan)
             else:
@@ -697,19 +699,19 @@ class Derivation:
         never invalidate a derivation: it reads its edges' sources live at every evaluation."""
         return all(h.edge.gsv is not None for h in self.hops)
 
-    def _compiled(self, table: DependencyTable) -> tuple[Hop, ...]:
+    def _compiled(self, table: DependencyTable, key: Any) -> tuple[Hop, ...]:
         """The evaluation plan: runs of consecutive constant edges that no dependency touches are
         pre-composed once (with their covariance) into one factor; other hops stay live. Rebuilt
         when the GSV's version changes (a dependency may have been set on a run's edge)."""
         if not self.gsv.cache:
             return self.hops
-        key = self.gsv._version_key()
-        if self._plan_key == key:
-            return self._plan
-        if self._plan_key is None:
+        state = self._plan
+        if state is not None and state[0] == key:
+            return state[1]
+        if state is None:
             # the first evaluation (at the query) runs the hops as they are; the plan pays off
             # from the second one on
-            self._plan_key = ("first", key)
+            self._plan = (("first", key), self.hops)
             return self.hops
         dep_ids = {i for pair in table for i in pair}
         plan: list[Hop] = []
@@ -731,9 +733,9 @@ class Derivation:
                 flush()
                 plan.append(h)
         flush()
-        self._plan = tuple(plan)
-        self._plan_key = key
-        return self._plan
+        compiled = tuple(plan)
+        self._plan = (key, compiled)
+        return compiled
 
     def _eval_chunked(
         self,

@@ -54,13 +54,13 @@ from ..errors import (
     ArgumentTypeError,
     BatchShapeError,
     CallbackError,
+    IndexOutOfRangeError,
     InvalidArgumentError,
     InvalidRelationshipError,
     NonFiniteError,
 )
 from ._checks import (
     FloatArray,
-    IndexOutOfRangeError,
     as_float_array,
     broadcast_batch,
     check_covariance,

@@ -10,16 +10,11 @@ from numpy.typing import NDArray
 from ..errors import (
     BatchShapeError,
     CovarianceError,
-    InvalidArgumentError,
     NonFiniteError,
     ShapeError,
 )
 
 FloatArray = NDArray[np.float64]
-
-class IndexOutOfRangeError(InvalidArgumentError, IndexError):
-    """An index outside a batch (also an IndexError, so iteration over a batch stops)."""
-
 
 #: Relative tolerance of the symmetry and positive-semi-definiteness checks of covariances.
 COVARIANCE_RTOL = 1e-9
