@@ -566,8 +566,17 @@ def test_budget_prints_in_the_types_units_and_hides_zero_terms():
     assert f"heading {heading:.4g} deg" in lines[0]
 
 
+class _BarePose(Pose2D):
+    """Pose2D without its own uncertainty_terms: the base's per-coordinate report."""
+
+    uncertainty_terms = classmethod(  # type: ignore[assignment]
+        gsv.Relationship.uncertainty_terms.__func__  # type: ignore[attr-defined]
+    )
+
+
 def test_budget_base_terms_are_per_coordinate():
-    g, *_ = _unit_chain(Pose2D)
+    assert _BarePose.uncertainty_terms(np.zeros(3), np.eye(3))[0] == ("xi[0]", 1.0, "")
+    g, *_ = _unit_chain(_BarePose)
     text = str(g.derivation("map", "beam").budget())
     assert "xi[0] 0.2" in text and "xi[2] 0.01" in text
     assert "1 term numerically zero" in text
