@@ -253,6 +253,16 @@ ROWS: list[Row] = [
         0, 2, priority=_astar), CBE, "pairs", ValueError),
     Row("implicit nodes are not enumerated", lambda w: _implicit().nodes, ATE,
         "does not enumerate its nodes", TypeError),
+    # found by a junk-argument sweep over the public API
+    Row("time travel with times that do not broadcast",
+        lambda w: w.g.relationship_across_times("A", [1.0, 2.0, 3.0], "D", [1.0, 2.0], "B"),
+        gsv.BatchShapeError, "must broadcast together", ValueError),
+    Row("polynomial epoch given as an array",
+        lambda w: gsv.PolynomialTimeline(gsv.Offset, [1.0, 2.0], [0.0, 1.0]),
+        gsv.InvalidTimeError, "expected one time", ValueError),
+    Row("conic epoch given as an empty list",
+        lambda w: gsv.KeplerConic([7e6, 0, 0], [0, 7.5e3, 0], [], 3.986e14),
+        gsv.InvalidTimeError, "expected one time", ValueError),
 ]
 
 

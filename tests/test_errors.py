@@ -267,3 +267,15 @@ def test_state_variable_bad_inputs():
         sv.at([2.0, 4.0])
     with pytest.raises(gsv.InvalidTimeError):
         sv.at(float("nan"))
+
+
+@pytest.mark.parametrize("cls", [gsv.Transform, gsv.Offset, gsv.Gain, gsv.Link, gsv.Traversability])
+def test_foreign_operands_follow_the_python_protocol(cls):
+    """``@`` with something that is not a relationship is a TypeError on both sides (Python's
+    operator protocol), never a numpy ValueError (a relationship is not an array)."""
+    v = cls.identity()
+    for junk in (np.zeros((4, 4)), np.zeros(3), None, 2.0):
+        with pytest.raises(TypeError):
+            v @ junk
+        with pytest.raises(TypeError):
+            junk @ v

@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 
 from ..errors import (
     ArgumentTypeError,
+    BatchShapeError,
     CallbackError,
     CovarianceError,
     InvalidArgumentError,
@@ -247,6 +248,13 @@ def across_times(
     """``first`` (ending where ``second`` starts) at ``t_first`` composed with ``second`` at
     ``t_second``, as one walk with per-hop times: shared edges and dependencies between the two
     halves are accounted for (see :func:`_path_dependencies` for the rule across times)."""
+    try:
+        np.broadcast_shapes(np.shape(t_first), np.shape(t_second))
+    except ValueError:
+        raise BatchShapeError(
+            f"time travel: the two times must broadcast together; got shapes "
+            f"{np.shape(t_first)} and {np.shape(t_second)}"
+        ) from None
     gsv = first.gsv
     hops = first.hops + second.hops
     for h in hops:

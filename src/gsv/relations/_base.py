@@ -88,6 +88,9 @@ class Relationship:
 
     param_shape: ClassVar[tuple[int, ...]] = ()
     dof: ClassVar[int] = 0
+    #: not an array: numpy defers to us, so ``ndarray @ value`` raises TypeError like any
+    #: foreign operand instead of numpy's own errors
+    __array_ufunc__ = None
 
     __slots__ = ("_cov", "_known", "_params", "_rate_src")
 

@@ -38,6 +38,7 @@ from ._timeline import (
     FloatArray,
     Timeline,
     WindowedTimeline,
+    as_time,
     as_times,
     check_number,
     frozen,
@@ -96,7 +97,7 @@ class ConstantRateRotation(WindowedTimeline):
         check_finite(w, "angular_velocity")
         if w.ndim != 1:
             raise ShapeError(f"{name}: expected one angular velocity, shape (3,)")
-        self.epoch = float(as_times(epoch, f"{name} epoch"))
+        self.epoch = as_time(epoch, f"{name} epoch")
         self.angular_velocity = frozen(w)
         self._t0 = t0
         self._set_window(start, end)
@@ -187,7 +188,7 @@ class PolynomialTimeline(WindowedTimeline):
             )
         check_finite(c, "coefficients")
         self.coefficients = frozen(c)
-        self.epoch = float(as_times(epoch, f"{name} epoch"))
+        self.epoch = as_time(epoch, f"{name} epoch")
         self._rotation = _fixed_rotation(rotation)
         self._covariance = _checked_cov(relation_type, covariance, name)
         self._set_window(start, end)
@@ -306,7 +307,7 @@ class ChebyshevTimeline(Timeline):
         scale = check_number(position_scale, f"{name}: position_scale")
         if scale == 0:
             raise InvalidArgumentError(f"{name}: position_scale must be nonzero; got 0")
-        self.init = float(as_times(init, f"{name} init"))
+        self.init = as_time(init, f"{name} init")
         self.intlen = il
         self.coefficients = frozen(c)
         self.velocity_coefficients = None if vc is None else frozen(vc)

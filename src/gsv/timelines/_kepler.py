@@ -29,7 +29,15 @@ import numpy as np
 from ..errors import CovarianceError, InvalidArgumentError, InvalidValueError
 from ..relations import Transform
 from ..relations._checks import as_float_array, check_covariance, check_finite, check_trailing
-from ._timeline import Extrapolation, FloatArray, WindowedTimeline, as_times, check_number, frozen
+from ._timeline import (
+    Extrapolation,
+    FloatArray,
+    WindowedTimeline,
+    as_time,
+    as_times,
+    check_number,
+    frozen,
+)
 
 ComplexArray = np.ndarray[Any, np.dtype[np.complex128]]
 
@@ -235,7 +243,7 @@ class KeplerConic(WindowedTimeline):
             raise InvalidValueError(f"{name}: mu must be positive; got {mu!r}")
         if np.linalg.norm(r) == 0 or np.linalg.norm(np.cross(r, v)) == 0:
             raise InvalidValueError(f"{name}: a rectilinear or zero-radius state is not a conic")
-        epoch_f = float(as_times(epoch, f"{name} epoch"))
+        epoch_f = as_time(epoch, f"{name} epoch")
         self._set_window(start, end)
         if covariance is not None and state_covariance is not None:
             raise InvalidArgumentError(

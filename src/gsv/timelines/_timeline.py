@@ -120,6 +120,15 @@ def frozen(a: FloatArray) -> FloatArray:
     return out
 
 
+def as_time(t: Any, what: str) -> float:
+    """One time (an epoch, a start): as :func:`as_times`, and a single number."""
+    arr = as_times(t, what)
+    if arr.shape != ():
+        raise InvalidTimeError(f"{what}: expected one time (a number of seconds), got an array "
+                               f"of shape {arr.shape}")
+    return float(arr)
+
+
 def check_number(x: Any, what: str) -> float:
     """A finite real number (numpy numbers welcome, bools refused)."""
     if isinstance(x, bool | np.bool_) or not isinstance(x, int | float | np.integer | np.floating):
