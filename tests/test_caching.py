@@ -123,7 +123,7 @@ def test_constant_runs_are_precomposed():
         g.add_edge(f"f{i}", f"f{i + 1}", gsv.Transform.from_components([1.0, 0, 0],
                                                                       covariance=np.eye(6) * 1e-4))
     d = g.derivation("f0", "f10")
-    plan = d._compiled(g._dependency_table())
+    plan = d._compiled(g._dependency_table(), g._version_key())
     assert len(plan) == 1  # one frozen factor
     g.cache = False
     uncached = d.evaluate()
