@@ -28,6 +28,7 @@ from __future__ import annotations
 import difflib
 import itertools
 import threading
+import weakref
 from abc import ABC, abstractmethod
 from collections import OrderedDict, deque
 from collections.abc import Callable, Hashable, Iterable, Sequence
@@ -1315,6 +1316,10 @@ class BasisGSV(GSV):
         self._depth: dict[str, int] = {}
         #: work counters (nodes visited by topology maintenance and tree searches), for tests
         self.stats = {"component_visits": 0, "tree_searches": 0}
+        #: the composites holding this GSV (directly or through nested composites), weakly: each
+        #: is told of every node and edge added or removed, under this lock, before the version
+        #: bump (a tuple replaced whole; dead references are dropped at the next change)
+        self._listeners: tuple[weakref.ref[CompositeGSV], ...] = ()
 
     def _version_key(self) -> Any:
         # caches keyed by it live on this GSV, so the counter alone identifies a state
@@ -1349,6 +1354,51 @@ class BasisGSV(GSV):
         self._parent[node] = None
         self._depth[node] = 0
         self._adj[node] = ()
+        if self._listeners:
+            self._tell("_node_added", node)
+
+    def _tell(self, what: str, item: Any) -> None:
+        """Pass a change to the composites holding this GSV (called under the lock)."""
+        dead = False
+        for ref in self._listeners:
+            comp = ref()
+            if comp is None:
+                dead = True
+            else:
+                getattr(comp, what)(self, item)
+        if dead:
+            self._listeners = tuple(r for r in self._listeners if r() is not None)
+
+    def _link(self, edge: Edge) -> None:
+        """Put ``edge`` into the adjacency and the component tables (under the lock, busy)."""
+        frm, to = edge.frm, edge.to
+        for node in (frm, to):
+            if node not in self._adj:
+                self._new_node(node)
+        self._edges[edge.id] = edge
+        adj = self._adj
+        adj[frm] = (*adj[frm], (edge, to, True))
+        adj[to] = (*adj[to], (edge, frm, False))
+        self._join(frm, to, edge)
+
+    def _unlink(self, edge: Edge) -> None:
+        """Take ``edge`` out of the adjacency and the component tables (under the lock, busy)."""
+        adj = self._adj
+        adj[edge.frm] = tuple(x for x in adj[edge.frm] if x[0] is not edge)
+        adj[edge.to] = tuple(x for x in adj[edge.to] if x[0] is not edge)
+        del self._edges[edge.id]
+        self._split(edge.frm, edge.to, edge)
+
+    def _forget_node(self, node: str) -> None:
+        """Take an isolated node out of the adjacency and the component tables."""
+        del self._adj[node]
+        self._parent.pop(node, None)
+        self._depth.pop(node, None)
+        cid = self._comp_of.pop(node)
+        comp = self._comps[cid]
+        comp.nodes.discard(node)
+        if not comp.nodes:
+            del self._comps[cid]
 
     def add_edge(
         self,
@@ -1373,14 +1423,9 @@ class BasisGSV(GSV):
         with self._lock:
             self._busy += 1
             try:
-                for node in (frm, to):
-                    if node not in self._adj:
-                        self._new_node(node)
-                self._edges[edge.id] = edge
-                adj = self._adj
-                adj[frm] = (*adj[frm], (edge, to, True))
-                adj[to] = (*adj[to], (edge, frm, False))
-                self._join(frm, to, edge)
+                self._link(edge)
+                if self._listeners:
+                    self._tell("_edge_added", edge)
             finally:
                 self._version += 1
                 self._busy -= 1
@@ -1504,13 +1549,11 @@ class BasisGSV(GSV):
                 self._busy -= 1
 
     def _drop_edge(self, edge: Edge) -> None:
-        adj = self._adj
-        adj[edge.frm] = tuple(x for x in adj[edge.frm] if x[0] is not edge)
-        adj[edge.to] = tuple(x for x in adj[edge.to] if x[0] is not edge)
         if any(edge.id in k for k in self._deps):
             self._deps = {k: v for k, v in self._deps.items() if edge.id not in k}
-        del self._edges[edge.id]
-        self._split(edge.frm, edge.to, edge)
+        self._unlink(edge)
+        if self._listeners:
+            self._tell("_edge_removed", edge)
         edge._owner = None
 
     def remove_node(self, node: str) -> None:
@@ -1524,14 +1567,9 @@ class BasisGSV(GSV):
                 for edge, _, _ in self._adj[node]:
                     if self._edges.get(edge.id) is edge:
                         self._drop_edge(edge)
-                del self._adj[node]
-                self._parent.pop(node, None)
-                self._depth.pop(node, None)
-                cid = self._comp_of.pop(node)
-                comp = self._comps[cid]
-                comp.nodes.discard(node)
-                if not comp.nodes:
-                    del self._comps[cid]
+                self._forget_node(node)
+                if self._listeners:
+                    self._tell("_node_removed", node)
             finally:
                 self._version += 1
                 self._busy -= 1
@@ -1679,6 +1717,14 @@ class CompositeGSV(GSV):
     Constituents may be basis GSVs or composites, to any depth. Changes in a constituent are
     visible at once. Dependencies between edges of *different* constituents are none by default
     (separate estimators); ``set_dependency`` on the composite adds them.
+
+    Scale: the composite keeps a private merged graph (a *shadow* basis GSV holding the very
+    edges of its basis GSVs, their owner unchanged) with its own components and spanning
+    forest. Each basis GSV tells the composites holding it (weakly referenced) of every node
+    and edge it adds or removes, inside its lock and before its version bump, so a topology
+    change costs the composite what it costs the basis, not a rebuild; adding or removing a
+    constituent costs the edges of the basis GSVs entering or leaving. Lock order: constituent
+    changes (one module lock) → a basis GSV's lock → the shadow's lock, never the reverse.
     """
 
     def __init__(self, name: str, constituents: Iterable[GSV]) -> None:
@@ -1701,8 +1747,22 @@ class CompositeGSV(GSV):
         self._lock = threading.RLock()
         self._deps: dict[tuple[int, int], np.ndarray[Any, np.dtype[np.float64]]] = {}
         self._version = 0
-        self._adj_cache: tuple[Any, Adjacency] | None = None
         self._dep_cache: tuple[Any, DependencyTable] | None = None
+        #: the merged graph of the basis GSVs: their edges, its own components and forest
+        self._shadow = BasisGSV(name, rt)
+        #: how many attached basis GSVs hold each node (it leaves the shadow at 0)
+        self._node_refs: dict[str, int] = {}
+        #: the basis GSVs whose edges are in the shadow (each once)
+        self._attached: tuple[BasisGSV, ...] = ()
+        #: the composites holding this one directly (weakly), told when its constituents change
+        self._parents: tuple[weakref.ref[CompositeGSV], ...] = ()
+        #: work counters of the merged graph (as BasisGSV.stats), for tests
+        self.stats = self._shadow.stats
+        with _STRUCTURE_LOCK:
+            for c in cons:
+                if isinstance(c, CompositeGSV):
+                    c._parents = (*c._parents, weakref.ref(self))
+            self._resync()
 
     @property
     def constituents(self) -> tuple[GSV, ...]:
@@ -1717,19 +1777,117 @@ class CompositeGSV(GSV):
                 f"composite {self.name!r} holds {self.relation_type.__name__} relationships; "
                 f"GSV {gsv.name!r} holds {gsv.relation_type.__name__}"
             )
-        with self._lock:
+        with _STRUCTURE_LOCK, self._lock:
             _check_constituents(self, [*self._constituents, gsv])
             self._constituents = [*self._constituents, gsv]
+            if isinstance(gsv, CompositeGSV):
+                gsv._parents = (*gsv._parents, weakref.ref(self))
+            self._resync()
             self._version += 1
 
     def remove_constituent(self, gsv: GSV) -> None:
         if not isinstance(gsv, GSV):
             raise ArgumentTypeError(f"a constituent is a GSV; got {_show(gsv)}")
-        with self._lock:
+        with _STRUCTURE_LOCK, self._lock:
             if not any(gsv is c for c in self._constituents):
                 raise TopologyError(f"GSV {gsv.name!r} is not a constituent of {self.name!r}")
             self._constituents = [c for c in self._constituents if c is not gsv]
+            if isinstance(gsv, CompositeGSV):
+                gsv._parents = tuple(r for r in gsv._parents
+                                     if r() is not self and r() is not None)
+            self._resync()
             self._version += 1
+
+    # ------------------------------------------------------------------ the merged graph
+    def _resync(self) -> None:
+        """After a constituent change (under the module lock): attach the basis GSVs that
+        entered this composite and detach those that left, here and in every composite that
+        holds it; versions are bumped by the caller afterwards."""
+        todo: list[CompositeGSV] = [self]
+        done: list[CompositeGSV] = []
+        while todo:
+            comp = todo.pop()
+            if any(comp is d for d in done):
+                continue
+            done.append(comp)
+            new = comp._basis_gsvs()
+            old = comp._attached
+            for b in old:
+                if not any(b is x for x in new):
+                    comp._detach(b)
+            for b in new:
+                if not any(b is x for x in old):
+                    comp._attach(b)
+            comp._attached = tuple(new)
+            todo.extend(p for p in (r() for r in comp._parents) if p is not None)
+
+    def _attach(self, b: BasisGSV) -> None:
+        """Put a basis GSV's nodes and edges into the shadow and listen to its changes."""
+        sh = self._shadow
+        with b._lock, sh._lock:
+            b._listeners = (*(r for r in b._listeners if r() is not None), weakref.ref(self))
+            sh._busy += 1
+            try:
+                for node in b._adj:
+                    self._count_node(node)
+                for edge in b._edges.values():
+                    sh._link(edge)
+            finally:
+                sh._version += 1
+                sh._busy -= 1
+
+    def _detach(self, b: BasisGSV) -> None:
+        """Take a basis GSV's edges (and the nodes no other basis GSV holds) out of the shadow
+        and stop listening to it."""
+        sh = self._shadow
+        with b._lock, sh._lock:
+            b._listeners = tuple(r for r in b._listeners if r() is not self and r() is not None)
+            sh._busy += 1
+            try:
+                for edge in b._edges.values():
+                    sh._unlink(edge)
+                for node in b._adj:
+                    self._uncount_node(node)
+            finally:
+                sh._version += 1
+                sh._busy -= 1
+
+    def _count_node(self, node: str) -> None:
+        n = self._node_refs.get(node, 0)
+        self._node_refs[node] = n + 1
+        if n == 0:
+            self._shadow._new_node(node)
+
+    def _uncount_node(self, node: str) -> None:
+        n = self._node_refs[node] - 1
+        if n:
+            self._node_refs[node] = n
+        else:
+            del self._node_refs[node]
+            self._shadow._forget_node(node)
+
+    def _shadow_change(self, fn: Callable[[Any], None], item: Any) -> None:
+        sh = self._shadow
+        with sh._lock:
+            sh._busy += 1
+            try:
+                fn(item)
+            finally:
+                sh._version += 1
+                sh._busy -= 1
+
+    # what a basis GSV tells its composites (under its lock, before its version bump)
+    def _node_added(self, basis: BasisGSV, node: str) -> None:
+        self._shadow_change(self._count_node, node)
+
+    def _node_removed(self, basis: BasisGSV, node: str) -> None:
+        self._shadow_change(self._uncount_node, node)
+
+    def _edge_added(self, basis: BasisGSV, edge: Edge) -> None:
+        self._shadow_change(self._shadow._link, edge)
+
+    def _edge_removed(self, basis: BasisGSV, edge: Edge) -> None:
+        self._shadow_change(self._shadow._unlink, edge)
 
     def _version_key(self) -> Any:
         return (self._version, tuple(c._version_key() for c in self._constituents))
@@ -1738,21 +1896,21 @@ class CompositeGSV(GSV):
         out: list[BasisGSV] = []
         for c in self._constituents:
             for b in c._basis_gsvs():
-                if b not in out:
+                if not any(b is x for x in out):
                     out.append(b)
         return out
 
     def _adjacency(self) -> Adjacency:
-        key = self._version_key()
-        if self._adj_cache is not None and self._adj_cache[0] == key:
-            return self._adj_cache[1]
-        merged: dict[str, list[tuple[Edge, str, bool]]] = {}
-        for b in self._basis_gsvs():
-            for node, lst in b._adj.copy().items():
-                merged.setdefault(node, []).extend(lst)
-        adj = {node: tuple(lst) for node, lst in merged.items()}
-        self._adj_cache = (key, adj)
-        return adj
+        return self._shadow._adj
+
+    def _tree_path(self, frm: str, to: str) -> tuple[tuple[Hop, ...] | None] | None:
+        return self._shadow._tree_path(frm, to)
+
+    def _cycle_rank(self, node: str) -> int | None:
+        return self._shadow._cycle_rank(node)
+
+    def _component_size(self, node: str) -> int | None:
+        return self._shadow._component_size(node)
 
     def _dependency_table(self) -> DependencyTable:
         key = self._version_key()
@@ -1773,6 +1931,11 @@ class CompositeGSV(GSV):
             _store_dependency(deps, e1, e2, c)
             self._deps = deps
             self._version += 1
+
+
+#: Serializes changes of composites' constituents (rare), so that the basis GSVs attached to
+#: every composite, nested or not, follow them without lock-order cycles.
+_STRUCTURE_LOCK = threading.RLock()
 
 
 @dataclass
