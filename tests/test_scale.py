@@ -3,7 +3,9 @@
 
 from __future__ import annotations
 
+import gc
 import itertools
+import weakref
 
 import numpy as np
 import pytest
@@ -153,3 +155,167 @@ def test_one_loop_in_a_large_tree_costs_the_loop_not_the_tree():
         assert ds.exhaustive and ds.tried == 2
         g.work = CountingDict.lookups
     assert small.work == large.work
+
+
+class CountingAdjacency(CountingDict):
+    """Also counts whole-graph reads: a copy or an iteration costs one per node."""
+
+    def copy(self):
+        CountingDict.lookups += len(self)
+        return super().copy()
+
+    def __iter__(self):
+        CountingDict.lookups += len(self)
+        return super().__iter__()
+
+    def items(self):
+        CountingDict.lookups += len(self)
+        return super().items()
+
+
+def _composite_work_after_changes(n):
+    """A composite of a chain of ``n`` nodes and a small basis joined at ``n203``: counters for
+    a first query, then rounds of (add an edge in one constituent, query through both, remove
+    it, query), alternating constituents, and a round of add/remove_constituent."""
+    big = _chain(n)
+    small = gsv.BasisGSV("small", gsv.Offset)
+    small.add_edge("n203", "s0", gsv.Offset(2.0, 0.01))
+    small.add_edge("s0", "s1", gsv.Offset(3.0, 0.01))
+    comp = gsv.CompositeGSV("comp", [big, small])
+    big._adj = CountingAdjacency(big._adj)
+    small._adj = CountingAdjacency(small._adj)
+    comp._shadow._adj = CountingAdjacency(comp._shadow._adj)
+    out = []
+    CountingDict.lookups = 0
+    assert float(comp.relationship("n200", "s1").value) == pytest.approx(8.0)
+    out.append(("first query", CountingDict.lookups))
+    for k in range(6):
+        target, at = (big, "n205") if k % 2 == 0 else (small, "s1")
+        before = dict(comp.stats)
+        CountingDict.lookups = 0
+        e = target.add_edge(at, f"leaf{k}", gsv.Offset(1.0))
+        expected = 6.0 if target is big else 9.0
+        assert float(comp.relationship("n200", f"leaf{k}").value) == pytest.approx(expected)
+        target.remove_edge(e)
+        assert float(comp.relationship("n200", "s1").value) == pytest.approx(8.0)
+        with pytest.raises(gsv.NoPathError):
+            comp.relationship("n200", f"leaf{k}")  # the leaf stays, alone
+        out.append((f"round {k}", CountingDict.lookups,
+                    comp.stats["component_visits"] - before["component_visits"]))
+    extra = gsv.BasisGSV("extra", gsv.Offset)
+    extra.add_edge("s1", "x0", gsv.Offset(1.0, 0.01))
+    CountingDict.lookups = 0
+    comp.add_constituent(extra)  # costs the edges of extra, not of the chain
+    assert float(comp.relationship("n200", "x0").value) == pytest.approx(9.0)
+    comp.remove_constituent(extra)
+    assert "x0" not in comp
+    out.append(("constituent", CountingDict.lookups))
+    return out
+
+
+def test_composite_topology_changes_and_queries_do_not_grow_with_the_graph():
+    small = _composite_work_after_changes(400)
+    large = _composite_work_after_changes(6000)
+    assert small == large  # identical work, 15 times more nodes
+    for row in small[1:-1]:
+        assert row[1] < 120 and row[2] <= 8  # a few lookups and relabels per change
+
+
+def test_a_discarded_composite_is_forgotten_by_its_constituents():
+    b = gsv.BasisGSV("b", gsv.Offset)
+    b.add_edge("a", "b", gsv.Offset(1.0))
+    comp = gsv.CompositeGSV("c", [b])
+    outer = gsv.CompositeGSV("o", [comp])
+    assert float(outer.relationship("a", "b").value) == pytest.approx(1.0)
+    refs = [weakref.ref(comp), weakref.ref(outer)]
+    assert len(b._listeners) == 2
+    del comp, outer
+    gc.collect()
+    assert all(r() is None for r in refs)  # the listeners did not keep them alive
+    b.add_edge("b", "c", gsv.Offset(1.0))  # and the next change drops the dead references
+    assert b._listeners == ()
+
+
+def _random_source(rng):
+    # distinct variances: no two candidate paths tie, so every composite picks the same one
+    return gsv.Offset(float(rng.normal()), float(rng.uniform(0.01, 1.0)))
+
+
+def _compare_with_fresh(comp, rng):
+    """``comp`` answers as a composite freshly built from its constituents, and its merged
+    graph's incremental tables agree with a recomputation."""
+    fresh = gsv.CompositeGSV("fresh", list(comp.constituents))
+    assert set(comp.nodes) == set(fresh.nodes)
+    assert {e.id for e in comp.edges} == {e.id for e in fresh.edges}
+    for node in comp.nodes:
+        assert sorted(e.id for e in comp.edges_of(node)) == sorted(
+            e.id for e in fresh.edges_of(node))
+    assert sorted(map(sorted, comp.components())) == sorted(map(sorted, fresh.components()))
+    _check_tables(comp._shadow)
+    bases = comp._basis_gsvs()
+    assert all(any(e.gsv is b for b in bases) for e in comp.edges)  # owners unchanged
+    nodes = comp.nodes
+    for _ in range(8):
+        if len(nodes) < 2:
+            break
+        a, b = (nodes[int(i)] for i in rng.choice(len(nodes), 2, replace=False))
+        assert comp._component_size(a) == fresh._component_size(a) == len(
+            next(c for c in fresh.components() if a in c))
+        assert comp._cycle_rank(a) == fresh._cycle_rank(a)
+        want, want_all = fresh._paths(a, b, 64)
+        got, got_all = comp._paths(a, b, 64)
+        assert got_all == want_all
+        if want_all:  # the same candidate paths (perhaps in another order among equals)
+            assert sorted(tuple(h.edge.id for h in p) for p in got) == sorted(
+                tuple(h.edge.id for h in p) for p in want)
+        if not want:
+            with pytest.raises(gsv.NoPathError):
+                comp.relationship(a, b)
+        elif want_all and len(want) <= 4:  # the same answer (no ties: distinct variances)
+            d, w = comp.derivation(a, b), fresh.derivation(a, b)
+            assert [h.edge.id for h in d.hops] == [h.edge.id for h in w.hops]
+            np.testing.assert_allclose(float(d.value.value), float(w.value.value),
+                                       rtol=1e-12, atol=1e-12)
+
+
+def test_incremental_composites_agree_with_freshly_built_ones():
+    rng = np.random.default_rng(8)
+    bases = [gsv.BasisGSV(f"b{k}", gsv.Offset) for k in range(4)]
+    inner = gsv.CompositeGSV("inner", bases[:2])
+    outer = gsv.CompositeGSV("outer", [inner, bases[2]])
+    spare = bases[3]  # goes in and out of inner and outer
+    names = [f"v{k}" for k in range(24)]
+    for step in range(400):
+        r = rng.random()
+        b = bases[int(rng.integers(len(bases)))]
+        if r < 0.5 and sum(len(x.edges) for x in bases) < 30:  # sparse: few cycles
+            x, y = rng.choice(names, 2, replace=False)
+            b.add_edge(str(x), str(y), _random_source(rng))
+        elif r < 0.8 and b.edges:
+            b.remove_edge(b.edges[int(rng.integers(len(b.edges)))])
+        elif r < 0.87:
+            b.add_node(str(rng.choice(names)))
+        elif r < 0.93 and b.nodes:
+            b.remove_node(b.nodes[int(rng.integers(len(b.nodes)))])
+        else:
+            host = inner if rng.random() < 0.5 else outer
+            if any(spare is c for c in host.constituents):
+                host.remove_constituent(spare)
+            else:
+                host.add_constituent(spare)
+            if rng.random() < 0.3 and any(bases[2] is c for c in outer.constituents):
+                outer.remove_constituent(bases[2])
+            elif not any(bases[2] is c for c in outer.constituents):
+                outer.add_constituent(bases[2])
+        if step % 10 == 0:
+            _compare_with_fresh(inner, rng)
+            _compare_with_fresh(outer, rng)
+    _compare_with_fresh(inner, rng)
+    _compare_with_fresh(outer, rng)
+    # detaching everything leaves an empty merged graph
+    for c in list(outer.constituents)[1:]:
+        outer.remove_constituent(c)
+    for c in list(inner.constituents)[1:]:
+        inner.remove_constituent(c)
+    assert set(outer.nodes) == set(inner.constituents[0].nodes)
+    _check_tables(outer._shadow)
