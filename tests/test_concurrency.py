@@ -203,3 +203,81 @@ def test_lru_cache_is_shared_safely(fast_switching):
     for th in threads:
         th.join()
     assert not errors and len(cache) <= 64
+
+
+def test_stress_constituent_changes_while_querying(fast_switching):
+    """Composites (nested) keep their merged graph in step while one thread changes a basis's
+    topology, another adds and removes constituents, and readers query the outer composite."""
+    g, _ = _chain()
+    inner = gsv.CompositeGSV("inner", [g])
+    outer = gsv.CompositeGSV("outer", [inner])
+    detour = gsv.BasisGSV("detour", gsv.Offset)  # a worse route A -> F -> D, in and out
+    detour.add_edge("A", "F", gsv.Offset(0.5, 10.0))
+    detour.add_edge("F", "D", gsv.Offset(0.5, 10.0))
+    side = gsv.BasisGSV("side", gsv.Offset)  # shares C with the chain
+    side.add_edge("C", "S", gsv.Offset(1.0, 1.0))
+    stop = threading.Event()
+    errors: list[BaseException] = []
+    answers: list[tuple[float, float, float]] = []
+    lock = threading.Lock()
+
+    def guarded(fn):
+        def run():
+            try:
+                fn()
+            except BaseException as exc:  # reported after the join
+                errors.append(exc)
+                stop.set()
+        return run
+
+    def topology():
+        k = 0
+        while not stop.is_set() and k < 200_000:
+            k += 1
+            e = g.add_edge("B", f"L{k}", gsv.Offset(1.0))
+            side.add_edge("S", f"M{k}", gsv.Offset(1.0))
+            g.remove_edge(e)
+            side.remove_node(f"M{k}")
+            g.remove_node(f"L{k}")
+
+    def constituents():
+        k = 0
+        while not stop.is_set() and k < 200_000:
+            k += 1
+            outer.add_constituent(detour)
+            inner.add_constituent(side)
+            outer.remove_constituent(detour)
+            inner.remove_constituent(side)
+
+    def reader(seed):
+        rng = np.random.default_rng(seed)
+        k = 0
+        while not stop.is_set() and k < 200_000:
+            k += 1
+            t = float(rng.uniform(0.0, 0.01))
+            v = outer.relationship("A", "D", t=t)
+            with lock:
+                answers.append((t, float(v.value), float(v.variance)))
+
+    threads = [threading.Thread(target=guarded(topology)),
+               threading.Thread(target=guarded(constituents))]
+    threads += [threading.Thread(target=guarded(lambda s=s: reader(s))) for s in range(2)]
+    for th in threads:
+        th.start()
+    time.sleep(0.7)
+    stop.set()
+    for th in threads:
+        th.join(timeout=30)
+    assert not any(th.is_alive() for th in threads)
+    assert not errors, f"{len(errors)} thread(s) raised: {errors[0]!r}"
+    assert len(answers) > 10
+    t, value, var = (np.array(c) for c in zip(*answers, strict=True))
+    np.testing.assert_allclose(value, _oracle(t), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(var, 2e-4 + 1e-6, rtol=1e-9)  # always the certain chain
+    # afterwards the merged graphs are exactly those of fresh composites
+    for comp in (inner, outer):
+        fresh = gsv.CompositeGSV("fresh", list(comp.constituents))
+        assert set(comp.nodes) == set(fresh.nodes)
+        for node in fresh.nodes:
+            assert {e.id for e in comp.edges_of(node)} == {e.id for e in fresh.edges_of(node)}
+        assert sorted(map(sorted, comp.components())) == sorted(map(sorted, fresh.components()))
