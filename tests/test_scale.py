@@ -252,6 +252,7 @@ def _compare_with_fresh(comp, rng):
             e.id for e in fresh.edges_of(node))
     assert sorted(map(sorted, comp.components())) == sorted(map(sorted, fresh.components()))
     _check_tables(comp._shadow)
+    _check_tables(fresh._shadow)
     bases = comp._basis_gsvs()
     assert all(any(e.gsv is b for b in bases) for e in comp.edges)  # owners unchanged
     nodes = comp.nodes

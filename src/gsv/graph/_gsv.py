@@ -1087,7 +1087,7 @@ class GSV(ABC):
         depth: dict[str, int] = {}
         root_of: dict[str, str] = {}
         extra: dict[str, int] = {}
-        for root in adj:
+        for root in _snapshot(adj):
             if root in parent:
                 continue
             parent[root] = None
@@ -1388,6 +1388,19 @@ class BasisGSV(GSV):
         adj[edge.to] = tuple(x for x in adj[edge.to] if x[0] is not edge)
         del self._edges[edge.id]
         self._split(edge.frm, edge.to, edge)
+
+    def _copy_tables(self, b: BasisGSV) -> None:
+        """Become a copy of ``b``'s graph (adjacency, components, forest), this GSV being empty
+        (both locks held, busy): dict copies instead of one insertion per edge."""
+        self._adj.update(b._adj)
+        self._edges.update(b._edges)
+        remap: dict[int, int] = {}
+        for cid, comp in b._comps.items():
+            remap[cid] = new = next(self._comp_ids)
+            self._comps[new] = _Component(set(comp.nodes), comp.edges, comp.dirty)
+        self._comp_of.update({n: remap[c] for n, c in b._comp_of.items()})
+        self._parent.update(b._parent)
+        self._depth.update(b._depth)
 
     def _forget_node(self, node: str) -> None:
         """Take an isolated node out of the adjacency and the component tables."""
@@ -1828,6 +1841,10 @@ class CompositeGSV(GSV):
             b._listeners = (*(r for r in b._listeners if r() is not None), weakref.ref(self))
             sh._busy += 1
             try:
+                if not sh._adj:  # the first basis GSV (a new composite): copy its tables
+                    sh._copy_tables(b)
+                    self._node_refs.update(dict.fromkeys(b._adj, 1))
+                    return
                 for node in b._adj:
                     self._count_node(node)
                 for edge in b._edges.values():
