@@ -214,6 +214,8 @@ def test_stress_constituent_changes_while_querying(fast_switching):
     detour = gsv.BasisGSV("detour", gsv.Offset)  # a worse route A -> F -> D, in and out
     detour.add_edge("A", "F", gsv.Offset(0.5, 10.0))
     detour.add_edge("F", "D", gsv.Offset(0.5, 10.0))
+    for k in range(6):  # more edges than the chain: entering or leaving, it rebuilds the merge
+        detour.add_edge("F", f"G{k}", gsv.Offset(1.0))
     side = gsv.BasisGSV("side", gsv.Offset)  # shares C with the chain
     side.add_edge("C", "S", gsv.Offset(1.0, 1.0))
     stop = threading.Event()

@@ -320,3 +320,21 @@ def test_incremental_composites_agree_with_freshly_built_ones():
         inner.remove_constituent(c)
     assert set(outer.nodes) == set(inner.constituents[0].nodes)
     _check_tables(outer._shadow)
+
+
+def _constituent_work(n):
+    big = _chain(n)
+    small = gsv.BasisGSV("small", gsv.Offset)
+    small.add_edge("n203", "s0", gsv.Offset(2.0, 0.01))
+    comp = gsv.CompositeGSV("comp", [small])
+    before = comp.stats["component_visits"]
+    comp.add_constituent(big)  # more edges enter than stay: the merge is rebuilt, big's copied
+    assert float(comp.relationship("n200", "s0").value) == pytest.approx(5.0)
+    comp.remove_constituent(big)  # more leave than stay: rebuilt from small alone
+    assert set(comp.nodes) == {"n203", "s0"}
+    _check_tables(comp._shadow)
+    return comp.stats["component_visits"] - before
+
+
+def test_a_large_constituent_enters_and_leaves_without_edge_by_edge_work():
+    assert _constituent_work(400) == _constituent_work(6000) < 10

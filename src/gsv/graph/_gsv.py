@@ -25,6 +25,7 @@ Every mutation validates first and changes nothing when it raises.
 
 from __future__ import annotations
 
+import contextlib
 import difflib
 import itertools
 import threading
@@ -1736,8 +1737,10 @@ class CompositeGSV(GSV):
     forest. Each basis GSV tells the composites holding it (weakly referenced) of every node
     and edge it adds or removes, inside its lock and before its version bump, so a topology
     change costs the composite what it costs the basis, not a rebuild; adding or removing a
-    constituent costs the edges of the basis GSVs entering or leaving. Lock order: constituent
-    changes (one module lock) → a basis GSV's lock → the shadow's lock, never the reverse.
+    constituent costs the edges of the basis GSVs entering or leaving (or, when fewer, of those
+    staying: the merged graph is then built anew and swapped in). Nodes are listed in the order
+    they entered the merged graph. Lock order: constituent changes (one module lock) → a basis
+    GSV's lock → the shadow's lock, never the reverse.
     """
 
     def __init__(self, name: str, constituents: Iterable[GSV]) -> None:
@@ -1825,14 +1828,52 @@ class CompositeGSV(GSV):
             done.append(comp)
             new = comp._basis_gsvs()
             old = comp._attached
-            for b in old:
-                if not any(b is x for x in new):
+            leaving = [b for b in old if not any(b is x for x in new)]
+            entering = [b for b in new if not any(b is x for x in old)]
+            staying = sum(len(b._edges) for b in new if any(b is x for x in old))
+            if sum(len(b._edges) for b in (*leaving, *entering)) > staying:
+                comp._rebuild(old, new)  # cheaper than edge by edge: build a new merged graph
+            else:
+                for b in leaving:
                     comp._detach(b)
-            for b in new:
-                if not any(b is x for x in old):
+                for b in entering:
                     comp._attach(b)
             comp._attached = tuple(new)
             todo.extend(p for p in (r() for r in comp._parents) if p is not None)
+
+    def _rebuild(self, old: Sequence[BasisGSV], new: Sequence[BasisGSV]) -> None:
+        """Replace the merged graph by one built from ``new``: the largest basis GSV's tables
+        copied, the others' edges inserted. All the basis GSVs' locks are held meanwhile (no
+        change can be told half-way); readers keep the old graph until the new one is
+        published by one assignment. Only called under the module lock, so no other thread
+        holds two basis locks at once."""
+        sh = BasisGSV(self.name, self.relation_type)
+        sh.stats = self.stats
+        refs: dict[str, int] = {}
+        both = [*old, *(b for b in new if not any(b is x for x in old))]
+        with contextlib.ExitStack() as stack:
+            for b in both:
+                stack.enter_context(b._lock)
+            for b in both:
+                b._listeners = tuple(r for r in b._listeners
+                                     if r() is not self and r() is not None)
+            first = max(new, key=lambda b: len(b._edges), default=None)
+            if first is not None:
+                sh._copy_tables(first)
+                refs.update(dict.fromkeys(first._adj, 1))
+            for b in new:
+                b._listeners = (*b._listeners, weakref.ref(self))
+                if b is first:
+                    continue
+                for node in b._adj:
+                    n = refs.get(node, 0)
+                    refs[node] = n + 1
+                    if n == 0:
+                        sh._new_node(node)
+                for edge in b._edges.values():
+                    sh._link(edge)
+            self._node_refs = refs
+            self._shadow = sh
 
     def _attach(self, b: BasisGSV) -> None:
         """Put a basis GSV's nodes and edges into the shadow and listen to its changes."""
