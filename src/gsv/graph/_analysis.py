@@ -480,6 +480,10 @@ def fundamental_cycles(gsv: GSV, exclude: frozenset[int] = frozenset()) -> list[
 ]:
     """A cycle basis: a breadth-first spanning forest, and one cycle per edge outside it."""
     adj = gsv._adjacency()
+    if isinstance(adj, dict):
+        # one consistent copy (dict.copy is atomic; the per-node tuples are never mutated), so
+        # a topology change in another thread cannot change it under the walk
+        adj = adj.copy()
     parent: dict[str, tuple[str, Hop] | None] = {}
     depth: dict[str, int] = {}
     tree_edges: set[int] = set()
