@@ -106,3 +106,19 @@ def test_state_variable_many_samples():
     assert len(sv) == n
     q = np.random.default_rng(0).uniform(0, n - 1, 1000)
     assert np.allclose(sv.at(q).value, 2.0 * q)
+
+
+def test_one_public_home():
+    """Every exported class and function reports ``gsv`` as its module; the submodules named in
+    the docs are attributes of ``gsv`` after a plain ``import gsv``."""
+    import subprocess
+    import sys
+
+    assert repr(gsv.BasisGSV) == "<class 'gsv.BasisGSV'>"
+    for name in gsv.__all__:
+        obj = getattr(gsv, name)
+        if callable(obj) and not isinstance(obj, type(gsv)):
+            assert obj.__module__ == "gsv", name
+    code = "import gsv; gsv.covariance.to_gtsam; gsv.time.from_iso; print('ok')"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "ok"

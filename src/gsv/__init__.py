@@ -8,6 +8,7 @@ Layers, imports flowing one way: ``gsv.relations`` (the algebra) → ``gsv.timel
 variables) → ``gsv.graph`` (GSVs, derivations, arbitration).
 """
 
+from . import covariance, time  # usable as gsv.covariance, gsv.time after `import gsv`
 from .errors import (
     ArgumentTypeError,
     BatchShapeError,
@@ -132,6 +133,20 @@ __all__ = [
     "Writer",
     "__version__",
     "compare",
+    "covariance",
     "fuse",
     "most_certain",
+    "time",
 ]
+
+
+def _public_home() -> None:
+    """Every exported class and function reports ``gsv`` as its module (reprs and tracebacks
+    show ``gsv.BasisGSV``; pickles name the public path), as httpx does."""
+    for name in __all__:
+        obj = globals()[name]
+        if callable(obj) and getattr(obj, "__module__", "").startswith("gsv."):
+            obj.__module__ = "gsv"
+
+
+_public_home()
