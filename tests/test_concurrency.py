@@ -30,6 +30,19 @@ def _chain():
     return g, sv
 
 
+def _guarded(fn, errors: list[BaseException], stop: threading.Event):
+    """A thread body that records its exception (reported after the join) and stops the rest."""
+
+    def run():
+        try:
+            fn()
+        except BaseException as exc:
+            errors.append(exc)
+            stop.set()
+
+    return run
+
+
 def _oracle(t):
     return 3.0 + 3.0 * np.asarray(t)
 
@@ -52,13 +65,7 @@ def test_stress_readers_writer_and_topology(fast_switching):
     lock = threading.Lock()
 
     def guarded(fn):
-        def run():
-            try:
-                fn()
-            except BaseException as exc:  # reported after the join
-                errors.append(exc)
-                stop.set()
-        return run
+        return _guarded(fn, errors, stop)
 
     def writer():
         k = 2
@@ -224,13 +231,7 @@ def test_stress_constituent_changes_while_querying(fast_switching):
     lock = threading.Lock()
 
     def guarded(fn):
-        def run():
-            try:
-                fn()
-            except BaseException as exc:  # reported after the join
-                errors.append(exc)
-                stop.set()
-        return run
+        return _guarded(fn, errors, stop)
 
     def topology():
         k = 0
