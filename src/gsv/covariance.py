@@ -27,13 +27,11 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ._arrays import FloatArray
 from .errors import ArgumentTypeError, BatchShapeError, ShapeError
 from .relations import Transform, _se3
 from .relations._checks import as_float_array, check_finite, check_trailing, fmt_shape
-
-FloatArray = NDArray[np.float64]
 
 __all__ = [
     "from_gtsam",

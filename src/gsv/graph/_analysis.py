@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.stats import chi2
 
+from .._arrays import FloatArray
 from ..errors import ArgumentTypeError, InvalidArgumentError
 from ..relations import Relationship
 from ..timelines import as_times
@@ -32,7 +33,6 @@ from ._edge import Edge, Hop
 if TYPE_CHECKING:
     from ._gsv import GSV
 
-FloatArray = NDArray[np.float64]
 
 
 @dataclass

@@ -23,8 +23,8 @@ from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from .._arrays import FloatArray
 from ..errors import (
     ArgumentTypeError,
     BatchShapeError,
@@ -44,7 +44,6 @@ from ._methods import check_fourth_order, fourth_order_path, joint_covariance, m
 if TYPE_CHECKING:
     from ._gsv import GSV
 
-FloatArray = NDArray[np.float64]
 DependencyTable = Mapping[tuple[int, int], FloatArray]
 
 

@@ -17,14 +17,12 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from .._arrays import FloatArray
 from ..errors import CovarianceError, InvalidArgumentError, InvalidRelationshipError
 from ..relations import Relationship, Transform, _se3
 from ..relations._checks import COVARIANCE_RTOL
 from ._edge import Hop
-
-FloatArray = NDArray[np.float64]
 
 #: Largest samples × times product a Monte Carlo evaluation accepts (memory guard).
 MAX_MC_DRAWS = 20_000_000

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from .._arrays import FloatArray
 from ..errors import ArgumentTypeError, BatchShapeError
 from ..relations import Transform
 from ..relations._checks import (
@@ -31,8 +31,6 @@ from ..relations._checks import (
     fmt_shape,
 )
 from ..relations._se3 import hat
-
-FloatArray = NDArray[np.float64]
 
 
 def _arr(x: Any, trailing: tuple[int, ...], name: str) -> FloatArray:

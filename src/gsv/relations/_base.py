@@ -50,6 +50,7 @@ from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 
+from .._arrays import FloatArray
 from ..errors import (
     ArgumentTypeError,
     BatchShapeError,
@@ -60,7 +61,6 @@ from ..errors import (
     NonFiniteError,
 )
 from ._checks import (
-    FloatArray,
     as_float_array,
     broadcast_batch,
     check_covariance,

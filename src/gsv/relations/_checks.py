@@ -5,16 +5,14 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from .._arrays import FloatArray
 from ..errors import (
     BatchShapeError,
     CovarianceError,
     NonFiniteError,
     ShapeError,
 )
-
-FloatArray = NDArray[np.float64]
 
 #: Relative tolerance of the symmetry and positive-semi-definiteness checks of covariances.
 COVARIANCE_RTOL = 1e-9

@@ -6,8 +6,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from .._arrays import FloatArray
 from ..errors import CovarianceError, InvalidArgumentError, InvalidValueError
-from ._checks import FloatArray, as_float_array, check_finite
+from ._checks import as_float_array, check_finite
 from ._scalar import AdditiveScalar, scalar_std
 
 #: dB per neper of power: 10 / ln(10); a dB standard deviation is this times ln's.

@@ -6,9 +6,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from .._arrays import FloatArray
 from ..errors import ArgumentTypeError, CovarianceError, InvalidValueError
 from ._base import Relationship
-from ._checks import FloatArray, as_float_array, broadcast_batch, check_finite
+from ._checks import as_float_array, broadcast_batch, check_finite
 from ._scalar import scalar_std, variance_from
 
 

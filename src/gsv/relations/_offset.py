@@ -6,7 +6,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ._checks import FloatArray, as_float_array, check_finite, check_rate
+from .._arrays import FloatArray
+from ._checks import as_float_array, check_finite, check_rate
 from ._scalar import AdditiveScalar, scalar_std, variance_from
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ._checks import FloatArray
+from .._arrays import FloatArray
 
 _SMALL = 1e-5
 

@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from .._arrays import FloatArray
 from ..errors import (
     BatchShapeError,
     InvalidArgumentError,
@@ -16,7 +17,6 @@ from ..errors import (
 from . import _se3
 from ._base import Relationship, hermite
 from ._checks import (
-    FloatArray,
     as_float_array,
     broadcast_batch,
     check_covariance,

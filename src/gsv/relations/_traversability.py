@@ -6,9 +6,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from .._arrays import FloatArray
 from ..errors import InvalidValueError
 from ._base import Relationship
-from ._checks import FloatArray, as_float_array, check_finite
+from ._checks import as_float_array, check_finite
 from ._scalar import AdditiveScalar, scalar_std, variance_from
 
 

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from .._arrays import FloatArray
 from ..errors import (
     ArgumentTypeError,
     InvalidArgumentError,
@@ -35,7 +36,6 @@ from ..relations._checks import as_float_array, check_finite, check_trailing
 from ._timeline import (
     BoolArray,
     Extrapolation,
-    FloatArray,
     Timeline,
     WindowedTimeline,
     as_time,

@@ -26,12 +26,12 @@ from typing import Any
 
 import numpy as np
 
+from .._arrays import FloatArray
 from ..errors import CovarianceError, InvalidArgumentError, InvalidValueError
 from ..relations import Transform
 from ..relations._checks import as_float_array, check_covariance, check_finite, check_trailing
 from ._timeline import (
     Extrapolation,
-    FloatArray,
     WindowedTimeline,
     as_time,
     as_times,

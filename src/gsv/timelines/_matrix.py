@@ -6,9 +6,10 @@ from typing import Any
 
 import numpy as np
 
+from .._arrays import FloatArray
 from ..errors import InvalidTimeError, ShapeError, TimelineBackwardError, TimelineForwardError
 from ..relations._checks import as_float_array, check_finite
-from ._timeline import FloatArray, as_times, frozen
+from ._timeline import as_times, frozen
 
 
 class MatrixTimeline:

@@ -43,6 +43,7 @@ from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
+from .._arrays import FloatArray
 from ..errors import (
     InvalidArgumentError,
     InvalidRelationshipError,
@@ -54,7 +55,6 @@ from ..relations import Relationship
 from ._timeline import (
     BoolArray,
     Extrapolation,
-    FloatArray,
     Timeline,
     as_times,
     check_number,

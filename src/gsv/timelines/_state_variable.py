@@ -30,6 +30,7 @@ from typing import Any, Generic, Literal, TypeVar
 
 import numpy as np
 
+from .._arrays import FloatArray
 from ..errors import (
     ArgumentTypeError,
     CallbackError,
@@ -46,7 +47,6 @@ from ._sampled import Interpolation, OnDuplicate, SampledTimeline
 from ._timeline import (
     BoolArray,
     Extrapolation,
-    FloatArray,
     Timeline,
     as_times,
     empty_value,

@@ -23,6 +23,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from .._arrays import FloatArray
 from ..errors import (
     ArgumentTypeError,
     InvalidArgumentError,
@@ -33,7 +34,6 @@ from ..errors import (
 )
 from ..relations import Relationship
 
-FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 Extrapolation = Literal["raise", "hold"]
 
