@@ -157,10 +157,10 @@ ROWS: list[Row] = [
         gsv.TimelineRangeError, "coverage", ValueError),
     Row("budget at NaN", lambda w: _d(w).budget(t=np.nan),
         gsv.InvalidTimeError, "finite", ValueError),
-    Row("budget of a non-derivation", lambda w: gsv.graph.budget(w.g),
+    Row("budget of a non-derivation", lambda w: gsv.budget(w.g),
         gsv.ArgumentTypeError, "budget takes Derivations", TypeError),
     # ---------------------------------------------------------------- consistency and compare
-    Row("consistency report of a non-GSV", lambda w: gsv.graph.consistency_report([w.g]),
+    Row("consistency report of a non-GSV", lambda w: gsv.consistency_report([w.g]),
         gsv.ArgumentTypeError, "takes a GSV", TypeError),
     Row("consistency alpha above 1", lambda w: w.g.consistency_report(t=2.5, alpha=1.5),
         gsv.InvalidArgumentError, "alpha must be between 0 and 1", ValueError),

@@ -135,7 +135,7 @@ def test_constant_runs_are_precomposed():
 def test_every_cache_is_bounded_under_many_distinct_queries():
     """Distinct queries (tree pairs, cyclic pairs, constant results) never grow a cache beyond
     its bound; the bound is the documented CACHE_SIZE unless changed."""
-    from gsv.graph._gsv import CACHE_SIZE
+    from gsv.graph import CACHE_SIZE
 
     g = gsv.BasisGSV("many", gsv.Offset)
     for i in range(1, 120):
@@ -162,7 +162,7 @@ def test_every_cache_is_bounded_under_many_distinct_queries():
 
 
 def test_lru_keeps_what_is_used():
-    from gsv.graph._gsv import LRUCache
+    from gsv.graph import LRUCache
 
     c: LRUCache[str, int] = LRUCache(3)
     c["a"], c["b"], c["c"] = 1, 2, 3

@@ -188,7 +188,7 @@ def test_replay_edge_removed_between_search_and_evaluation():
 
 def test_lru_cache_is_shared_safely(fast_switching):
     """Many threads reading and writing one bounded cache: never above its bound, no error."""
-    from gsv.graph._gsv import LRUCache
+    from gsv.graph import LRUCache
 
     cache: LRUCache[int, int] = LRUCache(64)
     errors = []

@@ -9,7 +9,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import gsv
-from gsv.graph._derivation import evaluate_hops
+from gsv.derive import evaluate_hops
 from gsv.relations._base import _numeric_jacobian
 
 

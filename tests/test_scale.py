@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 import gsv
-from gsv.graph._gsv import _SUGGEST_ALL
+from gsv.graph._args import _SUGGEST_ALL
+from gsv.search import candidate_paths
 
 
 class CountingDict(dict):
@@ -103,16 +104,16 @@ def test_unknown_node_error_does_bounded_work(n):
 def _check_tables(g):
     """The incrementally kept components and forest agree with a recomputation from scratch."""
     comps = g.components()
-    assert sorted(map(sorted, comps)) == sorted(sorted(c.nodes) for c in g._comps.values())
-    for c in g._comps.values():
+    assert sorted(map(sorted, comps)) == sorted(sorted(c.nodes) for c in g._forest.comps.values())
+    for c in g._forest.comps.values():
         edges = {e.id for n in c.nodes for e, _, _ in g._adj[n]}
         assert c.edges == len(edges)
     rng = np.random.default_rng(len(g.nodes))
     nodes = g.nodes
     for _ in range(20):
         a, b = (nodes[int(i)] for i in rng.integers(0, len(nodes), 2))
-        ca = g._comps[g._comp_of[a]]
-        if a == b or g._comp_of[a] != g._comp_of[b] or ca.edges != len(ca.nodes) - 1:
+        ca = g._forest.comps[g._forest.comp_of[a]]
+        if a == b or g._forest.comp_of[a] != g._forest.comp_of[b] or ca.edges != len(ca.nodes) - 1:
             continue
         walked = g._tree_path(a, b)
         if walked is None:  # a stale forest is repaired, then used
@@ -253,7 +254,7 @@ def _compare_with_fresh(comp, rng):
     assert sorted(map(sorted, comp.components())) == sorted(map(sorted, fresh.components()))
     _check_tables(comp._shadow)
     _check_tables(fresh._shadow)
-    bases = comp._basis_gsvs()
+    bases = comp._basis_graphs()
     assert all(any(e.gsv is b for b in bases) for e in comp.edges)  # owners unchanged
     nodes = comp.nodes
     for _ in range(8):
@@ -263,8 +264,8 @@ def _compare_with_fresh(comp, rng):
         assert comp._component_size(a) == fresh._component_size(a) == len(
             next(c for c in fresh.components() if a in c))
         assert comp._cycle_rank(a) == fresh._cycle_rank(a)
-        want, want_all = fresh._paths(a, b, 64)
-        got, got_all = comp._paths(a, b, 64)
+        want, want_all = candidate_paths(fresh, a, b, 64, fresh._path_cache)
+        got, got_all = candidate_paths(comp, a, b, 64, comp._path_cache)
         assert got_all == want_all
         if want_all:  # the same candidate paths (perhaps in another order among equals)
             assert sorted(tuple(h.edge.id for h in p) for p in got) == sorted(

@@ -8,8 +8,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import gsv
-from gsv.graph import _search
-from gsv.graph._search import simple_paths
+from gsv.search import _simple as _search
+from gsv.search import candidate_paths, simple_paths
 
 
 def brute_force(adj, src, dst):
@@ -87,10 +87,10 @@ def test_enumeration_is_bounded_on_a_graph_with_many_cycles(monkeypatch):
 
 def test_paths_are_cached_by_topology_version():
     g = grid(4)
-    first = g._paths("0,0", "3,3", 10)
-    assert g._paths("0,0", "3,3", 10)[0] is first[0]
+    first = candidate_paths(g, "0,0", "3,3", 10, g._path_cache)
+    assert candidate_paths(g, "0,0", "3,3", 10, g._path_cache)[0] is first[0]
     g.add_edge("0,0", "3,3", gsv.Offset(6.0))
-    again = g._paths("0,0", "3,3", 10)
+    again = candidate_paths(g, "0,0", "3,3", 10, g._path_cache)
     assert again[0] is not first[0]
     assert len(again[0][0]) == 1  # the new direct edge is now the shortest path
 

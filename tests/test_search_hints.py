@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import gsv
-from gsv.graph._search import shortest_path
+from gsv.search import shortest_path
 
 
 def grid(k=5):
@@ -163,7 +163,7 @@ def test_search_budget_is_reported_not_taken_for_no_path():
 def test_default_enumeration_matches_yen():
     """The A* enumeration of candidates gives the same paths as Yen's algorithm, fewest hops
     first, on random multigraphs (every path, in nondecreasing length)."""
-    from gsv.graph._search import fewest_hop_paths, simple_paths
+    from gsv.search import fewest_hop_paths, simple_paths
 
     rng = np.random.default_rng(7)
     for _ in range(15):

@@ -224,7 +224,7 @@ def test_time_helpers_against_astropy():
 
 def test_chunked_batches_equal_unchunked(monkeypatch):
     """Large batches are evaluated in chunks; the result is the same as in one piece."""
-    from gsv.graph import _derivation
+    from gsv.derive import _plan as _derivation
 
     g = mixed_chain([False, True, False, False, True, False])
     d = g.derivation("MCMF", "boresight", t=0.0)
@@ -278,7 +278,7 @@ def _batch_graph(cls, rng, mixed):
 def test_an_array_of_times_gives_its_batch_axis(name, shape, mixed):
     """CONVENTIONS: an array of times gives that batch axis, even on a path of constants; the
     value at each time is the one at a scalar time (first query, compiled plan, chunked)."""
-    from gsv.graph import _derivation
+    from gsv.derive import _plan as _derivation
 
     cls = _type(name)
     g = _batch_graph(cls, np.random.default_rng(3), mixed)

@@ -14,7 +14,7 @@ from scipy.spatial.transform import Rotation
 
 import gsv
 import gsv.covariance as gc
-from gsv.graph._methods import compound_fourth_order
+from gsv.derive._methods import compound_fourth_order
 
 DEG = np.pi / 180
 
@@ -679,7 +679,7 @@ def test_fourth_order_round_off_is_clipped():
 
 @pytest.mark.parametrize("shape", [(), (1,), (3, 2)])
 def test_project_psd(shape):
-    from gsv.graph._methods import project_psd
+    from gsv.derive._methods import project_psd
 
     rng = np.random.default_rng(5)
     q, _ = np.linalg.qr(rng.normal(size=(6, 6)))

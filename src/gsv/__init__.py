@@ -5,10 +5,16 @@ whose nodes are points of reference. An edge from ``A`` to ``B`` holds ``R_A_B``
 relative to A; ``R_A_C = R_A_B @ R_B_C`` and ``R_B_A = R_A_B.inv()``.
 
 Layers, imports flowing one way: ``gsv.relations`` (the algebra) → ``gsv.timelines`` (state
-variables) → ``gsv.graph`` (GSVs, derivations, arbitration).
+variables, relationships over time) → ``gsv.graph`` (structure) → ``gsv.search`` (paths) →
+``gsv.derive`` (derivations, arbitration, queries) → ``gsv.analysis`` (fusion, consistency) →
+``gsv.io`` → ``gsv.deploy`` → ``gsv.api`` (the public graph classes) → ``gsv.cli``. This module
+is the one public facade.
 """
 
 from . import covariance, time  # usable as gsv.covariance, gsv.time after `import gsv`
+from .analysis import ConsistencyReport, Fusion, Residual, compare, consistency_report, fuse
+from .api import GSV, BasisGSV, CompositeGSV, ImplicitGSV
+from .derive import Budget, Derivation, Derivations, budget, most_certain
 from .errors import (
     ArgumentTypeError,
     BatchShapeError,
@@ -35,26 +41,7 @@ from .errors import (
     UnknownNodeError,
     WriteAccessError,
 )
-from .graph import (
-    GSV,
-    BasisGSV,
-    Budget,
-    CompositeGSV,
-    ConsistencyReport,
-    Derivation,
-    Derivations,
-    Edge,
-    Fusion,
-    Hop,
-    ImplicitGSV,
-    Point,
-    Residual,
-    Tensor,
-    Vector,
-    compare,
-    fuse,
-    most_certain,
-)
+from .graph import Edge, EdgeProvider, Hop, Point, Tensor, Vector
 from .relations import Gain, Link, Offset, Relationship, Transform, Traversability
 from .timelines import (
     ChebyshevTimeline,
@@ -90,6 +77,7 @@ __all__ = [
     "Derivations",
     "DerivedStateVariable",
     "Edge",
+    "EdgeProvider",
     "Fusion",
     "GSVError",
     "Gain",
@@ -132,7 +120,9 @@ __all__ = [
     "WriteAccessError",
     "Writer",
     "__version__",
+    "budget",
     "compare",
+    "consistency_report",
     "covariance",
     "fuse",
     "most_certain",

@@ -1,59 +1,51 @@
-"""Graphs of relationships and derivations along their paths."""
+"""The structure of graphs of relationships: nodes, edges, dependencies, versions, components.
 
-from ._analysis import (
-    Budget,
-    BudgetTerm,
-    ConsistencyReport,
-    Fusion,
-    Residual,
-    budget,
-    compare,
-    consistency_report,
-    fundamental_cycles,
-    fuse,
-)
-from ._derivation import Derivation, most_certain
-from ._edge import Edge, Hop
-from ._gsv import (
-    CACHE_SIZE,
-    DEFAULT_MAX_PATHS,
-    DEFAULT_SEARCH_BUDGET,
-    GSV,
-    BasisGSV,
-    CompositeGSV,
-    Derivations,
-)
-from ._implicit import EdgeProvider, ImplicitGSV
-from ._points import Point, Tensor, Vector
-from ._search import shortest_path, simple_paths
+This layer answers no queries: search (:mod:`gsv.search`), derivations (:mod:`gsv.derive`) and
+analysis (:mod:`gsv.analysis`) sit above it and read graphs through :class:`GraphView`; the
+public classes (``gsv.BasisGSV``, ...) are assembled from these structures and those layers in
+:mod:`gsv.api`.
+"""
+
+from ._args import check_node_name, count, edge_arg, node_arg, show, snapshot, suggestions
+from ._basis import BasisGraph, TopologyListener
+from ._cache import CACHE_SIZE, LRUCache
+from ._composite import CompositeGraph
+from ._dependencies import DependencyTable, joint_covariance
+from ._edge import Edge, Hop, Source
+from ._forest import Adjacency, SpanningForest
+from ._implicit import EdgeProvider, ImplicitGraph
+from ._points import Point, Tensor, Vector, check_quantity, express
+from ._protocol import BasisInternals, GraphView
+from ._structure import Graph
 
 __all__ = [
     "CACHE_SIZE",
-    "DEFAULT_MAX_PATHS",
-    "DEFAULT_SEARCH_BUDGET",
-    "GSV",
-    "BasisGSV",
-    "Budget",
-    "BudgetTerm",
-    "CompositeGSV",
-    "ConsistencyReport",
-    "Derivation",
-    "Derivations",
+    "Adjacency",
+    "BasisGraph",
+    "BasisInternals",
+    "CompositeGraph",
+    "DependencyTable",
     "Edge",
     "EdgeProvider",
-    "Fusion",
+    "Graph",
+    "GraphView",
     "Hop",
-    "ImplicitGSV",
+    "ImplicitGraph",
+    "LRUCache",
     "Point",
-    "Residual",
+    "Source",
+    "SpanningForest",
     "Tensor",
+    "TopologyListener",
     "Vector",
-    "budget",
-    "compare",
-    "consistency_report",
-    "fundamental_cycles",
-    "fuse",
-    "most_certain",
-    "shortest_path",
-    "simple_paths",
+    "check_node_name",
+    "check_quantity",
+    "count",
+    "edge_arg",
+    "express",
+    "joint_covariance",
+    "node_arg",
+    "show",
+    "snapshot",
+    "suggestions",
 ]

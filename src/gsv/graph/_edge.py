@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import itertools
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
@@ -13,8 +13,12 @@ from ..timelines import StateVariable, Timeline, as_times
 
 Source = Relationship | StateVariable[Any] | Timeline
 
-if TYPE_CHECKING:
-    from ._gsv import BasisGSV
+
+
+class EdgeOwner(Protocol):
+    """What an edge knows of the basis graph holding it: its name (for labels)."""
+
+    name: str
 
 _ids = itertools.count()
 
@@ -31,18 +35,18 @@ class Edge:
     __slots__ = ("_inv", "_owner", "frm", "id", "name", "source", "to")
 
     def __init__(
-        self, frm: str, to: str, source: Source, owner: BasisGSV, name: str | None,
+        self, frm: str, to: str, source: Source, owner: EdgeOwner, name: str | None,
     ) -> None:
         self.frm = frm
         self.to = to
         self.source = source
         self.name = name
         self.id = next(_ids)
-        self._owner: BasisGSV | None = owner
+        self._owner: EdgeOwner | None = owner
         self._inv: Relationship | None = None
 
     @property
-    def gsv(self) -> BasisGSV | None:
+    def gsv(self) -> Any:
         """The basis GSV holding this edge (None once removed)."""
         return self._owner
 
@@ -66,6 +70,10 @@ class Edge:
         if self._inv is None:
             self._inv = self.source.inv()
         return self._inv
+
+    def _release(self) -> None:
+        """Called by the owning graph when it removes this edge (internal protocol)."""
+        self._owner = None
 
     def sample(self, t: Any) -> tuple[Relationship, np.ndarray[Any, np.dtype[np.bool_]] | None]:
         """The direct relationship at ``t`` and where it was predicted (None: nowhere)."""

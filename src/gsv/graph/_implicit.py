@@ -26,11 +26,18 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ..errors import ArgumentTypeError, CallbackError, InvalidArgumentError, UnknownNodeError
+from ..errors import (
+    ArgumentTypeError,
+    CallbackError,
+    InvalidArgumentError,
+    NoPathError,
+    UnknownNodeError,
+)
 from ..relations import Relationship
-from ._derivation import DependencyTable
+from ._basis import BasisGraph
+from ._dependencies import DependencyTable
 from ._edge import Edge
-from ._gsv import GSV, BasisGSV
+from ._structure import Graph
 
 
 class EdgeProvider(Protocol):
@@ -40,7 +47,7 @@ class EdgeProvider(Protocol):
 
 
 class _LazyAdjacency(Mapping[Any, Sequence[tuple[Edge, Any, bool]]]):
-    def __init__(self, owner: ImplicitGSV) -> None:
+    def __init__(self, owner: ImplicitGraph) -> None:
         self._owner = owner
         self._cache: dict[Any, list[tuple[Edge, Any, bool]]] = {}
 
@@ -100,7 +107,7 @@ class _LazyAdjacency(Mapping[Any, Sequence[tuple[Edge, Any, bool]]]):
         raise ArgumentTypeError(f"implicit GSV {self._owner.name!r} does not count its nodes")
 
 
-class ImplicitGSV(GSV):
+class ImplicitGraph(Graph):
     """A GSV whose direct relationships come from an :class:`EdgeProvider` on demand."""
 
     def __init__(
@@ -134,7 +141,7 @@ class ImplicitGSV(GSV):
         self._adj = _LazyAdjacency(self)
         self._seen_version = getattr(provider, "version", 0)
         # provided edges need a basis GSV as their owner, for labels and validity
-        self._anchor = BasisGSV(name, relation_type)
+        self._anchor = BasisGraph(name, relation_type)
 
     def _version_key(self) -> Any:
         return (id(self), getattr(self.provider, "version", 0))
@@ -149,8 +156,11 @@ class ImplicitGSV(GSV):
     def _dependency_table(self) -> DependencyTable:
         return {}
 
-    def _basis_gsvs(self) -> list[BasisGSV]:
+    def _basis_graphs(self) -> list[BasisGraph]:
         return []
+
+    def _holds(self, edge: Edge) -> bool:
+        return edge.gsv is self._anchor
 
     def has_node(self, node: Any) -> bool:
         return self._has(node)
@@ -178,12 +188,7 @@ class ImplicitGSV(GSV):
                 "has_node says so)", node=node,
             )
 
-    def _forest(self) -> None:
-        return None  # an implicit graph is never enumerated
-
     def _raise_no_path(self, frm: str, to: str) -> None:
-        from ..errors import NoPathError
-
         raise NoPathError(
             f"No path from {frm!r} to {to!r} in implicit GSV {self.name!r} was found by the search"
         )

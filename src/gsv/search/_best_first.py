@@ -1,179 +1,23 @@
-"""Path search: shortest paths and lazy enumeration of simple paths (Yen's algorithm).
+"""Best-first path search: A* over partial paths with hints, and the fewest-hops enumeration.
 
-The graph is a multigraph whose edges may be walked in either direction (backward = inverted).
-A *path* visits no node twice (so no edge twice either): a path that revisits a node contains a
-loop, which adds uncertainty and nothing else. Parallel edges between the same two nodes give
-distinct paths.
-
-:func:`simple_paths` yields simple paths from ``src`` to ``dst`` in nondecreasing number of hops,
-ties in a deterministic order (edge insertion order), using Yen's k-shortest-paths algorithm with a
-breadth-first search for each spur. Finding the k-th path costs at most ``L`` breadth-first searches
-(``L`` its length), each O(V + E), so enumerating the first K paths is O(K·L·(V + E)) however
-many cycles the graph has; it never lists all simple paths first.
-
-:func:`fewest_hop_paths` gives the same paths in the same (nondecreasing) length order by an A*
-enumeration whose lower bound is the exact hop distance to ``dst``: on a grid with thousands of
-equally short paths it costs a few expansions per path instead of a search per spur node.
-:func:`best_first_paths` serves search hints, with a budget of expansions it reports reaching.
+:func:`fewest_hop_paths` gives the same paths in the same (nondecreasing) length order as Yen's
+algorithm by an A* enumeration whose lower bound is the exact hop distance to ``dst``: on a grid
+with thousands of equally short paths it costs a few expansions per path instead of a search per
+spur node. :func:`best_first_paths` serves search hints (screen, priority, prefer), with a
+budget of expansions it reports reaching.
 """
 
 from __future__ import annotations
 
 import heapq
 from collections import deque
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
-from ._edge import Edge, Hop
+from ..graph import Adjacency, Hop
 
-Adjacency = Mapping[str, Sequence[tuple[Edge, str, bool]]]
-"""node -> [(edge, neighbour, forward)], in insertion order."""
-
-
-def shortest_path(
-    adj: Adjacency,
-    src: str,
-    dst: str,
-    banned_edges: frozenset[int] | set[int] = frozenset(),
-    banned_nodes: frozenset[str] | set[str] = frozenset(),
-) -> list[Hop] | None:
-    """Fewest-hop path from ``src`` to ``dst`` avoiding the banned edges (ids) and nodes.
-
-    Bidirectional breadth-first search: the two frontiers grow level by level, the smaller one
-    first, until they meet; this explores far fewer nodes than a one-sided search. Ties are
-    broken deterministically (adjacency order)."""
-    if src == dst:
-        return []
-    if src in banned_nodes or dst in banned_nodes:
-        return None
-    # forward parents: node -> (previous node, hop into node); backward: node -> (next, hop out)
-    # parents: node -> (neighbour towards the root, edge, direction of the hop as walked)
-    fwd_parent: dict[str, tuple[str, Edge, bool] | None] = {src: None}
-    bwd_parent: dict[str, tuple[str, Edge, bool] | None] = {dst: None}
-    fwd_depth = {src: 0}
-    bwd_depth = {dst: 0}
-    fwd_frontier = [src]
-    bwd_frontier = [dst]
-    while fwd_frontier and bwd_frontier:
-        forward = len(fwd_frontier) <= len(bwd_frontier)
-        frontier = fwd_frontier if forward else bwd_frontier
-        mine = fwd_parent if forward else bwd_parent
-        depth = fwd_depth if forward else bwd_depth
-        other_depth = bwd_depth if forward else fwd_depth
-        nxt: list[str] = []
-        meet: str | None = None
-        best = -1
-        # expand the whole level; among the meetings keep the shortest (first found on ties)
-        for node in frontier:
-            d_node = depth[node] + 1
-            for edge, nbr, fwd in adj.get(node, ()):
-                if nbr in mine or nbr in banned_nodes or edge.id in banned_edges:
-                    continue
-                # a hop walked from node to nbr; the backward search stores the hop nbr -> node
-                mine[nbr] = (node, edge, fwd if forward else not fwd)
-                depth[nbr] = d_node
-                if nbr in other_depth:
-                    total = d_node + other_depth[nbr]
-                    if meet is None or total < best:
-                        meet, best = nbr, total
-                    continue
-                nxt.append(nbr)
-        if meet is not None:
-            hops: list[Hop] = []
-            cur = meet
-            while (pf := fwd_parent[cur]) is not None:
-                hops.append(Hop(pf[1], pf[2]))
-                cur = pf[0]
-            hops.reverse()
-            cur = meet
-            while (pb := bwd_parent[cur]) is not None:
-                hops.append(Hop(pb[1], pb[2]))
-                cur = pb[0]
-            return hops
-        if forward:
-            fwd_frontier = nxt
-        else:
-            bwd_frontier = nxt
-    return None
-
-
-def _key(hops: Sequence[Hop]) -> tuple[tuple[int, bool], ...]:
-    return tuple((h.edge.id, h.forward) for h in hops)
-
-
-def simple_paths(
-    adj: Adjacency,
-    src: str,
-    dst: str,
-    banned_edges: frozenset[int] | set[int] = frozenset(),
-    banned_nodes: frozenset[str] | set[str] = frozenset(),
-) -> Iterator[tuple[Hop, ...]]:
-    """Yield the simple paths from ``src`` to ``dst``, fewest hops first (Yen's algorithm),
-    leaving out exactly the paths through ``banned_edges`` (ids) or ``banned_nodes``.
-
-    Spur searches start at the node where a path deviated from the path it was derived from
-    (Lawler's refinement: earlier spurs were searched for that parent already)."""
-    first = shortest_path(adj, src, dst, banned_edges, banned_nodes)
-    if first is None:
-        return
-    accepted: list[list[Hop]] = [first]
-    deviation: list[int] = [0]
-    seen = {_key(first)}
-    # root prefix (as a key) -> ids of the edges accepted paths take right after it
-    after: dict[tuple[tuple[int, bool], ...], set[int]] = {}
-
-    def record(path: list[Hop]) -> None:
-        key = _key(path)
-        for i in range(len(path)):
-            after.setdefault(key[:i], set()).add(key[i][0])
-
-    record(first)
-    yield tuple(first)
-    candidates: list[tuple[int, int, list[Hop], int]] = []
-    counter = 0
-    base_nodes = set(banned_nodes)
-    while True:
-        prev = accepted[-1]
-        nodes = [src] + [h.end for h in prev]
-        prev_key = _key(prev)
-        for i in range(deviation[-1], len(prev)):
-            root = prev[:i]
-            banned = set(after.get(prev_key[:i], ()))
-            banned.update(banned_edges)
-            spur = shortest_path(adj, nodes[i], dst, banned, base_nodes | set(nodes[:i]))
-            if spur is None:
-                continue
-            path = root + spur
-            key = _key(path)
-            if key in seen:
-                continue
-            seen.add(key)
-            heapq.heappush(candidates, (len(path), counter, path, i))
-            counter += 1
-        if not candidates:
-            return
-        _, _, best, dev = heapq.heappop(candidates)
-        accepted.append(best)
-        deviation.append(dev)
-        record(best)
-        yield tuple(best)
-
-
-def component(adj: Adjacency, node: str) -> set[str]:
-    """The nodes connected to ``node`` (walking edges either way)."""
-    seen = {node}
-    queue = deque([node])
-    while queue:
-        cur = queue.popleft()
-        for _, nbr, _ in adj.get(cur, ()):
-            if nbr not in seen:
-                seen.add(nbr)
-                queue.append(nbr)
-    return seen
-
-
-# ---------------------------------------------------------------------- best-first with hints
+__all__ = ["PartialPath", "SearchStats", "best_first_paths", "distances_to", "fewest_hop_paths"]
 
 
 class PartialPath:
@@ -455,3 +299,5 @@ def fewest_hop_paths(
     if st.budget_hit:
         return None
     return out, True
+
+

@@ -1,6 +1,6 @@
 """Higher-accuracy covariance propagation along a derivation (``method=``).
 
-- ``"first"`` (default): the first-order formula of the module ``_derivation``; any relationship
+- ``"first"`` (default): the first-order formula (:mod:`gsv.derive._covariance`); any relationship
   type, with dependencies.
 - ``"fourth"``: Barfoot & Furgale's fourth-order compounding of SE(3) poses (IEEE T-RO 30(3),
   2014, section III-C) applied hop by hop, for ``Transform`` paths whose edges are independent
@@ -20,9 +20,9 @@ import numpy as np
 
 from .._arrays import FloatArray
 from ..errors import CovarianceError, InvalidArgumentError, InvalidRelationshipError
+from ..graph import Hop, joint_covariance
 from ..relations import Relationship, Transform, _se3
 from ..relations._checks import COVARIANCE_RTOL
-from ._edge import Hop
 
 #: Largest samples × times product a Monte Carlo evaluation accepts (memory guard).
 MAX_MC_DRAWS = 20_000_000
@@ -135,25 +135,6 @@ def project_psd(cov: FloatArray, what: str) -> FloatArray:
     return result
 
 
-def joint_covariance(
-    cls: type[Relationship],
-    hops: tuple[Hop, ...],
-    stored: list[Relationship],
-    pair_deps: list[tuple[int, int, FloatArray]],
-) -> FloatArray:
-    """The joint covariance of the path's edges (stored directions), (..., n·dof, n·dof)."""
-    d = cls.dof
-    n = len(hops)
-    batch = np.broadcast_shapes(*(s.shape for s in stored), *(c.shape[:-2] for *_, c in pair_deps))
-    joint = np.zeros(batch + (n * d, n * d))
-    for i, s in enumerate(stored):
-        joint[..., i * d : (i + 1) * d, i * d : (i + 1) * d] = s.covariance
-    for i, j, c in pair_deps:
-        joint[..., i * d : (i + 1) * d, j * d : (j + 1) * d] = c
-        joint[..., j * d : (j + 1) * d, i * d : (i + 1) * d] = np.swapaxes(c, -1, -2)
-    return joint
-
-
 def _sqrt_psd(c: FloatArray) -> FloatArray:
     """A matrix square root L with L Lᵀ = c for PSD (possibly singular) c."""
     w, v = np.linalg.eigh(c)
@@ -173,7 +154,7 @@ def monte_carlo_path(
     """Sample covariance of the derived relationship's perturbation about the nominal value."""
     n = len(hops)
     d = cls.dof
-    joint = joint_covariance(cls, hops, stored, pair_deps)
+    joint = joint_covariance(cls.dof, [s.covariance for s in stored], pair_deps)
     batch = joint.shape[:-2]
     if samples * max(1, int(np.prod(batch))) > MAX_MC_DRAWS:
         raise InvalidArgumentError(

@@ -1,0 +1,155 @@
+"""Fusion: the best linear unbiased combination of several derivations of one relationship, with
+the correlation their shared edges and dependencies introduce."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.stats import chi2
+
+from .._arrays import FloatArray
+from ..derive import Derivation, check_derivation, format_value, linearize
+from ..errors import ArgumentTypeError, InvalidArgumentError
+from ..graph import Edge, joint_covariance
+from ..relations import Relationship
+from ..timelines import as_times
+from ._alpha import check_alpha
+
+__all__ = ["FUSE_EXACT_ATOL", "Fusion", "fuse"]
+
+
+#: A residual of fused derivations beyond this (times the values' scale, at least 1) where their
+#: covariance is zero is a disagreement of exactly known estimates: chi² = inf.
+FUSE_EXACT_ATOL = 1e-12
+
+
+@dataclass
+class Fusion:
+    """The fused estimate of one relationship from several derivations.
+
+    ``chi2`` (per time) says how well they agree: chi²-distributed with ``dof`` degrees of
+    freedom when they are consistent; ``inf`` when derivations that are exactly known (in some
+    direction) disagree there, so that ``p_value`` is 0 and :meth:`consistent` False. The fused
+    value is then the most certain derivation's, moved by the uncertain ones only."""
+
+    value: Relationship
+    derivations: list[Derivation]
+    weights: list[FloatArray]  # (..., d, d) gain applied to each derivation's residual
+    chi2: FloatArray  # consistency of the derivations with one another
+    dof: int
+
+    @property
+    def p_value(self) -> FloatArray:
+        out: FloatArray = chi2.sf(self.chi2, max(self.dof, 1))
+        return out
+
+    def consistent(self, alpha: float = 0.01) -> NDArray[np.bool_]:
+        """Where the derivations agree at significance ``alpha`` (p-value >= alpha); False
+        where exactly known derivations disagree."""
+        alpha = check_alpha(alpha)
+        out: NDArray[np.bool_] = np.asarray(self.p_value >= alpha)
+        return out
+
+    def __str__(self) -> str:
+        """The fused value's σ in its type's units and how well the derivations agree."""
+        v = self.value
+        first = self.derivations[0]
+        cls = type(v)
+        chi = np.ravel(self.chi2)
+        pv = np.ravel(self.p_value)
+        where = "" if chi.size <= 1 else f" (first of {chi.size} times)"
+        agree = (f"χ² = {float(chi[0]):.4g} (dof {self.dof}, p = {float(pv[0]):.3g}){where}"
+                 if chi.size else "no times")
+        return (f"fusion of {len(self.derivations)} derivations of {first.frm} → {first.to}: "
+                f"σ {format_value(cls, v.params, v.covariance)}; {agree}")
+
+
+def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:
+    """Best linear unbiased estimate from derivations of the same relationship, weighting each by
+    its information and accounting for the correlation of shared edges and dependencies.
+
+    Works in the tangent space at the most certain derivation's value (first order); the result
+    carries the fused covariance ``(Hᵀ S⁻¹ H)⁻¹``.
+    """
+    given: Any = derivations
+    if not isinstance(given, (list, tuple)):
+        raise ArgumentTypeError(
+            "fuse takes a list of Derivations (e.g. g.derivations(frm, to, n=4)); got "
+            f"{type(given).__name__}"
+        )
+    if len(derivations) < 1:
+        raise InvalidArgumentError(
+            "fuse needs at least one derivation (a list of Derivations of one relationship); "
+            "got an empty list"
+        )
+    for d in derivations:
+        check_derivation(d, "fuse")
+    first = derivations[0]
+    for d in derivations[1:]:
+        if d.gsv is not first.gsv:
+            raise InvalidArgumentError(
+                "fuse combines derivations of one relationship from one GSV; got derivations "
+                f"from {first.gsv.name!r} ({first.gsv.relation_type.__name__}) and "
+                f"{d.gsv.name!r} ({d.gsv.relation_type.__name__})"
+            )
+        if (d.frm, d.to) != (first.frm, first.to):
+            raise InvalidArgumentError(
+                "fuse combines derivations of one relationship from one GSV; got "
+                f"{first.frm!r}→{first.to!r} and {d.frm!r}→{d.to!r}"
+            )
+    if t is not None:
+        t = as_times(t, "fuse")
+    gsv = first.gsv
+    cls = gsv.relation_type
+    dof = cls.dof
+    lins = [linearize(d, t) for d in derivations]
+    traces = [float(np.mean(np.trace(x.value.covariance, axis1=-2, axis2=-1))) for x in lins]
+    ref = lins[int(np.argmin(traces))].value
+    edges: list[Edge] = []
+    stored: list[Relationship] = []
+    for x in lins:
+        for e, s in zip(x.edges, x.stored, strict=True):
+            if e not in edges:
+                edges.append(e)
+                stored.append(s)
+    m = len(lins)
+    batch = ref.shape
+    big_j = np.zeros(batch + (m * dof, len(edges) * dof))
+    z = np.zeros(batch + (m * dof,))
+    for k, x in enumerate(lins):
+        for e, j in zip(x.edges, x.jacobians, strict=True):
+            c = edges.index(e)
+            big_j[..., k * dof : (k + 1) * dof, c * dof : (c + 1) * dof] = j
+        z[..., k * dof : (k + 1) * dof] = cls.difference(ref._params, x.value._params)
+    cross: list[tuple[int, int, FloatArray]] = []
+    for a in range(len(edges)):
+        for b in range(a + 1, len(edges)):
+            dep = gsv.dependency(edges[a], edges[b], lins[0].t)
+            if dep is not None:
+                cross.append((a, b, dep))
+    joint = joint_covariance(dof, [s.covariance for s in stored], cross)
+    s_mat = big_j @ joint @ np.swapaxes(big_j, -1, -2)
+    s_inv = np.linalg.pinv(s_mat, hermitian=True)
+    h = np.tile(np.eye(dof), (m, 1))
+    info = h.T @ s_inv @ h
+    p = np.linalg.pinv(info, hermitian=True)
+    gain = p @ h.T @ s_inv  # (..., d, m·d)
+    delta = (gain @ z[..., None])[..., 0]
+    fused_params = cls.perturb(ref._params, delta)
+    p_sym: FloatArray = np.asarray(0.5 * (p + np.swapaxes(p, -1, -2)), dtype=np.float64)
+    fused = cls._new(np.array(fused_params), p_sym, True)
+    resid = z - (h @ delta[..., None])[..., 0]
+    chi = np.einsum("...i,...ij,...j->...", resid, s_inv, resid)
+    # Disagreement where the derivations are exactly known (outside the range of S) has no
+    # finite Mahalanobis distance: chi² = inf, p = 0. (Without this, pinv would give 0.)
+    outside = resid - (s_mat @ (s_inv @ resid[..., None]))[..., 0]
+    scale = max(1.0, float(np.max(np.abs(ref._params)))) if ref._params.size else 1.0
+    exact_miss = np.linalg.norm(outside, axis=-1) > FUSE_EXACT_ATOL * scale
+    chi = np.where(exact_miss, np.inf, chi)
+    weights = [gain[..., :, k * dof : (k + 1) * dof] for k in range(m)]
+    return Fusion(fused, list(derivations), weights, chi, (m - 1) * dof)
+
+

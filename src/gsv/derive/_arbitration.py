@@ -1,0 +1,338 @@
+"""Arbitration among alternative derivations (paper section 5): an optional pass/fail criterion
+``accept``, a utility (higher is better; default: the relationship type's ``default_utility``),
+the ``n`` best; or, with ``per_time=True``, the choice made at each time of a batch.
+
+What user code returns is checked (:mod:`gsv.search`'s callback checks); a query that a
+concurrent edge removal invalidated runs again on the new topology (a few times at most).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .._arrays import BoolArray, FloatArray
+from ..errors import (
+    ArgumentTypeError,
+    NoAcceptableDerivationError,
+    NoPathError,
+    TimelineRangeError,
+    UnknownEdgeError,
+)
+from ..graph import GraphView, Hop, show
+from ..relations import Relationship
+from ..search import (
+    PathCache,
+    PathSource,
+    SearchStats,
+    bool_result,
+    candidate_paths,
+    per_time_result,
+)
+from ..timelines._timeline import merge
+from ._derivation import Accept, Derivation, Utility
+from ._utility import scorer
+
+__all__ = ["Candidate", "Derivations", "arbitrate", "copy_derivations", "per_time"]
+
+#: How many times a query restarts when a concurrent removal took an edge of its candidates.
+RETRIES = 4
+
+
+@dataclass
+class Candidate:
+    """One candidate path of a query and what arbitration made of it."""
+
+    path: tuple[str, ...]
+    hops: tuple[Hop, ...]
+    status: str  # "accepted", "rejected by accept", "no data at t"
+    utility: float | None
+    detail: str
+    rank: int | None = None
+
+
+class Derivations(list[Derivation]):
+    """The derivations a query returns, best first, with how the choice was made.
+
+    ``tried``: candidate paths evaluated; ``rejected``: how many ``accept`` refused;
+    ``unavailable``: how many had no value at the query time (outside a timeline's coverage);
+    ``exhaustive``: True when every simple path was enumerated (False when the enumeration
+    stopped at ``max_paths``, whether or not more paths exist); ``candidates``: every
+    candidate with its status, utility and rank; ``search_stats``: what a hinted search explored.
+    """
+
+    tried: int
+    rejected: int
+    unavailable: int
+    exhaustive: bool
+    candidates: list[Candidate]
+    search_stats: SearchStats | None = None
+    #: what the utility measured: the type's ``default_utility_doc``, or "user utility"
+    utility_doc: str = "user utility"
+
+    def explain(self) -> str:
+        """Why each candidate was accepted (and ranked), rejected, or had no data."""
+        lines = [f"{self.tried} candidate paths (exhaustive: {self.exhaustive}); utility: "
+                 f"{self.utility_doc}"]
+        for c in getattr(self, "candidates", []):
+            u = "" if c.utility is None else f"utility {c.utility:.6g}"
+            rank = f"rank {c.rank}" if c.rank is not None else ""
+            chosen = " ← chosen" if c.rank == 1 else ""
+            extra = f" ({c.detail})" if c.detail else ""
+            lines.append(f"  {' → '.join(c.path):40s} {c.status:20s} {u:22s} {rank}{chosen}{extra}")
+        return "\n".join(lines)
+
+
+def copy_derivations(d: Derivations) -> Derivations:
+    out = Derivations(d)
+    out.tried, out.rejected, out.unavailable, out.exhaustive = (
+        d.tried, d.rejected, d.unavailable, d.exhaustive
+    )
+    out.candidates = list(getattr(d, "candidates", []))
+    out.search_stats = d.search_stats
+    out.utility_doc = d.utility_doc
+    return out
+
+
+def check_callbacks(accept: Any, utility: Any) -> None:
+    for name, fn in (("accept", accept), ("utility", utility)):
+        if fn is not None and not callable(fn):
+            raise ArgumentTypeError(f"{name} must be a function of a derivation; got {show(fn)}")
+
+
+def retrying(view: GraphView, attempt_once: Callable[[], Any]) -> Any:
+    """``attempt_once()``; if another thread removed an edge of a candidate meanwhile
+    (UnknownEdgeError) and the topology moved, again on the new topology (a few times)."""
+    for attempt in range(RETRIES):
+        version = view._version_key()
+        try:
+            return attempt_once()
+        except UnknownEdgeError:
+            view._settle()
+            if attempt == RETRIES - 1 or view._version_key() == version:
+                raise
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def arbitrate(
+    view: GraphView,
+    frm: str,
+    to: str,
+    n: int,
+    accept: Accept | None,
+    utility: Utility | None,
+    max_paths: int,
+    build: Callable[[tuple[Hop, ...]], Derivation],
+    paths: Callable[[], tuple[list[tuple[Hop, ...]], bool, SearchStats | None]],
+    hinted: bool = False,
+) -> Derivations:
+    """The ``n`` best of the candidates ``paths()`` gives, each built by ``build``, ranked by
+    utility, then fewer hops, then enumeration order (arguments checked by the caller)."""
+    check_callbacks(accept, utility)
+    view._check_node(frm)
+    view._check_node(to)
+    score = scorer(view.relation_type, utility)
+
+    def once() -> Derivations:
+        if frm == to:
+            d = build(())
+            d.utility = score(d)
+            out = Derivations([d])
+            out.tried, out.rejected, out.unavailable, out.exhaustive = 1, 0, 0, True
+            return out
+        found, exhaustive, stats = paths()
+        if not found:
+            if hinted and frm in view and to in view:
+                raise NoPathError(
+                    f"No path from {frm!r} to {to!r} in GSV {view.name!r} passes the search "
+                    f"hints ({stats.screened if stats else 0} partial paths screened out)"
+                )
+            view._raise_no_path(frm, to)
+        out = _rank(view, frm, to, n, found, exhaustive, accept, score, build, max_paths)
+        out.search_stats = stats
+        if utility is None:
+            out.utility_doc = f"{view.relation_type.default_utility_doc} (default)"
+        return out
+
+    result: Derivations = retrying(view, once)
+    return result
+
+
+def _rank(
+    view: GraphView,
+    frm: str,
+    to: str,
+    n: int,
+    paths: list[tuple[Hop, ...]],
+    exhaustive: bool,
+    accept: Accept | None,
+    score: Callable[[Derivation], float],
+    build: Callable[[tuple[Hop, ...]], Derivation],
+    max_paths: int,
+) -> Derivations:
+    """Build, screen and rank every candidate; the log says what became of each."""
+    ranked: list[tuple[float, int, int, Derivation]] = []
+    rejected = unavailable = 0
+    first_range_error: TimelineRangeError | None = None
+    log: list[Candidate] = []
+    for idx, hops in enumerate(paths):
+        nodes = (frm, *(h.end for h in hops))
+        try:
+            d = build(hops)
+        except TimelineRangeError as exc:
+            unavailable += 1
+            first_range_error = first_range_error or exc
+            log.append(Candidate(nodes, hops, "no data at t", None, str(exc)))
+            continue
+        if accept is not None and not bool_result(accept(d), "accept", d):
+            rejected += 1
+            log.append(Candidate(nodes, hops, "rejected by accept", None, ""))
+            continue
+        u = score(d)
+        d.utility = u
+        ranked.append((-u, len(hops), idx, d))
+        log.append(Candidate(nodes, hops, "accepted", u, ""))
+    if not ranked:
+        if rejected == 0 and first_range_error is not None:
+            raise first_range_error
+        more = "" if exhaustive else f" (the first {max_paths}; raise max_paths to try more)"
+        skipped = f"; {unavailable} had no value at t" if unavailable else ""
+        raise NoAcceptableDerivationError(
+            f"accept rejected all {rejected} derivations tried from {frm!r} to {to!r} in "
+            f"GSV {view.name!r}{more}{skipped}"
+        )
+    ranked.sort(key=lambda r: (r[0], r[1], r[2]))
+    out = Derivations(r[3] for r in ranked[:n])
+    out.tried, out.rejected, out.unavailable = len(paths), rejected, unavailable
+    out.exhaustive = exhaustive
+    rank_of = {id(r[3]): k + 1 for k, r in enumerate(ranked)}
+    by_hops = {r[3].hops: r[3] for r in ranked}
+    for c in log:
+        if c.status == "accepted":
+            c.rank = rank_of[id(by_hops[c.hops])]
+    out.candidates = log
+    return out
+
+
+def unhinted(
+    view: GraphView, frm: str, to: str, max_paths: int, cache: PathCache | None
+) -> Callable[[], tuple[list[tuple[Hop, ...]], bool, None]]:
+    """The candidates of a query without hints (see :func:`gsv.search.candidate_paths`)."""
+    def paths() -> tuple[list[tuple[Hop, ...]], bool, None]:
+        found, exhaustive = candidate_paths(view, frm, to, max_paths, cache)
+        return found, exhaustive, None
+
+    return paths
+
+
+def per_time(
+    view: GraphView,
+    frm: str,
+    to: str,
+    tt: FloatArray,
+    accept: Accept | None,
+    utility: Utility | None,
+    max_paths: int,
+    source: PathSource | None,
+    cache: PathCache | None,
+) -> Relationship:
+    """``R_frm_to`` at each time of ``tt`` along the best derivation with data at that time
+    (``accept`` and ``utility`` may answer per time); the chosen values merged."""
+    check_callbacks(accept, utility)
+    view._check_node(frm)
+    view._check_node(to)
+    if frm == to:
+        return view.relation_type.identity(tt.shape)
+
+    def once() -> Relationship:
+        if source is None:
+            paths, _ = candidate_paths(view, frm, to, max_paths, cache)
+        else:
+            paths = source()[0]
+        if not paths:
+            view._raise_no_path(frm, to)
+        choice, found = _choose_per_time(view, frm, to, tt, paths, accept, utility)
+        return _merge_choices(view.relation_type, tt, choice, found)
+
+    result: Relationship = retrying(view, once)
+    return result
+
+
+def _choose_per_time(
+    view: GraphView,
+    frm: str,
+    to: str,
+    tt: FloatArray,
+    paths: list[tuple[Hop, ...]],
+    accept: Accept | None,
+    utility: Utility | None,
+) -> tuple[np.ndarray[Any, np.dtype[np.int64]], dict[int, tuple[BoolArray, Relationship]]]:
+    """For each time, the index of the best candidate with data there (utility, then fewer
+    hops), and each chosen candidate's availability mask and values."""
+    rt = view.relation_type
+    best_u = np.full(tt.shape, -np.inf)
+    best_len = np.full(tt.shape, np.iinfo(np.int64).max)
+    choice = np.full(tt.shape, -1)
+    found: dict[int, tuple[BoolArray, Relationship]] = {}
+    for idx, hops in enumerate(paths):
+        avail = np.ones(tt.shape, dtype=bool)
+        for h in hops:
+            avail &= h.edge.covers(tt)
+        if not np.any(avail):
+            continue
+        d = Derivation(view, frm, to, hops, tt[avail])
+        sub = (int(np.count_nonzero(avail)),)
+        # a path of constant edges may answer with batch shape (): give it the times' axis
+        value = d.value if d.value.shape == sub else d.value.broadcast_to(sub)
+        ok = np.ones(sub, dtype=bool)
+        if accept is not None:
+            ok = per_time_result(accept(d), "accept", sub, d, number=False)
+        if utility is None:
+            u = per_time_result(rt.default_utility(value), f"{rt.__name__}.default_utility",
+                                sub, d, number=True)
+        else:
+            u = per_time_result(utility(d), "utility", sub, d, number=True)
+        u = np.where(ok, u, -np.inf)
+        cur_u, cur_len = best_u[avail], best_len[avail]
+        better = ok & ((u > cur_u) | ((u == cur_u) & (len(hops) < cur_len)))
+        if not np.any(better):
+            continue
+        sub_choice = choice[avail]
+        sub_choice[better] = idx
+        choice[avail] = sub_choice
+        cur_u[better] = u[better]
+        best_u[avail] = cur_u
+        cur_len[better] = len(hops)
+        best_len[avail] = cur_len
+        found[idx] = (avail, value)
+    if np.any(choice < 0):
+        missing = tt[choice < 0]
+        raise NoAcceptableDerivationError(
+            f"no acceptable derivation from {frm!r} to {to!r} has data at "
+            f"t={float(np.ravel(missing)[0])!r} ({missing.size} of {tt.size} times); "
+            f"{len(paths)} candidate paths tried"
+        )
+    return choice, found
+
+
+def _merge_choices(
+    rt: type[Relationship],
+    tt: FloatArray,
+    choice: np.ndarray[Any, np.dtype[np.int64]],
+    found: dict[int, tuple[BoolArray, Relationship]],
+) -> Relationship:
+    """One value of the batch shape of ``tt`` from each time's chosen candidate."""
+    parts = []
+    for idx, (avail, value) in found.items():
+        pick = choice[avail] == idx
+        if np.any(pick):
+            mask = np.zeros(tt.shape, dtype=bool)
+            sub_mask = mask[avail]
+            sub_mask[pick] = True
+            mask[avail] = sub_mask
+            parts.append((mask, value[pick]))
+    out: Relationship = merge(rt, tt.shape, parts)
+    return out

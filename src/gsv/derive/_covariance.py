@@ -1,0 +1,244 @@
+"""The derived covariance: the path's dependencies, their joint check, ``Σ = J Σ_joint Jᵀ``, and
+the other propagation methods (fourth order, Monte Carlo)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .._arrays import FloatArray
+from ..errors import (
+    ArgumentTypeError,
+    CovarianceError,
+    InvalidArgumentError,
+    TimeRequiredError,
+)
+from ..graph import DependencyTable, Hop, joint_covariance
+from ..relations import Relationship
+from ._jacobians import batch_of
+from ._methods import check_fourth_order, fourth_order_path, monte_carlo_path
+
+__all__ = [
+    "METHODS",
+    "check_joint",
+    "check_method",
+    "covariance",
+    "other_method",
+    "path_dependencies",
+]
+
+
+def path_dependencies(
+    hops: tuple[Hop, ...],
+    deps: DependencyTable,
+    stored: list[Relationship] | None = None,
+    t: Any = None,
+    hop_times: tuple[Any, ...] | None = None,
+) -> list[tuple[int, int, FloatArray]]:
+    """Cross-covariances between the hops' edges: (i, j, C_ij) with i < j (hop indices). An edge
+    walked twice (a closed walk comparing two derivations) is perfectly correlated with itself:
+    its block is its own covariance.
+
+    With per-hop times (``hop_times``: latest data per edge, time travel) a constant edge is one
+    random variable at every time, but a time-varying edge's values at two *different* times are
+    separate estimates, taken as independent; a dependency between two edges is their
+    cross-covariance at one time, so it applies when either edge is constant (at the other's
+    time) or when both are evaluated at the same time, and is dropped between two time-varying
+    edges evaluated at different times."""
+    ids = [h.edge.id for h in hops]
+    repeated = len(set(ids)) < len(ids)
+    if not deps and not repeated:
+        return []
+    out: list[tuple[int, int, FloatArray]] = []
+    for i in range(len(ids)):
+        for j in range(i + 1, len(ids)):
+            a, b = ids[i], ids[j]
+            same: Any = True
+            ti = tj = t
+            if hop_times is not None:
+                ti, tj = hop_times[i], hop_times[j]
+                ci, cj = hops[i].edge.is_constant, hops[j].edge.is_constant
+                same = True if (ci or cj) else _same_times(ti, tj)
+                if same is False:
+                    continue
+                ti = tj = tj if ci else ti
+            if a == b:
+                own = None if stored is None else stored[i]._cov
+                c = own
+            elif a < b:
+                c = _resolve(deps.get((a, b)), ti, hops[i], hops[j])
+            else:
+                c = _resolve(deps.get((b, a)), ti, hops[i], hops[j])
+                c = None if c is None else np.swapaxes(c, -1, -2)
+            if c is not None:
+                if same is not True:  # equal at some times of a batch only
+                    c = np.where(same[..., None, None], c, 0.0)
+                out.append((i, j, c))
+    return out
+
+
+def _same_times(ti: Any, tj: Any) -> Any:
+    """True, False, or a boolean array: where two hops' times are equal."""
+    if ti is None or tj is None:
+        return ti is None and tj is None
+    eq = np.equal(ti, tj)
+    if bool(np.all(eq)):
+        return True
+    if not bool(np.any(eq)):
+        return False
+    return eq
+
+
+#: How many times of a large batch the joint-covariance check examines.
+_JOINT_CHECK_TIMES = 64
+
+
+def check_joint(
+    cls: type[Relationship],
+    hops: tuple[Hop, ...],
+    stored: list[Relationship],
+    pair_deps: list[tuple[int, int, FloatArray]],
+) -> None:
+    """The joint covariance of the path's edges with its dependencies must be PSD; otherwise
+    name the dependency whose removal restores it."""
+    ids = [h.edge.id for h in hops]
+    cross = [(i, j, c) for i, j, c in pair_deps if ids[i] != ids[j]]
+    if not cross:
+        return
+    batch = np.broadcast_shapes(*(s.shape for s in stored), *(c.shape[:-2] for *_, c in cross))
+    n_t = int(np.prod(batch))
+    if n_t > _JOINT_CHECK_TIMES:
+        # spot-check a bounded number of evenly spaced times of a large batch
+        pick = np.unique(np.linspace(0, n_t - 1, _JOINT_CHECK_TIMES).astype(np.int64))
+        stored = [s.broadcast_to(batch).__getitem__(np.unravel_index(pick, batch))
+                  if s.shape else s for s in stored]
+        cross = [(i, j, np.broadcast_to(c, batch + c.shape[-2:])[np.unravel_index(pick, batch)]
+                  if c.ndim > 2 else c) for i, j, c in cross]
+
+    def smallest(deps: list[tuple[int, int, FloatArray]], fast: bool = False) -> float:
+        """Smallest eigenvalue relative to the largest (>= -1e-9: PSD). With ``fast``, a
+        Cholesky factorization with a 1e-9 relative jitter answers "PSD" cheaply when it can.
+        (A repeated edge enters as an independent copy: that does not change PSD-ness.)"""
+        joint = joint_covariance(cls.dof, [s.covariance for s in stored], deps)
+        n_d = joint.shape[-1]
+        if fast:
+            diag = np.diagonal(joint, axis1=-2, axis2=-1)
+            jitter = 1e-9 * np.max(np.abs(diag), axis=-1, keepdims=True) + 1e-300
+            try:
+                np.linalg.cholesky(joint + jitter[..., None] * np.eye(n_d))
+                return 0.0
+            except np.linalg.LinAlgError:
+                pass
+        eig = np.linalg.eigvalsh(joint)
+        scale = np.maximum(np.abs(eig[..., -1]), 1e-300)
+        return float(np.min(eig[..., 0] / scale))
+
+    if smallest(cross, fast=True) >= -1e-9:
+        return
+    culprits = [
+        f"{hops[i].edge.label()} & {hops[j].edge.label()}"
+        for k, (i, j, _) in enumerate(cross)
+        if smallest(cross[:k] + cross[k + 1 :]) >= -1e-9
+    ]
+    involved = ", ".join(f"{hops[i].edge.label()} & {hops[j].edge.label()}" for i, j, _ in cross)
+    named = ("; removing any one of these restores it: " + ", ".join(culprits)) if culprits else ""
+    raise CovarianceError(
+        "the joint covariance of this derivation's edges with their dependencies is not "
+        f"positive semi-definite (dependencies on the path: {involved}){named}. Dependencies "
+        "set one at a time are only checked pair by pair; set a correlated group with "
+        "set_dependencies to check it as a whole."
+    )
+
+
+def _resolve(c: Any, t: Any, hi: Hop, hj: Hop) -> FloatArray | None:
+    """A dependency's value at ``t`` (constant, or a MatrixTimeline)."""
+    if c is None or isinstance(c, np.ndarray):
+        return c
+    if t is None:
+        raise TimeRequiredError(
+            f"t=None, but the dependency between {hi.edge.label()} and {hj.edge.label()} is "
+            "time-varying; pass t="
+        )
+    out: FloatArray = c.at(t)
+    return out
+
+
+def covariance(
+    cls: type[Relationship],
+    jac: list[FloatArray],
+    stored: list[Relationship],
+    pair_deps: list[tuple[int, int, FloatArray]],
+    result: FloatArray,
+) -> FloatArray:
+    """Σ = J Σ_joint Jᵀ, with the cross blocks of the dependencies."""
+    d = cls.dof
+    cov = np.zeros(batch_of(cls, result) + (d, d))
+    for i, s in enumerate(stored):
+        if s._cov is not None:
+            cov = cov + jac[i] @ s._cov @ np.swapaxes(jac[i], -1, -2)
+    for i, j, c in pair_deps:
+        term = jac[i] @ c @ np.swapaxes(jac[j], -1, -2)
+        cov = cov + term + np.swapaxes(term, -1, -2)
+    out: FloatArray = 0.5 * (cov + np.swapaxes(cov, -1, -2))
+    return out
+
+
+def other_method(
+    cls: type[Relationship],
+    hops: tuple[Hop, ...],
+    stored: list[Relationship],
+    pair_deps: list[tuple[int, int, FloatArray]],
+    result: FloatArray,
+    method: str,
+    samples: int,
+    seed: Any,
+) -> FloatArray | None:
+    if method == "fourth":
+        check_fourth_order(cls, pair_deps)
+        if not any(s._cov is not None for s in stored):
+            return None
+        return fourth_order_path(hops, stored)
+    check_method(method, samples, seed)
+    if not (pair_deps or any(s._cov is not None for s in stored)):
+        return None
+    return monte_carlo_path(cls, hops, stored, pair_deps, result, int(samples), seed)
+
+
+METHODS = ("first", "fourth", "monte_carlo")
+
+
+def check_method(method: Any, samples: Any = 100_000, seed: Any = None) -> None:
+    """Validate ``method=``, and for ``"monte_carlo"`` ``samples=`` and ``seed=``, before any
+    work is done (InvalidArgumentError / ArgumentTypeError)."""
+    if not isinstance(method, str):
+        raise ArgumentTypeError(
+            f"method must be a string, one of {', '.join(map(repr, METHODS))}; got "
+            f"{type(method).__name__} {method!r}"
+        )
+    if method not in METHODS:
+        raise InvalidArgumentError(
+            f"method must be one of {', '.join(map(repr, METHODS))}; got {method!r}"
+        )
+    if method != "monte_carlo":
+        return
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)):
+        raise ArgumentTypeError(
+            f"samples must be an integer >= 2 (how many Monte Carlo draws); got "
+            f"{type(samples).__name__} {samples!r}"
+        )
+    if samples < 2:
+        raise InvalidArgumentError(
+            f"samples must be an integer >= 2 (how many Monte Carlo draws); got {samples!r}"
+        )
+    if seed is not None and (isinstance(seed, bool) or not isinstance(
+            seed, (int, np.integer, np.random.Generator, np.random.SeedSequence,
+                   np.random.BitGenerator))):
+        raise ArgumentTypeError(
+            "seed must be None, a non-negative integer, a numpy SeedSequence, BitGenerator or "
+            f"Generator; got {type(seed).__name__} {seed!r}"
+        )
+    if isinstance(seed, (int, np.integer)) and seed < 0:
+        raise InvalidArgumentError(f"seed must be a non-negative integer; got {seed!r}")
+
+

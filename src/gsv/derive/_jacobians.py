@@ -1,0 +1,100 @@
+"""Jacobians of a composed path with respect to its edges, and the path's rate.
+
+A path of hops with factors ``F_i`` (the edge's value, or its inverse for a hop walked backward)
+has prefix products ``P_i = F_1 @ ... @ F_i``. With ``(Ja_k, Jb_k)`` the Jacobians of
+``P_{k-1} @ F_k`` with respect to its two operands and ``D_i`` the identity (forward hop) or the
+inverse's Jacobian (backward hop), the Jacobian of the result with respect to edge ``i``'s stored
+perturbation is::
+
+    J_i = Ja_n ... Ja_{i+1} · Jb_i · D_i
+
+For ``Transform`` (left perturbation) that is ``+Ad(P_{i-1})`` for a forward hop and
+``-Ad(P_i)`` for a backward hop. The path's rate is ``Σ_i J_i η_i`` (``η_i`` each edge's rate).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._arrays import FloatArray
+from ..graph import Hop
+from ..relations import Relationship
+
+__all__ = ["batch_of", "factors_and_prefix", "is_identity", "path_jacobians", "path_rate"]
+
+
+def factors_and_prefix(
+    cls: type[Relationship], hops: tuple[Hop, ...], stored: list[Relationship]
+) -> tuple[list[FloatArray], list[FloatArray]]:
+    """The factors ``F_i`` (parameters of each hop's value in the walked direction; a constant
+    edge's inverse computed once) and the prefix products ``P_i``."""
+    factors = [
+        s._params
+        if h.forward
+        else (
+            h.edge.inverse_constant()._params
+            if h.edge.is_constant
+            else cls.inverse_params(s._params)
+        )
+        for h, s in zip(hops, stored, strict=True)
+    ]
+    prefix = [factors[0]]
+    for k in range(1, len(factors)):
+        prefix.append(cls.compose_params(prefix[-1], factors[k]))
+    return factors, prefix
+
+
+def batch_of(cls: type[Relationship], p: FloatArray) -> tuple[int, ...]:
+    """The batch shape of a parameter array of ``cls``."""
+    return tuple(p.shape[: p.ndim - len(cls.param_shape)])
+
+
+def path_jacobians(
+    cls: type[Relationship],
+    hops: tuple[Hop, ...],
+    stored: list[Relationship],
+    factors: list[FloatArray],
+    prefix: list[FloatArray],
+) -> list[FloatArray]:
+    """J_i: derivative of the path's result with respect to edge i's stored perturbation."""
+    n = len(hops)
+    d = cls.dof
+    ident = cls.identity_params()
+    jac: list[FloatArray] = [np.empty(0)] * n
+    suffix: FloatArray | None = None  # Ja_n ... Ja_{i+1}
+    for i in range(n - 1, -1, -1):
+        before = prefix[i - 1] if i > 0 else ident
+        ja, jb = cls.compose_jacobians(before, factors[i])
+        ji = jb if hops[i].forward else jb @ cls.inverse_jacobian(stored[i]._params)
+        if suffix is not None:
+            ji = suffix @ ji
+        jac[i] = ji
+        if not is_identity(ja, d):
+            suffix = ja if suffix is None else suffix @ ja
+    return jac
+
+
+def path_rate(
+    cls: type[Relationship],
+    hops: tuple[Hop, ...],
+    stored: list[Relationship],
+    factors: list[FloatArray],
+    prefix: list[FloatArray],
+) -> FloatArray:
+    """Σ_i J_i η_i when d(a@b)/da = I: each hop's rate transported by its prefix."""
+    total: FloatArray | None = None
+    for i, (h, s) in enumerate(zip(hops, stored, strict=True)):
+        if s._rate is None:
+            continue
+        eta = s._rate if h.forward else cls.transport_inverse(s._params, s._rate)
+        moved = eta if i == 0 else cls.transport(prefix[i - 1], factors[i], eta)
+        total = moved if total is None else total + moved
+    assert total is not None
+    out: FloatArray = np.broadcast_to(total, batch_of(cls, prefix[-1]) + (cls.dof,)).copy()
+    return out
+
+
+def is_identity(j: FloatArray, d: int) -> bool:
+    return bool(np.array_equal(j, np.broadcast_to(np.eye(d), j.shape)))
+
+

@@ -1,0 +1,136 @@
+"""Compiled evaluation plans: constant runs pre-composed once, and large batches in chunks."""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from .._arrays import BoolArray, FloatArray
+from ..graph import DependencyTable, Hop
+from ..relations import Relationship
+from ._compose import evaluate_hops
+
+__all__ = ["CHUNK", "FrozenRun", "compile_plan", "evaluate_chunked"]
+
+#: Batches of more times than this are evaluated in chunks of this many (cache-sized temporaries).
+CHUNK = 8192
+
+_frozen_ids = itertools.count(-1, -1)
+
+
+class FrozenRun:
+    """A run of constant, independent hops composed once; stands in for them in a plan."""
+
+    __slots__ = ("_inv", "hops", "id", "value")
+
+    def __init__(self, hops: tuple[Hop, ...], value: Relationship) -> None:
+        self.hops = hops
+        self.value = value
+        self.id = next(_frozen_ids)
+        self._inv: Relationship | None = None
+
+    is_constant = True
+
+    @property
+    def gsv(self) -> Any:
+        return self.hops[0].edge.gsv
+
+    def sample(self, t: Any) -> tuple[Relationship, None]:
+        return self.value, None
+
+    def inverse_constant(self) -> Relationship:
+        if self._inv is None:
+            self._inv = self.value.inv()
+        return self._inv
+
+    def label(self) -> str:
+        return "[" + ", ".join(repr(h) for h in self.hops) + "]"
+
+
+
+def compile_plan(
+    cls: type[Relationship], hops: tuple[Hop, ...], table: DependencyTable
+) -> tuple[Hop, ...]:
+    """The evaluation plan of a path: runs of consecutive constant edges that no dependency
+    touches are pre-composed once (with their covariance) into one factor; other hops stay
+    live."""
+    dep_ids = {i for pair in table for i in pair}
+    plan: list[Hop] = []
+    run: list[Hop] = []
+
+    def flush() -> None:
+        if len(run) >= 2:
+            value = evaluate_hops(cls, tuple(run), None, {})
+            plan.append(Hop(FrozenRun(tuple(run), value), True))  # type: ignore[arg-type]
+        else:
+            plan.extend(run)
+        run.clear()
+
+    for h in hops:
+        if h.edge.is_constant and h.edge.id not in dep_ids:
+            run.append(h)
+        else:
+            flush()
+            plan.append(h)
+    flush()
+    return tuple(plan)
+
+
+def evaluate_chunked(
+    cls: type[Relationship],
+    plan: tuple[Hop, ...],
+    t: FloatArray,
+    table: DependencyTable,
+    masks: list[BoolArray],
+    validate: bool,
+) -> Relationship:
+    """Evaluate a large batch of times in chunks of ``CHUNK``: the same vectorized
+    computation, with temporaries small enough to stay in cache."""
+    flat = t.reshape(-1)
+    parts = []
+    chunk_masks: list[np.ndarray[Any, np.dtype[np.bool_]]] = []
+    deferred = False
+    for start in range(0, flat.size, CHUNK):
+        sub_t = flat[start : start + CHUNK]
+        sub_masks: list[np.ndarray[Any, np.dtype[np.bool_]]] = []
+        part = evaluate_hops(cls, plan, sub_t, table, sub_masks, None,
+                             "first", 0, None, validate and start == 0)
+        if part._rate_src is not None and not isinstance(part._rate_src, np.ndarray):
+            part._rate_src = None  # free the chunk's intermediates now; see below
+            deferred = True
+        parts.append(part)
+        m = np.zeros(sub_t.shape, dtype=bool)
+        for x in sub_masks:
+            m = m | x
+        chunk_masks.append(m)
+    if any(np.any(m) for m in chunk_masks):
+        masks.append(np.concatenate(chunk_masks).reshape(t.shape))
+    shape = t.shape
+    params = np.concatenate([p._params for p in parts]).reshape(shape + cls.param_shape)
+    cov = None
+    if any(p._cov is not None for p in parts):
+        cov = np.concatenate([p.covariance for p in parts]).reshape(shape + (cls.dof, cls.dof))
+    rate: Callable[[], FloatArray] | None = None
+    if not deferred and all(p._rate_src is not None for p in parts):
+        eager = [p._rate_src for p in parts if isinstance(p._rate_src, np.ndarray)]
+        rate_all = np.concatenate(eager).reshape(shape + (cls.dof,))
+        return cls._new(params, cov, all(p._known for p in parts), rate_all)
+    if deferred:
+        # deferred rates would keep every chunk's intermediates alive: keep only the times,
+        # and recompute chunk by chunk if the rate is read (from the edges' current data)
+        hops = plan
+
+        def rate() -> FloatArray:
+            out = []
+            for start in range(0, flat.size, CHUNK):
+                v = evaluate_hops(cls, hops, flat[start : start + CHUNK], table)
+                r = v._rate
+                assert r is not None
+                out.append(r)
+            return np.concatenate(out).reshape(shape + (cls.dof,))
+    return cls._new(params, cov, all(p._known for p in parts), rate)
+
+

@@ -1,0 +1,345 @@
+"""The query methods every GSV offers: relationship, derivations, latest data, time travel,
+expressing quantities in other frames.
+
+:class:`DerivationQueries` is a mixin assembled with a graph structure into the public classes
+(:mod:`gsv.api`); it reads the structure only through :class:`gsv.graph.GraphView`. Path lists
+and constant results are cached per node pair in bounded LRU caches (``CACHE_SIZE`` entries
+each), keyed by the graph's version, so they never go stale; values are evaluated at every
+query.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from typing import Any
+
+import numpy as np
+
+from ..errors import ArgumentTypeError, InvalidArgumentError, InvalidRelationshipError
+from ..graph import GraphView, Hop, LRUCache, check_quantity, count, express, node_arg, show
+from ..relations import Relationship, Transform
+from ..search import (
+    DEFAULT_MAX_PATHS,
+    DEFAULT_SEARCH_BUDGET,
+    PartialPath,
+    PathCache,
+    check_hint_names,
+    hinted_paths,
+    nonempty,
+)
+from ..timelines import as_times
+from ._arbitration import Derivations, arbitrate, copy_derivations, per_time, unhinted
+from ._covariance import METHODS
+from ._derivation import Accept, Derivation, Utility, across_times
+from ._sampling import edge_span, latest_common_time
+
+__all__ = ["DerivationQueries"]
+
+
+class DerivationQueries:
+    """Derivation queries over a graph (a mixin: ``self`` provides :class:`GraphView`)."""
+
+    def _init_queries(self) -> None:
+        self._path_cache: PathCache = LRUCache()
+        #: joint covariances of constant paths already checked, keyed by edge ids -> version
+        self._joint_checked: LRUCache[tuple[int, ...], Any] = LRUCache()
+        self._result_cache: LRUCache[tuple[str, str, int, int], tuple[Any, Derivations]]
+        self._result_cache = LRUCache()
+        #: set False to bypass every cache (path lists, results, compiled plans), for testing
+        self.cache = True
+
+    def _view(self) -> GraphView:
+        view: GraphView = self  # type: ignore[assignment]
+        return view
+
+    def _paths_cache(self) -> PathCache | None:
+        return self._path_cache if self.cache else None
+
+    # ------------------------------------------------------------------ queries
+    def relationship(
+        self,
+        frm: str,
+        to: str,
+        t: Any = None,
+        accept: Accept | None = None,
+        utility: Utility | None = None,
+        *,
+        max_paths: int = DEFAULT_MAX_PATHS,
+        per_time: bool = False,
+        method: str = "first",
+        samples: int = 100_000,
+        seed: Any = None,
+        **hints: Any,
+    ) -> Relationship:
+        """``R_frm_to`` at ``t`` along the best derivation (see :meth:`derivations`).
+
+        For an array of times, by default one derivation serves all the times (it must have data
+        at every one; its utility is averaged over them). With ``per_time=True`` the choice is
+        made at each time among the derivations with data there, and the values are merged; then
+        ``accept`` and ``utility`` may return one value per time (a bool or number, or an array
+        of the batch shape), and the default utility is the type's ``default_utility`` per time.
+
+        ``method`` (``"first"``, ``"fourth"``, ``"monte_carlo"``) recomputes the chosen
+        derivation's covariance (see :meth:`Derivation.evaluate`); arbitration itself uses the
+        first-order covariance. An empty array of times gives a value of batch shape ``(0,)``.
+        """
+        if (t is None and accept is None and utility is None and not hints and method == "first"
+                and per_time is False and self.cache and type(max_paths) is int):
+            # the cached answer of an all-constant query (only valid arguments were cached)
+            try:
+                hit = self._result_cache.get((frm, to, 1, max_paths))
+            except TypeError:  # unhashable: refused below
+                hit = None
+            if hit is not None and hit[0] == self._view()._version_key():
+                return hit[1][0].value
+        node_arg(frm, "frm")
+        node_arg(to, "to")
+        check_hint_names(hints, "relationship")
+        max_paths = count(max_paths, "max_paths", "how many candidate paths to try")
+        _check_method(method, samples)
+        if not isinstance(per_time, bool | np.bool_):
+            raise ArgumentTypeError(f"per_time must be True or False; got {show(per_time)}")
+        if per_time:
+            if method != "first":
+                raise InvalidArgumentError(
+                    "per_time=True arbitrates with first-order covariances and merges the "
+                    f"chosen values; it cannot recompute them with method={method!r}. Use "
+                    "method='first', or choose one derivation (per_time=False)"
+                )
+            if t is not None and np.ndim(t) > 0:
+                return self._per_time(frm, to, t, accept, utility, max_paths, hints)
+        best = self.derivations(
+            frm, to, t, n=1, accept=accept, utility=utility, max_paths=max_paths, **hints
+        )[0]
+        if method == "first":
+            return best.value
+        return best.evaluate(t, method=method, samples=samples, seed=seed)
+
+    def derivation(
+        self,
+        frm: str,
+        to: str,
+        t: Any = None,
+        accept: Accept | None = None,
+        utility: Utility | None = None,
+        *,
+        max_paths: int = DEFAULT_MAX_PATHS,
+        **hints: Any,
+    ) -> Derivation:
+        """The best derivation from ``frm`` to ``to``; keep it to re-evaluate without search.
+        ``hints`` are those of :meth:`derivations` (search, screen, priority, avoid, prefer,
+        search_budget)."""
+        check_hint_names(hints, "derivation")
+        return self.derivations(
+            frm, to, t, n=1, accept=accept, utility=utility, max_paths=max_paths, **hints
+        )[0]
+
+    def derivations(
+        self,
+        frm: str,
+        to: str,
+        t: Any = None,
+        n: int = 1,
+        accept: Accept | None = None,
+        utility: Utility | None = None,
+        *,
+        max_paths: int = DEFAULT_MAX_PATHS,
+        search: Any = None,
+        screen: Callable[[PartialPath], bool] | None = None,
+        priority: Callable[[PartialPath], float] | None = None,
+        avoid: Iterable[Any] = (),
+        prefer: Iterable[Any] = (),
+        search_budget: int = DEFAULT_SEARCH_BUDGET,
+    ) -> Derivations:
+        """The ``n`` best derivations of ``R_frm_to`` at ``t``, best first.
+
+        Candidates are simple paths, fewest hops first, at most ``max_paths``. Each is evaluated
+        at ``t``; ``accept(d) -> bool`` drops those that fail; the rest are ranked by
+        ``utility(d) -> float`` (higher is better; default: the relationship type's
+        ``default_utility``, averaged over a batch of times: most certain for Transform, Offset
+        and Gain, highest rate for Link, lowest cost for Traversability), ties broken by fewer
+        hops, then by enumeration order. A candidate with an edge that has no value at ``t``
+        (outside its timeline) is skipped. ``.explain()`` on the result says why each candidate
+        was accepted, rejected or ranked. ``accept`` must return a bool and ``utility`` a number
+        (not NaN, not None): anything else raises :class:`gsv.CallbackError`.
+
+        Search hints (paper section 5): ``screen(partial) -> bool`` drops partial paths (and all
+        their extensions); ``priority(partial) -> float`` orders their exploration, lower first
+        (an A* cost); ``avoid`` and ``prefer`` take nodes, edges or constituent GSVs (avoid
+        removes exactly the paths touching them; prefer explores through them first); names
+        and edges the GSV does not hold are refused. ``search`` is a user algorithm: an object
+        with ``paths(gsv, frm, to, t=..., screen=..., priority=...)`` yielding paths as tuples
+        of hops joining ``frm`` to ``to`` (checked). A best-first search (screen, priority,
+        prefer) expands at most ``search_budget`` partial paths; when it stops there before
+        finding a path it raises :class:`gsv.SearchBudgetError` rather than claiming that no
+        path exists (with paths found, they are returned with ``exhaustive=False``).
+        """
+        node_arg(frm, "frm")
+        node_arg(to, "to")
+        n = count(n, "n", "how many derivations")
+        max_paths = count(max_paths, "max_paths", "how many candidate paths to try")
+        search_budget = count(search_budget, "search_budget", "partial paths a search expands")
+        hinted = (search is not None or screen is not None or priority is not None
+                  or nonempty(avoid) or nonempty(prefer))
+        view = self._view()
+
+        def build(hops: tuple[Hop, ...]) -> Derivation:
+            return Derivation(view, frm, to, hops, t)
+
+        if hinted:
+            source = hinted_paths(view, frm, to, t, max_paths, search, screen, priority, avoid,
+                                  prefer, search_budget)
+            return arbitrate(view, frm, to, n, accept, utility, max_paths, build, source,
+                             hinted=True)
+        paths = unhinted(view, frm, to, max_paths, self._paths_cache())
+        if t is None and accept is None and utility is None and self.cache:
+            # t=None means every candidate is constant: the answer changes only with the GSV's
+            # version, so it is cached under it.
+            key = (frm, to, n, max_paths)
+            version = view._version_key()
+            hit = self._result_cache.get(key)
+            if hit is not None and hit[0] == version:
+                return copy_derivations(hit[1])
+            res = arbitrate(view, frm, to, n, None, None, max_paths, build, paths)
+            self._result_cache[key] = (version, res)
+            return copy_derivations(res)
+        return arbitrate(view, frm, to, n, accept, utility, max_paths, build, paths)
+
+    def derivations_latest(
+        self,
+        frm: str,
+        to: str,
+        n: int = 1,
+        accept: Accept | None = None,
+        utility: Utility | None = None,
+        *,
+        per_edge: bool = False,
+        max_paths: int = DEFAULT_MAX_PATHS,
+    ) -> Derivations:
+        """Derivations from the latest data. With ``per_edge=False`` (tf2's ``Time(0)``), each
+        candidate is evaluated at the latest time all its edges have data (``d.t``). With
+        ``per_edge=True``, every edge gives its own latest value, and ``d.stamps`` reports the
+        time used for each hop (what ros2/geometry2#981 asks for)."""
+        if not isinstance(per_edge, bool | np.bool_):
+            raise ArgumentTypeError(f"per_edge must be True or False; got {show(per_edge)}")
+        node_arg(frm, "frm")
+        node_arg(to, "to")
+        n = count(n, "n", "how many derivations")
+        max_paths = count(max_paths, "max_paths", "how many candidate paths to try")
+        view = self._view()
+
+        def build(hops: tuple[Hop, ...]) -> Derivation:
+            if per_edge:
+                stamps = tuple(
+                    None if (sp := edge_span(h.edge)) is None else sp[1] for h in hops
+                )
+                return Derivation(view, frm, to, hops, None, stamps)
+            return Derivation(view, frm, to, hops, latest_common_time(hops))
+
+        paths = unhinted(view, frm, to, max_paths, self._paths_cache())
+        return arbitrate(view, frm, to, n, accept, utility, max_paths, build, paths)
+
+    def relationship_latest(
+        self,
+        frm: str,
+        to: str,
+        accept: Accept | None = None,
+        utility: Utility | None = None,
+        *,
+        per_edge: bool = False,
+        max_paths: int = DEFAULT_MAX_PATHS,
+    ) -> tuple[Relationship, float | tuple[float | None, ...] | None]:
+        """``(value, time)`` from the latest data: the latest common time of the chosen path,
+        or with ``per_edge=True`` the per-hop stamps used."""
+        d = self.derivations_latest(
+            frm, to, 1, accept, utility, per_edge=per_edge, max_paths=max_paths
+        )[0]
+        return d.value, (d.stamps if per_edge else d.t)
+
+    def relationship_across_times(
+        self,
+        frm: str,
+        t_frm: Any,
+        to: str,
+        t_to: Any,
+        fixed: str,
+        accept: Accept | None = None,
+        utility: Utility | None = None,
+    ) -> Relationship:
+        """"Time travel", like tf2's advanced lookup: ``to`` as it was at ``t_to`` relative to
+        ``frm`` as it is at ``t_frm``, through the node ``fixed`` assumed not to move between the
+        two times: ``R_frm_fixed(t_frm) @ R_fixed_to(t_to)``, each half the best derivation at its
+        time (``accept``, ``utility``).
+
+        The two halves are composed as one walk with a time per hop, so the covariance is exact
+        to first order where they share edges: a constant edge on both halves (a camera's mount
+        seen now and 10 s ago) is one random variable, perfectly correlated with itself, and the
+        GSV's dependencies between the halves' edges count. A time-varying edge on both halves
+        at two different times counts as two independent estimates (docs/uncertainty.md, "Time
+        travel")."""
+        self._view()._check_node(fixed)
+        t1 = None if t_frm is None else as_times(t_frm, "relationship_across_times t_frm")
+        t2 = None if t_to is None else as_times(t_to, "relationship_across_times t_to")
+        a = self.derivation(frm, fixed, t1, accept, utility)
+        b = self.derivation(fixed, to, t2, accept, utility)
+        return across_times(a, t1, b, t2)
+
+    def express(
+        self,
+        quantity: Any,
+        node: str,
+        t: Any = None,
+        accept: Accept | None = None,
+        utility: Utility | None = None,
+    ) -> Any:
+        """A :class:`~gsv.Point`, :class:`~gsv.Vector` or :class:`~gsv.Tensor` given in its
+        node's frame, expressed in ``node``'s frame at ``t`` with its uncertainty (the transform
+        ``T_node_quantitynode`` comes from the best derivation)."""
+        view = self._view()
+        if view.relation_type is not Transform:
+            raise InvalidRelationshipError(
+                f"express needs a Transform GSV; {view.name!r} holds {view.relation_type.__name__}"
+            )
+        T = self.relationship(node, check_quantity(quantity).node, t, accept, utility)
+        assert isinstance(T, Transform)
+        return express(quantity, T, node)
+
+
+
+    def _per_time(
+        self,
+        frm: str,
+        to: str,
+        t: Any,
+        accept: Accept | None,
+        utility: Utility | None,
+        max_paths: int,
+        hints: dict[str, Any],
+    ) -> Relationship:
+        """``relationship(..., per_time=True)`` at an array of times."""
+        view = self._view()
+        tt = as_times(t, "relationship")
+        source = None
+        if hints:
+            budget = count(hints.get("search_budget", DEFAULT_SEARCH_BUDGET), "search_budget",
+                           "partial paths a search expands")
+            source = hinted_paths(
+                view, frm, to, tt, max_paths, hints.get("search"), hints.get("screen"),
+                hints.get("priority"), hints.get("avoid", ()), hints.get("prefer", ()), budget,
+            )
+        return per_time(view, frm, to, tt, accept, utility, max_paths, source,
+                        self._paths_cache())
+
+
+def _check_method(method: Any, samples: Any) -> None:
+    if not isinstance(method, str) or method not in METHODS:
+        raise InvalidArgumentError(
+            f"method must be one of {', '.join(repr(m) for m in METHODS)}; got {method!r}"
+        )
+    if method == "monte_carlo" and (
+        isinstance(samples, bool | np.bool_) or not isinstance(samples, int | np.integer)
+        or samples < 2
+    ):
+        raise InvalidArgumentError(
+            f"samples must be an integer >= 2 (Monte Carlo draws); got {samples!r}"
+        )

@@ -1,0 +1,96 @@
+"""Sampling a path's edges at the query's times: one time, a batch, or a time per hop."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .._arrays import BoolArray
+from ..errors import TimelineRangeError
+from ..graph import Hop
+from ..relations import Relationship
+
+__all__ = ["edge_span", "latest_common_time", "query_shape", "sample_hops"]
+
+
+def sample_hops(
+    cls: type[Relationship],
+    hops: tuple[Hop, ...],
+    t: Any,
+    hop_times: tuple[Any, ...] | None,
+    predicted: list[BoolArray] | None,
+) -> list[Relationship]:
+    """Each hop's stored value (its edge's direction) at ``t``, or at its own time in
+    ``hop_times``; where an edge answered from a prediction, its mask is appended to
+    ``predicted``."""
+    if hop_times is None and t is not None and np.ndim(t) == 0:
+        sampled = _sample_one_time(cls, hops, t)
+    elif hop_times is None:
+        sampled = [h.edge.sample(t) for h in hops]
+    else:
+        sampled = [h.edge.sample(ht) for h, ht in zip(hops, hop_times, strict=True)]
+    if predicted is not None:
+        for _, p in sampled:
+            if p is not None:
+                predicted.append(p)
+    return [s for s, _ in sampled]
+
+
+def _sample_one_time(
+    cls: type[Relationship], hops: tuple[Hop, ...], t: Any
+) -> list[tuple[Relationship, Any]]:
+    """Sample every hop at one time; linearly interpolated edges are interpolated together in
+    one vectorized call (identical arithmetic to a batch of times)."""
+    tt = t if isinstance(t, np.ndarray) else np.asarray(t, dtype=np.float64)
+    out: list[Any] = [None] * len(hops)
+    parts: list[tuple[Any, ...]] = []
+    where: list[tuple[int, Any]] = []
+    for k, h in enumerate(hops):
+        src = getattr(h.edge, "source", None)
+        get = getattr(src, "_linear_parts", None)
+        pieces = get(tt) if get is not None else None
+        if pieces is None or getattr(src, "relation_type", None) is not cls:
+            out[k] = h.edge.sample(t)
+        else:
+            parts.append(pieces[:5])
+            where.append((k, pieces[5]))
+    if parts:
+        for (k, cov), (p, r) in zip(where, cls.interpolate_many(parts), strict=True):
+            out[k] = (cls._new(p, cov, True, r), None)
+    return out
+
+
+def query_shape(t: Any, hop_times: tuple[float | None, ...] | None) -> tuple[int, ...]:
+    """The batch shape the query's times ask for: ``()`` for a scalar time or ``t=None``."""
+    if hop_times is None:
+        if isinstance(t, np.ndarray):
+            return tuple(t.shape)
+        return () if t is None else tuple(np.shape(t))
+    shapes = [np.shape(ht) for ht in hop_times if ht is not None]
+    return tuple(np.broadcast_shapes(*shapes)) if shapes else ()
+
+
+def edge_span(edge: Any) -> tuple[float, float] | None:
+    """(first, last) time an edge has data; None for a constant edge."""
+    src = edge.source
+    if isinstance(src, Relationship):
+        return None
+    lo, hi = src.coverage
+    return float(lo), float(hi)
+
+
+def latest_common_time(hops: tuple[Hop, ...]) -> float | None:
+    spans = [s for s in (edge_span(h.edge) for h in hops) if s is not None]
+    if not spans:
+        return None
+    lo = max(s[0] for s in spans)
+    hi = min(s[1] for s in spans)
+    if hi < lo:
+        raise TimelineRangeError(
+            "the edges of this path have no time in common: their data spans do not overlap "
+            f"(latest start {lo!r} > earliest end {hi!r})"
+        )
+    return hi
+
+

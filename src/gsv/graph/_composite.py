@@ -1,0 +1,337 @@
+"""Composite graphs: graphs of the same relationship type linked by the nodes they share."""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import weakref
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any
+
+from ..errors import ArgumentTypeError, InvalidRelationshipError, TopologyError
+from ..relations import Relationship
+from ._args import show
+from ._basis import BasisGraph
+from ._dependencies import DependencyTable, store_dependency, validate_dependency
+from ._edge import Edge, Hop
+from ._forest import Adjacency
+from ._structure import Graph
+
+__all__ = ["CompositeGraph"]
+
+
+class CompositeGraph(Graph):
+    """A GSV made of other GSVs of the same relationship type, linked by nodes they share.
+
+    Constituents may be basis GSVs or composites, to any depth. Changes in a constituent are
+    visible at once. Dependencies between edges of *different* constituents are none by default
+    (separate estimators); ``set_dependency`` on the composite adds them.
+
+    Scale: the composite keeps a private merged graph (a *shadow* basis graph holding the very
+    edges of its basis GSVs, their owner unchanged) with its own components and spanning
+    forest. Each basis GSV tells the composites holding it (weakly referenced) of every node
+    and edge it adds or removes, inside its lock and before its version bump, so a topology
+    change costs the composite what it costs the basis, not a rebuild; adding or removing a
+    constituent costs the edges of the basis GSVs entering or leaving (or, when fewer, of those
+    staying: the merged graph is then built anew and swapped in). Nodes are listed in the order
+    they entered the merged graph. Lock order: constituent changes (one module lock) → a basis
+    GSV's lock → the shadow's lock, never the reverse.
+    """
+
+    def __init__(self, name: str, constituents: Iterable[Graph]) -> None:
+        if isinstance(constituents, Graph):
+            raise ArgumentTypeError(
+                f"composite {name!r}: constituents must be a list of GSVs; got one GSV "
+                f"({constituents.name!r}): write [{constituents.name}]"
+            )
+        try:
+            cons = list(constituents)
+        except TypeError:
+            raise ArgumentTypeError(
+                f"composite {name!r}: constituents must be a list of GSVs; got "
+                f"{show(constituents)}"
+            ) from None
+        rt = _common_type(name, cons)
+        super().__init__(name, rt)
+        _check_constituents(self, cons)
+        self._constituents: list[Graph] = cons
+        self._lock = threading.RLock()
+        self._deps: dict[tuple[int, int], Any] = {}
+        self._version = 0
+        self._dep_cache: tuple[Any, DependencyTable] | None = None
+        #: the merged graph of the basis GSVs: their edges, its own components and forest
+        self._shadow = BasisGraph(name, rt)
+        #: how many attached basis GSVs hold each node (it leaves the shadow at 0)
+        self._node_refs: dict[str, int] = {}
+        #: the basis GSVs whose edges are in the shadow (each once)
+        self._attached: tuple[BasisGraph, ...] = ()
+        #: the composites holding this one directly (weakly), told when its constituents change
+        self._parents: tuple[weakref.ref[CompositeGraph], ...] = ()
+        #: work counters of the merged graph (as BasisGraph.stats), for tests
+        self.stats = self._shadow.stats
+        with _STRUCTURE_LOCK:
+            for c in cons:
+                if isinstance(c, CompositeGraph):
+                    c._parents = (*c._parents, weakref.ref(self))
+            self._resync()
+
+    @property
+    def constituents(self) -> tuple[Graph, ...]:
+        return tuple(self._constituents)
+
+    def add_constituent(self, gsv: Graph) -> None:
+        """Link another GSV of the same relationship type into this composite."""
+        if not isinstance(gsv, Graph):
+            raise ArgumentTypeError(f"a constituent must be a GSV; got {show(gsv)}")
+        if gsv.relation_type is not self.relation_type:
+            raise InvalidRelationshipError(
+                f"composite {self.name!r} holds {self.relation_type.__name__} relationships; "
+                f"Graph {gsv.name!r} holds {gsv.relation_type.__name__}"
+            )
+        with _STRUCTURE_LOCK, self._lock:
+            _check_constituents(self, [*self._constituents, gsv])
+            self._constituents = [*self._constituents, gsv]
+            if isinstance(gsv, CompositeGraph):
+                gsv._parents = (*gsv._parents, weakref.ref(self))
+            self._resync()
+            self._version += 1
+
+    def remove_constituent(self, gsv: Graph) -> None:
+        if not isinstance(gsv, Graph):
+            raise ArgumentTypeError(f"a constituent is a GSV; got {show(gsv)}")
+        with _STRUCTURE_LOCK, self._lock:
+            if not any(gsv is c for c in self._constituents):
+                raise TopologyError(f"Graph {gsv.name!r} is not a constituent of {self.name!r}")
+            self._constituents = [c for c in self._constituents if c is not gsv]
+            if isinstance(gsv, CompositeGraph):
+                gsv._parents = tuple(r for r in gsv._parents
+                                     if r() is not self and r() is not None)
+            self._resync()
+            self._version += 1
+
+    # ------------------------------------------------------------------ the merged graph
+    def _resync(self) -> None:
+        """After a constituent change (under the module lock): attach the basis GSVs that
+        entered this composite and detach those that left, here and in every composite that
+        holds it; versions are bumped by the caller afterwards."""
+        todo: list[CompositeGraph] = [self]
+        done: list[CompositeGraph] = []
+        while todo:
+            comp = todo.pop()
+            if any(comp is d for d in done):
+                continue
+            done.append(comp)
+            new = comp._basis_graphs()
+            old = comp._attached
+            leaving = [b for b in old if not any(b is x for x in new)]
+            entering = [b for b in new if not any(b is x for x in old)]
+            staying = sum(len(b._edges) for b in new if any(b is x for x in old))
+            if sum(len(b._edges) for b in (*leaving, *entering)) > staying:
+                comp._rebuild(old, new)  # cheaper than edge by edge: build a new merged graph
+            else:
+                for b in leaving:
+                    comp._detach(b)
+                for b in entering:
+                    comp._attach(b)
+            comp._attached = tuple(new)
+            todo.extend(p for p in (r() for r in comp._parents) if p is not None)
+
+    def _rebuild(self, old: Sequence[BasisGraph], new: Sequence[BasisGraph]) -> None:
+        """Replace the merged graph by one built from ``new``: the largest basis GSV's tables
+        copied, the others' edges inserted. All the basis GSVs' locks are held meanwhile (no
+        change can be told half-way); readers keep the old graph until the new one is
+        published by one assignment. Only called under the module lock, so no other thread
+        holds two basis locks at once."""
+        sh = BasisGraph(self.name, self.relation_type)
+        sh.stats = self.stats
+        refs: dict[str, int] = {}
+        both = [*old, *(b for b in new if not any(b is x for x in old))]
+        with contextlib.ExitStack() as stack:
+            for b in both:
+                stack.enter_context(b._lock)
+            for b in both:
+                b._listeners = tuple(r for r in b._listeners
+                                     if r() is not self and r() is not None)
+            first = max(new, key=lambda b: len(b._edges), default=None)
+            if first is not None:
+                sh._copy_tables(first)
+                refs.update(dict.fromkeys(first._adj, 1))
+            for b in new:
+                b._listeners = (*b._listeners, weakref.ref(self))
+                if b is first:
+                    continue
+                for node in b._adj:
+                    n = refs.get(node, 0)
+                    refs[node] = n + 1
+                    if n == 0:
+                        sh._new_node(node)
+                for edge in b._edges.values():
+                    sh._link(edge)
+            self._node_refs = refs
+            self._shadow = sh
+
+    def _attach(self, b: BasisGraph) -> None:
+        """Put a basis GSV's nodes and edges into the shadow and listen to its changes."""
+        sh = self._shadow
+        with b._lock, sh._lock:
+            b._listeners = (*(r for r in b._listeners if r() is not None), weakref.ref(self))
+            sh._busy += 1
+            try:
+                if not sh._adj:  # the first basis Graph (a new composite): copy its tables
+                    sh._copy_tables(b)
+                    self._node_refs.update(dict.fromkeys(b._adj, 1))
+                    return
+                for node in b._adj:
+                    self._count_node(node)
+                for edge in b._edges.values():
+                    sh._link(edge)
+            finally:
+                sh._version += 1
+                sh._busy -= 1
+
+    def _detach(self, b: BasisGraph) -> None:
+        """Take a basis GSV's edges (and the nodes no other basis GSV holds) out of the shadow
+        and stop listening to it."""
+        sh = self._shadow
+        with b._lock, sh._lock:
+            b._listeners = tuple(r for r in b._listeners if r() is not self and r() is not None)
+            sh._busy += 1
+            try:
+                for edge in b._edges.values():
+                    sh._unlink(edge)
+                for node in b._adj:
+                    self._uncount_node(node)
+            finally:
+                sh._version += 1
+                sh._busy -= 1
+
+    def _count_node(self, node: str) -> None:
+        n = self._node_refs.get(node, 0)
+        self._node_refs[node] = n + 1
+        if n == 0:
+            self._shadow._new_node(node)
+
+    def _uncount_node(self, node: str) -> None:
+        n = self._node_refs[node] - 1
+        if n:
+            self._node_refs[node] = n
+        else:
+            del self._node_refs[node]
+            self._shadow._forget_node(node)
+
+    def _shadow_change(self, fn: Callable[[Any], None], item: Any) -> None:
+        sh = self._shadow
+        with sh._lock:
+            sh._busy += 1
+            try:
+                fn(item)
+            finally:
+                sh._version += 1
+                sh._busy -= 1
+
+    # what a basis Graph tells its composites (under its lock, before its version bump)
+    def _node_added(self, basis: BasisGraph, node: str) -> None:
+        self._shadow_change(self._count_node, node)
+
+    def _node_removed(self, basis: BasisGraph, node: str) -> None:
+        self._shadow_change(self._uncount_node, node)
+
+    def _edge_added(self, basis: BasisGraph, edge: Edge) -> None:
+        self._shadow_change(self._shadow._link, edge)
+
+    def _edge_removed(self, basis: BasisGraph, edge: Edge) -> None:
+        self._shadow_change(self._shadow._unlink, edge)
+
+    def _version_key(self) -> Any:
+        return (self._version, tuple(c._version_key() for c in self._constituents))
+
+    def _basis_graphs(self) -> list[BasisGraph]:
+        out: list[BasisGraph] = []
+        for c in self._constituents:
+            for b in c._basis_graphs():
+                if not any(b is x for x in out):
+                    out.append(b)
+        return out
+
+    def _adjacency(self) -> Adjacency:
+        return self._shadow._adj
+
+    def _tree_path(self, frm: str, to: str) -> tuple[tuple[Hop, ...] | None] | None:
+        return self._shadow._tree_path(frm, to)
+
+    def _edge_map(self) -> dict[int, Edge]:
+        out: dict[int, Edge] = {}
+        for b in self._basis_graphs():
+            out.update(b._edges.copy())
+        return out
+
+    def _cycle_rank(self, node: str) -> int | None:
+        return self._shadow._cycle_rank(node)
+
+    def _component_size(self, node: str) -> int | None:
+        return self._shadow._component_size(node)
+
+    def _dependency_table(self) -> DependencyTable:
+        key = self._version_key()
+        if self._dep_cache is not None and self._dep_cache[0] == key:
+            return self._dep_cache[1]
+        table: dict[tuple[int, int], Any] = {}
+        for c in self._constituents:
+            table.update(c._dependency_table())
+        table.update(self._deps)
+        self._dep_cache = (key, table)
+        return table
+
+    def set_dependency(self, e1: Edge, e2: Edge, cross_covariance: Any) -> None:
+        """Set a cross-covariance between two edges anywhere in this composite."""
+        c = validate_dependency(self, e1, e2, cross_covariance)
+        with self._lock:
+            deps = dict(self._deps)
+            store_dependency(deps, e1, e2, c)
+            self._deps = deps
+            self._version += 1
+
+
+#: Serializes changes of composites' constituents (rare), so that the basis GSVs attached to
+#: every composite, nested or not, follow them without lock-order cycles.
+_STRUCTURE_LOCK = threading.RLock()
+
+
+def _common_type(name: str, cons: Sequence[Graph]) -> type[Relationship]:
+    if not cons:
+        raise TopologyError(f"composite {name!r} needs at least one constituent GSV")
+    for c in cons:
+        if not isinstance(c, Graph):
+            raise ArgumentTypeError(
+                f"composite {name!r}: constituents must be GSVs; got {show(c)}"
+            )
+    rt = cons[0].relation_type
+    for c in cons[1:]:
+        if c.relation_type is not rt:
+            raise InvalidRelationshipError(
+                f"composite {name!r}: constituents must share one relationship type; "
+                f"{cons[0].name!r} holds {rt.__name__}, {c.name!r} holds "
+                f"{c.relation_type.__name__}"
+            )
+    return rt
+
+
+def _descendants(g: Graph) -> list[Graph]:
+    out: list[Graph] = []
+    if isinstance(g, CompositeGraph):
+        for c in g._constituents:
+            out.append(c)
+            out.extend(_descendants(c))
+    return out
+
+
+def _check_constituents(self: CompositeGraph, cons: Sequence[Graph]) -> None:
+    for i, c in enumerate(cons):
+        if c is self or self in _descendants(c):
+            raise TopologyError(
+                f"composite {self.name!r} cannot contain itself (through {c.name!r})"
+            )
+        if any(c is d for d in cons[:i]):
+            raise TopologyError(f"composite {self.name!r}: Graph {c.name!r} is listed twice")
+
+

@@ -1,0 +1,59 @@
+"""The candidate paths of a query without hints: simple paths, fewest hops first.
+
+In a tree component the only path comes from the graph's spanning forest (no search); otherwise
+an A* enumeration with exact hop distances (:func:`fewest_hop_paths`), falling back to Yen's
+algorithm (:func:`simple_paths`) on graphs full of dead ends. Path lists are cached per node pair
+in a bounded LRU cache keyed by the graph's version, so they never go stale.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ..graph import GraphView, Hop, LRUCache
+from ._best_first import fewest_hop_paths
+from ._collect import take
+from ._hints import enumeration_budget
+from ._simple import simple_paths
+
+__all__ = ["DEFAULT_MAX_PATHS", "PathCache", "candidate_paths"]
+
+#: Default bound on the number of candidate paths a query enumerates and evaluates.
+DEFAULT_MAX_PATHS = 64
+
+#: (frm, to, max_paths) -> (version key, paths, exhaustive)
+PathCache = LRUCache[tuple[Any, Any, int], tuple[Any, list[tuple[Hop, ...]], bool]]
+
+
+def candidate_paths(
+    view: GraphView, frm: str, to: str, max_paths: int, cache: PathCache | None
+) -> tuple[list[tuple[Hop, ...]], bool]:
+    """Up to ``max_paths`` simple paths from ``frm`` to ``to``, fewest hops first, and whether
+    that is all of them (``cache`` None: neither read nor written, no forest shortcut)."""
+    key = (frm, to, max_paths)
+    version = view._version_key()
+    if cache is not None:
+        hit = cache.get(key)
+        if hit is not None and hit[0] == version:
+            return hit[1], hit[2]
+    tree = view._tree_path(frm, to) if cache is not None else None
+    if tree is not None:
+        found = [tree[0]] if tree[0] is not None else []
+        if cache is not None:
+            cache[key] = (version, found, True)
+        return found, True
+    adj = view._adjacency()
+    rank = view._cycle_rank(frm)
+    at_most = None if rank is None or rank > 30 else 2**rank
+    budget = enumeration_budget(max_paths)
+    fast = fewest_hop_paths(adj, frm, to, max_paths, budget, at_most=at_most) \
+        if isinstance(adj, dict) else None
+    if at_most is not None and fast is not None and (
+            view._cycle_rank(frm) != rank or view._version_key() != version):
+        # the topology moved during the enumeration: the bound may not hold for what it saw,
+        # so enumerate again without it
+        fast = fewest_hop_paths(adj, frm, to, max_paths, budget)
+    paths, exhaustive = fast if fast is not None else take(simple_paths(adj, frm, to), max_paths)
+    if cache is not None:
+        cache[key] = (version, paths, exhaustive)
+    return paths, exhaustive

@@ -1,0 +1,309 @@
+"""Search hints (paper section 5): screen, priority, avoid, prefer and user search algorithms.
+
+:func:`hinted_paths` validates a query's hints before any search starts and returns the function
+that produces its candidate paths: a user ``search`` (each path it yields checked), the
+fewest-hops enumeration without the avoided items, or a best-first search ordered by
+``priority`` (and by ``prefer``), within a budget of expansions.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from typing import Any, cast
+
+import numpy as np
+
+from ..errors import (
+    ArgumentTypeError,
+    CallbackError,
+    InvalidArgumentError,
+    SearchBudgetError,
+    UnknownEdgeError,
+    UnknownNodeError,
+)
+from ..graph import Edge, Graph, GraphView, Hop, show
+from ._best_first import PartialPath, SearchStats, best_first_paths, fewest_hop_paths
+from ._callbacks import bool_result, number_result
+from ._collect import take
+from ._simple import simple_paths
+
+__all__ = [
+    "DEFAULT_SEARCH_BUDGET",
+    "HINTS",
+    "PathSource",
+    "check_hint_names",
+    "enumeration_budget",
+    "hinted_paths",
+    "nonempty",
+]
+
+#: Default budget of a hinted (best-first) search: partial paths it may expand before it stops
+#: and says so (:class:`gsv.SearchBudgetError` when it found no path yet).
+DEFAULT_SEARCH_BUDGET = 100_000
+
+
+def enumeration_budget(max_paths: int) -> int:
+    """Expansions the A* enumeration of candidate paths may take before Yen's algorithm is used
+    instead (generous for a grid: a few per path; dead-end-rich graphs fall back quickly)."""
+    return 2000 + 100 * max_paths
+
+
+HINTS = ("search", "screen", "priority", "avoid", "prefer", "search_budget")
+
+
+def check_hint_names(hints: dict[str, Any], where: str) -> None:
+    for k in hints:
+        if k not in HINTS:
+            close = difflib.get_close_matches(k, HINTS, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ArgumentTypeError(
+                f"{where}() got an unexpected keyword argument {k!r}{hint} (search hints: "
+                f"{', '.join(HINTS)})"
+            )
+
+
+def nonempty(items: Any) -> bool:
+    if items is None:
+        return False
+    if isinstance(items, tuple | list | set | frozenset):
+        return len(items) > 0
+    return True  # anything else is resolved (and checked) as hints
+
+
+@dataclass
+class HintSet:
+    """What ``avoid`` or ``prefer`` names: node names, edge ids, ids of basis GSVs."""
+
+    nodes: set[str] = field(default_factory=set)
+    edge_ids: set[int] = field(default_factory=set)
+
+    def __bool__(self) -> bool:
+        return bool(self.nodes or self.edge_ids)
+
+    def touches(self, hop: Hop) -> bool:
+        e = hop.edge
+        return e.id in self.edge_ids or e.frm in self.nodes or e.to in self.nodes
+
+
+#: What produces a hinted query's candidates: ``(paths, exhaustive, stats)``.
+PathSource = Callable[[], tuple[list[tuple[Hop, ...]], bool, SearchStats]]
+
+
+def hinted_paths(
+    view: GraphView,
+    frm: str,
+    to: str,
+    t: Any,
+    max_paths: int,
+    search: Any,
+    screen: Callable[[PartialPath], bool] | None,
+    priority: Callable[[PartialPath], float] | None,
+    avoid: Iterable[Any],
+    prefer: Iterable[Any],
+    budget: int = DEFAULT_SEARCH_BUDGET,
+) -> PathSource:
+    """The candidate paths of a hinted query, validated before any search starts."""
+    view._check_node(frm)
+    view._check_node(to)
+    if search is not None and not callable(getattr(search, "paths", None)):
+        raise ArgumentTypeError(
+            "search must be an object with a paths(gsv, frm, to, t=..., screen=..., "
+            f"priority=...) method yielding paths; got {show(search)}"
+        )
+    for name, fn in (("screen", screen), ("priority", priority)):
+        if fn is not None and not callable(fn):
+            raise ArgumentTypeError(
+                f"{name} must be a function of a partial path; got {show(fn)}"
+            )
+    banned = resolve_hint_items(view, avoid, "avoid")
+    liked = resolve_hint_items(view, prefer, "prefer")
+    for end in (frm, to):
+        if end in banned.nodes:
+            raise InvalidArgumentError(
+                f"avoid names {end!r}, an end of the query {frm!r}→{to!r}: every path "
+                "touches it"
+            )
+    user_screen = screen
+    if user_screen is not None:
+        def checked_screen(p: PartialPath) -> bool:
+            return bool_result(user_screen(p), "screen", p)
+        screen = checked_screen
+    user_priority = priority
+    if user_priority is not None:
+        def checked_priority(p: PartialPath) -> float:
+            return number_result(user_priority(p), "priority", p)
+        priority = checked_priority
+
+    scr = screen
+    if banned:
+        def scr(p: PartialPath) -> bool:
+            assert p.hop is not None
+            if banned.touches(p.hop):
+                return False
+            return screen(p) if screen is not None else True
+    prio = priority
+    if liked:
+        base = priority or (lambda p: float(len(p)))
+
+        def prio(p: PartialPath) -> float:
+            assert p.hop is not None
+            parent = 0.0 if p.parent is None else p.parent.bonus
+            p.bonus = parent + (1.0 if liked.touches(p.hop) else 0.0)
+            return base(p) - p.bonus  # a preferred hop costs nothing
+
+    def source() -> tuple[list[tuple[Hop, ...]], bool, SearchStats]:
+        stats = SearchStats()
+        gen: Iterable[Any]
+        if search is not None:
+            gen = search.paths(view, frm, to, t=t, screen=scr, priority=prio)
+        elif screen is None and priority is None and not liked:
+            # avoid only: exactly the paths through what it names are left out; fewest hops
+            # first, by the A* enumeration (Yen's algorithm if that runs out of budget)
+            adj = view._adjacency()
+            fast = fewest_hop_paths(adj, frm, to, max_paths, enumeration_budget(max_paths),
+                                    banned.edge_ids, banned.nodes) \
+                if isinstance(adj, dict) else None
+            if fast is not None:
+                return fast[0], fast[1], stats
+            gen = simple_paths(adj, frm, to, banned.edge_ids, banned.nodes)
+        else:
+            adj = view._adjacency()
+            both_ends = isinstance(adj, dict)
+            # prefer without a user priority: order by non-preferred hops, with an exact
+            # 0-1 lower bound (same order as before, far fewer expansions)
+            by_cost = bool(liked) and priority is None and both_ends
+            gen = best_first_paths(
+                adj, frm, to, t=t,
+                sample=lambda hop, tt: hop.edge.value_at(tt, inverted=not hop.forward),
+                screen=scr, priority=None if by_cost else prio, stats=stats,
+                max_expansions=budget,
+                # hops lower-bounded by the undirected distance to ``to`` (an admissible,
+                # consistent A* heuristic: same order, far fewer expansions); needs the
+                # edges listed at both ends, which an implicit graph does not do
+                heuristic=(prio is None or by_cost) and both_ends,
+                hop_cost=(lambda h: 0.0 if liked.touches(h) else 1.0) if by_cost else None,
+            )
+        try:
+            iterator = iter(gen)
+        except TypeError:
+            raise CallbackError(
+                f"search.paths must return an iterable of paths; got {show(gen)}"
+            ) from None
+        if search is not None:
+            paths, ended = take(iterator, max_paths, lambda p: checked_path(view, p, frm, to))
+        else:
+            paths, ended = take(iterator, max_paths)
+        exhaustive = ended and not stats.budget_hit
+        if stats.budget_hit and not paths:
+            raise SearchBudgetError(
+                f"the search from {frm!r} to {to!r} in GSV {view.name!r} stopped at its "
+                f"budget of {budget} expanded partial paths before finding a path "
+                f"({stats.screened} screened out); a path may exist: raise search_budget=, "
+                "or give a priority that leads to the goal (an A* cost)",
+                explored=stats.expanded, budget=budget,
+            )
+        return paths, exhaustive, stats
+
+    return source
+
+
+def resolve_hint_items(view: GraphView, items: Any, what: str) -> HintSet:
+    """Check ``avoid``/``prefer`` items: node names of this GSV, its edges, or GSVs that are
+    this one or its constituents; anything else is refused before the search starts."""
+    if isinstance(items, str | Edge | Graph):
+        items = (items,)
+    try:
+        seq = tuple(items)
+    except TypeError:
+        raise ArgumentTypeError(
+            f"{what} takes a list of node names, edges or GSVs; got {show(items)}"
+        ) from None
+    out = HintSet()
+    bases = None
+    for x in seq:
+        if isinstance(x, str):
+            if x not in view:
+                try:
+                    view._check_node(x)
+                except UnknownNodeError as exc:
+                    raise UnknownNodeError(
+                        f"{what}: {exc}", node=exc.node, suggestions=exc.suggestions
+                    ) from None
+            out.nodes.add(x)
+        elif isinstance(x, Edge):
+            if not view._holds(x):
+                raise UnknownEdgeError(
+                    f"{what}: edge {x.label()} is not in GSV {view.name!r} (removed, or of "
+                    "another GSV)"
+                )
+            out.edge_ids.add(x.id)
+        elif isinstance(x, Graph):
+            bases = view._basis_graphs() if bases is None else bases
+            mine = x._basis_graphs()
+            if x is not cast(object, view) and not (mine and all(any(m is b for b in bases)
+                                                   for m in mine)):
+                raise InvalidArgumentError(
+                    f"{what}: GSV {x.name!r} is not part of GSV {view.name!r}; its "
+                    "constituents are: " + ", ".join(repr(b.name) for b in bases)
+                )
+            for b in mine:
+                out.edge_ids.update(b._edge_map())
+        else:
+            raise ArgumentTypeError(
+                f"{what} takes node names, edges or GSVs; got {show(x)}"
+            )
+    return out
+
+
+def checked_path(view: GraphView, p: Any, frm: str, to: str) -> tuple[Hop, ...]:
+    """A path yielded by a user ``search``: a sequence of hops of this GSV, each starting
+    where the previous one ended, from ``frm`` to ``to``."""
+    try:
+        raw = tuple(p)
+    except TypeError:
+        raise CallbackError(
+            f"search.paths must yield paths (tuples of hops); got {show(p)}"
+        ) from None
+    if not raw:
+        raise CallbackError(
+            f"search.paths yielded an empty path for {frm!r}→{to!r} (two different nodes)"
+        )
+    hops: list[Hop] = []
+    at = frm
+    for k, h in enumerate(raw):
+        if not isinstance(h, Hop):
+            if (isinstance(h, tuple) and len(h) == 2 and isinstance(h[0], Edge)
+                    and isinstance(h[1], bool | np.bool_)):
+                h = Hop(h[0], bool(h[1]))
+            else:
+                raise CallbackError(
+                    f"search.paths yielded a path whose hop {k} is {show(h)}, not a "
+                    "gsv.Hop (edge, forward)"
+                )
+        e = h.edge
+        if not isinstance(e, Edge):
+            raise CallbackError(
+                f"search.paths: hop {k} holds {show(e)}, not an edge of GSV {view.name!r}"
+            )
+        if not view._holds(e):
+            raise CallbackError(
+                f"search.paths yielded hop {k}, {h!r}, whose edge is not in GSV "
+                f"{view.name!r} (removed, or of another GSV)"
+            )
+        if h.start != at:
+            raise CallbackError(
+                f"search.paths yielded a path whose hops are not consecutive: hop {k}, "
+                f"{h!r}, starts at {h.start!r}, but the path so far ends at {at!r} "
+                f"(a path {frm!r}→{to!r})"
+            )
+        at = h.end
+        hops.append(h)
+    if at != to:
+        raise CallbackError(
+            f"search.paths yielded a path from {frm!r} that ends at {at!r}, not {to!r}"
+        )
+    return tuple(hops)
+
+
