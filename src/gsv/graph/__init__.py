@@ -15,7 +15,7 @@ from ._edge import Edge, Hop, Source
 from ._forest import Adjacency, SpanningForest
 from ._implicit import EdgeProvider, ImplicitGraph
 from ._points import Point, Tensor, Vector, check_quantity, express
-from ._protocol import BasisInternals, GraphView
+from ._protocol import BasisInternals, EdgeInternals, GraphView
 from ._structure import Graph
 
 __all__ = [
@@ -26,6 +26,7 @@ __all__ = [
     "CompositeGraph",
     "DependencyTable",
     "Edge",
+    "EdgeInternals",
     "EdgeProvider",
     "Graph",
     "GraphView",

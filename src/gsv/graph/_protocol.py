@@ -19,7 +19,7 @@ from ._dependencies import DependencyTable
 from ._edge import Edge, Hop
 from ._forest import Adjacency, SpanningForest
 
-__all__ = ["BasisInternals", "GraphView"]
+__all__ = ["BasisInternals", "EdgeInternals", "GraphView"]
 
 
 class GraphView(Protocol):
@@ -70,3 +70,10 @@ class BasisInternals(Protocol):
     def _link(self, edge: Edge) -> None: ...
     def _unlink(self, edge: Edge) -> None: ...
     def _copy_tables(self, b: Any) -> None: ...
+
+
+class EdgeInternals(Protocol):
+    """What the basis graph holding an edge may do to it."""
+
+    def _release(self) -> None:
+        """Forget the owner: the edge was removed (``edge.gsv`` becomes None)."""

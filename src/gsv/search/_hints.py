@@ -125,88 +125,139 @@ def hinted_paths(
                 f"avoid names {end!r}, an end of the query {frm!r}→{to!r}: every path "
                 "touches it"
             )
-    user_screen = screen
-    if user_screen is not None:
-        def checked_screen(p: PartialPath) -> bool:
-            return bool_result(user_screen(p), "screen", p)
-        screen = checked_screen
-    user_priority = priority
-    if user_priority is not None:
-        def checked_priority(p: PartialPath) -> float:
-            return number_result(user_priority(p), "priority", p)
-        priority = checked_priority
+    return _HintedSearch(view, frm, to, t, max_paths, search, _checked_screen(screen),
+                         _checked_priority(priority), banned, liked, budget)
 
-    scr = screen
-    if banned:
-        def scr(p: PartialPath) -> bool:
-            assert p.hop is not None
-            if banned.touches(p.hop):
-                return False
-            return screen(p) if screen is not None else True
-    prio = priority
-    if liked:
-        base = priority or (lambda p: float(len(p)))
 
-        def prio(p: PartialPath) -> float:
-            assert p.hop is not None
-            parent = 0.0 if p.parent is None else p.parent.bonus
-            p.bonus = parent + (1.0 if liked.touches(p.hop) else 0.0)
-            return base(p) - p.bonus  # a preferred hop costs nothing
+def _checked_screen(
+    screen: Callable[[PartialPath], bool] | None,
+) -> Callable[[PartialPath], bool] | None:
+    if screen is None:
+        return None
+    user = screen
 
-    def source() -> tuple[list[tuple[Hop, ...]], bool, SearchStats]:
+    def checked(p: PartialPath) -> bool:
+        return bool_result(user(p), "screen", p)
+
+    return checked
+
+
+def _checked_priority(
+    priority: Callable[[PartialPath], float] | None,
+) -> Callable[[PartialPath], float] | None:
+    if priority is None:
+        return None
+    user = priority
+
+    def checked(p: PartialPath) -> float:
+        return number_result(user(p), "priority", p)
+
+    return checked
+
+
+@dataclass
+class _HintedSearch:
+    """A hinted query's candidate paths (validated hints; called once per attempt)."""
+
+    view: GraphView
+    frm: str
+    to: str
+    t: Any
+    max_paths: int
+    search: Any
+    screen: Callable[[PartialPath], bool] | None
+    priority: Callable[[PartialPath], float] | None
+    banned: HintSet
+    liked: HintSet
+    budget: int
+
+    def scr(self, p: PartialPath) -> bool:
+        """The user's screen, and avoid: a partial path through an avoided item is dropped."""
+        assert p.hop is not None
+        if self.banned.touches(p.hop):
+            return False
+        return self.screen(p) if self.screen is not None else True
+
+    def prio(self, p: PartialPath) -> float:
+        """The user's priority (or the hop count), a preferred hop costing nothing."""
+        assert p.hop is not None
+        parent = 0.0 if p.parent is None else p.parent.bonus
+        p.bonus = parent + (1.0 if self.liked.touches(p.hop) else 0.0)
+        base = self.priority(p) if self.priority is not None else float(len(p))
+        return base - p.bonus
+
+    def __call__(self) -> tuple[list[tuple[Hop, ...]], bool, SearchStats]:
         stats = SearchStats()
+        scr = self.scr if self.banned else self.screen
+        prio = self.prio if self.liked else self.priority
+        view, frm, to = self.view, self.frm, self.to
         gen: Iterable[Any]
-        if search is not None:
-            gen = search.paths(view, frm, to, t=t, screen=scr, priority=prio)
-        elif screen is None and priority is None and not liked:
+        if self.search is not None:
+            gen = self.search.paths(view, frm, to, t=self.t, screen=scr, priority=prio)
+        elif self.screen is None and self.priority is None and not self.liked:
             # avoid only: exactly the paths through what it names are left out; fewest hops
             # first, by the A* enumeration (Yen's algorithm if that runs out of budget)
             adj = view._adjacency()
-            fast = fewest_hop_paths(adj, frm, to, max_paths, enumeration_budget(max_paths),
-                                    banned.edge_ids, banned.nodes) \
+            fast = fewest_hop_paths(adj, frm, to, self.max_paths,
+                                    enumeration_budget(self.max_paths),
+                                    self.banned.edge_ids, self.banned.nodes) \
                 if isinstance(adj, dict) else None
             if fast is not None:
                 return fast[0], fast[1], stats
-            gen = simple_paths(adj, frm, to, banned.edge_ids, banned.nodes)
+            gen = simple_paths(adj, frm, to, self.banned.edge_ids, self.banned.nodes)
         else:
-            adj = view._adjacency()
-            both_ends = isinstance(adj, dict)
-            # prefer without a user priority: order by non-preferred hops, with an exact
-            # 0-1 lower bound (same order as before, far fewer expansions)
-            by_cost = bool(liked) and priority is None and both_ends
-            gen = best_first_paths(
-                adj, frm, to, t=t,
-                sample=lambda hop, tt: hop.edge.value_at(tt, inverted=not hop.forward),
-                screen=scr, priority=None if by_cost else prio, stats=stats,
-                max_expansions=budget,
-                # hops lower-bounded by the undirected distance to ``to`` (an admissible,
-                # consistent A* heuristic: same order, far fewer expansions); needs the
-                # edges listed at both ends, which an implicit graph does not do
-                heuristic=(prio is None or by_cost) and both_ends,
-                hop_cost=(lambda h: 0.0 if liked.touches(h) else 1.0) if by_cost else None,
-            )
+            gen = self._best_first(scr, prio, stats)
+        return self._collect(gen, stats)
+
+    def _best_first(
+        self,
+        scr: Callable[[PartialPath], bool] | None,
+        prio: Callable[[PartialPath], float] | None,
+        stats: SearchStats,
+    ) -> Iterable[tuple[Hop, ...]]:
+        adj = self.view._adjacency()
+        both_ends = isinstance(adj, dict)
+        liked = self.liked
+        # prefer without a user priority: order by non-preferred hops, with an exact 0-1 lower
+        # bound (same order as before, far fewer expansions)
+        by_cost = bool(liked) and self.priority is None and both_ends
+        return best_first_paths(
+            adj, self.frm, self.to, t=self.t,
+            sample=lambda hop, tt: hop.edge.value_at(tt, inverted=not hop.forward),
+            screen=scr, priority=None if by_cost else prio, stats=stats,
+            max_expansions=self.budget,
+            # hops lower-bounded by the undirected distance to ``to`` (an admissible, consistent
+            # A* heuristic: same order, far fewer expansions); needs the edges listed at both
+            # ends, which an implicit graph does not do
+            heuristic=(prio is None or by_cost) and both_ends,
+            hop_cost=(lambda h: 0.0 if liked.touches(h) else 1.0) if by_cost else None,
+        )
+
+    def _collect(
+        self, gen: Any, stats: SearchStats
+    ) -> tuple[list[tuple[Hop, ...]], bool, SearchStats]:
+        """Up to ``max_paths`` of what the search yields (a user search's paths checked)."""
+        view, frm, to = self.view, self.frm, self.to
         try:
             iterator = iter(gen)
         except TypeError:
             raise CallbackError(
                 f"search.paths must return an iterable of paths; got {show(gen)}"
             ) from None
-        if search is not None:
-            paths, ended = take(iterator, max_paths, lambda p: checked_path(view, p, frm, to))
+        if self.search is not None:
+            paths, ended = take(iterator, self.max_paths,
+                                lambda p: checked_path(view, p, frm, to))
         else:
-            paths, ended = take(iterator, max_paths)
-        exhaustive = ended and not stats.budget_hit
+            paths, ended = take(iterator, self.max_paths)
         if stats.budget_hit and not paths:
             raise SearchBudgetError(
                 f"the search from {frm!r} to {to!r} in GSV {view.name!r} stopped at its "
-                f"budget of {budget} expanded partial paths before finding a path "
+                f"budget of {self.budget} expanded partial paths before finding a path "
                 f"({stats.screened} screened out); a path may exist: raise search_budget=, "
                 "or give a priority that leads to the goal (an A* cost)",
-                explored=stats.expanded, budget=budget,
+                explored=stats.expanded, budget=self.budget,
             )
-        return paths, exhaustive, stats
-
-    return source
+        return paths, ended and not stats.budget_hit, stats
 
 
 def resolve_hint_items(view: GraphView, items: Any, what: str) -> HintSet:
