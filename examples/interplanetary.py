@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 import gsv
-from gsv.timelines import KeplerConic
+from gsv import KeplerConic
 
 MU_SUN = 1.32712440018e20
 MU_EARTH = 3.986004418e14

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 import gsv
-from gsv.graph import Hop
+from gsv import Hop
 
 CELL = 1.0  # metres per cell
 MAX_SLOPE = 0.35  # impassable above this rise per run

@@ -41,7 +41,7 @@ def _time_varying_dependency(w: World) -> gsv.Relationship:
     g = gsv.BasisGSV("scratch", gsv.Offset)
     a = g.add_edge("r", "a", gsv.Offset(1.0, 1.0))
     b = g.add_edge("r", "b", gsv.Offset(1.0, 1.0))
-    g.set_dependency(a, b, gsv.timelines.MatrixTimeline([0.0, 10.0], [[[0.0]], [[0.8]]]))
+    g.set_dependency(a, b, gsv.MatrixTimeline([0.0, 10.0], [[[0.0]], [[0.8]]]))
     return g.relationship("a", "b")
 
 

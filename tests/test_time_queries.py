@@ -100,8 +100,8 @@ def test_batch_rates_equal_scalar_rates():
 
 def test_offset_rates_compose():
     g = gsv.BasisGSV("clocks", gsv.Offset)
-    a = gsv.timelines.PolynomialTimeline(gsv.Offset, [1e-3, 2e-6], 0.0)
-    b = gsv.timelines.PolynomialTimeline(gsv.Offset, [5e-4, -1e-6, 1e-9], 0.0)
+    a = gsv.PolynomialTimeline(gsv.Offset, [1e-3, 2e-6], 0.0)
+    b = gsv.PolynomialTimeline(gsv.Offset, [5e-4, -1e-6, 1e-9], 0.0)
     g.add_edge("UTC", "spacecraft clock", a)
     g.add_edge("ground clock", "spacecraft clock", b)
     v = g.relationship("UTC", "ground clock", t=100.0)

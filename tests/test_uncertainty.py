@@ -432,7 +432,7 @@ def test_time_varying_dependency():
     g = gsv.BasisGSV("v", gsv.Offset)
     a = g.add_edge("r", "a", gsv.Offset(1.0, 1.0))
     b = g.add_edge("r", "b", gsv.Offset(1.0, 1.0))
-    g.set_dependency(a, b, gsv.timelines.MatrixTimeline([0.0, 10.0], [[[0.0]], [[0.8]]]))
+    g.set_dependency(a, b, gsv.MatrixTimeline([0.0, 10.0], [[[0.0]], [[0.8]]]))
     v = g.relationship("a", "b", t=np.array([0.0, 5.0, 10.0]))
     assert np.allclose(v.variance, [2.0, 1.2, 0.4])
     with pytest.raises(gsv.TimeRequiredError, match="time-varying"):

@@ -1,0 +1,59 @@
+"""Dependencies set in either edge order mean the same thing, constant or time-varying."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import gsv
+
+
+def _two_edges(kind: str) -> tuple[gsv.BasisGSV, gsv.Edge, gsv.Edge]:
+    g = gsv.BasisGSV("deps", gsv.Transform)
+    sv_a = gsv.StateVariable("a", gsv.Transform)
+    sv_b = gsv.StateVariable("b", gsv.Transform)
+    times = [0.0, 10.0]
+    for k, sv in enumerate((sv_a, sv_b)):
+        sv.update_many(times, gsv.Transform.from_components(
+            translation=[[1.0 + k, 0.0, 0.0], [1.0 + k, 0.5, 0.0]],
+            rotation=[[0.0, 0.0, np.sin(0.1), np.cos(0.1)]] * 2,
+            covariance=np.broadcast_to(np.eye(6) * (0.04 + 0.01 * k), (2, 6, 6)),
+        ))
+    if kind == "constant":
+        a = g.add_edge("A", "B", gsv.Transform.from_components(
+            translation=[1.0, 0.0, 0.0], covariance=np.eye(6) * 0.04))
+        b = g.add_edge("B", "C", gsv.Transform.from_components(
+            translation=[0.0, 2.0, 0.0], rotation=[0.0, 0.0, np.sin(0.2), np.cos(0.2)],
+            covariance=np.eye(6) * 0.05))
+    else:
+        a = g.add_edge("A", "B", sv_a)
+        b = g.add_edge("B", "C", sv_b)
+    return g, a, b
+
+
+def _cross() -> np.ndarray:
+    rng = np.random.default_rng(7)
+    return 0.01 * rng.uniform(-1.0, 1.0, (6, 6))  # not symmetric: its transpose differs
+
+
+@pytest.mark.parametrize("kind", ["constant", "sampled"])
+@pytest.mark.parametrize("varying", [False, True])
+def test_dependency_order_does_not_matter(kind: str, varying: bool) -> None:
+    c = _cross()
+    t = None if kind == "constant" and not varying else 4.0
+
+    def dep(m: np.ndarray) -> object:
+        return gsv.MatrixTimeline([0.0, 10.0], [m, m]) if varying else m
+
+    g1, a1, b1 = _two_edges(kind)
+    g1.set_dependency(a1, b1, dep(c))  # E[xi_a xi_b^T] = C
+    g2, a2, b2 = _two_edges(kind)
+    g2.set_dependency(b2, a2, dep(c.T))  # the same statement, edges the other way round
+    np.testing.assert_allclose(g2.dependency(a2, b2, 4.0), c, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(g2.dependency(b2, a2, 4.0), c.T, rtol=0, atol=1e-15)
+    r1 = g1.relationship("A", "C", t=t)
+    r2 = g2.relationship("A", "C", t=t)
+    np.testing.assert_allclose(r2.covariance, r1.covariance, rtol=1e-12, atol=1e-15)
+    # and the dependency counts: without it the covariance differs
+    g3, _, _ = _two_edges(kind)
+    assert not np.allclose(g3.relationship("A", "C", t=t).covariance, r1.covariance)
