@@ -17,7 +17,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import gsv
-from gsv.timelines import SampledTimeline
+from gsv.timelines._buffer import SampleBuffer
+from gsv.timelines._lookup import SampleLookup
 
 W = 0.01  # rad/s about z
 WAIT = 5.0  # seconds a replay waits for the other thread at most (never reached when correct)
@@ -152,7 +153,7 @@ def test_replay_reader_between_reserve_and_publish(monkeypatch):
     """The writer has filled the slot after the last sample but not published it: a reader
     sees the old coverage and the old values (never the half-made slot)."""
     sv = _filled(10)
-    reached, release = _blocking(monkeypatch, SampledTimeline, "_publish")
+    reached, release = _blocking(monkeypatch, SampleBuffer, "_publish")
     th = _run(lambda: sv.update(5.0, pose(5.0)))
     assert reached.wait(WAIT)
     assert sv.coverage == (0.0, 4.5)
@@ -169,7 +170,7 @@ def test_replay_reader_while_the_arrays_grow(monkeypatch):
     """Growth copies the history into new arrays; stopped after the copy and before publishing,
     a reader still answers from the old arrays (the old race returned uninitialised memory)."""
     sv = _filled(16)  # full: the next update grows the arrays
-    reached, release = _blocking(monkeypatch, SampledTimeline, "_regrow", before=False)
+    reached, release = _blocking(monkeypatch, SampleBuffer, "_regrow", before=False)
     th = _run(lambda: sv.update(8.0, pose(8.0)))
     assert reached.wait(WAIT)
     q = np.linspace(0.0, 7.5, 31)
@@ -185,7 +186,7 @@ def test_replay_window_drop_during_a_query(monkeypatch):
     samples out of the window and grows the arrays. The reader's answer is still right (the
     old race interpolated with moved indices: errors of metres and tens of degrees)."""
     sv = _filled(12, window=5.0)
-    reached, release = _blocking(monkeypatch, SampledTimeline, "_interpolate")
+    reached, release = _blocking(monkeypatch, SampleLookup, "interpolate")
     result = {}
     q = np.array([0.6, 2.2, 4.9])
     th = _run(lambda: result.setdefault("v", sv.at(q)))
@@ -223,7 +224,7 @@ def test_replay_first_covariance_while_reading(monkeypatch):
     """The first sample with a covariance makes new arrays; a reader stopped meanwhile answers
     from the old ones, with no covariance (not zeros half-written)."""
     sv = _filled(5, cov=False)
-    reached, release = _blocking(monkeypatch, SampledTimeline, "_publish")
+    reached, release = _blocking(monkeypatch, SampleBuffer, "_publish")
     th = _run(lambda: sv.update(2.5, pose(2.5)))
     assert reached.wait(WAIT)
     v = sv.at(np.array([0.5, 1.75]))
@@ -235,18 +236,18 @@ def test_replay_first_covariance_while_reading(monkeypatch):
 
 def test_without_the_interval_cache_answers_agree(monkeypatch):
     """Free-threaded builds bypass the readers' interval cache; the answers are the same."""
-    from gsv.timelines import _sampled
+    from gsv.timelines import _lookup
 
     sv = _filled(3000)
     q = np.random.default_rng(4).uniform(0.0, 1499.5, 200)
     cached = sv.at(q)
     one = sv.at(q[0])
-    monkeypatch.setattr(_sampled, "_CACHE_INTERVALS", False)
+    monkeypatch.setattr(_lookup, "_CACHE_INTERVALS", False)
     fresh = gsv.StateVariable("replay2", gsv.Transform)
     fresh.update_many(np.arange(3000) * 0.5, pose(np.arange(3000) * 0.5))
-    assert fresh.timeline._snap.store.iv == {}
+    assert fresh.timeline._buffer.snapshot.arrays.iv == {}
     direct = fresh.at(q)
-    assert fresh.timeline._snap.store.iv == {}  # nothing cached
+    assert fresh.timeline._buffer.snapshot.arrays.iv == {}  # nothing cached
     assert np.allclose(direct.params, cached.params, rtol=0, atol=1e-12)
     assert np.allclose(fresh.at(q[0]).params, one.params, rtol=0, atol=1e-12)
     assert wrong(q, direct) < 1e-9

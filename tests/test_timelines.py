@@ -592,7 +592,7 @@ def test_a_window_keeps_memory_flat_and_drops_in_order():
     caps = []
     for k in range(5000):
         sv.update(k * 0.1, gsv.Offset(k * 0.1, 0.01))
-        caps.append(sv.timeline._snap.store.capacity)
+        caps.append(sv.timeline._buffer.snapshot.arrays.capacity)
     assert len(sv) == 101 and sv.coverage == pytest.approx((489.9, 499.9))
     assert max(caps[1000:]) <= 2 * 101 + 16  # arrays do not grow with the history
     q = np.linspace(*sv.coverage, 41)
@@ -604,7 +604,7 @@ def test_update_many_takes_no_spare_capacity():
     n = 1000
     sv.update_many(np.arange(float(n)), gsv.Transform.from_components(
         np.zeros((n, 3)), covariance=np.broadcast_to(np.eye(6), (n, 6, 6))))
-    store = sv.timeline._snap.store
+    store = sv.timeline._buffer.snapshot.arrays
     assert store.capacity == n
     per_sample = (store.times.nbytes + store.params.nbytes + store.cov.nbytes
                   + store.seqs.nbytes) / n

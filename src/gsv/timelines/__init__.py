@@ -1,4 +1,14 @@
-"""Timelines and state variables: relationships as functions of time."""
+"""Timelines and state variables: relationships as functions of time.
+
+Modules, lowest first: ``_protocol`` (the internal protocol between layers: what upper layers
+and sibling classes may call), ``_timeline`` (the :class:`Timeline` base, time validation, the
+one range-error builder), ``_analytic`` / ``_kepler`` / ``_matrix`` (exact timelines),
+``_buffer`` (the sample buffer: growable arrays, window, sequence numbers, snapshots),
+``_lookup`` (interval search and interpolation over a snapshot), ``_sampled``
+(:class:`SampledTimeline`, composing the two), ``_state_variable`` (the three roles).
+"""
+
+from typing import TYPE_CHECKING, Any
 
 from ._analytic import (
     ChebyshevTimeline,
@@ -18,6 +28,15 @@ from ._state_variable import (
     Writer,
 )
 from ._timeline import Timeline, as_times
+
+if TYPE_CHECKING:
+    from ._protocol import SampleSink, TimeSource, WriteGate
+
+    def _conforms(
+        tl: Timeline, sv: StateVariable[Any], st: SampledTimeline
+    ) -> tuple[TimeSource, TimeSource, SampleSink, WriteGate]:
+        """Never called: the type checker holds the classes to the internal protocol."""
+        return tl, sv, st, sv
 
 __all__ = [
     "ChebyshevTimeline",

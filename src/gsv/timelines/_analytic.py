@@ -29,12 +29,11 @@ from ..errors import (
     InvalidArgumentError,
     InvalidRelationshipError,
     ShapeError,
-    TimelineRangeError,
 )
 from ..relations import Offset, Relationship, Transform, _se3
 from ..relations._checks import as_float_array, check_finite, check_trailing
+from ._protocol import BoolArray
 from ._timeline import (
-    BoolArray,
     Extrapolation,
     Timeline,
     WindowedTimeline,
@@ -43,6 +42,8 @@ from ._timeline import (
     check_number,
     frozen,
     merge,
+    range_error,
+    spread,
 )
 
 
@@ -112,9 +113,7 @@ class ConstantRateRotation(WindowedTimeline):
         trans = self._t0._params[:3, 3]
         w = np.broadcast_to(self.angular_velocity, tt.shape + (3,))
         rate = np.concatenate([-np.cross(w, trans), w], axis=-1)
-        cov = None if self._t0._cov is None else np.array(
-            np.broadcast_to(self._t0._cov, tt.shape + (6, 6))
-        )
+        cov = None if self._t0._cov is None else spread(self._t0._cov, tt.shape)
         return Transform._new(m, cov, True, rate)
 
 
@@ -138,7 +137,7 @@ def _assemble(
 ) -> Relationship:
     """Build values from series output: positions x (..., k) and their time derivatives v."""
     shape = x.shape[:-1]
-    c = None if cov is None else np.array(np.broadcast_to(cov, shape + cov.shape[-2:]))
+    c = None if cov is None else spread(cov, shape)
     if relation_type is Offset:
         return Offset._new(np.array(x), c, True, np.array(v))
     m = np.zeros(shape + (4, 4))
@@ -401,12 +400,11 @@ class PiecewiseTimeline(Timeline):
         idx = np.clip(np.searchsorted(self._starts, tt, side="right") - 1, 0, len(self.pieces) - 1)
         gap = tt > self._ends[idx]
         if np.any(gap):
-            t_gap = float(np.ravel(tt[gap])[0])
             j = int(np.ravel(idx[gap])[0])
-            raise TimelineRangeError(
-                f"{self.name}: t={t_gap!r} falls in a gap between pieces "
-                f"{self.pieces[j].name!r} (ends {self._ends[j]!r}) and "
-                f"{self.pieces[j + 1].name!r} (starts {self._starts[j + 1]!r})"
+            raise range_error(
+                self.name, tt[gap], self.coverage,
+                gap=f"between pieces {self.pieces[j].name!r} (ends {float(self._ends[j])!r}) "
+                f"and {self.pieces[j + 1].name!r} (starts {float(self._starts[j + 1])!r})",
             )
         parts: list[tuple[BoolArray, Relationship]] = []
         for j in np.unique(idx):

@@ -37,6 +37,7 @@ from ._timeline import (
     as_times,
     check_number,
     frozen,
+    spread,
 )
 
 ComplexArray = np.ndarray[Any, np.dtype[np.complex128]]
@@ -320,9 +321,7 @@ class KeplerConic(WindowedTimeline):
         m[..., :3, :3] = np.eye(3)
         m[..., :3, 3] = r
         m[..., 3, 3] = 1.0
-        cov = None if self._covariance is None else np.array(
-            np.broadcast_to(self._covariance, tt.shape + (6, 6))
-        )
+        cov = None if self._covariance is None else spread(self._covariance, tt.shape)
         if self._state_covariance is not None:
             # T = Exp((rho, 0)) T̄ with an identity rotation: rho is the position error exactly
             cov = np.zeros(tt.shape + (6, 6))

@@ -7,9 +7,9 @@ from typing import Any
 import numpy as np
 
 from .._arrays import FloatArray
-from ..errors import InvalidTimeError, ShapeError, TimelineBackwardError, TimelineForwardError
+from ..errors import InvalidTimeError, ShapeError
 from ..relations._checks import as_float_array, check_finite
-from ._timeline import as_times, frozen
+from ._timeline import as_times, frozen, range_error, spread
 
 
 class MatrixTimeline:
@@ -47,15 +47,11 @@ class MatrixTimeline:
     def at(self, t: Any) -> FloatArray:
         tt = as_times(t, f"{self.name}.at")
         lo, hi = self.coverage
-        if np.any(tt < lo):
-            raise TimelineBackwardError(f"{self.name}: t={float(np.min(tt))!r} is before its "
-                                        f"coverage [{lo!r}, {hi!r}]")
-        if np.any(tt > hi):
-            raise TimelineForwardError(f"{self.name}: t={float(np.max(tt))!r} is after its "
-                                       f"coverage [{lo!r}, {hi!r}]")
+        if np.any(tt < lo) or np.any(tt > hi):
+            raise range_error(self.name, tt, (lo, hi))
         n = len(self.times)
         if n == 1:
-            return np.array(np.broadcast_to(self.matrices[0], tt.shape + self.shape))
+            return spread(self.matrices[0], tt.shape)
         i = np.clip(np.searchsorted(self.times, tt, side="right") - 1, 0, n - 2)
         s = ((tt - self.times[i]) / (self.times[i + 1] - self.times[i]))[..., None, None]
         out: FloatArray = self.matrices[i] + s * (self.matrices[i + 1] - self.matrices[i])

@@ -43,9 +43,9 @@ from ..errors import (
     WriteAccessError,
 )
 from ..relations import Relationship
+from ._protocol import BoolArray, LinearParts, SampleSink
 from ._sampled import Interpolation, OnDuplicate, SampledTimeline
 from ._timeline import (
-    BoolArray,
     Extrapolation,
     Timeline,
     as_times,
@@ -139,16 +139,11 @@ class StateVariable(Generic[R]):
                 f"StateVariable {name!r} holds {relation_type.__name__}; its timeline holds "
                 f"{timeline.relation_type.__name__}"
             )
-        elif isinstance(timeline, SampledTimeline) and timeline._owner is not None:
-            raise WriteAccessError(
-                f"StateVariable {name!r}: its timeline already belongs to {timeline._owner}; "
-                "a sampled timeline is written by exactly one state variable"
-            )
-        else:
-            timeline.name = f"StateVariable {name!r}"
+        owner = f"StateVariable {name!r}"
         if isinstance(timeline, SampledTimeline):
-            timeline._adopt(f"StateVariable {name!r}")
-        self._timeline = timeline
+            timeline._adopt(owner)  # refused if another state variable writes it
+        timeline.name = owner
+        self._timeline: Timeline = timeline
         self._writer: Writer[R] | None = None
         self._token = 0  # the claimed writer's token (0: none)
 
@@ -197,25 +192,24 @@ class StateVariable(Generic[R]):
 
     def update(self, t: float, value: R) -> None:
         """Record the estimate ``value`` at time ``t`` (open until a writer claims the variable)."""
-        if self._writer is not None:
-            raise WriteAccessError(
-                f"StateVariable {self.name!r} is written only by estimator "
-                f"{self._writer.estimator!r}; use its Writer handle (claim_writer returned it)"
-            )
-        self._sampled()._append(t, value)
+        self._write()._append(t, value)
 
     def update_many(self, times: Any, values: R) -> None:
         """Record N estimates at once (times strictly increasing, values a batch of N)."""
-        if self._writer is not None:
-            raise WriteAccessError(
-                f"StateVariable {self.name!r} is written only by estimator "
-                f"{self._writer.estimator!r}; use its Writer handle (claim_writer returned it)"
-            )
-        self._sampled()._extend(times, values)
+        self._write()._extend(times, values)
 
-    def _write(self, writer: Writer[R], token: int) -> SampledTimeline:
-        """The timeline, for a write by ``writer`` holding ``token`` (checked on every write)."""
-        if writer is not self._writer or token != self._token or token == 0:
+    def _write(self, writer: object = None, token: int = 0) -> SampleSink:
+        """The one writer check (:class:`~gsv.timelines._protocol.WriteGate`), on every write:
+        without a ``writer`` (``update``), open only while no estimator has claimed the state
+        variable; with one (``Writer.update``), only for the claimed handle and its token."""
+        if writer is None:
+            if self._writer is not None:
+                raise WriteAccessError(
+                    f"StateVariable {self.name!r} is written only by estimator "
+                    f"{self._writer.estimator!r}; use its Writer handle (claim_writer returned "
+                    "it)"
+                )
+        elif writer is not self._writer or token != self._token or token == 0:
             raise WriteAccessError(
                 f"StateVariable {self.name!r}: this Writer is not its claimed writer"
                 + (f" (estimator {self._writer.estimator!r} is)" if self._writer else "")
@@ -306,12 +300,14 @@ class StateVariable(Generic[R]):
     def covers(self, t: Any) -> BoolArray:
         return self._timeline.covers(t)
 
+    # ------------------------------------------------------------------ internal protocol
     def _query(self, tt: FloatArray) -> tuple[Relationship, BoolArray]:
+        """:class:`~gsv.timelines._protocol.TimeSource`: its timeline's."""
         return self._timeline._query(tt)
 
-    def _linear_parts(self, tt: FloatArray) -> tuple[Any, ...] | None:
-        tl = self._timeline
-        return tl._linear_parts(tt) if isinstance(tl, SampledTimeline) else None
+    def _linear_parts(self, tt: FloatArray) -> LinearParts | None:
+        """:class:`~gsv.timelines._protocol.TimeSource`: its timeline's."""
+        return self._timeline._linear_parts(tt)
 
     def __repr__(self) -> str:
         tl = self._timeline
@@ -353,9 +349,11 @@ class Writer(Generic[R]):
         return self._sv
 
     def update(self, t: float, value: R) -> None:
+        """Record the estimate ``value`` at time ``t``."""
         self._sv._write(self, self._token)._append(t, value)
 
     def update_many(self, times: Any, values: R) -> None:
+        """Record N estimates at once (times strictly increasing, values a batch of N)."""
         self._sv._write(self, self._token)._extend(times, values)
 
     def __repr__(self) -> str:
@@ -388,14 +386,11 @@ class ProxyStateVariable(StateVariable[R]):
         self.source = source
         self._received = 0
 
-    def update(self, t: float, value: R) -> None:
+    def _write(self, writer: object = None, token: int = 0) -> SampleSink:
         raise WriteAccessError(
             f"ProxyStateVariable {self.name!r} is a read-only copy of an estimate made in "
             f"{self.source!r}; updates arrive only through receive(records)"
         )
-
-    def update_many(self, times: Any, values: R) -> None:
-        self.update(0.0, values)
 
     def claim_writer(self, estimator: str) -> Writer[R]:
         raise WriteAccessError(
@@ -550,13 +545,10 @@ class DerivedStateVariable(StateVariable[R]):
         self._inputs = inputs
         self._own_version += 1
 
-    def update(self, t: float, value: R) -> None:
+    def _write(self, writer: object = None, token: int = 0) -> SampleSink:
         raise WriteAccessError(
             f"DerivedStateVariable {self.name!r} is computed from its inputs; it takes no updates"
         )
-
-    def update_many(self, times: Any, values: R) -> None:
-        self.update(0.0, values)
 
     def claim_writer(self, estimator: str) -> Writer[R]:
         raise WriteAccessError(f"DerivedStateVariable {self.name!r} is computed; no writer")
@@ -589,7 +581,7 @@ class DerivedStateVariable(StateVariable[R]):
     def predicted(self, t: Any) -> BoolArray:
         return self._query(as_times(t, f"DerivedStateVariable {self.name!r}.predicted"))[1]
 
-    def _linear_parts(self, tt: FloatArray) -> tuple[Any, ...] | None:
+    def _linear_parts(self, tt: FloatArray) -> LinearParts | None:
         return None  # computed by its function, not interpolated
 
     def _query(self, tt: FloatArray) -> tuple[Relationship, BoolArray]:

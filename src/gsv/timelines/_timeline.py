@@ -21,7 +21,6 @@ from collections.abc import Callable
 from typing import Any, Literal
 
 import numpy as np
-from numpy.typing import NDArray
 
 from .._arrays import FloatArray
 from ..errors import (
@@ -31,10 +30,11 @@ from ..errors import (
     InvalidTimeError,
     TimelineBackwardError,
     TimelineForwardError,
+    TimelineRangeError,
 )
 from ..relations import Relationship
+from ._protocol import BoolArray, LinearParts
 
-BoolArray = NDArray[np.bool_]
 Extrapolation = Literal["raise", "hold"]
 
 
@@ -209,11 +209,19 @@ class Timeline(ABC):
         """True where ``at(t)`` is answered by a prediction rather than by estimates."""
         return self._query(as_times(t, f"{self.name}.predicted"))[1]
 
+    # ------------------------------------------------------------------ internal protocol
     def _query(self, tt: FloatArray) -> tuple[Relationship, BoolArray]:
-        """Value and predicted mask at validated times, applying the extrapolation policy."""
+        """Value and predicted mask at validated times, applying the extrapolation policy
+        (:class:`~gsv.timelines._protocol.TimeSource`)."""
         if tt.size == 0:
             return empty_value(self.relation_type, tt.shape), np.zeros(tt.shape, dtype=bool)
         return self._policy(tt, self.coverage, self._inside)
+
+    def _linear_parts(self, tt: FloatArray) -> LinearParts | None:
+        """What a linear interpolation at one time needs, for a derivation to interpolate many
+        edges in one call (:class:`~gsv.timelines._protocol.TimeSource`); None: not
+        interpolated linearly between samples (only sampled timelines are)."""
+        return None
 
     def _policy(
         self,
@@ -231,7 +239,7 @@ class Timeline(ABC):
         if not (np.any(before) or np.any(after)):
             return inside(tt), none
         if self.extrapolation == "raise":
-            self._raise_range(tt, before, after, span)
+            raise range_error(self.name, tt, span)
         clipped = np.clip(tt, lo, hi)
         value = inside(clipped)
         if value._rate is not None:
@@ -239,26 +247,6 @@ class Timeline(ABC):
             rate[before | after] = 0.0
             value = type(value)._new(value._params, value._cov, value._known, rate)
         return value, none
-
-    def _raise_range(
-        self, tt: FloatArray, before: BoolArray, after: BoolArray, span: tuple[float, float]
-    ) -> None:
-        lo, hi = span
-        if np.any(before):
-            out = np.array(tt[before])
-            out.flags.writeable = False
-            raise TimelineBackwardError(
-                f"{self.name}: t={_fmt(tt[before])} is before its coverage [{lo!r}, {hi!r}] "
-                f"(by {lo - float(np.min(tt[before])):.6g} s)",
-                timeline=self.name, coverage=(float(lo), float(hi)), times=out,
-            )
-        out = np.array(tt[after])
-        out.flags.writeable = False
-        raise TimelineForwardError(
-            f"{self.name}: t={_fmt(tt[after])} is after its coverage [{lo!r}, {hi!r}] "
-            f"(by {float(np.max(tt[after])) - hi:.6g} s)",
-            timeline=self.name, coverage=(float(lo), float(hi)), times=out,
-        )
 
     def __repr__(self) -> str:
         lo, hi = self.coverage
@@ -296,6 +284,63 @@ def _bound(x: Any, what: str) -> float:
     if np.isnan(f):
         raise InvalidArgumentError(f"{what} must be a number of seconds; got NaN")
     return f
+
+
+def range_error(
+    name: str,
+    tt: FloatArray | None = None,
+    coverage: tuple[float, float] | None = None,
+    *,
+    gap: str | None = None,
+) -> TimelineRangeError:
+    """The one builder of coverage errors: the error for query times ``tt`` of timeline
+    ``name`` that fall outside ``coverage`` (the caller raises it).
+
+    - ``coverage`` None: nothing to answer from yet, :class:`~gsv.errors.TimelineForwardError`
+      ("has no samples yet");
+    - ``gap`` (a description of the gap): :class:`~gsv.errors.TimelineRangeError`, times in a
+      gap inside the coverage;
+    - else :class:`~gsv.errors.TimelineBackwardError` for times before the coverage (checked
+      first), :class:`~gsv.errors.TimelineForwardError` for times after it, saying by how far.
+
+    The error carries ``timeline=name``, ``coverage`` and ``times`` (the offending times,
+    read-only)."""
+    if coverage is None:
+        at = "" if tt is None or tt.size == 0 else f"; cannot answer t={_fmt(tt)}"
+        return TimelineForwardError(f"{name} has no samples yet{at}", timeline=name,
+                                    times=None if tt is None else _readonly(tt))
+    assert tt is not None
+    lo, hi = float(coverage[0]), float(coverage[1])
+    where = f"[{lo!r}, {hi!r}]"
+    if gap is not None:
+        return TimelineRangeError(f"{name}: t={_fmt(tt)} falls in a gap {gap}", timeline=name,
+                                  coverage=(lo, hi), times=_readonly(tt))
+    before = tt < lo
+    if np.any(before):
+        out = _readonly(tt[before])
+        return TimelineBackwardError(
+            f"{name}: t={_fmt(out)} is before its coverage {where} "
+            f"(by {lo - float(np.min(out)):.6g} s)",
+            timeline=name, coverage=(lo, hi), times=out,
+        )
+    out = _readonly(tt[tt > hi])
+    return TimelineForwardError(
+        f"{name}: t={_fmt(out)} is after its coverage {where} "
+        f"(by {float(np.max(out, initial=hi)) - hi:.6g} s)",
+        timeline=name, coverage=(lo, hi), times=out,
+    )
+
+
+def _readonly(t: FloatArray) -> FloatArray:
+    out = np.array(t)
+    out.flags.writeable = False
+    return out
+
+
+def spread(a: FloatArray, shape: tuple[int, ...]) -> FloatArray:
+    """One sample's array ``a`` repeated for every time of batch ``shape`` (a new array)."""
+    out: FloatArray = np.array(np.broadcast_to(a, shape + a.shape))
+    return out
 
 
 def _fmt(t: FloatArray) -> str:
