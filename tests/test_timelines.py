@@ -640,3 +640,78 @@ def test_chebyshev_position_scale_must_be_finite():
         ChebyshevTimeline(gsv.Transform, 0.0, 1.0, np.zeros((1, 2, 3)), position_scale=np.nan)
     ok = ChebyshevTimeline(gsv.Transform, 0.0, 1.0, np.ones((1, 1, 3)), position_scale=1e3)
     assert np.allclose(ok.at(0.5).translation, 1e3)
+
+
+# ---------------------------------------------------------------------- internal protocol
+
+SRC = Path(gsv.__file__).resolve().parent
+#: the relationship values' own internals: the relations layer's protocol, not this one
+VALUE_INTERNALS = {"_params", "_cov", "_rate", "_known", "_new", "_has_rate"}
+
+
+def _protocol_members() -> set[str]:
+    import ast
+
+    tree = ast.parse((SRC / "timelines" / "_protocol.py").read_text())
+    return {
+        f.name
+        for c in tree.body if isinstance(c, ast.ClassDef)
+        for f in c.body if isinstance(f, ast.FunctionDef)
+    }
+
+
+def _foreign_underscore_uses(path: Path) -> list[tuple[int, str]]:
+    """``x._name`` where ``x`` is not ``self``/``cls``: a use of another object's private."""
+    import ast
+
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if (isinstance(node, ast.Attribute) and node.attr.startswith("_")
+                and not node.attr.startswith("__")
+                and not (isinstance(node.value, ast.Name) and node.value.id in ("self", "cls"))):
+            out.append((node.lineno, node.attr))
+    return out
+
+
+def _private_members(paths: list[Path]) -> set[str]:
+    """Underscore methods and ``self._x`` attributes defined by the classes in ``paths``."""
+    import ast
+
+    names = set()
+    for path in paths:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ClassDef):
+                names.update(f.name for f in node.body
+                             if isinstance(f, ast.FunctionDef) and f.name.startswith("_"))
+            elif (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+                  and node.value.id == "self" and node.attr.startswith("_")
+                  and isinstance(node.ctx, ast.Store)):
+                names.add(node.attr)
+    return {n for n in names if not n.startswith("__")}
+
+
+def test_classes_reach_each_other_only_through_the_internal_protocol():
+    """Inside timelines every use of another object's underscore member is a member of the
+    internal protocol (gsv.timelines._protocol) or a relationship value's internal; outside,
+    no module uses a private member only timelines classes define, except the protocol's."""
+    allowed = _protocol_members()
+    assert {"_query", "_linear_parts", "_append", "_extend", "_merge", "_adopt",
+            "_write"} <= allowed
+    inside = [
+        f"{p.name}:{line}: ._{name[1:]}"
+        for p in sorted((SRC / "timelines").glob("*.py"))
+        for line, name in _foreign_underscore_uses(p)
+        if name not in allowed | VALUE_INTERNALS
+    ]
+    assert inside == []
+    here = sorted((SRC / "timelines").glob("*.py"))
+    elsewhere = sorted(p for p in SRC.rglob("*.py") if "timelines" not in p.parts)
+    only_here = _private_members(here) - _private_members(elsewhere) - VALUE_INTERNALS
+    assert {"_snap", "_buffer", "_sampled", "_owner"} & only_here  # the check can fail
+    outside = [
+        f"{p.relative_to(SRC)}:{line}: .{name}"
+        for p in elsewhere
+        for line, name in _foreign_underscore_uses(p)
+        if name in only_here - allowed
+    ]
+    assert outside == []

@@ -113,8 +113,7 @@ def _check_options(
                 f"{name}: prediction holds {prediction.relation_type.__name__}, this "
                 f"timeline {relation_type.__name__}"
             )
-    out: float | None = window
-    return out
+    return None if window is None else float(window)
 
 
 class SampledTimeline(Timeline):
