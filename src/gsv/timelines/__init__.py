@@ -5,7 +5,8 @@ and sibling classes may call), ``_timeline`` (the :class:`Timeline` base, time v
 one range-error builder), ``_analytic`` / ``_kepler`` / ``_matrix`` (exact timelines),
 ``_buffer`` (the sample buffer: growable arrays, window, sequence numbers, snapshots),
 ``_lookup`` (interval search and interpolation over a snapshot), ``_sampled``
-(:class:`SampledTimeline`, composing the two), ``_state_variable`` (the three roles).
+(:class:`SampledTimeline`, composing the two), ``_state_variable`` (basis state variables,
+their :class:`Writer`, replication batches), ``_proxy`` and ``_derived`` (the other roles).
 """
 
 from typing import TYPE_CHECKING, Any
@@ -17,16 +18,12 @@ from ._analytic import (
     PiecewiseTimeline,
     PolynomialTimeline,
 )
+from ._derived import DerivedStateVariable
 from ._kepler import KeplerConic
 from ._matrix import MatrixTimeline
+from ._proxy import ProxyStateVariable
 from ._sampled import SampledTimeline
-from ._state_variable import (
-    DerivedStateVariable,
-    ProxyStateVariable,
-    ReplicationBatch,
-    StateVariable,
-    Writer,
-)
+from ._state_variable import ReplicationBatch, StateVariable, Writer
 from ._timeline import Timeline, as_times
 
 if TYPE_CHECKING:

@@ -1,0 +1,155 @@
+"""Proxy state variables: read-only mirrors of basis state variables estimated elsewhere.
+
+Updates arrive only through the replication API: the basis side's
+:meth:`~gsv.timelines.StateVariable.replication_batch` gives the samples recorded after a
+sequence number, the proxy's :meth:`ProxyStateVariable.receive` validates a batch as a whole and
+applies all of it or nothing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._arrays import FloatArray
+from ..errors import (
+    ArgumentTypeError,
+    InvalidArgumentError,
+    InvalidRelationshipError,
+    InvalidTimeError,
+    ShapeError,
+    WriteAccessError,
+)
+from ._protocol import SampleSink
+from ._sampled import Interpolation
+from ._state_variable import R, ReplicationBatch, Role, StateVariable, Writer
+from ._timeline import Extrapolation, as_times
+
+
+class ProxyStateVariable(StateVariable[R]):
+    """A read-only mirror of a basis state variable estimated in another deployment."""
+
+    role: Role = "proxy"
+
+    def __init__(
+        self,
+        name: str,
+        relation_type: type[R],
+        *,
+        source: str = "remote",
+        interpolation: Interpolation | None = None,
+        window: float | None = None,
+        extrapolation: Extrapolation = "raise",
+    ) -> None:
+        super().__init__(
+            name,
+            relation_type,
+            interpolation=interpolation,
+            on_duplicate="replace",
+            window=window,
+            extrapolation=extrapolation,
+        )
+        self.source = source
+        self._received = 0
+
+    def _write(self, writer: object = None, token: int = 0) -> SampleSink:
+        raise WriteAccessError(
+            f"ProxyStateVariable {self.name!r} is a read-only copy of an estimate made in "
+            f"{self.source!r}; updates arrive only through receive(records)"
+        )
+
+    def claim_writer(self, estimator: str) -> Writer[R]:
+        raise WriteAccessError(
+            f"ProxyStateVariable {self.name!r} has no local writer; its estimator runs in "
+            f"{self.source!r}"
+        )
+
+    @property
+    def received(self) -> int:
+        """Sequence number of the source's state this proxy mirrors (ask for batches since it)."""
+        return self._received
+
+    def receive(self, batch: ReplicationBatch) -> int:
+        """Apply a replication batch; returns how many samples it added or replaced.
+
+        The batch is validated as a whole first (its state variable's name and type; sequence
+        numbers ``0 <= since <= through`` with at most ``through - since`` samples; times
+        finite, one per sample; parameters, covariances and rates of the type's shapes and
+        valid), then applied all at once (vectorized) or not at all. It must start at or before
+        what the proxy holds (``batch.since <= received``), else it is a gap and is refused
+        whole; a batch already applied adds nothing.
+        """
+        what = f"ProxyStateVariable {self.name!r}.receive"
+        if not isinstance(batch, ReplicationBatch):
+            raise ArgumentTypeError(f"{what} takes a ReplicationBatch; got {type(batch).__name__}")
+        if batch.name != self.name:
+            raise InvalidArgumentError(
+                f"{what}: the batch is of state variable {batch.name!r}, this proxy mirrors "
+                f"{self.name!r}"
+            )
+        if batch.relation != self.relation_type.__name__:
+            raise InvalidRelationshipError(
+                f"ProxyStateVariable {self.name!r} holds {self.relation_type.__name__}; the "
+                f"batch holds {batch.relation}"
+            )
+        for f in ("since", "through"):
+            x = getattr(batch, f)
+            if isinstance(x, bool) or not isinstance(x, int | np.integer) or x < 0:
+                raise InvalidArgumentError(
+                    f"{what}: batch.{f} must be a sequence number (an integer >= 0); got {x!r}"
+                )
+        since, through = int(batch.since), int(batch.through)
+        if through < since:
+            raise InvalidArgumentError(
+                f"{what}: batch.through ({through}) is before batch.since ({since})"
+            )
+        tt, params, cov, rate = self._checked_arrays(batch, what)
+        if len(tt) > through - since:
+            raise InvalidArgumentError(
+                f"{what}: a batch from sequence {since} through {through} holds at most "
+                f"{through - since} samples; got {len(tt)}"
+            )
+        if since > self._received:
+            raise InvalidTimeError(
+                f"ProxyStateVariable {self.name!r}: replication gap, the batch starts after "
+                f"sequence {since} but this proxy holds only up to {self._received}; ask "
+                f"the source for replication_batch(since={self._received})"
+            )
+        if through <= self._received or len(tt) == 0:
+            self._received = max(self._received, through)
+            return 0
+        self._sampled()._merge(tt, params, cov, rate)
+        self._received = through
+        return len(tt)
+
+    def _checked_arrays(
+        self, batch: ReplicationBatch, what: str
+    ) -> tuple[FloatArray, FloatArray, FloatArray | None, FloatArray | None]:
+        cls = self.relation_type
+        tt = as_times(batch.times, f"{what}: batch.times")
+        if tt.ndim != 1:
+            raise ShapeError(f"{what}: batch.times must have shape (N,); got {tt.shape}")
+        n = len(tt)
+        for f, arr, trailing in (
+            ("params", batch.params, cls.param_shape),
+            ("covariances", batch.covariances, (cls.dof, cls.dof)),
+            ("derivatives", batch.derivatives, (cls.dof,)),
+        ):
+            if arr is None and f != "params":
+                continue
+            shape = np.shape(arr)  # type: ignore[arg-type]
+            if tuple(shape) != (n, *trailing):
+                raise ShapeError(
+                    f"{what}: batch.{f} must have shape {(n, *trailing)} ({n} samples of "
+                    f"{cls.__name__}); got {tuple(shape)}"
+                )
+        try:
+            values = cls.from_params(batch.params, batch.covariances, batch.derivatives)
+        except InvalidRelationshipError as exc:
+            raise type(exc)(f"{what}: the batch holds invalid values: {exc}") from None
+        if self._sampled().interpolation == "hermite" and not values._has_rate:
+            raise InvalidRelationshipError(
+                f"{what}: this proxy interpolates with cubic Hermite, which needs each "
+                "sample's rate; the batch has none"
+            )
+        return tt, values._params, values._cov, values._rate
+
