@@ -62,6 +62,13 @@ def _nan_in_middle(w):
     return dataclasses.replace(b, times=times)
 
 
+def _foreign_writer(w):
+    """A Writer of another state variable, pointed at ``w.owned`` (a forged handle)."""
+    other = gsv.StateVariable("other", gsv.Offset).claim_writer("x")
+    other._sv = w.owned
+    return other
+
+
 def _window_gap(w):
     basis = gsv.StateVariable("win", gsv.Offset, window=2.0)
     basis.update_many(np.arange(10.0), gsv.Offset(np.arange(10.0)))
@@ -135,6 +142,12 @@ ROWS = [
     # ---------------------------------------------------------------- the one-writer rule
     Row("write past the claimed writer", lambda w: w.owned.update(1.0, gsv.Offset(1.0)),
         gsv.WriteAccessError, "written only by estimator", PermissionError),
+    Row("write many past the claimed writer", lambda w: w.owned.update_many(
+        [1.0], gsv.Offset([1.0])), gsv.WriteAccessError, "written only by estimator",
+        PermissionError),
+    Row("write many with another state variable's writer", lambda w: _foreign_writer(
+        w).update_many([1.0], gsv.Offset([1.0])), gsv.WriteAccessError,
+        "not its claimed writer", PermissionError),
     Row("append to a state variable's timeline", lambda w: w.sv.timeline.append(
         11.0, T([0, 0, 0])), gsv.WriteAccessError, "write through its update", PermissionError),
     Row("extend a proxy's timeline", lambda w: w.proxy.timeline.extend(
@@ -206,6 +219,15 @@ ROWS = [
         "before its coverage", V),
     Row("at with no samples", lambda w: _sv().at(1.0), gsv.TimelineForwardError,
         "no samples yet", V),
+    Row("latest with no samples", lambda w: _sv().latest(), gsv.TimelineForwardError,
+        "no samples yet", V),
+    Row("piecewise query in a gap", lambda w: PiecewiseTimeline([
+        ConstantTimeline(gsv.Offset(1.0), start=0.0, end=1.0, name="a"),
+        ConstantTimeline(gsv.Offset(2.0), start=2.0, end=3.0, name="b")]).at(1.5),
+        gsv.TimelineRangeError, "falls in a gap between pieces 'a'", V),
+    Row("matrix timeline after its coverage", lambda w: MatrixTimeline(
+        [0.0, 1.0], np.zeros((2, 3, 3))).at([0.5, 2.0]), gsv.TimelineForwardError,
+        "t=2.0 is after its coverage [0.0, 1.0] (by 1 s)", V),
     Row("times of an analytic state variable", lambda w: gsv.StateVariable(
         "k", gsv.Offset, timeline=PolynomialTimeline(gsv.Offset, [1.0], 0.0)).times,
         gsv.InvalidRelationshipError, "no sample times", V),
@@ -227,6 +249,8 @@ ROWS = [
         gsv.CallbackError, "ZeroDivisionError", V),
     Row("update a derived", lambda w: _derived(lambda t, x: x)(w).update(0.0, gsv.Offset(1.0)),
         gsv.WriteAccessError, "takes no updates", PermissionError),
+    Row("update_many a derived", lambda w: _derived(lambda t, x: x)(w).update_many(
+        [0.0], gsv.Offset([1.0])), gsv.WriteAccessError, "takes no updates", PermissionError),
     # ---------------------------------------------------------------- analytic timelines
     Row("piecewise with a non-timeline", lambda w: PiecewiseTimeline([3]),
         gsv.ArgumentTypeError, "pieces must be timelines", TE),

@@ -130,8 +130,10 @@ def test_a_timeline_given_to_a_state_variable_is_adopted():
     sv = gsv.StateVariable("v", gsv.Offset, timeline=tl)
     with pytest.raises(gsv.WriteAccessError, match="belongs to StateVariable 'v'"):
         tl.append(1.0, gsv.Offset(2.0))
-    with pytest.raises(gsv.WriteAccessError, match="already belongs"):
+    with pytest.raises(gsv.WriteAccessError, match="'w': its timeline already belongs to "
+                       "StateVariable 'v'"):
         gsv.StateVariable("w", gsv.Offset, timeline=tl)
+    assert tl.name == "StateVariable 'v'"  # the refused adoption changed nothing
     sv.update(1.0, gsv.Offset(2.0))
     assert len(tl) == 2
 

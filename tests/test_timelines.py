@@ -18,6 +18,7 @@ from gsv.timelines import (
     ConstantTimeline,
     DerivedStateVariable,
     KeplerConic,
+    MatrixTimeline,
     PiecewiseTimeline,
     PolynomialTimeline,
     ProxyStateVariable,
@@ -483,6 +484,40 @@ def test_no_times_give_an_empty_batch(kind, shape):
     assert v.covariance.shape == shape + (v.dof, v.dof)
     assert tl.predicted(np.zeros(shape)).shape == shape
     assert tl.at([]).shape == (0,)
+
+
+def _range_kinds():
+    kinds = _kinds()
+    kinds["matrix"] = MatrixTimeline([0.0, 1.0, 3.0], np.zeros((3, 2, 2)))
+    return kinds
+
+
+@pytest.mark.parametrize("kind", list(_range_kinds()))
+@pytest.mark.parametrize("shape", [(), (1,), (3, 2)])
+@pytest.mark.parametrize("side", ["before", "after"])
+def test_range_errors_name_the_timeline_its_coverage_and_the_times_outside(kind, shape, side):
+    """Every kind builds its coverage errors alike (one builder): the type by side, the
+    message with the interval and the distance, and the attributes."""
+    tl = _range_kinds()[kind]
+    lo, hi = tl.coverage
+    edge = lo if side == "before" else hi
+    if not np.isfinite(edge) or (side == "after" and kind == "with prediction"):
+        pytest.skip("no coverage edge on this side")
+    step = -1.0 if side == "before" else 1.0
+    size = int(np.prod(shape))
+    t = np.full(size, edge)  # the edge itself answers...
+    t[::2] = edge + step * (1.0 + np.arange(len(t[::2])))  # ...these are outside
+    t = t.reshape(shape)
+    error = gsv.TimelineBackwardError if side == "before" else gsv.TimelineForwardError
+    with pytest.raises(error) as info:
+        tl.at(t)
+    err = info.value
+    outside = np.ravel(t)[::2]
+    assert np.array_equal(np.ravel(err.times), outside) and not err.times.flags.writeable
+    assert err.coverage == (lo, hi) and err.timeline in str(err)
+    where = "before" if side == "before" else "after"
+    assert f"t={float(outside[0])!r}" in str(err) and f"is {where} its coverage" in str(err)
+    assert f"(by {float(np.max(np.abs(outside - edge))):.6g} s)" in str(err)
 
 
 def test_numpy_numbers_are_times_and_an_empty_state_variable_answers_no_times():
