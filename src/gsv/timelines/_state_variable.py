@@ -184,11 +184,13 @@ class StateVariable(Generic[R]):
         return None if self._writer is None else self._writer.estimator
 
     def update(self, t: float, value: R) -> None:
-        """Record the estimate ``value`` at time ``t`` (open until a writer claims the variable)."""
+        """Record the estimate ``value`` at time ``t`` (open until a writer claims the variable;
+        a proxy or derived state variable refuses every update)."""
         self._write()._append(t, value)
 
     def update_many(self, times: Any, values: R) -> None:
-        """Record N estimates at once (times strictly increasing, values a batch of N)."""
+        """Record N estimates at once (times strictly increasing, values a batch of N; the same
+        writer rule as ``update``)."""
         self._write()._extend(times, values)
 
     def _write(self, writer: object = None, token: int = 0) -> SampleSink:
