@@ -210,7 +210,7 @@ class SampleBuffer:
         a, hi = snap.arrays, snap.hi
         if hi > snap.lo and not t > a.times[hi - 1]:
             return False
-        if (hi == a.capacity or (cov is not None and a.cov is None)
+        if (hi == len(a.times) or (cov is not None and a.cov is None)
                 or (rate is not None and a.rate is None)):
             self.extend(np.array([t]), *one_sample(params, cov, rate))
             return True

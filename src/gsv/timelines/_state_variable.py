@@ -209,7 +209,8 @@ class StateVariable(Generic[R]):
                 f"StateVariable {self.name!r}: this Writer is not its claimed writer"
                 + (f" (estimator {self._writer.estimator!r} is)" if self._writer else "")
             )
-        return self._sampled()
+        tl = self._timeline
+        return tl if isinstance(tl, SampledTimeline) else self._sampled()  # the latter refuses
 
     def _sampled(self) -> SampledTimeline:
         tl = self._timeline
