@@ -492,17 +492,26 @@ def _range_kinds():
     return kinds
 
 
-@pytest.mark.parametrize("kind", list(_range_kinds()))
+def _range_sides():
+    """(kind, side) for every end of a coverage where a kind raises (finite, no prediction)."""
+    out = []
+    for kind, tl in _range_kinds().items():
+        lo, hi = tl.coverage
+        if np.isfinite(lo):
+            out.append((kind, "before"))
+        if np.isfinite(hi) and kind != "with prediction":
+            out.append((kind, "after"))
+    return out
+
+
+@pytest.mark.parametrize("kind,side", _range_sides())
 @pytest.mark.parametrize("shape", [(), (1,), (3, 2)])
-@pytest.mark.parametrize("side", ["before", "after"])
-def test_range_errors_name_the_timeline_its_coverage_and_the_times_outside(kind, shape, side):
+def test_range_errors_name_the_timeline_its_coverage_and_the_times_outside(kind, side, shape):
     """Every kind builds its coverage errors alike (one builder): the type by side, the
     message with the interval and the distance, and the attributes."""
     tl = _range_kinds()[kind]
     lo, hi = tl.coverage
     edge = lo if side == "before" else hi
-    if not np.isfinite(edge) or (side == "after" and kind == "with prediction"):
-        pytest.skip("no coverage edge on this side")
     step = -1.0 if side == "before" else 1.0
     size = int(np.prod(shape))
     t = np.full(size, edge)  # the edge itself answers...
