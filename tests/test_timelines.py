@@ -18,6 +18,7 @@ from gsv.timelines import (
     ConstantTimeline,
     DerivedStateVariable,
     KeplerConic,
+    MatrixTimeline,
     PiecewiseTimeline,
     PolynomialTimeline,
     ProxyStateVariable,
@@ -485,6 +486,49 @@ def test_no_times_give_an_empty_batch(kind, shape):
     assert tl.at([]).shape == (0,)
 
 
+def _range_kinds():
+    kinds = _kinds()
+    kinds["matrix"] = MatrixTimeline([0.0, 1.0, 3.0], np.zeros((3, 2, 2)))
+    return kinds
+
+
+def _range_sides():
+    """(kind, side) for every end of a coverage where a kind raises (finite, no prediction)."""
+    out = []
+    for kind, tl in _range_kinds().items():
+        lo, hi = tl.coverage
+        if np.isfinite(lo):
+            out.append((kind, "before"))
+        if np.isfinite(hi) and kind != "with prediction":
+            out.append((kind, "after"))
+    return out
+
+
+@pytest.mark.parametrize("kind,side", _range_sides())
+@pytest.mark.parametrize("shape", [(), (1,), (3, 2)])
+def test_range_errors_name_the_timeline_its_coverage_and_the_times_outside(kind, side, shape):
+    """Every kind builds its coverage errors alike (one builder): the type by side, the
+    message with the interval and the distance, and the attributes."""
+    tl = _range_kinds()[kind]
+    lo, hi = tl.coverage
+    edge = lo if side == "before" else hi
+    step = -1.0 if side == "before" else 1.0
+    size = int(np.prod(shape))
+    t = np.full(size, edge)  # the edge itself answers...
+    t[::2] = edge + step * (1.0 + np.arange(len(t[::2])))  # ...these are outside
+    t = t.reshape(shape)
+    error = gsv.TimelineBackwardError if side == "before" else gsv.TimelineForwardError
+    with pytest.raises(error) as info:
+        tl.at(t)
+    err = info.value
+    outside = np.ravel(t)[::2]
+    assert np.array_equal(np.ravel(err.times), outside) and not err.times.flags.writeable
+    assert err.coverage == (lo, hi) and err.timeline in str(err)
+    where = "before" if side == "before" else "after"
+    assert f"t={float(outside[0])!r}" in str(err) and f"is {where} its coverage" in str(err)
+    assert f"(by {float(np.max(np.abs(outside - edge))):.6g} s)" in str(err)
+
+
 def test_numpy_numbers_are_times_and_an_empty_state_variable_answers_no_times():
     sv = gsv.StateVariable("x", gsv.Offset)
     assert sv.at(np.array([])).shape == (0,)
@@ -592,7 +636,7 @@ def test_a_window_keeps_memory_flat_and_drops_in_order():
     caps = []
     for k in range(5000):
         sv.update(k * 0.1, gsv.Offset(k * 0.1, 0.01))
-        caps.append(sv.timeline._snap.store.capacity)
+        caps.append(sv.timeline._buffer.snapshot.arrays.capacity)
     assert len(sv) == 101 and sv.coverage == pytest.approx((489.9, 499.9))
     assert max(caps[1000:]) <= 2 * 101 + 16  # arrays do not grow with the history
     q = np.linspace(*sv.coverage, 41)
@@ -604,7 +648,7 @@ def test_update_many_takes_no_spare_capacity():
     n = 1000
     sv.update_many(np.arange(float(n)), gsv.Transform.from_components(
         np.zeros((n, 3)), covariance=np.broadcast_to(np.eye(6), (n, 6, 6))))
-    store = sv.timeline._snap.store
+    store = sv.timeline._buffer.snapshot.arrays
     assert store.capacity == n
     per_sample = (store.times.nbytes + store.params.nbytes + store.cov.nbytes
                   + store.seqs.nbytes) / n
@@ -640,3 +684,78 @@ def test_chebyshev_position_scale_must_be_finite():
         ChebyshevTimeline(gsv.Transform, 0.0, 1.0, np.zeros((1, 2, 3)), position_scale=np.nan)
     ok = ChebyshevTimeline(gsv.Transform, 0.0, 1.0, np.ones((1, 1, 3)), position_scale=1e3)
     assert np.allclose(ok.at(0.5).translation, 1e3)
+
+
+# ---------------------------------------------------------------------- internal protocol
+
+SRC = Path(gsv.__file__).resolve().parent
+#: the relationship values' own internals: the relations layer's protocol, not this one
+VALUE_INTERNALS = {"_params", "_cov", "_rate", "_known", "_new", "_has_rate"}
+
+
+def _protocol_members() -> set[str]:
+    import ast
+
+    tree = ast.parse((SRC / "timelines" / "_protocol.py").read_text())
+    return {
+        f.name
+        for c in tree.body if isinstance(c, ast.ClassDef)
+        for f in c.body if isinstance(f, ast.FunctionDef)
+    }
+
+
+def _foreign_underscore_uses(path: Path) -> list[tuple[int, str]]:
+    """``x._name`` where ``x`` is not ``self``/``cls``: a use of another object's private."""
+    import ast
+
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if (isinstance(node, ast.Attribute) and node.attr.startswith("_")
+                and not node.attr.startswith("__")
+                and not (isinstance(node.value, ast.Name) and node.value.id in ("self", "cls"))):
+            out.append((node.lineno, node.attr))
+    return out
+
+
+def _private_members(paths: list[Path]) -> set[str]:
+    """Underscore methods and ``self._x`` attributes defined by the classes in ``paths``."""
+    import ast
+
+    names = set()
+    for path in paths:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ClassDef):
+                names.update(f.name for f in node.body
+                             if isinstance(f, ast.FunctionDef) and f.name.startswith("_"))
+            elif (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+                  and node.value.id == "self" and node.attr.startswith("_")
+                  and isinstance(node.ctx, ast.Store)):
+                names.add(node.attr)
+    return {n for n in names if not n.startswith("__")}
+
+
+def test_classes_reach_each_other_only_through_the_internal_protocol():
+    """Inside timelines every use of another object's underscore member is a member of the
+    internal protocol (gsv.timelines._protocol) or a relationship value's internal; outside,
+    no module uses a private member only timelines classes define, except the protocol's."""
+    allowed = _protocol_members()
+    assert {"_query", "_linear_parts", "_append", "_extend", "_merge", "_adopt",
+            "_write"} <= allowed
+    inside = [
+        f"{p.name}:{line}: ._{name[1:]}"
+        for p in sorted((SRC / "timelines").glob("*.py"))
+        for line, name in _foreign_underscore_uses(p)
+        if name not in allowed | VALUE_INTERNALS
+    ]
+    assert inside == []
+    here = sorted((SRC / "timelines").glob("*.py"))
+    elsewhere = sorted(p for p in SRC.rglob("*.py") if "timelines" not in p.parts)
+    only_here = _private_members(here) - _private_members(elsewhere) - VALUE_INTERNALS
+    assert {"_snap", "_buffer", "_sampled", "_owner"} & only_here  # the check can fail
+    outside = [
+        f"{p.relative_to(SRC)}:{line}: .{name}"
+        for p in elsewhere
+        for line, name in _foreign_underscore_uses(p)
+        if name in only_here - allowed
+    ]
+    assert outside == []

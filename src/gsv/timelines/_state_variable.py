@@ -24,7 +24,6 @@ Every state variable has a ``version`` that increases on every change of what it
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Generic, Literal, TypeVar
 
@@ -33,23 +32,17 @@ import numpy as np
 from .._arrays import FloatArray
 from ..errors import (
     ArgumentTypeError,
-    CallbackError,
-    GSVError,
     InvalidArgumentError,
     InvalidRelationshipError,
-    InvalidTimeError,
-    ShapeError,
     TopologyError,
     WriteAccessError,
 )
 from ..relations import Relationship
+from ._protocol import BoolArray, LinearParts, SampleSink
 from ._sampled import Interpolation, OnDuplicate, SampledTimeline
 from ._timeline import (
-    BoolArray,
     Extrapolation,
     Timeline,
-    as_times,
-    empty_value,
     is_relationship_type,
 )
 
@@ -139,16 +132,11 @@ class StateVariable(Generic[R]):
                 f"StateVariable {name!r} holds {relation_type.__name__}; its timeline holds "
                 f"{timeline.relation_type.__name__}"
             )
-        elif isinstance(timeline, SampledTimeline) and timeline._owner is not None:
-            raise WriteAccessError(
-                f"StateVariable {name!r}: its timeline already belongs to {timeline._owner}; "
-                "a sampled timeline is written by exactly one state variable"
-            )
-        else:
-            timeline.name = f"StateVariable {name!r}"
+        owner = f"StateVariable {name!r}"
         if isinstance(timeline, SampledTimeline):
-            timeline._adopt(f"StateVariable {name!r}")
-        self._timeline = timeline
+            timeline._adopt(owner)  # refused if another state variable writes it
+        timeline.name = owner
+        self._timeline: Timeline = timeline
         self._writer: Writer[R] | None = None
         self._token = 0  # the claimed writer's token (0: none)
 
@@ -196,31 +184,33 @@ class StateVariable(Generic[R]):
         return None if self._writer is None else self._writer.estimator
 
     def update(self, t: float, value: R) -> None:
-        """Record the estimate ``value`` at time ``t`` (open until a writer claims the variable)."""
-        if self._writer is not None:
-            raise WriteAccessError(
-                f"StateVariable {self.name!r} is written only by estimator "
-                f"{self._writer.estimator!r}; use its Writer handle (claim_writer returned it)"
-            )
-        self._sampled()._append(t, value)
+        """Record the estimate ``value`` at time ``t`` (open until a writer claims the variable;
+        a proxy or derived state variable refuses every update)."""
+        self._write()._append(t, value)
 
     def update_many(self, times: Any, values: R) -> None:
-        """Record N estimates at once (times strictly increasing, values a batch of N)."""
-        if self._writer is not None:
-            raise WriteAccessError(
-                f"StateVariable {self.name!r} is written only by estimator "
-                f"{self._writer.estimator!r}; use its Writer handle (claim_writer returned it)"
-            )
-        self._sampled()._extend(times, values)
+        """Record N estimates at once (times strictly increasing, values a batch of N; the same
+        writer rule as ``update``)."""
+        self._write()._extend(times, values)
 
-    def _write(self, writer: Writer[R], token: int) -> SampledTimeline:
-        """The timeline, for a write by ``writer`` holding ``token`` (checked on every write)."""
-        if writer is not self._writer or token != self._token or token == 0:
+    def _write(self, writer: object = None, token: int = 0) -> SampleSink:
+        """The one writer check (:class:`~gsv.timelines._protocol.WriteGate`), on every write:
+        without a ``writer`` (``update``), open only while no estimator has claimed the state
+        variable; with one (``Writer.update``), only for the claimed handle and its token."""
+        if writer is None:
+            if self._writer is not None:
+                raise WriteAccessError(
+                    f"StateVariable {self.name!r} is written only by estimator "
+                    f"{self._writer.estimator!r}; use its Writer handle (claim_writer returned "
+                    "it)"
+                )
+        elif writer is not self._writer or token != self._token or token == 0:
             raise WriteAccessError(
                 f"StateVariable {self.name!r}: this Writer is not its claimed writer"
                 + (f" (estimator {self._writer.estimator!r} is)" if self._writer else "")
             )
-        return self._sampled()
+        tl = self._timeline
+        return tl if isinstance(tl, SampledTimeline) else self._sampled()  # the latter refuses
 
     def _sampled(self) -> SampledTimeline:
         tl = self._timeline
@@ -306,12 +296,14 @@ class StateVariable(Generic[R]):
     def covers(self, t: Any) -> BoolArray:
         return self._timeline.covers(t)
 
+    # ------------------------------------------------------------------ internal protocol
     def _query(self, tt: FloatArray) -> tuple[Relationship, BoolArray]:
+        """:class:`~gsv.timelines._protocol.TimeSource`: its timeline's."""
         return self._timeline._query(tt)
 
-    def _linear_parts(self, tt: FloatArray) -> tuple[Any, ...] | None:
-        tl = self._timeline
-        return tl._linear_parts(tt) if isinstance(tl, SampledTimeline) else None
+    def _linear_parts(self, tt: FloatArray) -> LinearParts | None:
+        """:class:`~gsv.timelines._protocol.TimeSource`: its timeline's."""
+        return self._timeline._linear_parts(tt)
 
     def __repr__(self) -> str:
         tl = self._timeline
@@ -353,302 +345,13 @@ class Writer(Generic[R]):
         return self._sv
 
     def update(self, t: float, value: R) -> None:
+        """Record the estimate ``value`` at time ``t``."""
         self._sv._write(self, self._token)._append(t, value)
 
     def update_many(self, times: Any, values: R) -> None:
+        """Record N estimates at once (times strictly increasing, values a batch of N)."""
         self._sv._write(self, self._token)._extend(times, values)
 
     def __repr__(self) -> str:
         return f"Writer({self.state_variable.name!r}, estimator={self.estimator!r})"
 
-
-class ProxyStateVariable(StateVariable[R]):
-    """A read-only mirror of a basis state variable estimated in another deployment."""
-
-    role: Role = "proxy"
-
-    def __init__(
-        self,
-        name: str,
-        relation_type: type[R],
-        *,
-        source: str = "remote",
-        interpolation: Interpolation | None = None,
-        window: float | None = None,
-        extrapolation: Extrapolation = "raise",
-    ) -> None:
-        super().__init__(
-            name,
-            relation_type,
-            interpolation=interpolation,
-            on_duplicate="replace",
-            window=window,
-            extrapolation=extrapolation,
-        )
-        self.source = source
-        self._received = 0
-
-    def update(self, t: float, value: R) -> None:
-        raise WriteAccessError(
-            f"ProxyStateVariable {self.name!r} is a read-only copy of an estimate made in "
-            f"{self.source!r}; updates arrive only through receive(records)"
-        )
-
-    def update_many(self, times: Any, values: R) -> None:
-        self.update(0.0, values)
-
-    def claim_writer(self, estimator: str) -> Writer[R]:
-        raise WriteAccessError(
-            f"ProxyStateVariable {self.name!r} has no local writer; its estimator runs in "
-            f"{self.source!r}"
-        )
-
-    @property
-    def received(self) -> int:
-        """Sequence number of the source's state this proxy mirrors (ask for batches since it)."""
-        return self._received
-
-    def receive(self, batch: ReplicationBatch) -> int:
-        """Apply a replication batch; returns how many samples it added or replaced.
-
-        The batch is validated as a whole first (its state variable's name and type; sequence
-        numbers ``0 <= since <= through`` with at most ``through - since`` samples; times
-        finite, one per sample; parameters, covariances and rates of the type's shapes and
-        valid), then applied all at once (vectorized) or not at all. It must start at or before
-        what the proxy holds (``batch.since <= received``), else it is a gap and is refused
-        whole; a batch already applied adds nothing.
-        """
-        what = f"ProxyStateVariable {self.name!r}.receive"
-        if not isinstance(batch, ReplicationBatch):
-            raise ArgumentTypeError(f"{what} takes a ReplicationBatch; got {type(batch).__name__}")
-        if batch.name != self.name:
-            raise InvalidArgumentError(
-                f"{what}: the batch is of state variable {batch.name!r}, this proxy mirrors "
-                f"{self.name!r}"
-            )
-        if batch.relation != self.relation_type.__name__:
-            raise InvalidRelationshipError(
-                f"ProxyStateVariable {self.name!r} holds {self.relation_type.__name__}; the "
-                f"batch holds {batch.relation}"
-            )
-        for f in ("since", "through"):
-            x = getattr(batch, f)
-            if isinstance(x, bool) or not isinstance(x, int | np.integer) or x < 0:
-                raise InvalidArgumentError(
-                    f"{what}: batch.{f} must be a sequence number (an integer >= 0); got {x!r}"
-                )
-        since, through = int(batch.since), int(batch.through)
-        if through < since:
-            raise InvalidArgumentError(
-                f"{what}: batch.through ({through}) is before batch.since ({since})"
-            )
-        tt, params, cov, rate = self._checked_arrays(batch, what)
-        if len(tt) > through - since:
-            raise InvalidArgumentError(
-                f"{what}: a batch from sequence {since} through {through} holds at most "
-                f"{through - since} samples; got {len(tt)}"
-            )
-        if since > self._received:
-            raise InvalidTimeError(
-                f"ProxyStateVariable {self.name!r}: replication gap, the batch starts after "
-                f"sequence {since} but this proxy holds only up to {self._received}; ask "
-                f"the source for replication_batch(since={self._received})"
-            )
-        if through <= self._received or len(tt) == 0:
-            self._received = max(self._received, through)
-            return 0
-        self._sampled()._merge(tt, params, cov, rate)
-        self._received = through
-        return len(tt)
-
-    def _checked_arrays(
-        self, batch: ReplicationBatch, what: str
-    ) -> tuple[FloatArray, FloatArray, FloatArray | None, FloatArray | None]:
-        cls = self.relation_type
-        tt = as_times(batch.times, f"{what}: batch.times")
-        if tt.ndim != 1:
-            raise ShapeError(f"{what}: batch.times must have shape (N,); got {tt.shape}")
-        n = len(tt)
-        for f, arr, trailing in (
-            ("params", batch.params, cls.param_shape),
-            ("covariances", batch.covariances, (cls.dof, cls.dof)),
-            ("derivatives", batch.derivatives, (cls.dof,)),
-        ):
-            if arr is None and f != "params":
-                continue
-            shape = np.shape(arr)  # type: ignore[arg-type]
-            if tuple(shape) != (n, *trailing):
-                raise ShapeError(
-                    f"{what}: batch.{f} must have shape {(n, *trailing)} ({n} samples of "
-                    f"{cls.__name__}); got {tuple(shape)}"
-                )
-        try:
-            values = cls.from_params(batch.params, batch.covariances, batch.derivatives)
-        except InvalidRelationshipError as exc:
-            raise type(exc)(f"{what}: the batch holds invalid values: {exc}") from None
-        if self._sampled().interpolation == "hermite" and not values._has_rate:
-            raise InvalidRelationshipError(
-                f"{what}: this proxy interpolates with cubic Hermite, which needs each "
-                "sample's rate; the batch has none"
-            )
-        return tt, values._params, values._cov, values._rate
-
-
-class DerivedStateVariable(StateVariable[R]):
-    """A state computed from other state variables: ``function(t, *input_values) -> value``.
-
-    Inputs are evaluated at the query time (one call for an array of times, so the function
-    should be vectorized over a leading batch axis). The version is the sum of the inputs'
-    versions plus its own, so caches keyed by it follow every input.
-    """
-
-    role: Role = "derived"
-
-    def __init__(
-        self,
-        name: str,
-        relation_type: type[R],
-        inputs: Sequence[StateVariable[Any]],
-        function: Callable[..., R],
-    ) -> None:
-        super().__init__(name, relation_type)
-        if not callable(function):
-            raise ArgumentTypeError(
-                f"DerivedStateVariable {name!r}: function must be callable as "
-                f"function(t, *input_values) -> {relation_type.__name__}; got "
-                f"{type(function).__name__}"
-            )
-        self._inputs: tuple[StateVariable[Any], ...] = ()
-        self.function = function
-        self._own_version = 0
-        self.set_inputs(inputs)
-
-    @property
-    def inputs(self) -> tuple[StateVariable[Any], ...]:
-        return self._inputs
-
-    def set_inputs(self, inputs: Sequence[StateVariable[Any]]) -> None:
-        """Rebind the inputs; a cycle among derived state variables is refused."""
-        if isinstance(inputs, StateVariable | str) or not isinstance(inputs, Sequence):
-            raise ArgumentTypeError(
-                f"DerivedStateVariable {self.name!r}: inputs must be a list of state "
-                f"variables; got {type(inputs).__name__}"
-            )
-        inputs = tuple(inputs)
-        for x in inputs:
-            if not isinstance(x, StateVariable):
-                raise ArgumentTypeError(
-                    f"DerivedStateVariable {self.name!r}: inputs must be state variables; got "
-                    f"{type(x).__name__}"
-                )
-        path = _find_cycle(self, inputs)
-        if path is not None:
-            raise TopologyError(
-                f"DerivedStateVariable {self.name!r}: inputs would form a cycle "
-                + " → ".join(repr(p) for p in path)
-            )
-        self._inputs = inputs
-        self._own_version += 1
-
-    def update(self, t: float, value: R) -> None:
-        raise WriteAccessError(
-            f"DerivedStateVariable {self.name!r} is computed from its inputs; it takes no updates"
-        )
-
-    def update_many(self, times: Any, values: R) -> None:
-        self.update(0.0, values)
-
-    def claim_writer(self, estimator: str) -> Writer[R]:
-        raise WriteAccessError(f"DerivedStateVariable {self.name!r} is computed; no writer")
-
-    @property
-    def version(self) -> int:
-        return self._own_version + sum(x.version for x in self._inputs)
-
-    @property
-    def coverage(self) -> tuple[float, float]:
-        lo, hi = -np.inf, np.inf
-        for x in self._inputs:
-            a, b = x.coverage
-            lo, hi = max(lo, a), min(hi, b)
-        return lo, hi
-
-    def covers(self, t: Any) -> BoolArray:
-        tt = as_times(t, f"{self.name}.covers")
-        out = np.ones(tt.shape, dtype=bool)
-        for x in self._inputs:
-            out &= x.covers(tt)
-        return out
-
-    def latest(self) -> R:
-        return self.at(self.coverage[1])
-
-    def at(self, t: Any) -> R:
-        return self._query(as_times(t, f"DerivedStateVariable {self.name!r}.at"))[0]  # type: ignore[return-value]
-
-    def predicted(self, t: Any) -> BoolArray:
-        return self._query(as_times(t, f"DerivedStateVariable {self.name!r}.predicted"))[1]
-
-    def _linear_parts(self, tt: FloatArray) -> tuple[Any, ...] | None:
-        return None  # computed by its function, not interpolated
-
-    def _query(self, tt: FloatArray) -> tuple[Relationship, BoolArray]:
-        if tt.size == 0:
-            return empty_value(self.relation_type, tt.shape), np.zeros(tt.shape, dtype=bool)
-        values = []
-        predicted = np.zeros(tt.shape, dtype=bool)
-        for x in self._inputs:
-            v, p = x._query(tt)
-            values.append(v)
-            predicted |= p
-        try:
-            out = self.function(tt, *values)
-        except GSVError:
-            raise
-        except Exception as exc:
-            raise CallbackError(
-                f"DerivedStateVariable {self.name!r}: its function raised "
-                f"{type(exc).__name__}: {exc}"
-            ) from exc
-        if type(out) is not self.relation_type:
-            raise CallbackError(
-                f"DerivedStateVariable {self.name!r}: function returned {type(out).__name__}, "
-                f"expected {self.relation_type.__name__}"
-            )
-        if out.shape != tt.shape:
-            try:
-                out = out.broadcast_to(tt.shape)
-            except (ValueError, InvalidRelationshipError):
-                raise CallbackError(
-                    f"DerivedStateVariable {self.name!r}: function returned batch shape "
-                    f"{out.shape} for times of shape {tt.shape}"
-                ) from None
-        if out._known and not (np.all(np.isfinite(out._params))
-                               and (out._cov is None or np.all(np.isfinite(out._cov)))):
-            raise CallbackError(
-                f"DerivedStateVariable {self.name!r}: function returned a known value with NaN "
-                "or inf; return finite numbers, or the type's .unknown() for no information"
-            )
-        return out, predicted
-
-    def __repr__(self) -> str:
-        names = ", ".join(repr(x.name) for x in self._inputs)
-        return f"DerivedStateVariable({self.name!r}, {self.relation_type.__name__}, [{names}])"
-
-
-def _find_cycle(
-    target: DerivedStateVariable[Any], inputs: Sequence[StateVariable[Any]]
-) -> list[str] | None:
-    """A chain of names from ``target`` back to itself through ``inputs``, if one exists."""
-    stack: list[tuple[StateVariable[Any], list[str]]] = [(x, [target.name, x.name]) for x in inputs]
-    seen: set[int] = set()
-    while stack:
-        node, path = stack.pop()
-        if node is target:
-            return path
-        if id(node) in seen:
-            continue
-        seen.add(id(node))
-        if isinstance(node, DerivedStateVariable):
-            stack.extend((x, [*path, x.name]) for x in node.inputs)
-    return None
