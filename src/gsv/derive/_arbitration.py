@@ -32,7 +32,7 @@ from ..search import (
     candidate_paths,
     per_time_result,
 )
-from ..timelines._timeline import merge
+from ..timelines import merge
 from ._derivation import Accept, Derivation, Utility
 from ._utility import scorer
 

@@ -24,7 +24,7 @@ from ._matrix import MatrixTimeline
 from ._proxy import ProxyStateVariable
 from ._sampled import SampledTimeline
 from ._state_variable import ReplicationBatch, StateVariable, Writer
-from ._timeline import Timeline, as_times
+from ._timeline import Timeline, as_times, merge
 
 if TYPE_CHECKING:
     from ._protocol import SampleSink, TimeSource, WriteGate
@@ -51,4 +51,5 @@ __all__ = [
     "Timeline",
     "Writer",
     "as_times",
+    "merge",
 ]
