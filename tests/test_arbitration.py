@@ -238,11 +238,13 @@ def test_search_paths_are_checked(triangle):
 class RateLink(gsv.Link):
     """A Link whose default arbitration prefers the highest rate (what gsv.Link declares)."""
 
-    default_utility_doc = "highest rate"
+    class _Core(type(gsv.Link.core)):
+        default_utility_doc = "highest rate"
 
-    @classmethod
-    def default_utility(cls, value):
-        return np.where(value.known, value.params[..., 0], -np.inf)
+        def default_utility(self, value):
+            return np.where(value.known, value.params[..., 0], -np.inf)
+
+    core = _Core()
 
 
 def _network(kind):

@@ -56,7 +56,7 @@ def _near_identity(cls, rng, shape, cov=True):
         return MAKERS[cls](rng, shape, cov=cov)
     base = MAKERS[cls](rng, shape, cov=cov) if cls in MAKERS else _random_traversability(
         rng, shape, cov)
-    tiny = cls.identity_params() + 1e-6 * rng.normal(size=(*shape, *cls.param_shape))
+    tiny = cls.core.identity_params() + 1e-6 * rng.normal(size=(*shape, *cls.param_shape))
     if cls is gsv.Traversability:
         tiny = np.abs(tiny)
     return cls.from_params(tiny, base.covariance if cov else None)
@@ -132,8 +132,8 @@ def test_compose_covariance_against_numeric_jacobian(cls, shape, seed, near):
     """Σ(a@b) = Ja Σa Jaᵀ + Jb Σb Jbᵀ with Ja, Jb from central differences in the type's chart."""
     rng = np.random.default_rng(seed)
     a, b = make(cls, rng, shape, near_identity=near), make(cls, rng, shape, near_identity=near)
-    ja = _numeric_jacobian(cls, cls.compose_params, a.params, b.params)
-    jb = _numeric_jacobian(cls, lambda x, y: cls.compose_params(y, x), b.params, a.params)
+    ja = _numeric_jacobian(cls, cls.core.compose_params, a.params, b.params)
+    jb = _numeric_jacobian(cls, lambda x, y: cls.core.compose_params(y, x), b.params, a.params)
     expected = ja @ a.covariance @ np.swapaxes(ja, -1, -2) + jb @ b.covariance @ np.swapaxes(
         jb, -1, -2
     )
@@ -141,7 +141,7 @@ def test_compose_covariance_against_numeric_jacobian(cls, shape, seed, near):
     if cls not in INVERTIBLE:
         assert not np.any(a.inv().known)
         return
-    ji = _numeric_jacobian(cls, cls.inverse_params, a.params)
+    ji = _numeric_jacobian(cls, cls.core.inverse_params, a.params)
     assert np.allclose(a.inv().covariance, ji @ a.covariance @ np.swapaxes(ji, -1, -2), atol=1e-7)
 
 
@@ -165,8 +165,8 @@ def test_transform_near_identity(shape, seed):
     a = random_transform(rng, shape, near_identity=True)
     b = random_transform(rng, shape, near_identity=True)
     assert np.allclose(gsv.Transform.exp(a.log()).params, a.params, atol=1e-12)
-    num = _numeric_jacobian(gsv.Transform, gsv.Transform.inverse_params, a.params)
-    assert np.allclose(num, gsv.Transform.inverse_jacobian(a.params), atol=1e-7)
+    num = _numeric_jacobian(gsv.Transform, gsv.Transform.core.inverse_params, a.params)
+    assert np.allclose(num, gsv.Transform.core.inverse_jacobian(a.params), atol=1e-7)
     assert (a @ b).inv().allclose(b.inv() @ a.inv(), atol=1e-9)
 
 
@@ -175,12 +175,12 @@ def test_analytic_jacobians_match_numeric_fallback():
     rng = np.random.default_rng(7)
     for cls in (gsv.Transform, gsv.Offset, gsv.Link):
         a, b = make(cls, rng, (4,)), make(cls, rng, (4,))
-        ja, jb = cls.compose_jacobians(a.params, b.params)
-        na, nb = gsv.Relationship.compose_jacobians.__func__(cls, a.params, b.params)
+        ja, jb = cls.core.compose_jacobians(a.params, b.params)
+        na, nb = gsv.RelationshipCore.compose_jacobians(cls.core, a.params, b.params)
         assert np.allclose(ja, na, atol=1e-7), cls
         assert np.allclose(jb, nb, atol=1e-7), cls
-        ji = cls.inverse_jacobian(a.params)
-        ni = gsv.Relationship.inverse_jacobian.__func__(cls, a.params)
+        ji = cls.core.inverse_jacobian(a.params)
+        ni = gsv.RelationshipCore.inverse_jacobian(cls.core, a.params)
         assert np.allclose(ji, ni, atol=1e-7), cls
 
 
@@ -189,7 +189,7 @@ def test_transform_inverse_jacobian_sign():
     rng = np.random.default_rng(3)
     t = make(gsv.Transform, rng, ())
     ad = t.inv().adjoint()
-    assert np.allclose(gsv.Transform.inverse_jacobian(t.params), -ad)
+    assert np.allclose(gsv.Transform.core.inverse_jacobian(t.params), -ad)
     assert np.allclose(t.inv().covariance, ad @ t.covariance @ ad.T)
 
 
@@ -304,7 +304,7 @@ def test_default_utility_per_type(cls, shape):
     trace. Always per time (the batch shape), and -inf where unknown."""
     rng = np.random.default_rng(13)
     v = _value_of(cls, rng, shape)
-    u = cls.default_utility(v)
+    u = cls.core.default_utility(v)
     assert np.shape(u) == shape
     if cls is gsv.Link:
         expected = v.rate
@@ -313,31 +313,31 @@ def test_default_utility_per_type(cls, shape):
     else:
         expected = -np.trace(v.covariance, axis1=-2, axis2=-1)
     assert np.allclose(u, expected, rtol=1e-15, atol=0)
-    assert np.all(cls.default_utility(cls.unknown(shape)) == -np.inf)
-    assert isinstance(cls.default_utility_doc, str) and cls.default_utility_doc
+    assert np.all(cls.core.default_utility(cls.unknown(shape)) == -np.inf)
+    assert isinstance(cls.core.default_utility_doc, str) and cls.core.default_utility_doc
 
 
 def test_link_prefers_the_fast_relay_over_an_exact_slow_direct_link():
     direct = gsv.Link(8e3, symmetric=True)
     relay = gsv.Link(1e6, symmetric=True) @ gsv.Link(2e6, symmetric=True)
-    assert gsv.Link.default_utility(relay) > gsv.Link.default_utility(direct)
+    assert gsv.Link.core.default_utility(relay) > gsv.Link.core.default_utility(direct)
     cheap = gsv.Traversability(3.0) @ gsv.Traversability(4.0)
-    assert gsv.Traversability.default_utility(cheap) > gsv.Traversability.default_utility(
+    assert gsv.Traversability.core.default_utility(cheap) > gsv.Traversability.core.default_utility(
         gsv.Traversability(9.0)
     )
 
 
 def test_default_interpolation_per_type():
-    assert gsv.Link.default_interpolation == "hold"
+    assert gsv.Link.core.default_interpolation == "hold"
     for cls in (gsv.Transform, gsv.Offset, gsv.Gain, gsv.Traversability, gsv.Relationship):
-        assert cls.default_interpolation == "linear"
+        assert cls.core.default_interpolation == "linear"
 
 
 @pytest.mark.parametrize("cls", [*ALL_TYPES, gsv.Traversability], ids=lambda c: c.__name__)
 def test_uncertainty_terms_in_the_types_units(cls):
     rng = np.random.default_rng(14)
     v = _value_of(cls, rng, ())
-    terms = cls.uncertainty_terms(v.params, v.covariance)
+    terms = cls.core.uncertainty_terms(v.params, v.covariance)
     assert all(isinstance(q, str) and isinstance(s, float) and isinstance(u, str)
                for q, s, u in terms)
     units = {gsv.Transform: ["m", "rad"], gsv.Offset: ["V"], gsv.Gain: ["dB"],
@@ -354,7 +354,7 @@ def test_uncertainty_terms_in_the_types_units(cls):
     else:
         assert len(terms) == cls.dof
     exact = cls.identity()
-    assert all(s == 0.0 for _, s, _ in cls.uncertainty_terms(exact.params, exact.covariance))
+    assert all(s == 0.0 for _, s, _ in cls.core.uncertainty_terms(exact.params, exact.covariance))
 
 
 def test_offset_time_derivative_is_named_derivative():
@@ -399,22 +399,22 @@ def test_interpolated_values_keep_the_types_invariants(cls, shape, seed, near):
     a, b = _interp_pair(cls, rng, shape, near)
     s = rng.uniform(0.0, 1.0, size=shape)
     dt = rng.uniform(0.1, 10.0, size=shape)
-    p = cls.interpolate_params(a.params, b.params, s)
+    p = cls.core.interpolate_params(a.params, b.params, s)
     w = s[..., None, None]
     cov = (1 - w) * a.covariance + w * b.covariance  # timelines blend covariances linearly
     v = _assert_invariants(cls, p, cov)
     assert v.shape == shape
-    data = cls.interval_data(a.params, b.params)
-    p2, rate = cls.interpolate_interval(a.params, b.params, data, s, dt)
+    data = cls.core.interval_data(a.params, b.params)
+    p2, rate = cls.core.interpolate_interval(a.params, b.params, data, s, dt)
     rate = rate() if callable(rate) else rate
     _assert_invariants(cls, p2, None, rate)
     assert np.allclose(p2, p, atol=1e-12)
     for end, want in ((0.0, a), (1.0, b)):
-        pe = cls.interpolate_params(a.params, b.params, np.full(shape, end))
+        pe = cls.core.interpolate_params(a.params, b.params, np.full(shape, end))
         assert np.allclose(pe, want.params, atol=1e-12)
     ra = rng.normal(size=(*shape, cls.dof))
     rb = rng.normal(size=(*shape, cls.dof))
-    ph, rh = cls.hermite_params(a.params, b.params, ra, rb, s, dt)
+    ph, rh = cls.core.hermite_params(a.params, b.params, ra, rb, s, dt)
     _assert_invariants(cls, ph, None, rh)
 
 
@@ -423,74 +423,90 @@ def test_link_interpolation_holds_the_earlier_sample():
     a = gsv.Link(8e3).params
     b = gsv.Link(1e6, symmetric=True).params
     s = np.array([0.0, 0.25, 0.999, 1.0])
-    p = gsv.Link.interpolate_params(a, b, s)
+    p = gsv.Link.core.interpolate_params(a, b, s)
     assert p.tolist() == [[8e3, 0.0]] * 3 + [[1e6, 1.0]]
-    assert np.all(gsv.Link.interpolation_derivative(a, b, s, np.ones(4)) == 0.0)
+    assert np.all(gsv.Link.core.interpolation_derivative(a, b, s, np.ones(4)) == 0.0)
 
 
 # ---------------------------------------------------------------------- user types checked
 class _WrongShape(Pose2D):
     __slots__ = ()
 
-    @classmethod
-    def compose_params(cls, a, b):
-        return super().compose_params(a, b)[..., :2]
+    class _Core(type(Pose2D.core)):
+        def compose_params(self, a, b):
+            return super().compose_params(a, b)[..., :2]
+
+    core = _Core()
 
 
 class _NaNCompose(Pose2D):
     __slots__ = ()
 
-    @classmethod
-    def compose_params(cls, a, b):
-        return super().compose_params(a, b) * np.nan
+    class _Core(type(Pose2D.core)):
+        def compose_params(self, a, b):
+            return super().compose_params(a, b) * np.nan
+
+    core = _Core()
 
 
 class _InfInverse(Pose2D):
     __slots__ = ()
 
-    @classmethod
-    def inverse_params(cls, a):
-        return np.full(a.shape, np.inf)
+    class _Core(type(Pose2D.core)):
+        def inverse_params(self, a):
+            return np.full(a.shape, np.inf)
+
+    core = _Core()
 
 
 class _NaNInverse(Pose2D):
     __slots__ = ()
 
-    @classmethod
-    def inverse_params(cls, a):
-        return np.full(a.shape, np.nan)  # the type says: no inverse (unknown)
+    class _Core(type(Pose2D.core)):
+        def inverse_params(self, a):
+            return np.full(a.shape, np.nan)  # the type says: no inverse (unknown)
+
+    core = _Core()
 
 
 class _BadIdentity(Pose2D):
     __slots__ = ()
 
-    @classmethod
-    def identity_params(cls):
-        return np.zeros(2)
+    class _Core(type(Pose2D.core)):
+        def identity_params(self):
+            return np.zeros(2)
+
+    core = _Core()
 
 
 class _NaNIdentity(Pose2D):
     __slots__ = ()
 
-    @classmethod
-    def identity_params(cls):
-        return np.full(3, np.nan)
+    class _Core(type(Pose2D.core)):
+        def identity_params(self):
+            return np.full(3, np.nan)
+
+    core = _Core()
 
 
 class _TextCompose(Pose2D):
     __slots__ = ()
 
-    @classmethod
-    def compose_params(cls, a, b):
-        return "oops"
+    class _Core(type(Pose2D.core)):
+        def compose_params(self, a, b):
+            return "oops"
+
+    core = _Core()
 
 
 class _BadJacobians(Pose2D):
     __slots__ = ()
 
-    @classmethod
-    def compose_jacobians(cls, a, b):
-        return np.eye(2), np.eye(2)
+    class _Core(type(Pose2D.core)):
+        def compose_jacobians(self, a, b):
+            return np.eye(2), np.eye(2)
+
+    core = _Core()
 
 
 class _Volts(gsv.Offset):
@@ -502,9 +518,9 @@ class _Volts(gsv.Offset):
 
 def test_user_types_are_marked():
     for cls in (gsv.Transform, gsv.Offset, gsv.Gain, gsv.Link, gsv.Traversability, _Volts):
-        assert cls._user_type is False, cls
+        assert cls.core.user_type is False, cls
     for cls in (Pose2D, _WrongShape, _NaNCompose, _InfInverse, _BadIdentity, _BadJacobians):
-        assert cls._user_type is True, cls
+        assert cls.core.user_type is True, cls
 
 
 @pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
@@ -518,7 +534,8 @@ def test_user_types_are_marked():
         (_BadJacobians, lambda a, b: a @ b, "_BadJacobians.compose_jacobians() returned shape"),
         (_BadIdentity, lambda a, b: type(a).identity(a.shape), "identity_params() returned shape"),
         (_NaNIdentity, lambda a, b: type(a).identity(a.shape), "identity must be known"),
-        (_WrongShape, lambda a, b: type(a)._checked_compose(a.params, b.params), "returned shape"),
+        (_WrongShape, lambda a, b: type(a).core.checked_compose(a.params, b.params),
+         "returned shape"),
     ],
     ids=lambda x: x.__name__ if isinstance(x, type) else None,
 )
@@ -550,7 +567,7 @@ def _huge(cls, shape, where):
     elif cls is Pose2D:
         p[where] = [1e308, 0.0, 0.0]
     elif cls is gsv.Gain:
-        p[where + (0,)] = 0.9 * gsv.Gain._param_bound
+        p[where + (0,)] = 0.9 * gsv.Gain.core.param_bound
     else:  # Offset, Traversability, Pose2D: the first parameter adds under composition
         p[where + (0,)] = 1e308
     return cls.from_params(p)
@@ -607,11 +624,11 @@ def test_inverse_overflow_and_require_finite_hook():
     with pytest.raises(gsv.NonFiniteError, match=r"Transform.inv\(\) overflowed"):
         t.inv()
     ok = gsv.Offset(1.0)
-    gsv.Offset._require_finite(np.array([2.0]), None, ok, ok)  # finite: no error
+    gsv.Offset.core.require_finite(np.array([2.0]), None, ok, ok)  # finite: no error
     with pytest.raises(gsv.NonFiniteError, match="derivation A→B"):
-        gsv.Offset._require_finite(np.array([np.inf]), None, ok, ok, op="derivation A→B")
+        gsv.Offset.core.require_finite(np.array([np.inf]), None, ok, ok, op="derivation A→B")
     # NaN from an unknown operand is unknown, not an error
-    gsv.Offset._require_finite(np.array([np.nan]), None, ok, gsv.Offset.unknown())
+    gsv.Offset.core.require_finite(np.array([np.nan]), None, ok, gsv.Offset.unknown())
 
 
 # ---------------------------------------------------------------------- indexing batches

@@ -163,8 +163,9 @@ ROWS: list[Row] = [
         "cost must be >= 0", ValueError),
     Row("Traversability variance and std", lambda w: gsv.Traversability(1.0, 0.1, std=0.1),
         gsv.InvalidArgumentError, "not both", ValueError),
-    Row("Link hermite through the base", lambda w: gsv.Relationship.hermite_params.__func__(
-        gsv.Link, np.zeros(2), np.zeros(2), np.zeros(1), np.zeros(1), np.zeros(()), np.ones(())),
+    Row("Link hermite through the base", lambda w: gsv.RelationshipCore.hermite_params(
+        gsv.Link.core, np.zeros(2), np.zeros(2), np.zeros(1), np.zeros(1), np.zeros(()),
+        np.ones(())),
         gsv.InvalidArgumentError, "does not support Hermite", ValueError),
     # ---------------------------------------------------------------- covariance conversions
     Row("conversion wrong covariance shape", lambda w: conv.to_gtsam(w.sv.latest(), np.eye(3)),

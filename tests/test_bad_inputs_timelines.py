@@ -218,7 +218,7 @@ ROWS = [
     Row("derived returns another type", lambda w: _derived(lambda t, x: 3)(w).at(1.0),
         gsv.CallbackError, "returned int", V),
     Row("derived returns NaN", lambda w: _derived(
-        lambda t, x: gsv.Offset._new(np.full(t.shape, np.nan), None))(w).at(1.0),
+        lambda t, x: gsv.Offset.core.new(np.full(t.shape, np.nan), None))(w).at(1.0),
         gsv.CallbackError, "NaN", V),
     Row("derived returns the wrong shape", lambda w: _derived(
         lambda t, x: gsv.Offset(np.zeros(5)))(w).at(np.array([1.0, 2.0])),

@@ -53,18 +53,22 @@ class _NaNPose(Pose2D):
 
     __slots__ = ()
 
-    @classmethod
-    def compose_params(cls, a, b):
-        out = Pose2D.compose_params(a, b)
-        return np.where(np.abs(out[..., :1]) > 5.0, np.nan, out)
+    class _Core(type(Pose2D.core)):
+        def compose_params(self, a, b):
+            out = Pose2D.core.compose_params(a, b)
+            return np.where(np.abs(out[..., :1]) > 5.0, np.nan, out)
+
+    core = _Core()
 
 
 class _WrongShapePose(Pose2D):
     __slots__ = ()
 
-    @classmethod
-    def compose_params(cls, a, b):
-        return Pose2D.compose_params(a, b)[..., :2]
+    class _Core(type(Pose2D.core)):
+        def compose_params(self, a, b):
+            return Pose2D.core.compose_params(a, b)[..., :2]
+
+    core = _Core()
 
 
 @pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)

@@ -130,7 +130,7 @@ def test_pose2d_user_type_in_a_gsv():
     assert np.allclose(v.params, [-1.2, 2.0, -np.pi / 2], atol=1e-12)
     # Monte Carlo reference for the propagated covariance (numeric Jacobians inside gsv)
     n = 200_000
-    samples = Pose2D._new(
+    samples = Pose2D.core.new(
         np.array([2.0, 1.0, np.pi / 2]) + rng.multivariate_normal(np.zeros(3), cov, n), None
     )
     lidar = Pose2D.from_xyt(0.2, 0.0, 0.0)

@@ -197,7 +197,7 @@ def test_derived_covariance_against_numeric_jacobian_with_dependencies(case):
     def compose(params_list):
         out = np.eye(4)
         for i, p in enumerate(params_list):
-            out = out @ (p if forward[i] else gsv.Transform.inverse_params(p))
+            out = out @ (p if forward[i] else gsv.Transform.core.inverse_params(p))
         return out
 
     jac = []
@@ -207,7 +207,7 @@ def test_derived_covariance_against_numeric_jacobian_with_dependencies(case):
             ps[i] = x
             out = np.eye(4)
             for k, p in enumerate(ps):
-                out = out @ (p if forward[k] else gsv.Transform.inverse_params(p))
+                out = out @ (p if forward[k] else gsv.Transform.core.inverse_params(p))
             return out
         jac.append(_numeric_jacobian(gsv.Transform, f, means[i].params))
     J = np.concatenate(jac, axis=1)
@@ -216,10 +216,10 @@ def test_derived_covariance_against_numeric_jacobian_with_dependencies(case):
     # The convention's closed form: forward J_i = Ad(P_{i-1}), backward J_i = -Ad(P_i)
     prefix = np.eye(4)
     for i in range(n):
-        f_i = means[i].params if forward[i] else gsv.Transform.inverse_params(means[i].params)
+        f_i = means[i].params if forward[i] else gsv.Transform.core.inverse_params(means[i].params)
         before = prefix
         prefix = prefix @ f_i
-        ad = gsv.Transform._new(before if forward[i] else prefix, None).adjoint()
+        ad = gsv.Transform.core.new(before if forward[i] else prefix, None).adjoint()
         assert np.allclose(jac[i], ad if forward[i] else -ad, atol=1e-6)
 
 
@@ -309,7 +309,7 @@ def test_derived_covariance_every_type(cls, case):
         means.append(m)
         c = joint[d * i : d * i + d, d * i : d * i + d]
         a, b = f"n{i}", f"n{i + 1}"
-        src = cls._new(np.array(m.params), np.array(c))
+        src = cls.core.new(np.array(m.params), np.array(c))
         edges.append(g.add_edge(a, b, src) if forward[i] else g.add_edge(b, a, src))
     for i in range(n):
         for j in range(i + 1, n):
@@ -317,9 +317,9 @@ def test_derived_covariance_every_type(cls, case):
     got = g.relationship("n0", f"n{n}")
 
     def compose(ps):
-        out = cls.identity_params()
+        out = cls.core.identity_params()
         for k, p in enumerate(ps):
-            out = cls.compose_params(out, p if forward[k] else cls.inverse_params(p))
+            out = cls.core.compose_params(out, p if forward[k] else cls.core.inverse_params(p))
         return out
 
     jac = []

@@ -254,7 +254,10 @@ def test_replication_batch_since_is_checked(since, error):
 class Level(gsv.Offset):
     """A user type whose values do not blend: a discrete level, held between samples."""
 
-    default_interpolation = "hold"
+    class _Core(type(gsv.Offset.core)):
+        default_interpolation = "hold"
+
+    core = _Core()
     __slots__ = ()
 
 
@@ -273,7 +276,10 @@ def test_sampled_timelines_use_the_type_default_interpolation():
 
 def test_a_bad_type_default_interpolation_is_refused():
     class Odd(gsv.Offset):
-        default_interpolation = "cubic"
+        class _Core(type(gsv.Offset.core)):
+            default_interpolation = "cubic"
+
+        core = _Core()
         __slots__ = ()
 
     with pytest.raises(gsv.InvalidArgumentError, match="Odd.default_interpolation"):

@@ -125,7 +125,7 @@ def _kinds():
     for k in range(11):
         base.update(float(k), gsv.Offset(100.0 - 3 * k, 0.01))
     derived = DerivedStateVariable(
-        "com", gsv.Offset, [base], lambda t, m: gsv.Offset._new(m.params * 0.01, None)
+        "com", gsv.Offset, [base], lambda t, m: gsv.Offset.core.new(m.params * 0.01, None)
     )
     return {
         "linear": sampled("linear"),
@@ -381,7 +381,7 @@ def test_derived_state_variable_and_cycles():
 
     def com(t, d, p):  # centre-of-mass offset: dry part shifted by the propellant's lever arm
         m_dry = 500.0
-        return gsv.Offset._new((d.params * m_dry + p.params * 0.8) / (m_dry + p.params), None)
+        return gsv.Offset.core.new((d.params * m_dry + p.params * 0.8) / (m_dry + p.params), None)
 
     c = DerivedStateVariable("com offset", gsv.Offset, [dry, prop], com)
     assert float(c.at(0.0).value) == pytest.approx((1.2 * 500 + 300 * 0.8) / 800)
@@ -618,7 +618,7 @@ def test_a_query_computes_interpolation_data_only_for_its_intervals(monkeypatch)
     sv.update_many(t, gsv.Transform.from_components(
         np.zeros((n, 3)), Rotation.from_rotvec(np.outer(t * 1e-3, [0, 0, 1]))))
     seen = []
-    original = gsv.Transform.interval_data.__func__
+    original = gsv.Transform.core.interval_data.__func__
 
     def counting(cls, a, b):
         seen.append(a.shape[:-2])

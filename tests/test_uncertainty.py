@@ -93,7 +93,7 @@ def test_the_checks_can_fail():
         f = v.params if h.forward else v.inv().params
         before = prefix
         prefix = prefix @ f
-        jac.append(gsv.Transform._new(before if h.forward else prefix, None).adjoint())
+        jac.append(gsv.Transform.core.new(before if h.forward else prefix, None).adjoint())
     order = [edges.index(h.edge) for h in d.hops]
     J = np.concatenate([jac[order.index(k)] for k in range(5)], axis=1)
     wrong = J @ joint @ J.T
@@ -530,11 +530,13 @@ class _UnitPose(Pose2D):
 
     __slots__ = ()
 
-    @classmethod
-    def uncertainty_terms(cls, params, covariance):
-        var = np.clip(np.diagonal(covariance), 0.0, None)
-        return [("x", float(np.sqrt(var[0])), "m"), ("y", float(np.sqrt(var[1])), "m"),
-                ("heading", float(np.degrees(np.sqrt(var[2]))), "deg")]
+    class _Core(type(Pose2D.core)):
+        def uncertainty_terms(self, params, covariance):
+            var = np.clip(np.diagonal(covariance), 0.0, None)
+            return [("x", float(np.sqrt(var[0])), "m"), ("y", float(np.sqrt(var[1])), "m"),
+                    ("heading", float(np.degrees(np.sqrt(var[2]))), "deg")]
+
+    core = _Core()
 
 
 def _unit_chain(cls):
@@ -569,13 +571,14 @@ def test_budget_prints_in_the_types_units_and_hides_zero_terms():
 class _BarePose(Pose2D):
     """Pose2D without its own uncertainty_terms: the base's per-coordinate report."""
 
-    uncertainty_terms = classmethod(  # type: ignore[assignment]
-        gsv.Relationship.uncertainty_terms.__func__  # type: ignore[attr-defined]
-    )
+    class _Core(type(Pose2D.core)):
+        uncertainty_terms = gsv.RelationshipCore.uncertainty_terms
+
+    core = _Core()
 
 
 def test_budget_base_terms_are_per_coordinate():
-    assert _BarePose.uncertainty_terms(np.zeros(3), np.eye(3))[0] == ("xi[0]", 1.0, "")
+    assert _BarePose.core.uncertainty_terms(np.zeros(3), np.eye(3))[0] == ("xi[0]", 1.0, "")
     g, *_ = _unit_chain(_BarePose)
     text = str(g.derivation("map", "beam").budget())
     assert "xi[0] 0.2" in text and "xi[2] 0.01" in text
@@ -600,7 +603,7 @@ def test_printouts_use_each_types_uncertainty_terms(cls, shape):
     v = d.value
     flat_p = v.params.reshape((-1,) + cls.param_shape)
     flat_c = v.covariance.reshape((-1, cls.dof, cls.dof))
-    terms = cls.uncertainty_terms(flat_p[0], flat_c[0])
+    terms = cls.core.uncertainty_terms(flat_p[0], flat_c[0])
     names = [q for q, std, _ in terms if std > 0]
     text = str(d.budget())
     head = text.splitlines()[0]
@@ -613,10 +616,10 @@ def test_printouts_use_each_types_uncertainty_terms(cls, shape):
         assert q in fused
     report = str(g.consistency_report(t=times, alpha=0.9999999))  # every cycle inconsistent
     line = next(x for x in report.splitlines() if "inconsistent:" in x)
-    ident = np.broadcast_to(cls.identity_params(), flat_c.shape[:1] + cls.param_shape)
+    ident = np.broadcast_to(cls.core.identity_params(), flat_c.shape[:1] + cls.param_shape)
     cycle = g.consistency_report(t=times, alpha=0.9999999).cycles[0]
     rc = cycle.covariance.reshape((-1, cls.dof, cls.dof))
-    for q, std, _ in cls.uncertainty_terms(ident[0], rc[0]):
+    for q, std, _ in cls.core.uncertainty_terms(ident[0], rc[0]):
         assert (q in line) == (std > 0)
 
 

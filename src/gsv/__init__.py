@@ -55,7 +55,7 @@ from .graph import (
     fuse,
     most_certain,
 )
-from .relations import Gain, Link, Offset, Relationship, Transform, Traversability
+from .relations import Gain, Link, Offset, Relationship, RelationshipCore, Transform, Traversability
 from .timelines import (
     ChebyshevTimeline,
     ConstantRateRotation,
@@ -112,6 +112,7 @@ __all__ = [
     "PolynomialTimeline",
     "ProxyStateVariable",
     "Relationship",
+    "RelationshipCore",
     "Residual",
     "SampledTimeline",
     "SearchBudgetError",

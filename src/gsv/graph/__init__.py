@@ -1,5 +1,6 @@
 """Graphs of relationships and derivations along their paths."""
 
+from ..relations import Point, Tensor, Vector
 from ._analysis import (
     Budget,
     BudgetTerm,
@@ -24,7 +25,6 @@ from ._gsv import (
     Derivations,
 )
 from ._implicit import EdgeProvider, ImplicitGSV
-from ._points import Point, Tensor, Vector
 from ._search import shortest_path, simple_paths
 
 __all__ = [

@@ -55,12 +55,12 @@ def linearize(d: Derivation, t: Any = None) -> Linearization:
         return Linearization(value, [], [], [], tt)
     stored = [h.edge.value_at(tt) for h in d.hops]
     factors = [
-        s._params if h.forward else cls.inverse_params(s._params)
+        s._params if h.forward else cls.core.inverse_params(s._params)
         for h, s in zip(d.hops, stored, strict=True)
     ]
     prefix = [factors[0]]
     for f in factors[1:]:
-        prefix.append(cls.compose_params(prefix[-1], f))
+        prefix.append(cls.core.compose_params(prefix[-1], f))
     jac = _path_jacobians(cls, d.hops, stored, factors, prefix)
     edges: list[Edge] = []
     jacs: list[FloatArray] = []
@@ -125,7 +125,7 @@ def variances_in_units(
     for k in pick:
         if not np.all(np.isfinite(c[k])):
             continue
-        terms = cls.uncertainty_terms(np.asarray(p[k]), np.asarray(c[k]))
+        terms = cls.core.uncertainty_terms(np.asarray(p[k]), np.asarray(c[k]))
         if names is None:
             names = [(q, u) for q, _, u in terms]
             total = [0.0] * len(terms)
@@ -368,7 +368,7 @@ def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:
         for e, j in zip(x.edges, x.jacobians, strict=True):
             c = edges.index(e)
             big_j[..., k * dof : (k + 1) * dof, c * dof : (c + 1) * dof] = j
-        z[..., k * dof : (k + 1) * dof] = cls.difference(ref._params, x.value._params)
+        z[..., k * dof : (k + 1) * dof] = cls.core.difference(ref._params, x.value._params)
     joint = _joint(gsv, edges, stored, lins[0].t)
     s_mat = big_j @ joint @ np.swapaxes(big_j, -1, -2)
     s_inv = np.linalg.pinv(s_mat, hermitian=True)
@@ -377,9 +377,9 @@ def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:
     p = np.linalg.pinv(info, hermitian=True)
     gain = p @ h.T @ s_inv  # (..., d, m·d)
     delta = (gain @ z[..., None])[..., 0]
-    fused_params = cls.perturb(ref._params, delta)
+    fused_params = cls.core.perturb(ref._params, delta)
     p_sym: FloatArray = np.asarray(0.5 * (p + np.swapaxes(p, -1, -2)), dtype=np.float64)
-    fused = cls._new(np.array(fused_params), p_sym, True)
+    fused = cls.core.new(np.array(fused_params), p_sym, True)
     resid = z - (h @ delta[..., None])[..., 0]
     chi = np.einsum("...i,...ij,...j->...", resid, s_inv, resid)
     # Disagreement where the derivations are exactly known (outside the range of S) has no
@@ -430,7 +430,7 @@ class Residual:
         sigma = ""
         cls = self.relation_type
         if cls is not None:
-            ident = np.broadcast_to(cls.identity_params(), self.covariance.shape[:-2]
+            ident = np.broadcast_to(cls.core.identity_params(), self.covariance.shape[:-2]
                                     + cls.param_shape)
             sigma = f", residual σ {_fmt_value(cls, ident, self.covariance)}"
         return (f"d² = {float(m2[0]):.3g} (dof {self.dof}, p = {float(pv[0]):.3g}{sigma}) "
@@ -442,7 +442,7 @@ def loop_residual(gsv: GSV, start: str, hops: tuple[Hop, ...], t: Any = None) ->
     d = Derivation(gsv, start, start, hops, None if t is None else as_times(t, "loop"))
     v = d.value
     cls = gsv.relation_type
-    r = cls.difference(np.broadcast_to(cls.identity_params(), v._params.shape), v._params)
+    r = cls.core.difference(np.broadcast_to(cls.core.identity_params(), v._params.shape), v._params)
     cov = v.covariance
     cinv = np.linalg.pinv(cov, hermitian=True)
     rank = int(np.max(np.linalg.matrix_rank(cov, hermitian=True))) if np.any(cov) else 0

@@ -111,14 +111,14 @@ def _evaluate_hops(
         else (
             h.edge.inverse_constant()._params
             if h.edge.is_constant
-            else cls.inverse_params(s._params)
+            else cls.core.inverse_params(s._params)
         )
         for h, s in zip(hops, stored, strict=True)
     ]
     known = all(s._known for s in stored)
     prefix = [factors[0]]
     for k in range(1, n):
-        prefix.append(cls.compose_params(prefix[-1], factors[k]))
+        prefix.append(cls.core.compose_params(prefix[-1], factors[k]))
     result = prefix[-1]
     nd = len(cls.param_shape)
     if result.shape[result.ndim - nd :] != cls.param_shape or result.ndim < nd:
@@ -138,7 +138,7 @@ def _evaluate_hops(
         s._rate_src is not None or h.edge.is_constant for h, s in zip(hops, stored, strict=True)
     )
     lazy_rate: Callable[[], FloatArray] | None = None
-    if need_rate and not need_cov and cls.left_jacobian_is_identity:
+    if need_rate and not need_cov and cls.core.left_jacobian_is_identity:
         # the rate is computed only if it is read
         def lazy_rate() -> FloatArray:
             return _path_rate(cls, hops, stored, factors, prefix)
@@ -188,11 +188,11 @@ def _evaluate_hops(
         if np.any(bad):
             raise _non_finite(cls, hops, bad, result, cov)
         if known and not np.any(mask):
-            return cls._new(result if n > 1 or spread else np.array(result), cov, True,
+            return cls.core.new(result if n > 1 or spread else np.array(result), cov, True,
                             rate if lazy_rate is None else lazy_rate)
-        out = cls._new(np.array(result), cov, False, rate if lazy_rate is None else lazy_rate())
-        return out._mark_unknown(mask)
-    return cls._new(result if n > 1 or spread else np.array(result), cov, True,
+        out = cls.core.new(np.array(result), cov, False, rate if lazy_rate is None else lazy_rate())
+        return out.core.mark_unknown(out, mask)
+    return cls.core.new(result if n > 1 or spread else np.array(result), cov, True,
                     rate if lazy_rate is None else lazy_rate)
 
 
@@ -312,8 +312,8 @@ def _sample_one_time(
             parts.append(pieces[:5])
             where.append((k, pieces[5]))
     if parts:
-        for (k, cov), (p, r) in zip(where, cls.interpolate_many(parts), strict=True):
-            out[k] = (cls._new(p, cov, True, r), None)
+        for (k, cov), (p, r) in zip(where, cls.core.interpolate_many(parts), strict=True):
+            out[k] = (cls.core.new(p, cov, True, r), None)
     return out
 
 
@@ -531,8 +531,8 @@ def _path_rate(
     for i, (h, s) in enumerate(zip(hops, stored, strict=True)):
         if s._rate is None:
             continue
-        eta = s._rate if h.forward else cls.transport_inverse(s._params, s._rate)
-        moved = eta if i == 0 else cls.transport(prefix[i - 1], factors[i], eta)
+        eta = s._rate if h.forward else cls.core.transport_inverse(s._params, s._rate)
+        moved = eta if i == 0 else cls.core.transport(prefix[i - 1], factors[i], eta)
         total = moved if total is None else total + moved
     assert total is not None
     out: FloatArray = np.broadcast_to(total, _batch(cls, prefix[-1]) + (cls.dof,)).copy()
@@ -549,13 +549,13 @@ def _path_jacobians(
     """J_i: derivative of the path's result with respect to edge i's stored perturbation."""
     n = len(hops)
     d = cls.dof
-    ident = cls.identity_params()
+    ident = cls.core.identity_params()
     jac: list[FloatArray] = [np.empty(0)] * n
     suffix: FloatArray | None = None  # Ja_n ... Ja_{i+1}
     for i in range(n - 1, -1, -1):
         before = prefix[i - 1] if i > 0 else ident
-        ja, jb = cls.compose_jacobians(before, factors[i])
-        ji = jb if hops[i].forward else jb @ cls.inverse_jacobian(stored[i]._params)
+        ja, jb = cls.core.compose_jacobians(before, factors[i])
+        ji = jb if hops[i].forward else jb @ cls.core.inverse_jacobian(stored[i]._params)
         if suffix is not None:
             ji = suffix @ ji
         jac[i] = ji
@@ -593,7 +593,7 @@ def most_certain(d: Derivation) -> float:
     variances; for ``Transform`` m² and rad² added as numbers), averaged over a batch of times.
     An unknown value scores ``-inf``; an empty batch of times scores 0. It is the default of
     Transform, Offset and Gain GSVs (each type's default is its ``default_utility``)."""
-    u = Relationship.default_utility(d.value)
+    u = Relationship.core.default_utility(d.value)
     if u.size == 0:
         return 0.0
     if np.any(u == -np.inf):
@@ -765,7 +765,8 @@ class Derivation:
             part = evaluate_hops(cls, plan, sub_t, table, sub_masks, None,
                                  "first", 0, None, validate and start == 0)
             if part._rate_src is not None and not isinstance(part._rate_src, np.ndarray):
-                part._rate_src = None  # free the chunk's intermediates now; see below
+                # free the chunk's intermediates now; see below
+                part = type(part).core.new(part._params, part._cov, part._known)
                 deferred = True
             parts.append(part)
             m = np.zeros(sub_t.shape, dtype=bool)
@@ -783,7 +784,7 @@ class Derivation:
         if not deferred and all(p._rate_src is not None for p in parts):
             eager = [p._rate_src for p in parts if isinstance(p._rate_src, np.ndarray)]
             rate_all = np.concatenate(eager).reshape(shape + (cls.dof,))
-            return cls._new(params, cov, all(p._known for p in parts), rate_all)
+            return cls.core.new(params, cov, all(p._known for p in parts), rate_all)
         if deferred:
             # deferred rates would keep every chunk's intermediates alive: keep only the times,
             # and recompute chunk by chunk if the rate is read (from the edges' current data)
@@ -797,7 +798,7 @@ class Derivation:
                     assert r is not None
                     out.append(r)
                 return np.concatenate(out).reshape(shape + (cls.dof,))
-        return cls._new(params, cov, all(p._known for p in parts), rate)
+        return cls.core.new(params, cov, all(p._known for p in parts), rate)
 
     @property
     def predicted(self) -> np.ndarray[Any, np.dtype[np.bool_]] | bool:

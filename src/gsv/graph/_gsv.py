@@ -52,7 +52,7 @@ from ..errors import (
     UnknownEdgeError,
     UnknownNodeError,
 )
-from ..relations import Relationship, Transform
+from ..relations import Relationship, Transform, check_quantity, express
 from ..relations._checks import as_float_array, check_finite, check_spd
 from ..timelines import MatrixTimeline, StateVariable, Timeline, as_times
 from ..timelines._timeline import merge
@@ -66,7 +66,6 @@ from ._derivation import (
     latest_common_time,
 )
 from ._edge import Edge, Hop, Source
-from ._points import check_quantity, express
 from ._search import (
     Adjacency,
     PartialPath,
@@ -907,7 +906,7 @@ class GSV(ABC):
         out.candidates = log
         out.search_stats = stats
         if utility is None:
-            out.utility_doc = f"{self.relation_type.default_utility_doc} (default)"
+            out.utility_doc = f"{self.relation_type.core.default_utility_doc} (default)"
         return out
 
     def _scorer(self, utility: Utility | None) -> Callable[[Derivation], float]:
@@ -920,7 +919,7 @@ class GSV(ABC):
         rt = self.relation_type
 
         def default(d: Derivation) -> float:
-            raw = rt.default_utility(d.value)
+            raw = rt.core.default_utility(d.value)
             # one per time of the batch (a constant path's value may carry the batch in its
             # covariance only): any shape is averaged
             u = _per_time_result(raw, f"{rt.__name__}.default_utility", np.shape(raw), d,
@@ -1007,7 +1006,8 @@ class GSV(ABC):
             if accept is not None:
                 ok = _per_time_result(accept(d), "accept", sub, d, number=False)
             if utility is None:
-                u = _per_time_result(rt.default_utility(value), f"{rt.__name__}.default_utility",
+                u = _per_time_result(rt.core.default_utility(value),
+                                     f"{rt.__name__}.default_utility",
                                      sub, d, number=True)
             else:
                 u = _per_time_result(utility(d), "utility", sub, d, number=True)

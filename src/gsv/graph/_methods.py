@@ -185,12 +185,12 @@ def monte_carlo_path(
     xi = np.einsum("...ij,s...j->s...i", _sqrt_psd(joint), z)
     result: FloatArray | None = None
     for i, (h, s) in enumerate(zip(hops, stored, strict=True)):
-        p = cls.perturb(np.broadcast_to(s.params, (samples, *batch) + cls.param_shape),
+        p = cls.core.perturb(np.broadcast_to(s.params, (samples, *batch) + cls.param_shape),
                         xi[..., i * d : (i + 1) * d])
-        f = p if h.forward else cls.inverse_params(p)
-        result = f if result is None else cls.compose_params(result, f)
+        f = p if h.forward else cls.core.inverse_params(p)
+        result = f if result is None else cls.core.compose_params(result, f)
     assert result is not None
-    dev = cls.difference(np.broadcast_to(nominal, result.shape), result)  # (S, ..., d)
+    dev = cls.core.difference(np.broadcast_to(nominal, result.shape), result)  # (S, ..., d)
     dev = dev - dev.mean(axis=0)
     cov: FloatArray = np.einsum("s...i,s...j->...ij", dev, dev) / (samples - 1)
     return cov

@@ -1,10 +1,35 @@
-"""Relationship types: the algebra (values, composition, inversion, uncertainty)."""
+"""Relationship types: the algebra (values, composition, inversion, uncertainty), and the
+quantities (points, vectors, tensors) that transforms act on. No graph, no time."""
 
 from ._base import Relationship
-from ._gain import Gain
-from ._link import Link
-from ._offset import Offset
-from ._transform import Transform
-from ._traversability import Traversability
+from ._core import RelationshipCore, ValueFields
+from ._gain import Gain, GainCore
+from ._link import Link, LinkCore
+from ._offset import Offset, OffsetCore
+from ._quantities import Point, Quantity, Tensor, Vector, check_quantity, express
+from ._scalar import AdditiveScalarCore
+from ._transform import Transform, TransformCore
+from ._traversability import Traversability, TraversabilityCore
 
-__all__ = ["Gain", "Link", "Offset", "Relationship", "Transform", "Traversability"]
+__all__ = [
+    "AdditiveScalarCore",
+    "Gain",
+    "GainCore",
+    "Link",
+    "LinkCore",
+    "Offset",
+    "OffsetCore",
+    "Point",
+    "Quantity",
+    "Relationship",
+    "RelationshipCore",
+    "Tensor",
+    "Transform",
+    "TransformCore",
+    "Traversability",
+    "TraversabilityCore",
+    "ValueFields",
+    "Vector",
+    "check_quantity",
+    "express",
+]

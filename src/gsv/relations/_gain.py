@@ -9,10 +9,23 @@ import numpy as np
 from .._arrays import FloatArray
 from ..errors import CovarianceError, InvalidArgumentError, InvalidValueError
 from ._checks import as_float_array, check_finite
-from ._scalar import AdditiveScalar, scalar_std
+from ._scalar import AdditiveScalar, AdditiveScalarCore, scalar_std
 
 #: dB per neper of power: 10 / ln(10); a dB standard deviation is this times ln's.
 DB_PER_LN = 10.0 / np.log(10.0)
+
+
+class GainCore(AdditiveScalarCore["Gain"]):
+    """The core of :class:`Gain`: additive in ln(gain), bounded by the float range."""
+
+    #: ln of the largest finite float: beyond it the linear gain overflows (or underflows to 0).
+    param_bound: ClassVar[float] = float(np.log(np.finfo(np.float64).max))
+
+    def uncertainty_terms(
+        self, params: FloatArray, covariance: FloatArray
+    ) -> list[tuple[str, float, str]]:
+        """``[("gain", std in dB, "dB")]``."""
+        return [("gain", float(scalar_std(covariance) * DB_PER_LN), "dB")]
 
 
 class Gain(AdditiveScalar):
@@ -32,10 +45,8 @@ class Gain(AdditiveScalar):
     Invariants: gain > 0 and finite, log-variance >= 0; read-only arrays.
     """
 
+    core: ClassVar[GainCore] = GainCore()
     __slots__ = ()
-
-    #: ln of the largest finite float: beyond it the linear gain overflows (or underflows to 0).
-    _param_bound: ClassVar[float] = float(np.log(np.finfo(np.float64).max))
 
     def __init__(
         self,
@@ -74,10 +85,10 @@ class Gain(AdditiveScalar):
             check_finite(log_variance, "Gain db_std squared (the log-variance)")
         lv = 0.0 if log_variance is None else log_variance
         lga = np.asarray(lg, dtype=np.float64)
-        if np.any(np.abs(lga) > self._param_bound):
+        if np.any(np.abs(lga) > self.core.param_bound):
             raise InvalidValueError(
                 f"a Gain must be a finite ratio > 0: {float(np.max(np.abs(lga)) * DB_PER_LN):.6g} "
-                f"dB is beyond the float range (±{self._param_bound * DB_PER_LN:.0f} dB)"
+                f"dB is beyond the float range (±{self.core.param_bound * DB_PER_LN:.0f} dB)"
             )
         self._set_scalar(lg, lv, "ln(Gain)", "Gain log_variance")
 
@@ -89,13 +100,6 @@ class Gain(AdditiveScalar):
         obj = object.__new__(cls)
         obj._init_log(d / DB_PER_LN, None, db_std)
         return obj
-
-    @classmethod
-    def uncertainty_terms(
-        cls, params: FloatArray, covariance: FloatArray
-    ) -> list[tuple[str, float, str]]:
-        """``[("gain", std in dB, "dB")]``."""
-        return [("gain", float(scalar_std(covariance) * DB_PER_LN), "dB")]
 
     @property
     def linear(self) -> FloatArray:

@@ -10,7 +10,88 @@ from .._arrays import FloatArray
 from ..errors import ArgumentTypeError, CovarianceError, InvalidValueError
 from ._base import Relationship
 from ._checks import as_float_array, broadcast_batch, check_finite
+from ._core import RelationshipCore
 from ._scalar import scalar_std, variance_from
+
+
+class LinkCore(RelationshipCore["Link"]):
+    """The core of :class:`Link`: bottleneck composition, one-way inverse unknown."""
+
+    param_shape = (2,)
+    dof = 1
+    default_interpolation: ClassVar[str] = "hold"
+    default_utility_doc: ClassVar[str] = "highest data rate (bit/s)"
+
+    def default_utility(self, value: Relationship) -> FloatArray:
+        """The data rate (bit/s) per time; ``-inf`` where unknown."""
+        rate = value._params[..., 0]
+        out: FloatArray = np.where(np.isnan(rate), -np.inf, rate)
+        return out
+
+    def uncertainty_terms(
+        self, params: FloatArray, covariance: FloatArray
+    ) -> list[tuple[str, float, str]]:
+        """``[("rate", std, "bit/s")]``."""
+        return [("rate", scalar_std(covariance), "bit/s")]
+
+    def interpolate_params(self, a: FloatArray, b: FloatArray, s: FloatArray) -> FloatArray:
+        """Hold: the earlier sample ``a`` for ``s < 1``, ``b`` at ``s >= 1``."""
+        w = s.reshape(s.shape + (1,))
+        out: FloatArray = np.where(w >= 1.0, b, a)
+        return out
+
+    def interpolation_derivative(
+        self, a: FloatArray, b: FloatArray, s: FloatArray, dt: FloatArray
+    ) -> FloatArray:
+        """A held value does not change: zero."""
+        return np.zeros(np.broadcast_shapes(a.shape[:-1], b.shape[:-1], s.shape) + (1,))
+
+    def hermite_params(
+        self,
+        a: FloatArray,
+        b: FloatArray,
+        ra: FloatArray,
+        rb: FloatArray,
+        s: FloatArray,
+        dt: FloatArray,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Links do not blend: Hermite interpolation holds too."""
+        return self.interpolate_params(a, b, s), self.interpolation_derivative(a, b, s, dt)
+
+    def identity_params(self) -> FloatArray:
+        return np.array([np.inf, 1.0])
+
+    def compose_params(self, a: FloatArray, b: FloatArray) -> FloatArray:
+        rate = np.minimum(a[..., 0], b[..., 0])
+        sym = a[..., 1] * b[..., 1]
+        return np.stack([rate, sym], axis=-1)
+
+    def inverse_params(self, a: FloatArray) -> FloatArray:
+        out: FloatArray = np.where(a[..., 1:2] == 1.0, a, np.nan)
+        return out
+
+    def perturb(self, p: FloatArray, delta: FloatArray) -> FloatArray:
+        rate = p[..., 0] + delta[..., 0]
+        return np.stack([rate, np.broadcast_to(p[..., 1], rate.shape)], axis=-1)
+
+    def difference(self, p: FloatArray, q: FloatArray) -> FloatArray:
+        d: FloatArray = (q[..., 0] - p[..., 0])[..., None]
+        return np.where(np.isinf(q[..., :1]) & np.isinf(p[..., :1]), 0.0, d)
+
+    def compose_jacobians(self, a: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
+        first = (a[..., 0] <= b[..., 0]).astype(float)[..., None, None]
+        return first, 1.0 - first
+
+    def inverse_jacobian(self, a: FloatArray) -> FloatArray:
+        out: FloatArray = np.where(a[..., 1] == 1.0, 1.0, np.nan)[..., None, None]
+        return out
+
+    def check_params(self, p: FloatArray) -> FloatArray:
+        if np.any(p[..., 0] < 0):
+            raise InvalidValueError(f"Link rate must be >= 0; got {float(np.min(p[..., 0])):.6g}")
+        if np.any((p[..., 1] != 0.0) & (p[..., 1] != 1.0)):
+            raise InvalidValueError("Link symmetric flag must be 0.0 or 1.0")
+        return p
 
 
 class Link(Relationship):
@@ -25,103 +106,15 @@ class Link(Relationship):
       order). Give it as ``variance=`` or ``std=`` (bit/s), never both.
     - Domain defaults: a derivation's default utility is its data rate (the fastest route wins,
       unknown is ``-inf``); a sampled timeline of links *holds* each sample until the next one
-      (a link is up or down, never half up), and ``interpolate_params`` itself holds the earlier
-      sample, so every interpolated value keeps the invariants.
+      (a link is up or down, never half up), and the core's ``interpolate_params`` itself holds
+      the earlier sample, so every interpolated value keeps the invariants.
 
     Invariants: rate finite and >= 0 for constructed links; variance >= 0; read-only arrays.
     Parameters are ``(rate, symmetric)``, symmetric being 0.0 or 1.0.
     """
 
-    param_shape = (2,)
-    dof = 1
+    core: ClassVar[LinkCore] = LinkCore()
     __slots__ = ()
-
-    default_interpolation: ClassVar[str] = "hold"
-    default_utility_doc: ClassVar[str] = "highest data rate (bit/s)"
-
-    @classmethod
-    def default_utility(cls, value: Relationship) -> FloatArray:
-        """The data rate (bit/s) per time; ``-inf`` where unknown."""
-        rate = value._params[..., 0]
-        out: FloatArray = np.where(np.isnan(rate), -np.inf, rate)
-        return out
-
-    @classmethod
-    def uncertainty_terms(
-        cls, params: FloatArray, covariance: FloatArray
-    ) -> list[tuple[str, float, str]]:
-        """``[("rate", std, "bit/s")]``."""
-        return [("rate", scalar_std(covariance), "bit/s")]
-
-    @classmethod
-    def interpolate_params(cls, a: FloatArray, b: FloatArray, s: FloatArray) -> FloatArray:
-        """Hold: the earlier sample ``a`` for ``s < 1``, ``b`` at ``s >= 1``."""
-        w = s.reshape(s.shape + (1,))
-        out: FloatArray = np.where(w >= 1.0, b, a)
-        return out
-
-    @classmethod
-    def interpolation_derivative(
-        cls, a: FloatArray, b: FloatArray, s: FloatArray, dt: FloatArray
-    ) -> FloatArray:
-        """A held value does not change: zero."""
-        return np.zeros(np.broadcast_shapes(a.shape[:-1], b.shape[:-1], s.shape) + (1,))
-
-    @classmethod
-    def hermite_params(
-        cls,
-        a: FloatArray,
-        b: FloatArray,
-        ra: FloatArray,
-        rb: FloatArray,
-        s: FloatArray,
-        dt: FloatArray,
-    ) -> tuple[FloatArray, FloatArray]:
-        """Links do not blend: Hermite interpolation holds too."""
-        return cls.interpolate_params(a, b, s), cls.interpolation_derivative(a, b, s, dt)
-
-    @classmethod
-    def identity_params(cls) -> FloatArray:
-        return np.array([np.inf, 1.0])
-
-    @classmethod
-    def compose_params(cls, a: FloatArray, b: FloatArray) -> FloatArray:
-        rate = np.minimum(a[..., 0], b[..., 0])
-        sym = a[..., 1] * b[..., 1]
-        return np.stack([rate, sym], axis=-1)
-
-    @classmethod
-    def inverse_params(cls, a: FloatArray) -> FloatArray:
-        out: FloatArray = np.where(a[..., 1:2] == 1.0, a, np.nan)
-        return out
-
-    @classmethod
-    def perturb(cls, p: FloatArray, delta: FloatArray) -> FloatArray:
-        rate = p[..., 0] + delta[..., 0]
-        return np.stack([rate, np.broadcast_to(p[..., 1], rate.shape)], axis=-1)
-
-    @classmethod
-    def difference(cls, p: FloatArray, q: FloatArray) -> FloatArray:
-        d: FloatArray = (q[..., 0] - p[..., 0])[..., None]
-        return np.where(np.isinf(q[..., :1]) & np.isinf(p[..., :1]), 0.0, d)
-
-    @classmethod
-    def compose_jacobians(cls, a: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
-        first = (a[..., 0] <= b[..., 0]).astype(float)[..., None, None]
-        return first, 1.0 - first
-
-    @classmethod
-    def inverse_jacobian(cls, a: FloatArray) -> FloatArray:
-        out: FloatArray = np.where(a[..., 1] == 1.0, 1.0, np.nan)[..., None, None]
-        return out
-
-    @classmethod
-    def check_params(cls, p: FloatArray) -> FloatArray:
-        if np.any(p[..., 0] < 0):
-            raise InvalidValueError(f"Link rate must be >= 0; got {float(np.min(p[..., 0])):.6g}")
-        if np.any((p[..., 1] != 0.0) & (p[..., 1] != 1.0)):
-            raise InvalidValueError("Link symmetric flag must be 0.0 or 1.0")
-        return p
 
     def __init__(
         self, rate: Any, variance: Any = None, symmetric: Any = False, *, std: Any = None
@@ -143,7 +136,7 @@ class Link(Relationship):
         if np.any(var < 0):
             raise CovarianceError(f"Link variance must be >= 0; got {float(np.min(var)):.6g}")
         p = np.stack([np.broadcast_to(r, batch), np.broadcast_to(sym, batch)], axis=-1)
-        self.check_params(p)
+        self.core.check_params(p)
         cov = None if not np.any(var) else np.array(np.broadcast_to(var, batch))[..., None, None]
         p.flags.writeable = False
         if cov is not None:

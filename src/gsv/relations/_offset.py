@@ -8,7 +8,18 @@ import numpy as np
 
 from .._arrays import FloatArray
 from ._checks import as_float_array, check_finite, check_rate
-from ._scalar import AdditiveScalar, scalar_std, variance_from
+from ._scalar import AdditiveScalar, AdditiveScalarCore, scalar_std, variance_from
+
+
+class OffsetCore(AdditiveScalarCore["Offset"]):
+    """The core of :class:`Offset`: the additive scalar algebra, reported in the value class's
+    ``unit``."""
+
+    def uncertainty_terms(
+        self, params: FloatArray, covariance: FloatArray
+    ) -> list[tuple[str, float, str]]:
+        """``[("value", std, unit)]``."""
+        return [("value", scalar_std(covariance), self.relation_type.unit)]
 
 
 class Offset(AdditiveScalar):
@@ -26,6 +37,7 @@ class Offset(AdditiveScalar):
     Invariants: value and variance are finite, variance >= 0; arrays are read-only.
     """
 
+    core: ClassVar[OffsetCore] = OffsetCore()
     __slots__ = ()
 
     #: The unit of the value, for budgets and explanations.
@@ -40,13 +52,6 @@ class Offset(AdditiveScalar):
             r = as_float_array(derivative, "Offset derivative")
             check_finite(r, "Offset derivative")
             self._rate = check_rate(r[..., None], 1, batch, "Offset derivative (shape (...))")
-
-    @classmethod
-    def uncertainty_terms(
-        cls, params: FloatArray, covariance: FloatArray
-    ) -> list[tuple[str, float, str]]:
-        """``[("value", std, unit)]``."""
-        return [("value", scalar_std(covariance), cls.unit)]
 
     @property
     def value(self) -> FloatArray:

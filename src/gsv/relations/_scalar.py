@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 
@@ -10,6 +10,9 @@ from .._arrays import FloatArray
 from ..errors import CovarianceError, InvalidArgumentError
 from ._base import Relationship
 from ._checks import as_float_array, broadcast_batch, check_finite
+from ._core import RelationshipCore
+
+S = TypeVar("S", bound=Relationship)
 
 
 def scalar_std(covariance: Any) -> float:
@@ -40,46 +43,45 @@ def variance_from(variance: Any, std: Any, what: str, unit: str = "") -> Any:
     return var
 
 
-class AdditiveScalar(Relationship):
+class AdditiveScalarCore(RelationshipCore[S]):
     """One scalar parameter per value; ``@`` adds, the identity is 0, ``.inv()`` negates
     (subclasses may refuse an inverse). Jacobians are exactly 1 (and -1 for the inverse)."""
 
     param_shape = (1,)
     dof = 1
     left_jacobian_is_identity = True
-    __slots__ = ()
 
-    @classmethod
-    def identity_params(cls) -> FloatArray:
+    def identity_params(self) -> FloatArray:
         return np.zeros(1)
 
-    @classmethod
-    def compose_params(cls, a: FloatArray, b: FloatArray) -> FloatArray:
+    def compose_params(self, a: FloatArray, b: FloatArray) -> FloatArray:
         out: FloatArray = a + b
         return out
 
-    @classmethod
-    def inverse_params(cls, a: FloatArray) -> FloatArray:
+    def inverse_params(self, a: FloatArray) -> FloatArray:
         out: FloatArray = -a
         return out
 
-    @classmethod
-    def compose_jacobians(cls, a: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def compose_jacobians(self, a: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
         one = np.ones(np.broadcast_shapes(a.shape[:-1], b.shape[:-1]) + (1, 1))
         return one, one
 
-    @classmethod
-    def inverse_jacobian(cls, a: FloatArray) -> FloatArray:
+    def inverse_jacobian(self, a: FloatArray) -> FloatArray:
         return -np.ones(a.shape[:-1] + (1, 1))
 
-    @classmethod
-    def transport(cls, before: FloatArray, factor: FloatArray, v: FloatArray) -> FloatArray:
+    def transport(self, before: FloatArray, factor: FloatArray, v: FloatArray) -> FloatArray:
         return v
 
-    @classmethod
-    def transport_inverse(cls, a: FloatArray, v: FloatArray) -> FloatArray:
+    def transport_inverse(self, a: FloatArray, v: FloatArray) -> FloatArray:
         out: FloatArray = -v
         return out
+
+
+class AdditiveScalar(Relationship):
+    """A value class with one scalar parameter per value (see :class:`AdditiveScalarCore`)."""
+
+    core: ClassVar[AdditiveScalarCore[Any]] = AdditiveScalarCore()
+    __slots__ = ()
 
     def _set_scalar(
         self, param: Any, variance: Any, what: str, what_var: str

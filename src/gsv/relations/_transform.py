@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
+from typing import Any, ClassVar
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -15,7 +16,7 @@ from ..errors import (
     NotOnManifoldError,
 )
 from . import _se3
-from ._base import Relationship, hermite
+from ._base import Relationship
 from ._checks import (
     as_float_array,
     broadcast_batch,
@@ -26,148 +27,105 @@ from ._checks import (
     fmt_shape,
     readonly,
 )
+from ._core import RelationshipCore, hermite
 
 #: How far a rotation may be from orthonormal (max |R^T R - I|) or a quaternion from unit norm.
 ROTATION_TOL = 1e-6
 
 
-class Transform(Relationship):
-    """A batch of rigid transforms ``T_A_B``: the pose of frame B expressed in frame A.
-
-    Notation conventions
-    --------------------
-    - ``T_A_B`` maps coordinates of a point given in B into A: ``p_A = T_A_B.apply(p_B)``.
-    - Composition reads so that inner frames cancel: ``T_A_C = T_A_B @ T_B_C``;
-      ``T_B_A = T_A_B.inv()``.
-    - Quaternions are scalar-last ``(x, y, z, w)``; ``rotation`` is a SciPy ``Rotation``.
-    - The covariance is 6x6 over the tangent vector ``xi = (rho, phi)``, translation first, with a
-      *left* perturbation ``T = Exp(xi) @ T_mean``: the perturbation lives in frame A.
-      ``@`` propagates it to first order treating its operands as independent; ``inv()`` is exact.
-      Its first 3x3 block is *rho*, **not** the position uncertainty of B in A: read that with
-      ``position_covariance()`` / ``position_std()``, the attitude (``phi``, about A's axes) with
-      ``attitude_covariance()`` / ``attitude_std()``; state them with the constructors'
-      ``position_std=`` / ``attitude_std=`` (or ``position_covariance=`` /
-      ``attitude_covariance=``).
-    - Rates (optional): ``velocity`` is d(translation)/dt, the velocity of B's origin relative to
-      A, in A's axes; ``angular_velocity`` is B's angular velocity relative to A, in A's axes
-      (``dC/dt = hat(w) C``). They are stored as the left tangent rate
-      ``derivative = (v - w x t, w)`` and propagate exactly through ``@`` and ``inv()``.
-
-    Invariants: parameters are (..., 4, 4) homogeneous matrices with an orthonormal, right-handed
-    rotation block and last row (0, 0, 0, 1); arrays are read-only.
-    """
+class TransformCore(RelationshipCore["Transform"]):
+    """The core of :class:`Transform`: SE(3) with a left perturbation over ``(rho, phi)``."""
 
     param_shape = (4, 4)
     dof = 6
-    __slots__ = ()
+    left_jacobian_is_identity = True
 
-    # ------------------------------------------------------------------ core
-    @classmethod
-    def identity_params(cls) -> FloatArray:
+    def identity_params(self) -> FloatArray:
         return np.eye(4)
 
-    @classmethod
-    def compose_params(cls, a: FloatArray, b: FloatArray) -> FloatArray:
+    def compose_params(self, a: FloatArray, b: FloatArray) -> FloatArray:
         out: FloatArray = a @ b
         return out
 
-    @classmethod
-    def inverse_params(cls, a: FloatArray) -> FloatArray:
+    def inverse_params(self, a: FloatArray) -> FloatArray:
         return _se3.inverse(a)
 
-    @classmethod
-    def perturb(cls, p: FloatArray, delta: FloatArray) -> FloatArray:
+    def perturb(self, p: FloatArray, delta: FloatArray) -> FloatArray:
         out: FloatArray = _se3.exp(delta) @ p
         return out
 
-    @classmethod
-    def difference(cls, p: FloatArray, q: FloatArray) -> FloatArray:
+    def difference(self, p: FloatArray, q: FloatArray) -> FloatArray:
         return _se3.log(q @ _se3.inverse(p))
 
-    @classmethod
-    def compose_jacobians(cls, a: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def compose_jacobians(self, a: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
         # Left perturbation: Exp(da) A Exp(db) B = Exp(da) Exp(Ad(A) db) A B.
         jb = _se3.adjoint(a)
         batch = np.broadcast_shapes(a.shape[:-2], b.shape[:-2])
         ja = np.broadcast_to(np.eye(6), batch + (6, 6))
         return ja, np.broadcast_to(jb, batch + (6, 6))
 
-    @classmethod
-    def inverse_jacobian(cls, a: FloatArray) -> FloatArray:
+    def inverse_jacobian(self, a: FloatArray) -> FloatArray:
         out: FloatArray = -_se3.adjoint(_se3.inverse(a))
         return out
 
-    @classmethod
-    def interpolate_params(cls, a: FloatArray, b: FloatArray, s: FloatArray) -> FloatArray:
+    def interpolate_params(self, a: FloatArray, b: FloatArray, s: FloatArray) -> FloatArray:
         """Linear in translation, geodesic (slerp) in rotation, as ROS tf2."""
-        w = s[..., None]
-        ra = a[..., :3, :3]
-        rel = np.swapaxes(ra, -1, -2) @ b[..., :3, :3]
-        flat = rel.reshape(-1, 3, 3)
-        rv = Rotation.from_matrix(flat).as_rotvec().reshape(rel.shape[:-2] + (3,))
-        step = Rotation.from_rotvec((w * rv).reshape(-1, 3)).as_matrix()
-        out = np.zeros(np.broadcast_shapes(a.shape, b.shape, s.shape + (4, 4)))
-        out[..., :3, :3] = ra @ step.reshape(out.shape[:-2] + (3, 3))
-        out[..., :3, 3] = a[..., :3, 3] + w * (b[..., :3, 3] - a[..., :3, 3])
-        out[..., 3, 3] = 1.0
-        return out
+        return _slerp(a, b, self.interval_data(a, b), s)[0]
 
-    @classmethod
     def interpolation_derivative(
-        cls, a: FloatArray, b: FloatArray, s: FloatArray, dt: FloatArray
+        self, a: FloatArray, b: FloatArray, s: FloatArray, dt: FloatArray
     ) -> FloatArray:
         """Exact rate of the linear + slerp interpolant: v = (t1 - t0)/dt, w = C0 phi / dt."""
-        ra = a[..., :3, :3]
-        rel = np.swapaxes(ra, -1, -2) @ b[..., :3, :3]
-        rv = _se3.so3_log(rel)
-        h = dt[..., None]
-        w = np.einsum("...ij,...j->...i", ra, rv) / h
-        v = (b[..., :3, 3] - a[..., :3, 3]) / h
-        pos = a[..., :3, 3] + s[..., None] * (b[..., :3, 3] - a[..., :3, 3])
-        return np.concatenate([v - np.cross(w, pos), w], axis=-1)
+        step, pos = _lerp(a, b, s)
+        return _slerp_rate(a[..., :3, :3], self.interval_data(a, b), step, pos, dt)
 
-    left_jacobian_is_identity = True
-
-    @classmethod
-    def interval_data(cls, a: FloatArray, b: FloatArray) -> FloatArray:
+    def interval_data(self, a: FloatArray, b: FloatArray) -> FloatArray:
         """Rotation vector from sample a's attitude to b's, in a's axes: Log(C_aᵀ C_b)."""
         return _se3.so3_log(np.swapaxes(a[..., :3, :3], -1, -2) @ b[..., :3, :3])
 
-    @classmethod
     def interpolate_interval(
-        cls,
+        self,
         a: FloatArray,
         b: FloatArray,
         data: FloatArray | None,
         s: FloatArray,
         dt: FloatArray,
-    ) -> tuple[FloatArray, FloatArray]:
-        """Linear translation and slerp rotation (as tf2), with the interpolant's exact rate."""
-        phi = cls.interval_data(a, b) if data is None else data
-        w_s = s[..., None]
-        ca = a[..., :3, :3]
-        out, step, pos = _slerp_assemble(a, b, s, ca @ _se3.so3_exp(w_s * phi))
-        return out, _slerp_rate(ca, phi, step, pos, dt)
+    ) -> tuple[FloatArray, Any]:
+        """Linear translation and slerp rotation (as tf2), with the interpolant's exact rate
+        (deferred: computed when read)."""
+        phi = self.interval_data(a, b) if data is None else data
+        out, step, pos = _slerp(a, b, phi, s)
+        return out, _deferred_rate(a[..., :3, :3], phi, step, pos, dt)
 
-    @classmethod
-    def interpolate_many(cls, parts: list[tuple[Any, ...]]) -> list[tuple[FloatArray, Any]]:
-        """Slerp several edges at one time with one SciPy call and one stacked product: the
-        same element-wise arithmetic as a batch of times, so the results are identical."""
-        if len(parts) < 2 or any(p[0].shape != (4, 4) for p in parts):
+    def interpolate_many(self, parts: list[tuple[Any, ...]]) -> list[tuple[FloatArray, Any]]:
+        """Slerp several single-valued edges at one time in one stacked call of the same
+        ``_slerp`` (element-wise the same arithmetic, so the results equal one
+        ``interpolate_interval`` per part)."""
+        if len(parts) < 2 or any(p[0].shape != (4, 4) or p[1].shape != (4, 4) for p in parts):
             return super().interpolate_many(parts)
-        phis = []
-        for a, b, data, s, _ in parts:
-            phi = cls.interval_data(a, b) if data is None else data
-            phis.append((s[..., None] * phi, phi))
-        rot = np.stack([p[0][:3, :3] for p in parts]) @ _se3.so3_exp(np.stack([x for x, _ in phis]))
-        out = []
-        for k, (a, b, _, s, dt) in enumerate(parts):
-            m, step, pos = _slerp_assemble(a, b, s, rot[k])
-            out.append((m, _slerp_rate(a[..., :3, :3], phis[k][1], step, pos, dt)))
-        return out
+        shapes = {(np.shape(p[3]), np.shape(p[4])) for p in parts}
+        if len(shapes) != 1:
+            return super().interpolate_many(parts)
+        a = np.stack([p[0] for p in parts])
+        b = np.stack([p[1] for p in parts])
+        phi = np.stack([
+            self.interval_data(p[0], p[1]) if p[2] is None else p[2] for p in parts
+        ])
+        s = np.stack([np.asarray(p[3], dtype=np.float64) for p in parts])
+        # parts' s may carry batch axes: move the edge axis behind them, as one batch
+        k = s.ndim - 1
+        if k:
+            a = np.expand_dims(a, tuple(range(1, k + 1)))
+            b = np.expand_dims(b, tuple(range(1, k + 1)))
+            phi = np.expand_dims(phi, tuple(range(1, k + 1)))
+        out, step, pos = _slerp(a, b, phi, s)
+        ca = a[..., :3, :3]
+        return [
+            (out[i], _deferred_rate(ca[i], phi[i], step[i], pos[i], parts[i][4]))
+            for i in range(len(parts))
+        ]
 
-    @classmethod
-    def transport(cls, before: FloatArray, factor: FloatArray, v: FloatArray) -> FloatArray:
+    def transport(self, before: FloatArray, factor: FloatArray, v: FloatArray) -> FloatArray:
         """``Ad(before) v`` without forming 6x6 matrices."""
         c = before[..., :3, :3]
         t = before[..., :3, 3]
@@ -175,8 +133,7 @@ class Transform(Relationship):
         phi = np.einsum("...ij,...j->...i", c, v[..., 3:])
         return np.concatenate([rho + np.cross(t, phi), phi], axis=-1)
 
-    @classmethod
-    def transport_inverse(cls, a: FloatArray, v: FloatArray) -> FloatArray:
+    def transport_inverse(self, a: FloatArray, v: FloatArray) -> FloatArray:
         """``-Ad(a⁻¹) v``."""
         ct = np.swapaxes(a[..., :3, :3], -1, -2)
         t_inv = -np.einsum("...ij,...j->...i", ct, a[..., :3, 3])
@@ -184,9 +141,8 @@ class Transform(Relationship):
         phi = np.einsum("...ij,...j->...i", ct, v[..., 3:])
         return -np.concatenate([rho + np.cross(t_inv, phi), phi], axis=-1)
 
-    @classmethod
     def hermite_params(
-        cls,
+        self,
         a: FloatArray,
         b: FloatArray,
         ra: FloatArray,
@@ -220,9 +176,8 @@ class Transform(Relationship):
         w = np.einsum("...ij,...j->...i", c, np.einsum("...ij,...j->...i", jr, dphi))
         return out, np.concatenate([vel - np.cross(w, pos), w], axis=-1)
 
-    @classmethod
     def uncertainty_terms(
-        cls, params: FloatArray, covariance: FloatArray
+        self, params: FloatArray, covariance: FloatArray
     ) -> list[tuple[str, float, str]]:
         """``[("position", σ, "m"), ("attitude", σ, "rad")]``: the 3-D RMS errors, roots of the
         traces of the position covariance of B in A (not the rho block) and of the attitude
@@ -238,8 +193,7 @@ class Transform(Relationship):
             ("attitude", float(np.sqrt(np.clip(att, 0.0, None))), "rad"),
         ]
 
-    @classmethod
-    def check_params(cls, p: FloatArray) -> FloatArray:
+    def check_params(self, p: FloatArray) -> FloatArray:
         bottom = p[..., 3, :]
         off = float(np.max(np.abs(bottom - np.array([0.0, 0.0, 0.0, 1.0])), initial=0.0))
         if off > 1e-9:
@@ -251,6 +205,36 @@ class Transform(Relationship):
         out[..., :3, :3] = c
         out[..., 3, :] = (0.0, 0.0, 0.0, 1.0)
         return out
+
+
+class Transform(Relationship):
+    """A batch of rigid transforms ``T_A_B``: the pose of frame B expressed in frame A.
+
+    Notation conventions
+    --------------------
+    - ``T_A_B`` maps coordinates of a point given in B into A: ``p_A = T_A_B.apply(p_B)``.
+    - Composition reads so that inner frames cancel: ``T_A_C = T_A_B @ T_B_C``;
+      ``T_B_A = T_A_B.inv()``.
+    - Quaternions are scalar-last ``(x, y, z, w)``; ``rotation`` is a SciPy ``Rotation``.
+    - The covariance is 6x6 over the tangent vector ``xi = (rho, phi)``, translation first, with a
+      *left* perturbation ``T = Exp(xi) @ T_mean``: the perturbation lives in frame A.
+      ``@`` propagates it to first order treating its operands as independent; ``inv()`` is exact.
+      Its first 3x3 block is *rho*, **not** the position uncertainty of B in A: read that with
+      ``position_covariance()`` / ``position_std()``, the attitude (``phi``, about A's axes) with
+      ``attitude_covariance()`` / ``attitude_std()``; state them with the constructors'
+      ``position_std=`` / ``attitude_std=`` (or ``position_covariance=`` /
+      ``attitude_covariance=``).
+    - Rates (optional): ``velocity`` is d(translation)/dt, the velocity of B's origin relative to
+      A, in A's axes; ``angular_velocity`` is B's angular velocity relative to A, in A's axes
+      (``dC/dt = hat(w) C``). They are stored as the left tangent rate
+      ``derivative = (v - w x t, w)`` and propagate exactly through ``@`` and ``inv()``.
+
+    Invariants: parameters are (..., 4, 4) homogeneous matrices with an orthonormal, right-handed
+    rotation block and last row (0, 0, 0, 1); arrays are read-only.
+    """
+
+    core: ClassVar[TransformCore] = TransformCore()
+    __slots__ = ()
 
     # ------------------------------------------------------------------ constructors
     def __init__(self, matrix: Any, covariance: Any = None, derivative: Any = None) -> None:
@@ -567,14 +551,22 @@ def pose_uncertainty_to_xi(
     return readonly(out)
 
 
-def _slerp_assemble(
-    a: FloatArray, b: FloatArray, s: FloatArray, rot: FloatArray
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """The interpolated matrices from their rotation block: translation linear between the
-    samples. Returns them with the step and position the rate needs."""
+def _lerp(a: FloatArray, b: FloatArray, s: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The translation step from sample a to b and the position a fraction ``s`` along it."""
     step = b[..., :3, 3] - a[..., :3, 3]
     pos = a[..., :3, 3] + s[..., None] * step
-    out = np.empty(rot.shape[:-2] + (4, 4))
+    return step, pos
+
+
+def _slerp(
+    a: FloatArray, b: FloatArray, phi: FloatArray, s: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The one slerp: matrices a fraction ``s`` from ``a`` to ``b`` (rotation ``C_a Exp(s phi)``
+    with ``phi = Log(C_aᵀ C_b)``, translation linear). Returns them with the translation step
+    and position the rate needs."""
+    step, pos = _lerp(a, b, s)
+    rot = a[..., :3, :3] @ _se3.so3_exp(s[..., None] * phi)
+    out = np.empty(np.broadcast_shapes(rot.shape[:-2], pos.shape[:-1]) + (4, 4))
     out[..., :3, :3] = rot
     out[..., :3, 3] = pos
     out[..., 3, :3] = 0.0
@@ -584,17 +576,21 @@ def _slerp_assemble(
 
 def _slerp_rate(
     ca: FloatArray, phi: FloatArray, step: FloatArray, pos: FloatArray, dt: FloatArray
-) -> Any:
-    """The rate of the linear + slerp interpolant, computed only when it is read."""
+) -> FloatArray:
+    """The one slerp rate: the left tangent rate of the linear + slerp interpolant,
+    ``w = C_a phi / dt``, ``v = step / dt``, ``(v - w x pos, w)``."""
+    h = dt[..., None]
+    w = np.einsum("...ij,...j->...i", ca, phi) / h
+    v = step / h
+    out: FloatArray = np.concatenate(np.broadcast_arrays(v - np.cross(w, pos), w), axis=-1)
+    return out
 
-    def rate() -> FloatArray:
-        h = dt[..., None]
-        w = np.einsum("...ij,...j->...i", ca, phi) / h
-        v = step / h
-        out: FloatArray = np.concatenate([v - np.cross(w, pos), w], axis=-1)
-        return out
 
-    return rate
+def _deferred_rate(
+    ca: FloatArray, phi: FloatArray, step: FloatArray, pos: FloatArray, dt: FloatArray
+) -> Callable[[], FloatArray]:
+    """:func:`_slerp_rate`, computed only when it is read."""
+    return lambda: _slerp_rate(ca, phi, step, pos, np.asarray(dt, dtype=np.float64))
 
 
 def _check_rotation_matrix(c: FloatArray, name: str) -> FloatArray:

@@ -10,7 +10,49 @@ from .._arrays import FloatArray
 from ..errors import InvalidValueError
 from ._base import Relationship
 from ._checks import as_float_array, check_finite
-from ._scalar import AdditiveScalar, scalar_std, variance_from
+from ._scalar import AdditiveScalar, AdditiveScalarCore, scalar_std, variance_from
+
+
+class TraversabilityCore(AdditiveScalarCore["Traversability"]):
+    """The core of :class:`Traversability`: additive costs, no inverse, floored Hermite."""
+
+    default_utility_doc: ClassVar[str] = "lowest cost"
+
+    def default_utility(self, value: Relationship) -> FloatArray:
+        """Minus the cost per time; ``-inf`` where unknown (impassable)."""
+        cost = value._params[..., 0]
+        out: FloatArray = np.where(np.isnan(cost), -np.inf, -cost)
+        return out
+
+    def uncertainty_terms(
+        self, params: FloatArray, covariance: FloatArray
+    ) -> list[tuple[str, float, str]]:
+        """``[("cost", std, "")]`` (costs carry the user's own unit)."""
+        return [("cost", scalar_std(covariance), "")]
+
+    def inverse_params(self, a: FloatArray) -> FloatArray:
+        return np.full(a.shape, np.nan)
+
+    def check_params(self, p: FloatArray) -> FloatArray:
+        if np.any(p < 0):
+            raise InvalidValueError(f"a traversal cost must be >= 0; got {float(np.min(p)):.6g}")
+        return p
+
+    def hermite_params(
+        self,
+        a: FloatArray,
+        b: FloatArray,
+        ra: FloatArray,
+        rb: FloatArray,
+        s: FloatArray,
+        dt: FloatArray,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Cubic Hermite, floored at zero: the cubic may overshoot below 0 between two costs,
+        and a cost is never negative (its rate is 0 where the floor holds it)."""
+        val, der = super().hermite_params(a, b, ra, rb, s, dt)
+        low = val < 0.0
+        out: FloatArray = np.where(low, 0.0, val)
+        return out, np.where(low, 0.0, der)
 
 
 class Traversability(AdditiveScalar):
@@ -27,54 +69,13 @@ class Traversability(AdditiveScalar):
 
     __slots__ = ()
 
-    default_utility_doc: ClassVar[str] = "lowest cost"
-
-    @classmethod
-    def default_utility(cls, value: Relationship) -> FloatArray:
-        """Minus the cost per time; ``-inf`` where unknown (impassable)."""
-        cost = value._params[..., 0]
-        out: FloatArray = np.where(np.isnan(cost), -np.inf, -cost)
-        return out
-
-    @classmethod
-    def uncertainty_terms(
-        cls, params: FloatArray, covariance: FloatArray
-    ) -> list[tuple[str, float, str]]:
-        """``[("cost", std, "")]`` (costs carry the user's own unit)."""
-        return [("cost", scalar_std(covariance), "")]
-
-    @classmethod
-    def inverse_params(cls, a: FloatArray) -> FloatArray:
-        return np.full(a.shape, np.nan)
-
-    @classmethod
-    def check_params(cls, p: FloatArray) -> FloatArray:
-        if np.any(p < 0):
-            raise InvalidValueError(f"a traversal cost must be >= 0; got {float(np.min(p)):.6g}")
-        return p
-
-    @classmethod
-    def hermite_params(
-        cls,
-        a: FloatArray,
-        b: FloatArray,
-        ra: FloatArray,
-        rb: FloatArray,
-        s: FloatArray,
-        dt: FloatArray,
-    ) -> tuple[FloatArray, FloatArray]:
-        """Cubic Hermite, floored at zero: the cubic may overshoot below 0 between two costs,
-        and a cost is never negative (its rate is 0 where the floor holds it)."""
-        val, der = super().hermite_params(a, b, ra, rb, s, dt)
-        low = val < 0.0
-        out: FloatArray = np.where(low, 0.0, val)
-        return out, np.where(low, 0.0, der)
+    core: ClassVar[TraversabilityCore] = TraversabilityCore()
 
     def __init__(self, cost: Any, variance: Any = None, *, std: Any = None) -> None:
         var = variance_from(variance, std, "traversal cost")
         c = as_float_array(cost, "traversal cost")
         check_finite(c, "traversal cost")
-        self.check_params(c)
+        self.core.check_params(c)
         self._set_scalar(c, var, "traversal cost", "traversal cost variance")
 
     @property

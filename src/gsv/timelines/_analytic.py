@@ -68,7 +68,7 @@ class ConstantTimeline(WindowedTimeline):
 
     def _inside(self, tt: FloatArray) -> Relationship:
         v = self.value.broadcast_to(tt.shape)
-        return type(v)._new(v._params, v._cov, True, np.zeros(tt.shape + (v.dof,)))
+        return type(v).core.new(v._params, v._cov, True, np.zeros(tt.shape + (v.dof,)))
 
 
 class ConstantRateRotation(WindowedTimeline):
@@ -115,7 +115,7 @@ class ConstantRateRotation(WindowedTimeline):
         cov = None if self._t0._cov is None else np.array(
             np.broadcast_to(self._t0._cov, tt.shape + (6, 6))
         )
-        return Transform._new(m, cov, True, rate)
+        return Transform.core.new(m, cov, True, rate)
 
 
 def _vector_type(relation_type: type[Relationship], name: str) -> int:
@@ -140,13 +140,13 @@ def _assemble(
     shape = x.shape[:-1]
     c = None if cov is None else np.array(np.broadcast_to(cov, shape + cov.shape[-2:]))
     if relation_type is Offset:
-        return Offset._new(np.array(x), c, True, np.array(v))
+        return Offset.core.new(np.array(x), c, True, np.array(v))
     m = np.zeros(shape + (4, 4))
     m[..., :3, :3] = np.eye(3) if rotation is None else rotation
     m[..., :3, 3] = x
     m[..., 3, 3] = 1.0
     # fixed rotation: w = 0, so the left tangent rate is (v, 0)
-    return Transform._new(m, c, True, np.concatenate([v, np.zeros_like(v)], axis=-1))
+    return Transform.core.new(m, c, True, np.concatenate([v, np.zeros_like(v)], axis=-1))
 
 
 def _fixed_rotation(rotation: Any) -> FloatArray | None:

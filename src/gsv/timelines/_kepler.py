@@ -327,4 +327,4 @@ class KeplerConic(WindowedTimeline):
             # T = Exp((rho, 0)) T̄ with an identity rotation: rho is the position error exactly
             cov = np.zeros(tt.shape + (6, 6))
             cov[..., :3, :3] = self._propagated(tt)[..., :3, :3]
-        return Transform._new(m, cov, True, np.concatenate([v, np.zeros_like(v)], axis=-1))
+        return Transform.core.new(m, cov, True, np.concatenate([v, np.zeros_like(v)], axis=-1))

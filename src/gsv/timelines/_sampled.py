@@ -77,7 +77,7 @@ _PAGE = 1024  # intervals per cache page
 
 def check_interpolation(interpolation: Any, relation_type: type[Relationship], name: str) -> str:
     if interpolation is None:
-        interpolation = getattr(relation_type, "default_interpolation", "linear")
+        interpolation = relation_type.core.default_interpolation
         if interpolation not in _INTERPOLATIONS:
             raise InvalidArgumentError(
                 f"{name}: {relation_type.__name__}.default_interpolation must be 'linear', "
@@ -164,8 +164,7 @@ class SampledTimeline(Timeline):
         self.on_duplicate: OnDuplicate = on_duplicate
         self.window = window
         self.prediction = prediction
-        base = Relationship.interval_data.__func__  # type: ignore[attr-defined]
-        self._has_iv = getattr(relation_type.interval_data, "__func__", None) is not base
+        self._has_iv = relation_type.core.has_interval_data
         self._owner: str | None = None  # the state variable that writes it, if any
         self._snap = _Snapshot(_Store(16, relation_type, False, False), 0, 0, 0, 0, True, 0)
 
@@ -464,7 +463,7 @@ class SampledTimeline(Timeline):
         cls = self.relation_type
         cov = None if store.cov is None else np.array(store.cov[i])
         rate = None if store.rate is None else np.array(store.rate[i])
-        return cls._new(np.array(store.params[i]), cov, True, rate)
+        return cls.core.new(np.array(store.params[i]), cov, True, rate)
 
     def covers(self, t: Any) -> BoolArray:
         tt = as_times(t, f"{self.name}.covers")
@@ -527,7 +526,7 @@ class SampledTimeline(Timeline):
             if store.cov is not None:
                 c = np.array(np.broadcast_to(store.cov[snap.lo], tt.shape + store.cov.shape[1:]))
             r = np.zeros(tt.shape + (cls.dof,))
-            return cls._new(p, c, True, r)
+            return cls.core.new(p, c, True, r)
         i: IntArray
         if tt.ndim == 0:
             k = min(max(int(np.searchsorted(times, tt, side="right")) - 1, 0), n - 2)
@@ -545,17 +544,17 @@ class SampledTimeline(Timeline):
             p = np.array(params[j])
             c = None if cov is None else np.array(cov[j])
             r = np.zeros(tt.shape + (cls.dof,)) if rates is None else np.array(rates[j])
-            return cls._new(p, c, True, r)
+            return cls.core.new(p, c, True, r)
         if self.interpolation == "hermite":
             assert rates is not None
-            p, r = cls.hermite_params(a, b, rates[i], rates[i + 1], s, dt)
+            p, r = cls.core.hermite_params(a, b, rates[i], rates[i + 1], s, dt)
         else:
-            p, r = cls.interpolate_interval(a, b, self._interval_data(snap, i), s, dt)
+            p, r = cls.core.interpolate_interval(a, b, self._interval_data(snap, i), s, dt)
         c = None
         if cov is not None:
             w = s[..., None, None]
             c = cov[i] + w * (cov[i + 1] - cov[i])
-        return cls._new(p if p.flags.c_contiguous else np.ascontiguousarray(p), c, True, r)
+        return cls.core.new(p if p.flags.c_contiguous else np.ascontiguousarray(p), c, True, r)
 
     def _linear_parts(self, tt: FloatArray) -> tuple[Any, ...] | None:
         """For one time inside the samples, with linear interpolation: ``(a, b, data, s, dt,
@@ -597,7 +596,7 @@ class SampledTimeline(Timeline):
         p = store.params
         if not _CACHE_INTERVALS:
             need, pos = np.unique(j, return_inverse=True)
-            fresh = cls.interval_data(p[need], p[need + 1])
+            fresh = cls.core.interval_data(p[need], p[need + 1])
             return None if fresh is None else fresh[pos.reshape(j.shape)]
         if j.ndim == 0:
             jj = int(j)
@@ -623,7 +622,7 @@ class SampledTimeline(Timeline):
             missing.append(here if entry is None else here[~entry[1][here - page * _PAGE]])
         lacking = np.concatenate(missing)
         if len(lacking):
-            fresh = cls.interval_data(p[lacking], p[lacking + 1])
+            fresh = cls.core.interval_data(p[lacking], p[lacking + 1])
             if fresh is None:
                 return None
             c = 0
@@ -657,7 +656,7 @@ class SampledTimeline(Timeline):
             k = k[~entry[1][k - first]]
             if len(k) == 0:  # another reader filled it meanwhile
                 return entry
-        fresh = self.relation_type.interval_data(store.params[k], store.params[k + 1])
+        fresh = self.relation_type.core.interval_data(store.params[k], store.params[k + 1])
         if fresh is None:
             return None
         if entry is None:

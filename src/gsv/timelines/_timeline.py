@@ -144,7 +144,7 @@ def check_number(x: Any, what: str) -> float:
 
 def empty_value(cls: type[Relationship], shape: tuple[int, ...]) -> Relationship:
     """The answer to a query at no times: a value of batch shape ``shape`` (size 0)."""
-    return cls._new(
+    return cls.core.new(
         np.zeros(shape + cls.param_shape), np.zeros(shape + (cls.dof, cls.dof)), True,
         np.zeros(shape + (cls.dof,)),
     )
@@ -237,7 +237,7 @@ class Timeline(ABC):
         if value._rate is not None:
             rate = np.array(value._rate)
             rate[before | after] = 0.0
-            value = type(value)._new(value._params, value._cov, value._known, rate)
+            value = type(value).core.new(value._params, value._cov, value._known, rate)
         return value, none
 
     def _raise_range(
@@ -324,4 +324,4 @@ def merge(
         if rate is not None and v._rate is not None:
             rate[mask] = v._rate
         known = known and v._known
-    return cls._new(params, cov, known, rate)
+    return cls.core.new(params, cov, known, rate)

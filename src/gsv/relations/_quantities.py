@@ -1,0 +1,195 @@
+"""Points of reference (paper section 5): vectors, points and tensors declared in a node's frame,
+and the pure algebra of expressing them in another frame with a ``Transform`` (no graph: a GSV's
+``express`` derives ``T_A_B`` and calls :func:`express`).
+
+With ``T = T_A_B`` (left perturbation ``xi = (rho, phi)``) and a quantity given in B:
+
+- a **point** ``p_A = C p_B + t``; ``Σ_A = C Σ_B Cᵀ + J Σ_T Jᵀ`` with ``J = [I, -p_A^]``;
+- a free **vector** (a direction, a force) ``v_A = C v_B``; ``J = [0, -v_A^]``;
+- a **tensor** (an inertia tensor) ``M_A = C M_B Cᵀ``; its 9x9 covariance over ``vec(M)``
+  (row-major) transforms by ``C ⊗ C`` and gains ``J_phi Σ_phiphi J_phiᵀ`` with
+  ``J_phi e_k = vec(e_k^ M_A - M_A e_k^)``.
+
+The point or vector and the transform are taken as independent.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .._arrays import FloatArray
+from ..errors import ArgumentTypeError, BatchShapeError
+from ._checks import (
+    as_float_array,
+    check_finite,
+    check_spd,
+    check_trailing,
+    fmt_shape,
+)
+from ._se3 import hat
+from ._transform import Transform
+
+
+def _arr(x: Any, trailing: tuple[int, ...], name: str) -> FloatArray:
+    """A validated private copy of ``x`` (..., *trailing), read-only: the caller's array is never
+    aliased, so changing it later changes nothing here."""
+    if isinstance(x, (str, bytes)) or x is None:
+        raise ArgumentTypeError(
+            f"{name}: expected an array of numbers of shape (..., "
+            f"{', '.join(map(str, trailing))}), got {type(x).__name__} {x!r}"
+        )
+    a = np.array(as_float_array(x, name), dtype=np.float64)  # a copy, always
+    check_trailing(a, trailing, name)
+    check_finite(a, name)
+    a.flags.writeable = False
+    return a
+
+
+def _cov(c: Any, n: int, batch: tuple[int, ...], name: str) -> FloatArray | None:
+    if c is None:
+        return None
+    a = _arr(c, (n, n), name)
+    cbatch = a.shape[:-2]
+    try:
+        full = np.broadcast_shapes(cbatch, batch)
+    except ValueError:
+        full = None
+    if full != batch:
+        raise BatchShapeError(
+            f"{name}: batch shape {fmt_shape(cbatch)} does not match the batch shape "
+            f"{fmt_shape(batch)} of the quantity it belongs to"
+        )
+    check_spd(a, name)
+    return a
+
+
+def _node(node: Any, what: str) -> str:
+    if not isinstance(node, str):
+        raise ArgumentTypeError(
+            f"{what}: the node must be a node name (str); got {type(node).__name__} {node!r}"
+        )
+    return node
+
+
+@dataclass(frozen=True)
+class Point:
+    """A point given in ``node``'s frame: coordinates (..., 3), covariance (..., 3, 3)."""
+
+    node: str
+    coords: FloatArray
+    covariance: FloatArray | None = None
+
+    def __init__(self, node: str, coords: Any, covariance: Any = None) -> None:
+        object.__setattr__(self, "node", _node(node, "Point"))
+        p = _arr(coords, (3,), "point coordinates")
+        object.__setattr__(self, "coords", p)
+        object.__setattr__(self, "covariance", _cov(covariance, 3, p.shape[:-1],
+                                                    "point covariance"))
+
+
+@dataclass(frozen=True)
+class Vector:
+    """A free vector (direction, force, velocity) given in ``node``'s axes."""
+
+    node: str
+    components: FloatArray
+    covariance: FloatArray | None = None
+
+    def __init__(self, node: str, components: Any, covariance: Any = None) -> None:
+        object.__setattr__(self, "node", _node(node, "Vector"))
+        v = _arr(components, (3,), "vector components")
+        object.__setattr__(self, "components", v)
+        object.__setattr__(self, "covariance", _cov(covariance, 3, v.shape[:-1],
+                                                    "vector covariance"))
+
+
+@dataclass(frozen=True)
+class Tensor:
+    """A second-order tensor (an inertia tensor) given in ``node``'s axes: (..., 3, 3), with an
+    optional 9x9 covariance over its row-major entries."""
+
+    node: str
+    matrix: FloatArray
+    covariance: FloatArray | None = None
+
+    def __init__(self, node: str, matrix: Any, covariance: Any = None) -> None:
+        object.__setattr__(self, "node", _node(node, "Tensor"))
+        m = _arr(matrix, (3, 3), "tensor")
+        object.__setattr__(self, "matrix", m)
+        object.__setattr__(self, "covariance", _cov(covariance, 9, m.shape[:-2],
+                                                    "tensor covariance"))
+
+
+Quantity = Point | Vector | Tensor
+
+
+def check_quantity(quantity: Any) -> Quantity:
+    """``quantity`` if it is a Point, Vector or Tensor; ArgumentTypeError otherwise."""
+    if not isinstance(quantity, (Point, Vector, Tensor)):
+        raise ArgumentTypeError(
+            "express takes a gsv Point, Vector or Tensor (e.g. gsv.Point('camera', [x, y, z])); "
+            f"got {type(quantity).__name__} {quantity!r:.80}"
+        )
+    return quantity
+
+
+def express(quantity: Quantity, T_A_B: Transform, node_A: str) -> Quantity:
+    """``quantity`` (given in frame B) expressed in frame A, named ``node_A``, with
+    ``T_A_B`` (the pose of B in A); covariances propagate to first order, the quantity and the
+    transform taken as independent. Batch axes of the two broadcast."""
+    check_quantity(quantity)
+    if not isinstance(T_A_B, Transform):
+        raise ArgumentTypeError(
+            f"express needs a gsv.Transform T_A_B; got {type(T_A_B).__name__}"
+        )
+    _node(node_A, "express")
+    c = T_A_B.params[..., :3, :3]
+    sig_t = T_A_B._cov
+    if isinstance(quantity, Point):
+        p = np.einsum("...ij,...j->...i", c, quantity.coords) + T_A_B.translation
+        cov = _rotate_cov(c, quantity.covariance)
+        if sig_t is not None:
+            j = np.concatenate(np.broadcast_arrays(np.eye(3), -hat(p)), axis=-1)
+            cov = _add(cov, j @ sig_t @ np.swapaxes(j, -1, -2))
+        return Point(node_A, p, cov)
+    if isinstance(quantity, Vector):
+        v = np.einsum("...ij,...j->...i", c, quantity.components)
+        cov = _rotate_cov(c, quantity.covariance)
+        if sig_t is not None:
+            j = np.concatenate(np.broadcast_arrays(np.zeros((3, 3)), -hat(v)), axis=-1)
+            cov = _add(cov, j @ sig_t @ np.swapaxes(j, -1, -2))
+        return Vector(node_A, v, cov)
+    if isinstance(quantity, Tensor):
+        m = c @ quantity.matrix @ np.swapaxes(c, -1, -2)
+        cov9: FloatArray | None = None
+        if quantity.covariance is not None:
+            kron = np.einsum("...ik,...jl->...ijkl", c, c).reshape(c.shape[:-2] + (9, 9))
+            cov9 = kron @ quantity.covariance @ np.swapaxes(kron, -1, -2)
+        if sig_t is not None:
+            cols = []
+            for k in range(3):
+                e = hat(np.eye(3)[k])
+                cols.append((e @ m - m @ e).reshape(m.shape[:-2] + (9,)))
+            j_phi = np.stack(cols, axis=-1)  # (..., 9, 3)
+            term = j_phi @ sig_t[..., 3:, 3:] @ np.swapaxes(j_phi, -1, -2)
+            cov9 = term if cov9 is None else cov9 + term
+        sym = None if cov9 is None else 0.5 * (cov9 + np.swapaxes(cov9, -1, -2))
+        return Tensor(node_A, m, sym)
+    raise ArgumentTypeError(
+        f"express takes a gsv Point, Vector or Tensor; got {type(quantity).__name__}"
+    )
+
+
+def _rotate_cov(c: FloatArray, cov: FloatArray | None) -> FloatArray | None:
+    if cov is None:
+        return None
+    out: FloatArray = c @ cov @ np.swapaxes(c, -1, -2)
+    return out
+
+
+def _add(a: FloatArray | None, b: FloatArray) -> FloatArray:
+    out: FloatArray = b if a is None else a + b
+    return 0.5 * (out + np.swapaxes(out, -1, -2))
