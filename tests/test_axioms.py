@@ -4,7 +4,9 @@ of user types' results; per-type domain defaults."""
 
 from __future__ import annotations
 
+import io
 import re
+import tokenize
 
 import numpy as np
 import pytest
@@ -15,6 +17,7 @@ from pose2d import Pose2D
 
 import gsv
 from gsv.relations._base import _numeric_jacobian
+from gsv.relations._core import AUTHOR_MEMBERS
 
 seeds = st.integers(min_value=0, max_value=2**32 - 1)
 #: Half the examples draw values near the identity (tiny rotations, offsets, log-gains...), where
@@ -521,6 +524,119 @@ def test_user_types_are_marked():
         assert cls.core.user_type is False, cls
     for cls in (Pose2D, _WrongShape, _NaNCompose, _InfInverse, _BadIdentity, _BadJacobians):
         assert cls.core.user_type is True, cls
+
+
+# ---------------------------------------------------------------------- cores
+_HOOKS = AUTHOR_MEMBERS - {"param_shape", "dof"}
+_EVERY_TYPE = [*ALL_TYPES, gsv.Traversability, _Volts, _NaNCompose]
+
+
+@pytest.mark.parametrize("cls", _EVERY_TYPE, ids=lambda c: c.__name__)
+def test_each_value_class_has_its_own_bound_core_and_no_hooks(cls):
+    """The type-author protocol lives in ``cls.core`` (one object per value class, bound to
+    it); the value class's namespace (tab completion) holds the user API only."""
+    core = cls.core
+    assert isinstance(core, gsv.RelationshipCore)
+    assert core.relation_type is cls
+    assert (cls.param_shape, cls.dof) == (core.param_shape, core.dof)
+    assert not _HOOKS & set(dir(cls)), sorted(_HOOKS & set(dir(cls)))
+    assert not {n for n in dir(cls) if n.startswith("_checked")}
+    for hook in _HOOKS:
+        assert hasattr(core, hook), hook
+    # the unchecked constructor makes this class's values, read-only, sharing the arrays
+    p = np.array(np.broadcast_to(core.identity_params(), (2, *cls.param_shape)))
+    v = core.new(p, None)
+    assert type(v) is cls and v.params is p and not p.flags.writeable
+    assert v.allclose(cls.identity((2,)))
+    # the internal protocol's fields (gsv.relations.ValueFields) are on every value
+    for field in ("_params", "_cov", "_known", "_rate_src", "_rate", "_has_rate"):
+        assert hasattr(v, field), field
+    assert v._known and v._cov is None and v._rate is None and not v._has_rate
+    gone = core.mark_unknown(v, np.array([False, True]))
+    assert type(gone) is cls and gone.known.tolist() == [True, False]
+
+
+def test_inherited_cores_are_copies_bound_to_the_subclass():
+    """A subclass without its own core gets a copy of its parent's: its values are its own
+    class, its reports use its own unit, the parent's core is unchanged."""
+    assert _Volts.core is not gsv.Offset.core
+    assert type(_Volts.core) is type(gsv.Offset.core)
+    assert gsv.Offset.core.relation_type is gsv.Offset
+    assert type(_Volts(1.0) @ _Volts(2.0)) is _Volts
+    assert type(_Volts(1.0).inv()) is _Volts and type(_Volts.identity()) is _Volts
+    assert _Volts.core.uncertainty_terms(np.zeros(1), np.eye(1) * 4.0) == [("value", 2.0, "mV")]
+    assert gsv.Offset.core.uncertainty_terms(np.zeros(1), np.eye(1))[0][2] == "V"
+
+
+def test_a_core_object_shared_by_two_classes_is_copied():
+    shared = type(Pose2D.core)()
+
+    class A(gsv.Relationship):
+        core = shared
+        __slots__ = ()
+
+    class B(gsv.Relationship):
+        core = shared
+        __slots__ = ()
+
+    assert A.core.relation_type is A and B.core.relation_type is B
+    assert type(A.core.new(np.zeros(3), None)) is A
+    assert type(B.core.new(np.zeros(3), None)) is B
+
+
+def test_user_cores_are_checked_and_builtin_cores_are_not():
+    """Built-in cores expose the hooks themselves as the checked_* names (no check layer);
+    a user core's checked_* validate."""
+    core = gsv.Transform.core
+    assert core.checked_compose == core.compose_params
+    assert core.checked_inverse_jacobian == core.inverse_jacobian
+    assert _NaNCompose.core.checked_compose != _NaNCompose.core.compose_params
+    with pytest.raises(gsv.CallbackError, match=r"_NaNCompose\.compose_params\(\) returned NaN"):
+        _NaNCompose.core.checked_compose(np.zeros(3), np.ones(3))
+
+
+_VALUE_INTERNALS = re.compile(
+    r"\._new\(|\._mark_unknown\(|\._checked_(?:identity|compose|inverse)\w*\(|\._require_finite\("
+    r"|\._user_type\b"
+    r"|\._param_bound\b"
+)
+_HOOK_ON_VALUE_CLASS = re.compile(
+    r"(?<![\w.])(?:cls|rt|kind|relation_type|(?:gsv\.)?(?:Transform|Offset|Gain|Link|"
+    r"Traversability|Relationship))\.(?:" + "|".join(sorted(_HOOKS, key=len, reverse=True))
+    + r")\b"
+)
+
+
+def _code_only(text):
+    """``text`` with string literals and comments blanked (line numbers kept)."""
+    lines = text.splitlines(keepends=True)
+    for tok in tokenize.generate_tokens(io.StringIO(text).readline):
+        if tok.type not in (tokenize.STRING, tokenize.COMMENT):
+            continue
+        (r0, c0), (r1, c1) = tok.start, tok.end
+        for r in range(r0, r1 + 1):
+            ln = lines[r - 1]
+            a = c0 if r == r0 else 0
+            b = c1 if r == r1 else len(ln.rstrip("\n"))
+            lines[r - 1] = ln[:a] + " " * (b - a) + ln[b:]
+    return "".join(lines)
+
+
+def test_no_layer_reaches_into_values_past_the_core():
+    """Above ``gsv.relations`` every access to a type's algebra goes through ``R.core`` (hooks,
+    ``new``, ``mark_unknown``, ``checked_*``) and the ``ValueFields`` fields."""
+    from pathlib import Path
+
+    root = Path(gsv.__file__).parent
+    bad = []
+    for path in sorted(root.rglob("*.py")):
+        if "relations" in path.relative_to(root).parts:
+            continue
+        text = path.read_text(encoding="utf-8")
+        for k, line in enumerate(_code_only(text).splitlines(), 1):
+            if _VALUE_INTERNALS.search(line) or _HOOK_ON_VALUE_CLASS.search(line):
+                bad.append(f"{path.relative_to(root)}:{k}: {line.strip()}")
+    assert not bad, "\n".join(bad)
 
 
 @pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)

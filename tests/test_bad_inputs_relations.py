@@ -20,6 +20,34 @@ def _batch(n: int = 2) -> gsv.Transform:
     return T(np.zeros((n, 3)))
 
 
+def _hook_on_value_class() -> type:
+    """The old spelling: a hook on the value class (built with type() so that the call-site
+    rewrite script does not move it into a core)."""
+    hook = classmethod(lambda cls, a, b: a + b)
+    return type("Bad", (gsv.Relationship,), {"compose_params": hook, "__slots__": ()})
+
+
+def _core_not_a_core() -> type:
+    class Bad(gsv.Relationship):
+        core = "additive"  # type: ignore[assignment]
+
+    return Bad
+
+
+def _core_class_not_instance() -> type:
+    class Bad(gsv.Relationship):
+        core = gsv.RelationshipCore  # type: ignore[assignment]
+
+    return Bad
+
+
+def _no_core() -> gsv.Relationship:
+    class Bare(gsv.Relationship):
+        __slots__ = ()
+
+    return Bare.identity()
+
+
 ROWS: list[Row] = [
     # ---------------------------------------------------------------- Transform constructors
     Row("translation wrong shape", lambda w: T([1.0, 2.0]), gsv.ShapeError,
@@ -182,6 +210,25 @@ ROWS: list[Row] = [
     Row("ROS covariance 35 values", lambda w: conv.from_ros_pose_covariance(w.sv.latest(),
                                                                             np.zeros(35)),
         gsv.ShapeError, "expected 36 values", ValueError),
+    # ---------------------------------------------------------------- relationship cores
+    Row("hook defined on the value class", lambda w: _hook_on_value_class(),
+        gsv.ArgumentTypeError, "defines compose_params on the value class", TypeError),
+    Row("core not a RelationshipCore", lambda w: _core_not_a_core(), gsv.ArgumentTypeError,
+        "Bad.core must be a gsv.RelationshipCore instance", TypeError),
+    Row("core a class, not an instance", lambda w: _core_class_not_instance(),
+        gsv.ArgumentTypeError, "got type", TypeError),
+    Row("type without a core", lambda w: _no_core(), gsv.ArgumentTypeError,
+        "Bare does not define identity_params()", TypeError),
+    # ---------------------------------------------------------------- express (quantities)
+    Row("express a non-quantity", lambda w: gsv.relations.express([1.0, 2.0, 3.0], T(),
+                                                                  "A"),
+        gsv.ArgumentTypeError, "Point, Vector or Tensor", TypeError),
+    Row("express with an Offset", lambda w: gsv.relations.express(gsv.Point("B", [0, 0, 0]),
+                                                                  gsv.Offset(1.0), "A"),
+        gsv.ArgumentTypeError, "needs a gsv.Transform T_A_B; got Offset", TypeError),
+    Row("express into a non-str node", lambda w: gsv.relations.express(
+        gsv.Vector("B", [1.0, 0, 0]), T(), 3), gsv.ArgumentTypeError, "node name (str)",
+        TypeError),
     Row("pytransform3d covariance shape", lambda w: conv.to_pytransform3d(w.sv.latest(),
                                                                           np.eye(5)),
         gsv.ShapeError, "(5, 5)", ValueError),

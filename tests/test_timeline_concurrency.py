@@ -204,7 +204,7 @@ def test_replay_interval_cache_while_the_arrays_grow(monkeypatch):
     vector) when the writer grows the arrays; every later query is right (the old race left a
     corrupt cache until the arrays next grew: rotation errors of 5-46 degrees)."""
     sv = _filled(16)
-    reached, release = _blocking(monkeypatch, gsv.Transform, "interval_data")
+    reached, release = _blocking(monkeypatch, type(gsv.Transform.core), "interval_data")
     result = {}
     th = _run(lambda: result.setdefault("v", sv.at(np.array([1.2, 3.7]))))
     assert reached.wait(WAIT)

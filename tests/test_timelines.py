@@ -624,7 +624,7 @@ def test_a_query_computes_interpolation_data_only_for_its_intervals(monkeypatch)
         seen.append(a.shape[:-2])
         return original(cls, a, b)
 
-    monkeypatch.setattr(gsv.Transform, "interval_data", classmethod(counting))
+    monkeypatch.setattr(type(gsv.Transform.core), "interval_data", classmethod(counting))
     v = sv.at(1234.5)
     assert seen == [(1024,)]  # one page of intervals, not 50 000
     assert np.isclose(v.rotation.as_rotvec()[2], 1.2345)

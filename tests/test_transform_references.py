@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import BATCH_SHAPES, random_spd, random_transform
+from helpers import BATCH_SHAPES, assert_ulps_close, random_spd, random_transform
 from hypothesis import given
 from hypothesis import strategies as st
 from pytransform3d import transformations as pt
 from pytransform3d.transform_manager import TransformManager
-from scipy.spatial.transform import RigidTransform, Rotation
+from scipy.spatial.transform import RigidTransform, Rotation, Slerp
 
 import gsv
 from gsv import covariance as conv
@@ -129,3 +129,83 @@ def test_position_covariance_is_the_ros_position_block(shape):
     if np.allclose(ros[..., :3, 3:], 0.0):  # independent errors: the constructor is exact
         assert np.allclose(back.covariance, T.covariance, atol=1e-14)
     assert np.allclose(back.position_covariance(), ros[..., :3, :3], atol=1e-14)
+
+
+# ---------------------------------------------------------------------- the one slerp
+@pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
+@given(seed=seeds)
+def test_slerp_against_scipy_and_its_rate_against_differences(shape, seed):
+    """Transform's one slerp (linear translation, geodesic rotation, as tf2) matches SciPy's
+    ``Slerp``; its rate matches central differences; every entry point (interpolate_params,
+    interpolate_interval, interpolate_many, interpolation_derivative) gives the same numbers."""
+    rng = np.random.default_rng(seed)
+    core = gsv.Transform.core
+    a = random_transform(rng, shape, cov=False).params
+    b = random_transform(rng, shape, cov=False).params
+    s = rng.uniform(0.0, 1.0, size=shape)
+    dt = rng.uniform(0.5, 2.0, size=shape)
+    p = core.interpolate_params(a, b, s)
+    fa, fb, fs = a.reshape(-1, 4, 4), b.reshape(-1, 4, 4), s.reshape(-1)
+    for k in range(fa.shape[0]):
+        rots = Rotation.from_matrix(np.stack([fa[k, :3, :3], fb[k, :3, :3]]))
+        want = Slerp([0.0, 1.0], rots)([fs[k]]).as_matrix()[0]
+        assert np.allclose(p.reshape(-1, 4, 4)[k, :3, :3], want, atol=1e-12)
+        t = fa[k, :3, 3] + fs[k] * (fb[k, :3, 3] - fa[k, :3, 3])
+        assert np.allclose(p.reshape(-1, 4, 4)[k, :3, 3], t, atol=1e-12)
+    assert np.allclose(p[..., 3, :], [0.0, 0.0, 0.0, 1.0])
+    # the same numbers from every entry point
+    data = core.interval_data(a, b)
+    p2, rate = core.interpolate_interval(a, b, data, s, dt)
+    assert_ulps_close(p, p2, 4, "interpolate_interval")
+    r = rate() if callable(rate) else rate
+    assert_ulps_close(r, core.interpolation_derivative(a, b, s, dt), 4, "rate")
+    # the rate is the derivative in time of the interpolant, in the left chart
+    h = 1e-6
+    fwd = core.interpolate_params(a, b, s + h)
+    bwd = core.interpolate_params(a, b, s - h)
+    num = core.difference(bwd, fwd) / (2 * h * dt[..., None])
+    assert np.allclose(r, num, atol=1e-6 * (1 + np.abs(r).max()))
+    if shape == ():
+        parts = [(a, b, None, s, dt), (b, a, data, 1 - s, dt), (a, a, None, s, dt)]
+        many = core.interpolate_many(parts)
+        for (x, y, d, w, h_), (pm, rm) in zip(parts, many, strict=True):
+            pi, ri = core.interpolate_interval(x, y, d, w, h_)
+            assert_ulps_close(pm, pi, 4, "interpolate_many")
+            assert_ulps_close(rm(), ri(), 4, "interpolate_many rate")
+
+
+# ---------------------------------------------------------------------- express (quantities)
+@pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
+def test_express_is_apply_rotate_and_conjugation(shape):
+    """``gsv.relations.express`` (no graph): points as ``T.apply``, vectors as ``T.rotate``,
+    tensors as ``C M Cᵀ``; an exact transform rotates covariances, an uncertain one adds its
+    own term (checked by Monte Carlo for a point)."""
+    rng = np.random.default_rng(11)
+    T_A_B = random_transform(rng, shape, cov=False)
+    p_B = rng.normal(size=(*shape, 3))
+    s_B = random_spd(rng, shape, 3, 0.5)
+    pt_A = gsv.relations.express(gsv.Point("B", p_B, s_B), T_A_B, "A")
+    c = T_A_B.params[..., :3, :3]
+    assert pt_A.node == "A"
+    assert np.allclose(pt_A.coords, T_A_B.apply(p_B), atol=1e-12)
+    assert np.allclose(pt_A.covariance, c @ s_B @ np.swapaxes(c, -1, -2), atol=1e-12)
+    v_A = gsv.relations.express(gsv.Vector("B", p_B), T_A_B, "A")
+    assert np.allclose(v_A.components, T_A_B.rotate(p_B), atol=1e-12) and v_A.covariance is None
+    m_B = random_spd(rng, shape, 3, 0.5)
+    m_A = gsv.relations.express(gsv.Tensor("B", m_B), T_A_B, "A")
+    assert np.allclose(m_A.matrix, c @ m_B @ np.swapaxes(c, -1, -2), atol=1e-12)
+
+
+def test_express_point_covariance_against_monte_carlo():
+    rng = np.random.default_rng(12)
+    sigma = random_spd(rng, (), 6, 0.01)
+    rot = Rotation.from_rotvec([0.3, 0.1, -0.4])
+    T_A_B = gsv.Transform.from_components([1.0, -2.0, 0.5], rot, sigma)
+    p_B = np.array([0.7, 0.2, -1.1])
+    got = gsv.relations.express(gsv.Point("B", p_B), T_A_B, "A")
+    xi = rng.multivariate_normal(np.zeros(6), sigma, size=20_000)
+    samples = gsv.Transform.exp(xi) @ gsv.Transform.from_matrix(T_A_B.as_matrix())
+    pts = samples.apply(p_B)
+    mc = np.cov(pts.T)
+    assert np.allclose(got.coords, pts.mean(axis=0), atol=5e-3)
+    assert np.allclose(got.covariance, mc, atol=0.05 * np.abs(mc).max())

@@ -107,7 +107,7 @@ def variances_in_units(
     cls: type[Relationship], params: FloatArray, cov: FloatArray
 ) -> list[tuple[str, float, str]]:
     """``(quantity, variance, unit)`` of a value (or a covariance contribution) through the
-    type's :meth:`~gsv.Relationship.uncertainty_terms`, averaged over a batch (at most
+    type's :meth:`~gsv.RelationshipCore.uncertainty_terms`, averaged over a batch (at most
     ``_PRINT_TIMES`` evenly spaced times). Only PSD covariances go in (the variances of a
     type's quantities are read linearly from its covariance, then square-rooted)."""
     nd = len(cls.param_shape)
