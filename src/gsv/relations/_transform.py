@@ -566,7 +566,10 @@ def _slerp(
     and position the rate needs."""
     step, pos = _lerp(a, b, s)
     rot = a[..., :3, :3] @ _se3.so3_exp(s[..., None] * phi)
-    out = np.empty(np.broadcast_shapes(rot.shape[:-2], pos.shape[:-1]) + (4, 4))
+    batch = rot.shape[:-2]
+    if pos.shape[:-1] != batch:
+        batch = np.broadcast_shapes(batch, pos.shape[:-1])
+    out = np.empty(batch + (4, 4))
     out[..., :3, :3] = rot
     out[..., :3, 3] = pos
     out[..., 3, :3] = 0.0
