@@ -212,11 +212,15 @@ ROWS: list[Row] = [
         gsv.ShapeError, "expected 36 values", ValueError),
     # ---------------------------------------------------------------- relationship cores
     Row("hook defined on the value class", lambda w: _hook_on_value_class(),
-        gsv.ArgumentTypeError, "defines compose_params on the value class", TypeError),
+        gsv.ArgumentTypeError, "define them in a subclass of gsv.RelationshipCore", TypeError),
+    Row("default on a built-in's subclass", lambda w: type(
+        "Held", (gsv.Offset,), {"default_interpolation": "hold", "__slots__": ()}),
+        gsv.ArgumentTypeError, "subclass of type(gsv.Offset.core)", TypeError),
     Row("core not a RelationshipCore", lambda w: _core_not_a_core(), gsv.ArgumentTypeError,
         "Bad.core must be a gsv.RelationshipCore instance", TypeError),
     Row("core a class, not an instance", lambda w: _core_class_not_instance(),
-        gsv.ArgumentTypeError, "got type", TypeError),
+        gsv.ArgumentTypeError, "got the class RelationshipCore: write core = RelationshipCore()",
+        TypeError),
     Row("type without a core", lambda w: _no_core(), gsv.ArgumentTypeError,
         "Bare does not define identity_params()", TypeError),
     # ---------------------------------------------------------------- express (quantities)

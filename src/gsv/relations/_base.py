@@ -118,17 +118,24 @@ class Relationship:
         super().__init_subclass__(**kwargs)
         own = [n for n in AUTHOR_MEMBERS if n in cls.__dict__]
         if own:
+            parent = _parent_name(cls)
+            base = ("gsv.RelationshipCore" if parent == "gsv.Relationship"
+                    else f"type({parent}.core)")
             raise ArgumentTypeError(
                 f"{cls.__name__} defines {', '.join(sorted(own))} on the value class; the "
-                "type-author hooks live in the type's core object: subclass "
-                "gsv.RelationshipCore (or the parent type's core class, "
-                f"type({_parent_name(cls)}.core)), define them there, and declare "
-                f"core = {cls.__name__}Core() on {cls.__name__} (see gsv.RelationshipCore)"
+                f"type-author hooks live in the type's core object: define them in a subclass "
+                f"of {base} and declare core = {cls.__name__}Core() on {cls.__name__} (see "
+                "gsv.RelationshipCore)"
             )
         core = cls.__dict__.get("core")
         if core is None:
             # inherit the parent's core, bound to this class (it makes this class's values)
             core = copy.copy(cls.core)
+        elif isinstance(core, type) and issubclass(core, RelationshipCore):
+            raise ArgumentTypeError(
+                f"{cls.__name__}.core must be a gsv.RelationshipCore instance; got the class "
+                f"{core.__name__}: write core = {core.__name__}()"
+            )
         elif not isinstance(core, RelationshipCore):
             raise ArgumentTypeError(
                 f"{cls.__name__}.core must be a gsv.RelationshipCore instance (e.g. "
