@@ -41,8 +41,19 @@ from .errors import (
     UnknownNodeError,
     WriteAccessError,
 )
-from .graph import Edge, EdgeProvider, Hop, Point, Tensor, Vector
-from .relations import Gain, Link, Offset, Relationship, Transform, Traversability
+from .graph import Edge, EdgeProvider, Hop
+from .relations import (
+    Gain,
+    Link,
+    Offset,
+    Point,
+    Relationship,
+    RelationshipCore,
+    Tensor,
+    Transform,
+    Traversability,
+    Vector,
+)
 from .timelines import (
     ChebyshevTimeline,
     ConstantRateRotation,
@@ -102,6 +113,7 @@ __all__ = [
     "PolynomialTimeline",
     "ProxyStateVariable",
     "Relationship",
+    "RelationshipCore",
     "Residual",
     "SampledTimeline",
     "SearchBudgetError",

@@ -64,7 +64,7 @@ class Residual:
         sigma = ""
         cls = self.relation_type
         if cls is not None:
-            ident = np.broadcast_to(cls.identity_params(), self.covariance.shape[:-2]
+            ident = np.broadcast_to(cls.core.identity_params(), self.covariance.shape[:-2]
                                     + cls.param_shape)
             sigma = f", residual σ {format_value(cls, ident, self.covariance)}"
         return (f"d² = {float(m2[0]):.3g} (dof {self.dof}, p = {float(pv[0]):.3g}{sigma}) "
@@ -76,7 +76,7 @@ def loop_residual(gsv: GraphView, start: str, hops: tuple[Hop, ...], t: Any = No
     d = Derivation(gsv, start, start, hops, None if t is None else as_times(t, "loop"))
     v = d.value
     cls = gsv.relation_type
-    r = cls.difference(np.broadcast_to(cls.identity_params(), v._params.shape), v._params)
+    r = cls.core.difference(np.broadcast_to(cls.core.identity_params(), v._params.shape), v._params)
     cov = v.covariance
     cinv = np.linalg.pinv(cov, hermitian=True)
     rank = int(np.max(np.linalg.matrix_rank(cov, hermitian=True))) if np.any(cov) else 0

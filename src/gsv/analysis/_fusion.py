@@ -123,7 +123,7 @@ def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:
         for e, j in zip(x.edges, x.jacobians, strict=True):
             c = edges.index(e)
             big_j[..., k * dof : (k + 1) * dof, c * dof : (c + 1) * dof] = j
-        z[..., k * dof : (k + 1) * dof] = cls.difference(ref._params, x.value._params)
+        z[..., k * dof : (k + 1) * dof] = cls.core.difference(ref._params, x.value._params)
     cross: list[tuple[int, int, FloatArray]] = []
     for a in range(len(edges)):
         for b in range(a + 1, len(edges)):
@@ -138,9 +138,9 @@ def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:
     p = np.linalg.pinv(info, hermitian=True)
     gain = p @ h.T @ s_inv  # (..., d, m·d)
     delta = (gain @ z[..., None])[..., 0]
-    fused_params = cls.perturb(ref._params, delta)
+    fused_params = cls.core.perturb(ref._params, delta)
     p_sym: FloatArray = np.asarray(0.5 * (p + np.swapaxes(p, -1, -2)), dtype=np.float64)
-    fused = cls._new(np.array(fused_params), p_sym, True)
+    fused = cls.core.new(np.array(fused_params), p_sym, True)
     resid = z - (h @ delta[..., None])[..., 0]
     chi = np.einsum("...i,...ij,...j->...", resid, s_inv, resid)
     # Disagreement where the derivations are exactly known (outside the range of S) has no

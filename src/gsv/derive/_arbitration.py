@@ -154,7 +154,7 @@ def arbitrate(
         out = _rank(view, frm, to, n, found, exhaustive, accept, score, build, max_paths)
         out.search_stats = stats
         if utility is None:
-            out.utility_doc = f"{view.relation_type.default_utility_doc} (default)"
+            out.utility_doc = f"{view.relation_type.core.default_utility_doc} (default)"
         return out
 
     result: Derivations = retrying(view, once)
@@ -291,7 +291,7 @@ def _choose_per_time(
         if accept is not None:
             ok = per_time_result(accept(d), "accept", sub, d, number=False)
         if utility is None:
-            u = per_time_result(rt.default_utility(value), f"{rt.__name__}.default_utility",
+            u = per_time_result(rt.core.default_utility(value), f"{rt.__name__}.default_utility",
                                 sub, d, number=True)
         else:
             u = per_time_result(utility(d), "utility", sub, d, number=True)

@@ -96,7 +96,7 @@ def variances_in_units(
     cls: type[Relationship], params: FloatArray, cov: FloatArray
 ) -> list[tuple[str, float, str]]:
     """``(quantity, variance, unit)`` of a value (or a covariance contribution) through the
-    type's :meth:`~gsv.Relationship.uncertainty_terms`, averaged over a batch (at most
+    type's :meth:`~gsv.RelationshipCore.uncertainty_terms`, averaged over a batch (at most
     ``_PRINT_TIMES`` evenly spaced times). Only PSD covariances go in (the variances of a
     type's quantities are read linearly from its covariance, then square-rooted)."""
     nd = len(cls.param_shape)
@@ -114,7 +114,7 @@ def variances_in_units(
     for k in pick:
         if not np.all(np.isfinite(c[k])):
             continue
-        terms = cls.uncertainty_terms(np.asarray(p[k]), np.asarray(c[k]))
+        terms = cls.core.uncertainty_terms(np.asarray(p[k]), np.asarray(c[k]))
         if names is None:
             names = [(q, u) for q, _, u in terms]
             total = [0.0] * len(terms)

@@ -111,7 +111,7 @@ def _first_order(
     need_rate = any(s._rate_src is not None for s in stored) and all(
         s._rate_src is not None or h.edge.is_constant for h, s in zip(hops, stored, strict=True)
     )
-    if need_rate and not need_cov and cls.left_jacobian_is_identity:
+    if need_rate and not need_cov and cls.core.left_jacobian_is_identity:
         def transported() -> FloatArray:
             return path_rate(cls, hops, stored, factors, prefix)
 
@@ -165,7 +165,7 @@ def _assemble(
     finite = math.isfinite(result.sum()) and (cov is None or math.isfinite(cov.sum()))
     owned = result if len(hops) > 1 or spread else np.array(result)
     if known and finite:
-        return cls._new(owned, cov, True, lazy_rate)
+        return cls.core.new(owned, cov, True, lazy_rate)
     mask = np.zeros(result.shape[: result.ndim - nd], dtype=bool)
     for s in stored:
         mask = mask | ~s.known
@@ -180,9 +180,9 @@ def _assemble(
     if np.any(bad):
         raise _non_finite(cls, hops, bad, result, cov)
     if known and not np.any(mask):
-        return cls._new(owned, cov, True, lazy_rate)
-    out = cls._new(np.array(result), cov, False, None if lazy_rate is None else lazy_rate())
-    return out._mark_unknown(mask)
+        return cls.core.new(owned, cov, True, lazy_rate)
+    out = cls.core.new(np.array(result), cov, False, None if lazy_rate is None else lazy_rate())
+    return out.core.mark_unknown(out, mask)
 
 
 def describe(hops: tuple[Hop, ...]) -> str:

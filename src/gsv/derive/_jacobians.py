@@ -34,13 +34,13 @@ def factors_and_prefix(
         else (
             h.edge.inverse_constant()._params
             if h.edge.is_constant
-            else cls.inverse_params(s._params)
+            else cls.core.inverse_params(s._params)
         )
         for h, s in zip(hops, stored, strict=True)
     ]
     prefix = [factors[0]]
     for k in range(1, len(factors)):
-        prefix.append(cls.compose_params(prefix[-1], factors[k]))
+        prefix.append(cls.core.compose_params(prefix[-1], factors[k]))
     return factors, prefix
 
 
@@ -59,13 +59,13 @@ def path_jacobians(
     """J_i: derivative of the path's result with respect to edge i's stored perturbation."""
     n = len(hops)
     d = cls.dof
-    ident = cls.identity_params()
+    ident = cls.core.identity_params()
     jac: list[FloatArray] = [np.empty(0)] * n
     suffix: FloatArray | None = None  # Ja_n ... Ja_{i+1}
     for i in range(n - 1, -1, -1):
         before = prefix[i - 1] if i > 0 else ident
-        ja, jb = cls.compose_jacobians(before, factors[i])
-        ji = jb if hops[i].forward else jb @ cls.inverse_jacobian(stored[i]._params)
+        ja, jb = cls.core.compose_jacobians(before, factors[i])
+        ji = jb if hops[i].forward else jb @ cls.core.inverse_jacobian(stored[i]._params)
         if suffix is not None:
             ji = suffix @ ji
         jac[i] = ji
@@ -86,8 +86,8 @@ def path_rate(
     for i, (h, s) in enumerate(zip(hops, stored, strict=True)):
         if s._rate is None:
             continue
-        eta = s._rate if h.forward else cls.transport_inverse(s._params, s._rate)
-        moved = eta if i == 0 else cls.transport(prefix[i - 1], factors[i], eta)
+        eta = s._rate if h.forward else cls.core.transport_inverse(s._params, s._rate)
+        moved = eta if i == 0 else cls.core.transport(prefix[i - 1], factors[i], eta)
         total = moved if total is None else total + moved
     assert total is not None
     out: FloatArray = np.broadcast_to(total, batch_of(cls, prefix[-1]) + (cls.dof,)).copy()

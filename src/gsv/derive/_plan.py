@@ -99,7 +99,8 @@ def evaluate_chunked(
         part = evaluate_hops(cls, plan, sub_t, table, sub_masks, None,
                              "first", 0, None, validate and start == 0)
         if part._rate_src is not None and not isinstance(part._rate_src, np.ndarray):
-            part._rate_src = None  # free the chunk's intermediates now; see below
+            # free the chunk's intermediates now; see below
+            part = type(part).core.new(part._params, part._cov, part._known)
             deferred = True
         parts.append(part)
         m = np.zeros(sub_t.shape, dtype=bool)
@@ -117,7 +118,7 @@ def evaluate_chunked(
     if not deferred and all(p._rate_src is not None for p in parts):
         eager = [p._rate_src for p in parts if isinstance(p._rate_src, np.ndarray)]
         rate_all = np.concatenate(eager).reshape(shape + (cls.dof,))
-        return cls._new(params, cov, all(p._known for p in parts), rate_all)
+        return cls.core.new(params, cov, all(p._known for p in parts), rate_all)
     if deferred:
         # deferred rates would keep every chunk's intermediates alive: keep only the times,
         # and recompute chunk by chunk if the rate is read (from the edges' current data)
@@ -131,6 +132,6 @@ def evaluate_chunked(
                 assert r is not None
                 out.append(r)
             return np.concatenate(out).reshape(shape + (cls.dof,))
-    return cls._new(params, cov, all(p._known for p in parts), rate)
+    return cls.core.new(params, cov, all(p._known for p in parts), rate)
 
 

@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import ArgumentTypeError, InvalidArgumentError, InvalidRelationshipError
-from ..graph import GraphView, Hop, LRUCache, check_quantity, count, express, node_arg, show
-from ..relations import Relationship, Transform
+from ..graph import GraphView, Hop, LRUCache, count, node_arg, show
+from ..relations import Relationship, Transform, check_quantity, express
 from ..search import (
     DEFAULT_MAX_PATHS,
     DEFAULT_SEARCH_BUDGET,

@@ -56,8 +56,8 @@ def _sample_one_time(
             parts.append(pieces[:5])
             where.append((k, pieces[5]))
     if parts:
-        for (k, cov), (p, r) in zip(where, cls.interpolate_many(parts), strict=True):
-            out[k] = (cls._new(p, cov, True, r), None)
+        for (k, cov), (p, r) in zip(where, cls.core.interpolate_many(parts), strict=True):
+            out[k] = (cls.core.new(p, cov, True, r), None)
     return out
 
 

@@ -30,7 +30,7 @@ def most_certain(d: Derivation) -> float:
     variances; for ``Transform`` m² and rad² added as numbers), averaged over a batch of times.
     An unknown value scores ``-inf``; an empty batch of times scores 0. It is the default of
     Transform, Offset and Gain GSVs (each type's default is its ``default_utility``)."""
-    return mean_utility(Relationship.default_utility(d.value))
+    return mean_utility(Relationship.core.default_utility(d.value))
 
 
 def scorer(rt: type[Relationship], utility: Utility | None) -> Callable[[Derivation], float]:
@@ -41,7 +41,7 @@ def scorer(rt: type[Relationship], utility: Utility | None) -> Callable[[Derivat
         return lambda d: number_result(user(d), "utility", d)
 
     def default(d: Derivation) -> float:
-        raw = rt.default_utility(d.value)
+        raw = rt.core.default_utility(d.value)
         # one per time of the batch (a constant path's value may carry the batch in its
         # covariance only): any shape is averaged
         return mean_utility(per_time_result(raw, f"{rt.__name__}.default_utility",

@@ -14,7 +14,6 @@ from ._dependencies import DependencyTable, joint_covariance
 from ._edge import Edge, Hop, Source
 from ._forest import Adjacency, SpanningForest
 from ._implicit import EdgeProvider, ImplicitGraph
-from ._points import Point, Tensor, Vector, check_quantity, express
 from ._protocol import BasisInternals, EdgeInternals, GraphView
 from ._structure import Graph
 
@@ -33,17 +32,12 @@ __all__ = [
     "Hop",
     "ImplicitGraph",
     "LRUCache",
-    "Point",
     "Source",
     "SpanningForest",
-    "Tensor",
     "TopologyListener",
-    "Vector",
     "check_node_name",
-    "check_quantity",
     "count",
     "edge_arg",
-    "express",
     "joint_covariance",
     "node_arg",
     "show",

@@ -72,8 +72,7 @@ class SampleLookup:
     def __init__(self, relation_type: type[Relationship], interpolation: str) -> None:
         self.relation_type = relation_type
         self.interpolation = interpolation
-        base = Relationship.interval_data.__func__  # type: ignore[attr-defined]
-        self._has_iv = getattr(relation_type.interval_data, "__func__", None) is not base
+        self._has_iv = relation_type.core.has_interval_data
 
     def interpolate(self, snap: Snapshot, tt: FloatArray) -> Relationship:
         """The value at times ``tt`` (inside the snapshot's samples, or clipped to them)."""
@@ -85,21 +84,22 @@ class SampleLookup:
         rates = None if a.rate is None else a.rate[sl]
         if len(times) == 1:
             c = None if cov is None else spread(cov[0], tt.shape)
-            return cls._new(spread(params[0], tt.shape), c, True, np.zeros(tt.shape + (cls.dof,)))
+            return cls.core.new(spread(params[0], tt.shape), c, True,
+                                np.zeros(tt.shape + (cls.dof,)))
         i, s, dt = locate(times, tt)
         if self.interpolation == "hold":
             j = np.where(s >= 1.0, i + 1, i)
             c = None if cov is None else np.array(cov[j])
             r = np.zeros(tt.shape + (cls.dof,)) if rates is None else np.array(rates[j])
-            return cls._new(np.array(params[j]), c, True, r)
+            return cls.core.new(np.array(params[j]), c, True, r)
         a0, b0 = params[i], params[i + 1]
         if self.interpolation == "hermite":
             assert rates is not None
-            p, r = cls.hermite_params(a0, b0, rates[i], rates[i + 1], s, dt)
+            p, r = cls.core.hermite_params(a0, b0, rates[i], rates[i + 1], s, dt)
         else:
-            p, r = cls.interpolate_interval(a0, b0, self.interval_data(snap, i), s, dt)
+            p, r = cls.core.interpolate_interval(a0, b0, self.interval_data(snap, i), s, dt)
         c = None if cov is None else _blend(cov, i, s)
-        return cls._new(p if p.flags.c_contiguous else np.ascontiguousarray(p), c, True, r)
+        return cls.core.new(p if p.flags.c_contiguous else np.ascontiguousarray(p), c, True, r)
 
     def linear_parts(self, snap: Snapshot, tt: FloatArray) -> LinearParts | None:
         """For one time inside the samples, with linear interpolation: what the interpolation
@@ -130,7 +130,7 @@ class SampleLookup:
         if not _CACHE_INTERVALS:
             p = snap.arrays.params
             need, pos = np.unique(j, return_inverse=True)
-            fresh = self.relation_type.interval_data(p[need], p[need + 1])
+            fresh = self.relation_type.core.interval_data(p[need], p[need + 1])
             return None if fresh is None else fresh[pos.reshape(j.shape)]
         if j.ndim == 0:
             return self._cached_one(snap, int(j))
@@ -165,7 +165,7 @@ class SampleLookup:
         lacking = np.concatenate(missing)
         if len(lacking):
             p = snap.arrays.params
-            fresh = self.relation_type.interval_data(p[lacking], p[lacking + 1])
+            fresh = self.relation_type.core.interval_data(p[lacking], p[lacking + 1])
             if fresh is None:
                 return None
             c = 0
@@ -191,7 +191,7 @@ class SampleLookup:
             k = k[~entry[1][k - first]]
             if len(k) == 0:  # another reader filled it meanwhile
                 return entry
-        fresh = self.relation_type.interval_data(a.params[k], a.params[k + 1])
+        fresh = self.relation_type.core.interval_data(a.params[k], a.params[k + 1])
         if fresh is None:
             return None
         return _file(a.iv, page, entry, k - first, fresh)

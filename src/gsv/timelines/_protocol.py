@@ -30,9 +30,9 @@ from ..relations import Relationship
 
 BoolArray = NDArray[np.bool_]
 
-#: One time's linear interpolation, ready for ``Relationship.interpolate_many`` (several edges
+#: One time's linear interpolation, ready for ``Relationship.core.interpolate_many`` (several edges
 #: in one vectorized call): ``(a, b, data, s, dt, covariance)`` — the interval's end parameters
-#: ``a`` and ``b``, its interpolation data (``Relationship.interval_data``, or None), the
+#: ``a`` and ``b``, its interpolation data (``Relationship.core.interval_data``, or None), the
 #: fraction ``s`` of the interval and its length ``dt`` (0-d arrays), and the interpolated
 #: covariance (None without one). The first five are ``interpolate_interval``'s arguments.
 LinearParts = tuple[FloatArray, FloatArray, FloatArray | None, FloatArray, FloatArray,

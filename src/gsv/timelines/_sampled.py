@@ -72,7 +72,7 @@ _INTERPOLATIONS = ("linear", "hold", "hermite")
 
 def check_interpolation(interpolation: Any, relation_type: type[Relationship], name: str) -> str:
     if interpolation is None:
-        interpolation = getattr(relation_type, "default_interpolation", "linear")
+        interpolation = relation_type.core.default_interpolation
         if interpolation not in _INTERPOLATIONS:
             raise InvalidArgumentError(
                 f"{name}: {relation_type.__name__}.default_interpolation must be 'linear', "
@@ -292,7 +292,7 @@ class SampledTimeline(Timeline):
         last = self._buffer.latest()
         if last is None:
             raise range_error(self.name)
-        return self.relation_type._new(last[0], last[1], True, last[2])
+        return self.relation_type.core.new(last[0], last[1], True, last[2])
 
     def covers(self, t: Any) -> BoolArray:
         tt = as_times(t, f"{self.name}.covers")

@@ -1,14 +1,14 @@
 """Points of reference (paper section 5): vectors, points and tensors declared in a node's frame,
-expressed in any other node's frame at a time, with their uncertainty.
+and the pure algebra of expressing them in another frame with a ``Transform`` (no graph: a GSV's
+``express`` derives ``T_A_B`` and calls :func:`express`).
 
-With ``T = T_new_old`` derived by the GSV (left perturbation ``xi = (rho, phi)``):
+With ``T = T_A_B`` (left perturbation ``xi = (rho, phi)``) and a quantity given in B:
 
-- a **point** ``p_new = C p_old + t``; ``Σ_new = C Σ_old Cᵀ + J Σ_T Jᵀ`` with
-  ``J = [I, -p_new^]``;
-- a free **vector** (a direction, a force) ``v_new = C v_old``; ``J = [0, -v_new^]``;
-- a **tensor** (an inertia tensor) ``M_new = C M_old Cᵀ``; its 9x9 covariance over ``vec(M)``
+- a **point** ``p_A = C p_B + t``; ``Σ_A = C Σ_B Cᵀ + J Σ_T Jᵀ`` with ``J = [I, -p_A^]``;
+- a free **vector** (a direction, a force) ``v_A = C v_B``; ``J = [0, -v_A^]``;
+- a **tensor** (an inertia tensor) ``M_A = C M_B Cᵀ``; its 9x9 covariance over ``vec(M)``
   (row-major) transforms by ``C ⊗ C`` and gains ``J_phi Σ_phiphi J_phiᵀ`` with
-  ``J_phi e_k = vec(e_k^ M_new - M_new e_k^)``.
+  ``J_phi e_k = vec(e_k^ M_A - M_A e_k^)``.
 
 The point or vector and the transform are taken as independent.
 """
@@ -22,15 +22,15 @@ import numpy as np
 
 from .._arrays import FloatArray
 from ..errors import ArgumentTypeError, BatchShapeError
-from ..relations import Transform
-from ..relations._checks import (
+from ._checks import (
     as_float_array,
     check_finite,
     check_spd,
     check_trailing,
     fmt_shape,
 )
-from ..relations._se3 import hat
+from ._se3 import hat
+from ._transform import Transform
 
 
 def _arr(x: Any, trailing: tuple[int, ...], name: str) -> FloatArray:
@@ -136,30 +136,32 @@ def check_quantity(quantity: Any) -> Quantity:
     return quantity
 
 
-def express(quantity: Quantity, T_new_old: Transform, new_node: str) -> Quantity:
-    """``quantity`` (given in ``T_new_old``'s "old" frame) expressed in ``new_node``."""
+def express(quantity: Quantity, T_A_B: Transform, node_A: str) -> Quantity:
+    """``quantity`` (given in frame B) expressed in frame A, named ``node_A``, with
+    ``T_A_B`` (the pose of B in A); covariances propagate to first order, the quantity and the
+    transform taken as independent. Batch axes of the two broadcast."""
     check_quantity(quantity)
-    if not isinstance(T_new_old, Transform):
+    if not isinstance(T_A_B, Transform):
         raise ArgumentTypeError(
-            f"express needs a gsv.Transform T_new_old; got {type(T_new_old).__name__}"
+            f"express needs a gsv.Transform T_A_B; got {type(T_A_B).__name__}"
         )
-    _node(new_node, "express")
-    c = T_new_old.params[..., :3, :3]
-    sig_t = T_new_old._cov
+    _node(node_A, "express")
+    c = T_A_B.params[..., :3, :3]
+    sig_t = T_A_B._cov
     if isinstance(quantity, Point):
-        p = np.einsum("...ij,...j->...i", c, quantity.coords) + T_new_old.translation
+        p = np.einsum("...ij,...j->...i", c, quantity.coords) + T_A_B.translation
         cov = _rotate_cov(c, quantity.covariance)
         if sig_t is not None:
             j = np.concatenate(np.broadcast_arrays(np.eye(3), -hat(p)), axis=-1)
             cov = _add(cov, j @ sig_t @ np.swapaxes(j, -1, -2))
-        return Point(new_node, p, cov)
+        return Point(node_A, p, cov)
     if isinstance(quantity, Vector):
         v = np.einsum("...ij,...j->...i", c, quantity.components)
         cov = _rotate_cov(c, quantity.covariance)
         if sig_t is not None:
             j = np.concatenate(np.broadcast_arrays(np.zeros((3, 3)), -hat(v)), axis=-1)
             cov = _add(cov, j @ sig_t @ np.swapaxes(j, -1, -2))
-        return Vector(new_node, v, cov)
+        return Vector(node_A, v, cov)
     if isinstance(quantity, Tensor):
         m = c @ quantity.matrix @ np.swapaxes(c, -1, -2)
         cov9: FloatArray | None = None
@@ -175,7 +177,7 @@ def express(quantity: Quantity, T_new_old: Transform, new_node: str) -> Quantity
             term = j_phi @ sig_t[..., 3:, 3:] @ np.swapaxes(j_phi, -1, -2)
             cov9 = term if cov9 is None else cov9 + term
         sym = None if cov9 is None else 0.5 * (cov9 + np.swapaxes(cov9, -1, -2))
-        return Tensor(new_node, m, sym)
+        return Tensor(node_A, m, sym)
     raise ArgumentTypeError(
         f"express takes a gsv Point, Vector or Tensor; got {type(quantity).__name__}"
     )
