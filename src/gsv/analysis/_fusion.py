@@ -74,32 +74,8 @@ def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:
     Works in the tangent space at the most certain derivation's value (first order); the result
     carries the fused covariance ``(Hᵀ S⁻¹ H)⁻¹``.
     """
-    given: Any = derivations
-    if not isinstance(given, (list, tuple)):
-        raise ArgumentTypeError(
-            "fuse takes a list of Derivations (e.g. g.derivations(frm, to, n=4)); got "
-            f"{type(given).__name__}"
-        )
-    if len(derivations) < 1:
-        raise InvalidArgumentError(
-            "fuse needs at least one derivation (a list of Derivations of one relationship); "
-            "got an empty list"
-        )
-    for d in derivations:
-        check_derivation(d, "fuse")
+    _check_fusable(derivations)
     first = derivations[0]
-    for d in derivations[1:]:
-        if d.gsv is not first.gsv:
-            raise InvalidArgumentError(
-                "fuse combines derivations of one relationship from one GSV; got derivations "
-                f"from {first.gsv.name!r} ({first.gsv.relation_type.__name__}) and "
-                f"{d.gsv.name!r} ({d.gsv.relation_type.__name__})"
-            )
-        if (d.frm, d.to) != (first.frm, first.to):
-            raise InvalidArgumentError(
-                "fuse combines derivations of one relationship from one GSV; got "
-                f"{first.frm!r}→{first.to!r} and {d.frm!r}→{d.to!r}"
-            )
     if t is not None:
         t = as_times(t, "fuse")
     gsv = first.gsv
@@ -153,3 +129,31 @@ def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:
     return Fusion(fused, list(derivations), weights, chi, (m - 1) * dof)
 
 
+def _check_fusable(derivations: Any) -> None:
+    """A non-empty list of Derivations of one relationship from one GSV."""
+    given: Any = derivations
+    if not isinstance(given, (list, tuple)):
+        raise ArgumentTypeError(
+            "fuse takes a list of Derivations (e.g. g.derivations(frm, to, n=4)); got "
+            f"{type(given).__name__}"
+        )
+    if len(derivations) < 1:
+        raise InvalidArgumentError(
+            "fuse needs at least one derivation (a list of Derivations of one relationship); "
+            "got an empty list"
+        )
+    for d in derivations:
+        check_derivation(d, "fuse")
+    first = derivations[0]
+    for d in derivations[1:]:
+        if d.gsv is not first.gsv:
+            raise InvalidArgumentError(
+                "fuse combines derivations of one relationship from one GSV; got derivations "
+                f"from {first.gsv.name!r} ({first.gsv.relation_type.__name__}) and "
+                f"{d.gsv.name!r} ({d.gsv.relation_type.__name__})"
+            )
+        if (d.frm, d.to) != (first.frm, first.to):
+            raise InvalidArgumentError(
+                "fuse combines derivations of one relationship from one GSV; got "
+                f"{first.frm!r}→{first.to!r} and {d.frm!r}→{d.to!r}"
+            )
