@@ -19,8 +19,13 @@ lint: $(STAMP)
 	$(PY) -m mypy
 	$(VENV)/bin/lint-imports
 
-test: $(STAMP) lint
-	$(PY) -m pytest -q
+# lint and the suite run side by side (the suite on two xdist workers, each stealing the
+# other's queued tests when idle); make fails when either fails.
+test: $(STAMP)
+	@$(MAKE) --no-print-directory lint & lint=$$!; \
+	$(PY) -m pytest -q -n 2 --dist worksteal; tests=$$?; \
+	wait $$lint; linted=$$?; \
+	test $$tests -eq 0 -a $$linted -eq 0
 
 demo: $(STAMP)
 	$(PY) examples/rover_arm.py

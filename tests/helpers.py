@@ -79,3 +79,64 @@ def assert_ulps_close(a: object, b: object, ulps: float = 16, what: str = "") ->
     tol = ulps * np.finfo(np.float64).eps * max(scale, np.finfo(np.float64).tiny)
     err = float(np.max(np.abs(x - y))) if x.size else 0.0
     assert err <= tol, f"{what}: differ by {err:.3g} > {ulps} ulps of {scale:.3g} ({tol:.3g})"
+
+
+# ---------------------------------------------------------------- an independent SE(3) for samplers
+def _hat_apply(phi: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.cross(phi, v)
+
+
+def se3_exp(xi: np.ndarray) -> np.ndarray:
+    """Exp(ξ) for ξ = (ρ, φ) of shape (..., 6), as 4x4 matrices, independently of gsv: SciPy's
+    rotation vector for Exp(φ), and J_l(φ)ρ = ρ + a φ×ρ + b φ×(φ×ρ) with a = (1 - cos θ)/θ²,
+    b = (θ - sin θ)/θ³ (Taylor series below θ = 1e-3). Monte Carlo samplers use it: it is
+    several times faster than the validated public path on 10⁵ samples."""
+    xi = np.asarray(xi, dtype=np.float64)
+    rho, phi = xi[..., :3], xi[..., 3:]
+    th2 = np.sum(phi * phi, axis=-1)
+    th = np.sqrt(th2)
+    small = th < 1e-3
+    safe = np.where(small, 1.0, th)
+    a = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
+    b = np.where(small, 1.0 / 6.0 - th2 / 120.0, (safe - np.sin(safe)) / safe**3)
+    pr = _hat_apply(phi, rho)
+    t = rho + a[..., None] * pr + b[..., None] * _hat_apply(phi, pr)
+    out = np.zeros((*xi.shape[:-1], 4, 4))
+    out[..., :3, :3] = Rotation.from_rotvec(phi.reshape(-1, 3)).as_matrix().reshape(
+        (*xi.shape[:-1], 3, 3))
+    out[..., :3, 3] = t
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def se3_log(m: np.ndarray) -> np.ndarray:
+    """Log of 4x4 rigid transforms (..., 4, 4) with rotation angles below π, as ξ = (ρ, φ), the
+    inverse of :func:`se3_exp`: φ = θ w/|w| from w = vee(C - Cᵀ)/2 (|w| = sin θ) and
+    θ = atan2(|w|, (tr C - 1)/2), then ρ = J_l(φ)⁻¹ t = t - ½ φ×t + c φ×(φ×t),
+    c = 1/θ² - (1 + cos θ)/(2θ sin θ) (Taylor series below θ = 1e-3)."""
+    m = np.asarray(m, dtype=np.float64)
+    c3 = m[..., :3, :3]
+    w = 0.5 * np.stack([c3[..., 2, 1] - c3[..., 1, 2], c3[..., 0, 2] - c3[..., 2, 0],
+                        c3[..., 1, 0] - c3[..., 0, 1]], axis=-1)
+    s = np.linalg.norm(w, axis=-1)
+    th = np.arctan2(s, 0.5 * (np.trace(c3, axis1=-2, axis2=-1) - 1.0))
+    th2 = th * th
+    small = th < 1e-3
+    safe = np.where(small, 1.0, th)
+    phi = w * np.where(small, 1.0 + th2 / 6.0, th / np.where(small, 1.0, s))[..., None]
+    t = m[..., :3, 3]
+    c = np.where(small, 1.0 / 12.0 + th2 / 720.0,
+                 1.0 / safe**2 - (1.0 + np.cos(safe)) / (2.0 * safe * np.sin(safe)))
+    pt = _hat_apply(phi, t)
+    rho = t - 0.5 * pt + c[..., None] * _hat_apply(phi, pt)
+    return np.concatenate([rho, phi], axis=-1)
+
+
+def se3_inv(m: np.ndarray) -> np.ndarray:
+    """Inverse of 4x4 rigid transforms: [Cᵀ, -Cᵀt]."""
+    out = np.zeros(np.shape(m))
+    ct = np.swapaxes(m[..., :3, :3], -1, -2)
+    out[..., :3, :3] = ct
+    out[..., :3, 3] = -np.einsum("...ij,...j->...i", ct, m[..., :3, 3])
+    out[..., 3, 3] = 1.0
+    return out

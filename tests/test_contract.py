@@ -101,8 +101,14 @@ def test_state_variable_contract():
 def test_state_variable_many_samples():
     sv = gsv.StateVariable("clock", gsv.Offset)
     n = 100_000
-    for i in range(n):
+    # one sample per call (the writer's path, through several growths of the buffer), then the
+    # rest in one bulk call: a Python loop of 100 000 calls is not what this checks
+    k = 2_000
+    for i in range(k):
         sv.update(float(i), gsv.Offset(2.0 * i))
+    assert len(sv) == k
+    rest = np.arange(k, n, dtype=float)
+    sv.update_many(rest, gsv.Offset(2.0 * rest))
     assert len(sv) == n
     q = np.random.default_rng(0).uniform(0, n - 1, 1000)
     assert np.allclose(sv.at(q).value, 2.0 * q)

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-import subprocess
+import contextlib
+import io
+import runpy
 import sys
 from pathlib import Path
 
@@ -10,12 +12,31 @@ import numpy as np
 import pytest
 import rover_arm
 import voltage
+from helpers import se3_exp
 from pose2d import Pose2D
 from scipy.spatial.transform import Rotation
 
 import gsv
 
 ROOT = Path(__file__).resolve().parent.parent
+_OUTPUT: dict[str, str] = {}
+
+
+def run_example(script: str) -> str:
+    """What ``python examples/<script>`` prints, run in this interpreter (as ``__main__``, with
+    no arguments) instead of a new process each time; a script's output is computed once."""
+    if script not in _OUTPUT:
+        path = ROOT / "examples" / script
+        out = io.StringIO()
+        argv = sys.argv
+        sys.argv = [str(path)]
+        try:
+            with contextlib.redirect_stdout(out):
+                runpy.run_path(str(path), run_name="__main__")
+        finally:
+            sys.argv = argv
+        _OUTPUT[script] = out.getvalue()
+    return _OUTPUT[script]
 
 
 def matrix(t, axis, deg):
@@ -144,22 +165,16 @@ def test_pose2d_user_type_in_a_gsv():
                                     "interplanetary.py", "lander_torque.py",
                                     "traversability.py"])
 def test_example_scripts_run(script):
-    out = subprocess.run(
-        [sys.executable, str(ROOT / "examples" / script)], capture_output=True, text=True,
-        check=True,
-    )
+    out = run_example(script)
     expected = {"rover_arm.py": "Chosen:", "voltage.py": "±", "pose2d.py": "covariance",
                 "rover_traverse.py": "1000 waypoints", "interplanetary.py": "wrt Mars",
                 "lander_torque.py": "net torque about COM",
                 "traversability.py": "best route"}
-    assert expected[script] in out.stdout
+    assert expected[script] in out
 
 
 def test_demo_output_names_the_choice_and_why():
-    out = subprocess.run(
-        [sys.executable, str(ROOT / "examples" / "rover_arm.py")], capture_output=True, text=True,
-        check=True,
-    ).stdout
+    out = run_example("rover_arm.py")
     assert out.count("Chosen: D→C→B→A→E") == 1 and out.count("Chosen: D→E") == 1
     assert "covariance trace" in out
     assert "uncertainty budget" in out and "Consistency report" in out
@@ -179,16 +194,13 @@ def test_demo_sigma_position_is_the_true_position_sigma():
     v = direct.value
     rng = np.random.default_rng(8)
     xi = rng.multivariate_normal(np.zeros(6), v.covariance, 200_000)
-    pos = (gsv.Transform.exp(xi) @ v.with_covariance(None)).translation
+    pos = (se3_exp(xi) @ v.as_matrix())[:, :3, 3]  # in numpy (helpers)
     mc = float(np.sqrt(np.trace(np.cov(pos.T)))) * 1e3
     assert rover_arm.position_sigma_mm(v) == pytest.approx(mc, rel=0.01)
     assert rover_arm.position_sigma_mm(v) == pytest.approx(3.39, abs=0.01)
     naive = float(np.sqrt(np.trace(v.covariance[:3, :3]))) * 1e3
     assert naive == pytest.approx(1.73, abs=0.01)  # what the rho block would have said
-    out = subprocess.run(
-        [sys.executable, str(ROOT / "examples" / "rover_arm.py")], capture_output=True, text=True,
-        check=True,
-    ).stdout
+    out = run_example("rover_arm.py")
     close = out.split("close to the rock", 1)[1]
     row = next(line for line in close.splitlines() if "'proximity sensor'" in line)
     assert "3.40" in row and "1.73" not in out

@@ -8,7 +8,7 @@ import re
 
 import numpy as np
 import pytest
-from helpers import BATCH_SHAPES, random_spd
+from helpers import BATCH_SHAPES, random_spd, se3_exp, se3_inv
 from scipy.spatial.transform import Rotation
 
 import gsv
@@ -24,12 +24,13 @@ def _random_pose(rng: np.random.Generator, shape: tuple[int, ...]) -> gsv.Transf
     return gsv.Transform.from_components(t, q, cov)
 
 
-def _samples(rng: np.random.Generator, T: gsv.Transform) -> gsv.Transform:
-    """N draws of Exp(xi) T_mean with xi ~ N(0, Σ): batch (N, *shape)."""
+def _samples(rng: np.random.Generator, T: gsv.Transform) -> np.ndarray:
+    """N draws of Exp(xi) T_mean with xi ~ N(0, Σ), as 4x4 matrices (N, *shape, 4, 4), in
+    numpy (helpers.se3_exp), independently of gsv."""
     chol = np.linalg.cholesky(T.covariance + 1e-30 * np.eye(6))
     z = rng.normal(size=(N, *T.shape, 6))
     xi = np.einsum("...ij,...j->...i", chol, z)
-    return gsv.Transform.exp(xi) @ T.with_covariance(None)
+    return se3_exp(xi) @ T.as_matrix()
 
 
 def _sample_cov(x: np.ndarray) -> np.ndarray:
@@ -47,14 +48,14 @@ def test_position_covariance_against_monte_carlo(shape):
     rng = np.random.default_rng(81)
     T = _random_pose(rng, shape)
     s = _samples(rng, T)
-    mc_pos = _sample_cov(s.translation)
+    mc_pos = _sample_cov(s[..., :3, 3])
     pc = T.position_covariance()
     assert pc.shape == (*shape, 3, 3)
     assert _close(mc_pos, pc)
     # the test can fail: the rho block is not the position covariance here
     assert not _close(mc_pos, T.covariance[..., :3, :3])
     # attitude: phi = Log(C Cmeanᵀ), a rotation about A's axes
-    c = s.as_matrix()[..., :3, :3] @ np.swapaxes(T.as_matrix()[..., :3, :3], -1, -2)
+    c = s[..., :3, :3] @ np.swapaxes(T.as_matrix()[..., :3, :3], -1, -2)
     phi = Rotation.from_matrix(c.reshape(-1, 3, 3)).as_rotvec().reshape((N, *shape, 3))
     ac = T.attitude_covariance()
     assert ac.shape == (*shape, 3, 3)
@@ -75,8 +76,8 @@ def test_constructor_states_position_and_attitude(shape):
     ps = np.array([0.01, 0.02, 0.03])
     T = gsv.Transform.from_components(t, q, position_std=ps, attitude_std=0.004)
     s = _samples(rng, T)
-    pos_err = s.translation - T.translation
-    c = s.as_matrix()[..., :3, :3] @ np.swapaxes(T.as_matrix()[..., :3, :3], -1, -2)
+    pos_err = s[..., :3, 3] - T.translation
+    c = s[..., :3, :3] @ np.swapaxes(T.as_matrix()[..., :3, :3], -1, -2)
     phi = Rotation.from_matrix(c.reshape(-1, 3, 3)).as_rotvec().reshape((N, *shape, 3))
     joint = _sample_cov(np.concatenate([pos_err, phi], axis=-1))
     stated = np.broadcast_to(np.diag(np.concatenate([ps**2, np.full(3, 0.004**2)])),
@@ -126,7 +127,7 @@ def test_readers_follow_inversion_and_composition():
                                       position_std=0.02, attitude_std=0.01)
     inv = T.inv()
     s = _samples(rng, T)
-    origin_a_in_b = s.inv().translation
+    origin_a_in_b = se3_inv(s)[..., :3, 3]
     assert _close(_sample_cov(origin_a_in_b), inv.position_covariance())
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import assert_ulps_close
+from helpers import assert_ulps_close, se3_exp, se3_inv, se3_log
 from hypothesis import given
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
@@ -393,17 +393,16 @@ def _mc_across(g, edges, cross, frm, t1, to, t0, n, seed):
     rng = np.random.default_rng(seed)
     xi = rng.multivariate_normal(np.zeros(24), joint, size=n)
 
-    def draw(v, k):
-        nominal = v.with_covariance(None).broadcast_to((n,))
-        return gsv.Transform.exp(xi[:, 6 * k : 6 * k + 6]) @ nominal
+    def draw(v, k):  # 4x4 matrices in numpy (helpers.se3_exp), independently of gsv
+        return se3_exp(xi[:, 6 * k : 6 * k + 6]) @ v.as_matrix()
 
     mounts = {"camera": draw(cam, 0), "lidar": draw(lidar, 1)}
     odom1, odom0 = draw(o1, 2), draw(o0, 3)
-    sample = mounts[frm].inv() @ odom1.inv() @ odom0 @ mounts[to]
+    sample = se3_inv(mounts[frm]) @ se3_inv(odom1) @ odom0 @ mounts[to]
     mean = (cam if frm == "camera" else lidar).with_covariance(None).inv() \
         @ o1.with_covariance(None).inv() @ o0.with_covariance(None) \
         @ (cam if to == "camera" else lidar).with_covariance(None)
-    err = (sample @ mean.inv().broadcast_to((n,))).log()
+    err = se3_log(sample @ se3_inv(mean.as_matrix()))
     return mean, np.cov(err.T)
 
 

@@ -531,6 +531,34 @@ def test_state_transition_matrix_against_finite_differences(conic):
     assert np.allclose(phi[0, 0], np.eye(6) + np.diag(np.full(3, 1e-20), 3), atol=1e-15)
 
 
+def _elliptic_states(r0, v0, mu, dt):
+    """Two-body states (n, len(dt), 6) after ``dt`` from n bound initial states (n, 3): Kepler's
+    equation in the eccentric-anomaly change ΔE by Newton's method (a bounded loop), then the
+    f and g functions (Vallado, Algorithm 8 in ΔE form)."""
+    rn = np.linalg.norm(r0, axis=-1)[:, None]
+    a = 1.0 / (2.0 / rn - np.sum(v0 * v0, axis=-1)[:, None] / mu)
+    assert np.all(a > 0), "bound orbits only"
+    mean_motion = np.sqrt(mu / a**3)
+    sig = np.sum(r0 * v0, axis=-1)[:, None] / np.sqrt(mu * a)  # σ0 / sqrt(a)
+    ecc_c = 1.0 - rn / a
+    m = mean_motion * dt[None, :]
+    de = m.copy()
+    for _ in range(50):
+        f = de + sig * (1 - np.cos(de)) - ecc_c * np.sin(de) - m
+        step = f / (1 + sig * np.sin(de) - ecc_c * np.cos(de))
+        de = de - step
+        if np.max(np.abs(step)) < 1e-14:
+            break
+    r = a + (rn - a) * np.cos(de) + sig * a * np.sin(de)
+    f = 1 - a / rn * (1 - np.cos(de))
+    g = dt[None, :] - (de - np.sin(de)) / mean_motion
+    fdot = -np.sqrt(mu * a) / (r * rn) * np.sin(de)
+    gdot = 1 - a / r * (1 - np.cos(de))
+    pos = f[..., None] * r0[:, None, :] + g[..., None] * v0[:, None, :]
+    vel = fdot[..., None] * r0[:, None, :] + gdot[..., None] * v0[:, None, :]
+    return np.concatenate([pos, vel], axis=-1)
+
+
 def test_conic_state_covariance_against_monte_carlo():
     r0, v0 = (np.array(x) for x in CONICS["ellipse"])
     rng = np.random.default_rng(11)
@@ -540,12 +568,15 @@ def test_conic_state_covariance_against_monte_carlo():
     times = np.array([100.0, 1500.0, 6000.0])
     value = conic.at(times)
     full = conic.state_covariance_at(times)
-    # Monte Carlo: propagate sampled initial states (linear regime: small errors)
+    # Monte Carlo: propagate sampled initial states (linear regime: small errors) with a
+    # vectorized Kepler solver of the test's own, checked against gsv's propagate on a few
     from gsv.timelines._kepler import propagate
     n = 4000
     x = rng.multivariate_normal(np.r_[r0, v0], sigma0, size=n)
-    states = np.stack([np.concatenate(propagate(xi[:3], xi[3:], MU_MARS, times - 100.0), -1)
-                       for xi in x])  # (n, 3, 6): a bounded loop over samples, in the test only
+    states = _elliptic_states(x[:, :3], x[:, 3:], MU_MARS, times - 100.0)  # (n, 3, 6)
+    for xi, st in zip(x[:5], states[:5], strict=True):
+        one = np.concatenate(propagate(xi[:3], xi[3:], MU_MARS, times - 100.0), -1)
+        assert np.allclose(st, one, rtol=1e-9, atol=1e-6)
     mc = np.einsum("nti,ntj->tij", states - states.mean(0), states - states.mean(0)) / (n - 1)
     for k in range(3):
         sd = np.sqrt(np.diag(full[k]))

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import BATCH_SHAPES, random_spd, random_transform
+from helpers import BATCH_SHAPES, random_spd, random_transform, se3_exp, se3_inv, se3_log
 from hypothesis import given
 from hypothesis import strategies as st
 from pytransform3d import transformations as pt
 from pytransform3d.transform_manager import TransformManager
+from scipy.linalg import expm
 from scipy.spatial.transform import RigidTransform, Rotation
 
 import gsv
@@ -98,12 +99,11 @@ def test_first_order_covariance_against_monte_carlo():
     assert [h.forward for h in d.hops] == [True, False, True]
     n = 200_000
     xi = rng.multivariate_normal(np.zeros(18), joint, size=n)
-    samples = [
-        gsv.Transform.exp(xi[:, 6 * i : 6 * i + 6]) @ means[i] for i in range(3)
-    ]
-    result = samples[0] @ samples[1].inv() @ samples[2]
+    # 4x4 matrices in numpy (helpers.se3_exp/log), independently of gsv
+    samples = [se3_exp(xi[:, 6 * i : 6 * i + 6]) @ means[i].as_matrix() for i in range(3)]
+    result = samples[0] @ se3_inv(samples[1]) @ samples[2]
     mean = means[0] @ means[1].inv() @ means[2]
-    err = (result @ mean.inv().broadcast_to((n,))).log()  # left perturbation of each sample
+    err = se3_log(result @ se3_inv(mean.as_matrix()))  # left perturbation of each sample
     sample_cov = np.cov(err.T)
     predicted = d.value.covariance
     w = np.linalg.inv(np.linalg.cholesky(predicted))
@@ -129,3 +129,22 @@ def test_position_covariance_is_the_ros_position_block(shape):
     if np.allclose(ros[..., :3, 3:], 0.0):  # independent errors: the constructor is exact
         assert np.allclose(back.covariance, T.covariance, atol=1e-14)
     assert np.allclose(back.position_covariance(), ros[..., :3, :3], atol=1e-14)
+
+
+@pytest.mark.parametrize("scale", [1e-9, 1e-4, 1e-3, 0.02, 0.7])
+def test_monte_carlo_sampler_helpers_against_scipy(scale):
+    """The numpy SE(3) the Monte Carlo references sample with (helpers.se3_exp, se3_log,
+    se3_inv) against SciPy's matrix exponential of the twist, and gsv's exp/log; across the
+    small-angle switch at 1e-3 rad."""
+    rng = np.random.default_rng(41)
+    xi = rng.normal(size=(40, 6)) * scale
+    m = se3_exp(xi)
+    twist = np.zeros((40, 4, 4))
+    twist[:, :3, :3] = np.cross(np.eye(3)[None, :, :], xi[:, None, 3:])  # [phi]x
+    twist[:, :3, 3] = xi[:, :3]
+    ref = np.stack([expm(x) for x in twist])
+    assert np.allclose(m, ref, rtol=0, atol=1e-14)
+    assert np.allclose(m, gsv.Transform.exp(xi).params, rtol=0, atol=1e-14)
+    assert np.allclose(se3_log(m), xi, rtol=1e-9, atol=1e-15)
+    assert np.allclose(se3_log(m), gsv.Transform.from_matrix(m).log(), rtol=1e-9, atol=1e-15)
+    assert np.allclose(se3_inv(m) @ m, np.eye(4), rtol=0, atol=1e-14)

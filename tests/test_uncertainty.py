@@ -3,11 +3,21 @@ budgets, fusion, loop consistency, points of reference."""
 
 from __future__ import annotations
 
+import functools
+
 import lander_torque as lt
 import numpy as np
 import pytest
 import rover_arm
-from helpers import ALL_TYPES, MAKERS, random_spd, random_transform
+from helpers import (
+    ALL_TYPES,
+    MAKERS,
+    random_spd,
+    random_transform,
+    se3_exp,
+    se3_inv,
+    se3_log,
+)
 from pose2d import Pose2D
 from pytransform3d.uncertainty import concat_globally_uncertain_transforms
 from scipy.spatial.transform import Rotation
@@ -47,28 +57,35 @@ def correlated_chain(seed: int = 11, n: int = 5, inverted: int = 2, scale: float
 
 
 def mc_chain(means, joint, inverted, n_samples, seed=5):
+    """Sample covariance of the chain's left perturbation, in numpy (helpers.se3_exp/log)."""
     rng = np.random.default_rng(seed)
     xi = rng.multivariate_normal(np.zeros(len(joint)), joint, size=n_samples)
-    result = None
+    result = mean = None
     for i, m in enumerate(means):
-        s = gsv.Transform.exp(xi[:, 6 * i : 6 * i + 6]) @ m
-        f = s.inv() if i == inverted else s
+        s = se3_exp(xi[:, 6 * i : 6 * i + 6]) @ m.as_matrix()
+        f, fm = (se3_inv(s), m.inv().as_matrix()) if i == inverted else (s, m.as_matrix())
         result = f if result is None else result @ f
-    mean = None
-    for i, m in enumerate(means):
-        f = m.inv() if i == inverted else m
-        mean = f if mean is None else mean @ f
-    err = (result @ mean.inv().broadcast_to((n_samples,))).log()
+        mean = fm if mean is None else mean @ fm
+    err = se3_log(result @ se3_inv(mean))
     return np.cov(err.T)
 
 
+@functools.cache
+def chain_reference() -> np.ndarray:
+    """The 400 000-sample reference of :func:`correlated_chain`, shared by the tests below. n: the
+    tolerance 0.02 on the largest whitened eigenvalue error must hold the sampling noise (at
+    400 000 samples of 6 dof, 99.9 % of Wishart draws stay below 0.012; at 100 000, 0.024)."""
+    _, means, joint, _ = correlated_chain()
+    return mc_chain(means, joint, 2, 400_000)
+
+
 def test_transform_chain_against_monte_carlo_within_2_percent():
-    g, means, joint, _ = correlated_chain()
+    g, _, joint, _ = correlated_chain()
+    sample = chain_reference()
     d = g.derivation("n0", "n5")
     assert [h.forward for h in d.hops] == [True, True, False, True, True]
     rot_sigma = np.sqrt(np.diag(joint)[3::6])
     assert np.all(rot_sigma < 1 * DEG)  # sub-degree
-    sample = mc_chain(means, joint, 2, 400_000)
     assert whitened_error(d.value.covariance, sample) < 0.02
     # the Monte Carlo method of gsv itself agrees with the same reference
     mc = d.evaluate(method="monte_carlo", samples=400_000, seed=1).covariance
@@ -77,8 +94,8 @@ def test_transform_chain_against_monte_carlo_within_2_percent():
 
 def test_the_checks_can_fail():
     """Dropping the dependencies, or +Ad for the inverted hop, misses the same reference."""
-    g, means, joint, edges = correlated_chain()
-    sample = mc_chain(means, joint, 2, 400_000)
+    g, _, joint, edges = correlated_chain()
+    sample = chain_reference()
     independent = gsv.BasisGSV("independent", gsv.Transform)
     for e in edges:
         independent.add_edge(e.frm, e.to, e.source)
@@ -173,7 +190,10 @@ def test_fourth_order_closer_to_monte_carlo_at_ten_degrees():
     g.add_edge("C", "D", gsv.Transform.from_components(
         [2.0, 0.0, 1.0], Rotation.from_euler("y", -20, degrees=True), big))
     d = g.derivation("A", "D")
-    mc = d.evaluate(method="monte_carlo", samples=400_000, seed=3).covariance
+    # n: the first-order error is ~0.27 and the fourth-order one ~0.01 at any n; 50 000 samples
+    # of 6 dof put the sampling noise of a whitened eigenvalue below 0.035 (99.9 % of Wishart
+    # draws), far inside the gap between them and far from the 0.02 bound on the first order
+    mc = d.evaluate(method="monte_carlo", samples=50_000, seed=3).covariance
     first = whitened_error(d.value.covariance, mc)
     fourth = whitened_error(d.evaluate(method="fourth").covariance, mc)
     assert fourth < first
@@ -197,8 +217,8 @@ def test_right_perturbation_conversion_by_sampling():
     T = random_transform(rng, (), cov=False)
     c_right = random_spd(rng, (), 6, 0.01)
     xi_r = rng.multivariate_normal(np.zeros(6), c_right, size=200_000)
-    samples = T.broadcast_to((200_000,)) @ gsv.Transform.exp(xi_r)  # T Exp(xi_r)
-    left = (samples @ T.inv().broadcast_to((200_000,))).log()
+    samples = T.as_matrix() @ se3_exp(xi_r)  # T Exp(xi_r), in numpy (helpers)
+    left = se3_log(samples @ se3_inv(T.as_matrix()))
     assert whitened_error(gc.from_right(T, c_right), np.cov(left.T)) < 0.02
     c_left = gc.from_right(T, c_right)
     assert np.allclose(gc.to_right(T, c_left), c_right)
@@ -214,9 +234,9 @@ def test_ros_pose_covariance_by_sampling():
     T = random_transform(rng, (), cov=False)
     c = random_spd(rng, (), 6, 0.01)
     xi = rng.multivariate_normal(np.zeros(6), c, size=200_000)
-    s = gsv.Transform.exp(xi) @ T.broadcast_to((200_000,))
-    dpos = s.translation - T.translation
-    drot = (s.rotation * T.rotation.inv()).as_rotvec()
+    s = se3_exp(xi) @ T.as_matrix()  # in numpy (helpers)
+    dpos = s[:, :3, 3] - T.translation
+    drot = Rotation.from_matrix(s[:, :3, :3] @ T.rotation.inv().as_matrix()).as_rotvec()
     ros = gc.to_ros_pose_covariance(T, c)
     assert whitened_error(ros, np.cov(np.hstack([dpos, drot]).T)) < 0.03
     assert np.allclose(gc.from_ros_pose_covariance(T, ros.ravel()), c)
@@ -374,9 +394,10 @@ def test_points_vectors_tensors_of_reference():
     n = 200_000
     xi = rng.multivariate_normal(np.zeros(6), T.covariance, n)
     pb = rng.multivariate_normal([1.0, 0.0, 0.0], np.eye(3) * 1e-4, n)
-    Ts = gsv.Transform.exp(xi) @ T.with_covariance(None).broadcast_to((n,))
-    assert whitened_error(p.covariance, np.cov(Ts.apply(pb).T)) < 0.02
-    vs = Ts.rotate([0.0, 1.0, 0.0])
+    Ts = se3_exp(xi) @ T.as_matrix()  # in numpy (helpers)
+    moved = np.einsum("nij,nj->ni", Ts[:, :3, :3], pb) + Ts[:, :3, 3]
+    assert whitened_error(p.covariance, np.cov(moved.T)) < 0.02
+    vs = Ts[:, :3, 1]  # C (0, 1, 0)
     assert np.allclose(np.cov(vs.T), v.covariance, atol=3e-6)
     with pytest.raises(gsv.InvalidRelationshipError):
         gsv.BasisGSV("v", gsv.Offset).express(gsv.Point("a", [0, 0, 0]), "a")
