@@ -170,18 +170,27 @@ def test_transform_near_identity(shape, seed):
     assert (a @ b).inv().allclose(b.inv() @ a.inv(), atol=1e-9)
 
 
-def test_analytic_jacobians_match_numeric_fallback():
-    """Built-in analytic Jacobians agree with the base class's numeric fallback."""
+BUILT_IN = [gsv.Transform, gsv.Offset, gsv.Gain, gsv.Link, gsv.Traversability]
+
+
+@pytest.mark.parametrize("near_identity", [False, True], ids=["generic", "near identity"])
+@pytest.mark.parametrize("cls", BUILT_IN, ids=_ids)
+def test_analytic_jacobians_match_numeric_fallback(cls, near_identity):
+    """Built-in Jacobians agree with the base class's numeric fallback, also next to the
+    identity (small-angle series). Traversability has no inverse (unknown): compose only."""
     rng = np.random.default_rng(7)
-    for cls in (gsv.Transform, gsv.Offset, gsv.Link):
-        a, b = make(cls, rng, (4,)), make(cls, rng, (4,))
-        ja, jb = cls.compose_jacobians(a.params, b.params)
-        na, nb = gsv.Relationship.compose_jacobians.__func__(cls, a.params, b.params)
-        assert np.allclose(ja, na, atol=1e-7), cls
-        assert np.allclose(jb, nb, atol=1e-7), cls
-        ji = cls.inverse_jacobian(a.params)
-        ni = gsv.Relationship.inverse_jacobian.__func__(cls, a.params)
-        assert np.allclose(ji, ni, atol=1e-7), cls
+    a = make(cls, rng, (4,), near_identity=near_identity)
+    b = make(cls, rng, (4,), near_identity=near_identity)
+    ja, jb = cls.compose_jacobians(a.params, b.params)
+    na, nb = gsv.Relationship.compose_jacobians.__func__(cls, a.params, b.params)
+    assert np.allclose(ja, na, atol=1e-7), cls
+    assert np.allclose(jb, nb, atol=1e-7), cls
+    if cls not in INVERTIBLE:
+        assert not np.any(a.inv().known)
+        return
+    ji = cls.inverse_jacobian(a.params)
+    ni = gsv.Relationship.inverse_jacobian.__func__(cls, a.params)
+    assert np.allclose(ji, ni, atol=1e-7), cls
 
 
 def test_transform_inverse_jacobian_sign():

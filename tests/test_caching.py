@@ -81,6 +81,75 @@ def test_results_identical_with_and_without_caches(sequence):
                             assert np.allclose(a, b, atol=1e-12, equal_nan=True)
 
 
+def _same_answers(cached, others):
+    for x in others:
+        assert type(x) is type(cached)
+        if isinstance(cached, str):
+            assert x == cached
+            continue
+        assert len(x) == len(cached)
+        for u, v in zip(cached, x, strict=True):
+            assert u[0] == v[0]
+            for a, b in zip(u[1:], v[1:], strict=True):
+                assert np.allclose(a, b, rtol=1e-9, atol=1e-12, equal_nan=True)
+
+
+transform_ops = st.lists(
+    st.one_of(
+        st.tuples(st.just("add"), st.sampled_from(NODES), st.sampled_from(NODES),
+                  st.integers(0, 2**32 - 1), st.booleans()),
+        st.tuples(st.just("remove"), st.integers(0, 50)),
+        st.tuples(st.just("dep"), st.integers(0, 50), st.integers(0, 50), st.floats(-0.9, 0.9)),
+        st.tuples(st.just("update"), st.integers(0, 2**32 - 1)),
+        st.tuples(st.just("query"), st.sampled_from(NODES), st.sampled_from(NODES),
+                  st.floats(0.0, 10.0)),
+    ),
+    min_size=5, max_size=40,
+)
+
+
+@given(transform_ops)
+def test_transform_results_identical_with_and_without_caches(sequence):
+    """The Offset test above for Transform: compiled plans pre-compose runs of constant edges
+    with 6x6 Jacobians and covariances, dependencies couple 6x6 blocks, a sampled edge moves.
+    The same queries with caches on (twice) and off give the same paths, values and
+    covariances across topology changes, new samples and dependencies."""
+    from helpers import random_transform
+
+    g = gsv.BasisGSV("g", gsv.Transform)
+    sv = gsv.StateVariable("drift", gsv.Transform)
+    rng = np.random.default_rng(0)
+    sv.update(0.0, random_transform(rng, ()))
+    sv.update(10.0, random_transform(rng, ()))
+    # a start with long constant runs, a loop and the sampled edge in the middle of a path
+    for frm, to in (("n0", "n1"), ("n1", "n2"), ("n2", "n3"), ("n4", "n3"), ("n1", "n4")):
+        g.add_edge(frm, to, random_transform(rng, ()))
+    g.add_edge("n3", "n5", sv)
+    k = 10.0
+    for op in sequence:
+        if op[0] == "add" and op[1] != op[2]:
+            g.add_edge(op[1], op[2], random_transform(np.random.default_rng(op[3]), (),
+                                                      cov=op[4]))
+        elif op[0] == "remove" and g.edges:
+            g.remove_edge(g.edges[op[1] % len(g.edges)])
+        elif op[0] == "dep" and len(g.edges) >= 2:
+            a, b = g.edges[op[1] % len(g.edges)], g.edges[op[2] % len(g.edges)]
+            if a is not b and a.is_constant and b.is_constant:
+                # rho La Lbᵀ keeps the pair's joint covariance PSD for |rho| <= 1
+                la = np.linalg.cholesky(a.source.covariance + 1e-12 * np.eye(6))
+                lb = np.linalg.cholesky(b.source.covariance + 1e-12 * np.eye(6))
+                with contextlib.suppress(gsv.CovarianceError):
+                    g.set_dependency(a, b, op[3] * la @ lb.T)
+        elif op[0] == "update":
+            k += 1.0
+            sv.update(k, random_transform(np.random.default_rng(op[1]), ()))
+        elif op[0] == "query" and op[1] in g and op[2] in g:
+            cached = answer(g, op[1], op[2], op[3], True)
+            again = answer(g, op[1], op[2], op[3], True)
+            fresh = answer(g, op[1], op[2], op[3], False)
+            _same_answers(cached, (again, fresh))
+
+
 def test_invalidation_is_exact():
     g = gsv.BasisGSV("g", gsv.Transform)
     e1 = g.add_edge("a", "b", gsv.Transform.from_components([1, 0, 0]))

@@ -24,3 +24,43 @@ def test_doc_block_runs(code, capsys):
 
 def test_docs_have_blocks():
     assert len(list(blocks())) >= 4
+
+
+def _readme_block(i: int) -> str:
+    return re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S)[i]
+
+
+#: What the README says its blocks print (block index: (the comment as written there, the line
+#: printed, as a regular expression)), in print order.
+README_PRINTS = {
+    0: [("# Derivation(C → E: C→E [proximity], utility=...)",
+         r"Derivation\(C → E: C→E \[proximity\], utility=-[0-9.]+e-\d+\)"),
+        ("# ('C', 'B', 'A', 'E'): T_B_C⁻¹ @ T_A_B⁻¹ @ T_A_E", r"\('C', 'B', 'A', 'E'\)")],
+    1: [("# (100000,) and the camera's velocity relative to Mars",
+         r"\(100000,\) \[ *0\. +3400\. +200\.\]")],
+}
+
+
+@pytest.mark.parametrize("i", sorted(README_PRINTS))
+def test_readme_prints_what_it_says(i, capsys):
+    """The README's ``print(...)  # ...`` comments are what the blocks print: the comment is in
+    the block as written, and the printed line matches it."""
+    code = _readme_block(i)
+    claims = README_PRINTS[i]
+    printing = [line for line in code.splitlines() if line.startswith("print(")]
+    assert len(printing) == len(claims)
+    for line, (comment, _) in zip(printing, claims, strict=True):
+        assert line.endswith(comment), (line, comment)
+    exec(compile(code, "<README>", "exec"), {"__name__": "__doc_example__"})
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == len(claims)
+    for line, (_, pattern) in zip(lines, claims, strict=True):
+        assert re.fullmatch(pattern, line), (line, pattern)
+
+
+def test_readme_claims_about_the_repository():
+    """The README's statements about versions and the demo are true of the files."""
+    text = (ROOT / "README.md").read_text()
+    assert "numpy 1.26.4, SciPy 1.17.0" in text
+    pins = (ROOT / "constraints-min.txt").read_text().split()
+    assert "numpy==1.26.4" in pins and "scipy==1.17.0" in pins

@@ -178,6 +178,10 @@ def test_demo_output_names_the_choice_and_why():
     assert out.count("Chosen: D→C→B→A→E") == 1 and out.count("Chosen: D→E") == 1
     assert "covariance trace" in out
     assert "uncertainty budget" in out and "Consistency report" in out
+    # README: "make demo: every derivation of D→E, which one wins and why, an uncertainty
+    # budget, a fused estimate and a loop-consistency report"
+    assert "Fused estimate of T_D_E from both derivations" in out
+    assert "Tried 2 candidate paths" in out  # every derivation of D→E: there are two
     assert "edges most likely at fault" in out
     # with the second camera's cycle, the corrupted vision edge ranks first
     last_ranking = out.rsplit("edges most likely at fault", 1)[1].splitlines()[1]
