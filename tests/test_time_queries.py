@@ -415,6 +415,8 @@ def test_time_travel_covariance_against_monte_carlo(case):
     frm, to = ("camera", "camera") if not dep else ("camera", "lidar")
     t1, t0 = 10.0, 0.0
     got = g.relationship_across_times(frm, t1, to, t0, fixed="odom")
+    # n: the bound 0.02 on the largest whitened eigenvalue error must hold the sampling noise
+    # (6 dof: 99.9 % of Wishart draws stay below 0.012 at 400 000 samples, 0.024 at 100 000)
     mean, sample = _mc_across(g, edges, cross, frm, t1, to, t0, 400_000, seed=12)
     assert got.with_covariance(None).allclose(mean, atol=1e-12)
     assert _whitened(got.covariance, sample) < 0.02
