@@ -13,6 +13,7 @@ from ._args import check_node_name, edge_arg, show
 from ._dependencies import (
     DependencyTable,
     check_groups,
+    publish_dependency,
     store_dependency,
     validate_dependency,
 )
@@ -171,12 +172,7 @@ class BasisGraph(Graph):
         a :class:`~gsv.timelines.MatrixTimeline`). The pair's joint covariance is checked here;
         the joint covariance of a whole derivation is checked when it is assembled. To check a
         group of dependencies as a whole on insertion, use :meth:`set_dependencies`."""
-        c = validate_dependency(self, e1, e2, cross_covariance)
-        with self._lock:
-            deps = dict(self._deps)
-            store_dependency(deps, e1, e2, c)
-            self._deps = deps
-            self._version += 1
+        publish_dependency(self, e1, e2, cross_covariance)
 
     def set_dependencies(self, dependencies: dict[tuple[Edge, Edge], Any]) -> None:
         """Set several dependencies at once, validated together: every group of constant edges

@@ -12,7 +12,7 @@ from ..errors import ArgumentTypeError, InvalidRelationshipError, TopologyError
 from ..relations import Relationship
 from ._args import show
 from ._basis import BasisGraph
-from ._dependencies import DependencyTable, store_dependency, validate_dependency
+from ._dependencies import DependencyTable, publish_dependency
 from ._edge import Edge, Hop
 from ._forest import Adjacency
 from ._structure import Graph
@@ -284,12 +284,7 @@ class CompositeGraph(Graph):
 
     def set_dependency(self, e1: Edge, e2: Edge, cross_covariance: Any) -> None:
         """Set a cross-covariance between two edges anywhere in this composite."""
-        c = validate_dependency(self, e1, e2, cross_covariance)
-        with self._lock:
-            deps = dict(self._deps)
-            store_dependency(deps, e1, e2, c)
-            self._deps = deps
-            self._version += 1
+        publish_dependency(self, e1, e2, cross_covariance)
 
 
 #: Serializes changes of composites' constituents (rare), so that the basis GSVs attached to

@@ -34,12 +34,34 @@ class DependencyHolder(Protocol):
     def _basis_graphs(self) -> Sequence[Any]: ...
 
 
+class DependencyOwner(DependencyHolder, Protocol):
+    """A graph that stores dependencies: its table (replaced whole under its lock) and version
+    (internal protocol between the basis and composite graphs and this module)."""
+
+    _deps: dict[tuple[int, int], Any]
+    _version: int
+    _lock: Any
+
+
+def publish_dependency(graph: DependencyOwner, e1: Edge, e2: Edge, cross_covariance: Any) -> None:
+    """Validate ``E[ξ_e1 ξ_e2ᵀ]`` and publish ``graph``'s new table with it (then bump the
+    version): readers see the old table or the new one, never half of a change."""
+    c = validate_dependency(graph, e1, e2, cross_covariance)
+    with graph._lock:
+        deps = dict(graph._deps)
+        store_dependency(deps, e1, e2, c)
+        graph._deps = deps
+        graph._version += 1
+
+
 __all__ = [
     "DependencyHolder",
+    "DependencyOwner",
     "DependencyTable",
     "check_group",
     "check_groups",
     "joint_covariance",
+    "publish_dependency",
     "store_dependency",
     "validate_dependency",
 ]
