@@ -140,3 +140,30 @@ def se3_inv(m: np.ndarray) -> np.ndarray:
     out[..., :3, 3] = -np.einsum("...ij,...j->...i", ct, m[..., :3, 3])
     out[..., 3, 3] = 1.0
     return out
+
+
+# ---------------------------------------------------------------- quasi-Monte Carlo references
+def sobol_normal(n: int, d: int, seed: int) -> np.ndarray:
+    """``n`` (a power of two) standard normal draws in ``d`` dimensions, shape (n, d), from one
+    scrambled Sobol sequence (randomized quasi-Monte Carlo, SciPy's ``qmc.Sobol``, 64-bit points
+    so that none is 0 or 1) mapped through the normal quantile. For smooth integrands such as
+    covariances its error falls about as 1/n instead of 1/sqrt(n): Monte Carlo references
+    reach a given error with far fewer draws. Each test states the error at its n."""
+    from scipy.special import ndtri
+    from scipy.stats import qmc
+
+    m = int(n).bit_length() - 1
+    assert n == 1 << m, f"n must be a power of two; got {n}"
+    u = qmc.Sobol(d, scramble=True, bits=64, rng=np.random.default_rng(seed)).random_base2(m)
+    z = ndtri(u)
+    assert np.all(np.isfinite(z))
+    return z
+
+
+def sobol_mvn(cov: np.ndarray, n: int, seed: int) -> np.ndarray:
+    """``n`` draws of N(0, cov) (cov PSD, possibly singular), shape (n, d), by
+    :func:`sobol_normal` and a symmetric square root of ``cov``."""
+    cov = np.asarray(cov, dtype=np.float64)
+    w, v = np.linalg.eigh(cov)
+    root = v * np.sqrt(np.clip(w, 0.0, None))
+    return sobol_normal(n, len(cov), seed) @ root.T
