@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import assert_ulps_close, se3_exp, se3_inv, se3_log
+from helpers import assert_ulps_close, se3_exp, se3_inv, se3_log, sobol_mvn
 from hypothesis import given
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
@@ -373,7 +373,7 @@ def _tf2_robot(dependency=False):
 
 
 def _mc_across(g, edges, cross, frm, t1, to, t0, n, seed):
-    """Seeded vectorized Monte Carlo of frm@t1 vs to@t0 through odom: the constant mounts are one
+    """Seeded vectorized quasi-Monte Carlo of frm@t1 vs to@t0 through odom: the constant mounts are one
     draw each, the odometry at t1 and at t0 two independent draws (each correlated with the
     camera mount as its dependency says)."""
     e_odom, e_cam, e_lidar = edges
@@ -390,8 +390,7 @@ def _mc_across(g, edges, cross, frm, t1, to, t0, n, seed):
             q = key[b]
             joint[6 * r : 6 * r + 6, 6 * q : 6 * q + 6] = c
             joint[6 * q : 6 * q + 6, 6 * r : 6 * r + 6] = np.asarray(c).T
-    rng = np.random.default_rng(seed)
-    xi = rng.multivariate_normal(np.zeros(24), joint, size=n)
+    xi = sobol_mvn(joint, n, seed)  # n (a power of two) scrambled Sobol draws
 
     def draw(v, k):  # 4x4 matrices in numpy (helpers.se3_exp), independently of gsv
         return se3_exp(xi[:, 6 * k : 6 * k + 6]) @ v.as_matrix()
@@ -415,9 +414,13 @@ def test_time_travel_covariance_against_monte_carlo(case):
     frm, to = ("camera", "camera") if not dep else ("camera", "lidar")
     t1, t0 = 10.0, 0.0
     got = g.relationship_across_times(frm, t1, to, t0, fixed="odom")
-    # n: the bound 0.02 on the largest whitened eigenvalue error must hold the sampling noise
-    # (6 dof: 99.9 % of Wishart draws stay below 0.012 at 400 000 samples, 0.024 at 100 000)
-    mean, sample = _mc_across(g, edges, cross, frm, t1, to, t0, 400_000, seed=12)
+    # n: the bound 0.02 on the largest whitened eigenvalue error must hold the reference's own
+    # error. 2^14 scrambled Sobol draws, measured offline against the mean of three 2^20-draw
+    # runs over 10 scramblings: 0.0014 mean, 0.0019 worst (shared mount), 0.0020 and 0.0031
+    # (two mounts). The 400 000 pseudo-random draws used before: 0.0068 mean and 0.0115 at the
+    # 99.9 % point (Wishart, 6 dof). Against the 2^20 runs gsv's first order is 0.0081 off
+    # (shared mount; 0.0031 with two mounts) and the old way 0.95 (0.42)
+    mean, sample = _mc_across(g, edges, cross, frm, t1, to, t0, 1 << 14, seed=12)
     assert got.with_covariance(None).allclose(mean, atol=1e-12)
     assert _whitened(got.covariance, sample) < 0.02
     old = g.relationship(frm, "odom", t=t1) @ g.relationship("odom", to, t=t0)

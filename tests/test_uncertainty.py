@@ -17,6 +17,7 @@ from helpers import (
     se3_exp,
     se3_inv,
     se3_log,
+    sobol_mvn,
 )
 from pose2d import Pose2D
 from pytransform3d.uncertainty import concat_globally_uncertain_transforms
@@ -57,9 +58,10 @@ def correlated_chain(seed: int = 11, n: int = 5, inverted: int = 2, scale: float
 
 
 def mc_chain(means, joint, inverted, n_samples, seed=5):
-    """Sample covariance of the chain's left perturbation, in numpy (helpers.se3_exp/log)."""
-    rng = np.random.default_rng(seed)
-    xi = rng.multivariate_normal(np.zeros(len(joint)), joint, size=n_samples)
+    """Covariance of the chain's left perturbation over ``n_samples`` (a power of two) scrambled
+    Sobol draws of the edges' joint error (helpers.sobol_mvn), composed in numpy
+    (helpers.se3_exp/log)."""
+    xi = sobol_mvn(joint, n_samples, seed)
     result = mean = None
     for i, m in enumerate(means):
         s = se3_exp(xi[:, 6 * i : 6 * i + 6]) @ m.as_matrix()
@@ -72,11 +74,16 @@ def mc_chain(means, joint, inverted, n_samples, seed=5):
 
 @functools.cache
 def chain_reference() -> np.ndarray:
-    """The 400 000-sample reference of :func:`correlated_chain`, shared by the tests below. n: the
-    tolerance 0.02 on the largest whitened eigenvalue error must hold the sampling noise (at
-    400 000 samples of 6 dof, 99.9 % of Wishart draws stay below 0.012; at 100 000, 0.024)."""
+    """The quasi-Monte Carlo reference of :func:`correlated_chain`, shared by the tests below.
+
+    n = 2^15 scrambled Sobol draws. Its error, measured offline as the largest whitened
+    eigenvalue error against the mean of four 2^20-draw runs: over 10 scramblings 0.0015 mean,
+    0.0023 worst (2^14: 0.0022, 0.0032; 2^16: 0.0004, 0.0007). The pseudo-random reference it
+    replaces (400 000 draws) had 0.0068 mean and 0.0115 at the 99.9 % point of the Wishart
+    distribution: this one is 4x closer to the truth for 1/12 of the draws. (The first-order
+    covariance is 0.0008 from the 2^20 reference: the bound 0.02 is all margin for noise.)"""
     _, means, joint, _ = correlated_chain()
-    return mc_chain(means, joint, 2, 400_000)
+    return mc_chain(means, joint, 2, 1 << 15)
 
 
 def test_transform_chain_against_monte_carlo_within_2_percent():
@@ -87,8 +94,11 @@ def test_transform_chain_against_monte_carlo_within_2_percent():
     rot_sigma = np.sqrt(np.diag(joint)[3::6])
     assert np.all(rot_sigma < 1 * DEG)  # sub-degree
     assert whitened_error(d.value.covariance, sample) < 0.02
-    # the Monte Carlo method of gsv itself agrees with the same reference
-    mc = d.evaluate(method="monte_carlo", samples=400_000, seed=1).covariance
+    # the Monte Carlo method of gsv itself (pseudo-random draws) agrees with the same
+    # reference. n: its whitened error at 300 000 draws is below 0.0133 in 99.9 % of Wishart
+    # draws; with the reference's 0.0023 that is 0.0156, no more than the 0.0159 (99.9 %) of the
+    # two independent 400 000-draw estimates this test compared before
+    mc = d.evaluate(method="monte_carlo", samples=300_000, seed=1).covariance
     assert whitened_error(mc, sample) < 0.02
 
 
