@@ -57,12 +57,13 @@ def mixed_chain(flip):
     return g
 
 
-def fd_rate(d, t, h):
-    """Left tangent rate of the derivation's value by central differences."""
-    T0 = d.evaluate(t).with_covariance(None).with_derivative(None)
-    Tp = d.evaluate(t + h).with_covariance(None).with_derivative(None)
-    Tm = d.evaluate(t - h).with_covariance(None).with_derivative(None)
-    return ((Tp @ T0.inv()).log() - (Tm @ T0.inv()).log()) / (2 * h)
+def fd_rate(d, t, h, v):
+    """Left tangent rate of the derivation's value ``v`` at ``t`` by central differences, and the
+    velocity by differences of the translation; ``t ± h`` in one batch evaluation."""
+    T0 = v.with_covariance(None).with_derivative(None)
+    pm = d.evaluate(np.array([t + h, t - h])).with_covariance(None).with_derivative(None)
+    rel = (pm @ T0.inv()).log()
+    return (rel[0] - rel[1]) / (2 * h), (pm.translation[0] - pm.translation[1]) / (2 * h)
 
 
 @given(flip=st.lists(st.booleans(), min_size=6, max_size=6),
@@ -76,14 +77,13 @@ def test_rates_of_derived_transforms_match_finite_differences(flip, t):
     h = 1e-3
     if np.min(np.abs(knots - t)) < 2 * h:  # the sampled interpolants' rates jump at knots
         t = t + 5 * h
-    rate = d.evaluate(t).derivative
-    fd = fd_rate(d, t, h)
+    v = d.evaluate(t)
+    rate = v.derivative
+    fd, dp = fd_rate(d, t, h, v)
     assert np.linalg.norm(rate - fd) / np.linalg.norm(rate) < 1e-6
     assert np.linalg.norm(rate[3:] - fd[3:]) / np.linalg.norm(rate[3:]) < 1e-6
     # velocity and angular velocity of the boresight relative to Mars-fixed, by differences of
     # the composed pose itself
-    v = d.evaluate(t)
-    dp = (d.evaluate(t + h).translation - d.evaluate(t - h).translation) / (2 * h)
     assert np.linalg.norm(v.velocity - dp) / np.linalg.norm(dp) < 1e-6
 
 
