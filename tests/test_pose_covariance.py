@@ -8,12 +8,19 @@ import re
 
 import numpy as np
 import pytest
-from helpers import BATCH_SHAPES, random_spd, se3_exp, se3_inv
+from helpers import BATCH_SHAPES, random_spd, se3_exp, se3_inv, sobol_normal
 from scipy.spatial.transform import Rotation
 
 import gsv
 
-N = 40_000  # samples per batch element: sample covariances to ~1.5 %
+#: Samples per batch element: scrambled Sobol draws (helpers.sobol_normal). Their sampling
+#: error in the checks below (max |sample - model| over the block's scale, which `_close` bounds
+#: by 0.04), measured offline over 10 scramblings for each of the 13 checks: worst 0.0048, mean
+#: at most 0.0028 at 2^12 (the model is within 1e-4 of 2^18 draws). The 40 000 pseudo-random
+#: draws used before: worst 0.021, mean up to 0.017 (6 seeds). The checks that must fail are
+#: off by 21 and 33. The position-attitude cross block (bound 0.05 of 0.03 x 0.004): worst
+#: 0.006 at 2^12, 0.014 with the 40 000 pseudo-random draws (6 seeds, 3 shapes).
+N = 1 << 12
 
 
 def _random_pose(rng: np.random.Generator, shape: tuple[int, ...]) -> gsv.Transform:
@@ -24,11 +31,12 @@ def _random_pose(rng: np.random.Generator, shape: tuple[int, ...]) -> gsv.Transf
     return gsv.Transform.from_components(t, q, cov)
 
 
-def _samples(rng: np.random.Generator, T: gsv.Transform) -> np.ndarray:
-    """N draws of Exp(xi) T_mean with xi ~ N(0, Σ), as 4x4 matrices (N, *shape, 4, 4), in
-    numpy (helpers.se3_exp), independently of gsv."""
+def _samples(rng: np.random.Generator, T: gsv.Transform, n: int = N) -> np.ndarray:
+    """n draws of Exp(xi) T_mean with xi ~ N(0, Σ), as 4x4 matrices (n, *shape, 4, 4), in
+    numpy (helpers.se3_exp), independently of gsv; one Sobol sequence over all batch elements,
+    scrambled by a seed from ``rng``."""
     chol = np.linalg.cholesky(T.covariance + 1e-30 * np.eye(6))
-    z = rng.normal(size=(N, *T.shape, 6))
+    z = sobol_normal(n, 6 * int(np.prod(T.shape)), int(rng.integers(2**32))).reshape(n, *T.shape, 6)
     xi = np.einsum("...ij,...j->...i", chol, z)
     return se3_exp(xi) @ T.as_matrix()
 

@@ -373,9 +373,9 @@ def _tf2_robot(dependency=False):
 
 
 def _mc_across(g, edges, cross, frm, t1, to, t0, n, seed):
-    """Seeded vectorized quasi-Monte Carlo of frm@t1 vs to@t0 through odom: the constant mounts are one
-    draw each, the odometry at t1 and at t0 two independent draws (each correlated with the
-    camera mount as its dependency says)."""
+    """Seeded vectorized quasi-Monte Carlo of frm@t1 vs to@t0 through odom: the constant mounts
+    are one draw each, the odometry at t1 and at t0 two independent draws (each correlated with
+    the camera mount as its dependency says)."""
     e_odom, e_cam, e_lidar = edges
     o1, o0 = e_odom.value_at(t1), e_odom.value_at(t0)
     cam, lidar = e_cam.source, e_lidar.source

@@ -157,8 +157,9 @@ def monte_carlo_path(
 
     The draws are made and composed in chunks of about :data:`MC_CHUNK_DRAWS` samples × times
     (the working arrays then stay in the CPU's caches: 4 s of CPU instead of 6 s for 400 000
-    samples of a 5-edge Transform path, against one pass over arrays of hundreds of MB). The chunks take the generator's normal variates in
-    the order one draw of shape (samples, *times, n*dof) would, so a seed gives the same draws
+    samples of a 5-edge Transform path, against one pass over arrays of hundreds of MB). The
+    chunks take the generator's normal variates in the order one draw of shape
+    (samples, *times, n*dof) would, so a seed gives the same draws and the same result
     whatever the chunk size."""
     n = len(hops)
     d = cls.dof
