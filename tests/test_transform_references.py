@@ -15,7 +15,7 @@ from helpers import (
 )
 from hypothesis import given
 from hypothesis import strategies as st
-from pytransform3d import transformations as pt
+from pytransform3d import trajectories as ptr
 from pytransform3d.transform_manager import TransformManager
 from scipy.linalg import expm
 from scipy.spatial.transform import RigidTransform, Rotation, Slerp
@@ -59,13 +59,20 @@ def test_against_pytransform3d(shape, seed):
     m_bc = T_B_C.as_matrix().reshape(-1, 4, 4)
     got = (T_A_B @ T_B_C).as_matrix().reshape(-1, 4, 4)
     inv = T_A_B.inv().as_matrix().reshape(-1, 4, 4)
-    for k in range(m_ab.shape[0]):
-        # C2A = concat(C2B, B2A): first C→B (= T_B_C), then B→A (= T_A_B)
-        assert np.allclose(got[k], pt.concat(m_bc[k], m_ab[k]), atol=1e-12)
-        assert np.allclose(inv[k], pt.invert_transform(m_ab[k]), atol=1e-12)
-        pq = pt.pq_from_transform(m_ab[k])  # (x, y, z, qw, qx, qy, qz)
-        t = gsv.Transform.from_components(pq[:3], np.r_[pq[4:], pq[3]])
-        assert np.allclose(t.as_matrix(), m_ab[k], atol=1e-12)
+    # pytransform3d's batch functions, all elements at once. C2A = concat(C2B, B2A): first C→B
+    # (= T_B_C), then B→A (= T_A_B)
+    assert np.allclose(got, ptr.concat_many_to_many(m_bc, m_ab), atol=1e-12)
+    assert np.allclose(inv, ptr.invert_transforms(m_ab), atol=1e-12)
+    pq = ptr.pqs_from_transforms(m_ab)  # (x, y, z, qw, qx, qy, qz)
+    t = gsv.Transform.from_components(pq[:, :3], np.c_[pq[:, 4:], pq[:, 3]])
+    assert np.allclose(t.as_matrix(), m_ab, atol=1e-12)
+    # what pytransform3d's one-transform functions checked of their inputs (check_transform):
+    # rotation blocks orthonormal with determinant +1, bottom row (0, 0, 0, 1)
+    for m in (m_ab, m_bc):
+        r = m[:, :3, :3]
+        assert np.allclose(r @ np.swapaxes(r, -1, -2), np.eye(3), atol=1e-12)
+        assert np.allclose(np.linalg.det(r), 1.0)
+        assert np.array_equal(m[:, 3], np.broadcast_to([0.0, 0.0, 0.0, 1.0], (len(m), 4)))
 
 
 def test_chain_against_transform_manager():
@@ -154,12 +161,15 @@ def test_slerp_against_scipy_and_its_rate_against_differences(shape, seed):
     dt = rng.uniform(0.5, 2.0, size=shape)
     p = core.interpolate_params(a, b, s)
     fa, fb, fs = a.reshape(-1, 4, 4), b.reshape(-1, 4, 4), s.reshape(-1)
-    for k in range(fa.shape[0]):
-        rots = Rotation.from_matrix(np.stack([fa[k, :3, :3], fb[k, :3, :3]]))
-        want = Slerp([0.0, 1.0], rots)([fs[k]]).as_matrix()[0]
-        assert np.allclose(p.reshape(-1, 4, 4)[k, :3, :3], want, atol=1e-12)
-        t = fa[k, :3, 3] + fs[k] * (fb[k, :3, 3] - fa[k, :3, 3])
-        assert np.allclose(p.reshape(-1, 4, 4)[k, :3, 3], t, atol=1e-12)
+    # one SciPy Slerp over the key rotations a0, b0, a1, b1, ... at times 0, 1, 2, 3, ...: at
+    # 2k + s_k it interpolates a_k → b_k, every batch element in one call
+    keys = np.stack([fa[:, :3, :3], fb[:, :3, :3]], axis=1).reshape(-1, 3, 3)
+    k2 = 2.0 * np.arange(len(fs))
+    want = Slerp(np.arange(2.0 * len(fs)), Rotation.from_matrix(keys))(k2 + fs).as_matrix()
+    fp = p.reshape(-1, 4, 4)
+    assert np.allclose(fp[:, :3, :3], want, atol=1e-12)
+    t = fa[:, :3, 3] + fs[:, None] * (fb[:, :3, 3] - fa[:, :3, 3])
+    assert np.allclose(fp[:, :3, 3], t, atol=1e-12)
     assert np.allclose(p[..., 3, :], [0.0, 0.0, 0.0, 1.0])
     # the same numbers from every entry point
     data = core.interval_data(a, b)
@@ -230,7 +240,7 @@ def test_monte_carlo_sampler_helpers_against_scipy(scale):
     twist = np.zeros((40, 4, 4))
     twist[:, :3, :3] = np.cross(np.eye(3)[None, :, :], xi[:, None, 3:])  # [phi]x
     twist[:, :3, 3] = xi[:, :3]
-    ref = np.stack([expm(x) for x in twist])
+    ref = expm(twist)  # SciPy's expm, batched over the 40 twists
     assert np.allclose(m, ref, rtol=0, atol=1e-14)
     assert np.allclose(m, gsv.Transform.exp(xi).params, rtol=0, atol=1e-14)
     assert np.allclose(se3_log(m), xi, rtol=1e-9, atol=1e-15)
