@@ -12,6 +12,7 @@ from helpers import (
     se3_exp,
     se3_inv,
     se3_log,
+    sobol_mvn,
 )
 from hypothesis import given
 from hypothesis import strategies as st
@@ -96,8 +97,8 @@ def test_chain_against_transform_manager():
 
 def test_first_order_covariance_against_monte_carlo():
     """A 3-edge chain with one inverted hop and correlated edges, sub-degree errors: the
-    first-order derived covariance matches 2e5 Monte Carlo samples (whitened eigenvalues within
-    3%)."""
+    first-order derived covariance matches a quasi-Monte Carlo reference (whitened eigenvalues
+    within 3%)."""
     rng = np.random.default_rng(2024)
     means = [random_transform(rng, (), cov=False) for _ in range(3)]
     joint = random_spd(rng, (), 18, 0.004)  # correlated errors of all three edges
@@ -112,8 +113,11 @@ def test_first_order_covariance_against_monte_carlo():
             g.set_dependency(edges[i], edges[j], joint[6 * i : 6 * i + 6, 6 * j : 6 * j + 6])
     d = g.derivation("A", "D")
     assert [h.forward for h in d.hops] == [True, False, True]
-    n = 200_000
-    xi = rng.multivariate_normal(np.zeros(18), joint, size=n)
+    # n = 2^14 scrambled Sobol draws. Their error (largest whitened eigenvalue error against
+    # the mean of three 2^20-draw runs, measured offline over 10 scramblings): mean 0.0012, worst
+    # 0.0022; the 200 000 pseudo-random draws used before: mean 0.0093, worst 0.0113 (6 seeds).
+    # gsv's first order is 0.0009 from the 2^20 runs, the bound 0.03
+    xi = sobol_mvn(joint, 1 << 14, seed=2024)
     # 4x4 matrices in numpy (helpers.se3_exp/log), independently of gsv
     samples = [se3_exp(xi[:, 6 * i : 6 * i + 6]) @ means[i].as_matrix() for i in range(3)]
     result = samples[0] @ se3_inv(samples[1]) @ samples[2]
