@@ -137,8 +137,10 @@ def test_paper_scalar_example_against_monte_carlo():
     b = g.add_edge("ref", "B", gsv.Offset(3.0, 0.09))
     g.set_dependency(a, b, 0.05)
     r = g.relationship("B", "A")
-    rng = np.random.default_rng(3)
-    s = rng.multivariate_normal([5.0, 3.0], [[0.04, 0.05], [0.05, 0.09]], size=1_000_000)
+    # 2^14 scrambled Sobol draws: relative variance error over 10 scramblings (offline) mean
+    # 1.1e-4, worst 1.9e-4; the 1 000 000 pseudo-random draws used before: mean 8.5e-4, worst
+    # 2.3e-3 (6 seeds)
+    s = np.array([5.0, 3.0]) + sobol_mvn(np.array([[0.04, 0.05], [0.05, 0.09]]), 1 << 14, seed=3)
     mc = np.var(s[:, 0] - s[:, 1])
     assert abs(float(r.variance) / mc - 1) < 0.02
     assert float(r.variance) == pytest.approx(0.04 + 0.09 - 0.1)
@@ -156,8 +158,10 @@ def test_voltage_chain_three_correlations_against_monte_carlo():
     g.set_dependencies({(e1, e2): cov[0, 1], (e1, e3): cov[0, 2], (e2, e3): cov[1, 2]})
     d = g.derivation("ground", "grid")
     assert [h.forward for h in d.hops] == [True, False, True]
-    rng = np.random.default_rng(8)
-    s = rng.multivariate_normal([28.0, 27.5, 1200.0], cov, size=1_000_000)
+    # 2^14 scrambled Sobol draws: relative variance error over 10 scramblings (offline) mean
+    # 1.0e-4, worst 2.6e-4; the 1 000 000 pseudo-random draws used before: mean 2.0e-3, worst
+    # 3.5e-3 (6 seeds)
+    s = np.array([28.0, 27.5, 1200.0]) + sobol_mvn(cov, 1 << 14, seed=8)
     derived = s[:, 0] - s[:, 1] + s[:, 2]
     assert abs(float(d.value.variance) / np.var(derived) - 1) < 0.02
     assert float(d.value.value) == pytest.approx(1200.5)
@@ -226,7 +230,10 @@ def test_right_perturbation_conversion_by_sampling():
     rng = np.random.default_rng(6)
     T = random_transform(rng, (), cov=False)
     c_right = random_spd(rng, (), 6, 0.01)
-    xi_r = rng.multivariate_normal(np.zeros(6), c_right, size=200_000)
+    # n = 2^13 scrambled Sobol draws: largest whitened eigenvalue error against two 2^20-draw
+    # runs, over 10 scramblings (offline), mean 0.0012, worst 0.0022; the 200 000 pseudo-random
+    # draws used before: mean 0.0104, worst 0.0134 (6 seeds); the conversion is exact (4e-6)
+    xi_r = sobol_mvn(c_right, 1 << 13, seed=6)
     samples = T.as_matrix() @ se3_exp(xi_r)  # T Exp(xi_r), in numpy (helpers)
     left = se3_log(samples @ se3_inv(T.as_matrix()))
     assert whitened_error(gc.from_right(T, c_right), np.cov(left.T)) < 0.02
@@ -243,7 +250,10 @@ def test_ros_pose_covariance_by_sampling():
     rng = np.random.default_rng(7)
     T = random_transform(rng, (), cov=False)
     c = random_spd(rng, (), 6, 0.01)
-    xi = rng.multivariate_normal(np.zeros(6), c, size=200_000)
+    # n = 2^13 scrambled Sobol draws: error against two 2^20-draw runs over 10 scramblings
+    # (offline) mean 0.0013, worst 0.0021; the 200 000 pseudo-random draws used before: mean
+    # 0.0108, worst 0.0135 (6 seeds). The first-order conversion itself is 0.0139 off, bound 0.03
+    xi = sobol_mvn(c, 1 << 13, seed=7)
     s = se3_exp(xi) @ T.as_matrix()  # in numpy (helpers)
     dpos = s[:, :3, 3] - T.translation
     drot = Rotation.from_matrix(s[:, :3, :3] @ T.rotation.inv().as_matrix()).as_rotvec()
