@@ -397,7 +397,6 @@ def test_compare_two_derivations():
 
 
 def test_points_vectors_tensors_of_reference():
-    rng = np.random.default_rng(9)
     g = gsv.BasisGSV("frames", gsv.Transform)
     T = gsv.Transform.from_components([1.0, 2.0, 3.0], Rotation.from_euler("z", 30, degrees=True),
                                       np.diag([1e-4] * 3 + [1e-4] * 3))
@@ -410,10 +409,14 @@ def test_points_vectors_tensors_of_reference():
     ten = g.express(gsv.Tensor("B", inertia), "A")
     r = T.rotation.as_matrix()
     assert np.allclose(ten.matrix, r @ inertia @ r.T)
-    # Monte Carlo check of the point's covariance
-    n = 200_000
-    xi = rng.multivariate_normal(np.zeros(6), T.covariance, n)
-    pb = rng.multivariate_normal([1.0, 0.0, 0.0], np.eye(3) * 1e-4, n)
+    # quasi-Monte Carlo check of the point's covariance: 2^13 scrambled Sobol draws of the pose
+    # error and the point's error together. Their error against two 2^20-draw runs, over 10
+    # scramblings (offline): whitened 0.0009 mean, 0.0015 worst, vector covariance 5e-8 and 1e-7;
+    # the 200 000 pseudo-random draws used before: 0.0066 and 0.0082, 2.6e-7 and 3.6e-7
+    joint = np.zeros((9, 9))
+    joint[:6, :6], joint[6:, 6:] = T.covariance, np.eye(3) * 1e-4
+    x = sobol_mvn(joint, 1 << 13, seed=9)
+    xi, pb = x[:, :6], np.array([1.0, 0.0, 0.0]) + x[:, 6:]
     Ts = se3_exp(xi) @ T.as_matrix()  # in numpy (helpers)
     moved = np.einsum("nij,nj->ni", Ts[:, :3, :3], pb) + Ts[:, :3, 3]
     assert whitened_error(p.covariance, np.cov(moved.T)) < 0.02
