@@ -30,16 +30,19 @@ MAX_MC_DRAWS = 20_000_000
 MC_CHUNK_DRAWS = 32_768
 
 
+_EYE3 = np.eye(3)
+
+
 def _op1(a: FloatArray) -> FloatArray:
     """Barfoot's <<A>> = -tr(A) 1 + A, batched (..., 3, 3)."""
     tr = np.trace(a, axis1=-2, axis2=-1)[..., None, None]
-    out: FloatArray = -tr * np.eye(3) + a
+    out: FloatArray = -tr * _EYE3 + a
     return out
 
 
-def _op2(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Barfoot's <<A, B>> = <<A>> <<B>> + <<B A>>."""
-    out: FloatArray = _op1(a) @ _op1(b) + _op1(b @ a)
+def _op2(a: FloatArray, b: FloatArray, op_a: FloatArray, op_b: FloatArray) -> FloatArray:
+    """Barfoot's <<A, B>> = <<A>> <<B>> + <<B A>>, given <<A>> and <<B>>."""
+    out: FloatArray = op_a @ op_b + _op1(b @ a)
     return out
 
 
@@ -52,26 +55,30 @@ def compound_fourth_order(
     """
     ad = _se3.adjoint(m1)
     c2p = ad @ c2 @ np.swapaxes(ad, -1, -2)
+    t = np.swapaxes
     s1_rr, s1_rp, s1_pp = c1[..., :3, :3], c1[..., :3, 3:], c1[..., 3:, 3:]
     s2_rr, s2_rp, s2_pp = c2p[..., :3, :3], c2p[..., :3, 3:], c2p[..., 3:, 3:]
+    s1_pr, s2_pr = t(s1_rp, -1, -2), t(s2_rp, -1, -2)
+    # each <<.>> of a block once (they are used up to four times below)
+    o1_rr, o1_rp, o1_pr, o1_pp = _op1(s1_rr), _op1(s1_rp), _op1(s1_pr), _op1(s1_pp)
+    o2_rr, o2_rp, o2_pr, o2_pp = _op1(s2_rr), _op1(s2_rp), _op1(s2_pr), _op1(s2_pp)
     z = np.zeros(np.broadcast_shapes(c1.shape, c2p.shape)[:-2] + (3, 3))
 
-    def a_block(pp: FloatArray, rp: FloatArray) -> FloatArray:
+    def a_block(o_pp: FloatArray, rp: FloatArray) -> FloatArray:
         # each operand's blocks broadcast to the common batch first (a constant edge has batch
         # (), a sampled one (N,))
-        o_pp = np.broadcast_to(_op1(pp), z.shape)
+        o_pp = np.broadcast_to(o_pp, z.shape)
         o_rp = np.broadcast_to(_op1(rp + np.swapaxes(rp, -1, -2)), z.shape)
         top = np.concatenate([o_pp, o_rp], axis=-1)
         bottom = np.concatenate([z, o_pp], axis=-1)
         return np.concatenate([top, bottom], axis=-2)
 
-    a1 = a_block(s1_pp, s1_rp)
-    a2 = a_block(s2_pp, s2_rp)
-    t = np.swapaxes
-    b_rr = (_op2(s1_pp, s2_rr) + _op2(t(s1_rp, -1, -2), s2_rp) + _op2(s1_rp, t(s2_rp, -1, -2))
-            + _op2(s1_rr, s2_pp))
-    b_rp = _op2(s1_pp, t(s2_rp, -1, -2)) + _op2(t(s1_rp, -1, -2), s2_pp)
-    b_pp = _op2(s1_pp, s2_pp)
+    a1 = a_block(o1_pp, s1_rp)
+    a2 = a_block(o2_pp, s2_rp)
+    b_rr = (_op2(s1_pp, s2_rr, o1_pp, o2_rr) + _op2(s1_pr, s2_rp, o1_pr, o2_rp)
+            + _op2(s1_rp, s2_pr, o1_rp, o2_pr) + _op2(s1_rr, s2_pp, o1_rr, o2_pp))
+    b_rp = _op2(s1_pp, s2_pr, o1_pp, o2_pr) + _op2(s1_pr, s2_pp, o1_pr, o2_pp)
+    b_pp = _op2(s1_pp, s2_pp, o1_pp, o2_pp)
     b = np.concatenate([
         np.concatenate([b_rr, b_rp], axis=-1),
         np.concatenate([t(b_rp, -1, -2), b_pp], axis=-1),
