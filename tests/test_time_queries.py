@@ -66,10 +66,18 @@ def fd_rate(d, t, h, v):
     return (rel[0] - rel[1]) / (2 * h), (pm.translation[0] - pm.translation[1]) / (2 * h)
 
 
+#: mixed_chain graphs by flip pattern, built once each: the test below only reads them, and its
+#: 40 examples repeat 11 of their flip patterns
+_CHAINS: dict[tuple[bool, ...], gsv.BasisGSV] = {}
+
+
 @given(flip=st.lists(st.booleans(), min_size=6, max_size=6),
        t=st.floats(-90.0, 290.0))
 def test_rates_of_derived_transforms_match_finite_differences(flip, t):
-    g = mixed_chain(flip)
+    key = tuple(flip)
+    if key not in _CHAINS:
+        _CHAINS[key] = mixed_chain(flip)
+    g = _CHAINS[key]
     d = g.derivation("MCMF", "boresight", t=t)
     assert len(d) == 7
     knots = np.r_[np.linspace(-100.0, 300.0, 9), np.linspace(-100.0, 300.0, 7),
