@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import assert_ulps_close, se3_exp, se3_inv, se3_log
+from helpers import assert_ulps_close, se3_exp, se3_inv, se3_log, sobol_mvn
 from hypothesis import given
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
@@ -57,18 +57,27 @@ def mixed_chain(flip):
     return g
 
 
-def fd_rate(d, t, h):
-    """Left tangent rate of the derivation's value by central differences."""
-    T0 = d.evaluate(t).with_covariance(None).with_derivative(None)
-    Tp = d.evaluate(t + h).with_covariance(None).with_derivative(None)
-    Tm = d.evaluate(t - h).with_covariance(None).with_derivative(None)
-    return ((Tp @ T0.inv()).log() - (Tm @ T0.inv()).log()) / (2 * h)
+def fd_rate(d, t, h, v):
+    """Left tangent rate of the derivation's value ``v`` at ``t`` by central differences, and the
+    velocity by differences of the translation; ``t ± h`` in one batch evaluation."""
+    T0 = v.with_covariance(None).with_derivative(None)
+    pm = d.evaluate(np.array([t + h, t - h])).with_covariance(None).with_derivative(None)
+    rel = (pm @ T0.inv()).log()
+    return (rel[0] - rel[1]) / (2 * h), (pm.translation[0] - pm.translation[1]) / (2 * h)
+
+
+#: mixed_chain graphs by flip pattern, built once each: the test below only reads them, and its
+#: 40 examples repeat 11 of their flip patterns
+_CHAINS: dict[tuple[bool, ...], gsv.BasisGSV] = {}
 
 
 @given(flip=st.lists(st.booleans(), min_size=6, max_size=6),
        t=st.floats(-90.0, 290.0))
 def test_rates_of_derived_transforms_match_finite_differences(flip, t):
-    g = mixed_chain(flip)
+    key = tuple(flip)
+    if key not in _CHAINS:
+        _CHAINS[key] = mixed_chain(flip)
+    g = _CHAINS[key]
     d = g.derivation("MCMF", "boresight", t=t)
     assert len(d) == 7
     knots = np.r_[np.linspace(-100.0, 300.0, 9), np.linspace(-100.0, 300.0, 7),
@@ -76,14 +85,13 @@ def test_rates_of_derived_transforms_match_finite_differences(flip, t):
     h = 1e-3
     if np.min(np.abs(knots - t)) < 2 * h:  # the sampled interpolants' rates jump at knots
         t = t + 5 * h
-    rate = d.evaluate(t).derivative
-    fd = fd_rate(d, t, h)
+    v = d.evaluate(t)
+    rate = v.derivative
+    fd, dp = fd_rate(d, t, h, v)
     assert np.linalg.norm(rate - fd) / np.linalg.norm(rate) < 1e-6
     assert np.linalg.norm(rate[3:] - fd[3:]) / np.linalg.norm(rate[3:]) < 1e-6
     # velocity and angular velocity of the boresight relative to Mars-fixed, by differences of
     # the composed pose itself
-    v = d.evaluate(t)
-    dp = (d.evaluate(t + h).translation - d.evaluate(t - h).translation) / (2 * h)
     assert np.linalg.norm(v.velocity - dp) / np.linalg.norm(dp) < 1e-6
 
 
@@ -373,9 +381,9 @@ def _tf2_robot(dependency=False):
 
 
 def _mc_across(g, edges, cross, frm, t1, to, t0, n, seed):
-    """Seeded vectorized Monte Carlo of frm@t1 vs to@t0 through odom: the constant mounts are one
-    draw each, the odometry at t1 and at t0 two independent draws (each correlated with the
-    camera mount as its dependency says)."""
+    """Seeded vectorized quasi-Monte Carlo of frm@t1 vs to@t0 through odom: the constant mounts
+    are one draw each, the odometry at t1 and at t0 two independent draws (each correlated with
+    the camera mount as its dependency says)."""
     e_odom, e_cam, e_lidar = edges
     o1, o0 = e_odom.value_at(t1), e_odom.value_at(t0)
     cam, lidar = e_cam.source, e_lidar.source
@@ -390,8 +398,7 @@ def _mc_across(g, edges, cross, frm, t1, to, t0, n, seed):
             q = key[b]
             joint[6 * r : 6 * r + 6, 6 * q : 6 * q + 6] = c
             joint[6 * q : 6 * q + 6, 6 * r : 6 * r + 6] = np.asarray(c).T
-    rng = np.random.default_rng(seed)
-    xi = rng.multivariate_normal(np.zeros(24), joint, size=n)
+    xi = sobol_mvn(joint, n, seed)  # n (a power of two) scrambled Sobol draws
 
     def draw(v, k):  # 4x4 matrices in numpy (helpers.se3_exp), independently of gsv
         return se3_exp(xi[:, 6 * k : 6 * k + 6]) @ v.as_matrix()
@@ -415,9 +422,13 @@ def test_time_travel_covariance_against_monte_carlo(case):
     frm, to = ("camera", "camera") if not dep else ("camera", "lidar")
     t1, t0 = 10.0, 0.0
     got = g.relationship_across_times(frm, t1, to, t0, fixed="odom")
-    # n: the bound 0.02 on the largest whitened eigenvalue error must hold the sampling noise
-    # (6 dof: 99.9 % of Wishart draws stay below 0.012 at 400 000 samples, 0.024 at 100 000)
-    mean, sample = _mc_across(g, edges, cross, frm, t1, to, t0, 400_000, seed=12)
+    # n: the bound 0.02 on the largest whitened eigenvalue error must hold the reference's own
+    # error. 2^14 scrambled Sobol draws, measured offline against the mean of three 2^20-draw
+    # runs over 10 scramblings: 0.0014 mean, 0.0019 worst (shared mount), 0.0020 and 0.0031
+    # (two mounts). The 400 000 pseudo-random draws used before: 0.0068 mean and 0.0115 at the
+    # 99.9 % point (Wishart, 6 dof). Against the 2^20 runs gsv's first order is 0.0081 off
+    # (shared mount; 0.0031 with two mounts) and the old way 0.95 (0.42)
+    mean, sample = _mc_across(g, edges, cross, frm, t1, to, t0, 1 << 14, seed=12)
     assert got.with_covariance(None).allclose(mean, atol=1e-12)
     assert _whitened(got.covariance, sample) < 0.02
     old = g.relationship(frm, "odom", t=t1) @ g.relationship("odom", to, t=t0)

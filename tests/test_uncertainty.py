@@ -17,6 +17,7 @@ from helpers import (
     se3_exp,
     se3_inv,
     se3_log,
+    sobol_mvn,
 )
 from pose2d import Pose2D
 from pytransform3d.uncertainty import concat_globally_uncertain_transforms
@@ -57,9 +58,10 @@ def correlated_chain(seed: int = 11, n: int = 5, inverted: int = 2, scale: float
 
 
 def mc_chain(means, joint, inverted, n_samples, seed=5):
-    """Sample covariance of the chain's left perturbation, in numpy (helpers.se3_exp/log)."""
-    rng = np.random.default_rng(seed)
-    xi = rng.multivariate_normal(np.zeros(len(joint)), joint, size=n_samples)
+    """Covariance of the chain's left perturbation over ``n_samples`` (a power of two) scrambled
+    Sobol draws of the edges' joint error (helpers.sobol_mvn), composed in numpy
+    (helpers.se3_exp/log)."""
+    xi = sobol_mvn(joint, n_samples, seed)
     result = mean = None
     for i, m in enumerate(means):
         s = se3_exp(xi[:, 6 * i : 6 * i + 6]) @ m.as_matrix()
@@ -72,11 +74,16 @@ def mc_chain(means, joint, inverted, n_samples, seed=5):
 
 @functools.cache
 def chain_reference() -> np.ndarray:
-    """The 400 000-sample reference of :func:`correlated_chain`, shared by the tests below. n: the
-    tolerance 0.02 on the largest whitened eigenvalue error must hold the sampling noise (at
-    400 000 samples of 6 dof, 99.9 % of Wishart draws stay below 0.012; at 100 000, 0.024)."""
+    """The quasi-Monte Carlo reference of :func:`correlated_chain`, shared by the tests below.
+
+    n = 2^15 scrambled Sobol draws. Its error, measured offline as the largest whitened
+    eigenvalue error against the mean of four 2^20-draw runs: over 10 scramblings 0.0015 mean,
+    0.0023 worst (2^14: 0.0022, 0.0032; 2^16: 0.0004, 0.0007). The pseudo-random reference it
+    replaces (400 000 draws) had 0.0068 mean and 0.0115 at the 99.9 % point of the Wishart
+    distribution: this one is 4x closer to the truth for 1/12 of the draws. (The first-order
+    covariance is 0.0008 from the 2^20 reference: the bound 0.02 is all margin for noise.)"""
     _, means, joint, _ = correlated_chain()
-    return mc_chain(means, joint, 2, 400_000)
+    return mc_chain(means, joint, 2, 1 << 15)
 
 
 def test_transform_chain_against_monte_carlo_within_2_percent():
@@ -87,8 +94,11 @@ def test_transform_chain_against_monte_carlo_within_2_percent():
     rot_sigma = np.sqrt(np.diag(joint)[3::6])
     assert np.all(rot_sigma < 1 * DEG)  # sub-degree
     assert whitened_error(d.value.covariance, sample) < 0.02
-    # the Monte Carlo method of gsv itself agrees with the same reference
-    mc = d.evaluate(method="monte_carlo", samples=400_000, seed=1).covariance
+    # the Monte Carlo method of gsv itself (pseudo-random draws) agrees with the same
+    # reference. n: its whitened error at 300 000 draws is below 0.0133 in 99.9 % of Wishart
+    # draws; with the reference's 0.0023 that is 0.0156, no more than the 0.0159 (99.9 %) of the
+    # two independent 400 000-draw estimates this test compared before
+    mc = d.evaluate(method="monte_carlo", samples=300_000, seed=1).covariance
     assert whitened_error(mc, sample) < 0.02
 
 
@@ -127,8 +137,10 @@ def test_paper_scalar_example_against_monte_carlo():
     b = g.add_edge("ref", "B", gsv.Offset(3.0, 0.09))
     g.set_dependency(a, b, 0.05)
     r = g.relationship("B", "A")
-    rng = np.random.default_rng(3)
-    s = rng.multivariate_normal([5.0, 3.0], [[0.04, 0.05], [0.05, 0.09]], size=1_000_000)
+    # 2^14 scrambled Sobol draws: relative variance error over 10 scramblings (offline) mean
+    # 1.1e-4, worst 1.9e-4; the 1 000 000 pseudo-random draws used before: mean 8.5e-4, worst
+    # 2.3e-3 (6 seeds)
+    s = np.array([5.0, 3.0]) + sobol_mvn(np.array([[0.04, 0.05], [0.05, 0.09]]), 1 << 14, seed=3)
     mc = np.var(s[:, 0] - s[:, 1])
     assert abs(float(r.variance) / mc - 1) < 0.02
     assert float(r.variance) == pytest.approx(0.04 + 0.09 - 0.1)
@@ -146,8 +158,10 @@ def test_voltage_chain_three_correlations_against_monte_carlo():
     g.set_dependencies({(e1, e2): cov[0, 1], (e1, e3): cov[0, 2], (e2, e3): cov[1, 2]})
     d = g.derivation("ground", "grid")
     assert [h.forward for h in d.hops] == [True, False, True]
-    rng = np.random.default_rng(8)
-    s = rng.multivariate_normal([28.0, 27.5, 1200.0], cov, size=1_000_000)
+    # 2^14 scrambled Sobol draws: relative variance error over 10 scramblings (offline) mean
+    # 1.0e-4, worst 2.6e-4; the 1 000 000 pseudo-random draws used before: mean 2.0e-3, worst
+    # 3.5e-3 (6 seeds)
+    s = np.array([28.0, 27.5, 1200.0]) + sobol_mvn(cov, 1 << 14, seed=8)
     derived = s[:, 0] - s[:, 1] + s[:, 2]
     assert abs(float(d.value.variance) / np.var(derived) - 1) < 0.02
     assert float(d.value.value) == pytest.approx(1200.5)
@@ -216,7 +230,10 @@ def test_right_perturbation_conversion_by_sampling():
     rng = np.random.default_rng(6)
     T = random_transform(rng, (), cov=False)
     c_right = random_spd(rng, (), 6, 0.01)
-    xi_r = rng.multivariate_normal(np.zeros(6), c_right, size=200_000)
+    # n = 2^13 scrambled Sobol draws: largest whitened eigenvalue error against two 2^20-draw
+    # runs, over 10 scramblings (offline), mean 0.0012, worst 0.0022; the 200 000 pseudo-random
+    # draws used before: mean 0.0104, worst 0.0134 (6 seeds); the conversion is exact (4e-6)
+    xi_r = sobol_mvn(c_right, 1 << 13, seed=6)
     samples = T.as_matrix() @ se3_exp(xi_r)  # T Exp(xi_r), in numpy (helpers)
     left = se3_log(samples @ se3_inv(T.as_matrix()))
     assert whitened_error(gc.from_right(T, c_right), np.cov(left.T)) < 0.02
@@ -233,7 +250,10 @@ def test_ros_pose_covariance_by_sampling():
     rng = np.random.default_rng(7)
     T = random_transform(rng, (), cov=False)
     c = random_spd(rng, (), 6, 0.01)
-    xi = rng.multivariate_normal(np.zeros(6), c, size=200_000)
+    # n = 2^13 scrambled Sobol draws: error against two 2^20-draw runs over 10 scramblings
+    # (offline) mean 0.0013, worst 0.0021; the 200 000 pseudo-random draws used before: mean
+    # 0.0108, worst 0.0135 (6 seeds). The first-order conversion itself is 0.0139 off, bound 0.03
+    xi = sobol_mvn(c, 1 << 13, seed=7)
     s = se3_exp(xi) @ T.as_matrix()  # in numpy (helpers)
     dpos = s[:, :3, 3] - T.translation
     drot = Rotation.from_matrix(s[:, :3, :3] @ T.rotation.inv().as_matrix()).as_rotvec()
@@ -377,7 +397,6 @@ def test_compare_two_derivations():
 
 
 def test_points_vectors_tensors_of_reference():
-    rng = np.random.default_rng(9)
     g = gsv.BasisGSV("frames", gsv.Transform)
     T = gsv.Transform.from_components([1.0, 2.0, 3.0], Rotation.from_euler("z", 30, degrees=True),
                                       np.diag([1e-4] * 3 + [1e-4] * 3))
@@ -390,10 +409,14 @@ def test_points_vectors_tensors_of_reference():
     ten = g.express(gsv.Tensor("B", inertia), "A")
     r = T.rotation.as_matrix()
     assert np.allclose(ten.matrix, r @ inertia @ r.T)
-    # Monte Carlo check of the point's covariance
-    n = 200_000
-    xi = rng.multivariate_normal(np.zeros(6), T.covariance, n)
-    pb = rng.multivariate_normal([1.0, 0.0, 0.0], np.eye(3) * 1e-4, n)
+    # quasi-Monte Carlo check of the point's covariance: 2^13 scrambled Sobol draws of the pose
+    # error and the point's error together. Their error against two 2^20-draw runs, over 10
+    # scramblings (offline): whitened 0.0009 mean, 0.0015 worst, vector covariance 5e-8 and 1e-7;
+    # the 200 000 pseudo-random draws used before: 0.0066 and 0.0082, 2.6e-7 and 3.6e-7
+    joint = np.zeros((9, 9))
+    joint[:6, :6], joint[6:, 6:] = T.covariance, np.eye(3) * 1e-4
+    x = sobol_mvn(joint, 1 << 13, seed=9)
+    xi, pb = x[:, :6], np.array([1.0, 0.0, 0.0]) + x[:, 6:]
     Ts = se3_exp(xi) @ T.as_matrix()  # in numpy (helpers)
     moved = np.einsum("nij,nj->ni", Ts[:, :3, :3], pb) + Ts[:, :3, 3]
     assert whitened_error(p.covariance, np.cov(moved.T)) < 0.02
