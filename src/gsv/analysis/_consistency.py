@@ -9,7 +9,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.stats import chi2
 
 from .._arrays import FloatArray
 from ..derive import Derivation, DerivationQueries, check_derivation, format_value
@@ -81,6 +80,9 @@ def loop_residual(gsv: GraphView, start: str, hops: tuple[Hop, ...], t: Any = No
     cinv = np.linalg.pinv(cov, hermitian=True)
     rank = int(np.max(np.linalg.matrix_rank(cov, hermitian=True))) if np.any(cov) else 0
     m2 = np.einsum("...i,...ij,...j->...", r, cinv, r)
+    # scipy.stats costs ~1.5 s to import: load it on first use, not at ``import gsv``
+    from scipy.stats import chi2
+
     pv = chi2.sf(m2, max(rank, 1)) if rank else np.where(np.abs(m2) > 0, 0.0, 1.0)
     if rank == 0:
         exact = np.all(np.abs(r) < 1e-9, axis=-1)

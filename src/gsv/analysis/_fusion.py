@@ -8,7 +8,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.stats import chi2
 
 from .._arrays import FloatArray
 from ..derive import Derivation, check_derivation, format_value, linearize
@@ -43,6 +42,9 @@ class Fusion:
 
     @property
     def p_value(self) -> FloatArray:
+        # scipy.stats costs ~1.5 s to import: load it on first use, not at ``import gsv``
+        from scipy.stats import chi2
+
         out: FloatArray = chi2.sf(self.chi2, max(self.dof, 1))
         return out
 
