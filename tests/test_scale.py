@@ -35,8 +35,12 @@ class CountingDict(dict):
 
 def _chain(n):
     g = gsv.BasisGSV("chain", gsv.Offset)
+    # one value for every edge: values are immutable, and edges are independent unless a
+    # dependency says otherwise, so this is the same graph as n - 1 equal values, built without
+    # validating n - 1 new Offsets (which was most of the cost of the large chains)
+    one = gsv.Offset(1.0, 0.01)
     for i in range(n - 1):
-        g.add_edge(f"n{i}", f"n{i + 1}", gsv.Offset(1.0, 0.01))
+        g.add_edge(f"n{i}", f"n{i + 1}", one)
     g._adj = CountingDict(g._adj)
     return g
 
