@@ -117,7 +117,7 @@ def test_state_variable_many_samples():
 def test_one_public_home():
     """Every exported class and function reports ``gsv`` as its module; the submodules named in
     the docs are attributes of ``gsv`` after a plain ``import gsv``."""
-    import subprocess
+    import importlib
     import sys
 
     assert repr(gsv.BasisGSV) == "<class 'gsv.BasisGSV'>"
@@ -125,6 +125,21 @@ def test_one_public_home():
         obj = getattr(gsv, name)
         if callable(obj) and not isinstance(obj, type(gsv)):
             assert obj.__module__ == "gsv", name
-    code = "import gsv; gsv.covariance.to_gtsam; gsv.time.from_iso; print('ok')"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "ok"
+    # A plain ``import gsv`` as in a new interpreter, but in this one (a new Python costs a
+    # second): forget every gsv module, import the package afresh, then put the originals back.
+    # Only what gsv/__init__.py itself imports can make the attributes appear.
+    def ours(name):
+        return name == "gsv" or name.startswith("gsv.")
+
+    saved = {k: v for k, v in sys.modules.items() if ours(k)}
+    try:
+        for k in saved:
+            del sys.modules[k]
+        fresh = importlib.import_module("gsv")
+        assert fresh is not gsv and "gsv.covariance" in sys.modules  # really imported anew
+        assert callable(fresh.covariance.to_gtsam) and callable(fresh.time.from_iso)
+    finally:
+        for k in [k for k in sys.modules if ours(k)]:
+            del sys.modules[k]
+        sys.modules.update(saved)
+    assert sys.modules["gsv"] is gsv
