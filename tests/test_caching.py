@@ -216,18 +216,21 @@ def test_every_cache_is_bounded_under_many_distinct_queries():
     g.set_dependency(*g.edges[-2:], 0.001)
     caches = (g._path_cache, g._result_cache, g._joint_checked)
     assert all(c.maxsize == CACHE_SIZE for c in caches)
+    # A bound of 10 and 100 rounds: each cache is offered 7.5-10 times more distinct keys than
+    # it may hold (as with the former bound of 40 and 400 rounds), so every cache fills up and
+    # then evicts on most queries; a quarter of the queries for the same proof.
     for c in caches:
-        c.maxsize = 40
+        c.maxsize = 10
     seen = 0
-    for k in range(400):
+    for k in range(100):
         a, b = k % 120, (k * 37 + 1) % 120
         if a != b:
             g.relationship(f"t{a}", f"t{b}")
             g.relationship(f"c{a % 30}", f"c{b % 30}", max_paths=1 + k % 5)
             seen += 1
         g.relationship("e1", "e3", t=float(k))
-        assert all(len(c) <= 40 for c in caches)
-    assert seen > 300 and len(g._path_cache) == 40
+        assert all(len(c) <= 10 for c in caches)
+    assert seen > 75 and all(len(c) == 10 for c in caches)  # each one filled, then evicted
 
 
 def test_lru_keeps_what_is_used():
