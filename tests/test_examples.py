@@ -2,17 +2,20 @@
 
 from __future__ import annotations
 
+import ast
 import contextlib
 import io
 import runpy
 import sys
+import types
 from pathlib import Path
 
 import numpy as np
 import pytest
 import rover_arm
+import rover_traverse as rt
 import voltage
-from helpers import se3_exp
+from helpers import assert_ulps_close, se3_exp
 from pose2d import Pose2D
 from scipy.spatial.transform import Rotation
 
@@ -20,6 +23,38 @@ import gsv
 
 ROOT = Path(__file__).resolve().parent.parent
 _OUTPUT: dict[str, str] = {}
+_TRAVERSE: list[rt.Traverse] = []  # the 1000-waypoint traverse rover_traverse.py builds
+
+
+def _run_as_main(path: Path, before_main=None) -> None:
+    """Run ``python <path>`` (no arguments) in this interpreter: the script's statements as the
+    module ``__main__``, then its closing ``if __name__ == "__main__":`` block. ``before_main``
+    sees the script's namespace between the two, so a test can record what ``main`` builds."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), str(path))
+    *body, guard = tree.body
+    assert isinstance(guard, ast.If) and ast.unparse(guard.test) == "__name__ == '__main__'"
+    module = types.ModuleType("__main__")
+    module.__file__ = str(path)
+    main, argv = sys.modules["__main__"], sys.argv
+    sys.modules["__main__"], sys.argv = module, [str(path)]
+    try:
+        exec(compile(ast.Module(body, []), str(path), "exec"), module.__dict__)
+        if before_main is not None:
+            before_main(module.__dict__)
+        exec(compile(ast.Module([guard], []), str(path), "exec"), module.__dict__)
+    finally:
+        sys.modules["__main__"], sys.argv = main, argv
+
+
+def _record_traverse(namespace) -> None:
+    run = namespace["run"]
+
+    def recording_run(*args, **kwargs):
+        tr = run(*args, **kwargs)
+        _TRAVERSE.append(tr)
+        return tr
+
+    namespace["run"] = recording_run
 
 
 def run_example(script: str) -> str:
@@ -28,13 +63,16 @@ def run_example(script: str) -> str:
     if script not in _OUTPUT:
         path = ROOT / "examples" / script
         out = io.StringIO()
-        argv = sys.argv
-        sys.argv = [str(path)]
-        try:
-            with contextlib.redirect_stdout(out):
-                runpy.run_path(str(path), run_name="__main__")
-        finally:
-            sys.argv = argv
+        with contextlib.redirect_stdout(out):
+            if script == "rover_traverse.py":  # its traverse is checked below: built once
+                _run_as_main(path, _record_traverse)
+            else:
+                argv = sys.argv
+                sys.argv = [str(path)]
+                try:
+                    runpy.run_path(str(path), run_name="__main__")
+                finally:
+                    sys.argv = argv
         _OUTPUT[script] = out.getvalue()
     return _OUTPUT[script]
 
@@ -171,6 +209,44 @@ def test_example_scripts_run(script):
                 "lander_torque.py": "net torque about COM",
                 "traversability.py": "best route"}
     assert expected[script] in out
+
+
+def test_rover_traverse_1000_waypoints():
+    """The traverse ``python examples/rover_traverse.py`` builds (``run(1000)``, seed 1), checked
+    against numpy; taken from the script's run instead of being built a second time."""
+    run_example("rover_traverse.py")
+    (tr,) = _TRAVERSE
+    assert tr.waypoints == 1000
+    g = tr.gsv
+    assert len(g.nodes) == 1 + 999 + 1  # landing site, w1..w999 reached, the rover on leg 1000
+    # at odometry sample times, where the interpolant equals the arc exactly
+    times = tr.t - rt.LEG_SECONDS + rt.LEG_SECONDS * np.array([0.0, 0.1, 0.3, 0.5, 0.7, 0.9, 1.0])
+    d = g.derivation("landing site", "rover", t=times)
+    assert len(d) == 1000
+    assert d.path[0] == "landing site" and d.path[-2] == "w999" and d.path[-1] == "rover"
+    # truth: compose the legs in numpy (the odometry has no noise; the arc is Exp(s log(leg)));
+    # covariance: Σ = Σ_k Ad(P_{k-1}) Σ_k Ad(P_{k-1})ᵀ accumulated independently, with the numpy
+    # adjoint ``ad`` above (one pass over the legs' matrices for both)
+    legs = [leg.as_matrix() for leg in tr.legs]
+    m = np.eye(4)
+    cov = np.zeros((6, 6))
+    for leg in legs[:-1]:
+        a = ad(m)
+        cov += a @ rt.leg_cov(np.linalg.norm(leg[:3, 3])) @ a.T
+        m = m @ leg
+    for t, got in zip(times, d.value.as_matrix(), strict=True):
+        s = (t - (tr.t - rt.LEG_SECONDS)) / rt.LEG_SECONDS
+        last = gsv.Transform.exp(tr.legs[-1].log() * s).as_matrix()
+        assert np.allclose(got, m @ last, atol=1e-8)
+    a = ad(m)
+    cov_end = cov + a @ rt.leg_cov(np.linalg.norm(legs[-1][:3, 3])) @ a.T
+    assert np.allclose(d.value.covariance[-1], cov_end, rtol=1e-9, atol=1e-12)
+    # the same at a single time, and batch equals scalar
+    one = g.relationship("landing site", "rover", t=float(times[3]))
+    assert_ulps_close(one.params, d.value.params[3])
+    # the position uncertainty grows along the chain: at w500 it is below the rover's
+    half = g.relationship("landing site", "w500")
+    assert np.trace(half.covariance[:3, :3]) < np.trace(d.value.covariance[-1][:3, :3])
 
 
 def test_demo_output_names_the_choice_and_why():
