@@ -33,8 +33,10 @@ def test_screening_prunes_exploration_not_correctness():
         assert not blocked & set(d.path)
         assert float(d.value.value) == pytest.approx(sum(
             1.0 if h.forward else -1.0 for h in d.hops))
+    # a screen that rejects the target itself leaves no path, and the error says why; on a 3x3
+    # grid, where 12 partial paths are screened out (on the 5x5 grid 8512, a second of search)
     with pytest.raises(gsv.NoPathError, match="screened out"):
-        g.derivations("0,0", "4,4", screen=lambda p: p.node != "4,4")
+        grid(3).derivations("0,0", "2,2", screen=lambda p: p.node != "2,2")
 
 
 def test_prioritization_changes_the_order_of_exploration():
