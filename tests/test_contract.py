@@ -143,3 +143,31 @@ def test_one_public_home():
             del sys.modules[k]
         sys.modules.update(saved)
     assert sys.modules["gsv"] is gsv
+
+
+@pytest.mark.parametrize("shape", [(), (1,), (3, 2)])
+def test_p_values_are_scipys_chi2_survival_function(shape):
+    """gsv's chi² p-values (fusion, loop residuals) are ``scipy.stats.chi2.sf``, also below the
+    support (rounding can make a Mahalanobis distance -1e-17) and for nan and inf."""
+    from scipy.stats import chi2
+
+    from gsv.analysis._consistency import chi2_sf
+
+    rng = np.random.default_rng(4)
+    specials = np.array([-1.0, -1e-17, -0.0, 0.0, np.nan, np.inf, 1e-300, 1e300])
+    for dof in range(1, 13):
+        x = rng.exponential(2.0 * dof, shape)
+        for got, want in ((chi2_sf(x, dof), chi2.sf(x, dof)),
+                          (chi2_sf(specials, dof), chi2.sf(specials, dof))):
+            assert type(got) is type(want) and np.shape(got) == np.shape(want)
+            np.testing.assert_allclose(got, want, rtol=1e-15, atol=0)
+    # and through the public API: a fusion's and a loop's p-values
+    g = gsv.BasisGSV("loop", gsv.Offset)
+    g.add_edge("a", "b", gsv.Offset(1.0, 0.1))
+    g.add_edge("b", "c", gsv.Offset(1.0, 0.2))
+    g.add_edge("a", "c", gsv.Offset(2.5, 0.3))
+    fusion = g.fuse("a", "c")
+    np.testing.assert_allclose(fusion.p_value, chi2.sf(fusion.chi2, fusion.dof), rtol=1e-15)
+    (residual,) = g.consistency_report().cycles
+    assert residual.dof == 1 and 0.0 < float(residual.p_value) < 1.0
+    np.testing.assert_allclose(residual.p_value, chi2.sf(residual.mahalanobis2, 1), rtol=1e-15)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import re
 from pathlib import Path
 
@@ -17,9 +19,23 @@ def blocks():
             yield pytest.param(block, id=f"{path.name}#{i}")
 
 
+_PRINTED: dict[str, str] = {}
+
+
+def run_block(code: str) -> str:
+    """Run a documentation block in a fresh namespace; what it prints. A block that ran once
+    (README blocks are run here and again by the test of what they print) is not run again."""
+    if code not in _PRINTED:
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            exec(compile(code, "<doc>", "exec"), {"__name__": "__doc_example__"})
+        _PRINTED[code] = out.getvalue()
+    return _PRINTED[code]
+
+
 @pytest.mark.parametrize("code", list(blocks()))
-def test_doc_block_runs(code, capsys):
-    exec(compile(code, "<doc>", "exec"), {"__name__": "__doc_example__"})
+def test_doc_block_runs(code):
+    run_block(code)
 
 
 def test_docs_have_blocks():
@@ -42,7 +58,7 @@ README_PRINTS = {
 
 
 @pytest.mark.parametrize("i", sorted(README_PRINTS))
-def test_readme_prints_what_it_says(i, capsys):
+def test_readme_prints_what_it_says(i):
     """The README's ``print(...)  # ...`` comments are what the blocks print: the comment is in
     the block as written, and the printed line matches it."""
     code = _readme_block(i)
@@ -51,8 +67,7 @@ def test_readme_prints_what_it_says(i, capsys):
     assert len(printing) == len(claims)
     for line, (comment, _) in zip(printing, claims, strict=True):
         assert line.endswith(comment), (line, comment)
-    exec(compile(code, "<README>", "exec"), {"__name__": "__doc_example__"})
-    lines = capsys.readouterr().out.splitlines()
+    lines = run_block(code).splitlines()
     assert len(lines) == len(claims)
     for line, (_, pattern) in zip(lines, claims, strict=True):
         assert re.fullmatch(pattern, line), (line, pattern)

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.special import chdtrc
 
 from .._arrays import FloatArray
 from ..derive import Derivation, DerivationQueries, check_derivation, format_value
@@ -70,6 +71,13 @@ class Residual:
                 f"over {loop}")
 
 
+def chi2_sf(x: Any, dof: int) -> Any:
+    """``scipy.stats.chi2.sf(x, dof)`` for ``dof >= 1``, value for value (1 below the support,
+    nan for nan), from the function it evaluates, ``scipy.special.chdtrc``: scipy.stats costs
+    more than a second to import, scipy.special is loaded already (scipy.spatial uses it)."""
+    return chdtrc(dof, np.maximum(x, 0.0))
+
+
 def loop_residual(gsv: GraphView, start: str, hops: tuple[Hop, ...], t: Any = None) -> Residual:
     """Residual of a closed walk ``start`` → ... → ``start`` (identity expected)."""
     d = Derivation(gsv, start, start, hops, None if t is None else as_times(t, "loop"))
@@ -80,10 +88,7 @@ def loop_residual(gsv: GraphView, start: str, hops: tuple[Hop, ...], t: Any = No
     cinv = np.linalg.pinv(cov, hermitian=True)
     rank = int(np.max(np.linalg.matrix_rank(cov, hermitian=True))) if np.any(cov) else 0
     m2 = np.einsum("...i,...ij,...j->...", r, cinv, r)
-    # scipy.stats costs ~1.5 s to import: load it on first use, not at ``import gsv``
-    from scipy.stats import chi2
-
-    pv = chi2.sf(m2, max(rank, 1)) if rank else np.where(np.abs(m2) > 0, 0.0, 1.0)
+    pv = chi2_sf(m2, max(rank, 1)) if rank else np.where(np.abs(m2) > 0, 0.0, 1.0)
     if rank == 0:
         exact = np.all(np.abs(r) < 1e-9, axis=-1)
         m2 = np.where(exact, 0.0, np.inf)

@@ -16,6 +16,7 @@ from ..graph import Edge, joint_covariance
 from ..relations import Relationship
 from ..timelines import as_times
 from ._alpha import check_alpha
+from ._consistency import chi2_sf
 
 __all__ = ["FUSE_EXACT_ATOL", "Fusion", "fuse"]
 
@@ -42,10 +43,7 @@ class Fusion:
 
     @property
     def p_value(self) -> FloatArray:
-        # scipy.stats costs ~1.5 s to import: load it on first use, not at ``import gsv``
-        from scipy.stats import chi2
-
-        out: FloatArray = chi2.sf(self.chi2, max(self.dof, 1))
+        out: FloatArray = chi2_sf(self.chi2, max(self.dof, 1))
         return out
 
     def consistent(self, alpha: float = 0.01) -> NDArray[np.bool_]:
