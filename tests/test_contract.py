@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation, Slerp
@@ -145,29 +147,47 @@ def test_one_public_home():
     assert sys.modules["gsv"] is gsv
 
 
-@pytest.mark.parametrize("shape", [(), (1,), (3, 2)])
-def test_p_values_are_scipys_chi2_survival_function(shape):
-    """gsv's chi² p-values (fusion, loop residuals) are ``scipy.stats.chi2.sf``, also below the
-    support (rounding can make a Mahalanobis distance -1e-17) and for nan and inf."""
-    from scipy.stats import chi2
+def _chi2_sf_reference(x: float, dof: int) -> float:
+    """The chi² survival function in closed form: Q(x; 1) = erfc(sqrt(x / 2)), Q(x; 2) =
+    exp(-x / 2), Q(x; k + 2) = Q(x; k) + (x / 2)^(k / 2) exp(-x / 2) / Γ(k / 2 + 1)."""
+    if math.isnan(x):
+        return math.nan
+    if x <= 0.0:
+        return 1.0  # below the support
+    if math.isinf(x):
+        return 0.0
+    k = 2 - dof % 2
+    q = math.exp(-x / 2) if k == 2 else math.erfc(math.sqrt(x / 2))
+    while k < dof:
+        q += math.exp((k / 2) * math.log(x / 2) - x / 2 - math.lgamma(k / 2 + 1))
+        k += 2
+    return q
 
+
+@pytest.mark.parametrize("shape", [(), (1,), (3, 2)])
+def test_p_values_are_the_chi2_survival_function(shape):
+    """gsv's chi² p-values (fusion, loop residuals) against the closed form, also below the
+    support (rounding can make a Mahalanobis distance -1e-17) and for nan and inf."""
     from gsv.analysis._consistency import chi2_sf
 
     rng = np.random.default_rng(4)
-    specials = np.array([-1.0, -1e-17, -0.0, 0.0, np.nan, np.inf, 1e-300, 1e300])
+    specials = np.array([-1.0, -1e-17, -0.0, 0.0, np.nan, np.inf, 1e-300, 0.3, 700.0])
     for dof in range(1, 13):
-        x = rng.exponential(2.0 * dof, shape)
-        for got, want in ((chi2_sf(x, dof), chi2.sf(x, dof)),
-                          (chi2_sf(specials, dof), chi2.sf(specials, dof))):
-            assert type(got) is type(want) and np.shape(got) == np.shape(want)
-            np.testing.assert_allclose(got, want, rtol=1e-15, atol=0)
+        for x in (rng.exponential(2.0 * dof, shape), specials):
+            got = chi2_sf(x, dof)
+            want = np.vectorize(_chi2_sf_reference)(x, dof)
+            assert np.shape(got) == np.shape(x) and np.asarray(got).dtype == np.float64
+            np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-300)
     # and through the public API: a fusion's and a loop's p-values
     g = gsv.BasisGSV("loop", gsv.Offset)
     g.add_edge("a", "b", gsv.Offset(1.0, 0.1))
     g.add_edge("b", "c", gsv.Offset(1.0, 0.2))
     g.add_edge("a", "c", gsv.Offset(2.5, 0.3))
     fusion = g.fuse("a", "c")
-    np.testing.assert_allclose(fusion.p_value, chi2.sf(fusion.chi2, fusion.dof), rtol=1e-15)
+    assert fusion.dof == 1 and 0.0 < float(fusion.p_value) < 1.0
+    assert float(fusion.p_value) == pytest.approx(
+        _chi2_sf_reference(float(fusion.chi2), 1), rel=1e-12)
     (residual,) = g.consistency_report().cycles
     assert residual.dof == 1 and 0.0 < float(residual.p_value) < 1.0
-    np.testing.assert_allclose(residual.p_value, chi2.sf(residual.mahalanobis2, 1), rtol=1e-15)
+    assert float(residual.p_value) == pytest.approx(
+        _chi2_sf_reference(float(residual.mahalanobis2), 1), rel=1e-12)

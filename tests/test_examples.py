@@ -18,7 +18,6 @@ import voltage
 from helpers import assert_ulps_close, se3_exp
 from pose2d import Pose2D
 from scipy.spatial.transform import Rotation
-from scipy.special import ndtri
 
 import gsv
 
@@ -273,14 +272,11 @@ def test_demo_sigma_position_is_the_true_position_sigma():
     direct = arm.frames.derivation("D", "E")
     assert direct.path == ("D", "E")
     v = direct.value
-    # Randomized quasi-Monte Carlo (scrambled Sobol, 2**13 points): against a 4M-sample plain
-    # Monte Carlo run (offline; its own error ~3.5e-4), 20 scramblings gave relative errors of
-    # rms 2.7e-4, max 4.6e-4 (at the reference's noise) where 200 000 plain draws gave rms 1.2e-3,
-    # max 2.0e-3; the tolerance below is 1e-2.
-    from scipy.stats import qmc  # here, not at collection: scipy.stats costs ~1.5 s to import
-
-    u = qmc.Sobol(6, scramble=True, seed=8).random_base2(13)
-    xi = ndtri(u) @ np.linalg.cholesky(v.covariance).T
+    # plain draws: scrambled Sobol (scipy.stats.qmc) matched their accuracy with 8192 points
+    # (offline: rms error 2.7e-4 vs 1.2e-3), but importing scipy.stats, which nothing else in
+    # the suite needs, costs more (~0.8 s per worker) than these 200 000 draws (~0.3 s)
+    rng = np.random.default_rng(8)
+    xi = rng.multivariate_normal(np.zeros(6), v.covariance, 200_000)
     pos = (se3_exp(xi) @ v.as_matrix())[:, :3, 3]  # in numpy (helpers)
     mc = float(np.sqrt(np.trace(np.cov(pos.T)))) * 1e3
     assert rover_arm.position_sigma_mm(v) == pytest.approx(mc, rel=0.01)
