@@ -255,7 +255,8 @@ def _compare_with_fresh(comp, rng):
     for node in comp.nodes:
         assert sorted(e.id for e in comp.edges_of(node)) == sorted(
             e.id for e in fresh.edges_of(node))
-    assert sorted(map(sorted, comp.components())) == sorted(map(sorted, fresh.components()))
+    fresh_components = fresh.components()
+    assert sorted(map(sorted, comp.components())) == sorted(map(sorted, fresh_components))
     _check_tables(comp._shadow)
     _check_tables(fresh._shadow)
     bases = comp._basis_graphs()
@@ -266,7 +267,7 @@ def _compare_with_fresh(comp, rng):
             break
         a, b = (nodes[int(i)] for i in rng.choice(len(nodes), 2, replace=False))
         assert comp._component_size(a) == fresh._component_size(a) == len(
-            next(c for c in fresh.components() if a in c))
+            next(c for c in fresh_components if a in c))
         assert comp._cycle_rank(a) == fresh._cycle_rank(a)
         want, want_all = candidate_paths(fresh, a, b, 64, fresh._path_cache)
         got, got_all = candidate_paths(comp, a, b, 64, comp._path_cache)
