@@ -89,11 +89,11 @@ def _is_protocol(node: ast.ClassDef) -> bool:
     )
 
 
-def _protocol_members(trees: dict[pathlib.Path, ast.Module]) -> set[str]:
+def _protocol_members(walked: dict[pathlib.Path, list[ast.AST]]) -> set[str]:
     """Private names declared by the internal protocols (``typing.Protocol`` classes)."""
     out: set[str] = set()
-    for tree in trees.values():
-        for node in ast.walk(tree):
+    for nodes in walked.values():
+        for node in nodes:
             if isinstance(node, ast.ClassDef) and _is_protocol(node):
                 for b in node.body:
                     if isinstance(b, ast.FunctionDef):
@@ -103,10 +103,10 @@ def _protocol_members(trees: dict[pathlib.Path, ast.Module]) -> set[str]:
     return out
 
 
-def _own_members(tree: ast.Module) -> set[str]:
+def _own_members(nodes: list[ast.AST]) -> set[str]:
     """Names a module's own classes define (methods, class attributes, slots, ``self._x =``)."""
     out: set[str] = set()
-    for node in ast.walk(tree):
+    for node in nodes:
         if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
             out.add(node.name)
         elif (isinstance(node, ast.Attribute) and isinstance(node.ctx, ast.Store)
@@ -130,12 +130,14 @@ def private_reach_ins(root: pathlib.Path) -> list[str]:
     """``module:line .name`` for every access to a private member (``x._name``, ``x`` not
     ``self``/``cls``) that neither the module's own classes define nor an internal protocol
     declares."""
-    trees = {p: ast.parse(p.read_text(encoding="utf-8")) for p in sorted(root.rglob("*.py"))}
-    declared = _protocol_members(trees)
+    # every module's nodes, walked once and read by all three passes
+    walked = {p: list(ast.walk(ast.parse(p.read_text(encoding="utf-8"))))
+              for p in sorted(root.rglob("*.py"))}
+    declared = _protocol_members(walked)
     out = []
-    for path, tree in trees.items():
-        own = _own_members(tree)
-        for node in ast.walk(tree):
+    for path, nodes in walked.items():
+        own = _own_members(nodes)
+        for node in nodes:
             if not (isinstance(node, ast.Attribute) and node.attr.startswith("_")
                     and not node.attr.startswith("__")):
                 continue
