@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation, Slerp
@@ -117,7 +119,7 @@ def test_state_variable_many_samples():
 def test_one_public_home():
     """Every exported class and function reports ``gsv`` as its module; the submodules named in
     the docs are attributes of ``gsv`` after a plain ``import gsv``."""
-    import subprocess
+    import importlib
     import sys
 
     assert repr(gsv.BasisGSV) == "<class 'gsv.BasisGSV'>"
@@ -125,6 +127,67 @@ def test_one_public_home():
         obj = getattr(gsv, name)
         if callable(obj) and not isinstance(obj, type(gsv)):
             assert obj.__module__ == "gsv", name
-    code = "import gsv; gsv.covariance.to_gtsam; gsv.time.from_iso; print('ok')"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "ok"
+    # A plain ``import gsv`` as in a new interpreter, but in this one (a new Python costs a
+    # second): forget every gsv module, import the package afresh, then put the originals back.
+    # Only what gsv/__init__.py itself imports can make the attributes appear.
+    def ours(name):
+        return name == "gsv" or name.startswith("gsv.")
+
+    saved = {k: v for k, v in sys.modules.items() if ours(k)}
+    try:
+        for k in saved:
+            del sys.modules[k]
+        fresh = importlib.import_module("gsv")
+        assert fresh is not gsv and "gsv.covariance" in sys.modules  # really imported anew
+        assert callable(fresh.covariance.to_gtsam) and callable(fresh.time.from_iso)
+    finally:
+        for k in [k for k in sys.modules if ours(k)]:
+            del sys.modules[k]
+        sys.modules.update(saved)
+    assert sys.modules["gsv"] is gsv
+
+
+def _chi2_sf_reference(x: float, dof: int) -> float:
+    """The chi² survival function in closed form: Q(x; 1) = erfc(sqrt(x / 2)), Q(x; 2) =
+    exp(-x / 2), Q(x; k + 2) = Q(x; k) + (x / 2)^(k / 2) exp(-x / 2) / Γ(k / 2 + 1)."""
+    if math.isnan(x):
+        return math.nan
+    if x <= 0.0:
+        return 1.0  # below the support
+    if math.isinf(x):
+        return 0.0
+    k = 2 - dof % 2
+    q = math.exp(-x / 2) if k == 2 else math.erfc(math.sqrt(x / 2))
+    while k < dof:
+        q += math.exp((k / 2) * math.log(x / 2) - x / 2 - math.lgamma(k / 2 + 1))
+        k += 2
+    return q
+
+
+@pytest.mark.parametrize("shape", [(), (1,), (3, 2)])
+def test_p_values_are_the_chi2_survival_function(shape):
+    """gsv's chi² p-values (fusion, loop residuals) against the closed form, also below the
+    support (rounding can make a Mahalanobis distance -1e-17) and for nan and inf."""
+    from gsv.analysis._consistency import chi2_sf
+
+    rng = np.random.default_rng(4)
+    specials = np.array([-1.0, -1e-17, -0.0, 0.0, np.nan, np.inf, 1e-300, 0.3, 700.0])
+    for dof in range(1, 13):
+        for x in (rng.exponential(2.0 * dof, shape), specials):
+            got = chi2_sf(x, dof)
+            want = np.vectorize(_chi2_sf_reference)(x, dof)
+            assert np.shape(got) == np.shape(x) and np.asarray(got).dtype == np.float64
+            np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-300)
+    # and through the public API: a fusion's and a loop's p-values
+    g = gsv.BasisGSV("loop", gsv.Offset)
+    g.add_edge("a", "b", gsv.Offset(1.0, 0.1))
+    g.add_edge("b", "c", gsv.Offset(1.0, 0.2))
+    g.add_edge("a", "c", gsv.Offset(2.5, 0.3))
+    fusion = g.fuse("a", "c")
+    assert fusion.dof == 1 and 0.0 < float(fusion.p_value) < 1.0
+    assert float(fusion.p_value) == pytest.approx(
+        _chi2_sf_reference(float(fusion.chi2), 1), rel=1e-12)
+    (residual,) = g.consistency_report().cycles
+    assert residual.dof == 1 and 0.0 < float(residual.p_value) < 1.0
+    assert float(residual.p_value) == pytest.approx(
+        _chi2_sf_reference(float(residual.mahalanobis2), 1), rel=1e-12)

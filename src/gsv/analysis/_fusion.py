@@ -8,7 +8,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.stats import chi2
 
 from .._arrays import FloatArray
 from ..derive import Derivation, check_derivation, format_value, linearize
@@ -17,6 +16,7 @@ from ..graph import Edge, joint_covariance
 from ..relations import Relationship
 from ..timelines import as_times
 from ._alpha import check_alpha
+from ._consistency import chi2_sf
 
 __all__ = ["FUSE_EXACT_ATOL", "Fusion", "fuse"]
 
@@ -43,7 +43,7 @@ class Fusion:
 
     @property
     def p_value(self) -> FloatArray:
-        out: FloatArray = chi2.sf(self.chi2, max(self.dof, 1))
+        out: FloatArray = chi2_sf(self.chi2, max(self.dof, 1))
         return out
 
     def consistent(self, alpha: float = 0.01) -> NDArray[np.bool_]:
