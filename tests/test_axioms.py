@@ -11,7 +11,7 @@ import tokenize
 import numpy as np
 import pytest
 from helpers import ALL_TYPES, BATCH_SHAPES, GROUP_TYPES, MAKERS
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from pose2d import Pose2D
 
@@ -20,9 +20,21 @@ from gsv.relations._base import _numeric_jacobian
 from gsv.relations._core import AUTHOR_MEMBERS
 
 seeds = st.integers(min_value=0, max_value=2**32 - 1)
-#: Half the examples draw values near the identity (tiny rotations, offsets, log-gains...), where
-#: small-angle series and cancellations live.
+#: Which half of the batch (below) the example's values of the exact batch shape come from:
+#: generic, or near the identity (tiny rotations, offsets, log-gains...), where small-angle
+#: series and cancellations live.
 near = st.booleans()
+
+#: Batched examples. The laws below cost ~5 ms of per-call overhead (validation, dispatch) and
+#: ~2.5 ms of Hypothesis per example whatever the batch size, so each example checks a whole
+#: batch at once: values of shape (2, HALF, *shape), [0] generic and [1] near the identity, and
+#: then the same law once more on one slice of the exact shape under test (the scalar path for
+#: shape ()). With 1/EXAMPLE_DIVISOR of the profile's examples (5 of 40; 50 of 400 with
+#: HYPOTHESIS_PROFILE=thorough) each test checks 5 * (2 * 8 + 1) = 85 values per element of the
+#: batch shape instead of 40 (and 40 generic and 40 near ones instead of ~20 of each).
+HALF = 8
+EXAMPLE_DIVISOR = 8
+batched = settings(max_examples=max(2, settings.default.max_examples // EXAMPLE_DIVISOR))
 
 #: Every type: the built-ins, Traversability (no inverse) and the user type Pose2D.
 AXIOM_TYPES = [*ALL_TYPES, gsv.Traversability]
@@ -73,104 +85,136 @@ def make(cls, rng, shape, cov=True, near_identity=False):
     return MAKERS[cls](rng, shape, cov=cov)
 
 
+def batch_of(cls, rng, shape, cov=True):
+    """Values of shape (2, HALF, *shape): [0] generic, [1] near the identity."""
+    return cls.stack([make(cls, rng, (HALF, *shape), cov),
+                      make(cls, rng, (HALF, *shape), cov, near_identity=True)])
+
+
+def cases(cls, rng, shape, near, n, cov=True):
+    """``n`` batches of :func:`batch_of` with their batch shape, then their slices of the exact
+    batch shape ``shape`` (generic or near the identity, as ``near`` says): each law is checked
+    on both."""
+    vals = [batch_of(cls, rng, shape, cov) for _ in range(n)]
+    k = int(near)
+    return [(vals, (2, HALF, *shape)), ([v[k, 0] for v in vals], shape)]
+
+
 @type_shape
+@batched
 @given(seed=seeds, near=near)
 def test_closure(cls, shape, seed, near):
     rng = np.random.default_rng(seed)
-    a, b = make(cls, rng, shape, near_identity=near), make(cls, rng, shape, near_identity=near)
-    c = a @ b
-    assert type(c) is cls
-    assert c.shape == shape
-    assert c.covariance.shape == (*shape, cls.dof, cls.dof)
-    # The result satisfies the type's invariants: re-validating it through the public path passes.
-    again = cls.from_params(c.params, c.covariance)
-    assert again.allclose(c, atol=1e-9)
-    assert type(a.inv()) is cls and a.inv().shape == shape
+    for (a, b), shp in cases(cls, rng, shape, near, 2):
+        c = a @ b
+        assert type(c) is cls
+        assert c.shape == shp
+        assert c.covariance.shape == (*shp, cls.dof, cls.dof)
+        # The result satisfies the type's invariants: re-validating it through the public path
+        # passes.
+        again = cls.from_params(c.params, c.covariance)
+        assert again.allclose(c, atol=1e-9)
+        assert type(a.inv()) is cls and a.inv().shape == shp
 
 
 @type_shape
+@batched
 @given(seed=seeds, near=near)
 def test_identity(cls, shape, seed, near):
     rng = np.random.default_rng(seed)
-    a = make(cls, rng, shape, near_identity=near)
     ident = cls.identity()
-    assert (ident @ a).allclose(a, atol=1e-9)
-    assert (a @ ident).allclose(a, atol=1e-9)
-    assert cls.identity(shape).shape == shape
+    for (a,), shp in cases(cls, rng, shape, near, 1):
+        assert (ident @ a).allclose(a, atol=1e-9)
+        assert (a @ ident).allclose(a, atol=1e-9)
+        assert cls.identity(shp).shape == shp
     assert not cls.identity().has_covariance
 
 
 @group_shape
+@batched
 @given(seed=seeds, near=near)
 def test_inverse_group(cls, shape, seed, near):
     rng = np.random.default_rng(seed)
-    a = make(cls, rng, shape, cov=False, near_identity=near)
-    assert (a @ a.inv()).allclose(cls.identity(shape), atol=1e-10)
-    assert (a.inv() @ a).allclose(cls.identity(shape), atol=1e-10)
+    for (a,), shp in cases(cls, rng, shape, near, 1, cov=False):
+        assert (a @ a.inv()).allclose(cls.identity(shp), atol=1e-10)
+        assert (a.inv() @ a).allclose(cls.identity(shp), atol=1e-10)
 
 
 @invertible_shape
+@batched
 @given(seed=seeds, near=near)
 def test_inverse_laws(cls, shape, seed, near):
     rng = np.random.default_rng(seed)
-    a, b = make(cls, rng, shape, near_identity=near), make(cls, rng, shape, near_identity=near)
-    assert a.inv().inv().allclose(a, atol=1e-9)
-    assert (a @ b).inv().allclose(b.inv() @ a.inv(), atol=1e-8)
+    for (a, b), _ in cases(cls, rng, shape, near, 2):
+        assert a.inv().inv().allclose(a, atol=1e-9)
+        assert (a @ b).inv().allclose(b.inv() @ a.inv(), atol=1e-8)
 
 
 @type_shape
+@batched
 @given(seed=seeds, near=near)
 def test_associativity(cls, shape, seed, near):
     rng = np.random.default_rng(seed)
-    a, b, c = (make(cls, rng, shape, near_identity=near) for _ in range(3))
-    left = (a @ b) @ c
-    right = a @ (b @ c)
-    assert np.allclose(left.params, right.params, atol=1e-10)
-    assert np.allclose(left.covariance, right.covariance, atol=1e-7)
+    for (a, b, c), _ in cases(cls, rng, shape, near, 3):
+        left = (a @ b) @ c
+        right = a @ (b @ c)
+        assert np.allclose(left.params, right.params, atol=1e-10)
+        assert np.allclose(left.covariance, right.covariance, atol=1e-7)
 
 
 @type_shape
+@batched
 @given(seed=seeds, near=near)
 def test_compose_covariance_against_numeric_jacobian(cls, shape, seed, near):
     """Σ(a@b) = Ja Σa Jaᵀ + Jb Σb Jbᵀ with Ja, Jb from central differences in the type's chart."""
     rng = np.random.default_rng(seed)
-    a, b = make(cls, rng, shape, near_identity=near), make(cls, rng, shape, near_identity=near)
-    ja = _numeric_jacobian(cls, cls.core.compose_params, a.params, b.params)
-    jb = _numeric_jacobian(cls, lambda x, y: cls.core.compose_params(y, x), b.params, a.params)
-    expected = ja @ a.covariance @ np.swapaxes(ja, -1, -2) + jb @ b.covariance @ np.swapaxes(
-        jb, -1, -2
-    )
-    assert np.allclose((a @ b).covariance, expected, atol=1e-7)
-    if cls not in INVERTIBLE:
-        assert not np.any(a.inv().known)
-        return
-    ji = _numeric_jacobian(cls, cls.core.inverse_params, a.params)
-    assert np.allclose(a.inv().covariance, ji @ a.covariance @ np.swapaxes(ji, -1, -2), atol=1e-7)
+    for (a, b), _ in cases(cls, rng, shape, near, 2):
+        ja = _numeric_jacobian(cls, cls.core.compose_params, a.params, b.params)
+        jb = _numeric_jacobian(cls, lambda x, y: cls.core.compose_params(y, x), b.params,
+                               a.params)
+        expected = ja @ a.covariance @ np.swapaxes(ja, -1, -2) + jb @ b.covariance @ np.swapaxes(
+            jb, -1, -2
+        )
+        assert np.allclose((a @ b).covariance, expected, atol=1e-7)
+        if cls not in INVERTIBLE:
+            assert not np.any(a.inv().known)
+            continue
+        ji = _numeric_jacobian(cls, cls.core.inverse_params, a.params)
+        assert np.allclose(a.inv().covariance, ji @ a.covariance @ np.swapaxes(ji, -1, -2),
+                           atol=1e-7)
 
 
 @pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
+@batched
 @given(seed=seeds)
 def test_transform_exp_log(shape, seed):
+    """Batched like the laws above: 2 * HALF generic values per example, then one slice of the
+    exact shape."""
     rng = np.random.default_rng(seed)
-    t = make(gsv.Transform, rng, shape)
-    assert gsv.Transform.exp(t.log()).allclose(t.with_covariance(None), atol=1e-10)
-    xi = rng.normal(size=(*shape, 6)) * 0.5
-    assert np.allclose(gsv.Transform.exp(xi).log(), xi, atol=1e-10)
+    tb = make(gsv.Transform, rng, (2 * HALF, *shape))
+    xb = rng.normal(size=(2 * HALF, *shape, 6)) * 0.5
+    for t, xi in ((tb, xb), (tb[0], xb[0])):
+        assert gsv.Transform.exp(t.log()).allclose(t.with_covariance(None), atol=1e-10)
+        assert np.allclose(gsv.Transform.exp(xi).log(), xi, atol=1e-10)
 
 
 @pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
+@batched
 @given(seed=seeds)
 def test_transform_near_identity(shape, seed):
-    """Tiny rotations (1e-4 rad) exercise the small-angle series of exp, log and Jacobians."""
+    """Tiny rotations (1e-4 rad) exercise the small-angle series of exp, log and Jacobians.
+    Batched like the laws above: 2 * HALF values per example, then one slice of the exact
+    shape."""
     from helpers import random_transform
 
     rng = np.random.default_rng(seed)
-    a = random_transform(rng, shape, near_identity=True)
-    b = random_transform(rng, shape, near_identity=True)
-    assert np.allclose(gsv.Transform.exp(a.log()).params, a.params, atol=1e-12)
-    num = _numeric_jacobian(gsv.Transform, gsv.Transform.core.inverse_params, a.params)
-    assert np.allclose(num, gsv.Transform.core.inverse_jacobian(a.params), atol=1e-7)
-    assert (a @ b).inv().allclose(b.inv() @ a.inv(), atol=1e-9)
+    ab = random_transform(rng, (2 * HALF, *shape), near_identity=True)
+    bb = random_transform(rng, (2 * HALF, *shape), near_identity=True)
+    for a, b in ((ab, bb), (ab[0], bb[0])):
+        assert np.allclose(gsv.Transform.exp(a.log()).params, a.params, atol=1e-12)
+        num = _numeric_jacobian(gsv.Transform, gsv.Transform.core.inverse_params, a.params)
+        assert np.allclose(num, gsv.Transform.core.inverse_jacobian(a.params), atol=1e-7)
+        assert (a @ b).inv().allclose(b.inv() @ a.inv(), atol=1e-9)
 
 
 BUILT_IN = [gsv.Transform, gsv.Offset, gsv.Gain, gsv.Link, gsv.Traversability]
@@ -378,12 +422,10 @@ def test_offset_time_derivative_is_named_derivative():
 
 
 # ---------------------------------------------------------------------- interpolated values
-def _interp_pair(cls, rng, shape, near_identity):
-    a = make(cls, rng, shape, near_identity=near_identity)
-    b = make(cls, rng, shape, near_identity=near_identity)
-    if cls is gsv.Link:  # mixed flags: one-way and symmetric samples next to each other
-        a = gsv.Link(a.rate, a.variance, symmetric=rng.uniform(size=shape) < 0.5)
-        b = gsv.Link(b.rate, b.variance, symmetric=rng.uniform(size=shape) < 0.5)
+def _interp_pair(a, b, rng):
+    if type(a) is gsv.Link:  # mixed flags: one-way and symmetric samples next to each other
+        a = gsv.Link(a.rate, a.variance, symmetric=rng.uniform(size=a.shape) < 0.5)
+        b = gsv.Link(b.rate, b.variance, symmetric=rng.uniform(size=b.shape) < 0.5)
     return a, b
 
 
@@ -402,32 +444,34 @@ def _assert_invariants(cls, params, cov=None, rate=None):
 
 
 @type_shape
+@batched
 @given(seed=seeds, near=near)
 def test_interpolated_values_keep_the_types_invariants(cls, shape, seed, near):
     """interpolate_params, interpolate_interval and hermite_params give valid values of the
     type for every fraction s in [0, 1] (unit quaternions, Link flags 0 or 1, cost >= 0, PSD
     covariance), and reproduce the samples at s = 0 and s = 1."""
     rng = np.random.default_rng(seed)
-    a, b = _interp_pair(cls, rng, shape, near)
-    s = rng.uniform(0.0, 1.0, size=shape)
-    dt = rng.uniform(0.1, 10.0, size=shape)
-    p = cls.core.interpolate_params(a.params, b.params, s)
-    w = s[..., None, None]
-    cov = (1 - w) * a.covariance + w * b.covariance  # timelines blend covariances linearly
-    v = _assert_invariants(cls, p, cov)
-    assert v.shape == shape
-    data = cls.core.interval_data(a.params, b.params)
-    p2, rate = cls.core.interpolate_interval(a.params, b.params, data, s, dt)
-    rate = rate() if callable(rate) else rate
-    _assert_invariants(cls, p2, None, rate)
-    assert np.allclose(p2, p, atol=1e-12)
-    for end, want in ((0.0, a), (1.0, b)):
-        pe = cls.core.interpolate_params(a.params, b.params, np.full(shape, end))
-        assert np.allclose(pe, want.params, atol=1e-12)
-    ra = rng.normal(size=(*shape, cls.dof))
-    rb = rng.normal(size=(*shape, cls.dof))
-    ph, rh = cls.core.hermite_params(a.params, b.params, ra, rb, s, dt)
-    _assert_invariants(cls, ph, None, rh)
+    for (a, b), shp in cases(cls, rng, shape, near, 2):
+        a, b = _interp_pair(a, b, rng)
+        s = rng.uniform(0.0, 1.0, size=shp)
+        dt = rng.uniform(0.1, 10.0, size=shp)
+        p = cls.core.interpolate_params(a.params, b.params, s)
+        w = s[..., None, None]
+        cov = (1 - w) * a.covariance + w * b.covariance  # timelines blend covariances linearly
+        v = _assert_invariants(cls, p, cov)
+        assert v.shape == shp
+        data = cls.core.interval_data(a.params, b.params)
+        p2, rate = cls.core.interpolate_interval(a.params, b.params, data, s, dt)
+        rate = rate() if callable(rate) else rate
+        _assert_invariants(cls, p2, None, rate)
+        assert np.allclose(p2, p, atol=1e-12)
+        for end, want in ((0.0, a), (1.0, b)):
+            pe = cls.core.interpolate_params(a.params, b.params, np.full(shp, end))
+            assert np.allclose(pe, want.params, atol=1e-12)
+        ra = rng.normal(size=(*shp, cls.dof))
+        rb = rng.normal(size=(*shp, cls.dof))
+        ph, rh = cls.core.hermite_params(a.params, b.params, ra, rb, s, dt)
+        _assert_invariants(cls, ph, None, rh)
 
 
 def test_link_interpolation_holds_the_earlier_sample():
@@ -604,16 +648,20 @@ def test_user_cores_are_checked_and_builtin_cores_are_not():
         _NaNCompose.core.checked_compose(np.zeros(3), np.ones(3))
 
 
-_VALUE_INTERNALS = re.compile(
-    r"\._new\(|\._mark_unknown\(|\._checked_(?:identity|compose|inverse)\w*\(|\._require_finite\("
-    r"|\._user_type\b"
-    r"|\._param_bound\b"
-)
-_HOOK_ON_VALUE_CLASS = re.compile(
-    r"(?<![\w.])(?:cls|rt|kind|relation_type|(?:gsv\.)?(?:Transform|Offset|Gain|Link|"
+_INTERNALS = (r"\._new\(|\._mark_unknown\(|\._checked_(?:identity|compose|inverse)\w*\("
+              r"|\._require_finite\(|\._user_type{b}|\._param_bound{b}")
+_HOOK_ON_CLASS = (
+    r"{lb}(?:cls|rt|kind|relation_type|(?:gsv\.)?(?:Transform|Offset|Gain|Link|"
     r"Traversability|Relationship))\.(?:" + "|".join(sorted(_HOOKS, key=len, reverse=True))
-    + r")\b"
+    + r"){b}"
 )
+_VALUE_INTERNALS = re.compile(_INTERNALS.format(b=r"\b"))
+_HOOK_ON_VALUE_CLASS = re.compile(_HOOK_ON_CLASS.format(lb=r"(?<![\w.])", b=r"\b"))
+#: The same patterns without their look-arounds (\b, the look-behind), over a whole file: every
+#: match of the two above in code with strings and comments blanked is a run of unblanked
+#: characters, so it matches this one in the raw text. Files without such a match need no
+#: tokenizing (55 of 56 files today: tokenizing them all took ~1 s).
+_ANYWHERE = re.compile(_INTERNALS.format(b="") + "|" + _HOOK_ON_CLASS.format(lb="", b=""))
 
 
 def _code_only(text):
@@ -642,6 +690,8 @@ def test_no_layer_reaches_into_values_past_the_core():
         if "relations" in path.relative_to(root).parts:
             continue
         text = path.read_text(encoding="utf-8")
+        if not _ANYWHERE.search(text):
+            continue
         for k, line in enumerate(_code_only(text).splitlines(), 1):
             if _VALUE_INTERNALS.search(line) or _HOOK_ON_VALUE_CLASS.search(line):
                 bad.append(f"{path.relative_to(root)}:{k}: {line.strip()}")
