@@ -246,3 +246,62 @@ def test_bad_input(row: Row) -> None:
 
 def test_catalogue_is_large_enough() -> None:
     assert len(ROWS) >= 35
+
+
+# ---------------------------------------------------------------- the covariance check's fast path
+def _spd_cases() -> list[np.ndarray]:
+    """Covariances on both sides of every decision of ``check_spd``: positive definite,
+    singular PSD, negative eigenvalues just inside and outside the tolerance, asymmetric,
+    zero, tiny and huge scales, NaN and inf, 1x1 signs, empty batches."""
+    rng = np.random.default_rng(41)
+    out = []
+    for d in (1, 2, 3, 6):
+        for shape in ((), (1,), (3, 2)):
+            a = rng.normal(size=(*shape, d, d))
+            spd = a @ np.swapaxes(a, -1, -2) + 0.1 * np.eye(d)
+            out += [spd, spd * 1e-300, spd * 1e300, spd * 5e-324 * 1e3, np.zeros_like(spd)]
+            if d > 1:
+                u = np.linalg.qr(rng.normal(size=(*shape, d, d)))[0]
+                for lo in (0.0, -1e-12, -0.5e-9, -0.99e-9, -1.01e-9, -2e-9, -1e-6, -1.0):
+                    lam = np.concatenate([np.full((*shape, 1), lo), np.ones((*shape, d - 1))],
+                                         axis=-1)
+                    c = (u * lam[..., None, :]) @ np.swapaxes(u, -1, -2)
+                    out += [c, 0.5 * c + 0.5 * np.swapaxes(c, -1, -2)]
+                skew = spd.copy()
+                skew[..., 0, 1] += np.abs(spd[..., 0, 1]) * 1e-12 + 1e-12
+                out += [skew, skew + 0 * np.eye(d)]
+                big = spd.copy()
+                big[..., 0, 1] += 1.0
+                out.append(big)
+            for bad in (np.nan, np.inf, -np.inf):
+                c = spd.copy()
+                c[(0,) * (len(shape) + 2)] = bad
+                out.append(c)
+        out += [np.full((2, d, d), -0.0), np.zeros((0, d, d))]
+    out += [np.array([[-1e-320]]), np.array([[-5.0]]), np.array([[[3.0]], [[-3.0]]]),
+            np.array([[1e308]]), np.eye(6) * 1.7e308]
+    return out
+
+
+def test_covariance_fast_path_decides_like_the_eigenvalue_check(monkeypatch) -> None:
+    """``check_spd`` accepts most covariances after one Cholesky factorization (or a sign test
+    for 1x1); it must accept and reject exactly what the eigenvalue check alone does, with the
+    same messages."""
+    from gsv.relations import _checks
+
+    def outcome(c: np.ndarray) -> tuple[str, str]:
+        try:
+            with np.errstate(over="ignore", invalid="ignore"):
+                _checks.check_spd(c, "cov")
+        except Exception as exc:  # the outcomes are compared, whatever they are
+            return type(exc).__name__, str(exc)
+        return "accepted", ""
+
+    cases = _spd_cases()
+    fast = [outcome(c) for c in cases]
+    monkeypatch.setattr(_checks, "_certainly_spd", lambda c: False)
+    full = [outcome(c) for c in cases]
+    assert fast == full
+    kinds = {f[0] for f in full}
+    assert {"accepted", "CovarianceError"} <= kinds, kinds  # both decisions are exercised
+    assert sum(f[0] == "accepted" for f in full) >= 60

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import ast
+import functools
 import json
 import subprocess
 from pathlib import Path
@@ -105,49 +107,71 @@ def _cheb():
     return ChebyshevTimeline(gsv.Transform, 0.0, 2.0, rng.normal(size=(5, 7, 3)) * 1e3)
 
 
-def _kinds():
+def _conic():
+    return KeplerConic([3.6e6, 1e5, 0.0], [100.0, 3300.0, 500.0], 0.0, MU_MARS)
+
+
+def _poly_rng():
+    """The generator after the polynomial's coefficients (the values _kinds() always had)."""
     rng = np.random.default_rng(9)
-    conic = KeplerConic([3.6e6, 1e5, 0.0], [100.0, 3300.0, 500.0], 0.0, MU_MARS)
-    hyper = KeplerConic([3.6e6, 1e5, 0.0], [100.0, 6000.0, 500.0], 0.0, MU_MARS)
-    poly = PolynomialTimeline(gsv.Transform, rng.normal(size=(4, 3)), 1.0, start=0.0, end=10.0,
-                              rotation=Rotation.from_euler("x", 20, degrees=True))
-    poly_offset = PolynomialTimeline(gsv.Offset, [1e-3, 2e-6, 3e-9], 0.0, covariance=1e-8)
-    spin = ConstantRateRotation(Rotation.random(rng=rng), [0.0, 0.0, 7.088e-5], 0.0,
-                                translation=[1.0, 2.0, 3.0])
-    const = ConstantTimeline(gsv.Transform.from_components([1, 2, 3]), start=0.0, end=10.0)
-    piece = PiecewiseTimeline([
-        PolynomialTimeline(gsv.Transform, [[0, 0, 0], [1, 0, 0]], 0.0, start=0.0, end=4.0),
-        PolynomialTimeline(gsv.Transform, [[4, 0, 0], [0, 1, 0]], 4.0, start=4.0, end=10.0),
-    ])
-    predicted = SampledTimeline(gsv.Transform, prediction=conic)
+    rng.normal(size=(4, 3))
+    return rng
+
+
+def _predicted():
+    predicted = SampledTimeline(gsv.Transform, prediction=_conic())
     for t, v in zip(*_transform_samples(), strict=True):
         predicted.append(t - 20.0, v)  # estimates in [-20, -10], prediction beyond
+    return predicted
+
+
+def _derived():
     base = gsv.StateVariable("prop", gsv.Offset)
     for k in range(11):
         base.update(float(k), gsv.Offset(100.0 - 3 * k, 0.01))
-    derived = DerivedStateVariable(
+    return DerivedStateVariable(
         "com", gsv.Offset, [base], lambda t, m: gsv.Offset.core.new(m.params * 0.01, None)
     )
-    return {
-        "linear": sampled("linear"),
-        "hold": sampled("hold"),
-        "hermite": sampled("hermite", rates=True),
-        "chebyshev": _cheb(),
-        "conic": conic,
-        "hyperbola": hyper,
-        "polynomial": poly,
-        "polynomial offset": poly_offset,
-        "constant rate": spin,
-        "constant": const,
-        "piecewise": piece,
-        "with prediction": predicted,
-        "derived": derived,
-    }
 
 
-@pytest.mark.parametrize("kind", list(_kinds()))
+#: One builder per timeline kind: a test about one kind builds only that one, fresh (building
+#: all of them for each of ~250 parametrized tests took ~7 s).
+KIND_MAKERS = {
+    "linear": lambda: sampled("linear"),
+    "hold": lambda: sampled("hold"),
+    "hermite": lambda: sampled("hermite", rates=True),
+    "chebyshev": _cheb,
+    "conic": _conic,
+    "hyperbola": lambda: KeplerConic([3.6e6, 1e5, 0.0], [100.0, 6000.0, 500.0], 0.0, MU_MARS),
+    "polynomial": lambda: PolynomialTimeline(
+        gsv.Transform, np.random.default_rng(9).normal(size=(4, 3)), 1.0, start=0.0, end=10.0,
+        rotation=Rotation.from_euler("x", 20, degrees=True)),
+    "polynomial offset": lambda: PolynomialTimeline(
+        gsv.Offset, [1e-3, 2e-6, 3e-9], 0.0, covariance=1e-8),
+    "constant rate": lambda: ConstantRateRotation(
+        Rotation.random(rng=_poly_rng()), [0.0, 0.0, 7.088e-5], 0.0, translation=[1.0, 2.0, 3.0]),
+    "constant": lambda: ConstantTimeline(
+        gsv.Transform.from_components([1, 2, 3]), start=0.0, end=10.0),
+    "piecewise": lambda: PiecewiseTimeline([
+        PolynomialTimeline(gsv.Transform, [[0, 0, 0], [1, 0, 0]], 0.0, start=0.0, end=4.0),
+        PolynomialTimeline(gsv.Transform, [[4, 0, 0], [0, 1, 0]], 4.0, start=4.0, end=10.0),
+    ]),
+    "with prediction": _predicted,
+    "derived": _derived,
+}
+
+
+def _kind(name):
+    return KIND_MAKERS[name]()
+
+
+def _kinds():
+    return {name: make() for name, make in KIND_MAKERS.items()}
+
+
+@pytest.mark.parametrize("kind", list(KIND_MAKERS))
 def test_batch_equals_scalar_queries(kind):
-    tl = _kinds()[kind]
+    tl = _kind(kind)
     lo, hi = tl.coverage
     lo, hi = max(lo, -20.0), min(hi, 10.0)
     if kind == "with prediction":
@@ -167,7 +191,7 @@ def test_batch_equals_scalar_queries(kind):
 
 
 def test_prediction_answers_ahead_and_says_so():
-    tl = _kinds()["with prediction"]
+    tl = _kind("with prediction")
     last = tl.coverage[1]
     times = np.array([tl.coverage[0], last, last + 1e-3, 3.0])
     assert tl.predicted(times).tolist() == [False, False, True, True]
@@ -455,7 +479,7 @@ def test_path_of_interpolated_edges_batch_equals_scalar():
 # ---------------------------------------------------------------------- time inputs
 
 
-@pytest.mark.parametrize("kind", list(_kinds()))
+@pytest.mark.parametrize("kind", list(KIND_MAKERS))
 @pytest.mark.parametrize("t,error,match", [
     (True, gsv.ArgumentTypeError, "bool"),
     (np.array([1.0, 0.0]) > 0.5, gsv.ArgumentTypeError, "bool"),
@@ -470,15 +494,15 @@ def test_path_of_interpolated_edges_batch_equals_scalar():
     (np.array([1.0, np.inf]), gsv.InvalidTimeError, "finite"),
 ])
 def test_times_of_the_wrong_kind_are_refused(kind, t, error, match):
-    tl = _kinds()[kind]
+    tl = _kind(kind)
     with pytest.raises(error, match=match):
         tl.at(t)
 
 
-@pytest.mark.parametrize("kind", list(_kinds()))
+@pytest.mark.parametrize("kind", list(KIND_MAKERS))
 @pytest.mark.parametrize("shape", [(0,), (0, 3)])
 def test_no_times_give_an_empty_batch(kind, shape):
-    tl = _kinds()[kind]
+    tl = _kind(kind)
     v = tl.at(np.zeros(shape))
     assert isinstance(v, tl.relation_type) and v.shape == shape
     assert v.covariance.shape == shape + (v.dof, v.dof)
@@ -486,10 +510,13 @@ def test_no_times_give_an_empty_batch(kind, shape):
     assert tl.at([]).shape == (0,)
 
 
+RANGE_KIND_MAKERS = {
+    **KIND_MAKERS, "matrix": lambda: MatrixTimeline([0.0, 1.0, 3.0], np.zeros((3, 2, 2)))
+}
+
+
 def _range_kinds():
-    kinds = _kinds()
-    kinds["matrix"] = MatrixTimeline([0.0, 1.0, 3.0], np.zeros((3, 2, 2)))
-    return kinds
+    return {name: make() for name, make in RANGE_KIND_MAKERS.items()}
 
 
 def _range_sides():
@@ -509,7 +536,7 @@ def _range_sides():
 def test_range_errors_name_the_timeline_its_coverage_and_the_times_outside(kind, side, shape):
     """Every kind builds its coverage errors alike (one builder): the type by side, the
     message with the interval and the distance, and the attributes."""
-    tl = _range_kinds()[kind]
+    tl = RANGE_KIND_MAKERS[kind]()
     lo, hi = tl.coverage
     edge = lo if side == "before" else hi
     step = -1.0 if side == "before" else 1.0
@@ -725,8 +752,6 @@ VALUE_INTERNALS = {"_params", "_cov", "_rate", "_known", "_new", "_has_rate"}
 
 
 def _protocol_members() -> set[str]:
-    import ast
-
     tree = ast.parse((SRC / "timelines" / "_protocol.py").read_text())
     return {
         f.name
@@ -735,12 +760,16 @@ def _protocol_members() -> set[str]:
     }
 
 
+@functools.cache
+def _nodes(path: Path) -> tuple[ast.AST, ...]:
+    """Every node of ``path``'s syntax tree (parsed and walked once: two scans use them)."""
+    return tuple(ast.walk(ast.parse(path.read_text())))
+
+
 def _foreign_underscore_uses(path: Path) -> list[tuple[int, str]]:
     """``x._name`` where ``x`` is not ``self``/``cls``: a use of another object's private."""
-    import ast
-
     out = []
-    for node in ast.walk(ast.parse(path.read_text())):
+    for node in _nodes(path):
         if (isinstance(node, ast.Attribute) and node.attr.startswith("_")
                 and not node.attr.startswith("__")
                 and not (isinstance(node.value, ast.Name) and node.value.id in ("self", "cls"))):
@@ -750,11 +779,9 @@ def _foreign_underscore_uses(path: Path) -> list[tuple[int, str]]:
 
 def _private_members(paths: list[Path]) -> set[str]:
     """Underscore methods and ``self._x`` attributes defined by the classes in ``paths``."""
-    import ast
-
     names = set()
     for path in paths:
-        for node in ast.walk(ast.parse(path.read_text())):
+        for node in _nodes(path):
             if isinstance(node, ast.ClassDef):
                 names.update(f.name for f in node.body
                              if isinstance(f, ast.FunctionDef) and f.name.startswith("_"))

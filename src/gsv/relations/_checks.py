@@ -113,8 +113,40 @@ def check_rate(rate: Any, dof: int, batch: tuple[int, ...], name: str) -> FloatA
     return out
 
 
+_FLOAT_MAX = float(np.finfo(np.float64).max)
+
+
+def _certainly_spd(c: FloatArray) -> bool:
+    """A fast path of :func:`check_spd`: True only where its full check accepts ``c`` (a
+    non-empty stack of matrices); False means "run the full check", which decides.
+
+    1x1: symmetric, and its one eigenvalue is its entry: every finite entry >= 0 passes.
+    Larger: exactly symmetric (asymmetry 0) and finite, and a Cholesky factorization of the
+    very matrix A the full check takes the eigenvalues of succeeds. Cholesky succeeding in
+    floating point means A + E is positive definite with |E| <= d(d+1) eps |L||L|^T, and
+    (|L||L|^T)_ij <= sqrt(a_ii a_jj) <= 1 after the scaling: A's smallest eigenvalue, and
+    eigvalsh's of it, are >= ~-1e-11 for any d below 100 (~-1e-14 for the d <= 6 of the
+    built-in types). The full check's bound is -COVARIANCE_RTOL * |largest eigenvalue|, and that
+    eigenvalue is >= the largest diagonal entry, which is ~1 (A is PSD to rounding, so its
+    largest entry, 1, is on the diagonal): ~-1e-9, so the full check accepts A too. Singular
+    PSD matrices (zero eigenvalues) fail the factorization and take the full check."""
+    if c.shape[-1] == 1:
+        return bool(np.all((c >= 0.0) & (c <= _FLOAT_MAX)))
+    scale = np.max(np.abs(c), axis=(-1, -2), keepdims=True)
+    if not np.all(np.isfinite(scale)) or np.any(c != np.swapaxes(c, -1, -2)):
+        return False
+    cn = c / np.maximum(scale, 1e-300)
+    try:
+        np.linalg.cholesky(0.5 * cn + 0.5 * np.swapaxes(cn, -1, -2))
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
 def check_spd(c: FloatArray, name: str) -> None:
     """Raise CovarianceError unless every matrix in ``c`` is symmetric positive semi-definite."""
+    if c.size and _certainly_spd(c):
+        return
     scale = np.maximum(np.max(np.abs(c), axis=(-1, -2), keepdims=True), 1e-300)
     asym = np.max(np.abs(c - np.swapaxes(c, -1, -2)) / scale)
     if asym > COVARIANCE_RTOL:
