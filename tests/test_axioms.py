@@ -29,11 +29,12 @@ near = st.booleans()
 #: ~2.5 ms of Hypothesis per example whatever the batch size, so each example checks a whole
 #: batch at once: values of shape (2, HALF, *shape), [0] generic and [1] near the identity, and
 #: then the same law once more on one slice of the exact shape under test (the scalar path for
-#: shape ()). With 1/EXAMPLE_DIVISOR of the profile's examples (5 of 40; 50 of 400 with
-#: HYPOTHESIS_PROFILE=thorough) each test checks 5 * (2 * 8 + 1) = 85 values per element of the
-#: batch shape instead of 40 (and 40 generic and 40 near ones instead of ~20 of each).
-HALF = 8
-EXAMPLE_DIVISOR = 8
+#: shape ()). With 1/EXAMPLE_DIVISOR of the profile's examples (4 of 40; 40 of 400 with
+#: HYPOTHESIS_PROFILE=thorough) each test checks 4 * (2 * 16 + 1) = 132 values per element of
+#: the batch shape instead of 40 (64 generic and 64 near ones instead of ~20 of each), in ~1/4
+#: of the CPU time.
+HALF = 16
+EXAMPLE_DIVISOR = 10
 batched = settings(max_examples=max(2, settings.default.max_examples // EXAMPLE_DIVISOR))
 
 #: Every type: the built-ins, Traversability (no inverse) and the user type Pose2D.

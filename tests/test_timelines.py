@@ -691,9 +691,10 @@ def test_conic_next_to_its_epoch(conic, dt):
 
 def test_a_window_keeps_memory_flat_and_drops_in_order():
     sv = gsv.StateVariable("w", gsv.Offset, window=10.0)
+    values = gsv.Offset(np.arange(5000) * 0.1, 0.01)  # built once: values[k] is Offset(k * 0.1)
     caps = []
     for k in range(5000):
-        sv.update(k * 0.1, gsv.Offset(k * 0.1, 0.01))
+        sv.update(k * 0.1, values[k])
         caps.append(sv.timeline._buffer.snapshot.arrays.capacity)
     assert len(sv) == 101 and sv.coverage == pytest.approx((489.9, 499.9))
     assert max(caps[1000:]) <= 2 * 101 + 16  # arrays do not grow with the history
