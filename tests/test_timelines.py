@@ -5,6 +5,7 @@ from __future__ import annotations
 import ast
 import functools
 import json
+import re
 import subprocess
 from pathlib import Path
 
@@ -808,8 +809,15 @@ def test_classes_reach_each_other_only_through_the_internal_protocol():
     ]
     assert inside == []
     here = sorted((SRC / "timelines").glob("*.py"))
-    elsewhere = sorted(p for p in SRC.rglob("*.py") if "timelines" not in p.parts)
-    only_here = _private_members(here) - _private_members(elsewhere) - VALUE_INTERNALS
+    defined_here = _private_members(here)
+    # Only files that spell one of those names as a whole identifier can define or use it (the
+    # syntax tree's names are the source's identifiers): 14 of 56 files today, the others need
+    # no parsing.
+    spelled = re.compile(r"(?<!\w)(?:" + "|".join(sorted(defined_here, key=len, reverse=True))
+                         + r")(?!\w)")
+    elsewhere = sorted(p for p in SRC.rglob("*.py")
+                       if "timelines" not in p.parts and spelled.search(p.read_text()))
+    only_here = defined_here - _private_members(elsewhere) - VALUE_INTERNALS
     assert {"_snap", "_buffer", "_sampled", "_owner"} & only_here  # the check can fail
     outside = [
         f"{p.relative_to(SRC)}:{line}: .{name}"
