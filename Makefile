@@ -21,9 +21,11 @@ lint: $(STAMP)
 
 # lint and the suite run side by side (the suite on two xdist workers, each stealing the
 # other's queued tests when idle); make fails when either fails.
+# pytest caches its rewritten test modules as bytecode (Python's default); a shell that sets
+# PYTHONDONTWRITEBYTECODE would make every worker rewrite every module again on each run
 test: $(STAMP)
 	@$(MAKE) --no-print-directory lint & lint=$$!; \
-	$(PY) -m pytest -q -n 2 --dist worksteal; tests=$$?; \
+	env -u PYTHONDONTWRITEBYTECODE $(PY) -m pytest -q -n 2 --dist worksteal; tests=$$?; \
 	wait $$lint; linted=$$?; \
 	test $$tests -eq 0 -a $$linted -eq 0
 
