@@ -29,7 +29,7 @@ from ..search import (
 )
 from ..timelines import as_times
 from ._arbitration import Derivations, arbitrate, copy_derivations, per_time, unhinted
-from ._covariance import METHODS
+from ._covariance import check_method
 from ._derivation import Accept, Derivation, Utility, across_times
 from ._sampling import edge_span, latest_common_time
 
@@ -96,7 +96,7 @@ class DerivationQueries:
         node_arg(to, "to")
         check_hint_names(hints, "relationship")
         max_paths = count(max_paths, "max_paths", "how many candidate paths to try")
-        _check_method(method, samples)
+        check_method(method, samples, seed)
         if not isinstance(per_time, bool | np.bool_):
             raise ArgumentTypeError(f"per_time must be True or False; got {show(per_time)}")
         if per_time:
@@ -330,16 +330,3 @@ class DerivationQueries:
         return per_time(view, frm, to, tt, accept, utility, max_paths, source,
                         self._paths_cache())
 
-
-def _check_method(method: Any, samples: Any) -> None:
-    if not isinstance(method, str) or method not in METHODS:
-        raise InvalidArgumentError(
-            f"method must be one of {', '.join(repr(m) for m in METHODS)}; got {method!r}"
-        )
-    if method == "monte_carlo" and (
-        isinstance(samples, bool | np.bool_) or not isinstance(samples, int | np.integer)
-        or samples < 2
-    ):
-        raise InvalidArgumentError(
-            f"samples must be an integer >= 2 (Monte Carlo draws); got {samples!r}"
-        )
