@@ -2,9 +2,19 @@
 snapshot of everything a rejected call must leave unchanged, and the check itself.
 
 A row says what a user did wrong, the gsv error (and builtin) it must raise, and a fragment of
-the message. ``check(row)`` builds a new :class:`World`, snapshots it, runs the call, checks the
-error's type (a :class:`gsv.GSVError`, never a bare builtin or a numpy error) and message, and
-checks the snapshot again: nodes, edges, versions, dependencies, samples and answers unchanged.
+the message. ``check(row)`` builds a new :class:`World`, checks that it was built like the
+reference world, runs the call, checks the error's type (a :class:`gsv.GSVError`, never a bare
+builtin or a numpy error) and message, and snapshots the row's world after the call: nodes,
+edges, versions, dependencies, samples and answers must equal those of a fresh world.
+
+Cost: a World is deterministic except for edge ids (a process-wide counter), so snapshots record
+edge ids relative to the world's first edge (``e_ab``), and the snapshot of a fresh World -- six
+relationship queries, most of a row's cost -- is computed once per process and compared with each
+row's world *after* its call. Before the call, each row's world is compared with the reference on
+its cheap structural part (everything but the queries), so a world built differently is reported
+as such rather than as a change made by the call. The constant relationship values a World is
+made of are built once per process and shared: values are immutable (read-only arrays), and
+``check`` verifies after every row that their bytes are unchanged.
 
 Catalogue files (``tests/test_bad_inputs*.py``) hold lists of rows and one parametrized test.
 """
@@ -40,6 +50,49 @@ def _cov6(s: float) -> np.ndarray:
     return np.diag([s**2] * 3 + [(s / 10) ** 2] * 3)
 
 
+class _Values:
+    """The immutable relationship values every World is made of, built once per process (a
+    World still gets new graphs, state variables, proxy and writer)."""
+
+    def __init__(self) -> None:
+        T = gsv.Transform.from_components
+        self.ab = T([1.0, 0, 0], covariance=_cov6(0.01))
+        self.times = np.arange(11.0)
+        rots = Rotation.from_euler("z", self.times[:, None] * 3.0, degrees=True)
+        self.shoulder = T(
+            np.stack([self.times * 0.1, np.zeros(11), np.ones(11)], axis=-1), rots,
+            np.broadcast_to(_cov6(0.001), (11, 6, 6)),
+        )
+        self.cd = T([0.0, 0.5, 0], covariance=_cov6(0.02))
+        self.ad = T([1.2, 0.5, 1.0], covariance=_cov6(0.05))
+        self.bus_load = gsv.Offset(-0.7, 1e-4)
+        self.load_sensor = gsv.Offset(np.linspace(0.1, 0.5, 5), 1e-6)
+        self.ground_relay = gsv.Link(1e6, symmetric=True)
+        self.relay_rover = gsv.Link(2e6, symmetric=True)
+        self.ground_rover = gsv.Link(8e3, symmetric=True)
+        self.de = T([0.0, 0.0, 0.2])
+        self.remote = T(np.zeros((6, 3)) + [1.0, 2.0, 3.0])
+        self.owned = gsv.Offset(1.0, 0.01)
+
+    def fingerprint(self) -> tuple[Any, ...]:
+        """The bytes of every shared value (and of the sample times array)."""
+        return (_bytes(self.times),) + tuple(
+            _answer(v) for v in vars(self).values() if isinstance(v, gsv.Relationship)
+        )
+
+
+_VALUES: _Values | None = None
+_VALUES_PRINT: tuple[Any, ...] = ()
+
+
+def _values() -> _Values:
+    global _VALUES, _VALUES_PRINT
+    if _VALUES is None:
+        _VALUES = _Values()
+        _VALUES_PRINT = _VALUES.fingerprint()
+    return _VALUES
+
+
 class World:
     """A small but complete set of gsv objects, made anew for every row.
 
@@ -56,45 +109,39 @@ class World:
     """
 
     def __init__(self) -> None:
-        T = gsv.Transform.from_components
+        v = _values()
         g = gsv.BasisGSV("arm", gsv.Transform)
-        self.e_ab = g.add_edge("A", "B", T([1.0, 0, 0], covariance=_cov6(0.01)))
+        self.e_ab = g.add_edge("A", "B", v.ab)
         sv = gsv.StateVariable("shoulder", gsv.Transform)
-        times = np.arange(11.0)
-        rots = Rotation.from_euler("z", times[:, None] * 3.0, degrees=True)
-        sv.update_many(
-            times,
-            T(np.stack([times * 0.1, np.zeros(11), np.ones(11)], axis=-1), rots,
-              np.broadcast_to(_cov6(0.001), (11, 6, 6))),
-        )
+        sv.update_many(v.times, v.shoulder)
         self.sv = sv
         self.e_bc = g.add_edge("B", "C", sv)
-        self.e_cd = g.add_edge("C", "D", T([0.0, 0.5, 0], covariance=_cov6(0.02)))
-        self.e_ad = g.add_edge("A", "D", T([1.2, 0.5, 1.0], covariance=_cov6(0.05)))
+        self.e_cd = g.add_edge("C", "D", v.cd)
+        self.e_ad = g.add_edge("A", "D", v.ad)
         g.set_dependency(self.e_ab, self.e_cd, np.eye(6) * 1e-6)
         self.g = g
 
         volts = gsv.BasisGSV("volts", gsv.Offset)
-        volts.add_edge("bus", "load", gsv.Offset(-0.7, 1e-4))
+        volts.add_edge("bus", "load", v.bus_load)
         vsv = gsv.StateVariable("load.sensor", gsv.Offset)
-        vsv.update_many(np.arange(5.0), gsv.Offset(np.linspace(0.1, 0.5, 5), 1e-6))
+        vsv.update_many(np.arange(5.0), v.load_sensor)
         self.vsv = vsv
         volts.add_edge("load", "sensor", vsv)
         self.volts = volts
 
         links = gsv.BasisGSV("links", gsv.Link)
-        links.add_edge("ground", "relay", gsv.Link(1e6, symmetric=True))
-        links.add_edge("relay", "rover", gsv.Link(2e6, symmetric=True))
-        links.add_edge("ground", "rover", gsv.Link(8e3, symmetric=True))
+        links.add_edge("ground", "relay", v.ground_relay)
+        links.add_edge("relay", "rover", v.relay_rover)
+        links.add_edge("ground", "rover", v.ground_rover)
         self.links = links
 
         g2 = gsv.BasisGSV("tool", gsv.Transform)
-        g2.add_edge("D", "E", T([0.0, 0.0, 0.2]))
+        g2.add_edge("D", "E", v.de)
         self.g2 = g2
         self.comp = gsv.CompositeGSV("frames", [g, g2])
 
         basis_sv = gsv.StateVariable("remote.pose", gsv.Transform)
-        basis_sv.update_many(np.arange(6.0), T(np.zeros((6, 3)) + [1.0, 2.0, 3.0]))
+        basis_sv.update_many(np.arange(6.0), v.remote)
         proxy = gsv.ProxyStateVariable("remote.pose", gsv.Transform)
         proxy.receive(basis_sv.replication_batch(0))
         self.basis_sv = basis_sv
@@ -102,44 +149,82 @@ class World:
 
         owned = gsv.StateVariable("owned", gsv.Offset)
         self.writer = owned.claim_writer("estimator")
-        self.writer.update(0.0, gsv.Offset(1.0, 0.01))
+        self.writer.update(0.0, v.owned)
         self.owned = owned
 
     # ------------------------------------------------------------------ what must not change
     def snapshot(self) -> tuple[Any, ...]:
-        """Everything a rejected call must leave as it was, as comparable plain data."""
+        """Everything a rejected call must leave as it was, as comparable plain data (edge ids
+        relative to this world's first edge, so that two fresh worlds compare equal)."""
+        return self.structure() + self.answers()
+
+    def structure(self) -> tuple[Any, ...]:
+        """The cheap part of :meth:`snapshot`: nodes, edges (ids, ends, names, sources),
+        versions, dependencies and samples."""
+        base = self.e_ab.id
         out: list[Any] = []
         for graph in (self.g, self.volts, self.links, self.g2, self.comp):
-            out.append((graph.name, graph.nodes, tuple(e.id for e in graph.edges),
-                        repr(graph._version_key()), _deps(graph)))
+            out.append((graph.name, graph.nodes, tuple(self._edge(e, base) for e in graph.edges),
+                        repr(graph._version_key()), _deps(graph, base)))
         for s in (self.sv, self.vsv, self.basis_sv, self.proxy, self.owned):
-            out.append((s.name, s.version, len(s), _bytes(s.times)))
-        out.append(_answer(self.g.relationship("A", "D", t=2.5)))
-        out.append(_answer(self.g.relationship("A", "C", t=np.array([0.5, 7.25]))))
-        out.append(_answer(self.volts.relationship("bus", "sensor", t=1.5)))
-        out.append(_answer(self.links.relationship("ground", "rover")))
-        out.append(_answer(self.comp.relationship("A", "E", t=3.0)))
-        out.append(_answer(self.proxy.at(np.array([0.0, 2.5]))))
+            out.append((s.name, s.version, len(s), _bytes(s.times), s.writer))
         return tuple(out)
+
+    def answers(self) -> tuple[Any, ...]:
+        """The expensive part of :meth:`snapshot`: six queries across the world."""
+        return (
+            _answer(self.g.relationship("A", "D", t=2.5)),
+            _answer(self.g.relationship("A", "C", t=np.array([0.5, 7.25]))),
+            _answer(self.volts.relationship("bus", "sensor", t=1.5)),
+            _answer(self.links.relationship("ground", "rover")),
+            _answer(self.comp.relationship("A", "E", t=3.0)),
+            _answer(self.proxy.at(np.array([0.0, 2.5]))),
+        )
+
+    def _edge(self, e: Any, base: int) -> tuple[Any, ...]:
+        src = e.source
+        if isinstance(src, gsv.Relationship):
+            source: Any = _answer(src)
+        else:  # which of this world's state variables (or another object: its type)
+            source = next((k for k, o in vars(self).items() if o is src), type(src).__name__)
+        return (e.id - base, e.frm, e.to, e.name, source)
 
 
 def _bytes(a: Any) -> bytes:
     return np.ascontiguousarray(np.asarray(a, dtype=np.float64)).tobytes()
 
 
-def _deps(graph: gsv.GSV) -> tuple[Any, ...]:
+def _deps(graph: gsv.GSV, base: int) -> tuple[Any, ...]:
     table = graph._dependency_table()
-    return tuple(sorted((k, _bytes(v)) for k, v in table.items() if isinstance(v, np.ndarray)))
+    return tuple(sorted(
+        ((a - base, b - base), _bytes(v) if isinstance(v, np.ndarray) else type(v).__name__)
+        for (a, b), v in table.items()
+    ))
 
 
 def _answer(v: gsv.Relationship) -> tuple[Any, ...]:
     return (v.shape, _bytes(v.params), _bytes(v.covariance), bool(np.all(v.known)))
 
 
+_FRESH: tuple[Any, ...] | None = None
+
+
+def fresh_snapshot() -> tuple[Any, ...]:
+    """The snapshot of a fresh, untouched World (computed once per process)."""
+    global _FRESH
+    if _FRESH is None:
+        _FRESH = World().snapshot()
+    return _FRESH
+
+
 def check(row: Row) -> None:
     """Run one row: the right error, the right message, nothing changed."""
+    fresh = fresh_snapshot()
     world = World()
-    before = world.snapshot()
+    built = world.structure()
+    assert built == fresh[: len(built)], (
+        f"{row.id}: the row's World was built differently from the reference World"
+    )
     with pytest.raises(Exception) as info:  # the type is checked below
         row.call(world)
     err = info.value
@@ -149,7 +234,10 @@ def check(row: Row) -> None:
     assert isinstance(err, gsv.GSVError)
     assert isinstance(err, row.builtin), f"{row.id}: {type(err).__name__} is not a {row.builtin}"
     assert row.match.lower() in str(err).lower(), f"{row.id}: message {str(err)!r}"
-    assert world.snapshot() == before, f"{row.id}: the rejected call changed something"
+    assert world.snapshot() == fresh, f"{row.id}: the rejected call changed something"
+    assert _values().fingerprint() == _VALUES_PRINT, (
+        f"{row.id}: the rejected call changed a relationship value shared by every World"
+    )
 
 
 def rows_params(rows: list[Row]) -> Any:
