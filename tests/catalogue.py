@@ -234,7 +234,13 @@ def check(row: Row) -> None:
     assert isinstance(err, gsv.GSVError)
     assert isinstance(err, row.builtin), f"{row.id}: {type(err).__name__} is not a {row.builtin}"
     assert row.match.lower() in str(err).lower(), f"{row.id}: message {str(err)!r}"
-    assert world.snapshot() == fresh, f"{row.id}: the rejected call changed something"
+    try:
+        after = world.snapshot()
+    except gsv.GSVError as e:  # e.g. an edge gone: a query of the snapshot has no path
+        raise AssertionError(
+            f"{row.id}: the rejected call changed something: the snapshot raises {e!r}"
+        ) from e
+    assert after == fresh, f"{row.id}: the rejected call changed something"
     assert _values().fingerprint() == _VALUES_PRINT, (
         f"{row.id}: the rejected call changed a relationship value shared by every World"
     )

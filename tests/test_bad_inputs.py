@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
+import catalogue
 import numpy as np
-from catalogue import Row, World, check, rows_params
+import pytest
+from catalogue import Row, World, check, fresh_snapshot, rows_params
 
 import gsv
 
@@ -284,6 +288,90 @@ def test_snapshot_sees_changes() -> None:
     before = w.snapshot()
     w.links.remove_edge(w.links.edges[-1])
     assert w.snapshot() != before
+
+
+def _changes_then_rejects(change: Callable[[World], object]) -> Callable[[World], object]:
+    def call(w: World) -> object:
+        change(w)
+        raise gsv.InvalidArgumentError("rejected, but only after changing the world")
+    return call
+
+
+# Every kind of change a rejected call could make by mistake: ``check`` must report each one.
+_CHANGES: dict[str, Callable[[World], object]] = {
+    "adds an edge": lambda w: w.g.add_edge("D", "F", gsv.Transform.identity()),
+    "adds a parallel edge": lambda w: w.volts.add_edge("bus", "load", gsv.Offset(-0.7, 1e-4)),
+    "adds a node": lambda w: w.links.add_node("lonely"),
+    "removes an edge": lambda w: w.links.remove_edge(w.links.edges[-1]),
+    "removes a constituent's edge": lambda w: w.g2.remove_edge(w.g2.edges[0]),
+    "appends a sample": lambda w: w.sv.update(11.0, w.sv.latest()),
+    "appends an Offset sample": lambda w: w.vsv.update(5.0, gsv.Offset(0.6, 1e-6)),
+    "updates the proxy's basis": lambda w: w.basis_sv.update(6.0, w.basis_sv.latest()),
+    "writes through the writer": lambda w: w.writer.update(1.0, gsv.Offset(2.0, 0.01)),
+    "sets a dependency": lambda w: w.g.set_dependency(w.e_ab, w.e_ad, np.eye(6) * 1e-6),
+    "changes a dependency": lambda w: w.g.set_dependency(w.e_ab, w.e_cd, np.eye(6) * 1.5e-6),
+}
+
+
+@pytest.mark.parametrize("kind", list(_CHANGES))
+def test_check_reports_a_rejected_call_that_changed_the_world(kind: str) -> None:
+    """The harness can fail: ``check`` compares the row's world after its call with the shared
+    snapshot of a fresh World, and each kind of change made before the error is reported."""
+    row = Row(kind, _changes_then_rejects(_CHANGES[kind]), IAE, "rejected", ValueError)
+    with pytest.raises(AssertionError, match="the rejected call changed something"):
+        check(row)
+    # the same row without the change passes (the shared reference is still that of a fresh World)
+    check(Row(kind, _changes_then_rejects(lambda w: None), IAE, "rejected", ValueError))
+    assert World().snapshot() == fresh_snapshot()
+
+
+def test_check_reports_a_change_to_a_shared_value() -> None:
+    """Worlds share their immutable relationship values; a call that altered one anyway (here
+    by force, through a private slot) is reported, and the value is then restored."""
+    value = catalogue._values().ad
+    params = value._params
+
+    def corrupt(w: World) -> None:
+        object.__setattr__(value, "_params", params + 1.0)
+
+    try:
+        with pytest.raises(AssertionError, match="changed something"):
+            check(Row("corrupts A->D", _changes_then_rejects(corrupt), IAE, "rejected", ValueError))
+    finally:
+        object.__setattr__(value, "_params", params)
+    assert catalogue._values().fingerprint() == catalogue._VALUES_PRINT
+
+
+class _ExtraSample(World):
+    def __init__(self) -> None:
+        super().__init__()
+        self.vsv.update(5.0, gsv.Offset(0.6, 1e-6))
+
+
+class _OtherConstant(World):
+    def __init__(self) -> None:
+        super().__init__()
+        self.links.remove_edge(self.links.edges[-1])
+        self.links.add_edge("ground", "rover", gsv.Link(9e3, symmetric=True))
+
+
+class _OtherDependency(World):
+    def __init__(self) -> None:
+        super().__init__()
+        self.g.set_dependency(self.e_ab, self.e_cd, np.eye(6) * 0.5e-6)
+
+
+@pytest.mark.parametrize("world", [_ExtraSample, _OtherConstant, _OtherDependency])
+def test_check_reports_a_world_built_differently(
+    world: type[World], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The reference snapshot is shared, so ``check`` first compares each row's world with it:
+    a World built differently (an extra sample, another constant, another dependency) fails."""
+    fresh_snapshot()  # the reference is that of the real World, whatever ran first
+    monkeypatch.setattr(catalogue, "World", world)
+    row = Row("harmless", _changes_then_rejects(lambda w: None), IAE, "rejected", ValueError)
+    with pytest.raises(AssertionError, match="built differently"):
+        check(row)
 
 
 def test_errors_carry_structured_attributes() -> None:
