@@ -76,12 +76,14 @@ def test_stress_readers_writer_and_topology(fast_switching):
 
     def topology():
         rng = np.random.default_rng(1)
+        # values are immutable: one of each, made once, serves every edge (each a new edge)
+        uncertain, unit = gsv.Offset(0.5, 10.0), gsv.Offset(1.0)
         k = 0
         while not stop.is_set() and k < 200_000:
             k += 1
-            e1 = g.add_edge("A", "E", gsv.Offset(0.5, 10.0))
-            e2 = g.add_edge("E", "D", gsv.Offset(0.5, 10.0))
-            x = g.add_edge(f"X{k}", f"Y{k}", gsv.Offset(1.0))  # unrelated
+            e1 = g.add_edge("A", "E", uncertain)
+            e2 = g.add_edge("E", "D", uncertain)
+            x = g.add_edge(f"X{k}", f"Y{k}", unit)  # unrelated
             if rng.random() < 0.5:
                 g.remove_edge(e1)
                 g.remove_edge(e2)
@@ -234,11 +236,12 @@ def test_stress_constituent_changes_while_querying(fast_switching):
         return _guarded(fn, errors, stop)
 
     def topology():
+        unit = gsv.Offset(1.0)  # immutable: made once, not on every iteration
         k = 0
         while not stop.is_set() and k < 200_000:
             k += 1
-            e = g.add_edge("B", f"L{k}", gsv.Offset(1.0))
-            side.add_edge("S", f"M{k}", gsv.Offset(1.0))
+            e = g.add_edge("B", f"L{k}", unit)
+            side.add_edge("S", f"M{k}", unit)
             g.remove_edge(e)
             side.remove_node(f"M{k}")
             g.remove_node(f"L{k}")
