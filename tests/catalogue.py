@@ -2,19 +2,21 @@
 snapshot of everything a rejected call must leave unchanged, and the check itself.
 
 A row says what a user did wrong, the gsv error (and builtin) it must raise, and a fragment of
-the message. ``check(row)`` builds a new :class:`World`, checks that it was built like the
-reference world, runs the call, checks the error's type (a :class:`gsv.GSVError`, never a bare
-builtin or a numpy error) and message, and snapshots the row's world after the call: nodes,
-edges, versions, dependencies, samples and answers must equal those of a fresh world.
+the message. ``check(row)`` gives the call a new :class:`World` (built when the call first uses
+it, and checked to be built like the reference world), runs the call, checks the error's type
+(a :class:`gsv.GSVError`, never a bare builtin or a numpy error) and message, and snapshots the
+row's world after the call: nodes, edges, versions, dependencies, samples and answers must equal
+those of a fresh world.
 
 Cost: a World is deterministic except for edge ids (a process-wide counter), so snapshots record
 edge ids relative to the world's first edge (``e_ab``), and the snapshot of a fresh World -- six
 relationship queries, most of a row's cost -- is computed once per process and compared with each
-row's world *after* its call. Before the call, each row's world is compared with the reference on
-its cheap structural part (everything but the queries), so a world built differently is reported
-as such rather than as a change made by the call. The constant relationship values a World is
-made of are built once per process and shared: values are immutable (read-only arrays), and
-``check`` verifies after every row that their bytes are unchanged.
+row's world *after* its call. Before the call acts on it, each row's world is compared with the
+reference on its cheap structural part (everything but the queries), so a world built differently
+is reported as such rather than as a change made by the call. A row whose call never uses its
+world builds none (see :class:`_LazyWorld`; about 45% of the rows). The constant relationship
+values a World is made of are built once per process and shared: values are immutable (read-only
+arrays), and ``check`` verifies after every row that their bytes are unchanged.
 
 Catalogue files (``tests/test_bad_inputs*.py``) hold lists of rows and one parametrized test.
 """
@@ -23,7 +25,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pytest
@@ -217,16 +219,38 @@ def fresh_snapshot() -> tuple[Any, ...]:
     return _FRESH
 
 
+class _LazyWorld:
+    """The row's World, built on the call's first use of it (before the call does anything with
+    it), its structure then compared with the reference's. A row whose call never touches its
+    world (a constructor given bad arguments, say) builds none: it could not have reached one,
+    since a World's objects are reachable only through it, and gsv keeps no global state that a
+    World's objects read (only the edge-id counter, which snapshots ignore); the values shared by
+    every World are checked after every row all the same."""
+
+    def __init__(self) -> None:
+        self._world: World | None = None
+        self._built: tuple[Any, ...] | None = None
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("__"):  # copy, pickle, ... probe dunders: no World for those
+            raise AttributeError(name)
+        if self._world is None:
+            self._world = World()
+            self._built = self._world.structure()
+        return getattr(self._world, name)
+
+
 def check(row: Row) -> None:
     """Run one row: the right error, the right message, nothing changed."""
     fresh = fresh_snapshot()
-    world = World()
-    built = world.structure()
-    assert built == fresh[: len(built)], (
-        f"{row.id}: the row's World was built differently from the reference World"
-    )
+    lazy = _LazyWorld()
     with pytest.raises(Exception) as info:  # the type is checked below
-        row.call(world)
+        row.call(cast(World, lazy))
+    world, built = lazy._world, lazy._built
+    if built is not None:
+        assert built == fresh[: len(built)], (
+            f"{row.id}: the row's World was built differently from the reference World"
+        )
     err = info.value
     assert isinstance(err, row.error), (
         f"{row.id}: expected {row.error.__name__}, got {type(err).__name__}: {err}"
@@ -234,13 +258,14 @@ def check(row: Row) -> None:
     assert isinstance(err, gsv.GSVError)
     assert isinstance(err, row.builtin), f"{row.id}: {type(err).__name__} is not a {row.builtin}"
     assert row.match.lower() in str(err).lower(), f"{row.id}: message {str(err)!r}"
-    try:
-        after = world.snapshot()
-    except gsv.GSVError as e:  # e.g. an edge gone: a query of the snapshot has no path
-        raise AssertionError(
-            f"{row.id}: the rejected call changed something: the snapshot raises {e!r}"
-        ) from e
-    assert after == fresh, f"{row.id}: the rejected call changed something"
+    if world is not None:
+        try:
+            after = world.snapshot()
+        except gsv.GSVError as e:  # e.g. an edge gone: a query of the snapshot has no path
+            raise AssertionError(
+                f"{row.id}: the rejected call changed something: the snapshot raises {e!r}"
+            ) from e
+        assert after == fresh, f"{row.id}: the rejected call changed something"
     assert _values().fingerprint() == _VALUES_PRINT, (
         f"{row.id}: the rejected call changed a relationship value shared by every World"
     )

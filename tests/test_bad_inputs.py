@@ -321,25 +321,55 @@ def test_check_reports_a_rejected_call_that_changed_the_world(kind: str) -> None
     with pytest.raises(AssertionError, match="the rejected call changed something"):
         check(row)
     # the same row without the change passes (the shared reference is still that of a fresh World)
-    check(Row(kind, _changes_then_rejects(lambda w: None), IAE, "rejected", ValueError))
+    check(Row(kind, _changes_then_rejects(lambda w: w.g), IAE, "rejected", ValueError))
     assert World().snapshot() == fresh_snapshot()
 
 
-def test_check_reports_a_change_to_a_shared_value() -> None:
+@pytest.mark.parametrize(("uses_world", "message"), [
+    (True, "the rejected call changed something"),  # seen in the row's world's snapshot
+    (False, "changed a relationship value shared by every World"),  # no world: the fingerprint
+])
+def test_check_reports_a_change_to_a_shared_value(uses_world: bool, message: str) -> None:
     """Worlds share their immutable relationship values; a call that altered one anyway (here
     by force, through a private slot) is reported, and the value is then restored."""
     value = catalogue._values().ad
     params = value._params
 
     def corrupt(w: World) -> None:
+        if uses_world:
+            w.g  # noqa: B018 - builds the row's world
         object.__setattr__(value, "_params", params + 1.0)
 
     try:
-        with pytest.raises(AssertionError, match="changed something"):
+        with pytest.raises(AssertionError, match=message):
             check(Row("corrupts A->D", _changes_then_rejects(corrupt), IAE, "rejected", ValueError))
     finally:
         object.__setattr__(value, "_params", params)
     assert catalogue._values().fingerprint() == catalogue._VALUES_PRINT
+
+
+def test_check_builds_the_world_only_for_calls_that_use_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A row's World is built on the call's first use of it, before the call acts on it (so the
+    snapshot after the call is that of the row's own world), and not at all for a call that
+    never uses one."""
+    built: list[World] = []
+
+    class Counted(World):
+        def __init__(self) -> None:
+            super().__init__()
+            built.append(self)
+
+    fresh_snapshot()
+    monkeypatch.setattr(catalogue, "World", Counted)
+    check(Row("no world", _changes_then_rejects(lambda w: None), IAE, "rejected", ValueError))
+    assert built == []
+    seen: list[object] = []
+    check(Row("uses it", _changes_then_rejects(lambda w: seen.append(w.sv)), IAE, "rejected",
+              ValueError))
+    assert len(built) == 1 and seen == [built[0].sv]
+    with pytest.raises(AssertionError, match="changed something"):
+        check(Row("changes it", _changes_then_rejects(lambda w: w.sv.update(11.0, w.sv.latest())),
+                  IAE, "rejected", ValueError))
 
 
 class _ExtraSample(World):
@@ -369,7 +399,7 @@ def test_check_reports_a_world_built_differently(
     a World built differently (an extra sample, another constant, another dependency) fails."""
     fresh_snapshot()  # the reference is that of the real World, whatever ran first
     monkeypatch.setattr(catalogue, "World", world)
-    row = Row("harmless", _changes_then_rejects(lambda w: None), IAE, "rejected", ValueError)
+    row = Row("harmless", _changes_then_rejects(lambda w: w.g), IAE, "rejected", ValueError)
     with pytest.raises(AssertionError, match="built differently"):
         check(row)
 
