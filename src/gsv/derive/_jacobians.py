@@ -94,7 +94,24 @@ def path_rate(
     return out
 
 
+#: read-only identity matrices by size (``is_identity`` runs once per hop of every derivation)
+_EYES: dict[int, FloatArray] = {}
+
+
+def _eye(d: int) -> FloatArray:
+    eye = _EYES.get(d)
+    if eye is None:
+        eye = np.eye(d)
+        eye.flags.writeable = False
+        _EYES[d] = eye
+    return eye
+
+
 def is_identity(j: FloatArray, d: int) -> bool:
-    return bool(np.array_equal(j, np.broadcast_to(np.eye(d), j.shape)))
+    """True when every (d, d) matrix of the batch ``j`` equals the identity exactly."""
+    if j.ndim < 2 or j.shape[-2:] != (d, d):
+        return bool(np.array_equal(j, np.broadcast_to(np.eye(d), j.shape)))
+    # the same element-wise comparison as array_equal against the broadcast identity
+    return bool((j == _eye(d)).all())
 
 

@@ -13,6 +13,9 @@ from scipy.spatial.transform import Rotation
 from .._arrays import FloatArray
 
 _SMALL = 1e-5
+#: read-only 3x3 identity (added to every left Jacobian)
+_EYE3 = np.eye(3)
+_EYE3.flags.writeable = False
 
 
 def hat(v: FloatArray) -> FloatArray:
@@ -70,7 +73,7 @@ def left_jacobian(phi: FloatArray) -> FloatArray:
     ts = np.where(small, 1.0, theta)
     a = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(ts)) / ts**2)
     b = np.where(small, 1.0 / 6.0 - theta**2 / 120.0, (ts - np.sin(ts)) / ts**3)
-    out: FloatArray = np.eye(3) + a * k + b * k2
+    out: FloatArray = _EYE3 + a * k + b * k2
     return out
 
 
@@ -86,7 +89,7 @@ def left_jacobian_inverse(phi: FloatArray) -> FloatArray:
         1.0 / 12.0 + theta**2 / 720.0,
         1.0 / ts**2 - 1.0 / (2.0 * ts * np.tan(0.5 * ts)),
     )
-    out: FloatArray = np.eye(3) - 0.5 * k + c * k2
+    out: FloatArray = _EYE3 - 0.5 * k + c * k2
     return out
 
 

@@ -32,6 +32,13 @@ from ._core import RelationshipCore, hermite
 #: How far a rotation may be from orthonormal (max |R^T R - I|) or a quaternion from unit norm.
 ROTATION_TOL = 1e-6
 
+#: read-only identities (a copy of _EYE4 is the identity's parameters; _EYE6 is d(a@b)/da)
+_EYE3 = np.eye(3)
+_EYE4 = np.eye(4)
+_EYE6 = np.eye(6)
+for _e in (_EYE3, _EYE4, _EYE6):
+    _e.flags.writeable = False
+
 
 class TransformCore(RelationshipCore["Transform"]):
     """The core of :class:`Transform`: SE(3) with a left perturbation over ``(rho, phi)``."""
@@ -41,7 +48,7 @@ class TransformCore(RelationshipCore["Transform"]):
     left_jacobian_is_identity = True
 
     def identity_params(self) -> FloatArray:
-        return np.eye(4)
+        return _EYE4.copy()
 
     def compose_params(self, a: FloatArray, b: FloatArray) -> FloatArray:
         out: FloatArray = a @ b
@@ -60,8 +67,12 @@ class TransformCore(RelationshipCore["Transform"]):
     def compose_jacobians(self, a: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
         # Left perturbation: Exp(da) A Exp(db) B = Exp(da) Exp(Ad(A) db) A B.
         jb = _se3.adjoint(a)
-        batch = np.broadcast_shapes(a.shape[:-2], b.shape[:-2])
-        ja = np.broadcast_to(np.eye(6), batch + (6, 6))
+        ab, bb = a.shape[:-2], b.shape[:-2]
+        batch = ab if ab == bb else np.broadcast_shapes(ab, bb)
+        if not batch:  # one value: the read-only identity itself, no broadcast views
+            jb.flags.writeable = False
+            return _EYE6, jb
+        ja = np.broadcast_to(_EYE6, batch + (6, 6))
         return ja, np.broadcast_to(jb, batch + (6, 6))
 
     def inverse_jacobian(self, a: FloatArray) -> FloatArray:
@@ -598,7 +609,7 @@ def _deferred_rate(
 
 def _check_rotation_matrix(c: FloatArray, name: str) -> FloatArray:
     """Check orthonormality and handedness; return the nearest rotation matrices."""
-    err = np.abs(np.swapaxes(c, -1, -2) @ c - np.eye(3))
+    err = np.abs(np.swapaxes(c, -1, -2) @ c - _EYE3)
     off = float(np.max(err, initial=0.0))
     if off > ROTATION_TOL:
         raise NotOnManifoldError(

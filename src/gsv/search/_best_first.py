@@ -24,7 +24,8 @@ class PartialPath:
     """A path under construction, given to search hints: its ``hops``, ``nodes``, end ``node``,
     and its relationship so far, ``value`` (composed on demand, at the query time)."""
 
-    __slots__ = ("_nodes", "_sample", "_value", "bonus", "depth", "frm", "hop", "parent", "t")
+    __slots__ = ("_node", "_nodes", "_sample", "_value", "bonus", "depth", "frm", "hop", "parent",
+                 "t")
 
     def __init__(
         self,
@@ -45,10 +46,12 @@ class PartialPath:
         self.bonus = 0.0
         #: hops so far
         self.depth: int = 0 if parent is None or hop is None else parent.depth + 1
+        #: the end node, computed once (the search reads it for every push and pop)
+        self._node: str = frm if hop is None else hop.end
 
     @property
     def node(self) -> str:
-        return self.frm if self.hop is None else self.hop.end
+        return self._node
 
     @property
     def hops(self) -> tuple[Hop, ...]:
@@ -61,10 +64,11 @@ class PartialPath:
 
     @property
     def nodes(self) -> frozenset[str]:
-        if self._nodes is None:
+        out = self._nodes
+        if out is None:
             base = frozenset({self.frm}) if self.parent is None else self.parent.nodes
-            self._nodes = base | {self.node}
-        return self._nodes
+            out = self._nodes = base | {self._node}
+        return out
 
     @property
     def nodes_in_order(self) -> tuple[str, ...]:
@@ -221,8 +225,8 @@ def best_first_paths(
                 assert p.hop is not None
                 base = 0.0 if p.parent is None else p.parent.bonus
                 p.bonus = base + hop_cost(p.hop)  # the cost so far
-                return (p.bonus + dist.get(p.node, floor), -float(n))
-            return (float(n + dist.get(p.node, floor)), -float(n))
+                return (p.bonus + dist.get(p._node, floor), -float(n))
+            return (float(n + dist.get(p._node, floor)), -float(n))
     else:
         prio = priority or (lambda p: float(len(p)))
 
@@ -232,9 +236,11 @@ def best_first_paths(
     heap: list[tuple[tuple[float, float], int, PartialPath]] = [((0.0, 0.0), 0, root)]
     counter = 1
     closed: set[str] = set()
+    banned = bool(banned_nodes or banned_edges)
+    pop, push = heapq.heappop, heapq.heappush
     while heap:
-        _, _, p = heapq.heappop(heap)
-        node = p.node
+        _, _, p = pop(heap)
+        node = p._node
         if node == dst and p.hop is not None:
             yield p.hops
             continue
@@ -246,18 +252,18 @@ def best_first_paths(
             st.budget_hit = True
             return
         st.expanded += 1
+        visited = p.nodes  # one frozenset per expanded path, not one look-up per neighbour
         for edge, nbr, fwd in adj.get(node, ()):
-            if nbr in p.nodes or (first_visit_only and nbr in closed):
+            if nbr in visited or (first_visit_only and nbr in closed):
                 continue
-            if (banned_nodes or banned_edges) and (
-                    nbr in banned_nodes or edge.id in banned_edges):
+            if banned and (nbr in banned_nodes or edge.id in banned_edges):
                 continue
             child = PartialPath(src, p, Hop(edge, fwd), t, sample)
             if screen is not None and not screen(child):
                 st.screened += 1
                 continue
             st.generated += 1
-            heapq.heappush(heap, (key(child), counter, child))
+            push(heap, (key(child), counter, child))
             counter += 1
     st.exhausted = True
 
