@@ -174,13 +174,20 @@ def covariance(
     """Σ = J Σ_joint Jᵀ, with the cross blocks of the dependencies."""
     d = cls.dof
     cov = np.zeros(batch_of(cls, result) + (d, d))
+    # the same additions in the same order as ``cov = cov + term``; in place where the term
+    # already has the sum's shape (no new array per term)
     for i, s in enumerate(stored):
         if s._cov is not None:
-            cov = cov + jac[i] @ s._cov @ np.swapaxes(jac[i], -1, -2)
+            ji = jac[i]
+            term = ji @ s._cov @ ji.swapaxes(-1, -2)
+            if term.shape == cov.shape:
+                cov += term
+            else:
+                cov = cov + term
     for i, j, c in pair_deps:
-        term = jac[i] @ c @ np.swapaxes(jac[j], -1, -2)
-        cov = cov + term + np.swapaxes(term, -1, -2)
-    out: FloatArray = 0.5 * (cov + np.swapaxes(cov, -1, -2))
+        term = jac[i] @ c @ jac[j].swapaxes(-1, -2)
+        cov = cov + term + term.swapaxes(-1, -2)
+    out: FloatArray = 0.5 * (cov + cov.swapaxes(-1, -2))
     return out
 
 

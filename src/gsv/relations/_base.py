@@ -172,11 +172,11 @@ class Relationship:
         """Unchecked fast constructor for internal use. ``rate`` may be a zero-argument
         function: the rate is then computed only if it is read."""
         obj = object.__new__(cls)
-        params.flags.writeable = False
+        params.setflags(write=False)  # as ``flags.writeable = False``, without a flags object
         if cov is not None:
-            cov.flags.writeable = False
+            cov.setflags(write=False)
         if isinstance(rate, np.ndarray):
-            rate.flags.writeable = False
+            rate.setflags(write=False)
         obj._params = params
         obj._cov = cov
         obj._known = known

@@ -314,7 +314,7 @@ class Transform(Relationship):
         tbatch = check_trailing(t, (3,), "translation")
         check_finite(t, "translation")
         if rotation is None:
-            c = np.eye(3)
+            c = _EYE3  # only read (copied into the matrix)
             rbatch: tuple[int, ...] = ()
         elif isinstance(rotation, Rotation):
             c = np.asarray(rotation.as_matrix())
