@@ -219,14 +219,20 @@ def best_first_paths(
             st.exhausted = True
             return  # not connected
 
-        def key(p: PartialPath) -> tuple[float, float]:
-            n = p.depth
-            if hop_cost is not None:
+        if hop_cost is not None:
+            cost = hop_cost
+
+            def key(p: PartialPath) -> tuple[float, float]:
                 assert p.hop is not None
                 base = 0.0 if p.parent is None else p.parent.bonus
-                p.bonus = base + hop_cost(p.hop)  # the cost so far
-                return (p.bonus + dist.get(p._node, floor), -float(n))
-            return (float(n + dist.get(p._node, floor)), -float(n))
+                p.bonus = base + cost(p.hop)  # the cost so far
+                return (p.bonus + dist.get(p._node, floor), -float(p.depth))
+        else:
+            dget = dist.get
+
+            def key(p: PartialPath) -> tuple[float, float]:
+                n = p.depth
+                return (float(n + dget(p._node, floor)), -float(n))
     else:
         prio = priority or (lambda p: float(len(p)))
 
