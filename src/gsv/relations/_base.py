@@ -216,7 +216,8 @@ class Relationship:
     @property
     def shape(self) -> tuple[int, ...]:
         """The batch shape."""
-        return tuple(self._params.shape[: self._params.ndim - len(self.param_shape)])
+        p = self._params
+        return p.shape[: p.ndim - len(self.param_shape)]  # a slice of a tuple is a tuple
 
     @property
     def single(self) -> bool:
