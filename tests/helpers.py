@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+from hypothesis import strategies as st
 from pose2d import Pose2D
 from scipy.spatial.transform import Rotation
 
@@ -167,3 +168,28 @@ def sobol_mvn(cov: np.ndarray, n: int, seed: int) -> np.ndarray:
     w, v = np.linalg.eigh(cov)
     root = v * np.sqrt(np.clip(w, 0.0, None))
     return sobol_normal(n, len(cov), seed) @ root.T
+
+
+def brute_force_paths(adj: object, src: str, dst: str) -> list[tuple[tuple[int, bool], ...]]:
+    """Every simple path from ``src`` to ``dst`` of an adjacency, by exhaustive search, as
+    ``((edge id, forward), ...)`` (the reference the path enumerations are checked against)."""
+    out: list[tuple[tuple[int, bool], ...]] = []
+
+    def walk(node: str, visited: set[str], hops: list[tuple[int, bool]]) -> None:
+        if node == dst:
+            out.append(tuple(hops))
+            return
+        for edge, nbr, fwd in adj.get(node, ()):  # type: ignore[attr-defined]
+            if nbr not in visited:
+                walk(nbr, visited | {nbr}, [*hops, (edge.id, fwd)])
+
+    walk(src, {src}, [])
+    return out
+
+
+@st.composite
+def multigraphs(draw: st.DrawFn) -> tuple[int, list[tuple[int, int]]]:
+    """A small multigraph: ``n`` nodes and up to 10 edges between distinct nodes."""
+    n = draw(st.integers(2, 6))
+    pairs = st.tuples(st.integers(0, n - 1), st.integers(0, n - 1)).filter(lambda p: p[0] != p[1])
+    return n, draw(st.lists(pairs, min_size=1, max_size=10))

@@ -43,6 +43,20 @@ def _guarded(fn, errors: list[BaseException], stop: threading.Event):
     return run
 
 
+def _run_for(seconds: float, bodies, errors: list[BaseException], stop: threading.Event) -> None:
+    """Run each body in its own guarded thread for ``seconds``, then stop and join them all;
+    fail if one is still alive or one raised."""
+    threads = [threading.Thread(target=_guarded(fn, errors, stop)) for fn in bodies]
+    for th in threads:
+        th.start()
+    time.sleep(seconds)
+    stop.set()
+    for th in threads:
+        th.join(timeout=30)
+    assert not any(th.is_alive() for th in threads)
+    assert not errors, f"{len(errors)} thread(s) raised: {errors[0]!r}"
+
+
 def _oracle(t):
     return 3.0 + 3.0 * np.asarray(t)
 
@@ -63,9 +77,6 @@ def test_stress_readers_writer_and_topology(fast_switching):
     answers: list[tuple[float, float, float]] = []
     batches: list[tuple[np.ndarray, np.ndarray]] = []
     lock = threading.Lock()
-
-    def guarded(fn):
-        return _guarded(fn, errors, stop)
 
     def writer():
         k = 2
@@ -107,18 +118,8 @@ def test_stress_readers_writer_and_topology(fast_switching):
                 answers.append((t, float(v.value), float(v.variance)))
                 batches.append((ts, np.array(vb.value)))
 
-    threads = [threading.Thread(target=guarded(writer)),
-               threading.Thread(target=guarded(topology))]
-    threads += [threading.Thread(target=guarded(lambda s=s: reader(s, g))) for s in range(3)]
-    threads.append(threading.Thread(target=guarded(lambda: reader(99, comp))))
-    for th in threads:
-        th.start()
-    time.sleep(1.0)
-    stop.set()
-    for th in threads:
-        th.join(timeout=30)
-    assert not any(th.is_alive() for th in threads)
-    assert not errors, f"{len(errors)} thread(s) raised: {errors[0]!r}"
+    readers = [lambda s=s: reader(s, g) for s in range(3)]
+    _run_for(1.0, [writer, topology, *readers, lambda: reader(99, comp)], errors, stop)
     assert len(answers) > 20 and len(batches) > 20
     t, value, var = (np.array(c) for c in zip(*answers, strict=True))
     np.testing.assert_allclose(value, _oracle(t), rtol=0, atol=1e-9)
@@ -232,9 +233,6 @@ def test_stress_constituent_changes_while_querying(fast_switching):
     answers: list[tuple[float, float, float]] = []
     lock = threading.Lock()
 
-    def guarded(fn):
-        return _guarded(fn, errors, stop)
-
     def topology():
         unit = gsv.Offset(1.0)  # immutable: made once, not on every iteration
         k = 0
@@ -265,17 +263,8 @@ def test_stress_constituent_changes_while_querying(fast_switching):
             with lock:
                 answers.append((t, float(v.value), float(v.variance)))
 
-    threads = [threading.Thread(target=guarded(topology)),
-               threading.Thread(target=guarded(constituents))]
-    threads += [threading.Thread(target=guarded(lambda s=s: reader(s))) for s in range(2)]
-    for th in threads:
-        th.start()
-    time.sleep(0.7)
-    stop.set()
-    for th in threads:
-        th.join(timeout=30)
-    assert not any(th.is_alive() for th in threads)
-    assert not errors, f"{len(errors)} thread(s) raised: {errors[0]!r}"
+    readers = [lambda s=s: reader(s) for s in range(2)]
+    _run_for(0.7, [topology, constituents, *readers], errors, stop)
     assert len(answers) > 10
     t, value, var = (np.array(c) for c in zip(*answers, strict=True))
     np.testing.assert_allclose(value, _oracle(t), rtol=0, atol=1e-9)

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import brute_force_paths, multigraphs
 from hypothesis import given, settings
-from hypothesis import strategies as st
 
 import gsv
 from gsv.derive._jacobians import is_identity
@@ -74,30 +74,8 @@ def test_transform_compose_jacobians_equal_the_broadcast_formula(ba, bb):
     assert np.array_equal(gsv.Transform.core.identity_params(), np.eye(4))
 
 
-def _brute_force(adj, src, dst):
-    out = []
-
-    def walk(node, visited, hops):
-        if node == dst:
-            out.append(tuple(hops))
-            return
-        for edge, nbr, fwd in adj.get(node, ()):
-            if nbr not in visited:
-                walk(nbr, visited | {nbr}, [*hops, (edge.id, fwd)])
-
-    walk(src, {src}, [])
-    return out
-
-
-@st.composite
-def _multigraphs(draw):
-    n = draw(st.integers(2, 6))
-    pairs = st.tuples(st.integers(0, n - 1), st.integers(0, n - 1)).filter(lambda p: p[0] != p[1])
-    return n, draw(st.lists(pairs, min_size=1, max_size=10))
-
-
 @settings(max_examples=40, deadline=None)
-@given(_multigraphs())
+@given(multigraphs())
 def test_best_first_paths_are_the_simple_paths_fewest_hops_first(case):
     n, edges = case
     g = gsv.BasisGSV("g", gsv.Offset)
@@ -106,7 +84,7 @@ def test_best_first_paths_are_the_simple_paths_fewest_hops_first(case):
     for a, b in edges:
         g.add_edge(f"n{a}", f"n{b}", gsv.Offset(1.0))
     adj = g._adjacency()
-    expected = _brute_force(adj, "n0", f"n{n - 1}")
+    expected = brute_force_paths(adj, "n0", f"n{n - 1}")
     seen: list[PartialPath] = []
 
     def screen(p: PartialPath) -> bool:

@@ -4,35 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import brute_force_paths, multigraphs
 from hypothesis import given
 from hypothesis import strategies as st
 
 import gsv
 from gsv.search import _simple as _search
 from gsv.search import candidate_paths, simple_paths
-
-
-def brute_force(adj, src, dst):
-    out = []
-
-    def walk(node, visited, hops):
-        if node == dst:
-            out.append(tuple(hops))
-            return
-        for edge, nbr, fwd in adj.get(node, ()):
-            if nbr not in visited:
-                walk(nbr, visited | {nbr}, [*hops, (edge.id, fwd)])
-
-    walk(src, {src}, [])
-    return out
-
-
-@st.composite
-def multigraphs(draw):
-    n = draw(st.integers(2, 6))
-    pairs = st.tuples(st.integers(0, n - 1), st.integers(0, n - 1)).filter(lambda p: p[0] != p[1])
-    edges = draw(st.lists(pairs, min_size=1, max_size=10))
-    return n, edges
 
 
 @given(multigraphs())
@@ -45,7 +23,7 @@ def test_yen_enumerates_exactly_the_simple_paths_fewest_hops_first(case):
         g.add_edge(f"n{a}", f"n{b}", gsv.Offset(1.0))
     adj = g._adjacency()
     got = [tuple((h.edge.id, h.forward) for h in p) for p in simple_paths(adj, "n0", f"n{n - 1}")]
-    expected = brute_force(adj, "n0", f"n{n - 1}")
+    expected = brute_force_paths(adj, "n0", f"n{n - 1}")
     assert sorted(got) == sorted(expected)
     assert len(set(got)) == len(got)
     lengths = [len(p) for p in got]
@@ -100,7 +78,7 @@ def test_every_path_found_when_limit_allows(k):
     g = grid(k)
     ds = g.derivations("0,0", f"{k - 1},{k - 1}", n=10_000, max_paths=100_000)
     assert ds.exhaustive
-    assert len(ds) == len(brute_force(g._adjacency(), "0,0", f"{k - 1},{k - 1}"))
+    assert len(ds) == len(brute_force_paths(g._adjacency(), "0,0", f"{k - 1},{k - 1}"))
 
 
 @given(st.integers(2, 60), st.integers(0, 2**31 - 1), st.booleans())

@@ -76,10 +76,11 @@ class Graph(ABC):
         return out
 
     def _holds(self, edge: Edge) -> bool:
-        """Whether ``edge`` is one of this graph's edges now."""
+        """Whether ``edge`` is one of this graph's edges now (a lookup in its basis graph's
+        table, no copy: user searches ask this for every hop they yield)."""
         owner = edge.gsv
         return owner is not None and any(owner is b for b in self._basis_graphs()) and \
-            owner._edge_map().get(edge.id) is edge
+            owner._edges.get(edge.id) is edge
 
     def _tree_path(self, frm: str, to: str) -> tuple[tuple[Hop, ...] | None] | None:
         """``(path,)`` when ``frm`` and ``to`` share a tree component (its only simple path),
