@@ -22,10 +22,14 @@ lint: $(STAMP)
 # lint and the suite run side by side (the suite on two xdist workers, each stealing the
 # other's queued tests when idle); make fails when either fails.
 # pytest caches its rewritten test modules as bytecode (Python's default); a shell that sets
-# PYTHONDONTWRITEBYTECODE would make every worker rewrite every module again on each run
+# PYTHONDONTWRITEBYTECODE would make every worker rewrite every module again on each run.
+# One BLAS thread per process: the suite's matrices are small (at most 60x60), and with two
+# workers beside lint on two cores, OpenBLAS's extra threads only spin (48 instead of 97 CPU-s,
+# 26 instead of 50 s; tests/conftest.py sets the same default for a bare pytest run).
 test: $(STAMP)
 	@$(MAKE) --no-print-directory lint & lint=$$!; \
-	env -u PYTHONDONTWRITEBYTECODE $(PY) -m pytest -q -n 2 --dist worksteal; tests=$$?; \
+	env -u PYTHONDONTWRITEBYTECODE OPENBLAS_NUM_THREADS=1 \
+	  $(PY) -m pytest -q -n 2 --dist worksteal; tests=$$?; \
 	wait $$lint; linted=$$?; \
 	test $$tests -eq 0 -a $$linted -eq 0
 

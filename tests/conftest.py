@@ -2,6 +2,11 @@ import os
 import sys
 from pathlib import Path
 
+# One BLAS thread (before numpy loads, here and in xdist workers, which inherit the
+# environment): the suite's matrices are small, and extra OpenBLAS threads only spin when the
+# workers share the cores (see the Makefile's test target)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 from hypothesis import HealthCheck, settings
 
 ROOT = Path(__file__).resolve().parent.parent

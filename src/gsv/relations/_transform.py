@@ -440,7 +440,8 @@ class Transform(Relationship):
     @property
     def rotation(self) -> Rotation:
         """Rotation from B's axes to A's, as a SciPy ``Rotation`` with the batch shape."""
-        return Rotation.from_matrix(self._params[..., :3, :3])
+        # stored matrices were made orthonormal on the way in
+        return Rotation.from_matrix(self._params[..., :3, :3], assume_valid=True)
 
     def as_matrix(self) -> FloatArray:
         """A copy of the (..., 4, 4) homogeneous matrices."""
