@@ -8,7 +8,9 @@ PIP_CONSTRAINTS := -c constraints.txt
 
 .PHONY: test demo bench lint clean test-latest test-min constraints
 
-$(STAMP): pyproject.toml constraints.txt
+# the editable install also builds the compiled core (gsv._core, in place into src/gsv/): it is
+# redone when CMakeLists.txt or a C++ source changes, so a stale extension cannot go unnoticed
+$(STAMP): pyproject.toml constraints.txt CMakeLists.txt $(wildcard src/gsv/_native/*)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet $(PIP_CONSTRAINTS) -e '.[test]'

@@ -1,0 +1,368 @@
+// gsv._core: the compiled kernel for time-varying Transform paths.
+//
+// Small and boring: plain arrays in, plain arrays out. A TransformPath is bound once (one
+// set_* call per hop, keeping references to the caller's sample arrays, no copies) and
+// evaluated many times; evaluate_many releases the GIL and splits large batches over two
+// std::threads. No Python object is touched inside the loops, and there is no global state.
+//
+// What a hop computes is what gsv's Python path computes for the same samples
+// (gsv.timelines._lookup.SampleLookup.interpolate with gsv.relations._transform's slerp):
+// interval i = clip(searchsorted(times, t, 'right') - 1, 0, n - 2), s = (t - t_i) / dt;
+// 'linear': rotation C_a Exp(s Log(C_a^T C_b)), translation linear; 'hold': the sample at or
+// before t (the last one at t == its time). A hop whose samples do not cover t (t outside
+// [times[lo], times[hi - 1]], no sample) makes the answer "not covered": the Python side then
+// takes its generic path (extrapolation policy, prediction, the right error).
+#define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
+#include <Python.h>
+#include <numpy/arrayobject.h>
+
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <limits>
+#include <string>
+#include <thread>
+#include <utility>
+#include <vector>
+
+#include "se3.hpp"
+
+namespace nb = nanobind;
+using namespace gsv_native;
+
+namespace {
+
+using Array = nb::ndarray<nb::ro, nb::device::cpu>;
+
+enum Kind : int { kUnset = 0, kConstant = 1, kSampled = 2 };
+enum Interp : int { kLinear = 0, kHold = 1 };
+
+// What the loops read of one hop: plain numbers and pointers (owners are kept elsewhere).
+struct Hop {
+    int kind = kUnset;
+    int interp = kLinear;
+    bool inverted = false;
+    double m[16] = {};             // a constant's matrix, already inverted when the hop is
+    const double *times = nullptr; // sampled: times[lo:hi] ...
+    const double *params = nullptr;  // ... and params[lo:hi] (16 doubles each)
+    int64_t n = 0;                 // hi - lo
+};
+
+// The value of one hop at t into buf (or a pointer to the constant); nullptr when the hop's
+// samples do not cover t.
+inline const double *hop_value(const Hop &h, double t, double *buf, double *tmp) {
+    if (h.kind == kConstant) return h.m;
+    const int64_t n = h.n;
+    const double *T = h.times;
+    if (n <= 0 || !(t >= T[0] && t <= T[n - 1])) return nullptr;
+    const double *P = h.params;
+    const double *src;
+    if (n == 1) {
+        src = P;
+    } else {
+        int64_t k = (std::upper_bound(T, T + n, t) - T) - 1;
+        if (k < 0) k = 0;
+        if (k > n - 2) k = n - 2;
+        const double t0 = T[k];
+        const double s = (t - t0) / (T[k + 1] - t0);
+        if (h.interp == kHold) {
+            src = P + 16 * (s >= 1.0 ? k + 1 : k);
+        } else {
+            const double *a = P + 16 * k;
+            double phi[3];
+            interval_phi(a, a + 16, phi);
+            double *dst = h.inverted ? tmp : buf;
+            slerp(a, a + 16, phi, s, dst);
+            src = dst;
+        }
+    }
+    if (!h.inverted) return src;
+    inverse(src, buf);
+    return buf;
+}
+
+// The path's value at t into out[16]; false when some hop does not cover t.
+inline bool path_value(const Hop *hops, size_t nh, double t, double *out) {
+    double acc[16], nxt[16], buf[16], tmp[16];
+    const double *v = hop_value(hops[0], t, buf, tmp);
+    if (v == nullptr) return false;
+    std::memcpy(acc, v, sizeof acc);
+    for (size_t k = 1; k < nh; ++k) {
+        v = hop_value(hops[k], t, buf, tmp);
+        if (v == nullptr) return false;
+        compose(acc, v, nxt);
+        std::memcpy(acc, nxt, sizeof acc);
+    }
+    std::memcpy(out, acc, sizeof acc);
+    return true;
+}
+
+// Times ts[i * stride] for i in [b, e) into out; false if any is not covered (its rows NaN).
+bool path_values(const Hop *hops, size_t nh, const double *ts, int64_t stride, size_t b,
+                 size_t e, double *out) {
+    bool all = true;
+    for (size_t i = b; i < e; ++i) {
+        double *o = out + 16 * i;
+        if (!path_value(hops, nh, ts[static_cast<int64_t>(i) * stride], o)) {
+            all = false;
+            std::fill(o, o + 16, std::numeric_limits<double>::quiet_NaN());
+        }
+    }
+    return all;
+}
+
+// Below this many hop evaluations (times x hops) a batch runs on one thread: starting a second
+// thread costs more than it saves (measured in benchmarks/kernel.py).
+constexpr size_t kThreadWork = 4000;
+
+nb::object readonly_array(int nd, npy_intp *dims, double **data) {
+    PyObject *arr = PyArray_SimpleNew(nd, dims, NPY_DOUBLE);
+    if (arr == nullptr) throw nb::python_error();
+    PyArray_CLEARFLAGS(reinterpret_cast<PyArrayObject *>(arr), NPY_ARRAY_WRITEABLE);
+    *data = static_cast<double *>(PyArray_DATA(reinterpret_cast<PyArrayObject *>(arr)));
+    return nb::steal(arr);
+}
+
+std::string shape_str(const Array &a) {
+    std::string s = "(";
+    for (size_t i = 0; i < a.ndim(); ++i) {
+        if (i) s += ", ";
+        s += std::to_string(a.shape(i));
+    }
+    if (a.ndim() == 1) s += ",";
+    return s + ")";
+}
+
+void check_float64(const Array &a, const char *what) {
+    if (a.dtype() != nb::dtype<double>()) {
+        throw nb::type_error((std::string(what) + " must be a float64 array; got dtype code " +
+                              std::to_string(a.dtype().code) + " with " +
+                              std::to_string(a.dtype().bits) + " bits").c_str());
+    }
+}
+
+bool c_contiguous(const Array &a) {
+    int64_t expect = 1;
+    for (size_t i = a.ndim(); i-- > 0;) {
+        if (a.shape(i) != 1 && a.stride(i) != expect) return false;
+        expect *= static_cast<int64_t>(a.shape(i));
+    }
+    return true;
+}
+
+class TransformPath {
+public:
+    explicit TransformPath(int64_t n_hops) {
+        if (n_hops < 1) {
+            throw nb::value_error(("TransformPath: n_hops must be a positive integer (how many "
+                                   "hops the path has); got " + std::to_string(n_hops)).c_str());
+        }
+        hops_.resize(static_cast<size_t>(n_hops));
+        owners_.resize(2 * static_cast<size_t>(n_hops));
+    }
+
+    int64_t n_hops() const { return static_cast<int64_t>(hops_.size()); }
+
+    bool bound() const { return unbound_ == 0; }
+
+    void set_constant(int64_t k, const Array &matrix, bool inverted) {
+        size_t at = check_hop(k, "set_constant");
+        check_float64(matrix, "set_constant: matrix");
+        if (matrix.ndim() != 2 || matrix.shape(0) != 4 || matrix.shape(1) != 4) {
+            throw nb::value_error(("set_constant: matrix must have shape (4, 4); got " +
+                                   shape_str(matrix)).c_str());
+        }
+        double m[16];
+        const double *d = static_cast<const double *>(matrix.data());
+        for (int i = 0; i < 4; ++i) {
+            for (int j = 0; j < 4; ++j) m[4 * i + j] = d[i * matrix.stride(0) + j * matrix.stride(1)];
+        }
+        Hop h;
+        h.kind = kConstant;
+        h.inverted = inverted;
+        if (inverted) {
+            inverse(m, h.m);
+        } else {
+            std::memcpy(h.m, m, sizeof m);
+        }
+        install(at, h, Array(), Array());
+    }
+
+    void set_sampled(int64_t k, const Array &times, const Array &params, int64_t lo, int64_t hi,
+                     int interpolation, bool inverted) {
+        size_t at = check_hop(k, "set_sampled");
+        check_float64(times, "set_sampled: times");
+        check_float64(params, "set_sampled: params");
+        if (times.ndim() != 1 || !c_contiguous(times)) {
+            throw nb::value_error(("set_sampled: times must be a C-contiguous 1-D array (cap,); "
+                                   "got shape " + shape_str(times) +
+                                   (times.ndim() == 1 ? " with a stride" : "")).c_str());
+        }
+        if (params.ndim() != 3 || params.shape(1) != 4 || params.shape(2) != 4 ||
+            !c_contiguous(params)) {
+            throw nb::value_error(("set_sampled: params must be a C-contiguous (cap, 4, 4) "
+                                   "array; got shape " + shape_str(params) +
+                                   (params.ndim() == 3 ? " (or it is not contiguous)" : ""))
+                                      .c_str());
+        }
+        const int64_t cap = static_cast<int64_t>(times.shape(0));
+        if (static_cast<int64_t>(params.shape(0)) != cap) {
+            throw nb::value_error(("set_sampled: times and params must hold the same number of "
+                                   "samples; got " + shape_str(times) + " and " +
+                                   shape_str(params)).c_str());
+        }
+        if (lo < 0 || hi < lo || hi > cap) {
+            throw nb::value_error(("set_sampled: need 0 <= lo <= hi <= " + std::to_string(cap) +
+                                   " (the arrays' length); got lo=" + std::to_string(lo) +
+                                   ", hi=" + std::to_string(hi)).c_str());
+        }
+        if (interpolation != kLinear && interpolation != kHold) {
+            throw nb::value_error(("set_sampled: interpolation must be 0 (linear) or 1 (hold); "
+                                   "got " + std::to_string(interpolation)).c_str());
+        }
+        Hop h;
+        h.kind = kSampled;
+        h.interp = interpolation;
+        h.inverted = inverted;
+        h.times = static_cast<const double *>(times.data()) + lo;
+        h.params = static_cast<const double *>(params.data()) + 16 * lo;
+        h.n = hi - lo;
+        install(at, h, times, params);
+    }
+
+    nb::object evaluate(double t) const {
+        require_bound("evaluate");
+        double out[16];
+        if (!path_value(hops_.data(), hops_.size(), t, out)) return nb::none();
+        npy_intp dims[2] = {4, 4};
+        double *data;
+        nb::object arr = readonly_array(2, dims, &data);
+        std::memcpy(data, out, sizeof out);
+        return arr;
+    }
+
+    // evaluate through nanobind's own ndarray return (kept to measure it against the numpy C
+    // API in benchmarks/kernel.py)
+    nb::object evaluate_nb(double t) const {
+        require_bound("evaluate");
+        double out[16];
+        if (!path_value(hops_.data(), hops_.size(), t, out)) return nb::none();
+        double *data = new double[16];
+        std::memcpy(data, out, sizeof out);
+        nb::capsule owner(data, [](void *p) noexcept { delete[] static_cast<double *>(p); });
+        return nb::cast(nb::ndarray<nb::numpy, const double, nb::shape<4, 4>>(data, {4, 4}, owner));
+    }
+
+    nb::tuple evaluate_many(const Array &t, int threads) const {
+        require_bound("evaluate_many");
+        check_float64(t, "evaluate_many: t");
+        if (t.ndim() != 1) {
+            throw nb::value_error(("evaluate_many: t must be a 1-D array of times (M,); got "
+                                   "shape " + shape_str(t)).c_str());
+        }
+        if (threads < 0 || threads > 2) {
+            throw nb::value_error(("evaluate_many: threads must be 0 (choose), 1 or 2; got " +
+                                   std::to_string(threads)).c_str());
+        }
+        const size_t m = t.shape(0);
+        const double *ts = static_cast<const double *>(t.data());
+        const int64_t stride = m ? t.stride(0) : 1;
+        npy_intp dims[3] = {static_cast<npy_intp>(m), 4, 4};
+        double *data;
+        nb::object arr = readonly_array(3, dims, &data);
+        // this call's own copy of the hops and of their arrays' owners: a set_* on another
+        // thread while the GIL is released changes neither
+        std::vector<Hop> hops = hops_;
+        std::vector<Array> owners = owners_;
+        const size_t nh = hops.size();
+        int use = threads;
+        if (use == 0) {
+            use = (m * nh >= kThreadWork && m >= 2 && std::thread::hardware_concurrency() >= 2)
+                      ? 2 : 1;
+        }
+        bool covered;
+        {
+            nb::gil_scoped_release release;
+            if (use == 2 && m >= 2) {
+                const size_t mid = m / 2;
+                bool second = true;
+                std::thread worker([&] {
+                    second = path_values(hops.data(), nh, ts, stride, mid, m, data);
+                });
+                const bool first = path_values(hops.data(), nh, ts, stride, 0, mid, data);
+                worker.join();
+                covered = first && second;
+            } else {
+                covered = path_values(hops.data(), nh, ts, stride, 0, m, data);
+            }
+        }
+        return nb::make_tuple(arr, covered);
+    }
+
+private:
+    size_t check_hop(int64_t k, const char *what) const {
+        const int64_t n = static_cast<int64_t>(hops_.size());
+        if (k < 0 || k >= n) {
+            throw nb::value_error((std::string(what) + ": k must be a hop index in [0, " +
+                                   std::to_string(n) + "); got " + std::to_string(k)).c_str());
+        }
+        return static_cast<size_t>(k);
+    }
+
+    void require_bound(const char *what) const {
+        if (unbound_ != 0) {
+            throw nb::value_error((std::string(what) + ": " + std::to_string(unbound_) +
+                                   " of the path's " + std::to_string(hops_.size()) +
+                                   " hops are not bound yet (call set_constant or set_sampled "
+                                   "for each)").c_str());
+        }
+    }
+
+    void install(size_t at, const Hop &h, const Array &times, const Array &params) {
+        if (hops_[at].kind == kUnset) --unbound_;
+        hops_[at] = h;
+        owners_[2 * at] = times;
+        owners_[2 * at + 1] = params;
+    }
+
+    std::vector<Hop> hops_;
+    std::vector<Array> owners_;  // per hop: the times and params arrays (kept alive)
+    size_t unbound_ = 0;
+
+public:
+    void init_unbound() { unbound_ = hops_.size(); }
+};
+
+}  // namespace
+
+NB_MODULE(_core, m) {
+    if (_import_array() < 0) throw nb::python_error();
+    m.doc() = "gsv's compiled kernel: time-varying Transform paths (see gsv/_core.pyi).";
+    m.attr("LINEAR") = static_cast<int>(kLinear);
+    m.attr("HOLD") = static_cast<int>(kHold);
+    m.attr("THREAD_WORK") = kThreadWork;
+
+    nb::class_<TransformPath>(m, "TransformPath",
+                              "A path of Transform hops, bound once and evaluated many times.")
+        .def("__init__",
+             [](TransformPath *self, int64_t n_hops) {
+                 new (self) TransformPath(n_hops);
+                 self->init_unbound();
+             },
+             nb::arg("n_hops"))
+        .def_prop_ro("n_hops", &TransformPath::n_hops)
+        .def_prop_ro("bound", &TransformPath::bound)
+        .def("set_constant", &TransformPath::set_constant, nb::arg("k"),
+             nb::arg("matrix").noconvert(), nb::arg("inverted"))
+        .def("set_sampled", &TransformPath::set_sampled, nb::arg("k"),
+             nb::arg("times").noconvert(), nb::arg("params").noconvert(), nb::arg("lo"),
+             nb::arg("hi"), nb::arg("interpolation"), nb::arg("inverted"))
+        .def("evaluate", &TransformPath::evaluate, nb::arg("t"))
+        .def("_evaluate_nb", &TransformPath::evaluate_nb, nb::arg("t"))
+        .def("evaluate_many", &TransformPath::evaluate_many, nb::arg("t").noconvert(),
+             nb::arg("threads") = 0);
+}
