@@ -1,0 +1,54 @@
+"""Type stub of ``gsv._core``, the compiled kernel (C++ sources in ``src/gsv/_native/``).
+
+A :class:`TransformPath` is a path of ``n_hops`` Transform hops, bound once (one ``set_*`` call
+per hop; binding again is how a hop follows its buffer when it grows or moves) and evaluated many
+times. A hop is a constant 4x4 matrix or the samples ``times[lo:hi]``, ``params[lo:hi]`` of a
+sample buffer (kept by reference, not copied), interpolated ``LINEAR`` (linear translation,
+slerp rotation) or ``HOLD``; ``inverted`` hops contribute their inverse. The value is the
+product of the hops in order.
+
+Bad arguments to ``set_*`` raise ``TypeError`` (dtype, kind) or ``ValueError`` (shape,
+contiguity, index, range); the Python side wraps them in gsv's errors.
+"""
+
+import numpy as np
+from numpy.typing import NDArray
+
+#: interpolation codes of :meth:`TransformPath.set_sampled`
+LINEAR: int
+HOLD: int
+#: batches of at least this many hop evaluations (times x hops) run on two threads
+THREAD_WORK: int
+
+class TransformPath:
+    def __init__(self, n_hops: int) -> None: ...
+    @property
+    def n_hops(self) -> int: ...
+    @property
+    def bound(self) -> bool:
+        """Every hop has been set."""
+    def set_constant(self, k: int, matrix: NDArray[np.float64], inverted: bool) -> None:
+        """Hop ``k`` is the constant ``matrix`` (4, 4) float64 (copied)."""
+    def set_sampled(
+        self,
+        k: int,
+        times: NDArray[np.float64],
+        params: NDArray[np.float64],
+        lo: int,
+        hi: int,
+        interpolation: int,
+        inverted: bool,
+    ) -> None:
+        """Hop ``k`` reads samples ``[lo, hi)`` of ``times`` (cap,) and ``params``
+        (cap, 4, 4), float64 C-contiguous, in place (references kept, no copy)."""
+    def evaluate(self, t: float) -> NDArray[np.float64] | None:
+        """The path's (4, 4) value at ``t``, read-only; None when some hop's samples do not
+        cover ``t``."""
+    def _evaluate_nb(self, t: float) -> NDArray[np.float64] | None:
+        """:meth:`evaluate` through nanobind's own array return (for the benchmark)."""
+    def evaluate_many(
+        self, t: NDArray[np.float64], threads: int = 0
+    ) -> tuple[NDArray[np.float64], bool]:
+        """Values (M, 4, 4), read-only, at times ``t`` (M,), with the GIL released;
+        ``covered`` is False when some time is not covered by every hop (those rows are NaN).
+        ``threads``: 0 chooses (two threads from :data:`THREAD_WORK` hop evaluations), 1 or 2."""

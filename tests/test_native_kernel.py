@@ -1,0 +1,412 @@
+"""The compiled kernel ``gsv._core.TransformPath`` against gsv's Python path.
+
+References: gsv's own Python functions (``locate``, ``_slerp`` with ``interval_data``,
+``compose_params``, the closed-form inverse) on the same sample arrays, and the public query
+``BasisGSV.relationship`` on the same chain. Agreement is to 1e-12 relative (the kernel repeats
+SciPy's Log/Exp formulas step by step; only the order of sums may differ).
+"""
+
+from __future__ import annotations
+
+import gc
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+from helpers import assert_ulps_close
+from scipy.spatial.transform import Rotation
+
+import gsv
+from gsv.relations import _se3
+from gsv.relations._transform import TransformCore, _slerp
+from gsv.timelines._lookup import locate
+
+core = pytest.importorskip("gsv._core")
+
+CORE = TransformCore()
+REL = 1e-12
+
+
+def assert_close(got: np.ndarray, want: np.ndarray, what: str = "") -> None:
+    """Agreement to 1e-12 of the larger of 1 and the reference's largest entry."""
+    got, want = np.asarray(got), np.asarray(want)
+    assert got.shape == want.shape, f"{what}: shapes {got.shape} and {want.shape}"
+    scale = max(1.0, float(np.max(np.abs(want)))) if want.size else 1.0
+    err = float(np.max(np.abs(got - want))) if want.size else 0.0
+    assert err <= REL * scale, f"{what}: differ by {err:.3g} (scale {scale:.3g})"
+
+
+# ---------------------------------------------------------------- chains and their Python answer
+@dataclass
+class Hop:
+    inverted: bool
+    matrix: np.ndarray | None = None  # a constant
+    times: np.ndarray | None = None  # sampled: times[lo:hi], params[lo:hi] of larger arrays
+    params: np.ndarray | None = None
+    lo: int = 0
+    hi: int = 0
+    interp: int = 0  # core.LINEAR or core.HOLD
+
+
+def rigid(rot: Rotation, t: np.ndarray) -> np.ndarray:
+    m = np.zeros((*t.shape[:-1], 4, 4))
+    m[..., :3, :3] = rot.as_matrix()
+    m[..., :3, 3] = t
+    m[..., 3, 3] = 1.0
+    return m
+
+
+def sampled_hop(rng: np.random.Generator, n: int, interp: int, inverted: bool) -> Hop:
+    """n samples covering at least [0, 10], in arrays with spare slots on both sides (NaN, so
+    that reading outside [lo, hi) would show), some intervals tiny (1e-9 rad) or near pi."""
+    inner = np.sort(rng.uniform(0.0, 10.0, max(n - 2, 0)))
+    times = np.concatenate([[-rng.uniform(0.01, 1.0)], inner, [10.0 + rng.uniform(0.01, 1.0)]])
+    times = times[:n] if n < 2 else times
+    rots = Rotation.random(n, random_state=rng)
+    quats = rots.as_quat()
+    for i in range(n - 1):  # special intervals: rotate sample i+1 from sample i by a chosen angle
+        kind = rng.integers(4)
+        if kind < 2:
+            axis = rng.normal(size=3)
+            axis /= np.linalg.norm(axis)
+            angle = 1e-9 if kind == 0 else np.pi - 1e-6
+            turn = Rotation.from_rotvec(axis * angle)
+            quats[i + 1] = (Rotation.from_quat(quats[i]) * turn).as_quat()
+    params = rigid(Rotation.from_quat(quats), rng.normal(size=(n, 3)) * 3.0)
+    lo = int(rng.integers(0, 3))
+    cap = lo + n + int(rng.integers(0, 3))
+    t_all = np.full(cap, np.nan)
+    p_all = np.full((cap, 4, 4), np.nan)
+    t_all[lo : lo + n] = times
+    p_all[lo : lo + n] = params
+    return Hop(inverted, times=t_all, params=p_all, lo=lo, hi=lo + n, interp=interp)
+
+
+def random_chain(rng: np.random.Generator, n_hops: int) -> list[Hop]:
+    hops = []
+    for _ in range(n_hops):
+        inverted = bool(rng.integers(2))
+        if rng.random() < 0.25:
+            m = rigid(Rotation.random(random_state=rng), rng.normal(size=3))
+            hops.append(Hop(inverted, matrix=m))
+        else:
+            interp = core.HOLD if rng.random() < 0.3 else core.LINEAR
+            hops.append(sampled_hop(rng, int(rng.integers(2, 30)), interp, inverted))
+    return hops
+
+
+def bind(hops: list[Hop]) -> core.TransformPath:
+    path = core.TransformPath(len(hops))
+    for k, h in enumerate(hops):
+        if h.matrix is not None:
+            path.set_constant(k, h.matrix, h.inverted)
+        else:
+            path.set_sampled(k, h.times, h.params, h.lo, h.hi, h.interp, h.inverted)
+    return path
+
+
+def python_hop(h: Hop, tt: np.ndarray) -> np.ndarray:
+    """gsv's Python answer for one hop at times tt (inside its samples)."""
+    if h.matrix is not None:
+        m = np.broadcast_to(h.matrix, tt.shape + (4, 4))
+    else:
+        times, params = h.times[h.lo : h.hi], h.params[h.lo : h.hi]
+        if len(times) == 1:
+            m = np.broadcast_to(params[0], tt.shape + (4, 4))
+        else:
+            i, s, _ = locate(times, tt)
+            if h.interp == core.HOLD:
+                m = params[np.where(s >= 1.0, i + 1, i)]
+            else:
+                a, b = params[i], params[i + 1]
+                m = _slerp(a, b, CORE.interval_data(a, b), s)[0]
+    return _se3.inverse(m) if h.inverted else m
+
+
+def python_path(hops: list[Hop], tt: np.ndarray) -> np.ndarray:
+    out = python_hop(hops[0], tt)
+    for h in hops[1:]:
+        out = CORE.compose_params(out, python_hop(h, tt))
+    return out
+
+
+def query_times(rng: np.random.Generator, hops: list[Hop], m: int) -> np.ndarray:
+    """Random times inside every hop's samples, every sample time there, and the ends."""
+    sampled = [h for h in hops if h.matrix is None]
+    lo = max([h.times[h.lo] for h in sampled], default=0.0)
+    hi = min([h.times[h.hi - 1] for h in sampled], default=10.0)
+    exact = np.concatenate([h.times[h.lo : h.hi] for h in sampled] or [np.zeros(0)])
+    exact = exact[(exact >= lo) & (exact <= hi)]
+    return np.concatenate([rng.uniform(lo, hi, m), exact, [lo, hi]])
+
+
+# ---------------------------------------------------------------- native == Python
+@pytest.mark.parametrize("seed", range(12))
+def test_random_chains_match_python(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    hops = random_chain(rng, int(rng.integers(1, 11)))
+    path = bind(hops)
+    tt = query_times(rng, hops, 40)
+    want = python_path(hops, tt)
+    got, covered = path.evaluate_many(tt)
+    assert covered
+    assert not got.flags.writeable
+    assert_close(got, want, f"seed {seed}: batch")
+    for t in tt[:: max(1, len(tt) // 12)]:  # single times: the same answers
+        one = path.evaluate(float(t))
+        assert one is not None and one.shape == (4, 4) and not one.flags.writeable
+        assert_close(one, python_path(hops, np.asarray(t)), f"seed {seed}: t={t!r}")
+
+
+def test_special_intervals_match_python() -> None:
+    """Every interval tiny (1e-9 rad), near pi, or exactly zero, linear and inverted."""
+    rng = np.random.default_rng(7)
+    axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    for angle in (0.0, 1e-9, 1e-4, 1e-3, 2e-3, np.pi - 1e-6, np.pi - 1e-3, 3.0):
+        a = Rotation.random(random_state=rng)
+        b = a * Rotation.from_rotvec(axis * angle)
+        params = rigid(Rotation.concatenate([a, b]), rng.normal(size=(2, 3)))
+        for inverted in (False, True):
+            h = Hop(inverted, times=np.array([1.0, 2.0]), params=params, hi=2)
+            tt = np.array([1.0, 1.0 + 1e-12, 1.25, 1.5, 1.999, 2.0])
+            got, covered = bind([h]).evaluate_many(tt)
+            assert covered
+            assert_close(got, python_path([h], tt), f"angle {angle}")
+
+
+def test_hold_and_exact_sample_times() -> None:
+    """Hold: the sample at or before t; at the last sample, the last one; linear at a sample
+    time: that sample's rotation exactly (C_a Exp(0))."""
+    rng = np.random.default_rng(3)
+    h = sampled_hop(rng, 6, core.HOLD, False)
+    times, params = h.times[h.lo : h.hi], h.params[h.lo : h.hi]
+    path = bind([h])
+    for k in range(6):
+        got = path.evaluate(float(times[k]))
+        assert got is not None
+        assert_ulps_close(got, params[k], 0, f"hold at sample {k}")
+    mid = 0.5 * (times[2] + times[3])
+    assert_ulps_close(path.evaluate(mid), params[2], 0, "hold between samples")
+    h.interp = core.LINEAR
+    lin = bind([h])
+    for k in range(5):
+        got = lin.evaluate(float(times[k]))
+        assert got is not None
+        assert_close(got, params[k], f"linear at sample {k}")
+
+
+def test_one_sample_covers_its_time_only() -> None:
+    rng = np.random.default_rng(4)
+    for interp in (core.LINEAR, core.HOLD):
+        h = sampled_hop(rng, 1, interp, True)
+        t0 = float(h.times[h.lo])
+        path = bind([h])
+        got = path.evaluate(t0)
+        assert got is not None
+        assert_close(got, _se3.inverse(h.params[h.lo]), "one sample")
+        assert path.evaluate(t0 + 1e-9) is None
+        assert path.evaluate(t0 - 1e-9) is None
+
+
+def test_threads_give_the_same_answers() -> None:
+    rng = np.random.default_rng(5)
+    hops = random_chain(rng, 10)
+    path = bind(hops)
+    tt = query_times(rng, hops, 3000)
+    one, c1 = path.evaluate_many(tt, threads=1)
+    two, c2 = path.evaluate_many(tt, threads=2)
+    auto, c0 = path.evaluate_many(tt)
+    assert c1 and c2 and c0
+    assert_ulps_close(two, one, 0, "two threads")
+    assert_ulps_close(auto, one, 0, "automatic")
+    assert_close(one[::97], python_path(hops, tt[::97]), "thread batch")
+
+
+def test_batch_strided_and_empty() -> None:
+    rng = np.random.default_rng(6)
+    hops = random_chain(rng, 4)
+    path = bind(hops)
+    tt = query_times(rng, hops, 20)
+    got, covered = path.evaluate_many(tt[::3])
+    assert covered
+    assert_close(got, python_path(hops, tt[::3]), "strided times")
+    empty, covered = path.evaluate_many(np.zeros(0))
+    assert covered and empty.shape == (0, 4, 4)
+
+
+# ---------------------------------------------------------------- coverage
+def test_outside_coverage_is_none_and_not_covered() -> None:
+    rng = np.random.default_rng(8)
+    hops = [sampled_hop(rng, 5, core.LINEAR, False), Hop(True, matrix=np.eye(4)),
+            sampled_hop(rng, 8, core.HOLD, True)]
+    path = bind(hops)
+    lo = max(hops[0].times[hops[0].lo], hops[2].times[hops[2].lo])
+    hi = min(hops[0].times[hops[0].hi - 1], hops[2].times[hops[2].hi - 1])
+    for t in (lo - 1e-9, hi + 1e-9, -1e300, 1e300, float("nan"), float("inf")):
+        assert path.evaluate(t) is None, t
+    assert path.evaluate(lo) is not None and path.evaluate(hi) is not None
+    tt = np.array([lo, 0.5 * (lo + hi), hi + 1.0, hi])
+    got, covered = path.evaluate_many(tt)
+    assert not covered
+    assert np.all(np.isnan(got[2])), "an uncovered row is NaN, never a stale value"
+    assert_close(got[[0, 1, 3]], python_path(hops, tt[[0, 1, 3]]), "covered rows")
+    for threads in (1, 2):
+        _, covered = path.evaluate_many(np.full(5000, hi + 1.0), threads=threads)
+        assert not covered
+
+
+def test_no_samples_is_not_covered() -> None:
+    path = core.TransformPath(1)
+    path.set_sampled(0, np.zeros(4), np.zeros((4, 4, 4)), 2, 2, core.LINEAR, False)
+    assert path.evaluate(0.0) is None
+    assert not path.evaluate_many(np.zeros(3))[1]
+
+
+# ---------------------------------------------------------------- the same chain through gsv
+@pytest.mark.parametrize("seed", range(4))
+def test_matches_public_relationship(seed: int) -> None:
+    """The chain as a BasisGSV of StateVariable / constant edges (inverted hops stored the other
+    way round): the kernel bound to the state variables' own sample buffers gives
+    g.relationship(...)'s answer, one time and a batch."""
+    rng = np.random.default_rng(100 + seed)
+    n_hops = 10 if seed == 0 else int(rng.integers(1, 10))
+    g = gsv.BasisGSV(f"chain{seed}", gsv.Transform)
+    path = core.TransformPath(n_hops)
+    for k in range(n_hops):
+        inverted = bool(rng.integers(2))
+        frm, to = (f"N{k + 1}", f"N{k}") if inverted else (f"N{k}", f"N{k + 1}")
+        if rng.random() < 0.25:
+            value = gsv.Transform.from_matrix(rigid(Rotation.random(random_state=rng),
+                                                    rng.normal(size=3)))
+            g.add_edge(frm, to, value)
+            path.set_constant(k, value.as_matrix(), inverted)
+            continue
+        hold = rng.random() < 0.3
+        window = 30.0 if k % 3 == 0 else None  # the window drops samples: lo > 0
+        sv = gsv.StateVariable(f"e{k}", gsv.Transform, interpolation="hold" if hold else "linear",
+                               window=window)
+        n = int(rng.integers(2, 40))
+        times = np.sort(rng.uniform(0.0, 10.0, n))
+        times[0], times[-1] = -1.0, 11.0
+        old = np.linspace(-60.0, -40.0, 5)
+        sv.update_many(old, gsv.Transform.from_components(rng.normal(size=(5, 3))))
+        sv.update_many(times, gsv.Transform.from_components(
+            rng.normal(size=(n, 3)), Rotation.random(n, random_state=rng)))
+        g.add_edge(frm, to, sv)
+        snap = sv.timeline._buffer.snapshot  # the kernel reads the buffer in place
+        assert window is None or snap.lo > 0
+        path.set_sampled(k, snap.arrays.times, snap.arrays.params, snap.lo, snap.hi,
+                         core.HOLD if hold else core.LINEAR, inverted)
+    tt = np.concatenate([rng.uniform(0.0, 10.0, 20), [0.0, 10.0]])
+    want = g.relationship("N0", f"N{n_hops}", t=tt).as_matrix()
+    got, covered = path.evaluate_many(tt)
+    assert covered
+    assert_close(got, want, "batch")
+    for t in tt[:3]:
+        one = path.evaluate(float(t))
+        assert one is not None
+        assert_close(one, g.relationship("N0", f"N{n_hops}", t=float(t)).as_matrix(), "one")
+
+
+# ---------------------------------------------------------------- binding
+def test_bound_arrays_stay_alive_and_rebinding_follows_growth() -> None:
+    rng = np.random.default_rng(9)
+    h = sampled_hop(rng, 10, core.LINEAR, False)
+    want = python_path([h], np.array([3.0]))
+    path = core.TransformPath(1)
+    times, params = h.times.copy(), h.params.copy()
+    path.set_sampled(0, times, params, h.lo, h.hi, core.LINEAR, False)
+    del times, params
+    gc.collect()
+    got = path.evaluate(3.0)
+    assert got is not None
+    assert_close(got[None], want, "after the caller dropped its arrays")
+    # the buffer grew into new arrays: binding again is all it takes
+    grown_t = np.concatenate([h.times[h.lo : h.hi], [20.0]])
+    grown_p = np.concatenate([h.params[h.lo : h.hi], h.params[h.lo : h.lo + 1]])
+    assert path.evaluate(15.0) is None
+    path.set_sampled(0, grown_t, grown_p, 0, len(grown_t), core.LINEAR, False)
+    assert path.evaluate(15.0) is not None
+    assert path.n_hops == 1 and path.bound
+
+
+def test_numpy_integers_are_indices() -> None:
+    path = core.TransformPath(np.int64(2))
+    path.set_constant(np.int64(1), np.eye(4), False)
+    path.set_sampled(np.int64(0), np.array([0.0, 1.0]), np.stack([np.eye(4)] * 2),
+                     np.int64(0), np.int64(2), core.LINEAR, False)
+    assert_ulps_close(path.evaluate(0.5), np.eye(4), 0, "identity chain")
+
+
+# ---------------------------------------------------------------- bad input
+def _good() -> tuple[np.ndarray, np.ndarray]:
+    return np.array([0.0, 1.0, 2.0]), np.stack([np.eye(4)] * 3)
+
+
+BAD_SET = [
+    ("n_hops 0", lambda: core.TransformPath(0), ValueError, "n_hops must be a positive"),
+    ("k out of range", lambda: core.TransformPath(2).set_constant(2, np.eye(4), False),
+     ValueError, r"k must be a hop index in \[0, 2\); got 2"),
+    ("k negative", lambda: core.TransformPath(2).set_sampled(-1, *_good(), 0, 3, 0, False),
+     ValueError, "got -1"),
+    ("matrix shape", lambda: core.TransformPath(1).set_constant(0, np.eye(3), False),
+     ValueError, r"shape \(4, 4\); got \(3, 3\)"),
+    ("matrix dtype", lambda: core.TransformPath(1).set_constant(0, np.eye(4, dtype=np.float32),
+                                                                False),
+     TypeError, "float64"),
+    ("matrix a list", lambda: core.TransformPath(1).set_constant(0, np.eye(4).tolist(), False),
+     TypeError, "incompatible function arguments"),
+    ("times 2-D", lambda: core.TransformPath(1).set_sampled(
+        0, np.zeros((3, 1)), _good()[1], 0, 3, 0, False), ValueError, "1-D"),
+    ("times strided", lambda: core.TransformPath(1).set_sampled(
+        0, np.zeros(6)[::2], _good()[1], 0, 3, 0, False), ValueError, "C-contiguous"),
+    ("times int", lambda: core.TransformPath(1).set_sampled(
+        0, np.arange(3), _good()[1], 0, 3, 0, False), TypeError, "float64"),
+    ("params shape", lambda: core.TransformPath(1).set_sampled(
+        0, _good()[0], np.zeros((3, 3, 3)), 0, 3, 0, False), ValueError, r"\(cap, 4, 4\)"),
+    ("params not contiguous", lambda: core.TransformPath(1).set_sampled(
+        0, _good()[0], np.zeros((4, 4, 3)).transpose(2, 0, 1), 0, 3, 0, False),
+     ValueError, "contiguous"),
+    ("lengths differ", lambda: core.TransformPath(1).set_sampled(
+        0, np.zeros(4), _good()[1], 0, 3, 0, False), ValueError, "same number"),
+    ("hi beyond", lambda: core.TransformPath(1).set_sampled(0, *_good(), 0, 4, 0, False),
+     ValueError, "lo=0, hi=4"),
+    ("lo after hi", lambda: core.TransformPath(1).set_sampled(0, *_good(), 2, 1, 0, False),
+     ValueError, "lo=2, hi=1"),
+    ("interpolation", lambda: core.TransformPath(1).set_sampled(0, *_good(), 0, 3, 2, False),
+     ValueError, "0 \\(linear\\) or 1 \\(hold\\); got 2"),
+    ("unbound", lambda: core.TransformPath(2).evaluate(0.0), ValueError, "not bound"),
+    ("unbound batch", lambda: core.TransformPath(1).evaluate_many(np.zeros(2)), ValueError,
+     "not bound"),
+]
+
+
+def _bound() -> core.TransformPath:
+    p = core.TransformPath(1)
+    p.set_constant(0, np.eye(4), False)
+    return p
+
+
+BAD_EVAL = [
+    ("times 2-D", lambda: _bound().evaluate_many(np.zeros((2, 2))), ValueError, "1-D"),
+    ("times float32", lambda: _bound().evaluate_many(np.zeros(2, np.float32)), TypeError,
+     "float64"),
+    ("threads", lambda: _bound().evaluate_many(np.zeros(2), threads=3), ValueError,
+     "threads must be"),
+    ("t a string", lambda: _bound().evaluate("1.0"), TypeError,
+     "incompatible function arguments"),
+]
+
+
+@pytest.mark.parametrize(("what", "call", "error", "match"), BAD_SET + BAD_EVAL,
+                         ids=[r[0] for r in BAD_SET + BAD_EVAL])
+def test_bad_arguments_raise(what: str, call: object, error: type, match: str) -> None:
+    with pytest.raises(error, match=match):
+        call()  # type: ignore[operator]
+
+
+def test_rejected_binding_changes_nothing() -> None:
+    path = _bound()
+    with pytest.raises(ValueError):
+        path.set_sampled(0, *_good(), 0, 9, 0, False)
+    assert_ulps_close(path.evaluate(123.0), np.eye(4), 0, "still the constant")
