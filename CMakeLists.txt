@@ -49,7 +49,9 @@ target_include_directories(_core PRIVATE "${GSV_NUMPY_INCLUDE}")
 target_link_libraries(_core PRIVATE Threads::Threads)
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   # same arithmetic on every machine: no fused multiply-add contraction, no fast-math
-  target_compile_options(_core PRIVATE -ffp-contract=off -fno-fast-math -Wall -Wextra)
+  # (-fno-math-errno only lets sin and cos of one angle be one sincos call)
+  target_compile_options(_core PRIVATE -ffp-contract=off -fno-fast-math -fno-math-errno
+                                       -Wall -Wextra)
 endif()
 
 # A build by hand or an editable (inplace) install puts the module into src/gsv/; a wheel

@@ -74,11 +74,14 @@ def main() -> None:
     print(f"  the same via nanobind's ndarray return    {fmt(one_nb)}")
     print(f"  (the benchmark loop's own cost            {fmt(loop)})\n")
 
-    # 100 000 random times
-    tt = rng.uniform(0.0, 100.0, N_TIMES)
+    # 100 000 times, increasing (as benchmarks/run.py) and in random order
+    tt = np.sort(rng.uniform(0.0, 100.0, N_TIMES))
+    shuffled = rng.permutation(tt)
     one = median_per_call(lambda: path.evaluate_many(tt, threads=1), 1, 5)
     two = median_per_call(lambda: path.evaluate_many(tt, threads=2), 1, 5)
     auto = median_per_call(lambda: path.evaluate_many(tt), 1, 5)
+    rand1 = median_per_call(lambda: path.evaluate_many(shuffled, threads=1), 1, 5)
+    rand2 = median_per_call(lambda: path.evaluate_many(shuffled, threads=2), 1, 5)
     stacks = [np.ascontiguousarray(np.broadcast_to(a[1][:1], (N_TIMES, 4, 4))) for a in arrays]
 
     def floor() -> np.ndarray:
@@ -89,16 +92,18 @@ def main() -> None:
 
     fl = median_per_call(floor, 1, 5)
     print(f"{N_TIMES} random times (median per batch)")
-    print(f"  evaluate_many, 1 thread                   {fmt(one)}   {one / fl:5.2f}x floor")
-    print(f"  evaluate_many, 2 threads                  {fmt(two)}   {two / fl:5.2f}x floor")
-    print(f"  evaluate_many, automatic                  {fmt(auto)}   {auto / fl:5.2f}x floor")
+    print(f"  evaluate_many, increasing, 1 thread       {fmt(one)}   {one / fl:5.2f}x floor")
+    print(f"  evaluate_many, increasing, 2 threads      {fmt(two)}   {two / fl:5.2f}x floor")
+    print(f"  evaluate_many, increasing, automatic      {fmt(auto)}   {auto / fl:5.2f}x floor")
+    print(f"  evaluate_many, random order, 1 thread     {fmt(rand1)}   {rand1 / fl:5.2f}x floor")
+    print(f"  evaluate_many, random order, 2 threads    {fmt(rand2)}   {rand2 / fl:5.2f}x floor")
     print(f"  numpy floor: 9 matmuls of (N, 4, 4)       {fmt(fl)}\n")
 
     # where two threads start to pay
     print(f"two threads vs one (THREAD_WORK = {_core.THREAD_WORK} hop evaluations, "
           f"{_core.THREAD_WORK // N_EDGES} times on this chain)")
     for m in (50, 100, 200, 400, 800, 1600, 3200):
-        x = tt[:m]
+        x = shuffled[:m]
         a = median_per_call(lambda x=x: path.evaluate_many(x, threads=1), 50)
         b = median_per_call(lambda x=x: path.evaluate_many(x, threads=2), 50)
         print(f"  M={m:5d}: 1 thread {fmt(a)}, 2 threads {fmt(b)}  ({a / b:4.2f}x)")

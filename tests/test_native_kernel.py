@@ -152,6 +152,12 @@ def test_random_chains_match_python(seed: int) -> None:
     assert covered
     assert not got.flags.writeable
     assert_close(got, want, f"seed {seed}: batch")
+    srt = np.sort(tt)  # increasing times: each hop starts from the previous time's interval
+    got, covered = path.evaluate_many(srt)
+    assert covered
+    assert_close(got, python_path(hops, srt), f"seed {seed}: increasing batch")
+    back = srt[::-1]
+    assert_close(path.evaluate_many(back)[0], python_path(hops, back), f"seed {seed}: decreasing")
     for t in tt[:: max(1, len(tt) // 12)]:  # single times: the same answers
         one = path.evaluate(float(t))
         assert one is not None and one.shape == (4, 4) and not one.flags.writeable

@@ -20,10 +20,12 @@
 #include <nanobind/ndarray.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <limits>
+#include <memory>
 #include <string>
 #include <thread>
 #include <utility>
@@ -41,6 +43,22 @@ using Array = nb::ndarray<nb::ro, nb::device::cpu>;
 enum Kind : int { kUnset = 0, kConstant = 1, kSampled = 2 };
 enum Interp : int { kLinear = 0, kHold = 1 };
 
+// The interpolation data of a sampled hop's intervals (phi = Log(C_a^T C_b) of interval j, the
+// samples j and j + 1 of the bound arrays), computed when first needed and kept with the arrays:
+// the samples a snapshot can see are never written again (gsv's sample buffer), so an entry
+// stays right while the hop is bound to the same arrays, whatever lo and hi become. Entries are
+// atomics (plain loads and stores on x86-64): two threads may fill the same entry with the same
+// numbers; a reader uses an entry only after its flag (release / acquire).
+struct IntervalCache {
+    explicit IntervalCache(const double *base, int64_t cap)
+        : base(base), cap(cap), phi(3 * static_cast<size_t>(cap)),
+          ready(static_cast<size_t>(cap)) {}
+    const double *base;  // the params array it belongs to ...
+    int64_t cap;         // ... and its length
+    std::vector<std::atomic<double>> phi;
+    std::vector<std::atomic<uint8_t>> ready;
+};
+
 // What the loops read of one hop: plain numbers and pointers (owners are kept elsewhere).
 struct Hop {
     int kind = kUnset;
@@ -50,11 +68,56 @@ struct Hop {
     const double *times = nullptr; // sampled: times[lo:hi] ...
     const double *params = nullptr;  // ... and params[lo:hi] (16 doubles each)
     int64_t n = 0;                 // hi - lo
+    std::atomic<double> *phi = nullptr;     // the interval cache, from interval lo on
+    std::atomic<uint8_t> *ready = nullptr;
 };
+
+// The last index i with T[i] <= t, for T[0] <= t (branch-free halving).
+inline int64_t last_at_or_before(const double *T, int64_t n, double t) {
+    int64_t i = 0, len = n;
+    while (len > 1) {
+        const int64_t half = len >> 1;
+        i = (T[i + half] <= t) ? i + half : i;
+        len -= half;
+    }
+    return i;
+}
+
+// The interval of t (clip(searchsorted(T, t, 'right') - 1, 0, n - 2), T[0] <= t <= T[n - 1],
+// n >= 2), starting from the interval `hint` of the previous time of a batch: increasing times
+// (the usual batch) find theirs in one or two compares. The answer does not depend on the hint.
+inline int64_t locate(const double *T, int64_t n, double t, int64_t &hint) {
+    int64_t k = hint;
+    if (T[k] <= t) {
+        if (k + 1 >= n - 1 || t < T[k + 1]) {
+            // the same interval
+        } else if (k + 2 >= n - 1 || t < T[k + 2]) {
+            k += 1;
+        } else {
+            k += 1 + last_at_or_before(T + k + 1, n - k - 1, t);
+        }
+    } else {
+        k = last_at_or_before(T, k, t);
+    }
+    if (k > n - 2) k = n - 2;
+    hint = k;
+    return k;
+}
+
+inline void interval_data(const Hop &h, int64_t k, const double *a, double phi[3]) {
+    if (h.ready[k].load(std::memory_order_acquire)) {
+        for (int c = 0; c < 3; ++c) phi[c] = h.phi[3 * k + c].load(std::memory_order_relaxed);
+        return;
+    }
+    interval_phi(a, a + 16, phi);
+    for (int c = 0; c < 3; ++c) h.phi[3 * k + c].store(phi[c], std::memory_order_relaxed);
+    h.ready[k].store(1, std::memory_order_release);
+}
 
 // The value of one hop at t into buf (or a pointer to the constant); nullptr when the hop's
 // samples do not cover t.
-inline const double *hop_value(const Hop &h, double t, double *buf, double *tmp) {
+inline const double *hop_value(const Hop &h, double t, double *buf, double *tmp,
+                               int64_t &hint) {
     if (h.kind == kConstant) return h.m;
     const int64_t n = h.n;
     const double *T = h.times;
@@ -64,9 +127,8 @@ inline const double *hop_value(const Hop &h, double t, double *buf, double *tmp)
     if (n == 1) {
         src = P;
     } else {
-        int64_t k = (std::upper_bound(T, T + n, t) - T) - 1;
-        if (k < 0) k = 0;
-        if (k > n - 2) k = n - 2;
+        // clip(searchsorted(T, t, 'right') - 1, 0, n - 2), as gsv's locate (t >= T[0] here)
+        const int64_t k = locate(T, n, t, hint);
         const double t0 = T[k];
         const double s = (t - t0) / (T[k + 1] - t0);
         if (h.interp == kHold) {
@@ -74,7 +136,7 @@ inline const double *hop_value(const Hop &h, double t, double *buf, double *tmp)
         } else {
             const double *a = P + 16 * k;
             double phi[3];
-            interval_phi(a, a + 16, phi);
+            interval_data(h, k, a, phi);
             double *dst = h.inverted ? tmp : buf;
             slerp(a, a + 16, phi, s, dst);
             src = dst;
@@ -86,13 +148,14 @@ inline const double *hop_value(const Hop &h, double t, double *buf, double *tmp)
 }
 
 // The path's value at t into out[16]; false when some hop does not cover t.
-inline bool path_value(const Hop *hops, size_t nh, double t, double *out) {
+// (hints: one interval hint per hop, each in [0, n - 2] of its hop, or 0)
+inline bool path_value(const Hop *hops, size_t nh, double t, double *out, int64_t *hints) {
     double acc[16], nxt[16], buf[16], tmp[16];
-    const double *v = hop_value(hops[0], t, buf, tmp);
+    const double *v = hop_value(hops[0], t, buf, tmp, hints[0]);
     if (v == nullptr) return false;
     std::memcpy(acc, v, sizeof acc);
     for (size_t k = 1; k < nh; ++k) {
-        v = hop_value(hops[k], t, buf, tmp);
+        v = hop_value(hops[k], t, buf, tmp, hints[k]);
         if (v == nullptr) return false;
         compose(acc, v, nxt);
         std::memcpy(acc, nxt, sizeof acc);
@@ -101,13 +164,33 @@ inline bool path_value(const Hop *hops, size_t nh, double t, double *out) {
     return true;
 }
 
+// One interval hint per hop, zeros to start (on the stack for paths of up to 32 hops).
+class Hints {
+public:
+    explicit Hints(size_t nh) : p_(small_) {
+        if (nh > 32) {
+            big_.assign(nh, 0);
+            p_ = big_.data();
+        } else {
+            std::fill(small_, small_ + nh, 0);
+        }
+    }
+    int64_t *data() { return p_; }
+
+private:
+    int64_t small_[32];
+    std::vector<int64_t> big_;
+    int64_t *p_;
+};
+
 // Times ts[i * stride] for i in [b, e) into out; false if any is not covered (its rows NaN).
 bool path_values(const Hop *hops, size_t nh, const double *ts, int64_t stride, size_t b,
                  size_t e, double *out) {
     bool all = true;
+    Hints hints(nh);
     for (size_t i = b; i < e; ++i) {
         double *o = out + 16 * i;
-        if (!path_value(hops, nh, ts[static_cast<int64_t>(i) * stride], o)) {
+        if (!path_value(hops, nh, ts[static_cast<int64_t>(i) * stride], o, hints.data())) {
             all = false;
             std::fill(o, o + 16, std::numeric_limits<double>::quiet_NaN());
         }
@@ -163,6 +246,8 @@ public:
         }
         hops_.resize(static_cast<size_t>(n_hops));
         owners_.resize(2 * static_cast<size_t>(n_hops));
+        caches_.resize(static_cast<size_t>(n_hops));
+        two_cores_ = std::thread::hardware_concurrency() >= 2;
     }
 
     int64_t n_hops() const { return static_cast<int64_t>(hops_.size()); }
@@ -190,6 +275,7 @@ public:
             std::memcpy(h.m, m, sizeof m);
         }
         install(at, h, Array(), Array());
+        caches_[at].reset();
     }
 
     void set_sampled(int64_t k, const Array &times, const Array &params, int64_t lo, int64_t hi,
@@ -231,13 +317,22 @@ public:
         h.times = static_cast<const double *>(times.data()) + lo;
         h.params = static_cast<const double *>(params.data()) + 16 * lo;
         h.n = hi - lo;
+        // the same arrays as before (the buffer appended or dropped samples): keep the cache
+        const double *base = static_cast<const double *>(params.data());
+        std::shared_ptr<IntervalCache> &cache = caches_[at];
+        if (!cache || cache->base != base || cache->cap != cap) {
+            cache = std::make_shared<IntervalCache>(base, cap);
+        }
+        h.phi = cache->phi.data() + 3 * lo;
+        h.ready = cache->ready.data() + lo;
         install(at, h, times, params);
     }
 
     nb::object evaluate(double t) const {
         require_bound("evaluate");
         double out[16];
-        if (!path_value(hops_.data(), hops_.size(), t, out)) return nb::none();
+        Hints hints(hops_.size());
+        if (!path_value(hops_.data(), hops_.size(), t, out, hints.data())) return nb::none();
         npy_intp dims[2] = {4, 4};
         double *data;
         nb::object arr = readonly_array(2, dims, &data);
@@ -250,7 +345,8 @@ public:
     nb::object evaluate_nb(double t) const {
         require_bound("evaluate");
         double out[16];
-        if (!path_value(hops_.data(), hops_.size(), t, out)) return nb::none();
+        Hints hints(hops_.size());
+        if (!path_value(hops_.data(), hops_.size(), t, out, hints.data())) return nb::none();
         double *data = new double[16];
         std::memcpy(data, out, sizeof out);
         nb::capsule owner(data, [](void *p) noexcept { delete[] static_cast<double *>(p); });
@@ -278,12 +374,10 @@ public:
         // thread while the GIL is released changes neither
         std::vector<Hop> hops = hops_;
         std::vector<Array> owners = owners_;
+        std::vector<std::shared_ptr<IntervalCache>> caches = caches_;
         const size_t nh = hops.size();
         int use = threads;
-        if (use == 0) {
-            use = (m * nh >= kThreadWork && m >= 2 && std::thread::hardware_concurrency() >= 2)
-                      ? 2 : 1;
-        }
+        if (use == 0) use = (m * nh >= kThreadWork && m >= 2 && two_cores_) ? 2 : 1;
         bool covered;
         {
             nb::gil_scoped_release release;
@@ -331,7 +425,9 @@ private:
 
     std::vector<Hop> hops_;
     std::vector<Array> owners_;  // per hop: the times and params arrays (kept alive)
+    std::vector<std::shared_ptr<IntervalCache>> caches_;  // per sampled hop
     size_t unbound_ = 0;
+    bool two_cores_ = false;
 
 public:
     void init_unbound() { unbound_ = hops_.size(); }

@@ -11,6 +11,17 @@
 
 namespace gsv_native {
 
+// sin and cos of one angle in one call where the C library has it (glibc's sincos gives the
+// same numbers as its sin and cos)
+inline void sin_cos(double x, double *s, double *c) {
+#if defined(__GLIBC__)
+    ::sincos(x, s, c);
+#else
+    *s = std::sin(x);
+    *c = std::cos(x);
+#endif
+}
+
 // Row-major 3x3 rotation C (any row stride: `rs` doubles between rows) -> unit quaternion
 // (x, y, z, w), as SciPy's _from_matrix_orthogonal.
 inline void quat_from_matrix(const double *m, int rs, double q[4]) {
@@ -65,14 +76,17 @@ inline void rotvec_from_quat(const double qin[4], double v[3]) {
 // Rotation vector -> row-major 3x3 rotation matrix, as SciPy's from_rotvec then as_matrix.
 inline void so3_exp(const double v[3], double r[9]) {
     const double angle = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
-    double scale;
+    double scale, w;
     if (angle <= 1e-3) {
         const double a2 = angle * angle;
         scale = 0.5 - a2 / 48 + (a2 * a2) / 3840;
+        w = std::cos(angle / 2);
     } else {
-        scale = std::sin(angle / 2) / angle;
+        double s;
+        sin_cos(angle / 2, &s, &w);
+        scale = s / angle;
     }
-    const double x = v[0] * scale, y = v[1] * scale, z = v[2] * scale, w = std::cos(angle / 2);
+    const double x = v[0] * scale, y = v[1] * scale, z = v[2] * scale;
     const double x2 = x * x, y2 = y * y, z2 = z * z, w2 = w * w;
     const double xy = x * y, zw = z * w, xz = x * z, yw = y * w, yz = y * z, xw = x * w;
     r[0] = x2 - y2 - z2 + w2; r[1] = 2 * (xy - zw);       r[2] = 2 * (xz + yw);
