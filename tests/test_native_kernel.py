@@ -18,7 +18,7 @@ from scipy.spatial.transform import Rotation
 
 import gsv
 from gsv.relations import _se3
-from gsv.relations._transform import TransformCore, _slerp
+from gsv.relations._transform import TransformCore, _slerp, _slerp_rate
 from gsv.timelines._lookup import locate
 
 core = pytest.importorskip("gsv._core")
@@ -46,6 +46,8 @@ class Hop:
     lo: int = 0
     hi: int = 0
     interp: int = 0  # core.LINEAR or core.HOLD
+    rate: np.ndarray | None = None  # a constant's rate (6,)
+    rates: np.ndarray | None = None  # sampled: the samples' stored rates (cap, 6)
 
 
 def rigid(rot: Rotation, t: np.ndarray) -> np.ndarray:
@@ -79,7 +81,12 @@ def sampled_hop(rng: np.random.Generator, n: int, interp: int, inverted: bool) -
     p_all = np.full((cap, 4, 4), np.nan)
     t_all[lo : lo + n] = times
     p_all[lo : lo + n] = params
-    return Hop(inverted, times=t_all, params=p_all, lo=lo, hi=lo + n, interp=interp)
+    rates = None
+    if rng.random() < 0.5:
+        rates = np.full((cap, 6), np.nan)
+        rates[lo : lo + n] = rng.normal(size=(n, 6))
+    return Hop(inverted, times=t_all, params=p_all, lo=lo, hi=lo + n, interp=interp,
+               rates=rates)
 
 
 def random_chain(rng: np.random.Generator, n_hops: int) -> list[Hop]:
@@ -88,7 +95,8 @@ def random_chain(rng: np.random.Generator, n_hops: int) -> list[Hop]:
         inverted = bool(rng.integers(2))
         if rng.random() < 0.25:
             m = rigid(Rotation.random(random_state=rng), rng.normal(size=3))
-            hops.append(Hop(inverted, matrix=m))
+            rate = rng.normal(size=6) if rng.random() < 0.5 else None
+            hops.append(Hop(inverted, matrix=m, rate=rate))
         else:
             interp = core.HOLD if rng.random() < 0.3 else core.LINEAR
             hops.append(sampled_hop(rng, int(rng.integers(2, 30)), interp, inverted))
@@ -99,9 +107,9 @@ def bind(hops: list[Hop]) -> core.TransformPath:
     path = core.TransformPath(len(hops))
     for k, h in enumerate(hops):
         if h.matrix is not None:
-            path.set_constant(k, h.matrix, h.inverted)
+            path.set_constant(k, h.matrix, h.inverted, h.rate)
         else:
-            path.set_sampled(k, h.times, h.params, h.lo, h.hi, h.interp, h.inverted)
+            path.set_sampled(k, h.times, h.params, h.lo, h.hi, h.interp, h.inverted, h.rates)
     return path
 
 
@@ -128,6 +136,42 @@ def python_path(hops: list[Hop], tt: np.ndarray) -> np.ndarray:
     for h in hops[1:]:
         out = CORE.compose_params(out, python_hop(h, tt))
     return out
+
+
+def python_hop_rate(h: Hop, tt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """gsv's Python value and left tangent rate of one hop along the path at times tt."""
+    zero = np.zeros(tt.shape + (6,))
+    if h.matrix is not None:
+        m = np.broadcast_to(h.matrix, tt.shape + (4, 4))
+        eta = zero if h.rate is None else np.broadcast_to(h.rate, tt.shape + (6,))
+    else:
+        times, params = h.times[h.lo : h.hi], h.params[h.lo : h.hi]
+        if len(times) == 1:
+            m, eta = np.broadcast_to(params[0], tt.shape + (4, 4)), zero
+        else:
+            i, s, dt = locate(times, tt)
+            if h.interp == core.HOLD:
+                j = np.where(s >= 1.0, i + 1, i)
+                m = params[j]
+                eta = zero if h.rates is None else h.rates[h.lo : h.hi][j]
+            else:
+                a, b = params[i], params[i + 1]
+                phi = CORE.interval_data(a, b)
+                m, step, pos = _slerp(a, b, phi, s)
+                eta = _slerp_rate(a[..., :3, :3], phi, step, pos, dt)
+    if h.inverted:
+        return _se3.inverse(m), CORE.transport_inverse(m, eta)
+    return m, eta
+
+
+def python_path_rate(hops: list[Hop], tt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """gsv's path_rate: every hop's rate transported by the product of the hops before it."""
+    prefix, total = python_hop_rate(hops[0], tt)
+    for h in hops[1:]:
+        m, eta = python_hop_rate(h, tt)
+        total = total + CORE.transport(prefix, m, eta)
+        prefix = CORE.compose_params(prefix, m)
+    return prefix, total
 
 
 def query_times(rng: np.random.Generator, hops: list[Hop], m: int) -> np.ndarray:
@@ -240,6 +284,37 @@ def test_batch_strided_and_empty() -> None:
     assert covered and empty.shape == (0, 4, 4)
 
 
+@pytest.mark.parametrize("seed", range(8))
+def test_rates_match_python(seed: int) -> None:
+    """Rates: the slerp interpolant's exact rate, held samples' stored rates, constants' given
+    rates, inverted hops' -Ad(F^-1) eta, all transported along the path (gsv's path_rate)."""
+    rng = np.random.default_rng(50 + seed)
+    hops = random_chain(rng, int(rng.integers(1, 11)))
+    path = bind(hops)
+    tt = query_times(rng, hops, 30)
+    want_m, want_r = python_path_rate(hops, tt)
+    got_m, got_r, covered = path.evaluate_many_rate(tt)
+    assert covered and not got_r.flags.writeable and got_r.shape == (len(tt), 6)
+    assert_close(got_m, want_m, "values with rates")
+    assert_close(got_r, want_r, "rates")
+    _, two_r, _ = path.evaluate_many_rate(tt, threads=2)
+    assert_ulps_close(two_r, got_r, 0, "rates on two threads")
+    for t in tt[:4]:
+        one = path.evaluate_rate(float(t))
+        assert one is not None
+        m1, r1 = python_path_rate(hops, np.asarray(t))
+        assert_close(one[0], m1, "one value")
+        assert_close(one[1], r1, "one rate")
+
+
+def test_rate_outside_coverage() -> None:
+    rng = np.random.default_rng(11)
+    path = bind([sampled_hop(rng, 4, core.LINEAR, True)])
+    assert path.evaluate_rate(1e9) is None
+    _, r, covered = path.evaluate_many_rate(np.array([0.0, 1e9]))
+    assert not covered and np.all(np.isnan(r[1])) and np.all(np.isfinite(r[0]))
+
+
 # ---------------------------------------------------------------- coverage
 def test_outside_coverage_is_none_and_not_covered() -> None:
     rng = np.random.default_rng(8)
@@ -282,10 +357,11 @@ def test_matches_public_relationship(seed: int) -> None:
         inverted = bool(rng.integers(2))
         frm, to = (f"N{k + 1}", f"N{k}") if inverted else (f"N{k}", f"N{k + 1}")
         if rng.random() < 0.25:
-            value = gsv.Transform.from_matrix(rigid(Rotation.random(random_state=rng),
-                                                    rng.normal(size=3)))
+            value = gsv.Transform.from_components(
+                rng.normal(size=3), Rotation.random(random_state=rng),
+                velocity=rng.normal(size=3), angular_velocity=rng.normal(size=3))
             g.add_edge(frm, to, value)
-            path.set_constant(k, value.as_matrix(), inverted)
+            path.set_constant(k, value.as_matrix(), inverted, value.derivative)
             continue
         hold = rng.random() < 0.3
         window = 30.0 if k % 3 == 0 else None  # the window drops samples: lo > 0
@@ -296,18 +372,24 @@ def test_matches_public_relationship(seed: int) -> None:
         times[0], times[-1] = -1.0, 11.0
         old = np.linspace(-60.0, -40.0, 5)
         sv.update_many(old, gsv.Transform.from_components(rng.normal(size=(5, 3))))
+        rated = rng.random() < 0.5  # samples with stored rates (held ones report them)
         sv.update_many(times, gsv.Transform.from_components(
-            rng.normal(size=(n, 3)), Rotation.random(n, random_state=rng)))
+            rng.normal(size=(n, 3)), Rotation.random(n, random_state=rng),
+            velocity=rng.normal(size=(n, 3)) if rated else None,
+            angular_velocity=rng.normal(size=(n, 3)) if rated else None))
         g.add_edge(frm, to, sv)
         snap = sv.timeline._buffer.snapshot  # the kernel reads the buffer in place
         assert window is None or snap.lo > 0
         path.set_sampled(k, snap.arrays.times, snap.arrays.params, snap.lo, snap.hi,
-                         core.HOLD if hold else core.LINEAR, inverted)
+                         core.HOLD if hold else core.LINEAR, inverted, snap.arrays.rate)
     tt = np.concatenate([rng.uniform(0.0, 10.0, 20), [0.0, 10.0]])
-    want = g.relationship("N0", f"N{n_hops}", t=tt).as_matrix()
+    rel = g.relationship("N0", f"N{n_hops}", t=tt)
     got, covered = path.evaluate_many(tt)
     assert covered
-    assert_close(got, want, "batch")
+    assert_close(got, rel.as_matrix(), "batch")
+    _, rates, covered = path.evaluate_many_rate(tt)
+    assert covered and rel.derivative is not None
+    assert_close(rates, rel.derivative, "batch rates")
     for t in tt[:3]:
         one = path.evaluate(float(t))
         assert one is not None

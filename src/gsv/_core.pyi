@@ -27,8 +27,15 @@ class TransformPath:
     @property
     def bound(self) -> bool:
         """Every hop has been set."""
-    def set_constant(self, k: int, matrix: NDArray[np.float64], inverted: bool) -> None:
-        """Hop ``k`` is the constant ``matrix`` (4, 4) float64 (copied)."""
+    def set_constant(
+        self,
+        k: int,
+        matrix: NDArray[np.float64],
+        inverted: bool,
+        rate: NDArray[np.float64] | None = None,
+    ) -> None:
+        """Hop ``k`` is the constant ``matrix`` (4, 4) float64 (copied), with the left tangent
+        ``rate`` (6,) of the stored value, zero when None."""
     def set_sampled(
         self,
         k: int,
@@ -38,12 +45,22 @@ class TransformPath:
         hi: int,
         interpolation: int,
         inverted: bool,
+        rates: NDArray[np.float64] | None = None,
     ) -> None:
         """Hop ``k`` reads samples ``[lo, hi)`` of ``times`` (cap,) and ``params``
-        (cap, 4, 4), float64 C-contiguous, in place (references kept, no copy)."""
+        (cap, 4, 4) (and the samples' stored rates (cap, 6), which ``HOLD`` reports), float64
+        C-contiguous, in place (references kept, no copy). The bound samples must not change
+        while bound (gsv's sample buffers never rewrite a published sample): the per-interval
+        slerp data is cached with the arrays, and kept when the same arrays are bound again
+        with another ``lo`` / ``hi``."""
     def evaluate(self, t: float) -> NDArray[np.float64] | None:
         """The path's (4, 4) value at ``t``, read-only; None when some hop's samples do not
         cover ``t``."""
+    def evaluate_rate(
+        self, t: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+        """The (4, 4) value and its left tangent rate (6,) at ``t`` (gsv's ``derivative``: each
+        hop's rate transported by the product of the hops before it), or None."""
     def _evaluate_nb(self, t: float) -> NDArray[np.float64] | None:
         """:meth:`evaluate` through nanobind's own array return (for the benchmark)."""
     def evaluate_many(
@@ -52,3 +69,7 @@ class TransformPath:
         """Values (M, 4, 4), read-only, at times ``t`` (M,), with the GIL released;
         ``covered`` is False when some time is not covered by every hop (those rows are NaN).
         ``threads``: 0 chooses (two threads from :data:`THREAD_WORK` hop evaluations), 1 or 2."""
+    def evaluate_many_rate(
+        self, t: NDArray[np.float64], threads: int = 0
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], bool]:
+        """:meth:`evaluate_many` with the rates (M, 6)."""

@@ -18,6 +18,7 @@
 
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
+#include <nanobind/stl/optional.h>
 
 #include <algorithm>
 #include <atomic>
@@ -26,6 +27,7 @@
 #include <cstring>
 #include <limits>
 #include <memory>
+#include <optional>
 #include <string>
 #include <thread>
 #include <utility>
@@ -70,6 +72,8 @@ struct Hop {
     int64_t n = 0;                 // hi - lo
     std::atomic<double> *phi = nullptr;     // the interval cache, from interval lo on
     std::atomic<uint8_t> *ready = nullptr;
+    const double *rates = nullptr;  // sampled: the samples' stored rates (6 each), or none
+    double crate[6] = {};           // a constant's rate along the path (zero by default)
 };
 
 // The last index i with T[i] <= t, for T[0] <= t (branch-free halving).
@@ -114,25 +118,64 @@ inline void interval_data(const Hop &h, int64_t k, const double *a, double phi[3
     h.ready[k].store(1, std::memory_order_release);
 }
 
+// eta' = -Ad(m^-1) eta, the rate of an inverted hop from the rate eta of its stored value m
+// (gsv's TransformCore.transport_inverse).
+inline void rate_of_inverse(const double *m, const double *eta, double *out) {
+    double ti[3], r[3], w[3];
+    for (int i = 0; i < 3; ++i) {
+        ti[i] = -(m[i] * m[3] + m[4 + i] * m[7] + m[8 + i] * m[11]);
+        r[i] = m[i] * eta[0] + m[4 + i] * eta[1] + m[8 + i] * eta[2];
+        w[i] = m[i] * eta[3] + m[4 + i] * eta[4] + m[8 + i] * eta[5];
+    }
+    out[0] = -(r[0] + (ti[1] * w[2] - ti[2] * w[1]));
+    out[1] = -(r[1] + (ti[2] * w[0] - ti[0] * w[2]));
+    out[2] = -(r[2] + (ti[0] * w[1] - ti[1] * w[0]));
+    out[3] = -w[0]; out[4] = -w[1]; out[5] = -w[2];
+}
+
+// total += Ad(p) eta (gsv's TransformCore.transport: the hop's rate seen from the path's start).
+inline void add_transported(const double *p, const double *eta, double *total) {
+    double r[3], w[3];
+    for (int i = 0; i < 3; ++i) {
+        r[i] = p[4 * i] * eta[0] + p[4 * i + 1] * eta[1] + p[4 * i + 2] * eta[2];
+        w[i] = p[4 * i] * eta[3] + p[4 * i + 1] * eta[4] + p[4 * i + 2] * eta[5];
+    }
+    const double *t = p + 3;  // t[0] = p[3], t[4] = p[7], t[8] = p[11]
+    total[0] += r[0] + (t[4] * w[2] - t[8] * w[1]);
+    total[1] += r[1] + (t[8] * w[0] - t[0] * w[2]);
+    total[2] += r[2] + (t[0] * w[1] - t[4] * w[0]);
+    total[3] += w[0]; total[4] += w[1]; total[5] += w[2];
+}
+
 // The value of one hop at t into buf (or a pointer to the constant); nullptr when the hop's
-// samples do not cover t.
+// samples do not cover t. With RATE, also the hop's left tangent rate along the path into eta
+// (the interpolant's exact rate for 'linear', gsv's _slerp_rate; the held sample's stored rate
+// for 'hold'; zero for one sample; a constant's given rate).
+template <bool RATE>
 inline const double *hop_value(const Hop &h, double t, double *buf, double *tmp,
-                               int64_t &hint) {
-    if (h.kind == kConstant) return h.m;
+                               int64_t &hint, double *eta) {
+    if (h.kind == kConstant) {
+        if (RATE) std::memcpy(eta, h.crate, 6 * sizeof(double));
+        return h.m;
+    }
     const int64_t n = h.n;
     const double *T = h.times;
     if (n <= 0 || !(t >= T[0] && t <= T[n - 1])) return nullptr;
     const double *P = h.params;
     const double *src;
+    double stored_rate[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
     if (n == 1) {
         src = P;
     } else {
         // clip(searchsorted(T, t, 'right') - 1, 0, n - 2), as gsv's locate (t >= T[0] here)
         const int64_t k = locate(T, n, t, hint);
         const double t0 = T[k];
-        const double s = (t - t0) / (T[k + 1] - t0);
+        const double dt = T[k + 1] - t0;
+        const double s = (t - t0) / dt;
         if (h.interp == kHold) {
-            src = P + 16 * (s >= 1.0 ? k + 1 : k);
+            const int64_t j = s >= 1.0 ? k + 1 : k;
+            src = P + 16 * j;
+            if (RATE && h.rates != nullptr) std::memcpy(stored_rate, h.rates + 6 * j, sizeof stored_rate);
         } else {
             const double *a = P + 16 * k;
             double phi[3];
@@ -140,27 +183,49 @@ inline const double *hop_value(const Hop &h, double t, double *buf, double *tmp,
             double *dst = h.inverted ? tmp : buf;
             slerp(a, a + 16, phi, s, dst);
             src = dst;
+            if (RATE) {
+                // w = C_a phi / dt, v = step / dt, eta = (v - w x pos, w)
+                double w[3], v[3];
+                for (int i = 0; i < 3; ++i) {
+                    w[i] = (a[4 * i] * phi[0] + a[4 * i + 1] * phi[1] + a[4 * i + 2] * phi[2]) / dt;
+                    v[i] = (a[16 + 4 * i + 3] - a[4 * i + 3]) / dt;
+                }
+                const double px = dst[3], py = dst[7], pz = dst[11];
+                stored_rate[0] = v[0] - (w[1] * pz - w[2] * py);
+                stored_rate[1] = v[1] - (w[2] * px - w[0] * pz);
+                stored_rate[2] = v[2] - (w[0] * py - w[1] * px);
+                stored_rate[3] = w[0]; stored_rate[4] = w[1]; stored_rate[5] = w[2];
+            }
         }
     }
-    if (!h.inverted) return src;
+    if (!h.inverted) {
+        if (RATE) std::memcpy(eta, stored_rate, sizeof stored_rate);
+        return src;
+    }
+    if (RATE) rate_of_inverse(src, stored_rate, eta);
     inverse(src, buf);
     return buf;
 }
 
-// The path's value at t into out[16]; false when some hop does not cover t.
-// (hints: one interval hint per hop, each in [0, n - 2] of its hop, or 0)
-inline bool path_value(const Hop *hops, size_t nh, double t, double *out, int64_t *hints) {
-    double acc[16], nxt[16], buf[16], tmp[16];
-    const double *v = hop_value(hops[0], t, buf, tmp, hints[0]);
+// The path's value at t into out[16] (with RATE, its rate into rate[6]: the sum of the hops'
+// rates, each transported by the product of the hops before it, gsv's path_rate); false when
+// some hop does not cover t. (hints: one interval hint per hop, in [0, n - 2] of its hop.)
+template <bool RATE>
+inline bool path_value(const Hop *hops, size_t nh, double t, double *out, int64_t *hints,
+                       double *rate) {
+    double acc[16], nxt[16], buf[16], tmp[16], eta[6], total[6];
+    const double *v = hop_value<RATE>(hops[0], t, buf, tmp, hints[0], total);
     if (v == nullptr) return false;
     std::memcpy(acc, v, sizeof acc);
     for (size_t k = 1; k < nh; ++k) {
-        v = hop_value(hops[k], t, buf, tmp, hints[k]);
+        v = hop_value<RATE>(hops[k], t, buf, tmp, hints[k], eta);
         if (v == nullptr) return false;
+        if (RATE) add_transported(acc, eta, total);
         compose(acc, v, nxt);
         std::memcpy(acc, nxt, sizeof acc);
     }
     std::memcpy(out, acc, sizeof acc);
+    if (RATE) std::memcpy(rate, total, sizeof total);
     return true;
 }
 
@@ -183,16 +248,22 @@ private:
     int64_t *p_;
 };
 
-// Times ts[i * stride] for i in [b, e) into out; false if any is not covered (its rows NaN).
+// Times ts[i * stride] for i in [b, e) into out (and rates); false if any is not covered (its
+// rows NaN).
+template <bool RATE>
 bool path_values(const Hop *hops, size_t nh, const double *ts, int64_t stride, size_t b,
-                 size_t e, double *out) {
+                 size_t e, double *out, double *rates) {
+    constexpr double nan = std::numeric_limits<double>::quiet_NaN();
     bool all = true;
     Hints hints(nh);
     for (size_t i = b; i < e; ++i) {
         double *o = out + 16 * i;
-        if (!path_value(hops, nh, ts[static_cast<int64_t>(i) * stride], o, hints.data())) {
+        double *r = RATE ? rates + 6 * i : nullptr;
+        if (!path_value<RATE>(hops, nh, ts[static_cast<int64_t>(i) * stride], o, hints.data(),
+                              r)) {
             all = false;
-            std::fill(o, o + 16, std::numeric_limits<double>::quiet_NaN());
+            std::fill(o, o + 16, nan);
+            if (RATE) std::fill(r, r + 6, nan);
         }
     }
     return all;
@@ -245,7 +316,7 @@ public:
                                    "hops the path has); got " + std::to_string(n_hops)).c_str());
         }
         hops_.resize(static_cast<size_t>(n_hops));
-        owners_.resize(2 * static_cast<size_t>(n_hops));
+        owners_.resize(3 * static_cast<size_t>(n_hops));
         caches_.resize(static_cast<size_t>(n_hops));
         two_cores_ = std::thread::hardware_concurrency() >= 2;
     }
@@ -254,32 +325,47 @@ public:
 
     bool bound() const { return unbound_ == 0; }
 
-    void set_constant(int64_t k, const Array &matrix, bool inverted) {
+    void set_constant(int64_t k, const Array &matrix, bool inverted,
+                      const std::optional<Array> &rate) {
         size_t at = check_hop(k, "set_constant");
         check_float64(matrix, "set_constant: matrix");
         if (matrix.ndim() != 2 || matrix.shape(0) != 4 || matrix.shape(1) != 4) {
             throw nb::value_error(("set_constant: matrix must have shape (4, 4); got " +
                                    shape_str(matrix)).c_str());
         }
+        double r[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+        if (rate) {
+            check_float64(*rate, "set_constant: rate");
+            if (rate->ndim() != 1 || rate->shape(0) != 6) {
+                throw nb::value_error(("set_constant: rate must have shape (6,); got " +
+                                       shape_str(*rate)).c_str());
+            }
+            const double *d = static_cast<const double *>(rate->data());
+            for (int i = 0; i < 6; ++i) r[i] = d[i * rate->stride(0)];
+        }
         double m[16];
         const double *d = static_cast<const double *>(matrix.data());
         for (int i = 0; i < 4; ++i) {
-            for (int j = 0; j < 4; ++j) m[4 * i + j] = d[i * matrix.stride(0) + j * matrix.stride(1)];
+            for (int j = 0; j < 4; ++j) {
+                m[4 * i + j] = d[i * matrix.stride(0) + j * matrix.stride(1)];
+            }
         }
         Hop h;
         h.kind = kConstant;
         h.inverted = inverted;
         if (inverted) {
             inverse(m, h.m);
+            rate_of_inverse(m, r, h.crate);
         } else {
             std::memcpy(h.m, m, sizeof m);
+            std::memcpy(h.crate, r, sizeof r);
         }
-        install(at, h, Array(), Array());
+        install(at, h, Array(), Array(), Array());
         caches_[at].reset();
     }
 
     void set_sampled(int64_t k, const Array &times, const Array &params, int64_t lo, int64_t hi,
-                     int interpolation, bool inverted) {
+                     int interpolation, bool inverted, const std::optional<Array> &rates) {
         size_t at = check_hop(k, "set_sampled");
         check_float64(times, "set_sampled: times");
         check_float64(params, "set_sampled: params");
@@ -301,6 +387,15 @@ public:
                                    "samples; got " + shape_str(times) + " and " +
                                    shape_str(params)).c_str());
         }
+        if (rates) {
+            check_float64(*rates, "set_sampled: rates");
+            if (rates->ndim() != 2 || static_cast<int64_t>(rates->shape(0)) != cap ||
+                rates->shape(1) != 6 || !c_contiguous(*rates)) {
+                throw nb::value_error(("set_sampled: rates must be a C-contiguous (cap, 6) "
+                                       "array with cap = " + std::to_string(cap) +
+                                       "; got shape " + shape_str(*rates)).c_str());
+            }
+        }
         if (lo < 0 || hi < lo || hi > cap) {
             throw nb::value_error(("set_sampled: need 0 <= lo <= hi <= " + std::to_string(cap) +
                                    " (the arrays' length); got lo=" + std::to_string(lo) +
@@ -317,6 +412,7 @@ public:
         h.times = static_cast<const double *>(times.data()) + lo;
         h.params = static_cast<const double *>(params.data()) + 16 * lo;
         h.n = hi - lo;
+        if (rates) h.rates = static_cast<const double *>(rates->data()) + 6 * lo;
         // the same arrays as before (the buffer appended or dropped samples): keep the cache
         const double *base = static_cast<const double *>(params.data());
         std::shared_ptr<IntervalCache> &cache = caches_[at];
@@ -325,19 +421,37 @@ public:
         }
         h.phi = cache->phi.data() + 3 * lo;
         h.ready = cache->ready.data() + lo;
-        install(at, h, times, params);
+        install(at, h, times, params, rates ? *rates : Array());
     }
 
     nb::object evaluate(double t) const {
         require_bound("evaluate");
         double out[16];
         Hints hints(hops_.size());
-        if (!path_value(hops_.data(), hops_.size(), t, out, hints.data())) return nb::none();
+        if (!path_value<false>(hops_.data(), hops_.size(), t, out, hints.data(), nullptr)) {
+            return nb::none();
+        }
         npy_intp dims[2] = {4, 4};
         double *data;
         nb::object arr = readonly_array(2, dims, &data);
         std::memcpy(data, out, sizeof out);
         return arr;
+    }
+
+    nb::object evaluate_rate(double t) const {
+        require_bound("evaluate_rate");
+        double out[16], rate[6];
+        Hints hints(hops_.size());
+        if (!path_value<true>(hops_.data(), hops_.size(), t, out, hints.data(), rate)) {
+            return nb::none();
+        }
+        npy_intp dims[2] = {4, 4}, rdims[1] = {6};
+        double *data, *rdata;
+        nb::object arr = readonly_array(2, dims, &data);
+        nb::object rarr = readonly_array(1, rdims, &rdata);
+        std::memcpy(data, out, sizeof out);
+        std::memcpy(rdata, rate, sizeof rate);
+        return nb::make_tuple(arr, rarr);
     }
 
     // evaluate through nanobind's own ndarray return (kept to measure it against the numpy C
@@ -346,7 +460,9 @@ public:
         require_bound("evaluate");
         double out[16];
         Hints hints(hops_.size());
-        if (!path_value(hops_.data(), hops_.size(), t, out, hints.data())) return nb::none();
+        if (!path_value<false>(hops_.data(), hops_.size(), t, out, hints.data(), nullptr)) {
+            return nb::none();
+        }
         double *data = new double[16];
         std::memcpy(data, out, sizeof out);
         nb::capsule owner(data, [](void *p) noexcept { delete[] static_cast<double *>(p); });
@@ -354,22 +470,34 @@ public:
     }
 
     nb::tuple evaluate_many(const Array &t, int threads) const {
-        require_bound("evaluate_many");
-        check_float64(t, "evaluate_many: t");
+        return many<false>(t, threads, "evaluate_many");
+    }
+
+    nb::tuple evaluate_many_rate(const Array &t, int threads) const {
+        return many<true>(t, threads, "evaluate_many_rate");
+    }
+
+private:
+    template <bool RATE>
+    nb::tuple many(const Array &t, int threads, const char *what) const {
+        require_bound(what);
+        check_float64(t, (std::string(what) + ": t").c_str());
         if (t.ndim() != 1) {
-            throw nb::value_error(("evaluate_many: t must be a 1-D array of times (M,); got "
-                                   "shape " + shape_str(t)).c_str());
+            throw nb::value_error((std::string(what) + ": t must be a 1-D array of times (M,); "
+                                   "got shape " + shape_str(t)).c_str());
         }
         if (threads < 0 || threads > 2) {
-            throw nb::value_error(("evaluate_many: threads must be 0 (choose), 1 or 2; got " +
-                                   std::to_string(threads)).c_str());
+            throw nb::value_error((std::string(what) + ": threads must be 0 (choose), 1 or 2; "
+                                   "got " + std::to_string(threads)).c_str());
         }
         const size_t m = t.shape(0);
         const double *ts = static_cast<const double *>(t.data());
         const int64_t stride = m ? t.stride(0) : 1;
-        npy_intp dims[3] = {static_cast<npy_intp>(m), 4, 4};
-        double *data;
+        npy_intp dims[3] = {static_cast<npy_intp>(m), 4, 4}, rdims[2] = {dims[0], 6};
+        double *data, *rdata = nullptr;
         nb::object arr = readonly_array(3, dims, &data);
+        nb::object rarr;
+        if (RATE) rarr = readonly_array(2, rdims, &rdata);
         // this call's own copy of the hops and of their arrays' owners: a set_* on another
         // thread while the GIL is released changes neither
         std::vector<Hop> hops = hops_;
@@ -385,19 +513,20 @@ public:
                 const size_t mid = m / 2;
                 bool second = true;
                 std::thread worker([&] {
-                    second = path_values(hops.data(), nh, ts, stride, mid, m, data);
+                    second = path_values<RATE>(hops.data(), nh, ts, stride, mid, m, data, rdata);
                 });
-                const bool first = path_values(hops.data(), nh, ts, stride, 0, mid, data);
+                const bool first = path_values<RATE>(hops.data(), nh, ts, stride, 0, mid, data,
+                                                     rdata);
                 worker.join();
                 covered = first && second;
             } else {
-                covered = path_values(hops.data(), nh, ts, stride, 0, m, data);
+                covered = path_values<RATE>(hops.data(), nh, ts, stride, 0, m, data, rdata);
             }
         }
+        if (RATE) return nb::make_tuple(arr, rarr, covered);
         return nb::make_tuple(arr, covered);
     }
 
-private:
     size_t check_hop(int64_t k, const char *what) const {
         const int64_t n = static_cast<int64_t>(hops_.size());
         if (k < 0 || k >= n) {
@@ -416,15 +545,17 @@ private:
         }
     }
 
-    void install(size_t at, const Hop &h, const Array &times, const Array &params) {
+    void install(size_t at, const Hop &h, const Array &times, const Array &params,
+                 const Array &rates) {
         if (hops_[at].kind == kUnset) --unbound_;
         hops_[at] = h;
-        owners_[2 * at] = times;
-        owners_[2 * at + 1] = params;
+        owners_[3 * at] = times;
+        owners_[3 * at + 1] = params;
+        owners_[3 * at + 2] = rates;
     }
 
     std::vector<Hop> hops_;
-    std::vector<Array> owners_;  // per hop: the times and params arrays (kept alive)
+    std::vector<Array> owners_;  // per hop: the times, params and rates arrays (kept alive)
     std::vector<std::shared_ptr<IntervalCache>> caches_;  // per sampled hop
     size_t unbound_ = 0;
     bool two_cores_ = false;
@@ -453,12 +584,17 @@ NB_MODULE(_core, m) {
         .def_prop_ro("n_hops", &TransformPath::n_hops)
         .def_prop_ro("bound", &TransformPath::bound)
         .def("set_constant", &TransformPath::set_constant, nb::arg("k"),
-             nb::arg("matrix").noconvert(), nb::arg("inverted"))
+             nb::arg("matrix").noconvert(), nb::arg("inverted"),
+             nb::arg("rate").noconvert() = nb::none())
         .def("set_sampled", &TransformPath::set_sampled, nb::arg("k"),
              nb::arg("times").noconvert(), nb::arg("params").noconvert(), nb::arg("lo"),
-             nb::arg("hi"), nb::arg("interpolation"), nb::arg("inverted"))
+             nb::arg("hi"), nb::arg("interpolation"), nb::arg("inverted"),
+             nb::arg("rates").noconvert() = nb::none())
         .def("evaluate", &TransformPath::evaluate, nb::arg("t"))
+        .def("evaluate_rate", &TransformPath::evaluate_rate, nb::arg("t"))
         .def("_evaluate_nb", &TransformPath::evaluate_nb, nb::arg("t"))
         .def("evaluate_many", &TransformPath::evaluate_many, nb::arg("t").noconvert(),
+             nb::arg("threads") = 0)
+        .def("evaluate_many_rate", &TransformPath::evaluate_many_rate, nb::arg("t").noconvert(),
              nb::arg("threads") = 0);
 }
