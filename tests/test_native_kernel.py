@@ -48,6 +48,8 @@ class Hop:
     interp: int = 0  # core.LINEAR or core.HOLD
     rate: np.ndarray | None = None  # a constant's rate (6,)
     rates: np.ndarray | None = None  # sampled: the samples' stored rates (cap, 6)
+    cov: np.ndarray | None = None  # a constant's covariance (6, 6)
+    covs: np.ndarray | None = None  # sampled: the samples' covariances (cap, 6, 6)
 
 
 def rigid(rot: Rotation, t: np.ndarray) -> np.ndarray:
@@ -85,8 +87,18 @@ def sampled_hop(rng: np.random.Generator, n: int, interp: int, inverted: bool) -
     if rng.random() < 0.5:
         rates = np.full((cap, 6), np.nan)
         rates[lo : lo + n] = rng.normal(size=(n, 6))
+    covs = None
+    if rng.random() < 0.7:
+        covs = np.full((cap, 6, 6), np.nan)
+        covs[lo : lo + n] = spd(rng, n)
     return Hop(inverted, times=t_all, params=p_all, lo=lo, hi=lo + n, interp=interp,
-               rates=rates)
+               rates=rates, covs=covs)
+
+
+def spd(rng: np.random.Generator, n: int) -> np.ndarray:
+    """n covariances >= 0.5 I (so that small cross blocks keep the joint covariance valid)."""
+    a = rng.normal(size=(n, 6, 6)) * 0.3
+    return a @ np.swapaxes(a, -1, -2) + 0.5 * np.eye(6)
 
 
 def random_chain(rng: np.random.Generator, n_hops: int) -> list[Hop]:
@@ -96,7 +108,8 @@ def random_chain(rng: np.random.Generator, n_hops: int) -> list[Hop]:
         if rng.random() < 0.25:
             m = rigid(Rotation.random(random_state=rng), rng.normal(size=3))
             rate = rng.normal(size=6) if rng.random() < 0.5 else None
-            hops.append(Hop(inverted, matrix=m, rate=rate))
+            cov = spd(rng, 1)[0] if rng.random() < 0.7 else None
+            hops.append(Hop(inverted, matrix=m, rate=rate, cov=cov))
         else:
             interp = core.HOLD if rng.random() < 0.3 else core.LINEAR
             hops.append(sampled_hop(rng, int(rng.integers(2, 30)), interp, inverted))
@@ -107,9 +120,10 @@ def bind(hops: list[Hop]) -> core.TransformPath:
     path = core.TransformPath(len(hops))
     for k, h in enumerate(hops):
         if h.matrix is not None:
-            path.set_constant(k, h.matrix, h.inverted, h.rate)
+            path.set_constant(k, h.matrix, h.inverted, h.rate, h.cov)
         else:
-            path.set_sampled(k, h.times, h.params, h.lo, h.hi, h.interp, h.inverted, h.rates)
+            path.set_sampled(k, h.times, h.params, h.lo, h.hi, h.interp, h.inverted, h.rates,
+                             h.covs)
     return path
 
 
@@ -172,6 +186,56 @@ def python_path_rate(hops: list[Hop], tt: np.ndarray) -> tuple[np.ndarray, np.nd
         total = total + CORE.transport(prefix, m, eta)
         prefix = CORE.compose_params(prefix, m)
     return prefix, total
+
+
+def python_hop_cov(h: Hop, tt: np.ndarray) -> np.ndarray | None:
+    """A hop's stored covariance at tt: linear in covariance between samples (held in 'hold'),
+    as gsv's SampleLookup."""
+    if h.matrix is not None:
+        return None if h.cov is None else np.broadcast_to(h.cov, tt.shape + (6, 6))
+    if h.covs is None:
+        return None
+    times, covs = h.times[h.lo : h.hi], h.covs[h.lo : h.hi]
+    if len(times) == 1:
+        return np.broadcast_to(covs[0], tt.shape + (6, 6))
+    i, s, _ = locate(times, tt)
+    if h.interp == core.HOLD:
+        return covs[np.where(s >= 1.0, i + 1, i)]
+    return covs[i] + s[..., None, None] * (covs[i + 1] - covs[i])
+
+
+def python_path_cov(
+    hops: list[Hop], deps: list[tuple[int, int, np.ndarray]], tt: np.ndarray
+) -> np.ndarray:
+    """Σ = J Σ_joint Jᵀ with J_i = +Ad(P_{i-1}) (forward hop), -Ad(P_i) (inverted hop), as
+    /work/shared/CONVENTIONS.md and gsv's derive covariance, symmetrized."""
+    prefix = np.broadcast_to(np.eye(4), tt.shape + (4, 4))
+    jac = []
+    total = np.zeros(tt.shape + (6, 6))
+    for h in hops:
+        before = prefix
+        prefix = CORE.compose_params(prefix, python_hop(h, tt))
+        j = -_se3.adjoint(prefix) if h.inverted else _se3.adjoint(before)
+        jac.append(j)
+        c = python_hop_cov(h, tt)
+        if c is not None:
+            total = total + j @ c @ np.swapaxes(j, -1, -2)
+    for i, k, c in deps:
+        term = jac[i] @ c @ np.swapaxes(jac[k], -1, -2)
+        total = total + term + np.swapaxes(term, -1, -2)
+    return 0.5 * (total + np.swapaxes(total, -1, -2))
+
+
+def random_deps(rng: np.random.Generator, n_hops: int) -> list[tuple[int, int, np.ndarray]]:
+    pairs = [(i, j) for i in range(n_hops) for j in range(i + 1, n_hops)]
+    pick = rng.permutation(len(pairs))[: min(len(pairs), 9)]
+    return [(pairs[p][0], pairs[p][1], rng.uniform(-0.01, 0.01, (6, 6))) for p in pick]
+
+
+def bind_deps(path: core.TransformPath, deps: list[tuple[int, int, np.ndarray]]) -> None:
+    index = np.array([(i, j) for i, j, _ in deps], dtype=np.int64).reshape(-1, 2)
+    blocks = np.array([c for *_, c in deps]).reshape(-1, 6, 6)
+    path.set_dependencies(index, blocks)
 
 
 def query_times(rng: np.random.Generator, hops: list[Hop], m: int) -> np.ndarray:
@@ -307,6 +371,31 @@ def test_rates_match_python(seed: int) -> None:
         assert_close(one[1], r1, "one rate")
 
 
+@pytest.mark.parametrize("seed", range(8))
+def test_covariance_matches_python(seed: int) -> None:
+    """First-order covariance: hops' covariances (interpolated, held, constant, none) and up to
+    9 cross-hop dependencies, through adjoint Jacobians (inverted hops: -Ad(P_i))."""
+    rng = np.random.default_rng(70 + seed)
+    n_hops = 10 if seed < 2 else int(rng.integers(1, 11))
+    hops = random_chain(rng, n_hops)
+    deps = random_deps(rng, n_hops)
+    path = bind(hops)
+    bind_deps(path, deps)
+    tt = query_times(rng, hops, 30)
+    want = python_path_cov(hops, deps, tt)
+    got_m, got_c, covered = path.evaluate_many_cov(tt)
+    assert covered and got_c.shape == (len(tt), 6, 6) and not got_c.flags.writeable
+    assert_close(got_m, python_path(hops, tt), "values with covariance")
+    assert_close(got_c, want, "covariance")
+    _, two, _ = path.evaluate_many_cov(tt, threads=2)
+    assert_ulps_close(two, got_c, 0, "two threads")
+    one = path.evaluate_cov(float(tt[0]))
+    assert one is not None
+    assert_close(one[1], want[0], "one time")
+    path.set_dependencies(np.zeros((0, 2), dtype=np.int64), np.zeros((0, 6, 6)))
+    assert_close(path.evaluate_many_cov(tt)[1], python_path_cov(hops, [], tt), "no deps")
+
+
 def test_rate_outside_coverage() -> None:
     rng = np.random.default_rng(11)
     path = bind([sampled_hop(rng, 4, core.LINEAR, True)])
@@ -353,15 +442,16 @@ def test_matches_public_relationship(seed: int) -> None:
     n_hops = 10 if seed == 0 else int(rng.integers(1, 10))
     g = gsv.BasisGSV(f"chain{seed}", gsv.Transform)
     path = core.TransformPath(n_hops)
+    edges = []
     for k in range(n_hops):
         inverted = bool(rng.integers(2))
         frm, to = (f"N{k + 1}", f"N{k}") if inverted else (f"N{k}", f"N{k + 1}")
         if rng.random() < 0.25:
             value = gsv.Transform.from_components(
-                rng.normal(size=3), Rotation.random(random_state=rng),
+                rng.normal(size=3), Rotation.random(random_state=rng), spd(rng, 1)[0],
                 velocity=rng.normal(size=3), angular_velocity=rng.normal(size=3))
-            g.add_edge(frm, to, value)
-            path.set_constant(k, value.as_matrix(), inverted, value.derivative)
+            edges.append(g.add_edge(frm, to, value))
+            path.set_constant(k, value.as_matrix(), inverted, value.derivative, value.covariance)
             continue
         hold = rng.random() < 0.3
         window = 30.0 if k % 3 == 0 else None  # the window drops samples: lo > 0
@@ -374,16 +464,24 @@ def test_matches_public_relationship(seed: int) -> None:
         sv.update_many(old, gsv.Transform.from_components(rng.normal(size=(5, 3))))
         rated = rng.random() < 0.5  # samples with stored rates (held ones report them)
         sv.update_many(times, gsv.Transform.from_components(
-            rng.normal(size=(n, 3)), Rotation.random(n, random_state=rng),
+            rng.normal(size=(n, 3)), Rotation.random(n, random_state=rng), spd(rng, n),
             velocity=rng.normal(size=(n, 3)) if rated else None,
             angular_velocity=rng.normal(size=(n, 3)) if rated else None))
-        g.add_edge(frm, to, sv)
+        edges.append(g.add_edge(frm, to, sv))
         snap = sv.timeline._buffer.snapshot  # the kernel reads the buffer in place
         assert window is None or snap.lo > 0
         path.set_sampled(k, snap.arrays.times, snap.arrays.params, snap.lo, snap.hi,
-                         core.HOLD if hold else core.LINEAR, inverted, snap.arrays.rate)
+                         core.HOLD if hold else core.LINEAR, inverted, snap.arrays.rate,
+                         snap.arrays.cov)
     tt = np.concatenate([rng.uniform(0.0, 10.0, 20), [0.0, 10.0]])
+    deps = random_deps(rng, n_hops)  # E[xi_i xi_j^T] of the edges as stored
+    for i, j, c in deps:
+        g.set_dependency(edges[i], edges[j], c)
+    bind_deps(path, deps)
     rel = g.relationship("N0", f"N{n_hops}", t=tt)
+    _, cov, covered = path.evaluate_many_cov(tt)
+    assert covered
+    assert_close(cov, rel.covariance, "batch covariance")
     got, covered = path.evaluate_many(tt)
     assert covered
     assert_close(got, rel.as_matrix(), "batch")

@@ -73,7 +73,10 @@ struct Hop {
     std::atomic<double> *phi = nullptr;     // the interval cache, from interval lo on
     std::atomic<uint8_t> *ready = nullptr;
     const double *rates = nullptr;  // sampled: the samples' stored rates (6 each), or none
+    const double *covs = nullptr;   // sampled: the samples' covariances (36 each), or none
     double crate[6] = {};           // a constant's rate along the path (zero by default)
+    double ccov[36] = {};           // a constant's covariance (stored direction) ...
+    bool has_ccov = false;          // ... if it has one
 };
 
 // The last index i with T[i] <= t, for T[0] <= t (branch-free halving).
@@ -147,85 +150,32 @@ inline void add_transported(const double *p, const double *eta, double *total) {
     total[3] += w[0]; total[4] += w[1]; total[5] += w[2];
 }
 
-// The value of one hop at t into buf (or a pointer to the constant); nullptr when the hop's
-// samples do not cover t. With RATE, also the hop's left tangent rate along the path into eta
+// The value of one hop at t, in interval k (from locate_all), into buf (or a pointer to the
+// constant). With RATE, also the hop's left tangent rate along the path into eta
 // (the interpolant's exact rate for 'linear', gsv's _slerp_rate; the held sample's stored rate
 // for 'hold'; zero for one sample; a constant's given rate).
-template <bool RATE>
-inline const double *hop_value(const Hop &h, double t, double *buf, double *tmp,
-                               int64_t &hint, double *eta) {
-    if (h.kind == kConstant) {
-        if (RATE) std::memcpy(eta, h.crate, 6 * sizeof(double));
-        return h.m;
+// First pass over the hops at t: false when a hop does not cover t; else each sampled hop's
+// interval into hints[k] (clip(searchsorted(T, t, 'right') - 1, 0, n - 2), as gsv's locate),
+// and its samples asked of memory ahead of the arithmetic (the hops' searches overlap).
+inline bool locate_all(const Hop *hops, size_t nh, double t, int64_t *hints) {
+    for (size_t i = 0; i < nh; ++i) {
+        const Hop &h = hops[i];
+        if (h.kind == kConstant) continue;
+        const int64_t n = h.n;
+        const double *T = h.times;
+        if (n <= 0 || !(t >= T[0] && t <= T[n - 1])) return false;
+        if (n == 1) continue;
+        const int64_t k = locate(T, n, t, hints[i]);
+        const double *a = h.params + 16 * k;
+#if defined(__GNUC__)
+        __builtin_prefetch(a);
+        __builtin_prefetch(a + 8);
+        __builtin_prefetch(a + 16);
+        __builtin_prefetch(a + 24);
+        if (h.interp == kLinear) __builtin_prefetch(h.ready + k);
+        if (h.interp == kLinear) __builtin_prefetch(h.phi + 3 * k);
+#endif
     }
-    const int64_t n = h.n;
-    const double *T = h.times;
-    if (n <= 0 || !(t >= T[0] && t <= T[n - 1])) return nullptr;
-    const double *P = h.params;
-    const double *src;
-    double stored_rate[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
-    if (n == 1) {
-        src = P;
-    } else {
-        // clip(searchsorted(T, t, 'right') - 1, 0, n - 2), as gsv's locate (t >= T[0] here)
-        const int64_t k = locate(T, n, t, hint);
-        const double t0 = T[k];
-        const double dt = T[k + 1] - t0;
-        const double s = (t - t0) / dt;
-        if (h.interp == kHold) {
-            const int64_t j = s >= 1.0 ? k + 1 : k;
-            src = P + 16 * j;
-            if (RATE && h.rates != nullptr) std::memcpy(stored_rate, h.rates + 6 * j, sizeof stored_rate);
-        } else {
-            const double *a = P + 16 * k;
-            double phi[3];
-            interval_data(h, k, a, phi);
-            double *dst = h.inverted ? tmp : buf;
-            slerp(a, a + 16, phi, s, dst);
-            src = dst;
-            if (RATE) {
-                // w = C_a phi / dt, v = step / dt, eta = (v - w x pos, w)
-                double w[3], v[3];
-                for (int i = 0; i < 3; ++i) {
-                    w[i] = (a[4 * i] * phi[0] + a[4 * i + 1] * phi[1] + a[4 * i + 2] * phi[2]) / dt;
-                    v[i] = (a[16 + 4 * i + 3] - a[4 * i + 3]) / dt;
-                }
-                const double px = dst[3], py = dst[7], pz = dst[11];
-                stored_rate[0] = v[0] - (w[1] * pz - w[2] * py);
-                stored_rate[1] = v[1] - (w[2] * px - w[0] * pz);
-                stored_rate[2] = v[2] - (w[0] * py - w[1] * px);
-                stored_rate[3] = w[0]; stored_rate[4] = w[1]; stored_rate[5] = w[2];
-            }
-        }
-    }
-    if (!h.inverted) {
-        if (RATE) std::memcpy(eta, stored_rate, sizeof stored_rate);
-        return src;
-    }
-    if (RATE) rate_of_inverse(src, stored_rate, eta);
-    inverse(src, buf);
-    return buf;
-}
-
-// The path's value at t into out[16] (with RATE, its rate into rate[6]: the sum of the hops'
-// rates, each transported by the product of the hops before it, gsv's path_rate); false when
-// some hop does not cover t. (hints: one interval hint per hop, in [0, n - 2] of its hop.)
-template <bool RATE>
-inline bool path_value(const Hop *hops, size_t nh, double t, double *out, int64_t *hints,
-                       double *rate) {
-    double acc[16], nxt[16], buf[16], tmp[16], eta[6], total[6];
-    const double *v = hop_value<RATE>(hops[0], t, buf, tmp, hints[0], total);
-    if (v == nullptr) return false;
-    std::memcpy(acc, v, sizeof acc);
-    for (size_t k = 1; k < nh; ++k) {
-        v = hop_value<RATE>(hops[k], t, buf, tmp, hints[k], eta);
-        if (v == nullptr) return false;
-        if (RATE) add_transported(acc, eta, total);
-        compose(acc, v, nxt);
-        std::memcpy(acc, nxt, sizeof acc);
-    }
-    std::memcpy(out, acc, sizeof acc);
-    if (RATE) std::memcpy(rate, total, sizeof total);
     return true;
 }
 
@@ -248,22 +198,221 @@ private:
     int64_t *p_;
 };
 
-// Times ts[i * stride] for i in [b, e) into out (and rates); false if any is not covered (its
-// rows NaN).
-template <bool RATE>
-bool path_values(const Hop *hops, size_t nh, const double *ts, int64_t stride, size_t b,
-                 size_t e, double *out, double *rates) {
+// What a path evaluation computes besides the value.
+enum Mode : int { kValueOnly = 0, kRate = 1, kCov = 2 };
+constexpr size_t extra_size(int mode) { return mode == kRate ? 6 : mode == kCov ? 36 : 0; }
+
+// A dependency between the stored perturbations of hops i < j: E[xi_i xi_j^T] (6x6).
+struct Dep {
+    int64_t i, j;
+    double c[36];
+};
+
+// What the loops read of a path: its hops and dependencies.
+struct PathView {
+    const Hop *hops;
+    size_t nh;
+    const Dep *deps;
+    size_t nd;
+};
+
+template <int MODE>
+inline const double *hop_value(const Hop &h, double t, double *buf, double *tmp, int64_t k,
+                               double *eta, double *cov, bool &has_cov) {
+    constexpr bool RATE = MODE == kRate;
+    constexpr bool COV = MODE == kCov;
+    if (h.kind == kConstant) {
+        if (RATE) std::memcpy(eta, h.crate, 6 * sizeof(double));
+        if (COV) {
+            has_cov = h.has_ccov;
+            if (has_cov) std::memcpy(cov, h.ccov, 36 * sizeof(double));
+        }
+        return h.m;
+    }
+    const int64_t n = h.n;
+    const double *T = h.times;
+    const double *P = h.params;
+    const double *src;
+    double stored_rate[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+    if (COV) has_cov = h.covs != nullptr;
+    if (n == 1) {
+        src = P;
+        if (COV && has_cov) std::memcpy(cov, h.covs, 36 * sizeof(double));
+    } else {
+        const double t0 = T[k];
+        const double dt = T[k + 1] - t0;
+        const double s = (t - t0) / dt;
+        if (h.interp == kHold) {
+            const int64_t j = s >= 1.0 ? k + 1 : k;
+            src = P + 16 * j;
+            if (RATE && h.rates != nullptr) {
+                std::memcpy(stored_rate, h.rates + 6 * j, sizeof stored_rate);
+            }
+            if (COV && has_cov) std::memcpy(cov, h.covs + 36 * j, 36 * sizeof(double));
+        } else {
+            const double *a = P + 16 * k;
+            double phi[3];
+            interval_data(h, k, a, phi);
+            double *dst = h.inverted ? tmp : buf;
+            slerp(a, a + 16, phi, s, dst);
+            src = dst;
+            if (RATE) {
+                // w = C_a phi / dt, v = step / dt, eta = (v - w x pos, w)
+                double w[3], v[3];
+                for (int i = 0; i < 3; ++i) {
+                    w[i] = (a[4 * i] * phi[0] + a[4 * i + 1] * phi[1] + a[4 * i + 2] * phi[2]) /
+                           dt;
+                    v[i] = (a[16 + 4 * i + 3] - a[4 * i + 3]) / dt;
+                }
+                const double px = dst[3], py = dst[7], pz = dst[11];
+                stored_rate[0] = v[0] - (w[1] * pz - w[2] * py);
+                stored_rate[1] = v[1] - (w[2] * px - w[0] * pz);
+                stored_rate[2] = v[2] - (w[0] * py - w[1] * px);
+                stored_rate[3] = w[0]; stored_rate[4] = w[1]; stored_rate[5] = w[2];
+            }
+            if (COV && has_cov) {
+                // linear in covariance, as gsv's _blend: cov[k] + s (cov[k + 1] - cov[k])
+                const double *c0 = h.covs + 36 * k;
+                for (int q = 0; q < 36; ++q) cov[q] = c0[q] + s * (c0[36 + q] - c0[q]);
+            }
+        }
+    }
+    if (!h.inverted) {
+        if (RATE) std::memcpy(eta, stored_rate, sizeof stored_rate);
+        return src;
+    }
+    if (RATE) rate_of_inverse(src, stored_rate, eta);
+    inverse(src, buf);
+    return buf;
+}
+
+// j = sign Ad(p) (6x6, row-major): [[C, t^ C], [0, C]].
+inline void adjoint(const double *p, double sign, double *j) {
+    const double tx = p[3], ty = p[7], tz = p[11];
+    for (int r = 0; r < 3; ++r) {
+        for (int c = 0; c < 3; ++c) {
+            const double cv = sign * p[4 * r + c];
+            j[6 * r + c] = cv;
+            j[6 * (r + 3) + c + 3] = cv;
+            j[6 * (r + 3) + c] = 0.0;
+        }
+    }
+    // (t^ C)[r][c] = (t x C[:, c])[r]
+    for (int c = 0; c < 3; ++c) {
+        const double c0 = sign * p[c], c1 = sign * p[4 + c], c2 = sign * p[8 + c];
+        j[6 * 0 + c + 3] = ty * c2 - tz * c1;
+        j[6 * 1 + c + 3] = tz * c0 - tx * c2;
+        j[6 * 2 + c + 3] = tx * c1 - ty * c0;
+    }
+}
+
+// total += a m b^T for 6x6 matrices.
+inline void add_sandwich(const double *a, const double *m, const double *b, double *total) {
+    double am[36];
+    for (int r = 0; r < 6; ++r) {
+        for (int c = 0; c < 6; ++c) {
+            double x = 0.0;
+            for (int q = 0; q < 6; ++q) x += a[6 * r + q] * m[6 * q + c];
+            am[6 * r + c] = x;
+        }
+    }
+    for (int r = 0; r < 6; ++r) {
+        for (int c = 0; c < 6; ++c) {
+            double x = 0.0;
+            for (int q = 0; q < 6; ++q) x += am[6 * r + q] * b[6 * c + q];
+            total[6 * r + c] += x;
+        }
+    }
+}
+
+// Per-hop 6x6 Jacobians of one evaluation (on the stack for paths of up to 16 hops).
+class Jacobians {
+public:
+    explicit Jacobians(size_t nh) : p_(small_) {
+        if (nh > 16) {
+            big_.resize(36 * nh);
+            p_ = big_.data();
+        }
+    }
+    double *at(size_t i) { return p_ + 36 * i; }
+
+private:
+    double small_[36 * 16];
+    std::vector<double> big_;
+    double *p_;
+};
+
+// The path's value at t into out[16]; with kRate its rate into extra[6] (the sum of the hops'
+// rates, each transported by the product of the hops before it, gsv's path_rate); with kCov
+// its first-order covariance into extra[36] (J Sigma_joint J^T with J_i = +Ad(P_{i-1}) for a
+// forward hop and -Ad(P_i) for an inverted one, the hops' covariances and the dependencies'
+// cross blocks, then symmetrized, gsv's derive covariance). False when some hop does not cover
+// t. (hints: one interval hint per hop, in [0, n - 2] of its hop.)
+template <int MODE>
+inline bool path_value(const PathView &pv, double t, double *out, int64_t *hints,
+                       double *extra) {
+    constexpr bool RATE = MODE == kRate;
+    constexpr bool COV = MODE == kCov;
+    const Hop *hops = pv.hops;
+    const size_t nh = pv.nh;
+    if (!locate_all(hops, nh, t, hints)) return false;
+    double acc[16], nxt[16], buf[16], tmp[16], eta[6], total[36], hcov[36];
+    static const double eye[16] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
+    Jacobians jac(COV ? nh : 0);
+    if (COV) std::fill(total, total + 36, 0.0);
+    for (size_t k = 0; k < nh; ++k) {
+        bool has_cov = false;
+        const double *v = hop_value<MODE>(hops[k], t, buf, tmp, hints[k], k ? eta : total, hcov,
+                                          has_cov);
+        if (RATE && k) add_transported(acc, eta, total);
+        double *j = COV ? jac.at(k) : nullptr;
+        if (COV && !hops[k].inverted) adjoint(k ? acc : eye, 1.0, j);  // +Ad(P_{k-1})
+        if (k) {
+            compose(acc, v, nxt);
+            std::memcpy(acc, nxt, sizeof acc);
+        } else {
+            std::memcpy(acc, v, sizeof acc);
+        }
+        if (COV) {
+            if (hops[k].inverted) adjoint(acc, -1.0, j);  // -Ad(P_k)
+            if (has_cov) add_sandwich(j, hcov, j, total);
+        }
+    }
+    std::memcpy(out, acc, sizeof acc);
+    if (RATE) std::memcpy(extra, total, 6 * sizeof(double));
+    if (COV) {
+        for (size_t d = 0; d < pv.nd; ++d) {
+            const Dep &dep = pv.deps[d];
+            double term[36] = {};
+            add_sandwich(jac.at(static_cast<size_t>(dep.i)), dep.c,
+                         jac.at(static_cast<size_t>(dep.j)), term);
+            for (int r = 0; r < 6; ++r) {
+                for (int c = 0; c < 6; ++c) total[6 * r + c] += term[6 * r + c] + term[6 * c + r];
+            }
+        }
+        for (int r = 0; r < 6; ++r) {
+            for (int c = 0; c < 6; ++c) extra[6 * r + c] = 0.5 * (total[6 * r + c] + total[6 * c + r]);
+        }
+    }
+    return true;
+}
+
+// Times ts[i * stride] for i in [b, e) into out (and the extras); false if any is not covered
+// (its rows NaN).
+template <int MODE>
+bool path_values(const PathView &pv, const double *ts, int64_t stride, size_t b, size_t e,
+                 double *out, double *extras) {
     constexpr double nan = std::numeric_limits<double>::quiet_NaN();
+    constexpr size_t nx = extra_size(MODE);
     bool all = true;
-    Hints hints(nh);
+    Hints hints(pv.nh);
     for (size_t i = b; i < e; ++i) {
         double *o = out + 16 * i;
-        double *r = RATE ? rates + 6 * i : nullptr;
-        if (!path_value<RATE>(hops, nh, ts[static_cast<int64_t>(i) * stride], o, hints.data(),
-                              r)) {
+        double *x = nx ? extras + nx * i : nullptr;
+        if (!path_value<MODE>(pv, ts[static_cast<int64_t>(i) * stride], o, hints.data(), x)) {
             all = false;
             std::fill(o, o + 16, nan);
-            if (RATE) std::fill(r, r + 6, nan);
+            if (nx) std::fill(x, x + nx, nan);
         }
     }
     return all;
@@ -316,7 +465,7 @@ public:
                                    "hops the path has); got " + std::to_string(n_hops)).c_str());
         }
         hops_.resize(static_cast<size_t>(n_hops));
-        owners_.resize(3 * static_cast<size_t>(n_hops));
+        owners_.resize(4 * static_cast<size_t>(n_hops));
         caches_.resize(static_cast<size_t>(n_hops));
         two_cores_ = std::thread::hardware_concurrency() >= 2;
     }
@@ -326,7 +475,7 @@ public:
     bool bound() const { return unbound_ == 0; }
 
     void set_constant(int64_t k, const Array &matrix, bool inverted,
-                      const std::optional<Array> &rate) {
+                      const std::optional<Array> &rate, const std::optional<Array> &cov) {
         size_t at = check_hop(k, "set_constant");
         check_float64(matrix, "set_constant: matrix");
         if (matrix.ndim() != 2 || matrix.shape(0) != 4 || matrix.shape(1) != 4) {
@@ -343,6 +492,18 @@ public:
             const double *d = static_cast<const double *>(rate->data());
             for (int i = 0; i < 6; ++i) r[i] = d[i * rate->stride(0)];
         }
+        double cv[36] = {};
+        if (cov) {
+            check_float64(*cov, "set_constant: cov");
+            if (cov->ndim() != 2 || cov->shape(0) != 6 || cov->shape(1) != 6) {
+                throw nb::value_error(("set_constant: cov must have shape (6, 6); got " +
+                                       shape_str(*cov)).c_str());
+            }
+            const double *c = static_cast<const double *>(cov->data());
+            for (int i = 0; i < 6; ++i) {
+                for (int j = 0; j < 6; ++j) cv[6 * i + j] = c[i * cov->stride(0) + j * cov->stride(1)];
+            }
+        }
         double m[16];
         const double *d = static_cast<const double *>(matrix.data());
         for (int i = 0; i < 4; ++i) {
@@ -353,6 +514,8 @@ public:
         Hop h;
         h.kind = kConstant;
         h.inverted = inverted;
+        h.has_ccov = cov.has_value();
+        std::memcpy(h.ccov, cv, sizeof cv);
         if (inverted) {
             inverse(m, h.m);
             rate_of_inverse(m, r, h.crate);
@@ -360,12 +523,13 @@ public:
             std::memcpy(h.m, m, sizeof m);
             std::memcpy(h.crate, r, sizeof r);
         }
-        install(at, h, Array(), Array(), Array());
+        install(at, h, Array(), Array(), Array(), Array());
         caches_[at].reset();
     }
 
     void set_sampled(int64_t k, const Array &times, const Array &params, int64_t lo, int64_t hi,
-                     int interpolation, bool inverted, const std::optional<Array> &rates) {
+                     int interpolation, bool inverted, const std::optional<Array> &rates,
+                     const std::optional<Array> &covs) {
         size_t at = check_hop(k, "set_sampled");
         check_float64(times, "set_sampled: times");
         check_float64(params, "set_sampled: params");
@@ -396,6 +560,15 @@ public:
                                        "; got shape " + shape_str(*rates)).c_str());
             }
         }
+        if (covs) {
+            check_float64(*covs, "set_sampled: covs");
+            if (covs->ndim() != 3 || static_cast<int64_t>(covs->shape(0)) != cap ||
+                covs->shape(1) != 6 || covs->shape(2) != 6 || !c_contiguous(*covs)) {
+                throw nb::value_error(("set_sampled: covs must be a C-contiguous (cap, 6, 6) "
+                                       "array with cap = " + std::to_string(cap) +
+                                       "; got shape " + shape_str(*covs)).c_str());
+            }
+        }
         if (lo < 0 || hi < lo || hi > cap) {
             throw nb::value_error(("set_sampled: need 0 <= lo <= hi <= " + std::to_string(cap) +
                                    " (the arrays' length); got lo=" + std::to_string(lo) +
@@ -413,6 +586,7 @@ public:
         h.params = static_cast<const double *>(params.data()) + 16 * lo;
         h.n = hi - lo;
         if (rates) h.rates = static_cast<const double *>(rates->data()) + 6 * lo;
+        if (covs) h.covs = static_cast<const double *>(covs->data()) + 36 * lo;
         // the same arrays as before (the buffer appended or dropped samples): keep the cache
         const double *base = static_cast<const double *>(params.data());
         std::shared_ptr<IntervalCache> &cache = caches_[at];
@@ -421,16 +595,14 @@ public:
         }
         h.phi = cache->phi.data() + 3 * lo;
         h.ready = cache->ready.data() + lo;
-        install(at, h, times, params, rates ? *rates : Array());
+        install(at, h, times, params, rates ? *rates : Array(), covs ? *covs : Array());
     }
 
     nb::object evaluate(double t) const {
         require_bound("evaluate");
         double out[16];
         Hints hints(hops_.size());
-        if (!path_value<false>(hops_.data(), hops_.size(), t, out, hints.data(), nullptr)) {
-            return nb::none();
-        }
+        if (!path_value<kValueOnly>(view(), t, out, hints.data(), nullptr)) return nb::none();
         npy_intp dims[2] = {4, 4};
         double *data;
         nb::object arr = readonly_array(2, dims, &data);
@@ -438,20 +610,49 @@ public:
         return arr;
     }
 
-    nb::object evaluate_rate(double t) const {
-        require_bound("evaluate_rate");
-        double out[16], rate[6];
-        Hints hints(hops_.size());
-        if (!path_value<true>(hops_.data(), hops_.size(), t, out, hints.data(), rate)) {
-            return nb::none();
+    nb::object evaluate_rate(double t) const { return one<kRate>(t, "evaluate_rate"); }
+
+    nb::object evaluate_cov(double t) const { return one<kCov>(t, "evaluate_cov"); }
+
+    // dependencies: index (P, 2) hop pairs i < j, blocks (P, 6, 6) E[xi_i xi_j^T] (replaces
+    // the previous ones)
+    void set_dependencies(const Array &index, const Array &blocks) {
+        if (index.dtype() != nb::dtype<int64_t>()) {
+            throw nb::type_error("set_dependencies: index must be an int64 array (P, 2)");
         }
-        npy_intp dims[2] = {4, 4}, rdims[1] = {6};
-        double *data, *rdata;
-        nb::object arr = readonly_array(2, dims, &data);
-        nb::object rarr = readonly_array(1, rdims, &rdata);
-        std::memcpy(data, out, sizeof out);
-        std::memcpy(rdata, rate, sizeof rate);
-        return nb::make_tuple(arr, rarr);
+        check_float64(blocks, "set_dependencies: blocks");
+        const size_t np_ = index.ndim() == 2 ? index.shape(0) : 0;
+        if (index.ndim() != 2 || index.shape(1) != 2) {
+            throw nb::value_error(("set_dependencies: index must have shape (P, 2); got " +
+                                   shape_str(index)).c_str());
+        }
+        if (blocks.ndim() != 3 || blocks.shape(0) != np_ || blocks.shape(1) != 6 ||
+            blocks.shape(2) != 6) {
+            throw nb::value_error(("set_dependencies: blocks must have shape (P, 6, 6) with P = " +
+                                   std::to_string(np_) + "; got " + shape_str(blocks)).c_str());
+        }
+        const int64_t nh = static_cast<int64_t>(hops_.size());
+        const int64_t *ix = static_cast<const int64_t *>(index.data());
+        const double *bl = static_cast<const double *>(blocks.data());
+        std::vector<Dep> deps(np_);
+        for (size_t d = 0; d < np_; ++d) {
+            const int64_t i = ix[d * index.stride(0)], j = ix[d * index.stride(0) + index.stride(1)];
+            if (!(0 <= i && i < j && j < nh)) {
+                throw nb::value_error(("set_dependencies: pair " + std::to_string(d) +
+                                       " must be hop indices 0 <= i < j < " +
+                                       std::to_string(nh) + "; got (" + std::to_string(i) +
+                                       ", " + std::to_string(j) + ")").c_str());
+            }
+            deps[d].i = i;
+            deps[d].j = j;
+            for (int r = 0; r < 6; ++r) {
+                for (int c = 0; c < 6; ++c) {
+                    deps[d].c[6 * r + c] = bl[d * blocks.stride(0) + r * blocks.stride(1) +
+                                              c * blocks.stride(2)];
+                }
+            }
+        }
+        deps_ = std::move(deps);
     }
 
     // evaluate through nanobind's own ndarray return (kept to measure it against the numpy C
@@ -460,9 +661,7 @@ public:
         require_bound("evaluate");
         double out[16];
         Hints hints(hops_.size());
-        if (!path_value<false>(hops_.data(), hops_.size(), t, out, hints.data(), nullptr)) {
-            return nb::none();
-        }
+        if (!path_value<kValueOnly>(view(), t, out, hints.data(), nullptr)) return nb::none();
         double *data = new double[16];
         std::memcpy(data, out, sizeof out);
         nb::capsule owner(data, [](void *p) noexcept { delete[] static_cast<double *>(p); });
@@ -470,16 +669,40 @@ public:
     }
 
     nb::tuple evaluate_many(const Array &t, int threads) const {
-        return many<false>(t, threads, "evaluate_many");
+        return many<kValueOnly>(t, threads, "evaluate_many");
     }
 
     nb::tuple evaluate_many_rate(const Array &t, int threads) const {
-        return many<true>(t, threads, "evaluate_many_rate");
+        return many<kRate>(t, threads, "evaluate_many_rate");
+    }
+
+    nb::tuple evaluate_many_cov(const Array &t, int threads) const {
+        return many<kCov>(t, threads, "evaluate_many_cov");
     }
 
 private:
-    template <bool RATE>
+    PathView view() const { return PathView{hops_.data(), hops_.size(), deps_.data(), deps_.size()}; }
+
+    template <int MODE>
+    nb::object one(double t, const char *what) const {
+        require_bound(what);
+        constexpr size_t nx = extra_size(MODE);
+        double out[16], extra[36];
+        Hints hints(hops_.size());
+        if (!path_value<MODE>(view(), t, out, hints.data(), extra)) return nb::none();
+        npy_intp dims[2] = {4, 4};
+        npy_intp xdims[2] = {6, 6};
+        double *data, *xdata;
+        nb::object arr = readonly_array(2, dims, &data);
+        nb::object xarr = readonly_array(nx == 6 ? 1 : 2, xdims, &xdata);
+        std::memcpy(data, out, sizeof out);
+        std::memcpy(xdata, extra, nx * sizeof(double));
+        return nb::make_tuple(arr, xarr);
+    }
+
+    template <int MODE>
     nb::tuple many(const Array &t, int threads, const char *what) const {
+        constexpr size_t nx = extra_size(MODE);
         require_bound(what);
         check_float64(t, (std::string(what) + ": t").c_str());
         if (t.ndim() != 1) {
@@ -493,19 +716,21 @@ private:
         const size_t m = t.shape(0);
         const double *ts = static_cast<const double *>(t.data());
         const int64_t stride = m ? t.stride(0) : 1;
-        npy_intp dims[3] = {static_cast<npy_intp>(m), 4, 4}, rdims[2] = {dims[0], 6};
-        double *data, *rdata = nullptr;
+        npy_intp dims[3] = {static_cast<npy_intp>(m), 4, 4};
+        npy_intp xdims[3] = {dims[0], 6, 6};
+        double *data, *xdata = nullptr;
         nb::object arr = readonly_array(3, dims, &data);
-        nb::object rarr;
-        if (RATE) rarr = readonly_array(2, rdims, &rdata);
-        // this call's own copy of the hops and of their arrays' owners: a set_* on another
-        // thread while the GIL is released changes neither
+        nb::object xarr;
+        if (nx) xarr = readonly_array(nx == 6 ? 2 : 3, xdims, &xdata);
+        // this call's own copy of the hops, dependencies and their arrays' owners: a set_* on
+        // another thread while the GIL is released changes none of them
         std::vector<Hop> hops = hops_;
+        std::vector<Dep> deps = deps_;
         std::vector<Array> owners = owners_;
         std::vector<std::shared_ptr<IntervalCache>> caches = caches_;
-        const size_t nh = hops.size();
+        const PathView pv{hops.data(), hops.size(), deps.data(), deps.size()};
         int use = threads;
-        if (use == 0) use = (m * nh >= kThreadWork && m >= 2 && two_cores_) ? 2 : 1;
+        if (use == 0) use = (m * hops.size() >= kThreadWork && m >= 2 && two_cores_) ? 2 : 1;
         bool covered;
         {
             nb::gil_scoped_release release;
@@ -513,17 +738,16 @@ private:
                 const size_t mid = m / 2;
                 bool second = true;
                 std::thread worker([&] {
-                    second = path_values<RATE>(hops.data(), nh, ts, stride, mid, m, data, rdata);
+                    second = path_values<MODE>(pv, ts, stride, mid, m, data, xdata);
                 });
-                const bool first = path_values<RATE>(hops.data(), nh, ts, stride, 0, mid, data,
-                                                     rdata);
+                const bool first = path_values<MODE>(pv, ts, stride, 0, mid, data, xdata);
                 worker.join();
                 covered = first && second;
             } else {
-                covered = path_values<RATE>(hops.data(), nh, ts, stride, 0, m, data, rdata);
+                covered = path_values<MODE>(pv, ts, stride, 0, m, data, xdata);
             }
         }
-        if (RATE) return nb::make_tuple(arr, rarr, covered);
+        if (nx) return nb::make_tuple(arr, xarr, covered);
         return nb::make_tuple(arr, covered);
     }
 
@@ -546,17 +770,19 @@ private:
     }
 
     void install(size_t at, const Hop &h, const Array &times, const Array &params,
-                 const Array &rates) {
+                 const Array &rates, const Array &covs) {
         if (hops_[at].kind == kUnset) --unbound_;
         hops_[at] = h;
-        owners_[3 * at] = times;
-        owners_[3 * at + 1] = params;
-        owners_[3 * at + 2] = rates;
+        owners_[4 * at] = times;
+        owners_[4 * at + 1] = params;
+        owners_[4 * at + 2] = rates;
+        owners_[4 * at + 3] = covs;
     }
 
     std::vector<Hop> hops_;
-    std::vector<Array> owners_;  // per hop: the times, params and rates arrays (kept alive)
+    std::vector<Array> owners_;  // per hop: times, params, rates, covs (kept alive)
     std::vector<std::shared_ptr<IntervalCache>> caches_;  // per sampled hop
+    std::vector<Dep> deps_;
     size_t unbound_ = 0;
     bool two_cores_ = false;
 
@@ -585,16 +811,22 @@ NB_MODULE(_core, m) {
         .def_prop_ro("bound", &TransformPath::bound)
         .def("set_constant", &TransformPath::set_constant, nb::arg("k"),
              nb::arg("matrix").noconvert(), nb::arg("inverted"),
-             nb::arg("rate").noconvert() = nb::none())
+             nb::arg("rate").noconvert() = nb::none(), nb::arg("cov").noconvert() = nb::none())
         .def("set_sampled", &TransformPath::set_sampled, nb::arg("k"),
              nb::arg("times").noconvert(), nb::arg("params").noconvert(), nb::arg("lo"),
              nb::arg("hi"), nb::arg("interpolation"), nb::arg("inverted"),
-             nb::arg("rates").noconvert() = nb::none())
+             nb::arg("rates").noconvert() = nb::none(),
+             nb::arg("covs").noconvert() = nb::none())
+        .def("set_dependencies", &TransformPath::set_dependencies, nb::arg("index").noconvert(),
+             nb::arg("blocks").noconvert())
         .def("evaluate", &TransformPath::evaluate, nb::arg("t"))
         .def("evaluate_rate", &TransformPath::evaluate_rate, nb::arg("t"))
+        .def("evaluate_cov", &TransformPath::evaluate_cov, nb::arg("t"))
         .def("_evaluate_nb", &TransformPath::evaluate_nb, nb::arg("t"))
         .def("evaluate_many", &TransformPath::evaluate_many, nb::arg("t").noconvert(),
              nb::arg("threads") = 0)
         .def("evaluate_many_rate", &TransformPath::evaluate_many_rate, nb::arg("t").noconvert(),
+             nb::arg("threads") = 0)
+        .def("evaluate_many_cov", &TransformPath::evaluate_many_cov, nb::arg("t").noconvert(),
              nb::arg("threads") = 0);
 }
