@@ -6,6 +6,8 @@ A 10-edge sampled chain (1000 samples per edge, linear/slerp, every other hop in
   nanobind's own array return (``_evaluate_nb``) to compare the two ways of making the output;
 - 100 000 random times: ``evaluate_many`` on one thread, two threads and the automatic choice,
   next to the numpy floor (composing ten (N, 4, 4) stacks with np.matmul) in the same run;
+- first-order covariance (every sample with a 6x6 covariance, 9 dependencies between
+  neighbouring edges): one time and 100 000 times, next to the value-only numbers;
 - the batch size from which two threads pay (the kernel's THREAD_WORK threshold).
 
 Run: ``PYTHONPATH=src python benchmarks/kernel.py`` (after building the module; see the header
@@ -34,7 +36,9 @@ def median_per_call(fn, number: int, repeats: int = REPEATS) -> float:
     return sorted(times)[len(times) // 2] / number
 
 
-def chain(rng: np.random.Generator) -> tuple[_core.TransformPath, list[tuple[np.ndarray, ...]]]:
+def chain(
+    rng: np.random.Generator, cov: bool = False
+) -> tuple[_core.TransformPath, list[tuple[np.ndarray, ...]]]:
     path = _core.TransformPath(N_EDGES)
     arrays = []
     for k in range(N_EDGES):
@@ -44,8 +48,15 @@ def chain(rng: np.random.Generator) -> tuple[_core.TransformPath, list[tuple[np.
         params[:, :3, :3] = Rotation.random(N_SAMPLES, random_state=rng).as_matrix()
         params[:, :3, 3] = rng.normal(size=(N_SAMPLES, 3))
         params[:, 3, 3] = 1.0
-        path.set_sampled(k, times, params, 0, N_SAMPLES, _core.LINEAR, k % 2 == 1)
-        arrays.append((times, params))
+        covs = None
+        if cov:
+            a = rng.normal(size=(N_SAMPLES, 6, 6)) * 0.01
+            covs = a @ np.swapaxes(a, -1, -2) + 1e-4 * np.eye(6)
+        path.set_sampled(k, times, params, 0, N_SAMPLES, _core.LINEAR, k % 2 == 1, None, covs)
+        arrays.append((times, params) if covs is None else (times, params, covs))
+    if cov:
+        index = np.array([(k, k + 1) for k in range(N_EDGES - 1)], dtype=np.int64)
+        path.set_dependencies(index, np.full((N_EDGES - 1, 6, 6), 1e-6))
     return path, arrays
 
 
@@ -99,13 +110,31 @@ def main() -> None:
     print(f"  evaluate_many, random order, 2 threads    {fmt(rand2)}   {rand2 / fl:5.2f}x floor")
     print(f"  numpy floor: 9 matmuls of (N, 4, 4)       {fmt(fl)}\n")
 
-    # where two threads start to pay
-    print(f"two threads vs one (THREAD_WORK = {_core.THREAD_WORK} hop evaluations, "
-          f"{_core.THREAD_WORK // N_EDGES} times on this chain)")
-    for m in (50, 100, 200, 400, 800, 1600, 3200):
+    # first-order covariance with 9 dependencies
+    cpath, _carrays = chain(np.random.default_rng(1), cov=True)
+    evc = cpath.evaluate_cov
+    it = iter(ts * 1000)
+    one_cov = median_per_call(lambda: evc(next(it)), 20_000)
+    cov1 = median_per_call(lambda: cpath.evaluate_many_cov(tt, threads=1), 1, 5)
+    cov2 = median_per_call(lambda: cpath.evaluate_many_cov(tt, threads=2), 1, 5)
+    print("first-order covariance, 9 dependencies")
+    print(f"  evaluate_cov, one random time             {fmt(one_cov)}   "
+          f"{one_cov / one_np:5.2f}x value only")
+    print(f"  evaluate_many_cov, increasing, 1 thread   {fmt(cov1)}   "
+          f"{cov1 / one:5.2f}x value only")
+    print(f"  evaluate_many_cov, increasing, 2 threads  {fmt(cov2)}   "
+          f"{cov2 / two:5.2f}x value only\n")
+
+    # where two threads start to pay (the fastest of the repeats: the least disturbed by other
+    # processes, which a shared machine has)
+    print(f"two threads vs one, fastest of {REPEATS} (THREAD_WORK = {_core.THREAD_WORK} hop "
+          f"evaluations, {_core.THREAD_WORK // N_EDGES} times on this chain)")
+    for m in (100, 200, 400, 800, 1600, 3200, 6400):
         x = shuffled[:m]
-        a = median_per_call(lambda x=x: path.evaluate_many(x, threads=1), 50)
-        b = median_per_call(lambda x=x: path.evaluate_many(x, threads=2), 50)
+        a = min(timeit.repeat(lambda x=x: path.evaluate_many(x, threads=1), number=20,
+                              repeat=REPEATS)) / 20
+        b = min(timeit.repeat(lambda x=x: path.evaluate_many(x, threads=2), number=20,
+                              repeat=REPEATS)) / 20
         print(f"  M={m:5d}: 1 thread {fmt(a)}, 2 threads {fmt(b)}  ({a / b:4.2f}x)")
 
 

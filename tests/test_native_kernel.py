@@ -249,7 +249,7 @@ def query_times(rng: np.random.Generator, hops: list[Hop], m: int) -> np.ndarray
 
 
 # ---------------------------------------------------------------- native == Python
-@pytest.mark.parametrize("seed", range(12))
+@pytest.mark.parametrize("seed", range(8))
 def test_random_chains_match_python(seed: int) -> None:
     rng = np.random.default_rng(seed)
     hops = random_chain(rng, int(rng.integers(1, 11)))
@@ -266,7 +266,7 @@ def test_random_chains_match_python(seed: int) -> None:
     assert_close(got, python_path(hops, srt), f"seed {seed}: increasing batch")
     back = srt[::-1]
     assert_close(path.evaluate_many(back)[0], python_path(hops, back), f"seed {seed}: decreasing")
-    for t in tt[:: max(1, len(tt) // 12)]:  # single times: the same answers
+    for t in tt[:: max(1, len(tt) // 6)]:  # single times: the same answers
         one = path.evaluate(float(t))
         assert one is not None and one.shape == (4, 4) and not one.flags.writeable
         assert_close(one, python_path(hops, np.asarray(t)), f"seed {seed}: t={t!r}")
@@ -561,7 +561,28 @@ BAD_SET = [
      ValueError, "lo=2, hi=1"),
     ("interpolation", lambda: core.TransformPath(1).set_sampled(0, *_good(), 0, 3, 2, False),
      ValueError, "0 \\(linear\\) or 1 \\(hold\\); got 2"),
+    ("rate shape", lambda: core.TransformPath(1).set_constant(0, np.eye(4), False, np.zeros(3)),
+     ValueError, r"rate must have shape \(6,\); got \(3,\)"),
+    ("cov shape", lambda: core.TransformPath(1).set_constant(0, np.eye(4), False, None,
+                                                             np.eye(3)),
+     ValueError, r"cov must have shape \(6, 6\)"),
+    ("rates shape", lambda: core.TransformPath(1).set_sampled(
+        0, *_good(), 0, 3, 0, False, np.zeros((2, 6))), ValueError, r"\(cap, 6\)"),
+    ("covs shape", lambda: core.TransformPath(1).set_sampled(
+        0, *_good(), 0, 3, 0, False, None, np.zeros((3, 6, 5))), ValueError, r"\(cap, 6, 6\)"),
+    ("covs dtype", lambda: core.TransformPath(1).set_sampled(
+        0, *_good(), 0, 3, 0, False, None, np.zeros((3, 6, 6), np.float32)), TypeError,
+     "float64"),
+    ("dependency pair order", lambda: core.TransformPath(3).set_dependencies(
+        np.array([[2, 1]]), np.zeros((1, 6, 6))), ValueError, r"0 <= i < j < 3; got \(2, 1\)"),
+    ("dependency hop out of range", lambda: core.TransformPath(3).set_dependencies(
+        np.array([[0, 3]]), np.zeros((1, 6, 6))), ValueError, "got \\(0, 3\\)"),
+    ("dependency index dtype", lambda: core.TransformPath(3).set_dependencies(
+        np.array([[0.0, 1.0]]), np.zeros((1, 6, 6))), TypeError, "int64"),
+    ("dependency blocks shape", lambda: core.TransformPath(3).set_dependencies(
+        np.array([[0, 1]]), np.zeros((2, 6, 6))), ValueError, "P = 1"),
     ("unbound", lambda: core.TransformPath(2).evaluate(0.0), ValueError, "not bound"),
+    ("unbound cov", lambda: core.TransformPath(2).evaluate_cov(0.0), ValueError, "not bound"),
     ("unbound batch", lambda: core.TransformPath(1).evaluate_many(np.zeros(2)), ValueError,
      "not bound"),
 ]

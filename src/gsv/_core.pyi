@@ -33,9 +33,10 @@ class TransformPath:
         matrix: NDArray[np.float64],
         inverted: bool,
         rate: NDArray[np.float64] | None = None,
+        cov: NDArray[np.float64] | None = None,
     ) -> None:
         """Hop ``k`` is the constant ``matrix`` (4, 4) float64 (copied), with the left tangent
-        ``rate`` (6,) of the stored value, zero when None."""
+        ``rate`` (6,) and covariance ``cov`` (6, 6) of the stored value (zero when None)."""
     def set_sampled(
         self,
         k: int,
@@ -46,13 +47,21 @@ class TransformPath:
         interpolation: int,
         inverted: bool,
         rates: NDArray[np.float64] | None = None,
+        covs: NDArray[np.float64] | None = None,
     ) -> None:
         """Hop ``k`` reads samples ``[lo, hi)`` of ``times`` (cap,) and ``params``
-        (cap, 4, 4) (and the samples' stored rates (cap, 6), which ``HOLD`` reports), float64
+        (cap, 4, 4) (and the samples' stored rates (cap, 6), which ``HOLD`` reports, and
+        covariances (cap, 6, 6), linear between samples, held under ``HOLD``), float64
         C-contiguous, in place (references kept, no copy). The bound samples must not change
         while bound (gsv's sample buffers never rewrite a published sample): the per-interval
         slerp data is cached with the arrays, and kept when the same arrays are bound again
         with another ``lo`` / ``hi``."""
+    def set_dependencies(
+        self, index: NDArray[np.int64], blocks: NDArray[np.float64]
+    ) -> None:
+        """The cross-covariances ``E[xi_i xi_jᵀ]`` (P, 6, 6) between the stored perturbations
+        of hops ``index[p] = (i, j)``, i < j (P, 2) int64, constant; replaces the previous ones
+        (none at first)."""
     def evaluate(self, t: float) -> NDArray[np.float64] | None:
         """The path's (4, 4) value at ``t``, read-only; None when some hop's samples do not
         cover ``t``."""
@@ -61,6 +70,12 @@ class TransformPath:
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
         """The (4, 4) value and its left tangent rate (6,) at ``t`` (gsv's ``derivative``: each
         hop's rate transported by the product of the hops before it), or None."""
+    def evaluate_cov(
+        self, t: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+        """The (4, 4) value and its first-order covariance (6, 6) at ``t`` (``J Σ_joint Jᵀ``:
+        ``J_i = +Ad(P_{i-1})`` for a forward hop, ``-Ad(P_i)`` for an inverted one, with the
+        hops' covariances and the dependencies), or None."""
     def _evaluate_nb(self, t: float) -> NDArray[np.float64] | None:
         """:meth:`evaluate` through nanobind's own array return (for the benchmark)."""
     def evaluate_many(
@@ -73,3 +88,7 @@ class TransformPath:
         self, t: NDArray[np.float64], threads: int = 0
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], bool]:
         """:meth:`evaluate_many` with the rates (M, 6)."""
+    def evaluate_many_cov(
+        self, t: NDArray[np.float64], threads: int = 0
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], bool]:
+        """:meth:`evaluate_many` with the covariances (M, 6, 6)."""
