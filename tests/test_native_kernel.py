@@ -25,6 +25,7 @@ core = pytest.importorskip("gsv._core")
 
 CORE = TransformCore()
 REL = 1e-12
+CODES = {"linear": core.LINEAR, "hold": core.HOLD, "hermite": core.HERMITE}
 
 
 def assert_close(got: np.ndarray, want: np.ndarray, what: str = "") -> None:
@@ -84,7 +85,7 @@ def sampled_hop(rng: np.random.Generator, n: int, interp: int, inverted: bool) -
     t_all[lo : lo + n] = times
     p_all[lo : lo + n] = params
     rates = None
-    if rng.random() < 0.5:
+    if interp == core.HERMITE or rng.random() < 0.5:
         rates = np.full((cap, 6), np.nan)
         rates[lo : lo + n] = rng.normal(size=(n, 6))
     covs = None
@@ -111,7 +112,8 @@ def random_chain(rng: np.random.Generator, n_hops: int) -> list[Hop]:
             cov = spd(rng, 1)[0] if rng.random() < 0.7 else None
             hops.append(Hop(inverted, matrix=m, rate=rate, cov=cov))
         else:
-            interp = core.HOLD if rng.random() < 0.3 else core.LINEAR
+            interp = [core.LINEAR, core.HOLD, core.HERMITE][int(rng.choice(3, p=[0.5, 0.25,
+                                                                                  0.25]))]
             hops.append(sampled_hop(rng, int(rng.integers(2, 30)), interp, inverted))
     return hops
 
@@ -136,9 +138,12 @@ def python_hop(h: Hop, tt: np.ndarray) -> np.ndarray:
         if len(times) == 1:
             m = np.broadcast_to(params[0], tt.shape + (4, 4))
         else:
-            i, s, _ = locate(times, tt)
+            i, s, dt = locate(times, tt)
             if h.interp == core.HOLD:
                 m = params[np.where(s >= 1.0, i + 1, i)]
+            elif h.interp == core.HERMITE:
+                r = h.rates[h.lo : h.hi]
+                m = CORE.hermite_params(params[i], params[i + 1], r[i], r[i + 1], s, dt)[0]
             else:
                 a, b = params[i], params[i + 1]
                 m = _slerp(a, b, CORE.interval_data(a, b), s)[0]
@@ -168,6 +173,9 @@ def python_hop_rate(h: Hop, tt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
                 j = np.where(s >= 1.0, i + 1, i)
                 m = params[j]
                 eta = zero if h.rates is None else h.rates[h.lo : h.hi][j]
+            elif h.interp == core.HERMITE:
+                r = h.rates[h.lo : h.hi]
+                m, eta = CORE.hermite_params(params[i], params[i + 1], r[i], r[i + 1], s, dt)
             else:
                 a, b = params[i], params[i + 1]
                 phi = CORE.interval_data(a, b)
@@ -453,16 +461,18 @@ def test_matches_public_relationship(seed: int) -> None:
             edges.append(g.add_edge(frm, to, value))
             path.set_constant(k, value.as_matrix(), inverted, value.derivative, value.covariance)
             continue
-        hold = rng.random() < 0.3
+        mode = str(rng.choice(["linear", "hold", "hermite"], p=[0.5, 0.25, 0.25]))
         window = 30.0 if k % 3 == 0 else None  # the window drops samples: lo > 0
-        sv = gsv.StateVariable(f"e{k}", gsv.Transform, interpolation="hold" if hold else "linear",
+        sv = gsv.StateVariable(f"e{k}", gsv.Transform, interpolation=mode,
                                window=window)
         n = int(rng.integers(2, 40))
         times = np.sort(rng.uniform(0.0, 10.0, n))
         times[0], times[-1] = -1.0, 11.0
-        old = np.linspace(-60.0, -40.0, 5)
-        sv.update_many(old, gsv.Transform.from_components(rng.normal(size=(5, 3))))
-        rated = rng.random() < 0.5  # samples with stored rates (held ones report them)
+        # samples with stored rates (held ones report them; Hermite needs them)
+        rated = mode == "hermite" or rng.random() < 0.5
+        old = np.linspace(-60.0, -40.0, 5)  # the window drops these
+        sv.update_many(old, gsv.Transform.from_components(
+            rng.normal(size=(5, 3)), velocity=np.zeros((5, 3)) if rated else None))
         sv.update_many(times, gsv.Transform.from_components(
             rng.normal(size=(n, 3)), Rotation.random(n, random_state=rng), spd(rng, n),
             velocity=rng.normal(size=(n, 3)) if rated else None,
@@ -471,7 +481,7 @@ def test_matches_public_relationship(seed: int) -> None:
         snap = sv.timeline._buffer.snapshot  # the kernel reads the buffer in place
         assert window is None or snap.lo > 0
         path.set_sampled(k, snap.arrays.times, snap.arrays.params, snap.lo, snap.hi,
-                         core.HOLD if hold else core.LINEAR, inverted, snap.arrays.rate,
+                         CODES[mode], inverted, snap.arrays.rate,
                          snap.arrays.cov)
     tt = np.concatenate([rng.uniform(0.0, 10.0, 20), [0.0, 10.0]])
     deps = random_deps(rng, n_hops)  # E[xi_i xi_j^T] of the edges as stored
@@ -559,8 +569,10 @@ BAD_SET = [
      ValueError, "lo=0, hi=4"),
     ("lo after hi", lambda: core.TransformPath(1).set_sampled(0, *_good(), 2, 1, 0, False),
      ValueError, "lo=2, hi=1"),
-    ("interpolation", lambda: core.TransformPath(1).set_sampled(0, *_good(), 0, 3, 2, False),
-     ValueError, "0 \\(linear\\) or 1 \\(hold\\); got 2"),
+    ("interpolation", lambda: core.TransformPath(1).set_sampled(0, *_good(), 0, 3, 3, False),
+     ValueError, "0 \\(linear\\), 1 \\(hold\\) or 2 \\(hermite\\); got 3"),
+    ("hermite without rates", lambda: core.TransformPath(1).set_sampled(
+        0, *_good(), 0, 3, core.HERMITE, False), ValueError, "needs the samples' rates"),
     ("rate shape", lambda: core.TransformPath(1).set_constant(0, np.eye(4), False, np.zeros(3)),
      ValueError, r"rate must have shape \(6,\); got \(3,\)"),
     ("cov shape", lambda: core.TransformPath(1).set_constant(0, np.eye(4), False, None,

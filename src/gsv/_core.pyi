@@ -4,8 +4,11 @@ A :class:`TransformPath` is a path of ``n_hops`` Transform hops, bound once (one
 per hop; binding again is how a hop follows its buffer when it grows or moves) and evaluated many
 times. A hop is a constant 4x4 matrix or the samples ``times[lo:hi]``, ``params[lo:hi]`` of a
 sample buffer (kept by reference, not copied), interpolated ``LINEAR`` (linear translation,
-slerp rotation) or ``HOLD``; ``inverted`` hops contribute their inverse. The value is the
-product of the hops in order.
+slerp rotation), ``HOLD`` or ``HERMITE`` (cubic, with the samples' rates), exactly as gsv's
+Python path (``gsv.timelines._lookup``); ``inverted`` hops contribute their inverse. The value
+is the product of the hops in order. A time outside some hop's samples is "not covered" (None,
+or ``covered`` False): the caller then takes gsv's generic path (extrapolation, prediction,
+the right error).
 
 Bad arguments to ``set_*`` raise ``TypeError`` (dtype, kind) or ``ValueError`` (shape,
 contiguity, index, range); the Python side wraps them in gsv's errors.
@@ -17,6 +20,7 @@ from numpy.typing import NDArray
 #: interpolation codes of :meth:`TransformPath.set_sampled`
 LINEAR: int
 HOLD: int
+HERMITE: int
 #: batches of at least this many hop evaluations (times x hops) run on two threads
 THREAD_WORK: int
 
@@ -52,7 +56,8 @@ class TransformPath:
         """Hop ``k`` reads samples ``[lo, hi)`` of ``times`` (cap,) and ``params``
         (cap, 4, 4) (and the samples' stored rates (cap, 6), which ``HOLD`` reports, and
         covariances (cap, 6, 6), linear between samples, held under ``HOLD``), float64
-        C-contiguous, in place (references kept, no copy). The bound samples must not change
+        C-contiguous, in place (references kept, no copy); ``HERMITE`` needs ``rates``. The
+        bound samples must not change
         while bound (gsv's sample buffers never rewrite a published sample): the per-interval
         slerp data is cached with the arrays, and kept when the same arrays are bound again
         with another ``lo`` / ``hi``."""

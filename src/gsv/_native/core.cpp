@@ -43,7 +43,7 @@ namespace {
 using Array = nb::ndarray<nb::ro, nb::device::cpu>;
 
 enum Kind : int { kUnset = 0, kConstant = 1, kSampled = 2 };
-enum Interp : int { kLinear = 0, kHold = 1 };
+enum Interp : int { kLinear = 0, kHold = 1, kHermite = 2 };
 
 // The interpolation data of a sampled hop's intervals (phi = Log(C_a^T C_b) of interval j, the
 // samples j and j + 1 of the bound arrays), computed when first needed and kept with the arrays:
@@ -172,8 +172,8 @@ inline bool locate_all(const Hop *hops, size_t nh, double t, int64_t *hints) {
         __builtin_prefetch(a + 8);
         __builtin_prefetch(a + 16);
         __builtin_prefetch(a + 24);
-        if (h.interp == kLinear) __builtin_prefetch(h.ready + k);
-        if (h.interp == kLinear) __builtin_prefetch(h.phi + 3 * k);
+        if (h.interp != kHold) __builtin_prefetch(h.ready + k);
+        if (h.interp != kHold) __builtin_prefetch(h.phi + 3 * k);
 #endif
     }
     return true;
@@ -249,6 +249,18 @@ inline const double *hop_value(const Hop &h, double t, double *buf, double *tmp,
                 std::memcpy(stored_rate, h.rates + 6 * j, sizeof stored_rate);
             }
             if (COV && has_cov) std::memcpy(cov, h.covs + 36 * j, 36 * sizeof(double));
+        } else if (h.interp == kHermite) {
+            const double *a = P + 16 * k;
+            double phi[3];
+            interval_data(h, k, a, phi);
+            double *dst = h.inverted ? tmp : buf;
+            hermite_transform(a, a + 16, h.rates + 6 * k, h.rates + 6 * (k + 1), phi, s, dt, dst,
+                              stored_rate);
+            src = dst;
+            if (COV && has_cov) {
+                const double *c0 = h.covs + 36 * k;
+                for (int q = 0; q < 36; ++q) cov[q] = c0[q] + s * (c0[36 + q] - c0[q]);
+            }
         } else {
             const double *a = P + 16 * k;
             double phi[3];
@@ -574,9 +586,13 @@ public:
                                    " (the arrays' length); got lo=" + std::to_string(lo) +
                                    ", hi=" + std::to_string(hi)).c_str());
         }
-        if (interpolation != kLinear && interpolation != kHold) {
-            throw nb::value_error(("set_sampled: interpolation must be 0 (linear) or 1 (hold); "
-                                   "got " + std::to_string(interpolation)).c_str());
+        if (interpolation != kLinear && interpolation != kHold && interpolation != kHermite) {
+            throw nb::value_error(("set_sampled: interpolation must be 0 (linear), 1 (hold) or "
+                                   "2 (hermite); got " + std::to_string(interpolation)).c_str());
+        }
+        if (interpolation == kHermite && !rates) {
+            throw nb::value_error("set_sampled: hermite interpolation (2) needs the samples' "
+                                  "rates (rates=, (cap, 6)); got none");
         }
         Hop h;
         h.kind = kSampled;
@@ -797,6 +813,7 @@ NB_MODULE(_core, m) {
     m.doc() = "gsv's compiled kernel: time-varying Transform paths (see gsv/_core.pyi).";
     m.attr("LINEAR") = static_cast<int>(kLinear);
     m.attr("HOLD") = static_cast<int>(kHold);
+    m.attr("HERMITE") = static_cast<int>(kHermite);
     m.attr("THREAD_WORK") = kThreadWork;
 
     nb::class_<TransformPath>(m, "TransformPath",

@@ -124,6 +124,120 @@ inline void slerp(const double *a, const double *b, const double phi[3], double 
     out[12] = 0.0; out[13] = 0.0; out[14] = 0.0; out[15] = 1.0;
 }
 
+// K = hat(phi) and K^2 (row-major 3x3).
+inline void hat2(const double phi[3], double k[9], double k2[9]) {
+    k[0] = 0.0;     k[1] = -phi[2]; k[2] = phi[1];
+    k[3] = phi[2];  k[4] = 0.0;     k[5] = -phi[0];
+    k[6] = -phi[1]; k[7] = phi[0];  k[8] = 0.0;
+    for (int i = 0; i < 3; ++i) {
+        for (int j = 0; j < 3; ++j) {
+            k2[3 * i + j] = k[3 * i] * k[j] + k[3 * i + 1] * k[3 + j] + k[3 * i + 2] * k[6 + j];
+        }
+    }
+}
+
+// SO(3)'s left Jacobian J_l(phi) = I + a K + b K^2 (Taylor series below 1e-5 rad), as
+// gsv.relations._se3.left_jacobian.
+inline void left_jacobian(const double phi[3], double j[9]) {
+    const double th = std::sqrt(phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2]);
+    double k[9], k2[9];
+    hat2(phi, k, k2);
+    double a, b;
+    if (th < 1e-5) {
+        a = 0.5 - th * th / 24.0;
+        b = 1.0 / 6.0 - th * th / 120.0;
+    } else {
+        a = (1.0 - std::cos(th)) / (th * th);
+        b = (th - std::sin(th)) / (th * th * th);
+    }
+    for (int q = 0; q < 9; ++q) j[q] = (q % 4 == 0 ? 1.0 : 0.0) + a * k[q] + b * k2[q];
+}
+
+// Its inverse I - K / 2 + c K^2, as gsv.relations._se3.left_jacobian_inverse.
+inline void left_jacobian_inverse(const double phi[3], double j[9]) {
+    const double th = std::sqrt(phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2]);
+    double k[9], k2[9];
+    hat2(phi, k, k2);
+    double c;
+    if (th < 1e-5) {
+        c = 1.0 / 12.0 + th * th / 720.0;
+    } else {
+        c = 1.0 / (th * th) - 1.0 / (2.0 * th * std::tan(0.5 * th));
+    }
+    for (int q = 0; q < 9; ++q) j[q] = (q % 4 == 0 ? 1.0 : 0.0) - 0.5 * k[q] + c * k2[q];
+}
+
+// Cubic Hermite on 3-vectors (gsv.relations._core.hermite): value and time derivative at
+// fraction s of an interval of dt seconds.
+inline void hermite3(const double *p0, const double *p1, const double *v0, const double *v1,
+                     double s, double dt, double *val, double *der) {
+    const double w = s, w2 = w * w, w3 = w2 * w;
+    const double h00 = 2 * w3 - 3 * w2 + 1, h10 = w3 - 2 * w2 + w;
+    const double h01 = -2 * w3 + 3 * w2, h11 = w3 - w2;
+    const double d00 = 6 * w2 - 6 * w, d10 = 3 * w2 - 4 * w + 1;
+    const double d01 = -6 * w2 + 6 * w, d11 = 3 * w2 - 2 * w;
+    for (int i = 0; i < 3; ++i) {
+        val[i] = h00 * p0[i] + h10 * dt * v0[i] + h01 * p1[i] + h11 * dt * v1[i];
+        der[i] = (d00 * p0[i] + d01 * p1[i]) / dt + d10 * v0[i] + d11 * v1[i];
+    }
+}
+
+// Hermite interpolation of a Transform between samples a, b (4x4) with stored left tangent rates
+// ra, rb (6): cubic in translation (with the samples' velocities) and in the rotation vector
+// relative to a's attitude (phi1 = Log(C_a^T C_b), given), as gsv's TransformCore.hermite_params.
+// The value into out[16], its left tangent rate into rate[6].
+inline void hermite_transform(const double *a, const double *b, const double *ra,
+                              const double *rb, const double phi1[3], double s, double dt,
+                              double out[16], double rate[6]) {
+    const double t0[3] = {a[3], a[7], a[11]}, t1[3] = {b[3], b[7], b[11]};
+    const double *w0 = ra + 3, *w1 = rb + 3;
+    const double v0[3] = {ra[0] + (w0[1] * t0[2] - w0[2] * t0[1]),
+                          ra[1] + (w0[2] * t0[0] - w0[0] * t0[2]),
+                          ra[2] + (w0[0] * t0[1] - w0[1] * t0[0])};
+    const double v1[3] = {rb[0] + (w1[1] * t1[2] - w1[2] * t1[1]),
+                          rb[1] + (w1[2] * t1[0] - w1[0] * t1[2]),
+                          rb[2] + (w1[0] * t1[1] - w1[1] * t1[0])};
+    double pos[3], vel[3];
+    hermite3(t0, t1, v0, v1, s, dt, pos, vel);
+    double dphi0[3], c1w1[3];
+    for (int i = 0; i < 3; ++i) {
+        dphi0[i] = a[i] * w0[0] + a[4 + i] * w0[1] + a[8 + i] * w0[2];   // C0^T w0
+        c1w1[i] = b[i] * w1[0] + b[4 + i] * w1[1] + b[8 + i] * w1[2];    // C1^T w1
+    }
+    double jinv[9];
+    left_jacobian_inverse(phi1, jinv);
+    double dphi1[3];
+    for (int i = 0; i < 3; ++i) {  // J_l^-1(phi1)^T (C1^T w1)
+        dphi1[i] = jinv[i] * c1w1[0] + jinv[3 + i] * c1w1[1] + jinv[6 + i] * c1w1[2];
+    }
+    const double zero[3] = {0.0, 0.0, 0.0};
+    double phi[3], dphi[3];
+    hermite3(zero, phi1, dphi0, dphi1, s, dt, phi, dphi);
+    double e[9];
+    so3_exp(phi, e);
+    for (int i = 0; i < 3; ++i) {
+        for (int j = 0; j < 3; ++j) {
+            out[4 * i + j] = a[4 * i] * e[j] + a[4 * i + 1] * e[3 + j] + a[4 * i + 2] * e[6 + j];
+        }
+        out[4 * i + 3] = pos[i];
+    }
+    out[12] = 0.0; out[13] = 0.0; out[14] = 0.0; out[15] = 1.0;
+    double jl[9];
+    left_jacobian(phi, jl);
+    double jd[3];
+    for (int i = 0; i < 3; ++i) {  // J_l(phi)^T dphi
+        jd[i] = jl[i] * dphi[0] + jl[3 + i] * dphi[1] + jl[6 + i] * dphi[2];
+    }
+    double w[3];
+    for (int i = 0; i < 3; ++i) {
+        w[i] = out[4 * i] * jd[0] + out[4 * i + 1] * jd[1] + out[4 * i + 2] * jd[2];
+    }
+    rate[0] = vel[0] - (w[1] * pos[2] - w[2] * pos[1]);
+    rate[1] = vel[1] - (w[2] * pos[0] - w[0] * pos[2]);
+    rate[2] = vel[2] - (w[0] * pos[1] - w[1] * pos[0]);
+    rate[3] = w[0]; rate[4] = w[1]; rate[5] = w[2];
+}
+
 // Closed-form inverse [C^T, -C^T t; 0 1] of a rigid transform (out must not alias m).
 inline void inverse(const double *m, double out[16]) {
     for (int i = 0; i < 3; ++i) {
