@@ -4,7 +4,9 @@
 # Builds:
 # - pip install -e . (scikit-build-core, editable.mode = "inplace"): CMake configures and builds
 #   in the source tree and the module lands in src/gsv/ (gitignored), next to the Python sources,
-#   so `PYTHONPATH=src python ...` finds it too.
+#   so `PYTHONPATH=src python ...` finds it too. After a change here or in src/gsv/_native/,
+#   `make` installs again (its stamp depends on these files), which rebuilds the module; there is
+#   no rebuild on import (it would need the build's isolated environment, gone after pip).
 # - pip install . / a wheel: the module is installed into the wheel's gsv/ package.
 # - by hand, without pip (what `make` is not needed for; the module lands in src/gsv/):
 #

@@ -1,17 +1,28 @@
-// gsv._core: the compiled kernel for time-varying Transform paths.
+// gsv._core: the compiled kernel for time-varying Transform paths (typed in gsv/_core.pyi).
 //
 // Small and boring: plain arrays in, plain arrays out. A TransformPath is bound once (one
 // set_* call per hop, keeping references to the caller's sample arrays, no copies) and
-// evaluated many times; evaluate_many releases the GIL and splits large batches over two
+// evaluated many times; evaluate_many* release the GIL and split large batches over two
 // std::threads. No Python object is touched inside the loops, and there is no global state.
 //
 // What a hop computes is what gsv's Python path computes for the same samples
-// (gsv.timelines._lookup.SampleLookup.interpolate with gsv.relations._transform's slerp):
+// (gsv.timelines._lookup.SampleLookup.interpolate with gsv.relations._transform):
 // interval i = clip(searchsorted(times, t, 'right') - 1, 0, n - 2), s = (t - t_i) / dt;
 // 'linear': rotation C_a Exp(s Log(C_a^T C_b)), translation linear; 'hold': the sample at or
-// before t (the last one at t == its time). A hop whose samples do not cover t (t outside
-// [times[lo], times[hi - 1]], no sample) makes the answer "not covered": the Python side then
-// takes its generic path (extrapolation policy, prediction, the right error).
+// before t (the last one at t == its time); 'hermite': TransformCore.hermite_params; one
+// sample: that sample. Covariances are linear between samples (held under 'hold'). A hop whose
+// samples do not cover t (t outside [times[lo], times[hi - 1]], no sample) makes the answer
+// "not covered": the Python side then takes its generic path (extrapolation policy,
+// prediction, the right error).
+//
+// Along the path (P_k = F_1 ... F_k, inverted hops contribute the inverse of their samples):
+// the value P_n; the rate sum_k Ad(P_{k-1}) eta_k (eta_k of an inverted hop: -Ad(F_k) eta);
+// the first-order covariance J Sigma_joint J^T with J_k = +Ad(P_{k-1}) (forward hop) or
+// -Ad(P_k) (inverted hop), the hops' covariances and constant cross-hop dependencies
+// (/work/shared/CONVENTIONS.md, gsv.derive._covariance), symmetrized.
+//
+// SO(3) Log/Exp repeat SciPy's formulas (se3.hpp), so native and Python agree to rounding
+// (tests/test_native_kernel.py checks 1e-12 relative).
 #define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
 #include <Python.h>
 #include <numpy/arrayobject.h>
@@ -431,7 +442,9 @@ bool path_values(const PathView &pv, const double *ts, int64_t stride, size_t b,
 }
 
 // Below this many hop evaluations (times x hops) a batch runs on one thread: starting a second
-// thread costs more than it saves (measured in benchmarks/kernel.py).
+// thread costs more than it saves. Measured (benchmarks/kernel.py, 10-hop chain, 2-core VM):
+// two threads break even at ~100 times (1000 hop evaluations) when the other core is idle and
+// at 200-400 times when it is busy with other work; 4000 is past both.
 constexpr size_t kThreadWork = 4000;
 
 nb::object readonly_array(int nd, npy_intp *dims, double **data) {
