@@ -9,6 +9,7 @@ SciPy's Log/Exp formulas step by step; only the order of sums may differ).
 from __future__ import annotations
 
 import gc
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -524,6 +525,26 @@ def test_bound_arrays_stay_alive_and_rebinding_follows_growth() -> None:
     path.set_sampled(0, grown_t, grown_p, 0, len(grown_t), core.LINEAR, False)
     assert path.evaluate(15.0) is not None
     assert path.n_hops == 1 and path.bound
+
+
+def test_rebinding_during_a_batch_is_safe() -> None:
+    """A batch runs without the GIL on its own copy of the bindings: rebinding the hop meanwhile
+    (to fresh copies of the same samples, each dropped by the caller right away) neither frees
+    what the batch reads nor changes its answer."""
+    rng = np.random.default_rng(12)
+    h = sampled_hop(rng, 200, core.LINEAR, True)
+    path = bind([h])
+    tt = query_times(rng, [h], 20_000)
+    want = python_path([h], tt)
+    result: dict[str, tuple[np.ndarray, bool]] = {}
+    worker = threading.Thread(target=lambda: result.update(out=path.evaluate_many(tt, 1)))
+    worker.start()
+    for _ in range(200):  # bounded
+        path.set_sampled(0, h.times.copy(), h.params.copy(), h.lo, h.hi, core.LINEAR, True)
+    worker.join(timeout=60)
+    got, covered = result["out"]
+    assert covered
+    assert_close(got, want, "batch while rebinding")
 
 
 def test_numpy_integers_are_indices() -> None:
