@@ -309,58 +309,72 @@ inline const double *hop_value(const Hop &h, double t, double *buf, double *tmp,
     return buf;
 }
 
-// j = sign Ad(p) (6x6, row-major): [[C, t^ C], [0, C]].
-inline void adjoint(const double *p, double sign, double *j) {
+// C (3x3) and D = t^ C of a transform p: Ad(p) = [[C, D], [0, C]].
+inline void ad_blocks(const double *p, double c[9], double d[9]) {
     const double tx = p[3], ty = p[7], tz = p[11];
     for (int r = 0; r < 3; ++r) {
-        for (int c = 0; c < 3; ++c) {
-            const double cv = sign * p[4 * r + c];
-            j[6 * r + c] = cv;
-            j[6 * (r + 3) + c + 3] = cv;
-            j[6 * (r + 3) + c] = 0.0;
-        }
+        for (int q = 0; q < 3; ++q) c[3 * r + q] = p[4 * r + q];
     }
-    // (t^ C)[r][c] = (t x C[:, c])[r]
-    for (int c = 0; c < 3; ++c) {
-        const double c0 = sign * p[c], c1 = sign * p[4 + c], c2 = sign * p[8 + c];
-        j[6 * 0 + c + 3] = ty * c2 - tz * c1;
-        j[6 * 1 + c + 3] = tz * c0 - tx * c2;
-        j[6 * 2 + c + 3] = tx * c1 - ty * c0;
+    for (int q = 0; q < 3; ++q) {  // D[:, q] = t x C[:, q]
+        const double c0 = c[q], c1 = c[3 + q], c2 = c[6 + q];
+        d[q] = ty * c2 - tz * c1;
+        d[3 + q] = tz * c0 - tx * c2;
+        d[6 + q] = tx * c1 - ty * c0;
     }
 }
 
-// total += a m b^T for 6x6 matrices.
-inline void add_sandwich(const double *a, const double *m, const double *b, double *total) {
-    double am[36];
-    for (int r = 0; r < 6; ++r) {
-        for (int c = 0; c < 6; ++c) {
-            double x = 0.0;
-            for (int q = 0; q < 6; ++q) x += a[6 * r + q] * m[6 * q + c];
-            am[6 * r + c] = x;
-        }
-    }
-    for (int r = 0; r < 6; ++r) {
-        for (int c = 0; c < 6; ++c) {
-            double x = 0.0;
-            for (int q = 0; q < 6; ++q) x += am[6 * r + q] * b[6 * c + q];
-            total[6 * r + c] += x;
+// out (3x3, row stride lo) (+)= a (3x3, stride la) b (3x3, stride lb), or a b^T (BT).
+template <bool BT, bool ADD>
+inline void mul3(const double *a, int la, const double *b, int lb, double *out, int lo) {
+    for (int r = 0; r < 3; ++r) {
+        for (int q = 0; q < 3; ++q) {
+            double x;
+            if (BT) {
+                x = a[la * r] * b[lb * q] + a[la * r + 1] * b[lb * q + 1] +
+                    a[la * r + 2] * b[lb * q + 2];
+            } else {
+                x = a[la * r] * b[q] + a[la * r + 1] * b[lb + q] + a[la * r + 2] * b[2 * lb + q];
+            }
+            if (ADD) out[lo * r + q] += x; else out[lo * r + q] = x;
         }
     }
 }
 
-// Per-hop 6x6 Jacobians of one evaluation (on the stack for paths of up to 16 hops).
+// y = Ad(p_i) m Ad(p_j)^T for 6x6 m, by 3x3 blocks (Ad's zero block skipped).
+inline void ad_sandwich(const double *ci, const double *di, const double *m, const double *cj,
+                        const double *dj, double y[36]) {
+    double x[36];  // x = Ad(p_i) m
+    mul3<false, false>(ci, 3, m, 6, x, 6);            // X11 = C M11 + D M21
+    mul3<false, true>(di, 3, m + 18, 6, x, 6);
+    mul3<false, false>(ci, 3, m + 3, 6, x + 3, 6);    // X12 = C M12 + D M22
+    mul3<false, true>(di, 3, m + 21, 6, x + 3, 6);
+    mul3<false, false>(ci, 3, m + 18, 6, x + 18, 6);  // X21 = C M21
+    mul3<false, false>(ci, 3, m + 21, 6, x + 21, 6);  // X22 = C M22
+    // y = x Ad(p_j)^T, Ad^T = [[E^T, 0], [G^T, E^T]]
+    mul3<true, false>(x, 6, cj, 3, y, 6);             // Y11 = X11 E^T + X12 G^T
+    mul3<true, true>(x + 3, 6, dj, 3, y, 6);
+    mul3<true, false>(x + 3, 6, cj, 3, y + 3, 6);     // Y12 = X12 E^T
+    mul3<true, false>(x + 18, 6, cj, 3, y + 18, 6);   // Y21 = X21 E^T + X22 G^T
+    mul3<true, true>(x + 21, 6, dj, 3, y + 18, 6);
+    mul3<true, false>(x + 21, 6, cj, 3, y + 21, 6);   // Y22 = X22 E^T
+}
+
+// Per-hop Jacobians of one evaluation, J_k = sign_k Ad(Q_k), as (C, D, sign) (on the stack for
+// paths of up to 32 hops).
 class Jacobians {
 public:
     explicit Jacobians(size_t nh) : p_(small_) {
-        if (nh > 16) {
-            big_.resize(36 * nh);
+        if (nh > 32) {
+            big_.resize(19 * nh);
             p_ = big_.data();
         }
     }
-    double *at(size_t i) { return p_ + 36 * i; }
+    double *c(size_t k) { return p_ + 19 * k; }
+    double *d(size_t k) { return p_ + 19 * k + 9; }
+    double &sign(size_t k) { return p_[19 * k + 18]; }
 
 private:
-    double small_[36 * 16];
+    double small_[19 * 32];
     std::vector<double> big_;
     double *p_;
 };
@@ -388,8 +402,10 @@ inline bool path_value(const PathView &pv, double t, double *out, int64_t *hints
         const double *v = hop_value<MODE>(hops[k], t, buf, tmp, hints[k], k ? eta : total, hcov,
                                           has_cov);
         if (RATE && k) add_transported(acc, eta, total);
-        double *j = COV ? jac.at(k) : nullptr;
-        if (COV && !hops[k].inverted) adjoint(k ? acc : eye, 1.0, j);  // +Ad(P_{k-1})
+        if (COV && !hops[k].inverted) {  // +Ad(P_{k-1})
+            ad_blocks(k ? acc : eye, jac.c(k), jac.d(k));
+            jac.sign(k) = 1.0;
+        }
         if (k) {
             compose(acc, v, nxt);
             std::memcpy(acc, nxt, sizeof acc);
@@ -397,8 +413,15 @@ inline bool path_value(const PathView &pv, double t, double *out, int64_t *hints
             std::memcpy(acc, v, sizeof acc);
         }
         if (COV) {
-            if (hops[k].inverted) adjoint(acc, -1.0, j);  // -Ad(P_k)
-            if (has_cov) add_sandwich(j, hcov, j, total);
+            if (hops[k].inverted) {  // -Ad(P_k)
+                ad_blocks(acc, jac.c(k), jac.d(k));
+                jac.sign(k) = -1.0;
+            }
+            if (has_cov) {  // J Sigma J^T (the signs cancel)
+                double y[36];
+                ad_sandwich(jac.c(k), jac.d(k), hcov, jac.c(k), jac.d(k), y);
+                for (int q = 0; q < 36; ++q) total[q] += y[q];
+            }
         }
     }
     std::memcpy(out, acc, sizeof acc);
@@ -406,11 +429,14 @@ inline bool path_value(const PathView &pv, double t, double *out, int64_t *hints
     if (COV) {
         for (size_t d = 0; d < pv.nd; ++d) {
             const Dep &dep = pv.deps[d];
-            double term[36] = {};
-            add_sandwich(jac.at(static_cast<size_t>(dep.i)), dep.c,
-                         jac.at(static_cast<size_t>(dep.j)), term);
+            const size_t i = static_cast<size_t>(dep.i), j = static_cast<size_t>(dep.j);
+            double term[36];
+            ad_sandwich(jac.c(i), jac.d(i), dep.c, jac.c(j), jac.d(j), term);
+            const double sg = jac.sign(i) * jac.sign(j);
             for (int r = 0; r < 6; ++r) {
-                for (int c = 0; c < 6; ++c) total[6 * r + c] += term[6 * r + c] + term[6 * c + r];
+                for (int c = 0; c < 6; ++c) {
+                    total[6 * r + c] += sg * (term[6 * r + c] + term[6 * c + r]);
+                }
             }
         }
         for (int r = 0; r < 6; ++r) {
