@@ -527,6 +527,33 @@ def test_bound_arrays_stay_alive_and_rebinding_follows_growth() -> None:
     assert path.n_hops == 1 and path.bound
 
 
+def test_set_range_follows_appends_and_window_drops() -> None:
+    """set_range: the same arrays, other live samples (as a buffer appending in place or
+    dropping its oldest samples): the same answers as binding them anew."""
+    rng = np.random.default_rng(13)
+    for interp in (core.LINEAR, core.HOLD, core.HERMITE):
+        h = sampled_hop(rng, 20, interp, True)
+        if h.covs is None:
+            h.covs = np.broadcast_to(np.eye(6), (len(h.times), 6, 6)).copy()
+        path = bind([h])
+        for lo, hi in ((h.lo + 3, h.hi - 2), (h.lo, h.lo + 2), (h.lo + 5, h.hi)):
+            path.set_range(0, lo, hi)
+            part = Hop(True, times=h.times, params=h.params, lo=lo, hi=hi, interp=interp,
+                       rates=h.rates, covs=h.covs)
+            tt = query_times(rng, [part], 10)
+            got, rates, covered = path.evaluate_many_rate(tt)
+            assert covered
+            m, r = python_path_rate([part], tt)
+            assert_close(got, m, "set_range value")
+            assert_close(rates, r, "set_range rate")
+            assert_close(path.evaluate_many_cov(tt)[1], python_path_cov([part], [], tt), "cov")
+            assert path.evaluate(float(h.times[h.hi - 1]) + 1.0) is None
+    with pytest.raises(ValueError, match="lo=0, hi=99"):
+        path.set_range(0, 0, 99)
+    with pytest.raises(ValueError, match="not bound to samples"):
+        _bound().set_range(0, 0, 0)
+
+
 def test_rebinding_during_a_batch_is_safe() -> None:
     """A batch runs without the GIL on its own copy of the bindings: rebinding the hop meanwhile
     (to fresh copies of the same samples, each dropped by the caller right away) neither frees

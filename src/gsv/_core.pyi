@@ -61,6 +61,9 @@ class TransformPath:
         while bound (gsv's sample buffers never rewrite a published sample): the per-interval
         slerp data is cached with the arrays, and kept when the same arrays are bound again
         with another ``lo`` / ``hi``."""
+    def set_range(self, k: int, lo: int, hi: int) -> None:
+        """Sampled hop ``k`` now reads samples ``[lo, hi)`` of the arrays it is bound to (an
+        append in place, a window drop): the cheap re-binding, no arrays passed."""
     def set_dependencies(
         self, index: NDArray[np.int64], blocks: NDArray[np.float64]
     ) -> None:

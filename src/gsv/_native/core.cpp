@@ -88,7 +88,23 @@ struct Hop {
     double crate[6] = {};           // a constant's rate along the path (zero by default)
     double ccov[36] = {};           // a constant's covariance (stored direction) ...
     bool has_ccov = false;          // ... if it has one
+    // sampled: the bound arrays' starts and length, for set_range
+    const double *times0 = nullptr, *params0 = nullptr, *rates0 = nullptr, *covs0 = nullptr;
+    std::atomic<double> *phi0 = nullptr;
+    std::atomic<uint8_t> *ready0 = nullptr;
+    int64_t cap = 0;
 };
+
+// Point a sampled hop at samples [lo, hi) of its bound arrays.
+inline void point(Hop &h, int64_t lo, int64_t hi) {
+    h.times = h.times0 + lo;
+    h.params = h.params0 + 16 * lo;
+    h.rates = h.rates0 ? h.rates0 + 6 * lo : nullptr;
+    h.covs = h.covs0 ? h.covs0 + 36 * lo : nullptr;
+    h.phi = h.phi0 + 3 * lo;
+    h.ready = h.ready0 + lo;
+    h.n = hi - lo;
+}
 
 // The last index i with T[i] <= t, for T[0] <= t (branch-free halving).
 inline int64_t last_at_or_before(const double *T, int64_t n, double t) {
@@ -637,20 +653,37 @@ public:
         h.kind = kSampled;
         h.interp = interpolation;
         h.inverted = inverted;
-        h.times = static_cast<const double *>(times.data()) + lo;
-        h.params = static_cast<const double *>(params.data()) + 16 * lo;
-        h.n = hi - lo;
-        if (rates) h.rates = static_cast<const double *>(rates->data()) + 6 * lo;
-        if (covs) h.covs = static_cast<const double *>(covs->data()) + 36 * lo;
+        h.times0 = static_cast<const double *>(times.data());
+        h.params0 = static_cast<const double *>(params.data());
+        if (rates) h.rates0 = static_cast<const double *>(rates->data());
+        if (covs) h.covs0 = static_cast<const double *>(covs->data());
+        h.cap = cap;
         // the same arrays as before (the buffer appended or dropped samples): keep the cache
-        const double *base = static_cast<const double *>(params.data());
         std::shared_ptr<IntervalCache> &cache = caches_[at];
-        if (!cache || cache->base != base || cache->cap != cap) {
-            cache = std::make_shared<IntervalCache>(base, cap);
+        if (!cache || cache->base != h.params0 || cache->cap != cap) {
+            cache = std::make_shared<IntervalCache>(h.params0, cap);
         }
-        h.phi = cache->phi.data() + 3 * lo;
-        h.ready = cache->ready.data() + lo;
+        h.phi0 = cache->phi.data();
+        h.ready0 = cache->ready.data();
+        point(h, lo, hi);
         install(at, h, times, params, rates ? *rates : Array(), covs ? *covs : Array());
+    }
+
+    // the samples [lo, hi) of the arrays hop k is bound to (the buffer appended in place or its
+    // window dropped samples): no array changes hands, so this is the cheap re-binding
+    void set_range(int64_t k, int64_t lo, int64_t hi) {
+        size_t at = check_hop(k, "set_range");
+        Hop &h = hops_[at];
+        if (h.kind != kSampled) {
+            throw nb::value_error(("set_range: hop " + std::to_string(k) + " is not bound to "
+                                   "samples (call set_sampled first)").c_str());
+        }
+        if (lo < 0 || hi < lo || hi > h.cap) {
+            throw nb::value_error(("set_range: need 0 <= lo <= hi <= " + std::to_string(h.cap) +
+                                   " (the arrays' length); got lo=" + std::to_string(lo) +
+                                   ", hi=" + std::to_string(hi)).c_str());
+        }
+        point(h, lo, hi);
     }
 
     nb::object evaluate(double t) const {
@@ -873,6 +906,7 @@ NB_MODULE(_core, m) {
              nb::arg("hi"), nb::arg("interpolation"), nb::arg("inverted"),
              nb::arg("rates").noconvert() = nb::none(),
              nb::arg("covs").noconvert() = nb::none())
+        .def("set_range", &TransformPath::set_range, nb::arg("k"), nb::arg("lo"), nb::arg("hi"))
         .def("set_dependencies", &TransformPath::set_dependencies, nb::arg("index").noconvert(),
              nb::arg("blocks").noconvert())
         .def("evaluate", &TransformPath::evaluate, nb::arg("t"))
