@@ -356,23 +356,43 @@ inline void mul3(const double *a, int la, const double *b, int lb, double *out, 
     }
 }
 
-// y = Ad(p_i) m Ad(p_j)^T for 6x6 m, by 3x3 blocks (Ad's zero block skipped).
+// The 6x6 Ad = [[C, D], [0, C]] (row-major) from its blocks; transposed with T.
+template <bool T>
+inline void ad_full(const double *c, const double *d, double a[36]) {
+    for (int r = 0; r < 3; ++r) {
+        for (int q = 0; q < 3; ++q) {
+            const int rq = T ? 3 * q + r : 3 * r + q;
+            a[6 * r + q] = c[rq];
+            a[6 * (r + 3) + q + 3] = c[rq];
+            a[6 * (T ? r + 3 : r) + (T ? q : q + 3)] = d[rq];
+            a[6 * (T ? r : r + 3) + (T ? q + 3 : q)] = 0.0;
+        }
+    }
+}
+
+// y = Ad(p_i) m Ad(p_j)^T for 6x6 m (rows as axpy updates of 6 contiguous numbers, which the
+// compiler vectorizes with the baseline SSE2).
 inline void ad_sandwich(const double *ci, const double *di, const double *m, const double *cj,
                         const double *dj, double y[36]) {
-    double x[36];  // x = Ad(p_i) m
-    mul3<false, false>(ci, 3, m, 6, x, 6);            // X11 = C M11 + D M21
-    mul3<false, true>(di, 3, m + 18, 6, x, 6);
-    mul3<false, false>(ci, 3, m + 3, 6, x + 3, 6);    // X12 = C M12 + D M22
-    mul3<false, true>(di, 3, m + 21, 6, x + 3, 6);
-    mul3<false, false>(ci, 3, m + 18, 6, x + 18, 6);  // X21 = C M21
-    mul3<false, false>(ci, 3, m + 21, 6, x + 21, 6);  // X22 = C M22
-    // y = x Ad(p_j)^T, Ad^T = [[E^T, 0], [G^T, E^T]]
-    mul3<true, false>(x, 6, cj, 3, y, 6);             // Y11 = X11 E^T + X12 G^T
-    mul3<true, true>(x + 3, 6, dj, 3, y, 6);
-    mul3<true, false>(x + 3, 6, cj, 3, y + 3, 6);     // Y12 = X12 E^T
-    mul3<true, false>(x + 18, 6, cj, 3, y + 18, 6);   // Y21 = X21 E^T + X22 G^T
-    mul3<true, true>(x + 21, 6, dj, 3, y + 18, 6);
-    mul3<true, false>(x + 21, 6, cj, 3, y + 21, 6);   // Y22 = X22 E^T
+    double a[36], bt[36], x[36];
+    ad_full<false>(ci, di, a);
+    ad_full<true>(cj, dj, bt);
+    for (int r = 0; r < 6; ++r) {
+        double row[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+        for (int q = 0; q < 6; ++q) {
+            const double f = a[6 * r + q];
+            for (int c = 0; c < 6; ++c) row[c] += f * m[6 * q + c];
+        }
+        for (int c = 0; c < 6; ++c) x[6 * r + c] = row[c];
+    }
+    for (int r = 0; r < 6; ++r) {
+        double row[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+        for (int q = 0; q < 6; ++q) {
+            const double f = x[6 * r + q];
+            for (int c = 0; c < 6; ++c) row[c] += f * bt[6 * q + c];
+        }
+        for (int c = 0; c < 6; ++c) y[6 * r + c] = row[c];
+    }
 }
 
 // Per-hop Jacobians of one evaluation, J_k = sign_k Ad(Q_k), as (C, D, sign) (on the stack for
