@@ -1,9 +1,14 @@
 """The compiled kernel ``gsv._core.TransformPath`` against gsv's Python path.
 
 References: gsv's own Python functions (``locate``, ``_slerp`` with ``interval_data``,
-``compose_params``, the closed-form inverse) on the same sample arrays, and the public query
-``BasisGSV.relationship`` on the same chain. Agreement is to 1e-12 relative (the kernel repeats
-SciPy's Log/Exp formulas step by step; only the order of sums may differ).
+``_slerp_rate``, ``hermite_params``, ``compose_params``, ``transport``, the closed-form inverse,
+``J Σ_joint Jᵀ`` with the adjoint Jacobians of /work/shared/CONVENTIONS.md) on the same sample
+arrays, and the public query ``BasisGSV.relationship`` (value, ``derivative``, ``covariance``
+with ``set_dependency``) on the same chain. Agreement is to 1e-12 relative (the kernel repeats
+SciPy's Log/Exp formulas step by step; only the order of sums may differ). Chains are seeded
+random: constants and sampled hops (linear, hold, Hermite), inverted hops, sample arrays read
+from an offset (``lo > 0``, spare NaN slots around), intervals of 1e-9 rad and near pi, query
+times exactly on samples and at the ends.
 """
 
 from __future__ import annotations
@@ -47,7 +52,7 @@ class Hop:
     params: np.ndarray | None = None
     lo: int = 0
     hi: int = 0
-    interp: int = 0  # core.LINEAR or core.HOLD
+    interp: int = 0  # core.LINEAR, core.HOLD or core.HERMITE
     rate: np.ndarray | None = None  # a constant's rate (6,)
     rates: np.ndarray | None = None  # sampled: the samples' stored rates (cap, 6)
     cov: np.ndarray | None = None  # a constant's covariance (6, 6)
