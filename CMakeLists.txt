@@ -11,11 +11,11 @@
 # - by hand, without pip (what `make` is not needed for; the module lands in src/gsv/):
 #
 #     cmake -S . -B build/native -G Ninja -DCMAKE_BUILD_TYPE=Release \
-#       -DPython_EXECUTABLE=/work/main/.venv/bin/python \
-#       -Dnanobind_DIR=$(/work/main/.venv/bin/python -m nanobind --cmake_dir) \
+#       -DPython_EXECUTABLE=.venv/bin/python \
+#       -Dnanobind_DIR=$(.venv/bin/python -m nanobind --cmake_dir) \
 #       && cmake --build build/native
 #
-#   (any Python with nanobind and numpy installed works in place of /work/main/.venv/bin/python).
+#   (any Python with nanobind and numpy installed works in place of .venv/bin/python).
 #
 # Flags: -O3 (Release) and the compiler's default target (no -march=native: the module must run
 # on any x86-64); threads are std::thread (no OpenMP).

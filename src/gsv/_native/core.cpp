@@ -460,6 +460,9 @@ inline bool path_value(const PathView &pv, double t, double *out, int64_t *hints
             }
         }
     }
+    // a non-finite result (an overflow of finite inputs) is not the kernel's to report: "not
+    // covered" sends the caller to the Python path, which raises gsv's NonFiniteError
+    if (!std::isfinite(acc[3] + acc[7] + acc[11])) return false;
     std::memcpy(out, acc, sizeof acc);
     if (RATE) std::memcpy(extra, total, 6 * sizeof(double));
     if (COV) {
@@ -475,9 +478,14 @@ inline bool path_value(const PathView &pv, double t, double *out, int64_t *hints
                 }
             }
         }
+        double sum = 0.0;
         for (int r = 0; r < 6; ++r) {
-            for (int c = 0; c < 6; ++c) extra[6 * r + c] = 0.5 * (total[6 * r + c] + total[6 * c + r]);
+            for (int c = 0; c < 6; ++c) {
+                extra[6 * r + c] = 0.5 * (total[6 * r + c] + total[6 * c + r]);
+                sum += extra[6 * r + c];
+            }
         }
+        if (!std::isfinite(sum)) return false;
     }
     return true;
 }
