@@ -23,12 +23,14 @@ from ..search import (
     DEFAULT_SEARCH_BUDGET,
     PartialPath,
     PathCache,
+    candidate_paths,
     check_hint_names,
     hinted_paths,
     nonempty,
 )
 from ..timelines import as_times
 from ._arbitration import Derivations, arbitrate, copy_derivations, per_time, unhinted
+from ._bound import BOUND_PATHS, BoundPath, evaluate_bound, ranks_by_builtin_default
 from ._covariance import check_method
 from ._derivation import Accept, Derivation, Utility, across_times
 from ._sampling import edge_span, latest_common_time
@@ -45,6 +47,8 @@ class DerivationQueries:
         self._joint_checked: LRUCache[tuple[int, ...], Any] = LRUCache()
         self._result_cache: LRUCache[tuple[str, str, int, int], tuple[Any, Derivations]]
         self._result_cache = LRUCache()
+        #: (frm, to, max_paths) -> the pair's only candidate path, bound (the fast lane)
+        self._bound_paths: dict[tuple[Any, Any, int], BoundPath] = {}
         #: set False to bypass every cache (path lists, results, compiled plans), for testing
         self.cache = True
 
@@ -83,8 +87,18 @@ class DerivationQueries:
         derivation's covariance (see :meth:`Derivation.evaluate`); arbitration itself uses the
         first-order covariance. An empty array of times gives a value of batch shape ``(0,)``.
         """
-        if (t is None and accept is None and utility is None and not hints and method == "first"
-                and per_time is False and self.cache and type(max_paths) is int):
+        plain = (accept is None and utility is None and not hints and method == "first"
+                 and per_time is False and self.cache and type(max_paths) is int)
+        if plain and t is not None:
+            # the fast lane: the pair's only candidate path, bound at this version (only valid
+            # arguments were bound); the time is checked once, as a derivation checks it
+            try:
+                bound = self._bound_paths.get((frm, to, max_paths))
+            except TypeError:  # unhashable: refused below
+                bound = None
+            if bound is not None and bound.version == self._view()._version_key():
+                return evaluate_bound(bound, as_times(t, bound.what))
+        elif plain:
             # the cached answer of an all-constant query (only valid arguments were cached)
             try:
                 hit = self._result_cache.get((frm, to, 1, max_paths))
@@ -108,6 +122,10 @@ class DerivationQueries:
                 )
             if t is not None and np.ndim(t) > 0:
                 return self._per_time(frm, to, t, accept, utility, max_paths, hints)
+        if plain and t is not None and frm != to:
+            bound = self._bind(frm, to, max_paths)
+            if bound is not None:
+                return evaluate_bound(bound, as_times(t, bound.what))
         best = self.derivations(
             frm, to, t, n=1, accept=accept, utility=utility, max_paths=max_paths, **hints
         )[0]
@@ -305,6 +323,32 @@ class DerivationQueries:
         return express(quantity, T, node)
 
 
+
+    def _bind(self, frm: str, to: str, max_paths: int) -> BoundPath | None:
+        """The pair's only candidate path bound at the current version (and kept for the next
+        queries), or None when there is something to arbitrate: no path or several, a
+        relationship type with its own default utility, or a topology that moved meanwhile
+        (arguments checked by the caller)."""
+        view = self._view()
+        if not ranks_by_builtin_default(view.relation_type):
+            return None
+        view._check_node(frm)
+        view._check_node(to)
+        # the version first, then the table and the paths: a bound path made from newer
+        # tables under an older version is merely made again on the next query
+        version = view._version_key()
+        table = view._dependency_table()
+        paths, _ = candidate_paths(view, frm, to, max_paths, self._paths_cache())
+        if len(paths) != 1 or view._version_key() != version:
+            return None
+        if any(h.edge.gsv is None for h in paths[0]):
+            return None  # removed meanwhile: the generic path retries on the new topology
+        bound = BoundPath(view, frm, to, paths[0], version, table)
+        cache = self._bound_paths
+        if len(cache) >= BOUND_PATHS:
+            cache.clear()
+        cache[(frm, to, max_paths)] = bound
+        return bound
 
     def _per_time(
         self,

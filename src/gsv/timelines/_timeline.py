@@ -54,6 +54,10 @@ def as_times(t: Any, what: str) -> FloatArray:
     :class:`~gsv.errors.InvalidTimeError` (convert ISO-8601 with ``gsv.time.from_iso``). A
     zero-length array is a valid batch of no times.
     """
+    if type(t) is float and t - t == 0.0:  # the hot path: one finite Python float
+        one = np.array(t)
+        one.flags.writeable = False
+        return one
     if isinstance(t, str | bytes):
         raise InvalidTimeError(
             f"{what}: {_KIND}; got a string (convert ISO-8601 with gsv.time.from_iso)"
