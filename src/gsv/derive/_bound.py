@@ -79,6 +79,7 @@ class BoundPath:
         "plan",
         "relation_type",
         "table",
+        "timed",
         "to",
         "version",
         "what",
@@ -109,6 +110,8 @@ class BoundPath:
             isinstance(v, np.ndarray) for v in table.values()
         )
         self.joint_ok = False
+        #: the sources of the time-varying hops (whose data versions a kernel compares)
+        self.timed = tuple(h.edge.source for h in hops if not h.edge.is_constant)
         self.native: Any = None
         self.native_versions: tuple[int, ...] | None = None
         if NATIVE_BINDER is not None:
@@ -116,9 +119,9 @@ class BoundPath:
             self.native = NATIVE_BINDER(self)
 
     def data_versions(self) -> tuple[int, ...]:
-        """Each edge's data version (0 for a constant): what a kernel bound to the edges'
-        sample arrays compares before answering."""
-        return tuple(h.edge.version for h in self.hops)
+        """The data version of each time-varying hop's source: what a kernel bound to the
+        edges' sample arrays compares before answering."""
+        return tuple(s.version for s in self.timed)
 
     def __repr__(self) -> str:
         return f"BoundPath({' → '.join((self.frm, *(h.end for h in self.hops)))})"

@@ -1,0 +1,237 @@
+"""The fast lane of ``relationship()`` (a pair's only candidate path, bound per graph version)
+against the generic path (arbitration over ``derivations()``): equal answers and equal errors on
+random chains of every built-in type (and a user type), with inversions, constants,
+dependencies, single times and batches, and after every kind of change, so that a stale bound
+path fails."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+from helpers import MAKERS
+from pose2d import Pose2D
+
+import gsv
+import gsv.derive._bound as bound_mod
+import gsv.derive._queries as queries_mod
+
+TYPES = [gsv.Transform, gsv.Offset, gsv.Gain, gsv.Link, gsv.Traversability, Pose2D]
+N_EDGES = 5
+SAMPLES = 6  # samples at t = 0, 2, ..., 10
+
+
+def make(rt: type, rng: np.random.Generator, shape: tuple[int, ...], cov: bool = True) -> Any:
+    if rt is gsv.Traversability:
+        c = rng.uniform(0.5, 9.0, size=shape)
+        return gsv.Traversability(c, rng.uniform(0.01, 1.0, size=shape) if cov else None)
+    return MAKERS[rt](rng, shape, cov)
+
+
+def min_eig(v: Any) -> float:
+    c = np.asarray(v.covariance, dtype=np.float64)
+    c = c.reshape((-1, 1, 1)) if c.ndim < 2 or v.dof == 1 else c
+    if v.dof == 1:
+        return float(np.min(c))
+    return float(np.min(np.linalg.eigvalsh(c.reshape((-1, v.dof, v.dof)))))
+
+
+def chain(rt: type, seed: int) -> tuple[gsv.BasisGSV, list[Any], list[Any]]:
+    """n0 - n1 - ... - n5: some edges constant, some sampled, some stored backwards (inverted
+    hops), consecutive edges correlated where both carry a covariance."""
+    rng = np.random.default_rng(seed)
+    g = gsv.BasisGSV(f"lane-{rt.__name__}", rt)
+    edges, svs = [], []
+    times = np.arange(SAMPLES) * 2.0
+    # Link and Traversability have no inverse of a one-way value: keep them forward
+    invertible = rt not in (gsv.Traversability,)
+    lows = []
+    for i in range(N_EDGES):
+        a, b = f"n{i}", f"n{i + 1}"
+        if invertible and rng.random() < 0.4:
+            a, b = b, a
+        if i in (1, 3):  # constants between sampled edges
+            src: Any = make(rt, rng, ())
+            lows.append(min_eig(src))
+            svs.append(None)
+        else:
+            src = gsv.StateVariable(f"sv{i}", rt)
+            values = make(rt, rng, (SAMPLES,))
+            src.update_many(times, values)
+            lows.append(min_eig(values))
+            svs.append(src)
+        edges.append(g.add_edge(a, b, src))
+    if rt is not gsv.Traversability:
+        c = 0.3 * min(lows)  # each block keeps >= 2c of headroom: the joint stays PSD
+        dof = g.relation_type.dof
+        for i in range(N_EDGES - 1):
+            g.set_dependency(edges[i], edges[i + 1], np.eye(dof) * c)
+    return g, edges, svs
+
+
+def generic(g: Any, frm: str, to: str, t: Any) -> Any:
+    return g.derivations(frm, to, t)[0].value
+
+
+def assert_same(a: Any, b: Any) -> None:
+    assert type(a) is type(b)
+    assert a.shape == b.shape
+    np.testing.assert_array_equal(a.known, b.known)
+    pa, pb = np.asarray(a._params), np.asarray(b._params)
+    scale = max(1.0, float(np.nanmax(np.abs(pb), initial=0.0)))
+    np.testing.assert_allclose(pa, pb, rtol=1e-12, atol=1e-12 * scale, equal_nan=True)
+    ca, cb = np.asarray(a.covariance), np.asarray(b.covariance)
+    scale = max(1e-300, float(np.nanmax(np.abs(cb), initial=0.0)))
+    np.testing.assert_allclose(ca, cb, rtol=1e-12, atol=1e-12 * scale, equal_nan=True)
+
+
+@pytest.fixture
+def lane_calls(monkeypatch: pytest.MonkeyPatch) -> list[Any]:
+    """Every answer the fast lane gives is recorded (so a test knows the lane was taken)."""
+    calls: list[Any] = []
+    real = queries_mod.evaluate_bound
+
+    def spy(bound: Any, tt: Any) -> Any:
+        calls.append(bound)
+        return real(bound, tt)
+
+    monkeypatch.setattr(queries_mod, "evaluate_bound", spy)
+    return calls
+
+
+TIMES = [3.3, np.float64(7.25), np.array([1.5]), np.array([[0.25, 9.0], [4.0, 5.5], [6.0, 2.0]])]
+
+
+@pytest.mark.parametrize("rt", TYPES, ids=lambda r: r.__name__)
+def test_fast_lane_equals_generic_path(rt: type, lane_calls: list[Any]) -> None:
+    g, edges, svs = chain(rt, seed=len(rt.__name__))
+    for frm, to in (("n0", "n5"), ("n5", "n1"), ("n2", "n4")):
+        for t in TIMES:
+            for _ in range(2):  # binds on the first query, then answers from the bound path
+                assert_same(g.relationship(frm, to, t), generic(g, frm, to, t))
+    assert len(lane_calls) == 3 * len(TIMES) * 2
+
+    # a sample appended: the bound path reads the edge live (no version change)
+    t_new = 11.0
+    with pytest.raises(gsv.TimelineRangeError) as fast_err:
+        g.relationship("n0", "n5", 10.5)
+    with pytest.raises(gsv.TimelineRangeError) as slow_err:
+        generic(g, "n0", "n5", 10.5)
+    assert str(fast_err.value) == str(slow_err.value)
+    for k, sv in enumerate(s for s in svs if s is not None):
+        sv.update(t_new, make(rt, np.random.default_rng(5 + k), ()))
+    assert_same(g.relationship("n0", "n5", 10.5), generic(g, "n0", "n5", 10.5))
+
+    # an edge added in parallel: two candidates, arbitration decides (the lane steps aside)
+    n = len(lane_calls)
+    extra = g.add_edge("n0", "n5", make(rt, np.random.default_rng(6), (), cov=False))
+    assert_same(g.relationship("n0", "n5", 4.0), generic(g, "n0", "n5", 4.0))
+    assert_same(g.relationship("n0", "n5", 4.0), extra.source)  # exact beats uncertain
+    assert len(lane_calls) == n
+
+    # removed again: one candidate, the lane again, on the old path
+    g.remove_edge(extra)
+    assert_same(g.relationship("n0", "n5", 4.0), generic(g, "n0", "n5", 4.0))
+    assert len(lane_calls) == n + 1
+
+    # a dependency set (or removed): the covariance changes, a new bound path sees it
+    if rt is not gsv.Traversability:
+        before = g.relationship("n0", "n5", 4.0)
+        g.remove_dependency(edges[1], edges[2])
+        after = g.relationship("n0", "n5", 4.0)
+        assert_same(after, generic(g, "n0", "n5", 4.0))
+        if rt is not gsv.Link:  # a bottleneck's variance is its narrowest link's
+            assert not np.allclose(np.asarray(after.covariance), np.asarray(before.covariance))
+        g.set_dependency(edges[0], edges[2], np.eye(g.relation_type.dof) * 1e-6)
+        assert_same(g.relationship("n0", "n5", 4.0), generic(g, "n0", "n5", 4.0))
+
+    # a node's last edge removed: no path, the same error as the generic path
+    g.remove_edge(edges[-1])
+    with pytest.raises(gsv.NoPathError) as fast_none:
+        g.relationship("n0", "n5", 4.0)
+    with pytest.raises(gsv.NoPathError) as slow_none:
+        generic(g, "n0", "n5", 4.0)
+    assert str(fast_none.value) == str(slow_none.value)
+
+
+BAD_TIMES = ["2026-01-01", True, float("nan"), np.inf, None, [1.0, np.nan], object(),
+             np.datetime64("2026-01-01"), 1 + 2j, -1.0, 99.0]
+
+
+@pytest.mark.parametrize("t", BAD_TIMES, ids=repr)
+def test_fast_lane_refuses_bad_times_as_the_generic_path(t: Any) -> None:
+    g, _, _ = chain(gsv.Transform, seed=3)
+    g.relationship("n0", "n5", 1.0)  # bound
+    errors = []
+    for cache in (True, False):
+        g.cache = cache
+        with pytest.raises(gsv.GSVError) as err:
+            g.relationship("n0", "n5", t)
+        errors.append((type(err.value), str(err.value)))
+    assert errors[0] == errors[1]
+
+
+def test_fast_lane_with_constant_path_and_constant_dependencies() -> None:
+    rng = np.random.default_rng(8)
+    g = gsv.BasisGSV("consts", gsv.Transform)
+    e = [g.add_edge(f"c{i}", f"c{i + 1}", make(gsv.Transform, rng, ())) for i in range(4)]
+    g.set_dependency(e[0], e[1], np.eye(6) * 1e-4)
+    for t in (1.0, np.array([1.0, 2.0])):
+        for _ in range(2):
+            assert_same(g.relationship("c0", "c4", t), generic(g, "c0", "c4", t))
+    # a dependency that makes the joint indefinite is refused by both, as the same error
+    g.set_dependency(e[2], e[3], np.eye(6) * 0.0)
+    assert_same(g.relationship("c4", "c0", 2.0), generic(g, "c4", "c0", 2.0))
+
+
+def test_user_utility_types_keep_the_generic_path(lane_calls: list[Any]) -> None:
+    """A relationship type with its own default utility is always arbitrated (its utility may
+    raise CallbackError even with one candidate)."""
+
+    class Bad(gsv.Offset):
+        class _Core(type(gsv.Offset.core)):  # type: ignore[misc]
+            def default_utility(self, value: Any) -> Any:
+                return np.full(value.shape, np.nan)
+
+        core = _Core()
+
+    g = gsv.BasisGSV("bad", Bad)
+    sv = gsv.StateVariable("s", Bad)
+    sv.update_many([0.0, 1.0], Bad([1.0, 2.0]))
+    g.add_edge("a", "b", sv)
+    with pytest.raises(gsv.CallbackError):
+        g.relationship("a", "b", 0.5)
+    assert lane_calls == []
+
+
+def test_kernel_plug_in(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A kernel bound through NATIVE_BINDER answers while its edges' data are unchanged, and the
+    Python evaluation answers when it returns None or after new samples."""
+    asked: list[float] = []
+
+    class Kernel:
+        def __init__(self, b: Any) -> None:
+            self.b = b
+
+        def evaluate(self, tt: Any) -> Any:
+            asked.append(float(tt))
+            if float(tt) > 5.0:
+                return None
+            return bound_mod.python_value(self.b, tt)._params
+
+    monkeypatch.setattr(bound_mod, "NATIVE_BINDER", Kernel)
+    rng = np.random.default_rng(4)
+    g = gsv.BasisGSV("k", gsv.Transform)
+    sv = gsv.StateVariable("s", gsv.Transform)
+    sv.update_many([0.0, 10.0], make(gsv.Transform, rng, (2,), cov=False))
+    g.add_edge("a", "b", sv)
+    g.add_edge("b", "c", make(gsv.Transform, rng, (), cov=False))
+    for t in (2.0, 7.0):
+        v = g.relationship("a", "c", t)
+        assert_same(v, generic(g, "a", "c", t))
+        np.testing.assert_allclose(v.velocity, generic(g, "a", "c", t).velocity, rtol=1e-12)
+    assert asked == [2.0, 7.0]
+    sv.update(11.0, make(gsv.Transform, rng, (), cov=False))  # the kernel's arrays are stale
+    assert_same(g.relationship("a", "c", 2.0), generic(g, "a", "c", 2.0))
+    assert asked == [2.0, 7.0]
