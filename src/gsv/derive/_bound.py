@@ -111,7 +111,9 @@ class BoundPath:
         )
         self.joint_ok = False
         #: the sources of the time-varying hops (whose data versions a kernel compares)
-        self.timed = tuple(h.edge.source for h in hops if not h.edge.is_constant)
+        self.timed: tuple[Any, ...] = tuple(
+            h.edge.source for h in hops if not h.edge.is_constant
+        )
         self.native: Any = None
         self.native_versions: tuple[int, ...] | None = None
         if NATIVE_BINDER is not None:
