@@ -159,7 +159,7 @@ BAD_TIMES = ["2026-01-01", True, float("nan"), np.inf, None, [1.0, np.nan], obje
              np.datetime64("2026-01-01"), 1 + 2j, -1.0, 99.0]
 
 
-@pytest.mark.parametrize("t", BAD_TIMES, ids=repr)
+@pytest.mark.parametrize("t", BAD_TIMES, ids=lambda t: type(t).__name__)
 def test_fast_lane_refuses_bad_times_as_the_generic_path(t: Any) -> None:
     g, _, _ = chain(gsv.Transform, seed=3)
     g.relationship("n0", "n5", 1.0)  # bound
@@ -235,3 +235,100 @@ def test_kernel_plug_in(monkeypatch: pytest.MonkeyPatch) -> None:
     sv.update(11.0, make(gsv.Transform, rng, (), cov=False))  # the kernel's arrays are stale
     assert_same(g.relationship("a", "c", 2.0), generic(g, "a", "c", 2.0))
     assert asked == [2.0, 7.0]
+
+
+# ---------------------------------------------------------------- the joint-covariance check
+def correlated_pair(var: float = 1e-2, cross: float = 4e-3) -> tuple[Any, Any, Any]:
+    """Two sampled Offset edges with equal variances at every sample, correlated."""
+    g = gsv.BasisGSV("pair", gsv.Offset)
+    svs = []
+    for name in ("a", "b"):
+        sv = gsv.StateVariable(name, gsv.Offset)
+        sv.update_many(np.arange(11.0), gsv.Offset(np.arange(11.0), np.full(11, var)))
+        svs.append(sv)
+    e1 = g.add_edge("x", "y", svs[0])
+    e2 = g.add_edge("y", "z", svs[1])
+    g.set_dependency(e1, e2, cross)
+    return g, svs, (e1, e2)
+
+
+@pytest.fixture
+def joint_checks(monkeypatch: pytest.MonkeyPatch) -> list[int]:
+    import gsv.derive._compose as compose_mod
+
+    calls: list[int] = []
+    real = compose_mod.check_joint
+
+    def spy(*args: Any) -> None:
+        calls.append(1)
+        real(*args)
+
+    monkeypatch.setattr(compose_mod, "check_joint", spy)
+    return calls
+
+
+def test_joint_check_runs_when_covariances_change_not_per_query(joint_checks: list[int]) -> None:
+    g, svs, _ = correlated_pair()
+    d = g.derivation("x", "z", 0.5)
+    n = len(joint_checks)
+    assert n >= 1
+    for t in (1.5, 2.25, np.array([3.0, 4.5])):
+        assert_same(g.relationship("x", "z", t), generic(g, "x", "z", t))
+        d.evaluate(t)
+    checks_after_warmup = len(joint_checks)
+    for t in (5.5, 6.25, np.array([7.0, 8.5])):
+        g.relationship("x", "z", t)
+        d.evaluate(t)
+    assert len(joint_checks) == checks_after_warmup  # same covariances: no new check
+    # a sample with another variance: checked again, and at every query while they differ
+    svs[0].update(11.0, gsv.Offset(11.0, 1e-3))  # |cross| > sqrt(1e-3 * 1e-2): indefinite
+    svs[1].update(11.0, gsv.Offset(11.0, 1e-2))
+    with pytest.raises(gsv.CovarianceError) as fast:
+        g.relationship("x", "z", 11.0)
+    g.cache = False
+    with pytest.raises(gsv.CovarianceError) as slow:
+        g.relationship("x", "z", 11.0)
+    g.cache = True
+    assert str(fast.value) == str(slow.value)
+    with pytest.raises(gsv.CovarianceError):
+        d.evaluate(11.0)
+    before = len(joint_checks)
+    for t in (1.5, 2.5):  # PSD here, but the variances now vary: every query checks
+        assert_same(g.relationship("x", "z", t), generic(g, "x", "z", t))
+    assert len(joint_checks) == before + 4  # two queries, each through both paths
+
+
+def test_joint_check_after_dependency_change(joint_checks: list[int]) -> None:
+    g, _, (e1, e2) = correlated_pair()
+    g.relationship("x", "z", 1.0)
+    g.relationship("x", "z", 2.0)
+    g.set_dependency(e1, e2, 2e-2)  # pairwise checks pass only for constants: now indefinite
+    with pytest.raises(gsv.CovarianceError):
+        g.relationship("x", "z", 3.0)
+    with pytest.raises(gsv.CovarianceError):
+        g.derivation("x", "z", 3.0)
+
+
+@pytest.mark.parametrize("window", [None, 3.5])
+def test_uniform_covariance_memo_against_brute_force(window: float | None) -> None:
+    """The buffer's run of equal covariances, kept across appends, window drops and
+    replacements, against a direct comparison of the live samples."""
+    rng = np.random.default_rng(17)
+    sv = gsv.StateVariable("u", gsv.Offset, window=window, on_duplicate="replace")
+    tl = sv.timeline
+    t = 0.0
+    for step in range(120):
+        if step % 17 == 16:  # a replacement at an existing time (new arrays)
+            sv.update(float(tl.times[-1]), gsv.Offset(0.0, float(rng.choice([1.0, 2.0]))))
+        else:
+            t += 1.0
+            var = 1.0 if rng.random() < 0.8 else 2.0
+            sv.update(t, gsv.Offset(0.0, var) if rng.random() < 0.95 else gsv.Offset(0.0))
+        if rng.random() < 0.6:
+            got = tl._uniform_covariance()
+            live = tl._buffer.snapshot
+            covs = live.arrays.cov[live.lo:live.hi]
+            expect = bool(np.all(covs == covs[-1]))
+            assert (got is not None) == expect, step
+            if got is not None:
+                np.testing.assert_array_equal(got[0], covs[-1])

@@ -31,6 +31,7 @@ from .._arrays import FloatArray
 from ..graph import DependencyTable, GraphView, Hop
 from ..relations import LinkCore, Relationship, RelationshipCore, TraversabilityCore
 from ._compose import evaluate_hops
+from ._covariance import data_versions, uniform_covariances
 from ._plan import CHUNK, compile_plan, evaluate_chunked
 
 __all__ = [
@@ -73,13 +74,14 @@ class BoundPath:
         "frm",
         "has_deps",
         "hops",
+        "joint_key",
         "joint_ok",
         "native",
         "native_versions",
         "plan",
         "relation_type",
+        "steady",
         "table",
-        "timed",
         "to",
         "version",
         "what",
@@ -104,16 +106,16 @@ class BoundPath:
         #: the prefix of time-check messages (that of a derivation's evaluation)
         self.what = f"derivation {frm!r}→{to!r}"
         self.has_deps = bool(table)
-        #: every hop constant and every dependency constant: the joint check, once passed,
-        #: holds for this version
-        self.constant = all(h.edge.is_constant for h in hops) and all(
-            isinstance(v, np.ndarray) for v in table.values()
-        )
+        #: every dependency constant: the path's joint covariance depends on the time only
+        #: through its edges' covariances
+        self.steady = all(isinstance(v, np.ndarray) for v in table.values())
+        #: and every hop constant: the joint check, once passed, holds for this version
+        self.constant = self.steady and all(h.edge.is_constant for h in hops)
         self.joint_ok = False
+        #: the data versions under which the joint check passed, when the time-varying hops
+        #: answer with one covariance at every time (it then holds until they change)
+        self.joint_key: tuple[int, ...] | None = None
         #: the sources of the time-varying hops (whose data versions a kernel compares)
-        self.timed: tuple[Any, ...] = tuple(
-            h.edge.source for h in hops if not h.edge.is_constant
-        )
         self.native: Any = None
         self.native_versions: tuple[int, ...] | None = None
         if NATIVE_BINDER is not None:
@@ -123,7 +125,7 @@ class BoundPath:
     def data_versions(self) -> tuple[int, ...]:
         """The data version of each time-varying hop's source: what a kernel bound to the
         edges' sample arrays compares before answering."""
-        return tuple(s.version for s in self.timed)
+        return data_versions(self.hops)
 
     def __repr__(self) -> str:
         return f"BoundPath({' → '.join((self.frm, *(h.end for h in self.hops)))})"
@@ -146,6 +148,13 @@ def python_value(bound: BoundPath, tt: FloatArray) -> Relationship:
     """The Python evaluation of a bound path at the checked times ``tt``: that of
     :meth:`Derivation.evaluate` (the same functions, the same joint-covariance checks)."""
     validate = bound.has_deps and not bound.joint_ok
+    key = None
+    if validate and bound.steady:
+        key = data_versions(bound.hops)  # first: the covariances checked are at least these
+        if key == bound.joint_key:
+            validate = False
+        elif not uniform_covariances(bound.hops):
+            key = None
     rt = bound.relation_type
     if tt.size > CHUNK:
         value = evaluate_chunked(rt, bound.plan, tt, bound.table, [], validate)
@@ -154,6 +163,8 @@ def python_value(bound: BoundPath, tt: FloatArray) -> Relationship:
                               None, validate)
     if validate and bound.constant:
         bound.joint_ok = True
+    elif validate and key is not None:
+        bound.joint_key = key
     return value
 
 

@@ -24,8 +24,10 @@ __all__ = [
     "check_joint",
     "check_method",
     "covariance",
+    "data_versions",
     "other_method",
     "path_dependencies",
+    "uniform_covariances",
 ]
 
 
@@ -88,6 +90,22 @@ def _same_times(ti: Any, tj: Any) -> Any:
     if not bool(np.any(eq)):
         return False
     return eq
+
+
+def data_versions(hops: tuple[Hop, ...]) -> tuple[int, ...]:
+    """The data version of each time-varying hop's source."""
+    return tuple(h.edge.source.version for h in hops  # type: ignore[union-attr]
+                 if not h.edge.is_constant)
+
+
+def uniform_covariances(hops: tuple[Hop, ...]) -> bool:
+    """True when every time-varying hop's source answers each time it covers with exactly one
+    covariance (:meth:`~gsv.timelines._protocol.TimeSource._uniform_covariance`): then, with
+    constant dependencies, the path's joint covariance is the same matrix at every time, and
+    its check holds until the graph's version or one of the :func:`data_versions` (read before
+    this call) changes."""
+    return all(h.edge.source._uniform_covariance() is not None  # type: ignore[union-attr]
+               for h in hops if not h.edge.is_constant)
 
 
 #: How many times of a large batch the joint-covariance check examines.

@@ -20,7 +20,7 @@ from ..timelines import as_times
 from . import _plan
 from ._budget import Budget, compute_budget
 from ._compose import evaluate_hops
-from ._covariance import check_method
+from ._covariance import check_method, data_versions, uniform_covariances
 from ._sampling import latest_common_time
 
 __all__ = ["Accept", "Derivation", "Utility", "across_times", "budget", "check_derivation"]
@@ -95,12 +95,22 @@ class Derivation:
         table = gsv._dependency_table()
         constant = False
         validate = False
+        memo: Any = None
         if table:  # the joint covariance needs checking only where dependencies exist
             key = tuple(h.edge.id for h in self.hops)
-            constant = all(h.edge.is_constant for h in self.hops) and all(
-                isinstance(v, np.ndarray) for v in table.values()
-            )
-            validate = not (constant and gsv._joint_checked.get(key) == version)
+            steady = all(isinstance(v, np.ndarray) for v in table.values())
+            constant = steady and all(h.edge.is_constant for h in self.hops)
+            if constant:
+                validate = gsv._joint_checked.get(key) != version
+            elif steady and stamps is None:
+                # one covariance per edge at every time: the check holds until the version or
+                # the edges' data change (their versions read first)
+                memo = (version, data_versions(self.hops))
+                validate = gsv._joint_checked.get(key) != memo
+                if validate and not uniform_covariances(self.hops):
+                    memo = None
+            else:
+                validate = True
         if method == "first" and stamps is None:
             plan = self._compiled(table, version)
             if t is not None and t.size > _plan.CHUNK:
@@ -114,10 +124,10 @@ class Derivation:
                 gsv.relation_type, self.hops, t, table, masks, stamps,
                 method, samples, seed, validate,
             )
-        if constant and validate:
+        if validate and (constant or memo is not None):
             if len(gsv._joint_checked) > 4096:
                 gsv._joint_checked.clear()
-            gsv._joint_checked[key] = version
+            gsv._joint_checked[key] = version if constant else memo
         if not masks:
             return value, False
         out = np.zeros(np.shape(t), dtype=bool)

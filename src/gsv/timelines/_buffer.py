@@ -51,7 +51,7 @@ class SampleArrays:
     "none" in the samples without). ``iv`` is the interval cache of the lookup
     (:mod:`gsv.timelines._lookup`): it lives and dies with these arrays."""
 
-    __slots__ = ("cov", "iv", "params", "rate", "seqs", "times")
+    __slots__ = ("cov", "iv", "params", "rate", "runs", "seqs", "times")
 
     def __init__(self, cap: int, cls: type[Relationship], cov: bool, rate: bool) -> None:
         d = cls.dof
@@ -63,6 +63,10 @@ class SampleArrays:
         # interval cache of single-time queries: page -> (data, filled), filled in lazily by
         # readers (data first, then the flag), pages made on first use
         self.iv: dict[int, tuple[FloatArray, BoolArray]] = {}
+        #: (first, end): the covariances of slots [first, end) are all equal; filled in
+        #: lazily by readers
+        #: (:meth:`SampleBuffer.uniform_covariance`), replaced whole
+        self.runs: tuple[int, int] | None = None
 
     @property
     def capacity(self) -> int:
@@ -135,6 +139,37 @@ class SampleBuffer:
     @property
     def version(self) -> int:
         return self._snap.version
+
+    def uniform_covariance(self) -> tuple[FloatArray | None] | None:
+        """``(C,)`` when every live sample has exactly the covariance ``C`` (None: no sample
+        carries one), so every interpolation between them is exactly ``C`` too; None when they
+        differ or there is no sample. Amortized O(new samples): the run of equal covariances
+        ending at the newest sample is kept on the arrays (their filled slots never change)."""
+        snap = self._snap
+        a, lo, hi = snap.arrays, snap.lo, snap.hi
+        if hi == lo:
+            return None
+        cov = a.cov
+        if cov is None:
+            return (None,)
+        runs = a.runs
+        last = cov[hi - 1]
+        if runs is None or runs[1] > hi:
+            # from the live samples (an older snapshot than the run's is answered, not stored)
+            differ = np.any(cov[lo:hi] != last, axis=(-2, -1))
+            if runs is None:
+                first = lo + int(np.flatnonzero(differ)[-1]) + 1 if np.any(differ) else lo
+                a.runs = (first, hi)
+            return None if np.any(differ) else (last,)
+        first, end = runs
+        if end < hi:  # only the samples appended since the run was stored are compared
+            differ = np.any(cov[end:hi] != last, axis=(-2, -1))
+            if np.any(differ):
+                first = end + int(np.flatnonzero(differ)[-1]) + 1
+            elif np.any(cov[end - 1] != last):
+                first = end
+            a.runs = (first, hi)  # one assignment: readers racing here store true runs alike
+        return (last,) if first <= lo else None
 
     @property
     def sequence(self) -> int:

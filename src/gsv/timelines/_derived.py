@@ -122,6 +122,9 @@ class DerivedStateVariable(StateVariable[R]):
     def _linear_parts(self, tt: FloatArray) -> LinearParts | None:
         return None  # computed by its function, not interpolated
 
+    def _uniform_covariance(self) -> tuple[FloatArray | None] | None:
+        return None  # computed by its function
+
     def _query(self, tt: FloatArray) -> tuple[Relationship, BoolArray]:
         if tt.size == 0:
             return empty_value(self.relation_type, tt.shape), np.zeros(tt.shape, dtype=bool)

@@ -42,7 +42,7 @@ LinearParts = tuple[FloatArray, FloatArray, FloatArray | None, FloatArray, Float
 class TimeSource(Protocol):
     """A relationship as a function of time, as the layers above use it (see the module
     docstring). ``name``, ``relation_type``, ``version``, ``coverage`` and ``covers`` are the
-    public members of the same name; the two underscore members are the fast paths."""
+    public members of the same name; the underscore members are the fast paths."""
 
     @property
     def name(self) -> str: ...
@@ -70,6 +70,12 @@ class TimeSource(Protocol):
         """For one validated time (0-d) inside a linearly interpolated sampled history: the
         interpolation's :data:`LinearParts`; None for every other source or time (then use
         ``_query``)."""
+        ...
+
+    def _uniform_covariance(self) -> tuple[FloatArray | None] | None:
+        """``(C,)`` when the source answers every time it covers with exactly the covariance
+        ``C`` (None inside: exact), so that checks of a joint covariance hold across times;
+        None when it may vary."""
         ...
 
 

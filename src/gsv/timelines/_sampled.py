@@ -346,3 +346,11 @@ class SampledTimeline(Timeline):
         that a derivation can interpolate several edges in one vectorized call."""
         return self._lookup.linear_parts(self._buffer.snapshot, tt)
 
+
+    def _uniform_covariance(self) -> tuple[FloatArray | None] | None:
+        """:class:`~gsv.timelines._protocol.TimeSource`: ``(C,)`` when it answers every time
+        it covers with exactly the covariance ``C`` (its samples' covariances are all equal, no
+        prediction), None otherwise."""
+        if self.prediction is not None:
+            return None
+        return self._buffer.uniform_covariance()

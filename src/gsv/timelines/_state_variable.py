@@ -305,6 +305,10 @@ class StateVariable(Generic[R]):
         """:class:`~gsv.timelines._protocol.TimeSource`: its timeline's."""
         return self._timeline._linear_parts(tt)
 
+    def _uniform_covariance(self) -> tuple[FloatArray | None] | None:
+        """:class:`~gsv.timelines._protocol.TimeSource`: its timeline's."""
+        return self._timeline._uniform_covariance()
+
     def __repr__(self) -> str:
         tl = self._timeline
         if isinstance(tl, SampledTimeline):

@@ -227,6 +227,11 @@ class Timeline(ABC):
         interpolated linearly between samples (only sampled timelines are)."""
         return None
 
+    def _uniform_covariance(self) -> tuple[FloatArray | None] | None:
+        """:class:`~gsv.timelines._protocol.TimeSource`: ``(C,)`` when every answer has exactly
+        the covariance ``C``; None when it may vary (or is not known not to)."""
+        return None
+
     def _policy(
         self,
         tt: FloatArray,
