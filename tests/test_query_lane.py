@@ -332,3 +332,74 @@ def test_uniform_covariance_memo_against_brute_force(window: float | None) -> No
             assert (got is not None) == expect, step
             if got is not None:
                 np.testing.assert_array_equal(got[0], covs[-1])
+
+
+# ---------------------------------------------------------------- ingestion hot paths
+def test_one_pose_hot_path_equals_the_batch_path() -> None:
+    """``from_components`` of one pose given as plain numbers (the hot path) against the same
+    pose as a batch of one (the full path: SciPy's quaternion conversion)."""
+    from helpers import assert_ulps_close
+
+    rng = np.random.default_rng(21)
+    for _ in range(200):
+        q = rng.normal(size=4)
+        q = q / np.linalg.norm(q) * (1 + rng.uniform(-4e-7, 4e-7))
+        t = rng.normal(size=3) * 10
+        full = gsv.Transform.from_components(t[None], q[None])
+        for tt, qq in ((t.tolist(), q.tolist()), (t, q), (tuple(t), tuple(q))):
+            one = gsv.Transform.from_components(tt, qq)
+            assert one.shape == ()
+            assert_ulps_close(one.as_matrix(), full.as_matrix()[0], ulps=0)
+            assert not one._params.flags.writeable
+    assert_ulps_close(gsv.Transform.from_components([1, 2, 3]).as_matrix(),
+                      gsv.Transform.from_components(np.array([[1.0, 2, 3]])).as_matrix()[0],
+                      ulps=0)
+
+
+@pytest.mark.parametrize("rotation", [[0, 0, 0, 1.1], [0, 0, 0, 1 + 6e-7], [0, 0, np.nan, 1],
+                                      [0, 0, 1], [True, 0, 0, 0], ["a", 0, 0, 1], [0, 0, 0, 1]],
+                         ids=lambda r: repr(r).replace(" ", ""))
+def test_one_pose_hot_path_decides_as_the_full_path(rotation: Any) -> None:
+    """The hot path (plain numbers) and the full path (an object array, which it declines)
+    accept and refuse the same rotations."""
+    outcomes = []
+    for r in (rotation, np.array(rotation, dtype=object)):
+        try:
+            outcomes.append(gsv.Transform.from_components([1.0, 2.0, 3.0], r).as_matrix())
+        except gsv.GSVError as exc:
+            outcomes.append(type(exc))
+    if isinstance(outcomes[1], np.ndarray):
+        np.testing.assert_allclose(outcomes[0], outcomes[1], rtol=0, atol=1e-15)
+    else:
+        assert outcomes[0] is outcomes[1]
+
+
+def test_one_covariance_hot_path_decides_as_the_full_checks() -> None:
+    """One 6x6 covariance (the hot path) against the same matrix as a batch of one (the full
+    checks): the same acceptance, the same matrix, the same kind of error."""
+    from gsv.relations._checks import check_covariance
+
+    rng = np.random.default_rng(22)
+    cases = []
+    for k in range(60):
+        a = rng.normal(size=(6, 6))
+        eig = rng.uniform(0.1, 2.0, size=6)
+        eig[: k % 4] = [-1e-3, 0.0, -1e-12][: k % 4] if k % 4 else []
+        u, _ = np.linalg.qr(a)
+        c = (u * eig) @ u.T
+        cases += [c, 0.5 * (c + c.T), c * 1e-300, c * 1e300]
+    cases += [np.zeros((6, 6)), np.eye(6) * 1.7e308, np.full((6, 6), np.nan)]
+    cases += [np.eye(6) + np.triu(np.full((6, 6), 1e-12), 1)]  # not exactly symmetric
+    for c in cases:
+        got: list[Any] = []
+        for arg, batch in ((c, ()), (c[None], (1,))):
+            try:
+                out = check_covariance(arg, 6, batch, "covariance")
+                got.append(None if out is None else np.reshape(out, (6, 6)))
+            except gsv.GSVError as exc:
+                got.append(type(exc))
+        if isinstance(got[1], np.ndarray):
+            assert isinstance(got[0], np.ndarray)
+            np.testing.assert_array_equal(got[0], got[1])
+        else:
+            assert got[0] is got[1]

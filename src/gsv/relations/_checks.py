@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -73,6 +73,11 @@ def check_covariance(
     if cov is None:
         return None
     c = as_float_array(cov, name)
+    if not batch and c.shape == (dof, dof):
+        one = _one_covariance(c)
+        if one is not False:
+            return one
+    # everything else, and every refusal, takes the full checks below
     cbatch = check_trailing(c, (dof, dof), name)
     check_finite(c, name)
     try:
@@ -93,6 +98,31 @@ def check_covariance(
         check_spd(c, name)
     sym = 0.5 * c + 0.5 * np.swapaxes(c, -1, -2)
     out: FloatArray = np.array(np.broadcast_to(sym, batch + (dof, dof)))
+    return out
+
+
+def _one_covariance(c: FloatArray) -> FloatArray | Literal[False] | None:
+    """The hot path of :func:`check_covariance` for one (dof, dof) matrix: what the full
+    checks would return when they would accept it (None for all zeros), decided with a few
+    whole-array operations: finite, exactly symmetric,
+    and a Cholesky factorization of the matrix scaled to a largest entry of 1 (the
+    :func:`_certainly_spd` argument). False: let the full checks decide (and explain)."""
+    if not np.isfinite(c).all():
+        return False  # NaN or inf: the full checks say where
+    if not c.any():
+        return None
+    if not (c == c.T).all():
+        return False
+    if c.shape[-1] == 1:
+        if c[0, 0] < 0.0:
+            return False
+    else:
+        cn = c / max(float(np.abs(c).max()), 1e-300)  # as _certainly_spd scales and factors
+        try:
+            np.linalg.cholesky(0.5 * cn + 0.5 * cn.T)
+        except np.linalg.LinAlgError:
+            return False
+    out: FloatArray = 0.5 * c + 0.5 * c.T
     return out
 
 

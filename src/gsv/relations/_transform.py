@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any, ClassVar
 
@@ -310,6 +311,12 @@ class Transform(Relationship):
         >>> bool(np.allclose(T.position_std(), 0.01)), bool(np.allclose(T.attitude_std(), 0.001))
         (True, True)
         """
+        if (velocity is None and angular_velocity is None and not _any_pose_uncertainty(
+                position_std, attitude_std, position_covariance, attitude_covariance)):
+            one = _one_pose(translation, rotation)
+            if one is not None:  # one pose, valid: the same matrix the checks below make
+                cov = check_covariance(covariance, 6, (), "Transform covariance")
+                return cls._new(one, None if cov is None else readonly(cov), True, None)
         t = as_float_array(translation, "translation")
         tbatch = check_trailing(t, (3,), "translation")
         check_finite(t, "translation")
@@ -560,6 +567,57 @@ def pose_uncertainty_to_xi(
     out = 0.5 * (out + np.swapaxes(out, -1, -2))
     check_finite(out, "Transform covariance (from the pose uncertainty)")
     return readonly(out)
+
+
+def _floats(x: Any, n: int) -> list[float] | None:
+    """``x`` as ``n`` finite Python floats when it is plainly that (a list, tuple or float64
+    array of ``n`` real numbers); None for anything else (the full checks then decide)."""
+    if isinstance(x, np.ndarray):
+        if x.shape != (n,) or x.dtype != np.float64:
+            return None
+        vals: list[Any] = x.tolist()
+    elif type(x) in (list, tuple) and len(x) == n:
+        vals = list(x)
+    else:
+        return None
+    out = []
+    for v in vals:
+        if not isinstance(v, float) and (type(v) is not int or isinstance(v, bool)):
+            return None
+        f = float(v)
+        if not math.isfinite(f):
+            return None
+        out.append(f)
+    return out
+
+
+def _one_pose(translation: Any, rotation: Any) -> FloatArray | None:
+    """The hot path of :meth:`Transform.from_components` for one pose given as 3 + 4 plain
+    numbers (or no rotation): its matrix, element for element what the full path makes (SciPy's
+    normalization and quaternion formula, in the same order), or None to take the full path
+    (anything else, and a norm near the tolerance, where the full path decides)."""
+    t = _floats(translation, 3)
+    if t is None:
+        return None
+    if rotation is None:
+        return np.array([[1.0, 0.0, 0.0, t[0]], [0.0, 1.0, 0.0, t[1]],
+                         [0.0, 0.0, 1.0, t[2]], [0.0, 0.0, 0.0, 1.0]])
+    q = _floats(rotation, 4)
+    if q is None:
+        return None
+    x, y, z, w = q
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    if not abs(n - 1.0) < 0.5 * ROTATION_TOL:
+        return None
+    x, y, z, w = x / n, y / n, z / n, w / n
+    x2, y2, z2, w2 = x * x, y * y, z * z, w * w
+    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
+    return np.array([
+        [x2 - y2 - z2 + w2, 2 * (xy - zw), 2 * (xz + yw), t[0]],
+        [2 * (xy + zw), -x2 + y2 - z2 + w2, 2 * (yz - xw), t[1]],
+        [2 * (xz - yw), 2 * (yz + xw), -x2 - y2 + z2 + w2, t[2]],
+        [0.0, 0.0, 0.0, 1.0],
+    ])
 
 
 def _lerp(a: FloatArray, b: FloatArray, s: FloatArray) -> tuple[FloatArray, FloatArray]:
