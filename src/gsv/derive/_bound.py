@@ -31,7 +31,7 @@ from .._arrays import FloatArray
 from ..graph import DependencyTable, GraphView, Hop
 from ..relations import LinkCore, Relationship, RelationshipCore, TraversabilityCore
 from ._compose import evaluate_hops
-from ._covariance import data_versions, uniform_covariances
+from ._covariance import data_versions, path_dependencies, uniform_covariances
 from ._plan import CHUNK, compile_plan, evaluate_chunked
 
 __all__ = [
@@ -78,6 +78,7 @@ class BoundPath:
         "joint_ok",
         "native",
         "native_versions",
+        "pairs",
         "plan",
         "relation_type",
         "steady",
@@ -111,6 +112,11 @@ class BoundPath:
         self.steady = all(isinstance(v, np.ndarray) for v in table.values())
         #: and every hop constant: the joint check, once passed, holds for this version
         self.constant = self.steady and all(h.edge.is_constant for h in hops)
+        #: the plan's dependencies, found once when they are constant and join distinct edges
+        #: (an edge walked twice pairs with its own covariance at the query time)
+        ids = [h.edge.id for h in self.plan]
+        self.pairs = (path_dependencies(self.plan, table)
+                      if self.steady and len(set(ids)) == len(ids) else None)
         self.joint_ok = False
         #: the data versions under which the joint check passed, when the time-varying hops
         #: answer with one covariance at every time (it then holds until they change)
@@ -160,7 +166,7 @@ def python_value(bound: BoundPath, tt: FloatArray) -> Relationship:
         value = evaluate_chunked(rt, bound.plan, tt, bound.table, [], validate)
     else:
         value = evaluate_hops(rt, bound.plan, tt, bound.table, None, None, "first", 100_000,
-                              None, validate)
+                              None, validate, bound.pairs)
     if validate and bound.constant:
         bound.joint_ok = True
     elif validate and key is not None:

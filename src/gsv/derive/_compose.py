@@ -41,16 +41,20 @@ def evaluate_hops(
     samples: int = 100_000,
     seed: Any = None,
     validate_joint: bool = False,
+    pairs: list[tuple[int, int, FloatArray]] | None = None,
 ) -> Relationship:
     """Compose the hops at time ``t`` (or at ``hop_times``, one per hop) with first-order
     covariance propagation, or ``method``'s. Where an edge answered from a prediction, its mask
-    is appended to ``predicted``.
+    is appended to ``predicted``. ``pairs``: the hops' dependencies when the caller knows them
+    (:func:`path_dependencies` of constant dependencies between distinct edges, at one time),
+    else found here.
 
     A result that is not finite is unknown where unknown inputs explain it, and otherwise a
     :class:`~gsv.NonFiniteError` naming the path (an overflow, or a user type's hook returning
     NaN or inf) — also when numpy's floating-point warnings are errors."""
     mark = 0 if predicted is None else len(predicted)
-    args = (cls, hops, t, deps, predicted, hop_times, method, samples, seed, validate_joint)
+    args = (cls, hops, t, deps, predicted, hop_times, method, samples, seed, validate_joint,
+            pairs)
     try:
         return _evaluate(*args)
     except (RuntimeWarning, FloatingPointError):
@@ -74,6 +78,7 @@ def _evaluate(
     samples: int,
     seed: Any,
     validate_joint: bool,
+    pairs: list[tuple[int, int, FloatArray]] | None,
 ) -> Relationship:
     if not hops:
         return cls.identity(query_shape(t, hop_times))
@@ -86,7 +91,7 @@ def _evaluate(
             f"{cls.__name__}.compose_params returned parameters of shape {result.shape} along "
             f"{describe(hops)}; expected (..., {', '.join(map(str, cls.param_shape))})"
         )
-    pair_deps = path_dependencies(hops, deps, stored, t, hop_times)
+    pair_deps = path_dependencies(hops, deps, stored, t, hop_times) if pairs is None else pairs
     if validate_joint and pair_deps:
         check_joint(cls, hops, stored, pair_deps)
     cov, rate = _first_order(cls, hops, stored, factors, prefix, pair_deps, result)
