@@ -5,7 +5,9 @@ expressing quantities in other frames.
 (:mod:`gsv.api`); it reads the structure only through :class:`gsv.graph.GraphView`. Path lists
 and constant results are cached per node pair in bounded LRU caches (``CACHE_SIZE`` entries
 each), keyed by the graph's version, so they never go stale; values are evaluated at every
-query.
+query. A plain ``relationship(frm, to, t)`` whose pair has one candidate path takes the fast
+lane: the path bound once per graph version (:mod:`._bound`), evaluated without arbitration,
+with the same answers and errors.
 """
 
 from __future__ import annotations
