@@ -31,7 +31,7 @@ from .._arrays import FloatArray
 from ..graph import DependencyTable, GraphView, Hop
 from ..relations import LinkCore, Relationship, RelationshipCore, TraversabilityCore
 from ._compose import evaluate_hops
-from ._covariance import data_versions, path_dependencies, uniform_covariances
+from ._covariance import path_dependencies, uniform_covariances
 from ._plan import CHUNK, compile_plan, evaluate_chunked
 
 __all__ = [
@@ -83,6 +83,7 @@ class BoundPath:
         "relation_type",
         "steady",
         "table",
+        "timed",
         "to",
         "version",
         "what",
@@ -117,6 +118,10 @@ class BoundPath:
         ids = [h.edge.id for h in self.plan]
         self.pairs = (path_dependencies(self.plan, table)
                       if self.steady and len(set(ids)) == len(ids) else None)
+        #: the sources of the time-varying hops, whose data versions a kernel compares
+        self.timed: tuple[Any, ...] = tuple(
+            h.edge.source for h in hops if not h.edge.is_constant
+        )
         self.joint_ok = False
         #: the data versions under which the joint check passed, when the time-varying hops
         #: answer with one covariance at every time (it then holds until they change)
@@ -131,7 +136,7 @@ class BoundPath:
     def data_versions(self) -> tuple[int, ...]:
         """The data version of each time-varying hop's source: what a kernel bound to the
         edges' sample arrays compares before answering."""
-        return data_versions(self.hops)
+        return tuple(s.version for s in self.timed)
 
     def __repr__(self) -> str:
         return f"BoundPath({' → '.join((self.frm, *(h.end for h in self.hops)))})"
@@ -156,7 +161,7 @@ def python_value(bound: BoundPath, tt: FloatArray) -> Relationship:
     validate = bound.has_deps and not bound.joint_ok
     key = None
     if validate and bound.steady:
-        key = data_versions(bound.hops)  # first: the covariances checked are at least these
+        key = bound.data_versions()  # first: the covariances checked are at least these
         if key == bound.joint_key:
             validate = False
         elif not uniform_covariances(bound.hops):
