@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any, Literal
 
 import numpy as np
@@ -104,26 +105,34 @@ def check_covariance(
 def _one_covariance(c: FloatArray) -> FloatArray | Literal[False] | None:
     """The hot path of :func:`check_covariance` for one (dof, dof) matrix: what the full
     checks would return when they would accept it (None for all zeros), decided with a few
-    whole-array operations: finite, exactly symmetric,
-    and a Cholesky factorization of the matrix scaled to a largest entry of 1 (the
-    :func:`_certainly_spd` argument). False: let the full checks decide (and explain)."""
-    if not np.isfinite(c).all():
+    whole-array operations: finite, exactly symmetric, and a Cholesky factorization of the
+    matrix scaled to a largest entry of 1 (the :func:`_certainly_spd` argument). With no
+    subnormal entry, ``0.5 * x + 0.5 * x == x`` exactly, so the symmetrized matrices the full
+    checks form are the matrix itself. False: let the full checks decide (and explain)."""
+    a = np.abs(c)
+    scale = float(a.max())
+    if not math.isfinite(scale):
         return False  # NaN or inf: the full checks say where
-    if not c.any():
+    if scale == 0.0:
         return None
     if not (c == c.T).all():
         return False
+    tiny = float(a.min(where=a > 0.0, initial=scale))
+    if tiny < _NORMAL * max(scale, 1e-300, 1.0):
+        return False  # subnormal entries (here or once scaled): the full checks' arithmetic
     if c.shape[-1] == 1:
         if c[0, 0] < 0.0:
             return False
     else:
-        cn = c / max(float(np.abs(c).max()), 1e-300)  # as _certainly_spd scales and factors
         try:
-            np.linalg.cholesky(0.5 * cn + 0.5 * cn.T)
+            np.linalg.cholesky(c / max(scale, 1e-300))
         except np.linalg.LinAlgError:
             return False
-    out: FloatArray = 0.5 * c + 0.5 * c.T
-    return out
+    return c.copy()
+
+
+#: The smallest normal float64: below it, halving a number rounds.
+_NORMAL = float(np.finfo(np.float64).tiny)
 
 
 def check_rate(rate: Any, dof: int, batch: tuple[int, ...], name: str) -> FloatArray | None:
