@@ -390,6 +390,9 @@ def test_one_covariance_hot_path_decides_as_the_full_checks() -> None:
         cases += [c, 0.5 * (c + c.T), c * 1e-300, c * 1e300]
     cases += [np.zeros((6, 6)), np.eye(6) * 1.7e308, np.full((6, 6), np.nan)]
     cases += [np.eye(6) + np.triu(np.full((6, 6), 1e-12), 1)]  # not exactly symmetric
+    sub = np.eye(6)
+    sub[0, 1] = sub[1, 0] = 3e-310  # a subnormal entry
+    cases += [sub, np.eye(6) * 1e-305, np.eye(6) * 5e-324, np.eye(6) * 1e-290]
     for c in cases:
         got: list[Any] = []
         for arg, batch in ((c, ()), (c[None], (1,))):
