@@ -55,7 +55,10 @@ _BUILTIN_UTILITIES = frozenset({
 })
 
 #: ``NATIVE_BINDER(bound)`` -> an object with ``evaluate(tt) -> params | None`` (a compiled
-#: kernel for this path), or None when the kernel does not support it. None: no kernel.
+#: kernel for this path), or None when the kernel does not support it. None: no kernel. A
+#: kernel answers only where the Python evaluation would give a known value without covariance
+#: whose rate is tracked (every hop covers ``tt`` from its samples: no prediction, no
+#: extrapolation); everywhere else it returns None and the Python evaluation answers.
 NATIVE_BINDER: Callable[[BoundPath], Any] | None = None
 
 
@@ -126,7 +129,8 @@ class BoundPath:
         #: the data versions under which the joint check passed, when the time-varying hops
         #: answer with one covariance at every time (it then holds until they change)
         self.joint_key: tuple[int, ...] | None = None
-        #: the sources of the time-varying hops (whose data versions a kernel compares)
+        #: the compiled kernel of this path (made by NATIVE_BINDER) and the data versions it
+        #: was bound at
         self.native: Any = None
         self.native_versions: tuple[int, ...] | None = None
         if NATIVE_BINDER is not None:
