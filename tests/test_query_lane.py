@@ -406,3 +406,26 @@ def test_one_covariance_hot_path_decides_as_the_full_checks() -> None:
             np.testing.assert_array_equal(got[0], got[1])
         else:
             assert got[0] is got[1]
+
+
+def test_fast_lane_on_a_composite_follows_its_constituents(lane_calls: list[Any]) -> None:
+    """A composite's bound path is made again when a constituent changes (its version key
+    holds the constituents')."""
+    rng = np.random.default_rng(31)
+    a = gsv.BasisGSV("a", gsv.Transform)
+    b = gsv.BasisGSV("b", gsv.Transform)
+    sv = gsv.StateVariable("s", gsv.Transform)
+    sv.update_many([0.0, 5.0, 10.0], make(gsv.Transform, rng, (3,)))
+    a.add_edge("p", "q", sv)
+    eb = b.add_edge("q", "r", make(gsv.Transform, rng, ()))
+    c = gsv.CompositeGSV("c", [a, b])
+    for t in (2.0, np.array([1.0, 7.5])):
+        for _ in range(2):
+            assert_same(c.relationship("p", "r", t), generic(c, "p", "r", t))
+    assert len(lane_calls) == 4
+    b.remove_edge(eb)
+    with pytest.raises(gsv.NoPathError):
+        c.relationship("p", "r", 2.0)
+    b.add_edge("r", "q", make(gsv.Transform, rng, ()))  # now walked backwards
+    assert_same(c.relationship("p", "r", 2.0), generic(c, "p", "r", 2.0))
+    assert len(lane_calls) == 5
