@@ -107,8 +107,9 @@ def _one_covariance(c: FloatArray) -> FloatArray | Literal[False] | None:
     checks would return when they would accept it (None for all zeros), decided with a few
     whole-array operations: finite, exactly symmetric, and a Cholesky factorization of the
     matrix scaled to a largest entry of 1 (the :func:`_certainly_spd` argument). With no
-    subnormal entry, ``0.5 * x + 0.5 * x == x`` exactly, so the symmetrized matrices the full
-    checks form are the matrix itself. False: let the full checks decide (and explain)."""
+    nonzero entry below twice the smallest normal number (here or once scaled),
+    ``0.5 * x + 0.5 * x == x`` exactly, so the symmetrized matrices the full checks form are
+    the matrix itself. False: let the full checks decide (and explain)."""
     a = np.abs(c)
     scale = float(a.max())
     if not math.isfinite(scale):
@@ -119,7 +120,7 @@ def _one_covariance(c: FloatArray) -> FloatArray | Literal[False] | None:
         return False
     tiny = float(a.min(where=a > 0.0, initial=scale))
     if tiny < _NORMAL * max(scale, 1e-300, 1.0):
-        return False  # subnormal entries (here or once scaled): the full checks' arithmetic
+        return False  # tiny entries: halving them may round, as the full checks do
     if c.shape[-1] == 1:
         if c[0, 0] < 0.0:
             return False
@@ -131,8 +132,8 @@ def _one_covariance(c: FloatArray) -> FloatArray | Literal[False] | None:
     return c.copy()
 
 
-#: The smallest normal float64: below it, halving a number rounds.
-_NORMAL = float(np.finfo(np.float64).tiny)
+#: Twice the smallest normal float64: below it, halving a number may round.
+_NORMAL = 2.0 * float(np.finfo(np.float64).tiny)
 
 
 def check_rate(rate: Any, dof: int, batch: tuple[int, ...], name: str) -> FloatArray | None:
