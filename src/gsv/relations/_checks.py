@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Any
+import math
+from typing import Any, Literal
 
 import numpy as np
 
@@ -73,6 +74,11 @@ def check_covariance(
     if cov is None:
         return None
     c = as_float_array(cov, name)
+    if not batch and c.shape == (dof, dof):
+        one = _one_covariance(c)
+        if one is not False:
+            return one
+    # everything else, and every refusal, takes the full checks below
     cbatch = check_trailing(c, (dof, dof), name)
     check_finite(c, name)
     try:
@@ -94,6 +100,40 @@ def check_covariance(
     sym = 0.5 * c + 0.5 * np.swapaxes(c, -1, -2)
     out: FloatArray = np.array(np.broadcast_to(sym, batch + (dof, dof)))
     return out
+
+
+def _one_covariance(c: FloatArray) -> FloatArray | Literal[False] | None:
+    """The hot path of :func:`check_covariance` for one (dof, dof) matrix: what the full
+    checks would return when they would accept it (None for all zeros), decided with a few
+    whole-array operations: finite, exactly symmetric, and a Cholesky factorization of the
+    matrix scaled to a largest entry of 1 (the :func:`_certainly_spd` argument). With no
+    nonzero entry below twice the smallest normal number (here or once scaled),
+    ``0.5 * x + 0.5 * x == x`` exactly, so the symmetrized matrices the full checks form are
+    the matrix itself. False: let the full checks decide (and explain)."""
+    a = np.abs(c)
+    scale = float(a.max())
+    if not math.isfinite(scale):
+        return False  # NaN or inf: the full checks say where
+    if scale == 0.0:
+        return None
+    if not (c == c.T).all():
+        return False
+    tiny = float(a.min(where=a > 0.0, initial=scale))
+    if tiny < _NORMAL * max(scale, 1e-300, 1.0):
+        return False  # tiny entries: halving them may round, as the full checks do
+    if c.shape[-1] == 1:
+        if c[0, 0] < 0.0:
+            return False
+    else:
+        try:
+            np.linalg.cholesky(c / max(scale, 1e-300))
+        except np.linalg.LinAlgError:
+            return False
+    return c.copy()
+
+
+#: Twice the smallest normal float64: below it, halving a number may round.
+_NORMAL = 2.0 * float(np.finfo(np.float64).tiny)
 
 
 def check_rate(rate: Any, dof: int, batch: tuple[int, ...], name: str) -> FloatArray | None:

@@ -54,6 +54,10 @@ def as_times(t: Any, what: str) -> FloatArray:
     :class:`~gsv.errors.InvalidTimeError` (convert ISO-8601 with ``gsv.time.from_iso``). A
     zero-length array is a valid batch of no times.
     """
+    if type(t) is float and t - t == 0.0:  # the hot path: one finite Python float
+        one = np.array(t)
+        one.flags.writeable = False
+        return one
     if isinstance(t, str | bytes):
         raise InvalidTimeError(
             f"{what}: {_KIND}; got a string (convert ISO-8601 with gsv.time.from_iso)"
@@ -221,6 +225,11 @@ class Timeline(ABC):
         """What a linear interpolation at one time needs, for a derivation to interpolate many
         edges in one call (:class:`~gsv.timelines._protocol.TimeSource`); None: not
         interpolated linearly between samples (only sampled timelines are)."""
+        return None
+
+    def _uniform_covariance(self) -> tuple[FloatArray | None] | None:
+        """:class:`~gsv.timelines._protocol.TimeSource`: ``(C,)`` when every answer has exactly
+        the covariance ``C``; None when it may vary (or is not known not to)."""
         return None
 
     def _policy(
