@@ -429,3 +429,31 @@ def test_fast_lane_on_a_composite_follows_its_constituents(lane_calls: list[Any]
     b.add_edge("r", "q", make(gsv.Transform, rng, ()))  # now walked backwards
     assert_same(c.relationship("p", "r", 2.0), generic(c, "p", "r", 2.0))
     assert len(lane_calls) == 5
+
+
+def test_bound_data_versions_follow_every_source() -> None:
+    """A bound path's data versions (read from the sources' version holders where they have
+    one) change with every write, also through a derived state variable, which has none."""
+    rng = np.random.default_rng(41)
+    g = gsv.BasisGSV("dv", gsv.Transform)
+    sv = gsv.StateVariable("s", gsv.Transform)
+    sv.update_many([0.0, 10.0], make(gsv.Transform, rng, (2,), cov=False))
+    sv2 = gsv.StateVariable("s2", gsv.Transform)
+    sv2.update_many([0.0, 10.0], make(gsv.Transform, rng, (2,), cov=False))
+    dsv = gsv.DerivedStateVariable("d", gsv.Transform, [sv2], lambda t, v: v)
+    g.add_edge("a", "b", sv)
+    g.add_edge("b", "c", dsv)
+    for src in (sv, sv2):
+        g.relationship("a", "c", 1.0)
+        bound = g._bound_paths[("a", "c", 64)]
+        before = bound.data_versions()
+        assert before == tuple(s.version for s in bound.timed)
+        src.update(11.0 + len(before), make(gsv.Transform, rng, (), cov=False))
+        after = bound.data_versions()
+        assert after != before
+        assert after == tuple(s.version for s in bound.timed)
+    assert bound.versioned is None  # the derived source has no version holder
+    g.remove_edge(g.edges[1])
+    g.add_edge("b", "c", sv2)
+    g.relationship("a", "c", 1.0)
+    assert g._bound_paths[("a", "c", 64)].versioned is not None

@@ -23,6 +23,7 @@ fallback whenever the kernel cannot answer.
 from __future__ import annotations
 
 from collections.abc import Callable
+from operator import attrgetter
 from typing import Any
 
 import numpy as np
@@ -62,6 +63,9 @@ _BUILTIN_UTILITIES = frozenset({
 NATIVE_BINDER: Callable[[BoundPath], Any] | None = None
 
 
+_VERSION = attrgetter("version")
+
+
 def ranks_by_builtin_default(rt: type[Relationship]) -> bool:
     """True when ``rt``'s default utility is one of gsv's own (which never raise)."""
     return type(rt.core).default_utility in _BUILTIN_UTILITIES
@@ -89,6 +93,7 @@ class BoundPath:
         "timed",
         "to",
         "version",
+        "versioned",
         "what",
     )
 
@@ -125,6 +130,9 @@ class BoundPath:
         self.timed: tuple[Any, ...] = tuple(
             h.edge.source for h in hops if not h.edge.is_constant
         )
+        #: where those sources keep their versions as plain attributes (None: not all do)
+        holders = tuple(s._version_holder() for s in self.timed)
+        self.versioned = None if any(h is None for h in holders) else holders
         self.joint_ok = False
         #: the data versions under which the joint check passed, when the time-varying hops
         #: answer with one covariance at every time (it then holds until they change)
@@ -140,6 +148,8 @@ class BoundPath:
     def data_versions(self) -> tuple[int, ...]:
         """The data version of each time-varying hop's source: what a kernel bound to the
         edges' sample arrays compares before answering."""
+        if self.versioned is not None:
+            return tuple(map(_VERSION, self.versioned))
         return tuple(s.version for s in self.timed)
 
     def __repr__(self) -> str:

@@ -123,22 +123,21 @@ class SampleBuffer:
     """Samples in increasing time, with a window, sequence numbers and lock-free snapshots
     (see the module docstring)."""
 
-    __slots__ = ("_snap", "relation_type", "window")
+    __slots__ = ("_snap", "relation_type", "version", "window")
 
     def __init__(self, relation_type: type[Relationship], window: float | None) -> None:
         self.relation_type = relation_type
         self.window = window
         self._snap = Snapshot(SampleArrays(16, relation_type, False, False), 0, 0, 0, 0, True, 0)
+        #: the published snapshot's version, as a plain attribute (read without a call), set
+        #: after the snapshot: a reader that reads it first sees at least that snapshot
+        self.version = 0
 
     # ------------------------------------------------------------------ reading
     @property
     def snapshot(self) -> Snapshot:
         """The current snapshot: take it once per query and read only it."""
         return self._snap
-
-    @property
-    def version(self) -> int:
-        return self._snap.version
 
     def uniform_covariance(self) -> tuple[FloatArray | None] | None:
         """``(C,)`` when every live sample has exactly the covariance ``C`` (None: no sample
@@ -316,6 +315,7 @@ class SampleBuffer:
                 dropped = max(dropped, last)
                 lo += k
         self._snap = Snapshot(arrays, lo, hi, counter, dropped, ordered, snap.version + 1)
+        self.version = snap.version + 1
 
     def _regrow(
         self, snap: Snapshot, extra: int, cov: bool, rate: bool

@@ -125,6 +125,9 @@ class DerivedStateVariable(StateVariable[R]):
     def _uniform_covariance(self) -> tuple[FloatArray | None] | None:
         return None  # computed by its function
 
+    def _version_holder(self) -> Any:
+        return None  # its version is computed from its inputs'
+
     def _query(self, tt: FloatArray) -> tuple[Relationship, BoolArray]:
         if tt.size == 0:
             return empty_value(self.relation_type, tt.shape), np.zeros(tt.shape, dtype=bool)

@@ -72,6 +72,11 @@ class TimeSource(Protocol):
         ``_query``)."""
         ...
 
+    def _version_holder(self) -> Any:
+        """An object whose plain ``version`` attribute is always this source's ``version``
+        (read without a call, e.g. by ``operator.attrgetter``), or None."""
+        ...
+
     def _uniform_covariance(self) -> tuple[FloatArray | None] | None:
         """``(C,)`` when the source answers every time it covers with exactly the covariance
         ``C`` (None inside: exact), so that checks of a joint covariance hold across times;

@@ -354,3 +354,8 @@ class SampledTimeline(Timeline):
         if self.prediction is not None:
             return None
         return self._buffer.uniform_covariance()
+
+    def _version_holder(self) -> Any:
+        """:class:`~gsv.timelines._protocol.TimeSource`: its sample buffer (``version`` is a
+        plain attribute there)."""
+        return self._buffer

@@ -305,6 +305,11 @@ class StateVariable(Generic[R]):
         """:class:`~gsv.timelines._protocol.TimeSource`: its timeline's."""
         return self._timeline._linear_parts(tt)
 
+    def _version_holder(self) -> Any:
+        """:class:`~gsv.timelines._protocol.TimeSource`: its timeline's (which it never
+        replaces)."""
+        return self._timeline._version_holder()
+
     def _uniform_covariance(self) -> tuple[FloatArray | None] | None:
         """:class:`~gsv.timelines._protocol.TimeSource`: its timeline's."""
         return self._timeline._uniform_covariance()

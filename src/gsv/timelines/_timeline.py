@@ -227,6 +227,10 @@ class Timeline(ABC):
         interpolated linearly between samples (only sampled timelines are)."""
         return None
 
+    def _version_holder(self) -> Any:
+        """:class:`~gsv.timelines._protocol.TimeSource`: None (its ``version`` is computed)."""
+        return None
+
     def _uniform_covariance(self) -> tuple[FloatArray | None] | None:
         """:class:`~gsv.timelines._protocol.TimeSource`: ``(C,)`` when every answer has exactly
         the covariance ``C``; None when it may vary (or is not known not to)."""
