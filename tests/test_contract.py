@@ -130,8 +130,9 @@ def test_one_public_home():
     # A plain ``import gsv`` as in a new interpreter, but in this one (a new Python costs a
     # second): forget every gsv module, import the package afresh, then put the originals back.
     # Only what gsv/__init__.py itself imports can make the attributes appear.
+    # (the compiled gsv._core stays: an extension module is initialized once per interpreter)
     def ours(name):
-        return name == "gsv" or name.startswith("gsv.")
+        return name == "gsv" or (name.startswith("gsv.") and name != "gsv._core")
 
     saved = {k: v for k, v in sys.modules.items() if ours(k)}
     try:

@@ -206,8 +206,8 @@ def test_user_utility_types_keep_the_generic_path(lane_calls: list[Any]) -> None
 
 
 def test_kernel_plug_in(monkeypatch: pytest.MonkeyPatch) -> None:
-    """A kernel bound through NATIVE_BINDER answers while its edges' data are unchanged, and the
-    Python evaluation answers when it returns None or after new samples."""
+    """A kernel bound through NATIVE_BINDER answers with (params, covariance), the Python
+    evaluation answers when it returns None, and the switch (gsv.use_native) bypasses it."""
     asked: list[float] = []
 
     class Kernel:
@@ -218,7 +218,8 @@ def test_kernel_plug_in(monkeypatch: pytest.MonkeyPatch) -> None:
             asked.append(float(tt))
             if float(tt) > 5.0:
                 return None
-            return bound_mod.python_value(self.b, tt)._params
+            v = bound_mod.python_value(self.b, tt)
+            return v._params, v._cov
 
     monkeypatch.setattr(bound_mod, "NATIVE_BINDER", Kernel)
     rng = np.random.default_rng(4)
@@ -232,9 +233,16 @@ def test_kernel_plug_in(monkeypatch: pytest.MonkeyPatch) -> None:
         assert_same(v, generic(g, "a", "c", t))
         np.testing.assert_allclose(v.velocity, generic(g, "a", "c", t).velocity, rtol=1e-12)
     assert asked == [2.0, 7.0]
-    sv.update(11.0, make(gsv.Transform, rng, (), cov=False))  # the kernel's arrays are stale
+    sv.update(11.0, make(gsv.Transform, rng, (), cov=False))  # a kernel follows new samples
     assert_same(g.relationship("a", "c", 2.0), generic(g, "a", "c", 2.0))
-    assert asked == [2.0, 7.0]
+    assert asked == [2.0, 7.0, 2.0]
+    if gsv.native_available():
+        old = gsv.use_native(False)
+        try:
+            assert_same(g.relationship("a", "c", 3.0), generic(g, "a", "c", 3.0))
+        finally:
+            gsv.use_native(old)
+        assert asked == [2.0, 7.0, 2.0]
 
 
 # ---------------------------------------------------------------- the joint-covariance check
@@ -433,27 +441,30 @@ def test_fast_lane_on_a_composite_follows_its_constituents(lane_calls: list[Any]
 
 def test_bound_data_versions_follow_every_source() -> None:
     """A bound path's data versions (read from the sources' version holders where they have
-    one) change with every write, also through a derived state variable, which has none."""
+    one, for the sources the joint check examines: those a dependency joins) change with every
+    write, also through a derived state variable, which has none."""
     rng = np.random.default_rng(41)
     g = gsv.BasisGSV("dv", gsv.Transform)
     sv = gsv.StateVariable("s", gsv.Transform)
-    sv.update_many([0.0, 10.0], make(gsv.Transform, rng, (2,), cov=False))
+    sv.update_many([0.0, 10.0], make(gsv.Transform, rng, (2,), cov=True))
     sv2 = gsv.StateVariable("s2", gsv.Transform)
-    sv2.update_many([0.0, 10.0], make(gsv.Transform, rng, (2,), cov=False))
+    sv2.update_many([0.0, 10.0], make(gsv.Transform, rng, (2,), cov=True))
     dsv = gsv.DerivedStateVariable("d", gsv.Transform, [sv2], lambda t, v: v)
-    g.add_edge("a", "b", sv)
-    g.add_edge("b", "c", dsv)
+    e1 = g.add_edge("a", "b", sv)
+    e2 = g.add_edge("b", "c", dsv)
+    g.set_dependency(e1, e2, np.zeros((6, 6)))
     for src in (sv, sv2):
         g.relationship("a", "c", 1.0)
         bound = g._bound_paths[("a", "c", 64)]
         before = bound.data_versions()
         assert before == tuple(s.version for s in bound.timed)
-        src.update(11.0 + len(before), make(gsv.Transform, rng, (), cov=False))
+        assert len(before) == 2
+        src.update(11.0 + len(before), make(gsv.Transform, rng, (), cov=True))
         after = bound.data_versions()
         assert after != before
         assert after == tuple(s.version for s in bound.timed)
     assert bound.versioned is None  # the derived source has no version holder
     g.remove_edge(g.edges[1])
-    g.add_edge("b", "c", sv2)
+    g.set_dependency(e1, g.add_edge("b", "c", sv2), np.zeros((6, 6)))
     g.relationship("a", "c", 1.0)
     assert g._bound_paths[("a", "c", 64)].versioned is not None

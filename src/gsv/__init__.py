@@ -14,7 +14,16 @@ is the one public facade.
 from . import covariance, time  # usable as gsv.covariance, gsv.time after `import gsv`
 from .analysis import ConsistencyReport, Fusion, Residual, compare, consistency_report, fuse
 from .api import GSV, BasisGSV, CompositeGSV, ImplicitGSV
-from .derive import Budget, Derivation, Derivations, budget, most_certain
+from .derive import (
+    Budget,
+    Derivation,
+    Derivations,
+    budget,
+    most_certain,
+    native_available,
+    native_enabled,
+    use_native,
+)
 from .errors import (
     ArgumentTypeError,
     BatchShapeError,
@@ -140,7 +149,10 @@ __all__ = [
     "covariance",
     "fuse",
     "most_certain",
+    "native_available",
+    "native_enabled",
     "time",
+    "use_native",
 ]
 
 

@@ -16,6 +16,7 @@ from ._budget import (
 from ._compose import evaluate_hops
 from ._covariance import METHODS, check_method
 from ._derivation import Accept, Derivation, Utility, across_times, budget, check_derivation
+from ._native import native_available, native_enabled, use_native
 from ._plan import CHUNK, FrozenRun
 from ._queries import DerivationQueries
 from ._sampling import edge_span, latest_common_time
@@ -46,6 +47,9 @@ __all__ = [
     "linearize",
     "mean_utility",
     "most_certain",
+    "native_available",
+    "native_enabled",
     "per_time",
+    "use_native",
     "variances_in_units",
 ]

@@ -12,8 +12,8 @@ plan (pre-composed constant runs), the dependency table of that version, the mes
 its time checks, and whether its joint covariance was checked. The graph's version key (an
 integer for a basis GSV) is compared once per query: any topology or dependency change makes a
 new bound path on the next query. New samples on the path's edges need nothing: the Python
-evaluation reads the edges' sources live; a compiled kernel bound to sample arrays compares the
-edges' data versions (:meth:`BoundPath.data_versions`) before it answers.
+evaluation reads the edges' sources live, and a compiled kernel bound to their sample arrays
+follows their buffers itself (:mod:`gsv.derive._native`).
 
 :func:`evaluate_bound` is the one place a compiled kernel plugs in (``BoundPath.native``, made
 by :data:`NATIVE_BINDER`); the Python evaluation (:func:`python_value`) is the default and the
@@ -32,7 +32,8 @@ from .._arrays import FloatArray
 from ..graph import DependencyTable, GraphView, Hop
 from ..relations import LinkCore, Relationship, RelationshipCore, TraversabilityCore
 from ._compose import evaluate_hops
-from ._covariance import path_dependencies, uniform_covariances
+from ._covariance import correlated, path_dependencies, uniform_covariances
+from ._native import bind_bound, native_enabled
 from ._plan import CHUNK, compile_plan, evaluate_chunked
 
 __all__ = [
@@ -55,12 +56,14 @@ _BUILTIN_UTILITIES = frozenset({
     TraversabilityCore.default_utility,
 })
 
-#: ``NATIVE_BINDER(bound)`` -> an object with ``evaluate(tt) -> params | None`` (a compiled
-#: kernel for this path), or None when the kernel does not support it. None: no kernel. A
-#: kernel answers only where the Python evaluation would give a known value without covariance
-#: whose rate is tracked (every hop covers ``tt`` from its samples: no prediction, no
-#: extrapolation); everywhere else it returns None and the Python evaluation answers.
-NATIVE_BINDER: Callable[[BoundPath], Any] | None = None
+#: ``NATIVE_BINDER(bound)`` -> the compiled kernel of a bound path (an object with
+#: ``evaluate(tt) -> (params, covariance or None) | None``), or None when the kernel cannot
+#: evaluate that path exactly as the Python evaluation does. A kernel follows its edges' new
+#: samples itself, and answers only where the Python evaluation would give a known, finite value
+#: from every hop's samples (no prediction, no extrapolation); everywhere else it returns None
+#: and the Python evaluation answers. Default: :func:`gsv.derive._native.bind_bound` (the
+#: ``gsv._core`` kernel); None: no kernel.
+NATIVE_BINDER: Callable[[BoundPath], Any] | None = bind_bound
 
 
 _VERSION = attrgetter("version")
@@ -77,6 +80,7 @@ class BoundPath:
     kernel binding, each replaced whole."""
 
     __slots__ = (
+        "checked",
         "constant",
         "frm",
         "has_deps",
@@ -84,7 +88,6 @@ class BoundPath:
         "joint_key",
         "joint_ok",
         "native",
-        "native_versions",
         "pairs",
         "plan",
         "relation_type",
@@ -119,16 +122,19 @@ class BoundPath:
         #: every dependency constant: the path's joint covariance depends on the time only
         #: through its edges' covariances
         self.steady = all(isinstance(v, np.ndarray) for v in table.values())
-        #: and every hop constant: the joint check, once passed, holds for this version
-        self.constant = self.steady and all(h.edge.is_constant for h in hops)
         #: the plan's dependencies, found once when they are constant and join distinct edges
         #: (an edge walked twice pairs with its own covariance at the query time)
         ids = [h.edge.id for h in self.plan]
         self.pairs = (path_dependencies(self.plan, table)
                       if self.steady and len(set(ids)) == len(ids) else None)
-        #: the sources of the time-varying hops, whose data versions a kernel compares
+        #: the hops whose covariances the joint check examines (those a dependency joins)
+        checked = correlated(self.plan, self.pairs) if self.pairs is not None else hops
+        #: and every one of them constant: the joint check, once passed, holds for this version
+        self.constant = self.steady and all(h.edge.is_constant for h in checked)
+        self.checked = checked
+        #: the sources of the time-varying hops among them, whose data versions key the memo
         self.timed: tuple[Any, ...] = tuple(
-            h.edge.source for h in hops if not h.edge.is_constant
+            h.edge.source for h in checked if not h.edge.is_constant
         )
         #: where those sources keep their versions as plain attributes (None: not all do)
         holders = tuple(s._version_holder() for s in self.timed)
@@ -137,17 +143,14 @@ class BoundPath:
         #: the data versions under which the joint check passed, when the time-varying hops
         #: answer with one covariance at every time (it then holds until they change)
         self.joint_key: tuple[int, ...] | None = None
-        #: the compiled kernel of this path (made by NATIVE_BINDER) and the data versions it
-        #: was bound at
+        #: the compiled kernel of this path (made by NATIVE_BINDER; None: Python answers)
         self.native: Any = None
-        self.native_versions: tuple[int, ...] | None = None
-        if NATIVE_BINDER is not None:
-            self.native_versions = self.data_versions()
+        if NATIVE_BINDER is not None and native_enabled():
             self.native = NATIVE_BINDER(self)
 
     def data_versions(self) -> tuple[int, ...]:
-        """The data version of each time-varying hop's source: what a kernel bound to the
-        edges' sample arrays compares before answering."""
+        """The data version of each time-varying source among the hops the joint check
+        examines: the key of its memo."""
         if self.versioned is not None:
             return tuple(map(_VERSION, self.versioned))
         return tuple(s.version for s in self.timed)
@@ -158,15 +161,23 @@ class BoundPath:
 
 def evaluate_bound(bound: BoundPath, tt: FloatArray) -> Relationship:
     """``R_frm_to`` at the checked times ``tt`` along a bound path: THE plug-in point of a
-    compiled kernel. The kernel answers when it is bound, its edges' data did not change since
-    it was bound, and it returns parameters (None: it cannot, e.g. a hop does not cover ``tt``);
-    otherwise the Python evaluation answers (also with the errors of a derivation)."""
+    compiled kernel. The kernel answers when the path has one, it is switched on, the path's
+    joint covariance was checked for the edges' current data (the Python evaluation checks it
+    first), and it returns a value (None: it cannot, e.g. a hop does not cover ``tt``); otherwise
+    the Python evaluation answers (also with the errors of a derivation)."""
     native = bound.native
-    if native is not None and bound.native_versions == bound.data_versions():
-        params = native.evaluate(tt)
-        if params is not None:
-            return _wrap_native(bound, params, tt)
+    if native is not None and native_enabled() and (not bound.has_deps or _joint_checked(bound)):
+        got = native.evaluate(tt)
+        if got is not None:
+            return _wrap_native(bound, got[0], got[1], tt)
     return python_value(bound, tt)
+
+
+def _joint_checked(bound: BoundPath) -> bool:
+    """The path's joint covariance is known valid for its edges' current data (the memo the
+    Python evaluation keeps)."""
+    return bound.joint_ok or (bound.joint_key is not None
+                              and bound.joint_key == bound.data_versions())
 
 
 def python_value(bound: BoundPath, tt: FloatArray) -> Relationship:
@@ -178,7 +189,7 @@ def python_value(bound: BoundPath, tt: FloatArray) -> Relationship:
         key = bound.data_versions()  # first: the covariances checked are at least these
         if key == bound.joint_key:
             validate = False
-        elif not uniform_covariances(bound.hops):
+        elif not uniform_covariances(bound.checked):
             key = None
     rt = bound.relation_type
     if tt.size > CHUNK:
@@ -193,14 +204,16 @@ def python_value(bound: BoundPath, tt: FloatArray) -> Relationship:
     return value
 
 
-def _wrap_native(bound: BoundPath, params: FloatArray, tt: FloatArray) -> Relationship:
-    """A kernel's parameters as a value (trusted: no re-validation); its rate, when read,
-    comes from the Python evaluation."""
+def _wrap_native(
+    bound: BoundPath, params: FloatArray, cov: FloatArray | None, tt: FloatArray
+) -> Relationship:
+    """A kernel's parameters and covariance as a value (trusted: no re-validation); its rate,
+    when read, comes from the Python evaluation of the same times (a kernel binds paths with a
+    sampled hop, whose Python evaluation always tracks the rate)."""
     def rate() -> FloatArray:
         r = python_value(bound, tt)._rate
-        if r is None:  # pragma: no cover - a kernel binds only paths that track rates
-            return np.zeros(tt.shape + (bound.relation_type.dof,))
+        assert r is not None  # a sampled hop's value always carries its rate
         return r
 
-    out: Relationship = bound.relation_type.core.new(params, None, True, rate)
+    out: Relationship = bound.relation_type.core.new(params, cov, True, rate)
     return out

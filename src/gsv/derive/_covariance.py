@@ -23,6 +23,7 @@ __all__ = [
     "METHODS",
     "check_joint",
     "check_method",
+    "correlated",
     "covariance",
     "data_versions",
     "other_method",
@@ -98,6 +99,14 @@ def data_versions(hops: tuple[Hop, ...]) -> tuple[int, ...]:
                  if not h.edge.is_constant)
 
 
+def correlated(hops: tuple[Hop, ...], pairs: list[tuple[int, int, FloatArray]]) -> tuple[Hop, ...]:
+    """The hops of ``hops`` that a dependency in ``pairs`` joins to another edge: the only ones
+    whose covariances :func:`check_joint` examines."""
+    keep = sorted({i for i, j, _ in pairs if hops[i].edge.id != hops[j].edge.id}
+                  | {j for i, j, _ in pairs if hops[i].edge.id != hops[j].edge.id})
+    return tuple(hops[k] for k in keep)
+
+
 def uniform_covariances(hops: tuple[Hop, ...]) -> bool:
     """True when every time-varying hop's source answers each time it covers with exactly one
     covariance (:meth:`~gsv.timelines._protocol.TimeSource._uniform_covariance`): then, with
@@ -124,6 +133,14 @@ def check_joint(
     cross = [(i, j, c) for i, j, c in pair_deps if ids[i] != ids[j]]
     if not cross:
         return
+    # only the correlated edges: the others are independent blocks with covariances checked on
+    # the way in (and their interpolations, convex combinations, stay PSD), so they cannot make
+    # the joint covariance indefinite, and must not hide it by the scale of their eigenvalues
+    keep = sorted({i for i, _, _ in cross} | {j for _, j, _ in cross})
+    at = {k: n for n, k in enumerate(keep)}
+    hops = tuple(hops[k] for k in keep)
+    stored = [stored[k] for k in keep]
+    cross = [(at[i], at[j], c) for i, j, c in cross]
     batch = np.broadcast_shapes(*(s.shape for s in stored), *(c.shape[:-2] for *_, c in cross))
     n_t = int(np.prod(batch))
     if n_t > _JOINT_CHECK_TIMES:

@@ -31,10 +31,9 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .._arrays import FloatArray
+from .._arrays import BoolArray, FloatArray
 from ..errors import InvalidArgumentError
 from ..relations import Relationship
-from ._protocol import BoolArray
 
 IntArray = np.ndarray[Any, np.dtype[np.intp]]
 

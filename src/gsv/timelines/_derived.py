@@ -22,6 +22,7 @@ from ..errors import (
     WriteAccessError,
 )
 from ..relations import Relationship
+from ._buffer import SampleBuffer
 from ._protocol import BoolArray, LinearParts, SampleSink
 from ._state_variable import R, Role, StateVariable, Writer
 from ._timeline import as_times, empty_value
@@ -127,6 +128,9 @@ class DerivedStateVariable(StateVariable[R]):
 
     def _version_holder(self) -> Any:
         return None  # its version is computed from its inputs'
+
+    def _samples(self) -> tuple[SampleBuffer, str] | None:
+        return None  # computed by its function, not sampled
 
     def _query(self, tt: FloatArray) -> tuple[Relationship, BoolArray]:
         if tt.size == 0:

@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 
 from .._arrays import FloatArray
 from ..relations import Relationship
+from ._buffer import SampleBuffer
 
 BoolArray = NDArray[np.bool_]
 
@@ -81,6 +82,13 @@ class TimeSource(Protocol):
         """``(C,)`` when the source answers every time it covers with exactly the covariance
         ``C`` (None inside: exact), so that checks of a joint covariance hold across times;
         None when it may vary."""
+        ...
+
+    def _samples(self) -> tuple[SampleBuffer, str] | None:
+        """For a sampled history: its live :class:`~gsv.timelines._buffer.SampleBuffer` (read
+        its ``snapshot`` once per query) and its interpolation, so that a compiled kernel can
+        read the samples in place and answer inside them as ``_query`` would; None for every
+        other source."""
         ...
 
 

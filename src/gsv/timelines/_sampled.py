@@ -359,3 +359,9 @@ class SampledTimeline(Timeline):
         """:class:`~gsv.timelines._protocol.TimeSource`: its sample buffer (``version`` is a
         plain attribute there)."""
         return self._buffer
+
+    def _samples(self) -> tuple[SampleBuffer, str] | None:
+        """:class:`~gsv.timelines._protocol.TimeSource`: the live buffer and the
+        interpolation (inside its samples, ``_query`` interpolates them whatever the policy
+        and prediction outside)."""
+        return self._buffer, self._lookup.interpolation

@@ -38,6 +38,7 @@ from ..errors import (
     WriteAccessError,
 )
 from ..relations import Relationship
+from ._buffer import SampleBuffer
 from ._protocol import BoolArray, LinearParts, SampleSink
 from ._sampled import Interpolation, OnDuplicate, SampledTimeline
 from ._timeline import (
@@ -313,6 +314,10 @@ class StateVariable(Generic[R]):
     def _uniform_covariance(self) -> tuple[FloatArray | None] | None:
         """:class:`~gsv.timelines._protocol.TimeSource`: its timeline's."""
         return self._timeline._uniform_covariance()
+
+    def _samples(self) -> tuple[SampleBuffer, str] | None:
+        """:class:`~gsv.timelines._protocol.TimeSource`: its timeline's."""
+        return self._timeline._samples()
 
     def __repr__(self) -> str:
         tl = self._timeline

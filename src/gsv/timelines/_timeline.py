@@ -33,6 +33,7 @@ from ..errors import (
     TimelineRangeError,
 )
 from ..relations import Relationship
+from ._buffer import SampleBuffer
 from ._protocol import BoolArray, LinearParts
 
 Extrapolation = Literal["raise", "hold"]
@@ -234,6 +235,10 @@ class Timeline(ABC):
     def _uniform_covariance(self) -> tuple[FloatArray | None] | None:
         """:class:`~gsv.timelines._protocol.TimeSource`: ``(C,)`` when every answer has exactly
         the covariance ``C``; None when it may vary (or is not known not to)."""
+        return None
+
+    def _samples(self) -> tuple[SampleBuffer, str] | None:
+        """:class:`~gsv.timelines._protocol.TimeSource`: None (not a sampled history)."""
         return None
 
     def _policy(

@@ -1,0 +1,211 @@
+"""The compiled kernel (``gsv._core``) behind the fast lane of a Transform query.
+
+:func:`bind` makes a :class:`NativePath` for a :class:`~gsv.derive._bound.BoundPath` whose plan
+the kernel can evaluate exactly as the Python path does: Transform hops that are single
+constant values (pre-composed constant runs included) or plain sampled histories (a
+:class:`~gsv.timelines.SampledTimeline`, or a state variable writing one), with constant
+dependencies between distinct edges. Anything else (another type, a batched constant, an
+analytic or derived timeline, time-varying dependencies, an edge walked twice) gets no kernel:
+the Python path answers, as it always can.
+
+Per query, :meth:`NativePath.evaluate` first follows each sampled hop's buffer: one identity
+compare of the buffer's published snapshot per hop; a new snapshot re-binds the hop (its range
+only, when the arrays are the same). Following and evaluating happen under the path's lock, so
+one query reads one snapshot of each buffer, as the Python path does, also when threads share
+the path. The kernel answers inside every hop's samples; elsewhere
+(extrapolation, prediction, no samples) and for non-finite results it declines (None) and the
+caller takes the Python path, which applies the policy or raises the right error. Values come
+back as trusted read-only arrays wrapped without re-validation; the rate, when read, comes from
+the Python evaluation of the same times.
+
+The switch: the environment variable ``GSV_PURE_PYTHON=1`` (read at import) or
+:func:`use_native` turns the kernel off (the pure-Python path is the reference, and what runs
+where the extension is not built).
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import threading
+from typing import Any
+
+import numpy as np
+
+from .._arrays import FloatArray
+from ..graph import Hop
+from ..relations import Relationship, Transform
+
+_core: Any
+try:  # the extension is built by `pip install -e .` / `make`; without it, Python answers.
+    # (By name: the compiled module imports nothing of gsv, but an import statement of
+    # gsv._core reads to the import graph (grimp, import-linter) as one of the gsv package,
+    # which would close a circle through gsv/__init__.py.)
+    _core = importlib.import_module("gsv._core")
+except ImportError:  # pragma: no cover - exercised where no compiler built the extension
+    _core = None
+
+__all__ = [
+    "NativePath",
+    "bind",
+    "bind_bound",
+    "native_available",
+    "native_enabled",
+    "use_native",
+]
+
+_enabled = _core is not None and os.environ.get("GSV_PURE_PYTHON", "").strip() in ("", "0")
+
+_CODES = {} if _core is None else {
+    "linear": _core.LINEAR, "hold": _core.HOLD, "hermite": _core.HERMITE,
+}
+
+
+def native_available() -> bool:
+    """True when the compiled kernel ``gsv._core`` is built and importable."""
+    return _core is not None
+
+
+def native_enabled() -> bool:
+    """True when queries use the compiled kernel (available, and not switched off)."""
+    return _enabled
+
+
+def use_native(enabled: Any) -> bool:
+    """Turn the compiled kernel on or off for queries bound from now on (bound paths are
+    re-bound when their graph changes); returns the previous setting. Turning it on where it
+    is not built is refused."""
+    global _enabled
+    if not isinstance(enabled, bool):
+        from ..errors import ArgumentTypeError
+
+        raise ArgumentTypeError(f"use_native: enabled must be True or False; got {enabled!r}")
+    if enabled and _core is None:
+        from ..errors import InvalidArgumentError
+
+        raise InvalidArgumentError(
+            "use_native(True): the compiled kernel gsv._core is not built in this installation "
+            "(reinstall with a C++ compiler: pip install -e . or make)"
+        )
+    old, _enabled = _enabled, enabled
+    return old
+
+
+class NativePath:
+    """A kernel ``TransformPath`` bound to a plan's hops, following their sample buffers."""
+
+    __slots__ = ("_kernel", "_lock", "_sampled", "_with_cov")
+
+    def __init__(self, kernel: Any, sampled: list[list[Any]], with_cov: bool) -> None:
+        self._kernel = kernel
+        #: per sampled hop: [hop index, buffer, bound snapshot, interpolation code, inverted]
+        self._sampled = sampled
+        self._with_cov = with_cov
+        self._lock = threading.Lock()
+
+    def _follow(self) -> None:
+        """Re-bind the sampled hops whose buffer published a new snapshot since (under the
+        lock)."""
+        k = self._kernel
+        for entry in self._sampled:
+            snap = entry[1].snapshot
+            old = entry[2]
+            if snap is old:
+                continue
+            arrays = snap.arrays
+            if arrays is old.arrays:
+                k.set_range(entry[0], snap.lo, snap.hi)
+            else:
+                k.set_sampled(entry[0], arrays.times, arrays.params, snap.lo, snap.hi, entry[3],
+                              entry[4], arrays.rate, arrays.cov)
+                if arrays.cov is not None:
+                    self._with_cov = True
+            entry[2] = snap
+
+    def evaluate(self, tt: FloatArray) -> tuple[FloatArray, FloatArray | None] | None:
+        """The path's parameters (and covariance, None when every input is exact) at the
+        validated times ``tt``; None when the kernel declines (see the module docstring)."""
+        with self._lock:
+            self._follow()
+            k = self._kernel
+            if tt.ndim == 0:
+                if self._with_cov:
+                    got = k.evaluate_cov(float(tt))
+                    return None if got is None else (got[0], got[1])
+                p = k.evaluate(float(tt))
+                return None if p is None else (p, None)
+            flat = np.ascontiguousarray(tt.reshape(-1))
+            if self._with_cov:
+                params, cov, covered = k.evaluate_many_cov(flat)
+                if not covered:
+                    return None
+                return params.reshape(tt.shape + (4, 4)), cov.reshape(tt.shape + (6, 6))
+            params, covered = k.evaluate_many(flat)
+            if not covered:
+                return None
+            out: FloatArray = params.reshape(tt.shape + (4, 4))
+            return out, None
+
+
+def _constant(h: Hop) -> Relationship | None:
+    """The single constant value of a constant hop (a plan's pre-composed run included)."""
+    e: Any = h.edge
+    v = e.source if hasattr(e, "source") else e.value
+    return v if isinstance(v, Relationship) and v.shape == () else None
+
+
+def bind(
+    relation_type: type[Relationship],
+    plan: tuple[Hop, ...],
+    pairs: list[tuple[int, int, FloatArray]] | None,
+    has_deps: bool,
+) -> NativePath | None:
+    """A :class:`NativePath` for ``plan`` (with its constant dependencies ``pairs``), or None
+    when the kernel is off or cannot evaluate it exactly as the Python path does."""
+    if not _enabled or relation_type is not Transform or not plan:
+        return None
+    if has_deps and pairs is None:
+        return None  # time-varying dependencies, or an edge walked twice
+    assert _core is not None
+    kernel = _core.TransformPath(len(plan))
+    sampled: list[list[Any]] = []
+    with_cov = bool(pairs)
+    for i, h in enumerate(plan):
+        if h.edge.is_constant:
+            v = _constant(h)
+            if v is None:
+                return None
+            kernel.set_constant(i, v._params, not h.forward, None, v._cov)
+            with_cov = with_cov or v._cov is not None
+            continue
+        view = h.edge.source._samples()  # type: ignore[union-attr]
+        if view is None:
+            return None
+        buffer, interpolation = view
+        if interpolation not in _CODES:
+            return None
+        code = _CODES[interpolation]
+        snap = buffer.snapshot
+        a = snap.arrays
+        if code == _CODES["hermite"] and a.rate is None and snap.hi > snap.lo + 1:
+            return None
+        kernel.set_sampled(i, a.times, a.params, snap.lo, snap.hi, code, not h.forward, a.rate,
+                           a.cov)
+        with_cov = with_cov or a.cov is not None
+        sampled.append([i, buffer, snap, code, not h.forward])
+    if pairs:
+        index = np.array([(i, j) for i, j, _ in pairs], dtype=np.int64)
+        blocks = np.ascontiguousarray(np.stack([np.asarray(c, dtype=np.float64)
+                                                for _, _, c in pairs]))
+        if blocks.shape[1:] != (6, 6):
+            return None
+        kernel.set_dependencies(index, blocks)
+    if not sampled:
+        return None  # constants only: composed once in Python, nothing for a kernel to do
+    return NativePath(kernel, sampled, with_cov)
+
+
+def bind_bound(bound: Any) -> NativePath | None:
+    """:func:`bind` for a :class:`~gsv.derive._bound.BoundPath` (its plan and constant
+    dependencies): the fast lane's default kernel binder."""
+    return bind(bound.relation_type, bound.plan, bound.pairs, bound.has_deps)

@@ -1,0 +1,222 @@
+"""The compiled kernel behind ``relationship()`` against gsv's pure-Python evaluation.
+
+Random Transform chains (constants with and without covariance, sampled state variables with
+linear, hold and Hermite interpolation, with and without covariances, windows, inversions,
+constant dependencies) are queried through the fast lane, where the kernel answers, and through
+``derivations()``, which always evaluates in Python: the values and covariances agree to 1e-12,
+the rates (from Python) too, and the kernel is shown to have answered. After every kind of
+change to the samples (an append in place, growth into new arrays, a window drop, a replaced
+sample, a first covariance) the kernel follows; outside the samples (extrapolation, prediction,
+errors) it declines and the Python path answers as always. The switch turns it off.
+"""
+
+from __future__ import annotations
+
+import itertools
+from typing import Any
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+import gsv
+import gsv.derive._native as native_mod
+
+pytestmark = pytest.mark.skipif(
+    not native_mod.native_enabled(), reason="the compiled kernel is not built or switched off"
+)
+
+INTERPOLATIONS = ("linear", "hold", "hermite")
+
+
+@pytest.fixture
+def answered(monkeypatch: pytest.MonkeyPatch) -> list[bool]:
+    """True for each query the kernel answered, False for each it declined."""
+    log: list[bool] = []
+    real = native_mod.NativePath.evaluate
+
+    def spy(self: Any, tt: Any) -> Any:
+        got = real(self, tt)
+        log.append(got is not None)
+        return got
+
+    monkeypatch.setattr(native_mod.NativePath, "evaluate", spy)
+    return log
+
+
+def poses(rng: np.random.Generator, n: int, cov: bool, rates: bool) -> gsv.Transform:
+    rot = Rotation.from_rotvec(rng.normal(scale=1.2, size=(n, 3)))
+    kw: dict[str, Any] = {}
+    if rates:
+        kw = {"velocity": rng.normal(size=(n, 3)), "angular_velocity": rng.normal(size=(n, 3))}
+    c = None
+    if cov:
+        a = rng.normal(scale=0.05, size=(n, 6, 6))
+        c = a @ np.swapaxes(a, -1, -2) + 1e-4 * np.eye(6)
+    return gsv.Transform.from_components(rng.normal(scale=3.0, size=(n, 3)), rot, c, **kw)
+
+
+def chain(seed: int) -> tuple[gsv.BasisGSV, list[Any], int]:
+    """n0 → ... → n_k: random hops; returns the GSV, the state variables and k."""
+    rng = np.random.default_rng(seed)
+    k = int(rng.integers(2, 9))
+    g = gsv.BasisGSV(f"native-{seed}", gsv.Transform)
+    svs: list[Any] = []
+    edges = []
+    with_cov = bool(rng.random() < 0.5)
+    for i in range(k):
+        a, b = f"n{i}", f"n{i + 1}"
+        if rng.random() < 0.4:
+            a, b = b, a
+        if rng.random() < 0.3:
+            src: Any = poses(rng, 1, with_cov and rng.random() < 0.7, False)[0]
+        else:
+            interp = INTERPOLATIONS[int(rng.integers(3))]
+            window = 40.0 if rng.random() < 0.3 else None
+            src = gsv.StateVariable(f"sv{i}", gsv.Transform, interpolation=interp,
+                                    window=window)
+            n = int(rng.integers(1, 12)) if interp != "hermite" else int(rng.integers(2, 12))
+            if n == 1:  # one sample, at a time every other history covers
+                times = np.array([60.0])
+            else:
+                times = np.sort(rng.choice(np.arange(0.5, 59.5, 0.5), n, replace=False))
+                times[0], times[-1] = 0.0, 60.0
+            src.update_many(times, poses(rng, n, with_cov, interp == "hermite"))
+            svs.append(src)
+        edges.append(g.add_edge(a, b, src))
+    if with_cov:
+        # constant dependencies between consecutive constant edges with covariances, small
+        # enough that the joint covariance stays positive definite
+        for e1, e2 in itertools.pairwise(edges):
+            s1, s2 = e1.source, e2.source
+            if isinstance(s1, gsv.Transform) and isinstance(s2, gsv.Transform) \
+                    and s1._cov is not None and s2._cov is not None:
+                g.set_dependency(e1, e2, 1e-5 * np.eye(6))
+    return g, svs, k
+
+
+def python_value(g: gsv.BasisGSV, k: int, t: Any) -> gsv.Transform:
+    return g.derivations("n0", f"n{k}", t)[0].value  # type: ignore[return-value]
+
+
+def assert_close(got: gsv.Transform, ref: gsv.Transform) -> None:
+    assert got.shape == ref.shape
+    np.testing.assert_allclose(got.as_matrix(), ref.as_matrix(), rtol=1e-12, atol=1e-11)
+    if ref.covariance is None:
+        assert got.covariance is None
+    else:
+        np.testing.assert_allclose(got.covariance, ref.covariance, rtol=1e-12, atol=1e-13)
+
+
+def covered_times(svs: list[Any], rng: np.random.Generator, n: int) -> np.ndarray:
+    lo = max([sv.coverage[0] for sv in svs], default=0.0)
+    hi = min([sv.coverage[1] for sv in svs], default=60.0)
+    inner = rng.uniform(lo, hi, n)
+    ends = [lo, hi]
+    samples = [float(x) for sv in svs for x in sv.timeline.times if lo <= x <= hi][:4]
+    return np.concatenate([inner, ends, samples])
+
+
+@pytest.mark.parametrize("seed", range(24))
+def test_kernel_equals_python_on_random_chains(seed: int, answered: list[bool]) -> None:
+    g, svs, k = chain(seed)
+    rng = np.random.default_rng(1000 + seed)
+    ts = covered_times(svs, rng, 4)
+    for t in ts:
+        assert_close(g.relationship("n0", f"n{k}", float(t)), python_value(g, k, float(t)))
+    batch = ts.reshape(-1) if ts.size % 2 else ts.reshape(2, -1)
+    got = g.relationship("n0", f"n{k}", batch)
+    assert_close(got, python_value(g, k, batch))
+    # the rate comes from the Python evaluation; velocity mixes it with the kernel's position
+    ref = python_value(g, k, batch)
+    if ref.velocity is None:  # constants only (no kernel): no rate tracked
+        assert got.velocity is None and not svs
+    else:
+        np.testing.assert_allclose(got.velocity, ref.velocity, rtol=1e-12, atol=1e-11)
+    if svs:
+        assert answered and all(answered), "the kernel declined times inside every hop"
+
+
+def test_kernel_follows_every_kind_of_change(answered: list[bool]) -> None:
+    rng = np.random.default_rng(3)
+    g = gsv.BasisGSV("changes", gsv.Transform)
+    a = gsv.StateVariable("a", gsv.Transform, window=30.0)
+    b = gsv.StateVariable("b", gsv.Transform, on_duplicate="replace")
+    a.update_many(np.arange(5.0), poses(rng, 5, False, False))
+    b.update_many(np.arange(5.0), poses(rng, 5, False, False))
+    g.add_edge("x", "y", a)
+    g.add_edge("z", "y", b)  # walked backwards
+    g.add_edge("z", "w", poses(rng, 1, False, False)[0])
+
+    def check(t: float) -> None:
+        answered.clear()
+        assert_close(g.relationship("x", "w", t), g.derivations("x", "w", t)[0].value)
+        assert answered == [True]
+
+    check(2.5)
+    a.update(5.0, poses(rng, 1, False, False)[0])  # in place: the same arrays
+    b.update(5.0, poses(rng, 1, False, False)[0])
+    check(4.5)
+    for s in range(6, 80):  # growth into new arrays, and the window drops the first samples
+        a.update(float(s), poses(rng, 1, False, False)[0])
+        b.update(float(s), poses(rng, 1, False, False)[0])
+    assert a.coverage[0] > 0.0
+    check(70.25)
+    b.update(70.0, poses(rng, 1, False, False)[0])  # a replaced sample: new arrays
+    check(70.25)
+    a.update(80.0, poses(rng, 1, True, False)[0])  # the first covariance
+    b.update(80.0, poses(rng, 1, True, False)[0])
+    check(79.5)
+    assert g.relationship("x", "w", 79.5).covariance.any()
+
+
+def test_outside_the_samples_python_answers(answered: list[bool]) -> None:
+    rng = np.random.default_rng(5)
+    g = gsv.BasisGSV("outside", gsv.Transform)
+    held = gsv.StateVariable("held", gsv.Transform, extrapolation="hold")
+    strict = gsv.StateVariable("strict", gsv.Transform)
+    for sv in (held, strict):
+        sv.update_many([0.0, 10.0], poses(rng, 2, True, False))
+    g.add_edge("a", "b", held)
+    g.add_edge("b", "c", strict)
+    assert_close(g.relationship("a", "b", 12.0), g.derivations("a", "b", 12.0)[0].value)
+    with pytest.raises(gsv.TimelineRangeError) as lane:
+        g.relationship("a", "c", 12.0)
+    with pytest.raises(gsv.TimelineRangeError) as generic:
+        g.derivations("a", "c", 12.0)
+    assert str(lane.value) == str(generic.value)
+    assert answered == [False, False]
+    answered.clear()
+    assert_close(g.relationship("a", "c", 5.0), g.derivations("a", "c", 5.0)[0].value)
+    assert answered == [True]
+
+
+def test_overflow_is_python_s_error(answered: list[bool]) -> None:
+    g = gsv.BasisGSV("huge", gsv.Transform)
+    sv = gsv.StateVariable("s", gsv.Transform)
+    sv.update_many([0.0, 1.0], gsv.Transform.from_components([[1e308, 0, 0], [1e308, 0, 0]]))
+    g.add_edge("a", "b", sv)
+    g.add_edge("b", "c", gsv.Transform.from_components([1e308, 0, 0]))
+    with pytest.raises(gsv.NonFiniteError):
+        g.relationship("a", "c", 0.5)
+    assert answered == [False]
+
+
+def test_the_switch(answered: list[bool]) -> None:
+    g, svs, k = chain(7)
+    t = float(np.mean([sv.coverage[1] for sv in svs]) * 0 + covered_times(svs,
+              np.random.default_rng(0), 1)[0])
+    on = g.relationship("n0", f"n{k}", t)
+    assert answered == [True]
+    old = gsv.use_native(False)
+    try:
+        assert old is True and not gsv.native_enabled()
+        answered.clear()
+        off = g.relationship("n0", f"n{k}", t)
+        assert answered == []
+        assert_close(on, off)
+    finally:
+        gsv.use_native(old)
+    assert gsv.native_enabled()
+    with pytest.raises(gsv.ArgumentTypeError):
+        gsv.use_native(1)  # type: ignore[arg-type]
