@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # 'make test' and CI install the versions main was tested with (constraints.txt)
 PIP_CONSTRAINTS := -c constraints.txt
 
-.PHONY: test demo bench lint clean test-latest test-min constraints
+.PHONY: test test-python demo bench lint clean test-latest test-min constraints
 
 # the editable install also builds the compiled core (gsv._core, in place into src/gsv/): it is
 # redone when CMakeLists.txt or a C++ source changes, so a stale extension cannot go unnoticed
@@ -34,6 +34,12 @@ test: $(STAMP)
 	  $(PY) -m pytest -q -n 2 --dist worksteal; tests=$$?; \
 	wait $$lint; linted=$$?; \
 	test $$tests -eq 0 -a $$linted -eq 0
+
+# The same suite on the pure-Python path (the compiled kernel switched off: the reference, and
+# what runs where no compiler built gsv._core); CI runs it after `make test`.
+test-python: $(STAMP)
+	env -u PYTHONDONTWRITEBYTECODE OPENBLAS_NUM_THREADS=1 GSV_PURE_PYTHON=1 \
+	  $(PY) -m pytest -q -n 2 --dist worksteal
 
 demo: $(STAMP)
 	$(PY) examples/rover_arm.py
@@ -65,4 +71,7 @@ constraints: test-latest test-min
 	  | grep -v '^-e'; } > constraints.txt.new && mv constraints.txt.new constraints.txt
 
 clean:
-	rm -rf $(VENV) .venv-latest .venv-min build dist .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) .venv-latest .venv-min build dist .pytest_cache .mypy_cache .ruff_cache \
+	  src/gsv/_core.*.so CMakeCache.txt CMakeFiles CMakeInit.txt cmake_install.cmake build.ninja \
+	  .ninja_deps .ninja_log .skbuild-info.json compile_commands.json install_manifest.txt \
+	  libnanobind*.a .cmake

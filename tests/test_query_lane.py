@@ -207,7 +207,7 @@ def test_user_utility_types_keep_the_generic_path(lane_calls: list[Any]) -> None
 
 def test_kernel_plug_in(monkeypatch: pytest.MonkeyPatch) -> None:
     """A kernel bound through NATIVE_BINDER answers with (params, covariance), the Python
-    evaluation answers when it returns None, and the switch (gsv.use_native) bypasses it."""
+    evaluation answers when it returns None, and the switch (native_enabled) bypasses it."""
     asked: list[float] = []
 
     class Kernel:
@@ -222,6 +222,7 @@ def test_kernel_plug_in(monkeypatch: pytest.MonkeyPatch) -> None:
             return v._params, v._cov
 
     monkeypatch.setattr(bound_mod, "NATIVE_BINDER", Kernel)
+    monkeypatch.setattr(bound_mod, "native_enabled", lambda: True)  # also in a pure-Python run
     rng = np.random.default_rng(4)
     g = gsv.BasisGSV("k", gsv.Transform)
     sv = gsv.StateVariable("s", gsv.Transform)
@@ -236,13 +237,11 @@ def test_kernel_plug_in(monkeypatch: pytest.MonkeyPatch) -> None:
     sv.update(11.0, make(gsv.Transform, rng, (), cov=False))  # a kernel follows new samples
     assert_same(g.relationship("a", "c", 2.0), generic(g, "a", "c", 2.0))
     assert asked == [2.0, 7.0, 2.0]
-    if gsv.native_available():
-        old = gsv.use_native(False)
-        try:
-            assert_same(g.relationship("a", "c", 3.0), generic(g, "a", "c", 3.0))
-        finally:
-            gsv.use_native(old)
-        assert asked == [2.0, 7.0, 2.0]
+    switched_off = False
+    monkeypatch.setattr(bound_mod, "native_enabled", lambda: not switched_off)
+    switched_off = True  # gsv.use_native(False): bound kernels are bypassed at once
+    assert_same(g.relationship("a", "c", 3.0), generic(g, "a", "c", 3.0))
+    assert asked == [2.0, 7.0, 2.0]
 
 
 # ---------------------------------------------------------------- the joint-covariance check
