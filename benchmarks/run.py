@@ -147,10 +147,26 @@ def case_time_varying() -> dict[str, Any]:
         state["i"] = (i + 1) % N_TIMES
         g.relationship("f0", "f10", t=float(times[i]))
 
+    def kernel_one() -> None:
+        i = state["i"]
+        state["i"] = (i + 1) % N_TIMES
+        kernel.evaluate(float(times[i]))
+
+    one()
+    kernel = native_kernel(g, "f0", "f10")
     gsv_one = median_per_call(one, 2000)
+    gsv_all = median_per_call(lambda: g.relationship("f0", "f10", t=times), 1, 3)
+    k_one = median_per_call(kernel_one, 5000) if kernel is not None else None
+    k_all = median_per_call(lambda: kernel.evaluate_many(times), 1, 3) if kernel else None
+    old = gsv.use_native(False) if gsv.native_available() else False
+    try:
+        py_one = median_per_call(one, 2000)
+        py_all = median_per_call(lambda: g.relationship("f0", "f10", t=times), 1, 3)
+    finally:
+        if gsv.native_available():
+            gsv.use_native(old)
     gsv_eval_one = median_per_call(lambda: d.evaluate(float(times[state["i"]])), 2000)
-    gsv_all = median_per_call(lambda: d.evaluate(times), 1, 3)
-    first = d.evaluate(times[:5]).translation
+    first = g.relationship("f0", "f10", t=times[:5]).translation
     with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
         json.dump(data, f)
         path = Path(f.name)
@@ -168,21 +184,33 @@ def case_time_varying() -> dict[str, Any]:
             m = m @ s
     np_floor = median_per_call(floor, 1, 5)
     rows1 = [
-        ("gsv relationship(t) (path cached)", gsv_one, ""),
-        ("gsv Derivation.evaluate(t)", gsv_eval_one, ""),
+        ("gsv relationship(t), compiled kernel", gsv_one, ""),
+        ("gsv kernel alone: TransformPath.evaluate(t)", k_one, ""),
+        ("gsv relationship(t), pure Python (use_native(False))", py_one, ""),
+        ("gsv Derivation.evaluate(t) (pure Python, no fast lane)", gsv_eval_one, ""),
         ("tf2 lookup_transform_core at a random time", tf2 and tf2["per_call_s"], agrees),
         ("pytransform3d TemporalTransformManager (ScLERP)", pt_one, "other interpolation"),
     ]
     table("10-edge time-varying chain (100 samples per edge), one query at a random time",
           rows1, gsv_one)
     rows2 = [
-        ("gsv Derivation.evaluate(times), one call", gsv_all, ""),
+        ("gsv relationship(times), compiled kernel", gsv_all, ""),
+        ("gsv kernel alone: TransformPath.evaluate_many", k_all, ""),
+        ("gsv relationship(times), pure Python", py_all, ""),
         ("tf2, a Python loop of lookups", tf2 and tf2["all_times_s"], agrees),
         ("pytransform3d TemporalTransformManager, one call", pt_all, "other interpolation"),
         ("numpy floor: compose ten precomputed (N, 4, 4) stacks", np_floor, ""),
     ]
     table(f"the same chain at {N_TIMES:,} times", rows2, gsv_all)
     return {"single": rows1, "batch": rows2}
+
+
+def native_kernel(g: Any, frm: str, to: str) -> Any:
+    """The compiled kernel bound to the fast lane's path frm -> to (None without one): the
+    kernel alone, without the public call around it."""
+    bound = g._bound_paths.get((frm, to, 64))
+    native = None if bound is None else bound.native
+    return None if native is None else native._kernel
 
 
 def case_covariance() -> dict[str, Any]:
@@ -206,24 +234,39 @@ def case_covariance() -> dict[str, Any]:
         edges.append(covs.add_edge(e["frm"], e["to"], svc))
     covs.set_dependencies({(edges[i], edges[i + 1]): np.eye(6) * 2e-6 for i in range(9)})
     times = np.array(data["query_ns"]) * 1e-9
-    dv = values.derivation("f0", "f10", t=float(times[0]))
-    dc = covs.derivation("f0", "f10", t=float(times[0]))
-    v1 = median_per_call(lambda: dv.evaluate(float(times[3])), 500)
-    c1 = median_per_call(lambda: dc.evaluate(float(times[3])), 500)
-    vn = median_per_call(lambda: dv.evaluate(times), 1, 3)
-    cn = median_per_call(lambda: dc.evaluate(times), 1, 3)
-    rows = [
-        ("value only, one time", v1, ""),
-        ("with covariance and 9 dependencies, one time", c1, ""),
-        (f"value only, {N_TIMES:,} times", vn, ""),
-        (f"with covariance and 9 dependencies, {N_TIMES:,} times", cn, ""),
-    ]
-    print("\n10-edge correlated chain: covariance propagation cost (ratio to value-only)\n")
-    print(f"  {'query':58s} {'median':>12s} {'ratio':>9s}")
-    for (name, t, _), ref in zip(rows, (v1, v1, vn, vn), strict=True):
+    t3 = float(times[3])
+    values.relationship("f0", "f10", t=t3)
+    covs.relationship("f0", "f10", t=t3)
+    kv, kc = native_kernel(values, "f0", "f10"), native_kernel(covs, "f0", "f10")
+    rows = []
+    for label, native in (("compiled kernel", True), ("pure Python", False)):
+        old = gsv.use_native(native) if gsv.native_available() else False
+        try:
+            v1 = median_per_call(lambda: values.relationship("f0", "f10", t=t3), 500)
+            c1 = median_per_call(lambda: covs.relationship("f0", "f10", t=t3), 500)
+            vn = median_per_call(lambda: values.relationship("f0", "f10", t=times), 1, 3)
+            cn = median_per_call(lambda: covs.relationship("f0", "f10", t=times), 1, 3)
+        finally:
+            if gsv.native_available():
+                gsv.use_native(old)
+        rows += [
+            (f"{label}: value only, one time", v1, v1),
+            (f"{label}: with covariance and 9 dependencies, one time", c1, v1),
+            (f"{label}: value only, {N_TIMES:,} times", vn, vn),
+            (f"{label}: with covariance and 9 dependencies, {N_TIMES:,} times", cn, vn),
+        ]
+    if kv is not None and kc is not None:
+        k1 = median_per_call(lambda: kv.evaluate(t3), 5000)
+        rows += [("kernel alone: value only, one time", k1, k1),
+                 ("kernel alone: with covariance, one time",
+                  median_per_call(lambda: kc.evaluate_cov(t3), 5000), k1)]
+    print("\n10-edge correlated chain through relationship(): covariance cost (ratio to "
+          "value-only)\n")
+    print(f"  {'query':66s} {'median':>12s} {'ratio':>9s}")
+    for name, t, ref in rows:
         unit = f"{t * 1e6:9.2f} µs" if t < 1e-2 else f"{t * 1e3:9.2f} ms"
-        print(f"  {name:58s} {unit:>12s} {t / ref:8.2f}x")
-    return {"rows": rows}
+        print(f"  {name:66s} {unit:>12s} {t / ref:8.2f}x")
+    return {"rows": [(name, t, "") for name, t, _ in rows]}
 
 
 def random_tree(n: int = 1000, seed: int = 2) -> dict[str, Any]:

@@ -33,14 +33,21 @@ INTERPOLATIONS = ("linear", "hold", "hermite")
 def answered(monkeypatch: pytest.MonkeyPatch) -> list[bool]:
     """True for each query the kernel answered, False for each it declined."""
     log: list[bool] = []
-    real = native_mod.NativePath.evaluate
+    real, real_at = native_mod.NativePath.evaluate, native_mod.NativePath.evaluate_at
 
-    def spy(self: Any, tt: Any) -> Any:
+    def spy(self: Any, tt: Any) -> Any:  # arrays of times (one time: through evaluate_at)
         got = real(self, tt)
+        if np.ndim(tt):
+            log.append(got is not None)
+        return got
+
+    def spy_at(self: Any, t: float) -> Any:
+        got = real_at(self, t)
         log.append(got is not None)
         return got
 
     monkeypatch.setattr(native_mod.NativePath, "evaluate", spy)
+    monkeypatch.setattr(native_mod.NativePath, "evaluate_at", spy_at)
     return log
 
 

@@ -90,13 +90,18 @@ def assert_same(a: Any, b: Any) -> None:
 def lane_calls(monkeypatch: pytest.MonkeyPatch) -> list[Any]:
     """Every answer the fast lane gives is recorded (so a test knows the lane was taken)."""
     calls: list[Any] = []
-    real = queries_mod.evaluate_bound
+    real, real_at = queries_mod.evaluate_bound, queries_mod.evaluate_bound_at
 
     def spy(bound: Any, tt: Any) -> Any:
         calls.append(bound)
         return real(bound, tt)
 
+    def spy_at(bound: Any, t: float) -> Any:  # a time given as a Python float
+        calls.append(bound)
+        return real_at(bound, t)
+
     monkeypatch.setattr(queries_mod, "evaluate_bound", spy)
+    monkeypatch.setattr(queries_mod, "evaluate_bound_at", spy_at)
     return calls
 
 
@@ -220,6 +225,9 @@ def test_kernel_plug_in(monkeypatch: pytest.MonkeyPatch) -> None:
                 return None
             v = bound_mod.python_value(self.b, tt)
             return v._params, v._cov
+
+        def evaluate_at(self, t: float) -> Any:
+            return self.evaluate(np.array(t))
 
     monkeypatch.setattr(bound_mod, "NATIVE_BINDER", Kernel)
     monkeypatch.setattr(bound_mod, "native_enabled", lambda: True)  # also in a pure-Python run

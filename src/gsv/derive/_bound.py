@@ -31,6 +31,7 @@ import numpy as np
 from .._arrays import FloatArray
 from ..graph import DependencyTable, GraphView, Hop
 from ..relations import LinkCore, Relationship, RelationshipCore, TraversabilityCore
+from ..timelines import as_times
 from ._compose import evaluate_hops
 from ._covariance import correlated, path_dependencies, uniform_covariances
 from ._native import bind_bound, native_enabled
@@ -40,6 +41,7 @@ __all__ = [
     "NATIVE_BINDER",
     "BoundPath",
     "evaluate_bound",
+    "evaluate_bound_at",
     "python_value",
     "ranks_by_builtin_default",
 ]
@@ -57,7 +59,8 @@ _BUILTIN_UTILITIES = frozenset({
 })
 
 #: ``NATIVE_BINDER(bound)`` -> the compiled kernel of a bound path (an object with
-#: ``evaluate(tt) -> (params, covariance or None) | None``), or None when the kernel cannot
+#: ``evaluate(tt) -> (params, covariance or None) | None`` and the same ``evaluate_at(t)`` for
+#: a time given as a Python float), or None when the kernel cannot
 #: evaluate that path exactly as the Python evaluation does. A kernel follows its edges' new
 #: samples itself, and answers only where the Python evaluation would give a known, finite value
 #: from every hop's samples (no prediction, no extrapolation); everywhere else it returns None
@@ -173,6 +176,17 @@ def evaluate_bound(bound: BoundPath, tt: FloatArray) -> Relationship:
     return python_value(bound, tt)
 
 
+def evaluate_bound_at(bound: BoundPath, t: float) -> Relationship:
+    """:func:`evaluate_bound` at one time given as a Python float: the kernel takes the float
+    itself (no array is made unless the Python evaluation answers or the rate is read)."""
+    native = bound.native
+    if native is not None and native_enabled() and (not bound.has_deps or _joint_checked(bound)):
+        got = native.evaluate_at(t)
+        if got is not None:
+            return _wrap_native(bound, got[0], got[1], t)
+    return python_value(bound, as_times(t, bound.what))
+
+
 def _joint_checked(bound: BoundPath) -> bool:
     """The path's joint covariance is known valid for its edges' current data (the memo the
     Python evaluation keeps)."""
@@ -205,13 +219,13 @@ def python_value(bound: BoundPath, tt: FloatArray) -> Relationship:
 
 
 def _wrap_native(
-    bound: BoundPath, params: FloatArray, cov: FloatArray | None, tt: FloatArray
+    bound: BoundPath, params: FloatArray, cov: FloatArray | None, tt: FloatArray | float
 ) -> Relationship:
     """A kernel's parameters and covariance as a value (trusted: no re-validation); its rate,
     when read, comes from the Python evaluation of the same times (a kernel binds paths with a
     sampled hop, whose Python evaluation always tracks the rate)."""
     def rate() -> FloatArray:
-        r = python_value(bound, tt)._rate
+        r = python_value(bound, as_times(tt, bound.what))._rate
         assert r is not None  # a sampled hop's value always carries its rate
         return r
 

@@ -26,6 +26,7 @@ where the extension is not built).
 from __future__ import annotations
 
 import importlib
+import operator
 import os
 import threading
 from typing import Any
@@ -91,60 +92,76 @@ def use_native(enabled: Any) -> bool:
     return old
 
 
+_SNAPSHOT = operator.attrgetter("snapshot")
+
+
 class NativePath:
     """A kernel ``TransformPath`` bound to a plan's hops, following their sample buffers."""
 
-    __slots__ = ("_kernel", "_lock", "_sampled", "_with_cov")
+    __slots__ = ("_buffers", "_codes", "_hops", "_kernel", "_lock", "_snaps", "_with_cov")
 
-    def __init__(self, kernel: Any, sampled: list[list[Any]], with_cov: bool) -> None:
+    def __init__(self, kernel: Any, sampled: list[tuple[int, Any, Any, int, bool]],
+                 with_cov: bool) -> None:
         self._kernel = kernel
-        #: per sampled hop: [hop index, buffer, bound snapshot, interpolation code, inverted]
-        self._sampled = sampled
+        #: per sampled hop: its index in the plan, buffer, bound snapshot, interpolation code
+        #: and whether it is walked backwards
+        self._hops = tuple(e[0] for e in sampled)
+        self._buffers = tuple(e[1] for e in sampled)
+        self._snaps = [e[2] for e in sampled]
+        self._codes = tuple((e[3], e[4]) for e in sampled)
         self._with_cov = with_cov
         self._lock = threading.Lock()
 
     def _follow(self) -> None:
         """Re-bind the sampled hops whose buffer published a new snapshot since (under the
-        lock)."""
+        lock): one identity compare per hop when nothing changed."""
+        now = list(map(_SNAPSHOT, self._buffers))
+        old = self._snaps
+        if all(map(operator.is_, now, old)):
+            return
         k = self._kernel
-        for entry in self._sampled:
-            snap = entry[1].snapshot
-            old = entry[2]
-            if snap is old:
+        for n, (snap, was) in enumerate(zip(now, old, strict=True)):
+            if snap is was:
                 continue
             arrays = snap.arrays
-            if arrays is old.arrays:
-                k.set_range(entry[0], snap.lo, snap.hi)
+            if arrays is was.arrays:
+                k.set_range(self._hops[n], snap.lo, snap.hi)
             else:
-                k.set_sampled(entry[0], arrays.times, arrays.params, snap.lo, snap.hi, entry[3],
-                              entry[4], arrays.rate, arrays.cov)
+                code, inverted = self._codes[n]
+                k.set_sampled(self._hops[n], arrays.times, arrays.params, snap.lo, snap.hi, code,
+                              inverted, arrays.rate, arrays.cov)
                 if arrays.cov is not None:
                     self._with_cov = True
-            entry[2] = snap
+            old[n] = snap
+
+    def evaluate_at(self, t: float) -> tuple[FloatArray, FloatArray | None] | None:
+        """:meth:`evaluate` at one time given as a float (NaN and inf are declined)."""
+        with self._lock:
+            self._follow()
+            if self._with_cov:
+                return self._kernel.evaluate_cov(t)  # type: ignore[no-any-return]
+            p = self._kernel.evaluate(t)
+            return None if p is None else (p, None)
 
     def evaluate(self, tt: FloatArray) -> tuple[FloatArray, FloatArray | None] | None:
         """The path's parameters (and covariance, None when every input is exact) at the
         validated times ``tt``; None when the kernel declines (see the module docstring)."""
+        if tt.ndim == 0:
+            return self.evaluate_at(float(tt))
+        flat = np.ascontiguousarray(tt.reshape(-1))
         with self._lock:
             self._follow()
             k = self._kernel
-            if tt.ndim == 0:
-                if self._with_cov:
-                    got = k.evaluate_cov(float(tt))
-                    return None if got is None else (got[0], got[1])
-                p = k.evaluate(float(tt))
-                return None if p is None else (p, None)
-            flat = np.ascontiguousarray(tt.reshape(-1))
             if self._with_cov:
                 params, cov, covered = k.evaluate_many_cov(flat)
                 if not covered:
                     return None
                 return params.reshape(tt.shape + (4, 4)), cov.reshape(tt.shape + (6, 6))
             params, covered = k.evaluate_many(flat)
-            if not covered:
-                return None
-            out: FloatArray = params.reshape(tt.shape + (4, 4))
-            return out, None
+        if not covered:
+            return None
+        out: FloatArray = params.reshape(tt.shape + (4, 4))
+        return out, None
 
 
 def _constant(h: Hop) -> Relationship | None:
@@ -168,7 +185,7 @@ def bind(
         return None  # time-varying dependencies, or an edge walked twice
     assert _core is not None
     kernel = _core.TransformPath(len(plan))
-    sampled: list[list[Any]] = []
+    sampled: list[tuple[int, Any, Any, int, bool]] = []
     with_cov = bool(pairs)
     for i, h in enumerate(plan):
         if h.edge.is_constant:
@@ -192,7 +209,7 @@ def bind(
         kernel.set_sampled(i, a.times, a.params, snap.lo, snap.hi, code, not h.forward, a.rate,
                            a.cov)
         with_cov = with_cov or a.cov is not None
-        sampled.append([i, buffer, snap, code, not h.forward])
+        sampled.append((i, buffer, snap, code, not h.forward))
     if pairs:
         index = np.array([(i, j) for i, j, _ in pairs], dtype=np.int64)
         blocks = np.ascontiguousarray(np.stack([np.asarray(c, dtype=np.float64)

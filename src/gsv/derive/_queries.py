@@ -32,7 +32,13 @@ from ..search import (
 )
 from ..timelines import as_times
 from ._arbitration import Derivations, arbitrate, copy_derivations, per_time, unhinted
-from ._bound import BOUND_PATHS, BoundPath, evaluate_bound, ranks_by_builtin_default
+from ._bound import (
+    BOUND_PATHS,
+    BoundPath,
+    evaluate_bound,
+    evaluate_bound_at,
+    ranks_by_builtin_default,
+)
 from ._covariance import check_method
 from ._derivation import Accept, Derivation, Utility, across_times
 from ._sampling import edge_span, latest_common_time
@@ -99,6 +105,8 @@ class DerivationQueries:
             except TypeError:  # unhashable: refused below
                 bound = None
             if bound is not None and bound.version == self._view()._version_key():
+                if type(t) is float:  # checked by the kernel or, when it declines, by as_times
+                    return evaluate_bound_at(bound, t)
                 return evaluate_bound(bound, as_times(t, bound.what))
         elif plain:
             # the cached answer of an all-constant query (only valid arguments were cached)

@@ -122,28 +122,26 @@ class SampleBuffer:
     """Samples in increasing time, with a window, sequence numbers and lock-free snapshots
     (see the module docstring)."""
 
-    __slots__ = ("_snap", "relation_type", "version", "window")
+    __slots__ = ("relation_type", "snapshot", "version", "window")
 
     def __init__(self, relation_type: type[Relationship], window: float | None) -> None:
         self.relation_type = relation_type
         self.window = window
-        self._snap = Snapshot(SampleArrays(16, relation_type, False, False), 0, 0, 0, 0, True, 0)
+        #: the current snapshot, published by one assignment (a plain attribute, read without
+        #: a call): take it once per query and read only it
+        self.snapshot = Snapshot(SampleArrays(16, relation_type, False, False), 0, 0, 0, 0, True,
+                                 0)
         #: the published snapshot's version, as a plain attribute (read without a call), set
         #: after the snapshot: a reader that reads it first sees at least that snapshot
         self.version = 0
 
     # ------------------------------------------------------------------ reading
-    @property
-    def snapshot(self) -> Snapshot:
-        """The current snapshot: take it once per query and read only it."""
-        return self._snap
-
     def uniform_covariance(self) -> tuple[FloatArray | None] | None:
         """``(C,)`` when every live sample has exactly the covariance ``C`` (None: no sample
         carries one), so every interpolation between them is exactly ``C`` too; None when they
         differ or there is no sample. Amortized O(new samples): the run of equal covariances
         ending at the newest sample is kept on the arrays (their filled slots never change)."""
-        snap = self._snap
+        snap = self.snapshot
         a, lo, hi = snap.arrays, snap.lo, snap.hi
         if hi == lo:
             return None
@@ -172,26 +170,26 @@ class SampleBuffer:
     @property
     def sequence(self) -> int:
         """How many samples were recorded (or replaced) so far: the replication counter."""
-        return self._snap.counter
+        return self.snapshot.counter
 
     def __len__(self) -> int:
-        snap = self._snap
+        snap = self.snapshot
         return snap.hi - snap.lo
 
     @property
     def last_time(self) -> float:
         """Time of the latest sample (``-inf`` when there is none)."""
-        snap = self._snap
+        snap = self.snapshot
         return float(snap.arrays.times[snap.hi - 1]) if snap.hi > snap.lo else -np.inf
 
     def times(self) -> FloatArray:
         """Sample times (a read-only copy)."""
-        snap = self._snap
+        snap = self.snapshot
         return _ro(snap.arrays.times[snap.lo : snap.hi])
 
     def latest(self) -> tuple[FloatArray, FloatArray | None, FloatArray | None] | None:
         """Copies of the last sample's params, covariance and rate (None: no sample)."""
-        snap = self._snap
+        snap = self.snapshot
         if snap.hi == snap.lo:
             return None
         i, a = snap.hi - 1, snap.arrays
@@ -208,7 +206,7 @@ class SampleBuffer:
         Raises :class:`~gsv.errors.InvalidArgumentError` when the window already dropped
         samples recorded after ``since`` (the batch would hide a gap), unless ``allow_lost``;
         ``name`` names the timeline in that message."""
-        snap = self._snap
+        snap = self.snapshot
         if snap.dropped > since and not allow_lost:
             raise InvalidArgumentError(
                 f"{name}: samples with sequence numbers in ({since}, {snap.dropped}] fell "
@@ -239,7 +237,7 @@ class SampleBuffer:
     ) -> bool:
         """Record one sample if ``t`` is after the latest one (returns False, changing nothing,
         otherwise). The hot path: fill slot ``hi`` (invisible to readers), then publish."""
-        snap = self._snap
+        snap = self.snapshot
         a, hi = snap.arrays, snap.hi
         if hi > snap.lo and not t > a.times[hi - 1]:
             return False
@@ -256,7 +254,7 @@ class SampleBuffer:
         self, tt: FloatArray, params: FloatArray, cov: FloatArray | None, rate: FloatArray | None
     ) -> None:
         """Record samples whose times increase strictly after the latest one (vectorized)."""
-        snap = self._snap
+        snap = self.snapshot
         n = len(tt)
         a, lo, hi = snap.arrays, snap.lo, snap.hi
         need_cov = cov is not None and a.cov is None
@@ -272,7 +270,7 @@ class SampleBuffer:
     ) -> None:
         """Record samples in any time order, a later one replacing an earlier one at the same
         time (batch order, after the history): new arrays, then publish. O(n log n)."""
-        snap = self._snap
+        snap = self.snapshot
         a, lo, hi = snap.arrays, snap.lo, snap.hi
         after = hi == lo or tt[0] > a.times[hi - 1]
         if after and (len(tt) == 1 or bool(np.all(np.diff(tt) > 0))):
@@ -313,7 +311,7 @@ class SampleBuffer:
                 last = int(seqs[lo + k - 1]) if ordered else int(np.max(seqs[lo : lo + k]))
                 dropped = max(dropped, last)
                 lo += k
-        self._snap = Snapshot(arrays, lo, hi, counter, dropped, ordered, snap.version + 1)
+        self.snapshot = Snapshot(arrays, lo, hi, counter, dropped, ordered, snap.version + 1)
         self.version = snap.version + 1
 
     def _regrow(
