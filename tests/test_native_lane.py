@@ -227,3 +227,76 @@ def test_the_switch(answered: list[bool]) -> None:
     assert gsv.native_enabled()
     with pytest.raises(gsv.ArgumentTypeError):
         gsv.use_native(1)  # type: ignore[arg-type]
+
+
+def _pose(t: Any) -> gsv.Transform:
+    """A pose linear in translation and turning at a constant rate about one axis: linear +
+    slerp interpolation between any two samples of it is exact."""
+    t = np.asarray(t, dtype=np.float64)
+    trans = np.stack([t, 0.5 * t, np.zeros_like(t)], axis=-1)
+    return gsv.Transform.from_components(trans, Rotation.from_rotvec(
+        np.multiply.outer(0.1 * t, [0.0, 0.0, 1.0])))
+
+
+@pytest.mark.parametrize("window", [None, 3.0])
+def test_kernel_under_a_writer_and_readers(window: float | None, answered: list[bool]) -> None:
+    """Readers query (one time and batches) while a writer appends samples (in place, and into
+    new arrays as the buffer grows, and with a window dropping old ones): every answer is the
+    exact pose at its time, composed with a constant edge, walked forward and backward."""
+    import threading
+    import time
+
+    sv = gsv.StateVariable("moving", gsv.Transform, window=window)
+    sv.update_many([0.0, 0.01], _pose(np.array([0.0, 0.01])))
+    g = gsv.BasisGSV("stress", gsv.Transform)
+    g.add_edge("A", "B", sv)
+    mount = _pose(7.0)
+    g.add_edge("C", "B", mount)  # walked backwards from B
+    samples = [_pose(k * 0.01) for k in range(2, 1002)]  # made before the clock starts
+    errors: list[BaseException] = []
+    worst = [0.0]
+    counts = [0]
+    stop = threading.Event()
+
+    def writer() -> None:
+        try:
+            for k, value in enumerate(samples, start=2):
+                if stop.is_set():
+                    break
+                sv.update(k * 0.01, value)
+        except BaseException as exc:  # pragma: no cover - reported below
+            errors.append(exc)
+
+    def reader(seed: int) -> None:
+        rng = np.random.default_rng(seed)
+        try:
+            for _ in range(120):  # bounded
+                lo, hi = sv.coverage
+                t = rng.uniform(lo, hi, size=int(rng.integers(1, 5)))
+                one = float(t[0])
+                try:
+                    got = [(np.array(one), g.relationship("A", "C", one)),
+                           (t, g.relationship("A", "C", t))]
+                except gsv.TimelineRangeError:
+                    continue  # the window moved past t: refused, never answered wrongly
+                for tt, v in got:
+                    want = (_pose(tt) @ mount.inv()).as_matrix()
+                    worst[0] = max(worst[0], float(np.max(np.abs(v.as_matrix() - want))))
+                counts[0] += 1
+        except BaseException as exc:  # pragma: no cover - reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=reader, args=(s,)) for s in range(2)]
+    threads.append(threading.Thread(target=writer))
+    start = time.monotonic()
+    for th in threads:
+        th.start()
+    for th in threads[:2]:
+        th.join(timeout=30)
+    stop.set()
+    threads[2].join(timeout=30)
+    assert not errors, errors
+    assert time.monotonic() - start < 60
+    assert counts[0] > 50
+    assert worst[0] < 1e-9, worst[0]
+    assert answered.count(True) > 50  # the kernel answered (not only the Python path)
