@@ -36,6 +36,7 @@ import numpy as np
 from .._arrays import FloatArray
 from ..graph import Hop
 from ..relations import Relationship, Transform
+from ..timelines import sample_epoch
 
 _core: Any
 try:  # the extension is built by `pip install -e .` / `make`; without it, Python answers.
@@ -98,7 +99,9 @@ _SNAPSHOT = operator.attrgetter("snapshot")
 class NativePath:
     """A kernel ``TransformPath`` bound to a plan's hops, following their sample buffers."""
 
-    __slots__ = ("_buffers", "_codes", "_hops", "_kernel", "_lock", "_snaps", "_with_cov")
+    __slots__ = (
+        "_buffers", "_codes", "_epoch", "_hops", "_kernel", "_lock", "_snaps", "_with_cov",
+    )
 
     def __init__(self, kernel: Any, sampled: list[tuple[int, Any, Any, int, bool]],
                  with_cov: bool) -> None:
@@ -111,13 +114,20 @@ class NativePath:
         self._codes = tuple((e[3], e[4]) for e in sampled)
         self._with_cov = with_cov
         self._lock = threading.Lock()
+        #: the sample epoch read before the snapshots were last followed
+        self._epoch = -1
 
     def _follow(self) -> None:
         """Re-bind the sampled hops whose buffer published a new snapshot since (under the
-        lock): one identity compare per hop when nothing changed."""
+        lock): nothing to do while no buffer anywhere published since (one integer compare),
+        otherwise one identity compare per hop."""
+        epoch = sample_epoch()  # first: the snapshots read below are at least this new
+        if epoch == self._epoch:
+            return
         now = list(map(_SNAPSHOT, self._buffers))
         old = self._snaps
         if all(map(operator.is_, now, old)):
+            self._epoch = epoch
             return
         k = self._kernel
         for n, (snap, was) in enumerate(zip(now, old, strict=True)):
@@ -133,6 +143,7 @@ class NativePath:
                 if arrays.cov is not None:
                     self._with_cov = True
             old[n] = snap
+        self._epoch = epoch
 
     def evaluate_at(self, t: float) -> tuple[FloatArray, FloatArray | None] | None:
         """:meth:`evaluate` at one time given as a float (NaN and inf are declined)."""

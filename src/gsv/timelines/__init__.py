@@ -18,6 +18,7 @@ from ._analytic import (
     PiecewiseTimeline,
     PolynomialTimeline,
 )
+from ._buffer import sample_epoch
 from ._derived import DerivedStateVariable
 from ._kepler import KeplerConic
 from ._matrix import MatrixTimeline
@@ -52,4 +53,5 @@ __all__ = [
     "Writer",
     "as_times",
     "merge",
+    "sample_epoch",
 ]

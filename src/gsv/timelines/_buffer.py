@@ -27,6 +27,7 @@ every sample (type, shape, finiteness, time order policy) before it reaches the 
 
 from __future__ import annotations
 
+import itertools
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -116,6 +117,20 @@ def one_sample(
 ) -> tuple[FloatArray, FloatArray | None, FloatArray | None]:
     """One sample's arrays as a batch of one (a leading axis of length 1)."""
     return params[None], None if cov is None else cov[None], None if rate is None else rate[None]
+
+
+#: Every publication of any buffer's snapshot stores a new number here (after the snapshot):
+#: a reader that read the epoch, then every snapshot it needs, has seen them all if the epoch
+#: still reads the same later. The numbers come from one counter (``next`` is atomic) and each
+#: is stored once, so a later store never writes an earlier reader's value back.
+_PUBLISHED = itertools.count(1)
+_EPOCH = [0]
+
+
+def sample_epoch() -> int:
+    """The epoch of sample publications (see :data:`_EPOCH`): unchanged since a reader read it
+    means no buffer published a snapshot since, in any thread."""
+    return _EPOCH[0]
 
 
 class SampleBuffer:
@@ -313,6 +328,7 @@ class SampleBuffer:
                 lo += k
         self.snapshot = Snapshot(arrays, lo, hi, counter, dropped, ordered, snap.version + 1)
         self.version = snap.version + 1
+        _EPOCH[0] = next(_PUBLISHED)  # after the snapshot (see sample_epoch)
 
     def _regrow(
         self, snap: Snapshot, extra: int, cov: bool, rate: bool
