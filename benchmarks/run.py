@@ -269,6 +269,34 @@ def case_covariance() -> dict[str, Any]:
     return {"rows": [(name, t, "") for name, t, _ in rows]}
 
 
+def case_update(n: int = 20_000) -> dict[str, Any]:
+    """StateVariable.update(t, value) of a ready Transform value, with and without a 6x6
+    covariance (the value was checked when it was made; update checks the time and the kind)."""
+    rng = np.random.default_rng(5)
+    a = rng.normal(size=(6, 6)) * 0.01
+    cov = np.broadcast_to(a @ a.T + np.eye(6) * 1e-5, (n, 6, 6))
+    rows = []
+    for label, c in (("without covariance", None), ("with covariance", cov)):
+        values = gsv.Transform.from_components(rng.normal(size=(n, 3)),
+                                               Rotation.random(n, random_state=1), c)
+        one = [values[i] for i in range(n)]
+        best = np.inf
+        for _ in range(REPEATS):
+            sv = gsv.StateVariable("updates", gsv.Transform)
+            it = iter(range(n))
+
+            def update(sv: Any = sv, it: Any = it, one: Any = one) -> None:
+                i = next(it)
+                sv.update(float(i), one[i])
+
+            best = min(best, timeit.timeit(update, number=n) / n)
+        rows.append((f"StateVariable.update, {label}", best, ""))
+    print("\nStateVariable.update of a ready Transform value (best of 7 runs of 20,000)\n")
+    for name, t, _ in rows:
+        print(f"  {name:58s} {t * 1e6:9.2f} µs")
+    return {"rows": rows}
+
+
 def random_tree(n: int = 1000, seed: int = 2) -> dict[str, Any]:
     rng = np.random.default_rng(seed)
     parents = [int(rng.integers(0, i)) for i in range(1, n)]
@@ -457,6 +485,7 @@ def main() -> None:
     results["chain10_constant"] = case_constant_chain()
     results["chain10_time_varying"] = case_time_varying()
     results["chain10_covariance"] = case_covariance()
+    results["update"] = case_update()
     results["tree1000"] = case_tree()
     results["n_best"] = case_n_best()
     results["traversability"] = case_traversability()
