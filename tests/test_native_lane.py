@@ -1,13 +1,13 @@
 """The compiled kernel behind ``relationship()`` against gsv's pure-Python evaluation.
 
-Random Transform chains (constants with and without covariance, sampled state variables with
-linear, hold and Hermite interpolation, with and without covariances, windows, inversions,
+Random Transform chains (constants with and without covariance and rate, sampled state variables
+with linear, hold and Hermite interpolation, with and without covariances, windows, inversions,
 constant dependencies) are queried through the fast lane, where the kernel answers, and through
-``derivations()``, which always evaluates in Python: the values and covariances agree to 1e-12,
-the rates (from Python) too, and the kernel is shown to have answered. After every kind of
-change to the samples (an append in place, growth into new arrays, a window drop, a replaced
-sample, a first covariance) the kernel follows; outside the samples (extrapolation, prediction,
-errors) it declines and the Python path answers as always. The switch turns it off.
+``derivations()``, which always evaluates in Python: the values, covariances and rates agree to
+1e-12, and the kernel is shown to have answered. After every kind of change to the samples (an
+append in place, growth into new arrays, a window drop, a replaced sample, a first covariance)
+the kernel follows; outside the samples (extrapolation, prediction, errors) it declines and the
+Python path answers as always. The switch turns it off.
 """
 
 from __future__ import annotations
@@ -76,7 +76,8 @@ def chain(seed: int) -> tuple[gsv.BasisGSV, list[Any], int]:
         if rng.random() < 0.4:
             a, b = b, a
         if rng.random() < 0.3:
-            src: Any = poses(rng, 1, with_cov and rng.random() < 0.7, False)[0]
+            # (some constants carry a rate of their own, which the path's rate includes)
+            src: Any = poses(rng, 1, with_cov and rng.random() < 0.7, rng.random() < 0.5)[0]
         else:
             interp = INTERPOLATIONS[int(rng.integers(3))]
             window = 40.0 if rng.random() < 0.3 else None
@@ -134,7 +135,7 @@ def test_kernel_equals_python_on_random_chains(seed: int, answered: list[bool]) 
     batch = ts.reshape(-1) if ts.size % 2 else ts.reshape(2, -1)
     got = g.relationship("n0", f"n{k}", batch)
     assert_close(got, python_value(g, k, batch))
-    # the rate comes from the Python evaluation; velocity mixes it with the kernel's position
+    # the kernel's rate (read lazily) against Python's
     ref = python_value(g, k, batch)
     if ref.velocity is None:  # constants only (no kernel): no rate tracked
         assert got.velocity is None and not svs

@@ -229,6 +229,9 @@ def test_kernel_plug_in(monkeypatch: pytest.MonkeyPatch) -> None:
         def evaluate_at(self, t: float) -> Any:
             return self.evaluate(np.array(t))
 
+        def rate(self, t: Any) -> Any:
+            return None  # declined: the Python evaluation gives the rate
+
     monkeypatch.setattr(bound_mod, "NATIVE_BINDER", Kernel)
     monkeypatch.setattr(bound_mod, "native_enabled", lambda: True)  # also in a pure-Python run
     rng = np.random.default_rng(4)

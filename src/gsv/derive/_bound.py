@@ -59,8 +59,9 @@ _BUILTIN_UTILITIES = frozenset({
 })
 
 #: ``NATIVE_BINDER(bound)`` -> the compiled kernel of a bound path (an object with
-#: ``evaluate(tt) -> (params, covariance or None) | None`` and the same ``evaluate_at(t)`` for
-#: a time given as a Python float), or None when the kernel cannot
+#: ``evaluate(tt) -> (params, covariance or None) | None``, the same ``evaluate_at(t)`` for a
+#: time given as a Python float, and ``rate(t) -> rate | None`` for a value's deferred rate), or
+#: None when the kernel cannot
 #: evaluate that path exactly as the Python evaluation does. A kernel follows its edges' new
 #: samples itself, and answers only where the Python evaluation would give a known, finite value
 #: from every hop's samples (no prediction, no extrapolation); everywhere else it returns None
@@ -222,9 +223,13 @@ def _wrap_native(
     bound: BoundPath, params: FloatArray, cov: FloatArray | None, tt: FloatArray | float
 ) -> Relationship:
     """A kernel's parameters and covariance as a value (trusted: no re-validation); its rate,
-    when read, comes from the Python evaluation of the same times (a kernel binds paths with a
-    sampled hop, whose Python evaluation always tracks the rate)."""
+    when read, comes from the kernel, or from the Python evaluation of the same times where the
+    kernel then declines (a kernel binds paths with a sampled hop, whose Python evaluation
+    always tracks the rate)."""
     def rate() -> FloatArray:
+        got = bound.native.rate(tt) if bound.native is not None else None
+        if got is not None:
+            return got  # type: ignore[no-any-return]
         r = python_value(bound, as_times(tt, bound.what))._rate
         assert r is not None  # a sampled hop's value always carries its rate
         return r

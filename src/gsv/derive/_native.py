@@ -16,7 +16,8 @@ the path. The kernel answers inside every hop's samples; elsewhere
 (extrapolation, prediction, no samples) and for non-finite results it declines (None) and the
 caller takes the Python path, which applies the policy or raises the right error. Values come
 back as trusted read-only arrays wrapped without re-validation; the rate, when read, comes from
-the Python evaluation of the same times.
+the kernel too (from the edges' current samples, as the Python evaluation's deferred rate), or
+from the Python evaluation where the kernel then declines.
 
 The switch: the environment variable ``GSV_PURE_PYTHON=1`` (read at import) or
 :func:`use_native` turns the kernel off (the pure-Python path is the reference, and what runs
@@ -154,6 +155,21 @@ class NativePath:
             p = self._kernel.evaluate(t)
             return None if p is None else (p, None)
 
+    def rate(self, t: FloatArray | float) -> FloatArray | None:
+        """The path's left tangent rate at ``t`` (a float or validated times) from the edges'
+        current samples, as the Python evaluation's deferred rate reads them; None when the
+        kernel declines."""
+        with self._lock:
+            self._follow()
+            if isinstance(t, float) or t.ndim == 0:
+                got = self._kernel.evaluate_rate(float(t))
+                return None if got is None else got[1]
+            _, r, covered = self._kernel.evaluate_many_rate(np.ascontiguousarray(t.reshape(-1)))
+        if not covered:
+            return None
+        out: FloatArray = r.reshape(t.shape + (6,))
+        return out
+
     def evaluate(self, tt: FloatArray) -> tuple[FloatArray, FloatArray | None] | None:
         """The path's parameters (and covariance, None when every input is exact) at the
         validated times ``tt``; None when the kernel declines (see the module docstring)."""
@@ -203,7 +219,8 @@ def bind(
             v = _constant(h)
             if v is None:
                 return None
-            kernel.set_constant(i, v._params, not h.forward, None, v._cov)
+            kernel.set_constant(i, v._params, not h.forward, v._rate if v._has_rate else None,
+                                v._cov)
             with_cov = with_cov or v._cov is not None
             continue
         view = h.edge.source._samples()  # type: ignore[union-attr]
