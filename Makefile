@@ -28,18 +28,19 @@ lint: $(STAMP)
 # One BLAS thread per process: the suite's matrices are small (at most 60x60), and with two
 # workers beside lint on two cores, OpenBLAS's extra threads only spin (48 instead of 97 CPU-s,
 # 26 instead of 50 s; tests/conftest.py sets the same default for a bare pytest run).
+SUITE := env -u PYTHONDONTWRITEBYTECODE OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -n 2 \
+	--dist worksteal
+
 test: $(STAMP)
 	@$(MAKE) --no-print-directory lint & lint=$$!; \
-	env -u PYTHONDONTWRITEBYTECODE OPENBLAS_NUM_THREADS=1 \
-	  $(PY) -m pytest -q -n 2 --dist worksteal; tests=$$?; \
+	$(SUITE); tests=$$?; \
 	wait $$lint; linted=$$?; \
 	test $$tests -eq 0 -a $$linted -eq 0
 
 # The same suite on the pure-Python path (the compiled kernel switched off: the reference, and
 # what runs where no compiler built gsv._core); CI runs it after `make test`.
 test-python: $(STAMP)
-	env -u PYTHONDONTWRITEBYTECODE OPENBLAS_NUM_THREADS=1 GSV_PURE_PYTHON=1 \
-	  $(PY) -m pytest -q -n 2 --dist worksteal
+	GSV_PURE_PYTHON=1 $(SUITE)
 
 demo: $(STAMP)
 	$(PY) examples/rover_arm.py

@@ -193,3 +193,13 @@ def multigraphs(draw: st.DrawFn) -> tuple[int, list[tuple[int, int]]]:
     n = draw(st.integers(2, 6))
     pairs = st.tuples(st.integers(0, n - 1), st.integers(0, n - 1)).filter(lambda p: p[0] != p[1])
     return n, draw(st.lists(pairs, min_size=1, max_size=10))
+
+
+def multigraph_gsv(n: int, edges: list[tuple[int, int]]) -> gsv.BasisGSV:
+    """A :func:`multigraphs` case as an Offset GSV: nodes ``n0`` ... and unit edges."""
+    g = gsv.BasisGSV("g", gsv.Offset)
+    for i in range(n):
+        g.add_node(f"n{i}")
+    for a, b in edges:
+        g.add_edge(f"n{a}", f"n{b}", gsv.Offset(1.0))
+    return g

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import brute_force_paths, multigraphs
+from helpers import brute_force_paths, multigraph_gsv, multigraphs
 from hypothesis import given, settings
 
 import gsv
@@ -78,11 +78,7 @@ def test_transform_compose_jacobians_equal_the_broadcast_formula(ba, bb):
 @given(multigraphs())
 def test_best_first_paths_are_the_simple_paths_fewest_hops_first(case):
     n, edges = case
-    g = gsv.BasisGSV("g", gsv.Offset)
-    for i in range(n):
-        g.add_node(f"n{i}")
-    for a, b in edges:
-        g.add_edge(f"n{a}", f"n{b}", gsv.Offset(1.0))
+    g = multigraph_gsv(n, edges)
     adj = g._adjacency()
     expected = brute_force_paths(adj, "n0", f"n{n - 1}")
     seen: list[PartialPath] = []

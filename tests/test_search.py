@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import brute_force_paths, multigraphs
+from helpers import brute_force_paths, multigraph_gsv, multigraphs
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -16,11 +16,7 @@ from gsv.search import candidate_paths, simple_paths
 @given(multigraphs())
 def test_yen_enumerates_exactly_the_simple_paths_fewest_hops_first(case):
     n, edges = case
-    g = gsv.BasisGSV("g", gsv.Offset)
-    for i in range(n):
-        g.add_node(f"n{i}")
-    for a, b in edges:
-        g.add_edge(f"n{a}", f"n{b}", gsv.Offset(1.0))
+    g = multigraph_gsv(n, edges)
     adj = g._adjacency()
     got = [tuple((h.edge.id, h.forward) for h in p) for p in simple_paths(adj, "n0", f"n{n - 1}")]
     expected = brute_force_paths(adj, "n0", f"n{n - 1}")

@@ -165,34 +165,39 @@ class BoundPath:
 
 def evaluate_bound(bound: BoundPath, tt: FloatArray) -> Relationship:
     """``R_frm_to`` at the checked times ``tt`` along a bound path: THE plug-in point of a
-    compiled kernel. The kernel answers when the path has one, it is switched on, the path's
-    joint covariance was checked for the edges' current data (the Python evaluation checks it
-    first), and it returns a value (None: it cannot, e.g. a hop does not cover ``tt``); otherwise
-    the Python evaluation answers (also with the errors of a derivation)."""
-    native = bound.native
-    if native is not None and native_enabled() and (not bound.has_deps or _joint_checked(bound)):
+    compiled kernel. The kernel answers when :func:`_kernel` allows it and it returns a value
+    (None: it cannot, e.g. a hop does not cover ``tt``); otherwise the Python evaluation answers
+    (also with the errors of a derivation)."""
+    native = _kernel(bound)
+    if native is not None:
         got = native.evaluate(tt)
         if got is not None:
-            return _wrap_native(bound, got[0], got[1], tt)
+            return _wrap_native(bound, native, got[0], got[1], tt)
     return python_value(bound, tt)
 
 
 def evaluate_bound_at(bound: BoundPath, t: float) -> Relationship:
     """:func:`evaluate_bound` at one time given as a Python float: the kernel takes the float
     itself (no array is made unless the Python evaluation answers or the rate is read)."""
-    native = bound.native
-    if native is not None and native_enabled() and (not bound.has_deps or _joint_checked(bound)):
+    native = _kernel(bound)
+    if native is not None:
         got = native.evaluate_at(t)
         if got is not None:
-            return _wrap_native(bound, got[0], got[1], t)
+            return _wrap_native(bound, native, got[0], got[1], t)
     return python_value(bound, as_times(t, bound.what))
 
 
-def _joint_checked(bound: BoundPath) -> bool:
-    """The path's joint covariance is known valid for its edges' current data (the memo the
-    Python evaluation keeps)."""
-    return bound.joint_ok or (bound.joint_key is not None
-                              and bound.joint_key == bound.data_versions())
+def _kernel(bound: BoundPath) -> Any:
+    """The path's kernel when it may answer: the path has one, it is switched on, and the
+    path's joint covariance was checked for the edges' current data (the memo the Python
+    evaluation keeps; it checks first). None otherwise."""
+    native = bound.native
+    if native is None or not native_enabled():
+        return None
+    if bound.has_deps and not (bound.joint_ok or (bound.joint_key is not None
+                                                  and bound.joint_key == bound.data_versions())):
+        return None
+    return native
 
 
 def python_value(bound: BoundPath, tt: FloatArray) -> Relationship:
@@ -220,14 +225,15 @@ def python_value(bound: BoundPath, tt: FloatArray) -> Relationship:
 
 
 def _wrap_native(
-    bound: BoundPath, params: FloatArray, cov: FloatArray | None, tt: FloatArray | float
+    bound: BoundPath, native: Any, params: FloatArray, cov: FloatArray | None,
+    tt: FloatArray | float,
 ) -> Relationship:
     """A kernel's parameters and covariance as a value (trusted: no re-validation); its rate,
     when read, comes from the kernel, or from the Python evaluation of the same times where the
     kernel then declines (a kernel binds paths with a sampled hop, whose Python evaluation
     always tracks the rate)."""
     def rate() -> FloatArray:
-        got = bound.native.rate(tt) if bound.native is not None else None
+        got = native.rate(tt)
         if got is not None:
             return got  # type: ignore[no-any-return]
         r = python_value(bound, as_times(tt, bound.what))._rate

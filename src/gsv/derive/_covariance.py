@@ -99,12 +99,19 @@ def data_versions(hops: tuple[Hop, ...]) -> tuple[int, ...]:
                  if not h.edge.is_constant)
 
 
+def _cross_pairs(
+    hops: tuple[Hop, ...], pairs: list[tuple[int, int, FloatArray]]
+) -> tuple[list[tuple[int, int, FloatArray]], list[int]]:
+    """The dependencies of ``pairs`` between two different edges, and the indices of the hops
+    they join (sorted): the only hops whose covariances :func:`check_joint` examines."""
+    cross = [(i, j, c) for i, j, c in pairs if hops[i].edge.id != hops[j].edge.id]
+    return cross, sorted({i for i, _, _ in cross} | {j for _, j, _ in cross})
+
+
 def correlated(hops: tuple[Hop, ...], pairs: list[tuple[int, int, FloatArray]]) -> tuple[Hop, ...]:
     """The hops of ``hops`` that a dependency in ``pairs`` joins to another edge: the only ones
     whose covariances :func:`check_joint` examines."""
-    keep = sorted({i for i, j, _ in pairs if hops[i].edge.id != hops[j].edge.id}
-                  | {j for i, j, _ in pairs if hops[i].edge.id != hops[j].edge.id})
-    return tuple(hops[k] for k in keep)
+    return tuple(hops[k] for k in _cross_pairs(hops, pairs)[1])
 
 
 def uniform_covariances(hops: tuple[Hop, ...]) -> bool:
@@ -129,14 +136,12 @@ def check_joint(
 ) -> None:
     """The joint covariance of the path's edges with its dependencies must be PSD; otherwise
     name the dependency whose removal restores it."""
-    ids = [h.edge.id for h in hops]
-    cross = [(i, j, c) for i, j, c in pair_deps if ids[i] != ids[j]]
+    cross, keep = _cross_pairs(hops, pair_deps)
     if not cross:
         return
     # only the correlated edges: the others are independent blocks with covariances checked on
     # the way in (and their interpolations, convex combinations, stay PSD), so they cannot make
     # the joint covariance indefinite, and must not hide it by the scale of their eigenvalues
-    keep = sorted({i for i, _, _ in cross} | {j for _, j, _ in cross})
     at = {k: n for n, k in enumerate(keep)}
     hops = tuple(hops[k] for k in keep)
     stored = [stored[k] for k in keep]

@@ -69,30 +69,17 @@ def so3_log(c: FloatArray) -> FloatArray:
 
 def left_jacobian(phi: FloatArray) -> FloatArray:
     """SO(3) left Jacobian J_l(phi), (..., 3, 3)."""
-    theta = np.linalg.norm(phi, axis=-1)[..., None, None]
+    a, b = _jacobian_coefficients(phi, inverse=False)
     k = hat(phi)
-    k2 = k @ k
-    small = theta < _SMALL
-    ts = np.where(small, 1.0, theta)
-    a = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(ts)) / ts**2)
-    b = np.where(small, 1.0 / 6.0 - theta**2 / 120.0, (ts - np.sin(ts)) / ts**3)
-    out: FloatArray = _EYE3 + a * k + b * k2
+    out: FloatArray = _EYE3 + a[..., None] * k + b[..., None] * (k @ k)
     return out
 
 
 def left_jacobian_inverse(phi: FloatArray) -> FloatArray:
     """Inverse of SO(3)'s left Jacobian, (..., 3, 3)."""
-    theta = np.linalg.norm(phi, axis=-1)[..., None, None]
+    _, c = _jacobian_coefficients(phi, inverse=True)
     k = hat(phi)
-    k2 = k @ k
-    small = theta < _SMALL
-    ts = np.where(small, 1.0, theta)
-    c = np.where(
-        small,
-        1.0 / 12.0 + theta**2 / 720.0,
-        1.0 / ts**2 - 1.0 / (2.0 * ts * np.tan(0.5 * ts)),
-    )
-    out: FloatArray = _EYE3 - 0.5 * k + c * k2
+    out: FloatArray = _EYE3 - 0.5 * k + c[..., None] * (k @ k)
     return out
 
 
@@ -105,7 +92,7 @@ def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
 
 def _jacobian_coefficients(phi: FloatArray, inverse: bool) -> tuple[FloatArray, FloatArray]:
     """The coefficients of ``hat(phi)`` and ``hat(phi)²`` in J_l(phi) (``a``, ``b``) or in its
-    inverse (``-1/2``, ``c``), with the same small-angle series as :func:`left_jacobian`."""
+    inverse (``-1/2``, ``c``), shape (..., 1), with small-angle series below ``_SMALL``."""
     theta = np.sqrt(np.einsum("...i,...i->...", phi, phi))[..., None]
     small = theta < _SMALL
     ts = np.where(small, 1.0, theta)
