@@ -367,11 +367,13 @@ def test_one_pose_hot_path_equals_the_batch_path() -> None:
         for tt, qq in ((t.tolist(), q.tolist()), (t, q), (tuple(t), tuple(q))):
             one = gsv.Transform.from_components(tt, qq)
             assert one.shape == ()
-            assert_ulps_close(one.as_matrix(), full.as_matrix()[0], ulps=0)
+            # (the same formula in Python floats and in SciPy's compiled code: equal here, but
+            # another CPU or SciPy build may round one step differently)
+            assert_ulps_close(one.as_matrix(), full.as_matrix()[0], ulps=4)
             assert not one._params.flags.writeable
     assert_ulps_close(gsv.Transform.from_components([1, 2, 3]).as_matrix(),
                       gsv.Transform.from_components(np.array([[1.0, 2, 3]])).as_matrix()[0],
-                      ulps=0)
+                      ulps=4)
 
 
 @pytest.mark.parametrize("rotation", [[0, 0, 0, 1.1], [0, 0, 0, 1 + 6e-7], [0, 0, np.nan, 1],

@@ -594,8 +594,8 @@ def _floats(x: Any, n: int) -> list[float] | None:
 
 def _one_pose(translation: Any, rotation: Any) -> FloatArray | None:
     """The hot path of :meth:`Transform.from_components` for one pose given as 3 + 4 plain
-    numbers (or no rotation): its matrix, element for element what the full path makes (SciPy's
-    normalization and quaternion formula, in the same order), or None to take the full path
+    numbers (or no rotation): its matrix by SciPy's normalization and quaternion formula, in
+    the same order (what the full path makes, to rounding), or None to take the full path
     (anything else, and a norm near the tolerance, where the full path decides)."""
     t = _floats(translation, 3)
     if t is None:
