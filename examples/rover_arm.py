@@ -23,12 +23,18 @@ With ``adc_bias`` (rad), the three arm joints share an A-to-D converter bias (pa
 "Dependencies"): each joint angle error gets a common component, so the arm edges are correlated;
 ``set_dependencies`` records the cross-covariances and every derivation through the arm uses them.
 
+Finally the arm moves: its joints become state variables sampled at 100 Hz, and the demo times
+time-varying queries through the compiled core against the pure-Python path.
+
 Run it with ``make demo``.
 """
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -211,6 +217,75 @@ def main() -> None:
     )
     arm.bgsv2.add_edge("A", "E", T_A_E.with_covariance(_cov(0.02, 0.5)), name="rock by camera 2")
     console.print(str(arm.frames.consistency_report()))
+    show_moving_arm(console)
+
+
+def moving_arm(seconds: float = 60.0, rate_hz: float = 100.0) -> gsv.BasisGSV:
+    """The arm moving: shoulder, elbow and wrist as state variables of their joint angles'
+    estimates, sampled at ``rate_hz`` for ``seconds`` (each with the joint covariance)."""
+    g = gsv.BasisGSV("BGSV4 (moving)", gsv.Transform)
+    t = np.arange(0.0, seconds, 1.0 / rate_hz)
+    for name, (frm, to), base, axis, swing in (
+        ("shoulder", ("A", "B"), T_A_B, "z", 20.0),
+        ("elbow", ("B", "C"), T_B_C, "y", 15.0),
+        ("wrist", ("C", "D"), T_C_D, "y", 30.0),
+    ):
+        angle = Rotation.from_euler(axis, (swing * np.sin(0.1 * t + len(name)))[:, None],
+                                    degrees=True)
+        sv = gsv.StateVariable(name, gsv.Transform)
+        sv.update_many(t, gsv.Transform.from_components(
+            np.broadcast_to(base.translation, (len(t), 3)), base.rotation * angle,
+            np.broadcast_to(base.covariance, (len(t), 6, 6))))
+        g.add_edge(frm, to, sv, name=name)
+    return g
+
+
+def _per_call(f: Callable[[], object], n: int) -> float:
+    start = time.perf_counter()
+    for _ in range(n):
+        f()
+    return (time.perf_counter() - start) / n
+
+
+def show_moving_arm(console: Any) -> None:
+    """Time-varying queries through the compiled core, against the pure-Python path."""
+    g = moving_arm()
+    console.print("\n[bold]The arm moving: time-varying joints[/bold]")
+    n = len(g.edges[0].source.timeline.times)
+    console.print(f"Shoulder, elbow and wrist are state variables with {n:,} estimates each "
+                  "(100 Hz for 60 s); T_A_D interpolates each joint (slerp) at the query time "
+                  "and propagates their covariances.")
+    v = g.relationship("A", "D", t=12.345)
+    assert isinstance(v, gsv.Transform)
+    console.print(f"T_A_D at t = 12.345 s: translation "
+                  f"{np.array2string(v.translation * 1e3, precision=1, separator=', ')} mm, "
+                  f"σ position {position_sigma_mm(v):.2f} mm")
+    rng = np.random.default_rng(1)
+    times = rng.uniform(0.0, 59.99, 100_000)
+    it = iter(times.tolist() * 2)
+    compiled = _per_call(lambda: g.relationship("A", "D", t=next(it)), 2000)
+    batch = _per_call(lambda: g.relationship("A", "D", t=times), 1)
+    native = g.relationship("A", "D", t=times[:1000])
+    old = gsv.use_native(False) if gsv.native_available() else False
+    try:
+        python = _per_call(lambda: g.relationship("A", "D", t=next(it)), 100)
+        reference = g.relationship("A", "D", t=times[:1000])
+        python_batch = _per_call(lambda: g.relationship("A", "D", t=times[:10_000]), 1) * 10
+    finally:
+        if gsv.native_available():
+            gsv.use_native(old)
+    assert isinstance(native, gsv.Transform) and isinstance(reference, gsv.Transform)
+    diff = float(np.max(np.abs(native.as_matrix() - reference.as_matrix())))
+    engine = ("the compiled core" if gsv.native_enabled()
+              else "the pure-Python path (core switched off)")
+    console.print(
+        f"relationship(t), one time:        {compiled * 1e6:8.1f} µs with {engine}, "
+        f"{python * 1e6:8.1f} µs on the pure-Python path\n"
+        f"relationship(times), 100,000 times: {batch * 1e3:6.1f} ms with {engine}, "
+        f"{python_batch * 1e3:6.1f} ms on the pure-Python path (10,000 times, scaled)\n"
+        f"The two paths agree to {diff:.1e} (largest difference over 1,000 times; switch with "
+        "gsv.use_native or GSV_PURE_PYTHON=1)"
+    )
 
 
 if __name__ == "__main__":
