@@ -7,11 +7,11 @@ relative to A; ``R_A_C = R_A_B @ R_B_C`` and ``R_B_A = R_A_B.inv()``.
 Layers, imports flowing one way: ``gsv.relations`` (the algebra) → ``gsv.timelines`` (state
 variables, relationships over time) → ``gsv.graph`` (structure) → ``gsv.search`` (paths) →
 ``gsv.derive`` (derivations, arbitration, queries) → ``gsv.analysis`` (fusion, consistency) →
-``gsv.io`` → ``gsv.deploy`` → ``gsv.api`` (the public graph classes) → ``gsv.cli``. This module
-is the one public facade.
+``gsv.api`` (the public graph classes) → ``gsv.io`` (readers and writers of real data, which
+build those classes) → ``gsv.deploy`` → ``gsv.cli``. This module is the one public facade.
 """
 
-from . import covariance, time  # usable as gsv.covariance, gsv.time after `import gsv`
+from . import covariance, io, time  # gsv.covariance, gsv.io, gsv.time after `import gsv`
 from .analysis import ConsistencyReport, Fusion, Residual, compare, consistency_report, fuse
 from .api import GSV, BasisGSV, CompositeGSV, ImplicitGSV
 from .derive import (

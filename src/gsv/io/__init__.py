@@ -1,5 +1,12 @@
 """Real data in and out (SPICE kernels, CCSDS OEM/AEM, URDF, ROS bags): the readers and writers
 of the ``gsv.io`` contract. Above the analysis layer, below deployments and the CLI; nothing
-below imports it."""
+below imports it.
 
-__all__: list[str] = []
+Units are SI inside gsv; readers convert at the boundary. A bad file raises
+:class:`FormatError` (a :class:`gsv.GSVError` and ``ValueError``) naming the file, the line or
+record, and what was expected.
+"""
+
+from ._format import FormatError
+
+__all__: list[str] = ["FormatError"]
