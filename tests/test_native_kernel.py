@@ -646,6 +646,38 @@ BAD_SET = [
         np.array([[0.0, 1.0]]), np.zeros((1, 6, 6))), TypeError, "int64"),
     ("dependency blocks shape", lambda: core.TransformPath(3).set_dependencies(
         np.array([[0, 1]]), np.zeros((2, 6, 6))), ValueError, "P = 1"),
+    ("chebyshev coefficients shape", lambda: core.TransformPath(1).set_chebyshev(
+        0, np.zeros((2, 3)), None, 0.0, 1.0, 1.0, np.eye(3), 0.0, 2.0, False), ValueError,
+     r"\(records, n, 3\) with n >= 1 and records >= 1; got \(2, 3\)"),
+    ("chebyshev no records", lambda: core.TransformPath(1).set_chebyshev(
+        0, np.zeros((0, 2, 3)), None, 0.0, 1.0, 1.0, np.eye(3), 0.0, 2.0, False), ValueError,
+     "records >= 1"),
+    ("chebyshev velocity records", lambda: core.TransformPath(1).set_chebyshev(
+        0, np.zeros((2, 2, 3)), np.zeros((3, 2, 3)), 0.0, 1.0, 1.0, np.eye(3), 0.0, 2.0, False),
+     ValueError, "must have 2 records"),
+    ("chebyshev intlen", lambda: core.TransformPath(1).set_chebyshev(
+        0, np.zeros((2, 2, 3)), None, 0.0, 0.0, 1.0, np.eye(3), 0.0, 2.0, False), ValueError,
+     "intlen > 0"),
+    ("chebyshev dtype", lambda: core.TransformPath(1).set_chebyshev(
+        0, np.zeros((2, 2, 3), np.float32), None, 0.0, 1.0, 1.0, np.eye(3), 0.0, 2.0, False),
+     TypeError, "float64"),
+    ("chebyshev rotation shape", lambda: core.TransformPath(1).set_chebyshev(
+        0, np.zeros((2, 2, 3)), None, 0.0, 1.0, 1.0, np.eye(4), 0.0, 2.0, False), ValueError,
+     r"rotation must have shape \(3, 3\); got \(4, 4\)"),
+    ("polynomial shape", lambda: core.TransformPath(1).set_polynomial(
+        0, np.zeros((2, 2)), 0.0, np.eye(3), 0.0, 1.0, False), ValueError, r"\(n, 3\)"),
+    ("polynomial window", lambda: core.TransformPath(1).set_polynomial(
+        0, np.zeros((2, 3)), 0.0, np.eye(3), 2.0, 1.0, False), ValueError,
+     r"start <= end \(not NaN\); got \[2"),
+    ("spin window NaN", lambda: core.TransformPath(1).set_spin(
+        0, np.eye(3), np.zeros(3), 0.0, np.zeros(3), np.nan, 1.0, False), ValueError,
+     "not NaN"),
+    ("spin angular velocity", lambda: core.TransformPath(1).set_spin(
+        0, np.eye(3), np.zeros(4), 0.0, np.zeros(3), 0.0, 1.0, False), ValueError,
+     r"angular_velocity must have shape \(3,\); got \(4,\)"),
+    ("spin cov", lambda: core.TransformPath(1).set_spin(
+        0, np.eye(3), np.zeros(3), 0.0, np.zeros(3), 0.0, 1.0, False, np.eye(5)), ValueError,
+     r"set_spin: cov must have shape \(6, 6\)"),
     ("unbound", lambda: core.TransformPath(2).evaluate(0.0), ValueError, "not bound"),
     ("unbound cov", lambda: core.TransformPath(2).evaluate_cov(0.0), ValueError, "not bound"),
     ("unbound batch", lambda: core.TransformPath(1).evaluate_many(np.zeros(2)), ValueError,
@@ -682,3 +714,51 @@ def test_rejected_binding_changes_nothing() -> None:
     with pytest.raises(ValueError):
         path.set_sampled(0, *_good(), 0, 9, 0, False)
     assert_ulps_close(path.evaluate(123.0), np.eye(4), 0, "still the constant")
+
+
+# ---------------------------------------------------------------- analytic hops
+def _python_translation(tl: gsv.ChebyshevTimeline, t: np.ndarray) -> np.ndarray:
+    return tl.at(t).translation  # type: ignore[no-any-return]
+
+
+def test_chebyshev_reads_strided_coefficients_in_place() -> None:
+    """SPK type 2 records as a DAF file lays them out (per record: mid, radius, then the x, y
+    and z coefficients one after the other) read through a strided view, not a copy: the
+    kernel equals gsv's ChebyshevTimeline of the same numbers, inside every record, at the
+    record boundaries and at both ends; outside the window it declines."""
+    rng = np.random.default_rng(5)
+    n_rec, n = 6, 9
+    flat = rng.normal(size=(n_rec, 2 + 3 * n))
+    view = flat[:, 2:].reshape(n_rec, 3, n).transpose(0, 2, 1)  # (records, n, 3), strided
+    assert not view.flags.c_contiguous and np.shares_memory(view, flat)
+    tl = gsv.ChebyshevTimeline(gsv.Transform, 100.0, 8.0, view, position_scale=1000.0)
+    path = core.TransformPath(1)
+    path.set_chebyshev(0, view, None, 100.0, 8.0, 1000.0, np.eye(3), 100.0, 148.0, False)
+    ts = np.concatenate([rng.uniform(100.0, 148.0, 50), 100.0 + 8.0 * np.arange(7)])
+    got, covered = path.evaluate_many(ts)
+    assert covered
+    np.testing.assert_allclose(got[:, :3, 3], _python_translation(tl, ts), rtol=1e-12,
+                               atol=1e-9)
+    _, rate, covered = path.evaluate_many_rate(ts)
+    np.testing.assert_allclose(rate[:, :3], tl.at(ts).velocity, rtol=1e-12, atol=1e-9)
+    assert path.evaluate(99.999) is None and path.evaluate(148.001) is None
+    assert path.evaluate(float("nan")) is None
+
+
+def test_spin_and_polynomial_inverted_match_python() -> None:
+    """Walked backwards, a constant-rate rotation and a polynomial contribute their inverses
+    and the inverse's rate (-Ad(T^-1) eta), as the Python path."""
+    rng = np.random.default_rng(8)
+    rot = Rotation.from_rotvec([0.3, -0.2, 0.9])
+    spin = gsv.ConstantRateRotation(rot, [0.02, -0.3, 0.1], 4.0, translation=[1.0, -2.0, 0.5])
+    poly = gsv.PolynomialTimeline(gsv.Transform, rng.normal(size=(3, 3)), 2.0, rotation=rot)
+    g = gsv.BasisGSV("analytic", gsv.Transform)
+    g.add_edge("B", "A", spin)
+    g.add_edge("C", "B", poly)
+    ts = rng.uniform(-50, 50, 20)
+    got = g.relationship("A", "C", ts)
+    ref = g.derivations("A", "C", ts)[0].value
+    np.testing.assert_allclose(got.as_matrix(), ref.as_matrix(), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(got.velocity, ref.velocity, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(got.angular_velocity, ref.angular_velocity, rtol=1e-12,
+                               atol=1e-12)

@@ -1,13 +1,14 @@
 """The compiled kernel behind ``relationship()`` against gsv's pure-Python evaluation.
 
 Random Transform chains (constants with and without covariance and rate, sampled state variables
-with linear, hold and Hermite interpolation, with and without covariances, windows, inversions,
-constant dependencies) are queried through the fast lane, where the kernel answers, and through
-``derivations()``, which always evaluates in Python: the values, covariances and rates agree to
-1e-12, and the kernel is shown to have answered. After every kind of change to the samples (an
-append in place, growth into new arrays, a window drop, a replaced sample, a first covariance)
-the kernel follows; outside the samples (extrapolation, prediction, errors) it declines and the
-Python path answers as always. The switch turns it off.
+with linear, hold and Hermite interpolation, with and without covariances, windows; analytic
+timelines: Chebyshev records of SPK types 2 and 3, polynomials, constant-rate rotations;
+inversions, constant dependencies) are queried through the fast lane, where the kernel answers,
+and through ``derivations()``, which always evaluates in Python: the values, covariances and
+rates agree to 1e-12, and the kernel is shown to have answered. After every kind of change to
+the samples (an append in place, growth into new arrays, a window drop, a replaced sample, a
+first covariance) the kernel follows; outside the samples (extrapolation, prediction, errors) it
+declines and the Python path answers as always. The switch turns it off.
 """
 
 from __future__ import annotations
@@ -75,9 +76,12 @@ def chain(seed: int) -> tuple[gsv.BasisGSV, list[Any], int]:
         a, b = f"n{i}", f"n{i + 1}"
         if rng.random() < 0.4:
             a, b = b, a
-        if rng.random() < 0.3:
+        if rng.random() < 0.25:
             # (some constants carry a rate of their own, which the path's rate includes)
             src: Any = poses(rng, 1, with_cov and rng.random() < 0.7, rng.random() < 0.5)[0]
+        elif rng.random() < 0.35:
+            src = analytic(rng, with_cov and rng.random() < 0.7)
+            svs.append(src)
         else:
             interp = INTERPOLATIONS[int(rng.integers(3))]
             window = 40.0 if rng.random() < 0.3 else None
@@ -93,14 +97,51 @@ def chain(seed: int) -> tuple[gsv.BasisGSV, list[Any], int]:
             svs.append(src)
         edges.append(g.add_edge(a, b, src))
     if with_cov:
-        # constant dependencies between consecutive constant edges with covariances, small
-        # enough that the joint covariance stays positive definite
+        # constant dependencies between consecutive edges with one constant covariance each
+        # (constants, analytic timelines), small enough that the joint covariance stays
+        # positive definite
         for e1, e2 in itertools.pairwise(edges):
-            s1, s2 = e1.source, e2.source
-            if isinstance(s1, gsv.Transform) and isinstance(s2, gsv.Transform) \
-                    and s1._cov is not None and s2._cov is not None:
+            if steady_cov(e1.source) and steady_cov(e2.source):
                 g.set_dependency(e1, e2, 1e-5 * np.eye(6))
     return g, svs, k
+
+
+ANALYTIC = (gsv.ChebyshevTimeline, gsv.PolynomialTimeline, gsv.ConstantRateRotation)
+
+
+def analytic(rng: np.random.Generator, cov: bool) -> Any:
+    """A random analytic timeline covering [0, 60] (or more): Chebyshev records (SPK type 2 or
+    3, kilometres to metres), a polynomial translation, or a constant-rate rotation, with a
+    random fixed rotation and one covariance or none."""
+    c = None
+    if cov:
+        a = rng.normal(scale=0.05, size=(6, 6))
+        c = a @ a.T + 1e-4 * np.eye(6)
+    rot = Rotation.from_rotvec(rng.normal(scale=1.2, size=3))
+    kind = int(rng.integers(3))
+    if kind == 0:
+        n = int(rng.integers(1, 9))
+        vc = rng.normal(scale=1e-3, size=(5, max(n - 1, 1), 3)) if rng.random() < 0.5 else None
+        return gsv.ChebyshevTimeline(
+            gsv.Transform, 0.0, 12.0, rng.normal(scale=1e-2, size=(5, n, 3)),
+            velocity_coefficients=vc, rotation=rot if rng.random() < 0.5 else None,
+            covariance=c, position_scale=1000.0)
+    if kind == 1:
+        deg = int(rng.integers(0, 4))
+        return gsv.PolynomialTimeline(
+            gsv.Transform, rng.normal(scale=0.3 ** np.arange(deg + 1)[:, None], size=(deg + 1, 3)),
+            float(rng.uniform(0, 60)), rotation=rot, covariance=c,
+            start=-1.0 if rng.random() < 0.5 else -np.inf, end=61.0)
+    return gsv.ConstantRateRotation(rot, rng.normal(scale=0.1, size=3), float(rng.uniform(0, 60)),
+                                    translation=rng.normal(size=3), covariance=c)
+
+
+def steady_cov(source: Any) -> bool:
+    """The source answers with one constant covariance (a constant with one, or an analytic
+    timeline with one)."""
+    if isinstance(source, gsv.Transform):
+        return bool(np.any(source.covariance))
+    return isinstance(source, ANALYTIC) and bool(np.any(source.at(30.0).covariance))
 
 
 def python_value(g: gsv.BasisGSV, k: int, t: Any) -> gsv.Transform:
@@ -117,11 +158,13 @@ def assert_close(got: gsv.Transform, ref: gsv.Transform) -> None:
 
 
 def covered_times(svs: list[Any], rng: np.random.Generator, n: int) -> np.ndarray:
-    lo = max([sv.coverage[0] for sv in svs], default=0.0)
-    hi = min([sv.coverage[1] for sv in svs], default=60.0)
+    # (every history covers [0, 60] at least; analytic timelines may cover all time)
+    lo = max([sv.coverage[0] for sv in svs] + [0.0])
+    hi = min([sv.coverage[1] for sv in svs] + [60.0])
     inner = rng.uniform(lo, hi, n)
     ends = [lo, hi]
-    samples = [float(x) for sv in svs for x in sv.timeline.times if lo <= x <= hi][:4]
+    samples = [float(x) for sv in svs if not isinstance(sv, ANALYTIC)
+               for x in sv.timeline.times if lo <= x <= hi][:4]
     return np.concatenate([inner, ends, samples])
 
 
@@ -141,6 +184,8 @@ def test_kernel_equals_python_on_random_chains(seed: int, answered: list[bool]) 
         assert got.velocity is None and not svs
     else:
         np.testing.assert_allclose(got.velocity, ref.velocity, rtol=1e-12, atol=1e-11)
+        np.testing.assert_allclose(got.angular_velocity, ref.angular_velocity, rtol=1e-12,
+                                   atol=1e-12)
     if svs:
         assert answered and all(answered), "the kernel declined times inside every hop"
 
@@ -212,8 +257,7 @@ def test_overflow_is_python_s_error(answered: list[bool]) -> None:
 
 def test_the_switch(answered: list[bool]) -> None:
     g, svs, k = chain(7)
-    t = float(np.mean([sv.coverage[1] for sv in svs]) * 0 + covered_times(svs,
-              np.random.default_rng(0), 1)[0])
+    t = float(covered_times(svs, np.random.default_rng(0), 1)[0])
     on = g.relationship("n0", f"n{k}", t)
     assert answered == [True]
     old = gsv.use_native(False)

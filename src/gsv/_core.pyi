@@ -2,7 +2,9 @@
 
 A :class:`TransformPath` is a path of ``n_hops`` Transform hops, bound once (one ``set_*`` call
 per hop; binding again is how a hop follows its buffer when it grows or moves) and evaluated many
-times. A hop is a constant 4x4 matrix or the samples ``times[lo:hi]``, ``params[lo:hi]`` of a
+times. A hop is a constant 4x4 matrix, an analytic timeline (Chebyshev records, a polynomial
+translation, a constant-rate rotation: ``set_chebyshev``, ``set_polynomial``, ``set_spin``) or
+the samples ``times[lo:hi]``, ``params[lo:hi]`` of a
 sample buffer (kept by reference, not copied), interpolated ``LINEAR`` (linear translation,
 slerp rotation), ``HOLD`` or ``HERMITE`` (cubic, with the samples' rates), exactly as gsv's
 Python path (``gsv.timelines._lookup``); ``inverted`` hops contribute their inverse. The value
@@ -61,6 +63,55 @@ class TransformPath:
         while bound (gsv's sample buffers never rewrite a published sample): the per-interval
         slerp data is cached with the arrays, and kept when the same arrays are bound again
         with another ``lo`` / ``hi``."""
+    def set_chebyshev(
+        self,
+        k: int,
+        coefficients: NDArray[np.float64],
+        velocity_coefficients: NDArray[np.float64] | None,
+        init: float,
+        intlen: float,
+        scale: float,
+        rotation: NDArray[np.float64],
+        start: float,
+        end: float,
+        inverted: bool,
+        cov: NDArray[np.float64] | None = None,
+    ) -> None:
+        """Hop ``k`` is Chebyshev records as gsv's ``ChebyshevTimeline`` (SPK types 2 and 3):
+        record ``r`` covers ``[init + r intlen, init + (r + 1) intlen]``, translation ``scale``
+        times the series of ``coefficients`` (records, n, 3) (velocity: the series of
+        ``velocity_coefficients`` (records, nv, 3), or the derivative), with the fixed
+        ``rotation`` (3, 3); arrays of any strides read in place (references kept); answers in
+        ``[start, end]``, with the one covariance ``cov`` (6, 6)."""
+    def set_polynomial(
+        self,
+        k: int,
+        coefficients: NDArray[np.float64],
+        epoch: float,
+        rotation: NDArray[np.float64],
+        start: float,
+        end: float,
+        inverted: bool,
+        cov: NDArray[np.float64] | None = None,
+    ) -> None:
+        """Hop ``k`` is gsv's ``PolynomialTimeline``: translation
+        ``sum_k coefficients[k] (t - epoch)^k`` ((n, 3), read in place) with the fixed
+        ``rotation``; answers in ``[start, end]``."""
+    def set_spin(
+        self,
+        k: int,
+        rotation_at_epoch: NDArray[np.float64],
+        angular_velocity: NDArray[np.float64],
+        epoch: float,
+        translation: NDArray[np.float64],
+        start: float,
+        end: float,
+        inverted: bool,
+        cov: NDArray[np.float64] | None = None,
+    ) -> None:
+        """Hop ``k`` is gsv's ``ConstantRateRotation``: rotation
+        ``Exp(angular_velocity (t - epoch)) rotation_at_epoch``, fixed ``translation`` (3,);
+        answers in ``[start, end]``."""
     def set_range(self, k: int, lo: int, hi: int) -> None:
         """Sampled hop ``k`` now reads samples ``[lo, hi)`` of the arrays it is bound to (an
         append in place, a window drop): the cheap re-binding, no arrays passed."""

@@ -53,7 +53,12 @@ namespace {
 
 using Array = nb::ndarray<nb::ro, nb::device::cpu>;
 
-enum Kind : int { kUnset = 0, kConstant = 1, kSampled = 2 };
+enum Kind : int {
+    kUnset = 0, kConstant = 1, kSampled = 2,
+    // analytic hops, exact in value and rate (gsv.timelines._analytic): Chebyshev records (SPK
+    // types 2 and 3), a polynomial translation, a constant-rate rotation
+    kChebyshev = 3, kPolynomial = 4, kSpin = 5,
+};
 enum Interp : int { kLinear = 0, kHold = 1, kHermite = 2 };
 
 // The interpolation data of a sampled hop's intervals (phi = Log(C_a^T C_b) of interval j, the
@@ -93,7 +98,121 @@ struct Hop {
     std::atomic<double> *phi0 = nullptr;
     std::atomic<uint8_t> *ready0 = nullptr;
     int64_t cap = 0;
+    // analytic: the window [t_lo, t_hi] it answers in; Chebyshev coefficients (records, n, 3)
+    // and velocity ones (records, nv, 3), strides in doubles, or a polynomial's (n, 3); the
+    // fixed rotation (the rotation at the epoch of a constant-rate one), translation, w
+    double t_lo = 0.0, t_hi = 0.0;
+    const double *coef = nullptr, *vcoef = nullptr;
+    int64_t nrec = 0, ncoef = 0, nvcoef = 0;
+    int64_t cs[3] = {0, 0, 0}, vs[3] = {0, 0, 0};
+    double init = 0.0, intlen = 1.0, scale = 1.0, epoch = 0.0;
+    double rot[9] = {1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0};
+    double trans[3] = {0.0, 0.0, 0.0}, w[3] = {0.0, 0.0, 0.0};
 };
+
+// A Chebyshev series sum_j c_j T_j(tau) of 3 components (c_j's component i at
+// c[j * sj + i * sc]) and its derivative d/dtau, term by term by the recurrences, as gsv's
+// timelines._analytic.chebyshev computes them.
+inline void chebyshev3(const double *c, int64_t n, int64_t sj, int64_t sc, double tau,
+                       double x[3], double dx[3]) {
+    double tp = 1.0, tc = tau, dp = 0.0, dc = 1.0;
+    for (int i = 0; i < 3; ++i) {
+        x[i] = c[i * sc] * tp;
+        dx[i] = 0.0;
+    }
+    if (n > 1) {
+        for (int i = 0; i < 3; ++i) {
+            x[i] = x[i] + c[sj + i * sc] * tc;
+            dx[i] = dx[i] + c[sj + i * sc] * dc;
+        }
+    }
+    for (int64_t j = 2; j < n; ++j) {
+        const double tn = 2.0 * tau * tc - tp;
+        const double dn = 2.0 * tc + 2.0 * tau * dc - dp;
+        for (int i = 0; i < 3; ++i) {
+            x[i] = x[i] + c[j * sj + i * sc] * tn;
+            dx[i] = dx[i] + c[j * sj + i * sc] * dn;
+        }
+        tp = tc;
+        tc = tn;
+        dp = dc;
+        dc = dn;
+    }
+}
+
+// An analytic hop's stored value at t (inside its window) into m[16], and with RATE its left
+// tangent rate into eta: gsv's ChebyshevTimeline / PolynomialTimeline (translation x(t) with a
+// fixed rotation: eta = (dx/dt, 0)) and ConstantRateRotation (C = Exp(w (t - epoch)) C0 with a
+// fixed translation p: eta = (-w x p, w)), step for step.
+template <bool RATE>
+inline void analytic_value(const Hop &h, double t, double *m, double *eta) {
+    double x[3], v[3] = {0.0, 0.0, 0.0};
+    if (h.kind == kSpin) {
+        const double dt = t - h.epoch;
+        const double phi[3] = {dt * h.w[0], dt * h.w[1], dt * h.w[2]};
+        double e[9];
+        so3_exp(phi, e);
+        const double *c0 = h.rot;
+        for (int r = 0; r < 3; ++r) {
+            for (int q = 0; q < 3; ++q) {
+                m[4 * r + q] = e[3 * r] * c0[q] + e[3 * r + 1] * c0[3 + q] +
+                               e[3 * r + 2] * c0[6 + q];
+            }
+            m[4 * r + 3] = h.trans[r];
+        }
+        m[12] = 0.0; m[13] = 0.0; m[14] = 0.0; m[15] = 1.0;
+        if (RATE) {
+            const double *w = h.w, *p = h.trans;
+            eta[0] = -(w[1] * p[2] - w[2] * p[1]);
+            eta[1] = -(w[2] * p[0] - w[0] * p[2]);
+            eta[2] = -(w[0] * p[1] - w[1] * p[0]);
+            eta[3] = w[0]; eta[4] = w[1]; eta[5] = w[2];
+        }
+        return;
+    }
+    if (h.kind == kChebyshev) {
+        // the record of t: clip(floor((t - init) / intlen), 0, records - 1)
+        const double f = std::floor((t - h.init) / h.intlen);
+        const int64_t r = f <= 0.0 ? 0
+                          : f >= static_cast<double>(h.nrec - 1) ? h.nrec - 1
+                                                                 : static_cast<int64_t>(f);
+        const double radius = 0.5 * h.intlen;
+        const double mid = h.init + (static_cast<double>(r) + 0.5) * h.intlen;
+        const double tau = (t - mid) / radius;
+        double dx[3];
+        chebyshev3(h.coef + r * h.cs[0], h.ncoef, h.cs[1], h.cs[2], tau, x, dx);
+        if (RATE) {
+            if (h.vcoef != nullptr) {
+                double unused[3];
+                chebyshev3(h.vcoef + r * h.vs[0], h.nvcoef, h.vs[1], h.vs[2], tau, v, unused);
+            } else {
+                for (int i = 0; i < 3; ++i) v[i] = dx[i] / radius;
+            }
+            for (int i = 0; i < 3; ++i) v[i] = v[i] * h.scale;
+        }
+        for (int i = 0; i < 3; ++i) x[i] = x[i] * h.scale;
+    } else {  // kPolynomial: Horner, lowest order first, with the derivative
+        const double s = t - h.epoch;
+        double der[3] = {0.0, 0.0, 0.0};
+        x[0] = x[1] = x[2] = 0.0;
+        for (int64_t k = h.ncoef - 1; k >= 0; --k) {
+            for (int i = 0; i < 3; ++i) {
+                der[i] = der[i] * s + x[i];
+                x[i] = x[i] * s + h.coef[k * h.cs[1] + i * h.cs[2]];
+            }
+        }
+        if (RATE) std::memcpy(v, der, sizeof v);
+    }
+    for (int r = 0; r < 3; ++r) {
+        for (int q = 0; q < 3; ++q) m[4 * r + q] = h.rot[3 * r + q];
+        m[4 * r + 3] = x[r];
+    }
+    m[12] = 0.0; m[13] = 0.0; m[14] = 0.0; m[15] = 1.0;
+    if (RATE) {
+        eta[0] = v[0]; eta[1] = v[1]; eta[2] = v[2];
+        eta[3] = 0.0; eta[4] = 0.0; eta[5] = 0.0;
+    }
+}
 
 // Point a sampled hop at samples [lo, hi) of its bound arrays.
 inline void point(Hop &h, int64_t lo, int64_t hi) {
@@ -188,6 +307,10 @@ inline bool locate_all(const Hop *hops, size_t nh, double t, int64_t *hints) {
     for (size_t i = 0; i < nh; ++i) {
         const Hop &h = hops[i];
         if (h.kind == kConstant) continue;
+        if (h.kind >= kChebyshev) {
+            if (!(t >= h.t_lo && t <= h.t_hi)) return false;
+            continue;
+        }
         const int64_t n = h.n;
         const double *T = h.times;
         if (n <= 0 || !(t >= T[0] && t <= T[n - 1])) return false;
@@ -255,6 +378,22 @@ inline const double *hop_value(const Hop &h, double t, double *buf, double *tmp,
             if (has_cov) std::memcpy(cov, h.ccov, 36 * sizeof(double));
         }
         return h.m;
+    }
+    if (h.kind >= kChebyshev) {
+        double stored_rate[6];
+        double *dst = h.inverted ? tmp : buf;
+        analytic_value<RATE>(h, t, dst, stored_rate);
+        if (COV) {
+            has_cov = h.has_ccov;
+            if (has_cov) std::memcpy(cov, h.ccov, 36 * sizeof(double));
+        }
+        if (!h.inverted) {
+            if (RATE) std::memcpy(eta, stored_rate, sizeof stored_rate);
+            return dst;
+        }
+        if (RATE) rate_of_inverse(dst, stored_rate, eta);
+        inverse(dst, buf);
+        return buf;
     }
     const int64_t n = h.n;
     const double *T = h.times;
@@ -552,6 +691,49 @@ bool c_contiguous(const Array &a) {
     return true;
 }
 
+// A small array of exactly the given shape (rows, cols; cols 0: 1-D of rows) copied into out,
+// whatever its strides; a specific error otherwise.
+void read_fixed(const Array &a, const char *what, size_t rows, size_t cols, double *out) {
+    check_float64(a, what);
+    const bool ok = cols == 0 ? (a.ndim() == 1 && a.shape(0) == rows)
+                              : (a.ndim() == 2 && a.shape(0) == rows && a.shape(1) == cols);
+    if (!ok) {
+        const std::string want = cols == 0 ? "(" + std::to_string(rows) + ",)"
+                                           : "(" + std::to_string(rows) + ", " +
+                                                 std::to_string(cols) + ")";
+        throw nb::value_error((std::string(what) + " must have shape " + want + "; got " +
+                               shape_str(a)).c_str());
+    }
+    const double *d = static_cast<const double *>(a.data());
+    if (cols == 0) {
+        for (size_t i = 0; i < rows; ++i) out[i] = d[static_cast<int64_t>(i) * a.stride(0)];
+        return;
+    }
+    for (size_t i = 0; i < rows; ++i) {
+        for (size_t j = 0; j < cols; ++j) {
+            out[cols * i + j] = d[static_cast<int64_t>(i) * a.stride(0) +
+                                  static_cast<int64_t>(j) * a.stride(1)];
+        }
+    }
+}
+
+// Series coefficients of shape (records, n, 3) (or (n, 3) with records 0), any strides, at
+// least one record (when 3-D) and one coefficient: their count and strides (in doubles).
+void check_series(const Array &a, const char *what, bool records, int64_t strides[3]) {
+    check_float64(a, what);
+    const size_t nd = records ? 3 : 2;
+    if (a.ndim() != nd || a.shape(nd - 1) != 3 || a.shape(nd - 2) < 1 ||
+        (records && a.shape(0) < 1)) {
+        throw nb::value_error((std::string(what) + " must have shape " +
+                               (records ? "(records, n, 3)" : "(n, 3)") +
+                               " with n >= 1" + (records ? " and records >= 1" : "") +
+                               "; got " + shape_str(a)).c_str());
+    }
+    strides[0] = records ? a.stride(0) : 0;
+    strides[1] = a.stride(nd - 2);
+    strides[2] = a.stride(nd - 1);
+}
+
 class TransformPath {
 public:
     explicit TransformPath(int64_t n_hops) {
@@ -572,45 +754,14 @@ public:
     void set_constant(int64_t k, const Array &matrix, bool inverted,
                       const std::optional<Array> &rate, const std::optional<Array> &cov) {
         size_t at = check_hop(k, "set_constant");
-        check_float64(matrix, "set_constant: matrix");
-        if (matrix.ndim() != 2 || matrix.shape(0) != 4 || matrix.shape(1) != 4) {
-            throw nb::value_error(("set_constant: matrix must have shape (4, 4); got " +
-                                   shape_str(matrix)).c_str());
-        }
         double r[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
-        if (rate) {
-            check_float64(*rate, "set_constant: rate");
-            if (rate->ndim() != 1 || rate->shape(0) != 6) {
-                throw nb::value_error(("set_constant: rate must have shape (6,); got " +
-                                       shape_str(*rate)).c_str());
-            }
-            const double *d = static_cast<const double *>(rate->data());
-            for (int i = 0; i < 6; ++i) r[i] = d[i * rate->stride(0)];
-        }
-        double cv[36] = {};
-        if (cov) {
-            check_float64(*cov, "set_constant: cov");
-            if (cov->ndim() != 2 || cov->shape(0) != 6 || cov->shape(1) != 6) {
-                throw nb::value_error(("set_constant: cov must have shape (6, 6); got " +
-                                       shape_str(*cov)).c_str());
-            }
-            const double *c = static_cast<const double *>(cov->data());
-            for (int i = 0; i < 6; ++i) {
-                for (int j = 0; j < 6; ++j) cv[6 * i + j] = c[i * cov->stride(0) + j * cov->stride(1)];
-            }
-        }
-        double m[16];
-        const double *d = static_cast<const double *>(matrix.data());
-        for (int i = 0; i < 4; ++i) {
-            for (int j = 0; j < 4; ++j) {
-                m[4 * i + j] = d[i * matrix.stride(0) + j * matrix.stride(1)];
-            }
-        }
+        if (rate) read_fixed(*rate, "set_constant: rate", 6, 0, r);
         Hop h;
+        read_covariance(h, cov, "set_constant: cov");
+        double m[16];
+        read_fixed(matrix, "set_constant: matrix", 4, 4, m);
         h.kind = kConstant;
         h.inverted = inverted;
-        h.has_ccov = cov.has_value();
-        std::memcpy(h.ccov, cv, sizeof cv);
         if (inverted) {
             inverse(m, h.m);
             rate_of_inverse(m, r, h.crate);
@@ -695,6 +846,76 @@ public:
         h.ready0 = cache->ready.data();
         point(h, lo, hi);
         install(at, h, times, params, rates ? *rates : Array(), covs ? *covs : Array());
+    }
+
+    // Chebyshev records (gsv's ChebyshevTimeline): record r covers [init + r intlen,
+    // init + (r + 1) intlen]; coefficients (records, n, 3) and optional velocity coefficients
+    // (records, nv, 3), any strides (a memory-mapped file's layout), kept by reference; the
+    // translation x scale with the fixed rotation; answers in [start, end]
+    void set_chebyshev(int64_t k, const Array &coefficients,
+                       const std::optional<Array> &velocity_coefficients, double init,
+                       double intlen, double scale, const Array &rotation, double start,
+                       double end, bool inverted, const std::optional<Array> &cov) {
+        size_t at = check_hop(k, "set_chebyshev");
+        Hop h;
+        check_series(coefficients, "set_chebyshev: coefficients", true, h.cs);
+        h.nrec = static_cast<int64_t>(coefficients.shape(0));
+        h.ncoef = static_cast<int64_t>(coefficients.shape(1));
+        if (velocity_coefficients) {
+            check_series(*velocity_coefficients, "set_chebyshev: velocity_coefficients", true,
+                         h.vs);
+            if (static_cast<int64_t>(velocity_coefficients->shape(0)) != h.nrec) {
+                throw nb::value_error(("set_chebyshev: velocity_coefficients must have " +
+                                       std::to_string(h.nrec) + " records, as coefficients; "
+                                       "got " + shape_str(*velocity_coefficients)).c_str());
+            }
+            h.nvcoef = static_cast<int64_t>(velocity_coefficients->shape(1));
+            h.vcoef = static_cast<const double *>(velocity_coefficients->data());
+        }
+        if (!(intlen > 0.0) || !std::isfinite(intlen) || !std::isfinite(init) ||
+            !std::isfinite(scale)) {
+            throw nb::value_error(("set_chebyshev: need finite init and scale and intlen > 0; "
+                                   "got init=" + std::to_string(init) + ", intlen=" +
+                                   std::to_string(intlen) + ", scale=" +
+                                   std::to_string(scale)).c_str());
+        }
+        h.coef = static_cast<const double *>(coefficients.data());
+        h.init = init;
+        h.intlen = intlen;
+        h.scale = scale;
+        read_fixed(rotation, "set_chebyshev: rotation", 3, 3, h.rot);
+        finish_analytic(at, h, kChebyshev, start, end, inverted, cov, "set_chebyshev", coefficients,
+                        velocity_coefficients ? *velocity_coefficients : Array());
+    }
+
+    // x(t) = sum_k coefficients[k] (t - epoch)^k (gsv's PolynomialTimeline) with the fixed
+    // rotation; coefficients (n, 3), kept by reference; answers in [start, end]
+    void set_polynomial(int64_t k, const Array &coefficients, double epoch,
+                        const Array &rotation, double start, double end, bool inverted,
+                        const std::optional<Array> &cov) {
+        size_t at = check_hop(k, "set_polynomial");
+        Hop h;
+        check_series(coefficients, "set_polynomial: coefficients", false, h.cs);
+        h.ncoef = static_cast<int64_t>(coefficients.shape(0));
+        h.coef = static_cast<const double *>(coefficients.data());
+        h.epoch = epoch;
+        read_fixed(rotation, "set_polynomial: rotation", 3, 3, h.rot);
+        finish_analytic(at, h, kPolynomial, start, end, inverted, cov, "set_polynomial",
+                        coefficients, Array());
+    }
+
+    // rotation Exp(w (t - epoch)) C0 with a fixed translation (gsv's ConstantRateRotation);
+    // answers in [start, end]
+    void set_spin(int64_t k, const Array &rotation_at_epoch, const Array &angular_velocity,
+                  double epoch, const Array &translation, double start, double end,
+                  bool inverted, const std::optional<Array> &cov) {
+        size_t at = check_hop(k, "set_spin");
+        Hop h;
+        read_fixed(rotation_at_epoch, "set_spin: rotation_at_epoch", 3, 3, h.rot);
+        read_fixed(angular_velocity, "set_spin: angular_velocity", 3, 0, h.w);
+        read_fixed(translation, "set_spin: translation", 3, 0, h.trans);
+        h.epoch = epoch;
+        finish_analytic(at, h, kSpin, start, end, inverted, cov, "set_spin", Array(), Array());
     }
 
     // the samples [lo, hi) of the arrays hop k is bound to (the buffer appended in place or its
@@ -885,6 +1106,28 @@ private:
         }
     }
 
+    static void read_covariance(Hop &h, const std::optional<Array> &cov, const char *what) {
+        h.has_ccov = cov.has_value();
+        if (cov) read_fixed(*cov, what, 6, 6, h.ccov);
+    }
+
+    void finish_analytic(size_t at, Hop &h, int kind, double start, double end, bool inverted,
+                         const std::optional<Array> &cov, const char *what, const Array &keep0,
+                         const Array &keep1) {
+        if (std::isnan(start) || std::isnan(end) || !(start <= end)) {
+            throw nb::value_error((std::string(what) + ": need a window start <= end (not NaN); "
+                                   "got [" + std::to_string(start) + ", " +
+                                   std::to_string(end) + "]").c_str());
+        }
+        read_covariance(h, cov, (std::string(what) + ": cov").c_str());
+        h.kind = kind;
+        h.inverted = inverted;
+        h.t_lo = start;
+        h.t_hi = end;
+        install(at, h, keep0, keep1, Array(), Array());
+        caches_[at].reset();
+    }
+
     void install(size_t at, const Hop &h, const Array &times, const Array &params,
                  const Array &rates, const Array &covs) {
         if (hops_[at].kind == kUnset) --unbound_;
@@ -934,6 +1177,19 @@ NB_MODULE(_core, m) {
              nb::arg("hi"), nb::arg("interpolation"), nb::arg("inverted"),
              nb::arg("rates").noconvert() = nb::none(),
              nb::arg("covs").noconvert() = nb::none())
+        .def("set_chebyshev", &TransformPath::set_chebyshev, nb::arg("k"),
+             nb::arg("coefficients").noconvert(), nb::arg("velocity_coefficients").noconvert(),
+             nb::arg("init"), nb::arg("intlen"), nb::arg("scale"),
+             nb::arg("rotation").noconvert(), nb::arg("start"), nb::arg("end"),
+             nb::arg("inverted"), nb::arg("cov").noconvert() = nb::none())
+        .def("set_polynomial", &TransformPath::set_polynomial, nb::arg("k"),
+             nb::arg("coefficients").noconvert(), nb::arg("epoch"),
+             nb::arg("rotation").noconvert(), nb::arg("start"), nb::arg("end"),
+             nb::arg("inverted"), nb::arg("cov").noconvert() = nb::none())
+        .def("set_spin", &TransformPath::set_spin, nb::arg("k"),
+             nb::arg("rotation_at_epoch").noconvert(), nb::arg("angular_velocity").noconvert(),
+             nb::arg("epoch"), nb::arg("translation").noconvert(), nb::arg("start"),
+             nb::arg("end"), nb::arg("inverted"), nb::arg("cov").noconvert() = nb::none())
         .def("set_range", &TransformPath::set_range, nb::arg("k"), nb::arg("lo"), nb::arg("hi"))
         .def("set_dependencies", &TransformPath::set_dependencies, nb::arg("index").noconvert(),
              nb::arg("blocks").noconvert())

@@ -2,11 +2,13 @@
 
 :func:`bind` makes a :class:`NativePath` for a :class:`~gsv.derive._bound.BoundPath` whose plan
 the kernel can evaluate exactly as the Python path does: Transform hops that are single
-constant values (pre-composed constant runs included) or plain sampled histories (a
-:class:`~gsv.timelines.SampledTimeline`, or a state variable writing one), with constant
-dependencies between distinct edges. Anything else (another type, a batched constant, an
-analytic or derived timeline, time-varying dependencies, an edge walked twice) gets no kernel:
-the Python path answers, as it always can.
+constant values (pre-composed constant runs included), plain sampled histories (a
+:class:`~gsv.timelines.SampledTimeline`, or a state variable writing one) or analytic timelines
+(:class:`~gsv.timelines.ChebyshevTimeline`, :class:`~gsv.timelines.PolynomialTimeline`,
+:class:`~gsv.timelines.ConstantRateRotation`: their ``_analytic`` description), with constant
+dependencies between distinct edges. Anything else (another type, a batched constant, a
+piecewise, Kepler or derived timeline, time-varying dependencies, an edge walked twice) gets no
+kernel: the Python path answers, as it always can.
 
 Per query, :meth:`NativePath.evaluate` first follows each sampled hop's buffer: one identity
 compare of the buffer's published snapshot per hop; a new snapshot re-binds the hop (its range
@@ -213,6 +215,7 @@ def bind(
     assert _core is not None
     kernel = _core.TransformPath(len(plan))
     sampled: list[tuple[int, Any, Any, int, bool]] = []
+    analytic = False
     with_cov = bool(pairs)
     for i, h in enumerate(plan):
         if h.edge.is_constant:
@@ -223,7 +226,15 @@ def bind(
                                 v._cov)
             with_cov = with_cov or v._cov is not None
             continue
-        view = h.edge.source._samples()  # type: ignore[union-attr]
+        source: Any = h.edge.source
+        spec = source._analytic()
+        if spec is not None:
+            if not _set_analytic(kernel, i, spec, not h.forward):
+                return None
+            with_cov = with_cov or spec[1]["cov"] is not None
+            analytic = True
+            continue
+        view = source._samples()
         if view is None:
             return None
         buffer, interpolation = view
@@ -245,9 +256,37 @@ def bind(
         if blocks.shape[1:] != (6, 6):
             return None
         kernel.set_dependencies(index, blocks)
-    if not sampled:
+    if not (sampled or analytic):
         return None  # constants only: composed once in Python, nothing for a kernel to do
     return NativePath(kernel, sampled, with_cov)
+
+
+def _float64(a: Any) -> bool:
+    """An array the kernel reads in place: float64 in the machine's byte order."""
+    return isinstance(a, np.ndarray) and a.dtype == np.float64 and a.dtype.isnative
+
+
+def _set_analytic(kernel: Any, k: int, spec: tuple[str, dict[str, Any]], inverted: bool) -> bool:
+    """Bind hop ``k`` to an analytic timeline's description (``TimeSource._analytic``); False
+    when the kernel cannot read its arrays in place (another dtype or byte order)."""
+    kind, f = spec
+    if kind == "chebyshev":
+        vc = f["velocity_coefficients"]
+        if not _float64(f["coefficients"]) or not (vc is None or _float64(vc)):
+            return False
+        kernel.set_chebyshev(k, f["coefficients"], vc, f["init"], f["intlen"], f["scale"],
+                             f["rotation"], f["start"], f["end"], inverted, f["cov"])
+    elif kind == "polynomial":
+        if not _float64(f["coefficients"]):
+            return False
+        kernel.set_polynomial(k, f["coefficients"], f["epoch"], f["rotation"], f["start"],
+                              f["end"], inverted, f["cov"])
+    elif kind == "spin":
+        kernel.set_spin(k, f["rotation_at_epoch"], f["angular_velocity"], f["epoch"],
+                        f["translation"], f["start"], f["end"], inverted, f["cov"])
+    else:
+        return False
+    return True
 
 
 def bind_bound(bound: Any) -> NativePath | None:

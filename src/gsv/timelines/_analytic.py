@@ -67,6 +67,9 @@ class ConstantTimeline(WindowedTimeline):
         self.value = value
         self._set_window(start, end)
 
+    def _uniform_covariance(self) -> tuple[FloatArray | None] | None:
+        return (self.value._cov,)
+
     def _inside(self, tt: FloatArray) -> Relationship:
         v = self.value.broadcast_to(tt.shape)
         return type(v).core.new(v._params, v._cov, True, np.zeros(tt.shape + (v.dof,)))
@@ -103,6 +106,18 @@ class ConstantRateRotation(WindowedTimeline):
         self._t0 = t0
         self._set_window(start, end)
 
+    def _uniform_covariance(self) -> tuple[FloatArray | None] | None:
+        return (self._t0._cov,)
+
+    def _analytic(self) -> tuple[str, dict[str, Any]] | None:
+        lo, hi = self.coverage
+        p = self._t0._params
+        return "spin", {
+            "rotation_at_epoch": p[:3, :3], "angular_velocity": self.angular_velocity,
+            "epoch": self.epoch, "translation": p[:3, 3], "start": lo, "end": hi,
+            "cov": self._t0._cov,
+        }
+
     def _inside(self, tt: FloatArray) -> Relationship:
         dt = (tt - self.epoch)[..., None]
         c = _se3.so3_exp(dt * self.angular_velocity) @ self._t0._params[:3, :3]
@@ -115,6 +130,9 @@ class ConstantRateRotation(WindowedTimeline):
         rate = np.concatenate([-np.cross(w, trans), w], axis=-1)
         cov = None if self._t0._cov is None else spread(self._t0._cov, tt.shape)
         return Transform.core.new(m, cov, True, rate)
+
+
+_EYE3 = frozen(np.eye(3))
 
 
 def _vector_type(relation_type: type[Relationship], name: str) -> int:
@@ -191,6 +209,19 @@ class PolynomialTimeline(WindowedTimeline):
         self._rotation = _fixed_rotation(rotation)
         self._covariance = _checked_cov(relation_type, covariance, name)
         self._set_window(start, end)
+
+    def _uniform_covariance(self) -> tuple[FloatArray | None] | None:
+        return (self._covariance,)
+
+    def _analytic(self) -> tuple[str, dict[str, Any]] | None:
+        if self.relation_type is not Transform:
+            return None
+        lo, hi = self.coverage
+        return "polynomial", {
+            "coefficients": self.coefficients, "epoch": self.epoch,
+            "rotation": _EYE3 if self._rotation is None else self._rotation,
+            "start": lo, "end": hi, "cov": self._covariance,
+        }
 
     def _inside(self, tt: FloatArray) -> Relationship:
         x, v = _horner(self.coefficients, tt - self.epoch)
@@ -317,6 +348,21 @@ class ChebyshevTimeline(Timeline):
     @property
     def coverage(self) -> tuple[float, float]:
         return self.init, self.init + self.intlen * self.coefficients.shape[0]
+
+    def _uniform_covariance(self) -> tuple[FloatArray | None] | None:
+        return (self._covariance,)
+
+    def _analytic(self) -> tuple[str, dict[str, Any]] | None:
+        if self.relation_type is not Transform:
+            return None
+        lo, hi = self.coverage
+        return "chebyshev", {
+            "coefficients": self.coefficients,
+            "velocity_coefficients": self.velocity_coefficients, "init": self.init,
+            "intlen": self.intlen, "scale": self.position_scale,
+            "rotation": _EYE3 if self._rotation is None else self._rotation,
+            "start": lo, "end": hi, "cov": self._covariance,
+        }
 
     def _inside(self, tt: FloatArray) -> Relationship:
         n_rec = self.coefficients.shape[0]

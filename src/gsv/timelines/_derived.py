@@ -132,6 +132,9 @@ class DerivedStateVariable(StateVariable[R]):
     def _samples(self) -> tuple[SampleBuffer, str] | None:
         return None  # computed by its function, not sampled
 
+    def _analytic(self) -> tuple[str, dict[str, Any]] | None:
+        return None  # computed by its function
+
     def _query(self, tt: FloatArray) -> tuple[Relationship, BoolArray]:
         if tt.size == 0:
             return empty_value(self.relation_type, tt.shape), np.zeros(tt.shape, dtype=bool)

@@ -40,6 +40,15 @@ LinearParts = tuple[FloatArray, FloatArray, FloatArray | None, FloatArray, Float
                     FloatArray | None]
 
 
+#: An analytic timeline's description for a compiled kernel: ``(kind, fields)`` with kind
+#: ``"chebyshev"`` (fields ``coefficients``, ``velocity_coefficients`` (or None), ``init``,
+#: ``intlen``, ``scale``, ``rotation``), ``"polynomial"`` (``coefficients``, ``epoch``,
+#: ``rotation``) or ``"spin"`` (``rotation_at_epoch``, ``angular_velocity``, ``epoch``,
+#: ``translation``); every kind also has ``start``, ``end`` (the coverage) and ``cov`` (the one
+#: (6, 6) covariance of every answer, or None). Arrays are the timeline's own (read-only).
+AnalyticSpec = tuple[str, dict[str, Any]]
+
+
 class TimeSource(Protocol):
     """A relationship as a function of time, as the layers above use it (see the module
     docstring). ``name``, ``relation_type``, ``version``, ``coverage`` and ``covers`` are the
@@ -88,6 +97,14 @@ class TimeSource(Protocol):
         """For a sampled history: its live :class:`~gsv.timelines._buffer.SampleBuffer` (read
         its ``snapshot`` once per query) and its interpolation, so that a compiled kernel can
         read the samples in place and answer inside them as ``_query`` would; None for every
+        other source."""
+        ...
+
+
+    def _analytic(self) -> AnalyticSpec | None:
+        """For an analytic ``Transform`` timeline a compiled kernel can evaluate exactly as
+        ``_query`` does inside the coverage (Chebyshev records, a polynomial translation, a
+        constant-rate rotation): its kind and fields (:data:`AnalyticSpec`); None for every
         other source."""
         ...
 

@@ -319,6 +319,10 @@ class StateVariable(Generic[R]):
         """:class:`~gsv.timelines._protocol.TimeSource`: its timeline's."""
         return self._timeline._samples()
 
+    def _analytic(self) -> tuple[str, dict[str, Any]] | None:
+        """:class:`~gsv.timelines._protocol.TimeSource`: its timeline's."""
+        return self._timeline._analytic()
+
     def __repr__(self) -> str:
         tl = self._timeline
         if isinstance(tl, SampledTimeline):

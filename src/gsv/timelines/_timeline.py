@@ -241,6 +241,10 @@ class Timeline(ABC):
         """:class:`~gsv.timelines._protocol.TimeSource`: None (not a sampled history)."""
         return None
 
+    def _analytic(self) -> tuple[str, dict[str, Any]] | None:
+        """:class:`~gsv.timelines._protocol.TimeSource`: None (no kernel description)."""
+        return None
+
     def _policy(
         self,
         tt: FloatArray,
