@@ -762,3 +762,33 @@ def test_spin_and_polynomial_inverted_match_python() -> None:
     np.testing.assert_allclose(got.velocity, ref.velocity, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(got.angular_velocity, ref.angular_velocity, rtol=1e-12,
                                atol=1e-12)
+
+
+def test_query_compares_the_watched_epoch() -> None:
+    """``query`` answers only while the watched epoch cell reads the epoch last set (False
+    otherwise: the caller follows its buffers first), with the covariance when a hop has
+    one; ``evaluate_any`` answers without the check; a cell of the wrong kind is refused."""
+    import array
+
+    cell = array.array("q", [7])
+    path = core.TransformPath(2)
+    path.set_constant(0, np.eye(4), False)
+    path.set_sampled(1, *_good(), 0, 3, core.LINEAR, False)
+    assert path.query(1.0) is False  # not watching yet
+    path.watch(cell)
+    assert path.query(1.0) is False
+    path.set_epoch(7)
+    assert_ulps_close(path.query(1.0), np.eye(4), 0, "identity samples")
+    cell[0] = 8  # a buffer published
+    assert path.query(1.0) is False
+    assert_ulps_close(path.evaluate_any(1.0), np.eye(4), 0, "no check")
+    path.set_epoch(8)
+    assert path.query(5.0) is None  # outside the samples
+    path.set_constant(0, np.eye(4), False, None, 2.0 * np.eye(6))
+    value, cov = path.query(1.0)
+    assert_ulps_close(value, np.eye(4), 0, "value")
+    assert_ulps_close(cov, 2.0 * np.eye(6), 0, "the constant's covariance")
+    with pytest.raises(TypeError, match="int64 buffer of one element"):
+        path.watch(np.zeros(2, dtype=np.int64))
+    with pytest.raises(TypeError, match="int64 buffer of one element"):
+        path.watch(array.array("d", [0.0]))

@@ -121,6 +121,22 @@ class TransformPath:
         """The cross-covariances ``E[xi_i xi_jᵀ]`` (P, 6, 6) between the stored perturbations
         of hops ``index[p] = (i, j)``, i < j (P, 2) int64, constant; replaces the previous ones
         (none at first)."""
+    def watch(self, cell: object) -> None:
+        """Follow the epoch ``cell``, an int64 buffer of one element (gsv's sample epoch,
+        ``gsv.timelines.sample_epoch_cell()``), kept alive and read in place by :meth:`query`;
+        anything else raises ``TypeError``."""
+    def set_epoch(self, epoch: int) -> None:
+        """The epoch the bindings are current for (after following every hop's buffer)."""
+    def query(
+        self, t: float
+    ) -> NDArray[np.float64] | tuple[NDArray[np.float64], NDArray[np.float64]] | bool | None:
+        """The fast lane's one call: ``False`` when the watched cell no longer reads the epoch
+        set last (follow the buffers, then ask again); otherwise :meth:`evaluate_any`."""
+    def evaluate_any(
+        self, t: float
+    ) -> NDArray[np.float64] | tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+        """The (4, 4) value at ``t``, or ``(value, covariance (6, 6))`` when some hop has a
+        covariance or the path has dependencies; None when some hop does not cover ``t``."""
     def evaluate(self, t: float) -> NDArray[np.float64] | None:
         """The path's (4, 4) value at ``t``, read-only; None when some hop's samples do not
         cover ``t``."""

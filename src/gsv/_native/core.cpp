@@ -947,6 +947,46 @@ public:
         return arr;
     }
 
+    // The epoch cell this path follows: an int64 array of one element (gsv's sample epoch,
+    // written by Python under the GIL whenever a sample buffer publishes), kept alive here.
+    void watch(nb::object cell) {
+        Array a = nb::cast<Array>(cell);
+        if (a.dtype() != nb::dtype<int64_t>() || a.ndim() != 1 || a.shape(0) != 1) {
+            throw nb::type_error(("watch: the epoch cell must be an int64 buffer of one "
+                                  "element; got shape " + shape_str(a)).c_str());
+        }
+        watch_owner_ = cell;
+        watch_array_ = a;
+        watch_ = static_cast<const int64_t *>(a.data());
+    }
+
+    // the epoch the bindings are current for (set after following every hop's buffer)
+    void set_epoch(int64_t epoch) { bound_epoch_ = epoch; }
+
+    // The fast lane's one call at one time: False when the watched epoch moved since
+    // set_epoch (some buffer published: follow, then ask again); None when some hop does not
+    // cover t; else the (4, 4) value, or (value, covariance (6, 6)) when some hop has a
+    // covariance or the path has dependencies. Runs holding the GIL, so it reads the bindings
+    // of one moment.
+    nb::object query(double t) const {
+        if (watch_ == nullptr || *watch_ != bound_epoch_) return nb::bool_(false);
+        return evaluate_any(t);
+    }
+
+    // query without the epoch check (the caller has just followed the buffers)
+    nb::object evaluate_any(double t) const {
+        require_bound("evaluate_any");
+        if (with_cov_ || !deps_.empty()) return one<kCov>(t, "evaluate_any");
+        double out[16];
+        Hints hints(hops_.size());
+        if (!path_value<kValueOnly>(view(), t, out, hints.data(), nullptr)) return nb::none();
+        npy_intp dims[2] = {4, 4};
+        double *data;
+        nb::object arr = readonly_array(2, dims, &data);
+        std::memcpy(data, out, sizeof out);
+        return arr;
+    }
+
     nb::object evaluate_rate(double t) const { return one<kRate>(t, "evaluate_rate"); }
 
     nb::object evaluate_cov(double t) const { return one<kCov>(t, "evaluate_cov"); }
@@ -1132,6 +1172,8 @@ private:
                  const Array &rates, const Array &covs) {
         if (hops_[at].kind == kUnset) --unbound_;
         hops_[at] = h;
+        with_cov_ = false;
+        for (const Hop &x : hops_) with_cov_ = with_cov_ || x.has_ccov || x.covs0 != nullptr;
         owners_[4 * at] = times;
         owners_[4 * at + 1] = params;
         owners_[4 * at + 2] = rates;
@@ -1144,6 +1186,11 @@ private:
     std::vector<Dep> deps_;
     size_t unbound_ = 0;
     bool two_cores_ = false;
+    bool with_cov_ = false;  // some hop has a covariance
+    nb::object watch_owner_;
+    Array watch_array_;
+    const int64_t *watch_ = nullptr;
+    int64_t bound_epoch_ = -1;
 
 public:
     void init_unbound() { unbound_ = hops_.size(); }
@@ -1193,6 +1240,10 @@ NB_MODULE(_core, m) {
         .def("set_range", &TransformPath::set_range, nb::arg("k"), nb::arg("lo"), nb::arg("hi"))
         .def("set_dependencies", &TransformPath::set_dependencies, nb::arg("index").noconvert(),
              nb::arg("blocks").noconvert())
+        .def("watch", &TransformPath::watch, nb::arg("cell"))
+        .def("set_epoch", &TransformPath::set_epoch, nb::arg("epoch"))
+        .def("query", &TransformPath::query, nb::arg("t"))
+        .def("evaluate_any", &TransformPath::evaluate_any, nb::arg("t"))
         .def("evaluate", &TransformPath::evaluate, nb::arg("t"))
         .def("evaluate_rate", &TransformPath::evaluate_rate, nb::arg("t"))
         .def("evaluate_cov", &TransformPath::evaluate_cov, nb::arg("t"))

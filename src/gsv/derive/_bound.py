@@ -58,15 +58,14 @@ _BUILTIN_UTILITIES = frozenset({
     TraversabilityCore.default_utility,
 })
 
-#: ``NATIVE_BINDER(bound)`` -> the compiled kernel of a bound path (an object with
-#: ``evaluate(tt) -> (params, covariance or None) | None``, the same ``evaluate_at(t)`` for a
-#: time given as a Python float, and ``rate(t) -> rate | None`` for a value's deferred rate), or
-#: None when the kernel cannot
-#: evaluate that path exactly as the Python evaluation does. A kernel follows its edges' new
-#: samples itself, and answers only where the Python evaluation would give a known, finite value
-#: from every hop's samples (no prediction, no extrapolation); everywhere else it returns None
-#: and the Python evaluation answers. Default: :func:`gsv.derive._native.bind_bound` (the
-#: ``gsv._core`` kernel); None: no kernel.
+#: ``NATIVE_BINDER(bound)`` -> the compiled kernel of a bound path (an object with ``evaluate(tt)
+#: -> (params, covariance or None) | None``, ``evaluate_at(t) -> params | (params, covariance) |
+#: None`` for a time given as a Python float, and ``rate(t) -> rate | None`` for a value's deferred
+#: rate), or None when the kernel cannot evaluate that path exactly as the Python evaluation does.
+#: A kernel follows its edges' new samples itself, and answers only where the Python evaluation
+#: would give a known, finite value from every hop's samples (no prediction, no extrapolation);
+#: everywhere else it returns None and the Python evaluation answers. Default:
+#: :func:`gsv.derive._native.bind_bound` (the ``gsv._core`` kernel); None: no kernel.
 NATIVE_BINDER: Callable[[BoundPath], Any] | None = bind_bound
 
 
@@ -179,11 +178,13 @@ def evaluate_bound(bound: BoundPath, tt: FloatArray) -> Relationship:
 def evaluate_bound_at(bound: BoundPath, t: float) -> Relationship:
     """:func:`evaluate_bound` at one time given as a Python float: the kernel takes the float
     itself (no array is made unless the Python evaluation answers or the rate is read)."""
-    native = _kernel(bound)
-    if native is not None:
-        got = native.evaluate_at(t)
+    native = bound.native
+    if native is not None and native_enabled() and (not bound.has_deps or _joint_known(bound)):
+        got = native.evaluate_at(t)  # the parameters, (parameters, covariance), or None
         if got is not None:
-            return _wrap_native(bound, native, got[0], got[1], t)
+            if type(got) is tuple:
+                return _wrap_native(bound, native, got[0], got[1], t)
+            return _wrap_native(bound, native, got, None, t)
     return python_value(bound, as_times(t, bound.what))
 
 
@@ -194,10 +195,15 @@ def _kernel(bound: BoundPath) -> Any:
     native = bound.native
     if native is None or not native_enabled():
         return None
-    if bound.has_deps and not (bound.joint_ok or (bound.joint_key is not None
-                                                  and bound.joint_key == bound.data_versions())):
+    if bound.has_deps and not _joint_known(bound):
         return None
     return native
+
+
+def _joint_known(bound: BoundPath) -> bool:
+    """The path's joint covariance was checked for the edges' current data."""
+    return bound.joint_ok or (bound.joint_key is not None
+                              and bound.joint_key == bound.data_versions())
 
 
 def python_value(bound: BoundPath, tt: FloatArray) -> Relationship:

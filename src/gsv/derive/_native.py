@@ -39,7 +39,7 @@ import numpy as np
 from .._arrays import FloatArray
 from ..graph import Hop
 from ..relations import Relationship, Transform
-from ..timelines import sample_epoch
+from ..timelines import sample_epoch, sample_epoch_cell
 
 _core: Any
 try:  # the extension is built by `pip install -e .` / `make`; without it, Python answers.
@@ -107,8 +107,12 @@ class NativePath:
     )
 
     def __init__(self, kernel: Any, sampled: list[tuple[int, Any, Any, int, bool]],
-                 with_cov: bool) -> None:
+                 with_cov: bool, epoch: int) -> None:
         self._kernel = kernel
+        # the kernel compares the sample epoch itself (query): its bindings are those of the
+        # snapshots read after `epoch` was
+        kernel.watch(sample_epoch_cell())
+        kernel.set_epoch(epoch)
         #: per sampled hop: its index in the plan, buffer, bound snapshot, interpolation code
         #: and whether it is walked backwards
         self._hops = tuple(e[0] for e in sampled)
@@ -118,7 +122,7 @@ class NativePath:
         self._with_cov = with_cov
         self._lock = threading.Lock()
         #: the sample epoch read before the snapshots were last followed
-        self._epoch = -1
+        self._epoch = epoch
 
     def _follow(self) -> None:
         """Re-bind the sampled hops whose buffer published a new snapshot since (under the
@@ -129,10 +133,11 @@ class NativePath:
             return
         now = list(map(_SNAPSHOT, self._buffers))
         old = self._snaps
+        k = self._kernel
         if all(map(operator.is_, now, old)):
             self._epoch = epoch
+            k.set_epoch(epoch)
             return
-        k = self._kernel
         for n, (snap, was) in enumerate(zip(now, old, strict=True)):
             if snap is was:
                 continue
@@ -147,15 +152,20 @@ class NativePath:
                     self._with_cov = True
             old[n] = snap
         self._epoch = epoch
+        k.set_epoch(epoch)
 
-    def evaluate_at(self, t: float) -> tuple[FloatArray, FloatArray | None] | None:
-        """:meth:`evaluate` at one time given as a float (NaN and inf are declined)."""
+    def evaluate_at(self, t: float) -> Any:
+        """The path at one time given as a float: its (4, 4) parameters, or ``(parameters,
+        covariance)`` when some input has a covariance; None when the kernel declines (NaN
+        and inf too). The common case is one call: the kernel compares the sample epoch
+        itself, holding the GIL, so no lock is taken while no buffer published since the last
+        follow; otherwise the buffers are followed under the lock first."""
+        got = self._kernel.query(t)
+        if got is not False:
+            return got
         with self._lock:
             self._follow()
-            if self._with_cov:
-                return self._kernel.evaluate_cov(t)  # type: ignore[no-any-return]
-            p = self._kernel.evaluate(t)
-            return None if p is None else (p, None)
+            return self._kernel.evaluate_any(t)
 
     def rate(self, t: FloatArray | float) -> FloatArray | None:
         """The path's left tangent rate at ``t`` (a float or validated times) from the edges'
@@ -176,7 +186,8 @@ class NativePath:
         """The path's parameters (and covariance, None when every input is exact) at the
         validated times ``tt``; None when the kernel declines (see the module docstring)."""
         if tt.ndim == 0:
-            return self.evaluate_at(float(tt))
+            got = self.evaluate_at(float(tt))
+            return got if got is None or type(got) is tuple else (got, None)
         flat = np.ascontiguousarray(tt.reshape(-1))
         with self._lock:
             self._follow()
@@ -213,6 +224,7 @@ def bind(
     if has_deps and pairs is None:
         return None  # time-varying dependencies, or an edge walked twice
     assert _core is not None
+    epoch = sample_epoch()  # first: the snapshots bound below are at least this new
     kernel = _core.TransformPath(len(plan))
     sampled: list[tuple[int, Any, Any, int, bool]] = []
     analytic = False
@@ -258,7 +270,7 @@ def bind(
         kernel.set_dependencies(index, blocks)
     if not (sampled or analytic):
         return None  # constants only: composed once in Python, nothing for a kernel to do
-    return NativePath(kernel, sampled, with_cov)
+    return NativePath(kernel, sampled, with_cov, epoch)
 
 
 def _float64(a: Any) -> bool:

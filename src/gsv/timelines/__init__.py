@@ -18,7 +18,7 @@ from ._analytic import (
     PiecewiseTimeline,
     PolynomialTimeline,
 )
-from ._buffer import sample_epoch
+from ._buffer import sample_epoch, sample_epoch_cell
 from ._derived import DerivedStateVariable
 from ._kepler import KeplerConic
 from ._matrix import MatrixTimeline
@@ -54,4 +54,5 @@ __all__ = [
     "as_times",
     "merge",
     "sample_epoch",
+    "sample_epoch_cell",
 ]

@@ -27,6 +27,7 @@ every sample (type, shape, finiteness, time order policy) before it reaches the 
 
 from __future__ import annotations
 
+import array
 import itertools
 from typing import Any, NamedTuple
 
@@ -123,14 +124,23 @@ def one_sample(
 #: a reader that read the epoch, then every snapshot it needs, has seen them all if the epoch
 #: still reads the same later. The numbers come from one counter (``next`` is atomic) and each
 #: is stored once, so a later store never writes an earlier reader's value back.
+#: (An int64 array of one element, not a list: a compiled kernel reads it in place, see
+#: :func:`sample_epoch_cell`.)
 _PUBLISHED = itertools.count(1)
-_EPOCH = [0]
+_EPOCH = array.array("q", [0])
 
 
 def sample_epoch() -> int:
     """The epoch of sample publications (see :data:`_EPOCH`): unchanged since a reader read it
     means no buffer published a snapshot since, in any thread."""
     return _EPOCH[0]
+
+
+def sample_epoch_cell() -> array.array[int]:
+    """The epoch's storage itself, an ``array('q')`` of one element that is never resized: a
+    compiled kernel keeps a pointer to it and compares the epoch without calling Python (it
+    reads it holding the GIL, as every store happens)."""
+    return _EPOCH
 
 
 class SampleBuffer:
