@@ -222,7 +222,7 @@ class Relationship:
     @property
     def single(self) -> bool:
         """True for a single value (batch shape ``()``)."""
-        return self.shape == ()
+        return self._params.ndim == len(self.param_shape)
 
     def __len__(self) -> int:
         if self.single:

@@ -28,6 +28,7 @@ every sample (type, shape, finiteness, time order policy) before it reaches the 
 from __future__ import annotations
 
 import array
+import functools
 import itertools
 from typing import Any, NamedTuple
 
@@ -119,6 +120,10 @@ def one_sample(
     """One sample's arrays as a batch of one (a leading axis of length 1)."""
     return params[None], None if cov is None else cov[None], None if rate is None else rate[None]
 
+
+#: ``Snapshot(*fields)`` without the keyword handling of a named tuple's ``__new__`` (the
+#: publication hot path)
+_snapshot = functools.partial(tuple.__new__, Snapshot)
 
 #: Every publication of any buffer's snapshot stores a new number here (after the snapshot):
 #: a reader that read the epoch, then every snapshot it needs, has seen them all if the epoch
@@ -336,7 +341,7 @@ class SampleBuffer:
                 last = int(seqs[lo + k - 1]) if ordered else int(np.max(seqs[lo : lo + k]))
                 dropped = max(dropped, last)
                 lo += k
-        self.snapshot = Snapshot(arrays, lo, hi, counter, dropped, ordered, snap.version + 1)
+        self.snapshot = _snapshot((arrays, lo, hi, counter, dropped, ordered, snap.version + 1))
         self.version = snap.version + 1
         _EPOCH[0] = next(_PUBLISHED)  # after the snapshot (see sample_epoch)
 

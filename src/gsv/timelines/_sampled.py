@@ -138,6 +138,9 @@ class SampledTimeline(Timeline):
         self._owner: str | None = None  # the state variable that writes it, if any
         self._buffer = SampleBuffer(relation_type, seconds)
         self._lookup = SampleLookup(relation_type, interp)
+        #: what update's hot path compares: a single value's parameter rank; Hermite or not
+        self._single_ndim = len(relation_type.param_shape)
+        self._hermite = interp == "hermite"
 
     @property
     def interpolation(self) -> Interpolation:
@@ -211,7 +214,10 @@ class SampledTimeline(Timeline):
             if tt.ndim != 0:
                 raise InvalidTimeError(f"{self.name}.update takes one time; got shape {tt.shape}")
             tf = float(tt)
-        self._check_values(value, f"{self.name}.update", None)
+        if not (type(value) is self.relation_type and value._known
+                and value._params.ndim == self._single_ndim
+                and (value._has_rate or not self._hermite)):  # else the checks say what is wrong
+            self._check_values(value, f"{self.name}.update", None)
         buf = self._buffer
         if buf.append(tf, value._params, value._cov, value._rate):
             return
