@@ -744,7 +744,9 @@ public:
         hops_.resize(static_cast<size_t>(n_hops));
         owners_.resize(4 * static_cast<size_t>(n_hops));
         caches_.resize(static_cast<size_t>(n_hops));
-        two_cores_ = std::thread::hardware_concurrency() >= 2;
+        // (asked once per process: hardware_concurrency reads the system's CPU list, ~10 µs)
+        static const bool two_cores = std::thread::hardware_concurrency() >= 2;
+        two_cores_ = two_cores;
     }
 
     int64_t n_hops() const { return static_cast<int64_t>(hops_.size()); }

@@ -83,8 +83,10 @@ class BoundPath:
     kernel binding, each replaced whole."""
 
     __slots__ = (
+        "all_constant",
         "checked",
         "constant",
+        "fixed",
         "frm",
         "has_deps",
         "hops",
@@ -143,6 +145,10 @@ class BoundPath:
         holders = tuple(s._version_holder() for s in self.timed)
         self.versioned = None if any(h is None for h in holders) else holders
         self.joint_ok = False
+        #: every hop constant: the path has one value, computed once (``fixed``) for a query
+        #: without a time
+        self.all_constant = all(h.edge.is_constant for h in self.plan)
+        self.fixed: Relationship | None = None
         #: the data versions under which the joint check passed, when the time-varying hops
         #: answer with one covariance at every time (it then holds until they change)
         self.joint_key: tuple[int, ...] | None = None
@@ -206,9 +212,10 @@ def _joint_known(bound: BoundPath) -> bool:
                               and bound.joint_key == bound.data_versions())
 
 
-def python_value(bound: BoundPath, tt: FloatArray) -> Relationship:
-    """The Python evaluation of a bound path at the checked times ``tt``: that of
-    :meth:`Derivation.evaluate` (the same functions, the same joint-covariance checks)."""
+def python_value(bound: BoundPath, tt: FloatArray | None) -> Relationship:
+    """The Python evaluation of a bound path at the checked times ``tt`` (None: a path of
+    constants, queried without a time): that of :meth:`Derivation.evaluate` (the same
+    functions, the same joint-covariance checks)."""
     validate = bound.has_deps and not bound.joint_ok
     key = None
     if validate and bound.steady:
@@ -218,7 +225,7 @@ def python_value(bound: BoundPath, tt: FloatArray) -> Relationship:
         elif not uniform_covariances(bound.checked):
             key = None
     rt = bound.relation_type
-    if tt.size > CHUNK:
+    if tt is not None and tt.size > CHUNK:
         value = evaluate_chunked(rt, bound.plan, tt, bound.table, [], validate)
     else:
         value = evaluate_hops(rt, bound.plan, tt, bound.table, None, None, "first", 100_000,

@@ -223,6 +223,8 @@ def bind(
         return None
     if has_deps and pairs is None:
         return None  # time-varying dependencies, or an edge walked twice
+    if all(h.edge.is_constant for h in plan):
+        return None  # constants only: composed once in Python, nothing for a kernel to do
     assert _core is not None
     epoch = sample_epoch()  # first: the snapshots bound below are at least this new
     kernel = _core.TransformPath(len(plan))

@@ -37,6 +37,7 @@ from ._bound import (
     BoundPath,
     evaluate_bound,
     evaluate_bound_at,
+    python_value,
     ranks_by_builtin_default,
 )
 from ._covariance import check_method
@@ -116,6 +117,14 @@ class DerivationQueries:
                 hit = None
             if hit is not None and hit[0] == self._view()._version_key():
                 return hit[1][0].value
+            # the value of the pair's only candidate path, all constant, bound at this version
+            try:
+                bound = self._bound_paths.get((frm, to, max_paths))
+            except TypeError:  # unhashable: refused below
+                bound = None
+            if (bound is not None and bound.fixed is not None
+                    and bound.version == self._view()._version_key()):
+                return bound.fixed
         node_arg(frm, "frm")
         node_arg(to, "to")
         check_hint_names(hints, "relationship")
@@ -132,10 +141,14 @@ class DerivationQueries:
                 )
             if t is not None and np.ndim(t) > 0:
                 return self._per_time(frm, to, t, accept, utility, max_paths, hints)
-        if plain and t is not None and frm != to:
+        if plain and frm != to:
             bound = self._bind(frm, to, max_paths)
-            if bound is not None:
+            if bound is not None and t is not None:
                 return evaluate_bound(bound, as_times(t, bound.what))
+            if bound is not None and bound.all_constant:
+                # one candidate, nothing to arbitrate: its value, kept for the next queries
+                bound.fixed = python_value(bound, None)
+                return bound.fixed
         best = self.derivations(
             frm, to, t, n=1, accept=accept, utility=utility, max_paths=max_paths, **hints
         )[0]

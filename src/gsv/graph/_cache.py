@@ -23,9 +23,12 @@ V = TypeVar("V")
 class LRUCache(Generic[K, V]):
     """A bounded mapping that forgets its least recently used entry beyond ``maxsize``.
 
-    Every operation holds the cache's own lock, so concurrent queries may share it (an
-    ``OrderedDict`` reordered by two threads at once is not safe). This is the one cache class of
-    gsv: path lists, constant results and joint-covariance checks all use it."""
+    Concurrent queries may share it. Writes hold the cache's own lock (an insertion and the
+    evictions it causes are one step for every other writer). A read takes no lock: it is two
+    operations of the C-implemented ``OrderedDict`` (a lookup, then moving the entry to the
+    recent end), each atomic under the GIL; an entry another thread evicts between the two is
+    still a right answer. This is the one cache class of gsv: path lists, constant results and
+    joint-covariance checks all use it."""
 
     __slots__ = ("_data", "_lock", "maxsize")
 
@@ -35,13 +38,16 @@ class LRUCache(Generic[K, V]):
         self._lock = threading.Lock()
 
     def get(self, key: K, default: V | None = None) -> V | None:
-        with self._lock:
-            try:
-                value = self._data[key]
-            except KeyError:
-                return default
-            self._data.move_to_end(key)
-            return value
+        data = self._data
+        try:
+            value = data[key]
+        except KeyError:
+            return default
+        try:  # noqa: SIM105 (contextlib.suppress costs a context manager on every hit)
+            data.move_to_end(key)
+        except KeyError:  # evicted by another thread in between: the value is still right
+            pass
+        return value
 
     def __setitem__(self, key: K, value: V) -> None:
         with self._lock:
@@ -51,8 +57,7 @@ class LRUCache(Generic[K, V]):
                 self._data.popitem(last=False)
 
     def __contains__(self, key: object) -> bool:
-        with self._lock:
-            return key in self._data
+        return key in self._data
 
     def __len__(self) -> int:
         return len(self._data)

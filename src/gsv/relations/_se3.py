@@ -47,7 +47,8 @@ def inverse(m: FloatArray) -> FloatArray:
     out = np.zeros(m.shape)
     rt = np.swapaxes(m[..., :3, :3], -1, -2)
     out[..., :3, :3] = rt
-    out[..., :3, 3] = -np.einsum("...ij,...j->...i", rt, m[..., :3, 3])
+    # (matmul, not einsum: einsum's parsing costs ~10x the arithmetic for one 4x4)
+    out[..., :3, 3:] = -(rt @ m[..., :3, 3:])
     out[..., 3, 3] = 1.0
     return out
 
