@@ -14,6 +14,7 @@ from gsv.timelines import (
     ChebyshevTimeline,
     ConstantRateRotation,
     KeplerConic,
+    LagrangeTimeline,
     MatrixTimeline,
     PolynomialTimeline,
     ProxyStateVariable,
@@ -54,6 +55,16 @@ def _builders():
         return (ChebyshevTimeline(gsv.Transform, 0.0, 5.0, c, velocity_coefficients=vc), [c, vc],
                 np.array([1.0, 7.0]))
 
+    def lagrange():
+        times = np.array([0.0, 1.0, 2.5, 3.0, 4.5])
+        pos = rng.normal(size=(5, 3))
+        vel = rng.normal(size=(5, 3))
+        cov = np.stack([np.eye(6), 2 * np.eye(6)]) * 1e-4
+        ct = np.array([0.0, 4.0])
+        return (LagrangeTimeline(times, pos, velocities=vel, degree=5, method="hermite",
+                                 covariance=(ct, cov)), [times, pos, vel, cov, ct],
+                np.array([0.5, 2.0, 4.5]))
+
     def conic():
         r = np.array([3.6e6, 1e5, 0.0])
         v = np.array([100.0, 3300.0, 500.0])
@@ -68,7 +79,7 @@ def _builders():
         return ConstantRateRotation(q, w, 0.0, translation=tr), [w, tr, q], np.array([0.0, 3.0])
 
     return {"sampled": sampled, "polynomial": polynomial, "polynomial offset": polynomial_offset,
-            "chebyshev": chebyshev, "conic": conic, "constant rate": spin}
+            "chebyshev": chebyshev, "lagrange": lagrange, "conic": conic, "constant rate": spin}
 
 
 @pytest.mark.parametrize("kind", list(_builders()))

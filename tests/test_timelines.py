@@ -21,6 +21,7 @@ from gsv.timelines import (
     ConstantTimeline,
     DerivedStateVariable,
     KeplerConic,
+    LagrangeTimeline,
     MatrixTimeline,
     PiecewiseTimeline,
     PolynomialTimeline,
@@ -112,6 +113,17 @@ def _conic():
     return KeplerConic([3.6e6, 1e5, 0.0], [100.0, 3300.0, 500.0], 0.0, MU_MARS)
 
 
+def _lagrange(method):
+    """An SPK type 9 / 13 style timeline over [0, 10] with uneven samples and a covariance."""
+    rng = np.random.default_rng(12)
+    times = np.concatenate([[0.0], np.sort(rng.uniform(0.2, 9.8, 10)), [10.0]])
+    pos = np.stack([np.cos(times), np.sin(times), 0.1 * times], axis=-1) * 1e3
+    vel = np.stack([-np.sin(times), np.cos(times), np.full_like(times, 0.1)], axis=-1) * 1e3
+    return LagrangeTimeline(times, pos, velocities=vel, degree=5, method=method,
+                            rotation=Rotation.from_euler("z", 30, degrees=True),
+                            covariance=np.eye(6) * 0.01)
+
+
 def _poly_rng():
     """The generator after the polynomial's coefficients (the values _kinds() always had)."""
     rng = np.random.default_rng(9)
@@ -142,6 +154,8 @@ KIND_MAKERS = {
     "hold": lambda: sampled("hold"),
     "hermite": lambda: sampled("hermite", rates=True),
     "chebyshev": _cheb,
+    "lagrange": lambda: _lagrange("lagrange"),
+    "lagrange hermite": lambda: _lagrange("hermite"),
     "conic": _conic,
     "hyperbola": lambda: KeplerConic([3.6e6, 1e5, 0.0], [100.0, 6000.0, 500.0], 0.0, MU_MARS),
     "polynomial": lambda: PolynomialTimeline(

@@ -3,6 +3,7 @@
 Modules, lowest first: ``_protocol`` (the internal protocol between layers: what upper layers
 and sibling classes may call), ``_timeline`` (the :class:`Timeline` base, time validation, the
 one range-error builder), ``_analytic`` / ``_kepler`` / ``_matrix`` (exact timelines),
+``_lagrange`` (sliding Lagrange/Hermite windows over discrete states, as SPK types 9 and 13),
 ``_buffer`` (the sample buffer: growable arrays, window, sequence numbers, snapshots),
 ``_lookup`` (interval search and interpolation over a snapshot), ``_sampled``
 (:class:`SampledTimeline`, composing the two), ``_state_variable`` (basis state variables,
@@ -21,6 +22,7 @@ from ._analytic import (
 from ._buffer import sample_epoch
 from ._derived import DerivedStateVariable
 from ._kepler import KeplerConic
+from ._lagrange import LagrangeTimeline
 from ._matrix import MatrixTimeline
 from ._proxy import ProxyStateVariable
 from ._sampled import SampledTimeline
@@ -42,6 +44,7 @@ __all__ = [
     "ConstantTimeline",
     "DerivedStateVariable",
     "KeplerConic",
+    "LagrangeTimeline",
     "MatrixTimeline",
     "PiecewiseTimeline",
     "PolynomialTimeline",
