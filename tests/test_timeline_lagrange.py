@@ -247,6 +247,17 @@ def test_coverage_extrapolation_and_range_errors():
     assert hold.covers(times[0] - 1e9) and not tl.covers(times[0] - 1.0)
 
 
+def test_a_narrower_coverage_uses_the_samples_outside_it():
+    full, times = _timeline()
+    lo, hi = float(times[2]) + 0.5, float(times[-3]) - 0.5
+    part, _ = _timeline(start=lo, end=hi)
+    assert part.coverage == (lo, hi)
+    q = np.array([lo, hi])
+    assert_ulps_close(part.at(q).params, full.at(q).params)
+    with pytest.raises(gsv.TimelineBackwardError):
+        part.at(float(times[1]))
+
+
 def test_covariance_constant_and_interpolated_between_epochs():
     c1 = np.diag([1.0, 2.0, 3.0, 1e-6, 1e-6, 1e-6])
     c2 = np.diag([5.0, 2.0, 1.0, 1e-6, 2e-6, 3e-6])
@@ -325,6 +336,8 @@ P5 = np.zeros((5, 3))
      "increase strictly"),
     ({"covariance": ([0.0, 1.0], np.stack([np.eye(6), -np.eye(6)]))}, gsv.CovarianceError,
      "not positive semi-definite"),
+    ({"start": -1.0}, gsv.InvalidArgumentError, r"within the samples' span \[0.0, 4.0\]"),
+    ({"start": 3.0, "end": 2.0}, gsv.InvalidArgumentError, "must be ordered"),
     ({"extrapolation": "clamp"}, gsv.InvalidArgumentError, "'raise' or 'hold'"),
 ])
 def test_bad_input_is_refused_with_a_specific_error(kw, error, match):

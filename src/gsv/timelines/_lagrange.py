@@ -138,6 +138,9 @@ class LagrangeTimeline(Timeline):
     covariance : None, (6, 6), or ``(cov_times (m,), covs (m, 6, 6))``
         Tangent covariance (``(ρ, φ)``, SI units, not scaled): one for all times, or epochs
         interpolated linearly in time and held before the first / after the last.
+    start, end : float, optional
+        A narrower coverage inside ``[times[0], times[-1]]`` (a CCSDS segment's useable window);
+        the samples outside it still serve the windows near its ends.
     """
 
     def __init__(
@@ -151,6 +154,8 @@ class LagrangeTimeline(Timeline):
         rotation: Any = None,
         covariance: Any = None,
         position_scale: float = 1.0,
+        start: float | None = None,
+        end: float | None = None,
         name: str = "lagrange",
         extrapolation: Extrapolation = "raise",
     ) -> None:
@@ -207,10 +212,18 @@ class LagrangeTimeline(Timeline):
         self.position_scale = scale
         self._rotation = _fixed_rotation(rotation)
         self._cov, self._cov_times, self._covs = _covariance(covariance, name)
+        lo = float(tt[0]) if start is None else check_number(start, f"{name}: start")
+        hi = float(tt[-1]) if end is None else check_number(end, f"{name}: end")
+        if not float(tt[0]) <= lo <= hi <= float(tt[-1]):
+            raise InvalidArgumentError(
+                f"{name}: the coverage [start, end] = [{lo!r}, {hi!r}] must be ordered and lie "
+                f"within the samples' span [{float(tt[0])!r}, {float(tt[-1])!r}]"
+            )
+        self._span = (lo, hi)
 
     @property
     def coverage(self) -> tuple[float, float]:
-        return float(self.times[0]), float(self.times[-1])
+        return self._span
 
     def _uniform_covariance(self) -> tuple[FloatArray | None] | None:
         return None if self._covs is not None else (self._cov,)
