@@ -8,5 +8,6 @@ record, and what was expected.
 """
 
 from ._format import FormatError
+from ._oem import OemSegment, OrbitEphemeris, read_oem, write_oem
 
-__all__: list[str] = ["FormatError"]
+__all__: list[str] = ["FormatError", "OemSegment", "OrbitEphemeris", "read_oem", "write_oem"]

@@ -1,0 +1,291 @@
+"""A small streaming parser of CCSDS Navigation Data Message KVN (keyword = value notation), the
+text form of OEM and AEM, and the helpers that turn its pieces into arrays.
+
+The structure read (blank lines anywhere; ``COMMENT text`` lines kept where they stand)::
+
+    CCSDS_OEM_VERS = 2.0        header: KEY = value [unit] lines, first the version keyword
+    META_START                  per segment: metadata block ...
+    KEY = value
+    META_STOP
+    [DATA_START]                ... data lines (``epoch n n n ...``; AEM brackets them)
+    epoch x y z ...
+    [DATA_STOP]
+    [COVARIANCE_START           ... OEM covariance blocks
+     EPOCH = ...
+     [COV_REF_FRAME = ...]
+     6 lower-triangular rows
+     COVARIANCE_STOP]
+
+The file is read line by line in binary (never whole); ``progress(done, total)`` is called with
+bytes read, at most ~100 times.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .._arrays import FloatArray
+from ..errors import ArgumentTypeError
+from ._ccsds_time import TIME_SYSTEMS, EpochError, to_et
+from ._format import FormatError
+
+Progress = Callable[[int, int], Any] | None
+
+_KEY_VALUE = re.compile(r"^([A-Z][A-Z0-9_]*)\s*=\s*(.*?)\s*(?:\[([^\]]*)\])?\s*$")
+
+
+@dataclass
+class Entry:
+    """One ``KEY = value [unit]`` line."""
+
+    value: str
+    unit: str | None
+    line: int
+
+
+@dataclass
+class Block:
+    """One raw block: its keyword lines, comments, and (for data and covariance) raw lines."""
+
+    line: int
+    keys: dict[str, Entry] = field(default_factory=dict)
+    comments: list[str] = field(default_factory=list)
+
+
+@dataclass
+class RawSegment:
+    """A metadata block and what follows it until the next META_START."""
+
+    index: int
+    meta: Block
+    data: list[tuple[int, str]] = field(default_factory=list)
+    data_comments: list[str] = field(default_factory=list)
+    covariance: list[tuple[int, str]] = field(default_factory=list)
+    covariance_line: int | None = None
+
+
+@dataclass
+class RawMessage:
+    path: str
+    header: Block
+    segments: list[RawSegment]
+    last_line: int
+
+
+def check_progress(progress: Any) -> Progress:
+    if progress is not None and not callable(progress):
+        raise ArgumentTypeError(
+            f"progress must be None or a callable progress(done, total); got "
+            f"{type(progress).__name__}"
+        )
+    out: Progress = progress
+    return out
+
+
+def parse(path: Any, version_key: str, progress: Progress = None) -> RawMessage:
+    """Read a KVN message whose first keyword is ``version_key`` (FormatError otherwise)."""
+    progress = check_progress(progress)
+    p = os.fspath(path)
+    total = os.path.getsize(p)
+    step = max(total // 100, 1 << 16)
+    next_report = step
+    done = 0
+    header = Block(line=1)
+    segments: list[RawSegment] = []
+    state = "start"
+    seg: RawSegment | None = None
+    lineno = 0
+
+    def fail(msg: str, line: int | None = None) -> FormatError:
+        return FormatError(msg, path=p, line=lineno if line is None else line)
+
+    with open(p, "rb") as f:
+        for raw in f:
+            lineno += 1
+            done += len(raw)
+            if progress is not None and done >= next_report:
+                progress(done, total)
+                next_report = done + step
+            try:
+                text = raw.decode("utf-8").strip()
+            except UnicodeDecodeError:
+                raise fail("not UTF-8 text; expected a KVN line") from None
+            if not text:
+                continue
+            if text.startswith("COMMENT"):
+                if text != "COMMENT" and not text[7].isspace():
+                    raise fail(f"expected 'COMMENT text', got {text[:40]!r}")
+                comment = text[8:].strip() if len(text) > 7 else ""
+                if state in ("start", "header"):
+                    header.comments.append(comment)
+                elif state == "meta":
+                    assert seg is not None
+                    seg.meta.comments.append(comment)
+                elif state in ("data", "covariance"):
+                    assert seg is not None
+                    seg.data_comments.append(comment)
+                continue
+            if state == "start":
+                m = _KEY_VALUE.match(text)
+                if m is None or m.group(1) != version_key:
+                    raise fail(f"expected the first line to be '{version_key} = <version>', got "
+                               f"{text[:60]!r}")
+                header.keys[version_key] = Entry(m.group(2), m.group(3), lineno)
+                header.line = lineno
+                state = "header"
+                continue
+            if text == "META_START":
+                if state == "meta":
+                    raise fail("META_START inside a metadata block; expected META_STOP first")
+                if state == "covariance":
+                    raise fail("META_START inside a covariance block; expected COVARIANCE_STOP")
+                seg = RawSegment(index=len(segments) + 1, meta=Block(line=lineno))
+                segments.append(seg)
+                state = "meta"
+                continue
+            if state == "header":
+                m = _KEY_VALUE.match(text)
+                if m is None:
+                    raise fail(f"expected a header line 'KEY = value' or META_START, got "
+                               f"{text[:60]!r}")
+                if m.group(1) in header.keys:
+                    raise fail(f"{m.group(1)} given twice in the header (first on line "
+                               f"{header.keys[m.group(1)].line})")
+                header.keys[m.group(1)] = Entry(m.group(2), m.group(3), lineno)
+                continue
+            assert seg is not None
+            if state == "meta":
+                if text == "META_STOP":
+                    state = "data"
+                    continue
+                m = _KEY_VALUE.match(text)
+                if m is None:
+                    raise fail(f"expected a metadata line 'KEY = value' or META_STOP, got "
+                               f"{text[:60]!r}")
+                if m.group(1) in seg.meta.keys:
+                    raise fail(f"{m.group(1)} given twice in segment {seg.index}'s metadata "
+                               f"(first on line {seg.meta.keys[m.group(1)].line})")
+                seg.meta.keys[m.group(1)] = Entry(m.group(2), m.group(3), lineno)
+                continue
+            if state == "data":
+                if text in ("DATA_START", "DATA_STOP"):
+                    continue
+                if text == "COVARIANCE_START":
+                    state = "covariance"
+                    seg.covariance_line = lineno
+                    continue
+                if text == "COVARIANCE_STOP" or text == "META_STOP":
+                    raise fail(f"{text} without its START")
+                seg.data.append((lineno, text))
+                continue
+            # covariance
+            if text == "COVARIANCE_STOP":
+                state = "data"
+                continue
+            seg.covariance.append((lineno, text))
+    if state == "start":
+        raise FormatError(f"empty file; expected '{version_key} = <version>'", path=p,
+                          line=max(lineno, 1))
+    if state == "meta":
+        raise FormatError("the file ends inside a metadata block (truncated?); expected "
+                          "META_STOP", path=p, line=lineno)
+    if state == "covariance":
+        raise FormatError("the file ends inside a covariance block (truncated?); expected "
+                          "COVARIANCE_STOP", path=p, line=lineno)
+    if not segments:
+        raise FormatError("no segment: expected META_START after the header", path=p,
+                          line=lineno)
+    if progress is not None:
+        progress(total, total)
+    return RawMessage(p, header, segments, lineno)
+
+
+# ---------------------------------------------------------------------- helpers for readers
+
+
+def require(block: Block, keys: Sequence[str], what: str, path: str) -> None:
+    missing = [k for k in keys if k not in block.keys]
+    if missing:
+        raise FormatError(
+            f"{what} lacks {', '.join(missing)}; expected the keys {', '.join(keys)}",
+            path=path, line=block.line,
+        )
+
+
+def time_system(block: Block, path: str) -> str:
+    e = block.keys["TIME_SYSTEM"]
+    ts = e.value.upper()
+    if ts not in TIME_SYSTEMS:
+        raise FormatError(f"unsupported TIME_SYSTEM {e.value!r}; supported: "
+                          f"{', '.join(TIME_SYSTEMS)}", path=path, line=e.line)
+    return ts
+
+
+def epoch(entry: Entry, ts: str, path: str) -> float:
+    try:
+        return float(to_et([entry.value], ts)[0])
+    except EpochError as exc:
+        raise FormatError(str(exc), path=path, line=entry.line) from None
+
+
+def integer(entry: Entry, key: str, path: str, minimum: int = 1) -> int:
+    try:
+        value = int(entry.value)
+    except ValueError:
+        raise FormatError(f"{key} must be an integer, got {entry.value!r}", path=path,
+                          line=entry.line) from None
+    if value < minimum:
+        raise FormatError(f"{key} must be at least {minimum}, got {value}", path=path,
+                          line=entry.line)
+    return value
+
+
+def data_table(
+    lines: list[tuple[int, str]], columns: Sequence[int], ts: str, path: str, what: str
+) -> tuple[FloatArray, FloatArray]:
+    """Epochs (TDB s past J2000, strictly increasing) and numbers ``(n, k)`` of data lines
+    ``epoch v1 ... vk``, every line with the same ``k`` from ``columns``."""
+    if not lines:
+        raise FormatError(f"{what} has no data lines; expected 'epoch' followed by "
+                          f"{' or '.join(map(str, columns))} numbers", path=path)
+    parts = [text.split() for _, text in lines]
+    k = len(parts[0]) - 1
+    if k not in columns:
+        raise FormatError(f"expected an epoch and {' or '.join(map(str, columns))} numbers, "
+                          f"got {k + 1} fields", path=path, line=lines[0][0])
+    for (ln, _), row in zip(lines, parts, strict=True):
+        if len(row) != k + 1:
+            raise FormatError(f"expected an epoch and {k} numbers (as the segment's first "
+                              f"data line), got {len(row)} fields", path=path, line=ln)
+    try:
+        values = np.array([row[1:] for row in parts], dtype=np.float64)
+    except ValueError:
+        for (ln, _), row in zip(lines, parts, strict=True):
+            for tok in row[1:]:
+                try:
+                    float(tok)
+                except ValueError:
+                    raise FormatError(f"bad number {tok!r}; expected a decimal number",
+                                      path=path, line=ln) from None
+        raise  # pragma: no cover - a failure numpy found but float() did not
+    if not np.all(np.isfinite(values)):
+        i = int(np.flatnonzero(~np.all(np.isfinite(values), axis=1))[0])
+        raise FormatError("expected finite numbers, got NaN or inf", path=path,
+                          line=lines[i][0])
+    try:
+        et = to_et([row[0] for row in parts], ts)
+    except EpochError as exc:
+        raise FormatError(str(exc), path=path, line=lines[exc.index][0]) from None
+    back = np.flatnonzero(np.diff(et) <= 0)
+    if back.size:
+        i = int(back[0]) + 1
+        raise FormatError(f"epochs must increase; {parts[i][0]} does not follow "
+                          f"{parts[i - 1][0]} (line {lines[i - 1][0]})", path=path,
+                          line=lines[i][0])
+    return et, values

@@ -1,0 +1,344 @@
+"""gsv.io.read_oem / write_oem against the `oem` package (PyPI), astropy's time scales, an
+analytic orbit, and round trips."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from helpers import assert_ulps_close
+
+import gsv
+from gsv.timelines import KeplerConic, LagrangeTimeline
+
+oem = pytest.importorskip("oem")
+Time = pytest.importorskip("astropy.time").Time
+TimeDelta = pytest.importorskip("astropy.time").TimeDelta
+
+MU = 3.986004418e14  # m^3/s^2
+ET0 = 6.3e8  # 2019-12-18 TDB
+
+
+def conic():
+    return KeplerConic([7.0e6, 1.0e5, 2.0e5], [-50.0, 7300.0, 1200.0], ET0, MU)
+
+
+def states(times):
+    v = conic().at(times)
+    return v.translation / 1000.0, v.velocity / 1000.0  # km, km/s
+
+
+def oem_text(times, *, time_system="TDB", interpolation="LAGRANGE", degree=7, version="2.0",
+             covariance=None, extra_meta="", accel=False, epochs=None):
+    """An OEM 2.0 KVN written by hand (this test's own writer, independent of gsv's)."""
+    from gsv.io._ccsds_time import from_et
+
+    r, v = states(times)
+    ep = epochs if epochs is not None else from_et(np.asarray(times), time_system, 9)
+    lines = [f"CCSDS_OEM_VERS = {version}", "COMMENT made by hand",
+             "CREATION_DATE = 2020-01-01T00:00:00", "ORIGINATOR = TEST", "",
+             "META_START", "COMMENT segment one", "OBJECT_NAME = SAT", "OBJECT_ID = 2020-001A",
+             "CENTER_NAME = EARTH", "REF_FRAME = EME2000", f"TIME_SYSTEM = {time_system}",
+             f"START_TIME = {ep[0]}", f"STOP_TIME = {ep[-1]}"]
+    if interpolation:
+        lines.append(f"INTERPOLATION = {interpolation}")
+        lines.append(f"INTERPOLATION_DEGREE = {degree}")
+    if extra_meta:
+        lines.append(extra_meta)
+    lines += ["META_STOP", ""]
+    for k, e in enumerate(ep):
+        row = [*r[k], *v[k]] + ([1e-6, 2e-6, 3e-6] if accel else [])
+        lines.append(e + " " + " ".join(f"{x:.16e}" for x in row))
+    if covariance is not None:
+        lines += ["", "COVARIANCE_START"]
+        for e, frame, c in covariance:
+            lines.append(f"EPOCH = {e}")
+            if frame:
+                lines.append(f"COV_REF_FRAME = {frame}")
+            lines += [" ".join(f"{x:.16e}" for x in c[i, : i + 1]) for i in range(6)]
+        lines.append("COVARIANCE_STOP")
+    return "\n".join(lines) + "\n"
+
+
+def uneven(n, seed=0, start=ET0):
+    rng = np.random.default_rng(seed)
+    return start + np.concatenate([[0.0], np.cumsum(rng.uniform(40.0, 80.0, n - 1))])
+
+
+def et_of(t):
+    tdb = t.tdb
+    return ((tdb.jd1 - 2451545.0) + tdb.jd2) * 86400.0
+
+
+# ---------------------------------------------------------------------- reading
+
+
+def test_reads_states_metadata_comments_and_interpolates_like_the_orbit(tmp_path):
+    """Samples every 40-80 s of a 7000 km orbit, Lagrange degree 7: gsv answers at the samples
+    to 1e-8 m (the file's 17 digits) and between them within 1e-3 m of the exact orbit
+    (measured 2.9e-4 m), velocities 2e-6 m/s."""
+    times = uneven(60)
+    path = tmp_path / "a.oem"
+    path.write_text(oem_text(times))
+    g = gsv.io.read_oem(path)
+    assert isinstance(g, gsv.BasisGSV) and set(g.nodes) == {"EARTH", "SAT"}
+    assert g.version == "2.0" and g.header["ORIGINATOR"] == "TEST"
+    assert g.comments == ("made by hand",)
+    seg = g.segments[0]
+    assert seg.comments == ("segment one",) and seg.metadata["REF_FRAME"] == "EME2000"
+    assert seg.center == "EARTH" and seg.object == "SAT" and seg.accelerations is None
+    assert np.allclose(seg.times, times, rtol=0, atol=1e-6)
+    exact = conic().at(times)
+    assert np.max(np.abs(seg.positions - exact.translation)) < 1e-8
+    at = g.relationship("EARTH", "SAT", t=seg.times)
+    assert np.max(np.abs(at.translation - exact.translation)) < 1e-8
+    q = np.random.default_rng(1).uniform(times[0], times[-1], 400)
+    got = g.relationship("EARTH", "SAT", t=q)
+    ref = conic().at(q)
+    assert got.shape == (400,)
+    assert np.max(np.abs(got.translation - ref.translation)) < 1e-3
+    assert np.max(np.abs(got.velocity - ref.velocity)) < 2e-6
+    back = g.relationship("SAT", "EARTH", t=q[:3])
+    assert np.allclose(back.translation, -got.translation[:3], atol=1e-6)
+
+
+@pytest.mark.parametrize("time_system", ["TDB", "TT", "TAI", "UTC", "GPS"])
+def test_time_systems_against_astropy(tmp_path, time_system):
+    """The same epochs written on five clocks become the same TDB seconds, as astropy
+    converts them (to 1e-6 s: the strings have 6 decimals)."""
+    strings = ["2020-03-01T00:00:00.000000", "2020-03-01T00:01:00.250000",
+               "2020-03-01T00:02:00.500000", "2020-03-01T00:03:01.000000",
+               "2020-03-01T00:04:00.000000", "2020-03-01T00:05:00.000000",
+               "2020-03-01T00:06:00.000000", "2020-03-01T00:07:00.000000"]
+    scale = "tai" if time_system == "GPS" else time_system.lower()
+    t = Time(strings, format="isot", scale=scale)
+    if time_system == "GPS":
+        t = t + TimeDelta(19.0, format="sec")  # GPS = TAI - 19 s
+    expect = et_of(t)
+    path = tmp_path / "t.oem"
+    path.write_text(oem_text(expect, time_system=time_system, epochs=strings))
+    g = gsv.io.read_oem(path)
+    assert np.max(np.abs(g.segments[0].times - expect)) < 1e-6
+
+
+def test_the_oem_package_reads_the_same_states(tmp_path):
+    """`oem` (PyPI) opens the same file: its states equal gsv's (km -> m), epochs to 1 µs."""
+    times = uneven(30, seed=2)
+    path = tmp_path / "b.oem"
+    path.write_text(oem_text(times, time_system="UTC"))
+    ref = oem.OrbitEphemerisMessage.open(str(path))
+    g = gsv.io.read_oem(path)
+    seg = g.segments[0]
+    st = ref.states
+    assert len(st) == len(seg.times)
+    pos = np.array([s.position for s in st]) * 1000.0
+    vel = np.array([s.velocity for s in st]) * 1000.0
+    et = et_of(Time([s.epoch for s in st]))
+    assert np.max(np.abs(et - seg.times)) < 1e-6
+    assert_ulps_close(pos, seg.positions, ulps=4)
+    assert_ulps_close(vel, seg.velocities, ulps=4)
+
+
+@pytest.mark.parametrize(("interpolation", "degree"), [("LAGRANGE", 7), ("HERMITE", 7),
+                                                        ("LAGRANGE", 5)])
+def test_interpolation_against_the_oem_package(tmp_path, interpolation, degree):
+    """oem's interpolator (its own window choice: the window whose mean epoch is nearest; a
+    Vandermonde solve) at 40 random times. Measured: gsv and oem agree to 5.6e-4 m, 4.4e-6 m/s;
+    against the exact orbit gsv is within 3.7e-4 m (Lagrange 7), 1.1e-6 m (Hermite 7), oem
+    within 5.6e-4 m (Lagrange 5: both 4.2e-2 m). Bounds 2e-3 m and 1e-5 m/s."""
+    times = uneven(40, seed=3)
+    path = tmp_path / "c.oem"
+    path.write_text(oem_text(times, time_system="UTC", interpolation=interpolation,
+                             degree=degree))
+    ref = oem.OrbitEphemerisMessage.open(str(path))
+    g = gsv.io.read_oem(path)
+    start = Time(ref.segments[0].useable_start_time)
+    span = (times[-1] - times[0]) * 0.999
+    offsets = np.sort(np.random.default_rng(4).uniform(0, span, 40))
+    epochs = start + TimeDelta(offsets, format="sec")
+    r_ref = np.array([ref(e).position for e in epochs]) * 1000.0
+    v_ref = np.array([ref(e).velocity for e in epochs]) * 1000.0
+    got = g.relationship("EARTH", "SAT", t=et_of(epochs))
+    assert np.max(np.abs(got.translation - r_ref)) < 2e-3
+    assert np.max(np.abs(got.velocity - v_ref)) < 1e-5
+
+
+def test_files_the_oem_package_writes(tmp_path):
+    """oem opens a file and saves it (its own writer: 6-decimal epochs, %.14e numbers); gsv
+    reads that and finds oem's states, to 1e-7 relative (the 15 digits written)."""
+    times = uneven(20, seed=5)
+    src = tmp_path / "src.oem"
+    src.write_text(oem_text(times, time_system="UTC"))
+    first = oem.OrbitEphemerisMessage.open(str(src))
+    out = tmp_path / "by_oem.oem"
+    first.save_as(str(out))
+    g = gsv.io.read_oem(out)
+    pos = np.array([s.position for s in first.states]) * 1000.0
+    assert np.max(np.abs(g.segments[0].positions - pos) / 7.2e6) < 1e-13
+    assert np.max(np.abs(g.segments[0].times - et_of(Time([s.epoch for s in first.states]))))\
+        < 1e-6
+
+
+def test_accelerations_are_kept_in_2_0(tmp_path):
+    times = uneven(10, seed=6)
+    path = tmp_path / "acc.oem"
+    path.write_text(oem_text(times, accel=True))
+    seg = gsv.io.read_oem(path).segments[0]
+    assert seg.accelerations is not None
+    assert np.allclose(seg.accelerations, [[1e-3, 2e-3, 3e-3]] * 10)
+
+
+def test_segments_of_one_pair_join_over_their_useable_windows(tmp_path):
+    """Two segments of EARTH -> SAT (the second starting where the first's useable window
+    ends) and one of EARTH -> MOONLET: a piecewise edge, another edge, a derived path."""
+    t1, t2 = uneven(30, seed=7), uneven(30, seed=8, start=ET0 + 1500.0)
+    from gsv.io._ccsds_time import from_et
+
+    e1, e2 = from_et(t1, "TDB"), from_et(t2, "TDB")
+    a = oem_text(t1, extra_meta=f"USEABLE_START_TIME = {e1[0]}\nUSEABLE_STOP_TIME = "
+                 f"{from_et(np.array([ET0 + 1500.0]), 'TDB')[0]}")
+    b = oem_text(t2).split("\n", 5)[5]
+    c = b.replace("OBJECT_NAME = SAT", "OBJECT_NAME = MOONLET")
+    path = tmp_path / "multi.oem"
+    path.write_text(a + b + c)
+    g = gsv.io.read_oem(path)
+    assert len(g.segments) == 3 and len(g.edges) == 2
+    assert g.segments[0].useable == (pytest.approx(t1[0]), pytest.approx(ET0 + 1500.0))
+    q = np.linspace(t1[0], t2[-1], 200)
+    got = g.relationship("EARTH", "SAT", t=q)
+    assert np.max(np.abs(got.translation - conic().at(q).translation)) < 1e-3
+    both = g.relationship("SAT", "MOONLET", t=t2[3:6])
+    assert np.allclose(both.translation, 0.0, atol=1e-6)
+    assert e2[0] in path.read_text()
+
+
+def test_covariance_blocks(tmp_path):
+    """Position block (km^2 -> m^2) as the edge's translation covariance, linear in time
+    between epochs, held outside; the full 6x6 readable; an RTN block turned into EME2000."""
+    times = uneven(20, seed=9)
+    from gsv.io._ccsds_time import from_et
+
+    ep = from_et(times, "TDB")
+    rng = np.random.default_rng(10)
+    a = rng.normal(size=(6, 6))
+    c1 = a @ a.T * 1e-3
+    c2 = np.diag([4.0, 5.0, 6.0, 1e-6, 1e-6, 1e-6])
+    path = tmp_path / "cov.oem"
+    path.write_text(oem_text(times, covariance=[(ep[2], None, c1), (ep[10], "RTN", c2)]))
+    g = gsv.io.read_oem(path)
+    seg = g.segments[0]
+    assert np.allclose(seg.covariances, np.stack([c1, c2]) * 1e6, rtol=1e-14)
+    assert seg.covariance_frames == ("EME2000", "RTN")
+    before = g.relationship("EARTH", "SAT", t=times[1]).covariance
+    assert np.allclose(before[:3, :3], c1[:3, :3] * 1e6, rtol=1e-12)
+    assert np.allclose(before[3:], 0.0)
+    # RTN: R along r, N along r x v; the EME2000 block is M diag M^T
+    s = conic().at(times[10])
+    r, v = s.translation, s.velocity
+    rh = r / np.linalg.norm(r)
+    nh = np.cross(r, v) / np.linalg.norm(np.cross(r, v))
+    m = np.stack([rh, np.cross(nh, rh), nh], axis=-1)
+    at = g.relationship("EARTH", "SAT", t=times[10]).covariance[:3, :3]
+    assert np.allclose(at, m @ (c2[:3, :3] * 1e6) @ m.T, rtol=1e-6)
+    mid = g.relationship("EARTH", "SAT", t=0.5 * (times[2] + times[10])).covariance[:3, :3]
+    assert np.allclose(mid, 0.5 * (before[:3, :3] + at), rtol=1e-5)
+    assert np.all(np.linalg.eigvalsh(mid) > 0)
+
+
+def test_progress_is_reported(tmp_path):
+    times = uneven(50, seed=11)
+    path = tmp_path / "p.oem"
+    path.write_text(oem_text(times))
+    calls = []
+    gsv.io.read_oem(path, progress=lambda done, total: calls.append((done, total)))
+    size = path.stat().st_size
+    assert calls and calls[-1] == (size, size) and len(calls) <= 101
+    with pytest.raises(gsv.ArgumentTypeError, match="progress"):
+        gsv.io.read_oem(path, progress=3)
+
+
+def test_a_missing_file_raises_file_not_found(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        gsv.io.read_oem(tmp_path / "nope.oem")
+
+
+# ---------------------------------------------------------------------- writing
+
+
+def _graph():
+    g = gsv.BasisGSV("orbit", gsv.Transform)
+    g.add_edge("EARTH", "SC", conic())
+    g.add_edge("SC", "CAM", gsv.Transform.from_components([1.0, 2.0, 3.0]))
+    return g
+
+
+@pytest.mark.parametrize("time_system", ["TDB", "UTC", "TT"])
+def test_write_then_read_gives_the_same_answers(tmp_path, time_system):
+    """A derived relationship (conic @ constant) sampled at 80 uneven times, written and read
+    back: the same values at the samples (1e-5 m; 17 digits, epochs to 1 ns) and the orbit
+    between them (interpolation, 1e-3 m; measured 1.2e-4 m)."""
+    g = _graph()
+    times = uneven(80, seed=12)
+    path = tmp_path / "w.oem"
+    gsv.io.write_oem(path, g, "EARTH", "CAM", times, time_system=time_system,
+                     object_name="CAMERA", comments=["written by gsv"])
+    back = gsv.io.read_oem(path)
+    assert set(back.nodes) == {"EARTH", "CAMERA"} and back.comments == ("written by gsv",)
+    assert np.array_equal(back.segments[0].times, times)  # 9 decimals, read back exactly
+    want = g.relationship("EARTH", "CAM", t=times)
+    got = back.relationship("EARTH", "CAMERA", t=times)
+    assert np.max(np.abs(got.translation - want.translation)) < 1e-5
+    q = np.random.default_rng(13).uniform(times[0], times[-1], 300)
+    between = back.relationship("EARTH", "CAMERA", t=q)
+    assert np.max(np.abs(between.translation - g.relationship("EARTH", "CAM", t=q).translation))\
+        < 1e-3
+
+
+def test_the_oem_package_reads_what_gsv_writes(tmp_path):
+    """gsv's file passes oem's checks; its states are gsv's to 1e-15 relative, its epochs to
+    1 µs (astropy); its interpolation (Hermite, degree 5) agrees with gsv's within 1e-3 m."""
+    g = _graph()
+    times = uneven(40, seed=14)
+    path = tmp_path / "for_oem.oem"
+    gsv.io.write_oem(path, g, "EARTH", "CAM", times, time_system="UTC",
+                     interpolation="HERMITE", degree=5, covariance=True)
+    ref = oem.OrbitEphemerisMessage.open(str(path))
+    st = ref.states
+    want = g.relationship("EARTH", "CAM", t=times)
+    pos = np.array([s.position for s in st]) * 1000.0
+    assert np.max(np.abs(pos - want.translation)) < 1e-8
+    assert np.max(np.abs(et_of(Time([s.epoch for s in st])) - times)) < 1e-6
+    assert len(ref.covariances) == 40
+    mid = Time(ref.segments[0].useable_start_time) + TimeDelta(1234.5, format="sec")
+    back = gsv.io.read_oem(path)
+    r = back.relationship("EARTH", "CAM", t=float(et_of(mid))).translation
+    assert np.max(np.abs(r - ref(mid).position * 1000.0)) < 1e-3
+
+
+def test_write_oem_covariance_round_trips(tmp_path):
+    tl = LagrangeTimeline(uneven(10), states(uneven(10))[0] * 1000.0,
+                          velocities=states(uneven(10))[1] * 1000.0, degree=3,
+                          covariance=np.diag([1.0, 4.0, 9.0, 0.0, 0.0, 0.0]))
+    path = tmp_path / "cov.oem"
+    gsv.io.write_oem(path, tl, "E", "S", uneven(10), covariance=True, degree=3)
+    back = gsv.io.read_oem(path)
+    assert np.allclose(back.relationship("E", "S", t=uneven(10)[4]).covariance[:3, :3],
+                       np.diag([1.0, 4.0, 9.0]), rtol=1e-14)
+
+
+@pytest.mark.parametrize(("kw", "error", "match"), [
+    ({"times": [ET0, ET0]}, gsv.InvalidArgumentError, "strictly increasing"),
+    ({"time_system": "MET"}, gsv.InvalidArgumentError, "TDB, TT, TAI, UTC, GPS"),
+    ({"interpolation": "SPLINE"}, gsv.InvalidArgumentError, "LAGRANGE, HERMITE, LINEAR"),
+    ({"degree": 0}, gsv.InvalidArgumentError, "degree"),
+    ({"object_name": "two\nlines"}, gsv.InvalidArgumentError, "one-line"),
+    ({"source": 42}, gsv.ArgumentTypeError, "a GSV"),
+    ({"frm": "MARS"}, gsv.UnknownNodeError, "MARS"),
+])
+def test_write_oem_refuses_bad_arguments(tmp_path, kw, error, match):
+    args = {"source": _graph(), "frm": "EARTH", "to": "CAM", "times": uneven(10)}
+    args.update(kw)
+    path = tmp_path / "bad.oem"
+    with pytest.raises(error, match=match):
+        gsv.io.write_oem(path, args.pop("source"), args.pop("frm"), args.pop("to"),
+                         args.pop("times"), **args)
+    assert not path.exists()
