@@ -7,7 +7,10 @@ Units are SI inside gsv; readers convert at the boundary. A bad file raises
 record, and what was expected.
 """
 
+from ._aem import AemSegment, AttitudeEphemeris, read_aem, write_aem
 from ._format import FormatError
 from ._oem import OemSegment, OrbitEphemeris, read_oem, write_oem
 
-__all__: list[str] = ["FormatError", "OemSegment", "OrbitEphemeris", "read_oem", "write_oem"]
+__all__: list[str] = ["FormatError"]
+__all__ += ["AemSegment", "AttitudeEphemeris", "OemSegment", "OrbitEphemeris", "read_aem",
+            "read_oem", "write_aem", "write_oem"]

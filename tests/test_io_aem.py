@@ -1,0 +1,176 @@
+"""gsv.io.read_aem / write_aem: quaternion order and direction as AEM 1.0 and 2.0 say, the
+contract's rule T_A_B.rotation == Rotation.from_quat([Q1, Q2, Q3, QC]), slerp against scipy's
+Slerp, round trips."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation, Slerp
+
+import gsv
+from gsv.io._ccsds_time import from_et
+from gsv.timelines import ConstantRateRotation
+
+ET0 = 6.4e8
+
+
+def samples(n=12, seed=0):
+    rng = np.random.default_rng(seed)
+    times = ET0 + np.concatenate([[0.0], np.cumsum(rng.uniform(5.0, 15.0, n - 1))])
+    rot = Rotation.from_rotvec(np.cumsum(rng.normal(size=(n, 3)) * 0.2, axis=0))
+    return times, rot
+
+
+def aem_text(times, rot, *, version="2.0", order="LAST", direction="A2B", kind="QUATERNION",
+             extra_meta="", useable=None, frames=("EME2000", "SC_BODY")):
+    q = rot.as_quat()  # x y z w
+    if direction == "B2A":
+        q = rot.inv().as_quat()
+    if order == "FIRST":
+        q = np.concatenate([q[:, 3:], q[:, :3]], axis=1)
+    ep = from_et(times, "TDB")
+    lines = [f"CCSDS_AEM_VERS = {version}", "COMMENT attitude by hand",
+             "CREATION_DATE = 2020-01-01T00:00:00", "ORIGINATOR = TEST", "", "META_START",
+             "COMMENT one segment", "OBJECT_NAME = SC", "OBJECT_ID = 2020-001A",
+             "CENTER_NAME = EARTH", f"REF_FRAME_A = {frames[0]}", f"REF_FRAME_B = {frames[1]}"]
+    if version == "1.0":
+        lines.append(f"ATTITUDE_DIR = {direction}")
+    lines += ["TIME_SYSTEM = TDB", f"START_TIME = {ep[0]}", f"STOP_TIME = {ep[-1]}"]
+    if useable:
+        lines += [f"USEABLE_START_TIME = {from_et(np.array([useable[0]]), 'TDB')[0]}",
+                  f"USEABLE_STOP_TIME = {from_et(np.array([useable[1]]), 'TDB')[0]}"]
+    lines += [f"ATTITUDE_TYPE = {kind}"]
+    if order and version == "1.0":
+        lines.append(f"QUATERNION_TYPE = {order}")
+    if extra_meta:
+        lines.append(extra_meta)
+    lines += ["INTERPOLATION_METHOD = LINEAR", "META_STOP", "", "DATA_START"]
+    for e, row in zip(ep, q, strict=True):
+        more = [0.01, 0.02, 0.03] if kind == "QUATERNION/RATE" else []
+        lines.append(e + " " + " ".join(f"{x:.16e}" for x in [*row, *more]))
+    lines.append("DATA_STOP")
+    return "\n".join(lines) + "\n"
+
+
+def test_aem_2_rotations_follow_the_contract_rule_and_slerp(tmp_path):
+    """At the samples T_A_B.rotation is from_quat([Q1, Q2, Q3, QC]) (1e-15); between them
+    gsv's slerp equals scipy's Slerp to 1e-12 (measured 4e-16)."""
+    times, rot = samples()
+    path = tmp_path / "a.aem"
+    path.write_text(aem_text(times, rot))
+    g = gsv.io.read_aem(path)
+    assert isinstance(g, gsv.BasisGSV) and g.version == "2.0"
+    assert g.comments == ("attitude by hand",) and g.segments[0].comments == ("one segment",)
+    seg = g.segments[0]
+    assert (seg.frm, seg.to) == ("EME2000", "SC_BODY") and seg.extra is None
+    at = g.relationship("EME2000", "SC_BODY", t=seg.times)
+    assert np.allclose(at.rotation.as_matrix(), rot.as_matrix(), atol=1e-15)
+    assert np.allclose(at.translation, 0.0)
+    q = np.random.default_rng(1).uniform(times[0], times[-1], 200)
+    got = g.relationship("EME2000", "SC_BODY", t=q).rotation
+    ref = Slerp(seg.times, rot)(q)
+    assert np.max(np.abs(got.as_matrix() - ref.as_matrix())) < 1e-12
+    back = g.relationship("SC_BODY", "EME2000", t=q[:5]).rotation
+    assert np.allclose(back.as_matrix(), ref[:5].inv().as_matrix(), atol=1e-12)
+
+
+@pytest.mark.parametrize(("order", "direction"), [("FIRST", "A2B"), ("LAST", "A2B"),
+                                                  ("FIRST", "B2A"), ("LAST", "B2A")])
+def test_aem_1_quaternion_order_and_direction(tmp_path, order, direction):
+    """The same attitude written four ways (QC first or last; the quaternion of A -> B or of
+    B -> A) is the same relationship; the edge runs as ATTITUDE_DIR says."""
+    times, rot = samples(seed=2)
+    path = tmp_path / "b.aem"
+    path.write_text(aem_text(times, rot, version="1.0", order=order, direction=direction))
+    g = gsv.io.read_aem(path)
+    seg = g.segments[0]
+    expect = ("EME2000", "SC_BODY") if direction == "A2B" else ("SC_BODY", "EME2000")
+    assert (seg.frm, seg.to) == expect and len(g.edges) == 1
+    edge = g.edges[0]
+    assert (edge.frm, edge.to) == expect
+    # the contract's rule on the stored edge
+    stored = edge.source.at(seg.times).rotation
+    assert np.allclose(stored.as_quat(canonical=True),
+                       Rotation.from_quat(seg.quaternions).as_quat(canonical=True), atol=1e-15)
+    got = g.relationship("EME2000", "SC_BODY", t=seg.times).rotation
+    assert np.allclose(got.as_matrix(), rot.as_matrix(), atol=1e-14)
+
+
+def test_aem_1_without_quaternion_type_is_refused(tmp_path):
+    times, rot = samples()
+    path = tmp_path / "c.aem"
+    path.write_text(aem_text(times, rot, version="1.0", order=None))
+    with pytest.raises(gsv.io.FormatError, match="QUATERNION_TYPE"):
+        gsv.io.read_aem(path)
+
+
+def test_rate_columns_kept_and_useable_window_is_the_coverage(tmp_path):
+    times, rot = samples(seed=3)
+    path = tmp_path / "d.aem"
+    path.write_text(aem_text(times, rot, kind="QUATERNION/RATE",
+                             useable=(times[1] + 0.5, times[-2] - 0.5)))
+    g = gsv.io.read_aem(path)
+    seg = g.segments[0]
+    assert seg.extra.shape == (12, 3) and np.allclose(seg.extra[:, 2], 0.03)
+    assert g.edges[0].source.coverage == pytest.approx((times[1] + 0.5, times[-2] - 0.5),
+                                                       abs=1e-6)
+    with pytest.raises(gsv.TimelineRangeError):
+        g.relationship("EME2000", "SC_BODY", t=times[0])
+    g.relationship("EME2000", "SC_BODY", t=times[1] + 0.5)
+
+
+@pytest.mark.parametrize("version", ["1.0", "2.0"])
+def test_write_then_read_round_trips(tmp_path, version):
+    """A spinning body (ConstantRateRotation) sampled every 0.5 s, written and read back: the
+    same rotations at the samples (measured 2.5e-16 rad) and between them, where slerp is exact
+    for a constant angular velocity (measured 6.5e-16 rad); bounds 1e-14 and 1e-12."""
+    spin = ConstantRateRotation(Rotation.from_euler("xyz", [10, 20, 30], degrees=True),
+                                [0.01, -0.02, 0.05], ET0)
+    g = gsv.BasisGSV("att", gsv.Transform)
+    g.add_edge("J2000", "BODY", spin)
+    times = ET0 + np.arange(0.0, 60.0, 0.5)
+    path = tmp_path / "w.aem"
+    gsv.io.write_aem(path, g, "J2000", "BODY", times, version=version, comments=["spin"])
+    back = gsv.io.read_aem(path)
+    assert back.version == version and back.comments == ("spin",)
+    want = spin.at(times).rotation
+    got = back.relationship("J2000", "BODY", t=times).rotation
+    assert np.max((got * want.inv()).magnitude()) < 1e-14
+    q = times[:-1] + 0.25
+    mid = back.relationship("J2000", "BODY", t=q).rotation
+    assert np.max((mid * spin.at(q).rotation.inv()).magnitude()) < 1e-12
+
+
+def test_segments_join_and_two_directions_of_one_pair_are_refused(tmp_path):
+    t1, r1 = samples(seed=4)
+    t2 = t1 + (t1[-1] - t1[0])
+    a = aem_text(t1, r1)
+    b = aem_text(t2, r1).split("\n", 5)[5]
+    path = tmp_path / "j.aem"
+    path.write_text(a + b)
+    g = gsv.io.read_aem(path)
+    assert len(g.segments) == 2 and len(g.edges) == 1
+    assert g.edges[0].source.coverage == (pytest.approx(t1[0]), pytest.approx(t2[-1]))
+    c = aem_text(t2, r1, frames=("SC_BODY", "EME2000")).split("\n", 5)[5]
+    path.write_text(a + c)
+    with pytest.raises(gsv.io.FormatError, match="one direction per pair") as info:
+        gsv.io.read_aem(path)
+    assert info.value.line is not None
+
+
+@pytest.mark.parametrize(("kw", "error", "match"), [
+    ({"times": [ET0, ET0 - 1.0]}, gsv.InvalidArgumentError, "strictly increasing"),
+    ({"version": "3.0"}, gsv.InvalidArgumentError, "1.0, 2.0"),
+    ({"time_system": "UT1"}, gsv.InvalidArgumentError, "TDB"),
+    ({"digits": 12}, gsv.InvalidArgumentError, "digits"),
+])
+def test_write_aem_refuses_bad_arguments(tmp_path, kw, error, match):
+    g = gsv.BasisGSV("att", gsv.Transform)
+    g.add_edge("A", "B", gsv.Transform.identity())
+    args = {"times": [ET0, ET0 + 1.0]}
+    args.update(kw)
+    path = tmp_path / "bad.aem"
+    with pytest.raises(error, match=match):
+        gsv.io.write_aem(path, g, "A", "B", args.pop("times"), **args)
+    assert not path.exists()
