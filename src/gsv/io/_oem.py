@@ -110,7 +110,7 @@ def _covariances(
     rows: list[list[float]] = []
     cur_epoch: float | None = None
     cur_frame = ref
-    start_line = 0
+    start_line = frame_line = 0
     for ln, text in seg.covariance:
         m = _kvn._KEY_VALUE.match(text)
         if m is not None:
@@ -123,9 +123,10 @@ def _covariances(
                                       path=path, line=ln)
                 cur_epoch = _kvn.epoch(_kvn.Entry(m.group(2), None, ln), ts, path)
                 cur_frame = ref
-                start_line = ln
+                start_line = frame_line = ln
             elif m.group(1) == "COV_REF_FRAME":
                 cur_frame = m.group(2)
+                frame_line = ln
             else:
                 raise FormatError(f"unexpected {m.group(1)} in a covariance block; expected "
                                   "EPOCH, COV_REF_FRAME or rows of numbers", path=path, line=ln)
@@ -158,7 +159,7 @@ def _covariances(
             epochs.append(cur_epoch)
             mats.append(c)
             frames.append(cur_frame)
-            lines.append(start_line)
+            lines.append(frame_line)
             rows = []
             cur_epoch = None
     if rows or cur_epoch is not None:
