@@ -1,4 +1,27 @@
 """Deployments: basis and proxy state variables and graphs replicated across processes (the
-paper's deployments). Above ``gsv.io``, below the CLI; nothing below imports it."""
+paper's deployments). Above ``gsv.io``, below the CLI; nothing below imports it.
 
-__all__: list[str] = []
+So far: the wire format (:mod:`gsv.deploy._wire`, docs/wire-format.md): what a deployment
+publishes of its basis state variables (samples, catch-up answers, heartbeats), encoded with
+msgpack (the ``deploy`` extra) so that clients without gsv can read it.
+"""
+
+from ._wire import (
+    FORMAT_VERSION,
+    Heartbeat,
+    Samples,
+    WireError,
+    decode,
+    encode_batch,
+    encode_heartbeat,
+)
+
+__all__: list[str] = [
+    "FORMAT_VERSION",
+    "Heartbeat",
+    "Samples",
+    "WireError",
+    "decode",
+    "encode_batch",
+    "encode_heartbeat",
+]

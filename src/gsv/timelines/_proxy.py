@@ -8,6 +8,8 @@ applies all of it or nothing.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .._arrays import FloatArray
@@ -151,5 +153,14 @@ class ProxyStateVariable(StateVariable[R]):
                 f"{what}: this proxy interpolates with cubic Hermite, which needs each "
                 "sample's rate; the batch has none"
             )
-        return tt, values._params, values._cov, values._rate
+        # the samples as the source sent them, bit for bit (they passed every check; the
+        # checked values may differ in the last bits, e.g. a rotation re-orthonormalized), so
+        # that a proxy holds exactly what its basis holds
+        def exact(a: Any, checked: FloatArray | None) -> FloatArray | None:
+            return None if a is None or checked is None else np.array(a, dtype=np.float64)
+
+        params = exact(batch.params, values._params)
+        assert params is not None
+        return tt, params, exact(batch.covariances, values._cov), exact(batch.derivatives,
+                                                                        values._rate)
 
