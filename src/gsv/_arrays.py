@@ -8,10 +8,11 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["BoolArray", "FloatArray", "mv"]
+__all__ = ["BoolArray", "FloatArray", "IntArray", "mv"]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
 
 
 def mv(m: FloatArray, v: FloatArray) -> FloatArray:

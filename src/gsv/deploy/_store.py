@@ -1,0 +1,226 @@
+"""A deployment's durable store: SQLite (stdlib ``sqlite3``) in WAL mode.
+
+It holds the samples of state variables by sequence number (the basis state variables this
+deployment estimates, and what its proxies received), so that a deployment restarted, even
+after ``kill -9``, resumes from it: every committed sample is there, and sequence numbers
+continue from the last committed one. A basis commits each sample before publishing it; a
+commit is the unit of durability.
+
+- ``epoch``: chosen once, when the store file is created (nanoseconds since 1970, so a basis
+  that lost its store starts another epoch), then kept across restarts.
+- ``record(...)`` adds samples (in the open transaction); ``commit()`` makes them durable.
+  ``durability``: ``"full"`` (SQLite ``synchronous=FULL``: a commit survives power loss),
+  ``"normal"`` (the default, ``synchronous=NORMAL`` in WAL mode: a commit survives the process
+  being killed; the last commits may be lost on power loss), ``"off"`` (tests only).
+- A sequence number is stored once per state variable: recording one again with the same
+  sample is a no-op (idempotent, as a proxy applying a duplicated message), with different
+  numbers a :class:`StoreError`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sqlite3
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .._arrays import FloatArray, IntArray
+from ..errors import GSVError
+
+__all__ = ["Store", "StoreError", "StoredSamples"]
+
+_LE = np.dtype("<f8")
+_DURABILITY = {"full": "FULL", "normal": "NORMAL", "off": "OFF"}
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS state_variables (
+    name TEXT PRIMARY KEY, relation TEXT NOT NULL, shape TEXT NOT NULL, dof INTEGER NOT NULL,
+    role TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS samples (
+    sv TEXT NOT NULL, seq INTEGER NOT NULL, t REAL NOT NULL, params BLOB NOT NULL,
+    cov BLOB, rate BLOB, PRIMARY KEY (sv, seq)) WITHOUT ROWID;
+"""
+#: the schema version this code writes and reads
+SCHEMA_VERSION = "1"
+
+
+class StoreError(GSVError, ValueError):
+    """A store that cannot be used as asked: another schema, a state variable declared twice
+    with different types, a sequence number recorded again with other numbers."""
+
+
+@dataclass(frozen=True)
+class StoredSamples:
+    """Samples of one state variable read back, in sequence order."""
+
+    name: str
+    relation: str
+    seqs: IntArray
+    times: FloatArray
+    params: FloatArray
+    covariances: FloatArray | None
+    derivatives: FloatArray | None
+
+
+class Store:
+    """One deployment's SQLite store at ``path`` (created if missing)."""
+
+    def __init__(self, path: Any, *, durability: str = "normal") -> None:
+        if durability not in _DURABILITY:
+            raise StoreError(f"durability must be one of {', '.join(_DURABILITY)}; got "
+                             f"{durability!r}")
+        self.path = os.fspath(path)
+        self.durability = durability
+        self._lock = threading.Lock()
+        self._db = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)
+        try:
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.execute(f"PRAGMA synchronous={_DURABILITY[durability]}")
+            self._db.executescript(_SCHEMA)
+            self._db.execute("BEGIN IMMEDIATE")
+            got = dict(self._db.execute("SELECT key, value FROM meta").fetchall())
+            if not got:
+                self._db.executemany("INSERT INTO meta VALUES (?, ?)", [
+                    ("schema", SCHEMA_VERSION), ("epoch", str(time.time_ns()))])
+                got = dict(self._db.execute("SELECT key, value FROM meta").fetchall())
+            self._db.execute("COMMIT")
+        except sqlite3.DatabaseError as exc:
+            self._db.close()
+            raise StoreError(f"{self.path}: not a gsv store ({exc})") from None
+        if got.get("schema") != SCHEMA_VERSION:
+            self._db.close()
+            raise StoreError(f"{self.path}: store schema {got.get('schema')!r}; this gsv reads "
+                             f"schema {SCHEMA_VERSION}")
+        #: the store's epoch (see the module docstring)
+        self.epoch = int(got["epoch"])
+        self._open = False
+        self._shapes: dict[str, tuple[str, tuple[int, ...], int]] = {
+            name: (rel, tuple(int(x) for x in shape.split(",") if x), dof)
+            for name, rel, shape, dof in self._db.execute(
+                "SELECT name, relation, shape, dof FROM state_variables")
+        }
+
+    # ------------------------------------------------------------------ state variables
+    def declare(self, name: str, relation: str, shape: tuple[int, ...], dof: int,
+                role: str = "basis") -> None:
+        """Declare state variable ``name`` (its type's name, parameter shape, tangent
+        dimension, and role ``"basis"`` or ``"proxy"``); declaring it again with the same
+        type is a no-op."""
+        if role not in ("basis", "proxy"):
+            raise StoreError(f"role must be 'basis' or 'proxy'; got {role!r}")
+        have = self._shapes.get(name)
+        want = (relation, tuple(int(x) for x in shape), int(dof))
+        if have is not None:
+            if have != want:
+                raise StoreError(f"{self.path}: state variable {name!r} is stored as {have[0]} "
+                                 f"{have[1]}; cannot declare it as {relation} {want[1]}")
+            return
+        with self._lock:
+            self._begin()
+            self._db.execute("INSERT INTO state_variables VALUES (?, ?, ?, ?, ?)",
+                             (name, relation, ",".join(map(str, want[1])), want[2], role))
+        self._shapes[name] = want
+
+    def state_variables(self) -> dict[str, tuple[str, tuple[int, ...], int]]:
+        """Every declared state variable: name -> (type name, parameter shape, dof)."""
+        return dict(self._shapes)
+
+    # ------------------------------------------------------------------ samples
+    def record(self, name: str, seqs: Any, times: Any, params: Any, covariances: Any = None,
+               derivatives: Any = None) -> int:
+        """Add samples of ``name`` (declared first) in the open transaction; returns how many
+        were new. A sequence number already stored with the same numbers is skipped."""
+        if name not in self._shapes:
+            raise StoreError(f"{self.path}: state variable {name!r} is not declared")
+        _, shape, dof = self._shapes[name]
+        q = np.asarray(seqs, dtype=np.int64).reshape(-1)
+        n = len(q)
+        t = np.asarray(times, dtype=np.float64).reshape(n)
+        p = np.asarray(params, dtype=np.float64).reshape((n, math.prod(shape)))
+        c = None if covariances is None else np.asarray(covariances, np.float64).reshape(
+            n, dof * dof)
+        r = None if derivatives is None else np.asarray(derivatives, np.float64).reshape(n, dof)
+        rows = [
+            (name, int(q[i]), float(t[i]), p[i].astype(_LE).tobytes(),
+             None if c is None else c[i].astype(_LE).tobytes(),
+             None if r is None else r[i].astype(_LE).tobytes())
+            for i in range(n)
+        ]
+        with self._lock:
+            self._begin()
+            before = self._db.total_changes
+            self._db.executemany("INSERT OR IGNORE INTO samples VALUES (?, ?, ?, ?, ?, ?)", rows)
+            added = self._db.total_changes - before
+            if added != n:
+                self._check_duplicates(rows)
+        return added
+
+    def _check_duplicates(self, rows: list[tuple[Any, ...]]) -> None:
+        for row in rows:
+            got = self._db.execute(
+                "SELECT t, params, cov, rate FROM samples WHERE sv = ? AND seq = ?",
+                row[:2]).fetchone()
+            if got is not None and tuple(got) != row[2:]:
+                self._db.execute("ROLLBACK")
+                self._open = False
+                raise StoreError(
+                    f"{self.path}: sequence number {row[1]} of {row[0]!r} is stored with other "
+                    "numbers; a sequence number names one sample (nothing of this transaction "
+                    "was kept)")
+
+    def commit(self) -> None:
+        """Make everything recorded since the last commit durable (see ``durability``)."""
+        with self._lock:
+            if self._open:
+                self._db.execute("COMMIT")
+                self._open = False
+
+    def last_seq(self, name: str) -> int:
+        """The last committed or recorded sequence number of ``name`` (0: none)."""
+        got = self._db.execute("SELECT MAX(seq) FROM samples WHERE sv = ?", (name,)).fetchone()
+        return 0 if got is None or got[0] is None else int(got[0])
+
+    def samples(self, name: str, since: int = 0) -> StoredSamples:
+        """The stored samples of ``name`` with sequence numbers after ``since``."""
+        if name not in self._shapes:
+            raise StoreError(f"{self.path}: state variable {name!r} is not declared")
+        rel, shape, dof = self._shapes[name]
+        rows = self._db.execute(
+            "SELECT seq, t, params, cov, rate FROM samples WHERE sv = ? AND seq > ? "
+            "ORDER BY seq", (name, int(since))).fetchall()
+        n = len(rows)
+        seqs = np.array([r[0] for r in rows], dtype=np.int64)
+        times = np.array([r[1] for r in rows], dtype=np.float64)
+        params = np.frombuffer(b"".join(r[2] for r in rows), _LE).astype(np.float64)
+        cov = rate = None
+        if n and all(r[3] is not None for r in rows):
+            cov = np.frombuffer(b"".join(r[3] for r in rows), _LE).astype(np.float64).reshape(
+                n, dof, dof)
+        if n and all(r[4] is not None for r in rows):
+            rate = np.frombuffer(b"".join(r[4] for r in rows), _LE).astype(np.float64).reshape(
+                n, dof)
+        return StoredSamples(name, rel, seqs, times, params.reshape((n, *shape)), cov, rate)
+
+    def close(self) -> None:
+        """Commit and close (a store that is not closed keeps what was committed)."""
+        self.commit()
+        self._db.close()
+
+    def _begin(self) -> None:
+        if not self._open:
+            self._db.execute("BEGIN")
+            self._open = True
+
+    def __enter__(self) -> Store:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"Store({self.path!r}, epoch={self.epoch}, {len(self._shapes)} state variables)"
