@@ -5,6 +5,7 @@ leaves nothing behind."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 import gsv
@@ -65,6 +66,20 @@ DATA_START
 2020-01-01T00:00:20 0.0 0.0 0.0998334 0.9950042
 DATA_STOP
 """
+
+
+def _long_oem(n=200):
+    """OEM with n states one minute apart (long enough for the readers' bulk paths)."""
+    head = OEM.split("META_STOP")[0].replace("USEABLE_STOP_TIME = 2020-01-01T00:04:00\n", "")
+    head = head.replace("STOP_TIME = 2020-01-01T00:04:00",
+                        f"STOP_TIME = 2020-01-0{1 + (n - 1) // 1440}T"
+                        f"{(n - 1) % 1440 // 60:02d}:{(n - 1) % 60:02d}:00")
+    rows = [f"2020-01-01T{k // 60:02d}:{k % 60:02d}:00.000 {7000.0 + k} {k * 1.0} 0.0 0.0 7.5 0.0"
+            for k in range(n)]
+    return head + "META_STOP\n" + "\n".join(rows) + "\n"
+
+
+LONG = _long_oem()
 
 
 def _line(text, prefix):
@@ -148,6 +163,17 @@ CASES = [
     ("oem segments overlapping", "oem", OEM + OEM.split("\n", 5)[5], 33,
      "overlap in their useable windows"),
     ("oem no segment", "oem", OEM.split("META_START")[0], 5, "no segment"),
+    ("oem long file, bad number deep inside", "oem", sub(LONG, " 7150.0 ", " 7150.x "),
+     "2020-01-01T02:30:00.000", "bad number '7150.x'"),
+    ("oem long file, short line deep inside", "oem", sub(LONG, " 7150.0 150.0 0.0 0.0 7.5 0.0",
+                                                         " 7150.0 150.0 0.0 0.0 7.5"),
+     "2020-01-01T02:30:00.000", "expected an epoch and 6 numbers"),
+    ("oem long file, bad epoch deep inside", "oem", sub(LONG, "2020-01-01T02:30:00.000",
+                                                        "2020-01-01T02:61:00.000"),
+     "2020-01-01T02:61:00.000", "time of day out of range"),
+    ("oem long file, epochs going back", "oem", sub(LONG, "2020-01-01T02:30:00.000",
+                                                    "2020-01-01T02:28:30.000"),
+     "2020-01-01T02:28:30.000", "epochs must increase"),
     ("aem missing ATTITUDE_DIR in 1.0", "aem", sub(AEM, "ATTITUDE_DIR = A2B\n", ""), 4,
      "lacks ATTITUDE_DIR"),
     ("aem unknown attitude type", "aem", sub(AEM, "= QUATERNION\n", "= SPIN/NUTATION\n"),
@@ -193,6 +219,14 @@ def test_the_catalogue_is_big_enough():
 
 
 def test_the_base_files_are_good(tmp_path):
+    """The unbroken files read; the long one also with tabs and runs of spaces (the bulk
+    paths' fallbacks), to the same numbers."""
+    (tmp_path / "long.oem").write_text(LONG)
+    a = gsv.io.read_oem(tmp_path / "long.oem").segments[0]
+    (tmp_path / "spaced.oem").write_text(LONG.replace(" 0.0 7.5", "\t0.0   7.5"))
+    b = gsv.io.read_oem(tmp_path / "spaced.oem").segments[0]
+    assert a.times.shape == (200,) and np.array_equal(a.positions, b.positions)
+    assert np.array_equal(a.times, b.times) and a.positions[150, 0] == 7150.0e3
     (tmp_path / "a.oem").write_text(OEM)
     (tmp_path / "a.aem").write_text(AEM)
     assert len(gsv.io.read_oem(tmp_path / "a.oem").edges) == 1

@@ -299,7 +299,7 @@ def write_aem(
     if version == "1.0":
         out.append("QUATERNION_TYPE = LAST")
     out += ["INTERPOLATION_METHOD = LINEAR", "META_STOP", "", "DATA_START"]
-    out += [e + " " + " ".join(f"{v: .16e}" for v in row)
+    out += [e + " " + " ".join(f"{v:.16e}" for v in row)
             for e, row in zip(epochs, q.tolist(), strict=True)]
     out.append("DATA_STOP")
     with open(os.fspath(path), "w", encoding="utf-8", newline="\n") as f:

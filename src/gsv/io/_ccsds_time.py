@@ -74,6 +74,9 @@ _J2000_DAYS = 10957  # 2000-01-01 in days since 1970-01-01
 def parse_epochs(texts: Sequence[str]) -> tuple[IntArray, IntArray, IntArray, FloatArray]:
     """Calendar fields ``(day number since 1970, year, month, seconds of day)`` of epochs;
     raises :class:`EpochError` for the first string that is not one."""
+    fast = _fixed_width(texts)
+    if fast is not None:
+        return fast
     n = len(texts)
     y = np.empty(n, dtype=np.int64)
     mo = np.empty(n, dtype=np.int64)
@@ -99,6 +102,13 @@ def parse_epochs(texts: Sequence[str]) -> tuple[IntArray, IntArray, IntArray, Fl
         if h > 23 or mn > 59 or sec >= 61.0 or (sec >= 60.0 and (h, mn) != (23, 59)):
             raise EpochError(i, s, f"time of day out of range in {s!r}")
         sod[i] = h * 3600.0 + mn * 60.0 + sec
+    return _calendar(texts, y, mo, d, doy, sod)
+
+
+def _calendar(
+    texts: Sequence[str], y: IntArray, mo: IntArray, d: IntArray, doy: IntArray,
+    sod: FloatArray,
+) -> tuple[IntArray, IntArray, IntArray, FloatArray]:
     bad = (mo < 1) | (mo > 12) | (d < 1) | (d > 31) | (doy > 366)
     if np.any(bad):
         i = int(np.flatnonzero(bad)[0])
@@ -114,6 +124,61 @@ def parse_epochs(texts: Sequence[str]) -> tuple[IntArray, IntArray, IntArray, Fl
     return days, yc, mc, sod
 
 
+_DIGITS = (0, 1, 2, 3, 5, 6, 8, 9, 11, 12, 14, 15, 17, 18)
+
+
+def _fixed_width(texts: Sequence[str]) -> tuple[IntArray, IntArray, IntArray, FloatArray] | None:
+    """:func:`parse_epochs` for epochs ``YYYY-MM-DDThh:mm:ss[.d...][Z]`` all of one width, read
+    as one byte array (no Python work per epoch); None when they are not all of that form or a
+    field is out of range (the general path then parses them and names the first bad one)."""
+    n = len(texts)
+    if n < 64:
+        return None
+    width = len(texts[0])
+    if width < 19 or any(len(t) != width for t in texts):
+        return None
+    try:
+        raw = "".join(texts).encode("ascii")
+    except UnicodeEncodeError:
+        return None
+    b = np.frombuffer(raw, dtype=np.uint8).reshape(n, width).astype(np.int64) - 48
+    zulu = bool(texts[0].endswith("Z"))
+    end = width - 1 if zulu else width
+    digits = list(_DIGITS) + list(range(20, end))
+    seps = {4: "-", 7: "-", 10: "T", 13: ":", 16: ":"}
+    if end > 19:
+        seps[19] = "."
+    if zulu:
+        seps[width - 1] = "Z"
+    if end == 20:  # "ss." with no decimals
+        return None
+    for col, ch in seps.items():
+        if np.any(b[:, col] != ord(ch) - 48):
+            return None
+    dd = b[:, digits]
+    if np.any((dd < 0) | (dd > 9)):
+        return None
+
+    def num(cols: range) -> IntArray:
+        out = np.zeros(n, dtype=np.int64)
+        for c in cols:
+            out = out * 10 + b[:, c]
+        return out
+
+    y, mo, d = num(range(0, 4)), num(range(5, 7)), num(range(8, 10))
+    h, mi, ss = num(range(11, 13)), num(range(14, 16)), num(range(17, 19))
+    sec = ss.astype(np.float64)
+    if end > 20:
+        sec = sec + num(range(20, end)) / 10.0 ** (end - 20)
+    if np.any((h > 23) | (mi > 59) | (sec >= 61.0) | ((sec >= 60.0) & ((h != 23) | (mi != 59)))):
+        return None
+    sod = h * 3600.0 + mi * 60.0 + sec
+    try:
+        return _calendar(texts, y, mo, d, np.zeros(n, dtype=np.int64), sod)
+    except EpochError:
+        return None
+
+
 def _erfa(time_system: str) -> Any:
     try:
         import erfa
@@ -125,8 +190,24 @@ def _erfa(time_system: str) -> Any:
     return erfa
 
 
+#: Spacing (s) of the grid on which TDB - TT is evaluated for many epochs and interpolated
+#: linearly: its shortest terms (~1 µs, periods of days) then err by < 3e-9 s.
+_DTDB_STEP = 1800.0
+
+
 def _dtdb(erfa: Any, tt: FloatArray) -> FloatArray:
-    out: FloatArray = erfa.dtdb(np.full(tt.shape, J2000_JD), tt / _DAY, 0.0, 0.0, 0.0, 0.0)
+    """TDB - TT at the geocentre (pyerfa's full series; on a grid for many epochs)."""
+    if tt.size < 64:
+        out: FloatArray = erfa.dtdb(np.full(tt.shape, J2000_JD), tt / _DAY, 0.0, 0.0, 0.0, 0.0)
+        return out
+    lo, hi = float(np.min(tt)), float(np.max(tt))
+    nodes = int((hi - lo) // _DTDB_STEP) + 2
+    if tt.size < 4 * nodes:
+        out = erfa.dtdb(np.full(tt.shape, J2000_JD), tt / _DAY, 0.0, 0.0, 0.0, 0.0)
+        return out
+    grid = lo + _DTDB_STEP * np.arange(nodes)
+    values = erfa.dtdb(np.full(grid.shape, J2000_JD), grid / _DAY, 0.0, 0.0, 0.0, 0.0)
+    out = np.interp(tt, grid, values)
     return out
 
 

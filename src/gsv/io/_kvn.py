@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import os
 import re
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -254,38 +255,66 @@ def data_table(
     if not lines:
         raise FormatError(f"{what} has no data lines; expected 'epoch' followed by "
                           f"{' or '.join(map(str, columns))} numbers", path=path)
-    parts = [text.split() for _, text in lines]
-    k = len(parts[0]) - 1
+    n = len(lines)
+    heads = [text.split(None, 1) for _, text in lines]
+    k = len(lines[0][1].split()) - 1
     if k not in columns:
         raise FormatError(f"expected an epoch and {' or '.join(map(str, columns))} numbers, "
                           f"got {k + 1} fields", path=path, line=lines[0][0])
-    for (ln, _), row in zip(lines, parts, strict=True):
-        if len(row) != k + 1:
-            raise FormatError(f"expected an epoch and {k} numbers (as the segment's first "
-                              f"data line), got {len(row)} fields", path=path, line=ln)
-    try:
-        values = np.array([row[1:] for row in parts], dtype=np.float64)
-    except ValueError:
-        for (ln, _), row in zip(lines, parts, strict=True):
+    values = _numbers(heads, n, k)
+    if values is None:  # a line of another length or a bad number: find it
+        for ln, text in lines:
+            row = text.split()
+            if len(row) != k + 1:
+                raise FormatError(f"expected an epoch and {k} numbers (as the segment's "
+                                  f"first data line), got {len(row)} fields", path=path,
+                                  line=ln)
             for tok in row[1:]:
                 try:
                     float(tok)
                 except ValueError:
                     raise FormatError(f"bad number {tok!r}; expected a decimal number",
                                       path=path, line=ln) from None
-        raise  # pragma: no cover - a failure numpy found but float() did not
+        values = np.array([text.split()[1:] for _, text in lines], dtype=np.float64)
     if not np.all(np.isfinite(values)):
         i = int(np.flatnonzero(~np.all(np.isfinite(values), axis=1))[0])
         raise FormatError("expected finite numbers, got NaN or inf", path=path,
                           line=lines[i][0])
     try:
-        et = to_et([row[0] for row in parts], ts)
+        et = to_et([h[0] for h in heads], ts)
     except EpochError as exc:
         raise FormatError(str(exc), path=path, line=lines[exc.index][0]) from None
     back = np.flatnonzero(np.diff(et) <= 0)
     if back.size:
         i = int(back[0]) + 1
-        raise FormatError(f"epochs must increase; {parts[i][0]} does not follow "
-                          f"{parts[i - 1][0]} (line {lines[i - 1][0]})", path=path,
+        raise FormatError(f"epochs must increase; {heads[i][0]} does not follow "
+                          f"{heads[i - 1][0]} (line {lines[i - 1][0]})", path=path,
                           line=lines[i][0])
     return et, values
+
+
+def _numbers(heads: list[list[str]], n: int, k: int) -> FloatArray | None:
+    """The numbers after the epochs as (n, k), parsed in one call; None when a line has
+    another count or a token is not a number (then the caller finds which)."""
+    if k == 0:
+        return np.zeros((n, 0)) if all(len(h) == 1 for h in heads) else None
+    if any(len(h) != 2 for h in heads):
+        return None
+    text = " ".join([h[1] for h in heads])
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # numpy < 2.3 warns where newer ones raise
+            flat = np.fromstring(text, dtype=np.float64, sep=" ")
+    except (ValueError, DeprecationWarning):
+        return None
+    if flat.size != n * k:
+        return None
+    # the same total could hide a short line and a long one: count each line's numbers (by
+    # its single spaces, or by splitting where it is spaced otherwise)
+    sep = k - 1
+    for h in heads:
+        rest = h[1]
+        if (rest.count(" ") != sep or "\t" in rest) and len(rest.split()) != k:
+            return None
+    out: FloatArray = flat.reshape(n, k)
+    return out

@@ -376,7 +376,7 @@ def _check_text(value: Any, what: str) -> str:
 
 
 def _fmt(x: FloatArray) -> list[str]:
-    return [" ".join(f"{v: .16e}" for v in row) for row in x.tolist()]
+    return [" ".join(f"{v:.16e}" for v in row) for row in x.tolist()]
 
 
 def write_oem(
@@ -461,7 +461,7 @@ def write_oem(
             full = np.zeros((6, 6))
             full[:3, :3] = 0.5 * (m + m.T)
             out.append(f"EPOCH = {e}")
-            out += [" ".join(f"{v: .16e}" for v in full[i, : i + 1]) for i in range(6)]
+            out += [" ".join(f"{v:.16e}" for v in full[i, : i + 1]) for i in range(6)]
         out.append("COVARIANCE_STOP")
     text = "\n".join(out) + "\n"
     with open(os.fspath(path), "w", encoding="utf-8", newline="\n") as f:

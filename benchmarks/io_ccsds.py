@@ -1,0 +1,84 @@
+"""CCSDS OEM: gsv.io.read_oem and its interpolation next to the `oem` package (PyPI), measured
+in the same run.
+
+- read: a 100 000-state OEM (UTC epochs, LAGRANGE degree 7; ~12 MB) written by gsv.io.write_oem
+  from a Kepler orbit: ``gsv.io.read_oem`` vs ``oem.OrbitEphemerisMessage.open`` (best of
+  ``REPEATS``);
+- interpolate: 100 000 random times in one batch query vs oem's one-epoch ``ephemeris(epoch)``
+  (oem has no batch call; it is timed on ``N_PEER`` epochs and scaled to 100 000, said so in the
+  table).
+
+Run: ``.venv/bin/python benchmarks/io_ccsds.py``.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import timeit
+from pathlib import Path
+
+import numpy as np
+
+import gsv
+from gsv.timelines import KeplerConic
+
+REPEATS = 3
+N_STATES = 100_000
+N_TIMES = 100_000
+N_PEER = 100
+ET0 = 7.6e8
+
+
+def best(fn, repeats: int = REPEATS) -> float:
+    return min(timeit.repeat(fn, number=1, repeat=repeats))
+
+
+def main() -> None:
+    import oem
+    from astropy.time import Time, TimeDelta
+
+    folder = Path(tempfile.mkdtemp())
+    path = folder / "big.oem"
+    orbit = gsv.BasisGSV("orbit", gsv.Transform)
+    orbit.add_edge("EARTH", "SAT", KeplerConic([7.0e6, 1e5, 0.0], [0.0, 7546.0, 900.0], ET0,
+                                               3.986004418e14))
+    times = ET0 + 60.0 * np.arange(N_STATES)
+    gsv.io.write_oem(path, orbit, "EARTH", "SAT", times, time_system="UTC", degree=7,
+                     digits=6)
+    size = path.stat().st_size
+
+    t_gsv = best(lambda: gsv.io.read_oem(path))
+    t_oem = best(lambda: oem.OrbitEphemerisMessage.open(str(path)))
+    g = gsv.io.read_oem(path)
+    ref = oem.OrbitEphemerisMessage.open(str(path))
+
+    rng = np.random.default_rng(0)
+    lo, hi = g.segments[0].useable
+    q = rng.uniform(lo, hi, N_TIMES)
+    t_q = best(lambda: g.relationship("EARTH", "SAT", t=q))
+    start = Time(ref.segments[0].useable_start_time)
+    offsets = rng.uniform(0.0, (hi - lo) * 0.999, N_PEER)
+    epochs = [start + TimeDelta(float(x), format="sec") for x in offsets]
+
+    def peer() -> None:
+        for e in epochs:
+            ref(e)
+
+    t_peer = best(peer, repeats=1) * (N_TIMES / N_PEER)
+    # agreement on the peer's epochs (their windows differ: interpolation-error level)
+    ets = np.array([((e.tdb.jd1 - 2451545.0) + e.tdb.jd2) * 86400.0 for e in epochs[:50]])
+    ours = g.relationship("EARTH", "SAT", t=ets).translation
+    theirs = np.array([ref(e).position for e in epochs[:50]]) * 1000.0
+    agree = float(np.max(np.abs(ours - theirs)))
+
+    print(f"OEM of {N_STATES} states ({size / 1e6:.1f} MB), LAGRANGE degree 7, UTC epochs\n")
+    print("| operation | gsv | oem (PyPI) | oem / gsv |")
+    print("| --- | --- | --- | --- |")
+    print(f"| read the file | {t_gsv:.3f} s | {t_oem:.3f} s | {t_oem / t_gsv:.1f}x |")
+    print(f"| interpolate at {N_TIMES} times | {t_q:.3f} s (one batch) | {t_peer:.1f} s "
+          f"(per epoch; {N_PEER} timed, scaled) | {t_peer / t_q:.0f}x |")
+    print(f"\nmax |gsv - oem| position on 50 epochs: {agree:.2e} m (different windows)")
+
+
+if __name__ == "__main__":
+    main()
