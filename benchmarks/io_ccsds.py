@@ -6,7 +6,7 @@ in the same run.
   ``REPEATS``);
 - interpolate: 100 000 random times in one batch query vs oem's one-epoch ``ephemeris(epoch)``
   (oem has no batch call; it is timed on ``N_PEER`` epochs and scaled to 100 000, said so in the
-  table).
+  table), after oem's one-time setup of its window table (its own row).
 
 Run: ``.venv/bin/python benchmarks/io_ccsds.py``.
 """
@@ -64,7 +64,8 @@ def main() -> None:
         for e in epochs:
             ref(e)
 
-    t_peer = best(peer, repeats=1) * (N_TIMES / N_PEER)
+    t_setup = best(lambda: ref(epochs[0]), repeats=1)  # oem builds its window table once
+    t_peer = best(peer, repeats=2) * (N_TIMES / N_PEER)
     # agreement on the peer's epochs (their windows differ: interpolation-error level)
     ets = np.array([((e.tdb.jd1 - 2451545.0) + e.tdb.jd2) * 86400.0 for e in epochs[:50]])
     ours = g.relationship("EARTH", "SAT", t=ets).translation
@@ -76,7 +77,8 @@ def main() -> None:
     print("| --- | --- | --- | --- |")
     print(f"| read the file | {t_gsv:.3f} s | {t_oem:.3f} s | {t_oem / t_gsv:.1f}x |")
     print(f"| interpolate at {N_TIMES} times | {t_q:.3f} s (one batch) | {t_peer:.1f} s "
-          f"(per epoch; {N_PEER} timed, scaled) | {t_peer / t_q:.0f}x |")
+          f"(one epoch per call; {N_PEER} timed, scaled) | {t_peer / t_q:.0f}x |")
+    print(f"| first interpolation (oem's setup) | - | {t_setup:.1f} s | - |")
     print(f"\nmax |gsv - oem| position on 50 epochs: {agree:.2e} m (different windows)")
 
 

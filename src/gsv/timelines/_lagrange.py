@@ -69,49 +69,57 @@ def window_starts(times: FloatArray, tt: FloatArray, size: int) -> IntArray:
 
 
 def _node_polynomials(
-    tw: FloatArray, t: FloatArray
+    nodes: FloatArray, t: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
-    """Lagrange basis values ``L_j(t)`` and derivatives over windows ``tw (m, w)`` at ``t (m,)``.
+    """Lagrange basis values ``L_j(t)`` and derivatives over windows ``nodes (w, m)`` (node j
+    of the window of each of the m times) at ``t (m,)``; each (w, m).
 
-    Products over ``k != j`` of ``(t - tw_k)`` are formed from prefix and suffix products with
-    their derivatives, so nodes equal to ``t`` are exact (no division by ``t - tw_k``).
+    Products over ``k != j`` of ``(t - nodes_k)`` are formed from prefix and suffix products
+    with their derivatives, so a node equal to ``t`` is exact (no division by ``t - nodes_k``).
+    Every step is one pass over the m times (rows are contiguous).
     """
-    m, w = tw.shape
-    d = t[:, None] - tw  # (m, w)
-    pre_v = np.ones((m, w))
-    pre_d = np.zeros((m, w))
-    suf_v = np.ones((m, w))
-    suf_d = np.zeros((m, w))
+    w, m = nodes.shape
+    d = t - nodes
+    pre_v = np.empty((w, m))
+    pre_d = np.empty((w, m))
+    suf_v = np.empty((w, m))
+    suf_d = np.empty((w, m))
+    pre_v[0] = 1.0
+    pre_d[0] = 0.0
+    suf_v[w - 1] = 1.0
+    suf_d[w - 1] = 0.0
     for j in range(1, w):
-        pre_d[:, j] = pre_d[:, j - 1] * d[:, j - 1] + pre_v[:, j - 1]
-        pre_v[:, j] = pre_v[:, j - 1] * d[:, j - 1]
+        pre_d[j] = pre_d[j - 1] * d[j - 1] + pre_v[j - 1]
+        pre_v[j] = pre_v[j - 1] * d[j - 1]
         k = w - 1 - j
-        suf_d[:, k] = suf_d[:, k + 1] * d[:, k + 1] + suf_v[:, k + 1]
-        suf_v[:, k] = suf_v[:, k + 1] * d[:, k + 1]
-    num_v = pre_v * suf_v
-    num_d = pre_d * suf_v + pre_v * suf_d
-    diff = tw[:, :, None] - tw[:, None, :]  # (m, w, w): tw_j - tw_k
-    idx = np.arange(w)
-    diff[:, idx, idx] = 1.0
-    den = np.prod(diff, axis=2)
-    return num_v / den, num_d / den
+        suf_d[k] = suf_d[k + 1] * d[k + 1] + suf_v[k + 1]
+        suf_v[k] = suf_v[k + 1] * d[k + 1]
+    den = np.ones((w, m))
+    for j in range(w):
+        for k in range(w):
+            if k != j:
+                den[j] *= nodes[j] - nodes[k]
+    lv: FloatArray = pre_v * suf_v / den
+    ld: FloatArray = (pre_d * suf_v + pre_v * suf_d) / den
+    return lv, ld
 
 
 def _hermite_weights(
-    tw: FloatArray, t: FloatArray
+    nodes: FloatArray, t: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """Weights of the Hermite interpolant ``sum_j a_j p_j + b_j v_j`` and of its derivative.
 
-    ``a_j = (1 - 2 c_j (t - tw_j)) L_j^2``, ``b_j = (t - tw_j) L_j^2`` with
-    ``c_j = L_j'(tw_j) = sum_{k != j} 1 / (tw_j - tw_k)``. Returns ``a, b, a', b'``, each (m, w).
+    ``a_j = (1 - 2 c_j (t - x_j)) L_j^2``, ``b_j = (t - x_j) L_j^2`` with
+    ``c_j = L_j'(x_j) = sum_{k != j} 1 / (x_j - x_k)``. Returns ``a, b, a', b'``, each (w, m).
     """
-    w = tw.shape[1]
-    lv, ld = _node_polynomials(tw, t)
-    diff = tw[:, :, None] - tw[:, None, :]
-    idx = np.arange(w)
-    diff[:, idx, idx] = np.inf
-    c = np.sum(1.0 / diff, axis=2)
-    dt = t[:, None] - tw
+    w = nodes.shape[0]
+    lv, ld = _node_polynomials(nodes, t)
+    c = np.zeros(nodes.shape)
+    for j in range(w):
+        for k in range(w):
+            if k != j:
+                c[j] += 1.0 / (nodes[j] - nodes[k])
+    dt = t - nodes
     l2 = lv * lv
     g = 1.0 - 2.0 * c * dt
     a = g * l2
@@ -119,6 +127,14 @@ def _hermite_weights(
     da = -2.0 * c * l2 + g * 2.0 * lv * ld
     db = l2 + 2.0 * dt * lv * ld
     return a, b, da, db
+
+
+def _combine(weights: FloatArray, rows: list[FloatArray]) -> FloatArray:
+    """``sum_j weights[j, :, None] * rows[j]`` over the window."""
+    out: FloatArray = weights[0][:, None] * rows[0]
+    for j in range(1, len(rows)):
+        out += weights[j][:, None] * rows[j]
+    return out
 
 
 class LagrangeTimeline(Timeline):
@@ -232,22 +248,22 @@ class LagrangeTimeline(Timeline):
         shape = tt.shape
         t = np.ravel(tt)
         first = window_starts(self.times, t, self.window)
-        idx = first[:, None] + np.arange(self.window)  # (m, w)
-        tw = self.times[idx]
-        pw = self.positions[idx]  # (m, w, 3)
+        at = [first + j for j in range(self.window)]  # the window's samples, one gather each
+        nodes = np.stack([self.times[i] for i in at])  # (w, m)
+        pw = [self.positions[i] for i in at]
         if self.method == "hermite":
             assert self.velocities is not None
-            vw = self.velocities[idx]
-            a, b, da, db = _hermite_weights(tw, t)
-            x = np.einsum("mw,mwk->mk", a, pw) + np.einsum("mw,mwk->mk", b, vw)
-            v = np.einsum("mw,mwk->mk", da, pw) + np.einsum("mw,mwk->mk", db, vw)
+            vw = [self.velocities[i] for i in at]
+            a, b, da, db = _hermite_weights(nodes, t)
+            x = _combine(a, pw) + _combine(b, vw)
+            v = _combine(da, pw) + _combine(db, vw)
         else:
-            lv, ld = _node_polynomials(tw, t)
-            x = np.einsum("mw,mwk->mk", lv, pw)
+            lv, ld = _node_polynomials(nodes, t)
+            x = _combine(lv, pw)
             if self.velocities is not None:
-                v = np.einsum("mw,mwk->mk", lv, self.velocities[idx])
+                v = _combine(lv, [self.velocities[i] for i in at])
             else:
-                v = np.einsum("mw,mwk->mk", ld, pw)
+                v = _combine(ld, pw)
         x = x.reshape(shape + (3,))
         v = v.reshape(shape + (3,))
         m = np.zeros(shape + (4, 4))
