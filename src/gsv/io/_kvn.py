@@ -38,7 +38,7 @@ from ._format import FormatError
 
 Progress = Callable[[int, int], Any] | None
 
-_KEY_VALUE = re.compile(r"^([A-Z][A-Z0-9_]*)\s*=\s*(.*?)\s*(?:\[([^\]]*)\])?\s*$")
+KEY_VALUE = re.compile(r"^([A-Z][A-Z0-9_]*)\s*=\s*(.*?)\s*(?:\[([^\]]*)\])?\s*$")
 
 
 @dataclass
@@ -133,7 +133,7 @@ def parse(path: Any, version_key: str, progress: Progress = None) -> RawMessage:
                     seg.data_comments.append(comment)
                 continue
             if state == "start":
-                m = _KEY_VALUE.match(text)
+                m = KEY_VALUE.match(text)
                 if m is None or m.group(1) != version_key:
                     raise fail(f"expected the first line to be '{version_key} = <version>', got "
                                f"{text[:60]!r}")
@@ -151,7 +151,7 @@ def parse(path: Any, version_key: str, progress: Progress = None) -> RawMessage:
                 state = "meta"
                 continue
             if state == "header":
-                m = _KEY_VALUE.match(text)
+                m = KEY_VALUE.match(text)
                 if m is None:
                     raise fail(f"expected a header line 'KEY = value' or META_START, got "
                                f"{text[:60]!r}")
@@ -165,7 +165,7 @@ def parse(path: Any, version_key: str, progress: Progress = None) -> RawMessage:
                 if text == "META_STOP":
                     state = "data"
                     continue
-                m = _KEY_VALUE.match(text)
+                m = KEY_VALUE.match(text)
                 if m is None:
                     raise fail(f"expected a metadata line 'KEY = value' or META_STOP, got "
                                f"{text[:60]!r}")

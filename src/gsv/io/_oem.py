@@ -112,7 +112,7 @@ def _covariances(
     cur_frame = ref
     start_line = frame_line = 0
     for ln, text in seg.covariance:
-        m = _kvn._KEY_VALUE.match(text)
+        m = _kvn.KEY_VALUE.match(text)
         if m is not None:
             if rows:
                 raise FormatError(f"expected covariance row {len(rows) + 1} of 6 (numbers), got "
