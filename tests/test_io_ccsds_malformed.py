@@ -215,7 +215,7 @@ def test_malformed_file_is_refused_with_its_line(tmp_path, name, reader, text, l
 
 
 def test_the_catalogue_is_big_enough():
-    assert len(CASES) >= 12
+    assert len(CASES) + len(XML_CASES) >= 12
 
 
 def test_the_base_files_are_good(tmp_path):
@@ -231,3 +231,70 @@ def test_the_base_files_are_good(tmp_path):
     (tmp_path / "a.aem").write_text(AEM)
     assert len(gsv.io.read_oem(tmp_path / "a.oem").edges) == 1
     assert len(gsv.io.read_aem(tmp_path / "a.aem").edges) == 1
+
+
+XML = """<?xml version="1.0" encoding="UTF-8"?>
+<oem id="CCSDS_OEM_VERS" version="2.0">
+  <header><CREATION_DATE>2020-01-01T00:00:00</CREATION_DATE><ORIGINATOR>T</ORIGINATOR></header>
+  <body><segment>
+    <metadata><OBJECT_NAME>SAT</OBJECT_NAME><OBJECT_ID>1</OBJECT_ID>
+      <CENTER_NAME>EARTH</CENTER_NAME><REF_FRAME>EME2000</REF_FRAME>
+      <TIME_SYSTEM>TDB</TIME_SYSTEM><START_TIME>2020-01-01T00:00:00</START_TIME>
+      <STOP_TIME>2020-01-01T00:02:00</STOP_TIME>
+      <INTERPOLATION>LAGRANGE</INTERPOLATION><INTERPOLATION_DEGREE>2</INTERPOLATION_DEGREE>
+    </metadata>
+    <data>
+      <stateVector><EPOCH>2020-01-01T00:00:00</EPOCH><X>7000</X><Y>0</Y><Z>0</Z>
+        <X_DOT>0</X_DOT><Y_DOT>7.5</Y_DOT><Z_DOT>0</Z_DOT></stateVector>
+      <stateVector><EPOCH>2020-01-01T00:01:00</EPOCH><X>6996</X><Y>450</Y><Z>0</Z>
+        <X_DOT>-0.1</X_DOT><Y_DOT>7.5</Y_DOT><Z_DOT>0</Z_DOT></stateVector>
+      <stateVector><EPOCH>2020-01-01T00:02:00</EPOCH><X>6984</X><Y>899</Y><Z>0</Z>
+        <X_DOT>-0.3</X_DOT><Y_DOT>7.5</Y_DOT><Z_DOT>0</Z_DOT></stateVector>
+    </data>
+  </segment></body>
+</oem>
+"""
+
+BOMB = """<?xml version="1.0"?>
+<!DOCTYPE lolz [<!ENTITY lol "lol"><!ENTITY lol2 "&lol;&lol;&lol;&lol;&lol;&lol;&lol;">]>
+<oem id="CCSDS_OEM_VERS" version="2.0"><header>&lol2;</header><body/></oem>
+"""
+
+XML_CASES = [
+    ("xml not well-formed", XML.replace("</body>", ""), None, "not well-formed XML"),
+    ("xml entity expansion", BOMB, "document", "refused XML"),
+    ("xml wrong root", XML.replace("<oem ", "<opm ").replace("</oem>", "</opm>"), "root",
+     "expected an <oem> root"),
+    ("xml bad number", XML.replace("<Y>450</Y>", "<Y>4S0</Y>"), "segment 1 stateVector 2",
+     "bad number '4S0'"),
+    ("xml missing number", XML.replace("<Z_DOT>0</Z_DOT></stateVector>\n      <stateVector>"
+                                       "<EPOCH>2020-01-01T00:02:00", "</stateVector>\n"
+                                       "      <stateVector><EPOCH>2020-01-01T00:02:00", 1),
+     "segment 1 stateVector 2", "bad number '?'"),
+    ("xml times going backwards", XML.replace("T00:02:00</EPOCH>", "T00:00:30</EPOCH>"),
+     "segment 1 stateVector 3", "epochs must increase"),
+    ("xml unknown time system", XML.replace(">TDB<", ">LST<"),
+     "segment 1 metadata <TIME_SYSTEM>", "supported: TDB"),
+]
+
+
+@pytest.mark.parametrize(("name", "text", "record", "fragment"), XML_CASES,
+                         ids=[c[0] for c in XML_CASES])
+def test_malformed_xml_is_refused_with_its_element(tmp_path, name, text, record, fragment):
+    """NDM/XML OEMs (parsed with defusedxml): the error names the element as its record (the
+    parser's line where the XML itself is broken)."""
+    path = tmp_path / "broken.xml"
+    path.write_text(text)
+    with pytest.raises(gsv.io.FormatError) as info:
+        gsv.io.read_oem(path)
+    err = info.value
+    assert isinstance(err, ValueError) and fragment in str(err), str(err)
+    if record is None:
+        assert err.line is not None and f"line {err.line}" in str(err)
+    else:
+        assert err.record == record and f"record {record}" in str(err), str(err)
+
+
+def test_the_xml_base_file_is_good(tmp_path):
+    (tmp_path / "a.xml").write_text(XML)
+    assert gsv.io.read_oem(tmp_path / "a.xml").segments[0].positions[1, 1] == 450e3

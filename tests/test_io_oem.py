@@ -342,3 +342,32 @@ def test_write_oem_refuses_bad_arguments(tmp_path, kw, error, match):
         gsv.io.write_oem(path, args.pop("source"), args.pop("frm"), args.pop("to"),
                          args.pop("times"), **args)
     assert not path.exists()
+
+
+# ---------------------------------------------------------------------- NDM/XML
+
+
+def test_xml_written_by_the_oem_package(tmp_path):
+    """oem saves an OEM (with a covariance) as NDM/XML; gsv reads it to the KVN original's
+    values: positions to 1e-8 m, epochs to 1 µs (oem writes 6 decimals), covariance 1e-13
+    relative (oem's 15 digits)."""
+    from gsv.io._ccsds_time import from_et
+
+    times = uneven(20, seed=15)
+    rng = np.random.default_rng(16)
+    a = rng.normal(size=(6, 6))
+    cov = a @ a.T
+    src = tmp_path / "src.oem"
+    src.write_text(oem_text(times, time_system="UTC",
+                            covariance=[(from_et(times, "UTC")[3], None, cov)]))
+    oem.OrbitEphemerisMessage.open(str(src)).save_as(str(tmp_path / "x.xml"), file_format="xml")
+    x = gsv.io.read_oem(tmp_path / "x.xml")
+    k = gsv.io.read_oem(src)
+    assert set(x.nodes) == {"EARTH", "SAT"} and x.version == "2.0"
+    assert np.max(np.abs(x.segments[0].positions - k.segments[0].positions)) < 1e-8
+    assert np.max(np.abs(x.segments[0].times - k.segments[0].times)) < 1e-6
+    assert np.allclose(x.segments[0].covariances, k.segments[0].covariances, rtol=1e-13,
+                       atol=0)
+    q = np.linspace(times[1], times[-2], 50)
+    assert np.max(np.abs(x.relationship("EARTH", "SAT", t=q).translation
+                         - k.relationship("EARTH", "SAT", t=q).translation)) < 1e-2

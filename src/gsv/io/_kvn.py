@@ -22,6 +22,7 @@ bytes read, at most ~100 times.
 
 from __future__ import annotations
 
+import itertools
 import os
 import re
 import warnings
@@ -318,3 +319,111 @@ def _numbers(heads: list[list[str]], n: int, k: int) -> FloatArray | None:
             return None
     out: FloatArray = flat.reshape(n, k)
     return out
+
+
+# ---------------------------------------------------------------------- NDM/XML
+
+
+_COV_KEYS = ("CX_X", "CY_X", "CY_Y", "CZ_X", "CZ_Y", "CZ_Z", "CX_DOT_X", "CX_DOT_Y", "CX_DOT_Z",
+             "CX_DOT_X_DOT", "CY_DOT_X", "CY_DOT_Y", "CY_DOT_Z", "CY_DOT_X_DOT", "CY_DOT_Y_DOT",
+             "CZ_DOT_X", "CZ_DOT_Y", "CZ_DOT_Z", "CZ_DOT_X_DOT", "CZ_DOT_Y_DOT", "CZ_DOT_Z_DOT")
+_STATE_KEYS = ("X", "Y", "Z", "X_DOT", "Y_DOT", "Z_DOT", "X_DDOT", "Y_DDOT", "Z_DDOT")
+
+
+def is_xml(path: Any) -> bool:
+    """Whether the file's first non-blank character opens an XML tag."""
+    with open(os.fspath(path), "rb") as f:
+        head = f.read(512).lstrip(b"\xef\xbb\xbf \t\r\n")
+    return head.startswith(b"<")
+
+
+def _tag(e: Any) -> str:
+    return str(e.tag).rpartition("}")[2]
+
+
+def parse_oem_xml(path: Any) -> tuple[RawMessage, dict[int, str]]:
+    """An OEM in NDM/XML, parsed safely (defusedxml: no entity expansion, no external
+    entities) into the KVN reader's raw form. Its "lines" are numbered records; the map says
+    which element each is, for errors (``FormatError.record``)."""
+    try:
+        from defusedxml import ElementTree  # type: ignore[import-untyped]
+    except ModuleNotFoundError:  # pragma: no cover - depends on the environment
+        raise ModuleNotFoundError("reading XML OEMs needs defusedxml: pip install "
+                                  "'graph-state-variables[io]'") from None
+    p = os.fspath(path)
+    where: dict[int, str] = {}
+    counter = itertools.count(1)
+
+    def record(what: str) -> int:
+        k = next(counter)
+        where[k] = what
+        return k
+
+    try:
+        root = ElementTree.parse(p).getroot()
+    except ElementTree.ParseError as exc:
+        line = exc.position[0] if hasattr(exc, "position") else None
+        raise FormatError(f"not well-formed XML ({exc}); expected an NDM/XML OEM", path=p,
+                          line=line) from None
+    except Exception as exc:  # defusedxml's refusals: entities, external references
+        raise FormatError(f"refused XML: {type(exc).__name__}: {exc}", path=p,
+                          record="document") from None
+    if _tag(root) != "oem":
+        raise FormatError(f"expected an <oem> root element, got <{_tag(root)}>", path=p,
+                          record="root")
+    header = Block(line=record("<oem> element"))
+    header.keys["CCSDS_OEM_VERS"] = Entry(str(root.attrib.get("version", "")), None,
+                                          header.line)
+    parts = {_tag(c): c for c in root}
+    if "header" not in parts or "body" not in parts:
+        raise FormatError("expected <header> and <body> in <oem>", path=p, record="root")
+
+    def fill(block: Block, element: Any, what: str) -> None:
+        for c in element:
+            name = _tag(c)
+            text = (c.text or "").strip()
+            if name == "COMMENT":
+                block.comments.append(text)
+            else:
+                block.keys[name] = Entry(text, c.attrib.get("units"),
+                                         record(f"{what} <{name}>"))
+
+    fill(header, parts["header"], "header")
+    segments: list[RawSegment] = []
+    for s, seg_el in enumerate((c for c in parts["body"] if _tag(c) == "segment"), 1):
+        kids = {_tag(c): c for c in seg_el}
+        if "metadata" not in kids or "data" not in kids:
+            raise FormatError(f"segment {s} needs <metadata> and <data>", path=p,
+                              record=f"segment {s}")
+        seg = RawSegment(index=s, meta=Block(line=record(f"segment {s} <metadata>")))
+        fill(seg.meta, kids["metadata"], f"segment {s} metadata")
+        n_state = n_cov = 0
+        for c in kids["data"]:
+            name = _tag(c)
+            if name == "COMMENT":
+                seg.data_comments.append((c.text or "").strip())
+            elif name == "stateVector":
+                n_state += 1
+                values = {_tag(x): (x.text or "").strip() for x in c}
+                keys = ["EPOCH", *_STATE_KEYS[: 9 if "X_DDOT" in values else 6]]
+                seg.data.append((record(f"segment {s} stateVector {n_state}"),
+                                 " ".join(values.get(k, "?") for k in keys)))
+            elif name == "covarianceMatrix":
+                n_cov += 1
+                what = f"segment {s} covarianceMatrix {n_cov}"
+                values = {_tag(x): (x.text or "").strip() for x in c}
+                if seg.covariance_line is None:
+                    seg.covariance_line = record(what)
+                seg.covariance.append((record(what), f"EPOCH = {values.get('EPOCH', '')}"))
+                if "COV_REF_FRAME" in values:
+                    seg.covariance.append((record(what),
+                                           f"COV_REF_FRAME = {values['COV_REF_FRAME']}"))
+                nums = [values.get(k, "?") for k in _COV_KEYS]
+                at = 0
+                for row in range(6):
+                    seg.covariance.append((record(what), " ".join(nums[at:at + row + 1])))
+                    at += row + 1
+        segments.append(seg)
+    if not segments:
+        raise FormatError("no <segment> in <body>", path=p, record="body")
+    return RawMessage(p, header, segments, next(counter)), where

@@ -283,14 +283,27 @@ def _timeline(spec: dict[str, Any], name: str) -> LagrangeTimeline:
 
 
 def read_oem(path: Any, *, progress: _kvn.Progress = None) -> OrbitEphemeris:
-    """Read a CCSDS OEM (KVN, versions 1.0, 2.0 and 3.0) into an :class:`OrbitEphemeris`.
+    """Read a CCSDS OEM (KVN, versions 1.0, 2.0 and 3.0, or NDM/XML) into an
+    :class:`OrbitEphemeris`.
 
     Nodes are ``CENTER_NAME`` and ``OBJECT_NAME``; the edge between them holds the object's
     position and velocity relative to the center (see the module docstring). A bad file raises
-    :class:`~gsv.io.FormatError` naming the line; a missing file ``FileNotFoundError``.
-    ``progress(done, total)`` (bytes) is called at most ~100 times.
+    :class:`~gsv.io.FormatError` naming the line (XML: the element, as ``record``); a missing
+    file ``FileNotFoundError``. ``progress(done, total)`` (bytes) is called at most ~100 times
+    (KVN). XML is parsed with defusedxml (no entity expansion, no external entities).
     """
-    raw = _kvn.parse(path, "CCSDS_OEM_VERS", progress)
+    progress = _kvn.check_progress(progress)
+    if _kvn.is_xml(path):
+        raw, records = _kvn.parse_oem_xml(path)
+        try:
+            return _build(raw)
+        except FormatError as exc:  # name the XML element, not a line
+            raise FormatError(exc.reason, path=exc.path,
+                              record=records.get(exc.line or 0, "document")) from None
+    return _build(_kvn.parse(path, "CCSDS_OEM_VERS", progress))
+
+
+def _build(raw: _kvn.RawMessage) -> OrbitEphemeris:
     p = raw.path
     ve = raw.header.keys["CCSDS_OEM_VERS"]
     version = ve.value
