@@ -97,6 +97,20 @@ def test_aem_1_quaternion_order_and_direction(tmp_path, order, direction):
     assert np.allclose(got.as_matrix(), rot.as_matrix(), atol=1e-14)
 
 
+def test_aem_2_honours_attitude_dir_and_quaternion_type_when_given(tmp_path):
+    """Some AEM 2.0 writers keep ATTITUDE_DIR and QUATERNION_TYPE: they are honoured."""
+    times, rot = samples(seed=5)
+    text = aem_text(times, rot, direction="B2A", order="FIRST").replace(
+        "ATTITUDE_TYPE = QUATERNION", "ATTITUDE_DIR = B2A\nQUATERNION_TYPE = FIRST\n"
+        "ATTITUDE_TYPE = QUATERNION")
+    path = tmp_path / "v2.aem"
+    path.write_text(text)
+    g = gsv.io.read_aem(path)
+    assert (g.edges[0].frm, g.edges[0].to) == ("SC_BODY", "EME2000")
+    got = g.relationship("EME2000", "SC_BODY", t=times).rotation
+    assert np.allclose(got.as_matrix(), rot.as_matrix(), atol=1e-14)
+
+
 def test_aem_1_without_quaternion_type_is_refused(tmp_path):
     times, rot = samples()
     path = tmp_path / "c.aem"

@@ -3,8 +3,8 @@
 
 Each segment becomes one edge between its two frames, holding a pure rotation:
 
-- direction: AEM 1.0 ``ATTITUDE_DIR = A2B`` gives ``REF_FRAME_A -> REF_FRAME_B``, ``B2A`` the
-  reverse; AEM 2.0 always ``REF_FRAME_A -> REF_FRAME_B``;
+- direction: ``ATTITUDE_DIR = A2B`` gives ``REF_FRAME_A -> REF_FRAME_B``, ``B2A`` the reverse
+  (required in AEM 1.0); an AEM 2.0 file without it: ``REF_FRAME_A -> REF_FRAME_B``;
 - for the edge ``X -> Y``: ``T_X_Y.rotation == Rotation.from_quat([Q1, Q2, Q3, QC])``;
 - quaternion order: ``QUATERNION_TYPE = FIRST`` (``QC Q1 Q2 Q3``) or ``LAST``; required in 1.0,
   in 2.0 the order is ``Q1 Q2 Q3 QC`` unless the file says otherwise;
