@@ -314,6 +314,17 @@ def test_the_oem_package_reads_what_gsv_writes(tmp_path):
     assert np.max(np.abs(r - ref(mid).position * 1000.0)) < 1e-3
 
 
+def test_write_oem_takes_a_derivation_or_a_timeline(tmp_path):
+    g = _graph()
+    times = uneven(12, seed=17)
+    d = g.derivations("EARTH", "CAM", t=times[0])[0]
+    gsv.io.write_oem(tmp_path / "d.oem", d, "EARTH", "CAM", times)
+    gsv.io.write_oem(tmp_path / "t.oem", conic(), "EARTH", "SC", times)
+    a = gsv.io.read_oem(tmp_path / "d.oem").segments[0].positions
+    b = gsv.io.read_oem(tmp_path / "t.oem").segments[0].positions
+    assert np.allclose(a - b, [1.0, 2.0, 3.0], atol=1e-6)
+
+
 def test_write_oem_covariance_round_trips(tmp_path):
     tl = LagrangeTimeline(uneven(10), states(uneven(10))[0] * 1000.0,
                           velocities=states(uneven(10))[1] * 1000.0, degree=3,
