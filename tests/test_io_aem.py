@@ -134,6 +134,45 @@ def test_rate_columns_kept_and_useable_window_is_the_coverage(tmp_path):
     g.relationship("EME2000", "SC_BODY", t=times[1] + 0.5)
 
 
+@pytest.mark.parametrize("order", ["FIRST", "LAST"])
+def test_quaternion_derivative_gives_the_angular_velocity(tmp_path, order):
+    """A spin written as QUATERNION/DERIVATIVE (dq/dt = w/2 ⊗ q, exact): the samples
+    carry the spin's angular velocity (measured 4e-17 rad/s), and with INTERPOLATION_METHOD =
+    HERMITE (cubic Hermite on the rotation) it follows the spin between samples (6e-16 rad)."""
+    w = np.array([0.01, -0.02, 0.05])
+    spin = ConstantRateRotation(Rotation.from_euler("xyz", [10, 20, 30], degrees=True), w, ET0)
+    times = ET0 + np.arange(0.0, 30.0, 2.0)
+    q = spin.at(times).rotation.as_quat()
+    qd = 0.5 * np.array([_hamilton([*w, 0.0], qq) for qq in q])  # dq/dt = w/2 (x) q, exact
+    if order == "FIRST":
+        q, qd = np.roll(q, 1, axis=1), np.roll(qd, 1, axis=1)
+    ep = from_et(times, "TDB")
+    lines = ["CCSDS_AEM_VERS = 1.0", "CREATION_DATE = 2020-01-01T00:00:00", "ORIGINATOR = T",
+             "META_START", "OBJECT_NAME = SC", "OBJECT_ID = 1", "REF_FRAME_A = J2000",
+             "REF_FRAME_B = BODY", "ATTITUDE_DIR = A2B", "TIME_SYSTEM = TDB",
+             f"START_TIME = {ep[0]}", f"STOP_TIME = {ep[-1]}",
+             "ATTITUDE_TYPE = QUATERNION/DERIVATIVE", f"QUATERNION_TYPE = {order}",
+             "INTERPOLATION_METHOD = HERMITE", "INTERPOLATION_DEGREE = 3", "META_STOP",
+             "DATA_START"]
+    lines += [e + " " + " ".join(f"{x:.16e}" for x in [*a, *b])
+              for e, a, b in zip(ep, q, qd, strict=True)]
+    lines.append("DATA_STOP")
+    path = tmp_path / "qd.aem"
+    path.write_text("\n".join(lines) + "\n")
+    g = gsv.io.read_aem(path)
+    at = g.relationship("J2000", "BODY", t=times)
+    assert np.max(np.abs(at.angular_velocity - w)) < 1e-15
+    mid = times[:-1] + 0.7
+    got = g.relationship("J2000", "BODY", t=mid).rotation
+    assert np.max((got * spin.at(mid).rotation.inv()).magnitude()) < 1e-12
+
+
+def _hamilton(a, b):
+    """Hamilton product of scalar-last quaternions."""
+    av, aw, bv, bw = np.asarray(a[:3]), a[3], np.asarray(b[:3]), b[3]
+    return np.array([*(aw * bv + bw * av + np.cross(av, bv)), aw * bw - av @ bv])
+
+
 @pytest.mark.parametrize("version", ["1.0", "2.0"])
 def test_write_then_read_round_trips(tmp_path, version):
     """A spinning body (ConstantRateRotation) sampled every 0.5 s, written and read back: the

@@ -8,10 +8,13 @@ Each segment becomes one edge between its two frames, holding a pure rotation:
 - for the edge ``X -> Y``: ``T_X_Y.rotation == Rotation.from_quat([Q1, Q2, Q3, QC])``;
 - quaternion order: ``QUATERNION_TYPE = FIRST`` (``QC Q1 Q2 Q3``) or ``LAST``; required in 1.0,
   in 2.0 the order is ``Q1 Q2 Q3 QC`` unless the file says otherwise;
-- ``ATTITUDE_TYPE``: ``QUATERNION``, and ``QUATERNION/DERIVATIVE``, ``QUATERNION/RATE``,
-  ``QUATERNION/ANGVEL`` whose extra columns are kept (:attr:`AemSegment.extra`) but not used;
-- interpolation: spherical linear (slerp) between samples, whatever ``INTERPOLATION_METHOD``
-  says (kept in the metadata); the useable window is the coverage.
+- ``ATTITUDE_TYPE``: ``QUATERNION``; ``QUATERNION/DERIVATIVE`` (the derivative gives each
+  sample's angular velocity ``w = 2 vec(dq/dt ⊗ q*)``, of B relative to A in A's axes);
+  ``QUATERNION/RATE`` and ``QUATERNION/ANGVEL``, whose rate columns (frame conventions vary)
+  are kept (:attr:`AemSegment.extra`) but not used;
+- interpolation: spherical linear (slerp) between samples; cubic Hermite on the rotation with
+  those angular velocities where ``INTERPOLATION_METHOD = HERMITE`` and the type is
+  ``QUATERNION/DERIVATIVE``; the useable window is the coverage.
 """
 
 from __future__ import annotations
@@ -167,16 +170,29 @@ def _segment(seg: _kvn.RawSegment, version: str, path: str) -> dict[str, Any]:
                           f"{last_line}); expected the useable window inside the epochs given",
                           path=path, line=which.line)
     q = values[:, :4]
+    qdot = values[:, 4:8] if kind == "QUATERNION/DERIVATIVE" else None
     if order == "FIRST":
         q = np.concatenate([q[:, 1:4], q[:, :1]], axis=1)
+        if qdot is not None:
+            qdot = np.concatenate([qdot[:, 1:4], qdot[:, :1]], axis=1)
     norm = np.linalg.norm(q, axis=1)
     off = np.flatnonzero(np.abs(norm - 1.0) > 1e-3)
     if off.size:
         i = int(off[0])
         raise FormatError(f"expected a unit quaternion, got norm {norm[i]:.6g}", path=path,
                           line=seg.data[i][0])
+    q = q / norm[:, None]
+    omega = None
+    if qdot is not None:
+        # R = from_quat(q), dR/dt = [w]x R: w = 2 vec(qdot (x) q*) (Hamilton product)
+        qdot = qdot / norm[:, None]
+        qv, qw = q[:, :3], q[:, 3:]
+        omega = 2.0 * (qw * qdot[:, :3] - qdot[:, 3:] * qv + np.cross(qv, qdot[:, :3]))
+    method = keys["INTERPOLATION_METHOD"].value.upper() if "INTERPOLATION_METHOD" in keys \
+        else "LINEAR"
     return {
-        "frm": frm, "to": to, "times": et, "q": q / norm[:, None],
+        "frm": frm, "to": to, "times": et, "q": q, "omega": omega,
+        "hermite": omega is not None and method == "HERMITE",
         "extra": values[:, 4:] if values.shape[1] > 4 else None,
         "useable": (max(ustart, float(et[0])), min(ustop, float(et[-1]))),
         "meta": {k: e.value for k, e in keys.items()},
@@ -185,9 +201,15 @@ def _segment(seg: _kvn.RawSegment, version: str, path: str) -> dict[str, Any]:
 
 
 def _timeline(spec: dict[str, Any], name: str) -> Timeline:
-    tl = SampledTimeline(Transform, name=name, interpolation="linear")
+    tl = SampledTimeline(Transform, name=name,
+                         interpolation="hermite" if spec["hermite"] else "linear")
     et = spec["times"]
-    tl.extend(et, Transform.from_components(np.zeros((et.shape[0], 3)), spec["q"]))
+    zeros = np.zeros((et.shape[0], 3))
+    if spec["omega"] is None:
+        tl.extend(et, Transform.from_components(zeros, spec["q"]))
+    else:
+        tl.extend(et, Transform.from_components(zeros, spec["q"], velocity=zeros,
+                                                angular_velocity=spec["omega"]))
     lo, hi = spec["useable"]
     if lo > et[0] or hi < et[-1]:
         return _Useable(tl, lo, hi, name)
