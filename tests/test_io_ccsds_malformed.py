@@ -5,6 +5,7 @@ leaves nothing behind."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 import gsv
@@ -65,6 +66,20 @@ DATA_START
 2020-01-01T00:00:20 0.0 0.0 0.0998334 0.9950042
 DATA_STOP
 """
+
+
+def _long_oem(n=200):
+    """OEM with n states one minute apart (long enough for the readers' bulk paths)."""
+    head = OEM.split("META_STOP")[0].replace("USEABLE_STOP_TIME = 2020-01-01T00:04:00\n", "")
+    head = head.replace("STOP_TIME = 2020-01-01T00:04:00",
+                        f"STOP_TIME = 2020-01-0{1 + (n - 1) // 1440}T"
+                        f"{(n - 1) % 1440 // 60:02d}:{(n - 1) % 60:02d}:00")
+    rows = [f"2020-01-01T{k // 60:02d}:{k % 60:02d}:00.000 {7000.0 + k} {k * 1.0} 0.0 0.0 7.5 0.0"
+            for k in range(n)]
+    return head + "META_STOP\n" + "\n".join(rows) + "\n"
+
+
+LONG = _long_oem()
 
 
 def _line(text, prefix):
@@ -148,6 +163,17 @@ CASES = [
     ("oem segments overlapping", "oem", OEM + OEM.split("\n", 5)[5], 33,
      "overlap in their useable windows"),
     ("oem no segment", "oem", OEM.split("META_START")[0], 5, "no segment"),
+    ("oem long file, bad number deep inside", "oem", sub(LONG, " 7150.0 ", " 7150.x "),
+     "2020-01-01T02:30:00.000", "bad number '7150.x'"),
+    ("oem long file, short line deep inside", "oem", sub(LONG, " 7150.0 150.0 0.0 0.0 7.5 0.0",
+                                                         " 7150.0 150.0 0.0 0.0 7.5"),
+     "2020-01-01T02:30:00.000", "expected an epoch and 6 numbers"),
+    ("oem long file, bad epoch deep inside", "oem", sub(LONG, "2020-01-01T02:30:00.000",
+                                                        "2020-01-01T02:61:00.000"),
+     "2020-01-01T02:61:00.000", "time of day out of range"),
+    ("oem long file, epochs going back", "oem", sub(LONG, "2020-01-01T02:30:00.000",
+                                                    "2020-01-01T02:28:30.000"),
+     "2020-01-01T02:28:30.000", "epochs must increase"),
     ("aem missing ATTITUDE_DIR in 1.0", "aem", sub(AEM, "ATTITUDE_DIR = A2B\n", ""), 4,
      "lacks ATTITUDE_DIR"),
     ("aem unknown attitude type", "aem", sub(AEM, "= QUATERNION\n", "= SPIN/NUTATION\n"),
@@ -189,11 +215,86 @@ def test_malformed_file_is_refused_with_its_line(tmp_path, name, reader, text, l
 
 
 def test_the_catalogue_is_big_enough():
-    assert len(CASES) >= 12
+    assert len(CASES) + len(XML_CASES) >= 12
 
 
 def test_the_base_files_are_good(tmp_path):
+    """The unbroken files read; the long one also with tabs and runs of spaces (the bulk
+    paths' fallbacks), to the same numbers."""
+    (tmp_path / "long.oem").write_text(LONG)
+    a = gsv.io.read_oem(tmp_path / "long.oem").segments[0]
+    (tmp_path / "spaced.oem").write_text(LONG.replace(" 0.0 7.5", "\t0.0   7.5"))
+    b = gsv.io.read_oem(tmp_path / "spaced.oem").segments[0]
+    assert a.times.shape == (200,) and np.array_equal(a.positions, b.positions)
+    assert np.array_equal(a.times, b.times) and a.positions[150, 0] == 7150.0e3
     (tmp_path / "a.oem").write_text(OEM)
     (tmp_path / "a.aem").write_text(AEM)
     assert len(gsv.io.read_oem(tmp_path / "a.oem").edges) == 1
     assert len(gsv.io.read_aem(tmp_path / "a.aem").edges) == 1
+
+
+XML = """<?xml version="1.0" encoding="UTF-8"?>
+<oem id="CCSDS_OEM_VERS" version="2.0">
+  <header><CREATION_DATE>2020-01-01T00:00:00</CREATION_DATE><ORIGINATOR>T</ORIGINATOR></header>
+  <body><segment>
+    <metadata><OBJECT_NAME>SAT</OBJECT_NAME><OBJECT_ID>1</OBJECT_ID>
+      <CENTER_NAME>EARTH</CENTER_NAME><REF_FRAME>EME2000</REF_FRAME>
+      <TIME_SYSTEM>TDB</TIME_SYSTEM><START_TIME>2020-01-01T00:00:00</START_TIME>
+      <STOP_TIME>2020-01-01T00:02:00</STOP_TIME>
+      <INTERPOLATION>LAGRANGE</INTERPOLATION><INTERPOLATION_DEGREE>2</INTERPOLATION_DEGREE>
+    </metadata>
+    <data>
+      <stateVector><EPOCH>2020-01-01T00:00:00</EPOCH><X>7000</X><Y>0</Y><Z>0</Z>
+        <X_DOT>0</X_DOT><Y_DOT>7.5</Y_DOT><Z_DOT>0</Z_DOT></stateVector>
+      <stateVector><EPOCH>2020-01-01T00:01:00</EPOCH><X>6996</X><Y>450</Y><Z>0</Z>
+        <X_DOT>-0.1</X_DOT><Y_DOT>7.5</Y_DOT><Z_DOT>0</Z_DOT></stateVector>
+      <stateVector><EPOCH>2020-01-01T00:02:00</EPOCH><X>6984</X><Y>899</Y><Z>0</Z>
+        <X_DOT>-0.3</X_DOT><Y_DOT>7.5</Y_DOT><Z_DOT>0</Z_DOT></stateVector>
+    </data>
+  </segment></body>
+</oem>
+"""
+
+BOMB = """<?xml version="1.0"?>
+<!DOCTYPE lolz [<!ENTITY lol "lol"><!ENTITY lol2 "&lol;&lol;&lol;&lol;&lol;&lol;&lol;">]>
+<oem id="CCSDS_OEM_VERS" version="2.0"><header>&lol2;</header><body/></oem>
+"""
+
+XML_CASES = [
+    ("xml not well-formed", XML.replace("</body>", ""), None, "not well-formed XML"),
+    ("xml entity expansion", BOMB, "document", "refused XML"),
+    ("xml wrong root", XML.replace("<oem ", "<opm ").replace("</oem>", "</opm>"), "root",
+     "expected an <oem> root"),
+    ("xml bad number", XML.replace("<Y>450</Y>", "<Y>4S0</Y>"), "segment 1 stateVector 2",
+     "bad number '4S0'"),
+    ("xml missing number", XML.replace("<Z_DOT>0</Z_DOT></stateVector>\n      <stateVector>"
+                                       "<EPOCH>2020-01-01T00:02:00", "</stateVector>\n"
+                                       "      <stateVector><EPOCH>2020-01-01T00:02:00", 1),
+     "segment 1 stateVector 2", "bad number '?'"),
+    ("xml times going backwards", XML.replace("T00:02:00</EPOCH>", "T00:00:30</EPOCH>"),
+     "segment 1 stateVector 3", "epochs must increase"),
+    ("xml unknown time system", XML.replace(">TDB<", ">LST<"),
+     "segment 1 metadata <TIME_SYSTEM>", "supported: TDB"),
+]
+
+
+@pytest.mark.parametrize(("name", "text", "record", "fragment"), XML_CASES,
+                         ids=[c[0] for c in XML_CASES])
+def test_malformed_xml_is_refused_with_its_element(tmp_path, name, text, record, fragment):
+    """NDM/XML OEMs (parsed with defusedxml): the error names the element as its record (the
+    parser's line where the XML itself is broken)."""
+    path = tmp_path / "broken.xml"
+    path.write_text(text)
+    with pytest.raises(gsv.io.FormatError) as info:
+        gsv.io.read_oem(path)
+    err = info.value
+    assert isinstance(err, ValueError) and fragment in str(err), str(err)
+    if record is None:
+        assert err.line is not None and f"line {err.line}" in str(err)
+    else:
+        assert err.record == record and f"record {record}" in str(err), str(err)
+
+
+def test_the_xml_base_file_is_good(tmp_path):
+    (tmp_path / "a.xml").write_text(XML)
+    assert gsv.io.read_oem(tmp_path / "a.xml").segments[0].positions[1, 1] == 450e3

@@ -314,6 +314,17 @@ def test_the_oem_package_reads_what_gsv_writes(tmp_path):
     assert np.max(np.abs(r - ref(mid).position * 1000.0)) < 1e-3
 
 
+def test_write_oem_takes_a_derivation_or_a_timeline(tmp_path):
+    g = _graph()
+    times = uneven(12, seed=17)
+    d = g.derivations("EARTH", "CAM", t=times[0])[0]
+    gsv.io.write_oem(tmp_path / "d.oem", d, "EARTH", "CAM", times)
+    gsv.io.write_oem(tmp_path / "t.oem", conic(), "EARTH", "SC", times)
+    a = gsv.io.read_oem(tmp_path / "d.oem").segments[0].positions
+    b = gsv.io.read_oem(tmp_path / "t.oem").segments[0].positions
+    assert np.allclose(a - b, [1.0, 2.0, 3.0], atol=1e-6)
+
+
 def test_write_oem_covariance_round_trips(tmp_path):
     tl = LagrangeTimeline(uneven(10), states(uneven(10))[0] * 1000.0,
                           velocities=states(uneven(10))[1] * 1000.0, degree=3,
@@ -342,3 +353,32 @@ def test_write_oem_refuses_bad_arguments(tmp_path, kw, error, match):
         gsv.io.write_oem(path, args.pop("source"), args.pop("frm"), args.pop("to"),
                          args.pop("times"), **args)
     assert not path.exists()
+
+
+# ---------------------------------------------------------------------- NDM/XML
+
+
+def test_xml_written_by_the_oem_package(tmp_path):
+    """oem saves an OEM (with a covariance) as NDM/XML; gsv reads it to the KVN original's
+    values: positions to 1e-8 m, epochs to 1 µs (oem writes 6 decimals), covariance 1e-13
+    relative (oem's 15 digits)."""
+    from gsv.io._ccsds_time import from_et
+
+    times = uneven(20, seed=15)
+    rng = np.random.default_rng(16)
+    a = rng.normal(size=(6, 6))
+    cov = a @ a.T
+    src = tmp_path / "src.oem"
+    src.write_text(oem_text(times, time_system="UTC",
+                            covariance=[(from_et(times, "UTC")[3], None, cov)]))
+    oem.OrbitEphemerisMessage.open(str(src)).save_as(str(tmp_path / "x.xml"), file_format="xml")
+    x = gsv.io.read_oem(tmp_path / "x.xml")
+    k = gsv.io.read_oem(src)
+    assert set(x.nodes) == {"EARTH", "SAT"} and x.version == "2.0"
+    assert np.max(np.abs(x.segments[0].positions - k.segments[0].positions)) < 1e-8
+    assert np.max(np.abs(x.segments[0].times - k.segments[0].times)) < 1e-6
+    assert np.allclose(x.segments[0].covariances, k.segments[0].covariances, rtol=1e-13,
+                       atol=0)
+    q = np.linspace(times[1], times[-2], 50)
+    assert np.max(np.abs(x.relationship("EARTH", "SAT", t=q).translation
+                         - k.relationship("EARTH", "SAT", t=q).translation)) < 1e-2

@@ -22,8 +22,10 @@ bytes read, at most ~100 times.
 
 from __future__ import annotations
 
+import itertools
 import os
 import re
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -254,38 +256,174 @@ def data_table(
     if not lines:
         raise FormatError(f"{what} has no data lines; expected 'epoch' followed by "
                           f"{' or '.join(map(str, columns))} numbers", path=path)
-    parts = [text.split() for _, text in lines]
-    k = len(parts[0]) - 1
+    n = len(lines)
+    heads = [text.split(None, 1) for _, text in lines]
+    k = len(lines[0][1].split()) - 1
     if k not in columns:
         raise FormatError(f"expected an epoch and {' or '.join(map(str, columns))} numbers, "
                           f"got {k + 1} fields", path=path, line=lines[0][0])
-    for (ln, _), row in zip(lines, parts, strict=True):
-        if len(row) != k + 1:
-            raise FormatError(f"expected an epoch and {k} numbers (as the segment's first "
-                              f"data line), got {len(row)} fields", path=path, line=ln)
-    try:
-        values = np.array([row[1:] for row in parts], dtype=np.float64)
-    except ValueError:
-        for (ln, _), row in zip(lines, parts, strict=True):
+    values = _numbers(heads, n, k)
+    if values is None:  # a line of another length or a bad number: find it
+        for ln, text in lines:
+            row = text.split()
+            if len(row) != k + 1:
+                raise FormatError(f"expected an epoch and {k} numbers (as the segment's "
+                                  f"first data line), got {len(row)} fields", path=path,
+                                  line=ln)
             for tok in row[1:]:
                 try:
                     float(tok)
                 except ValueError:
                     raise FormatError(f"bad number {tok!r}; expected a decimal number",
                                       path=path, line=ln) from None
-        raise  # pragma: no cover - a failure numpy found but float() did not
+        values = np.array([text.split()[1:] for _, text in lines], dtype=np.float64)
     if not np.all(np.isfinite(values)):
         i = int(np.flatnonzero(~np.all(np.isfinite(values), axis=1))[0])
         raise FormatError("expected finite numbers, got NaN or inf", path=path,
                           line=lines[i][0])
     try:
-        et = to_et([row[0] for row in parts], ts)
+        et = to_et([h[0] for h in heads], ts)
     except EpochError as exc:
         raise FormatError(str(exc), path=path, line=lines[exc.index][0]) from None
     back = np.flatnonzero(np.diff(et) <= 0)
     if back.size:
         i = int(back[0]) + 1
-        raise FormatError(f"epochs must increase; {parts[i][0]} does not follow "
-                          f"{parts[i - 1][0]} (line {lines[i - 1][0]})", path=path,
+        raise FormatError(f"epochs must increase; {heads[i][0]} does not follow "
+                          f"{heads[i - 1][0]} (line {lines[i - 1][0]})", path=path,
                           line=lines[i][0])
     return et, values
+
+
+def _numbers(heads: list[list[str]], n: int, k: int) -> FloatArray | None:
+    """The numbers after the epochs as (n, k), parsed in one call; None when a line has
+    another count or a token is not a number (then the caller finds which)."""
+    if k == 0:
+        return np.zeros((n, 0)) if all(len(h) == 1 for h in heads) else None
+    if any(len(h) != 2 for h in heads):
+        return None
+    text = " ".join([h[1] for h in heads])
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # numpy < 2.3 warns where newer ones raise
+            flat = np.fromstring(text, dtype=np.float64, sep=" ")
+    except (ValueError, DeprecationWarning):
+        return None
+    if flat.size != n * k:
+        return None
+    # the same total could hide a short line and a long one: count each line's numbers (by
+    # its single spaces, or by splitting where it is spaced otherwise)
+    sep = k - 1
+    for h in heads:
+        rest = h[1]
+        if (rest.count(" ") != sep or "\t" in rest) and len(rest.split()) != k:
+            return None
+    out: FloatArray = flat.reshape(n, k)
+    return out
+
+
+# ---------------------------------------------------------------------- NDM/XML
+
+
+_COV_KEYS = ("CX_X", "CY_X", "CY_Y", "CZ_X", "CZ_Y", "CZ_Z", "CX_DOT_X", "CX_DOT_Y", "CX_DOT_Z",
+             "CX_DOT_X_DOT", "CY_DOT_X", "CY_DOT_Y", "CY_DOT_Z", "CY_DOT_X_DOT", "CY_DOT_Y_DOT",
+             "CZ_DOT_X", "CZ_DOT_Y", "CZ_DOT_Z", "CZ_DOT_X_DOT", "CZ_DOT_Y_DOT", "CZ_DOT_Z_DOT")
+_STATE_KEYS = ("X", "Y", "Z", "X_DOT", "Y_DOT", "Z_DOT", "X_DDOT", "Y_DDOT", "Z_DDOT")
+
+
+def is_xml(path: Any) -> bool:
+    """Whether the file's first non-blank character opens an XML tag."""
+    with open(os.fspath(path), "rb") as f:
+        head = f.read(512).lstrip(b"\xef\xbb\xbf \t\r\n")
+    return head.startswith(b"<")
+
+
+def _tag(e: Any) -> str:
+    return str(e.tag).rpartition("}")[2]
+
+
+def parse_oem_xml(path: Any) -> tuple[RawMessage, dict[int, str]]:
+    """An OEM in NDM/XML, parsed safely (defusedxml: no entity expansion, no external
+    entities) into the KVN reader's raw form. Its "lines" are numbered records; the map says
+    which element each is, for errors (``FormatError.record``)."""
+    try:
+        from defusedxml import ElementTree  # type: ignore[import-untyped]
+    except ModuleNotFoundError:  # pragma: no cover - depends on the environment
+        raise ModuleNotFoundError("reading XML OEMs needs defusedxml: pip install "
+                                  "'graph-state-variables[io]'") from None
+    p = os.fspath(path)
+    where: dict[int, str] = {}
+    counter = itertools.count(1)
+
+    def record(what: str) -> int:
+        k = next(counter)
+        where[k] = what
+        return k
+
+    try:
+        root = ElementTree.parse(p).getroot()
+    except ElementTree.ParseError as exc:
+        line = exc.position[0] if hasattr(exc, "position") else None
+        raise FormatError(f"not well-formed XML ({exc}); expected an NDM/XML OEM", path=p,
+                          line=line) from None
+    except Exception as exc:  # defusedxml's refusals: entities, external references
+        raise FormatError(f"refused XML: {type(exc).__name__}: {exc}", path=p,
+                          record="document") from None
+    if _tag(root) != "oem":
+        raise FormatError(f"expected an <oem> root element, got <{_tag(root)}>", path=p,
+                          record="root")
+    header = Block(line=record("<oem> element"))
+    header.keys["CCSDS_OEM_VERS"] = Entry(str(root.attrib.get("version", "")), None,
+                                          header.line)
+    parts = {_tag(c): c for c in root}
+    if "header" not in parts or "body" not in parts:
+        raise FormatError("expected <header> and <body> in <oem>", path=p, record="root")
+
+    def fill(block: Block, element: Any, what: str) -> None:
+        for c in element:
+            name = _tag(c)
+            text = (c.text or "").strip()
+            if name == "COMMENT":
+                block.comments.append(text)
+            else:
+                block.keys[name] = Entry(text, c.attrib.get("units"),
+                                         record(f"{what} <{name}>"))
+
+    fill(header, parts["header"], "header")
+    segments: list[RawSegment] = []
+    for s, seg_el in enumerate((c for c in parts["body"] if _tag(c) == "segment"), 1):
+        kids = {_tag(c): c for c in seg_el}
+        if "metadata" not in kids or "data" not in kids:
+            raise FormatError(f"segment {s} needs <metadata> and <data>", path=p,
+                              record=f"segment {s}")
+        seg = RawSegment(index=s, meta=Block(line=record(f"segment {s} <metadata>")))
+        fill(seg.meta, kids["metadata"], f"segment {s} metadata")
+        n_state = n_cov = 0
+        for c in kids["data"]:
+            name = _tag(c)
+            if name == "COMMENT":
+                seg.data_comments.append((c.text or "").strip())
+            elif name == "stateVector":
+                n_state += 1
+                values = {_tag(x): (x.text or "").strip() for x in c}
+                keys = ["EPOCH", *_STATE_KEYS[: 9 if "X_DDOT" in values else 6]]
+                seg.data.append((record(f"segment {s} stateVector {n_state}"),
+                                 " ".join(values.get(k, "?") for k in keys)))
+            elif name == "covarianceMatrix":
+                n_cov += 1
+                what = f"segment {s} covarianceMatrix {n_cov}"
+                values = {_tag(x): (x.text or "").strip() for x in c}
+                if seg.covariance_line is None:
+                    seg.covariance_line = record(what)
+                seg.covariance.append((record(what), f"EPOCH = {values.get('EPOCH', '')}"))
+                if "COV_REF_FRAME" in values:
+                    seg.covariance.append((record(what),
+                                           f"COV_REF_FRAME = {values['COV_REF_FRAME']}"))
+                nums = [values.get(k, "?") for k in _COV_KEYS]
+                at = 0
+                for row in range(6):
+                    seg.covariance.append((record(what), " ".join(nums[at:at + row + 1])))
+                    at += row + 1
+        segments.append(seg)
+    if not segments:
+        raise FormatError("no <segment> in <body>", path=p, record="body")
+    return RawMessage(p, header, segments, next(counter)), where
