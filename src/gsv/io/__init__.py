@@ -8,5 +8,8 @@ record, and what was expected.
 """
 
 from ._format import FormatError
+from ._naif import naif_id, naif_name
+from ._spk import SpkSegment, SpkSummary, read_spk, spk_summary
 
 __all__: list[str] = ["FormatError"]
+__all__ += ["SpkSegment", "SpkSummary", "naif_id", "naif_name", "read_spk", "spk_summary"]

@@ -251,6 +251,23 @@ def chebyshev(coef: FloatArray, tau: FloatArray) -> tuple[FloatArray, FloatArray
     return val, der
 
 
+def _float_view(x: Any, name: str) -> FloatArray:
+    """``x`` itself when it is a float64 array of either byte order (``copy=False``)."""
+    if not (isinstance(x, np.ndarray) and x.dtype.kind == "f" and x.dtype.itemsize == 8):
+        raise ArgumentTypeError(
+            f"{name}: copy=False takes a float64 numpy array (either byte order); got "
+            f"{type(x).__name__} of dtype {getattr(x, 'dtype', None)}"
+        )
+    return x
+
+
+def _read_only(a: FloatArray) -> FloatArray:
+    """A read-only view of ``a`` (no copy)."""
+    out = a.view()
+    out.flags.writeable = False
+    return out
+
+
 class ChebyshevTimeline(Timeline):
     """Chebyshev records of equal length, as SPICE SPK types 2 and 3.
 
@@ -262,6 +279,10 @@ class ChebyshevTimeline(Timeline):
 
     ``time_scale`` multiplies times before evaluation and ``position_scale`` the result, e.g.
     ``position_scale=1000`` for kilometres to metres (rates are scaled consistently).
+
+    ``copy=False`` uses float64 coefficient arrays (either byte order) as given, without the
+    copy and the finiteness check: for read-only views of a memory-mapped file (an SPK's
+    records are then read only where queried). The caller vouches they never change.
     """
 
     def __init__(
@@ -277,19 +298,22 @@ class ChebyshevTimeline(Timeline):
         position_scale: float = 1.0,
         name: str = "chebyshev",
         extrapolation: Extrapolation = "raise",
+        copy: bool = True,
     ) -> None:
         super().__init__(relation_type, name=name, extrapolation=extrapolation)
         k = _vector_type(relation_type, name)
-        c = as_float_array(coefficients, "coefficients")
+        take = as_float_array if copy else _float_view
+        c = take(coefficients, "coefficients")
         if k == 1 and c.ndim == 2:
             c = c[..., None]
         if c.ndim != 3 or c.shape[2] != k or c.shape[0] < 1 or c.shape[1] < 1:
             raise ShapeError(f"{name}: expected coefficients of shape (records, n, {k}) with at "
                              f"least one record of at least one coefficient, got {c.shape}")
-        check_finite(c, "coefficients")
+        if copy:
+            check_finite(c, "coefficients")
         vc = None
         if velocity_coefficients is not None:
-            vc = as_float_array(velocity_coefficients, "velocity_coefficients")
+            vc = take(velocity_coefficients, "velocity_coefficients")
             if k == 1 and vc.ndim == 2:
                 vc = vc[..., None]
             if vc.ndim != 3 or vc.shape[0] != c.shape[0] or vc.shape[2] != k or vc.shape[1] < 1:
@@ -297,7 +321,8 @@ class ChebyshevTimeline(Timeline):
                     f"{name}: velocity_coefficients must have shape (records, m, {k}) with "
                     f"{c.shape[0]} records, got {vc.shape}"
                 )
-            check_finite(vc, "velocity_coefficients")
+            if copy:
+                check_finite(vc, "velocity_coefficients")
         il = check_number(intlen, f"{name}: intlen (seconds per record)")
         if not il > 0:
             raise InvalidArgumentError(
@@ -308,8 +333,9 @@ class ChebyshevTimeline(Timeline):
             raise InvalidArgumentError(f"{name}: position_scale must be nonzero; got 0")
         self.init = as_time(init, f"{name} init")
         self.intlen = il
-        self.coefficients = frozen(c)
-        self.velocity_coefficients = None if vc is None else frozen(vc)
+        keep = frozen if copy else _read_only
+        self.coefficients = keep(c)
+        self.velocity_coefficients = None if vc is None else keep(vc)
         self.position_scale = scale
         self._rotation = _fixed_rotation(rotation)
         self._covariance = _checked_cov(relation_type, covariance, name)

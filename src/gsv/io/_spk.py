@@ -1,0 +1,334 @@
+"""JPL SPK ephemerides (DAF/SPK) as a graph of bodies: :func:`read_spk`, :func:`spk_summary`.
+
+Nodes are bodies named as SPICE names them (``"EARTH"``, ``"MARS BARYCENTER"``; unknown ids keep
+their number, ``"-82"``). Edge ``center -> target`` holds the target's position (m) and velocity
+(m/s) relative to the center in J2000 axes, identity rotation; times are TDB seconds past J2000
+(SPICE ET). Coefficients stay in the memory-mapped file: opening reads only the summary records
+and the first and last record of each Chebyshev segment.
+
+Priority (SPICE's rule): among the segments for one target, the one loaded last (later in its
+file, or from a later file) whose window holds the time answers. Every edge is one
+:class:`~gsv.io._daf.SegmentStack` that applies the rule, so a plain ``relationship()`` query
+gets SPICE's answer. When a target has segments relative to two centers (the same target
+relative to the Earth in one kernel and to the Sun in another), each center gets an edge that
+answers only where its segments win: ``per_time=True`` queries then take, at each time, the
+one edge that has data, as SPICE does.
+
+Segment frames: J2000 as stored; the other built-in inertial frames (ECLIPJ2000, B1950, FK4,
+GALACTIC, the DE-nnn frames, MARSIAU) are rotated into J2000 by their fixed matrix (that
+segment's coefficients are then copied); any other frame raises :class:`FormatError`.
+"""
+
+from __future__ import annotations
+
+import os
+from datetime import datetime, timedelta
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..api import BasisGSV
+from ..errors import ArgumentTypeError, InvalidArgumentError
+from ..relations import Transform
+from ..timelines import ChebyshevTimeline, Timeline
+from ._daf import DAF, Descriptor, SegmentStack, open_daf
+from ._format import FormatError
+from ._naif import frame_name, inertial_to_j2000, naif_name
+
+__all__ = ["SpkSegment", "SpkSummary", "read_spk", "spk_summary"]
+
+#: SPK segment types this reader builds timelines for.
+SUPPORTED = (2, 3)
+Progress = Callable[[int, int], Any] | None
+_KM = 1000.0
+_J2000 = datetime(2000, 1, 1, 12)  # TDB calendar (what brief prints by default)
+
+
+@dataclass(frozen=True)
+class SpkSegment:
+    """One SPK segment as its descriptor states it (``brief``'s view of a kernel).
+
+    ``target``, ``center``, ``frame`` NAIF ids, ``type`` the SPK data type, ``start`` and
+    ``end`` its window (TDB seconds past J2000), ``file``, ``index`` (0-based, file order) and
+    ``name`` (the segment identifier)."""
+
+    file: str
+    index: int
+    name: str
+    target: int
+    center: int
+    frame: int
+    type: int
+    start: float
+    end: float
+
+    @property
+    def target_name(self) -> str:
+        return naif_name(self.target)
+
+    @property
+    def center_name(self) -> str:
+        return naif_name(self.center)
+
+    @property
+    def frame_name(self) -> str:
+        return frame_name(self.frame)
+
+    @property
+    def label(self) -> str:
+        return f"{os.path.basename(self.file)}#{self.index + 1} ({self.name or 'unnamed'})"
+
+
+class SpkSummary(list[SpkSegment]):
+    """The segments of one or more SPK files in load order; ``str()`` is a table like
+    NAIF's ``brief`` (body, center, frame, type, coverage as TDB calendar dates)."""
+
+    def __str__(self) -> str:
+        def day(t: float) -> str:
+            try:
+                return (_J2000 + timedelta(seconds=t)).strftime("%Y-%m-%d %H:%M:%S")
+            except OverflowError:
+                return f"{t:.6g} s"
+
+        rows = [f"{'body':28s} {'center':28s} {'frame':10s} type  coverage (TDB)"]
+        for s in self:
+            rows.append(f"{s.target_name + f' ({s.target})':28s} "
+                        f"{s.center_name + f' ({s.center})':28s} {s.frame_name:10s} "
+                        f"{s.type:4d}  {day(s.start)} .. {day(s.end)}")
+        return "\n".join(rows)
+
+
+def _paths(paths: Any) -> list[str]:
+    if isinstance(paths, str | bytes | os.PathLike):
+        return [os.fsdecode(paths)]
+    if isinstance(paths, Sequence) and paths:
+        out = []
+        for p in paths:
+            if not isinstance(p, str | bytes | os.PathLike):
+                raise ArgumentTypeError(f"read_spk: expected file paths; got {type(p).__name__} "
+                                        f"{p!r}")
+            out.append(os.fsdecode(p))
+        return out
+    raise ArgumentTypeError(
+        f"read_spk: expected a path or a non-empty list of paths; got {type(paths).__name__}"
+    )
+
+
+def _segments(daf: DAF) -> list[tuple[SpkSegment, Descriptor]]:
+    if daf.nd != 2 or daf.ni != 6:
+        raise FormatError(f"SPK summary format ND={daf.nd}, NI={daf.ni}; expected ND=2, NI=6",
+                          path=daf.path, record=1)
+    out = []
+    for d in daf.descriptors:
+        start, end = d.doubles
+        target, center, frame, kind, _, _ = d.ints
+        seg = SpkSegment(daf.path, d.index, d.name, target, center, frame, kind, start, end)
+        if not (np.isfinite(start) and np.isfinite(end) and start <= end):
+            raise FormatError(
+                f"segment {seg.label}: window [{start!r}, {end!r}] goes backwards or is not "
+                "finite; expected start <= end (TDB seconds past J2000)",
+                path=daf.path, record=d.record,
+            )
+        out.append((seg, d))
+    return out
+
+
+def spk_summary(paths: Any) -> SpkSummary:
+    """The segments of one SPK file or of several (in load order), without reading data."""
+    out = SpkSummary()
+    for p in _paths(paths):
+        out.extend(s for s, _ in _segments(open_daf(p, "SPK")))
+    return out
+
+
+def _whole(x: float, what: str, seg: SpkSegment, d: Descriptor, low: int) -> int:
+    if not (np.isfinite(x) and x == int(x) and x >= low):
+        raise FormatError(f"segment {seg.label}: {what} is {x!r}, expected a whole number >= "
+                          f"{low}", path=seg.file, record=d.record)
+    return int(x)
+
+
+def _chebyshev(daf: DAF, seg: SpkSegment, d: Descriptor) -> Timeline:
+    """Types 2 and 3: records of (MID, RADIUS, coefficients); directory INIT, INTLEN, RSIZE, N."""
+    first, last = d.ints[-2], d.ints[-1]
+    if last - first + 1 < 4:
+        raise FormatError(f"segment {seg.label}: {last - first + 1} double words, expected at "
+                          "least the 4 of the record directory", path=seg.file, record=d.record)
+    init, intlen, rsize_f, n_f = (float(x) for x in daf.array(last - 3, last))
+    rsize = _whole(rsize_f, "the record size RSIZE", seg, d, 3)
+    n = _whole(n_f, "the record count N", seg, d, 1)
+    comps = 3 if seg.type == 2 else 6
+    if (rsize - 2) % comps or rsize - 2 < comps:
+        raise FormatError(
+            f"segment {seg.label}: record size {rsize} does not fit type {seg.type} "
+            f"(expected 2 + {comps} x number of coefficients)", path=seg.file, record=d.record,
+        )
+    if n * rsize + 4 != last - first + 1:
+        raise FormatError(
+            f"segment {seg.label}: record counts inconsistent: {n} records of {rsize} doubles "
+            f"+ 4 is {n * rsize + 4} double words, but the segment has {last - first + 1}",
+            path=seg.file, record=d.record,
+        )
+    if not (np.isfinite(init) and np.isfinite(intlen) and intlen > 0):
+        raise FormatError(f"segment {seg.label}: INIT {init!r}, INTLEN {intlen!r}; expected "
+                          "finite numbers, INTLEN > 0", path=seg.file, record=d.record)
+    data = daf.array(first, last - 4).reshape(n, rsize)
+    span = intlen * n
+    tol = 1e-9 * max(abs(init), span, 1.0)
+    if seg.start < init - tol or seg.end > init + span + tol:
+        raise FormatError(
+            f"segment {seg.label}: window [{seg.start!r}, {seg.end!r}] is outside its records' "
+            f"coverage [{init!r}, {init + span!r}]", path=seg.file, record=d.record,
+        )
+    for r in (0, n - 1):
+        mid, radius = float(data[r, 0]), float(data[r, 1])
+        if not (abs(mid - (init + (r + 0.5) * intlen)) <= tol and abs(2 * radius - intlen) <= tol):
+            raise FormatError(
+                f"segment {seg.label}: record {r + 1} has MID {mid!r}, RADIUS {radius!r}; "
+                f"expected {init + (r + 0.5) * intlen!r} and {intlen / 2!r} (INIT {init!r}, "
+                f"INTLEN {intlen!r})", path=seg.file, record=(first - 1 + r * rsize) // 128 + 1,
+            )
+    k = (rsize - 2) // comps
+    pos = data[:, 2 : 2 + 3 * k].reshape(n, 3, k).transpose(0, 2, 1)
+    vel = None if seg.type == 2 else data[:, 2 + 3 * k :].reshape(n, 3, k).transpose(0, 2, 1)
+    copy = False
+    if seg.frame != 1:
+        rot = inertial_to_j2000(seg.frame)
+        if rot is None:
+            raise FormatError(
+                f"segment {seg.label}: frame {seg.frame_name} ({seg.frame}) is not an inertial "
+                "frame read_spk knows; supported: J2000 (1) and the built-in inertial frames "
+                "1-21 (ECLIPJ2000 17, B1950 2, GALACTIC 13, ...)", path=seg.file, record=d.record,
+            )
+        pos = pos @ rot.T
+        vel = None if vel is None else vel @ rot.T
+        copy = True
+    return ChebyshevTimeline(
+        Transform, init, intlen, pos, velocity_coefficients=vel, position_scale=_KM,
+        name=f"{seg.label}: {seg.center_name} -> {seg.target_name} (SPK type {seg.type})",
+        copy=copy,
+    )
+
+
+_BUILDERS: dict[int, Callable[[DAF, SpkSegment, Descriptor], Timeline]] = {
+    2: _chebyshev,
+    3: _chebyshev,
+}
+
+
+def _build(daf: DAF, seg: SpkSegment, d: Descriptor, unsupported: str) -> Timeline | None:
+    builder = _BUILDERS.get(seg.type)
+    if builder is None:
+        if unsupported == "skip":
+            return None
+        raise FormatError(
+            f"segment {seg.label} ({seg.target_name} relative to {seg.center_name}) has SPK "
+            f"type {seg.type}; supported types: {', '.join(str(t) for t in sorted(_BUILDERS))} "
+            "(pass unsupported='skip' to leave such segments out)",
+            path=seg.file, record=d.record,
+        )
+    return builder(daf, seg, d)
+
+
+def _stack_segments(source: Any) -> list[tuple[SpkSegment, Timeline]] | None:
+    """The (segment, timeline) pairs of an edge read_spk built (None for other edges)."""
+    if not isinstance(source, SegmentStack):
+        return None
+    out = [x for x in source.segments if isinstance(x, tuple) and isinstance(x[0], SpkSegment)]
+    return out if out and len(out) == len(source.segments) else None
+
+
+def read_spk(
+    paths: Any,
+    *,
+    into: BasisGSV | None = None,
+    name: str | None = None,
+    unsupported: str = "raise",
+    progress: Progress = None,
+) -> BasisGSV:
+    """A graph of the bodies of one or more SPK kernels (see the module docstring).
+
+    Parameters
+    ----------
+    paths
+        One SPK file, or several in load order: where segments for one target overlap, the
+        later file (and, within a file, the later segment) takes priority, as in SPICE.
+    into
+        An existing Transform GSV to add the bodies to (a graph from an earlier ``read_spk``
+        call: its SPK edges are merged with the new kernels', the new ones loaded last, as
+        ``furnsh`` would). Default: a new ``BasisGSV`` named ``name`` (default: the first
+        file's name).
+    unsupported
+        ``"raise"`` (default): a segment of a type other than 2 or 3 raises
+        :class:`FormatError`; ``"skip"``: such segments are left out.
+    progress
+        ``progress(done, total)``, called once per segment read.
+
+    Raises :class:`FormatError` for a bad file (nothing built, ``into`` unchanged);
+    ``FileNotFoundError``/``OSError`` as ``open`` raises them.
+    """
+    files = _paths(paths)
+    if unsupported not in ("raise", "skip"):
+        raise InvalidArgumentError(f"read_spk: unsupported must be 'raise' or 'skip'; got "
+                                   f"{unsupported!r}")
+    if into is not None and (not isinstance(into, BasisGSV) or into.relation_type is not Transform):
+        raise ArgumentTypeError(f"read_spk: into must be a Transform BasisGSV; got {into!r}")
+    if progress is not None and not callable(progress):
+        raise ArgumentTypeError("read_spk: progress must be a callable progress(done, total)")
+    dafs = [open_daf(p, "SPK") for p in files]
+    listed = [(daf, _segments(daf)) for daf in dafs]
+    total = sum(len(s) for _, s in listed)
+    built: list[tuple[SpkSegment, Timeline]] = []
+    done = 0
+    for daf, segs in listed:
+        for seg, d in segs:
+            tl = _build(daf, seg, d, unsupported)
+            if tl is not None:
+                built.append((seg, tl))
+            done += 1
+            if progress is not None and (done == total or done % max(1, total // 100) == 0):
+                progress(done, total)
+    g = into if into is not None else BasisGSV(
+        name if name is not None else os.path.basename(files[0]), Transform)
+    replaced = []
+    if into is not None:
+        targets = {s.target for s, _ in built}
+        for e in into.edges:
+            old = _stack_segments(e.source)
+            if old is not None and any(s.target in targets for s, _ in old):
+                replaced.append(e)
+                targets.update(s.target for s, _ in old)
+        # the earlier kernels' segments first: the new ones are loaded last
+        earlier = {(s.file, s.index): (s, tl) for e in replaced
+                   for s, tl in _stack_segments(e.source) or []}
+        built = list(earlier.values()) + built
+    stacks = _stacks(built)
+    for e in replaced:
+        g.remove_edge(e)
+    for center, target, stack in stacks:
+        g.add_edge(naif_name(center), naif_name(target), stack,
+                   name=f"SPK {naif_name(center)} -> {naif_name(target)}")
+    return g
+
+
+def _stacks(built: list[tuple[SpkSegment, Timeline]]) -> list[tuple[int, int, SegmentStack]]:
+    """One SegmentStack per (center, target), the priority taken over all of a target's
+    segments in load order."""
+    by_target: dict[int, list[tuple[SpkSegment, Timeline]]] = {}
+    for s, tl in built:
+        by_target.setdefault(s.target, []).append((s, tl))
+    out = []
+    for target, segs in by_target.items():
+        centers = dict.fromkeys(s.center for s, _ in segs)
+        windows = [(s.start, s.end) for s, _ in segs]
+        labels = [f"{s.label} ({s.center_name} -> {s.target_name})" for s, _ in segs]
+        for c in centers:
+            pieces = [tl if s.center == c else None for s, tl in segs]
+            stack = SegmentStack(
+                Transform, pieces, windows, labels=labels, segments=segs,
+                name=f"SPK {naif_name(c)} -> {naif_name(target)}",
+            )
+            out.append((c, target, stack))
+    return out
