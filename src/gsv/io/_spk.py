@@ -22,9 +22,9 @@ segment's coefficients are then copied); any other frame raises :class:`FormatEr
 from __future__ import annotations
 
 import os
-from datetime import datetime, timedelta
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from datetime import datetime, timedelta
 from typing import Any
 
 import numpy as np
