@@ -292,6 +292,26 @@ class SegmentStack(Timeline):
     def coverage(self) -> tuple[float, float]:
         return self._span
 
+    def _uniform_covariance(self) -> tuple[FloatArray | None] | None:
+        """:class:`~gsv.timelines._protocol.TimeSource`: the pieces' one covariance, when they
+        all have the same (SPICE segments have none)."""
+        own = [p._uniform_covariance() for p in self.pieces if p is not None]
+        if own and all(u is not None and u[0] is None for u in own):
+            return (None,)
+        return own[0] if len(own) == 1 else None
+
+    def _analytic(self) -> tuple[str, dict[str, Any]] | None:
+        """:class:`~gsv.timelines._protocol.TimeSource`: one segment's kernel description,
+        over its window (so the compiled core evaluates de421's hops in place)."""
+        if self._single is None:
+            return None
+        spec = self._single._analytic()
+        if spec is None:
+            return None
+        kind, fields = spec
+        lo, hi = self._span
+        return kind, {**fields, "start": max(lo, fields["start"]), "end": min(hi, fields["end"])}
+
     def _winners(self, tt: FloatArray) -> tuple[IntArray, IntArray]:
         j = np.clip(np.searchsorted(self._bp, tt, side="right") - 1, 0, len(self._bp) - 1)
         exact = tt == self._bp[j]
