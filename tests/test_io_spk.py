@@ -4,6 +4,7 @@ inertial frame, both byte orders) read by both; NAIF's body table against bodc2n
 
 from __future__ import annotations
 
+import itertools
 import os
 from pathlib import Path
 
@@ -127,7 +128,7 @@ def test_progress_is_called():
     calls = []
     read_spk(DE421, progress=lambda done, total: calls.append((done, total)))
     assert calls[-1] == (15, 15) and 1 <= len(calls) <= 100
-    assert all(a <= b for (a, _), (b, _) in zip(calls, calls[1:], strict=False))
+    assert all(a <= b for (a, _), (b, _) in itertools.pairwise(calls))
 
 
 # ---------------------------------------------------------------------------- NAIF table

@@ -40,6 +40,7 @@ RECORD = 1024
 #: characters that a text-mode transfer would change.
 FTPSTR = b"FTPSTR:\r:\n:\r\n:\r\x00:\x81:\x10\xce:ENDFTP"
 _FORMATS = {b"LTL-IEEE": "<", b"BIG-IEEE": ">"}
+_SUMMARY_FORMATS = {"SPK": (2, 6), "CK": (2, 6)}
 
 
 @dataclass(frozen=True)
@@ -65,7 +66,7 @@ class DAF:
     ``descriptors`` every segment descriptor in file order, ``comments`` the comment area.
     """
 
-    def __init__(self, path: Any) -> None:
+    def __init__(self, path: Any, kind: str | None = None) -> None:
         self.path = os.fspath(path)
         with open(self.path, "rb") as f:
             size = os.fstat(f.fileno()).st_size
@@ -108,11 +109,24 @@ class DAF:
                 "the FTP validation string is damaged (the file went through a text-mode "
                 f"transfer): got {ftp!r}, expected {FTPSTR!r}", path=self.path, record=1,
             )
-        if not (0 <= self.nd <= 124 and 2 <= self.ni <= 250 and self.nd + (self.ni + 1) // 2 <= 125):
+        ss = self.nd + (self.ni + 1) // 2
+        if not (0 <= self.nd <= 124 and 2 <= self.ni <= 250 and ss <= 125):
             raise FormatError(
                 f"bad summary format ND={self.nd}, NI={self.ni}: expected 0 <= ND <= 124, "
                 "2 <= NI <= 250, ND + (NI + 1) / 2 <= 125", path=self.path, record=1,
             )
+        if kind is not None:
+            if self.kind and self.kind != kind:
+                raise FormatError(
+                    f"a DAF/{self.kind} file, expected a DAF/{kind} file (id word 'DAF/{kind}')",
+                    path=self.path, record=1,
+                )
+            if (self.nd, self.ni) != _SUMMARY_FORMATS.get(kind, (self.nd, self.ni)):
+                nd, ni = _SUMMARY_FORMATS[kind]
+                raise FormatError(
+                    f"{kind} summary format ND={self.nd}, NI={self.ni}; expected ND={nd}, NI={ni}",
+                    path=self.path, record=1,
+                )
         self._f8 = np.dtype(self.byteorder + "f8")
         self._i4 = i4
         self.n_records = size // RECORD
@@ -197,14 +211,9 @@ class DAF:
 
 
 def open_daf(path: Any, kind: str) -> DAF:
-    """Open ``path`` as a DAF of type ``kind`` (``"SPK"`` or ``"CK"``)."""
-    daf = DAF(path)
-    if daf.kind and daf.kind != kind:
-        raise FormatError(
-            f"a DAF/{daf.kind} file, expected a DAF/{kind} file (id word 'DAF/{kind}')",
-            path=daf.path, record=1,
-        )
-    return daf
+    """Open ``path`` as a DAF of type ``kind`` (``"SPK"`` or ``"CK"``: its id word and summary
+    format checked before any summary is read)."""
+    return DAF(path, kind)
 
 
 # ---------------------------------------------------------------------- SPICE's priority rule

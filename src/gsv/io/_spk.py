@@ -117,9 +117,6 @@ def _paths(paths: Any) -> list[str]:
 
 
 def _segments(daf: DAF) -> list[tuple[SpkSegment, Descriptor]]:
-    if daf.nd != 2 or daf.ni != 6:
-        raise FormatError(f"SPK summary format ND={daf.nd}, NI={daf.ni}; expected ND=2, NI=6",
-                          path=daf.path, record=1)
     out = []
     for d in daf.descriptors:
         start, end = d.doubles

@@ -1,0 +1,219 @@
+"""The SPICE part of the malformed-file catalogue: broken SPK, CK and text kernels, each raising
+gsv.io.FormatError (a ValueError) with its record or line number and what was expected, and
+leaving nothing built (an ``into=`` graph unchanged)."""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+import spiceypy as sp
+
+import gsv
+from gsv.io import FormatError, read_spk
+
+REC = 1024
+
+
+def good_spk(path: Path) -> Path:
+    """A small valid SPK (spiceypy): one type 2 segment, one type 3 segment."""
+    rng = np.random.default_rng(0)
+    h = sp.spkopn(str(path), "gsv malformed", 0)
+    try:
+        sp.spkw02(h, -700, 10, "J2000", 0.0, 4000.0, "two", 1000.0, 4, 3,
+                  rng.normal(size=4 * 3 * 4) * 1e3, 0.0)
+        sp.spkw03(h, -701, 10, "J2000", 0.0, 4000.0, "three", 2000.0, 2, 3,
+                  rng.normal(size=2 * 6 * 4) * 1e3, 0.0)
+    finally:
+        sp.spkcls(h)
+    return path
+
+
+class Daf:
+    """Byte-level edits of a little-endian DAF."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.raw = bytearray(path.read_bytes())
+
+    @property
+    def fward(self) -> int:
+        return struct.unpack_from("<i", self.raw, 76)[0]
+
+    def summary(self, k: int) -> int:
+        """Byte offset of descriptor k of the first summary record."""
+        return (self.fward - 1) * REC + 24 + 40 * k
+
+    def ints(self, k: int) -> list[int]:
+        return list(struct.unpack_from("<6i", self.raw, self.summary(k) + 16))
+
+    def set_int(self, k: int, i: int, value: int) -> None:
+        struct.pack_into("<i", self.raw, self.summary(k) + 16 + 4 * i, value)
+
+    def set_double(self, offset: int, value: float) -> None:
+        struct.pack_into("<d", self.raw, offset, value)
+
+    def address(self, a: int) -> int:
+        return (a - 1) * 8
+
+    def save(self) -> Path:
+        self.path.write_bytes(bytes(self.raw))
+        return self.path
+
+
+def edit(fn: Callable[[Daf], None]) -> Callable[[Path], Path]:
+    def make(tmp: Path) -> Path:
+        d = Daf(good_spk(tmp / "bad.bsp"))
+        fn(d)
+        return d.save()
+    return make
+
+
+def _truncate_header(d: Daf) -> None:
+    del d.raw[700:]
+
+
+def _truncate_data(d: Daf) -> None:
+    del d.raw[d.address(d.ints(1)[4]) + 100 :]
+
+
+def _id_word(d: Daf) -> None:
+    d.raw[0:8] = b"DAF/CK  "
+
+
+def _not_daf(d: Daf) -> None:
+    d.raw[0:8] = b"KPL/FK  "
+
+
+def _ftp(d: Daf) -> None:
+    i = d.raw.index(b"FTPSTR")
+    d.raw[i + 7 : i + 9] = b"\n:"  # a \r lost in a text-mode transfer
+
+
+def _format_word(d: Daf) -> None:
+    d.raw[88:96] = b"VAX-GFLT"
+
+
+def _nd_ni(d: Daf) -> None:
+    struct.pack_into("<ii", d.raw, 8, 200, 6)
+
+
+def _spk_summary_format(d: Daf) -> None:
+    struct.pack_into("<ii", d.raw, 8, 3, 6)
+
+
+def _fward_outside(d: Daf) -> None:
+    struct.pack_into("<i", d.raw, 76, 999)
+
+
+def _summary_loop(d: Daf) -> None:
+    d.set_double((d.fward - 1) * REC, float(d.fward))
+
+
+def _summary_count(d: Daf) -> None:
+    d.set_double((d.fward - 1) * REC + 16, 1e6)
+
+
+def _address_outside(d: Daf) -> None:
+    d.set_int(0, 5, 10**8)
+
+
+def _unknown_type(d: Daf) -> None:
+    d.set_int(1, 3, 5)
+
+
+def _backwards(d: Daf) -> None:
+    d.set_double(d.summary(0), 5000.0)
+
+
+def _nan_window(d: Daf) -> None:
+    d.set_double(d.summary(0) + 8, float("nan"))
+
+
+def _record_count(d: Daf) -> None:
+    last = d.ints(0)[5]
+    d.set_double(d.address(last), 5.0)  # N: 5 records, the segment holds 4
+
+
+def _record_size(d: Daf) -> None:
+    last = d.ints(0)[5]
+    d.set_double(d.address(last - 1), 15.0)  # RSIZE 15 = 2 + 13: not 2 + 3 k
+
+
+def _intlen(d: Daf) -> None:
+    last = d.ints(0)[5]
+    d.set_double(d.address(last - 2), -1000.0)
+
+
+def _window_beyond_records(d: Daf) -> None:
+    d.set_double(d.summary(0) + 8, 9000.0)
+
+
+def _record_mid(d: Daf) -> None:
+    first = d.ints(0)[4]
+    d.set_double(d.address(first), 123.0)  # MID of record 1 should be 500
+
+
+def _body_fixed_frame(d: Daf) -> None:
+    d.set_int(0, 2, 10013)  # IAU_EARTH: not inertial
+
+
+SPK_CASES = {
+    "truncated file record": (_truncate_header, 1, "at least one 1024-byte file record"),
+    "truncated data": (_truncate_data, 2, "outside the file"),
+    "wrong id word": (_id_word, 1, "expected a DAF/SPK file"),
+    "not a DAF": (_not_daf, 1, "not a DAF file"),
+    "damaged FTP string": (_ftp, 1, "FTP validation string is damaged"),
+    "unknown binary format": (_format_word, 1, "expected 'LTL-IEEE' or 'BIG-IEEE'"),
+    "bad ND/NI": (_nd_ni, 1, "bad summary format"),
+    "SPK summary format": (_spk_summary_format, 1, "expected ND=2, NI=6"),
+    "first summary outside file": (_fward_outside, 999, "outside the file"),
+    "summary records loop": (_summary_loop, 2, "loop back"),
+    "summary count": (_summary_count, 2, "a count of 0 to"),
+    "summary points outside file": (_address_outside, 2, "outside the file"),
+    "unknown segment type": (_unknown_type, 2, "supported types: 2, 3"),
+    "interval backwards": (_backwards, 2, "goes backwards"),
+    "window not finite": (_nan_window, 2, "not finite"),
+    "record counts inconsistent": (_record_count, 2, "record counts inconsistent"),
+    "record size": (_record_size, 2, "does not fit type 2"),
+    "non-positive INTLEN": (_intlen, 2, "INTLEN > 0"),
+    "window beyond records": (_window_beyond_records, 2, "outside its records' coverage"),
+    "record MID": (_record_mid, None, "MID"),
+    "body-fixed frame": (_body_fixed_frame, 2, "supported: J2000"),
+}
+
+
+def check(exc: FormatError, path: Path, record: int | None, fragment: str) -> None:
+    assert isinstance(exc, ValueError) and isinstance(exc, gsv.GSVError)
+    assert exc.path == str(path)
+    assert exc.record is not None or exc.line is not None
+    if record is not None:
+        assert exc.record == record
+    assert fragment in str(exc) and str(path) in str(exc)
+
+
+@pytest.mark.parametrize("case", sorted(SPK_CASES))
+def test_broken_spk(tmp_path, case):
+    fn, record, fragment = SPK_CASES[case]
+    path = edit(fn)(tmp_path)
+    into = gsv.BasisGSV("kept", gsv.Transform)
+    into.add_edge("A", "B", gsv.Transform.identity())
+    before = (into.nodes, into.edges, into._version_key())
+    with pytest.raises(FormatError) as info:
+        read_spk(path, into=into)
+    check(info.value, path, record, fragment)
+    assert (into.nodes, into.edges, into._version_key()) == before
+
+
+def test_the_good_file_reads(tmp_path):
+    g = read_spk(good_spk(tmp_path / "good.bsp"))
+    assert len(g.edges) == 2
+
+
+def test_unknown_type_can_be_skipped(tmp_path):
+    path = edit(_unknown_type)(tmp_path)
+    g = read_spk(path, unsupported="skip")
+    assert [e.to for e in g.edges] == ["-700"]
