@@ -7,9 +7,15 @@ Units are SI inside gsv; readers convert at the boundary. A bad file raises
 record, and what was expected.
 """
 
+from ._ck import CkSegment, ck_summary, read_ck
+from ._fk import read_fk
 from ._format import FormatError
 from ._naif import naif_id, naif_name
+from ._sclk import SpacecraftClock, read_sclk
 from ._spk import SpkSegment, SpkSummary, read_spk, spk_summary
 
 __all__: list[str] = ["FormatError"]
-__all__ += ["SpkSegment", "SpkSummary", "naif_id", "naif_name", "read_spk", "spk_summary"]
+__all__ += [
+    "CkSegment", "SpacecraftClock", "SpkSegment", "SpkSummary", "ck_summary", "naif_id",
+    "naif_name", "read_ck", "read_fk", "read_sclk", "read_spk", "spk_summary",
+]

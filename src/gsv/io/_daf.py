@@ -292,10 +292,11 @@ class SegmentStack(Timeline):
         lo = min([*points[:1], *self._bp[spans[:1]]], default=np.nan)
         hi = max([*points[-1:], *self._bp[spans[-1:] + 1]], default=np.nan)
         self._span = (float(lo), float(hi))
-        owned_idx = [i for i, p in enumerate(self.pieces) if p is not None]
-        self._single = None
-        if len(self.pieces) == 1 and owned_idx:
-            self._single = self.pieces[0]
+        # windows of one piece (a CK segment's interpolation intervals) are answered together
+        first: dict[int, int] = {}
+        self._group = np.array([first.setdefault(id(p), i) for i, p in enumerate(self.pieces)],
+                               dtype=np.int64)
+        self._single = self.pieces[0] if len(self.pieces) == 1 else None
 
     @property
     def coverage(self) -> tuple[float, float]:
@@ -347,6 +348,7 @@ class SegmentStack(Timeline):
             why = (f"where segment {self.labels[k]} takes priority (another edge)" if k >= 0
                    else "in no segment's window")
             raise range_error(self.name, tt[gap], self.coverage, gap=why)
+        mine = self._group[mine]
         parts: list[tuple[BoolArray, Relationship]] = []
         for k in np.unique(mine):
             mask = mine == k

@@ -1,0 +1,312 @@
+"""C-kernels (DAF/CK) type 3 with their clocks and frames: :func:`read_ck`.
+
+A type 3 segment holds pointing instances (SPICE quaternions, optionally angular velocities)
+at encoded SCLK times, grouped in interpolation intervals: between two instances of one
+interval the attitude turns at a constant rate about the fixed axis taking one to the next
+(CSPICE ``cke03``), and the angular velocity, when stored, is interpolated linearly; between
+intervals there is no data. Times are converted with the spacecraft's type 1 SCLK kernel
+(``sce2c``: a query's ET becomes encoded ticks, and the fraction is taken in ticks as CSPICE
+does).
+
+Directions (SPICE's C-matrix ``C`` takes components in the reference frame to the
+instrument frame, ``pxform(ref, inst, et) == C``): the edge ``ref -> inst`` holds
+``T_ref_inst`` whose rotation takes instrument components to the reference frame, i.e.
+``T_ref_inst.rotation.as_matrix() == C.T == pxform(inst, ref, et)``; its angular velocity is
+the instrument's relative to the reference frame, in reference axes (the CK's own, when the
+segment stores it; else the interpolation's).
+
+Nodes are frame names: the segment's reference frame (a built-in frame such as ``J2000`` or
+one the FK declares) and the instrument's CK frame (the FK frame of class 3 whose
+``CLASS_ID`` is the instrument; without an FK the id as text, ``"-82000"``). Segments of one
+instrument follow SPICE's priority: the later-loaded segment that has data at a time answers,
+a gap between its interpolation intervals falling through to earlier segments.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .._arrays import FloatArray
+from ..api import BasisGSV
+from ..errors import ArgumentTypeError
+from ..relations import Relationship, Transform
+from ..timelines import Timeline
+from ._daf import DAF, Descriptor, SegmentStack, open_daf
+from ._fk import fk_edges, frame_names, frame_table
+from ._format import FormatError
+from ._sclk import SpacecraftClock
+from ._textkernel import TextKernel, read_text_kernel
+
+__all__ = ["CkSegment", "CkType3Timeline", "ck_summary", "read_ck"]
+
+Progress = Callable[[int, int], Any] | None
+
+
+@dataclass(frozen=True)
+class CkSegment:
+    """One CK segment's descriptor: ``instrument`` and ``reference`` (frame) ids, ``type``,
+    ``angular_velocity`` (stored or not), ``start`` and ``end`` in encoded SCLK ticks."""
+
+    file: str
+    index: int
+    name: str
+    instrument: int
+    reference: int
+    type: int
+    angular_velocity: bool
+    start: float
+    end: float
+
+    @property
+    def label(self) -> str:
+        return f"{os.path.basename(self.file)}#{self.index + 1} ({self.name or 'unnamed'})"
+
+
+def _segments(daf: DAF) -> list[tuple[CkSegment, Descriptor]]:
+    out = []
+    for d in daf.descriptors:
+        start, end = d.doubles
+        inst, ref, kind, av, _, _ = d.ints
+        seg = CkSegment(daf.path, d.index, d.name, inst, ref, kind, bool(av), start, end)
+        if not (np.isfinite(start) and np.isfinite(end) and start <= end):
+            raise FormatError(f"segment {seg.label}: window [{start!r}, {end!r}] goes "
+                              "backwards or is not finite; expected start <= end (encoded SCLK)",
+                              path=daf.path, record=d.record)
+        out.append((seg, d))
+    return out
+
+
+def ck_summary(paths: Any) -> list[CkSegment]:
+    """The segments of one CK file or several (in load order), without reading data."""
+    files = [paths] if isinstance(paths, str | bytes | os.PathLike) else list(paths)
+    return [s for p in files for s, _ in _segments(open_daf(os.fsdecode(p), "CK"))]
+
+
+class CkType3Timeline(Timeline):
+    """``T_ref_inst(t)`` of one CK type 3 segment (see the module docstring), read in place
+    from the mapped file: ``quaternions`` (N, 4) SPICE (cos, axis-sine) and optionally
+    ``angular_velocities`` (N, 3) at encoded ``ticks`` (N,), converted by ``clock``."""
+
+    def __init__(
+        self,
+        ticks: FloatArray,
+        quaternions: FloatArray,
+        angular_velocities: FloatArray | None,
+        clock: SpacecraftClock,
+        *,
+        name: str,
+    ) -> None:
+        super().__init__(Transform, name=name)
+        self.ticks = ticks
+        self.quaternions = quaternions
+        self.angular_velocities = angular_velocities
+        self.clock = clock
+        ends = clock.to_et(np.array([ticks[0], ticks[-1]]))
+        self._span = (float(ends[0]), float(ends[1]))
+
+    @property
+    def coverage(self) -> tuple[float, float]:
+        return self._span
+
+    def _inside(self, tt: FloatArray) -> Relationship:
+        tk = self.clock.from_et(tt)
+        n = len(self.ticks)
+        i = np.clip(np.searchsorted(self.ticks, tk, side="right") - 1, 0, n - 1)
+        j = np.minimum(i + 1, n - 1)
+        t0, t1 = self.ticks[i], self.ticks[j]
+        step = t1 - t0
+        frac = np.where(step > 0, (tk - t0) / np.where(step > 0, step, 1.0), 0.0)
+        frac = np.clip(frac, 0.0, 1.0)
+        q0 = np.asarray(self.quaternions[i], dtype=np.float64)
+        q1 = np.asarray(self.quaternions[j], dtype=np.float64)
+        c0 = Rotation.from_quat(q0[..., [1, 2, 3, 0]].reshape(-1, 4))
+        c1 = Rotation.from_quat(q1[..., [1, 2, 3, 0]].reshape(-1, 4))
+        phi = (c1 * c0.inv()).as_rotvec()  # C1 C0^T = Exp(phi), phi in instrument axes
+        f = frac.reshape(-1, 1)
+        c = Rotation.from_rotvec(f * phi) * c0
+        r = c.inv().as_matrix()  # T_ref_inst's rotation: C^T
+        shape = tt.shape
+        if self.angular_velocities is not None:
+            a0 = np.asarray(self.angular_velocities[i], dtype=np.float64).reshape(-1, 3)
+            a1 = np.asarray(self.angular_velocities[j], dtype=np.float64).reshape(-1, 3)
+            w = a0 + f * (a1 - a0)
+        else:
+            dt = (self.clock.to_et(t1) - self.clock.to_et(t0)).reshape(-1, 1)
+            rate = np.where(dt > 0, 1.0 / np.where(dt > 0, dt, 1.0), 0.0)
+            # dR/dt = [w]x R with R = C^T: w = -R phi / dt, in reference axes
+            w = -np.einsum("nij,nj->ni", r, phi) * rate
+        m = np.zeros(shape + (4, 4))
+        m[..., :3, :3] = r.reshape(shape + (3, 3))
+        m[..., 3, 3] = 1.0
+        v = np.concatenate([np.zeros_like(w), w], axis=-1).reshape(shape + (6,))
+        return Transform.core.new(m, None, True, v)
+
+
+def _whole(x: float, what: str, seg: CkSegment, d: Descriptor) -> int:
+    if not (np.isfinite(x) and x == int(x) and x >= 1):
+        raise FormatError(f"segment {seg.label}: {what} is {x!r}, expected a whole number >= 1",
+                          path=seg.file, record=d.record)
+    return int(x)
+
+
+def _type3(daf: DAF, seg: CkSegment, d: Descriptor, clock: SpacecraftClock
+           ) -> tuple[CkType3Timeline, list[tuple[float, float]]]:
+    """A type 3 segment's timeline and its interpolation intervals (ET windows)."""
+    first, last = d.ints[-2], d.ints[-1]
+    size = last - first + 1
+    if size < 2:
+        raise FormatError(f"segment {seg.label}: {size} double words, expected at least 2",
+                          path=seg.file, record=d.record)
+    nints_f, n_f = (float(x) for x in daf.array(last - 1, last))
+    n = _whole(n_f, "the number of pointing instances", seg, d)
+    nints = _whole(nints_f, "the number of interpolation intervals", seg, d)
+    rec = 7 if seg.angular_velocity else 4
+    want = n * rec + n + (n - 1) // 100 + nints + (nints - 1) // 100 + 2
+    if want != size or nints > n:
+        raise FormatError(
+            f"segment {seg.label}: record counts inconsistent: {n} instances of {rec} doubles "
+            f"and {nints} intervals make {want} double words (with directories), but the "
+            f"segment has {size}", path=seg.file, record=d.record,
+        )
+    data = daf.array(first, last)
+    records = data[: n * rec].reshape(n, rec)
+    ticks = data[n * rec : n * rec + n]
+    o = n * rec + n + (n - 1) // 100
+    starts = np.asarray(data[o : o + nints], dtype=np.float64)
+    tk = np.asarray(ticks, dtype=np.float64)
+    if not np.all(np.isfinite(tk)) or np.any(np.diff(tk) < 0):
+        k = int(np.flatnonzero(~(np.diff(tk) >= 0))[0]) + 1 if n > 1 else 0
+        raise FormatError(
+            f"segment {seg.label}: pointing times go backwards at instance {k + 1} "
+            f"({float(tk[k])!r} after {float(tk[max(k - 1, 0)])!r}); expected increasing "
+            "encoded SCLK", path=seg.file, record=(first - 1 + n * rec + k) // 128 + 1,
+        )
+    at = np.searchsorted(tk, starts)
+    if np.any(at >= n) or np.any(tk[np.minimum(at, n - 1)] != starts) or np.any(np.diff(at) <= 0):
+        raise FormatError(
+            f"segment {seg.label}: interpolation interval starts must be pointing instance "
+            "times, increasing", path=seg.file, record=(first - 1 + o) // 128 + 1,
+        )
+    quats = records[:, :4]
+    norms = np.linalg.norm(np.asarray(quats, dtype=np.float64), axis=1)
+    if not np.all(np.abs(norms - 1.0) < 1e-6):
+        k = int(np.flatnonzero(~(np.abs(norms - 1.0) < 1e-6))[0])
+        raise FormatError(f"segment {seg.label}: quaternion {k + 1} has norm {norms[k]!r}; "
+                          "expected unit quaternions", path=seg.file,
+                          record=(first - 1 + k * rec) // 128 + 1)
+    av = records[:, 4:7] if seg.angular_velocity else None
+    tl = CkType3Timeline(tk, quats, av, clock, name=f"{seg.label}: CK type 3")
+    # intervals: from a start to the last instance before the next start, inside the window
+    last_idx = np.concatenate([at[1:] - 1, [n - 1]])
+    lo = np.maximum(starts, seg.start)
+    hi = np.minimum(tk[last_idx], seg.end)
+    keep = lo <= hi
+    lo_et = clock.to_et(lo[keep])
+    hi_et = clock.to_et(hi[keep])
+    return tl, list(zip(lo_et.tolist(), hi_et.tolist(), strict=True))
+
+
+def _clock_id(kernel: TextKernel | None, instrument: int) -> int:
+    if kernel is not None and f"CK_{instrument}_SCLK" in kernel:
+        return int(kernel.numbers(f"CK_{instrument}_SCLK", 1)[0])
+    return instrument // 1000 if instrument <= -1000 else instrument
+
+
+def _kernel(paths: Any) -> TextKernel | None:
+    if paths is None:
+        return None
+    if isinstance(paths, TextKernel):
+        return paths
+    return read_text_kernel(paths)
+
+
+def read_ck(
+    paths: Any,
+    *,
+    sclk: Any,
+    fk: Any = None,
+    into: BasisGSV | None = None,
+    name: str | None = None,
+    progress: Progress = None,
+) -> BasisGSV:
+    """A graph of frames from C-kernels (type 3), their SCLK kernels and frame kernels.
+
+    Parameters
+    ----------
+    paths
+        One CK file or several, in load order (later segments take priority).
+    sclk
+        The SCLK kernel(s) (text, type 1) of the spacecraft clocks the CKs count in; the
+        clock of instrument ``i`` is ``CK_<i>_SCLK`` from the FK, else ``i // 1000``.
+    fk
+        Frame kernel(s): names the CK frames (class 3, ``CLASS_ID`` = instrument id) and adds
+        one constant edge per TK frame (see :func:`read_fk`).
+    into
+        A Transform GSV to add the edges to (default: a new one named ``name``).
+    progress
+        ``progress(done, total)``, once per segment.
+
+    Edge ``ref -> inst`` holds ``T_ref_inst`` with rotation ``pxform(inst, ref, et)`` (the
+    C-matrix transposed). Raises :class:`FormatError` for a bad kernel (nothing built).
+    """
+    files = [paths] if isinstance(paths, str | bytes | os.PathLike) else list(paths)
+    if not files or not all(isinstance(p, str | bytes | os.PathLike) for p in files):
+        raise ArgumentTypeError(f"read_ck: expected a path or a list of paths; got {paths!r}")
+    if into is not None and (not isinstance(into, BasisGSV) or into.relation_type is not Transform):
+        raise ArgumentTypeError(f"read_ck: into must be a Transform BasisGSV; got {into!r}")
+    if progress is not None and not callable(progress):
+        raise ArgumentTypeError("read_ck: progress must be a callable progress(done, total)")
+    clocks_kernel = _kernel(sclk)
+    if clocks_kernel is None:
+        raise ArgumentTypeError("read_ck: sclk= (the SCLK kernel path) is required")
+    frames = _kernel(fk)
+    names = frame_names(frames)
+    ck_frames = {f.class_id: f.name for f in (frame_table(frames) if frames else {}).values()
+                 if f.frame_class == 3}
+    tk = fk_edges(frames) if frames is not None else []
+    dafs = [open_daf(os.fsdecode(p), "CK") for p in files]
+    listed = [(daf, _segments(daf)) for daf in dafs]
+    total = sum(len(s) for _, s in listed)
+    clocks: dict[int, SpacecraftClock] = {}
+    # instrument -> [(reference, timeline, windows, label)] in load order
+    by_inst: dict[int, list[tuple[int, Timeline, list[tuple[float, float]], str]]] = {}
+    done = 0
+    for daf, segs in listed:
+        for seg, d in segs:
+            if seg.type != 3:
+                raise FormatError(
+                    f"segment {seg.label} (instrument {seg.instrument}) has CK type "
+                    f"{seg.type}; supported types: 3", path=seg.file, record=d.record,
+                )
+            cid = _clock_id(frames, seg.instrument)
+            if cid not in clocks:
+                clocks[cid] = SpacecraftClock(clocks_kernel, cid)
+            tl, windows = _type3(daf, seg, d, clocks[cid])
+            by_inst.setdefault(seg.instrument, []).append(
+                (seg.reference, tl, windows, seg.label))
+            done += 1
+            if progress is not None and (done == total or done % max(1, total // 100) == 0):
+                progress(done, total)
+    edges: list[tuple[str, str, Any, str]] = []
+    for inst, parts in by_inst.items():
+        inst_name = ck_frames.get(inst, str(inst))
+        windows = [w for _, _, ws, _ in parts for w in ws]
+        labels = [lab for _, _, ws, lab in parts for _ in ws]
+        for ref in dict.fromkeys(r for r, _, _, _ in parts):
+            pieces = [tl if r == ref else None for r, tl, ws, _ in parts for _ in ws]
+            ref_name = names.get(ref, str(ref))
+            stack = SegmentStack(Transform, pieces, windows, labels=labels,
+                                 name=f"CK {ref_name} -> {inst_name}")
+            edges.append((ref_name, inst_name, stack, f"CK {ref_name} -> {inst_name}"))
+    edges.extend((rel, frame, value, f"TK {rel} -> {frame}") for rel, frame, value in tk)
+    g = into if into is not None else BasisGSV(
+        name if name is not None else os.path.basename(os.fsdecode(files[0])), Transform)
+    for a, b, source, label in edges:
+        g.add_edge(a, b, source, name=label)
+    return g

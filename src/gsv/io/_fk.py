@@ -1,0 +1,196 @@
+"""Text frame kernels (FK): frame names and ids, fixed offset (TK) frames, CK frames.
+
+A frame is declared by ``FRAME_<name> = <id>`` and ``FRAME_<id>_NAME``, ``_CLASS``
+(3: CK frame, its attitude from a C-kernel of instrument ``_CLASS_ID``; 4: TK frame, a fixed
+offset), ``_CENTER``. A TK frame's offset from ``TKFRAME_<id>_RELATIVE`` (a frame name) is
+``TKFRAME_<id>_SPEC``:
+
+- ``'MATRIX'``: ``TKFRAME_<id>_MATRIX``, nine numbers in column order;
+- ``'ANGLES'``: ``_ANGLES`` (three), ``_AXES`` (three of 1, 2, 3), ``_UNITS`` (``'DEGREES'``,
+  ``'RADIANS'``, ``'ARCSECONDS'``, ``'ARCMINUTES'``, ``'HOURANGLE'``, ``'MINUTEANGLE'``,
+  ``'SECONDANGLE'``): the matrix ``[a1]_x1 [a2]_x2 [a3]_x3``, ``[a]_i`` SPICE's ``rotate``
+  (the frame rotated by ``a`` about axis ``i``);
+- ``'QUATERNION'``: ``_Q``, a SPICE quaternion (cos, sin-scaled axis): its ``q2m`` matrix.
+
+Each gives the matrix that takes a vector's components in the TK frame to the relative
+frame, ``pxform(tk, relative)`` (checked against CSPICE for all three), which is exactly
+gsv's rotation of the edge ``relative -> tk`` (``pxform(relative, tk)`` transposed). The
+``TKFRAME_`` variables may name the frame by id or by name, as SPICE allows.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .._arrays import FloatArray
+from ..api import BasisGSV
+from ..errors import ArgumentTypeError
+from ..relations import Transform
+from ._format import FormatError
+from ._naif import FRAMES
+from ._textkernel import TextKernel, read_text_kernel
+
+__all__ = ["FrameInfo", "frame_table", "read_fk", "tk_rotation"]
+
+_UNITS = {
+    "RADIANS": 1.0, "DEGREES": np.pi / 180.0, "ARCMINUTES": np.pi / 180.0 / 60.0,
+    "ARCSECONDS": np.pi / 180.0 / 3600.0, "HOURANGLE": np.pi / 12.0,
+    "MINUTEANGLE": np.pi / 12.0 / 60.0, "SECONDANGLE": np.pi / 12.0 / 3600.0,
+}
+
+
+@dataclass(frozen=True)
+class FrameInfo:
+    """A frame an FK declares: ``id``, ``name``, ``frame_class`` (2 PCK, 3 CK, 4 TK, 5
+    dynamic), ``class_id`` (for a CK frame: the CK instrument id), ``center``."""
+
+    id: int
+    name: str
+    frame_class: int
+    class_id: int
+    center: int
+
+
+def _int(kernel: TextKernel, name: str) -> int:
+    v = kernel.numbers(name, 1)[0]
+    if v != int(v):
+        raise kernel.error(name, f"{v!r}; expected a whole number")
+    return int(v)
+
+
+def frame_table(kernel: TextKernel) -> dict[int, FrameInfo]:
+    """Every frame the kernel declares (``FRAME_<id>_NAME`` and friends), by id."""
+    out: dict[int, FrameInfo] = {}
+    for var in list(kernel.values):
+        if not (var.startswith("FRAME_") and var.endswith("_NAME")):
+            continue
+        mid = var[len("FRAME_") : -len("_NAME")]
+        try:
+            fid = int(mid)
+        except ValueError:
+            continue
+        names = kernel.strings(var)
+        if not names or len(names) != 1 or not names[0].strip():
+            raise kernel.error(var, "expected one frame name in quotes")
+        name = names[0].strip()
+        for part in ("CLASS", "CLASS_ID", "CENTER"):
+            if f"FRAME_{fid}_{part}" not in kernel:
+                raise FormatError(
+                    f"frame {name} ({fid}): missing variable FRAME_{fid}_{part}",
+                    path=kernel.lines[var][0], line=kernel.lines[var][1],
+                )
+        declared = kernel.get(f"FRAME_{name}")
+        if declared is not None and declared != [float(fid)]:
+            raise kernel.error(f"FRAME_{name}", f"{declared!r}; FRAME_{fid}_NAME says {fid}")
+        center_v = kernel.get(f"FRAME_{fid}_CENTER")
+        center = _int(kernel, f"FRAME_{fid}_CENTER") if isinstance(center_v[0], float) else 0
+        out[fid] = FrameInfo(fid, name, _int(kernel, f"FRAME_{fid}_CLASS"),
+                             _int(kernel, f"FRAME_{fid}_CLASS_ID"), center)
+    return out
+
+
+def _tk_var(kernel: TextKernel, info: FrameInfo, part: str) -> str:
+    for key in (f"TKFRAME_{info.id}_{part}", f"TKFRAME_{info.name}_{part}"):
+        if key in kernel:
+            return key
+    return f"TKFRAME_{info.id}_{part}"
+
+
+def tk_rotation(kernel: TextKernel, info: FrameInfo) -> tuple[str, FloatArray]:
+    """The relative frame's name and the matrix taking TK-frame components to it."""
+    rel_var = _tk_var(kernel, info, "RELATIVE")
+    rel = kernel.strings(rel_var)
+    if not rel or len(rel) != 1:
+        path, line = kernel.lines.get(next(iter(kernel.lines)), (None, None))
+        raise FormatError(f"TK frame {info.name} ({info.id}): missing {rel_var} (the frame "
+                          "its offset is relative to, a name in quotes)", path=path, line=line)
+    spec_var = _tk_var(kernel, info, "SPEC")
+    spec = kernel.strings(spec_var)
+    if not spec:
+        raise kernel.error(rel_var, f"TK frame {info.name}: missing {spec_var}")
+    kind = spec[0].strip().upper()
+    if kind == "MATRIX":
+        var = _tk_var(kernel, info, "MATRIX")
+        m = np.array(kernel.numbers(var, 9)).reshape(3, 3).T  # column order
+        if not np.allclose(m @ m.T, np.eye(3), atol=1e-9) or np.linalg.det(m) <= 0:
+            raise kernel.error(var, "not a rotation matrix (expected orthonormal, det +1)")
+        # re-orthonormalize the nine printed digits' round-off away
+        rot: FloatArray = Rotation.from_matrix(m).as_matrix()
+    elif kind == "ANGLES":
+        var = _tk_var(kernel, info, "ANGLES")
+        angles = np.array(kernel.numbers(var, 3))
+        axes_var = _tk_var(kernel, info, "AXES")
+        axes = kernel.numbers(axes_var, 3)
+        if any(a not in (1.0, 2.0, 3.0) for a in axes):
+            raise kernel.error(axes_var, f"{axes!r}; expected three of 1, 2, 3 (x, y, z)")
+        units_var = _tk_var(kernel, info, "UNITS")
+        units = kernel.strings(units_var)
+        if not units or units[0].strip().upper() not in _UNITS:
+            raise kernel.error(units_var if units else var,
+                               f"units {units!r}; expected one of {', '.join(_UNITS)}")
+        a = angles * _UNITS[units[0].strip().upper()]
+        rot = np.eye(3)
+        for ang, ax in zip(a, axes, strict=True):  # [a1]_x1 [a2]_x2 [a3]_x3
+            rot = rot @ _frame_rotation(ang, int(ax))
+    elif kind == "QUATERNION":
+        var = _tk_var(kernel, info, "Q")
+        q = np.array(kernel.numbers(var, 4))
+        if not abs(np.linalg.norm(q) - 1.0) < 1e-6:
+            raise kernel.error(var, f"norm {np.linalg.norm(q)!r}; expected a unit quaternion")
+        rot = Rotation.from_quat([q[1], q[2], q[3], q[0]]).as_matrix()
+    else:
+        raise kernel.error(spec_var, f"{spec[0]!r}; supported: 'MATRIX', 'ANGLES', 'QUATERNION'")
+    return rel[0].strip(), rot
+
+
+def _frame_rotation(angle: float, axis: int) -> FloatArray:
+    """SPICE's ``rotate``: the matrix of a frame rotated by ``angle`` about ``axis``."""
+    c, s = np.cos(angle), np.sin(angle)
+    i, j = {1: (1, 2), 2: (2, 0), 3: (0, 1)}[axis]
+    m = np.eye(3)
+    m[i, i] = m[j, j] = c
+    m[i, j] = s
+    m[j, i] = -s
+    return m
+
+
+def frame_names(kernel: TextKernel | None) -> dict[int, str]:
+    """Frame id -> name: SPICE's built-in frames and the kernel's."""
+    out = dict(FRAMES)
+    if kernel is not None:
+        out.update({i: f.name for i, f in frame_table(kernel).items()})
+    return out
+
+
+def read_fk(paths: Any, *, into: BasisGSV | None = None, name: str | None = None) -> BasisGSV:
+    """The fixed offset (TK) frames of one or more text frame kernels: one constant edge
+    ``relative -> frame`` per TK frame, whose rotation is ``pxform(frame, relative)`` (the
+    transpose of ``pxform(relative, frame)``), zero translation. Nodes are frame names.
+    ``into``: a Transform GSV to add the edges to (default: a new one, named ``name``)."""
+    if into is not None and (not isinstance(into, BasisGSV) or into.relation_type is not Transform):
+        raise ArgumentTypeError(f"read_fk: into must be a Transform BasisGSV; got {into!r}")
+    kernel = paths if isinstance(paths, TextKernel) else read_text_kernel(paths)
+    edges = fk_edges(kernel)
+    first = paths if isinstance(paths, str | os.PathLike) else "fk"
+    g = into if into is not None else BasisGSV(
+        name if name is not None else os.path.basename(os.fspath(first)), Transform)
+    for rel, frame, value in edges:
+        g.add_edge(rel, frame, value, name=f"TK {rel} -> {frame}")
+    return g
+
+
+def fk_edges(kernel: TextKernel) -> list[tuple[str, str, Transform]]:
+    """(relative, frame, constant Transform) for every TK frame of the kernel."""
+    out = []
+    for info in frame_table(kernel).values():
+        if info.frame_class != 4:
+            continue
+        rel, rot = tk_rotation(kernel, info)
+        out.append((rel, info.name,
+                    Transform.from_components([0.0, 0.0, 0.0], Rotation.from_matrix(rot))))
+    return out
