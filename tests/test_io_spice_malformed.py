@@ -13,7 +13,7 @@ import pytest
 import spiceypy as sp
 
 import gsv
-from gsv.io import FormatError, read_spk
+from gsv.io import FormatError, read_ck, read_fk, read_sclk, read_spk
 
 REC = 1024
 
@@ -217,3 +217,167 @@ def test_unknown_type_can_be_skipped(tmp_path):
     path = edit(_unknown_type)(tmp_path)
     g = read_spk(path, unsupported="skip")
     assert [e.to for e in g.edges] == ["-700"]
+
+
+# ---------------------------------------------------------------------------- CK
+SCLK = r"""KPL/SCLK
+\begindata
+SCLK_KERNEL_ID           = ( @2000-01-01/00:00 )
+SCLK_DATA_TYPE_999       = ( 1 )
+SCLK01_TIME_SYSTEM_999   = ( 1 )
+SCLK01_N_FIELDS_999      = ( 2 )
+SCLK01_MODULI_999        = ( 4294967296 256 )
+SCLK01_OFFSETS_999       = ( 0 0 )
+SCLK01_OUTPUT_DELIM_999  = ( 1 )
+SCLK_PARTITION_START_999 = ( 0.0 )
+SCLK_PARTITION_END_999   = ( 1.0995116277750E+12 )
+SCLK01_COEFFICIENTS_999  = ( 0.0  1.0E+04  1.0
+                             2.56E+05  1.1E+04  1.00001 )
+\begintext
+"""
+
+
+def good_ck(path: Path) -> Path:
+    """A small valid CK (spiceypy): one type 3 segment of 10 instances in 2 intervals, with
+    angular velocities."""
+    rng = np.random.default_rng(1)
+    q = rng.normal(size=(10, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    ticks = np.arange(10) * 1000.0 + 100.0
+    h = sp.ckopn(str(path), "gsv malformed", 0)
+    try:
+        sp.ckw03(h, 100.0, 9100.0, -999000, "J2000", True, "att", 10, ticks, q,
+                 rng.normal(size=(10, 3)) * 1e-3, 2, np.array([100.0, 5100.0]))
+    finally:
+        sp.ckcls(h)
+    return path
+
+
+def ck_edit(fn: Callable[[Daf], None]) -> Callable[[Path], Path]:
+    def make(tmp: Path) -> Path:
+        d = Daf(good_ck(tmp / "bad.bc"))
+        fn(d)
+        return d.save()
+    return make
+
+
+def _ck_type(d: Daf) -> None:
+    d.set_int(0, 2, 2)
+
+
+def _ck_counts(d: Daf) -> None:
+    d.set_double(d.address(d.ints(0)[5]), 11.0)  # N: 11 instances, the segment holds 10
+
+
+def _ck_times_backwards(d: Daf) -> None:
+    first = d.ints(0)[4]
+    d.set_double(d.address(first + 70 + 5), 50.0)  # instance 6's time before instance 5's
+
+
+def _ck_quaternion(d: Daf) -> None:
+    d.set_double(d.address(d.ints(0)[4]), 3.0)
+
+
+def _ck_interval_start(d: Daf) -> None:
+    first = d.ints(0)[4]
+    d.set_double(d.address(first + 80 + 1), 5150.0)  # not an instance time
+
+
+def _ck_window(d: Daf) -> None:
+    d.set_double(d.summary(0), 1e7)
+
+
+CK_CASES = {
+    "CK: an SPK given": (None, 1, "expected a DAF/CK file"),
+    "CK: unknown type": (_ck_type, 2, "supported types: 3"),
+    "CK: record counts": (_ck_counts, 2, "record counts inconsistent"),
+    "CK: times backwards": (_ck_times_backwards, None, "go backwards"),
+    "CK: quaternion norm": (_ck_quaternion, None, "expected unit quaternions"),
+    "CK: interval start": (_ck_interval_start, None, "must be pointing instance times"),
+    "CK: window backwards": (_ck_window, 2, "goes backwards"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CK_CASES))
+def test_broken_ck(tmp_path, case):
+    fn, record, fragment = CK_CASES[case]
+    path = good_spk(tmp_path / "x.bsp") if fn is None else ck_edit(fn)(tmp_path)
+    sclk = tmp_path / "sc.tsc"
+    sclk.write_text(SCLK)
+    into = gsv.BasisGSV("kept", gsv.Transform)
+    into.add_edge("A", "B", gsv.Transform.identity())
+    before = (into.nodes, into.edges, into._version_key())
+    with pytest.raises(FormatError) as info:
+        read_ck(path, sclk=sclk, into=into)
+    check(info.value, path, record, fragment)
+    assert (into.nodes, into.edges, into._version_key()) == before
+
+
+def test_the_good_ck_reads(tmp_path):
+    sclk = tmp_path / "sc.tsc"
+    sclk.write_text(SCLK)
+    g = read_ck(good_ck(tmp_path / "good.bc"), sclk=sclk)
+    assert g.nodes == ("J2000", "-999000")
+
+
+# ---------------------------------------------------------------------------- text kernels
+FK_HEAD = """KPL/FK
+\\begindata
+FRAME_CAM = -999100
+FRAME_-999100_NAME = 'CAM'
+FRAME_-999100_CLASS = 4
+FRAME_-999100_CLASS_ID = -999100
+FRAME_-999100_CENTER = -999
+TKFRAME_-999100_RELATIVE = 'J2000'
+"""
+
+TEXT_CASES = {
+    # name: (kernel text, reader ('fk' or 'sclk'), line, fragment)
+    "unterminated string": ("\\begindata\nA = 'abc\n", "fk", 2, "unterminated string"),
+    "missing =": ("\\begindata\nA 1\n", "fk", 2, "expected '=' or '+='"),
+    "unbalanced parentheses": ("\\begindata\nA = ( 1 2\nB = 3\n", "fk", 3,
+                               "unbalanced parentheses"),
+    "unclosed list": ("\\begindata\nA = ( 1 2\n", "fk", 2, "is not closed"),
+    "mixed kinds": ("\\begindata\nA = ( 1 'x' )\n", "fk", 2, "mixes strings and numbers"),
+    "bad date": ("\\begindata\nA = @2000-FOO-01\n", "fk", 2, "bad @ date"),
+    "long name": ("\\begindata\n" + "A" * 33 + " = 1\n", "fk", 2, "longer than 32"),
+    "empty list": ("\\begindata\nA = ( )\n", "fk", 2, "an empty list"),
+    "no begindata": ("KPL/FK\nA = 1\n", "fk", 1, "no \\begindata line"),
+    "TK unknown spec": (FK_HEAD + "TKFRAME_-999100_SPEC = 'EULER'\n", "fk", 9,
+                        "supported: 'MATRIX', 'ANGLES', 'QUATERNION'"),
+    "TK not a rotation": (FK_HEAD + "TKFRAME_-999100_SPEC = 'MATRIX'\n"
+                          "TKFRAME_-999100_MATRIX = ( 1 0 0 0 1 0 0 0 2 )\n", "fk", 10,
+                          "not a rotation matrix"),
+    "TK bad units": (FK_HEAD + "TKFRAME_-999100_SPEC = 'ANGLES'\nTKFRAME_-999100_ANGLES = "
+                     "( 1 2 3 )\nTKFRAME_-999100_AXES = ( 1 2 3 )\nTKFRAME_-999100_UNITS = "
+                     "'FURLONGS'\n", "fk", 12, "expected one of RADIANS"),
+    "TK missing spec": (FK_HEAD, "fk", 4, "missing variable TKFRAME_-999100_SPEC"),
+    "frame missing class": ("\\begindata\nFRAME_-5_NAME = 'X'\n", "fk", 2,
+                            "missing variable FRAME_-5_CLASS"),
+    "SCLK backwards": (SCLK.replace("2.56E+05  1.1E+04", "-2.56E+05  1.1E+04"), "sclk", 12,
+                       "times go backwards"),
+    "SCLK rate": (SCLK.replace("1.00001", "-1.0"), "sclk", 12, "rate is not positive"),
+    "SCLK missing moduli": (SCLK.replace("SCLK01_MODULI_999", "SCLK01_MODULX_999"), "sclk", 4,
+                            "missing variable SCLK01_MODULI_999"),
+    "SCLK no clock": (SCLK.replace("_999 ", "_998 "), "sclk", 3, "no clock for spacecraft"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(TEXT_CASES))
+def test_broken_text_kernel(tmp_path, case):
+    text, reader, line, fragment = TEXT_CASES[case]
+    path = tmp_path / "bad.tk"
+    path.write_text(text)
+    with pytest.raises(FormatError) as info:
+        if reader == "fk":
+            read_fk(path)
+        else:
+            read_sclk(path, -999)
+    exc = info.value
+    assert isinstance(exc, ValueError)
+    assert exc.path == str(path) and exc.line == line, str(exc)
+    assert fragment in str(exc), str(exc)
+
+
+def test_catalogue_size():
+    assert len(SPK_CASES) + len(CK_CASES) + len(TEXT_CASES) >= 30

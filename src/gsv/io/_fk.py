@@ -105,27 +105,28 @@ def tk_rotation(kernel: TextKernel, info: FrameInfo) -> tuple[str, FloatArray]:
     """The relative frame's name and the matrix taking TK-frame components to it."""
     rel_var = _tk_var(kernel, info, "RELATIVE")
     rel = kernel.strings(rel_var)
+    anchor = f"FRAME_{info.id}_NAME"
     if not rel or len(rel) != 1:
-        path, line = kernel.lines.get(next(iter(kernel.lines)), (None, None))
-        raise FormatError(f"TK frame {info.name} ({info.id}): missing {rel_var} (the frame "
-                          "its offset is relative to, a name in quotes)", path=path, line=line)
+        raise kernel.missing(rel_var, f" (TK frame {info.name}: the frame its offset is "
+                             "relative to, one name in quotes)", anchor)
     spec_var = _tk_var(kernel, info, "SPEC")
     spec = kernel.strings(spec_var)
     if not spec:
-        raise kernel.error(rel_var, f"TK frame {info.name}: missing {spec_var}")
+        raise kernel.missing(spec_var, f" (TK frame {info.name}: 'MATRIX', 'ANGLES' or "
+                             "'QUATERNION')", anchor)
     kind = spec[0].strip().upper()
     if kind == "MATRIX":
         var = _tk_var(kernel, info, "MATRIX")
-        m = np.array(kernel.numbers(var, 9)).reshape(3, 3).T  # column order
+        m = np.array(kernel.numbers(var, 9, anchor=anchor)).reshape(3, 3).T  # column order
         if not np.allclose(m @ m.T, np.eye(3), atol=1e-9) or np.linalg.det(m) <= 0:
             raise kernel.error(var, "not a rotation matrix (expected orthonormal, det +1)")
         # re-orthonormalize the nine printed digits' round-off away
         rot: FloatArray = Rotation.from_matrix(m).as_matrix()
     elif kind == "ANGLES":
         var = _tk_var(kernel, info, "ANGLES")
-        angles = np.array(kernel.numbers(var, 3))
+        angles = np.array(kernel.numbers(var, 3, anchor=anchor))
         axes_var = _tk_var(kernel, info, "AXES")
-        axes = kernel.numbers(axes_var, 3)
+        axes = kernel.numbers(axes_var, 3, anchor=anchor)
         if any(a not in (1.0, 2.0, 3.0) for a in axes):
             raise kernel.error(axes_var, f"{axes!r}; expected three of 1, 2, 3 (x, y, z)")
         units_var = _tk_var(kernel, info, "UNITS")
@@ -139,7 +140,7 @@ def tk_rotation(kernel: TextKernel, info: FrameInfo) -> tuple[str, FloatArray]:
             rot = rot @ _frame_rotation(ang, int(ax))
     elif kind == "QUATERNION":
         var = _tk_var(kernel, info, "Q")
-        q = np.array(kernel.numbers(var, 4))
+        q = np.array(kernel.numbers(var, 4, anchor=anchor))
         if not abs(np.linalg.norm(q) - 1.0) < 1e-6:
             raise kernel.error(var, f"norm {np.linalg.norm(q)!r}; expected a unit quaternion")
         rot = Rotation.from_quat([q[1], q[2], q[3], q[0]]).as_matrix()

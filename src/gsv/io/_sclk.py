@@ -23,7 +23,6 @@ import numpy as np
 from .._arrays import FloatArray
 from ..errors import InvalidArgumentError
 from ..timelines import as_times
-from ._format import FormatError
 from ._textkernel import TextKernel, read_text_kernel
 
 __all__ = ["SpacecraftClock", "read_sclk"]
@@ -57,8 +56,8 @@ class SpacecraftClock:
         where = f" (type 1 SCLK of spacecraft {spacecraft})"
         kind = kernel.get(f"SCLK_DATA_TYPE_{n}")
         if kind is None:
-            raise FormatError(f"missing variable SCLK_DATA_TYPE_{n}: no clock for spacecraft "
-                              f"{spacecraft} in the SCLK kernels", path=kernel.first_path())
+            raise kernel.missing(f"SCLK_DATA_TYPE_{n}", f": no clock for spacecraft {spacecraft} "
+                                 "in the SCLK kernels")
         if kernel.numbers(f"SCLK_DATA_TYPE_{n}", 1) != [1.0]:
             raise kernel.error(f"SCLK_DATA_TYPE_{n}", f"clock type {kind[0]!r}; supported: 1")
         system = kernel.get(f"SCLK01_TIME_SYSTEM_{n}", [1.0])
@@ -66,24 +65,29 @@ class SpacecraftClock:
             raise kernel.error(f"SCLK01_TIME_SYSTEM_{n}",
                                f"time system {system!r}; expected 1 (TDB) or 2 (TDT)")
         self.tdt = system == [2.0]
-        nf = kernel.numbers(f"SCLK01_N_FIELDS_{n}", 1, where=where)[0]
+        anchor = f"SCLK_DATA_TYPE_{n}"
+
+        def num(name: str, count: int | None = None) -> list[float]:
+            return kernel.numbers(name, count, where=where, anchor=anchor)
+
+        nf = num(f"SCLK01_N_FIELDS_{n}", 1)[0]
         if nf != int(nf) or not 1 <= nf <= 10:
             raise kernel.error(f"SCLK01_N_FIELDS_{n}", f"{nf!r} fields; expected 1 to 10")
-        moduli = kernel.numbers(f"SCLK01_MODULI_{n}", int(nf), where=where)
+        moduli = num(f"SCLK01_MODULI_{n}", int(nf))
         if any(m < 1 or m != int(m) for m in moduli):
             raise kernel.error(f"SCLK01_MODULI_{n}", "expected whole numbers >= 1")
-        kernel.numbers(f"SCLK01_OFFSETS_{n}", int(nf), where=where)
+        num(f"SCLK01_OFFSETS_{n}", int(nf))
         self.moduli = moduli
         self.ticks_per_count = float(np.prod(moduli[1:])) if nf > 1 else 1.0
-        starts = np.array(kernel.numbers(f"SCLK_PARTITION_START_{n}", where=where))
-        ends = np.array(kernel.numbers(f"SCLK_PARTITION_END_{n}", len(starts), where=where))
+        starts = np.array(num(f"SCLK_PARTITION_START_{n}"))
+        ends = np.array(num(f"SCLK_PARTITION_END_{n}", len(starts)))
         if np.any(ends < starts):
             raise kernel.error(f"SCLK_PARTITION_END_{n}", "a partition ends before it starts")
         self.partition_starts, self.partition_ends = starts, ends
         #: encoded ticks at the start of each partition
         self.partition_offsets = np.concatenate([[0.0], np.cumsum(ends - starts)])
         name = f"SCLK01_COEFFICIENTS_{n}"
-        c = np.array(kernel.numbers(name, where=where))
+        c = np.array(num(name))
         if c.size == 0 or c.size % 3:
             raise kernel.error(name, f"{c.size} numbers; expected triples (encoded SCLK, "
                                      "parallel time, rate)")

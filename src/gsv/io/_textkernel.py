@@ -53,11 +53,13 @@ class TextKernel:
         path, line = self.lines.get(name, (None, None))
         return FormatError(f"{name}: {message}", path=path, line=line)
 
-    def numbers(self, name: str, count: int | None = None, *, where: str = "") -> list[float]:
-        """The numbers of ``name`` (exactly ``count`` of them when given)."""
+    def numbers(self, name: str, count: int | None = None, *, where: str = "",
+                anchor: str | None = None) -> list[float]:
+        """The numbers of ``name`` (exactly ``count`` of them when given); a missing variable
+        is reported at the line of ``anchor`` (the variable that declared what needs it)."""
         v = self.values.get(name)
         if v is None:
-            raise FormatError(f"missing variable {name}{where}", path=self.first_path())
+            raise self.missing(name, where, anchor)
         if not all(isinstance(x, float) for x in v):
             raise self.error(name, "expected numbers, got strings")
         if count is not None and len(v) != count:
@@ -72,8 +74,11 @@ class TextKernel:
             raise self.error(name, "expected strings in quotes, got numbers")
         return list(v)  # type: ignore[arg-type]
 
-    def first_path(self) -> str | None:
-        return next(iter(self.lines.values()), (None, 0))[0]
+    def missing(self, name: str, where: str = "", anchor: str | None = None) -> FormatError:
+        """The error for a missing variable, at ``anchor``'s line (else the first
+        assignment's)."""
+        path, line = self.lines.get(anchor or "", next(iter(self.lines.values()), (None, 1)))
+        return FormatError(f"missing variable {name}{where}", path=path, line=line)
 
 
 def _date(text: str, path: str, line: int) -> float:
@@ -204,8 +209,10 @@ def _assign(kernel: TextKernel, toks: list[tuple[str, Any, int]], path: str,
             j = i + 3
             while j < len(toks) and toks[j][0] != ")":
                 if toks[j][0] not in ("num", "str", "date"):
-                    raise FormatError(f"{name}: expected numbers, strings or dates in the "
-                                      f"list, got {toks[j][1]!r}", path=path, line=toks[j][2])
+                    raise FormatError(
+                        f"{name}: expected numbers, strings or dates in the list opened at "
+                        f"line {line3}, got {toks[j][1]!r} (unbalanced parentheses?)",
+                        path=path, line=toks[j][2])
                 j += 1
             if j >= len(toks):
                 if closing:
