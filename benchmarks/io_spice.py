@@ -49,14 +49,14 @@ def main() -> None:
         pm, vm = mars.compute_and_differentiate(2451545.0, days)
         pb, vb = emb.compute_and_differentiate(2451545.0, days)
         pe, ve = earth.compute_and_differentiate(2451545.0, days)
-        (pm - pb - pe) * 1000.0, (vm - vb - ve) * (1000.0 / 86400.0)  # noqa: B018
+        (pm - pb - pe) * 1000.0, (vm - vb - ve) * (1000.0 / 86400.0)
 
     def jpl_loop() -> None:
         for d in days[:LOOP]:
             pm, vm = mars.compute_and_differentiate(2451545.0, d)
             pb, vb = emb.compute_and_differentiate(2451545.0, d)
             pe, ve = earth.compute_and_differentiate(2451545.0, d)
-            (pm - pb - pe) * 1000.0, (vm - vb - ve) * (1000.0 / 86400.0)  # noqa: B018
+            (pm - pb - pe) * 1000.0, (vm - vb - ve) * (1000.0 / 86400.0)
 
     t0 = float(et[0])
 
