@@ -39,8 +39,9 @@ def exact_times(rng: np.random.Generator, lo: float, hi: float, n: int) -> np.nd
 
 # ---------------------------------------------------------------------------- de421
 def test_de421_every_segment_matches_jplephem():
-    """All 15 segments of de421 at 20 000 random times against jplephem: measured max
-    relative errors 2e-15 (position) and 2e-15 (velocity, the series' derivative)."""
+    """All 15 segments of de421 at 20 000 random times each against jplephem: measured max
+    relative errors 7.5e-16 (position; 2 mm at Pluto's 7e12 m) and 9.3e-16 (velocity, the
+    series' derivative); asserted at 5e-15."""
     g = read_spk(DE421)
     k = SPK.open(str(DE421))
     rng = np.random.default_rng(421)
@@ -51,9 +52,9 @@ def test_de421_every_segment_matches_jplephem():
             p, v = seg.compute_and_differentiate(2451545.0, et / DAY)
             t = g.relationship(naif_name(seg.center), naif_name(seg.target), t=et)
             scale = np.max(np.abs(p)) * 1000.0
-            assert np.max(np.abs(t.translation - p.T * 1000.0)) <= 1e-14 * scale
+            assert np.max(np.abs(t.translation - p.T * 1000.0)) <= 5e-15 * scale
             vscale = np.max(np.abs(v)) * 1000.0 / DAY
-            assert np.max(np.abs(t.velocity - v.T * 1000.0 / DAY)) <= 1e-14 * vscale
+            assert np.max(np.abs(t.velocity - v.T * 1000.0 / DAY)) <= 5e-15 * vscale
             assert np.allclose(t.as_matrix()[..., :3, :3], np.eye(3), rtol=0, atol=0)
     finally:
         k.close()
@@ -61,8 +62,8 @@ def test_de421_every_segment_matches_jplephem():
 
 def test_de421_derived_pairs_match_spkezr(spice):
     """Pairs through the barycentres against CSPICE's spkezr (aberration NONE, J2000) at 300
-    times: measured max error 2e-4 m over the 4e11 m Earth–Mars distance (5e-16 relative),
-    2e-11 m/s in velocity."""
+    times: measured max error 1.2e-4 m (3e-16 of the Earth–Mars distance, 8e-16 of the
+    Moon–Sun one), 3e-11 m/s in velocity."""
     g = read_spk(DE421)
     spice.furnsh(str(DE421))
     rng = np.random.default_rng(7)

@@ -30,7 +30,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from .._arrays import FloatArray
 from ..api import BasisGSV
@@ -123,14 +122,19 @@ class CkType3Timeline(Timeline):
         step = t1 - t0
         frac = np.where(step > 0, (tk - t0) / np.where(step > 0, step, 1.0), 0.0)
         frac = np.clip(frac, 0.0, 1.0)
-        q0 = np.asarray(self.quaternions[i], dtype=np.float64)
-        q1 = np.asarray(self.quaternions[j], dtype=np.float64)
-        c0 = Rotation.from_quat(q0[..., [1, 2, 3, 0]].reshape(-1, 4))
-        c1 = Rotation.from_quat(q1[..., [1, 2, 3, 0]].reshape(-1, 4))
-        phi = (c1 * c0.inv()).as_rotvec()  # C1 C0^T = Exp(phi), phi in instrument axes
+        q0 = np.asarray(self.quaternions[i], dtype=np.float64).reshape(-1, 4)
+        q1 = np.asarray(self.quaternions[j], dtype=np.float64).reshape(-1, 4)
+        # C1 C0^T = Exp(phi) (phi in instrument axes), the shortest turn, as CSPICE's raxisa
+        qd = _qmul(q1, _conj(q0))
+        qd[qd[:, 0] < 0] *= -1.0
+        sine = np.linalg.norm(qd[:, 1:], axis=1)
+        theta = 2.0 * np.arctan2(sine, qd[:, 0])
+        axis = qd[:, 1:] / np.where(sine > 0, sine, 1.0)[:, None]
+        phi = axis * theta[:, None]
         f = frac.reshape(-1, 1)
-        c = Rotation.from_rotvec(f * phi) * c0
-        r = c.inv().as_matrix()  # T_ref_inst's rotation: C^T
+        half = 0.5 * f * theta[:, None]
+        qi = np.concatenate([np.cos(half), np.sin(half) * axis], axis=1)
+        r = np.swapaxes(_q2m(_qmul(qi, q0)), -1, -2)  # T_ref_inst's rotation: C^T
         shape = tt.shape
         if self.angular_velocities is not None:
             a0 = np.asarray(self.angular_velocities[i], dtype=np.float64).reshape(-1, 3)
@@ -146,6 +150,39 @@ class CkType3Timeline(Timeline):
         m[..., 3, 3] = 1.0
         v = np.concatenate([np.zeros_like(w), w], axis=-1).reshape(shape + (6,))
         return Transform.core.new(m, None, True, v)
+
+
+def _conj(q: FloatArray) -> FloatArray:
+    out: FloatArray = q * np.array([1.0, -1.0, -1.0, -1.0])
+    return out
+
+
+def _qmul(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Hamilton products of SPICE quaternions (w, x, y, z), row by row."""
+    w1, x1, y1, z1 = a.T
+    w2, x2, y2, z2 = b.T
+    return np.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+                     w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], axis=1)
+
+
+def _q2m(q: FloatArray) -> FloatArray:
+    """CSPICE's q2m (the C-matrix of a SPICE quaternion), for rows of (w, x, y, z); the
+    quaternions are normalized first."""
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    m = np.empty((len(q), 3, 3))
+    m[:, 0, 0] = 1 - 2 * (y * y + z * z)
+    m[:, 0, 1] = 2 * (x * y - w * z)
+    m[:, 0, 2] = 2 * (x * z + w * y)
+    m[:, 1, 0] = 2 * (x * y + w * z)
+    m[:, 1, 1] = 1 - 2 * (x * x + z * z)
+    m[:, 1, 2] = 2 * (y * z - w * x)
+    m[:, 2, 0] = 2 * (x * z - w * y)
+    m[:, 2, 1] = 2 * (y * z + w * x)
+    m[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    return m
 
 
 def _whole(x: float, what: str, seg: CkSegment, d: Descriptor) -> int:
