@@ -285,3 +285,38 @@ def test_bad_arguments(kernels):
         read_ck(kernels["ck"], sclk=kernels["sclk"], into=gsv.BasisGSV("x", gsv.Offset))
     with pytest.raises(FormatError, match="no clock for spacecraft -5"):
         read_sclk(kernels["sclk"], -5)
+
+
+def test_bodies_and_frames_in_one_graph(kernels, tmp_path, spice):
+    """read_ck(into=read_spk(...), centers=True): the Sun's position relative to the
+    spacecraft in camera axes is CSPICE's spkpos('SUN', et, 'SC_CAMERA', 'NONE', '-999')
+    (de421 and a type 3 SPK of the spacecraft around the Earth), through EARTH, EARTH
+    BARYCENTER and the SSB: measured 1 cm over 1.5e11 m (6e-14: the test attitude turns up to
+    0.5 rad/s, and ET's rounding near 1e4 s, 2e-12 s, is 1e-12 rad of it); asserted 5e-13."""
+    from test_io_spk import DE421, cheb_segment, write_spk
+
+    clock = read_sclk(kernels["sclk"], SC)
+    a = kernels["a"]
+    lo, hi = clock.to_et(np.array([a[0], a[-1]]))
+    rng = np.random.default_rng(12)
+    spk = write_spk(tmp_path / "sc.bsp", [
+        cheb_segment(rng, 3, SC, 399, lo - 10.0, hi + 10.0, lo - 10.0, 2_000.0,
+                     int(np.ceil((hi - lo + 20.0) / 2_000.0)))])
+    spice.furnsh(str(DE421))
+    spice.furnsh(str(spk))
+    g = gsv.io.read_spk([DE421, spk])
+    read_ck(kernels["ck"], sclk=kernels["sclk"], fk=kernels["fk"], into=g, centers=True)
+    assert "SC_BUS" in g.nodes and "J2000" not in g.nodes
+    ets = clock.to_et(rng.uniform(a[0], a[-1], 300))
+    ok, want = [], []
+    for t in ets:
+        try:
+            want.append(np.array(spice.spkpos("SUN", float(t), "SC_CAMERA", "NONE",
+                                              str(SC))[0]) * 1000.0)
+            ok.append(True)
+        except sp.utils.exceptions.SpiceyError:
+            ok.append(False)
+    got = g.relationship("SC_CAMERA", "SUN", t=ets[np.array(ok)], per_time=True).translation
+    assert np.max(np.abs(got - np.array(want))) <= 5e-13 * 1.5e11
+    with pytest.raises(gsv.InvalidArgumentError, match="needs an FK"):
+        read_ck(kernels["ck"], sclk=kernels["sclk"], centers=True)

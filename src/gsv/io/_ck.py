@@ -33,12 +33,13 @@ import numpy as np
 
 from .._arrays import FloatArray
 from ..api import BasisGSV
-from ..errors import ArgumentTypeError
+from ..errors import ArgumentTypeError, InvalidArgumentError
 from ..relations import Relationship, Transform
 from ..timelines import Timeline
 from ._daf import DAF, Descriptor, SegmentStack, open_daf
 from ._fk import fk_edges, frame_names, frame_table
 from ._format import FormatError
+from ._naif import naif_name
 from ._sclk import SpacecraftClock
 from ._textkernel import TextKernel, read_text_kernel
 
@@ -270,6 +271,7 @@ def read_ck(
     fk: Any = None,
     into: BasisGSV | None = None,
     name: str | None = None,
+    centers: bool = False,
     progress: Progress = None,
 ) -> BasisGSV:
     """A graph of frames from C-kernels (type 3), their SCLK kernels and frame kernels.
@@ -286,6 +288,13 @@ def read_ck(
         one constant edge per TK frame (see :func:`read_fk`).
     into
         A Transform GSV to add the edges to (default: a new one named ``name``).
+    centers
+        False (default): a CK edge starts at its reference frame's node (``"J2000"``). True:
+        at the node of the CK frame's center body (``FRAME_<id>_CENTER`` in the FK, named as
+        :func:`read_spk` names bodies), for J2000-referenced segments: SPK body nodes carry
+        J2000 axes, so ``read_ck(..., into=read_spk(...), centers=True)`` makes one graph of
+        bodies and frames (``g.relationship("PROBE_CAMERA", "SUN", t)`` is ``spkpos("SUN",
+        t, "PROBE_CAMERA", "NONE", "PROBE")``).
     progress
         ``progress(done, total)``, once per segment.
 
@@ -331,13 +340,26 @@ def read_ck(
             if progress is not None and (done == total or done % max(1, total // 100) == 0):
                 progress(done, total)
     edges: list[tuple[str, str, Any, str]] = []
+    centre_of = {f.class_id: f.center for f in (frame_table(frames) if frames else {}).values()
+                 if f.frame_class == 3}
     for inst, parts in by_inst.items():
         inst_name = ck_frames.get(inst, str(inst))
+        if centers and inst not in centre_of:
+            raise InvalidArgumentError(
+                f"read_ck: centers=True needs an FK declaring the CK frame of instrument {inst} "
+                f"(FRAME_<id>_CLASS = 3, CLASS_ID = {inst}, FRAME_<id>_CENTER)"
+            )
+        if centers and any(r != 1 for r, _, _, _ in parts):
+            raise InvalidArgumentError(
+                f"read_ck: centers=True takes J2000-referenced segments (the axes of SPK body "
+                f"nodes); instrument {inst} has segments relative to frames "
+                f"{sorted({names.get(r, str(r)) for r, _, _, _ in parts})}"
+            )
         windows = [w for _, _, ws, _ in parts for w in ws]
         labels = [lab for _, _, ws, lab in parts for _ in ws]
         for ref in dict.fromkeys(r for r, _, _, _ in parts):
             pieces = [tl if r == ref else None for r, tl, ws, _ in parts for _ in ws]
-            ref_name = names.get(ref, str(ref))
+            ref_name = naif_name(centre_of[inst]) if centers else names.get(ref, str(ref))
             stack = SegmentStack(Transform, pieces, windows, labels=labels,
                                  name=f"CK {ref_name} -> {inst_name}")
             edges.append((ref_name, inst_name, stack, f"CK {ref_name} -> {inst_name}"))
