@@ -346,3 +346,20 @@ def test_bad_arguments(tmp_path):
     with pytest.raises(FileNotFoundError):
         read_spk(tmp_path / "missing.bsp")
     assert os.path.exists(DE421)
+
+
+def test_chebyshev_views_without_copy():
+    """ChebyshevTimeline(copy=False) keeps the caller's float64 array (either byte order) as a
+    read-only view and answers as the copying constructor does; other inputs are refused."""
+    from gsv.timelines import ChebyshevTimeline
+
+    rng = np.random.default_rng(3)
+    c = rng.normal(size=(4, 6, 3))
+    big = c.astype(">f8")
+    a = ChebyshevTimeline(gsv.Transform, 0.0, 10.0, c)
+    b = ChebyshevTimeline(gsv.Transform, 0.0, 10.0, big, copy=False)
+    assert np.shares_memory(b.coefficients, big) and not b.coefficients.flags.writeable
+    t = np.linspace(0.0, 40.0, 101)
+    assert np.allclose(a.at(t).translation, b.at(t).translation, rtol=1e-15, atol=0)
+    with pytest.raises(ArgumentTypeError, match="copy=False takes a float64 numpy array"):
+        ChebyshevTimeline(gsv.Transform, 0.0, 10.0, c.tolist(), copy=False)

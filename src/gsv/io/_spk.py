@@ -294,9 +294,8 @@ def read_spk(
         targets = {s.target for s, _ in built}
         for e in into.edges:
             old = _stack_segments(e.source)
-            if old is not None and any(s.target in targets for s, _ in old):
+            if old is not None and old[0][0].target in targets:  # one target per stack
                 replaced.append(e)
-                targets.update(s.target for s, _ in old)
         # the earlier kernels' segments first: the new ones are loaded last
         earlier = {(s.file, s.index): (s, tl) for e in replaced
                    for s, tl in _stack_segments(e.source) or []}
