@@ -363,3 +363,16 @@ def test_chebyshev_views_without_copy():
     assert np.allclose(a.at(t).translation, b.at(t).translation, rtol=1e-15, atol=0)
     with pytest.raises(ArgumentTypeError, match="copy=False takes a float64 numpy array"):
         ChebyshevTimeline(gsv.Transform, 0.0, 10.0, c.tolist(), copy=False)
+
+
+def test_kernel_comments(tmp_path):
+    """The comment area as CSPICE's dafac wrote it (and de421's own)."""
+    rng = np.random.default_rng(4)
+    path = write_spk(tmp_path / "c.bsp", [cheb_segment(rng, 2, -777, 10, 0.0, 100.0, 0.0,
+                                                       100.0, 1)])
+    h = sp.dafopw(str(path))
+    sp.dafac(h, ["first line", "", "third line, 'quoted'"])
+    sp.dafcls(h)
+    assert gsv.io.kernel_comments(path) == "first line\n\nthird line, 'quoted'"
+    assert read_spk(path).relationship("SUN", "-777", t=50.0).shape == ()
+    assert gsv.io.kernel_comments(DE421).startswith("; de421.bsp LOG FILE\n")

@@ -12,10 +12,10 @@ from ._fk import read_fk
 from ._format import FormatError
 from ._naif import naif_id, naif_name
 from ._sclk import SpacecraftClock, read_sclk
-from ._spk import SpkSegment, SpkSummary, read_spk, spk_summary
+from ._spk import SpkSegment, SpkSummary, kernel_comments, read_spk, spk_summary
 
 __all__: list[str] = ["FormatError"]
 __all__ += [
-    "CkSegment", "SpacecraftClock", "SpkSegment", "SpkSummary", "ck_summary", "naif_id",
-    "naif_name", "read_ck", "read_fk", "read_sclk", "read_spk", "spk_summary",
+    "CkSegment", "SpacecraftClock", "SpkSegment", "SpkSummary", "ck_summary", "kernel_comments",
+    "naif_id", "naif_name", "read_ck", "read_fk", "read_sclk", "read_spk", "spk_summary",
 ]

@@ -37,7 +37,7 @@ from ._daf import DAF, Descriptor, SegmentStack, open_daf
 from ._format import FormatError
 from ._naif import frame_name, inertial_to_j2000, naif_name
 
-__all__ = ["SpkSegment", "SpkSummary", "read_spk", "spk_summary"]
+__all__ = ["SpkSegment", "SpkSummary", "kernel_comments", "read_spk", "spk_summary"]
 
 #: SPK segment types this reader builds timelines for.
 SUPPORTED = (2, 3)
@@ -130,6 +130,12 @@ def _segments(daf: DAF) -> list[tuple[SpkSegment, Descriptor]]:
             )
         out.append((seg, d))
     return out
+
+
+def kernel_comments(path: Any) -> str:
+    """The comment area of a DAF kernel (SPK or CK: what NAIF's ``commnt -r`` prints), lines
+    joined by newlines."""
+    return DAF(os.fspath(path)).comments()
 
 
 def spk_summary(paths: Any) -> SpkSummary:
