@@ -183,7 +183,8 @@ def test_sclk_matches_sct2e_and_sce2c(tmp_path, spice):
 def test_ck_attitude_matches_pxform(kernels, spice):
     """T_J2000_SC_BUS.rotation is pxform('SC_BUS', 'J2000', et) == pxform('J2000', 'SC_BUS',
     et).T at 2000 random times inside the interpolation intervals: measured max difference
-    4e-16 (≤ 1e-12); and through the TK frames on the bus."""
+    6e-13 (≤ 1e-12; the test attitude turns up to 0.5 rad/s, and ET -> ticks rounds the
+    instant by ~1e-12 s); and through the TK frames on the bus."""
     g = read_ck(kernels["ck"], sclk=kernels["sclk"], fk=kernels["fk"])
     clock = read_sclk(kernels["sclk"], SC)
     rng = np.random.default_rng(4)
@@ -320,3 +321,44 @@ def test_bodies_and_frames_in_one_graph(kernels, tmp_path, spice):
     assert np.max(np.abs(got - np.array(want))) <= 5e-13 * 1.5e11
     with pytest.raises(gsv.InvalidArgumentError, match="needs an FK"):
         read_ck(kernels["ck"], sclk=kernels["sclk"], centers=True)
+
+
+def test_ck_type2_matches_pxform_and_ckgpav(tmp_path, spice):
+    """A type 2 CK (ckw02: intervals of constant angular velocity, gaps between them) against
+    pxform and ckgpav at random times: rotation to 1e-12 (measured 8e-16), angular velocity
+    the stored one; gaps have no data in either."""
+    rng = np.random.default_rng(21)
+    sclk = write(tmp_path / "sc.tsc", SCLK.format(system=1))
+    fk = write(tmp_path / "sc.tf", FK)
+    n = 150
+    starts = np.cumsum(rng.uniform(500.0, 3000.0, n)) + 1_000.0
+    stops = starts + rng.uniform(100.0, 400.0, n)
+    quats = random_quats(rng, n)
+    quats /= np.linalg.norm(quats, axis=1, keepdims=True)
+    avs = rng.normal(size=(n, 3)) * 0.02
+    h = sp.ckopn(str(tmp_path / "t2.bc"), "gsv test", 0)
+    try:
+        sp.ckw02(h, float(starts[0]), float(stops[-1]), INST, "J2000", "type 2", n, starts, stops,
+                 quats, avs, np.full(n, 1.0 / 256.0))
+    finally:
+        sp.ckcls(h)
+    ck = tmp_path / "t2.bc"
+    for k in (sclk, fk, ck):
+        spice.furnsh(str(k))
+    g = read_ck(ck, sclk=sclk, fk=fk)
+    clock = read_sclk(sclk, SC)
+    i = rng.integers(0, n, 400)
+    ticks = starts[i] + rng.random(400) * (stops[i] - starts[i])
+    et = clock.to_et(ticks)
+    got = g.relationship("J2000", "SC_BUS", t=et)
+    for k in range(0, 400, 4):
+        cmat, av, _ = spice.ckgpav(INST, float(ticks[k]), 0.0, "J2000")
+        assert np.max(np.abs(got.as_matrix()[k, :3, :3] - np.array(cmat).T)) <= 1e-12
+        assert np.allclose(got.angular_velocity[k], av, rtol=0, atol=1e-15)
+    want = np.array([spice.pxform("SC_BUS", "J2000", float(t)) for t in et])
+    assert np.max(np.abs(got.as_matrix()[:, :3, :3] - want)) <= 1e-12
+    gap = clock.to_et(np.array([(stops[5] + starts[6]) / 2]))[0]
+    with pytest.raises(TimelineRangeError):
+        g.relationship("J2000", "SC_BUS", t=gap)
+    with pytest.raises(sp.utils.exceptions.SpiceyError):
+        spice.pxform("SC_BUS", "J2000", float(gap))

@@ -262,7 +262,7 @@ def ck_edit(fn: Callable[[Daf], None]) -> Callable[[Path], Path]:
 
 
 def _ck_type(d: Daf) -> None:
-    d.set_int(0, 2, 2)
+    d.set_int(0, 2, 5)
 
 
 def _ck_counts(d: Daf) -> None:
@@ -289,7 +289,7 @@ def _ck_window(d: Daf) -> None:
 
 CK_CASES = {
     "CK: an SPK given": (None, 1, "expected a DAF/CK file"),
-    "CK: unknown type": (_ck_type, 2, "supported types: 3"),
+    "CK: unknown type": (_ck_type, 2, "supported types: 2, 3"),
     "CK: record counts": (_ck_counts, 2, "record counts inconsistent"),
     "CK: times backwards": (_ck_times_backwards, None, "go backwards"),
     "CK: quaternion norm": (_ck_quaternion, None, "expected unit quaternions"),

@@ -1,4 +1,6 @@
-"""C-kernels (DAF/CK) type 3 with their clocks and frames: :func:`read_ck`.
+"""C-kernels (DAF/CK) types 2 and 3 with their clocks and frames: :func:`read_ck`.
+
+Type 2 holds intervals of constant angular velocity (:class:`CkType2Timeline`).
 
 A type 3 segment holds pointing instances (SPICE quaternions, optionally angular velocities)
 at encoded SCLK times, grouped in interpolation intervals: between two instances of one
@@ -43,7 +45,7 @@ from ._naif import naif_name
 from ._sclk import SpacecraftClock
 from ._textkernel import TextKernel, read_text_kernel
 
-__all__ = ["CkSegment", "CkType3Timeline", "ck_summary", "read_ck"]
+__all__ = ["CkSegment", "CkType2Timeline", "CkType3Timeline", "ck_summary", "read_ck"]
 
 Progress = Callable[[int, int], Any] | None
 
@@ -153,6 +155,91 @@ class CkType3Timeline(Timeline):
         return Transform.core.new(m, None, True, v)
 
 
+class CkType2Timeline(Timeline):
+    """``T_ref_inst(t)`` of one CK type 2 segment: intervals ``[start_k, stop_k]`` (encoded
+    ticks) of constant angular velocity ``w_k`` (rad/s, reference axes) from the attitude
+    ``q_k`` at ``start_k``; ``C(t) = C_k Exp(-w_k dt)``, ``dt = (ticks - start_k) rate_k``
+    (``rate_k`` seconds per tick), as CSPICE's ``cke02``. Read in place from the file."""
+
+    def __init__(self, records: FloatArray, starts: FloatArray, clock: SpacecraftClock, *,
+                 name: str) -> None:
+        super().__init__(Transform, name=name)
+        self.records = records
+        self.starts = starts
+        self.clock = clock
+        self._span = (-np.inf, np.inf)  # the windows of the stack bound it
+
+    @property
+    def coverage(self) -> tuple[float, float]:
+        return self._span
+
+    def _inside(self, tt: FloatArray) -> Relationship:
+        tk = self.clock.from_et(tt).reshape(-1)
+        k = np.clip(np.searchsorted(self.starts, tk, side="right") - 1, 0, len(self.starts) - 1)
+        rec = np.asarray(self.records[k], dtype=np.float64).reshape(-1, 8)
+        w = rec[:, 4:7]
+        turn = w * ((tk - self.starts[k]) * rec[:, 7])[:, None]
+        angle = np.linalg.norm(turn, axis=1)
+        axis = turn / np.where(angle > 0, angle, 1.0)[:, None]
+        half = 0.5 * angle[:, None]
+        spin = np.concatenate([np.cos(half), np.sin(half) * axis], axis=1)
+        r = _q2m(_qmul(spin, _conj(rec[:, :4])))  # R = C^T = Exp(w dt) C_k^T
+        shape = tt.shape
+        m = np.zeros(shape + (4, 4))
+        m[..., :3, :3] = r.reshape(shape + (3, 3))
+        m[..., 3, 3] = 1.0
+        v = np.concatenate([np.zeros_like(w), w], axis=-1).reshape(shape + (6,))
+        return Transform.core.new(m, None, True, v)
+
+
+def _type2(daf: DAF, seg: CkSegment, d: Descriptor, clock: SpacecraftClock
+           ) -> tuple[Timeline, list[tuple[float, float]]]:
+    """A type 2 segment: N records (quaternion, angular velocity, seconds per tick), N
+    interval starts, N stops, a directory of every 100th start."""
+    first, last = d.ints[-2], d.ints[-1]
+    size = last - first + 1
+    n = max(1, (100 * size) // 1001)
+    while n > 1 and 10 * n + (n - 1) // 100 > size:
+        n -= 1
+    while 10 * (n + 1) + n // 100 <= size:
+        n += 1
+    if 10 * n + (n - 1) // 100 != size:
+        raise FormatError(
+            f"segment {seg.label}: record counts inconsistent: {size} double words is not "
+            "10 N + (N - 1) / 100 for any number of intervals N (type 2)",
+            path=seg.file, record=d.record,
+        )
+    data = daf.array(first, last)
+    records = data[: 8 * n].reshape(n, 8)
+    starts = np.asarray(data[8 * n : 9 * n], dtype=np.float64)
+    stops = np.asarray(data[9 * n : 10 * n], dtype=np.float64)
+    ok = np.isfinite(starts) & np.isfinite(stops) & (starts <= stops)
+    order = np.concatenate([[True], starts[1:] >= stops[:-1]])
+    if not np.all(ok & order):
+        k = int(np.flatnonzero(~(ok & order))[0])
+        raise FormatError(
+            f"segment {seg.label}: interval {k + 1} [{starts[k]!r}, {stops[k]!r}] goes "
+            "backwards or overlaps the one before; expected increasing, disjoint intervals",
+            path=seg.file, record=(first - 1 + 8 * n + k) // 128 + 1,
+        )
+    rec = np.asarray(records, dtype=np.float64)
+    bad = ~((np.abs(np.linalg.norm(rec[:, :4], axis=1) - 1.0) < 1e-6) & (rec[:, 7] > 0))
+    if np.any(bad):
+        k = int(np.flatnonzero(bad)[0])
+        raise FormatError(
+            f"segment {seg.label}: record {k + 1} has quaternion norm "
+            f"{np.linalg.norm(rec[k, :4])!r} and rate {rec[k, 7]!r}; expected unit "
+            "quaternions and rates > 0 (seconds per tick)",
+            path=seg.file, record=(first - 1 + 8 * k) // 128 + 1,
+        )
+    tl = CkType2Timeline(records, starts, clock, name=f"{seg.label}: CK type 2")
+    lo = np.maximum(starts, seg.start)
+    hi = np.minimum(stops, seg.end)
+    keep = lo <= hi
+    return tl, list(zip(clock.to_et(lo[keep]).tolist(), clock.to_et(hi[keep]).tolist(),
+                        strict=True))
+
+
 def _conj(q: FloatArray) -> FloatArray:
     out: FloatArray = q * np.array([1.0, -1.0, -1.0, -1.0])
     return out
@@ -194,7 +281,7 @@ def _whole(x: float, what: str, seg: CkSegment, d: Descriptor) -> int:
 
 
 def _type3(daf: DAF, seg: CkSegment, d: Descriptor, clock: SpacecraftClock
-           ) -> tuple[CkType3Timeline, list[tuple[float, float]]]:
+           ) -> tuple[Timeline, list[tuple[float, float]]]:
     """A type 3 segment's timeline and its interpolation intervals (ET windows)."""
     first, last = d.ints[-2], d.ints[-1]
     size = last - first + 1
@@ -248,6 +335,9 @@ def _type3(daf: DAF, seg: CkSegment, d: Descriptor, clock: SpacecraftClock
     lo_et = clock.to_et(lo[keep])
     hi_et = clock.to_et(hi[keep])
     return tl, list(zip(lo_et.tolist(), hi_et.tolist(), strict=True))
+
+
+_BUILDERS = {2: _type2, 3: _type3}
 
 
 def _clock_id(kernel: TextKernel | None, instrument: int) -> int:
@@ -325,15 +415,16 @@ def read_ck(
     done = 0
     for daf, segs in listed:
         for seg, d in segs:
-            if seg.type != 3:
+            builder = _BUILDERS.get(seg.type)
+            if builder is None:
                 raise FormatError(
                     f"segment {seg.label} (instrument {seg.instrument}) has CK type "
-                    f"{seg.type}; supported types: 3", path=seg.file, record=d.record,
+                    f"{seg.type}; supported types: 2, 3", path=seg.file, record=d.record,
                 )
             cid = _clock_id(frames, seg.instrument)
             if cid not in clocks:
                 clocks[cid] = SpacecraftClock(clocks_kernel, cid)
-            tl, windows = _type3(daf, seg, d, clocks[cid])
+            tl, windows = builder(daf, seg, d, clocks[cid])
             by_inst.setdefault(seg.instrument, []).append(
                 (seg.reference, tl, windows, seg.label))
             done += 1
