@@ -58,15 +58,14 @@ _BUILTIN_UTILITIES = frozenset({
     TraversabilityCore.default_utility,
 })
 
-#: ``NATIVE_BINDER(bound)`` -> the compiled kernel of a bound path (an object with
-#: ``evaluate(tt) -> (params, covariance or None) | None``, the same ``evaluate_at(t)`` for a
-#: time given as a Python float, and ``rate(t) -> rate | None`` for a value's deferred rate), or
-#: None when the kernel cannot
-#: evaluate that path exactly as the Python evaluation does. A kernel follows its edges' new
-#: samples itself, and answers only where the Python evaluation would give a known, finite value
-#: from every hop's samples (no prediction, no extrapolation); everywhere else it returns None
-#: and the Python evaluation answers. Default: :func:`gsv.derive._native.bind_bound` (the
-#: ``gsv._core`` kernel); None: no kernel.
+#: ``NATIVE_BINDER(bound)`` -> the compiled kernel of a bound path (an object with ``evaluate(tt)
+#: -> (params, covariance or None) | None``, ``evaluate_at(t) -> params | (params, covariance) |
+#: None`` for a time given as a Python float, and ``rate(t) -> rate | None`` for a value's deferred
+#: rate), or None when the kernel cannot evaluate that path exactly as the Python evaluation does.
+#: A kernel follows its edges' new samples itself, and answers only where the Python evaluation
+#: would give a known, finite value from every hop's samples (no prediction, no extrapolation);
+#: everywhere else it returns None and the Python evaluation answers. Default:
+#: :func:`gsv.derive._native.bind_bound` (the ``gsv._core`` kernel); None: no kernel.
 NATIVE_BINDER: Callable[[BoundPath], Any] | None = bind_bound
 
 
@@ -84,8 +83,10 @@ class BoundPath:
     kernel binding, each replaced whole."""
 
     __slots__ = (
+        "all_constant",
         "checked",
         "constant",
+        "fixed",
         "frm",
         "has_deps",
         "hops",
@@ -144,6 +145,10 @@ class BoundPath:
         holders = tuple(s._version_holder() for s in self.timed)
         self.versioned = None if any(h is None for h in holders) else holders
         self.joint_ok = False
+        #: every hop constant: the path has one value, computed once (``fixed``) for a query
+        #: without a time
+        self.all_constant = all(h.edge.is_constant for h in self.plan)
+        self.fixed: Relationship | None = None
         #: the data versions under which the joint check passed, when the time-varying hops
         #: answer with one covariance at every time (it then holds until they change)
         self.joint_key: tuple[int, ...] | None = None
@@ -179,11 +184,13 @@ def evaluate_bound(bound: BoundPath, tt: FloatArray) -> Relationship:
 def evaluate_bound_at(bound: BoundPath, t: float) -> Relationship:
     """:func:`evaluate_bound` at one time given as a Python float: the kernel takes the float
     itself (no array is made unless the Python evaluation answers or the rate is read)."""
-    native = _kernel(bound)
-    if native is not None:
-        got = native.evaluate_at(t)
+    native = bound.native
+    if native is not None and native_enabled() and (not bound.has_deps or _joint_known(bound)):
+        got = native.evaluate_at(t)  # the parameters, (parameters, covariance), or None
         if got is not None:
-            return _wrap_native(bound, native, got[0], got[1], t)
+            if type(got) is tuple:
+                return _wrap_native(bound, native, got[0], got[1], t)
+            return _wrap_native(bound, native, got, None, t)
     return python_value(bound, as_times(t, bound.what))
 
 
@@ -194,15 +201,21 @@ def _kernel(bound: BoundPath) -> Any:
     native = bound.native
     if native is None or not native_enabled():
         return None
-    if bound.has_deps and not (bound.joint_ok or (bound.joint_key is not None
-                                                  and bound.joint_key == bound.data_versions())):
+    if bound.has_deps and not _joint_known(bound):
         return None
     return native
 
 
-def python_value(bound: BoundPath, tt: FloatArray) -> Relationship:
-    """The Python evaluation of a bound path at the checked times ``tt``: that of
-    :meth:`Derivation.evaluate` (the same functions, the same joint-covariance checks)."""
+def _joint_known(bound: BoundPath) -> bool:
+    """The path's joint covariance was checked for the edges' current data."""
+    return bound.joint_ok or (bound.joint_key is not None
+                              and bound.joint_key == bound.data_versions())
+
+
+def python_value(bound: BoundPath, tt: FloatArray | None) -> Relationship:
+    """The Python evaluation of a bound path at the checked times ``tt`` (None: a path of
+    constants, queried without a time): that of :meth:`Derivation.evaluate` (the same
+    functions, the same joint-covariance checks)."""
     validate = bound.has_deps and not bound.joint_ok
     key = None
     if validate and bound.steady:
@@ -212,7 +225,7 @@ def python_value(bound: BoundPath, tt: FloatArray) -> Relationship:
         elif not uniform_covariances(bound.checked):
             key = None
     rt = bound.relation_type
-    if tt.size > CHUNK:
+    if tt is not None and tt.size > CHUNK:
         value = evaluate_chunked(rt, bound.plan, tt, bound.table, [], validate)
     else:
         value = evaluate_hops(rt, bound.plan, tt, bound.table, None, None, "first", 100_000,
