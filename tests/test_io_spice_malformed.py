@@ -19,7 +19,7 @@ REC = 1024
 
 
 def good_spk(path: Path) -> Path:
-    """A small valid SPK (spiceypy): one type 2 segment, one type 3 segment."""
+    """A small valid SPK (spiceypy): one type 2 segment, one type 3 segment, one type 9."""
     rng = np.random.default_rng(0)
     h = sp.spkopn(str(path), "gsv malformed", 0)
     try:
@@ -27,6 +27,8 @@ def good_spk(path: Path) -> Path:
                   rng.normal(size=4 * 3 * 4) * 1e3, 0.0)
         sp.spkw03(h, -701, 10, "J2000", 0.0, 4000.0, "three", 2000.0, 2, 3,
                   rng.normal(size=2 * 6 * 4) * 1e3, 0.0)
+        sp.spkw09(h, -702, 10, "J2000", 0.0, 900.0, "nine", 3, 10,
+                  rng.normal(size=(10, 6)) * 1e3, np.arange(10) * 100.0)
     finally:
         sp.spkcls(h)
     return path
@@ -157,6 +159,19 @@ def _record_mid(d: Daf) -> None:
     d.set_double(d.address(first), 123.0)  # MID of record 1 should be 500
 
 
+def _epochs_backwards(d: Daf) -> None:
+    first = d.ints(2)[4]
+    d.set_double(d.address(first + 60 + 4), 50.0)  # epoch 5 before epoch 4
+
+
+def _state_count(d: Daf) -> None:
+    d.set_double(d.address(d.ints(2)[5]), 12.0)  # N: 12 states, the segment holds 10
+
+
+def _window_too_big(d: Daf) -> None:
+    d.set_double(d.address(d.ints(2)[5] - 1), 11.0)  # degree 11: a window of 12 > 10 states
+
+
 def _body_fixed_frame(d: Daf) -> None:
     d.set_int(0, 2, 10013)  # IAU_EARTH: not inertial
 
@@ -174,7 +189,7 @@ SPK_CASES = {
     "summary records loop": (_summary_loop, 2, "loop back"),
     "summary count": (_summary_count, 2, "a count of 0 to"),
     "summary points outside file": (_address_outside, 2, "outside the file"),
-    "unknown segment type": (_unknown_type, 2, "supported types: 2, 3"),
+    "unknown segment type": (_unknown_type, 2, "supported types: 2, 3, 8, 9, 12, 13"),
     "interval backwards": (_backwards, 2, "goes backwards"),
     "window not finite": (_nan_window, 2, "not finite"),
     "record counts inconsistent": (_record_count, 2, "record counts inconsistent"),
@@ -183,6 +198,9 @@ SPK_CASES = {
     "window beyond records": (_window_beyond_records, 2, "outside its records' coverage"),
     "record MID": (_record_mid, None, "MID"),
     "body-fixed frame": (_body_fixed_frame, 2, "supported: J2000"),
+    "type 9 epochs backwards": (_epochs_backwards, None, "epochs go backwards"),
+    "type 9 state count": (_state_count, 2, "record counts inconsistent"),
+    "type 9 window too big": (_window_too_big, 2, "a window of 12 states"),
 }
 
 
@@ -210,13 +228,13 @@ def test_broken_spk(tmp_path, case):
 
 def test_the_good_file_reads(tmp_path):
     g = read_spk(good_spk(tmp_path / "good.bsp"))
-    assert len(g.edges) == 2
+    assert len(g.edges) == 3
 
 
 def test_unknown_type_can_be_skipped(tmp_path):
     path = edit(_unknown_type)(tmp_path)
     g = read_spk(path, unsupported="skip")
-    assert [e.to for e in g.edges] == ["-700"]
+    assert sorted(e.to for e in g.edges) == ["-700", "-702"]
 
 
 # ---------------------------------------------------------------------------- CK

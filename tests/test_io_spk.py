@@ -376,3 +376,71 @@ def test_kernel_comments(tmp_path):
     assert gsv.io.kernel_comments(path) == "first line\n\nthird line, 'quoted'"
     assert read_spk(path).relationship("SUN", "-777", t=50.0).shape == ()
     assert gsv.io.kernel_comments(DE421).startswith("; de421.bsp LOG FILE\n")
+
+
+# ---------------------------------------------------------------------------- types 8, 9, 12, 13
+def discrete_segment(rng, kind, body, center, epochs, degree, first=None, last=None,
+                     segid="states"):
+    """A spacecraft-like orbit sampled at ``epochs`` (km, km/s) for spkw08/09/12/13."""
+    w = 2 * np.pi / 5_400.0
+    t = np.asarray(epochs, dtype=float)
+    r = 7_000.0 + rng.normal() * 10
+    pos = np.stack([r * np.cos(w * t), r * np.sin(w * t), 50.0 * np.sin(3 * w * t)], axis=1)
+    vel = np.stack([-r * w * np.sin(w * t), r * w * np.cos(w * t),
+                    150.0 * w * np.cos(3 * w * t)], axis=1)
+    states = np.ascontiguousarray(np.hstack([pos, vel]) + rng.normal(size=(len(t), 6)) * 1e-3)
+    kw = dict(body=body, center=center, inframe="J2000",
+              first=float(t[0] if first is None else first),
+              last=float(t[-1] if last is None else last), segid=segid, degree=degree,
+              n=len(t), states=states)
+    if kind in (8, 12):
+        kw.update({"epoch1" if kind == 8 else "epoch0": float(t[0]), "step": float(t[1] - t[0])})
+    else:
+        kw.update(epochs=t)
+    return kind, kw
+
+
+@pytest.mark.parametrize(("kind", "degree"), [(8, 7), (9, 5), (9, 8), (12, 7), (13, 3),
+                                              (13, 9)])
+def test_discrete_state_kernels_match_spkgeo(tmp_path, spice, kind, degree):
+    """Types 8 and 9 (Lagrange) and 12 and 13 (Hermite), even and odd windows, written by
+    spkw08/09/12/13 and read by both: positions to 1e-13 relative (measured 3e-15 at most),
+    velocities to 1e-11 relative (measured 2e-15 Lagrange, 1e-13 Hermite derivatives), at random times and at the samples themselves, in both
+    directions of the query."""
+    rng = np.random.default_rng(kind * 100 + degree)
+    if kind in (8, 12):
+        epochs = 100.0 + 60.0 * np.arange(120)
+    else:
+        epochs = np.cumsum(rng.uniform(20.0, 90.0, 150))
+    path = write_spk(tmp_path / "d.bsp", [discrete_segment(rng, kind, -777, 399, epochs,
+                                                           degree)])
+    spice.furnsh(str(path))
+    g = read_spk(path)
+    et = np.concatenate([rng.uniform(epochs[0], epochs[-1], 300), epochs[:4], epochs[-3:]])
+    want = spice_states(-777, 399, et)
+    got = g.relationship("EARTH", "-777", t=et)
+    scale = np.max(np.abs(want[:, :3]))
+    assert np.max(np.abs(got.translation - want[:, :3])) <= 1e-13 * scale
+    assert np.max(np.abs(got.velocity - want[:, 3:])) <= 1e-11 * np.max(np.abs(want[:, 3:]))
+    back = g.relationship("-777", "EARTH", t=et)
+    assert np.max(np.abs(back.translation + want[:, :3])) <= 1e-13 * scale
+
+
+def test_type9_over_type2_priority(tmp_path, spice):
+    """Overlapping segments of different types (a long type 2 arc, type 9 and type 13
+    updates over parts of it, in two files): the later-loaded one answers, as spkgeo."""
+    rng = np.random.default_rng(99)
+    a = write_spk(tmp_path / "a.bsp", [
+        cheb_segment(rng, 2, -777, 399, 0.0, 20_000.0, 0.0, 2_000.0, 10, segid="arc"),
+        discrete_segment(rng, 9, -777, 399, np.cumsum(rng.uniform(30, 60, 100)) + 3_000.0, 7,
+                         segid="update 9"),
+    ])
+    b = write_spk(tmp_path / "b.bsp", [
+        discrete_segment(rng, 13, -777, 399, np.cumsum(rng.uniform(30, 60, 80)) + 5_000.0, 5,
+                         segid="update 13"),
+    ])
+    spice.furnsh(str(a))
+    spice.furnsh(str(b))
+    g = read_spk([a, b])
+    et = np.sort(rng.uniform(0.0, 20_000.0, 600))
+    assert_states(g, 399, -777, et, rel=1e-13)

@@ -3,8 +3,10 @@
 Nodes are bodies named as SPICE names them (``"EARTH"``, ``"MARS BARYCENTER"``; unknown ids keep
 their number, ``"-82"``). Edge ``center -> target`` holds the target's position (m) and velocity
 (m/s) relative to the center in J2000 axes, identity rotation; times are TDB seconds past J2000
-(SPICE ET). Coefficients stay in the memory-mapped file: opening reads only the summary records
-and the first and last record of each Chebyshev segment.
+(SPICE ET). Segment types: 2 and 3 (Chebyshev, planetary ephemerides: coefficients stay in the
+memory-mapped file, opening reads only the summary records and the first and last record of
+each segment), 8 and 9 (Lagrange), 12 and 13 (Hermite) over equally or unequally spaced states
+(spacecraft trajectories: :class:`~gsv.timelines.LagrangeTimeline`, windows as CSPICE's).
 
 Priority (SPICE's rule): among the segments for one target, the one loaded last (later in its
 file, or from a later file) whose window holds the time answers. Every edge is one
@@ -29,18 +31,17 @@ from typing import Any
 
 import numpy as np
 
+from .._arrays import FloatArray
 from ..api import BasisGSV
 from ..errors import ArgumentTypeError, InvalidArgumentError
 from ..relations import Transform
-from ..timelines import ChebyshevTimeline, Timeline
+from ..timelines import ChebyshevTimeline, LagrangeTimeline, Timeline
 from ._daf import DAF, Descriptor, SegmentStack, open_daf
 from ._format import FormatError
 from ._naif import frame_name, inertial_to_j2000, naif_name
 
 __all__ = ["SpkSegment", "SpkSummary", "kernel_comments", "read_spk", "spk_summary"]
 
-#: SPK segment types this reader builds timelines for.
-SUPPORTED = (2, 3)
 Progress = Callable[[int, int], Any] | None
 _KM = 1000.0
 _J2000 = datetime(2000, 1, 1, 12)  # TDB calendar (what brief prints by default)
@@ -198,13 +199,7 @@ def _chebyshev(daf: DAF, seg: SpkSegment, d: Descriptor) -> Timeline:
     vel = None if seg.type == 2 else data[:, 2 + 3 * k :].reshape(n, 3, k).transpose(0, 2, 1)
     copy = False
     if seg.frame != 1:
-        rot = inertial_to_j2000(seg.frame)
-        if rot is None:
-            raise FormatError(
-                f"segment {seg.label}: frame {seg.frame_name} ({seg.frame}) is not an inertial "
-                "frame read_spk knows; supported: J2000 (1) and the built-in inertial frames "
-                "1-21 (ECLIPJ2000 17, B1950 2, GALACTIC 13, ...)", path=seg.file, record=d.record,
-            )
+        rot = _frame_matrix(seg, d)
         pos = pos @ rot.T
         vel = None if vel is None else vel @ rot.T
         copy = True
@@ -215,9 +210,95 @@ def _chebyshev(daf: DAF, seg: SpkSegment, d: Descriptor) -> Timeline:
     )
 
 
+def _discrete(daf: DAF, seg: SpkSegment, d: Descriptor) -> Timeline:
+    """Types 8, 9 (Lagrange) and 12, 13 (Hermite): N states (km, km/s) at epochs, unequally
+    spaced (9, 13: N epochs and a directory of every 100th) or equally (8, 12: first epoch
+    and step); then the degree (8, 9) or the window size - 1 (12, 13), and N."""
+    first, last = d.ints[-2], d.ints[-1]
+    size = last - first + 1
+    if size < 2:
+        raise FormatError(f"segment {seg.label}: {size} double words, expected at least 2",
+                          path=seg.file, record=d.record)
+    stored_f, n_f = (float(x) for x in daf.array(last - 1, last))
+    n = _whole(n_f, "the number of states N", seg, d, 1)
+    hermite = seg.type in (12, 13)
+    stored = _whole(stored_f, "the window size - 1" if hermite else "the polynomial degree",
+                    seg, d, 0 if hermite else 1)
+    equal = seg.type in (8, 12)
+    want = 6 * n + (4 if equal else n + (n - 1) // 100 + 2)
+    if want != size:
+        raise FormatError(
+            f"segment {seg.label}: record counts inconsistent: {n} states make {want} double "
+            f"words in a type {seg.type} segment, but it has {size}",
+            path=seg.file, record=d.record,
+        )
+    window = stored + 1
+    if window > n:
+        raise FormatError(
+            f"segment {seg.label}: a window of {window} states, but the segment holds {n}",
+            path=seg.file, record=d.record,
+        )
+    data = daf.array(first, last)
+    states = np.asarray(data[: 6 * n], dtype=np.float64).reshape(n, 6)
+    if equal:
+        begin, step = (float(x) for x in data[6 * n : 6 * n + 2])
+        if not (np.isfinite(begin) and np.isfinite(step) and step > 0):
+            raise FormatError(f"segment {seg.label}: first epoch {begin!r}, step {step!r}; "
+                              "expected finite numbers, step > 0", path=seg.file,
+                              record=d.record)
+        epochs = begin + step * np.arange(n)
+    else:
+        epochs = np.asarray(data[6 * n : 7 * n], dtype=np.float64)
+        bad = np.flatnonzero(~(np.diff(epochs) > 0))
+        if bad.size or not np.all(np.isfinite(epochs)):
+            k = int(bad[0]) + 1 if bad.size else 0
+            raise FormatError(
+                f"segment {seg.label}: epochs go backwards at state {k + 1} "
+                f"({float(epochs[k])!r} after {float(epochs[max(k - 1, 0)])!r}); expected "
+                "increasing TDB seconds", path=seg.file,
+                record=(first - 1 + 6 * n + k) // 128 + 1,
+            )
+    if not np.all(np.isfinite(states)):
+        k = int(np.flatnonzero(~np.all(np.isfinite(states), axis=1))[0])
+        raise FormatError(f"segment {seg.label}: state {k + 1} is not finite", path=seg.file,
+                          record=(first - 1 + 6 * k) // 128 + 1)
+    tol = 1e-9 * max(abs(float(epochs[0])), float(epochs[-1] - epochs[0]), 1.0)
+    if seg.start < epochs[0] - tol or seg.end > epochs[-1] + tol:
+        raise FormatError(
+            f"segment {seg.label}: window [{seg.start!r}, {seg.end!r}] is outside its "
+            f"states' epochs [{float(epochs[0])!r}, {float(epochs[-1])!r}]",
+            path=seg.file, record=d.record,
+        )
+    pos, vel = states[:, :3], states[:, 3:]
+    if seg.frame != 1:
+        rot = _frame_matrix(seg, d)
+        pos, vel = pos @ rot.T, vel @ rot.T
+    return LagrangeTimeline(
+        epochs, pos, velocities=vel, degree=2 * window - 1 if hermite else stored,
+        method="hermite" if hermite else "lagrange", position_scale=_KM,
+        start=max(seg.start, float(epochs[0])), end=min(seg.end, float(epochs[-1])),
+        name=f"{seg.label}: {seg.center_name} -> {seg.target_name} (SPK type {seg.type})",
+    )
+
+
+def _frame_matrix(seg: SpkSegment, d: Descriptor) -> FloatArray:
+    rot = inertial_to_j2000(seg.frame)
+    if rot is None:
+        raise FormatError(
+            f"segment {seg.label}: frame {seg.frame_name} ({seg.frame}) is not an inertial "
+            "frame read_spk knows; supported: J2000 (1) and the built-in inertial frames "
+            "1-21 (ECLIPJ2000 17, B1950 2, GALACTIC 13, ...)", path=seg.file, record=d.record,
+        )
+    return rot
+
+
 _BUILDERS: dict[int, Callable[[DAF, SpkSegment, Descriptor], Timeline]] = {
     2: _chebyshev,
     3: _chebyshev,
+    8: _discrete,
+    9: _discrete,
+    12: _discrete,
+    13: _discrete,
 }
 
 
@@ -264,7 +345,7 @@ def read_spk(
         ``furnsh`` would). Default: a new ``BasisGSV`` named ``name`` (default: the first
         file's name).
     unsupported
-        ``"raise"`` (default): a segment of a type other than 2 or 3 raises
+        ``"raise"`` (default): a segment of a type other than 2, 3, 8, 9, 12, 13 raises
         :class:`FormatError`; ``"skip"``: such segments are left out.
     progress
         ``progress(done, total)``, called once per segment read.
