@@ -405,8 +405,8 @@ def discrete_segment(rng, kind, body, center, epochs, degree, first=None, last=N
 def test_discrete_state_kernels_match_spkgeo(tmp_path, spice, kind, degree):
     """Types 8 and 9 (Lagrange) and 12 and 13 (Hermite), even and odd windows, written by
     spkw08/09/12/13 and read by both: positions to 1e-13 relative (measured 3e-15 at most),
-    velocities to 1e-11 relative (measured 2e-15 Lagrange, 1e-13 Hermite derivatives), at random times and at the samples themselves, in both
-    directions of the query."""
+    velocities to 1e-11 relative (measured 2e-15 Lagrange, 1e-13 Hermite derivatives), at
+    random times and at the samples themselves, in both directions of the query."""
     rng = np.random.default_rng(kind * 100 + degree)
     if kind in (8, 12):
         epochs = 100.0 + 60.0 * np.arange(120)
