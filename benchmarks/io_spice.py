@@ -88,7 +88,8 @@ def main() -> None:
     open_j = best(lambda: SPK.open(str(DE421)).close(), 5)
     k.close()
 
-    print(f"### de421 EARTH -> MARS BARYCENTER (max difference gsv - jplephem: {err:.1e} m)\n")
+    print(f"### de421 EARTH -> MARS BARYCENTER (max difference gsv - jplephem: {err:.1e} m, "
+          "jplephem's times as float days, ET / 86400, rounding by up to 4e-7 s)\n")
     print("| case | time | jplephem vectorized / this | jplephem per time / this |")
     print("|---|---:|---:|---:|")
     for name, t in rows:
