@@ -49,6 +49,10 @@ bench: $(STAMP)
 	bash benchmarks/setup_peers.sh
 	$(PY) -m pip install --quiet $(PIP_CONSTRAINTS) -e '.[test,bench]'
 	$(PY) benchmarks/run.py
+	# gsv.io's readers against the libraries their users have (jplephem, oem, pinocchio, rosbags)
+	$(PY) benchmarks/io_spice.py | tee benchmarks/results/io_spice.txt
+	$(PY) benchmarks/io_ccsds.py | tee benchmarks/results/io_ccsds.txt
+	test ! -f benchmarks/io_robot.py || $(PY) benchmarks/io_robot.py | tee benchmarks/results/io_robot.txt
 
 # The suite against the newest releases of everything (no constraints), in .venv-latest.
 test-latest:
