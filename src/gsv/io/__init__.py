@@ -8,5 +8,7 @@ record, and what was expected.
 """
 
 from ._format import FormatError
+from ._urdf import Joint, JointLimit, Mimic, Robot, read_urdf
 
 __all__: list[str] = ["FormatError"]
+__all__ += ["Joint", "JointLimit", "Mimic", "Robot", "read_urdf"]
