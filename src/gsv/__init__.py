@@ -148,6 +148,7 @@ __all__ = [
     "consistency_report",
     "covariance",
     "fuse",
+    "io",
     "most_certain",
     "native_available",
     "native_enabled",

@@ -8,7 +8,10 @@ record, and what was expected.
 """
 
 from ._format import FormatError
+from ._ros import TransformIngest, transform_fields
+from ._rosbag import read_rosbag, ros_covariance_to_xi
 from ._urdf import Joint, JointLimit, Mimic, Robot, read_urdf
 
 __all__: list[str] = ["FormatError"]
 __all__ += ["Joint", "JointLimit", "Mimic", "Robot", "read_urdf"]
+__all__ += ["TransformIngest", "read_rosbag", "ros_covariance_to_xi", "transform_fields"]

@@ -1,0 +1,336 @@
+"""ROS 1 and ROS 2 bags (``gsv.io.read_rosbag``): tf into a GSV, equal to tf2's lookups.
+
+Bags are read with ``rosbags`` (rosbag1, rosbag2 sqlite3 and MCAP; no ROS needed), streamed
+message by message. ``tf2_msgs/TFMessage`` on the tf topics becomes edges
+``header.frame_id -> child_frame_id`` under tf2's rules (:mod:`gsv.io._ros`): stamps sorted, the
+first message of a stamp kept, the latest static message of a child kept; the answer of
+``relationship(a, b, t=t)`` is then tf2's ``lookup_transform(a, b, t)`` on the same messages
+(with a cache time that holds the whole bag).
+
+A frame whose parent changes during the bag (tf2 re-parents) gets one edge per parent, each
+answering only where tf2 would use it: from a message with that parent up to (1 ns before) the
+next message with another parent, interpolating between messages with the same parent and
+holding the last one before a change, as tf2's ``TimeCache::getData`` does. A query across such
+a change at many times needs ``per_time=True`` (one derivation per time).
+
+Pose topics (``poses=``): ``geometry_msgs/PoseWithCovarianceStamped`` (give the child frame's
+name) and ``nav_msgs/Odometry`` (its ``child_frame_id``) become edges with covariance. ROS
+states it over ``(x, y, z, rotX, rotY, rotZ)``: the position error and the rotation about the
+fixed axes, both in ``header.frame_id``; gsv's left perturbation ``xi = (rho, phi)`` in the same
+frame has ``phi`` = the rotation error and ``rho = dp + t x phi``, so
+``Sigma_xi = M Sigma_ros M^T`` with ``M = [[I, hat(t)], [0, I]]``
+(:func:`ros_covariance_to_xi`).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._arrays import FloatArray
+from ..api import BasisGSV
+from ..errors import ArgumentTypeError, InvalidArgumentError
+from ..relations import Transform
+from ..timelines import ConstantTimeline, PiecewiseTimeline, SampledTimeline, StateVariable
+from ._format import FormatError
+from ._ros import (
+    Invalid,
+    first_per_stamp,
+    invalid_reason,
+    matrices,
+    strip_slash,
+    transform_fields,
+)
+
+__all__ = ["read_rosbag", "ros_covariance_to_xi"]
+
+TF_TYPE = "tf2_msgs/msg/TFMessage"
+POSE_TYPES = ("geometry_msgs/msg/PoseWithCovarianceStamped", "nav_msgs/msg/Odometry")
+
+Progress = Callable[[int, int], None]
+
+
+def ros_covariance_to_xi(covariance: Any, translation: Any) -> FloatArray:
+    """ROS pose covariance (..., 6, 6) over ``(x, y, z, rotX, rotY, rotZ)`` (position error and
+    fixed-axis rotation error, in the parent frame) at translation(s) (..., 3) -> gsv's
+    ``xi = (rho, phi)`` covariance of the left perturbation ``T = Exp(xi) T_mean``."""
+    c = np.asarray(covariance, dtype=float)
+    t = np.asarray(translation, dtype=float)
+    m = np.broadcast_to(np.eye(6), t.shape[:-1] + (6, 6)).copy()
+    m[..., 0, 4], m[..., 0, 5] = -t[..., 2], t[..., 1]
+    m[..., 1, 3], m[..., 1, 5] = t[..., 2], -t[..., 0]
+    m[..., 2, 3], m[..., 2, 4] = -t[..., 1], t[..., 0]
+    out: FloatArray = m @ c @ np.swapaxes(m, -1, -2)
+    return 0.5 * (out + np.swapaxes(out, -1, -2))
+
+
+@dataclass
+class _Rows:
+    """Transforms of one child frame (or one pose topic), in reading order."""
+
+    ns: list[int] = field(default_factory=list)
+    parents: list[str] = field(default_factory=list)
+    vals: list[tuple[float, ...]] = field(default_factory=list)
+    records: list[int] = field(default_factory=list)
+    covs: list[Any] = field(default_factory=list)
+
+
+def _open(path: Any) -> Path:
+    if not isinstance(path, str | os.PathLike):
+        raise ArgumentTypeError(
+            f"read_rosbag: path must be a bag file (ROS 1 .bag) or a ROS 2 bag directory; got "
+            f"{type(path).__name__}"
+        )
+    p = Path(path)
+    if not p.exists():
+        raise FileNotFoundError(f"no such bag: {os.fspath(p)!r}")
+    if p.is_file() and p.suffix in (".db3", ".mcap") and (p.parent / "metadata.yaml").exists():
+        return p.parent  # a ROS 2 bag's storage file: the bag is its directory
+    return p
+
+
+def _topics(topics: Any, what: str) -> tuple[str, ...]:
+    if isinstance(topics, str) or not isinstance(topics, Sequence | set | frozenset):
+        raise ArgumentTypeError(f"read_rosbag: {what} must be a sequence of topic names; got "
+                                f"{topics!r}")
+    for t in topics:
+        if not isinstance(t, str):
+            raise ArgumentTypeError(f"read_rosbag: {what} must be topic names; got {t!r}")
+    return tuple(topics)
+
+
+def read_rosbag(
+    path: Any,
+    topics: Sequence[str] = ("/tf", "/tf_static"),
+    *,
+    static_topics: Sequence[str] = ("/tf_static",),
+    poses: Mapping[str, str | None] | Sequence[str] = (),
+    name: str = "tf",
+    epoch_ns: int = 0,
+    invalid: Invalid = "raise",
+    progress: Progress | None = None,
+) -> BasisGSV:
+    """Read the tf tree of a ROS 1 or ROS 2 bag into a :class:`gsv.BasisGSV` of Transform.
+
+    Parameters
+    ----------
+    path
+        A ROS 1 ``.bag`` file or a ROS 2 bag directory (sqlite3 or MCAP; its ``.db3``/``.mcap``
+        file also works). A missing path raises ``FileNotFoundError``.
+    topics
+        The ``tf2_msgs/TFMessage`` topics to read; those in ``static_topics`` give constant
+        edges (the latest message of each child frame).
+    poses
+        Pose topics with covariance: ``{topic: child_frame}`` for
+        ``PoseWithCovarianceStamped`` (``None`` or a sequence of topics for ``Odometry``,
+        whose ``child_frame_id`` names it). Each becomes its own edge, beside any tf edge.
+    epoch_ns
+        Stamps become ``(stamp_ns - epoch_ns) * 1e-9`` seconds.
+    invalid
+        ``"raise"`` (default): a transform tf2 would drop (NaN, non-unit quaternion, empty or
+        equal frame ids) raises :class:`~gsv.io.FormatError` naming its record; ``"skip"``
+        drops it, as tf2 does.
+    progress
+        ``progress(done, total)`` called as messages are read (at most ~100 times).
+
+    Records are numbered from 1 in the order read (the bag's time order over the topics read).
+    """
+    p = _open(path)
+    topics = _topics(topics, "topics")
+    static = set(_topics(static_topics, "static_topics"))
+    if isinstance(poses, Mapping):
+        pose_child = {str(k): v for k, v in poses.items()}
+    else:
+        pose_child = {t: None for t in _topics(poses, "poses")}
+    if invalid not in ("raise", "skip"):
+        raise InvalidArgumentError(f"read_rosbag: invalid must be 'raise' or 'skip'; got "
+                                   f"{invalid!r}")
+    if isinstance(epoch_ns, bool) or not isinstance(epoch_ns, int | np.integer):
+        raise ArgumentTypeError(f"read_rosbag: epoch_ns must be an integer; got {epoch_ns!r}")
+    if progress is not None and not callable(progress):
+        raise ArgumentTypeError(f"read_rosbag: progress must be callable; got {progress!r}")
+    where = os.fspath(p)
+    dynamic: dict[str, _Rows] = {}
+    statics: dict[str, _Rows] = {}
+    pose_rows: dict[tuple[str, str], _Rows] = {}
+    first_kind: dict[str, tuple[bool, int]] = {}
+
+    def fail(msg: str, record: int | None) -> FormatError:
+        return FormatError(msg, path=where, record=record)
+
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    record = 0
+    try:
+        reader_cm = AnyReader([p], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+        reader = reader_cm.__enter__()
+    except Exception as exc:  # rosbags raises its own (and struct/OS) errors for a bad file
+        raise fail(f"not a readable ROS 1 or ROS 2 bag ({type(exc).__name__}: {exc}); expected "
+                   "a rosbag1 file or a rosbag2 directory (sqlite3 or MCAP)", 0) from None
+    try:
+        wanted = set(topics) | set(pose_child)
+        conns = [c for c in reader.connections if c.topic in wanted]
+        total = sum(c.msgcount for c in conns)
+        step = max(1, -(-total // 100))  # at most ~100 calls
+        messages = reader.messages(connections=conns)
+        while True:
+            try:
+                item = next(messages)
+            except StopIteration:
+                break
+            except Exception as exc:
+                raise fail(f"cannot read the next message ({type(exc).__name__}: {exc}); "
+                           "the bag is truncated or corrupt", record + 1) from None
+            conn, _, raw = item
+            record += 1
+            if progress is not None and (record % step == 0 or record == total):
+                progress(record, total)
+            topic = conn.topic
+            if topic in pose_child:
+                if conn.msgtype not in POSE_TYPES:
+                    raise fail(f"topic {topic!r} holds {conn.msgtype}; a pose topic must hold "
+                               f"{' or '.join(POSE_TYPES)}", record)
+                msg = _deserialize(reader, raw, conn.msgtype, record, fail)
+                _pose_row(msg, conn.msgtype, topic, pose_child[topic], record, pose_rows, fail)
+                continue
+            if conn.msgtype != TF_TYPE:
+                raise fail(f"topic {topic!r} holds {conn.msgtype}; a tf topic must hold "
+                           f"{TF_TYPE}", record)
+            msg = _deserialize(reader, raw, conn.msgtype, record, fail)
+            is_static = topic in static
+            for k, ts in enumerate(msg.transforms):
+                ns, parent, child, vals = transform_fields(ts)
+                reason = invalid_reason(parent, child, np.array(vals))
+                if reason is not None:
+                    if invalid == "skip":
+                        continue
+                    raise fail(f"{topic} transform {k}: {reason}", record)
+                kind = first_kind.setdefault(child, (is_static, record))
+                if kind[0] != is_static:
+                    raise fail(
+                        f"{topic} transform {k}: frame {child!r} was first published "
+                        f"{'static' if kind[0] else 'dynamic'} (record {kind[1]}); tf2 keeps "
+                        "a frame's first kind and so does gsv: publish each frame on one kind "
+                        "of topic", record)
+                rows = (statics if is_static else dynamic).setdefault(child, _Rows())
+                rows.ns.append(ns)
+                rows.parents.append(parent)
+                rows.vals.append(vals)
+                rows.records.append(record)
+    finally:
+        reader_cm.__exit__(None, None, None)
+    return _build(name, epoch_ns, dynamic, statics, pose_rows, fail)
+
+
+def _deserialize(reader: Any, raw: Any, msgtype: str, record: int, fail: Any) -> Any:
+    try:
+        return reader.deserialize(raw, msgtype)
+    except Exception as exc:  # a message that does not decode as its type
+        raise fail(f"message does not decode as {msgtype} ({type(exc).__name__}: {exc})",
+                   record) from None
+
+
+def _pose_row(msg: Any, msgtype: str, topic: str, child: str | None, record: int,
+              pose_rows: dict[tuple[str, str], _Rows], fail: Any) -> None:
+    header = msg.header
+    parent = strip_slash(header.frame_id)
+    if msgtype.endswith("Odometry"):
+        child = child or strip_slash(msg.child_frame_id)
+    elif not child:
+        raise fail(f"pose topic {topic!r} holds PoseWithCovarianceStamped, which names no "
+                   "child frame: give it as poses={topic: 'child_frame'}", record)
+    pose = msg.pose.pose
+    vals = (pose.position.x, pose.position.y, pose.position.z, pose.orientation.x,
+            pose.orientation.y, pose.orientation.z, pose.orientation.w)
+    reason = invalid_reason(parent, child, np.array(vals, dtype=float))
+    if reason is not None:
+        raise fail(f"{topic}: {reason}", record)
+    cov = np.asarray(msg.pose.covariance, dtype=float)
+    if cov.shape != (36,) or not np.all(np.isfinite(cov)):
+        raise fail(f"{topic}: pose.covariance must be 36 finite numbers; got {cov.tolist()}",
+                   record)
+    c = cov.reshape(6, 6)
+    if np.max(np.abs(c - c.T), initial=0.0) > 1e-9 * max(1.0, float(np.max(np.abs(c)))) or \
+            np.min(np.linalg.eigvalsh(0.5 * (c + c.T))) < -1e-12 * max(1.0, float(np.trace(c))):
+        raise fail(f"{topic}: pose.covariance is not symmetric positive semi-definite", record)
+    key = (topic, child)
+    rows = pose_rows.setdefault(key, _Rows())
+    if rows.parents and rows.parents[0] != parent:
+        raise fail(f"{topic}: frame {child!r} had parent {rows.parents[0]!r} (record "
+                   f"{rows.records[0]}), now {parent!r}; one pose topic keeps one parent",
+                   record)
+    rows.ns.append(header.stamp.sec * 1_000_000_000 + header.stamp.nanosec)
+    rows.parents.append(parent)
+    rows.vals.append(vals)
+    rows.records.append(record)
+    rows.covs.append(c)
+
+
+def _seconds(ns: np.ndarray[Any, Any], epoch_ns: int) -> FloatArray:
+    out: FloatArray = (ns - np.int64(epoch_ns)).astype(float) * 1e-9
+    return out
+
+
+def _build(name: str, epoch_ns: int, dynamic: dict[str, _Rows], statics: dict[str, _Rows],
+           pose_rows: dict[tuple[str, str], _Rows], fail: Any) -> BasisGSV:
+    """Everything read is valid: build the graph (nothing was built before)."""
+    g = BasisGSV(name, Transform)
+    for child, rows in statics.items():
+        m = matrices(np.array(rows.vals[-1:], dtype=float))[0]
+        g.add_edge(rows.parents[-1], child, Transform.from_matrix(m))
+    for child, rows in dynamic.items():
+        ns = np.array(rows.ns, dtype=np.int64)
+        keep = first_per_stamp(ns)
+        ns = ns[keep]
+        vals = np.array(rows.vals, dtype=float)[keep]
+        parents = [rows.parents[i] for i in keep]
+        values = Transform.from_matrix(matrices(vals))
+        t = _seconds(ns, epoch_ns)
+        if len(set(parents)) == 1:
+            sv: StateVariable[Transform] = StateVariable(f"tf:{parents[0]}->{child}", Transform)
+            sv.update_many(t, values)
+            g.add_edge(parents[0], child, sv)
+            continue
+        pieces: dict[str, list[Any]] = {}
+        n = len(ns)
+        start = 0
+        while start < n:
+            end = start
+            while end + 1 < n and parents[end + 1] == parents[start]:
+                end += 1
+            parent = parents[start]
+            label = f"tf:{parent}->{child}"
+            out = pieces.setdefault(parent, [])
+            if end > start:
+                tl = SampledTimeline(Transform, name=f"{label} [{t[start]!r}, {t[end]!r}]")
+                tl.extend(t[start:end + 1], values[start:end + 1])
+                out.append(tl)
+            if end + 1 < n:  # held until 1 ns before the next parent's first message
+                stop = _seconds(ns[end + 1:end + 2] - 1, epoch_ns)[0]
+                if end == start or stop > t[end]:
+                    out.append(ConstantTimeline(values[end], start=float(t[end]),
+                                                end=float(max(stop, t[end])),
+                                                name=f"{label} held"))
+            elif end == start:
+                out.append(ConstantTimeline(values[end], start=float(t[end]),
+                                            end=float(t[end]), name=f"{label} last"))
+            start = end + 1
+        for parent, tls in pieces.items():
+            g.add_edge(parent, child, PiecewiseTimeline(tls, name=f"tf:{parent}->{child}"))
+    for (topic, child), rows in pose_rows.items():
+        ns = np.array(rows.ns, dtype=np.int64)
+        keep = first_per_stamp(ns)
+        vals = np.array(rows.vals, dtype=float)[keep]
+        m = matrices(vals)
+        cov = ros_covariance_to_xi(np.array(rows.covs)[keep], m[:, :3, 3])
+        psv: StateVariable[Transform] = StateVariable(
+            f"{topic}:{rows.parents[0]}->{child}", Transform)
+        psv.update_many(_seconds(ns[keep], epoch_ns), Transform.from_matrix(m, cov))
+        g.add_edge(rows.parents[0], child, psv)
+    return g

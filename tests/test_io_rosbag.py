@@ -1,0 +1,301 @@
+"""gsv.io.read_rosbag and gsv.io.TransformIngest against tf2's BufferCore: bags written with
+rosbags (rosbag1, rosbag2 sqlite3, rosbag2 MCAP), out-of-order and duplicate stamps, static
+frames, a re-parented frame; pose covariance from PoseWithCovarianceStamped and Odometry."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+import gsv
+import gsv.io
+
+FIXTURES = Path(__file__).resolve().parent / "fixtures"
+SYSTEM_PYTHON = "/usr/bin/python3"
+KINDS = ("rosbag1", "sqlite3", "mcap")
+
+
+def has_system_tf2() -> bool:
+    try:
+        return subprocess.run(
+            [SYSTEM_PYTHON, "-c", "import tf2_py, rospy, geometry_msgs.msg"],
+            capture_output=True, timeout=60,
+        ).returncode == 0
+    except (OSError, subprocess.SubprocessError):
+        return False
+
+
+def typestore(kind: str):
+    """rosbags' ROS 1 Noetic or ROS 2 Humble types (Noetic's lacks tf2_msgs: registered)."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    if kind != "rosbag1":
+        return get_typestore(Stores.ROS2_HUMBLE)
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    ts.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms",
+                                   "tf2_msgs/msg/TFMessage"))
+    return ts
+
+
+def transform_stamped(ts, d):
+    t = ts.types
+    stamp = t["builtin_interfaces/msg/Time"](sec=d["ns"] // 10**9, nanosec=d["ns"] % 10**9)
+    header = (t["std_msgs/msg/Header"](seq=0, stamp=stamp, frame_id=d["frame_id"])
+              if "seq" in t["std_msgs/msg/Header"].__dataclass_fields__ else
+              t["std_msgs/msg/Header"](stamp=stamp, frame_id=d["frame_id"]))
+    tr = t["geometry_msgs/msg/Transform"](
+        translation=t["geometry_msgs/msg/Vector3"](*d["translation"]),
+        rotation=t["geometry_msgs/msg/Quaternion"](*d["quat"]))
+    return t["geometry_msgs/msg/TransformStamped"](header=header,
+                                                   child_frame_id=d["child_frame_id"],
+                                                   transform=tr)
+
+
+class BagWriter:
+    """Writes messages (topic, msgtype, message object) into a bag of one of KINDS."""
+
+    def __init__(self, path: Path, kind: str):
+        self.kind, self.ts, self.path = kind, typestore(kind), path
+        if kind == "rosbag1":
+            from rosbags.rosbag1 import Writer
+
+            self.writer = Writer(path)
+        else:
+            from rosbags.rosbag2 import StoragePlugin, Writer
+
+            plugin = StoragePlugin.MCAP if kind == "mcap" else StoragePlugin.SQLITE3
+            self.writer = Writer(path, version=9, storage_plugin=plugin)
+        self.writer.open()
+        self.conns = {}
+        self.clock = 1_000
+
+    def write(self, topic: str, msgtype: str, msg) -> None:
+        if topic not in self.conns:
+            self.conns[topic] = self.writer.add_connection(topic, msgtype, typestore=self.ts)
+        data = (self.ts.serialize_ros1(msg, msgtype) if self.kind == "rosbag1" else
+                self.ts.serialize_cdr(msg, msgtype))
+        self.clock += 1_000
+        self.writer.write(self.conns[topic], self.clock, data)
+
+    def tf(self, topic: str, transforms: list[dict]) -> None:
+        msg = self.ts.types["tf2_msgs/msg/TFMessage"](
+            transforms=[transform_stamped(self.ts, d) for d in transforms])
+        self.write(topic, "tf2_msgs/msg/TFMessage", msg)
+
+    def close(self) -> Path:
+        self.writer.close()
+        return self.path
+
+
+def bag_path(tmp_path: Path, kind: str) -> Path:
+    return tmp_path / ("tf.bag" if kind == "rosbag1" else f"tf_{kind}")
+
+
+def write_reference_bag(tmp_path: Path, kind: str, messages) -> Path:
+    w = BagWriter(bag_path(tmp_path, kind), kind)
+    for m in messages:
+        w.tf(m["topic"], m["transforms"])
+    return w.close()
+
+
+def compare(g: gsv.BasisGSV, lookups) -> float:
+    """Max abs error of gsv against tf2 over every lookup; tf2's failures must fail in gsv."""
+    worst = 0.0
+    by_pair: dict = {}
+    for q in lookups:
+        by_pair.setdefault((q["frm"], q["to"]), []).append(q)
+    for (a, b), qs in by_pair.items():
+        ok = [q for q in qs if q["translation"] is not None]
+        times = np.array([q["ns"] for q in ok]) * 1e-9
+        got = g.relationship(a, b, t=times, per_time=True)
+        exp_t = np.array([q["translation"] for q in ok])
+        exp_r = Rotation.from_quat([q["quat"] for q in ok]).as_matrix()
+        worst = max(worst, float(np.max(np.abs(got.translation - exp_t))),
+                    float(np.max(np.abs(got.as_matrix()[:, :3, :3] - exp_r))))
+        for q in qs:
+            if q["translation"] is None:
+                with pytest.raises((gsv.TimelineRangeError, gsv.NoPathError)):
+                    g.relationship(a, b, t=q["ns"] * 1e-9)
+    return worst
+
+
+@pytest.fixture(scope="module")
+def reference():
+    return json.loads((FIXTURES / "tf2_bag.json").read_text())
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_bag_equals_tf2_fixture(tmp_path, kind, reference):
+    """The fixture's messages (tests/fixtures/tf2_bag_reference.py) written as a bag of each
+    kind, read back: every lookup tf2 answered (1768 over 6 frame pairs, incl. a re-parented
+    frame) agrees to 1e-9 (measured 1.6e-14), and the 80 that tf2 refused raise."""
+    path = write_reference_bag(tmp_path, kind, reference["messages"])
+    g = gsv.io.read_rosbag(path)
+    assert compare(g, reference["lookups"]) <= 1e-9
+
+
+@pytest.mark.skipif(not has_system_tf2(), reason="Debian python3-tf2 not installed")
+def test_bag_equals_tf2_live(tmp_path):
+    out = subprocess.run(
+        [SYSTEM_PYTHON, str(FIXTURES / "tf2_bag_reference.py")], capture_output=True,
+        text=True, check=True, timeout=300,
+    )
+    data = json.loads(out.stdout)
+    g = gsv.io.read_rosbag(write_reference_bag(tmp_path, "mcap", data["messages"]))
+    assert compare(g, data["lookups"]) <= 1e-9
+
+
+def test_ingest_equals_tf2_fixture(reference):
+    """The same messages fed live to TransformIngest (one TFMessage at a time, dicts shaped
+    like TransformStamped) give tf2's answers too, except the re-parented frame (refused live:
+    gsv keeps one parent per frame there)."""
+    ingest = gsv.io.TransformIngest()
+    for m in reference["messages"]:
+        msgs = [{"header": {"stamp": {"sec": d["ns"] // 10**9, "nanosec": d["ns"] % 10**9},
+                            "frame_id": d["frame_id"]},
+                 "child_frame_id": d["child_frame_id"],
+                 "transform": {"translation": dict(zip("xyz", d["translation"], strict=True)),
+                               "rotation": dict(zip("xyzw", d["quat"], strict=True))}}
+                for d in m["transforms"] if d["child_frame_id"] != "obj"]
+        ingest.add({"transforms": msgs}, static=m["topic"] == "/tf_static")
+    lookups = [q for q in reference["lookups"] if "obj" not in (q["frm"], q["to"])]
+    assert compare(ingest.gsv, lookups) <= 1e-9
+
+
+def test_ingest_objects_and_reparent_refused():
+    """Attribute-shaped messages (ROS 1 secs/nsecs), edges created on first sight, one
+    update_many per edge and batch; a new parent for a frame is refused, changing nothing."""
+    def ts(sec, parent, child, x):
+        return SimpleNamespace(
+            header=SimpleNamespace(stamp=SimpleNamespace(secs=sec, nsecs=0), frame_id=parent),
+            child_frame_id=child,
+            transform=SimpleNamespace(translation=SimpleNamespace(x=x, y=0.0, z=0.0),
+                                      rotation=SimpleNamespace(x=0.0, y=0.0, z=0.0, w=1.0)))
+    ingest = gsv.io.TransformIngest()
+    assert ingest.add(SimpleNamespace(transforms=[ts(1, "a", "b", 1.0), ts(3, "a", "b", 3.0),
+                                                  ts(2, "b", "c", 5.0)])) == 3
+    assert ingest.add([ts(2, "a", "b", 2.0), ts(2, "a", "b", 9.0), ts(3, "a", "b", 9.0)]) == 1
+    assert ingest.gsv.relationship("a", "b", t=2.5).translation[0] == pytest.approx(2.5)
+    before = len(ingest.gsv.edges)
+    with pytest.raises(gsv.InvalidArgumentError, match="one parent per frame"):
+        ingest.add([ts(4, "a", "d", 0.0), ts(4, "a", "c", 0.0)])
+    assert len(ingest.gsv.edges) == before
+    with pytest.raises(gsv.ArgumentTypeError, match="TransformStamped"):
+        ingest.add([{"header": {}}])
+    with pytest.raises(gsv.InvalidArgumentError, match="TF_NAN_INPUT"):
+        ingest.add([ts(5, "a", "b", float("nan"))])
+
+
+def test_static_topics_and_slash(tmp_path):
+    w = BagWriter(tmp_path / "s.bag", "rosbag1")
+    d = {"ns": 5, "frame_id": "/a", "child_frame_id": "/b", "translation": [1, 2, 3],
+         "quat": [0, 0, 0, 1]}
+    w.tf("/tf_static", [d])
+    w.tf("/tf_static", [dict(d, translation=[4, 5, 6])])
+    g = gsv.io.read_rosbag(w.close())
+    assert g.relationship("a", "b").translation.tolist() == [4.0, 5.0, 6.0]  # t=None: constant
+
+
+def test_epoch_keeps_nanoseconds(tmp_path):
+    """With Unix-time stamps, epoch_ns keeps the nanoseconds float64 would lose."""
+    w = BagWriter(tmp_path / "e.bag", "rosbag1")
+    base = 1_765_000_000_000_000_000
+    for k in range(3):
+        w.tf("/tf", [{"ns": base + k * 10**9 + 1, "frame_id": "a", "child_frame_id": "b",
+                      "translation": [float(k), 0, 0], "quat": [0, 0, 0, 1]}])
+    g = gsv.io.read_rosbag(w.close(), epoch_ns=base)
+    sv = g.edges[0].source
+    assert sv.times.tolist() == [1e-9, 1.0 + 1e-9, 2.0 + 1e-9]
+
+
+def _pose_msgs(ts, kind, ns, parent, child, pose, cov):
+    t = ts.types
+    stamp = t["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
+    hf = t["std_msgs/msg/Header"].__dataclass_fields__
+    header = t["std_msgs/msg/Header"](**({"seq": 0} if "seq" in hf else {}), stamp=stamp,
+                                      frame_id=parent)
+    p = t["geometry_msgs/msg/Pose"](
+        position=t["geometry_msgs/msg/Point"](*pose[:3]),
+        orientation=t["geometry_msgs/msg/Quaternion"](*pose[3:]))
+    pc = t["geometry_msgs/msg/PoseWithCovariance"](pose=p, covariance=np.asarray(cov).ravel())
+    if kind == "odom":
+        tw = t["geometry_msgs/msg/TwistWithCovariance"](
+            twist=t["geometry_msgs/msg/Twist"](linear=t["geometry_msgs/msg/Vector3"](0, 0, 0),
+                                               angular=t["geometry_msgs/msg/Vector3"](0, 0, 0)),
+            covariance=np.zeros(36))
+        return t["nav_msgs/msg/Odometry"](header=header, child_frame_id=child, pose=pc,
+                                          twist=tw)
+    return t["geometry_msgs/msg/PoseWithCovarianceStamped"](header=header, pose=pc)
+
+
+@pytest.mark.parametrize("bag_kind", ["rosbag1", "mcap"])
+def test_pose_covariance_topics(tmp_path, bag_kind):
+    """ROS covariance (x, y, z, rotX, rotY, rotZ) in the parent frame: read as gsv's
+    position_covariance and attitude_covariance exactly (analytic), with the cross term."""
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(6, 6)) * 0.05
+    cov = a @ a.T
+    w = BagWriter(bag_path(tmp_path, bag_kind), bag_kind)
+    pose = [1.0, -2.0, 0.5, *Rotation.from_euler("xyz", [0.3, 0.2, 0.1]).as_quat()]
+    for k in range(3):
+        w.write("/odom", "nav_msgs/msg/Odometry",
+                _pose_msgs(w.ts, "odom", 10**9 * k, "odom", "base_link", pose, cov))
+        w.write("/amcl_pose", "geometry_msgs/msg/PoseWithCovarianceStamped",
+                _pose_msgs(w.ts, "pwcs", 10**9 * k, "map", "base_link", pose, cov * 2))
+    g = gsv.io.read_rosbag(w.close(), topics=(), poses={"/odom": None, "/amcl_pose": "robot"})
+    T = g.relationship("odom", "base_link", t=1.5)
+    assert np.allclose(T.position_covariance(), cov[:3, :3], atol=1e-15)
+    assert np.allclose(T.attitude_covariance(), cov[3:, 3:], atol=1e-15)
+    T2 = g.relationship("map", "robot", t=0.5)
+    assert np.allclose(T2.position_covariance(), 2 * cov[:3, :3], atol=1e-15)
+    assert np.allclose(T2.translation, pose[:3])
+
+
+def test_ros_covariance_monte_carlo():
+    """Samples of the ROS error model (position error dp, rotation error about the parent's
+    fixed axes) mapped to gsv's xi = log(T T_mean^-1): their covariance matches
+    ros_covariance_to_xi within the Monte Carlo error (200 000 samples, small errors)."""
+    rng = np.random.default_rng(7)
+    a = rng.normal(size=(6, 6)) * 1e-3
+    cov = a @ a.T
+    t = np.array([2.0, -1.0, 0.5])
+    c_mean = Rotation.from_rotvec([0.2, -0.4, 0.9])
+    mean = gsv.Transform.from_components(t, c_mean)
+    e = rng.multivariate_normal(np.zeros(6), cov, size=200_000)
+    samples = gsv.Transform.from_components(t + e[:, :3], Rotation.from_rotvec(e[:, 3:]) * c_mean)
+    xi = (samples @ mean.inv()).log()
+    emp = np.cov(xi.T)
+    want = gsv.io.ros_covariance_to_xi(cov, t)
+    assert np.max(np.abs(emp - want)) < 0.02 * np.max(np.abs(want))
+
+
+def test_progress_and_skip(tmp_path):
+    w = BagWriter(tmp_path / "p.bag", "rosbag1")
+    for k in range(250):
+        w.tf("/tf", [{"ns": k * 10**7, "frame_id": "a", "child_frame_id": "b",
+                      "translation": [0, 0, 0], "quat": [0, 0, 0, 1]}])
+    w.tf("/tf", [{"ns": 3 * 10**9, "frame_id": "a", "child_frame_id": "b",
+                  "translation": [0, 0, 0], "quat": [0, 0, 0, 2]}])
+    path = w.close()
+    calls = []
+    g = gsv.io.read_rosbag(path, progress=lambda d, n: calls.append((d, n)), invalid="skip")
+    assert calls[-1] == (251, 251) and len(calls) <= 101
+    assert len(g.edges[0].source) == 250
+
+
+def test_bad_arguments(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        gsv.io.read_rosbag(tmp_path / "nope.bag")
+    path = write_reference_bag(tmp_path, "rosbag1", [])
+    with pytest.raises(gsv.ArgumentTypeError):
+        gsv.io.read_rosbag(path, topics="/tf")
+    with pytest.raises(gsv.InvalidArgumentError):
+        gsv.io.read_rosbag(path, invalid="ignore")
+    with pytest.raises(gsv.ArgumentTypeError):
+        gsv.io.read_rosbag(42)
