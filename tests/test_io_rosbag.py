@@ -75,13 +75,16 @@ class BagWriter:
         self.conns = {}
         self.clock = 1_000
 
-    def write(self, topic: str, msgtype: str, msg) -> None:
-        if topic not in self.conns:
-            self.conns[topic] = self.writer.add_connection(topic, msgtype, typestore=self.ts)
-        data = (self.ts.serialize_ros1(msg, msgtype) if self.kind == "rosbag1" else
-                self.ts.serialize_cdr(msg, msgtype))
+    def write(self, topic: str, msgtype: str, msg, raw: bytes | None = None) -> None:
+        """One message (``raw``: these bytes instead of the serialized message)."""
+        key = (topic, msgtype)
+        if key not in self.conns:
+            self.conns[key] = self.writer.add_connection(topic, msgtype, typestore=self.ts)
+        data = raw if raw is not None else (
+            self.ts.serialize_ros1(msg, msgtype) if self.kind == "rosbag1" else
+            self.ts.serialize_cdr(msg, msgtype))
         self.clock += 1_000
-        self.writer.write(self.conns[topic], self.clock, data)
+        self.writer.write(self.conns[key], self.clock, data)
 
     def tf(self, topic: str, transforms: list[dict]) -> None:
         msg = self.ts.types["tf2_msgs/msg/TFMessage"](

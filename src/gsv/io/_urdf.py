@@ -457,6 +457,10 @@ def _parse_xml(text: str, path: str | None) -> tuple[ET.Element, dict[ET.Element
         root: ET.Element = parser.close()
     except defusedxml.EntitiesForbidden as exc:
         line = getattr(parser.parser, "CurrentLineNumber", None)
+        if exc.sysid or exc.pubid:
+            raise FormatError(
+                f"external entity {exc.name!r} ({exc.sysid or exc.pubid!r}) refused: a URDF "
+                "must be self-contained (no external entities)", path=path, line=line) from None
         raise FormatError(
             f"entity declaration {exc.name!r} refused: URDF needs no entities, and expanding "
             "untrusted ones is how XML bombs work", path=path, line=line) from None
