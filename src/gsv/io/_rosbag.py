@@ -25,8 +25,8 @@ frame has ``phi`` = the rotation error and ``rho = dp + t x phi``, so
 from __future__ import annotations
 
 import os
+from array import array
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -39,12 +39,12 @@ from ..relations import Transform
 from ..timelines import ConstantTimeline, PiecewiseTimeline, SampledTimeline, StateVariable
 from ._format import FormatError
 from ._ros import (
+    QUATERNION_TOLERANCE,
     Invalid,
     first_per_stamp,
     invalid_reason,
     matrices,
     strip_slash,
-    transform_fields,
 )
 
 __all__ = ["read_rosbag", "ros_covariance_to_xi"]
@@ -69,15 +69,42 @@ def ros_covariance_to_xi(covariance: Any, translation: Any) -> FloatArray:
     return 0.5 * (out + np.swapaxes(out, -1, -2))
 
 
-@dataclass
 class _Rows:
-    """Transforms of one child frame (or one pose topic), in reading order."""
+    """Transforms of one child frame (or one pose topic), in reading order: flat arrays (a
+    long bag holds millions), parents as indices into ``names``."""
 
-    ns: list[int] = field(default_factory=list)
-    parents: list[str] = field(default_factory=list)
-    vals: list[tuple[float, ...]] = field(default_factory=list)
-    records: list[int] = field(default_factory=list)
-    covs: list[Any] = field(default_factory=list)
+    __slots__ = ("covs", "index", "names", "ns", "parent_ids", "records", "vals")
+
+    def __init__(self) -> None:
+        self.ns = array("q")
+        self.parent_ids = array("l")
+        self.vals = array("d")
+        self.records = array("q")
+        self.index = array("l")  # the transform's place in its message
+        self.names: dict[str, int] = {}
+        self.covs: list[Any] = []
+
+    def add(self, ns: int, parent: str, vals: Any, record: int, index: int = 0) -> None:
+        names = self.names
+        pid = names.get(parent)
+        if pid is None:
+            pid = names[parent] = len(names)
+        self.ns.append(ns)
+        self.parent_ids.append(pid)
+        self.vals.extend(vals)
+        self.records.append(record)
+        self.index.append(index)
+
+    def arrays(self) -> tuple[np.ndarray[Any, Any], np.ndarray[Any, Any], FloatArray,
+                              np.ndarray[Any, Any]]:
+        """(ns, parent ids, (N, 7) values, records)."""
+        return (np.frombuffer(self.ns, dtype=np.int64), np.frombuffer(self.parent_ids,
+                dtype=np.int_ if array("l").itemsize == 8 else np.int32),
+                np.frombuffer(self.vals, dtype=float).reshape(-1, 7),
+                np.frombuffer(self.records, dtype=np.int64))
+
+    def parent_names(self) -> list[str]:
+        return list(self.names)
 
 
 def _open(path: Any) -> Path:
@@ -167,6 +194,8 @@ def read_rosbag(
     from rosbags.typesys import Stores, get_typestore
 
     record = 0
+    rec_topic = array("l", [-1])  # the topic of each record (record 0: none)
+    topic_ids: dict[str, int] = {}
     try:
         reader_cm = AnyReader([p], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
         reader = reader_cm.__enter__()
@@ -189,6 +218,7 @@ def read_rosbag(
                            "the bag is truncated or corrupt", record + 1) from None
             conn, _, raw = item
             record += 1
+            rec_topic.append(topic_ids.setdefault(conn.topic, len(topic_ids)))
             if progress is not None and (record % step == 0 or record == total):
                 progress(record, total)
             topic = conn.topic
@@ -204,28 +234,32 @@ def read_rosbag(
                            f"{TF_TYPE}", record)
             msg = _deserialize(reader, raw, conn.msgtype, record, fail)
             is_static = topic in static
+            store = statics if is_static else dynamic
             for k, ts in enumerate(msg.transforms):
-                ns, parent, child, vals = transform_fields(ts)
-                reason = invalid_reason(parent, child, np.array(vals))
-                if reason is not None:
-                    if invalid == "skip":
-                        continue
-                    raise fail(f"{topic} transform {k}: {reason}", record)
-                kind = first_kind.setdefault(child, (is_static, record))
-                if kind[0] != is_static:
-                    raise fail(
-                        f"{topic} transform {k}: frame {child!r} was first published "
-                        f"{'static' if kind[0] else 'dynamic'} (record {kind[1]}); tf2 keeps "
-                        "a frame's first kind and so does gsv: publish each frame on one kind "
-                        "of topic", record)
-                rows = (statics if is_static else dynamic).setdefault(child, _Rows())
-                rows.ns.append(ns)
-                rows.parents.append(parent)
-                rows.vals.append(vals)
-                rows.records.append(record)
+                h = ts.header
+                st = h.stamp
+                parent, child = h.frame_id, ts.child_frame_id
+                if parent[:1] == "/":
+                    parent = parent[1:]
+                if child[:1] == "/":
+                    child = child[1:]
+                rows = store.get(child)
+                if rows is None:
+                    kind = first_kind.setdefault(child, (is_static, record))
+                    if kind[0] != is_static:
+                        raise fail(
+                            f"{topic}: frame {child!r} was first published "
+                            f"{'static' if kind[0] else 'dynamic'} (record {kind[1]}); tf2 "
+                            "keeps a frame's first kind and so does gsv: publish each frame "
+                            "on one kind of topic", record)
+                    rows = store[child] = _Rows()
+                p, r = ts.transform.translation, ts.transform.rotation
+                rows.add(st.sec * 1_000_000_000 + st.nanosec, parent,
+                         (p.x, p.y, p.z, r.x, r.y, r.z, r.w), record, k)
     finally:
         reader_cm.__exit__(None, None, None)
-    return _build(name, epoch_ns, dynamic, statics, pose_rows, fail)
+    return _build(name, epoch_ns, dynamic, statics, pose_rows, fail, invalid,
+                  lambda r: list(topic_ids)[rec_topic[r]])
 
 
 def _deserialize(reader: Any, raw: Any, msgtype: str, record: int, fail: Any) -> Any:
@@ -261,14 +295,11 @@ def _pose_row(msg: Any, msgtype: str, topic: str, child: str | None, record: int
         raise fail(f"{topic}: pose.covariance is not symmetric positive semi-definite", record)
     key = (topic, child)
     rows = pose_rows.setdefault(key, _Rows())
-    if rows.parents and rows.parents[0] != parent:
-        raise fail(f"{topic}: frame {child!r} had parent {rows.parents[0]!r} (record "
+    if rows.names and parent not in rows.names:
+        raise fail(f"{topic}: frame {child!r} had parent {next(iter(rows.names))!r} (record "
                    f"{rows.records[0]}), now {parent!r}; one pose topic keeps one parent",
                    record)
-    rows.ns.append(header.stamp.sec * 1_000_000_000 + header.stamp.nanosec)
-    rows.parents.append(parent)
-    rows.vals.append(vals)
-    rows.records.append(record)
+    rows.add(header.stamp.sec * 1_000_000_000 + header.stamp.nanosec, parent, vals, record)
     rows.covs.append(c)
 
 
@@ -277,60 +308,109 @@ def _seconds(ns: np.ndarray[Any, Any], epoch_ns: int) -> FloatArray:
     return out
 
 
+def _check(child: str, rows: _Rows, invalid: Invalid, fail: Any,
+           topic_of: Callable[[int], str]) -> np.ndarray[Any, Any] | FormatError | None:
+    """The rows tf2 would take (a boolean mask; None: all), or the FormatError of the first
+    record tf2 would drop, with ``invalid="raise"``. Vectorized over the rows."""
+    _, pids, vals, records = rows.arrays()
+    n2 = np.einsum("ij,ij->i", vals[:, 3:], vals[:, 3:])
+    bad = ~np.all(np.isfinite(vals), axis=1) | ~(np.abs(n2 - 1.0) < QUATERNION_TOLERANCE)
+    names = rows.parent_names()
+    bad_parent = np.array([not child or not nm or nm == child for nm in names])
+    if np.any(bad_parent):
+        bad |= bad_parent[pids]
+    if not np.any(bad):
+        return None
+    if invalid == "skip":
+        ok: np.ndarray[Any, Any] = ~bad
+        return ok
+    k = int(np.argmax(bad))
+    reason = invalid_reason(names[pids[k]], child, vals[k])
+    rec = int(records[k])
+    err: FormatError = fail(f"{topic_of(rec)} transform {rows.index[k]}: {reason}", rec)
+    return err
+
+
 def _build(name: str, epoch_ns: int, dynamic: dict[str, _Rows], statics: dict[str, _Rows],
-           pose_rows: dict[tuple[str, str], _Rows], fail: Any) -> BasisGSV:
-    """Everything read is valid: build the graph (nothing was built before)."""
+           pose_rows: dict[tuple[str, str], _Rows], fail: Any, invalid: Invalid,
+           topic_of: Callable[[int], str]) -> BasisGSV:
+    """Check what was read (the first invalid record, in record order, raises), then build the
+    graph: nothing was built before."""
+    masks: dict[int, np.ndarray[Any, Any] | None] = {}
+    errors: list[FormatError] = []
+    for child, rows in (*statics.items(), *dynamic.items()):
+        m = _check(child, rows, invalid, fail, topic_of)
+        if isinstance(m, FormatError):
+            errors.append(m)
+        else:
+            masks[id(rows)] = m
+    if errors:
+        raise min(errors, key=lambda e: e.record if isinstance(e.record, int) else 0)
     g = BasisGSV(name, Transform)
     for child, rows in statics.items():
-        m = matrices(np.array(rows.vals[-1:], dtype=float))[0]
-        g.add_edge(rows.parents[-1], child, Transform.from_matrix(m))
+        ns, pids, vals, _ = _selected(rows, masks[id(rows)])
+        if not len(ns):
+            continue
+        m = matrices(vals[-1:])[0]
+        g.add_edge(rows.parent_names()[pids[-1]], child, Transform.from_matrix(m))
     for child, rows in dynamic.items():
-        ns = np.array(rows.ns, dtype=np.int64)
+        ns, pids, vals, _ = _selected(rows, masks[id(rows)])
+        if not len(ns):
+            continue
         keep = first_per_stamp(ns)
-        ns = ns[keep]
-        vals = np.array(rows.vals, dtype=float)[keep]
-        parents = [rows.parents[i] for i in keep]
+        ns, pids, vals = ns[keep], pids[keep], vals[keep]
+        names = rows.parent_names()
         values = Transform.from_matrix(matrices(vals))
         t = _seconds(ns, epoch_ns)
-        if len(set(parents)) == 1:
-            sv: StateVariable[Transform] = StateVariable(f"tf:{parents[0]}->{child}", Transform)
+        if np.all(pids == pids[0]):
+            parent = names[pids[0]]
+            sv: StateVariable[Transform] = StateVariable(f"tf:{parent}->{child}", Transform)
             sv.update_many(t, values)
-            g.add_edge(parents[0], child, sv)
+            g.add_edge(parent, child, sv)
             continue
-        pieces: dict[str, list[Any]] = {}
-        n = len(ns)
-        start = 0
-        while start < n:
-            end = start
-            while end + 1 < n and parents[end + 1] == parents[start]:
-                end += 1
-            parent = parents[start]
-            label = f"tf:{parent}->{child}"
-            out = pieces.setdefault(parent, [])
-            if end > start:
-                tl = SampledTimeline(Transform, name=f"{label} [{t[start]!r}, {t[end]!r}]")
-                tl.extend(t[start:end + 1], values[start:end + 1])
-                out.append(tl)
-            if end + 1 < n:  # held until 1 ns before the next parent's first message
-                stop = _seconds(ns[end + 1:end + 2] - 1, epoch_ns)[0]
-                if end == start or stop > t[end]:
-                    out.append(ConstantTimeline(values[end], start=float(t[end]),
-                                                end=float(max(stop, t[end])),
-                                                name=f"{label} held"))
-            elif end == start:
-                out.append(ConstantTimeline(values[end], start=float(t[end]),
-                                            end=float(t[end]), name=f"{label} last"))
-            start = end + 1
-        for parent, tls in pieces.items():
-            g.add_edge(parent, child, PiecewiseTimeline(tls, name=f"tf:{parent}->{child}"))
+        _reparented(g, child, names, pids, ns, t, values, epoch_ns)
     for (topic, child), rows in pose_rows.items():
-        ns = np.array(rows.ns, dtype=np.int64)
+        ns, _, vals, _ = rows.arrays()
         keep = first_per_stamp(ns)
-        vals = np.array(rows.vals, dtype=float)[keep]
-        m = matrices(vals)
+        m = matrices(vals[keep])
         cov = ros_covariance_to_xi(np.array(rows.covs)[keep], m[:, :3, 3])
-        psv: StateVariable[Transform] = StateVariable(
-            f"{topic}:{rows.parents[0]}->{child}", Transform)
+        parent = rows.parent_names()[0]
+        psv: StateVariable[Transform] = StateVariable(f"{topic}:{parent}->{child}", Transform)
         psv.update_many(_seconds(ns[keep], epoch_ns), Transform.from_matrix(m, cov))
-        g.add_edge(rows.parents[0], child, psv)
+        g.add_edge(parent, child, psv)
     return g
+
+
+def _selected(rows: _Rows, mask: np.ndarray[Any, Any] | None) -> tuple[Any, Any, Any, Any]:
+    arrays = rows.arrays()
+    return arrays if mask is None else tuple(a[mask] for a in arrays)
+
+
+def _reparented(g: BasisGSV, child: str, names: list[str], pids: np.ndarray[Any, Any],
+                ns: np.ndarray[Any, Any], t: FloatArray, values: Transform,
+                epoch_ns: int) -> None:
+    """One edge per parent of ``child``, each covering the runs of messages with that parent
+    (interpolated inside a run, the run's last value held until 1 ns before the next run)."""
+    pieces: dict[str, list[Any]] = {}
+    n = len(ns)
+    change = np.flatnonzero(pids[1:] != pids[:-1]) + 1
+    starts = np.concatenate([[0], change])
+    ends = np.concatenate([change, [n]]) - 1
+    for start, end in zip(starts.tolist(), ends.tolist(), strict=True):
+        parent = names[pids[start]]
+        label = f"tf:{parent}->{child}"
+        out = pieces.setdefault(parent, [])
+        if end > start:
+            tl = SampledTimeline(Transform, name=f"{label} [{t[start]!r}, {t[end]!r}]")
+            tl.extend(t[start:end + 1], values[start:end + 1])
+            out.append(tl)
+        if end + 1 < n:  # held until 1 ns before the next parent's first message
+            stop = float(_seconds(ns[end + 1:end + 2] - 1, epoch_ns)[0])
+            if end == start or stop > t[end]:
+                out.append(ConstantTimeline(values[end], start=float(t[end]),
+                                            end=max(stop, float(t[end])), name=f"{label} held"))
+        elif end == start:
+            out.append(ConstantTimeline(values[end], start=float(t[end]), end=float(t[end]),
+                                        name=f"{label} last"))
+    for parent, tls in pieces.items():
+        g.add_edge(parent, child, PiecewiseTimeline(tls, name=f"tf:{parent}->{child}"))
