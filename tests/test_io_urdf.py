@@ -299,3 +299,46 @@ def test_source_may_be_text_or_path(tmp_path):
         gsv.io.read_urdf(tmp_path / "missing.urdf")
     with pytest.raises(gsv.ArgumentTypeError):
         gsv.io.read_urdf(42)
+
+
+def test_link_poses_equal_relationship():
+    """link_poses (the whole tree in one pass) gives relationship()'s values, from the root and
+    from another base link, at one time and at many."""
+    robot = gsv.io.read_urdf(urdf_path("talos"))
+    rng = np.random.default_rng(2)
+    times = np.arange(5.0)
+    robot.set_joint_positions(times, random_positions(robot, 5, rng))
+    poses = robot.link_poses(times)
+    assert set(poses) == set(robot.links)
+    for ln in robot.links[::7]:
+        exp = robot.gsv.relationship(robot.root, ln, t=times).as_matrix()
+        assert np.max(np.abs(poses[ln].as_matrix() - exp)) < 1e-12
+    base = robot.links[10]
+    one = robot.link_poses(2.0, base=base)
+    for ln in robot.links[::9]:
+        exp = robot.gsv.relationship(base, ln, t=2.0).as_matrix()
+        assert np.max(np.abs(one[ln].as_matrix() - exp)) < 1e-12
+    with pytest.raises(gsv.InvalidArgumentError, match="not a link"):
+        robot.link_poses(2.0, base="nowhere")
+
+
+def test_forward_kinematics_without_recording():
+    """forward_kinematics(positions) equals pinocchio directly (no state variables written),
+    for N configurations and for one."""
+    path = urdf_path("panda")
+    robot = gsv.io.read_urdf(path)
+    model = pin.buildModelFromUrdf(str(path))
+    rng = np.random.default_rng(4)
+    pos = random_positions(robot, 6, rng)
+    poses = robot.forward_kinematics(pos)
+    exp = pinocchio_poses(model, robot, pos, 6)
+    for ln, m in exp.items():
+        assert np.max(np.abs(poses[ln].as_matrix() - m)) < 1e-9
+    one = robot.forward_kinematics({k: float(v[2]) for k, v in pos.items()}, base="panda_hand")
+    assert one["panda_hand"].shape == ()
+    hand = exp["panda_hand"][2]
+    assert np.max(np.abs(one["panda_link3"].as_matrix()
+                         - np.linalg.inv(hand) @ exp["panda_link3"][2])) < 1e-9
+    assert all(len(sv) == 0 for sv in robot.state_variables.values())
+    with pytest.raises(gsv.InvalidArgumentError, match="no position for joint"):
+        robot.forward_kinematics({"panda_joint1": 0.0})

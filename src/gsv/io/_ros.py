@@ -112,6 +112,13 @@ def invalid_reason(parent: str, child: str, vals: FloatArray) -> str | None:
     return None
 
 
+def trusted(m: FloatArray) -> Transform:
+    """A Transform of matrices made by :func:`matrices` from normalized quaternions (orthonormal
+    to rounding): the unchecked internal constructor gsv's own layers use."""
+    m.flags.writeable = False
+    return Transform._new(m, None)
+
+
 def matrices(vals: FloatArray) -> FloatArray:
     """(N, 4, 4) homogeneous matrices of (N, 7) rows (tx, ty, tz, qx, qy, qz, qw), quaternions
     normalized."""
@@ -249,7 +256,7 @@ class TransformIngest:
         if frame is None:
             sv: StateVariable[Transform] = StateVariable(
                 f"tf:{parent}->{child}", Transform, on_duplicate="replace")
-            sv.update_many(self.seconds(ns), Transform.from_matrix(matrices(vals)))
+            sv.update_many(self.seconds(ns), trusted(matrices(vals)))
             edge = self.gsv.add_edge(parent, child, sv)
             self._frames[child] = _Frame(False, parent, edge, sv, int(ns[-1]))
             return len(ns)
@@ -264,7 +271,7 @@ class TransformIngest:
             ns, vals = ns[~dup], vals[~dup]
         if not len(ns):
             return 0
-        values = Transform.from_matrix(matrices(vals))
+        values = trusted(matrices(vals))
         newer = ns > frame.last_ns
         if np.all(newer):
             frame.sv.update_many(self.seconds(ns), values)

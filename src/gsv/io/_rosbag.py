@@ -45,6 +45,7 @@ from ._ros import (
     invalid_reason,
     matrices,
     strip_slash,
+    trusted,
 )
 
 __all__ = ["read_rosbag", "ros_covariance_to_xi"]
@@ -360,7 +361,7 @@ def _build(name: str, epoch_ns: int, dynamic: dict[str, _Rows], statics: dict[st
         keep = first_per_stamp(ns)
         ns, pids, vals = ns[keep], pids[keep], vals[keep]
         names = rows.parent_names()
-        values = Transform.from_matrix(matrices(vals))
+        values = trusted(matrices(vals))
         t = _seconds(ns, epoch_ns)
         if np.all(pids == pids[0]):
             parent = names[pids[0]]

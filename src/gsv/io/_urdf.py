@@ -139,6 +139,9 @@ class Robot:
     joints: dict[str, Joint]
     state_variables: dict[str, StateVariable[Transform]] = field(repr=False)
     path: str | None = None
+    _last: dict[str, FloatArray] = field(default_factory=dict, init=False, repr=False)
+    _order: list[Joint] | None = field(default=None, init=False, repr=False)
+    _origins: dict[str, FloatArray] = field(default_factory=dict, init=False, repr=False)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -169,35 +172,10 @@ class Robot:
         recorded: a refused call changes nothing.
         """
         where = f"Robot {self.name!r}.set_joint_positions"
-        if not isinstance(positions, Mapping):
-            raise ArgumentTypeError(
-                f"{where}: positions must be a mapping joint name -> position(s); got "
-                f"{type(positions).__name__}"
-            )
         tt = _times(t, where)
-        single = tt.ndim == 0
         times = np.atleast_1d(tt)
         n = len(times)
-        resolved: dict[str, FloatArray] = {}
-        for name, q in positions.items():
-            joint = self._settable(name, where)
-            qq = _positions(joint, q, f"{where}: joint {name!r}")
-            if single:
-                if qq.shape[:1] != (1,) or qq.ndim != (1 if joint.nq == 1 else 2):
-                    qq = _single(qq, joint, where)
-            elif qq.shape[0] != n:
-                raise InvalidArgumentError(
-                    f"{where}: joint {name!r} has {qq.shape[0]} positions for {n} times; give "
-                    f"one position per time (shape ({n},)"
-                    + (")" if joint.nq == 1 else f", {joint.nq}))")
-                )
-            if check_limits:
-                _check_limits(joint, qq, where)
-            resolved[name] = qq
-        for jname, mimic in self._mimic_chain().items():
-            leader = mimic.joint
-            if leader in resolved:
-                resolved[jname] = mimic.multiplier * resolved[leader] + mimic.offset
+        resolved = self._resolve(positions, None if tt.ndim == 0 else n, check_limits, where)
         for name in resolved:
             sv = self.state_variables[name]
             if len(sv) and not times[0] > sv.latest_time():
@@ -215,10 +193,119 @@ class Robot:
             if joint.type in ("revolute", "continuous", "planar") and n:
                 st, sq = _subdivide(sv, times, qq, self._last.get(name))
             m = self._origin_matrix(joint) @ _motion(joint, sq)
-            writes.append((sv, st, Transform.from_matrix(m)))
+            writes.append((sv, st, _trusted(m)))
         for sv, st, value in writes:  # validated above: these cannot fail
             sv.update_many(st, value)
         self._last.update({k: v[-1] for k, v in resolved.items()})
+
+    def _resolve(self, positions: Any, n: int | None, check_limits: bool,
+                 where: str) -> dict[str, FloatArray]:
+        """Validated positions per joint, (N,) or (N, nq) (N = 1 for one time: ``n`` None),
+        mimic joints added."""
+        if not isinstance(positions, Mapping):
+            raise ArgumentTypeError(
+                f"{where}: positions must be a mapping joint name -> position(s); got "
+                f"{type(positions).__name__}"
+            )
+        resolved: dict[str, FloatArray] = {}
+        for name, q in positions.items():
+            joint = self._settable(name, where)
+            qq = _positions(joint, q, f"{where}: joint {name!r}")
+            if n is None:
+                if qq.shape[0] != 1 or qq.ndim != (1 if joint.nq == 1 else 2):
+                    raise InvalidArgumentError(
+                        f"{where}: joint {name!r}: one time takes one position; got "
+                        f"{qq.shape[0]}"
+                    )
+            elif qq.shape[0] != n:
+                raise InvalidArgumentError(
+                    f"{where}: joint {name!r} has {qq.shape[0]} positions for {n} times; give "
+                    f"one position per time (shape ({n},)"
+                    + (")" if joint.nq == 1 else f", {joint.nq}))")
+                )
+            if check_limits:
+                _check_limits(joint, qq, where)
+            resolved[name] = qq
+        for jname, mimic in self._mimic_chain().items():
+            leader = mimic.joint
+            if leader in resolved:
+                resolved[jname] = mimic.multiplier * resolved[leader] + mimic.offset
+        return resolved
+
+    def forward_kinematics(
+        self, positions: Mapping[str, Any], base: str | None = None, *,
+        check_limits: bool = True,
+    ) -> dict[str, Transform]:
+        """Every link's pose ``T_base_link`` at the given joint positions, without recording
+        anything: each position a scalar (batch shape ``()``) or (N,) (batch ``(N,)``; (N, 3)
+        planar, (N, 7) floating), every movable non-mimic joint given. ``base``: the root link
+        by default. Vectorized over the N configurations."""
+        where = f"Robot {self.name!r}.forward_kinematics"
+        sizes = {np.shape(q)[0] if np.ndim(q) > (0 if self.joints[k].nq == 1 else 1) else None
+                 for k, q in positions.items() if k in self.joints}
+        n = next(iter(sizes)) if len(sizes) == 1 else None
+        if len(sizes) > 1:
+            raise InvalidArgumentError(f"{where}: every joint needs the same number of "
+                                       f"positions; got {sorted(map(str, sizes))}")
+        resolved = self._resolve(positions, n, check_limits, where)
+        missing = [j for j in self.joint_names if j not in resolved]
+        if missing:
+            raise InvalidArgumentError(f"{where}: no position for joint(s) {', '.join(missing)}")
+        shape = () if n is None else (n,)
+
+        def value(j: Joint) -> Transform:
+            if not j.movable:
+                return j.origin
+            m = self._origins[j.name] @ _motion(j, resolved[j.name])
+            return _trusted(m if n is not None else m[0])
+
+        return self._walk(value, shape, base, where)
+
+    def _walk(self, value: Any, shape: tuple[int, ...], base: str | None,
+              where: str) -> dict[str, Transform]:
+        root_poses: dict[str, Transform] = {self.root: Transform.identity(shape)}
+        for j in self._tree_order():
+            root_poses[j.child] = root_poses[j.parent] @ value(j)
+        if base is None or base == self.root:
+            return root_poses
+        if base not in root_poses:
+            raise InvalidArgumentError(
+                f"{where}: base {base!r} is not a link of this robot; links: "
+                f"{', '.join(self.links)}"
+            )
+        inv = root_poses[base].inv()
+        return {ln: inv @ T for ln, T in root_poses.items()}
+
+    def link_poses(self, t: Any, base: str | None = None) -> dict[str, Transform]:
+        """Every link's pose ``T_base_link`` at ``t`` (a float or (N,) times: batch shape
+        ``t.shape``), ``base`` the root link by default: forward kinematics of the whole tree in
+        one pass (each joint edge sampled once, composed from the root down), the same values
+        as ``gsv.relationship(base, link, t=t)`` for each link."""
+        where = f"Robot {self.name!r}.link_poses"
+        tt = _times(t, where)
+
+        def value(j: Joint) -> Transform:
+            src = self.state_variables.get(j.name)
+            return j.origin if src is None else src.at(tt)
+
+        return self._walk(value, tt.shape, base, where)
+
+    def _tree_order(self) -> list[Joint]:
+        """Joints ordered so that each parent link's pose is known before its children's."""
+        order = self._order
+        if order is None:
+            children: dict[str, list[Joint]] = {}
+            for j in self.joints.values():
+                children.setdefault(j.parent, []).append(j)
+            order = []
+            stack = [self.root]
+            while stack:
+                link = stack.pop()
+                for j in children.get(link, ()):
+                    order.append(j)
+                    stack.append(j.child)
+            self._order = order
+        return order
 
     def joint_positions(self) -> dict[str, Any]:
         """The latest position recorded for each joint (mimic joints included)."""
@@ -226,7 +313,6 @@ class Robot:
 
     # ------------------------------------------------------------------ internal
     def __post_init__(self) -> None:
-        self._last: dict[str, FloatArray] = {}
         self._origins = {j.name: j.origin.as_matrix() for j in self.joints.values()}
 
     def _origin_matrix(self, joint: Joint) -> FloatArray:
@@ -267,6 +353,15 @@ class Robot:
 
 
 # ---------------------------------------------------------------------- joint motion
+
+
+def _trusted(m: FloatArray) -> Transform:
+    """A Transform of (N, 4, 4) matrices built here from validated rotations (a URDF origin
+    checked by ``Transform.from_matrix`` times exact joint motions): the unchecked internal
+    constructor, as gsv's own layers use it (checking 1000 rotations costs more than making
+    them)."""
+    m.flags.writeable = False
+    return Transform._new(m, None)
 
 
 def _times(t: Any, where: str) -> FloatArray:
@@ -325,12 +420,6 @@ def _positions(joint: Joint, q: Any, where: str) -> FloatArray:
                 f"norm {norm[np.argmax(np.abs(norm - 1.0))]!r}"
             )
     return qq
-
-
-def _single(qq: FloatArray, joint: Joint, where: str) -> FloatArray:
-    raise InvalidArgumentError(
-        f"{where}: joint {joint.name!r}: one time takes one position; got {qq.shape[0]}"
-    )
 
 
 def _check_limits(joint: Joint, qq: FloatArray, where: str) -> None:
