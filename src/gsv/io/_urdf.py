@@ -192,7 +192,7 @@ class Robot:
             st, sq = times, qq
             if joint.type in ("revolute", "continuous", "planar") and n:
                 st, sq = _subdivide(sv, times, qq, self._last.get(name))
-            m = self._origin_matrix(joint) @ _motion(joint, sq)
+            m = _edge_matrices(joint, self._origin_matrix(joint), sq)
             writes.append((sv, st, _trusted(m)))
         for sv, st, value in writes:  # validated above: these cannot fail
             sv.update_many(st, value)
@@ -256,7 +256,7 @@ class Robot:
         def value(j: Joint) -> Transform:
             if not j.movable:
                 return j.origin
-            m = self._origins[j.name] @ _motion(j, resolved[j.name])
+            m = _edge_matrices(j, self._origins[j.name], resolved[j.name])
             return _trusted(m if n is not None else m[0])
 
         return self._walk(value, shape, base, where)
@@ -443,6 +443,30 @@ def _rotation_about(axis: FloatArray, angle: FloatArray) -> FloatArray:
     c = np.cos(angle)[:, None, None]
     out: FloatArray = np.eye(3) + s * k + (1.0 - c) * (k @ k)
     return out
+
+
+def _edge_matrices(joint: Joint, origin: FloatArray, qq: FloatArray) -> FloatArray:
+    """(N, 4, 4) ``origin @ motion(q)``, for one-coordinate joints without forming the motion:
+    ``C_o R(q) = C_o + sin q (C_o K) + (1 - cos q) (C_o K^2)`` (Rodrigues), and
+    ``t = t_o + q C_o a`` for prismatic joints."""
+    if joint.nq != 1:
+        return origin @ _motion(joint, qq)
+    n = qq.shape[0]
+    m = np.empty((n, 4, 4))
+    m[:, 3, :3] = 0.0
+    m[:, 3, 3] = 1.0
+    c_o, t_o = origin[:3, :3], origin[:3, 3]
+    if joint.type == "prismatic":
+        m[:, :3, :3] = c_o
+        m[:, :3, 3] = t_o + qq[:, None] * (c_o @ joint.axis)
+        return m
+    a = joint.axis
+    k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    ck = c_o @ k
+    m[:, :3, :3] = c_o + np.sin(qq)[:, None, None] * ck + (1.0 - np.cos(qq))[:, None, None] * (
+        ck @ k)
+    m[:, :3, 3] = t_o
+    return m
 
 
 def _plane_basis(axis: FloatArray) -> FloatArray:
