@@ -255,8 +255,14 @@ def read_rosbag(
                             "on one kind of topic", record)
                     rows = store[child] = _Rows()
                 p, r = ts.transform.translation, ts.transform.rotation
-                rows.add(st.sec * 1_000_000_000 + st.nanosec, parent,
-                         (p.x, p.y, p.z, r.x, r.y, r.z, r.w), record, k)
+                pid = rows.names.get(parent)  # rows.add, inlined (millions of transforms)
+                if pid is None:
+                    pid = rows.names[parent] = len(rows.names)
+                rows.ns.append(st.sec * 1_000_000_000 + st.nanosec)
+                rows.parent_ids.append(pid)
+                rows.vals.extend((p.x, p.y, p.z, r.x, r.y, r.z, r.w))
+                rows.records.append(record)
+                rows.index.append(k)
     finally:
         reader_cm.__exit__(None, None, None)
     return _build(name, epoch_ns, dynamic, statics, pose_rows, fail, invalid,
