@@ -86,7 +86,7 @@ class Mimic:
     offset: float = 0.0
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Joint:
     """One URDF joint: its edge ``parent -> child``, origin ``T_parent_joint``, unit axis (in the
     joint frame), limits and mimic; ``line`` is where the file declares it."""
@@ -121,7 +121,7 @@ class Joint:
         return Transform.from_matrix(self.origin.as_matrix() @ m)
 
 
-@dataclass
+@dataclass(eq=False)
 class Robot:
     """A URDF robot: :attr:`gsv` (a :class:`gsv.BasisGSV` of :class:`gsv.Transform`, nodes the
     link names, one edge per joint), its joints and limits, and :meth:`set_joint_positions`.
@@ -446,27 +446,28 @@ def _rotation_about(axis: FloatArray, angle: FloatArray) -> FloatArray:
 
 
 def _edge_matrices(joint: Joint, origin: FloatArray, qq: FloatArray) -> FloatArray:
-    """(N, 4, 4) ``origin @ motion(q)``, for one-coordinate joints without forming the motion:
-    ``C_o R(q) = C_o + sin q (C_o K) + (1 - cos q) (C_o K^2)`` (Rodrigues), and
-    ``t = t_o + q C_o a`` for prismatic joints."""
+    """(N, 4, 4) ``origin @ motion(q)``, for one-coordinate joints without forming the motion
+    (three contiguous (N, 16) operations): ``C_o R(q) = C_o + sin q (C_o K) + (1 - cos q)
+    (C_o K^2)`` (Rodrigues), and ``t = t_o + q C_o a`` for prismatic joints."""
     if joint.nq != 1:
         return origin @ _motion(joint, qq)
     n = qq.shape[0]
-    m = np.empty((n, 4, 4))
-    m[:, 3, :3] = 0.0
-    m[:, 3, 3] = 1.0
-    c_o, t_o = origin[:3, :3], origin[:3, 3]
+    const = origin.ravel()
     if joint.type == "prismatic":
-        m[:, :3, :3] = c_o
-        m[:, :3, 3] = t_o + qq[:, None] * (c_o @ joint.axis)
-        return m
+        step = np.zeros((4, 4))
+        step[:3, 3] = origin[:3, :3] @ joint.axis
+        m = qq[:, None] * step.ravel()
+        m += const
+        return m.reshape(n, 4, 4)
     a = joint.axis
     k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-    ck = c_o @ k
-    m[:, :3, :3] = c_o + np.sin(qq)[:, None, None] * ck + (1.0 - np.cos(qq))[:, None, None] * (
-        ck @ k)
-    m[:, :3, 3] = t_o
-    return m
+    sin_part, cos_part = np.zeros((4, 4)), np.zeros((4, 4))
+    sin_part[:3, :3] = origin[:3, :3] @ k
+    cos_part[:3, :3] = sin_part[:3, :3] @ k
+    m = np.sin(qq)[:, None] * sin_part.ravel()
+    m += (1.0 - np.cos(qq))[:, None] * cos_part.ravel()
+    m += const
+    return m.reshape(n, 4, 4)
 
 
 def _plane_basis(axis: FloatArray) -> FloatArray:
@@ -794,6 +795,7 @@ def _joint(je: ET.Element, err: Any, links: set[str]) -> Joint:
         raise err(f"joint {name!r} has a zero <axis xyz>; expected a non-zero direction", ae)
     if norm > 0:
         axis = axis / norm
+    axis.flags.writeable = False
     le = je.find("limit")
     limit = JointLimit()
     if le is not None:
