@@ -115,7 +115,7 @@ def panda_rows() -> None:
     rows = [
         (f"FK of {len(links)} links at {n} configurations: Robot.forward_kinematics(q)",
          best(gsv_fk, 5), best(pin_loop, 3)),
-        (f"  the same from the recorded joint state variables: Robot.link_poses(t)",
+        ("  the same from the recorded joint state variables: Robot.link_poses(t)",
          best(gsv_tree, 3), best(pin_loop, 3)),
         (f"  the same as {len(links)} relationship() batch queries", best(gsv_batch, 3),
          best(pin_loop, 3)),
