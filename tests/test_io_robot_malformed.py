@@ -139,9 +139,10 @@ def bag_empty_child(w):
     w.tf("/tf", [_tf(ns=9, child="")])
 
 
-def bag_static_and_dynamic(w):
-    _ok(w)
-    w.tf("/tf_static", [_tf(ns=0)])
+def bag_pose_reparented(w):
+    for k, parent in enumerate(("odom", "map")):
+        w.write("/odom", "nav_msgs/msg/Odometry",
+                _pose_msgs(w.ts, "odom", k, parent, "base", [0, 0, 0, 0, 0, 0, 1], np.eye(6)))
 
 
 def bag_pose_without_child(w):
@@ -164,7 +165,7 @@ BAGS = {
     "denormalized-quaternion": (bag_denormalized, 3, "TF_DENORMALIZED_QUATERNION"),
     "self-transform": (bag_self_transform, 3, "TF_SELF_TRANSFORM"),
     "empty-child": (bag_empty_child, 3, "child_frame_id is empty"),
-    "static-and-dynamic": (bag_static_and_dynamic, 3, "first published dynamic (record 1)"),
+    "pose-reparented": (bag_pose_reparented, 2, "had parent 'odom' (record 1), now 'map'"),
     "pose-without-child": (bag_pose_without_child, 1, "give it as poses={topic: "),
     "pose-bad-covariance": (bag_pose_bad_covariance, 2, "not symmetric positive semi-definite"),
 }

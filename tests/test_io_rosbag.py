@@ -302,3 +302,31 @@ def test_bad_arguments(tmp_path):
         gsv.io.read_rosbag(path, invalid="ignore")
     with pytest.raises(gsv.ArgumentTypeError):
         gsv.io.read_rosbag(42)
+
+
+def test_static_and_dynamic_mixed_as_tf2(tmp_path):
+    """A frame's first message decides its kind, as tf2's cache allocation: /tf messages of a
+    static frame replace its value; /tf_static messages of a dynamic frame are samples."""
+    w = BagWriter(tmp_path / "m.bag", "rosbag1")
+    w.tf("/tf_static", [_tf2(0, "a", "s", 1.0)])
+    w.tf("/tf", [_tf2(10**9, "a", "d", 1.0)])
+    w.tf("/tf", [_tf2(5 * 10**9, "a", "s", 2.0)])  # replaces s's value
+    w.tf("/tf_static", [_tf2(3 * 10**9, "a", "d", 3.0)])  # a sample of d at 3 s
+    g = gsv.io.read_rosbag(w.close())
+    assert g.relationship("a", "s").translation[0] == 2.0
+    assert g.relationship("a", "d", t=2.0).translation[0] == pytest.approx(2.0)
+
+
+def _tf2(ns, frame, child, x):
+    return {"ns": ns, "frame_id": frame, "child_frame_id": child, "translation": [x, 0.0, 0.0],
+            "quat": [0.0, 0.0, 0.0, 1.0]}
+
+
+def test_ros2_storage_file_path(tmp_path):
+    """A ROS 2 bag's .mcap (or .db3) file names its bag directory."""
+    w = BagWriter(tmp_path / "b2", "mcap")
+    w.tf("/tf", [_tf2(10**9, "a", "b", 1.0), _tf2(2 * 10**9, "a", "b", 2.0)])
+    path = w.close()
+    (storage,) = list(path.glob("*.mcap"))
+    g = gsv.io.read_rosbag(storage)
+    assert g.relationship("a", "b", t=1.5).translation[0] == pytest.approx(1.5)

@@ -14,8 +14,9 @@ The rules are tf2's (geometry2 0.7.6, ``tf2/src/buffer_core.cpp`` and ``cache.cp
   or is skipped with ``invalid="skip"``); quaternions within that tolerance are normalized;
 - a second message for the same child frame and stamp is ignored (tf2's ``TF_REPEATED_DATA``:
   the first one received stays); older stamps are inserted in time order;
-- on a static topic the latest message for a child replaces the previous one, whatever its stamp;
-  a child first seen static stays static (and dynamic stays dynamic), as tf2 allocates its cache.
+- a child's first message makes it static or dynamic for good, as tf2 allocates its cache: the
+  latest message for a static child replaces the previous one whatever its stamp and topic; a
+  dynamic child takes every message (``/tf_static`` ones too) as a sample at its stamp.
 
 Unlike tf2 (whose cache keeps ``cache_time``, 10 s by default) the whole history is kept.
 Stamps become float seconds ``(stamp - epoch_ns) * 1e-9``: with today's Unix stamps

@@ -3,7 +3,8 @@
 Bags are read with ``rosbags`` (rosbag1, rosbag2 sqlite3 and MCAP; no ROS needed), streamed
 message by message. ``tf2_msgs/TFMessage`` on the tf topics becomes edges
 ``header.frame_id -> child_frame_id`` under tf2's rules (:mod:`gsv.io._ros`): stamps sorted, the
-first message of a stamp kept, the latest static message of a child kept; the answer of
+first message of a stamp kept, the latest message of a static child kept (a child is static
+when its first message comes on a static topic); the answer of
 ``relationship(a, b, t=t)`` is then tf2's ``lookup_transform(a, b, t)`` on the same messages
 (with a cache time that holds the whole bag).
 
@@ -183,10 +184,9 @@ def read_rosbag(
     if progress is not None and not callable(progress):
         raise ArgumentTypeError(f"read_rosbag: progress must be callable; got {progress!r}")
     where = os.fspath(p)
-    dynamic: dict[str, _Rows] = {}
-    statics: dict[str, _Rows] = {}
+    frames: dict[str, _Rows] = {}
+    static_frames: set[str] = set()
     pose_rows: dict[tuple[str, str], _Rows] = {}
-    first_kind: dict[str, tuple[bool, int]] = {}
 
     def fail(msg: str, record: int | None) -> FormatError:
         return FormatError(msg, path=where, record=record)
@@ -235,7 +235,6 @@ def read_rosbag(
                            f"{TF_TYPE}", record)
             msg = _deserialize(reader, raw, conn.msgtype, record, fail)
             is_static = topic in static
-            store = statics if is_static else dynamic
             for k, ts in enumerate(msg.transforms):
                 h = ts.header
                 st = h.stamp
@@ -244,16 +243,11 @@ def read_rosbag(
                     parent = parent[1:]
                 if child[:1] == "/":
                     child = child[1:]
-                rows = store.get(child)
-                if rows is None:
-                    kind = first_kind.setdefault(child, (is_static, record))
-                    if kind[0] != is_static:
-                        raise fail(
-                            f"{topic}: frame {child!r} was first published "
-                            f"{'static' if kind[0] else 'dynamic'} (record {kind[1]}); tf2 "
-                            "keeps a frame's first kind and so does gsv: publish each frame "
-                            "on one kind of topic", record)
-                    rows = store[child] = _Rows()
+                rows = frames.get(child)
+                if rows is None:  # tf2: a frame's first message makes its cache static or not
+                    rows = frames[child] = _Rows()
+                    if is_static:
+                        static_frames.add(child)
                 p, r = ts.transform.translation, ts.transform.rotation
                 pid = rows.names.get(parent)  # rows.add, inlined (millions of transforms)
                 if pid is None:
@@ -265,6 +259,8 @@ def read_rosbag(
                 rows.index.append(k)
     finally:
         reader_cm.__exit__(None, None, None)
+    statics = {c: r for c, r in frames.items() if c in static_frames}
+    dynamic = {c: r for c, r in frames.items() if c not in static_frames}
     return _build(name, epoch_ns, dynamic, statics, pose_rows, fail, invalid,
                   lambda r: list(topic_ids)[rec_topic[r]])
 
