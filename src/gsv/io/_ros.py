@@ -116,8 +116,7 @@ def invalid_reason(parent: str, child: str, vals: FloatArray) -> str | None:
 def trusted(m: FloatArray) -> Transform:
     """A Transform of matrices made by :func:`matrices` from normalized quaternions (orthonormal
     to rounding): the unchecked internal constructor gsv's own layers use."""
-    m.flags.writeable = False
-    return Transform._new(m, None)
+    return Transform.core.new(m, None)  # takes the array and makes it read-only
 
 
 def matrices(vals: FloatArray) -> FloatArray:

@@ -360,8 +360,7 @@ def _trusted(m: FloatArray) -> Transform:
     checked by ``Transform.from_matrix`` times exact joint motions): the unchecked internal
     constructor, as gsv's own layers use it (checking 1000 rotations costs more than making
     them)."""
-    m.flags.writeable = False
-    return Transform._new(m, None)
+    return Transform.core.new(m, None)  # takes the array and makes it read-only
 
 
 def _times(t: Any, where: str) -> FloatArray:
