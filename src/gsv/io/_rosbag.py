@@ -261,6 +261,7 @@ def read_rosbag(
         reader_cm.__exit__(None, None, None)
     statics = {c: r for c, r in frames.items() if c in static_frames}
     dynamic = {c: r for c, r in frames.items() if c not in static_frames}
+    frames.clear()  # _build frees each frame's rows once its edge holds them
     return _build(name, epoch_ns, dynamic, statics, pose_rows, fail, invalid,
                   lambda r: list(topic_ids)[rec_topic[r]])
 
@@ -350,19 +351,22 @@ def _build(name: str, epoch_ns: int, dynamic: dict[str, _Rows], statics: dict[st
     if errors:
         raise min(errors, key=lambda e: e.record if isinstance(e.record, int) else 0)
     g = BasisGSV(name, Transform)
-    for child, rows in statics.items():
+    for child in list(statics):
+        rows = statics.pop(child)
         ns, pids, vals, _ = _selected(rows, masks[id(rows)])
         if not len(ns):
             continue
         m = matrices(vals[-1:])[0]
         g.add_edge(rows.parent_names()[pids[-1]], child, Transform.from_matrix(m))
-    for child, rows in dynamic.items():
-        ns, pids, vals, _ = _selected(rows, masks[id(rows)])
+    for child in list(dynamic):  # popped: a long bag's rows are freed frame by frame
+        rows = dynamic.pop(child)
+        ns, pids, vals, _ = _selected(rows, masks.pop(id(rows)))
+        names = rows.parent_names()
+        del rows
         if not len(ns):
             continue
         keep = first_per_stamp(ns)
         ns, pids, vals = ns[keep], pids[keep], vals[keep]
-        names = rows.parent_names()
         values = trusted(matrices(vals))
         t = _seconds(ns, epoch_ns)
         if np.all(pids == pids[0]):
