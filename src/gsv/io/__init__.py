@@ -13,8 +13,11 @@ from ._fk import read_fk
 from ._format import FormatError
 from ._naif import naif_id, naif_name
 from ._oem import OemSegment, OrbitEphemeris, read_oem, write_oem
+from ._ros import TransformIngest, transform_fields
+from ._rosbag import read_rosbag, ros_covariance_to_xi
 from ._sclk import SpacecraftClock, read_sclk
 from ._spk import SpkSegment, SpkSummary, kernel_comments, read_spk, spk_summary
+from ._urdf import Joint, JointLimit, Mimic, Robot, read_urdf
 
 __all__: list[str] = ["FormatError"]
 __all__ += ["AemSegment", "AttitudeEphemeris", "OemSegment", "OrbitEphemeris", "read_aem",
@@ -23,3 +26,5 @@ __all__ += [
     "CkSegment", "SpacecraftClock", "SpkSegment", "SpkSummary", "ck_summary", "kernel_comments",
     "naif_id", "naif_name", "read_ck", "read_fk", "read_sclk", "read_spk", "spk_summary",
 ]
+__all__ += ["Joint", "JointLimit", "Mimic", "Robot", "read_urdf"]
+__all__ += ["TransformIngest", "read_rosbag", "ros_covariance_to_xi", "transform_fields"]
