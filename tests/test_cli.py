@@ -12,3 +12,80 @@ def test_cli_commands():
     assert out.exit_code == 0 and "Transform" in out.stdout and "Traversability" in out.stdout
     out = runner.invoke(app, ["conventions"])
     assert out.exit_code == 0 and "R_A_B" in out.stdout
+
+
+def _de421():
+    from pathlib import Path
+
+    import skyfield_data
+
+    return Path(skyfield_data.__file__).parent / "data" / "de421.bsp"
+
+
+def test_brief_spk_and_oem(tmp_path):
+    """``gsv brief`` lists de421's segments (like SPICE's brief) and an OEM's segments; a file
+    gsv does not read is an error naming it, with exit code 1."""
+    import numpy as np
+
+    import gsv
+
+    runner = CliRunner()
+    out = runner.invoke(app, ["brief", str(_de421())])
+    assert out.exit_code == 0, out.output
+    assert "EARTH (399)" in out.output and "EARTH BARYCENTER (3)" in out.output
+    assert "1899-07-29" in out.output  # de421's coverage starts in 1899
+    planets = gsv.io.read_spk(_de421())
+    oem = tmp_path / "mars.oem"
+    gsv.io.write_oem(oem, planets, "SUN", "MARS BARYCENTER", np.linspace(0, 86400, 30),
+                     object_name="MARS BARYCENTER", object_id="4", center_name="SUN")
+    out = runner.invoke(app, ["brief", str(oem)])
+    assert out.exit_code == 0, out.output
+    assert "MARS BARYCENTER" in out.output and "SUN" in out.output and "30" in out.output
+    junk = tmp_path / "notes.txt"
+    junk.write_text("hello")
+    out = runner.invoke(app, ["brief", str(junk)])
+    assert out.exit_code == 1 and "not a file gsv reads" in out.output and "notes.txt" in out.output
+
+
+def test_brief_progress_bar_only_after_a_second(monkeypatch):
+    """The progress callback shows nothing for a short read and a bar once a read is slow."""
+    import gsv.cli as cli
+
+    bar = cli._Bar("reading x")
+    bar(1, 10)
+    assert bar.bar is None
+    bar.start -= 2.0  # as if two seconds had passed
+    bar(5, 10)
+    assert bar.bar is not None
+    bar.close()
+
+
+def test_brief_urdf_and_bag(tmp_path):
+    """``gsv brief`` on a URDF (its joints as parent -> child edges) and on a ROS 2 bag written
+    with rosbags (its tf edges, constant or with their coverage)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_io_rosbag import BagWriter
+
+    urdf = tmp_path / "two.urdf"
+    urdf.write_text(
+        '<robot name="two"><link name="base"/><link name="arm"/>'
+        '<joint name="j" type="revolute"><parent link="base"/><child link="arm"/>'
+        '<axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>'
+        "</robot>")
+    runner = CliRunner()
+    out = runner.invoke(app, ["brief", str(urdf)])
+    assert out.exit_code == 0, out.output
+    assert "base" in out.output and "arm" in out.output
+    w = BagWriter(tmp_path / "bag", "sqlite3")
+    for k in range(3):
+        w.tf("/tf", [{"frame_id": "odom", "child_frame_id": "base_link", "ns": k * 10**9,
+                      "translation": [k, 0, 0], "quat": [0, 0, 0, 1]}])
+    w.tf("/tf_static", [{"frame_id": "base_link", "child_frame_id": "laser", "ns": 0,
+                         "translation": [0, 0, 1], "quat": [0, 0, 0, 1]}])
+    bag = w.close()
+    out = runner.invoke(app, ["brief", str(bag)])
+    assert out.exit_code == 0, out.output
+    assert "odom" in out.output and "laser" in out.output and "constant" in out.output
