@@ -979,14 +979,7 @@ public:
     nb::object evaluate_any(double t) const {
         require_bound("evaluate_any");
         if (with_cov_ || !deps_.empty()) return one<kCov>(t, "evaluate_any");
-        double out[16];
-        Hints hints(hops_.size());
-        if (!path_value<kValueOnly>(view(), t, out, hints.data(), nullptr)) return nb::none();
-        npy_intp dims[2] = {4, 4};
-        double *data;
-        nb::object arr = readonly_array(2, dims, &data);
-        std::memcpy(data, out, sizeof out);
-        return arr;
+        return evaluate(t);
     }
 
     nb::object evaluate_rate(double t) const { return one<kRate>(t, "evaluate_rate"); }
