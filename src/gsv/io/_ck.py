@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from .._arrays import FloatArray
 from ..api import BasisGSV
@@ -256,21 +257,10 @@ def _qmul(a: FloatArray, b: FloatArray) -> FloatArray:
 
 
 def _q2m(q: FloatArray) -> FloatArray:
-    """CSPICE's q2m (the C-matrix of a SPICE quaternion), for rows of (w, x, y, z); the
-    quaternions are normalized first."""
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    w, x, y, z = q.T
-    m = np.empty((len(q), 3, 3))
-    m[:, 0, 0] = 1 - 2 * (y * y + z * z)
-    m[:, 0, 1] = 2 * (x * y - w * z)
-    m[:, 0, 2] = 2 * (x * z + w * y)
-    m[:, 1, 0] = 2 * (x * y + w * z)
-    m[:, 1, 1] = 1 - 2 * (x * x + z * z)
-    m[:, 1, 2] = 2 * (y * z - w * x)
-    m[:, 2, 0] = 2 * (x * z - w * y)
-    m[:, 2, 1] = 2 * (y * z + w * x)
-    m[:, 2, 2] = 1 - 2 * (x * x + y * y)
-    return m
+    """The rotation matrices (CSPICE's q2m) of SPICE quaternions, rows of (w, x, y, z),
+    normalized first (SciPy's conversion)."""
+    out: FloatArray = Rotation.from_quat(q, scalar_first=True).as_matrix()
+    return out
 
 
 def _whole(x: float, what: str, seg: CkSegment, d: Descriptor) -> int:

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from .._arrays import FloatArray
 from ..api import BasisGSV
@@ -121,19 +122,9 @@ def trusted(m: FloatArray) -> Transform:
 
 def matrices(vals: FloatArray) -> FloatArray:
     """(N, 4, 4) homogeneous matrices of (N, 7) rows (tx, ty, tz, qx, qy, qz, qw), quaternions
-    normalized."""
-    q = vals[:, 3:] / np.linalg.norm(vals[:, 3:], axis=1, keepdims=True)
-    x, y, z, w = q.T
+    normalized (SciPy's conversion)."""
     m = np.zeros((len(vals), 4, 4))
-    m[:, 0, 0] = 1 - 2 * (y * y + z * z)
-    m[:, 0, 1] = 2 * (x * y - z * w)
-    m[:, 0, 2] = 2 * (x * z + y * w)
-    m[:, 1, 0] = 2 * (x * y + z * w)
-    m[:, 1, 1] = 1 - 2 * (x * x + z * z)
-    m[:, 1, 2] = 2 * (y * z - x * w)
-    m[:, 2, 0] = 2 * (x * z - y * w)
-    m[:, 2, 1] = 2 * (y * z + x * w)
-    m[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    m[:, :3, :3] = Rotation.from_quat(vals[:, 3:]).as_matrix()
     m[:, :3, 3] = vals[:, :3]
     m[:, 3, 3] = 1.0
     return m
