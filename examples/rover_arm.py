@@ -218,6 +218,7 @@ def main() -> None:
     arm.bgsv2.add_edge("A", "E", T_A_E.with_covariance(_cov(0.02, 0.5)), name="rock by camera 2")
     console.print(str(arm.frames.consistency_report()))
     show_moving_arm(console)
+    show_real_data(console)
 
 
 def moving_arm(seconds: float = 60.0, rate_hz: float = 100.0) -> gsv.BasisGSV:
@@ -285,6 +286,33 @@ def show_moving_arm(console: Any) -> None:
         f"{python_batch * 1e3:6.1f} ms on the pure-Python path (10,000 times, scaled)\n"
         f"The two paths agree to {diff:.1e} (largest difference over 1,000 times; switch with "
         "gsv.use_native or GSV_PURE_PYTHON=1)"
+    )
+
+
+def show_real_data(console: Any) -> None:
+    """Real data through gsv.io: JPL's DE421 ephemeris (the SPK file skyfield-data ships)."""
+    from pathlib import Path
+
+    console.print("\n[bold]Real data: Mars from Earth, from JPL's DE421 (gsv.io.read_spk)[/bold]")
+    try:
+        import skyfield_data
+    except ImportError:
+        console.print("skyfield-data is not installed (pip install skyfield-data); skipped")
+        return
+    de421 = Path(skyfield_data.__file__).parent / "data" / "de421.bsp"
+    planets = gsv.io.read_spk(de421)
+    et = np.linspace(0.0, 86400.0 * 780, 100_000)  # TDB seconds past J2000: one synodic period
+    start = time.perf_counter()
+    T = planets.relationship("EARTH", "MARS BARYCENTER", t=et)
+    spent = time.perf_counter() - start
+    km = np.linalg.norm(T.translation, axis=1) / 1e3
+    i, j = int(np.argmin(km)), int(np.argmax(km))
+    console.print(
+        f"{len(planets.nodes)} bodies; EARTH → MARS BARYCENTER is derived through EARTH "
+        f"BARYCENTER and the solar system barycentre (three Chebyshev segments). At 100,000 "
+        f"times over 780 days ({spent * 1e3:.0f} ms): closest {km[i]:,.0f} km on day "
+        f"{et[i] / 86400:.0f}, farthest {km[j]:,.0f} km on day {et[j] / 86400:.0f}. "
+        f"`gsv brief {de421.name}` lists the file's segments."
     )
 
 
