@@ -11,9 +11,10 @@ variables, relationships over time) → ``gsv.graph`` (structure) → ``gsv.sear
 build those classes) → ``gsv.deploy`` → ``gsv.cli``. This module is the one public facade.
 """
 
-from . import covariance, io, time  # gsv.covariance, gsv.io, gsv.time after `import gsv`
+from . import covariance, deploy, io, time  # gsv.covariance, gsv.deploy, gsv.io, gsv.time
 from .analysis import ConsistencyReport, Fusion, Residual, compare, consistency_report, fuse
 from .api import GSV, BasisGSV, CompositeGSV, ImplicitGSV
+from .deploy import Deployment, ProxyGSV
 from .derive import (
     Budget,
     Derivation,
@@ -95,6 +96,7 @@ __all__ = [
     "ConstantRateRotation",
     "ConstantTimeline",
     "CovarianceError",
+    "Deployment",
     "Derivation",
     "Derivations",
     "DerivedStateVariable",
@@ -122,6 +124,7 @@ __all__ = [
     "PiecewiseTimeline",
     "Point",
     "PolynomialTimeline",
+    "ProxyGSV",
     "ProxyStateVariable",
     "Relationship",
     "RelationshipCore",
@@ -149,6 +152,7 @@ __all__ = [
     "compare",
     "consistency_report",
     "covariance",
+    "deploy",
     "fuse",
     "io",
     "most_certain",

@@ -1,32 +1,59 @@
 """Deployments: basis and proxy state variables and graphs replicated across processes (the
 paper's deployments). Above ``gsv.io``, below the CLI; nothing below imports it.
 
-So far: the wire format (:mod:`gsv.deploy._wire`, docs/wire-format.md): what a deployment
-publishes of its basis state variables (samples, catch-up answers, heartbeats), encoded with
-msgpack (the ``deploy`` extra) so that clients without gsv can read it; and the durable store
-(:class:`Store`, SQLite in WAL mode) of a deployment's samples by sequence number.
+- :class:`Deployment`: one process's basis state variables (written through its
+  :class:`DeploymentWriter`, committed to its :class:`Store`, then published), its published
+  basis GSVs, and the proxies (:class:`~gsv.ProxyStateVariable`, :class:`ProxyGSV`) it keeps
+  of other deployments' states (docs/deployments.md);
+- transports (:class:`Transport`): :class:`ZenohTransport` (Eclipse Zenoh, the default) and
+  :class:`MemoryNetwork` (in process, with seeded faults, for tests);
+- the wire format (:func:`decode`, docs/wire-format.md): versioned msgpack that clients
+  without gsv can read.
 """
 
+from ._deployment import DeployError, Deployment, DeploymentWriter
+from ._memory import MemoryNetwork, MemoryTransport
+from ._proxy_graph import ProxyGSV
 from ._store import Store, StoredSamples, StoreError
+from ._transport import Subscription, Transport, TransportError, key_chunk, name_of_chunk
 from ._wire import (
     FORMAT_VERSION,
+    EdgeSpec,
     Heartbeat,
     Samples,
+    StateSpec,
+    Topology,
     WireError,
     decode,
     encode_batch,
     encode_heartbeat,
+    encode_topology,
 )
 
 __all__: list[str] = [
     "FORMAT_VERSION",
+    "DeployError",
+    "Deployment",
+    "DeploymentWriter",
+    "EdgeSpec",
     "Heartbeat",
+    "MemoryNetwork",
+    "MemoryTransport",
+    "ProxyGSV",
     "Samples",
+    "StateSpec",
     "Store",
     "StoreError",
     "StoredSamples",
+    "Subscription",
+    "Topology",
+    "Transport",
+    "TransportError",
     "WireError",
     "decode",
     "encode_batch",
     "encode_heartbeat",
+    "encode_topology",
+    "key_chunk",
+    "name_of_chunk",
 ]

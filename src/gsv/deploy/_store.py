@@ -40,10 +40,14 @@ _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS state_variables (
     name TEXT PRIMARY KEY, relation TEXT NOT NULL, shape TEXT NOT NULL, dof INTEGER NOT NULL,
-    role TEXT NOT NULL);
+    role TEXT NOT NULL, through INTEGER NOT NULL DEFAULT 0, source TEXT,
+    source_epoch INTEGER);
 CREATE TABLE IF NOT EXISTS samples (
     sv TEXT NOT NULL, seq INTEGER NOT NULL, t REAL NOT NULL, params BLOB NOT NULL,
     cov BLOB, rate BLOB, PRIMARY KEY (sv, seq)) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS graphs (
+    name TEXT NOT NULL, source TEXT NOT NULL, tseq INTEGER NOT NULL, epoch INTEGER NOT NULL,
+    snapshot BLOB NOT NULL, PRIMARY KEY (source, name));
 """
 #: the schema version this code writes and reads
 SCHEMA_VERSION = "1"
@@ -99,11 +103,11 @@ class Store:
         #: the store's epoch (see the module docstring)
         self.epoch = int(got["epoch"])
         self._open = False
-        self._shapes: dict[str, tuple[str, tuple[int, ...], int]] = {
-            name: (rel, tuple(int(x) for x in shape.split(",") if x), dof)
-            for name, rel, shape, dof in self._db.execute(
-                "SELECT name, relation, shape, dof FROM state_variables")
-        }
+        self._shapes: dict[str, tuple[str, tuple[int, ...], int]] = {}
+        self._through: dict[str, int] = {}
+        self._reload()
+        self._read_lock = threading.Lock()
+        self._read_db: sqlite3.Connection | None = None
 
     # ------------------------------------------------------------------ state variables
     def declare(self, name: str, relation: str, shape: tuple[int, ...], dof: int,
@@ -122,9 +126,11 @@ class Store:
             return
         with self._lock:
             self._begin()
-            self._db.execute("INSERT INTO state_variables VALUES (?, ?, ?, ?, ?)",
-                             (name, relation, ",".join(map(str, want[1])), want[2], role))
-        self._shapes[name] = want
+            self._db.execute(
+                "INSERT INTO state_variables (name, relation, shape, dof, role) VALUES "
+                "(?, ?, ?, ?, ?)", (name, relation, ",".join(map(str, want[1])), want[2], role))
+            self._shapes[name] = want
+            self._through[name] = 0
 
     def state_variables(self) -> dict[str, tuple[str, tuple[int, ...], int]]:
         """Every declared state variable: name -> (type name, parameter shape, dof)."""
@@ -132,9 +138,11 @@ class Store:
 
     # ------------------------------------------------------------------ samples
     def record(self, name: str, seqs: Any, times: Any, params: Any, covariances: Any = None,
-               derivatives: Any = None) -> int:
+               derivatives: Any = None, *, through: int | None = None) -> int:
         """Add samples of ``name`` (declared first) in the open transaction; returns how many
-        were new. A sequence number already stored with the same numbers is skipped."""
+        were new. A sequence number already stored with the same numbers is skipped.
+        ``through``: the sequence number the state variable reached with them (default: the
+        last of ``seqs``; more when later ones were replaced before they were recorded)."""
         if name not in self._shapes:
             raise StoreError(f"{self.path}: state variable {name!r} is not declared")
         _, shape, dof = self._shapes[name]
@@ -151,6 +159,9 @@ class Store:
              None if r is None else r[i].astype(_LE).tobytes())
             for i in range(n)
         ]
+        top = int(q.max()) if n else 0
+        if through is not None:
+            top = max(top, int(through))
         with self._lock:
             self._begin()
             before = self._db.total_changes
@@ -158,6 +169,10 @@ class Store:
             added = self._db.total_changes - before
             if added != n:
                 self._check_duplicates(rows)
+            if top > self._through.get(name, 0):
+                self._db.execute("UPDATE state_variables SET through = ? WHERE name = ?",
+                                 (top, name))
+                self._through[name] = top
         return added
 
     def _check_duplicates(self, rows: list[tuple[Any, ...]]) -> None:
@@ -168,6 +183,7 @@ class Store:
             if got is not None and tuple(got) != row[2:]:
                 self._db.execute("ROLLBACK")
                 self._open = False
+                self._reload()
                 raise StoreError(
                     f"{self.path}: sequence number {row[1]} of {row[0]!r} is stored with other "
                     "numbers; a sequence number names one sample (nothing of this transaction "
@@ -181,35 +197,107 @@ class Store:
                 self._open = False
 
     def last_seq(self, name: str) -> int:
-        """The last committed or recorded sequence number of ``name`` (0: none)."""
-        got = self._db.execute("SELECT MAX(seq) FROM samples WHERE sv = ?", (name,)).fetchone()
-        return 0 if got is None or got[0] is None else int(got[0])
+        """The sequence number ``name`` reached, as recorded (committed or not; 0: none)."""
+        return self._through.get(name, 0)
 
-    def samples(self, name: str, since: int = 0) -> StoredSamples:
-        """The stored samples of ``name`` with sequence numbers after ``since``."""
+    def committed_seq(self, name: str) -> int:
+        """The sequence number ``name`` reached, as committed (what a restart would see)."""
+        with self._read_lock:
+            got = self._reader().execute(
+                "SELECT through FROM state_variables WHERE name = ?", (name,)).fetchone()
+        return 0 if got is None else int(got[0])
+
+    def source(self, name: str) -> tuple[str | None, int | None]:
+        """Where a proxy's samples came from: the basis deployment and its store epoch."""
+        got = self._db.execute("SELECT source, source_epoch FROM state_variables WHERE name = ?",
+                               (name,)).fetchone()
+        return (None, None) if got is None else (got[0], got[1])
+
+    def set_source(self, name: str, source: str, epoch: int) -> None:
+        """Record the basis deployment and store epoch a proxy's samples come from."""
+        with self._lock:
+            self._begin()
+            self._db.execute(
+                "UPDATE state_variables SET source = ?, source_epoch = ? WHERE name = ?",
+                (source, int(epoch), name))
+
+    def forget(self, name: str) -> None:
+        """Delete every sample of ``name`` (a proxy whose basis started another epoch)."""
+        with self._lock:
+            self._begin()
+            self._db.execute("DELETE FROM samples WHERE sv = ?", (name,))
+            self._db.execute("UPDATE state_variables SET through = 0 WHERE name = ?", (name,))
+            self._through[name] = 0
+
+    # ------------------------------------------------------------------ graphs
+    def put_graph(self, source: str, name: str, tseq: int, epoch: int, snapshot: bytes) -> None:
+        """Keep the latest topology snapshot of graph ``name`` of deployment ``source``."""
+        with self._lock:
+            self._begin()
+            self._db.execute("INSERT OR REPLACE INTO graphs VALUES (?, ?, ?, ?, ?)",
+                             (name, source, int(tseq), int(epoch), bytes(snapshot)))
+
+    def graph(self, source: str, name: str) -> tuple[int, int, bytes] | None:
+        """``(tseq, epoch, snapshot)`` of the kept topology, or None."""
+        got = self._db.execute("SELECT tseq, epoch, snapshot FROM graphs WHERE source = ? AND "
+                               "name = ?", (source, name)).fetchone()
+        return None if got is None else (int(got[0]), int(got[1]), bytes(got[2]))
+
+    # ------------------------------------------------------------------ reading samples
+    def samples(self, name: str, since: int = 0, *, committed: bool = False,
+                limit: int | None = None) -> StoredSamples:
+        """The stored samples of ``name`` with sequence numbers after ``since`` (at most
+        ``limit``); ``committed=True`` reads only what is committed (through a second
+        connection: what a catch-up answer may send), else also what is recorded."""
         if name not in self._shapes:
             raise StoreError(f"{self.path}: state variable {name!r} is not declared")
         rel, shape, dof = self._shapes[name]
-        rows = self._db.execute(
-            "SELECT seq, t, params, cov, rate FROM samples WHERE sv = ? AND seq > ? "
-            "ORDER BY seq", (name, int(since))).fetchall()
+        sql = ("SELECT seq, t, params, cov, rate FROM samples WHERE sv = ? AND seq > ? "
+               "ORDER BY seq" + ("" if limit is None else f" LIMIT {int(limit)}"))
+        if committed:
+            with self._read_lock:
+                rows = self._reader().execute(sql, (name, int(since))).fetchall()
+        else:
+            with self._lock:
+                rows = self._db.execute(sql, (name, int(since))).fetchall()
         n = len(rows)
         seqs = np.array([r[0] for r in rows], dtype=np.int64)
         times = np.array([r[1] for r in rows], dtype=np.float64)
         params = np.frombuffer(b"".join(r[2] for r in rows), _LE).astype(np.float64)
-        cov = rate = None
-        if n and all(r[3] is not None for r in rows):
-            cov = np.frombuffer(b"".join(r[3] for r in rows), _LE).astype(np.float64).reshape(
-                n, dof, dof)
-        if n and all(r[4] is not None for r in rows):
-            rate = np.frombuffer(b"".join(r[4] for r in rows), _LE).astype(np.float64).reshape(
-                n, dof)
+        # a sample stored without covariance (rate) among samples with one: zeros, as a
+        # sample buffer holds it
+        cov = _column(rows, 3, (dof, dof))
+        rate = _column(rows, 4, (dof,))
         return StoredSamples(name, rel, seqs, times, params.reshape((n, *shape)), cov, rate)
 
     def close(self) -> None:
         """Commit and close (a store that is not closed keeps what was committed)."""
         self.commit()
         self._db.close()
+        if self._read_db is not None:
+            self._read_db.close()
+
+    def abandon(self) -> None:
+        """Close without committing: what was recorded since the last commit is lost, as when
+        the process is killed."""
+        with self._lock:
+            self._db.close()
+            if self._read_db is not None:
+                self._read_db.close()
+
+    def _reader(self) -> sqlite3.Connection:
+        if self._read_db is None:
+            self._read_db = sqlite3.connect(self.path, isolation_level=None,
+                                            check_same_thread=False)
+        return self._read_db
+
+    def _reload(self) -> None:
+        """The declarations and marks as stored (at opening, and after a rollback)."""
+        rows = self._db.execute(
+            "SELECT name, relation, shape, dof, through FROM state_variables").fetchall()
+        self._shapes = {name: (rel, tuple(int(x) for x in shape.split(",") if x), dof)
+                        for name, rel, shape, dof, _ in rows}
+        self._through = {name: int(th) for name, _, _, _, th in rows}
 
     def _begin(self) -> None:
         if not self._open:
@@ -224,3 +312,12 @@ class Store:
 
     def __repr__(self) -> str:
         return f"Store({self.path!r}, epoch={self.epoch}, {len(self._shapes)} state variables)"
+
+
+def _column(rows: list[Any], k: int, shape: tuple[int, ...]) -> FloatArray | None:
+    if not any(r[k] is not None for r in rows):
+        return None
+    zero = bytes(8 * math.prod(shape))
+    joined = b"".join(zero if r[k] is None else r[k] for r in rows)
+    out: FloatArray = np.frombuffer(joined, _LE).astype(np.float64).reshape(len(rows), *shape)
+    return out

@@ -34,11 +34,9 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .._arrays import BoolArray, FloatArray
+from .._arrays import BoolArray, FloatArray, IntArray
 from ..errors import InvalidArgumentError
 from ..relations import Relationship
-
-IntArray = np.ndarray[Any, np.dtype[np.intp]]
 
 #: Columns of a batch of samples: times (N,), params (N, *param_shape), covariances
 #: (N, dof, dof) or None, rates (N, dof) or None.
@@ -215,7 +213,8 @@ class SampleBuffer:
     def times(self) -> FloatArray:
         """Sample times (a read-only copy)."""
         snap = self.snapshot
-        return _ro(snap.arrays.times[snap.lo : snap.hi])
+        out: FloatArray = _ro(snap.arrays.times[snap.lo : snap.hi])
+        return out
 
     def latest(self) -> tuple[FloatArray, FloatArray | None, FloatArray | None] | None:
         """Copies of the last sample's params, covariance and rate (None: no sample)."""
@@ -229,9 +228,9 @@ class SampleBuffer:
 
     def replication_batch(
         self, since: int, *, allow_lost: bool, name: str
-    ) -> tuple[int, int, FloatArray, FloatArray, FloatArray | None, FloatArray | None]:
+    ) -> tuple[int, int, FloatArray, FloatArray, FloatArray | None, FloatArray | None, IntArray]:
         """Samples changed after sequence number ``since``, in sequence order:
-        ``(since, through, times, params, covariances, rates)`` (read-only copies).
+        ``(since, through, times, params, covariances, rates, seqs)`` (read-only copies).
 
         Raises :class:`~gsv.errors.InvalidArgumentError` when the window already dropped
         samples recorded after ``since`` (the batch would hide a gap), unless ``allow_lost``;
@@ -259,6 +258,7 @@ class SampleBuffer:
             _ro(a.params[sel]),
             None if a.cov is None else _ro(a.cov[sel]),
             None if a.rate is None else _ro(a.rate[sel]),
+            _ro(a.seqs[sel]),
         )
 
     # ------------------------------------------------------------------ writing
@@ -324,6 +324,30 @@ class SampleBuffer:
                  _joined(a.rate, lo, hi, rate, m, new.rate, idx), seqs)
         self._publish(snap, new, 0, k, snap.counter + m, bool(np.all(np.diff(seqs) > 0)))
 
+    def restore(
+        self, seqs: IntArray, tt: FloatArray, params: FloatArray, cov: FloatArray | None,
+        rate: FloatArray | None, counter: int
+    ) -> None:
+        """Replace the whole history by samples recorded earlier with sequence numbers
+        ``seqs`` (in sequence order; a later one replaces an earlier one at the same time),
+        the counter continuing from ``counter`` (at least the last of ``seqs``): what a
+        deployment restarted from its store holds again."""
+        snap = self.snapshot
+        order = np.lexsort((seqs, tt))  # by time, then sequence
+        st = tt[order]
+        keep = np.ones(len(st), dtype=bool)
+        keep[:-1] = st[1:] != st[:-1]  # the last sequence number of equal times wins
+        idx = order[keep]
+        k = len(idx)
+        new = SampleArrays(max(16, 2 * k), self.relation_type, cov is not None,
+                           rate is not None)
+        new.fill(slice(0, k), tt[idx], params[idx], None if cov is None else cov[idx],
+                 None if rate is None else rate[idx], seqs[idx])
+        top = max(int(counter), int(seqs.max()) if len(seqs) else 0)
+        ordered = bool(np.all(np.diff(seqs[idx]) > 0))
+        self._publish(_snapshot((new, 0, 0, top, 0, ordered, snap.version)), new, 0, k, top,
+                      ordered)
+
     def _publish(
         self, snap: Snapshot, arrays: SampleArrays, lo: int, hi: int, counter: int, ordered: bool
     ) -> None:
@@ -379,7 +403,7 @@ def _joined(
     return out
 
 
-def _ro(a: FloatArray) -> FloatArray:
+def _ro(a: Any) -> Any:
     out = np.array(a)
     out.flags.writeable = False
     return out

@@ -27,9 +27,9 @@ from typing import Any
 
 import numpy as np
 
-from .._arrays import FloatArray
+from .._arrays import FloatArray, IntArray
 from ..relations import Relationship
-from ._buffer import IntArray, Snapshot
+from ._buffer import Snapshot
 from ._protocol import BoolArray, LinearParts
 from ._timeline import spread
 

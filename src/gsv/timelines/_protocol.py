@@ -25,7 +25,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from .._arrays import FloatArray
+from .._arrays import FloatArray, IntArray
 from ..relations import Relationship
 from ._buffer import SampleBuffer
 
@@ -134,6 +134,20 @@ class SampleSink(Protocol):
     ) -> None:
         """Record already validated samples in any time order, a later one replacing an
         earlier one at the same time (a proxy applying a replication batch)."""
+        ...
+
+    def _replicate(
+        self, since: int, allow_lost: bool
+    ) -> tuple[int, int, FloatArray, FloatArray, FloatArray | None, FloatArray | None, IntArray]:
+        """``replication_batch(since)`` with each sample's sequence number last."""
+        ...
+
+    def _restore(
+        self, seqs: IntArray, tt: FloatArray, params: FloatArray, cov: FloatArray | None,
+        rate: FloatArray | None, counter: int
+    ) -> None:
+        """Replace the whole history by validated samples recorded earlier (sequence order),
+        keeping their sequence numbers; the counter continues from ``counter``."""
         ...
 
 

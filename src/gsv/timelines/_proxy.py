@@ -65,6 +65,9 @@ class ProxyStateVariable(StateVariable[R]):
             f"{self.source!r}"
         )
 
+    def _restored(self, through: int) -> None:
+        self._received = through
+
     @property
     def received(self) -> int:
         """Sequence number of the source's state this proxy mirrors (ask for batches since it)."""

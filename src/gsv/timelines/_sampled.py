@@ -43,7 +43,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from .._arrays import FloatArray
+from .._arrays import FloatArray, IntArray
 from ..errors import (
     InvalidArgumentError,
     InvalidRelationshipError,
@@ -270,7 +270,22 @@ class SampledTimeline(Timeline):
 
         Raises :class:`~gsv.errors.InvalidArgumentError` when the window already dropped
         samples recorded after ``since`` (the batch would hide a gap), unless ``allow_lost``."""
+        return self._replicate(since, allow_lost)[:6]
+
+    def _replicate(
+        self, since: int, allow_lost: bool
+    ) -> tuple[int, int, FloatArray, FloatArray, FloatArray | None, FloatArray | None, IntArray]:
+        """:class:`~gsv.timelines._protocol.SampleSink`: ``replication_batch`` with each
+        sample's sequence number last."""
         return self._buffer.replication_batch(since, allow_lost=allow_lost, name=self.name)
+
+    def _restore(
+        self, seqs: IntArray, tt: FloatArray, params: FloatArray, cov: FloatArray | None,
+        rate: FloatArray | None, counter: int
+    ) -> None:
+        """:class:`~gsv.timelines._protocol.SampleSink`: the whole history replaced by
+        validated samples recorded earlier, keeping their sequence numbers."""
+        self._buffer.restore(seqs, tt, params, cov, rate, counter)
 
     # ------------------------------------------------------------------ reading
     def __len__(self) -> int:

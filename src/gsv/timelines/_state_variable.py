@@ -29,11 +29,12 @@ from typing import Any, Generic, Literal, TypeVar
 
 import numpy as np
 
-from .._arrays import FloatArray
+from .._arrays import FloatArray, IntArray
 from ..errors import (
     ArgumentTypeError,
     InvalidArgumentError,
     InvalidRelationshipError,
+    ShapeError,
     TopologyError,
     WriteAccessError,
 )
@@ -44,6 +45,7 @@ from ._sampled import Interpolation, OnDuplicate, SampledTimeline
 from ._timeline import (
     Extrapolation,
     Timeline,
+    as_times,
     is_relationship_type,
 )
 
@@ -58,7 +60,8 @@ _WRITER_KEY = object()  # only claim_writer holds it: a Writer cannot be made fr
 @dataclass(frozen=True)
 class ReplicationBatch:
     """The samples a basis state variable recorded after sequence number ``since``, through
-    ``through``: times (N,), parameters, and covariances and rates (None when not tracked)."""
+    ``through``: times (N,), parameters, and covariances and rates (None when not tracked);
+    ``seqs`` (N,) the sequence number each sample was recorded with (None: not known)."""
 
     name: str
     relation: str
@@ -68,9 +71,10 @@ class ReplicationBatch:
     params: FloatArray
     covariances: FloatArray | None
     derivatives: FloatArray | None
+    seqs: IntArray | None = None
 
     def __post_init__(self) -> None:
-        for f in ("times", "params", "covariances", "derivatives"):
+        for f in ("times", "params", "covariances", "derivatives", "seqs"):
             a = getattr(self, f)
             if isinstance(a, np.ndarray) and a.flags.writeable:
                 a = np.array(a)
@@ -240,10 +244,67 @@ class StateVariable(Generic[R]):
                 f"StateVariable {self.name!r}.replication_batch: since must be in "
                 f"[0, {tl.sequence}] (a sequence number it has reached); got {since}"
             )
-        s, through, times, params, cov, rates = tl.replication_batch(since, allow_lost=allow_lost)
+        s, through, times, params, cov, rates, seqs = tl._replicate(since, allow_lost)
         return ReplicationBatch(
-            self.name, self.relation_type.__name__, s, through, times, params, cov, rates
+            self.name, self.relation_type.__name__, s, through, times, params, cov, rates, seqs
         )
+
+    def restore(
+        self, seqs: Any, times: Any, params: Any, covariances: Any = None,
+        derivatives: Any = None, *, through: int | None = None
+    ) -> None:
+        """Hold again samples recorded earlier with sequence numbers ``seqs`` (N,), e.g. by a
+        deployment restarted from its store: times, parameters (and covariances, rates) of
+        this state variable's type, in sequence order; a later sample replaces an earlier one
+        at the same time. New samples get sequence numbers after ``through`` (default: the
+        last of ``seqs``), so that none repeats.
+
+        All of it is validated first (nothing changes on error). A basis state variable takes
+        a history only while it holds none; a proxy's history is replaced whole."""
+        tl = self._sampled()
+        what = f"StateVariable {self.name!r}.restore"
+        if self.role == "basis" and (len(tl) or tl.sequence):
+            raise WriteAccessError(
+                f"{what}: it already holds {len(tl)} samples (sequence {tl.sequence}); a "
+                "history is restored only into a new state variable"
+            )
+        q = np.asarray(seqs)
+        if q.ndim != 1 or (len(q) and not np.issubdtype(q.dtype, np.integer)):
+            raise ArgumentTypeError(f"{what}: seqs must be (N,) integers; got {q.dtype} "
+                                    f"{q.shape}")
+        q = q.astype(np.int64)
+        if len(q) and (q[0] < 1 or np.any(np.diff(q) <= 0)):
+            raise InvalidArgumentError(f"{what}: seqs must increase strictly from 1 or more")
+        top = int(q[-1]) if len(q) else 0
+        if through is None:
+            through = top
+        if isinstance(through, bool) or not isinstance(through, int | np.integer) or \
+                through < top:
+            raise InvalidArgumentError(
+                f"{what}: through must be an integer at least the last sequence number "
+                f"({top}); got {through!r}"
+            )
+        cls = self.relation_type
+        tt = as_times(times, f"{what}: times")
+        if tt.shape != q.shape:
+            raise ShapeError(f"{what}: times must have shape {q.shape}; got {tt.shape}")
+        p = np.asarray(params, dtype=np.float64)
+        if p.shape != (len(q), *cls.param_shape):
+            raise ShapeError(f"{what}: params must have shape {(len(q), *cls.param_shape)}; "
+                             f"got {p.shape}")
+        if len(q):
+            values = cls.from_params(p, covariances, derivatives)  # validates
+            if tl.interpolation == "hermite" and not values._has_rate:
+                raise InvalidRelationshipError(
+                    f"{what}: it interpolates with cubic Hermite, which needs each sample's "
+                    "rate; the history has none")
+        cov = None if covariances is None else np.array(covariances, dtype=np.float64)
+        rate = None if derivatives is None else np.array(derivatives, dtype=np.float64)
+        tl._restore(q, tt, np.array(p), cov, rate, int(through))
+        self._restored(int(through))
+
+    def _restored(self, through: int) -> None:
+        """After :meth:`restore` (a proxy also moves what it mirrors)."""
 
     # ------------------------------------------------------------------ reading
     @property

@@ -1,0 +1,887 @@
+"""Deployments: one process's basis state variables, published graphs and proxies.
+
+A :class:`Deployment` is the paper's deployment (a rover, the ground): it estimates some states
+(its *basis* state variables, written only through it) and mirrors others estimated elsewhere
+(*proxies*). Correctness does not rely on the transport, which may lose, duplicate, reorder or
+delay anything:
+
+- every basis sample is recorded in the deployment's SQLite store and **committed before it is
+  published**, under its sequence number; the store's epoch and the sequence number travel with
+  it, so a restarted deployment continues its numbers and never repeats one;
+- every ``heartbeat`` seconds the deployment publishes the last committed sequence number of
+  each basis state variable and the topology number of each published graph;
+- a proxy applies samples idempotently and only as an unbroken prefix (a batch after a gap is
+  held back); it asks the basis deployment's queryable for everything after what it holds on
+  start, on a gap, when a heartbeat shows it is behind, and when the basis reappears;
+- what a proxy received is committed to the proxy deployment's own store, so that a restarted
+  proxy deployment answers at once and then catches up from the basis;
+- a message that is malformed, of another format version, from a deployment that is not the
+  state's basis, with invalid values, going back in time, or from an older store epoch is
+  rejected, counted (:attr:`Deployment.stats`) and logged (logger ``gsv.deploy``), and changes
+  nothing.
+
+Keys (each name one chunk, see :func:`~gsv.deploy.key_chunk`): samples on
+``gsv/<deployment>/sv/<name>``, heartbeats on ``gsv/<deployment>/hb``, topology on
+``gsv/<deployment>/graph/<graph>``; queryables ``gsv/<deployment>/hist/<name>?since=<seq>``
+(the committed samples after ``since``, in ``history`` messages of at most ``chunk`` samples)
+and ``gsv/<deployment>/topo/<graph>`` (the latest topology). docs/deployments.md tells the
+whole story, docs/wire-format.md the bytes.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import os
+import queue
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Generic, TypeVar
+
+import numpy as np
+
+from ..api import BasisGSV
+from ..errors import GSVError
+from ..relations import Gain, Link, Offset, Relationship, Transform, Traversability
+from ..timelines import ProxyStateVariable, ReplicationBatch, SampledTimeline, StateVariable
+from ._proxy_graph import _MIRROR, ProxyGSV
+from ._store import Store, StoreError
+from ._transport import Subscription, Transport, key_chunk, name_of_chunk
+from ._wire import (
+    EdgeSpec,
+    Heartbeat,
+    Samples,
+    StateSpec,
+    Topology,
+    WireError,
+    decode,
+    encode_batch,
+    encode_heartbeat,
+    encode_topology,
+)
+
+__all__ = ["DeployError", "Deployment", "DeploymentWriter"]
+
+log = logging.getLogger("gsv.deploy")
+
+R = TypeVar("R", bound=Relationship)
+
+_BUILTIN = {c.__name__: c for c in (Transform, Offset, Gain, Link, Traversability)}
+
+
+class DeployError(GSVError, ValueError):
+    """A deployment asked to do what it cannot: a state variable or graph it cannot publish,
+    a name registered twice, a proxy of a state it estimates itself."""
+
+
+@dataclass
+class _Basis:
+    sv: StateVariable[Any]
+    writer: Any
+    recorded: int  # sequence number recorded in the store (committed or not)
+    committed: int  # sequence number committed (published)
+    pending: list[ReplicationBatch] = field(default_factory=list)
+
+
+@dataclass
+class _Published:
+    graph: BasisGSV
+    tseq: int
+    content: bytes
+    version: Any
+    message: bytes
+
+
+@dataclass
+class _Follow:
+    source: str
+    sv: ProxyStateVariable[Any]
+    spec: StateSpec | None
+    epoch: int | None
+    pending: dict[int, ReplicationBatch] = field(default_factory=dict)
+    want: bool = True  # a catch-up is due
+
+
+@dataclass
+class _FollowGraph:
+    graph: ProxyGSV
+    want: bool = True
+
+
+class DeploymentWriter(Generic[R]):
+    """The one handle through which a deployment's estimator updates a basis state variable:
+    each update is recorded in the store, committed (per the deployment's ``commit_every``)
+    and then published."""
+
+    __slots__ = ("_basis", "_dep")
+
+    def __init__(self, dep: Deployment, basis: _Basis) -> None:
+        self._dep = dep
+        self._basis = basis
+
+    @property
+    def state_variable(self) -> StateVariable[R]:
+        sv: StateVariable[R] = self._basis.sv
+        return sv
+
+    def update(self, t: float, value: R) -> None:
+        """Record the estimate ``value`` at ``t``; when this returns (``commit_every=1``), it
+        is committed to the store and published."""
+        dep = self._dep
+        with dep._out:
+            self._basis.writer.update(t, value)
+            dep._record(self._basis)
+
+    def update_many(self, times: Any, values: R) -> None:
+        """Record N estimates at once (one store transaction, one message)."""
+        dep = self._dep
+        with dep._out:
+            self._basis.writer.update_many(times, values)
+            dep._record(self._basis)
+
+    def __repr__(self) -> str:
+        return f"DeploymentWriter({self._basis.sv.name!r} of {self._dep.name!r})"
+
+
+class Deployment:
+    """One process's state variables and graphs, replicated with other deployments.
+
+    ``Deployment(name, transport, store=path)``: ``transport`` a :class:`~gsv.deploy.Transport`
+    (:class:`~gsv.deploy.ZenohTransport`, or a :class:`~gsv.deploy.MemoryNetwork`'s for
+    tests); ``store`` the SQLite file (created if missing; a restarted deployment resumes from
+    it). Options:
+
+    - ``durability``: the store's (``"normal"``: a commit survives the process being killed;
+      ``"full"``: also power loss; ``"off"``: tests only);
+    - ``commit_every``: commit (and publish) after this many samples (1: each update returns
+      committed and published); ``max_delay`` seconds bound how long a sample waits;
+    - ``heartbeat``: seconds between heartbeats (None: none; proxies then notice a lost last
+      message only when the next one arrives);
+    - ``catch_up``: False never asks for missed samples (to show what it is for);
+    - ``types``: user relationship types that proxies may hold (built-in ones are known);
+    - ``threaded``: True (default) runs a worker thread that applies what arrives and sends
+      heartbeats; False leaves it to :meth:`pump` and :meth:`tick` (deterministic tests).
+    """
+
+    def __init__(
+        self,
+        name: str,
+        transport: Transport,
+        *,
+        store: str | os.PathLike[str],
+        durability: str = "normal",
+        commit_every: int = 1,
+        max_delay: float = 0.05,
+        heartbeat: float | None = 0.5,
+        catch_up: bool = True,
+        chunk: int = 20_000,
+        query_timeout: float = 2.0,
+        types: tuple[type[Relationship], ...] = (),
+        threaded: bool = True,
+    ) -> None:
+        if not isinstance(name, str) or not name:
+            raise DeployError(f"a deployment's name is a non-empty string; got {name!r}")
+        if not isinstance(transport, Transport):
+            raise DeployError(f"transport must be a gsv.deploy.Transport; got "
+                              f"{type(transport).__name__}")
+        if isinstance(commit_every, bool) or not isinstance(commit_every, int) or \
+                commit_every < 1:
+            raise DeployError(f"commit_every is an integer >= 1; got {commit_every!r}")
+        if heartbeat is not None and not heartbeat > 0:
+            raise DeployError(f"heartbeat is seconds > 0 or None; got {heartbeat!r}")
+        if not isinstance(chunk, int) or chunk < 1:
+            raise DeployError(f"chunk is an integer >= 1; got {chunk!r}")
+        self.name = name
+        self.transport = transport
+        self.store = Store(store, durability=durability)
+        self.epoch = self.store.epoch
+        self.commit_every = commit_every
+        self.max_delay = float(max_delay)
+        self.heartbeat = heartbeat
+        self.catch_up = catch_up
+        self.chunk = chunk
+        self.query_timeout = float(query_timeout)
+        self._types: dict[str, type[Relationship]] = dict(_BUILTIN)
+        for t in types:
+            self._types[t.__name__] = t
+        #: counters: published, received, applied, duplicates, gaps, catch_ups, rejected_*
+        self.stats: collections.Counter[str] = collections.Counter()
+        self._out = threading.RLock()  # basis writes: record, commit, publish in order
+        self._in = threading.RLock()  # proxies: applied by one thread at a time
+        self._basis: dict[str, _Basis] = {}
+        self._graphs: dict[str, _Published] = {}
+        self._follows: dict[tuple[str, str], _Follow] = {}
+        self._follow_graphs: dict[tuple[str, str], _FollowGraph] = {}
+        self._sources: dict[str, Subscription] = {}
+        self._seen: dict[str, float] = {}
+        self._inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
+        self._uncommitted = 0
+        self._oldest = 0.0
+        self._last_beat = -np.inf
+        self._closed = False
+        me = key_chunk(name)
+        self._prefix = f"gsv/{me}"
+        self._served = [
+            transport.serve(f"gsv/{me}/hist/*", self._serve_history),
+            transport.serve(f"gsv/{me}/topo/*", self._serve_topology),
+        ]
+        self._worker: threading.Thread | None = None
+        if threaded:
+            self._worker = threading.Thread(target=self._run, name=f"gsv-deploy-{name}",
+                                            daemon=True)
+            self._worker.start()
+
+    # ================================================================== basis side
+    def basis(self, sv: StateVariable[R], estimator: str | None = None) -> DeploymentWriter[R]:
+        """Estimate ``sv`` here: its history comes back from the store (after a restart), the
+        deployment claims its writer (for ``estimator``, default the deployment's name) and
+        returns the handle that records, commits and publishes each update."""
+        if type(sv) is not StateVariable or not isinstance(sv.timeline, SampledTimeline):
+            raise DeployError(
+                f"a deployment publishes sampled basis state variables (gsv.StateVariable); "
+                f"got {type(sv).__name__} {getattr(sv, 'name', sv)!r}")
+        with self._out:
+            if sv.name in self._basis:
+                b = self._basis[sv.name]
+                if b.sv is not sv:
+                    raise DeployError(f"deployment {self.name!r} already estimates a state "
+                                      f"variable named {sv.name!r}")
+                return DeploymentWriter(self, b)
+            if any(name == sv.name for _, name in self._follows):
+                raise DeployError(f"deployment {self.name!r} holds a proxy of {sv.name!r}; a "
+                                  "state is estimated in exactly one deployment")
+            if sv.writer is not None:
+                raise DeployError(
+                    f"state variable {sv.name!r} already has a writer ({sv.writer!r}); give "
+                    "it to the deployment before claiming one: the deployment's writer is its "
+                    "only writer")
+            cls = sv.relation_type
+            self.store.declare(sv.name, cls.__name__, cls.param_shape, cls.dof, "basis")
+            through = self.store.committed_seq(sv.name)
+            if through:
+                if len(sv) or sv.timeline.sequence:
+                    raise DeployError(
+                        f"state variable {sv.name!r} holds {len(sv)} samples, and the store "
+                        f"{self.store.path} holds its history through sequence {through}: "
+                        "give the deployment a new state variable to restore into")
+                got = self.store.samples(sv.name, committed=True)
+                sv.restore(got.seqs, got.times, got.params, got.covariances, got.derivatives,
+                           through=through)
+                log.info("%s: %s restored from the store (%d samples, sequence %d)", self.name,
+                         sv.name, len(got.seqs), through)
+            writer = sv.claim_writer(estimator or self.name)
+            b = _Basis(sv, writer, through, through)
+            self._basis[sv.name] = b
+            if sv.timeline.sequence > through:  # samples recorded before it was given here
+                self._record(b)
+                self.flush()
+            return DeploymentWriter(self, b)
+
+    def writer(self, name: str) -> DeploymentWriter[Any]:
+        """The handle of basis state variable ``name`` (e.g. one a published graph holds)."""
+        b = self._basis.get(name)
+        if b is None:
+            raise DeployError(f"deployment {self.name!r} estimates no state variable {name!r}; "
+                              f"it estimates {sorted(self._basis)}")
+        return DeploymentWriter(self, b)
+
+    def publish_graph(self, graph: BasisGSV) -> None:
+        """Publish ``graph``'s topology and dependencies (and keep publishing their changes):
+        other deployments mirror it with :meth:`proxy_graph`. Its edges hold constants or
+        sampled state variables; those not yet given to :meth:`basis` are given now."""
+        if type(graph) is not BasisGSV:
+            raise DeployError(f"a deployment publishes basis GSVs (gsv.BasisGSV); got "
+                              f"{type(graph).__name__}")
+        with self._out:
+            have = self._graphs.get(graph.name)
+            if have is not None and have.graph is not graph:
+                raise DeployError(f"deployment {self.name!r} already publishes a GSV named "
+                                  f"{graph.name!r}")
+            top = self._snapshot(graph, raise_=True)
+            assert top is not None
+            stored = self.store.graph(self.name, graph.name)
+            tseq = 0 if stored is None else stored[0]
+            pub = _Published(graph, tseq, b"", None, b"")
+            self._graphs[graph.name] = pub
+            if stored is not None:
+                pub.content = self._content(top)
+                pub.message = stored[2]
+                if self._content(decode_topology(stored[2])) != pub.content:
+                    pub.content = b""
+            self._check_graph(pub, top)
+
+    def _snapshot(self, graph: BasisGSV, raise_: bool) -> Topology | None:
+        """``graph`` as a topology message's content (tseq 0), or None (logged) when it cannot
+        be published and ``raise_`` is False."""
+        try:
+            return self._describe(graph)
+        except DeployError as exc:
+            if raise_:
+                raise
+            self.stats["unpublishable_graph"] += 1
+            log.error("%s: GSV %r not published: %s", self.name, graph.name, exc)
+            return None
+
+    def _describe(self, graph: BasisGSV) -> Topology:
+        cls = graph.relation_type
+        ids: dict[int, int] = {}
+        edges: list[EdgeSpec] = []
+        svs: dict[str, StateSpec] = {}
+        for k, e in enumerate(graph.edges):
+            ids[e.id] = k
+            src = e.source
+            if isinstance(src, Relationship):
+                edges.append(EdgeSpec(e.frm, e.to, e.name, None, np.array(src.params),
+                                      np.array(src.covariance) if src.has_covariance else None,
+                                      None if src.derivative is None else
+                                      np.array(src.derivative)))
+                continue
+            if not isinstance(src, StateVariable):
+                raise DeployError(
+                    f"edge {e.frm}->{e.to} of GSV {graph.name!r} holds a "
+                    f"{type(src).__name__}; a deployment replicates constants and sampled "
+                    "state variables (make the timeline's values a StateVariable's samples, "
+                    "or publish the data source itself)")
+            if src.name not in self._basis:
+                self.basis(src)
+            edges.append(EdgeSpec(e.frm, e.to, e.name, src.name))
+            tl = src.timeline
+            assert isinstance(tl, SampledTimeline)
+            svs[src.name] = StateSpec(cls.__name__, str(tl.interpolation), str(tl.extrapolation),
+                                      str(tl.on_duplicate), tl.window)
+        deps = []
+        for (a, b), c in graph._dependency_table().items():
+            if not isinstance(c, np.ndarray):
+                raise DeployError(
+                    f"GSV {graph.name!r}: a time-varying dependency ({type(c).__name__}) "
+                    "cannot be replicated yet; set constant cross-covariances")
+            deps.append((ids[a], ids[b], np.array(c, dtype=np.float64)))
+        return Topology(self.name, self.epoch, graph.name, 0, cls.__name__, cls.param_shape,
+                        cls.dof, tuple(graph.nodes), tuple(edges), tuple(deps), svs)
+
+    @staticmethod
+    def _content(top: Topology) -> bytes:
+        return encode_topology(Topology(
+            "-", 1, top.graph, 0, top.relation, top.shape, top.dof, top.nodes, top.edges,
+            top.dependencies, top.state_variables))
+
+    def _check_graph(self, pub: _Published, top: Topology | None = None) -> None:
+        """Publish ``pub``'s graph again if its content changed (under ``_out``)."""
+        version = pub.graph._version_key()
+        if top is None:
+            if version == pub.version:
+                return
+            top = self._snapshot(pub.graph, raise_=False)
+            if top is None:
+                return
+        pub.version = version
+        content = self._content(top)
+        if content == pub.content:
+            return
+        pub.tseq += 1
+        pub.content = content
+        msg = encode_topology(Topology(
+            self.name, self.epoch, top.graph, pub.tseq, top.relation, top.shape, top.dof,
+            top.nodes, top.edges, top.dependencies, top.state_variables))
+        pub.message = msg
+        self.store.put_graph(self.name, top.graph, pub.tseq, self.epoch, msg)
+        self.flush()  # the topology's state variables' samples go first, then the topology
+        self._publish(f"{self._prefix}/graph/{key_chunk(top.graph)}", msg)
+
+    def _record(self, b: _Basis) -> None:
+        """Record what ``b`` holds beyond ``b.recorded`` (under ``_out``), then commit and
+        publish if enough waits."""
+        batch = b.sv.replication_batch(b.recorded)
+        if batch.through == b.recorded:
+            return
+        self.store.record(b.sv.name, batch.seqs, batch.times, batch.params, batch.covariances,
+                          batch.derivatives, through=batch.through)
+        b.recorded = batch.through
+        b.pending.append(batch)
+        if not self._uncommitted:
+            self._oldest = time.monotonic()
+        self._uncommitted += len(batch)
+        if self._uncommitted >= self.commit_every:
+            self.flush()
+
+    def flush(self) -> None:
+        """Commit what is recorded, then publish it."""
+        with self._out:
+            self.store.commit()
+            self._uncommitted = 0
+            for b in self._basis.values():
+                if not b.pending:
+                    continue
+                pending, b.pending = b.pending, []
+                b.committed = b.recorded
+                for batch in _joined(pending):
+                    msg = encode_batch(batch, self.name, self.epoch)
+                    self._publish(f"{self._prefix}/sv/{key_chunk(batch.name)}", msg)
+                    self.stats["published"] += len(batch)
+
+    def _publish(self, key: str, payload: bytes) -> None:
+        try:
+            self.transport.publish(key, payload)
+        except Exception as exc:  # a transport down: the store has it, catch-up will send it
+            self.stats["publish_failed"] += 1
+            log.warning("%s: publishing on %s failed (%s); proxies will catch up", self.name,
+                        key, exc)
+
+    def send_heartbeat(self) -> None:
+        """Publish a heartbeat now (the worker does every ``heartbeat`` seconds)."""
+        with self._out:
+            last = {name: b.committed for name, b in self._basis.items()}
+            graphs = {name: p.tseq for name, p in self._graphs.items()}
+        self._publish(f"{self._prefix}/hb", encode_heartbeat(self.name, self.epoch, last, graphs))
+        self._last_beat = time.monotonic()
+
+    # ------------------------------------------------------------------ queryables
+    def _serve_history(self, key: str, params: dict[str, str]) -> list[tuple[str, bytes]]:
+        name = name_of_chunk(key.rsplit("/", 1)[-1])
+        try:
+            since = int(params.get("since", "0"))
+            if since < 0:
+                raise ValueError(since)
+        except ValueError:
+            self.stats["rejected_query"] += 1
+            log.warning("%s: history query %s with since=%r refused", self.name, key,
+                        params.get("since"))
+            return []
+        b = self._basis.get(name)
+        if b is None:
+            return []
+        through = self.store.committed_seq(name)
+        out = []
+        cls = b.sv.relation_type
+        start = since
+        while start < through:
+            got = self.store.samples(name, start, committed=True, limit=self.chunk)
+            if len(got.seqs) == 0:
+                end = through
+            else:
+                end = through if len(got.seqs) < self.chunk else int(got.seqs[-1])
+            batch = ReplicationBatch(name, cls.__name__, start, end, got.times, got.params,
+                                     got.covariances, got.derivatives, got.seqs)
+            out.append((f"{self._prefix}/hist/{key_chunk(name)}",
+                        encode_batch(batch, self.name, self.epoch, history=True)))
+            start = end
+        self.stats["served"] += 1
+        return out
+
+    def _serve_topology(self, key: str, params: dict[str, str]) -> list[tuple[str, bytes]]:
+        name = name_of_chunk(key.rsplit("/", 1)[-1])
+        pub = self._graphs.get(name)
+        if pub is None or not pub.message:
+            return []
+        return [(f"{self._prefix}/topo/{key_chunk(name)}", pub.message)]
+
+    # ================================================================== proxy side
+    def proxy(self, source: str, name: str, relation_type: type[R], *,
+              interpolation: str | None = None, window: float | None = None,
+              extrapolation: str = "raise") -> ProxyStateVariable[R]:
+        """A proxy of state variable ``name`` estimated in deployment ``source``, kept current
+        (restored from this deployment's store first, then caught up from the source)."""
+        spec = StateSpec(relation_type.__name__, interpolation or "", extrapolation, "replace",
+                         window)
+        return self._follow(source, name, relation_type, spec, user=True).sv
+
+    def proxy_graph(self, source: str, name: str, relation_type: type[Relationship]
+                    ) -> ProxyGSV:
+        """A :class:`ProxyGSV` mirroring GSV ``name`` that deployment ``source`` publishes:
+        its topology, dependencies and (through proxies) values; restored from this
+        deployment's store first, then kept current."""
+        with self._in:
+            got = self._follow_graphs.get((source, name))
+            if got is not None:
+                return got.graph
+            if source == self.name:
+                raise DeployError(f"deployment {self.name!r} cannot mirror its own GSV {name!r}")
+            pg = ProxyGSV(name, relation_type, source, _key=_MIRROR)
+            self._follow_graphs[(source, name)] = _FollowGraph(pg)
+            self._listen(source)
+            stored = self.store.graph(source, name)
+            if stored is not None:
+                try:
+                    self._apply_topology(decode_topology(stored[2]), restoring=True)
+                except (GSVError, WireError) as exc:
+                    log.warning("%s: stored topology of %s/%s not restored: %s", self.name,
+                                source, name, exc)
+            return pg
+
+    def _follow(self, source: str, name: str, cls: type[Relationship], spec: StateSpec,
+                user: bool) -> _Follow:
+        with self._in:
+            f = self._follows.get((source, name))
+            if f is not None:
+                if f.sv.relation_type is not cls:
+                    raise DeployError(f"{source}/{name} is followed holding "
+                                      f"{f.sv.relation_type.__name__}, not {cls.__name__}")
+                if not user:
+                    f.spec = spec  # as its basis keeps it (the topology says)
+                return f
+            if source == self.name or name in self._basis:
+                raise DeployError(f"deployment {self.name!r} estimates {name!r} itself; a "
+                                  "proxy mirrors a state estimated in another deployment")
+            if any(n == name for _, n in self._follows):
+                raise DeployError(f"deployment {self.name!r} already follows a state variable "
+                                  f"named {name!r} from another deployment")
+            sv: ProxyStateVariable[Any] = ProxyStateVariable(
+                name, cls, source=source, interpolation=spec.interpolation or None,  # type: ignore[arg-type]
+                window=spec.window, extrapolation=spec.extrapolation)  # type: ignore[arg-type]
+            self.store.declare(name, cls.__name__, cls.param_shape, cls.dof, "proxy")
+            stored_source, stored_epoch = self.store.source(name)
+            epoch = None
+            if stored_source == source:
+                through = self.store.last_seq(name)
+                got = self.store.samples(name)
+                if through:
+                    sv.restore(got.seqs, got.times, got.params, got.covariances,
+                               got.derivatives, through=through)
+                epoch = stored_epoch
+            elif stored_source is not None:
+                self.store.forget(name)
+            f = _Follow(source, sv, spec if not user else None, epoch)
+            self._follows[(source, name)] = f
+            self._listen(source)
+            return f
+
+    def _listen(self, source: str) -> None:
+        if source not in self._sources:
+            self._sources[source] = self.transport.subscribe(
+                f"gsv/{key_chunk(source)}/**", self._arrived)
+
+    def _arrived(self, key: str, payload: bytes) -> None:
+        """The transport's callback: only queue (the worker, or :meth:`pump`, applies)."""
+        self._inbox.put((key, payload))
+
+    def pump(self, limit: int | None = None) -> int:
+        """Apply what arrived (at most ``limit`` messages), then catch up where due; returns
+        how many messages were handled. The worker thread calls it; call it yourself with
+        ``threaded=False``."""
+        n = 0
+        with self._in:
+            while limit is None or n < limit:
+                try:
+                    key, payload = self._inbox.get_nowait()
+                except queue.Empty:
+                    break
+                self._handle(key, payload)
+                n += 1
+            self._catch_up_due()
+            self.store.commit()
+        return n
+
+    def tick(self) -> None:
+        """Time-driven work: commit and publish samples waiting longer than ``max_delay``,
+        publish changed graphs, send the heartbeat when due. The worker thread calls it."""
+        with self._out:
+            if self._uncommitted and time.monotonic() - self._oldest >= self.max_delay:
+                self.flush()
+            for pub in list(self._graphs.values()):
+                self._check_graph(pub)
+        if self.heartbeat is not None and time.monotonic() - self._last_beat >= self.heartbeat:
+            self.send_heartbeat()
+
+    def _run(self) -> None:
+        step = 0.01 if self.heartbeat is None else min(0.01, self.heartbeat / 4)
+        while not self._closed:
+            try:
+                item: tuple[str, bytes] | None = self._inbox.get(timeout=step)
+            except queue.Empty:
+                item = None
+            try:
+                if item is not None:
+                    with self._in:
+                        self._handle(*item)
+                self.pump()
+                self.tick()
+            except Exception:  # the worker never dies of one bad turn
+                self.stats["worker_errors"] += 1
+                log.exception("%s: worker", self.name)
+
+    # ------------------------------------------------------------------ applying
+    def _reject(self, why: str, msg: str, *args: Any) -> None:
+        self.stats[f"rejected_{why}"] += 1
+        log.warning("%s: rejected (%s): " + msg, self.name, why, *args)
+
+    def _handle(self, key: str, payload: bytes) -> None:
+        self.stats["received"] += 1
+        try:
+            msg = decode(payload)
+        except WireError as exc:
+            self._reject("malformed", "%s: %s", key, exc)
+            return
+        chunks = key.split("/")
+        if len(chunks) < 3 or name_of_chunk(chunks[1]) != msg.deployment:
+            self._reject("authority", "message on %s says it is from %r", key, msg.deployment)
+            return
+        if isinstance(msg, Samples):
+            self._on_samples(msg)
+        elif isinstance(msg, Heartbeat):
+            self._on_heartbeat(msg)
+        else:
+            self._on_topology(msg)
+
+    def _epoch_ok(self, f: _Follow, epoch: int) -> bool:
+        if f.epoch == epoch:
+            return True
+        if f.epoch is not None and epoch < f.epoch:
+            self._reject("stale_epoch", "%s/%s from store epoch %d, older than %d", f.source,
+                         f.sv.name, epoch, f.epoch)
+            return False
+        if f.epoch is not None:  # the basis started another store: its numbers start again
+            log.warning("%s: %s/%s: the basis store changed epoch (%d -> %d); the proxy's "
+                        "history is replaced by the new one", self.name, f.source, f.sv.name,
+                        f.epoch, epoch)
+            self.stats["epoch_changes"] += 1
+            cls = f.sv.relation_type
+            f.sv.restore(np.zeros(0, np.int64), np.zeros(0), np.zeros((0, *cls.param_shape)),
+                         through=0)
+            self.store.forget(f.sv.name)
+            f.pending.clear()
+        f.epoch = epoch
+        self.store.set_source(f.sv.name, f.source, epoch)
+        f.want = True
+        return True
+
+    def _on_samples(self, msg: Samples) -> None:
+        batch = msg.batch
+        f = self._follows.get((msg.deployment, batch.name))
+        if f is None:
+            if batch.name in self._basis:
+                self._reject("conflict", "%r publishes %r, which this deployment estimates",
+                             msg.deployment, batch.name)
+            elif any(n == batch.name for _, n in self._follows):
+                self._reject("authority", "%r publishes %r, whose basis is elsewhere",
+                             msg.deployment, batch.name)
+            else:
+                self.stats["unfollowed"] += 1
+            return
+        if self._epoch_ok(f, msg.epoch):
+            self._offer(f, batch)
+
+    def _offer(self, f: _Follow, batch: ReplicationBatch) -> None:
+        sv = f.sv
+        if batch.through <= sv.received:
+            self.stats["duplicates"] += 1
+            return
+        if batch.since > sv.received:
+            self.stats["gaps"] += 1
+            if len(f.pending) < 10_000:
+                f.pending[batch.since] = batch
+            f.want = True
+            return
+        self._apply(f, batch)
+        while f.pending:
+            ready = [s for s in f.pending if s <= sv.received]
+            if not ready:
+                break
+            for s in sorted(ready):
+                b = f.pending.pop(s)
+                if b.through > sv.received:
+                    self._apply(f, b)
+
+    def _apply(self, f: _Follow, batch: ReplicationBatch) -> None:
+        sv = f.sv
+        spec = f.spec
+        if spec is not None and spec.on_duplicate == "error" and len(batch):
+            assert batch.seqs is not None
+            new = batch.seqs > sv.received
+            tt = batch.times[new]
+            last = sv.latest_time() if len(sv) else -np.inf
+            if len(tt) and (tt[0] <= last or np.any(np.diff(tt) <= 0)):
+                self._reject("back_in_time", "%s/%s: samples at or before t=%r", f.source,
+                             sv.name, last)
+                return
+        try:
+            added = sv.receive(batch)
+        except GSVError as exc:
+            self._reject("invalid", "%s/%s: %s", f.source, sv.name, exc)
+            return
+        try:
+            self.store.record(sv.name, batch.seqs, batch.times, batch.params, batch.covariances,
+                              batch.derivatives, through=batch.through)
+        except StoreError as exc:
+            self.stats["store_errors"] += 1
+            log.error("%s: %s", self.name, exc)
+        self.stats["applied"] += added
+
+    def _on_heartbeat(self, hb: Heartbeat) -> None:
+        src = hb.deployment
+        now = time.monotonic()
+        was = self._seen.get(src)
+        self._seen[src] = now
+        back = was is None or (self.heartbeat is not None and now - was > 3 * self.heartbeat)
+        for name in hb.last:
+            if name in self._basis:
+                self._reject("conflict", "%r claims %r, which this deployment estimates", src,
+                             name)
+        for (s, name), f in self._follows.items():
+            if s != src or not self._epoch_ok(f, hb.epoch):
+                continue
+            last = hb.last.get(name)
+            if (last is not None and last > f.sv.received) or (back and last is not None):
+                f.want = True
+        for (s, name), fg in self._follow_graphs.items():
+            if s != src:
+                continue
+            tseq = hb.graphs.get(name)
+            if tseq is not None and (tseq > fg.graph.tseq or fg.graph.epoch != hb.epoch):
+                fg.want = True
+
+    def _on_topology(self, top: Topology) -> None:
+        fg = self._follow_graphs.get((top.deployment, top.graph))
+        if fg is None:
+            self.stats["unfollowed"] += 1
+            return
+        pg = fg.graph
+        if pg.epoch == top.epoch and top.tseq <= pg.tseq:
+            self.stats["duplicates"] += 1
+            return
+        if pg.epoch is not None and top.epoch < pg.epoch:
+            self._reject("stale_epoch", "topology of %s/%s from an older store epoch",
+                         top.deployment, top.graph)
+            return
+        self._apply_topology(top, restoring=False)
+
+    def _apply_topology(self, top: Topology, restoring: bool) -> None:
+        fg = self._follow_graphs[(top.deployment, top.graph)]
+        pg = fg.graph
+        for name, sp in top.state_variables.items():
+            cls = self._types.get(sp.relation)
+            if cls is None or cls is not pg.relation_type:
+                self._reject("invalid", "topology of %s/%s: state variable %r holds %r",
+                             top.deployment, top.graph, name, sp.relation)
+                return
+        proxies: dict[str, ProxyStateVariable[Any]] = {}
+        try:
+            for name, sp in top.state_variables.items():
+                proxies[name] = self._follow(top.deployment, name, pg.relation_type, sp,
+                                             user=False).sv
+            pg.check_topology(top, proxies)
+        except GSVError as exc:
+            self._reject("invalid", "topology of %s/%s: %s", top.deployment, top.graph, exc)
+            return
+        pg.mirror(top, proxies, key=_MIRROR)
+        if not restoring:
+            fg.want = False
+            self.store.put_graph(top.deployment, top.graph, top.tseq, top.epoch,
+                                 encode_topology(top))
+            self.stats["topologies"] += 1
+
+    def _catch_up_due(self) -> None:
+        if not self.catch_up:
+            return
+        for (src, name), fg in list(self._follow_graphs.items()):
+            if fg.want:
+                fg.want = False
+                for _, payload in self._query(f"gsv/{key_chunk(src)}/topo/{key_chunk(name)}",
+                                              {}):
+                    self._handle(f"gsv/{key_chunk(src)}/topo/{key_chunk(name)}", payload)
+        for f in list(self._follows.values()):
+            if f.want:
+                f.want = False
+                self._catch_up(f)
+
+    def _catch_up(self, f: _Follow) -> None:
+        """Ask the basis for everything after what ``f`` holds, and apply the answer."""
+        key = f"gsv/{key_chunk(f.source)}/hist/{key_chunk(f.sv.name)}"
+        self.stats["catch_ups"] += 1
+        for rkey, payload in self._query(key, {"since": str(f.sv.received)}):
+            self._handle(rkey, payload)
+
+    def _query(self, key: str, params: dict[str, str]) -> list[tuple[str, bytes]]:
+        try:
+            return self.transport.query(key, params, self.query_timeout)
+        except Exception as exc:
+            self.stats["query_failed"] += 1
+            log.warning("%s: query %s failed: %s", self.name, key, exc)
+            return []
+
+    # ================================================================== lifetime
+    def wait_for(self, condition: Callable[[], bool], timeout: float) -> bool:
+        """Wait until ``condition()`` holds (checked every 5 ms), at most ``timeout`` s."""
+        end = time.monotonic() + timeout
+        while True:
+            with self._in:
+                if condition():
+                    return True
+            if time.monotonic() >= end:
+                return False
+            time.sleep(0.005)
+
+    @property
+    def proxies(self) -> dict[str, ProxyStateVariable[Any]]:
+        """Every proxy state variable, by name."""
+        return {name: f.sv for (_, name), f in self._follows.items()}
+
+    @property
+    def state_variables(self) -> dict[str, StateVariable[Any]]:
+        """Every basis state variable, by name."""
+        return {name: b.sv for name, b in self._basis.items()}
+
+    def close(self) -> None:
+        """Commit and publish what waits, stop the worker, close subscriptions and the store
+        (not the transport: it may be shared)."""
+        if self._closed:
+            return
+        self.flush()
+        self._closed = True
+        if self._worker is not None:
+            self._worker.join(timeout=5)
+        for s in (*self._served, *self._sources.values()):
+            s.close()
+        with self._in:
+            self.store.close()
+
+    def kill(self) -> None:
+        """Stop at once, as if the process were killed (for tests and fault drills): nothing
+        more is committed or published (what was not committed is lost), the worker stops,
+        the transport is closed. A new Deployment on the same store resumes from it."""
+        self._closed = True
+        if self._worker is not None:
+            self._worker.join(timeout=5)
+        self.transport.close()
+        with self._in, self._out:
+            self.store.abandon()
+
+    def __enter__(self) -> Deployment:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return (f"Deployment({self.name!r}, epoch={self.epoch}, {len(self._basis)} basis, "
+                f"{len(self._follows)} proxies, {len(self._graphs)} graphs published, "
+                f"{len(self._follow_graphs)} mirrored)")
+
+
+def decode_topology(data: bytes) -> Topology:
+    msg = decode(data)
+    if not isinstance(msg, Topology):
+        raise WireError(f"expected a topology message; got {type(msg).__name__}")
+    return msg
+
+
+def _joined(batches: list[ReplicationBatch]) -> list[ReplicationBatch]:
+    """Consecutive batches of one state variable as one (same covariance and rate columns)."""
+    if len(batches) == 1:
+        return batches
+    first = batches[0]
+    same = all((b.covariances is None) == (first.covariances is None)
+               and (b.derivatives is None) == (first.derivatives is None) for b in batches)
+    if not same:
+        return batches
+
+    def cat(f: str) -> Any:
+        parts = [getattr(b, f) for b in batches]
+        return None if parts[0] is None else np.concatenate(parts)
+
+    return [ReplicationBatch(first.name, first.relation, first.since, batches[-1].through,
+                             cat("times"), cat("params"), cat("covariances"),
+                             cat("derivatives"), cat("seqs"))]
+
+

@@ -1,0 +1,492 @@
+"""Deployments over the in-process network: replication of values, topology and dependencies;
+restarts from the store; seeded fault runs (loss, duplication, reordering, partitions,
+restarts) that converge to proxy == basis, and fail without catch-up or heartbeats; bad and
+unauthorized messages rejected, counted, changing nothing."""
+
+from __future__ import annotations
+
+import random
+
+import msgpack
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+import gsv
+from gsv.deploy import (
+    DeployError,
+    Deployment,
+    MemoryNetwork,
+    ProxyGSV,
+    Store,
+    encode_batch,
+    key_chunk,
+    name_of_chunk,
+)
+
+
+def T(x: float, angle: float = 0.0, sigma: float | None = None) -> gsv.Transform:
+    cov = None if sigma is None else np.diag([sigma**2] * 3 + [(sigma / 10) ** 2] * 3)
+    return gsv.Transform.from_components(
+        translation=[x, 1.0, 2.0], rotation=Rotation.from_euler("z", angle), covariance=cov)
+
+
+def deployment(net: MemoryNetwork, name: str, path, **kw) -> Deployment:
+    kw.setdefault("threaded", False)
+    kw.setdefault("heartbeat", None)
+    kw.setdefault("durability", "off")
+    return Deployment(name, net.transport(name), store=path, **kw)
+
+
+def settle(net: MemoryNetwork, *deps: Deployment, rounds: int = 4) -> None:
+    for _ in range(rounds):
+        for d in deps:
+            d.tick()
+        net.drain()
+        for d in deps:
+            d.pump()
+
+
+def same_history(basis: gsv.StateVariable, proxy: gsv.ProxyStateVariable) -> bool:
+    b, p = basis.replication_batch(0), proxy.replication_batch(0)
+    def eq(x, y):
+        return (x is None and y is None) or (x is not None and y is not None
+                                              and np.array_equal(x, y))
+    return (proxy.received == basis.timeline.sequence and np.array_equal(b.times, p.times)
+            and np.array_equal(b.params, p.params) and eq(b.covariances, p.covariances)
+            and eq(b.derivatives, p.derivatives))
+
+
+def same_store(a: Store, b: Store, name: str) -> bool:
+    x, y = a.samples(name), b.samples(name)
+    return (np.array_equal(x.seqs, y.seqs) and np.array_equal(x.times, y.times)
+            and np.array_equal(x.params, y.params))
+
+
+# ---------------------------------------------------------------------------------- basics
+def test_key_chunks_round_trip_any_name() -> None:
+    for name in ["arm.shoulder", "a/b", "x*y", "$?#", "naïve name", "100%"]:
+        chunk = key_chunk(name)
+        assert "/" not in chunk and "*" not in chunk and "$" not in chunk
+        assert name_of_chunk(chunk) == name
+
+
+def test_values_topology_and_dependencies_replicate(tmp_path) -> None:
+    net = MemoryNetwork(0)
+    ground = deployment(net, "ground", tmp_path / "g.db")
+    rover = deployment(net, "rover", tmp_path / "r.db")
+    orbit = gsv.StateVariable("orbit.mars", gsv.Transform)
+    site = gsv.StateVariable("site", gsv.Transform)
+    g = gsv.BasisGSV("PGSV1", gsv.Transform)
+    e1 = g.add_edge("E", "M", orbit)
+    e2 = g.add_edge("M", "L", site)
+    e3 = g.add_edge("M", "F", T(3.0, 0.2, sigma=0.1))
+    g.set_dependency(e2, e3, np.diag([1e-2] * 3 + [1e-4] * 3) * 0.5)
+    ground.publish_graph(g)
+    w_orbit, w_site = ground.writer("orbit.mars"), ground.writer("site")
+    for i in range(20):
+        w_orbit.update(float(i), T(float(i), 0.01 * i, sigma=0.05))
+        w_site.update(float(i), T(0.5, 0.1, sigma=0.1))
+    pg = rover.proxy_graph("ground", "PGSV1", gsv.Transform)
+    assert isinstance(pg, ProxyGSV) and isinstance(pg, gsv.BasisGSV)
+    settle(net, ground, rover)
+    assert sorted(pg.nodes) == sorted(g.nodes)
+    assert [(e.frm, e.to) for e in pg.edges] == [(e.frm, e.to) for e in g.edges]
+    for t in (3.25, np.linspace(0, 19, 7)):
+        for a, b in (("E", "F"), ("L", "F"), ("F", "E")):
+            want, got = g.relationship(a, b, t=t), pg.relationship(a, b, t=t)
+            assert np.allclose(got.as_matrix(), want.as_matrix(), atol=1e-12)
+            assert np.allclose(got.covariance, want.covariance, atol=1e-15)
+    assert same_history(orbit, rover.proxies["orbit.mars"])
+    assert same_store(ground.store, rover.store, "orbit.mars")
+    # topology changes: an edge added, one removed, a dependency dropped
+    g.add_edge("F", "G", T(1.0))
+    g.remove_dependency(e2, e3)
+    g.remove_edge(e1)
+    settle(net, ground, rover)
+    assert [(e.frm, e.to) for e in pg.edges] == [(e.frm, e.to) for e in g.edges]
+    want, got = g.relationship("L", "G", t=5.0), pg.relationship("L", "G", t=5.0)
+    assert np.allclose(got.covariance, want.covariance, atol=1e-15)
+    assert pg.tseq == 2
+    ground.close()
+    rover.close()
+
+
+def test_composite_of_local_and_proxy_graphs_answers_as_in_one_process(tmp_path) -> None:
+    net = MemoryNetwork(0)
+    ground = deployment(net, "ground", tmp_path / "g.db")
+    rover = deployment(net, "rover", tmp_path / "r.db")
+    orbit = gsv.StateVariable("orbit", gsv.Transform)
+    pgsv1 = gsv.BasisGSV("PGSV1", gsv.Transform)
+    pgsv1.add_edge("A", "B", orbit)
+    pgsv1.add_edge("B", "L", T(2.0, 0.3, sigma=0.2))
+    ground.publish_graph(pgsv1)
+    arm = gsv.StateVariable("arm", gsv.Transform)
+    bgsv4 = gsv.BasisGSV("BGSV4", gsv.Transform)
+    bgsv4.add_edge("L", "D", arm)
+    w_arm = rover.basis(arm)
+    w_orbit = ground.writer("orbit")
+    for i in range(30):
+        w_orbit.update(float(i), T(10.0 + i, 0.02 * i, sigma=0.3))
+        w_arm.update(float(i), T(0.1 * i, -0.01 * i, sigma=0.01))
+    local = gsv.CompositeGSV("rover", [bgsv4, rover.proxy_graph("ground", "PGSV1",
+                                                                 gsv.Transform)])
+    settle(net, ground, rover)
+    one = gsv.CompositeGSV("one", [bgsv4, pgsv1])
+    tt = np.linspace(0.0, 29.0, 101)
+    want, got = one.relationship("D", "A", t=tt), local.relationship("D", "A", t=tt)
+    assert np.array_equal(got.as_matrix(), want.as_matrix())
+    assert np.array_equal(got.covariance, want.covariance)
+    ground.close()
+    rover.close()
+
+
+def test_proxy_graph_refuses_changes_from_outside(tmp_path) -> None:
+    net = MemoryNetwork(0)
+    rover = deployment(net, "rover", tmp_path / "r.db")
+    pg = rover.proxy_graph("ground", "G", gsv.Transform)
+    for call in (lambda: pg.add_edge("A", "B", T(1.0)), lambda: pg.add_node("A"),
+                 lambda: pg.remove_node("A"), lambda: pg.set_dependencies({})):
+        with pytest.raises(gsv.WriteAccessError, match="ground"):
+            call()
+    with pytest.raises(gsv.WriteAccessError, match="proxy_graph"):
+        ProxyGSV("G", gsv.Transform, "ground")
+    rover.close()
+
+
+def test_registration_errors_are_specific(tmp_path) -> None:
+    net = MemoryNetwork(0)
+    dep = deployment(net, "rover", tmp_path / "r.db")
+    sv = gsv.StateVariable("arm", gsv.Transform)
+    dep.basis(sv)
+    with pytest.raises(DeployError, match="already estimates"):
+        dep.basis(gsv.StateVariable("arm", gsv.Transform))
+    with pytest.raises(DeployError, match="estimates 'arm' itself"):
+        dep.proxy("ground", "arm", gsv.Transform)
+    claimed = gsv.StateVariable("other", gsv.Transform)
+    claimed.claim_writer("someone")
+    with pytest.raises(DeployError, match="already has a writer"):
+        dep.basis(claimed)
+    g = gsv.BasisGSV("K", gsv.Transform)
+    g.add_edge("A", "B", gsv.ConstantTimeline(T(1.0)))
+    with pytest.raises(DeployError, match="ConstantTimeline"):
+        dep.publish_graph(g)
+    with pytest.raises(gsv.WriteAccessError):
+        sv.update(1.0, T(1.0))  # the deployment holds the only writer
+    with pytest.raises(DeployError, match="commit_every"):
+        Deployment("x", net.transport("x"), store=tmp_path / "x.db", commit_every=0)
+    dep.close()
+
+
+# ---------------------------------------------------------------------------------- restarts
+def test_basis_restart_continues_sequence_numbers_and_history(tmp_path) -> None:
+    net = MemoryNetwork(0)
+    path = tmp_path / "g.db"
+    ground = deployment(net, "ground", path)
+    w = ground.basis(gsv.StateVariable("x", gsv.Offset))
+    for i in range(10):
+        w.update(float(i), gsv.Offset(float(i), variance=0.1))
+    epoch = ground.epoch
+    ground.kill()  # nothing more is flushed
+    again = deployment(net, "ground", path)
+    assert again.epoch == epoch
+    sv = gsv.StateVariable("x", gsv.Offset)
+    w2 = again.basis(sv)
+    assert len(sv) == 10 and sv.timeline.sequence == 10
+    assert sv.at(4.5).value == pytest.approx(4.5)
+    w2.update(10.0, gsv.Offset(10.0))
+    assert again.store.last_seq("x") == 11
+    assert list(again.store.samples("x").seqs) == list(range(1, 12))
+    with pytest.raises(DeployError, match="restore into"):
+        full = gsv.StateVariable("y", gsv.Offset)
+        full.update(0.0, gsv.Offset(1.0))
+        again.store.declare("y", "Offset", (1,), 1)
+        again.store.record("y", [1], [0.0], [[1.0]])
+        again.store.commit()
+        again.basis(full)
+    again.close()
+
+
+def test_proxy_restart_answers_from_its_store_then_catches_up(tmp_path) -> None:
+    net = MemoryNetwork(0)
+    ground = deployment(net, "ground", tmp_path / "g.db")
+    w = ground.basis(gsv.StateVariable("x", gsv.Offset))
+    rover = deployment(net, "rover", tmp_path / "r.db")
+    p = rover.proxy("ground", "x", gsv.Offset)
+    for i in range(50):
+        w.update(float(i), gsv.Offset(float(i)))
+    settle(net, ground, rover)
+    assert p.received == 50
+    rover.kill()
+    for i in range(50, 80):
+        w.update(float(i), gsv.Offset(float(i)))
+    rover2 = deployment(net, "rover", tmp_path / "r.db")
+    net.partition("ground", "rover")
+    p2 = rover2.proxy("ground", "x", gsv.Offset)
+    assert p2.received == 50 and p2.at(49.0).value == 49.0  # from its own store
+    rover2.pump()
+    assert p2.received == 50  # cut off: nothing new
+    net.heal()
+    ground.send_heartbeat()
+    settle(net, ground, rover2)
+    assert same_history(ground.state_variables["x"], p2)
+    assert same_store(ground.store, rover2.store, "x")
+    ground.close()
+    rover2.close()
+
+
+def test_a_basis_that_lost_its_store_starts_a_new_epoch_and_proxies_follow(tmp_path) -> None:
+    net = MemoryNetwork(0)
+    ground = deployment(net, "ground", tmp_path / "g1.db")
+    w = ground.basis(gsv.StateVariable("x", gsv.Offset))
+    rover = deployment(net, "rover", tmp_path / "r.db")
+    p = rover.proxy("ground", "x", gsv.Offset)
+    for i in range(5):
+        w.update(float(i), gsv.Offset(1.0))
+    settle(net, ground, rover)
+    ground.kill()
+    fresh = deployment(net, "ground", tmp_path / "g2.db")  # another file: a new epoch
+    assert fresh.epoch > ground.epoch
+    w2 = fresh.basis(gsv.StateVariable("x", gsv.Offset))
+    for i in range(3):
+        w2.update(100.0 + i, gsv.Offset(2.0))
+    fresh.send_heartbeat()
+    settle(net, fresh, rover)
+    assert rover.stats["epoch_changes"] == 1
+    assert same_history(fresh.state_variables["x"], p)
+    fresh.close()
+    rover.close()
+
+
+# ---------------------------------------------------------------------------------- faults
+_VALUES = [gsv.Offset(0.1 * k, variance=0.01 * (k % 2)) for k in range(8)]
+
+
+def fault_run(seed: int, *, catch_up: bool = True, heartbeats: bool = True,
+              tmp_path=None, steps: int = 30) -> bool:
+    """One seeded run: a basis writing Offsets (some with a covariance), a proxy following,
+    over a network that loses, duplicates and reorders, with partitions and restarts of
+    either side; then the faults stop. True when the proxy equals the basis byte for byte
+    (history and store)."""
+    rng = random.Random(seed)
+    net = MemoryNetwork(seed, loss=0.25, duplicate=0.1, reorder=0.3, delay=4)
+    gpath, rpath = tmp_path / f"g{seed}.db", tmp_path / f"r{seed}.db"
+
+    def start_ground():
+        dep = deployment(net, "ground", gpath, catch_up=catch_up)
+        return dep, dep.basis(gsv.StateVariable("x", gsv.Offset))
+
+    def start_rover():
+        dep = deployment(net, "rover", rpath, catch_up=catch_up)
+        return dep, dep.proxy("ground", "x", gsv.Offset)
+
+    ground, w = start_ground()
+    rover, p = start_rover()
+    t = 0.0
+    for step in range(steps):
+        for _ in range(rng.randint(0, 3)):
+            t += rng.choice([0.5, 1.0, 1.5])
+            w.update(t, rng.choice(_VALUES))
+        r = rng.random()
+        if r < 0.05:
+            ground.kill()
+            ground, w = start_ground()
+        elif r < 0.10:
+            rover.kill()
+            rover, p = start_rover()
+        elif r < 0.13:
+            net.partition("ground", "rover")
+        elif r < 0.18:
+            net.heal()
+        if heartbeats and step % 4 == 0:
+            ground.send_heartbeat()
+        net.step()
+        rover.pump()
+    net.heal()
+    net.faults()
+    for _ in range(3):
+        if heartbeats:
+            ground.send_heartbeat()
+        net.drain()
+        rover.pump()
+    ok = same_history(ground.state_variables["x"], p) and same_store(
+        ground.store, rover.store, "x")
+    ground.close()
+    rover.close()
+    return ok
+
+
+@pytest.mark.parametrize("first", [0, 50, 100, 150])
+def test_seeded_fault_runs_all_converge(tmp_path, first) -> None:
+    """200 seeds in four groups (so that the suite's workers share them)."""
+    failed = [s for s in range(first, first + 50) if not fault_run(s, tmp_path=tmp_path)]
+    assert failed == []
+
+
+def test_without_catch_up_fault_runs_fail(tmp_path) -> None:
+    ok = [fault_run(s, catch_up=False, tmp_path=tmp_path) for s in range(30)]
+    assert sum(ok) <= 3, f"{sum(ok)} of 30 converged without catch-up"
+
+
+def test_without_heartbeats_fault_runs_fail(tmp_path) -> None:
+    ok = [fault_run(s, heartbeats=False, tmp_path=tmp_path) for s in range(60)]
+    assert sum(ok) <= 50, f"{sum(ok)} of 60 converged without heartbeats"
+
+
+# ---------------------------------------------------------------------------------- bad input
+def _rover_with_proxy(tmp_path):
+    net = MemoryNetwork(0)
+    ground = deployment(net, "ground", tmp_path / "g.db")
+    w = ground.basis(gsv.StateVariable("x", gsv.Transform))
+    rover = deployment(net, "rover", tmp_path / "r.db")
+    p = rover.proxy("ground", "x", gsv.Transform)
+    for i in range(5):
+        w.update(float(i), T(float(i), sigma=0.1))
+    settle(net, ground, rover)
+    return net, ground, rover, p
+
+
+def _good_message(p, since=5, t=10.0, **change):
+    q = T(t, sigma=0.1)
+    batch = gsv.timelines.ReplicationBatch(
+        "x", "Transform", since, since + 1, np.array([t]), q.params[None],
+        q.covariance[None], None, np.array([since + 1]))
+    msg = msgpack.unpackb(encode_batch(batch, "ground", change.pop("epoch", 0) or 1))
+    msg.update(change)
+    return msg
+
+
+@pytest.mark.parametrize("why, mutate", [
+    ("malformed", lambda m, ep: b"\x93\x01\x02"),
+    ("malformed", lambda m, ep: msgpack.packb({**m, "gsv": 2})),
+    ("malformed", lambda m, ep: msgpack.packb({**m, "epoch": ep})[:-7]),
+    ("authority", lambda m, ep: msgpack.packb({**m, "from": "mallory", "epoch": ep})),
+    ("invalid", lambda m, ep: msgpack.packb({**m, "epoch": ep, "params": np.full(
+        16, np.nan).tobytes()})),
+    ("invalid", lambda m, ep: msgpack.packb({**m, "epoch": ep, "params": (
+        np.eye(4) * 2).tobytes()})),  # not a rotation
+    ("invalid", lambda m, ep: msgpack.packb({**m, "epoch": ep, "cov": (
+        -np.eye(6)).tobytes()})),  # not PSD
+    ("stale_epoch", lambda m, ep: msgpack.packb({**m, "epoch": ep - 1})),
+])
+def test_bad_messages_are_rejected_counted_and_change_nothing(tmp_path, why, mutate) -> None:
+    net, ground, rover, p = _rover_with_proxy(tmp_path)
+    before = p.replication_batch(0)
+    msg = _good_message(p)
+    ground.transport.publish("gsv/ground/sv/x", mutate(msg, ground.epoch))
+    net.drain()
+    rover.pump()
+    assert rover.stats[f"rejected_{why}"] == 1, rover.stats
+    after = p.replication_batch(0)
+    assert p.received == 5 and np.array_equal(before.params, after.params)
+    assert rover.store.last_seq("x") == 5
+    ground.close()
+    rover.close()
+
+
+def test_back_in_time_samples_of_a_strict_basis_are_rejected(tmp_path) -> None:
+    net = MemoryNetwork(0)
+    ground = deployment(net, "ground", tmp_path / "g.db")
+    g = gsv.BasisGSV("G", gsv.Transform)
+    g.add_edge("A", "B", gsv.StateVariable("x", gsv.Transform))
+    ground.publish_graph(g)
+    w = ground.writer("x")
+    for i in range(5):
+        w.update(float(i), T(float(i)))
+    rover = deployment(net, "rover", tmp_path / "r.db")
+    pg = rover.proxy_graph("ground", "G", gsv.Transform)
+    settle(net, ground, rover)
+    assert rover.proxies["x"].received == 5
+    msg = _good_message(None, since=5, t=2.0, epoch=ground.epoch)
+    msg["cov"] = None
+    ground.transport.publish("gsv/ground/sv/x", msgpack.packb(msg))
+    net.drain()
+    rover.pump()
+    assert rover.stats["rejected_back_in_time"] == 1
+    assert rover.proxies["x"].received == 5
+    assert len(pg.edges) == 1
+    ground.close()
+    rover.close()
+
+
+def test_a_second_publisher_of_a_name_is_rejected(tmp_path) -> None:
+    net = MemoryNetwork(0)
+    ground = deployment(net, "ground", tmp_path / "g.db")
+    mallory = deployment(net, "mallory", tmp_path / "m.db")
+    rover = deployment(net, "rover", tmp_path / "r.db")
+    w = ground.basis(gsv.StateVariable("x", gsv.Offset))
+    wm = mallory.basis(gsv.StateVariable("x", gsv.Offset))
+    p = rover.proxy("ground", "x", gsv.Offset)
+    rover.proxy("mallory", "y", gsv.Offset)  # follows mallory for something else
+    for i in range(4):
+        w.update(float(i), gsv.Offset(1.0))
+        wm.update(float(i), gsv.Offset(666.0))
+    settle(net, ground, mallory, rover)
+    assert rover.stats["rejected_authority"] >= 4
+    assert p.received == 4 and np.all(p.replication_batch(0).params == 1.0)
+    # a deployment estimating a name sees another deployment claim it
+    wr = rover.basis(gsv.StateVariable("z", gsv.Offset))
+    wr.update(0.0, gsv.Offset(0.0))
+    wz = ground.basis(gsv.StateVariable("z", gsv.Offset))
+    wz.update(0.0, gsv.Offset(1.0))
+    ground.send_heartbeat()
+    settle(net, ground, rover)
+    assert rover.stats["rejected_conflict"] >= 1
+    for d in (ground, mallory, rover):
+        d.close()
+
+
+def test_threaded_deployments_replicate_without_pumping(tmp_path) -> None:
+    net = MemoryNetwork(0)
+    # the memory network delivers when stepped: a thread steps it, bounded in time
+    import threading
+    import time
+    stop = threading.Event()
+
+    def stepper():
+        end = time.monotonic() + 20
+        while not stop.is_set() and time.monotonic() < end:
+            net.step()
+            time.sleep(0.001)
+
+    th = threading.Thread(target=stepper, daemon=True)
+    th.start()
+    ground = Deployment("ground", net.transport("ground"), store=tmp_path / "g.db",
+                        heartbeat=0.05, durability="off", commit_every=10)
+    rover = Deployment("rover", net.transport("rover"), store=tmp_path / "r.db",
+                       heartbeat=0.05, durability="off")
+    try:
+        w = ground.basis(gsv.StateVariable("x", gsv.Offset))
+        p = rover.proxy("ground", "x", gsv.Offset)
+        for i in range(95):
+            w.update(float(i), gsv.Offset(float(i)))
+        # 5 samples wait for commit_every; max_delay publishes them
+        assert rover.wait_for(lambda: p.received == 95, timeout=10)
+        assert same_history(ground.state_variables["x"], p)
+    finally:
+        stop.set()
+        th.join()
+        ground.close()
+        rover.close()
+
+
+def test_restore_keeps_sequence_numbers_and_validates() -> None:
+    sv = gsv.StateVariable("a", gsv.Offset, on_duplicate="replace")
+    for i in range(5):
+        sv.update(float(i), gsv.Offset(float(i)))
+    sv.update(2.0, gsv.Offset(20.0))  # replaces: seq 6
+    b = sv.replication_batch(0)
+    assert list(b.seqs) == [1, 2, 4, 5, 6]
+    again = gsv.StateVariable("a", gsv.Offset)
+    again.restore(b.seqs, b.times, b.params, through=b.through)
+    assert again.at(2.0).value == 20.0 and again.timeline.sequence == 6
+    again.update(7.0, gsv.Offset(1.0))
+    assert list(again.replication_batch(6).seqs) == [7]
+    with pytest.raises(gsv.WriteAccessError):
+        again.restore(b.seqs, b.times, b.params)
+    fresh = gsv.StateVariable("a", gsv.Offset)
+    with pytest.raises(gsv.InvalidArgumentError):
+        fresh.restore([2, 1], [0.0, 1.0], [[0.0], [1.0]])
+    with pytest.raises(gsv.InvalidRelationshipError):
+        fresh.restore([1], [0.0], [[np.nan]])
+    assert len(fresh) == 0
