@@ -102,12 +102,14 @@ class _Follow:
     epoch: int | None
     pending: dict[int, ReplicationBatch] = field(default_factory=dict)
     want: bool = True  # a catch-up is due
+    asked: float = -np.inf  # when it was last asked (time.monotonic)
 
 
 @dataclass
 class _FollowGraph:
     graph: ProxyGSV
     want: bool = True
+    asked: float = -np.inf
 
 
 class DeploymentWriter(Generic[R]):
@@ -227,6 +229,7 @@ class Deployment:
             transport.serve(f"gsv/{me}/hist/*", self._serve_history),
             transport.serve(f"gsv/{me}/topo/*", self._serve_topology),
         ]
+        self._retry = 0.2 if threaded else 0.0
         self._worker: threading.Thread | None = None
         if threaded:
             self._worker = threading.Thread(target=self._run, name=f"gsv-deploy-{name}",
@@ -456,17 +459,19 @@ class Deployment:
         out = []
         cls = b.sv.relation_type
         start = since
-        while start < through:
+        while True:  # at least one answer, empty when nothing is after since
             got = self.store.samples(name, start, committed=True, limit=self.chunk)
             if len(got.seqs) == 0:
                 end = through
             else:
-                end = through if len(got.seqs) < self.chunk else int(got.seqs[-1])
+                end = max(start, through if len(got.seqs) < self.chunk else int(got.seqs[-1]))
             batch = ReplicationBatch(name, cls.__name__, start, end, got.times, got.params,
                                      got.covariances, got.derivatives, got.seqs)
             out.append((f"{self._prefix}/hist/{key_chunk(name)}",
                         encode_batch(batch, self.name, self.epoch, history=True)))
             start = end
+            if start >= through:
+                break
         self.stats["served"] += 1
         return out
 
@@ -772,25 +777,37 @@ class Deployment:
             self.stats["topologies"] += 1
 
     def _catch_up_due(self) -> None:
+        """Ask where a catch-up is due; an unanswered question is asked again (after
+        ``retry`` seconds when threaded: a basis away does not make the worker spin)."""
         if not self.catch_up:
             return
+        now = time.monotonic()
         for (src, name), fg in list(self._follow_graphs.items()):
-            if fg.want:
+            if fg.want and now - fg.asked >= self._retry:
                 fg.want = False
-                for _, payload in self._query(f"gsv/{key_chunk(src)}/topo/{key_chunk(name)}",
-                                              {}):
-                    self._handle(f"gsv/{key_chunk(src)}/topo/{key_chunk(name)}", payload)
+                fg.asked = now
+                key = f"gsv/{key_chunk(src)}/topo/{key_chunk(name)}"
+                replies = self._query(key, {})
+                for _, payload in replies:
+                    self._handle(key, payload)
+                if not replies:
+                    fg.want = True
         for f in list(self._follows.values()):
-            if f.want:
+            if f.want and now - f.asked >= self._retry:
                 f.want = False
-                self._catch_up(f)
+                f.asked = now
+                if not self._catch_up(f):
+                    f.want = True
 
-    def _catch_up(self, f: _Follow) -> None:
-        """Ask the basis for everything after what ``f`` holds, and apply the answer."""
+    def _catch_up(self, f: _Follow) -> int:
+        """Ask the basis for everything after what ``f`` holds, and apply the answer; returns
+        how many replies came."""
         key = f"gsv/{key_chunk(f.source)}/hist/{key_chunk(f.sv.name)}"
         self.stats["catch_ups"] += 1
-        for rkey, payload in self._query(key, {"since": str(f.sv.received)}):
+        replies = self._query(key, {"since": str(f.sv.received)})
+        for rkey, payload in replies:
             self._handle(rkey, payload)
+        return len(replies)
 
     def _query(self, key: str, params: dict[str, str]) -> list[tuple[str, bytes]]:
         try:
