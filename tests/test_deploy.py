@@ -492,3 +492,79 @@ def test_restore_keeps_sequence_numbers_and_validates() -> None:
     with pytest.raises(gsv.InvalidRelationshipError):
         fresh.restore([1], [0.0], [[np.nan]])
     assert len(fresh) == 0
+
+
+_POSES = [T(0.7 * k, 0.05 * k, sigma=0.1 + 0.01 * k) for k in range(12)]
+
+
+def topology_fault_run(seed: int, tmp_path) -> bool:
+    """A published GSV whose edges and dependencies change at random while the network loses,
+    duplicates and reorders, and the proxy side restarts: the proxy GSV ends equal to it."""
+    rng = random.Random(seed)
+    net = MemoryNetwork(seed, loss=0.3, duplicate=0.1, reorder=0.3, delay=3)
+    ground = deployment(net, "ground", tmp_path / f"tg{seed}.db")
+    g = gsv.BasisGSV("G", gsv.Transform)
+    svs = [gsv.StateVariable(f"s{k}", gsv.Transform) for k in range(3)]
+    g.add_edge("A", "B", svs[0])
+    ground.publish_graph(g)
+    writers = [ground.basis(sv) for sv in svs]
+
+    def start_rover():
+        dep = deployment(net, "rover", tmp_path / f"tr{seed}.db")
+        return dep, dep.proxy_graph("ground", "G", gsv.Transform)
+
+    rover, pg = start_rover()
+    nodes = "ABCDE"
+    for step in range(20):
+        for k, w in enumerate(writers):
+            w.update(float(step), _POSES[(step + k) % len(_POSES)])
+        r = rng.random()
+        if r < 0.35:
+            a, b = rng.sample(nodes, 2)
+            g.add_edge(a, b, rng.choice([rng.choice(svs), rng.choice(_POSES)]))
+        elif r < 0.55 and len(g.edges) > 1:
+            g.remove_edge(rng.choice(g.edges))
+        elif r < 0.7 and len(g.edges) >= 2:
+            e1, e2 = rng.sample(list(g.edges), 2)
+            g.set_dependency(e1, e2, np.diag([1e-3] * 3 + [1e-5] * 3))
+        elif r < 0.75:
+            rover.kill()
+            rover, pg = start_rover()
+        ground.tick()
+        if step % 3 == 0:
+            ground.send_heartbeat()
+        net.step()
+        rover.pump()
+    net.faults()
+    for _ in range(3):
+        ground.send_heartbeat()
+        net.drain()
+        rover.pump()
+
+    def shape(graph):
+        return sorted((e.frm, e.to, str(e.name), str(getattr(e.source, "name", "-")))
+                      for e in graph.edges)
+
+    ok = shape(pg) == shape(g) and sorted(pg.nodes) == sorted(g.nodes)
+    deps = {(min(a, b), max(a, b)) for a, b in g._dependency_table()}
+    ok = ok and len(pg._dependency_table()) == len(deps)
+    if ok and len(g.edges) and nx_connected(g, "A", "B"):
+        want, got = g.relationship("A", "B", t=15.5), pg.relationship("A", "B", t=15.5)
+        ok = bool(np.allclose(got.as_matrix(), want.as_matrix(), atol=1e-9)
+                  and np.allclose(got.covariance, want.covariance, atol=1e-12))
+    ground.close()
+    rover.close()
+    return ok
+
+
+def nx_connected(g, a, b) -> bool:
+    try:
+        g.derivations(a, b, t=15.5, n=1)
+    except (gsv.NoPathError, gsv.UnknownNodeError, gsv.TimelineRangeError):
+        return False
+    return True
+
+
+def test_seeded_topology_fault_runs_converge(tmp_path) -> None:
+    failed = [s for s in range(30) if not topology_fault_run(s, tmp_path)]
+    assert failed == []

@@ -75,10 +75,13 @@ class ProxyGSV(BasisGSV):
             raise WriteAccessError(
                 f"ProxyGSV {self.name!r} holds {self.relation_type.__name__}; deployment "
                 f"{top.deployment!r} published it holding {top.relation}")
-        scratch = BasisGSV(self.name, self.relation_type)
-        edges = [scratch.add_edge(e.frm, e.to, self._source_of(e, proxies), name=e.name)
-                 for e in top.edges]
+        held = {k for k, _ in self._mirrored}
+        sources = [self._source_of(e, proxies, validate=self._key_of(e) not in held)
+                   for e in top.edges]
         if top.dependencies:
+            scratch = BasisGSV(self.name, self.relation_type)
+            edges = [scratch.add_edge(e.frm, e.to, src, name=e.name)
+                     for e, src in zip(top.edges, sources, strict=True)]
             scratch.set_dependencies({(edges[i], edges[j]): c for i, j, c in top.dependencies})
 
     def mirror(self, top: Topology, proxies: dict[str, ProxyStateVariable[Any]],
@@ -110,9 +113,9 @@ class ProxyGSV(BasisGSV):
             for edge in lst:
                 BasisGSV.remove_edge(self, edge)
         for i, e in enumerate(top.edges):
-            if reused[i] is None:
-                reused[i] = BasisGSV.add_edge(self, e.frm, e.to, self._source_of(e, proxies),
-                                              name=e.name)
+            if reused[i] is None:  # checked by check_topology
+                reused[i] = BasisGSV.add_edge(
+                    self, e.frm, e.to, self._source_of(e, proxies, validate=False), name=e.name)
             keep.append((wanted[i], reused[i]))
         listed = set(top.nodes)
         for node in top.nodes:
@@ -129,11 +132,13 @@ class ProxyGSV(BasisGSV):
         self.tseq = top.tseq
         self.epoch = top.epoch
 
-    def _source_of(self, e: EdgeSpec, proxies: dict[str, ProxyStateVariable[Any]]) -> Any:
+    def _source_of(self, e: EdgeSpec, proxies: dict[str, ProxyStateVariable[Any]],
+                   validate: bool) -> Any:
         if e.sv is not None:
             return proxies[e.sv]
         cls = self.relation_type
-        cls.from_params(e.params, e.cov, e.rate)  # validates (raises for invalid values)
+        if validate:
+            cls.from_params(e.params, e.cov, e.rate)  # raises for invalid values
         # the constant exactly as its basis holds it (validation may change the last bits,
         # e.g. re-orthonormalizing a rotation), so that queries here equal queries there
         return cls.core.new(np.array(e.params), None if e.cov is None else np.array(e.cov),
