@@ -567,13 +567,18 @@ class Deployment:
         ``threaded=False``."""
         n = 0
         with self._in:
+            arrived: list[Samples | Heartbeat | Topology] = []
             while limit is None or n < limit:
                 try:
                     key, payload = self._inbox.get_nowait()
                 except queue.Empty:
                     break
-                self._handle(key, payload)
+                msg = self._decoded(key, payload)
+                if msg is not None:
+                    arrived.append(msg)
                 n += 1
+            for msg, parts in _coalesced(arrived):
+                self._dispatch(msg, parts)
             self._catch_up_due()
             self.store.commit()
         return n
@@ -612,18 +617,29 @@ class Deployment:
         log.warning("%s: rejected (%s): " + msg, self.name, why, *args)
 
     def _handle(self, key: str, payload: bytes) -> None:
+        msg = self._decoded(key, payload)
+        if msg is not None:
+            self._dispatch(msg, None)
+
+    def _decoded(self, key: str, payload: bytes) -> Samples | Heartbeat | Topology | None:
+        """The message, or None (counted and logged) when it is malformed or its key names
+        another sender."""
         self.stats["received"] += 1
         try:
             msg = decode(payload)
         except WireError as exc:
             self._reject("malformed", "%s: %s", key, exc)
-            return
+            return None
         chunks = key.split("/")
         if len(chunks) < 3 or name_of_chunk(chunks[1]) != msg.deployment:
             self._reject("authority", "message on %s says it is from %r", key, msg.deployment)
-            return
+            return None
+        return msg
+
+    def _dispatch(self, msg: Samples | Heartbeat | Topology,
+                  parts: list[ReplicationBatch] | None) -> None:
         if isinstance(msg, Samples):
-            self._on_samples(msg)
+            self._on_samples(msg, parts)
         elif isinstance(msg, Heartbeat):
             self._on_heartbeat(msg)
         else:
@@ -651,7 +667,7 @@ class Deployment:
         f.want = True
         return True
 
-    def _on_samples(self, msg: Samples) -> None:
+    def _on_samples(self, msg: Samples, parts: list[ReplicationBatch] | None = None) -> None:
         batch = msg.batch
         f = self._follows.get((msg.deployment, batch.name))
         if f is None:
@@ -665,9 +681,13 @@ class Deployment:
                 self.stats["unfollowed"] += 1
             return
         if self._epoch_ok(f, msg.epoch):
-            self._offer(f, batch)
+            self._offer(f, batch, parts)
 
-    def _offer(self, f: _Follow, batch: ReplicationBatch) -> None:
+    def _offer(self, f: _Follow, batch: ReplicationBatch,
+               parts: list[ReplicationBatch] | None = None) -> None:
+        """Apply ``batch`` if it continues what ``f`` holds (else keep it for later); a
+        coalesced batch (``parts``) that is refused is offered part by part, so that exactly
+        the bad messages are refused."""
         sv = f.sv
         if batch.through <= sv.received:
             self.stats["duplicates"] += 1
@@ -678,7 +698,9 @@ class Deployment:
                 f.pending[batch.since] = batch
             f.want = True
             return
-        self._apply(f, batch)
+        if not self._apply(f, batch, parts is None):
+            for part in parts or ():
+                self._offer(f, part)
         while f.pending:
             ready = [s for s in f.pending if s <= sv.received]
             if not ready:
@@ -688,7 +710,9 @@ class Deployment:
                 if b.through > sv.received:
                     self._apply(f, b)
 
-    def _apply(self, f: _Follow, batch: ReplicationBatch) -> None:
+    def _apply(self, f: _Follow, batch: ReplicationBatch, count: bool = True) -> bool:
+        """Apply ``batch`` to ``f``'s proxy and store; False when it is refused (counted and
+        logged only if ``count``)."""
         sv = f.sv
         spec = f.spec
         if spec is not None and spec.on_duplicate == "error" and len(batch):
@@ -697,14 +721,16 @@ class Deployment:
             tt = batch.times[new]
             last = sv.latest_time() if len(sv) else -np.inf
             if len(tt) and (tt[0] <= last or np.any(np.diff(tt) <= 0)):
-                self._reject("back_in_time", "%s/%s: samples at or before t=%r", f.source,
-                             sv.name, last)
-                return
+                if count:
+                    self._reject("back_in_time", "%s/%s: samples at or before t=%r",
+                                 f.source, sv.name, last)
+                return False
         try:
             added = sv.receive(batch)
         except GSVError as exc:
-            self._reject("invalid", "%s/%s: %s", f.source, sv.name, exc)
-            return
+            if count:
+                self._reject("invalid", "%s/%s: %s", f.source, sv.name, exc)
+            return False
         try:
             self.store.record(sv.name, batch.seqs, batch.times, batch.params, batch.covariances,
                               batch.derivatives, through=batch.through)
@@ -712,6 +738,7 @@ class Deployment:
             self.stats["store_errors"] += 1
             log.error("%s: %s", self.name, exc)
         self.stats["applied"] += added
+        return True
 
     def _on_heartbeat(self, hb: Heartbeat) -> None:
         src = hb.deployment
@@ -881,6 +908,42 @@ def decode_topology(data: bytes) -> Topology:
     if not isinstance(msg, Topology):
         raise WireError(f"expected a topology message; got {type(msg).__name__}")
     return msg
+
+
+def _coalesced(msgs: list[Samples | Heartbeat | Topology]
+               ) -> list[tuple[Samples | Heartbeat | Topology, list[ReplicationBatch] | None]]:
+    """Runs of consecutive ``samples`` messages of one state variable (same sender and epoch,
+    each starting where the previous ends) as one message: validated and applied in one
+    vectorized step instead of one per message (at high rates messages queue up)."""
+    out: list[tuple[Samples | Heartbeat | Topology, list[ReplicationBatch] | None]] = []
+    run: list[Samples] = []
+
+    def close() -> None:
+        if len(run) == 1:
+            out.append((run[0], None))
+        elif run:
+            batches = [m.batch for m in run]
+            joined = _joined(batches)
+            if len(joined) == 1:
+                out.append((Samples(run[0].deployment, run[0].epoch, joined[0]), batches))
+            else:
+                out.extend((m, None) for m in run)
+        run.clear()
+
+    for m in msgs:
+        if isinstance(m, Samples) and run and (
+                m.deployment == run[-1].deployment and m.epoch == run[-1].epoch
+                and m.batch.name == run[-1].batch.name
+                and m.batch.since == run[-1].batch.through):
+            run.append(m)
+            continue
+        close()
+        if isinstance(m, Samples):
+            run.append(m)
+        else:
+            out.append((m, None))
+    close()
+    return out
 
 
 def _joined(batches: list[ReplicationBatch]) -> list[ReplicationBatch]:

@@ -49,6 +49,10 @@ CREATE TABLE IF NOT EXISTS graphs (
     name TEXT NOT NULL, source TEXT NOT NULL, tseq INTEGER NOT NULL, epoch INTEGER NOT NULL,
     snapshot BLOB NOT NULL, PRIMARY KEY (source, name));
 """
+#: the sequence number a state variable reached: its recorded mark (set only when later
+#: samples were replaced before they were recorded) or its last sample's
+_THROUGH = ("SELECT MAX(through, COALESCE((SELECT MAX(seq) FROM samples WHERE sv = ?1), 0)) "
+            "FROM state_variables WHERE name = ?1")
 #: the schema version this code writes and reads
 SCHEMA_VERSION = "1"
 
@@ -153,25 +157,32 @@ class Store:
         c = None if covariances is None else np.asarray(covariances, np.float64).reshape(
             n, dof * dof)
         r = None if derivatives is None else np.asarray(derivatives, np.float64).reshape(n, dof)
+        pb = np.ascontiguousarray(p, _LE)
+        cb = None if c is None else np.ascontiguousarray(c, _LE)
+        rb = None if r is None else np.ascontiguousarray(r, _LE)
         rows = [
-            (name, int(q[i]), float(t[i]), p[i].astype(_LE).tobytes(),
-             None if c is None else c[i].astype(_LE).tobytes(),
-             None if r is None else r[i].astype(_LE).tobytes())
+            (name, int(q[i]), float(t[i]), pb[i].tobytes(),
+             None if cb is None else cb[i].tobytes(), None if rb is None else rb[i].tobytes())
             for i in range(n)
         ]
-        top = int(q.max()) if n else 0
-        if through is not None:
-            top = max(top, int(through))
+        last = int(q.max()) if n else 0
+        top = last if through is None else max(last, int(through))
         with self._lock:
             self._begin()
             before = self._db.total_changes
-            self._db.executemany("INSERT OR IGNORE INTO samples VALUES (?, ?, ?, ?, ?, ?)", rows)
+            if n == 1:
+                self._db.execute("INSERT OR IGNORE INTO samples VALUES (?, ?, ?, ?, ?, ?)",
+                                 rows[0])
+            else:
+                self._db.executemany("INSERT OR IGNORE INTO samples VALUES (?, ?, ?, ?, ?, ?)",
+                                     rows)
             added = self._db.total_changes - before
             if added != n:
                 self._check_duplicates(rows)
             if top > self._through.get(name, 0):
-                self._db.execute("UPDATE state_variables SET through = ? WHERE name = ?",
-                                 (top, name))
+                if top > last:  # the samples alone do not say it (later ones were replaced)
+                    self._db.execute("UPDATE state_variables SET through = ? WHERE name = ?",
+                                     (top, name))
                 self._through[name] = top
         return added
 
@@ -203,8 +214,7 @@ class Store:
     def committed_seq(self, name: str) -> int:
         """The sequence number ``name`` reached, as committed (what a restart would see)."""
         with self._read_lock:
-            got = self._reader().execute(
-                "SELECT through FROM state_variables WHERE name = ?", (name,)).fetchone()
+            got = self._reader().execute(_THROUGH, (name,)).fetchone()
         return 0 if got is None else int(got[0])
 
     def source(self, name: str) -> tuple[str | None, int | None]:
@@ -294,7 +304,8 @@ class Store:
     def _reload(self) -> None:
         """The declarations and marks as stored (at opening, and after a rollback)."""
         rows = self._db.execute(
-            "SELECT name, relation, shape, dof, through FROM state_variables").fetchall()
+            "SELECT name, relation, shape, dof, MAX(through, COALESCE((SELECT MAX(seq) FROM "
+            "samples WHERE sv = name), 0)) FROM state_variables").fetchall()
         self._shapes = {name: (rel, tuple(int(x) for x in shape.split(",") if x), dof)
                         for name, rel, shape, dof, _ in rows}
         self._through = {name: int(th) for name, _, _, _, th in rows}
