@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # 'make test' and CI install the versions main was tested with (constraints.txt)
 PIP_CONSTRAINTS := -c constraints.txt
 
-.PHONY: test test-python demo bench lint clean test-latest test-min constraints
+.PHONY: test test-python demo demo-deploy bench lint clean test-latest test-min constraints
 
 # the editable install also builds the compiled core (gsv._core, in place into src/gsv/): it is
 # redone when CMakeLists.txt or a C++ source changes, so a stale extension cannot go unnoticed
@@ -44,6 +44,11 @@ test-python: $(STAMP)
 
 demo: $(STAMP)
 	$(PY) examples/rover_arm.py
+
+# the rover arm split into two deployments: ground and rover as two OS processes over Zenoh on
+# 127.0.0.1, the ground killed with SIGKILL halfway and restarted from its store
+demo-deploy: $(STAMP)
+	$(PY) examples/deploy_rover.py
 
 bench: $(STAMP)
 	bash benchmarks/setup_peers.sh

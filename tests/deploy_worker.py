@@ -5,7 +5,8 @@
 
 ``ground`` estimates the orbit (the paper's PGSV1: E -> M sampled, M -> L constant) and writes
 samples until its state variable holds ``--total`` of them (continuing after a restart from its
-store), ``--rate`` per second (0: in batches, as fast as it can), then keeps serving catch-up
+store): the first ``--burst`` at once, then ``--rate`` per second (0: in batches, as fast as it
+can), then keeps serving catch-up
 queries until the file STORE.stop appears (bounded: 60 s). ``rover`` estimates the arm (L -> D)
 and mirrors PGSV1; once its proxy holds ``--total`` samples it writes the composite's D -> E
 answer at 200 times to ``--out`` (numpy .npz) and exits 0 (1 after 60 s without them).
@@ -74,16 +75,18 @@ def ground(args: argparse.Namespace) -> int:
     start = time.monotonic()
     first = i
     while i < args.total:
-        if args.rate:
+        if args.rate and i >= args.burst:
             w.update(float(i), _transform(i))
             i += 1
             lag = (i - first) / args.rate - (time.monotonic() - start)
             if lag > 0:
                 time.sleep(lag)
         else:
-            n = min(500, args.total - i)
+            n = min(500, args.total - i, max(args.burst - i, 1) if args.rate else 500)
             w.update_many(np.arange(i, i + n, dtype=float), _transform(np.arange(i, i + n)))
             i += n
+            if args.rate:
+                start, first = time.monotonic(), i
         if i % 500 == 0:
             print(f"ground at {i}", flush=True)
     dep.flush()
@@ -137,6 +140,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--connect", action="append")
     p.add_argument("--total", type=int, required=True)
     p.add_argument("--rate", type=float, default=0.0)
+    p.add_argument("--burst", type=int, default=0, help="samples written at once first")
     p.add_argument("--out")
     args = p.parse_args(argv)
     return ground(args) if args.role == "ground" else rover(args)
