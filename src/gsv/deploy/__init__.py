@@ -17,6 +17,7 @@ from ._wire import (
     encode_batch,
     encode_heartbeat,
 )
+from ._zenoh import ZenohTransport
 
 __all__: list[str] = [
     "FORMAT_VERSION",
@@ -26,6 +27,7 @@ __all__: list[str] = [
     "StoreError",
     "StoredSamples",
     "WireError",
+    "ZenohTransport",
     "decode",
     "encode_batch",
     "encode_heartbeat",
