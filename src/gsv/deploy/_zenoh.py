@@ -16,8 +16,9 @@ operations onto it:
   and the subscription goes on.
 - ``serve``: a queryable (not declared *complete*: queries go to every matching queryable
   anyway, see ``query``); a query's selector parameters (``since=5;limit=100``) reach the
-  handler as a ``dict[str, str]``; an exception in the handler is logged and answered with an
-  error reply.
+  handler as a ``dict[str, str]``, but those whose names do not start with a letter or digit
+  (Zenoh reserves them: ``_anyke``, ``_time``); an exception in the handler is logged and
+  answered with an error reply.
 - ``query``: a get to *all* matching queryables with consolidation *none* (Zenoh's default
   consolidation keeps only the latest of the replies on one key: a catch-up answer of ten
   replies on one key would arrive as one), accepting replies on any key; the replies come back
@@ -272,7 +273,7 @@ class ZenohTransport(Transport):
                 key = str(query.key_expr)
                 try:
                     pairs: Any = query.parameters  # iterates (name, value); its stub says a list
-                    params = {unquote(k): unquote(v) for k, v in pairs}
+                    params = {unquote(k): unquote(v) for k, v in pairs if k[:1].isalnum()}
                     for rkey, payload in handler(key, params):
                         query.reply(rkey, payload)
                 except Exception as exc:
