@@ -29,6 +29,7 @@ from ._wire import (
     encode_heartbeat,
     encode_topology,
 )
+from ._zenoh import ZenohTransport
 
 __all__: list[str] = [
     "FORMAT_VERSION",
@@ -50,6 +51,7 @@ __all__: list[str] = [
     "Transport",
     "TransportError",
     "WireError",
+    "ZenohTransport",
     "decode",
     "encode_batch",
     "encode_heartbeat",
