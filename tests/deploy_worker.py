@@ -126,7 +126,8 @@ def rover(args: argparse.Namespace) -> int:
     tt = np.linspace(0.0, args.total - 10.0, 200)
     v = composite.relationship("D", "E", t=tt)
     np.savez(args.out, t=tt, m=v.as_matrix(), c=v.covariance)
-    print("rover done", flush=True)
+    print(f"rover done gaps={dep.stats['gaps']} catch_ups={dep.stats['catch_ups']}",
+          flush=True)
     dep.close()
     dep.transport.close()
     return 0

@@ -1,0 +1,269 @@
+"""Deployments in separate OS processes over real Zenoh on 127.0.0.1 (tests/deploy_worker.py):
+late join, ``kill -9`` of the proxy and of the basis mid-stream, a link cut. After each, the
+proxy's store equals the basis's byte for byte (same samples, same sequence numbers) and the
+rover's composite answer equals the same query made in one process from the basis's data.
+Every process, wait and thread here is bounded in time."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import gsv
+from gsv.deploy import Store
+
+pytest.importorskip("zenoh")
+
+WORKER = Path(__file__).with_name("deploy_worker.py")
+sys.path.insert(0, str(WORKER.parent))
+import deploy_worker  # noqa: E402
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class Proc:
+    """A worker process whose output is collected by a thread (so pipes never fill)."""
+
+    def __init__(self, *args: str) -> None:
+        self.p = subprocess.Popen([sys.executable, str(WORKER), *args], stdout=subprocess.PIPE,
+                                  stderr=subprocess.STDOUT, text=True,
+                                  env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        self.lines: list[str] = []
+        self._t = threading.Thread(target=self._read, daemon=True)
+        self._t.start()
+
+    def _read(self) -> None:
+        assert self.p.stdout is not None
+        for line in self.p.stdout:
+            self.lines.append(line.rstrip())
+
+    def wait_line(self, prefix: str, timeout: float = 30) -> str:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            for line in list(self.lines):
+                if line.startswith(prefix):
+                    return line
+            if self.p.poll() is not None and not any(x.startswith(prefix) for x in self.lines):
+                time.sleep(0.05)
+                if not any(x.startswith(prefix) for x in self.lines):
+                    break
+            time.sleep(0.01)
+        raise AssertionError(f"no line {prefix!r} from {self.p.args[2]}: {self.lines[-20:]}")
+
+    def kill9(self) -> None:
+        self.p.send_signal(signal.SIGKILL)
+        self.p.wait(timeout=10)
+        self.stop()
+
+    def wait(self, timeout: float = 60) -> int:
+        code = self.p.wait(timeout=timeout)
+        self._t.join(timeout=5)
+        return code
+
+    def stop(self) -> None:
+        if self.p.poll() is None:
+            self.p.kill()
+            self.p.wait(timeout=10)
+        self._t.join(timeout=5)
+        if self.p.stdout is not None:
+            self.p.stdout.close()
+
+
+class Relay:
+    """A TCP relay on 127.0.0.1 between the rover and the ground: ``cut()`` drops every
+    connection and refuses new ones until ``heal()`` (a link cut the transport must survive)."""
+
+    def __init__(self, target: int) -> None:
+        self.target = target
+        self.sock = socket.socket()
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.listen(8)
+        self.sock.settimeout(0.1)
+        self.port = int(self.sock.getsockname()[1])
+        self.open = True
+        self.stopped = False
+        self.conns: list[socket.socket] = []
+        self.lock = threading.Lock()
+        self.thread = threading.Thread(target=self._accept, daemon=True)
+        self.thread.start()
+
+    def _accept(self) -> None:
+        end = time.monotonic() + 120
+        while not self.stopped and time.monotonic() < end:
+            try:
+                a, _ = self.sock.accept()
+            except (TimeoutError, OSError):
+                continue
+            if not self.open:
+                a.close()
+                continue
+            try:
+                b = socket.create_connection(("127.0.0.1", self.target), timeout=2)
+            except OSError:
+                a.close()
+                continue
+            with self.lock:
+                self.conns += [a, b]
+            for x, y in ((a, b), (b, a)):
+                threading.Thread(target=self._pipe, args=(x, y), daemon=True).start()
+
+    @staticmethod
+    def _pipe(x: socket.socket, y: socket.socket) -> None:
+        x.settimeout(None)
+        with contextlib.suppress(OSError):
+            while True:
+                data = x.recv(65536)
+                if not data:
+                    break
+                y.sendall(data)
+        for s in (x, y):
+            with contextlib.suppress(OSError):
+                s.shutdown(socket.SHUT_RDWR)
+
+    def cut(self) -> None:
+        self.open = False
+        with self.lock:
+            for c in self.conns:
+                with contextlib.suppress(OSError):
+                    c.shutdown(socket.SHUT_RDWR)
+                c.close()
+            self.conns.clear()
+
+    def heal(self) -> None:
+        self.open = True
+
+    def close(self) -> None:
+        self.stopped = True
+        self.cut()
+        self.sock.close()
+        self.thread.join(timeout=5)
+
+
+def ground_args(store: Path, port: int, total: int, rate: float = 0, burst: int = 0):
+    return ["ground", str(store), "--listen", f"tcp/127.0.0.1:{port}", "--total", str(total),
+            "--rate", str(rate), "--burst", str(burst)]
+
+
+def rover_args(store: Path, port: int | None, connect: int, total: int, out: Path):
+    listen = [] if port is None else ["--listen", f"tcp/127.0.0.1:{port}"]
+    return ["rover", str(store), *listen, "--connect", f"tcp/127.0.0.1:{connect}", "--total",
+            str(total), "--out", str(out)]
+
+
+def check(tmp: Path, total: int) -> None:
+    """The rover's store holds the ground's samples byte for byte, sequence numbers 1..total
+    once each, and its composite's answer equals the same query in one process."""
+    g, r = Store(tmp / "g.db"), Store(tmp / "r.db")
+    try:
+        a, b = g.samples("orbit"), r.samples("orbit")
+        assert list(a.seqs) == list(range(1, total + 1))  # none lost, none repeated
+        assert np.all(np.diff(a.times) > 0)
+        assert np.array_equal(a.seqs, b.seqs) and np.array_equal(a.times, b.times)
+        assert np.array_equal(a.params, b.params) and np.array_equal(a.covariances,
+                                                                      b.covariances)
+        arm = r.samples("arm")
+        orbit_sv = gsv.StateVariable("orbit", gsv.Transform)
+        orbit_sv.restore(a.seqs, a.times, a.params, a.covariances)
+        arm_sv = gsv.StateVariable("arm", gsv.Transform)
+        arm_sv.restore(arm.seqs, arm.times, arm.params, arm.covariances)
+    finally:
+        g.close()
+        r.close()
+    bgsv4 = gsv.BasisGSV("BGSV4", gsv.Transform)
+    bgsv4.add_edge("L", "D", arm_sv)
+    one = gsv.CompositeGSV("one", [bgsv4, deploy_worker.pgsv1(orbit_sv)])
+    got = np.load(tmp / "answer.npz")
+    want = one.relationship("D", "E", t=got["t"])
+    np.testing.assert_allclose(got["m"], want.as_matrix(), rtol=1e-15, atol=1e-9)
+    np.testing.assert_allclose(got["c"], want.covariance, rtol=1e-12, atol=1e-18)
+
+
+@pytest.fixture
+def procs():
+    started: list[Proc] = []
+
+    def start(*args: str) -> Proc:
+        p = Proc(*args)
+        started.append(p)
+        return p
+
+    yield start
+    for p in started:
+        p.stop()
+
+
+def finish(tmp: Path, ground: Proc, rover: Proc) -> None:
+    assert rover.wait(timeout=90) == 0, rover.lines[-20:]
+    (tmp / "g.db.stop").touch()
+    assert ground.wait(timeout=30) == 0, ground.lines[-20:]
+
+
+def test_late_join_after_5000_samples(tmp_path, procs) -> None:
+    pg, pr = free_port(), free_port()
+    ground = procs(*ground_args(tmp_path / "g.db", pg, 6000, rate=2000, burst=5000))
+    ground.wait_line("ground at 5000")
+    rover = procs(*rover_args(tmp_path / "r.db", pr, pg, 6000, tmp_path / "answer.npz"))
+    finish(tmp_path, ground, rover)
+    check(tmp_path, 6000)
+
+
+def test_kill_9_of_the_proxy_mid_stream(tmp_path, procs) -> None:
+    pg, pr = free_port(), free_port()
+    ground = procs(*ground_args(tmp_path / "g.db", pg, 3000, rate=1500))
+    rover = procs(*rover_args(tmp_path / "r.db", pr, pg, 3000, tmp_path / "answer.npz"))
+    rover.wait_line("rover start")
+    ground.wait_line("ground at 1000")
+    rover.kill9()
+    rover = procs(*rover_args(tmp_path / "r.db", pr, pg, 3000, tmp_path / "answer.npz"))
+    line = rover.wait_line("rover start")
+    assert int(line.split()[-1]) > 0  # it answered from its own store at once
+    finish(tmp_path, ground, rover)
+    check(tmp_path, 3000)
+
+
+def test_kill_9_of_the_basis_mid_stream(tmp_path, procs) -> None:
+    pg, pr = free_port(), free_port()
+    ground = procs(*ground_args(tmp_path / "g.db", pg, 3000, rate=1500))
+    rover = procs(*rover_args(tmp_path / "r.db", pr, pg, 3000, tmp_path / "answer.npz"))
+    ground.wait_line("ground at 1000")
+    ground.kill9()
+    ground = procs(*ground_args(tmp_path / "g.db", pg, 3000, rate=1500))
+    line = ground.wait_line("ground start")
+    assert int(line.split()[-1]) >= 1000  # resumed from its store
+    finish(tmp_path, ground, rover)
+    check(tmp_path, 3000)
+
+
+def test_a_link_cut_and_healed(tmp_path, procs) -> None:
+    pg = free_port()
+    ground = procs(*ground_args(tmp_path / "g.db", pg, 3000, rate=1500))
+    relay = Relay(pg)
+    try:
+        # the rover listens nowhere: the ground cannot reach it but through the relay
+        rover = procs(*rover_args(tmp_path / "r.db", None, relay.port, 3000,
+                                  tmp_path / "answer.npz"))
+        ground.wait_line("ground at 1000")
+        relay.cut()
+        ground.wait_line("ground at 2000")
+        relay.heal()
+        finish(tmp_path, ground, rover)
+    finally:
+        relay.close()
+    check(tmp_path, 3000)
+    done = dict(kv.split("=") for kv in rover.wait_line("rover done").split()[2:])
+    assert int(done["catch_ups"]) >= 2, done  # on start, and after the cut
