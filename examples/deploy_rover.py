@@ -81,7 +81,6 @@ def ground(args: argparse.Namespace) -> int:
         t = round(t + 0.1, 6)
         time.sleep(0.1)
     dep.close()
-    dep.transport.close()
     return 0
 
 
@@ -127,7 +126,6 @@ def rover(args: argparse.Namespace) -> int:
     report(dep, frames, t - 0.1)
     ok = dep.wait_for(lambda: all(p.received for p in dep.proxies.values()), timeout=5)
     dep.close()
-    dep.transport.close()
     return 0 if ok else 1
 
 

@@ -95,7 +95,6 @@ def ground(args: argparse.Namespace) -> int:
     while not os.path.exists(str(args.store) + ".stop") and time.monotonic() < end:
         time.sleep(0.02)
     dep.close()
-    dep.transport.close()
     return 0
 
 
@@ -121,7 +120,6 @@ def rover(args: argparse.Namespace) -> int:
     if not dep.wait_for(lambda: held() >= args.total, timeout=60):
         print(f"rover timed out at {held()}", flush=True)
         dep.close()
-        dep.transport.close()
         return 1
     tt = np.linspace(0.0, args.total - 10.0, 200)
     v = composite.relationship("D", "E", t=tt)
@@ -129,7 +127,6 @@ def rover(args: argparse.Namespace) -> int:
     print(f"rover done gaps={dep.stats['gaps']} catch_ups={dep.stats['catch_ups']}",
           flush=True)
     dep.close()
-    dep.transport.close()
     return 0
 
 

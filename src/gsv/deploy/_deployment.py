@@ -867,8 +867,8 @@ class Deployment:
         return {name: b.sv for name, b in self._basis.items()}
 
     def close(self) -> None:
-        """Commit and publish what waits, stop the worker, close subscriptions and the store
-        (not the transport: it may be shared)."""
+        """Commit and publish what waits, stop the worker, close subscriptions, the store and
+        the transport."""
         if self._closed:
             return
         self.flush()
@@ -879,6 +879,7 @@ class Deployment:
             s.close()
         with self._in:
             self.store.close()
+        self.transport.close()
 
     def kill(self) -> None:
         """Stop at once, as if the process were killed (for tests and fault drills): nothing
