@@ -239,6 +239,27 @@ def test_query_nobody_serves_returns_nothing_within_the_timeout(pair) -> None:
     assert time.monotonic() - t0 < 1.5
 
 
+def test_query_returns_at_the_timeout_with_the_replies_so_far(pair) -> None:
+    a, b, _ = pair
+    release = threading.Event()
+
+    def handler(key: str, params: dict[str, str]) -> Iterator[tuple[str, bytes]]:
+        yield key, b"first"
+        if params.get("slow"):
+            release.wait(5.0)  # bounded: the test sets it once the query has returned
+            yield key, b"late"
+
+    q = a.serve("slow/*", handler)
+    try:
+        _query_until_answered(b, "slow/x", {})
+        t0 = time.monotonic()
+        assert b.query("slow/x", {"slow": "1"}, timeout=0.3) == [("slow/x", b"first")]
+        assert time.monotonic() - t0 < 1.5
+    finally:
+        release.set()
+        q.close()
+
+
 def test_handler_that_raises_is_logged_and_the_queryable_goes_on(pair, caplog) -> None:
     a, b, _ = pair
 
@@ -408,3 +429,19 @@ def test_another_process_publishes_to_this_one(pair, tmp_path: Path) -> None:
         if child.poll() is None:
             child.kill()
             child.communicate()
+
+
+def test_a_process_that_forgets_close_still_exits(pair) -> None:
+    _, _, ep = pair
+    script = (
+        "from gsv.deploy import ZenohTransport\n"
+        f"t = ZenohTransport(connect=[{ep!r}])\n"
+        "t.subscribe('forgot/*', lambda k, p: None)\n"
+        "t.serve('forgot/*', lambda k, p: [])\n"
+        "t.publish('forgot/x', b'1')\n"
+        "print('exiting')\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=WAIT * 2)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "exiting"

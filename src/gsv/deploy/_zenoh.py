@@ -62,6 +62,37 @@ _MAX_PUBLISHERS = 4096
 _PARAM_SAFE = "-_.~+,:@!/*$|"
 
 
+# Transports not closed yet, closed when the interpreter exits: zenoh-python runs each
+# subscription's and queryable's callbacks on a non-daemon thread that ends only when its session
+# closes, so a process that forgot close() would wait for them forever at exit. Closing them
+# must come before the interpreter joins its threads, earlier than atexit: threading's own hook
+# (as concurrent.futures uses), atexit where it is missing.
+_OPEN: set[ZenohTransport] = set()
+_OPEN_LOCK = threading.Lock()
+_hooked = False
+
+
+def _close_open_transports() -> None:
+    with _OPEN_LOCK:
+        open_ = list(_OPEN)
+    for t in open_:
+        t.close()
+
+
+def _track(t: ZenohTransport) -> None:
+    global _hooked
+    with _OPEN_LOCK:
+        _OPEN.add(t)
+        if not _hooked:
+            register = getattr(threading, "_register_atexit", None)
+            if register is None:  # pragma: no cover - CPython >= 3.9 has it
+                import atexit
+
+                register = atexit.register
+            register(_close_open_transports)
+            _hooked = True
+
+
 def _import_zenoh() -> Any:
     try:
         import zenoh
@@ -125,6 +156,8 @@ class ZenohTransport(Transport):
 
     A bad endpoint, a setting Zenoh refuses or a port already in use raises
     :class:`~gsv.deploy.TransportError`; so does any operation once ``close()`` has run.
+    Close it (or use it in a ``with`` block); transports still open when the interpreter exits
+    are closed then (else zenoh-python's callback threads would keep the process alive).
 
     >>> from gsv.deploy import ZenohTransport
     >>> with ZenohTransport() as t:
@@ -183,6 +216,7 @@ class ZenohTransport(Transport):
         except z.ZError as err:
             raise self._open_error(str(err)) from None
         self._zenoh = z
+        _track(self)
 
     def _open_error(self, message: str) -> TransportError:
         if "in use" in message:
@@ -329,6 +363,8 @@ class ZenohTransport(Transport):
                 return
             self._closed = True
             self._publishers.clear()
+        with _OPEN_LOCK:
+            _OPEN.discard(self)
         try:
             self._session.close()
         except Exception as e:  # pragma: no cover - zenoh.ZError on a session already closing
