@@ -8,12 +8,18 @@ operations onto it:
   second), *reliable* and with congestion control *block*: a publisher whose queue is full waits
   instead of dropping (measured on loopback, a burst of 50 000 puts of 200 bytes: with ``DROP``
   29 % were lost, with ``BLOCK`` none; best-effort reliability lost 13 % even with ``BLOCK``).
-  A slow subscriber therefore slows its publishers down rather than losing their samples;
-  a deployment's sequence numbers and catch-up queries stay the protection against loss
-  elsewhere (a link that breaks, a process that restarts).
-- ``subscribe``: a subscriber whose callback runs on a Python thread of zenoh-python's (not on
-  Zenoh's network threads); an exception in the callback is logged (logger ``gsv.deploy``)
-  and the subscription goes on.
+  A slow subscriber therefore slows its publishers down rather than losing their samples (a
+  link blocked longer than Zenoh's ``transport/link/tx/queue/congestion_control/block/
+  wait_before_close``, 5 s by default, is closed); a deployment's sequence numbers and
+  catch-up queries stay the protection against loss elsewhere (a link that breaks, a process
+  that restarts).
+- ``subscribe``: a subscriber whose callback runs on a Python thread of zenoh-python's, one per
+  subscription (its *indirect* callbacks), not on Zenoh's network threads: measured between two
+  processes, direct callbacks were 20-40 % faster ping-pong but, holding the network thread
+  while they wait for the GIL, cut the throughput 1 -> 1 to a quarter (35 000 instead of
+  140 000 messages per second); an exception in the callback is logged (logger
+  ``gsv.deploy``) and the subscription goes on. Payloads arrive as ``bytes``
+  (``ZBytes.to_bytes()``: one copy, 0.3 us for 200 bytes).
 - ``serve``: a queryable (not declared *complete*: queries go to every matching queryable
   anyway, see ``query``); a query's selector parameters (``since=5;limit=100``) reach the
   handler as a ``dict[str, str]``, but those whose names do not start with a letter or digit
