@@ -366,11 +366,25 @@ def test_port_in_use_is_a_transport_error_naming_the_endpoint(pair) -> None:
         ({"connect": [7447]}, "7447 is not a string"),
         ({"mode": "server"}, "mode 'server' is not one of peer, client, router"),
         ({"config": {"no/such/setting": 1}}, "setting 'no/such/setting'"),
+        ({"mode": "client", "connect": ["tcp/127.0.0.1:1"]}, "a Zenoh router listens"),
     ],
 )
 def test_bad_settings_are_transport_errors(kw: dict[str, object], match: str) -> None:
     with pytest.raises(TransportError, match=match):
         ZenohTransport(**kw)  # type: ignore[arg-type]
+
+
+def test_bad_keys_are_transport_errors() -> None:
+    with ZenohTransport() as t:
+        for call, key in (
+            (lambda: t.publish("a//b", b""), "a//b"),
+            (lambda: t.subscribe("a/", lambda k, p: None), "a/"),
+            (lambda: t.serve("/a/**", lambda k, p: []), "/a/**"),
+            (lambda: t.query("a/b/", {}, 0.5), "a/b/"),
+        ):
+            with pytest.raises(TransportError, match="Invalid Key Expr") as e:
+                call()
+            assert repr(key) in str(e.value) and ".rs:" not in str(e.value)
 
 
 def test_bad_query_timeout_and_config_passes_through() -> None:

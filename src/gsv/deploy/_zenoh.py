@@ -46,6 +46,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import re
 import threading
 from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
@@ -108,6 +109,11 @@ def _import_zenoh() -> Any:
             "pip install 'graph-state-variables[deploy]'"
         ) from e
     return zenoh
+
+
+def _said(err: BaseException) -> str:
+    """What Zenoh said, without the Rust source locations it appends."""
+    return re.sub(r"\s+at \S+\.rs:\d+\.?", "", str(err)).strip().rstrip(".")
 
 
 def _endpoints(name: str, endpoints: Sequence[str]) -> list[str]:
@@ -198,8 +204,8 @@ class ZenohTransport(Transport):
                     z.Config().insert_json5(f"{name}/endpoints", json.dumps([e]))
                 except z.ZError as err:
                     raise TransportError(
-                        f"{name} endpoint {e!r} is not a Zenoh endpoint ({err}); write it as "
-                        "<protocol>/<address>:<port>, e.g. 'tcp/127.0.0.1:7447'"
+                        f"{name} endpoint {e!r} is not a Zenoh endpoint ({_said(err)}); write "
+                        "it as <protocol>/<address>:<port>, e.g. 'tcp/127.0.0.1:7447'"
                     ) from None
         settings: list[tuple[str, object]] = [
             ("mode", mode),
@@ -214,13 +220,13 @@ class ZenohTransport(Transport):
                 cfg.insert_json5(path, json.dumps(value))
             except (z.ZError, TypeError, ValueError) as err:
                 raise TransportError(
-                    f"Zenoh setting {path!r} = {value!r} refused ({err}); see the Zenoh "
+                    f"Zenoh setting {path!r} = {value!r} refused ({_said(err)}); see the Zenoh "
                     "configuration reference (DEFAULT_CONFIG.json5 in eclipse-zenoh)"
                 ) from None
         try:
             self._session: Any = z.open(cfg)
         except z.ZError as err:
-            raise self._open_error(str(err)) from None
+            raise self._open_error(_said(err)) from None
         self._zenoh = z
         _track(self)
 
@@ -260,7 +266,7 @@ class ZenohTransport(Transport):
     def _zerror(self, what: str, err: Exception) -> TransportError:
         if self._closed or self._session.is_closed():
             return TransportError(f"cannot {what}: this ZenohTransport is closed")
-        return TransportError(f"cannot {what}: {err}")
+        return TransportError(f"cannot {what}: {_said(err)}")
 
     def publish(self, key: str, payload: bytes) -> None:
         pub = self._publishers.get(key)
