@@ -408,12 +408,15 @@ while not go.is_set() and time.monotonic() < end:  # until the parent heard us
     go.wait(0.02)
 for i in range(200):
     t.publish("proc/data/%d" % (i % 3), b"%d" % i)
-t.close()
 print("done" if go.is_set() else "never heard back")
+# no t.close(): the process must exit all the same (zenoh-python's callback threads would keep
+# it alive if ZenohTransport did not close its open transports as the interpreter exits)
 """
 
 
-def test_another_process_publishes_to_this_one(pair, tmp_path: Path) -> None:
+def test_another_process_publishes_to_this_one_and_exits_without_close(
+    pair, tmp_path: Path
+) -> None:
     a, _, ep = pair
     script = tmp_path / "child.py"
     script.write_text(textwrap.dedent(CHILD))
@@ -444,18 +447,3 @@ def test_another_process_publishes_to_this_one(pair, tmp_path: Path) -> None:
             child.kill()
             child.communicate()
 
-
-def test_a_process_that_forgets_close_still_exits(pair) -> None:
-    _, _, ep = pair
-    script = (
-        "from gsv.deploy import ZenohTransport\n"
-        f"t = ZenohTransport(connect=[{ep!r}])\n"
-        "t.subscribe('forgot/*', lambda k, p: None)\n"
-        "t.serve('forgot/*', lambda k, p: [])\n"
-        "t.publish('forgot/x', b'1')\n"
-        "print('exiting')\n"
-    )
-    done = subprocess.run(
-        [sys.executable, "-c", script], capture_output=True, text=True, timeout=WAIT * 2)
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == "exiting"
