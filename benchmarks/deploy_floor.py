@@ -153,8 +153,8 @@ def latency(t: ZenohTransport, endpoint: str, rates: list[int], seconds: float) 
         with lock:
             one_way_us = [v / 2e3 for v in rtts.values()]
         rows.append(
-            f"{f'latency at {rate} Hz':24s} {n:>9d} {len(one_way_us):>9d} "
-            f"{statistics.median(one_way_us):>11.1f} us {_percentile(one_way_us, 0.99):>9.1f} us"
+            f"{f'ping-pong at {rate} Hz':24s} {n:>9d} {len(one_way_us):>9d} "
+            f"{statistics.median(one_way_us):>9.1f} us {_percentile(one_way_us, 0.99):>9.1f} us"
         )
     child.stop()
     sub.close()
@@ -188,8 +188,8 @@ def throughput(t: ZenohTransport, endpoint: str, seconds: float) -> str:
     n_sent = sent[0] if sent else -1
     rate = (count - 1) / (last - first) if count > 1 and last > first else 0.0
     return (
-        f"{'throughput 1 -> 1':24s} {n_sent:>9d} {count:>9d} {rate:>11.0f} msg/s "
-        f"({rate * SIZE * 8 / 1e6:.0f} Mbit/s of payload)"
+        f"{'1 publisher -> 1 sub':24s} {n_sent:>9d} {count:>9d} {rate:>9.0f} msg/s "
+        f"{rate * SIZE * 8 / 1e6:>6.0f} Mbit/s (payload)"
     )
 
 
@@ -211,13 +211,16 @@ def main() -> None:
     endpoint = _free_endpoint()
     with ZenohTransport(listen=[endpoint]) as t:
         rows = latency(t, endpoint, [100, 1000], args.seconds)
-        rows.append(throughput(t, endpoint, args.seconds))
+        flood = throughput(t, endpoint, args.seconds)
     version = getattr(zenoh, "__version__", None) or _dist_version()
     print(f"transport floor: ZenohTransport (eclipse-zenoh {version}) between two processes, "
           f"loopback TCP, {SIZE}-byte messages, {args.seconds:g} s each")
-    print(f"{'':24s} {'sent':>9s} {'received':>9s} {'median':>14s} {'p99 one-way':>12s}")
+    print(f"{'latency (one-way = RTT/2)':24s} {'sent':>9s} {'received':>9s} "
+          f"{'median':>12s} {'p99':>12s}")
     for r in rows:
         print(r)
+    print(f"{'throughput':24s} {'sent':>9s} {'received':>9s} {'rate':>15s}")
+    print(flood)
 
 
 def _dist_version() -> str:
