@@ -343,6 +343,30 @@ def test_close_is_idempotent_and_a_closed_transport_refuses_work() -> None:
             call()
 
 
+def test_close_from_a_callback_or_a_handler_does_not_hang() -> None:
+    t, u = ZenohTransport(), ZenohTransport()
+    closed = threading.Event()
+
+    def callback(key: str, payload: bytes) -> None:
+        t.close()
+        closed.set()
+
+    def handler(key: str, params: dict[str, str]) -> list[tuple[str, bytes]]:
+        u.close()
+        return []
+
+    t.subscribe("cc/*", callback)
+    u.serve("cc/*", handler)
+
+    def published() -> bool:
+        if not t.closed:
+            t.publish("cc/x", b"1")
+        return closed.wait(0.05)
+
+    assert _wait_until(published, 5.0) and t.closed
+    assert u.query("cc/x", {}, 2.0) == [] and u.closed
+
+
 def test_repr_shows_the_endpoints(pair) -> None:
     a, b, ep = pair
     assert repr(a) == f"ZenohTransport(mode='peer', listen=['{ep}'], connect=[])"
