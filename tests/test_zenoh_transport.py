@@ -8,6 +8,7 @@ bounded in time."""
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import random
 import socket
@@ -359,7 +360,7 @@ def test_close_from_a_callback_or_a_handler_does_not_hang() -> None:
     u.serve("cc/*", handler)
 
     def published() -> bool:
-        if not t.closed:
+        with contextlib.suppress(TransportError):  # the callback closed it meanwhile
             t.publish("cc/x", b"1")
         return closed.wait(0.05)
 
