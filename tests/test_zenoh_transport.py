@@ -8,6 +8,7 @@ bounded in time."""
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import random
 import socket
@@ -239,6 +240,27 @@ def test_query_nobody_serves_returns_nothing_within_the_timeout(pair) -> None:
     assert time.monotonic() - t0 < 1.5
 
 
+def test_query_returns_at_the_timeout_with_the_replies_so_far(pair) -> None:
+    a, b, _ = pair
+    release = threading.Event()
+
+    def handler(key: str, params: dict[str, str]) -> Iterator[tuple[str, bytes]]:
+        yield key, b"first"
+        if params.get("slow"):
+            release.wait(5.0)  # bounded: the test sets it once the query has returned
+            yield key, b"late"
+
+    q = a.serve("slow/*", handler)
+    try:
+        _query_until_answered(b, "slow/x", {})
+        t0 = time.monotonic()
+        assert b.query("slow/x", {"slow": "1"}, timeout=0.3) == [("slow/x", b"first")]
+        assert time.monotonic() - t0 < 1.5
+    finally:
+        release.set()
+        q.close()
+
+
 def test_handler_that_raises_is_logged_and_the_queryable_goes_on(pair, caplog) -> None:
     a, b, _ = pair
 
@@ -322,6 +344,30 @@ def test_close_is_idempotent_and_a_closed_transport_refuses_work() -> None:
             call()
 
 
+def test_close_from_a_callback_or_a_handler_does_not_hang() -> None:
+    t, u = ZenohTransport(), ZenohTransport()
+    closed = threading.Event()
+
+    def callback(key: str, payload: bytes) -> None:
+        t.close()
+        closed.set()
+
+    def handler(key: str, params: dict[str, str]) -> list[tuple[str, bytes]]:
+        u.close()
+        return []
+
+    t.subscribe("cc/*", callback)
+    u.serve("cc/*", handler)
+
+    def published() -> bool:
+        with contextlib.suppress(TransportError):  # the callback closed it meanwhile
+            t.publish("cc/x", b"1")
+        return closed.wait(0.05)
+
+    assert _wait_until(published, 5.0) and t.closed
+    assert u.query("cc/x", {}, 2.0) == [] and u.closed
+
+
 def test_repr_shows_the_endpoints(pair) -> None:
     a, b, ep = pair
     assert repr(a) == f"ZenohTransport(mode='peer', listen=['{ep}'], connect=[])"
@@ -345,11 +391,25 @@ def test_port_in_use_is_a_transport_error_naming_the_endpoint(pair) -> None:
         ({"connect": [7447]}, "7447 is not a string"),
         ({"mode": "server"}, "mode 'server' is not one of peer, client, router"),
         ({"config": {"no/such/setting": 1}}, "setting 'no/such/setting'"),
+        ({"mode": "client", "connect": ["tcp/127.0.0.1:1"]}, "a Zenoh router listens"),
     ],
 )
 def test_bad_settings_are_transport_errors(kw: dict[str, object], match: str) -> None:
     with pytest.raises(TransportError, match=match):
         ZenohTransport(**kw)  # type: ignore[arg-type]
+
+
+def test_bad_keys_are_transport_errors() -> None:
+    with ZenohTransport() as t:
+        for call, key in (
+            (lambda: t.publish("a//b", b""), "a//b"),
+            (lambda: t.subscribe("a/", lambda k, p: None), "a/"),
+            (lambda: t.serve("/a/**", lambda k, p: []), "/a/**"),
+            (lambda: t.query("a/b/", {}, 0.5), "a/b/"),
+        ):
+            with pytest.raises(TransportError, match="Invalid Key Expr") as e:
+                call()
+            assert repr(key) in str(e.value) and ".rs:" not in str(e.value)
 
 
 def test_bad_query_timeout_and_config_passes_through() -> None:
@@ -373,12 +433,15 @@ while not go.is_set() and time.monotonic() < end:  # until the parent heard us
     go.wait(0.02)
 for i in range(200):
     t.publish("proc/data/%d" % (i % 3), b"%d" % i)
-t.close()
 print("done" if go.is_set() else "never heard back")
+# no t.close(): the process must exit all the same (zenoh-python's callback threads would keep
+# it alive if ZenohTransport did not close its open transports as the interpreter exits)
 """
 
 
-def test_another_process_publishes_to_this_one(pair, tmp_path: Path) -> None:
+def test_another_process_publishes_to_this_one_and_exits_without_close(
+    pair, tmp_path: Path
+) -> None:
     a, _, ep = pair
     script = tmp_path / "child.py"
     script.write_text(textwrap.dedent(CHILD))
@@ -408,3 +471,4 @@ def test_another_process_publishes_to_this_one(pair, tmp_path: Path) -> None:
         if child.poll() is None:
             child.kill()
             child.communicate()
+

@@ -8,12 +8,18 @@ operations onto it:
   second), *reliable* and with congestion control *block*: a publisher whose queue is full waits
   instead of dropping (measured on loopback, a burst of 50 000 puts of 200 bytes: with ``DROP``
   29 % were lost, with ``BLOCK`` none; best-effort reliability lost 13 % even with ``BLOCK``).
-  A slow subscriber therefore slows its publishers down rather than losing their samples;
-  a deployment's sequence numbers and catch-up queries stay the protection against loss
-  elsewhere (a link that breaks, a process that restarts).
-- ``subscribe``: a subscriber whose callback runs on a Python thread of zenoh-python's (not on
-  Zenoh's network threads); an exception in the callback is logged (logger ``gsv.deploy``)
-  and the subscription goes on.
+  A slow subscriber therefore slows its publishers down rather than losing their samples (a
+  link blocked longer than Zenoh's ``transport/link/tx/queue/congestion_control/block/
+  wait_before_close``, 5 s by default, is closed); a deployment's sequence numbers and
+  catch-up queries stay the protection against loss elsewhere (a link that breaks, a process
+  that restarts).
+- ``subscribe``: a subscriber whose callback runs on a Python thread of zenoh-python's, one per
+  subscription (its *indirect* callbacks), not on Zenoh's network threads: measured between two
+  processes, direct callbacks were 20-40 % faster ping-pong but, holding the network thread
+  while they wait for the GIL, cut the throughput 1 -> 1 to a quarter (35 000 instead of
+  140 000 messages per second); an exception in the callback is logged (logger
+  ``gsv.deploy``) and the subscription goes on. Payloads arrive as ``bytes``
+  (``ZBytes.to_bytes()``: one copy, 0.3 us for 200 bytes).
 - ``serve``: a queryable (not declared *complete*: queries go to every matching queryable
   anyway, see ``query``); a query's selector parameters (``since=5;limit=100``) reach the
   handler as a ``dict[str, str]``, but those whose names do not start with a letter or digit
@@ -40,6 +46,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import re
 import threading
 from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
@@ -62,6 +69,37 @@ _MAX_PUBLISHERS = 4096
 _PARAM_SAFE = "-_.~+,:@!/*$|"
 
 
+# Transports not closed yet, closed when the interpreter exits: zenoh-python runs each
+# subscription's and queryable's callbacks on a non-daemon thread that ends only when its session
+# closes, so a process that forgot close() would wait for them forever at exit. Closing them
+# must come before the interpreter joins its threads, earlier than atexit: threading's own hook
+# (as concurrent.futures uses), atexit where it is missing.
+_OPEN: set[ZenohTransport] = set()
+_OPEN_LOCK = threading.Lock()
+_hooked = False
+
+
+def _close_open_transports() -> None:
+    with _OPEN_LOCK:
+        open_ = list(_OPEN)
+    for t in open_:
+        t.close()
+
+
+def _track(t: ZenohTransport) -> None:
+    global _hooked
+    with _OPEN_LOCK:
+        _OPEN.add(t)
+        if not _hooked:
+            register = getattr(threading, "_register_atexit", None)
+            if register is None:  # pragma: no cover - CPython >= 3.9 has it
+                import atexit
+
+                register = atexit.register
+            register(_close_open_transports)
+            _hooked = True
+
+
 def _import_zenoh() -> Any:
     try:
         import zenoh
@@ -71,6 +109,11 @@ def _import_zenoh() -> Any:
             "pip install 'graph-state-variables[deploy]'"
         ) from e
     return zenoh
+
+
+def _said(err: BaseException) -> str:
+    """What Zenoh said, without the Rust source locations it appends."""
+    return re.sub(r"\s+at \S+\.rs:\d+\.?", "", str(err)).strip().rstrip(".")
 
 
 def _endpoints(name: str, endpoints: Sequence[str]) -> list[str]:
@@ -125,6 +168,8 @@ class ZenohTransport(Transport):
 
     A bad endpoint, a setting Zenoh refuses or a port already in use raises
     :class:`~gsv.deploy.TransportError`; so does any operation once ``close()`` has run.
+    Close it (or use it in a ``with`` block); transports still open when the interpreter exits
+    are closed then (else zenoh-python's callback threads would keep the process alive).
 
     >>> from gsv.deploy import ZenohTransport
     >>> with ZenohTransport() as t:
@@ -159,8 +204,8 @@ class ZenohTransport(Transport):
                     z.Config().insert_json5(f"{name}/endpoints", json.dumps([e]))
                 except z.ZError as err:
                     raise TransportError(
-                        f"{name} endpoint {e!r} is not a Zenoh endpoint ({err}); write it as "
-                        "<protocol>/<address>:<port>, e.g. 'tcp/127.0.0.1:7447'"
+                        f"{name} endpoint {e!r} is not a Zenoh endpoint ({_said(err)}); write "
+                        "it as <protocol>/<address>:<port>, e.g. 'tcp/127.0.0.1:7447'"
                     ) from None
         settings: list[tuple[str, object]] = [
             ("mode", mode),
@@ -175,14 +220,15 @@ class ZenohTransport(Transport):
                 cfg.insert_json5(path, json.dumps(value))
             except (z.ZError, TypeError, ValueError) as err:
                 raise TransportError(
-                    f"Zenoh setting {path!r} = {value!r} refused ({err}); see the Zenoh "
+                    f"Zenoh setting {path!r} = {value!r} refused ({_said(err)}); see the Zenoh "
                     "configuration reference (DEFAULT_CONFIG.json5 in eclipse-zenoh)"
                 ) from None
         try:
             self._session: Any = z.open(cfg)
         except z.ZError as err:
-            raise self._open_error(str(err)) from None
+            raise self._open_error(_said(err)) from None
         self._zenoh = z
+        _track(self)
 
     def _open_error(self, message: str) -> TransportError:
         if "in use" in message:
@@ -220,7 +266,7 @@ class ZenohTransport(Transport):
     def _zerror(self, what: str, err: Exception) -> TransportError:
         if self._closed or self._session.is_closed():
             return TransportError(f"cannot {what}: this ZenohTransport is closed")
-        return TransportError(f"cannot {what}: {err}")
+        return TransportError(f"cannot {what}: {_said(err)}")
 
     def publish(self, key: str, payload: bytes) -> None:
         pub = self._publishers.get(key)
@@ -329,6 +375,8 @@ class ZenohTransport(Transport):
                 return
             self._closed = True
             self._publishers.clear()
+        with _OPEN_LOCK:
+            _OPEN.discard(self)
         try:
             self._session.close()
         except Exception as e:  # pragma: no cover - zenoh.ZError on a session already closing
