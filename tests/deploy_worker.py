@@ -117,7 +117,16 @@ def rover(args: argparse.Namespace) -> int:
         return 0 if p is None else p.received
 
     print(f"rover start {held()}", flush=True)
-    if not dep.wait_for(lambda: held() >= args.total, timeout=60):
+    said = [held() // 500]
+
+    def done() -> bool:
+        n = held()
+        if n // 500 > said[0]:  # progress, for the tests to act on
+            said[0] = n // 500
+            print(f"rover has {n}", flush=True)
+        return n >= args.total
+
+    if not dep.wait_for(done, timeout=60):
         print(f"rover timed out at {held()}", flush=True)
         dep.close()
         return 1

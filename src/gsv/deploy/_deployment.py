@@ -230,6 +230,7 @@ class Deployment:
             transport.serve(f"gsv/{me}/topo/*", self._serve_topology),
         ]
         self._retry = 0.2 if threaded else 0.0
+        self._received_commit = 0.0
         self._worker: threading.Thread | None = None
         if threaded:
             self._worker = threading.Thread(target=self._run, name=f"gsv-deploy-{name}",
@@ -580,8 +581,16 @@ class Deployment:
             for msg, parts in _coalesced(arrived):
                 self._dispatch(msg, parts)
             self._catch_up_due()
-            self.store.commit()
+            self._commit_received(force=self._worker is None)
         return n
+
+    def _commit_received(self, force: bool) -> None:
+        """Commit what proxies received: at once when ``force``, else at most every
+        ``max_delay`` seconds (a proxy's store is for its restart; the basis has it all)."""
+        now = time.monotonic()
+        if force or now - self._received_commit >= self.max_delay:
+            self.store.commit()  # (also commits basis samples recorded meanwhile: harmless)
+            self._received_commit = now
 
     def tick(self) -> None:
         """Time-driven work: commit and publish samples waiting longer than ``max_delay``,
@@ -589,6 +598,9 @@ class Deployment:
         with self._out:
             if self._uncommitted and time.monotonic() - self._oldest >= self.max_delay:
                 self.flush()
+        with self._in:
+            self._commit_received(force=False)
+        with self._out:
             for pub in list(self._graphs.values()):
                 self._check_graph(pub)
         if self.heartbeat is not None and time.monotonic() - self._last_beat >= self.heartbeat:

@@ -78,6 +78,10 @@ def check_covariance(
         one = _one_covariance(c)
         if one is not False:
             return one
+    elif batch == (1,) and c.shape == (1, dof, dof):  # a batch of one (a replicated sample)
+        one = _one_covariance(c[0])
+        if one is not False:
+            return None if one is None else one[None]
     # everything else, and every refusal, takes the full checks below
     cbatch = check_trailing(c, (dof, dof), name)
     check_finite(c, name)

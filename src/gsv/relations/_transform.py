@@ -677,5 +677,13 @@ def _check_rotation_matrix(c: FloatArray, name: str) -> FloatArray:
     det = np.linalg.det(c)
     if np.any(det < 0):
         raise NotOnManifoldError(f"{name} has determinant {float(np.min(det)):.3g}: a reflection")
+    if off <= _ORTHONORMAL:
+        # orthonormal to rounding already: the nearest rotation is the matrix itself (to the
+        # last bits), and SciPy's projection costs ~0.3 ms for one matrix
+        return np.array(c, dtype=np.float64)
     out: FloatArray = Rotation.from_matrix(c.reshape(-1, 3, 3)).as_matrix().reshape(c.shape)
     return out
+
+
+#: |R^T R - I| below which a rotation matrix is kept as it is (a few ulps of 1)
+_ORTHONORMAL = 1e-14
