@@ -58,6 +58,9 @@ bench: $(STAMP)
 	$(PY) benchmarks/io_spice.py | tee benchmarks/results/io_spice.txt
 	$(PY) benchmarks/io_ccsds.py | tee benchmarks/results/io_ccsds.txt
 	test ! -f benchmarks/io_robot.py || $(PY) benchmarks/io_robot.py | tee benchmarks/results/io_robot.txt
+	# deployments between two processes over Zenoh on 127.0.0.1, and the transport's own floor
+	$(PY) benchmarks/deploy_floor.py | tee benchmarks/results/deploy_floor.txt
+	$(PY) benchmarks/deploy.py | tee benchmarks/results/deploy.txt
 
 # The suite against the newest releases of everything (no constraints), in .venv-latest.
 test-latest:

@@ -30,6 +30,7 @@ import sys
 import tempfile
 import time
 
+import msgpack
 import numpy as np
 
 import gsv
@@ -67,10 +68,13 @@ def basis(a: argparse.Namespace) -> None:
         time.sleep(a.wait)  # the proxy meets us: what follows is live
         start = time.monotonic()
         n = 0
+        spent: list[float] = []
         if a.mode == "rate":
             while n < a.count:
                 t = max(time.time(), t_last + 1e-6)
+                c0 = time.perf_counter()
                 w.update(t, v)
+                spent.append(time.perf_counter() - c0)
                 t_last = t
                 n += 1
                 lag = start + n / a.rate - time.monotonic()
@@ -91,7 +95,9 @@ def basis(a: argparse.Namespace) -> None:
                 t_last = float(tt[-1])
                 n += 100
         dep.flush()
-        print(json.dumps({"wrote": n, "seconds": time.monotonic() - start}), flush=True)
+        print(json.dumps({"wrote": n, "seconds": time.monotonic() - start,
+                          "update_ms": float(np.median(spent) * 1e3) if spent else None}),
+              flush=True)
     end = time.monotonic() + a.linger
     while time.monotonic() < end and not os.path.exists(a.store + ".stop"):
         time.sleep(0.02)
@@ -99,6 +105,19 @@ def basis(a: argparse.Namespace) -> None:
 
 
 def proxy(a: argparse.Namespace) -> None:
+    # the transport's hand-over, timed: (arrival - sample time) is the basis's update, commit
+    # and publish plus Zenoh; the rest of the latency is the proxy's decoding and checking
+    arrived: list[float] = []
+    hand_over = gsv.Deployment._arrived
+
+    def stamped(self: gsv.Deployment, key: str, payload: bytes) -> None:
+        now = time.time()
+        m = msgpack.unpackb(payload)
+        if m.get("kind") == "samples" and m["times"]:
+            arrived.append(now - float(np.frombuffer(m["times"], "<f8")[-1]))
+        hand_over(self, key, payload)
+
+    gsv.Deployment._arrived = stamped  # type: ignore[method-assign]
     t_made = time.time()
     dep = gsv.Deployment("proxy", ZenohTransport(connect=[a.connect]), store=a.store,
                          heartbeat=0.2)
@@ -119,6 +138,7 @@ def proxy(a: argparse.Namespace) -> None:
         return added
 
     p.receive = timed  # type: ignore[method-assign]
+
     print(json.dumps({"ready": time.time()}), flush=True)
     if a.count:
         ok = dep.wait_for(lambda: p.received >= a.count, timeout=a.timeout)
@@ -133,6 +153,8 @@ def proxy(a: argparse.Namespace) -> None:
         warm = x[len(x) // 10:]
         out.update(median_ms=float(np.median(warm) * 1e3),
                    p99_ms=float(np.percentile(warm, 99) * 1e3))
+        if arrived:  # update + commit + publish + Zenoh: the rest is the proxy's
+            out["arrive_ms"] = float(np.median(arrived[len(arrived) // 10:]) * 1e3)
     print(json.dumps(out), flush=True)
     dep.close()
 
@@ -198,10 +220,13 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for hz in (100, 1000):
             n = int(hz * a.seconds)
-            r, _ = _pair(tmp, f"lat{hz}", ["--mode", "rate", "--rate", str(hz), "--count",
-                                           str(n)], n)
+            r, wr = _pair(tmp, f"lat{hz}", ["--mode", "rate", "--rate", str(hz), "--count",
+                                            str(n)], n)
             rows.append((f"latency at {hz} Hz, median / p99", f"{r['median_ms']:.3f} / "
                          f"{r['p99_ms']:.3f} ms", "<= 0.5 ms median" if hz == 1000 else ""))
+            rows.append(("  of which: update (commit, publish) / to arrival",
+                         f"{wr['update_ms']:.3f} / {r.get('arrive_ms', float('nan')):.3f} ms",
+                         ""))
         for mode, label in (("flood", "update per sample, commit every 1000"),
                             ("batches", "update_many of 100")):
             # the proxy waits for as many as the basis wrote: count is a bound, it stops on
