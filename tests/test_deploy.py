@@ -10,6 +10,8 @@ import random
 import msgpack
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 import gsv
@@ -568,3 +570,57 @@ def nx_connected(g, a, b) -> bool:
 def test_seeded_topology_fault_runs_converge(tmp_path) -> None:
     failed = [s for s in range(30) if not topology_fault_run(s, tmp_path)]
     assert failed == []
+
+
+_FUZZ_STATE: dict = {}
+
+
+def _fuzz_target(tmp_path_factory):
+    if not _FUZZ_STATE:
+        net = MemoryNetwork(0)
+        path = tmp_path_factory.mktemp("fuzz")
+        ground = deployment(net, "ground", path / "g.db")
+        g = gsv.BasisGSV("G", gsv.Transform)
+        g.add_edge("A", "B", gsv.StateVariable("x", gsv.Transform))
+        ground.publish_graph(g)
+        w = ground.writer("x")
+        for i in range(3):
+            w.update(float(i), T(float(i), sigma=0.1))
+        rover = deployment(net, "rover", path / "r.db")
+        pg = rover.proxy_graph("ground", "G", gsv.Transform)
+        settle(net, ground, rover)
+        good = [m for m in (
+            encode_batch(ground.state_variables["x"].replication_batch(2), "ground",
+                         ground.epoch),)]
+        _FUZZ_STATE.update(net=net, ground=ground, rover=rover, pg=pg, good=good)
+    return _FUZZ_STATE
+
+
+@settings(max_examples=300, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_fuzzed_messages_never_crash_a_deployment_nor_change_it(tmp_path_factory, data) -> None:
+    """Random bytes, and valid messages with random bytes changed, cut or added, on any key
+    the rover listens to: the rover never raises and its proxies change only by a message
+    that is a valid continuation (none here: the basis's last sample is already held)."""
+    s = _fuzz_target(tmp_path_factory)
+    rover, pg = s["rover"], s["pg"]
+    p = rover.proxies["x"]
+    before = (p.received, p.replication_batch(0).params.tobytes(), len(pg.edges), pg.tseq)
+    base = data.draw(st.sampled_from(s["good"]))
+    kind = data.draw(st.sampled_from(["random", "flip", "cut", "append"]))
+    if kind == "random":
+        payload = data.draw(st.binary(max_size=400))
+    elif kind == "flip":
+        i = data.draw(st.integers(0, len(base) - 1))
+        payload = base[:i] + bytes([base[i] ^ data.draw(st.integers(1, 255))]) + base[i + 1:]
+    elif kind == "cut":
+        payload = base[:data.draw(st.integers(0, len(base) - 1))]
+    else:
+        payload = base + data.draw(st.binary(min_size=1, max_size=20))
+    key = data.draw(st.sampled_from(["gsv/ground/sv/x", "gsv/ground/hb", "gsv/ground/graph/G",
+                                     "gsv/ground/hist/x"]))
+    rover._arrived(key, payload)
+    rover.pump()
+    after = (p.received, p.replication_batch(0).params.tobytes(), len(pg.edges), pg.tseq)
+    assert after == before

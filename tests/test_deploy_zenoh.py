@@ -112,7 +112,9 @@ def test_two_deployments_over_zenoh_in_one_process(tmp_path) -> None:
         sv = gsv.StateVariable("orbit", gsv.Offset)
         g = gsv.BasisGSV("V", gsv.Offset)
         g.add_edge("bus", "battery", sv)
-        g.add_edge("battery", "cell", gsv.Offset(0.5, variance=0.01))
+        e1 = g.add_edge("battery", "cell", gsv.Offset(0.5, variance=0.01))
+        e2 = g.add_edge("cell", "sensor", gsv.Offset(0.1, variance=0.04))
+        g.set_dependency(e1, e2, np.array([[0.015]]))
         ground.publish_graph(g)
         w = ground.writer("orbit")
         pg = rover.proxy_graph("ground", "V", gsv.Offset)
@@ -120,9 +122,12 @@ def test_two_deployments_over_zenoh_in_one_process(tmp_path) -> None:
                                                     variance=np.full(1000, 1e-4)))
         assert rover.wait_for(lambda: "orbit" in rover.proxies
                               and rover.proxies["orbit"].received == 1000, timeout=20)
-        want, got = g.relationship("bus", "cell", t=500.5), pg.relationship("bus", "cell",
-                                                                           t=500.5)
-        assert got.value == want.value and got.variance == want.variance
+        assert rover.wait_for(lambda: len(pg.edges) == 3, timeout=20)
+        for a, b in (("bus", "cell"), ("battery", "sensor"), ("sensor", "bus")):
+            want, got = g.relationship(a, b, t=500.5), pg.relationship(a, b, t=500.5)
+            assert got.value == want.value and got.variance == want.variance
+        # the dependency travelled: battery -> sensor is 0.01 + 0.04 + 2 * 0.015
+        assert pg.relationship("battery", "sensor").variance == pytest.approx(0.08)
     finally:
         for d in (rover, ground):
             d.close()

@@ -457,6 +457,8 @@ class Deployment:
         if b is None:
             return []
         through = self.store.committed_seq(name)
+        if since > through:  # the asker holds numbers of another epoch of ours: all of it
+            since = 0
         out = []
         cls = b.sv.relation_type
         start = since
@@ -628,10 +630,12 @@ class Deployment:
         self.stats[f"rejected_{why}"] += 1
         log.warning("%s: rejected (%s): " + msg, self.name, why, *args)
 
-    def _handle(self, key: str, payload: bytes) -> None:
+    def _handle(self, key: str, payload: bytes, confirmed: bool = False) -> None:
+        """Decode and apply one message (``confirmed``: it answers a query of ours to its
+        sender, so a new store epoch it carries is believed)."""
         msg = self._decoded(key, payload)
         if msg is not None:
-            self._dispatch(msg, None)
+            self._dispatch(msg, None, confirmed)
 
     def _decoded(self, key: str, payload: bytes) -> Samples | Heartbeat | Topology | None:
         """The message, or None (counted and logged) when it is malformed or its key names
@@ -649,20 +653,28 @@ class Deployment:
         return msg
 
     def _dispatch(self, msg: Samples | Heartbeat | Topology,
-                  parts: list[ReplicationBatch] | None) -> None:
+                  parts: list[ReplicationBatch] | None, confirmed: bool = False) -> None:
         if isinstance(msg, Samples):
-            self._on_samples(msg, parts)
+            self._on_samples(msg, parts, confirmed)
         elif isinstance(msg, Heartbeat):
             self._on_heartbeat(msg)
         else:
-            self._on_topology(msg)
+            self._on_topology(msg, confirmed)
 
-    def _epoch_ok(self, f: _Follow, epoch: int) -> bool:
+    def _epoch_ok(self, f: _Follow, epoch: int, confirmed: bool = False) -> bool:
+        """Whether a message of store epoch ``epoch`` may be applied to ``f``. A newer epoch
+        (the basis lost its store: its numbers start again) is believed only from an answer
+        to our own query (``confirmed``): a message on the wire claiming one makes the proxy
+        ask, and is not applied, so that no single message can wipe a proxy."""
         if f.epoch == epoch:
             return True
         if f.epoch is not None and epoch < f.epoch:
             self._reject("stale_epoch", "%s/%s from store epoch %d, older than %d", f.source,
                          f.sv.name, epoch, f.epoch)
+            return False
+        if f.epoch is not None and not confirmed:
+            self.stats["unconfirmed_epoch"] += 1
+            f.want = True  # ask the basis: its answer says which epoch is current
             return False
         if f.epoch is not None:  # the basis started another store: its numbers start again
             log.warning("%s: %s/%s: the basis store changed epoch (%d -> %d); the proxy's "
@@ -679,7 +691,8 @@ class Deployment:
         f.want = True
         return True
 
-    def _on_samples(self, msg: Samples, parts: list[ReplicationBatch] | None = None) -> None:
+    def _on_samples(self, msg: Samples, parts: list[ReplicationBatch] | None = None,
+                    confirmed: bool = False) -> None:
         batch = msg.batch
         f = self._follows.get((msg.deployment, batch.name))
         if f is None:
@@ -692,7 +705,7 @@ class Deployment:
             else:
                 self.stats["unfollowed"] += 1
             return
-        if self._epoch_ok(f, msg.epoch):
+        if self._epoch_ok(f, msg.epoch, confirmed):
             self._offer(f, batch, parts)
 
     def _offer(self, f: _Follow, batch: ReplicationBatch,
@@ -775,7 +788,7 @@ class Deployment:
             if tseq is not None and (tseq > fg.graph.tseq or fg.graph.epoch != hb.epoch):
                 fg.want = True
 
-    def _on_topology(self, top: Topology) -> None:
+    def _on_topology(self, top: Topology, confirmed: bool = False) -> None:
         fg = self._follow_graphs.get((top.deployment, top.graph))
         if fg is None:
             self.stats["unfollowed"] += 1
@@ -787,6 +800,10 @@ class Deployment:
         if pg.epoch is not None and top.epoch < pg.epoch:
             self._reject("stale_epoch", "topology of %s/%s from an older store epoch",
                          top.deployment, top.graph)
+            return
+        if pg.epoch is not None and top.epoch > pg.epoch and not confirmed:
+            self.stats["unconfirmed_epoch"] += 1
+            fg.want = True
             return
         self._apply_topology(top, restoring=False)
 
@@ -828,7 +845,7 @@ class Deployment:
                 key = f"gsv/{key_chunk(src)}/topo/{key_chunk(name)}"
                 replies = self._query(key, {})
                 for _, payload in replies:
-                    self._handle(key, payload)
+                    self._handle(key, payload, confirmed=True)
                 if not replies:
                     fg.want = True
         for f in list(self._follows.values()):
@@ -845,7 +862,7 @@ class Deployment:
         self.stats["catch_ups"] += 1
         replies = self._query(key, {"since": str(f.sv.received)})
         for rkey, payload in replies:
-            self._handle(rkey, payload)
+            self._handle(rkey, payload, confirmed=True)
         return len(replies)
 
     def _query(self, key: str, params: dict[str, str]) -> list[tuple[str, bytes]]:

@@ -449,8 +449,12 @@ def _batch(msg: dict[str, Any]) -> ReplicationBatch:
         raise WireError(f"'seqs' must be binary holding {n} little-endian int64 sequence "
                         f"numbers ({8 * n} bytes)")
     seqs = np.frombuffer(raw, dtype=_LEI).astype(np.int64)
-    if n and (seqs[0] <= since or seqs[-1] > through or np.any(np.diff(seqs) <= 0)):
-        raise WireError(f"'seqs' must increase strictly within ({since}, {through}]")
+    if n and (seqs[0] <= since or seqs[-1] != through or np.any(np.diff(seqs) <= 0)):
+        raise WireError(f"'seqs' must increase strictly within ({since}, {through}], the last "
+                        "being 'through'")
+    if not n and through != since:
+        raise WireError(f"a batch without samples has 'through' equal to 'since'; got since "
+                        f"{since}, through {through}")
     return ReplicationBatch(
         name, relation, since, through, times, params.reshape((n, *shape)),
         None if cov is None else cov.reshape(n, dof, dof),
