@@ -1,6 +1,6 @@
 """A deployment's SQLite store (gsv.deploy.Store): samples by sequence number survive a restart
-and a ``kill -9`` once committed, the epoch is kept, duplicates are idempotent, conflicting
-sequence numbers and foreign files are refused."""
+and a ``kill -9`` once committed, the epoch is kept, duplicates are idempotent, overlaps add
+only what is new, foreign files are refused."""
 
 from __future__ import annotations
 
@@ -48,18 +48,23 @@ def test_samples_survive_a_restart_bit_for_bit(tmp_path: Path) -> None:
     assert Store(tmp_path / "other.sqlite").epoch != epoch  # a new store, a new epoch
 
 
-def test_duplicates_are_idempotent_conflicts_refused(tmp_path: Path) -> None:
+def test_duplicates_are_idempotent_and_overlaps_add_only_what_is_new(tmp_path: Path) -> None:
     with Store(tmp_path / "s.sqlite", durability="off") as s:
         s.declare("arm", "Transform", (4, 4), 6, role="proxy")
         rows = _rows(10)
         assert s.record("arm", **rows) == 10  # type: ignore[arg-type]
         assert s.record("arm", **rows) == 0  # type: ignore[arg-type]
         s.commit()
-        bad = _rows(3, start=8)
-        with pytest.raises(StoreError, match="sequence number 8 .* other numbers"):
-            s.record("arm", **bad)  # type: ignore[arg-type]
-        assert s.last_seq("arm") == 10
-        np.testing.assert_array_equal(s.samples("arm").params, rows["params"])
+        overlap = _rows(5, start=8)  # 8..12: 8..10 are there, 11 and 12 are new
+        assert s.record("arm", **overlap) == 2  # type: ignore[arg-type]
+        assert s.last_seq("arm") == 12
+        got = s.samples("arm")
+        np.testing.assert_array_equal(got.seqs, np.arange(1, 13))
+        np.testing.assert_array_equal(got.params[:10], rows["params"])  # the first stands
+        np.testing.assert_array_equal(got.params[10:], overlap["params"][3:])
+        np.testing.assert_array_equal(s.samples("arm", since=9, limit=2).seqs, [10, 11])
+        with pytest.raises(StoreError, match="must increase"):
+            s.record("arm", [20, 19], [1.0, 2.0], np.zeros((2, 4, 4)))
         with pytest.raises(StoreError, match="stored as Transform"):
             s.declare("arm", "Offset", (1,), 1)
         with pytest.raises(StoreError, match="not declared"):

@@ -83,6 +83,7 @@ class _Basis:
     recorded: int  # sequence number recorded in the store (committed or not)
     committed: int  # sequence number committed (published)
     pending: list[ReplicationBatch] = field(default_factory=list)
+    noted: int = 0  # sequence number the deployment knows the state variable reached
 
 
 @dataclass
@@ -276,7 +277,7 @@ class Deployment:
                 log.info("%s: %s restored from the store (%d samples, sequence %d)", self.name,
                          sv.name, len(got.seqs), through)
             writer = sv.claim_writer(estimator or self.name)
-            b = _Basis(sv, writer, through, through)
+            b = _Basis(sv, writer, through, through, noted=through)
             self._basis[sv.name] = b
             if sv.timeline.sequence > through:  # samples recorded before it was given here
                 self._record(b)
@@ -395,24 +396,38 @@ class Deployment:
         self._publish(f"{self._prefix}/graph/{key_chunk(top.graph)}", msg)
 
     def _record(self, b: _Basis) -> None:
-        """Record what ``b`` holds beyond ``b.recorded`` (under ``_out``), then commit and
-        publish if enough waits."""
-        batch = b.sv.replication_batch(b.recorded)
-        if batch.through == b.recorded:
+        """Note what ``b`` holds beyond what was noted (under ``_out``), then commit and
+        publish if enough waits. With ``commit_every`` above 1 the new samples are taken into
+        the store at the commit, as one chunk (a state variable with a ``window`` gives them
+        at once: the window might drop them before)."""
+        tl = b.sv.timeline
+        seq = tl.sequence  # type: ignore[attr-defined]
+        if seq == b.noted:
             return
+        if not self._uncommitted:
+            self._oldest = time.monotonic()
+        self._uncommitted += seq - b.noted
+        b.noted = seq
+        if self.commit_every == 1 or tl.window is not None:  # type: ignore[attr-defined]
+            self._capture(b)
+        if self._uncommitted >= self.commit_every:
+            self.flush()
+
+    def _capture(self, b: _Basis) -> None:
+        """Record in the store (not yet committed) what ``b`` holds beyond ``b.recorded``."""
+        if b.noted == b.recorded:
+            return
+        batch = b.sv.replication_batch(b.recorded)
         self.store.record(b.sv.name, batch.seqs, batch.times, batch.params, batch.covariances,
                           batch.derivatives, through=batch.through)
         b.recorded = batch.through
         b.pending.append(batch)
-        if not self._uncommitted:
-            self._oldest = time.monotonic()
-        self._uncommitted += len(batch)
-        if self._uncommitted >= self.commit_every:
-            self.flush()
 
     def flush(self) -> None:
         """Commit what is recorded, then publish it."""
         with self._out:
+            for b in self._basis.values():
+                self._capture(b)
             self.store.commit()
             self._uncommitted = 0
             for b in self._basis.values():

@@ -12,9 +12,10 @@ commit is the unit of durability.
   ``durability``: ``"full"`` (SQLite ``synchronous=FULL``: a commit survives power loss),
   ``"normal"`` (the default, ``synchronous=NORMAL`` in WAL mode: a commit survives the process
   being killed; the last commits may be lost on power loss), ``"off"`` (tests only).
-- A sequence number is stored once per state variable: recording one again with the same
-  sample is a no-op (idempotent, as a proxy applying a duplicated message), with different
-  numbers a :class:`StoreError`.
+- Samples are stored in chunks, one row per ``record`` (a sample, or a batch of them), so that
+  a catch-up of 100 000 samples reads and writes a few rows, not 100 000. A sequence number is
+  stored once per state variable: recording one the store already reached is a no-op
+  (idempotent, as a proxy applying a duplicated message).
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from ..errors import GSVError
 __all__ = ["Store", "StoreError", "StoredSamples"]
 
 _LE = np.dtype("<f8")
+_LEI = np.dtype("<i8")
 _DURABILITY = {"full": "FULL", "normal": "NORMAL", "off": "OFF"}
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -42,19 +44,20 @@ CREATE TABLE IF NOT EXISTS state_variables (
     name TEXT PRIMARY KEY, relation TEXT NOT NULL, shape TEXT NOT NULL, dof INTEGER NOT NULL,
     role TEXT NOT NULL, through INTEGER NOT NULL DEFAULT 0, source TEXT,
     source_epoch INTEGER);
-CREATE TABLE IF NOT EXISTS samples (
-    sv TEXT NOT NULL, seq INTEGER NOT NULL, t REAL NOT NULL, params BLOB NOT NULL,
-    cov BLOB, rate BLOB, PRIMARY KEY (sv, seq)) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS chunks (
+    sv TEXT NOT NULL, first INTEGER NOT NULL, last INTEGER NOT NULL, n INTEGER NOT NULL,
+    seqs BLOB NOT NULL, times BLOB NOT NULL, params BLOB NOT NULL, cov BLOB, rate BLOB,
+    PRIMARY KEY (sv, first)) WITHOUT ROWID;
 CREATE TABLE IF NOT EXISTS graphs (
     name TEXT NOT NULL, source TEXT NOT NULL, tseq INTEGER NOT NULL, epoch INTEGER NOT NULL,
     snapshot BLOB NOT NULL, PRIMARY KEY (source, name));
 """
 #: the sequence number a state variable reached: its recorded mark (set only when later
 #: samples were replaced before they were recorded) or its last sample's
-_THROUGH = ("SELECT MAX(through, COALESCE((SELECT MAX(seq) FROM samples WHERE sv = ?1), 0)) "
+_THROUGH = ("SELECT MAX(through, COALESCE((SELECT MAX(last) FROM chunks WHERE sv = ?1), 0)) "
             "FROM state_variables WHERE name = ?1")
 #: the schema version this code writes and reads
-SCHEMA_VERSION = "1"
+SCHEMA_VERSION = "2"
 
 
 class StoreError(GSVError, ValueError):
@@ -143,10 +146,11 @@ class Store:
     # ------------------------------------------------------------------ samples
     def record(self, name: str, seqs: Any, times: Any, params: Any, covariances: Any = None,
                derivatives: Any = None, *, through: int | None = None) -> int:
-        """Add samples of ``name`` (declared first) in the open transaction; returns how many
-        were new. A sequence number already stored with the same numbers is skipped.
-        ``through``: the sequence number the state variable reached with them (default: the
-        last of ``seqs``; more when later ones were replaced before they were recorded)."""
+        """Add samples of ``name`` (declared first) in the open transaction, as one chunk;
+        returns how many were new. Samples whose sequence numbers the store already reached
+        are skipped (a proxy applying a batch that overlaps what it has). ``through``: the
+        sequence number the state variable reached with them (default: the last of ``seqs``;
+        more when later ones were replaced before they were recorded)."""
         if name not in self._shapes:
             raise StoreError(f"{self.path}: state variable {name!r} is not declared")
         _, shape, dof = self._shapes[name]
@@ -157,48 +161,33 @@ class Store:
         c = None if covariances is None else np.asarray(covariances, np.float64).reshape(
             n, dof * dof)
         r = None if derivatives is None else np.asarray(derivatives, np.float64).reshape(n, dof)
-        pb = np.ascontiguousarray(p, _LE)
-        cb = None if c is None else np.ascontiguousarray(c, _LE)
-        rb = None if r is None else np.ascontiguousarray(r, _LE)
-        rows = [
-            (name, int(q[i]), float(t[i]), pb[i].tobytes(),
-             None if cb is None else cb[i].tobytes(), None if rb is None else rb[i].tobytes())
-            for i in range(n)
-        ]
-        last = int(q.max()) if n else 0
-        top = last if through is None else max(last, int(through))
+        if n > 1 and np.any(np.diff(q) <= 0):
+            raise StoreError(f"{self.path}: sequence numbers of {name!r} must increase")
         with self._lock:
+            mark = self._through.get(name, 0)
+            new = q > mark
+            k = int(np.count_nonzero(new))
+            if k < n:  # already there (recorded before): skip them
+                q, t, p = q[new], t[new], p[new]
+                c = None if c is None else c[new]
+                r = None if r is None else r[new]
+            last = int(q[-1]) if k else 0
+            top = max(last, mark if through is None else int(through))
+            if not k and top <= mark:
+                return 0
             self._begin()
-            before = self._db.total_changes
-            if n == 1:
-                self._db.execute("INSERT OR IGNORE INTO samples VALUES (?, ?, ?, ?, ?, ?)",
-                                 rows[0])
-            else:
-                self._db.executemany("INSERT OR IGNORE INTO samples VALUES (?, ?, ?, ?, ?, ?)",
-                                     rows)
-            added = self._db.total_changes - before
-            if added != n:
-                self._check_duplicates(rows)
-            if top > self._through.get(name, 0):
-                if top > last:  # the samples alone do not say it (later ones were replaced)
-                    self._db.execute("UPDATE state_variables SET through = ? WHERE name = ?",
-                                     (top, name))
-                self._through[name] = top
-        return added
-
-    def _check_duplicates(self, rows: list[tuple[Any, ...]]) -> None:
-        for row in rows:
-            got = self._db.execute(
-                "SELECT t, params, cov, rate FROM samples WHERE sv = ? AND seq = ?",
-                row[:2]).fetchone()
-            if got is not None and tuple(got) != row[2:]:
-                self._db.execute("ROLLBACK")
-                self._open = False
-                self._reload()
-                raise StoreError(
-                    f"{self.path}: sequence number {row[1]} of {row[0]!r} is stored with other "
-                    "numbers; a sequence number names one sample (nothing of this transaction "
-                    "was kept)")
+            if k:
+                self._db.execute(
+                    "INSERT INTO chunks VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                    (name, int(q[0]), last, k, q.astype(_LEI).tobytes(),
+                     t.astype(_LE).tobytes(), np.ascontiguousarray(p, _LE).tobytes(),
+                     None if c is None else np.ascontiguousarray(c, _LE).tobytes(),
+                     None if r is None else np.ascontiguousarray(r, _LE).tobytes()))
+            if top > last:  # the samples alone do not say it (later ones were replaced)
+                self._db.execute("UPDATE state_variables SET through = ? WHERE name = ?",
+                                 (top, name))
+            self._through[name] = top
+        return k
 
     def commit(self) -> None:
         """Make everything recorded since the last commit durable (see ``durability``)."""
@@ -235,7 +224,7 @@ class Store:
         """Delete every sample of ``name`` (a proxy whose basis started another epoch)."""
         with self._lock:
             self._begin()
-            self._db.execute("DELETE FROM samples WHERE sv = ?", (name,))
+            self._db.execute("DELETE FROM chunks WHERE sv = ?", (name,))
             self._db.execute("UPDATE state_variables SET through = 0 WHERE name = ?", (name,))
             self._through[name] = 0
 
@@ -262,23 +251,32 @@ class Store:
         if name not in self._shapes:
             raise StoreError(f"{self.path}: state variable {name!r} is not declared")
         rel, shape, dof = self._shapes[name]
-        sql = ("SELECT seq, t, params, cov, rate FROM samples WHERE sv = ? AND seq > ? "
-               "ORDER BY seq" + ("" if limit is None else f" LIMIT {int(limit)}"))
-        if committed:
-            with self._read_lock:
-                rows = self._reader().execute(sql, (name, int(since))).fetchall()
-        else:
-            with self._lock:
-                rows = self._db.execute(sql, (name, int(since))).fetchall()
-        n = len(rows)
-        seqs = np.array([r[0] for r in rows], dtype=np.int64)
-        times = np.array([r[1] for r in rows], dtype=np.float64)
-        params = np.frombuffer(b"".join(r[2] for r in rows), _LE).astype(np.float64)
-        # a sample stored without covariance (rate) among samples with one: zeros, as a
-        # sample buffer holds it
-        cov = _column(rows, 3, (dof, dof))
-        rate = _column(rows, 4, (dof,))
-        return StoredSamples(name, rel, seqs, times, params.reshape((n, *shape)), cov, rate)
+        sql = ("SELECT n, seqs, times, params, cov, rate FROM chunks WHERE sv = ? AND last > ? "
+               "ORDER BY first")
+        rows: list[Any] = []
+        held = 0
+        lock, db = ((self._read_lock, self._reader) if committed
+                    else (self._lock, lambda: self._db))
+        with lock:
+            for row in db().execute(sql, (name, int(since))):
+                rows.append(row)
+                held += row[0]
+                if limit is not None and held >= limit + rows[0][0]:
+                    break  # enough after since (the first chunk may hold older ones)
+        seqs = np.frombuffer(b"".join(r[1] for r in rows), _LEI).astype(np.int64)
+        keep = seqs > since
+        times = np.frombuffer(b"".join(r[2] for r in rows), _LE).astype(np.float64)
+        size = math.prod(shape)
+        params = np.frombuffer(b"".join(r[3] for r in rows), _LE).astype(np.float64).reshape(
+            (len(seqs), *shape) if size else (len(seqs), 0))
+        cov = _column(rows, 4, (dof, dof))
+        rate = _column(rows, 5, (dof,))
+        sel: Any = keep
+        if limit is not None:
+            sel = np.flatnonzero(keep)[:limit]
+        return StoredSamples(name, rel, seqs[sel], times[sel], params[sel],
+                             None if cov is None else cov[sel],
+                             None if rate is None else rate[sel])
 
     def close(self) -> None:
         """Commit and close (a store that is not closed keeps what was committed)."""
@@ -304,8 +302,8 @@ class Store:
     def _reload(self) -> None:
         """The declarations and marks as stored (at opening, and after a rollback)."""
         rows = self._db.execute(
-            "SELECT name, relation, shape, dof, MAX(through, COALESCE((SELECT MAX(seq) FROM "
-            "samples WHERE sv = name), 0)) FROM state_variables").fetchall()
+            "SELECT name, relation, shape, dof, MAX(through, COALESCE((SELECT MAX(last) FROM "
+            "chunks WHERE sv = name), 0)) FROM state_variables").fetchall()
         self._shapes = {name: (rel, tuple(int(x) for x in shape.split(",") if x), dof)
                         for name, rel, shape, dof, _ in rows}
         self._through = {name: int(th) for name, _, _, _, th in rows}
@@ -326,9 +324,11 @@ class Store:
 
 
 def _column(rows: list[Any], k: int, shape: tuple[int, ...]) -> FloatArray | None:
+    """Column ``k`` (covariances or rates) of chunks ``rows``; a chunk without it among chunks
+    with it: zeros, as a sample buffer holds it."""
     if not any(r[k] is not None for r in rows):
         return None
-    zero = bytes(8 * math.prod(shape))
-    joined = b"".join(zero if r[k] is None else r[k] for r in rows)
-    out: FloatArray = np.frombuffer(joined, _LE).astype(np.float64).reshape(len(rows), *shape)
+    size = 8 * math.prod(shape)
+    joined = b"".join(bytes(size * r[0]) if r[k] is None else r[k] for r in rows)
+    out: FloatArray = np.frombuffer(joined, _LE).astype(np.float64).reshape(-1, *shape)
     return out
