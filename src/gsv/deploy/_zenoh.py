@@ -213,6 +213,11 @@ class ZenohTransport(Transport):
             ("connect/endpoints", self._connect),
             ("scouting/multicast/enabled", bool(multicast)),
             ("scouting/gossip/enabled", True),
+            # a peer that went away (restarted, a link cut) is tried again after 0.1 s,
+            # backing off to 1 s (Zenoh's default backs off to 4 s: a restarted basis would
+            # wait that long for its proxies)
+            ("connect/retry", {"period_init_ms": 100, "period_max_ms": 1000,
+                               "period_increase_factor": 2}),
         ]
         settings += list((config or {}).items())
         for path, value in settings:
