@@ -34,6 +34,7 @@ import collections
 import logging
 import os
 import queue
+import sqlite3
 import threading
 import time
 from collections.abc import Callable
@@ -458,6 +459,16 @@ class Deployment:
 
     # ------------------------------------------------------------------ queryables
     def _serve_history(self, key: str, params: dict[str, str]) -> list[tuple[str, bytes]]:
+        if self._closed:
+            return []
+        try:
+            return self._history(key, params)
+        except sqlite3.ProgrammingError:
+            if self._closed:  # a query that raced with close(): no answer
+                return []
+            raise
+
+    def _history(self, key: str, params: dict[str, str]) -> list[tuple[str, bytes]]:
         name = name_of_chunk(key.rsplit("/", 1)[-1])
         try:
             since = int(params.get("since", "0"))
@@ -494,6 +505,8 @@ class Deployment:
         return out
 
     def _serve_topology(self, key: str, params: dict[str, str]) -> list[tuple[str, bytes]]:
+        if self._closed:
+            return []
         name = name_of_chunk(key.rsplit("/", 1)[-1])
         pub = self._graphs.get(name)
         if pub is None or not pub.message:
