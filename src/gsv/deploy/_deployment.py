@@ -464,7 +464,7 @@ class Deployment:
         try:
             return self._history(key, params)
         except sqlite3.ProgrammingError:
-            if self._closed:  # a query that raced with close(): no answer
+            if self.closed:  # a query that raced with close(): no answer
                 return []
             raise
 
@@ -912,6 +912,11 @@ class Deployment:
             if time.monotonic() >= end:
                 return False
             time.sleep(0.005)
+
+    @property
+    def closed(self) -> bool:
+        """True once :meth:`close` or :meth:`kill` began."""
+        return self._closed
 
     @property
     def proxies(self) -> dict[str, ProxyStateVariable[Any]]:
