@@ -5,7 +5,8 @@ paper's deployments). Above ``gsv.io``, below the CLI; nothing below imports it.
   :class:`DeploymentWriter`, committed to its :class:`Store`, then published), its published
   basis GSVs, and the proxies (:class:`~gsv.ProxyStateVariable`, :class:`ProxyGSV`) it keeps
   of other deployments' states (docs/deployments.md);
-- transports (:class:`Transport`): :class:`ZenohTransport` (Eclipse Zenoh, the default) and
+- transports (:class:`Transport`): :class:`ZenohTransport` (Eclipse Zenoh, the default),
+  :class:`NatsTransport` (through a NATS server, the scale-out option) and
   :class:`MemoryNetwork` (in process, with seeded faults, for tests);
 - the wire format (:func:`decode`, docs/wire-format.md): versioned msgpack that clients
   without gsv can read.
@@ -13,6 +14,7 @@ paper's deployments). Above ``gsv.io``, below the CLI; nothing below imports it.
 
 from ._deployment import DeployError, Deployment, DeploymentWriter
 from ._memory import MemoryNetwork, MemoryTransport
+from ._nats import NatsTransport
 from ._proxy_graph import ProxyGSV
 from ._store import Store, StoredSamples, StoreError
 from ._transport import Subscription, Transport, TransportError, key_chunk, name_of_chunk
@@ -40,6 +42,7 @@ __all__: list[str] = [
     "Heartbeat",
     "MemoryNetwork",
     "MemoryTransport",
+    "NatsTransport",
     "ProxyGSV",
     "Samples",
     "StateSpec",
