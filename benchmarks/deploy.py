@@ -23,24 +23,33 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
 import sys
 import tempfile
 import time
+from typing import Any
 
 import msgpack
 import numpy as np
 
 import gsv
-from gsv.deploy import ZenohTransport
+from gsv.deploy import NatsTransport, ZenohTransport
 
 
 def _free() -> str:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def _transport(endpoint: str, listen: bool) -> gsv.deploy.Transport:
+    """Zenoh on a loopback endpoint, or NATS when the endpoint is a ``nats://`` URL."""
+    if endpoint.startswith("nats://"):
+        return NatsTransport([endpoint])
+    return ZenohTransport(listen=[endpoint]) if listen else ZenohTransport(connect=[endpoint])
 
 
 def _value(n: int = 1) -> gsv.Transform:
@@ -51,7 +60,7 @@ def _value(n: int = 1) -> gsv.Transform:
 
 # ---------------------------------------------------------------------------------- children
 def basis(a: argparse.Namespace) -> None:
-    dep = gsv.Deployment("bench", ZenohTransport(listen=[a.listen]), store=a.store,
+    dep = gsv.Deployment("bench", _transport(a.listen, True), store=a.store,
                          heartbeat=0.2, commit_every=a.commit_every)
     sv = gsv.StateVariable("x", gsv.Transform)
     w = dep.basis(sv)
@@ -119,7 +128,7 @@ def proxy(a: argparse.Namespace) -> None:
 
     gsv.Deployment._arrived = stamped  # type: ignore[method-assign]
     t_made = time.time()
-    dep = gsv.Deployment("proxy", ZenohTransport(connect=[a.connect]), store=a.store,
+    dep = gsv.Deployment("proxy", _transport(a.connect, False), store=a.store,
                          heartbeat=0.2)
     p = dep.proxy("bench", "x", gsv.Transform)
     lat: list[np.ndarray] = []
@@ -181,8 +190,9 @@ def _json(p: subprocess.Popen[str], key: str, timeout: float = 120) -> dict:
     raise RuntimeError(f"no {key!r} from {p.args}")
 
 
-def _pair(tmp: str, tag: str, basis_args: list[str], count: int) -> tuple[dict, dict]:
-    ep = _free()
+def _pair(tmp: str, tag: str, basis_args: list[str], count: int,
+          fresh: Any) -> tuple[dict, dict]:
+    ep = fresh()
     store = os.path.join(tmp, f"{tag}-b.db")
     b = _spawn("basis", "--listen", ep, "--store", store, *basis_args)
     pr = _spawn("proxy", "--connect", ep, "--store", os.path.join(tmp, f"{tag}-p.db"),
@@ -211,82 +221,122 @@ def main() -> None:
     ap.add_argument("--linger", type=float, default=60)
     ap.add_argument("--timeout", type=float, default=60)
     ap.add_argument("--commit-every", type=int, default=1)
+    ap.add_argument("--transport", choices=["zenoh", "both"], default="both",
+                    help="both: also through a NATS server when nats-server is installed")
     a = ap.parse_args()
     if a.role == "basis":
         return basis(a)
     if a.role == "proxy":
         return proxy(a)
-    rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for hz in (100, 1000):
-            n = int(hz * a.seconds)
-            r, wr = _pair(tmp, f"lat{hz}", ["--mode", "rate", "--rate", str(hz), "--count",
-                                            str(n)], n)
-            rows.append((f"latency at {hz} Hz, median / p99", f"{r['median_ms']:.3f} / "
-                         f"{r['p99_ms']:.3f} ms", "<= 0.5 ms median" if hz == 1000 else ""))
-            rows.append(("  of which: update (commit, publish) / to arrival",
-                         f"{wr['update_ms']:.3f} / {r.get('arrive_ms', float('nan')):.3f} ms",
-                         ""))
-        for mode, label in (("flood", "update per sample, commit every 1000"),
-                            ("batches", "update_many of 100")):
-            # the proxy waits for as many as the basis wrote: count is a bound, it stops on
-            # the basis's report
-            ep = _free()
-            store = os.path.join(tmp, f"{mode}-b.db")
-            b = _spawn("basis", "--listen", ep, "--store", store, "--mode", mode, "--seconds",
-                       str(a.seconds), "--commit-every", "1000")
-            pr = _spawn("proxy", "--connect", ep, "--store", os.path.join(tmp, f"{mode}-p.db"),
-                        "--count", "0", "--timeout", str(a.seconds + 30))
-            wrote = _json(b, "wrote")
-            res = _json(pr, "ok", timeout=a.seconds + 40)
-            open(store + ".stop", "w").close()
-            for p in (b, pr):
-                p.wait(timeout=30)
-            span = res["done"] - res["first"]
-            rows.append((f"sustained, {label}",
-                         f"{wrote['wrote'] / wrote['seconds']:,.0f}/s written, "
-                         f"{res['received'] / span:,.0f}/s applied "
-                         f"({res['received']} of {wrote['wrote']})", ">= 20 000/s"))
-        # catch-up of 100 000 samples
-        ep = _free()
-        store = os.path.join(tmp, "cu-b.db")
-        b = _spawn("basis", "--listen", ep, "--store", store, "--mode", "fill", "--count",
-                   "100000", "--commit-every", "1000")
-        _json(b, "filled")
-        pr = _spawn("proxy", "--connect", ep, "--store", os.path.join(tmp, "cu-p.db"),
-                    "--count", "100000")
-        res = _json(pr, "ok")
-        open(store + ".stop", "w").close()
-        b.wait(timeout=30)
-        pr.wait(timeout=30)
-        span = res["done"] - res["made"]
-        rows.append(("catch-up of 100 000 samples", f"{span * 1e3:.0f} ms "
-                     f"({100000 / span:,.0f} samples/s)", ">= 50 000/s"))
-        # basis restart: killed, started again; proxy current again
-        ep = _free()
-        store = os.path.join(tmp, "rs-b.db")
-        b = _spawn("basis", "--listen", ep, "--store", store, "--mode", "rate", "--rate",
-                   "100", "--count", "100", "--wait", "1.0")
-        pr = _spawn("proxy", "--connect", ep, "--store", os.path.join(tmp, "rs-p.db"),
-                    "--count", "101", "--timeout", "60")
-        _json(b, "wrote")
-        b.send_signal(signal.SIGKILL)
-        b.wait(timeout=10)
-        spawned = time.time()
-        b = _spawn("basis", "--listen", ep, "--store", store, "--mode", "rate", "--rate",
-                   "100", "--count", "1", "--wait", "0")
-        ready = _json(b, "ready")
-        res = _json(pr, "ok")
-        open(store + ".stop", "w").close()
-        b.wait(timeout=30)
-        pr.wait(timeout=30)
-        rows.append(("basis restart to proxy current", f"{(res['done'] - ready['ready']) * 1e3:.0f}"
-                     f" ms from its Deployment up ({(res['done'] - spawned):.2f} s from spawn)",
+        for sub in ("zenoh", "nats"):
+            os.mkdir(os.path.join(tmp, sub))
+        tables = [("Zenoh, peer to peer", measure(a, os.path.join(tmp, "zenoh"), _free))]
+        server = None if a.transport == "zenoh" else _nats_server(tmp)
+        if server is not None:
+            try:
+                tables.append(("NATS, through nats-server",
+                               measure(a, os.path.join(tmp, "nats"), lambda: server[1])))
+            finally:
+                server[0].terminate()
+                server[0].wait(timeout=10)
+    print(f"gsv {gsv.__version__} deployments, two processes on 127.0.0.1")
+    for title, rows in tables:
+        width = max(len(r[0]) for r in rows)
+        print(f"{title}:")
+        for name, value, goal in rows:
+            print(f"  {name:<{width}}  {value:<48} {goal}")
+
+
+def measure(a: argparse.Namespace, tmp: str, fresh: Any) -> list[tuple[str, str, str]]:
+    """Every row, over the transport whose endpoints ``fresh()`` gives."""
+    rows = []
+    for hz in (100, 1000):
+        n = int(hz * a.seconds)
+        r, wr = _pair(tmp, f"lat{hz}", ["--mode", "rate", "--rate", str(hz), "--count",
+                                        str(n)], n, fresh)
+        rows.append((f"latency at {hz} Hz, median / p99", f"{r['median_ms']:.3f} / "
+                     f"{r['p99_ms']:.3f} ms", "<= 0.5 ms median" if hz == 1000 else ""))
+        rows.append(("  of which: update (commit, publish) / to arrival",
+                     f"{wr['update_ms']:.3f} / {r.get('arrive_ms', float('nan')):.3f} ms",
                      ""))
-    width = max(len(r[0]) for r in rows)
-    print(f"gsv {gsv.__version__} deployments over Zenoh, two processes on 127.0.0.1")
-    for name, value, goal in rows:
-        print(f"  {name:<{width}}  {value:<48} {goal}")
+    for mode, label in (("flood", "update per sample, commit every 1000"),
+                        ("batches", "update_many of 100")):
+        # the proxy waits for as many as the basis wrote: count is a bound, it stops on
+        # the basis's report
+        ep = fresh()
+        store = os.path.join(tmp, f"{mode}-b.db")
+        b = _spawn("basis", "--listen", ep, "--store", store, "--mode", mode, "--seconds",
+                   str(a.seconds), "--commit-every", "1000")
+        pr = _spawn("proxy", "--connect", ep, "--store", os.path.join(tmp, f"{mode}-p.db"),
+                    "--count", "0", "--timeout", str(a.seconds + 30))
+        wrote = _json(b, "wrote")
+        res = _json(pr, "ok", timeout=a.seconds + 40)
+        open(store + ".stop", "w").close()
+        for p in (b, pr):
+            p.wait(timeout=30)
+        span = res["done"] - res["first"]
+        rows.append((f"sustained, {label}",
+                     f"{wrote['wrote'] / wrote['seconds']:,.0f}/s written, "
+                     f"{res['received'] / span:,.0f}/s applied "
+                     f"({res['received']} of {wrote['wrote']})", ">= 20 000/s"))
+    # catch-up of 100 000 samples
+    ep = fresh()
+    store = os.path.join(tmp, "cu-b.db")
+    b = _spawn("basis", "--listen", ep, "--store", store, "--mode", "fill", "--count",
+               "100000", "--commit-every", "1000")
+    _json(b, "filled")
+    pr = _spawn("proxy", "--connect", ep, "--store", os.path.join(tmp, "cu-p.db"),
+                "--count", "100000")
+    res = _json(pr, "ok")
+    open(store + ".stop", "w").close()
+    b.wait(timeout=30)
+    pr.wait(timeout=30)
+    span = res["done"] - res["made"]
+    rows.append(("catch-up of 100 000 samples", f"{span * 1e3:.0f} ms "
+                 f"({100000 / span:,.0f} samples/s)", ">= 50 000/s"))
+    # basis restart: killed, started again; proxy current again
+    ep = fresh()
+    store = os.path.join(tmp, "rs-b.db")
+    b = _spawn("basis", "--listen", ep, "--store", store, "--mode", "rate", "--rate",
+               "100", "--count", "100", "--wait", "1.0")
+    pr = _spawn("proxy", "--connect", ep, "--store", os.path.join(tmp, "rs-p.db"),
+                "--count", "101", "--timeout", "60")
+    _json(b, "wrote")
+    b.send_signal(signal.SIGKILL)
+    b.wait(timeout=10)
+    spawned = time.time()
+    b = _spawn("basis", "--listen", ep, "--store", store, "--mode", "rate", "--rate",
+               "100", "--count", "1", "--wait", "0")
+    ready = _json(b, "ready")
+    res = _json(pr, "ok")
+    open(store + ".stop", "w").close()
+    b.wait(timeout=30)
+    pr.wait(timeout=30)
+    rows.append(("basis restart to proxy current", f"{(res['done'] - ready['ready']) * 1e3:.0f}"
+                 f" ms from its Deployment up ({(res['done'] - spawned):.2f} s from spawn)",
+                 ""))
+    return rows
+
+
+def _nats_server(tmp: str) -> tuple[subprocess.Popen[bytes], str] | None:
+    exe = shutil.which("nats-server") or os.path.join(os.path.dirname(sys.executable),
+                                                       "nats-server")
+    if not os.path.exists(exe):
+        return None
+    port = _free().rsplit(":", 1)[1]
+    proc = subprocess.Popen([exe, "-a", "127.0.0.1", "-p", port], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    end = time.monotonic() + 10
+    while time.monotonic() < end:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", int(port))) == 0:
+                return proc, f"nats://127.0.0.1:{port}"
+        time.sleep(0.02)
+    proc.kill()
+    return None
+
+
 
 
 if __name__ == "__main__":

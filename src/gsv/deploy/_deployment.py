@@ -436,10 +436,21 @@ class Deployment:
                     continue
                 pending, b.pending = b.pending, []
                 b.committed = b.recorded
-                for batch in _joined(pending):
-                    msg = encode_batch(batch, self.name, self.epoch)
-                    self._publish(f"{self._prefix}/sv/{key_chunk(batch.name)}", msg)
-                    self.stats["published"] += len(batch)
+                for joined in _joined(pending):
+                    for batch in _split(joined, self._fit(joined)):
+                        msg = encode_batch(batch, self.name, self.epoch)
+                        self._publish(f"{self._prefix}/sv/{key_chunk(batch.name)}", msg)
+                        self.stats["published"] += len(batch)
+
+    def _fit(self, batch: ReplicationBatch) -> int:
+        """How many of ``batch``'s samples one message may hold (the transport's limit)."""
+        limit = self.transport.max_message
+        if limit is None or not len(batch):
+            return self.chunk
+        per = 16 + batch.params[0].nbytes + (0 if batch.covariances is None else
+                                             batch.covariances[0].nbytes) + (
+            0 if batch.derivatives is None else batch.derivatives[0].nbytes)
+        return max(1, min(self.chunk, (limit - 4096) // per))
 
     def _publish(self, key: str, payload: bytes) -> None:
         try:
@@ -488,12 +499,16 @@ class Deployment:
         out = []
         cls = b.sv.relation_type
         start = since
+        cls_bytes = 16 + 8 * (int(np.prod(cls.param_shape)) + cls.dof * cls.dof + cls.dof)
+        limit = self.transport.max_message
+        chunk = self.chunk if limit is None else max(1, min(self.chunk,
+                                                            (limit - 4096) // cls_bytes))
         while True:  # at least one answer, empty when nothing is after since
-            got = self.store.samples(name, start, committed=True, limit=self.chunk)
+            got = self.store.samples(name, start, committed=True, limit=chunk)
             if len(got.seqs) == 0:
                 end = through
             else:
-                end = max(start, through if len(got.seqs) < self.chunk else int(got.seqs[-1]))
+                end = max(start, through if len(got.seqs) < chunk else int(got.seqs[-1]))
             batch = ReplicationBatch(name, cls.__name__, start, end, got.times, got.params,
                                      got.covariances, got.derivatives, got.seqs)
             out.append((f"{self._prefix}/hist/{key_chunk(name)}",
@@ -1006,6 +1021,29 @@ def _coalesced(msgs: list[Samples | Heartbeat | Topology]
         else:
             out.append((m, None))
     close()
+    return out
+
+
+def _split(batch: ReplicationBatch, most: int) -> list[ReplicationBatch]:
+    """``batch`` as consecutive batches of at most ``most`` samples (sequence ranges kept)."""
+    n = len(batch)
+    if n <= most:
+        return [batch]
+    assert batch.seqs is not None
+    out = []
+    since = batch.since
+    for lo in range(0, n, most):
+        hi = min(n, lo + most)
+        through = batch.through if hi == n else int(batch.seqs[hi - 1])
+
+        def part(a: Any, lo: int = lo, hi: int = hi) -> Any:
+            return None if a is None else a[lo:hi]
+
+        out.append(ReplicationBatch(batch.name, batch.relation, since, through,
+                                    part(batch.times), part(batch.params),
+                                    part(batch.covariances), part(batch.derivatives),
+                                    part(batch.seqs)))
+        since = through
     return out
 
 

@@ -61,6 +61,10 @@ class Subscription(abc.ABC):
 class Transport(abc.ABC):
     """What a :class:`~gsv.deploy.Deployment` sends and receives through (module docstring)."""
 
+    #: the largest payload one message may have (bytes), None: no limit that matters (a
+    #: deployment splits what it sends to fit)
+    max_message: int | None = None
+
     @abc.abstractmethod
     def publish(self, key: str, payload: bytes) -> None: ...
 
