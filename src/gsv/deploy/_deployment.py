@@ -447,9 +447,9 @@ class Deployment:
         limit = self.transport.max_message
         if limit is None or not len(batch):
             return self.chunk
-        per = 16 + batch.params[0].nbytes + (0 if batch.covariances is None else
-                                             batch.covariances[0].nbytes) + (
-            0 if batch.derivatives is None else batch.derivatives[0].nbytes)
+        per = 16 + int(batch.params[0].nbytes)
+        for extra in (batch.covariances, batch.derivatives):
+            per += 0 if extra is None else int(extra[0].nbytes)
         return max(1, min(self.chunk, (limit - 4096) // per))
 
     def _publish(self, key: str, payload: bytes) -> None:
