@@ -123,7 +123,7 @@ def rover(args: argparse.Namespace) -> int:
             report(dep, frames, t)
         t = round(t + 0.1, 6)
         time.sleep(0.1)
-    report(dep, frames, t - 0.1)
+    report(dep, frames, round(t - 0.1, 6))  # the last time written
     ok = dep.wait_for(lambda: all(p.received for p in dep.proxies.values()), timeout=5)
     dep.close()
     return 0 if ok else 1
