@@ -11,7 +11,7 @@ variables, relationships over time) → ``gsv.graph`` (structure) → ``gsv.sear
 build those classes) → ``gsv.deploy`` → ``gsv.cli``. This module is the one public facade.
 """
 
-from . import covariance, deploy, io, time  # gsv.covariance, gsv.deploy, gsv.io, gsv.time
+from . import covariance, deploy, io, model, time  # gsv.covariance, .deploy, .io, .model, .time
 from .analysis import ConsistencyReport, Fusion, Residual, compare, consistency_report, fuse
 from .api import GSV, BasisGSV, CompositeGSV, ImplicitGSV
 from .deploy import Deployment, ProxyGSV
@@ -52,6 +52,7 @@ from .errors import (
     WriteAccessError,
 )
 from .graph import Edge, EdgeProvider, Hop
+from .model import load_model
 from .relations import (
     Gain,
     Link,
@@ -155,6 +156,8 @@ __all__ = [
     "deploy",
     "fuse",
     "io",
+    "load_model",
+    "model",
     "most_certain",
     "native_available",
     "native_enabled",

@@ -6,6 +6,8 @@
     gsv brief FILE...  what a data file holds (like SPICE's brief): SPK and CK kernels (bodies
                        or frames, coverage, segment types), CCSDS OEM and AEM (objects, frames,
                        time systems, interpolation, coverage), URDF robots, ROS bags
+    gsv check MODEL    check a model file (every problem with file:line:column) and print
+                       its state analysis (--json for scripts)
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from __future__ import annotations
 import time
 from datetime import datetime, timedelta
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
@@ -22,6 +24,7 @@ from rich.table import Table
 
 from . import Gain, Link, Offset, Relationship, Transform, Traversability, __version__
 from . import io as gio
+from . import model as gmodel
 
 app = typer.Typer(help="Graph State Variables: relationships on graphs of reference points.",
                   no_args_is_help=True, add_completion=False)
@@ -234,6 +237,108 @@ def brief(files: list[Path]) -> None:
         except (OSError, gio.FormatError) as exc:
             console.print(f"[red]error[/red]: {exc}")
             raise typer.Exit(code=1) from None
+
+
+def analysis(m: gmodel.Model) -> dict[str, Any]:
+    """The state-analysis report of a checked model (what ``gsv check`` prints): per
+    deployment what it estimates and which proxies it needs; per composite its links (nodes
+    shared between members), loops (independent cycles: where alternative derivations exist)
+    and disconnected parts."""
+    svs, gsvs = m.table("state_variables"), m.table("gsvs")
+    out: dict[str, Any] = {"model": m.name, "file": m.path, "deployments": {},
+                           "composites": {}}
+    for d in m.deployments:
+        out["deployments"][d] = {
+            "estimates": {n: sv["estimator"] for n, sv in svs.items()
+                          if sv["deployment"] == d},
+            "gsvs": [n for n, g in gsvs.items() if g["deployment"] == d],
+            "composites": [n for n, c in m.table("composites").items()
+                           if c["deployment"] == d],
+            "proxies": m.proxies_needed(d),
+        }
+    for name in m.table("composites"):
+        members = m.composite_members(name)
+        nodes_of = {g: {x for e in gsvs[g].get("edges", []) for x in (e["from"], e["to"])}
+                    for g in members}
+        shared = sorted({n for g in members for n in nodes_of[g]
+                         if sum(n in nodes_of[h] for h in members) > 1})
+        parent: dict[str, str] = {}
+        n_edges = 0
+        for g in members:
+            for e in gsvs[g].get("edges", []):
+                n_edges += 1
+                a, b = _root(parent, e["from"]), _root(parent, e["to"])
+                if a != b:
+                    parent[a] = b
+        nodes = set(parent)
+        parts: dict[str, list[str]] = {}
+        for x in sorted(nodes):
+            parts.setdefault(_root(parent, x), []).append(x)
+        out["composites"][name] = {
+            "deployment": m.table("composites")[name]["deployment"], "members": members,
+            "links": {n: [g for g in members if n in nodes_of[g]] for n in shared},
+            "loops": n_edges - len(nodes) + len(parts),
+            "parts": sorted(parts.values(), key=len, reverse=True),
+        }
+    return out
+
+
+def _root(parent: dict[str, str], x: str) -> str:
+    """Union-find: the representative of ``x``'s set (path halving)."""
+    while parent.setdefault(x, x) != x:
+        parent[x] = parent[parent[x]]
+        x = parent[x]
+    return x
+
+
+@app.command()
+def check(
+    model: Annotated[Path, typer.Argument(exists=True, dir_okay=False, readable=True,
+                                          help="the model file (TOML)")],
+    as_json: Annotated[bool, typer.Option("--json", help="print the report as JSON")] = False,
+) -> None:
+    """Check a model file and print its state analysis: per deployment what it estimates and
+    which proxies it needs; per composite the nodes linking its members, its loops (where
+    alternative derivations exist) and disconnected parts. Exit code 1 when the model has
+    problems (each printed as file:line:column), 2 for bad usage."""
+    import json
+
+    try:
+        m = gmodel.load_model(model)
+    except gmodel.ModelError as exc:
+        if as_json:
+            print(json.dumps({"problems": [vars(p) for p in exc.problems]}, indent=2))
+        else:
+            for p in exc.problems:
+                console.print(f"[red]{p.file}:{p.line}:{p.column}[/red]: {p.message}",
+                              highlight=False)
+            console.print(f"{len(exc.problems)} problem(s)")
+        raise typer.Exit(code=1) from None
+    report = analysis(m)
+    if as_json:
+        print(json.dumps(report, indent=2))
+        return
+    console.print(f"[bold]{m.name}[/bold] ({model}): {len(m.deployments)} deployments, "
+                  f"{len(m.table('state_variables'))} state variables, "
+                  f"{len(m.table('gsvs'))} GSVs, {len(m.table('composites'))} composites; "
+                  "no problems")
+    table = Table(title="deployments")
+    for col in ("deployment", "estimates (estimator)", "basis GSVs", "composites",
+                "proxy GSVs it needs (from)"):
+        table.add_column(col)
+    for d, r in report["deployments"].items():
+        table.add_row(d, "\n".join(f"{n} ({e})" for n, e in r["estimates"].items()) or "-",
+                      ", ".join(r["gsvs"]) or "-", ", ".join(r["composites"]) or "-",
+                      ", ".join(f"{g} ({s})" for g, s in r["proxies"].items()) or "-")
+    console.print(table)
+    for name, c in report["composites"].items():
+        links = "; ".join(f"{n} ({', '.join(gs)})" for n, gs in c["links"].items()) or "none"
+        console.print(f"composite [bold]{name}[/bold] in {c['deployment']}: members "
+                      f"{', '.join(c['members'])}; links {links}; "
+                      f"{c['loops']} loop(s) (alternative derivations); "
+                      f"{len(c['parts'])} connected part(s)"
+                      + ("" if len(c["parts"]) == 1 else ": " + " | ".join(
+                          ", ".join(p) for p in c["parts"])), highlight=False)
 
 
 def main() -> None:

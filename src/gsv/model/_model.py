@@ -1,0 +1,682 @@
+"""Model files: a system's relative states, their estimators, deployments and graphs, in TOML.
+
+The paper's method (section 6) as a file a systems engineer writes: which relative states the
+mission needs (state variables, of which relationship type, estimated by which estimator in
+which deployment), which are constants, how they group into basis GSVs (per estimator and
+deployment) and composites (per deployment; members from other deployments become proxy
+GSVs there). ``load_model(path)`` reads and checks it, reporting **every** problem with
+``file:line:column``; ``Model.build()`` makes the GSVs (all in one process, or one
+deployment's, wired to a :class:`~gsv.Deployment`); ``Model.to_toml()`` writes it back.
+docs/model-files.md describes every key.
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..api import BasisGSV, CompositeGSV
+from ..deploy import Deployment
+from ..errors import GSVError
+from ..relations import Gain, Link, Offset, Relationship, Transform, Traversability
+from ..timelines import StateVariable
+from ._positions import Positions
+
+__all__ = ["Built", "Model", "ModelError", "Problem", "load_model"]
+
+FORMAT = 1
+_BUILTIN: dict[str, type[Relationship]] = {
+    c.__name__: c for c in (Transform, Offset, Gain, Link, Traversability)}
+_UNITS = {"m": 1.0, "km": 1e3, "mm": 1e-3, "cm": 1e-2}
+_ANGLES = {"rad": 1.0, "deg": math.pi / 180.0}
+
+_TOP = {"gsv_model", "name", "description", "deployments", "types", "state_variables",
+        "constants", "gsvs", "composites"}
+_DEPLOYMENT = {"description"}
+_SV = {"type", "deployment", "estimator", "role", "interpolation", "window", "extrapolation",
+       "on_duplicate", "description"}
+_CONST_T = {"type", "translation", "unit", "rotation", "sigma", "covariance", "description"}
+_CONST_S = {"type", "value", "variance", "sigma", "description"}
+_ROT = {"quaternion", "rpy", "sequence", "axis_angle", "matrix", "unit"}
+_SIGMA_T = {"translation", "rotation", "unit", "rotation_unit"}
+_GSV = {"type", "deployment", "estimator", "edges", "dependencies", "description"}
+_EDGE = {"from", "to", "state_variable", "constant", "name"}
+_DEP = {"edges", "cross_covariance"}
+_COMPOSITE = {"deployment", "members", "description"}
+
+
+class ModelError(GSVError, ValueError):
+    """A model file that cannot be used: every problem found, each with file:line:column."""
+
+    def __init__(self, problems: list[Problem]) -> None:
+        self.problems = problems
+        head = f"{len(problems)} problem{'s' * (len(problems) != 1)} in the model"
+        super().__init__(head + ":\n" + "\n".join(str(p) for p in problems))
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One problem: where (file, line, column, key path) and what was expected."""
+
+    file: str
+    line: int
+    column: int
+    path: str
+    message: str
+
+    def __str__(self) -> str:
+        return f"{self.file}:{self.line}:{self.column}: {self.message}"
+
+
+@dataclass
+class Built:
+    """What :meth:`Model.build` made: state variables, constants, basis GSVs (and proxy GSVs
+    of other deployments' when built for one deployment), composites."""
+
+    state_variables: dict[str, StateVariable[Any]]
+    constants: dict[str, Relationship]
+    gsvs: dict[str, Any]
+    composites: dict[str, CompositeGSV]
+
+
+@dataclass
+class Model:
+    """A checked model file (see the module docstring)."""
+
+    path: str
+    data: dict[str, Any]
+    types: dict[str, type[Relationship]] = field(default_factory=dict)
+    constants: dict[str, Relationship] = field(default_factory=dict)
+
+    # -------------------------------------------------------------------- views
+    @property
+    def name(self) -> str:
+        return str(self.data.get("name", Path(self.path).stem))
+
+    @property
+    def deployments(self) -> list[str]:
+        return list(self.data.get("deployments", {}))
+
+    def table(self, key: str) -> dict[str, dict[str, Any]]:
+        out: dict[str, dict[str, Any]] = self.data.get(key, {})
+        return out
+
+    def composite_members(self, name: str) -> list[str]:
+        """The basis GSVs under composite ``name`` (through nested composites)."""
+        out: list[str] = []
+        for m in self.table("composites")[name].get("members", []):
+            if m in self.table("composites"):
+                out += [x for x in self.composite_members(m) if x not in out]
+            elif m not in out:
+                out.append(m)
+        return out
+
+    def proxies_needed(self, deployment: str) -> dict[str, str]:
+        """GSVs estimated elsewhere that ``deployment``'s composites hold: name -> their
+        deployment (each becomes a proxy GSV there)."""
+        out: dict[str, str] = {}
+        for name, c in self.table("composites").items():
+            if c.get("deployment") != deployment:
+                continue
+            for m in self.composite_members(name):
+                d = self.table("gsvs")[m].get("deployment")
+                if d != deployment:
+                    out[m] = str(d)
+        return out
+
+    # -------------------------------------------------------------------- building
+    def build(self, deployment: str | None = None, *, with_deployment: Deployment | None = None
+              ) -> Built:
+        """The graphs: every deployment's in one process (``deployment=None``), or those of
+        ``deployment`` only, its composites holding proxy GSVs of other deployments' GSVs
+        (made by ``with_deployment``, which also publishes this deployment's GSVs that other
+        deployments hold)."""
+        if deployment is not None and deployment not in self.table("deployments"):
+            raise ModelError([self._problem(("deployments",), f"no deployment {deployment!r}; "
+                                            f"the model has {self.deployments}")])
+        here = None if deployment is None else {deployment}
+        svs: dict[str, StateVariable[Any]] = {}
+        for name, sv in self.table("state_variables").items():
+            if here is None or sv["deployment"] in here:
+                svs[name] = StateVariable(
+                    name, self.types[sv["type"]], interpolation=sv.get("interpolation"),
+                    window=sv.get("window"), extrapolation=sv.get("extrapolation", "raise"),
+                    on_duplicate=sv.get("on_duplicate", "error"))
+        gsvs: dict[str, Any] = {}
+        for name, g in self.table("gsvs").items():
+            if here is not None and g["deployment"] not in here:
+                continue
+            graph = BasisGSV(name, self.types[g["type"]])
+            edges = {}
+            for k, e in enumerate(g.get("edges", [])):
+                src = (svs[e["state_variable"]] if "state_variable" in e
+                       else self.constants[e["constant"]])
+                edge = graph.add_edge(e["from"], e["to"], src, name=e.get("name"))
+                edges[e.get("name", str(k))] = edge
+            deps = {(edges[d["edges"][0]], edges[d["edges"][1]]):
+                    np.asarray(d["cross_covariance"], dtype=np.float64)
+                    for d in g.get("dependencies", [])}
+            if deps:
+                graph.set_dependencies(deps)
+            gsvs[name] = graph
+        if deployment is not None:
+            for m, source in self.proxies_needed(deployment).items():
+                if with_deployment is None:
+                    raise ModelError([self._problem(
+                        ("composites",), f"deployment {deployment!r} holds GSV {m!r} of "
+                        f"deployment {source!r}: building it needs a gsv.Deployment to mirror "
+                        "it (build(..., with_deployment=dep))")])
+                gsvs[m] = with_deployment.proxy_graph(source, m,
+                                                      self.types[self.table("gsvs")[m]["type"]])
+            if with_deployment is not None:
+                for other in self.deployments:
+                    if other == deployment:
+                        continue
+                    for m, source in self.proxies_needed(other).items():
+                        if source == deployment:
+                            with_deployment.publish_graph(gsvs[m])
+        composites: dict[str, CompositeGSV] = {}
+
+        def make(name: str) -> CompositeGSV:
+            if name not in composites:
+                parts = [make(m) if m in self.table("composites") else gsvs[m]
+                         for m in self.table("composites")[name].get("members", [])]
+                composites[name] = CompositeGSV(name, parts)
+            return composites[name]
+
+        for name, c in self.table("composites").items():
+            if here is None or c.get("deployment") in here:
+                make(name)
+        consts = dict(self.constants)
+        return Built(svs, consts, gsvs, composites)
+
+    # -------------------------------------------------------------------- writing
+    def to_toml(self) -> str:
+        """The model as TOML (loading it again gives the same model)."""
+        return dumps(self.data)
+
+    def write(self, path: str | Path) -> None:
+        Path(path).write_text(self.to_toml(), encoding="utf-8")
+
+    def _problem(self, path: tuple[object, ...], message: str) -> Problem:
+        return Problem(self.path, 1, 1, ".".join(map(str, path)), message)
+
+
+# ======================================================================== loading
+def load_model(path: str | Path) -> Model:
+    """Read and check the model file at ``path``; :class:`ModelError` lists every problem."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ModelError([Problem(str(p), 1, 1, "", f"cannot read the model: {exc}")]) from None
+    return loads(text, str(p))
+
+
+def loads(text: str, filename: str = "<model>") -> Model:
+    """:func:`load_model` of a text."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        line, col = _toml_position(str(exc))
+        raise ModelError([Problem(filename, line, col, "", f"not valid TOML: {exc}")]) from None
+    checker = _Checker(filename, data, Positions(text))
+    model = checker.run()
+    if checker.problems:
+        raise ModelError(checker.problems)
+    return model
+
+
+def _toml_position(message: str) -> tuple[int, int]:
+    import re
+
+    m = re.search(r"line (\d+), column (\d+)", message)
+    return (int(m.group(1)), int(m.group(2))) if m else (1, 1)
+
+
+class _Checker:
+    def __init__(self, filename: str, data: dict[str, Any], pos: Positions) -> None:
+        self.file = filename
+        self.data = data
+        self.pos = pos
+        self.problems: list[Problem] = []
+        self.types: dict[str, type[Relationship]] = dict(_BUILTIN)
+        self.constants: dict[str, Relationship] = {}
+
+    def add(self, path: tuple[object, ...], message: str) -> None:
+        line, col = self.pos.where(path)
+        self.problems.append(Problem(self.file, line, col, ".".join(map(str, path)), message))
+
+    def keys(self, path: tuple[object, ...], table: Any, allowed: set[str]) -> bool:
+        if not isinstance(table, dict):
+            self.add(path, f"'{'.'.join(map(str, path))}' must be a table")
+            return False
+        for k in table:
+            if k not in allowed:
+                near = difflib.get_close_matches(k, sorted(allowed), n=1)
+                hint = f"; did you mean '{near[0]}'?" if near else (
+                    f"; expected one of {', '.join(sorted(allowed))}")
+                self.add((*path, k), f"unknown key '{k}'{hint}")
+        return True
+
+    def need(self, path: tuple[object, ...], table: dict[str, Any], key: str,
+             kind: type | tuple[type, ...], what: str) -> Any:
+        if key not in table:
+            self.add(path, f"'{'.'.join(map(str, path))}' needs '{key}' ({what})")
+            return None
+        v = table[key]
+        if not isinstance(v, kind) or (isinstance(v, bool) and kind is not bool):
+            self.add((*path, key), f"'{key}' must be {what}; got {v!r}")
+            return None
+        return v
+
+    # -------------------------------------------------------------------- the passes
+    def run(self) -> Model:
+        d = self.data
+        self.keys((), d, _TOP)
+        version = d.get("gsv_model")
+        if version != FORMAT:
+            self.add(("gsv_model",) if "gsv_model" in d else (),
+                     f"'gsv_model = {FORMAT}' (the format version) is required"
+                     + (f"; got {version!r}" if version is not None else ""))
+        deployments = d.get("deployments", {})
+        if self.keys(("deployments",), deployments, set(deployments) if isinstance(
+                deployments, dict) else set()):
+            for name, t in deployments.items():
+                self.keys(("deployments", name), t, _DEPLOYMENT)
+        self._types(d.get("types", {}))
+        svs = d.get("state_variables", {})
+        if self.keys(("state_variables",), svs, set(svs) if isinstance(svs, dict) else set()):
+            for name, sv in svs.items():
+                self._state_variable(name, sv, deployments)
+        consts = d.get("constants", {})
+        if self.keys(("constants",), consts, set(consts) if isinstance(consts, dict) else set()):
+            for name, c in consts.items():
+                self._constant(name, c)
+        gsvs = d.get("gsvs", {})
+        if self.keys(("gsvs",), gsvs, set(gsvs) if isinstance(gsvs, dict) else set()):
+            estimators: dict[str, tuple[str, str]] = {}
+            for name, g in gsvs.items():
+                self._gsv(name, g, deployments, svs, consts, estimators)
+        comps = d.get("composites", {})
+        if self.keys(("composites",), comps, set(comps) if isinstance(comps, dict) else set()):
+            for name, c in comps.items():
+                self._composite(name, c, deployments, gsvs, comps)
+        return Model(self.file, d, self.types, self.constants)
+
+    def _types(self, types: Any) -> None:
+        if not isinstance(types, dict):
+            self.add(("types",), "'types' must be a table of name = \"module:Class\"")
+            return
+        for name, ref in types.items():
+            path = ("types", name)
+            if not isinstance(ref, str) or ":" not in ref:
+                self.add(path, f"type {name!r} is given by an import path 'module:Class'; got "
+                         f"{ref!r}")
+                continue
+            mod, _, cls_name = ref.partition(":")
+            try:
+                cls = getattr(importlib.import_module(mod), cls_name)
+            except (ImportError, AttributeError) as exc:
+                self.add(path, f"type {name!r}: cannot import {ref!r} ({exc})")
+                continue
+            if not (isinstance(cls, type) and issubclass(cls, Relationship)):
+                self.add(path, f"type {name!r}: {ref!r} is not a gsv.Relationship subclass")
+                continue
+            self.types[name] = cls
+
+    def _type(self, path: tuple[object, ...], table: dict[str, Any]) -> str | None:
+        t = self.need(path, table, "type", str, "a relationship type's name")
+        if t is not None and t not in self.types:
+            near = difflib.get_close_matches(t, sorted(self.types), n=1)
+            self.add((*path, "type"), f"unknown relationship type {t!r}"
+                     + (f"; did you mean '{near[0]}'?" if near else
+                        f"; known: {', '.join(sorted(self.types))} (add yours under [types])"))
+            return None
+        return t  # type: ignore[no-any-return]
+
+    def _deployment(self, path: tuple[object, ...], table: dict[str, Any],
+                    deployments: dict[str, Any]) -> str | None:
+        dep = self.need(path, table, "deployment", str, "the name of a deployment")
+        if dep is not None and dep not in deployments:
+            near = difflib.get_close_matches(dep, list(deployments), n=1)
+            self.add((*path, "deployment"), f"unknown deployment {dep!r}"
+                     + (f"; did you mean '{near[0]}'?" if near else
+                        f"; declare it under [deployments.{dep}]"))
+            return None
+        return dep  # type: ignore[no-any-return]
+
+    def _state_variable(self, name: str, sv: Any, deployments: dict[str, Any]) -> None:
+        path = ("state_variables", name)
+        if not self.keys(path, sv, _SV):
+            return
+        self._type(path, sv)
+        self._deployment(path, sv, deployments)
+        self.need(path, sv, "estimator", str, "the name of the estimator that writes it")
+        role = sv.get("role", "basis")
+        if role != "basis":
+            self.add((*path, "role"), f"role {role!r}: a model's state variables are basis "
+                     "state variables of their deployment (proxies follow from the "
+                     "composites that hold their GSVs elsewhere)")
+        for key, options in (("interpolation", ("linear", "hold", "hermite", "nearest")),
+                             ("extrapolation", ("raise", "hold")),
+                             ("on_duplicate", ("error", "replace"))):
+            if key in sv and sv[key] not in options:
+                self.add((*path, key), f"'{key}' is one of {', '.join(options)}; got "
+                         f"{sv[key]!r}")
+        w = sv.get("window")
+        if w is not None and (isinstance(w, bool) or not isinstance(w, int | float) or w <= 0):
+            self.add((*path, "window"), f"'window' is seconds > 0; got {w!r}")
+
+    def _constant(self, name: str, c: Any) -> None:
+        path = ("constants", name)
+        if not isinstance(c, dict):
+            self.add(path, f"constant {name!r} must be a table")
+            return
+        t = self._type(path, c)
+        if t is None:
+            self.keys(path, c, _CONST_T | _CONST_S)
+            return
+        cls = self.types[t]
+        value: Relationship | None
+        try:
+            if cls is Transform:
+                self.keys(path, c, _CONST_T)
+                value = self._transform(path, c)
+            else:
+                self.keys(path, c, _CONST_S)
+                value = self._scalar(path, c, cls)
+        except GSVError as exc:
+            self.add(path, f"constant {name!r}: {exc}")
+            return
+        if value is not None:
+            self.constants[name] = value
+
+    def _numbers(self, path: tuple[object, ...], v: Any, shape: tuple[int, ...],
+                 what: str) -> np.ndarray | None:
+        try:
+            a = np.asarray(v, dtype=np.float64)
+        except (TypeError, ValueError):
+            a = None
+        if a is None or a.shape != shape or not np.all(np.isfinite(a)):
+            self.add(path, f"{what} must be {shape[0] if len(shape) == 1 else shape} finite "
+                     f"numbers; got {v!r}")
+            return None
+        return a
+
+    def _transform(self, path: tuple[object, ...], c: dict[str, Any]) -> Transform | None:
+        unit = c.get("unit", "m")
+        if unit not in _UNITS:
+            self.add((*path, "unit"), f"'unit' is one of {', '.join(_UNITS)}; got {unit!r}")
+            return None
+        tr = self._numbers((*path, "translation"), c.get("translation", [0, 0, 0]), (3,),
+                           "'translation'")
+        rot = Rotation.identity()
+        if "rotation" in c:
+            r = self._rotation((*path, "rotation"), c["rotation"])
+            if r is None:
+                return None
+            rot = r
+        cov = None
+        if "covariance" in c and "sigma" in c:
+            self.add(path, "give 'sigma' or 'covariance', not both")
+            return None
+        if "covariance" in c:
+            cov = self._numbers((*path, "covariance"), c["covariance"], (6, 6), "'covariance'")
+            if cov is None:
+                return None
+        elif "sigma" in c:
+            s = c["sigma"]
+            if not self.keys((*path, "sigma"), s, _SIGMA_T):
+                return None
+            su = _UNITS.get(s.get("unit", "m"))
+            au = _ANGLES.get(s.get("rotation_unit", "rad"))
+            if su is None or au is None:
+                self.add((*path, "sigma"), "'unit' is m, km, mm or cm; 'rotation_unit' rad or "
+                         "deg")
+                return None
+            st, sr = s.get("translation", 0.0), s.get("rotation", 0.0)
+            if not all(isinstance(x, int | float) and not isinstance(x, bool) and x >= 0
+                       for x in (st, sr)):
+                self.add((*path, "sigma"), "sigmas are numbers >= 0")
+                return None
+            cov = np.diag([(st * su) ** 2] * 3 + [(sr * au) ** 2] * 3)
+        if tr is None:
+            return None
+        return Transform.from_components(tr * _UNITS[unit], rot, cov)
+
+    def _rotation(self, path: tuple[object, ...], r: Any) -> Rotation | None:
+        if not self.keys(path, r, _ROT):
+            return None
+        forms = [k for k in ("quaternion", "rpy", "axis_angle", "matrix") if k in r]
+        if len(forms) != 1:
+            self.add(path, "a rotation gives exactly one of quaternion (x, y, z, w), rpy "
+                     "(with 'sequence', default 'xyz'), axis_angle (x, y, z, angle) or matrix")
+            return None
+        unit = _ANGLES.get(r.get("unit", "rad"))
+        if unit is None:
+            self.add((*path, "unit"), f"'unit' is rad or deg; got {r.get('unit')!r}")
+            return None
+        form = forms[0]
+        if form == "quaternion":
+            q = self._numbers((*path, form), r[form], (4,), "'quaternion'")
+            if q is None:
+                return None
+            if abs(np.linalg.norm(q) - 1.0) > 1e-6:
+                self.add((*path, form), f"'quaternion' (x, y, z, w) must have norm 1; it has "
+                         f"{np.linalg.norm(q):.9g}")
+                return None
+            return Rotation.from_quat(q)
+        if form == "rpy":
+            a = self._numbers((*path, form), r[form], (3,), "'rpy'")
+            seq = r.get("sequence", "xyz")
+            if a is None:
+                return None
+            try:
+                return Rotation.from_euler(seq, a * unit)
+            except ValueError as exc:
+                self.add((*path, "sequence"), f"'sequence' {seq!r}: {exc}")
+                return None
+        if form == "axis_angle":
+            a = self._numbers((*path, form), r[form], (4,), "'axis_angle'")
+            if a is None:
+                return None
+            n = np.linalg.norm(a[:3])
+            if n == 0:
+                self.add((*path, form), "'axis_angle' needs a non-zero axis")
+                return None
+            return Rotation.from_rotvec(a[:3] / n * a[3] * unit)
+        m = self._numbers((*path, form), r[form], (3, 3), "'matrix'")
+        if m is None:
+            return None
+        err = float(np.max(np.abs(m.T @ m - np.eye(3))))
+        if err > 1e-6 or np.linalg.det(m) < 0:
+            self.add((*path, form), f"'matrix' must be a rotation (orthonormal, det +1); "
+                     f"|R^T R - I| = {err:.3g}")
+            return None
+        return Rotation.from_matrix(m)
+
+    def _scalar(self, path: tuple[object, ...], c: dict[str, Any],
+                cls: type[Relationship]) -> Relationship | None:
+        v = self.need(path, c, "value", (int, float), "a number")
+        if "variance" in c and "sigma" in c:
+            self.add(path, "give 'sigma' or 'variance', not both")
+            return None
+        var = c.get("variance")
+        if "sigma" in c:
+            s = c["sigma"]
+            if isinstance(s, bool) or not isinstance(s, int | float) or s < 0:
+                self.add((*path, "sigma"), f"'sigma' is a number >= 0; got {s!r}")
+                return None
+            var = float(s) ** 2
+        if var is not None and (isinstance(var, bool) or not isinstance(var, int | float)
+                                or var < 0):
+            self.add((*path, "variance"), f"'variance' is a number >= 0; got {var!r}")
+            return None
+        if v is None:
+            return None
+        out: Relationship = cls(float(v), variance=0.0 if var is None else float(var))  # type: ignore[call-arg]
+        return out
+
+    def _gsv(self, name: str, g: Any, deployments: dict[str, Any], svs: dict[str, Any],
+             consts: dict[str, Any], estimators: dict[str, tuple[str, str]]) -> None:
+        path = ("gsvs", name)
+        if not self.keys(path, g, _GSV):
+            return
+        t = self._type(path, g)
+        dep = self._deployment(path, g, deployments)
+        est = g.get("estimator")
+        edges = g.get("edges", [])
+        if not isinstance(edges, list):
+            self.add((*path, "edges"), "'edges' is an array of {from, to, state_variable | "
+                     "constant} tables")
+            return
+        names: dict[str, int] = {}
+        for k, e in enumerate(edges):
+            ep = (*path, "edges", k)
+            if not self.keys(ep, e, _EDGE):
+                continue
+            frm = self.need(ep, e, "from", str, "a node name")
+            to = self.need(ep, e, "to", str, "a node name")
+            if frm is not None and frm == to:
+                self.add(ep, f"edge {frm!r} -> {to!r}: a node's relationship to itself is the "
+                         "identity")
+            if "name" in e:
+                names[str(e["name"])] = k
+            has_sv, has_c = "state_variable" in e, "constant" in e
+            if has_sv == has_c:
+                self.add(ep, "an edge holds exactly one of 'state_variable' or 'constant'")
+                continue
+            if has_sv:
+                sv_name = e["state_variable"]
+                sv = svs.get(sv_name) if isinstance(svs, dict) else None
+                if not isinstance(sv, dict):
+                    near = difflib.get_close_matches(str(sv_name), list(svs), n=1)
+                    self.add((*ep, "state_variable"), f"no state variable {sv_name!r}"
+                             + (f"; did you mean '{near[0]}'?" if near else ""))
+                    continue
+                if (dep is not None and sv.get("deployment") in deployments
+                        and sv.get("deployment") != dep):
+                    self.add((*ep, "state_variable"),
+                             f"state variable {sv_name!r} is estimated in deployment "
+                             f"{sv.get('deployment')!r} but GSV {name!r} of deployment {dep!r} "
+                             "lists it as basis")
+                if t is not None and sv.get("type") not in (None, t):
+                    self.add((*ep, "state_variable"), f"state variable {sv_name!r} holds "
+                             f"{sv.get('type')}; GSV {name!r} holds {t}")
+                if est is not None and sv.get("estimator") not in (None, est):
+                    self.add((*ep, "state_variable"), f"state variable {sv_name!r} is "
+                             f"estimated by {sv.get('estimator')!r}; GSV {name!r} groups the "
+                             f"estimates of {est!r}")
+                owner = estimators.get(sv_name)
+                if owner is not None and owner[0] != name and owner[1] != str(est):
+                    self.add((*ep, "state_variable"), f"state variable {sv_name!r} would have "
+                             f"two estimators: GSV {owner[0]!r} ({owner[1]!r}) and GSV {name!r} "
+                             f"({est!r})")
+                estimators.setdefault(sv_name, (name, str(est)))
+            else:
+                c_name = e["constant"]
+                c = consts.get(c_name) if isinstance(consts, dict) else None
+                if not isinstance(c, dict):
+                    near = difflib.get_close_matches(str(c_name), list(consts), n=1)
+                    self.add((*ep, "constant"), f"no constant {c_name!r}"
+                             + (f"; did you mean '{near[0]}'?" if near else ""))
+                    continue
+                if t is not None and c.get("type") not in (None, t):
+                    self.add((*ep, "constant"), f"constant {c_name!r} holds {c.get('type')}; "
+                             f"GSV {name!r} holds {t}")
+        for k, dd in enumerate(g.get("dependencies", [])):
+            dp = (*path, "dependencies", k)
+            if not self.keys(dp, dd, _DEP):
+                continue
+            pair = dd.get("edges")
+            if not (isinstance(pair, list) and len(pair) == 2 and all(
+                    isinstance(x, str) and x in names for x in pair)):
+                self.add(dp, f"'edges' names two of this GSV's named edges; got {pair!r} "
+                         f"(named: {sorted(names)})")
+            if t is not None and "cross_covariance" in dd:
+                dof = self.types[t].dof
+                self._numbers((*dp, "cross_covariance"), dd["cross_covariance"], (dof, dof),
+                              "'cross_covariance'")
+
+    def _composite(self, name: str, c: Any, deployments: dict[str, Any], gsvs: dict[str, Any],
+                   comps: dict[str, Any]) -> None:
+        path = ("composites", name)
+        if not self.keys(path, c, _COMPOSITE):
+            return
+        self._deployment(path, c, deployments)
+        members = self.need(path, c, "members", list, "a list of GSV or composite names")
+        if not members:
+            if members is not None:
+                self.add((*path, "members"), "a composite needs at least one member")
+            return
+        kinds: dict[str, list[str]] = {}
+        for m in members:
+            if m == name:
+                self.add((*path, "members"), f"composite {name!r} lists itself")
+                continue
+            if isinstance(gsvs, dict) and m in gsvs and isinstance(gsvs[m], dict):
+                kinds.setdefault(str(gsvs[m].get("type")), []).append(m)
+            elif isinstance(comps, dict) and m in comps:
+                continue
+            else:
+                near = difflib.get_close_matches(str(m), [*gsvs, *comps], n=1)
+                self.add((*path, "members"), f"no GSV or composite {m!r}"
+                         + (f"; did you mean '{near[0]}'?" if near else ""))
+        if len(kinds) > 1:
+            self.add((*path, "members"), "a composite holds one relationship type; its members "
+                     "hold " + ", ".join(f"{k} ({', '.join(v)})" for k, v in kinds.items()))
+
+
+# ======================================================================== writing TOML
+def dumps(data: dict[str, Any]) -> str:
+    """``data`` (what a model file holds) as TOML: scalars and arrays first, then tables."""
+    lines: list[str] = []
+    _table(lines, (), data)
+    return "\n".join(lines).strip() + "\n"
+
+
+def _key(k: str) -> str:
+    import re
+
+    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else _string(k)
+
+
+def _string(s: str) -> str:
+    return '"' + s.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+
+
+def _value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ("nan" if v != v else ("inf" if v > 0 else "-inf"))
+    if isinstance(v, str):
+        return _string(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{_key(k)} = {_value(x)}" for k, x in v.items()) + "}"
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+def _table(lines: list[str], path: tuple[str, ...], t: dict[str, Any]) -> None:
+    plain = {k: v for k, v in t.items() if not isinstance(v, dict)}
+    tables = {k: v for k, v in t.items() if isinstance(v, dict)}
+    if path and (plain or not tables):
+        lines.append("")
+        lines.append("[" + ".".join(_key(p) for p in path) + "]")
+    for k, v in plain.items():
+        lines.append(f"{_key(k)} = {_value(v)}")
+    for k, v in tables.items():
+        _table(lines, (*path, k), v)

@@ -1,0 +1,189 @@
+"""Model files (gsv.model, `gsv check`): the worked rover-arm model loads, builds the paper's
+composite, round-trips, wires two deployments; bad models list every problem with
+file:line:column; the command's exit codes and JSON."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+import gsv
+from gsv.cli import app
+from gsv.deploy import MemoryNetwork
+from gsv.model import ModelError, load_model, loads
+
+ROOT = Path(__file__).resolve().parent.parent
+ROVER = ROOT / "examples" / "models" / "rover_arm.toml"
+sys.path.insert(0, str(ROOT / "examples"))
+import rover_arm  # noqa: E402
+
+
+def test_the_rover_arm_model_builds_the_papers_composite() -> None:
+    m = load_model(ROVER)
+    assert m.deployments == ["ground", "rover"]
+    assert m.proxies_needed("rover") == {"PGSV1": "ground"}
+    assert m.proxies_needed("ground") == {}
+    built = m.build()
+    frames = built.composites["frames"]
+    assert sorted(frames.nodes) == sorted(["Sun", "Earth", "Mars", "landing site", "A", "B",
+                                           "C", "D", "E", "antenna"])
+    # the arm's constants equal examples/rover_arm.py's (rpy, axis-angle, sigmas in degrees)
+    want = rover_arm.T_A_B @ rover_arm.T_B_C @ rover_arm.T_C_D
+    got = built.gsvs["BGSV4"].relationship("A", "D")
+    np.testing.assert_allclose(got.as_matrix(), want.as_matrix(), atol=1e-12)
+    np.testing.assert_allclose(got.covariance, want.covariance, atol=1e-15)
+    # with estimates, the composite answers D -> E through both derivations
+    t = 10.0
+    for name, value in (("rover location", rover_arm.T_A_B), ("rock by vision", rover_arm.T_A_E),
+                        ("proximity sensor", rover_arm.TRUE_T_D_E)):
+        built.state_variables[name].update(t, value)
+    ds = frames.derivations("D", "E", t=t, n=2)
+    assert {d.path for d in ds} == {("D", "E"), ("D", "C", "B", "A", "E")}
+
+
+def test_a_model_round_trips(tmp_path) -> None:
+    m = load_model(ROVER)
+    out = tmp_path / "again.toml"
+    m.write(out)
+    again = load_model(out)
+    assert again.data == m.data
+    a, b = m.build(), again.build()
+    for g in a.gsvs:
+        assert [(e.frm, e.to, e.name) for e in a.gsvs[g].edges] == [
+            (e.frm, e.to, e.name) for e in b.gsvs[g].edges]
+    np.testing.assert_array_equal(a.gsvs["BGSV4"].relationship("A", "D").as_matrix(),
+                                  b.gsvs["BGSV4"].relationship("A", "D").as_matrix())
+
+
+BAD = """\
+gsv_model = 1
+name = "broken"
+
+[deployments.ground]
+[deployments.rover]
+
+[state_variables.arm]
+type = "Transform"
+deployment = "rover"
+estimator = "arm"
+interpolaton = "linear"
+
+[state_variables.volts]
+type = "Offset"
+deployment = "moon"
+estimator = "power"
+
+[constants.tilted]
+type = "Transform"
+rotation = { quaternion = [0, 0, 1, 1] }
+
+[gsvs.BGSV2]
+type = "Transform"
+deployment = "ground"
+edges = [
+    { from = "A", to = "B", state_variable = "arm" },
+    { from = "B", to = "C", constant = "tiltd" },
+    { from = "C", to = "C", constant = "tilted" },
+]
+
+[gsvs.POWER]
+type = "Offset"
+deployment = "rover"
+edges = [{ from = "bus", to = "cell", state_variable = "volts" }]
+
+[composites.frames]
+deployment = "rover"
+members = ["BGSV2", "POWER", "NOPE"]
+"""
+
+
+def test_a_bad_model_lists_every_problem_with_its_place() -> None:
+    with pytest.raises(ModelError) as info:
+        loads(BAD, "broken.toml")
+    problems = {(p.line, p.message) for p in info.value.problems}
+    text = str(info.value)
+    expected = [
+        (11, "unknown key 'interpolaton'; did you mean 'interpolation'?"),
+        (15, "unknown deployment 'moon'; declare it under [deployments.moon]"),
+        (20, "'quaternion' (x, y, z, w) must have norm 1; it has 1.41421356"),
+        (26, "state variable 'arm' is estimated in deployment 'rover' but GSV 'BGSV2' of "
+             "deployment 'ground' lists it as basis"),
+        (27, "no constant 'tiltd'; did you mean 'tilted'?"),
+        (28, "edge 'C' -> 'C': a node's relationship to itself is the identity"),
+        (38, "no GSV or composite 'NOPE'"),
+        (38, "a composite holds one relationship type; its members hold Transform (BGSV2), "
+             "Offset (POWER)"),
+    ]
+    for line, message in expected:
+        assert (line, message) in problems, (line, message, text)
+    assert text.startswith(f"{len(info.value.problems)} problems in the model:")
+    assert "broken.toml:11:1: unknown key 'interpolaton'" in text
+    assert "broken.toml:26:5:" in text  # the edge's inline table
+
+
+def test_syntax_errors_and_versions_are_placed() -> None:
+    with pytest.raises(ModelError, match=r"m.toml:2:\d+: not valid TOML"):
+        loads("gsv_model = 1\nname = \n", "m.toml")
+    with pytest.raises(ModelError, match="'gsv_model = 1' .* is required; got 7"):
+        loads("gsv_model = 7\n", "m.toml")
+    with pytest.raises(ModelError, match="cannot read the model"):
+        load_model("/nonexistent/model.toml")
+
+
+def test_a_model_wires_two_deployments(tmp_path) -> None:
+    m = load_model(ROVER)
+    net = MemoryNetwork(0)
+    kw = {"threaded": False, "heartbeat": None, "durability": "off"}
+    ground = gsv.Deployment("ground", net.transport("ground"), store=tmp_path / "g.db", **kw)
+    rover = gsv.Deployment("rover", net.transport("rover"), store=tmp_path / "r.db", **kw)
+    g = m.build("ground", with_deployment=ground)
+    r = m.build("rover", with_deployment=rover)
+    assert isinstance(r.gsvs["PGSV1"], gsv.ProxyGSV)
+    assert set(g.gsvs) == {"PGSV1"} and set(r.composites) == {"frames"}
+    for i in range(5):
+        for name in ("orbit.earth", "orbit.mars", "landing site"):
+            ground.writer(name).update(float(i), gsv.Transform.from_components([1e11 + i, 0, 0]))
+        r.state_variables["rover location"].update(float(i), rover_arm.T_A_B)
+    for _ in range(3):
+        ground.tick()
+        net.drain()
+        rover.pump()
+    one = m.build()
+    for name in ("orbit.earth", "orbit.mars", "landing site"):
+        for i in range(5):
+            one.state_variables[name].update(float(i), gsv.Transform.from_components(
+                [1e11 + i, 0, 0]))
+    for i in range(5):
+        one.state_variables["rover location"].update(float(i), rover_arm.T_A_B)
+    want = one.composites["frames"].relationship("Earth", "A", t=2.5)
+    got = r.composites["frames"].relationship("Earth", "A", t=2.5)
+    np.testing.assert_array_equal(got.as_matrix(), want.as_matrix())
+    with pytest.raises(ModelError, match="needs a gsv.Deployment"):
+        m.build("rover")
+    ground.close()
+    rover.close()
+
+
+def test_gsv_check_reports_and_exit_codes(tmp_path) -> None:
+    runner = CliRunner()
+    ok = runner.invoke(app, ["check", str(ROVER)])
+    assert ok.exit_code == 0, ok.output
+    assert "PGSV1 (ground)" in ok.output and "1 loop(s)" in ok.output
+    js = runner.invoke(app, ["check", str(ROVER), "--json"])
+    report = json.loads(js.output)
+    assert report["deployments"]["rover"]["proxies"] == {"PGSV1": "ground"}
+    assert report["composites"]["frames"]["loops"] == 1
+    assert report["composites"]["frames"]["links"]["E"] == ["BGSV2", "BGSV3"]
+    bad = tmp_path / "bad.toml"
+    bad.write_text(BAD)
+    res = runner.invoke(app, ["check", str(bad)])
+    assert res.exit_code == 1 and "bad.toml:11:1" in res.output
+    res = runner.invoke(app, ["check", str(bad), "--json"])
+    assert res.exit_code == 1 and len(json.loads(res.output)["problems"]) >= 8
+    assert runner.invoke(app, ["check", str(tmp_path / "missing.toml")]).exit_code == 2
+    assert runner.invoke(app, ["check"]).exit_code == 2
