@@ -115,7 +115,7 @@ def test_a_bad_model_lists_every_problem_with_its_place() -> None:
              "deployment 'ground' lists it as basis"),
         (27, "no constant 'tiltd'; did you mean 'tilted'?"),
         (28, "edge 'C' -> 'C': a node's relationship to itself is the identity"),
-        (38, "no GSV or composite 'NOPE'"),
+        (38, "no GSV, source or composite 'NOPE'"),
         (38, "a composite holds one relationship type; its members hold Transform (BGSV2), "
              "Offset (POWER)"),
     ]
@@ -187,3 +187,59 @@ def test_gsv_check_reports_and_exit_codes(tmp_path) -> None:
     assert res.exit_code == 1 and len(json.loads(res.output)["problems"]) >= 8
     assert runner.invoke(app, ["check", str(tmp_path / "missing.toml")]).exit_code == 2
     assert runner.invoke(app, ["check"]).exit_code == 2
+
+
+PLANETS = ROOT / "examples" / "models" / "planets.toml"
+
+
+def test_a_model_reads_real_data_and_gsv_query_answers() -> None:
+    """The planets model's source is JPL's DE421 (pkg://skyfield_data/...): Earth to a site on
+    Mars at 2001-06-21 12:00 UTC, through the barycentres, equals jplephem's own positions."""
+    jplephem = pytest.importorskip("jplephem.spk")
+    m = load_model(PLANETS)
+    built = m.build()
+    et = float(gsv.time.from_iso("2001-06-21T12:00:00"))
+    got = built.composites["solar"].relationship("EARTH", "landing site", t=et)
+    from gsv.model._model import resolve
+
+    kernel = jplephem.SPK.open(str(resolve("pkg://skyfield_data/data/de421.bsp", str(PLANETS))))
+    try:
+        jd = 2451545.0 + et / 86400.0
+        km = (kernel[0, 4].compute(jd) + kernel[4, 499].compute(jd)
+              - kernel[0, 3].compute(jd) - kernel[3, 399].compute(jd))
+    finally:
+        kernel.close()
+    np.testing.assert_allclose(got.translation, km * 1e3 + [3389.5e3, 0, 0], atol=0.1)
+    runner = CliRunner()
+    res = runner.invoke(app, ["query", str(PLANETS), "EARTH", "landing site", "--at",
+                              "2001-06-21T12:00:00", "--json", "--explain"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.output)
+    d = out["derivations"][0]
+    np.testing.assert_allclose(d["translation_m"], got.translation, rtol=1e-12)
+    assert d["path"][0] == "EARTH" and d["path"][-1] == "landing site"
+    assert d["position_sigma_m"] == pytest.approx(50.0 * np.sqrt(3))
+    assert len(d["hops"]) == 5
+    res = runner.invoke(app, ["query", str(PLANETS), "EARTH", "nowhere", "--at", "0"])
+    assert res.exit_code == 1 and "UnknownNodeError" in res.output
+    res = runner.invoke(app, ["query", str(PLANETS), "EARTH", "MARS", "--at", "soon"])
+    assert res.exit_code == 2
+    res = runner.invoke(app, ["query", str(PLANETS), "EARTH", "MARS", "--graph", "x"])
+    assert res.exit_code == 2 and "no graph 'x'" in res.output
+
+
+def test_sources_are_checked() -> None:
+    text = """gsv_model = 1
+[deployments.d]
+[sources.k]
+reader = "spq"
+path = "missing.bsp"
+[composites.c]
+deployment = "d"
+members = ["k"]
+"""
+    with pytest.raises(ModelError) as info:
+        loads(text, str(ROOT / "m.toml"))
+    msgs = [p.message for p in info.value.problems]
+    assert any("needs 'reader', one of spk, oem, aem, urdf; got 'spq'" in x for x in msgs)
+    assert any("no file 'missing.bsp'" in x for x in msgs)

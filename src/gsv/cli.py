@@ -8,6 +8,7 @@
                        time systems, interpolation, coverage), URDF robots, ROS bags
     gsv check MODEL    check a model file (every problem with file:line:column) and print
                        its state analysis (--json for scripts)
+    gsv query MODEL FROM TO --at TIME   a relationship in a model's graph, its derivations
 """
 
 from __future__ import annotations
@@ -339,6 +340,114 @@ def check(
                       f"{len(c['parts'])} connected part(s)"
                       + ("" if len(c["parts"]) == 1 else ": " + " | ".join(
                           ", ".join(p) for p in c["parts"])), highlight=False)
+
+
+def _time(text: str) -> float:
+    """A query time: seconds on the graph's clock (a number), or a UTC ISO-8601 date
+    (converted to TDB seconds past J2000, as SPICE's str2et)."""
+    try:
+        return float(text)
+    except ValueError:
+        pass
+    from . import time as gtime
+
+    try:
+        return float(gtime.from_iso(text))
+    except (ValueError, TypeError) as exc:
+        raise typer.BadParameter(f"{text!r} is neither seconds nor a UTC ISO date "
+                                 f"(2001-06-21T12:00:00): {exc}") from None
+
+
+@app.command()
+def query(
+    model: Annotated[Path, typer.Argument(exists=True, dir_okay=False, readable=True,
+                                          help="the model file (TOML)")],
+    frm: Annotated[str, typer.Argument(metavar="FROM", help="the node the answer is from")],
+    to: Annotated[str, typer.Argument(metavar="TO", help="the node whose state it is")],
+    at: Annotated[str | None, typer.Option(
+        "--at", help="seconds, or a UTC ISO date (becomes TDB seconds past J2000)")] = None,
+    graph: Annotated[str | None, typer.Option(
+        "--graph", help="the composite, GSV or source to ask (default: the only composite)")
+    ] = None,
+    n: Annotated[int, typer.Option("--n", min=1, help="how many derivations, best first")] = 1,
+    explain: Annotated[bool, typer.Option("--explain", help="show every hop")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False,
+) -> None:
+    """The relationship FROM -> TO in a model's graph at a time: value, position and
+    attitude sigma (the true ones: position_std, not rho), velocity, and the derivations
+    ranked with their utility (--n), hop by hop (--explain)."""
+    import json
+
+    import numpy as np
+
+    try:
+        m = gmodel.load_model(model)
+        built = m.build()
+    except gmodel.ModelError as exc:
+        for p in exc.problems:
+            console.print(f"[red]{p}[/red]", highlight=False)
+        raise typer.Exit(code=1) from None
+    graphs = {**built.gsvs, **built.composites}
+    if graph is None:
+        if len(built.composites) != 1:
+            console.print(f"[red]error[/red]: name the graph to ask with --graph; the model "
+                          f"has {', '.join(sorted(graphs))}")
+            raise typer.Exit(code=2)
+        graph = next(iter(built.composites))
+    if graph not in graphs:
+        console.print(f"[red]error[/red]: no graph {graph!r}; the model has "
+                      f"{', '.join(sorted(graphs))}")
+        raise typer.Exit(code=2)
+    t = None if at is None else _time(at)
+    try:
+        ds = graphs[graph].derivations(frm, to, t=t, n=n)
+    except Exception as exc:
+        from .errors import GSVError
+
+        if not isinstance(exc, GSVError):
+            raise
+        console.print(f"[red]{type(exc).__name__}[/red]: {exc}", highlight=False)
+        raise typer.Exit(code=1) from None
+    rows = []
+    for rank, d in enumerate(ds, start=1):
+        v = d.value
+        row: dict[str, Any] = {"rank": rank, "path": list(d.path), "utility": float(d.utility)}
+        if isinstance(v, Transform):
+            row["translation_m"] = np.asarray(v.translation).tolist()
+            row["quaternion_xyzw"] = v.rotation.as_quat().tolist()
+            if v.has_covariance:
+                row["position_sigma_m"] = float(np.sqrt(np.trace(v.position_covariance())))
+                row["attitude_sigma_deg"] = float(np.degrees(np.sqrt(np.trace(
+                    np.asarray(v.covariance)[3:, 3:]))))
+            if v.has_derivative:
+                row["velocity_m_s"] = np.asarray(v.velocity).tolist()
+        else:
+            row["value"] = float(np.asarray(v.params).reshape(-1)[0])
+            if v.has_covariance:
+                row["sigma"] = float(np.sqrt(np.asarray(v.covariance).reshape(-1)[0]))
+        if explain:
+            row["hops"] = [repr(h) for h in d.hops]
+        rows.append(row)
+    if as_json:
+        print(json.dumps({"graph": graph, "from": frm, "to": to, "t": t,
+                          "derivations": rows}, indent=2))
+        return
+    table = Table(title=f"{frm} → {to} in {graph}" + ("" if t is None else f" at t = {t!r} s"))
+    for col in ("rank", "path", "translation (m)", "σ position (m)", "σ attitude (°)",
+                "utility"):
+        table.add_column(col)
+    for row in rows:
+        tr = row.get("translation_m", row.get("value"))
+        table.add_row(str(row["rank"]), " → ".join(row["path"]),
+                      np.array2string(np.asarray(tr), precision=6) if tr is not None else "-",
+                      f"{row['position_sigma_m']:.6g}" if "position_sigma_m" in row
+                      else f"{row.get('sigma', 0.0):.6g}",
+                      f"{row['attitude_sigma_deg']:.6g}" if "attitude_sigma_deg" in row else "-",
+                      f"{row['utility']:.6g}")
+    console.print(table)
+    if explain:
+        for row in rows:
+            console.print(f"{row['rank']}: " + "  ".join(row["hops"]), highlight=False)
 
 
 def main() -> None:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import difflib
 import importlib
+import importlib.util
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -39,7 +40,9 @@ _UNITS = {"m": 1.0, "km": 1e3, "mm": 1e-3, "cm": 1e-2}
 _ANGLES = {"rad": 1.0, "deg": math.pi / 180.0}
 
 _TOP = {"gsv_model", "name", "description", "deployments", "types", "state_variables",
-        "constants", "gsvs", "composites"}
+        "constants", "sources", "gsvs", "composites"}
+_SOURCE = {"reader", "path", "paths", "description"}
+_READERS = ("spk", "oem", "aem", "urdf")
 _DEPLOYMENT = {"description"}
 _SV = {"type", "deployment", "estimator", "role", "interpolation", "window", "extrapolation",
        "on_duplicate", "description"}
@@ -127,6 +130,8 @@ class Model:
             if c.get("deployment") != deployment:
                 continue
             for m in self.composite_members(name):
+                if m in self.table("sources"):
+                    continue  # each deployment reads a source itself
                 d = self.table("gsvs")[m].get("deployment")
                 if d != deployment:
                     out[m] = str(d)
@@ -167,6 +172,12 @@ class Model:
             if deps:
                 graph.set_dependencies(deps)
             gsvs[name] = graph
+        needed = {m for name, c in self.table("composites").items()
+                  if here is None or c.get("deployment") in here
+                  for m in self.composite_members(name)}
+        for name, spec in self.table("sources").items():
+            if here is None or name in needed:
+                gsvs[name] = read_source(spec, self.path, name)
         if deployment is not None:
             for m, source in self.proxies_needed(deployment).items():
                 if with_deployment is None:
@@ -208,6 +219,38 @@ class Model:
 
     def _problem(self, path: tuple[object, ...], message: str) -> Problem:
         return Problem(self.path, 1, 1, ".".join(map(str, path)), message)
+
+
+# ======================================================================== sources
+def resolve(path: str, model_file: str) -> Path | None:
+    """A source's file: relative to the model file, or ``pkg://package/inside/it`` (a file
+    an installed package ships, e.g. ``pkg://skyfield_data/data/de421.bsp``)."""
+    if path.startswith("pkg://"):
+        package, _, inside = path[len("pkg://"):].partition("/")
+        try:
+            spec = importlib.util.find_spec(package)
+        except (ImportError, ValueError):
+            return None
+        if spec is None or not spec.submodule_search_locations:
+            return None
+        return Path(next(iter(spec.submodule_search_locations))) / inside
+    p = Path(path)
+    return p if p.is_absolute() else Path(model_file).resolve().parent / p
+
+
+def read_source(src: dict[str, Any], model_file: str, name: str) -> Any:
+    """The GSV a source's reader makes (gsv.io)."""
+    from .. import io as gio
+
+    files = [resolve(f, model_file) for f in src.get("paths", [src.get("path")])]
+    reader = src["reader"]
+    if reader == "spk":
+        return gio.read_spk(files, name=name)
+    if reader == "oem":
+        return gio.read_oem(files[0])
+    if reader == "aem":
+        return gio.read_aem(files[0])
+    return gio.read_urdf(files[0]).gsv
 
 
 # ======================================================================== loading
@@ -301,6 +344,10 @@ class _Checker:
         if self.keys(("constants",), consts, set(consts) if isinstance(consts, dict) else set()):
             for name, c in consts.items():
                 self._constant(name, c)
+        sources = d.get("sources", {})
+        if self.keys(("sources",), sources, set(sources) if isinstance(sources, dict) else set()):
+            for name, src in sources.items():
+                self._source(name, src)
         gsvs = d.get("gsvs", {})
         if self.keys(("gsvs",), gsvs, set(gsvs) if isinstance(gsvs, dict) else set()):
             estimators: dict[str, tuple[str, str]] = {}
@@ -311,6 +358,32 @@ class _Checker:
             for name, c in comps.items():
                 self._composite(name, c, deployments, gsvs, comps)
         return Model(self.file, d, self.types, self.constants)
+
+    def _source(self, name: str, src: Any) -> None:
+        path = ("sources", name)
+        if not self.keys(path, src, _SOURCE):
+            return
+        reader = src.get("reader")
+        if reader not in _READERS:
+            self.add((*path, "reader") if "reader" in src else path,
+                     f"source {name!r} needs 'reader', one of {', '.join(_READERS)}; got "
+                     f"{reader!r}")
+        files = src.get("paths", [src["path"]] if "path" in src else None)
+        if "path" in src and "paths" in src:
+            self.add(path, "give 'path' or 'paths', not both")
+            return
+        if not files or not isinstance(files, list) or not all(
+                isinstance(f, str) for f in files):
+            self.add(path, f"source {name!r} needs 'path' (a file) or 'paths' (a list)")
+            return
+        if reader not in ("spk",) and len(files) != 1:
+            self.add((*path, "paths"), f"a {reader} source reads one file")
+        for k, f in enumerate(files):
+            resolved = resolve(f, self.file)
+            if resolved is None or not resolved.is_file():
+                self.add((*path, "paths", k) if "paths" in src else (*path, "path"),
+                         f"source {name!r}: no file {f!r}"
+                         + (f" (looked at {resolved})" if resolved is not None else ""))
 
     def _types(self, types: Any) -> None:
         if not isinstance(types, dict):
@@ -627,9 +700,12 @@ class _Checker:
                 kinds.setdefault(str(gsvs[m].get("type")), []).append(m)
             elif isinstance(comps, dict) and m in comps:
                 continue
+            elif m in self.data.get("sources", {}):
+                kinds.setdefault("Transform", []).append(m)
             else:
-                near = difflib.get_close_matches(str(m), [*gsvs, *comps], n=1)
-                self.add((*path, "members"), f"no GSV or composite {m!r}"
+                near = difflib.get_close_matches(
+                    str(m), [*gsvs, *comps, *self.data.get("sources", {})], n=1)
+                self.add((*path, "members"), f"no GSV, source or composite {m!r}"
                          + (f"; did you mean '{near[0]}'?" if near else ""))
         if len(kinds) > 1:
             self.add((*path, "members"), "a composite holds one relationship type; its members "
