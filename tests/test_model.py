@@ -243,3 +243,39 @@ members = ["k"]
     msgs = [p.message for p in info.value.problems]
     assert any("needs 'reader', one of spk, oem, aem, urdf; got 'spq'" in x for x in msgs)
     assert any("no file 'missing.bsp'" in x for x in msgs)
+
+
+def test_gsv_draw_writes_dot_svg_and_png(tmp_path) -> None:
+    runner = CliRunner()
+    svg = tmp_path / "frames.svg"
+    res = runner.invoke(app, ["draw", str(ROVER), "-o", str(svg), "--engine", "matplotlib"])
+    assert res.exit_code == 0, res.output
+    text = svg.read_text()
+    for label in ("landing site", "antenna", "PGSV1", "BGSV4", "shoulder [BGSV4]",
+                  "proximity sensor [BGSV3]"):
+        assert label in text, label
+    png = tmp_path / "planets.png"
+    res = runner.invoke(app, ["draw", str(PLANETS), "-o", str(png), "--engine", "matplotlib",
+                              "--query", "EARTH", "landing site", "--at", "2001-06-21T12:00:00"])
+    assert res.exit_code == 0, res.output
+    data = png.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
+    width, height = int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+    assert width > 400 and height > 400
+    dot = tmp_path / "frames.dot"
+    res = runner.invoke(app, ["draw", str(PLANETS), "-o", str(dot), "--query", "EARTH",
+                              "landing site", "--at", "2001-06-21T12:00:00"])
+    assert res.exit_code == 0, res.output
+    d = dot.read_text()
+    assert '"MARS" -> "landing site" [label="constant [SITE]", color=red' in d
+    assert d.count("color=red") == 5  # the five hops of the chosen derivation
+    assert runner.invoke(app, ["draw", str(ROVER), "-o", str(tmp_path / "x.gif")]).exit_code == 2
+
+
+def test_dot_quotes_every_name() -> None:
+    from gsv.draw import picture, to_dot
+
+    g = gsv.BasisGSV('weird "name"', gsv.Offset)
+    g.add_edge('a"b', "c\\d", gsv.Offset(1.0))
+    d = to_dot(picture([g], title='t"'))
+    assert 'digraph "t\\"" {' in d and '"a\\"b" -> "c\\\\d"' in d

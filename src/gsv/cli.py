@@ -9,6 +9,7 @@
     gsv check MODEL    check a model file (every problem with file:line:column) and print
                        its state analysis (--json for scripts)
     gsv query MODEL FROM TO --at TIME   a relationship in a model's graph, its derivations
+    gsv draw MODEL -o frames.svg        the frame graph (also .png, .dot), a query highlighted
 """
 
 from __future__ import annotations
@@ -448,6 +449,69 @@ def query(
     if explain:
         for row in rows:
             console.print(f"{row['rank']}: " + "  ".join(row["hops"]), highlight=False)
+
+
+@app.command()
+def draw(
+    model: Annotated[Path, typer.Argument(exists=True, dir_okay=False, readable=True,
+                                          help="the model file (TOML)")],
+    output: Annotated[Path, typer.Option("-o", "--output",
+                                         help="frames.svg, frames.png or frames.dot")],
+    graph: Annotated[str | None, typer.Option(
+        "--graph", help="the composite to draw (default: the only composite)")] = None,
+    highlight: Annotated[tuple[str, str] | None, typer.Option(
+        "--query", help="FROM TO: highlight the derivation chosen for it")] = None,
+    at: Annotated[str | None, typer.Option("--at", help="the query's time")] = None,
+    engine: Annotated[str, typer.Option(
+        "--engine", help="auto (Graphviz's dot if installed, else matplotlib), dot, "
+        "matplotlib")] = "auto",
+) -> None:
+    """Draw a model's frame graph (tf2's view_frames): nodes grouped by GSV and deployment,
+    links between GSVs marked, edges labelled by source and GSV, a query's chosen derivation
+    highlighted. DOT always; SVG and PNG without system packages (matplotlib)."""
+    from . import draw as gdraw
+
+    if engine not in ("auto", "dot", "matplotlib"):
+        raise typer.BadParameter(f"--engine is auto, dot or matplotlib; got {engine!r}")
+    try:
+        m = gmodel.load_model(model)
+        built = m.build()
+    except gmodel.ModelError as exc:
+        for p in exc.problems:
+            console.print(f"[red]{p}[/red]", highlight=False)
+        raise typer.Exit(code=1) from None
+    if graph is None:
+        if len(built.composites) != 1:
+            console.print("[red]error[/red]: name the composite to draw with --graph; the "
+                          f"model has {', '.join(sorted(built.composites)) or 'none'}")
+            raise typer.Exit(code=2)
+        graph = next(iter(built.composites))
+    if graph not in built.composites:
+        console.print(f"[red]error[/red]: no composite {graph!r}")
+        raise typer.Exit(code=2)
+    members = m.composite_members(graph)
+    chosen = None
+    if highlight is not None:
+        try:
+            chosen = built.composites[graph].derivations(
+                highlight[0], highlight[1], t=None if at is None else _time(at), n=1)[0]
+        except Exception as exc:
+            from .errors import GSVError
+
+            if not isinstance(exc, GSVError):
+                raise
+            console.print(f"[red]{type(exc).__name__}[/red]: {exc}", highlight=False)
+            raise typer.Exit(code=1) from None
+    deployments = {g: str(m.table("gsvs")[g]["deployment"]) for g in members
+                   if g in m.table("gsvs")}
+    pic = gdraw.picture([built.gsvs[g] for g in members], title=f"{m.name}: {graph}",
+                        deployments=deployments, highlight=chosen)
+    try:
+        gdraw.write(pic, output, engine="matplotlib" if engine == "matplotlib" else engine)
+    except (ValueError, FileNotFoundError) as exc:
+        console.print(f"[red]error[/red]: {exc}")
+        raise typer.Exit(code=2) from None
+    console.print(f"wrote {output} ({len(pic.nodes)} nodes, {len(pic.edges)} edges)")
 
 
 def main() -> None:
