@@ -279,3 +279,14 @@ def test_dot_quotes_every_name() -> None:
     g.add_edge('a"b', "c\\d", gsv.Offset(1.0))
     d = to_dot(picture([g], title='t"'))
     assert 'digraph "t\\"" {' in d and '"a\\"b" -> "c\\\\d"' in d
+
+
+def test_gsv_show_prints_the_model() -> None:
+    runner = CliRunner()
+    res = runner.invoke(app, ["show", str(ROVER)])
+    assert res.exit_code == 0, res.output
+    for text in ("orbit determination", "state variable rock by vision", "constant shoulder",
+                 "composite frames in rover: PGSV1, BGSV2, BGSV3, BGSV4"):
+        assert text in res.output, text
+    data = json.loads(runner.invoke(app, ["show", str(ROVER), "--json"]).output)
+    assert data == load_model(ROVER).data

@@ -8,6 +8,7 @@
                        time systems, interpolation, coverage), URDF robots, ROS bags
     gsv check MODEL    check a model file (every problem with file:line:column) and print
                        its state analysis (--json for scripts)
+    gsv show MODEL     what a model declares
     gsv query MODEL FROM TO --at TIME   a relationship in a model's graph, its derivations
     gsv draw MODEL -o frames.svg        the frame graph (also .png, .dot), a query highlighted
 """
@@ -283,6 +284,57 @@ def analysis(m: gmodel.Model) -> dict[str, Any]:
             "parts": sorted(parts.values(), key=len, reverse=True),
         }
     return out
+
+
+@app.command()
+def show(
+    model: Annotated[Path, typer.Argument(exists=True, dir_okay=False, readable=True,
+                                          help="the model file (TOML)")],
+    as_json: Annotated[bool, typer.Option("--json", help="print the model as JSON")] = False,
+) -> None:
+    """Print what a model declares: state variables (type, deployment, estimator), constants
+    (their values), sources, GSVs with their edges, composites."""
+    import json
+
+    try:
+        m = gmodel.load_model(model)
+    except gmodel.ModelError as exc:
+        for p in exc.problems:
+            console.print(f"[red]{p}[/red]", highlight=False)
+        raise typer.Exit(code=1) from None
+    if as_json:
+        print(json.dumps(m.data, indent=2))
+        return
+    console.print(f"[bold]{m.name}[/bold] ({model})")
+    svs = Table(title="state variables")
+    for col in ("name", "type", "deployment", "estimator", "interpolation", "window (s)"):
+        svs.add_column(col)
+    for name, sv in m.table("state_variables").items():
+        svs.add_row(name, sv["type"], sv["deployment"], sv["estimator"],
+                    str(sv.get("interpolation", "default")), str(sv.get("window", "-")))
+    console.print(svs)
+    consts = Table(title="constants")
+    for col in ("name", "type", "value"):
+        consts.add_column(col)
+    for name, value in m.constants.items():
+        consts.add_row(name, type(value).__name__, repr(value))
+    console.print(consts)
+    for name, src in m.table("sources").items():
+        console.print(f"source [bold]{name}[/bold]: {src['reader']} "
+                      f"{src.get('path') or ', '.join(src.get('paths', []))}", highlight=False)
+    for name, g in m.table("gsvs").items():
+        table = Table(title=f"GSV {name} ({g['type']}, deployment {g['deployment']}"
+                      + (f", estimator {g['estimator']})" if "estimator" in g else ")"))
+        for col in ("from", "to", "source", "name"):
+            table.add_column(col)
+        for e in g.get("edges", []):
+            held = (f"state variable {e['state_variable']}" if "state_variable" in e
+                    else f"constant {e['constant']}")
+            table.add_row(e["from"], e["to"], held, str(e.get("name", "")))
+        console.print(table)
+    for name, c in m.table("composites").items():
+        console.print(f"composite [bold]{name}[/bold] in {c['deployment']}: "
+                      f"{', '.join(c['members'])}", highlight=False)
 
 
 def _root(parent: dict[str, str], x: str) -> str:
