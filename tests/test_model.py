@@ -37,13 +37,15 @@ def test_the_rover_arm_model_builds_the_papers_composite() -> None:
     got = built.gsvs["BGSV4"].relationship("A", "D")
     np.testing.assert_allclose(got.as_matrix(), want.as_matrix(), atol=1e-12)
     np.testing.assert_allclose(got.covariance, want.covariance, atol=1e-15)
-    # with estimates, the composite answers D -> E through both derivations
-    t = 10.0
+    # with the model's samples (and one more estimate), the composite answers D -> E through
+    # both derivations
+    t = 12.0
     for name, value in (("rover location", rover_arm.T_A_B), ("rock by vision", rover_arm.T_A_E),
                         ("proximity sensor", rover_arm.TRUE_T_D_E)):
         built.state_variables[name].update(t, value)
     ds = frames.derivations("D", "E", t=t, n=2)
     assert {d.path for d in ds} == {("D", "E"), ("D", "C", "B", "A", "E")}
+    assert len(built.state_variables["proximity sensor"]) == 5  # 4 from the file, 1 here
 
 
 def test_a_model_round_trips(tmp_path) -> None:
@@ -145,24 +147,26 @@ def test_a_model_wires_two_deployments(tmp_path) -> None:
     r = m.build("rover", with_deployment=rover)
     assert isinstance(r.gsvs["PGSV1"], gsv.ProxyGSV)
     assert set(g.gsvs) == {"PGSV1"} and set(r.composites) == {"frames"}
-    for i in range(5):
+    later = [11.0 + i for i in range(5)]  # after the model's own samples (t = 0 ... 10)
+    for i, t in enumerate(later):
         for name in ("orbit.earth", "orbit.mars", "landing site"):
-            ground.writer(name).update(float(i), gsv.Transform.from_components([1e11 + i, 0, 0]))
-        r.state_variables["rover location"].update(float(i), rover_arm.T_A_B)
+            ground.writer(name).update(t, gsv.Transform.from_components([1e11 + i, 0, 0]))
+        rover.writer("rover location").update(t, rover_arm.T_A_B)
     for _ in range(3):
         ground.tick()
         net.drain()
         rover.pump()
     one = m.build()
     for name in ("orbit.earth", "orbit.mars", "landing site"):
-        for i in range(5):
-            one.state_variables[name].update(float(i), gsv.Transform.from_components(
-                [1e11 + i, 0, 0]))
-    for i in range(5):
-        one.state_variables["rover location"].update(float(i), rover_arm.T_A_B)
-    want = one.composites["frames"].relationship("Earth", "A", t=2.5)
-    got = r.composites["frames"].relationship("Earth", "A", t=2.5)
-    np.testing.assert_array_equal(got.as_matrix(), want.as_matrix())
+        for i, t in enumerate(later):
+            one.state_variables[name].update(t, gsv.Transform.from_components([1e11 + i, 0, 0]))
+    for t in later:
+        one.state_variables["rover location"].update(t, rover_arm.T_A_B)
+    for t in (5.0, 13.5):
+        want = one.composites["frames"].relationship("Earth", "A", t=t)
+        got = r.composites["frames"].relationship("Earth", "A", t=t)
+        np.testing.assert_array_equal(got.as_matrix(), want.as_matrix())
+        np.testing.assert_array_equal(got.covariance, want.covariance)
     with pytest.raises(ModelError, match="needs a gsv.Deployment"):
         m.build("rover")
     ground.close()
@@ -290,3 +294,30 @@ def test_gsv_show_prints_the_model() -> None:
         assert text in res.output, text
     data = json.loads(runner.invoke(app, ["show", str(ROVER), "--json"]).output)
     assert data == load_model(ROVER).data
+
+
+def test_gsv_plot_shows_the_arm_switching_to_the_proximity_sensor(tmp_path) -> None:
+    """The rover model's proximity sensor sharpens from 50 mm to 0.5 mm over ten seconds:
+    arbitration leaves the arm chain for the sensor once, as the library's per-time choice."""
+    out = tmp_path / "switch.png"
+    res = CliRunner().invoke(app, ["plot", str(ROVER), "D", "E", "--start", "0", "--stop",
+                                   "10", "--step", "0.1", "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "101 times, 2 derivations, 1 switch(es)" in res.output
+    data = out.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
+    frames = load_model(ROVER).build().composites["frames"]
+    tt = np.arange(0.0, 10.05, 0.1)
+    per_time = frames.relationship("D", "E", t=tt, per_time=True)
+    sensor = frames.derivations("D", "E", t=5.0, n=2)
+    direct = next(d for d in sensor if d.path == ("D", "E")).evaluate(tt)
+    uses_sensor = np.all(np.isclose(per_time.translation, direct.translation), axis=-1)
+    assert not uses_sensor[0] and uses_sensor[-1]
+    assert np.count_nonzero(np.diff(uses_sensor.astype(int))) == 1
+    svg = tmp_path / "switch.svg"
+    res = CliRunner().invoke(app, ["plot", str(ROVER), "D", "E", "--start", "0", "--stop",
+                                   "10", "--step", "1", "-o", str(svg)])
+    assert res.exit_code == 0 and "derivation chosen" in svg.read_text()
+    bad = CliRunner().invoke(app, ["plot", str(ROVER), "D", "E", "--start", "5", "--stop",
+                                   "1", "--step", "1", "-o", str(svg)])
+    assert bad.exit_code == 2

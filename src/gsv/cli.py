@@ -11,6 +11,7 @@
     gsv show MODEL     what a model declares
     gsv query MODEL FROM TO --at TIME   a relationship in a model's graph, its derivations
     gsv draw MODEL -o frames.svg        the frame graph (also .png, .dot), a query highlighted
+    gsv plot MODEL FROM TO --start --stop --step -o plot.png   σ and arbitration over time
 """
 
 from __future__ import annotations
@@ -564,6 +565,80 @@ def draw(
         console.print(f"[red]error[/red]: {exc}")
         raise typer.Exit(code=2) from None
     console.print(f"wrote {output} ({len(pic.nodes)} nodes, {len(pic.edges)} edges)")
+
+
+@app.command()
+def plot(
+    model: Annotated[Path, typer.Argument(exists=True, dir_okay=False, readable=True,
+                                          help="the model file (TOML)")],
+    frm: Annotated[str, typer.Argument(metavar="FROM")],
+    to: Annotated[str, typer.Argument(metavar="TO")],
+    start: Annotated[str, typer.Option("--start", help="seconds or a UTC ISO date")],
+    stop: Annotated[str, typer.Option("--stop", help="seconds or a UTC ISO date")],
+    step: Annotated[float, typer.Option("--step", help="seconds between samples")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="plot.png or plot.svg")],
+    graph: Annotated[str | None, typer.Option("--graph", help="the composite to ask")] = None,
+    n: Annotated[int, typer.Option("--n", min=1, help="derivations considered")] = 5,
+) -> None:
+    """Plot FROM -> TO over time: the position and attitude σ of each derivation, and which
+    one arbitration (the default utility, per time) chooses at each time: the paper's rover
+    arm switching from the arm chain to the proximity sensor as it approaches."""
+    import numpy as np
+
+    from . import draw as gdraw
+    from .errors import GSVError
+
+    t0, t1 = _time(start), _time(stop)
+    if not step > 0 or not t1 >= t0 or (t1 - t0) / step > 1e6:
+        raise typer.BadParameter("--start <= --stop and --step > 0, at most 1e6 steps")
+    tt = np.arange(t0, t1 + step / 2, step)
+    try:
+        m = gmodel.load_model(model)
+        built = m.build()
+    except gmodel.ModelError as exc:
+        for p in exc.problems:
+            console.print(f"[red]{p}[/red]", highlight=False)
+        raise typer.Exit(code=1) from None
+    graphs = {**built.gsvs, **built.composites}
+    if graph is None:
+        if len(built.composites) != 1:
+            console.print("[red]error[/red]: name the graph with --graph")
+            raise typer.Exit(code=2)
+        graph = next(iter(built.composites))
+    if graph not in graphs:
+        console.print(f"[red]error[/red]: no graph {graph!r}")
+        raise typer.Exit(code=2)
+    g = graphs[graph]
+    try:
+        ds = g.derivations(frm, to, t=float(tt[len(tt) // 2]), n=n)
+    except GSVError as exc:
+        console.print(f"[red]{type(exc).__name__}[/red]: {exc}", highlight=False)
+        raise typer.Exit(code=1) from None
+    labels, sig, att, util = [], [], [], []
+    for d in ds:
+        labels.append(" → ".join(d.path))
+        try:
+            v = d.evaluate(tt)
+            u = np.asarray(g.relation_type.core.default_utility(v), dtype=float)
+            if isinstance(v, Transform):
+                s = np.sqrt(np.trace(v.position_covariance(), axis1=-2, axis2=-1))
+                a = np.degrees(np.sqrt(np.trace(np.asarray(v.covariance)[..., 3:, 3:],
+                                                axis1=-2, axis2=-1)))
+            else:
+                s = np.sqrt(np.asarray(v.covariance).reshape(len(tt)))
+                a = np.full(len(tt), np.nan)
+        except GSVError:
+            s = a = u = np.full(len(tt), np.nan)
+        sig.append(np.broadcast_to(s, tt.shape))
+        att.append(np.broadcast_to(a, tt.shape))
+        util.append(np.broadcast_to(np.where(np.isnan(u), -np.inf, u), tt.shape))
+    uu = np.array(util)
+    chosen = np.where(np.isfinite(uu).any(axis=0), np.argmax(uu, axis=0), -1)
+    gdraw.over_time(tt, labels, np.array(sig), chosen, output, title=f"{frm} → {to} in "
+                    f"{graph}", attitude=np.array(att) if g.relation_type is Transform else None)
+    switches = int(np.count_nonzero(np.diff(chosen)))
+    console.print(f"wrote {output}: {len(tt)} times, {len(ds)} derivations, {switches} "
+                  "switch(es) of the chosen one")
 
 
 def main() -> None:

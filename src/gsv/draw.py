@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["Picture", "picture", "to_dot", "write"]
+__all__ = ["Picture", "over_time", "picture", "to_dot", "write"]
 
 _COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
            "#7f7f7f", "#bcbd22", "#17becf"]
@@ -200,3 +200,57 @@ def _matplotlib(p: Picture, path: Path) -> None:
             fig.savefig(path, dpi=110, bbox_inches="tight")
         finally:
             plt.close(fig)
+
+
+def over_time(times: Any, labels: Sequence[str], sigma: Any, chosen: Any, path: str | Path, *,
+              title: str, unit: str = "m", attitude: Any = None) -> Path:
+    """A plot of arbitration over time (``gsv plot``): the σ of every derivation (``sigma``:
+    one row per derivation, NaN where it has no data; ``attitude`` likewise in degrees, or
+    None), the chosen one's drawn bold, and which derivation was chosen at each time
+    (``chosen``: indices into ``labels``, -1 for none). PNG or SVG by ``path``'s suffix."""
+    import numpy as np
+
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+    except ImportError as exc:  # pragma: no cover - the pictures extra installs it
+        raise ImportError("gsv plot needs matplotlib: pip install "
+                          "'graph-state-variables[pictures]'") from exc
+    path = Path(path)
+    if path.suffix.lower() not in (".png", ".svg"):
+        raise ValueError(f"gsv plot writes .png or .svg; got {path.name!r}")
+    tt = np.asarray(times, dtype=float)
+    sig = np.asarray(sigma, dtype=float)
+    ch = np.asarray(chosen)
+    rows = 3 if attitude is not None else 2
+    with plt.rc_context({"svg.fonttype": "none"}):
+        fig, axes = plt.subplots(rows, 1, figsize=(10, 2.6 * rows), sharex=True)
+        try:
+            ax = axes[0]
+            for k, lab in enumerate(labels):
+                ax.plot(tt, sig[k], lw=1.0, alpha=0.6, label=lab)
+            best = np.where(ch >= 0, sig[np.clip(ch, 0, None), np.arange(len(tt))], np.nan)
+            ax.plot(tt, best, "k-", lw=2.5, label="chosen")
+            ax.set_yscale("log")
+            ax.set_ylabel(f"position σ ({unit})")
+            ax.legend(fontsize=7, loc="best")
+            if attitude is not None:
+                att = np.asarray(attitude, dtype=float)
+                for k, lab in enumerate(labels):
+                    axes[1].plot(tt, att[k], lw=1.0, alpha=0.6, label=lab)
+                axes[1].set_ylabel("attitude σ (°)")
+            ax = axes[-1]
+            ax.step(tt, ch, where="post", color="k")
+            ax.set_yticks(range(len(labels)))
+            ax.set_yticklabels(labels, fontsize=7)
+            ax.set_ylim(-0.5, len(labels) - 0.5)
+            ax.set_xlabel("t (s)")
+            ax.set_title("derivation chosen", fontsize=9)
+            fig.suptitle(title)
+            fig.tight_layout()
+            fig.savefig(path, dpi=100)
+        finally:
+            plt.close(fig)
+    return path

@@ -45,7 +45,7 @@ _SOURCE = {"reader", "path", "paths", "description"}
 _READERS = ("spk", "oem", "aem", "urdf")
 _DEPLOYMENT = {"description"}
 _SV = {"type", "deployment", "estimator", "role", "interpolation", "window", "extrapolation",
-       "on_duplicate", "description"}
+       "on_duplicate", "description", "samples"}
 _CONST_T = {"type", "translation", "unit", "rotation", "sigma", "covariance", "description"}
 _CONST_S = {"type", "value", "variance", "sigma", "description"}
 _ROT = {"quaternion", "rpy", "sequence", "axis_angle", "matrix", "unit"}
@@ -98,6 +98,8 @@ class Model:
     data: dict[str, Any]
     types: dict[str, type[Relationship]] = field(default_factory=dict)
     constants: dict[str, Relationship] = field(default_factory=dict)
+    #: estimates given in the file, per state variable: (times, values)
+    samples: dict[str, tuple[list[float], list[Relationship]]] = field(default_factory=dict)
 
     # -------------------------------------------------------------------- views
     @property
@@ -155,6 +157,10 @@ class Model:
                     name, self.types[sv["type"]], interpolation=sv.get("interpolation"),
                     window=sv.get("window"), extrapolation=sv.get("extrapolation", "raise"),
                     on_duplicate=sv.get("on_duplicate", "error"))
+                if name in self.samples:
+                    times, values = self.samples[name]
+                    cls = self.types[sv["type"]]
+                    svs[name].update_many(np.asarray(times), cls.stack(values))
         gsvs: dict[str, Any] = {}
         for name, g in self.table("gsvs").items():
             if here is not None and g["deployment"] not in here:
@@ -178,6 +184,9 @@ class Model:
         for name, spec in self.table("sources").items():
             if here is None or name in needed:
                 gsvs[name] = read_source(spec, self.path, name)
+        if deployment is not None and with_deployment is not None:
+            for name, sv_obj in svs.items():  # the deployment holds their only writers
+                with_deployment.basis(sv_obj, self.table("state_variables")[name]["estimator"])
         if deployment is not None:
             for m, source in self.proxies_needed(deployment).items():
                 if with_deployment is None:
@@ -293,6 +302,7 @@ class _Checker:
         self.problems: list[Problem] = []
         self.types: dict[str, type[Relationship]] = dict(_BUILTIN)
         self.constants: dict[str, Relationship] = {}
+        self.samples: dict[str, tuple[list[float], list[Relationship]]] = {}
 
     def add(self, path: tuple[object, ...], message: str) -> None:
         line, col = self.pos.where(path)
@@ -357,7 +367,7 @@ class _Checker:
         if self.keys(("composites",), comps, set(comps) if isinstance(comps, dict) else set()):
             for name, c in comps.items():
                 self._composite(name, c, deployments, gsvs, comps)
-        return Model(self.file, d, self.types, self.constants)
+        return Model(self.file, d, self.types, self.constants, self.samples)
 
     def _source(self, name: str, src: Any) -> None:
         path = ("sources", name)
@@ -448,6 +458,53 @@ class _Checker:
         w = sv.get("window")
         if w is not None and (isinstance(w, bool) or not isinstance(w, int | float) or w <= 0):
             self.add((*path, "window"), f"'window' is seconds > 0; got {w!r}")
+        samples = sv.get("samples")
+        if samples is not None:
+            self._samples(name, path, sv, samples)
+
+    def _samples(self, name: str, path: tuple[object, ...], sv: dict[str, Any],
+                 samples: Any) -> None:
+        """Estimates given in the file: ``samples = [{ t = ..., <the keys of a constant> }]``
+        with times increasing (kept in ``self.samples``)."""
+        t_name = sv.get("type")
+        if not isinstance(samples, list) or not samples:
+            self.add((*path, "samples"), "'samples' is a non-empty array of { t = seconds, "
+                     "...the value's keys as for a constant }")
+            return
+        if t_name not in self.types:
+            return
+        cls = self.types[t_name]
+        times: list[float] = []
+        values: list[Relationship] = []
+        for k, item in enumerate(samples):
+            sp = (*path, "samples", k)
+            if not isinstance(item, dict):
+                self.add(sp, "a sample is an inline table { t = seconds, ... }")
+                return
+            t = item.get("t")
+            if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
+                self.add(sp, f"a sample needs 't' (seconds); got {t!r}")
+                return
+            if times and not t > times[-1]:
+                self.add(sp, f"sample times must increase; {t!r} follows {times[-1]!r}")
+                return
+            body = {key: v for key, v in item.items() if key != "t"}
+            body["type"] = t_name
+            try:
+                if cls is Transform:
+                    self.keys(sp, body, _CONST_T)
+                    value: Relationship | None = self._transform(sp, body)
+                else:
+                    self.keys(sp, body, _CONST_S)
+                    value = self._scalar(sp, body, cls)
+            except GSVError as exc:
+                self.add(sp, f"sample {k} of {name!r}: {exc}")
+                return
+            if value is None:
+                return
+            times.append(float(t))
+            values.append(value)
+        self.samples[name] = (times, values)
 
     def _constant(self, name: str, c: Any) -> None:
         path = ("constants", name)
