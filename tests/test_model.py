@@ -321,3 +321,26 @@ def test_gsv_plot_shows_the_arm_switching_to_the_proximity_sensor(tmp_path) -> N
     bad = CliRunner().invoke(app, ["plot", str(ROVER), "D", "E", "--start", "5", "--stop",
                                    "1", "--step", "1", "-o", str(svg)])
     assert bad.exit_code == 2
+
+
+def test_budget_fuse_and_consistency_on_a_model(tmp_path) -> None:
+    runner = CliRunner()
+    res = runner.invoke(app, ["budget", str(ROVER), "D", "E", "--at", "2", "--json"])
+    assert res.exit_code == 0, res.output
+    b = json.loads(res.output)
+    assert b["path"] == ["D", "C", "B", "A", "E"]  # the arm chain wins at t = 2 s
+    assert sum(t["fraction"] for t in b["terms"]) == pytest.approx(1.0)
+    assert b["terms"][0]["label"].startswith("A→E")  # vision dominates
+    text = runner.invoke(app, ["budget", str(ROVER), "D", "E", "--at", "9"]).output
+    assert text.startswith("uncertainty budget of D → E")  # the sensor, once close
+    res = runner.invoke(app, ["fuse", str(ROVER), "D", "E", "--at", "5", "--json"])
+    assert res.exit_code == 0, res.output
+    assert len(json.loads(res.output)["derivations"]) == 2
+    res = runner.invoke(app, ["consistency", str(ROVER), "--at", "5", "--json"])
+    assert res.exit_code == 0 and json.loads(res.output)["cycles"][0]["p_value"] > 0.01
+    off = tmp_path / "off.toml"  # the proximity sensor 30 cm off: the loop disagrees
+    off.write_text(ROVER.read_text().replace("[0.456485, 0.251314", "[0.756485, 0.251314"))
+    res = runner.invoke(app, ["consistency", str(off), "--at", "9"])
+    assert res.exit_code == 1 and "1 inconsistent" in res.output
+    res = runner.invoke(app, ["budget", str(ROVER), "D", "nowhere", "--at", "2"])
+    assert res.exit_code == 1 and "UnknownNodeError" in res.output

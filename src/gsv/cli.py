@@ -12,6 +12,7 @@
     gsv query MODEL FROM TO --at TIME   a relationship in a model's graph, its derivations
     gsv draw MODEL -o frames.svg        the frame graph (also .png, .dot), a query highlighted
     gsv plot MODEL FROM TO --start --stop --step -o plot.png   σ and arbitration over time
+    gsv budget|fuse MODEL FROM TO --at T, gsv consistency MODEL --at T   analyses at a time
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from . import Gain, Link, Offset, Relationship, Transform, Traversability, __version__
+from . import budget as gbudget
 from . import io as gio
 from . import model as gmodel
 
@@ -639,6 +641,118 @@ def plot(
     switches = int(np.count_nonzero(np.diff(chosen)))
     console.print(f"wrote {output}: {len(tt)} times, {len(ds)} derivations, {switches} "
                   "switch(es) of the chosen one")
+
+
+def _model_graph(model: Path, graph: str | None) -> tuple[Any, str]:
+    """The model built in one process, and the graph named ``graph`` (default: the only
+    composite); exits 1 on a bad model, 2 on a bad name."""
+    try:
+        built = gmodel.load_model(model).build()
+    except gmodel.ModelError as exc:
+        for p in exc.problems:
+            console.print(f"[red]{p}[/red]", highlight=False)
+        raise typer.Exit(code=1) from None
+    graphs = {**built.gsvs, **built.composites}
+    if graph is None:
+        if len(built.composites) != 1:
+            console.print("[red]error[/red]: name the graph with --graph; the model has "
+                          f"{', '.join(sorted(graphs))}")
+            raise typer.Exit(code=2)
+        graph = next(iter(built.composites))
+    if graph not in graphs:
+        console.print(f"[red]error[/red]: no graph {graph!r}; the model has "
+                      f"{', '.join(sorted(graphs))}")
+        raise typer.Exit(code=2)
+    return graphs[graph], graph
+
+
+def _failed(exc: Exception) -> None:
+    from .errors import GSVError
+
+    if not isinstance(exc, GSVError):
+        raise exc
+    console.print(f"[red]{type(exc).__name__}[/red]: {exc}", highlight=False)
+    raise typer.Exit(code=1) from None
+
+
+_MODEL = Annotated[Path, typer.Argument(exists=True, dir_okay=False, readable=True,
+                                        help="the model file (TOML)")]
+_AT = Annotated[str | None, typer.Option("--at", help="seconds or a UTC ISO date")]
+_GRAPH = Annotated[str | None, typer.Option("--graph", help="the composite or GSV to ask")]
+_JSON = Annotated[bool, typer.Option("--json", help="print JSON")]
+
+
+@app.command()
+def budget(model: _MODEL, frm: Annotated[str, typer.Argument(metavar="FROM")],
+           to: Annotated[str, typer.Argument(metavar="TO")], at: _AT = None,
+           graph: _GRAPH = None, as_json: _JSON = False) -> None:
+    """The uncertainty budget of the chosen derivation of FROM -> TO: one term per edge and
+    per dependency, largest first, adding up to the derived covariance."""
+    import json
+
+    g, _ = _model_graph(model, graph)
+    try:
+        d = g.derivations(frm, to, t=None if at is None else _time(at), n=1)[0]
+        b = gbudget(d)
+    except Exception as exc:
+        _failed(exc)
+    if as_json:
+        print(json.dumps({"path": list(d.path), "terms": [
+            {"label": t.label, "kind": t.kind, "trace": float(t.trace),
+             "fraction": float(t.fraction)} for t in b.terms]}, indent=2))
+        return
+    console.print(str(b), highlight=False)
+
+
+@app.command()
+def fuse(model: _MODEL, frm: Annotated[str, typer.Argument(metavar="FROM")],
+         to: Annotated[str, typer.Argument(metavar="TO")], at: _AT = None, graph: _GRAPH = None,
+         as_json: _JSON = False) -> None:
+    """The best linear unbiased estimate of FROM -> TO from all its derivations, shared edges
+    and dependencies accounted for."""
+    import json
+
+    import numpy as np
+
+    g, _ = _model_graph(model, graph)
+    try:
+        f = g.fuse(frm, to, t=None if at is None else _time(at))
+    except Exception as exc:
+        _failed(exc)
+    if as_json:
+        v = f.value
+        out: dict[str, Any] = {"derivations": [list(d.path) for d in f.derivations],
+                               "params": np.asarray(v.params).tolist(),
+                               "covariance": np.asarray(v.covariance).tolist()}
+        print(json.dumps(out, indent=2))
+        return
+    console.print(str(f), highlight=False)
+
+
+@app.command()
+def consistency(model: _MODEL, at: _AT = None, graph: _GRAPH = None,
+                alpha: Annotated[float, typer.Option("--alpha", help="the test's level")] = 0.01,
+                as_json: _JSON = False) -> None:
+    """Check every independent loop of a model's graph (do its derivations agree within
+    their uncertainty?) and rank suspect edges. Exit code 1 when a loop is inconsistent."""
+    import json
+
+    g, _ = _model_graph(model, graph)
+    try:
+        r = g.consistency_report(t=None if at is None else _time(at), alpha=alpha)
+    except Exception as exc:
+        _failed(exc)
+    bad = [c for c in r.cycles if float(c.p_value) < alpha]
+    if as_json:
+        print(json.dumps({"alpha": alpha, "cycles": [
+            {"path": [h.start for h in c.hops] + [c.hops[-1].end], "p_value": float(c.p_value),
+             "dof": c.dof} for c in r.cycles],
+            "suspects": [{"edge": e.label(), "explained": float(x)} for e, x in r.suspects]},
+            indent=2))
+    else:
+        console.print(str(r), highlight=False)
+    if bad:
+        raise typer.Exit(code=1)
 
 
 def main() -> None:
