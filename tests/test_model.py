@@ -344,3 +344,40 @@ def test_budget_fuse_and_consistency_on_a_model(tmp_path) -> None:
     assert res.exit_code == 1 and "1 inconsistent" in res.output
     res = runner.invoke(app, ["budget", str(ROVER), "D", "nowhere", "--at", "2"])
     assert res.exit_code == 1 and "UnknownNodeError" in res.output
+
+
+def test_gsv_run_starts_a_models_deployments_over_zenoh(tmp_path) -> None:
+    """Two `gsv run` processes, ground and rover, on 127.0.0.1: the rover mirrors PGSV1 with the
+    ground's samples."""
+    import socket
+    import subprocess
+
+    pytest.importorskip("zenoh")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    text = ROVER.read_text().replace(
+        '[deployments.ground]\n',
+        f'[deployments.ground]\nlisten = ["tcp/127.0.0.1:{port}"]\nstore = "g.db"\n').replace(
+        '[deployments.rover]\n',
+        f'[deployments.rover]\nconnect = ["tcp/127.0.0.1:{port}"]\nstore = "r.db"\n')
+    model = tmp_path / "rover_arm.toml"
+    model.write_text(text)
+    cmd = [sys.executable, "-m", "gsv.cli", "run", str(model), "--seconds"]
+    ground = subprocess.Popen([*cmd, "4", "-d", "ground"], stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True)
+    try:
+        rover = subprocess.run([*cmd, "3", "-d", "rover"], capture_output=True, text=True,
+                               timeout=60)
+    finally:
+        ground.wait(timeout=60)
+        assert ground.stdout is not None
+        ground_out = ground.stdout.read()
+        ground.stdout.close()
+    assert rover.returncode == 0, rover.stdout + rover.stderr
+    assert "estimates orbit.earth, orbit.mars, landing site" in ground_out, ground_out
+    assert "estimates rover location, rock by vision, proximity sensor" in rover.stdout
+    assert "proxies landing site 2, orbit.earth 2, orbit.mars 2" in rover.stdout, rover.stdout
+    assert (tmp_path / "r.db").exists() and (tmp_path / "g.db").exists()
+    bad = CliRunner().invoke(app, ["run", str(model), "-d", "moon", "--seconds", "0"])
+    assert bad.exit_code == 2

@@ -13,6 +13,7 @@
     gsv draw MODEL -o frames.svg        the frame graph (also .png, .dot), a query highlighted
     gsv plot MODEL FROM TO --start --stop --step -o plot.png   σ and arbitration over time
     gsv budget|fuse MODEL FROM TO --at T, gsv consistency MODEL --at T   analyses at a time
+    gsv run MODEL --deployment NAME     start one deployment of a model (over Zenoh)
 """
 
 from __future__ import annotations
@@ -753,6 +754,60 @@ def consistency(model: _MODEL, at: _AT = None, graph: _GRAPH = None,
         console.print(str(r), highlight=False)
     if bad:
         raise typer.Exit(code=1)
+
+
+@app.command()
+def run(
+    model: _MODEL,
+    deployment: Annotated[str, typer.Option("--deployment", "-d",
+                                            help="the deployment to start")],
+    seconds: Annotated[float | None, typer.Option(
+        "--seconds", help="stop after this long (default: until interrupted)")] = None,
+    store: Annotated[Path | None, typer.Option(
+        "--store", help="its SQLite store (default: the model's, or NAME.db beside it)")] = None,
+) -> None:
+    """Start deployment NAME of a model: its basis state variables (with the model's samples,
+    or restored from its store), its GSVs published to the deployments whose composites hold
+    them, proxy GSVs of the others', over Zenoh on the endpoints the model gives it
+    (``listen``, ``connect``). Prints what it holds every second."""
+    import time as _t
+
+    from .deploy import ZenohTransport
+
+    try:
+        m = gmodel.load_model(model)
+    except gmodel.ModelError as exc:
+        for p in exc.problems:
+            console.print(f"[red]{p}[/red]", highlight=False)
+        raise typer.Exit(code=1) from None
+    if deployment not in m.table("deployments"):
+        console.print(f"[red]error[/red]: no deployment {deployment!r}; the model has "
+                      f"{', '.join(m.deployments)}")
+        raise typer.Exit(code=2)
+    spec = m.table("deployments")[deployment]
+    here = Path(m.path).resolve().parent
+    path = store or here / spec.get("store", f"{deployment}.db")
+    transport = ZenohTransport(listen=spec.get("listen", []), connect=spec.get("connect", []))
+    from . import Deployment
+
+    dep = Deployment(deployment, transport, store=path)
+    try:
+        built = m.build(deployment, with_deployment=dep)
+        console.print(f"deployment [bold]{deployment}[/bold] of {m.name}: estimates "
+                      f"{', '.join(built.state_variables) or 'nothing'}; GSVs "
+                      f"{', '.join(built.gsvs) or 'none'}; composites "
+                      f"{', '.join(built.composites) or 'none'}; store {path}", highlight=False)
+        end = None if seconds is None else _t.monotonic() + seconds
+        while end is None or _t.monotonic() < end:
+            _t.sleep(1.0 if end is None else max(0.0, min(1.0, end - _t.monotonic())))
+            held = ", ".join(f"{n} {p.received}" for n, p in sorted(dep.proxies.items()))
+            console.print(f"{deployment}: proxies {held or 'none'}; rejected "
+                          f"{sum(v for k, v in dep.stats.items() if k.startswith('rejected'))}",
+                          highlight=False)
+    except KeyboardInterrupt:  # pragma: no cover - interactive
+        pass
+    finally:
+        dep.close()
 
 
 def main() -> None:

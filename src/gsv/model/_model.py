@@ -43,7 +43,7 @@ _TOP = {"gsv_model", "name", "description", "deployments", "types", "state_varia
         "constants", "sources", "gsvs", "composites"}
 _SOURCE = {"reader", "path", "paths", "description"}
 _READERS = ("spk", "oem", "aem", "urdf")
-_DEPLOYMENT = {"description"}
+_DEPLOYMENT = {"description", "listen", "connect", "store"}
 _SV = {"type", "deployment", "estimator", "role", "interpolation", "window", "extrapolation",
        "on_duplicate", "description", "samples"}
 _CONST_T = {"type", "translation", "unit", "rotation", "sigma", "covariance", "description"}
@@ -344,7 +344,16 @@ class _Checker:
         if self.keys(("deployments",), deployments, set(deployments) if isinstance(
                 deployments, dict) else set()):
             for name, t in deployments.items():
-                self.keys(("deployments", name), t, _DEPLOYMENT)
+                if not self.keys(("deployments", name), t, _DEPLOYMENT):
+                    continue
+                for key in ("listen", "connect"):
+                    v = t.get(key, [])
+                    if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+                        self.add(("deployments", name, key), f"'{key}' is a list of Zenoh "
+                                 "endpoints such as 'tcp/127.0.0.1:7447'")
+                if "store" in t and not isinstance(t["store"], str):
+                    self.add(("deployments", name, "store"), "'store' is the path of the "
+                             "deployment's SQLite store (relative to the model file)")
         self._types(d.get("types", {}))
         svs = d.get("state_variables", {})
         if self.keys(("state_variables",), svs, set(svs) if isinstance(svs, dict) else set()):
