@@ -379,5 +379,8 @@ def test_gsv_run_starts_a_models_deployments_over_zenoh(tmp_path) -> None:
     assert "estimates rover location, rock by vision, proximity sensor" in rover.stdout
     assert "proxies landing site 2, orbit.earth 2, orbit.mars 2" in rover.stdout, rover.stdout
     assert (tmp_path / "r.db").exists() and (tmp_path / "g.db").exists()
+    again = subprocess.run([*cmd, "0.5", "-d", "ground"], capture_output=True, text=True,
+                           timeout=60)  # a restart: history from its store, not the samples
+    assert again.returncode == 0, again.stdout + again.stderr
     bad = CliRunner().invoke(app, ["run", str(model), "-d", "moon", "--seconds", "0"])
     assert bad.exit_code == 2

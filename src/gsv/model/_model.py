@@ -157,7 +157,10 @@ class Model:
                     name, self.types[sv["type"]], interpolation=sv.get("interpolation"),
                     window=sv.get("window"), extrapolation=sv.get("extrapolation", "raise"),
                     on_duplicate=sv.get("on_duplicate", "error"))
-                if name in self.samples:
+                restarting = (with_deployment is not None and name in
+                              with_deployment.store.state_variables()
+                              and with_deployment.store.committed_seq(name) > 0)
+                if name in self.samples and not restarting:  # else its store has its history
                     times, values = self.samples[name]
                     cls = self.types[sv["type"]]
                     svs[name].update_many(np.asarray(times), cls.stack(values))
