@@ -384,3 +384,64 @@ def test_gsv_run_starts_a_models_deployments_over_zenoh(tmp_path) -> None:
     assert again.returncode == 0, again.stdout + again.stderr
     bad = CliRunner().invoke(app, ["run", str(model), "-d", "moon", "--seconds", "0"])
     assert bad.exit_code == 2
+
+
+EDL = ROOT / "examples" / "models" / "mars_edl.toml"
+
+
+def test_the_mars_edl_model_gives_thruster_torques_about_the_moving_com() -> None:
+    """The EDL model's derived COM offset (a function of the propellant mass state) and the
+    thrusters' calibration frames: each roll thruster's torque about the centre of mass, from
+    the model, equals a computation by hand (no gsv) at three times of the descent."""
+    frames = load_model(EDL).build().composites["frames"]
+    dry, dry_com, tank, thrust = 600.0, np.array([0.02, -0.01, 0.45]), np.array([0, 0, 0.3]), 22.0
+    for t, m in ((0.0, 250.0), (30.0, 215.0), (120.0, 95.0)):  # propellant linear in time
+        com = (dry * dry_com + m * tank) / (dry + m)
+        for i in range(4):
+            az = np.radians(45.0 + 90.0 * i)
+            pos = np.array([1.1 * np.cos(az), 1.1 * np.sin(az), 0.6])
+            sense = 1.0 if i % 2 == 0 else -1.0
+            tangent = sense * np.array([-np.sin(az), np.cos(az), 0.0])
+            by_hand = np.cross(pos - com, tangent) * thrust
+            arm = frames.express(gsv.Point(f"RT{i + 1}", [0.0, 0.0, 0.0]), "COM", t=t)
+            force = frames.express(gsv.Vector(f"RT{i + 1}", [0.0, 0.0, 1.0]), "COM", t=t)
+            np.testing.assert_allclose(np.cross(arm.coords, force.components) * thrust, by_hand,
+                                       atol=1e-9)
+    # the model's answer equals examples/lander_torque.py's Python build
+    import lander_torque
+
+    levels = np.array([1.0, 0.0, 1.0, 0.0])
+    py = lander_torque.torques(lander_torque.build(), 60.0, levels)
+    model_lander = lander_torque.Lander(frames, None, ["RT1", "RT2", "RT3", "RT4"])
+    np.testing.assert_allclose(lander_torque.torques(model_lander, 60.0, levels), py,
+                               atol=1e-9)
+    res = CliRunner().invoke(app, ["check", str(EDL), "--json"])
+    assert res.exit_code == 0, res.output
+    est = json.loads(res.output)["deployments"]["lander"]["estimates"]
+    assert est["COM offset"] == "derived from propellant mass"
+
+
+def test_derived_state_variables_are_checked() -> None:
+    text = """gsv_model = 1
+[deployments.d]
+[state_variables.a]
+type = "Offset"
+deployment = "d"
+role = "derived"
+function = "nowhere_module:f"
+inputs = ["b", "zzz"]
+window = 3.0
+[state_variables.b]
+type = "Offset"
+deployment = "d"
+role = "derived"
+function = "math:sqrt"
+inputs = ["a"]
+"""
+    with pytest.raises(ModelError) as info:
+        loads(text, str(ROOT / "m.toml"))
+    msgs = "\\n".join(p.message for p in info.value.problems)
+    assert "no state variable 'zzz'" in msgs
+    assert "cannot import 'nowhere_module:f'" in msgs
+    assert "a derived state variable has no 'window'" in msgs
+    assert "is derived from itself" in msgs

@@ -256,8 +256,8 @@ def analysis(m: gmodel.Model) -> dict[str, Any]:
                            "composites": {}}
     for d in m.deployments:
         out["deployments"][d] = {
-            "estimates": {n: sv["estimator"] for n, sv in svs.items()
-                          if sv["deployment"] == d},
+            "estimates": {n: sv.get("estimator", "derived from " + ", ".join(
+                sv.get("inputs", []))) for n, sv in svs.items() if sv["deployment"] == d},
             "gsvs": [n for n, g in gsvs.items() if g["deployment"] == d],
             "composites": [n for n, c in m.table("composites").items()
                            if c["deployment"] == d],
@@ -314,7 +314,8 @@ def show(
     for col in ("name", "type", "deployment", "estimator", "interpolation", "window (s)"):
         svs.add_column(col)
     for name, sv in m.table("state_variables").items():
-        svs.add_row(name, sv["type"], sv["deployment"], sv["estimator"],
+        svs.add_row(name, sv["type"], sv["deployment"],
+                    sv.get("estimator", f"derived by {sv.get('function')}"),
                     str(sv.get("interpolation", "default")), str(sv.get("window", "-")))
     console.print(svs)
     consts = Table(title="constants")

@@ -28,7 +28,7 @@ from ..api import BasisGSV, CompositeGSV
 from ..deploy import Deployment
 from ..errors import GSVError
 from ..relations import Gain, Link, Offset, Relationship, Transform, Traversability
-from ..timelines import StateVariable
+from ..timelines import DerivedStateVariable, StateVariable
 from ._positions import Positions
 
 __all__ = ["Built", "Model", "ModelError", "Problem", "load_model"]
@@ -45,7 +45,7 @@ _SOURCE = {"reader", "path", "paths", "description"}
 _READERS = ("spk", "oem", "aem", "urdf")
 _DEPLOYMENT = {"description", "listen", "connect", "store"}
 _SV = {"type", "deployment", "estimator", "role", "interpolation", "window", "extrapolation",
-       "on_duplicate", "description", "samples"}
+       "on_duplicate", "description", "samples", "function", "inputs"}
 _CONST_T = {"type", "translation", "unit", "rotation", "sigma", "covariance", "description"}
 _CONST_S = {"type", "value", "variance", "sigma", "description"}
 _ROT = {"quaternion", "rpy", "sequence", "axis_angle", "matrix", "unit"}
@@ -100,6 +100,8 @@ class Model:
     constants: dict[str, Relationship] = field(default_factory=dict)
     #: estimates given in the file, per state variable: (times, values)
     samples: dict[str, tuple[list[float], list[Relationship]]] = field(default_factory=dict)
+    #: the functions of derived state variables, by name
+    functions: dict[str, Any] = field(default_factory=dict)
 
     # -------------------------------------------------------------------- views
     @property
@@ -152,7 +154,7 @@ class Model:
         here = None if deployment is None else {deployment}
         svs: dict[str, StateVariable[Any]] = {}
         for name, sv in self.table("state_variables").items():
-            if here is None or sv["deployment"] in here:
+            if (here is None or sv["deployment"] in here) and sv.get("role") != "derived":
                 svs[name] = StateVariable(
                     name, self.types[sv["type"]], interpolation=sv.get("interpolation"),
                     window=sv.get("window"), extrapolation=sv.get("extrapolation", "raise"),
@@ -164,6 +166,18 @@ class Model:
                     times, values = self.samples[name]
                     cls = self.types[sv["type"]]
                     svs[name].update_many(np.asarray(times), cls.stack(values))
+        derived = {n: sv for n, sv in self.table("state_variables").items()
+                   if sv.get("role") == "derived" and (here is None or sv["deployment"] in here)}
+
+        def make_derived(n: str) -> Any:
+            if n not in svs:
+                sv = derived[n]
+                ins = [make_derived(x) if x in derived else svs[x] for x in sv["inputs"]]
+                svs[n] = DerivedStateVariable(n, self.types[sv["type"]], ins, self.functions[n])
+            return svs[n]
+
+        for n in derived:
+            make_derived(n)
         gsvs: dict[str, Any] = {}
         for name, g in self.table("gsvs").items():
             if here is not None and g["deployment"] not in here:
@@ -189,7 +203,9 @@ class Model:
                 gsvs[name] = read_source(spec, self.path, name)
         if deployment is not None and with_deployment is not None:
             for name, sv_obj in svs.items():  # the deployment holds their only writers
-                with_deployment.basis(sv_obj, self.table("state_variables")[name]["estimator"])
+                if name not in derived:
+                    with_deployment.basis(sv_obj,
+                                          self.table("state_variables")[name]["estimator"])
         if deployment is not None:
             for m, source in self.proxies_needed(deployment).items():
                 if with_deployment is None:
@@ -306,6 +322,7 @@ class _Checker:
         self.types: dict[str, type[Relationship]] = dict(_BUILTIN)
         self.constants: dict[str, Relationship] = {}
         self.samples: dict[str, tuple[list[float], list[Relationship]]] = {}
+        self.functions: dict[str, Any] = {}
 
     def add(self, path: tuple[object, ...], message: str) -> None:
         line, col = self.pos.where(path)
@@ -379,7 +396,7 @@ class _Checker:
         if self.keys(("composites",), comps, set(comps) if isinstance(comps, dict) else set()):
             for name, c in comps.items():
                 self._composite(name, c, deployments, gsvs, comps)
-        return Model(self.file, d, self.types, self.constants, self.samples)
+        return Model(self.file, d, self.types, self.constants, self.samples, self.functions)
 
     def _source(self, name: str, src: Any) -> None:
         path = ("sources", name)
@@ -417,11 +434,8 @@ class _Checker:
                 self.add(path, f"type {name!r} is given by an import path 'module:Class'; got "
                          f"{ref!r}")
                 continue
-            mod, _, cls_name = ref.partition(":")
-            try:
-                cls = getattr(importlib.import_module(mod), cls_name)
-            except (ImportError, AttributeError) as exc:
-                self.add(path, f"type {name!r}: cannot import {ref!r} ({exc})")
+            cls = self._import(ref, path)
+            if cls is None:
                 continue
             if not (isinstance(cls, type) and issubclass(cls, Relationship)):
                 self.add(path, f"type {name!r}: {ref!r} is not a gsv.Relationship subclass")
@@ -455,12 +469,16 @@ class _Checker:
             return
         self._type(path, sv)
         self._deployment(path, sv, deployments)
-        self.need(path, sv, "estimator", str, "the name of the estimator that writes it")
         role = sv.get("role", "basis")
+        if role == "derived":
+            self._derived(name, path, sv)
+            return
+        self.need(path, sv, "estimator", str, "the name of the estimator that writes it")
         if role != "basis":
-            self.add((*path, "role"), f"role {role!r}: a model's state variables are basis "
-                     "state variables of their deployment (proxies follow from the "
-                     "composites that hold their GSVs elsewhere)")
+            self.add((*path, "role"), f"role {role!r}: a model's state variables are 'basis' "
+                     "(estimated in their deployment) or 'derived' (computed by a function of "
+                     "others); proxies follow from the composites that hold their GSVs "
+                     "elsewhere")
         for key, options in (("interpolation", ("linear", "hold", "hermite", "nearest")),
                              ("extrapolation", ("raise", "hold")),
                              ("on_duplicate", ("error", "replace"))):
@@ -473,6 +491,96 @@ class _Checker:
         samples = sv.get("samples")
         if samples is not None:
             self._samples(name, path, sv, samples)
+
+    def _derived(self, name: str, path: tuple[object, ...], sv: dict[str, Any]) -> None:
+        """``role = "derived"``: ``function = "module:name"`` (called as ``function(t,
+        *input_values)``, vectorized over times) of ``inputs`` (state variables of the same
+        deployment)."""
+        for key in ("samples", "interpolation", "window", "estimator"):
+            if key in sv:
+                self.add((*path, key), f"a derived state variable has no '{key}' (it is "
+                         "computed from its inputs)")
+        inputs = sv.get("inputs")
+        svs = self.data.get("state_variables", {})
+        if not isinstance(inputs, list) or not inputs or not all(
+                isinstance(x, str) for x in inputs):
+            self.add((*path, "inputs") if "inputs" in sv else path,
+                     "a derived state variable needs 'inputs', a list of state variable names")
+        else:
+            for x in inputs:
+                other = svs.get(x)
+                if not isinstance(other, dict):
+                    near = difflib.get_close_matches(x, list(svs), n=1)
+                    self.add((*path, "inputs"), f"no state variable {x!r}"
+                             + (f"; did you mean '{near[0]}'?" if near else ""))
+                elif other.get("deployment") != sv.get("deployment"):
+                    self.add((*path, "inputs"), f"input {x!r} is estimated in deployment "
+                             f"{other.get('deployment')!r}, not {sv.get('deployment')!r}")
+            seen, stack = {name}, list(inputs)
+            while stack:  # a cycle among derived state variables
+                x = stack.pop()
+                if x == name:
+                    self.add((*path, "inputs"), f"state variable {name!r} is derived from "
+                             "itself (through its inputs)")
+                    break
+                other = svs.get(x)
+                if isinstance(other, dict) and other.get("role") == "derived" and x not in seen:
+                    seen.add(x)
+                    stack += [y for y in other.get("inputs", []) if isinstance(y, str)]
+        ref = sv.get("function")
+        if not isinstance(ref, str) or ":" not in ref:
+            self.add((*path, "function") if "function" in sv else path,
+                     "a derived state variable needs 'function', an import path "
+                     "'module:name' (the model's folder is on the import path)")
+            return
+        fn = self._import(ref, (*path, "function"))
+        if fn is not None and not callable(fn):
+            self.add((*path, "function"), f"{ref!r} is not callable")
+        elif fn is not None:
+            self.functions[name] = fn
+
+    def _import(self, ref: str, path: tuple[object, ...]) -> Any:
+        """``module:name`` imported with the model file's folder on ``sys.path``."""
+        import sys
+
+        mod, _, attr = ref.rpartition(":")
+        folder = str(Path(self.file).resolve().parent)
+        if mod.endswith(".py"):  # a file, relative to the model's folder
+            return self._import_file(Path(folder) / mod, attr, ref, path)
+        added = folder not in sys.path
+        if added:
+            sys.path.insert(0, folder)
+        try:
+            return getattr(importlib.import_module(mod), attr)
+        except (ImportError, AttributeError) as exc:
+            self.add(path, f"cannot import {ref!r} ({type(exc).__name__}: {exc})")
+            return None
+        finally:
+            if added:
+                sys.path.remove(folder)
+
+    def _import_file(self, file: Path, attr: str, ref: str, path: tuple[object, ...]) -> Any:
+        import sys
+
+        key = f"gsv_model_{abs(hash(str(file.resolve())))}"
+        module = sys.modules.get(key)
+        if module is None:
+            spec = importlib.util.spec_from_file_location(key, file)
+            if spec is None or spec.loader is None or not file.is_file():
+                self.add(path, f"cannot import {ref!r}: no Python file {str(file)!r}")
+                return None
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[key] = module  # before running it (dataclasses look it up there)
+            try:
+                spec.loader.exec_module(module)
+            except Exception as exc:
+                del sys.modules[key]
+                self.add(path, f"cannot import {ref!r} ({type(exc).__name__}: {exc})")
+                return None
+        if not hasattr(module, attr):
+            self.add(path, f"cannot import {ref!r}: {file.name} has no {attr!r}")
+            return None
+        return getattr(module, attr)
 
     def _samples(self, name: str, path: tuple[object, ...], sv: dict[str, Any],
                  samples: Any) -> None:
