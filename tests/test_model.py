@@ -445,3 +445,29 @@ inputs = ["a"]
     assert "cannot import 'nowhere_module:f'" in msgs
     assert "a derived state variable has no 'window'" in msgs
     assert "is derived from itself" in msgs
+
+
+LINKS = ROOT / "examples" / "models" / "link_budget.toml"
+
+
+def test_the_link_budget_model_voltages_db_gains_and_rates() -> None:
+    runner = CliRunner()
+
+    def ask(frm, to, graph, n=1):
+        res = runner.invoke(app, ["query", str(LINKS), frm, to, "--graph", graph, "--n",
+                                  str(n), "--json"])
+        assert res.exit_code == 0, res.output
+        return json.loads(res.output)["derivations"]
+
+    v = ask("ground", "cell", "power")[0]  # voltages add, variances add
+    assert v["value"] == pytest.approx(27.5) and v["sigma"] == pytest.approx(np.hypot(0.1, 0.02))
+    g = ask("transmitter", "radiated", "rf")[0]  # dB add, σ in dB root-sum-square
+    assert g["db"] == pytest.approx(48.5)
+    assert g["sigma_db"] == pytest.approx(np.sqrt(0.5**2 + 0.2**2 + 0.3**2))
+    back = ask("radiated", "transmitter", "rf")[0]
+    assert back["db"] == pytest.approx(-48.5)
+    links = ask("rover", "DSN", "comms", n=2)  # arbitration by rate: the relay wins
+    assert links[0]["path"] == ["rover", "orbiter", "DSN"] and links[0]["value"] == 2.0e6
+    assert links[1]["path"] == ["rover", "DSN"] and links[1]["value"] == 3.2e4
+    with pytest.raises(ModelError, match="'db' is for Gain values"):
+        loads('gsv_model = 1\n[constants.x]\ntype = "Offset"\ndb = 3.0\n')

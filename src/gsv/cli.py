@@ -479,10 +479,13 @@ def query(
                     np.asarray(v.covariance)[3:, 3:]))))
             if v.has_derivative:
                 row["velocity_m_s"] = np.asarray(v.velocity).tolist()
-        else:
+        elif isinstance(v, Gain):
+            row["db"] = float(np.asarray(v.db).reshape(-1)[0])
+            row["sigma_db"] = float(np.asarray(v.db_std).reshape(-1)[0])
+        else:  # Offset, Link (rate), Traversability (cost)
             row["value"] = float(np.asarray(v.params).reshape(-1)[0])
-            if v.has_covariance:
-                row["sigma"] = float(np.sqrt(np.asarray(v.covariance).reshape(-1)[0]))
+            row["sigma"] = float(np.sqrt(np.asarray(v.covariance).reshape(-1)[0])) \
+                if v.has_covariance else 0.0
         if explain:
             row["hops"] = [repr(h) for h in d.hops]
         rows.append(row)
@@ -491,16 +494,22 @@ def query(
                           "derivations": rows}, indent=2))
         return
     table = Table(title=f"{frm} → {to} in {graph}" + ("" if t is None else f" at t = {t!r} s"))
-    for col in ("rank", "path", "translation (m)", "σ position (m)", "σ attitude (°)",
-                "utility"):
+    rt = graphs[graph].relation_type
+    unit = {"Offset": "", "Link": " (bit/s)", "Traversability": " (cost)"}.get(rt.__name__, "")
+    cols = (("translation (m)", "σ position (m)", "σ attitude (°)") if rt is Transform
+            else ("gain (dB)", "σ (dB)") if rt is Gain else (f"value{unit}", "σ"))
+    for col in ("rank", "path", *cols, "utility"):
         table.add_column(col)
     for row in rows:
-        tr = row.get("translation_m", row.get("value"))
-        table.add_row(str(row["rank"]), " → ".join(row["path"]),
-                      np.array2string(np.asarray(tr), precision=6) if tr is not None else "-",
-                      f"{row['position_sigma_m']:.6g}" if "position_sigma_m" in row
-                      else f"{row.get('sigma', 0.0):.6g}",
-                      f"{row['attitude_sigma_deg']:.6g}" if "attitude_sigma_deg" in row else "-",
+        if rt is Transform:
+            cells = [np.array2string(np.asarray(row["translation_m"]), precision=6),
+                     f"{row['position_sigma_m']:.6g}" if "position_sigma_m" in row else "0",
+                     f"{row['attitude_sigma_deg']:.6g}" if "attitude_sigma_deg" in row else "0"]
+        elif rt is Gain:
+            cells = [f"{row['db']:.6g}", f"{row['sigma_db']:.6g}"]
+        else:
+            cells = [f"{row['value']:.6g}", f"{row['sigma']:.6g}"]
+        table.add_row(str(row["rank"]), " → ".join(row["path"]), *cells,
                       f"{row['utility']:.6g}")
     console.print(table)
     if explain:

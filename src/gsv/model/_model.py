@@ -47,7 +47,7 @@ _DEPLOYMENT = {"description", "listen", "connect", "store"}
 _SV = {"type", "deployment", "estimator", "role", "interpolation", "window", "extrapolation",
        "on_duplicate", "description", "samples", "function", "inputs"}
 _CONST_T = {"type", "translation", "unit", "rotation", "sigma", "covariance", "description"}
-_CONST_S = {"type", "value", "variance", "sigma", "description"}
+_CONST_S = {"type", "value", "variance", "sigma", "description", "db", "sigma_db", "symmetric"}
 _ROT = {"quaternion", "rpy", "sequence", "axis_angle", "matrix", "unit"}
 _SIGMA_T = {"translation", "rotation", "unit", "rotation_unit"}
 _GSV = {"type", "deployment", "estimator", "edges", "dependencies", "description"}
@@ -756,6 +756,15 @@ class _Checker:
 
     def _scalar(self, path: tuple[object, ...], c: dict[str, Any],
                 cls: type[Relationship]) -> Relationship | None:
+        for key, only in (("db", Gain), ("sigma_db", Gain), ("symmetric", Link)):
+            if key in c and cls is not only:
+                self.add((*path, key), f"'{key}' is for {only.__name__} values")
+                return None
+        if cls is Gain and ("db" in c or "sigma_db" in c):
+            return self._gain_db(path, c)
+        if cls is Link and "symmetric" in c and not isinstance(c["symmetric"], bool):
+            self.add((*path, "symmetric"), "'symmetric' is true or false")
+            return None
         v = self.need(path, c, "value", (int, float), "a number")
         if "variance" in c and "sigma" in c:
             self.add(path, "give 'sigma' or 'variance', not both")
@@ -773,8 +782,29 @@ class _Checker:
             return None
         if v is None:
             return None
+        if cls is Link:
+            return Link(float(v), variance=0.0 if var is None else float(var),
+                        symmetric=bool(c.get("symmetric", False)))
         out: Relationship = cls(float(v), variance=0.0 if var is None else float(var))  # type: ignore[call-arg]
         return out
+
+    def _gain_db(self, path: tuple[object, ...], c: dict[str, Any]) -> Relationship | None:
+        """A Gain in decibels: ``db`` (10 log10 of the power ratio) and ``sigma_db``."""
+        if "value" in c and "db" in c:
+            self.add(path, "give 'value' (a ratio) or 'db', not both")
+            return None
+        if any(k in c for k in ("variance", "sigma")):
+            self.add(path, "a gain in dB takes 'sigma_db' (not 'variance' or 'sigma')")
+            return None
+        db = c.get("db")
+        if isinstance(db, bool) or not isinstance(db, int | float) or not math.isfinite(db):
+            self.add((*path, "db"), f"'db' is a number of decibels; got {db!r}")
+            return None
+        s = c.get("sigma_db", 0.0)
+        if isinstance(s, bool) or not isinstance(s, int | float) or s < 0:
+            self.add((*path, "sigma_db"), f"'sigma_db' is a number >= 0; got {s!r}")
+            return None
+        return Gain(10.0 ** (float(db) / 10.0), db_std=float(s))
 
     def _gsv(self, name: str, g: Any, deployments: dict[str, Any], svs: dict[str, Any],
              consts: dict[str, Any], estimators: dict[str, tuple[str, str]]) -> None:
