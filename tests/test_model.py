@@ -471,3 +471,16 @@ def test_the_link_budget_model_voltages_db_gains_and_rates() -> None:
     assert links[1]["path"] == ["rover", "DSN"] and links[1]["value"] == 3.2e4
     with pytest.raises(ModelError, match="'db' is for Gain values"):
         loads('gsv_model = 1\n[constants.x]\ntype = "Offset"\ndb = 3.0\n')
+
+
+def test_every_command_that_prints_a_table_takes_json() -> None:
+    runner = CliRunner()
+    types = json.loads(runner.invoke(app, ["types", "--json"]).output)
+    assert [r["type"] for r in types[0]["rows"]] == ["Transform", "Offset", "Gain", "Link",
+                                                     "Traversability"]
+    from gsv.model._model import resolve
+
+    de421 = resolve("pkg://skyfield_data/data/de421.bsp", str(PLANETS))
+    brief = json.loads(runner.invoke(app, ["brief", str(de421), "--json"]).output)
+    assert brief[0]["title"] == "de421.bsp: SPK"
+    assert any(r["body"] == "MARS (499)" for r in brief[0]["rows"])

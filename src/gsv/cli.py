@@ -19,6 +19,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from datetime import datetime, timedelta
 from pathlib import Path
 from typing import Annotated, Any
@@ -57,14 +58,12 @@ def version() -> None:
 
 
 @app.command()
-def types() -> None:
+def types(as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False) -> None:
     """List the built-in relationship types and their operations."""
-    table = Table(title="gsv relationship types")
-    for col in ("type", "meaning", "compose (@)", "inverse (.inv())", "uncertainty", "dof"):
-        table.add_column(col)
-    for cls, meaning, comp, inv, unc in TYPES:
-        table.add_row(cls.__name__, meaning, comp, inv, unc, str(cls.dof))
-    console.print(table)
+    _print_rows([("gsv relationship types",
+                  ("type", "meaning", "compose (@)", "inverse (.inv())", "uncertainty", "dof"),
+                  [(cls.__name__, meaning, comp, inv, unc, str(cls.dof))
+                   for cls, meaning, comp, inv, unc in TYPES])], as_json)
 
 
 @app.command()
@@ -140,79 +139,72 @@ def _kind(path: Path) -> str:
         "or a ROS bag", path=path)
 
 
-def _brief_spk(path: Path) -> None:
-    table = Table(title=f"{path.name}: SPK")
-    for col in ("body", "center", "frame", "type", "start (TDB)", "end (TDB)"):
-        table.add_column(col)
-    for s in gio.spk_summary(path):
-        table.add_row(f"{s.target_name} ({s.target})", f"{s.center_name} ({s.center})",
-                      s.frame_name, str(s.type), _tdb(s.start), _tdb(s.end))
-    console.print(table)
+Rows = tuple[str, tuple[str, ...], Sequence[tuple[str, ...]]]
 
 
-def _brief_ck(path: Path) -> None:
-    table = Table(title=f"{path.name}: CK (coverage in encoded SCLK ticks)")
-    for col in ("instrument", "reference", "type", "angular velocity", "start", "end"):
-        table.add_column(col)
-    for s in gio.ck_summary(path):
-        table.add_row(str(s.instrument), str(s.reference), str(s.type),
-                      "yes" if s.angular_velocity else "no", f"{s.start:.6g}", f"{s.end:.6g}")
-    console.print(table)
+def _brief_spk(path: Path) -> Rows:
+    rows = [(f"{s.target_name} ({s.target})", f"{s.center_name} ({s.center})", s.frame_name,
+             str(s.type), _tdb(s.start), _tdb(s.end)) for s in gio.spk_summary(path)]
+    return (f"{path.name}: SPK", ("body", "center", "frame", "type", "start (TDB)",
+                                  "end (TDB)"), rows)
 
 
-def _brief_ccsds(path: Path, kind: str) -> None:
+def _brief_ck(path: Path) -> Rows:
+    rows = [(str(s.instrument), str(s.reference), str(s.type),
+             "yes" if s.angular_velocity else "no", f"{s.start:.6g}", f"{s.end:.6g}")
+            for s in gio.ck_summary(path)]
+    return (f"{path.name}: CK (coverage in encoded SCLK ticks)",
+            ("instrument", "reference", "type", "angular velocity", "start", "end"), rows)
+
+
+def _brief_ccsds(path: Path, kind: str) -> Rows:
     bar = _Bar(f"reading {path.name}")
     try:
         msg: Any = (gio.read_oem if kind == "oem" else gio.read_aem)(path, progress=bar)
     finally:
         bar.close()
-    table = Table(title=f"{path.name}: CCSDS {kind.upper()} {msg.version}")
     cols = (("object", "center", "frame", "time system", "interpolation", "states",
              "covariances", "useable from (TDB)", "to (TDB)") if kind == "oem" else
             ("from", "to", "attitude", "time system", "interpolation", "records",
              "useable from (TDB)", "to (TDB)"))
-    for col in cols:
-        table.add_column(col)
+    rows: list[tuple[str, ...]] = []
     for s in msg.segments:
         m = s.metadata
         interp = " ".join(x for x in (m.get("INTERPOLATION", ""),
                                       m.get("INTERPOLATION_DEGREE", "")) if x)
         if kind == "oem":
-            table.add_row(m.get("OBJECT_NAME", "?"), m.get("CENTER_NAME", "?"),
-                          m.get("REF_FRAME", "?"), m.get("TIME_SYSTEM", "?"), interp or "-",
-                          str(len(s.times)), str(len(s.covariance_times)),
-                          _tdb(s.useable[0]), _tdb(s.useable[1]))
+            rows.append((m.get("OBJECT_NAME", "?"), m.get("CENTER_NAME", "?"),
+                         m.get("REF_FRAME", "?"), m.get("TIME_SYSTEM", "?"), interp or "-",
+                         str(len(s.times)), str(len(s.covariance_times)),
+                         _tdb(s.useable[0]), _tdb(s.useable[1])))
         else:
-            table.add_row(s.frm, s.to, m.get("ATTITUDE_TYPE", "?"), m.get("TIME_SYSTEM", "?"),
-                          interp or "-", str(len(s.times)), _tdb(s.useable[0]),
-                          _tdb(s.useable[1]))
-    console.print(table)
+            rows.append((s.frm, s.to, m.get("ATTITUDE_TYPE", "?"), m.get("TIME_SYSTEM", "?"),
+                         interp or "-", str(len(s.times)), _tdb(s.useable[0]),
+                         _tdb(s.useable[1])))
+    return (f"{path.name}: CCSDS {kind.upper()} {msg.version}", cols, rows)
 
 
-def _brief_urdf(path: Path) -> None:
+def _brief_urdf(path: Path) -> Rows:
     robot = gio.read_urdf(path)
-    table = Table(title=f"{path.name}: URDF robot {robot.name!r} ({len(robot.joints)} joints)")
-    for col in ("joint", "type", "parent", "child", "axis", "limits", "mimic"):
-        table.add_column(col)
+    rows = []
     for j in robot.joints.values():
         lim = j.limit
         limits = "-" if j.type == "fixed" else f"[{lim.lower:.4g}, {lim.upper:.4g}]"
         mimic = "-" if j.mimic is None else (
             f"{j.mimic.multiplier:g} {j.mimic.joint} + {j.mimic.offset:g}")
-        table.add_row(j.name, j.type, j.parent, j.child,
-                      " ".join(f"{x:.3g}" for x in j.axis), limits, mimic)
-    console.print(table)
+        rows.append((j.name, j.type, j.parent, j.child, " ".join(f"{x:.3g}" for x in j.axis),
+                     limits, mimic))
+    return (f"{path.name}: URDF robot {robot.name!r} ({len(robot.joints)} joints)",
+            ("joint", "type", "parent", "child", "axis", "limits", "mimic"), rows)
 
 
-def _brief_bag(path: Path) -> None:
+def _brief_bag(path: Path) -> Rows:
     bar = _Bar(f"reading {path.name}")
     try:
         g = gio.read_rosbag(path, progress=bar)
     finally:
         bar.close()
-    table = Table(title=f"{path.name}: ROS bag, tf tree")
-    for col in ("parent", "child", "kind", "coverage (s)"):
-        table.add_column(col)
+    rows = []
     for e in g.edges:
         src: Any = e.source
         if e.is_constant:
@@ -221,29 +213,51 @@ def _brief_bag(path: Path) -> None:
             what = "sampled (/tf)"
             lo, hi = src.coverage
             span = f"{lo:.9g} .. {hi:.9g}"
-        table.add_row(e.frm, e.to, what, span)
-    console.print(table)
+        rows.append((e.frm, e.to, what, span))
+    return (f"{path.name}: ROS bag, tf tree", ("parent", "child", "kind", "coverage (s)"),
+            rows)
+
+
+def _print_rows(tables: list[Rows], as_json: bool) -> None:
+    """Tables as rich tables, or (``--json``) as a list of {title, rows: [{column: cell}]}."""
+    if as_json:
+        import json
+
+        print(json.dumps([{"title": title, "rows": [dict(zip(cols, r, strict=True))
+                                                     for r in rows]}
+                          for title, cols, rows in tables], indent=2))
+        return
+    for title, cols, rows in tables:
+        table = Table(title=title)
+        for col in cols:
+            table.add_column(col)
+        for r in rows:
+            table.add_row(*r)
+        console.print(table)
 
 
 @app.command()
-def brief(files: list[Path]) -> None:
+def brief(files: list[Path],
+          as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False) -> None:
     """Summarize data files: SPK/CK kernels, CCSDS OEM/AEM, URDF robots, ROS bags."""
+    tables = []
     for path in files:
         try:
             kind = _kind(path)
             if kind == "spk":
-                _brief_spk(path)
+                tables.append(_brief_spk(path))
             elif kind == "ck":
-                _brief_ck(path)
+                tables.append(_brief_ck(path))
             elif kind in ("oem", "aem"):
-                _brief_ccsds(path, kind)
+                tables.append(_brief_ccsds(path, kind))
             elif kind == "urdf":
-                _brief_urdf(path)
+                tables.append(_brief_urdf(path))
             else:
-                _brief_bag(path)
+                tables.append(_brief_bag(path))
         except (OSError, gio.FormatError) as exc:
             console.print(f"[red]error[/red]: {exc}")
             raise typer.Exit(code=1) from None
+    _print_rows(tables, as_json)
 
 
 def analysis(m: gmodel.Model) -> dict[str, Any]:
