@@ -484,3 +484,23 @@ def test_every_command_that_prints_a_table_takes_json() -> None:
     brief = json.loads(runner.invoke(app, ["brief", str(de421), "--json"]).output)
     assert brief[0]["title"] == "de421.bsp: SPK"
     assert any(r["body"] == "MARS (499)" for r in brief[0]["rows"])
+
+
+def test_named_policies_arbitrate_queries() -> None:
+    runner = CliRunner()
+
+    def best(*extra):
+        res = runner.invoke(app, ["query", str(LINKS), "rover", "DSN", "--graph", "comms",
+                                  "--json", *extra])
+        assert res.exit_code == 0, res.output
+        return json.loads(res.output)["derivations"][0]["path"]
+
+    assert best() == ["rover", "orbiter", "DSN"]  # by rate
+    assert best("--policy", "direct") == ["rover", "DSN"]  # the orbiter avoided
+    assert best("--policy", "fewest hops") == ["rover", "DSN"]
+    assert runner.invoke(app, ["query", str(LINKS), "rover", "DSN", "--graph", "comms",
+                               "--policy", "nope"]).exit_code == 2
+    m = load_model(LINKS)
+    assert m.policy("direct") == {"avoid": ("orbiter",)}
+    with pytest.raises(ModelError, match="'utility' is one of most certain, highest rate"):
+        loads('gsv_model = 1\n[policies.p]\nutility = "cheapest"\n')

@@ -443,6 +443,8 @@ def query(
     ] = None,
     n: Annotated[int, typer.Option("--n", min=1, help="how many derivations, best first")] = 1,
     explain: Annotated[bool, typer.Option("--explain", help="show every hop")] = False,
+    policy: Annotated[str | None, typer.Option(
+        "--policy", help="a named arbitration policy of the model ([policies.NAME])")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False,
 ) -> None:
     """The relationship FROM -> TO in a model's graph at a time: value, position and
@@ -455,10 +457,11 @@ def query(
     try:
         m = gmodel.load_model(model)
         built = m.build()
+        hints = m.policy(policy)
     except gmodel.ModelError as exc:
         for p in exc.problems:
             console.print(f"[red]{p}[/red]", highlight=False)
-        raise typer.Exit(code=1) from None
+        raise typer.Exit(code=1 if policy is None else 2) from None
     graphs = {**built.gsvs, **built.composites}
     if graph is None:
         if len(built.composites) != 1:
@@ -472,7 +475,7 @@ def query(
         raise typer.Exit(code=2)
     t = None if at is None else _time(at)
     try:
-        ds = graphs[graph].derivations(frm, to, t=t, n=n)
+        ds = graphs[graph].derivations(frm, to, t=t, n=n, **hints)
     except Exception as exc:
         from .errors import GSVError
 

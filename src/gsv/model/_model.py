@@ -40,7 +40,10 @@ _UNITS = {"m": 1.0, "km": 1e3, "mm": 1e-3, "cm": 1e-2}
 _ANGLES = {"rad": 1.0, "deg": math.pi / 180.0}
 
 _TOP = {"gsv_model", "name", "description", "deployments", "types", "state_variables",
-        "constants", "sources", "gsvs", "composites"}
+        "constants", "sources", "gsvs", "composites", "policies"}
+_POLICY = {"utility", "accept", "avoid", "prefer", "description"}
+#: the built-in utilities a policy may name (higher is better)
+UTILITIES = ("most certain", "highest rate", "lowest cost", "fewest hops")
 _SOURCE = {"reader", "path", "paths", "description"}
 _READERS = ("spk", "oem", "aem", "urdf")
 _DEPLOYMENT = {"description", "listen", "connect", "store"}
@@ -102,6 +105,17 @@ class Model:
     samples: dict[str, tuple[list[float], list[Relationship]]] = field(default_factory=dict)
     #: the functions of derived state variables, by name
     functions: dict[str, Any] = field(default_factory=dict)
+    #: named arbitration policies: keyword arguments of ``derivations`` / ``relationship``
+    policies: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def policy(self, name: str | None) -> dict[str, Any]:
+        """The keyword arguments of policy ``name`` for ``derivations(...)`` (None: none)."""
+        if name is None:
+            return {}
+        if name not in self.policies:
+            raise ModelError([self._problem(("policies",), f"no policy {name!r}; the model "
+                                            f"has {sorted(self.policies) or 'none'}")])
+        return dict(self.policies[name])
 
     # -------------------------------------------------------------------- views
     @property
@@ -249,6 +263,20 @@ class Model:
         return Problem(self.path, 1, 1, ".".join(map(str, path)), message)
 
 
+# ======================================================================== policies
+def _builtin_utility(name: str) -> Any:
+    """A built-in utility by name (higher is better), for a derivation ``d``."""
+    if name == "most certain":
+        from ..derive import most_certain
+
+        return most_certain
+    if name == "fewest hops":
+        return lambda d: -float(len(d.path))
+    if name == "highest rate":
+        return lambda d: float(np.mean(np.asarray(d.value.params)[..., 0]))
+    return lambda d: -float(np.mean(np.asarray(d.value.params)[..., 0]))  # lowest cost
+
+
 # ======================================================================== sources
 def resolve(path: str, model_file: str) -> Path | None:
     """A source's file: relative to the model file, or ``pkg://package/inside/it`` (a file
@@ -323,6 +351,7 @@ class _Checker:
         self.constants: dict[str, Relationship] = {}
         self.samples: dict[str, tuple[list[float], list[Relationship]]] = {}
         self.functions: dict[str, Any] = {}
+        self.policies: dict[str, dict[str, Any]] = {}
 
     def add(self, path: tuple[object, ...], message: str) -> None:
         line, col = self.pos.where(path)
@@ -396,7 +425,13 @@ class _Checker:
         if self.keys(("composites",), comps, set(comps) if isinstance(comps, dict) else set()):
             for name, c in comps.items():
                 self._composite(name, c, deployments, gsvs, comps)
-        return Model(self.file, d, self.types, self.constants, self.samples, self.functions)
+        policies = d.get("policies", {})
+        if self.keys(("policies",), policies, set(policies) if isinstance(policies, dict)
+                     else set()):
+            for name, pol in policies.items():
+                self._policy(name, pol)
+        return Model(self.file, d, self.types, self.constants, self.samples, self.functions,
+                     self.policies)
 
     def _source(self, name: str, src: Any) -> None:
         path = ("sources", name)
@@ -423,6 +458,43 @@ class _Checker:
                 self.add((*path, "paths", k) if "paths" in src else (*path, "path"),
                          f"source {name!r}: no file {f!r}"
                          + (f" (looked at {resolved})" if resolved is not None else ""))
+
+    def _policy(self, name: str, pol: Any) -> None:
+        """``[policies.NAME]``: how a query arbitrates: ``utility`` (a built-in name or
+        ``module:name``), ``accept`` (``module:name``), ``avoid`` and ``prefer`` (node or GSV
+        names)."""
+        path = ("policies", name)
+        if not self.keys(path, pol, _POLICY):
+            return
+        out: dict[str, Any] = {}
+        u = pol.get("utility")
+        if u is not None:
+            if u in UTILITIES:
+                out["utility"] = _builtin_utility(str(u))
+            elif isinstance(u, str) and ":" in u:
+                fn = self._import(u, (*path, "utility"))
+                if fn is not None:
+                    out["utility"] = fn
+            else:
+                self.add((*path, "utility"), f"'utility' is one of {', '.join(UTILITIES)} or "
+                         f"an import path 'module:name'; got {u!r}")
+        a = pol.get("accept")
+        if a is not None:
+            fn = self._import(a, (*path, "accept")) if isinstance(a, str) and ":" in a else None
+            if fn is None and not (isinstance(a, str) and ":" in a):
+                self.add((*path, "accept"), f"'accept' is an import path 'module:name'; got "
+                         f"{a!r}")
+            elif fn is not None:
+                out["accept"] = fn
+        for key in ("avoid", "prefer"):
+            v = pol.get(key)
+            if v is None:
+                continue
+            if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+                self.add((*path, key), f"'{key}' is a list of node or GSV names")
+                continue
+            out[key] = tuple(v)
+        self.policies[name] = out
 
     def _types(self, types: Any) -> None:
         if not isinstance(types, dict):
