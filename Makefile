@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # 'make test' and CI install the versions main was tested with (constraints.txt)
 PIP_CONSTRAINTS := -c constraints.txt
 
-.PHONY: test test-python demo demo-deploy bench lint clean test-latest test-min constraints
+.PHONY: test test-python demo demo-deploy bench lint clean test-latest test-min constraints docs
 
 # the editable install also builds the compiled core (gsv._core, in place into src/gsv/): it is
 # redone when CMakeLists.txt or a C++ source changes, so a stale extension cannot go unnoticed
@@ -61,6 +61,20 @@ bench: $(STAMP)
 	# deployments between two processes over Zenoh on 127.0.0.1, and the transport's own floor
 	$(PY) benchmarks/deploy_floor.py | tee benchmarks/results/deploy_floor.txt
 	$(PY) benchmarks/deploy.py | tee benchmarks/results/deploy.txt
+
+# The documentation site (Sphinx + MyST, docs/conf.py) into docs/_build/html, warnings as
+# errors, from a fresh environment each time (an incremental build would not repeat the
+# warnings of pages it does not reread). The docs extra is installed beside the test one,
+# pinned by constraints.txt, without reinstalling gsv itself (no rebuild of the compiled core).
+DOCS_STAMP := $(VENV)/.docs-installed
+$(DOCS_STAMP): $(STAMP)
+	$(PY) -m pip install --quiet $(PIP_CONSTRAINTS) $$($(PY) -c "import tomllib; \
+	  print(' '.join(tomllib.load(open('pyproject.toml', 'rb'))['project'] \
+	  ['optional-dependencies']['docs']))")
+	touch $(DOCS_STAMP)
+
+docs: $(DOCS_STAMP)
+	$(PY) -m sphinx -E -W --keep-going -b html docs docs/_build/html
 
 # The suite against the newest releases of everything (no constraints), in .venv-latest.
 test-latest:
