@@ -4,7 +4,7 @@ gsv's space examples count time as TDB seconds past J2000 TDB (SPICE's "ephemeri
 These helpers convert with pyerfa (the IAU SOFA library, as astropy uses it), an optional extra:
 ``pip install graph-state-variables[time]``. The core of gsv does not need them.
 
-Precision: a float64 ET resolves about 0.1 µs at 30 years from J2000 (``|ET|`` ~ 9.5e8 s; one unit in
+Precision: a float64 ET resolves about 0.1 µs at 30 years from J2000 (ET ~ ±9.5e8 s; one unit in
 the last place is 1.2e-7 s), and about 1 ns within a day of J2000. TDB − TT is computed at the
 geocentre (the ~1.7 ms periodic term; topocentric terms, below 2 µs, are left out).
 
