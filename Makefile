@@ -98,7 +98,7 @@ constraints: test-latest test-min
 	  | grep -v '^-e'; } > constraints.txt.new && mv constraints.txt.new constraints.txt
 
 clean:
-	rm -rf $(VENV) .venv-latest .venv-min build dist .pytest_cache .mypy_cache .ruff_cache \
+	rm -rf $(VENV) .venv-latest .venv-min build dist .pytest_cache .mypy_cache .ruff_cache docs/_build \
 	  src/gsv/_core.*.so CMakeCache.txt CMakeFiles CMakeInit.txt cmake_install.cmake build.ninja \
 	  .ninja_deps .ninja_log .skbuild-info.json compile_commands.json install_manifest.txt \
 	  libnanobind*.a .cmake

@@ -311,7 +311,8 @@ def read_source(src: dict[str, Any], model_file: str, name: str) -> Any:
 
 # ======================================================================== loading
 def load_model(path: str | Path) -> Model:
-    """Read and check the model file at ``path``; :class:`ModelError` lists every problem."""
+    """Read and check the model file at ``path``; :class:`~gsv.model.ModelError` lists every
+    problem."""
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
