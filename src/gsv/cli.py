@@ -304,6 +304,48 @@ def analysis(m: gmodel.Model) -> dict[str, Any]:
     return out
 
 
+def _load(model: Path) -> gmodel.Model:
+    """The checked model; its problems printed and exit code 1 when it has any."""
+    try:
+        return gmodel.load_model(model)
+    except gmodel.ModelError as exc:
+        for p in exc.problems:
+            console.print(f"[red]{p}[/red]", highlight=False)
+        raise typer.Exit(code=1) from None
+
+
+def _built(m: gmodel.Model) -> gmodel.Built:
+    """``m`` built in one process (exit code 1 with the problems if it cannot be)."""
+    try:
+        return m.build()
+    except gmodel.ModelError as exc:
+        for p in exc.problems:
+            console.print(f"[red]{p}[/red]", highlight=False)
+        raise typer.Exit(code=1) from None
+
+
+def _pick(built: gmodel.Built, graph: str | None, *, composites_only: bool = False
+          ) -> tuple[Any, str]:
+    """The graph named ``graph`` (default: the only composite); exit code 2 for a bad name."""
+    graphs = dict(built.composites) if composites_only else {**built.gsvs, **built.composites}
+    if graph is None:
+        if len(built.composites) != 1:
+            console.print("[red]error[/red]: name the graph with --graph; the model has "
+                          f"{', '.join(sorted(graphs)) or 'none'}")
+            raise typer.Exit(code=2)
+        graph = next(iter(built.composites))
+    if graph not in graphs:
+        console.print(f"[red]error[/red]: no graph {graph!r}; the model has "
+                      f"{', '.join(sorted(graphs))}")
+        raise typer.Exit(code=2)
+    return graphs[graph], graph
+
+
+def _model_graph(model: Path, graph: str | None) -> tuple[Any, str]:
+    """The model built in one process, and its graph ``graph`` (see :func:`_pick`)."""
+    return _pick(_built(_load(model)), graph)
+
+
 @app.command()
 def show(
     model: Annotated[Path, typer.Argument(exists=True, dir_okay=False, readable=True,
@@ -314,12 +356,7 @@ def show(
     (their values), sources, GSVs with their edges, composites."""
     import json
 
-    try:
-        m = gmodel.load_model(model)
-    except gmodel.ModelError as exc:
-        for p in exc.problems:
-            console.print(f"[red]{p}[/red]", highlight=False)
-        raise typer.Exit(code=1) from None
+    m = _load(model)
     if as_json:
         print(json.dumps(m.data, indent=2))
         return
@@ -454,28 +491,16 @@ def query(
 
     import numpy as np
 
+    m = _load(model)
     try:
-        m = gmodel.load_model(model)
-        built = m.build()
         hints = m.policy(policy)
     except gmodel.ModelError as exc:
-        for p in exc.problems:
-            console.print(f"[red]{p}[/red]", highlight=False)
-        raise typer.Exit(code=1 if policy is None else 2) from None
-    graphs = {**built.gsvs, **built.composites}
-    if graph is None:
-        if len(built.composites) != 1:
-            console.print(f"[red]error[/red]: name the graph to ask with --graph; the model "
-                          f"has {', '.join(sorted(graphs))}")
-            raise typer.Exit(code=2)
-        graph = next(iter(built.composites))
-    if graph not in graphs:
-        console.print(f"[red]error[/red]: no graph {graph!r}; the model has "
-                      f"{', '.join(sorted(graphs))}")
-        raise typer.Exit(code=2)
+        console.print(f"[red]{exc.problems[0]}[/red]", highlight=False)
+        raise typer.Exit(code=2) from None
+    g, graph = _pick(_built(m), graph)
     t = None if at is None else _time(at)
     try:
-        ds = graphs[graph].derivations(frm, to, t=t, n=n, **hints)
+        ds = g.derivations(frm, to, t=t, n=n, **hints)
     except Exception as exc:
         from .errors import GSVError
 
@@ -511,7 +536,7 @@ def query(
                           "derivations": rows}, indent=2))
         return
     table = Table(title=f"{frm} → {to} in {graph}" + ("" if t is None else f" at t = {t!r} s"))
-    rt = graphs[graph].relation_type
+    rt = g.relation_type
     unit = {"Offset": "", "Link": " (bit/s)", "Traversability": " (cost)"}.get(rt.__name__, "")
     cols = (("translation (m)", "σ position (m)", "σ attitude (°)") if rt is Transform
             else ("gain (dB)", "σ (dB)") if rt is Gain else (f"value{unit}", "σ"))
@@ -556,22 +581,9 @@ def draw(
 
     if engine not in ("auto", "dot", "matplotlib"):
         raise typer.BadParameter(f"--engine is auto, dot or matplotlib; got {engine!r}")
-    try:
-        m = gmodel.load_model(model)
-        built = m.build()
-    except gmodel.ModelError as exc:
-        for p in exc.problems:
-            console.print(f"[red]{p}[/red]", highlight=False)
-        raise typer.Exit(code=1) from None
-    if graph is None:
-        if len(built.composites) != 1:
-            console.print("[red]error[/red]: name the composite to draw with --graph; the "
-                          f"model has {', '.join(sorted(built.composites)) or 'none'}")
-            raise typer.Exit(code=2)
-        graph = next(iter(built.composites))
-    if graph not in built.composites:
-        console.print(f"[red]error[/red]: no composite {graph!r}")
-        raise typer.Exit(code=2)
+    m = _load(model)
+    built = _built(m)
+    _, graph = _pick(built, graph, composites_only=True)
     members = m.composite_members(graph)
     chosen = None
     if highlight is not None:
@@ -622,23 +634,7 @@ def plot(
     if not step > 0 or not t1 >= t0 or (t1 - t0) / step > 1e6:
         raise typer.BadParameter("--start <= --stop and --step > 0, at most 1e6 steps")
     tt = np.arange(t0, t1 + step / 2, step)
-    try:
-        m = gmodel.load_model(model)
-        built = m.build()
-    except gmodel.ModelError as exc:
-        for p in exc.problems:
-            console.print(f"[red]{p}[/red]", highlight=False)
-        raise typer.Exit(code=1) from None
-    graphs = {**built.gsvs, **built.composites}
-    if graph is None:
-        if len(built.composites) != 1:
-            console.print("[red]error[/red]: name the graph with --graph")
-            raise typer.Exit(code=2)
-        graph = next(iter(built.composites))
-    if graph not in graphs:
-        console.print(f"[red]error[/red]: no graph {graph!r}")
-        raise typer.Exit(code=2)
-    g = graphs[graph]
+    g, graph = _model_graph(model, graph)
     try:
         ds = g.derivations(frm, to, t=float(tt[len(tt) // 2]), n=n)
     except GSVError as exc:
@@ -669,29 +665,6 @@ def plot(
     switches = int(np.count_nonzero(np.diff(chosen)))
     console.print(f"wrote {output}: {len(tt)} times, {len(ds)} derivations, {switches} "
                   "switch(es) of the chosen one")
-
-
-def _model_graph(model: Path, graph: str | None) -> tuple[Any, str]:
-    """The model built in one process, and the graph named ``graph`` (default: the only
-    composite); exits 1 on a bad model, 2 on a bad name."""
-    try:
-        built = gmodel.load_model(model).build()
-    except gmodel.ModelError as exc:
-        for p in exc.problems:
-            console.print(f"[red]{p}[/red]", highlight=False)
-        raise typer.Exit(code=1) from None
-    graphs = {**built.gsvs, **built.composites}
-    if graph is None:
-        if len(built.composites) != 1:
-            console.print("[red]error[/red]: name the graph with --graph; the model has "
-                          f"{', '.join(sorted(graphs))}")
-            raise typer.Exit(code=2)
-        graph = next(iter(built.composites))
-    if graph not in graphs:
-        console.print(f"[red]error[/red]: no graph {graph!r}; the model has "
-                      f"{', '.join(sorted(graphs))}")
-        raise typer.Exit(code=2)
-    return graphs[graph], graph
 
 
 def _failed(exc: Exception) -> None:
@@ -801,12 +774,7 @@ def run(
 
     from .deploy import ZenohTransport
 
-    try:
-        m = gmodel.load_model(model)
-    except gmodel.ModelError as exc:
-        for p in exc.problems:
-            console.print(f"[red]{p}[/red]", highlight=False)
-        raise typer.Exit(code=1) from None
+    m = _load(model)
     if deployment not in m.table("deployments"):
         console.print(f"[red]error[/red]: no deployment {deployment!r}; the model has "
                       f"{', '.join(m.deployments)}")
