@@ -497,7 +497,12 @@ def query(
     except gmodel.ModelError as exc:
         console.print(f"[red]{exc.problems[0]}[/red]", highlight=False)
         raise typer.Exit(code=2) from None
-    g, graph = _pick(_built(m), graph)
+    built = _built(m)
+    g, graph = _pick(built, graph)
+    for key in ("avoid", "prefer"):  # a policy's GSV names stand for the GSVs (not nodes)
+        if key in hints:
+            hints[key] = tuple(built.gsvs[x] if x in built.gsvs and x not in g else x
+                               for x in hints[key])
     t = None if at is None else _time(at)
     try:
         ds = g.derivations(frm, to, t=t, n=n, **hints)
