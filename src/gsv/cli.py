@@ -22,7 +22,7 @@ import time
 from collections.abc import Sequence
 from datetime import datetime, timedelta
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, NoReturn
 
 import typer
 from rich.console import Console
@@ -33,6 +33,7 @@ from . import Gain, Link, Offset, Relationship, Transform, Traversability, __ver
 from . import budget as gbudget
 from . import io as gio
 from . import model as gmodel
+from .errors import GSVError
 
 app = typer.Typer(help="Graph State Variables: relationships on graphs of reference points.",
                   no_args_is_help=True, add_completion=False)
@@ -506,13 +507,8 @@ def query(
     t = None if at is None else _time(at)
     try:
         ds = g.derivations(frm, to, t=t, n=n, **hints)
-    except Exception as exc:
-        from .errors import GSVError
-
-        if not isinstance(exc, GSVError):
-            raise
-        console.print(f"[red]{type(exc).__name__}[/red]: {exc}", highlight=False)
-        raise typer.Exit(code=1) from None
+    except GSVError as exc:
+        _failed(exc)
     rows = []
     for rank, d in enumerate(ds, start=1):
         v = d.value
@@ -595,13 +591,8 @@ def draw(
         try:
             chosen = built.composites[graph].derivations(
                 highlight[0], highlight[1], t=None if at is None else _time(at), n=1)[0]
-        except Exception as exc:
-            from .errors import GSVError
-
-            if not isinstance(exc, GSVError):
-                raise
-            console.print(f"[red]{type(exc).__name__}[/red]: {exc}", highlight=False)
-            raise typer.Exit(code=1) from None
+        except GSVError as exc:
+            _failed(exc)
     deployments = {g: str(m.table("gsvs")[g]["deployment"]) for g in members
                    if g in m.table("gsvs")}
     pic = gdraw.picture([built.gsvs[g] for g in members], title=f"{m.name}: {graph}",
@@ -633,7 +624,6 @@ def plot(
     import numpy as np
 
     from . import draw as gdraw
-    from .errors import GSVError
 
     t0, t1 = _time(start), _time(stop)
     if not step > 0 or not t1 >= t0 or (t1 - t0) / step > 1e6:
@@ -672,11 +662,8 @@ def plot(
                   "switch(es) of the chosen one")
 
 
-def _failed(exc: Exception) -> None:
-    from .errors import GSVError
-
-    if not isinstance(exc, GSVError):
-        raise exc
+def _failed(exc: GSVError) -> NoReturn:
+    """A query that failed for a reason gsv names: say it, exit code 1."""
     console.print(f"[red]{type(exc).__name__}[/red]: {exc}", highlight=False)
     raise typer.Exit(code=1) from None
 
@@ -700,7 +687,7 @@ def budget(model: _MODEL, frm: Annotated[str, typer.Argument(metavar="FROM")],
     try:
         d = g.derivations(frm, to, t=None if at is None else _time(at), n=1)[0]
         b = gbudget(d)
-    except Exception as exc:
+    except GSVError as exc:
         _failed(exc)
     if as_json:
         print(json.dumps({"path": list(d.path), "terms": [
@@ -723,7 +710,7 @@ def fuse(model: _MODEL, frm: Annotated[str, typer.Argument(metavar="FROM")],
     g, _ = _model_graph(model, graph)
     try:
         f = g.fuse(frm, to, t=None if at is None else _time(at))
-    except Exception as exc:
+    except GSVError as exc:
         _failed(exc)
     if as_json:
         v = f.value
@@ -746,7 +733,7 @@ def consistency(model: _MODEL, at: _AT = None, graph: _GRAPH = None,
     g, _ = _model_graph(model, graph)
     try:
         r = g.consistency_report(t=None if at is None else _time(at), alpha=alpha)
-    except Exception as exc:
+    except GSVError as exc:
         _failed(exc)
     bad = [c for c in r.cycles if float(c.p_value) < alpha]
     if as_json:

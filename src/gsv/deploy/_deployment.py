@@ -443,14 +443,21 @@ class Deployment:
                         self.stats["published"] += len(batch)
 
     def _fit(self, batch: ReplicationBatch) -> int:
-        """How many of ``batch``'s samples one message may hold (the transport's limit)."""
-        limit = self.transport.max_message
-        if limit is None or not len(batch):
+        """How many of ``batch``'s samples one message may hold."""
+        if not len(batch):
             return self.chunk
         per = 16 + int(batch.params[0].nbytes)
         for extra in (batch.covariances, batch.derivatives):
             per += 0 if extra is None else int(extra[0].nbytes)
-        return max(1, min(self.chunk, (limit - 4096) // per))
+        return self._per_message(per)
+
+    def _per_message(self, sample_bytes: int) -> int:
+        """How many samples of ``sample_bytes`` (with time and sequence number) one message
+        may hold: ``chunk``, fewer when the transport limits a message's size."""
+        limit = self.transport.max_message
+        if limit is None:
+            return self.chunk
+        return max(1, min(self.chunk, (limit - 4096) // sample_bytes))
 
     def _publish(self, key: str, payload: bytes) -> None:
         try:
@@ -499,10 +506,8 @@ class Deployment:
         out = []
         cls = b.sv.relation_type
         start = since
-        cls_bytes = 16 + 8 * (int(np.prod(cls.param_shape)) + cls.dof * cls.dof + cls.dof)
-        limit = self.transport.max_message
-        chunk = self.chunk if limit is None else max(1, min(self.chunk,
-                                                            (limit - 4096) // cls_bytes))
+        chunk = self._per_message(  # at most: with covariance and rate
+            16 + 8 * (int(np.prod(cls.param_shape)) + cls.dof * cls.dof + cls.dof))
         while True:  # at least one answer, empty when nothing is after since
             got = self.store.samples(name, start, committed=True, limit=chunk)
             if len(got.seqs) == 0:

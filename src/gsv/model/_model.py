@@ -335,6 +335,12 @@ def loads(text: str, filename: str = "<model>") -> Model:
     return model
 
 
+def _did_you_mean(name: str, known: list[str], otherwise: str = "") -> str:
+    """``"; did you mean 'x'?"`` for the closest of ``known``, else ``otherwise``."""
+    near = difflib.get_close_matches(name, known, n=1)
+    return f"; did you mean '{near[0]}'?" if near else otherwise
+
+
 def _toml_position(message: str) -> tuple[int, int]:
     import re
 
@@ -364,9 +370,8 @@ class _Checker:
             return False
         for k in table:
             if k not in allowed:
-                near = difflib.get_close_matches(k, sorted(allowed), n=1)
-                hint = f"; did you mean '{near[0]}'?" if near else (
-                    f"; expected one of {', '.join(sorted(allowed))}")
+                hint = _did_you_mean(k, sorted(allowed),
+                                     f"; expected one of {', '.join(sorted(allowed))}")
                 self.add((*path, k), f"unknown key '{k}'{hint}")
         return True
 
@@ -518,10 +523,9 @@ class _Checker:
     def _type(self, path: tuple[object, ...], table: dict[str, Any]) -> str | None:
         t = self.need(path, table, "type", str, "a relationship type's name")
         if t is not None and t not in self.types:
-            near = difflib.get_close_matches(t, sorted(self.types), n=1)
-            self.add((*path, "type"), f"unknown relationship type {t!r}"
-                     + (f"; did you mean '{near[0]}'?" if near else
-                        f"; known: {', '.join(sorted(self.types))} (add yours under [types])"))
+            self.add((*path, "type"), f"unknown relationship type {t!r}" + _did_you_mean(
+                t, sorted(self.types),
+                f"; known: {', '.join(sorted(self.types))} (add yours under [types])"))
             return None
         return t  # type: ignore[no-any-return]
 
@@ -529,10 +533,8 @@ class _Checker:
                     deployments: dict[str, Any]) -> str | None:
         dep = self.need(path, table, "deployment", str, "the name of a deployment")
         if dep is not None and dep not in deployments:
-            near = difflib.get_close_matches(dep, list(deployments), n=1)
-            self.add((*path, "deployment"), f"unknown deployment {dep!r}"
-                     + (f"; did you mean '{near[0]}'?" if near else
-                        f"; declare it under [deployments.{dep}]"))
+            self.add((*path, "deployment"), f"unknown deployment {dep!r}" + _did_you_mean(
+                dep, list(deployments), f"; declare it under [deployments.{dep}]"))
             return None
         return dep  # type: ignore[no-any-return]
 
@@ -583,9 +585,8 @@ class _Checker:
             for x in inputs:
                 other = svs.get(x)
                 if not isinstance(other, dict):
-                    near = difflib.get_close_matches(x, list(svs), n=1)
-                    self.add((*path, "inputs"), f"no state variable {x!r}"
-                             + (f"; did you mean '{near[0]}'?" if near else ""))
+                    self.add((*path, "inputs"),
+                             f"no state variable {x!r}" + _did_you_mean(x, list(svs)))
                 elif other.get("deployment") != sv.get("deployment"):
                     self.add((*path, "inputs"), f"input {x!r} is estimated in deployment "
                              f"{other.get('deployment')!r}, not {sv.get('deployment')!r}")
@@ -912,9 +913,8 @@ class _Checker:
                 sv_name = e["state_variable"]
                 sv = svs.get(sv_name) if isinstance(svs, dict) else None
                 if not isinstance(sv, dict):
-                    near = difflib.get_close_matches(str(sv_name), list(svs), n=1)
                     self.add((*ep, "state_variable"), f"no state variable {sv_name!r}"
-                             + (f"; did you mean '{near[0]}'?" if near else ""))
+                             + _did_you_mean(str(sv_name), list(svs)))
                     continue
                 if (dep is not None and sv.get("deployment") in deployments
                         and sv.get("deployment") != dep):
@@ -939,9 +939,8 @@ class _Checker:
                 c_name = e["constant"]
                 c = consts.get(c_name) if isinstance(consts, dict) else None
                 if not isinstance(c, dict):
-                    near = difflib.get_close_matches(str(c_name), list(consts), n=1)
                     self.add((*ep, "constant"), f"no constant {c_name!r}"
-                             + (f"; did you mean '{near[0]}'?" if near else ""))
+                             + _did_you_mean(str(c_name), list(consts)))
                     continue
                 if t is not None and c.get("type") not in (None, t):
                     self.add((*ep, "constant"), f"constant {c_name!r} holds {c.get('type')}; "
@@ -983,10 +982,8 @@ class _Checker:
             elif m in self.data.get("sources", {}):
                 kinds.setdefault("Transform", []).append(m)
             else:
-                near = difflib.get_close_matches(
-                    str(m), [*gsvs, *comps, *self.data.get("sources", {})], n=1)
                 self.add((*path, "members"), f"no GSV, source or composite {m!r}"
-                         + (f"; did you mean '{near[0]}'?" if near else ""))
+                         + _did_you_mean(str(m), [*gsvs, *comps, *self.data.get("sources", {})]))
         if len(kinds) > 1:
             self.add((*path, "members"), "a composite holds one relationship type; its members "
                      "hold " + ", ".join(f"{k} ({', '.join(v)})" for k, v in kinds.items()))
