@@ -219,6 +219,7 @@ def main() -> None:
     console.print(str(arm.frames.consistency_report()))
     show_moving_arm(console)
     show_real_data(console)
+    show_model(console)
 
 
 def moving_arm(seconds: float = 60.0, rate_hz: float = 100.0) -> gsv.BasisGSV:
@@ -314,6 +315,31 @@ def show_real_data(console: Any) -> None:
         f"{et[i] / 86400:.0f}, farthest {km[j]:,.0f} km on day {et[j] / 86400:.0f}. "
         f"`gsv brief {de421.name}` lists the file's segments."
     )
+
+
+def show_model(console: Any) -> None:
+    """The same system as a model file, split into the paper's deployments (gsv.load_model)."""
+    from pathlib import Path
+
+    path = Path(__file__).parent / "models" / "rover_arm.toml"
+    console.print(f"\n[bold]The rover arm as a model file ({path.name}, gsv.load_model)[/bold]")
+    model = gsv.load_model(path)
+    for d in model.deployments:
+        svs = [n for n, sv in model.table("state_variables").items() if sv["deployment"] == d]
+        needs = model.proxies_needed(d)
+        console.print(f"deployment {d}: estimates {', '.join(svs)}"
+                      + (f"; mirrors {', '.join(f'{g} of {s}' for g, s in needs.items())}"
+                         if needs else ""), highlight=False)
+    frames = model.build().composites["frames"]
+    tt = np.linspace(0.0, 10.0, 101)  # the model's example estimates: the sensor sharpens
+    chosen = frames.relationship("D", "E", t=tt, per_time=True)
+    direct = next(d for d in frames.derivations("D", "E", t=5.0, n=2) if len(d) == 1)
+    sensor = np.all(np.isclose(chosen.translation, direct.evaluate(tt).translation), axis=-1)
+    console.print(
+        f"Choosing per time over 10 s, D → E leaves the arm chain for the proximity sensor at "
+        f"t = {tt[np.argmax(sensor)]:.1f} s. `gsv check`, `gsv plot` and `gsv draw` take the "
+        "file; `make demo-deploy` runs ground and rover as two processes over Zenoh.",
+        highlight=False)
 
 
 if __name__ == "__main__":

@@ -258,6 +258,10 @@ def test_demo_output_names_the_choice_and_why():
     # budget, a fused estimate and a loop-consistency report"
     assert "Fused estimate of T_D_E from both derivations" in out
     assert "Tried 2 candidate paths" in out  # every derivation of D→E: there are two
+    # the model-file section: the deployments and the per-time switch to the sensor
+    assert "deployment rover: estimates rover location, rock by vision, proximity sensor; " \
+           "mirrors PGSV1 of ground" in out
+    assert "for the proximity sensor at t = 3.7 s" in out
     assert "edges most likely at fault" in out
     # with the second camera's cycle, the corrupted vision edge ranks first
     last_ranking = out.rsplit("edges most likely at fault", 1)[1].splitlines()[1]
