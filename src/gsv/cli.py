@@ -13,6 +13,7 @@
     gsv draw MODEL -o frames.svg        the frame graph (also .png, .dot), a query highlighted
     gsv plot MODEL FROM TO --start --stop --step -o plot.png   σ and arbitration over time
     gsv budget|fuse MODEL FROM TO --at T, gsv consistency MODEL --at T   analyses at a time
+                       (gsv budget ... -o budget.svg also draws the budget as a bar chart)
     gsv run MODEL --deployment NAME     start one deployment of a model (over Zenoh)
 """
 
@@ -585,7 +586,6 @@ def draw(
     m = _load(model)
     built = _built(m)
     _, graph = _pick(built, graph, composites_only=True)
-    members = m.composite_members(graph)
     chosen = None
     if highlight is not None:
         try:
@@ -593,10 +593,7 @@ def draw(
                 highlight[0], highlight[1], t=None if at is None else _time(at), n=1)[0]
         except GSVError as exc:
             _failed(exc)
-    deployments = {g: str(m.table("gsvs")[g]["deployment"]) for g in members
-                   if g in m.table("gsvs")}
-    pic = gdraw.picture([built.gsvs[g] for g in members], title=f"{m.name}: {graph}",
-                        deployments=deployments, highlight=chosen)
+    pic = gdraw.model_picture(m, built, graph, highlight=chosen)
     try:
         gdraw.write(pic, output, engine="matplotlib" if engine == "matplotlib" else engine)
     except (ValueError, FileNotFoundError) as exc:
@@ -631,35 +628,17 @@ def plot(
     tt = np.arange(t0, t1 + step / 2, step)
     g, graph = _model_graph(model, graph)
     try:
-        ds = g.derivations(frm, to, t=float(tt[len(tt) // 2]), n=n)
+        a = gdraw.arbitration(g, frm, to, tt, n=n)
     except GSVError as exc:
-        console.print(f"[red]{type(exc).__name__}[/red]: {exc}", highlight=False)
-        raise typer.Exit(code=1) from None
-    labels, sig, att, util = [], [], [], []
-    for d in ds:
-        labels.append(" → ".join(d.path))
-        try:
-            v = d.evaluate(tt)
-            u = np.asarray(g.relation_type.core.default_utility(v), dtype=float)
-            if isinstance(v, Transform):
-                s = np.sqrt(np.trace(v.position_covariance(), axis1=-2, axis2=-1))
-                a = np.degrees(np.sqrt(np.trace(np.asarray(v.covariance)[..., 3:, 3:],
-                                                axis1=-2, axis2=-1)))
-            else:
-                s = np.sqrt(np.asarray(v.covariance).reshape(len(tt)))
-                a = np.full(len(tt), np.nan)
-        except GSVError:
-            s = a = u = np.full(len(tt), np.nan)
-        sig.append(np.broadcast_to(s, tt.shape))
-        att.append(np.broadcast_to(a, tt.shape))
-        util.append(np.broadcast_to(np.where(np.isnan(u), -np.inf, u), tt.shape))
-    uu = np.array(util)
-    chosen = np.where(np.isfinite(uu).any(axis=0), np.argmax(uu, axis=0), -1)
-    gdraw.over_time(tt, labels, np.array(sig), chosen, output, title=f"{frm} → {to} in "
-                    f"{graph}", attitude=np.array(att) if g.relation_type is Transform else None)
-    switches = int(np.count_nonzero(np.diff(chosen)))
-    console.print(f"wrote {output}: {len(tt)} times, {len(ds)} derivations, {switches} "
-                  "switch(es) of the chosen one")
+        _failed(exc)
+    try:
+        gdraw.over_time(a.times, a.labels, a.sigma, a.chosen, output,
+                        title=f"{frm} → {to} in {graph}", attitude=a.attitude)
+    except (ValueError, OSError) as exc:  # a suffix other than .png/.svg, an unwritable path
+        console.print(f"[red]error[/red]: {exc}")
+        raise typer.Exit(code=2) from None
+    console.print(f"wrote {output}: {len(tt)} times, {len(a.labels)} derivations, "
+                  f"{a.switches} switch(es) of the chosen one")
 
 
 def _failed(exc: GSVError) -> NoReturn:
@@ -678,23 +657,41 @@ _JSON = Annotated[bool, typer.Option("--json", help="print JSON")]
 @app.command()
 def budget(model: _MODEL, frm: Annotated[str, typer.Argument(metavar="FROM")],
            to: Annotated[str, typer.Argument(metavar="TO")], at: _AT = None,
-           graph: _GRAPH = None, as_json: _JSON = False) -> None:
+           graph: _GRAPH = None, as_json: _JSON = False,
+           output: Annotated[Path | None, typer.Option(
+               "-o", "--output", help="also draw it as a bar chart: budget.svg or budget.png")
+           ] = None) -> None:
     """The uncertainty budget of the chosen derivation of FROM -> TO: one term per edge and
-    per dependency, largest first, adding up to the derived covariance."""
+    per dependency, largest first, adding up to the derived covariance; -o draws it as a bar
+    chart (each term's share of the derived variance)."""
     import json
 
-    g, _ = _model_graph(model, graph)
+    from . import draw as gdraw
+
+    if output is not None and output.suffix.lower() not in (".svg", ".png"):
+        raise typer.BadParameter(f"--output is a .svg or .png file; got {output.name!r}")
+    g, graph = _model_graph(model, graph)
     try:
         d = g.derivations(frm, to, t=None if at is None else _time(at), n=1)[0]
         b = gbudget(d)
     except GSVError as exc:
         _failed(exc)
+    if output is not None:
+        when = "" if at is None else f" at t = {at}"
+        try:
+            gdraw.budget_chart(b, output, title=f"{frm} → {to} in {graph}{when}: "
+                               f"{' → '.join(d.path)}")
+        except OSError as exc:
+            console.print(f"[red]error[/red]: cannot write {output}: {exc}")
+            raise typer.Exit(code=2) from None
     if as_json:
         print(json.dumps({"path": list(d.path), "terms": [
             {"label": t.label, "kind": t.kind, "trace": float(t.trace),
              "fraction": float(t.fraction)} for t in b.terms]}, indent=2))
         return
     console.print(str(b), highlight=False)
+    if output is not None:
+        console.print(f"wrote {output} ({len(b.terms)} terms)", highlight=False)
 
 
 @app.command()

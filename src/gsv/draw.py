@@ -1,10 +1,18 @@
-"""Pictures of frame graphs (``gsv draw``, like tf2's ``view_frames``): DOT text always, SVG and
-PNG through matplotlib (the ``pictures`` extra; no system package), or through Graphviz's
-``dot`` when it is installed.
+"""Pictures: frame graphs (``gsv draw``, like tf2's ``view_frames``), arbitration over time
+(``gsv plot``), uncertainty budgets as bar charts (``gsv budget -o``) and a model's layers of
+GSVs. DOT text always; SVG and PNG through matplotlib (the ``pictures`` extra; no system
+package), or, for frame graphs, through Graphviz's ``dot`` when it is installed.
 
-Nodes are grouped by the GSV that holds their edges (a node shared by several GSVs is a link of
-the composite and drawn as such), GSVs by deployment; each edge is labelled by its source (the
-state variable's name, or "constant") and its GSV; a derivation's path can be highlighted.
+- :func:`picture` / :func:`model_picture`, :func:`to_dot`, :func:`write`: a frame graph. Nodes
+  are grouped by the GSV that holds their edges (a node shared by several GSVs is a link of the
+  composite and drawn as such), GSVs by deployment; each edge is labelled by its source (the
+  state variable's name, or "constant") and its GSV; a derivation's path can be highlighted.
+- :func:`arbitration`, :func:`over_time`: the σ of each derivation of one relationship over a
+  span of times and the one the default utility chooses at each time.
+- :func:`budget_chart`: a :class:`~gsv.Budget` as one horizontal bar per term, its share of
+  the derived variance.
+- :func:`layers`: a model's basis GSVs, the proxy GSVs mirroring them in other deployments,
+  and the composites linking them, one column per deployment.
 """
 
 from __future__ import annotations
@@ -15,9 +23,20 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-__all__ = ["Picture", "over_time", "picture", "to_dot", "write"]
+import numpy as np
+
+from .api import GSV
+from .derive import Budget, format_value
+from .errors import ArgumentTypeError, GSVError, InvalidArgumentError
+from .relations import Transform
+
+if TYPE_CHECKING:
+    import gsv.model
+
+__all__ = ["Arbitration", "Picture", "arbitration", "budget_chart", "layers", "model_picture",
+           "over_time", "picture", "to_dot", "write"]
 
 _COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
            "#7f7f7f", "#bcbd22", "#17becf"]
@@ -56,6 +75,27 @@ def picture(graphs: Sequence[Any], *, title: str = "frames",
         for h in highlight.hops:
             hl.add((h.edge.frm, h.edge.to))
     return Picture(title, nodes, edges, dict(deployments or {}), hl)
+
+
+def model_picture(m: gsv.model.Model, built: gsv.model.Built, composite: str, *,
+                  highlight: Any = None) -> Picture:
+    """The :class:`Picture` of composite ``composite`` of model ``m`` (``built`` from it by
+    :meth:`~gsv.model.Model.build`): its basis GSVs, each in its deployment, titled
+    "model name: composite"; ``highlight`` as for :func:`picture`."""
+    composites = m.table("composites")
+    if composite not in composites:
+        raise InvalidArgumentError(f"model {m.name!r} has no composite {composite!r}; it has "
+                                   f"{', '.join(sorted(composites)) or 'none'}")
+    members = m.composite_members(composite)
+    missing = [g for g in members if g not in built.gsvs]
+    if missing:
+        raise InvalidArgumentError(f"composite {composite!r} needs GSVs {missing} that "
+                                   "`built` does not hold (build the model in one process: "
+                                   "m.build())")
+    gsvs = m.table("gsvs")
+    deployments = {g: str(gsvs[g]["deployment"]) for g in members if g in gsvs}
+    return picture([built.gsvs[g] for g in members], title=f"{m.name}: {composite}",
+                   deployments=deployments, highlight=highlight)
 
 
 def _quote(s: str) -> str:
@@ -251,6 +291,243 @@ def over_time(times: Any, labels: Sequence[str], sigma: Any, chosen: Any, path: 
             fig.suptitle(title)
             fig.tight_layout()
             fig.savefig(path, dpi=100)
+        finally:
+            plt.close(fig)
+    return path
+
+
+def _image_path(path: str | Path, what: str) -> Path:
+    """``path`` as a Path ending in .png or .svg (InvalidArgumentError otherwise)."""
+    path = Path(path)
+    if path.suffix.lower() not in (".png", ".svg"):
+        raise InvalidArgumentError(f"{what} writes .png or .svg; got {path.name!r}")
+    return path
+
+
+def _pyplot() -> Any:
+    """matplotlib's pyplot on the Agg backend (no display needed)."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+    except ImportError as exc:  # pragma: no cover - the pictures extra installs it
+        raise ImportError("gsv's pictures need matplotlib: pip install "
+                          "'graph-state-variables[pictures]'") from exc
+    return plt
+
+
+@dataclass(frozen=True)
+class Arbitration:
+    """What :func:`arbitration` found for one relationship over a span of times: per
+    derivation (``labels``, "D → C → B → A → E"), the σ of the derived value at each time
+    (``sigma``, shape ``(derivations, times)``: a Transform's position σ in metres, else the
+    σ of the value's one parameter; NaN where it has no data) and a Transform's attitude σ in
+    degrees (``attitude``, or None for other types), and the index of the derivation the
+    relationship type's default utility chooses at each time (``chosen``, -1 where none has
+    data)."""
+
+    frm: str
+    to: str
+    times: np.ndarray[Any, np.dtype[np.float64]]
+    labels: list[str]
+    sigma: np.ndarray[Any, np.dtype[np.float64]]
+    attitude: np.ndarray[Any, np.dtype[np.float64]] | None
+    chosen: np.ndarray[Any, np.dtype[np.intp]]
+
+    @property
+    def switches(self) -> int:
+        """How often the chosen derivation changes between consecutive times."""
+        return int(np.count_nonzero(np.diff(self.chosen)))
+
+
+def arbitration(g: GSV, frm: str, to: str, times: Any, *, n: int = 5) -> Arbitration:
+    """The ``n`` best derivations of ``frm`` → ``to`` (ranked at the middle of ``times``, a
+    1-D array of seconds), each evaluated at every time, and the one chosen at each time by
+    the type's default utility: the data of ``gsv plot`` (:func:`over_time` draws it). Errors
+    of the query (an unknown node, no path, no data at the middle time) are raised as they
+    are; a derivation without data at some times has NaN σ there and is not chosen there."""
+    tt = np.asarray(times, dtype=np.float64)
+    if tt.ndim != 1 or tt.size == 0 or not np.all(np.isfinite(tt)):
+        raise InvalidArgumentError(f"arbitration needs a 1-D, non-empty array of finite times; "
+                                   f"got shape {tt.shape}")
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+        raise InvalidArgumentError(f"n (how many derivations) must be an integer >= 1; "
+                                   f"got {n!r}")
+    ds = g.derivations(frm, to, t=float(tt[len(tt) // 2]), n=n)
+    rt = g.relation_type
+    labels: list[str] = []
+    sig, att, util = [], [], []
+    for d in ds:
+        labels.append(" → ".join(d.path))
+        try:
+            v = d.evaluate(tt)
+            u = np.asarray(rt.core.default_utility(v), dtype=np.float64)
+            cov = np.asarray(v.covariance)
+            if isinstance(v, Transform):  # the position's σ, not ρ's (left perturbation)
+                s = np.sqrt(np.trace(v.position_covariance(), axis1=-2, axis2=-1))
+                a = np.degrees(np.sqrt(np.trace(cov[..., 3:, 3:], axis1=-2, axis2=-1)))
+            else:
+                s = np.sqrt(cov[..., 0, 0])
+                a = np.full(tt.shape, np.nan)
+        except GSVError:  # no data at some of the times: nothing to show there
+            s = a = u = np.full(tt.shape, np.nan)
+        sig.append(np.broadcast_to(s, tt.shape))
+        att.append(np.broadcast_to(a, tt.shape))
+        util.append(np.broadcast_to(np.where(np.isnan(u), -np.inf, u), tt.shape))
+    uu = np.array(util)
+    chosen = np.where(np.isfinite(uu).any(axis=0), np.argmax(uu, axis=0), -1).astype(np.intp)
+    return Arbitration(frm, to, tt, labels, np.array(sig, dtype=np.float64),
+                       np.array(att, dtype=np.float64) if rt is Transform else None,
+                       chosen)
+
+
+def budget_chart(budget: Budget, path: str | Path, *, title: str | None = None) -> Path:
+    """An uncertainty budget (:func:`gsv.budget`) as a horizontal bar chart (``gsv budget
+    -o``): one bar per term, largest on top, its length the term's share of the trace of the
+    derived covariance in percent; edges' bars solid, dependencies' hatched (a dependency can
+    remove variance: its bar then points left). The title names the derivation and its σ in
+    the type's units. PNG or SVG by ``path``'s suffix; returns the path."""
+    if not isinstance(budget, Budget):
+        raise ArgumentTypeError(f"budget_chart draws a gsv.Budget (gsv.budget(derivation)); "
+                                f"got {type(budget).__name__}")
+    path = _image_path(path, "budget_chart")
+    plt = _pyplot()
+    d = budget.derivation
+    if title is None:
+        title = f"uncertainty budget of {' → '.join(d.path)}"
+    cls = d.gsv.relation_type
+    params = budget.value_params if budget.value_params is not None else d.value.params
+    subtitle = f"σ: {format_value(cls, params, budget.covariance)}"
+    terms = budget.terms
+    labels = [t.label if t.kind == "edge" else f"{t.label} (dependency)" for t in terms]
+    shares = [100.0 * float(t.fraction) for t in terms]
+    with plt.rc_context({"svg.fonttype": "none"}):  # text stays text in the SVG
+        longest = max((len(x) for x in labels), default=0)
+        fig, ax = plt.subplots(figsize=(max(8.0, 5.0 + 0.07 * longest),
+                                        1.3 + 0.42 * max(len(terms), 1)))
+        try:
+            low, high = min([0.0, *shares]), max([100.0, *shares])
+            pad = 0.02 * (high - low)
+            ys = np.arange(len(terms))[::-1]
+            for y, share, term in zip(ys, shares, terms, strict=True):
+                edge = term.kind == "edge"
+                ax.barh(y, share, height=0.6, color=_COLORS[0] if edge else "white",
+                        edgecolor=_COLORS[0] if edge else _COLORS[3],
+                        hatch=None if edge else "//")
+                ax.text(share + (pad if share >= 0 else -pad), y, f"{share:.1f}%",
+                        va="center", ha="left" if share >= 0 else "right", fontsize=8)
+            if not terms:
+                ax.text(0.5, 0.5, "exactly known: no term adds uncertainty", ha="center",
+                        va="center", transform=ax.transAxes)
+            ax.set_yticks(ys)
+            ax.set_yticklabels(labels, fontsize=8)
+            ax.set_xlim(low - (6 * pad if low < 0 else 0.0), high + 6 * pad)
+            ax.axvline(0.0, color="black", lw=0.8)
+            ax.set_xlabel("share of the derived variance (trace), %")
+            ax.set_title(f"{title}\n{subtitle}", fontsize=10)
+            fig.tight_layout()
+            fig.savefig(path, dpi=110)
+        finally:
+            plt.close(fig)
+    return path
+
+
+def layers(m: gsv.model.Model, path: str | Path, *, title: str | None = None) -> Path:
+    """The three layers of model ``m`` as a diagram, one column per deployment: its basis
+    GSVs (and sources) at the bottom, where they are estimated; above them the proxy GSVs
+    that mirror another deployment's basis GSV (dashed arrows from the original); on top the
+    composites, with an arrow from each member and the nodes linking the members. PNG or SVG
+    by ``path``'s suffix; returns the path."""
+    path = _image_path(path, "layers")
+    gsvs, comps, sources = m.table("gsvs"), m.table("composites"), m.table("sources")
+    deps = list(m.deployments) or [""]
+    for spec in gsvs.values():
+        if str(spec.get("deployment", "")) not in deps:
+            deps.append(str(spec.get("deployment", "")))
+    if not gsvs and not sources:
+        raise InvalidArgumentError(f"model {m.name!r} declares no GSVs: no layers to draw")
+    # (row, deployment) -> boxes: (key, text); key names the box for the arrows
+    rows: dict[tuple[int, str], list[tuple[tuple[str, str, str], str]]] = {}
+
+    def nodes_of(name: str) -> set[str]:
+        return {x for e in gsvs.get(name, {}).get("edges", []) for x in (e["from"], e["to"])}
+
+    for name, spec in gsvs.items():
+        n_edges = len(spec.get("edges", []))
+        home = str(spec.get("deployment", ""))
+        rows.setdefault((0, home), []).append(
+            (("basis", home, name),
+             f"{name}\n{spec['type']}, {n_edges} edge{'s' if n_edges != 1 else ''}"))
+    arrows: list[tuple[tuple[str, str, str], tuple[str, str, str], bool]] = []
+    for d in deps:
+        used = {x for c, spec in comps.items() if spec.get("deployment") == d
+                for x in m.composite_members(c)}
+        for name in sorted(used & set(sources)):
+            rows.setdefault((0, d), []).append((("basis", d, name), f"{name}\nsource"))
+        proxied = m.proxies_needed(d)
+        for name, origin in proxied.items():
+            rows.setdefault((1, d), []).append((("proxy", d, name),
+                                                f"{name} (proxy)\nmirrored from {origin}"))
+            arrows.append((("basis", origin, name), ("proxy", d, name), True))
+        for c, spec in comps.items():
+            if spec.get("deployment") != d:
+                continue
+            members = m.composite_members(c)
+            shared = sorted({x for g in members for x in nodes_of(g)
+                             if sum(x in nodes_of(h) for h in members) > 1})
+            links = ", ".join(shared) if len(shared) <= 6 else \
+                ", ".join(shared[:6]) + f" (+{len(shared) - 6})"
+            rows.setdefault((2, d), []).append(
+                (("composite", d, c), f"{c}\nlinks: {links or 'none'}"))
+            for member in members:
+                below = ("proxy", d, member) if member in proxied else ("basis", d, member)
+                arrows.append((below, ("composite", d, c), False))
+    width = {d: max([1, *(len(rows.get((r, d), [])) for r in range(3))]) for d in deps}
+    pos: dict[tuple[str, str, str], tuple[float, float]] = {}
+    x0 = 0.0
+    spans: dict[str, tuple[float, float]] = {}
+    for d in deps:
+        for r in range(3):
+            boxes = rows.get((r, d), [])
+            for i, (key, _) in enumerate(boxes):
+                pos[key] = (x0 + (i + 0.5) * width[d] / len(boxes), float(r))
+        spans[d] = (x0, x0 + width[d])
+        x0 += width[d] + 0.3
+    plt = _pyplot()
+    from matplotlib.patches import FancyArrowPatch
+
+    row_names = ["basis GSVs\n(estimated here)", "proxy GSVs\n(mirrored)",
+                 "composite GSVs\n(linked by shared nodes)"]
+    style = {"basis": _COLORS[0], "proxy": _COLORS[1], "composite": _COLORS[2]}
+    with plt.rc_context({"svg.fonttype": "none"}):
+        fig, ax = plt.subplots(figsize=(max(6.0, 2.4 * x0 + 1.5), 5.2))
+        try:
+            for tail, head, mirrored in arrows:
+                ax.add_patch(FancyArrowPatch(
+                    pos[tail], pos[head], arrowstyle="-|>", mutation_scale=14, shrinkA=24,
+                    shrinkB=24, color=style["proxy"] if mirrored else "grey",
+                    linestyle="--" if mirrored else "-", linewidth=1.4,
+                    connectionstyle="arc3,rad=0.15" if mirrored else "arc3,rad=0.0"))
+            for boxes in rows.values():
+                for key, text in boxes:
+                    x, y = pos[key]
+                    ax.text(x, y, text, ha="center", va="center", fontsize=8,
+                            bbox={"boxstyle": "round", "fc": "white", "ec": style[key[0]],
+                                  "lw": 1.5})
+            for d, (left, right) in spans.items():
+                ax.add_patch(plt.Rectangle((left, -0.55), right - left, 3.1, fill=False,
+                                           linestyle=":", edgecolor="black", lw=0.8))
+                ax.text((left + right) / 2, 2.62, f"deployment {d}" if d else "no deployment",
+                        ha="center", va="bottom", fontsize=9, fontweight="bold")
+            for r, text in enumerate(row_names):
+                ax.text(-0.15, r, text, ha="right", va="center", fontsize=8,
+                        color=list(style.values())[r])
+            ax.set_xlim(-1.6, x0)
+            ax.set_ylim(-0.7, 2.95)
+            ax.set_axis_off()
+            ax.set_title(title or f"{m.name}: basis, proxy and composite GSVs")
+            fig.savefig(path, dpi=110, bbox_inches="tight")
         finally:
             plt.close(fig)
     return path
