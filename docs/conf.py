@@ -16,6 +16,7 @@ from sphinx.transforms.post_transforms import SphinxPostTransform
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "src"))  # the source tree (the editable install has it too)
+sys.path.insert(0, str(ROOT / "docs" / "_ext"))  # the site's own extensions
 
 project = "gsv: Graph State Variables"
 author = "gsv contributors"
@@ -26,6 +27,7 @@ extensions = [
     "myst_parser",
     "sphinx.ext.autodoc",
     "sphinx.ext.viewcode",
+    "pictures",  # docs/_ext/pictures.py: the pictures, drawn from the worked models
 ]
 
 source_suffix = {".md": "markdown"}

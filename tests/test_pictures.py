@@ -5,7 +5,9 @@ with what each must show."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
+import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -22,6 +24,8 @@ MODELS = ROOT / "examples" / "models"
 ROVER = MODELS / "rover_arm.toml"
 LINKS = MODELS / "link_budget.toml"
 SVG_TEXT = "{http://www.w3.org/2000/svg}text"
+DOCS = ROOT / "docs"
+RED = re.compile(r"stroke: #ff0000; stroke-width: 2\.5")  # a highlighted hop's strokes
 
 
 def svg_texts(path: Path) -> list[str]:
@@ -207,3 +211,96 @@ def test_layers_and_model_picture_reject_bad_input(tmp_path) -> None:
     partial = m.build("ground")  # the ground's graphs only
     with pytest.raises(gsv.InvalidArgumentError, match="does not hold"):
         draw.model_picture(m, partial, "frames")
+
+
+def test_model_picture_highlights_each_hop_of_the_chosen_derivation(tmp_path) -> None:
+    """At t = 2 s the arm chain (four hops) is chosen for D → E, at t = 9 s the proximity
+    sensor (one hop): the first picture has four times the highlighted strokes."""
+    m = gsv.load_model(ROVER)
+    built = m.build()
+    frames = built.composites["frames"]
+    counts = {}
+    for t in (2.0, 9.0):
+        d = frames.derivations("D", "E", t=t, n=1)[0]
+        pic = draw.model_picture(m, built, "frames", highlight=d)
+        assert pic.title == "rover arm: frames"
+        assert pic.deployments == {"PGSV1": "ground", "BGSV2": "rover", "BGSV3": "rover",
+                                   "BGSV4": "rover"}
+        svg = draw.write(pic, tmp_path / f"frames-{t:g}.svg", engine="matplotlib")
+        counts[len(d.hops)] = len(RED.findall(svg.read_text()))
+    assert set(counts) == {4, 1} and counts[1] > 0
+    assert counts[4] == 4 * counts[1]
+
+
+# ------------------------------------------------------------------ the docs' pictures
+
+
+def _docs_pictures():
+    spec = importlib.util.spec_from_file_location("docs_pictures", DOCS / "_ext" / "pictures.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def generated(tmp_path_factory) -> dict[str, Path]:
+    out = tmp_path_factory.mktemp("generated")
+    paths = _docs_pictures().generate(out)
+    return {p.name: p for p in paths}
+
+
+def test_docs_pictures_are_generated_svgs(generated) -> None:
+    assert sorted(generated) == ["rover-arm-budget.svg", "rover-arm-frames.svg",
+                                 "rover-arm-layers.svg", "rover-arm-switch.svg"]
+    for path in generated.values():
+        assert path.stat().st_size > 5_000, path.name
+        assert ET.parse(path).getroot().tag == "{http://www.w3.org/2000/svg}svg"
+
+
+def test_docs_frame_graph_shows_the_rover_arm_and_the_chosen_path(generated) -> None:
+    path = generated["rover-arm-frames.svg"]
+    texts = svg_texts(path)
+    for node in ("A", "B", "C", "D", "E", "Sun", "Mars", "landing site", "antenna"):
+        assert node in texts, node
+    for edge in ("shoulder [BGSV4]", "wrist [BGSV4]", "rock by vision [BGSV2]",
+                 "proximity sensor [BGSV3]", "orbit.mars [PGSV1]"):
+        assert edge in texts, edge
+    assert {"PGSV1 (ground)", "BGSV4 (rover)"} <= set(texts)  # GSVs with their deployments
+    assert RED.search(path.read_text())  # the derivation of D → E highlighted
+
+
+def test_docs_layers_show_basis_proxy_and_composite(generated) -> None:
+    texts = svg_texts(generated["rover-arm-layers.svg"])
+    for text in ("basis GSVs", "proxy GSVs", "composite GSVs", "PGSV1 (proxy)",
+                 "mirrored from ground", "frames", "deployment ground", "deployment rover"):
+        assert text in texts, text
+
+
+def test_docs_switch_plot_names_both_derivations(generated) -> None:
+    texts = svg_texts(generated["rover-arm-switch.svg"])
+    for label in ("D → E", "D → C → B → A → E"):
+        assert texts.count(label) == 2, label  # in the legend and on the choice's axis
+    assert {"chosen", "derivation chosen", "position σ (m)", "attitude σ (°)"} <= set(texts)
+
+
+def test_docs_budget_chart_names_the_terms(generated) -> None:
+    texts = svg_texts(generated["rover-arm-budget.svg"])
+    for label in ("A→E [BGSV2]", "A→B 'shoulder' [BGSV4]", "B→C 'elbow' [BGSV4]",
+                  "C→D 'wrist' [BGSV4]", "90.6%"):
+        assert label in texts, label
+
+
+def test_docs_pages_embed_exactly_the_generated_pictures(generated) -> None:
+    """Every picture the extension draws is embedded in a page, and every page's
+    _generated/ reference is a picture it draws (a renamed one cannot leave a hole)."""
+    referenced: dict[str, list[str]] = {}
+    for page in DOCS.glob("*.md"):
+        for name in re.findall(r"\{figure\} _generated/([\w.-]+)", page.read_text()):
+            referenced.setdefault(name, []).append(page.name)
+    assert sorted(referenced) == sorted(generated)
+    assert referenced["rover-arm-switch.svg"] == ["arbitration.md"]
+    assert referenced["rover-arm-budget.svg"] == ["uncertainty.md"]
+    assert "docs/_generated/" in (ROOT / ".gitignore").read_text().splitlines()
+    conf = (DOCS / "conf.py").read_text()
+    assert '"pictures"' in conf and '"docs" / "_ext"' in conf

@@ -23,17 +23,15 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from .api import GSV
 from .derive import Budget, format_value
 from .errors import ArgumentTypeError, GSVError, InvalidArgumentError
+from .model import Built, Model
 from .relations import Transform
-
-if TYPE_CHECKING:
-    import gsv.model
 
 __all__ = ["Arbitration", "Picture", "arbitration", "budget_chart", "layers", "model_picture",
            "over_time", "picture", "to_dot", "write"]
@@ -77,7 +75,7 @@ def picture(graphs: Sequence[Any], *, title: str = "frames",
     return Picture(title, nodes, edges, dict(deployments or {}), hl)
 
 
-def model_picture(m: gsv.model.Model, built: gsv.model.Built, composite: str, *,
+def model_picture(m: Model, built: Built, composite: str, *,
                   highlight: Any = None) -> Picture:
     """The :class:`Picture` of composite ``composite`` of model ``m`` (``built`` from it by
     :meth:`~gsv.model.Model.build`): its basis GSVs, each in its deployment, titled
@@ -433,7 +431,7 @@ def budget_chart(budget: Budget, path: str | Path, *, title: str | None = None) 
     return path
 
 
-def layers(m: gsv.model.Model, path: str | Path, *, title: str | None = None) -> Path:
+def layers(m: Model, path: str | Path, *, title: str | None = None) -> Path:
     """The three layers of model ``m`` as a diagram, one column per deployment: its basis
     GSVs (and sources) at the bottom, where they are estimated; above them the proxy GSVs
     that mirror another deployment's basis GSV (dashed arrows from the original); on top the
