@@ -117,6 +117,21 @@ def test_gsv_budget_output_writes_the_chart(tmp_path) -> None:
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_gsv_budget_of_the_link_budget_model_keeps_lowercase_gsv_names(tmp_path) -> None:
+    """The printed budget is text, not rich markup: "[rf]" (the GSV) stays in it."""
+    svg = tmp_path / "rf.svg"
+    res = CliRunner().invoke(app, ["budget", str(LINKS), "transmitter", "radiated", "--graph",
+                                   "rf", "-o", str(svg)])
+    assert res.exit_code == 0, res.output
+    assert "65.8%  edge       transmitter→amplifier [rf]: gain 0.5 dB" in res.output
+    total = 0.5**2 + 0.2**2 + 0.3**2
+    texts = svg_texts(svg)
+    for label, db_std in (("transmitter→amplifier [rf]", 0.5), ("amplifier→feed [rf]", 0.2),
+                          ("feed→radiated [rf]", 0.3)):
+        assert label in texts and f"{100 * db_std**2 / total:.1f}%" in texts, label
+    assert f"σ: gain {np.sqrt(total):.4g} dB" in texts
+
+
 def test_gsv_budget_output_bad_paths_are_usage_errors(tmp_path) -> None:
     runner = CliRunner()
     bad = tmp_path / "budget.gif"

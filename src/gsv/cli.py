@@ -689,7 +689,7 @@ def budget(model: _MODEL, frm: Annotated[str, typer.Argument(metavar="FROM")],
             {"label": t.label, "kind": t.kind, "trace": float(t.trace),
              "fraction": float(t.fraction)} for t in b.terms]}, indent=2))
         return
-    console.print(str(b), highlight=False)
+    console.print(str(b), highlight=False, markup=False)  # "[rf]" is a GSV, not a style
     if output is not None:
         console.print(f"wrote {output} ({len(b.terms)} terms)", highlight=False)
 
@@ -716,7 +716,7 @@ def fuse(model: _MODEL, frm: Annotated[str, typer.Argument(metavar="FROM")],
                                "covariance": np.asarray(v.covariance).tolist()}
         print(json.dumps(out, indent=2))
         return
-    console.print(str(f), highlight=False)
+    console.print(str(f), highlight=False, markup=False)
 
 
 @app.command()
@@ -740,7 +740,7 @@ def consistency(model: _MODEL, at: _AT = None, graph: _GRAPH = None,
             "suspects": [{"edge": e.label(), "explained": float(x)} for e, x in r.suspects]},
             indent=2))
     else:
-        console.print(str(r), highlight=False)
+        console.print(str(r), highlight=False, markup=False)
     if bad:
         raise typer.Exit(code=1)
 
