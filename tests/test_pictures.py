@@ -174,6 +174,21 @@ def test_arbitration_of_links_ranks_by_rate() -> None:
     assert a.labels == ["rover → orbiter → DSN", "rover → DSN"]
     assert a.attitude is None and list(a.chosen) == [0, 0] and a.switches == 0
     assert np.all(a.sigma == 0.0)  # the model's links are exactly known
+    assert (a.quantity, a.unit) == ("rate", "bit/s")
+
+
+def test_arbitration_reads_sigma_in_the_types_units(tmp_path) -> None:
+    """A Gain's σ in dB (not in ln units), an Offset's in volts; the plot's axis says so."""
+    built = gsv.load_model(LINKS).build()
+    a = draw.arbitration(built.gsvs["rf"], "transmitter", "radiated", [0.0, 1.0])
+    assert (a.quantity, a.unit) == ("gain", "dB")
+    np.testing.assert_allclose(a.sigma, np.sqrt(0.5**2 + 0.2**2 + 0.3**2))
+    out = draw.over_time(a.times, a.labels, a.sigma, a.chosen, tmp_path / "rf.svg",
+                         title="rf", quantity=a.quantity, unit=a.unit)
+    assert "gain σ (dB)" in svg_texts(out)
+    v = draw.arbitration(built.gsvs["power"], "ground", "cell", [0.0])
+    assert (v.quantity, v.unit) == ("value", "V")
+    np.testing.assert_allclose(v.sigma, np.hypot(0.1, 0.02))
 
 
 def test_arbitration_rejects_bad_arguments() -> None:

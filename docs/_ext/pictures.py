@@ -58,7 +58,7 @@ def rover_switch(out: Path) -> Path:
     a = draw.arbitration(built.composites["frames"], "D", "E", tt, n=5)
     return draw.over_time(a.times, a.labels, a.sigma, a.chosen, out / "rover-arm-switch.svg",
                           title="rover arm: D → E in frames, chosen per time",
-                          attitude=a.attitude)
+                          attitude=a.attitude, quantity=a.quantity, unit=a.unit)
 
 
 def rover_budget(out: Path) -> Path:

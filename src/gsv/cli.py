@@ -633,7 +633,8 @@ def plot(
         _failed(exc)
     try:
         gdraw.over_time(a.times, a.labels, a.sigma, a.chosen, output,
-                        title=f"{frm} → {to} in {graph}", attitude=a.attitude)
+                        title=f"{frm} → {to} in {graph}", attitude=a.attitude,
+                        quantity=a.quantity, unit=a.unit)
     except (ValueError, OSError) as exc:  # a suffix other than .png/.svg, an unwritable path
         console.print(f"[red]error[/red]: {exc}")
         raise typer.Exit(code=2) from None

@@ -241,24 +241,15 @@ def _matplotlib(p: Picture, path: Path) -> None:
 
 
 def over_time(times: Any, labels: Sequence[str], sigma: Any, chosen: Any, path: str | Path, *,
-              title: str, unit: str = "m", attitude: Any = None) -> Path:
+              title: str, unit: str = "m", attitude: Any = None,
+              quantity: str = "position") -> Path:
     """A plot of arbitration over time (``gsv plot``): the σ of every derivation (``sigma``:
     one row per derivation, NaN where it has no data; ``attitude`` likewise in degrees, or
     None), the chosen one's drawn bold, and which derivation was chosen at each time
-    (``chosen``: indices into ``labels``, -1 for none). PNG or SVG by ``path``'s suffix."""
-    import numpy as np
-
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg", force=False)
-        import matplotlib.pyplot as plt
-    except ImportError as exc:  # pragma: no cover - the pictures extra installs it
-        raise ImportError("gsv plot needs matplotlib: pip install "
-                          "'graph-state-variables[pictures]'") from exc
-    path = Path(path)
-    if path.suffix.lower() not in (".png", ".svg"):
-        raise ValueError(f"gsv plot writes .png or .svg; got {path.name!r}")
+    (``chosen``: indices into ``labels``, -1 for none); the σ axis reads "``quantity`` σ
+    (``unit``)". PNG or SVG by ``path``'s suffix (:func:`arbitration` gives the data)."""
+    path = _image_path(path, "gsv plot")
+    plt = _pyplot()
     tt = np.asarray(times, dtype=float)
     sig = np.asarray(sigma, dtype=float)
     ch = np.asarray(chosen)
@@ -272,7 +263,7 @@ def over_time(times: Any, labels: Sequence[str], sigma: Any, chosen: Any, path: 
             best = np.where(ch >= 0, sig[np.clip(ch, 0, None), np.arange(len(tt))], np.nan)
             ax.plot(tt, best, "k-", lw=2.5, label="chosen")
             ax.set_yscale("log")
-            ax.set_ylabel(f"position σ ({unit})")
+            ax.set_ylabel(f"{quantity} σ ({unit})" if unit else f"{quantity} σ")
             ax.legend(fontsize=7, loc="best")
             if attitude is not None:
                 att = np.asarray(attitude, dtype=float)
@@ -319,11 +310,12 @@ def _pyplot() -> Any:
 class Arbitration:
     """What :func:`arbitration` found for one relationship over a span of times: per
     derivation (``labels``, "D → C → B → A → E"), the σ of the derived value at each time
-    (``sigma``, shape ``(derivations, times)``: a Transform's position σ in metres, else the
-    σ of the value's one parameter; NaN where it has no data) and a Transform's attitude σ in
-    degrees (``attitude``, or None for other types), and the index of the derivation the
-    relationship type's default utility chooses at each time (``chosen``, -1 where none has
-    data)."""
+    (``sigma``, shape ``(derivations, times)``, NaN where it has no data): a Transform's
+    position σ in metres, else the σ of the value's first tangent coordinate in the type's
+    units (``quantity`` and ``unit``, as its budget prints them: "gain" in "dB" for a Gain);
+    a Transform's attitude σ in degrees (``attitude``, or None for other types); and the
+    index of the derivation the relationship type's default utility chooses at each time
+    (``chosen``, -1 where none has data)."""
 
     frm: str
     to: str
@@ -332,6 +324,8 @@ class Arbitration:
     sigma: np.ndarray[Any, np.dtype[np.float64]]
     attitude: np.ndarray[Any, np.dtype[np.float64]] | None
     chosen: np.ndarray[Any, np.dtype[np.intp]]
+    quantity: str = "position"
+    unit: str = "m"
 
     @property
     def switches(self) -> int:
@@ -354,6 +348,12 @@ def arbitration(g: GSV, frm: str, to: str, times: Any, *, n: int = 5) -> Arbitra
                                    f"got {n!r}")
     ds = g.derivations(frm, to, t=float(tt[len(tt) // 2]), n=n)
     rt = g.relation_type
+    quantity, unit, scale = "position", "m", 1.0
+    if rt is not Transform:
+        # the type's units are a fixed scaling of its tangent coordinates (dB per neper for a
+        # Gain, 1 for the others): read it from the σ the type reports for a unit variance
+        eye = np.eye(rt.core.dof)
+        quantity, scale, unit = rt.core.uncertainty_terms(ds[0].value.params, eye)[0]
     labels: list[str] = []
     sig, att, util = [], [], []
     for d in ds:
@@ -366,7 +366,7 @@ def arbitration(g: GSV, frm: str, to: str, times: Any, *, n: int = 5) -> Arbitra
                 s = np.sqrt(np.trace(v.position_covariance(), axis1=-2, axis2=-1))
                 a = np.degrees(np.sqrt(np.trace(cov[..., 3:, 3:], axis1=-2, axis2=-1)))
             else:
-                s = np.sqrt(cov[..., 0, 0])
+                s = scale * np.sqrt(cov[..., 0, 0])
                 a = np.full(tt.shape, np.nan)
         except GSVError:  # no data at some of the times: nothing to show there
             s = a = u = np.full(tt.shape, np.nan)
@@ -377,7 +377,7 @@ def arbitration(g: GSV, frm: str, to: str, times: Any, *, n: int = 5) -> Arbitra
     chosen = np.where(np.isfinite(uu).any(axis=0), np.argmax(uu, axis=0), -1).astype(np.intp)
     return Arbitration(frm, to, tt, labels, np.array(sig, dtype=np.float64),
                        np.array(att, dtype=np.float64) if rt is Transform else None,
-                       chosen)
+                       chosen, quantity, unit)
 
 
 def budget_chart(budget: Budget, path: str | Path, *, title: str | None = None) -> Path:
