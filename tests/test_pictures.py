@@ -281,8 +281,9 @@ def generated(tmp_path_factory) -> dict[str, Path]:
 
 
 def test_docs_pictures_are_generated_svgs(generated) -> None:
-    assert sorted(generated) == ["rover-arm-budget.svg", "rover-arm-frames.svg",
-                                 "rover-arm-layers.svg", "rover-arm-switch.svg"]
+    assert sorted(generated) == ["link-budget-routes.svg", "rover-arm-budget.svg",
+                                 "rover-arm-frames.svg", "rover-arm-layers.svg",
+                                 "rover-arm-switch.svg"]
     for path in generated.values():
         assert path.stat().st_size > 5_000, path.name
         assert ET.parse(path).getroot().tag == "{http://www.w3.org/2000/svg}svg"
@@ -321,6 +322,17 @@ def test_docs_budget_chart_names_the_terms(generated) -> None:
         assert label in texts, label
 
 
+def test_docs_link_routes_highlight_the_relay(generated) -> None:
+    path = generated["link-budget-routes.svg"]
+    texts = svg_texts(path)
+    for text in ("rover", "orbiter", "DSN", "links (ground)"):
+        assert text in texts, text
+    assert texts.count("constant [links]") == 3  # the model's three constant links
+    # two hops highlighted (rover → orbiter → DSN), as many strokes each as in the frame graph
+    one_hop = len(RED.findall(generated["rover-arm-frames.svg"].read_text())) // 4
+    assert len(RED.findall(path.read_text())) == 2 * one_hop
+
+
 def test_docs_pages_embed_exactly_the_generated_pictures(generated) -> None:
     """Every picture the extension draws is embedded in a page, and every page's
     _generated/ reference is a picture it draws (a renamed one cannot leave a hole)."""
@@ -331,6 +343,7 @@ def test_docs_pages_embed_exactly_the_generated_pictures(generated) -> None:
     assert sorted(referenced) == sorted(generated)
     assert referenced["rover-arm-switch.svg"] == ["arbitration.md"]
     assert referenced["rover-arm-budget.svg"] == ["uncertainty.md"]
+    assert referenced["link-budget-routes.svg"] == ["link-budget.md"]
     assert "docs/_generated/" in (ROOT / ".gitignore").read_text().splitlines()
     conf = (DOCS / "conf.py").read_text()
     assert '"pictures"' in conf and '"docs" / "_ext"' in conf

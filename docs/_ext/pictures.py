@@ -70,9 +70,19 @@ def rover_budget(out: Path) -> Path:
                                    f"{' → '.join(d.path)}")
 
 
+def link_routes(out: Path) -> Path:
+    """The link budget model's links (composite comms), the route chosen by rate from the
+    rover to the DSN highlighted (through the relay orbiter)."""
+    m = gsv.load_model(MODELS / "link_budget.toml")
+    built = m.build()
+    chosen = built.composites["comms"].derivations("rover", "DSN", n=1)[0]
+    pic = draw.model_picture(m, built, "comms", highlight=chosen)
+    return draw.write(pic, out / "link-budget-routes.svg", engine="matplotlib")
+
+
 #: every picture the pages embed, by the function that draws it
 PICTURES: list[Callable[[Path], Path]] = [rover_frames, rover_layers, rover_switch,
-                                          rover_budget]
+                                          rover_budget, link_routes]
 
 
 def generate(out: Path) -> list[Path]:
