@@ -245,7 +245,8 @@ members = ["k"]
     with pytest.raises(ModelError) as info:
         loads(text, str(ROOT / "m.toml"))
     msgs = [p.message for p in info.value.problems]
-    assert any("needs 'reader', one of spk, oem, aem, urdf; got 'spq'" in x for x in msgs)
+    assert any("needs 'reader', one of spk, oem, aem, urdf, fk, ck, rosbag; got 'spq'" in x
+               for x in msgs)
     assert any("no file 'missing.bsp'" in x for x in msgs)
 
 

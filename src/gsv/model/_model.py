@@ -45,7 +45,14 @@ _POLICY = {"utility", "accept", "avoid", "prefer", "description"}
 #: the built-in utilities a policy may name (higher is better)
 UTILITIES = ("most certain", "highest rate", "lowest cost", "fewest hops")
 _SOURCE = {"reader", "path", "paths", "description"}
-_READERS = ("spk", "oem", "aem", "urdf")
+# the keys a source of each reader takes beside _SOURCE (the gsv.io readers' options)
+_READER_KEYS: dict[str, set[str]] = {
+    "spk": set(), "oem": set(), "aem": set(), "urdf": set(), "fk": set(),
+    "ck": {"sclk", "fk", "centers"},
+    "rosbag": {"topics", "static_topics", "poses", "epoch_ns"},
+}
+_READERS = tuple(_READER_KEYS)
+_MANY_FILES = ("spk", "ck", "fk")  # readers that take several files, in load order
 _DEPLOYMENT = {"description", "listen", "connect", "store"}
 _SV = {"type", "deployment", "estimator", "role", "interpolation", "window", "extrapolation",
        "on_duplicate", "description", "samples", "function", "inputs"}
@@ -294,14 +301,29 @@ def resolve(path: str, model_file: str) -> Path | None:
     return p if p.is_absolute() else Path(model_file).resolve().parent / p
 
 
+def _files(value: Any, model_file: str) -> list[Path | None]:
+    return [resolve(f, model_file) for f in ([value] if isinstance(value, str) else value)]
+
+
 def read_source(src: dict[str, Any], model_file: str, name: str) -> Any:
     """The GSV a source's reader makes (gsv.io)."""
     from .. import io as gio
 
-    files = [resolve(f, model_file) for f in src.get("paths", [src.get("path")])]
+    files = _files(src.get("paths", src.get("path")), model_file)
     reader = src["reader"]
     if reader == "spk":
         return gio.read_spk(files, name=name)
+    if reader == "ck":
+        fk = src.get("fk")
+        return gio.read_ck(files, sclk=_files(src["sclk"], model_file),
+                           fk=None if fk is None else _files(fk, model_file), name=name,
+                           centers=bool(src.get("centers", False)))
+    if reader == "fk":
+        return gio.read_fk(files, name=name)
+    if reader == "rosbag":
+        options: dict[str, Any] = {k: src[k] for k in ("topics", "static_topics", "poses",
+                                                        "epoch_ns") if k in src}
+        return gio.read_rosbag(files[0], name=name, **options)
     if reader == "oem":
         return gio.read_oem(files[0])
     if reader == "aem":
@@ -440,30 +462,90 @@ class _Checker:
                      self.policies)
 
     def _source(self, name: str, src: Any) -> None:
+        """``[sources.NAME]``: a ``gsv.io`` reader, its file(s) and that reader's options."""
         path = ("sources", name)
-        if not self.keys(path, src, _SOURCE):
+        if not isinstance(src, dict):
+            self.keys(path, src, _SOURCE)
             return
         reader = src.get("reader")
-        if reader not in _READERS:
+        known = isinstance(reader, str) and reader in _READER_KEYS
+        allowed = _SOURCE | (_READER_KEYS[str(reader)] if known else set().union(
+            *_READER_KEYS.values()))
+        for k in src:
+            if k not in allowed:
+                others = [r for r, keys in _READER_KEYS.items() if k in keys]
+                if others:  # a key of another reader: say whose
+                    self.add((*path, k), f"'{k}' is an option of {' and '.join(others)} "
+                             f"sources, not of a {reader} source")
+                    continue
+                hint = _did_you_mean(k, sorted(allowed),
+                                     f"; expected one of {', '.join(sorted(allowed))}")
+                self.add((*path, k), f"unknown key '{k}'{hint}")
+        if not known:
             self.add((*path, "reader") if "reader" in src else path,
                      f"source {name!r} needs 'reader', one of {', '.join(_READERS)}; got "
                      f"{reader!r}")
-        files = src.get("paths", [src["path"]] if "path" in src else None)
         if "path" in src and "paths" in src:
             self.add(path, "give 'path' or 'paths', not both")
             return
-        if not files or not isinstance(files, list) or not all(
-                isinstance(f, str) for f in files):
+        key = "paths" if "paths" in src else "path"
+        if not self._source_files(path, key, src.get(key), single=key == "path",
+                                  directories=reader == "rosbag"):
             self.add(path, f"source {name!r} needs 'path' (a file) or 'paths' (a list)")
             return
-        if reader not in ("spk",) and len(files) != 1:
+        if reader not in _MANY_FILES and key == "paths" and len(src["paths"]) != 1:
             self.add((*path, "paths"), f"a {reader} source reads one file")
-        for k, f in enumerate(files):
+        if reader == "ck":
+            if "sclk" not in src:
+                self.add(path, f"ck source {name!r} needs 'sclk': the SCLK kernel(s) of the "
+                         "spacecraft clocks its C-kernels count in")
+            elif not self._source_files(path, "sclk", src["sclk"]):
+                self.add((*path, "sclk"), "'sclk' is a file or a list of files")
+            if "fk" in src and not self._source_files(path, "fk", src["fk"]):
+                self.add((*path, "fk"), "'fk' is a file or a list of files")
+            if not isinstance(src.get("centers", False), bool):
+                self.add((*path, "centers"), f"'centers' is true or false; got "
+                         f"{src['centers']!r}")
+        if reader == "rosbag":
+            self._bag_options(path, src)
+
+    def _source_files(self, path: tuple[object, ...], key: str, value: Any, *,
+                      single: bool = False, directories: bool = False) -> bool:
+        """Check that ``value`` (one file, or a list unless ``single``) names files that
+        exist; False when it is not a file name or a list of them."""
+        if isinstance(value, str):
+            value, at = [value], [(*path, key)]
+        elif (not single and isinstance(value, list) and value
+              and all(isinstance(f, str) for f in value)):
+            at = [(*path, key, k) for k in range(len(value))]
+        else:
+            return False
+        for f, where in zip(value, at, strict=True):
             resolved = resolve(f, self.file)
-            if resolved is None or not resolved.is_file():
-                self.add((*path, "paths", k) if "paths" in src else (*path, "path"),
-                         f"source {name!r}: no file {f!r}"
+            if resolved is None or not (resolved.is_file()
+                                        or (directories and resolved.is_dir())):
+                self.add(where, f"source {path[-1]!r}: no file {f!r}"
                          + (f" (looked at {resolved})" if resolved is not None else ""))
+        return True
+
+    def _bag_options(self, path: tuple[object, ...], src: dict[str, Any]) -> None:
+        """A rosbag source's ``topics`` and ``static_topics`` (lists of topic names),
+        ``poses`` (a table ``{topic = "child frame"}``, or a list of Odometry topics) and
+        ``epoch_ns`` (an integer)."""
+        for key in ("topics", "static_topics"):
+            v = src.get(key)
+            if v is not None and not (isinstance(v, list)
+                                      and all(isinstance(x, str) for x in v)):
+                self.add((*path, key), f"'{key}' is a list of topic names; got {v!r}")
+        poses = src.get("poses")
+        if poses is not None and not (
+                (isinstance(poses, dict) and all(isinstance(x, str) for x in poses.values()))
+                or (isinstance(poses, list) and all(isinstance(x, str) for x in poses))):
+            self.add((*path, "poses"), "'poses' is a table {topic = \"child frame\"} "
+                     "(PoseWithCovarianceStamped) or a list of Odometry topics")
+        ep = src.get("epoch_ns")
+        if ep is not None and (not isinstance(ep, int) or isinstance(ep, bool)):
+            self.add((*path, "epoch_ns"), f"'epoch_ns' is an integer; got {ep!r}")
 
     def _policy(self, name: str, pol: Any) -> None:
         """``[policies.NAME]``: how a query arbitrates: ``utility`` (a built-in name or
