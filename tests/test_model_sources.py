@@ -5,6 +5,7 @@ composed with the model's constants; a source's reader options are checked like 
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -173,3 +174,56 @@ members = ["att", "bag", "many"]
     lines = dict((x, line) for line, x in got)
     centers = next(x for x in msgs if "'centers'" in x)
     assert lines[centers] == 6  # the line of `centers = "yes"`
+
+
+def test_a_source_that_cannot_be_read_names_its_line_and_progress_is_reported(tmp_path):
+    """A corrupt kernel: building refuses with the source's line and the reader's reason
+    (``gsv query`` exits 1 with it, no traceback); a good one reports progress per source."""
+    bad = tmp_path / "bad.bsp"
+    bad.write_bytes(b"DAF/SPK " + bytes(2000))
+    model = tmp_path / "m.toml"
+    model.write_text(f"""gsv_model = 1
+[deployments.d]
+[sources.good]
+reader = "spk"
+path = "{DE421}"
+[sources.broken]
+reader = "spk"
+path = "bad.bsp"
+[composites.c]
+deployment = "d"
+members = ["good", "broken"]
+""")
+    m = load_model(model)
+    seen: list[tuple[str, int, int]] = []
+    with pytest.raises(ModelError) as info:
+        m.build(progress=lambda *a: seen.append(a))
+    (p,) = info.value.problems
+    assert (p.line, p.column) == (7, 1)
+    assert "source 'broken' cannot be read" in p.message and "bad summary format" in p.message
+    assert seen and {s for s, _, _ in seen} == {"good"}
+    assert seen[-1][1] == seen[-1][2]  # the good kernel was read to the end
+    res = CliRunner().invoke(app, ["query", str(model), "EARTH", "MOON", "--at", "0"])
+    assert res.exit_code == 1 and "cannot be read" in res.output
+    assert res.exception is None or isinstance(res.exception, SystemExit)
+    pytest.importorskip("zenoh")
+    res = CliRunner().invoke(app, ["run", str(model), "-d", "d", "--seconds", "0.1",
+                                   "--store", str(tmp_path / "d.db")])
+    assert res.exit_code == 1 and "source 'broken' cannot be read" in res.output
+
+
+def test_query_times_in_seconds_utc_and_tdb():
+    """``--at`` as seconds, as a TDB calendar time, and as UTC: J2000 TDB three ways gives
+    the same answer (UTC to the millisecond the string carries)."""
+    planets = Path(__file__).resolve().parent.parent / "examples" / "models" / "planets.toml"
+    runner = CliRunner()
+    out = []
+    for at in ("0", "2000-01-01T12:00:00 TDB", "2000-01-01T11:58:55.816Z"):
+        res = runner.invoke(app, ["query", str(planets), "EARTH", "MOON", "--at", at, "--json"])
+        assert res.exit_code == 0, res.output
+        out.append(json.loads(res.output)["derivations"][0]["translation_m"])
+    assert out[0] == out[1]
+    np.testing.assert_allclose(out[2], out[0], atol=2.0)  # the Moon moves ~1 km/s: 1e-4 s
+    res = runner.invoke(app, ["query", str(planets), "EARTH", "MOON", "--at",
+                              "2000-01-01T12:00:60 TDB"])
+    assert res.exit_code == 2 and "leap second" in res.output

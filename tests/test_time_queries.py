@@ -228,6 +228,33 @@ def test_time_helpers_against_astropy():
     assert np.allclose(gt.from_astropy(gt.to_astropy(et)), et, atol=1e-6)
     with pytest.raises(gsv.InvalidTimeError, match="ISO-8601"):
         gt.from_iso("12/12/2026")
+    # second 60 outside a leap second is refused, not read as the next minute
+    with pytest.raises(gsv.InvalidTimeError, match="exists only in a UTC leap second"):
+        gt.from_iso("2001-06-21T12:00:60Z")
+
+
+def test_tdb_calendar_times_as_str2et_reads_them(tmp_path):
+    """'... TDB' strings are TDB calendar times, as SPICE's str2et reads them (it wants a
+    leapseconds kernel loaded, but leap seconds do not enter): equal to spiceypy to 1e-6 s,
+    in a batch mixed with UTC."""
+    sp = pytest.importorskip("spiceypy")
+    import gsv.time as gt
+    from test_io_ck import LSK
+
+    sp.kclear()
+    (tmp_path / "leap.tls").write_text(LSK)
+    sp.furnsh(str(tmp_path / "leap.tls"))
+    tdb = ["2001-06-21T12:00:00.25 TDB", "1990-03-04T05:06:07 TDB", "2000-01-01T12:00:00 TDB"]
+    et = gt.from_iso(tdb + ["2000-01-01T11:58:55.816Z"])
+    # str2et takes the TDB suffix after a blank-separated date and time
+    want = [sp.str2et(x.replace("T", " ", 1)) for x in tdb]
+    np.testing.assert_allclose(et[:3], want, atol=1e-6, rtol=0)
+    np.testing.assert_allclose(gt.from_iso([x.replace("T", " ", 1) for x in tdb]), want,
+                               atol=1e-6, rtol=0)
+    assert et[2] == 0.0 and abs(et[3]) < 1e-3
+    with pytest.raises(gsv.InvalidTimeError, match="invalid TDB time"):
+        gt.from_iso("2000-01-01T12:00:60 TDB")
+    sp.kclear()
 
 
 def test_chunked_batches_equal_unchunked(monkeypatch):

@@ -315,14 +315,26 @@ def _load(model: Path) -> gmodel.Model:
         raise typer.Exit(code=1) from None
 
 
-def _built(m: gmodel.Model) -> gmodel.Built:
-    """``m`` built in one process (exit code 1 with the problems if it cannot be)."""
+def _built(m: gmodel.Model, deployment: str | None = None, dep: Any = None) -> gmodel.Built:
+    """``m`` built in one process, or for ``deployment`` with the Deployment ``dep`` (exit
+    code 1 with the problems if it cannot be); a source that takes longer than a second to
+    read shows a progress bar."""
+    bars: dict[str, _Bar] = {}
+
+    def progress(source: str, done: int, total: int) -> None:
+        if source not in bars:
+            bars[source] = _Bar(f"reading {source}")
+        bars[source](done, total)
+
     try:
-        return m.build()
+        return m.build(deployment, with_deployment=dep, progress=progress)
     except gmodel.ModelError as exc:
         for p in exc.problems:
             console.print(f"[red]{p}[/red]", highlight=False)
         raise typer.Exit(code=1) from None
+    finally:
+        for bar in bars.values():
+            bar.close()
 
 
 def _pick(built: gmodel.Built, graph: str | None, *, composites_only: bool = False
@@ -452,9 +464,12 @@ def check(
                           ", ".join(p) for p in c["parts"])), highlight=False)
 
 
+_TIME_HELP = "seconds, or an ISO date: UTC, or TDB ('2001-06-21T12:00:00 TDB')"
+
+
 def _time(text: str) -> float:
-    """A query time: seconds on the graph's clock (a number), or a UTC ISO-8601 date
-    (converted to TDB seconds past J2000, as SPICE's str2et)."""
+    """A query time: seconds on the graph's clock (a number), or an ISO-8601 date, UTC or
+    ``... TDB`` (converted to TDB seconds past J2000, as SPICE's str2et)."""
     try:
         return float(text)
     except ValueError:
@@ -464,8 +479,9 @@ def _time(text: str) -> float:
     try:
         return float(gtime.from_iso(text))
     except (ValueError, TypeError) as exc:
-        raise typer.BadParameter(f"{text!r} is neither seconds nor a UTC ISO date "
-                                 f"(2001-06-21T12:00:00): {exc}") from None
+        raise typer.BadParameter(f"{text!r} is neither seconds nor an ISO date, UTC "
+                                 f"(2001-06-21T12:00:00) or TDB (2001-06-21T12:01:04.184 "
+                                 f"TDB): {exc}") from None
 
 
 @app.command()
@@ -475,7 +491,7 @@ def query(
     frm: Annotated[str, typer.Argument(metavar="FROM", help="the node the answer is from")],
     to: Annotated[str, typer.Argument(metavar="TO", help="the node whose state it is")],
     at: Annotated[str | None, typer.Option(
-        "--at", help="seconds, or a UTC ISO date (becomes TDB seconds past J2000)")] = None,
+        "--at", help=_TIME_HELP)] = None,
     graph: Annotated[str | None, typer.Option(
         "--graph", help="the composite, GSV or source to ask (default: the only composite)")
     ] = None,
@@ -611,8 +627,8 @@ def plot(
                                           help="the model file (TOML)")],
     frm: Annotated[str, typer.Argument(metavar="FROM")],
     to: Annotated[str, typer.Argument(metavar="TO")],
-    start: Annotated[str, typer.Option("--start", help="seconds or a UTC ISO date")],
-    stop: Annotated[str, typer.Option("--stop", help="seconds or a UTC ISO date")],
+    start: Annotated[str, typer.Option("--start", help=_TIME_HELP)],
+    stop: Annotated[str, typer.Option("--stop", help=_TIME_HELP)],
     step: Annotated[float, typer.Option("--step", help="seconds between samples")],
     output: Annotated[Path, typer.Option("-o", "--output", help="plot.png or plot.svg")],
     graph: Annotated[str | None, typer.Option("--graph", help="the composite to ask")] = None,
@@ -670,7 +686,7 @@ def _failed(exc: GSVError) -> NoReturn:
 
 _MODEL = Annotated[Path, typer.Argument(exists=True, dir_okay=False, readable=True,
                                         help="the model file (TOML)")]
-_AT = Annotated[str | None, typer.Option("--at", help="seconds or a UTC ISO date")]
+_AT = Annotated[str | None, typer.Option("--at", help=_TIME_HELP)]
 _GRAPH = Annotated[str | None, typer.Option("--graph", help="the composite or GSV to ask")]
 _JSON = Annotated[bool, typer.Option("--json", help="print JSON")]
 
@@ -779,7 +795,7 @@ def run(
 
     dep = Deployment(deployment, transport, store=path)
     try:
-        built = m.build(deployment, with_deployment=dep)
+        built = _built(m, deployment, dep)
         console.print(f"deployment [bold]{deployment}[/bold] of {m.name}: estimates "
                       f"{', '.join(built.state_variables) or 'nothing'}; GSVs "
                       f"{', '.join(built.gsvs) or 'none'}; composites "

@@ -18,6 +18,7 @@ geocentre (the ~1.7 ms periodic term; topocentric terms, below 2 µs, are left o
 from __future__ import annotations
 
 import re
+import warnings
 from typing import Any
 
 import numpy as np
@@ -32,7 +33,8 @@ __all__ = ["J2000_JD", "from_astropy", "from_iso", "to_astropy", "to_iso"]
 J2000_JD = 2451545.0
 _DAY = 86400.0
 _ISO = re.compile(
-    r"^\s*(\d{4})-(\d{2})-(\d{2})[T ](\d{2}):(\d{2}):(\d{2}(?:\.\d*)?)\s*(?:Z|UTC|\+00:00)?\s*$"
+    r"^\s*(\d{4})-(\d{2})-(\d{2})[T ](\d{2}):(\d{2}):(\d{2}(?:\.\d*)?)\s*"
+    r"(Z|UTC|\+00:00|TDB)?\s*$"
 )
 
 
@@ -46,14 +48,16 @@ def _erfa() -> Any:
     return erfa
 
 
-def _parse(s: str) -> tuple[int, int, int, int, int, float]:
+def _parse(s: str) -> tuple[int, int, int, int, int, float, bool]:
+    """The calendar fields of ``s`` and whether it is a TDB time (``... TDB``)."""
     m = _ISO.match(s)
     if not m:
         raise InvalidTimeError(
-            f"not an ISO-8601 UTC time: {s!r}; expected 'YYYY-MM-DDTHH:MM:SS[.fff][Z]'"
+            f"not an ISO-8601 time: {s!r}; expected 'YYYY-MM-DDTHH:MM:SS[.fff][Z]' (UTC) or "
+            "'YYYY-MM-DDTHH:MM:SS[.fff] TDB'"
         )
     y, mo, d, h, mi = (int(m.group(i)) for i in range(1, 6))
-    return y, mo, d, h, mi, float(m.group(6))
+    return y, mo, d, h, mi, float(m.group(6)), m.group(7) == "TDB"
 
 
 def _utc_jd_to_et(u1: NDArray[np.float64], u2: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -67,25 +71,31 @@ def _utc_jd_to_et(u1: NDArray[np.float64], u2: NDArray[np.float64]) -> NDArray[n
 
 
 def from_iso(s: str | Any) -> float | NDArray[np.float64]:
-    """TDB seconds past J2000 from a UTC ISO-8601 string (or an array of them). Leap seconds
-    (``23:59:60``) are accepted."""
+    """TDB seconds past J2000 from an ISO-8601 string (or an array of them): UTC (``Z``,
+    ``UTC`` or no suffix; leap seconds, ``23:59:60``, are accepted) or, as SPICE's
+    ``str2et`` reads it, a TDB calendar time (``2001-06-21T12:00:00 TDB``)."""
     erfa = _erfa()
     strings = np.asarray(s, dtype=object)
     flat = [_parse(str(x)) for x in strings.ravel()]
-    try:
-        d1, d2 = erfa.dtf2d(
-            "UTC",
-            np.array([f[0] for f in flat]),
-            np.array([f[1] for f in flat]),
-            np.array([f[2] for f in flat]),
-            np.array([f[3] for f in flat]),
-            np.array([f[4] for f in flat]),
-            np.array([f[5] for f in flat]),
-        )
-    except erfa.ErfaError as exc:
-        raise InvalidTimeError(f"invalid UTC time {s!r}: {exc}") from None
-    et = _utc_jd_to_et(d1, d2).reshape(strings.shape)
-    return float(et) if et.ndim == 0 else et
+    tdb = np.array([f[6] for f in flat], dtype=bool)
+    fields = [np.array([f[k] for f in flat]) for k in range(6)]
+    et = np.empty(len(flat))
+    for scale, rows in (("UTC", ~tdb), ("TDB", tdb)):
+        if not rows.any():
+            continue
+        try:
+            with warnings.catch_warnings():  # second 60 outside a leap second: refused
+                warnings.simplefilter("error", erfa.ErfaWarning)
+                d1, d2 = erfa.dtf2d(scale, *(f[rows] for f in fields))
+        except (erfa.ErfaError, erfa.ErfaWarning) as exc:
+            raise InvalidTimeError(f"invalid {scale} time {s!r}: {exc} (a second of 60 "
+                                   "exists only in a UTC leap second)" if "end of day"
+                                   in str(exc) else f"invalid {scale} time {s!r}: {exc}"
+                                   ) from None
+        et[rows] = (_utc_jd_to_et(d1, d2) if scale == "UTC"
+                    else ((d1 - J2000_JD) + d2) * _DAY)
+    out = et.reshape(strings.shape)
+    return float(out) if out.ndim == 0 else out
 
 
 def to_iso(et: Any, digits: int = 6) -> str | NDArray[np.str_]:

@@ -13,10 +13,12 @@ docs/model-files.md describes every key.
 from __future__ import annotations
 
 import difflib
+import functools
 import importlib
 import importlib.util
 import math
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -114,6 +116,8 @@ class Model:
     functions: dict[str, Any] = field(default_factory=dict)
     #: named arbitration policies: keyword arguments of ``derivations`` / ``relationship``
     policies: dict[str, dict[str, Any]] = field(default_factory=dict)
+    #: where each key is in the file (problems found when building name their line)
+    positions: Positions | None = field(default=None, repr=False, compare=False)
 
     def policy(self, name: str | None) -> dict[str, Any]:
         """The keyword arguments of policy ``name`` for ``derivations(...)`` (None: none)."""
@@ -163,12 +167,14 @@ class Model:
         return out
 
     # -------------------------------------------------------------------- building
-    def build(self, deployment: str | None = None, *, with_deployment: Deployment | None = None
-              ) -> Built:
+    def build(self, deployment: str | None = None, *, with_deployment: Deployment | None = None,
+              progress: Callable[[str, int, int], Any] | None = None) -> Built:
         """The graphs: every deployment's in one process (``deployment=None``), or those of
         ``deployment`` only, its composites holding proxy GSVs of other deployments' GSVs
         (made by ``with_deployment``, which also publishes this deployment's GSVs that other
-        deployments hold)."""
+        deployments hold). ``progress(source, done, total)`` follows the reading of each
+        source's files. A source whose file cannot be read raises :class:`ModelError` naming
+        the source's line and the reader's reason."""
         if deployment is not None and deployment not in self.table("deployments"):
             raise ModelError([self._problem(("deployments",), f"no deployment {deployment!r}; "
                                             f"the model has {self.deployments}")])
@@ -219,9 +225,17 @@ class Model:
         needed = {m for name, c in self.table("composites").items()
                   if here is None or c.get("deployment") in here
                   for m in self.composite_members(name)}
+        failed = []
         for name, spec in self.table("sources").items():
             if here is None or name in needed:
-                gsvs[name] = read_source(spec, self.path, name)
+                step = None if progress is None else functools.partial(progress, name)
+                try:
+                    gsvs[name] = read_source(spec, self.path, name, progress=step)
+                except (OSError, GSVError) as exc:
+                    failed.append(self._problem(("sources", name, "reader"),
+                                                f"source {name!r} cannot be read: {exc}"))
+        if failed:
+            raise ModelError(failed)
         if deployment is not None and with_deployment is not None:
             for name, sv_obj in svs.items():  # the deployment holds their only writers
                 if name not in derived:
@@ -267,7 +281,8 @@ class Model:
         Path(path).write_text(self.to_toml(), encoding="utf-8")
 
     def _problem(self, path: tuple[object, ...], message: str) -> Problem:
-        return Problem(self.path, 1, 1, ".".join(map(str, path)), message)
+        line, col = (1, 1) if self.positions is None else self.positions.where(path)
+        return Problem(self.path, line, col, ".".join(map(str, path)), message)
 
 
 # ======================================================================== policies
@@ -305,29 +320,31 @@ def _files(value: Any, model_file: str) -> list[Path | None]:
     return [resolve(f, model_file) for f in ([value] if isinstance(value, str) else value)]
 
 
-def read_source(src: dict[str, Any], model_file: str, name: str) -> Any:
-    """The GSV a source's reader makes (gsv.io)."""
+def read_source(src: dict[str, Any], model_file: str, name: str, *,
+                progress: Callable[[int, int], Any] | None = None) -> Any:
+    """The GSV a source's reader makes (gsv.io); ``progress(done, total)`` as the readers
+    take it."""
     from .. import io as gio
 
     files = _files(src.get("paths", src.get("path")), model_file)
     reader = src["reader"]
     if reader == "spk":
-        return gio.read_spk(files, name=name)
+        return gio.read_spk(files, name=name, progress=progress)
     if reader == "ck":
         fk = src.get("fk")
         return gio.read_ck(files, sclk=_files(src["sclk"], model_file),
                            fk=None if fk is None else _files(fk, model_file), name=name,
-                           centers=bool(src.get("centers", False)))
+                           centers=bool(src.get("centers", False)), progress=progress)
     if reader == "fk":
         return gio.read_fk(files, name=name)
     if reader == "rosbag":
         options: dict[str, Any] = {k: src[k] for k in ("topics", "static_topics", "poses",
                                                         "epoch_ns") if k in src}
-        return gio.read_rosbag(files[0], name=name, **options)
+        return gio.read_rosbag(files[0], name=name, progress=progress, **options)
     if reader == "oem":
-        return gio.read_oem(files[0])
+        return gio.read_oem(files[0], progress=progress)
     if reader == "aem":
-        return gio.read_aem(files[0])
+        return gio.read_aem(files[0], progress=progress)
     return gio.read_urdf(files[0]).gsv
 
 
@@ -459,7 +476,7 @@ class _Checker:
             for name, pol in policies.items():
                 self._policy(name, pol)
         return Model(self.file, d, self.types, self.constants, self.samples, self.functions,
-                     self.policies)
+                     self.policies, self.pos)
 
     def _source(self, name: str, src: Any) -> None:
         """``[sources.NAME]``: a ``gsv.io`` reader, its file(s) and that reader's options."""
