@@ -238,8 +238,9 @@ def test_tdb_calendar_times_as_str2et_reads_them(tmp_path):
     leapseconds kernel loaded, but leap seconds do not enter): equal to spiceypy to 1e-6 s,
     in a batch mixed with UTC."""
     sp = pytest.importorskip("spiceypy")
-    import gsv.time as gt
     from test_io_ck import LSK
+
+    import gsv.time as gt
 
     sp.kclear()
     (tmp_path / "leap.tls").write_text(LSK)
