@@ -39,16 +39,24 @@ class Lander:
     thrusters: list[str]
 
 
-def com_offset(t: np.ndarray, propellant: gsv.Offset) -> gsv.Transform:
-    """T_SC_COM: the centre of mass of dry mass and propellant, a pure translation."""
-    m = propellant.value[..., None]
-    com = (DRY_MASS * DRY_COM + m * TANK) / (DRY_MASS + m)
-    # propellant mass uncertainty moves the COM along (TANK - COM) / (DRY + m)
-    sens = (TANK - com) / (DRY_MASS + m)
-    var = propellant.variance[..., None, None]
+def com_of_masses(t: np.ndarray, dry: gsv.Offset, propellant: gsv.Offset) -> gsv.Transform:
+    """T_SC_COM: the centre of mass of the dry mass (at DRY_COM) and the propellant (at TANK),
+    a pure translation; the masses' variances move it along (DRY_COM - COM) / M and
+    (TANK - COM) / M (M the total mass), plus a 1 mm floor for the centroids themselves."""
+    d, m = dry.value[..., None], propellant.value[..., None]
+    com = (d * DRY_COM + m * TANK) / (d + m)
+    s_dry, s_prop = (DRY_COM - com) / (d + m), (TANK - com) / (d + m)
     cov = np.zeros(com.shape[:-1] + (6, 6))
-    cov[..., :3, :3] = var * sens[..., :, None] * sens[..., None, :] + np.eye(3) * 1e-6
+    cov[..., :3, :3] = (dry.variance[..., None, None] * s_dry[..., :, None] * s_dry[..., None, :]
+                        + propellant.variance[..., None, None] * s_prop[..., :, None]
+                        * s_prop[..., None, :] + np.eye(3) * 1e-6)
     return gsv.Transform.from_components(com, None, cov)
+
+
+def com_offset(t: np.ndarray, propellant: gsv.Offset) -> gsv.Transform:
+    """T_SC_COM with the dry mass a known constant (DRY_MASS)."""
+    return com_of_masses(t, gsv.Offset(np.full_like(propellant.value, DRY_MASS), 0.0),
+                         propellant)
 
 
 def build() -> Lander:

@@ -416,10 +416,53 @@ def test_the_mars_edl_model_gives_thruster_torques_about_the_moving_com() -> Non
     model_lander = lander_torque.Lander(frames, None, ["RT1", "RT2", "RT3", "RT4"])
     np.testing.assert_allclose(lander_torque.torques(model_lander, 60.0, levels), py,
                                atol=1e-9)
+    # the descent engine (0.2 m below SC, thrusting along SC's +z) about the moving COM
+    for t, m in ((0.0, 250.0), (90.0, 137.5)):
+        com = (dry * dry_com + m * tank) / (dry + m)
+        by_hand = np.cross(np.array([0.0, 0.0, -0.2]) - com, [0.0, 0.0, 3000.0])
+        arm = frames.express(gsv.Point("DE", [0.0, 0.0, 0.0]), "COM", t=t)
+        force = frames.express(gsv.Vector("DE", [0.0, 0.0, 3000.0]), "COM", t=t)
+        np.testing.assert_allclose(np.cross(arm.coords, force.components), by_hand, atol=1e-9)
     res = CliRunner().invoke(app, ["check", str(EDL), "--json"])
     assert res.exit_code == 0, res.output
-    est = json.loads(res.output)["deployments"]["lander"]["estimates"]
-    assert est["COM offset"] == "derived from propellant mass"
+    report = json.loads(res.output)
+    est = report["deployments"]["lander"]["estimates"]
+    assert est["COM offset"] == "derived from dry mass, propellant mass"
+    assert est["spacecraft attitude and position"] == "6-DOF estimator"
+    assert report["deployments"]["lander"]["proxies"] == {"Mars frames": "ground"}
+    assert len(report["composites"]["frames"]["members"]) == 5  # figure 7's five basis GSVs
+
+
+def test_the_mars_edl_model_gives_the_pose_the_controllers_control(tmp_path) -> None:
+    """The basebody relative to the re-target frame (what the position and attitude
+    controllers control), derived through the rotating Mars frames (retarget -> MSF -> MCMF
+    -> MCI -> SC), equals the descent profile the samples were made from, by hand: the
+    spacecraft at (400, -150, 2000) m ... (0, 0, 20) m above the site in MSF, tilted by the
+    given roll, pitch and yaw, and the re-target offset of hazard avoidance (40 m at 50 s)."""
+    from scipy.spatial.transform import Rotation
+
+    frames = load_model(EDL).build().composites["frames"]
+    profile = {0.0: ([400.0, -150.0, 2000.0], [2.0, -3.0, 10.0], [0.0, 0.0, 0.0]),
+               60.0: ([120.0, -40.0, 600.0], [1.0, -1.0, 5.0], [35.0, -20.0, 0.0]),
+               120.0: ([0.0, 0.0, 20.0], [0.0, 0.0, 0.0], [35.0, -20.0, 0.0])}
+    for t, (p_msf, rpy, offset) in profile.items():
+        got = frames.relationship("retarget", "SC", t=t)
+        np.testing.assert_allclose(got.translation, np.subtract(p_msf, offset), atol=1e-6)
+        want = Rotation.from_euler("xyz", rpy, degrees=True)
+        assert (got.rotation.inv() * want).magnitude() < 1e-9
+    d = frames.derivations("retarget", "SC", t=60.0)[0]
+    assert list(d.path) == ["retarget", "MSF", "MCMF", "MCI", "SC"]
+    # the landing site's 10 m (the navigators') dominates the controlled pose's uncertainty
+    sigma = np.sqrt(np.trace(frames.relationship("retarget", "SC", t=60.0)
+                             .position_covariance()))
+    assert 10.0 * np.sqrt(3) < sigma < 11.0 * np.sqrt(3)
+    svg = tmp_path / "edl.svg"
+    res = CliRunner().invoke(app, ["draw", str(EDL), "-o", str(svg), "--engine", "matplotlib",
+                                   "--query", "retarget", "SC", "--at", "60"])
+    assert res.exit_code == 0, res.output
+    text = svg.read_text()
+    for label in ("MCI", "MCMF", "retarget", "descent engine", "ideal sensor", "Mars frames"):
+        assert label in text, label
 
 
 def test_derived_state_variables_are_checked() -> None:
@@ -505,3 +548,37 @@ def test_named_policies_arbitrate_queries() -> None:
     assert m.policy("direct") == {"avoid": ("orbiter",)}
     with pytest.raises(ModelError, match="'utility' is one of most certain, highest rate"):
         loads('gsv_model = 1\n[policies.p]\nutility = "cheapest"\n')
+
+
+def test_pose_sigmas_are_the_frames_position_and_attitude_errors() -> None:
+    """``sigma = { position, attitude }`` states the errors of B's position and attitude in A
+    (gsv.Transform's position_std / attitude_std), whatever the lever arm; ``translation`` and
+    ``rotation`` a diagonal over (rho, phi). Mixing them, or a bad σ, is refused."""
+    text = """gsv_model = 1
+[constants.far]
+type = "Transform"
+translation = [3389.5, 0.0, 0.0]
+unit = "km"
+rotation = { rpy = [0, 0, 30], unit = "deg" }
+sigma = { position = [5.0, 5.0, 8.0], attitude = 0.05, rotation_unit = "deg" }
+[constants.diagonal]
+type = "Transform"
+translation = [3389.5, 0.0, 0.0]
+unit = "km"
+sigma = { translation = 5.0, rotation = 0.05, rotation_unit = "deg" }
+"""
+    m = loads(text, str(ROOT / "m.toml"))
+    far = m.constants["far"]
+    np.testing.assert_allclose(far.position_std(), [5.0, 5.0, 8.0], rtol=1e-9)
+    np.testing.assert_allclose(np.degrees(far.attitude_std()), [0.05] * 3, rtol=1e-9)
+    diag = m.constants["diagonal"]  # rho: the attitude error swings the far origin by ~3 km
+    assert diag.position_std()[1] > 2900.0
+    bad = text.replace('attitude = 0.05, rotation_unit', 'attitude = 0.05, rotation = 1.0, '
+                       'rotation_unit').replace('translation = 5.0,', 'translation = [1, 2],')
+    with pytest.raises(ModelError) as info:
+        loads(bad, str(ROOT / "m.toml"))
+    msgs = [(p.line, p.message) for p in info.value.problems]
+    assert any(line == 7 and "'position' and 'attitude'" in x and "not both" in x
+               for line, x in msgs), msgs
+    assert any(line == 12 and "'translation' is a number >= 0; got [1, 2]" in x
+               for line, x in msgs), msgs

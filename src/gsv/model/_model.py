@@ -61,7 +61,7 @@ _SV = {"type", "deployment", "estimator", "role", "interpolation", "window", "ex
 _CONST_T = {"type", "translation", "unit", "rotation", "sigma", "covariance", "description"}
 _CONST_S = {"type", "value", "variance", "sigma", "description", "db", "sigma_db", "symmetric"}
 _ROT = {"quaternion", "rpy", "sequence", "axis_angle", "matrix", "unit"}
-_SIGMA_T = {"translation", "rotation", "unit", "rotation_unit"}
+_SIGMA_T = {"translation", "rotation", "position", "attitude", "unit", "rotation_unit"}
 _GSV = {"type", "deployment", "estimator", "edges", "dependencies", "description"}
 _EDGE = {"from", "to", "state_variable", "constant", "name"}
 _DEP = {"edges", "cross_covariance"}
@@ -346,6 +346,14 @@ def read_source(src: dict[str, Any], model_file: str, name: str, *,
     if reader == "aem":
         return gio.read_aem(files[0], progress=progress)
     return gio.read_urdf(files[0]).gsv
+
+
+def _is_numbers(x: Any, three: bool) -> bool:
+    """A number, or (``three``) a list of three numbers (booleans are not numbers)."""
+    def num(v: Any) -> bool:
+        return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+    return num(x) or (three and isinstance(x, list) and len(x) == 3 and all(map(num, x)))
 
 
 # ======================================================================== loading
@@ -866,12 +874,29 @@ class _Checker:
                 self.add((*path, "sigma"), "'unit' is m, km, mm or cm; 'rotation_unit' rad or "
                          "deg")
                 return None
-            st, sr = s.get("translation", 0.0), s.get("rotation", 0.0)
-            if not all(isinstance(x, int | float) and not isinstance(x, bool) and x >= 0
-                       for x in (st, sr)):
-                self.add((*path, "sigma"), "sigmas are numbers >= 0")
+            pose = "position" in s or "attitude" in s
+            if pose and ("translation" in s or "rotation" in s):
+                self.add((*path, "sigma"), "give 'position' and 'attitude' (the errors of the "
+                         "frame's position and attitude) or 'translation' and 'rotation' (a "
+                         "diagonal over the tangent vector (rho, phi)), not both")
                 return None
-            cov = np.diag([(st * su) ** 2] * 3 + [(sr * au) ** 2] * 3)
+            keys = ("position", "attitude") if pose else ("translation", "rotation")
+            sig = []
+            for key in keys:
+                x = s.get(key, 0.0)
+                a = (np.asarray(x, dtype=np.float64) if _is_numbers(x, pose) else None)
+                if a is None or not np.all(a >= 0):
+                    self.add((*path, "sigma", key), f"'{key}' is a number >= 0"
+                             + (" or three (one per axis)" if pose else "") + f"; got {x!r}")
+                    return None
+                sig.append(np.broadcast_to(a, (3,)))
+            if tr is None:
+                return None
+            if pose:
+                return Transform.from_components(tr * _UNITS[unit], rot,
+                                                 position_std=sig[0] * su,
+                                                 attitude_std=sig[1] * au)
+            cov = np.diag(np.concatenate([sig[0] * su, sig[1] * au]) ** 2)
         if tr is None:
             return None
         return Transform.from_components(tr * _UNITS[unit], rot, cov)
