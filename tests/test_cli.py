@@ -89,3 +89,44 @@ def test_brief_urdf_and_bag(tmp_path):
     out = runner.invoke(app, ["brief", str(bag)])
     assert out.exit_code == 0, out.output
     assert "odom" in out.output and "laser" in out.output and "constant" in out.output
+
+
+def test_brief_frame_kernel(tmp_path):
+    """``gsv brief`` on a frame kernel lists its TK frames, each relative to its parent with
+    the rotation pxform gives (angle and axis); JSON has the same rows."""
+    import json
+    import sys
+    from pathlib import Path
+
+    import numpy as np
+    import pytest
+    from scipy.spatial.transform import Rotation
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_io_ck import FK
+
+    fk = tmp_path / "sc.tf"
+    fk.write_text(FK)
+    res = CliRunner().invoke(app, ["brief", str(fk), "--json"])
+    assert res.exit_code == 0, res.output
+    (table,) = json.loads(res.output)
+    rows = {r["frame"]: r for r in table["rows"]}
+    assert set(rows) == {"SC_CAMERA", "SC_ANTENNA", "SC_TRACKER"}
+    assert rows["SC_ANTENNA"]["relative to"] == "SC_CAMERA"
+    # SC_TRACKER's MATRIX (a cyclic permutation of the axes): 120 degrees about (1, 1, 1)
+    assert float(rows["SC_TRACKER"]["rotation (deg)"]) == pytest.approx(120.0)
+    axis = np.array(rows["SC_TRACKER"]["about axis"].split(), dtype=float)
+    assert abs(abs(axis @ np.ones(3)) / np.sqrt(3) - 1.0) < 1e-5
+    sp = pytest.importorskip("spiceypy")
+    sp.kclear()
+    sp.furnsh(str(fk))
+    try:
+        for frame, row in rows.items():  # the angle and axis CSPICE's pxform gives
+            want = Rotation.from_matrix(np.array(sp.pxform(frame, row["relative to"], 0.0)))
+            got = Rotation.from_rotvec(np.radians(float(row["rotation (deg)"]))
+                                       * np.array(row["about axis"].split(), dtype=float))
+            assert (got.inv() * want).magnitude() < 1e-5, frame
+    finally:
+        sp.kclear()
+    plain = CliRunner().invoke(app, ["brief", str(fk)])
+    assert plain.exit_code == 0 and "SC_TRACKER" in plain.output

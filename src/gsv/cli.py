@@ -127,6 +127,8 @@ def _kind(path: Path) -> str:
         return "spk"
     if head.startswith(b"DAF/CK"):
         return "ck"
+    if head.lstrip().startswith(b"KPL/FK"):
+        return "fk"
     if b"CCSDS_OEM_VERS" in head or b"<oem" in head:
         return "oem"
     if b"CCSDS_AEM_VERS" in head or b"<aem" in head:
@@ -136,8 +138,8 @@ def _kind(path: Path) -> str:
     if path.suffix in (".bag", ".mcap", ".db3") or head.startswith(b"#ROSBAG"):
         return "bag"
     raise gio.FormatError(
-        "not a file gsv reads: expected an SPK or CK kernel (DAF), a CCSDS OEM or AEM, a URDF "
-        "or a ROS bag", path=path)
+        "not a file gsv reads: expected an SPK or CK kernel (DAF), a frame kernel (KPL/FK), a "
+        "CCSDS OEM or AEM, a URDF or a ROS bag", path=path)
 
 
 Rows = tuple[str, tuple[str, ...], Sequence[tuple[str, ...]]]
@@ -156,6 +158,19 @@ def _brief_ck(path: Path) -> Rows:
             for s in gio.ck_summary(path)]
     return (f"{path.name}: CK (coverage in encoded SCLK ticks)",
             ("instrument", "reference", "type", "angular velocity", "start", "end"), rows)
+
+
+def _brief_fk(path: Path) -> Rows:
+    import numpy as np
+
+    rows = []
+    for e in gio.read_fk(path).edges:
+        rv = e.source.rotation.as_rotvec()
+        angle = float(np.degrees(np.linalg.norm(rv)))
+        axis = rv / np.linalg.norm(rv) if angle > 0 else np.array([0.0, 0.0, 1.0])
+        rows.append((e.to, e.frm, f"{angle:.6g}", " ".join(f"{x:.6g}" for x in axis)))
+    return (f"{path.name}: frame kernel, fixed offset (TK) frames",
+            ("frame", "relative to", "rotation (deg)", "about axis"), rows)
 
 
 def _brief_ccsds(path: Path, kind: str) -> Rows:
@@ -240,7 +255,7 @@ def _print_rows(tables: list[Rows], as_json: bool) -> None:
 @app.command()
 def brief(files: list[Path],
           as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False) -> None:
-    """Summarize data files: SPK/CK kernels, CCSDS OEM/AEM, URDF robots, ROS bags."""
+    """Summarize data files: SPK/CK/frame kernels, CCSDS OEM/AEM, URDF robots, ROS bags."""
     tables = []
     for path in files:
         try:
@@ -249,6 +264,8 @@ def brief(files: list[Path],
                 tables.append(_brief_spk(path))
             elif kind == "ck":
                 tables.append(_brief_ck(path))
+            elif kind == "fk":
+                tables.append(_brief_fk(path))
             elif kind in ("oem", "aem"):
                 tables.append(_brief_ccsds(path, kind))
             elif kind == "urdf":
