@@ -165,7 +165,8 @@ def _brief_fk(path: Path) -> Rows:
 
     rows = []
     for e in gio.read_fk(path).edges:
-        rv = e.source.rotation.as_rotvec()
+        tk: Any = e.source  # a constant Transform
+        rv = tk.rotation.as_rotvec()
         angle = float(np.degrees(np.linalg.norm(rv)))
         axis = rv / np.linalg.norm(rv) if angle > 0 else np.array([0.0, 0.0, 1.0])
         rows.append((e.to, e.frm, f"{angle:.6g}", " ".join(f"{x:.6g}" for x in axis)))
