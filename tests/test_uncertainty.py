@@ -654,6 +654,12 @@ def test_printouts_use_each_types_uncertainty_terms(cls, shape):
     for q, _, unit in terms:
         if q in names:
             assert q in head and (unit in head)
+    if not cls.core.paths_agree:  # route qualities: each path its own route, never fused
+        for call in (lambda: g.fuse("a", "c", t=times),
+                     lambda: g.consistency_report(t=times)):
+            with pytest.raises(gsv.InvalidArgumentError, match="route qualities"):
+                call()
+        return
     fused = str(g.fuse("a", "c", t=times))
     assert fused.startswith("fusion of 2 derivations of a → c")
     for q in names:

@@ -78,8 +78,22 @@ def chi2_sf(x: Any, dof: int) -> Any:
     return chdtrc(dof, np.maximum(x, 0.0))
 
 
+def check_paths_agree(cls: type[Relationship], what: str) -> None:
+    """Refuse ``what`` (fusion, a loop check) for a type whose paths are different routes,
+    not estimates of one relationship (``core.paths_agree`` False: Link, Traversability)."""
+    if not cls.core.paths_agree:
+        raise InvalidArgumentError(
+            f"{what}: {cls.__name__} relationships are route qualities: each derivation is a "
+            f"different route with its own value ({cls.core.default_utility_doc} chooses "
+            "among them), not an estimate of one relationship, so derivations are not fused "
+            "and loops need not close; choose with g.relationship(...) or rank with "
+            "g.derivations(..., n=...) instead"
+        )
+
+
 def loop_residual(gsv: GraphView, start: str, hops: tuple[Hop, ...], t: Any = None) -> Residual:
     """Residual of a closed walk ``start`` → ... → ``start`` (identity expected)."""
+    check_paths_agree(gsv.relation_type, "a loop's residual")
     d = Derivation(gsv, start, start, hops, None if t is None else as_times(t, "loop"))
     v = d.value
     cls = gsv.relation_type
@@ -166,6 +180,7 @@ def consistency_report(gsv: Graph, t: Any = None, alpha: float = 0.01) -> Consis
             f"consistency_report takes a GSV; got {type(gsv).__name__}"
         )
     alpha = check_alpha(alpha)
+    check_paths_agree(gsv.relation_type, "consistency_report")
     view: GraphView = gsv
     cycles = [loop_residual(view, s, hops, t) for s, hops in fundamental_cycles(view)]
     report = ConsistencyReport(cycles, alpha, [])

@@ -16,7 +16,7 @@ from ..graph import Edge, joint_covariance
 from ..relations import Relationship
 from ..timelines import as_times
 from ._alpha import check_alpha
-from ._consistency import chi2_sf
+from ._consistency import check_paths_agree, chi2_sf
 
 __all__ = ["FUSE_EXACT_ATOL", "Fusion", "fuse"]
 
@@ -145,6 +145,7 @@ def _check_fusable(derivations: Any) -> None:
     for d in derivations:
         check_derivation(d, "fuse")
     first = derivations[0]
+    check_paths_agree(first.gsv.relation_type, "fuse")
     for d in derivations[1:]:
         if d.gsv is not first.gsv:
             raise InvalidArgumentError(

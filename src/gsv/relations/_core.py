@@ -160,6 +160,12 @@ class RelationshipCore(Generic[V]):
     #: ``"linear"`` (``interpolate_params``: linear, slerp for rotations) or ``"hold"`` (the
     #: latest sample until the next one; for types whose values do not blend, such as links).
     default_interpolation: ClassVar[str] = "linear"
+    #: True when every derivation of A -> B estimates one and the same relationship (a group:
+    #: a loop composes to the identity), so derivations can be fused and cycles checked for
+    #: consistency. False for route qualities, where each path is a different route with its
+    #: own value (Link's bottleneck rate, Traversability's cost): those are chosen among, by
+    #: utility, never fused, and a loop need not close.
+    paths_agree: ClassVar[bool] = True
     #: A line saying what ``default_utility`` prefers, for docs and ``explain()``.
     default_utility_doc: ClassVar[str] = "most certain (smallest covariance trace)"
     #: Largest finite magnitude of a parameter (``Gain``: ln of the largest float, beyond which

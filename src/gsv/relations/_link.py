@@ -21,6 +21,7 @@ class LinkCore(RelationshipCore["Link"]):
     dof = 1
     default_interpolation: ClassVar[str] = "hold"
     default_utility_doc: ClassVar[str] = "highest data rate (bit/s)"
+    paths_agree: ClassVar[bool] = False  # each route has its own bottleneck
 
     def default_utility(self, value: Relationship) -> FloatArray:
         """The data rate (bit/s) per time; ``-inf`` where unknown."""

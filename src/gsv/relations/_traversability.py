@@ -17,6 +17,7 @@ class TraversabilityCore(AdditiveScalarCore["Traversability"]):
     """The core of :class:`Traversability`: additive costs, no inverse, floored Hermite."""
 
     default_utility_doc: ClassVar[str] = "lowest cost"
+    paths_agree: ClassVar[bool] = False  # each route has its own cost
 
     def default_utility(self, value: Relationship) -> FloatArray:
         """Minus the cost per time; ``-inf`` where unknown (impassable)."""
