@@ -254,7 +254,8 @@ def _print_rows(tables: list[Rows], as_json: bool) -> None:
 
 
 @app.command()
-def brief(files: list[Path],
+def brief(files: Annotated[list[Path], typer.Argument(exists=True, readable=True,
+                                                      help="kernels, CCSDS files, URDFs, bags")],
           as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False) -> None:
     """Summarize data files: SPK/CK/frame kernels, CCSDS OEM/AEM, URDF robots, ROS bags."""
     tables = []
@@ -279,19 +280,23 @@ def brief(files: list[Path],
     _print_rows(tables, as_json)
 
 
-def analysis(m: gmodel.Model) -> dict[str, Any]:
+def analysis(m: gmodel.Model, sources: dict[str, Any] | None = None) -> dict[str, Any]:
     """The state-analysis report of a checked model (what ``gsv check`` prints): per
     deployment what it estimates and which proxies it needs; per composite its links (nodes
     shared between members), loops (independent cycles: where alternative derivations exist)
-    and disconnected parts."""
-    svs, gsvs = m.table("state_variables"), m.table("gsvs")
+    and disconnected parts. ``sources``: the graphs the model's sources were read into (their
+    edges are in their files, not in the model)."""
+    svs = m.table("state_variables")
+    gsvs = {n: dict(g) for n, g in m.table("gsvs").items()}
+    for n, graph in (sources or {}).items():
+        gsvs[n] = {"edges": [{"from": e.frm, "to": e.to} for e in graph.edges]}
     out: dict[str, Any] = {"model": m.name, "file": m.path, "deployments": {},
                            "composites": {}}
     for d in m.deployments:
         out["deployments"][d] = {
             "estimates": {n: sv.get("estimator", "derived from " + ", ".join(
                 sv.get("inputs", []))) for n, sv in svs.items() if sv["deployment"] == d},
-            "gsvs": [n for n, g in gsvs.items() if g["deployment"] == d],
+            "gsvs": [n for n, g in m.table("gsvs").items() if g["deployment"] == d],
             "composites": [n for n, c in m.table("composites").items()
                            if c["deployment"] == d],
             "proxies": m.proxies_needed(d),
@@ -455,7 +460,10 @@ def check(
                               highlight=False)
             console.print(f"{len(exc.problems)} problem(s)")
         raise typer.Exit(code=1) from None
-    report = analysis(m)
+    used = {x for c in m.table("composites") for x in m.composite_members(c)}
+    read = [n for n in m.table("sources") if n in used]
+    built = _built(m) if read else None  # the sources' edges are in their files
+    report = analysis(m, {n: built.gsvs[n] for n in read} if built else None)
     if as_json:
         print(json.dumps(report, indent=2))
         return
@@ -689,8 +697,15 @@ def plot(
         util.append(np.broadcast_to(np.where(np.isnan(u), -np.inf, u), tt.shape))
     uu = np.array(util)
     chosen = np.where(np.isfinite(uu).any(axis=0), np.argmax(uu, axis=0), -1)
+    cls = g.relation_type
+    quantity, unit = "position", "m"
+    if cls is not Transform:  # the type's own quantity: a voltage, a gain in dB, a rate
+        one = cls.identity()
+        quantity, _, unit = cls.core.uncertainty_terms(np.asarray(one.params),
+                                                       np.asarray(one.covariance))[0]
     gdraw.over_time(tt, labels, np.array(sig), chosen, output, title=f"{frm} → {to} in "
-                    f"{graph}", attitude=np.array(att) if g.relation_type is Transform else None)
+                    f"{graph}", attitude=np.array(att) if cls is Transform else None,
+                    quantity=quantity, unit=unit)
     switches = int(np.count_nonzero(np.diff(chosen)))
     console.print(f"wrote {output}: {len(tt)} times, {len(ds)} derivations, {switches} "
                   "switch(es) of the chosen one")

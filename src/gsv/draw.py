@@ -203,11 +203,13 @@ def _matplotlib(p: Picture, path: Path) -> None:
 
 
 def over_time(times: Any, labels: Sequence[str], sigma: Any, chosen: Any, path: str | Path, *,
-              title: str, unit: str = "m", attitude: Any = None) -> Path:
+              title: str, unit: str = "m", attitude: Any = None,
+              quantity: str = "position") -> Path:
     """A plot of arbitration over time (``gsv plot``): the σ of every derivation (``sigma``:
     one row per derivation, NaN where it has no data; ``attitude`` likewise in degrees, or
     None), the chosen one's drawn bold, and which derivation was chosen at each time
-    (``chosen``: indices into ``labels``, -1 for none). PNG or SVG by ``path``'s suffix."""
+    (``chosen``: indices into ``labels``, -1 for none); ``quantity`` and ``unit`` name what
+    ``sigma`` is the σ of. PNG or SVG by ``path``'s suffix."""
     import numpy as np
 
     try:
@@ -233,8 +235,12 @@ def over_time(times: Any, labels: Sequence[str], sigma: Any, chosen: Any, path: 
                 ax.plot(tt, sig[k], lw=1.0, alpha=0.6, label=lab)
             best = np.where(ch >= 0, sig[np.clip(ch, 0, None), np.arange(len(tt))], np.nan)
             ax.plot(tt, best, "k-", lw=2.5, label="chosen")
-            ax.set_yscale("log")
-            ax.set_ylabel(f"position σ ({unit})")
+            if np.any(np.isfinite(sig) & (sig > 0)):
+                ax.set_yscale("log")
+            else:  # every derivation exactly known: nothing to put on a log axis
+                ax.text(0.5, 0.5, "exactly known (σ = 0)", transform=ax.transAxes,
+                        ha="center", va="center")
+            ax.set_ylabel(f"{quantity} σ ({unit})" if unit else f"{quantity} σ")
             ax.legend(fontsize=7, loc="best")
             if attitude is not None:
                 att = np.asarray(attitude, dtype=float)
