@@ -11,7 +11,8 @@ Deployment, no wire format) between two OS processes on loopback TCP, 200-byte m
 
 What a Deployment adds (encoding, the store, sequence numbers) comes on top of these numbers.
 
-Run: ``.venv/bin/python benchmarks/deploy_floor.py [--seconds 3]`` (about 20 s by default).
+Prints a table and writes benchmarks/results/deploy_floor.json (layout in record.py). Run:
+``.venv/bin/python benchmarks/deploy_floor.py [--seconds 3]`` (about 20 s by default).
 """
 
 from __future__ import annotations
@@ -23,8 +24,13 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
+from typing import Any
 
 from gsv.deploy import ZenohTransport
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import record  # benchmarks/record.py, beside this script
 
 SIZE = 200
 HANDSHAKE_S = 15.0
@@ -107,7 +113,9 @@ def _percentile(xs: list[float], q: float) -> float:
     return xs[min(len(xs) - 1, int(q * len(xs)))]
 
 
-def latency(t: ZenohTransport, endpoint: str, rates: list[int], seconds: float) -> list[str]:
+def latency(t: ZenohTransport, endpoint: str, rates: list[int],
+            seconds: float) -> list[dict[str, Any]]:
+    """Per rate: pings sent and answered, median and p99 one-way latency (s)."""
     sent_at: dict[int, int] = {}
     rtts: dict[int, int] = {}
     lock = threading.Lock()
@@ -152,16 +160,16 @@ def latency(t: ZenohTransport, endpoint: str, rates: list[int], seconds: float) 
             time.sleep(0.01)
         with lock:
             one_way_us = [v / 2e3 for v in rtts.values()]
-        rows.append(
-            f"{f'ping-pong at {rate} Hz':24s} {n:>9d} {len(one_way_us):>9d} "
-            f"{statistics.median(one_way_us):>9.1f} us {_percentile(one_way_us, 0.99):>9.1f} us"
-        )
+        rows.append({"rate": rate, "sent": n, "received": len(one_way_us),
+                     "median": statistics.median(one_way_us) * 1e-6,
+                     "p99": _percentile(one_way_us, 0.99) * 1e-6})
     child.stop()
     sub.close()
     return rows
 
 
-def throughput(t: ZenohTransport, endpoint: str, seconds: float) -> str:
+def throughput(t: ZenohTransport, endpoint: str, seconds: float) -> dict[str, Any]:
+    """Messages sent and received, and the received rate (messages/s)."""
     count = 0
     first = last = 0.0
     sent: list[int] = []
@@ -187,10 +195,26 @@ def throughput(t: ZenohTransport, endpoint: str, seconds: float) -> str:
         s.close()
     n_sent = sent[0] if sent else -1
     rate = (count - 1) / (last - first) if count > 1 and last > first else 0.0
-    return (
-        f"{'1 publisher -> 1 sub':24s} {n_sent:>9d} {count:>9d} {rate:>9.0f} msg/s "
-        f"{rate * SIZE * 8 / 1e6:>6.0f} Mbit/s (payload)"
-    )
+    return {"sent": n_sent, "received": count, "rate": rate}
+
+
+def results(latencies: list[dict[str, Any]], flood: dict[str, Any], *, zenoh: str,
+            seconds: float, started: str | None, **fields: Any) -> dict[str, Any]:
+    """The content of deploy_floor.json from latency()'s and throughput()'s numbers."""
+    rows = [record.row(f"ping-pong at {r['rate']} Hz, one-way (round trip / 2)",
+                       [("median", r["median"], "s"), ("p99", r["p99"], "s")],
+                       note="" if r["received"] == r["sent"] else
+                       f"{r['received']} of {r['sent']} answered")
+            for r in latencies]
+    rows.append(record.row(
+        "throughput, 1 publisher → 1 subscriber", [("received", flood["rate"], "/s")],
+        note="" if flood["received"] == flood["sent"] else
+        f"{flood['received']} of {flood['sent']} received"))
+    return record.results(
+        "deploy_floor", rows, started=started,
+        setup=[f"plain ZenohTransport (eclipse-zenoh {zenoh}) between two processes, loopback "
+               f"TCP", f"{SIZE}-byte messages", f"{seconds:g} s per measurement"],
+        latency=latencies, throughput=flood, **fields)
 
 
 def main() -> None:
@@ -208,6 +232,7 @@ def main() -> None:
 
     import zenoh  # for its version only
 
+    started = record.now()
     endpoint = _free_endpoint()
     with ZenohTransport(listen=[endpoint]) as t:
         rows = latency(t, endpoint, [100, 1000], args.seconds)
@@ -218,9 +243,14 @@ def main() -> None:
     print(f"{'latency (one-way = RTT/2)':24s} {'sent':>9s} {'received':>9s} "
           f"{'median':>12s} {'p99':>12s}")
     for r in rows:
-        print(r)
+        case = f"ping-pong at {r['rate']} Hz"
+        print(f"{case:24s} {r['sent']:>9d} {r['received']:>9d} "
+              f"{r['median'] * 1e6:>9.1f} us {r['p99'] * 1e6:>9.1f} us")
     print(f"{'throughput':24s} {'sent':>9s} {'received':>9s} {'rate':>15s}")
-    print(flood)
+    print(f"{'1 publisher -> 1 sub':24s} {flood['sent']:>9d} {flood['received']:>9d} "
+          f"{flood['rate']:>9.0f} msg/s {flood['rate'] * SIZE * 8 / 1e6:>6.0f} Mbit/s (payload)")
+    record.write(results(rows, flood, zenoh=version, seconds=args.seconds, started=started,
+                         finished=record.now(), machine=record.machine("eclipse-zenoh")))
 
 
 def _dist_version() -> str:

@@ -8,11 +8,13 @@ in the same run.
   (oem has no batch call; it is timed on ``N_PEER`` epochs and scaled to 100 000, said so in the
   table), after oem's one-time setup of its window table (its own row).
 
+Prints a Markdown table and writes benchmarks/results/io_ccsds.json (layout in record.py).
 Run: ``.venv/bin/python benchmarks/io_ccsds.py``.
 """
 
 from __future__ import annotations
 
+import sys
 import tempfile
 import timeit
 from pathlib import Path
@@ -21,6 +23,9 @@ import numpy as np
 
 import gsv
 from gsv.timelines import KeplerConic
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import record  # benchmarks/record.py, beside this script
 
 REPEATS = 3
 N_STATES = 100_000
@@ -33,7 +38,34 @@ def best(fn, repeats: int = REPEATS) -> float:
     return min(timeit.repeat(fn, number=1, repeat=repeats))
 
 
+def _spaced(n: int) -> str:
+    """100000 as 100 000."""
+    return f"{n:,}".replace(",", " ")
+
+
+def results(*, states: int, megabytes: float, read_gsv: float, read_oem: float,
+            interpolate_gsv: float, interpolate_oem: float, oem_setup: float, times: int,
+            peer_epochs: int, difference: float, started: str | None,
+            **fields: object) -> dict[str, object]:
+    """The content of io_ccsds.json from the measured times (seconds) and the largest
+    position difference from oem (m)."""
+    n = _spaced(times)
+    rows = [
+        record.row(f"OEM, {_spaced(states)} states ({megabytes:.1f} MB): read",
+                   [("", read_gsv, "s")], [("`oem`", read_oem, "s")]),
+        record.row(f"OEM: interpolate at {n} times", [("one batch", interpolate_gsv, "s")],
+                   [(f"`oem`, one epoch per call ({peer_epochs} timed, scaled)",
+                     interpolate_oem, "s")]),
+        record.row("OEM: `oem`'s first interpolation (it builds its window table)", [],
+                   [("`oem`", oem_setup, "s")]),
+    ]
+    check = record.check("oem", difference, "m", "different interpolation windows; gsv uses "
+                         "SPICE's")
+    return record.results("io_ccsds", rows, started=started, checks=[check], **fields)
+
+
 def main() -> None:
+    started = record.now()
     import oem
     from astropy.time import Time, TimeDelta
 
@@ -80,6 +112,12 @@ def main() -> None:
           f"(one epoch per call; {N_PEER} timed, scaled) | {t_peer / t_q:.0f}x |")
     print(f"| first interpolation (oem's setup) | - | {t_setup:.1f} s | - |")
     print(f"\nmax |gsv - oem| position on 50 epochs: {agree:.2e} m (different windows)")
+    record.write(results(
+        states=N_STATES, megabytes=size / 1e6, read_gsv=t_gsv, read_oem=t_oem,
+        interpolate_gsv=t_q, interpolate_oem=t_peer, oem_setup=t_setup, times=N_TIMES,
+        peer_epochs=N_PEER, difference=agree, started=started, finished=record.now(),
+        machine=record.machine("oem"),
+        setup=["LAGRANGE degree 7, UTC epochs, written by gsv.io.write_oem from a Kepler orbit"]))
 
 
 if __name__ == "__main__":

@@ -10,13 +10,15 @@
 
 Run: ``.venv/bin/python benchmarks/io_robot.py [--minutes M]`` (``--minutes`` shortens the bag;
 default 60). Times are the best of several repeats (timeit); the bag rows run once each (a
-load takes seconds).
+load takes seconds). Prints Markdown tables and writes benchmarks/results/io_robot.json (layout
+in record.py).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import sys
 import sysconfig
 import tempfile
 import time
@@ -28,6 +30,9 @@ import numpy as np
 
 import gsv
 import gsv.io
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import record  # benchmarks/record.py, beside this script
 
 REPEATS = 5
 
@@ -52,7 +57,9 @@ def table(title: str, rows: list[tuple[str, float, float]]) -> None:
         print(f"| {name} | {fmt(g)} | {fmt(p)} | {p / g:.2f}x |")
 
 
-def panda_rows() -> None:
+def panda_rows() -> tuple[list[tuple[str, float, float]], float]:
+    """(case, gsv seconds, pinocchio seconds) per row, and the largest difference from
+    pinocchio's link poses."""
     import pinocchio as pin
 
     site = Path(sysconfig.get_paths()["purelib"])
@@ -125,6 +132,7 @@ def panda_rows() -> None:
          best(pin_one, 2000)),
     ]
     table(f"panda forward kinematics (max |gsv - pinocchio| = {err:.1e})", rows)
+    return rows, err
 
 
 def write_bag(path: Path, minutes: float) -> int:
@@ -178,7 +186,8 @@ def measured(fn, *args):
     return out, dt, peak
 
 
-def bag_rows(minutes: float) -> None:
+def bag_rows(minutes: float) -> dict[str, float]:
+    """Load time (s) and peak Python memory (B) of read_rosbag and of rosbags alone."""
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "tf.bag"
         t = time.perf_counter()
@@ -200,6 +209,47 @@ def bag_rows(minutes: float) -> None:
     print(f"| load time | {fmt(g_time)} | {fmt(r_time)} | {r_time / g_time:.2f}x |")
     print(f"| peak Python memory (tracemalloc) | {g_peak / 1e6:.0f} MB | {r_peak / 1e6:.0f} MB "
           f"| {r_peak / g_peak:.2f}x |")
+    return {"minutes": minutes, "transforms": 10 * n, "load_gsv": g_time, "load_rosbags": r_time,
+            "peak_gsv": g_peak, "peak_rosbags": r_peak}
+
+
+PANDA_CASES = [  # (what the case of panda_rows()'s row says, the docs' case, the peer)
+    ("Robot.forward_kinematics(q)",
+     "panda FK, 12 links × 1000 configurations: `Robot.forward_kinematics(q)`",
+     "pinocchio loop"),
+    ("Robot.link_poses(t)",
+     "the same from the recorded joint state variables: `Robot.link_poses(t)`",
+     "pinocchio loop"),
+    ("relationship() batch queries", "the same as 12 `relationship()` batch queries",
+     "pinocchio loop"),
+    ("read_urdf + set_joint_positions",
+     "the same, including `read_urdf` + `set_joint_positions`", "pinocchio loop"),
+    ("one FK query", "panda, one FK query (`panda_link0` → `panda_hand`)", "pinocchio"),
+]
+
+
+def results(panda: list[tuple[str, float, float]], difference: float,
+            bag: dict[str, float] | None, *, started: str | None, bag_note: str = "",
+            **fields: object) -> dict[str, object]:
+    """The content of io_robot.json: panda_rows()'s rows and difference, bag_rows()'s
+    numbers (None: the bag was skipped)."""
+    rows = []
+    for (case, ours, theirs), (says, name, peer) in zip(panda, PANDA_CASES, strict=True):
+        if says not in case:
+            raise ValueError(f"panda row {case!r} is not the one PANDA_CASES expects ({says})")
+        rows.append(record.row(name, [("", ours, "s")], [(peer, theirs, "s")]))
+    if bag is not None:
+        transforms = f"{bag['transforms'] / 1e6:.1f} M transforms"
+        rows += [
+            record.row(f"{bag['minutes']:g}-minute 100 Hz bag (10 frames, {transforms}): load",
+                       [("`read_rosbag`", bag["load_gsv"], "s")],
+                       [("rosbags alone", bag["load_rosbags"], "s")], note=bag_note),
+            record.row("the same bag: peak Python memory (tracemalloc)",
+                       [("`read_rosbag`", bag["peak_gsv"], "B")],
+                       [("rosbags alone", bag["peak_rosbags"], "B")]),
+        ]
+    checks = [record.check("pinocchio", difference, "", "link poses, 4×4 matrix entries")]
+    return record.results("io_robot", rows, started=started, checks=checks, **fields)
 
 
 def main() -> None:
@@ -207,9 +257,12 @@ def main() -> None:
     ap.add_argument("--minutes", type=float, default=60.0, help="bag length (default 60)")
     ap.add_argument("--skip-bag", action="store_true", help="only the panda rows")
     args = ap.parse_args()
-    panda_rows()
-    if not args.skip_bag:
-        bag_rows(args.minutes)
+    started = record.now()
+    panda, err = panda_rows()
+    bag = None if args.skip_bag else bag_rows(args.minutes)
+    record.write(results(panda, err, bag, started=started, finished=record.now(),
+                         machine=record.machine("pin", "rosbags"),
+                         setup=["panda from example-robot-data"]))
 
 
 if __name__ == "__main__":

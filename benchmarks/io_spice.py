@@ -8,11 +8,15 @@
   loader does;
 - gsv one query at one time, and opening the kernel (gsv maps the file; jplephem too).
 
-Best of several repeats (timeit). Run: ``.venv/bin/python benchmarks/io_spice.py``.
+Best of several repeats (timeit); prints a Markdown table and writes
+benchmarks/results/io_spice.json (layout in record.py). Goals: at 100 000 times at least 20x
+faster than jplephem called per time, and at most 1.5x jplephem's vectorized composition.
+Run: ``.venv/bin/python benchmarks/io_spice.py``.
 """
 
 from __future__ import annotations
 
+import sys
 import timeit
 from pathlib import Path
 
@@ -22,6 +26,9 @@ from jplephem.spk import SPK
 
 import gsv
 from gsv.io import read_spk
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import record  # benchmarks/record.py, beside this script
 
 DE421 = Path(skyfield_data.__file__).parent / "data" / "de421.bsp"
 N = 100_000
@@ -33,7 +40,31 @@ def best(fn, number: int = 1) -> float:
     return min(timeit.repeat(fn, number=number, repeat=REPEATS)) / number
 
 
+def results(*, compiled: float, numpy: float, vectorized: float, per_time: float,
+            one_gsv: float, one_jplephem: float, open_gsv: float, open_jplephem: float,
+            difference: float, started: str | None, **fields: object) -> dict[str, object]:
+    """The content of io_spice.json from the measured times (seconds) and the largest
+    difference from jplephem (m)."""
+    rows = [
+        record.row("de421 EARTH → MARS BARYCENTER, 100 000 times",
+                   [("compiled core", compiled, "s"), ("numpy", numpy, "s")],
+                   [("jplephem per time", per_time, "s"),
+                    ("jplephem vectorized", vectorized, "s")],
+                   [record.speedup("jplephem per time", 20),
+                    record.fraction("jplephem vectorized", 1.5)],
+                   note=f"jplephem per time: {LOOP} times, scaled; vectorized: the 3 segments "
+                        "composed by hand"),
+        record.row("de421, one time", [("", one_gsv, "s")], [("jplephem", one_jplephem, "s")]),
+        record.row("open de421.bsp (segments checked, graph built)", [("", open_gsv, "s")],
+                   [("jplephem `SPK.open`", open_jplephem, "s")]),
+    ]
+    check = record.check("jplephem", difference, "m", "jplephem takes times as float days, "
+                         "ET / 86400, rounding them by up to 4e-7 s")
+    return record.results("io_spice", rows, started=started, checks=[check], **fields)
+
+
 def main() -> None:
+    started = record.now()
     g = read_spk(DE421)
     k = SPK.open(str(DE421))
     rng = np.random.default_rng(421)
@@ -102,6 +133,11 @@ def main() -> None:
           f"{one_j * 1e6:.1f} µs) |")
     print(f"| open de421.bsp: gsv read_spk | {open_g * 1e3:.2f} ms | | jplephem SPK.open "
           f"{open_j * 1e3:.2f} ms |")
+    record.write(results(
+        compiled=rows[0][1], numpy=rows[1][1], vectorized=vec, per_time=loop, one_gsv=one_g,
+        one_jplephem=one_j, open_gsv=open_g, open_jplephem=open_j, difference=err,
+        started=started, finished=record.now(), machine=record.machine("jplephem"),
+        setup=["de421.bsp from skyfield-data", f"{N:,} random times".replace(",", " ")]))
 
 
 if __name__ == "__main__":

@@ -1,16 +1,16 @@
 """gsv benchmarks against its peers, measured in the same run (`make bench`).
 
 Each case prints the median time per call for gsv and each peer, and the ratio peer / gsv
-(above 1: gsv is faster). Results are saved as JSON under benchmarks/results/ with a description
-of the machine. tf2 runs under the system python3 (Debian python3-tf2) in a subprocess.
+(above 1: gsv is faster). Results are saved to benchmarks/results/latest.json (layout in
+record.py): the machine, the run's times, every case's measurements as printed (``cases``) and
+the documentation's rows with their goals (:func:`summary`). tf2 runs under the system python3
+(Debian python3-tf2) in a subprocess.
 """
 
 from __future__ import annotations
 
 import itertools
 import json
-import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -24,6 +24,9 @@ from scipy.spatial.transform import Rotation
 import gsv
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+import record  # noqa: E402 (benchmarks/record.py, beside this script)
+
 REPEATS = 7
 SYSTEM_PYTHON = "/usr/bin/python3"
 N_TIMES = 100_000
@@ -469,28 +472,160 @@ def case_traversability(n: int = 1000) -> dict[str, Any]:
     return {"rows": rows}
 
 
-def machine() -> dict:
-    return {
-        "python": sys.version.split()[0],
-        "numpy": np.__version__,
-        "platform": platform.platform(),
-        "processor": platform.processor() or platform.machine(),
-        "cpus": os.cpu_count(),
-        "gsv": gsv.__version__,
-    }
+# ---------------------------------------------------------------------- the documentation's rows
+
+# The goals: a constant query at most half tf2's time, a time-varying one at most 0.3x tf2's,
+# and at 100 000 times 20x faster than a loop of tf2 lookups and at most half the numpy floor;
+# with covariance at most tf2's value-only time and 3x gsv's own value-only query; an update
+# of a ready value within 3 us (10 us with covariance); building a 1000-node tree 100x faster
+# than astropy; queries in a tree the fastest of all; n best derivations and the implicit grid
+# faster than networkx.
+
+
+def _measured(cases: dict[str, Any], case: str, table: str, label: str) -> float:
+    """A time of ``cases[case][table]`` (rows of (label, seconds, note)) by its label."""
+    for name, t, _note in cases[case][table]:
+        if name == label:
+            if t is None:
+                raise KeyError(f"{case}.{table}: {label!r} was skipped in this run")
+            return float(t)
+    known = [r[0] for r in cases[case][table]]
+    raise KeyError(f"{case}.{table}: no row {label!r}; rows: {known}")
+
+
+def summary(cases: dict[str, Any]) -> list[record.Row]:
+    """The documentation's rows from the measurements of :func:`main` (as saved in
+    ``latest.json``'s ``cases``): gsv's times, the peers', the goals."""
+
+    def m(case: str, table: str, label: str) -> float:
+        return _measured(cases, case, table, label)
+
+    const, tv, cov = "chain10_constant", "chain10_time_varying", "chain10_covariance"
+    many = f"{N_TIMES:,}".replace(",", " ")
+    tf2_one = m(tv, "single", "tf2 lookup_transform_core at a random time")
+    tf2_loop = m(tv, "batch", "tf2, a Python loop of lookups")
+    rows = [
+        record.row(
+            "10-edge constant chain, repeated query",
+            [("cached", m(const, "rows",
+                          "gsv relationship() (answer cached under the GSV version)"), "s"),
+             ("`Derivation.evaluate`", m(const, "rows", "gsv Derivation.evaluate() (no search)"),
+              "s")],
+            [("tf2", m(const, "rows", "tf2 BufferCore.lookup_transform_core"), "s"),
+             ("pytransform3d, checks off",
+              m(const, "rows", "pytransform3d TransformManager (checks off)"), "s"),
+             ("pytransform3d, default checks",
+              m(const, "rows", "pytransform3d TransformManager (default checks)"), "s"),
+             ("astropy (rotations only)", m(const, "rows", "astropy TransformGraph.get_transform"
+                                              " (composite cached; rotations only)"), "s")],
+            [record.fraction("tf2", 0.5)]),
+        record.row(
+            "10-edge time-varying chain, random time, `relationship(t)`",
+            [("compiled core", m(tv, "single", "gsv relationship(t), compiled kernel"), "s"),
+             ("kernel alone", m(tv, "single", "gsv kernel alone: TransformPath.evaluate(t)"),
+              "s"),
+             ("pure Python",
+              m(tv, "single", "gsv relationship(t), pure Python (use_native(False))"), "s")],
+            [("tf2", tf2_one, "s"),
+             ("pytransform3d, ScLERP",
+              m(tv, "single", "pytransform3d TemporalTransformManager (ScLERP)"), "s")],
+            [record.fraction("tf2", 0.3)]),
+        record.row(
+            f"same chain, {many} times",
+            [("compiled core", m(tv, "batch", "gsv relationship(times), compiled kernel"), "s"),
+             ("kernel alone", m(tv, "batch", "gsv kernel alone: TransformPath.evaluate_many"),
+              "s"),
+             ("pure Python", m(tv, "batch", "gsv relationship(times), pure Python"), "s")],
+            [("tf2 loop", tf2_loop, "s"),
+             ("pytransform3d, ScLERP",
+              m(tv, "batch", "pytransform3d TemporalTransformManager, one call"), "s"),
+             ("numpy floor",
+              m(tv, "batch", "numpy floor: compose ten precomputed (N, 4, 4) stacks"), "s")],
+            [record.speedup("tf2 loop", 20), record.fraction("numpy floor", 0.5)]),
+    ]
+    for when, label, peer, tf2 in (
+            ("one time", "one time", "tf2 (values only)", tf2_one),
+            (f"{N_TIMES:,} times", f"{many} times", "tf2 loop (values only)", tf2_loop)):
+        values = [
+            ("with covariance",
+             m(cov, "rows", f"compiled kernel: with covariance and 9 dependencies, {when}"), "s"),
+            ("value only", m(cov, "rows", f"compiled kernel: value only, {when}"), "s"),
+            ("pure Python",
+             m(cov, "rows", f"pure Python: with covariance and 9 dependencies, {when}"), "s"),
+        ]
+        if when == "one time":
+            values.append(("kernel alone",
+                           m(cov, "rows", "kernel alone: with covariance, one time"), "s"))
+        rows.append(record.row(
+            f"same, first-order covariance, 9 dependencies, {label}", values, [(peer, tf2, "s")],
+            [record.fraction(peer, 1.0), record.fraction("value only", 3.0)]))
+    rows += [
+        record.row(
+            "`StateVariable.update` of a ready value (best of 7 × 20 000)",
+            [("without covariance",
+              m("update", "rows", "StateVariable.update, without covariance"), "s"),
+             ("with covariance", m("update", "rows", "StateVariable.update, with covariance"),
+              "s")],
+            goal=[record.at_most(3e-6, "without covariance"),
+                  record.at_most(10e-6, "with covariance")]),
+        record.row(
+            "add 999 edges, then first query",
+            [("", m("tree1000", "build", "gsv: 999 add_edge + first relationship()"), "s")],
+            [("pytransform3d", m("tree1000", "build",
+                                 "pytransform3d TransformManager (checks off)"), "s"),
+             ("astropy", m("tree1000", "build",
+                           "astropy TransformGraph (rotation-only matrices)"), "s"),
+             ("tf2", m("tree1000", "build", "tf2 BufferCore (static)"), "s")],
+            [record.speedup("astropy", 100)]),
+        record.row(
+            "random 1000-node tree, cold query",
+            [("", m("tree1000", "cold", "gsv (path search per new pair, max_paths=1)"), "s")],
+            [("pytransform3d", m("tree1000", "cold", "pytransform3d"), "s"),
+             ("astropy", m("tree1000", "cold", "astropy"), "s"),
+             ("tf2", m("tree1000", "cold", "tf2 (no cache: every query walks the tree)"), "s")],
+            [record.fastest()]),
+        record.row(
+            "random 1000-node tree, warm query",
+            [("", m("tree1000", "warm", "gsv (cached)"), "s")],
+            [("pytransform3d", m("tree1000", "warm", "pytransform3d"), "s"),
+             ("astropy", m("tree1000", "warm", "astropy (composite cached)"), "s"),
+             ("tf2", m("tree1000", "warm", "tf2"), "s")],
+            [record.fastest()]),
+        record.row(
+            "n = 3 best derivations, 1000 nodes, 3000 edges",
+            [("", m("n_best", "rows", "gsv derivations(n=3, max_paths=3), caches off"), "s")],
+            [("networkx", m("n_best", "rows", "networkx shortest_simple_paths (3) + composing"),
+              "s")],
+            [record.speedup("networkx", 1)],
+            note="networkx: `shortest_simple_paths` and composing the 3 paths"),
+    ]
+    grid = cases["traversability"]["rows"]
+    ours = next(r[0] for r in grid if r[0].startswith("gsv ImplicitGSV + A* search"))
+    rows.append(record.row(
+        "1000×1000 traversability route",
+        [("`ImplicitGSV` + A*, no explicit edges", m("traversability", "rows", ours), "s")],
+        [("networkx build + A*", m("traversability", "rows", "networkx total"), "s")],
+        [record.speedup("networkx build + A*", 1)]))
+    return rows
 
 
 def main() -> None:
-    results = {"machine": machine()}
-    results["chain10_constant"] = case_constant_chain()
-    results["chain10_time_varying"] = case_time_varying()
-    results["chain10_covariance"] = case_covariance()
-    results["update"] = case_update()
-    results["tree1000"] = case_tree()
-    results["n_best"] = case_n_best()
-    results["traversability"] = case_traversability()
-    out = HERE / "results" / "latest.json"
-    out.write_text(json.dumps(results, indent=2, default=str) + "\n")
+    started = record.now()
+    cases = {
+        "chain10_constant": case_constant_chain(),
+        "chain10_time_varying": case_time_varying(),
+        "chain10_covariance": case_covariance(),
+        "update": case_update(),
+        "tree1000": case_tree(),
+        "n_best": case_n_best(),
+        "traversability": case_traversability(),
+    }
+    rows = summary(cases)
+    content = record.results(
+        "latest", rows, started=started, finished=record.now(),
+        machine=record.machine("pytransform3d", "astropy", "networkx"), cases=cases,
+        setup=[f"medians of {REPEATS} repeats unless a case says otherwise"])
+    out = record.write(json.loads(json.dumps(content, default=str)))
     print(f"\nratio > 1: gsv faster. Saved {out.relative_to(HERE.parent)}")
 
 
