@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml constraints.txt CMakeLists.txt $(wildcard src/gsv/_nati
 	touch $(STAMP)
 
 lint: $(STAMP)
-	$(PY) -m ruff check src tests examples benchmarks
+	$(PY) -m ruff check src tests examples benchmarks docs/_ext
 	$(PY) -m mypy
 	$(VENV)/bin/lint-imports
 

@@ -311,7 +311,10 @@ def when_text(content: Mapping[str, Any]) -> str:
     text = f"{a:%Y-%m-%d %H:%M}"
     if finished is not None:
         b = datetime.fromisoformat(finished)
-        text += f"–{b:%H:%M}" if b.date() == a.date() else f" – {b:%Y-%m-%d %H:%M}"
+        if b.date() != a.date():
+            text += f" – {b:%Y-%m-%d %H:%M}"
+        elif f"{b:%H:%M}" != f"{a:%H:%M}":
+            text += f"–{b:%H:%M}"
     return text + " UTC"
 
 

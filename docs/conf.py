@@ -16,6 +16,7 @@ from sphinx.transforms.post_transforms import SphinxPostTransform
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "src"))  # the source tree (the editable install has it too)
+sys.path.insert(0, str(ROOT / "docs" / "_ext"))  # this site's own Sphinx extensions
 
 project = "gsv: Graph State Variables"
 author = "gsv contributors"
@@ -26,6 +27,7 @@ extensions = [
     "myst_parser",
     "sphinx.ext.autodoc",
     "sphinx.ext.viewcode",
+    "benchtables",  # docs/_ext/benchtables.py: the benchmark tables from the results files
 ]
 
 source_suffix = {".md": "markdown"}
