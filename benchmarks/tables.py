@@ -28,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from record import GOAL_KINDS, RESULTS, SCHEMA, UNITS, ResultsError, complete
 
 __all__ = ["TABLES", "ResultsError", "format_ratio", "format_value", "load", "render",
-           "write_all"]
+           "render_runs", "write_all"]
 
 # the docs' tables, each from one or more results files (benchmarks/results/<name>.json)
 TABLES: dict[str, tuple[str, ...]] = {
@@ -343,11 +343,15 @@ def _checks_line(contents: Sequence[Mapping[str, Any]]) -> str | None:
 
 
 def render(table: str, folder: Path = RESULTS) -> str:
-    """The Markdown of one of :data:`TABLES`: where and when each run was made, the table,
-    and the agreement checks of the runs."""
+    """The Markdown of one of :data:`TABLES`."""
     if table not in TABLES:
         raise KeyError(f"unknown table {table!r}; known: {sorted(TABLES)}")
-    names = TABLES[table]
+    return render_runs(TABLES[table], folder)
+
+
+def render_runs(names: Sequence[str], folder: Path = RESULTS) -> str:
+    """One table of the rows of ``folder/<name>.json`` for each of ``names``, after where and
+    when each run was made, and followed by the runs' agreement checks."""
     contents = [load(Path(folder) / f"{name}.json") for name in names]
     lines = ["Runs:", ""] if len(names) > 1 else ["Run:", ""]
     lines += [_source_line(n, c) for n, c in zip(names, contents, strict=True)]
