@@ -297,10 +297,10 @@ def results(tables: dict[str, dict[str, Any]], *, started: str | None,
     for transport, m in tables.items():
         for hz in RATES:
             r = m[f"latency {hz}"]
-            values = [("median", r["median_ms"] * 1e-3, "s"), ("p99", r["p99_ms"] * 1e-3, "s"),
-                      ("the writer's `update`", r["update_ms"] * 1e-3, "s")]
+            values = [("median", r["median_ms"] / 1e3, "s"), ("p99", r["p99_ms"] / 1e3, "s"),
+                      ("the writer's `update`", r["update_ms"] / 1e3, "s")]
             if np.isfinite(r["arrive_ms"]):  # NaN: no sample message reached the proxy
-                values.append(("at the proxy's door", r["arrive_ms"] * 1e-3, "s"))
+                values.append(("at the proxy's door", r["arrive_ms"] / 1e3, "s"))
             rows.append(record.row(
                 f"latency at {'1 kHz' if hz == 1000 else f'{hz} Hz'}, {transport}", values,
                 goal=[record.at_most(LATENCY_GOAL, "median")] if hz == 1000 else []))

@@ -161,8 +161,8 @@ def latency(t: ZenohTransport, endpoint: str, rates: list[int],
         with lock:
             one_way_us = [v / 2e3 for v in rtts.values()]
         rows.append({"rate": rate, "sent": n, "received": len(one_way_us),
-                     "median": statistics.median(one_way_us) * 1e-6,
-                     "p99": _percentile(one_way_us, 0.99) * 1e-6})
+                     "median": statistics.median(one_way_us) / 1e6,
+                     "p99": _percentile(one_way_us, 0.99) / 1e6})
     child.stop()
     sub.close()
     return rows

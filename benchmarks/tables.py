@@ -93,18 +93,21 @@ def _fail(path: Path, key: str, message: str) -> ResultsError:
     return ResultsError(f"{path}: {key}: {message}")
 
 
-def _need(obj: Mapping[str, Any], key: str, types: type | tuple[type, ...], path: Path,
-          where: str, nullable: bool = False) -> Any:
+def _need(obj: Any, key: str, types: type | tuple[type, ...], path: Path, where: str,
+          nullable: bool = False) -> Any:
+    """``obj[key]``, refused unless ``obj`` is an object holding ``key`` of one of ``types``
+    (None too when ``nullable``; a bool is not taken for a number)."""
+    if not isinstance(obj, dict):
+        raise _fail(path, where, f"expected an object, got {type(obj).__name__} {obj!r}")
     name = f"{where}.{key}" if where else key
     if key not in obj:
         raise _fail(path, name, "missing")
     v = obj[key]
     if v is None and nullable:
         return v
-    if isinstance(v, bool) and bool not in (types if isinstance(types, tuple) else (types,)):
-        raise _fail(path, name, f"expected {types}, got a bool")
-    if not isinstance(v, types):
-        expected = getattr(types, "__name__", None) or " or ".join(t.__name__ for t in types)
+    allowed = types if isinstance(types, tuple) else (types,)
+    if not isinstance(v, allowed) or (isinstance(v, bool) and bool not in allowed):
+        expected = " or ".join(t.__name__ for t in allowed)
         raise _fail(path, name, f"expected {expected}, got {type(v).__name__} {v!r}")
     return v
 

@@ -203,6 +203,9 @@ def _broken(tmp_path: Path, change) -> Path:
     (lambda c: c["rows"][0]["goal"][1].update(met=False), "rows[0].goal[1].met: False"),
     (lambda c: c["rows"][0].update(met=False), "rows[0].met: False"),
     (lambda c: c["rows"][0].update(met="yes"), "rows[0].met: expected bool"),
+    (lambda c: c["rows"][0]["goal"][0].update(met=1), "rows[0].goal[0].met: expected bool"),
+    (lambda c: c["rows"][2]["gsv"][0].update(value=True), "rows[2].gsv[0].value: expected"),
+    (lambda c: c["rows"][0]["peers"].append("jplephem"), "rows[0].peers[2]: expected an obj"),
 ])
 def test_a_malformed_results_file_is_refused_naming_file_and_key(tmp_path, change, key):
     path = _broken(tmp_path, change)
