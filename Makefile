@@ -61,6 +61,9 @@ bench: $(STAMP)
 	# deployments between two processes over Zenoh on 127.0.0.1, and the transport's own floor
 	$(PY) benchmarks/deploy_floor.py | tee benchmarks/results/deploy_floor.txt
 	$(PY) benchmarks/deploy.py | tee benchmarks/results/deploy.txt
+	# each script also wrote benchmarks/results/<name>.json; the docs' tables are rendered from
+	# those (docs/_ext/benchtables.py at each `make docs`); printed here as a check of the files
+	$(PY) benchmarks/tables.py
 
 # The documentation site (Sphinx + MyST, docs/conf.py) into docs/_build/html, warnings as
 # errors, from a fresh environment each time (an incremental build would not repeat the

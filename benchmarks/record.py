@@ -140,19 +140,33 @@ def ratio(peer: float, ours: float, unit: str) -> float:
     return peer / ours if LOWER_IS_BETTER[unit] else ours / peer
 
 
-def row(case: str, gsv: Sequence[tuple[str, float, str]],
-        peers: Sequence[tuple[str, float, str]] = (), goal: Sequence[Clause] = (),
+def row(case: str, gsv: Sequence[tuple[str, float | None, str]],
+        peers: Sequence[tuple[str, float | None, str]] = (), goal: Sequence[Clause] = (),
         note: str = "", against: Mapping[str, str] | None = None) -> Row:
     """One case: ``gsv`` and ``peers`` as (label, value, unit); each peer is compared with the
-    first gsv value of its unit, or with the gsv value ``against[peer name]`` names."""
+    first gsv value of its unit, or with the gsv value ``against[peer name]`` names.
+
+    A value of None was not measured in this run (a peer that is not installed, the kernel
+    without the compiled core): it is left out and the row's note says so, and so is a goal
+    clause that needs it, so that a missing peer neither fails the run nor passes a goal."""
+    missing = [label for label, v, _ in (*gsv, *peers) if v is None]
+    kept = [c for c in goal if not any(c.get(k) in missing for k in ("value", "of", "over"))]
+    notes = [note] if note else []
+    if missing:
+        notes.append(f"not measured in this run: {', '.join(missing)}")
+    if len(kept) < len(goal):
+        notes.append("the goal on it is left out")
     r: Row = {
         "case": case,
-        "note": note,
-        "gsv": [{"label": label, "value": float(v), "unit": unit} for label, v, unit in gsv],
+        "note": "; ".join(notes),
+        "gsv": [{"label": label, "value": float(v), "unit": unit}
+                for label, v, unit in gsv if v is not None],
         "peers": [],
-        "goal": [dict(c) for c in goal],
+        "goal": [dict(c) for c in kept],
     }
     for name, v, unit in peers:
+        if v is None:
+            continue
         ref = (against or {}).get(name) or next(
             (g["label"] for g in r["gsv"] if g["unit"] == unit), None)
         r["peers"].append({"name": name, "value": float(v), "unit": unit, "against": ref,

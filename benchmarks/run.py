@@ -482,13 +482,12 @@ def case_traversability(n: int = 1000) -> dict[str, Any]:
 # faster than networkx.
 
 
-def _measured(cases: dict[str, Any], case: str, table: str, label: str) -> float:
-    """A time of ``cases[case][table]`` (rows of (label, seconds, note)) by its label."""
+def _measured(cases: dict[str, Any], case: str, table: str, label: str) -> float | None:
+    """A time of ``cases[case][table]`` (rows of (label, seconds, note)) by its label; None
+    when the run skipped it (tf2 not installed, no compiled core)."""
     for name, t, _note in cases[case][table]:
         if name == label:
-            if t is None:
-                raise KeyError(f"{case}.{table}: {label!r} was skipped in this run")
-            return float(t)
+            return None if t is None else float(t)
     known = [r[0] for r in cases[case][table]]
     raise KeyError(f"{case}.{table}: no row {label!r}; rows: {known}")
 
@@ -497,7 +496,7 @@ def summary(cases: dict[str, Any]) -> list[record.Row]:
     """The documentation's rows from the measurements of :func:`main` (as saved in
     ``latest.json``'s ``cases``): gsv's times, the peers', the goals."""
 
-    def m(case: str, table: str, label: str) -> float:
+    def m(case: str, table: str, label: str) -> float | None:
         return _measured(cases, case, table, label)
 
     const, tv, cov = "chain10_constant", "chain10_time_varying", "chain10_covariance"

@@ -304,3 +304,36 @@ def test_the_page_quotes_no_measured_time_or_ratio():
     for n, line in enumerate(PAGE.read_text().splitlines(), start=1):
         found = measured.search(line)
         assert found is None, f"docs/benchmarks.md:{n}: {found.group(0)!r} in {line!r}"
+
+
+def test_a_value_not_measured_is_left_out_with_the_goal_that_needs_it():
+    r = record.row("c", [("compiled core", 1e-6, "s"), ("kernel alone", None, "s")],
+                   [("tf2", None, "s"), ("astropy", 4e-6, "s")],
+                   [record.fraction("tf2", 0.5), record.speedup("astropy", 2)])
+    assert [g["label"] for g in r["gsv"]] == ["compiled core"]
+    assert [p["name"] for p in r["peers"]] == ["astropy"]
+    assert [c["kind"] for c in r["goal"]] == ["speedup"] and r["met"] is True
+    assert r["note"] == ("not measured in this run: kernel alone, tf2; the goal on it is "
+                         "left out")
+
+
+def test_run_summary_survives_a_run_without_tf2():
+    """run.py's rows from the committed measurements, as if tf2 had not been installed: no
+    failure after the measurements, and no goal on tf2 evaluated without it."""
+    spec = importlib.util.spec_from_file_location("bench_run_under_test", BENCHMARKS / "run.py")
+    assert spec is not None and spec.loader is not None
+    run = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(run)
+    cases = json.loads((RESULTS / "latest.json").read_text())["cases"]
+    assert [r["case"] for r in run.summary(cases)] == [r["case"]
+                                                       for r in _committed_rows("queries")]
+    for table in cases.values():
+        for rows in table.values():
+            for entry in rows:
+                if entry[0].startswith("tf2"):
+                    entry[1] = None
+    rows = run.summary(cases)
+    first = rows[0]
+    assert "tf2" not in [p["name"] for p in first["peers"]]
+    assert first["goal"] == [] and first["met"] is None
+    assert "not measured in this run: tf2" in first["note"]
