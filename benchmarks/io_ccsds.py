@@ -32,6 +32,8 @@ N_STATES = 100_000
 N_TIMES = 100_000
 N_PEER = 100
 ET0 = 7.6e8
+SETUP = ["LAGRANGE degree 7, UTC epochs, written by gsv.io.write_oem from a Kepler orbit",
+         f"best of {REPEATS} repeats (oem's one-epoch calls: best of 2)"]
 
 
 def best(fn, repeats: int = REPEATS) -> float:
@@ -117,7 +119,7 @@ def main() -> None:
         interpolate_gsv=t_q, interpolate_oem=t_peer, oem_setup=t_setup, times=N_TIMES,
         peer_epochs=N_PEER, difference=agree, started=started, finished=record.now(),
         machine=record.machine("oem"),
-        setup=["LAGRANGE degree 7, UTC epochs, written by gsv.io.write_oem from a Kepler orbit"]))
+        setup=SETUP))
 
 
 if __name__ == "__main__":

@@ -35,6 +35,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import record  # benchmarks/record.py, beside this script
 
 REPEATS = 5
+SETUP = ["panda from example-robot-data", f"best of {REPEATS} repeats",
+         "the bag's load times best of 2, its memory from one traced load"]
 
 
 def best(fn, number: int, repeats: int = REPEATS) -> float:
@@ -262,7 +264,7 @@ def main() -> None:
     bag = None if args.skip_bag else bag_rows(args.minutes)
     record.write(results(panda, err, bag, started=started, finished=record.now(),
                          machine=record.machine("pin", "rosbags"),
-                         setup=["panda from example-robot-data"]))
+                         setup=SETUP))
 
 
 if __name__ == "__main__":

@@ -34,6 +34,8 @@ DE421 = Path(skyfield_data.__file__).parent / "data" / "de421.bsp"
 N = 100_000
 LOOP = 1000
 REPEATS = 5
+SETUP = ["de421.bsp from skyfield-data", f"{N:,} random times".replace(",", " "),
+         f"best of {REPEATS} repeats"]
 
 
 def best(fn, number: int = 1) -> float:
@@ -137,7 +139,7 @@ def main() -> None:
         compiled=rows[0][1], numpy=rows[1][1], vectorized=vec, per_time=loop, one_gsv=one_g,
         one_jplephem=one_j, open_gsv=open_g, open_jplephem=open_j, difference=err,
         started=started, finished=record.now(), machine=record.machine("jplephem"),
-        setup=["de421.bsp from skyfield-data", f"{N:,} random times".replace(",", " ")]))
+        setup=SETUP))
 
 
 if __name__ == "__main__":
