@@ -128,6 +128,8 @@ def _kind(path: Path) -> str:
         return "spk"
     if head.startswith(b"DAF/CK"):
         return "ck"
+    if head.lstrip().startswith(b"KPL/FK"):
+        return "fk"
     if b"CCSDS_OEM_VERS" in head or b"<oem" in head:
         return "oem"
     if b"CCSDS_AEM_VERS" in head or b"<aem" in head:
@@ -137,8 +139,8 @@ def _kind(path: Path) -> str:
     if path.suffix in (".bag", ".mcap", ".db3") or head.startswith(b"#ROSBAG"):
         return "bag"
     raise gio.FormatError(
-        "not a file gsv reads: expected an SPK or CK kernel (DAF), a CCSDS OEM or AEM, a URDF "
-        "or a ROS bag", path=path)
+        "not a file gsv reads: expected an SPK or CK kernel (DAF), a frame kernel (KPL/FK), a "
+        "CCSDS OEM or AEM, a URDF or a ROS bag", path=path)
 
 
 Rows = tuple[str, tuple[str, ...], Sequence[tuple[str, ...]]]
@@ -157,6 +159,20 @@ def _brief_ck(path: Path) -> Rows:
             for s in gio.ck_summary(path)]
     return (f"{path.name}: CK (coverage in encoded SCLK ticks)",
             ("instrument", "reference", "type", "angular velocity", "start", "end"), rows)
+
+
+def _brief_fk(path: Path) -> Rows:
+    import numpy as np
+
+    rows = []
+    for e in gio.read_fk(path).edges:
+        tk: Any = e.source  # a constant Transform
+        rv = tk.rotation.as_rotvec()
+        angle = float(np.degrees(np.linalg.norm(rv)))
+        axis = rv / np.linalg.norm(rv) if angle > 0 else np.array([0.0, 0.0, 1.0])
+        rows.append((e.to, e.frm, f"{angle:.6g}", " ".join(f"{x:.6g}" for x in axis)))
+    return (f"{path.name}: frame kernel, fixed offset (TK) frames",
+            ("frame", "relative to", "rotation (deg)", "about axis"), rows)
 
 
 def _brief_ccsds(path: Path, kind: str) -> Rows:
@@ -239,9 +255,10 @@ def _print_rows(tables: list[Rows], as_json: bool) -> None:
 
 
 @app.command()
-def brief(files: list[Path],
+def brief(files: Annotated[list[Path], typer.Argument(exists=True, readable=True,
+                                                      help="kernels, CCSDS files, URDFs, bags")],
           as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False) -> None:
-    """Summarize data files: SPK/CK kernels, CCSDS OEM/AEM, URDF robots, ROS bags."""
+    """Summarize data files: SPK/CK/frame kernels, CCSDS OEM/AEM, URDF robots, ROS bags."""
     tables = []
     for path in files:
         try:
@@ -250,6 +267,8 @@ def brief(files: list[Path],
                 tables.append(_brief_spk(path))
             elif kind == "ck":
                 tables.append(_brief_ck(path))
+            elif kind == "fk":
+                tables.append(_brief_fk(path))
             elif kind in ("oem", "aem"):
                 tables.append(_brief_ccsds(path, kind))
             elif kind == "urdf":
@@ -262,19 +281,23 @@ def brief(files: list[Path],
     _print_rows(tables, as_json)
 
 
-def analysis(m: gmodel.Model) -> dict[str, Any]:
+def analysis(m: gmodel.Model, sources: dict[str, Any] | None = None) -> dict[str, Any]:
     """The state-analysis report of a checked model (what ``gsv check`` prints): per
     deployment what it estimates and which proxies it needs; per composite its links (nodes
     shared between members), loops (independent cycles: where alternative derivations exist)
-    and disconnected parts."""
-    svs, gsvs = m.table("state_variables"), m.table("gsvs")
+    and disconnected parts. ``sources``: the graphs the model's sources were read into (their
+    edges are in their files, not in the model)."""
+    svs = m.table("state_variables")
+    gsvs = {n: dict(g) for n, g in m.table("gsvs").items()}
+    for n, graph in (sources or {}).items():
+        gsvs[n] = {"edges": [{"from": e.frm, "to": e.to} for e in graph.edges]}
     out: dict[str, Any] = {"model": m.name, "file": m.path, "deployments": {},
                            "composites": {}}
     for d in m.deployments:
         out["deployments"][d] = {
             "estimates": {n: sv.get("estimator", "derived from " + ", ".join(
                 sv.get("inputs", []))) for n, sv in svs.items() if sv["deployment"] == d},
-            "gsvs": [n for n, g in gsvs.items() if g["deployment"] == d],
+            "gsvs": [n for n, g in m.table("gsvs").items() if g["deployment"] == d],
             "composites": [n for n, c in m.table("composites").items()
                            if c["deployment"] == d],
             "proxies": m.proxies_needed(d),
@@ -316,14 +339,26 @@ def _load(model: Path) -> gmodel.Model:
         raise typer.Exit(code=1) from None
 
 
-def _built(m: gmodel.Model) -> gmodel.Built:
-    """``m`` built in one process (exit code 1 with the problems if it cannot be)."""
+def _built(m: gmodel.Model, deployment: str | None = None, dep: Any = None) -> gmodel.Built:
+    """``m`` built in one process, or for ``deployment`` with the Deployment ``dep`` (exit
+    code 1 with the problems if it cannot be); a source that takes longer than a second to
+    read shows a progress bar."""
+    bars: dict[str, _Bar] = {}
+
+    def progress(source: str, done: int, total: int) -> None:
+        if source not in bars:
+            bars[source] = _Bar(f"reading {source}")
+        bars[source](done, total)
+
     try:
-        return m.build()
+        return m.build(deployment, with_deployment=dep, progress=progress)
     except gmodel.ModelError as exc:
         for p in exc.problems:
             console.print(f"[red]{p}[/red]", highlight=False)
         raise typer.Exit(code=1) from None
+    finally:
+        for bar in bars.values():
+            bar.close()
 
 
 def _pick(built: gmodel.Built, graph: str | None, *, composites_only: bool = False
@@ -426,7 +461,10 @@ def check(
                               highlight=False)
             console.print(f"{len(exc.problems)} problem(s)")
         raise typer.Exit(code=1) from None
-    report = analysis(m)
+    used = {x for c in m.table("composites") for x in m.composite_members(c)}
+    read = [n for n in m.table("sources") if n in used]
+    built = _built(m) if read else None  # the sources' edges are in their files
+    report = analysis(m, {n: built.gsvs[n] for n in read} if built else None)
     if as_json:
         print(json.dumps(report, indent=2))
         return
@@ -453,9 +491,12 @@ def check(
                           ", ".join(p) for p in c["parts"])), highlight=False)
 
 
+_TIME_HELP = "seconds, or an ISO date: UTC, or TDB ('2001-06-21T12:00:00 TDB')"
+
+
 def _time(text: str) -> float:
-    """A query time: seconds on the graph's clock (a number), or a UTC ISO-8601 date
-    (converted to TDB seconds past J2000, as SPICE's str2et)."""
+    """A query time: seconds on the graph's clock (a number), or an ISO-8601 date, UTC or
+    ``... TDB`` (converted to TDB seconds past J2000, as SPICE's str2et)."""
     try:
         return float(text)
     except ValueError:
@@ -465,8 +506,9 @@ def _time(text: str) -> float:
     try:
         return float(gtime.from_iso(text))
     except (ValueError, TypeError) as exc:
-        raise typer.BadParameter(f"{text!r} is neither seconds nor a UTC ISO date "
-                                 f"(2001-06-21T12:00:00): {exc}") from None
+        raise typer.BadParameter(f"{text!r} is neither seconds nor an ISO date, UTC "
+                                 f"(2001-06-21T12:00:00) or TDB (2001-06-21T12:01:04.184 "
+                                 f"TDB): {exc}") from None
 
 
 @app.command()
@@ -476,7 +518,7 @@ def query(
     frm: Annotated[str, typer.Argument(metavar="FROM", help="the node the answer is from")],
     to: Annotated[str, typer.Argument(metavar="TO", help="the node whose state it is")],
     at: Annotated[str | None, typer.Option(
-        "--at", help="seconds, or a UTC ISO date (becomes TDB seconds past J2000)")] = None,
+        "--at", help=_TIME_HELP)] = None,
     graph: Annotated[str | None, typer.Option(
         "--graph", help="the composite, GSV or source to ask (default: the only composite)")
     ] = None,
@@ -608,8 +650,8 @@ def plot(
                                           help="the model file (TOML)")],
     frm: Annotated[str, typer.Argument(metavar="FROM")],
     to: Annotated[str, typer.Argument(metavar="TO")],
-    start: Annotated[str, typer.Option("--start", help="seconds or a UTC ISO date")],
-    stop: Annotated[str, typer.Option("--stop", help="seconds or a UTC ISO date")],
+    start: Annotated[str, typer.Option("--start", help=_TIME_HELP)],
+    stop: Annotated[str, typer.Option("--stop", help=_TIME_HELP)],
     step: Annotated[float, typer.Option("--step", help="seconds between samples")],
     output: Annotated[Path, typer.Option("-o", "--output", help="plot.png or plot.svg")],
     graph: Annotated[str | None, typer.Option("--graph", help="the composite to ask")] = None,
@@ -650,7 +692,7 @@ def _failed(exc: GSVError) -> NoReturn:
 
 _MODEL = Annotated[Path, typer.Argument(exists=True, dir_okay=False, readable=True,
                                         help="the model file (TOML)")]
-_AT = Annotated[str | None, typer.Option("--at", help="seconds or a UTC ISO date")]
+_AT = Annotated[str | None, typer.Option("--at", help=_TIME_HELP)]
 _GRAPH = Annotated[str | None, typer.Option("--graph", help="the composite or GSV to ask")]
 _JSON = Annotated[bool, typer.Option("--json", help="print JSON")]
 
@@ -777,7 +819,7 @@ def run(
 
     dep = Deployment(deployment, transport, store=path)
     try:
-        built = m.build(deployment, with_deployment=dep)
+        built = _built(m, deployment, dep)
         console.print(f"deployment [bold]{deployment}[/bold] of {m.name}: estimates "
                       f"{', '.join(built.state_variables) or 'nothing'}; GSVs "
                       f"{', '.join(built.gsvs) or 'none'}; composites "

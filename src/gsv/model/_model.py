@@ -13,10 +13,12 @@ docs/model-files.md describes every key.
 from __future__ import annotations
 
 import difflib
+import functools
 import importlib
 import importlib.util
 import math
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -45,14 +47,21 @@ _POLICY = {"utility", "accept", "avoid", "prefer", "description"}
 #: the built-in utilities a policy may name (higher is better)
 UTILITIES = ("most certain", "highest rate", "lowest cost", "fewest hops")
 _SOURCE = {"reader", "path", "paths", "description"}
-_READERS = ("spk", "oem", "aem", "urdf")
+# the keys a source of each reader takes beside _SOURCE (the gsv.io readers' options)
+_READER_KEYS: dict[str, set[str]] = {
+    "spk": set(), "oem": set(), "aem": set(), "urdf": set(), "fk": set(),
+    "ck": {"sclk", "fk", "centers"},
+    "rosbag": {"topics", "static_topics", "poses", "epoch_ns"},
+}
+_READERS = tuple(_READER_KEYS)
+_MANY_FILES = ("spk", "ck", "fk")  # readers that take several files, in load order
 _DEPLOYMENT = {"description", "listen", "connect", "store"}
 _SV = {"type", "deployment", "estimator", "role", "interpolation", "window", "extrapolation",
        "on_duplicate", "description", "samples", "function", "inputs"}
 _CONST_T = {"type", "translation", "unit", "rotation", "sigma", "covariance", "description"}
 _CONST_S = {"type", "value", "variance", "sigma", "description", "db", "sigma_db", "symmetric"}
 _ROT = {"quaternion", "rpy", "sequence", "axis_angle", "matrix", "unit"}
-_SIGMA_T = {"translation", "rotation", "unit", "rotation_unit"}
+_SIGMA_T = {"translation", "rotation", "position", "attitude", "unit", "rotation_unit"}
 _GSV = {"type", "deployment", "estimator", "edges", "dependencies", "description"}
 _EDGE = {"from", "to", "state_variable", "constant", "name"}
 _DEP = {"edges", "cross_covariance"}
@@ -107,6 +116,8 @@ class Model:
     functions: dict[str, Any] = field(default_factory=dict)
     #: named arbitration policies: keyword arguments of ``derivations`` / ``relationship``
     policies: dict[str, dict[str, Any]] = field(default_factory=dict)
+    #: where each key is in the file (problems found when building name their line)
+    positions: Positions | None = field(default=None, repr=False, compare=False)
 
     def policy(self, name: str | None) -> dict[str, Any]:
         """The keyword arguments of policy ``name`` for ``derivations(...)`` (None: none)."""
@@ -156,12 +167,14 @@ class Model:
         return out
 
     # -------------------------------------------------------------------- building
-    def build(self, deployment: str | None = None, *, with_deployment: Deployment | None = None
-              ) -> Built:
+    def build(self, deployment: str | None = None, *, with_deployment: Deployment | None = None,
+              progress: Callable[[str, int, int], Any] | None = None) -> Built:
         """The graphs: every deployment's in one process (``deployment=None``), or those of
         ``deployment`` only, its composites holding proxy GSVs of other deployments' GSVs
         (made by ``with_deployment``, which also publishes this deployment's GSVs that other
-        deployments hold)."""
+        deployments hold). ``progress(source, done, total)`` follows the reading of each
+        source's files. A source whose file cannot be read raises :class:`ModelError` naming
+        the source's line and the reader's reason."""
         if deployment is not None and deployment not in self.table("deployments"):
             raise ModelError([self._problem(("deployments",), f"no deployment {deployment!r}; "
                                             f"the model has {self.deployments}")])
@@ -212,9 +225,17 @@ class Model:
         needed = {m for name, c in self.table("composites").items()
                   if here is None or c.get("deployment") in here
                   for m in self.composite_members(name)}
+        failed = []
         for name, spec in self.table("sources").items():
             if here is None or name in needed:
-                gsvs[name] = read_source(spec, self.path, name)
+                step = None if progress is None else functools.partial(progress, name)
+                try:
+                    gsvs[name] = read_source(spec, self.path, name, progress=step)
+                except (OSError, GSVError) as exc:
+                    failed.append(self._problem(("sources", name, "reader"),
+                                                f"source {name!r} cannot be read: {exc}"))
+        if failed:
+            raise ModelError(failed)
         if deployment is not None and with_deployment is not None:
             for name, sv_obj in svs.items():  # the deployment holds their only writers
                 if name not in derived:
@@ -260,7 +281,8 @@ class Model:
         Path(path).write_text(self.to_toml(), encoding="utf-8")
 
     def _problem(self, path: tuple[object, ...], message: str) -> Problem:
-        return Problem(self.path, 1, 1, ".".join(map(str, path)), message)
+        line, col = (1, 1) if self.positions is None else self.positions.where(path)
+        return Problem(self.path, line, col, ".".join(map(str, path)), message)
 
 
 # ======================================================================== policies
@@ -294,19 +316,44 @@ def resolve(path: str, model_file: str) -> Path | None:
     return p if p.is_absolute() else Path(model_file).resolve().parent / p
 
 
-def read_source(src: dict[str, Any], model_file: str, name: str) -> Any:
-    """The GSV a source's reader makes (gsv.io)."""
+def _files(value: Any, model_file: str) -> list[Path | None]:
+    return [resolve(f, model_file) for f in ([value] if isinstance(value, str) else value)]
+
+
+def read_source(src: dict[str, Any], model_file: str, name: str, *,
+                progress: Callable[[int, int], Any] | None = None) -> Any:
+    """The GSV a source's reader makes (gsv.io); ``progress(done, total)`` as the readers
+    take it."""
     from .. import io as gio
 
-    files = [resolve(f, model_file) for f in src.get("paths", [src.get("path")])]
+    files = _files(src.get("paths", src.get("path")), model_file)
     reader = src["reader"]
     if reader == "spk":
-        return gio.read_spk(files, name=name)
+        return gio.read_spk(files, name=name, progress=progress)
+    if reader == "ck":
+        fk = src.get("fk")
+        return gio.read_ck(files, sclk=_files(src["sclk"], model_file),
+                           fk=None if fk is None else _files(fk, model_file), name=name,
+                           centers=bool(src.get("centers", False)), progress=progress)
+    if reader == "fk":
+        return gio.read_fk(files, name=name)
+    if reader == "rosbag":
+        options: dict[str, Any] = {k: src[k] for k in ("topics", "static_topics", "poses",
+                                                        "epoch_ns") if k in src}
+        return gio.read_rosbag(files[0], name=name, progress=progress, **options)
     if reader == "oem":
-        return gio.read_oem(files[0])
+        return gio.read_oem(files[0], progress=progress)
     if reader == "aem":
-        return gio.read_aem(files[0])
+        return gio.read_aem(files[0], progress=progress)
     return gio.read_urdf(files[0]).gsv
+
+
+def _is_numbers(x: Any, three: bool) -> bool:
+    """A number, or (``three``) a list of three numbers (booleans are not numbers)."""
+    def num(v: Any) -> bool:
+        return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+    return num(x) or (three and isinstance(x, list) and len(x) == 3 and all(map(num, x)))
 
 
 # ======================================================================== loading
@@ -437,33 +484,93 @@ class _Checker:
             for name, pol in policies.items():
                 self._policy(name, pol)
         return Model(self.file, d, self.types, self.constants, self.samples, self.functions,
-                     self.policies)
+                     self.policies, self.pos)
 
     def _source(self, name: str, src: Any) -> None:
+        """``[sources.NAME]``: a ``gsv.io`` reader, its file(s) and that reader's options."""
         path = ("sources", name)
-        if not self.keys(path, src, _SOURCE):
+        if not isinstance(src, dict):
+            self.keys(path, src, _SOURCE)
             return
         reader = src.get("reader")
-        if reader not in _READERS:
+        known = isinstance(reader, str) and reader in _READER_KEYS
+        allowed = _SOURCE | (_READER_KEYS[str(reader)] if known else set().union(
+            *_READER_KEYS.values()))
+        for k in src:
+            if k not in allowed:
+                others = [r for r, keys in _READER_KEYS.items() if k in keys]
+                if others:  # a key of another reader: say whose
+                    self.add((*path, k), f"'{k}' is an option of {' and '.join(others)} "
+                             f"sources, not of a {reader} source")
+                    continue
+                hint = _did_you_mean(k, sorted(allowed),
+                                     f"; expected one of {', '.join(sorted(allowed))}")
+                self.add((*path, k), f"unknown key '{k}'{hint}")
+        if not known:
             self.add((*path, "reader") if "reader" in src else path,
                      f"source {name!r} needs 'reader', one of {', '.join(_READERS)}; got "
                      f"{reader!r}")
-        files = src.get("paths", [src["path"]] if "path" in src else None)
         if "path" in src and "paths" in src:
             self.add(path, "give 'path' or 'paths', not both")
             return
-        if not files or not isinstance(files, list) or not all(
-                isinstance(f, str) for f in files):
+        key = "paths" if "paths" in src else "path"
+        if not self._source_files(path, key, src.get(key), single=key == "path",
+                                  directories=reader == "rosbag"):
             self.add(path, f"source {name!r} needs 'path' (a file) or 'paths' (a list)")
             return
-        if reader not in ("spk",) and len(files) != 1:
+        if reader not in _MANY_FILES and key == "paths" and len(src["paths"]) != 1:
             self.add((*path, "paths"), f"a {reader} source reads one file")
-        for k, f in enumerate(files):
+        if reader == "ck":
+            if "sclk" not in src:
+                self.add(path, f"ck source {name!r} needs 'sclk': the SCLK kernel(s) of the "
+                         "spacecraft clocks its C-kernels count in")
+            elif not self._source_files(path, "sclk", src["sclk"]):
+                self.add((*path, "sclk"), "'sclk' is a file or a list of files")
+            if "fk" in src and not self._source_files(path, "fk", src["fk"]):
+                self.add((*path, "fk"), "'fk' is a file or a list of files")
+            if not isinstance(src.get("centers", False), bool):
+                self.add((*path, "centers"), f"'centers' is true or false; got "
+                         f"{src['centers']!r}")
+        if reader == "rosbag":
+            self._bag_options(path, src)
+
+    def _source_files(self, path: tuple[object, ...], key: str, value: Any, *,
+                      single: bool = False, directories: bool = False) -> bool:
+        """Check that ``value`` (one file, or a list unless ``single``) names files that
+        exist; False when it is not a file name or a list of them."""
+        if isinstance(value, str):
+            value, at = [value], [(*path, key)]
+        elif (not single and isinstance(value, list) and value
+              and all(isinstance(f, str) for f in value)):
+            at = [(*path, key, k) for k in range(len(value))]
+        else:
+            return False
+        for f, where in zip(value, at, strict=True):
             resolved = resolve(f, self.file)
-            if resolved is None or not resolved.is_file():
-                self.add((*path, "paths", k) if "paths" in src else (*path, "path"),
-                         f"source {name!r}: no file {f!r}"
+            if resolved is None or not (resolved.is_file()
+                                        or (directories and resolved.is_dir())):
+                self.add(where, f"source {path[-1]!r}: no file {f!r}"
                          + (f" (looked at {resolved})" if resolved is not None else ""))
+        return True
+
+    def _bag_options(self, path: tuple[object, ...], src: dict[str, Any]) -> None:
+        """A rosbag source's ``topics`` and ``static_topics`` (lists of topic names),
+        ``poses`` (a table ``{topic = "child frame"}``, or a list of Odometry topics) and
+        ``epoch_ns`` (an integer)."""
+        for key in ("topics", "static_topics"):
+            v = src.get(key)
+            if v is not None and not (isinstance(v, list)
+                                      and all(isinstance(x, str) for x in v)):
+                self.add((*path, key), f"'{key}' is a list of topic names; got {v!r}")
+        poses = src.get("poses")
+        if poses is not None and not (
+                (isinstance(poses, dict) and all(isinstance(x, str) for x in poses.values()))
+                or (isinstance(poses, list) and all(isinstance(x, str) for x in poses))):
+            self.add((*path, "poses"), "'poses' is a table {topic = \"child frame\"} "
+                     "(PoseWithCovarianceStamped) or a list of Odometry topics")
+        ep = src.get("epoch_ns")
+        if ep is not None and (not isinstance(ep, int) or isinstance(ep, bool)):
+            self.add((*path, "epoch_ns"), f"'epoch_ns' is an integer; got {ep!r}")
 
     def _policy(self, name: str, pol: Any) -> None:
         """``[policies.NAME]``: how a query arbitrates: ``utility`` (a built-in name or
@@ -767,12 +874,29 @@ class _Checker:
                 self.add((*path, "sigma"), "'unit' is m, km, mm or cm; 'rotation_unit' rad or "
                          "deg")
                 return None
-            st, sr = s.get("translation", 0.0), s.get("rotation", 0.0)
-            if not all(isinstance(x, int | float) and not isinstance(x, bool) and x >= 0
-                       for x in (st, sr)):
-                self.add((*path, "sigma"), "sigmas are numbers >= 0")
+            pose = "position" in s or "attitude" in s
+            if pose and ("translation" in s or "rotation" in s):
+                self.add((*path, "sigma"), "give 'position' and 'attitude' (the errors of the "
+                         "frame's position and attitude) or 'translation' and 'rotation' (a "
+                         "diagonal over the tangent vector (rho, phi)), not both")
                 return None
-            cov = np.diag([(st * su) ** 2] * 3 + [(sr * au) ** 2] * 3)
+            keys = ("position", "attitude") if pose else ("translation", "rotation")
+            sig = []
+            for key in keys:
+                x = s.get(key, 0.0)
+                a = (np.asarray(x, dtype=np.float64) if _is_numbers(x, pose) else None)
+                if a is None or not np.all(a >= 0):
+                    self.add((*path, "sigma", key), f"'{key}' is a number >= 0"
+                             + (" or three (one per axis)" if pose else "") + f"; got {x!r}")
+                    return None
+                sig.append(np.broadcast_to(a, (3,)))
+            if tr is None:
+                return None
+            if pose:
+                return Transform.from_components(tr * _UNITS[unit], rot,
+                                                 position_std=sig[0] * su,
+                                                 attitude_std=sig[1] * au)
+            cov = np.diag(np.concatenate([sig[0] * su, sig[1] * au]) ** 2)
         if tr is None:
             return None
         return Transform.from_components(tr * _UNITS[unit], rot, cov)
