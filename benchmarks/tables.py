@@ -124,18 +124,19 @@ def _check_row(r: Any, path: Path, where: str) -> dict[str, Any]:
     _need(r, "case", str, path, where)
     _need(r, "note", str, path, where)
     number = (int, float)
+
+    def measured(v: Any, name: str, w: str) -> None:
+        """A measured value: its name (``label`` or ``name``), a number and a known unit."""
+        _need(v, name, str, path, w)
+        _need(v, "value", number, path, w)
+        if _need(v, "unit", str, path, w) not in UNITS:
+            raise _fail(path, f"{w}.unit", f"{v['unit']!r}; expected one of {UNITS}")
+
     for i, g in enumerate(_need(r, "gsv", list, path, where)):
-        w = f"{where}.gsv[{i}]"
-        _need(g, "label", str, path, w)
-        _need(g, "value", number, path, w)
-        if _need(g, "unit", str, path, w) not in UNITS:
-            raise _fail(path, f"{w}.unit", f"{g['unit']!r}; expected one of {UNITS}")
+        measured(g, "label", f"{where}.gsv[{i}]")
     for i, p in enumerate(_need(r, "peers", list, path, where)):
         w = f"{where}.peers[{i}]"
-        _need(p, "name", str, path, w)
-        _need(p, "value", number, path, w)
-        if _need(p, "unit", str, path, w) not in UNITS:
-            raise _fail(path, f"{w}.unit", f"{p['unit']!r}; expected one of {UNITS}")
+        measured(p, "name", w)
         _need(p, "against", str, path, w, nullable=True)
         _need(p, "ratio", number, path, w, nullable=True)
     for i, c in enumerate(_need(r, "goal", list, path, where)):
