@@ -272,7 +272,7 @@ def test_gsv_draw_writes_dot_svg_and_png(tmp_path) -> None:
                               "landing site", "--at", "2001-06-21T12:00:00"])
     assert res.exit_code == 0, res.output
     d = dot.read_text()
-    assert '"MARS" -> "landing site" [label="constant [SITE]", color=red' in d
+    assert '"MARS" -> "landing site" [label="site on Mars [SITE]", color=red' in d
     assert d.count("color=red") == 5  # the five hops of the chosen derivation
     assert runner.invoke(app, ["draw", str(ROVER), "-o", str(tmp_path / "x.gif")]).exit_code == 2
 

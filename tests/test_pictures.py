@@ -123,11 +123,12 @@ def test_gsv_budget_of_the_link_budget_model_keeps_lowercase_gsv_names(tmp_path)
     res = CliRunner().invoke(app, ["budget", str(LINKS), "transmitter", "radiated", "--graph",
                                    "rf", "-o", str(svg)])
     assert res.exit_code == 0, res.output
-    assert "65.8%  edge       transmitter→amplifier [rf]: gain 0.5 dB" in res.output
+    assert "65.8%  edge       transmitter→amplifier 'amplifier' [rf]: gain 0.5 dB" in res.output
     total = 0.5**2 + 0.2**2 + 0.3**2
     texts = svg_texts(svg)
-    for label, db_std in (("transmitter→amplifier [rf]", 0.5), ("amplifier→feed [rf]", 0.2),
-                          ("feed→radiated [rf]", 0.3)):
+    for label, db_std in (("transmitter→amplifier 'amplifier' [rf]", 0.5),
+                          ("amplifier→feed 'cable' [rf]", 0.2),
+                          ("feed→radiated 'high-gain antenna' [rf]", 0.3)):
         assert label in texts and f"{100 * db_std**2 / total:.1f}%" in texts, label
     assert f"σ: gain {np.sqrt(total):.4g} dB" in texts
 
@@ -327,7 +328,8 @@ def test_docs_link_routes_highlight_the_relay(generated) -> None:
     texts = svg_texts(path)
     for text in ("rover", "orbiter", "DSN", "links (ground)"):
         assert text in texts, text
-    assert texts.count("constant [links]") == 3  # the model's three constant links
+    for link in ("UHF to orbiter", "orbiter to DSN", "direct to Earth"):  # named by constant
+        assert f"{link} [links]" in texts, link
     # two hops highlighted (rover → orbiter → DSN), as many strokes each as in the frame graph
     one_hop = len(RED.findall(generated["rover-arm-frames.svg"].read_text())) // 4
     assert len(RED.findall(path.read_text())) == 2 * one_hop

@@ -214,7 +214,8 @@ class Model:
             for k, e in enumerate(g.get("edges", [])):
                 src = (svs[e["state_variable"]] if "state_variable" in e
                        else self.constants[e["constant"]])
-                edge = graph.add_edge(e["from"], e["to"], src, name=e.get("name"))
+                edge = graph.add_edge(e["from"], e["to"], src,  # a constant names its edge
+                                      name=e.get("name", e.get("constant")))
                 edges[e.get("name", str(k))] = edge
             deps = {(edges[d["edges"][0]], edges[d["edges"][1]]):
                     np.asarray(d["cross_covariance"], dtype=np.float64)
