@@ -13,9 +13,19 @@ ROOT = Path(__file__).resolve().parent.parent
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 
 
+#: A page whose blocks are steps of one session (a tutorial building on its earlier steps)
+#: says so with this comment; its blocks then run in order, in one namespace, as one test.
+SHARED = "<!-- the code blocks of this page run in order, in one namespace -->"
+
+
 def blocks():
     for path in DOCS:
-        for i, block in enumerate(re.findall(r"```python\n(.*?)```", path.read_text(), re.S)):
+        text = path.read_text()
+        found = re.findall(r"```python\n(.*?)```", text, re.S)
+        if SHARED in text:
+            yield pytest.param("\n".join(found), id=f"{path.name}#all")
+            continue
+        for i, block in enumerate(found):
             yield pytest.param(block, id=f"{path.name}#{i}")
 
 

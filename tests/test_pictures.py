@@ -349,3 +349,25 @@ def test_docs_pages_embed_exactly_the_generated_pictures(generated) -> None:
     assert "docs/_generated/" in (ROOT / ".gitignore").read_text().splitlines()
     conf = (DOCS / "conf.py").read_text()
     assert '"pictures"' in conf and '"docs" / "_ext"' in conf
+
+
+def test_arbitration_shows_a_derivation_where_its_edges_have_data() -> None:
+    """A derivation whose state variable covers only part of the times is drawn (and can be
+    chosen) where it has data, NaN elsewhere, as per-time arbitration chooses: the sharp
+    sensor from its first sample at 5 s, the coarse constant before."""
+    g = gsv.BasisGSV("g", gsv.Transform)
+    g.add_edge("a", "b", gsv.Transform.from_components([1.0, 0, 0], position_std=0.5))
+    sensor = gsv.StateVariable("sensor", gsv.Transform)
+    for t in (5.0, 10.0):
+        sensor.update(t, gsv.Transform.from_components([1.01, 0, 0], position_std=0.01))
+    g.add_edge("a", "c", gsv.Transform.identity())
+    g.add_edge("c", "b", sensor)
+    tt = np.linspace(0.0, 10.0, 21)
+    a = draw.arbitration(g, "a", "b", tt)
+    k = a.labels.index("a → c → b")
+    assert np.all(np.isnan(a.sigma[k][tt < 5])) and np.allclose(
+        a.sigma[k][tt >= 5], 0.01 * np.sqrt(3))
+    assert np.all(a.chosen[tt < 5] == 1 - k) and np.all(a.chosen[tt >= 5] == k)
+    want = g.relationship("a", "b", t=tt, per_time=True)
+    got_x = np.where(tt < 5, 1.0, 1.01)
+    np.testing.assert_allclose(want.translation[:, 0], got_x, atol=1e-12)

@@ -537,16 +537,13 @@ def query(
 
     m = _load(model)
     try:
-        hints = m.policy(policy)
+        m.policy(policy)
     except gmodel.ModelError as exc:
         console.print(f"[red]{exc.problems[0]}[/red]", highlight=False)
         raise typer.Exit(code=2) from None
     built = _built(m)
     g, graph = _pick(built, graph)
-    for key in ("avoid", "prefer"):  # a policy's GSV names stand for the GSVs (not nodes)
-        if key in hints:
-            hints[key] = tuple(built.gsvs[x] if x in built.gsvs and x not in g else x
-                               for x in hints[key])
+    hints = m.policy(policy, built)  # a policy's GSV names stand for the GSVs (not nodes)
     t = None if at is None else _time(at)
     try:
         ds = g.derivations(frm, to, t=t, n=n, **hints)

@@ -363,21 +363,28 @@ def arbitration(g: GSV, frm: str, to: str, times: Any, *, n: int = 5) -> Arbitra
     sig, att, util = [], [], []
     for d in ds:
         labels.append(" → ".join(d.path))
-        try:
-            v = d.evaluate(tt)
-            u = np.asarray(rt.core.default_utility(v), dtype=np.float64)
-            cov = np.asarray(v.covariance)
-            if isinstance(v, Transform):  # the position's σ, not ρ's (left perturbation)
-                s = np.sqrt(np.trace(v.position_covariance(), axis1=-2, axis2=-1))
-                a = np.degrees(np.sqrt(np.trace(cov[..., 3:, 3:], axis1=-2, axis2=-1)))
-            else:
-                s = scale * np.sqrt(cov[..., 0, 0])
-                a = np.full(tt.shape, np.nan)
-        except GSVError:  # no data at some of the times: nothing to show there
-            s = a = u = np.full(tt.shape, np.nan)
-        sig.append(np.broadcast_to(s, tt.shape))
-        att.append(np.broadcast_to(a, tt.shape))
-        util.append(np.broadcast_to(np.where(np.isnan(u), -np.inf, u), tt.shape))
+        # each derivation where all its edges have data (as per-time arbitration does); NaN
+        # and not chosen elsewhere
+        avail = np.ones(tt.shape, dtype=bool)
+        for h in d.hops:
+            avail &= np.asarray(h.edge.covers(tt), dtype=bool)
+        s, a, u = (np.full(tt.shape, np.nan) for _ in range(3))
+        if avail.any():
+            try:
+                v = d.evaluate(tt[avail])
+                cov = np.asarray(v.covariance)
+                u[avail] = np.asarray(rt.core.default_utility(v), dtype=np.float64)
+                if isinstance(v, Transform):  # the position's σ, not ρ's (left perturbation)
+                    s[avail] = np.sqrt(np.trace(v.position_covariance(), axis1=-2, axis2=-1))
+                    a[avail] = np.degrees(np.sqrt(np.trace(cov[..., 3:, 3:], axis1=-2,
+                                                           axis2=-1)))
+                else:
+                    s[avail] = scale * np.sqrt(cov[..., 0, 0])
+            except GSVError:  # unknown values inside its data: nothing to show
+                s[:] = a[:] = u[:] = np.nan
+        sig.append(s)
+        att.append(a)
+        util.append(np.where(np.isnan(u), -np.inf, u))
     uu = np.array(util)
     chosen = np.where(np.isfinite(uu).any(axis=0), np.argmax(uu, axis=0), -1).astype(np.intp)
     return Arbitration(frm, to, tt, labels, np.array(sig, dtype=np.float64),

@@ -119,14 +119,24 @@ class Model:
     #: where each key is in the file (problems found when building name their line)
     positions: Positions | None = field(default=None, repr=False, compare=False)
 
-    def policy(self, name: str | None) -> dict[str, Any]:
-        """The keyword arguments of policy ``name`` for ``derivations(...)`` (None: none)."""
+    def policy(self, name: str | None, built: Built | None = None) -> dict[str, Any]:
+        """The keyword arguments of policy ``name`` for ``derivations(...)`` (None: none).
+        With ``built`` (what :meth:`build` made), the names in ``avoid`` and ``prefer`` that
+        are GSVs of it (and no node's) become those GSVs; otherwise they are node names."""
         if name is None:
             return {}
         if name not in self.policies:
             raise ModelError([self._problem(("policies",), f"no policy {name!r}; the model "
                                             f"has {sorted(self.policies) or 'none'}")])
-        return dict(self.policies[name])
+        out = dict(self.policies[name])
+        if built is not None:
+            graphs = {**built.gsvs, **built.composites}
+            nodes = {n for g in graphs.values() for n in g.nodes}
+            for key in ("avoid", "prefer"):
+                if key in out:
+                    out[key] = tuple(graphs[x] if x in graphs and x not in nodes else x
+                                     for x in out[key])
+        return out
 
     # -------------------------------------------------------------------- views
     @property
