@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # 'make test' and CI install the versions main was tested with (constraints.txt)
 PIP_CONSTRAINTS := -c constraints.txt
 
-.PHONY: test test-python demo demo-deploy bench lint clean test-latest test-min constraints docs
+.PHONY: test test-fast test-python demo demo-deploy bench lint clean test-latest test-min constraints docs
 
 # the editable install also builds the compiled core (gsv._core, in place into src/gsv/): it is
 # redone when CMakeLists.txt or a C++ source changes, so a stale extension cannot go unnoticed
@@ -36,6 +36,13 @@ test: $(STAMP)
 	$(SUITE); tests=$$?; \
 	wait $$lint; linted=$$?; \
 	test $$tests -eq 0 -a $$linted -eq 0
+
+# A quick loop while editing: ruff and the suite without its slow tier (OS processes, servers,
+# seeded fault runs, Monte Carlo, examples as programs: tests/conftest.py SLOW). `make test`
+# and CI run everything.
+test-fast: $(STAMP)
+	$(PY) -m ruff check src tests examples benchmarks docs/_ext
+	$(SUITE) -m "not slow"
 
 # The same suite on the pure-Python path (the compiled kernel switched off: the reference, and
 # what runs where no compiler built gsv._core); CI runs it after `make test`.

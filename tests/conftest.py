@@ -26,3 +26,38 @@ settings.register_profile(
 settings.register_profile("thorough", max_examples=400, deadline=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 collect_ignore = ["fixtures"]
+
+# The slow tier: tests whose time goes into OS processes, servers, sockets, example scripts
+# run as programs, seeded fault runs and Monte Carlo. `make test` runs them (nothing is
+# dropped); `make test-fast` (-m "not slow") leaves them out for a quick loop while editing.
+# Keys are node id prefixes; tests/test_tiers.py checks that each still names a test.
+SLOW: dict[str, str] = {
+    "tests/test_deploy_processes.py": "deployments as OS processes over Zenoh",
+    "tests/test_deploy_zenoh.py": "Zenoh sessions",
+    "tests/test_deploy_nats.py": "a nats-server process",
+    "tests/test_zenoh_transport.py": "Zenoh sessions and processes",
+    "tests/test_store.py::test_kill_9_keeps_every_commit": "a writer process killed",
+    "tests/test_deploy.py::test_seeded_fault_runs_all_converge": "200 seeded fault runs",
+    "tests/test_deploy.py::test_seeded_topology_fault_runs_converge": "seeded fault runs",
+    "tests/test_deploy.py::test_without_heartbeats_fault_runs_fail": "seeded fault runs",
+    "tests/test_deploy.py::test_without_catch_up_fault_runs_fail": "seeded fault runs",
+    "tests/test_deploy.py::test_fuzzed_messages_never_crash": "a fuzz of the wire",
+    "tests/test_wire.py::test_fuzz_mutated_messages_never_corrupt_a_proxy": "a fuzz",
+    "tests/test_model.py::test_gsv_run_starts_a_models_deployments_over_zenoh": "processes",
+    "tests/test_examples.py::test_example_scripts_run": "each example as a program",
+    "tests/test_examples.py::test_rover_traverse_1000_waypoints": "a 1000-waypoint traverse",
+    "tests/test_uncertainty.py::test_transform_chain_against_monte_carlo": "Monte Carlo",
+    "tests/test_io_robot_malformed.py::test_malformed_bag": "a bag written per case",
+    "tests/test_io_oem.py::test_interpolation_against_the_oem_package": "the oem package",
+    "tests/test_io_rosbag.py::test_bag_equals_tf2": "tf2 through the system python",
+    "tests/test_timelines.py::test_interpolation_equals_tf2_live": "tf2 through the system python",
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    import pytest
+
+    for item in items:
+        nodeid = item.nodeid.replace("\\", "/")
+        if any(nodeid.startswith(k) for k in SLOW):
+            item.add_marker(pytest.mark.slow)
