@@ -579,7 +579,9 @@ def query(
     table = Table(title=f"{frm} → {to} in {graph}" + ("" if t is None else f" at t = {t!r} s"))
     rt = g.relation_type
     unit = {"Offset": "", "Link": " (bit/s)", "Traversability": " (cost)"}.get(rt.__name__, "")
-    cols = (("translation (m)", "σ position (m)", "σ attitude (°)") if rt is Transform
+    moving = any("velocity_m_s" in row for row in rows)  # edges with rates (SPK, CK, ...)
+    cols = ((("translation (m)", "σ position (m)", "σ attitude (°)")
+             + (("velocity (m/s)",) if moving else ())) if rt is Transform
             else ("gain (dB)", "σ (dB)") if rt is Gain else (f"value{unit}", "σ"))
     for col in ("rank", "path", *cols, "utility"):
         table.add_column(col)
@@ -588,6 +590,9 @@ def query(
             cells = [np.array2string(np.asarray(row["translation_m"]), precision=6),
                      f"{row['position_sigma_m']:.6g}" if "position_sigma_m" in row else "0",
                      f"{row['attitude_sigma_deg']:.6g}" if "attitude_sigma_deg" in row else "0"]
+            if moving:
+                cells.append(np.array2string(np.asarray(row["velocity_m_s"]), precision=6)
+                             if "velocity_m_s" in row else "-")
         elif rt is Gain:
             cells = [f"{row['db']:.6g}", f"{row['sigma_db']:.6g}"]
         else:
