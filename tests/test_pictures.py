@@ -282,9 +282,9 @@ def generated(tmp_path_factory) -> dict[str, Path]:
 
 
 def test_docs_pictures_are_generated_svgs(generated) -> None:
-    assert sorted(generated) == ["link-budget-routes.svg", "rover-arm-budget.svg",
-                                 "rover-arm-frames.svg", "rover-arm-layers.svg",
-                                 "rover-arm-switch.svg"]
+    assert sorted(generated) == ["link-budget-routes.svg", "mars-edl-frames.svg",
+                                 "rover-arm-budget.svg", "rover-arm-frames.svg",
+                                 "rover-arm-layers.svg", "rover-arm-switch.svg"]
     for path in generated.values():
         assert path.stat().st_size > 5_000, path.name
         assert ET.parse(path).getroot().tag == "{http://www.w3.org/2000/svg}svg"
@@ -371,3 +371,18 @@ def test_arbitration_shows_a_derivation_where_its_edges_have_data() -> None:
     want = g.relationship("a", "b", t=tt, per_time=True)
     got_x = np.where(tt < 5, 1.0, 1.01)
     np.testing.assert_allclose(want.translation[:, 0], got_x, atol=1e-12)
+
+
+def test_docs_edl_frames_show_figure_7(generated) -> None:
+    """The EDL picture holds the model's five basis GSVs with their deployments, every frame
+    of figure 7, and the two hops of COM → SC → RT1 drawn red."""
+    path = generated["mars-edl-frames.svg"]
+    texts = svg_texts(path)
+    for node in ("MCI", "MCMF", "MSF", "retarget", "SC", "COM", "RT1", "RT4", "DE", "IS"):
+        assert node in texts, node
+    for gsv_name in ("Mars frames (ground)", "attitude and position (lander)",
+                     "mass properties (lander)", "device alignments (lander)",
+                     "hazard avoidance (lander)"):
+        assert gsv_name in texts, gsv_name
+    one_hop = len(RED.findall(generated["rover-arm-frames.svg"].read_text())) // 4
+    assert len(RED.findall(path.read_text())) == 2 * one_hop

@@ -80,9 +80,20 @@ def link_routes(out: Path) -> Path:
     return draw.write(pic, out / "link-budget-routes.svg", engine="matplotlib")
 
 
+def edl_frames(out: Path) -> Path:
+    """The Mars EDL model's frame composite (the paper's figure 7): its five basis GSVs, the
+    navigators' one a proxy on the lander, and the derivation of roll thruster 1 about the
+    moving centre of mass at t = 60 s (COM → SC → RT1) highlighted."""
+    m = gsv.load_model(MODELS / "mars_edl.toml")
+    built = m.build()
+    chosen = built.composites["frames"].derivations("COM", "RT1", t=60.0, n=1)[0]
+    pic = draw.model_picture(m, built, "frames", highlight=chosen)
+    return draw.write(pic, out / "mars-edl-frames.svg", engine="matplotlib")
+
+
 #: every picture the pages embed, by the function that draws it
 PICTURES: list[Callable[[Path], Path]] = [rover_frames, rover_layers, rover_switch,
-                                          rover_budget, link_routes]
+                                          rover_budget, link_routes, edl_frames]
 
 
 def generate(out: Path) -> list[Path]:
