@@ -333,7 +333,9 @@ _BUILDERS = {2: _type2, 3: _type3}
 def _clock_id(kernel: TextKernel | None, instrument: int) -> int:
     if kernel is not None and f"CK_{instrument}_SCLK" in kernel:
         return int(kernel.numbers(f"CK_{instrument}_SCLK", 1)[0])
-    return instrument // 1000 if instrument <= -1000 else instrument
+    # SPICE's rule: the instrument id divided by 1000, as integer division truncates (toward
+    # zero: -82360 is spacecraft -82, not -83); ids above -1000 are their own clock
+    return -(-instrument // 1000) if instrument <= -1000 else instrument
 
 
 def _kernel(paths: Any) -> TextKernel | None:
@@ -362,7 +364,8 @@ def read_ck(
         One CK file or several, in load order (later segments take priority).
     sclk
         The SCLK kernel(s) (text, type 1) of the spacecraft clocks the CKs count in; the
-        clock of instrument ``i`` is ``CK_<i>_SCLK`` from the FK, else ``i // 1000``.
+        clock of instrument ``i`` is ``CK_<i>_SCLK`` from the FK, else ``i / 1000``
+        truncated toward zero (SPICE's rule: -82360 counts in -82's clock).
     fk
         Frame kernel(s): names the CK frames (class 3, ``CLASS_ID`` = instrument id) and adds
         one constant edge per TK frame (see :func:`read_fk`).
