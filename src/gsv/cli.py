@@ -153,11 +153,26 @@ def _brief_spk(path: Path) -> Rows:
                                   "end (TDB)"), rows)
 
 
-def _brief_ck(path: Path) -> Rows:
+def _brief_ck(path: Path, sclk: list[Path] | None = None) -> Rows:
+    """A CK's segments; their coverage in TDB where ``sclk`` holds the spacecraft's clock
+    (the instrument id / 1000, truncated toward zero, as SPICE's rule), else in ticks."""
+    clocks: dict[int, Any] = {}
+
+    def when(inst: int, ticks: float) -> str:
+        sc = -(-inst // 1000) if inst <= -1000 else inst
+        if sclk and sc not in clocks:
+            try:
+                clocks[sc] = gio.read_sclk(sclk, sc)
+            except gio.FormatError:
+                clocks[sc] = None
+        clock = clocks.get(sc)
+        return f"{ticks:.6g} ticks" if clock is None else _tdb(float(clock.to_et(ticks)))
+
     rows = [(str(s.instrument), str(s.reference), str(s.type),
-             "yes" if s.angular_velocity else "no", f"{s.start:.6g}", f"{s.end:.6g}")
-            for s in gio.ck_summary(path)]
-    return (f"{path.name}: CK (coverage in encoded SCLK ticks)",
+             "yes" if s.angular_velocity else "no", when(s.instrument, s.start),
+             when(s.instrument, s.end)) for s in gio.ck_summary(path)]
+    return (f"{path.name}: CK (coverage in TDB with the spacecraft's SCLK, --sclk; else in "
+            "encoded ticks)",
             ("instrument", "reference", "type", "angular velocity", "start", "end"), rows)
 
 
@@ -257,7 +272,11 @@ def _print_rows(tables: list[Rows], as_json: bool) -> None:
 @app.command()
 def brief(files: Annotated[list[Path], typer.Argument(exists=True, readable=True,
                                                       help="kernels, CCSDS files, URDFs, bags")],
-          as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False) -> None:
+          as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False,
+          sclk: Annotated[list[Path] | None, typer.Option(
+              "--sclk", exists=True, dir_okay=False, readable=True,
+              help="SCLK kernel: a CK's coverage in TDB (as ckbrief with its kernels)")] = None,
+          ) -> None:
     """Summarize data files: SPK/CK/frame kernels, CCSDS OEM/AEM, URDF robots, ROS bags."""
     tables = []
     for path in files:
@@ -266,7 +285,7 @@ def brief(files: Annotated[list[Path], typer.Argument(exists=True, readable=True
             if kind == "spk":
                 tables.append(_brief_spk(path))
             elif kind == "ck":
-                tables.append(_brief_ck(path))
+                tables.append(_brief_ck(path, sclk))
             elif kind == "fk":
                 tables.append(_brief_fk(path))
             elif kind in ("oem", "aem"):
