@@ -4,6 +4,7 @@ frames, a re-parented frame; pose covariance from PoseWithCovarianceStamped and 
 
 from __future__ import annotations
 
+import functools
 import json
 import subprocess
 from pathlib import Path
@@ -21,7 +22,10 @@ SYSTEM_PYTHON = "/usr/bin/python3"
 KINDS = ("rosbag1", "sqlite3", "mcap")
 
 
+@functools.cache
 def has_system_tf2() -> bool:
+    """Whether the system python has tf2 (asked when a test needing it is set up: the
+    skipif conditions are strings, so collecting this module starts no process)."""
     try:
         return subprocess.run(
             [SYSTEM_PYTHON, "-c", "import tf2_py, rospy, geometry_msgs.msg"],
@@ -143,7 +147,7 @@ def test_bag_equals_tf2_fixture(tmp_path, kind, reference):
     assert compare(g, reference["lookups"]) <= 1e-9
 
 
-@pytest.mark.skipif(not has_system_tf2(), reason="Debian python3-tf2 not installed")
+@pytest.mark.skipif("not has_system_tf2()", reason="Debian python3-tf2 not installed")
 def test_bag_equals_tf2_live(tmp_path):
     out = subprocess.run(
         [SYSTEM_PYTHON, str(FIXTURES / "tf2_bag_reference.py")], capture_output=True,

@@ -34,7 +34,10 @@ SYSTEM_PYTHON = "/usr/bin/python3"
 MU_MARS = 4.282837e13
 
 
+@functools.cache
 def has_system_tf2() -> bool:
+    """Whether the system python has tf2 (asked when a test needing it is set up: the
+    skipif conditions are strings, so collecting this module starts no process)."""
     try:
         return subprocess.run(
             [SYSTEM_PYTHON, "-c", "import tf2_py, rospy, geometry_msgs.msg"],
@@ -71,7 +74,7 @@ def test_interpolation_equals_tf2_fixture():
     compare_with_tf2(json.loads((FIXTURES / "tf2_chain10.json").read_text()))
 
 
-@pytest.mark.skipif(not has_system_tf2(), reason="Debian python3-tf2 not installed")
+@pytest.mark.skipif("not has_system_tf2()", reason="Debian python3-tf2 not installed")
 def test_interpolation_equals_tf2_live():
     out = subprocess.run(
         [SYSTEM_PYTHON, str(FIXTURES / "tf2_reference.py")], capture_output=True, text=True,
