@@ -27,6 +27,34 @@ settings.register_profile("thorough", max_examples=400, deadline=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 collect_ignore = ["fixtures"]
 
+
+def _build_each_app_once() -> None:
+    """typer's CliRunner.invoke turns the Typer app into a click command on every call (37 ms
+    of signature inspection for gsv's 13 commands, about 150 invocations in the suite). The app
+    is the same object throughout a run, so its command is built once, on the first invocation
+    (keyed by the app and its registered commands, so a changed app is built again). Every
+    invocation still parses its arguments, runs the command and renders its output as
+    `gsv ...` does; only typer's building of the command (what `gsv` does once at start) is
+    shared. A typer without the private name keeps its own behaviour (only slower)."""
+    import typer.testing
+
+    build = getattr(typer.testing, "_get_command", None)
+    if build is None:
+        return
+    built: dict[tuple[int, tuple[int, ...], tuple[int, ...]], tuple[object, object]] = {}
+
+    def get_command(app):
+        key = (id(app), tuple(map(id, app.registered_commands)),
+               tuple(map(id, app.registered_groups)))
+        if key not in built:
+            built[key] = (app, build(app))  # the app kept alive: its id stays its own
+        return built[key][1]
+
+    typer.testing._get_command = get_command
+
+
+_build_each_app_once()
+
 # The slow tier: tests whose time goes into OS processes, servers, sockets, example scripts
 # run as programs, seeded fault runs and Monte Carlo. `make test` runs them (nothing is
 # dropped); `make test-fast` (-m "not slow") leaves them out for a quick loop while editing.
