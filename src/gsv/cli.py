@@ -154,12 +154,11 @@ def _brief_spk(path: Path) -> Rows:
 
 
 def _brief_ck(path: Path, sclk: list[Path] | None = None) -> Rows:
-    """A CK's segments; their coverage in TDB where ``sclk`` holds the spacecraft's clock
-    (the instrument id / 1000, truncated toward zero, as SPICE's rule), else in ticks."""
+    """A CK's segments; their coverage in TDB where ``sclk`` holds the segment's clock
+    (:attr:`gsv.io.CkSegment.clock`), else in ticks."""
     clocks: dict[int, Any] = {}
 
-    def when(inst: int, ticks: float) -> str:
-        sc = -(-inst // 1000) if inst <= -1000 else inst
+    def when(sc: int, ticks: float) -> str:
         if sclk and sc not in clocks:
             try:
                 clocks[sc] = gio.read_sclk(sclk, sc)
@@ -169,8 +168,8 @@ def _brief_ck(path: Path, sclk: list[Path] | None = None) -> Rows:
         return f"{ticks:.6g} ticks" if clock is None else _tdb(float(clock.to_et(ticks)))
 
     rows = [(str(s.instrument), str(s.reference), str(s.type),
-             "yes" if s.angular_velocity else "no", when(s.instrument, s.start),
-             when(s.instrument, s.end)) for s in gio.ck_summary(path)]
+             "yes" if s.angular_velocity else "no", when(s.clock, s.start),
+             when(s.clock, s.end)) for s in gio.ck_summary(path)]
     return (f"{path.name}: CK (coverage in TDB with the spacecraft's SCLK, --sclk; else in "
             "encoded ticks)",
             ("instrument", "reference", "type", "angular velocity", "start", "end"), rows)
@@ -397,6 +396,11 @@ def _pick(built: gmodel.Built, graph: str | None, *, composites_only: bool = Fal
     return graphs[graph], graph
 
 
+#: the MODEL argument of every model command
+_MODEL = Annotated[Path, typer.Argument(exists=True, dir_okay=False, readable=True,
+                                        help="the model file (TOML)")]
+
+
 def _model_graph(model: Path, graph: str | None) -> tuple[Any, str]:
     """The model built in one process, and its graph ``graph`` (see :func:`_pick`)."""
     return _pick(_built(_load(model)), graph)
@@ -404,8 +408,7 @@ def _model_graph(model: Path, graph: str | None) -> tuple[Any, str]:
 
 @app.command()
 def show(
-    model: Annotated[Path, typer.Argument(exists=True, dir_okay=False, readable=True,
-                                          help="the model file (TOML)")],
+    model: _MODEL,
     as_json: Annotated[bool, typer.Option("--json", help="print the model as JSON")] = False,
 ) -> None:
     """Print what a model declares: state variables (type, deployment, estimator), constants
@@ -459,8 +462,7 @@ def _root(parent: dict[str, str], x: str) -> str:
 
 @app.command()
 def check(
-    model: Annotated[Path, typer.Argument(exists=True, dir_okay=False, readable=True,
-                                          help="the model file (TOML)")],
+    model: _MODEL,
     as_json: Annotated[bool, typer.Option("--json", help="print the report as JSON")] = False,
 ) -> None:
     """Check a model file and print its state analysis: per deployment what it estimates and
@@ -532,8 +534,7 @@ def _time(text: str) -> float:
 
 @app.command()
 def query(
-    model: Annotated[Path, typer.Argument(exists=True, dir_okay=False, readable=True,
-                                          help="the model file (TOML)")],
+    model: _MODEL,
     frm: Annotated[str, typer.Argument(metavar="FROM", help="the node the answer is from")],
     to: Annotated[str, typer.Argument(metavar="TO", help="the node whose state it is")],
     at: Annotated[str | None, typer.Option(
@@ -626,8 +627,7 @@ def query(
 
 @app.command()
 def draw(
-    model: Annotated[Path, typer.Argument(exists=True, dir_okay=False, readable=True,
-                                          help="the model file (TOML)")],
+    model: _MODEL,
     output: Annotated[Path, typer.Option("-o", "--output",
                                          help="frames.svg, frames.png or frames.dot")],
     graph: Annotated[str | None, typer.Option(
@@ -667,8 +667,7 @@ def draw(
 
 @app.command()
 def plot(
-    model: Annotated[Path, typer.Argument(exists=True, dir_okay=False, readable=True,
-                                          help="the model file (TOML)")],
+    model: _MODEL,
     frm: Annotated[str, typer.Argument(metavar="FROM")],
     to: Annotated[str, typer.Argument(metavar="TO")],
     start: Annotated[str, typer.Option("--start", help=_TIME_HELP)],
@@ -711,8 +710,6 @@ def _failed(exc: GSVError) -> NoReturn:
     raise typer.Exit(code=1) from None
 
 
-_MODEL = Annotated[Path, typer.Argument(exists=True, dir_okay=False, readable=True,
-                                        help="the model file (TOML)")]
 _AT = Annotated[str | None, typer.Option("--at", help=_TIME_HELP)]
 _GRAPH = Annotated[str | None, typer.Option("--graph", help="the composite or GSV to ask")]
 _JSON = Annotated[bool, typer.Option("--json", help="print JSON")]

@@ -70,6 +70,18 @@ class CkSegment:
     def label(self) -> str:
         return f"{os.path.basename(self.file)}#{self.index + 1} ({self.name or 'unnamed'})"
 
+    @property
+    def clock(self) -> int:
+        """The spacecraft clock the segment counts in when no frame kernel names one
+        (``CK_<id>_SCLK``): the instrument id / 1000, truncated toward zero as SPICE divides
+        (-82360 counts in -82's clock); an id above -1000 is its own clock."""
+        return default_clock(self.instrument)
+
+
+def default_clock(instrument: int) -> int:
+    """SPICE's default clock of a CK instrument (see :attr:`CkSegment.clock`)."""
+    return -(-instrument // 1000) if instrument <= -1000 else instrument
+
 
 def _segments(daf: DAF) -> list[tuple[CkSegment, Descriptor]]:
     out = []
@@ -333,9 +345,7 @@ _BUILDERS = {2: _type2, 3: _type3}
 def _clock_id(kernel: TextKernel | None, instrument: int) -> int:
     if kernel is not None and f"CK_{instrument}_SCLK" in kernel:
         return int(kernel.numbers(f"CK_{instrument}_SCLK", 1)[0])
-    # SPICE's rule: the instrument id divided by 1000, as integer division truncates (toward
-    # zero: -82360 is spacecraft -82, not -83); ids above -1000 are their own clock
-    return -(-instrument // 1000) if instrument <= -1000 else instrument
+    return default_clock(instrument)
 
 
 def _kernel(paths: Any) -> TextKernel | None:

@@ -802,16 +802,7 @@ class _Checker:
                 return
             body = {key: v for key, v in item.items() if key != "t"}
             body["type"] = t_name
-            try:
-                if cls is Transform:
-                    self.keys(sp, body, _CONST_T)
-                    value: Relationship | None = self._transform(sp, body)
-                else:
-                    self.keys(sp, body, _CONST_S)
-                    value = self._scalar(sp, body, cls)
-            except GSVError as exc:
-                self.add(sp, f"sample {k} of {name!r}: {exc}")
-                return
+            value = self._value(sp, body, cls, f"sample {k} of {name!r}")
             if value is None:
                 return
             times.append(float(t))
@@ -827,20 +818,23 @@ class _Checker:
         if t is None:
             self.keys(path, c, _CONST_T | _CONST_S)
             return
-        cls = self.types[t]
-        value: Relationship | None
+        value = self._value(path, c, self.types[t], f"constant {name!r}")
+        if value is not None:
+            self.constants[name] = value
+
+    def _value(self, path: tuple[object, ...], c: dict[str, Any], cls: type[Relationship],
+               what: str) -> Relationship | None:
+        """A value of type ``cls`` from a constant's or a sample's table (its keys checked);
+        None, with the problem added, when it is not one."""
         try:
             if cls is Transform:
                 self.keys(path, c, _CONST_T)
-                value = self._transform(path, c)
-            else:
-                self.keys(path, c, _CONST_S)
-                value = self._scalar(path, c, cls)
+                return self._transform(path, c)
+            self.keys(path, c, _CONST_S)
+            return self._scalar(path, c, cls)
         except GSVError as exc:
-            self.add(path, f"constant {name!r}: {exc}")
-            return
-        if value is not None:
-            self.constants[name] = value
+            self.add(path, f"{what}: {exc}")
+            return None
 
     def _numbers(self, path: tuple[object, ...], v: Any, shape: tuple[int, ...],
                  what: str) -> np.ndarray | None:
