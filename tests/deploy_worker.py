@@ -11,6 +11,11 @@ queries until the file STORE.stop appears (bounded: 60 s). ``rover`` estimates t
 and mirrors PGSV1; once its proxy holds ``--total`` samples it writes the composite's D -> E
 answer at 200 times to ``--out`` (numpy .npz) and exits 0 (1 after 60 s without them).
 Every session binds and connects only the given loopback endpoints, multicast scouting off.
+
+tests/test_deploy_processes.py starts these roles through :func:`child` in processes forked
+from a multiprocessing fork server that imported this module (gsv, numpy, SciPy, Zenoh) once:
+each is its own OS process (its own Zenoh session, store connection and pid, killed with
+SIGKILL), without paying Python's and those libraries' start-up (about 1.5 CPU-s) each time.
 """
 
 from __future__ import annotations
@@ -23,10 +28,11 @@ from typing import Any
 
 import numpy as np
 
+import gsv
+from gsv.deploy import ZenohTransport
+
 
 def _transform(i: Any) -> Any:
-    import gsv
-
     i = np.asarray(i, dtype=float)
     c = np.zeros((*i.shape, 6, 6))
     c[..., range(6), range(6)] = [4.0, 4.0, 4.0, 1e-6, 1e-6, 1e-6]
@@ -37,8 +43,6 @@ def _transform(i: Any) -> Any:
 
 
 def pgsv1(orbit: Any) -> Any:
-    import gsv
-
     g = gsv.BasisGSV("PGSV1", gsv.Transform)
     g.add_edge("E", "M", orbit)
     g.add_edge("M", "L", gsv.Transform.from_components(
@@ -48,8 +52,6 @@ def pgsv1(orbit: Any) -> Any:
 
 
 def arm_value(i: Any) -> Any:
-    import gsv
-
     i = np.asarray(i, dtype=float)
     return gsv.Transform.from_components(
         translation=np.stack([0.5 + 0 * i, 0.1 * np.sin(i), 1.0 + 0 * i], axis=-1),
@@ -57,14 +59,10 @@ def arm_value(i: Any) -> Any:
 
 
 def _transport(args: argparse.Namespace) -> Any:
-    from gsv.deploy import ZenohTransport
-
     return ZenohTransport(listen=args.listen or (), connect=args.connect or ())
 
 
 def ground(args: argparse.Namespace) -> int:
-    import gsv
-
     dep = gsv.Deployment("ground", _transport(args), store=args.store, heartbeat=0.1,
                          commit_every=1 if args.rate else 500)
     orbit = gsv.StateVariable("orbit", gsv.Transform)
@@ -99,8 +97,6 @@ def ground(args: argparse.Namespace) -> int:
 
 
 def rover(args: argparse.Namespace) -> int:
-    import gsv
-
     dep = gsv.Deployment("rover", _transport(args), store=args.store, heartbeat=0.1)
     arm = gsv.StateVariable("arm", gsv.Transform)
     w = dep.basis(arm)
@@ -151,6 +147,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out")
     args = p.parse_args(argv)
     return ground(args) if args.role == "ground" else rover(args)
+
+
+def child(argv: list[str], log: str) -> None:
+    """A role run in a forked process: its standard output and error (Python's and Zenoh's)
+    go to the file ``log``, line by line; its exit code is :func:`main`'s."""
+    out = open(log, "a", buffering=1, encoding="utf-8")  # noqa: SIM115 (the process's own)
+    os.dup2(out.fileno(), 1)
+    os.dup2(out.fileno(), 2)
+    sys.stdout = sys.stderr = out
+    code = main(argv)
+    out.flush()
+    sys.exit(code)
 
 
 if __name__ == "__main__":

@@ -7,10 +7,9 @@ Every process, wait and thread here is bounded in time."""
 from __future__ import annotations
 
 import contextlib
-import os
+import multiprocessing
 import signal
 import socket
-import subprocess
 import sys
 import threading
 import time
@@ -35,52 +34,58 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
+# Workers are forked from one fork server per test process, which imported what deploy_worker
+# uses (gsv with numpy and SciPy, Zenoh) once: each worker is still its own OS process, with its
+# own Zenoh session and store connection, killed with SIGKILL, but starts in about 20 ms
+# instead of a second of imports. (Python 3.11's fork server imports its preload before it
+# sets sys.path, so the preload names installed packages; each worker then imports
+# deploy_worker itself, from the parent's sys.path.)
+_FORK = multiprocessing.get_context("forkserver")
+_FORK.set_forkserver_preload(["gsv", "gsv.deploy", "zenoh"])
+
+
 class Proc:
-    """A worker process whose output is collected by a thread (so pipes never fill)."""
+    """A worker process (deploy_worker.child) whose output goes, line by line, to a file."""
 
-    def __init__(self, *args: str) -> None:
-        self.p = subprocess.Popen([sys.executable, str(WORKER), *args], stdout=subprocess.PIPE,
-                                  stderr=subprocess.STDOUT, text=True,
-                                  env={**os.environ, "PYTHONUNBUFFERED": "1"})
-        self.lines: list[str] = []
-        self._t = threading.Thread(target=self._read, daemon=True)
-        self._t.start()
+    def __init__(self, log: Path, *args: str) -> None:
+        self.log = log
+        self.role = args[0]
+        self.p = _FORK.Process(target=deploy_worker.child, args=(list(args), str(log)))
+        self.p.start()
 
-    def _read(self) -> None:
-        assert self.p.stdout is not None
-        for line in self.p.stdout:
-            self.lines.append(line.rstrip())
+    @property
+    def lines(self) -> list[str]:
+        try:
+            return self.log.read_text(encoding="utf-8").splitlines()
+        except FileNotFoundError:
+            return []
 
     def wait_line(self, prefix: str, timeout: float = 30) -> str:
         end = time.monotonic() + timeout
         while time.monotonic() < end:
-            for line in list(self.lines):
+            exited = self.p.exitcode is not None  # before reading: all it wrote is there
+            for line in self.lines:
                 if line.startswith(prefix):
                     return line
-            if self.p.poll() is not None and not any(x.startswith(prefix) for x in self.lines):
-                time.sleep(0.05)
-                if not any(x.startswith(prefix) for x in self.lines):
-                    break
+            if exited:
+                break
             time.sleep(0.01)
-        raise AssertionError(f"no line {prefix!r} from {self.p.args[2]}: {self.lines[-20:]}")
+        raise AssertionError(f"no line {prefix!r} from the {self.role}: {self.lines[-20:]}")
 
     def kill9(self) -> None:
-        self.p.send_signal(signal.SIGKILL)
-        self.p.wait(timeout=10)
-        self.stop()
+        self.p.kill()  # SIGKILL
+        self.p.join(timeout=10)
+        assert self.p.exitcode == -signal.SIGKILL, self.p.exitcode
 
-    def wait(self, timeout: float = 60) -> int:
-        code = self.p.wait(timeout=timeout)
-        self._t.join(timeout=5)
-        return code
+    def wait(self, timeout: float = 60) -> int | None:
+        """The exit code (None: still running after ``timeout`` seconds)."""
+        self.p.join(timeout=timeout)
+        return self.p.exitcode
 
     def stop(self) -> None:
-        if self.p.poll() is None:
+        if self.p.exitcode is None:
             self.p.kill()
-            self.p.wait(timeout=10)
-        self._t.join(timeout=5)
-        if self.p.stdout is not None:
-            self.p.stdout.close()
+            self.p.join(timeout=10)
 
 
 class Relay:
@@ -194,11 +199,11 @@ def check(tmp: Path, total: int) -> None:
 
 
 @pytest.fixture
-def procs():
+def procs(tmp_path):
     started: list[Proc] = []
 
     def start(*args: str) -> Proc:
-        p = Proc(*args)
+        p = Proc(tmp_path / f"{args[0]}-{len(started)}.log", *args)
         started.append(p)
         return p
 
