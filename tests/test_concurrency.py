@@ -189,6 +189,59 @@ def test_replay_edge_removed_between_search_and_evaluation():
     assert float(v.value) == pytest.approx(1.0)  # the remaining edge
 
 
+@pytest.mark.parametrize("kind", ["basis", "composite"])
+def test_a_query_that_keeps_losing_its_candidates_ends(kind):
+    """A writer thread that replaces a candidate route while every attempt of a query runs
+    (the stress test's topology thread, made deterministic): after RETRIES lost attempts the
+    query runs once with the writers held off and answers, instead of raising "uses edge ...
+    which was removed" (the stress test's rare failure). The held-off writer then goes on."""
+    from gsv.derive._arbitration import RETRIES
+
+    g = gsv.BasisGSV("g", gsv.Offset)
+    g.add_edge("A", "D", gsv.Offset(3.0, 1e-4))  # one hop: built and accepted first
+    route = [g.add_edge("A", "E", gsv.Offset(1.0, 1.0)), g.add_edge("E", "D", gsv.Offset(2.0))]
+    graph = g if kind == "basis" else gsv.CompositeGSV("c", [g])
+    go, done, quit_ = threading.Event(), threading.Event(), threading.Event()
+    replaced = []
+
+    def writer():
+        for _ in range(RETRIES + 2):  # bounded: one more than the query can ask for
+            if not go.wait(timeout=10) or quit_.is_set():
+                return
+            go.clear()
+            for e in route:
+                g.remove_edge(e)
+            route[:] = [g.add_edge("A", "E", gsv.Offset(1.0, 1.0)),
+                        g.add_edge("E", "D", gsv.Offset(2.0))]
+            replaced.append(time.monotonic())
+            done.set()
+
+    answered = []
+
+    def accept(d):
+        if len(d.hops) == 1:  # before the two-hop candidate is built: replace its edges
+            done.clear()
+            go.set()
+            done.wait(timeout=0.5)  # held off on the last attempt: it cannot do it now
+        return True
+
+    th = threading.Thread(target=writer)
+    th.start()
+    try:
+        v = graph.relationship("A", "D", accept=accept)
+        answered.append(time.monotonic())
+        assert float(v.value) == pytest.approx(3.0)
+        assert done.wait(timeout=10), "the held-off writer never went on"
+    finally:
+        quit_.set()
+        go.set()
+        th.join(timeout=10)
+    assert not th.is_alive()
+    assert len(replaced) == RETRIES + 1  # RETRIES attempts lost, the last change waited
+    assert replaced[-1] > answered[0]
+    assert float(graph.relationship("A", "D").value) == pytest.approx(3.0)
+
+
 def test_lru_cache_is_shared_safely(fast_switching):
     """Many threads reading and writing one bounded cache: never above its bound, no error."""
     from gsv.graph import LRUCache

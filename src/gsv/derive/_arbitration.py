@@ -38,7 +38,8 @@ from ._utility import scorer
 
 __all__ = ["Candidate", "Derivations", "arbitrate", "copy_derivations", "per_time"]
 
-#: How many times a query restarts when a concurrent removal took an edge of its candidates.
+#: How many times a query restarts without locks when a concurrent removal took an edge of its
+#: candidates (then it runs once more holding the writers off).
 RETRIES = 4
 
 
@@ -105,16 +106,19 @@ def check_callbacks(accept: Any, utility: Any) -> None:
 
 def retrying(view: GraphView, attempt_once: Callable[[], Any]) -> Any:
     """``attempt_once()``; if another thread removed an edge of a candidate meanwhile
-    (UnknownEdgeError) and the topology moved, again on the new topology (a few times)."""
-    for attempt in range(RETRIES):
+    (UnknownEdgeError) and the topology moved, again on the new topology. After
+    :data:`RETRIES` such losses (writers changing the topology faster than the query runs),
+    once more with the graph's writers held off, so that a query always ends."""
+    for _ in range(RETRIES):
         version = view._version_key()
         try:
             return attempt_once()
         except UnknownEdgeError:
             view._settle()
-            if attempt == RETRIES - 1 or view._version_key() == version:
+            if view._version_key() == version:
                 raise
-    raise AssertionError("unreachable")  # pragma: no cover
+    with view._writers_held():
+        return attempt_once()
 
 
 def arbitrate(

@@ -15,7 +15,7 @@ from ._basis import BasisGraph
 from ._dependencies import DependencyTable, publish_dependency
 from ._edge import Edge, Hop
 from ._forest import Adjacency
-from ._structure import Graph
+from ._structure import STRUCTURE_LOCK, Graph
 
 __all__ = ["CompositeGraph"]
 
@@ -69,7 +69,7 @@ class CompositeGraph(Graph):
         self._parents: tuple[weakref.ref[CompositeGraph], ...] = ()
         #: work counters of the merged graph (as BasisGraph.stats), for tests
         self.stats = self._shadow.stats
-        with _STRUCTURE_LOCK:
+        with STRUCTURE_LOCK:
             for c in cons:
                 if isinstance(c, CompositeGraph):
                     c._parents = (*c._parents, weakref.ref(self))
@@ -88,7 +88,7 @@ class CompositeGraph(Graph):
                 f"composite {self.name!r} holds {self.relation_type.__name__} relationships; "
                 f"Graph {gsv.name!r} holds {gsv.relation_type.__name__}"
             )
-        with _STRUCTURE_LOCK, self._lock:
+        with STRUCTURE_LOCK, self._lock:
             _check_constituents(self, [*self._constituents, gsv])
             self._constituents = [*self._constituents, gsv]
             if isinstance(gsv, CompositeGraph):
@@ -99,7 +99,7 @@ class CompositeGraph(Graph):
     def remove_constituent(self, gsv: Graph) -> None:
         if not isinstance(gsv, Graph):
             raise ArgumentTypeError(f"a constituent is a GSV; got {show(gsv)}")
-        with _STRUCTURE_LOCK, self._lock:
+        with STRUCTURE_LOCK, self._lock:
             if not any(gsv is c for c in self._constituents):
                 raise TopologyError(f"Graph {gsv.name!r} is not a constituent of {self.name!r}")
             self._constituents = [c for c in self._constituents if c is not gsv]
@@ -286,10 +286,6 @@ class CompositeGraph(Graph):
         """Set a cross-covariance between two edges anywhere in this composite."""
         publish_dependency(self, e1, e2, cross_covariance)
 
-
-#: Serializes changes of composites' constituents (rare), so that the basis GSVs attached to
-#: every composite, nested or not, follow them without lock-order cycles.
-_STRUCTURE_LOCK = threading.RLock()
 
 
 def _common_type(name: str, cons: Sequence[Graph]) -> type[Relationship]:

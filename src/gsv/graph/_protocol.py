@@ -11,6 +11,7 @@ from __future__ import annotations
 import threading
 import weakref
 from collections.abc import Sequence
+from contextlib import AbstractContextManager
 from typing import Any, Protocol
 
 from ..relations import Relationship
@@ -51,6 +52,7 @@ class GraphView(Protocol):
     def _cycle_rank(self, node: str) -> int | None: ...
     def _component_size(self, node: str) -> int | None: ...
     def _settle(self) -> None: ...
+    def _writers_held(self) -> AbstractContextManager[None]: ...
 
 
 class BasisInternals(Protocol):

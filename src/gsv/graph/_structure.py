@@ -10,9 +10,11 @@ holding the edges, and what their component tables know without a search.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
+import threading
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -31,7 +33,12 @@ from ._dependencies import DependencyTable
 from ._edge import Edge, Hop
 from ._forest import Adjacency, SpanningForest, reachable
 
-__all__ = ["Graph"]
+__all__ = ["STRUCTURE_LOCK", "Graph"]
+
+#: Serializes changes of composites' constituents (rare), so that the basis GSVs attached to
+#: every composite, nested or not, follow them without lock-order cycles; a thread holds two
+#: basis GSVs' locks at once only under it.
+STRUCTURE_LOCK = threading.RLock()
 
 
 class Graph(ABC):
@@ -101,6 +108,18 @@ class Graph(ABC):
         for b in self._basis_graphs():
             with b._lock:
                 pass
+
+    @contextlib.contextmanager
+    def _writers_held(self) -> Iterator[None]:
+        """Hold off every writer of this graph's topology meanwhile: its basis graphs' locks
+        (a composite's under :data:`STRUCTURE_LOCK`, taken first, so its constituents cannot
+        change either). For a query that kept losing its candidates to concurrent changes."""
+        with contextlib.ExitStack() as stack:
+            if len(self._basis_graphs()) != 1:
+                stack.enter_context(STRUCTURE_LOCK)
+            for b in self._basis_graphs():
+                stack.enter_context(b._lock)
+            yield
 
     # ------------------------------------------------------------------ structure
     @property
