@@ -13,7 +13,7 @@ PIP_CONSTRAINTS := -c constraints.txt
 $(STAMP): pyproject.toml constraints.txt CMakeLists.txt $(wildcard src/gsv/_native/*)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet $(PIP_CONSTRAINTS) -e '.[test]'
+	$(PY) -m pip install --quiet $(PIP_CONSTRAINTS) -e '.[test,urdf-oracle]'
 	touch $(STAMP)
 
 lint: $(STAMP)
@@ -59,7 +59,7 @@ demo-deploy: $(STAMP)
 
 bench: $(STAMP)
 	bash benchmarks/setup_peers.sh
-	$(PY) -m pip install --quiet $(PIP_CONSTRAINTS) -e '.[test,bench]'
+	$(PY) -m pip install --quiet $(PIP_CONSTRAINTS) -e '.[test,urdf-oracle,bench]'
 	$(PY) benchmarks/run.py
 	# gsv.io's readers against the libraries their users have (jplephem, oem, pinocchio, rosbags)
 	$(PY) benchmarks/io_spice.py | tee benchmarks/results/io_spice.txt
@@ -91,8 +91,8 @@ test-latest:
 	rm -rf .venv-latest
 	$(PYTHON) -m venv .venv-latest
 	.venv-latest/bin/python -m pip install --quiet --upgrade pip
-	.venv-latest/bin/python -m pip install --quiet --upgrade -e '.[test]'
-	.venv-latest/bin/python -m pytest -q -p no:cacheprovider
+	.venv-latest/bin/python -m pip install --quiet --upgrade -e '.[test,urdf-oracle]'
+	env -u PYTHONDONTWRITEBYTECODE OPENBLAS_NUM_THREADS=1 .venv-latest/bin/python -m pytest -q -n 2 --dist worksteal -p no:cacheprovider
 
 # The suite against the declared minimum versions (constraints-min.txt), in .venv-min.
 test-min:
@@ -100,7 +100,7 @@ test-min:
 	$(PYTHON) -m venv .venv-min
 	.venv-min/bin/python -m pip install --quiet --upgrade pip
 	.venv-min/bin/python -m pip install --quiet -c constraints-min.txt -e '.[test]'
-	.venv-min/bin/python -m pytest -q -p no:cacheprovider
+	env -u PYTHONDONTWRITEBYTECODE OPENBLAS_NUM_THREADS=1 .venv-min/bin/python -m pytest -q -n 2 --dist worksteal -p no:cacheprovider
 
 # Refresh constraints.txt from the newest releases once test-latest and test-min have passed.
 constraints: test-latest test-min

@@ -85,7 +85,13 @@ def test_readme_prints_what_it_says(i):
 
 def test_readme_claims_about_the_repository():
     """The README's statements about versions and the demo are true of the files."""
+    import tomllib
+
     text = (ROOT / "README.md").read_text()
-    assert "numpy 1.26.4, SciPy 1.17.0" in text
+    said = re.search(r"constraints-min\.txt\): numpy ([0-9.]+), SciPy ([0-9.]+)\)", text)
+    assert said is not None
     pins = (ROOT / "constraints-min.txt").read_text().split()
-    assert "numpy==1.26.4" in pins and "scipy==1.17.0" in pins
+    deps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
+    for name, version in zip(("numpy", "scipy"), said.groups(), strict=True):
+        assert f"{name}=={version}" in pins  # the README's minimums are those tested
+        assert f"{name}>={version}" in deps  # and those declared

@@ -250,3 +250,31 @@ def test_monte_carlo_sampler_helpers_against_scipy(scale):
     assert np.allclose(se3_log(m), xi, rtol=1e-9, atol=1e-15)
     assert np.allclose(se3_log(m), gsv.Transform.from_matrix(m).log(), rtol=1e-9, atol=1e-15)
     assert np.allclose(se3_inv(m) @ m, np.eye(4), rtol=0, atol=1e-14)
+
+
+def _read_only(a):
+    a = np.array(a, dtype=float)
+    a.flags.writeable = False
+    return a
+
+
+def test_read_only_arrays_are_taken_back():
+    """gsv's values hand out read-only arrays and users pass them on, to gsv and to SciPy.
+    SciPy's Rotation.from_rotvec refuses read-only buffers ("buffer source array is
+    read-only"; 1.17.0 and 1.17.1), so gsv's exp hands it a copy; from_quat refused them in
+    1.17.0, which is why gsv's floor is SciPy 1.17.1 (`make test-min` found both)."""
+    T = gsv.Transform.from_components([1.0, 2.0, 3.0], [0.0, 0.0, 0.6, 0.8],
+                                      covariance=np.eye(6) * 1e-4)
+    xi = _read_only(T.log())
+    np.testing.assert_allclose(gsv.Transform.exp(xi).as_matrix(), T.as_matrix(), atol=1e-15)
+    q = _read_only(T.as_quat())
+    same = gsv.Transform.from_components(_read_only(T.translation), q,
+                                         covariance=_read_only(T.covariance))
+    np.testing.assert_allclose(same.as_matrix(), T.as_matrix(), atol=1e-15)
+    np.testing.assert_allclose(Rotation.from_quat(q).as_matrix(), T.as_matrix()[:3, :3],
+                               atol=1e-15)
+    batch = _read_only(np.stack([T.log(), 2 * T.log()]))  # a batch, and a view of one
+    np.testing.assert_allclose(gsv.Transform.exp(batch).as_matrix()[0], T.as_matrix(),
+                               atol=1e-15)
+    np.testing.assert_allclose(gsv.Transform.exp(batch[1]).as_matrix(),
+                               (T @ T).as_matrix(), atol=1e-14)

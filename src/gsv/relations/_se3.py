@@ -55,6 +55,8 @@ def inverse(m: FloatArray) -> FloatArray:
 
 def so3_exp(phi: FloatArray) -> FloatArray:
     flat = phi.reshape(-1, 3)
+    if not flat.flags.writeable:  # SciPy's from_rotvec refuses read-only buffers (1.17)
+        flat = flat.copy()
     mats: FloatArray = Rotation.from_rotvec(flat).as_matrix()
     return mats.reshape(phi.shape[:-1] + (3, 3))
 
