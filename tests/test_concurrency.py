@@ -189,6 +189,28 @@ def test_replay_edge_removed_between_search_and_evaluation():
     assert float(v.value) == pytest.approx(1.0)  # the remaining edge
 
 
+def test_replay_edge_removed_between_the_halves_of_a_time_travel():
+    """relationship_across_times derives its two halves one after the other: an edge of the
+    first half removed while the second is derived makes it derive both again, on the new
+    topology, instead of failing with "removed from its GSV during the query"."""
+    g = gsv.BasisGSV("g", gsv.Offset)
+    g.add_edge("A", "F", gsv.Offset(1.0, 0.1))
+    doomed = g.add_edge("A", "F", gsv.Offset(1.5, 0.01))  # the better one: the first half's
+    g.add_edge("F", "B", gsv.Offset(2.0, 0.01))
+    removed = []
+
+    def accept(d):
+        if d.frm == "F" and not removed:  # the second half: another thread removes it now
+            g.remove_edge(doomed)
+            removed.append(d)
+        return True
+
+    v = g.relationship_across_times("A", 1.0, "B", 2.0, "F", accept=accept)
+    assert removed, "the replay must actually have run inside the query"
+    assert float(np.squeeze(v.value)) == pytest.approx(3.0)  # through the remaining edge
+    assert float(np.squeeze(v.variance)) == pytest.approx(0.11)
+
+
 @pytest.mark.parametrize("kind", ["basis", "composite"])
 def test_a_query_that_keeps_losing_its_candidates_ends(kind):
     """A writer thread that replaces a candidate route while every attempt of a query runs

@@ -31,7 +31,14 @@ from ..search import (
     nonempty,
 )
 from ..timelines import as_times
-from ._arbitration import Derivations, arbitrate, copy_derivations, per_time, unhinted
+from ._arbitration import (
+    Derivations,
+    arbitrate,
+    copy_derivations,
+    per_time,
+    retrying,
+    unhinted,
+)
 from ._bound import (
     BOUND_PATHS,
     BoundPath,
@@ -321,9 +328,15 @@ class DerivationQueries:
         self._view()._check_node(fixed)
         t1 = None if t_frm is None else as_times(t_frm, "relationship_across_times t_frm")
         t2 = None if t_to is None else as_times(t_to, "relationship_across_times t_to")
-        a = self.derivation(frm, fixed, t1, accept, utility)
-        b = self.derivation(fixed, to, t2, accept, utility)
-        return across_times(a, t1, b, t2)
+
+        def once() -> Relationship:
+            a = self.derivation(frm, fixed, t1, accept, utility)
+            b = self.derivation(fixed, to, t2, accept, utility)
+            return across_times(a, t1, b, t2)
+
+        # an edge of the first half removed while the second is derived: both again
+        result: Relationship = retrying(self._view(), once)
+        return result
 
     def express(
         self,
