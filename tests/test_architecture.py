@@ -160,3 +160,20 @@ def test_the_reach_in_check_can_fail(tmp_path) -> None:
     (tmp_path / "p.py").write_text(
         "from typing import Protocol\nclass HasX(Protocol):\n    _x: int\n")
     assert private_reach_ins(tmp_path) == []
+
+
+def test_import_gsv_leaves_the_field_libraries_unloaded() -> None:
+    """`import gsv` (and so every `gsv` command, `gsv --help` included) loads numpy, SciPy and
+    its own modules, not the libraries of one transport, reader or picture: those load when
+    used (asyncio alone, for NATS, cost ~70 ms of every import). Checked in a fresh
+    interpreter."""
+    import subprocess
+    import sys
+
+    heavy = ["asyncio", "nats", "zenoh", "matplotlib", "rosbags", "spiceypy", "msgpack",
+             "jplephem", "astropy", "defusedxml", "typer", "rich"]
+    code = ("import sys, gsv; print(' '.join(m for m in " + repr(heavy)
+            + " if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=60, check=True)
+    assert out.stdout.split() == []

@@ -25,7 +25,6 @@ the transport runs one event loop on a daemon thread and its blocking methods wa
 
 from __future__ import annotations
 
-import asyncio
 import contextlib
 import json
 import logging
@@ -98,6 +97,10 @@ class NatsTransport(Transport):
 
     def __init__(self, servers: Sequence[str], *, connect_timeout: float = 5.0,
                  options: Mapping[str, Any] | None = None) -> None:
+        # asyncio and nats-py are imported here, not with the module: `import gsv` imports this
+        # module, and asyncio alone costs it ~70 ms
+        import asyncio
+
         try:
             import nats
         except ImportError as exc:  # pragma: no cover - the nats extra installs it
@@ -139,6 +142,8 @@ class NatsTransport(Transport):
 
     # ------------------------------------------------------------------ plumbing
     def _call(self, coro: Any, what: str, timeout: float = 10.0) -> Any:
+        import asyncio  # (loaded by the constructor)
+
         fut = asyncio.run_coroutine_threadsafe(coro, self._loop)
         try:
             return fut.result(timeout)
@@ -207,6 +212,8 @@ class NatsTransport(Transport):
         return _Sub(self, sub, f"queryable on {pattern!r}")
 
     def query(self, key: str, parameters: Mapping[str, str], timeout: float) -> list[Reply]:
+        import asyncio  # (loaded by the constructor)
+
         self._check_open(f"query {key!r}")
         nc = self._nc
 
