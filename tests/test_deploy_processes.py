@@ -40,6 +40,8 @@ def free_port() -> int:
 # instead of a second of imports. (Python 3.11's fork server imports its preload before it
 # sets sys.path, so the preload names installed packages; each worker then imports
 # deploy_worker itself, from the parent's sys.path.)
+if "forkserver" not in multiprocessing.get_all_start_methods():  # (Windows: nor SIGKILL)
+    pytest.skip("deployment processes need a POSIX fork server", allow_module_level=True)
 _FORK = multiprocessing.get_context("forkserver")
 _FORK.set_forkserver_preload(["gsv", "gsv.deploy", "zenoh"])
 
