@@ -111,12 +111,12 @@ class Graph(ABC):
 
     @contextlib.contextmanager
     def _writers_held(self) -> Iterator[None]:
-        """Hold off every writer of this graph's topology meanwhile: its basis graphs' locks
-        (a composite's under :data:`STRUCTURE_LOCK`, taken first, so its constituents cannot
-        change either). For a query that kept losing its candidates to concurrent changes."""
+        """Hold off every writer of this graph's topology meanwhile: :data:`STRUCTURE_LOCK`
+        first (no composite's constituents change), then its basis graphs' locks, read once
+        under it (the order composites take them in). For a query that kept losing its
+        candidates to concurrent changes."""
         with contextlib.ExitStack() as stack:
-            if len(self._basis_graphs()) != 1:
-                stack.enter_context(STRUCTURE_LOCK)
+            stack.enter_context(STRUCTURE_LOCK)
             for b in self._basis_graphs():
                 stack.enter_context(b._lock)
             yield
