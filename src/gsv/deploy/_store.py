@@ -161,7 +161,7 @@ class Store:
         c = None if covariances is None else np.asarray(covariances, np.float64).reshape(
             n, dof * dof)
         r = None if derivatives is None else np.asarray(derivatives, np.float64).reshape(n, dof)
-        if n > 1 and np.any(np.diff(q) <= 0):
+        if n > 1 and (q[1:] <= q[:-1]).any():
             raise StoreError(f"{self.path}: sequence numbers of {name!r} must increase")
         with self._lock:
             mark = self._through.get(name, 0)

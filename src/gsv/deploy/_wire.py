@@ -416,6 +416,7 @@ def _floats(msg: dict[str, Any], key: str, count: int, optional: bool) -> FloatA
         raise WireError(f"'{key}' must hold {count} float64 numbers ({8 * count} bytes); got "
                         f"{len(v)} bytes")
     out: FloatArray = np.frombuffer(v, dtype=_LE).astype(np.float64)
+    out.setflags(write=False)  # (so that the ReplicationBatch made of it need not copy it)
     return out
 
 
@@ -437,7 +438,7 @@ def _batch(msg: dict[str, Any]) -> ReplicationBatch:
                         f"{through - since} samples; 'times' holds {n}")
     times = _floats(msg, "times", n, False)
     assert times is not None
-    if not np.all(np.isfinite(times)):
+    if not np.isfinite(times).all():
         raise WireError("'times' must be finite numbers of seconds")
     size = math.prod(shape)
     params = _floats(msg, "params", n * size, False)
@@ -449,7 +450,8 @@ def _batch(msg: dict[str, Any]) -> ReplicationBatch:
         raise WireError(f"'seqs' must be binary holding {n} little-endian int64 sequence "
                         f"numbers ({8 * n} bytes)")
     seqs = np.frombuffer(raw, dtype=_LEI).astype(np.int64)
-    if n and (seqs[0] <= since or seqs[-1] != through or np.any(np.diff(seqs) <= 0)):
+    seqs.setflags(write=False)
+    if n and (seqs[0] <= since or seqs[-1] != through or (seqs[1:] <= seqs[:-1]).any()):
         raise WireError(f"'seqs' must increase strictly within ({since}, {through}], the last "
                         "being 'through'")
     if not n and through != since:

@@ -46,7 +46,9 @@ def check_trailing(arr: FloatArray, trailing: tuple[int, ...], name: str) -> tup
 
 
 def check_finite(arr: FloatArray, name: str) -> None:
-    if not np.all(np.isfinite(arr)):
+    # array methods, not numpy's function wrappers: a single value's checks are dominated by
+    # the cost of each call (np.all(x) costs ~2x x.all() for a small array)
+    if not np.isfinite(arr).all():
         bad = np.argwhere(~np.isfinite(arr))[0]
         raise NonFiniteError(
             f"{name} contains NaN or inf (first at index {tuple(int(i) for i in bad)}); "
@@ -152,8 +154,9 @@ def check_rate(rate: Any, dof: int, batch: tuple[int, ...], name: str) -> FloatA
             f"{name}: batch shape {fmt_shape(rbatch)} does not match the value's batch shape "
             f"{fmt_shape(batch)}"
         )
-    out = np.array(np.broadcast_to(r, batch + (dof,)))
-    out.flags.writeable = False
+    full = batch + (dof,)
+    out = r.copy() if r.shape == full else np.array(np.broadcast_to(r, full))
+    out.setflags(write=False)
     return out
 
 
@@ -175,9 +178,9 @@ def _certainly_spd(c: FloatArray) -> bool:
     largest entry, 1, is on the diagonal): ~-1e-9, so the full check accepts A too. Singular
     PSD matrices (zero eigenvalues) fail the factorization and take the full check."""
     if c.shape[-1] == 1:
-        return bool(np.all((c >= 0.0) & (c <= _FLOAT_MAX)))
-    scale = np.max(np.abs(c), axis=(-1, -2), keepdims=True)
-    if not np.all(np.isfinite(scale)) or np.any(c != np.swapaxes(c, -1, -2)):
+        return bool(((c >= 0.0) & (c <= _FLOAT_MAX)).all())
+    scale = np.abs(c).max(axis=(-1, -2), keepdims=True)
+    if not np.isfinite(scale).all() or (c != np.swapaxes(c, -1, -2)).any():
         return False
     cn = c / np.maximum(scale, 1e-300)
     try:
@@ -222,5 +225,5 @@ def check_spd(c: FloatArray, name: str) -> None:
 
 
 def readonly(a: FloatArray) -> FloatArray:
-    a.flags.writeable = False
+    a.setflags(write=False)  # as ``flags.writeable = False``, without making a flags object
     return a

@@ -91,18 +91,25 @@ class AdditiveScalar(Relationship):
         check_finite(p, what)
         var = as_float_array(variance, what_var)
         check_finite(var, what_var)
-        batch = broadcast_batch(p.shape, var.shape, f"{what} and {what_var}")
-        if var.shape not in (batch, ()):
-            raise CovarianceError(
-                f"{what_var}: batch shape {var.shape} does not match the value's {p.shape}"
-            )
-        if np.any(var < 0):
-            raise CovarianceError(f"{what_var} must be >= 0; got {float(np.min(var)):.6g}")
-        params = np.array(np.broadcast_to(p, batch))[..., None]
-        cov = None if not np.any(var) else np.array(np.broadcast_to(var, batch))[..., None, None]
-        params.flags.writeable = False
-        if cov is not None:
-            cov.flags.writeable = False
+        # (array methods and shape tests first: one value's cost is the number of calls)
+        if var.shape == p.shape or not var.shape:
+            batch = p.shape
+        else:
+            batch = broadcast_batch(p.shape, var.shape, f"{what} and {what_var}")
+            if var.shape != batch:
+                raise CovarianceError(
+                    f"{what_var}: batch shape {var.shape} does not match the value's {p.shape}"
+                )
+        if (var < 0).any():
+            raise CovarianceError(f"{what_var} must be >= 0; got {float(var.min()):.6g}")
+        params = p[..., None].copy() if p.shape == batch else np.array(
+            np.broadcast_to(p, batch))[..., None]
+        cov = None
+        if var.any():
+            cov = (var[..., None, None].copy() if var.shape == batch
+                   else np.array(np.broadcast_to(var, batch))[..., None, None])
+            cov.setflags(write=False)
+        params.setflags(write=False)
         self._params = params
         self._cov = cov
         self._known = True

@@ -206,16 +206,15 @@ class TransformCore(RelationshipCore["Transform"]):
         ]
 
     def check_params(self, p: FloatArray) -> FloatArray:
-        bottom = p[..., 3, :]
-        off = float(np.max(np.abs(bottom - np.array([0.0, 0.0, 0.0, 1.0])), initial=0.0))
+        off = float(np.abs(p[..., 3, :] - _BOTTOM_ROW).max(initial=0.0))
         if off > 1e-9:
             raise NotOnManifoldError(
                 f"last row of a homogeneous transform must be (0, 0, 0, 1); it is off by {off:.3g}"
             )
-        c = _check_rotation_matrix(p[..., :3, :3], "rotation block")
         out = np.array(p)
-        out[..., :3, :3] = c
-        out[..., 3, :] = (0.0, 0.0, 0.0, 1.0)
+        if _rotation_off(p[..., :3, :3], "rotation block") > _ORTHONORMAL:
+            out[..., :3, :3] = _nearest_rotation(p[..., :3, :3])
+        out[..., 3, :] = _BOTTOM_ROW
         return out
 
 
@@ -668,21 +667,34 @@ def _deferred_rate(
 
 def _check_rotation_matrix(c: FloatArray, name: str) -> FloatArray:
     """Check orthonormality and handedness; return the nearest rotation matrices."""
-    err = np.abs(np.swapaxes(c, -1, -2) @ c - _EYE3)
-    off = float(np.max(err, initial=0.0))
+    if _rotation_off(c, name) <= _ORTHONORMAL:
+        # orthonormal to rounding already: the nearest rotation is the matrix itself (to the
+        # last bits), and SciPy's projection costs ~0.3 ms for one matrix
+        return np.array(c, dtype=np.float64)
+    return _nearest_rotation(c)
+
+
+def _rotation_off(c: FloatArray, name: str) -> float:
+    """max |R^T R - I| over the stack ``c``, after refusing matrices that are not rotations
+    (not orthonormal to ROTATION_TOL, or reflections)."""
+    off = float(np.abs(np.swapaxes(c, -1, -2) @ c - _EYE3).max(initial=0.0))
     if off > ROTATION_TOL:
         raise NotOnManifoldError(
             f"{name} is not orthonormal: max |R^T R - I| = {off:.3g} (tolerance {ROTATION_TOL:g})"
         )
     det = np.linalg.det(c)
-    if np.any(det < 0):
-        raise NotOnManifoldError(f"{name} has determinant {float(np.min(det)):.3g}: a reflection")
-    if off <= _ORTHONORMAL:
-        # orthonormal to rounding already: the nearest rotation is the matrix itself (to the
-        # last bits), and SciPy's projection costs ~0.3 ms for one matrix
-        return np.array(c, dtype=np.float64)
+    if (det < 0).any():
+        raise NotOnManifoldError(f"{name} has determinant {float(det.min()):.3g}: a reflection")
+    return off
+
+
+def _nearest_rotation(c: FloatArray) -> FloatArray:
     out: FloatArray = Rotation.from_matrix(c.reshape(-1, 3, 3)).as_matrix().reshape(c.shape)
     return out
+
+
+_BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+_BOTTOM_ROW.setflags(write=False)
 
 
 #: |R^T R - I| below which a rotation matrix is kept as it is (a few ulps of 1)

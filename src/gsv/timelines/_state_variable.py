@@ -78,7 +78,7 @@ class ReplicationBatch:
             a = getattr(self, f)
             if isinstance(a, np.ndarray) and a.flags.writeable:
                 a = np.array(a)
-                a.flags.writeable = False
+                a.setflags(write=False)
                 object.__setattr__(self, f, a)
 
     def __len__(self) -> int:

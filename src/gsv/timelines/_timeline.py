@@ -57,7 +57,7 @@ def as_times(t: Any, what: str) -> FloatArray:
     """
     if type(t) is float and t - t == 0.0:  # the hot path: one finite Python float
         one = np.array(t)
-        one.flags.writeable = False
+        one.setflags(write=False)
         return one
     if isinstance(t, str | bytes):
         raise InvalidTimeError(
@@ -98,9 +98,9 @@ def as_times(t: Any, what: str) -> FloatArray:
     if out.ndim == 0:
         if not np.isfinite(float(out)):
             raise InvalidTimeError(f"{what}: times must be finite; got {float(out)!r}")
-    elif not np.all(np.isfinite(out)):
+    elif not np.isfinite(out).all():
         raise InvalidTimeError(f"{what}: times must be finite; got NaN or inf")
-    out.flags.writeable = False
+    out.setflags(write=False)
     return out
 
 
