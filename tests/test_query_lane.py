@@ -161,7 +161,8 @@ def test_fast_lane_equals_generic_path(rt: type, lane_calls: list[Any]) -> None:
 
 
 BAD_TIMES = ["2026-01-01", True, float("nan"), np.inf, None, [1.0, np.nan], object(),
-             np.datetime64("2026-01-01"), 1 + 2j, -1.0, 99.0]
+             np.datetime64("2026-01-01"), 1 + 2j, -1.0, 99.0,
+             np.float64("nan"), np.float64("-inf"), np.float64(-1.0)]
 
 
 @pytest.mark.parametrize("t", BAD_TIMES, ids=lambda t: type(t).__name__)

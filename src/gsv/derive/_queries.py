@@ -115,6 +115,8 @@ class DerivationQueries:
             if bound is not None and bound.version == self._view()._version_key():
                 if type(t) is float:  # checked by the kernel or, when it declines, by as_times
                     return evaluate_bound_at(bound, t)
+                if type(t) is np.float64:  # a time read from an array: the same, as a float
+                    return evaluate_bound_at(bound, float(t))
                 return evaluate_bound(bound, as_times(t, bound.what))
         elif plain:
             # the cached answer of an all-constant query (only valid arguments were cached)

@@ -207,6 +207,8 @@ class SampledTimeline(Timeline):
 
     def _append(self, t: Any, value: Relationship) -> None:
         """:class:`~gsv.timelines._protocol.SampleSink`: ``update``."""
+        if type(t) is np.float64:  # a time read from an array: as a Python float (same value)
+            t = float(t)
         if type(t) is float and math.isfinite(t):  # the hot path
             tf = t
         else:

@@ -55,6 +55,8 @@ def as_times(t: Any, what: str) -> FloatArray:
     :class:`~gsv.errors.InvalidTimeError` (convert ISO-8601 with ``gsv.time.from_iso``). A
     zero-length array is a valid batch of no times.
     """
+    if type(t) is np.float64:  # a time read from an array: as a Python float (same value)
+        t = float(t)
     if type(t) is float and t - t == 0.0:  # the hot path: one finite Python float
         one = np.array(t)
         one.setflags(write=False)
