@@ -100,3 +100,46 @@ def test_best_first_paths_are_the_simple_paths_fewest_hops_first(case):
     fewest = fewest_hop_paths(adj, "n0", f"n{n - 1}", max_paths=1000, budget=10_000)
     assert fewest is not None
     assert sorted(tuple((h.edge.id, h.forward) for h in p) for p in fewest[0]) == sorted(expected)
+
+
+def test_locate_at_one_time_equals_the_batch_path():
+    from gsv.timelines._lookup import locate
+
+    rng = np.random.default_rng(11)
+    times = np.cumsum(rng.uniform(0.01, 2.0, 50))
+    for t in np.concatenate([rng.uniform(times[0] - 1, times[-1] + 1, 200), times]):
+        i1, s1, dt1 = locate(times, np.asarray(t))
+        ib, sb, dtb = locate(times, np.asarray([t]))
+        assert (int(i1), float(s1), float(dt1)) == (int(ib[0]), float(sb[0]), float(dtb[0]))
+
+
+def test_scalar_compose_jacobians_of_one_value_are_plain_ones():
+    core = gsv.Offset.core
+    for a, b in [(np.ones(1), np.ones(1)), (np.ones((3, 1)), np.ones(1)), (np.ones((2, 1)),) * 2]:
+        ja, jb = core.compose_jacobians(a, b)
+        shape = np.broadcast_shapes(a.shape[:-1], b.shape[:-1]) + (1, 1)
+        assert ja.shape == jb.shape == shape and (ja == 1).all() and (jb == 1).all()
+
+
+def test_a_one_time_query_defers_each_hops_rate_until_it_is_read(monkeypatch):
+    """The default interpolation defers the rate (central differences per hop): a query that
+    does not read it pays nothing for it; read, it is what the eager formula gives."""
+    core_type = type(gsv.Offset.core)
+    real = core_type.interpolation_derivative
+    calls = []
+
+    def counted(self, a, b, s, dt):
+        calls.append(1)
+        return real(self, a, b, s, dt)
+
+    monkeypatch.setattr(core_type, "interpolation_derivative", counted)
+    g = gsv.BasisGSV("chain", gsv.Offset)
+    for k in range(3):
+        sv = gsv.StateVariable(f"e{k}", gsv.Offset)
+        sv.update_many(np.arange(5.0), gsv.Offset((k + 1.0) * np.arange(5.0), variance=0.01))
+        g.add_edge(f"n{k}", f"n{k + 1}", sv)
+    v = g.relationship("n0", "n3", 2.5)
+    assert calls == []
+    rate = v.derivative
+    assert len(calls) == 3
+    assert float(np.asarray(rate).reshape(-1)[0]) == pytest.approx(1.0 + 2.0 + 3.0, rel=1e-6)

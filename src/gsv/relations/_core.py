@@ -391,8 +391,10 @@ class RelationshipCore(Generic[V]):
         dt: FloatArray,
     ) -> tuple[FloatArray, Any]:
         """``(params, tangent rate)`` of the linear interpolant at fraction ``s``; the rate may
-        be a zero-argument function computing it (deferred until read)."""
-        return self.interpolate_params(a, b, s), self.interpolation_derivative(a, b, s, dt)
+        be a zero-argument function computing it (deferred until read: here it is, as most
+        queries never read it)."""
+        p = self.interpolate_params(a, b, s)
+        return p, lambda: self.interpolation_derivative(a, b, s, dt)
 
     def interpolate_many(self, parts: list[tuple[Any, ...]]) -> list[tuple[FloatArray, Any]]:
         """``interpolate_interval`` for several independent intervals (one per edge of a path, at

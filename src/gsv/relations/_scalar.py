@@ -63,6 +63,8 @@ class AdditiveScalarCore(RelationshipCore[S]):
         return out
 
     def compose_jacobians(self, a: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
+        if a.ndim == 1 and b.ndim == 1:  # one value each (every hop of a one-time query)
+            return _ONE, _ONE
         one = np.ones(np.broadcast_shapes(a.shape[:-1], b.shape[:-1]) + (1, 1))
         return one, one
 
@@ -75,6 +77,11 @@ class AdditiveScalarCore(RelationshipCore[S]):
     def transport_inverse(self, a: FloatArray, v: FloatArray) -> FloatArray:
         out: FloatArray = -v
         return out
+
+
+#: d(a@b)/da = d(a@b)/db of one additive scalar (read-only: callers only multiply by it)
+_ONE = np.ones((1, 1))
+_ONE.setflags(write=False)
 
 
 class AdditiveScalar(Relationship):

@@ -46,12 +46,12 @@ def locate(times: FloatArray, tt: FloatArray) -> tuple[IntArray, FloatArray, Flo
     """For each time, its interval ``i`` among ``times`` (0 to n - 2; times outside go to the
     end intervals), the fraction ``s`` of the interval and its length ``dt``."""
     n = len(times)
-    i: IntArray
-    if tt.ndim == 0:
-        k = min(max(int(np.searchsorted(times, tt, side="right")) - 1, 0), n - 2)
-        i = np.asarray(k, dtype=np.intp)
-    else:
-        i = np.clip(np.searchsorted(times, tt, side="right") - 1, 0, n - 2)
+    if tt.ndim == 0:  # one time: integer indexing (no gather), the same numbers
+        k = min(max(int(times.searchsorted(tt, side="right")) - 1, 0), n - 2)
+        t0k = times[k]
+        dtk = times[k + 1] - t0k
+        return np.asarray(k, dtype=np.intp), (tt - t0k) / dtk, dtk
+    i: IntArray = np.clip(times.searchsorted(tt, side="right") - 1, 0, n - 2)
     t0 = times[i]
     dt = times[i + 1] - t0
     return i, (tt - t0) / dt, dt
@@ -113,9 +113,15 @@ class SampleLookup:
         if not float(times[0]) <= float(tt) <= float(times[-1]):
             return None
         i, s, dt = locate(times, tt)
+        k = int(i)
         params = a.params[sl]
-        c = None if a.cov is None else _blend(a.cov[sl], i, s)
-        return params[i], params[i + 1], self.interval_data(snap, i), s, dt, c
+        c = None
+        if a.cov is not None:  # _blend's arithmetic at one interval (views of its two ends)
+            cov = a.cov[sl]
+            c = cov[k] + s * (cov[k + 1] - cov[k])
+        # (copies of the two samples: a value's deferred rate may hold them, and must not pin
+        # the buffer's arrays)
+        return params[k].copy(), params[k + 1].copy(), self.interval_data(snap, i), s, dt, c
 
     # ------------------------------------------------------------------ interval cache
     def interval_data(self, snap: Snapshot, i: IntArray) -> FloatArray | None:
