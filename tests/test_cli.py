@@ -89,6 +89,24 @@ def test_brief_urdf_and_bag(tmp_path):
     out = runner.invoke(app, ["brief", str(bag)])
     assert out.exit_code == 0, out.output
     assert "odom" in out.output and "laser" in out.output and "constant" in out.output
+    # Unix stamps (~1.7e9 s) to the nanosecond, and the span; a transform tf2 would drop
+    # fails the bag unless --skip-invalid drops it as tf2 does
+    w = BagWriter(tmp_path / "unix", "sqlite3")
+    for k, quat in enumerate(([0, 0, 0, 1], [0, 0, 0, 1], [0, 0, 0, 2])):
+        w.tf("/tf", [{"frame_id": "odom", "child_frame_id": "base_link",
+                      "ns": 1_700_000_000 * 10**9 + k * 5 * 10**8 + 7,
+                      "translation": [k, 0, 0], "quat": quat}])
+    bag = w.close()
+    out = runner.invoke(app, ["brief", str(bag), "--json"])
+    assert out.exit_code == 1 and "TF_DENORMALIZED_QUATERNION" in out.output
+    out = runner.invoke(app, ["brief", str(bag), "--json", "--skip-invalid"])
+    assert out.exit_code == 0, out.output
+    import json
+
+    (row,) = json.loads(out.output)[0]["rows"]
+    lo, hi = row["coverage (s)"].split(" .. ")  # (float64 seconds: ~0.2 us apart here)
+    assert lo.startswith("1700000000.000000") and hi.startswith("1700000000.500000")
+    assert abs(float(row["span (s)"]) - 0.5) < 1e-6
 
 
 def test_brief_frame_kernel(tmp_path):

@@ -206,3 +206,68 @@ def test_truncated_bag(tmp_path):
     with pytest.raises(gsv.io.FormatError) as info:
         gsv.io.read_rosbag(cut)
     assert info.value.record is not None and isinstance(info.value, ValueError)
+
+
+def test_topics_not_in_the_bag_are_refused_not_all_read(tmp_path):
+    """rosbags reads every topic when given no connection: a topic list that matches nothing
+    (a typo, or a bag without tf) is refused naming what the bag holds, instead of reading
+    /tf_static as samples or failing on another topic's type."""
+    w = BagWriter(tmp_path / "b.bag", "rosbag1")
+    w.tf("/tf", [{"ns": 1, "frame_id": "a", "child_frame_id": "b", "translation": [0, 0, 0],
+                  "quat": [0, 0, 0, 1]}])
+    w.tf("/tf_static", [{"ns": 1, "frame_id": "b", "child_frame_id": "c",
+                         "translation": [0, 0, 0], "quat": [0, 0, 0, 1]}])
+    w.write("/chatter", "std_msgs/msg/String", w.ts.types["std_msgs/msg/String"](data="hi"))
+    path = w.close()
+    with pytest.raises(gsv.io.FormatError, match=r"none of the topics asked for \(/tf_typo\)"
+                       r" is in this bag; it holds /chatter \[std_msgs/msg/String\], /tf "
+                       r"\[tf2_msgs/msg/TFMessage\]") as info:
+        gsv.io.read_rosbag(path, topics=["/tf_typo"], static_topics=[])
+    assert info.value.record == 0
+    g = gsv.io.read_rosbag(path, topics=["/tf", "/tf_static", "/not_there"])
+    assert sorted(g.nodes) == ["a", "b", "c"]  # present topics read, an absent one skipped
+    w = BagWriter(tmp_path / "c.bag", "rosbag1")
+    w.write("/chatter", "std_msgs/msg/String", w.ts.types["std_msgs/msg/String"](data="hi"))
+    with pytest.raises(gsv.io.FormatError, match=r"\(/tf, /tf_static\) is in this bag"):
+        gsv.io.read_rosbag(w.close())
+
+
+def test_stamps_with_a_fraction_of_a_second_in_sec_are_refused():
+    """A dict stamp's ``sec`` with a fraction would be truncated (1.5 s read as 1 s): refused,
+    as are non-finite and string stamps; a whole-number float is its integer."""
+    def st(stamp):
+        return {"header": {"stamp": stamp, "frame_id": "map"}, "child_frame_id": "base",
+                "transform": {"translation": {"x": 0.0, "y": 0.0, "z": 0.0},
+                              "rotation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}}
+    ingest = gsv.io.TransformIngest()
+    ingest.add(st({"sec": 1.0, "nanosec": 5e8}))
+    for bad, error, fragment in [({"sec": 1.5, "nanosec": 0}, gsv.InvalidTimeError,
+                                  "stamp.sec must be a whole number"),
+                                 ({"sec": 3, "nanosec": 0.5}, gsv.InvalidTimeError,
+                                  "stamp.nanosec must be a whole number"),
+                                 (float("inf"), gsv.InvalidTimeError, "finite"),
+                                 (float("nan"), gsv.InvalidTimeError, "finite"),
+                                 ({"sec": "3", "nanosec": 0}, gsv.ArgumentTypeError,
+                                  "stamp.sec must be an integer")]:
+        with pytest.raises(error, match=fragment):
+            ingest.add(st(bad))
+    assert ingest.gsv.edges[0].source.times.tolist() == [1.5]  # the refused ones changed nothing
+
+
+def test_joint_positions_and_times_as_strings_are_refused(tmp_path):
+    """Numeric strings are no numbers (as for every gsv time): refused, recording nothing."""
+    path = tmp_path / "r.urdf"
+    path.write_text(robot(joint("revolute", LIMIT)))
+    r = gsv.io.read_urdf(path)
+    with pytest.raises(gsv.ArgumentTypeError, match="a position must be a number"):
+        r.set_joint_positions(0.0, {"j": "0.3"})
+    with pytest.raises(gsv.InvalidTimeError, match="string"):
+        r.set_joint_positions("5", {"j": 0.1})
+    with pytest.raises(gsv.ArgumentTypeError, match="bool"):
+        r.set_joint_positions(True, {"j": 0.1})
+    with pytest.raises(gsv.ArgumentTypeError, match="a position must be a number"):
+        r.forward_kinematics({"j": "0.3"})
+    assert len(r.state_variables["j"]) == 0
+    r.set_joint_positions(np.float64(1.0), {"j": np.float32(0.25)})
+    # (URDF's default axis is x)
+    assert r.gsv.relationship("a", "b", t=1.0).as_matrix()[1, 1] == pytest.approx(np.cos(0.25))

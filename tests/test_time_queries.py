@@ -151,9 +151,19 @@ def test_arbitration_per_time():
         accept=lambda d: (d.hops[0].edge.name != "proximity sensor") | (d.t <= 28.0),
     )
     assert np.allclose(crit.covariance[:, 0, 0], [1e-4, 1e-4, 1e-7, 1e-4])
-    with pytest.raises(gsv.NoAcceptableDerivationError, match="has data at t=5.0"):
+    with pytest.raises(gsv.NoAcceptableDerivationError,
+                       match=r"at t=5.0 \(2 of 4 times\): accept refused every candidate"):
         g.relationship("effector", "rock", t=times, per_time=True,
                        accept=lambda d: d.hops[0].edge.name == "proximity sensor")
+    # a time no candidate has data at: the range error, as without per_time (a TimelineRangeError
+    # for a tf2 user catching extrapolation), from the preferred (fewest hops) candidate
+    late = np.array([5.0, 45.0])
+    with pytest.raises(gsv.TimelineRangeError) as plain:
+        g.relationship("effector", "rock", t=late)
+    with pytest.raises(gsv.TimelineRangeError) as per_time:
+        g.relationship("effector", "rock", t=late, per_time=True)
+    assert "t=45.0" in str(per_time.value)
+    assert type(per_time.value) is type(plain.value)
 
 
 def test_latest_common_time_and_per_edge_latest():

@@ -230,24 +230,25 @@ def _brief_urdf(path: Path) -> Rows:
             ("joint", "type", "parent", "child", "axis", "limits", "mimic"), rows)
 
 
-def _brief_bag(path: Path) -> Rows:
+def _brief_bag(path: Path, invalid: Any = "raise") -> Rows:
     bar = _Bar(f"reading {path.name}")
     try:
-        g = gio.read_rosbag(path, progress=bar)
+        g = gio.read_rosbag(path, progress=bar, invalid=invalid)
     finally:
         bar.close()
     rows = []
     for e in g.edges:
         src: Any = e.source
         if e.is_constant:
-            what, span = "constant (/tf_static)", "all time"
+            what, span, length = "constant (/tf_static)", "all time", "-"
         else:
             what = "sampled (/tf)"
             lo, hi = src.coverage
-            span = f"{lo:.9g} .. {hi:.9g}"
-        rows.append((e.frm, e.to, what, span))
-    return (f"{path.name}: ROS bag, tf tree", ("parent", "child", "kind", "coverage (s)"),
-            rows)
+            # stamps in seconds since the Unix epoch (~1.7e9): to the nanosecond, and the span
+            span, length = f"{lo:.9f} .. {hi:.9f}", f"{hi - lo:.9g}"
+        rows.append((e.frm, e.to, what, span, length))
+    return (f"{path.name}: ROS bag, tf tree",
+            ("parent", "child", "kind", "coverage (s)", "span (s)"), rows)
 
 
 def _print_rows(tables: list[Rows], as_json: bool) -> None:
@@ -275,6 +276,10 @@ def brief(files: Annotated[list[Path], typer.Argument(exists=True, readable=True
           sclk: Annotated[list[Path] | None, typer.Option(
               "--sclk", exists=True, dir_okay=False, readable=True,
               help="SCLK kernel: a CK's coverage in TDB (as ckbrief with its kernels)")] = None,
+          skip_invalid: Annotated[bool, typer.Option(
+              "--skip-invalid",
+              help="ROS bags: drop the transforms tf2 drops (NaN, non-unit quaternion, empty or "
+                   "equal frame ids) instead of failing")] = False,
           ) -> None:
     """Summarize data files: SPK/CK/frame kernels, CCSDS OEM/AEM, URDF robots, ROS bags."""
     tables = []
@@ -292,7 +297,7 @@ def brief(files: Annotated[list[Path], typer.Argument(exists=True, readable=True
             elif kind == "urdf":
                 tables.append(_brief_urdf(path))
             else:
-                tables.append(_brief_bag(path))
+                tables.append(_brief_bag(path, "skip" if skip_invalid else "raise"))
         except (OSError, gio.FormatError) as exc:
             console.print(f"[red]error[/red]: {exc}")
             raise typer.Exit(code=1) from None

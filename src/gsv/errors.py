@@ -201,4 +201,5 @@ class TimelineBackwardError(TimelineRangeError):
 
 
 class TimelineForwardError(TimelineRangeError):
-    """A query time after a timeline's last sample."""
+    """A query time after a timeline's last sample, or a timeline with no samples yet (its
+    data has not arrived: as after the last sample, waiting may answer)."""

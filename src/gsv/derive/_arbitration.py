@@ -281,10 +281,12 @@ def _choose_per_time(
     best_len = np.full(tt.shape, np.iinfo(np.int64).max)
     choice = np.full(tt.shape, -1)
     found: dict[int, tuple[BoolArray, Relationship]] = {}
+    covered = np.zeros(tt.shape, dtype=bool)  # times some candidate has data at
     for idx, hops in enumerate(paths):
         avail = np.ones(tt.shape, dtype=bool)
         for h in hops:
             avail &= h.edge.covers(tt)
+        covered |= avail
         if not np.any(avail):
             continue
         d = Derivation(view, frm, to, hops, tt[avail])
@@ -312,12 +314,16 @@ def _choose_per_time(
         cur_len[better] = len(hops)
         best_len[avail] = cur_len
         found[idx] = (avail, value)
+    if not covered.all():
+        # no candidate has data there: the range error a query of the preferred candidate
+        # there raises (as without per_time), not a refusal of acceptable derivations
+        Derivation(view, frm, to, paths[0], tt[~covered])
     if np.any(choice < 0):
         missing = tt[choice < 0]
         raise NoAcceptableDerivationError(
-            f"no acceptable derivation from {frm!r} to {to!r} has data at "
-            f"t={float(np.ravel(missing)[0])!r} ({missing.size} of {tt.size} times); "
-            f"{len(paths)} candidate paths tried"
+            f"no acceptable derivation from {frm!r} to {to!r} at "
+            f"t={float(np.ravel(missing)[0])!r} ({missing.size} of {tt.size} times): accept "
+            f"refused every candidate with data there; {len(paths)} candidate paths tried"
         )
     return choice, found
 

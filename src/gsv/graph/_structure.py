@@ -176,7 +176,7 @@ class Graph(ABC):
                 f"a node of GSV {self.name!r} is a name (a string); got {show(node)}"
             )
         close = suggestions(node, adj)
-        hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
+        hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else "."
         count = len(adj)
         try:
             first = list(itertools.islice(adj, 20))

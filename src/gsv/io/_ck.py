@@ -324,7 +324,7 @@ def _type3(daf: DAF, seg: CkSegment, d: Descriptor, clock: SpacecraftClock
     norms = np.linalg.norm(np.asarray(quats, dtype=np.float64), axis=1)
     if not np.all(np.abs(norms - 1.0) < 1e-6):
         k = int(np.flatnonzero(~(np.abs(norms - 1.0) < 1e-6))[0])
-        raise FormatError(f"segment {seg.label}: quaternion {k + 1} has norm {norms[k]!r}; "
+        raise FormatError(f"segment {seg.label}: quaternion {k + 1} has norm {float(norms[k])!r}; "
                           "expected unit quaternions", path=seg.file,
                           record=(first - 1 + k * rec) // 128 + 1)
     av = records[:, 4:7] if seg.angular_velocity else None

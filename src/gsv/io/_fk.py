@@ -142,7 +142,8 @@ def tk_rotation(kernel: TextKernel, info: FrameInfo) -> tuple[str, FloatArray]:
         var = _tk_var(kernel, info, "Q")
         q = np.array(kernel.numbers(var, 4, anchor=anchor))
         if not abs(np.linalg.norm(q) - 1.0) < 1e-6:
-            raise kernel.error(var, f"norm {np.linalg.norm(q)!r}; expected a unit quaternion")
+            norm = float(np.linalg.norm(q))
+            raise kernel.error(var, f"norm {norm!r}; expected a unit quaternion")
         rot = Rotation.from_quat([q[1], q[2], q[3], q[0]]).as_matrix()
     else:
         raise kernel.error(spec_var, f"{spec[0]!r}; supported: 'MATRIX', 'ANGLES', 'QUATERNION'")

@@ -26,6 +26,7 @@ nanoseconds.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -35,7 +36,7 @@ from scipy.spatial.transform import Rotation
 
 from .._arrays import FloatArray
 from ..api import BasisGSV
-from ..errors import ArgumentTypeError, InvalidArgumentError
+from ..errors import ArgumentTypeError, GSVError, InvalidArgumentError, InvalidTimeError
 from ..graph import Edge
 from ..relations import Transform
 from ..timelines import StateVariable
@@ -58,16 +59,31 @@ def _stamp_ns(stamp: Any) -> int:
     """Integer nanoseconds of a ROS 2 (sec, nanosec), ROS 1 (secs, nsecs) stamp, a rospy Time
     (``to_nsec``), or a number of seconds."""
     if isinstance(stamp, int | float) and not isinstance(stamp, bool):
+        if not math.isfinite(stamp):
+            raise InvalidTimeError(f"a stamp must be a finite number of seconds; got {stamp!r}")
         return round(stamp * 1e9)
     for s, n in (("sec", "nanosec"), ("secs", "nsecs")):
         try:
-            return int(_get(stamp, s)) * 1_000_000_000 + int(_get(stamp, n))
+            whole, part = _get(stamp, s), _get(stamp, n)
         except (KeyError, AttributeError):
             continue
+        return _whole(whole, f"stamp.{s}") * 1_000_000_000 + _whole(part, f"stamp.{n}")
     to_nsec = getattr(stamp, "to_nsec", None)
     if callable(to_nsec):
         return int(to_nsec())
     raise KeyError("stamp (sec/nanosec or secs/nsecs)")
+
+
+def _whole(x: Any, what: str) -> int:
+    """An integer field of a stamp: an int, or a float holding a whole number (a fraction
+    would be dropped: refused, as are NaN, inf, bools and strings)."""
+    if isinstance(x, bool) or not isinstance(x, int | float | np.integer | np.floating):
+        raise ArgumentTypeError(f"{what} must be an integer; got {x!r}")
+    if isinstance(x, float | np.floating) and not (math.isfinite(x) and float(x).is_integer()):
+        raise InvalidTimeError(f"{what} must be a whole number (seconds and nanoseconds are "
+                               f"integers in a ROS stamp; or pass the stamp as a float of "
+                               f"seconds); got {float(x)!r}")
+    return int(x)
 
 
 def strip_slash(frame: str) -> str:
@@ -87,6 +103,8 @@ def transform_fields(msg: Any) -> tuple[int, str, str, tuple[float, ...]]:
         p, r = _get(tr, "translation"), _get(tr, "rotation")
         vals = tuple(float(_get(p, k)) for k in "xyz") + tuple(
             float(_get(r, k)) for k in "xyzw")
+    except GSVError:
+        raise  # a bad stamp says what is wrong with it
     except (KeyError, AttributeError, TypeError, ValueError) as exc:
         raise ArgumentTypeError(
             "expected a geometry_msgs/TransformStamped (or the same as a dict): header.stamp "

@@ -46,7 +46,7 @@ from .._arrays import FloatArray
 from ..api import BasisGSV
 from ..errors import ArgumentTypeError, InvalidArgumentError
 from ..relations import Transform
-from ..timelines import StateVariable
+from ..timelines import StateVariable, as_times
 from ._format import FormatError
 
 __all__ = ["JOINT_TYPES", "Joint", "JointLimit", "Mimic", "Robot", "read_urdf"]
@@ -181,7 +181,7 @@ class Robot:
             if len(sv) and not times[0] > sv.latest_time():
                 raise InvalidArgumentError(
                     f"{where}: times must come after the latest time already recorded for "
-                    f"joint {name!r} (t={sv.latest_time()!r}); got t={times[0]!r}"
+                    f"joint {name!r} (t={float(sv.latest_time())!r}); got t={float(times[0])!r}"
                 )
         if n > 1 and np.any(np.diff(times) <= 0):
             raise InvalidArgumentError(f"{where}: times must increase strictly")
@@ -364,18 +364,11 @@ def _trusted(m: FloatArray) -> Transform:
 
 
 def _times(t: Any, where: str) -> FloatArray:
-    if isinstance(t, bool) or t is None:
+    if t is None:
         raise ArgumentTypeError(f"{where}: t must be a float time or an array of times; got {t!r}")
-    try:
-        tt = np.asarray(t, dtype=float)
-    except (TypeError, ValueError):
-        raise ArgumentTypeError(
-            f"{where}: t must be a float time or an array of times; got {type(t).__name__}"
-        ) from None
+    tt = as_times(t, where)  # the checks of every gsv time (no strings, bools, NaN, datetimes)
     if tt.ndim > 1:
         raise InvalidArgumentError(f"{where}: t must be a scalar or (N,); got shape {tt.shape}")
-    if not np.all(np.isfinite(tt)):
-        raise InvalidArgumentError(f"{where}: times must be finite; got {t!r}")
     return tt
 
 
@@ -387,12 +380,15 @@ def _positions(joint: Joint, q: Any, where: str) -> FloatArray:
     if isinstance(q, bool):
         raise ArgumentTypeError(f"{where}: a position must be a number; got {q!r}")
     try:
-        qq = np.asarray(q, dtype=float)
+        raw = np.asarray(q)
     except (TypeError, ValueError):
+        raw = None
+    if raw is None or raw.dtype.kind not in "iuf":  # strings ("0.3") and bools are refused
         raise ArgumentTypeError(
             f"{where}: a position must be a number or an array of numbers; got "
             f"{type(q).__name__} {q!r}"
-        ) from None
+        )
+    qq = raw.astype(float)
     nq = joint.nq
     if nq == 1:
         if qq.ndim > 1:
@@ -416,7 +412,7 @@ def _positions(joint: Joint, q: Any, where: str) -> FloatArray:
         if np.any(np.abs(norm - 1.0) > 1e-6):
             raise InvalidArgumentError(
                 f"{where}: a floating joint's quaternion (qx, qy, qz, qw) must be unit; got "
-                f"norm {norm[np.argmax(np.abs(norm - 1.0))]!r}"
+                f"norm {float(norm[np.argmax(np.abs(norm - 1.0))])!r}"
             )
     return qq
 
@@ -430,7 +426,7 @@ def _check_limits(joint: Joint, qq: FloatArray, where: str) -> None:
         i = int(np.argmax(bad))
         raise InvalidArgumentError(
             f"{where}: joint {joint.name!r} position {float(qq[i])!r} (index {i}) is outside "
-            f"its limits [{lim.lower!r}, {lim.upper!r}]; pass check_limits=False to record it "
+            f"its limits [{lim.lower!r}, {lim.upper!r}]; pass check_limits=False to use it "
             "anyway"
         )
 
