@@ -582,3 +582,55 @@ sigma = { translation = 5.0, rotation = 0.05, rotation_unit = "deg" }
                for line, x in msgs), msgs
     assert any(line == 12 and "'translation' is a number >= 0; got [1, 2]" in x
                for line, x in msgs), msgs
+
+
+HERMITE = """gsv_model = 1
+[deployments.ground]
+[state_variables.orbit]
+type = "Transform"
+deployment = "ground"
+estimator = "od"
+interpolation = "hermite"
+samples = [
+  { t = 0.0, translation = [7000, 0, 0], unit = "km", sigma = { position = 10.0 }RATE0 },
+  { t = 60.0, translation = [6990, 450, 0], unit = "km", covariance = COVRATE1 },
+]
+[gsvs.nav]
+type = "Transform"
+deployment = "ground"
+edges = [{ from = "EARTH", to = "SAT", state_variable = "orbit" }]
+"""
+
+
+def test_hermite_samples_state_their_rates_or_the_check_says_so() -> None:
+    """A model that interpolates with cubic Hermite needs each sample's rate: without one,
+    the check names the sample (no build-time traceback); with ``velocity`` (the sample's
+    unit per second) and ``angular_velocity`` (rad/s) it builds, and the midpoint is the cubic
+    Hermite value by hand."""
+    cov = "[" + ", ".join("[" + ", ".join("1.0" if i == j else "0.0" for j in range(6)) + "]"
+                          for i in range(6)) + "]"
+    with pytest.raises(ModelError) as info:
+        loads(HERMITE.replace("RATE0", "").replace("COVRATE1", cov))
+    (problem,) = info.value.problems
+    assert "cubic Hermite, which needs each sample's rate: give 'velocity'" in problem.message
+    text = HERMITE.replace("RATE0", ", velocity = [0, 7.5, 0]").replace(
+        "COVRATE1", cov + ", velocity = [-0.3, 7.5, 0], angular_velocity = [0, 0, 0.001]")
+    nav = loads(text).build().gsvs["nav"]
+    mid = nav.relationship("EARTH", "SAT", t=30.0).translation
+    # cubic Hermite at s = 1/2: (p0 + p1) / 2 + dt (v0 - v1) / 8
+    p0, p1 = np.array([7000e3, 0, 0]), np.array([6990e3, 450e3, 0])
+    v0, v1 = np.array([0, 7.5e3, 0]), np.array([-0.3e3, 7.5e3, 0])
+    np.testing.assert_allclose(mid, (p0 + p1) / 2 + 60.0 * (v0 - v1) / 8, rtol=0, atol=1e-6)
+    with pytest.raises(ModelError, match="'velocity' must be 3 finite numbers"):
+        loads(HERMITE.replace("RATE0", ', velocity = [0, "7.5", 0]').replace("COVRATE1", cov))
+
+
+def test_numbers_in_a_model_are_toml_numbers() -> None:
+    """Strings and booleans are no numbers, even where numpy would read them ("0.5" as 0.5,
+    true as 1)."""
+    for bad in ('["0.5", 0, 150]', "[true, 0, 150]"):
+        with pytest.raises(ModelError, match="'translation' must be 3 finite numbers"):
+            loads(f'gsv_model = 1\n[constants.cam]\ntype = "Transform"\ntranslation = {bad}\n')
+    with pytest.raises(ModelError, match="'quaternion' must be 4 finite numbers"):
+        loads('gsv_model = 1\n[constants.cam]\ntype = "Transform"\n'
+              'rotation = { quaternion = [0, 0, 0, "1"] }\n')

@@ -243,6 +243,33 @@ def test_time_helpers_against_astropy():
         gt.from_iso("2001-06-21T12:00:60Z")
 
 
+def test_utc_outside_the_leap_second_table_converts_as_astropy():
+    """UTC after pyerfa's last leap second (its "dubious year": 2029 on, within de421's 2053)
+    and before 1960 converts as astropy and SPICE convert it (no further leap seconds), without
+    a warning from gsv; to_iso writes what from_iso reads; a date no calendar holds and a bad
+    element of an array are refused with InvalidTimeError naming the time."""
+    import warnings
+
+    time = pytest.importorskip("astropy.time")
+    import gsv.time as gt
+
+    iso = ["2029-06-01T00:00:00", "2050-01-01T12:34:56.25", "1955-03-01T00:00:00"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # gsv passes no warning on
+        et = gt.from_iso(iso)
+        back = gt.to_iso(et, digits=2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # astropy's own "dubious year" warnings
+        ref = gt.from_astropy(time.Time(iso, scale="utc"))
+    np.testing.assert_allclose(et, ref, atol=1e-6, rtol=0)
+    assert [b.rstrip("Z") for b in back] == ["2029-06-01T00:00:00.00", "2050-01-01T12:34:56.25",
+                                             "1955-03-01T00:00:00.00"]
+    with pytest.raises(gsv.InvalidTimeError, match=r"to_iso: 1e\+20 .*no UTC calendar date"):
+        gt.to_iso(1e20)
+    with pytest.raises(gsv.InvalidTimeError, match="invalid UTC time '2017-06-30T23:59:60'"):
+        gt.from_iso(["2016-12-31T23:59:60", "2017-06-30T23:59:60", "2030-01-01T00:00:00"])
+
+
 def test_tdb_calendar_times_as_str2et_reads_them(tmp_path):
     """'... TDB' strings are TDB calendar times, as SPICE's str2et reads them (it wants a
     leapseconds kernel loaded, but leap seconds do not enter): equal to spiceypy to 1e-6 s,

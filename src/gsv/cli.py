@@ -167,7 +167,8 @@ def _brief_ck(path: Path, sclk: list[Path] | None = None) -> Rows:
         clock = clocks.get(sc)
         return f"{ticks:.6g} ticks" if clock is None else _tdb(float(clock.to_et(ticks)))
 
-    rows = [(str(s.instrument), str(s.reference), str(s.type),
+    rows = [(str(s.instrument), s.reference_name if s.reference_name == str(s.reference)
+             else f"{s.reference_name} ({s.reference})", str(s.type),
              "yes" if s.angular_velocity else "no", when(s.clock, s.start),
              when(s.clock, s.end)) for s in gio.ck_summary(path)]
     return (f"{path.name}: CK (coverage in TDB with the spacecraft's SCLK, --sclk; else in "
@@ -379,6 +380,8 @@ def _built(m: gmodel.Model, deployment: str | None = None, dep: Any = None) -> g
         for p in exc.problems:
             console.print(f"[red]{p}[/red]", highlight=False)
         raise typer.Exit(code=1) from None
+    except GSVError as exc:  # what the checks could not foresee still gets gsv's message
+        _failed(exc)
     finally:
         for bar in bars.values():
             bar.close()

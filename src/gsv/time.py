@@ -4,6 +4,11 @@ gsv's space examples count time as TDB seconds past J2000 TDB (SPICE's "ephemeri
 These helpers convert with pyerfa (the IAU SOFA library, as astropy uses it), an optional extra:
 ``pip install graph-state-variables[time]``. The core of gsv does not need them.
 
+UTC after the last leap second of pyerfa's table (and before 1960, where UTC is not defined
+by leap seconds) is converted as SPICE's ``str2et`` and astropy convert it: with the table's
+last (first) offset, no further leap seconds assumed; pyerfa's "dubious year" warning for such
+dates is not passed on.
+
 Precision: a float64 ET resolves about 0.1 µs at 30 years from J2000 (ET ~ ±9.5e8 s; one unit in
 the last place is 1.2e-7 s), and about 1 ns within a day of J2000. TDB − TT is computed at the
 geocentre (the ~1.7 ms periodic term; topocentric terms, below 2 µs, are left out).
@@ -62,7 +67,9 @@ def _parse(s: str) -> tuple[int, int, int, int, int, float, bool]:
 
 def _utc_jd_to_et(u1: NDArray[np.float64], u2: NDArray[np.float64]) -> NDArray[np.float64]:
     erfa = _erfa()
-    a1, a2 = erfa.utctai(u1, u2)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*dubious year", category=erfa.ErfaWarning)
+        a1, a2 = erfa.utctai(u1, u2)
     t1, t2 = erfa.taitt(a1, a2)
     dtr = erfa.dtdb(t1, t2, 0.0, 0.0, 0.0, 0.0)
     b1, b2 = erfa.tttdb(t1, t2, dtr)
@@ -84,18 +91,41 @@ def from_iso(s: str | Any) -> float | NDArray[np.float64]:
         if not rows.any():
             continue
         try:
-            with warnings.catch_warnings():  # second 60 outside a leap second: refused
-                warnings.simplefilter("error", erfa.ErfaWarning)
-                d1, d2 = erfa.dtf2d(scale, *(f[rows] for f in fields))
+            d1, d2 = _dtf2d(erfa, scale, [f[rows] for f in fields])
         except (erfa.ErfaError, erfa.ErfaWarning) as exc:
-            raise InvalidTimeError(f"invalid {scale} time {s!r}: {exc} (a second of 60 "
+            bad = _first_refused(erfa, scale, strings.ravel()[rows], fields, rows)
+            raise InvalidTimeError(f"invalid {scale} time {bad!r}: {exc} (a second of 60 "
                                    "exists only in a UTC leap second)" if "end of day"
-                                   in str(exc) else f"invalid {scale} time {s!r}: {exc}"
+                                   in str(exc) else f"invalid {scale} time {bad!r}: {exc}"
                                    ) from None
         et[rows] = (_utc_jd_to_et(d1, d2) if scale == "UTC"
                     else ((d1 - J2000_JD) + d2) * _DAY)
     out = et.reshape(strings.shape)
     return float(out) if out.ndim == 0 else out
+
+
+def _dtf2d(erfa: Any, scale: str, fields: list[Any]) -> tuple[Any, Any]:
+    """pyerfa's dtf2d, raising its warning when it says a second 60 is not in a leap second
+    ("time is after end of day"); its "dubious year" (UTC outside the leap-second table)
+    is not passed on. (One warning may name both, for an array: it is read, not filtered.)"""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", erfa.ErfaWarning)
+        d1, d2 = erfa.dtf2d(scale, *fields)
+    for w in caught:
+        if "end of day" in str(w.message):
+            raise erfa.ErfaWarning(str(w.message))
+    return d1, d2
+
+
+def _first_refused(erfa: Any, scale: str, strings: Any, fields: list[Any], rows: Any) -> Any:
+    """The first of ``strings`` (the times of ``rows``) that pyerfa refuses alone (the error
+    path only: a message names the bad time, not the whole array)."""
+    for k, text in enumerate(strings):
+        try:
+            _dtf2d(erfa, scale, [f[rows][k] for f in fields])
+        except (erfa.ErfaError, erfa.ErfaWarning):
+            return str(text)
+    return str(strings[0]) if len(strings) else ""
 
 
 def to_iso(et: Any, digits: int = 6) -> str | NDArray[np.str_]:
@@ -118,8 +148,15 @@ def to_iso(et: Any, digits: int = 6) -> str | NDArray[np.str_]:
     dtr = erfa.dtdb(b1, b2, 0.0, 0.0, 0.0, 0.0)
     t1, t2 = erfa.tdbtt(b1, b2, dtr)
     a1, a2 = erfa.tttai(t1, t2)
-    u1, u2 = erfa.taiutc(a1, a2)
-    iy, im, iday, ihmsf = erfa.d2dtf("UTC", digits, u1, u2)
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*dubious year",
+                                    category=erfa.ErfaWarning)
+            u1, u2 = erfa.taiutc(a1, a2)
+            iy, im, iday, ihmsf = erfa.d2dtf("UTC", digits, u1, u2)
+    except erfa.ErfaError as exc:  # a date the calendar cannot write (|ET| ~ 1e14 s and more)
+        raise InvalidTimeError(f"to_iso: {_fmt_et(e)} (TDB seconds past J2000): no UTC "
+                               f"calendar date ({exc})") from None
     h, mi, sec, frac = ihmsf["h"], ihmsf["m"], ihmsf["s"], ihmsf["f"]
     out = np.array(
         [
@@ -133,6 +170,14 @@ def to_iso(et: Any, digits: int = 6) -> str | NDArray[np.str_]:
         ]
     ).reshape(e.shape)
     return str(out) if out.ndim == 0 else out
+
+
+def _fmt_et(e: NDArray[np.float64]) -> str:
+    """``e`` for a message: the time, or the range of an array of times."""
+    flat = np.ravel(e)
+    if flat.size == 1:
+        return repr(float(flat[0]))
+    return f"times from {float(flat.min())!r} to {float(flat.max())!r}" if flat.size else "()"
 
 
 def from_astropy(time: Any) -> float | NDArray[np.float64]:

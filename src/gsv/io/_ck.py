@@ -42,7 +42,7 @@ from ..timelines import Timeline
 from ._daf import DAF, Descriptor, SegmentStack, open_daf
 from ._fk import fk_edges, frame_names, frame_table
 from ._format import FormatError
-from ._naif import naif_name
+from ._naif import frame_name, naif_name
 from ._sclk import SpacecraftClock
 from ._textkernel import TextKernel, read_text_kernel
 
@@ -69,6 +69,12 @@ class CkSegment:
     @property
     def label(self) -> str:
         return f"{os.path.basename(self.file)}#{self.index + 1} ({self.name or 'unnamed'})"
+
+    @property
+    def reference_name(self) -> str:
+        """The reference frame's name for the built-in (inertial) frames (``"J2000"`` for 1),
+        else its id as text."""
+        return frame_name(self.reference)
 
     @property
     def clock(self) -> int:

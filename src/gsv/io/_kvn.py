@@ -218,6 +218,11 @@ def require(block: Block, keys: Sequence[str], what: str, path: str) -> None:
             f"{what} lacks {', '.join(missing)}; expected the keys {', '.join(keys)}",
             path=path, line=block.line,
         )
+    for k in keys:
+        entry = block.keys[k]
+        if not str(entry.value).strip():
+            raise FormatError(f"{k} is empty; {what} needs a value for it", path=path,
+                              line=entry.line)
 
 
 def time_system(block: Block, path: str) -> str:

@@ -59,6 +59,8 @@ _DEPLOYMENT = {"description", "listen", "connect", "store"}
 _SV = {"type", "deployment", "estimator", "role", "interpolation", "window", "extrapolation",
        "on_duplicate", "description", "samples", "function", "inputs"}
 _CONST_T = {"type", "translation", "unit", "rotation", "sigma", "covariance", "description"}
+#: a Transform sample may also state its rate (what cubic Hermite interpolation needs)
+_SAMPLE_T = _CONST_T | {"velocity", "angular_velocity"}
 _CONST_S = {"type", "value", "variance", "sigma", "description", "db", "sigma_db", "symmetric"}
 _ROT = {"quaternion", "rpy", "sequence", "axis_angle", "matrix", "unit"}
 _SIGMA_T = {"translation", "rotation", "position", "attitude", "unit", "rotation_unit"}
@@ -357,6 +359,14 @@ def read_source(src: dict[str, Any], model_file: str, name: str, *,
     if reader == "aem":
         return gio.read_aem(files[0], progress=progress)
     return gio.read_urdf(files[0]).gsv
+
+
+def _only_numbers(v: Any) -> bool:
+    """``v`` is a number or (nested) lists of numbers, as TOML writes them: no strings,
+    booleans or tables."""
+    if isinstance(v, list):
+        return all(_only_numbers(x) for x in v)
+    return isinstance(v, int | float) and not isinstance(v, bool)
 
 
 def _is_numbers(x: Any, three: bool) -> bool:
@@ -802,8 +812,16 @@ class _Checker:
                 return
             body = {key: v for key, v in item.items() if key != "t"}
             body["type"] = t_name
-            value = self._value(sp, body, cls, f"sample {k} of {name!r}")
+            value = self._value(sp, body, cls, f"sample {k} of {name!r}", sample=True)
             if value is None:
+                return
+            if sv.get("interpolation") == "hermite" and not value._has_rate:
+                self.add(sp, "this state variable interpolates with cubic Hermite, which needs "
+                         "each sample's rate: give 'velocity' (and 'angular_velocity') of a "
+                         "Transform sample, or choose another interpolation"
+                         if cls is Transform else "this state variable interpolates with "
+                         "cubic Hermite, which needs each sample's rate; a sample of "
+                         f"{t_name} in a model has none: choose another interpolation")
                 return
             times.append(float(t))
             values.append(value)
@@ -823,12 +841,12 @@ class _Checker:
             self.constants[name] = value
 
     def _value(self, path: tuple[object, ...], c: dict[str, Any], cls: type[Relationship],
-               what: str) -> Relationship | None:
+               what: str, sample: bool = False) -> Relationship | None:
         """A value of type ``cls`` from a constant's or a sample's table (its keys checked);
         None, with the problem added, when it is not one."""
         try:
             if cls is Transform:
-                self.keys(path, c, _CONST_T)
+                self.keys(path, c, _SAMPLE_T if sample else _CONST_T)
                 return self._transform(path, c)
             self.keys(path, c, _CONST_S)
             return self._scalar(path, c, cls)
@@ -838,10 +856,12 @@ class _Checker:
 
     def _numbers(self, path: tuple[object, ...], v: Any, shape: tuple[int, ...],
                  what: str) -> np.ndarray | None:
-        try:
-            a = np.asarray(v, dtype=np.float64)
-        except (TypeError, ValueError):
-            a = None
+        a = None
+        if _only_numbers(v):  # TOML numbers (not "0.5" nor true, which numpy would read)
+            try:
+                a = np.asarray(v, dtype=np.float64)
+            except (TypeError, ValueError):
+                a = None
         if a is None or a.shape != shape or not np.all(np.isfinite(a)):
             self.add(path, f"{what} must be {shape[0] if len(shape) == 1 else shape} finite "
                      f"numbers; got {v!r}")
@@ -898,13 +918,34 @@ class _Checker:
             if tr is None:
                 return None
             if pose:
-                return Transform.from_components(tr * _UNITS[unit], rot,
+                rates = self._rates(path, c, _UNITS[unit])
+                if rates is None:
+                    return None
+                return Transform.from_components(tr * _UNITS[unit], rot, None, *rates,
                                                  position_std=sig[0] * su,
                                                  attitude_std=sig[1] * au)
             cov = np.diag(np.concatenate([sig[0] * su, sig[1] * au]) ** 2)
         if tr is None:
             return None
-        return Transform.from_components(tr * _UNITS[unit], rot, cov)
+        rates = self._rates(path, c, _UNITS[unit])
+        if rates is None:
+            return None
+        return Transform.from_components(tr * _UNITS[unit], rot, cov, *rates)
+
+    def _rates(self, path: tuple[object, ...], c: dict[str, Any],
+               scale: float) -> tuple[Any, Any] | None:
+        """A sample's ``velocity`` (3 numbers in its ``unit`` per second) and
+        ``angular_velocity`` (3 numbers, rad/s, about the parent's axes): (None, None) when
+        it gives neither (no rate); None, with the problem added, when one is bad."""
+        if "velocity" not in c and "angular_velocity" not in c:
+            return None, None
+        v = self._numbers((*path, "velocity"), c.get("velocity", [0, 0, 0]), (3,),
+                          "'velocity'")
+        w = self._numbers((*path, "angular_velocity"), c.get("angular_velocity", [0, 0, 0]),
+                          (3,), "'angular_velocity'")
+        if v is None or w is None:
+            return None
+        return v * scale, w
 
     def _rotation(self, path: tuple[object, ...], r: Any) -> Rotation | None:
         if not self.keys(path, r, _ROT):
