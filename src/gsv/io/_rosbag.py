@@ -208,9 +208,10 @@ def read_rosbag(
         conns = [c for c in reader.connections if c.topic in wanted]
         if not conns:  # (rosbags reads every topic when given no connection)
             held = ", ".join(sorted({f"{c.topic} [{c.msgtype}]" for c in reader.connections}))
-            asked = ", ".join(sorted(wanted)) or "none"
-            raise fail(f"none of the topics asked for ({asked}) is in this bag; it holds "
-                       f"{held or 'no topic'} (pass topics=, static_topics= or poses=)", 0)
+            asked = (f"none of the topics asked for ({', '.join(sorted(wanted))}) is in this bag"
+                     if wanted else "no topic was asked for (topics and poses are empty)")
+            raise fail(f"{asked}; it holds {held or 'no topic'} (pass topics=, static_topics= "
+                       "or poses=)", 0)
         total = sum(c.msgcount for c in conns)
         step = max(1, -(-total // 100))  # at most ~100 calls
         messages = reader.messages(connections=conns)
