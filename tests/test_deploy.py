@@ -237,6 +237,42 @@ def test_proxy_restart_answers_from_its_store_then_catches_up(tmp_path) -> None:
     rover2.close()
 
 
+def test_a_history_answer_is_whole_while_the_basis_commits_during_it(tmp_path) -> None:
+    """A catch-up answer reads how far the store is committed, then the samples: a commit
+    between the two (the basis writing live) must not put samples past that mark in the
+    answer (the proxy would refuse it as malformed, and a late joiner would never catch up
+    while the basis streams). Made deterministic: a commit lands during each read."""
+    from gsv.deploy._wire import decode
+
+    net = MemoryNetwork(0)
+    ground = deployment(net, "ground", tmp_path / "g.db")
+    w = ground.basis(gsv.StateVariable("x", gsv.Offset))
+    for i in range(10):
+        w.update(float(i), gsv.Offset(float(i)))
+    real = ground.store.samples
+    t = [10.0]
+
+    def racing(*args, **kw):
+        w.update(t[0], gsv.Offset(t[0]))  # committed between the mark and the read
+        t[0] += 1.0
+        return real(*args, **kw)
+
+    ground.store.samples = racing
+    answers = ground._serve_history("gsv/ground/hist/x", {"since": "0"})
+    msgs = [decode(payload) for _, payload in answers]  # a malformed one raises WireError
+    assert msgs[-1].batch.through == 10 and len(msgs[-1].batch) == 10
+    rover = deployment(net, "rover", tmp_path / "r.db")
+    p = rover.proxy("ground", "x", gsv.Offset)  # a late joiner, answered while writing
+    settle(net, ground, rover)
+    ground.store.samples = real
+    ground.send_heartbeat()
+    settle(net, ground, rover)
+    assert rover.stats["rejected_malformed"] == 0
+    assert same_history(ground.state_variables["x"], p)
+    ground.close()
+    rover.close()
+
+
 def test_a_basis_that_lost_its_store_starts_a_new_epoch_and_proxies_follow(tmp_path) -> None:
     net = MemoryNetwork(0)
     ground = deployment(net, "ground", tmp_path / "g1.db")

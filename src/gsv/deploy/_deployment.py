@@ -48,7 +48,7 @@ from ..errors import GSVError
 from ..relations import Gain, Link, Offset, Relationship, Transform, Traversability
 from ..timelines import ProxyStateVariable, ReplicationBatch, SampledTimeline, StateVariable
 from ._proxy_graph import _MIRROR, ProxyGSV
-from ._store import Store, StoreError
+from ._store import Store, StoreError, StoredSamples
 from ._transport import Subscription, Transport, key_chunk, name_of_chunk
 from ._wire import (
     EdgeSpec,
@@ -510,10 +510,20 @@ class Deployment:
             16 + 8 * (int(np.prod(cls.param_shape)) + cls.dof * cls.dof + cls.dof))
         while True:  # at least one answer, empty when nothing is after since
             got = self.store.samples(name, start, committed=True, limit=chunk)
+            full = len(got.seqs) == chunk
+            if len(got.seqs) and got.seqs[-1] > through:
+                # committed after ``through`` was read (the basis is writing): those go out
+                # live, or in the next answer; this one ends at ``through``
+                keep = got.seqs <= through
+                got = StoredSamples(got.name, got.relation, got.seqs[keep], got.times[keep],
+                                    got.params[keep],
+                                    None if got.covariances is None else got.covariances[keep],
+                                    None if got.derivatives is None else got.derivatives[keep])
+                full = False
             if len(got.seqs) == 0:
                 end = through
             else:
-                end = max(start, through if len(got.seqs) < chunk else int(got.seqs[-1]))
+                end = max(start, int(got.seqs[-1]) if full else through)
             batch = ReplicationBatch(name, cls.__name__, start, end, got.times, got.params,
                                      got.covariances, got.derivatives, got.seqs)
             out.append((f"{self._prefix}/hist/{key_chunk(name)}",
