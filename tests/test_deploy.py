@@ -273,6 +273,31 @@ def test_a_history_answer_is_whole_while_the_basis_commits_during_it(tmp_path) -
     rover.close()
 
 
+def test_a_state_that_changes_hands_needs_another_store(tmp_path) -> None:
+    """A store holding a state variable's own estimates cannot hold a proxy of it (the old
+    rows would be restored as the mirror, numbered as the other deployment's samples: wrong
+    values for good), nor a mirror become a basis: refused, changing nothing."""
+    from gsv.deploy import StoreError
+
+    net = MemoryNetwork(0)
+    rover = deployment(net, "rover", tmp_path / "r.db")
+    w = rover.basis(gsv.StateVariable("x", gsv.Offset))
+    for i in range(3):
+        w.update(float(i), gsv.Offset(100.0 + i))
+    rover.close()
+    rover = deployment(net, "rover", tmp_path / "r.db")
+    with pytest.raises(StoreError, match="stored here as a basis .* cannot become a proxy"):
+        rover.proxy("ground", "x", gsv.Offset)
+    assert rover.proxies == {} and rover.store.samples("x").seqs.tolist() == [1, 2, 3]
+    p = rover.proxy("ground", "y", gsv.Offset)  # another state: fine
+    rover.close()
+    rover = deployment(net, "rover", tmp_path / "r.db")  # y's estimator moved here
+    with pytest.raises(StoreError, match="stored here as a proxy .* cannot become a basis"):
+        rover.basis(gsv.StateVariable("y", gsv.Offset))
+    assert p.received == 0
+    rover.close()
+
+
 def test_a_basis_that_lost_its_store_starts_a_new_epoch_and_proxies_follow(tmp_path) -> None:
     net = MemoryNetwork(0)
     ground = deployment(net, "ground", tmp_path / "g1.db")

@@ -112,6 +112,7 @@ class Store:
         self._open = False
         self._shapes: dict[str, tuple[str, tuple[int, ...], int]] = {}
         self._through: dict[str, int] = {}
+        self._roles: dict[str, str] = {}
         self._reload()
         self._read_lock = threading.Lock()
         self._read_db: sqlite3.Connection | None = None
@@ -130,6 +131,16 @@ class Store:
             if have != want:
                 raise StoreError(f"{self.path}: state variable {name!r} is stored as {have[0]} "
                                  f"{have[1]}; cannot declare it as {relation} {want[1]}")
+            held = self._roles.get(name, role)
+            if held != role:
+                # its rows are another history (its own estimates, or a mirror of another
+                # deployment's, numbered by that deployment): mixing them would be wrong data
+                what = ("the history this deployment estimated" if held == "basis" else
+                        "a mirror of another deployment's history")
+                raise StoreError(
+                    f"{self.path}: state variable {name!r} is stored here as a {held} ({what}); "
+                    f"it cannot become a {role} in this store: give the deployment another "
+                    "store (or move this one away) when a state changes hands")
             return
         with self._lock:
             self._begin()
@@ -137,6 +148,7 @@ class Store:
                 "INSERT INTO state_variables (name, relation, shape, dof, role) VALUES "
                 "(?, ?, ?, ?, ?)", (name, relation, ",".join(map(str, want[1])), want[2], role))
             self._shapes[name] = want
+            self._roles[name] = role
             self._through[name] = 0
 
     def state_variables(self) -> dict[str, tuple[str, tuple[int, ...], int]]:
@@ -303,10 +315,11 @@ class Store:
         """The declarations and marks as stored (at opening, and after a rollback)."""
         rows = self._db.execute(
             "SELECT name, relation, shape, dof, MAX(through, COALESCE((SELECT MAX(last) FROM "
-            "chunks WHERE sv = name), 0)) FROM state_variables").fetchall()
+            "chunks WHERE sv = name), 0)), role FROM state_variables").fetchall()
         self._shapes = {name: (rel, tuple(int(x) for x in shape.split(",") if x), dof)
-                        for name, rel, shape, dof, _ in rows}
-        self._through = {name: int(th) for name, _, _, _, th in rows}
+                        for name, rel, shape, dof, _, _ in rows}
+        self._through = {name: int(th) for name, _, _, _, th, _ in rows}
+        self._roles = {name: str(role) for name, _, _, _, _, role in rows}
 
     def _begin(self) -> None:
         if not self._open:
