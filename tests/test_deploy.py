@@ -180,6 +180,94 @@ def test_registration_errors_are_specific(tmp_path) -> None:
     dep.close()
 
 
+def test_a_published_graph_gains_an_edge_whose_writer_is_ready_at_once(tmp_path) -> None:
+    """An edge added after publish_graph: its state variable's writer is there without
+    waiting for the worker's next look; a mirror of another type is refused."""
+    net = MemoryNetwork(0)
+    ground = deployment(net, "ground", tmp_path / "g.db")
+    g = gsv.BasisGSV("G", gsv.Offset)
+    g.add_edge("A", "B", gsv.StateVariable("a", gsv.Offset))
+    ground.publish_graph(g)
+    g.add_edge("B", "C", gsv.StateVariable("b", gsv.Offset))
+    ground.writer("b").update(0.0, gsv.Offset(2.0))
+    rover = deployment(net, "rover", tmp_path / "r.db")
+    pg = rover.proxy_graph("ground", "G", gsv.Offset)
+    assert rover.proxy_graph("ground", "G", gsv.Offset) is pg
+    with pytest.raises(DeployError, match="already mirrors GSV 'G' of 'ground' holding Offset, "
+                                          "not Transform"):
+        rover.proxy_graph("ground", "G", gsv.Transform)
+    settle(net, ground, rover)
+    assert pg.relationship("B", "C", t=0.0).value == 2.0
+    ground.close()
+    rover.close()
+
+
+def test_a_closed_deployment_refuses_work_and_changes_nothing(tmp_path) -> None:
+    """After close() (or kill()) every call that would record, publish or follow is refused
+    with DeployError, before anything changes (an update was kept locally, never stored)."""
+    net = MemoryNetwork(0)
+    dep = deployment(net, "ground", tmp_path / "g.db")
+    sv = gsv.StateVariable("x", gsv.Offset)
+    w = dep.basis(sv)
+    w.update(0.0, gsv.Offset(1.0))
+    dep.close()
+    g = gsv.BasisGSV("K", gsv.Offset)
+    for call in (lambda: w.update(1.0, gsv.Offset(2.0)),
+                 lambda: w.update_many([1.0, 2.0], gsv.Offset([2.0, 3.0])),
+                 lambda: dep.basis(gsv.StateVariable("y", gsv.Offset)),
+                 lambda: dep.proxy("rover", "z", gsv.Offset),
+                 lambda: dep.proxy_graph("rover", "G", gsv.Offset),
+                 lambda: dep.publish_graph(g)):
+        with pytest.raises(DeployError, match="deployment 'ground' is closed"):
+            call()
+    assert len(sv) == 1
+    dep.close()  # again: nothing to do
+
+
+def test_store_problems_are_store_errors_naming_the_file(tmp_path) -> None:
+    """A store in a missing directory, a directory, another program's SQLite file (left
+    untouched) or a store already open elsewhere: StoreError naming the path, not sqlite3's."""
+    import sqlite3
+
+    from gsv.deploy import StoreError
+
+    net = MemoryNetwork(0)
+    with pytest.raises(StoreError, match="nope/g.db: cannot open the store .* must exist"):
+        deployment(net, "ground", tmp_path / "nope" / "g.db")
+    with pytest.raises(StoreError, match="cannot open the store"):
+        Store(tmp_path)
+    other = tmp_path / "app.db"
+    with sqlite3.connect(other) as db:
+        db.execute("CREATE TABLE users (name TEXT)")
+    with pytest.raises(StoreError, match="another program's tables: users"):
+        Store(other)
+    with sqlite3.connect(other) as db:
+        tables = [r[0] for r in db.execute("SELECT name FROM sqlite_master")]
+    assert tables == ["users"]
+    first = deployment(net, "ground", tmp_path / "g.db")
+    with pytest.raises(StoreError, match="in use by another open Store"):
+        deployment(net, "ground2", tmp_path / "g.db")
+    first.kill()  # released (as by the OS for a process killed): the store opens again
+    again = deployment(net, "ground", tmp_path / "g.db")
+    again.close()
+
+
+def test_two_deployments_of_one_name_are_reported(tmp_path, caplog) -> None:
+    """A second deployment started under a running one's name (another store, so another
+    epoch) hears the first one's heartbeats, and the first hears its: both count and log it."""
+    net = MemoryNetwork(0)
+    a = deployment(net, "ground", tmp_path / "a.db")
+    b = Deployment("ground", net.transport("ground-2"), store=tmp_path / "b.db",
+                   threaded=False, heartbeat=None, durability="off")
+    for d in (a, b):
+        d.send_heartbeat()
+    net.drain()
+    assert a.stats["name_conflicts"] >= 1 and b.stats["name_conflicts"] >= 1
+    assert "another deployment named 'ground' is running" in caplog.text
+    a.close()
+    b.close()
+
+
 # ---------------------------------------------------------------------------------- restarts
 def test_basis_restart_continues_sequence_numbers_and_history(tmp_path) -> None:
     net = MemoryNetwork(0)

@@ -840,10 +840,18 @@ def run(
     spec = m.table("deployments")[deployment]
     here = Path(m.path).resolve().parent
     path = store or here / spec.get("store", f"{deployment}.db")
-    transport = ZenohTransport(listen=spec.get("listen", []), connect=spec.get("connect", []))
     from . import Deployment
 
-    dep = Deployment(deployment, transport, store=path)
+    try:
+        transport = ZenohTransport(listen=spec.get("listen", []),
+                                   connect=spec.get("connect", []))
+    except GSVError as exc:  # a bad endpoint: gsv's message, no traceback
+        _failed(exc)
+    try:
+        dep = Deployment(deployment, transport, store=path)
+    except GSVError as exc:  # a store that cannot be opened (or is in use)
+        transport.close()
+        _failed(exc)
     try:
         built = _built(m, deployment, dep)
         console.print(f"deployment [bold]{deployment}[/bold] of {m.name}: estimates "

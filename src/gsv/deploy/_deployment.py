@@ -48,7 +48,7 @@ from ..errors import GSVError
 from ..relations import Gain, Link, Offset, Relationship, Transform, Traversability
 from ..timelines import ProxyStateVariable, ReplicationBatch, SampledTimeline, StateVariable
 from ._proxy_graph import _MIRROR, ProxyGSV
-from ._store import Store, StoreError, StoredSamples
+from ._store import Store, StoredSamples, StoreError
 from ._transport import Subscription, Transport, key_chunk, name_of_chunk
 from ._wire import (
     EdgeSpec,
@@ -135,6 +135,7 @@ class DeploymentWriter(Generic[R]):
         is committed to the store and published."""
         dep = self._dep
         with dep._out:
+            dep._check_open("update")
             self._basis.writer.update(t, value)
             dep._record(self._basis)
 
@@ -142,6 +143,7 @@ class DeploymentWriter(Generic[R]):
         """Record N estimates at once (one store transaction, one message)."""
         dep = self._dep
         with dep._out:
+            dep._check_open("update_many")
             self._basis.writer.update_many(times, values)
             dep._record(self._basis)
 
@@ -230,7 +232,11 @@ class Deployment:
         self._served = [
             transport.serve(f"gsv/{me}/hist/*", self._serve_history),
             transport.serve(f"gsv/{me}/topo/*", self._serve_topology),
+            # heartbeats under this name from another store epoch: a second deployment of
+            # the same name is running (proxies would follow whichever began last)
+            transport.subscribe(f"gsv/{me}/hb", self._own_name_heartbeat),
         ]
+        self._twins: set[int] = set()
         self._retry = 0.2 if threaded else 0.0
         self._received_commit = 0.0
         self._worker: threading.Thread | None = None
@@ -248,6 +254,7 @@ class Deployment:
             raise DeployError(
                 f"a deployment publishes sampled basis state variables (gsv.StateVariable); "
                 f"got {type(sv).__name__} {getattr(sv, 'name', sv)!r}")
+        self._check_open("basis")
         with self._out:
             if sv.name in self._basis:
                 b = self._basis[sv.name]
@@ -288,6 +295,11 @@ class Deployment:
     def writer(self, name: str) -> DeploymentWriter[Any]:
         """The handle of basis state variable ``name`` (e.g. one a published graph holds)."""
         b = self._basis.get(name)
+        if b is None and self._graphs:  # on an edge added since the worker's last look
+            with self._out:
+                for pub in list(self._graphs.values()):
+                    self._check_graph(pub)
+            b = self._basis.get(name)
         if b is None:
             raise DeployError(f"deployment {self.name!r} estimates no state variable {name!r}; "
                               f"it estimates {sorted(self._basis)}")
@@ -300,6 +312,7 @@ class Deployment:
         if type(graph) is not BasisGSV:
             raise DeployError(f"a deployment publishes basis GSVs (gsv.BasisGSV); got "
                               f"{type(graph).__name__}")
+        self._check_open("publish_graph")
         with self._out:
             have = self._graphs.get(graph.name)
             if have is not None and have.graph is not graph:
@@ -549,6 +562,7 @@ class Deployment:
               extrapolation: str = "raise") -> ProxyStateVariable[R]:
         """A proxy of state variable ``name`` estimated in deployment ``source``, kept current
         (restored from this deployment's store first, then caught up from the source)."""
+        self._check_open("proxy")
         spec = StateSpec(relation_type.__name__, interpolation or "", extrapolation, "replace",
                          window)
         return self._follow(source, name, relation_type, spec, user=True).sv
@@ -558,9 +572,15 @@ class Deployment:
         """A :class:`ProxyGSV` mirroring GSV ``name`` that deployment ``source`` publishes:
         its topology, dependencies and (through proxies) values; restored from this
         deployment's store first, then kept current."""
+        self._check_open("proxy_graph")
         with self._in:
             got = self._follow_graphs.get((source, name))
             if got is not None:
+                if got.graph.relation_type is not relation_type:
+                    raise DeployError(
+                        f"deployment {self.name!r} already mirrors GSV {name!r} of {source!r} "
+                        f"holding {got.graph.relation_type.__name__}, not "
+                        f"{getattr(relation_type, '__name__', relation_type)}")
                 return got.graph
             if source == self.name:
                 raise DeployError(f"deployment {self.name!r} cannot mirror its own GSV {name!r}")
@@ -823,6 +843,24 @@ class Deployment:
         self.stats["applied"] += added
         return True
 
+    def _own_name_heartbeat(self, key: str, payload: bytes) -> None:
+        """The transport's callback for heartbeats published under this deployment's name:
+        one of another store epoch comes from a twin (counted ``name_conflicts``, logged as
+        an error once per twin)."""
+        try:
+            hb = decode(payload)
+        except WireError:
+            return
+        if (not isinstance(hb, Heartbeat) or hb.deployment != self.name
+                or hb.epoch == self.epoch or self._closed):
+            return
+        self.stats["name_conflicts"] += 1
+        if hb.epoch not in self._twins:
+            self._twins.add(hb.epoch)
+            log.error("%s: another deployment named %r is running (store epoch %d; this one's "
+                      "is %d): proxies follow only the one that began last; give each "
+                      "deployment its own name", self.name, self.name, hb.epoch, self.epoch)
+
     def _on_heartbeat(self, hb: Heartbeat) -> None:
         src = hb.deployment
         now = time.monotonic()
@@ -942,6 +980,12 @@ class Deployment:
             if time.monotonic() >= end:
                 return False
             time.sleep(0.005)
+
+    def _check_open(self, what: str) -> None:
+        """Refuse ``what`` on a closed deployment (before anything changes)."""
+        if self._closed:
+            raise DeployError(f"deployment {self.name!r} is closed: {what} needs an open one "
+                              "(a new Deployment on the same store resumes from it)")
 
     @property
     def closed(self) -> bool:

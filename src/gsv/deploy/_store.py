@@ -88,7 +88,32 @@ class Store:
         self.path = os.fspath(path)
         self.durability = durability
         self._lock = threading.Lock()
-        self._db = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)
+        self._read_db: sqlite3.Connection | None = None
+        self._owner: int | None = None
+        try:
+            self._db = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)
+        except sqlite3.Error as exc:
+            raise self._unopenable(exc) from None
+        try:
+            tables = {r[0] for r in self._db.execute(  # (opens the file: errors come here)
+                "SELECT name FROM sqlite_master WHERE type = 'table'")}
+            if tables and "meta" not in tables:  # another program's database: left alone
+                raise StoreError(f"{self.path}: not a gsv store (it holds another program's "
+                                 f"tables: {', '.join(sorted(tables)[:5])})")
+        except sqlite3.OperationalError as exc:
+            self._db.close()
+            raise self._unopenable(exc) from None
+        except sqlite3.Error as exc:
+            self._db.close()
+            raise StoreError(f"{self.path}: not a gsv store ({exc})") from None
+        except StoreError:
+            self._db.close()
+            raise
+        try:
+            self._owner = _own(self.path)
+        except StoreError:
+            self._db.close()
+            raise
         try:
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute(f"PRAGMA synchronous={_DURABILITY[durability]}")
@@ -100,22 +125,33 @@ class Store:
                     ("schema", SCHEMA_VERSION), ("epoch", str(time.time_ns()))])
                 got = dict(self._db.execute("SELECT key, value FROM meta").fetchall())
             self._db.execute("COMMIT")
-        except sqlite3.DatabaseError as exc:
-            self._db.close()
+        except sqlite3.Error as exc:
+            self._release()
             raise StoreError(f"{self.path}: not a gsv store ({exc})") from None
         if got.get("schema") != SCHEMA_VERSION:
-            self._db.close()
+            self._release()
             raise StoreError(f"{self.path}: store schema {got.get('schema')!r}; this gsv reads "
                              f"schema {SCHEMA_VERSION}")
+        if not str(got.get("epoch", "")).isdigit():
+            self._release()
+            raise StoreError(f"{self.path}: not a gsv store (its meta table has no epoch)")
         #: the store's epoch (see the module docstring)
         self.epoch = int(got["epoch"])
         self._open = False
         self._shapes: dict[str, tuple[str, tuple[int, ...], int]] = {}
         self._through: dict[str, int] = {}
         self._roles: dict[str, str] = {}
-        self._reload()
+        try:
+            self._reload()
+        except sqlite3.Error as exc:  # gsv's table names, another program's columns
+            self._release()
+            raise StoreError(f"{self.path}: not a gsv store ({exc})") from None
         self._read_lock = threading.Lock()
-        self._read_db: sqlite3.Connection | None = None
+
+    def _unopenable(self, exc: Exception) -> StoreError:
+        where = os.path.dirname(os.path.abspath(self.path))
+        return StoreError(f"{self.path}: cannot open the store ({exc}); its directory ({where}) "
+                          "must exist and be writable, and the path must not be a directory")
 
     # ------------------------------------------------------------------ state variables
     def declare(self, name: str, relation: str, shape: tuple[int, ...], dof: int,
@@ -293,17 +329,22 @@ class Store:
     def close(self) -> None:
         """Commit and close (a store that is not closed keeps what was committed)."""
         self.commit()
-        self._db.close()
-        if self._read_db is not None:
-            self._read_db.close()
+        self._release()
 
     def abandon(self) -> None:
         """Close without committing: what was recorded since the last commit is lost, as when
         the process is killed."""
         with self._lock:
-            self._db.close()
-            if self._read_db is not None:
-                self._read_db.close()
+            self._release()
+
+    def _release(self) -> None:
+        """Close the connections, then give up the ownership of the file."""
+        self._db.close()
+        if self._read_db is not None:
+            self._read_db.close()
+        fd, self._owner = self._owner, None
+        if fd is not None:
+            os.close(fd)  # (releases the lock; the .lock file stays, as SQLite's -wal does)
 
     def _reader(self) -> sqlite3.Connection:
         if self._read_db is None:
@@ -334,6 +375,30 @@ class Store:
 
     def __repr__(self) -> str:
         return f"Store({self.path!r}, epoch={self.epoch}, {len(self._shapes)} state variables)"
+
+
+def _own(path: str) -> int | None:
+    """Take the store at ``path`` for this Store object alone: an exclusive lock on
+    ``path + ".lock"``, held until the store is closed (the OS releases it when the process
+    dies, ``kill -9`` included). A second Store on the same file (another process, or this
+    one) is refused: two writers would mix their rows. None where there is no POSIX ``flock``
+    (the lock is then not taken)."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - Windows
+        return None
+    try:
+        fd = os.open(path + ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as exc:
+        raise StoreError(f"{path}: cannot create its lock file ({exc})") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        raise StoreError(f"{path}: the store is in use by another open Store (another "
+                         "deployment, or one not closed yet: two writers would mix their "
+                         "rows); close it first, or give this deployment its own store") from None
+    return fd
 
 
 def _column(rows: list[Any], k: int, shape: tuple[int, ...]) -> FloatArray | None:
