@@ -84,7 +84,7 @@ ROWS: list[Row] = [
         "A", "D", t=1.0, method="monte_carlo", samples=1), IAE, "samples must be an integer",
         ValueError),
     Row("node given as a list", lambda w: w.g.relationship(["A"], "D", t=1.0), ATE,
-        "frm must be a node name (a string); got list", TypeError),
+        "frm must be a node: a name (a string; in an implicit GSV, any hashable", TypeError),
     Row("node given as an int", lambda w: w.volts.relationship("bus", 3), ATE,
         "is a name (a string); got int 3", TypeError),
     Row("unknown node in a composite", lambda w: w.comp.relationship("A", "EE", t=1.0),
@@ -101,7 +101,8 @@ ROWS: list[Row] = [
         ValueError),
     Row("express a list", lambda w: w.g.express([1.0, 2.0, 3.0], "A", t=1.0), ATE,
         "express takes a gsv", TypeError),
-    Row("has_node of a list", lambda w: w.g.has_node(["A"]), ATE, "node name", TypeError),
+    Row("has_node of a list", lambda w: w.g.has_node(["A"]), ATE, "must be a node: a name",
+        TypeError),
     Row("edges_of unknown node", lambda w: w.g.edges_of("Q"), gsv.UnknownNodeError,
         "unknown node 'Q'", KeyError),
     # ------------------------------------------------------------ callbacks (arbitration)
@@ -152,8 +153,12 @@ ROWS: list[Row] = [
         "A", "D", t=1.0, screen=lambda p: None), CBE, "screen must return True or False",
         ValueError),
     Row("priority returns NaN", lambda w: w.g.relationship(
-        "A", "D", t=1.0, priority=lambda p: float("nan")), CBE, "priority returned NaN",
+        "A", "D", t=1.0, priority=lambda p: float("nan")), CBE,
+        "; return inf for it to rank last (lower is extended first)",
         ValueError),
+    Row("priority returns a string", lambda w: w.g.relationship(
+        "A", "D", t=1.0, priority=lambda p: "x"), CBE,
+        "priority must return a number (lower is extended first; inf ranks last)", ValueError),
     Row("search_budget=0", lambda w: w.g.relationship(
         "A", "D", t=1.0, priority=_astar, search_budget=0), IAE,
         "search_budget must be a positive integer", ValueError),
@@ -247,7 +252,7 @@ ROWS: list[Row] = [
     Row("implicit unknown node", lambda w: _implicit().relationship(0, 7, priority=_astar),
         gsv.UnknownNodeError, "unknown node 7", KeyError),
     Row("implicit unhashable node", lambda w: _implicit().relationship(0, [2], priority=_astar),
-        ATE, "to must be a node name", TypeError),
+        ATE, "to must be a node: a name", TypeError),
     Row("implicit provider gives the wrong type", lambda w: _implicit(
         lambda n: [(n + 1, gsv.Transform.identity())]).relationship(0, 2, priority=_astar), CBE,
         "its provider gave Transform", ValueError),

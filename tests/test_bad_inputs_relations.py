@@ -236,6 +236,19 @@ ROWS: list[Row] = [
     Row("pytransform3d covariance shape", lambda w: conv.to_pytransform3d(w.sv.latest(),
                                                                           np.eye(5)),
         gsv.ShapeError, "(5, 5)", ValueError),
+    Row("express batches that do not broadcast", lambda w: gsv.relations.express(
+        gsv.Point("B", np.zeros((3, 3))), T(np.zeros((5, 3))), "A"), gsv.BatchShapeError,
+        "the Point's batch shape (3,) and the transform's (5,)", ValueError),
+    Row("express a tensor batch that does not broadcast", lambda w: gsv.relations.express(
+        gsv.Tensor("B", np.tile(np.eye(3), (2, 1, 1))), T(np.zeros((5, 3))), "A"),
+        gsv.BatchShapeError, "Tensor's batch shape (2,)", ValueError),
+    Row("point with NaN", lambda w: gsv.Point("A", [0.0, np.nan, 0.0]), gsv.NonFiniteError,
+        "every number must be finite.", ValueError),
+    Row("conversion of a covariance that is not PSD", lambda w: conv.from_gtsam(
+        T(), -np.eye(6)), gsv.CovarianceError, "not positive semi-definite", ValueError),
+    Row("conversion of an asymmetric covariance", lambda w: conv.to_ros_pose_covariance(
+        T(), np.eye(6) + np.triu(np.ones((6, 6)), 1)), gsv.CovarianceError, "not symmetric",
+        ValueError),
 ]
 
 

@@ -75,3 +75,59 @@ def test_example_runs_on_a_larger_map():
     assert d.path[0] == (0, 0) and d.path[-1] == (119, 119)
     assert float(d.value.cost) >= 238.0  # at least the Manhattan distance on flat ground
     assert search.expanded < 120 * 120
+
+
+class ForwardGrid:
+    """A 3x3 grid whose moves go +i and +j only (a directed graph: no move back)."""
+
+    def has_node(self, n):
+        return isinstance(n, tuple) and len(n) == 2 and all(0 <= v < 3 for v in n)
+
+    def edges_from(self, n):
+        i, j = n
+        for a, b in ((i + 1, j), (i, j + 1)):
+            if a < 3 and b < 3:
+                yield (a, b), gsv.Offset(1.0, 0.01)
+
+
+class Ring:
+    """Six cells in a ring: clockwise costs 1, counter-clockwise 5."""
+
+    def has_node(self, x):
+        return isinstance(x, int) and 0 <= x < 6
+
+    def edges_from(self, i):
+        yield (i + 1) % 6, gsv.Offset(1.0, 0.01)
+        yield (i - 1) % 6, gsv.Offset(5.0, 0.01)
+
+
+def _monotone_paths(frm, to):
+    """Every path of +i/+j moves from frm to to (brute force)."""
+    if frm == to:
+        return [[frm]]
+    out = []
+    for nxt in ((frm[0] + 1, frm[1]), (frm[0], frm[1] + 1)):
+        if nxt[0] <= to[0] and nxt[1] <= to[1]:
+            out += [[frm, *p] for p in _monotone_paths(nxt, to)]
+    return out
+
+
+def test_the_default_search_walks_provided_edges_forward_only():
+    """An implicit graph lists only the edges leaving a node: the default search (Yen over a
+    breadth-first search) goes forward from the start, so it finds every path that exists
+    (a search back from the target walked provided edges backwards, inverted, and missed
+    them) and never inverts an edge."""
+    g = gsv.ImplicitGSV("grid", gsv.Offset, ForwardGrid())
+    for to in [(2, 0), (0, 2), (2, 1), (1, 2), (2, 2)]:
+        ds = g.derivations((0, 0), to, n=10)
+        want = sorted(map(tuple, _monotone_paths((0, 0), to)))
+        assert sorted(tuple(d.path) for d in ds) == want
+        for d in ds:
+            assert all(h.forward for h in d.hops)
+            assert float(d.value.value) == pytest.approx(len(d.hops))
+    with pytest.raises(gsv.NoPathError):
+        g.relationship((2, 2), (0, 0))  # no move back
+    ring = gsv.ImplicitGSV("ring", gsv.Offset, Ring())
+    d = ring.derivation(0, 2)
+    assert tuple(d.path) == (0, 1, 2) and float(d.value.value) == 2.0
+    assert "0 → 1 → 2" in ring.derivations(0, 2, n=2).explain()  # any hashable nodes

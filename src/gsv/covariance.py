@@ -31,7 +31,13 @@ import numpy as np
 from ._arrays import FloatArray
 from .errors import ArgumentTypeError, BatchShapeError, ShapeError
 from .relations import Transform, _se3
-from .relations._checks import as_float_array, check_finite, check_trailing, fmt_shape
+from .relations._checks import (
+    as_float_array,
+    check_finite,
+    check_spd,
+    check_trailing,
+    fmt_shape,
+)
 
 __all__ = [
     "from_gtsam",
@@ -51,9 +57,13 @@ _SWAP = np.block([[np.zeros((3, 3)), np.eye(3)], [np.eye(3), np.zeros((3, 3))]])
 
 
 def _cov(c: Any) -> FloatArray:
+    """A 6x6 covariance (or a batch of them): finite, symmetric, positive semi-definite
+    (CovarianceError otherwise, as the constructors say)."""
     arr = as_float_array(c, "covariance")
     check_trailing(arr, (6, 6), "covariance")
-    check_finite(arr, "covariance")
+    check_finite(arr, "covariance", relationship=False)
+    with np.errstate(over="ignore", invalid="ignore"):
+        check_spd(arr, "covariance")
     return arr
 
 

@@ -362,7 +362,7 @@ def arbitration(g: GSV, frm: str, to: str, times: Any, *, n: int = 5) -> Arbitra
     labels: list[str] = []
     sig, att, util = [], [], []
     for d in ds:
-        labels.append(" → ".join(d.path))
+        labels.append(" → ".join(map(str, d.path)))
         # each derivation where all its edges have data (as per-time arbitration does); NaN
         # and not chosen elsewhere
         avail = np.ones(tt.shape, dtype=bool)
@@ -405,7 +405,7 @@ def budget_chart(budget: Budget, path: str | Path, *, title: str | None = None) 
     plt = _pyplot()
     d = budget.derivation
     if title is None:
-        title = f"uncertainty budget of {' → '.join(d.path)}"
+        title = f"uncertainty budget of {' → '.join(map(str, d.path))}"
     cls = d.gsv.relation_type
     params = budget.value_params if budget.value_params is not None else d.value.params
     subtitle = f"σ: {format_value(cls, params, budget.covariance)}"

@@ -83,7 +83,8 @@ class Derivations(list[Derivation]):
             rank = f"rank {c.rank}" if c.rank is not None else ""
             chosen = " ← chosen" if c.rank == 1 else ""
             extra = f" ({c.detail})" if c.detail else ""
-            lines.append(f"  {' → '.join(c.path):40s} {c.status:20s} {u:22s} {rank}{chosen}{extra}")
+            path = " → ".join(map(str, c.path))  # (an implicit graph's nodes: any hashable)
+            lines.append(f"  {path:40s} {c.status:20s} {u:22s} {rank}{chosen}{extra}")
         return "\n".join(lines)
 
 
@@ -150,9 +151,12 @@ def arbitrate(
         found, exhaustive, stats = paths()
         if not found:
             if hinted and frm in view and to in view:
+                why = (f"{stats.screened} partial paths screened out" if stats and
+                       stats.screened else "every path there is goes through what avoid= "
+                       "names, or the hinted search found none")
                 raise NoPathError(
                     f"No path from {frm!r} to {to!r} in GSV {view.name!r} passes the search "
-                    f"hints ({stats.screened if stats else 0} partial paths screened out)"
+                    f"hints ({why})"
                 )
             view._raise_no_path(frm, to)
         out = _rank(view, frm, to, n, found, exhaustive, accept, score, build, max_paths)

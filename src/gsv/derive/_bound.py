@@ -165,7 +165,7 @@ class BoundPath:
         return tuple(s.version for s in self.timed)
 
     def __repr__(self) -> str:
-        return f"BoundPath({' → '.join((self.frm, *(h.end for h in self.hops)))})"
+        return f"BoundPath({' → '.join(map(str, (self.frm, *(h.end for h in self.hops))))})"
 
 
 def evaluate_bound(bound: BoundPath, tt: FloatArray) -> Relationship:

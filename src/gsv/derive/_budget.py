@@ -187,7 +187,7 @@ class Budget:
         params = self.value_params if self.value_params is not None else d.value.params
         totals = variances_in_units(cls, params, self.covariance)
         trace = float(np.mean(np.trace(self.covariance, axis1=-2, axis2=-1)))
-        lines = [f"uncertainty budget of {' → '.join(d.path)} "
+        lines = [f"uncertainty budget of {' → '.join(map(str, d.path))} "
                  f"(σ {format_value(cls, params, self.covariance)}):"]
         own = {t.edges[0]: t.covariance for t in self.terms if t.kind == "edge"}
         hidden = 0

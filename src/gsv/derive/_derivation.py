@@ -224,7 +224,7 @@ class Derivation:
     def __repr__(self) -> str:
         hops = ", ".join(repr(h) for h in self.hops) or "identity"
         u = "" if self.utility is None else f", utility={self.utility:.6g}"
-        return f"Derivation({' → '.join(self.path)}: {hops}{u})"
+        return f"Derivation({' → '.join(map(str, self.path))}: {hops}{u})"
 
 
 Utility = Callable[[Derivation], float]

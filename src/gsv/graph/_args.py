@@ -39,7 +39,8 @@ def node_arg(node: Any, what: str) -> None:
         hash(node)
     except TypeError:
         raise ArgumentTypeError(
-            f"{what} must be a node name (a string); got {show(node)}"
+            f"{what} must be a node: a name (a string; in an implicit GSV, any hashable value "
+            f"such as a grid cell tuple); got {show(node)}"
         ) from None
 
 

@@ -47,6 +47,9 @@ class EdgeProvider(Protocol):
 
 
 class _LazyAdjacency(Mapping[Any, Sequence[tuple[Edge, Any, bool]]]):
+    #: each node lists only the edges leaving it (searches must walk forward from the start)
+    directed = True
+
     def __init__(self, owner: ImplicitGraph) -> None:
         self._owner = owner
         self._cache: dict[Any, list[tuple[Edge, Any, bool]]] = {}

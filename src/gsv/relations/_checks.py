@@ -45,15 +45,18 @@ def check_trailing(arr: FloatArray, trailing: tuple[int, ...], name: str) -> tup
     return tuple(arr.shape[: arr.ndim - k])
 
 
-def check_finite(arr: FloatArray, name: str) -> None:
+def check_finite(arr: FloatArray, name: str, *, relationship: bool = True) -> None:
+    """NonFiniteError unless every number of ``arr`` is finite (``relationship``: the message
+    points to the type's ``.unknown()``, the way to state an unknown relationship)."""
     # array methods, not numpy's function wrappers: a single value's checks are dominated by
     # the cost of each call (np.all(x) costs ~2x x.all() for a small array)
     if not np.isfinite(arr).all():
         bad = np.argwhere(~np.isfinite(arr))[0]
         raise NonFiniteError(
             f"{name} contains NaN or inf (first at index {tuple(int(i) for i in bad)}); "
-            "every number must be finite. To state that a relationship is unknown, use "
-            "the type's .unknown() constructor."
+            "every number must be finite."
+            + (" To state that a relationship is unknown, use the type's .unknown() "
+               "constructor." if relationship else "")
         )
 
 

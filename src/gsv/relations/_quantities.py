@@ -43,8 +43,8 @@ def _arr(x: Any, trailing: tuple[int, ...], name: str) -> FloatArray:
         )
     a = np.array(as_float_array(x, name), dtype=np.float64)  # a copy, always
     check_trailing(a, trailing, name)
-    check_finite(a, name)
-    a.flags.writeable = False
+    check_finite(a, name, relationship=False)
+    a.setflags(write=False)
     return a
 
 
@@ -148,6 +148,18 @@ def express(quantity: Quantity, T_A_B: Transform, node_A: str) -> Quantity:
     _node(node_A, "express")
     c = T_A_B.params[..., :3, :3]
     sig_t = T_A_B._cov
+    tail = 2 if isinstance(quantity, Tensor) else 1
+    q_arr = (quantity.coords if isinstance(quantity, Point) else quantity.components
+             if isinstance(quantity, Vector) else quantity.matrix)
+    qb, tb = q_arr.shape[: q_arr.ndim - tail], c.shape[:-2]
+    try:
+        np.broadcast_shapes(qb, tb)
+    except ValueError:
+        raise BatchShapeError(
+            f"express: the {type(quantity).__name__}'s batch shape {qb} and the transform's "
+            f"{tb} (e.g. one per query time) do not broadcast together; give one quantity, "
+            "one per time, or a batch that broadcasts with the times"
+        ) from None
     if isinstance(quantity, Point):
         p = np.einsum("...ij,...j->...i", c, quantity.coords) + T_A_B.translation
         cov = _rotate_cov(c, quantity.covariance)

@@ -27,12 +27,15 @@ def bool_result(r: Any, who: str, about: Any) -> bool:
     )
 
 
-def number_result(r: Any, who: str, about: Any) -> float:
-    """What ``utility`` or ``priority`` returned, as one float; None, NaN, strings and arrays of
-    more than one value are refused (-inf ranks a derivation last)."""
+def number_result(r: Any, who: str, about: Any, *, lower_first: bool = False) -> float:
+    """What ``utility`` (higher is better: -inf ranks a derivation last) or ``priority``
+    (``lower_first``: the lowest is extended first, +inf last) returned, as one float; None,
+    NaN, strings and arrays of more than one value are refused."""
+    order, last = ("lower is extended first", "inf") if lower_first else (
+        "higher is better", "-inf")
     if r is None or isinstance(r, str | bytes):
         raise CallbackError(
-            f"{who} must return a number (higher is better; -inf ranks last); it returned "
+            f"{who} must return a number ({order}; {last} ranks last); it returned "
             f"{show(r)} for {about!r}"
         )
     try:
@@ -49,7 +52,7 @@ def number_result(r: Any, who: str, about: Any) -> float:
     val = float(arr.reshape(()))
     if np.isnan(val):
         raise CallbackError(
-            f"{who} returned NaN for {about!r}; return -inf for a derivation to rank last"
+            f"{who} returned NaN for {about!r}; return {last} for it to rank last ({order})"
         )
     return val
 

@@ -150,7 +150,7 @@ def _checked_priority(
     user = priority
 
     def checked(p: PartialPath) -> float:
-        return number_result(user(p), "priority", p)
+        return number_result(user(p), "priority", p, lower_first=True)
 
     return checked
 

@@ -38,6 +38,8 @@ def shortest_path(
         return []
     if src in banned_nodes or dst in banned_nodes:
         return None
+    if getattr(adj, "directed", False):
+        return _forward_shortest_path(adj, src, dst, banned_edges, banned_nodes)
     # forward parents: node -> (previous node, hop into node); backward: node -> (next, hop out)
     # parents: node -> (neighbour towards the root, edge, direction of the hop as walked)
     fwd_parent: dict[str, tuple[str, Edge, bool] | None] = {src: None}
@@ -86,6 +88,39 @@ def shortest_path(
             fwd_frontier = nxt
         else:
             bwd_frontier = nxt
+    return None
+
+
+def _forward_shortest_path(
+    adj: Adjacency,
+    src: str,
+    dst: str,
+    banned_edges: frozenset[int] | set[int],
+    banned_nodes: frozenset[str] | set[str],
+) -> list[Hop] | None:
+    """:func:`shortest_path` over a directed adjacency (``adj.directed``: each node lists
+    only the edges leaving it, as an implicit graph's provider gives them): breadth first from
+    ``src`` alone, every edge walked forward. (Searching back from ``dst`` would walk the edges
+    leaving each node as if they arrived there: inverted edges, and paths missed.)"""
+    parent: dict[str, tuple[str, Edge, bool] | None] = {src: None}
+    frontier = [src]
+    while frontier:
+        nxt: list[str] = []
+        for node in frontier:
+            for edge, nbr, fwd in adj.get(node, ()):
+                if nbr in parent or nbr in banned_nodes or edge.id in banned_edges:
+                    continue
+                parent[nbr] = (node, edge, fwd)
+                if nbr == dst:
+                    hops: list[Hop] = []
+                    cur = nbr
+                    while (pf := parent[cur]) is not None:
+                        hops.append(Hop(pf[1], pf[2]))
+                        cur = pf[0]
+                    hops.reverse()
+                    return hops
+                nxt.append(nbr)
+        frontier = nxt
     return None
 
 
