@@ -4,6 +4,7 @@ replication validated as a whole and applied all or nothing, gaps left by a wind
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
 import numpy as np
 import pytest
@@ -201,6 +202,9 @@ def _bad_batches(good):
     yield "a non-rotation", r(good, params=params), gsv.NotOnManifoldError, "invalid values"
     yield ("covariances of another shape", r(good, covariances=np.zeros((len(good), 3, 3))),
            gsv.ShapeError, "covariances")
+    times = np.array(good.times)
+    times[3] = times[2]
+    yield "two samples at one time", r(good, times=times), gsv.InvalidTimeError, "one time"
 
 
 @pytest.mark.parametrize("case", [c[0] for c in _bad_batches(_basis().replication_batch(0))])
@@ -297,3 +301,32 @@ def test_a_bad_type_default_interpolation_is_refused():
 
     with pytest.raises(gsv.InvalidArgumentError, match="Odd.default_interpolation"):
         gsv.StateVariable("odd", Odd)
+
+
+def test_a_derived_state_variables_function_gives_one_value_or_one_per_time():
+    """A result of batch shape (1,) for two times is refused (it was broadcast: wrong numbers);
+    shape () is one value for every time."""
+    a = gsv.StateVariable("a", gsv.Offset)
+    a.update_many(np.array([0.0, 1.0, 3.0]), gsv.Offset(np.array([1.0, 2.0, 4.0])))
+    bad = gsv.DerivedStateVariable("d", gsv.Offset, [a], lambda t, x: gsv.Offset(x.value[:1]))
+    with pytest.raises(gsv.CallbackError, match=r"batch shape \(1,\) for times of shape \(2,\)"):
+        bad.at(np.array([0.5, 2.0]))
+    one = gsv.DerivedStateVariable("e", gsv.Offset, [a], lambda t, x: gsv.Offset(7.0))
+    np.testing.assert_array_equal(one.at(np.array([0.5, 2.0])).value, [7.0, 7.0])
+
+
+def test_a_derived_state_variables_version_only_grows():
+    """set_inputs to inputs of lower versions: the version still grows (it went down and came
+    back to an old value, so a cache keyed by it could answer a stale value)."""
+    a = gsv.StateVariable("a", gsv.Offset)
+    for k in range(5):
+        a.update(float(k), gsv.Offset(float(k)))
+    b = gsv.StateVariable("b", gsv.Offset)
+    d = gsv.DerivedStateVariable("d", gsv.Offset, [a], lambda t, x: x)
+    seen = [d.version]
+    d.set_inputs([b])
+    seen.append(d.version)
+    for k in range(3):
+        b.update(float(k), gsv.Offset(100.0 + k))
+        seen.append(d.version)
+    assert all(y > x for x, y in itertools.pairwise(seen)), seen

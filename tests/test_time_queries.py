@@ -520,3 +520,22 @@ def test_time_travel_through_an_end_node():
     c = g.relationship_across_times("odom", np.array([1.0, 2.0]), "odom", np.array([3.0, 4.0]),
                                     fixed="odom")
     assert c.shape == (2,) and np.allclose(c.params, np.eye(4))
+
+
+def test_latest_over_edges_whose_data_has_no_end():
+    """An edge whose coverage has no end (a Kepler orbit) bounds no latest time: the latest
+    common time is the other edges' (it evaluated at t=inf and raised InvalidTimeError); with
+    no edge that ends there is no latest time, and the error says to pass t=."""
+    g = gsv.BasisGSV("g", gsv.Transform)
+    g.add_edge("M", "O", gsv.KeplerConic([7e6, 0, 0], [0, 7.5e3, 0], 0.0, 3.986e14))
+    with pytest.raises(gsv.TimeRequiredError, match="no latest time .* pass t="):
+        g.relationship_latest("M", "O")
+    sv = gsv.StateVariable("s", gsv.Transform)
+    sv.update(0.0, gsv.Transform.identity())
+    sv.update(5.0, gsv.Transform.identity())
+    g.add_edge("O", "P", sv)
+    v, t = g.relationship_latest("M", "P")
+    assert t == 5.0
+    np.testing.assert_allclose(v.translation, g.relationship("M", "P", t=5.0).translation)
+    v, stamps = g.relationship_latest("M", "P", per_edge=True)
+    assert stamps == (5.0, 5.0)

@@ -843,3 +843,56 @@ def test_classes_reach_each_other_only_through_the_internal_protocol():
         if name in only_here - allowed
     ]
     assert outside == []
+
+
+def test_a_piecewise_timeline_reads_its_pieces_coverage_live():
+    """A sampled piece that grows answers its new times through the piecewise timeline (its
+    coverage was fixed when the piecewise was made: false gap errors); a piece grown into the
+    next one's window answers until the next one starts."""
+    T0 = gsv.Transform.identity()
+    live = gsv.SampledTimeline(gsv.Transform, name="live")
+    live.append(0.0, T0)
+    live.append(5.0, T0)
+    later = gsv.ConstantTimeline(gsv.Transform.from_components([1.0, 0, 0]), start=10.0,
+                                 end=20.0, name="later")
+    pw = gsv.PiecewiseTimeline([live, later])
+    with pytest.raises(gsv.TimelineRangeError, match="gap"):
+        pw.at(7.0)
+    live.append(8.0, gsv.Transform.from_components([8.0, 0, 0]))
+    assert pw.covers(7.0) and pw.coverage == (0.0, 20.0)
+    assert pw.at(7.0).translation[0] == pytest.approx(live.at(7.0).translation[0])
+    live.append(12.0, T0)
+    assert pw.at(11.0).translation[0] == 1.0  # the later piece, from its start
+
+
+def test_one_sample_keeps_its_rate_in_every_mode():
+    """A history of one sample answers at that time with the sample's rate (it answered a zero
+    rate, in the kernel too), as a second sample then does."""
+    for mode in ("linear", "hold", "hermite"):
+        sv = gsv.StateVariable("s", gsv.Offset, interpolation=mode)
+        sv.update(1.0, gsv.Offset(2.0, derivative=0.5))
+        assert float(np.asarray(sv.at(1.0).derivative).ravel()[0]) == 0.5, mode
+    g = gsv.BasisGSV("g", gsv.Transform)
+    sv = gsv.StateVariable("t", gsv.Transform)
+    sv.update(1.0, gsv.Transform.from_components([1, 2, 3], velocity=[0.5, 0, 0]))
+    g.add_edge("A", "B", sv)
+    np.testing.assert_allclose(g.relationship("A", "B", 1.0).velocity, [0.5, 0, 0])
+
+
+def test_update_many_in_replace_mode_replaces_as_updates_do():
+    """on_duplicate='replace': update_many merges as one update per sample would (it refused
+    times at or before the latest); without it the message names the latest sample only when
+    there is one."""
+    a = gsv.StateVariable("a", gsv.Offset, on_duplicate="replace")
+    b = gsv.StateVariable("b", gsv.Offset, on_duplicate="replace")
+    for sv in (a, b):
+        sv.update_many(np.arange(5.0), gsv.Offset(np.arange(5.0)))
+    a.update_many(np.array([3.0, 1.0, 6.0]), gsv.Offset(np.array([30.0, 10.0, 60.0])))
+    for t, v in ((3.0, 30.0), (1.0, 10.0), (6.0, 60.0)):
+        b.update(t, gsv.Offset(v))
+    np.testing.assert_array_equal(a.timeline.times, b.timeline.times)
+    np.testing.assert_array_equal(a.at(a.timeline.times).value, b.at(b.timeline.times).value)
+    strict = gsv.StateVariable("c", gsv.Offset)
+    with pytest.raises(gsv.InvalidTimeError) as err:
+        strict.update_many([2.0, 1.0], gsv.Offset(np.array([1.0, 2.0])))
+    assert "-inf" not in str(err.value) and "increase strictly" in str(err.value)

@@ -401,8 +401,9 @@ inline const double *hop_value(const Hop &h, double t, double *buf, double *tmp,
     const double *src;
     double stored_rate[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
     if (COV) has_cov = h.covs != nullptr;
-    if (n == 1) {
+    if (n == 1) {  // the one sample, with its rate if it has one
         src = P;
+        if (RATE && h.rates != nullptr) std::memcpy(stored_rate, h.rates, sizeof stored_rate);
         if (COV && has_cov) std::memcpy(cov, h.covs, 36 * sizeof(double));
     } else {
         const double t0 = T[k];

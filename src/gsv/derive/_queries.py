@@ -280,9 +280,13 @@ class DerivationQueries:
 
         def build(hops: tuple[Hop, ...]) -> Derivation:
             if per_edge:
-                stamps = tuple(
-                    None if (sp := edge_span(h.edge)) is None else sp[1] for h in hops
-                )
+                spans = [edge_span(h.edge) for h in hops]
+                # an edge without end: the latest time of the edges that end (none: refused)
+                common = (latest_common_time(hops)
+                          if any(sp is not None and not np.isfinite(sp[1]) for sp in spans)
+                          else None)
+                stamps = tuple(None if sp is None else sp[1] if np.isfinite(sp[1]) else common
+                               for sp in spans)
                 return Derivation(view, frm, to, hops, None, stamps)
             return Derivation(view, frm, to, hops, latest_common_time(hops))
 

@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from .._arrays import BoolArray
-from ..errors import TimelineRangeError
+from ..errors import TimelineRangeError, TimeRequiredError
 from ..graph import Hop
 from ..relations import Relationship
 
@@ -81,11 +81,21 @@ def edge_span(edge: Any) -> tuple[float, float] | None:
 
 
 def latest_common_time(hops: tuple[Hop, ...]) -> float | None:
+    """The latest time every time-varying edge of ``hops`` has data (None: all constant).
+    An edge whose coverage has no end (a Kepler orbit, a constant timeline without ``end``)
+    bounds nothing; when no edge has an end there is no latest time: TimeRequiredError."""
     spans = [s for s in (edge_span(h.edge) for h in hops) if s is not None]
     if not spans:
         return None
     lo = max(s[0] for s in spans)
-    hi = min(s[1] for s in spans)
+    ends = [s[1] for s in spans if np.isfinite(s[1])]
+    if not ends:
+        labels = ", ".join(h.edge.label() for h in hops if edge_span(h.edge) is not None)
+        raise TimeRequiredError(
+            f"the path's time-varying edges ({labels}) have data without end, so there is no "
+            "latest time to answer at; pass t="
+        )
+    hi = min(ends)
     if hi < lo:
         raise TimelineRangeError(
             "the edges of this path have no time in common: their data spans do not overlap "

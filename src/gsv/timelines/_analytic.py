@@ -308,8 +308,8 @@ class ChebyshevTimeline(Timeline):
     ``rotation``) or ``(records, n)`` (``Offset``). Type 2: the velocity is ``dx/dtau / radius``.
     Type 3: pass ``velocity_coefficients`` of the same shape.
 
-    ``time_scale`` multiplies times before evaluation and ``position_scale`` the result, e.g.
-    ``position_scale=1000`` for kilometres to metres (rates are scaled consistently).
+    ``position_scale`` multiplies the result, e.g. ``position_scale=1000`` for kilometres to
+    metres (rates are scaled consistently); ``init`` and ``intlen`` are in the query's seconds.
 
     ``copy=False`` uses float64 coefficient arrays (either byte order) as given, without the
     copy and the finiteness check: for read-only views of a memory-mapped file (an SPK's
@@ -410,6 +410,9 @@ class PiecewiseTimeline(Timeline):
 
     Each piece answers the times in its own coverage (a shared endpoint goes to the later
     piece); a time in a gap between pieces raises :class:`~gsv.errors.TimelineRangeError`.
+    The pieces' coverage is read as it is now (a sampled piece that grows, or whose window
+    moves, answers its new times); a piece grown into the next one's window answers only until
+    the next one starts.
     """
 
     def __init__(
@@ -446,12 +449,25 @@ class PiecewiseTimeline(Timeline):
                 )
         super().__init__(rt, name=name, extrapolation=extrapolation)
         self.pieces = tuple(ordered)
-        self._starts = np.array([p.coverage[0] for p in ordered])
-        self._ends = np.array([p.coverage[1] for p in ordered])
+        self._bounds_key: tuple[int, ...] | None = None
+        self._bounds_now: tuple[tuple[Timeline, ...], FloatArray, FloatArray] | None = None
+
+    def _bounds(self) -> tuple[tuple[Timeline, ...], FloatArray, FloatArray]:
+        """The pieces in order of their coverage now, with its starts and ends (recomputed
+        when a piece's version changes: a sampled piece grows, its window moves)."""
+        key = tuple(p.version for p in self.pieces)
+        got = self._bounds_now
+        if got is None or key != self._bounds_key:
+            order = tuple(sorted(self.pieces, key=lambda p: p.coverage[0]))
+            got = (order, np.array([p.coverage[0] for p in order]),
+                   np.array([p.coverage[1] for p in order]))
+            self._bounds_now, self._bounds_key = got, key  # (one tuple: readers see one)
+        return got
 
     @property
     def coverage(self) -> tuple[float, float]:
-        return float(self._starts[0]), float(self._ends[-1])
+        _, starts, ends = self._bounds()
+        return float(starts[0]), float(ends[-1])
 
     @property
     def version(self) -> int:
@@ -459,8 +475,9 @@ class PiecewiseTimeline(Timeline):
 
     def covers(self, t: Any) -> BoolArray:
         tt = as_times(t, f"{self.name}.covers")
-        idx = np.clip(np.searchsorted(self._starts, tt, side="right") - 1, 0, len(self.pieces) - 1)
-        inside: BoolArray = (tt >= self._starts[idx]) & (tt <= self._ends[idx])
+        _, starts, ends = self._bounds()
+        idx = np.clip(np.searchsorted(starts, tt, side="right") - 1, 0, len(self.pieces) - 1)
+        inside: BoolArray = (tt >= starts[idx]) & (tt <= ends[idx])
         if self.extrapolation == "hold":
             lo, hi = self.coverage
             inside = inside | (tt < lo) | (tt > hi)
@@ -469,19 +486,20 @@ class PiecewiseTimeline(Timeline):
     def _inside(self, tt: FloatArray) -> Relationship:
         if tt.ndim == 0:
             return self._inside(tt.reshape(1))[0]
-        idx = np.clip(np.searchsorted(self._starts, tt, side="right") - 1, 0, len(self.pieces) - 1)
-        gap = tt > self._ends[idx]
+        pieces, starts, ends = self._bounds()
+        idx = np.clip(np.searchsorted(starts, tt, side="right") - 1, 0, len(pieces) - 1)
+        gap = tt > ends[idx]
         if np.any(gap):
             j = int(np.ravel(idx[gap])[0])
             raise range_error(
-                self.name, tt[gap], self.coverage,
-                gap=f"between pieces {self.pieces[j].name!r} (ends {float(self._ends[j])!r}) "
-                f"and {self.pieces[j + 1].name!r} (starts {float(self._starts[j + 1])!r})",
+                self.name, tt[gap], (float(starts[0]), float(ends[-1])),
+                gap=f"between pieces {pieces[j].name!r} (ends {float(ends[j])!r}) "
+                f"and {pieces[j + 1].name!r} (starts {float(starts[j + 1])!r})",
             )
         parts: list[tuple[BoolArray, Relationship]] = []
         for j in np.unique(idx):
             mask = idx == j
-            parts.append((mask, self.pieces[int(j)]._query(tt[mask])[0]))
+            parts.append((mask, pieces[int(j)]._query(tt[mask])[0]))
         if len(parts) == 1:
             return parts[0][1]
         return merge(self.relation_type, tt.shape, parts)

@@ -17,7 +17,6 @@ from ..errors import (
     ArgumentTypeError,
     CallbackError,
     GSVError,
-    InvalidRelationshipError,
     TopologyError,
     WriteAccessError,
 )
@@ -32,8 +31,10 @@ class DerivedStateVariable(StateVariable[R]):
     """A state computed from other state variables: ``function(t, *input_values) -> value``.
 
     Inputs are evaluated at the query time (one call for an array of times, so the function
-    should be vectorized over a leading batch axis). The version is the sum of the inputs'
-    versions plus its own, so caches keyed by it follow every input.
+    should be vectorized over a leading batch axis); it returns one value per time (batch
+    shape ``t.shape``) or one value for all of them (shape ``()``). The version is the sum of
+    the inputs' versions plus an offset of its own, so caches keyed by it follow every input;
+    it only grows (``set_inputs`` sets the offset above every version given out before).
     """
 
     role: Role = "derived"
@@ -81,8 +82,11 @@ class DerivedStateVariable(StateVariable[R]):
                 f"DerivedStateVariable {self.name!r}: inputs would form a cycle "
                 + " → ".join(repr(p) for p in path)
             )
+        prev = self.version  # (0 before the first inputs)
         self._inputs = inputs
-        self._own_version += 1
+        # the new inputs' versions may sum lower than the old ones': offset past ``prev``, so
+        # that the version never repeats (a cache keyed by it would answer stale values)
+        self._own_version = prev + 1 - sum(x.version for x in inputs)
 
     def _write(self, writer: object = None, token: int = 0) -> SampleSink:
         raise WriteAccessError(
@@ -159,13 +163,13 @@ class DerivedStateVariable(StateVariable[R]):
                 f"expected {self.relation_type.__name__}"
             )
         if out.shape != tt.shape:
-            try:
-                out = out.broadcast_to(tt.shape)
-            except (ValueError, InvalidRelationshipError):
+            if out.shape != ():  # (a (1,) result copied to every time would be wrong numbers)
                 raise CallbackError(
                     f"DerivedStateVariable {self.name!r}: function returned batch shape "
-                    f"{out.shape} for times of shape {tt.shape}"
-                ) from None
+                    f"{out.shape} for times of shape {tt.shape}; return one value per time "
+                    "(the times' shape) or one for all (shape ())"
+                )
+            out = out.broadcast_to(tt.shape)
         if out._known and not (np.all(np.isfinite(out._params))
                                and (out._cov is None or np.all(np.isfinite(out._cov)))):
             raise CallbackError(

@@ -82,10 +82,11 @@ class SampleLookup:
         times, params = a.times[sl], a.params[sl]
         cov = None if a.cov is None else a.cov[sl]
         rates = None if a.rate is None else a.rate[sl]
-        if len(times) == 1:
+        if len(times) == 1:  # the one sample, with its rate if it has one
             c = None if cov is None else spread(cov[0], tt.shape)
-            return cls.core.new(spread(params[0], tt.shape), c, True,
-                                np.zeros(tt.shape + (cls.dof,)))
+            r = (np.zeros(tt.shape + (cls.dof,)) if rates is None
+                 else spread(rates[0], tt.shape))
+            return cls.core.new(spread(params[0], tt.shape), c, True, r)
         i, s, dt = locate(times, tt)
         if self.interpolation == "hold":
             j = np.where(s >= 1.0, i + 1, i)

@@ -108,6 +108,11 @@ class ProxyStateVariable(StateVariable[R]):
                 f"{what}: batch.through ({through}) is before batch.since ({since})"
             )
         tt, params, cov, rate = self._checked_arrays(batch, what)
+        if len(tt) > 1 and len(np.unique(tt)) != len(tt):  # a basis holds one sample per time
+            raise InvalidTimeError(
+                f"{what}: the batch holds two samples at one time; a replication batch has "
+                "one sample per time (the basis's latest)"
+            )
         if len(tt) > through - since:
             raise InvalidArgumentError(
                 f"{what}: a batch from sequence {since} through {through} holds at most "

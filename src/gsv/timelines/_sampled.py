@@ -196,14 +196,19 @@ class SampledTimeline(Timeline):
         """:class:`~gsv.timelines._protocol.SampleSink`: ``update_many``."""
         tt = as_times(times, f"{self.name}.update_many")
         self._check_values(values, f"{self.name}.update_many", tt.shape)
+        if not len(tt):
+            return
+        if self.on_duplicate == "replace":  # as one update per sample, in batch order
+            self._buffer.merge(tt, values._params, values._cov, values._rate)
+            return
         last = self._buffer.last_time
-        if len(tt) and (np.any(np.diff(tt) <= 0) or tt[0] <= last):
+        if (tt[1:] <= tt[:-1]).any() or tt[0] <= last:
+            after = f" and come after the latest sample t={last!r}" if len(self._buffer) else ""
             raise InvalidTimeError(
-                f"{self.name}.update_many: times must increase strictly and come after the "
-                f"latest sample t={last!r}"
+                f"{self.name}.update_many: times must increase strictly{after} (or create the "
+                "state variable with on_duplicate='replace')"
             )
-        if len(tt):
-            self._buffer.extend(tt, values._params, values._cov, values._rate)
+        self._buffer.extend(tt, values._params, values._cov, values._rate)
 
     def _append(self, t: Any, value: Relationship) -> None:
         """:class:`~gsv.timelines._protocol.SampleSink`: ``update``."""
