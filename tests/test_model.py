@@ -634,3 +634,77 @@ def test_numbers_in_a_model_are_toml_numbers() -> None:
     with pytest.raises(ModelError, match="'quaternion' must be 4 finite numbers"):
         loads('gsv_model = 1\n[constants.cam]\ntype = "Transform"\n'
               'rotation = { quaternion = [0, 0, 0, "1"] }\n')
+
+
+def test_cli_shows_bracketed_names_and_writes_strict_json(tmp_path) -> None:
+    """Rich reads "[...]" as markup: GSV labels in hops ("[rf]"), names such as "q[x]" and
+    gsv's own messages ("[deployments.b]") lost their brackets. And --json writes RFC 8259
+    JSON: an unknown value or a -inf utility is null, not NaN or -Infinity."""
+    runner = CliRunner()
+    out = runner.invoke(app, ["query", str(LINKS), "transmitter", "radiated", "--graph", "rf",
+                              "--explain"])
+    assert out.exit_code == 0, out.output
+    assert "transmitter→amplifier 'amplifier' [rf]" in out.output
+    model = tmp_path / "m.toml"
+    model.write_text('gsv_model = 1\n[deployments.a]\n[constants.k]\ntype = "Offset"\n'
+                     'value = 1.0\n[gsvs."bus[red]"]\ntype = "Offset"\ndeployment = "b"\n'
+                     'edges = [{ from = "p", to = "q[x]", constant = "k" }]\n')
+    out = runner.invoke(app, ["check", str(model)])
+    assert out.exit_code == 1 and "[deployments.b]" in out.output  # (the line may wrap)
+    model.write_text(model.read_text().replace('deployment = "b"', 'deployment = "a"'))
+    out = runner.invoke(app, ["show", str(model)])
+    assert out.exit_code == 0 and "q[x]" in out.output and "bus[red]" in out.output
+    lb = tmp_path / "lb.toml"
+    lb.write_text('gsv_model = 1\n[deployments.a]\n[constants.up]\ntype = "Link"\n'
+                  'value = 1000.0\n[gsvs.comms]\ntype = "Link"\ndeployment = "a"\n'
+                  'edges = [{ from = "rover", to = "DSN", constant = "up" }]\n')
+    out = runner.invoke(app, ["query", str(lb), "DSN", "rover", "--graph", "comms", "--json"])
+    assert out.exit_code == 0, out.output
+    assert "NaN" not in out.output and "Infinity" not in out.output
+    json.loads(out.output)  # strict
+
+
+def test_check_finds_what_would_fail_later(tmp_path) -> None:
+    """Two edges of one name in a GSV, a GSV and a composite of one name, a joint covariance
+    that is not PSD (found by building), a file that is not UTF-8: all problems of check,
+    instead of "no problems" and a failure at query time (or a traceback)."""
+    runner = CliRunner()
+    base = ('gsv_model = 1\n[deployments.a]\n[constants.k1]\ntype = "Offset"\nvalue = 1\n'
+            'sigma = 0.1\n[constants.k2]\ntype = "Offset"\nvalue = 2\nsigma = 0.1\n'
+            '[gsvs.G]\ntype = "Offset"\ndeployment = "a"\n'
+            'edges = [{ from = "p", to = "q", constant = "k1", name = "e1" }, '
+            '{ from = "q", to = "r", constant = "k2", name = "E2" }]\n')
+    f = tmp_path / "m.toml"
+    f.write_text(base.replace('"E2"', '"e1"'))
+    out = runner.invoke(app, ["check", str(f)])
+    assert out.exit_code == 1 and "edge name 'e1' is used twice in GSV 'G'" in out.output
+    f.write_text(base + '[composites.G]\ndeployment = "a"\nmembers = ["G"]\n')
+    out = runner.invoke(app, ["check", str(f)])
+    assert out.exit_code == 1 and "'G' names a GSV already" in out.output
+    f.write_text(base.replace('"E2"', '"e2"')
+                 + 'dependencies = [{ edges = ["e1", "e2"], cross_covariance = [[0.5]] }]\n')
+    out = runner.invoke(app, ["check", str(f)])
+    assert out.exit_code == 1 and "not positive semi-definite" in out.output
+    f.write_bytes(b'gsv_model = 1\nname = "caf\xe9"\n')
+    out = runner.invoke(app, ["check", str(f)])
+    assert out.exit_code == 1 and "m.toml:2:1: not UTF-8" in out.output
+
+
+def test_small_cli_and_model_messages() -> None:
+    """A Gain given as a ratio with its error in dB; a reflection named as one; "fewest hops"
+    counts hops; a query without --at says --at; gsv run refuses --seconds -1 and nan."""
+    g = loads('gsv_model = 1\n[constants.w]\ntype = "Gain"\nvalue = 0.5\nsigma_db = 0.1\n')
+    assert g.constants["w"].params.ravel()[0] == pytest.approx(np.log(0.5))
+    with pytest.raises(ModelError, match="its determinant is -1: a reflection"):
+        loads('gsv_model = 1\n[constants.m]\ntype = "Transform"\nrotation = { matrix = '
+              '[[1, 0, 0], [0, 1, 0], [0, 0, -1]] }\n')
+    runner = CliRunner()
+    res = runner.invoke(app, ["query", str(LINKS), "rover", "DSN", "--graph", "comms",
+                              "--policy", "fewest hops", "--n", "2", "--json"])
+    assert res.exit_code == 0, res.output
+    assert [d["utility"] for d in json.loads(res.output)["derivations"]] == [-1.0, -2.0]
+    res = runner.invoke(app, ["query", str(ROVER), "D", "E"])
+    assert res.exit_code == 1 and "--at" in res.output
+    for bad in ("-1", "nan"):
+        res = runner.invoke(app, ["run", str(ROVER), "-d", "ground", "--seconds", bad])
+        assert res.exit_code == 2 and "--seconds is a finite number" in res.output

@@ -19,6 +19,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from datetime import datetime, timedelta
@@ -27,6 +28,7 @@ from typing import Annotated, Any, NoReturn
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
@@ -34,11 +36,41 @@ from . import Gain, Link, Offset, Relationship, Transform, Traversability, __ver
 from . import budget as gbudget
 from . import io as gio
 from . import model as gmodel
-from .errors import GSVError
+from .errors import GSVError, TimeRequiredError
 
 app = typer.Typer(help="Graph State Variables: relationships on graphs of reference points.",
                   no_args_is_help=True, add_completion=False)
 console = Console(width=140)
+
+
+def _finite(x: Any) -> Any:
+    """``x`` with every NaN or infinite number as None (strict JSON has neither)."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_finite(v) for v in x]
+    return x
+
+
+def _dumps(obj: Any, **kw: Any) -> str:
+    """JSON as RFC 8259 has it: NaN and infinities (an unknown value, a -inf utility) as
+    null."""
+    import json
+
+    return json.dumps(_finite(obj), allow_nan=False, **kw)
+
+
+class _Table(Table):
+    """A rich table whose title and cells are text, not markup: names such as a GSV's
+    "[rf]" in an edge label, or a node "q[x]", are shown as written."""
+
+    def __init__(self, *args: Any, title: str | None = None, **kw: Any) -> None:
+        super().__init__(*args, title=None if title is None else escape(title), **kw)
+
+    def add_row(self, *cells: Any, **kw: Any) -> None:
+        super().add_row(*(escape(c) if isinstance(c, str) else c for c in cells), **kw)
 
 TYPES: list[tuple[type[Relationship], str, str, str, str]] = [
     (Transform, "6-DOF rigid transform T_A_B (pose of B in A)", "T_A_B @ T_B_C", "closed form",
@@ -255,14 +287,13 @@ def _brief_bag(path: Path, invalid: Any = "raise") -> Rows:
 def _print_rows(tables: list[Rows], as_json: bool) -> None:
     """Tables as rich tables, or (``--json``) as a list of {title, rows: [{column: cell}]}."""
     if as_json:
-        import json
 
-        print(json.dumps([{"title": title, "rows": [dict(zip(cols, r, strict=True))
+        print(_dumps([{"title": title, "rows": [dict(zip(cols, r, strict=True))
                                                      for r in rows]}
                           for title, cols, rows in tables], indent=2))
         return
     for title, cols, rows in tables:
-        table = Table(title=title)
+        table = _Table(title=title)
         for col in cols:
             table.add_column(col)
         for r in rows:
@@ -300,7 +331,7 @@ def brief(files: Annotated[list[Path], typer.Argument(exists=True, readable=True
             else:
                 tables.append(_brief_bag(path, "skip" if skip_invalid else "raise"))
         except (OSError, gio.FormatError) as exc:
-            console.print(f"[red]error[/red]: {exc}")
+            console.print(f"[red]error[/red]: {escape(str(exc))}")
             raise typer.Exit(code=1) from None
     _print_rows(tables, as_json)
 
@@ -359,7 +390,7 @@ def _load(model: Path) -> gmodel.Model:
         return gmodel.load_model(model)
     except gmodel.ModelError as exc:
         for p in exc.problems:
-            console.print(f"[red]{p}[/red]", highlight=False)
+            console.print(f"[red]{escape(str(p))}[/red]", highlight=False)
         raise typer.Exit(code=1) from None
 
 
@@ -378,7 +409,7 @@ def _built(m: gmodel.Model, deployment: str | None = None, dep: Any = None) -> g
         return m.build(deployment, with_deployment=dep, progress=progress)
     except gmodel.ModelError as exc:
         for p in exc.problems:
-            console.print(f"[red]{p}[/red]", highlight=False)
+            console.print(f"[red]{escape(str(p))}[/red]", highlight=False)
         raise typer.Exit(code=1) from None
     except GSVError as exc:  # what the checks could not foresee still gets gsv's message
         _failed(exc)
@@ -394,12 +425,12 @@ def _pick(built: gmodel.Built, graph: str | None, *, composites_only: bool = Fal
     if graph is None:
         if len(built.composites) != 1:
             console.print("[red]error[/red]: name the graph with --graph; the model has "
-                          f"{', '.join(sorted(graphs)) or 'none'}")
+                          f"{escape(', '.join(sorted(graphs)) or 'none')}")
             raise typer.Exit(code=2)
         graph = next(iter(built.composites))
     if graph not in graphs:
-        console.print(f"[red]error[/red]: no graph {graph!r}; the model has "
-                      f"{', '.join(sorted(graphs))}")
+        console.print(f"[red]error[/red]: no graph {escape(repr(graph))}; the model has "
+                      f"{escape(', '.join(sorted(graphs)))}")
         raise typer.Exit(code=2)
     return graphs[graph], graph
 
@@ -421,14 +452,13 @@ def show(
 ) -> None:
     """Print what a model declares: state variables (type, deployment, estimator), constants
     (their values), sources, GSVs with their edges, composites."""
-    import json
 
     m = _load(model)
     if as_json:
-        print(json.dumps(m.data, indent=2))
+        print(_dumps(m.data, indent=2))
         return
-    console.print(f"[bold]{m.name}[/bold] ({model})")
-    svs = Table(title="state variables")
+    console.print(f"[bold]{escape(str(m.name))}[/bold] ({escape(str(model))})")
+    svs = _Table(title="state variables")
     for col in ("name", "type", "deployment", "estimator", "interpolation", "window (s)"):
         svs.add_column(col)
     for name, sv in m.table("state_variables").items():
@@ -436,17 +466,18 @@ def show(
                     sv.get("estimator", f"derived by {sv.get('function')}"),
                     str(sv.get("interpolation", "default")), str(sv.get("window", "-")))
     console.print(svs)
-    consts = Table(title="constants")
+    consts = _Table(title="constants")
     for col in ("name", "type", "value"):
         consts.add_column(col)
     for name, value in m.constants.items():
         consts.add_row(name, type(value).__name__, repr(value))
     console.print(consts)
     for name, src in m.table("sources").items():
-        console.print(f"source [bold]{name}[/bold]: {src['reader']} "
-                      f"{src.get('path') or ', '.join(src.get('paths', []))}", highlight=False)
+        where = src.get("path") or ", ".join(src.get("paths", []))
+        console.print(f"source [bold]{escape(str(name))}[/bold]: "
+                      f"{escape(str(src['reader']))} {escape(str(where))}", highlight=False)
     for name, g in m.table("gsvs").items():
-        table = Table(title=f"GSV {name} ({g['type']}, deployment {g['deployment']}"
+        table = _Table(title=f"GSV {name} ({g['type']}, deployment {g['deployment']}"
                       + (f", estimator {g['estimator']})" if "estimator" in g else ")"))
         for col in ("from", "to", "source", "name"):
             table.add_column(col)
@@ -456,8 +487,9 @@ def show(
             table.add_row(e["from"], e["to"], held, str(e.get("name", "")))
         console.print(table)
     for name, c in m.table("composites").items():
-        console.print(f"composite [bold]{name}[/bold] in {c['deployment']}: "
-                      f"{', '.join(c['members'])}", highlight=False)
+        console.print(f"composite [bold]{escape(str(name))}[/bold] in "
+                      f"{escape(str(c['deployment']))}: {escape(', '.join(c['members']))}",
+                      highlight=False)
 
 
 def _root(parent: dict[str, str], x: str) -> str:
@@ -477,31 +509,34 @@ def check(
     which proxies it needs; per composite the nodes linking its members, its loops (where
     alternative derivations exist) and disconnected parts. Exit code 1 when the model has
     problems (each printed as file:line:column), 2 for bad usage."""
-    import json
 
     try:
         m = gmodel.load_model(model)
     except gmodel.ModelError as exc:
         if as_json:
-            print(json.dumps({"problems": [vars(p) for p in exc.problems]}, indent=2))
+            print(_dumps({"problems": [vars(p) for p in exc.problems]}, indent=2))
         else:
             for p in exc.problems:
-                console.print(f"[red]{p.file}:{p.line}:{p.column}[/red]: {p.message}",
+                console.print(f"[red]{p.file}:{p.line}:{p.column}[/red]: {escape(p.message)}",
                               highlight=False)
             console.print(f"{len(exc.problems)} problem(s)")
         raise typer.Exit(code=1) from None
     used = {x for c in m.table("composites") for x in m.composite_members(c)}
     read = [n for n in m.table("sources") if n in used]
-    built = _built(m) if read else None  # the sources' edges are in their files
+    # built, as every other command builds it: what only building finds (a dependency's joint
+    # covariance that is not positive semi-definite) fails the check too; and the sources'
+    # edges are in their files
+    built = _built(m)
     report = analysis(m, {n: built.gsvs[n] for n in read} if built else None)
     if as_json:
-        print(json.dumps(report, indent=2))
+        print(_dumps(report, indent=2))
         return
-    console.print(f"[bold]{m.name}[/bold] ({model}): {len(m.deployments)} deployments, "
+    console.print(f"[bold]{escape(str(m.name))}[/bold] ({escape(str(model))}): "
+                  f"{len(m.deployments)} deployments, "
                   f"{len(m.table('state_variables'))} state variables, "
                   f"{len(m.table('gsvs'))} GSVs, {len(m.table('composites'))} composites; "
                   "no problems")
-    table = Table(title="deployments")
+    table = _Table(title="deployments")
     for col in ("deployment", "estimates (estimator)", "basis GSVs", "composites",
                 "proxy GSVs it needs (from)"):
         table.add_column(col)
@@ -512,8 +547,9 @@ def check(
     console.print(table)
     for name, c in report["composites"].items():
         links = "; ".join(f"{n} ({', '.join(gs)})" for n, gs in c["links"].items()) or "none"
-        console.print(f"composite [bold]{name}[/bold] in {c['deployment']}: members "
-                      f"{', '.join(c['members'])}; links {links}; "
+        console.print(f"composite [bold]{escape(str(name))}[/bold] in "
+                      f"{escape(str(c['deployment']))}: members "
+                      f"{escape(', '.join(c['members']))}; links {escape(links)}; "
                       f"{c['loops']} loop(s) (alternative derivations); "
                       f"{len(c['parts'])} connected part(s)"
                       + ("" if len(c["parts"]) == 1 else ": " + " | ".join(
@@ -553,13 +589,12 @@ def query(
     n: Annotated[int, typer.Option("--n", min=1, help="how many derivations, best first")] = 1,
     explain: Annotated[bool, typer.Option("--explain", help="show every hop")] = False,
     policy: Annotated[str | None, typer.Option(
-        "--policy", help="a named arbitration policy of the model ([policies.NAME])")] = None,
+        "--policy", help="a named arbitration policy of the model (\\[policies.NAME])")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False,
 ) -> None:
     """The relationship FROM -> TO in a model's graph at a time: value, position and
     attitude sigma (the true ones: position_std, not rho), velocity, and the derivations
     ranked with their utility (--n), hop by hop (--explain)."""
-    import json
 
     import numpy as np
 
@@ -567,7 +602,7 @@ def query(
     try:
         m.policy(policy)
     except gmodel.ModelError as exc:
-        console.print(f"[red]{exc.problems[0]}[/red]", highlight=False)
+        console.print(f"[red]{escape(str(exc.problems[0]))}[/red]", highlight=False)
         raise typer.Exit(code=2) from None
     built = _built(m)
     g, graph = _pick(built, graph)
@@ -601,10 +636,10 @@ def query(
             row["hops"] = [repr(h) for h in d.hops]
         rows.append(row)
     if as_json:
-        print(json.dumps({"graph": graph, "from": frm, "to": to, "t": t,
+        print(_dumps({"graph": graph, "from": frm, "to": to, "t": t,
                           "derivations": rows}, indent=2))
         return
-    table = Table(title=f"{frm} → {to} in {graph}" + ("" if t is None else f" at t = {t!r} s"))
+    table = _Table(title=f"{frm} → {to} in {graph}" + ("" if t is None else f" at t = {t!r} s"))
     rt = g.relation_type
     unit = {"Offset": "", "Link": " (bit/s)", "Traversability": " (cost)"}.get(rt.__name__, "")
     moving = any("velocity_m_s" in row for row in rows)  # edges with rates (SPK, CK, ...)
@@ -630,7 +665,8 @@ def query(
     console.print(table)
     if explain:
         for row in rows:
-            console.print(f"{row['rank']}: " + "  ".join(row["hops"]), highlight=False)
+            console.print(f"{row['rank']}: " + "  ".join(row["hops"]), highlight=False,
+                          markup=False)  # hop labels name GSVs in brackets: "[rf]"
 
 
 @app.command()
@@ -668,9 +704,9 @@ def draw(
     try:
         gdraw.write(pic, output, engine="matplotlib" if engine == "matplotlib" else engine)
     except (ValueError, FileNotFoundError) as exc:
-        console.print(f"[red]error[/red]: {exc}")
+        console.print(f"[red]error[/red]: {escape(str(exc))}")
         raise typer.Exit(code=2) from None
-    console.print(f"wrote {output} ({len(pic.nodes)} nodes, {len(pic.edges)} edges)")
+    console.print(f"wrote {escape(str(output))} ({len(pic.nodes)} nodes, {len(pic.edges)} edges)")
 
 
 @app.command()
@@ -706,15 +742,17 @@ def plot(
                         title=f"{frm} → {to} in {graph}", attitude=a.attitude,
                         quantity=a.quantity, unit=a.unit)
     except (ValueError, OSError) as exc:  # a suffix other than .png/.svg, an unwritable path
-        console.print(f"[red]error[/red]: {exc}")
+        console.print(f"[red]error[/red]: {escape(str(exc))}")
         raise typer.Exit(code=2) from None
-    console.print(f"wrote {output}: {len(tt)} times, {len(a.labels)} derivations, "
+    console.print(f"wrote {escape(str(output))}: {len(tt)} times, {len(a.labels)} derivations, "
                   f"{a.switches} switch(es) of the chosen one")
 
 
 def _failed(exc: GSVError) -> NoReturn:
     """A query that failed for a reason gsv names: say it, exit code 1."""
-    console.print(f"[red]{type(exc).__name__}[/red]: {exc}", highlight=False)
+    hint = " (on the command line: --at)" if isinstance(exc, TimeRequiredError) else ""
+    console.print(f"[red]{type(exc).__name__}[/red]: {escape(str(exc))}{hint}",
+                  highlight=False)
     raise typer.Exit(code=1) from None
 
 
@@ -733,7 +771,6 @@ def budget(model: _MODEL, frm: Annotated[str, typer.Argument(metavar="FROM")],
     """The uncertainty budget of the chosen derivation of FROM -> TO: one term per edge and
     per dependency, largest first, adding up to the derived covariance; -o draws it as a bar
     chart (each term's share of the derived variance)."""
-    import json
 
     from . import draw as gdraw
 
@@ -751,16 +788,17 @@ def budget(model: _MODEL, frm: Annotated[str, typer.Argument(metavar="FROM")],
             gdraw.budget_chart(b, output, title=f"{frm} → {to} in {graph}{when}: "
                                f"{' → '.join(d.path)}")
         except OSError as exc:
-            console.print(f"[red]error[/red]: cannot write {output}: {exc}")
+            console.print(f"[red]error[/red]: cannot write {escape(str(output))}: "
+                          f"{escape(str(exc))}")
             raise typer.Exit(code=2) from None
     if as_json:
-        print(json.dumps({"path": list(d.path), "terms": [
+        print(_dumps({"path": list(d.path), "terms": [
             {"label": t.label, "kind": t.kind, "trace": float(t.trace),
              "fraction": float(t.fraction)} for t in b.terms]}, indent=2))
         return
     console.print(str(b), highlight=False, markup=False)  # "[rf]" is a GSV, not a style
     if output is not None:
-        console.print(f"wrote {output} ({len(b.terms)} terms)", highlight=False)
+        console.print(f"wrote {escape(str(output))} ({len(b.terms)} terms)", highlight=False)
 
 
 @app.command()
@@ -769,7 +807,6 @@ def fuse(model: _MODEL, frm: Annotated[str, typer.Argument(metavar="FROM")],
          as_json: _JSON = False) -> None:
     """The best linear unbiased estimate of FROM -> TO from all its derivations, shared edges
     and dependencies accounted for."""
-    import json
 
     import numpy as np
 
@@ -783,7 +820,7 @@ def fuse(model: _MODEL, frm: Annotated[str, typer.Argument(metavar="FROM")],
         out: dict[str, Any] = {"derivations": [list(d.path) for d in f.derivations],
                                "params": np.asarray(v.params).tolist(),
                                "covariance": np.asarray(v.covariance).tolist()}
-        print(json.dumps(out, indent=2))
+        print(_dumps(out, indent=2))
         return
     console.print(str(f), highlight=False, markup=False)
 
@@ -794,7 +831,6 @@ def consistency(model: _MODEL, at: _AT = None, graph: _GRAPH = None,
                 as_json: _JSON = False) -> None:
     """Check every independent loop of a model's graph (do its derivations agree within
     their uncertainty?) and rank suspect edges. Exit code 1 when a loop is inconsistent."""
-    import json
 
     g, _ = _model_graph(model, graph)
     try:
@@ -803,7 +839,7 @@ def consistency(model: _MODEL, at: _AT = None, graph: _GRAPH = None,
         _failed(exc)
     bad = [c for c in r.cycles if float(c.p_value) < alpha]
     if as_json:
-        print(json.dumps({"alpha": alpha, "cycles": [
+        print(_dumps({"alpha": alpha, "cycles": [
             {"path": [h.start for h in c.hops] + [c.hops[-1].end], "p_value": float(c.p_value),
              "dof": c.dof} for c in r.cycles],
             "suspects": [{"edge": e.label(), "explained": float(x)} for e, x in r.suspects]},
@@ -832,10 +868,14 @@ def run(
 
     from .deploy import ZenohTransport
 
+    if seconds is not None and not (math.isfinite(seconds) and seconds >= 0):
+        console.print(f"[red]error[/red]: --seconds is a finite number of seconds >= 0; got "
+                      f"{seconds!r}")
+        raise typer.Exit(code=2)
     m = _load(model)
     if deployment not in m.table("deployments"):
-        console.print(f"[red]error[/red]: no deployment {deployment!r}; the model has "
-                      f"{', '.join(m.deployments)}")
+        console.print(f"[red]error[/red]: no deployment {escape(repr(deployment))}; the model "
+                      f"has {escape(', '.join(m.deployments))}")
         raise typer.Exit(code=2)
     spec = m.table("deployments")[deployment]
     here = Path(m.path).resolve().parent
@@ -854,17 +894,18 @@ def run(
         _failed(exc)
     try:
         built = _built(m, deployment, dep)
-        console.print(f"deployment [bold]{deployment}[/bold] of {m.name}: estimates "
-                      f"{', '.join(built.state_variables) or 'nothing'}; GSVs "
-                      f"{', '.join(built.gsvs) or 'none'}; composites "
-                      f"{', '.join(built.composites) or 'none'}; store {path}", highlight=False)
+        told = (f"estimates {', '.join(built.state_variables) or 'nothing'}; GSVs "
+                f"{', '.join(built.gsvs) or 'none'}; composites "
+                f"{', '.join(built.composites) or 'none'}; store {path}")
+        console.print(f"deployment [bold]{escape(str(deployment))}[/bold] of "
+                      f"{escape(str(m.name))}: {escape(told)}", highlight=False)
         end = None if seconds is None else _t.monotonic() + seconds
         while end is None or _t.monotonic() < end:
             _t.sleep(1.0 if end is None else max(0.0, min(1.0, end - _t.monotonic())))
             held = ", ".join(f"{n} {p.received}" for n, p in sorted(dep.proxies.items()))
             console.print(f"{deployment}: proxies {held or 'none'}; rejected "
                           f"{sum(v for k, v in dep.stats.items() if k.startswith('rejected'))}",
-                          highlight=False)
+                          highlight=False, markup=False)
     except KeyboardInterrupt:  # pragma: no cover - interactive
         pass
     finally:

@@ -306,7 +306,7 @@ def _builtin_utility(name: str) -> Any:
 
         return most_certain
     if name == "fewest hops":
-        return lambda d: -float(len(d.path))
+        return lambda d: -float(len(d.hops))
     if name == "highest rate":
         return lambda d: float(np.mean(np.asarray(d.value.params)[..., 0]))
     return lambda d: -float(np.mean(np.asarray(d.value.params)[..., 0]))  # lowest cost
@@ -386,6 +386,10 @@ def load_model(path: str | Path) -> Model:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise ModelError([Problem(str(p), 1, 1, "", f"cannot read the model: {exc}")]) from None
+    except UnicodeDecodeError as exc:
+        line = p.read_bytes()[: exc.start].count(b"\n") + 1
+        raise ModelError([Problem(str(p), line, 1, "", "not UTF-8 text (a model file is TOML, "
+                                  f"UTF-8): byte {exc.start} ({exc.reason})")]) from None
     return loads(text, str(p))
 
 
@@ -499,6 +503,17 @@ class _Checker:
         if self.keys(("composites",), comps, set(comps) if isinstance(comps, dict) else set()):
             for name, c in comps.items():
                 self._composite(name, c, deployments, gsvs, comps)
+        # a composite's members and the CLI's --graph name GSVs, sources and composites alike
+        seen: dict[str, str] = {}
+        for table in ("gsvs", "sources", "composites"):
+            names = d.get(table, {})
+            for name in names if isinstance(names, dict) else ():
+                if name in seen:
+                    self.add((table, name), f"{name!r} names a {seen[name]} already; GSVs, "
+                             "sources and composites share one name space (members and "
+                             "--graph name them)")
+                else:
+                    seen[name] = table[:-1] if table != "gsvs" else "GSV"
         policies = d.get("policies", {})
         if self.keys(("policies",), policies, set(policies) if isinstance(policies, dict)
                      else set()):
@@ -992,9 +1007,11 @@ class _Checker:
         if m is None:
             return None
         err = float(np.max(np.abs(m.T @ m - np.eye(3))))
-        if err > 1e-6 or np.linalg.det(m) < 0:
-            self.add((*path, form), f"'matrix' must be a rotation (orthonormal, det +1); "
-                     f"|R^T R - I| = {err:.3g}")
+        det = float(np.linalg.det(m))
+        if err > 1e-6 or det < 0:
+            why = (f"|R^T R - I| = {err:.3g}" if err > 1e-6 else
+                   f"its determinant is {det:.6g}: a reflection")
+            self.add((*path, form), f"'matrix' must be a rotation (orthonormal, det +1); {why}")
             return None
         return Rotation.from_matrix(m)
 
@@ -1040,7 +1057,17 @@ class _Checker:
         if any(k in c for k in ("variance", "sigma")):
             self.add(path, "a gain in dB takes 'sigma_db' (not 'variance' or 'sigma')")
             return None
-        db = c.get("db")
+        if "db" not in c:  # a ratio with its error in dB: value and sigma_db
+            v = c.get("value")
+            if isinstance(v, bool) or not isinstance(v, int | float) or not v > 0 or \
+                    not math.isfinite(v):
+                self.add((*path, "value"), "a Gain takes 'value' (a power ratio > 0) or 'db' "
+                         f"(decibels); got value {v!r}")
+                return None
+            db: Any = 10.0 * math.log10(float(v))
+            ratio: float | None = float(v)
+        else:
+            db, ratio = c.get("db"), None
         if isinstance(db, bool) or not isinstance(db, int | float) or not math.isfinite(db):
             self.add((*path, "db"), f"'db' is a number of decibels; got {db!r}")
             return None
@@ -1048,7 +1075,7 @@ class _Checker:
         if isinstance(s, bool) or not isinstance(s, int | float) or s < 0:
             self.add((*path, "sigma_db"), f"'sigma_db' is a number >= 0; got {s!r}")
             return None
-        return Gain(10.0 ** (float(db) / 10.0), db_std=float(s))
+        return Gain(10.0 ** (float(db) / 10.0) if ratio is None else ratio, db_std=float(s))
 
     def _gsv(self, name: str, g: Any, deployments: dict[str, Any], svs: dict[str, Any],
              consts: dict[str, Any], estimators: dict[str, tuple[str, str]]) -> None:
@@ -1074,6 +1101,10 @@ class _Checker:
                 self.add(ep, f"edge {frm!r} -> {to!r}: a node's relationship to itself is the "
                          "identity")
             if "name" in e:
+                if str(e["name"]) in names:
+                    self.add((*ep, "name"), f"edge name {e['name']!r} is used twice in GSV "
+                             f"{name!r} (edge {names[str(e['name'])]} and edge {k}); "
+                             "dependencies name edges by it")
                 names[str(e["name"])] = k
             has_sv, has_c = "state_variable" in e, "constant" in e
             if has_sv == has_c:
