@@ -896,3 +896,19 @@ def test_update_many_in_replace_mode_replaces_as_updates_do():
     with pytest.raises(gsv.InvalidTimeError) as err:
         strict.update_many([2.0, 1.0], gsv.Offset(np.array([1.0, 2.0])))
     assert "-inf" not in str(err.value) and "increase strictly" in str(err.value)
+
+
+def test_a_time_between_the_last_sample_and_a_later_prediction_is_a_gap():
+    """After the last sample, before the prediction starts: the state variable's gap error
+    (it was the prediction's "before its coverage", a TimelineBackwardError for a time after
+    all the data); past the prediction's end, its forward error."""
+    pred = gsv.PolynomialTimeline(gsv.Offset, [4.0, 1.0], 3.0, start=5.0, end=10.0,
+                                  name="pred2")
+    p = gsv.StateVariable("p2", gsv.Offset, prediction=pred)
+    p.update_many(np.array([0.0, 1.0, 3.0]), gsv.Offset(np.array([1.0, 2.0, 4.0])))
+    with pytest.raises(gsv.TimelineRangeError, match="'p2'.* gap between its last sample") as e:
+        p.at(np.array([2.0, 4.0]))
+    assert not isinstance(e.value, gsv.TimelineBackwardError | gsv.TimelineForwardError)
+    with pytest.raises(gsv.TimelineForwardError, match="'p2'"):
+        p.at(12.0)
+    assert p.at(6.0).value == 7.0 and not p.covers(4.0) and p.covers(6.0)

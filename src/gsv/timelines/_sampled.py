@@ -48,6 +48,7 @@ from ..errors import (
     InvalidArgumentError,
     InvalidRelationshipError,
     InvalidTimeError,
+    TimelineRangeError,
     WriteAccessError,
 )
 from ..relations import Relationship
@@ -356,6 +357,7 @@ class SampledTimeline(Timeline):
         ahead = tt > span[1]
         if not np.any(ahead):
             return self._policy(tt, span, inside)
+        self._check_prediction_covers(tt[ahead], span)
         if tt.ndim == 0:
             pv, _ = self.prediction._query(tt)
             return pv, np.ones((), dtype=bool)
@@ -365,6 +367,27 @@ class SampledTimeline(Timeline):
         if np.any(rest):
             parts.append((rest, self._policy(tt[rest], span, inside)[0]))
         return merge(self.relation_type, tt.shape, parts), ahead
+
+    def _check_prediction_covers(self, ahead: FloatArray, span: tuple[float, float]) -> None:
+        """Times after the last sample that the prediction does not cover: the range error of
+        this state variable (a gap before the prediction starts, or past its end), not the
+        prediction's own "before its coverage"."""
+        assert self.prediction is not None
+        covered = self.prediction.covers(ahead)
+        if covered.all():
+            return
+        bad = ahead[~covered]
+        try:
+            plo, phi = self.prediction.coverage
+        except TimelineRangeError:  # a prediction with no data yet
+            raise range_error(self.name, bad, span) from None
+        early = bad < plo
+        if early.any():
+            raise range_error(
+                self.name, bad[early], (span[0], float(phi)),
+                gap=f"between its last sample (t={span[1]!r}) and its prediction "
+                f"{self.prediction.name!r} (from t={float(plo)!r})")
+        raise range_error(self.name, bad, (span[0], float(phi)))
 
     def _inside(self, tt: FloatArray) -> Relationship:
         return self._lookup.interpolate(self._buffer.snapshot, tt)
