@@ -708,3 +708,20 @@ def test_small_cli_and_model_messages() -> None:
     for bad in ("-1", "nan"):
         res = runner.invoke(app, ["run", str(ROVER), "-d", "ground", "--seconds", bad])
         assert res.exit_code == 2 and "--seconds is a finite number" in res.output
+    # fuse says the fused value, and its JSON the agreement test
+    res = runner.invoke(app, ["fuse", str(ROVER), "D", "E", "--at", "5"])
+    assert res.exit_code == 0 and ": Transform(translation=" in res.output
+    res = runner.invoke(app, ["fuse", str(ROVER), "D", "E", "--at", "5", "--json"])
+    got = json.loads(res.output)
+    assert got["value"].startswith("Transform(") and got["dof"] == 6
+    assert 0.0 <= got["p_value"] <= 1.0 and got["chi2"] >= 0.0
+
+
+def test_plot_past_the_data_counts_switches_and_says_what_it_could_not_answer(tmp_path):
+    """The rover arm's sensor covers 0-10 s: plotted to 20 s, the choice switches once (a time
+    without data is no switch), and the output says how many times had no answer."""
+    out = CliRunner().invoke(app, ["plot", str(ROVER), "D", "E", "--start", "0", "--stop",
+                                   "20", "--step", "1", "-o", str(tmp_path / "s.png")])
+    assert out.exit_code == 0, out.output
+    assert "1 switch(es)" in out.output
+    assert "no derivation has data at 10 of the 21 times" in out.output

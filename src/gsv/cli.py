@@ -746,6 +746,9 @@ def plot(
         raise typer.Exit(code=2) from None
     console.print(f"wrote {escape(str(output))}: {len(tt)} times, {len(a.labels)} derivations, "
                   f"{a.switches} switch(es) of the chosen one")
+    if a.unanswered:
+        console.print(f"[yellow]note[/yellow]: no derivation has data at {a.unanswered} of the "
+                      f"{len(tt)} times (the curves stop there)")
 
 
 def _failed(exc: GSVError) -> NoReturn:
@@ -818,8 +821,11 @@ def fuse(model: _MODEL, frm: Annotated[str, typer.Argument(metavar="FROM")],
     if as_json:
         v = f.value
         out: dict[str, Any] = {"derivations": [list(d.path) for d in f.derivations],
+                               "value": repr(v) if v.shape == () else None,
                                "params": np.asarray(v.params).tolist(),
-                               "covariance": np.asarray(v.covariance).tolist()}
+                               "covariance": np.asarray(v.covariance).tolist(),
+                               "chi2": np.asarray(f.chi2).tolist(), "dof": f.dof,
+                               "p_value": np.asarray(f.p_value).tolist()}
         print(_dumps(out, indent=2))
         return
     console.print(str(f), highlight=False, markup=False)

@@ -334,8 +334,15 @@ class Arbitration:
 
     @property
     def switches(self) -> int:
-        """How often the chosen derivation changes between consecutive times."""
-        return int(np.count_nonzero(np.diff(self.chosen)))
+        """How often the chosen derivation changes between consecutive times at which one is
+        chosen (times without data, ``chosen == -1``, are no switch)."""
+        answered = self.chosen[self.chosen >= 0]
+        return int(np.count_nonzero(np.diff(answered)))
+
+    @property
+    def unanswered(self) -> int:
+        """How many of the times no derivation has data at."""
+        return int(np.count_nonzero(self.chosen < 0))
 
 
 def arbitration(g: GSV, frm: str, to: str, times: Any, *, n: int = 5) -> Arbitration:

@@ -63,8 +63,9 @@ class Fusion:
         where = "" if chi.size <= 1 else f" (first of {chi.size} times)"
         agree = (f"χ² = {float(chi[0]):.4g} (dof {self.dof}, p = {float(pv[0]):.3g}){where}"
                  if chi.size else "no times")
+        shown = repr(v) if v.shape == () else f"{cls.__name__} of batch shape {v.shape}"
         return (f"fusion of {len(self.derivations)} derivations of {first.frm} → {first.to}: "
-                f"σ {format_value(cls, v.params, v.covariance)}; {agree}")
+                f"{shown}; σ {format_value(cls, v.params, v.covariance)}; {agree}")
 
 
 def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:
