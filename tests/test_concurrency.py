@@ -351,3 +351,29 @@ def test_stress_constituent_changes_while_querying(fast_switching):
         for node in fresh.nodes:
             assert {e.id for e in comp.edges_of(node)} == {e.id for e in fresh.edges_of(node)}
         assert sorted(map(sorted, comp.components())) == sorted(map(sorted, fresh.components()))
+
+
+def test_fuse_restarts_when_an_edge_goes_between_search_and_evaluation(monkeypatch):
+    """fuse() finds derivations, then evaluates them again: an edge removed in between
+    restarts it on the new topology, as relationship() restarts (it raised UnknownEdgeError;
+    consistency_report is wrapped the same way). Deterministic: the first evaluation loses an
+    edge."""
+    import gsv.analysis._queries as queries
+
+    g = gsv.BasisGSV("g", gsv.Offset)
+    for v in (1.0, 1.1):
+        g.add_edge("A", "B", gsv.Offset(v, 0.1))
+        g.add_edge("B", "C", gsv.Offset(v, 0.1))
+    doomed = g.add_edge("A", "B", gsv.Offset(1.0, 0.05))
+    real_fuse = queries.fuse
+    lost = []
+
+    def fuse_losing(ds):
+        if not lost:
+            lost.append(doomed)
+            g.remove_edge(doomed)  # another thread's change, between search and evaluation
+        return real_fuse(ds)
+
+    monkeypatch.setattr(queries, "fuse", fuse_losing)
+    f = g.fuse("A", "C")
+    assert lost and all(doomed not in d.edges for d in f.derivations)

@@ -57,3 +57,23 @@ def test_dependency_order_does_not_matter(kind: str, varying: bool) -> None:
     # and the dependency counts: without it the covariance differs
     g3, _, _ = _two_edges(kind)
     assert not np.allclose(g3.relationship("A", "C", t=t).covariance, r1.covariance)
+
+
+def test_a_composite_sets_several_dependencies_and_removes_one():
+    """CompositeGSV has set_dependencies and remove_dependency, as BasisGSV does (the docs
+    promised both; a dependency set on a composite could not be removed)."""
+    b1, b2 = gsv.BasisGSV("b1", gsv.Offset), gsv.BasisGSV("b2", gsv.Offset)
+    x = b1.add_edge("A", "B", gsv.Offset(1.0, 0.1))
+    y = b2.add_edge("B", "C", gsv.Offset(2.0, 0.1))
+    z = b2.add_edge("C", "D", gsv.Offset(3.0, 0.1))
+    cc = gsv.CompositeGSV("cc", [b1, b2])
+    plain = float(cc.relationship("A", "D").variance)
+    cc.set_dependencies({(x, y): 0.05, (y, z): 0.02})
+    assert float(cc.relationship("A", "D").variance) == pytest.approx(plain + 2 * 0.07)
+    with pytest.raises(gsv.CovarianceError):
+        cc.set_dependencies({(x, y): 0.05, (x, z): 0.5})  # not PSD: nothing changes
+    assert float(cc.relationship("A", "D").variance) == pytest.approx(plain + 2 * 0.07)
+    cc.remove_dependency(y, x)
+    assert float(cc.relationship("A", "D").variance) == pytest.approx(plain + 2 * 0.02)
+    with pytest.raises(gsv.UnknownEdgeError, match="no dependency between"):
+        cc.remove_dependency(x, y)

@@ -181,3 +181,29 @@ def test_default_enumeration_matches_yen():
         assert fast is not None and fast[1]
         assert {tuple(p) for p in fast[0]} == {tuple(p) for p in yen}
         assert [len(p) for p in fast[0]] == sorted(len(p) for p in yen)
+
+
+def test_a_user_search_may_not_revisit_a_node_and_its_duplicates_count_once():
+    """Candidates are simple paths: a user search's path through a node twice is refused (it
+    was ranked, walking an edge twice); a path yielded twice is one candidate."""
+    g = gsv.BasisGSV("g", gsv.Offset)
+    g.add_edge("A", "B", gsv.Offset(1.0, 0.1))
+    g.add_edge("B", "A", gsv.Offset(-1.2, 0.05))
+    g.add_edge("A", "C", gsv.Offset(3.5, 0.5))
+    g.add_edge("C", "D", gsv.Offset(1.0, 0.1))
+
+    class Given:
+        def __init__(self, paths):
+            self.given = paths
+
+        def paths(self, gsv_, frm, to, t=None, screen=None, priority=None):
+            yield from self.given
+
+    h_ab = next(d.hops for d in g.derivations("A", "B", n=9) if len(d) == 1)
+    h_ba = g.derivations("B", "A")[0].hops
+    h_ad = next(d.hops for d in g.derivations("A", "D", n=9) if tuple(d.path) == ("A", "C", "D"))
+    with pytest.raises(gsv.CallbackError, match="visits 'A' twice"):
+        g.derivations("A", "D", n=9, search=Given([h_ab + h_ba + h_ad]))
+    assert len(g.derivations("A", "D", n=9, search=Given([h_ad, h_ad]))) == 1
+    with pytest.raises(gsv.ArgumentTypeError, match="did you mean 'screen'"):
+        g.derivations("A", "D", screeen=lambda p: True)

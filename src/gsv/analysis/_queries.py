@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..derive import Accept, Derivations
+from ..derive import Accept, Derivations, retrying
 from ..search import DEFAULT_MAX_PATHS
 from ._consistency import ConsistencyReport, consistency_report
 from ._fusion import Fusion, fuse
@@ -28,11 +28,20 @@ class AnalysisQueries:
     ) -> Fusion:
         """Fuse up to ``n`` derivations of ``R_frm_to`` (those ``accept`` passes) into one
         estimate, accounting for shared edges and dependencies (see :func:`gsv.fuse`)."""
-        ds: Derivations = self.derivations(  # type: ignore[attr-defined]
-            frm, to, t, n=n, accept=accept, max_paths=max_paths)
-        return fuse(list(ds))
+        def once() -> Fusion:
+            ds: Derivations = self.derivations(  # type: ignore[attr-defined]
+                frm, to, t, n=n, accept=accept, max_paths=max_paths)
+            return fuse(list(ds))
+
+        # (the derivations are evaluated again: an edge another thread removed between the
+        # two restarts the query on the new topology, as relationship() does)
+        out: Fusion = retrying(self._view(), once)  # type: ignore[attr-defined]
+        return out
 
     def consistency_report(self, t: Any = None, alpha: float = 0.01) -> ConsistencyReport:
         """Residuals of every independent cycle at ``t``, the inconsistent ones, and the edges
         most likely at fault (see :func:`gsv.consistency_report`)."""
-        return consistency_report(self, t, alpha)  # type: ignore[arg-type]
+        out: ConsistencyReport = retrying(
+            self._view(),  # type: ignore[attr-defined]
+            lambda: consistency_report(self, t, alpha))  # type: ignore[arg-type]
+        return out

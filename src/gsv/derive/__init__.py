@@ -4,7 +4,7 @@ plans, arbitration among alternatives, budgets, and the query methods of every G
 Reads graphs only through :class:`gsv.graph.GraphView`.
 """
 
-from ._arbitration import Candidate, Derivations, arbitrate, per_time
+from ._arbitration import Candidate, Derivations, arbitrate, per_time, retrying
 from ._budget import (
     Budget,
     BudgetTerm,
@@ -50,6 +50,7 @@ __all__ = [
     "native_available",
     "native_enabled",
     "per_time",
+    "retrying",
     "use_native",
     "variances_in_units",
 ]

@@ -200,6 +200,7 @@ class DerivationQueries:
         avoid: Iterable[Any] = (),
         prefer: Iterable[Any] = (),
         search_budget: int = DEFAULT_SEARCH_BUDGET,
+        **unknown: Any,
     ) -> Derivations:
         """The ``n`` best derivations of ``R_frm_to`` at ``t``, best first.
 
@@ -224,6 +225,7 @@ class DerivationQueries:
         finding a path it raises :class:`gsv.SearchBudgetError` rather than claiming that no
         path exists (with paths found, they are returned with ``exhaustive=False``).
         """
+        check_hint_names(unknown, "derivations")  # a misspelt hint: did you mean ...?
         node_arg(frm, "frm")
         node_arg(to, "to")
         n = count(n, "n", "how many derivations")

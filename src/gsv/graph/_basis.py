@@ -12,10 +12,9 @@ from ..timelines import StateVariable, Timeline
 from ._args import check_node_name, edge_arg, show
 from ._dependencies import (
     DependencyTable,
-    check_groups,
+    drop_dependency,
+    publish_dependencies,
     publish_dependency,
-    store_dependency,
-    validate_dependency,
 )
 from ._edge import Edge, Hop, Source
 from ._forest import Adjacency, SpanningForest
@@ -177,37 +176,11 @@ class BasisGraph(Graph):
     def set_dependencies(self, dependencies: dict[tuple[Edge, Edge], Any]) -> None:
         """Set several dependencies at once, validated together: every group of constant edges
         they correlate must have a positive semi-definite joint covariance. All or nothing."""
-        if not isinstance(dependencies, dict):
-            raise ArgumentTypeError(
-                "set_dependencies takes a dict {(edge1, edge2): cross_covariance}; got "
-                f"{show(dependencies)}"
-            )
-        for key in dependencies:
-            if not (isinstance(key, tuple) and len(key) == 2):
-                raise ArgumentTypeError(
-                    f"set_dependencies: each key must be a pair of edges; got {show(key)}"
-                )
-        checked = [(e1, e2, validate_dependency(self, e1, e2, c))
-                   for (e1, e2), c in dependencies.items()]
-        with self._lock:
-            table = dict(self._deps)
-            for e1, e2, c in checked:
-                store_dependency(table, e1, e2, c)
-            check_groups(self, table, [(e1, e2) for e1, e2, _ in checked])
-            self._deps = table
-            self._version += 1
+        publish_dependencies(self, dependencies)
 
     def remove_dependency(self, e1: Edge, e2: Edge) -> None:
-        edge_arg(e1, "remove_dependency")
-        edge_arg(e2, "remove_dependency")
-        key = (min(e1.id, e2.id), max(e1.id, e2.id))
-        with self._lock:
-            if key not in self._deps:
-                raise UnknownEdgeError(
-                    f"no dependency between {e1.label()} and {e2.label()} in GSV {self.name!r}"
-                )
-            self._deps = {k: v for k, v in self._deps.items() if k != key}
-            self._version += 1
+        """Remove the dependency between ``e1`` and ``e2``."""
+        drop_dependency(self, e1, e2)
 
     # ------------------------------------------------------------------ paths in trees
     def _tree_path(self, frm: str, to: str) -> tuple[tuple[Hop, ...] | None] | None:

@@ -12,7 +12,12 @@ from ..errors import ArgumentTypeError, InvalidRelationshipError, TopologyError
 from ..relations import Relationship
 from ._args import show
 from ._basis import BasisGraph
-from ._dependencies import DependencyTable, publish_dependency
+from ._dependencies import (
+    DependencyTable,
+    drop_dependency,
+    publish_dependencies,
+    publish_dependency,
+)
 from ._edge import Edge, Hop
 from ._forest import Adjacency
 from ._structure import STRUCTURE_LOCK, Graph
@@ -285,6 +290,16 @@ class CompositeGraph(Graph):
     def set_dependency(self, e1: Edge, e2: Edge, cross_covariance: Any) -> None:
         """Set a cross-covariance between two edges anywhere in this composite."""
         publish_dependency(self, e1, e2, cross_covariance)
+
+    def set_dependencies(self, dependencies: dict[tuple[Edge, Edge], Any]) -> None:
+        """Set several dependencies between edges anywhere in this composite, validated
+        together (as :meth:`BasisGSV.set_dependencies`). All or nothing."""
+        publish_dependencies(self, dependencies)
+
+    def remove_dependency(self, e1: Edge, e2: Edge) -> None:
+        """Remove a dependency set on this composite (one set in a constituent is removed
+        there)."""
+        drop_dependency(self, e1, e2)
 
 
 

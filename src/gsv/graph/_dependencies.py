@@ -14,11 +14,17 @@ from typing import Any, Protocol
 import numpy as np
 
 from .._arrays import FloatArray
-from ..errors import CovarianceError, InvalidRelationshipError, TopologyError, UnknownEdgeError
+from ..errors import (
+    ArgumentTypeError,
+    CovarianceError,
+    InvalidRelationshipError,
+    TopologyError,
+    UnknownEdgeError,
+)
 from ..relations import Relationship
 from ..relations._checks import as_float_array, check_finite, check_spd
 from ..timelines import MatrixTimeline
-from ._args import edge_arg
+from ._args import edge_arg, show
 from ._edge import Edge
 
 
@@ -43,6 +49,46 @@ class DependencyOwner(DependencyHolder, Protocol):
     _lock: Any
 
 
+def publish_dependencies(graph: DependencyOwner, dependencies: Any) -> None:
+    """Several dependencies validated together (every group of constant edges they correlate
+    must have a positive semi-definite joint covariance), then published at once: all or
+    nothing."""
+    if not isinstance(dependencies, dict):
+        raise ArgumentTypeError(
+            "set_dependencies takes a dict {(edge1, edge2): cross_covariance}; got "
+            f"{show(dependencies)}"
+        )
+    for key in dependencies:
+        if not (isinstance(key, tuple) and len(key) == 2):
+            raise ArgumentTypeError(
+                f"set_dependencies: each key must be a pair of edges; got {show(key)}"
+            )
+    checked = [(e1, e2, validate_dependency(graph, e1, e2, c))
+               for (e1, e2), c in dependencies.items()]
+    with graph._lock:
+        table = dict(graph._deps)
+        for e1, e2, c in checked:
+            store_dependency(table, e1, e2, c)
+        check_groups(graph, table, [(e1, e2) for e1, e2, _ in checked])
+        graph._deps = table
+        graph._version += 1
+
+
+def drop_dependency(graph: DependencyOwner, e1: Edge, e2: Edge) -> None:
+    """Remove the dependency ``graph`` holds between ``e1`` and ``e2`` (UnknownEdgeError when
+    it holds none: one set in a constituent is removed there)."""
+    edge_arg(e1, "remove_dependency")
+    edge_arg(e2, "remove_dependency")
+    key = (min(e1.id, e2.id), max(e1.id, e2.id))
+    with graph._lock:
+        if key not in graph._deps:
+            raise UnknownEdgeError(
+                f"no dependency between {e1.label()} and {e2.label()} in GSV {graph.name!r}"
+            )
+        graph._deps = {k: v for k, v in graph._deps.items() if k != key}
+        graph._version += 1
+
+
 def publish_dependency(graph: DependencyOwner, e1: Edge, e2: Edge, cross_covariance: Any) -> None:
     """Validate ``E[ξ_e1 ξ_e2ᵀ]`` and publish ``graph``'s new table with it (then bump the
     version): readers see the old table or the new one, never half of a change."""
@@ -60,7 +106,9 @@ __all__ = [
     "DependencyTable",
     "check_group",
     "check_groups",
+    "drop_dependency",
     "joint_covariance",
+    "publish_dependencies",
     "publish_dependency",
     "store_dependency",
     "validate_dependency",

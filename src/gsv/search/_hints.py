@@ -247,6 +247,14 @@ class _HintedSearch:
         if self.search is not None:
             paths, ended = take(iterator, self.max_paths,
                                 lambda p: checked_path(view, p, frm, to))
+            seen: set[tuple[tuple[int, bool], ...]] = set()
+            distinct = []
+            for path in paths:  # a path yielded twice is one candidate
+                key = tuple((h.edge.id, h.forward) for h in path)
+                if key not in seen:
+                    seen.add(key)
+                    distinct.append(path)
+            paths = distinct
         else:
             paths, ended = take(iterator, self.max_paths)
         if stats.budget_hit and not paths:
@@ -323,6 +331,7 @@ def checked_path(view: GraphView, p: Any, frm: str, to: str) -> tuple[Hop, ...]:
         )
     hops: list[Hop] = []
     at = frm
+    visited = {frm}
     for k, h in enumerate(raw):
         if not isinstance(h, Hop):
             if (isinstance(h, tuple) and len(h) == 2 and isinstance(h[0], Edge)
@@ -350,6 +359,12 @@ def checked_path(view: GraphView, p: Any, frm: str, to: str) -> tuple[Hop, ...]:
                 f"(a path {frm!r}→{to!r})"
             )
         at = h.end
+        if at in visited:  # candidates are simple paths: a loop only adds uncertainty
+            raise CallbackError(
+                f"search.paths yielded a path that visits {at!r} twice (hop {k}, {h!r}); "
+                "derivations are simple paths, no node twice"
+            )
+        visited.add(at)
         hops.append(h)
     if at != to:
         raise CallbackError(
