@@ -73,12 +73,7 @@ def shortest_path(
                     continue
                 nxt.append(nbr)
         if meet is not None:
-            hops: list[Hop] = []
-            cur = meet
-            while (pf := fwd_parent[cur]) is not None:
-                hops.append(Hop(pf[1], pf[2]))
-                cur = pf[0]
-            hops.reverse()
+            hops = _back_to_root(fwd_parent, meet)
             cur = meet
             while (pb := bwd_parent[cur]) is not None:
                 hops.append(Hop(pb[1], pb[2]))
@@ -112,16 +107,20 @@ def _forward_shortest_path(
                     continue
                 parent[nbr] = (node, edge, fwd)
                 if nbr == dst:
-                    hops: list[Hop] = []
-                    cur = nbr
-                    while (pf := parent[cur]) is not None:
-                        hops.append(Hop(pf[1], pf[2]))
-                        cur = pf[0]
-                    hops.reverse()
-                    return hops
+                    return _back_to_root(parent, nbr)
                 nxt.append(nbr)
         frontier = nxt
     return None
+
+
+def _back_to_root(parent: dict[str, tuple[str, Edge, bool] | None], node: str) -> list[Hop]:
+    """The hops from a search's root to ``node``, following ``parent`` back (root first)."""
+    hops: list[Hop] = []
+    while (pf := parent[node]) is not None:
+        hops.append(Hop(pf[1], pf[2]))
+        node = pf[0]
+    hops.reverse()
+    return hops
 
 
 def _key(hops: Sequence[Hop]) -> tuple[tuple[int, bool], ...]:
