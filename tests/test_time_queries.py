@@ -539,3 +539,37 @@ def test_latest_over_edges_whose_data_has_no_end():
     np.testing.assert_allclose(v.translation, g.relationship("M", "P", t=5.0).translation)
     v, stamps = g.relationship_latest("M", "P", per_edge=True)
     assert stamps == (5.0, 5.0)
+
+
+def test_chunked_batches_raise_what_one_piece_raises(monkeypatch):
+    """A batch evaluated in chunks: the range error names every time outside the data (it
+    named the first failing chunk's), and a joint covariance that is not PSD at a later
+    chunk's times is refused (only the first chunk was checked)."""
+    from gsv.derive import _plan
+
+    monkeypatch.setattr(_plan, "CHUNK", 100)
+    sv = gsv.StateVariable("sv0", gsv.Offset)
+    sv.update_many(np.linspace(0.0, 100.0, 11), gsv.Offset(np.zeros(11)))
+    g = gsv.BasisGSV("g", gsv.Offset)
+    g.add_edge("a", "b", sv)
+    t = np.concatenate([[101.0], np.linspace(0.0, 100.0, 250), [150.0, 190.0]])
+    for ask in (lambda: g.relationship("a", "b", t=t),
+                lambda: g.derivation("a", "b", t=0.0).evaluate(t)):
+        with pytest.raises(gsv.TimelineForwardError) as err:
+            ask()
+        assert list(err.value.times) == [101.0, 150.0, 190.0]
+    # an edge whose variance shrinks below what its dependency needs after t ~ 40 s
+    shrink = gsv.StateVariable("shrink", gsv.Offset)
+    shrink.update_many(np.array([0.0, 100.0]), gsv.Offset(np.zeros(2), variance=[1e-2, 1e-8]))
+    h = gsv.BasisGSV("h", gsv.Offset)
+    e1 = h.add_edge("a", "b", shrink)
+    e2 = h.add_edge("b", "c", gsv.Offset(0.0, variance=1e-2))
+    h.set_dependency(e1, e2, gsv.MatrixTimeline(np.array([0.0, 100.0]),
+                                                np.full((2, 1, 1), 5e-3)))
+    with pytest.raises(gsv.CovarianceError):
+        h.relationship("a", "c", t=90.0)
+    mixed = np.concatenate([np.linspace(0.0, 10.0, 150), np.linspace(90.0, 100.0, 150)])
+    with pytest.raises(gsv.CovarianceError):
+        h.relationship("a", "c", t=mixed)
+    with pytest.raises(gsv.CovarianceError):
+        h.derivation("a", "c", t=0.0).evaluate(mixed)

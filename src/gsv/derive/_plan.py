@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from .._arrays import BoolArray, FloatArray
+from ..errors import TimelineRangeError
 from ..graph import DependencyTable, Hop
 from ..relations import Relationship
 from ._compose import evaluate_hops
@@ -79,6 +80,15 @@ def compile_plan(
     return tuple(plan)
 
 
+def _raise_for_all_times(plan: tuple[Hop, ...], flat: FloatArray) -> None:
+    """A chunk's range error names only that chunk's times: raise the first hop's error for
+    every time of the whole batch it has no data at (as an unchunked query would), if any."""
+    for h in plan:
+        covered = h.edge.covers(flat)
+        if not np.all(covered):
+            h.edge.sample(flat[~covered])  # raises its TimelineRangeError for all of them
+
+
 def evaluate_chunked(
     cls: type[Relationship],
     plan: tuple[Hop, ...],
@@ -96,8 +106,12 @@ def evaluate_chunked(
     for start in range(0, flat.size, CHUNK):
         sub_t = flat[start : start + CHUNK]
         sub_masks: list[np.ndarray[Any, np.dtype[np.bool_]]] = []
-        part = evaluate_hops(cls, plan, sub_t, table, sub_masks, None,
-                             "first", 0, None, validate and start == 0)
+        try:  # (every chunk validated: a joint covariance may fail at any of its times)
+            part = evaluate_hops(cls, plan, sub_t, table, sub_masks, None,
+                                 "first", 0, None, validate)
+        except TimelineRangeError:
+            _raise_for_all_times(plan, flat)
+            raise
         if part._rate_src is not None and not isinstance(part._rate_src, np.ndarray):
             # free the chunk's intermediates now; see below
             part = type(part).core.new(part._params, part._cov, part._known)
