@@ -248,7 +248,8 @@ def test_a_window_that_dropped_unreplicated_samples_refuses_to_hide_the_gap():
     proxy.receive(basis.replication_batch(0))
     assert proxy.received == 3
     basis.update_many(np.arange(3.0, 10.0), gsv.Offset(np.arange(3.0, 10.0)))  # keeps t >= 6
-    with pytest.raises(gsv.InvalidArgumentError, match=r"\(3, 6\] fell out of its window"):
+    with pytest.raises(gsv.InvalidArgumentError, match=r"after sequence number 3 \(the latest "
+                       r"of them sequence 6\) fell out of its window"):
         basis.replication_batch(proxy.received)
     batch = basis.replication_batch(proxy.received, allow_lost=True)
     assert batch.times.tolist() == [6.0, 7.0, 8.0, 9.0]

@@ -238,8 +238,9 @@ class SampleBuffer:
         snap = self.snapshot
         if snap.dropped > since and not allow_lost:
             raise InvalidArgumentError(
-                f"{name}: samples with sequence numbers in ({since}, {snap.dropped}] fell "
-                f"out of its window ({self.window} s) before they were replicated; a batch "
+                f"{name}: samples recorded after sequence number {since} (the latest of them "
+                f"sequence {snap.dropped}) fell out of its window ({self.window} s) before they "
+                f"were replicated; a batch "
                 f"since {since} would leave a silent gap. Replicate more often than the window, "
                 "or pass allow_lost=True to send what is left"
             )
