@@ -44,7 +44,7 @@ def answered(monkeypatch: pytest.MonkeyPatch) -> list[bool]:
 
     def spy_at(self: Any, t: float) -> Any:
         got = real_at(self, t)
-        log.append(got is not None)
+        log.append(got[0] is not None)  # (value, the snapshots it was answered from)
         return got
 
     monkeypatch.setattr(native_mod.NativePath, "evaluate", spy)

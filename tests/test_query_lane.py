@@ -225,12 +225,14 @@ def test_kernel_plug_in(monkeypatch: pytest.MonkeyPatch) -> None:
             if float(tt) > 5.0:
                 return None
             v = bound_mod.python_value(self.b, tt)
-            return v._params, v._cov
+            return v._params, v._cov, "data token"
 
         def evaluate_at(self, t: float) -> Any:
-            return self.evaluate(np.array(t))
+            got = self.evaluate(np.array(t))
+            return (None, None) if got is None else ((got[0], got[1]), got[2])
 
-        def rate(self, t: Any) -> Any:
+        def rate(self, t: Any, token: Any) -> Any:
+            assert token == "data token"  # what evaluate gave with the value
             return None  # declined: the Python evaluation gives the rate
 
     monkeypatch.setattr(bound_mod, "NATIVE_BINDER", Kernel)

@@ -573,3 +573,35 @@ def test_chunked_batches_raise_what_one_piece_raises(monkeypatch):
         h.relationship("a", "c", t=mixed)
     with pytest.raises(gsv.CovarianceError):
         h.derivation("a", "c", t=0.0).evaluate(mixed)
+
+
+@pytest.mark.parametrize("kernel", [True, False], ids=["kernel", "python"])
+@pytest.mark.parametrize("n", [None, 5, 20_000], ids=["one time", "5 times", "20000 times"])
+def test_a_values_rate_is_that_of_the_data_it_was_computed_from(kernel, n):
+    """A value's rate (read later, for a value computed without it) is that of the samples the
+    query read: a sample replaced after the query changes neither the value nor its rate (it
+    was computed from the edges' data as it was when read, in the compiled kernel at every
+    size and in the Python evaluation over 8192 times); the next query sees the new sample."""
+    if kernel and not gsv.native_available():
+        pytest.skip("the compiled kernel is not built")
+    old = gsv.use_native(kernel)
+    try:
+        g = gsv.BasisGSV("rates", gsv.Transform)
+        sv = gsv.StateVariable("a_b", gsv.Transform, on_duplicate="replace")
+        g.add_edge("a", "b", sv)
+        g.add_edge("b", "c", gsv.Transform.from_components([1.0, 0.0, 0.0]))
+        sv.update(0.0, gsv.Transform.identity())
+        sv.update(10.0, gsv.Transform.from_components(
+            [10.0, 0.0, 0.0], Rotation.from_rotvec([0.0, 0.0, 1.0])))
+        t = 9.0 if n is None else np.linspace(8.0, 9.0, n)
+        v = g.relationship("a", "c", t)
+        sv.update(10.0, gsv.Transform.from_components(  # after the query: twice as fast
+            [20.0, 0.0, 0.0], Rotation.from_rotvec([0.0, 0.0, 2.0])))
+        assert np.allclose(v.angular_velocity, [0.0, 0.0, 0.1], rtol=0.0, atol=1e-12)
+        now = g.relationship("a", "c", t)
+        assert np.allclose(now.angular_velocity, [0.0, 0.0, 0.2], rtol=0.0, atol=1e-12)
+        assert not np.allclose(now.translation, v.translation)
+        # the value's rate, read again after the next query, is still its own
+        assert np.allclose(v.angular_velocity, [0.0, 0.0, 0.1], rtol=0.0, atol=1e-12)
+    finally:
+        gsv.use_native(old)

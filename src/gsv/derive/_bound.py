@@ -59,9 +59,10 @@ _BUILTIN_UTILITIES = frozenset({
 })
 
 #: ``NATIVE_BINDER(bound)`` -> the compiled kernel of a bound path (an object with ``evaluate(tt)
-#: -> (params, covariance or None) | None``, ``evaluate_at(t) -> params | (params, covariance) |
-#: None`` for a time given as a Python float, and ``rate(t) -> rate | None`` for a value's deferred
-#: rate), or None when the kernel cannot evaluate that path exactly as the Python evaluation does.
+#: -> (params, covariance or None, token) | None``, ``evaluate_at(t) -> (params | (params,
+#: covariance) | None, token)`` for a time given as a Python float, and ``rate(t, token) -> rate |
+#: None`` for a value's deferred rate, from the data the token names: that the value was computed
+#: from), or None when the kernel cannot evaluate that path exactly as the Python evaluation does.
 #: A kernel follows its edges' new samples itself, and answers only where the Python evaluation
 #: would give a known, finite value from every hop's samples (no prediction, no extrapolation);
 #: everywhere else it returns None and the Python evaluation answers. Default:
@@ -177,7 +178,7 @@ def evaluate_bound(bound: BoundPath, tt: FloatArray) -> Relationship:
     if native is not None:
         got = native.evaluate(tt)
         if got is not None:
-            return _wrap_native(bound, native, got[0], got[1], tt)
+            return _wrap_native(bound, native, got[0], got[1], tt, got[2])
     return python_value(bound, tt)
 
 
@@ -186,11 +187,12 @@ def evaluate_bound_at(bound: BoundPath, t: float) -> Relationship:
     itself (no array is made unless the Python evaluation answers or the rate is read)."""
     native = bound.native
     if native is not None and native_enabled() and (not bound.has_deps or _joint_known(bound)):
-        got = native.evaluate_at(t)  # the parameters, (parameters, covariance), or None
+        # the parameters, (parameters, covariance), or None; and the snapshots read
+        got, snaps = native.evaluate_at(t)
         if got is not None:
             if type(got) is tuple:
-                return _wrap_native(bound, native, got[0], got[1], t)
-            return _wrap_native(bound, native, got, None, t)
+                return _wrap_native(bound, native, got[0], got[1], t, snaps)
+            return _wrap_native(bound, native, got, None, t, snaps)
     return python_value(bound, as_times(t, bound.what))
 
 
@@ -239,14 +241,15 @@ def python_value(bound: BoundPath, tt: FloatArray | None) -> Relationship:
 
 def _wrap_native(
     bound: BoundPath, native: Any, params: FloatArray, cov: FloatArray | None,
-    tt: FloatArray | float,
+    tt: FloatArray | float, snaps: tuple[Any, ...],
 ) -> Relationship:
     """A kernel's parameters and covariance as a value (trusted: no re-validation); its rate,
-    when read, comes from the kernel, or from the Python evaluation of the same times where the
-    kernel then declines (a kernel binds paths with a sampled hop, whose Python evaluation
-    always tracks the rate)."""
+    when read, comes from the kernel, from the snapshots ``snaps`` the value was computed from
+    (so a sample replaced or added after the query changes neither), or from the Python
+    evaluation of the same times where the kernel then declines (a non-finite rate: a kernel
+    binds paths with a sampled hop, whose Python evaluation always tracks the rate)."""
     def rate() -> FloatArray:
-        got = native.rate(tt)
+        got = native.rate(tt, snaps)
         if got is not None:
             return got  # type: ignore[no-any-return]
         r = python_value(bound, as_times(tt, bound.what))._rate

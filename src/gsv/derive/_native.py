@@ -18,8 +18,9 @@ the path. The kernel answers inside every hop's samples; elsewhere
 (extrapolation, prediction, no samples) and for non-finite results it declines (None) and the
 caller takes the Python path, which applies the policy or raises the right error. Values come
 back as trusted read-only arrays wrapped without re-validation; the rate, when read, comes from
-the kernel too (from the edges' current samples, as the Python evaluation's deferred rate), or
-from the Python evaluation where the kernel then declines.
+the kernel too, from the snapshots the value was computed from (the data as it was at the query,
+as the Python evaluation's deferred rate reads it), or from the Python evaluation where the kernel
+then declines.
 
 The switch: the environment variable ``GSV_PURE_PYTHON=1`` (read at import) or
 :func:`use_native` turns the kernel off (the pure-Python path is the reference, and what runs
@@ -117,7 +118,9 @@ class NativePath:
         #: and whether it is walked backwards
         self._hops = tuple(e[0] for e in sampled)
         self._buffers = tuple(e[1] for e in sampled)
-        self._snaps = [e[2] for e in sampled]
+        #: the snapshots the kernel is bound to (a tuple, replaced whole: a query keeps the
+        #: one it was answered from, to which its value's rate is pinned)
+        self._snaps = tuple(e[2] for e in sampled)
         self._codes = tuple((e[3], e[4]) for e in sampled)
         self._with_cov = with_cov
         self._lock = threading.Lock()
@@ -131,14 +134,19 @@ class NativePath:
         epoch = sample_epoch()  # first: the snapshots read below are at least this new
         if epoch == self._epoch:
             return
-        now = list(map(_SNAPSHOT, self._buffers))
+        self._bind(tuple(map(_SNAPSHOT, self._buffers)))
+        self._epoch = epoch
+        self._kernel.set_epoch(epoch)
+
+    def _bind(self, snaps: tuple[Any, ...]) -> None:
+        """Bind the kernel to ``snaps`` (one per sampled hop; under the lock): the hops whose
+        snapshot differs from the bound one are re-bound (their range only, when the arrays
+        are the same)."""
         old = self._snaps
-        k = self._kernel
-        if all(map(operator.is_, now, old)):
-            self._epoch = epoch
-            k.set_epoch(epoch)
+        if all(map(operator.is_, snaps, old)):
             return
-        for n, (snap, was) in enumerate(zip(now, old, strict=True)):
+        k = self._kernel
+        for n, (snap, was) in enumerate(zip(snaps, old, strict=True)):
             if snap is was:
                 continue
             arrays = snap.arrays
@@ -150,29 +158,36 @@ class NativePath:
                               inverted, arrays.rate, arrays.cov)
                 if arrays.cov is not None:
                     self._with_cov = True
-            old[n] = snap
-        self._epoch = epoch
-        k.set_epoch(epoch)
+        self._snaps = snaps
 
-    def evaluate_at(self, t: float) -> Any:
+    def evaluate_at(self, t: float) -> tuple[Any, tuple[Any, ...]]:
         """The path at one time given as a float: its (4, 4) parameters, or ``(parameters,
         covariance)`` when some input has a covariance; None when the kernel declines (NaN
-        and inf too). The common case is one call: the kernel compares the sample epoch
-        itself, holding the GIL, so no lock is taken while no buffer published since the last
-        follow; otherwise the buffers are followed under the lock first."""
+        and inf too); with the snapshots it was answered from (for :meth:`rate`). The common
+        case is one call: the kernel compares the sample epoch itself, holding the GIL, so no
+        lock is taken while no buffer published since the last follow; otherwise the buffers
+        are followed under the lock first."""
+        snaps = self._snaps
         got = self._kernel.query(t)
-        if got is not False:
-            return got
+        # (the bindings change only with _snaps, under the lock: the same tuple after the
+        # call means the kernel answered from it)
+        if got is not False and self._snaps is snaps:
+            return got, snaps
         with self._lock:
             self._follow()
-            return self._kernel.evaluate_any(t)
+            return self._kernel.evaluate_any(t), self._snaps
 
-    def rate(self, t: FloatArray | float) -> FloatArray | None:
-        """The path's left tangent rate at ``t`` (a float or validated times) from the edges'
-        current samples, as the Python evaluation's deferred rate reads them; None when the
-        kernel declines."""
+    def rate(self, t: FloatArray | float, snaps: tuple[Any, ...]) -> FloatArray | None:
+        """The path's left tangent rate at ``t`` (a float or validated times) from the
+        snapshots ``snaps`` a query was answered from (the data as it was then, as the Python
+        evaluation's deferred rate reads it); None when the kernel declines."""
         with self._lock:
-            self._follow()
+            if snaps is not self._snaps:
+                # first: no query answers from the bindings while they change, and the next
+                # one follows the buffers again
+                self._epoch = -1
+                self._kernel.set_epoch(-1)
+                self._bind(snaps)
             if isinstance(t, float) or t.ndim == 0:
                 got = self._kernel.evaluate_rate(float(t))
                 return None if got is None else got[1]
@@ -182,26 +197,32 @@ class NativePath:
         out: FloatArray = r.reshape(t.shape + (6,))
         return out
 
-    def evaluate(self, tt: FloatArray) -> tuple[FloatArray, FloatArray | None] | None:
+    def evaluate(
+        self, tt: FloatArray
+    ) -> tuple[FloatArray, FloatArray | None, tuple[Any, ...]] | None:
         """The path's parameters (and covariance, None when every input is exact) at the
-        validated times ``tt``; None when the kernel declines (see the module docstring)."""
+        validated times ``tt``, with the snapshots they were answered from (for :meth:`rate`);
+        None when the kernel declines (see the module docstring)."""
         if tt.ndim == 0:
-            got = self.evaluate_at(float(tt))
-            return got if got is None or type(got) is tuple else (got, None)
+            got, snaps = self.evaluate_at(float(tt))
+            if got is None:
+                return None
+            return (got[0], got[1], snaps) if type(got) is tuple else (got, None, snaps)
         flat = np.ascontiguousarray(tt.reshape(-1))
         with self._lock:
             self._follow()
             k = self._kernel
+            snaps = self._snaps
             if self._with_cov:
                 params, cov, covered = k.evaluate_many_cov(flat)
                 if not covered:
                     return None
-                return params.reshape(tt.shape + (4, 4)), cov.reshape(tt.shape + (6, 6))
+                return params.reshape(tt.shape + (4, 4)), cov.reshape(tt.shape + (6, 6)), snaps
             params, covered = k.evaluate_many(flat)
         if not covered:
             return None
         out: FloatArray = params.reshape(tt.shape + (4, 4))
-        return out, None
+        return out, None, snaps
 
 
 def _constant(h: Hop) -> Relationship | None:

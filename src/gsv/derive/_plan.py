@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -102,7 +101,6 @@ def evaluate_chunked(
     flat = t.reshape(-1)
     parts = []
     chunk_masks: list[np.ndarray[Any, np.dtype[np.bool_]]] = []
-    deferred = False
     for start in range(0, flat.size, CHUNK):
         sub_t = flat[start : start + CHUNK]
         sub_masks: list[np.ndarray[Any, np.dtype[np.bool_]]] = []
@@ -113,9 +111,10 @@ def evaluate_chunked(
             _raise_for_all_times(plan, flat)
             raise
         if part._rate_src is not None and not isinstance(part._rate_src, np.ndarray):
-            # free the chunk's intermediates now; see below
-            part = type(part).core.new(part._params, part._cov, part._known)
-            deferred = True
+            # the chunk's rate now, from the samples this chunk was evaluated from (a deferred
+            # rate would keep every chunk's intermediates alive, and one recomputed when read
+            # would see the edges' data as it is then): its intermediates are freed here
+            part = type(part).core.new(part._params, part._cov, part._known, part._rate)
         parts.append(part)
         m = np.zeros(sub_t.shape, dtype=bool)
         for x in sub_masks:
@@ -128,24 +127,9 @@ def evaluate_chunked(
     cov = None
     if any(p._cov is not None for p in parts):
         cov = np.concatenate([p.covariance for p in parts]).reshape(shape + (cls.dof, cls.dof))
-    rate: Callable[[], FloatArray] | None = None
-    if not deferred and all(p._rate_src is not None for p in parts):
-        eager = [p._rate_src for p in parts if isinstance(p._rate_src, np.ndarray)]
-        rate_all = np.concatenate(eager).reshape(shape + (cls.dof,))
-        return cls.core.new(params, cov, all(p._known for p in parts), rate_all)
-    if deferred:
-        # deferred rates would keep every chunk's intermediates alive: keep only the times,
-        # and recompute chunk by chunk if the rate is read (from the edges' current data)
-        hops = plan
-
-        def rate() -> FloatArray:
-            out = []
-            for start in range(0, flat.size, CHUNK):
-                v = evaluate_hops(cls, hops, flat[start : start + CHUNK], table)
-                r = v._rate
-                assert r is not None
-                out.append(r)
-            return np.concatenate(out).reshape(shape + (cls.dof,))
-    return cls.core.new(params, cov, all(p._known for p in parts), rate)
+    rate_all = None
+    if all(p._rate_src is not None for p in parts):
+        rate_all = np.concatenate([p._rate for p in parts]).reshape(shape + (cls.dof,))
+    return cls.core.new(params, cov, all(p._known for p in parts), rate_all)
 
 
