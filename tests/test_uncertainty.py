@@ -527,6 +527,35 @@ def test_fourth_order_on_mixed_constant_and_sampled_paths(shape):
         assert np.allclose(flat_c[k], cov, rtol=1e-8, atol=1e-14)
 
 
+@pytest.mark.parametrize("shape", [(3000,), (60, 50)])
+def test_fourth_order_over_many_times_is_chunked(monkeypatch, shape):
+    """method='fourth' at more times than a chunk (shrunk here to 64 times) gives each time's
+    own result, in the batch's shape, and its working memory is that of a chunk (at once it took
+    kilobytes per time and hop: gigabytes for a million times)."""
+    import tracemalloc
+
+    import gsv.derive._plan as plan
+
+    monkeypatch.setattr(plan, "FOURTH_CHUNK", 64)
+    g = _mixed_fourth_graph(0.01)
+    times = np.linspace(0.5, 9.5, int(np.prod(shape))).reshape(shape)
+    d = g.derivation("A", "D", t=4.25)
+    tracemalloc.start()
+    try:
+        v = d.evaluate(times, method="fourth")
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert v.covariance.shape == shape + (6, 6) and v.translation.shape == shape + (3,)
+    # the results (about 1 KB per time) and one chunk's work (at once: 5 KB per time here)
+    assert peak < 2_000 * times.size + 500_000
+    flat = v.covariance.reshape(-1, 6, 6)
+    for k in (0, 63, 64, 1500, times.size - 1):
+        alone = d.evaluate(float(times.flat[k]), method="fourth")
+        assert np.allclose(flat[k], alone.covariance, rtol=1e-12, atol=1e-18)
+        assert np.allclose(v.as_matrix().reshape(-1, 4, 4)[k], alone.as_matrix(), rtol=1e-12)
+
+
 def test_fourth_order_differs_from_first_at_large_sigma_on_mixed_paths():
     """The check above can fail: at 0.3 (rad, m) scale the two methods part."""
     g = _mixed_fourth_graph(0.3)

@@ -119,6 +119,12 @@ class Derivation:
             else:
                 value = evaluate_hops(gsv.relation_type, plan, t, table, masks, None,
                                       "first", samples, seed, validate)
+        elif (method == "fourth" and stamps is None and t is not None
+              and t.size > _plan.FOURTH_CHUNK):
+            # compounded hop by hop as without chunks (not over the plan's pre-composed
+            # constant runs, whose covariance is first order), in chunks
+            value = _plan.evaluate_chunked(gsv.relation_type, self.hops, t, table, masks,
+                                           validate, "fourth")
         else:
             value = evaluate_hops(
                 gsv.relation_type, self.hops, t, table, masks, stamps,

@@ -18,6 +18,11 @@ __all__ = ["CHUNK", "FrozenRun", "compile_plan", "evaluate_chunked"]
 #: Batches of more times than this are evaluated in chunks of this many (cache-sized temporaries).
 CHUNK = 8192
 
+#: Times per chunk for ``method="fourth"``: its fourth-order terms take kilobytes per time and
+#: hop (a 4-edge path at 20 000 times peaked at 162 MB unchunked, 46 MB in chunks; a million
+#: times at once would need gigabytes).
+FOURTH_CHUNK = 4096
+
 _frozen_ids = itertools.count(-1, -1)
 
 
@@ -95,18 +100,21 @@ def evaluate_chunked(
     table: DependencyTable,
     masks: list[BoolArray],
     validate: bool,
+    method: str = "first",
 ) -> Relationship:
-    """Evaluate a large batch of times in chunks of ``CHUNK``: the same vectorized
-    computation, with temporaries small enough to stay in cache."""
+    """Evaluate a large batch of times in chunks of ``CHUNK`` (``FOURTH_CHUNK`` for
+    ``method="fourth"``): the same vectorized computation, with temporaries small enough to
+    stay in cache."""
     flat = t.reshape(-1)
     parts = []
     chunk_masks: list[np.ndarray[Any, np.dtype[np.bool_]]] = []
-    for start in range(0, flat.size, CHUNK):
-        sub_t = flat[start : start + CHUNK]
+    step = FOURTH_CHUNK if method == "fourth" else CHUNK
+    for start in range(0, flat.size, step):
+        sub_t = flat[start : start + step]
         sub_masks: list[np.ndarray[Any, np.dtype[np.bool_]]] = []
         try:  # (every chunk validated: a joint covariance may fail at any of its times)
             part = evaluate_hops(cls, plan, sub_t, table, sub_masks, None,
-                                 "first", 0, None, validate)
+                                 method, 0, None, validate)
         except TimelineRangeError:
             _raise_for_all_times(plan, flat)
             raise
