@@ -344,3 +344,28 @@ def _constituent_work(n):
 
 def test_a_large_constituent_enters_and_leaves_without_edge_by_edge_work():
     assert _constituent_work(400) == _constituent_work(6000) < 10
+
+
+@pytest.mark.parametrize("how", ["relationship", "derivation"])
+def test_a_constant_path_at_many_times_is_one_value_broadcast(how):
+    """A path of constant edges asked at more times than a chunk (8192) is computed once and
+    broadcast, as at fewer times: it materialized 416 B per time before (83 MB here)."""
+    import tracemalloc
+
+    g = gsv.BasisGSV("constant", gsv.Transform)
+    g.add_edge("a", "b", gsv.Transform.from_components([1.0, 2.0, 3.0],
+                                                        covariance=np.eye(6) * 1e-3))
+    g.add_edge("c", "b", gsv.Transform.from_components([1.0, 0.0, 0.0]))
+    tt = np.linspace(0.0, 1.0, 200_000)
+    d = g.derivation("a", "c", t=0.0) if how == "derivation" else None
+    tracemalloc.start()
+    try:
+        v = g.relationship("a", "c", tt) if d is None else d.evaluate(tt)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 16 * tt.size  # the times, not the values
+    assert v.as_matrix().shape == (200_000, 4, 4) and v.covariance.shape == (200_000, 6, 6)
+    one = g.relationship("a", "c")
+    assert np.allclose(v.as_matrix()[[0, -1]], one.as_matrix())
+    assert np.allclose(v.covariance[[0, 123_456]], one.covariance)

@@ -105,6 +105,9 @@ def evaluate_chunked(
     """Evaluate a large batch of times in chunks of ``CHUNK`` (``FOURTH_CHUNK`` for
     ``method="fourth"``): the same vectorized computation, with temporaries small enough to
     stay in cache."""
+    if all(h.edge.is_constant for h in plan):
+        # one value at every time: computed once and broadcast, as for fewer times
+        return evaluate_hops(cls, plan, t, table, masks, None, method, 0, None, validate)
     flat = t.reshape(-1)
     parts = []
     chunk_masks: list[np.ndarray[Any, np.dtype[np.bool_]]] = []
