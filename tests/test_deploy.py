@@ -672,7 +672,8 @@ def topology_fault_run(seed: int, tmp_path) -> bool:
         r = rng.random()
         if r < 0.35:
             a, b = rng.sample(nodes, 2)
-            g.add_edge(a, b, rng.choice([rng.choice(svs), rng.choice(_POSES)]))
+            free = [sv for sv in svs if not any(e.source is sv for e in g.edges)]
+            g.add_edge(a, b, rng.choice([rng.choice(free or _POSES), rng.choice(_POSES)]))
         elif r < 0.55 and len(g.edges) > 1:
             g.remove_edge(rng.choice(g.edges))
         elif r < 0.7 and len(g.edges) >= 2:

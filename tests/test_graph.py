@@ -332,3 +332,34 @@ def test_derived_covariance_every_type(cls, case):
     J = np.concatenate(jac, axis=1)
     assert np.allclose(got.params, compose([m.params for m in means]), atol=1e-10)
     assert np.allclose(got.covariance, J @ joint @ J.T, atol=1e-6)
+
+
+def test_one_state_variable_is_the_source_of_one_edge():
+    """A state variable (or timeline) already on an edge of this GSV is refused for a second
+    edge (its one estimate counted twice as independent understated a derivation's
+    uncertainty: variance 2 instead of 4 here), and the refusal changes nothing; once its edge
+    is removed (or its node), it may go on another. A constant value may be on several edges:
+    each is its own relationship with its own, independent error."""
+    sv = gsv.StateVariable("o", gsv.Offset)
+    sv.update_many([0.0, 1.0], gsv.Offset([1.0, 1.0], [1.0, 1.0]))
+    tl = gsv.timelines.SampledTimeline(gsv.Offset, name="tl")
+    tl.extend([0.0, 1.0], gsv.Offset([1.0, 1.0], [1.0, 1.0]))
+    g = gsv.BasisGSV("g", gsv.Offset)
+    first = g.add_edge("a", "b", sv)
+    g.add_edge("x", "y", tl)
+    before = (g._version_key(), set(g.nodes), len(g.edges))
+    with pytest.raises(gsv.TopologyError, match=r"state variable 'o' is already the source "
+                       r"of edge a→b .*its own state variable"):
+        g.add_edge("b", "c", sv)
+    with pytest.raises(gsv.TopologyError, match="timeline 'tl' is already the source"):
+        g.add_edge("y", "z", tl)
+    assert (g._version_key(), set(g.nodes), len(g.edges)) == before
+    g.remove_edge(first)
+    second = g.add_edge("b", "c", sv)
+    g.remove_node("c")
+    g.add_edge("c", "d", sv)
+    assert second.gsv is None
+    one = gsv.Offset(1.0, 1.0)
+    g.add_edge("p", "q", one)
+    g.add_edge("q", "r", one)
+    assert float(g.relationship("p", "r").variance) == 2.0

@@ -56,6 +56,9 @@ class BasisGraph(Graph):
         self._adj: dict[str, tuple[tuple[Edge, str, bool], ...]] = {}
         self._edges: dict[int, Edge] = {}
         self._deps: dict[tuple[int, int], Any] = {}
+        #: the edge of each time-varying source (a state variable or timeline, by identity):
+        #: one source holds one direct relationship
+        self._sources: dict[int, Edge] = {}
         self._version = 0
         self._lock = threading.RLock()
         #: writers in progress (0 or 1): readers trust the component tables only when it is 0
@@ -120,9 +123,14 @@ class BasisGraph(Graph):
             )
         self._check_source(frm, to, source)
         edge = Edge(frm, to, source, self, name)
+        timed = not isinstance(source, Relationship)
         with self._lock:
+            if timed and id(source) in self._sources:
+                self._refuse_second_edge(edge, self._sources[id(source)])
             self._busy += 1
             try:
+                if timed:
+                    self._sources[id(source)] = edge
                 self._link(edge)
                 if self._listeners:
                     self._tell("_edge_added", edge)
@@ -290,10 +298,23 @@ class BasisGraph(Graph):
     def _drop_edge(self, edge: Edge) -> None:
         if any(edge.id in k for k in self._deps):
             self._deps = {k: v for k, v in self._deps.items() if edge.id not in k}
+        if self._sources.get(id(edge.source)) is edge:
+            del self._sources[id(edge.source)]
         self._unlink(edge)
         if self._listeners:
             self._tell("_edge_removed", edge)
         edge._release()
+
+    def _refuse_second_edge(self, edge: Edge, first: Edge) -> None:
+        src = edge.source
+        kind = "state variable" if isinstance(src, StateVariable) else "timeline"
+        raise TopologyError(
+            f"edge {edge.label()} rejected: {kind} {src.name!r} is already the source of edge "
+            f"{first.label()}. A {kind} holds one direct relationship: on "
+            "two edges its one estimate would count as two independent ones (a derivation "
+            "through both would understate its uncertainty). Give the other edge its own "
+            f"{kind}, or remove edge {first.label()} first"
+        )
 
     def _check_source(self, frm: str, to: str, source: Any) -> None:
         rt = self.relation_type
