@@ -77,3 +77,16 @@ def test_a_composite_sets_several_dependencies_and_removes_one():
     assert float(cc.relationship("A", "D").variance) == pytest.approx(plain + 2 * 0.02)
     with pytest.raises(gsv.UnknownEdgeError, match="no dependency between"):
         cc.remove_dependency(x, y)
+
+
+def test_a_time_varying_dependency_of_a_one_dof_type_takes_one_number_per_time():
+    """MatrixTimeline(times, (n,)) for Offset: the 1x1 blocks (it wanted (n, 1, 1))."""
+    g = gsv.BasisGSV("volts", gsv.Offset)
+    a_sv = gsv.StateVariable("a", gsv.Offset)
+    a_sv.update_many([0.0, 1.0], gsv.Offset([1.0, 1.0], [1.0, 1.0]))
+    a = g.add_edge("x", "y", a_sv)
+    b = g.add_edge("y", "z", gsv.Offset(2.0, 1.0))
+    g.set_dependency(a, b, gsv.MatrixTimeline([0.0, 1.0], [0.5, 0.2]))
+    assert float(g.relationship("x", "z", 0.5).variance) == pytest.approx(2.0 + 2 * 0.35)
+    with pytest.raises(gsv.ShapeError, match=r"\(3, d, d\) \(or \(3,\) for a type with one"):
+        gsv.MatrixTimeline([0.0, 1.0, 2.0], [0.5, 0.2])

@@ -131,3 +131,33 @@ def test_the_default_search_walks_provided_edges_forward_only():
     d = ring.derivation(0, 2)
     assert tuple(d.path) == (0, 1, 2) and float(d.value.value) == 2.0
     assert "0 → 1 → 2" in ring.derivations(0, 2, n=2).explain()  # any hashable nodes
+
+
+def test_a_basis_gsvs_methods_on_an_implicit_or_composite_gsv_say_where_the_change_belongs():
+    """add_edge & co. on an implicit GSV (its provider gives the edges) or a composite (its
+    constituents hold them) raise gsv.UnsupportedOperationError, also an AttributeError (so
+    hasattr is False), saying where the change belongs; other missing attributes stay plain
+    AttributeErrors."""
+
+    class Provider:
+        def edges_from(self, node):
+            return []
+
+        def has_node(self, node):
+            return True
+
+    g = gsv.ImplicitGSV("grid", gsv.Traversability, Provider())
+    with pytest.raises(gsv.UnsupportedOperationError, match="provider's has_node and edges_from"):
+        g.add_edge("a", "b", gsv.Traversability(1.0))
+    with pytest.raises(gsv.UnsupportedOperationError, match="holds no dependencies"):
+        g.set_dependency(None, None, 0.0)
+    b = gsv.BasisGSV("roads", gsv.Traversability)
+    c = gsv.CompositeGSV("map", [b])
+    with pytest.raises(AttributeError,
+                       match=r"constituents \('roads'\).*call remove_node on the constituent"):
+        c.remove_node("a")
+    assert not hasattr(c, "add_edge") and not hasattr(g, "remove_edge")
+    assert hasattr(c, "set_dependency")  # a composite's own dependencies between constituents
+    with pytest.raises(AttributeError) as info:
+        c.no_such_thing  # noqa: B018
+    assert not isinstance(info.value, gsv.GSVError)

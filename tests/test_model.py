@@ -542,8 +542,12 @@ def test_named_policies_arbitrate_queries() -> None:
     assert best() == ["rover", "orbiter", "DSN"]  # by rate
     assert best("--policy", "direct") == ["rover", "DSN"]  # the orbiter avoided
     assert best("--policy", "fewest hops") == ["rover", "DSN"]
-    assert runner.invoke(app, ["query", str(LINKS), "rover", "DSN", "--graph", "comms",
-                               "--policy", "nope"]).exit_code == 2
+    res = runner.invoke(app, ["query", str(LINKS), "rover", "DSN", "--graph", "comms",
+                              "--policy", "nope"])
+    assert res.exit_code == 2
+    out = " ".join(res.output.split())  # (rich wraps the usage box)
+    assert "--policy" in out and "no policy 'nope'" in out and "'direct'" in out
+    assert ":1:1:" not in out  # an option's value, not a place in the file
     m = load_model(LINKS)
     assert m.policy("direct") == {"avoid": ("orbiter",)}
     with pytest.raises(ModelError, match="'utility' is one of most certain, highest rate"):

@@ -49,6 +49,7 @@ from .errors import (
     TopologyError,
     UnknownEdgeError,
     UnknownNodeError,
+    UnsupportedOperationError,
     WriteAccessError,
 )
 from .graph import Edge, EdgeProvider, Hop
@@ -145,6 +146,7 @@ __all__ = [
     "Traversability",
     "UnknownEdgeError",
     "UnknownNodeError",
+    "UnsupportedOperationError",
     "Vector",
     "WriteAccessError",
     "Writer",

@@ -599,11 +599,12 @@ def query(
     import numpy as np
 
     m = _load(model)
-    try:
-        m.policy(policy)
-    except gmodel.ModelError as exc:
-        console.print(f"[red]{escape(str(exc.problems[0]))}[/red]", highlight=False)
-        raise typer.Exit(code=2) from None
+    if policy is not None and policy not in m.policies:
+        # an option's value, not a place in the file
+        raise typer.BadParameter(
+            f"{model} has no policy {policy!r}; its policies: "
+            f"{', '.join(map(repr, sorted(m.policies))) or 'none (no [policies.NAME] table)'}",
+            param_hint="--policy")
     built = _built(m)
     g, graph = _pick(built, graph)
     hints = m.policy(policy, built)  # a policy's GSV names stand for the GSVs (not nodes)

@@ -23,6 +23,9 @@ exception a Python programmer would expect, so ``except KeyError`` keeps working
     │       ├── NotOnManifoldError                 non-unit quaternion, non-orthonormal matrix
     │       └── CovarianceError                    covariance not symmetric or not PSD
     ├── TopologyError               (ValueError)   self-edge, bad node name, composite cycle
+    ├── UnsupportedOperationError   (AttributeError)  a method this kind of GSV has not: add_edge
+    │                                              on a composite (its constituents hold the
+    │                                              edges) or on an implicit GSV (its provider)
     ├── TimeRequiredError           (ValueError)   ``t=None`` on a path with time-varying edges
     ├── WriteAccessError            (PermissionError)  a write by a non-owner, to a proxy or derived
     ├── InvalidTimeError            (ValueError)   NaN time, samples out of order, wrong value
@@ -64,6 +67,7 @@ __all__ = [
     "TopologyError",
     "UnknownEdgeError",
     "UnknownNodeError",
+    "UnsupportedOperationError",
     "WriteAccessError",
 ]
 
@@ -161,6 +165,12 @@ class CovarianceError(InvalidValueError):
 
 class TopologyError(GSVError, ValueError):
     """A change the graph's structure forbids: a self-edge, a bad node name, a composite cycle."""
+
+
+class UnsupportedOperationError(GSVError, AttributeError):
+    """A method this kind of GSV does not have, such as ``add_edge`` on a composite (its
+    constituents hold the edges) or on an implicit GSV (its provider gives them); the message
+    says where the change belongs. ``hasattr`` is False for it, as for any missing attribute."""
 
 
 class TimeRequiredError(GSVError, ValueError):

@@ -306,7 +306,7 @@ class BasisGraph(Graph):
         edge._release()
 
     def _refuse_second_edge(self, edge: Edge, first: Edge) -> None:
-        src = edge.source
+        src: Any = edge.source
         kind = "state variable" if isinstance(src, StateVariable) else "timeline"
         raise TopologyError(
             f"edge {edge.label()} rejected: {kind} {src.name!r} is already the source of edge "

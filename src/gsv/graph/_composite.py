@@ -8,7 +8,12 @@ import weakref
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
-from ..errors import ArgumentTypeError, InvalidRelationshipError, TopologyError
+from ..errors import (
+    ArgumentTypeError,
+    InvalidRelationshipError,
+    TopologyError,
+    UnsupportedOperationError,
+)
 from ..relations import Relationship
 from ._args import show
 from ._basis import BasisGraph
@@ -23,6 +28,9 @@ from ._forest import Adjacency
 from ._structure import STRUCTURE_LOCK, Graph
 
 __all__ = ["CompositeGraph"]
+
+#: a basis GSV's topology methods, which a composite leaves to its constituents
+_CONSTITUENTS_DO = frozenset({"add_edge", "add_node", "remove_edge", "remove_node"})
 
 
 class CompositeGraph(Graph):
@@ -83,6 +91,19 @@ class CompositeGraph(Graph):
     @property
     def constituents(self) -> tuple[Graph, ...]:
         return tuple(self._constituents)
+
+    def __getattr__(self, name: str) -> Any:
+        # (only for attributes not found: the basis GSVs' topology methods, explained)
+        if name in _CONSTITUENTS_DO:
+            names = ", ".join(repr(c.name) for c in self.__dict__.get("_constituents", ()))
+            raise UnsupportedOperationError(
+                f"composite GSV {self.__dict__.get('name', '?')!r} has no {name}(): its nodes "
+                f"and edges are those of its constituents ({names or 'none'}), seen at once; "
+                f"call {name} on the constituent that holds (or is to hold) them",
+                name=name, obj=self,
+            )
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}",
+                             name=name, obj=self)
 
     def add_constituent(self, gsv: Graph) -> None:
         """Link another GSV of the same relationship type into this composite."""

@@ -32,6 +32,7 @@ from ..errors import (
     InvalidArgumentError,
     NoPathError,
     UnknownNodeError,
+    UnsupportedOperationError,
 )
 from ..relations import Relationship
 from ._basis import BasisGraph
@@ -110,6 +111,11 @@ class _LazyAdjacency(Mapping[Any, Sequence[tuple[Edge, Any, bool]]]):
         raise ArgumentTypeError(f"implicit GSV {self._owner.name!r} does not count its nodes")
 
 
+#: a basis GSV's methods that an implicit GSV leaves to its provider, or has no use for
+_TOPOLOGY = frozenset({"add_edge", "add_node", "remove_edge", "remove_node"})
+_DEPENDENCIES = frozenset({"set_dependency", "set_dependencies", "remove_dependency"})
+
+
 class ImplicitGraph(Graph):
     """A GSV whose direct relationships come from an :class:`EdgeProvider` on demand."""
 
@@ -145,6 +151,26 @@ class ImplicitGraph(Graph):
         self._seen_version = getattr(provider, "version", 0)
         # provided edges need a basis GSV as their owner, for labels and validity
         self._anchor = BasisGraph(name, relation_type)
+
+    def __getattr__(self, name: str) -> Any:
+        # (only for attributes not found: a basis GSV's methods, explained)
+        what = self.__dict__.get("name", "?")
+        if name in _TOPOLOGY:
+            raise UnsupportedOperationError(
+                f"implicit GSV {what!r} has no {name}(): its nodes and edges are what its "
+                "provider's has_node and edges_from say; change what they return, and change "
+                "the provider's version attribute so that cached derivations are dropped",
+                name=name, obj=self,
+            )
+        if name in _DEPENDENCIES:
+            raise UnsupportedOperationError(
+                f"implicit GSV {what!r} has no {name}(): its provided edges are independent "
+                "(it holds no dependencies); for correlated edges, give them to a basis GSV "
+                "(gsv.BasisGSV) and join the two in a gsv.CompositeGSV",
+                name=name, obj=self,
+            )
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}",
+                             name=name, obj=self)
 
     def _version_key(self) -> Any:
         return (id(self), getattr(self.provider, "version", 0))

@@ -13,7 +13,8 @@ from ._timeline import as_times, frozen, range_error, spread
 
 
 class MatrixTimeline:
-    """Matrices sampled in time, ``matrices[k]`` at ``times[k]``, linearly interpolated.
+    """Matrices sampled in time, ``matrices[k]`` at ``times[k]``, linearly interpolated
+    (``(n, d, d)``; or ``(n,)``: numbers, the 1×1 blocks of a one-dof type such as Offset).
 
     Used for time-varying dependencies: ``g.set_dependency(e1, e2, MatrixTimeline(t, C))``.
     Outside ``[times[0], times[-1]]`` it raises :class:`~gsv.errors.TimelineRangeError`.
@@ -24,9 +25,12 @@ class MatrixTimeline:
         m = as_float_array(matrices, f"{name} matrices")
         if t.ndim != 1 or len(t) < 1:
             raise ShapeError(f"{name}: expected a 1-D array of times, got shape {t.shape}")
+        if m.ndim == 1 and m.shape[0] == len(t):
+            m = m.reshape(-1, 1, 1)  # one number per time: the 1x1 blocks of scalar types
         if m.ndim != 3 or m.shape[0] != len(t) or m.shape[1] != m.shape[2]:
             raise ShapeError(
-                f"{name}: expected matrices of shape ({len(t)}, d, d), got {m.shape}"
+                f"{name}: expected matrices of shape ({len(t)}, d, d) (or ({len(t)},) for a "
+                f"type with one degree of freedom, such as Offset), got {m.shape}"
             )
         check_finite(m, f"{name} matrices")
         if np.any(np.diff(t) <= 0):
