@@ -334,3 +334,70 @@ def test_ros2_storage_file_path(tmp_path):
     (storage,) = list(path.glob("*.mcap"))
     g = gsv.io.read_rosbag(storage)
     assert g.relationship("a", "b", t=1.5).translation[0] == pytest.approx(1.5)
+
+
+def test_a_lookup_at_a_messages_own_stamp_finds_it(tmp_path):
+    """Stamps become (ns - epoch_ns) / 1e9, correctly rounded: 15 s is 15.0 and 0.29 s is 0.29
+    (``* 1e-9`` gave 15.000000000000002, so a lookup at a frame's first stamp was "before its
+    coverage"), in the bag reader and in TransformIngest."""
+    stamps = [290_000_000, 15 * 10**9, 16 * 10**9]
+    w = BagWriter(tmp_path / "s.bag", "rosbag1")
+    for k, ns in enumerate(stamps):
+        w.tf("/tf", [_tf2(ns, "odom", "base", float(k))])
+    g = gsv.io.read_rosbag(w.close())
+    assert g.edges[0].source.times.tolist() == [0.29, 15.0, 16.0]
+    ing = gsv.io.TransformIngest()
+    ing.add([{"header": {"stamp": {"sec": ns // 10**9, "nanosec": ns % 10**9},
+                         "frame_id": "odom"}, "child_frame_id": "base",
+              "transform": {"translation": {"x": float(k), "y": 0.0, "z": 0.0},
+                            "rotation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}}
+             for k, ns in enumerate(stamps)])
+    for graph in (g, ing.gsv):
+        for k, t in enumerate((0.29, 15.0, 16.0)):
+            assert graph.relationship("odom", "base", t=t).translation[0] == float(k)
+    # 10 ms steps: every stamp is its decimal seconds
+    ns = np.arange(0, 10**10, 10**7, dtype=np.int64)
+    assert np.array_equal(gsv.io._ros.stamp_seconds(ns, 0), np.round(np.arange(1000) * 0.01, 2))
+
+
+def test_unix_stamps_a_float_cannot_tell_apart_are_refused_with_the_remedy(tmp_path):
+    """Two stamps 1 ns apart at Unix time become one float second: a FormatError naming the
+    record and epoch_ns (update_many's InvalidTimeError advised on_duplicate='replace', which
+    read_rosbag has not); with an epoch near the data both are kept. An epoch_ns outside int64's
+    reach is an InvalidArgumentError (a raw OverflowError before)."""
+    base = 1_700_000_000 * 10**9
+    w = BagWriter(tmp_path / "u.bag", "rosbag1")
+    for k in range(3):
+        w.tf("/tf", [_tf2(base + k, "odom", "base", float(k))])
+    path = w.close()
+    with pytest.raises(gsv.io.FormatError, match=r"record 2.*stamps 1700000000000000000 and "
+                       r"1700000000000000001 ns.*epoch_ns=1700000000000000000"):
+        gsv.io.read_rosbag(path)
+    g = gsv.io.read_rosbag(path, epoch_ns=base)
+    assert g.edges[0].source.times.tolist() == [0.0, 1e-9, 2e-9]
+    with pytest.raises(gsv.InvalidArgumentError, match="within 2\\*\\*62 ns"):
+        gsv.io.read_rosbag(path, epoch_ns=2**70)
+    with pytest.raises(gsv.InvalidArgumentError, match="within 2\\*\\*62 ns"):
+        gsv.io.TransformIngest(epoch_ns=-(2**70))
+
+
+def test_a_reparented_frame_at_unix_stamps_and_its_latest_value_follow_tf2(tmp_path):
+    """tool's parent changes from arm to base at 2.5 s past a Unix epoch: at that instant the
+    new parent answers (the old one's "1 ns before" vanished in float seconds, so both covered
+    it and the old one won); the latest value (tf2's Time(0)) is through the current parent,
+    the later data, not the old parent's last sample (the two tie on utility without
+    covariance)."""
+    base = 1_700_000_000 * 10**9
+    w = BagWriter(tmp_path / "r.bag", "rosbag1")
+    for s in (1, 6):
+        w.tf("/tf", [_tf2(base + s * 10**9, "base", "arm", 1.0)])
+    w.tf("/tf", [_tf2(base + 10**9, "arm", "tool", 0.1)])
+    w.tf("/tf", [_tf2(base + 2 * 10**9, "arm", "tool", 0.3)])
+    w.tf("/tf", [_tf2(base + 2_500_000_000, "base", "tool", 2.5)])
+    w.tf("/tf", [_tf2(base + 6 * 10**9, "base", "tool", 6.0)])
+    g = gsv.io.read_rosbag(w.close())
+    at = 1_700_000_002.5
+    assert g.relationship("base", "tool", t=at).translation[0] == 2.5
+    assert g.relationship("arm", "tool", t=at).translation[0] == pytest.approx(1.5)
+    value, t = g.relationship_latest("arm", "tool")
+    assert t == 1_700_000_006.0 and value.translation[0] == pytest.approx(5.0)

@@ -133,9 +133,11 @@ def arbitrate(
     build: Callable[[tuple[Hop, ...]], Derivation],
     paths: Callable[[], tuple[list[tuple[Hop, ...]], bool, SearchStats | None]],
     hinted: bool = False,
+    tiebreak: Callable[[Derivation], float] | None = None,
 ) -> Derivations:
     """The ``n`` best of the candidates ``paths()`` gives, each built by ``build``, ranked by
-    utility, then fewer hops, then enumeration order (arguments checked by the caller)."""
+    utility, then ``tiebreak`` (lower first; none: 0), then fewer hops, then enumeration order
+    (arguments checked by the caller)."""
     check_callbacks(accept, utility)
     view._check_node(frm)
     view._check_node(to)
@@ -159,7 +161,8 @@ def arbitrate(
                     f"hints ({why})"
                 )
             view._raise_no_path(frm, to)
-        out = _rank(view, frm, to, n, found, exhaustive, accept, score, build, max_paths)
+        out = _rank(view, frm, to, n, found, exhaustive, accept, score, build, max_paths,
+                    tiebreak)
         out.search_stats = stats
         if utility is None:
             out.utility_doc = f"{view.relation_type.core.default_utility_doc} (default)"
@@ -180,9 +183,10 @@ def _rank(
     score: Callable[[Derivation], float],
     build: Callable[[tuple[Hop, ...]], Derivation],
     max_paths: int,
+    tiebreak: Callable[[Derivation], float] | None = None,
 ) -> Derivations:
     """Build, screen and rank every candidate; the log says what became of each."""
-    ranked: list[tuple[float, int, int, Derivation]] = []
+    ranked: list[tuple[float, float, int, int, Derivation]] = []
     rejected = unavailable = 0
     first_range_error: TimelineRangeError | None = None
     log: list[Candidate] = []
@@ -201,7 +205,7 @@ def _rank(
             continue
         u = score(d)
         d.utility = u
-        ranked.append((-u, len(hops), idx, d))
+        ranked.append((-u, 0.0 if tiebreak is None else tiebreak(d), len(hops), idx, d))
         log.append(Candidate(nodes, hops, "accepted", u, ""))
     if not ranked:
         if rejected == 0 and first_range_error is not None:
@@ -212,12 +216,12 @@ def _rank(
             f"accept rejected all {rejected} derivations tried from {frm!r} to {to!r} in "
             f"GSV {view.name!r}{more}{skipped}"
         )
-    ranked.sort(key=lambda r: (r[0], r[1], r[2]))
-    out = Derivations(r[3] for r in ranked[:n])
+    ranked.sort(key=lambda r: r[:4])
+    out = Derivations(r[4] for r in ranked[:n])
     out.tried, out.rejected, out.unavailable = len(paths), rejected, unavailable
     out.exhaustive = exhaustive
-    rank_of = {id(r[3]): k + 1 for k, r in enumerate(ranked)}
-    by_hops = {r[3].hops: r[3] for r in ranked}
+    rank_of = {id(r[4]): k + 1 for k, r in enumerate(ranked)}
+    by_hops = {r[4].hops: r[4] for r in ranked}
     for c in log:
         if c.status == "accepted":
             c.rank = rank_of[id(by_hops[c.hops])]

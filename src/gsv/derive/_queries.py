@@ -271,7 +271,10 @@ class DerivationQueries:
         """Derivations from the latest data. With ``per_edge=False`` (tf2's ``Time(0)``), each
         candidate is evaluated at the latest time all its edges have data (``d.t``). With
         ``per_edge=True``, every edge gives its own latest value, and ``d.stamps`` reports the
-        time used for each hop (what ros2/geometry2#981 asks for)."""
+        time used for each hop (what ros2/geometry2#981 asks for). Among derivations of equal
+        utility, the one with the later data ranks first (its ``d.t``, or its oldest stamp):
+        after a frame changed parent, tf2's answer through the current parent, not the data
+        the old parent edge ended with."""
         if not isinstance(per_edge, bool | np.bool_):
             raise ArgumentTypeError(f"per_edge must be True or False; got {show(per_edge)}")
         node_arg(frm, "frm")
@@ -293,7 +296,8 @@ class DerivationQueries:
             return Derivation(view, frm, to, hops, latest_common_time(hops))
 
         paths = unhinted(view, frm, to, max_paths, self._paths_cache())
-        return arbitrate(view, frm, to, n, accept, utility, max_paths, build, paths)
+        return arbitrate(view, frm, to, n, accept, utility, max_paths, build, paths,
+                         tiebreak=_later_data_first)
 
     def relationship_latest(
         self,
@@ -418,3 +422,11 @@ class DerivationQueries:
         return per_time(view, frm, to, tt, accept, utility, max_paths, source,
                         self._paths_cache())
 
+
+def _later_data_first(d: Derivation) -> float:
+    """The tie-break of latest-data queries: the later the data a derivation answers from (its
+    time, or its oldest per-hop stamp), the lower (the earlier it ranks); all constant: 0."""
+    if d.stamps is not None:
+        times = [s for s in d.stamps if s is not None]
+        return -min(times) if times else 0.0
+    return 0.0 if d.t is None else -float(d.t)

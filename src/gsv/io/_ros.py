@@ -19,9 +19,10 @@ The rules are tf2's (geometry2 0.7.6, ``tf2/src/buffer_core.cpp`` and ``cache.cp
   dynamic child takes every message (``/tf_static`` ones too) as a sample at its stamp.
 
 Unlike tf2 (whose cache keeps ``cache_time``, 10 s by default) the whole history is kept.
-Stamps become float seconds ``(stamp - epoch_ns) * 1e-9``: with today's Unix stamps
-(~1.7e9 s, where float64 resolves ~0.24 us) pass an ``epoch_ns`` near the data to keep
-nanoseconds.
+Stamps become float seconds ``(stamp_ns - epoch_ns) / 1e9``, correctly rounded within 2**53 ns
+(104 days) of the epoch, so a query at ``15.0`` or ``0.29`` finds the sample stamped there: with
+today's Unix stamps (~1.7e9 s, where float64 resolves ~0.24 us) pass an ``epoch_ns`` near the
+data to keep nanoseconds.
 """
 
 from __future__ import annotations
@@ -53,6 +54,36 @@ def _get(obj: Any, name: str) -> Any:
     if isinstance(obj, Mapping):
         return obj[name]
     return getattr(obj, name)
+
+
+#: How far from 1970 an ``epoch_ns`` may be (146 years): stamps minus it stay in int64.
+EPOCH_LIMIT_NS = 2**62
+
+
+def check_epoch(epoch_ns: Any, what: str) -> int:
+    """``epoch_ns`` as an int, refused unless an integer within ``EPOCH_LIMIT_NS`` of 1970."""
+    if isinstance(epoch_ns, bool) or not isinstance(epoch_ns, int | np.integer):
+        raise ArgumentTypeError(
+            f"{what}: epoch_ns must be an integer number of nanoseconds; got {epoch_ns!r}")
+    if abs(int(epoch_ns)) > EPOCH_LIMIT_NS:
+        raise InvalidArgumentError(
+            f"{what}: epoch_ns must be within 2**62 ns (146 years) of 1970, as stamps are; "
+            f"got {int(epoch_ns)}")
+    return int(epoch_ns)
+
+
+def stamp_seconds(ns: Any, epoch_ns: int) -> FloatArray:
+    """Float seconds of integer nanosecond stamps past ``epoch_ns``: ``(ns - epoch_ns) / 1e9``,
+    correctly rounded where they are within 2**53 ns (104 days) of it (an exact integer divided
+    once: 15 s is 15.0, 0.29 s is 0.29, where ``* 1e-9`` gave 15.000000000000002 and
+    0.29000000000000004); farther, whole seconds plus the nanoseconds' fraction (within an ulp)."""
+    d = np.asarray(ns, dtype=np.int64) - np.int64(epoch_ns)
+    out: FloatArray = d.astype(np.float64) / 1e9
+    big = np.abs(d) > 2**53
+    if np.any(big):
+        whole, part = np.divmod(d[big], 1_000_000_000)
+        out[big] = whole.astype(np.float64) + part / 1e9
+    return out
 
 
 def _stamp_ns(stamp: Any) -> int:
@@ -192,11 +223,7 @@ class TransformIngest:
             raise ArgumentTypeError(
                 f"TransformIngest: gsv must be a gsv.BasisGSV of Transform; got {gsv!r}"
             )
-        if isinstance(epoch_ns, bool) or not isinstance(epoch_ns, int | np.integer):
-            raise ArgumentTypeError(
-                f"TransformIngest: epoch_ns must be an integer number of nanoseconds; got "
-                f"{epoch_ns!r}"
-            )
+        epoch_ns = check_epoch(epoch_ns, "TransformIngest")
         if invalid not in ("raise", "skip"):
             raise InvalidArgumentError(
                 f"TransformIngest: invalid must be 'raise' or 'skip'; got {invalid!r}"
@@ -208,9 +235,9 @@ class TransformIngest:
         self._frames: dict[str, _Frame] = {}
 
     def seconds(self, ns: Any) -> FloatArray:
-        """Float seconds of integer nanosecond stamps: ``(ns - epoch_ns) * 1e-9``."""
-        out: FloatArray = (np.asarray(ns, dtype=np.int64) - self.epoch_ns).astype(float) * 1e-9
-        return out
+        """Float seconds of integer nanosecond stamps: ``(ns - epoch_ns) / 1e9`` (see
+        :func:`stamp_seconds`)."""
+        return stamp_seconds(ns, self.epoch_ns)
 
     def add(self, messages: Any, *, static: bool = False) -> int:
         """Record a TFMessage (``.transforms``), a list of TransformStamped, or one; returns how

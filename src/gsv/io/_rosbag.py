@@ -42,9 +42,11 @@ from ._format import FormatError
 from ._ros import (
     QUATERNION_TOLERANCE,
     Invalid,
+    check_epoch,
     first_per_stamp,
     invalid_reason,
     matrices,
+    stamp_seconds,
     strip_slash,
     trusted,
 )
@@ -159,7 +161,10 @@ def read_rosbag(
         ``PoseWithCovarianceStamped`` (``None`` or a sequence of topics for ``Odometry``,
         whose ``child_frame_id`` names it). Each becomes its own edge, beside any tf edge.
     epoch_ns
-        Stamps become ``(stamp_ns - epoch_ns) * 1e-9`` seconds.
+        Stamps become ``(stamp_ns - epoch_ns) / 1e9`` seconds (correctly rounded within 104
+        days of it). Unix stamps (about 1.7e9 s) resolve only about 0.24 µs as float seconds:
+        stamps closer than that are refused (:class:`~gsv.io.FormatError`) unless an
+        ``epoch_ns`` near the data keeps them apart.
     invalid
         ``"raise"`` (default): a transform tf2 would drop (NaN, non-unit quaternion, empty or
         equal frame ids) raises :class:`~gsv.io.FormatError` naming its record; ``"skip"``
@@ -179,8 +184,7 @@ def read_rosbag(
     if invalid not in ("raise", "skip"):
         raise InvalidArgumentError(f"read_rosbag: invalid must be 'raise' or 'skip'; got "
                                    f"{invalid!r}")
-    if isinstance(epoch_ns, bool) or not isinstance(epoch_ns, int | np.integer):
-        raise ArgumentTypeError(f"read_rosbag: epoch_ns must be an integer; got {epoch_ns!r}")
+    epoch_ns = check_epoch(epoch_ns, "read_rosbag")
     if progress is not None and not callable(progress):
         raise ArgumentTypeError(f"read_rosbag: progress must be callable; got {progress!r}")
     where = os.fspath(p)
@@ -313,9 +317,20 @@ def _pose_row(msg: Any, msgtype: str, topic: str, child: str | None, record: int
     rows.covs.append(c)
 
 
-def _seconds(ns: np.ndarray[Any, Any], epoch_ns: int) -> FloatArray:
-    out: FloatArray = (ns - np.int64(epoch_ns)).astype(float) * 1e-9
-    return out
+def _seconds(ns: np.ndarray[Any, Any], epoch_ns: int, records: np.ndarray[Any, Any],
+             what: str, fail: Any) -> FloatArray:
+    """The float seconds of increasing nanosecond stamps, refused where two distinct stamps
+    become one float (far from ``epoch_ns``)."""
+    t = stamp_seconds(ns, epoch_ns)
+    same = np.flatnonzero(t[1:] <= t[:-1])
+    if same.size:
+        k = int(same[0])
+        raise fail(
+            f"{what}: stamps {int(ns[k])} and {int(ns[k + 1])} ns are both {t[k]!r} s past "
+            f"epoch_ns={epoch_ns}: float seconds that far from the epoch cannot tell them apart; "
+            f"pass epoch_ns near the data (e.g. read_rosbag(..., epoch_ns={int(ns[0])}))",
+            int(records[k + 1]))
+    return t
 
 
 def _check(child: str, rows: _Rows, invalid: Invalid, fail: Any,
@@ -366,15 +381,15 @@ def _build(name: str, epoch_ns: int, dynamic: dict[str, _Rows], statics: dict[st
         g.add_edge(rows.parent_names()[pids[-1]], child, Transform.from_matrix(m))
     for child in list(dynamic):  # popped: a long bag's rows are freed frame by frame
         rows = dynamic.pop(child)
-        ns, pids, vals, _ = _selected(rows, masks.pop(id(rows)))
+        ns, pids, vals, recs = _selected(rows, masks.pop(id(rows)))
         names = rows.parent_names()
         del rows
         if not len(ns):
             continue
         keep = first_per_stamp(ns)
-        ns, pids, vals = ns[keep], pids[keep], vals[keep]
+        ns, pids, vals, recs = ns[keep], pids[keep], vals[keep], recs[keep]
+        t = _seconds(ns, epoch_ns, recs, f"frame {child!r}", fail)
         values = trusted(matrices(vals))
-        t = _seconds(ns, epoch_ns)
         if np.all(pids == pids[0]):
             parent = names[pids[0]]
             sv: StateVariable[Transform] = StateVariable(f"tf:{parent}->{child}", Transform)
@@ -383,13 +398,14 @@ def _build(name: str, epoch_ns: int, dynamic: dict[str, _Rows], statics: dict[st
             continue
         _reparented(g, child, names, pids, ns, t, values, epoch_ns)
     for (topic, child), rows in pose_rows.items():
-        ns, _, vals, _ = rows.arrays()
+        ns, _, vals, recs = rows.arrays()
         keep = first_per_stamp(ns)
+        t = _seconds(ns[keep], epoch_ns, recs[keep], f"{topic} frame {child!r}", fail)
         m = matrices(vals[keep])
         cov = ros_covariance_to_xi(np.array(rows.covs)[keep], m[:, :3, 3])
         parent = rows.parent_names()[0]
         psv: StateVariable[Transform] = StateVariable(f"{topic}:{parent}->{child}", Transform)
-        psv.update_many(_seconds(ns[keep], epoch_ns), Transform.from_matrix(m, cov))
+        psv.update_many(t, Transform.from_matrix(m, cov))
         g.add_edge(parent, child, psv)
     return g
 
@@ -417,8 +433,10 @@ def _reparented(g: BasisGSV, child: str, names: list[str], pids: np.ndarray[Any,
             tl = SampledTimeline(Transform, name=f"{label} [{t[start]!r}, {t[end]!r}]")
             tl.extend(t[start:end + 1], values[start:end + 1])
             out.append(tl)
-        if end + 1 < n:  # held until 1 ns before the next parent's first message
-            stop = float(_seconds(ns[end + 1:end + 2] - 1, epoch_ns)[0])
+        if end + 1 < n:  # held until 1 ns before the next parent's first message (at least
+            # the float before it: 1 ns vanishes in float seconds far from the epoch)
+            stop = min(float(stamp_seconds(ns[end + 1:end + 2] - 1, epoch_ns)[0]),
+                       float(np.nextafter(t[end + 1], -np.inf)))
             if end == start or stop > t[end]:
                 out.append(ConstantTimeline(values[end], start=float(t[end]),
                                             end=max(stop, float(t[end])), name=f"{label} held"))
