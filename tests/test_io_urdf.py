@@ -342,3 +342,39 @@ def test_forward_kinematics_without_recording():
     assert all(len(sv) == 0 for sv in robot.state_variables.values())
     with pytest.raises(gsv.InvalidArgumentError, match="no position for joint"):
         robot.forward_kinematics({"panda_joint1": 0.0})
+
+
+MIMIC = """<robot name="r"><link name="a"/><link name="b"/><link name="c"/>
+<joint name="lead" type="prismatic"><parent link="a"/><child link="b"/><axis xyz="1 0 0"/>
+<limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+<joint name="m" type="prismatic"><parent link="b"/><child link="c"/><axis xyz="1 0 0"/>
+<mimic joint="lead" multiplier="-2"/><limit lower="-0.5" upper="0.5" effort="1" velocity="1"/>
+</joint></robot>"""
+
+
+def test_a_leader_driving_its_mimic_joint_out_of_its_limits_is_refused():
+    """A mimic joint's own limits are checked on the value its leader gives it (it was
+    recorded silently at -1.8, outside [-0.5, 0.5]), by set_joint_positions and
+    forward_kinematics; check_limits=False records it; a refused call recorded nothing."""
+    robot = gsv.io.read_urdf(MIMIC)
+    with pytest.raises(gsv.InvalidArgumentError, match=r"joint 'lead' drives mimic joint 'm' "
+                       r"\(multiplier -2\.0, offset 0\.0\): joint 'm' position -1\.8.*"
+                       r"\[-0\.5, 0\.5\]; pass check_limits=False"):
+        robot.set_joint_positions(0.0, {"lead": 0.9})
+    assert all(len(sv) == 0 for sv in robot.state_variables.values())
+    with pytest.raises(gsv.InvalidArgumentError, match="drives mimic joint 'm'"):
+        robot.forward_kinematics({"lead": [0.1, 0.9]})
+    robot.set_joint_positions(0.0, {"lead": 0.2})
+    assert robot.joint_positions()["m"] == pytest.approx(-0.4)
+    robot.set_joint_positions(1.0, {"lead": 0.9}, check_limits=False)
+    assert robot.joint_positions()["m"] == pytest.approx(-1.8)
+
+
+def test_a_batch_of_no_times_records_nothing():
+    """set_joint_positions with zero times (a raw IndexError before) checks the joints and
+    records nothing."""
+    robot = gsv.io.read_urdf(MIMIC)
+    robot.set_joint_positions(np.array([]), {"lead": np.array([])})
+    assert all(len(sv) == 0 for sv in robot.state_variables.values())
+    with pytest.raises(gsv.InvalidArgumentError, match="no joint .nope."):
+        robot.set_joint_positions(np.array([]), {"nope": np.array([])})

@@ -176,6 +176,8 @@ class Robot:
         times = np.atleast_1d(tt)
         n = len(times)
         resolved = self._resolve(positions, None if tt.ndim == 0 else n, check_limits, where)
+        if n == 0:
+            return  # a batch of no times: nothing to record
         for name in resolved:
             sv = self.state_variables[name]
             if len(sv) and not times[0] > sv.latest_time():
@@ -230,6 +232,10 @@ class Robot:
             leader = mimic.joint
             if leader in resolved:
                 resolved[jname] = mimic.multiplier * resolved[leader] + mimic.offset
+                if check_limits:  # a mimic joint has limits too
+                    _check_limits(self.joints[jname], resolved[jname],
+                                  f"{where}: joint {leader!r} drives mimic joint {jname!r} "
+                                  f"(multiplier {mimic.multiplier!r}, offset {mimic.offset!r})")
         return resolved
 
     def forward_kinematics(
