@@ -352,22 +352,16 @@ MIMIC = """<robot name="r"><link name="a"/><link name="b"/><link name="c"/>
 </joint></robot>"""
 
 
-def test_a_leader_driving_its_mimic_joint_out_of_its_limits_is_refused():
-    """A mimic joint's own limits are checked on the value its leader gives it (it was
-    recorded silently at -1.8, outside [-0.5, 0.5]), by set_joint_positions and
-    forward_kinematics; check_limits=False records it; a refused call recorded nothing."""
+def test_a_mimic_joint_follows_its_leader_whatever_its_own_limits():
+    """A mimic joint takes the value its leader gives it; its own <limit> is not checked (real
+    files contradict their leader's range: PR2's r_gripper_r_parallel_root_joint mimics with
+    multiplier -1 and limits [0, 0.548]), as pinocchio and MoveIt follow the leader; the
+    leader's limits are."""
     robot = gsv.io.read_urdf(MIMIC)
-    with pytest.raises(gsv.InvalidArgumentError, match=r"joint 'lead' drives mimic joint 'm' "
-                       r"\(multiplier -2\.0, offset 0\.0\): joint 'm' position -1\.8.*"
-                       r"\[-0\.5, 0\.5\]; pass check_limits=False"):
-        robot.set_joint_positions(0.0, {"lead": 0.9})
-    assert all(len(sv) == 0 for sv in robot.state_variables.values())
-    with pytest.raises(gsv.InvalidArgumentError, match="drives mimic joint 'm'"):
-        robot.forward_kinematics({"lead": [0.1, 0.9]})
-    robot.set_joint_positions(0.0, {"lead": 0.2})
-    assert robot.joint_positions()["m"] == pytest.approx(-0.4)
-    robot.set_joint_positions(1.0, {"lead": 0.9}, check_limits=False)
+    robot.set_joint_positions(0.0, {"lead": 0.9})
     assert robot.joint_positions()["m"] == pytest.approx(-1.8)
+    with pytest.raises(gsv.InvalidArgumentError, match="joint 'lead' position 1.5"):
+        robot.set_joint_positions(1.0, {"lead": 1.5})
 
 
 def test_a_batch_of_no_times_records_nothing():

@@ -231,11 +231,10 @@ class Robot:
         for jname, mimic in self._mimic_chain().items():
             leader = mimic.joint
             if leader in resolved:
+                # (a mimic joint's own <limit> is not checked: real files contradict their
+                # leader's range, e.g. PR2's r_gripper_r_parallel_root_joint, multiplier -1 with
+                # limits [0, 0.548]; pinocchio and MoveIt follow the leader too)
                 resolved[jname] = mimic.multiplier * resolved[leader] + mimic.offset
-                if check_limits:  # a mimic joint has limits too
-                    _check_limits(self.joints[jname], resolved[jname],
-                                  f"{where}: joint {leader!r} drives mimic joint {jname!r} "
-                                  f"(multiplier {mimic.multiplier!r}, offset {mimic.offset!r})")
         return resolved
 
     def forward_kinematics(
