@@ -103,3 +103,97 @@ def test_tree_fast_path_equals_search(n, seed, add_cycle):
                            [float(d.value.value) for d in slow])
     with pytest.raises(gsv.NoPathError):
         g.relationship("n0", "alone")
+
+
+def _cost_grid(n, seed):
+    """An n×n 4-connected grid of Traversability costs, each move stored in both directions
+    with its own random cost; and the same costs as a scipy sparse matrix."""
+    from scipy.sparse import lil_matrix
+
+    rng = np.random.default_rng(seed)
+    g = gsv.BasisGSV("grid", gsv.Traversability)
+    w = lil_matrix((n * n, n * n))
+    for i in range(n):
+        for j in range(n):
+            for a, b in ((i + 1, j), (i, j + 1), (i - 1, j), (i, j - 1)):
+                if 0 <= a < n and 0 <= b < n:
+                    c = float(rng.uniform(0.1, 10.0))
+                    g.add_edge(f"{i},{j}", f"{a},{b}", gsv.Traversability(c))
+                    w[i * n + j, a * n + b] = c
+    return g, w.tocsr()
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_default_route_of_least_cost_is_dijkstras(seed):
+    """A route type's default query finds the route of best utility, not the best of the 64
+    fewest-hop candidates: on 6×6 grids of random costs (each move stored both ways, walked
+    backwards unknown) it equals scipy's Dijkstra (it was up to 20 % more expensive)."""
+    from scipy.sparse.csgraph import dijkstra
+
+    g, w = _cost_grid(6, seed)
+    want = dijkstra(w, indices=0)[35]
+    assert float(g.relationship("0,0", "5,5").cost) == pytest.approx(want, rel=1e-12)
+    ds = g.derivations("0,0", "5,5", n=3)
+    assert float(ds[0].value.cost) == pytest.approx(want, rel=1e-12)
+    # the 64 shortest, and the best when it is not among them
+    assert not ds.exhaustive and len(ds.candidates) in (64, 65)
+
+
+def test_the_default_link_route_is_the_widest():
+    """A relay chain of six 1 Mbit/s hops beats 70 two-hop routes of 1 kbit/s (more than the
+    64 fewest-hop candidates): the default query answers 1 Mbit/s (it answered 1 kbit/s)."""
+    g = gsv.BasisGSV("net", gsv.Link)
+    g.add_edge("rover", "DSN", gsv.Link(1e3, symmetric=True))
+    prev = "rover"
+    for k in range(6):
+        g.add_edge(prev, f"relay{k}", gsv.Link(1e6, symmetric=True))
+        prev = f"relay{k}"
+    g.add_edge(prev, "DSN", gsv.Link(1e6, symmetric=True))
+    for k in range(70):
+        g.add_edge("rover", f"h{k}", gsv.Link(2e3, symmetric=True))
+        g.add_edge(f"h{k}", "DSN", gsv.Link(1e3, symmetric=True))
+    assert float(g.relationship("rover", "DSN").rate) == 1e6
+    assert float(g.relationship("DSN", "rover").rate) == 1e6
+    assert g.derivation("rover", "DSN").path[1] == "relay0"
+
+
+class _Lattice:
+    """An infinite lattice whose moves go +i (cost 1) and +j (cost 2) only."""
+
+    version = 0
+
+    def has_node(self, node):
+        return isinstance(node, tuple)
+
+    def edges_from(self, node):
+        i, j = node
+        return [((i + 1, j), gsv.Traversability(1.0)), ((i, j + 1), gsv.Traversability(2.0))]
+
+
+def test_the_default_search_of_an_infinite_implicit_graph_ends():
+    """Yen's spur searches on an infinite implicit graph never ended where no spur path was
+    left (a query that never returned); each now stops at a multiple of the first search's
+    work, and the whole search at its budget: both routes of (0,0)→(1,1) come back, not
+    exhaustive; an unreachable node is a SearchBudgetError, not a hang."""
+    g = gsv.ImplicitGSV("lattice", gsv.Traversability, _Lattice())
+    ds = g.derivations((0, 0), (1, 1), n=2)
+    assert sorted(d.path for d in ds) == [((0, 0), (0, 1), (1, 1)), ((0, 0), (1, 0), (1, 1))]
+    assert not ds.exhaustive
+    assert float(g.relationship((0, 0), (2, 1)).cost) == 4.0
+    with pytest.raises(gsv.SearchBudgetError, match="expanded 3000 nodes without finding"):
+        g.relationship((5, 5), (0, 0), search_budget=3000)
+    with pytest.raises(gsv.SearchBudgetError, match="budget of 3000 expanded nodes"):
+        g.relationship((5, 5), (0, 0), avoid=[(9, 9)], search_budget=3000)
+
+
+def test_avoid_and_prefer_take_an_implicit_graphs_tuple_nodes():
+    """avoid=/prefer= name an implicit graph's nodes as it does, tuples included (refused as
+    'not node names' before); a basis graph still refuses a tuple."""
+    g = gsv.ImplicitGSV("lattice", gsv.Traversability, _Lattice())
+    d = g.derivation((0, 0), (1, 1), avoid=[(1, 0)])
+    assert d.path == ((0, 0), (0, 1), (1, 1))
+    assert g.derivation((0, 0), (1, 1), prefer=[(0, 1)]).path == ((0, 0), (0, 1), (1, 1))
+    b = gsv.BasisGSV("b", gsv.Traversability)
+    b.add_edge("x", "y", gsv.Traversability(1.0))
+    with pytest.raises(gsv.ArgumentTypeError, match="takes node names"):
+        b.derivation("x", "y", avoid=[(1, 0)])

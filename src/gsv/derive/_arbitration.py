@@ -23,20 +23,25 @@ from ..errors import (
     UnknownEdgeError,
 )
 from ..graph import GraphView, Hop, show
-from ..relations import Relationship
+from ..relations import LinkCore, Relationship, TraversabilityCore
 from ..search import (
+    DEFAULT_SEARCH_BUDGET,
     PathCache,
     PathSource,
     SearchStats,
+    best_route,
     bool_result,
     candidate_paths,
     per_time_result,
 )
 from ..timelines import merge
 from ._derivation import Accept, Derivation, Utility
-from ._utility import scorer
+from ._utility import mean_utility, scorer
 
-__all__ = ["Candidate", "Derivations", "arbitrate", "copy_derivations", "per_time"]
+__all__ = [
+    "Candidate", "Derivations", "arbitrate", "copy_derivations", "per_time", "routes_by_utility",
+    "unhinted",
+]
 
 #: How many times a query restarts without locks when a concurrent removal took an edge of its
 #: candidates (then it runs once more holding the writers off).
@@ -229,12 +234,42 @@ def _rank(
     return out
 
 
+#: The built-in default utilities of route types that Dijkstra's algorithm can maximize: a
+#: route's cost is a sum of non-negative costs, its rate the bottleneck of its hops' rates.
+_ROUTE_UTILITIES = frozenset({LinkCore.default_utility, TraversabilityCore.default_utility})
+
+_NO_TIME = object()
+
+
+def routes_by_utility(rt: type[Relationship]) -> bool:
+    """True for a route type (its paths do not agree) ranked by a built-in route utility: its
+    default query also searches for the route of best utility."""
+    core = rt.core
+    return not core.paths_agree and type(core).default_utility in _ROUTE_UTILITIES
+
+
 def unhinted(
-    view: GraphView, frm: str, to: str, max_paths: int, cache: PathCache | None
+    view: GraphView, frm: str, to: str, max_paths: int, cache: PathCache | None,
+    t: Any = _NO_TIME, budget: int = DEFAULT_SEARCH_BUDGET,
 ) -> Callable[[], tuple[list[tuple[Hop, ...]], bool, None]]:
-    """The candidates of a query without hints (see :func:`gsv.search.candidate_paths`)."""
+    """The candidates of a query without hints (see :func:`gsv.search.candidate_paths`); for
+    a route type (:func:`routes_by_utility`) queried at ``t``, when they are not every path,
+    also the route of best default utility (:func:`gsv.search.best_route`): the best route
+    need not have the fewest hops, and is then among the candidates whatever ``max_paths``."""
+    rt = view.relation_type
+    route = t is not _NO_TIME and routes_by_utility(rt)
+
+    def utility(value: Any) -> float:
+        return mean_utility(rt.core.default_utility(value))
+
     def paths() -> tuple[list[tuple[Hop, ...]], bool, None]:
-        found, exhaustive = candidate_paths(view, frm, to, max_paths, cache)
+        found, exhaustive = candidate_paths(view, frm, to, max_paths, cache, budget)
+        if route and not exhaustive:
+            best = best_route(view, frm, to, t, utility, budget)
+            if best is not None:
+                key = [(h.edge.id, h.forward) for h in best]
+                if not any([(h.edge.id, h.forward) for h in p] == key for p in found):
+                    found = [*found, best]
         return found, exhaustive, None
 
     return paths

@@ -204,7 +204,9 @@ class DerivationQueries:
     ) -> Derivations:
         """The ``n`` best derivations of ``R_frm_to`` at ``t``, best first.
 
-        Candidates are simple paths, fewest hops first, at most ``max_paths``. Each is evaluated
+        Candidates are simple paths, fewest hops first, at most ``max_paths``; for a route type
+        (Link, Traversability) also the route of best default utility when those are not every
+        path (Dijkstra's algorithm, at most ``search_budget`` nodes). Each is evaluated
         at ``t``; ``accept(d) -> bool`` drops those that fail; the rest are ranked by
         ``utility(d) -> float`` (higher is better; default: the relationship type's
         ``default_utility``, averaged over a batch of times: most certain for Transform, Offset
@@ -243,7 +245,7 @@ class DerivationQueries:
                                   prefer, search_budget)
             return arbitrate(view, frm, to, n, accept, utility, max_paths, build, source,
                              hinted=True)
-        paths = unhinted(view, frm, to, max_paths, self._paths_cache())
+        paths = unhinted(view, frm, to, max_paths, self._paths_cache(), t, search_budget)
         if t is None and accept is None and utility is None and self.cache:
             # t=None means every candidate is constant: the answer changes only with the GSV's
             # version, so it is cached under it.

@@ -16,6 +16,7 @@ from ._hints import (
     hinted_paths,
     nonempty,
 )
+from ._routes import best_route
 from ._simple import shortest_path, simple_paths
 
 __all__ = [
@@ -27,6 +28,7 @@ __all__ = [
     "PathSource",
     "SearchStats",
     "best_first_paths",
+    "best_route",
     "bool_result",
     "candidate_paths",
     "check_hint_names",

@@ -10,27 +10,31 @@ from __future__ import annotations
 
 from typing import Any
 
+from ..errors import SearchBudgetError
 from ..graph import GraphView, Hop, LRUCache
 from ._best_first import fewest_hop_paths
 from ._collect import take
-from ._hints import enumeration_budget
-from ._simple import simple_paths
+from ._hints import DEFAULT_SEARCH_BUDGET, enumeration_budget
+from ._simple import VisitBudget, simple_paths
 
 __all__ = ["DEFAULT_MAX_PATHS", "PathCache", "candidate_paths"]
 
 #: Default bound on the number of candidate paths a query enumerates and evaluates.
 DEFAULT_MAX_PATHS = 64
 
-#: (frm, to, max_paths) -> (version key, paths, exhaustive)
-PathCache = LRUCache[tuple[Any, Any, int], tuple[Any, list[tuple[Hop, ...]], bool]]
+#: (frm, to, max_paths, budget) -> (version key, paths, exhaustive)
+PathCache = LRUCache[tuple[Any, Any, int, int], tuple[Any, list[tuple[Hop, ...]], bool]]
 
 
 def candidate_paths(
-    view: GraphView, frm: str, to: str, max_paths: int, cache: PathCache | None
+    view: GraphView, frm: str, to: str, max_paths: int, cache: PathCache | None,
+    budget: int = DEFAULT_SEARCH_BUDGET,
 ) -> tuple[list[tuple[Hop, ...]], bool]:
     """Up to ``max_paths`` simple paths from ``frm`` to ``to``, fewest hops first, and whether
-    that is all of them (``cache`` None: neither read nor written, no forest shortcut)."""
-    key = (frm, to, max_paths)
+    that is all of them (``cache`` None: neither read nor written, no forest shortcut). In an
+    implicit graph (perhaps infinite) the searches expand at most ``budget`` nodes in all:
+    :class:`~gsv.SearchBudgetError` when they found no path by then."""
+    key = (frm, to, max_paths, budget)
     version = view._version_key()
     if cache is not None:
         hit = cache.get(key)
@@ -45,15 +49,32 @@ def candidate_paths(
     adj = view._adjacency()
     rank = view._cycle_rank(frm)
     at_most = None if rank is None or rank > 30 else 2**rank
-    budget = enumeration_budget(max_paths)
-    fast = fewest_hop_paths(adj, frm, to, max_paths, budget, at_most=at_most) \
+    expansions = enumeration_budget(max_paths)
+    fast = fewest_hop_paths(adj, frm, to, max_paths, expansions, at_most=at_most) \
         if isinstance(adj, dict) else None
     if at_most is not None and fast is not None and (
             view._cycle_rank(frm) != rank or view._version_key() != version):
         # the topology moved during the enumeration: the bound may not hold for what it saw,
         # so enumerate again without it
-        fast = fewest_hop_paths(adj, frm, to, max_paths, budget)
-    paths, exhaustive = fast if fast is not None else take(simple_paths(adj, frm, to), max_paths)
+        fast = fewest_hop_paths(adj, frm, to, max_paths, expansions)
+    if fast is not None:
+        paths, exhaustive = fast
+    elif isinstance(adj, dict):
+        paths, exhaustive = take(simple_paths(adj, frm, to), max_paths)
+    else:  # an implicit graph, perhaps infinite: every search within one budget
+        visits = VisitBudget(budget)
+        paths, exhaustive = take(simple_paths(adj, frm, to, budget=visits), max_paths)
+        if visits.hit or visits.cut:
+            if not paths:
+                raise SearchBudgetError(
+                    f"the default search from {frm!r} to {to!r} in GSV {view.name!r} expanded "
+                    f"{visits.total} nodes without finding a path; a path may exist (an "
+                    "implicit graph's breadth-first search expands every node nearer than the "
+                    "goal): pass a priority that leads to the goal (an A* cost, e.g. cost so "
+                    f"far plus a distance), a search=, or a search_budget= above {budget}",
+                    explored=visits.total, budget=visits.total,
+                )
+            exhaustive = False
     if cache is not None:
         cache[key] = (version, paths, exhaustive)
     return paths, exhaustive

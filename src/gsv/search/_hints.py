@@ -27,7 +27,7 @@ from ..graph import Edge, Graph, GraphView, Hop, show
 from ._best_first import PartialPath, SearchStats, best_first_paths, fewest_hop_paths
 from ._callbacks import bool_result, number_result
 from ._collect import take
-from ._simple import simple_paths
+from ._simple import VisitBudget, simple_paths
 
 __all__ = [
     "DEFAULT_SEARCH_BUDGET",
@@ -204,7 +204,22 @@ class _HintedSearch:
                 if isinstance(adj, dict) else None
             if fast is not None:
                 return fast[0], fast[1], stats
-            gen = simple_paths(adj, frm, to, self.banned.edge_ids, self.banned.nodes)
+            visits = VisitBudget(self.budget) if not isinstance(adj, dict) else None
+            gen = simple_paths(adj, frm, to, self.banned.edge_ids, self.banned.nodes, visits)
+            paths, ended, stats = self._collect(gen, stats)
+            if visits is not None and (visits.hit or visits.cut):
+                stats.budget_hit = True
+                stats.expanded = visits.used
+                if not paths:
+                    raise SearchBudgetError(
+                        f"the search from {frm!r} to {to!r} in GSV {view.name!r} stopped at "
+                        f"its budget of {self.budget} expanded nodes before finding a path; a "
+                        "path may exist: raise search_budget=, or give a priority that leads "
+                        "to the goal (an A* cost)",
+                        explored=visits.total, budget=self.budget,
+                    )
+                ended = False
+            return paths, ended, stats
         else:
             gen = self._best_first(scr, prio, stats)
         return self._collect(gen, stats)
@@ -309,11 +324,23 @@ def resolve_hint_items(view: GraphView, items: Any, what: str) -> HintSet:
                 )
             for b in mine:
                 out.edge_ids.update(b._edge_map())
+        elif _implicit_node(view, x):
+            out.nodes.add(x)  # an implicit graph's node: any hashable its provider has
         else:
             raise ArgumentTypeError(
                 f"{what} takes node names, edges or GSVs; got {show(x)}"
             )
     return out
+
+
+def _implicit_node(view: GraphView, x: Any) -> bool:
+    """``x`` is a node of ``view`` that is not a name: the nodes of an implicit graph may be
+    any hashable (a grid cell's tuple) its provider has; a basis graph holds names only."""
+    try:
+        hash(x)
+    except TypeError:
+        return False
+    return bool(x in view)
 
 
 def checked_path(view: GraphView, p: Any, frm: str, to: str) -> tuple[Hop, ...]:

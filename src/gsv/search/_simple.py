@@ -19,7 +19,51 @@ from collections.abc import Iterator, Sequence
 
 from ..graph import Adjacency, Edge, Hop
 
-__all__ = ["shortest_path", "simple_paths"]
+__all__ = ["VisitBudget", "shortest_path", "simple_paths"]
+
+
+class VisitBudget:
+    """How many nodes the breadth-first searches of one enumeration may still expand (an
+    implicit graph may be infinite: a spur search with no path left would never end), and how
+    many one search may (:meth:`start`). Once the whole budget is spent (``hit``) the searches
+    give up; a search that reached its own cap gives up alone (``cut``). Either way a path not
+    found is no proof that none exists."""
+
+    __slots__ = ("cap", "cut", "hit", "left", "total")
+
+    def __init__(self, total: int) -> None:
+        self.total = total
+        self.left = total
+        self.cap = total
+        self.hit = False
+        self.cut = False
+
+    def start(self, cap: int) -> None:
+        """A new search, which may expand at most ``cap`` nodes."""
+        self.cap = cap
+
+    @property
+    def used(self) -> int:
+        return self.total - self.left
+
+    def spend(self) -> bool:
+        """One node expanded; False once the budget (``hit``) or the search's cap (``cut``)
+        is spent."""
+        if self.left <= 0:
+            self.hit = True
+            return False
+        if self.cap <= 0:
+            self.cut = True
+            return False
+        self.left -= 1
+        self.cap -= 1
+        return True
+
+
+#: A spur search of a budgeted enumeration may expand this many times the nodes the first
+#: search did (at least SPUR_FLOOR): on an infinite graph a spur with no path left stops there.
+SPUR_FACTOR = 20
+SPUR_FLOOR = 1000
 
 
 def shortest_path(
@@ -28,18 +72,20 @@ def shortest_path(
     dst: str,
     banned_edges: frozenset[int] | set[int] = frozenset(),
     banned_nodes: frozenset[str] | set[str] = frozenset(),
+    budget: VisitBudget | None = None,
 ) -> list[Hop] | None:
     """Fewest-hop path from ``src`` to ``dst`` avoiding the banned edges (ids) and nodes.
 
     Bidirectional breadth-first search: the two frontiers grow level by level, the smaller one
     first, until they meet; this explores far fewer nodes than a one-sided search. Ties are
-    broken deterministically (adjacency order)."""
+    broken deterministically (adjacency order). With a ``budget``, None also when it ran out
+    (``budget.hit``)."""
     if src == dst:
         return []
     if src in banned_nodes or dst in banned_nodes:
         return None
     if getattr(adj, "directed", False):
-        return _forward_shortest_path(adj, src, dst, banned_edges, banned_nodes)
+        return _forward_shortest_path(adj, src, dst, banned_edges, banned_nodes, budget)
     # forward parents: node -> (previous node, hop into node); backward: node -> (next, hop out)
     # parents: node -> (neighbour towards the root, edge, direction of the hop as walked)
     fwd_parent: dict[str, tuple[str, Edge, bool] | None] = {src: None}
@@ -59,6 +105,8 @@ def shortest_path(
         best = -1
         # expand the whole level; among the meetings keep the shortest (first found on ties)
         for node in frontier:
+            if budget is not None and not budget.spend():
+                return None
             d_node = depth[node] + 1
             for edge, nbr, fwd in adj.get(node, ()):
                 if nbr in mine or nbr in banned_nodes or edge.id in banned_edges:
@@ -92,6 +140,7 @@ def _forward_shortest_path(
     dst: str,
     banned_edges: frozenset[int] | set[int],
     banned_nodes: frozenset[str] | set[str],
+    budget: VisitBudget | None = None,
 ) -> list[Hop] | None:
     """:func:`shortest_path` over a directed adjacency (``adj.directed``: each node lists
     only the edges leaving it, as an implicit graph's provider gives them): breadth first from
@@ -102,6 +151,8 @@ def _forward_shortest_path(
     while frontier:
         nxt: list[str] = []
         for node in frontier:
+            if budget is not None and not budget.spend():
+                return None
             for edge, nbr, fwd in adj.get(node, ()):
                 if nbr in parent or nbr in banned_nodes or edge.id in banned_edges:
                     continue
@@ -133,15 +184,23 @@ def simple_paths(
     dst: str,
     banned_edges: frozenset[int] | set[int] = frozenset(),
     banned_nodes: frozenset[str] | set[str] = frozenset(),
+    budget: VisitBudget | None = None,
 ) -> Iterator[tuple[Hop, ...]]:
     """Yield the simple paths from ``src`` to ``dst``, fewest hops first (Yen's algorithm),
     leaving out exactly the paths through ``banned_edges`` (ids) or ``banned_nodes``.
 
+    With a ``budget`` (node expansions of all its searches together; each spur search at most
+    ``SPUR_FACTOR`` times the first search's), once it is spent the paths already found are
+    yielded, fewest hops first, and the enumeration ends with ``budget.hit`` set; a spur search
+    that reached its cap found nothing (``budget.cut``). Either way shorter paths than these
+    may exist, and others beyond them.
+
     Spur searches start at the node where a path deviated from the path it was derived from
     (Lawler's refinement: earlier spurs were searched for that parent already)."""
-    first = shortest_path(adj, src, dst, banned_edges, banned_nodes)
+    first = shortest_path(adj, src, dst, banned_edges, banned_nodes, budget)
     if first is None:
         return
+    spur_cap = 0 if budget is None else max(SPUR_FLOOR, SPUR_FACTOR * budget.used)
     accepted: list[list[Hop]] = [first]
     deviation: list[int] = [0]
     seen = {_key(first)}
@@ -166,7 +225,12 @@ def simple_paths(
             root = prev[:i]
             banned = set(after.get(prev_key[:i], ()))
             banned.update(banned_edges)
-            spur = shortest_path(adj, nodes[i], dst, banned, base_nodes | set(nodes[:i]))
+            if budget is not None:
+                budget.start(spur_cap)
+            spur = shortest_path(adj, nodes[i], dst, banned, base_nodes | set(nodes[:i]),
+                                 budget)
+            if budget is not None and budget.hit:
+                break
             if spur is None:
                 continue
             path = root + spur
@@ -176,6 +240,10 @@ def simple_paths(
             seen.add(key)
             heapq.heappush(candidates, (len(path), counter, path, i))
             counter += 1
+        if budget is not None and budget.hit:
+            while candidates:  # what was found, in order; the searches stop here
+                yield tuple(heapq.heappop(candidates)[2])
+            return
         if not candidates:
             return
         _, _, best, dev = heapq.heappop(candidates)

@@ -1,0 +1,79 @@
+"""The best route of a route type: Dijkstra over partial paths, by the type's utility.
+
+Routes (a :class:`~gsv.Link`'s data rate, a :class:`~gsv.Traversability`'s cost) are not
+estimates of one relationship: each path has its own value, and the best is the point. The
+fewest-hop candidates of a query (at most ``max_paths``) need not hold it: on a 6×6 grid of
+random costs the cheapest of the 64 shortest paths cost 38 where the best route costs 29.
+:func:`best_route` finds it best first, expanding each node once: exact when the utility of a
+partial route never rises as it extends and its best extension does not depend on how it got
+there (a sum of non-negative costs; a bottleneck rate at one time), as Dijkstra's algorithm
+needs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+from ..errors import TimelineRangeError, TimeRequiredError
+from ..graph import GraphView, Hop
+from ._best_first import PartialPath, SearchStats, best_first_paths
+
+__all__ = ["best_route"]
+
+
+def best_route(
+    view: GraphView,
+    frm: Any,
+    to: Any,
+    t: Any,
+    utility: Callable[[Any], float],
+    budget: int,
+) -> tuple[Hop, ...] | None:
+    """The route from ``frm`` to ``to`` of highest ``utility(value)`` (a number; ``-inf``:
+    unknown) at ``t``, found best first within ``budget`` expanded nodes; None when there is no
+    route with a known value, or the budget ran out first. A hop without a value at ``t``
+    bars the routes through it."""
+
+    core = view.relation_type.core
+
+    def sample(hop: Hop, tt: Any) -> Any:
+        return hop.edge.value_at(tt, inverted=not hop.forward)
+
+    def value(p: PartialPath) -> Any:
+        # the route's value so far from its parent's (valued before it was pushed), composed
+        # on the parameters alone: a route utility reads no covariance
+        v = p._value
+        if v is None:
+            assert p.hop is not None
+            f = sample(p.hop, t)
+            a = p.parent._value if p.parent is not None and p.parent.hop is not None else None
+            v = f if a is None else core.new(core.compose_params(a._params, f._params), None,
+                                             a._known and f._known)
+            p._value = v
+        return v
+
+    def cost(p: PartialPath) -> float:
+        try:
+            u = utility(value(p))
+        except (TimelineRangeError, TimeRequiredError):
+            return math.inf
+        return math.inf if u == -math.inf or math.isnan(u) else -u
+
+    stats = SearchStats()
+    first: tuple[Hop, ...] | None = None
+    for path in best_first_paths(view._adjacency(), frm, to, t=t, sample=sample,
+                                 priority=cost, stats=stats, max_expansions=budget,
+                                 first_visit_only=True):
+        first = path
+        break
+    if first is None:
+        return None
+    # the first route popped is the best; with an infinite cost, none has a known value
+    p = PartialPath(frm, None, None, t, sample)
+    c = math.inf
+    for h in first:
+        p = PartialPath(frm, p, h, t, sample)
+        c = cost(p)
+    return None if c == math.inf else first
