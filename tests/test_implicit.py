@@ -161,3 +161,50 @@ def test_a_basis_gsvs_methods_on_an_implicit_or_composite_gsv_say_where_the_chan
     with pytest.raises(AttributeError) as info:
         c.no_such_thing  # noqa: B018
     assert not isinstance(info.value, gsv.GSVError)
+
+
+class _Costs:
+    """A 1-D chain 0 → 1 → 2 → ... whose move costs the provider may change (with version)."""
+
+    def __init__(self, cost=5.0, batch=False):
+        self.cost, self.batch, self.version = cost, batch, 0
+
+    def has_node(self, node):
+        return isinstance(node, int) and node >= 0
+
+    def edges_from(self, node):
+        c = [self.cost, self.cost] if self.batch else self.cost
+        return [(node + 1, gsv.Traversability(c))]
+
+
+def test_a_kept_derivation_of_an_implicit_gsv_is_invalid_once_its_provider_changes():
+    """After the provider's version changes, a derivation kept from before is no longer valid
+    and evaluating it raises (it went on giving the old cost, 5, where a new query gives 7)."""
+    p = _Costs()
+    g = gsv.ImplicitGSV("chain", gsv.Traversability, p)
+    d = g.derivation(0, 1)
+    assert d.is_valid and float(d.value.cost) == 5.0
+    p.cost, p.version = 7.0, 1
+    assert float(g.relationship(0, 1).cost) == 7.0
+    assert not d.is_valid
+    with pytest.raises(gsv.UnknownEdgeError, match="query the GSV again"):
+        d.evaluate(None)
+
+
+def test_a_provider_giving_a_batch_of_values_is_a_callback_error():
+    g = gsv.ImplicitGSV("chain", gsv.Traversability, _Costs(batch=True))
+    with pytest.raises(gsv.CallbackError, match=r"a batch of values \(shape \(2,\)\).*one value"):
+        g.relationship(0, 2)
+
+
+def test_an_implicit_gsv_is_refused_as_a_constituent_of_a_composite():
+    """It was accepted and invisible: the composite's queries did not see its nodes."""
+    b = gsv.BasisGSV("dock", gsv.Traversability)
+    b.add_edge("dock", "x", gsv.Traversability(1.0))
+    imp = gsv.ImplicitGSV("chain", gsv.Traversability, _Costs())
+    with pytest.raises(gsv.TopologyError, match="implicit GSV 'chain' cannot be a constituent"):
+        gsv.CompositeGSV("c", [b, imp])
+    c = gsv.CompositeGSV("c", [b])
+    with pytest.raises(gsv.TopologyError, match="cannot be a constituent"):
+        c.add_constituent(imp)
+    assert c.constituents == (b,)

@@ -207,3 +207,46 @@ def test_a_user_search_may_not_revisit_a_node_and_its_duplicates_count_once():
     assert len(g.derivations("A", "D", n=9, search=Given([h_ad, h_ad]))) == 1
     with pytest.raises(gsv.ArgumentTypeError, match="did you mean 'screen'"):
         g.derivations("A", "D", screeen=lambda p: True)
+
+
+def test_avoid_holds_for_a_user_search_that_ignores_screen():
+    """A user search= that yields a path through an avoided node: the path is left out (it was
+    returned; hints never change the correctness of what is returned)."""
+    g = gsv.BasisGSV("g", gsv.Offset)
+    ab = g.add_edge("A", "B", gsv.Offset(1.0))
+    bc = g.add_edge("B", "C", gsv.Offset(1.0))
+    g.add_edge("A", "C", gsv.Offset(2.0))
+
+    class Search:
+        def paths(self, gsv_, frm, to, t=None, screen=None, priority=None):
+            yield (gsv.Hop(ab, True), gsv.Hop(bc, True))
+            yield tuple(gsv_.derivation("A", "C", max_paths=1).hops)
+
+    d = g.derivation("A", "C", search=Search(), avoid=["B"])
+    assert d.path == ("A", "C")
+    assert [d.path for d in g.derivations("A", "C", n=2, search=Search())] == [
+        ("A", "C"), ("A", "B", "C")]
+    assert [d.path for d in g.derivations("A", "C", n=2, search=Search(), avoid=["B"])] == [
+        ("A", "C")]
+
+
+def test_a_users_utility_and_priority_are_not_asked_about_unknown_values():
+    """Unknown values score -inf whatever the utility: a one-way link walked backwards is
+    unknown, and a natural utility (its rate) would return NaN for it (a CallbackError that
+    ended the query before); a priority returning NaN for an unknown partial path explores it
+    last."""
+    g = gsv.BasisGSV("comms", gsv.Link)
+    g.add_edge("rover", "DSN", gsv.Link(1e3))  # one-way
+    g.add_edge("DSN", "orbiter", gsv.Link(1e6))  # one-way, towards the orbiter
+    g.add_edge("rover", "orbiter", gsv.Link(2e6, symmetric=True))
+    asked = []
+
+    def rate(d):
+        asked.append(d.path)
+        return float(d.value.rate)
+
+    ds = g.derivations("rover", "DSN", n=2, utility=rate)
+    assert ds[0].path == ("rover", "DSN") and float(ds[0].value.rate) == 1e3
+    assert ds[1].utility == -np.inf and asked == [("rover", "DSN")]
+    d = g.derivation("rover", "DSN", priority=lambda p: -float(p.value.rate))
+    assert d.path == ("rover", "DSN")

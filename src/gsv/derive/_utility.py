@@ -38,7 +38,16 @@ def scorer(rt: type[Relationship], utility: Utility | None) -> Callable[[Derivat
     relationship type's ``default_utility`` averaged over the batch of times."""
     if utility is not None:
         user = utility
-        return lambda d: number_result(user(d), "utility", d)
+
+        def scored(d: Derivation) -> float:
+            # an unknown value scores -inf, as with the default utilities: a user's utility
+            # is asked only about values known at every time (a rate or a cost of an unknown
+            # value is NaN, which it could only return)
+            if not d.value.is_known:
+                return float("-inf")
+            return number_result(user(d), "utility", d)
+
+        return scored
 
     def default(d: Derivation) -> float:
         raw = rt.core.default_utility(d.value)

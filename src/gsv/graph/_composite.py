@@ -25,6 +25,7 @@ from ._dependencies import (
 )
 from ._edge import Edge, Hop
 from ._forest import Adjacency
+from ._implicit import ImplicitGraph
 from ._structure import STRUCTURE_LOCK, Graph
 
 __all__ = ["CompositeGraph"]
@@ -353,6 +354,14 @@ def _descendants(g: Graph) -> list[Graph]:
 
 
 def _check_constituents(self: CompositeGraph, cons: Sequence[Graph]) -> None:
+    for c in cons:
+        if isinstance(c, ImplicitGraph):
+            raise TopologyError(
+                f"composite {self.name!r}: implicit GSV {c.name!r} cannot be a constituent (its "
+                "edges are computed on demand, so no merged graph can hold them, and it would "
+                "be invisible to the composite's queries); query it on its own, or give the "
+                "composite a basis GSV holding the edges it needs"
+            )
     for i, c in enumerate(cons):
         if c is self or self in _descendants(c):
             raise TopologyError(

@@ -84,6 +84,11 @@ class _LazyAdjacency(Mapping[Any, Sequence[tuple[Edge, Any, bool]]]):
                     f"implicit GSV {owner.name!r} holds {rt.__name__}; its provider gave "
                     f"{type(value).__name__} for {node!r}→{nbr!r}"
                 )
+            if value.shape != ():
+                raise CallbackError(
+                    f"implicit GSV {owner.name!r}: its provider gave a batch of values (shape "
+                    f"{value.shape}) for {node!r}→{nbr!r}; an edge holds one value"
+                )
             e = Edge(node, nbr, value, owner._anchor, None)
             out.append((e, nbr, True))
         with owner._lock:
@@ -178,8 +183,15 @@ class ImplicitGraph(Graph):
     def _adjacency(self) -> _LazyAdjacency:
         v = getattr(self.provider, "version", 0)
         if v != self._seen_version:
-            self._adj = _LazyAdjacency(self)
-            self._seen_version = v
+            with self._lock:
+                old, self._adj = self._adj, _LazyAdjacency(self)
+                self._seen_version = v
+                cached = list(old._cache.values())
+            # the edges of the old version are gone: a derivation kept from before is no
+            # longer valid, and evaluating it raises (it would give the old values)
+            for moves in cached:
+                for e, _, _ in moves:
+                    e._release()
         return self._adj
 
     def _dependency_table(self) -> DependencyTable:

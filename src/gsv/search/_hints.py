@@ -9,6 +9,7 @@ fewest-hops enumeration without the avoided items, or a best-first search ordere
 from __future__ import annotations
 
 import difflib
+import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any, cast
@@ -150,7 +151,11 @@ def _checked_priority(
     user = priority
 
     def checked(p: PartialPath) -> float:
-        return number_result(user(p), "priority", p, lower_first=True)
+        got = user(p)
+        if isinstance(got, float | np.floating) and np.isnan(got) and not p.value.is_known:
+            return math.inf  # a partial route whose value is unknown (walked where it has no
+            # inverse): explored last, as it scores -inf once complete
+        return number_result(got, "priority", p, lower_first=True)
 
     return checked
 
@@ -260,8 +265,14 @@ class _HintedSearch:
                 f"search.paths must return an iterable of paths; got {show(gen)}"
             ) from None
         if self.search is not None:
-            paths, ended = take(iterator, self.max_paths,
-                                lambda p: checked_path(view, p, frm, to))
+            banned = self.banned
+            if banned:  # avoid holds for a user search too, whether or not it reads screen=
+                iterator = (p for p in map(lambda p: checked_path(view, p, frm, to), iterator)
+                            if not any(banned.touches(h) for h in p))
+                paths, ended = take(iterator, self.max_paths)
+            else:
+                paths, ended = take(iterator, self.max_paths,
+                                    lambda p: checked_path(view, p, frm, to))
             seen: set[tuple[tuple[int, bool], ...]] = set()
             distinct = []
             for path in paths:  # a path yielded twice is one candidate
