@@ -729,3 +729,17 @@ def test_plot_past_the_data_counts_switches_and_says_what_it_could_not_answer(tm
     assert out.exit_code == 0, out.output
     assert "1 switch(es)" in out.output
     assert "no derivation has data at 10 of the 21 times" in out.output
+
+
+def test_an_interpolation_state_variables_do_not_have_is_a_problem_at_its_line() -> None:
+    """'nearest' was listed and passed the check, then the build failed without a file
+    position; the check now names the line and the three interpolations there are."""
+    text = HERMITE.replace('interpolation = "hermite"', 'interpolation = "nearest"').replace(
+        "RATE0", "").replace("COVRATE1", "[[1.0, 0, 0, 0, 0, 0], [0, 1.0, 0, 0, 0, 0], "
+                             "[0, 0, 1.0, 0, 0, 0], [0, 0, 0, 1.0, 0, 0], [0, 0, 0, 0, 1.0, 0], "
+                             "[0, 0, 0, 0, 0, 1.0]]")
+    with pytest.raises(ModelError) as info:
+        loads(text)
+    (problem,) = info.value.problems
+    assert problem.line == 7 and "'interpolation' is one of linear, hold, hermite" in \
+        problem.message, problem

@@ -697,7 +697,7 @@ class _Checker:
                      "(estimated in their deployment) or 'derived' (computed by a function of "
                      "others); proxies follow from the composites that hold their GSVs "
                      "elsewhere")
-        for key, options in (("interpolation", ("linear", "hold", "hermite", "nearest")),
+        for key, options in (("interpolation", ("linear", "hold", "hermite")),
                              ("extrapolation", ("raise", "hold")),
                              ("on_duplicate", ("error", "replace"))):
             if key in sv and sv[key] not in options:
