@@ -302,3 +302,27 @@ def test_numpy_integers_are_valid_counts(triangle):
     assert len(ds) == 2 and ds.tried == 3
     assert float(g.relationship("A", "C", max_paths=np.int32(1)).value) == pytest.approx(3.0)
     assert len(g.derivations("A", "C", avoid=["D"], search_budget=np.int64(50), n=3)) == 2
+
+
+def test_a_batch_no_single_derivation_covers_says_per_time_would():
+    """A batch of times that no one candidate has data for, but the candidates together do (a
+    frame that changed parent): the range error says per_time=True chooses one per time (it
+    named one candidate's coverage only); a batch some time of which nothing covers says
+    nothing of it."""
+    g = gsv.BasisGSV("reparent", gsv.Offset)
+    old = gsv.StateVariable("old", gsv.Offset)
+    old.update_many([0.0, 5.0], gsv.Offset([1.0, 1.0]))
+    new = gsv.StateVariable("new", gsv.Offset)
+    new.update_many([5.0, 10.0], gsv.Offset([2.0, 2.0]))
+    g.add_edge("arm", "tool", old)
+    g.add_edge("arm", "base", gsv.Offset(0.5))
+    g.add_edge("base", "tool", new)
+    with pytest.raises(gsv.TimelineRangeError, match=r"the 2 candidates together cover them "
+                       r"all: relationship\(\.\.\., per_time=True\)") as info:
+        g.relationship("arm", "tool", [1.0, 7.0])
+    assert info.value.timeline is not None
+    np.testing.assert_allclose(g.relationship("arm", "tool", [1.0, 7.0], per_time=True).value,
+                               [1.0, 2.5])
+    with pytest.raises(gsv.TimelineRangeError) as info:
+        g.relationship("arm", "tool", [1.0, 12.0])
+    assert "per_time" not in str(info.value)

@@ -139,6 +139,7 @@ def arbitrate(
     paths: Callable[[], tuple[list[tuple[Hop, ...]], bool, SearchStats | None]],
     hinted: bool = False,
     tiebreak: Callable[[Derivation], float] | None = None,
+    times: Any = None,
 ) -> Derivations:
     """The ``n`` best of the candidates ``paths()`` gives, each built by ``build``, ranked by
     utility, then ``tiebreak`` (lower first; none: 0), then fewer hops, then enumeration order
@@ -167,7 +168,7 @@ def arbitrate(
                 )
             view._raise_no_path(frm, to)
         out = _rank(view, frm, to, n, found, exhaustive, accept, score, build, max_paths,
-                    tiebreak)
+                    tiebreak, times)
         out.search_stats = stats
         if utility is None:
             out.utility_doc = f"{view.relation_type.core.default_utility_doc} (default)"
@@ -189,6 +190,7 @@ def _rank(
     build: Callable[[tuple[Hop, ...]], Derivation],
     max_paths: int,
     tiebreak: Callable[[Derivation], float] | None = None,
+    times: Any = None,
 ) -> Derivations:
     """Build, screen and rank every candidate; the log says what became of each."""
     ranked: list[tuple[float, float, int, int, Derivation]] = []
@@ -214,7 +216,7 @@ def _rank(
         log.append(Candidate(nodes, hops, "accepted", u, ""))
     if not ranked:
         if rejected == 0 and first_range_error is not None:
-            raise first_range_error
+            raise _with_per_time_advice(first_range_error, log, times)
         more = "" if exhaustive else f" (the first {max_paths}; raise max_paths to try more)"
         skipped = f"; {unavailable} had no value at t" if unavailable else ""
         raise NoAcceptableDerivationError(
@@ -246,6 +248,31 @@ def routes_by_utility(rt: type[Relationship]) -> bool:
     default query also searches for the route of best utility."""
     core = rt.core
     return not core.paths_agree and type(core).default_utility in _ROUTE_UTILITIES
+
+
+def _with_per_time_advice(
+    exc: TimelineRangeError, log: list[Candidate], times: Any
+) -> TimelineRangeError:
+    """``exc`` (the first candidate's range error), saying so when no candidate has data at
+    every time of a batch but together they cover them all: ``per_time=True`` is the answer
+    (a frame that changed parent, a relay that came up)."""
+    if times is None or np.ndim(times) == 0 or len(log) < 2:
+        return exc
+    tt = np.asarray(times, dtype=np.float64)
+    covered = np.zeros(tt.shape, dtype=bool)
+    for c in log:
+        mask = np.ones(tt.shape, dtype=bool)
+        for h in c.hops:
+            mask &= h.edge.covers(tt)
+        covered |= mask
+    if not covered.all():
+        return exc
+    out = type(exc)(
+        f"{exc}; no candidate derivation has data at every time of this batch, but the "
+        f"{len(log)} candidates together cover them all: relationship(..., per_time=True) "
+        "chooses one per time", timeline=exc.timeline, coverage=exc.coverage, times=exc.times)
+    out.__cause__ = exc
+    return out
 
 
 def unhinted(

@@ -244,7 +244,7 @@ class DerivationQueries:
             source = hinted_paths(view, frm, to, t, max_paths, search, screen, priority, avoid,
                                   prefer, search_budget)
             return arbitrate(view, frm, to, n, accept, utility, max_paths, build, source,
-                             hinted=True)
+                             hinted=True, times=t)
         paths = unhinted(view, frm, to, max_paths, self._paths_cache(), t, search_budget)
         if t is None and accept is None and utility is None and self.cache:
             # t=None means every candidate is constant: the answer changes only with the GSV's
@@ -257,7 +257,7 @@ class DerivationQueries:
             res = arbitrate(view, frm, to, n, None, None, max_paths, build, paths)
             self._result_cache[key] = (version, res)
             return copy_derivations(res)
-        return arbitrate(view, frm, to, n, accept, utility, max_paths, build, paths)
+        return arbitrate(view, frm, to, n, accept, utility, max_paths, build, paths, times=t)
 
     def derivations_latest(
         self,

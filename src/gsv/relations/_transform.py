@@ -334,7 +334,10 @@ class Transform(Relationship):
             if off > ROTATION_TOL:
                 raise NotOnManifoldError(
                     f"rotation quaternion is not unit: its norm is off from 1 by {off:.3g} "
-                    f"(tolerance {ROTATION_TOL:g}); quaternions are (x, y, z, w), scalar last"
+                    f"(tolerance {ROTATION_TOL:g}); quaternions are (x, y, z, w), scalar last. "
+                    "A quaternion rounded to a few digits (as in ROS messages and files) is "
+                    "one to normalize: q / np.linalg.norm(q, axis=-1, keepdims=True), or "
+                    "pass Rotation.from_quat(q), which normalizes"
                 )
             c = Rotation.from_quat(q.reshape(-1, 4)).as_matrix().reshape(rbatch + (3, 3))
         batch = broadcast_batch(tbatch, rbatch, "translation and rotation")
