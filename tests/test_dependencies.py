@@ -90,3 +90,26 @@ def test_a_time_varying_dependency_of_a_one_dof_type_takes_one_number_per_time()
     assert float(g.relationship("x", "z", 0.5).variance) == pytest.approx(2.0 + 2 * 0.35)
     with pytest.raises(gsv.ShapeError, match=r"\(3, d, d\) \(or \(3,\) for a type with one"):
         gsv.MatrixTimeline([0.0, 1.0, 2.0], [0.5, 0.2])
+
+
+def test_a_time_varying_dependency_is_checked_when_set_at_its_sample_times():
+    """A MatrixTimeline that makes the pair's joint covariance indefinite at its samples is
+    refused by set_dependency, which changes nothing (it was accepted, and the next query
+    raised with advice about groups of dependencies); one that fits is kept."""
+    g = gsv.BasisGSV("g", gsv.Transform)
+    pose = gsv.Transform.from_components([1.0, 0.0, 0.0], covariance=np.eye(6) * 1e-4)
+    a = g.add_edge("A", "B", pose)
+    b = g.add_edge("B", "C", pose)
+    bad = gsv.MatrixTimeline([0.0, 1.0], [np.eye(6), np.eye(6)])
+    with pytest.raises(gsv.CovarianceError, match=r"time-varying dependency \(at its sample "
+                       r"times \[0\.0, 1\.0\]\) is not positive semi-definite"):
+        g.set_dependency(a, b, bad)
+    assert g._dependency_table() == {}
+    sv = gsv.StateVariable("s", gsv.Transform)
+    sv.update_many([0.0, 1.0], gsv.Transform.from_components(
+        [[1.0, 0.0, 0.0]] * 2, covariance=np.stack([np.eye(6) * 1e-4] * 2)))
+    c = g.add_edge("C", "D", sv)
+    with pytest.raises(gsv.CovarianceError, match="time-varying dependency"):
+        g.set_dependency(b, c, bad)
+    g.set_dependency(b, c, gsv.MatrixTimeline([0.0, 1.0], [np.eye(6) * 5e-5, np.eye(6) * 1e-5]))
+    assert g.relationship("B", "D", 0.5).covariance[0, 0] == pytest.approx(2e-4 + 2 * 3e-5)

@@ -183,11 +183,16 @@ def check_joint(
     ]
     involved = ", ".join(f"{hops[i].edge.label()} & {hops[j].edge.label()}" for i, j, _ in cross)
     named = ("; removing any one of these restores it: " + ", ".join(culprits)) if culprits else ""
+    if len(cross) == 1:
+        advice = ("With one dependency on the path, it is the pair's own joint covariance that "
+                  "is not PSD at the query time: a time-varying dependency is checked when set "
+                  "only at its sample times, against the edges' covariances there")
+    else:
+        advice = ("Dependencies set one at a time are only checked pair by pair; set a "
+                  "correlated group with set_dependencies to check it as a whole")
     raise CovarianceError(
         "the joint covariance of this derivation's edges with their dependencies is not "
-        f"positive semi-definite (dependencies on the path: {involved}){named}. Dependencies "
-        "set one at a time are only checked pair by pair; set a correlated group with "
-        "set_dependencies to check it as a whole."
+        f"positive semi-definite (dependencies on the path: {involved}){named}. {advice}."
     )
 
 

@@ -178,6 +178,7 @@ def validate_dependency(
                 f"cross_covariance timeline: expected ({d}, {d}) matrices for "
                 f"{graph.relation_type.__name__} edges, got {cross_covariance.shape}"
             )
+        _check_timed_joint(e1, e2, cross_covariance)
         return cross_covariance
     c = as_float_array(cross_covariance, "cross_covariance")
     if d == 1 and c.shape == ():
@@ -196,6 +197,25 @@ def validate_dependency(
     out = np.array(c)
     out.flags.writeable = False
     return out
+
+
+def _check_timed_joint(e1: Edge, e2: Edge, c: MatrixTimeline) -> None:
+    """A time-varying dependency checked at its sample times (where both edges have data):
+    the pair's joint covariance PSD there. Between samples of a pair of constant edges it is
+    then PSD too (a convex combination of PSD matrices with the same diagonal blocks); with a
+    time-varying edge every query checks it again."""
+    times = np.asarray(c.times)
+    both = e1.covers(times) & e2.covers(times)
+    if not both.any():
+        return
+    tt = times[both]
+    c1 = np.broadcast_to(e1.value_at(tt).covariance, (len(tt),) + c.shape)
+    c2 = np.broadcast_to(e2.value_at(tt).covariance, (len(tt),) + c.shape)
+    m = c.matrices[both]
+    joint = np.concatenate([np.concatenate([c1, m], axis=-1),
+                            np.concatenate([np.swapaxes(m, -1, -2), c2], axis=-1)], axis=-2)
+    check_spd(joint, f"joint covariance of {e1.label()} and {e2.label()} with this "
+              f"time-varying dependency (at its sample times {tt.tolist()[:8]})")
 
 
 def check_groups(
