@@ -743,3 +743,42 @@ def test_an_interpolation_state_variables_do_not_have_is_a_problem_at_its_line()
     (problem,) = info.value.problems
     assert problem.line == 7 and "'interpolation' is one of linear, hold, hermite" in \
         problem.message, problem
+
+
+NO_COMPOSITE = """gsv_model = 1
+[deployments.ground]
+[constants.xy]
+type = "Transform"
+translation = [1, 0, 0]
+[constants.yz]
+type = "Transform"
+translation = [0, 1, 0]
+[gsvs.A]
+type = "Transform"
+deployment = "ground"
+edges = [{ from = "x", to = "y", constant = "xy" }]
+[gsvs.B]
+type = "Transform"
+deployment = "ground"
+edges = [{ from = "y", to = "z", constant = "yz" }]
+"""
+
+
+def test_gsv_draw_draws_a_model_without_composites_and_names_what_graph_may_be(tmp_path):
+    """A model of GSVs and no composite is drawn whole (it was refused: "name the graph with
+    --graph; the model has none"), one of its GSVs with --graph, a query's derivation through
+    them highlighted; a wrong --graph lists the composites and the GSVs."""
+    path = tmp_path / "m.toml"
+    path.write_text(NO_COMPOSITE)
+    runner = CliRunner()
+    res = runner.invoke(app, ["draw", str(path), "-o", str(tmp_path / "all.dot"),
+                              "--query", "x", "z"])
+    assert res.exit_code == 0, res.output
+    dot = (tmp_path / "all.dot").read_text()
+    assert '"cluster_A"' in dot and '"cluster_B"' in dot and '"z"' in dot
+    res = runner.invoke(app, ["draw", str(path), "-o", str(tmp_path / "b.dot"), "--graph", "B"])
+    assert res.exit_code == 0, res.output
+    assert '"cluster_A"' not in (tmp_path / "b.dot").read_text()
+    res = runner.invoke(app, ["draw", str(path), "-o", str(tmp_path / "t.dot"), "--graph", "T"])
+    assert res.exit_code == 2
+    assert "no graph 'T'; composites: none; GSVs: A, B" in " ".join(res.output.split())

@@ -237,7 +237,8 @@ def test_layers_and_model_picture_reject_bad_input(tmp_path) -> None:
         draw.layers(m, tmp_path / "layers.dot")
     with pytest.raises(gsv.InvalidArgumentError, match="no GSVs"):
         draw.layers(gsv.model.loads("gsv_model = 1\n"), tmp_path / "empty.svg")
-    with pytest.raises(gsv.InvalidArgumentError, match="no composite 'frame'; it has frames"):
+    with pytest.raises(gsv.InvalidArgumentError,
+                       match="no composite or GSV 'frame'; composites: frames; GSVs: BGSV2"):
         draw.model_picture(m, m.build(), "frame")
     partial = m.build("ground")  # the ground's graphs only
     with pytest.raises(gsv.InvalidArgumentError, match="does not hold"):

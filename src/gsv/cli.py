@@ -32,7 +32,16 @@ from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
-from . import Gain, Link, Offset, Relationship, Transform, Traversability, __version__
+from . import (
+    CompositeGSV,
+    Gain,
+    Link,
+    Offset,
+    Relationship,
+    Transform,
+    Traversability,
+    __version__,
+)
 from . import budget as gbudget
 from . import io as gio
 from . import model as gmodel
@@ -424,15 +433,23 @@ def _pick(built: gmodel.Built, graph: str | None, *, composites_only: bool = Fal
     graphs = dict(built.composites) if composites_only else {**built.gsvs, **built.composites}
     if graph is None:
         if len(built.composites) != 1:
-            console.print("[red]error[/red]: name the graph with --graph; the model has "
-                          f"{escape(', '.join(sorted(graphs)) or 'none')}")
+            console.print("[red]error[/red]: name the graph with --graph; "
+                          f"{escape(_graph_names(built, composites_only))}")
             raise typer.Exit(code=2)
         graph = next(iter(built.composites))
     if graph not in graphs:
-        console.print(f"[red]error[/red]: no graph {escape(repr(graph))}; the model has "
-                      f"{escape(', '.join(sorted(graphs)))}")
+        console.print(f"[red]error[/red]: no graph {escape(repr(graph))}; "
+                      f"{escape(_graph_names(built, composites_only))}")
         raise typer.Exit(code=2)
     return graphs[graph], graph
+
+
+def _graph_names(built: gmodel.Built, composites_only: bool) -> str:
+    """What --graph may name: the model's composites (and GSVs)."""
+    out = f"composites: {', '.join(sorted(built.composites)) or 'none'}"
+    if not composites_only:
+        out += f"; GSVs: {', '.join(sorted(built.gsvs)) or 'none'}"
+    return out
 
 
 #: the MODEL argument of every model command
@@ -676,7 +693,8 @@ def draw(
     output: Annotated[Path, typer.Option("-o", "--output",
                                          help="frames.svg, frames.png or frames.dot")],
     graph: Annotated[str | None, typer.Option(
-        "--graph", help="the composite to draw (default: the only composite)")] = None,
+        "--graph", help="the composite or GSV to draw (default: the only composite; a model "
+        "without composites: every GSV)")] = None,
     highlight: Annotated[tuple[str, str] | None, typer.Option(
         "--query", help="FROM TO: highlight the derivation chosen for it")] = None,
     at: Annotated[str | None, typer.Option("--at", help="the query's time")] = None,
@@ -693,15 +711,26 @@ def draw(
         raise typer.BadParameter(f"--engine is auto, dot or matplotlib; got {engine!r}")
     m = _load(model)
     built = _built(m)
-    _, graph = _pick(built, graph, composites_only=True)
+    asked: Any
+    if graph is None and not built.composites:
+        # every GSV of the model (a query through them all: one composite of them)
+        name: str | None = None
+        asked = (next(iter(built.gsvs.values())) if len(built.gsvs) == 1 else
+                 CompositeGSV(f"{m.name}: all GSVs", list(built.gsvs.values())))
+    else:
+        asked, name = _pick(built, graph)
     chosen = None
     if highlight is not None:
         try:
-            chosen = built.composites[graph].derivations(
+            chosen = asked.derivations(
                 highlight[0], highlight[1], t=None if at is None else _time(at), n=1)[0]
         except GSVError as exc:
             _failed(exc)
-    pic = gdraw.model_picture(m, built, graph, highlight=chosen)
+    try:
+        pic = gdraw.model_picture(m, built, name, highlight=chosen)
+    except GSVError as exc:  # a source (not a GSV of the model) named by --graph
+        console.print(f"[red]error[/red]: {escape(str(exc))}")
+        raise typer.Exit(code=2) from None
     try:
         gdraw.write(pic, output, engine="matplotlib" if engine == "matplotlib" else engine)
     except (ValueError, FileNotFoundError) as exc:

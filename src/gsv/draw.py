@@ -75,24 +75,31 @@ def picture(graphs: Sequence[Any], *, title: str = "frames",
     return Picture(title, nodes, edges, dict(deployments or {}), hl)
 
 
-def model_picture(m: Model, built: Built, composite: str, *,
+def model_picture(m: Model, built: Built, composite: str | None, *,
                   highlight: Any = None) -> Picture:
-    """The :class:`Picture` of composite ``composite`` of model ``m`` (``built`` from it by
-    :meth:`~gsv.model.Model.build`): its basis GSVs, each in its deployment, titled
-    "model name: composite"; ``highlight`` as for :func:`picture`."""
+    """The :class:`Picture` of composite (or GSV) ``composite`` of model ``m`` (``built`` from
+    it by :meth:`~gsv.model.Model.build`): its basis GSVs, each in its deployment, titled
+    "model name: composite"; None: every GSV of the model. ``highlight`` as for
+    :func:`picture`."""
     composites = m.table("composites")
-    if composite not in composites:
-        raise InvalidArgumentError(f"model {m.name!r} has no composite {composite!r}; it has "
-                                   f"{', '.join(sorted(composites)) or 'none'}")
-    members = m.composite_members(composite)
+    gsvs = m.table("gsvs")
+    if composite is None:
+        members, title = list(gsvs), f"{m.name}: all GSVs"
+    elif composite in composites:
+        members, title = m.composite_members(composite), f"{m.name}: {composite}"
+    elif composite in gsvs:
+        members, title = [composite], f"{m.name}: {composite}"
+    else:
+        raise InvalidArgumentError(
+            f"model {m.name!r} has no composite or GSV {composite!r}; composites: "
+            f"{', '.join(sorted(composites)) or 'none'}; GSVs: {', '.join(sorted(gsvs)) or 'none'}")
     missing = [g for g in members if g not in built.gsvs]
     if missing:
-        raise InvalidArgumentError(f"composite {composite!r} needs GSVs {missing} that "
+        raise InvalidArgumentError(f"{composite or 'the model'!r} needs GSVs {missing} that "
                                    "`built` does not hold (build the model in one process: "
                                    "m.build())")
-    gsvs = m.table("gsvs")
     deployments = {g: str(gsvs[g]["deployment"]) for g in members if g in gsvs}
-    return picture([built.gsvs[g] for g in members], title=f"{m.name}: {composite}",
+    return picture([built.gsvs[g] for g in members], title=title,
                    deployments=deployments, highlight=highlight)
 
 
