@@ -60,6 +60,7 @@ from ._core import (
     AUTHOR_MEMBERS,
     NUMERIC_STEP,
     RelationshipCore,
+    check_declaration,
     check_finite_result,
     numeric_jacobian,
     quick_finite,
@@ -143,6 +144,7 @@ class Relationship:
             )
         elif getattr(core, "relation_type", cls) is not cls:
             core = copy.copy(core)  # one core object per value class
+        check_declaration(cls, core)  # once per class, before anything is bound
         core._bind(cls)
         cls.core = core
         cls.param_shape = core.param_shape

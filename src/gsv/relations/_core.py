@@ -51,6 +51,17 @@ layers read are declared in :class:`ValueFields`.
 
 A value class that declares no ``core`` inherits a copy of its parent's, bound to itself (so a
 ``class ClockOffset(gsv.Offset): unit = "s"`` makes ``ClockOffset`` values and reports seconds).
+
+What is checked, and when. The declaration once, when the value class is created
+(:func:`check_declaration`): a core defining the three required hooks, ``param_shape`` a tuple
+of positive integers, ``dof`` an integer >= 1 (``ArgumentTypeError`` / ``InvalidArgumentError``;
+``gsv.Relationship`` itself is the one class bound without them). A user type's hooks on every
+call through ``checked_*``, and inside the numeric Jacobians (which call ``compose_params``,
+``inverse_params``, ``perturb`` and ``difference`` with one more batch axis): results of the
+wrong shape or non-finite for finite inputs, and hooks that raise IndexError, ValueError or
+TypeError (not broadcasting over leading batch axes, or writing to their read-only inputs),
+are a ``CallbackError`` naming the type and the hook. The built-in types' hooks are called
+unchecked (their declarations are checked like any other).
 """
 
 from __future__ import annotations
@@ -63,7 +74,13 @@ from typing import Any, ClassVar, Generic, Protocol, TypeVar, cast
 import numpy as np
 
 from .._arrays import BoolArray, FloatArray, mv
-from ..errors import ArgumentTypeError, CallbackError, InvalidArgumentError, NonFiniteError
+from ..errors import (
+    ArgumentTypeError,
+    CallbackError,
+    GSVError,
+    InvalidArgumentError,
+    NonFiniteError,
+)
 from ._checks import fmt_shape
 
 #: The value class a core makes (covariant: a TransformCore is a core of Relationships).
@@ -230,7 +247,12 @@ class RelationshipCore(Generic[V]):
 
     def checked_identity(self) -> FloatArray:
         """``identity_params()``, validated for user types (shape ``param_shape``, no NaN)."""
-        p = self.identity_params()
+        try:
+            p = self.identity_params()
+        except GSVError:
+            raise
+        except HOOK_FAILURES as exc:
+            raise hook_failure(self, "identity_params", exc) from exc
         out = _as_result(self, "identity_params", p, self.param_shape)
         if np.any(np.isnan(out)):
             raise CallbackError(
@@ -241,7 +263,12 @@ class RelationshipCore(Generic[V]):
     def checked_compose(self, a: FloatArray, b: FloatArray) -> FloatArray:
         """``compose_params(a, b)``, validated for user types: the broadcast batch shape plus
         ``param_shape``, and finite wherever both operands are (NaN only where one is unknown)."""
-        p = self.compose_params(a, b)
+        try:
+            p = self.compose_params(a, b)
+        except GSVError:
+            raise
+        except HOOK_FAILURES as exc:
+            raise hook_failure(self, "compose_params", exc) from exc
         k = len(self.param_shape)
         batch = np.broadcast_shapes(a.shape[: a.ndim - k], b.shape[: b.ndim - k])
         out = _as_result(self, "compose_params", p, batch + self.param_shape)
@@ -256,7 +283,12 @@ class RelationshipCore(Generic[V]):
     def checked_inverse(self, a: FloatArray) -> FloatArray:
         """``inverse_params(a)``, validated for user types: ``a``'s shape; NaN means unknown,
         inf where ``a`` is finite is refused."""
-        p = self.inverse_params(a)
+        try:
+            p = self.inverse_params(a)
+        except GSVError:
+            raise
+        except HOOK_FAILURES as exc:
+            raise hook_failure(self, "inverse_params", exc) from exc
         k = len(self.param_shape)
         out = _as_result(self, "inverse_params", p, a.shape)
         bad = np.any(np.isinf(out), axis=tuple(range(out.ndim - k, out.ndim))) & _finite_rows(
@@ -272,20 +304,57 @@ class RelationshipCore(Generic[V]):
     def checked_compose_jacobians(
         self, a: FloatArray, b: FloatArray
     ) -> tuple[FloatArray, FloatArray]:
-        """``compose_jacobians(a, b)``, validated for user types: each (batch, dof, dof)."""
-        ja, jb = self.compose_jacobians(a, b)
+        """``compose_jacobians(a, b)``, validated for user types: each (batch, dof, dof), finite
+        wherever both operands are."""
+        try:
+            ja, jb = self.compose_jacobians(a, b)
+        except GSVError:
+            raise
+        except HOOK_FAILURES as exc:
+            raise hook_failure(self, "compose_jacobians", exc) from exc
         k = len(self.param_shape)
         batch = np.broadcast_shapes(a.shape[: a.ndim - k], b.shape[: b.ndim - k])
         shape = batch + (self.dof, self.dof)
-        return (_as_result(self, "compose_jacobians", ja, shape, broadcast=True),
-                _as_result(self, "compose_jacobians", jb, shape, broadcast=True))
+        ja = _as_result(self, "compose_jacobians", ja, shape, broadcast=True)
+        jb = _as_result(self, "compose_jacobians", jb, shape, broadcast=True)
+        with np.errstate(invalid="ignore", over="ignore"):
+            if not math.isfinite(float(ja.sum()) + float(jb.sum())):
+                bad = ((~_finite_rows(ja, 2) | ~_finite_rows(jb, 2))
+                       & _finite_rows(a, k) & _finite_rows(b, k))
+                if np.any(bad):
+                    raise CallbackError(
+                        f"{_jacobian_hook(self, 'compose_jacobians', 'compose_params')} "
+                        f"returned NaN or inf for finite operands{_where(bad)}; the "
+                        "Jacobians of a composition of known values must be finite"
+                    )
+        return ja, jb
 
     def checked_inverse_jacobian(self, a: FloatArray) -> FloatArray:
-        """``inverse_jacobian(a)``, validated for user types: (batch, dof, dof)."""
-        j = self.inverse_jacobian(a)
+        """``inverse_jacobian(a)``, validated for user types: (batch, dof, dof), finite wherever
+        ``a`` is and its inverse is known (``inverse_params`` not NaN)."""
+        try:
+            j = self.inverse_jacobian(a)
+        except GSVError:
+            raise
+        except HOOK_FAILURES as exc:
+            raise hook_failure(self, "inverse_jacobian", exc) from exc
         k = len(self.param_shape)
         shape = a.shape[: a.ndim - k] + (self.dof, self.dof)
-        return _as_result(self, "inverse_jacobian", j, shape, broadcast=True)
+        j = _as_result(self, "inverse_jacobian", j, shape, broadcast=True)
+        with np.errstate(invalid="ignore", over="ignore"):
+            if not math.isfinite(float(j.sum())):
+                # the error path only: where the inverse is unknown, NaN is the type's word
+                known = ~np.any(np.isnan(self.checked_inverse(a)),
+                                axis=tuple(range(a.ndim - k, a.ndim)))
+                bad = ~_finite_rows(j, 2) & _finite_rows(a, k) & known
+                if np.any(bad):
+                    raise CallbackError(
+                        f"{_jacobian_hook(self, 'inverse_jacobian', 'inverse_params')} "
+                        f"returned NaN or inf for a finite value whose inverse is known"
+                        f"{_where(bad)}; its Jacobian must be finite (return NaN from "
+                        "inverse_params where the inverse is unknown)"
+                    )
+        return j
 
     def require_finite(
         self, params: FloatArray, covariance: FloatArray | None, *operands: Value,
@@ -350,14 +419,16 @@ class RelationshipCore(Generic[V]):
         """``(d(a@b)/da, d(a@b)/db)``, each (..., dof, dof), in the chart of perturb()."""
         k = len(self.param_shape)
         batch = np.broadcast_shapes(a.shape[: a.ndim - k], b.shape[: b.ndim - k])
-        ja = numeric_jacobian(self, lambda x, y: self.compose_params(x, y), a, b)
-        jb = numeric_jacobian(self, lambda x, y: self.compose_params(y, x), b, a)
+        ja = numeric_jacobian(self, lambda x, y: self.compose_params(x, y), a, b,
+                              hook="compose_params")
+        jb = numeric_jacobian(self, lambda x, y: self.compose_params(y, x), b, a,
+                              hook="compose_params")
         n = self.dof
         return np.broadcast_to(ja, batch + (n, n)), np.broadcast_to(jb, batch + (n, n))
 
     def inverse_jacobian(self, a: FloatArray) -> FloatArray:
         """``d(a.inv())/da``, (..., dof, dof), in the chart of perturb()."""
-        return numeric_jacobian(self, lambda x: self.inverse_params(x), a)
+        return numeric_jacobian(self, lambda x: self.inverse_params(x), a, hook="inverse_params")
 
     def interpolate_params(self, a: FloatArray, b: FloatArray, s: FloatArray) -> FloatArray:
         """Parameters a fraction ``s`` (...) of the way from ``a`` to ``b``."""
@@ -480,23 +551,168 @@ def numeric_jacobian(
     f: Callable[..., FloatArray],
     x: FloatArray,
     *others: FloatArray,
+    hook: str | None = None,
 ) -> FloatArray:
     """Central-difference Jacobian of ``f(x, *others)`` with respect to ``x``, in the chart of
-    ``core``; (..., dof, dof)."""
+    ``core``; (..., dof, dof). ``f``, ``perturb`` and ``difference`` are called with one more
+    batch axis than ``x`` has (one row per perturbed tangent coordinate); where one fails or
+    returns the wrong shape there, CallbackError names it (``hook``: the core hook ``f``
+    calls)."""
     k = len(core.param_shape)
     n = core.dof
     h = NUMERIC_STEP
-    y0 = f(x, *others)
+    shape = core.param_shape
+    y0 = _call_hook(core, hook, f, x, *others)
     xe = np.expand_dims(x, x.ndim - k)  # (..., 1, *P)
     oe = [np.expand_dims(o, o.ndim - k) for o in others]
     eye = np.eye(n)
-    xp = core.perturb(xe, h * eye)  # (..., n, *P)
-    xm = core.perturb(xe, -h * eye)
+    batch = x.shape[: x.ndim - k] + (n,)
+    xp = _expect(core, "perturb", _call_hook(core, "perturb", core.perturb, xe, h * eye),
+                 batch + shape)  # (..., n, *P)
+    xm = _expect(core, "perturb", _call_hook(core, "perturb", core.perturb, xe, -h * eye),
+                 batch + shape)
+    fbatch = np.broadcast_shapes(batch, *(o.shape[: o.ndim - k] for o in oe))
+    y0 = _expect(core, hook, y0, fbatch[:-1] + shape)
     y0e = np.expand_dims(y0, y0.ndim - k)
-    dp = core.difference(y0e, f(xp, *oe))  # (..., n_in, n_out)
-    dm = core.difference(y0e, f(xm, *oe))
-    j: FloatArray = np.swapaxes((dp - dm) / (2 * h), -1, -2)
+    fp = _expect(core, hook, _call_hook(core, hook, f, xp, *oe), fbatch + shape)
+    fm = _expect(core, hook, _call_hook(core, hook, f, xm, *oe), fbatch + shape)
+    dp = _expect(core, "difference",
+                 _call_hook(core, "difference", core.difference, y0e, fp), fbatch + (n,))
+    dm = _expect(core, "difference",
+                 _call_hook(core, "difference", core.difference, y0e, fm), fbatch + (n,))
+    j: FloatArray = np.swapaxes((dp - dm) / (2 * h), -1, -2)  # (..., n_out, n_in)
     return j
+
+
+#: What a user hook raises when it does not broadcast over batch axes or writes to its
+#: (read-only) inputs; gsv translates them into a CallbackError naming the hook.
+HOOK_FAILURES = (IndexError, ValueError, TypeError)
+
+
+def hook_failure(
+    core: RelationshipCore[Any], hook: str | None, exc: BaseException
+) -> CallbackError:
+    """The CallbackError for user hook ``hook`` of ``core`` that raised ``exc``."""
+    name = _hook_name(core, hook)
+    if isinstance(exc, ValueError) and "read-only" in str(exc):
+        return CallbackError(
+            f"{name} modified one of its input arrays in place ({exc}); hooks must not modify "
+            "their inputs (the values' parameters are read-only): return new arrays "
+            "(c = a + b, not a += b)"
+        )
+    p = "(..., " + ", ".join(str(s) for s in core.param_shape) + ")"
+    return CallbackError(
+        f"{name} raised {type(exc).__name__}: {exc}; hooks are called with parameter arrays "
+        f"of shape {p} and must accept and broadcast over leading batch axes ('...': a batch "
+        "of values, or the perturbations of gsv's numeric Jacobians): index the trailing "
+        "axes (a[..., 0], not a[0])"
+    )
+
+
+def _hook_name(core: RelationshipCore[Any], hook: str | None) -> str:
+    return (f"{core.name}.{hook}()" if hook is not None
+            else f"the function differentiated for {core.name}")
+
+
+def _call_hook(
+    core: RelationshipCore[Any], hook: str | None, fn: Callable[..., Any], *args: Any
+) -> Any:
+    """``fn(*args)``, a failure of user code translated by :func:`hook_failure`."""
+    try:
+        return fn(*args)
+    except GSVError:
+        raise
+    except HOOK_FAILURES as exc:
+        raise hook_failure(core, hook, exc) from exc
+
+
+def _expect(
+    core: RelationshipCore[Any], hook: str | None, value: Any, shape: tuple[int, ...]
+) -> Any:
+    """``value`` if its shape is ``shape`` (a hook's result inside the numeric Jacobian)."""
+    got = np.shape(value)
+    if got != shape:
+        tangent = hook == "difference"
+        raise CallbackError(
+            f"{_hook_name(core, hook)} returned shape {fmt_shape(got)} inside gsv's numeric "
+            f"Jacobian; expected {fmt_shape(shape)} (the batch shape of its inputs, with one "
+            "row per perturbed tangent coordinate, plus "
+            + (f"(dof,) = {fmt_shape((core.dof,))}" if tangent
+               else f"param_shape {fmt_shape(core.param_shape)}")
+            + "): hooks must accept and broadcast over leading batch axes ('...')"
+        )
+    return value
+
+
+def _jacobian_hook(core: RelationshipCore[Any], hook: str, differentiated: str) -> str:
+    """The hook a Jacobian comes from, for messages: the user's own, or gsv's numeric default
+    differentiating the user's ``differentiated``."""
+    if _owner(type(core), hook) is RelationshipCore:
+        return (f"{core.name}.{hook}() (gsv's central differences of "
+                f"{core.name}.{differentiated}())")
+    return f"{core.name}.{hook}()"
+
+
+#: The hooks every relationship type's core defines itself (everything else has a default).
+REQUIRED_HOOKS = ("identity_params", "compose_params", "inverse_params")
+
+
+def check_declaration(cls: type, core: RelationshipCore[Any]) -> None:
+    """Validate the core a value class ``cls`` is about to be bound to, when the class is
+    created (``Relationship.__init_subclass__``; nothing per call): the three required hooks
+    are defined, ``param_shape`` is a tuple of positive integers and ``dof`` an integer >= 1.
+    ArgumentTypeError or InvalidArgumentError otherwise, before anything is bound."""
+    kind = type(core)
+    missing = [h for h in REQUIRED_HOOKS
+               if _owner(kind, h) is RelationshipCore and h not in vars(core)]
+    if len(missing) == len(REQUIRED_HOOKS) and kind is RelationshipCore:
+        why = ("its core is a bare gsv.RelationshipCore()" if "core" in cls.__dict__
+               else "it declares no core")
+        raise ArgumentTypeError(
+            f"{cls.__name__} does not define identity_params(), compose_params() or "
+            f"inverse_params(): {why}. A relationship type declares its algebra "
+            f"as core = {cls.__name__}Core() on its value class, an instance of a subclass of "
+            "gsv.RelationshipCore that defines param_shape, dof, identity_params(), "
+            "compose_params() and inverse_params() (see gsv.RelationshipCore; a base class "
+            "shared by several types declares the core they share)"
+        )
+    core_name = f"{cls.__name__}'s core {kind.__name__}"
+    if missing:
+        raise ArgumentTypeError(
+            f"{core_name} does not define {', '.join(h + '()' for h in missing)}, part of "
+            "the core every relationship type supplies (see gsv.RelationshipCore)"
+        )
+    shape: Any = core.param_shape  # as the user wrote it (any object)
+    if not isinstance(shape, tuple) or not all(
+        isinstance(d, int | np.integer) and not isinstance(d, bool) for d in shape
+    ):
+        hint = (f": write param_shape = ({shape},)"
+                if isinstance(shape, int | np.integer) and not isinstance(shape, bool)
+                else "")
+        raise ArgumentTypeError(
+            f"{core_name}: param_shape must be a tuple of positive integers, the shape of one "
+            f"value's parameters (e.g. (3,) or (4, 4)); got {type(shape).__name__} "
+            f"{shape!r:.60}{hint}"
+        )
+    if any(d < 1 for d in shape):
+        raise InvalidArgumentError(
+            f"{core_name}: param_shape must be a tuple of positive integers, the shape of one "
+            f"value's parameters; got {shape!r}"
+        )
+    dof: Any = core.dof
+    if isinstance(dof, bool) or not isinstance(dof, int | np.integer):
+        raise ArgumentTypeError(
+            f"{core_name}: dof must be an integer, the dimension of the tangent space the "
+            f"covariance lives in; got {type(dof).__name__} {dof!r:.60}"
+        )
+    if dof < 1:
+        size = int(np.prod(shape))
+        raise InvalidArgumentError(
+            f"{core_name}: dof must be >= 1, the dimension of the tangent space the "
+            f"covariance lives in (covariances are (..., dof, dof)); got {dof!r}. Declare it "
+            f"on the core, e.g. dof = {size} for param_shape {fmt_shape(shape)} in the default "
+            "additive chart"
+        )
 
 
 def _owner(cls: type, name: str) -> type:
@@ -523,11 +739,14 @@ def _as_result(
         with contextlib.suppress(ValueError):
             arr = np.broadcast_to(arr, shape)
     if arr.shape != shape:
+        batched = len(shape) > (2 if broadcast else len(core.param_shape))
         raise CallbackError(
             f"{core.name}.{hook}() returned shape {fmt_shape(arr.shape)}; expected "
             f"{fmt_shape(shape)} (batch shape plus "
             + (f"param_shape {fmt_shape(core.param_shape)})" if not broadcast
                else f"(dof, dof) = ({core.dof}, {core.dof}))")
+            + ("; hooks must accept and broadcast over leading batch axes ('...')"
+               if batched else "")
         )
     return arr
 

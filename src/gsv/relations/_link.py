@@ -80,6 +80,10 @@ class LinkCore(RelationshipCore["Link"]):
         return np.where(np.isinf(q[..., :1]) & np.isinf(p[..., :1]), 0.0, d)
 
     def compose_jacobians(self, a: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The bottleneck's: 1 for the slower operand, 0 for the other. On an exact tie of
+        rates (where the minimum has no derivative) the first operand's; ``Link @ Link``
+        then takes the tied operand with the larger variance instead (see
+        :meth:`Link._compose_with`), which needs the covariances this hook does not see."""
         first = (a[..., 0] <= b[..., 0]).astype(float)[..., None, None]
         return first, 1.0 - first
 
@@ -104,7 +108,8 @@ class Link(Relationship):
       was declared ``symmetric=True``; composing with unknown gives unknown.
     - The identity (a node to itself) has unlimited rate (``inf``) and is symmetric.
     - The variance is the rate's (bit/s)²; at a bottleneck it is the limiting link's (first
-      order). Give it as ``variance=`` or ``std=`` (bit/s), never both.
+      order); where rates tie exactly, the larger of the tied links' variances, whatever the
+      operand order. Give it as ``variance=`` or ``std=`` (bit/s), never both.
     - Domain defaults: a derivation's default utility is its data rate (the fastest route wins,
       unknown is ``-inf``); a sampled timeline of links *holds* each sample until the next one
       (a link is up or down, never half up), and the core's ``interpolate_params`` itself holds
@@ -146,6 +151,48 @@ class Link(Relationship):
         self._cov = cov
         self._known = True
         self._rate = None
+
+    def _compose_with(
+        self, other: Relationship
+    ) -> tuple[FloatArray, FloatArray | None, FloatArray | None]:
+        """``@`` with the bottleneck's Jacobians. On an exact tie of rates, where the minimum
+        has no derivative, the tied operand with the larger variance is the bottleneck (then,
+        on a tie of variances too, the one whose rate falls faster: the bottleneck just after),
+        so that the result does not depend on operand order (``(x @ y).inv()`` equals
+        ``y.inv() @ x.inv()``) and states the larger uncertainty: the variance of the minimum
+        of two tied rates is below the larger variance (for independent Gaussian rates it is
+        1 - 1/pi times the mean of the two variances)."""
+        core = self.core
+        a, b = self._params, other._params
+        p = core.checked_compose(a, b)
+        ca, cb = self._cov, other._cov
+        with_rate = self._rate_src is not None and other._rate_src is not None
+        if ca is None and cb is None and not with_rate:
+            return p, None, None
+        ja, jb = core.checked_compose_jacobians(a, b)
+        ra = self._rate if with_rate else None
+        rb = other._rate if with_rate else None
+        tie = a[..., 0] == b[..., 0]
+        if tie.any():
+            va = np.zeros(()) if ca is None else ca[..., 0, 0]
+            vb = np.zeros(()) if cb is None else cb[..., 0, 0]
+            second = vb > va
+            if ra is not None and rb is not None:
+                second = second | ((vb == va) & (rb[..., 0] < ra[..., 0]))
+            # there b is the bottleneck: the Jacobians of b @ a (the bottleneck commutes)
+            swap = (tie & second)[..., None, None]
+            ja, jb = np.where(swap, jb, ja), np.where(swap, ja, jb)
+        cov: FloatArray | None = None
+        rate: FloatArray | None = None
+        if ca is not None or cb is not None:
+            cov = np.zeros(p.shape[:-1] + (1, 1))
+            if ca is not None:
+                cov = cov + ja * ca * ja
+            if cb is not None:
+                cov = cov + jb * cb * jb
+        if ra is not None and rb is not None:
+            rate = ja[..., 0] * ra + jb[..., 0] * rb
+        return p, cov, rate
 
     @classmethod
     def disconnected(cls, shape: tuple[int, ...] = ()) -> Link:
