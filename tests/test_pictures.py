@@ -320,7 +320,7 @@ def test_docs_switch_plot_names_both_derivations(generated) -> None:
 def test_docs_budget_chart_names_the_terms(generated) -> None:
     texts = svg_texts(generated["rover-arm-budget.svg"])
     for label in ("A→E [BGSV2]", "A→B 'shoulder' [BGSV4]", "B→C 'elbow' [BGSV4]",
-                  "C→D 'wrist' [BGSV4]", "90.6%"):
+                  "C→D 'wrist' [BGSV4]", "81.2%"):
         assert label in texts, label
 
 

@@ -558,14 +558,15 @@ def test_chunked_batches_raise_what_one_piece_raises(monkeypatch):
         with pytest.raises(gsv.TimelineForwardError) as err:
             ask()
         assert list(err.value.times) == [101.0, 150.0, 190.0]
-    # an edge whose variance shrinks below what its dependency needs after t ~ 40 s
+    # an edge whose variance shrinks below what its dependency needs between the dependency's
+    # samples (at which it is checked when set, and passes)
     shrink = gsv.StateVariable("shrink", gsv.Offset)
-    shrink.update_many(np.array([0.0, 100.0]), gsv.Offset(np.zeros(2), variance=[1e-2, 1e-8]))
+    shrink.update_many(np.array([0.0, 50.0, 100.0]),
+                       gsv.Offset(np.zeros(3), variance=[1e-2, 1e-8, 1e-8]))
     h = gsv.BasisGSV("h", gsv.Offset)
     e1 = h.add_edge("a", "b", shrink)
     e2 = h.add_edge("b", "c", gsv.Offset(0.0, variance=1e-2))
-    h.set_dependency(e1, e2, gsv.MatrixTimeline(np.array([0.0, 100.0]),
-                                                np.full((2, 1, 1), 5e-3)))
+    h.set_dependency(e1, e2, gsv.MatrixTimeline(np.array([0.0, 100.0]), [5e-3, 5e-6]))
     with pytest.raises(gsv.CovarianceError):
         h.relationship("a", "c", t=90.0)
     mixed = np.concatenate([np.linspace(0.0, 10.0, 150), np.linspace(90.0, 100.0, 150)])

@@ -809,3 +809,26 @@ def test_fusion_of_exact_estimates(shape):
     ok = two(T([1.0, 0, 0], covariance=c), T([1.01, 0, 0], covariance=c), gsv.Transform)
     assert np.all(np.isfinite(ok.chi2)) and np.allclose(ok.chi2, 0.01**2 / 2e-4)
     assert "χ² = inf" in str(bad)
+
+
+def test_a_budget_ranks_terms_by_the_quantities_it_prints():
+    """Two edges of equal covariance, the first rotated 40°: by position variance the first
+    gives 76 %, by attitude each 50 %; the budget ranks it first with 63 % (the mean of its
+    shares), printed per quantity (by the trace over ξ it came second, at 38 %: ρ leaves out
+    the lever arm)."""
+    g = gsv.BasisGSV("b", gsv.Transform)
+    c = np.diag([1e-4] * 3 + [1e-3] * 3)
+    g.add_edge("A", "B", gsv.Transform.from_components(
+        [1.0, 0.0, 0.0], Rotation.from_euler("z", 40, degrees=True), covariance=c))
+    g.add_edge("B", "C", gsv.Transform.from_components([1.0, 0.0, 0.0], covariance=c))
+    d = g.derivation("A", "C")
+    b = d.budget()
+    first, second = b.terms
+    assert first.label == "A→B [b]"
+    pos = [np.trace(gsv.Transform.from_components(
+        d.value.translation, covariance=t.covariance).position_covariance()) for t in b.terms]
+    assert first.shares["position"] == pytest.approx(pos[0] / sum(pos), rel=1e-9)
+    assert first.shares["attitude"] == pytest.approx(0.5, rel=1e-9)
+    assert first.fraction == pytest.approx((first.shares["position"] + 0.5) / 2)
+    assert first.fraction + second.fraction == pytest.approx(1.0)
+    assert "(76%), attitude" in str(b)

@@ -408,8 +408,9 @@ def arbitration(g: GSV, frm: str, to: str, times: Any, *, n: int = 5) -> Arbitra
 
 def budget_chart(budget: Budget, path: str | Path, *, title: str | None = None) -> Path:
     """An uncertainty budget (:func:`gsv.budget`) as a horizontal bar chart (``gsv budget
-    -o``): one bar per term, largest on top, its length the term's share of the trace of the
-    derived covariance in percent; edges' bars solid, dependencies' hatched (a dependency can
+    -o``): one bar per term, largest on top, its length the term's share of the derived
+    uncertainty in percent (``term.fraction``: the mean of its shares of the variance of each
+    quantity the type reports); edges' bars solid, dependencies' hatched (a dependency can
     remove variance: its bar then points left). The title names the derivation and its σ in
     the type's units. PNG or SVG by ``path``'s suffix; returns the path."""
     if not isinstance(budget, Budget):

@@ -134,14 +134,17 @@ def _fmt_std(name: str, var: float, unit: str, signed: bool = False) -> str:
 
 
 def _fmt_terms(
-    rows: list[tuple[str, float, str]], totals: list[tuple[str, float, str]], signed: bool = False
+    rows: list[tuple[str, float, str]], totals: list[tuple[str, float, str]], signed: bool = False,
+    shares: dict[str, float] | None = None,
 ) -> str:
-    """The quantities of ``rows`` that are not numerically zero relative to ``totals``."""
+    """The quantities of ``rows`` that are not numerically zero relative to ``totals`` (with
+    their share of the quantity's variance, given ``shares``)."""
     out = []
     for (name, var, unit), (_, tot, _) in zip(rows, totals, strict=False):
         if abs(var) <= ZERO_RTOL * abs(tot) or var == 0.0:
             continue
-        out.append(_fmt_std(name, var, unit, signed))
+        share = "" if shares is None or name not in shares else f" ({shares[name] * 100:.0f}%)"
+        out.append(_fmt_std(name, var, unit, signed) + share)
     return ", ".join(out)
 
 
@@ -155,13 +158,21 @@ def format_value(cls: type[Relationship], params: FloatArray, cov: FloatArray) -
 
 @dataclass
 class BudgetTerm:
-    """One contribution to a derived covariance: an edge's own uncertainty, or a dependency."""
+    """One contribution to a derived covariance: an edge's own uncertainty, or a dependency.
+
+    ``quantities``: the variance it adds to each quantity the type reports (``(name,
+    variance, unit)``: position and attitude for a Transform; negative for a dependency that
+    removes some), averaged over a batch; ``shares``: each one's fraction of that quantity's
+    total variance; ``fraction``: their mean (each quantity counting once, whatever its unit),
+    the term's share of the derived uncertainty, by which terms are ranked."""
 
     kind: str  # "edge" or "dependency"
     edges: tuple[Edge, ...]
     covariance: FloatArray
     trace: float
     fraction: float
+    quantities: list[tuple[str, float, str]] = field(default_factory=list)
+    shares: dict[str, float] = field(default_factory=dict)
 
     @property
     def label(self) -> str:
@@ -189,27 +200,14 @@ class Budget:
         trace = float(np.mean(np.trace(self.covariance, axis1=-2, axis2=-1)))
         lines = [f"uncertainty budget of {' → '.join(map(str, d.path))} "
                  f"(σ {format_value(cls, params, self.covariance)}):"]
-        own = {t.edges[0]: t.covariance for t in self.terms if t.kind == "edge"}
+        several = len(totals) > 1
         hidden = 0
         for term in self.terms:
             if abs(term.trace) <= ZERO_RTOL * abs(trace):
                 hidden += 1
                 continue
-            if term.kind == "edge":
-                rows = variances_in_units(cls, params, term.covariance)
-                text = _fmt_terms(rows, totals)
-            else:
-                # a dependency term is indefinite; with its two edges' terms it is PSD, and the
-                # variances read from a covariance are linear in it
-                zero = np.zeros_like(term.covariance)
-                a = own.get(term.edges[0], zero)
-                b = own.get(term.edges[1], zero)
-                both = variances_in_units(cls, params, a + b + term.covariance)
-                va = variances_in_units(cls, params, a)
-                vb = variances_in_units(cls, params, b)
-                rows = [(q, x - y - z, u) for (q, x, u), (_, y, _), (_, z, _)
-                        in zip(both, va, vb, strict=True)]
-                text = _fmt_terms(rows, totals, signed=True)
+            text = _fmt_terms(term.quantities, totals, signed=term.kind != "edge",
+                              shares=term.shares if several else None)
             if not text:
                 hidden += 1
                 continue
@@ -221,30 +219,54 @@ class Budget:
 
 
 def compute_budget(d: Linearizable, t: Any = None) -> Budget:
-    """Split ``d``'s derived covariance at ``t`` into per-edge and per-dependency terms."""
+    """Split ``d``'s derived covariance at ``t`` into per-edge and per-dependency terms, each
+    measured in the quantities the type reports (a Transform's position of B's origin and its
+    attitude, not the trace over ξ = (ρ, φ), whose ρ leaves out the lever arm and whose units
+    mix metres and radians), largest share first."""
     lin = linearize(d, t)
+    cls = d.gsv.relation_type
     cov = lin.value.covariance
-    total = float(np.mean(np.trace(cov, axis1=-2, axis2=-1)))
+    params = lin.value.params
+    totals = variances_in_units(cls, params, cov)
     terms: list[BudgetTerm] = []
+    own: dict[int, FloatArray] = {}
     for e, j, s in zip(lin.edges, lin.jacobians, lin.stored, strict=True):
         if s._cov is None:
             continue
         c = j @ s._cov @ np.swapaxes(j, -1, -2)
-        terms.append(_term("edge", (e,), c, total))
+        own[e.id] = c
+        terms.append(_term(cls, params, totals, "edge", (e,), c,
+                           variances_in_units(cls, params, c)))
     for a in range(len(lin.edges)):
         for b in range(a + 1, len(lin.edges)):
-            dep = d.gsv.dependency(lin.edges[a], lin.edges[b], lin.t)
+            ea, eb = lin.edges[a], lin.edges[b]
+            dep = d.gsv.dependency(ea, eb, lin.t)
             if dep is None:
                 continue
             c = lin.jacobians[a] @ dep @ np.swapaxes(lin.jacobians[b], -1, -2)
-            terms.append(_term("dependency", (lin.edges[a], lin.edges[b]),
-                               c + np.swapaxes(c, -1, -2), total))
-    terms.sort(key=lambda x: -abs(x.trace))
-    return Budget(d, cov, terms, lin.value.params)
+            c = c + np.swapaxes(c, -1, -2)
+            # a dependency term is indefinite; with its two edges' terms it is PSD, and the
+            # variances read from a covariance are linear in it
+            zero = np.zeros_like(c)
+            ca, cb = own.get(ea.id, zero), own.get(eb.id, zero)
+            both = variances_in_units(cls, params, ca + cb + c)
+            va = variances_in_units(cls, params, ca)
+            vb = variances_in_units(cls, params, cb)
+            rows = [(q, x - y - z, u) for (q, x, u), (_, y, _), (_, z, _)
+                    in zip(both, va, vb, strict=True)]
+            terms.append(_term(cls, params, totals, "dependency", (ea, eb), c, rows))
+    terms.sort(key=lambda x: -abs(x.fraction))
+    return Budget(d, cov, terms, params)
 
 
-def _term(kind: str, edges: tuple[Edge, ...], c: FloatArray, total: float) -> BudgetTerm:
+def _term(
+    cls: type[Relationship], params: FloatArray, totals: list[tuple[str, float, str]],
+    kind: str, edges: tuple[Edge, ...], c: FloatArray, rows: list[tuple[str, float, str]],
+) -> BudgetTerm:
     tr = float(np.mean(np.trace(c, axis1=-2, axis2=-1)))
-    return BudgetTerm(kind, edges, c, tr, tr / total if total else 0.0)
+    shares = {q: v / tot for (q, v, _), (_, tot, _) in zip(rows, totals, strict=False)
+              if tot > 0.0}
+    fraction = float(np.mean(list(shares.values()))) if shares else 0.0
+    return BudgetTerm(kind, edges, c, tr, fraction, rows, shares)
 
 

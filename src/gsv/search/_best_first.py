@@ -24,8 +24,8 @@ class PartialPath:
     """A path under construction, given to search hints: its ``hops``, ``nodes``, end ``node``,
     and its relationship so far, ``value`` (composed on demand, at the query time)."""
 
-    __slots__ = ("_node", "_nodes", "_sample", "_value", "bonus", "depth", "frm", "hop", "parent",
-                 "t")
+    __slots__ = ("_compose", "_node", "_nodes", "_sample", "_value", "bonus", "depth", "frm", "hop",
+                 "parent", "t")
 
     def __init__(
         self,
@@ -34,12 +34,15 @@ class PartialPath:
         hop: Hop | None,
         t: Any,
         sample: Callable[[Hop, Any], Any],
+        compose: Callable[[Any, Any], Any] | None = None,
     ) -> None:
         self.frm = frm
         self.parent = parent
         self.hop = hop
         self.t = t
         self._sample = sample
+        #: ``compose(value so far, next factor)`` (None: ``@``)
+        self._compose = compose
         self._value: Any = None
         self._nodes: frozenset[str] | None = None
         #: preferred hops so far (set by a ``prefer`` hint's priority)
@@ -87,8 +90,12 @@ class PartialPath:
         if self._value is None:
             assert self.hop is not None
             factor = self._sample(self.hop, self.t)
-            self._value = factor if self.parent is None or self.parent.hop is None else (
-                self.parent.value @ factor)
+            if self.parent is None or self.parent.hop is None:
+                self._value = factor
+            elif self._compose is None:
+                self._value = self.parent.value @ factor
+            else:
+                self._value = self._compose(self.parent.value, factor)
         return self._value
 
 
@@ -190,8 +197,12 @@ def best_first_paths(
     banned_nodes: frozenset[str] | set[str] = frozenset(),
     banned_edges: frozenset[int] | set[int] = frozenset(),
     hop_cost: Callable[[Hop], float] | None = None,
+    compose: Callable[[Any, Any], Any] | None = None,
 ) -> Iterator[tuple[Hop, ...]]:
     """Simple paths from ``src`` to ``dst``, explored best first.
+
+    ``compose(value so far, factor)``: how partial paths compose their ``value`` (default:
+    ``@``).
 
     ``priority(partial) -> float``: lower is explored first (default: the number of hops).
     ``screen(partial) -> bool``: partial paths for which it returns False are dropped with
@@ -238,7 +249,7 @@ def best_first_paths(
 
         def key(p: PartialPath) -> tuple[float, float]:
             return (float(prio(p)), 0.0)
-    root = PartialPath(src, None, None, t, sample)
+    root = PartialPath(src, None, None, t, sample, compose)
     heap: list[tuple[tuple[float, float], int, PartialPath]] = [((0.0, 0.0), 0, root)]
     counter = 1
     closed: set[str] = set()
@@ -264,7 +275,7 @@ def best_first_paths(
                 continue
             if banned and (nbr in banned_nodes or edge.id in banned_edges):
                 continue
-            child = PartialPath(src, p, Hop(edge, fwd), t, sample)
+            child = PartialPath(src, p, Hop(edge, fwd), t, sample, compose)
             if screen is not None and not screen(child):
                 st.screened += 1
                 continue

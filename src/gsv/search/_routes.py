@@ -41,22 +41,14 @@ def best_route(
     def sample(hop: Hop, tt: Any) -> Any:
         return hop.edge.value_at(tt, inverted=not hop.forward)
 
-    def value(p: PartialPath) -> Any:
-        # the route's value so far from its parent's (valued before it was pushed), composed
+    def compose(a: Any, f: Any) -> Any:
         # on the parameters alone: a route utility reads no covariance
-        v = p._value
-        if v is None:
-            assert p.hop is not None
-            f = sample(p.hop, t)
-            a = p.parent._value if p.parent is not None and p.parent.hop is not None else None
-            v = f if a is None else core.new(core.compose_params(a._params, f._params), None,
-                                             a._known and f._known)
-            p._value = v
-        return v
+        return core.new(core.compose_params(a.params, f.params), None,
+                        a.is_known and f.is_known)
 
     def cost(p: PartialPath) -> float:
         try:
-            u = utility(value(p))
+            u = utility(p.value)
         except (TimelineRangeError, TimeRequiredError):
             return math.inf
         return math.inf if u == -math.inf or math.isnan(u) else -u
@@ -65,15 +57,15 @@ def best_route(
     first: tuple[Hop, ...] | None = None
     for path in best_first_paths(view._adjacency(), frm, to, t=t, sample=sample,
                                  priority=cost, stats=stats, max_expansions=budget,
-                                 first_visit_only=True):
+                                 first_visit_only=True, compose=compose):
         first = path
         break
     if first is None:
         return None
     # the first route popped is the best; with an infinite cost, none has a known value
-    p = PartialPath(frm, None, None, t, sample)
+    p = PartialPath(frm, None, None, t, sample, compose)
     c = math.inf
     for h in first:
-        p = PartialPath(frm, p, h, t, sample)
+        p = PartialPath(frm, p, h, t, sample, compose)
         c = cost(p)
     return None if c == math.inf else first
