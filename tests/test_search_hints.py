@@ -250,3 +250,28 @@ def test_a_users_utility_and_priority_are_not_asked_about_unknown_values():
     assert ds[1].utility == -np.inf and asked == [("rover", "DSN")]
     d = g.derivation("rover", "DSN", priority=lambda p: -float(p.value.rate))
     assert d.path == ("rover", "DSN")
+
+
+def test_a_priority_with_one_candidate_wanted_is_a_star_each_node_expanded_once():
+    """priority= with max_paths=1 expands each node once (A* with a closed set: the first path
+    found is the best for a consistent priority); it expanded every partial path reaching a
+    node, thousands on a 4-connected lattice, and never stopped on an infinite one."""
+
+    class Lattice:
+        def has_node(self, node):
+            return isinstance(node, tuple)
+
+        def edges_from(self, node):
+            i, j = node
+            return [((i + 1, j), gsv.Traversability(1.0)), ((i, j + 1), gsv.Traversability(2.0)),
+                    ((i - 1, j), gsv.Traversability(1.0)), ((i, j - 1), gsv.Traversability(2.0))]
+
+    g = gsv.ImplicitGSV("lattice", gsv.Traversability, Lattice())
+    goal = (6, 6)
+
+    def a_star(p):
+        return float(p.value.cost) + abs(goal[0] - p.node[0]) + 2 * abs(goal[1] - p.node[1])
+
+    ds = g.derivations((0, 0), goal, priority=a_star, max_paths=1, search_budget=500)
+    assert float(ds[0].value.cost) == 18.0
+    assert ds.search_stats.expanded <= 13 * 13

@@ -251,6 +251,10 @@ class _HintedSearch:
             # ends, which an implicit graph does not do
             heuristic=(prio is None or by_cost) and both_ends,
             hop_cost=(lambda h: 0.0 if liked.touches(h) else 1.0) if by_cost else None,
+            # one candidate wanted, ordered by the user's priority: A* proper, each node
+            # expanded once (the first path found is the best for a consistent priority, cost
+            # so far plus an admissible heuristic), not every partial path to it
+            first_visit_only=self.max_paths == 1 and self.priority is not None,
         )
 
     def _collect(
