@@ -8,7 +8,9 @@ differences in the default additive chart), so a ``Pose2D`` GSV propagates uncer
 dependencies like any built-in type.
 
 The heading is not wrapped to (-pi, pi] inside the parameters, so the additive chart is exact;
-read the wrapped angle from ``heading``.
+read the wrapped angle from ``heading``. Between samples a history interpolates linearly in the
+parameters (the base core's ``interpolate_params``), so give it continuous headings: samples
+stated wrapped (3.04 then -3.04 rad) would turn the long way round; ``np.unwrap`` them first.
 """
 
 from __future__ import annotations

@@ -363,3 +363,15 @@ def test_one_state_variable_is_the_source_of_one_edge():
     g.add_edge("p", "q", one)
     g.add_edge("q", "r", one)
     assert float(g.relationship("p", "r").variance) == 2.0
+
+
+def test_unknown_node_suggestions_ignore_case():
+    """'earth' suggests SPICE's 'EARTH' (difflib alone did not: the case differs everywhere)."""
+    g = gsv.BasisGSV("g", gsv.Offset)
+    g.add_edge("EARTH", "MARS BARYCENTER", gsv.Offset(1.0))
+    g.add_edge("EARTH", "MOON", gsv.Offset(1.0))
+    with pytest.raises(gsv.UnknownNodeError, match="did you mean 'EARTH'") as info:
+        g.relationship("earth", "MOON")
+    assert info.value.suggestions[0] == "EARTH"
+    with pytest.raises(gsv.UnknownNodeError, match="did you mean 'MARS BARYCENTER'"):
+        g.relationship("mars barycenter", "MOON")

@@ -782,3 +782,15 @@ def test_gsv_draw_draws_a_model_without_composites_and_names_what_graph_may_be(t
     res = runner.invoke(app, ["draw", str(path), "-o", str(tmp_path / "t.dot"), "--graph", "T"])
     assert res.exit_code == 2
     assert "no graph 'T'; composites: none; GSVs: A, B" in " ".join(res.output.split())
+
+
+def test_gsv_run_says_when_a_deployment_has_no_endpoints(tmp_path) -> None:
+    """A deployment the model gives neither listen nor connect reaches nobody (multicast
+    scouting is off): `gsv run` says so and how to fix it (it ran silently)."""
+    pytest.importorskip("zenoh")
+    res = CliRunner().invoke(app, ["run", str(ROVER), "--deployment", "ground", "--seconds",
+                                   "0", "--store", str(tmp_path / "g.db")])
+    assert res.exit_code == 0, res.output
+    out = " ".join(res.output.split())
+    assert "neither 'listen' nor 'connect' endpoints, so it reaches none of rover" in out
+    assert 'listen = ["tcp/127.0.0.1:7447"]' in out

@@ -275,3 +275,19 @@ def test_a_priority_with_one_candidate_wanted_is_a_star_each_node_expanded_once(
     ds = g.derivations((0, 0), goal, priority=a_star, max_paths=1, search_budget=500)
     assert float(ds[0].value.cost) == 18.0
     assert ds.search_stats.expanded <= 13 * 13
+
+
+def test_a_user_search_without_the_keyword_parameters_is_refused_before_searching():
+    """A search.paths(gsv, frm, to) without t=, screen=, priority= was a raw TypeError."""
+
+    class Search:
+        def paths(self, g, frm, to):
+            yield ()
+
+    g = gsv.BasisGSV("g", gsv.Offset)
+    g.add_edge("a", "b", gsv.Offset(1.0))
+    with pytest.raises(gsv.ArgumentTypeError, match=r"cannot be called as paths\(gsv, frm, "
+                       r"to, t=\.\.\., screen=\.\.\., priority=\.\.\.\).*'t'"):
+        g.relationship("a", "b", search=Search())
+    with pytest.raises(gsv.ArgumentTypeError, match="got None"):
+        gsv.Offset(None)

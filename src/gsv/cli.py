@@ -935,6 +935,13 @@ def run(
                 f"{', '.join(built.composites) or 'none'}; store {path}")
         console.print(f"deployment [bold]{escape(str(deployment))}[/bold] of "
                       f"{escape(str(m.name))}: {escape(told)}", highlight=False)
+        others = [d for d in m.deployments if d != deployment]
+        if others and not spec.get("listen") and not spec.get("connect"):
+            note = (f"the model gives deployment {deployment!r} neither 'listen' nor 'connect' "
+                    f"endpoints, so it reaches none of {', '.join(others)} (multicast scouting "
+                    'is off): add e.g. listen = ["tcp/127.0.0.1:7447"] to one deployment and '
+                    'connect = ["tcp/127.0.0.1:7447"] to the others')
+            console.print(f"[yellow]note[/yellow]: {escape(note)}", highlight=False)
         end = None if seconds is None else _t.monotonic() + seconds
         while end is None or _t.monotonic() < end:
             _t.sleep(1.0 if end is None else max(0.0, min(1.0, end - _t.monotonic())))

@@ -81,7 +81,17 @@ def suggestions(name: str, adj: Any) -> list[str]:
             known = list(adj)
         except RuntimeError:
             return []
-        return difflib.get_close_matches(name, known, n=3)
+        same_case = [k for k in known if isinstance(k, str) and k.casefold() == name.casefold()
+                     and k != name]  # "earth" for SPICE's "EARTH" first
+        close = difflib.get_close_matches(name, known, n=3)
+        by_fold = {k.casefold(): k for k in known if isinstance(k, str)}
+        folded = [by_fold[m] for m in difflib.get_close_matches(
+            name.casefold(), list(by_fold), n=3)]
+        out: list[str] = []
+        for k in (*same_case, *close, *folded):
+            if k not in out:
+                out.append(k)
+        return out[:3]
     if len(name) > 64:
         return []
     letters = sorted(set(_ALPHABET) | set(name))

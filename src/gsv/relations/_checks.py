@@ -9,6 +9,7 @@ import numpy as np
 
 from .._arrays import FloatArray
 from ..errors import (
+    ArgumentTypeError,
     BatchShapeError,
     CovarianceError,
     NonFiniteError,
@@ -27,6 +28,8 @@ def as_float_array(x: Any, name: str) -> FloatArray:
     """Convert to a float64 array, with an actionable message when that is impossible."""
     if isinstance(x, np.ndarray) and x.dtype.kind == "c":
         raise ShapeError(f"{name} must be an array of real numbers; got a complex array")
+    if x is None:  # numpy would make it NaN, and the message would be about NaN
+        raise ArgumentTypeError(f"{name} must be a number or an array of numbers; got None")
     try:
         arr = np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError) as exc:

@@ -9,6 +9,7 @@ fewest-hops enumeration without the avoided items, or a best-first search ordere
 from __future__ import annotations
 
 import difflib
+import inspect
 import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -113,6 +114,17 @@ def hinted_paths(
             "search must be an object with a paths(gsv, frm, to, t=..., screen=..., "
             f"priority=...) method yielding paths; got {show(search)}"
         )
+    if search is not None:
+        try:
+            inspect.signature(search.paths).bind(view, frm, to, t=t, screen=None, priority=None)
+        except TypeError as exc:
+            raise ArgumentTypeError(
+                f"search.paths of {show(search)} cannot be called as paths(gsv, frm, to, t=..., "
+                f"screen=..., priority=...) ({exc}): give it those keyword parameters (it may "
+                "ignore screen and priority)"
+            ) from None
+        except ValueError:  # no signature to read (a builtin): it is called as it is
+            pass
     for name, fn in (("screen", screen), ("priority", priority)):
         if fn is not None and not callable(fn):
             raise ArgumentTypeError(
