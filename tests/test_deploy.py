@@ -774,3 +774,24 @@ def test_fuzzed_messages_never_crash_a_deployment_nor_change_it(tmp_path_factory
     rover.pump()
     after = (p.received, p.replication_batch(0).params.tobytes(), len(pg.edges), pg.tseq)
     assert after == before
+
+
+def test_a_proxy_graph_of_a_gsv_its_source_does_not_publish_is_warned(tmp_path, caplog) -> None:
+    """proxy_graph with a misspelt name mirrored nothing, silently: the source's heartbeat
+    lists what it publishes, so the mirror warns once, naming the close match."""
+    net = MemoryNetwork(0)
+    ground = deployment(net, "ground", tmp_path / "g.db")
+    rover = deployment(net, "rover", tmp_path / "r.db")
+    g = gsv.BasisGSV("PGSV1", gsv.Transform)
+    g.add_edge("A", "B", T(1.0))
+    ground.publish_graph(g)
+    pg = rover.proxy_graph("ground", "PGSV1typo", gsv.Transform)
+    with caplog.at_level("WARNING", logger="gsv.deploy"):
+        for _ in range(2):
+            ground.send_heartbeat()
+            settle(net, ground, rover)
+    warned = [r.getMessage() for r in caplog.records if "does not publish" in r.getMessage()]
+    assert len(warned) == 1 and "did you mean 'PGSV1'?" in warned[0], warned
+    assert rover.stats["unpublished"] == 1 and len(pg.edges) == 0
+    ground.close()
+    rover.close()

@@ -31,6 +31,7 @@ whole story, docs/wire-format.md the bytes.
 from __future__ import annotations
 
 import collections
+import difflib
 import logging
 import os
 import queue
@@ -112,6 +113,8 @@ class _FollowGraph:
     graph: ProxyGSV
     want: bool = True
     asked: float = -np.inf
+    #: whether the source's heartbeat was seen not listing this GSV (warned once)
+    unlisted: bool = False
 
 
 class DeploymentWriter(Generic[R]):
@@ -881,6 +884,15 @@ class Deployment:
             if s != src:
                 continue
             tseq = hb.graphs.get(name)
+            if tseq is None and not fg.unlisted and fg.graph.tseq == 0:
+                # a misspelt name would mirror nothing, silently
+                fg.unlisted = True
+                self.stats["unpublished"] += 1
+                close = difflib.get_close_matches(name, list(hb.graphs), n=1)
+                log.warning("%s: deployment %r does not publish a GSV %r (it publishes %s)%s; "
+                            "proxy_graph(%r, %r) mirrors nothing until it does", self.name, src,
+                            name, ", ".join(map(repr, sorted(hb.graphs))) or "none",
+                            f"; did you mean {close[0]!r}?" if close else "", src, name)
             if tseq is not None and (tseq > fg.graph.tseq or fg.graph.epoch != hb.epoch):
                 fg.want = True
 
