@@ -10,6 +10,7 @@ from .._arrays import BoolArray
 from ..errors import TimelineRangeError, TimeRequiredError
 from ..graph import Hop
 from ..relations import Relationship
+from ..timelines import checked_interpolation
 
 __all__ = ["edge_span", "latest_common_time", "query_shape", "sample_hops"]
 
@@ -57,6 +58,8 @@ def _sample_one_time(
             where.append((k, pieces[5]))
     if parts:
         for (k, cov), (p, r) in zip(where, cls.core.interpolate_many(parts), strict=True):
+            if cls.core.user_type:
+                p = checked_interpolation(cls, p, np.shape(tt))
             out[k] = (cls.core.new(p, cov, True, r), None)
     return out
 

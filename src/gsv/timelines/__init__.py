@@ -23,6 +23,7 @@ from ._buffer import sample_epoch, sample_epoch_cell
 from ._derived import DerivedStateVariable
 from ._kepler import KeplerConic
 from ._lagrange import LagrangeTimeline
+from ._lookup import checked_interpolation
 from ._matrix import MatrixTimeline
 from ._proxy import ProxyStateVariable
 from ._sampled import SampledTimeline
@@ -55,6 +56,7 @@ __all__ = [
     "Timeline",
     "Writer",
     "as_times",
+    "checked_interpolation",
     "merge",
     "sample_epoch",
     "sample_epoch_cell",

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from .._arrays import FloatArray, IntArray
+from ..errors import CallbackError
 from ..relations import Relationship
 from ._buffer import Snapshot
 from ._protocol import BoolArray, LinearParts
@@ -60,6 +61,25 @@ def locate(times: FloatArray, tt: FloatArray) -> tuple[IntArray, FloatArray, Flo
 def _blend(cov: FloatArray, i: IntArray, s: FloatArray) -> FloatArray:
     """Covariances linearly interpolated at fractions ``s`` of intervals ``i``."""
     out: FloatArray = cov[i] + s[..., None, None] * (cov[i + 1] - cov[i])
+    return out
+
+
+def checked_interpolation(cls: type[Relationship], p: Any, batch: tuple[int, ...]) -> FloatArray:
+    """A user type's interpolated parameters between known samples: of shape ``batch +
+    param_shape`` and finite, else a CallbackError naming the hook (a NaN there would make a
+    value reported known hold NaN)."""
+    want = batch + cls.param_shape
+    out = np.asarray(p, dtype=np.float64)
+    if out.shape != want:
+        raise CallbackError(
+            f"{cls.__name__}'s interpolation (core.interpolate_params / interpolate_interval) "
+            f"returned shape {out.shape} between samples; expected {want} (the times' batch "
+            "plus param_shape)")
+    if not np.isfinite(out).all():
+        raise CallbackError(
+            f"{cls.__name__}'s interpolation (core.interpolate_params / interpolate_interval) "
+            "returned NaN or inf between finite samples; an interpolated value of known "
+            "samples must be finite")
     return out
 
 
@@ -99,6 +119,8 @@ class SampleLookup:
             p, r = cls.core.hermite_params(a0, b0, rates[i], rates[i + 1], s, dt)
         else:
             p, r = cls.core.interpolate_interval(a0, b0, self.interval_data(snap, i), s, dt)
+        if cls.core.user_type:
+            p = checked_interpolation(cls, p, tt.shape)
         c = None if cov is None else _blend(cov, i, s)
         return cls.core.new(p if p.flags.c_contiguous else np.ascontiguousarray(p), c, True, r)
 
