@@ -434,3 +434,58 @@ def test_an_interpolation_giving_nan_between_known_samples_is_a_callback_error(t
     g.add_edge("b", "c", _NaNInterpolation([1.0]))
     with pytest.raises(gsv.CallbackError, match="returned NaN or inf between finite samples"):
         g.relationship("a", "c", t)
+
+
+def _law_samples():
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(0)
+    return {
+        gsv.Transform: gsv.Transform.from_components(rng.normal(size=(6, 3)),
+                                                     Rotation.random(6, random_state=1)),
+        gsv.Offset: gsv.Offset(rng.normal(size=6)),
+        gsv.Gain: gsv.Gain(rng.uniform(0.1, 10.0, 6)),
+        gsv.Link: gsv.Link(rng.uniform(1e3, 1e6, 6), symmetric=[True, False] * 3),
+        gsv.Traversability: gsv.Traversability(rng.uniform(0.0, 10.0, 6)),
+        Pose2D: Pose2D(rng.normal(size=(6, 3))),
+    }
+
+
+@pytest.mark.parametrize("cls", list(_law_samples()), ids=lambda c: c.__name__)
+def test_check_type_passes_every_built_in_type_and_pose2d(cls):
+    assert gsv.check_type(cls, _law_samples()[cls]) >= 9
+
+
+def _scalar_core(**hooks):
+    base = {"param_shape": (1,), "dof": 1, "identity_params": lambda self: np.zeros(1),
+            "compose_params": lambda self, a, b: a + b, "inverse_params": lambda self, a: -a}
+    core = type("LawCore", (gsv.RelationshipCore,), {**base, **hooks})
+    return type("Law", (gsv.Relationship,), {"core": core()})
+
+
+@pytest.mark.parametrize(("hooks", "message"), [
+    ({"inverse_params": lambda self, a: a}, r"breaks the law a @ a.inv\(\) == I.*inverse_params"),
+    ({"compose_params": lambda self, a, b: a - b},
+     r"breaks the law I @ a == a.*identity_params / compose_params"),
+    ({"compose_params": lambda self, a, b: a + b + 0.1 * a * a * b,
+      "inverse_params": lambda self, a: -a / (1 + 0.1 * a * a)},
+     r"law \(a @ b\) @ c == a @ \(b @ c\)"),
+    ({"compose_jacobians": lambda self, a, b: (np.full(a.shape[:-1] + (1, 1), 2.0),
+                                               np.ones(b.shape[:-1] + (1, 1)))},
+     r"compose_jacobians\(\) is not the derivative.*first Jacobian"),
+    ({"interpolate_params": lambda self, a, b, s: a},
+     r"interpolate_params\(a, b, 1\) == b"),
+], ids=["inverse", "identity", "associativity", "jacobian", "interpolation"])
+def test_check_type_names_the_law_a_type_breaks(hooks, message):
+    cls = _scalar_core(**hooks)
+    with pytest.raises(gsv.CallbackError, match=message):
+        gsv.check_type(cls, cls(np.array([[1.0], [2.0], [-0.5]])))
+
+
+def test_check_type_refuses_what_is_not_a_type_and_a_batch_of_it():
+    with pytest.raises(gsv.ArgumentTypeError, match="relationship type"):
+        gsv.check_type(int, gsv.Offset([1.0, 2.0]))
+    with pytest.raises(gsv.ArgumentTypeError, match="batch of Transform"):
+        gsv.check_type(gsv.Transform, gsv.Offset([1.0, 2.0]))
+    with pytest.raises(gsv.InvalidArgumentError, match="at least two"):
+        gsv.check_type(gsv.Offset, gsv.Offset(1.0))

@@ -65,6 +65,7 @@ from .relations import (
     Transform,
     Traversability,
     Vector,
+    check_type,
 )
 from .timelines import (
     ChebyshevTimeline,
@@ -152,6 +153,7 @@ __all__ = [
     "Writer",
     "__version__",
     "budget",
+    "check_type",
     "compare",
     "consistency_report",
     "covariance",

@@ -4,6 +4,7 @@ quantities (points, vectors, tensors) that transforms act on. No graph, no time.
 from ._base import Relationship
 from ._core import RelationshipCore, ValueFields
 from ._gain import Gain, GainCore
+from ._laws import check_type
 from ._link import Link, LinkCore
 from ._offset import Offset, OffsetCore
 from ._quantities import Point, Quantity, Tensor, Vector, check_quantity, express
@@ -31,5 +32,6 @@ __all__ = [
     "ValueFields",
     "Vector",
     "check_quantity",
+    "check_type",
     "express",
 ]
