@@ -128,10 +128,10 @@ class GridAStar:
         while cells[-1] != frm:
             cells.append(parent[cells[-1]])
         cells.reverse()
-        adj = g._adjacency()
         hops = []
         for u, v in itertools.pairwise(cells):
-            edge = next(e for e, nbr, _ in adj[u] if nbr == v)
+            # the GSV's own edge of the move (what the provider gave for it, cached)
+            edge = next(e for e in g.edges_of(u) if e.to == v)
             hops.append(Hop(edge, True))
         yield tuple(hops)
 
