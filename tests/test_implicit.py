@@ -208,3 +208,12 @@ def test_an_implicit_gsv_is_refused_as_a_constituent_of_a_composite():
     with pytest.raises(gsv.TopologyError, match="cannot be a constituent"):
         c.add_constituent(imp)
     assert c.constituents == (b,)
+
+
+def test_an_implicit_gsvs_edges_are_refused_as_its_nodes_are():
+    """.edges gave () (as if it had none) while .nodes raised: both say edges are on demand."""
+    g = gsv.ImplicitGSV("chain", gsv.Traversability, _Costs())
+    for what in ("nodes", "edges"):
+        with pytest.raises(gsv.ArgumentTypeError, match="does not enumerate"):
+            getattr(g, what)
+    assert [e.to for e in g.edges_of(3)] == [4]

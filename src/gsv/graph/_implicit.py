@@ -203,6 +203,15 @@ class ImplicitGraph(Graph):
     def _holds(self, edge: Edge) -> bool:
         return edge.gsv is self._anchor
 
+    @property
+    def edges(self) -> tuple[Edge, ...]:
+        """Refused, as ``nodes`` is: the edges are computed on demand (``edges_of(node)``
+        gives one node's)."""
+        raise ArgumentTypeError(
+            f"implicit GSV {self.name!r} computes its edges on demand and does not enumerate "
+            "them; edges_of(node) gives the edges leaving one node"
+        )
+
     def has_node(self, node: Any) -> bool:
         return self._has(node)
 
