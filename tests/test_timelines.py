@@ -912,3 +912,33 @@ def test_a_time_between_the_last_sample_and_a_later_prediction_is_a_gap():
     with pytest.raises(gsv.TimelineForwardError, match="'p2'"):
         p.at(12.0)
     assert p.at(6.0).value == 7.0 and not p.covers(4.0) and p.covers(6.0)
+
+
+@pytest.mark.parametrize("kernel", [True, False], ids=["kernel", "python"])
+@pytest.mark.parametrize("rate", [1.0, 3.0, 3.2, 5.0, 6.0])
+def test_hermite_turns_the_way_its_rates_say_beyond_half_a_turn(kernel, rate):
+    """A constant spin sampled once a second with its rate: Hermite interpolation is exact
+    (the rotation vector is linear in time), also where an interval holds more than π (it
+    took the short way against both samples' rates: at 3.2 rad/s, -1.54 rad and -6.2 rad/s at
+    the midpoint), in the compiled kernel and in Python."""
+    if kernel and not gsv.native_available():
+        pytest.skip("the compiled kernel is not built")
+    old = gsv.use_native(kernel)
+    try:
+        sv = gsv.StateVariable("spin", gsv.Transform, interpolation="hermite")
+        for t in (0.0, 1.0, 2.0):
+            sv.update(t, gsv.Transform.from_components(
+                [0.0, 0.0, 0.0], Rotation.from_rotvec([0.0, 0.0, rate * t]),
+                angular_velocity=[0.0, 0.0, rate]))
+        g = gsv.BasisGSV("g", gsv.Transform)
+        g.add_edge("a", "b", sv)
+        tt = np.array([0.25, 0.5, 0.9, 1.5])
+        for v in (sv.at(tt), g.relationship("a", "b", tt), g.relationship("a", "b", 0.5)):
+            want = Rotation.from_rotvec(np.outer(np.atleast_1d(
+                0.5 if v.shape == () else tt) * rate, [0.0, 0.0, 1.0])).as_matrix()
+            np.testing.assert_allclose(v.rotation.as_matrix().reshape(-1, 3, 3), want,
+                                       atol=1e-12)
+            np.testing.assert_allclose(np.reshape(v.angular_velocity, (-1, 3)),
+                                       [[0.0, 0.0, rate]] * len(want), atol=1e-9)
+    finally:
+        gsv.use_native(old)

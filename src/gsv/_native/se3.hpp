@@ -187,7 +187,7 @@ inline void hermite3(const double *p0, const double *p1, const double *v0, const
 // relative to a's attitude (phi1 = Log(C_a^T C_b), given), as gsv's TransformCore.hermite_params.
 // The value into out[16], its left tangent rate into rate[6].
 inline void hermite_transform(const double *a, const double *b, const double *ra,
-                              const double *rb, const double phi1[3], double s, double dt,
+                              const double *rb, const double phi1_short[3], double s, double dt,
                               double out[16], double rate[6]) {
     const double t0[3] = {a[3], a[7], a[11]}, t1[3] = {b[3], b[7], b[11]};
     const double *w0 = ra + 3, *w1 = rb + 3;
@@ -199,10 +199,30 @@ inline void hermite_transform(const double *a, const double *b, const double *ra
                           rb[2] + (w1[0] * t1[1] - w1[1] * t1[0])};
     double pos[3], vel[3];
     hermite3(t0, t1, v0, v1, s, dt, pos, vel);
-    double dphi0[3], c1w1[3];
+    double dphi0[3], c1w1[3], c0w1[3];
     for (int i = 0; i < 3; ++i) {
         dphi0[i] = a[i] * w0[0] + a[4 + i] * w0[1] + a[8 + i] * w0[2];   // C0^T w0
         c1w1[i] = b[i] * w1[0] + b[4 + i] * w1[1] + b[8 + i] * w1[2];    // C1^T w1
+        c0w1[i] = a[i] * w1[0] + a[4 + i] * w1[1] + a[8 + i] * w1[2];    // C0^T w1
+    }
+    // the short way (Log) or the long way round, whichever is nearer the turn the samples'
+    // rates say (TransformCore's hermite_turn, the same arithmetic)
+    double phi1[3] = {phi1_short[0], phi1_short[1], phi1_short[2]};
+    {
+        const double angle = std::sqrt(phi1[0] * phi1[0] + phi1[1] * phi1[1] + phi1[2] * phi1[2]);
+        if (angle > 1e-12) {
+            const double k = 2.0 * 3.141592653589793 / angle;  // 2 np.pi / |phi|
+            double d_short = 0.0, d_long = 0.0, lng[3];
+            for (int i = 0; i < 3; ++i) {
+                const double turn = 0.5 * (dphi0[i] + c0w1[i]) * dt;
+                lng[i] = phi1[i] - k * phi1[i];
+                d_short += (turn - phi1[i]) * (turn - phi1[i]);
+                d_long += (turn - lng[i]) * (turn - lng[i]);
+            }
+            if (d_long < d_short) {
+                for (int i = 0; i < 3; ++i) phi1[i] = lng[i];
+            }
+        }
     }
     double jinv[9];
     left_jacobian_inverse(phi1, jinv);

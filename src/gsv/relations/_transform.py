@@ -41,6 +41,23 @@ for _e in (_EYE3, _EYE4, _EYE6):
     _e.flags.writeable = False
 
 
+def hermite_turn(phi1: FloatArray, w0: FloatArray, w1: FloatArray, dt: FloatArray) -> FloatArray:
+    """The rotation vector of an interval of Hermite interpolation: ``Log(C0ᵀ C1)`` (the short
+    way, |φ| <= π) or the long way round, ``φ - 2π φ/|φ|``, whichever is nearer the turn the
+    samples' rates say, ``(w0 + w1) / 2 · dt`` (both in the first sample's axes): 3.2 rad in
+    1 s at 3.2 rad/s is the long way, where the short way turned backwards against both rates.
+    (Beyond one of the two, more than 2π between samples, interpolation cannot tell.)"""
+    turn = 0.5 * (w0 + w1) * np.asarray(dt)[..., None]
+    angle = np.sqrt(np.einsum("...i,...i->...", phi1, phi1))
+    safe = np.where(angle > 1e-12, angle, 1.0)
+    long = phi1 - (2.0 * np.pi / safe)[..., None] * phi1
+    d_short = np.einsum("...i,...i->...", turn - phi1, turn - phi1)
+    d_long = np.einsum("...i,...i->...", turn - long, turn - long)
+    use = (angle > 1e-12) & (d_long < d_short)
+    out: FloatArray = np.where(use[..., None], long, phi1)
+    return out
+
+
 class TransformCore(RelationshipCore["Transform"]):
     """The core of :class:`Transform`: SE(3) with a left perturbation over ``(rho, phi)``."""
 
@@ -171,9 +188,9 @@ class TransformCore(RelationshipCore["Transform"]):
         pos, vel = hermite(t0, t1, v0, v1, s, dt)
         c0, c1 = a[..., :3, :3], b[..., :3, :3]
         rel = np.swapaxes(c0, -1, -2) @ c1
-        phi1 = _se3.so3_log(rel)
         # body-frame rates as derivatives of the rotation vector phi(t), C(t) = C0 Exp(phi(t))
         dphi0 = np.einsum("...ji,...j->...i", c0, w0)
+        phi1 = hermite_turn(_se3.so3_log(rel), dphi0, np.einsum("...ji,...j->...i", c0, w1), dt)
         jr_inv1 = np.swapaxes(_se3.left_jacobian_inverse(phi1), -1, -2)
         dphi1 = np.einsum("...ij,...j->...i", jr_inv1, np.einsum("...ji,...j->...i", c1, w1))
         zero = np.zeros_like(phi1)
