@@ -278,3 +278,34 @@ def test_read_only_arrays_are_taken_back():
                                atol=1e-15)
     np.testing.assert_allclose(gsv.Transform.exp(batch[1]).as_matrix(),
                                (T @ T).as_matrix(), atol=1e-14)
+
+
+# Exp((rho, phi)) translations J_l(phi) rho for rho = (1e6, -2e6, 3e6), phi = (p, p, p), from
+# mpmath at 50 digits
+_EXP_REFERENCE = [
+    (5.767729189204361e-06, [1000014.4193174285, -2000005.7676848336, 2999991.348367405]),
+    (5.779276194588155e-06, [1000014.4481849197, -2000005.7792316612, 2999991.3310467415]),
+    (5.7735026918962585e-05, [1000144.3370116216, -2000057.7305824263, 2999913.393570805]),
+    (0.017320508075688773, [1043248.0249413358, -2016919.227076168, 2973671.2021348323]),
+    (0.028809778432562327, [1071871.185521948, -2027697.2675375151, 2955826.0820155675]),
+    (0.02892524848640025, [1072158.5694260432, -2027803.7787656398, 2955645.209339597]),
+    (0.17320508075688773, [1424797.285617352, -2132089.5482760305, 2707292.2626586785]),
+]
+
+
+@pytest.mark.parametrize(("p", "want"), _EXP_REFERENCE, ids=lambda x: f"{x}"[:8])
+def test_exp_is_accurate_at_every_angle(p, want):
+    """J_l's coefficients cancel in closed form at small angles: just above the old series
+    switch (1e-5 rad) Exp's translation was off by 4.3e-6 m at 3e6 m (5000 ulp); now within a
+    few ulp at every angle."""
+    got = gsv.Transform.exp(np.array([1e6, -2e6, 3e6, p, p, p])).translation
+    assert np.max(np.abs(got - np.array(want))) <= 2e-9
+    # and J_l⁻¹ undoes it: log(exp(xi)) == xi
+    back = gsv.Transform.exp(np.array([1e6, -2e6, 3e6, p, p, p])).log()
+    np.testing.assert_allclose(back[:3], [1e6, -2e6, 3e6], rtol=1e-15, atol=2e-9)
+
+
+def test_exp_of_a_rotation_too_large_to_exponentiate_is_refused():
+    """Exp of a 1e300 rad rotation gave a value reported known, every entry NaN."""
+    with pytest.raises(gsv.NonFiniteError, match="too large to exponentiate"):
+        gsv.Transform.exp([0.0, 0.0, 0.0, 0.0, 0.0, 1e300])

@@ -136,18 +136,24 @@ inline void hat2(const double phi[3], double k[9], double k2[9]) {
     }
 }
 
-// SO(3)'s left Jacobian J_l(phi) = I + a K + b K^2 (Taylor series below 1e-5 rad), as
+// SO(3)'s left Jacobian J_l(phi) = I + a K + b K^2 (series where closed forms cancel), as
 // gsv.relations._se3.left_jacobian.
 inline void left_jacobian(const double phi[3], double j[9]) {
     const double th = std::sqrt(phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2]);
     double k[9], k2[9];
     hat2(phi, k, k2);
+    // (the coefficients of gsv.relations._se3._jacobian_coefficients, the same arithmetic)
+    const double t2 = th * th;
     double a, b;
     if (th < 1e-5) {
-        a = 0.5 - th * th / 24.0;
-        b = 1.0 / 6.0 - th * th / 120.0;
+        a = 0.5 - t2 / 24.0;
     } else {
-        a = (1.0 - std::cos(th)) / (th * th);
+        const double half = std::sin(0.5 * th) / th;
+        a = 2.0 * half * half;
+    }
+    if (th < 0.05) {  // the series, where the closed form cancels
+        b = 1.0 / 6.0 - t2 * (1.0 / 120.0 - t2 * (1.0 / 5040.0 - t2 / 362880.0));
+    } else {
         b = (th - std::sin(th)) / (th * th * th);
     }
     for (int q = 0; q < 9; ++q) j[q] = (q % 4 == 0 ? 1.0 : 0.0) + a * k[q] + b * k2[q];
@@ -159,8 +165,9 @@ inline void left_jacobian_inverse(const double phi[3], double j[9]) {
     double k[9], k2[9];
     hat2(phi, k, k2);
     double c;
-    if (th < 1e-5) {
-        c = 1.0 / 12.0 + th * th / 720.0;
+    if (th < 0.05) {  // the series, where the closed form cancels
+        const double t2 = th * th;
+        c = 1.0 / 12.0 + t2 * (1.0 / 720.0 + t2 * (1.0 / 30240.0 + t2 / 1209600.0));
     } else {
         c = 1.0 / (th * th) - 1.0 / (2.0 * th * std::tan(0.5 * th));
     }

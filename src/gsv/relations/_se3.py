@@ -93,21 +93,35 @@ def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
+#: Below this angle the coefficients of hat(phi)² are their series (to theta⁶: below 1e-17 of
+#: their value there), where the closed forms cancel: (theta - sin theta) / theta³ and
+#: 1/theta² - 1 / (2 theta tan(theta / 2)) lose about eps / theta² of their value (1e-5 at
+#: theta = 1e-5, the old switch: SE(3) exp was off by 2.4e-6 m at 1e6 m of translation).
+_SERIES = 0.05
+
+
 def _jacobian_coefficients(phi: FloatArray, inverse: bool) -> tuple[FloatArray, FloatArray]:
     """The coefficients of ``hat(phi)`` and ``hat(phi)²`` in J_l(phi) (``a``, ``b``) or in its
-    inverse (``-1/2``, ``c``), shape (..., 1), with small-angle series below ``_SMALL``."""
+    inverse (``-1/2``, ``c``), shape (..., 1): ``a = 2 sin²(theta/2) / theta²`` (no
+    cancellation; its series below ``_SMALL``), ``b`` and ``c`` their series below
+    ``_SERIES``."""
     theta = np.sqrt(np.einsum("...i,...i->...", phi, phi))[..., None]
-    small = theta < _SMALL
-    ts = np.where(small, 1.0, theta)
+    t2 = theta * theta
+    series = theta < _SERIES
+    ts = np.where(series, 1.0, theta)
     if inverse:
         c = np.where(
-            small,
-            1.0 / 12.0 + theta**2 / 720.0,
+            series,
+            1.0 / 12.0 + t2 * (1.0 / 720.0 + t2 * (1.0 / 30240.0 + t2 / 1209600.0)),
             1.0 / ts**2 - 1.0 / (2.0 * ts * np.tan(0.5 * ts)),
         )
         return np.full_like(theta, -0.5), c
-    a = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(ts)) / ts**2)
-    b = np.where(small, 1.0 / 6.0 - theta**2 / 120.0, (ts - np.sin(ts)) / ts**3)
+    small = theta < _SMALL
+    th = np.where(small, 1.0, theta)
+    half = np.sin(0.5 * th) / th
+    a = np.where(small, 0.5 - t2 / 24.0, 2.0 * half * half)
+    b = np.where(series, 1.0 / 6.0 - t2 * (1.0 / 120.0 - t2 * (1.0 / 5040.0 - t2 / 362880.0)),
+                 (ts - np.sin(ts)) / ts**3)
     return a, b
 
 

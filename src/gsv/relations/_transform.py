@@ -14,6 +14,7 @@ from ..errors import (
     BatchShapeError,
     InvalidArgumentError,
     InvalidRelationshipError,
+    NonFiniteError,
     NotOnManifoldError,
 )
 from . import _se3
@@ -398,7 +399,14 @@ class Transform(Relationship):
         batch = check_trailing(x, (6,), "tangent vector (rho, phi)")
         check_finite(x, "tangent vector")
         cov = check_covariance(covariance, 6, batch, "Transform covariance")
-        return cls._new(_se3.exp(x), cov)
+        with np.errstate(over="ignore", invalid="ignore"):
+            m = _se3.exp(x)
+        if not np.isfinite(m).all():  # a rotation angle of 1e300 rad has no sine
+            raise NonFiniteError(
+                "Transform.exp: the tangent vector is too large to exponentiate (a rotation "
+                f"angle up to {float(np.max(np.abs(x[..., 3:]), initial=0.0)):.3g} rad, or a "
+                "translation that overflows): reduce the rotation part modulo 2π")
+        return cls._new(m, cov)
 
     # ------------------------------------------------------------------ readers
     @property
