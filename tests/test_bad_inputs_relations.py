@@ -49,6 +49,18 @@ def _no_core() -> gsv.Relationship:
 
 
 ROWS: list[Row] = [
+    # ---------------------------------------------------------------- numbers
+    Row("an int beyond float64", lambda w: gsv.Offset(10**400), gsv.NonFiniteError,
+        "too large for float64", ValueError),
+    Row("Gain below the float range keeps its sign", lambda w: gsv.Gain(1e-320),
+        gsv.InvalidValueError, "-3200 dB is beyond the float range", ValueError),
+    Row("ROS covariance not PSD",
+        lambda w: conv.from_ros_pose_covariance(gsv.Transform.identity(), -np.eye(6)),
+        gsv.CovarianceError, "ROS covariance is not positive semi-definite", ValueError),
+    Row("express through an unknown pose",
+        lambda w: gsv.relations.express(gsv.Point("D", [0.0, 0.0, 0.0]),
+                                        gsv.Transform.unknown(), "W"),
+        gsv.InvalidRelationshipError, "the pose of 'D' in 'W' is unknown", ValueError),
     # ---------------------------------------------------------------- Transform constructors
     Row("translation wrong shape", lambda w: T([1.0, 2.0]), gsv.ShapeError,
         "expected shape (..., 3), got (2,)", ValueError),

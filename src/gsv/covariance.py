@@ -179,4 +179,5 @@ def from_ros_pose_covariance(T: Transform, ros_cov: Any) -> FloatArray:
             f"ROS covariance: expected 36 values or (6, 6), got {fmt_shape(c.shape)}"
         )
     check_finite(c, "ROS covariance")
+    check_spd(c, "ROS covariance")  # as every to_* function checks its input
     return _sandwich(_ros_m(_mean(T, c, "from_ros_pose_covariance")), c)

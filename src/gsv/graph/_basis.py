@@ -146,7 +146,8 @@ class BasisGraph(Graph):
             if self._edges.get(edge.id) is not edge:
                 raise UnknownEdgeError(
                     f"edge {edge.label()} is not in GSV {self.name!r} (already removed, or from "
-                    f"another GSV); it has {len(self._edges)} edges"
+                    f"another GSV); it has {len(self._edges)} "
+                    f"edge{'' if len(self._edges) == 1 else 's'}"
                 )
             self._busy += 1
             try:

@@ -188,7 +188,7 @@ def validate_dependency(
             f"cross_covariance: expected shape ({d}, {d}) for {graph.relation_type.__name__} "
             f"edges, got {c.shape}"
         )
-    check_finite(c, "cross_covariance")
+    check_finite(c, "cross_covariance", relationship=False)
     s1, s2 = e1.source, e2.source
     if isinstance(s1, Relationship) and isinstance(s2, Relationship):
         joint = np.block([[s1.covariance, c], [c.T, s2.covariance]])

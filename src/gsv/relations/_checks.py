@@ -32,6 +32,10 @@ def as_float_array(x: Any, name: str) -> FloatArray:
         raise ArgumentTypeError(f"{name} must be a number or an array of numbers; got None")
     try:
         arr = np.asarray(x, dtype=np.float64)
+    except OverflowError:  # a Python int beyond float64
+        raise NonFiniteError(
+            f"{name} has a number too large for float64 (beyond 1.8e308): {str(x)[:60]}"
+        ) from None
     except (TypeError, ValueError) as exc:
         raise ShapeError(
             f"{name} must be an array of numbers; got {type(x).__name__}: {exc}"

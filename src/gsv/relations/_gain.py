@@ -86,8 +86,9 @@ class Gain(AdditiveScalar):
         lv = 0.0 if log_variance is None else log_variance
         lga = np.asarray(lg, dtype=np.float64)
         if np.any(np.abs(lga) > self.core.param_bound):
+            worst = float(lga.flat[int(np.argmax(np.abs(lga)))])
             raise InvalidValueError(
-                f"a Gain must be a finite ratio > 0: {float(np.max(np.abs(lga)) * DB_PER_LN):.6g} "
+                f"a Gain must be a finite ratio > 0: {worst * DB_PER_LN:.6g} "
                 f"dB is beyond the float range (±{self.core.param_bound * DB_PER_LN:.0f} dB)"
             )
         self._set_scalar(lg, lv, "ln(Gain)", "Gain log_variance")

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from .._arrays import FloatArray
-from ..errors import ArgumentTypeError, BatchShapeError
+from ..errors import ArgumentTypeError, BatchShapeError, InvalidRelationshipError
 from ._checks import (
     as_float_array,
     check_finite,
@@ -146,6 +146,14 @@ def express(quantity: Quantity, T_A_B: Transform, node_A: str) -> Quantity:
             f"express needs a gsv.Transform T_A_B; got {type(T_A_B).__name__}"
         )
     _node(node_A, "express")
+    if not T_A_B.is_known:
+        unknown = ~T_A_B.known
+        where = (f" at batch index {tuple(int(i) for i in np.argwhere(unknown)[0])}"
+                 if unknown.ndim else "")
+        raise InvalidRelationshipError(
+            f"express: the pose of {quantity.node!r} in {node_A!r} is unknown{where} (the "
+            f"derivation's value is not known there), so the {type(quantity).__name__} cannot "
+            f"be expressed in {node_A!r}")
     c = T_A_B.params[..., :3, :3]
     sig_t = T_A_B._cov
     tail = 2 if isinstance(quantity, Tensor) else 1
