@@ -103,9 +103,10 @@ class Link(Relationship):
     """A batch of communication links ``L_A_B``: can A reach B, and at what data rate.
 
     - Composing takes the bottleneck: ``(L_A_B @ L_B_C).rate == min(rates)``; a rate of 0 means
-      not connected, so anything composed with a disconnected link is disconnected.
+      not connected, so any known link composed with a disconnected one is disconnected.
     - A one-way link has no inverse: ``.inv()`` is *unknown* (``known == False``) unless the link
-      was declared ``symmetric=True``; composing with unknown gives unknown.
+      was declared ``symmetric=True``; composing with unknown gives unknown (a disconnected
+      link too: gsv does not reason past an unknown value, which scores ``-inf`` anyway).
     - The identity (a node to itself) has unlimited rate (``inf``) and is symmetric.
     - The variance is the rate's (bit/s)²; at a bottleneck it is the limiting link's (first
       order); where rates tie exactly, the larger of the tied links' variances, whatever the
