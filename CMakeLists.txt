@@ -20,7 +20,19 @@
 # Flags: -O3 (Release) and the compiler's default target (no -march=native: the module must run
 # on any x86-64); threads are std::thread (no OpenMP).
 cmake_minimum_required(VERSION 3.19...3.30)
-project(gsv_core LANGUAGES CXX)
+project(gsv_core LANGUAGES NONE)
+
+# Without a working C++ compiler gsv installs without its compiled core: everything runs on the
+# pure-Python path (gsv.native_available() is False), the reference the kernel is tested against.
+include(CheckLanguage)
+check_language(CXX)
+if(NOT CMAKE_CXX_COMPILER)
+  message(WARNING "gsv: no working C++ compiler found, so the compiled core gsv._core is not "
+                  "built; gsv runs on its pure-Python path (the same answers; single lookups and "
+                  "large batches slower). Install g++ or clang++ and reinstall to build it.")
+  return()
+endif()
+enable_language(CXX)
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)

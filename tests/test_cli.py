@@ -1,3 +1,4 @@
+import pytest
 from typer.testing import CliRunner
 
 import gsv
@@ -148,3 +149,32 @@ def test_brief_frame_kernel(tmp_path):
         sp.kclear()
     plain = CliRunner().invoke(app, ["brief", str(fk)])
     assert plain.exit_code == 0 and "SC_TRACKER" in plain.output
+
+
+def test_version_as_an_option_and_python_dash_m():
+    """gsv --version (it was 'No such option'), and python -m gsv."""
+    import subprocess
+    import sys
+
+    res = CliRunner().invoke(app, ["--version"])
+    assert res.exit_code == 0 and res.output.strip() == f"gsv {gsv.__version__}"
+    run = subprocess.run([sys.executable, "-m", "gsv", "--version"], capture_output=True,
+                         text=True, timeout=120)
+    assert run.returncode == 0 and run.stdout.strip() == f"gsv {gsv.__version__}"
+
+
+def test_a_command_needing_a_missing_extra_says_which_in_one_line(monkeypatch, capsys):
+    """An ImportError of an optional extra: one line naming the extra, exit code 2 (a
+    50-line traceback with locals before)."""
+    import gsv.cli as cli
+
+    def missing():
+        raise ModuleNotFoundError("reading ROS bags needs rosbags: pip install "
+                                  "'graph-state-variables[io]'")
+
+    monkeypatch.setattr(cli, "app", missing)
+    with pytest.raises(SystemExit) as info:
+        cli.main()
+    assert info.value.code == 2
+    out = capsys.readouterr().out
+    assert "error: reading ROS bags needs rosbags: pip install" in out and "Traceback" not in out

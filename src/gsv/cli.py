@@ -48,8 +48,25 @@ from . import model as gmodel
 from .errors import GSVError, TimeRequiredError
 
 app = typer.Typer(help="Graph State Variables: relationships on graphs of reference points.",
-                  no_args_is_help=True, add_completion=False)
+                  no_args_is_help=True, add_completion=False,
+                  # a traceback shows no local variables (they may hold a model's data)
+                  pretty_exceptions_show_locals=False)
 console = Console(width=140)
+
+
+def _show_version(value: bool) -> None:
+    if value:
+        console.print(f"gsv {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(
+    version: Annotated[bool, typer.Option(
+        "--version", callback=_show_version, is_eager=True,
+        help="print the installed version and exit")] = False,
+) -> None:
+    """Graph State Variables: relationships on graphs of reference points."""
 
 
 def _finite(x: Any) -> Any:
@@ -956,7 +973,16 @@ def run(
 
 
 def main() -> None:
-    app()
+    """The ``gsv`` command: a command that needs an extra not installed says which (one line,
+    exit code 2), not a traceback."""
+    try:
+        app()
+    except ModuleNotFoundError as exc:
+        hint = str(exc) if "pip install" in str(exc) else (
+            f"{exc}; install the extra that provides it: pip install "
+            "'graph-state-variables[io,deploy,pictures,time]'")
+        console.print(f"[red]error[/red]: {escape(hint)}", highlight=False)
+        raise SystemExit(2) from None
 
 
 if __name__ == "__main__":

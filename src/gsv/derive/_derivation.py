@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from .._arrays import BoolArray
+from .._arrays import BoolArray, FloatArray
 from ..errors import ArgumentTypeError, BatchShapeError, UnknownEdgeError
 from ..graph import DependencyTable, GraphView, Hop
 from ..relations import Relationship
@@ -233,8 +233,10 @@ class Derivation:
         return f"Derivation({' → '.join(map(str, self.path))}: {hops}{u})"
 
 
-Utility = Callable[[Derivation], float]
-Accept = Callable[[Derivation], bool]
+#: ``utility(d)``: a number (higher is better), or with ``per_time=True`` one per time
+Utility = Callable[[Derivation], float | FloatArray]
+#: ``accept(d)``: a bool, or with ``per_time=True`` one per time
+Accept = Callable[[Derivation], bool | BoolArray]
 
 
 def across_times(

@@ -60,7 +60,10 @@ __all__ = [
     "use_native",
 ]
 
-_enabled = _core is not None and os.environ.get("GSV_PURE_PYTHON", "").strip() in ("", "0")
+#: GSV_PURE_PYTHON set to anything but these (1, yes, true, ...) switches the kernel off
+_KERNEL_ON = ("", "0", "false", "no", "off")
+_enabled = (_core is not None
+            and os.environ.get("GSV_PURE_PYTHON", "").strip().lower() in _KERNEL_ON)
 
 _CODES = {} if _core is None else {
     "linear": _core.LINEAR, "hold": _core.HOLD, "hermite": _core.HERMITE,

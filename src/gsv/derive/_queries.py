@@ -13,13 +13,13 @@ with the same answers and errors.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
-from typing import Any
+from typing import Any, TypeVar, cast
 
 import numpy as np
 
 from ..errors import ArgumentTypeError, InvalidArgumentError, InvalidRelationshipError
 from ..graph import GraphView, Hop, LRUCache, count, node_arg, show
-from ..relations import Relationship, Transform, check_quantity, express
+from ..relations import Point, Relationship, Tensor, Transform, Vector, check_quantity, express
 from ..search import (
     DEFAULT_MAX_PATHS,
     DEFAULT_SEARCH_BUDGET,
@@ -50,6 +50,9 @@ from ._bound import (
 from ._covariance import check_method
 from ._derivation import Accept, Derivation, Utility, across_times
 from ._sampling import edge_span, latest_common_time
+
+#: a Point, Vector or Tensor: express gives the same kind back
+Q = TypeVar("Q", Point, Vector, Tensor)
 
 __all__ = ["DerivationQueries"]
 
@@ -354,12 +357,12 @@ class DerivationQueries:
 
     def express(
         self,
-        quantity: Any,
+        quantity: Q,
         node: str,
         t: Any = None,
         accept: Accept | None = None,
         utility: Utility | None = None,
-    ) -> Any:
+    ) -> Q:
         """A :class:`~gsv.Point`, :class:`~gsv.Vector` or :class:`~gsv.Tensor` given in its
         node's frame, expressed in ``node``'s frame at ``t`` with its uncertainty (the transform
         ``T_node_quantitynode`` comes from the best derivation)."""
@@ -370,7 +373,8 @@ class DerivationQueries:
             )
         T = self.relationship(node, check_quantity(quantity).node, t, accept, utility)
         assert isinstance(T, Transform)
-        return express(quantity, T, node)
+        out = express(quantity, T, node)
+        return cast(Q, out)  # the same kind of quantity, in node's frame
 
 
 

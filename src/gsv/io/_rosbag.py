@@ -195,8 +195,12 @@ def read_rosbag(
     def fail(msg: str, record: int | None) -> FormatError:
         return FormatError(msg, path=where, record=record)
 
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
+    try:
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+    except ModuleNotFoundError:  # pragma: no cover - depends on the environment
+        raise ModuleNotFoundError("reading ROS bags needs rosbags: pip install "
+                                  "'graph-state-variables[io]'") from None
 
     record = 0
     rec_topic = array("l", [-1])  # the topic of each record (record 0: none)

@@ -559,8 +559,12 @@ _XACRO = re.compile(r"xacro[:}]|\$\{|\$\(")
 
 
 def _parse_xml(text: str, path: str | None) -> tuple[ET.Element, dict[ET.Element, int]]:
-    import defusedxml  # type: ignore[import-untyped]
-    from defusedxml.ElementTree import DefusedXMLParser  # type: ignore[import-untyped]
+    try:
+        import defusedxml  # type: ignore[import-untyped]
+        from defusedxml.ElementTree import DefusedXMLParser  # type: ignore[import-untyped]
+    except ModuleNotFoundError:  # pragma: no cover - depends on the environment
+        raise ModuleNotFoundError("reading URDF needs defusedxml: pip install "
+                                  "'graph-state-variables[io]'") from None
 
     target = _LineBuilder()
     parser = DefusedXMLParser(target=target, forbid_dtd=False, forbid_entities=True,

@@ -1,0 +1,5 @@
+"""``python -m gsv``: the ``gsv`` command."""
+
+from .cli import main
+
+main()
