@@ -192,3 +192,19 @@ def test_p_values_are_the_chi2_survival_function(shape):
     assert residual.dof == 1 and 0.0 < float(residual.p_value) < 1.0
     assert float(residual.p_value) == pytest.approx(
         _chi2_sf_reference(float(residual.mahalanobis2), 1), rel=1e-12)
+
+
+def test_a_gsv_is_generic_in_its_relationship_type():
+    """BasisGSV("arm", gsv.Transform) is a BasisGSV[Transform] for type checkers: its
+    relationship() is declared to give the GSV's type (it gave Relationship, so the README's
+    examples failed mypy --strict: "Relationship" has no attribute "apply")."""
+    import typing
+
+    from gsv.derive._queries import R
+
+    hints = typing.get_type_hints(gsv.BasisGSV.relationship)
+    assert hints["return"] is R and R.__bound__ is gsv.Relationship
+    assert typing.get_type_hints(gsv.BasisGSV.__init__)["relation_type"] == type[
+        typing.get_args(gsv.BasisGSV.__orig_bases__[1])[0]]
+    g = gsv.BasisGSV[gsv.Transform]("arm", gsv.Transform)  # subscripting works at run time
+    assert type(g) is gsv.BasisGSV and repr(gsv.BasisGSV) == "<class 'gsv.BasisGSV'>"

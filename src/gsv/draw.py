@@ -352,7 +352,7 @@ class Arbitration:
         return int(np.count_nonzero(self.chosen < 0))
 
 
-def arbitration(g: GSV, frm: str, to: str, times: Any, *, n: int = 5) -> Arbitration:
+def arbitration(g: GSV[Any], frm: str, to: str, times: Any, *, n: int = 5) -> Arbitration:
     """The ``n`` best derivations of ``frm`` → ``to`` (ranked at the middle of ``times``, a
     1-D array of seconds), each evaluated at every time, and the one chosen at each time by
     the type's default utility: the data of ``gsv plot`` (:func:`over_time` draws it). Errors

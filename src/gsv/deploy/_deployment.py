@@ -90,7 +90,7 @@ class _Basis:
 
 @dataclass
 class _Published:
-    graph: BasisGSV
+    graph: BasisGSV[Any]
     tseq: int
     content: bytes
     version: Any
@@ -308,7 +308,7 @@ class Deployment:
                               f"it estimates {sorted(self._basis)}")
         return DeploymentWriter(self, b)
 
-    def publish_graph(self, graph: BasisGSV) -> None:
+    def publish_graph(self, graph: BasisGSV[Any]) -> None:
         """Publish ``graph``'s topology and dependencies (and keep publishing their changes):
         other deployments mirror it with :meth:`proxy_graph`. Its edges hold constants or
         sampled state variables; those not yet given to :meth:`basis` are given now."""
@@ -334,7 +334,7 @@ class Deployment:
                     pub.content = b""
             self._check_graph(pub, top)
 
-    def _snapshot(self, graph: BasisGSV, raise_: bool) -> Topology | None:
+    def _snapshot(self, graph: BasisGSV[Any], raise_: bool) -> Topology | None:
         """``graph`` as a topology message's content (tseq 0), or None (logged) when it cannot
         be published and ``raise_`` is False."""
         try:
@@ -346,7 +346,7 @@ class Deployment:
             log.error("%s: GSV %r not published: %s", self.name, graph.name, exc)
             return None
 
-    def _describe(self, graph: BasisGSV) -> Topology:
+    def _describe(self, graph: BasisGSV[Any]) -> Topology:
         cls = graph.relation_type
         ids: dict[int, int] = {}
         edges: list[EdgeSpec] = []

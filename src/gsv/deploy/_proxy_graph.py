@@ -17,7 +17,7 @@ __all__ = ["ProxyGSV"]
 _MIRROR = object()  # only a Deployment holds it: users cannot change a proxy GSV
 
 
-class ProxyGSV(BasisGSV):
+class ProxyGSV(BasisGSV[Any]):
     """A read-only mirror of basis GSV ``name`` of deployment ``source``: its nodes, its edges
     (constants, and proxies of its state variables) and its dependencies, kept current by the
     :class:`~gsv.deploy.Deployment` that made it. It answers every query a GSV answers and

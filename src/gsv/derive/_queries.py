@@ -13,7 +13,7 @@ with the same answers and errors.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
-from typing import Any, TypeVar, cast
+from typing import Any, Generic, TypeVar, cast
 
 import numpy as np
 
@@ -53,12 +53,16 @@ from ._sampling import edge_span, latest_common_time
 
 #: a Point, Vector or Tensor: express gives the same kind back
 Q = TypeVar("Q", Point, Vector, Tensor)
+#: the relationship type of the GSV: what its queries give (``BasisGSV("arm", Transform)``
+#: answers Transforms, for type checkers too)
+R = TypeVar("R", bound=Relationship)
 
 __all__ = ["DerivationQueries"]
 
 
-class DerivationQueries:
-    """Derivation queries over a graph (a mixin: ``self`` provides :class:`GraphView`)."""
+class DerivationQueries(Generic[R]):
+    """Derivation queries over a graph (a mixin: ``self`` provides :class:`GraphView`); ``R``,
+    the graph's relationship type, is what ``relationship`` gives."""
 
     def _init_queries(self) -> None:
         self._path_cache: PathCache = LRUCache()
@@ -93,7 +97,7 @@ class DerivationQueries:
         samples: int = 100_000,
         seed: Any = None,
         **hints: Any,
-    ) -> Relationship:
+    ) -> R:
         """``R_frm_to`` at ``t`` along the best derivation (see :meth:`derivations`).
 
         For an array of times, by default one derivation serves all the times (it must have data
@@ -117,10 +121,10 @@ class DerivationQueries:
                 bound = None
             if bound is not None and bound.version == self._view()._version_key():
                 if type(t) is float:  # checked by the kernel or, when it declines, by as_times
-                    return evaluate_bound_at(bound, t)
+                    return evaluate_bound_at(bound, t)  # type: ignore[return-value]
                 if type(t) is np.float64:  # a time read from an array: the same, as a float
-                    return evaluate_bound_at(bound, float(t))
-                return evaluate_bound(bound, as_times(t, bound.what))
+                    return evaluate_bound_at(bound, float(t))  # type: ignore[return-value]
+                return evaluate_bound(bound, as_times(t, bound.what))  # type: ignore[return-value]
         elif plain:
             # the cached answer of an all-constant query (only valid arguments were cached)
             try:
@@ -128,7 +132,7 @@ class DerivationQueries:
             except TypeError:  # unhashable: refused below
                 hit = None
             if hit is not None and hit[0] == self._view()._version_key():
-                return hit[1][0].value
+                return hit[1][0].value  # type: ignore[return-value]
             # the value of the pair's only candidate path, all constant, bound at this version
             try:
                 bound = self._bound_paths.get((frm, to, max_paths))
@@ -136,7 +140,7 @@ class DerivationQueries:
                 bound = None
             if (bound is not None and bound.fixed is not None
                     and bound.version == self._view()._version_key()):
-                return bound.fixed
+                return bound.fixed  # type: ignore[return-value]
         node_arg(frm, "frm")
         node_arg(to, "to")
         check_hint_names(hints, "relationship")
@@ -152,21 +156,21 @@ class DerivationQueries:
                     "method='first', or choose one derivation (per_time=False)"
                 )
             if t is not None and np.ndim(t) > 0:
-                return self._per_time(frm, to, t, accept, utility, max_paths, hints)
+                return self._per_time(frm, to, t, accept, utility, max_paths, hints)  # type: ignore[return-value]
         if plain and frm != to:
             bound = self._bind(frm, to, max_paths)
             if bound is not None and t is not None:
-                return evaluate_bound(bound, as_times(t, bound.what))
+                return evaluate_bound(bound, as_times(t, bound.what))  # type: ignore[return-value]
             if bound is not None and bound.all_constant:
                 # one candidate, nothing to arbitrate: its value, kept for the next queries
                 bound.fixed = python_value(bound, None)
-                return bound.fixed
+                return bound.fixed  # type: ignore[return-value]
         best = self.derivations(
             frm, to, t, n=1, accept=accept, utility=utility, max_paths=max_paths, **hints
         )[0]
         if method == "first":
-            return best.value
-        return best.evaluate(t, method=method, samples=samples, seed=seed)
+            return best.value  # type: ignore[return-value]
+        return best.evaluate(t, method=method, samples=samples, seed=seed)  # type: ignore[return-value]
 
     def derivation(
         self,

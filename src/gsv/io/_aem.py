@@ -67,7 +67,7 @@ class AemSegment:
     timeline: Timeline
 
 
-class AttitudeEphemeris(BasisGSV):
+class AttitudeEphemeris(BasisGSV[Transform]):
     """A :class:`~gsv.BasisGSV` of :class:`~gsv.Transform` (rotations) read from an AEM, with
     :attr:`version`, :attr:`header`, :attr:`comments`, :attr:`segments` (:class:`AemSegment`)
     and :attr:`path`."""

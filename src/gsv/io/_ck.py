@@ -367,11 +367,11 @@ def read_ck(
     *,
     sclk: Any,
     fk: Any = None,
-    into: BasisGSV | None = None,
+    into: BasisGSV[Transform] | None = None,
     name: str | None = None,
     centers: bool = False,
     progress: Progress = None,
-) -> BasisGSV:
+) -> BasisGSV[Transform]:
     """A graph of frames from C-kernels (type 3), their SCLK kernels and frame kernels.
 
     Parameters

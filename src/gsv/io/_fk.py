@@ -169,7 +169,8 @@ def frame_names(kernel: TextKernel | None) -> dict[int, str]:
     return out
 
 
-def read_fk(paths: Any, *, into: BasisGSV | None = None, name: str | None = None) -> BasisGSV:
+def read_fk(paths: Any, *, into: BasisGSV[Transform] | None = None,
+            name: str | None = None) -> BasisGSV[Transform]:
     """The fixed offset (TK) frames of one or more text frame kernels: one constant edge
     ``relative -> frame`` per TK frame, whose rotation is ``pxform(frame, relative)`` (the
     transpose of ``pxform(relative, frame)``), zero translation. Nodes are frame names.

@@ -77,7 +77,7 @@ class OemSegment:
         return self.metadata["OBJECT_NAME"]
 
 
-class OrbitEphemeris(BasisGSV):
+class OrbitEphemeris(BasisGSV[Transform]):
     """A :class:`~gsv.BasisGSV` of :class:`~gsv.Transform` read from an OEM, with what the
     file said: :attr:`version`, :attr:`header` (keyword → value), :attr:`comments` (the
     header's), :attr:`segments` (:class:`OemSegment`, file order) and :attr:`path`."""

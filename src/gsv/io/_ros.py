@@ -215,8 +215,8 @@ class TransformIngest:
     [1.0, 0.0, 0.0]
     """
 
-    def __init__(self, gsv: BasisGSV | None = None, *, name: str = "tf", epoch_ns: int = 0,
-                 invalid: Invalid = "raise") -> None:
+    def __init__(self, gsv: BasisGSV[Transform] | None = None, *, name: str = "tf",
+                 epoch_ns: int = 0, invalid: Invalid = "raise") -> None:
         if gsv is None:
             gsv = BasisGSV(name, Transform)
         elif not isinstance(gsv, BasisGSV) or gsv.relation_type is not Transform:

@@ -145,7 +145,7 @@ def read_rosbag(
     epoch_ns: int = 0,
     invalid: Invalid = "raise",
     progress: Progress | None = None,
-) -> BasisGSV:
+) -> BasisGSV[Transform]:
     """Read the tf tree of a ROS 1 or ROS 2 bag into a :class:`gsv.BasisGSV` of Transform.
 
     Parameters
@@ -362,7 +362,7 @@ def _check(child: str, rows: _Rows, invalid: Invalid, fail: Any,
 
 def _build(name: str, epoch_ns: int, dynamic: dict[str, _Rows], statics: dict[str, _Rows],
            pose_rows: dict[tuple[str, str], _Rows], fail: Any, invalid: Invalid,
-           topic_of: Callable[[int], str]) -> BasisGSV:
+           topic_of: Callable[[int], str]) -> BasisGSV[Transform]:
     """Check what was read (the first invalid record, in record order, raises), then build the
     graph: nothing was built before."""
     masks: dict[int, np.ndarray[Any, Any] | None] = {}
@@ -419,7 +419,7 @@ def _selected(rows: _Rows, mask: np.ndarray[Any, Any] | None) -> tuple[Any, Any,
     return arrays if mask is None else tuple(a[mask] for a in arrays)
 
 
-def _reparented(g: BasisGSV, child: str, names: list[str], pids: np.ndarray[Any, Any],
+def _reparented(g: BasisGSV[Transform], child: str, names: list[str], pids: np.ndarray[Any, Any],
                 ns: np.ndarray[Any, Any], t: FloatArray, values: Transform,
                 epoch_ns: int) -> None:
     """One edge per parent of ``child``, each covering the runs of messages with that parent

@@ -327,11 +327,11 @@ def _stack_segments(source: Any) -> list[tuple[SpkSegment, Timeline]] | None:
 def read_spk(
     paths: Any,
     *,
-    into: BasisGSV | None = None,
+    into: BasisGSV[Transform] | None = None,
     name: str | None = None,
     unsupported: str = "raise",
     progress: Progress = None,
-) -> BasisGSV:
+) -> BasisGSV[Transform]:
     """A graph of the bodies of one or more SPK kernels (see the module docstring).
 
     Parameters

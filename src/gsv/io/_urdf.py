@@ -133,7 +133,7 @@ class Robot:
     """
 
     name: str
-    gsv: BasisGSV
+    gsv: BasisGSV[Transform]
     root: str
     links: tuple[str, ...]
     joints: dict[str, Joint]

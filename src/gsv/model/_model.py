@@ -101,7 +101,7 @@ class Built:
     state_variables: dict[str, StateVariable[Any]]
     constants: dict[str, Relationship]
     gsvs: dict[str, Any]
-    composites: dict[str, CompositeGSV]
+    composites: dict[str, CompositeGSV[Any]]
 
 
 @dataclass
@@ -270,9 +270,9 @@ class Model:
                     for m, source in self.proxies_needed(other).items():
                         if source == deployment:
                             with_deployment.publish_graph(gsvs[m])
-        composites: dict[str, CompositeGSV] = {}
+        composites: dict[str, CompositeGSV[Any]] = {}
 
-        def make(name: str) -> CompositeGSV:
+        def make(name: str) -> CompositeGSV[Any]:
             if name not in composites:
                 parts = [make(m) if m in self.table("composites") else gsvs[m]
                          for m in self.table("composites")[name].get("members", [])]
