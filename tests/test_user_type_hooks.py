@@ -489,3 +489,21 @@ def test_check_type_refuses_what_is_not_a_type_and_a_batch_of_it():
         gsv.check_type(gsv.Transform, gsv.Offset([1.0, 2.0]))
     with pytest.raises(gsv.InvalidArgumentError, match="at least two"):
         gsv.check_type(gsv.Offset, gsv.Offset(1.0))
+
+
+def test_a_hook_writing_its_inputs_in_a_derivation_is_a_callback_error():
+    """A compose that writes to its read-only inputs (a += b) inside a graph derivation: a
+    CallbackError naming the hook, as on @ (numpy's raw 'output array is read-only' before)."""
+    cls = _scalar_core(compose_params=_add_in_place)
+    g = gsv.BasisGSV("g", cls)
+    g.add_edge("a", "b", cls([1.0]))
+    sv = gsv.StateVariable("s", cls)
+    sv.update_many([0.0, 1.0], cls(np.array([[1.0], [2.0]])))
+    g.add_edge("b", "c", sv)
+    with pytest.raises(gsv.CallbackError, match=r"compose_params\(\) modified one of its input"):
+        g.relationship("a", "c", 0.5)
+
+
+def _add_in_place(self, a, b):
+    a += b
+    return a

@@ -14,11 +14,15 @@ For ``Transform`` (left perturbation) that is ``+Ad(P_{i-1})`` for a forward hop
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from functools import partial
+
 import numpy as np
 
 from .._arrays import FloatArray
 from ..graph import Hop
 from ..relations import Relationship
+from ..relations._core import call_hook
 
 __all__ = ["batch_of", "factors_and_prefix", "is_identity", "path_jacobians", "path_rate"]
 
@@ -28,19 +32,27 @@ def factors_and_prefix(
 ) -> tuple[list[FloatArray], list[FloatArray]]:
     """The factors ``F_i`` (parameters of each hop's value in the walked direction; a constant
     edge's inverse computed once) and the prefix products ``P_i``."""
+    core = cls.core
+    inverse: Callable[..., FloatArray]
+    compose: Callable[..., FloatArray]
+    if core.user_type:  # a user's hooks: a failure names the hook (as on @ and .inv())
+        inverse = partial(call_hook, core, "inverse_params", core.inverse_params)
+        compose = partial(call_hook, core, "compose_params", core.compose_params)
+    else:
+        inverse, compose = core.inverse_params, core.compose_params
     factors = [
         s._params
         if h.forward
         else (
             h.edge.inverse_constant()._params
             if h.edge.is_constant
-            else cls.core.inverse_params(s._params)
+            else inverse(s._params)
         )
         for h, s in zip(hops, stored, strict=True)
     ]
     prefix = [factors[0]]
     for k in range(1, len(factors)):
-        prefix.append(cls.core.compose_params(prefix[-1], factors[k]))
+        prefix.append(compose(prefix[-1], factors[k]))
     return factors, prefix
 
 
@@ -59,13 +71,21 @@ def path_jacobians(
     """J_i: derivative of the path's result with respect to edge i's stored perturbation."""
     n = len(hops)
     d = cls.dof
-    ident = cls.core.identity_params()
+    core = cls.core
+    ident = core.identity_params()
+    jacobians: Callable[..., tuple[FloatArray, FloatArray]]
+    inverse_jacobian: Callable[..., FloatArray]
+    if core.user_type:  # a user's hooks: a failure names the hook
+        jacobians = partial(call_hook, core, "compose_jacobians", core.compose_jacobians)
+        inverse_jacobian = partial(call_hook, core, "inverse_jacobian", core.inverse_jacobian)
+    else:
+        jacobians, inverse_jacobian = core.compose_jacobians, core.inverse_jacobian
     jac: list[FloatArray] = [np.empty(0)] * n
     suffix: FloatArray | None = None  # Ja_n ... Ja_{i+1}
     for i in range(n - 1, -1, -1):
         before = prefix[i - 1] if i > 0 else ident
-        ja, jb = cls.core.compose_jacobians(before, factors[i])
-        ji = jb if hops[i].forward else jb @ cls.core.inverse_jacobian(stored[i]._params)
+        ja, jb = jacobians(before, factors[i])
+        ji = jb if hops[i].forward else jb @ inverse_jacobian(stored[i]._params)
         if suffix is not None:
             ji = suffix @ ji
         jac[i] = ji

@@ -562,24 +562,24 @@ def numeric_jacobian(
     n = core.dof
     h = NUMERIC_STEP
     shape = core.param_shape
-    y0 = _call_hook(core, hook, f, x, *others)
+    y0 = call_hook(core, hook, f, x, *others)
     xe = np.expand_dims(x, x.ndim - k)  # (..., 1, *P)
     oe = [np.expand_dims(o, o.ndim - k) for o in others]
     eye = np.eye(n)
     batch = x.shape[: x.ndim - k] + (n,)
-    xp = _expect(core, "perturb", _call_hook(core, "perturb", core.perturb, xe, h * eye),
+    xp = _expect(core, "perturb", call_hook(core, "perturb", core.perturb, xe, h * eye),
                  batch + shape)  # (..., n, *P)
-    xm = _expect(core, "perturb", _call_hook(core, "perturb", core.perturb, xe, -h * eye),
+    xm = _expect(core, "perturb", call_hook(core, "perturb", core.perturb, xe, -h * eye),
                  batch + shape)
     fbatch = np.broadcast_shapes(batch, *(o.shape[: o.ndim - k] for o in oe))
     y0 = _expect(core, hook, y0, fbatch[:-1] + shape)
     y0e = np.expand_dims(y0, y0.ndim - k)
-    fp = _expect(core, hook, _call_hook(core, hook, f, xp, *oe), fbatch + shape)
-    fm = _expect(core, hook, _call_hook(core, hook, f, xm, *oe), fbatch + shape)
+    fp = _expect(core, hook, call_hook(core, hook, f, xp, *oe), fbatch + shape)
+    fm = _expect(core, hook, call_hook(core, hook, f, xm, *oe), fbatch + shape)
     dp = _expect(core, "difference",
-                 _call_hook(core, "difference", core.difference, y0e, fp), fbatch + (n,))
+                 call_hook(core, "difference", core.difference, y0e, fp), fbatch + (n,))
     dm = _expect(core, "difference",
-                 _call_hook(core, "difference", core.difference, y0e, fm), fbatch + (n,))
+                 call_hook(core, "difference", core.difference, y0e, fm), fbatch + (n,))
     j: FloatArray = np.swapaxes((dp - dm) / (2 * h), -1, -2)  # (..., n_out, n_in)
     return j
 
@@ -614,7 +614,7 @@ def _hook_name(core: RelationshipCore[Any], hook: str | None) -> str:
             else f"the function differentiated for {core.name}")
 
 
-def _call_hook(
+def call_hook(
     core: RelationshipCore[Any], hook: str | None, fn: Callable[..., Any], *args: Any
 ) -> Any:
     """``fn(*args)``, a failure of user code translated by :func:`hook_failure`."""
