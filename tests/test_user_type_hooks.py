@@ -400,38 +400,22 @@ def test_tied_link_variance_is_conservative_against_monte_carlo():
     assert float((x @ y).variance) >= np.var(samples)
 
 
-class _NaNInterpolationCore(gsv.RelationshipCore):
-    param_shape = (1,)
-    dof = 1
-
-    def identity_params(self):
-        return np.zeros(1)
-
-    def compose_params(self, a, b):
-        return a + b
-
-    def inverse_params(self, a):
-        return -a
-
-    def interpolate_params(self, a, b, s):
-        return np.full(np.broadcast_shapes(a.shape, s.shape + (1,)), np.nan)
-
-
-class _NaNInterpolation(gsv.Relationship):
-    core = _NaNInterpolationCore()
+def _nan_interpolation(self, a, b, s):
+    return np.full(np.broadcast_shapes(a.shape, s.shape + (1,)), np.nan)
 
 
 @pytest.mark.parametrize("t", [0.5, np.array([0.2, 0.5])], ids=["one time", "two times"])
 def test_an_interpolation_giving_nan_between_known_samples_is_a_callback_error(t):
     """A user interpolate_params returning NaN between finite samples gave a value reported
     known that held NaN; it is a CallbackError, from a timeline and through a derivation."""
-    sv = gsv.StateVariable("v", _NaNInterpolation)
-    sv.update_many([0.0, 1.0], _NaNInterpolation([[0.0], [1.0]]))
+    nan_type = _scalar_core(interpolate_params=_nan_interpolation)
+    sv = gsv.StateVariable("v", nan_type)
+    sv.update_many([0.0, 1.0], nan_type([[0.0], [1.0]]))
     with pytest.raises(gsv.CallbackError, match="interpolation .*returned NaN or inf between"):
         sv.at(t)
-    g = gsv.BasisGSV("g", _NaNInterpolation)
+    g = gsv.BasisGSV("g", nan_type)
     g.add_edge("a", "b", sv)
-    g.add_edge("b", "c", _NaNInterpolation([1.0]))
+    g.add_edge("b", "c", nan_type([1.0]))
     with pytest.raises(gsv.CallbackError, match="returned NaN or inf between finite samples"):
         g.relationship("a", "c", t)
 

@@ -247,12 +247,7 @@ class RelationshipCore(Generic[V]):
 
     def checked_identity(self) -> FloatArray:
         """``identity_params()``, validated for user types (shape ``param_shape``, no NaN)."""
-        try:
-            p = self.identity_params()
-        except GSVError:
-            raise
-        except HOOK_FAILURES as exc:
-            raise hook_failure(self, "identity_params", exc) from exc
+        p = call_hook(self, "identity_params", self.identity_params)
         out = _as_result(self, "identity_params", p, self.param_shape)
         if np.any(np.isnan(out)):
             raise CallbackError(
@@ -263,12 +258,7 @@ class RelationshipCore(Generic[V]):
     def checked_compose(self, a: FloatArray, b: FloatArray) -> FloatArray:
         """``compose_params(a, b)``, validated for user types: the broadcast batch shape plus
         ``param_shape``, and finite wherever both operands are (NaN only where one is unknown)."""
-        try:
-            p = self.compose_params(a, b)
-        except GSVError:
-            raise
-        except HOOK_FAILURES as exc:
-            raise hook_failure(self, "compose_params", exc) from exc
+        p = call_hook(self, "compose_params", self.compose_params, a, b)
         k = len(self.param_shape)
         batch = np.broadcast_shapes(a.shape[: a.ndim - k], b.shape[: b.ndim - k])
         out = _as_result(self, "compose_params", p, batch + self.param_shape)
@@ -283,12 +273,7 @@ class RelationshipCore(Generic[V]):
     def checked_inverse(self, a: FloatArray) -> FloatArray:
         """``inverse_params(a)``, validated for user types: ``a``'s shape; NaN means unknown,
         inf where ``a`` is finite is refused."""
-        try:
-            p = self.inverse_params(a)
-        except GSVError:
-            raise
-        except HOOK_FAILURES as exc:
-            raise hook_failure(self, "inverse_params", exc) from exc
+        p = call_hook(self, "inverse_params", self.inverse_params, a)
         k = len(self.param_shape)
         out = _as_result(self, "inverse_params", p, a.shape)
         bad = np.any(np.isinf(out), axis=tuple(range(out.ndim - k, out.ndim))) & _finite_rows(
@@ -306,12 +291,7 @@ class RelationshipCore(Generic[V]):
     ) -> tuple[FloatArray, FloatArray]:
         """``compose_jacobians(a, b)``, validated for user types: each (batch, dof, dof), finite
         wherever both operands are."""
-        try:
-            ja, jb = self.compose_jacobians(a, b)
-        except GSVError:
-            raise
-        except HOOK_FAILURES as exc:
-            raise hook_failure(self, "compose_jacobians", exc) from exc
+        ja, jb = call_hook(self, "compose_jacobians", self.compose_jacobians, a, b)
         k = len(self.param_shape)
         batch = np.broadcast_shapes(a.shape[: a.ndim - k], b.shape[: b.ndim - k])
         shape = batch + (self.dof, self.dof)
@@ -332,12 +312,7 @@ class RelationshipCore(Generic[V]):
     def checked_inverse_jacobian(self, a: FloatArray) -> FloatArray:
         """``inverse_jacobian(a)``, validated for user types: (batch, dof, dof), finite wherever
         ``a`` is and its inverse is known (``inverse_params`` not NaN)."""
-        try:
-            j = self.inverse_jacobian(a)
-        except GSVError:
-            raise
-        except HOOK_FAILURES as exc:
-            raise hook_failure(self, "inverse_jacobian", exc) from exc
+        j = call_hook(self, "inverse_jacobian", self.inverse_jacobian, a)
         k = len(self.param_shape)
         shape = a.shape[: a.ndim - k] + (self.dof, self.dof)
         j = _as_result(self, "inverse_jacobian", j, shape, broadcast=True)
