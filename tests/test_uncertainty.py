@@ -774,7 +774,8 @@ def test_project_psd(shape):
     good = random_spd(rng, shape, 6, 0.1)
     assert np.array_equal(project_psd(good, "test"), 0.5 * (good + np.swapaxes(good, -1, -2)))
     w[-1] = -1e-6
-    with pytest.raises(gsv.CovarianceError, match="smallest eigenvalue -1e-06"):
+    with pytest.raises(gsv.CovarianceError, match=r"smallest eigenvalue -\d(\.\d+)?e-06 of the "
+                       r"largest, scaled to unit diagonal"):
         project_psd(np.broadcast_to(q @ np.diag(w) @ q.T, (*shape, 6, 6)), "test")
 
 
@@ -832,3 +833,49 @@ def test_a_budget_ranks_terms_by_the_quantities_it_prints():
     assert first.fraction == pytest.approx((first.shares["position"] + 0.5) / 2)
     assert first.fraction + second.fraction == pytest.approx(1.0)
     assert "(76%), attitude" in str(b)
+
+
+def _far_fixes(bias=0.0):
+    """Two fixes of a lander 1 737 km from the Moon's centre (25 m / 0.005° and 20 m / 0.02°),
+    in two GSVs joined by a composite: (ρ, φ) covariances with condition numbers near 1e14."""
+    t = np.array([1.4e6, 0.8e6, -0.6e6])
+    q = Rotation.from_euler("xyz", [10, 20, 30], degrees=True)
+    a = gsv.Transform.from_components(t, q, position_std=25.0, attitude_std=np.radians(0.005))
+    b = gsv.Transform.from_components(t + [bias, 0.0, 0.0], q, position_std=20.0,
+                                      attitude_std=np.radians(0.02))
+    g1, g2 = gsv.BasisGSV("g1", gsv.Transform), gsv.BasisGSV("g2", gsv.Transform)
+    g1.add_edge("MCI", "B", a)
+    g2.add_edge("MCI", "B", b)
+    return gsv.CompositeGSV("c", [g1, g2]), a
+
+
+def test_fusion_and_consistency_far_from_the_frames_origin():
+    """Far from its frame's origin a pose's (ρ, φ) covariance is ill-conditioned (1e14);
+    pseudo-inverses and ranks with default tolerances lost whole directions: the two fixes
+    fused to 2e6 m instead of 15.6 m, and a 100 m disagreement scored d² = 8.9 on 4 dof instead
+    of 9.76 on 6. Now on the unit-diagonal scaling, exact."""
+    c, _ = _far_fixes()
+    fused = c.fuse("MCI", "B")
+    np.testing.assert_allclose(fused.value.position_std(), 1 / np.sqrt(1 / 25**2 + 1 / 20**2),
+                               rtol=1e-6)
+    c, _ = _far_fixes(bias=100.0)
+    ds = c.derivations("MCI", "B", n=2)
+    r = gsv.compare(ds[0], ds[1])
+    assert r.dof == 6
+    assert float(r.mahalanobis2) == pytest.approx(100.0**2 / (25**2 + 20**2), rel=1e-6)
+
+
+def test_other_methods_keep_one_far_edges_covariance():
+    """One edge 1 737 km out: method='fourth' gives it back unchanged (it rebuilt it from an
+    eigen-decomposition: 184 m instead of 30), and method='monte_carlo' samples its 30 m in
+    every direction (an eigen-decomposition square root gave 0.3 m on one axis)."""
+    a = gsv.Transform.from_components([1.7e6, 0.0, 0.0], Rotation.from_euler("z", 30, degrees=True),
+                                      position_std=30.0, attitude_std=np.radians(0.1))
+    g = gsv.BasisGSV("one", gsv.Transform)
+    g.add_edge("MCI", "B", a)
+    d = g.derivation("MCI", "B")
+    fourth = d.evaluate(method="fourth")
+    np.testing.assert_allclose(fourth.position_std(), a.position_std(), rtol=1e-6)
+    mc = d.evaluate(method="monte_carlo", samples=20_000, seed=7)
+    np.testing.assert_allclose(mc.position_std(), a.position_std(), rtol=0.04)
+    np.testing.assert_allclose(mc.attitude_std(), a.attitude_std(), rtol=0.04)

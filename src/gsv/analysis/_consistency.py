@@ -16,6 +16,7 @@ from ..derive import Derivation, DerivationQueries, check_derivation, format_val
 from ..errors import ArgumentTypeError, InvalidArgumentError
 from ..graph import Edge, Graph, GraphView, Hop, SpanningForest
 from ..relations import Relationship
+from ..relations._checks import scaled_pinv, scaled_rank
 from ..timelines import as_times
 from ._alpha import check_alpha
 
@@ -99,8 +100,10 @@ def loop_residual(gsv: GraphView, start: str, hops: tuple[Hop, ...], t: Any = No
     cls = gsv.relation_type
     r = cls.core.difference(np.broadcast_to(cls.core.identity_params(), v._params.shape), v._params)
     cov = v.covariance
-    cinv = np.linalg.pinv(cov, hermitian=True)
-    rank = int(np.max(np.linalg.matrix_rank(cov, hermitian=True))) if np.any(cov) else 0
+    # on the unit-diagonal scaling: default tolerances dropped directions of a pose's (ρ, φ)
+    # covariance far from its frame's origin (dof 4 of 6, d² 8.9 for 9.8)
+    cinv = scaled_pinv(cov)
+    rank = int(np.max(scaled_rank(cov))) if np.any(cov) else 0
     m2 = np.einsum("...i,...ij,...j->...", r, cinv, r)
     pv = chi2_sf(m2, max(rank, 1)) if rank else np.where(np.abs(m2) > 0, 0.0, 1.0)
     if rank == 0:

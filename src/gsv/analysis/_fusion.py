@@ -14,6 +14,7 @@ from ..derive import Derivation, check_derivation, format_value, linearize
 from ..errors import ArgumentTypeError, InvalidArgumentError
 from ..graph import Edge, joint_covariance
 from ..relations import Relationship
+from ..relations._checks import scaled_pinv
 from ..timelines import as_times
 from ._alpha import check_alpha
 from ._consistency import check_paths_agree, chi2_sf
@@ -109,10 +110,13 @@ def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:
                 cross.append((a, b, dep))
     joint = joint_covariance(dof, [s.covariance for s in stored], cross)
     s_mat = big_j @ joint @ np.swapaxes(big_j, -1, -2)
-    s_inv = np.linalg.pinv(s_mat, hermitian=True)
+    # (pseudo-)inverses on the unit-diagonal scaling: a pose's (ρ, φ) covariances far from
+    # its frame's origin have condition numbers near 1e14, and default tolerances lost whole
+    # directions (two 25 m / 20 m lander fixes 1 737 km from the Moon's centre fused to 2e6 m)
+    s_inv = scaled_pinv(s_mat)
     h = np.tile(np.eye(dof), (m, 1))
     info = h.T @ s_inv @ h
-    p = np.linalg.pinv(info, hermitian=True)
+    p = scaled_pinv(0.5 * (info + np.swapaxes(info, -1, -2)))
     gain = p @ h.T @ s_inv  # (..., d, m·d)
     delta = (gain @ z[..., None])[..., 0]
     fused_params = cls.core.perturb(ref._params, delta)

@@ -22,7 +22,7 @@ from .._arrays import FloatArray
 from ..errors import CovarianceError, InvalidArgumentError, InvalidRelationshipError
 from ..graph import Hop, joint_covariance
 from ..relations import Relationship, Transform, _se3
-from ..relations._checks import COVARIANCE_RTOL
+from ..relations._checks import COVARIANCE_RTOL, scaled_sqrt, unit_diagonal
 
 #: Largest samples × times product a Monte Carlo evaluation accepts (memory guard).
 MAX_MC_DRAWS = 20_000_000
@@ -112,14 +112,20 @@ PSD_RTOL = COVARIANCE_RTOL
 
 
 def project_psd(cov: FloatArray, what: str) -> FloatArray:
-    """``cov`` (..., d, d) made positive semi-definite: symmetrized, and eigenvalues below a
-    floor of a few ulps of the largest (``d * eps``, above the round-off of rebuilding the matrix,
-    so that any later eigen-decomposition sees it PSD) raised to that floor, provided they are
-    within round-off of zero (>= -PSD_RTOL times the largest). A matrix whose eigenvalues are all
-    above the floor comes back unchanged (symmetrized). A larger negative eigenvalue raises
-    CovarianceError: the fourth-order series is then outside its range of validity."""
+    """``cov`` (..., d, d) made positive semi-definite: symmetrized, and, scaled to unit
+    diagonal, eigenvalues below a floor of a few ulps of the largest (``d * eps``, above the
+    round-off of rebuilding the matrix, so that any later eigen-decomposition sees it PSD)
+    raised to that floor, provided they are within round-off of zero (>= -PSD_RTOL times the
+    largest). A matrix whose eigenvalues are all above the floor comes back unchanged
+    (symmetrized). A larger negative eigenvalue raises CovarianceError: the fourth-order series
+    is then outside its range of validity."""
     sym: FloatArray = 0.5 * (cov + np.swapaxes(cov, -1, -2))
-    w, v = np.linalg.eigh(sym)
+    # on its unit-diagonal scaling: a pose's (ρ, φ) covariance far from its frame's origin has a
+    # condition number near 1e14 (metres of lever arm, radians), so its own smallest eigenvalue
+    # is always "below a few ulps", and rebuilding from the decomposition destroyed it (one
+    # hop's 30 m came back as 184 m)
+    sn, dscale = unit_diagonal(sym)
+    w, v = np.linalg.eigh(sn)
     top = np.maximum(np.abs(w[..., -1:]), np.finfo(np.float64).tiny)
     lowest = w[..., 0] / top[..., 0]
     floor_rel = cov.shape[-1] * np.finfo(np.float64).eps
@@ -132,23 +138,24 @@ def project_psd(cov: FloatArray, what: str) -> FloatArray:
         raise CovarianceError(
             f"{what}: the fourth-order series gives a covariance that is not positive "
             f"semi-definite{at} (smallest eigenvalue {float(np.min(lowest)):.3g} of the largest, "
+            "scaled to unit diagonal, "
             f"beyond round-off {PSD_RTOL:g}): the edges' uncertainty is too large for the "
             "truncated series; use method='monte_carlo' (or 'first')"
         )
     floor = floor_rel * top
     raised = np.maximum(w, floor)
     out: FloatArray = (v * raised[..., None, :]) @ np.swapaxes(v, -1, -2)
-    out = 0.5 * (out + np.swapaxes(out, -1, -2))
+    out = 0.5 * (out + np.swapaxes(out, -1, -2)) * (dscale[..., :, None] * dscale[..., None, :])
     fine = (lowest >= floor_rel)[..., None, None]  # the others stay as they were
     result: FloatArray = np.where(fine, sym, out)
     return result
 
 
 def _sqrt_psd(c: FloatArray) -> FloatArray:
-    """A matrix square root L with L Lᵀ = c for PSD (possibly singular) c."""
-    w, v = np.linalg.eigh(c)
-    out: FloatArray = v * np.sqrt(np.clip(w, 0.0, None))[..., None, :]
-    return out
+    """A matrix square root L with L Lᵀ = c for PSD (possibly singular) c, on its unit-diagonal
+    scaling (``scaled_sqrt``): an eigen-decomposition of a pose's (ρ, φ) covariance far from
+    its frame's origin lost whole directions (a 30 m position σ sampled as 0.3 m)."""
+    return scaled_sqrt(c)
 
 
 def monte_carlo_path(

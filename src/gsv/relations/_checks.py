@@ -237,3 +237,49 @@ def check_spd(c: FloatArray, name: str) -> None:
 def readonly(a: FloatArray) -> FloatArray:
     a.setflags(write=False)  # as ``flags.writeable = False``, without making a flags object
     return a
+
+
+# ---------------------------------------------------------------- covariances of mixed units
+# A pose's covariance over ξ = (ρ, φ) mixes m² and rad², and far from its frame's origin ρ
+# carries the lever arm: condition numbers of 1e12 to 1e14 (a lander 1 737 km from the Moon's
+# centre). Eigen-decompositions and pseudo-inverses with default tolerances then lose whole
+# directions. Scaled to unit diagonal (a correlation matrix: well conditioned unless two
+# quantities are truly near collinear) they do not.
+
+
+def unit_diagonal(c: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``(c / (d dᵀ), d)`` with ``d = sqrt(diag(c))`` (1 where the diagonal is 0), batched."""
+    diag = np.diagonal(c, axis1=-2, axis2=-1)
+    d = np.sqrt(np.where(diag > 0.0, diag, 1.0))
+    out: FloatArray = c / (d[..., :, None] * d[..., None, :])
+    return out, d
+
+
+def scaled_pinv(c: FloatArray) -> FloatArray:
+    """The pseudo-inverse of symmetric PSD ``c`` (batched), computed on its unit-diagonal
+    scaling: ``D⁻¹ pinv(C / (d dᵀ)) D⁻¹`` (the inverse itself where ``c`` is invertible)."""
+    cn, d = unit_diagonal(c)
+    inv = np.linalg.pinv(cn, hermitian=True)
+    out: FloatArray = inv / (d[..., :, None] * d[..., None, :])
+    return out
+
+
+def scaled_rank(c: FloatArray) -> FloatArray:
+    """The rank of symmetric PSD ``c`` (batched), on its unit-diagonal scaling."""
+    cn, _ = unit_diagonal(c)
+    out: FloatArray = np.linalg.matrix_rank(cn, hermitian=True)
+    return out
+
+
+def scaled_sqrt(c: FloatArray) -> FloatArray:
+    """A square root ``L`` with ``L Lᵀ = c`` for symmetric PSD ``c`` (possibly singular),
+    batched: Cholesky of its unit-diagonal scaling (eigenvalues clipped at 0 where it is
+    singular), scaled back."""
+    cn, d = unit_diagonal(c)
+    try:
+        root = np.linalg.cholesky(cn)
+    except np.linalg.LinAlgError:
+        w, v = np.linalg.eigh(cn)
+        root = v * np.sqrt(np.clip(w, 0.0, None))[..., None, :]
+    out: FloatArray = d[..., :, None] * root
+    return out
