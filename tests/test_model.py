@@ -794,3 +794,11 @@ def test_gsv_run_says_when_a_deployment_has_no_endpoints(tmp_path) -> None:
     out = " ".join(res.output.split())
     assert "neither 'listen' nor 'connect' endpoints, so it reaches none of rover" in out
     assert 'listen = ["tcp/127.0.0.1:7447"]' in out
+
+
+def test_an_unknown_table_is_located_at_its_header() -> None:
+    """[timelines.spin] (no such table) was reported at 1:1: now at its header's line."""
+    with pytest.raises(ModelError) as info:
+        loads('gsv_model = 1\n[deployments.ground]\n\n[timelines.spin]\ntype = "x"\n')
+    (problem,) = info.value.problems
+    assert problem.line == 4 and "unknown key 'timelines'" in problem.message

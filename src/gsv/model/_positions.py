@@ -51,7 +51,9 @@ class Positions:
                     counts[path] = k + 1
                     path = (*path, k)
                 table = path
-                self._at.setdefault(table, (i, h.start(2) + 1))
+                # the table and each table it implies ([a.b] defines a too, first here)
+                for k in range(1, len(table) + 1):
+                    self._at.setdefault(table[:k], (i, h.start(2) + 1))
                 continue
             a = _ASSIGN.match(stripped)
             if a:
