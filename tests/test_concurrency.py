@@ -377,3 +377,78 @@ def test_fuse_restarts_when_an_edge_goes_between_search_and_evaluation(monkeypat
     monkeypatch.setattr(queries, "fuse", fuse_losing)
     f = g.fuse("A", "C")
     assert lost and all(doomed not in d.edges for d in f.derivations)
+
+
+def test_a_query_losing_an_edge_while_a_constituent_leaves_retries_and_answers():
+    """remove_constituent changes the composite's version key before its merged graph; a query
+    that lost an edge in between retried, saw the same key and raised UnknownEdgeError (the
+    docs say a removal never makes a query raise). The retry now waits for the change."""
+    import threading
+
+    T = gsv.Offset
+    keep, leaving = gsv.BasisGSV("keep", T), gsv.BasisGSV("leaving", T)
+    keep.add_edge("a", "c", T(1.0, 0.1))
+    e = leaving.add_edge("a", "b", T(0.5, 0.1))
+    keep.add_edge("b", "c", T(0.5, 0.1))
+    c = gsv.CompositeGSV("C", [keep, leaving])
+    half, go = threading.Event(), threading.Event()
+    resync = c._resync
+
+    def paused():
+        half.set()
+        go.wait(10)  # half-way: constituents changed, merged graph not yet
+        resync()
+
+    c._resync = paused
+    th = threading.Thread(target=c.remove_constituent, args=(leaving,))
+    th.start()
+    assert half.wait(10)
+    threading.Timer(0.2, go.set).start()  # the change completes while the query retries
+
+    def accept(d):
+        if e.gsv is not None:
+            leaving.remove_edge(e)  # the edge goes while the query runs
+        return True
+
+    try:
+        ds = c.derivations("a", "c", n=2, accept=accept)
+    finally:
+        go.set()
+        th.join(10)
+    assert [d.path for d in ds] == [("a", "c")]
+
+
+def test_components_are_of_one_moment_while_an_edge_is_removed():
+    """An edge change writes both its ends' adjacency entries; components() copied the
+    adjacency between the two and returned overlapping components. It now waits for the
+    writer."""
+    import threading
+
+    T = gsv.Offset
+    g = gsv.BasisGSV("g", T)
+    for a, b in (("a", "x"), ("x", "b"), ("b", "a"), ("c", "y"), ("y", "d"), ("d", "c")):
+        g.add_edge(a, b, T(0.0, 0.1))
+    bridge = g.add_edge("b", "c", T(0.0, 0.1))
+    half, go = threading.Event(), threading.Event()
+
+    class Adj(dict):  # the writer pauses between its two entries
+        writes = 0
+
+        def __setitem__(self, k, v):
+            super().__setitem__(k, v)
+            Adj.writes += 1
+            if Adj.writes == 1:
+                half.set()
+                go.wait(10)
+
+    g._adj = Adj(g._adj)
+    th = threading.Thread(target=g.remove_edge, args=(bridge,))
+    th.start()
+    assert half.wait(10)
+    threading.Timer(0.2, go.set).start()
+    try:
+        during = sorted(sorted(c) for c in g.components())
+    finally:
+        go.set()
+        th.join(10)
+    assert during == [["a", "b", "x"], ["c", "d", "y"]]

@@ -217,3 +217,39 @@ def test_an_implicit_gsvs_edges_are_refused_as_its_nodes_are():
         with pytest.raises(gsv.ArgumentTypeError, match="does not enumerate"):
             getattr(g, what)
     assert [e.to for e in g.edges_of(3)] == [4]
+
+
+class _Grid3:
+    """A 3×3 grid, moves +i and +j of cost 0.1 ± 0.1 (sd)."""
+
+    version = 0
+
+    def has_node(self, node):
+        return isinstance(node, tuple) and all(0 <= x < 3 for x in node)
+
+    def edges_from(self, node):
+        i, j = node
+        return [((a, b), gsv.Traversability(1.0, 0.01)) for a, b in ((i + 1, j), (i, j + 1))
+                if a < 3 and b < 3]
+
+
+@pytest.mark.parametrize("cache_nodes", [1, 2, 1_000_000])
+def test_a_small_edge_cache_changes_no_answer(cache_nodes):
+    """A node that fell out of the edge cache was provided again with new edge ids: Yen's
+    search then gave one route 64 times (not exhaustive), and fusion took the copies for
+    independent estimates. A move keeps its id: 6 distinct routes, exhaustive, one fusion."""
+    g = gsv.ImplicitGSV("grid", gsv.Traversability, _Grid3(), cache_nodes=cache_nodes)
+    ds = g.derivations((0, 0), (2, 2), n=64)
+    assert len({d.path for d in ds}) == len(ds) == 6 and ds.exhaustive
+
+
+def test_a_kept_implicit_derivation_knows_its_provider_changed_without_another_query():
+    """is_valid and evaluate see a provider's new version themselves (they waited for some
+    other query to release the old edges)."""
+    p = _Costs()
+    g = gsv.ImplicitGSV("chain", gsv.Traversability, p)
+    d = g.derivation(0, 1)
+    p.cost, p.version = 7.0, 1
+    assert not d.is_valid
+    with pytest.raises(gsv.UnknownEdgeError):
+        d.evaluate(None)

@@ -197,3 +197,36 @@ def test_avoid_and_prefer_take_an_implicit_graphs_tuple_nodes():
     b.add_edge("x", "y", gsv.Traversability(1.0))
     with pytest.raises(gsv.ArgumentTypeError, match="takes node names"):
         b.derivation("x", "y", avoid=[(1, 0)])
+
+
+@pytest.mark.parametrize("t", [None, 0.0])
+def test_the_fast_lane_does_not_skip_the_best_route(t):
+    """relationship(max_paths=1) of a route type bound the one fewest-hop candidate (rate 1)
+    where the query's route search finds the best (rate 100), so the answer depended on the
+    cache; now the fast lane leaves a truncated route query to the search."""
+    g = gsv.BasisGSV("net", gsv.Link)
+    g.add_edge("A", "B", gsv.Link(1.0, symmetric=True))
+    g.add_edge("A", "X", gsv.Link(100.0, symmetric=True))
+    g.add_edge("X", "B", gsv.Link(100.0, symmetric=True))
+    for _ in range(2):  # and again, from whatever was cached
+        assert float(g.relationship("A", "B", t, max_paths=1).rate) == 100.0
+    g.cache = False
+    assert float(g.relationship("A", "B", t, max_paths=1).rate) == 100.0
+
+
+def test_a_search_budget_is_part_of_the_cached_answer():
+    """The t=None result cache was keyed without search_budget: a small-budget query's answer
+    (1 derivation) was served to the default query after it."""
+    class Grid:
+        def has_node(self, node):
+            return isinstance(node, tuple) and all(0 <= x < 4 for x in node)
+
+        def edges_from(self, node):
+            i, j = node
+            return [((a, b), gsv.Traversability(1.0)) for a, b in ((i + 1, j), (i, j + 1))
+                    if a < 4 and b < 4]
+
+    g = gsv.ImplicitGSV("grid", gsv.Traversability, Grid())
+    small = g.derivations((0, 0), (3, 3), n=5, search_budget=20)
+    full = g.derivations((0, 0), (3, 3), n=5)
+    assert len(full) == 5 and full.tried > small.tried

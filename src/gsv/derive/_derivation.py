@@ -79,6 +79,7 @@ class Derivation:
     ) -> tuple[Relationship, BoolArray | bool]:
         if method != "first":
             check_method(method, samples, seed)
+        self.gsv._version_key()  # (an implicit graph releases edges of an older provider)
         for h in self.hops:
             if h.edge.gsv is None:
                 raise UnknownEdgeError(
@@ -146,6 +147,7 @@ class Derivation:
         """True while every edge of the path is still in its GSV. Changes elsewhere in the graph
         (other edges, nodes, constituents) and new values of the path's own state variables
         never invalidate a derivation: it reads its edges' sources live at every evaluation."""
+        self.gsv._version_key()  # (an implicit graph releases edges of an older provider)
         return all(h.edge.gsv is not None for h in self.hops)
 
     def _compiled(self, table: DependencyTable, key: Any) -> tuple[Hop, ...]:

@@ -37,6 +37,7 @@ from ._arbitration import (
     copy_derivations,
     per_time,
     retrying,
+    routes_by_utility,
     unhinted,
 )
 from ._bound import (
@@ -68,7 +69,7 @@ class DerivationQueries(Generic[R]):
         self._path_cache: PathCache = LRUCache()
         #: joint covariances of constant paths already checked, keyed by edge ids -> version
         self._joint_checked: LRUCache[tuple[int, ...], Any] = LRUCache()
-        self._result_cache: LRUCache[tuple[str, str, int, int], tuple[Any, Derivations]]
+        self._result_cache: LRUCache[tuple[str, str, int, int, int], tuple[Any, Derivations]]
         self._result_cache = LRUCache()
         #: (frm, to, max_paths) -> the pair's only candidate path, bound (the fast lane)
         self._bound_paths: dict[tuple[Any, Any, int], BoundPath] = {}
@@ -128,7 +129,7 @@ class DerivationQueries(Generic[R]):
         elif plain:
             # the cached answer of an all-constant query (only valid arguments were cached)
             try:
-                hit = self._result_cache.get((frm, to, 1, max_paths))
+                hit = self._result_cache.get((frm, to, 1, max_paths, DEFAULT_SEARCH_BUDGET))
             except TypeError:  # unhashable: refused below
                 hit = None
             if hit is not None and hit[0] == self._view()._version_key():
@@ -256,7 +257,7 @@ class DerivationQueries(Generic[R]):
         if t is None and accept is None and utility is None and self.cache:
             # t=None means every candidate is constant: the answer changes only with the GSV's
             # version, so it is cached under it.
-            key = (frm, to, n, max_paths)
+            key = (frm, to, n, max_paths, search_budget)
             version = view._version_key()
             hit = self._result_cache.get(key)
             if hit is not None and hit[0] == version:
@@ -396,9 +397,11 @@ class DerivationQueries(Generic[R]):
         # tables under an older version is merely made again on the next query
         version = view._version_key()
         table = view._dependency_table()
-        paths, _ = candidate_paths(view, frm, to, max_paths, self._paths_cache())
+        paths, exhaustive = candidate_paths(view, frm, to, max_paths, self._paths_cache())
         if len(paths) != 1 or view._version_key() != version:
             return None
+        if not exhaustive and routes_by_utility(view.relation_type):
+            return None  # the best route may be another (found by the query's route search)
         if any(h.edge.gsv is None for h in paths[0]):
             return None  # removed meanwhile: the generic path retries on the new topology
         bound = BoundPath(view, frm, to, paths[0], version, table)

@@ -28,7 +28,8 @@ class Edge:
 
     Its ``source`` is a constant relationship value, a :class:`~gsv.StateVariable` (basis, proxy
     or derived) or a :class:`~gsv.timelines.Timeline`; edges see updates at once. Edges are
-    compared by identity: two edges between the same nodes (two sensors of one relationship) are
+    compared by id (one object per edge of a basis graph; an implicit graph's move provided again
+    keeps its id): two edges between the same nodes (two sensors of one relationship) are
     different edges.
     """
 
@@ -70,6 +71,14 @@ class Edge:
         if self._inv is None:
             self._inv = self.source.inv()
         return self._inv
+
+    def __eq__(self, other: object) -> bool:
+        # by id: one Edge object per edge of a basis graph; an implicit graph's move provided
+        # again (after its node fell out of the cache) keeps its id, and is the same edge
+        return self is other or (type(other) is Edge and other.id == self.id)
+
+    def __hash__(self) -> int:
+        return hash(self.id)
 
     def _release(self) -> None:
         """Called by the owning graph when it removes this edge (internal protocol)."""

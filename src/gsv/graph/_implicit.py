@@ -47,6 +47,10 @@ class EdgeProvider(Protocol):
     def has_node(self, node: Any) -> bool: ...
 
 
+#: mixed into provided edges' ids (distinct from a basis graph's small ones)
+_PROVIDED = "gsv.ImplicitGSV edge"
+
+
 class _LazyAdjacency(Mapping[Any, Sequence[tuple[Edge, Any, bool]]]):
     #: each node lists only the edges leaving it (searches must walk forward from the start)
     directed = True
@@ -62,7 +66,7 @@ class _LazyAdjacency(Mapping[Any, Sequence[tuple[Edge, Any, bool]]]):
         owner = self._owner
         if not owner.provider.has_node(node):
             raise KeyError(node)
-        out = []
+        out: list[tuple[Edge, Any, bool]] = []
         rt = owner.relation_type
         got = owner.provider.edges_from(node)
         try:
@@ -90,8 +94,15 @@ class _LazyAdjacency(Mapping[Any, Sequence[tuple[Edge, Any, bool]]]):
                     f"{value.shape}) for {node!r}→{nbr!r}; an edge holds one value"
                 )
             e = Edge(node, nbr, value, owner._anchor, None)
+            # the same id whenever this move is provided again (after its node fell out of the
+            # cache): searches ban and tell edges apart by id, and a new id per provision made
+            # one route come back as many
+            e.id = hash((_PROVIDED, node, len(out)))
             out.append((e, nbr, True))
         with owner._lock:
+            won = self._cache.get(node)
+            if won is not None:
+                return won  # another thread provided this node meanwhile: one set of edges
             while len(self._cache) >= owner.cache_nodes:
                 self._cache.pop(next(iter(self._cache)))  # the oldest entry
             self._cache[node] = out
@@ -178,6 +189,7 @@ class ImplicitGraph(Graph):
                              name=name, obj=self)
 
     def _version_key(self) -> Any:
+        self._adjacency()  # a new provider version releases the old edges (kept derivations)
         return (id(self), getattr(self.provider, "version", 0))
 
     def _adjacency(self) -> _LazyAdjacency:

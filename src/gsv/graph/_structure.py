@@ -104,7 +104,11 @@ class Graph(ABC):
 
     def _settle(self) -> None:
         """Wait until no writer of this graph's basis graphs is half-way through a change (they
-        hold their lock while they write), so the version read next is the new one."""
+        hold their lock while they write), so the version read next is the new one; and no
+        composite is half-way through a change of constituents (they hold STRUCTURE_LOCK, and
+        change their version key before their merged graph)."""
+        with STRUCTURE_LOCK:
+            pass
         for b in self._basis_graphs():
             with b._lock:
                 pass
@@ -162,9 +166,12 @@ class Graph(ABC):
         return np.swapaxes(c, -1, -2) if flip else c
 
     def components(self) -> list[set[str]]:
-        """The connected components, as sets of node names."""
-        adj = self._adjacency()
-        forest = SpanningForest.build(adj.copy() if isinstance(adj, dict) else adj)
+        """The connected components, as sets of node names (of one moment: the copy is taken
+        with the writers held off, as each edge change writes both its ends' entries)."""
+        with self._writers_held():
+            adj = self._adjacency()
+            snap = adj.copy() if isinstance(adj, dict) else adj
+        forest = SpanningForest.build(snap)
         return [set(c.nodes) for c in forest.comps.values()]
 
     def _check_node(self, node: Any) -> None:
