@@ -879,3 +879,22 @@ def test_other_methods_keep_one_far_edges_covariance():
     mc = d.evaluate(method="monte_carlo", samples=20_000, seed=7)
     np.testing.assert_allclose(mc.position_std(), a.position_std(), rtol=0.04)
     np.testing.assert_allclose(mc.attitude_std(), a.attitude_std(), rtol=0.04)
+
+
+def test_fuse_over_times_says_which_derivations_it_left_out():
+    """A backup fix that starts later has no value at every time of the batch: fuse left it
+    out silently ('fusion of 1 derivations'); it counts and says so."""
+    g1, g2 = gsv.BasisGSV("g1", gsv.Offset), gsv.BasisGSV("g2", gsv.Offset)
+    a = gsv.StateVariable("primary", gsv.Offset)
+    a.update_many([0.0, 10.0], gsv.Offset([1.0, 1.0], [1.0, 1.0]))
+    b = gsv.StateVariable("backup", gsv.Offset)
+    b.update_many([5.0, 10.0], gsv.Offset([1.0, 1.0], [1.0, 1.0]))
+    g1.add_edge("x", "y", a)
+    g2.add_edge("x", "y", b)
+    c = gsv.CompositeGSV("c", [g1, g2])
+    over = c.fuse("x", "y", np.array([1.0, 8.0]))
+    assert len(over.derivations) == 1 and over.left_out == 1
+    assert "1 derivation without a value at every time left out" in str(over)
+    both = c.fuse("x", "y", np.array([6.0, 8.0]))
+    assert len(both.derivations) == 2 and both.left_out == 0
+    assert float(both.value.variance[0]) == pytest.approx(0.5)

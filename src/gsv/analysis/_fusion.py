@@ -41,6 +41,9 @@ class Fusion:
     weights: list[FloatArray]  # (..., d, d) gain applied to each derivation's residual
     chi2: FloatArray  # consistency of the derivations with one another
     dof: int
+    #: derivations a GSV's ``fuse`` left out because they have no value at every query time
+    #: (fuse at one time, or over the times they share, to include them)
+    left_out: int = 0
 
     @property
     def p_value(self) -> FloatArray:
@@ -65,8 +68,12 @@ class Fusion:
         agree = (f"χ² = {float(chi[0]):.4g} (dof {self.dof}, p = {float(pv[0]):.3g}){where}"
                  if chi.size else "no times")
         shown = repr(v) if v.shape == () else f"{cls.__name__} of batch shape {v.shape}"
-        return (f"fusion of {len(self.derivations)} derivations of {first.frm} → {first.to}: "
-                f"{shown}; σ {format_value(cls, v.params, v.covariance)}; {agree}")
+        out = (f"fusion of {len(self.derivations)} derivations of {first.frm} → {first.to}: "
+               f"{shown}; σ {format_value(cls, v.params, v.covariance)}; {agree}")
+        if self.left_out:
+            out += (f"; {self.left_out} derivation{'s' * (self.left_out != 1)} without a value "
+                    "at every time left out (fuse at one time, or over the times they share)")
+        return out
 
 
 def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:

@@ -27,11 +27,15 @@ class AnalysisQueries:
         max_paths: int = DEFAULT_MAX_PATHS,
     ) -> Fusion:
         """Fuse up to ``n`` derivations of ``R_frm_to`` (those ``accept`` passes) into one
-        estimate, accounting for shared edges and dependencies (see :func:`gsv.fuse`)."""
+        estimate, accounting for shared edges and dependencies (see :func:`gsv.fuse`). A
+        derivation without a value at every time of ``t`` is left out (``left_out`` counts them,
+        and the printout says so)."""
         def once() -> Fusion:
             ds: Derivations = self.derivations(  # type: ignore[attr-defined]
                 frm, to, t, n=n, accept=accept, max_paths=max_paths)
-            return fuse(list(ds))
+            out = fuse(list(ds))
+            out.left_out = int(getattr(ds, "unavailable", 0) or 0)
+            return out
 
         # (the derivations are evaluated again: an edge another thread removed between the
         # two restarts the query on the new topology, as relationship() does)
