@@ -236,7 +236,7 @@ class TransformIngest:
 
     def seconds(self, ns: Any) -> FloatArray:
         """Float seconds of integer nanosecond stamps: ``(ns - epoch_ns) / 1e9`` (see
-        :func:`stamp_seconds`)."""
+        ``gsv.io._ros.stamp_seconds``: correctly rounded)."""
         return stamp_seconds(ns, self.epoch_ns)
 
     def add(self, messages: Any, *, static: bool = False) -> int:
