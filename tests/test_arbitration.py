@@ -326,3 +326,19 @@ def test_a_batch_no_single_derivation_covers_says_per_time_would():
     with pytest.raises(gsv.TimelineRangeError) as info:
         g.relationship("arm", "tool", [1.0, 12.0])
     assert "per_time" not in str(info.value)
+
+
+def test_parallel_derivations_are_told_apart_by_their_hops():
+    """Two navigators of one frame pair (parallel edges in two GSVs) printed as the same path
+    twice in explain() and gsv query; they now name their hops."""
+    g1, g2 = gsv.BasisGSV("nav1", gsv.Offset), gsv.BasisGSV("nav2", gsv.Offset)
+    g1.add_edge("MCI", "B", gsv.Offset(1.0, 1.0), name="primary")
+    g2.add_edge("MCI", "B", gsv.Offset(1.0, 4.0), name="backup")
+    g1.add_edge("B", "CAM", gsv.Offset(0.1))
+    c = gsv.CompositeGSV("c", [g1, g2])
+    text = c.derivations("MCI", "CAM", n=2).explain()
+    assert "MCI → B → CAM via MCI→B 'primary' [nav1], B→CAM [nav1]" in text
+    assert "via MCI→B 'backup' [nav2]" in text
+    alone = gsv.BasisGSV("one", gsv.Offset)
+    alone.add_edge("a", "b", gsv.Offset(1.0))
+    assert "via" not in alone.derivations("a", "b").explain()

@@ -669,10 +669,21 @@ def query(
                 if v.has_covariance else 0.0
         if explain:
             row["hops"] = [repr(h) for h in d.hops]
+        row["_via"] = ", ".join(repr(h) for h in d.hops)
         rows.append(row)
+    # paths through the same nodes (parallel edges: two navigators of one frame pair) are told
+    # apart by their hops
+    same: dict[tuple[str, ...], int] = {}
+    for row in rows:
+        same[tuple(row["path"])] = same.get(tuple(row["path"]), 0) + 1
+    for row in rows:
+        via = row.pop("_via")
+        row["shown"] = " → ".join(row["path"]) + (
+            f" via {via}" if same[tuple(row["path"])] > 1 else "")
     if as_json:
         print(_dumps({"graph": graph, "from": frm, "to": to, "t": t,
-                          "derivations": rows}, indent=2))
+                      "derivations": [{k: v for k, v in r.items() if k != "shown"}
+                                      for r in rows]}, indent=2))
         return
     table = _Table(title=f"{frm} → {to} in {graph}" + ("" if t is None else f" at t = {t!r} s"))
     rt = g.relation_type
@@ -695,8 +706,7 @@ def query(
             cells = [f"{row['db']:.6g}", f"{row['sigma_db']:.6g}"]
         else:
             cells = [f"{row['value']:.6g}", f"{row['sigma']:.6g}"]
-        table.add_row(str(row["rank"]), " → ".join(row["path"]), *cells,
-                      f"{row['utility']:.6g}")
+        table.add_row(str(row["rank"]), row["shown"], *cells, f"{row['utility']:.6g}")
     console.print(table)
     if explain:
         for row in rows:

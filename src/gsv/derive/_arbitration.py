@@ -83,12 +83,20 @@ class Derivations(list[Derivation]):
         """Why each candidate was accepted (and ranked), rejected, or had no data."""
         lines = [f"{self.tried} candidate paths (exhaustive: {self.exhaustive}); utility: "
                  f"{self.utility_doc}"]
-        for c in getattr(self, "candidates", []):
+        candidates = getattr(self, "candidates", [])
+        # paths through the same nodes (parallel edges: two navigators of one frame pair) are
+        # told apart by their hops
+        seen: dict[tuple[Any, ...], int] = {}
+        for c in candidates:
+            seen[tuple(c.path)] = seen.get(tuple(c.path), 0) + 1
+        for c in candidates:
             u = "" if c.utility is None else f"utility {c.utility:.6g}"
             rank = f"rank {c.rank}" if c.rank is not None else ""
             chosen = " ← chosen" if c.rank == 1 else ""
             extra = f" ({c.detail})" if c.detail else ""
             path = " → ".join(map(str, c.path))  # (an implicit graph's nodes: any hashable)
+            if seen[tuple(c.path)] > 1:
+                path += " via " + ", ".join(repr(h) for h in c.hops)
             lines.append(f"  {path:40s} {c.status:20s} {u:22s} {rank}{chosen}{extra}")
         return "\n".join(lines)
 
