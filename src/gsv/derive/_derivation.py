@@ -79,7 +79,11 @@ class Derivation:
     ) -> tuple[Relationship, BoolArray | bool]:
         if method != "first":
             check_method(method, samples, seed)
-        self.gsv._version_key()  # (an implicit graph releases edges of an older provider)
+        gsv = self.gsv
+        # the version first (an implicit graph reading it releases the edges of an older
+        # provider, checked next), then the table: a plan compiled from a newer table under an
+        # older version is merely rebuilt next time, never a stale plan kept under a newer one
+        version = gsv._version_key()
         for h in self.hops:
             if h.edge.gsv is None:
                 raise UnknownEdgeError(
@@ -89,10 +93,6 @@ class Derivation:
         if t is not None:
             t = as_times(t, f"derivation {self.frm!r}→{self.to!r}")
         masks: list[BoolArray] = []
-        gsv = self.gsv
-        # the version first, then the table: a plan compiled from a newer table under an older
-        # version is merely rebuilt next time, never a stale plan kept under a newer version
-        version = gsv._version_key()
         table = gsv._dependency_table()
         constant = False
         validate = False
