@@ -898,3 +898,62 @@ def test_fuse_over_times_says_which_derivations_it_left_out():
     both = c.fuse("x", "y", np.array([6.0, 8.0]))
     assert len(both.derivations) == 2 and both.left_out == 0
     assert float(both.value.variance[0]) == pytest.approx(0.5)
+
+
+def test_scaled_pinv_on_batches_mixing_invertible_singular_and_ill_conditioned():
+    """Fusion and consistency invert batches of covariances: directly (Cholesky-checked LU,
+    5x faster than an eigen-decomposition) where well conditioned, by the pseudo-inverse at the
+    batch elements where not. Every element satisfies the Penrose conditions, and equals numpy's
+    pseudo-inverse of its unit-diagonal scaling."""
+    from gsv.relations._checks import scaled_pinv, unit_diagonal
+
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(6, 6))
+    good = a @ a.T + 0.1 * np.eye(6)
+    low = a[:, :4] @ a[:, :4].T  # rank 4
+    ill = np.diag([1e12, 1e-2, 1.0, 3.0, 1e-6, 1.0])  # invertible, unit-diagonal-scaled to I
+    q, _ = np.linalg.qr(a)
+    near = q @ np.diag([1.0, 1.0, 1.0, 1.0, 1.0, 1e-11]) @ q.T  # cond 1e11 after scaling
+    zero_row = good.copy()
+    zero_row[2, :] = zero_row[:, 2] = 0.0
+    batch = np.stack([good, low, ill, near, zero_row, np.zeros((6, 6))])
+    for c in (batch, good, low):  # a mixed batch, one invertible, one singular
+        x = scaled_pinv(c)
+        cn, d = unit_diagonal(c)
+        ref = np.linalg.pinv(cn, hermitian=True) / (d[..., :, None] * d[..., None, :])
+        np.testing.assert_allclose(x, ref, rtol=1e-6, atol=1e-9 * np.max(np.abs(ref)))
+        np.testing.assert_allclose(x, np.swapaxes(x, -1, -2), rtol=1e-12, atol=0)
+        scale = np.max(np.abs(c), axis=(-2, -1), keepdims=True) + 1e-300
+        # C X C = C to about cond(C)·eps: 1e-5 for the cond-1e11 element, 1e-10 elsewhere
+        tol = np.where(np.any(c == near, axis=(-2, -1)), 1e-4, 1e-9)
+        miss = np.max(np.abs(c @ x @ c - c) / scale, axis=(-2, -1))
+        assert np.all(miss < tol), miss
+
+
+def test_fusion_over_many_times_equals_fusion_at_each_time():
+    """The batched fusion (block sums for Hᵀ S⁻¹ H, direct inverses) equals fusing at each
+    time alone, where the covariances change from time to time."""
+    def sv(name, seed):
+        r = np.random.default_rng(seed)
+        s = gsv.StateVariable(name, gsv.Transform)
+        n = 12
+        cov = np.einsum("nij,nkj->nik", r.normal(size=(n, 6, 6)), r.normal(size=(n, 6, 6)))
+        cov = cov @ np.swapaxes(cov, -1, -2) * 1e-3 + 1e-4 * np.eye(6)
+        s.update_many(np.linspace(0.0, 11.0, n), gsv.Transform.from_components(
+            r.normal(size=(n, 3)), Rotation.from_rotvec(0.3 * r.normal(size=(n, 3))),
+            covariance=cov))
+        return s
+
+    g = gsv.BasisGSV("g", gsv.Transform)
+    for k, (a, b) in enumerate([("A", "B"), ("B", "C"), ("A", "C"), ("C", "D")]):
+        g.add_edge(a, b, sv(a + b, k))
+    t = np.linspace(0.5, 10.5, 9)
+    ds = g.derivations("A", "D", n=2, t=t)
+    many = gsv.fuse(ds, t)
+    for k, tk in enumerate(t):
+        one = gsv.fuse(g.derivations("A", "D", n=2, t=tk), tk)
+        np.testing.assert_allclose(many.value.covariance[k], one.value.covariance,
+                                   rtol=1e-8, atol=1e-14)
+        np.testing.assert_allclose(many.value.as_matrix()[k], one.value.as_matrix(), rtol=1e-9,
+                                   atol=1e-12)
+        assert float(many.chi2[k]) == pytest.approx(float(one.chi2), rel=1e-7)

@@ -80,7 +80,8 @@ def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:
     """Best linear unbiased estimate from derivations of the same relationship, weighting each by
     its information and accounting for the correlation of shared edges and dependencies.
 
-    Works in the tangent space at the most certain derivation's value (first order); the result
+    Works in the tangent space at the most certain derivation's value at each time (first order:
+    a batch fuses each time as it would alone); the result
     carries the fused covariance ``(Hᵀ S⁻¹ H)⁻¹``.
     """
     _check_fusable(derivations)
@@ -91,8 +92,13 @@ def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:
     cls = gsv.relation_type
     dof = cls.dof
     lins = [linearize(d, t) for d in derivations]
-    traces = [float(np.mean(np.trace(x.value.covariance, axis1=-2, axis2=-1))) for x in lins]
-    ref = lins[int(np.argmin(traces))].value
+    # linearized at each time at that time's most certain derivation (a batch fuses exactly as
+    # each of its times alone would)
+    traces = np.stack([np.trace(x.value.covariance, axis1=-2, axis2=-1) for x in lins])
+    best = np.argmin(traces, axis=0)
+    params = np.stack([x.value._params for x in lins])  # (m, *batch, *param shape)
+    pick = best.reshape((1,) + best.shape + (1,) * (params.ndim - 1 - best.ndim))
+    ref_params = np.take_along_axis(params, pick, axis=0)[0]
     edges: list[Edge] = []
     stored: list[Relationship] = []
     for x in lins:
@@ -101,14 +107,14 @@ def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:
                 edges.append(e)
                 stored.append(s)
     m = len(lins)
-    batch = ref.shape
+    batch = lins[0].value.shape
     big_j = np.zeros(batch + (m * dof, len(edges) * dof))
     z = np.zeros(batch + (m * dof,))
     for k, x in enumerate(lins):
         for e, j in zip(x.edges, x.jacobians, strict=True):
             c = edges.index(e)
             big_j[..., k * dof : (k + 1) * dof, c * dof : (c + 1) * dof] = j
-        z[..., k * dof : (k + 1) * dof] = cls.core.difference(ref._params, x.value._params)
+        z[..., k * dof : (k + 1) * dof] = cls.core.difference(ref_params, x.value._params)
     cross: list[tuple[int, int, FloatArray]] = []
     for a in range(len(edges)):
         for b in range(a + 1, len(edges)):
@@ -121,20 +127,21 @@ def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:
     # its frame's origin have condition numbers near 1e14, and default tolerances lost whole
     # directions (two 25 m / 20 m lander fixes 1 737 km from the Moon's centre fused to 2e6 m)
     s_inv = scaled_pinv(s_mat)
-    h = np.tile(np.eye(dof), (m, 1))
-    info = h.T @ s_inv @ h
+    # H = [I; I; …] (m blocks): Hᵀ S⁻¹ sums S⁻¹'s block rows, Hᵀ S⁻¹ H all its blocks
+    ht_s_inv = s_inv.reshape(batch + (m, dof, m * dof)).sum(axis=-3)  # (..., d, m·d)
+    info = ht_s_inv.reshape(batch + (dof, m, dof)).sum(axis=-2)
     p = scaled_pinv(0.5 * (info + np.swapaxes(info, -1, -2)))
-    gain = p @ h.T @ s_inv  # (..., d, m·d)
+    gain = p @ ht_s_inv  # (..., d, m·d)
     delta = (gain @ z[..., None])[..., 0]
-    fused_params = cls.core.perturb(ref._params, delta)
+    fused_params = cls.core.perturb(ref_params, delta)
     p_sym: FloatArray = np.asarray(0.5 * (p + np.swapaxes(p, -1, -2)), dtype=np.float64)
     fused = cls.core.new(np.array(fused_params), p_sym, True)
-    resid = z - (h @ delta[..., None])[..., 0]
+    resid = z - np.tile(delta, m)  # z - H δ
     chi = np.einsum("...i,...ij,...j->...", resid, s_inv, resid)
     # Disagreement where the derivations are exactly known (outside the range of S) has no
     # finite Mahalanobis distance: chi² = inf, p = 0. (Without this, pinv would give 0.)
     outside = resid - (s_mat @ (s_inv @ resid[..., None]))[..., 0]
-    scale = max(1.0, float(np.max(np.abs(ref._params)))) if ref._params.size else 1.0
+    scale = max(1.0, float(np.max(np.abs(ref_params)))) if ref_params.size else 1.0
     exact_miss = np.linalg.norm(outside, axis=-1) > FUSE_EXACT_ATOL * scale
     chi = np.where(exact_miss, np.inf, chi)
     weights = [gain[..., :, k * dof : (k + 1) * dof] for k in range(m)]

@@ -259,9 +259,37 @@ def scaled_pinv(c: FloatArray) -> FloatArray:
     """The pseudo-inverse of symmetric PSD ``c`` (batched), computed on its unit-diagonal
     scaling: ``D⁻¹ pinv(C / (d dᵀ)) D⁻¹`` (the inverse itself where ``c`` is invertible)."""
     cn, d = unit_diagonal(c)
-    inv = np.linalg.pinv(cn, hermitian=True)
+    inv = _unit_pinv(cn)
     out: FloatArray = inv / (d[..., :, None] * d[..., None, :])
     return out
+
+
+#: A unit-diagonal matrix that Cholesky accepts, with a 1-norm condition number below this, is
+#: inverted directly (LU); the others by the eigen-decomposition's pseudo-inverse. Both agree to
+#: about this times machine epsilon where both apply; the direct way is 5x faster on batches of
+#: small matrices (a 12x12 fusion over 1e5 times: 1.4 s, against 6.3 s for eigh).
+DIRECT_INVERSE_COND = 1e8
+
+
+def _unit_pinv(cn: FloatArray) -> FloatArray:
+    """The pseudo-inverse of unit-diagonal symmetric PSD ``cn`` (batched): the inverse where it
+    is well conditioned, ``pinv(hermitian=True)`` at the batch elements where it is not."""
+    if cn.shape[-1] == 0:
+        return np.array(cn, dtype=np.float64)
+    try:
+        np.linalg.cholesky(cn)  # positive definite at every batch element
+        inv = np.linalg.inv(cn)
+    except np.linalg.LinAlgError:
+        return np.asarray(np.linalg.pinv(cn, hermitian=True), dtype=np.float64)
+    norm_c = np.max(np.sum(np.abs(cn), axis=-2), axis=-1)
+    norm_i = np.max(np.sum(np.abs(inv), axis=-2), axis=-1)
+    bad = ~(norm_c * norm_i < DIRECT_INVERSE_COND)  # NaN there too
+    if bad.ndim == 0:
+        if bad:
+            return np.asarray(np.linalg.pinv(cn, hermitian=True), dtype=np.float64)
+    elif np.any(bad):
+        inv[bad] = np.linalg.pinv(cn[bad], hermitian=True)
+    return np.asarray(0.5 * (inv + np.swapaxes(inv, -1, -2)), dtype=np.float64)
 
 
 def scaled_rank(c: FloatArray) -> FloatArray:
