@@ -5,6 +5,8 @@ builtin a Python programmer expects, with a message saying what was expected and
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from catalogue import Row, check, rows_params
 from scipy.spatial.transform import Rotation
@@ -333,3 +335,49 @@ def test_covariance_fast_path_decides_like_the_eigenvalue_check(monkeypatch) -> 
     kinds = {f[0] for f in full}
     assert {"accepted", "CovarianceError"} <= kinds, kinds  # both decisions are exercised
     assert sum(f[0] == "accepted" for f in full) >= 60
+
+
+# ---------------------------------------------------------------- the scalar types' one-number lane
+_NUMBERS = [0.0, 1.0, 2, 7.5, -1.0, -3, 0.5e-300, 1e308, 10**400, -(10**400), float("nan"),
+            float("inf"), -float("inf"), True, False, np.float64(2.5), np.float64(-2.5)]
+
+
+def _made(make, *args, **kwargs) -> tuple[str, object]:
+    try:
+        v = make(*args, **kwargs)
+    except Exception as exc:  # the outcomes are compared, whatever they are
+        return type(exc).__name__, str(exc)
+    return "made", (v.shape, v.params.tolist(), None if v.covariance is None else
+                    v.covariance.tolist(), v.params.flags.writeable)
+
+
+def test_one_plain_number_builds_what_its_array_builds() -> None:
+    """Traversability, Gain, Offset and Link build one plain Python number without the array
+    checks (75 -> 5 µs, 500 -> 3 µs for a Link; implicit graphs build one per move). Each
+    number, good or bad, with each variance or std, gives the value or the error that the same
+    number as a 0-d array gives."""
+    def arr(x):
+        try:
+            return np.asarray(x, dtype=np.float64) if not isinstance(x, int) or abs(x) < 2**63 \
+                else x
+        except OverflowError:
+            return x
+
+    cases = 0
+    for x in _NUMBERS:
+        for spread in ({}, {"variance": 0.25}, {"std": 0.5}, {"variance": -1.0}, {"std": -1.0},
+                       {"std": 1e200}, {"variance": float("nan")}, {"std": 3}):
+            for make in (gsv.Traversability, gsv.Offset,
+                         lambda v, **k: gsv.Link(v, symmetric=True, **k),
+                         lambda v, **k: gsv.Link(v, symmetric=False, **k)):
+                plain = _made(make, x, **spread)
+                spread_arr = {k: np.asarray(v, dtype=np.float64) for k, v in spread.items()}
+                assert plain == _made(make, arr(x), **spread_arr), (x, spread, make)
+                cases += 1
+        for spread in ({}, {"log_variance": 0.1}, {"db_std": 0.5}, {"log_variance": -1.0}):
+            plain = _made(gsv.Gain, x, **spread)
+            spread_arr = {k: np.asarray(v, dtype=np.float64) for k, v in spread.items()}
+            assert plain == _made(gsv.Gain, arr(x), **spread_arr), (x, spread)
+            cases += 1
+    assert cases > 500
+    assert gsv.Gain(1e-300).params.tolist() == [math.log(1e-300)]

@@ -43,6 +43,24 @@ def as_float_array(x: Any, name: str) -> FloatArray:
     return arr
 
 
+_PLAIN_NUMBERS = (float, int, np.float64)
+
+
+def plain_float(x: Any) -> float | None:
+    """``x`` as a float when it is one plain finite number (a Python float or int, not a bool;
+    a numpy float64), else None: the one-value fast lane of the scalar types' constructors,
+    which then skip the array checks that a single number cannot fail (about 10 µs instead of
+    60 µs). Anything else takes the array path, with its messages."""
+    if type(x) in _PLAIN_NUMBERS:
+        try:
+            f = float(x)
+        except OverflowError:  # an int beyond float64: the array path says so
+            return None
+        if math.isfinite(f):
+            return f
+    return None
+
+
 def check_trailing(arr: FloatArray, trailing: tuple[int, ...], name: str) -> tuple[int, ...]:
     """Check ``arr.shape == batch + trailing``; return the batch shape."""
     k = len(trailing)

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar
 
 import numpy as np
 
 from .._arrays import FloatArray
 from ..errors import CovarianceError, InvalidArgumentError, InvalidValueError
-from ._checks import as_float_array, check_finite
+from ._checks import as_float_array, check_finite, plain_float
 from ._scalar import AdditiveScalar, AdditiveScalarCore, scalar_std
 
 #: dB per neper of power: 10 / ln(10); a dB standard deviation is this times ln's.
@@ -63,6 +64,10 @@ class Gain(AdditiveScalar):
                 "ln(gain)) or db_std= (dB), not "
                 + ("variance=" if variance is not None else "std=")
             )
+        one = plain_float(gain)
+        if one is not None and one > 0.0:  # one plain ratio (fast lane)
+            self._init_log(math.log(one), log_variance, db_std)
+            return
         g = as_float_array(gain, "Gain")
         check_finite(g, "Gain")
         if np.any(g <= 0):
@@ -84,6 +89,10 @@ class Gain(AdditiveScalar):
                 log_variance = (s / DB_PER_LN) ** 2
             check_finite(log_variance, "Gain db_std squared (the log-variance)")
         lv = 0.0 if log_variance is None else log_variance
+        one = plain_float(lg)
+        if one is not None and abs(one) <= self.core.param_bound:  # one plain number
+            self._set_scalar(one, lv, "ln(Gain)", "Gain log_variance")
+            return
         lga = np.asarray(lg, dtype=np.float64)
         if np.any(np.abs(lga) > self.core.param_bound):
             worst = float(lga.flat[int(np.argmax(np.abs(lga)))])

@@ -9,7 +9,7 @@ import numpy as np
 from .._arrays import FloatArray
 from ..errors import ArgumentTypeError, CovarianceError, InvalidValueError
 from ._base import Relationship
-from ._checks import as_float_array, broadcast_batch, check_finite
+from ._checks import as_float_array, broadcast_batch, check_finite, plain_float
 from ._core import RelationshipCore
 from ._scalar import scalar_std, variance_from
 
@@ -126,9 +126,21 @@ class Link(Relationship):
     def __init__(
         self, rate: Any, variance: Any = None, symmetric: Any = False, *, std: Any = None
     ) -> None:
+        v_in = variance_from(variance, std, "Link", "bit/s")
+        one, v1 = plain_float(rate), plain_float(v_in)
+        if (one is not None and one >= 0.0 and v1 is not None and v1 >= 0.0
+                and (symmetric is True or symmetric is False)):  # one plain link (fast lane)
+            p1 = np.array([one, 1.0 if symmetric else 0.0])
+            p1.flags.writeable = False
+            c1 = None
+            if v1:
+                c1 = np.array([[v1]])
+                c1.flags.writeable = False
+            self._params, self._cov, self._known, self._rate = p1, c1, True, None
+            return
         r = as_float_array(rate, "Link rate")
         check_finite(r, "Link rate")
-        var = as_float_array(variance_from(variance, std, "Link", "bit/s"), "Link variance")
+        var = as_float_array(v_in, "Link variance")
         check_finite(var, "Link variance")
         sym_in = np.asarray(symmetric)
         if sym_in.dtype.kind not in "biuf" or (

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -9,7 +10,7 @@ import numpy as np
 from .._arrays import FloatArray
 from ..errors import CovarianceError, InvalidArgumentError
 from ._base import Relationship
-from ._checks import as_float_array, broadcast_batch, check_finite
+from ._checks import as_float_array, broadcast_batch, check_finite, plain_float
 from ._core import RelationshipCore
 
 S = TypeVar("S", bound=Relationship)
@@ -30,6 +31,9 @@ def variance_from(variance: Any, std: Any, what: str, unit: str = "") -> Any:
         raise InvalidArgumentError(
             f"{what}: give variance= or std=, not both (got variance={variance!r}, std={std!r})"
         )
+    one = plain_float(std)
+    if one is not None and one >= 0.0 and math.isfinite(one * one):  # one plain std
+        return one * one
     s = as_float_array(std, f"{what} std")
     check_finite(s, f"{what} std")
     if np.any(s < 0):
@@ -94,6 +98,19 @@ class AdditiveScalar(Relationship):
         self, param: Any, variance: Any, what: str, what_var: str
     ) -> tuple[int, ...]:
         """Validate and store one parameter and its variance per value; returns the batch."""
+        pf, vf = plain_float(param), plain_float(variance)
+        if pf is not None and vf is not None and vf >= 0.0:  # one plain number (fast lane)
+            one = np.array([pf])
+            one.setflags(write=False)
+            var1 = None
+            if vf:
+                var1 = np.array([[vf]])
+                var1.setflags(write=False)
+            self._params = one
+            self._cov = var1
+            self._known = True
+            self._rate = None
+            return ()
         p = as_float_array(param, what)
         check_finite(p, what)
         var = as_float_array(variance, what_var)

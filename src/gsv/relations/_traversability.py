@@ -9,7 +9,7 @@ import numpy as np
 from .._arrays import FloatArray
 from ..errors import InvalidValueError
 from ._base import Relationship
-from ._checks import as_float_array, check_finite
+from ._checks import as_float_array, check_finite, plain_float
 from ._scalar import AdditiveScalar, AdditiveScalarCore, scalar_std, variance_from
 
 
@@ -74,6 +74,10 @@ class Traversability(AdditiveScalar):
 
     def __init__(self, cost: Any, variance: Any = None, *, std: Any = None) -> None:
         var = variance_from(variance, std, "traversal cost")
+        one = plain_float(cost)
+        if one is not None and one >= 0.0:  # one plain cost: nothing more to check here
+            self._set_scalar(one, var, "traversal cost", "traversal cost variance")
+            return
         c = as_float_array(cost, "traversal cost")
         check_finite(c, "traversal cost")
         self.core.check_params(c)
