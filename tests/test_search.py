@@ -199,6 +199,25 @@ def test_avoid_and_prefer_take_an_implicit_graphs_tuple_nodes():
         b.derivation("x", "y", avoid=[(1, 0)])
 
 
+def test_a_hinted_search_of_an_infinite_implicit_graph_stops_when_no_more_paths_come():
+    """prefer= on an infinite lattice enumerated partial paths best first until the whole
+    budget (100 000 expansions, 5 s) was spent looking for 62 more paths that do not exist; it
+    now stops after 20x the first path's work (at least 1000) without a new one, as Yen's spur
+    searches do: both paths, not exhaustive."""
+    g = gsv.ImplicitGSV("lattice", gsv.Traversability, _Lattice())
+    ds = g.derivations((0, 0), (1, 1), n=4, prefer=[(0, 1)])
+    assert sorted(d.path for d in ds) == [((0, 0), (0, 1), (1, 1)), ((0, 0), (1, 0), (1, 1))]
+    assert ds[0].path == ((0, 0), (0, 1), (1, 1))  # the preferred one (cost 3 against 3)
+    assert not ds.exhaustive
+    stats = ds.search_stats
+    assert stats is not None and stats.stalled and stats.budget_hit
+    assert stats.expanded <= 1100  # the last path came after a few; then 1000 without one
+    # a priority that leads to the goal: still the cheapest route, found first
+    far = g.derivations((0, 0), (3, 2), n=1, prefer=[(1, 0)],
+                        priority=lambda p: float(p.value.cost))
+    assert float(far[0].value.cost) == 7.0
+
+
 @pytest.mark.parametrize("t", [None, 0.0])
 def test_the_fast_lane_does_not_skip_the_best_route(t):
     """relationship(max_paths=1) of a route type bound the one fewest-hop candidate (rate 1)

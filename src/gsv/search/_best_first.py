@@ -110,6 +110,9 @@ class SearchStats:
     budget_hit: bool = False
     #: True when the search ran out of partial paths (every path was found)
     exhausted: bool = False
+    #: True when it stopped at its stall limit (``stall=``: no further path within that many
+    #: expansions of the last one); ``budget_hit`` is then True too
+    stalled: bool = False
 
 
 #: Nodes a best-first search labels with exact distances to its goal (bounded work per query;
@@ -198,6 +201,7 @@ def best_first_paths(
     banned_edges: frozenset[int] | set[int] = frozenset(),
     hop_cost: Callable[[Hop], float] | None = None,
     compose: Callable[[Any, Any], Any] | None = None,
+    stall: tuple[int, int] | None = None,
 ) -> Iterator[tuple[Hop, ...]]:
     """Simple paths from ``src`` to ``dst``, explored best first.
 
@@ -220,6 +224,11 @@ def best_first_paths(
 
     At most ``max_expansions`` partial paths are expanded; then the search stops and sets
     ``stats.budget_hit`` (it did not prove that no more paths exist).
+
+    ``stall=(factor, floor)`` (an implicit graph, possibly infinite, where the enumeration of
+    further paths never runs out of partial paths): once a path is found, the search also stops
+    after ``max(floor, factor × the expansions the first path took)`` expansions without a new
+    one (``stats.stalled`` and ``budget_hit``), as each spur search of Yen's algorithm does.
     """
     st = stats if stats is not None else SearchStats()
     if heuristic and priority is None:
@@ -255,12 +264,20 @@ def best_first_paths(
     closed: set[str] = set()
     banned = bool(banned_nodes or banned_edges)
     pop, push = heapq.heappop, heapq.heappush
+    patience = last = -1  # (stall) expansions allowed without a new path; when the last was
     while heap:
         _, _, p = pop(heap)
         node = p._node
         if node == dst and p.hop is not None:
+            if stall is not None:
+                if patience < 0:
+                    patience = max(stall[1], stall[0] * max(st.expanded, 1))
+                last = st.expanded
             yield p.hops
             continue
+        if patience >= 0 and st.expanded - last >= patience:
+            st.budget_hit = st.stalled = True
+            return
         if first_visit_only:
             if node in closed:
                 continue

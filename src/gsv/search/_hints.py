@@ -29,7 +29,7 @@ from ..graph import Edge, Graph, GraphView, Hop, show
 from ._best_first import PartialPath, SearchStats, best_first_paths, fewest_hop_paths
 from ._callbacks import bool_result, number_result
 from ._collect import take
-from ._simple import VisitBudget, simple_paths
+from ._simple import SPUR_FACTOR, SPUR_FLOOR, VisitBudget, simple_paths
 
 __all__ = [
     "DEFAULT_SEARCH_BUDGET",
@@ -267,6 +267,9 @@ class _HintedSearch:
             # expanded once (the first path found is the best for a consistent priority, cost
             # so far plus an admissible heuristic), not every partial path to it
             first_visit_only=self.max_paths == 1 and self.priority is not None,
+            # an implicit graph may be infinite: no further path within a multiple of the
+            # first's work ends the enumeration (not exhaustive)
+            stall=None if both_ends else (SPUR_FACTOR, SPUR_FLOOR),
         )
 
     def _collect(
