@@ -362,3 +362,47 @@ def test_ck_type2_matches_pxform_and_ckgpav(tmp_path, spice):
         g.relationship("J2000", "SC_BUS", t=gap)
     with pytest.raises(sp.utils.exceptions.SpiceyError):
         spice.pxform("SC_BUS", "J2000", float(gap))
+
+
+CENTER_FK = r"""KPL/FK
+\begindata
+FRAME_SC_BUS              = -999000
+FRAME_-999000_NAME        = 'SC_BUS'
+FRAME_-999000_CLASS       = 3
+FRAME_-999000_CLASS_ID    = -999000
+FRAME_-999000_CENTER      = {center}
+CK_-999000_SCLK           = -999
+NAIF_BODY_NAME            = ( 'MY PROBE' )
+NAIF_BODY_CODE            = ( -999 )
+\begintext
+"""
+
+
+@pytest.mark.parametrize("center", ["'EARTH'", "' earth  barycenter '", "'SSB'", "'My Probe'",
+                                    "399"])
+def test_fk_center_given_by_name(tmp_path, spice, center):
+    """FRAME_<id>_CENTER may name the body (SPICE allows it): the id is frinfo's (it was read
+    as body 0, the solar system barycentre, for any name); read_ck(centers=True) starts the CK
+    edge at that body's node."""
+    from gsv.io._fk import frame_table
+    from gsv.io._textkernel import read_text_kernel
+
+    fk = write(tmp_path / "c.tf", CENTER_FK.format(center=center))
+    spice.furnsh(str(fk))
+    want = spice.frinfo(-999000)[0]
+    assert frame_table(read_text_kernel(fk))[-999000].center == want
+    rng = np.random.default_rng(3)
+    ticks = np.arange(1_000.0, 50_000.0, 1_000.0)
+    ck = write_ck(tmp_path / "c.bc", [segment(rng, ticks, ticks[:1], av=False)])
+    sclk = write(tmp_path / "sc.tsc", SCLK.format(system=1))
+    g = read_ck(ck, sclk=sclk, fk=fk, centers=True)
+    assert [(e.frm, e.to) for e in g.edges] == [(gsv.io.naif_name(want), "SC_BUS")]
+
+
+def test_fk_center_unknown_name(tmp_path):
+    """An unknown centre name is a FormatError naming the file, the variable and the name."""
+    fk = write(tmp_path / "c.tf", CENTER_FK.format(center="'EARTHH'"))
+    with pytest.raises(FormatError, match=r"c\.tf, line 7: FRAME_-999000_CENTER: unknown body "
+                                          r"name 'EARTHH'; did you mean 'EARTH'") as info:
+        read_fk(fk)
+    assert info.value.line == 7

@@ -2,8 +2,9 @@
 
 A frame is declared by ``FRAME_<name> = <id>`` and ``FRAME_<id>_NAME``, ``_CLASS``
 (3: CK frame, its attitude from a C-kernel of instrument ``_CLASS_ID``; 4: TK frame, a fixed
-offset), ``_CENTER``. A TK frame's offset from ``TKFRAME_<id>_RELATIVE`` (a frame name) is
-``TKFRAME_<id>_SPEC``:
+offset), ``_CENTER`` (a body id, or a body name as ``bodn2c`` reads it: the kernel's
+``NAIF_BODY_NAME`` / ``NAIF_BODY_CODE`` pairs, then the built-in table). A TK frame's
+offset from ``TKFRAME_<id>_RELATIVE`` (a frame name) is ``TKFRAME_<id>_SPEC``:
 
 - ``'MATRIX'``: ``TKFRAME_<id>_MATRIX``, nine numbers in column order;
 - ``'ANGLES'``: ``_ANGLES`` (three), ``_AXES`` (three of 1, 2, 3), ``_UNITS`` (``'DEGREES'``,
@@ -29,10 +30,10 @@ from scipy.spatial.transform import Rotation
 
 from .._arrays import FloatArray
 from ..api import BasisGSV
-from ..errors import ArgumentTypeError
+from ..errors import ArgumentTypeError, InvalidArgumentError
 from ..relations import Transform
 from ._format import FormatError
-from ._naif import FRAMES
+from ._naif import FRAMES, naif_id
 from ._textkernel import TextKernel, read_text_kernel
 
 __all__ = ["FrameInfo", "frame_table", "read_fk", "tk_rotation"]
@@ -87,11 +88,39 @@ def frame_table(kernel: TextKernel) -> dict[int, FrameInfo]:
         declared = kernel.get(f"FRAME_{name}")
         if declared is not None and declared != [float(fid)]:
             raise kernel.error(f"FRAME_{name}", f"{declared!r}; FRAME_{fid}_NAME says {fid}")
-        center_v = kernel.get(f"FRAME_{fid}_CENTER")
-        center = _int(kernel, f"FRAME_{fid}_CENTER") if isinstance(center_v[0], float) else 0
         out[fid] = FrameInfo(fid, name, _int(kernel, f"FRAME_{fid}_CLASS"),
-                             _int(kernel, f"FRAME_{fid}_CLASS_ID"), center)
+                             _int(kernel, f"FRAME_{fid}_CLASS_ID"), _center(kernel, fid))
     return out
+
+
+def _body_names(kernel: TextKernel) -> dict[str, int]:
+    """The kernel's own body names (``NAIF_BODY_NAME`` / ``NAIF_BODY_CODE``, as ``boddef``),
+    keyed as ``bodn2c`` compares names; a later pair wins."""
+    names = kernel.strings("NAIF_BODY_NAME") if "NAIF_BODY_NAME" in kernel else None
+    if not names:
+        return {}
+    codes = kernel.numbers("NAIF_BODY_CODE", len(names), anchor="NAIF_BODY_NAME")
+    return {" ".join(n.upper().split()): int(c) for n, c in zip(names, codes, strict=True)}
+
+
+def _center(kernel: TextKernel, fid: int) -> int:
+    """``FRAME_<id>_CENTER``: a NAIF body id, or a body name (SPICE allows both), looked up in
+    the kernel's ``NAIF_BODY_NAME`` table, then in the built-in one (``bodn2c``)."""
+    var = f"FRAME_{fid}_CENTER"
+    if isinstance(kernel.get(var)[0], float):
+        return _int(kernel, var)
+    names = kernel.strings(var)
+    if not names or len(names) != 1 or not names[0].strip():
+        raise kernel.error(var, f"{names!r}; expected one body id or one body name in quotes")
+    own = _body_names(kernel).get(" ".join(names[0].upper().split()))
+    if own is not None:
+        return own
+    try:
+        return naif_id(names[0])
+    except InvalidArgumentError as exc:
+        hint = str(exc).split("unknown body name ", 1)[-1]
+        raise kernel.error(var, f"unknown body name {hint}; give the body's NAIF id, or "
+                           "declare the name with NAIF_BODY_NAME / NAIF_BODY_CODE") from None
 
 
 def _tk_var(kernel: TextKernel, info: FrameInfo, part: str) -> str:
