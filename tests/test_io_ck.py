@@ -406,3 +406,54 @@ def test_fk_center_unknown_name(tmp_path):
                                           r"name 'EARTHH'; did you mean 'EARTH'") as info:
         read_fk(fk)
     assert info.value.line == 7
+
+
+CASE_FK = r"""KPL/FK
+\begindata
+FRAME_SC_BUS              = -999000
+FRAME_-999000_NAME        = ' sc_bus '
+FRAME_-999000_CLASS       = 3
+FRAME_-999000_CLASS_ID    = -999000
+FRAME_-999000_CENTER      = -999
+CK_-999000_SCLK           = -999
+FRAME_CAM                 = -999100
+FRAME_-999100_NAME        = 'Cam'
+FRAME_-999100_CLASS       = 4
+FRAME_-999100_CLASS_ID    = -999100
+FRAME_-999100_CENTER      = -999
+TKFRAME_Cam_RELATIVE      = 'Sc_Bus'
+TKFRAME_Cam_SPEC          = 'MATRIX'
+TKFRAME_Cam_MATRIX        = ( 0 1 0 -1 0 0 0 0 1 )
+FRAME_CAM2                = -999200
+FRAME_-999200_NAME        = 'CAM2'
+FRAME_-999200_CLASS       = 4
+FRAME_-999200_CLASS_ID    = -999200
+FRAME_-999200_CENTER      = -999
+TKFRAME_-999200_RELATIVE  = ' j2000'
+TKFRAME_-999200_SPEC      = 'ANGLES'
+TKFRAME_-999200_UNITS     = 'DEGREES'
+TKFRAME_-999200_AXES      = ( 3, 1, 3 )
+TKFRAME_-999200_ANGLES    = ( 10.0, 20.0, 30.0 )
+\begintext
+"""
+
+
+def test_frame_names_case_insensitive(tmp_path, spice):
+    """Frame names in an FK and the frames a CK refers to are case-insensitive (and blanks
+    around them ignored), as in SPICE: 'j2000', 'Sc_Bus' and 'Cam' are the nodes J2000,
+    SC_BUS and CAM (they were separate nodes), and the whole chain matches pxform."""
+    fk = write(tmp_path / "case.tf", CASE_FK)
+    sclk = write(tmp_path / "sc.tsc", SCLK.format(system=1))
+    rng = np.random.default_rng(5)
+    ticks = np.arange(1_000.0, 50_000.0, 1_000.0)
+    ck = write_ck(tmp_path / "c.bc", [segment(rng, ticks, ticks[:1], av=False, ref="j2000")])
+    for k in (fk, sclk, ck):
+        spice.furnsh(str(k))
+    assert set(read_fk(fk).nodes) == {"SC_BUS", "CAM", "CAM2", "J2000"}
+    g = read_ck(ck, sclk=sclk, fk=fk)
+    assert set(g.nodes) == {"SC_BUS", "CAM", "CAM2", "J2000"}
+    et = read_sclk(sclk, SC).to_et(np.linspace(ticks[0], ticks[-1], 20))
+    for frame in ("CAM", "CAM2"):
+        want = np.array([spice.pxform(frame, "J2000", float(t)) for t in et])
+        got = g.relationship("J2000", frame, t=et).as_matrix()[:, :3, :3]
+        assert np.max(np.abs(got - want)) <= 1e-12

@@ -17,6 +17,9 @@ Each gives the matrix that takes a vector's components in the TK frame to the re
 frame, ``pxform(tk, relative)`` (checked against CSPICE for all three), which is exactly
 gsv's rotation of the edge ``relative -> tk`` (``pxform(relative, tk)`` transposed). The
 ``TKFRAME_`` variables may name the frame by id or by name, as SPICE allows.
+
+Frame names are compared as SPICE compares them, upper case and stripped: the nodes are
+``FRAME_<id>_NAME`` and ``TKFRAME_<id>_RELATIVE`` so normalised (``'j2000'`` is ``J2000``).
 """
 
 from __future__ import annotations
@@ -36,7 +39,7 @@ from ._format import FormatError
 from ._naif import FRAMES, naif_id
 from ._textkernel import TextKernel, read_text_kernel
 
-__all__ = ["FrameInfo", "frame_table", "read_fk", "tk_rotation"]
+__all__ = ["FrameInfo", "frame_key", "frame_table", "read_fk", "tk_rotation"]
 
 _UNITS = {
     "RADIANS": 1.0, "DEGREES": np.pi / 180.0, "ARCMINUTES": np.pi / 180.0 / 60.0,
@@ -78,16 +81,18 @@ def frame_table(kernel: TextKernel) -> dict[int, FrameInfo]:
         names = kernel.strings(var)
         if not names or len(names) != 1 or not names[0].strip():
             raise kernel.error(var, "expected one frame name in quotes")
-        name = names[0].strip()
+        raw = names[0].strip()
+        name = frame_key(raw)
         for part in ("CLASS", "CLASS_ID", "CENTER"):
             if f"FRAME_{fid}_{part}" not in kernel:
                 raise FormatError(
                     f"frame {name} ({fid}): missing variable FRAME_{fid}_{part}",
                     path=kernel.lines[var][0], line=kernel.lines[var][1],
                 )
-        declared = kernel.get(f"FRAME_{name}")
-        if declared is not None and declared != [float(fid)]:
-            raise kernel.error(f"FRAME_{name}", f"{declared!r}; FRAME_{fid}_NAME says {fid}")
+        for key in dict.fromkeys((f"FRAME_{raw}", f"FRAME_{name}")):
+            declared = kernel.get(key)
+            if declared is not None and declared != [float(fid)]:
+                raise kernel.error(key, f"{declared!r}; FRAME_{fid}_NAME says {fid}")
         out[fid] = FrameInfo(fid, name, _int(kernel, f"FRAME_{fid}_CLASS"),
                              _int(kernel, f"FRAME_{fid}_CLASS_ID"), _center(kernel, fid))
     return out
@@ -123,9 +128,19 @@ def _center(kernel: TextKernel, fid: int) -> int:
                            "declare the name with NAIF_BODY_NAME / NAIF_BODY_CODE") from None
 
 
+def frame_key(name: str) -> str:
+    """A frame name as SPICE compares frame names (``namfrm``): upper case, stripped. Every
+    frame node gsv makes from a kernel is named so (``'j2000'`` is the node ``J2000``)."""
+    return name.strip().upper()
+
+
 def _tk_var(kernel: TextKernel, info: FrameInfo, part: str) -> str:
     for key in (f"TKFRAME_{info.id}_{part}", f"TKFRAME_{info.name}_{part}"):
         if key in kernel:
+            return key
+    by_name = f"TKFRAME_{info.name}_{part}"  # the name spelled in another case
+    for key in kernel.values:
+        if key.upper() == by_name:
             return key
     return f"TKFRAME_{info.id}_{part}"
 
@@ -176,7 +191,7 @@ def tk_rotation(kernel: TextKernel, info: FrameInfo) -> tuple[str, FloatArray]:
         rot = Rotation.from_quat([q[1], q[2], q[3], q[0]]).as_matrix()
     else:
         raise kernel.error(spec_var, f"{spec[0]!r}; supported: 'MATRIX', 'ANGLES', 'QUATERNION'")
-    return rel[0].strip(), rot
+    return frame_key(rel[0]), rot
 
 
 def _frame_rotation(angle: float, axis: int) -> FloatArray:
