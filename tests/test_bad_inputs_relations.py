@@ -259,6 +259,12 @@ ROWS: list[Row] = [
     Row("express a tensor batch that does not broadcast", lambda w: gsv.relations.express(
         gsv.Tensor("B", np.tile(np.eye(3), (2, 1, 1))), T(np.zeros((5, 3))), "A"),
         gsv.BatchShapeError, "Tensor's batch shape (2,)", ValueError),
+    Row("an Offset given as text (a column read as strings)", lambda w: gsv.Offset("1.5"),
+        gsv.ShapeError, "not text ('1.5'): convert it first", ValueError),
+    Row("a translation holding text", lambda w: T(["1", "2", "3"]), gsv.ShapeError,
+        "translation must be an array of numbers, not text", ValueError),
+    Row("a numpy array of strings", lambda w: gsv.Traversability(np.array(["2"])),
+        gsv.ShapeError, "not text", ValueError),
     Row("point with NaN", lambda w: gsv.Point("A", [0.0, np.nan, 0.0]), gsv.NonFiniteError,
         "every number must be finite.", ValueError),
     Row("conversion of a covariance that is not PSD", lambda w: conv.from_gtsam(

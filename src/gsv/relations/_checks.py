@@ -30,6 +30,11 @@ def as_float_array(x: Any, name: str) -> FloatArray:
         raise ShapeError(f"{name} must be an array of real numbers; got a complex array")
     if x is None:  # numpy would make it NaN, and the message would be about NaN
         raise ArgumentTypeError(f"{name} must be a number or an array of numbers; got None")
+    if _holds_text(x):  # numpy would parse "1.5" (a column read as text, silently accepted)
+        raise ShapeError(
+            f"{name} must be an array of numbers, not text ({str(x)[:60]!r}): convert it "
+            "first (float(...), or np.asarray(..., dtype=float))"
+        )
     try:
         arr = np.asarray(x, dtype=np.float64)
     except OverflowError:  # a Python int beyond float64
@@ -59,6 +64,17 @@ def plain_float(x: Any) -> float | None:
         if math.isfinite(f):
             return f
     return None
+
+
+def _holds_text(x: Any) -> bool:
+    """A string, bytes, a numpy array of them, or a (nested) list or tuple holding one."""
+    if isinstance(x, str | bytes):
+        return True
+    if isinstance(x, np.ndarray):
+        return x.dtype.kind in "US"
+    if isinstance(x, list | tuple):
+        return any(_holds_text(v) for v in x)
+    return False
 
 
 def check_trailing(arr: FloatArray, trailing: tuple[int, ...], name: str) -> tuple[int, ...]:
