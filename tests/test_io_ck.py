@@ -457,3 +457,56 @@ def test_frame_names_case_insensitive(tmp_path, spice):
         want = np.array([spice.pxform(frame, "J2000", float(t)) for t in et])
         got = g.relationship("J2000", frame, t=et).as_matrix()[:, :3, :3]
         assert np.max(np.abs(got - want)) <= 1e-12
+
+
+def inertial_fk(relatives) -> str:
+    out = ["KPL/FK", "\\begindata"]
+    for k, rel in enumerate(relatives):
+        fid = -999300 - k
+        out += [f"FRAME_TK{k} = {fid}", f"FRAME_{fid}_NAME = 'TK{k}'", f"FRAME_{fid}_CLASS = 4",
+                f"FRAME_{fid}_CLASS_ID = {fid}", f"FRAME_{fid}_CENTER = -999",
+                f"TKFRAME_{fid}_RELATIVE = '{rel}'", f"TKFRAME_{fid}_SPEC = 'ANGLES'",
+                f"TKFRAME_{fid}_UNITS = 'DEGREES'", f"TKFRAME_{fid}_AXES = ( 1, 2, 3 )",
+                f"TKFRAME_{fid}_ANGLES = ( {10 + k}, {-20 - k}, {30 + 2 * k} )"]
+    return "\n".join(out + ["\\begintext", ""])
+
+
+def test_fk_relative_to_builtin_inertial_frames(tmp_path, spice):
+    """TK frames relative to built-in inertial frames other than J2000 join J2000 through
+    that frame's constant edge J2000 -> frame (they were dead ends): pxform(TKk, 'J2000') to
+    1e-15, and only the frames referred to get an edge, once even when read into twice."""
+    rels = ["ECLIPJ2000", "B1950", "galactic", "FK4", "MARSIAU", "DE-118", "J2000"]
+    fk = write(tmp_path / "i.tf", inertial_fk(rels))
+    spice.furnsh(str(fk))
+    g = read_fk(fk)
+    assert set(g.nodes) == {f"TK{k}" for k in range(len(rels))} | {
+        "J2000", "ECLIPJ2000", "B1950", "GALACTIC", "FK4", "MARSIAU", "DE-118"}
+    for k in range(len(rels)):
+        got = g.relationship("J2000", f"TK{k}").as_matrix()[:3, :3]
+        assert np.max(np.abs(got - np.array(spice.pxform(f"TK{k}", "J2000", 0.0)))) <= 1e-15
+    for rel in ("ECLIPJ2000", "B1950", "GALACTIC"):
+        got = g.relationship(rel, "J2000").as_matrix()[:3, :3]
+        assert np.max(np.abs(got - np.array(spice.pxform("J2000", rel, 0.0)))) <= 1e-15
+    n = len(g.edges)
+    read_fk(write(tmp_path / "j.tf", inertial_fk(["ECLIPJ2000"]).replace("TK0", "TKX")
+                  .replace("-999300", "-999400")), into=g)
+    assert len(g.edges) == n + 1
+
+
+def test_ck_relative_to_eclipj2000(tmp_path, spice):
+    """A CK segment referenced to ECLIPJ2000 (and a TK frame on B1950) relates to J2000:
+    pxform('SC_BUS', 'J2000') to 1e-12."""
+    fk = write(tmp_path / "sc.tf", FK + inertial_fk(["B1950"]))
+    sclk = write(tmp_path / "sc.tsc", SCLK.format(system=1))
+    rng = np.random.default_rng(8)
+    ticks = np.arange(1_000.0, 50_000.0, 1_000.0)
+    ck = write_ck(tmp_path / "e.bc", [segment(rng, ticks, ticks[:1], av=False,
+                                              ref="ECLIPJ2000")])
+    for k in (fk, sclk, ck):
+        spice.furnsh(str(k))
+    g = read_ck(ck, sclk=sclk, fk=fk)
+    et = read_sclk(sclk, SC).to_et(np.linspace(ticks[0], ticks[-1], 30))
+    for frame in ("SC_BUS", "SC_CAMERA", "TK0"):
+        want = np.array([spice.pxform(frame, "J2000", float(t)) for t in et])
+        got = g.relationship("J2000", frame, t=et).as_matrix()[:, :3, :3]
+        assert np.max(np.abs(got - want)) <= 1e-12

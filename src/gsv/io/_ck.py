@@ -40,7 +40,7 @@ from ..errors import ArgumentTypeError, InvalidArgumentError
 from ..relations import Relationship, Transform
 from ..timelines import Timeline
 from ._daf import DAF, Descriptor, SegmentStack, open_daf
-from ._fk import fk_edges, frame_names, frame_table
+from ._fk import add_inertial_edges, fk_edges, frame_names, frame_table
 from ._format import FormatError
 from ._naif import frame_name, naif_name
 from ._sclk import SpacecraftClock
@@ -398,7 +398,10 @@ def read_ck(
         ``progress(done, total)``, once per segment.
 
     Edge ``ref -> inst`` holds ``T_ref_inst`` with rotation ``pxform(inst, ref, et)`` (the
-    C-matrix transposed). Raises :class:`FormatError` for a bad kernel (nothing built).
+    C-matrix transposed). Each built-in inertial frame other than J2000 that a segment or a
+    TK frame refers to (ECLIPJ2000, B1950, ...) gets its constant edge ``J2000 -> frame``
+    (rotation ``pxform(frame, "J2000")``, as in :func:`read_fk`). Raises
+    :class:`FormatError` for a bad kernel (nothing built).
     """
     files = [paths] if isinstance(paths, str | bytes | os.PathLike) else list(paths)
     if not files or not all(isinstance(p, str | bytes | os.PathLike) for p in files):
@@ -468,4 +471,6 @@ def read_ck(
         name if name is not None else os.path.basename(os.fsdecode(files[0])), Transform)
     for a, b, source, label in edges:
         g.add_edge(a, b, source, name=label)
+    # the frames the kernels refer to (not the body nodes of centers=True)
+    add_inertial_edges(g, [a for a, _, _, lab in edges if not centers or lab.startswith("TK")])
     return g

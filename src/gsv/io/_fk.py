@@ -36,7 +36,7 @@ from ..api import BasisGSV
 from ..errors import ArgumentTypeError, InvalidArgumentError
 from ..relations import Transform
 from ._format import FormatError
-from ._naif import FRAMES, naif_id
+from ._naif import FRAMES, frame_id, inertial_to_j2000, naif_id
 from ._textkernel import TextKernel, read_text_kernel
 
 __all__ = ["FrameInfo", "frame_key", "frame_table", "read_fk", "tk_rotation"]
@@ -218,7 +218,10 @@ def read_fk(paths: Any, *, into: BasisGSV[Transform] | None = None,
     """The fixed offset (TK) frames of one or more text frame kernels: one constant edge
     ``relative -> frame`` per TK frame, whose rotation is ``pxform(frame, relative)`` (the
     transpose of ``pxform(relative, frame)``), zero translation. Nodes are frame names.
-    ``into``: a Transform GSV to add the edges to (default: a new one, named ``name``)."""
+    ``into``: a Transform GSV to add the edges to (default: a new one, named ``name``).
+    A TK frame relative to a built-in inertial frame other than J2000 (ECLIPJ2000, B1950,
+    GALACTIC, ...) also gets that frame's constant edge ``J2000 -> frame`` (rotation
+    ``pxform(frame, "J2000")``), once, so that it joins J2000."""
     if into is not None and (not isinstance(into, BasisGSV) or into.relation_type is not Transform):
         raise ArgumentTypeError(f"read_fk: into must be a Transform BasisGSV; got {into!r}")
     kernel = paths if isinstance(paths, TextKernel) else read_text_kernel(paths)
@@ -228,7 +231,32 @@ def read_fk(paths: Any, *, into: BasisGSV[Transform] | None = None,
         name if name is not None else os.path.basename(os.fspath(first)), Transform)
     for rel, frame, value in edges:
         g.add_edge(rel, frame, value, name=f"TK {rel} -> {frame}")
+    add_inertial_edges(g, [rel for rel, _, _ in edges])
     return g
+
+
+def inertial_edges(frames: Any) -> list[tuple[str, str, Transform]]:
+    """(``"J2000"``, frame, constant Transform) for each built-in inertial frame other than
+    J2000 among the frame names ``frames`` (ECLIPJ2000, B1950, GALACTIC, ...): its rotation
+    is ``pxform(frame, "J2000")``, the fixed matrix read_spk rotates such segments with."""
+    out = []
+    for name in dict.fromkeys(frames):
+        fid = frame_id(name)
+        rot = None if fid is None or fid == 1 else inertial_to_j2000(fid)
+        if rot is not None:
+            out.append(("J2000", name, Transform.from_components(
+                [0.0, 0.0, 0.0], Rotation.from_matrix(rot))))
+    return out
+
+
+def add_inertial_edges(g: BasisGSV[Transform], frames: Any) -> None:
+    """Add :func:`inertial_edges` of ``frames`` to ``g``, each unless ``g`` has it already (a
+    graph read into twice)."""
+    have = {(e.frm, e.to, e.name) for e in g.edges}
+    for rel, frame, value in inertial_edges(frames):
+        label = f"built-in {rel} -> {frame}"
+        if (rel, frame, label) not in have:
+            g.add_edge(rel, frame, value, name=label)
 
 
 def fk_edges(kernel: TextKernel) -> list[tuple[str, str, Transform]]:
