@@ -510,3 +510,38 @@ def test_ck_relative_to_eclipj2000(tmp_path, spice):
         want = np.array([spice.pxform(frame, "J2000", float(t)) for t in et])
         got = g.relationship("J2000", frame, t=et).as_matrix()[:, :3, :3]
         assert np.max(np.abs(got - want)) <= 1e-12
+
+
+def test_ck_unsupported_skip(tmp_path, spice):
+    """read_ck(unsupported='skip') leaves segments of types it does not read out (as
+    read_spk's option): a kernel with a type 1 segment was unreadable; by default it still
+    raises, naming the option."""
+    sclk = write(tmp_path / "sc.tsc", SCLK.format(system=1))
+    fk = write(tmp_path / "sc.tf", FK)
+    rng = np.random.default_rng(9)
+    ticks = np.arange(1_000.0, 50_000.0, 1_000.0)
+    path = tmp_path / "mix.bc"
+    h = sp.ckopn(str(path), "gsv test", 0)
+    try:
+        sp.ckw01(h, 60_000.0, 90_000.0, INST - 1, "J2000", False, "type 1", 4,
+                 np.array([60_000.0, 70_000.0, 80_000.0, 90_000.0]), random_quats(rng, 4),
+                 np.zeros((4, 3)))
+        sp.ckw03(h, **segment(rng, ticks, ticks[:1], av=False))
+    finally:
+        sp.ckcls(h)
+    with pytest.raises(FormatError, match=r"CK type 1; supported types: 2, 3 \(pass "
+                                          r"unsupported='skip'"):
+        read_ck(path, sclk=sclk, fk=fk)
+    with pytest.raises(gsv.InvalidArgumentError, match="'raise' or 'skip'"):
+        read_ck(path, sclk=sclk, fk=fk, unsupported="ignore")
+    seen = []
+    g = read_ck(path, sclk=sclk, fk=fk, unsupported="skip",
+                progress=lambda done, total: seen.append((done, total)))
+    assert seen[-1] == (2, 2)
+    assert str(INST - 1) not in g.nodes
+    for k in (sclk, fk, path):
+        spice.furnsh(str(k))
+    et = read_sclk(sclk, SC).to_et(np.linspace(ticks[0], ticks[-1], 25))
+    want = np.array([spice.pxform("SC_BUS", "J2000", float(t)) for t in et])
+    got = g.relationship("J2000", "SC_BUS", t=et).as_matrix()[:, :3, :3]
+    assert np.max(np.abs(got - want)) <= 1e-12

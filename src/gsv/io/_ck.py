@@ -370,9 +370,10 @@ def read_ck(
     into: BasisGSV[Transform] | None = None,
     name: str | None = None,
     centers: bool = False,
+    unsupported: str = "raise",
     progress: Progress = None,
 ) -> BasisGSV[Transform]:
-    """A graph of frames from C-kernels (type 3), their SCLK kernels and frame kernels.
+    """A graph of frames from C-kernels (types 2 and 3), their SCLK kernels and frame kernels.
 
     Parameters
     ----------
@@ -394,6 +395,10 @@ def read_ck(
         J2000 axes, so ``read_ck(..., into=read_spk(...), centers=True)`` makes one graph of
         bodies and frames (``g.relationship("PROBE_CAMERA", "SUN", t)`` is ``spkpos("SUN",
         t, "PROBE_CAMERA", "NONE", "PROBE")``).
+    unsupported
+        ``"raise"`` (default): a segment of a type other than 2, 3 raises
+        :class:`FormatError`; ``"skip"``: such segments are left out (as
+        :func:`read_spk`'s option; an instrument with no other segment gets no edge).
     progress
         ``progress(done, total)``, once per segment.
 
@@ -408,6 +413,9 @@ def read_ck(
         raise ArgumentTypeError(f"read_ck: expected a path or a list of paths; got {paths!r}")
     if into is not None and (not isinstance(into, BasisGSV) or into.relation_type is not Transform):
         raise ArgumentTypeError(f"read_ck: into must be a Transform BasisGSV; got {into!r}")
+    if unsupported not in ("raise", "skip"):
+        raise InvalidArgumentError(f"read_ck: unsupported must be 'raise' or 'skip'; got "
+                                   f"{unsupported!r}")
     if progress is not None and not callable(progress):
         raise ArgumentTypeError("read_ck: progress must be a callable progress(done, total)")
     clocks_kernel = _kernel(sclk)
@@ -428,17 +436,20 @@ def read_ck(
     for daf, segs in listed:
         for seg, d in segs:
             builder = _BUILDERS.get(seg.type)
-            if builder is None:
+            if builder is None and unsupported == "raise":
                 raise FormatError(
                     f"segment {seg.label} (instrument {seg.instrument}) has CK type "
-                    f"{seg.type}; supported types: 2, 3", path=seg.file, record=d.record,
+                    f"{seg.type}; supported types: "
+                    f"{', '.join(str(t) for t in sorted(_BUILDERS))} (pass unsupported='skip' "
+                    "to leave such segments out)", path=seg.file, record=d.record,
                 )
-            cid = _clock_id(frames, seg.instrument)
-            if cid not in clocks:
-                clocks[cid] = SpacecraftClock(clocks_kernel, cid)
-            tl, windows = builder(daf, seg, d, clocks[cid])
-            by_inst.setdefault(seg.instrument, []).append(
-                (seg.reference, tl, windows, seg.label))
+            if builder is not None:
+                cid = _clock_id(frames, seg.instrument)
+                if cid not in clocks:
+                    clocks[cid] = SpacecraftClock(clocks_kernel, cid)
+                tl, windows = builder(daf, seg, d, clocks[cid])
+                by_inst.setdefault(seg.instrument, []).append(
+                    (seg.reference, tl, windows, seg.label))
             done += 1
             if progress is not None and (done == total or done % max(1, total // 100) == 0):
                 progress(done, total)
