@@ -162,6 +162,55 @@ def test_interpolation_against_the_oem_package(tmp_path, interpolation, degree):
     assert np.max(np.abs(got.velocity - v_ref)) < 1e-5
 
 
+@pytest.mark.parametrize(("interpolation", "degree", "n", "used"),
+                         [("LAGRANGE", 7, 4, 3), ("HERMITE", 9, 3, 5), ("LAGRANGE", 5, 2, 1)])
+def test_fewer_states_than_the_degree_needs(tmp_path, interpolation, degree, n, used):
+    """A segment with fewer states than INTERPOLATION_DEGREE + 1 (a recommendation in CCSDS)
+    is interpolated through all its states, degree n - 1 (Hermite 2 n - 1), with one
+    FormatWarning naming the segment and the degree; it was unreadable. Against the oem
+    package reading the same states at that degree (it cannot interpolate at the file's):
+    measured 3e-4 m, 3e-7 m/s (its epochs, as in the test above); and exactly gsv's answer for
+    the file that asks for that degree."""
+    times = uneven(n, seed=7)
+    path = tmp_path / "short.oem"
+    path.write_text(oem_text(times, interpolation=interpolation, degree=degree))
+    with pytest.warns(gsv.io.FormatWarning, match=rf"short\.oem: segment 1 \(line 6, SAT\) "
+                      rf"has {n} states, fewer than {interpolation} of degree {degree} needs.*"
+                      rf"interpolated with degree {used}, all {n} states"):
+        g = gsv.io.read_oem(path)
+    assert g.segments[0].timeline.degree == used
+    same = tmp_path / "same.oem"
+    same.write_text(oem_text(times, interpolation=interpolation, degree=used))
+    ref = oem.OrbitEphemerisMessage.open(str(same))
+    q = np.linspace(times[0] + 1e-3, times[-1] - 1e-3, 25)
+    epochs = Time(2451545.0, q / 86400.0, format="jd", scale="tdb")
+    got = g.relationship("EARTH", "SAT", t=q)
+    assert np.max(np.abs(got.translation - np.array([ref(e).position for e in epochs]) * 1e3)
+                  ) < 2e-3
+    assert np.max(np.abs(got.velocity - np.array([ref(e).velocity for e in epochs]) * 1e3)
+                  ) < 1e-5
+    want = gsv.io.read_oem(same).relationship("EARTH", "SAT", t=q)
+    assert np.array_equal(got.translation, want.translation)
+    assert np.array_equal(got.velocity, want.velocity)
+
+
+def test_a_single_state_segment(tmp_path):
+    """One state: that state, valid only at its epoch (a TimelineRangeError a second later),
+    with a FormatWarning saying so."""
+    times = uneven(1)
+    path = tmp_path / "one.oem"
+    path.write_text(oem_text(times))
+    with pytest.warns(gsv.io.FormatWarning, match="has 1 state, fewer than LAGRANGE of degree "
+                      "7 needs \\(8\\); interpolated with degree 0: its one state, valid only"):
+        g = gsv.io.read_oem(path)
+    seg = g.segments[0]
+    at = g.relationship("EARTH", "SAT", t=seg.times[0])
+    assert np.array_equal(at.translation, seg.positions[0])
+    assert np.array_equal(at.velocity, seg.velocities[0])
+    with pytest.raises(gsv.TimelineRangeError):
+        g.relationship("EARTH", "SAT", t=seg.times[0] + 1.0)
+
+
 def test_files_the_oem_package_writes(tmp_path):
     """oem opens a file and saves it (its own writer: 6-decimal epochs, %.14e numbers); gsv
     reads that and finds oem's states, to 1e-7 relative (the 15 digits written)."""

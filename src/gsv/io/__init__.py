@@ -10,7 +10,7 @@ record, and what was expected.
 from ._aem import AemSegment, AttitudeEphemeris, read_aem, write_aem
 from ._ck import CkSegment, ck_summary, read_ck
 from ._fk import read_fk
-from ._format import FormatError
+from ._format import FormatError, FormatWarning
 from ._naif import naif_id, naif_name
 from ._oem import OemSegment, OrbitEphemeris, read_oem, write_oem
 from ._ros import TransformIngest, transform_fields
@@ -19,7 +19,7 @@ from ._sclk import SpacecraftClock, read_sclk
 from ._spk import SpkSegment, SpkSummary, kernel_comments, read_spk, spk_summary
 from ._urdf import Joint, JointLimit, Mimic, Robot, read_urdf
 
-__all__: list[str] = ["FormatError"]
+__all__: list[str] = ["FormatError", "FormatWarning"]
 __all__ += ["AemSegment", "AttitudeEphemeris", "OemSegment", "OrbitEphemeris", "read_aem",
             "read_oem", "write_aem", "write_oem"]
 __all__ += [

@@ -7,7 +7,7 @@ from typing import Any
 
 from ..errors import GSVError
 
-__all__ = ["FormatError"]
+__all__ = ["FormatError", "FormatWarning"]
 
 
 class FormatError(GSVError, ValueError):
@@ -36,3 +36,9 @@ class FormatError(GSVError, ValueError):
         if record is not None:
             where.append(f"record {record}")
         super().__init__(f"{', '.join(where)}: {message}" if where else message)
+
+
+class FormatWarning(UserWarning):
+    """A file a reader accepts, but not quite as it is written: what it changed is in the
+    message (the file, the segment, what was used instead), e.g. an OEM segment with fewer
+    states than its ``INTERPOLATION_DEGREE`` needs, interpolated with a lower degree."""

@@ -6,7 +6,11 @@ and velocity (m/s) relative to the center in ``REF_FRAME`` axes, identity rotati
 TDB seconds past J2000. Segments of the same pair are joined over their useable windows
 (:class:`~gsv.timelines.PiecewiseTimeline`). Interpolation follows the metadata:
 ``LAGRANGE`` / ``HERMITE`` with ``INTERPOLATION_DEGREE`` (windows as SPICE SPK types 9 / 13),
-``LINEAR``; without ``INTERPOLATION``, Lagrange of degree 5 (as the ``oem`` package does).
+``LINEAR``; without ``INTERPOLATION``, Lagrange of degree 5 (as the ``oem`` package does). A
+segment with fewer states than its degree needs is interpolated through all of them (degree
+``n - 1``, Hermite ``2 n - 1``; one state: that state, at its epoch only), with one
+:class:`~gsv.io.FormatWarning` per file naming such segments: CCSDS makes the degree a
+recommendation.
 Covariance blocks (km², km²/s, km²/s² → SI) stay readable whole; their position block, turned
 into ``REF_FRAME`` axes when ``COV_REF_FRAME`` is RTN (alias RSW, RIC), is the edge's translation
 covariance, interpolated linearly between epochs.
@@ -17,6 +21,7 @@ from __future__ import annotations
 import datetime as _dt
 import itertools
 import os
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -31,7 +36,7 @@ from ..relations import Transform
 from ..timelines import LagrangeTimeline, PiecewiseTimeline, Timeline, as_times
 from . import _kvn
 from ._ccsds_time import TIME_SYSTEMS, from_et
-from ._format import FormatError
+from ._format import FormatError, FormatWarning
 
 __all__ = ["OemSegment", "OrbitEphemeris", "read_oem", "write_oem"]
 
@@ -236,11 +241,18 @@ def _segment(
     ustart, ustop = max(ustart, float(et[0])), min(ustop, float(et[-1]))
     n = et.shape[0]
     need = max(1, (degree + 1) // 2) if method == "HERMITE" else degree + 1
-    if n < need:
-        d = meta.keys.get("INTERPOLATION_DEGREE")
-        raise FormatError(f"{method} of degree {degree} needs {need} states; segment "
-                          f"{seg.index} has {n}", path=path,
-                          line=meta.line if d is None else d.line)
+    note = None
+    if n < need:  # the degree is a recommendation (CCSDS 502.0-B-3 5.2.4): use all n states
+        asked = f"{method} of degree {degree}"
+        if n == 1:
+            method, degree = "HERMITE", 1  # the one state, at its epoch only
+            used = "degree 0: its one state, valid only at its epoch"
+        else:
+            degree = 2 * n - 1 if method == "HERMITE" else n - 1
+            used = f"degree {degree}, all {n} states"
+        note = (f"segment {seg.index} (line {meta.line}, {meta.keys['OBJECT_NAME'].value}) has "
+                f"{n} state{'s' if n > 1 else ''}, fewer than {asked} needs "
+                f"({need}); interpolated with {used}")
     ct, cov, frames, cov_lines = _covariances(seg, ts, path)
     ref = meta.keys["REF_FRAME"].value
     for f, ln in zip(frames, cov_lines, strict=True):
@@ -252,6 +264,7 @@ def _segment(
         "times": et, "values": values * KM, "method": method.lower(), "degree": degree,
         "useable": (ustart, ustop), "cov_times": ct, "cov": cov * KM * KM, "frames": frames,
         "ref": ref, "comments": tuple(meta.comments + seg.data_comments), "line": meta.line,
+        "note": note,
     }
     return {k: e.value for k, e in meta.keys.items()}, spec
 
@@ -335,6 +348,9 @@ def _build(raw: _kvn.RawMessage) -> OrbitEphemeris:
                 spec, f"OEM {meta['OBJECT_NAME']} wrt {meta['CENTER_NAME']} (segment {i + 1})"))
         except (InvalidArgumentError, ValueError) as exc:  # e.g. a bad covariance
             raise FormatError(str(exc), path=p, line=spec["line"]) from None
+    notes = [spec["note"] for _, spec in built if spec["note"] is not None]
+    if notes:
+        warnings.warn(FormatWarning(f"{p}: {'; '.join(notes)}"), stacklevel=3)
     header = {k: e.value for k, e in raw.header.keys.items()}
     g = OrbitEphemeris(f"OEM {os.path.basename(p)}", p, version, header,
                        tuple(raw.header.comments))
