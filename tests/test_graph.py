@@ -365,6 +365,38 @@ def test_one_state_variable_is_the_source_of_one_edge():
     assert float(g.relationship("p", "r").variance) == 2.0
 
 
+def test_one_state_variable_on_edges_of_two_gsvs_of_one_composite_is_refused():
+    """The same state variable on A→B in g1 and in g2, linked by a composite, was two
+    independent estimates there: fusing them halved its variance (0.5 for one estimate of
+    variance 1). The composite (at any depth) refuses it, whichever comes first: building it,
+    adding a constituent, or adding the edge to a GSV it holds; each refusal changes nothing.
+    Once one of the two edges is gone, the composite takes the other GSV."""
+    sv = gsv.StateVariable("pose", gsv.Offset)
+    sv.update(0.0, gsv.Offset(1.0, 1.0))
+    g1, g2, g3 = (gsv.BasisGSV(n, gsv.Offset) for n in ("g1", "g2", "g3"))
+    e1 = g1.add_edge("A", "B", sv)
+    g2.add_edge("A", "B", sv)
+    g3.add_edge("B", "C", gsv.Offset(1.0))
+    msg = r"state variable 'pose' is the source of edge A→B \[g1\] and of edge A→B \[g2\]"
+    with pytest.raises(gsv.TopologyError, match=msg):
+        gsv.CompositeGSV("c", [g1, g2])
+    c = gsv.CompositeGSV("c", [g1, g3])
+    outer = gsv.CompositeGSV("outer", [c])
+    before = (c._version_key(), outer._version_key(), len(g3.edges))
+    with pytest.raises(gsv.TopologyError, match="composite 'c': state variable 'pose'"):
+        c.add_constituent(g2)
+    with pytest.raises(gsv.TopologyError, match=r"of edge X→Y \[g3\]"):
+        g3.add_edge("X", "Y", sv)
+    with pytest.raises(gsv.TopologyError, match="composite 'outer': state variable 'pose'"):
+        outer.add_constituent(gsv.CompositeGSV("inner", [g2]))
+    assert (c._version_key(), outer._version_key(), len(g3.edges)) == before
+    assert c.constituents == (g1, g3)
+    g1.remove_edge(e1)
+    c.add_constituent(g2)
+    assert float(c.relationship("A", "C", 0.0).variance) == 1.0
+    assert len(c.derivations("A", "B", 0.0, n=4)) == 1
+
+
 def test_unknown_node_suggestions_ignore_case():
     """'earth' suggests SPICE's 'EARTH' (difflib alone did not: the case differs everywhere)."""
     g = gsv.BasisGSV("g", gsv.Offset)

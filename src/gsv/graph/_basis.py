@@ -125,12 +125,15 @@ class BasisGraph(Graph):
         edge = Edge(frm, to, source, self, name)
         timed = not isinstance(source, Relationship)
         with self._lock:
-            if timed and id(source) in self._sources:
-                self._refuse_second_edge(edge, self._sources[id(source)])
+            if timed:
+                if id(source) in self._sources:
+                    self._refuse_second_edge(edge, self._sources[id(source)])
+                for ref in self._listeners:  # the composites holding this graph, at any depth
+                    comp = ref()
+                    if comp is not None:
+                        comp._check_source_free(edge)
             self._busy += 1
             try:
-                if timed:
-                    self._sources[id(source)] = edge
                 self._link(edge)
                 if self._listeners:
                     self._tell("_edge_added", edge)
@@ -271,6 +274,8 @@ class BasisGraph(Graph):
             if node not in self._adj:
                 self._new_node(node)
         self._edges[edge.id] = edge
+        if not isinstance(edge.source, Relationship):  # a state variable or timeline: once
+            self._sources[id(edge.source)] = edge
         adj = self._adj
         adj[frm] = (*adj[frm], (edge, to, True))
         adj[to] = (*adj[to], (edge, frm, False))
@@ -282,6 +287,8 @@ class BasisGraph(Graph):
         adj[edge.frm] = tuple(x for x in adj[edge.frm] if x[0] is not edge)
         adj[edge.to] = tuple(x for x in adj[edge.to] if x[0] is not edge)
         del self._edges[edge.id]
+        if self._sources.get(id(edge.source)) is edge:
+            del self._sources[id(edge.source)]
         self._forest.split(adj, edge.frm, edge.to, edge)
 
     def _copy_tables(self, b: BasisGraph) -> None:
@@ -289,6 +296,7 @@ class BasisGraph(Graph):
         empty (both locks held, busy): dict copies instead of one insertion per edge."""
         self._adj.update(b._adj)
         self._edges.update(b._edges)
+        self._sources.update(b._sources)
         self._forest.copy_from(b._forest)
 
     def _forget_node(self, node: str) -> None:
@@ -299,8 +307,6 @@ class BasisGraph(Graph):
     def _drop_edge(self, edge: Edge) -> None:
         if any(edge.id in k for k in self._deps):
             self._deps = {k: v for k, v in self._deps.items() if edge.id not in k}
-        if self._sources.get(id(edge.source)) is edge:
-            del self._sources[id(edge.source)]
         self._unlink(edge)
         if self._listeners:
             self._tell("_edge_removed", edge)

@@ -15,6 +15,7 @@ from ..errors import (
     UnsupportedOperationError,
 )
 from ..relations import Relationship
+from ..timelines import StateVariable
 from ._args import show
 from ._basis import BasisGraph
 from ._dependencies import (
@@ -84,6 +85,7 @@ class CompositeGraph(Graph):
         #: work counters of the merged graph (as BasisGraph.stats), for tests
         self.stats = self._shadow.stats
         with STRUCTURE_LOCK:
+            self._check_entering_sources(_flat_bases(cons))
             for c in cons:
                 if isinstance(c, CompositeGraph):
                     c._parents = (*c._parents, weakref.ref(self))
@@ -117,6 +119,7 @@ class CompositeGraph(Graph):
             )
         with STRUCTURE_LOCK, self._lock:
             _check_constituents(self, [*self._constituents, gsv])
+            self._check_entering_sources(gsv._basis_graphs())
             self._constituents = [*self._constituents, gsv]
             if isinstance(gsv, CompositeGraph):
                 gsv._parents = (*gsv._parents, weakref.ref(self))
@@ -263,6 +266,34 @@ class CompositeGraph(Graph):
     def _node_removed(self, basis: BasisGraph, node: str) -> None:
         self._shadow_change(self._uncount_node, node)
 
+    def _check_source_free(self, edge: Edge) -> None:
+        """Refuse ``edge`` (about to enter a basis GSV this composite holds) when its state
+        variable or timeline is already the source of an edge of another of its basis GSVs."""
+        first = self._shadow._sources.get(id(edge.source))
+        if first is not None and first is not edge:
+            _refuse_shared_source(self, edge, first)
+
+    def _check_entering_sources(self, entering: Sequence[BasisGraph]) -> None:
+        """Refuse a change that would bring into this composite (and each composite holding it)
+        basis GSVs whose edges share a state variable or timeline with one another or with
+        the basis GSVs already there: the cost is the entering GSVs' edges."""
+        comps: list[CompositeGraph] = [self]
+        k = 0
+        while k < len(comps):
+            comps.extend(p for p in (r() for r in comps[k]._parents)
+                         if p is not None and not any(p is c for c in comps))
+            k += 1
+        for comp in comps:
+            attached = comp._attached
+            fresh = [b for b in entering if not any(b is a for a in attached)]
+            seen: dict[int, Edge] = {}
+            for b in fresh:
+                for sid, e in b._sources.items():
+                    first = comp._shadow._sources.get(sid) or seen.get(sid)
+                    if first is not None and first is not e:
+                        _refuse_shared_source(comp, e, first)
+                    seen[sid] = e
+
     def _edge_added(self, basis: BasisGraph, edge: Edge) -> None:
         self._shadow_change(self._shadow._link, edge)
 
@@ -353,6 +384,18 @@ def _descendants(g: Graph) -> list[Graph]:
     return out
 
 
+def _refuse_shared_source(comp: CompositeGraph, edge: Edge, first: Edge) -> None:
+    src: Any = edge.source
+    kind = "state variable" if isinstance(src, StateVariable) else "timeline"
+    raise TopologyError(
+        f"composite {comp.name!r}: {kind} {src.name!r} is the source of edge {first.label()} and "
+        f"of edge {edge.label()}. A {kind} holds one direct relationship: in one composite its "
+        "one estimate would count as two independent ones (fusing the two would halve its "
+        f"variance). Keep the edge in one of the two GSVs (the composite sees it there), or "
+        f"give the other edge its own {kind}"
+    )
+
+
 def _check_constituents(self: CompositeGraph, cons: Sequence[Graph]) -> None:
     for c in cons:
         if isinstance(c, ImplicitGraph):
@@ -371,3 +414,11 @@ def _check_constituents(self: CompositeGraph, cons: Sequence[Graph]) -> None:
             raise TopologyError(f"composite {self.name!r}: Graph {c.name!r} is listed twice")
 
 
+def _flat_bases(cons: Sequence[Graph]) -> list[BasisGraph]:
+    """The basis GSVs of ``cons`` (at any depth), each once."""
+    out: list[BasisGraph] = []
+    for c in cons:
+        for b in c._basis_graphs():
+            if not any(b is x for x in out):
+                out.append(b)
+    return out

@@ -66,12 +66,21 @@ class BasisInternals(Protocol):
     _version: int
     _forest: SpanningForest
     _listeners: tuple[weakref.ref[Any], ...]
+    #: the edge of each state variable or timeline (by id), each on one edge only
+    _sources: dict[int, Edge]
 
     def _new_node(self, node: str) -> None: ...
     def _forget_node(self, node: str) -> None: ...
     def _link(self, edge: Edge) -> None: ...
     def _unlink(self, edge: Edge) -> None: ...
     def _copy_tables(self, b: Any) -> None: ...
+
+
+class BasisListener(Protocol):
+    """What a basis graph asks of the composites holding it (its listeners), under its lock
+    before a change (the change itself is told through ``_edge_added`` and the like)."""
+
+    def _check_source_free(self, edge: Edge) -> None: ...
 
 
 class EdgeInternals(Protocol):
