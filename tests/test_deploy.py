@@ -795,3 +795,115 @@ def test_a_proxy_graph_of_a_gsv_its_source_does_not_publish_is_warned(tmp_path, 
     assert rover.stats["unpublished"] == 1 and len(pg.edges) == 0
     ground.close()
     rover.close()
+
+
+# ------------------------------------------------------------------------- replaced samples
+def _replacing_ground(net, tmp_path):
+    """A basis that replaced a sample: t=5 re-estimated (seq 11) after t=0..9 (seqs 1..10)."""
+    ground = deployment(net, "ground", tmp_path / "g.db")
+    sv = gsv.StateVariable("pos", gsv.Transform, on_duplicate="replace")
+    w = ground.basis(sv)
+    for i in range(10):
+        w.update(float(i), T(float(i)))
+    w.update(5.0, T(500.0))  # a smoother's correction of t=5
+    return ground, sv, w
+
+
+def test_a_late_joiner_of_a_basis_that_replaced_a_sample_catches_up(tmp_path) -> None:
+    net = MemoryNetwork(3)
+    ground, sv, w = _replacing_ground(net, tmp_path)
+    net.drain()
+    rover = deployment(net, "rover", tmp_path / "r.db")
+    p = rover.proxy("ground", "pos", gsv.Transform)
+    settle(net, ground, rover)
+    assert rover.stats["rejected_invalid"] == 0, rover.stats
+    assert same_history(sv, p) and p.received == 11
+    assert p.at(5.0).translation[0] == 500.0
+    # the answer holds one sample per time: the replaced one (seq 6) stays out
+    (_, payload), = ground._history("gsv/ground/hist/pos", {"since": "0"})
+    msg = gsv.deploy.decode(payload)
+    assert list(msg.batch.seqs) == [1, 2, 3, 4, 5, 7, 8, 9, 10, 11]
+    assert msg.batch.since == 0 and msg.batch.through == 11
+    (_, payload), = ground._history("gsv/ground/hist/pos", {"since": "8"})
+    assert list(gsv.deploy.decode(payload).batch.seqs) == [9, 10, 11]
+    w.update(10.0, T(10.0))
+    settle(net, ground, rover)
+    assert same_history(sv, p) and rover.stats["applied"] == 11
+    rover.close()
+    rover = deployment(net, "rover", tmp_path / "r.db")  # restarted from its store
+    p = rover.proxy("ground", "pos", gsv.Transform)
+    assert same_history(sv, p)
+    ground.close()
+    rover.close()
+
+
+def test_history_chunks_leave_replaced_samples_out_and_stay_valid(tmp_path) -> None:
+    net = MemoryNetwork(0)
+    ground = deployment(net, "ground", tmp_path / "g.db", chunk=3)
+    sv = gsv.StateVariable("pos", gsv.Transform, on_duplicate="replace")
+    w = ground.basis(sv)
+    for i in range(8):
+        w.update(float(i), T(float(i)))
+    for i in (2, 3, 4, 2):  # seqs 9..12: t=2 twice, so seq 9 is replaced by seq 12
+        w.update(float(i), T(100.0 + i))
+    replies = ground._history("gsv/ground/hist/pos", {"since": "0"})
+    batches = [gsv.deploy.decode(payload).batch for _, payload in replies]
+    seqs = np.concatenate([b.seqs for b in batches])
+    assert list(seqs) == [1, 2, 6, 7, 8, 10, 11, 12]  # 3, 4, 5 and 9 were replaced later
+    assert [b.since for b in batches[1:]] == [b.through for b in batches[:-1]]
+    assert batches[0].since == 0 and batches[-1].through == 12
+    for b in batches:
+        assert len(np.unique(b.times)) == len(b.times)
+    rover = deployment(net, "rover", tmp_path / "r.db")
+    p = rover.proxy("ground", "pos", gsv.Transform)
+    settle(net, ground, rover)
+    assert same_history(sv, p)
+    ground.close()
+    rover.close()
+
+
+def test_a_batch_with_two_samples_at_one_time_applies_them_in_sequence_order() -> None:
+    # what an older basis sends (its history answers held replaced samples), or live batches
+    # joined on arrival: the later sample replaces the earlier one, as in the basis
+    basis = gsv.StateVariable("pos", gsv.Transform, on_duplicate="replace")
+    for i in range(4):
+        basis.update(float(i), T(float(i)))
+    basis.update(1.0, T(100.0))
+    p = gsv.ProxyStateVariable("pos", gsv.Transform)
+    q = [T(float(i)) for i in range(4)] + [T(100.0)]
+    batch = gsv.timelines.ReplicationBatch(
+        "pos", "Transform", 0, 5, np.array([0.0, 1.0, 2.0, 3.0, 1.0]),
+        np.stack([v.params for v in q]), None, None, np.arange(1, 6))
+    assert p.receive(batch) == 5
+    assert same_history(basis, p)
+    assert p.at(1.0).translation[0] == 100.0
+    assert p.receive(batch) == 0  # applied already: nothing new
+    bad = gsv.timelines.ReplicationBatch(
+        "pos", "Transform", 5, 7, np.array([4.0, 5.0]), np.stack([q[0].params] * 2), None,
+        None, np.array([7, 6]))
+    with pytest.raises(gsv.InvalidArgumentError, match="increase strictly"):
+        p.receive(bad)
+    assert p.received == 5
+
+
+def test_applied_counts_each_sequence_number_once_over_overlapping_catch_ups(tmp_path) -> None:
+    net = MemoryNetwork(0)
+    ground = deployment(net, "ground", tmp_path / "g.db")
+    w = ground.basis(gsv.StateVariable("x", gsv.Transform))
+    rover = deployment(net, "rover", tmp_path / "r.db")
+    p = rover.proxy("ground", "x", gsv.Transform)
+    for i in range(10):
+        w.update(float(i), T(float(i)))
+    settle(net, ground, rover)
+    assert p.received == 10 and rover.stats["applied"] == 10
+    for i in range(10, 20):
+        w.update(float(i), T(float(i)))
+    # an answer to an older question (since=0) arrives after the live samples up to 10
+    for key, payload in ground._history("gsv/ground/hist/x", {"since": "0"}):
+        rover._handle(key, payload, confirmed=True)
+    for key, payload in ground._history("gsv/ground/hist/x", {"since": "5"}):
+        rover._handle(key, payload, confirmed=True)
+    settle(net, ground, rover)
+    assert p.received == 20 and rover.stats["applied"] == 20, rover.stats
+    ground.close()
+    rover.close()

@@ -128,3 +128,19 @@ def test_kill_9_keeps_every_commit(tmp_path: Path) -> None:
         got = s.samples("arm")
         np.testing.assert_array_equal(got.seqs, np.arange(1, last + 1))
         np.testing.assert_array_equal(got.params[-1], np.full((4, 4), last // 100 - 1))
+
+
+def test_superseded_names_the_samples_replaced_later_in_a_range(tmp_path: Path) -> None:
+    with Store(tmp_path / "s.db") as s:
+        s.declare("x", "Offset", (1,), 1)
+        s.record("x", [1, 2, 3], [0.0, 1.0, 2.0], [[0.0], [1.0], [2.0]])
+        s.record("x", [4], [1.0], [[10.0]])  # t=1 again: seq 2 replaced
+        s.record("x", [5, 6], [3.0, 1.0], [[3.0], [11.0]])  # t=1 again: seq 4 replaced
+        s.commit()
+        assert list(s.superseded("x", 0, 6)) == [2, 4]
+        assert list(s.superseded("x", 0, 6, committed=True)) == [2, 4]
+        assert list(s.superseded("x", 0, 5)) == [2]  # seq 6 is not in (0, 5]
+        assert list(s.superseded("x", 2, 6)) == [4]  # seq 2 is not after since
+        assert list(s.superseded("x", 6, 6)) == []
+        with pytest.raises(StoreError, match="not declared"):
+            s.superseded("y", 0, 1)

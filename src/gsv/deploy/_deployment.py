@@ -521,31 +521,37 @@ class Deployment:
             since = 0
         out = []
         cls = b.sv.relation_type
-        start = since
         chunk = self._per_message(  # at most: with covariance and rate
             16 + 8 * (int(np.prod(cls.param_shape)) + cls.dof * cls.dof + cls.dof))
+        # samples the basis replaced (on_duplicate="replace") by a later one in the answer
+        # stay out: the replacement goes instead, and a batch holds one sample per time
+        drop = self.store.superseded(name, since, through, committed=True)
+        start = pos = since  # the next batch's since; where the next read starts
         while True:  # at least one answer, empty when nothing is after since
-            got = self.store.samples(name, start, committed=True, limit=chunk)
-            full = len(got.seqs) == chunk
-            if len(got.seqs) and got.seqs[-1] > through:
-                # committed after ``through`` was read (the basis is writing): those go out
-                # live, or in the next answer; this one ends at ``through``
-                keep = got.seqs <= through
-                got = StoredSamples(got.name, got.relation, got.seqs[keep], got.times[keep],
+            got = self.store.samples(name, pos, committed=True, limit=chunk)
+            # committed after ``through`` was read (the basis is writing): those go out live,
+            # or in the next answer; this one ends at ``through``
+            inside = got.seqs <= through
+            full = len(got.seqs) == chunk and bool(inside.all())
+            if full:
+                pos = int(got.seqs[-1])
+                full = pos < through
+            keep = inside & ~np.isin(got.seqs, drop) if len(drop) else inside
+            kept = got.seqs[keep]
+            if full and not len(kept):
+                continue  # a whole chunk replaced later on: nothing to send for it
+            end = int(kept[-1]) if full else through
+            if not bool(keep.all()):
+                got = StoredSamples(got.name, got.relation, kept, got.times[keep],
                                     got.params[keep],
                                     None if got.covariances is None else got.covariances[keep],
                                     None if got.derivatives is None else got.derivatives[keep])
-                full = False
-            if len(got.seqs) == 0:
-                end = through
-            else:
-                end = max(start, int(got.seqs[-1]) if full else through)
             batch = ReplicationBatch(name, cls.__name__, start, end, got.times, got.params,
                                      got.covariances, got.derivatives, got.seqs)
             out.append((f"{self._prefix}/hist/{key_chunk(name)}",
                         encode_batch(batch, self.name, self.epoch, history=True)))
             start = end
-            if start >= through:
+            if not full:
                 break
         self.stats["served"] += 1
         return out

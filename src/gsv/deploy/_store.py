@@ -326,6 +326,31 @@ class Store:
                              None if cov is None else cov[sel],
                              None if rate is None else rate[sel])
 
+    def superseded(self, name: str, since: int, through: int, *,
+                   committed: bool = False) -> IntArray:
+        """The sequence numbers in ``(since, through]`` of samples of ``name`` that a later
+        sample in that range replaced (the same time: a basis with ``on_duplicate="replace"``),
+        in increasing order: what a catch-up answer after ``since`` leaves out, since the
+        replacement goes with it. Reads only the chunks' sequence numbers and times."""
+        if name not in self._shapes:
+            raise StoreError(f"{self.path}: state variable {name!r} is not declared")
+        sql = ("SELECT seqs, times FROM chunks WHERE sv = ? AND last > ? AND first <= ? "
+               "ORDER BY first")
+        lock, db = ((self._read_lock, self._reader) if committed
+                    else (self._lock, lambda: self._db))
+        with lock:
+            rows = db().execute(sql, (name, int(since), int(through))).fetchall()
+        seqs = np.frombuffer(b"".join(r[0] for r in rows), _LEI).astype(np.int64)
+        times = np.frombuffer(b"".join(r[1] for r in rows), _LE)
+        inside = (seqs > since) & (seqs <= through)
+        q, t = seqs[inside], times[inside]
+        order = np.lexsort((q, t))  # by time, then sequence number
+        st = t[order]
+        later = np.zeros(len(st), dtype=bool)
+        later[:-1] = st[1:] == st[:-1]  # another sample at this time comes after it
+        out: IntArray = np.sort(q[order][later])
+        return out
+
     def close(self) -> None:
         """Commit and close (a store that is not closed keeps what was committed)."""
         self.commit()

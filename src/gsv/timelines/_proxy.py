@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from .._arrays import FloatArray
+from .._arrays import FloatArray, IntArray
 from ..errors import (
     ArgumentTypeError,
     InvalidArgumentError,
@@ -74,14 +74,18 @@ class ProxyStateVariable(StateVariable[R]):
         return self._received
 
     def receive(self, batch: ReplicationBatch) -> int:
-        """Apply a replication batch; returns how many samples it added or replaced.
+        """Apply a replication batch; returns how many samples it added or replaced that this
+        proxy did not hold yet (each sequence number counts once, however often it arrives).
 
         The batch is validated as a whole first (its state variable's name and type; sequence
-        numbers ``0 <= since <= through`` with at most ``through - since`` samples; times
+        numbers ``0 <= since <= through`` with at most ``through - since`` samples, each
+        sample's (``seqs``, when given) strictly increasing within ``(since, through]``; times
         finite, one per sample; parameters, covariances and rates of the type's shapes and
         valid), then applied all at once (vectorized) or not at all. It must start at or before
         what the proxy holds (``batch.since <= received``), else it is a gap and is refused
-        whole; a batch already applied adds nothing.
+        whole; the samples it holds already (sequence numbers up to ``received``) are skipped.
+        Two samples at one time (a basis that replaced one, e.g. a smoother re-estimating it)
+        are applied in sequence order: the later replaces the earlier, as in the basis.
         """
         what = f"ProxyStateVariable {self.name!r}.receive"
         if not isinstance(batch, ReplicationBatch):
@@ -108,16 +112,12 @@ class ProxyStateVariable(StateVariable[R]):
                 f"{what}: batch.through ({through}) is before batch.since ({since})"
             )
         tt, params, cov, rate = self._checked_arrays(batch, what)
-        if len(tt) > 1 and len(np.unique(tt)) != len(tt):  # a basis holds one sample per time
-            raise InvalidTimeError(
-                f"{what}: the batch holds two samples at one time; a replication batch has "
-                "one sample per time (the basis's latest)"
-            )
         if len(tt) > through - since:
             raise InvalidArgumentError(
                 f"{what}: a batch from sequence {since} through {through} holds at most "
                 f"{through - since} samples; got {len(tt)}"
             )
+        seqs = self._checked_seqs(batch, len(tt), what)
         if since > self._received:
             raise InvalidTimeError(
                 f"ProxyStateVariable {self.name!r}: replication gap, the batch starts after "
@@ -127,9 +127,40 @@ class ProxyStateVariable(StateVariable[R]):
         if through <= self._received or len(tt) == 0:
             self._received = max(self._received, through)
             return 0
-        self._sampled()._merge(tt, params, cov, rate)
+        if seqs is not None and seqs[0] <= self._received:  # an overlap: only what is new
+            new = seqs > self._received
+            tt, params = tt[new], params[new]
+            cov = None if cov is None else cov[new]
+            rate = None if rate is None else rate[new]
+        if len(tt):
+            # in batch order, which is sequence order: of two samples at one time the later
+            # (the basis's replacement) wins
+            self._sampled()._merge(tt, params, cov, rate)
         self._received = through
         return len(tt)
+
+    @staticmethod
+    def _checked_seqs(batch: ReplicationBatch, n: int, what: str) -> IntArray | None:
+        """The batch's sequence numbers, checked (None: not given, and not implied)."""
+        since, through = int(batch.since), int(batch.through)
+        if batch.seqs is None:
+            if n == through - since:  # one sample per sequence number: they are implied
+                out: IntArray = np.arange(since + 1, through + 1, dtype=np.int64)
+                return out
+            return None
+        q = np.asarray(batch.seqs)
+        if q.shape != (n,) or (n and not np.issubdtype(q.dtype, np.integer)):
+            raise ShapeError(
+                f"{what}: batch.seqs must be ({n},) integers, one sequence number per sample; "
+                f"got {q.dtype} {q.shape}"
+            )
+        q = q.astype(np.int64)
+        if n and (q[0] <= since or q[-1] > through or bool(np.any(q[1:] <= q[:-1]))):
+            raise InvalidArgumentError(
+                f"{what}: batch.seqs must increase strictly within ({since}, {through}]; got "
+                f"{q[0]} .. {q[-1]}"
+            )
+        return q
 
     def _checked_arrays(
         self, batch: ReplicationBatch, what: str
