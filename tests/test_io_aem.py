@@ -53,6 +53,26 @@ def aem_text(times, rot, *, version="2.0", order="LAST", direction="A2B", kind="
     return "\n".join(lines) + "\n"
 
 
+@pytest.mark.parametrize("time_system", ["TCB", "TCG"])
+def test_aem_tcb_and_tcg(tmp_path, time_system):
+    """AEM epochs on TCB or TCG (refused before) are the TDB seconds astropy gives (1e-6 s),
+    and write_aem writes them back."""
+    astropy_time = pytest.importorskip("astropy.time")
+    times, rot = samples()
+    strings = [s[:26] for s in from_et(times, "TDB", 6)]
+    t = astropy_time.Time(strings, format="isot", scale=time_system.lower()).tdb
+    expect = ((t.jd1 - 2451545.0) + t.jd2) * 86400.0
+    path = tmp_path / "t.aem"
+    path.write_text(aem_text(times, rot).replace("TIME_SYSTEM = TDB",
+                                                 f"TIME_SYSTEM = {time_system}"))
+    g = gsv.io.read_aem(path)
+    assert np.max(np.abs(g.segments[0].times - expect)) < 1e-6
+    gsv.io.write_aem(tmp_path / "w.aem", g, "EME2000", "SC_BODY", g.segments[0].times,
+                     time_system=time_system)
+    assert np.array_equal(gsv.io.read_aem(tmp_path / "w.aem").segments[0].times,
+                          g.segments[0].times)
+
+
 def test_aem_2_rotations_follow_the_contract_rule_and_slerp(tmp_path):
     """At the samples T_A_B.rotation is from_quat([Q1, Q2, Q3, QC]) (1e-15); between them
     gsv's slerp equals scipy's Slerp to 1e-12 (measured 4e-16)."""

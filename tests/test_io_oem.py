@@ -101,10 +101,11 @@ def test_reads_states_metadata_comments_and_interpolates_like_the_orbit(tmp_path
     assert np.allclose(back.translation, -got.translation[:3], atol=1e-6)
 
 
-@pytest.mark.parametrize("time_system", ["TDB", "TT", "TAI", "UTC", "GPS"])
+@pytest.mark.parametrize("time_system", ["TDB", "TT", "TAI", "UTC", "GPS", "TCB", "TCG"])
 def test_time_systems_against_astropy(tmp_path, time_system):
-    """The same epochs written on five clocks become the same TDB seconds, as astropy
-    converts them (to 1e-6 s: the strings have 6 decimals)."""
+    """The same epochs written on seven clocks become the same TDB seconds, as astropy
+    converts them (to 1e-6 s: the strings have 6 decimals). TCB and TCG (the IAU's linear
+    rescalings of TDB and TT, 20 s and 1 s apart from them in 2020) were refused."""
     strings = ["2020-03-01T00:00:00.000000", "2020-03-01T00:01:00.250000",
                "2020-03-01T00:02:00.500000", "2020-03-01T00:03:01.000000",
                "2020-03-01T00:04:00.000000", "2020-03-01T00:05:00.000000",
@@ -320,7 +321,28 @@ def _graph():
     return g
 
 
-@pytest.mark.parametrize("time_system", ["TDB", "UTC", "TT"])
+def test_tcb_and_tcg_follow_the_iau_formulas():
+    """The TCB and TCG conversions are the IAU formulas, evaluated here independently in
+    astropy's two-part Julian dates: TDB = TCB - L_B (JD_TCB - 2443144.5003725) 86400 + TDB0,
+    TT = TCG - L_G (JD_TCG - 2443144.5003725) 86400, 1974-2024: to 2 units in the last place
+    of the seconds (TCG: and 1 ns, pyerfa's TDB - TT against astropy's)."""
+    from gsv.io._ccsds_time import from_et, to_et
+
+    days = np.linspace(-9500.0, 9000.0, 50)  # days past J2000 of the clock's calendar
+    strings = [s[:19] for s in from_et(days * 86400.0, "TDB", 0)]
+    jd = Time(strings, format="isot", scale="tdb")  # calendar only: jd1 + jd2 of the strings
+    elapsed = ((jd.jd1 - 2443144.5003725) + jd.jd2) * 86400.0
+    clock = ((jd.jd1 - 2451545.0) + jd.jd2) * 86400.0
+    tdb = clock - 1.550519768e-8 * elapsed - 6.55e-5
+    assert np.all(np.abs(to_et(strings, "TCB") - tdb) <= 2 * np.spacing(np.abs(tdb)))
+    tt = clock - 6.969290134e-10 * elapsed
+    want = et_of(Time(2451545.0, tt / 86400.0, format="jd", scale="tt"))
+    assert np.all(np.abs(to_et(strings, "TCG") - want) <= 2 * np.spacing(np.abs(want)) + 1e-9)
+    for ts in ("TCB", "TCG"):
+        assert [s[:19] for s in from_et(to_et(strings, ts), ts, 3)] == strings
+
+
+@pytest.mark.parametrize("time_system", ["TDB", "UTC", "TT", "TCB", "TCG"])
 def test_write_then_read_gives_the_same_answers(tmp_path, time_system):
     """A derived relationship (conic @ constant) sampled at 80 uneven times, written and read
     back: the same values at the samples (1e-5 m; 17 digits, epochs to 1 ns) and the orbit
@@ -387,7 +409,7 @@ def test_write_oem_covariance_round_trips(tmp_path):
 
 @pytest.mark.parametrize(("kw", "error", "match"), [
     ({"times": [ET0, ET0]}, gsv.InvalidArgumentError, "strictly increasing"),
-    ({"time_system": "MET"}, gsv.InvalidArgumentError, "TDB, TT, TAI, UTC, GPS"),
+    ({"time_system": "MET"}, gsv.InvalidArgumentError, "TDB, TT, TAI, UTC, GPS, TCB, TCG"),
     ({"interpolation": "SPLINE"}, gsv.InvalidArgumentError, "LAGRANGE, HERMITE, LINEAR"),
     ({"degree": 0}, gsv.InvalidArgumentError, "degree"),
     ({"object_name": "two\nlines"}, gsv.InvalidArgumentError, "one-line"),

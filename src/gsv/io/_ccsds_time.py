@@ -1,7 +1,8 @@
 """CCSDS epochs (``YYYY-MM-DDThh:mm:ss[.d...][Z]`` or ``YYYY-DDDThh:mm:ss``) to and from TDB
 seconds past J2000 in a message's ``TIME_SYSTEM``.
 
-TDB needs nothing else; TT, TAI and GPS need pyerfa for TDB − TT (``erfa.dtdb`` at the geocentre,
+TDB and TCB need nothing else (TCB is TDB's linear rescaling, TCG TT's, by the IAU
+formulas); TT, TAI, GPS and TCG need pyerfa for TDB − TT (``erfa.dtdb`` at the geocentre,
 as :mod:`gsv.time`), UTC also for the leap seconds (``erfa.dat``): the ``time`` extra
 (``pip install 'graph-state-variables[time]'``). Epoch strings are parsed into whole days and
 seconds of day so that the sum keeps float64's full precision.
@@ -23,11 +24,18 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 #: Time systems read and written (TIME_SYSTEM values).
-TIME_SYSTEMS = ("TDB", "TT", "TAI", "UTC", "GPS")
+TIME_SYSTEMS = ("TDB", "TT", "TAI", "UTC", "GPS", "TCB", "TCG")
 
 _TT_TAI = 32.184
 _TAI_GPS = 19.0
 _DAY = 86400.0
+#: IAU 2006 Resolution B3 and IAU 2000 Resolution B1.9: TDB = TCB - L_B (TCB - T0) + TDB0,
+#: TT = TCG - L_G (TCG - T0), T0 = JD 2443144.5003725 (1977-01-01T00:00:32.184 TAI), here
+#: in seconds past J2000 of the clock's own calendar.
+_L_B = 1.550519768e-8
+_L_G = 6.969290134e-10
+_TDB0 = -6.55e-5
+_T0 = (2443144.5003725 - 2451545.0) * 86400.0
 
 EPOCH = re.compile(
     r"^(\d{4})-(?:(\d{2})-(\d{2})|(\d{3}))T(\d{2}):(\d{2}):(\d{2}(?:\.\d*)?)Z?$"
@@ -236,9 +244,16 @@ def to_et(texts: Sequence[str], time_system: str) -> FloatArray:
     if time_system == "TDB":
         out: FloatArray = big + sod
         return out
+    if time_system == "TCB":  # TDB = TCB - L_B (TCB - T0) + TDB0
+        out = big + (sod - _L_B * ((big - _T0) + sod) + _TDB0)
+        return out
     if time_system not in TIME_SYSTEMS:
         raise ValueError(f"unsupported TIME_SYSTEM {time_system!r}")
     erfa = _erfa(time_system)
+    if time_system == "TCG":  # TT = TCG - L_G (TCG - T0)
+        tt_sod = sod - _L_G * ((big - _T0) + sod)
+        out = big + (tt_sod + _dtdb(erfa, big + tt_sod))
+        return out
     # UTC: TAI - UTC of each date (leap seconds); 23:59:60 counts on, continuous in TAI
     tt_sod = sod + _tt_minus_clock(erfa, days, time_system)
     out = big + (tt_sod + _dtdb(erfa, big + tt_sod))
@@ -255,7 +270,17 @@ def from_et(et: FloatArray, time_system: str, digits: int = 9) -> list[str]:
     sod = s - day * _DAY  # exact: e's fraction of its TDB day
     days = day + _J2000_DAYS
     daylen = np.full(e.shape, _DAY)
-    if time_system != "TDB":
+    if time_system in ("TCB", "TCG"):
+        if time_system == "TCB":  # TCB - TDB = (L_B (TDB - T0) - TDB0) / (1 - L_B)
+            ahead = (_L_B * (e - _T0) - _TDB0) / (1.0 - _L_B)
+        else:  # TCG - TT = L_G (TT - T0) / (1 - L_G), TT = TDB - (TDB - TT)
+            dtdb = _dtdb(_erfa(time_system), e)
+            ahead = _L_G * ((e - dtdb) - _T0) / (1.0 - _L_G) - dtdb
+        sod = sod + ahead
+        carry = np.floor(sod / _DAY).astype(np.int64)
+        days = days + carry
+        sod = sod - carry * _DAY
+    elif time_system != "TDB":
         erfa = _erfa(time_system)
         tt_sod = sod - _dtdb(erfa, e)  # TT = TDB - (TDB - TT), evaluated at TT ~ TDB
         # the clock's day is this day or a neighbour (the offsets are < 2 minutes)

@@ -228,6 +228,11 @@ def require(block: Block, keys: Sequence[str], what: str, path: str) -> None:
 def time_system(block: Block, path: str) -> str:
     e = block.keys["TIME_SYSTEM"]
     ts = e.value.upper()
+    if ts == "UT1":
+        raise FormatError("TIME_SYSTEM = UT1 is not read: UT1 follows the Earth's rotation, "
+                          "and converting it needs Earth orientation data (UT1 - UTC from IERS "
+                          "bulletins) that gsv does not hold; give the epochs in UTC, TT or TDB",
+                          path=path, line=e.line)
     if ts not in TIME_SYSTEMS:
         raise FormatError(f"unsupported TIME_SYSTEM {e.value!r}; supported: "
                           f"{', '.join(TIME_SYSTEMS)}", path=path, line=e.line)
