@@ -907,3 +907,55 @@ def test_applied_counts_each_sequence_number_once_over_overlapping_catch_ups(tmp
     assert p.received == 20 and rover.stats["applied"] == 20, rover.stats
     ground.close()
     rover.close()
+
+
+# ------------------------------------------------------------------------- proxies follow the spec
+def test_a_proxy_made_before_its_graph_interpolates_as_its_basis(tmp_path, caplog) -> None:
+    net = MemoryNetwork(1)
+    ground = deployment(net, "ground", tmp_path / "g.db")
+    sv = gsv.StateVariable("pos", gsv.Transform, interpolation="hold", window=100.0)
+    g = gsv.BasisGSV("G", gsv.Transform)
+    g.add_edge("A", "B", sv)
+    ground.publish_graph(g)
+    w = ground.writer("pos")
+    rover = deployment(net, "rover", tmp_path / "r.db")
+    p = rover.proxy("ground", "pos", gsv.Transform)  # first: the linear default
+    caplog.set_level("WARNING", logger="gsv.deploy")
+    p2 = rover.proxy("ground", "pos", gsv.Transform, interpolation="linear")  # asked for
+    assert p2 is p
+    pg = rover.proxy_graph("ground", "G", gsv.Transform)
+    for i in range(3):
+        w.update(float(i), T(10.0 * i))
+    settle(net, ground, rover)
+    assert p.timeline.interpolation == "hold" and p.timeline.window == 100.0
+    want = g.relationship("A", "B", t=0.5).translation
+    np.testing.assert_array_equal(pg.relationship("A", "B", t=0.5).translation, want)
+    np.testing.assert_array_equal(p.at(0.5).translation, want)
+    assert rover.stats["spec_changes"] == 1
+    warned = [r.getMessage() for r in caplog.records if "asked for" in r.getMessage()]
+    assert len(warned) == 1 and "'linear'" in warned[0] and "'hold'" in warned[0], warned
+    settle(net, ground, rover)
+    assert len([r for r in caplog.records if "asked for" in r.getMessage()]) == 1  # once
+    ground.close()
+
+    # the basis restarts keeping the state otherwise: the proxy (and the compiled paths of
+    # its proxy GSV and of a composite holding it) follow
+    ground = deployment(net, "ground", tmp_path / "g.db")
+    sv = gsv.StateVariable("pos", gsv.Transform, interpolation="linear")
+    g = gsv.BasisGSV("G", gsv.Transform)
+    g.add_edge("A", "B", sv)
+    local = gsv.BasisGSV("L", gsv.Transform)
+    local.add_edge("B", "C", T(1.0))
+    both = gsv.CompositeGSV("both", [pg, local])
+    before = both.relationship("A", "C", t=0.5).translation  # compiled under "hold"
+    ground.publish_graph(g)
+    settle(net, ground, rover)
+    assert p.timeline.interpolation == "linear" and p.timeline.window is None
+    assert len(p) == 3 and same_history(sv, p)
+    want = g.relationship("A", "B", t=0.5).translation
+    assert want[0] == 5.0
+    np.testing.assert_array_equal(pg.relationship("A", "B", t=0.5).translation, want)
+    np.testing.assert_array_equal(p.at(0.5).translation, want)
+    assert both.relationship("A", "C", t=0.5).translation[0] == before[0] + 5.0
+    ground.close()
+    rover.close()

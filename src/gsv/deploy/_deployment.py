@@ -106,6 +106,10 @@ class _Follow:
     pending: dict[int, ReplicationBatch] = field(default_factory=dict)
     want: bool = True  # a catch-up is due
     asked: float = -np.inf  # when it was last asked (time.monotonic)
+    #: what proxy() asked for explicitly (interpolation, window, extrapolation; None: not set)
+    requested: tuple[str | None, float | None, str | None] = (None, None, None)
+    #: whether a request the basis's spec overrides was warned about
+    overridden: bool = False
 
 
 @dataclass
@@ -574,7 +578,14 @@ class Deployment:
         self._check_open("proxy")
         spec = StateSpec(relation_type.__name__, interpolation or "", extrapolation, "replace",
                          window)
-        return self._follow(source, name, relation_type, spec, user=True).sv
+        with self._in:
+            f = self._follow(source, name, relation_type, spec, user=True)
+            requested = (interpolation, window, None if extrapolation == "raise" else
+                         extrapolation)
+            if requested != (None, None, None):
+                f.requested = requested
+                self._check_requested(f)
+            return f.sv
 
     def proxy_graph(self, source: str, name: str, relation_type: type[Relationship]
                     ) -> ProxyGSV:
@@ -615,6 +626,7 @@ class Deployment:
                                       f"{f.sv.relation_type.__name__}, not {cls.__name__}")
                 if not user:
                     f.spec = spec  # as its basis keeps it (the topology says)
+                    self._follow_spec(f, spec)
                 return f
             if source == self.name or name in self._basis:
                 raise DeployError(f"deployment {self.name!r} estimates {name!r} itself; a "
@@ -641,6 +653,40 @@ class Deployment:
             self._follows[(source, name)] = f
             self._listen(source)
             return f
+
+    def _follow_spec(self, f: _Follow, spec: StateSpec) -> bool:
+        """Make ``f``'s proxy interpolate, keep and extrapolate as its basis does (``spec``,
+        from a topology); returns whether that changed anything."""
+        sv = f.sv
+        was = _policy(sv)
+        grew = was[1] is not None and (spec.window is None or spec.window > was[1])
+        if not sv._follow_spec(spec.interpolation or None,  # type: ignore[arg-type]
+                               spec.window, spec.extrapolation):  # type: ignore[arg-type]
+            return False
+        self.stats["spec_changes"] += 1
+        log.info("%s: proxy %s/%s now %s as its basis does (was %s)", self.name, f.source,
+                 sv.name, _show_policy(_policy(sv)), _show_policy(was))
+        if grew and self.store.last_seq(sv.name):  # the window keeps more: from the store
+            got = self.store.samples(sv.name)
+            sv.restore(got.seqs, got.times, got.params, got.covariances, got.derivatives,
+                       through=max(sv.received, self.store.last_seq(sv.name)))
+        self._check_requested(f)
+        return True
+
+    def _check_requested(self, f: _Follow) -> None:
+        """Warn (once per proxy) when what ``proxy()`` asked for differs from what the basis
+        publishes, which the proxy follows."""
+        if f.spec is None or f.overridden:
+            return
+        have = _policy(f.sv)
+        asked = tuple(a if a is not None else h for a, h in zip(f.requested, have, strict=True))
+        if asked != have:
+            f.overridden = True
+            self.stats["spec_overridden"] += 1
+            log.warning("%s: proxy(%r, %r) asked for %s, but deployment %r keeps %r %s (its "
+                        "published GSVs say so): the proxy follows its basis, so that it "
+                        "answers as the basis does", self.name, f.source, f.sv.name,
+                        _show_policy(asked), f.source, f.sv.name, _show_policy(have))
 
     def _listen(self, source: str) -> None:
         if source not in self._sources:
@@ -931,15 +977,20 @@ class Deployment:
                              top.deployment, top.graph, name, sp.relation)
                 return
         proxies: dict[str, ProxyStateVariable[Any]] = {}
+        renew = set()
         try:
             for name, sp in top.state_variables.items():
+                f = self._follows.get((top.deployment, name))
+                was = None if f is None else _policy(f.sv)
                 proxies[name] = self._follow(top.deployment, name, pg.relation_type, sp,
                                              user=False).sv
+                if was is not None and _policy(proxies[name]) != was:
+                    renew.add(name)
             pg.check_topology(top, proxies)
         except GSVError as exc:
             self._reject("invalid", "topology of %s/%s: %s", top.deployment, top.graph, exc)
             return
-        pg.mirror(top, proxies, key=_MIRROR)
+        pg.mirror(top, proxies, key=_MIRROR, renew=frozenset(renew))
         if not restoring:
             fg.want = False
             self.store.put_graph(top.deployment, top.graph, top.tseq, top.epoch,
@@ -1056,6 +1107,18 @@ class Deployment:
         return (f"Deployment({self.name!r}, epoch={self.epoch}, {len(self._basis)} basis, "
                 f"{len(self._follows)} proxies, {len(self._graphs)} graphs published, "
                 f"{len(self._follow_graphs)} mirrored)")
+
+
+def _policy(sv: ProxyStateVariable[Any]) -> tuple[str, float | None, str]:
+    """How a proxy answers: its interpolation, window and extrapolation."""
+    tl = sv.timeline
+    assert isinstance(tl, SampledTimeline)
+    return (str(tl.interpolation), tl.window, str(tl.extrapolation))
+
+
+def _show_policy(p: tuple[Any, ...]) -> str:
+    window = "all history" if p[1] is None else f"a window of {p[1]} s"
+    return f"interpolation {p[0]!r}, {window}, extrapolation {p[2]!r}"
 
 
 def decode_topology(data: bytes) -> Topology:

@@ -85,10 +85,13 @@ class ProxyGSV(BasisGSV[Any]):
             scratch.set_dependencies({(edges[i], edges[j]): c for i, j, c in top.dependencies})
 
     def mirror(self, top: Topology, proxies: dict[str, ProxyStateVariable[Any]],
-               *, key: object) -> None:
+               *, key: object, renew: frozenset[str] = frozenset()) -> None:
         """Become ``top`` (checked by :meth:`check_topology` first): edges kept where they
         did not change (so caches and composites see only what changed), the others removed
-        or added, nodes no longer listed removed, dependencies replaced when they changed."""
+        or added, nodes no longer listed removed, dependencies replaced when they changed.
+        Edges holding a state variable of ``renew`` (its proxy now interpolates, keeps or
+        extrapolates otherwise, as its basis does) are added again, so that the paths this
+        GSV and its composites compiled through them are compiled again."""
         if key is not _MIRROR:
             raise self._refuse("mirroring is done by the Deployment")
         old = list(self._mirrored)
@@ -98,9 +101,9 @@ class ProxyGSV(BasisGSV[Any]):
         for k, edge in old:
             pool.setdefault(k, []).append(edge)
         reused: list[Any | None] = []
-        for k in wanted:
+        for k, e in zip(wanted, top.edges, strict=True):
             got = pool.get(k)
-            reused.append(got.pop(0) if got else None)
+            reused.append(got.pop(0) if got and e.sv not in renew else None)
         deps_key = b"".join(np.asarray(c, dtype="<f8").tobytes() + bytes(f"{i},{j};", "ascii")
                             for i, j, c in top.dependencies)
         removing = any(lst for lst in pool.values())

@@ -22,7 +22,7 @@ from ..errors import (
     WriteAccessError,
 )
 from ._protocol import SampleSink
-from ._sampled import Interpolation
+from ._sampled import Interpolation, SampledTimeline
 from ._state_variable import R, ReplicationBatch, Role, StateVariable, Writer
 from ._timeline import Extrapolation, as_times
 
@@ -72,6 +72,42 @@ class ProxyStateVariable(StateVariable[R]):
     def received(self) -> int:
         """Sequence number of the source's state this proxy mirrors (ask for batches since it)."""
         return self._received
+
+    def _follow_spec(
+        self,
+        interpolation: Interpolation | None,
+        window: float | None,
+        extrapolation: Extrapolation,
+    ) -> bool:
+        """Interpolate, keep (``window``) and extrapolate as the basis does, as its deployment
+        publishes it (a topology's state variable specs); returns whether anything changed.
+
+        Changed in place, so that every holder of this proxy (a proxy GSV's edge, a user's
+        handle) sees the new policy; the samples are published again (the data version moves)
+        under the new window. Validated first: nothing changes on error."""
+        tl = self._sampled()
+        spec = SampledTimeline(self.relation_type, name=tl.name, interpolation=interpolation,
+                               on_duplicate="replace", window=window,
+                               extrapolation=extrapolation)
+        if (spec.interpolation, spec.window, spec.extrapolation) == (
+                tl.interpolation, tl.window, tl.extrapolation):
+            return False
+        held = self.replication_batch(0, allow_lost=True)
+        if spec.interpolation == "hermite" and len(held) and held.derivatives is None:
+            raise InvalidRelationshipError(
+                f"ProxyStateVariable {self.name!r}: its basis interpolates with cubic Hermite, "
+                "which needs each sample's rate; the samples held have none"
+            )
+        tl._lookup = spec._lookup
+        tl._hermite = spec._hermite
+        tl.extrapolation = spec.extrapolation
+        tl._buffer.window = spec.window
+        assert held.seqs is not None
+        tl._restore(np.array(held.seqs), np.array(held.times), np.array(held.params),
+                    None if held.covariances is None else np.array(held.covariances),
+                    None if held.derivatives is None else np.array(held.derivatives),
+                    max(self._received, tl.sequence))
+        return True
 
     def receive(self, batch: ReplicationBatch) -> int:
         """Apply a replication batch; returns how many samples it added or replaced that this
