@@ -453,3 +453,35 @@ def test_xml_written_by_the_oem_package(tmp_path):
     q = np.linspace(times[1], times[-2], 50)
     assert np.max(np.abs(x.relationship("EARTH", "SAT", t=q).translation
                          - k.relationship("EARTH", "SAT", t=q).translation)) < 1e-2
+
+
+@pytest.mark.parametrize("time_system", ["UTC", "TT", "TDB", "TCG"])
+def test_written_epochs_carry_no_float_noise(tmp_path, time_system):
+    """write_oem writes each epoch with the fewest decimals that read back as the same float:
+    epochs read from a file of whole and half seconds (a UTC leap second among them) are
+    written as they were (they were written as 2016-12-31T23:59:00.000000001 and
+    23:59:59.999999981 for 23:59:60), and reading the file back gives the same times; so does
+    write_aem."""
+    ep = ["2016-12-31T23:58:00", "2016-12-31T23:59:00", "2016-12-31T23:59:30.5",
+          "2016-12-31T23:59:60", "2017-01-01T00:00:59", "2017-01-01T00:01:59.25",
+          "2017-01-01T00:03:00"]
+    if time_system != "UTC":
+        ep[3] = "2016-12-31T23:59:59.75"
+    from gsv.io._ccsds_time import to_et
+
+    times = to_et(ep, time_system)
+    path = tmp_path / "e.oem"
+    path.write_text(oem_text(times, time_system=time_system, epochs=ep, degree=5))
+    g = gsv.io.read_oem(path)
+    assert np.array_equal(g.segments[0].times, times)
+    out = tmp_path / "w.oem"
+    gsv.io.write_oem(out, g, "EARTH", "SAT", g.segments[0].times, time_system=time_system,
+                     degree=5)
+    written = [ln.split()[0] for ln in out.read_text().splitlines() if ln[:4] in ("2016", "2017")]
+    assert written == ep
+    assert np.array_equal(gsv.io.read_oem(out).segments[0].times, times)
+    att = gsv.BasisGSV("att", gsv.Transform)
+    att.add_edge("A", "B", gsv.Transform.identity())
+    gsv.io.write_aem(tmp_path / "w.aem", att, "A", "B", times, time_system=time_system)
+    text = (tmp_path / "w.aem").read_text().splitlines()
+    assert [ln.split()[0] for ln in text if ln[:4] in ("2016", "2017")] == ep

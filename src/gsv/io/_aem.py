@@ -34,7 +34,7 @@ from ..errors import InvalidArgumentError
 from ..relations import Relationship, Transform
 from ..timelines import PiecewiseTimeline, SampledTimeline, Timeline, as_times
 from . import _kvn
-from ._ccsds_time import TIME_SYSTEMS, from_et
+from ._ccsds_time import TIME_SYSTEMS, round_trip_epochs
 from ._format import FormatError
 from ._oem import _check_text, _sample
 
@@ -282,7 +282,9 @@ def write_aem(
     """Write the rotation of ``frm -> to`` from ``source`` (a GSV, a Derivation or a timeline)
     sampled at ``times`` as an AEM (KVN): ``REF_FRAME_A = frm``, ``REF_FRAME_B = to``,
     ``QUATERNION`` rows ``Q1 Q2 Q3 QC`` (1.0: ``ATTITUDE_DIR = A2B``, ``QUATERNION_TYPE =
-    LAST``), ``INTERPOLATION_METHOD = LINEAR``. The object's name defaults to ``to``."""
+    LAST``), ``INTERPOLATION_METHOD = LINEAR``. The object's name defaults to ``to``. Epochs
+    have the fewest decimals (at most ``digits``) that read back as the same float, as
+    :func:`~gsv.io.write_oem` writes them."""
     tt = as_times(times, "write_aem: times")
     if tt.ndim != 1 or tt.shape[0] < 1 or np.any(np.diff(tt) <= 0):
         raise InvalidArgumentError("write_aem: times must be a 1-D array of strictly increasing "
@@ -304,7 +306,7 @@ def write_aem(
     notes = [_check_text(c, "comments") for c in comments]
     value = _sample(source, frm, to, tt)
     q = np.reshape(value.rotation.as_quat(), (-1, 4))
-    epochs = from_et(tt, ts, digits)
+    epochs = round_trip_epochs(tt, ts, digits)
     created = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%S")
     out = [f"CCSDS_AEM_VERS = {version}"]
     out += [f"COMMENT {c}" for c in notes]

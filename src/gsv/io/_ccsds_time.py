@@ -265,6 +265,12 @@ def from_et(et: FloatArray, time_system: str, digits: int = 9) -> list[str]:
     ``time_system`` of TDB seconds past J2000 (UTC: ``23:59:60.x`` inside a leap second).
     Inverse of :func:`to_et` to the digits written."""
     e = np.ravel(np.asarray(et, dtype=np.float64))
+    return _format(*_clock(e, time_system), digits)
+
+
+def _clock(e: FloatArray, time_system: str) -> tuple[IntArray, FloatArray, FloatArray]:
+    """The clock's day (since 1970), seconds of that day and the day's length (86401 s for a
+    UTC day ending in a leap second) at TDB seconds past J2000 ``e``."""
     s = e + 43200.0
     day = np.floor(s / _DAY).astype(np.int64)
     sod = s - day * _DAY  # exact: e's fraction of its TDB day
@@ -274,7 +280,8 @@ def from_et(et: FloatArray, time_system: str, digits: int = 9) -> list[str]:
         if time_system == "TCB":  # TCB - TDB = (L_B (TDB - T0) - TDB0) / (1 - L_B)
             ahead = (_L_B * (e - _T0) - _TDB0) / (1.0 - _L_B)
         else:  # TCG - TT = L_G (TT - T0) / (1 - L_G), TT = TDB - (TDB - TT)
-            dtdb = _dtdb(_erfa(time_system), e)
+            erfa = _erfa(time_system)
+            dtdb = _dtdb(erfa, e - _dtdb(erfa, e))
             ahead = _L_G * ((e - dtdb) - _T0) / (1.0 - _L_G) - dtdb
         sod = sod + ahead
         carry = np.floor(sod / _DAY).astype(np.int64)
@@ -282,7 +289,8 @@ def from_et(et: FloatArray, time_system: str, digits: int = 9) -> list[str]:
         sod = sod - carry * _DAY
     elif time_system != "TDB":
         erfa = _erfa(time_system)
-        tt_sod = sod - _dtdb(erfa, e)  # TT = TDB - (TDB - TT), evaluated at TT ~ TDB
+        # TT = TDB - (TDB - TT), the difference evaluated at TT as to_et evaluates it
+        tt_sod = sod - _dtdb(erfa, e - _dtdb(erfa, e))
         # the clock's day is this day or a neighbour (the offsets are < 2 minutes)
         best_days = days.copy()
         best_sod = np.full(e.shape, np.nan)
@@ -296,6 +304,10 @@ def from_et(et: FloatArray, time_system: str, digits: int = 9) -> list[str]:
             best_sod = np.where(ok, c, best_sod)
             daylen = np.where(ok, length, daylen)
         days, sod = best_days, best_sod
+    return days, sod, daylen
+
+
+def _format(days: IntArray, sod: FloatArray, daylen: FloatArray, digits: int) -> list[str]:
     scale = 10**digits
     ticks = np.round(sod * scale).astype(np.int64)
     limit = np.round(daylen * scale).astype(np.int64)
@@ -315,3 +327,34 @@ def from_et(et: FloatArray, time_system: str, digits: int = 9) -> list[str]:
         for a, b, c, h, n, x, f in zip(y.tolist(), m.tolist(), d.tolist(), hh.tolist(),
                                        mi.tolist(), ss.tolist(), dec, strict=True)
     ]
+
+
+def round_trip_epochs(et: FloatArray, time_system: str, digits: int = 9) -> list[str]:
+    """:func:`from_et` with, for each epoch, the fewest decimals (at most ``digits``) that
+    :func:`to_et` reads back as the same float: what a float ET resolves, so no digits of its
+    rounding noise are written (``23:59:60`` for the ET of ``23:59:60.000``, not
+    ``23:59:59.999999981``)."""
+    e = np.ravel(np.asarray(et, dtype=np.float64))
+    days, sod, daylen = _clock(e, time_system)
+    # candidates: the fewest decimals within one ulp of the ET; then checked by reading back
+    tol = np.spacing(np.abs(e))
+    need = np.full(e.shape, digits)
+    for d in range(digits - 1, -1, -1):
+        near = np.abs(np.round(sod * 10.0**d) / 10.0**d - sod) <= tol
+        need = np.where(near, d, need)
+    out = [""] * e.shape[0]
+    todo = np.arange(e.shape[0])
+    while todo.size:
+        texts: list[str] = [""] * todo.size
+        for d in np.unique(need[todo]).tolist():
+            at = np.flatnonzero(need[todo] == d)
+            i = todo[at]
+            for k, text in zip(at.tolist(), _format(days[i], sod[i], daylen[i], d),
+                               strict=True):
+                texts[k] = text
+        done = (need[todo] >= digits) | (to_et(texts, time_system) == e[todo])
+        for k in np.flatnonzero(done).tolist():
+            out[int(todo[k])] = texts[k]
+        todo = todo[~done]
+        need[todo] += 1
+    return out

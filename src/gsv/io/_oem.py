@@ -35,7 +35,7 @@ from ..graph import Edge
 from ..relations import Transform
 from ..timelines import LagrangeTimeline, PiecewiseTimeline, Timeline, as_times
 from . import _kvn
-from ._ccsds_time import TIME_SYSTEMS, from_et
+from ._ccsds_time import TIME_SYSTEMS, round_trip_epochs
 from ._format import FormatError, FormatWarning
 
 __all__ = ["OemSegment", "OrbitEphemeris", "read_oem", "write_oem"]
@@ -432,7 +432,9 @@ def write_oem(
 
     ``source`` is a GSV (``relationship(frm, to, t=times)``), a Derivation (``evaluate``) or a
     timeline (``at``); values must carry velocities. Positions and velocities are written in km
-    and km/s (17 significant digits), epochs with ``digits`` decimals on ``time_system``.
+    and km/s (17 significant digits), epochs on ``time_system`` with the fewest decimals (at
+    most ``digits``) that read back as the same float (no digits of its rounding noise:
+    ``23:59:60`` stays ``23:59:60``, not ``23:59:59.999999981``).
     ``covariance=True`` writes each sample's translation covariance as the position block
     (velocity blocks zero). Names default to ``to`` (object) and ``frm`` (center).
     """
@@ -468,7 +470,7 @@ def write_oem(
                                    "velocity at these times; an OEM needs one")
     pos = np.reshape(value.translation, (-1, 3)) / KM
     vel = np.reshape(vel, (-1, 3)) / KM
-    epochs = from_et(tt, ts, digits)
+    epochs = round_trip_epochs(tt, ts, digits)
     created = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%S")
     out = [f"CCSDS_OEM_VERS = {version}"]
     out += [f"COMMENT {c}" for c in notes]
