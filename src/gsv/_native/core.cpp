@@ -35,6 +35,7 @@
 #include <atomic>
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
 #include <cstring>
 #include <limits>
 #include <memory>
@@ -67,14 +68,37 @@ enum Interp : int { kLinear = 0, kHold = 1, kHermite = 2 };
 // stays right while the hop is bound to the same arrays, whatever lo and hi become. Entries are
 // atomics (plain loads and stores on x86-64): two threads may fill the same entry with the same
 // numbers; a reader uses an entry only after its flag (release / acquire).
+// The entries are zeroed memory from calloc, not a zero-filled vector: large zeroed blocks come
+// from the operating system untouched, so binding a path to a history of 1e6 samples costs the
+// pages its queries touch, not 25 MB of zero-filling per hop and path (a first query over such
+// a history took 250 ms, and 72 bound pairs 5.9 GB).
+static_assert(sizeof(std::atomic<double>) == sizeof(double) &&
+              std::atomic<double>::is_always_lock_free, "lock-free atomic doubles");
+static_assert(sizeof(std::atomic<uint8_t>) == 1 && std::atomic<uint8_t>::is_always_lock_free,
+              "lock-free atomic bytes");
 struct IntervalCache {
-    explicit IntervalCache(const double *base, int64_t cap)
-        : base(base), cap(cap), phi(3 * static_cast<size_t>(cap)),
-          ready(static_cast<size_t>(cap)) {}
+    explicit IntervalCache(const double *base, int64_t cap) : base(base), cap(cap) {
+        const size_t n = static_cast<size_t>(cap > 0 ? cap : 1);
+        phi_mem = std::calloc(3 * n, sizeof(double));
+        ready_mem = std::calloc(n, 1);
+        if (!phi_mem || !ready_mem) {
+            std::free(phi_mem);
+            std::free(ready_mem);
+            throw std::bad_alloc();
+        }
+    }
+    ~IntervalCache() {
+        std::free(phi_mem);
+        std::free(ready_mem);
+    }
+    IntervalCache(const IntervalCache &) = delete;
+    IntervalCache &operator=(const IntervalCache &) = delete;
+    std::atomic<double> *phi() const { return static_cast<std::atomic<double> *>(phi_mem); }
+    std::atomic<uint8_t> *ready() const { return static_cast<std::atomic<uint8_t> *>(ready_mem); }
     const double *base;  // the params array it belongs to ...
     int64_t cap;         // ... and its length
-    std::vector<std::atomic<double>> phi;
-    std::vector<std::atomic<uint8_t>> ready;
+    void *phi_mem = nullptr;    // 3 doubles per interval (read after its flag only)
+    void *ready_mem = nullptr;  // one flag per interval, 0 until its numbers are stored
 };
 
 // What the loops read of one hop: plain numbers and pointers (owners are kept elsewhere).
@@ -845,8 +869,8 @@ public:
         if (!cache || cache->base != h.params0 || cache->cap != cap) {
             cache = std::make_shared<IntervalCache>(h.params0, cap);
         }
-        h.phi0 = cache->phi.data();
-        h.ready0 = cache->ready.data();
+        h.phi0 = cache->phi();
+        h.ready0 = cache->ready();
         point(h, lo, hi);
         install(at, h, times, params, rates ? *rates : Array(), covs ? *covs : Array());
     }
