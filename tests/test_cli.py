@@ -41,7 +41,11 @@ def test_brief_spk_and_oem(tmp_path):
                      object_name="MARS BARYCENTER", object_id="4", center_name="SUN")
     out = runner.invoke(app, ["brief", str(oem)])
     assert out.exit_code == 0, out.output
-    assert "MARS BARYCENTER" in out.output and "SUN" in out.output and "30" in out.output
+    assert "MARS" in out.output and "SUN" in out.output and "30" in out.output
+    import json
+
+    (row,) = json.loads(runner.invoke(app, ["brief", str(oem), "--json"]).output)[0]["rows"]
+    assert (row["object"], row["center"], row["states"]) == ("MARS BARYCENTER", "SUN", "30")
     junk = tmp_path / "notes.txt"
     junk.write_text("hello")
     out = runner.invoke(app, ["brief", str(junk)])
@@ -105,9 +109,9 @@ def test_brief_urdf_and_bag(tmp_path):
     import json
 
     (row,) = json.loads(out.output)[0]["rows"]
-    lo, hi = row["coverage (s)"].split(" .. ")  # (float64 seconds: ~0.2 us apart here)
-    assert lo.startswith("1700000000.000000") and hi.startswith("1700000000.500000")
-    assert abs(float(row["span (s)"]) - 0.5) < 1e-6
+    # float64 seconds (~0.24 us apart here) to the millisecond, no float noise printed
+    assert row["coverage (s)"] == "1700000000.000 .. 1700000000.500"
+    assert row["span (s)"] == "0.500"
 
 
 def test_brief_frame_kernel(tmp_path):
@@ -130,7 +134,11 @@ def test_brief_frame_kernel(tmp_path):
     assert res.exit_code == 0, res.output
     (table,) = json.loads(res.output)
     rows = {r["frame"]: r for r in table["rows"]}
-    assert set(rows) == {"SC_CAMERA", "SC_ANTENNA", "SC_TRACKER"}
+    assert set(rows) == {"SC_BUS", "SC_CAMERA", "SC_ANTENNA", "SC_TRACKER"}
+    assert rows["SC_BUS"]["class"] == "CK (instrument -999000)"
+    assert rows["SC_BUS"]["relative to"] == "-" and rows["SC_CAMERA"]["class"] == "TK"
+    assert rows["SC_CAMERA"]["id"] == "-999100" and rows["SC_CAMERA"]["center"] == "-999 (-999)"
+    rows = {k: r for k, r in rows.items() if r["class"] == "TK"}
     assert rows["SC_ANTENNA"]["relative to"] == "SC_CAMERA"
     # SC_TRACKER's MATRIX (a cyclic permutation of the axes): 120 degrees about (1, 1, 1)
     assert float(rows["SC_TRACKER"]["rotation (deg)"]) == pytest.approx(120.0)
@@ -178,3 +186,73 @@ def test_a_command_needing_a_missing_extra_says_which_in_one_line(monkeypatch, c
     assert info.value.code == 2
     out = capsys.readouterr().out
     assert "error: reading ROS bags needs rosbags: pip install" in out and "Traceback" not in out
+
+
+def test_brief_lists_every_frame_of_a_ck_only_frame_kernel(tmp_path):
+    """A frame kernel declaring only a CK frame printed an empty table: its frame is listed
+    with id, class and centre (given by name here)."""
+    import json
+
+    fk = tmp_path / "bus.tf"
+    fk.write_text("KPL/FK\n\\begindata\nFRAME_PROBE_BUS = -555000\n"
+                  "FRAME_-555000_NAME = 'PROBE_BUS'\nFRAME_-555000_CLASS = 3\n"
+                  "FRAME_-555000_CLASS_ID = -555000\nFRAME_-555000_CENTER = 'EARTH'\n"
+                  "\\begintext\n")
+    res = CliRunner().invoke(app, ["brief", str(fk), "--json"])
+    assert res.exit_code == 0, res.output
+    (row,) = json.loads(res.output)[0]["rows"]
+    assert row == {"frame": "PROBE_BUS", "id": "-555000", "class": "CK (instrument -555000)",
+                   "center": "EARTH (399)", "relative to": "-", "rotation (deg)": "-",
+                   "about axis": "-"}
+
+
+def test_brief_hints_at_segments_the_readers_skip(tmp_path):
+    """SPK and CK segments of a type the reader does not read say so, and how to skip them."""
+    import json
+
+    import numpy as np
+    import spiceypy as sp
+
+    spk = tmp_path / "mix.bsp"
+    h = sp.spkopn(str(spk), "x", 0)
+    t = np.linspace(0.0, 1e4, 5)
+    st = np.stack([7000 * np.cos(t / 1e3), 7000 * np.sin(t / 1e3), 0 * t,
+                   -7 * np.sin(t / 1e3), 7 * np.cos(t / 1e3), 0 * t], axis=1)
+    sp.spkw05(h, -6, 399, "J2000", 0.0, 1e4, "two-body", 398600.4418, 5, st, t)
+    sp.spkw09(h, -5, 399, "J2000", 0.0, 1e4, "lagrange", 3, 5, st, t)
+    sp.spkcls(h)
+    ck = tmp_path / "one.bc"
+    h = sp.ckopn(str(ck), "x", 0)
+    sp.ckw01(h, 0.0, 10.0, -999000, "J2000", False, "type 1", 2, np.array([0.0, 10.0]),
+             np.array([[1.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]]), np.zeros((2, 3)))
+    sp.ckcls(h)
+    res = CliRunner().invoke(app, ["brief", str(spk), str(ck), "--json"])
+    assert res.exit_code == 0, res.output
+    spk_rows, ck_rows = (t["rows"] for t in json.loads(res.output))
+    assert spk_rows[0]["note"] == ("not read: type 5 (read_spk reads 2, 3, 8, 9, 12, 13; "
+                                   "unsupported='skip' leaves it out)")
+    assert spk_rows[1]["note"] == ""
+    assert ck_rows[0]["note"].startswith("not read: type 1 (read_ck reads 2, 3; unsupported=")
+
+
+def test_brief_shows_an_oem_window_in_its_own_time_system(tmp_path):
+    """An OEM in UTC shows its useable window in UTC (to the millisecond, a leap second
+    included) besides TDB."""
+    import json
+
+    import numpy as np
+
+    from gsv.io._ccsds_time import to_et
+
+    planets = gsv.io.read_spk(_de421())
+    oem = tmp_path / "leap.oem"
+    times = to_et(["2016-12-31T23:59:00", "2016-12-31T23:59:30.25", "2016-12-31T23:59:60.5",
+                   "2017-01-01T00:00:30"], "UTC")
+    gsv.io.write_oem(oem, planets, "EARTH", "MOON", times, time_system="UTC", degree=3)
+    res = CliRunner().invoke(app, ["brief", str(oem), "--json"])
+    assert res.exit_code == 0, res.output
+    (row,) = json.loads(res.output)[0]["rows"]
+    assert row["useable (file's time system)"] == ("2016-12-31T23:59:00 .. "
+                                                   "2017-01-01T00:00:30 UTC")
+    assert row["useable from (TDB)"] == "2017-01-01 00:00:08"  # TDB (+69.18 s), to the second
+    assert np.isclose(times[-1] - times[0], 91.0)

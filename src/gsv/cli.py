@@ -205,10 +205,18 @@ Rows = tuple[str, tuple[str, ...], Sequence[tuple[str, ...]]]
 
 
 def _brief_spk(path: Path) -> Rows:
+    from gsv.io._spk import _BUILDERS
+
+    def note(kind: int) -> str:
+        return "" if kind in _BUILDERS else (
+            f"not read: type {kind} (read_spk reads {', '.join(map(str, sorted(_BUILDERS)))}; "
+            "unsupported='skip' leaves it out)")
+
     rows = [(f"{s.target_name} ({s.target})", f"{s.center_name} ({s.center})", s.frame_name,
-             str(s.type), _tdb(s.start), _tdb(s.end)) for s in gio.spk_summary(path)]
+             str(s.type), _tdb(s.start), _tdb(s.end), note(s.type))
+            for s in gio.spk_summary(path)]
     return (f"{path.name}: SPK", ("body", "center", "frame", "type", "start (TDB)",
-                                  "end (TDB)"), rows)
+                                  "end (TDB)", "note"), rows)
 
 
 def _brief_ck(path: Path, sclk: list[Path] | None = None) -> Rows:
@@ -225,53 +233,87 @@ def _brief_ck(path: Path, sclk: list[Path] | None = None) -> Rows:
         clock = clocks.get(sc)
         return f"{ticks:.6g} ticks" if clock is None else _tdb(float(clock.to_et(ticks)))
 
+    from gsv.io._ck import _BUILDERS
+
+    def note(kind: int) -> str:
+        return "" if kind in _BUILDERS else (
+            f"not read: type {kind} (read_ck reads {', '.join(map(str, sorted(_BUILDERS)))}; "
+            "unsupported='skip' leaves it out)")
+
     rows = [(str(s.instrument), s.reference_name if s.reference_name == str(s.reference)
              else f"{s.reference_name} ({s.reference})", str(s.type),
              "yes" if s.angular_velocity else "no", when(s.clock, s.start),
-             when(s.clock, s.end)) for s in gio.ck_summary(path)]
+             when(s.clock, s.end), note(s.type)) for s in gio.ck_summary(path)]
     return (f"{path.name}: CK (coverage in TDB with the spacecraft's SCLK, --sclk; else in "
             "encoded ticks)",
-            ("instrument", "reference", "type", "angular velocity", "start", "end"), rows)
+            ("instrument", "reference", "type", "angular velocity", "start", "end", "note"),
+            rows)
+
+
+_FRAME_CLASSES = {1: "inertial", 2: "PCK", 3: "CK", 4: "TK", 5: "dynamic", 6: "switch"}
 
 
 def _brief_fk(path: Path) -> Rows:
+    """Every frame the kernel declares: id, name, class, centre; for TK frames the frame it is
+    relative to and the rotation (angle, axis)."""
     import numpy as np
+    from scipy.spatial.transform import Rotation
 
+    from gsv.io._fk import frame_table, tk_rotation
+    from gsv.io._textkernel import read_text_kernel
+
+    kernel = read_text_kernel(path)
     rows = []
-    for e in gio.read_fk(path).edges:
-        tk: Any = e.source  # a constant Transform
-        rv = tk.rotation.as_rotvec()
-        angle = float(np.degrees(np.linalg.norm(rv)))
-        axis = rv / np.linalg.norm(rv) if angle > 0 else np.array([0.0, 0.0, 1.0])
-        rows.append((e.to, e.frm, f"{angle:.6g}", " ".join(f"{x:.6g}" for x in axis)))
-    return (f"{path.name}: frame kernel, fixed offset (TK) frames",
-            ("frame", "relative to", "rotation (deg)", "about axis"), rows)
+    for info in frame_table(kernel).values():
+        rel = angle_s = axis_s = "-"
+        if info.frame_class == 4:
+            rel, m = tk_rotation(kernel, info)
+            rv = Rotation.from_matrix(m).as_rotvec()
+            angle = float(np.degrees(np.linalg.norm(rv)))
+            axis = rv / np.linalg.norm(rv) if angle > 0 else np.array([0.0, 0.0, 1.0])
+            angle_s, axis_s = f"{angle:.6g}", " ".join(f"{x:.6g}" for x in axis)
+        kind = _FRAME_CLASSES.get(info.frame_class, str(info.frame_class))
+        if info.frame_class == 3:
+            kind += f" (instrument {info.class_id})"
+        rows.append((info.name, str(info.id), kind,
+                     f"{gio.naif_name(info.center)} ({info.center})", rel, angle_s, axis_s))
+    return (f"{path.name}: frame kernel",
+            ("frame", "id", "class", "center", "relative to", "rotation (deg)", "about axis"),
+            rows)
 
 
 def _brief_ccsds(path: Path, kind: str) -> Rows:
+    import numpy as np
+
     bar = _Bar(f"reading {path.name}")
     try:
         msg: Any = (gio.read_oem if kind == "oem" else gio.read_aem)(path, progress=bar)
     finally:
         bar.close()
+    from gsv.io._ccsds_time import round_trip_epochs
+
     cols = (("object", "center", "frame", "time system", "interpolation", "states",
-             "covariances", "useable from (TDB)", "to (TDB)") if kind == "oem" else
+             "covariances", "useable from (TDB)", "to (TDB)", "useable (file's time system)")
+            if kind == "oem" else
             ("from", "to", "attitude", "time system", "interpolation", "records",
-             "useable from (TDB)", "to (TDB)"))
+             "useable from (TDB)", "to (TDB)", "useable (file's time system)"))
     rows: list[tuple[str, ...]] = []
     for s in msg.segments:
         m = s.metadata
         interp = " ".join(x for x in (m.get("INTERPOLATION", ""),
                                       m.get("INTERPOLATION_DEGREE", "")) if x)
+        ts = m.get("TIME_SYSTEM", "TDB").upper()
+        a, b = round_trip_epochs(np.array(s.useable, dtype=float), ts, 3)
+        own = f"{a} .. {b} {ts}"
         if kind == "oem":
             rows.append((m.get("OBJECT_NAME", "?"), m.get("CENTER_NAME", "?"),
                          m.get("REF_FRAME", "?"), m.get("TIME_SYSTEM", "?"), interp or "-",
                          str(len(s.times)), str(len(s.covariance_times)),
-                         _tdb(s.useable[0]), _tdb(s.useable[1])))
+                         _tdb(s.useable[0]), _tdb(s.useable[1]), own))
         else:
             rows.append((s.frm, s.to, m.get("ATTITUDE_TYPE", "?"), m.get("TIME_SYSTEM", "?"),
                          interp or "-", str(len(s.times)), _tdb(s.useable[0]),
-                         _tdb(s.useable[1])))
+                         _tdb(s.useable[1]), own))
     return (f"{path.name}: CCSDS {kind.upper()} {msg.version}", cols, rows)
 
 
@@ -303,8 +345,9 @@ def _brief_bag(path: Path, invalid: Any = "raise") -> Rows:
         else:
             what = "sampled (/tf)"
             lo, hi = src.coverage
-            # stamps in seconds since the Unix epoch (~1.7e9): to the nanosecond, and the span
-            span, length = f"{lo:.9f} .. {hi:.9f}", f"{hi - lo:.9g}"
+            # stamps in float seconds since the Unix epoch (~1.7e9, 0.24 us apart): to the
+            # millisecond (more digits would be float noise: 1700000049.999000072)
+            span, length = f"{lo:.3f} .. {hi:.3f}", f"{hi - lo:.3f}"
         rows.append((e.frm, e.to, what, span, length))
     return (f"{path.name}: ROS bag, tf tree",
             ("parent", "child", "kind", "coverage (s)", "span (s)"), rows)
