@@ -309,3 +309,20 @@ def test_exp_of_a_rotation_too_large_to_exponentiate_is_refused():
     """Exp of a 1e300 rad rotation gave a value reported known, every entry NaN."""
     with pytest.raises(gsv.NonFiniteError, match="too large to exponentiate"):
         gsv.Transform.exp([0.0, 0.0, 0.0, 0.0, 0.0, 1e300])
+
+
+@given(st.integers(0, 2**31), st.sampled_from([(), (1,), (4,), (2, 3)]))
+def test_cross_products_equal_numpys(seed, shape):
+    """The cross products of the rate and adjoint code (component arithmetic, and one pair in
+    Python floats) equal np.cross, which costs 30x more for one pair; a velocity given with an
+    angular velocity comes back (the rate stores v - w x t)."""
+    from gsv.relations._se3 import cross
+
+    rng = np.random.default_rng(seed)
+    a, b = rng.normal(size=shape + (3,)) * 1e3, rng.normal(size=shape + (3,))
+    np.testing.assert_allclose(cross(a, b), np.cross(a, b), rtol=1e-15, atol=1e-12)
+    assert cross(a, b).shape == np.cross(a, b).shape
+    t = gsv.Transform.from_components(a, velocity=b, angular_velocity=b[..., ::-1])
+    np.testing.assert_allclose(t.velocity, b, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(t._rate[..., :3], b - np.cross(b[..., ::-1], a), rtol=1e-14,
+                               atol=1e-11)

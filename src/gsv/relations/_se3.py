@@ -86,8 +86,13 @@ def left_jacobian_inverse(phi: FloatArray) -> FloatArray:
     return out
 
 
-def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Cross products of (..., 3) vectors (component arithmetic: cheaper than ``np.cross``)."""
+def cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Cross products of (..., 3) vectors (component arithmetic: cheaper than ``np.cross``;
+    one pair in Python floats, the same products and differences)."""
+    if a.shape == (3,) and b.shape == (3,):
+        x0, x1, x2 = a.tolist()
+        y0, y1, y2 = b.tolist()
+        return np.array([x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0])
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
@@ -129,8 +134,8 @@ def _apply(phi: FloatArray, v: FloatArray, inverse: bool) -> FloatArray:
     """J_l(phi) v (or J_l(phi)⁻¹ v) without forming the matrices:
     ``v + a (phi × v) + b (phi × (phi × v))``."""
     a, b = _jacobian_coefficients(phi, inverse)
-    pv = _cross(phi, v)
-    out: FloatArray = v + a * pv + b * _cross(phi, pv)
+    pv = cross(phi, v)
+    out: FloatArray = v + a * pv + b * cross(phi, pv)
     return out
 
 

@@ -161,7 +161,7 @@ class TransformCore(RelationshipCore["Transform"]):
         t = before[..., :3, 3]
         rho = np.einsum("...ij,...j->...i", c, v[..., :3])
         phi = np.einsum("...ij,...j->...i", c, v[..., 3:])
-        return np.concatenate([rho + np.cross(t, phi), phi], axis=-1)
+        return np.concatenate([rho + _se3.cross(t, phi), phi], axis=-1)
 
     def transport_inverse(self, a: FloatArray, v: FloatArray) -> FloatArray:
         """``-Ad(a⁻¹) v``."""
@@ -169,7 +169,7 @@ class TransformCore(RelationshipCore["Transform"]):
         t_inv = -np.einsum("...ij,...j->...i", ct, a[..., :3, 3])
         rho = np.einsum("...ij,...j->...i", ct, v[..., :3])
         phi = np.einsum("...ij,...j->...i", ct, v[..., 3:])
-        return -np.concatenate([rho + np.cross(t_inv, phi), phi], axis=-1)
+        return -np.concatenate([rho + _se3.cross(t_inv, phi), phi], axis=-1)
 
     def hermite_params(
         self,
@@ -184,8 +184,8 @@ class TransformCore(RelationshipCore["Transform"]):
         relative to the first sample's attitude (with the samples' angular velocities)."""
         t0, t1 = a[..., :3, 3], b[..., :3, 3]
         w0, w1 = ra[..., 3:], rb[..., 3:]
-        v0 = ra[..., :3] + np.cross(w0, t0)
-        v1 = rb[..., :3] + np.cross(w1, t1)
+        v0 = ra[..., :3] + _se3.cross(w0, t0)
+        v1 = rb[..., :3] + _se3.cross(w1, t1)
         pos, vel = hermite(t0, t1, v0, v1, s, dt)
         c0, c1 = a[..., :3, :3], b[..., :3, :3]
         rel = np.swapaxes(c0, -1, -2) @ c1
@@ -204,7 +204,7 @@ class TransformCore(RelationshipCore["Transform"]):
         out[..., 3, 3] = 1.0
         jr = np.swapaxes(_se3.left_jacobian(phi), -1, -2)
         w = np.einsum("...ij,...j->...i", c, np.einsum("...ij,...j->...i", jr, dphi))
-        return out, np.concatenate([vel - np.cross(w, pos), w], axis=-1)
+        return out, np.concatenate([vel - _se3.cross(w, pos), w], axis=-1)
 
     def uncertainty_terms(
         self, params: FloatArray, covariance: FloatArray
@@ -388,7 +388,7 @@ class Transform(Relationship):
                         f"{name}: batch shape {fmt_shape(xb)} does not match the value's batch "
                         f"shape {fmt_shape(batch)}"
                     )
-            eta = np.concatenate(np.broadcast_arrays(v - np.cross(w, t), w), axis=-1)
+            eta = np.concatenate(np.broadcast_arrays(v - _se3.cross(w, t), w), axis=-1)
             rate = check_rate(eta, 6, batch, "Transform rate")
         return cls._new(m, None if cov is None else readonly(cov), True, rate)
 
@@ -453,7 +453,7 @@ class Transform(Relationship):
         """d(translation)/dt in A's axes, (..., 3); None when the rate is not tracked."""
         if self._rate is None:
             return None
-        out: FloatArray = self._rate[..., :3] + np.cross(self._rate[..., 3:], self.translation)
+        out: FloatArray = self._rate[..., :3] + _se3.cross(self._rate[..., 3:], self.translation)
         return out
 
     @property
@@ -682,7 +682,7 @@ def _slerp_rate(
     h = dt[..., None]
     w = np.einsum("...ij,...j->...i", ca, phi) / h
     v = step / h
-    out: FloatArray = np.concatenate(np.broadcast_arrays(v - np.cross(w, pos), w), axis=-1)
+    out: FloatArray = np.concatenate(np.broadcast_arrays(v - _se3.cross(w, pos), w), axis=-1)
     return out
 
 
