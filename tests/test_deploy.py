@@ -959,3 +959,47 @@ def test_a_proxy_made_before_its_graph_interpolates_as_its_basis(tmp_path, caplo
     assert both.relationship("A", "C", t=0.5).translation[0] == before[0] + 5.0
     ground.close()
     rover.close()
+
+
+# ------------------------------------------------------------------------- silent sources
+def test_a_silent_source_is_reported_and_asked_until_it_answers(tmp_path, caplog) -> None:
+    import time
+
+    net = MemoryNetwork(0)
+    ground = deployment(net, "ground", tmp_path / "g.db")
+    w = ground.basis(gsv.StateVariable("x", gsv.Transform))
+    rover = deployment(net, "rover", tmp_path / "r.db", heartbeat=0.05, silence=0.2)
+    p = rover.proxy("ground", "x", gsv.Transform)
+    w.update(0.0, T(0.0))
+    settle(net, ground, rover)
+    assert p.received == 1
+    status = rover.sources["ground"]
+    assert not status.silent and status.last_heard is not None and status.silences == 0
+    net.partition("ground", "rover")  # nothing passes, queries go unanswered
+    for i in range(1, 4):
+        w.update(float(i), T(float(i)))
+    caplog.set_level("WARNING", logger="gsv.deploy")
+    asked = rover.stats["catch_ups"]
+    end = time.monotonic() + 1.0
+    for _ in range(400):  # about 1 s of pumping: at most one question per 0.2 s
+        if time.monotonic() >= end:
+            break
+        net.drain()
+        rover.pump()
+        time.sleep(0.0025)
+    status = rover.sources["ground"]
+    assert status.silent and status.silences == 1 and status.last_heard > 0.2
+    assert 2 <= rover.stats["catch_ups"] - asked <= 6, rover.stats  # bounded rate
+    assert len([r for r in caplog.records if "is silent" in r.getMessage()]) == 1
+    net.heal()
+    for _ in range(100):  # bounded: the next question is answered, no new sample needed
+        if p.received == 4:
+            break
+        net.drain()
+        rover.pump()
+        time.sleep(0.005)
+    assert p.received == 4 and not rover.sources["ground"].silent
+    with pytest.raises(DeployError, match="silence"):
+        deployment(net, "other", tmp_path / "o.db", silence=-1)
+    ground.close()
+    rover.close()

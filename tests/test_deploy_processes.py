@@ -92,7 +92,10 @@ class Proc:
 
 class Relay:
     """A TCP relay on 127.0.0.1 between the rover and the ground: ``cut()`` drops every
-    connection and refuses new ones until ``heal()`` (a link cut the transport must survive)."""
+    connection and refuses new ones until ``heal()`` (a link cut the transport must survive);
+    ``stall()`` stops forwarding but keeps every connection open (and accepts new ones, which
+    stall too) until ``thaw()``: a link outage TCP does not see (a radio fade, a dead router),
+    with the senders' buffers filling up. A stall ends by itself after 60 s."""
 
     def __init__(self, target: int) -> None:
         self.target = target
@@ -104,6 +107,7 @@ class Relay:
         self.port = int(self.sock.getsockname()[1])
         self.open = True
         self.stopped = False
+        self.stalled_until = 0.0  # time.monotonic() before which nothing is forwarded
         self.conns: list[socket.socket] = []
         self.lock = threading.Lock()
         self.thread = threading.Thread(target=self._accept, daemon=True)
@@ -129,14 +133,20 @@ class Relay:
             for x, y in ((a, b), (b, a)):
                 threading.Thread(target=self._pipe, args=(x, y), daemon=True).start()
 
-    @staticmethod
-    def _pipe(x: socket.socket, y: socket.socket) -> None:
+    def _hold(self) -> None:
+        """Wait (bounded) while the relay stalls."""
+        while time.monotonic() < self.stalled_until and not self.stopped:
+            time.sleep(0.01)
+
+    def _pipe(self, x: socket.socket, y: socket.socket) -> None:
         x.settimeout(None)
         with contextlib.suppress(OSError):
             while True:
+                self._hold()  # (not reading: the sender's socket buffers fill up)
                 data = x.recv(65536)
                 if not data:
                     break
+                self._hold()
                 y.sendall(data)
         for s in (x, y):
             with contextlib.suppress(OSError):
@@ -153,6 +163,12 @@ class Relay:
 
     def heal(self) -> None:
         self.open = True
+
+    def stall(self) -> None:
+        self.stalled_until = time.monotonic() + 60
+
+    def thaw(self) -> None:
+        self.stalled_until = 0.0
 
     def close(self) -> None:
         self.stopped = True
@@ -274,3 +290,62 @@ def test_a_link_cut_and_healed(tmp_path, procs) -> None:
     check(tmp_path, 3000)
     done = dict(kv.split("=") for kv in rover.wait_line("rover done").split()[2:])
     assert int(done["catch_ups"]) >= 2, done  # on start, and after the cut
+
+
+def test_a_stalled_link_never_blocks_the_writer_and_the_proxy_catches_up_after(tmp_path) -> None:
+    """A 12 s stall with the TCP connections left open (longer than Zenoh's 10 s lease and its
+    5 s block/wait_before_close): the basis's update_many never waits for the link (it waited
+    5 s with congestion control BLOCK), the proxy says its source is silent and keeps asking,
+    and after the thaw it catches up without a new live sample (replication used to stop for
+    good)."""
+    from gsv.deploy import ZenohTransport
+
+    pg = free_port()
+    ground = gsv.Deployment("ground", ZenohTransport(listen=[f"tcp/127.0.0.1:{pg}"]),
+                            store=tmp_path / "g.db", heartbeat=0.1, durability="off")
+    relay = Relay(pg)
+    rover = gsv.Deployment("rover", ZenohTransport(connect=[f"tcp/127.0.0.1:{relay.port}"]),
+                           store=tmp_path / "r.db", heartbeat=0.1, durability="off")
+    try:
+        w = ground.basis(gsv.StateVariable("pos", gsv.Transform))
+        p = rover.proxy("ground", "pos", gsv.Transform)
+        batch = deploy_worker._transform(np.arange(100))  # 100 samples with covariances
+        t = [0.0]
+
+        def write(seconds: float) -> float:
+            """Write 100 samples every 10 ms for ``seconds``; the longest update_many."""
+            longest = 0.0
+            end = time.monotonic() + seconds
+            for _ in range(int(seconds * 200)):  # bounded in count as in time
+                if time.monotonic() >= end:
+                    break
+                start = time.monotonic()
+                w.update_many(t[0] + np.arange(100) * 1e-4, batch)
+                longest = max(longest, time.monotonic() - start)
+                t[0] += 0.01
+                time.sleep(0.01)
+            return longest
+
+        w.update(-1.0, deploy_worker._transform(0))
+        assert rover.wait_for(lambda: p.received == 1, timeout=30), rover.stats
+        assert not rover.sources["ground"].silent
+        write(1.0)
+        relay.stall()
+        longest = write(12.0)
+        silent = rover.sources["ground"]
+        relay.thaw()
+        assert longest < 1.0, longest  # it waited 5 s for the link before
+        assert silent.silent and silent.last_heard is not None and silent.last_heard > 5
+        probes = rover.stats["catch_ups"]
+        total = w.state_variable.timeline.sequence
+        # no new sample: the proxy catches up by asking
+        assert rover.wait_for(lambda: p.received == total, timeout=60), (
+            p.received, total, dict(rover.stats))
+        assert rover.stats["catch_ups"] > probes
+        status = rover.sources["ground"]
+        assert not status.silent and status.silences >= 1, status
+        assert np.array_equal(p.times, w.state_variable.times)
+    finally:
+        rover.close()
+        ground.close()
+        relay.close()

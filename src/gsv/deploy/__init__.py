@@ -12,7 +12,7 @@ paper's deployments). Above ``gsv.io``, below the CLI; nothing below imports it.
   without gsv can read.
 """
 
-from ._deployment import DeployError, Deployment, DeploymentWriter
+from ._deployment import DeployError, Deployment, DeploymentWriter, SourceStatus
 from ._memory import MemoryNetwork, MemoryTransport
 from ._nats import NatsTransport
 from ._proxy_graph import ProxyGSV
@@ -45,6 +45,7 @@ __all__: list[str] = [
     "NatsTransport",
     "ProxyGSV",
     "Samples",
+    "SourceStatus",
     "StateSpec",
     "Store",
     "StoreError",

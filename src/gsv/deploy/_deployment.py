@@ -64,7 +64,7 @@ from ._wire import (
     encode_topology,
 )
 
-__all__ = ["DeployError", "Deployment", "DeploymentWriter"]
+__all__ = ["DeployError", "Deployment", "DeploymentWriter", "SourceStatus"]
 
 log = logging.getLogger("gsv.deploy")
 
@@ -76,6 +76,22 @@ _BUILTIN = {c.__name__: c for c in (Transform, Offset, Gain, Link, Traversabilit
 class DeployError(GSVError, ValueError):
     """A deployment asked to do what it cannot: a state variable or graph it cannot publish,
     a name registered twice, a proxy of a state it estimates itself."""
+
+
+@dataclass(frozen=True)
+class SourceStatus:
+    """What a deployment knows of a deployment it follows (:attr:`Deployment.sources`).
+
+    ``last_heard``: seconds since the last message from it was accepted (any kind: samples,
+    heartbeat, topology, an answer to a query); None: never heard. ``silent``: nothing heard
+    for ``silence`` seconds (or never, that long after following it began): its proxies may
+    be behind, and the deployment asks it for catch-up every ``silence`` seconds until it
+    hears it again. ``silences``: how often it fell silent."""
+
+    name: str
+    last_heard: float | None
+    silent: bool
+    silences: int
 
 
 @dataclass
@@ -173,6 +189,10 @@ class Deployment:
     - ``heartbeat``: seconds between heartbeats (None: none; proxies then notice a lost last
       message only when the next one arrives);
     - ``catch_up``: False never asks for missed samples (to show what it is for);
+    - ``silence``: seconds without a message from a followed deployment after which it counts
+      as silent (:attr:`sources`, a warning on the ``gsv.deploy`` logger) and is asked for
+      catch-up every ``silence`` seconds until it answers (default: four ``heartbeat``
+      periods; None when ``heartbeat`` is None, or given as None: never);
     - ``types``: user relationship types that proxies may hold (built-in ones are known);
     - ``threaded``: True (default) runs a worker thread that applies what arrives and sends
       heartbeats; False leaves it to :meth:`pump` and :meth:`tick` (deterministic tests).
@@ -193,6 +213,7 @@ class Deployment:
         query_timeout: float = 2.0,
         types: tuple[type[Relationship], ...] = (),
         threaded: bool = True,
+        silence: float | str | None = "auto",
     ) -> None:
         if not isinstance(name, str) or not name:
             raise DeployError(f"a deployment's name is a non-empty string; got {name!r}")
@@ -206,6 +227,11 @@ class Deployment:
             raise DeployError(f"heartbeat is seconds > 0 or None; got {heartbeat!r}")
         if not isinstance(chunk, int) or chunk < 1:
             raise DeployError(f"chunk is an integer >= 1; got {chunk!r}")
+        if silence == "auto":
+            silence = None if heartbeat is None else 4 * float(heartbeat)
+        if silence is not None and (isinstance(silence, bool | str)
+                                    or not isinstance(silence, int | float) or not silence > 0):
+            raise DeployError(f"silence is seconds > 0 or None; got {silence!r}")
         self.name = name
         self.transport = transport
         self.store = Store(store, durability=durability)
@@ -216,6 +242,7 @@ class Deployment:
         self.catch_up = catch_up
         self.chunk = chunk
         self.query_timeout = float(query_timeout)
+        self.silence = None if silence is None else float(silence)
         self._types: dict[str, type[Relationship]] = dict(_BUILTIN)
         for t in types:
             self._types[t.__name__] = t
@@ -228,7 +255,12 @@ class Deployment:
         self._follows: dict[tuple[str, str], _Follow] = {}
         self._follow_graphs: dict[tuple[str, str], _FollowGraph] = {}
         self._sources: dict[str, Subscription] = {}
-        self._seen: dict[str, float] = {}
+        self._seen: dict[str, float] = {}  # when each source's last heartbeat came
+        self._heard: dict[str, float] = {}  # when each source's last accepted message came
+        self._followed: dict[str, float] = {}  # when following each source began
+        self._silent: set[str] = set()
+        self._silences: collections.Counter[str] = collections.Counter()
+        self._probed: dict[str, float] = {}  # when a silent source was last asked
         self._inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._uncommitted = 0
         self._oldest = 0.0
@@ -690,6 +722,7 @@ class Deployment:
 
     def _listen(self, source: str) -> None:
         if source not in self._sources:
+            self._followed[source] = time.monotonic()
             self._sources[source] = self.transport.subscribe(
                 f"gsv/{key_chunk(source)}/**", self._arrived)
 
@@ -715,8 +748,10 @@ class Deployment:
                 n += 1
             for msg, parts in _coalesced(arrived):
                 self._dispatch(msg, parts)
-            self._catch_up_due()
-            self._commit_received(force=self._worker is None)
+        self._catch_up_due()
+        with self._in:
+            if not self._closed:
+                self._commit_received(force=self._worker is None)
         return n
 
     def _commit_received(self, force: bool) -> None:
@@ -787,6 +822,7 @@ class Deployment:
 
     def _dispatch(self, msg: Samples | Heartbeat | Topology,
                   parts: list[ReplicationBatch] | None, confirmed: bool = False) -> None:
+        self._hear(msg.deployment)
         if isinstance(msg, Samples):
             self._on_samples(msg, parts, confirmed)
         elif isinstance(msg, Heartbeat):
@@ -916,6 +952,69 @@ class Deployment:
                       "is %d): proxies follow only the one that began last; give each "
                       "deployment its own name", self.name, self.name, hb.epoch, self.epoch)
 
+    def _hear(self, src: str) -> None:
+        """A message from ``src`` was accepted: it is not silent (any more)."""
+        now = time.monotonic()
+        self._heard[src] = now
+        if src in self._silent:
+            self._silent.discard(src)
+            log.warning("%s: deployment %r heard again; catching up", self.name, src)
+            self._want_all(src)
+
+    def _want_all(self, src: str) -> None:
+        for (s, _), f in self._follows.items():
+            if s == src:
+                f.want = True
+        for (s, _), fg in self._follow_graphs.items():
+            if s == src:
+                fg.want = True
+
+    def _check_silence(self, now: float) -> None:
+        """Mark the sources silent that said nothing for ``silence`` seconds (warned once per
+        silence), and ask each of them again every ``silence`` seconds: one question per
+        source (a catch-up of one of its proxies or mirrored GSVs; when it answers, it is
+        heard again and every other one is asked), so that an unreachable source costs one
+        query timeout per period, and a link that recovers is caught up without waiting for
+        a new live message."""
+        if self.silence is None:
+            return
+        for src, began in list(self._followed.items()):
+            last = self._heard.get(src, began)
+            if now - last < self.silence:
+                continue
+            if src not in self._silent:
+                self._silent.add(src)
+                self._silences[src] += 1
+                self.stats["silences"] += 1
+                heard = ("never heard" if src not in self._heard else
+                         f"nothing heard for {now - last:.1f} s")
+                log.warning("%s: deployment %r is silent (%s; silence=%s s): its proxies may "
+                            "be behind; asking it again every %s s", self.name, src, heard,
+                            self.silence, self.silence)
+                self._probed[src] = now  # (a question is due now: below)
+            elif now - self._probed.get(src, -np.inf) < self.silence:
+                continue
+            self._probed[src] = now
+            if not self.catch_up:
+                continue
+            probe = next((f for (s, _), f in self._follows.items() if s == src), None)
+            if probe is not None:
+                probe.want, probe.asked = True, -np.inf
+                continue
+            graph = next((fg for (s, _), fg in self._follow_graphs.items() if s == src), None)
+            if graph is not None:
+                graph.want, graph.asked = True, -np.inf
+
+    @property
+    def sources(self) -> dict[str, SourceStatus]:
+        """What this deployment knows of each deployment it follows (a proxy or a mirrored
+        GSV of it): when it was last heard, and whether it is silent (see ``silence``)."""
+        now = time.monotonic()
+        with self._in:
+            return {src: SourceStatus(
+                src, None if src not in self._heard else now - self._heard[src],
+                src in self._silent, self._silences[src]) for src in self._followed}
+
     def _on_heartbeat(self, hb: Heartbeat) -> None:
         src = hb.deployment
         now = time.monotonic()
@@ -999,36 +1098,41 @@ class Deployment:
 
     def _catch_up_due(self) -> None:
         """Ask where a catch-up is due; an unanswered question is asked again (after
-        ``retry`` seconds when threaded: a basis away does not make the worker spin)."""
-        if not self.catch_up:
-            return
-        now = time.monotonic()
-        for (src, name), fg in list(self._follow_graphs.items()):
-            if fg.want and now - fg.asked >= self._retry:
-                fg.want = False
-                fg.asked = now
-                key = f"gsv/{key_chunk(src)}/topo/{key_chunk(name)}"
-                replies = self._query(key, {})
-                for _, payload in replies:
-                    self._handle(key, payload, confirmed=True)
-                if not replies:
-                    fg.want = True
-        for f in list(self._follows.values()):
-            if f.want and now - f.asked >= self._retry:
-                f.want = False
-                f.asked = now
-                if not self._catch_up(f):
-                    f.want = True
-
-    def _catch_up(self, f: _Follow) -> int:
-        """Ask the basis for everything after what ``f`` holds, and apply the answer; returns
-        how many replies came."""
-        key = f"gsv/{key_chunk(f.source)}/hist/{key_chunk(f.sv.name)}"
-        self.stats["catch_ups"] += 1
-        replies = self._query(key, {"since": str(f.sv.received)})
-        for rkey, payload in replies:
-            self._handle(rkey, payload, confirmed=True)
-        return len(replies)
+        ``retry`` seconds when threaded: a basis away does not make the worker spin). The
+        questions wait for their answers without holding the proxies' lock."""
+        with self._in:
+            now = time.monotonic()
+            self._check_silence(now)
+            if not self.catch_up:
+                return
+            asks: list[tuple[_Follow | _FollowGraph, str, dict[str, str]]] = []
+            for (src, name), fg in list(self._follow_graphs.items()):
+                if fg.want and now - fg.asked >= self._retry:
+                    fg.want = False
+                    fg.asked = now
+                    asks.append((fg, f"gsv/{key_chunk(src)}/topo/{key_chunk(name)}", {}))
+            for f in list(self._follows.values()):
+                if f.want and now - f.asked >= self._retry:
+                    f.want = False
+                    f.asked = now
+                    self.stats["catch_ups"] += 1
+                    asks.append((f, f"gsv/{key_chunk(f.source)}/hist/{key_chunk(f.sv.name)}",
+                                 {"since": str(f.sv.received)}))
+        for what, key, params in asks:
+            if self._closed:
+                return
+            if isinstance(what, _Follow):  # ask for what it holds by now
+                with self._in:
+                    params = {"since": str(what.sv.received)}
+            replies = self._query(key, params)
+            with self._in:
+                if self.closed:  # (closed while it waited)
+                    return
+                for rkey, payload in replies:
+                    self._handle(rkey, payload, confirmed=True)
+                src = what.source if isinstance(what, _Follow) else what.graph.source
+                if not replies and src not in self._silent:
+                    what.want = True  # (a silent source is asked every ``silence`` seconds)
 
     def _query(self, key: str, params: dict[str, str]) -> list[tuple[str, bytes]]:
         try:

@@ -5,14 +5,17 @@ operations onto it:
 
 - ``publish``: a put through a :class:`zenoh.Publisher` declared once per key and cached (twice
   the rate of ``Session.put`` on loopback: about 145 000 instead of 69 000 puts of 200 bytes per
-  second), *reliable* and with congestion control *block*: a publisher whose queue is full waits
-  instead of dropping (measured on loopback, a burst of 50 000 puts of 200 bytes: with ``DROP``
-  29 % were lost, with ``BLOCK`` none; best-effort reliability lost 13 % even with ``BLOCK``).
-  A slow subscriber therefore slows its publishers down rather than losing their samples (a
-  link blocked longer than Zenoh's ``transport/link/tx/queue/congestion_control/block/
-  wait_before_close``, 5 s by default, is closed); a deployment's sequence numbers and
-  catch-up queries stay the protection against loss elsewhere (a link that breaks, a process
-  that restarts).
+  second), *reliable* and with congestion control *drop*: a put whose link's queue is full
+  waits at most Zenoh's ``transport/link/tx/queue/congestion_control/drop/wait_before_drop``
+  (1 ms; 50 ms for a message in fragments), then the message is dropped. What a deployment
+  publishes (samples, heartbeats, topology) is all recovered after a loss: by the sequence
+  numbers, heartbeats and catch-up queries. With *block*, a link that stalls with its TCP
+  connection open (a radio fade) held the estimator's ``update`` for 5 s (Zenoh's
+  ``block/wait_before_close``), then closed the link. The price: a burst beyond the queue
+  loses messages (measured on loopback, a burst of 50 000 puts of 200 bytes: with ``DROP``
+  29 % were lost, with ``BLOCK`` none), which proxies then catch up through queries.
+  Replies to queries (catch-up answers) keep Zenoh's default (*block*): they run on Zenoh's
+  callback thread, never the estimator's, and a dropped chunk would only be asked again.
 - ``subscribe``: a subscriber whose callback runs on a Python thread of zenoh-python's, one per
   subscription (its *indirect* callbacks), not on Zenoh's network threads: measured between two
   processes, direct callbacks were 20-40 % faster ping-pong but, holding the network thread
@@ -292,7 +295,7 @@ class ZenohTransport(Transport):
             try:
                 pub = self._session.declare_publisher(
                     key,
-                    congestion_control=z.CongestionControl.BLOCK,
+                    congestion_control=z.CongestionControl.DROP,
                     reliability=z.Reliability.RELIABLE,
                 )
             except z.ZError as err:
