@@ -372,3 +372,125 @@ def test_a_batch_of_no_times_records_nothing():
     assert all(len(sv) == 0 for sv in robot.state_variables.values())
     with pytest.raises(gsv.InvalidArgumentError, match="no joint .nope."):
         robot.set_joint_positions(np.array([]), {"nope": np.array([])})
+
+
+def _stream_robot():
+    """The panda and one message of every settable joint (positions inside the limits)."""
+    robot = gsv.io.read_urdf(urdf_path("panda"))
+    msg = {n: 0.1 * (i + 1) for i, n in enumerate(robot.joint_names)}
+    msg["panda_joint4"] = -1.0
+    msg["panda_finger_joint1"] = 0.02
+    return robot, msg
+
+
+def test_one_message_takes_the_streaming_path_and_records_what_a_batch_does(monkeypatch):
+    """One joint-state message at a time (robot_state_publisher) appends one sample per joint
+    (no batch machinery: subdivision, (N, 4, 4) edge batches, update_many), and the history it
+    records is exactly the one the same messages recorded as one batch give; forward_kinematics
+    of one configuration equals the batch's link poses."""
+    import gsv.io._urdf as urdf
+    from gsv.timelines import StateVariable
+
+    robot, msg = _stream_robot()
+    batch = gsv.io.read_urdf(urdf_path("panda"))
+    rng = np.random.default_rng(8)
+    msgs = [{k: v + 0.05 * rng.uniform(-1, 1) for k, v in msg.items()} for _ in range(4)]
+    for m in msgs:
+        m["panda_finger_joint1"] = 0.02 + 0.01 * rng.uniform(-1, 1)
+    times = np.arange(4.0)
+    batch.set_joint_positions(times, {k: np.array([m[k] for m in msgs]) for k in msg})
+    poses = batch.link_poses(times)
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("a single message took the batch path")
+
+    monkeypatch.setattr(urdf, "_subdivide", refuse)
+    monkeypatch.setattr(urdf, "_edge_matrices", refuse)
+    monkeypatch.setattr(StateVariable, "update_many", refuse)
+    for t, m in zip(times, msgs, strict=True):
+        robot.set_joint_positions(float(t), m)
+        one = robot.forward_kinematics(m)
+        for ln in robot.links:
+            assert one[ln].shape == ()
+            assert np.max(np.abs(one[ln].as_matrix() - poses[ln].as_matrix()[int(t)])) < 1e-15
+    for name, sv in robot.state_variables.items():
+        ref = batch.state_variables[name]
+        assert np.array_equal(sv.times, ref.times)
+        assert np.array_equal(sv.at(times).as_matrix(), ref.at(times).as_matrix()), name
+    assert robot.joint_positions()["panda_finger_joint2"] == msgs[-1]["panda_finger_joint1"]
+    assert isinstance(robot.joint_positions()["panda_joint1"], float)
+
+
+@pytest.mark.parametrize("bad, error, match", [
+    ({"panda_joint1": math.nan}, gsv.InvalidArgumentError, "finite"),
+    ({"panda_joint1": math.inf}, gsv.InvalidArgumentError, "finite"),
+    ({"panda_joint1": np.float64(-math.inf)}, gsv.InvalidArgumentError, "finite"),
+    ({"panda_joint4": -3.5}, gsv.InvalidArgumentError, r"panda_joint4.*-3\.5.*limits"),
+    ({"panda_joint4": 1}, gsv.InvalidArgumentError, "panda_joint4.*limits"),
+    ({"panda_finger_joint1": 0.05}, gsv.InvalidArgumentError, "finger_joint1.*limits"),
+    ({"panda_joint9": 0.0}, gsv.InvalidArgumentError, "no joint 'panda_joint9'"),
+    ({"panda_finger_joint2": 0.01}, gsv.InvalidArgumentError, "mimics 'panda_finger_joint1'"),
+    ({"panda_joint8": 0.0}, gsv.InvalidArgumentError, "is fixed"),
+    ({"panda_joint1": True}, gsv.ArgumentTypeError, "number"),
+    ({"panda_joint1": "0.1"}, gsv.ArgumentTypeError, "number"),
+    ({"panda_joint1": 10 ** 400}, gsv.ArgumentTypeError, "number"),
+    ({1: 0.0}, gsv.ArgumentTypeError, "strings"),
+])
+def test_one_message_is_checked_like_a_batch(bad, error, match):
+    """Every check of the general path holds for a single message too, whatever joint of the
+    message is bad, and a refused message records nothing (not even its good joints), in
+    set_joint_positions and forward_kinematics alike."""
+    robot, msg = _stream_robot()
+    robot.set_joint_positions(0.0, msg)
+    before = {k: sv.version for k, sv in robot.state_variables.items()}
+    rest = {k: v for k, v in msg.items() if k not in bad}
+    for message in ({**rest, **bad}, {**bad, **rest}):  # the bad joint last, then first
+        with pytest.raises(error, match=match):
+            robot.set_joint_positions(1.0, message)
+        with pytest.raises(error, match=match):
+            robot.forward_kinematics(message)
+    assert {k: sv.version for k, sv in robot.state_variables.items()} == before
+    assert robot.joint_positions()["panda_joint1"] == msg["panda_joint1"]
+
+
+def test_one_message_keeps_time_order_and_writer_checks():
+    robot, msg = _stream_robot()
+    robot.set_joint_positions(1.0, msg)
+    for t in (1.0, 0.5, np.float64(1.0)):
+        with pytest.raises(gsv.InvalidArgumentError, match="after the latest time"):
+            robot.set_joint_positions(t, msg)
+    with pytest.raises(gsv.InvalidTimeError):
+        robot.set_joint_positions(math.nan, msg)
+    # a joint written behind the robot's back: its own latest time counts
+    sv = robot.state_variables["panda_joint3"]
+    sv.update(5.0, sv.latest())
+    with pytest.raises(gsv.InvalidArgumentError, match="panda_joint3.*t=5.0"):
+        robot.set_joint_positions(2.0, msg)
+    assert len(robot.state_variables["panda_joint1"]) == 1
+    robot.set_joint_positions(6.0, msg)
+    assert len(robot.state_variables["panda_joint1"]) == 2
+    robot.state_variables["panda_joint2"].claim_writer("someone")
+    with pytest.raises(gsv.WriteAccessError):
+        robot.set_joint_positions(7.0, msg)
+
+
+def test_one_message_continuous_joint_long_step_is_subdivided():
+    """Single messages of a continuous joint: unlimited positions are taken, and a step of more
+    than a quarter turn between two messages is recorded with the intermediate samples the
+    batch path inserts (so the slerp does not take the short way)."""
+    robot = gsv.io.read_urdf(urdf_path("pendulum_continuous"))
+    j1, j2 = robot.joint_names
+    assert robot.joints[j1].type == "continuous"
+    robot.set_joint_positions(0.0, {j1: 0.0, j2: 0.0})
+    robot.set_joint_positions(1.0, {j1: 100.0, j2: 0.1})  # unlimited; 100 rad in one step
+    robot.set_joint_positions(2.0, {j1: 100.5, j2: 0.2})
+    ref = gsv.io.read_urdf(urdf_path("pendulum_continuous"))
+    ref.set_joint_positions(np.arange(3.0), {j1: [0.0, 100.0, 100.5], j2: [0.0, 0.1, 0.2]})
+    sv, rv = robot.state_variables[j1], ref.state_variables[j1]
+    assert len(sv) == len(rv) > 60
+    assert np.array_equal(sv.times, rv.times)
+    ts = np.linspace(0.0, 2.0, 23)
+    assert np.array_equal(sv.at(ts).as_matrix(), rv.at(ts).as_matrix())
+    joint = robot.joints[j1]
+    exp = joint.transform(np.interp(ts, [0.0, 1.0, 2.0], [0.0, 100.0, 100.5])).as_matrix()
+    assert np.max(np.abs(sv.at(ts).as_matrix() - exp)) < 1e-12

@@ -60,6 +60,10 @@ _NQ = {"fixed": 0, "revolute": 1, "continuous": 1, "prismatic": 1, "planar": 3, 
 #: How far outside its limits a position may be (rounding of a value read back from a file).
 LIMIT_TOL = 1e-9
 
+#: The root link's pose in its own frame (read-only: values may share it)
+_EYE4 = np.eye(4)
+_EYE4.flags.writeable = False
+
 #: Largest joint-space step between two recorded samples of a rotating joint (see the module
 #: docstring): a quarter turn, well inside the half turn at which slerp turns the short way.
 _MAX_ANGLE_STEP = math.pi / 2
@@ -139,9 +143,12 @@ class Robot:
     joints: dict[str, Joint]
     state_variables: dict[str, StateVariable[Transform]] = field(repr=False)
     path: str | None = None
-    _last: dict[str, FloatArray] = field(default_factory=dict, init=False, repr=False)
+    _last: dict[str, FloatArray | float] = field(default_factory=dict, init=False,
+                                                 repr=False)
     _order: list[Joint] | None = field(default=None, init=False, repr=False)
     _origins: dict[str, FloatArray] = field(default_factory=dict, init=False, repr=False)
+    _chain: dict[str, Mimic] = field(default_factory=dict, init=False, repr=False)
+    _kin: _Kinematics | None = field(default=None, init=False, repr=False)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -171,6 +178,8 @@ class Robot:
         (``check_limits=False`` records it anyway). Everything is checked before anything is
         recorded: a refused call changes nothing.
         """
+        if self._record_one(t, positions, check_limits):
+            return
         where = f"Robot {self.name!r}.set_joint_positions"
         tt = _times(t, where)
         times = np.atleast_1d(tt)
@@ -200,6 +209,55 @@ class Robot:
             sv.update_many(st, value)
         self._last.update({k: v[-1] for k, v in resolved.items()})
 
+    def _record_one(self, t: Any, positions: Any, check_limits: bool) -> bool:
+        """The streaming path of :meth:`set_joint_positions` (one joint-state message): one
+        float time and a dict of float positions of one-coordinate joints, checked with scalar
+        comparisons, each joint's edge appended by one ``StateVariable.update``. Returns False,
+        having changed nothing, for anything else (other types, a check that fails, a step
+        that needs subdivision): the general path then records it or says what is wrong."""
+        kin = self._kin
+        if kin is None or type(positions) is not dict:
+            return False
+        if type(t) is not float:
+            if type(t) is not np.float64:
+                return False
+            t = float(t)
+        if not math.isfinite(t):
+            return False
+        one = kin.one_sample(positions, check_limits)
+        if one is None:
+            return False
+        vals, rows = one
+        svs, cache, names, last = kin.svs, kin.latest, kin.names, self._last
+        for r in rows:  # every check before the first write: a refused call changes nothing
+            sv = svs[r]
+            assert sv is not None
+            if sv.writer is not None:
+                return False
+            seen = cache[r]
+            if seen is not None and seen[0] == sv.version:
+                latest: float | None = seen[1]
+            else:
+                latest = sv.latest_time() if len(sv) else None
+            if latest is None:
+                continue
+            if not t > latest:
+                return False
+            if kin.rotating[r]:
+                prev = last.get(names[r])
+                if prev is not None and math.ceil(abs(vals[r] - float(prev))
+                                                  / _MAX_ANGLE_STEP) > 1:
+                    return False  # a long step: _subdivide's intermediate samples
+        edges = kin.matrices(vals)
+        new = Transform.core.new
+        for r in rows:
+            sv = svs[r]
+            assert sv is not None
+            sv.update(t, new(edges[r], None))
+            cache[r] = (sv.version, t)
+            last[names[r]] = vals[r]
+        return True
+
     def _resolve(self, positions: Any, n: int | None, check_limits: bool,
                  where: str) -> dict[str, FloatArray]:
         """Validated positions per joint, (N,) or (N, nq) (N = 1 for one time: ``n`` None),
@@ -228,7 +286,7 @@ class Robot:
             if check_limits:
                 _check_limits(joint, qq, where)
             resolved[name] = qq
-        for jname, mimic in self._mimic_chain().items():
+        for jname, mimic in self._chain.items():
             leader = mimic.joint
             if leader in resolved:
                 # (a mimic joint's own <limit> is not checked: real files contradict their
@@ -245,6 +303,12 @@ class Robot:
         anything: each position a scalar (batch shape ``()``) or (N,) (batch ``(N,)``; (N, 3)
         planar, (N, 7) floating), every movable non-mimic joint given. ``base``: the root link
         by default. Vectorized over the N configurations."""
+        kin = self._kin
+        if (kin is not None and kin.one_dof_only and type(positions) is dict
+                and (base is None or base in kin.link_index)):
+            one = kin.one_sample(positions, check_limits)
+            if one is not None and len(one[1]) == kin.n_rows:  # every joint given
+                return kin.poses(one[0], base)
         where = f"Robot {self.name!r}.forward_kinematics"
         sizes = {np.shape(q)[0] if np.ndim(q) > (0 if self.joints[k].nq == 1 else 1) else None
                  for k, q in positions.items() if k in self.joints}
@@ -314,11 +378,14 @@ class Robot:
 
     def joint_positions(self) -> dict[str, Any]:
         """The latest position recorded for each joint (mimic joints included)."""
-        return {k: (float(v) if v.ndim == 0 else v.copy()) for k, v in self._last.items()}
+        return {k: (float(v) if np.ndim(v) == 0 else np.array(v))
+                for k, v in self._last.items()}
 
     # ------------------------------------------------------------------ internal
     def __post_init__(self) -> None:
         self._origins = {j.name: j.origin.as_matrix() for j in self.joints.values()}
+        self._chain = self._mimic_chain()
+        self._kin = _Kinematics(self)
 
     def _origin_matrix(self, joint: Joint) -> FloatArray:
         return self._origins[joint.name]
@@ -355,6 +422,111 @@ class Robot:
                 mult, off, leader = mult * lm.multiplier, mult * lm.offset + off, lm.joint
             out[name] = Mimic(leader, mult, off)
         return out
+
+
+class _Kinematics:
+    """What one configuration at a time needs, built once per robot: a row per joint in tree
+    order (parents first), holding its edge's parts ``L, S, C`` and origin (:func:`_edge_parts`;
+    fixed joints: the origin alone), the settable one-coordinate joints with their bounds,
+    the mimic chains resolved, and the tree as (parent link, child link) indices."""
+
+    __slots__ = ("const", "cos", "first", "latest", "link_index", "links", "mimics", "n_rows",
+                 "names", "one_dof_only", "prismatic", "q0", "rotating", "settable", "svs",
+                 "walk")
+
+    def __init__(self, robot: Robot) -> None:
+        order = robot._tree_order()
+        n = len(order)
+        self.names = [j.name for j in order]
+        lin, sin = np.zeros((n, 16)), np.zeros((n, 16))
+        self.cos, self.const = np.zeros((n, 16)), np.zeros((n, 16))
+        self.svs: list[StateVariable[Transform] | None] = [None] * n
+        self.rotating = [False] * n
+        #: settable joint -> (row, lower - LIMIT_TOL, upper + LIMIT_TOL)
+        self.settable: dict[str, tuple[int, float, float]] = {}
+        #: per row: (version, latest time) of its state variable after this robot's last write
+        self.latest: list[tuple[int, float] | None] = [None] * n
+        rows: dict[str, int] = {}
+        for r, j in enumerate(order):
+            origin = robot._origins[j.name]
+            self.const[r] = origin.ravel()
+            if j.nq != 1:
+                continue
+            rows[j.name] = r
+            lin[r], sin[r], self.cos[r] = _edge_parts(j, origin)
+            self.svs[r] = robot.state_variables[j.name]
+            self.rotating[r] = j.type != "prismatic"
+            if j.mimic is None:
+                lim = j.limit
+                self.settable[j.name] = (r, lim.lower - LIMIT_TOL, lim.upper + LIMIT_TOL)
+        self.prismatic = np.array([j.type == "prismatic" for j in order], dtype=bool)
+        self.first = np.where(self.prismatic[:, None], lin, sin)
+        self.one_dof_only = all(j.nq <= 1 for j in order)
+        self.n_rows = len(rows)  # one-coordinate joints, mimic joints included
+        #: (row, leader's row, multiplier, offset), the leader a settable joint
+        self.mimics = [(rows[name], rows[m.joint], m.multiplier, m.offset)
+                       for name, m in robot._chain.items() if name in rows]
+        self.q0 = [0.0] * n
+        self.links = [robot.root] + [j.child for j in order]
+        self.link_index = {ln: i for i, ln in enumerate(self.links)}
+        #: (child link, parent link) per joint not from the root, parents first (a link's
+        #: index is its joint's row + 1)
+        self.walk = [(self.link_index[j.child], self.link_index[j.parent]) for j in order
+                     if j.parent != robot.root]
+
+    def one_sample(self, positions: dict[Any, Any],
+                   check_limits: bool) -> tuple[list[float], list[int]] | None:
+        """Positions per row (zero where not given) and the rows given (mimic joints added),
+        if every key is a settable one-coordinate joint and every value a finite float (or
+        int) inside its limits; None otherwise (the general path says what is wrong)."""
+        vals = self.q0.copy()
+        rows = []
+        settable = self.settable
+        for name, v in positions.items():
+            entry = settable.get(name)
+            if entry is None:
+                return None
+            tv = type(v)
+            if tv is not float:
+                if tv is not np.float64 and (tv is not int or not -2**53 <= v <= 2**53):
+                    return None
+                v = float(v)
+            if not math.isfinite(v):
+                return None
+            r, lo, hi = entry
+            if check_limits and not lo <= v <= hi:
+                return None
+            vals[r] = v
+            rows.append(r)
+        if self.mimics and rows:
+            given = set(rows)
+            for r, lead, mult, off in self.mimics:
+                if lead in given:
+                    vals[r] = mult * vals[lead] + off
+                    rows.append(r)
+        return vals, rows
+
+    def matrices(self, vals: list[float]) -> FloatArray:
+        """(rows, 4, 4): every joint's edge at positions ``vals``, with the arithmetic of
+        :func:`_edge_matrices` (a row's linear part is ``L q`` for a prismatic joint, ``S sin q``
+        otherwise: one of the two parts is zero)."""
+        q = np.array(vals)
+        m = self.first * np.where(self.prismatic, q, np.sin(q))[:, None]
+        m += self.cos * (1.0 - np.cos(q))[:, None]
+        m += self.const
+        return m.reshape(-1, 4, 4)
+
+    def poses(self, vals: list[float], base: str | None) -> dict[str, Transform]:
+        """Every link's pose ``T_base_link`` (the root link by default): the tree walked from
+        the root down, one 4x4 product per joint."""
+        poses: list[FloatArray] = [_EYE4, *self.matrices(vals)]  # the root's children: edges
+        for child, parent in self.walk:
+            poses[child] = poses[parent].dot(poses[child])
+        if base is not None and base != self.links[0]:
+            inv = Transform.core.new(poses[self.link_index[base]], None).inv().as_matrix()
+            poses = [inv.dot(p) for p in poses]
+        new = Transform.core.new
+        return {ln: new(p, None) for ln, p in zip(self.links, poses, strict=True)}
 
 
 # ---------------------------------------------------------------------- joint motion
@@ -445,28 +617,35 @@ def _rotation_about(axis: FloatArray, angle: FloatArray) -> FloatArray:
     return out
 
 
+def _edge_parts(joint: Joint, origin: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``(L, S, C)``, each (16,): a one-coordinate joint's edge ``origin @ motion(q)`` is
+    ``L q + S sin q + C (1 - cos q) + origin`` (flattened 4x4): ``C_o R(q) = C_o + sin q (C_o K)
+    + (1 - cos q) (C_o K^2)`` (Rodrigues) for rotating joints, ``t = t_o + q C_o a`` for
+    prismatic ones (the other two parts zero)."""
+    lin, sin_part, cos_part = np.zeros((4, 4)), np.zeros((4, 4)), np.zeros((4, 4))
+    a = joint.axis
+    if joint.type == "prismatic":
+        lin[:3, 3] = origin[:3, :3] @ a
+    else:
+        k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+        sin_part[:3, :3] = origin[:3, :3] @ k
+        cos_part[:3, :3] = sin_part[:3, :3] @ k
+    return lin.ravel(), sin_part.ravel(), cos_part.ravel()
+
+
 def _edge_matrices(joint: Joint, origin: FloatArray, qq: FloatArray) -> FloatArray:
     """(N, 4, 4) ``origin @ motion(q)``, for one-coordinate joints without forming the motion
-    (three contiguous (N, 16) operations): ``C_o R(q) = C_o + sin q (C_o K) + (1 - cos q)
-    (C_o K^2)`` (Rodrigues), and ``t = t_o + q C_o a`` for prismatic joints."""
+    (three contiguous (N, 16) operations, see :func:`_edge_parts`)."""
     if joint.nq != 1:
         return origin @ _motion(joint, qq)
     n = qq.shape[0]
-    const = origin.ravel()
+    lin, sin_part, cos_part = _edge_parts(joint, origin)
     if joint.type == "prismatic":
-        step = np.zeros((4, 4))
-        step[:3, 3] = origin[:3, :3] @ joint.axis
-        m = qq[:, None] * step.ravel()
-        m += const
-        return m.reshape(n, 4, 4)
-    a = joint.axis
-    k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-    sin_part, cos_part = np.zeros((4, 4)), np.zeros((4, 4))
-    sin_part[:3, :3] = origin[:3, :3] @ k
-    cos_part[:3, :3] = sin_part[:3, :3] @ k
-    m = np.sin(qq)[:, None] * sin_part.ravel()
-    m += (1.0 - np.cos(qq))[:, None] * cos_part.ravel()
-    m += const
+        m = qq[:, None] * lin
+    else:
+        m = np.sin(qq)[:, None] * sin_part
+        m += (1.0 - np.cos(qq))[:, None] * cos_part
+    m += origin.ravel()
     return m.reshape(n, 4, 4)
 
 
@@ -505,7 +684,8 @@ def _motion(joint: Joint, qq: FloatArray) -> FloatArray:
 
 
 def _subdivide(
-    sv: StateVariable[Transform], times: FloatArray, qq: FloatArray, prev: FloatArray | None
+    sv: StateVariable[Transform], times: FloatArray, qq: FloatArray,
+    prev: FloatArray | float | None,
 ) -> tuple[FloatArray, FloatArray]:
     """Insert samples where an angle steps more than a quarter turn between recorded times
     (``prev``: the latest position already recorded), so the edge's slerp equals linear
