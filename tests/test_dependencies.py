@@ -113,3 +113,107 @@ def test_a_time_varying_dependency_is_checked_when_set_at_its_sample_times():
         g.set_dependency(b, c, bad)
     g.set_dependency(b, c, gsv.MatrixTimeline([0.0, 1.0], [np.eye(6) * 5e-5, np.eye(6) * 1e-5]))
     assert g.relationship("B", "D", 0.5).covariance[0, 0] == pytest.approx(2e-4 + 2 * 3e-5)
+
+
+def _offset_chain(m: int, variance: float = 1.0) -> tuple[gsv.BasisGSV, list[gsv.Edge]]:
+    g = gsv.BasisGSV("chain", gsv.Offset)
+    return g, [g.add_edge(f"n{i}", f"n{i + 1}", gsv.Offset(1.0, variance)) for i in range(m)]
+
+
+def test_set_dependencies_refuses_a_group_whose_pairs_each_pass_and_changes_nothing():
+    """Three correlations each fine as a pair (|0.9| < 1) make an indefinite group: refused as a
+    whole, naming the group's edges, and neither the table nor the version moves."""
+    g, (a, b, c) = _offset_chain(3)
+    before = (dict(g._dependency_table()), g._version_key())
+    with pytest.raises(gsv.CovarianceError,
+                       match=r"the dependency between n0→n1 .* and n1→n2 .* makes the joint "
+                             r"covariance of the 3 correlated edges indefinite \(smallest "
+                             r"eigenvalue -0\.8\); edges: n0→n1.*, n1→n2.*, n2→n3"):
+        g.set_dependencies({(a, b): 0.9, (b, c): 0.9, (a, c): -0.9})
+    assert (dict(g._dependency_table()), g._version_key()) == before
+    # the same group, one pair at a time, is checked pairwise only (as documented)
+    g.set_dependency(a, b, 0.9)
+    g.set_dependency(b, c, 0.9)
+    g.set_dependency(a, c, -0.9)
+    assert len(g._dependency_table()) == 3
+
+
+def test_set_dependencies_checks_each_group_once(monkeypatch: pytest.MonkeyPatch):
+    """A chain of 40 correlated edges set at once is one group: one joint check of it (not one
+    per new dependency), and a second, separate group gets its own. A chain that is indefinite
+    only as a whole (1 + 1.2 cos(k pi / 7) < 0 for six edges) is still refused."""
+    import gsv.graph._dependencies as deps
+
+    sizes: list[int] = []
+    real = deps.check_spd
+
+    def counting(c: np.ndarray, name: str) -> None:
+        sizes.append(c.shape[-1])
+        real(c, name)
+
+    monkeypatch.setattr(deps, "check_spd", counting)
+    g, es = _offset_chain(50)
+    g.set_dependencies({(es[i], es[i + 1]): 0.45 for i in range(39)}
+                       | {(es[i], es[i + 1]): 0.3 for i in range(41, 49)})
+    assert sorted(s for s in sizes if s > 2) == [9, 40]  # pairs are 2x2; two groups
+    assert len(g._dependency_table()) == 47
+    h, fs = _offset_chain(6)
+    with pytest.raises(gsv.CovarianceError, match="of the 6 correlated edges indefinite"):
+        h.set_dependencies({(fs[i], fs[i + 1]): 0.6 for i in range(5)})
+    assert not h._dependency_table()
+
+
+def test_removing_an_edge_drops_exactly_its_dependencies():
+    g, (a, b, c, d, e) = _offset_chain(5)
+    g.set_dependencies({(a, b): 0.1, (c, b): 0.2, (c, d): 0.3, (a, d): 0.05, (d, e): 0.1})
+    held = g._dependency_table()
+    g.remove_edge(b)
+    assert g.dependency(a, b) is None and g.dependency(b, c) is None
+    assert g.dependency(d, c) == pytest.approx(np.array([[0.3]]))
+    assert g.dependency(a, d) == pytest.approx(np.array([[0.05]]))
+    assert len(g._dependency_table()) == 3
+    assert len(held) == 5 and tuple(sorted((b.id, c.id))) in held  # the old table is intact
+    g.remove_edge(e)
+    assert sorted(g._dependency_table()) == sorted(
+        [tuple(sorted((c.id, d.id))), tuple(sorted((a.id, d.id)))])
+    # the index followed: a group through the remaining edges is still found and checked
+    f = g.add_edge("n4", "n9", gsv.Offset(1.0, 1.0))
+    with pytest.raises(gsv.CovarianceError, match="of the 3 correlated edges indefinite"):
+        g.set_dependencies({(a, c): 0.9, (c, d): 0.9, (a, d): -0.9})
+    g.set_dependencies({(d, f): 0.1})
+    g.remove_dependency(a, d)
+    assert sorted(g._dependency_table()) == sorted(
+        [tuple(sorted((c.id, d.id))), tuple(sorted((d.id, f.id)))])
+
+
+def test_the_indexed_table_matches_a_dict_through_many_changes():
+    """The published table (shards copied on write, regrown as it grows and shrinks) reads as
+    the plain dict of the same changes, and each published table stays as it was."""
+    from gsv.graph._dependencies import EMPTY_TABLE
+
+    rng = np.random.default_rng(3)
+    table, ref = EMPTY_TABLE, {}
+    history = []
+    for step in range(400):
+        if rng.random() < 0.6 or not ref:
+            put = {}
+            for _ in range(int(rng.integers(1, 40))):
+                a, b = sorted(rng.choice(300, 2, replace=False).tolist())
+                put[(a, b)] = step
+            table = table.changed(put)
+            ref.update(put)
+        else:
+            keys = list(ref)
+            gone = [keys[int(i)] for i in rng.integers(0, len(keys), int(rng.integers(1, 60)))]
+            table = table.changed(drop=gone)
+            for k in gone:
+                ref.pop(k, None)
+        history.append((table, dict(ref)))
+        assert len(table) == len(ref) and bool(table) == bool(ref)
+    for t, r in history[::37]:
+        assert dict(t) == r
+        for (a, b), v in r.items():
+            assert t.get((a, b)) == v and t.get((b, a)) is None
+        for i in range(300):
+            expect = {b if a == i else a for a, b in r if i in (a, b)}
+            assert t.partners(i) == expect

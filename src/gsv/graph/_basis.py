@@ -11,7 +11,9 @@ from ..relations import Relationship
 from ..timelines import StateVariable, Timeline
 from ._args import check_node_name, edge_arg, show
 from ._dependencies import (
+    EMPTY_TABLE,
     DependencyTable,
+    IndexedTable,
     drop_dependency,
     publish_dependencies,
     publish_dependency,
@@ -43,7 +45,8 @@ class BasisGraph(Graph):
 
     Concurrency by design: mutations hold the GSV's lock (one at a time) and publish every change
     by replacing, never mutating, what readers read: a node's adjacency is a tuple replaced whole,
-    the dependency table a dict replaced whole; the version is bumped last. Queries take no lock.
+    the dependency table an immutable :class:`~gsv.graph._dependencies.IndexedTable` replaced
+    whole (by a copy sharing what did not change); the version is bumped last. Queries take no lock.
 
     Scale: the connected components (their nodes and edge counts) and a spanning forest are
     maintained as edges come and go (:class:`~gsv.graph.SpanningForest`), at the cost of the
@@ -55,7 +58,7 @@ class BasisGraph(Graph):
         super().__init__(name, relation_type)
         self._adj: dict[str, tuple[tuple[Edge, str, bool], ...]] = {}
         self._edges: dict[int, Edge] = {}
-        self._deps: dict[tuple[int, int], Any] = {}
+        self._deps: IndexedTable = EMPTY_TABLE
         #: the edge of each time-varying source (a state variable or timeline, by identity):
         #: one source holds one direct relationship
         self._sources: dict[int, Edge] = {}
@@ -305,8 +308,9 @@ class BasisGraph(Graph):
         self._forest.forget_node(node)
 
     def _drop_edge(self, edge: Edge) -> None:
-        if any(edge.id in k for k in self._deps):
-            self._deps = {k: v for k, v in self._deps.items() if edge.id not in k}
+        gone = self._deps.keys_of(edge.id)  # from the table's index: no scan of the table
+        if gone:
+            self._deps = self._deps.changed(drop=gone)
         self._unlink(edge)
         if self._listeners:
             self._tell("_edge_removed", edge)

@@ -19,7 +19,9 @@ from ..timelines import StateVariable
 from ._args import show
 from ._basis import BasisGraph
 from ._dependencies import (
+    EMPTY_TABLE,
     DependencyTable,
+    IndexedTable,
     drop_dependency,
     publish_dependencies,
     publish_dependency,
@@ -71,7 +73,7 @@ class CompositeGraph(Graph):
         _check_constituents(self, cons)
         self._constituents: list[Graph] = cons
         self._lock = threading.RLock()
-        self._deps: dict[tuple[int, int], Any] = {}
+        self._deps: IndexedTable = EMPTY_TABLE
         self._version = 0
         self._dep_cache: tuple[Any, DependencyTable] | None = None
         #: the merged graph of the basis GSVs: their edges, its own components and forest

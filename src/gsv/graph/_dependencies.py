@@ -3,13 +3,18 @@ their validation, and the one builder of joint covariances.
 
 A graph's dependency table maps ``(id_a, id_b)`` with ``id_a < id_b`` to a constant
 ``(dof, dof)`` array or a :class:`~gsv.timelines.MatrixTimeline`, for the edges' stored
-directions. Tables are replaced whole, never mutated, so readers need no lock.
+directions. Tables are published whole, never mutated, so readers need no lock: a basis or
+composite graph's own table is an :class:`IndexedTable`, whose changed copies share what did not
+change (a change costs about the square root of the table's size plus the dependencies of the
+edges it names) and which indexes the dependencies of each edge (a group of correlated edges is
+found, and an edge's dependencies dropped, without scanning the table).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from typing import Any, Protocol
+import itertools
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 
@@ -44,7 +49,7 @@ class DependencyOwner(DependencyHolder, Protocol):
     """A graph that stores dependencies: its table (replaced whole under its lock) and version
     (internal protocol between the basis and composite graphs and this module)."""
 
-    _deps: dict[tuple[int, int], Any]
+    _deps: IndexedTable
     _version: int
     _lock: Any
 
@@ -65,10 +70,11 @@ def publish_dependencies(graph: DependencyOwner, dependencies: Any) -> None:
             )
     checked = [(e1, e2, validate_dependency(graph, e1, e2, c))
                for (e1, e2), c in dependencies.items()]
+    entries: dict[tuple[int, int], Any] = {}
+    for e1, e2, c in checked:
+        store_dependency(entries, e1, e2, c)
     with graph._lock:
-        table = dict(graph._deps)
-        for e1, e2, c in checked:
-            store_dependency(table, e1, e2, c)
+        table = graph._deps.changed(entries)
         check_groups(graph, table, [(e1, e2) for e1, e2, _ in checked])
         graph._deps = table
         graph._version += 1
@@ -85,7 +91,7 @@ def drop_dependency(graph: DependencyOwner, e1: Edge, e2: Edge) -> None:
             raise UnknownEdgeError(
                 f"no dependency between {e1.label()} and {e2.label()} in GSV {graph.name!r}"
             )
-        graph._deps = {k: v for k, v in graph._deps.items() if k != key}
+        graph._deps = graph._deps.changed(drop=[key])
         graph._version += 1
 
 
@@ -93,17 +99,19 @@ def publish_dependency(graph: DependencyOwner, e1: Edge, e2: Edge, cross_covaria
     """Validate ``E[ξ_e1 ξ_e2ᵀ]`` and publish ``graph``'s new table with it (then bump the
     version): readers see the old table or the new one, never half of a change."""
     c = validate_dependency(graph, e1, e2, cross_covariance)
+    entry: dict[tuple[int, int], Any] = {}
+    store_dependency(entry, e1, e2, c)
     with graph._lock:
-        deps = dict(graph._deps)
-        store_dependency(deps, e1, e2, c)
-        graph._deps = deps
+        graph._deps = graph._deps.changed(entry)
         graph._version += 1
 
 
 __all__ = [
+    "EMPTY_TABLE",
     "DependencyHolder",
     "DependencyOwner",
     "DependencyTable",
+    "IndexedTable",
     "check_group",
     "check_groups",
     "drop_dependency",
@@ -115,6 +123,158 @@ __all__ = [
 ]
 
 DependencyTable = Mapping[tuple[int, int], Any]
+
+K = TypeVar("K")
+V = TypeVar("V")
+
+
+class _CowMap(Mapping[K, V]):
+    """An immutable mapping split into shards by key hash, so that a changed copy
+    (:meth:`changed`) copies only the shards it touches and the tuple of shards: about
+    ``sqrt(n)`` references each, not ``n``. Readers use it as any mapping, without a lock."""
+
+    __slots__ = ("_len", "_mask", "_shards")
+
+    def __init__(self, shards: tuple[dict[K, V], ...] = ({},), length: int = 0) -> None:
+        self._shards = shards
+        self._mask = len(shards) - 1  # a power of two
+        self._len = length
+
+    def __getitem__(self, key: K) -> V:
+        return self._shards[hash(key) & self._mask][key]
+
+    def get(self, key: K, default: Any = None) -> Any:
+        return self._shards[hash(key) & self._mask].get(key, default)
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._shards[hash(key) & self._mask]
+
+    def __iter__(self) -> Iterator[K]:
+        return itertools.chain.from_iterable(self._shards)
+
+    def __len__(self) -> int:
+        return self._len
+
+    def __bool__(self) -> bool:
+        return self._len > 0
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({dict(self)!r})"
+
+    def changed(
+        self, put: Iterable[tuple[K, V]] = (), drop: Iterable[K] = ()
+    ) -> _CowMap[K, V]:
+        """A copy with the pairs of ``put`` set, then the keys of ``drop`` removed (those
+        absent are ignored); this mapping is left as it was."""
+        shards = list(self._shards)
+        mask = self._mask
+        copied: set[int] = set()
+        n = self._len
+        for key, value in put:
+            i = hash(key) & mask
+            if i not in copied:
+                shards[i] = dict(shards[i])
+                copied.add(i)
+            n += key not in shards[i]
+            shards[i][key] = value
+        for key in drop:
+            i = hash(key) & mask
+            if key in shards[i]:
+                if i not in copied:
+                    shards[i] = dict(shards[i])
+                    copied.add(i)
+                del shards[i][key]
+                n -= 1
+        width = len(shards)
+        if n > 4 * width * width or (width > 1 and 16 * n < width * width):
+            # about sqrt(n) shards again: every entry rehashed, once per fourfold change of n
+            width = 1
+            while width * width < n:
+                width *= 2
+            fresh: list[dict[K, V]] = [{} for _ in range(width)]
+            for part in shards:
+                for key, value in part.items():
+                    fresh[hash(key) & (width - 1)][key] = value
+            shards = fresh
+        return _CowMap(tuple(shards), n)
+
+
+class IndexedTable(Mapping[tuple[int, int], Any]):
+    """A published dependency table: ``(id_a, id_b) -> E[ξ_a ξ_bᵀ]`` with ``id_a < id_b`` (read
+    as any mapping), and its adjacency index (the edges each edge depends on). Immutable:
+    writers publish a changed copy (:meth:`changed`), which copies only the parts it touches,
+    so readers need no lock and a change costs about ``sqrt(len)`` plus the dependencies of
+    the edges it names, not the whole table."""
+
+    __slots__ = ("_entries", "_partners")
+
+    def __init__(
+        self,
+        entries: _CowMap[tuple[int, int], Any] | None = None,
+        partners: _CowMap[int, frozenset[int]] | None = None,
+    ) -> None:
+        self._entries: _CowMap[tuple[int, int], Any] = _CowMap() if entries is None else entries
+        self._partners: _CowMap[int, frozenset[int]] = (
+            _CowMap() if partners is None else partners)
+
+    def __getitem__(self, key: tuple[int, int]) -> Any:
+        return self._entries[key]
+
+    def get(self, key: tuple[int, int], default: Any = None) -> Any:
+        return self._entries.get(key, default)
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._entries
+
+    def __iter__(self) -> Iterator[tuple[int, int]]:
+        return iter(self._entries)
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def __bool__(self) -> bool:
+        return bool(self._entries)
+
+    def __repr__(self) -> str:
+        return f"IndexedTable({dict(self._entries)!r})"
+
+    def partners(self, edge_id: int) -> frozenset[int]:
+        """The ids of the edges with a dependency on edge ``edge_id``."""
+        out: frozenset[int] = self._partners.get(edge_id, frozenset())
+        return out
+
+    def keys_of(self, edge_id: int) -> list[tuple[int, int]]:
+        """The keys of edge ``edge_id``'s dependencies."""
+        return [(edge_id, p) if edge_id < p else (p, edge_id) for p in self.partners(edge_id)]
+
+    def changed(
+        self, put: Mapping[tuple[int, int], Any] | None = None,
+        drop: Iterable[tuple[int, int]] = (),
+    ) -> IndexedTable:
+        """A copy with the keys of ``drop`` removed (absent ones ignored) and the entries of
+        ``put`` set; this table is left as it was."""
+        put = put or {}
+        gone = [k for k in drop if k in self._entries and k not in put]
+        rows: dict[int, set[int]] = {}
+
+        def row(i: int) -> set[int]:
+            if i not in rows:
+                rows[i] = set(self.partners(i))
+            return rows[i]
+
+        for a, b in put:
+            row(a).add(b)
+            row(b).add(a)
+        for a, b in gone:
+            row(a).discard(b)
+            row(b).discard(a)
+        partners = self._partners.changed(
+            ((i, frozenset(r)) for i, r in rows.items() if r),
+            [i for i, r in rows.items() if not r])
+        return IndexedTable(self._entries.changed(put.items(), gone), partners)
+
+
+EMPTY_TABLE = IndexedTable()
 
 
 def joint_covariance(
@@ -219,33 +379,49 @@ def _check_timed_joint(e1: Edge, e2: Edge, c: MatrixTimeline) -> None:
 
 
 def check_groups(
-    graph: DependencyHolder, table: DependencyTable, new: list[tuple[Edge, Edge]]
+    graph: DependencyHolder, table: IndexedTable, new: list[tuple[Edge, Edge]]
 ) -> None:
     """With the dependencies in ``table``, the joint covariance of every constant edge linked
-    by them to a new dependency's edges must be positive semi-definite."""
+    by them to a new dependency's edges must be positive semi-definite: one check per group
+    (several new dependencies often join one group), named after its first new dependency."""
     by_id = {e.id: e for e in graph.edges}
+    done: set[int] = set()
     for e1, e2 in new:
-        check_group(graph, table, by_id, e1, e2)
+        if e1.id in done:
+            continue
+        group = dependency_group(table, e1.id)
+        done |= group
+        check_group(graph, table, by_id, e1, e2, group)
+
+
+def dependency_group(table: IndexedTable, start: int) -> set[int]:
+    """The ids of the edges linked to edge ``start`` by ``table``'s dependencies (``start``
+    too), through its index: the work is the group's dependencies."""
+    group = {start}
+    stack = [start]
+    while stack:
+        for p in table.partners(stack.pop()):
+            if p not in group:
+                group.add(p)
+                stack.append(p)
+    return group
 
 
 def check_group(
-    graph: DependencyHolder, table: DependencyTable, by_id: dict[int, Edge], e1: Edge, e2: Edge
+    graph: DependencyHolder,
+    table: IndexedTable,
+    by_id: dict[int, Edge],
+    e1: Edge,
+    e2: Edge,
+    group: set[int] | None = None,
 ) -> None:
-    """The joint covariance of the constant edges linked by ``table`` to ``e1`` must be
-    positive semi-definite (CovarianceError naming them otherwise)."""
-    group: list[int] = []
-    queue = [e1.id]
-    while queue:
-        cur = queue.pop()
-        if cur in group:
-            continue
-        group.append(cur)
-        for a, b in table:
-            if a == cur and b not in group:
-                queue.append(b)
-            elif b == cur and a not in group:
-                queue.append(a)
-    edges = [by_id[i] for i in group if i in by_id]
+    """The joint covariance of the constant edges linked by ``table`` to ``e1`` (``group``,
+    when already found) must be positive semi-definite (CovarianceError naming them
+    otherwise). Cholesky first (:func:`~gsv.relations._checks.check_spd`); only a matrix it
+    refuses takes the eigenvalue test, which decides and words the error."""
+    ids = sorted(i for i in (dependency_group(table, e1.id) if group is None else group)
+                 if i in by_id)
+    edges = [by_id[i] for i in ids]
     if len(edges) <= 2 or not all(isinstance(e.source, Relationship) for e in edges):
         return
     covs: list[FloatArray | None] = []
@@ -253,18 +429,21 @@ def check_group(
         src = e.source
         assert isinstance(src, Relationship)
         covs.append(src.covariance)
+    pos = {i: k for k, i in enumerate(ids)}
     cross = []
-    for i, e in enumerate(edges):
-        for j in range(i + 1, len(edges)):
-            f = edges[j]
-            c = table.get((e.id, f.id)) if e.id < f.id else None
-            if c is None and e.id > f.id:
-                c = table.get((f.id, e.id))
-                c = None if c is None or isinstance(c, MatrixTimeline) else np.swapaxes(c, -1, -2)
-            if c is not None and not isinstance(c, MatrixTimeline):
-                cross.append((i, j, c))
+    for a in ids:
+        for b in table.partners(a):
+            if a < b and b in pos:
+                c = table[(a, b)]
+                if not isinstance(c, MatrixTimeline):
+                    cross.append((pos[a], pos[b], c))
     n = len(edges)
     joint = joint_covariance(graph.relation_type.dof, covs, cross)
+    try:
+        check_spd(joint, "joint covariance")
+        return
+    except CovarianceError:
+        pass
     lo = float(np.linalg.eigvalsh(joint)[0])
     if lo < -1e-9 * max(1.0, float(np.max(np.abs(joint)))):
         raise CovarianceError(
@@ -272,5 +451,3 @@ def check_group(
             f"covariance of the {n} correlated edges indefinite (smallest eigenvalue "
             f"{lo:.3g}); edges: " + ", ".join(e.label() for e in edges)
         )
-
-
