@@ -494,3 +494,68 @@ def test_one_message_continuous_joint_long_step_is_subdivided():
     joint = robot.joints[j1]
     exp = joint.transform(np.interp(ts, [0.0, 1.0, 2.0], [0.0, 100.0, 100.5])).as_matrix()
     assert np.max(np.abs(sv.at(ts).as_matrix() - exp)) < 1e-12
+
+
+def test_a_broken_mimic_is_refused_or_with_invalid_warn_dropped():
+    """example-robot-data's alex_psyonic_hands.urdf has eight <mimic>s whose leaders are no
+    joints of it ('index_q1' for 'Left_index_q1'...). By default the file is refused, naming
+    the joint and its line; with invalid="warn" each broken <mimic> is dropped with a warning
+    naming its joint, that joint moves on its own, and the robot equals pinocchio's model
+    (which also loads those joints as independent ones)."""
+    path = _robots_dir() / "alex_description/urdf/alex_psyonic_hands.urdf"
+    if not path.exists():
+        pytest.skip(f"{path} not installed")
+    with pytest.raises(gsv.io.FormatError, match=r"line \d+: joint 'Left_index_q2' mimics "
+                                                 r"'index_q1', which is no joint"):
+        gsv.io.read_urdf(path)
+    with pytest.raises(gsv.InvalidArgumentError, match="'raise' or 'warn'"):
+        gsv.io.read_urdf(path, invalid="skip")
+    with pytest.warns(gsv.io.FormatWarning) as caught:
+        robot = gsv.io.read_urdf(path, invalid="warn")
+    messages = [str(w.message) for w in caught]
+    assert len(messages) == 8
+    assert any("joint 'Left_index_q2' mimics 'index_q1', which is no joint" in m
+               and "dropped" in m and str(path) in m for m in messages)
+    assert robot.mimic_joints == {}
+    assert "Left_index_q2" in robot.joint_names
+    model = pin.buildModelFromUrdf(str(path))
+    assert len(robot.joint_names) == model.nq
+    rng = np.random.default_rng(3)
+    n = 4
+    positions = random_positions(robot, n, rng)
+    times = np.arange(n, dtype=float)
+    robot.set_joint_positions(times, positions)
+    expected = pinocchio_poses(model, robot, positions, n)
+    for ln, m in expected.items():
+        got = robot.gsv.relationship(robot.root, ln, t=times).as_matrix()
+        assert np.max(np.abs(got - m)) <= 1e-9
+
+
+@pytest.mark.parametrize("mimic, why, dropped, line", [
+    ('<mimic joint="nope"/>', "mimics 'nope', which is no joint", "b", 5),
+    ('<mimic joint="a"/>', "mimic joints form a cycle", "a", 3),  # the first one read
+    ('<mimic joint="fix"/>', "mimic needs two revolute", "b", 5),
+])
+def test_invalid_warn_drops_each_kind_of_broken_mimic(mimic, why, dropped, line):
+    text = f"""<robot name="r"><link name="l0"/><link name="l1"/><link name="l2"/>
+<link name="l3"/>
+<joint name="a" type="revolute"><parent link="l0"/><child link="l1"/><axis xyz="0 0 1"/>
+<limit lower="-1" upper="1" effort="1" velocity="1"/><mimic joint="b" multiplier="2"/></joint>
+<joint name="b" type="revolute"><parent link="l1"/><child link="l2"/><axis xyz="0 0 1"/>
+<limit lower="-1" upper="1" effort="1" velocity="1"/>{mimic}</joint>
+<joint name="fix" type="fixed"><parent link="l2"/><child link="l3"/></joint></robot>"""
+    with pytest.raises(gsv.io.FormatError, match=why):
+        gsv.io.read_urdf(text)
+    with pytest.warns(gsv.io.FormatWarning,
+                      match=f"line {line}: .*{why}.*joint '{dropped}' moves on its own"):
+        robot = gsv.io.read_urdf(text, invalid="warn")
+    if dropped == "b":
+        assert robot.joint_names == ("b",)
+        assert robot.mimic_joints == {"a": gsv.io.Mimic("b", 2.0, 0.0)}
+        robot.set_joint_positions(0.0, {"b": 0.25})
+        assert robot.joint_positions()["a"] == 0.5
+    else:
+        assert robot.joint_names == ("a",)
+        assert robot.mimic_joints == {"b": gsv.io.Mimic("a", 1.0, 0.0)}
+        robot.set_joint_positions(0.0, {"a": 0.25})
+        assert robot.joint_positions()["b"] == 0.25

@@ -24,8 +24,10 @@ step larger than a quarter turn is recorded with intermediate samples, so the sl
 samples never takes the short way round where the joint went the long way).
 
 Mimic joints (``<mimic joint= multiplier= offset=>``) follow their leader: ``q = multiplier *
-q_leader + offset``, recorded whenever the leader is. XML is parsed with ``defusedxml`` (entity
-declarations and external references are refused); xacro files must be expanded first.
+q_leader + offset``, recorded whenever the leader is; a broken ``<mimic>`` (no such leader)
+is refused, or with ``read_urdf(..., invalid="warn")`` dropped with a warning. XML is parsed
+with ``defusedxml`` (entity declarations and external references are refused); xacro files
+must be expanded first.
 """
 
 from __future__ import annotations
@@ -33,11 +35,12 @@ from __future__ import annotations
 import math
 import os
 import re
+import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -47,9 +50,12 @@ from ..api import BasisGSV
 from ..errors import ArgumentTypeError, InvalidArgumentError
 from ..relations import Transform
 from ..timelines import StateVariable, as_times
-from ._format import FormatError
+from ._format import FormatError, FormatWarning
 
 __all__ = ["JOINT_TYPES", "Joint", "JointLimit", "Mimic", "Robot", "read_urdf"]
+
+#: What read_urdf does with a broken <mimic>: raise, or drop it with a FormatWarning.
+InvalidMimic = Literal["raise", "warn"]
 
 #: The joint types URDF defines, all supported.
 JOINT_TYPES = ("fixed", "revolute", "continuous", "prismatic", "planar", "floating")
@@ -809,7 +815,7 @@ def _float(text: str | None, default: float, what: str, fail: Any) -> float:
     return v
 
 
-def read_urdf(source: Any, *, name: str | None = None) -> Robot:
+def read_urdf(source: Any, *, name: str | None = None, invalid: InvalidMimic = "raise") -> Robot:
     """Read a URDF robot from a file path (str or ``os.PathLike``) or from the XML text itself
     (a string starting with ``<``).
 
@@ -818,6 +824,13 @@ def read_urdf(source: Any, *, name: str | None = None) -> Robot:
     :class:`~gsv.timelines.StateVariable` (named ``"<robot>/<joint>"``) for moving ones.
     ``name`` names the GSV (default: the robot's name). A missing file raises
     ``FileNotFoundError``; a bad one :class:`~gsv.io.FormatError` with its line.
+
+    ``invalid`` says what a broken ``<mimic>`` does (one whose leader is no joint of the
+    robot, is not a one-coordinate joint, or closes a cycle of mimic joints): ``"raise"``
+    (default) raises :class:`~gsv.io.FormatError` with its line; ``"warn"`` drops that
+    ``<mimic>`` with a :class:`~gsv.io.FormatWarning` naming the joint, and the joint then
+    moves on its own (it is among :attr:`Robot.joint_names`), as pinocchio loads such files.
+    Everything else in the file is checked as before.
 
     >>> robot = read_urdf('''<robot name="r"><link name="a"/><link name="b"/>
     ... <joint name="j" type="revolute"><parent link="a"/><child link="b"/>
@@ -847,12 +860,15 @@ def read_urdf(source: Any, *, name: str | None = None) -> Robot:
         )
     if name is not None and (not isinstance(name, str) or not name):
         raise ArgumentTypeError(f"read_urdf: name must be a non-empty string; got {name!r}")
+    if not isinstance(invalid, str) or invalid not in ("raise", "warn"):
+        raise InvalidArgumentError(f"read_urdf: invalid must be 'raise' or 'warn'; got "
+                                   f"{invalid!r}")
     root, lines = _parse_xml(text, path)
-    return _build(root, lines, path, name)
+    return _build(root, lines, path, name, invalid)
 
 
 def _build(root: ET.Element, lines: dict[ET.Element, int], path: str | None,
-           gsv_name: str | None) -> Robot:
+           gsv_name: str | None, invalid: InvalidMimic = "raise") -> Robot:
     def err(msg: str, elem: ET.Element | None) -> FormatError:
         return FormatError(msg, path=path, line=None if elem is None else lines.get(elem))
 
@@ -905,26 +921,38 @@ def _build(root: ET.Element, lines: dict[ET.Element, int], path: str | None,
                           if j.child == cur)
                 raise err(f"the joints form a loop through link {cur!r}; a URDF is a tree", je)
             seen.add(cur)
-    for j in joints.values():
+    def broken(j: Joint, why: str, je: ET.Element) -> None:
+        """A broken <mimic>: raised, or (invalid="warn") dropped with a warning."""
+        if invalid == "raise":
+            raise err(why, je)
+        joints[j.name] = replace(j, mimic=None)
+        warnings.warn(FormatWarning(
+            f"{err('', je)}{why}; its <mimic> is dropped (invalid='warn'): joint {j.name!r} "
+            "moves on its own, set like any other joint"), stacklevel=4)
+
+    for j in list(joints.values()):
         if j.mimic is None:
             continue
         leader = joints.get(j.mimic.joint)
         je = next(e for e in root.findall("joint") if e.get("name") == j.name)
         if leader is None:
-            raise err(f"joint {j.name!r} mimics {j.mimic.joint!r}, which is no joint of this "
-                      "robot", je)
+            broken(j, f"joint {j.name!r} mimics {j.mimic.joint!r}, which is no joint of this "
+                   "robot", je)
+            continue
         if leader.nq != 1 or j.nq != 1:
-            raise err(f"joint {j.name!r} mimics {leader.name!r}: mimic needs two revolute, "
-                      f"continuous or prismatic joints; got {j.type} and {leader.type}", je)
+            broken(j, f"joint {j.name!r} mimics {leader.name!r}: mimic needs two revolute, "
+                   f"continuous or prismatic joints; got {j.type} and {leader.type}", je)
+            continue
         seen_m = {j.name}
         cur_j: Joint = leader
         while cur_j.mimic is not None:
             if cur_j.name in seen_m:
-                raise err(f"mimic joints form a cycle through {cur_j.name!r}", je)
+                broken(j, f"mimic joints form a cycle through {cur_j.name!r}", je)
+                break
             seen_m.add(cur_j.name)
             nxt = joints.get(cur_j.mimic.joint)
-            if nxt is None:
-                break  # reported at that joint
+            if nxt is None or (invalid == "warn" and (nxt.nq != 1 or cur_j.nq != 1)):
+                break  # reported (or dropped) at that joint
             cur_j = nxt
     g = BasisGSV(gsv_name or robot_name, Transform)
     svs: dict[str, StateVariable[Transform]] = {}
