@@ -223,6 +223,33 @@ def test_kernel_follows_every_kind_of_change(answered: list[bool]) -> None:
     assert g.relationship("x", "w", 79.5).covariance.any()
 
 
+def test_paths_sharing_arrays_and_arrays_freed_and_made_again(answered: list[bool]) -> None:
+    """Every path bound to the same sample arrays shares one interval cache (9900 pairs of a
+    100-frame tree over 99 edges' arrays: 30 -> 12 KB a pair). Histories are dropped and made
+    again with the same length and new numbers (freed memory is reused at the same address):
+    every answer is still the Python evaluation's."""
+    import gc
+
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        g = gsv.BasisGSV("shared", gsv.Transform)
+        for i in range(1, 7):
+            sv = gsv.StateVariable(f"e{i}", gsv.Transform)
+            sv.update_many(np.arange(32.0), poses(rng, 32, bool(i % 2), False))
+            g.add_edge(f"n{int(rng.integers(0, i))}", f"n{i}", sv)
+        ts = rng.uniform(0.0, 31.0, 2)
+        for a in range(7):
+            for b in range(7):
+                if a != b:
+                    answered.clear()
+                    for t in ts:
+                        got = g.relationship(f"n{a}", f"n{b}", float(t))
+                        assert_close(got, g.derivations(f"n{a}", f"n{b}", float(t))[0].value)
+                    assert answered and all(answered)
+        del g, sv
+        gc.collect()
+
+
 def test_outside_the_samples_python_answers(answered: list[bool]) -> None:
     rng = np.random.default_rng(5)
     g = gsv.BasisGSV("outside", gsv.Transform)

@@ -39,9 +39,11 @@
 #include <cstring>
 #include <limits>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <thread>
+#include <unordered_map>
 #include <utility>
 #include <vector>
 
@@ -100,6 +102,41 @@ struct IntervalCache {
     void *phi_mem = nullptr;    // 3 doubles per interval (read after its flag only)
     void *ready_mem = nullptr;  // one flag per interval, 0 until its numbers are stored
 };
+
+// One interval cache per bound arrays, shared by every path bound to them (a tree of 100 frames
+// queried pair by pair binds 9900 paths over 99 edges' arrays). A path holds its cache and its
+// arrays together (caches_ and owners_), so while a cache lives its arrays do, and no other
+// arrays can take their address: an entry found alive for (base, cap) is theirs.
+class IntervalCaches {
+public:
+    std::shared_ptr<IntervalCache> get(const double *base, int64_t cap) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        auto it = map_.find(base);
+        if (it != map_.end()) {
+            std::shared_ptr<IntervalCache> alive = it->second.lock();
+            if (alive && alive->cap == cap) return alive;
+        }
+        auto made = std::make_shared<IntervalCache>(base, cap);
+        map_[base] = made;
+        if (map_.size() >= purge_at_) {  // forget the entries of arrays no path holds
+            for (auto e = map_.begin(); e != map_.end();) {
+                e = e->second.expired() ? map_.erase(e) : std::next(e);
+            }
+            purge_at_ = std::max<size_t>(64, 2 * map_.size());
+        }
+        return made;
+    }
+
+private:
+    std::mutex mutex_;
+    std::unordered_map<const double *, std::weak_ptr<IntervalCache>> map_;
+    size_t purge_at_ = 64;
+};
+
+IntervalCaches &interval_caches() {
+    static IntervalCaches *caches = new IntervalCaches();  // never destroyed (exit order)
+    return *caches;
+}
 
 // What the loops read of one hop: plain numbers and pointers (owners are kept elsewhere).
 struct Hop {
@@ -867,7 +904,7 @@ public:
         // the same arrays as before (the buffer appended or dropped samples): keep the cache
         std::shared_ptr<IntervalCache> &cache = caches_[at];
         if (!cache || cache->base != h.params0 || cache->cap != cap) {
-            cache = std::make_shared<IntervalCache>(h.params0, cap);
+            cache = interval_caches().get(h.params0, cap);
         }
         h.phi0 = cache->phi();
         h.ready0 = cache->ready();

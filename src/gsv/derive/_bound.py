@@ -46,9 +46,9 @@ __all__ = [
     "ranks_by_builtin_default",
 ]
 
-#: How many bound paths a GSV keeps (all of them are forgotten when it is full: they are
-#: rebuilt on the next query of their pair).
-BOUND_PATHS = 4096
+#: How many bound paths a GSV keeps (when it is full, an eighth of them, drawn at random, are
+#: forgotten: they are rebuilt on the next query of their pair).
+BOUND_PATHS = 16384
 
 #: The default utilities that cannot fail (no CallbackError is possible): with one candidate,
 #: scoring it changes nothing, so the fast lane skips it.

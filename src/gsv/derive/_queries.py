@@ -12,6 +12,7 @@ with the same answers and errors.
 
 from __future__ import annotations
 
+import random
 from collections.abc import Callable, Iterable
 from typing import Any, Generic, TypeVar, cast
 
@@ -407,7 +408,11 @@ class DerivationQueries(Generic[R]):
         bound = BoundPath(view, frm, to, paths[0], version, table)
         cache = self._bound_paths
         if len(cache) >= BOUND_PATHS:
-            cache.clear()
+            # an eighth, at random: a workload cycling over a few more pairs than the cache
+            # holds keeps most of them (clearing it all, or evicting the oldest, missed every
+            # query of a round robin over 4200 pairs)
+            for key in _EVICT.sample(list(cache), BOUND_PATHS // 8):
+                cache.pop(key, None)
         cache[(frm, to, max_paths)] = bound
         return bound
 
@@ -434,6 +439,10 @@ class DerivationQueries(Generic[R]):
             )
         return per_time(view, frm, to, tt, accept, utility, max_paths, source,
                         self._paths_cache())
+
+
+#: the bound-path cache's eviction draws (seeded: the same evictions in every run)
+_EVICT = random.Random(0)
 
 
 def _later_data_first(d: Derivation) -> float:
