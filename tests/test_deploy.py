@@ -1003,3 +1003,38 @@ def test_a_silent_source_is_reported_and_asked_until_it_answers(tmp_path, caplog
         deployment(net, "other", tmp_path / "o.db", silence=-1)
     ground.close()
     rover.close()
+
+
+def test_a_restart_restores_only_what_the_window_keeps(tmp_path, monkeypatch) -> None:
+    net = MemoryNetwork(0)
+    ground = deployment(net, "ground", tmp_path / "g.db")
+    w = ground.basis(gsv.StateVariable("x", gsv.Transform, window=10.0))
+    for i in range(200):
+        w.update(float(i), T(float(i)))
+    ground.close()
+    read = []  # how many samples each read of the store returned
+
+    def counting(original):
+        def counted(self, *a, **kw):
+            got = original(self, *a, **kw)
+            read.append(len(got.seqs))
+            return got
+        return counted
+
+    monkeypatch.setattr(Store, "samples", counting(Store.samples))
+    monkeypatch.setattr(Store, "recent", counting(Store.recent))
+    ground = deployment(net, "ground", tmp_path / "g.db")
+    sv = gsv.StateVariable("x", gsv.Transform, window=10.0)
+    w = ground.basis(sv)
+    assert sum(read) <= 12, read  # not the 200 stored (the chunk before the window at most)
+    monkeypatch.undo()
+    assert len(sv) == 11 and list(sv.times) == [float(t) for t in range(189, 200)]
+    assert sv.timeline.sequence == 200
+    w.update(200.0, T(200.0))
+    rover = deployment(net, "rover", tmp_path / "r.db")
+    p = rover.proxy("ground", "x", gsv.Transform)  # a late joiner gets all 201 from the store
+    settle(net, ground, rover)
+    assert p.received == 201 and len(p) == 201
+    assert list(ground.store.samples("x").seqs) == list(range(1, 202))
+    ground.close()
+    rover.close()

@@ -144,3 +144,23 @@ def test_superseded_names_the_samples_replaced_later_in_a_range(tmp_path: Path) 
         assert list(s.superseded("x", 6, 6)) == []
         with pytest.raises(StoreError, match="not declared"):
             s.superseded("y", 0, 1)
+
+
+def test_recent_reads_what_a_window_keeps_and_after_seeks(tmp_path: Path) -> None:
+    with Store(tmp_path / "s.db") as s:
+        s.declare("x", "Offset", (1,), 1)
+        for i in range(1, 101):  # one chunk per sample, as commit_every=1 records them
+            s.record("x", [i], [float(i)], [[float(i)]])
+        s.record("x", [101, 102, 103], [101.0, 102.0, 103.0], [[1.0], [2.0], [3.0]])
+        got = s.recent("x", 5.0)
+        assert list(got.seqs) == [98, 99, 100, 101, 102, 103]
+        assert list(got.times) == [98.0, 99.0, 100.0, 101.0, 102.0, 103.0]
+        assert list(s.recent("x", 0.5).seqs) == [103]
+        assert len(s.recent("x", 1e9).seqs) == 103
+        for since in (0, 1, 50, 100, 101, 102, 103):  # the seek finds the chunk holding since+1
+            assert list(s.samples("x", since).seqs) == list(range(since + 1, 104))
+        assert list(s.samples("x", 101, limit=1).seqs) == [102]
+        s.declare("empty", "Offset", (1,), 1)
+        assert len(s.recent("empty", 1.0).seqs) == 0
+        with pytest.raises(StoreError, match="not declared"):
+            s.recent("y", 1.0)

@@ -318,7 +318,14 @@ class Deployment:
                         f"state variable {sv.name!r} holds {len(sv)} samples, and the store "
                         f"{self.store.path} holds its history through sequence {through}: "
                         "give the deployment a new state variable to restore into")
-                got = self.store.samples(sv.name, committed=True)
+                tl = sv.timeline
+                assert isinstance(tl, SampledTimeline)
+                if tl.window is not None and tl.on_duplicate == "error":
+                    # only what the window keeps (times increase with sequence numbers); the
+                    # store keeps the rest, for catch-up answers
+                    got = self.store.recent(sv.name, tl.window)
+                else:
+                    got = self.store.samples(sv.name, committed=True)
                 sv.restore(got.seqs, got.times, got.params, got.covariances, got.derivatives,
                            through=through)
                 log.info("%s: %s restored from the store (%d samples, sequence %d)", self.name,
@@ -674,7 +681,9 @@ class Deployment:
             epoch = None
             if stored_source == source:
                 through = self.store.last_seq(name)
-                got = self.store.samples(name)
+                ordered = spec.on_duplicate == "error"  # its basis's times increase
+                got = (self.store.recent(name, spec.window) if ordered and spec.window
+                       is not None else self.store.samples(name))
                 if through:
                     sv.restore(got.seqs, got.times, got.params, got.covariances,
                                got.derivatives, through=through)

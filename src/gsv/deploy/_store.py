@@ -54,8 +54,14 @@ CREATE TABLE IF NOT EXISTS graphs (
 """
 #: the sequence number a state variable reached: its recorded mark (set only when later
 #: samples were replaced before they were recorded) or its last sample's
-_THROUGH = ("SELECT MAX(through, COALESCE((SELECT MAX(last) FROM chunks WHERE sv = ?1), 0)) "
-            "FROM state_variables WHERE name = ?1")
+_THROUGH = ("SELECT MAX(through, COALESCE((SELECT last FROM chunks WHERE sv = ?1 ORDER BY first "
+            "DESC LIMIT 1), 0)) FROM state_variables WHERE name = ?1")
+#: the chunks holding sequence numbers after ?2: chunks hold disjoint, increasing ranges
+#: [first, last] (a sequence number is stored once), so they are those from the one holding
+#: ?2 + 1 on: a seek of the primary key (sv, first), not a scan of every chunk (``last`` has no
+#: index; one would cost every record a second b-tree insert)
+_AFTER = ("sv = ?1 AND first >= COALESCE((SELECT MAX(first) FROM chunks WHERE sv = ?1 AND "
+          "first <= ?2), 0) AND last > ?2")
 #: the schema version this code writes and reads
 SCHEMA_VERSION = "2"
 
@@ -299,8 +305,7 @@ class Store:
         if name not in self._shapes:
             raise StoreError(f"{self.path}: state variable {name!r} is not declared")
         rel, shape, dof = self._shapes[name]
-        sql = ("SELECT n, seqs, times, params, cov, rate FROM chunks WHERE sv = ? AND last > ? "
-               "ORDER BY first")
+        sql = f"SELECT n, seqs, times, params, cov, rate FROM chunks WHERE {_AFTER} ORDER BY first"
         rows: list[Any] = []
         held = 0
         lock, db = ((self._read_lock, self._reader) if committed
@@ -326,6 +331,41 @@ class Store:
                              None if cov is None else cov[sel],
                              None if rate is None else rate[sel])
 
+    def recent(self, name: str, window: float) -> StoredSamples:
+        """The stored samples of ``name`` (recorded, also uncommitted) whose times are within
+        ``window`` seconds of the latest one, in sequence order: what a state variable with
+        that window keeps, read from the newest chunk backwards, so that a restart does not
+        read a long history to keep its last seconds. Exact when times increase with sequence
+        numbers (a basis that refuses duplicates); the reading stops at the first chunk (going
+        back) that ends before the window."""
+        if name not in self._shapes:
+            raise StoreError(f"{self.path}: state variable {name!r} is not declared")
+        rel, shape, dof = self._shapes[name]
+        sql = "SELECT n, seqs, times, params, cov, rate FROM chunks WHERE sv = ? ORDER BY " \
+              "first DESC"
+        rows: list[Any] = []
+        latest = -math.inf
+        with self._lock:
+            for row in self._db.execute(sql, (name,)):
+                tt = np.frombuffer(row[2], _LE)
+                if len(tt):
+                    if rows and float(tt.max()) < latest - window:
+                        break
+                    latest = max(latest, float(tt.max()))
+                rows.append(row)
+        rows.reverse()
+        seqs = np.frombuffer(b"".join(r[1] for r in rows), _LEI).astype(np.int64)
+        times = np.frombuffer(b"".join(r[2] for r in rows), _LE).astype(np.float64)
+        size = math.prod(shape)
+        params = np.frombuffer(b"".join(r[3] for r in rows), _LE).astype(np.float64).reshape(
+            (len(seqs), *shape) if size else (len(seqs), 0))
+        cov = _column(rows, 4, (dof, dof))
+        rate = _column(rows, 5, (dof,))
+        sel = times >= latest - window
+        return StoredSamples(name, rel, seqs[sel], times[sel], params[sel],
+                             None if cov is None else cov[sel],
+                             None if rate is None else rate[sel])
+
     def superseded(self, name: str, since: int, through: int, *,
                    committed: bool = False) -> IntArray:
         """The sequence numbers in ``(since, through]`` of samples of ``name`` that a later
@@ -334,8 +374,7 @@ class Store:
         replacement goes with it. Reads only the chunks' sequence numbers and times."""
         if name not in self._shapes:
             raise StoreError(f"{self.path}: state variable {name!r} is not declared")
-        sql = ("SELECT seqs, times FROM chunks WHERE sv = ? AND last > ? AND first <= ? "
-               "ORDER BY first")
+        sql = f"SELECT seqs, times FROM chunks WHERE {_AFTER} AND first <= ?3 ORDER BY first"
         lock, db = ((self._read_lock, self._reader) if committed
                     else (self._lock, lambda: self._db))
         with lock:
@@ -380,8 +419,9 @@ class Store:
     def _reload(self) -> None:
         """The declarations and marks as stored (at opening, and after a rollback)."""
         rows = self._db.execute(
-            "SELECT name, relation, shape, dof, MAX(through, COALESCE((SELECT MAX(last) FROM "
-            "chunks WHERE sv = name), 0)), role FROM state_variables").fetchall()
+            "SELECT name, relation, shape, dof, MAX(through, COALESCE((SELECT last FROM chunks "
+            "WHERE sv = name ORDER BY first DESC LIMIT 1), 0)), role FROM state_variables"
+        ).fetchall()  # (the last chunk's last: chunks hold disjoint increasing ranges)
         self._shapes = {name: (rel, tuple(int(x) for x in shape.split(",") if x), dof)
                         for name, rel, shape, dof, _, _ in rows}
         self._through = {name: int(th) for name, _, _, _, th, _ in rows}
