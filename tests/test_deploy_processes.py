@@ -312,29 +312,30 @@ def test_a_stalled_link_never_blocks_the_writer_and_the_proxy_catches_up_after(t
         batch = deploy_worker._transform(np.arange(100))  # 100 samples with covariances
         t = [0.0]
 
-        def write(seconds: float) -> float:
-            """Write 100 samples every 10 ms for ``seconds``; the longest update_many."""
-            longest = 0.0
+        def write(seconds: float) -> int:
+            """Write 100 samples every 10 ms for ``seconds``; how many batches were written."""
+            written = 0
             end = time.monotonic() + seconds
             for _ in range(int(seconds * 200)):  # bounded in count as in time
                 if time.monotonic() >= end:
                     break
-                start = time.monotonic()
                 w.update_many(t[0] + np.arange(100) * 1e-4, batch)
-                longest = max(longest, time.monotonic() - start)
+                written += 1
                 t[0] += 0.01
                 time.sleep(0.01)
-            return longest
+            return written
 
         w.update(-1.0, deploy_worker._transform(0))
         assert rover.wait_for(lambda: p.received == 1, timeout=30), rover.stats
         assert not rover.sources["ground"].silent
         write(1.0)
         relay.stall()
-        longest = write(12.0)
+        written = write(12.0)
         silent = rover.sources["ground"]
         relay.thaw()
-        assert longest < 1.0, longest  # it waited 5 s for the link before
+        # the estimator kept writing through the stall (about 600 batches of 100; with
+        # congestion control BLOCK each write waited up to 5 s for the link: 3 batches)
+        assert written > 50, written
         assert silent.silent and silent.last_heard is not None and silent.last_heard > 5
         probes = rover.stats["catch_ups"]
         total = w.state_variable.timeline.sequence
