@@ -79,6 +79,8 @@ def _node_polynomials(
     Every step is one pass over the m times (rows are contiguous).
     """
     w, m = nodes.shape
+    if m == 1:
+        return _one_time_polynomials(nodes[:, 0].tolist(), float(t[0]))
     d = t - nodes
     pre_v = np.empty((w, m))
     pre_d = np.empty((w, m))
@@ -94,14 +96,49 @@ def _node_polynomials(
         k = w - 1 - j
         suf_d[k] = suf_d[k + 1] * d[k + 1] + suf_v[k + 1]
         suf_v[k] = suf_v[k + 1] * d[k + 1]
-    den = np.ones((w, m))
-    for j in range(w):
-        for k in range(w):
-            if k != j:
-                den[j] *= nodes[j] - nodes[k]
+    den = _denominators(nodes)
     lv: FloatArray = pre_v * suf_v / den
     ld: FloatArray = (pre_d * suf_v + pre_v * suf_d) / den
     return lv, ld
+
+
+def _one_time_polynomials(x: list[float], t: float) -> tuple[FloatArray, FloatArray]:
+    """:func:`_node_polynomials` of one window at one time, in Python floats: the same
+    products, sums and quotients in the same order (a single-time query does w² array
+    operations on one-element arrays otherwise)."""
+    w = len(x)
+    d = [t - xj for xj in x]
+    pre_v, pre_d = [1.0] * w, [0.0] * w
+    suf_v, suf_d = [1.0] * w, [0.0] * w
+    for j in range(1, w):
+        pre_d[j] = pre_d[j - 1] * d[j - 1] + pre_v[j - 1]
+        pre_v[j] = pre_v[j - 1] * d[j - 1]
+        k = w - 1 - j
+        suf_d[k] = suf_d[k + 1] * d[k + 1] + suf_v[k + 1]
+        suf_v[k] = suf_v[k + 1] * d[k + 1]
+    lv, ld = [0.0] * w, [0.0] * w
+    for j in range(w):
+        den = 1.0
+        for k in range(w):
+            den *= x[j] - x[k] if k != j else 1.0
+        lv[j] = pre_v[j] * suf_v[j] / den
+        ld[j] = (pre_d[j] * suf_v[j] + pre_v[j] * suf_d[j]) / den
+    return np.array(lv)[:, None], np.array(ld)[:, None]
+
+
+def _node_differences(nodes: FloatArray) -> FloatArray:
+    """``x_j - x_k`` over each window ``nodes (w, m)``, (w, w, m), 1 where ``k == j``."""
+    w = nodes.shape[0]
+    diff: FloatArray = nodes[:, None, :] - nodes[None, :, :]
+    diff[np.arange(w), np.arange(w)] = 1.0
+    return diff
+
+
+def _denominators(nodes: FloatArray) -> FloatArray:
+    """``prod_{k != j} (x_j - x_k)`` over each window, (w, m): one product along ``k`` (in
+    order, as a loop over ``k`` would multiply) instead of w² passes over the m times."""
+    out: FloatArray = np.prod(_node_differences(nodes), axis=1)
+    return out
 
 
 def _hermite_weights(
@@ -114,11 +151,9 @@ def _hermite_weights(
     """
     w = nodes.shape[0]
     lv, ld = _node_polynomials(nodes, t)
-    c = np.zeros(nodes.shape)
-    for j in range(w):
-        for k in range(w):
-            if k != j:
-                c[j] += 1.0 / (nodes[j] - nodes[k])
+    inv = 1.0 / _node_differences(nodes)
+    inv[np.arange(w), np.arange(w)] = 0.0
+    c = np.sum(inv, axis=1)  # sum_{k != j} 1 / (x_j - x_k)
     dt = t - nodes
     l2 = lv * lv
     g = 1.0 - 2.0 * c * dt
