@@ -401,3 +401,172 @@ def test_a_reparented_frame_at_unix_stamps_and_its_latest_value_follow_tf2(tmp_p
     assert g.relationship("arm", "tool", t=at).translation[0] == pytest.approx(1.5)
     value, t = g.relationship_latest("arm", "tool")
     assert t == 1_700_000_006.0 and value.translation[0] == pytest.approx(5.0)
+
+
+def _header(ts, ns, frame):
+    t = ts.types
+    stamp = t["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
+    hf = t["std_msgs/msg/Header"].__dataclass_fields__
+    return t["std_msgs/msg/Header"](**({"seq": 0} if "seq" in hf else {}), stamp=stamp,
+                                    frame_id=frame)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_transform_stamped_topics_are_tf_transforms(tmp_path, kind):
+    """A geometry_msgs/TransformStamped topic (Vicon: one message per body and stamp) is read
+    as tf transforms header.frame_id -> child_frame_id: the messages' own values at their
+    stamps, slerp between, tf2's rules (out of order, the first of a stamp kept), static on a
+    static topic, beside a TFMessage topic."""
+    w = BagWriter(bag_path(tmp_path, kind), kind)
+    rot = Rotation.from_euler("xyz", [[0.1, 0.2, 0.3], [0.4, -0.2, 1.0], [0.0, 0.5, -0.3]])
+    poses = [([1.0, 2.0, 3.0], 0), ([2.0, 0.0, 1.0], 2), ([0.5, 0.5, 0.5], 1)]
+    for (xyz, k) in poses:
+        w.write("/vicon/drone", "geometry_msgs/msg/TransformStamped", transform_stamped(
+            w.ts, {"ns": k * 10**9, "frame_id": "/world", "child_frame_id": "drone",
+                   "translation": xyz, "quat": rot[k].as_quat()}))
+    w.write("/vicon/drone", "geometry_msgs/msg/TransformStamped", transform_stamped(
+        w.ts, {"ns": 10**9, "frame_id": "world", "child_frame_id": "drone",
+               "translation": [9.0, 9.0, 9.0], "quat": [0, 0, 0, 1]}))  # a repeated stamp
+    w.write("/vicon/mount", "geometry_msgs/msg/TransformStamped", transform_stamped(
+        w.ts, {"ns": 0, "frame_id": "drone", "child_frame_id": "camera",
+               "translation": [0.0, 0.0, -0.1], "quat": [0, 0, 0, 1]}))
+    w.tf("/tf", [{"ns": 0, "frame_id": "map", "child_frame_id": "world",
+                  "translation": [0.0, 0.0, 0.0], "quat": [0, 0, 0, 1]},
+                 {"ns": 3 * 10**9, "frame_id": "map", "child_frame_id": "world",
+                  "translation": [0.0, 0.0, 0.0], "quat": [0, 0, 0, 1]}])
+    g = gsv.io.read_rosbag(w.close(), topics=("/vicon/drone", "/vicon/mount", "/tf"),
+                           static_topics=("/vicon/mount",))
+    for (xyz, k) in poses:
+        T = g.relationship("world", "drone", t=float(k))
+        assert np.allclose(T.translation, xyz, atol=1e-15)
+        assert (T.rotation * rot[k].inv()).magnitude() < 1e-12
+    mid = g.relationship("world", "drone", t=0.5)
+    assert np.allclose(mid.translation, [0.75, 1.25, 1.75], atol=1e-15)
+    want = Rotation.from_quat([rot[0].as_quat(), rot[1].as_quat()])
+    from scipy.spatial.transform import Slerp
+    assert (mid.rotation * Slerp([0, 1], want)(0.5).inv()).magnitude() < 1e-12
+    assert g.relationship("drone", "camera").translation.tolist() == [0.0, 0.0, -0.1]
+    assert np.allclose(g.relationship("map", "camera", t=2.0).translation, [2.0, 0.0, 1.0]
+                       + rot[2].apply([0.0, 0.0, -0.1]), atol=1e-12)
+
+
+@pytest.mark.parametrize("bag_kind", ["rosbag1", "mcap"])
+def test_pose_stamped_topics(tmp_path, bag_kind):
+    """geometry_msgs/PoseStamped (motion capture, SLAM): the pose of the frame the caller
+    names in header.frame_id, exactly known (no covariance), as PoseWithCovarianceStamped."""
+    w = BagWriter(bag_path(tmp_path, bag_kind), bag_kind)
+    t = w.ts.types
+    rot = Rotation.from_euler("zyx", [[0.3, 0.1, -0.2], [1.2, 0.0, 0.4]])
+    xyz = [[1.0, -2.0, 0.5], [1.5, -1.0, 0.0]]
+    for k in range(2):
+        pose = t["geometry_msgs/msg/Pose"](
+            position=t["geometry_msgs/msg/Point"](*xyz[k]),
+            orientation=t["geometry_msgs/msg/Quaternion"](*rot[k].as_quat()))
+        w.write("/slam/pose", "geometry_msgs/msg/PoseStamped",
+                t["geometry_msgs/msg/PoseStamped"](header=_header(w.ts, 10**9 * k, "map"),
+                                                   pose=pose))
+    path = w.close()
+    g = gsv.io.read_rosbag(path, topics=(), poses={"/slam/pose": "base_link"})
+    T = g.relationship("map", "base_link", t=np.array([0.0, 1.0]))
+    assert np.allclose(T.translation, xyz, atol=1e-15)
+    assert np.max((T.rotation * rot.inv()).magnitude()) < 1e-12
+    assert np.all(T.covariance == 0.0)
+    with pytest.raises(gsv.io.FormatError, match="PoseStamped, which names no child frame"):
+        gsv.io.read_rosbag(path, topics=(), poses=["/slam/pose"])
+
+
+def _joint_state(ts, ns, names, positions):
+    t = ts.types
+    return t["sensor_msgs/msg/JointState"](
+        header=_header(ts, ns, ""), name=list(names),
+        position=np.asarray(positions, dtype=float), velocity=np.zeros(0),
+        effort=np.zeros(0))
+
+
+def _panda():
+    import sysconfig
+
+    p = (Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix/share/example-robot-data"
+         / "robots/panda_description/urdf/panda.urdf")
+    if not p.exists():
+        pytest.skip(f"{p} not installed")
+    return p
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_joint_states_with_a_urdf_equal_pinocchio(tmp_path, kind):
+    """sensor_msgs/JointState with the panda's URDF (robot_state_publisher): every link's pose
+    at each message's stamp equals pinocchio's forward kinematics of that message; the joints
+    come in two messages per stamp, out of order, with a joint of another robot (ignored) and
+    the mimic finger (which follows its leader)."""
+    pin = pytest.importorskip("pinocchio")
+    urdf = _panda()
+    robot = gsv.io.read_urdf(urdf)
+    model = pin.buildModelFromUrdf(str(urdf))
+    data = model.createData()
+    rng = np.random.default_rng(12)
+    names = list(robot.joint_names)
+    arm, rest = names[:4], names[4:]
+    n = 5
+    q = {}
+    for nm in names:
+        lim = robot.limits[nm]
+        q[nm] = rng.uniform(lim.lower, lim.upper, n)
+    w = BagWriter(bag_path(tmp_path, kind), kind)
+    for k in (0, 3, 1, 4, 2):
+        ns = 10**9 * k + 5
+        w.write("/joint_states", "sensor_msgs/msg/JointState",
+                _joint_state(w.ts, ns, arm + ["other_robot_joint"],
+                             [q[nm][k] for nm in arm] + [7.0]))
+        w.write("/joint_states", "sensor_msgs/msg/JointState",
+                _joint_state(w.ts, ns, rest + ["panda_finger_joint2"],
+                             [q[nm][k] for nm in rest] + [0.5]))
+    path = w.close()
+    g = gsv.io.read_rosbag(path, topics=(), joint_states={"/joint_states": robot})
+    times = np.arange(n) + 5e-9
+    # (with intermediate samples where a step exceeds a quarter turn, as set_joint_positions)
+    assert np.isin(times, robot.state_variables["panda_joint1"].times).all()
+    assert robot.state_variables["panda_finger_joint1"].times.tolist() == times.tolist()
+    for k in range(n):
+        qp = np.array([q[nm][k] for nm in names] + [q["panda_finger_joint1"][k]])
+        pin.framesForwardKinematics(model, data, qp)
+        for ln in ("panda_link3", "panda_hand", "panda_rightfinger"):
+            want = data.oMf[model.getFrameId(ln, pin.FrameType.BODY)].homogeneous
+            got = g.relationship("panda_link0", ln, t=float(times[k])).as_matrix()
+            assert np.max(np.abs(got - want)) < 1e-9
+    # a URDF path works as well, and the robot's link poses are the graph's
+    g2 = gsv.io.read_rosbag(path, topics=(), joint_states={"/joint_states": urdf})
+    assert np.allclose(g2.relationship("panda_link0", "panda_hand", t=times).as_matrix(),
+                       robot.link_poses(times)["panda_hand"].as_matrix(), atol=1e-15)
+    with pytest.raises(gsv.InvalidArgumentError, match="already holds joint"):
+        gsv.io.read_rosbag(path, topics=(), joint_states={"/joint_states": robot})
+
+
+def test_bad_joint_states_are_refused(tmp_path):
+    urdf = _panda()
+    w = BagWriter(tmp_path / "j.bag", "rosbag1")
+    w.write("/joint_states", "sensor_msgs/msg/JointState",
+            _joint_state(w.ts, 0, ["panda_joint1"], [0.1]))
+    w.write("/joint_states", "sensor_msgs/msg/JointState",
+            _joint_state(w.ts, 10**9, ["panda_joint1", "panda_joint2"], [0.2]))
+    w.write("/joint_states", "sensor_msgs/msg/JointState",
+            _joint_state(w.ts, 2 * 10**9, ["panda_joint1"], [np.nan]))
+    w.write("/joint_states", "sensor_msgs/msg/JointState",
+            _joint_state(w.ts, 3 * 10**9, ["panda_joint1"], [0.4]))
+    w.tf("/tf", [{"ns": 0, "frame_id": "a", "child_frame_id": "b",
+                  "translation": [0, 0, 0], "quat": [0, 0, 0, 1]}])
+    path = w.close()
+    with pytest.raises(gsv.io.FormatError, match=r"record 2: /joint_states: 2 joint names but "
+                                                 r"1 positions"):
+        gsv.io.read_rosbag(path, topics=(), joint_states={"/joint_states": urdf})
+    robot = gsv.io.read_urdf(urdf)
+    g = gsv.io.read_rosbag(path, topics=(), joint_states={"/joint_states": robot},
+                           invalid="skip")
+    assert robot.state_variables["panda_joint1"].times.tolist() == [0.0, 3.0]
+    assert "panda_hand" in g.nodes
+    with pytest.raises(gsv.io.FormatError, match="a joint-state topic must hold"):
+        gsv.io.read_rosbag(path, topics=(), joint_states={"/tf": urdf})
+    with pytest.raises(gsv.ArgumentTypeError, match="gsv.io.Robot"):
+        gsv.io.read_rosbag(path, joint_states={"/joint_states": 42})
+    with pytest.raises(gsv.ArgumentTypeError, match="mapping"):
+        gsv.io.read_rosbag(path, joint_states=["/joint_states"])

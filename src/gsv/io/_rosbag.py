@@ -14,13 +14,22 @@ next message with another parent, interpolating between messages with the same p
 holding the last one before a change, as tf2's ``TimeCache::getData`` does. A query across such
 a change at many times needs ``per_time=True`` (one derivation per time).
 
-Pose topics (``poses=``): ``geometry_msgs/PoseWithCovarianceStamped`` (give the child frame's
-name) and ``nav_msgs/Odometry`` (its ``child_frame_id``) become edges with covariance. ROS
+A tf topic may also hold ``geometry_msgs/TransformStamped`` (a motion-capture system such as
+Vicon publishes one per body): each message is one tf transform, under the same rules.
+
+Pose topics (``poses=``): ``geometry_msgs/PoseWithCovarianceStamped`` and
+``geometry_msgs/PoseStamped`` (give the child frame's name; PoseStamped has no covariance:
+zero, exactly known) and ``nav_msgs/Odometry`` (its ``child_frame_id``) become edges. ROS
 states it over ``(x, y, z, rotX, rotY, rotZ)``: the position error and the rotation about the
 fixed axes, both in ``header.frame_id``; gsv's left perturbation ``xi = (rho, phi)`` in the same
 frame has ``phi`` = the rotation error and ``rho = dp + t x phi``, so
 ``Sigma_xi = M Sigma_ros M^T`` with ``M = [[I, hat(t)], [0, I]]``
 (:func:`ros_covariance_to_xi`).
+
+Joint-state topics (``joint_states={topic: robot}``, ``sensor_msgs/JointState`` with a URDF
+robot, as robot_state_publisher does): each joint's positions, at their messages' stamps, are
+recorded into the robot (:meth:`gsv.io.Robot.set_joint_positions`) and the robot's edges
+``parent link -> child link`` join the graph, so link poses are ordinary queries.
 """
 
 from __future__ import annotations
@@ -50,11 +59,16 @@ from ._ros import (
     strip_slash,
     trusted,
 )
+from ._urdf import Robot, read_urdf
 
 __all__ = ["read_rosbag", "ros_covariance_to_xi"]
 
 TF_TYPE = "tf2_msgs/msg/TFMessage"
-POSE_TYPES = ("geometry_msgs/msg/PoseWithCovarianceStamped", "nav_msgs/msg/Odometry")
+TRANSFORM_TYPE = "geometry_msgs/msg/TransformStamped"
+TF_TYPES = (TF_TYPE, TRANSFORM_TYPE)
+POSE_TYPES = ("geometry_msgs/msg/PoseWithCovarianceStamped", "nav_msgs/msg/Odometry",
+              "geometry_msgs/msg/PoseStamped")
+JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
 
 Progress = Callable[[int, int], None]
 
@@ -141,6 +155,7 @@ def read_rosbag(
     *,
     static_topics: Sequence[str] = ("/tf_static",),
     poses: Mapping[str, str | None] | Sequence[str] = (),
+    joint_states: Mapping[str, Robot | str | os.PathLike[str]] | None = None,
     name: str = "tf",
     epoch_ns: int = 0,
     invalid: Invalid = "raise",
@@ -154,12 +169,24 @@ def read_rosbag(
         A ROS 1 ``.bag`` file or a ROS 2 bag directory (sqlite3 or MCAP; its ``.db3``/``.mcap``
         file also works). A missing path raises ``FileNotFoundError``.
     topics
-        The ``tf2_msgs/TFMessage`` topics to read; those in ``static_topics`` give constant
+        The tf topics to read, ``tf2_msgs/TFMessage`` or ``geometry_msgs/TransformStamped``
+        (one transform per message, e.g. Vicon); those in ``static_topics`` give constant
         edges (the latest message of each child frame).
     poses
-        Pose topics with covariance: ``{topic: child_frame}`` for
-        ``PoseWithCovarianceStamped`` (``None`` or a sequence of topics for ``Odometry``,
-        whose ``child_frame_id`` names it). Each becomes its own edge, beside any tf edge.
+        Pose topics: ``{topic: child_frame}`` for ``PoseWithCovarianceStamped`` and
+        ``PoseStamped`` (a pose of ``child_frame`` in ``header.frame_id``; PoseStamped
+        carries no covariance), ``None`` (or a sequence of topics) for ``Odometry``, whose
+        ``child_frame_id`` names it. Each becomes its own edge, beside any tf edge.
+    joint_states
+        ``{topic: robot}``: ``sensor_msgs/JointState`` topics and the robot they move, a
+        :class:`gsv.io.Robot` (from :func:`gsv.io.read_urdf`; recorded into, so its
+        ``link_poses`` and ``gsv`` answer too) or a URDF path. Each message's positions are
+        recorded at its stamp (stamps sorted, the first message of a stamp kept per joint),
+        as measured (limits are not checked, as robot_state_publisher does not); names that
+        are no settable one-coordinate joint of the robot (other robots' joints, mimic
+        joints, which follow their leaders) are ignored. The robot's joint edges join the
+        graph. A message whose ``name`` and ``position`` lengths differ, or with a
+        non-finite position, is refused (``invalid="skip"``: dropped).
     epoch_ns
         Stamps become ``(stamp_ns - epoch_ns) / 1e9`` seconds (correctly rounded within 104
         days of it). Unix stamps (about 1.7e9 s) resolve only about 0.24 µs as float seconds:
@@ -181,6 +208,7 @@ def read_rosbag(
         pose_child = {str(k): v for k, v in poses.items()}
     else:
         pose_child = {t: None for t in _topics(poses, "poses")}
+    robots = _robots(joint_states)
     if invalid not in ("raise", "skip"):
         raise InvalidArgumentError(f"read_rosbag: invalid must be 'raise' or 'skip'; got "
                                    f"{invalid!r}")
@@ -191,6 +219,7 @@ def read_rosbag(
     frames: dict[str, _Rows] = {}
     static_frames: set[str] = set()
     pose_rows: dict[tuple[str, str], _Rows] = {}
+    joint_rows: dict[tuple[str, str], _Rows] = {}
 
     def fail(msg: str, record: int | None) -> FormatError:
         return FormatError(msg, path=where, record=record)
@@ -212,7 +241,7 @@ def read_rosbag(
         raise fail(f"not a readable ROS 1 or ROS 2 bag ({type(exc).__name__}: {exc}); expected "
                    "a rosbag1 file or a rosbag2 directory (sqlite3 or MCAP)", 0) from None
     try:
-        wanted = set(topics) | set(pose_child)
+        wanted = set(topics) | set(pose_child) | set(robots)
         conns = [c for c in reader.connections if c.topic in wanted]
         if not conns:  # (rosbags reads every topic when given no connection)
             held = ", ".join(sorted({f"{c.topic} [{c.msgtype}]" for c in reader.connections}))
@@ -244,12 +273,19 @@ def read_rosbag(
                 msg = _deserialize(reader, raw, conn.msgtype, record, fail)
                 _pose_row(msg, conn.msgtype, topic, pose_child[topic], record, pose_rows, fail)
                 continue
-            if conn.msgtype != TF_TYPE:
+            if topic in robots:
+                if conn.msgtype != JOINT_STATE_TYPE:
+                    raise fail(f"topic {topic!r} holds {conn.msgtype}; a joint-state topic "
+                               f"must hold {JOINT_STATE_TYPE}", record)
+                msg = _deserialize(reader, raw, conn.msgtype, record, fail)
+                _joint_row(msg, topic, robots[topic], record, joint_rows, invalid, fail)
+                continue
+            if conn.msgtype not in TF_TYPES:
                 raise fail(f"topic {topic!r} holds {conn.msgtype}; a tf topic must hold "
-                           f"{TF_TYPE}", record)
+                           f"{' or '.join(TF_TYPES)}", record)
             msg = _deserialize(reader, raw, conn.msgtype, record, fail)
             is_static = topic in static
-            for k, ts in enumerate(msg.transforms):
+            for k, ts in enumerate((msg,) if conn.msgtype == TRANSFORM_TYPE else msg.transforms):
                 h = ts.header
                 st = h.stamp
                 parent, child = h.frame_id, ts.child_frame_id
@@ -276,8 +312,53 @@ def read_rosbag(
     statics = {c: r for c, r in frames.items() if c in static_frames}
     dynamic = {c: r for c, r in frames.items() if c not in static_frames}
     frames.clear()  # _build frees each frame's rows once its edge holds them
-    return _build(name, epoch_ns, dynamic, statics, pose_rows, fail, invalid,
-                  lambda r: list(topic_ids)[rec_topic[r]])
+    g = _build(name, epoch_ns, dynamic, statics, pose_rows, fail, invalid,
+               lambda r: list(topic_ids)[rec_topic[r]], robots, joint_rows)
+    return g
+
+
+def _robots(joint_states: Any) -> dict[str, Robot]:
+    """``joint_states`` checked: topic -> Robot (URDF paths read)."""
+    if joint_states is None:
+        return {}
+    if not isinstance(joint_states, Mapping):
+        raise ArgumentTypeError(f"read_rosbag: joint_states must be a mapping topic -> robot "
+                                f"(a gsv.io.Robot or a URDF path); got {joint_states!r}")
+    out: dict[str, Robot] = {}
+    for topic, robot in joint_states.items():
+        if not isinstance(topic, str):
+            raise ArgumentTypeError(f"read_rosbag: joint_states keys must be topic names; got "
+                                    f"{topic!r}")
+        if isinstance(robot, str | os.PathLike):
+            robot = read_urdf(robot)
+        elif not isinstance(robot, Robot):
+            raise ArgumentTypeError(
+                f"read_rosbag: joint_states[{topic!r}] must be a gsv.io.Robot (read_urdf) or a "
+                f"URDF path; got {type(robot).__name__}")
+        out[topic] = robot
+    return out
+
+
+def _joint_row(msg: Any, topic: str, robot: Robot, record: int,
+               joint_rows: dict[tuple[str, str], _Rows], invalid: Invalid, fail: Any) -> None:
+    """One JointState message: each settable joint's position at its stamp."""
+    names, positions = list(msg.name), np.asarray(msg.position, dtype=float).ravel()
+    if len(names) != len(positions) or not np.all(np.isfinite(positions)):
+        if invalid == "skip":
+            return
+        if len(names) != len(positions):
+            raise fail(f"{topic}: {len(names)} joint names but {len(positions)} positions; "
+                       "a JointState needs one position per name", record)
+        raise fail(f"{topic}: a NaN or infinite joint position in {positions.tolist()}", record)
+    settable = set(robot.joint_names)
+    st = msg.header.stamp
+    ns = st.sec * 1_000_000_000 + st.nanosec
+    for jname, q in zip(names, positions.tolist(), strict=True):
+        if jname in settable and robot.joints[jname].nq == 1:
+            rows = joint_rows.setdefault((topic, jname), _Rows())  # vals: one per sample
+            rows.ns.append(ns)
+            rows.vals.append(q)
+            rows.records.append(record)
 
 
 def _deserialize(reader: Any, raw: Any, msgtype: str, record: int, fail: Any) -> Any:
@@ -295,15 +376,16 @@ def _pose_row(msg: Any, msgtype: str, topic: str, child: str | None, record: int
     if msgtype.endswith("Odometry"):
         child = child or strip_slash(msg.child_frame_id)
     elif not child:
-        raise fail(f"pose topic {topic!r} holds PoseWithCovarianceStamped, which names no "
+        raise fail(f"pose topic {topic!r} holds {msgtype.rsplit('/', 1)[-1]}, which names no "
                    "child frame: give it as poses={topic: 'child_frame'}", record)
-    pose = msg.pose.pose
+    stamped = msgtype == "geometry_msgs/msg/PoseStamped"
+    pose = msg.pose if stamped else msg.pose.pose
     vals = (pose.position.x, pose.position.y, pose.position.z, pose.orientation.x,
             pose.orientation.y, pose.orientation.z, pose.orientation.w)
     reason = invalid_reason(parent, child, np.array(vals, dtype=float))
     if reason is not None:
         raise fail(f"{topic}: {reason}", record)
-    cov = np.asarray(msg.pose.covariance, dtype=float)
+    cov = np.zeros(36) if stamped else np.asarray(msg.pose.covariance, dtype=float)
     if cov.shape != (36,) or not np.all(np.isfinite(cov)):
         raise fail(f"{topic}: pose.covariance must be 36 finite numbers; got {cov.tolist()}",
                    record)
@@ -362,7 +444,8 @@ def _check(child: str, rows: _Rows, invalid: Invalid, fail: Any,
 
 def _build(name: str, epoch_ns: int, dynamic: dict[str, _Rows], statics: dict[str, _Rows],
            pose_rows: dict[tuple[str, str], _Rows], fail: Any, invalid: Invalid,
-           topic_of: Callable[[int], str]) -> BasisGSV[Transform]:
+           topic_of: Callable[[int], str], robots: dict[str, Robot],
+           joint_rows: dict[tuple[str, str], _Rows]) -> BasisGSV[Transform]:
     """Check what was read (the first invalid record, in record order, raises), then build the
     graph: nothing was built before."""
     masks: dict[int, np.ndarray[Any, Any] | None] = {}
@@ -375,6 +458,7 @@ def _build(name: str, epoch_ns: int, dynamic: dict[str, _Rows], statics: dict[st
             masks[id(rows)] = m
     if errors:
         raise min(errors, key=lambda e: e.record if isinstance(e.record, int) else 0)
+    joints = _joint_samples(robots, joint_rows, epoch_ns, fail)
     g = BasisGSV(name, Transform)
     for child in list(statics):
         rows = statics.pop(child)
@@ -406,12 +490,47 @@ def _build(name: str, epoch_ns: int, dynamic: dict[str, _Rows], statics: dict[st
         keep = first_per_stamp(ns)
         t = _seconds(ns[keep], epoch_ns, recs[keep], f"{topic} frame {child!r}", fail)
         m = matrices(vals[keep])
-        cov = ros_covariance_to_xi(np.array(rows.covs)[keep], m[:, :3, 3])
+        covs = np.array(rows.covs)[keep]
+        cov = ros_covariance_to_xi(covs, m[:, :3, 3]) if np.any(covs) else None
         parent = rows.parent_names()[0]
         psv: StateVariable[Transform] = StateVariable(f"{topic}:{parent}->{child}", Transform)
         psv.update_many(t, Transform.from_matrix(m, cov))
         g.add_edge(parent, child, psv)
+    for topic, robot in robots.items():
+        for jname, (t, q) in joints.get(topic, {}).items():
+            robot.set_joint_positions(t, {jname: q}, check_limits=False)
+        for e in robot.gsv.edges:
+            g.add_edge(e.frm, e.to, e.source)
     return g
+
+
+def _joint_samples(robots: dict[str, Robot], joint_rows: dict[tuple[str, str], _Rows],
+                   epoch_ns: int, fail: Any) -> dict[str, dict[str, tuple[FloatArray, Any]]]:
+    """Per joint-state topic, each joint's (times, positions): sorted by stamp, the first of a
+    stamp kept; checked to come after what its robot already holds (nothing is recorded
+    before every joint is checked)."""
+    out: dict[str, dict[str, tuple[FloatArray, Any]]] = {}
+    seen: dict[int, str] = {}
+    for (topic, jname), rows in joint_rows.items():
+        robot = robots[topic]
+        ns = np.frombuffer(rows.ns, dtype=np.int64)
+        recs = np.frombuffer(rows.records, dtype=np.int64)
+        q = np.frombuffer(rows.vals, dtype=float)
+        keep = first_per_stamp(ns)
+        t = _seconds(ns[keep], epoch_ns, recs[keep], f"{topic} joint {jname!r}", fail)
+        sv = robot.state_variables[jname]
+        other = seen.setdefault(id(sv), topic)
+        if other != topic:
+            raise InvalidArgumentError(
+                f"read_rosbag: joint {jname!r} of robot {robot.name!r} is on joint-state topics "
+                f"{other!r} and {topic!r}; give each robot one topic")
+        if len(sv) and not t[0] > sv.latest_time():
+            raise InvalidArgumentError(
+                f"read_rosbag: robot {robot.name!r} already holds joint {jname!r} up to "
+                f"t={sv.latest_time()!r}; the bag's {topic} starts at t={float(t[0])!r} (pass "
+                "a robot without those samples, e.g. a new read_urdf)")
+        out.setdefault(topic, {})[jname] = (t, q[keep])
+    return out
 
 
 def _selected(rows: _Rows, mask: np.ndarray[Any, Any] | None) -> tuple[Any, Any, Any, Any]:
