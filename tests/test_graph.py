@@ -407,3 +407,101 @@ def test_unknown_node_suggestions_ignore_case():
     assert info.value.suggestions[0] == "EARTH"
     with pytest.raises(gsv.UnknownNodeError, match="did you mean 'MARS BARYCENTER'"):
         g.relationship("mars barycenter", "MOON")
+
+
+def _depth_two() -> tuple[gsv.CompositeGSV, gsv.CompositeGSV, gsv.BasisGSV, gsv.BasisGSV]:
+    """outer = [inner = [a], b]: basis a two levels down, b one."""
+    a = gsv.BasisGSV("a", gsv.Offset)
+    b = gsv.BasisGSV("b", gsv.Offset)
+    a.add_edge("X", "Y", gsv.Offset(1.0, 0.01))
+    a.add_edge("Y", "Z", gsv.Offset(2.0, 0.01))
+    b.add_edge("Z", "W", gsv.Offset(4.0, 0.01))
+    inner = gsv.CompositeGSV("inner", [a])
+    return gsv.CompositeGSV("outer", [inner, b]), inner, a, b
+
+
+def test_a_composite_answers_fresh_after_every_kind_of_change_two_levels_down():
+    """Warm queries of a composite read one stamp; every change below it, at any depth, moves
+    the stamp (topology, dependencies, a nested composite's own dependencies or constituents),
+    and the answers after it are those of a composite built afresh."""
+    outer, inner, a, _ = _depth_two()
+    ea = a.edges
+
+    def fresh(frm: str, to: str) -> tuple[float, float]:
+        v = outer.relationship(frm, to)
+        return float(v.value), float(v.variance)
+
+    def check(frm: str, to: str) -> None:
+        built = gsv.CompositeGSV("again", [gsv.CompositeGSV("i2", list(inner.constituents)),
+                                           *outer.constituents[1:]])
+        want = built.relationship(frm, to)
+        assert fresh(frm, to) == (float(want.value), float(want.variance))
+
+    assert fresh("X", "W") == (7.0, pytest.approx(0.03))
+    keys = {outer._version_key()}
+
+    def changed() -> None:
+        k = outer._version_key()
+        assert k not in keys
+        keys.add(k)
+
+    a.set_dependency(ea[0], ea[1], 0.005)  # a dependency in the basis at depth 2
+    changed()
+    assert fresh("X", "Z") == (3.0, pytest.approx(0.03))
+    check("X", "W")
+    a.remove_dependency(ea[0], ea[1])
+    changed()
+    assert fresh("X", "Z") == (3.0, pytest.approx(0.02))
+    e = a.add_edge("X", "Q", gsv.Offset(9.0))  # topology at depth 2
+    changed()
+    assert fresh("Q", "W")[0] == -9.0 + 7.0
+    inner.set_dependency(ea[0], ea[1], -0.005)  # the nested composite's own dependency
+    changed()
+    assert fresh("X", "Z") == (3.0, pytest.approx(0.01))
+    a.set_dependency(ea[1], e, 0.0)
+    changed()
+    a.remove_edge(e)  # drops its dependency: the merged tables follow
+    changed()
+    assert outer.dependency(ea[1], e) is None and len(outer._dependency_table()) == 1
+    c = gsv.BasisGSV("c", gsv.Offset)
+    c.add_edge("W", "V", gsv.Offset(8.0))
+    inner.add_constituent(c)  # constituents of the nested composite
+    changed()
+    assert fresh("X", "V")[0] == 15.0
+    inner.remove_constituent(c)
+    changed()
+    with pytest.raises(gsv.UnknownNodeError):
+        outer.relationship("X", "V")
+    before = outer._version_key()
+    with pytest.raises(gsv.TopologyError):
+        inner.add_constituent(outer)  # refused: nothing moves
+    with pytest.raises(gsv.CovarianceError):
+        a.set_dependency(ea[0], ea[1], 1.0)
+    assert outer._version_key() == before
+    assert fresh("X", "Z") == (3.0, pytest.approx(0.01))
+
+
+def test_many_constituents_keep_their_order_and_one_stamp_per_query():
+    """K constituents added one by one: the merged graph lists their basis GSVs in order (as
+    built at once), each once, and a warm key does not ask the constituents."""
+    parts = []
+    for k in range(60):
+        g = gsv.BasisGSV(f"b{k}", gsv.Offset)
+        g.add_edge(f"n{k}", f"n{k + 1}", gsv.Offset(1.0))
+        parts.append(g)
+    nested = gsv.CompositeGSV("nested", parts[10:20])
+    c = gsv.CompositeGSV("c", parts[:1])
+    for p in [*parts[1:10], nested, *parts[20:], parts[15]]:  # parts[15] again, through nested
+        c.add_constituent(p)
+    built = gsv.CompositeGSV("built", [*parts[:10], nested, *parts[20:]])
+    assert c._basis_graphs() == built._basis_graphs() == parts
+    assert c.edges == built.edges
+    assert float(c.relationship("n0", "n60").value) == 60.0
+    with pytest.raises(gsv.TopologyError, match="listed twice"):
+        c.add_constituent(parts[3])
+    key = c._version_key()
+    calls = []
+    for p in parts:
+        p._version_key = lambda p=p: calls.append(p)  # type: ignore[method-assign]
+    assert c._version_key() == key and float(c.relationship("n0", "n60").value) == 60.0
+    assert calls == []

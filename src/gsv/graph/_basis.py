@@ -20,7 +20,7 @@ from ._dependencies import (
 )
 from ._edge import Edge, Hop, Source
 from ._forest import Adjacency, SpanningForest
-from ._structure import Graph
+from ._structure import STAMPS, Graph
 
 __all__ = ["BasisGraph", "TopologyListener"]
 
@@ -89,6 +89,21 @@ class BasisGraph(Graph):
     def _basis_graphs(self) -> list[BasisGraph]:
         return [self]
 
+    def _holds_basis(self, basis: Any) -> bool:
+        return basis is self
+
+    def _bump(self, deps: bool = False) -> None:
+        """The last step of every change: the version bumped, then a fresh version stamp for
+        each composite holding this graph (at any depth), so their keys move too; ``deps``:
+        the dependency table changed (published already), so a fresh dependency stamp too."""
+        self._version += 1
+        for ref in self._listeners:
+            comp = ref()
+            if comp is not None:
+                if deps:
+                    comp._dep_stamp = next(STAMPS)
+                comp._stamp = next(STAMPS)
+
     def _edge_map(self) -> dict[int, Edge]:
         return self._edges.copy()
 
@@ -102,7 +117,7 @@ class BasisGraph(Graph):
                 try:
                     self._new_node(node)
                 finally:
-                    self._version += 1
+                    self._bump()
                     self._busy -= 1
         return node
 
@@ -141,7 +156,7 @@ class BasisGraph(Graph):
                 if self._listeners:
                     self._tell("_edge_added", edge)
             finally:
-                self._version += 1
+                self._bump()
                 self._busy -= 1
         return edge
 
@@ -159,7 +174,7 @@ class BasisGraph(Graph):
             try:
                 self._drop_edge(edge)
             finally:
-                self._version += 1
+                self._bump()
                 self._busy -= 1
 
     def remove_node(self, node: str) -> None:
@@ -177,7 +192,7 @@ class BasisGraph(Graph):
                 if self._listeners:
                     self._tell("_node_removed", node)
             finally:
-                self._version += 1
+                self._bump()
                 self._busy -= 1
 
     # ------------------------------------------------------------------ dependencies
@@ -236,7 +251,7 @@ class BasisGraph(Graph):
             try:
                 self._forest.repair(self._adj, cid)
             finally:
-                self._version += 1
+                self._bump()
                 self._busy -= 1
 
     def _cycle_rank(self, node: str) -> int | None:
@@ -311,6 +326,10 @@ class BasisGraph(Graph):
         gone = self._deps.keys_of(edge.id)  # from the table's index: no scan of the table
         if gone:
             self._deps = self._deps.changed(drop=gone)
+            for ref in self._listeners:  # (published: the composites' merged tables are old)
+                comp = ref()
+                if comp is not None:
+                    comp._dep_stamp = next(STAMPS)
         self._unlink(edge)
         if self._listeners:
             self._tell("_edge_removed", edge)

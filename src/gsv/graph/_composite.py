@@ -23,13 +23,14 @@ from ._dependencies import (
     DependencyTable,
     IndexedTable,
     drop_dependency,
+    merge_table,
     publish_dependencies,
     publish_dependency,
 )
 from ._edge import Edge, Hop
 from ._forest import Adjacency
 from ._implicit import ImplicitGraph
-from ._structure import STRUCTURE_LOCK, Graph
+from ._structure import STAMPS, STRUCTURE_LOCK, Graph
 
 __all__ = ["CompositeGraph"]
 
@@ -70,18 +71,26 @@ class CompositeGraph(Graph):
             ) from None
         rt = _common_type(name, cons)
         super().__init__(name, rt)
-        _check_constituents(self, cons)
+        _check_constituents(self, [], cons)
         self._constituents: list[Graph] = cons
         self._lock = threading.RLock()
         self._deps: IndexedTable = EMPTY_TABLE
         self._version = 0
+        #: the version key: a fresh stamp after every change below this composite (its own,
+        #: its constituents' at any depth: each basis GSV stamps every composite holding it,
+        #: each composite its ancestors), so a query compares one number, whatever K
+        self._stamp = next(STAMPS)
+        #: the key of the merged dependency table: a fresh stamp after every change of a
+        #: dependency table below (or of the constituents), not of the topology
+        self._dep_stamp = self._stamp
         self._dep_cache: tuple[Any, DependencyTable] | None = None
         #: the merged graph of the basis GSVs: their edges, its own components and forest
         self._shadow = BasisGraph(name, rt)
         #: how many attached basis GSVs hold each node (it leaves the shadow at 0)
         self._node_refs: dict[str, int] = {}
-        #: the basis GSVs whose edges are in the shadow (each once)
+        #: the basis GSVs whose edges are in the shadow (each once), and their ids
         self._attached: tuple[BasisGraph, ...] = ()
+        self._attached_ids: frozenset[int] = frozenset()
         #: the composites holding this one directly (weakly), told when its constituents change
         self._parents: tuple[weakref.ref[CompositeGraph], ...] = ()
         #: work counters of the merged graph (as BasisGraph.stats), for tests
@@ -120,13 +129,13 @@ class CompositeGraph(Graph):
                 f"Graph {gsv.name!r} holds {gsv.relation_type.__name__}"
             )
         with STRUCTURE_LOCK, self._lock:
-            _check_constituents(self, [*self._constituents, gsv])
+            _check_constituents(self, self._constituents, [gsv])
             self._check_entering_sources(gsv._basis_graphs())
             self._constituents = [*self._constituents, gsv]
             if isinstance(gsv, CompositeGraph):
                 gsv._parents = (*gsv._parents, weakref.ref(self))
-            self._resync()
-            self._version += 1
+            self._resync(gsv)
+            self._bump()
 
     def remove_constituent(self, gsv: Graph) -> None:
         if not isinstance(gsv, Graph):
@@ -139,25 +148,53 @@ class CompositeGraph(Graph):
                 gsv._parents = tuple(r for r in gsv._parents
                                      if r() is not self and r() is not None)
             self._resync()
-            self._version += 1
+            self._bump()
 
-    # ------------------------------------------------------------------ the merged graph
-    def _resync(self) -> None:
-        """After a constituent change (under the module lock): attach the basis GSVs that
-        entered this composite and detach those that left, here and in every composite that
-        holds it; versions are bumped by the caller afterwards."""
+    def _bump(self, deps: bool = True) -> None:
+        """The last step of a change of this composite (its constituents or its own
+        dependencies): the version bumped, then fresh stamps (of the version key and of the
+        dependency table, ``deps`` being always so) here and in every composite holding it, at
+        any depth."""
+        self._version += 1
         todo: list[CompositeGraph] = [self]
-        done: list[CompositeGraph] = []
+        seen: set[int] = set()
         while todo:
             comp = todo.pop()
-            if any(comp is d for d in done):
+            if id(comp) in seen:
                 continue
-            done.append(comp)
-            new = comp._basis_graphs()
-            old = comp._attached
-            leaving = [b for b in old if not any(b is x for x in new)]
-            entering = [b for b in new if not any(b is x for x in old)]
-            staying = sum(len(b._edges) for b in new if any(b is x for x in old))
+            seen.add(id(comp))
+            comp._dep_stamp = next(STAMPS)
+            comp._stamp = next(STAMPS)
+            todo.extend(p for p in (r() for r in comp._parents) if p is not None)
+
+    # ------------------------------------------------------------------ the merged graph
+    def _resync(self, added: Graph | None = None) -> None:
+        """After a constituent change (under the module lock): attach the basis GSVs that
+        entered this composite and detach those that left, here and in every composite that
+        holds it; versions are bumped by the caller afterwards. ``added``: the change was
+        this constituent, appended (this composite's basis GSVs are then its old ones and the
+        new ones of ``added``, in that order, found without a walk over every constituent)."""
+        todo: list[CompositeGraph] = [self]
+        done: set[int] = set()
+        while todo:
+            comp = todo.pop()
+            if id(comp) in done:
+                continue
+            done.add(id(comp))
+            old, old_ids = comp._attached, comp._attached_ids
+            if comp is self and added is not None:
+                entering = [b for b in _flat_bases([added], fresh=True) if id(b) not in old_ids]
+                leaving: list[BasisGraph] = []
+                new = [*old, *entering]
+                new_ids = old_ids | {id(b) for b in entering}
+            else:
+                new = _flat_bases(comp._constituents, fresh=True)
+                new_ids = frozenset(id(b) for b in new)
+                leaving = [b for b in old if id(b) not in new_ids]
+                entering = [b for b in new if id(b) not in old_ids]
+            # the shadow holds the edges of every basis GSV attached before: the staying ones'
+            # count is its count less the leaving ones'
+            staying = len(comp._shadow._edges) - sum(len(b._edges) for b in leaving)
             if sum(len(b._edges) for b in (*leaving, *entering)) > staying:
                 comp._rebuild(old, new)  # cheaper than edge by edge: build a new merged graph
             else:
@@ -166,6 +203,7 @@ class CompositeGraph(Graph):
                 for b in entering:
                     comp._attach(b)
             comp._attached = tuple(new)
+            comp._attached_ids = new_ids
             todo.extend(p for p in (r() for r in comp._parents) if p is not None)
 
     def _rebuild(self, old: Sequence[BasisGraph], new: Sequence[BasisGraph]) -> None:
@@ -177,7 +215,8 @@ class CompositeGraph(Graph):
         sh = BasisGraph(self.name, self.relation_type)
         sh.stats = self.stats
         refs: dict[str, int] = {}
-        both = [*old, *(b for b in new if not any(b is x for x in old))]
+        old_ids = {id(b) for b in old}
+        both = [*old, *(b for b in new if id(b) not in old_ids)]
         with contextlib.ExitStack() as stack:
             for b in both:
                 stack.enter_context(b._lock)
@@ -280,14 +319,17 @@ class CompositeGraph(Graph):
         basis GSVs whose edges share a state variable or timeline with one another or with
         the basis GSVs already there: the cost is the entering GSVs' edges."""
         comps: list[CompositeGraph] = [self]
+        listed = {id(self)}
         k = 0
         while k < len(comps):
-            comps.extend(p for p in (r() for r in comps[k]._parents)
-                         if p is not None and not any(p is c for c in comps))
+            for p in (r() for r in comps[k]._parents):
+                if p is not None and id(p) not in listed:
+                    listed.add(id(p))
+                    comps.append(p)
             k += 1
         for comp in comps:
-            attached = comp._attached
-            fresh = [b for b in entering if not any(b is a for a in attached)]
+            attached = comp._attached_ids
+            fresh = [b for b in entering if id(b) not in attached]
             seen: dict[int, Edge] = {}
             for b in fresh:
                 for sid, e in b._sources.items():
@@ -303,15 +345,14 @@ class CompositeGraph(Graph):
         self._shadow_change(self._shadow._unlink, edge)
 
     def _version_key(self) -> Any:
-        return (self._version, tuple(c._version_key() for c in self._constituents))
+        # caches keyed by it live on this composite; every change below it draws a new stamp
+        return self._stamp
 
     def _basis_graphs(self) -> list[BasisGraph]:
-        out: list[BasisGraph] = []
-        for c in self._constituents:
-            for b in c._basis_graphs():
-                if not any(b is x for x in out):
-                    out.append(b)
-        return out
+        return list(self._attached)
+
+    def _holds_basis(self, basis: Any) -> bool:
+        return id(basis) in self._attached_ids
 
     def _adjacency(self) -> Adjacency:
         return self._shadow._adj
@@ -332,13 +373,13 @@ class CompositeGraph(Graph):
         return self._shadow._component_size(node)
 
     def _dependency_table(self) -> DependencyTable:
-        key = self._version_key()
+        key = self._dep_stamp  # (read first: a table merged later is at least as new)
         if self._dep_cache is not None and self._dep_cache[0] == key:
             return self._dep_cache[1]
         table: dict[tuple[int, int], Any] = {}
         for c in self._constituents:
-            table.update(c._dependency_table())
-        table.update(self._deps)
+            merge_table(table, c._dependency_table())
+        merge_table(table, self._deps)
         self._dep_cache = (key, table)
         return table
 
@@ -398,7 +439,11 @@ def _refuse_shared_source(comp: CompositeGraph, edge: Edge, first: Edge) -> None
     )
 
 
-def _check_constituents(self: CompositeGraph, cons: Sequence[Graph]) -> None:
+def _check_constituents(
+    self: CompositeGraph, existing: Sequence[Graph], cons: Sequence[Graph]
+) -> None:
+    """Refuse ``cons`` as new constituents next to ``existing`` (already checked)."""
+    listed = {id(c) for c in existing}
     for c in cons:
         if isinstance(c, ImplicitGraph):
             raise TopologyError(
@@ -407,20 +452,27 @@ def _check_constituents(self: CompositeGraph, cons: Sequence[Graph]) -> None:
                 "be invisible to the composite's queries); query it on its own, or give the "
                 "composite a basis GSV holding the edges it needs"
             )
-    for i, c in enumerate(cons):
-        if c is self or self in _descendants(c):
+    for c in cons:
+        if c is self or any(d is self for d in _descendants(c)):
             raise TopologyError(
                 f"composite {self.name!r} cannot contain itself (through {c.name!r})"
             )
-        if any(c is d for d in cons[:i]):
+        if id(c) in listed:
             raise TopologyError(f"composite {self.name!r}: Graph {c.name!r} is listed twice")
+        listed.add(id(c))
 
 
-def _flat_bases(cons: Sequence[Graph]) -> list[BasisGraph]:
-    """The basis GSVs of ``cons`` (at any depth), each once."""
+def _flat_bases(cons: Sequence[Graph], fresh: bool = False) -> list[BasisGraph]:
+    """The basis GSVs of ``cons`` (at any depth), each once, in order; ``fresh``: of nested
+    composites from their constituents, not from what they attached (which lags behind while
+    a change of constituents is being followed up the composites)."""
     out: list[BasisGraph] = []
+    seen: set[int] = set()
     for c in cons:
-        for b in c._basis_graphs():
-            if not any(b is x for x in out):
+        bases = _flat_bases(c._constituents, True) if fresh and isinstance(
+            c, CompositeGraph) else c._basis_graphs()
+        for b in bases:
+            if id(b) not in seen:
+                seen.add(id(b))
                 out.append(b)
     return out

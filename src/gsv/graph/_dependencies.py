@@ -43,6 +43,7 @@ class DependencyHolder(Protocol):
     def edges(self) -> tuple[Edge, ...]: ...
 
     def _basis_graphs(self) -> Sequence[Any]: ...
+    def _holds_basis(self, basis: Any) -> bool: ...
 
 
 class DependencyOwner(DependencyHolder, Protocol):
@@ -52,6 +53,10 @@ class DependencyOwner(DependencyHolder, Protocol):
     _deps: IndexedTable
     _version: int
     _lock: Any
+
+    def _bump(self, deps: bool = False) -> None:
+        """Bump the version (and the keys of the composites holding the graph), last; ``deps``:
+        the change was of the dependency table."""
 
 
 def publish_dependencies(graph: DependencyOwner, dependencies: Any) -> None:
@@ -77,7 +82,7 @@ def publish_dependencies(graph: DependencyOwner, dependencies: Any) -> None:
         table = graph._deps.changed(entries)
         check_groups(graph, table, [(e1, e2) for e1, e2, _ in checked])
         graph._deps = table
-        graph._version += 1
+        graph._bump(deps=True)
 
 
 def drop_dependency(graph: DependencyOwner, e1: Edge, e2: Edge) -> None:
@@ -92,7 +97,7 @@ def drop_dependency(graph: DependencyOwner, e1: Edge, e2: Edge) -> None:
                 f"no dependency between {e1.label()} and {e2.label()} in GSV {graph.name!r}"
             )
         graph._deps = graph._deps.changed(drop=[key])
-        graph._version += 1
+        graph._bump(deps=True)
 
 
 def publish_dependency(graph: DependencyOwner, e1: Edge, e2: Edge, cross_covariance: Any) -> None:
@@ -103,7 +108,7 @@ def publish_dependency(graph: DependencyOwner, e1: Edge, e2: Edge, cross_covaria
     store_dependency(entry, e1, e2, c)
     with graph._lock:
         graph._deps = graph._deps.changed(entry)
-        graph._version += 1
+        graph._bump(deps=True)
 
 
 __all__ = [
@@ -116,6 +121,7 @@ __all__ = [
     "check_groups",
     "drop_dependency",
     "joint_covariance",
+    "merge_table",
     "publish_dependencies",
     "publish_dependency",
     "store_dependency",
@@ -238,6 +244,11 @@ class IndexedTable(Mapping[tuple[int, int], Any]):
     def __repr__(self) -> str:
         return f"IndexedTable({dict(self._entries)!r})"
 
+    def merge_into(self, out: dict[tuple[int, int], Any]) -> None:
+        """``out.update(self)``, a shard at a time (dict to dict)."""
+        for part in self._entries._shards:
+            out.update(part)
+
     def partners(self, edge_id: int) -> frozenset[int]:
         """The ids of the edges with a dependency on edge ``edge_id``."""
         out: frozenset[int] = self._partners.get(edge_id, frozenset())
@@ -275,6 +286,17 @@ class IndexedTable(Mapping[tuple[int, int], Any]):
 
 
 EMPTY_TABLE = IndexedTable()
+
+
+def merge_table(out: dict[tuple[int, int], Any], table: DependencyTable) -> None:
+    """``out.update(table)``, nothing done for an empty table (a composite merges the
+    tables of all its constituents, most of them often empty)."""
+    if not table:
+        return
+    if isinstance(table, IndexedTable):
+        table.merge_into(out)
+    else:
+        out.update(table)
 
 
 def joint_covariance(
@@ -321,7 +343,7 @@ def validate_dependency(
     finite, the pair's joint covariance PSD when both are constant), read-only."""
     for e in (e1, e2):
         edge_arg(e, "set_dependency")
-        if e.gsv is None or e.gsv not in graph._basis_graphs():
+        if e.gsv is None or not graph._holds_basis(e.gsv):
             raise UnknownEdgeError(
                 f"edge {e.label()} is not in GSV {graph.name!r}; dependencies join edges of "
                 "the GSV they are set on"

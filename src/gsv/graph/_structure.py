@@ -33,12 +33,18 @@ from ._dependencies import DependencyTable
 from ._edge import Edge, Hop
 from ._forest import Adjacency, SpanningForest, reachable
 
-__all__ = ["STRUCTURE_LOCK", "Graph"]
+__all__ = ["STAMPS", "STRUCTURE_LOCK", "Graph"]
 
 #: Serializes changes of composites' constituents (rare), so that the basis GSVs attached to
 #: every composite, nested or not, follow them without lock-order cycles; a thread holds two
 #: basis GSVs' locks at once only under it.
 STRUCTURE_LOCK = threading.RLock()
+
+#: Version stamps of composites: each change below a composite (in any basis GSV it holds, at
+#: any depth, or in a composite between) gives it a fresh stamp, drawn here after the change is
+#: published. ``next`` is atomic, so concurrent writers never hand a composite a stamp it had
+#: before (a plain ``+= 1`` could lose an update and repeat one).
+STAMPS = itertools.count(1)
 
 
 class Graph(ABC):
@@ -82,11 +88,15 @@ class Graph(ABC):
             out.update(b._edge_map())
         return out
 
+    def _holds_basis(self, basis: Any) -> bool:
+        """Whether ``basis`` is one of the basis graphs holding this graph's edges."""
+        return any(basis is b for b in self._basis_graphs())
+
     def _holds(self, edge: Edge) -> bool:
         """Whether ``edge`` is one of this graph's edges now (a lookup in its basis graph's
         table, no copy: user searches ask this for every hop they yield)."""
         owner = edge.gsv
-        return owner is not None and any(owner is b for b in self._basis_graphs()) and \
+        return owner is not None and self._holds_basis(owner) and \
             owner._edges.get(edge.id) is edge
 
     def _tree_path(self, frm: str, to: str) -> tuple[tuple[Hop, ...] | None] | None:
