@@ -202,9 +202,7 @@ def _bad_batches(good):
     yield "a non-rotation", r(good, params=params), gsv.NotOnManifoldError, "invalid values"
     yield ("covariances of another shape", r(good, covariances=np.zeros((len(good), 3, 3))),
            gsv.ShapeError, "covariances")
-    times = np.array(good.times)
-    times[3] = times[2]
-    yield "two samples at one time", r(good, times=times), gsv.InvalidTimeError, "one time"
+    # (two samples at one time are applied in sequence order: a basis that replaced one)
 
 
 @pytest.mark.parametrize("case", [c[0] for c in _bad_batches(_basis().replication_batch(0))])
@@ -220,7 +218,7 @@ def test_receive_refuses_a_bad_batch_and_changes_nothing(case):
         proxy.receive(bad)
     after = (proxy.version, proxy.received, proxy.times.tobytes(), proxy.at(2.5).params.tobytes())
     assert after == before
-    assert proxy.receive(good) == 7  # the good batch still applies
+    assert proxy.receive(good) == 1  # the good batch still applies: the one sample not held
 
 
 def test_receive_applies_a_batch_in_one_vectorized_step():

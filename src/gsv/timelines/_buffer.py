@@ -309,11 +309,14 @@ class SampleBuffer:
             return
         m = len(tt)
         all_t = np.concatenate([a.times[lo:hi], tt])
-        order = np.lexsort((np.arange(len(all_t)), all_t))  # by time, then history first
-        st = all_t[order]
-        keep = np.ones(len(st), dtype=bool)
-        keep[:-1] = st[1:] != st[:-1]  # the last of equal times wins
-        idx = order[keep]
+        if m == 1 or bool(np.all(np.diff(tt) > 0)):
+            idx = _merged_order(a.times[lo:hi], tt)
+        else:
+            order = np.lexsort((np.arange(len(all_t)), all_t))  # by time, then history first
+            st = all_t[order]
+            keep = np.ones(len(st), dtype=bool)
+            keep[:-1] = st[1:] != st[:-1]  # the last of equal times wins
+            idx = order[keep]
         k = len(idx)
         with_cov = a.cov is not None or cov is not None
         with_rate = a.rate is not None or rate is not None
@@ -382,6 +385,22 @@ class SampleBuffer:
                  None if old.cov is None else old.cov[lo:hi],
                  None if old.rate is None else old.rate[lo:hi], old.seqs[lo:hi])
         return new, 0, n  # the interval cache starts afresh (readers refill what they use)
+
+
+def _merged_order(history: FloatArray, tt: FloatArray) -> IntArray:
+    """Indices into ``history ++ tt`` of the merged samples in time order, each new sample
+    replacing a history sample at its time: ``history`` and ``tt`` strictly increasing. The
+    same order as sorting (by time, the history first, the last of equal times kept), by
+    binary search and one insertion, O(n + m log n) instead of O((n + m) log(n + m))."""
+    n, m = len(history), len(tt)
+    pos = np.searchsorted(history, tt, side="left")
+    hit = pos < n
+    hit[hit] = history[pos[hit]] == tt[hit]  # a new sample at a history sample's time
+    keep = np.ones(n, dtype=bool)
+    keep[pos[hit]] = False
+    before: IntArray = np.cumsum(hit) - hit  # replaced history samples before each new one
+    out: IntArray = np.insert(np.flatnonzero(keep), pos - before, n + np.arange(m))
+    return out
 
 
 def _joined(

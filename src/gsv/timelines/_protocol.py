@@ -150,6 +150,11 @@ class SampleSink(Protocol):
         keeping their sequence numbers; the counter continues from ``counter``."""
         ...
 
+    def _take_policy(self, spec: Any) -> None:
+        """Interpolate, keep and extrapolate from now on as the sampled timeline ``spec`` does
+        (a proxy following its basis's published spec; its samples are restored after)."""
+        ...
+
 
 class WriteGate(Protocol):
     """What a :class:`~gsv.timelines.Writer` calls on its state variable: the one writer check

@@ -98,10 +98,7 @@ class ProxyStateVariable(StateVariable[R]):
                 f"ProxyStateVariable {self.name!r}: its basis interpolates with cubic Hermite, "
                 "which needs each sample's rate; the samples held have none"
             )
-        tl._lookup = spec._lookup
-        tl._hermite = spec._hermite
-        tl.extrapolation = spec.extrapolation
-        tl._buffer.window = spec.window
+        tl._take_policy(spec)
         assert held.seqs is not None
         tl._restore(np.array(held.seqs), np.array(held.times), np.array(held.params),
                     None if held.covariances is None else np.array(held.covariances),

@@ -287,6 +287,14 @@ class SampledTimeline(Timeline):
         sample's sequence number last."""
         return self._buffer.replication_batch(since, allow_lost=allow_lost, name=self.name)
 
+    def _take_policy(self, spec: SampledTimeline) -> None:
+        """:class:`~gsv.timelines._protocol.SampleSink`: ``spec``'s interpolation, window and
+        extrapolation from now on (the caller restores the samples under them)."""
+        self._lookup = SampleLookup(self.relation_type, spec.interpolation)
+        self._hermite = spec.interpolation == "hermite"
+        self.extrapolation = spec.extrapolation
+        self._buffer.window = spec.window
+
     def _restore(
         self, seqs: IntArray, tt: FloatArray, params: FloatArray, cov: FloatArray | None,
         rate: FloatArray | None, counter: int
