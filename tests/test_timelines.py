@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from helpers import assert_ulps_close
+from hypothesis import given
+from hypothesis import strategies as hst
 from scipy.spatial.transform import Rotation
 
 import gsv
@@ -942,3 +944,20 @@ def test_hermite_turns_the_way_its_rates_say_beyond_half_a_turn(kernel, rate):
                                        [[0.0, 0.0, rate]] * len(want), atol=1e-9)
     finally:
         gsv.use_native(old)
+
+
+@given(hst.lists(hst.integers(0, 40), unique=True, max_size=30),
+       hst.lists(hst.integers(0, 40), unique=True, min_size=1, max_size=8))
+def test_a_sorted_batch_merges_as_sorting_would(history, batch):
+    """A strictly increasing batch merges into the history by binary search: the same
+    samples in the same order as sorting everything (by time, the history first, the last of
+    equal times kept)."""
+    from gsv.timelines._buffer import _merged_order
+
+    h, t = np.sort(np.array(history, float)), np.sort(np.array(batch, float))
+    all_t = np.concatenate([h, t])
+    order = np.lexsort((np.arange(len(all_t)), all_t))
+    st_ = all_t[order]
+    keep = np.ones(len(st_), dtype=bool)
+    keep[:-1] = st_[1:] != st_[:-1]
+    assert _merged_order(h, t).tolist() == order[keep].tolist()
