@@ -1,16 +1,20 @@
-"""Path enumeration: Yen's algorithm against brute force, and boundedness on cyclic graphs."""
+"""Path enumeration: Yen's algorithm against brute force, boundedness on cyclic graphs, and the
+search restricted to the blocks between a query's nodes."""
 
 from __future__ import annotations
+
+import gc
+import weakref
 
 import numpy as np
 import pytest
 from helpers import brute_force_paths, multigraph_gsv, multigraphs
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import gsv
+from gsv.search import _blocks, candidate_paths, fewest_hop_paths, simple_paths
 from gsv.search import _simple as _search
-from gsv.search import candidate_paths, simple_paths
 
 
 @given(multigraphs())
@@ -249,3 +253,146 @@ def test_a_search_budget_is_part_of_the_cached_answer():
     small = g.derivations((0, 0), (3, 3), n=5, search_budget=20)
     full = g.derivations((0, 0), (3, 3), n=5)
     assert len(full) == 5 and full.tried > small.tried
+
+
+def _keys(paths):
+    return [tuple((h.edge.id, h.forward) for h in p) for p in paths]
+
+
+@st.composite
+def looped_multigraphs(draw: st.DrawFn) -> tuple[int, list[tuple[int, int]]]:
+    """A random tree of 2 to 14 nodes plus up to 6 extra edges (loops, parallel edges), its
+    edges in a random order and direction (ties between paths follow the insertion order)."""
+    n = draw(st.integers(2, 14))
+    edges = [(draw(st.integers(0, i - 1)), i) for i in range(1, n)]
+    extra = st.tuples(st.integers(0, n - 1), st.integers(0, n - 1)).filter(lambda p: p[0] != p[1])
+    edges += draw(st.lists(extra, max_size=6))
+    edges = [(b, a) if draw(st.booleans()) else (a, b) for a, b in edges]
+    return n, draw(st.permutations(edges))
+
+
+@settings(max_examples=120, deadline=None)
+@given(looped_multigraphs(), st.data())
+def test_the_search_within_the_blocks_is_the_search_of_the_whole_graph(case, data):
+    """Restricted to the blocks of the block-cut tree path, the enumeration gives the simple
+    paths brute force finds, and exactly the paths, in the order, of the same enumeration over
+    the whole graph; it knows it is complete once it has 2**(the blocks' cycle rank) paths;
+    the blocks hold exactly the nodes of those paths, and their cycle ranks add up to the
+    component's."""
+    n, edges = case
+    g = multigraph_gsv(n, edges)
+    g.add_edge("x", "y", gsv.Offset(1.0))  # another component
+    adj = g._adjacency()
+    tree = _blocks.block_tree(g, adj, "n0", keep=True)
+    assert tree is not None and not tree.has("x")
+    assert sum(tree.rank(k) for k in range(len(tree.head))) == g._cycle_rank("n0")
+    pairs = data.draw(st.lists(st.tuples(st.integers(0, n - 1), st.integers(0, n - 1)).filter(
+        lambda p: p[0] != p[1]), min_size=1, max_size=6))
+    for a, b in ((f"n{i}", f"n{j}") for i, j in pairs):
+        expected = brute_force_paths(adj, a, b)
+        chain = tree.chain(a, b)
+        assert chain is not None
+        assert set(tree.within(adj, chain)) == {a} | {e for p in expected
+                                               for eid, fwd in p
+                                               for e in (g._edge_map()[eid].frm,
+                                                         g._edge_map()[eid].to)}
+        assert len(expected) <= 2**chain.rank
+        if chain.rank == 0:
+            assert _keys([tree.bridge_path(adj, chain)]) == expected
+        max_paths = data.draw(st.sampled_from([1, 2, 3, 1000]))
+        got = _blocks.chain_paths(g, adj, a, b, max_paths, 100_000, keep=True)
+        whole = fewest_hop_paths(adj, a, b, max_paths, 100_000)
+        assert got is not None and whole is not None
+        assert _keys(got[0]) == _keys(whole[0])  # the same paths in the same order
+        assert [len(p) for p in got[0]] == sorted(len(p) for p in got[0])
+        assert set(_keys(got[0])) <= set(expected)
+        assert len(got[0]) == min(max_paths, len(expected))
+        if got[1]:
+            assert sorted(_keys(got[0])) == sorted(expected)
+        assert got[1] or len(expected) >= max_paths
+        assert got[1] or not whole[1]
+        if len(expected) < max_paths:
+            assert got[1]
+    assert _blocks.chain_paths(g, adj, "n0", "x", 10, 100_000, keep=True) == ([], True)
+
+
+def _star_with_one_loop(leaves: int) -> gsv.BasisGSV:
+    g = gsv.BasisGSV("star", gsv.Offset)
+    for i in range(leaves):
+        g.add_edge("root", f"n{i}", gsv.Offset(1.0))
+    g.add_edge("n0", "n1", gsv.Offset(1.0))
+    return g
+
+
+def test_a_loop_elsewhere_leaves_a_query_to_its_own_blocks(monkeypatch):
+    """A star of 2000 leaves with one edge between two of them: a query between two other
+    leaves crosses bridges only, its one path read off the block-cut tree without a search;
+    a query through the loop searches the loop's block and its bridge only and knows it has
+    every path after two. The blocks are computed once per topology version."""
+    g = _star_with_one_loop(2000)
+    searched = []
+    real = _blocks.fewest_hop_paths
+
+    def counting(adj, src, dst, *args, **kwargs):
+        searched.append((src, dst))
+        return real(adj, src, dst, *args, **kwargs)
+
+    read = []
+    real_item = _blocks.Within.__getitem__
+
+    def reading(self, node):
+        read.append(node)
+        return real_item(self, node)
+
+    monkeypatch.setattr(_blocks, "fewest_hop_paths", counting)
+    monkeypatch.setattr(_blocks.Within, "__getitem__", reading)
+    paths, exhaustive = candidate_paths(g, "n5", "n36", 64, g._path_cache)
+    assert exhaustive and [d.path for d in g.derivations("n5", "n36")] == [("n5", "root", "n36")]
+    assert [[h.end for h in p] for p in paths] == [["root", "n36"]]
+    assert searched == [] and read == []
+    paths, exhaustive = candidate_paths(g, "n0", "n7", 2, g._path_cache)
+    assert exhaustive and [[h.end for h in p] for p in paths] == [["root", "n7"],
+                                                                  ["n1", "root", "n7"]]
+    assert searched == [("n0", "n7")] and set(read) <= {"n0", "n1", "root", "n7"}
+    for i in range(10, 40):
+        g.relationship(f"n{i}", f"n{i + 50}")
+    assert _blocks._TREES[g].visits == 2001  # one depth-first search of the component
+    g.add_edge("n2", "n3", gsv.Offset(1.0))
+    assert len(candidate_paths(g, "n2", "n9", 64, g._path_cache)[0]) == 2
+    assert _blocks._TREES[g].visits == 2001  # a new version: computed afresh
+    gone = weakref.ref(g)
+    del g, paths
+    gc.collect()
+    assert gone() is None  # the structure kept for it holds no edge, nothing of the graph
+
+
+def test_the_blocks_follow_the_topology():
+    """Loops added and removed, in a basis GSV and across the GSVs of a composite: the paths
+    are always those of the whole-graph search (no stale block structure)."""
+    a = gsv.BasisGSV("a", gsv.Offset)
+    b = gsv.BasisGSV("b", gsv.Offset)
+    for i in range(5):
+        a.add_edge(f"n{i}", f"n{i + 1}", gsv.Offset(1.0))
+        b.add_edge(f"n{i + 5}", f"n{i + 6}", gsv.Offset(1.0))
+    c = gsv.CompositeGSV("c", [a, b])
+
+    def check(view, frm, to, count):
+        adj = view._adjacency()
+        got, exhaustive = candidate_paths(view, frm, to, 64, view._path_cache)
+        assert exhaustive and len(got) == count
+        assert _keys(got) == _keys(fewest_hop_paths(adj, frm, to, 64, 100_000)[0])
+        assert sorted(_keys(got)) == sorted(brute_force_paths(adj, frm, to))
+
+    check(c, "n0", "n10", 1)
+    loop = a.add_edge("n1", "n4", gsv.Offset(1.0))
+    check(a, "n0", "n5", 2)
+    check(c, "n0", "n10", 2)
+    across = b.add_edge("n3", "n7", gsv.Offset(1.0))  # n3 is a's: a loop through both GSVs
+    check(c, "n0", "n10", 4)
+    check(c, "n6", "n10", 3)  # n6 lies on the loops too
+    check(b, "n6", "n10", 1)
+    a.remove_edge(loop)
+    check(c, "n0", "n10", 2)
+    check(a, "n0", "n5", 1)
+    b.remove_edge(across)
+    check(c, "n0", "n10", 1)

@@ -291,3 +291,59 @@ def test_a_user_search_without_the_keyword_parameters_is_refused_before_searchin
         g.relationship("a", "b", search=Search())
     with pytest.raises(gsv.ArgumentTypeError, match="got None"):
         gsv.Offset(None)
+
+
+def test_avoid_searches_only_the_blocks_between_the_ends(monkeypatch):
+    """avoid= alone keeps the fewest-hops enumeration, restricted to the blocks every path
+    crosses: the same paths in the same order as over the whole graph, every one brute force
+    finds that touches no avoided node or edge; on a star of 2000 leaves with one loop it reads
+    the adjacency of the loop's block only."""
+    from helpers import brute_force_paths
+
+    from gsv.search import _blocks, fewest_hop_paths
+
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        g = gsv.BasisGSV("r", gsv.Offset)
+        n = int(rng.integers(3, 12))
+        for i in range(1, n):
+            g.add_edge(f"v{int(rng.integers(0, i))}", f"v{i}", gsv.Offset(1.0))
+        for _ in range(int(rng.integers(0, 5))):
+            a, b = rng.choice(n, 2, replace=False)
+            g.add_edge(f"v{a}", f"v{b}", gsv.Offset(1.0))
+        adj = g._adjacency()
+        frm, to, away = (f"v{int(k)}" for k in rng.choice(n, 3, replace=False))
+        edge = g.edges[int(rng.integers(0, len(g.edges)))]
+        whole = fewest_hop_paths(adj, frm, to, 1000, 100_000, {edge.id}, {away})
+        assert whole is not None
+        if not whole[0]:
+            with pytest.raises(gsv.NoPathError):
+                g.derivations(frm, to, avoid=[away, edge])
+            assert not any(all(eid != edge.id for eid, _ in p)
+                           and all(away not in (e.frm, e.to)
+                                   for e in (g._edge_map()[eid] for eid, _ in p))
+                           for p in brute_force_paths(adj, frm, to))
+            continue
+        ds = g.derivations(frm, to, n=1000, max_paths=1000, avoid=[away, edge])
+        assert [d.path for d in ds] == [(frm, *(h.end for h in p)) for p in whole[0]]
+        expected = {p for p in brute_force_paths(adj, frm, to)
+                    if all(eid != edge.id for eid, _ in p)
+                    and all(away not in (e.frm, e.to) for e in (g._edge_map()[eid]
+                                                                for eid, _ in p))}
+        got = {tuple((h.edge.id, h.forward) for h in d.hops) for d in ds}
+        assert got == expected and ds.exhaustive
+
+    g = gsv.BasisGSV("star", gsv.Offset)
+    for i in range(2000):
+        g.add_edge("root", f"n{i}", gsv.Offset(1.0))
+    g.add_edge("n0", "n1", gsv.Offset(1.0))
+    read = []
+    real = _blocks.Within.__getitem__
+    monkeypatch.setattr(_blocks.Within, "__getitem__",
+                        lambda self, node: read.append(node) or real(self, node))
+    ds = g.derivations("n0", "n7", n=5, avoid=["n9"])
+    assert [d.path for d in ds] == [("n0", "root", "n7"), ("n0", "n1", "root", "n7")]
+    assert ds.exhaustive and set(read) <= {"n0", "n1", "root", "n7"}
+    assert [d.path for d in g.derivations("n0", "n7", n=5, avoid=["n1"])] == [
+        ("n0", "root", "n7")]
+    assert len(g.derivations("n4", "n7", n=5, avoid=["n1"])) == 1

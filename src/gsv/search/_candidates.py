@@ -1,9 +1,12 @@
 """The candidate paths of a query without hints: simple paths, fewest hops first.
 
 In a tree component the only path comes from the graph's spanning forest (no search); otherwise
-an A* enumeration with exact hop distances (:func:`fewest_hop_paths`), falling back to Yen's
-algorithm (:func:`simple_paths`) on graphs full of dead ends. Path lists are cached per node pair
-in a bounded LRU cache keyed by the graph's version, so they never go stale.
+only the blocks between the two nodes are searched (:func:`~gsv.search._blocks.chain_paths`: a
+chain of bridges is its one path; else an A* enumeration with exact hop distances,
+:func:`fewest_hop_paths`, complete after ``2**rank`` paths for the blocks' cycle rank, falling
+back to Yen's algorithm, :func:`simple_paths`, on blocks full of dead ends). Path lists are
+cached per node pair in a bounded LRU cache keyed by the graph's version, so they never go
+stale.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from typing import Any
 from ..errors import SearchBudgetError
 from ..graph import GraphView, Hop, LRUCache
 from ._best_first import fewest_hop_paths
+from ._blocks import chain_paths
 from ._collect import take
 from ._hints import DEFAULT_SEARCH_BUDGET, enumeration_budget
 from ._simple import VisitBudget, simple_paths
@@ -31,7 +35,8 @@ def candidate_paths(
     budget: int = DEFAULT_SEARCH_BUDGET,
 ) -> tuple[list[tuple[Hop, ...]], bool]:
     """Up to ``max_paths`` simple paths from ``frm`` to ``to``, fewest hops first, and whether
-    that is all of them (``cache`` None: neither read nor written, no forest shortcut). In an
+    that is all of them (``cache`` None: neither read nor written, no forest shortcut, the blocks
+    computed afresh). In an
     implicit graph (perhaps infinite) the searches expand at most ``budget`` nodes in all:
     :class:`~gsv.SearchBudgetError` when they found no path by then."""
     key = (frm, to, max_paths, budget)
@@ -47,6 +52,16 @@ def candidate_paths(
             cache[key] = (version, found, True)
         return found, True
     adj = view._adjacency()
+    if isinstance(adj, dict):
+        # only the blocks between frm and to hold paths (cached per version; afresh without
+        # a cache, which it then bypasses)
+        restricted = chain_paths(view, adj, frm, to, max_paths, enumeration_budget(max_paths),
+                                 keep=cache is not None)
+        if restricted is not None:
+            if cache is not None:
+                cache[key] = (version, *restricted)
+            return restricted
+    # a writer was busy, or an implicit graph (no blocks: it lists edges forward only)
     rank = view._cycle_rank(frm)
     at_most = None if rank is None or rank > 30 else 2**rank
     expansions = enumeration_budget(max_paths)

@@ -27,6 +27,7 @@ from ..errors import (
 )
 from ..graph import Edge, Graph, GraphView, Hop, show
 from ._best_first import PartialPath, SearchStats, best_first_paths, fewest_hop_paths
+from ._blocks import chain_paths
 from ._callbacks import bool_result, number_result
 from ._collect import take
 from ._simple import SPUR_FACTOR, SPUR_FLOOR, VisitBudget, simple_paths
@@ -214,11 +215,16 @@ class _HintedSearch:
         elif self.screen is None and self.priority is None and not self.liked:
             # avoid only: exactly the paths through what it names are left out; fewest hops
             # first, by the A* enumeration (Yen's algorithm if that runs out of budget)
+            # (within the blocks between frm and to, which hold every path: the same paths)
             adj = view._adjacency()
-            fast = fewest_hop_paths(adj, frm, to, self.max_paths,
-                                    enumeration_budget(self.max_paths),
-                                    self.banned.edge_ids, self.banned.nodes) \
-                if isinstance(adj, dict) else None
+            fast = None
+            if isinstance(adj, dict):
+                expansions = enumeration_budget(self.max_paths)
+                fast = chain_paths(view, adj, frm, to, self.max_paths, expansions, view.cache,
+                                   self.banned.edge_ids, self.banned.nodes)
+                if fast is None:  # a writer was busy: the whole graph
+                    fast = fewest_hop_paths(adj, frm, to, self.max_paths, expansions,
+                                            self.banned.edge_ids, self.banned.nodes)
             if fast is not None:
                 return fast[0], fast[1], stats
             visits = VisitBudget(self.budget) if not isinstance(adj, dict) else None
