@@ -369,3 +369,31 @@ def test_a_constant_path_at_many_times_is_one_value_broadcast(how):
     one = g.relationship("a", "c")
     assert np.allclose(v.as_matrix()[[0, -1]], one.as_matrix())
     assert np.allclose(v.covariance[[0, 123_456]], one.covariance)
+
+
+def test_a_hub_node_costs_its_changed_chunk_not_its_degree():
+    """A star of 600 leaves: the hub's neighbour list reads as the tuple it stands for (order
+    kept through removals, old lists held by readers unchanged), and cutting a leaf off the hub
+    looks at the leaf's side only (one node visited, not the hub's 600 neighbours)."""
+    g = gsv.BasisGSV("star", gsv.Offset)
+    edges = [g.add_edge("hub", f"leaf{i}", gsv.Offset(float(i))) for i in range(600)]
+    held = g._adj["hub"]
+    assert list(held) == [(e, f"leaf{i}", True) for i, e in enumerate(edges)]
+    assert len(held) == 600 and g.edges_of("hub") == tuple(edges)
+    for k in (599, 0, 300, 129, 128, 127):
+        before = g.stats["component_visits"]
+        g.remove_edge(edges[k])
+        assert g.stats["component_visits"] - before == 1
+    keep = [e for i, e in enumerate(edges) if i not in (599, 0, 300, 129, 128, 127)]
+    assert g.edges_of("hub") == tuple(keep)
+    assert [e for e, _, _ in g._adj["leaf5"]] == [edges[5]]
+    assert len(held) == 600 and held[0][0] is edges[0]  # a reader's list stays as it was
+    assert float(g.relationship("leaf5", "leaf9").value) == 4.0
+    e = g.add_edge("leaf7", "hub", gsv.Offset(1.0))  # a parallel edge, the other way
+    assert [x for x in g._adj["hub"]][-1] == (e, "leaf7", False)
+    assert len(g.derivations("hub", "leaf7", n=3)) == 2
+    for x in keep[40:]:
+        g.remove_edge(x)
+    assert isinstance(g._adj["hub"], tuple)  # small again: a plain tuple
+    assert g.edges_of("hub") == (*keep[:40], e)
+    _check_tables(g)

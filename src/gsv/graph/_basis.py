@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import threading
 import weakref
+from collections.abc import Sequence
 from typing import Any, Protocol
 
 from ..errors import ArgumentTypeError, InvalidRelationshipError, TopologyError, UnknownEdgeError
@@ -19,7 +20,7 @@ from ._dependencies import (
     publish_dependency,
 )
 from ._edge import Edge, Hop, Source
-from ._forest import Adjacency, SpanningForest
+from ._forest import Adjacency, SpanningForest, linked, unlinked
 from ._structure import STAMPS, Graph
 
 __all__ = ["BasisGraph", "TopologyListener"]
@@ -56,7 +57,7 @@ class BasisGraph(Graph):
 
     def __init__(self, name: str, relation_type: type[Relationship]) -> None:
         super().__init__(name, relation_type)
-        self._adj: dict[str, tuple[tuple[Edge, str, bool], ...]] = {}
+        self._adj: dict[str, Sequence[tuple[Edge, str, bool]]] = {}
         self._edges: dict[int, Edge] = {}
         self._deps: IndexedTable = EMPTY_TABLE
         #: the edge of each time-varying source (a state variable or timeline, by identity):
@@ -295,15 +296,15 @@ class BasisGraph(Graph):
         if not isinstance(edge.source, Relationship):  # a state variable or timeline: once
             self._sources[id(edge.source)] = edge
         adj = self._adj
-        adj[frm] = (*adj[frm], (edge, to, True))
-        adj[to] = (*adj[to], (edge, frm, False))
+        adj[frm] = linked(adj[frm], (edge, to, True))
+        adj[to] = linked(adj[to], (edge, frm, False))
         self._forest.join(adj, frm, to, edge)
 
     def _unlink(self, edge: Edge) -> None:
         """Take ``edge`` out of the adjacency and the component tables."""
         adj = self._adj
-        adj[edge.frm] = tuple(x for x in adj[edge.frm] if x[0] is not edge)
-        adj[edge.to] = tuple(x for x in adj[edge.to] if x[0] is not edge)
+        adj[edge.frm] = unlinked(adj[edge.frm], edge)
+        adj[edge.to] = unlinked(adj[edge.to], edge)
         del self._edges[edge.id]
         if self._sources.get(id(edge.source)) is edge:
             del self._sources[id(edge.source)]

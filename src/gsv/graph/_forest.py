@@ -20,15 +20,114 @@ from __future__ import annotations
 
 import itertools
 from collections import deque
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, overload
 
 from ._edge import Edge, Hop
 
-__all__ = ["Adjacency", "Component", "SpanningForest", "closed_side", "reachable"]
+__all__ = [
+    "Adjacency", "Component", "Neighbours", "SpanningForest", "closed_side", "linked",
+    "reachable", "unlinked",
+]
 
 Adjacency = Mapping[Any, Sequence[tuple[Edge, Any, bool]]]
+
+#: a node with this many edges keeps them in :class:`Neighbours` (below, a plain tuple)
+HUB_DEGREE = 128
+_CHUNK = 128
+
+
+class Neighbours(Sequence[tuple[Edge, Any, bool]]):
+    """The immutable neighbour list of a hub node, in chunks of at most 128 entries: readers
+    iterate it (and take its length) as they do a tuple, without a lock; a writer makes a
+    changed copy that shares every chunk but the one it changes, so adding or removing one
+    edge of a node of degree d costs O(128 + d / 128), not O(d)."""
+
+    __slots__ = ("_chunks", "_len")
+
+    def __init__(
+        self, chunks: tuple[tuple[tuple[tuple[Edge, Any, bool], ...], frozenset[int]], ...],
+        length: int,
+    ) -> None:
+        #: (entries, ids of their edges) per chunk, in order
+        self._chunks = chunks
+        self._len = length
+
+    @classmethod
+    def of(cls, entries: Sequence[tuple[Edge, Any, bool]]) -> Neighbours:
+        parts = [tuple(entries[i:i + _CHUNK]) for i in range(0, len(entries), _CHUNK)]
+        return cls(tuple((p, frozenset(x[0].id for x in p)) for p in parts), len(entries))
+
+    def __iter__(self) -> Iterator[tuple[Edge, Any, bool]]:
+        return itertools.chain.from_iterable(c[0] for c in self._chunks)
+
+    def __len__(self) -> int:
+        return self._len
+
+    def __bool__(self) -> bool:
+        return self._len > 0
+
+    @overload
+    def __getitem__(self, i: int) -> tuple[Edge, Any, bool]: ...
+    @overload
+    def __getitem__(self, i: slice) -> tuple[tuple[Edge, Any, bool], ...]: ...
+    def __getitem__(self, i: int | slice) -> Any:
+        return tuple(self)[i]  # (not used on a hot path: readers iterate)
+
+    def __eq__(self, other: object) -> bool:
+        if isinstance(other, Neighbours | tuple):
+            return tuple(self) == tuple(other)
+        return NotImplemented
+
+    def __hash__(self) -> int:
+        return hash(tuple(self))
+
+    def __repr__(self) -> str:
+        return f"Neighbours({tuple(self)!r})"
+
+    def appended(self, entry: tuple[Edge, Any, bool]) -> Neighbours:
+        """A copy with ``entry`` at the end."""
+        chunks = self._chunks
+        if chunks and len(chunks[-1][0]) < _CHUNK:
+            last = chunks[-1]
+            chunks = (*chunks[:-1], ((*last[0], entry), last[1] | {entry[0].id}))
+        else:
+            chunks = (*chunks, ((entry,), frozenset((entry[0].id,))))
+        return Neighbours(chunks, self._len + 1)
+
+    def without(self, edge: Edge) -> Neighbours:
+        """A copy without ``edge``'s entries (order kept)."""
+        for i, (part, ids) in enumerate(self._chunks):
+            if edge.id in ids:
+                kept = tuple(x for x in part if x[0] is not edge)
+                rest = ((kept, ids - {edge.id}),) if kept else ()
+                return Neighbours((*self._chunks[:i], *rest, *self._chunks[i + 1:]),
+                                  self._len - (len(part) - len(kept)))
+        return self
+
+
+def linked(
+    entries: Sequence[tuple[Edge, Any, bool]], entry: tuple[Edge, Any, bool]
+) -> Sequence[tuple[Edge, Any, bool]]:
+    """A node's neighbour list with ``entry`` appended (a new object: the old one is
+    unchanged): a tuple, or :class:`Neighbours` from :data:`HUB_DEGREE` entries on."""
+    if isinstance(entries, Neighbours):
+        return entries.appended(entry)
+    if len(entries) + 1 >= HUB_DEGREE:
+        return Neighbours.of((*entries, entry))
+    return (*entries, entry)
+
+
+def unlinked(
+    entries: Sequence[tuple[Edge, Any, bool]], edge: Edge
+) -> Sequence[tuple[Edge, Any, bool]]:
+    """A node's neighbour list without ``edge`` (a new object: the old one is unchanged); a
+    hub's becomes a tuple again below half of :data:`HUB_DEGREE`."""
+    if isinstance(entries, Neighbours):
+        out = entries.without(edge)
+        return tuple(out) if len(out) < HUB_DEGREE // 2 else out
+    return tuple(x for x in entries if x[0] is not edge)
 
 
 @dataclass
@@ -256,23 +355,29 @@ class SpanningForest:
 def closed_side(adj: Adjacency, a: str, b: str) -> tuple[set[str] | None, int]:
     """Whether ``a`` and ``b`` are connected: ``(None, visits)`` if so, else ``(side, visits)``
     with the nodes of the side that was closed off first. Two breadth-first searches take one
-    node each in turn, so the work is at most twice the smaller side (or the detour)."""
+    node at a time, each time on the side whose next node leaves it with less work done
+    (neighbours listed), so the work is at most about twice the smaller side's (or the
+    detour's): a leaf cut off a hub is found closed before the hub's list is read."""
     seen = ({a}, {b})
     queues = (deque([a]), deque([b]))
+    work = [0, 0]
     visits = 0
     while True:
-        for k in (0, 1):
-            mine, other, q = seen[k], seen[1 - k], queues[k]
-            u = q.popleft()
-            visits += 1
-            for _, v, _ in adj.get(u, ()):
-                if v in other:
-                    return None, visits
-                if v not in mine:
-                    mine.add(v)
-                    q.append(v)
-            if not q:
-                return mine, visits
+        k = 0 if (work[0] + len(adj.get(queues[0][0], ()))
+                  <= work[1] + len(adj.get(queues[1][0], ()))) else 1
+        mine, other, q = seen[k], seen[1 - k], queues[k]
+        u = q.popleft()
+        visits += 1
+        nbrs = adj.get(u, ())
+        work[k] += len(nbrs)
+        for _, v, _ in nbrs:
+            if v in other:
+                return None, visits
+            if v not in mine:
+                mine.add(v)
+                q.append(v)
+        if not q:
+            return mine, visits
 
 
 def reachable(adj: Adjacency, node: str) -> set[str]:

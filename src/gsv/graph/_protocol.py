@@ -60,7 +60,7 @@ class BasisInternals(Protocol):
     """What a composite graph reads and changes of the basis graphs it merges (their tables
     under their lock, busy; see :class:`~gsv.graph.CompositeGraph`)."""
 
-    _adj: dict[str, tuple[tuple[Edge, str, bool], ...]]
+    _adj: dict[str, Sequence[tuple[Edge, str, bool]]]
     _edges: dict[int, Edge]
     _lock: threading.RLock
     _busy: int
