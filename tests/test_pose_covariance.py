@@ -165,3 +165,41 @@ def test_refusals(kwargs, match):
     with pytest.raises(gsv.GSVError, match=r"(?i)" + re.escape(match)) as info:
         gsv.Transform.from_components([1.0, 0.0, 0.0], **kwargs)
     assert isinstance(info.value, ValueError)
+
+
+def test_one_pose_with_scalar_stds_builds_what_the_array_path_builds():
+    """One pose with plain-number position_std / attitude_std takes a closed-form lane (1.1 ms
+    -> 0.05 ms): the same covariance as the array path to rounding, and the same refusals."""
+    rng = np.random.default_rng(5)
+    T = gsv.Transform.from_components
+
+    def outcome(*args, **kwargs):
+        try:
+            v = T(*args, **kwargs)
+        except Exception as exc:  # the outcomes are compared, whatever they are
+            return type(exc).__name__, str(exc), None
+        return "made", v.as_matrix(), v._cov
+
+    for _ in range(300):
+        t = (rng.normal(size=3) * 10 ** rng.uniform(-3, 6)).tolist()
+        q = rng.normal(size=4)
+        q = (q / np.linalg.norm(q)).tolist()
+        sp = [0.0, 2, float(rng.uniform(0, 5)), -1.0, float("nan"), 1e200, None, True][
+            int(rng.integers(8))]
+        sa = [0.0, float(rng.uniform(0, 0.1)), -0.1, float("inf"), None, 1e200][
+            int(rng.integers(6))]
+        fast = outcome(t, q, position_std=sp, attitude_std=sa)
+        ref = outcome(np.array(t), np.array(q),
+                      position_std=None if sp is None else np.array(sp, dtype=float),
+                      attitude_std=None if sa is None else np.array(sa, dtype=float))
+        assert fast[0] == ref[0], (sp, sa, fast, ref)
+        if fast[0] != "made":
+            assert fast[1] == ref[1]
+            continue
+        np.testing.assert_allclose(fast[1], ref[1], rtol=1e-15, atol=1e-15)
+        if ref[2] is None:
+            assert fast[2] is None
+        else:
+            np.testing.assert_allclose(fast[2], ref[2], rtol=1e-13,
+                                       atol=1e-15 * np.max(np.abs(ref[2])))
+            assert not fast[2].flags.writeable

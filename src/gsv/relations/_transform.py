@@ -334,6 +334,14 @@ class Transform(Relationship):
             if one is not None:  # one pose, valid: the same matrix the checks below make
                 cov = check_covariance(covariance, 6, (), "Transform covariance")
                 return cls._new(one, None if cov is None else readonly(cov), True, None)
+        elif (velocity is None and angular_velocity is None and covariance is None
+              and position_covariance is None and attitude_covariance is None):
+            sp, sa = _plain_std(position_std), _plain_std(attitude_std)
+            if sp is not None and sa is not None:
+                one = _one_pose(translation, rotation)
+                xi = None if one is None else _one_pose_xi(one[:3, 3].tolist(), sp, sa)
+                if one is not None and xi is not False:  # Σ_xi in closed form
+                    return cls._new(one, None if xi is True else xi, True, None)
         t = as_float_array(translation, "translation")
         tbatch = check_trailing(t, (3,), "translation")
         check_finite(t, "translation")
@@ -592,8 +600,44 @@ def pose_uncertainty_to_xi(
     out[..., 3:, 3:] = q
     if not np.any(out):
         return None
-    out = 0.5 * (out + np.swapaxes(out, -1, -2))
+    out = 0.5 * out + 0.5 * np.swapaxes(out, -1, -2)  # (no overflow near the float range)
     check_finite(out, "Transform covariance (from the pose uncertainty)")
+    return readonly(out)
+
+
+def _plain_std(x: Any) -> float | None:
+    """A standard deviation given as one plain number >= 0 whose square is finite (None given:
+    0.0); None for anything else (the full checks then decide)."""
+    if x is None:
+        return 0.0
+    if not isinstance(x, float) and (type(x) is not int or isinstance(x, bool)):
+        return None
+    f = float(x)
+    return f if f >= 0.0 and math.isfinite(f * f) else None
+
+
+def _one_pose_xi(t: list[float], sp: float, sa: float) -> FloatArray | bool:
+    """:func:`pose_uncertainty_to_xi` of one pose at ``t`` with isotropic position and
+    attitude standard deviations ``sp`` (m) and ``sa`` (rad): ``[[P + H Q Hᵀ, H Q], [Q Hᵀ,
+    Q]]`` with ``P = sp² I``, ``Q = sa² I``, ``H = hat(t)`` (so ``H Hᵀ = |t|² I - t tᵀ``), in
+    Python floats; True when both are 0 (no covariance); False where a number overflows (the
+    full path then says so)."""
+    p, q = sp * sp, sa * sa
+    if p == 0.0 and q == 0.0:
+        return True
+    x, y, z = t
+    n2 = x * x + y * y + z * z
+    qx, qy, qz = q * x, q * y, q * z
+    out = np.array([
+        [p + q * n2 - qx * x, -qx * y, -qx * z, 0.0, -qz, qy],
+        [-qx * y, p + q * n2 - qy * y, -qy * z, qz, 0.0, -qx],
+        [-qx * z, -qy * z, p + q * n2 - qz * z, -qy, qx, 0.0],
+        [0.0, qz, -qy, q, 0.0, 0.0],
+        [-qz, 0.0, qx, 0.0, q, 0.0],
+        [qy, -qx, 0.0, 0.0, 0.0, q],
+    ])
+    if not np.isfinite(out).all():
+        return False
     return readonly(out)
 
 
