@@ -218,7 +218,8 @@ def test_brief_hints_at_segments_the_readers_skip(tmp_path):
     t = np.linspace(0.0, 1e4, 5)
     st = np.stack([7000 * np.cos(t / 1e3), 7000 * np.sin(t / 1e3), 0 * t,
                    -7 * np.sin(t / 1e3), 7 * np.cos(t / 1e3), 0 * t], axis=1)
-    sp.spkw05(h, -6, 399, "J2000", 0.0, 1e4, "two-body", 398600.4418, 5, st, t)
+    sp.spkw17(h, -6, 399, "J2000", 0.0, 1e4, "equinoctial", 0.0,
+              [7000.0, 0.01, 0.02, 0.1, 0.2, 0.3, 1e-3, 1e-6, 2e-6], 0.5, 0.2)
     sp.spkw09(h, -5, 399, "J2000", 0.0, 1e4, "lagrange", 3, 5, st, t)
     sp.spkcls(h)
     ck = tmp_path / "one.bc"
@@ -229,7 +230,7 @@ def test_brief_hints_at_segments_the_readers_skip(tmp_path):
     res = CliRunner().invoke(app, ["brief", str(spk), str(ck), "--json"])
     assert res.exit_code == 0, res.output
     spk_rows, ck_rows = (t["rows"] for t in json.loads(res.output))
-    assert spk_rows[0]["note"] == ("not read: type 5 (read_spk reads 2, 3, 8, 9, 12, 13; "
+    assert spk_rows[0]["note"] == ("not read: type 17 (read_spk reads 2, 3, 8, 9, 12, 13, 18; "
                                    "unsupported='skip' leaves it out)")
     assert spk_rows[1]["note"] == ""
     assert ck_rows[0]["note"].startswith("not read: type 1 (read_ck reads 2, 3; unsupported=")

@@ -19,7 +19,8 @@ REC = 1024
 
 
 def good_spk(path: Path) -> Path:
-    """A small valid SPK (spiceypy): one type 2 segment, one type 3 segment, one type 9."""
+    """A small valid SPK (spiceypy): one type 2 segment, one type 3 segment, one type 9, one
+    type 18 (subtype 0, window 4)."""
     rng = np.random.default_rng(0)
     h = sp.spkopn(str(path), "gsv malformed", 0)
     try:
@@ -29,6 +30,8 @@ def good_spk(path: Path) -> Path:
                   rng.normal(size=2 * 6 * 4) * 1e3, 0.0)
         sp.spkw09(h, -702, 10, "J2000", 0.0, 900.0, "nine", 3, 10,
                   rng.normal(size=(10, 6)) * 1e3, np.arange(10) * 100.0)
+        sp.spkw18(h, 0, -703, 10, "J2000", 0.0, 900.0, "eighteen", 7,
+                  rng.normal(size=(10, 12)) * 1e3, np.arange(10) * 100.0)
     finally:
         sp.spkcls(h)
     return path
@@ -172,6 +175,22 @@ def _window_too_big(d: Daf) -> None:
     d.set_double(d.address(d.ints(2)[5] - 1), 11.0)  # degree 11: a window of 12 > 10 states
 
 
+def _type18_subtype(d: Daf) -> None:
+    d.set_double(d.address(d.ints(3)[5] - 2), 2.0)  # subtype 2: CSPICE has 0 and 1
+
+
+def _type18_window(d: Daf) -> None:
+    d.set_double(d.address(d.ints(3)[5] - 1), 3.0)  # an odd window
+
+
+def _type18_count(d: Daf) -> None:
+    d.set_double(d.address(d.ints(3)[5]), 11.0)  # N: 11 packets, the segment holds 10
+
+
+def _type18_epochs(d: Daf) -> None:
+    d.set_double(d.address(d.ints(3)[4] + 120 + 6), 450.0)  # epoch 7 before epoch 6
+
+
 def _body_fixed_frame(d: Daf) -> None:
     d.set_int(0, 2, 10013)  # IAU_EARTH: not inertial
 
@@ -201,6 +220,10 @@ SPK_CASES = {
     "type 9 epochs backwards": (_epochs_backwards, None, "epochs go backwards"),
     "type 9 state count": (_state_count, 2, "record counts inconsistent"),
     "type 9 window too big": (_window_too_big, 2, "a window of 12 states"),
+    "type 18 subtype": (_type18_subtype, 2, "expected 0 (Hermite, 12-element packets) or 1"),
+    "type 18 odd window": (_type18_window, 2, "window size 3; expected an even number"),
+    "type 18 packet count": (_type18_count, 2, "11 packets of 12 doubles"),
+    "type 18 epochs backwards": (_type18_epochs, None, "epochs go backwards at packet 7"),
 }
 
 
@@ -228,13 +251,13 @@ def test_broken_spk(tmp_path, case):
 
 def test_the_good_file_reads(tmp_path):
     g = read_spk(good_spk(tmp_path / "good.bsp"))
-    assert len(g.edges) == 3
+    assert len(g.edges) == 4
 
 
 def test_unknown_type_can_be_skipped(tmp_path):
     path = edit(_unknown_type)(tmp_path)
     g = read_spk(path, unsupported="skip")
-    assert sorted(e.to for e in g.edges) == ["-700", "-702"]
+    assert sorted(e.to for e in g.edges) == ["-700", "-702", "-703"]
 
 
 # ---------------------------------------------------------------------------- CK

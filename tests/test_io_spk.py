@@ -444,3 +444,57 @@ def test_type9_over_type2_priority(tmp_path, spice):
     g = read_spk([a, b])
     et = np.sort(rng.uniform(0.0, 20_000.0, 600))
     assert_states(g, 399, -777, et, rel=1e-13)
+
+
+# ---------------------------------------------------------------------------- type 18
+def orbit_packets(rng, epochs, subtype):
+    """Packets of a spacecraft-like orbit at ``epochs`` for spkw18: subtype 0 position,
+    velocity, velocity (slightly different: interpolated apart), acceleration; subtype 1
+    position, velocity (km, km/s, km/s^2), with noise so no polynomial is exact."""
+    w = 2 * np.pi / 5_400.0
+    t = np.asarray(epochs, dtype=float)
+    pos = np.stack([7_000.0 * np.cos(w * t), 7_000.0 * np.sin(w * t),
+                    50.0 * np.sin(3 * w * t)], axis=1)
+    vel = np.stack([-7_000.0 * w * np.sin(w * t), 7_000.0 * w * np.cos(w * t),
+                    150.0 * w * np.cos(3 * w * t)], axis=1)
+    rows = [pos, vel, vel + rng.normal(size=vel.shape) * 1e-4, -w * w * pos] if subtype == 0 \
+        else [pos, vel]
+    out = np.hstack(rows)
+    return np.ascontiguousarray(out + rng.normal(size=out.shape) * 1e-3)
+
+
+@pytest.mark.parametrize(("subtype", "degree", "n"), [(0, 3, 40), (0, 7, 5), (0, 15, 120),
+                                                      (1, 1, 30), (1, 5, 4), (1, 7, 150),
+                                                      (1, 15, 60)])
+def test_type18_matches_spkgeo(tmp_path, spice, subtype, degree, n):
+    """SPK type 18 (spkw18), subtype 0 (Hermite: position from position and velocity, velocity
+    apart from velocity and acceleration) and 1 (Lagrange), windows that shrink near the ends
+    (CSPICE's SPKR18; fewer packets than a window too), an ECLIPJ2000 segment, against spkgeo
+    at random times, at every epoch and between epochs: positions and velocities to 1e-13
+    relative (measured 2e-14 at most, degree 15)."""
+    rng = np.random.default_rng(1800 + 10 * degree + subtype)
+    epochs = np.cumsum(rng.uniform(20.0, 90.0, n))
+    first, last = float(epochs[0] + 5.0), float(epochs[-1] - 7.0)
+    h = sp.spkopn(str(tmp_path / "t18.bsp"), "gsv test", 0)
+    try:
+        sp.spkw18(h, subtype, -777, 399, "J2000", first, last, "type 18", degree,
+                  orbit_packets(rng, epochs, subtype), epochs)
+        sp.spkw18(h, subtype, -778, 399, "ECLIPJ2000", float(epochs[0]), float(epochs[-1]),
+                  "ecliptic", degree, orbit_packets(rng, epochs, subtype), epochs)
+    finally:
+        sp.spkcls(h)
+    spice.furnsh(str(tmp_path / "t18.bsp"))
+    g = read_spk(tmp_path / "t18.bsp")
+    inner = (epochs > first) & (epochs < last)
+    et = np.concatenate([rng.uniform(first, last, 300), epochs[inner],
+                         (epochs[1:] + epochs[:-1])[inner[1:]] / 2, [first, last]])
+    assert_states(g, 399, -777, et, rel=1e-13)
+    every = np.concatenate([rng.uniform(epochs[0], epochs[-1], 200), epochs])
+    assert_states(g, 399, -778, every, rel=1e-13)
+    back = g.relationship("-777", "EARTH", t=et)
+    assert np.max(np.abs(back.translation + spice_states(-777, 399, et)[:, :3])) <= 1e-13 * 7e6
+    for t in (first - 1.0, last + 1.0):
+        with pytest.raises(TimelineRangeError):
+            g.relationship("EARTH", "-777", t=t)
+        with pytest.raises(sp.utils.exceptions.SpiceyError):
+            sp.spkgeo(-777, t, "J2000", 399)

@@ -6,7 +6,9 @@ their number, ``"-82"``). Edge ``center -> target`` holds the target's position 
 (SPICE ET). Segment types: 2 and 3 (Chebyshev, planetary ephemerides: coefficients stay in the
 memory-mapped file, opening reads only the summary records and the first and last record of
 each segment), 8 and 9 (Lagrange), 12 and 13 (Hermite) over equally or unequally spaced states
-(spacecraft trajectories: :class:`~gsv.timelines.LagrangeTimeline`, windows as CSPICE's).
+(spacecraft trajectories: :class:`~gsv.timelines.LagrangeTimeline`, windows as CSPICE's), 18
+(ESA's orbit files: Hermite or Lagrange packets, windows shrinking near the ends as CSPICE's
+``SPKR18``: a :class:`~gsv.timelines.PiecewiseTimeline` of LagrangeTimelines).
 
 Priority (SPICE's rule): among the segments for one target, the one loaded last (later in its
 file, or from a later file) whose window holds the time answers. Every edge is one
@@ -34,8 +36,8 @@ import numpy as np
 from .._arrays import FloatArray
 from ..api import BasisGSV
 from ..errors import ArgumentTypeError, InvalidArgumentError
-from ..relations import Transform
-from ..timelines import ChebyshevTimeline, LagrangeTimeline, Timeline
+from ..relations import Relationship, Transform
+from ..timelines import ChebyshevTimeline, LagrangeTimeline, PiecewiseTimeline, Timeline
 from ._daf import DAF, Descriptor, SegmentStack, open_daf
 from ._format import FormatError
 from ._naif import frame_name, inertial_to_j2000, naif_name
@@ -246,29 +248,12 @@ def _discrete(daf: DAF, seg: SpkSegment, d: Descriptor) -> Timeline:
             raise FormatError(f"segment {seg.label}: first epoch {begin!r}, step {step!r}; "
                               "expected finite numbers, step > 0", path=seg.file,
                               record=d.record)
-        epochs = begin + step * np.arange(n)
+        epochs: FloatArray = begin + step * np.arange(n, dtype=np.float64)
     else:
         epochs = np.asarray(data[6 * n : 7 * n], dtype=np.float64)
-        bad = np.flatnonzero(~(np.diff(epochs) > 0))
-        if bad.size or not np.all(np.isfinite(epochs)):
-            k = int(bad[0]) + 1 if bad.size else 0
-            raise FormatError(
-                f"segment {seg.label}: epochs go backwards at state {k + 1} "
-                f"({float(epochs[k])!r} after {float(epochs[max(k - 1, 0)])!r}); expected "
-                "increasing TDB seconds", path=seg.file,
-                record=(first - 1 + 6 * n + k) // 128 + 1,
-            )
-    if not np.all(np.isfinite(states)):
-        k = int(np.flatnonzero(~np.all(np.isfinite(states), axis=1))[0])
-        raise FormatError(f"segment {seg.label}: state {k + 1} is not finite", path=seg.file,
-                          record=(first - 1 + 6 * k) // 128 + 1)
-    tol = 1e-9 * max(abs(float(epochs[0])), float(epochs[-1] - epochs[0]), 1.0)
-    if seg.start < epochs[0] - tol or seg.end > epochs[-1] + tol:
-        raise FormatError(
-            f"segment {seg.label}: window [{seg.start!r}, {seg.end!r}] is outside its "
-            f"states' epochs [{float(epochs[0])!r}, {float(epochs[-1])!r}]",
-            path=seg.file, record=d.record,
-        )
+        _check_epochs(seg, epochs, first - 1 + 6 * n, "state")
+    _check_states(seg, states, first - 1, "state")
+    _check_window(seg, d, epochs)
     pos, vel = states[:, :3], states[:, 3:]
     if seg.frame != 1:
         rot = _frame_matrix(seg, d)
@@ -279,6 +264,146 @@ def _discrete(daf: DAF, seg: SpkSegment, d: Descriptor) -> Timeline:
         start=max(seg.start, float(epochs[0])), end=min(seg.end, float(epochs[-1])),
         name=f"{seg.label}: {seg.center_name} -> {seg.target_name} (SPK type {seg.type})",
     )
+
+
+def _check_epochs(seg: SpkSegment, epochs: FloatArray, offset: int, what: str) -> None:
+    """Epochs finite and strictly increasing; ``offset``: the double words before the first
+    (0-based address, for the record of an error)."""
+    bad = np.flatnonzero(~(np.diff(epochs) > 0))
+    if bad.size or not np.all(np.isfinite(epochs)):
+        k = int(bad[0]) + 1 if bad.size else int(np.flatnonzero(~np.isfinite(epochs))[0])
+        raise FormatError(
+            f"segment {seg.label}: epochs go backwards at {what} {k + 1} "
+            f"({float(epochs[k])!r} after {float(epochs[max(k - 1, 0)])!r}); expected "
+            "increasing TDB seconds", path=seg.file, record=(offset + k) // 128 + 1,
+        )
+
+
+def _check_states(seg: SpkSegment, rows: FloatArray, offset: int, what: str) -> None:
+    """Every row (a state, a packet) finite; ``offset`` as in :func:`_check_epochs`."""
+    if not np.all(np.isfinite(rows)):
+        k = int(np.flatnonzero(~np.all(np.isfinite(rows), axis=1))[0])
+        raise FormatError(f"segment {seg.label}: {what} {k + 1} is not finite", path=seg.file,
+                          record=(offset + rows.shape[1] * k) // 128 + 1)
+
+
+def _check_window(seg: SpkSegment, d: Descriptor, epochs: FloatArray) -> None:
+    """The descriptor's window inside the epochs (to 1e-9 of their scale)."""
+    tol = 1e-9 * max(abs(float(epochs[0])), float(epochs[-1] - epochs[0]), 1.0)
+    if seg.start < epochs[0] - tol or seg.end > epochs[-1] + tol:
+        raise FormatError(
+            f"segment {seg.label}: window [{seg.start!r}, {seg.end!r}] is outside its "
+            f"states' epochs [{float(epochs[0])!r}, {float(epochs[-1])!r}]",
+            path=seg.file, record=d.record,
+        )
+
+
+class _PositionVelocity(Timeline):
+    """``T_A_B(t)`` taking its translation from ``position`` and its velocity from the
+    translation of ``velocity`` (two interpolations of one coverage: SPK type 18 subtype 0
+    interpolates velocity and acceleration separately from position and velocity, as CSPICE's
+    ``SPKE18`` does, instead of differentiating the position's polynomial)."""
+
+    def __init__(self, position: Timeline, velocity: Timeline, *, name: str) -> None:
+        super().__init__(Transform, name=name)
+        self.position = position
+        self.velocity = velocity
+
+    @property
+    def coverage(self) -> tuple[float, float]:
+        return self.position.coverage
+
+    def _inside(self, tt: FloatArray) -> Relationship:
+        p = self.position._query(tt)[0]
+        v = self.velocity._query(tt)[0]
+        assert isinstance(p, Transform) and isinstance(v, Transform)
+        shape = tt.shape
+        m = np.array(p.as_matrix(), dtype=np.float64).reshape(shape + (4, 4))
+        vel = np.asarray(v.translation, dtype=np.float64).reshape(shape + (3,))
+        rate = np.concatenate([vel, np.zeros_like(vel)], axis=-1)
+        return Transform.core.new(m, None, True, rate)
+
+
+def _type18_windows(n: int, size: int) -> list[tuple[int, int, int, int]]:
+    """CSPICE ``SPKR18``'s windows of an SPK type 18 segment of ``n`` packets and even window
+    ``size``, grouped: ``(k0, k1, first, last)`` 0-based, the intervals ``[t_k, t_k+1]`` for
+    ``k0 <= k <= k1`` interpolated through packets ``first..last``; ``first`` is -1 for the
+    intervals of the full, sliding window. Near the ends the window shrinks (it is not
+    shifted as in types 9 and 13): ``size / 2`` packets on each side of the interval, or as
+    many as there are."""
+    half = size // 2
+    out: list[tuple[int, int, int, int]] = []
+    for k in range(n - 1):
+        left, right = min(half, k + 1), min(half, n - k - 1)
+        first, last = (-1, -1) if left == right == half else (k - left + 1, k + right)
+        if out and out[-1][2:] == (first, last):
+            out[-1] = (out[-1][0], k, first, last)
+        else:
+            out.append((k, k, first, last))
+    return out
+
+
+def _type18(daf: DAF, seg: SpkSegment, d: Descriptor) -> Timeline:
+    """Type 18 (ESA's MEX/Rosetta orbit files): N packets at N epochs (a directory of every
+    100th), then the subtype, the window size, N. Subtype 0: packets of position, velocity
+    (its derivative), velocity, acceleration (km, km/s, km/s^2), Hermite interpolation of
+    each pair; subtype 1: position and velocity, Lagrange interpolation of each."""
+    first, last = d.ints[-2], d.ints[-1]
+    size = last - first + 1
+    if size < 3:
+        raise FormatError(f"segment {seg.label}: {size} double words, expected at least 3",
+                          path=seg.file, record=d.record)
+    sub_f, win_f, n_f = (float(x) for x in daf.array(last - 2, last))
+    if sub_f not in (0.0, 1.0):
+        raise FormatError(
+            f"segment {seg.label}: SPK type 18 subtype {sub_f!r}; expected 0 (Hermite, "
+            "12-element packets) or 1 (Lagrange, 6-element packets)",
+            path=seg.file, record=d.record,
+        )
+    hermite = sub_f == 0.0
+    n = _whole(n_f, "the number of packets N", seg, d, 2)
+    window = _whole(win_f, "the window size", seg, d, 2)
+    most = 8 if hermite else 16  # CSPICE's MAXDEG 15
+    if window % 2 or window > most:
+        raise FormatError(
+            f"segment {seg.label}: window size {window}; expected an even number from 2 to "
+            f"{most} (subtype {int(sub_f)}, as CSPICE reads it)", path=seg.file,
+            record=d.record,
+        )
+    packet = 12 if hermite else 6
+    want = n * packet + n + (n - 1) // 100 + 3
+    if want != size:
+        raise FormatError(
+            f"segment {seg.label}: record counts inconsistent: {n} packets of {packet} "
+            f"doubles make {want} double words (with epochs and directory), but the segment "
+            f"has {size}", path=seg.file, record=d.record,
+        )
+    data = daf.array(first, last)
+    packets = np.asarray(data[: n * packet], dtype=np.float64).reshape(n, packet)
+    epochs = np.asarray(data[n * packet : n * packet + n], dtype=np.float64)
+    _check_epochs(seg, epochs, first - 1 + n * packet, "packet")
+    _check_states(seg, packets, first - 1, "packet")
+    _check_window(seg, d, epochs)
+    if seg.frame != 1:
+        rot = _frame_matrix(seg, d)
+        packets = (packets.reshape(n, -1, 3) @ rot.T).reshape(n, packet)
+    label = f"{seg.label}: {seg.center_name} -> {seg.target_name} (SPK type 18)"
+
+    def piece(lo: int, hi: int, a: int, b: int) -> Timeline:
+        k = slice(None) if a < 0 else slice(a, b + 1)
+        w = window if a < 0 else b - a + 1
+        t = epochs[k]
+        start, end = float(epochs[lo]), float(epochs[hi + 1])
+        if not hermite:
+            return LagrangeTimeline(t, packets[k, :3], velocities=packets[k, 3:], degree=w - 1,
+                                    position_scale=_KM, start=start, end=end, name=label)
+        pos, vel = (LagrangeTimeline(t, packets[k, j : j + 3], velocities=packets[k, j + 3 : j + 6],
+                                     degree=2 * w - 1, method="hermite", position_scale=_KM,
+                                     start=start, end=end, name=label) for j in (0, 6))
+        return _PositionVelocity(pos, vel, name=label)
+
+    pieces = [piece(*g) for g in _type18_windows(n, window)]
+    return pieces[0] if len(pieces) == 1 else PiecewiseTimeline(pieces, name=label)
 
 
 def _frame_matrix(seg: SpkSegment, d: Descriptor) -> FloatArray:
@@ -299,6 +424,7 @@ _BUILDERS: dict[int, Callable[[DAF, SpkSegment, Descriptor], Timeline]] = {
     9: _discrete,
     12: _discrete,
     13: _discrete,
+    18: _type18,
 }
 
 
@@ -345,7 +471,7 @@ def read_spk(
         ``furnsh`` would). Default: a new ``BasisGSV`` named ``name`` (default: the first
         file's name).
     unsupported
-        ``"raise"`` (default): a segment of a type other than 2, 3, 8, 9, 12, 13 raises
+        ``"raise"`` (default): a segment of a type other than 2, 3, 8, 9, 12, 13, 18 raises
         :class:`FormatError`; ``"skip"``: such segments are left out.
     progress
         ``progress(done, total)``, called once per segment read.
