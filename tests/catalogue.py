@@ -153,6 +153,9 @@ class World:
         self.writer = owned.claim_writer("estimator")
         self.writer.update(0.0, v.owned)
         self.owned = owned
+        # a composite's version key is a stamp drawn from one process-wide counter (never the
+        # same twice): recorded relative to the world's own, as edge ids are
+        self._stamp0 = self.comp._version_key()
 
     # ------------------------------------------------------------------ what must not change
     def snapshot(self) -> tuple[Any, ...]:
@@ -166,8 +169,11 @@ class World:
         base = self.e_ab.id
         out: list[Any] = []
         for graph in (self.g, self.volts, self.links, self.g2, self.comp):
+            key = graph._version_key()
+            if graph is self.comp:
+                key = key - self._stamp0
             out.append((graph.name, graph.nodes, tuple(self._edge(e, base) for e in graph.edges),
-                        repr(graph._version_key()), _deps(graph, base)))
+                        repr(key), _deps(graph, base)))
         for s in (self.sv, self.vsv, self.basis_sv, self.proxy, self.owned):
             out.append((s.name, s.version, len(s), _bytes(s.times), s.writer))
         return tuple(out)

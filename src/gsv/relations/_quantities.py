@@ -16,7 +16,7 @@ The point or vector and the transform are taken as independent.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -124,6 +124,7 @@ class Tensor:
 
 
 Quantity = Point | Vector | Tensor
+Q = TypeVar("Q", Point, Vector, Tensor)
 
 
 def check_quantity(quantity: Any) -> Quantity:
@@ -174,14 +175,14 @@ def express(quantity: Quantity, T_A_B: Transform, node_A: str) -> Quantity:
         if sig_t is not None:
             j = np.concatenate(np.broadcast_arrays(np.eye(3), -hat(p)), axis=-1)
             cov = _add(cov, j @ sig_t @ np.swapaxes(j, -1, -2))
-        return Point(node_A, p, cov)
+        return _result(Point, node_A, "coords", p, cov)
     if isinstance(quantity, Vector):
         v = np.einsum("...ij,...j->...i", c, quantity.components)
         cov = _rotate_cov(c, quantity.covariance)
         if sig_t is not None:
             j = np.concatenate(np.broadcast_arrays(np.zeros((3, 3)), -hat(v)), axis=-1)
             cov = _add(cov, j @ sig_t @ np.swapaxes(j, -1, -2))
-        return Vector(node_A, v, cov)
+        return _result(Vector, node_A, "components", v, cov)
     if isinstance(quantity, Tensor):
         m = c @ quantity.matrix @ np.swapaxes(c, -1, -2)
         cov9: FloatArray | None = None
@@ -197,10 +198,30 @@ def express(quantity: Quantity, T_A_B: Transform, node_A: str) -> Quantity:
             term = j_phi @ sig_t[..., 3:, 3:] @ np.swapaxes(j_phi, -1, -2)
             cov9 = term if cov9 is None else cov9 + term
         sym = None if cov9 is None else 0.5 * (cov9 + np.swapaxes(cov9, -1, -2))
-        return Tensor(node_A, m, sym)
+        return _result(Tensor, node_A, "matrix", m, sym)
     raise ArgumentTypeError(
         f"express takes a gsv Point, Vector or Tensor; got {type(quantity).__name__}"
     )
+
+
+def _result(cls: type[Q], node: str, field: str, value: FloatArray,
+            cov: FloatArray | None) -> Q:
+    """What ``express`` made, without the constructor's checks where they cannot fail: a
+    rotation and translation of checked numbers, covariances that are congruences and sums of
+    positive semi-definite ones (so PSD); only finiteness is read (an overflow near the float
+    range goes through the constructor, which says so)."""
+    if not np.isfinite(value).all() or (cov is not None and not np.isfinite(cov).all()):
+        return cls(node, value, cov)
+    out = object.__new__(cls)
+    value = np.array(value, dtype=np.float64)  # its own array, read-only
+    value.setflags(write=False)
+    if cov is not None:
+        cov = np.array(cov, dtype=np.float64)
+        cov.setflags(write=False)
+    object.__setattr__(out, "node", node)
+    object.__setattr__(out, field, value)
+    object.__setattr__(out, "covariance", cov)
+    return out
 
 
 def _rotate_cov(c: FloatArray, cov: FloatArray | None) -> FloatArray | None:

@@ -150,13 +150,13 @@ class ProxyStateVariable(StateVariable[R]):
                 f"{what}: a batch from sequence {since} through {through} holds at most "
                 f"{through - since} samples; got {len(tt)}"
             )
-        seqs = self._checked_seqs(batch, len(tt), what)
-        if since > self._received:
+        if since > self._received:  # (first: what to ask for next, whatever else is wrong)
             raise InvalidTimeError(
                 f"ProxyStateVariable {self.name!r}: replication gap, the batch starts after "
                 f"sequence {since} but this proxy holds only up to {self._received}; ask "
                 f"the source for replication_batch(since={self._received})"
             )
+        seqs = self._checked_seqs(batch, len(tt), what)
         if through <= self._received or len(tt) == 0:
             self._received = max(self._received, through)
             return 0
