@@ -20,7 +20,7 @@ REC = 1024
 
 def good_spk(path: Path) -> Path:
     """A small valid SPK (spiceypy): one type 2 segment, one type 3 segment, one type 9, one
-    type 18 (subtype 0, window 4)."""
+    type 18 (subtype 0, window 4), one type 20 (3 records of degree 2)."""
     rng = np.random.default_rng(0)
     h = sp.spkopn(str(path), "gsv malformed", 0)
     try:
@@ -32,6 +32,8 @@ def good_spk(path: Path) -> Path:
                   rng.normal(size=(10, 6)) * 1e3, np.arange(10) * 100.0)
         sp.spkw18(h, 0, -703, 10, "J2000", 0.0, 900.0, "eighteen", 7,
                   rng.normal(size=(10, 12)) * 1e3, np.arange(10) * 100.0)
+        sp.spkw20(h, -704, 10, "J2000", 0.0, 3 * 86400.0, "twenty", 1.0, 3, 2,
+                  rng.normal(size=3 * 3 * 4), 1.0, 1.0, 2451545.0, 0.0)
     finally:
         sp.spkcls(h)
     return path
@@ -191,6 +193,22 @@ def _type18_epochs(d: Daf) -> None:
     d.set_double(d.address(d.ints(3)[4] + 120 + 6), 450.0)  # epoch 7 before epoch 6
 
 
+def _type20_record_size(d: Daf) -> None:
+    d.set_double(d.address(d.ints(4)[5] - 1), 10.0)  # RSIZE 10: not 3 (coefficients + 1)
+
+
+def _type20_count(d: Daf) -> None:
+    d.set_double(d.address(d.ints(4)[5]), 4.0)  # N: 4 records, the segment holds 3
+
+
+def _type20_scale(d: Daf) -> None:
+    d.set_double(d.address(d.ints(4)[5] - 6), 0.0)  # DSCALE 0
+
+
+def _type20_window(d: Daf) -> None:
+    d.set_double(d.summary(4) + 8, 4 * 86400.0)  # beyond the 3 one-day records
+
+
 def _body_fixed_frame(d: Daf) -> None:
     d.set_int(0, 2, 10013)  # IAU_EARTH: not inertial
 
@@ -224,6 +242,10 @@ SPK_CASES = {
     "type 18 odd window": (_type18_window, 2, "window size 3; expected an even number"),
     "type 18 packet count": (_type18_count, 2, "11 packets of 12 doubles"),
     "type 18 epochs backwards": (_type18_epochs, None, "epochs go backwards at packet 7"),
+    "type 20 record size": (_type20_record_size, 2, "does not fit type 20"),
+    "type 20 record count": (_type20_count, 2, "4 records of 12 doubles + 7"),
+    "type 20 scale": (_type20_scale, 2, "DSCALE, TSCALE and INTLEN > 0"),
+    "type 20 window": (_type20_window, 2, "outside its records' coverage"),
 }
 
 
@@ -251,13 +273,13 @@ def test_broken_spk(tmp_path, case):
 
 def test_the_good_file_reads(tmp_path):
     g = read_spk(good_spk(tmp_path / "good.bsp"))
-    assert len(g.edges) == 4
+    assert len(g.edges) == 5
 
 
 def test_unknown_type_can_be_skipped(tmp_path):
     path = edit(_unknown_type)(tmp_path)
     g = read_spk(path, unsupported="skip")
-    assert sorted(e.to for e in g.edges) == ["-700", "-702", "-703"]
+    assert sorted(e.to for e in g.edges) == ["-700", "-702", "-703", "-704"]
 
 
 # ---------------------------------------------------------------------------- CK

@@ -498,3 +498,51 @@ def test_type18_matches_spkgeo(tmp_path, spice, subtype, degree, n):
             g.relationship("EARTH", "-777", t=t)
         with pytest.raises(sp.utils.exceptions.SpiceyError):
             sp.spkgeo(-777, t, "J2000", 399)
+
+
+# ---------------------------------------------------------------------------- type 20
+def type20_records(rng, n, degree):
+    """n records for spkw20: per component, degree + 1 velocity coefficients (decaying), then
+    the position at the record's midpoint."""
+    out = []
+    for _ in range(n * 3):
+        out += [*(rng.normal(size=degree + 1) * 0.5 ** np.arange(degree + 1) * 1e-4),
+                rng.normal() * 10.0]
+    return np.array(out)
+
+
+@pytest.mark.parametrize(("degree", "dscale", "tscale", "initjd", "initfr", "intlen"), [
+    (5, 1.0, 1.0, 2451545.0, 0.25, 0.5),
+    (12, 149597870.7, 86400.0, 2451000.5, 0.125, 8.0),  # au and days, as JPL's files
+    (0, 1.0, 1.0, 2451545.0, 0.0, 1.0),
+])
+def test_type20_matches_spkgeo(tmp_path, spice, degree, dscale, tscale, initjd, initfr, intlen):
+    """SPK type 20 (spkw20: Chebyshev velocity, the position its integral plus the midpoint
+    position), distance and time scales and a two-part start date, against spkgeo at random
+    times and at every record boundary and the window's ends: positions and velocities to
+    1e-14 relative (measured 5e-16); outside the window no data in either."""
+    rng = np.random.default_rng(2000 + degree)
+    n = 7
+    init = ((initjd - 2451545.0) + initfr) * DAY
+    end = init + n * intlen * DAY
+    first, last = init + 1.0, end - 3.0
+    h = sp.spkopn(str(tmp_path / "t20.bsp"), "gsv test", 0)
+    try:
+        sp.spkw20(h, -777, 10, "J2000", first, last, "type 20", intlen, n, degree,
+                  type20_records(rng, n, degree), dscale, tscale, initjd, initfr)
+        sp.spkw20(h, -778, 10, "B1950", init, end, "b1950", intlen, n, degree,
+                  type20_records(rng, n, degree), dscale, tscale, initjd, initfr)
+    finally:
+        sp.spkcls(h)
+    spice.furnsh(str(tmp_path / "t20.bsp"))
+    g = read_spk(tmp_path / "t20.bsp")
+    bounds = init + np.arange(1, n) * intlen * DAY
+    et = np.concatenate([rng.uniform(first, last, 300), bounds, np.nextafter(bounds, 0),
+                         [first, last]])
+    assert_states(g, 10, -777, et)
+    assert_states(g, 10, -778, np.concatenate([et, [init, end]]))
+    for t in (first - 0.5, last + 0.5):
+        with pytest.raises(TimelineRangeError):
+            g.relationship("SUN", "-777", t=t)
+        with pytest.raises(sp.utils.exceptions.SpiceyError):
+            sp.spkgeo(-777, t, "J2000", 10)

@@ -8,7 +8,8 @@ memory-mapped file, opening reads only the summary records and the first and las
 each segment), 8 and 9 (Lagrange), 12 and 13 (Hermite) over equally or unequally spaced states
 (spacecraft trajectories: :class:`~gsv.timelines.LagrangeTimeline`, windows as CSPICE's), 18
 (ESA's orbit files: Hermite or Lagrange packets, windows shrinking near the ends as CSPICE's
-``SPKR18``: a :class:`~gsv.timelines.PiecewiseTimeline` of LagrangeTimelines).
+``SPKR18``: a :class:`~gsv.timelines.PiecewiseTimeline` of LagrangeTimelines) and 20 (Chebyshev
+velocity; its integral, the position, becomes one more Chebyshev series per record).
 
 Priority (SPICE's rule): among the segments for one target, the one loaded last (later in its
 file, or from a later file) whose window holds the time answers. Every edge is one
@@ -47,6 +48,8 @@ __all__ = ["SpkSegment", "SpkSummary", "kernel_comments", "read_spk", "spk_summa
 Progress = Callable[[int, int], Any] | None
 _KM = 1000.0
 _J2000 = datetime(2000, 1, 1, 12)  # TDB calendar (what brief prints by default)
+_J2000_JD = 2451545.0
+_DAY = 86400.0
 
 
 @dataclass(frozen=True)
@@ -406,6 +409,68 @@ def _type18(daf: DAF, seg: SpkSegment, d: Descriptor) -> Timeline:
     return pieces[0] if len(pieces) == 1 else PiecewiseTimeline(pieces, name=label)
 
 
+def _type20(daf: DAF, seg: SpkSegment, d: Descriptor) -> Timeline:
+    """Type 20 (Chebyshev velocity only, some JPL ephemerides): records of, per component,
+    the velocity's Chebyshev coefficients and the position at the record's midpoint; then
+    DSCALE (km per distance unit), TSCALE (seconds per time unit), INITJD and INITFR (the
+    first record's start, Julian date TDB in two parts), INTLEN (days per record), RSIZE, N.
+    The position is the velocity series' integral, zero at the midpoint, plus that position
+    (CSPICE's ``SPKE20``): its Chebyshev series is formed once per record (``chebint``)."""
+    first, last = d.ints[-2], d.ints[-1]
+    if last - first + 1 < 7:
+        raise FormatError(f"segment {seg.label}: {last - first + 1} double words, expected at "
+                          "least the 7 of the segment's trailer", path=seg.file,
+                          record=d.record)
+    dscale, tscale, initjd, initfr, intlen, rsize_f, n_f = (
+        float(x) for x in daf.array(last - 6, last))
+    rsize = _whole(rsize_f, "the record size RSIZE", seg, d, 6)
+    n = _whole(n_f, "the record count N", seg, d, 1)
+    if rsize % 3:
+        raise FormatError(
+            f"segment {seg.label}: record size {rsize} does not fit type 20 (expected 3 x "
+            "(number of coefficients + 1))", path=seg.file, record=d.record,
+        )
+    if n * rsize + 7 != last - first + 1:
+        raise FormatError(
+            f"segment {seg.label}: record counts inconsistent: {n} records of {rsize} doubles "
+            f"+ 7 is {n * rsize + 7} double words, but the segment has {last - first + 1}",
+            path=seg.file, record=d.record,
+        )
+    numbers = (dscale, tscale, initjd, initfr, intlen)
+    if not (all(np.isfinite(numbers)) and dscale > 0 and tscale > 0 and intlen > 0):
+        raise FormatError(
+            f"segment {seg.label}: DSCALE {dscale!r}, TSCALE {tscale!r}, INITJD {initjd!r}, "
+            f"INITFR {initfr!r}, INTLEN {intlen!r}; expected finite numbers, DSCALE, TSCALE "
+            "and INTLEN > 0", path=seg.file, record=d.record,
+        )
+    init = ((initjd - _J2000_JD) + initfr) * _DAY
+    step = intlen * _DAY
+    span = step * n
+    tol = 1e-9 * max(abs(init), span, 1.0)
+    if seg.start < init - tol or seg.end > init + span + tol:
+        raise FormatError(
+            f"segment {seg.label}: window [{seg.start!r}, {seg.end!r}] is outside its records' "
+            f"coverage [{init!r}, {init + span!r}]", path=seg.file, record=d.record,
+        )
+    data = np.asarray(daf.array(first, last - 7), dtype=np.float64).reshape(n, 3, rsize // 3)
+    if not np.all(np.isfinite(data)):
+        r = int(np.flatnonzero(~np.all(np.isfinite(data), axis=(1, 2)))[0])
+        raise FormatError(f"segment {seg.label}: record {r + 1} is not finite", path=seg.file,
+                          record=(first - 1 + r * rsize) // 128 + 1)
+    vel = data[:, :, :-1].transpose(0, 2, 1) / tscale  # (n, k, 3): distance units per second
+    mid = data[:, :, -1]  # (n, 3)
+    # the integral over tau (t = mid + radius tau), zero at tau = 0, plus the midpoint position
+    pos = np.polynomial.chebyshev.chebint(vel, lbnd=0.0, scl=0.5 * step, axis=1)
+    pos[:, 0, :] += mid
+    if seg.frame != 1:
+        rot = _frame_matrix(seg, d)
+        pos, vel = pos @ rot.T, vel @ rot.T
+    return ChebyshevTimeline(
+        Transform, init, step, pos, velocity_coefficients=vel, position_scale=_KM * dscale,
+        name=f"{seg.label}: {seg.center_name} -> {seg.target_name} (SPK type 20)",
+    )
+
+
 def _frame_matrix(seg: SpkSegment, d: Descriptor) -> FloatArray:
     rot = inertial_to_j2000(seg.frame)
     if rot is None:
@@ -425,6 +490,7 @@ _BUILDERS: dict[int, Callable[[DAF, SpkSegment, Descriptor], Timeline]] = {
     12: _discrete,
     13: _discrete,
     18: _type18,
+    20: _type20,
 }
 
 
@@ -471,7 +537,7 @@ def read_spk(
         ``furnsh`` would). Default: a new ``BasisGSV`` named ``name`` (default: the first
         file's name).
     unsupported
-        ``"raise"`` (default): a segment of a type other than 2, 3, 8, 9, 12, 13, 18 raises
+        ``"raise"`` (default): a segment of a type other than 2, 3, 8, 9, 12, 13, 18, 20 raises
         :class:`FormatError`; ``"skip"``: such segments are left out.
     progress
         ``progress(done, total)``, called once per segment read.
