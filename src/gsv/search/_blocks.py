@@ -293,6 +293,12 @@ def block_tree(view: GraphView, adj: Adjacency, frm: Any, keep: bool) -> BlockTr
     return tree
 
 
+def blocks_known(view: GraphView, frm: Any) -> bool:
+    """Whether the block structure of ``frm``'s component is kept for the current version."""
+    tree = _TREES.get(view)
+    return tree is not None and tree.version == view._version_key() and tree.has(frm)
+
+
 def chain_paths(
     view: GraphView,
     adj: Adjacency,

@@ -16,7 +16,7 @@ from typing import Any
 from ..errors import SearchBudgetError
 from ..graph import GraphView, Hop, LRUCache
 from ._best_first import fewest_hop_paths
-from ._blocks import chain_paths
+from ._blocks import blocks_known, chain_paths
 from ._collect import take
 from ._hints import DEFAULT_SEARCH_BUDGET, enumeration_budget
 from ._simple import VisitBudget, simple_paths
@@ -25,6 +25,10 @@ __all__ = ["DEFAULT_MAX_PATHS", "PathCache", "candidate_paths"]
 
 #: Default bound on the number of candidate paths a query enumerates and evaluates.
 DEFAULT_MAX_PATHS = 64
+
+#: Expansions of the short whole-graph enumeration tried before a component's blocks are
+#: computed (its exact hop-distance labels are bounded as well: 2048 nodes).
+QUICK_EXPANSIONS = 256
 
 #: (frm, to, max_paths, budget) -> (version key, paths, exhaustive)
 PathCache = LRUCache[tuple[Any, Any, int, int], tuple[Any, list[tuple[Hop, ...]], bool]]
@@ -52,6 +56,18 @@ def candidate_paths(
             cache[key] = (version, found, True)
         return found, True
     adj = view._adjacency()
+    if isinstance(adj, dict) and cache is not None and not blocks_known(view, frm):
+        # the first query of a component since a change: a short enumeration bounded by the
+        # component's cycle rank often completes at once (a loop the path crosses), where the
+        # block structure would cost a search of the whole component
+        rank = view._cycle_rank(frm)
+        at_most = None if rank is None or rank > 30 else 2**rank
+        quick = fewest_hop_paths(adj, frm, to, max_paths, QUICK_EXPANSIONS, at_most=at_most) \
+            if at_most is not None else None
+        if quick is not None and view._cycle_rank(frm) == rank \
+                and view._version_key() == version:
+            cache[key] = (version, *quick)
+            return quick
     if isinstance(adj, dict):
         # only the blocks between frm and to hold paths (cached per version; afresh without
         # a cache, which it then bypasses)
