@@ -114,6 +114,55 @@ def test_brief_urdf_and_bag(tmp_path):
     assert row["span (s)"] == "0.500"
 
 
+def test_brief_bag_names_topics_it_does_not_read(tmp_path):
+    """A bag's topics of message types gsv does not read (an image) are listed as "not read
+    (type ...)"; pose topics, which read_rosbag reads only when asked, say how; the tf edges
+    are listed as before; bag_topics gives every topic with its type and message count."""
+    import json
+    import sys
+    from pathlib import Path
+
+    import numpy as np
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_io_rosbag import BagWriter
+
+    from gsv.io._rosbag import bag_topics
+
+    for kind in ("sqlite3", "rosbag1"):
+        w = BagWriter(tmp_path / (f"bag_{kind}" + (".bag" if kind == "rosbag1" else "")), kind)
+        ts = w.ts.types
+        seq = {"seq": 0} if kind == "rosbag1" else {}  # ROS 1 headers count
+        header = ts["std_msgs/msg/Header"](
+            stamp=ts["builtin_interfaces/msg/Time"](sec=1, nanosec=0), frame_id="camera", **seq)
+        for _ in range(2):
+            w.write("/camera/image", "sensor_msgs/msg/Image", ts["sensor_msgs/msg/Image"](
+                header=header, height=1, width=2, encoding="mono8", is_bigendian=0, step=2,
+                data=np.array([1, 2], dtype=np.uint8)))
+        pose = ts["geometry_msgs/msg/Pose"](
+            position=ts["geometry_msgs/msg/Point"](x=1.0, y=0.0, z=0.0),
+            orientation=ts["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0))
+        w.write("/goal", "geometry_msgs/msg/PoseStamped",
+                ts["geometry_msgs/msg/PoseStamped"](header=header, pose=pose))
+        w.tf("/tf", [{"frame_id": "odom", "child_frame_id": "base_link", "ns": 10**9,
+                      "translation": [1, 0, 0], "quat": [0, 0, 0, 1]}])
+        bag = w.close()
+        assert bag_topics(bag) == [("/camera/image", "sensor_msgs/msg/Image", 2),
+                                   ("/goal", "geometry_msgs/msg/PoseStamped", 1),
+                                   ("/tf", "tf2_msgs/msg/TFMessage", 1)]
+        res = CliRunner().invoke(app, ["brief", str(bag), "--json"])
+        assert res.exit_code == 0, res.output
+        rows = json.loads(res.output)[0]["rows"]
+        assert [(r["parent"], r["child"], r["kind"]) for r in rows] == [
+            ("odom", "base_link", "sampled (/tf)"),
+            ("/camera/image", "-", "not read (type sensor_msgs/msg/Image)"),
+            ("/goal", "-", "not shown (type geometry_msgs/msg/PoseStamped; read_rosbag reads "
+                           "it with poses=)"),
+        ]
+    with pytest.raises(gsv.io.FormatError, match="not a readable ROS 1 or ROS 2 bag"):
+        bag_topics(Path(__file__))
+
+
 def test_brief_frame_kernel(tmp_path):
     """``gsv brief`` on a frame kernel lists its TK frames, each relative to its parent with
     the rotation pxform gives (angle and axis); JSON has the same rows."""

@@ -349,7 +349,19 @@ def _brief_bag(path: Path, invalid: Any = "raise") -> Rows:
             # millisecond (more digits would be float noise: 1700000049.999000072)
             span, length = f"{lo:.3f} .. {hi:.3f}", f"{hi - lo:.3f}"
         rows.append((e.frm, e.to, what, span, length))
-    return (f"{path.name}: ROS bag, tf tree",
+    # the other topics: message types read_rosbag reads only when asked, or not at all
+    from gsv.io._rosbag import JOINT_STATE_TYPE, POSE_TYPES, TF_TYPES, bag_topics
+
+    for topic, msgtype, _ in bag_topics(path):
+        if msgtype in TF_TYPES:
+            continue
+        if msgtype in POSE_TYPES or msgtype == JOINT_STATE_TYPE:
+            option = "joint_states=" if msgtype == JOINT_STATE_TYPE else "poses="
+            what = f"not shown (type {msgtype}; read_rosbag reads it with {option})"
+        else:
+            what = f"not read (type {msgtype})"
+        rows.append((topic, "-", what, "-", "-"))
+    return (f"{path.name}: ROS bag, tf tree (other topics: their name, under parent)",
             ("parent", "child", "kind", "coverage (s)", "span (s)"), rows)
 
 

@@ -139,6 +139,29 @@ def _open(path: Any) -> Path:
     return p
 
 
+def bag_topics(path: Any) -> list[tuple[str, str, int]]:
+    """The topics of a ROS 1 or ROS 2 bag as ``(topic, message type, message count)``, sorted
+    by topic, from the bag's index (no message is read). Raises :class:`FormatError` for a file
+    that is not a readable bag."""
+    p = _open(path)
+    try:
+        from rosbags.highlevel import AnyReader
+    except ModuleNotFoundError:  # pragma: no cover - depends on the environment
+        raise ModuleNotFoundError("reading ROS bags needs rosbags: pip install "
+                                  "'graph-state-variables[io]'") from None
+    try:
+        with AnyReader([p]) as reader:
+            counts: dict[tuple[str, str], int] = {}
+            for c in reader.connections:
+                key = (c.topic, c.msgtype)
+                counts[key] = counts.get(key, 0) + int(c.msgcount)
+    except Exception as exc:  # rosbags raises its own (and struct/OS) errors for a bad file
+        raise FormatError(f"not a readable ROS 1 or ROS 2 bag ({type(exc).__name__}: {exc}); "
+                          "expected a rosbag1 file or a rosbag2 directory (sqlite3 or MCAP)",
+                          path=os.fspath(p), record=0) from None
+    return [(topic, kind, n) for (topic, kind), n in sorted(counts.items())]
+
+
 def _topics(topics: Any, what: str) -> tuple[str, ...]:
     if isinstance(topics, str) or not isinstance(topics, Sequence | set | frozenset):
         raise ArgumentTypeError(f"read_rosbag: {what} must be a sequence of topic names; got "
