@@ -1038,3 +1038,152 @@ def test_a_restart_restores_only_what_the_window_keeps(tmp_path, monkeypatch) ->
     assert list(ground.store.samples("x").seqs) == list(range(1, 202))
     ground.close()
     rover.close()
+
+
+# ------------------------------------------------------------------------- what is told
+def _told(caplog, dep: str, text: str) -> list[str]:
+    """The messages deployment ``dep`` logged on ``gsv.deploy`` that contain ``text``."""
+    return [r.getMessage() for r in caplog.records
+            if r.name == "gsv.deploy" and r.getMessage().startswith(f"{dep}: ")
+            and text in r.getMessage()]
+
+
+def _beat(net, *deps, rounds: int = 1) -> None:
+    """``rounds`` heartbeats of every deployment in ``deps``, delivered and applied."""
+    for _ in range(rounds):
+        for d in deps:
+            d.send_heartbeat()
+        settle(net, *deps, rounds=1)
+
+
+def test_a_proxy_of_a_state_variable_its_source_does_not_estimate_is_warned_once(
+        tmp_path, caplog) -> None:
+    """proxy() with a misspelt name received nothing, silently: the source's heartbeat lists
+    the state variables it estimates, so the proxy warns once, naming the close match."""
+    caplog.set_level("WARNING", logger="gsv.deploy")
+    net = MemoryNetwork(0)
+    ground = deployment(net, "ground", tmp_path / "g.db")
+    w = ground.basis(gsv.StateVariable("orbit.mars", gsv.Transform))
+    ground.basis(gsv.StateVariable("arm", gsv.Transform))
+    rover = deployment(net, "rover", tmp_path / "r.db")
+    p = rover.proxy("ground", "orbit.mras", gsv.Transform)
+    good = rover.proxy("ground", "arm", gsv.Transform)  # listed: no warning
+    w.update(0.0, T(0.0))
+    _beat(net, ground, rover, rounds=3)
+    warned = _told(caplog, "rover", "estimates no state variable")
+    assert len(warned) == 1, warned
+    assert "'orbit.mras'" in warned[0] and "did you mean 'orbit.mars'?" in warned[0]
+    assert "'arm'" in warned[0]  # what it does estimate
+    assert rover.stats["unestimated"] == 1 and p.received == 0 and good.received == 0
+    ground.close()
+    rover.close()
+
+
+def test_a_proxy_of_a_source_never_heard_is_warned_once_naming_those_heard(
+        tmp_path, caplog) -> None:
+    """A misspelt source was silent: once another deployment's heartbeats have been heard
+    for a few periods (three of them) and none came from the named source, one warning
+    names the sources heard, with the close match."""
+    caplog.set_level("WARNING", logger="gsv.deploy")
+    net = MemoryNetwork(0)
+    ground = deployment(net, "ground", tmp_path / "g.db")
+    ground.basis(gsv.StateVariable("orbit.mars", gsv.Transform))
+    rover = deployment(net, "rover", tmp_path / "r.db")
+    rover.proxy("grond", "orbit.mars", gsv.Transform)  # follows nothing else
+    _beat(net, ground, rover, rounds=2)
+    assert _told(caplog, "rover", "no deployment named") == []  # not yet: only two periods
+    _beat(net, ground, rover, rounds=4)
+    warned = _told(caplog, "rover", "no deployment named 'grond'")
+    assert len(warned) == 1, warned
+    assert "did you mean 'ground'?" in warned[0] and "proxy('grond', 'orbit.mars')" in warned[0]
+    assert rover.stats["unheard_sources"] == 1
+    # the real source claims the name the proxy follows from 'grond': told once, counted
+    assert rover.stats["rival_claims"] == 6
+    claims = _told(caplog, "rover", "claims to estimate 'orbit.mars'")
+    assert len(claims) == 1 and "'grond'" in claims[0] and "never heard" in claims[0], claims
+    ground.close()
+    rover.close()
+
+
+def test_samples_from_a_deployment_that_is_not_the_proxys_source_are_told_once(
+        tmp_path, caplog) -> None:
+    """The rejection of samples from a deployment that is not the proxy's source says which
+    source the proxy follows and which one sent them, once per (sender, name); every
+    rejected message is counted."""
+    caplog.set_level("WARNING", logger="gsv.deploy")
+    net = MemoryNetwork(0)
+    ground = deployment(net, "ground", tmp_path / "g.db")
+    w = ground.basis(gsv.StateVariable("orbit.mars", gsv.Transform))
+    wx = ground.basis(gsv.StateVariable("x", gsv.Transform))
+    rover = deployment(net, "rover", tmp_path / "r.db")
+    p = rover.proxy("grond", "orbit.mars", gsv.Transform)
+    px = rover.proxy("ground", "x", gsv.Transform)  # so the rover hears the ground's samples
+    for i in range(3):
+        w.update(float(i), T(float(i)))
+        wx.update(float(i), T(float(i)))
+        settle(net, ground, rover, rounds=1)
+    assert rover.stats["rejected_authority"] == 3 and p.received == 0 and px.received == 3
+    warned = _told(caplog, "rover", "rejected (authority)")
+    assert len(warned) == 1, warned
+    assert ("deployment 'ground' claims to estimate 'orbit.mars'" in warned[0]
+            and "follows 'orbit.mars' from deployment 'grond'" in warned[0]
+            and "proxy('ground', 'orbit.mars')" in warned[0]), warned
+    ground.close()
+    rover.close()
+
+
+def test_a_proxy_of_another_relationship_type_is_warned_once(tmp_path, caplog) -> None:
+    """A proxy declared with the wrong type was refused on every catch-up, each logged: now
+    one warning names both types and the fix; the refusals are counted; heartbeats no longer
+    ask again for a history that would be refused again."""
+    caplog.set_level("WARNING", logger="gsv.deploy")
+    net = MemoryNetwork(0)
+    ground = deployment(net, "ground", tmp_path / "g.db")
+    w = ground.basis(gsv.StateVariable("orbit.mars", gsv.Transform))
+    rover = deployment(net, "rover", tmp_path / "r.db")
+    p = rover.proxy("ground", "orbit.mars", gsv.Offset)
+    w.update(0.0, T(0.0))
+    _beat(net, ground, rover)
+    asked = rover.stats["catch_ups"]
+    for i in range(1, 4):
+        w.update(float(i), T(float(i)))
+        _beat(net, ground, rover)
+    warned = _told(caplog, "rover", "holds Offset")
+    assert len(warned) == 1, warned
+    assert ("gsv.Offset" in warned[0] and "as a Transform" in warned[0]
+            and "make the proxy with gsv.Transform" in warned[0]), warned
+    assert rover.stats["rejected_type"] >= 4 and rover.stats["rejected_invalid"] == 0
+    assert rover.stats["catch_ups"] == asked and p.received == 0
+    assert _told(caplog, "rover", "rejected (") == []  # the one warning only
+    ground.close()
+    rover.close()
+
+
+def test_two_deployments_estimating_one_state_are_each_told_once(tmp_path, caplog) -> None:
+    """Two deployments that both estimate a state hear each other's heartbeats, though
+    neither follows the other: each warns once naming both; a third that follows the state
+    from one of them and hears the other claim it warns once naming both too."""
+    caplog.set_level("WARNING", logger="gsv.deploy")
+    net = MemoryNetwork(0)
+    ground = deployment(net, "ground", tmp_path / "g.db")
+    orbiter = deployment(net, "orbiter", tmp_path / "o.db")
+    rover = deployment(net, "rover", tmp_path / "r.db")
+    wg = ground.basis(gsv.StateVariable("orbit.mars", gsv.Transform))
+    wo = orbiter.basis(gsv.StateVariable("orbit.mars", gsv.Transform))
+    p = rover.proxy("ground", "orbit.mars", gsv.Transform)
+    wg.update(0.0, T(1.0))
+    wo.update(0.0, T(2.0))
+    _beat(net, ground, orbiter, rover, rounds=3)
+    for me, other in (("ground", "orbiter"), ("orbiter", "ground")):
+        warned = _told(caplog, me, "claims to estimate 'orbit.mars'")
+        assert len(warned) == 1, warned
+        assert f"deployment {other!r} claims" in warned[0] and f"deployment, {me!r}" in warned[0]
+    assert ground.stats["rejected_conflict"] == 3 and orbiter.stats["rejected_conflict"] == 3
+    warned = _told(caplog, "rover", "claims to estimate 'orbit.mars'")
+    assert len(warned) == 1, warned
+    assert ("deployment 'orbiter' claims" in warned[0]
+            and "follows 'orbit.mars' from deployment 'ground'" in warned[0]), warned
+    assert rover.stats["rival_claims"] == 3
+    assert p.received == 1 and p.at(0.0).translation[0] == 1.0  # the ground's
+    for d in (ground, orbiter, rover):
+        d.close()

@@ -126,6 +126,11 @@ class _Follow:
     requested: tuple[str | None, float | None, str | None] = (None, None, None)
     #: whether a request the basis's spec overrides was warned about
     overridden: bool = False
+    #: whether the source's heartbeat was seen not listing this state variable (warned once)
+    unlisted: bool = False
+    #: the source's samples hold another relationship type (warned once; heartbeats then
+    #: ask for no catch-up: its answer would be refused too)
+    mistyped: bool = False
 
 
 @dataclass
@@ -246,7 +251,8 @@ class Deployment:
         self._types: dict[str, type[Relationship]] = dict(_BUILTIN)
         for t in types:
             self._types[t.__name__] = t
-        #: counters: published, received, applied, duplicates, gaps, catch_ups, rejected_*
+        #: counters: published, received, applied, duplicates, gaps, catch_ups, rejected_*,
+        #: and what docs/deployments.md ("What a deployment tells you") lists
         self.stats: collections.Counter[str] = collections.Counter()
         self._out = threading.RLock()  # basis writes: record, commit, publish in order
         self._in = threading.RLock()  # proxies: applied by one thread at a time
@@ -271,10 +277,17 @@ class Deployment:
         self._served = [
             transport.serve(f"gsv/{me}/hist/*", self._serve_history),
             transport.serve(f"gsv/{me}/topo/*", self._serve_topology),
-            # heartbeats under this name from another store epoch: a second deployment of
-            # the same name is running (proxies would follow whichever began last)
-            transport.subscribe(f"gsv/{me}/hb", self._own_name_heartbeat),
+            # every deployment's heartbeats: those of the sources followed (which
+            # _listen's subscriptions leave out), and the others', which reveal a misspelt
+            # source or name and a state claimed by two deployments; under this name from
+            # another store epoch, a second deployment of the same name is running
+            transport.subscribe("gsv/*/hb", self._any_heartbeat),
         ]
+        self._beats: collections.Counter[str] = collections.Counter()  # heartbeats heard
+        #: heartbeats heard from each source when following each source began
+        self._beats_then: dict[str, dict[str, int]] = {}
+        #: what was reported once: ("unheard", source), ("claim", sender, name), ...
+        self._told: set[tuple[str, ...]] = set()
         self._twins: set[int] = set()
         self._retry = 0.2 if threaded else 0.0
         self._received_commit = 0.0
@@ -732,12 +745,24 @@ class Deployment:
     def _listen(self, source: str) -> None:
         if source not in self._sources:
             self._followed[source] = time.monotonic()
+            self._beats_then[source] = dict(self._beats)
+            # samples and topologies (gsv/<source>/sv/<name>, .../graph/<graph>); its
+            # heartbeats come with everyone's (gsv/*/hb)
             self._sources[source] = self.transport.subscribe(
-                f"gsv/{key_chunk(source)}/**", self._arrived)
+                f"gsv/{key_chunk(source)}/*/*", self._arrived)
 
     def _arrived(self, key: str, payload: bytes) -> None:
         """The transport's callback: only queue (the worker, or :meth:`pump`, applies)."""
         self._inbox.put((key, payload))
+
+    def _any_heartbeat(self, key: str, payload: bytes) -> None:
+        """The transport's callback for every deployment's heartbeat: one under this
+        deployment's own name is checked for a twin at once, the others are queued."""
+        chunks = key.split("/")
+        if len(chunks) == 3 and name_of_chunk(chunks[1]) == self.name:
+            self._own_name_heartbeat(key, payload)
+        else:
+            self._inbox.put((key, payload))
 
     def pump(self, limit: int | None = None) -> int:
         """Apply what arrived (at most ``limit`` messages), then catch up where due; returns
@@ -803,9 +828,33 @@ class Deployment:
                 log.exception("%s: worker", self.name)
 
     # ------------------------------------------------------------------ applying
-    def _reject(self, why: str, msg: str, *args: Any) -> None:
+    def _reject(self, why: str, msg: str, *args: Any, once: tuple[str, ...] | None = None
+                ) -> None:
+        """Count a rejected message in ``stats["rejected_<why>"]`` and log it; with ``once``,
+        only the first message of that kind is logged (the rest are counted)."""
         self.stats[f"rejected_{why}"] += 1
+        if once is not None:
+            if once in self._told:
+                return
+            self._told.add(once)
         log.warning("%s: rejected (%s): " + msg, self.name, why, *args)
+
+    def _rival(self, sender: str, name: str, what: str) -> tuple[str, tuple[Any, ...]]:
+        """The warning (format and arguments) for ``sender`` claiming state variable
+        ``name`` (by its ``what``: samples, heartbeat), which this deployment estimates
+        itself or follows from another deployment."""
+        if name in self._basis:
+            return ("deployment %r claims to estimate %r (in its %s), which this deployment, "
+                    "%r, estimates: a state is estimated in exactly one deployment; proxies "
+                    "of %r follow whichever of %r and %r they name (make it a proxy in one "
+                    "of them)", (sender, name, what, self.name, name, self.name, sender))
+        src = next(s for s, n in self._follows if n == name)
+        heard = "" if src in self._seen or src in self._heard else ", never heard so far"
+        return ("deployment %r claims to estimate %r (in its %s), but this deployment "
+                "follows %r from deployment %r (proxy(%r, %r)%s) and ignores %r for it: "
+                "either the proxy names the wrong source (make it proxy(%r, %r)) or two "
+                "deployments estimate %r", (sender, name, what, name, src, src, name, heard,
+                                             sender, sender, name, name))
 
     def _handle(self, key: str, payload: bytes, confirmed: bool = False) -> None:
         """Decode and apply one message (``confirmed``: it answers a query of ours to its
@@ -875,16 +924,39 @@ class Deployment:
         f = self._follows.get((msg.deployment, batch.name))
         if f is None:
             if batch.name in self._basis:
-                self._reject("conflict", "%r publishes %r, which this deployment estimates",
-                             msg.deployment, batch.name)
+                text, args = self._rival(msg.deployment, batch.name, "samples")
+                self._reject("conflict", text, *args,
+                             once=("claim", msg.deployment, batch.name))
             elif any(n == batch.name for _, n in self._follows):
-                self._reject("authority", "%r publishes %r, whose basis is elsewhere",
-                             msg.deployment, batch.name)
+                text, args = self._rival(msg.deployment, batch.name, "samples")
+                self._reject("authority", text, *args,
+                             once=("claim", msg.deployment, batch.name))
             else:
                 self.stats["unfollowed"] += 1
             return
+        if batch.relation != f.sv.relation_type.__name__:
+            self._mistyped(f, batch.relation)
+            return
+        f.mistyped = False
         if self._epoch_ok(f, msg.epoch, confirmed):
             self._offer(f, batch, parts)
+
+    def _mistyped(self, f: _Follow, relation: str) -> None:
+        """``f``'s source sends samples of another relationship type than its proxy holds:
+        refused (``stats["rejected_type"]``), warned once per proxy."""
+        self.stats["rejected_type"] += 1
+        f.mistyped = True
+        if ("type", f.source, f.sv.name) in self._told:
+            return
+        self._told.add(("type", f.source, f.sv.name))
+        held = f.sv.relation_type.__name__
+        fix = (f"gsv.{relation}" if relation in _BUILTIN else
+               f"{relation} (and give its class to Deployment(types=...))")
+        log.warning("%s: proxy(%r, %r, %s) holds %s, but deployment %r estimates %r as a %s: "
+                    "its samples are refused (counted in stats['rejected_type']); make the "
+                    "proxy with %s", self.name, f.source, f.sv.name,
+                    f"gsv.{held}" if held in _BUILTIN else held, held, f.source, f.sv.name,
+                    relation, fix)
 
     def _offer(self, f: _Follow, batch: ReplicationBatch,
                parts: list[ReplicationBatch] | None = None) -> None:
@@ -1030,14 +1102,34 @@ class Deployment:
         was = self._seen.get(src)
         self._seen[src] = now
         back = was is None or (self.heartbeat is not None and now - was > 3 * self.heartbeat)
+        self._beats[src] += 1
+        followed = {n: s for s, n in self._follows}
         for name in hb.last:
             if name in self._basis:
-                self._reject("conflict", "%r claims %r, which this deployment estimates", src,
-                             name)
+                text, args = self._rival(src, name, "heartbeat")
+                self._reject("conflict", text, *args, once=("claim", src, name))
+            elif followed.get(name, src) != src:
+                self.stats["rival_claims"] += 1
+                if ("claim", src, name) not in self._told:
+                    self._told.add(("claim", src, name))
+                    text, args = self._rival(src, name, "heartbeat")
+                    log.warning("%s: " + text, self.name, *args)
         for (s, name), f in self._follows.items():
-            if s != src or not self._epoch_ok(f, hb.epoch):
+            if s != src:
                 continue
             last = hb.last.get(name)
+            if last is None and not f.unlisted and f.sv.received == 0:
+                # a misspelt name would receive nothing, silently
+                f.unlisted = True
+                self.stats["unestimated"] += 1
+                log.warning("%s: deployment %r estimates no state variable %r (it estimates "
+                            "%s)%s; proxy(%r, %r) receives nothing until it does", self.name,
+                            src, name, ", ".join(map(repr, sorted(hb.last))) or "none",
+                            _did_you_mean(name, hb.last), src, name)
+            if not self._epoch_ok(f, hb.epoch):
+                continue
+            if f.mistyped:
+                continue  # (its answer would be refused again; live samples still come)
             if (last is not None and last > f.sv.received) or (back and last is not None):
                 f.want = True
         for (s, name), fg in self._follow_graphs.items():
@@ -1048,13 +1140,33 @@ class Deployment:
                 # a misspelt name would mirror nothing, silently
                 fg.unlisted = True
                 self.stats["unpublished"] += 1
-                close = difflib.get_close_matches(name, list(hb.graphs), n=1)
                 log.warning("%s: deployment %r does not publish a GSV %r (it publishes %s)%s; "
                             "proxy_graph(%r, %r) mirrors nothing until it does", self.name, src,
                             name, ", ".join(map(repr, sorted(hb.graphs))) or "none",
-                            f"; did you mean {close[0]!r}?" if close else "", src, name)
+                            _did_you_mean(name, hb.graphs), src, name)
             if tseq is not None and (tseq > fg.graph.tseq or fg.graph.epoch != hb.epoch):
                 fg.want = True
+        self._check_unheard()
+
+    def _check_unheard(self) -> None:
+        """Warn (once per source) about a followed deployment never heard while another
+        deployment was heard sending ``_UNHEARD_BEATS`` heartbeats since following began:
+        its name is likely misspelt (or it is not running)."""
+        for src, then in self._beats_then.items():
+            if (("unheard", src) in self._told or src in self._seen or src in self._heard
+                    or not any(n - then.get(o, 0) >= _UNHEARD_BEATS
+                               for o, n in self._beats.items())):
+                continue
+            self._told.add(("unheard", src))
+            self.stats["unheard_sources"] += 1
+            heard = sorted(o for o in self._beats if o != self.name)
+            what = [f"proxy({src!r}, {n!r})" for s, n in self._follows if s == src]
+            what += [f"proxy_graph({src!r}, {n!r})" for s, n in self._follow_graphs if s == src]
+            log.warning("%s: no deployment named %r is heard (misspelt, or not running "
+                        "yet?), while these are: %s%s; "
+                        "nothing reaches %s until a deployment %r is heard", self.name, src,
+                        ", ".join(map(repr, heard)), _did_you_mean(src, heard),
+                        ", ".join(what), src)
 
     def _on_topology(self, top: Topology, confirmed: bool = False) -> None:
         fg = self._follow_graphs.get((top.deployment, top.graph))
@@ -1220,6 +1332,16 @@ class Deployment:
         return (f"Deployment({self.name!r}, epoch={self.epoch}, {len(self._basis)} basis, "
                 f"{len(self._follows)} proxies, {len(self._graphs)} graphs published, "
                 f"{len(self._follow_graphs)} mirrored)")
+
+
+#: heartbeats of another deployment heard, a followed source never, before that is warned
+_UNHEARD_BEATS = 3
+
+
+def _did_you_mean(name: str, names: Any) -> str:
+    """``"; did you mean 'x'?"`` for the closest of ``names`` to ``name``, or ``""``."""
+    close = difflib.get_close_matches(name, list(names), n=1)
+    return f"; did you mean {close[0]!r}?" if close else ""
 
 
 def _policy(sv: ProxyStateVariable[Any]) -> tuple[str, float | None, str]:
