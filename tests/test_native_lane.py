@@ -250,6 +250,41 @@ def test_paths_sharing_arrays_and_arrays_freed_and_made_again(answered: list[boo
         gc.collect()
 
 
+def test_dependencies_on_covariances_varying_by_sample(answered: list[bool]) -> None:
+    """A path with constant dependencies whose sampled covariances vary from sample to sample
+    (any real estimator) was never given to the kernel: each query ran the Python evaluation.
+    Now its joint check runs at the query time on the correlated hops' covariances alone and
+    the kernel answers, with the Python evaluation's values; a time where the joint
+    covariance is not PSD still raises the Python evaluation's CovarianceError."""
+    rng = np.random.default_rng(21)
+    g = gsv.BasisGSV("deps", gsv.Transform)
+    edges = []
+    for i in range(4):
+        sv = gsv.StateVariable(f"e{i}", gsv.Transform)
+        scale = (1.0 + rng.uniform(size=(40, 1, 1))) * 1e-4
+        if i == 1:
+            scale[20:] = 1e-9  # from t = 20 on, too small for the dependency below
+        sv.update_many(np.arange(40.0), gsv.Transform.from_components(
+            rng.normal(size=(40, 3)), covariance=np.eye(6)[None] * scale))
+        edges.append(g.add_edge(f"n{i}", f"n{i + 1}", sv))
+    g.set_dependency(edges[0], edges[1], np.eye(6) * 3e-5)
+    g.set_dependency(edges[2], edges[3], np.eye(6) * 2e-5)
+    for t in (0.0, 3.25, 7.5, 18.9):
+        answered.clear()
+        assert_close(g.relationship("n0", "n4", t), g.derivations("n0", "n4", t)[0].value)
+        assert answered == [True]
+    batch = np.linspace(0.0, 18.0, 50)
+    answered.clear()
+    assert_close(g.relationship("n0", "n4", batch), g.derivations("n0", "n4", batch)[0].value)
+    assert answered == [True]
+    for t in (25.5, np.array([10.0, 30.0])):
+        with pytest.raises(gsv.CovarianceError, match="not positive semi-definite") as lane:
+            g.relationship("n0", "n4", t)
+        with pytest.raises(gsv.CovarianceError) as ref:
+            g.derivations("n0", "n4", t)
+        assert str(lane.value) == str(ref.value)
+
+
 def test_outside_the_samples_python_answers(answered: list[bool]) -> None:
     rng = np.random.default_rng(5)
     g = gsv.BasisGSV("outside", gsv.Transform)

@@ -29,13 +29,15 @@ from typing import Any
 import numpy as np
 
 from .._arrays import FloatArray
+from ..errors import GSVError
 from ..graph import DependencyTable, GraphView, Hop
 from ..relations import LinkCore, Relationship, RelationshipCore, TraversabilityCore
 from ..timelines import as_times
 from ._compose import evaluate_hops
-from ._covariance import correlated, path_dependencies, uniform_covariances
+from ._covariance import check_joint, correlated, path_dependencies, uniform_covariances
 from ._native import bind_bound, native_enabled
 from ._plan import CHUNK, compile_plan, evaluate_chunked
+from ._sampling import sample_hops
 
 __all__ = [
     "NATIVE_BINDER",
@@ -174,7 +176,7 @@ def evaluate_bound(bound: BoundPath, tt: FloatArray) -> Relationship:
     compiled kernel. The kernel answers when :func:`_kernel` allows it and it returns a value
     (None: it cannot, e.g. a hop does not cover ``tt``); otherwise the Python evaluation answers
     (also with the errors of a derivation)."""
-    native = _kernel(bound)
+    native = _kernel(bound, tt)
     if native is not None:
         got = native.evaluate(tt)
         if got is not None:
@@ -186,7 +188,8 @@ def evaluate_bound_at(bound: BoundPath, t: float) -> Relationship:
     """:func:`evaluate_bound` at one time given as a Python float: the kernel takes the float
     itself (no array is made unless the Python evaluation answers or the rate is read)."""
     native = bound.native
-    if native is not None and native_enabled() and (not bound.has_deps or _joint_known(bound)):
+    if native is not None and native_enabled() and (
+            not bound.has_deps or _joint_known(bound) or _joint_at(bound, t)):
         # the parameters, (parameters, covariance), or None; and the snapshots read
         got, snaps = native.evaluate_at(t)
         if got is not None:
@@ -196,16 +199,64 @@ def evaluate_bound_at(bound: BoundPath, t: float) -> Relationship:
     return python_value(bound, as_times(t, bound.what))
 
 
-def _kernel(bound: BoundPath) -> Any:
-    """The path's kernel when it may answer: the path has one, it is switched on, and the
-    path's joint covariance was checked for the edges' current data (the memo the Python
-    evaluation keeps; it checks first). None otherwise."""
+def _kernel(bound: BoundPath, tt: FloatArray) -> Any:
+    """The path's kernel when it may answer at ``tt``: the path has one, it is switched on, and
+    the path's joint covariance was checked for the edges' current data (the memo the Python
+    evaluation keeps; it checks first) or at these times (:func:`_joint_at`). None otherwise."""
     native = bound.native
     if native is None or not native_enabled():
         return None
-    if bound.has_deps and not _joint_known(bound):
+    if bound.has_deps and not _joint_known(bound) and not _joint_at(bound, tt):
         return None
     return native
+
+
+def _joint_at(bound: BoundPath, t: Any) -> bool:
+    """The joint-covariance check of a path whose dependencies are constant but whose
+    correlated hops answer with covariances that vary from sample to sample (so no memo can
+    hold it), made at the query times alone: only those hops sampled, and ``check_joint`` run
+    on them as the Python evaluation runs it (its CovarianceError, when it fails). True when it
+    passed: the kernel may answer (a path of five correlated hops: 1.8 ms of Python evaluation
+    per query before). False where it does not apply (the memo will, or a hop has no value at
+    ``t``: the Python evaluation then answers, with its errors)."""
+    pairs = bound.pairs
+    if not pairs or bound.constant or uniform_covariances(bound.checked):
+        return False
+    plan = bound.plan
+    keep = sorted({i for i, _, _ in pairs} | {j for _, j, _ in pairs})
+    stored: list[Any] = [None] * len(plan)
+    try:
+        if np.ndim(t) == 0:  # one time: each hop's interpolated covariance alone
+            tt = np.asarray(t, dtype=np.float64)
+            dof = bound.relation_type.dof
+            for k in keep:
+                edge = plan[k].edge
+                get = None if edge.is_constant else getattr(edge.source, "_linear_parts", None)
+                parts = None if get is None else get(tt)
+                if parts is None:
+                    stored[k] = edge.sample(tt)[0]
+                else:
+                    stored[k] = _Covariance(np.zeros((dof, dof)) if parts[5] is None
+                                            else parts[5])
+        else:
+            sampled = sample_hops(bound.relation_type, tuple(plan[k] for k in keep), t, None,
+                                  None)
+            for k, v in zip(keep, sampled, strict=True):
+                stored[k] = v
+    except GSVError:
+        return False
+    check_joint(bound.relation_type, plan, stored, pairs)
+    return True
+
+
+class _Covariance:
+    """What the joint check reads of one hop's value at one time: its covariance."""
+
+    __slots__ = ("covariance",)
+    shape: tuple[int, ...] = ()
+
+    def __init__(self, covariance: FloatArray) -> None:
+        self.covariance = covariance
 
 
 def _joint_known(bound: BoundPath) -> bool:
