@@ -317,19 +317,10 @@ class Store:
                 if limit is not None and held >= limit + rows[0][0]:
                     break  # enough after since (the first chunk may hold older ones)
         seqs = np.frombuffer(b"".join(r[1] for r in rows), _LEI).astype(np.int64)
-        keep = seqs > since
-        times = np.frombuffer(b"".join(r[2] for r in rows), _LE).astype(np.float64)
-        size = math.prod(shape)
-        params = np.frombuffer(b"".join(r[3] for r in rows), _LE).astype(np.float64).reshape(
-            (len(seqs), *shape) if size else (len(seqs), 0))
-        cov = _column(rows, 4, (dof, dof))
-        rate = _column(rows, 5, (dof,))
-        sel: Any = keep
+        sel: Any = seqs > since
         if limit is not None:
-            sel = np.flatnonzero(keep)[:limit]
-        return StoredSamples(name, rel, seqs[sel], times[sel], params[sel],
-                             None if cov is None else cov[sel],
-                             None if rate is None else rate[sel])
+            sel = np.flatnonzero(sel)[:limit]
+        return _decoded(name, rel, shape, dof, rows, seqs, sel)
 
     def recent(self, name: str, window: float) -> StoredSamples:
         """The stored samples of ``name`` (recorded, also uncommitted) whose times are within
@@ -356,15 +347,7 @@ class Store:
         rows.reverse()
         seqs = np.frombuffer(b"".join(r[1] for r in rows), _LEI).astype(np.int64)
         times = np.frombuffer(b"".join(r[2] for r in rows), _LE).astype(np.float64)
-        size = math.prod(shape)
-        params = np.frombuffer(b"".join(r[3] for r in rows), _LE).astype(np.float64).reshape(
-            (len(seqs), *shape) if size else (len(seqs), 0))
-        cov = _column(rows, 4, (dof, dof))
-        rate = _column(rows, 5, (dof,))
-        sel = times >= latest - window
-        return StoredSamples(name, rel, seqs[sel], times[sel], params[sel],
-                             None if cov is None else cov[sel],
-                             None if rate is None else rate[sel])
+        return _decoded(name, rel, shape, dof, rows, seqs, times >= latest - window)
 
     def superseded(self, name: str, since: int, through: int, *,
                    committed: bool = False) -> IntArray:
@@ -464,6 +447,20 @@ def _own(path: str) -> int | None:
                          "deployment, or one not closed yet: two writers would mix their "
                          "rows); close it first, or give this deployment its own store") from None
     return fd
+
+
+def _decoded(name: str, rel: str, shape: tuple[int, ...], dof: int, rows: list[Any],
+             seqs: IntArray, sel: Any) -> StoredSamples:
+    """The samples ``sel`` picks of the chunk rows ``(n, seqs, times, params, cov, rate)``
+    (``seqs``: their sequence numbers, decoded already)."""
+    times = np.frombuffer(b"".join(r[2] for r in rows), _LE).astype(np.float64)
+    size = math.prod(shape)
+    params = np.frombuffer(b"".join(r[3] for r in rows), _LE).astype(np.float64).reshape(
+        (len(seqs), *shape) if size else (len(seqs), 0))
+    cov = _column(rows, 4, (dof, dof))
+    rate = _column(rows, 5, (dof,))
+    return StoredSamples(name, rel, seqs[sel], times[sel], params[sel],
+                         None if cov is None else cov[sel], None if rate is None else rate[sel])
 
 
 def _column(rows: list[Any], k: int, shape: tuple[int, ...]) -> FloatArray | None:
