@@ -199,6 +199,83 @@ def test_ingest_objects_and_reparent_refused():
         ingest.add([ts(5, "a", "b", float("nan"))])
 
 
+def _tf_msg(parent, child, x, sec=1, nanosec=0):
+    return {"header": {"stamp": {"sec": sec, "nanosec": nanosec}, "frame_id": parent},
+            "child_frame_id": child, "transform": {
+                "translation": {"x": x, "y": 0.0, "z": 0.0},
+                "rotation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}}
+
+
+def test_a_static_transform_received_again_never_breaks_a_concurrent_lookup():
+    """A latched /tf_static received again replaced its edge by a removal and an addition:
+    a lookup in between found no path (2.3 % of lookups under a re-publishing thread). The
+    same value now changes nothing; a new one is added before the old one leaves."""
+    import threading
+
+    ingest = gsv.io.TransformIngest()
+    ingest.add([_tf_msg("odom", "base", 1.0)])
+    ingest.add([_tf_msg("base", "laser", 0.2)], static=True)
+    edge = next(e for e in ingest.gsv.edges if e.to == "laser")
+    version = ingest.gsv._version_key()
+    assert ingest.add([_tf_msg("base", "laser", 0.2)], static=True) == 1
+    assert ingest.gsv._version_key() == version and edge in ingest.gsv.edges
+    stop, failures, lookups = threading.Event(), [], [0]
+
+    def look():
+        for _ in range(200_000):  # bounded in count as in time
+            if stop.is_set():
+                return
+            try:
+                x = float(ingest.gsv.relationship("odom", "laser", t=1.0).translation[0])
+                assert x in (1.2, 1.3)
+                lookups[0] += 1
+            except Exception as exc:  # every failure is one
+                failures.append(exc)
+
+    reader = threading.Thread(target=look)
+    reader.start()
+    try:
+        for k in range(400):
+            ingest.add([_tf_msg("base", "laser", 0.2 + (k % 2) * 0.1)], static=True)
+    finally:
+        stop.set()
+        reader.join(timeout=60)
+    assert not failures, failures[:3]
+    assert lookups[0] > 0
+    assert len([e for e in ingest.gsv.edges if e.to == "laser"]) == 1
+
+
+def test_a_frame_whose_edge_was_removed_is_new_again():
+    """The refusal of a second parent says to remove the edge first; the ingest kept the
+    removed edge's frame, refused the new parent still, and recorded the old parent's next
+    message into the orphaned state variable (lookups then found no path)."""
+    ingest = gsv.io.TransformIngest()
+    ingest.add([_tf_msg("odom", "base", 1.0, sec=1)])
+    ingest.add([_tf_msg("base", "cam", 0.5)], static=True)
+    with pytest.raises(gsv.InvalidArgumentError, match="remove the edge first"):
+        ingest.add([_tf_msg("map", "base", 2.0, sec=2)])
+    g = ingest.gsv
+    g.remove_edge(next(e for e in g.edges if e.to == "base"))
+    assert ingest.add([_tf_msg("map", "base", 2.0, sec=2)]) == 1
+    assert float(g.relationship("map", "cam", t=2.0).translation[0]) == 2.5
+    g.remove_edge(next(e for e in g.edges if e.to == "cam"))
+    assert ingest.add([_tf_msg("base", "cam", 0.7)], static=True) == 1
+    assert float(g.relationship("map", "cam", t=2.0).translation[0]) == 2.7
+
+
+def test_ingest_seconds_of_one_unix_stamp_and_its_window():
+    """seconds() of one Unix-time stamp raised TypeError (a numpy scalar written by index);
+    window= is tf2's cache time for every dynamic frame the ingest makes."""
+    ingest = gsv.io.TransformIngest(window=5.0)
+    assert float(ingest.seconds(1_700_000_000_123_456_789)) == 1_700_000_000.1234567
+    assert ingest.seconds(np.array([1, 2])).tolist() == [1e-9, 2e-9]
+    ingest.add([_tf_msg("a", "b", float(s), sec=s) for s in range(20)])
+    assert ingest.gsv.edges[0].source.coverage == (14.0, 19.0)
+    for bad in (-1.0, 0, "5", True, float("inf")):
+        with pytest.raises(gsv.InvalidArgumentError, match="window must be a positive"):
+            gsv.io.TransformIngest(window=bad)
+
+
 def test_static_topics_and_slash(tmp_path):
     w = BagWriter(tmp_path / "s.bag", "rosbag1")
     d = {"ns": 5, "frame_id": "/a", "child_frame_id": "/b", "translation": [1, 2, 3],

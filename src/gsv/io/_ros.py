@@ -78,7 +78,7 @@ def stamp_seconds(ns: Any, epoch_ns: int) -> FloatArray:
     once: 15 s is 15.0, 0.29 s is 0.29, where ``* 1e-9`` gave 15.000000000000002 and
     0.29000000000000004); farther, whole seconds plus the nanoseconds' fraction (within an ulp)."""
     d = np.asarray(ns, dtype=np.int64) - np.int64(epoch_ns)
-    out: FloatArray = d.astype(np.float64) / 1e9
+    out: FloatArray = np.array(d.astype(np.float64) / 1e9)  # (an array for one stamp too)
     big = np.abs(d) > 2**53
     if np.any(big):
         whole, part = np.divmod(d[big], 1_000_000_000)
@@ -216,7 +216,8 @@ class TransformIngest:
     """
 
     def __init__(self, gsv: BasisGSV[Transform] | None = None, *, name: str = "tf",
-                 epoch_ns: int = 0, invalid: Invalid = "raise") -> None:
+                 epoch_ns: int = 0, invalid: Invalid = "raise",
+                 window: float | None = None) -> None:
         if gsv is None:
             gsv = BasisGSV(name, Transform)
         elif not isinstance(gsv, BasisGSV) or gsv.relation_type is not Transform:
@@ -228,9 +229,19 @@ class TransformIngest:
             raise InvalidArgumentError(
                 f"TransformIngest: invalid must be 'raise' or 'skip'; got {invalid!r}"
             )
+        if window is not None:
+            if isinstance(window, bool) or not isinstance(window, int | float) or not (
+                    math.isfinite(window) and window > 0):
+                raise InvalidArgumentError(
+                    "TransformIngest: window must be a positive number of seconds (tf2's "
+                    f"cache time: each dynamic frame keeps its last window seconds); got "
+                    f"{window!r}")
+            window = float(window)
         self.gsv = gsv
         self.epoch_ns = int(epoch_ns)
         self.invalid = invalid
+        #: tf2's cache time: each dynamic frame's state variable keeps this many seconds
+        self.window = window
         self.skipped = 0
         self._frames: dict[str, _Frame] = {}
 
@@ -253,6 +264,11 @@ class TransformIngest:
                     continue
                 raise InvalidArgumentError(f"transform {i} ({parent!r} -> {child!r}): {reason}")
             known = self._frames.get(child)
+            if known is not None and known.edge.gsv is None:
+                # its edge was removed from the graph (to re-parent it, or to drop it): the
+                # frame is new again
+                del self._frames[child]
+                known = None
             if known is not None and known.parent != parent:
                 raise InvalidArgumentError(
                     f"transform {i}: frame {child!r} has parent {known.parent!r}; this message "
@@ -278,9 +294,15 @@ class TransformIngest:
                 static: bool) -> int:
         frame = self._frames.get(child)
         if frame is not None and frame.static:  # tf2's StaticCache: the latest replaces it
-            value = Transform.from_matrix(matrices(vals[-1:])[0])
+            m = matrices(vals[-1:])[0]
+            current = frame.edge.source
+            if isinstance(current, Transform) and np.array_equal(current.params, m):
+                return 1  # a latched /tf_static received again: nothing changes
+            # the new edge first, then the old one out: a query in between finds one or the
+            # other (never no path, as between a removal and an addition)
+            edge = self.gsv.add_edge(parent, child, Transform.from_matrix(m))
             self.gsv.remove_edge(frame.edge)
-            frame.edge = self.gsv.add_edge(parent, child, value)
+            frame.edge = edge
             return 1
         if frame is None and static:
             value = Transform.from_matrix(matrices(vals[-1:])[0])
@@ -291,7 +313,7 @@ class TransformIngest:
         ns, vals = ns[keep], vals[keep]
         if frame is None:
             sv: StateVariable[Transform] = StateVariable(
-                f"tf:{parent}->{child}", Transform, on_duplicate="replace")
+                f"tf:{parent}->{child}", Transform, on_duplicate="replace", window=self.window)
             sv.update_many(self.seconds(ns), trusted(matrices(vals)))
             edge = self.gsv.add_edge(parent, child, sv)
             self._frames[child] = _Frame(False, parent, edge, sv, int(ns[-1]))
