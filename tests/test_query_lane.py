@@ -483,3 +483,32 @@ def test_bound_data_versions_follow_every_source() -> None:
     g.set_dependency(e1, g.add_edge("b", "c", sv2), np.zeros((6, 6)))
     g.relationship("a", "c", 1.0)
     assert g._bound_paths[("a", "c", 64)].versioned is not None
+
+
+def test_a_path_of_constants_at_a_time_is_composed_once(monkeypatch):
+    """A lookup through static frames at a time (a tf2 lookup always has one) recomposed the
+    path on every call (96 us for 10 hops, against 1.3 us without a time); it is composed once
+    per version, the same value as without a time and as the derivation's, and a bad time is
+    still refused."""
+    from gsv.derive import _bound
+
+    g = gsv.BasisGSV("static", gsv.Transform)
+    for i in range(10):
+        g.add_edge(f"f{i}", f"f{i + 1}", gsv.Transform.from_components(
+            [1.0, 0.0, 0.1 * i], position_std=0.1, attitude_std=0.01))
+    calls = []
+    real = _bound.python_value
+    monkeypatch.setattr(_bound, "python_value", lambda b, tt: calls.append(1) or real(b, tt))
+    values = [g.relationship("f0", "f10", t) for t in (1.0, 1.5)]  # binds it, composes it
+    calls.clear()
+    values += [g.relationship("f0", "f10", t) for t in (2.5, -7.0, 1e9)]
+    assert calls == []
+    ref = g.derivations("f0", "f10", 3.0)[0].value
+    for v in values + [g.relationship("f0", "f10")]:
+        assert np.array_equal(v.params, ref.params)
+        assert np.array_equal(v.covariance, ref.covariance)
+    with pytest.raises(gsv.InvalidTimeError, match="times must be finite"):
+        g.relationship("f0", "f10", float("nan"))
+    g.add_edge("f10", "f11", gsv.Transform.from_components([1.0, 0.0, 0.0]))
+    moved = g.relationship("f0", "f10", 1.0)  # a new version: bound again
+    assert np.array_equal(moved.params, ref.params)

@@ -22,6 +22,7 @@ fallback whenever the kernel cannot answer.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from operator import attrgetter
 from typing import Any
@@ -187,6 +188,15 @@ def evaluate_bound(bound: BoundPath, tt: FloatArray) -> Relationship:
 def evaluate_bound_at(bound: BoundPath, t: float) -> Relationship:
     """:func:`evaluate_bound` at one time given as a Python float: the kernel takes the float
     itself (no array is made unless the Python evaluation answers or the rate is read)."""
+    if bound.all_constant:
+        # every hop constant: the path has one value at every time (a sensor-to-sensor lookup
+        # through static frames), computed once (a time is still checked as a derivation
+        # checks it)
+        if bound.fixed is None:
+            bound.fixed = python_value(bound, None)
+        if not math.isfinite(t):
+            as_times(t, bound.what)  # its error
+        return bound.fixed
     native = bound.native
     if native is not None and native_enabled() and (
             not bound.has_deps or _joint_known(bound) or _joint_at(bound, t)):
