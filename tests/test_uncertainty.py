@@ -957,3 +957,94 @@ def test_fusion_over_many_times_equals_fusion_at_each_time():
         np.testing.assert_allclose(many.value.as_matrix()[k], one.value.as_matrix(), rtol=1e-9,
                                    atol=1e-12)
         assert float(many.chi2[k]) == pytest.approx(float(one.chi2), rel=1e-7)
+
+
+def test_fusion_with_an_exactly_known_derivation_takes_its_value():
+    """An exact A→B = 1.0 against A→C→B = 1.1 ± √2: the pseudo-inverse of S gave the exact
+    derivation no weight (fused 1.1, variance 2, chi² = inf). Rao's unified least squares
+    pins it: 1.0, variance 0, chi² = 0.1²/2."""
+    g = gsv.BasisGSV("g", gsv.Offset)
+    g.add_edge("A", "B", gsv.Offset(1.0))
+    g.add_edge("A", "C", gsv.Offset(0.5, 1.0))
+    g.add_edge("C", "B", gsv.Offset(0.6, 1.0))
+    f = g.fuse("A", "B")
+    assert float(f.value.value) == pytest.approx(1.0, abs=1e-12)
+    assert float(f.value.variance) == pytest.approx(0.0, abs=1e-12)
+    assert float(f.chi2) == pytest.approx(0.005, rel=1e-9)
+    assert f.dof == 1 and bool(f.consistent())
+
+
+def test_fusion_dof_is_the_rank_and_chi2_its_distribution():
+    """Five derivations of one Offset relationship through a graph of cycle rank 3: the
+    statistic is chi²(3) (the derivations share edges), not chi²(4) ((m - 1)·d): the mean over
+    consistent draws is 3, and each value is the generalized least squares' (solved here)."""
+    rng = np.random.default_rng(8)
+    pairs = [("A", "B"), ("B", "D"), ("A", "C"), ("C", "D"), ("B", "C"), ("A", "D")]
+    var = np.array([1.0, 2.0, 0.5, 1.5, 1.0, 3.0])
+    true = {"A": 0.0, "B": 1.0, "C": 2.5, "D": 4.0}
+    stats = []
+    for _ in range(60):
+        g = gsv.BasisGSV("g", gsv.Offset)
+        for (a, b), v in zip(pairs, var, strict=True):
+            g.add_edge(a, b, gsv.Offset(true[b] - true[a] + rng.normal() * np.sqrt(v), v))
+        f = g.fuse("A", "D")
+        assert f.dof == 3
+        # the reference: the derivations as linear maps of the edges, S = J P Jᵀ, GLS
+        ds = f.derivations
+        jac = np.array([[sum((1.0 if h.forward else -1.0) for h in d.hops
+                             if (h.edge.frm, h.edge.to) == pr) for pr in pairs] for d in ds])
+        z = np.array([float(d.value.value) for d in ds])
+        s = jac @ np.diag(var) @ jac.T
+        h = np.ones((len(ds), 1))
+        t = s + h @ h.T
+        ti = np.linalg.pinv(t, hermitian=True)
+        x = float(np.linalg.solve(h.T @ ti @ h, h.T @ ti @ z)[0])
+        r = z - x
+        assert float(f.value.value) == pytest.approx(x, rel=1e-9)
+        assert float(f.chi2) == pytest.approx(float(r @ ti @ r), rel=1e-7)
+        stats.append(float(f.chi2))
+    assert 2.0 < np.mean(stats) < 4.2  # chi²(3): mean 3 (60 draws: ±0.3 at one sigma)
+
+
+def test_fusion_far_from_the_origin_and_through_loops_of_poses():
+    """Three independent pose fixes moved 1e7 m out by an exact shift: the fused pose moves
+    with them and chi² stays (it became inf at 1e5 m, and the value drifted 0.8 m at 1e7 m:
+    the (rho, phi) covariances' lever arm; fusion now works in position/attitude errors). Five
+    paths through a pose graph with three loops: chi² finite (the second order of shared edges
+    falls outside the first-order range: it was reported as an exact disagreement)."""
+    rng = np.random.default_rng(4)
+
+    def fixes(shift):
+        """Three fixes of one pose at ``shift`` (1 cm in position, 1 mrad in attitude, drawn
+        as stated: the same draws wherever the pose is)."""
+        g1, g2, g3 = (gsv.BasisGSV(n, gsv.Transform) for n in ("g1", "g2", "g3"))
+        rot = Rotation.from_rotvec([0.1, 0.2, 0.3])
+        for g, seed in ((g1, 1), (g2, 2), (g3, 3)):
+            r = np.random.default_rng(seed)
+            g.add_edge("W", "B", gsv.Transform.from_components(
+                np.asarray(shift) + r.normal(size=3) * 0.01,
+                Rotation.from_rotvec(r.normal(size=3) * 0.001) * rot,
+                position_std=0.01, attitude_std=0.001))
+        return gsv.CompositeGSV("c", [g1, g2, g3]).fuse("W", "B")
+
+    near, far = fixes([1.0, 2.0, 3.0]), fixes([1e7, -2e6, 3e6])
+    # (the same draws; the chart's second order at 1e7 m, |phi|²|t|/2, moves chi² by 1e-4)
+    assert float(far.chi2) == pytest.approx(float(near.chi2), rel=1e-3)
+    assert np.isfinite(float(far.chi2)) and far.dof == 12
+    moved = far.value.translation - np.array([1e7, -2e6, 3e6])
+    np.testing.assert_allclose(moved, near.value.translation - [1.0, 2.0, 3.0], atol=1e-5)
+    np.testing.assert_allclose(far.value.position_std(), near.value.position_std(), rtol=1e-3)
+
+    g = gsv.BasisGSV("loops", gsv.Transform)
+    truth = {n: gsv.Transform.from_components(rng.normal(size=3),
+                                              Rotation.from_rotvec(rng.normal(size=3) * 0.5))
+             for n in "ABCD"}
+    cov = np.diag([1e-4] * 3 + [1e-6] * 3)
+    for a, b in [("A", "B"), ("B", "D"), ("A", "C"), ("C", "D"), ("B", "C"), ("A", "D")]:
+        noise = gsv.Transform.exp(rng.multivariate_normal(np.zeros(6), cov))
+        g.add_edge(a, b, gsv.Transform.from_components(
+            (noise @ truth[a].inv() @ truth[b]).translation,
+            (noise @ truth[a].inv() @ truth[b]).rotation, covariance=cov))
+    f = g.fuse("A", "D")
+    assert len(f.derivations) == 5 and f.dof == 18
+    assert np.isfinite(float(f.chi2)) and bool(f.consistent(alpha=1e-4))

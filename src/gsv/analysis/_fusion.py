@@ -13,8 +13,8 @@ from .._arrays import FloatArray
 from ..derive import Derivation, check_derivation, format_value, linearize
 from ..errors import ArgumentTypeError, InvalidArgumentError
 from ..graph import Edge, joint_covariance
-from ..relations import Relationship
-from ..relations._checks import scaled_pinv
+from ..relations import Relationship, RelationshipCore
+from ..relations._checks import scaled_pinv, scaled_rank
 from ..timelines import as_times
 from ._alpha import check_alpha
 from ._consistency import check_paths_agree, chi2_sf
@@ -123,29 +123,62 @@ def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:
                 cross.append((a, b, dep))
     joint = joint_covariance(dof, [s.covariance for s in stored], cross)
     s_mat = big_j @ joint @ np.swapaxes(big_j, -1, -2)
-    # (pseudo-)inverses on the unit-diagonal scaling: a pose's (ρ, φ) covariances far from
-    # its frame's origin have condition numbers near 1e14, and default tolerances lost whole
-    # directions (two 25 m / 20 m lander fixes 1 737 km from the Moon's centre fused to 2e6 m)
-    s_inv = scaled_pinv(s_mat)
-    # H = [I; I; …] (m blocks): Hᵀ S⁻¹ sums S⁻¹'s block rows, Hᵀ S⁻¹ H all its blocks
-    ht_s_inv = s_inv.reshape(batch + (m, dof, m * dof)).sum(axis=-3)  # (..., d, m·d)
-    info = ht_s_inv.reshape(batch + (dof, m, dof)).sum(axis=-2)
-    p = scaled_pinv(0.5 * (info + np.swapaxes(info, -1, -2)))
-    gain = p @ ht_s_inv  # (..., d, m·d)
+    # In the type's well-conditioned error coordinates (a pose far from its frame's origin:
+    # position and attitude errors, not (rho, phi), whose covariance has condition numbers near
+    # 1e14 at 1e6 m): e = C xi for every derivation, so H stays [I; I; ...] and the estimate
+    # maps back by C⁻¹ (generalized least squares does not depend on the coordinates).
+    coords = cls.core.error_coordinates(ref_params)
+    if coords is not None:
+        c_inv = np.linalg.inv(coords)
+        zb = z.reshape(batch + (m, dof))
+        z = np.einsum("...ij,...kj->...ki", coords, zb).reshape(batch + (m * dof,))
+        sb = s_mat.reshape(batch + (m, dof, m, dof))
+        s_mat = np.einsum("...ij,...kjlm,...nm->...kiln", coords, sb, coords).reshape(
+            batch + (m * dof, m * dof))
+        s_mat = 0.5 * (s_mat + np.swapaxes(s_mat, -1, -2))
+    # Rao's unified least squares: T = S + H U Hᵀ, with U a diagonal of the variances' scale,
+    # has an inverse in every direction an exactly known derivation pins (S⁻¹ has none there:
+    # a pseudo-inverse gave an exact derivation no weight). The estimate is
+    # (Hᵀ T⁻ H)⁻¹ Hᵀ T⁻ z, its covariance (Hᵀ T⁻ H)⁻¹ - U; chi² = rᵀ T⁻ r on rank(T) - d dof.
+    diag = np.diagonal(s_mat, axis1=-2, axis2=-1).reshape(batch + (m, dof))
+    u = np.max(diag, axis=-2)  # (..., d): the largest variance of each coordinate
+    u = np.where(u > 0.0, u, np.max(u, axis=-1, keepdims=True))
+    u = np.where(u > 0.0, u, 1.0)
+    t_mat = s_mat + np.tile(np.eye(dof) * u[..., None, :], (m, m))
+    t_inv = scaled_pinv(t_mat)
+    # H = [I; I; …] (m blocks): Hᵀ T⁻ sums T⁻'s block rows, Hᵀ T⁻ H all its blocks
+    ht_t = t_inv.reshape(batch + (m, dof, m * dof)).sum(axis=-3)  # (..., d, m·d)
+    info = ht_t.reshape(batch + (dof, m, dof)).sum(axis=-2)
+    w = scaled_pinv(0.5 * (info + np.swapaxes(info, -1, -2)))
+    gain = w @ ht_t  # (..., d, m·d)
     delta = (gain @ z[..., None])[..., 0]
+    p = w - u[..., None, :] * np.eye(dof)
+    resid = z - np.tile(delta, m)  # z - H δ
+    chi = np.einsum("...i,...ij,...j->...", resid, t_inv, resid)
+    # What no uncertainty can explain (outside the range of T): exactly known derivations that
+    # disagree, chi² = inf. For a curved type (a pose), the second order of shared edges'
+    # errors also falls outside the first-order range (several paths through one loop): only
+    # a miss of at least half the residual counts there.
+    outside = resid - (t_mat @ (t_inv @ resid[..., None]))[..., 0]
+    scale = max(1.0, float(np.max(np.abs(ref_params)))) if ref_params.size else 1.0
+    tol = FUSE_EXACT_ATOL * scale
+    if type(cls.core).difference is not RelationshipCore.difference:
+        tol = np.maximum(tol, 0.5 * np.linalg.norm(resid, axis=-1))
+    chi = np.where(np.linalg.norm(outside, axis=-1) > tol, np.inf, chi)
+    if coords is not None:  # back to the tangent coordinates
+        delta = (c_inv @ delta[..., None])[..., 0]
+        p = c_inv @ p @ np.swapaxes(c_inv, -1, -2)
+        gb = gain.reshape(batch + (dof, m, dof))
+        gain = np.einsum("...ij,...jkl,...lm->...ikm", c_inv, gb, coords).reshape(
+            batch + (dof, m * dof))
     fused_params = cls.core.perturb(ref_params, delta)
     p_sym: FloatArray = np.asarray(0.5 * (p + np.swapaxes(p, -1, -2)), dtype=np.float64)
     fused = cls.core.new(np.array(fused_params), p_sym, True)
-    resid = z - np.tile(delta, m)  # z - H δ
-    chi = np.einsum("...i,...ij,...j->...", resid, s_inv, resid)
-    # Disagreement where the derivations are exactly known (outside the range of S) has no
-    # finite Mahalanobis distance: chi² = inf, p = 0. (Without this, pinv would give 0.)
-    outside = resid - (s_mat @ (s_inv @ resid[..., None]))[..., 0]
-    scale = max(1.0, float(np.max(np.abs(ref_params)))) if ref_params.size else 1.0
-    exact_miss = np.linalg.norm(outside, axis=-1) > FUSE_EXACT_ATOL * scale
-    chi = np.where(exact_miss, np.inf, chi)
     weights = [gain[..., :, k * dof : (k + 1) * dof] for k in range(m)]
-    return Fusion(fused, list(derivations), weights, chi, (m - 1) * dof)
+    # (the rank is the structure's: which derivations share which edges; read at one time)
+    t_one = t_mat.reshape(-1, m * dof, m * dof)[0] if t_mat.size else t_mat
+    dof_chi = max(int(scaled_rank(t_one)) - dof, 0) if t_mat.size else (m - 1) * dof
+    return Fusion(fused, list(derivations), weights, chi, dof_chi)
 
 
 def _check_fusable(derivations: Any) -> None:

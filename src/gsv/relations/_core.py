@@ -101,6 +101,7 @@ AUTHOR_MEMBERS = frozenset({
     "interpolation_derivative", "interval_data", "interpolate_interval", "interpolate_many",
     "transport", "transport_inverse", "hermite_params", "uncertainty_terms", "default_utility",
     "default_utility_doc", "default_interpolation", "left_jacobian_is_identity",
+    "error_coordinates",
 })
 
 RateSource = FloatArray | Callable[[], FloatArray] | None
@@ -382,6 +383,12 @@ class RelationshipCore(Generic[V]):
             )
         out: FloatArray = p + delta.reshape(delta.shape[:-1] + self.param_shape)
         return out
+
+    def error_coordinates(self, p: FloatArray) -> FloatArray | None:
+        """A linear change of tangent coordinates at ``p`` (..., dof, dof), ``e = C delta``,
+        in which covariances are well conditioned, for the analyses that invert them
+        (fusion); None: the tangent coordinates themselves (the default)."""
+        return None
 
     def difference(self, p: FloatArray, q: FloatArray) -> FloatArray:
         """The tangent ``delta`` with ``perturb(p, delta) == q``."""

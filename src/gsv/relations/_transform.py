@@ -80,6 +80,16 @@ class TransformCore(RelationshipCore["Transform"]):
         out: FloatArray = _se3.exp(delta) @ p
         return out
 
+    def error_coordinates(self, p: FloatArray) -> FloatArray:
+        """Position and attitude errors ``(dp, phi) = (rho - t x phi, phi)`` at the pose ``p``:
+        far from the frame's origin the (rho, phi) covariance carries the lever arm (condition
+        numbers near 1e14 at 1e6 m), the position/attitude one does not."""
+        t = p[..., :3, 3]
+        out = np.zeros(t.shape[:-1] + (6, 6))
+        out[..., :, :] = np.eye(6)
+        out[..., :3, 3:] = -_se3.hat(t)
+        return out
+
     def difference(self, p: FloatArray, q: FloatArray) -> FloatArray:
         return _se3.log(q @ _se3.inverse(p))
 
