@@ -130,11 +130,11 @@ def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:
     coords = cls.core.error_coordinates(ref_params)
     if coords is not None:
         c_inv = np.linalg.inv(coords)
-        zb = z.reshape(batch + (m, dof))
-        z = np.einsum("...ij,...kj->...ki", coords, zb).reshape(batch + (m * dof,))
-        sb = s_mat.reshape(batch + (m, dof, m, dof))
-        s_mat = np.einsum("...ij,...kjlm,...nm->...kiln", coords, sb, coords).reshape(
-            batch + (m * dof, m * dof))
+        blocks = np.zeros(batch + (m * dof, m * dof))  # C on the diagonal (batched matmuls)
+        for k in range(m):
+            blocks[..., k * dof : (k + 1) * dof, k * dof : (k + 1) * dof] = coords
+        z = (blocks @ z[..., None])[..., 0]
+        s_mat = blocks @ s_mat @ np.swapaxes(blocks, -1, -2)
         s_mat = 0.5 * (s_mat + np.swapaxes(s_mat, -1, -2))
     # Rao's unified least squares: T = S + H U Hᵀ, with U a diagonal of the variances' scale,
     # has an inverse in every direction an exactly known derivation pins (S⁻¹ has none there:
@@ -168,9 +168,7 @@ def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:
     if coords is not None:  # back to the tangent coordinates
         delta = (c_inv @ delta[..., None])[..., 0]
         p = c_inv @ p @ np.swapaxes(c_inv, -1, -2)
-        gb = gain.reshape(batch + (dof, m, dof))
-        gain = np.einsum("...ij,...jkl,...lm->...ikm", c_inv, gb, coords).reshape(
-            batch + (dof, m * dof))
+        gain = c_inv @ gain @ blocks
     fused_params = cls.core.perturb(ref_params, delta)
     p_sym: FloatArray = np.asarray(0.5 * (p + np.swapaxes(p, -1, -2)), dtype=np.float64)
     fused = cls.core.new(np.array(fused_params), p_sym, True)
