@@ -1048,3 +1048,28 @@ def test_fusion_far_from_the_origin_and_through_loops_of_poses():
     f = g.fuse("A", "D")
     assert len(f.derivations) == 5 and f.dof == 18
     assert np.isfinite(float(f.chi2)) and bool(f.consistent(alpha=1e-4))
+
+
+def test_a_loop_disagreeing_where_it_is_exactly_known_is_inconsistent():
+    """Every edge's attitude exactly known, the loop's rotations 0.5° apart: the pseudo-inverse
+    of the loop covariance dropped the attitude residual (d² 0.25, consistent; walked the other
+    way 0.51). A residual no uncertainty explains is d² = inf; where the loop closes, d² stays
+    finite."""
+    def loop(deg):
+        g = gsv.BasisGSV("g", gsv.Transform)
+        cov = np.diag([1e-2] * 3 + [0.0] * 3)
+        g.add_edge("A", "B", gsv.Transform.from_components([1.0, 0.0, 0.0], covariance=cov))
+        g.add_edge("B", "C", gsv.Transform.from_components([0.0, 1.0, 0.0], covariance=cov))
+        g.add_edge("A", "C", gsv.Transform.from_components(
+            [1.0, 1.0, 0.0], Rotation.from_euler("z", deg, degrees=True), covariance=cov))
+        return g
+
+    bad = loop(0.5)
+    report = bad.consistency_report()
+    assert len(report.inconsistent) == 1 and np.isinf(float(report.cycles[0].mahalanobis2))
+    ds = bad.derivations("A", "C", n=2)
+    assert np.isinf(float(gsv.compare(ds[0], ds[1]).mahalanobis2))
+    assert np.isinf(float(gsv.compare(ds[1], ds[0]).mahalanobis2))
+    good = loop(0.0)
+    assert np.isfinite(float(good.consistency_report().cycles[0].mahalanobis2))
+    assert not good.consistency_report().inconsistent

@@ -15,7 +15,7 @@ from .._arrays import FloatArray
 from ..derive import Derivation, DerivationQueries, check_derivation, format_value
 from ..errors import ArgumentTypeError, InvalidArgumentError
 from ..graph import Edge, Graph, GraphView, Hop, SpanningForest
-from ..relations import Relationship
+from ..relations import Relationship, RelationshipCore
 from ..relations._checks import scaled_pinv, scaled_rank
 from ..timelines import as_times
 from ._alpha import check_alpha
@@ -105,6 +105,17 @@ def loop_residual(gsv: GraphView, start: str, hops: tuple[Hop, ...], t: Any = No
     cinv = scaled_pinv(cov)
     rank = int(np.max(scaled_rank(cov))) if np.any(cov) else 0
     m2 = np.einsum("...i,...ij,...j->...", r, cinv, r)
+    # a residual no uncertainty explains (outside the range of the covariance: edges exactly
+    # known in some direction, disagreeing there) is a certain disagreement, d² = inf (the
+    # pseudo-inverse dropped it: 0.5° of exactly known attitudes scored d² 0.25); for a pose,
+    # only when at least half of the residual lies there, as in fusion (the second order of
+    # the other errors leaks a little outside)
+    outside = r - (cov @ (cinv @ r[..., None]))[..., 0]
+    scale = max(1.0, float(np.max(np.abs(v._params)))) if v._params.size else 1.0
+    tol = 1e-12 * scale
+    if type(cls.core).difference is not RelationshipCore.difference:
+        tol = np.maximum(tol, 0.5 * np.linalg.norm(r, axis=-1))
+    m2 = np.where(np.linalg.norm(outside, axis=-1) > tol, np.inf, m2)
     pv = chi2_sf(m2, max(rank, 1)) if rank else np.where(np.abs(m2) > 0, 0.0, 1.0)
     if rank == 0:
         exact = np.all(np.abs(r) < 1e-9, axis=-1)
