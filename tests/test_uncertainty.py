@@ -1073,3 +1073,27 @@ def test_a_loop_disagreeing_where_it_is_exactly_known_is_inconsistent():
     good = loop(0.0)
     assert np.isfinite(float(good.consistency_report().cycles[0].mahalanobis2))
     assert not good.consistency_report().inconsistent
+
+
+@pytest.mark.parametrize("native", [True, False])
+def test_a_batch_never_returns_negative_variances(native):
+    """A constant dependency between two edges whose variances dip at t = 5: the joint is not
+    PSD on a short window. One time there was refused, but a batch of 20001 times was
+    spot-checked at 64 and returned variance -1.78 as a known value. A negative variance
+    anywhere in a batch now sends its times to the joint check: the same refusal."""
+    s1, s2 = gsv.StateVariable("s1", gsv.Offset), gsv.StateVariable("s2", gsv.Offset)
+    for t, v in ((0.0, 1.0), (4.999, 1.0), (5.0, 0.01), (5.001, 1.0), (10.0, 1.0)):
+        s1.update(t, gsv.Offset(0.0, v))
+        s2.update(t, gsv.Offset(0.0, v))
+    g = gsv.BasisGSV("o", gsv.Offset)
+    g.set_dependency(g.add_edge("A", "B", s1), g.add_edge("B", "C", s2), -0.9)
+    old = gsv.use_native(native)
+    try:
+        with pytest.raises(gsv.CovarianceError, match="not positive semi-definite"):
+            g.relationship("A", "C", t=5.0)
+        with pytest.raises(gsv.CovarianceError, match="not positive semi-definite"):
+            g.relationship("A", "C", t=np.linspace(0.0, 10.0, 20001))
+        fine = g.relationship("A", "C", t=np.linspace(0.0, 4.9, 2001))
+        assert np.all(fine.variance >= 0.0)
+    finally:
+        gsv.use_native(old)

@@ -35,7 +35,13 @@ from ..graph import DependencyTable, GraphView, Hop
 from ..relations import LinkCore, Relationship, RelationshipCore, TraversabilityCore
 from ..timelines import as_times
 from ._compose import evaluate_hops
-from ._covariance import check_joint, correlated, path_dependencies, uniform_covariances
+from ._covariance import (
+    check_joint,
+    correlated,
+    negative_variances,
+    path_dependencies,
+    uniform_covariances,
+)
 from ._native import bind_bound, native_enabled
 from ._plan import CHUNK, compile_plan, evaluate_chunked
 from ._sampling import sample_hops
@@ -180,6 +186,8 @@ def evaluate_bound(bound: BoundPath, tt: FloatArray) -> Relationship:
     native = _kernel(bound, tt)
     if native is not None:
         got = native.evaluate(tt)
+        if got is not None and bound.has_deps and negative_variances(got[1]) is not None:
+            got = None  # a time the joint check did not examine: the Python evaluation's error
         if got is not None:
             return _wrap_native(bound, native, got[0], got[1], tt, got[2])
     return python_value(bound, tt)

@@ -20,7 +20,13 @@ from .._arrays import BoolArray, FloatArray, mv
 from ..errors import CallbackError, NonFiniteError
 from ..graph import DependencyTable, Hop
 from ..relations import Relationship
-from ._covariance import check_joint, covariance, other_method, path_dependencies
+from ._covariance import (
+    check_joint,
+    covariance,
+    negative_variances,
+    other_method,
+    path_dependencies,
+)
 from ._jacobians import batch_of, factors_and_prefix, path_jacobians, path_rate
 from ._sampling import query_shape, sample_hops
 
@@ -95,6 +101,10 @@ def _evaluate(
     if validate_joint and pair_deps:
         check_joint(cls, hops, stored, pair_deps)
     cov, rate = _first_order(cls, hops, stored, factors, prefix, pair_deps, result)
+    if validate_joint and pair_deps:
+        bad = negative_variances(cov)
+        if bad is not None:  # at times the spot check did not examine: examine those
+            check_joint(cls, hops, stored, pair_deps, times=bad)
     if method != "first":
         cov = other_method(cls, hops, stored, pair_deps, result, method, samples, seed)
     return _assemble(cls, hops, stored, factors, result, cov, rate, query_shape(t, hop_times))

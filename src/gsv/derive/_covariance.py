@@ -133,9 +133,11 @@ def check_joint(
     hops: tuple[Hop, ...],
     stored: list[Relationship],
     pair_deps: list[tuple[int, int, FloatArray]],
+    times: Any = None,
 ) -> None:
     """The joint covariance of the path's edges with its dependencies must be PSD; otherwise
-    name the dependency whose removal restores it."""
+    name the dependency whose removal restores it. Of a large batch, evenly spaced times are
+    examined, or the flat indices ``times``."""
     cross, keep = _cross_pairs(hops, pair_deps)
     if not cross:
         return
@@ -148,9 +150,10 @@ def check_joint(
     cross = [(at[i], at[j], c) for i, j, c in cross]
     batch = np.broadcast_shapes(*(s.shape for s in stored), *(c.shape[:-2] for *_, c in cross))
     n_t = int(np.prod(batch))
-    if n_t > _JOINT_CHECK_TIMES:
-        # spot-check a bounded number of evenly spaced times of a large batch
-        pick = np.unique(np.linspace(0, n_t - 1, _JOINT_CHECK_TIMES).astype(np.int64))
+    if n_t > _JOINT_CHECK_TIMES or (times is not None and batch):
+        # spot-check a bounded number of evenly spaced times of a large batch (or those given)
+        pick = (np.unique(np.linspace(0, n_t - 1, _JOINT_CHECK_TIMES).astype(np.int64))
+                if times is None else np.asarray(times, dtype=np.int64))
         stored = [s.broadcast_to(batch).__getitem__(np.unravel_index(pick, batch))
                   if s.shape else s for s in stored]
         cross = [(i, j, np.broadcast_to(c, batch + c.shape[-2:])[np.unravel_index(pick, batch)]
@@ -207,6 +210,19 @@ def _resolve(c: Any, t: Any, hi: Hop, hj: Hop) -> FloatArray | None:
         )
     out: FloatArray = c.at(t)
     return out
+
+
+def negative_variances(cov: FloatArray | None) -> Any:
+    """Flat batch indices of a batched covariance with a variance below zero (beyond round-off:
+    1e-9 of its largest); None when there are none. The symptom, at any time of a batch, of a
+    joint covariance that is not PSD there (the joint check examines only some times)."""
+    if cov is None or cov.ndim < 3:
+        return None
+    d = np.diagonal(cov, axis1=-2, axis2=-1)
+    bad = np.any(d < -1e-9 * np.max(np.abs(d), axis=-1, keepdims=True), axis=-1)
+    if not bad.any():
+        return None
+    return np.flatnonzero(bad.reshape(-1))[:_JOINT_CHECK_TIMES]
 
 
 def covariance(
