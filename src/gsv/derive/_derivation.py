@@ -204,7 +204,8 @@ class Derivation:
         samples: int = 100_000,
         seed: Any = None,
     ) -> Relationship:
-        """The derived relationship along the same path at ``t`` (float or array of times).
+        """The derived relationship along the same path at ``t`` (float or array of times;
+        default: the query's own times, as :meth:`budget`).
 
         ``method`` chooses the covariance propagation: ``"first"`` (default, first order with
         dependencies), ``"fourth"`` (Barfoot's fourth-order SE(3) compounding, independent edges)
@@ -216,6 +217,8 @@ class Derivation:
         covariance too far from positive semi-definite raises :class:`~gsv.CovarianceError`;
         a result that is not finite without unknown inputs to explain it raises
         :class:`~gsv.NonFiniteError`."""
+        if t is None and self.stamps is None:
+            t = self.t  # the query's own time (None for a query without one)
         return self._eval(t, self.stamps if t is None else None, method, samples, seed)[0]
 
     def budget(self, t: Any = None) -> Budget:
