@@ -246,6 +246,43 @@ def test_linear_interpolation_is_slerp_and_covariance_linear():
     assert np.allclose(v.angular_velocity, r0.apply(rel) / 4.0)
 
 
+@pytest.mark.parametrize("interpolation", ["linear", "hermite"])
+def test_covariance_interpolation_pose_is_linear_in_the_pose_errors(interpolation):
+    """covariance_interpolation='pose': linear in the position and attitude errors (each
+    sample's (rho, phi) covariance moved to the interpolated pose's lever arm), where the
+    convention's linear blend of (rho, phi) carries the samples' lever arms: 5 m fixes 2 km
+    apart gave 18 m midway, 1 m orbit fixes 3700 km from Mars's centre 288 m. In a graph the
+    Python evaluation answers (no compiled kernel interpolates so)."""
+    r0, r1 = Rotation.from_euler("z", 10, degrees=True), Rotation.from_euler("xz", [40, 100],
+                                                                              degrees=True)
+    a = gsv.Transform.from_components([0, 0, 0], r0, np.eye(6) * 1.0, velocity=[1, 2, 0],
+                                      angular_velocity=[0, 0, 0.1])
+    b = gsv.Transform.from_components([4, 8, 0], r1, np.eye(6) * 3.0, velocity=[1, 2, 0],
+                                      angular_velocity=[0, 0, 0.1])
+    sv = gsv.StateVariable("p", gsv.Transform, interpolation=interpolation,
+                           covariance_interpolation="pose")
+    sv.update(0.0, a)
+    sv.update(4.0, b)
+    for v in (sv.at(1.0), sv.at(np.array([1.0]))[0]):
+        np.testing.assert_allclose(v.position_covariance(), 0.75 * a.position_covariance()
+                                   + 0.25 * b.position_covariance(), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(v.attitude_covariance(), 0.75 * a.attitude_covariance()
+                                   + 0.25 * b.attitude_covariance(), rtol=1e-12, atol=1e-12)
+    far = gsv.StateVariable("far", gsv.Transform, covariance_interpolation="pose")
+    far.update_many([0.0, 10.0], gsv.Transform.from_components(
+        np.array([[-1000.0, 0, 0], [1000.0, 0, 0]]), position_std=5.0,
+        attitude_std=np.radians(1.0)))
+    np.testing.assert_allclose(far.at(5.0).position_std(), 5.0, rtol=1e-9)
+    g = gsv.BasisGSV("g", gsv.Transform)
+    g.add_edge("A", "B", far)
+    np.testing.assert_allclose(g.relationship("A", "B", 5.0).position_std(), 5.0, rtol=1e-9)
+    linear = gsv.StateVariable("lin", gsv.Transform)
+    linear.update_many([0.0, 10.0], far.timeline.at(np.array([0.0, 10.0])))
+    assert float(linear.at(5.0).position_std()[1]) > 15.0  # the convention's blend
+    with pytest.raises(gsv.InvalidArgumentError, match="covariance_interpolation must be"):
+        gsv.StateVariable("x", gsv.Transform, covariance_interpolation="rho-phi")
+
+
 def test_hold_interpolation_and_hold_extrapolation():
     tl = SampledTimeline(gsv.Offset, interpolation="hold", extrapolation="hold")
     tl.append(0.0, gsv.Offset(1.0))

@@ -101,7 +101,7 @@ AUTHOR_MEMBERS = frozenset({
     "interpolation_derivative", "interval_data", "interpolate_interval", "interpolate_many",
     "transport", "transport_inverse", "hermite_params", "uncertainty_terms", "default_utility",
     "default_utility_doc", "default_interpolation", "left_jacobian_is_identity",
-    "error_coordinates",
+    "error_coordinates", "interpolate_covariance",
 })
 
 RateSource = FloatArray | Callable[[], FloatArray] | None
@@ -382,6 +382,16 @@ class RelationshipCore(Generic[V]):
                 "difference()"
             )
         out: FloatArray = p + delta.reshape(delta.shape[:-1] + self.param_shape)
+        return out
+
+    def interpolate_covariance(
+        self, c0: FloatArray, c1: FloatArray, s: FloatArray, a: FloatArray, b: FloatArray,
+        p: FloatArray | None,
+    ) -> FloatArray:
+        """The covariance a fraction ``s`` from sample ``a`` (covariance ``c0``) to ``b``
+        (``c1``), at the interpolated value ``p`` (None: the linear interpolation's): linear
+        in the covariance by default, ``c0 + s (c1 - c0)``."""
+        out: FloatArray = c0 + s[..., None, None] * (c1 - c0)
         return out
 
     def error_coordinates(self, p: FloatArray) -> FloatArray | None:

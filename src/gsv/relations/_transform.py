@@ -80,6 +80,22 @@ class TransformCore(RelationshipCore["Transform"]):
         out: FloatArray = _se3.exp(delta) @ p
         return out
 
+    def interpolate_covariance(
+        self, c0: FloatArray, c1: FloatArray, s: FloatArray, a: FloatArray, b: FloatArray,
+        p: FloatArray | None,
+    ) -> FloatArray:
+        """Linear in the position/attitude errors, not in (rho, phi): each sample's
+        covariance moved to the interpolated pose's lever arm, ``K Σ Kᵀ`` with ``K = [[I,
+        hat(t_p - t_i)], [0, I]]``, then blended. Linear in (rho, phi) carried the samples'
+        lever arms: 18 m midway between two 5 m fixes 2 km apart, 288 m between 1 m orbit
+        fixes 3700 km from Mars's centre."""
+        pos = (a[..., :3, 3] + s[..., None] * (b[..., :3, 3] - a[..., :3, 3]) if p is None
+               else p[..., :3, 3])
+        m0 = _moved_covariance(c0, pos - a[..., :3, 3])
+        m1 = _moved_covariance(c1, pos - b[..., :3, 3])
+        out: FloatArray = m0 + s[..., None, None] * (m1 - m0)
+        return out
+
     def error_coordinates(self, p: FloatArray) -> FloatArray:
         """Position and attitude errors ``(dp, phi) = (rho - t x phi, phi)`` at the pose ``p``:
         far from the frame's origin the (rho, phi) covariance carries the lever arm (condition
@@ -700,6 +716,21 @@ def _one_pose(translation: Any, rotation: Any) -> FloatArray | None:
         [2 * (xz - yw), 2 * (yz + xw), -x2 - y2 + z2 + w2, t[2]],
         [0.0, 0.0, 0.0, 1.0],
     ])
+
+
+def _moved_covariance(c: FloatArray, d: FloatArray) -> FloatArray:
+    """``K c Kᵀ`` with ``K = [[I, hat(d)], [0, I]]``: a (rho, phi) covariance of a pose with the
+    same position and attitude errors at a pose displaced by ``d`` (rho = dp + t x phi)."""
+    h = _se3.hat(d)
+    a, b, q = c[..., :3, :3], c[..., :3, 3:], c[..., 3:, 3:]
+    hq = h @ q
+    hb = h @ np.swapaxes(b, -1, -2)
+    out = np.empty(np.broadcast_shapes(c.shape, h.shape[:-2] + (6, 6)))
+    out[..., :3, :3] = a + hb + np.swapaxes(hb, -1, -2) + hq @ np.swapaxes(h, -1, -2)
+    out[..., :3, 3:] = b + hq
+    out[..., 3:, :3] = np.swapaxes(b + hq, -1, -2)
+    out[..., 3:, 3:] = q
+    return out
 
 
 def _lerp(a: FloatArray, b: FloatArray, s: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -58,12 +58,6 @@ def locate(times: FloatArray, tt: FloatArray) -> tuple[IntArray, FloatArray, Flo
     return i, (tt - t0) / dt, dt
 
 
-def _blend(cov: FloatArray, i: IntArray, s: FloatArray) -> FloatArray:
-    """Covariances linearly interpolated at fractions ``s`` of intervals ``i``."""
-    out: FloatArray = cov[i] + s[..., None, None] * (cov[i + 1] - cov[i])
-    return out
-
-
 def checked_interpolation(cls: type[Relationship], p: Any, batch: tuple[int, ...]) -> FloatArray:
     """A user type's interpolated parameters between known samples: of shape ``batch +
     param_shape`` and finite, else a CallbackError naming the hook (a NaN there would make a
@@ -87,12 +81,22 @@ class SampleLookup:
     """Interval search and interpolation for one relationship type and mode (see the module
     docstring). Holds no samples: every call reads the one snapshot it is given."""
 
-    __slots__ = ("_has_iv", "interpolation", "relation_type")
+    __slots__ = ("_has_iv", "covariance", "interpolation", "relation_type")
 
-    def __init__(self, relation_type: type[Relationship], interpolation: str) -> None:
+    def __init__(self, relation_type: type[Relationship], interpolation: str,
+                 covariance: str = "linear") -> None:
         self.relation_type = relation_type
         self.interpolation = interpolation
+        #: "linear" in the stored covariance, or "pose": the type's interpolate_covariance
+        self.covariance = covariance
         self._has_iv = relation_type.core.has_interval_data
+
+    def _cov_between(self, c0: FloatArray, c1: FloatArray, s: FloatArray, a: FloatArray,
+                     b: FloatArray, p: FloatArray | None) -> FloatArray:
+        if self.covariance == "pose":
+            return self.relation_type.core.interpolate_covariance(c0, c1, s, a, b, p)
+        out: FloatArray = c0 + s[..., None, None] * (c1 - c0)
+        return out
 
     def interpolate(self, snap: Snapshot, tt: FloatArray) -> Relationship:
         """The value at times ``tt`` (inside the snapshot's samples, or clipped to them)."""
@@ -121,7 +125,8 @@ class SampleLookup:
             p, r = cls.core.interpolate_interval(a0, b0, self.interval_data(snap, i), s, dt)
         if cls.core.user_type:
             p = checked_interpolation(cls, p, tt.shape)
-        c = None if cov is None else _blend(cov, i, s)
+        c = None if cov is None else self._cov_between(
+            cov[i], cov[i + 1], s, a0, b0, p if self.interpolation == "hermite" else None)
         return cls.core.new(p if p.flags.c_contiguous else np.ascontiguousarray(p), c, True, r)
 
     def linear_parts(self, snap: Snapshot, tt: FloatArray) -> LinearParts | None:
@@ -139,9 +144,10 @@ class SampleLookup:
         k = int(i)
         params = a.params[sl]
         c = None
-        if a.cov is not None:  # _blend's arithmetic at one interval (views of its two ends)
+        if a.cov is not None:  # the interpolation's arithmetic at one interval
             cov = a.cov[sl]
-            c = cov[k] + s * (cov[k + 1] - cov[k])
+            c = self._cov_between(cov[k], cov[k + 1], np.asarray(s), params[k],
+                                  params[k + 1], None)
         # (copies of the two samples: a value's deferred rate may hold them, and must not pin
         # the buffer's arrays)
         return params[k].copy(), params[k + 1].copy(), self.interval_data(snap, i), s, dt, c

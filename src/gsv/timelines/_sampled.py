@@ -130,15 +130,22 @@ class SampledTimeline(Timeline):
         window: float | None = None,
         extrapolation: Extrapolation = "raise",
         prediction: Timeline | None = None,
+        covariance_interpolation: str = "linear",
     ) -> None:
         super().__init__(relation_type, name=name, extrapolation=extrapolation)
         interp = check_interpolation(interpolation, relation_type, name)
+        if covariance_interpolation not in ("linear", "pose"):
+            raise InvalidArgumentError(
+                f"{name}: covariance_interpolation must be 'linear' (in the stored covariance, "
+                "the convention) or 'pose' (the type's interpolate_covariance: a Transform's "
+                "linear in its position and attitude errors); got "
+                f"{covariance_interpolation!r}")
         seconds = _check_options(name, relation_type, on_duplicate, window, prediction)
         self.on_duplicate: OnDuplicate = on_duplicate
         self.prediction = prediction
         self._owner: str | None = None  # the state variable that writes it, if any
         self._buffer = SampleBuffer(relation_type, seconds)
-        self._lookup = SampleLookup(relation_type, interp)
+        self._lookup = SampleLookup(relation_type, interp, covariance_interpolation)
         #: what update's hot path compares: a single value's parameter rank; Hermite or not
         self._single_ndim = len(relation_type.param_shape)
         self._hermite = interp == "hermite"
@@ -290,7 +297,8 @@ class SampledTimeline(Timeline):
     def _take_policy(self, spec: SampledTimeline) -> None:
         """:class:`~gsv.timelines._protocol.SampleSink`: ``spec``'s interpolation, window and
         extrapolation from now on (the caller restores the samples under them)."""
-        self._lookup = SampleLookup(self.relation_type, spec.interpolation)
+        self._lookup = SampleLookup(self.relation_type, spec.interpolation,
+                                    self._lookup.covariance)
         self._hermite = spec.interpolation == "hermite"
         self.extrapolation = spec.extrapolation
         self._buffer.window = spec.window
@@ -423,4 +431,6 @@ class SampledTimeline(Timeline):
         """:class:`~gsv.timelines._protocol.TimeSource`: the live buffer and the
         interpolation (inside its samples, ``_query`` interpolates them whatever the policy
         and prediction outside)."""
+        if self._lookup.covariance != "linear":  # (no compiled kernel interpolates so)
+            return self._buffer, f"{self._lookup.interpolation}, {self._lookup.covariance}"
         return self._buffer, self._lookup.interpolation

@@ -107,6 +107,7 @@ class StateVariable(Generic[R]):
         window: float | None = None,
         extrapolation: Extrapolation = "raise",
         prediction: Timeline | None = None,
+        covariance_interpolation: str = "linear",
     ) -> None:
         if not isinstance(name, str) or not name:
             raise TopologyError(f"a state variable name must be a non-empty string; got {name!r}")
@@ -126,6 +127,7 @@ class StateVariable(Generic[R]):
                 window=window,
                 extrapolation=extrapolation,
                 prediction=prediction,
+                covariance_interpolation=covariance_interpolation,
             )
         elif not isinstance(timeline, Timeline):
             raise InvalidRelationshipError(
