@@ -802,3 +802,49 @@ def test_an_unknown_table_is_located_at_its_header() -> None:
         loads('gsv_model = 1\n[deployments.ground]\n\n[timelines.spin]\ntype = "x"\n')
     (problem,) = info.value.problems
     assert problem.line == 4 and "unknown key 'timelines'" in problem.message
+
+
+_GAINS = """gsv_model = 1
+
+[deployments.ground]
+
+[constants.amp]
+type = "Gain"
+value = 1000.0
+
+[constants.cable]
+type = "Gain"
+value = 0.5
+sigma_db = 0.3
+{extra}
+[gsvs.rf]
+type = "Gain"
+deployment = "ground"
+edges = [
+  {{ from = "tx", to = "ant", constant = {amp} }},
+  {{ from = "ant", to = "rx", constant = "cable" }},
+]
+"""
+
+
+def test_a_gain_as_a_ratio_and_its_mistakes_have_their_place() -> None:
+    """A Gain constant given as a ratio (value = 1000, the documented scalar form) was refused
+    with the Python keywords' message ("give log_variance= or db_std=, not variance=") though
+    no variance was given; an inline table where a constant's name belongs crashed `gsv check`
+    with a TypeError. Now 1000 x 0.5 is 26.99 dB, and each mistake is a problem at its line."""
+    m = loads(_GAINS.format(extra="", amp='"amp"'), "g.toml")
+    g = m.build().gsvs["rf"].relationship("tx", "rx")
+    assert float(g.db) == pytest.approx(10 * np.log10(500.0), rel=1e-12)
+    assert float(g.db_std) == pytest.approx(0.3, rel=1e-12)
+    text = _GAINS.format(extra='\n[constants.bad]\ntype = "Gain"\nvalue = 2.0\nsigma = 1.0\n',
+                         amp='"amp"')
+    with pytest.raises(ModelError) as info:
+        loads(text, "g.toml")
+    sigma_line = text.splitlines().index("sigma = 1.0") + 1
+    assert [(p.line, p.message) for p in info.value.problems] == [
+        (sigma_line, "a Gain's uncertainty is log-normal: give 'sigma_db' (its standard "
+                     "deviation in dB), not 'sigma'")]
+    with pytest.raises(ModelError) as info:
+        loads(_GAINS.format(extra="", amp="{ value = 3.0 }"), "g.toml")
+    assert any("'constant' names a [constants] table (a string" in p.message
+               for p in info.value.problems)

@@ -1021,7 +1021,7 @@ class _Checker:
             if key in c and cls is not only:
                 self.add((*path, key), f"'{key}' is for {only.__name__} values")
                 return None
-        if cls is Gain and ("db" in c or "sigma_db" in c):
+        if cls is Gain:  # a ratio ('value') or decibels ('db'); its error in dB
             return self._gain_db(path, c)
         if cls is Link and "symmetric" in c and not isinstance(c["symmetric"], bool):
             self.add((*path, "symmetric"), "'symmetric' is true or false")
@@ -1054,9 +1054,11 @@ class _Checker:
         if "value" in c and "db" in c:
             self.add(path, "give 'value' (a ratio) or 'db', not both")
             return None
-        if any(k in c for k in ("variance", "sigma")):
-            self.add(path, "a gain in dB takes 'sigma_db' (not 'variance' or 'sigma')")
-            return None
+        for k in ("variance", "sigma"):
+            if k in c:
+                self.add((*path, k), f"a Gain's uncertainty is log-normal: give 'sigma_db' "
+                         f"(its standard deviation in dB), not '{k}'")
+                return None
         if "db" not in c:  # a ratio with its error in dB: value and sigma_db
             v = c.get("value")
             if isinstance(v, bool) or not isinstance(v, int | float) or not v > 0 or \
@@ -1112,6 +1114,11 @@ class _Checker:
                 continue
             if has_sv:
                 sv_name = e["state_variable"]
+                if not isinstance(sv_name, str):
+                    self.add((*ep, "state_variable"), "'state_variable' names a "
+                             "[state_variables] table (a string); got "
+                             f"{type(sv_name).__name__} {sv_name!r:.60}")
+                    continue
                 sv = svs.get(sv_name) if isinstance(svs, dict) else None
                 if not isinstance(sv, dict):
                     self.add((*ep, "state_variable"), f"no state variable {sv_name!r}"
@@ -1138,6 +1145,11 @@ class _Checker:
                 estimators.setdefault(sv_name, (name, str(est)))
             else:
                 c_name = e["constant"]
+                if not isinstance(c_name, str):
+                    self.add((*ep, "constant"), "'constant' names a [constants] table (a "
+                             f"string, e.g. constant = \"amplifier\"); got "
+                             f"{type(c_name).__name__} {c_name!r:.60}")
+                    continue
                 c = consts.get(c_name) if isinstance(consts, dict) else None
                 if not isinstance(c, dict):
                     self.add((*ep, "constant"), f"no constant {c_name!r}"
