@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from .._arrays import BoolArray, FloatArray
-from ..errors import ArgumentTypeError, BatchShapeError, UnknownEdgeError
+from ..errors import ArgumentTypeError, BatchShapeError, TimeRequiredError, UnknownEdgeError
 from ..graph import DependencyTable, GraphView, Hop
 from ..relations import Relationship
 from ..timelines import as_times
@@ -205,7 +205,7 @@ class Derivation:
         seed: Any = None,
     ) -> Relationship:
         """The derived relationship along the same path at ``t`` (float or array of times;
-        default: the query's own times, as :meth:`budget`).
+        a time is always passed: ``d.evaluate(d.t, ...)`` at the query's own).
 
         ``method`` chooses the covariance propagation: ``"first"`` (default, first order with
         dependencies), ``"fourth"`` (Barfoot's fourth-order SE(3) compounding, independent edges)
@@ -217,9 +217,14 @@ class Derivation:
         covariance too far from positive semi-definite raises :class:`~gsv.CovarianceError`;
         a result that is not finite without unknown inputs to explain it raises
         :class:`~gsv.NonFiniteError`."""
-        if t is None and self.stamps is None:
-            t = self.t  # the query's own time (None for a query without one)
-        return self._eval(t, self.stamps if t is None else None, method, samples, seed)[0]
+        try:
+            return self._eval(t, self.stamps if t is None else None, method, samples, seed)[0]
+        except TimeRequiredError as exc:
+            if t is None and self.t is not None:  # say how to evaluate at the query's time
+                raise TimeRequiredError(
+                    f"{exc}; this derivation was made at t={_show_t(self.t)}: "
+                    "d.evaluate(d.t, ...) evaluates it there") from None
+            raise
 
     def budget(self, t: Any = None) -> Budget:
         """The uncertainty budget: each edge's and each dependency's share of the derived
@@ -290,3 +295,11 @@ def budget(d: Derivation, t: Any = None) -> Budget:
     add up to the derived covariance. ``str()`` prints them in the type's units."""
     check_derivation(d, "budget")
     return compute_budget(d, t)
+
+
+def _show_t(t: Any) -> str:
+    """A query time for a message: the number, or a batch's shape and first time."""
+    arr = np.asarray(t)
+    if arr.ndim == 0:
+        return f"{float(arr)!r}"
+    return f"{arr.size} times from {float(arr.reshape(-1)[0])!r}" if arr.size else "no times"

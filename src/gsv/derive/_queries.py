@@ -322,6 +322,21 @@ class DerivationQueries(Generic[R]):
     ) -> tuple[Relationship, float | tuple[float | None, ...] | None]:
         """``(value, time)`` from the latest data: the latest common time of the chosen path,
         or with ``per_edge=True`` the per-hop stamps used."""
+        if (accept is None and utility is None and per_edge is False and self.cache
+                and type(max_paths) is int and max_paths >= 1 and isinstance(frm, str)
+                and isinstance(to, str) and frm != to):
+            # the fast lane (tf2's Time(0), its most common lookup): the pair's only candidate
+            # path, bound at this version, at its latest common time
+            bound = self._bound_paths.get((frm, to, max_paths))
+            if bound is None or bound.version != self._view()._version_key():
+                bound = self._bind(frm, to, max_paths)
+            if bound is not None:
+                t = latest_common_time(bound.hops)
+                if t is None:  # constants only: their one value, at no time
+                    if bound.fixed is None:
+                        bound.fixed = python_value(bound, None)
+                    return bound.fixed, None
+                return evaluate_bound_at(bound, float(t)), float(t)
         d = self.derivations_latest(
             frm, to, 1, accept, utility, per_edge=per_edge, max_paths=max_paths
         )[0]
