@@ -100,7 +100,7 @@ ROWS: list[Row] = [
         gsv.TimeRequiredError, "pass t=", ValueError),
     Row("evaluate without a time names the query's", lambda w: _d(w, "A", "C").evaluate(
         method="monte_carlo", samples=10), gsv.TimeRequiredError,
-        r"made at t=2.5: d.evaluate\(d.t, ...\) evaluates it there", ValueError),
+        "made at t=2.5: d.evaluate(d.t, ...) evaluates it there", ValueError),
     Row("evaluate after the edge was removed", lambda w: _removed(w).evaluate(),
         gsv.UnknownEdgeError, "removed", KeyError),
     # ---------------------------------------------------------------- dependencies at derive time
