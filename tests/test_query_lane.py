@@ -512,3 +512,30 @@ def test_a_path_of_constants_at_a_time_is_composed_once(monkeypatch):
     g.add_edge("f10", "f11", gsv.Transform.from_components([1.0, 0.0, 0.0]))
     moved = g.relationship("f0", "f10", 1.0)  # a new version: bound again
     assert np.array_equal(moved.params, ref.params)
+
+
+def test_latest_takes_the_fast_lane_with_the_derivations_answer(monkeypatch):
+    """relationship_latest (tf2's Time(0)) built, ranked and evaluated a Derivation on every
+    call (0.6-1 ms); with one candidate path it evaluates the bound path at its latest common
+    time: the same value and time as derivations_latest, following new samples, and a path of
+    constants answers at no time."""
+    rng = np.random.default_rng(2)
+    g = gsv.BasisGSV("tf", gsv.Transform)
+    odom = gsv.StateVariable("odom", gsv.Transform)
+    odom.update_many(np.arange(10.0), gsv.Transform.from_components(rng.normal(size=(10, 3))))
+    g.add_edge("map", "odom", gsv.Transform.from_components([1.0, 0.0, 0.0]))
+    g.add_edge("odom", "base", odom)
+    g.add_edge("base", "laser", gsv.Transform.from_components([0.2, 0.0, 0.0]))
+    for k in range(3):
+        v, t = g.relationship_latest("map", "laser")
+        d = g.derivations_latest("map", "laser")[0]
+        assert t == d.t == 9.0 + k
+        assert np.array_equal(v.params, d.value.params)
+        odom.update(10.0 + k, gsv.Transform.from_components(rng.normal(size=3)))
+    calls: list[int] = []
+    monkeypatch.setattr(type(g), "derivations_latest",
+                        lambda *a, **k: calls.append(1) or pytest.fail("not the fast lane"))
+    g.relationship_latest("map", "laser")
+    assert calls == []
+    v, t = g.relationship_latest("map", "odom")
+    assert t is None and np.array_equal(v.translation, [1.0, 0.0, 0.0])
