@@ -3,6 +3,8 @@ analytic orbit, and round trips."""
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 from helpers import assert_ulps_close
@@ -485,3 +487,22 @@ def test_written_epochs_carry_no_float_noise(tmp_path, time_system):
     gsv.io.write_aem(tmp_path / "w.aem", att, "A", "B", times, time_system=time_system)
     text = (tmp_path / "w.aem").read_text().splitlines()
     assert [ln.split()[0] for ln in text if ln[:4] in ("2016", "2017")] == ep
+
+
+def test_a_ref_frame_other_than_j2000s_axes_is_said(tmp_path):
+    """An OEM in IAU_MARS (body-fixed) was read like one in EME2000, and `gsv query` added its
+    vectors to DE421's J2000 chain without a word; reading it now warns that the edges are in
+    that frame's axes. EME2000, J2000, ICRF and GCRF read silently."""
+    g = _graph()
+    times = uneven(10, seed=3)
+    for frame, warned in (("IAU_MARS", True), ("EME2000", False), ("ICRF", False)):
+        path = tmp_path / f"{frame}.oem"
+        gsv.io.write_oem(path, g, "EARTH", "CAM", times, ref_frame=frame)
+        with warnings.catch_warnings(record=True) as seen:
+            warnings.simplefilter("always")
+            gsv.io.read_oem(path)
+        said = [w for w in seen if issubclass(w.category, gsv.io.FormatWarning)
+                and "not J2000's" in str(w.message)]
+        assert bool(said) is warned, (frame, [str(w.message) for w in seen])
+        if warned:
+            assert "REF_FRAME IAU_MARS" in str(said[0].message)

@@ -43,6 +43,10 @@ __all__ = ["OemSegment", "OrbitEphemeris", "read_oem", "write_oem"]
 KM = 1000.0
 VERSIONS = ("1.0", "2.0", "3.0")
 INTERPOLATIONS = ("LAGRANGE", "HERMITE", "LINEAR")
+#: REF_FRAMEs whose axes are J2000's (to the milliarcseconds of the ICRF's frame bias, which
+#: SPICE neglects too)
+J2000_ALIGNED = frozenset({"EME2000", "J2000", "ICRF", "GCRF"})
+
 REQUIRED = ("OBJECT_NAME", "OBJECT_ID", "CENTER_NAME", "REF_FRAME", "TIME_SYSTEM",
             "START_TIME", "STOP_TIME")
 RTN_FRAMES = ("RTN", "RSW", "RIC")
@@ -349,6 +353,13 @@ def _build(raw: _kvn.RawMessage) -> OrbitEphemeris:
         except (InvalidArgumentError, ValueError) as exc:  # e.g. a bad covariance
             raise FormatError(str(exc), path=p, line=spec["line"]) from None
     notes = [spec["note"] for _, spec in built if spec["note"] is not None]
+    other = sorted({meta["REF_FRAME"] for meta, _ in built} - J2000_ALIGNED)
+    if other:  # the edges are in those axes, not J2000's: say so before they are composed
+        notes.append(
+            f"REF_FRAME {', '.join(other)}: the edges hold positions and velocities in "
+            f"{'that frame' if len(other) == 1 else 'those frames'}'s axes, not J2000's (as "
+            "SPK kernels read by read_spk are); composing them with J2000 data needs the "
+            "rotation between the two (a body-fixed frame rotates with its body)")
     if notes:
         warnings.warn(FormatWarning(f"{p}: {'; '.join(notes)}"), stacklevel=3)
     header = {k: e.value for k, e in raw.header.keys.items()}
