@@ -259,6 +259,11 @@ ROWS: list[Row] = [
     Row("express a tensor batch that does not broadcast", lambda w: gsv.relations.express(
         gsv.Tensor("B", np.tile(np.eye(3), (2, 1, 1))), T(np.zeros((5, 3))), "A"),
         gsv.BatchShapeError, "Tensor's batch shape (2,)", ValueError),
+    Row("a rotation matrix where quaternions belong", lambda w: T([1.0, 0.0, 0.0], np.eye(3)),
+        gsv.ShapeError, "pass Rotation.from_matrix(m)", ValueError),
+    Row("a 4x4 homogeneous matrix where quaternions belong (read as four of them)",
+        lambda w: T([1.0, 0.0, 0.0], np.eye(4)), gsv.ShapeError,
+        "homogeneous transform matrix, not four quaternions", ValueError),
     Row("an Offset given as text (a column read as strings)", lambda w: gsv.Offset("1.5"),
         gsv.ShapeError, "not text ('1.5'): convert it first", ValueError),
     Row("a translation holding text", lambda w: T(["1", "2", "3"]), gsv.ShapeError,

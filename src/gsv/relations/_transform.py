@@ -16,6 +16,7 @@ from ..errors import (
     InvalidRelationshipError,
     NonFiniteError,
     NotOnManifoldError,
+    ShapeError,
 )
 from . import _se3
 from ._base import Relationship
@@ -379,6 +380,7 @@ class Transform(Relationship):
             rbatch = tuple(c.shape[:-2])
         else:
             q = as_float_array(rotation, "rotation quaternion")
+            _refuse_matrix_as_quaternions(q)
             rbatch = check_trailing(q, (4,), "rotation quaternion (x, y, z, w)")
             check_finite(q, "rotation quaternion")
             norm = np.linalg.norm(q, axis=-1)
@@ -629,6 +631,23 @@ def pose_uncertainty_to_xi(
     out = 0.5 * out + 0.5 * np.swapaxes(out, -1, -2)  # (no overflow near the float range)
     check_finite(out, "Transform covariance (from the pose uncertainty)")
     return readonly(out)
+
+
+def _refuse_matrix_as_quaternions(q: FloatArray) -> None:
+    """A rotation matrix given where quaternions belong: a (..., 3, 3) one is refused by shape
+    anyway (say what to pass); a 4x4 homogeneous matrix would read as four quaternions, its
+    rows (one of them a 180° turn): refused."""
+    if q.ndim >= 2 and q.shape[-2:] == (3, 3):
+        raise ShapeError(
+            "rotation: a (3, 3) matrix is not a quaternion (x, y, z, w); pass "
+            "Rotation.from_matrix(m) (scipy.spatial.transform), or use Transform.from_matrix "
+            "for a 4x4 homogeneous matrix")
+    if q.shape == (4, 4) and np.array_equal(q[3], [0.0, 0.0, 0.0, 1.0]) and np.allclose(
+            q[:3, :3] @ q[:3, :3].T, np.eye(3), atol=1e-6):
+        raise ShapeError(
+            "rotation: this (4, 4) array is a homogeneous transform matrix, not four "
+            "quaternions (x, y, z, w); use Transform.from_matrix(m), or pass "
+            "Rotation.from_matrix(m[:3, :3])")
 
 
 def _plain_std(x: Any) -> float | None:
