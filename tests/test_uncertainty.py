@@ -1097,3 +1097,29 @@ def test_a_batch_never_returns_negative_variances(native):
         assert np.all(fine.variance >= 0.0)
     finally:
         gsv.use_native(old)
+
+
+def test_a_consistency_report_evaluates_each_walk_once(monkeypatch):
+    """The suspects of a report re-checked every loop once per suspect edge (400 inconsistent
+    loops: 42 s in `gsv consistency`); the cycle bases without one edge share most walks with
+    the graph's, and each walk's residual is evaluated once. The ranking is the same: the
+    corrupted edge among the first (the edges of its one loop tie)."""
+    from gsv.analysis import _consistency
+
+    g = gsv.BasisGSV("ladder", gsv.Offset)
+    for k in range(30):  # a ladder: 30 rungs, 29 loops
+        g.add_edge(f"a{k}", f"b{k}", gsv.Offset(1.0, 0.01))
+        if k:
+            g.add_edge(f"a{k - 1}", f"a{k}", gsv.Offset(2.0, 0.01))
+            g.add_edge(f"b{k - 1}", f"b{k}", gsv.Offset(2.0 + (5.0 if k == 15 else 0.0), 0.01))
+    calls = []
+    real = _consistency.loop_residual
+    monkeypatch.setattr(_consistency, "loop_residual",
+                        lambda *a, **k: calls.append(1) or real(*a, **k))
+    report = g.consistency_report()
+    top = report.suspects[0][1]
+    assert "b14→b15 [ladder]" in [e.label() for e, score in report.suspects
+                                  if score == pytest.approx(top)]
+    n_cycles, n_suspects = len(report.cycles), len(report.suspects)
+    # (29 cycles, 74 suspects: 2175 evaluations before, 435 now)
+    assert len(calls) < n_cycles * n_suspects / 4

@@ -196,20 +196,31 @@ def consistency_report(gsv: Graph, t: Any = None, alpha: float = 0.01) -> Consis
     alpha = check_alpha(alpha)
     check_paths_agree(gsv.relation_type, "consistency_report")
     view: GraphView = gsv
-    cycles = [loop_residual(view, s, hops, t) for s, hops in fundamental_cycles(view)]
+    # each walk's residual once: the cycle bases without one suspect edge share most of their
+    # cycles with the graph's own (a chord's removal drops its cycle alone), so a report over
+    # hundreds of inconsistent loops does not evaluate every loop once per suspect
+    seen: dict[tuple[Any, ...], Residual] = {}
+
+    def residual(start: str, hops: tuple[Hop, ...]) -> Residual:
+        key = (start, tuple((h.edge.id, h.forward) for h in hops))
+        got = seen.get(key)
+        if got is None:
+            got = seen[key] = loop_residual(view, start, hops, t)
+        return got
+
+    cycles = [residual(s, hops) for s, hops in fundamental_cycles(view)]
     report = ConsistencyReport(cycles, alpha, [])
     bad = report.inconsistent
     if not bad:
         return report
     base = _excess(cycles)
-    candidates: list[Edge] = []
+    candidates: dict[int, Edge] = {}
     for c in bad:
         for e in c.edges:
-            if e not in candidates:
-                candidates.append(e)
+            candidates.setdefault(e.id, e)
     scores = []
-    for e in candidates:
-        without = [loop_residual(view, s, hops, t)
+    for e in candidates.values():
+        without = [residual(s, hops)
                    for s, hops in fundamental_cycles(view, frozenset({e.id}))]
         scores.append((e, base - _excess(without)))
     scores.sort(key=lambda x: -x[1])
