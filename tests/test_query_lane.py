@@ -539,3 +539,22 @@ def test_latest_takes_the_fast_lane_with_the_derivations_answer(monkeypatch):
     assert calls == []
     v, t = g.relationship_latest("map", "odom")
     assert t is None and np.array_equal(v.translation, [1.0, 0.0, 0.0])
+
+
+def test_can_relate_is_tf2s_can_transform():
+    """can_relate(frm, to, t): True where relationship answers, False where it would raise for
+    want of the relationship (no data at t, no path, unknown node, a time needed); a bad
+    argument still raises."""
+    g = gsv.BasisGSV("tf", gsv.Transform)
+    odom = gsv.StateVariable("o", gsv.Transform)
+    odom.update_many([0.0, 1.0], gsv.Transform.from_components(np.zeros((2, 3))))
+    g.add_edge("map", "odom", odom)
+    g.add_edge("x", "y", gsv.Transform.from_components([1.0, 0.0, 0.0]))
+    assert g.can_relate("map", "odom", 0.5) and g.can_relate("x", "y")
+    assert not g.can_relate("map", "odom", 2.0)  # after the data
+    assert not g.can_relate("map", "odom")  # a time needed
+    assert not g.can_relate("map", "y", 0.5)  # no path
+    assert not g.can_relate("map", "nope", 0.5)  # unknown node
+    assert not g.can_relate("map", "odom", 0.5, accept=lambda d: False)
+    with pytest.raises(gsv.InvalidTimeError):
+        g.can_relate("map", "odom", "soon")

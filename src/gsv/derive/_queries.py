@@ -18,7 +18,16 @@ from typing import Any, Generic, TypeVar, cast
 
 import numpy as np
 
-from ..errors import ArgumentTypeError, InvalidArgumentError, InvalidRelationshipError
+from ..errors import (
+    ArgumentTypeError,
+    InvalidArgumentError,
+    InvalidRelationshipError,
+    NoAcceptableDerivationError,
+    NoPathError,
+    TimelineRangeError,
+    TimeRequiredError,
+    UnknownNodeError,
+)
 from ..graph import GraphView, Hop, LRUCache, count, node_arg, show
 from ..relations import Point, Relationship, Tensor, Transform, Vector, check_quantity, express
 from ..search import (
@@ -309,6 +318,18 @@ class DerivationQueries(Generic[R]):
         paths = unhinted(view, frm, to, max_paths, self._paths_cache())
         return arbitrate(view, frm, to, n, accept, utility, max_paths, build, paths,
                          tiebreak=_later_data_first)
+
+    def can_relate(self, frm: str, to: str, t: Any = None, **kwargs: Any) -> bool:
+        """Whether :meth:`relationship` answers for ``frm`` → ``to`` at ``t`` (tf2's
+        ``can_transform``): False where it would raise because the relationship is not
+        available (unknown node, no path, no data at ``t``, a time needed, no acceptable
+        derivation); a bad argument still raises. ``kwargs`` are :meth:`relationship`'s."""
+        try:
+            self.relationship(frm, to, t, **kwargs)
+        except (UnknownNodeError, NoPathError, TimelineRangeError, TimeRequiredError,
+                NoAcceptableDerivationError):
+            return False
+        return True
 
     def relationship_latest(
         self,
