@@ -558,3 +558,23 @@ def test_can_relate_is_tf2s_can_transform():
     assert not g.can_relate("map", "odom", 0.5, accept=lambda d: False)
     with pytest.raises(gsv.InvalidTimeError):
         g.can_relate("map", "odom", "soon")
+
+
+def test_a_lookup_outside_the_data_names_its_frames():
+    """tf2 names the frames of a lookup that would extrapolate; the error named only the state
+    variable. Every lane now says which lookup it broke, keeping the error's class and
+    coverage."""
+    g = gsv.BasisGSV("tf", gsv.Transform)
+    odom = gsv.StateVariable("map->odom", gsv.Transform)
+    odom.update_many([0.0, 1.0], gsv.Transform.from_components(np.zeros((2, 3))))
+    g.add_edge("map", "odom", odom)
+    g.add_edge("odom", "laser", gsv.Transform.from_components([1.0, 0.0, 0.0]))
+    for query in (lambda: g.relationship("map", "laser", 1.5),
+                  lambda: g.relationship("map", "laser", 1.5),  # bound by now
+                  lambda: g.relationship("map", "laser", np.array([0.5, 3.0])),
+                  lambda: g.derivation("map", "laser", 1.5),
+                  lambda: g.derivation("map", "laser", 0.5).evaluate(2.0)):
+        with pytest.raises(gsv.TimelineForwardError,
+                           match="^looking up 'map'→'laser': StateVariable 'map->odom': t=") as e:
+            query()
+        assert e.value.coverage == (0.0, 1.0)

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from .._arrays import FloatArray
-from ..errors import GSVError
+from ..errors import GSVError, TimelineRangeError
 from ..graph import DependencyTable, GraphView, Hop
 from ..relations import LinkCore, Relationship, RelationshipCore, TraversabilityCore
 from ..timelines import as_times
@@ -44,7 +44,7 @@ from ._covariance import (
 )
 from ._native import bind_bound, native_enabled
 from ._plan import CHUNK, compile_plan, evaluate_chunked
-from ._sampling import sample_hops
+from ._sampling import in_context, sample_hops
 
 __all__ = [
     "NATIVE_BINDER",
@@ -296,11 +296,14 @@ def python_value(bound: BoundPath, tt: FloatArray | None) -> Relationship:
         elif not uniform_covariances(bound.checked):
             key = None
     rt = bound.relation_type
-    if tt is not None and tt.size > CHUNK:
-        value = evaluate_chunked(rt, bound.plan, tt, bound.table, [], validate)
-    else:
-        value = evaluate_hops(rt, bound.plan, tt, bound.table, None, None, "first", 100_000,
-                              None, validate, bound.pairs)
+    try:
+        if tt is not None and tt.size > CHUNK:
+            value = evaluate_chunked(rt, bound.plan, tt, bound.table, [], validate)
+        else:
+            value = evaluate_hops(rt, bound.plan, tt, bound.table, None, None, "first",
+                                  100_000, None, validate, bound.pairs)
+    except TimelineRangeError as exc:
+        raise in_context(exc, bound.frm, bound.to) from None
     if validate and bound.constant:
         bound.joint_ok = True
     elif validate and key is not None:

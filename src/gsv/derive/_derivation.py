@@ -13,7 +13,13 @@ from typing import Any
 import numpy as np
 
 from .._arrays import BoolArray, FloatArray
-from ..errors import ArgumentTypeError, BatchShapeError, TimeRequiredError, UnknownEdgeError
+from ..errors import (
+    ArgumentTypeError,
+    BatchShapeError,
+    TimelineRangeError,
+    TimeRequiredError,
+    UnknownEdgeError,
+)
 from ..graph import DependencyTable, GraphView, Hop
 from ..relations import Relationship
 from ..timelines import as_times
@@ -21,7 +27,7 @@ from . import _plan
 from ._budget import Budget, compute_budget
 from ._compose import evaluate_hops
 from ._covariance import check_method, data_versions, uniform_covariances
-from ._sampling import latest_common_time
+from ._sampling import in_context, latest_common_time
 
 __all__ = ["Accept", "Derivation", "Utility", "across_times", "budget", "check_derivation"]
 
@@ -67,7 +73,10 @@ class Derivation:
         #: (version key, plan), published as one tuple so concurrent readers never pair a
         #: plan with another version's key; None before the first evaluation
         self._plan: tuple[Any, tuple[Hop, ...]] | None = None
-        self._value, self._predicted = self._eval(t, stamps)
+        try:
+            self._value, self._predicted = self._eval(t, stamps)
+        except TimelineRangeError as exc:
+            raise in_context(exc, frm, to) from None
 
     def _eval(
         self,
@@ -219,6 +228,8 @@ class Derivation:
         :class:`~gsv.NonFiniteError`."""
         try:
             return self._eval(t, self.stamps if t is None else None, method, samples, seed)[0]
+        except TimelineRangeError as exc:
+            raise in_context(exc, self.frm, self.to) from None
         except TimeRequiredError as exc:
             if t is None and self.t is not None:  # say how to evaluate at the query's time
                 raise TimeRequiredError(

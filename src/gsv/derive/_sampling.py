@@ -12,7 +12,17 @@ from ..graph import Hop
 from ..relations import Relationship
 from ..timelines import checked_interpolation
 
-__all__ = ["edge_span", "latest_common_time", "query_shape", "sample_hops"]
+__all__ = ["edge_span", "in_context", "latest_common_time", "query_shape", "sample_hops"]
+
+
+def in_context(exc: TimelineRangeError, frm: Any, to: Any) -> TimelineRangeError:
+    """``exc`` (a hop's timeline without data at the query time) saying which lookup it broke,
+    as tf2 names the frames: the same class, timeline, coverage and times."""
+    prefix = f"looking up {frm!r}→{to!r}: "
+    if str(exc).startswith(prefix):
+        return exc
+    return type(exc)(prefix + str(exc), timeline=exc.timeline, coverage=exc.coverage,
+                     times=exc.times)
 
 
 def sample_hops(
