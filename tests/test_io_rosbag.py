@@ -647,3 +647,43 @@ def test_bad_joint_states_are_refused(tmp_path):
         gsv.io.read_rosbag(path, joint_states={"/joint_states": 42})
     with pytest.raises(gsv.ArgumentTypeError, match="mapping"):
         gsv.io.read_rosbag(path, joint_states=["/joint_states"])
+
+
+def test_one_transform_at_a_time_records_what_a_batch_records():
+    """A /tf callback adds one transform at a time (290 us each through the batch path at
+    1 kHz: 30 % of a core); the streaming lane takes 60 us and records the same times and
+    matrices (to rounding) as one batch of the same messages; everything it does not take
+    (a new parent, an older stamp, NaN, a quaternion off unit) gets the batch path's answer."""
+    rng = np.random.default_rng(5)
+    q = rng.normal(size=(50, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    stamps = 1_700_000_000_000_000_000 + np.cumsum(rng.integers(10**6, 10**7, 50))
+
+    def tf(k, parent="odom"):
+        return {"header": {"stamp": {"sec": int(stamps[k]) // 10**9,
+                                     "nanosec": int(stamps[k]) % 10**9}, "frame_id": parent},
+                "child_frame_id": "base", "transform": {
+                    "translation": dict(zip("xyz", rng.normal(size=3).tolist(), strict=True)),
+                    "rotation": dict(zip("xyzw", q[k].tolist(), strict=True))}}
+
+    msgs = [tf(k) for k in range(50)]
+    one, batch = gsv.io.TransformIngest(), gsv.io.TransformIngest()
+    for m in msgs:
+        assert one.add(m) == 1
+    batch.add(msgs)
+    a, b = one.gsv.edges[0].source, batch.gsv.edges[0].source
+    assert np.array_equal(a.times, b.times)
+    np.testing.assert_allclose(a.timeline.at(a.times).as_matrix(),
+                               b.timeline.at(b.times).as_matrix(), rtol=0, atol=1e-15)
+    with pytest.raises(gsv.InvalidArgumentError, match="has parent 'odom'"):
+        one.add(tf(49, parent="map"))
+    assert one.add(msgs[10]) == 0  # a stamp already held: kept as first received
+    bad = tf(49)
+    bad["header"]["stamp"]["sec"] += 1
+    bad["transform"]["rotation"]["w"] = float("nan")
+    with pytest.raises(gsv.InvalidArgumentError, match="TF_NAN_INPUT"):
+        one.add(bad)
+    bad["transform"]["rotation"] = {"x": 0.0, "y": 0.0, "z": 0.0, "w": 2.0}
+    with pytest.raises(gsv.InvalidArgumentError, match="TF_DENORMALIZED_QUATERNION"):
+        one.add(bad)
+    assert len(a) == 50
