@@ -37,3 +37,19 @@ def test_query_shows_velocity_when_the_derivation_has_a_rate():
     arm = runner.invoke(app, ["query", str(MODELS / "rover_arm.toml"), "A", "D", "--graph",
                               "BGSV4"])
     assert arm.exit_code == 0 and "velocity" not in arm.output
+
+
+def test_query_shows_the_attitude_itself():
+    """The table showed translation, σ and velocity but never the rotation (only --json had
+    the quaternion): a model about alternative derivations of an attitude hid the attitude.
+    It shows roll, pitch, yaw (extrinsic x-y-z, degrees) of the JSON's quaternion."""
+    from scipy.spatial.transform import Rotation
+
+    runner = CliRunner(env={"COLUMNS": "220"})
+    args = ["query", str(MODELS / "rover_arm.toml"), "A", "D", "--graph", "BGSV4"]
+    table = runner.invoke(app, args)
+    assert table.exit_code == 0 and "roll, pitch, yaw (°)" in table.output
+    q = json.loads(runner.invoke(app, [*args, "--json"]).output)["derivations"][0][
+        "quaternion_xyzw"]
+    rpy = Rotation.from_quat(q).as_euler("xyz", degrees=True)
+    assert np.array2string(rpy, precision=4).split()[1] in table.output

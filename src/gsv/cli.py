@@ -744,14 +744,20 @@ def query(
     rt = g.relation_type
     unit = {"Offset": "", "Link": " (bit/s)", "Traversability": " (cost)"}.get(rt.__name__, "")
     moving = any("velocity_m_s" in row for row in rows)  # edges with rates (SPK, CK, ...)
-    cols = ((("translation (m)", "σ position (m)", "σ attitude (°)")
+    cols = ((("translation (m)", "roll, pitch, yaw (°)", "σ position (m)", "σ attitude (°)")
              + (("velocity (m/s)",) if moving else ())) if rt is Transform
             else ("gain (dB)", "σ (dB)") if rt is Gain else (f"value{unit}", "σ"))
     for col in ("rank", "path", *cols, "utility"):
         table.add_column(col)
     for row in rows:
         if rt is Transform:
+            # the attitude itself (extrinsic x-y-z angles: roll, pitch, yaw), not only its σ
+            from scipy.spatial.transform import Rotation
+
+            rpy = (Rotation.from_quat(row["quaternion_xyzw"]).as_euler("xyz", degrees=True)
+                   if "quaternion_xyzw" in row else None)
             cells = [np.array2string(np.asarray(row["translation_m"]), precision=6),
+                     "-" if rpy is None else np.array2string(rpy, precision=4),
                      f"{row['position_sigma_m']:.6g}" if "position_sigma_m" in row else "0",
                      f"{row['attitude_sigma_deg']:.6g}" if "attitude_sigma_deg" in row else "0"]
             if moving:
