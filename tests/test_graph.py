@@ -505,3 +505,25 @@ def test_many_constituents_keep_their_order_and_one_stamp_per_query():
         p._version_key = lambda p=p: calls.append(p)  # type: ignore[method-assign]
     assert c._version_key() == key and float(c.relationship("n0", "n60").value) == 60.0
     assert calls == []
+
+
+def test_a_routes_tied_bottleneck_is_the_same_both_ways():
+    """Two links of 10 bit/s, variances 1 and 100: A→C gave variance 1 and C→A 100 (the
+    prefix products took the first tied hop); Link @ Link takes the larger whatever the order,
+    and so does a derivation now, both ways, at one time and over a batch."""
+    g = gsv.BasisGSV("net", gsv.Link)
+    g.add_edge("A", "B", gsv.Link(10.0, 1.0, symmetric=True))
+    g.add_edge("B", "C", gsv.Link(10.0, 100.0, symmetric=True))
+    g.add_edge("C", "D", gsv.Link(20.0, 400.0, symmetric=True))  # not the bottleneck
+    for a, b in (("A", "C"), ("C", "A"), ("A", "D"), ("D", "A")):
+        assert float(g.relationship(a, b).variance) == 100.0, (a, b)
+    ab = gsv.Link(10.0, 1.0, symmetric=True)
+    bc = gsv.Link(10.0, 100.0, symmetric=True)
+    assert float((ab @ bc).variance) == float((bc.inv() @ ab.inv()).variance) == 100.0
+    s = gsv.StateVariable("up", gsv.Link)
+    s.update_many([0.0, 1.0, 2.0], gsv.Link([5.0, 10.0, 10.0], [9.0, 4.0, 4.0], symmetric=True))
+    h = gsv.BasisGSV("h", gsv.Link)
+    h.add_edge("X", "Y", s)
+    h.add_edge("Y", "Z", gsv.Link(10.0, 1.0, symmetric=True))
+    both = [h.relationship(a, b, [0.0, 1.0, 2.0]).variance for a, b in (("X", "Z"), ("Z", "X"))]
+    assert both[0].tolist() == both[1].tolist() == [9.0, 4.0, 4.0]

@@ -21,7 +21,7 @@ import numpy as np
 
 from .._arrays import FloatArray
 from ..graph import Hop
-from ..relations import Relationship
+from ..relations import LinkCore, Relationship
 from ..relations._core import call_hook
 
 __all__ = ["batch_of", "factors_and_prefix", "is_identity", "path_jacobians", "path_rate"]
@@ -91,7 +91,38 @@ def path_jacobians(
         jac[i] = ji
         if not is_identity(ja, d):
             suffix = ja if suffix is None else suffix @ ja
+    if isinstance(core, LinkCore) and n > 1:
+        jac = _link_ties(jac, hops, stored, factors)
     return jac
+
+
+def _link_ties(
+    jac: list[FloatArray], hops: tuple[Hop, ...], stored: list[Relationship],
+    factors: list[FloatArray],
+) -> list[FloatArray]:
+    """A route's bottleneck on an exact tie of rates, as ``Link @`` chooses it whatever the
+    operand order: the tied hop with the largest variance (the prefix products took the first
+    tied hop: a route's σ depended on the direction it was queried in)."""
+    rates = [np.asarray(f[..., 0]) for f in factors]
+    batch = np.broadcast_shapes(*(r.shape for r in rates))
+    r = np.stack([np.broadcast_to(x, batch) for x in rates])  # (n, *batch)
+    tied = r == np.min(r, axis=0)
+    several = np.sum(tied, axis=0) > 1
+    if not np.any(several):
+        return jac
+    var = np.stack([np.broadcast_to(0.0 if s._cov is None else s._cov[..., 0, 0], batch)
+                    for s in stored])
+    pick = np.argmax(np.where(tied, var, -np.inf), axis=0)  # (the first of equal variances)
+    core = LinkCore()
+    out = []
+    for i, (j, h, s) in enumerate(zip(jac, hops, stored, strict=True)):
+        # the bottleneck's derivative by this hop's stored value: 1 walked forward, the
+        # inverse's (1 for a symmetric link) walked backwards
+        own = (np.ones(batch + (1, 1)) if h.forward
+               else np.broadcast_to(core.inverse_jacobian(s._params), batch + (1, 1)))
+        moved = np.where((pick == i)[..., None, None], own, 0.0)
+        out.append(np.where(several[..., None, None], moved, np.broadcast_to(j, batch + (1, 1))))
+    return out
 
 
 def path_rate(
