@@ -80,7 +80,7 @@ class DeployError(GSVError, ValueError):
 
 @dataclass(frozen=True)
 class SourceStatus:
-    """What a deployment knows of a deployment it follows (:attr:`Deployment.sources`).
+    """What a deployment knows of a deployment it follows (``Deployment.sources``).
 
     ``last_heard``: seconds since the last message from it was accepted (any kind: samples,
     heartbeat, topology, an answer to a query); None: never heard. ``silent``: nothing heard
