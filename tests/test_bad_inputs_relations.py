@@ -5,8 +5,6 @@ builtin a Python programmer expects, with a message saying what was expected and
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from catalogue import Row, check, rows_params
 from scipy.spatial.transform import Rotation
@@ -391,4 +389,4 @@ def test_one_plain_number_builds_what_its_array_builds() -> None:
             assert plain == _made(gsv.Gain, arr(x), **spread_arr), (x, spread)
             cases += 1
     assert cases > 500
-    assert gsv.Gain(1e-300).params.tolist() == [math.log(1e-300)]
+    assert gsv.Gain(1e-300).params.tolist() == [float(np.log(1e-300))]

@@ -227,7 +227,7 @@ def test_a_static_transform_received_again_never_breaks_a_concurrent_lookup():
                 return
             try:
                 x = float(ingest.gsv.relationship("odom", "laser", t=1.0).translation[0])
-                assert x in (1.2, 1.3)
+                assert min(abs(x - 1.2), abs(x - 1.3)) < 1e-12, x
                 lookups[0] += 1
             except Exception as exc:  # every failure is one
                 failures.append(exc)

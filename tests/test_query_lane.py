@@ -530,7 +530,8 @@ def test_latest_takes_the_fast_lane_with_the_derivations_answer(monkeypatch):
         v, t = g.relationship_latest("map", "laser")
         d = g.derivations_latest("map", "laser")[0]
         assert t == d.t == 9.0 + k
-        assert np.array_equal(v.params, d.value.params)
+        # (the compiled kernel against the Python evaluation: equal to rounding)
+        np.testing.assert_allclose(v.params, d.value.params, rtol=1e-12, atol=1e-12)
         odom.update(10.0 + k, gsv.Transform.from_components(rng.normal(size=3)))
     calls: list[int] = []
     monkeypatch.setattr(type(g), "derivations_latest",

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any, ClassVar
 
 import numpy as np
@@ -66,7 +65,8 @@ class Gain(AdditiveScalar):
             )
         one = plain_float(gain)
         if one is not None and one > 0.0:  # one plain ratio (fast lane)
-            self._init_log(math.log(one), log_variance, db_std)
+            # (np.log: the array path's logarithm, so both lanes give the same number)
+            self._init_log(float(np.log(one)), log_variance, db_std)
             return
         g = as_float_array(gain, "Gain")
         check_finite(g, "Gain")
