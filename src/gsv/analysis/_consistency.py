@@ -79,6 +79,26 @@ def chi2_sf(x: Any, dof: int) -> Any:
     return chdtrc(dof, np.maximum(x, 0.0))
 
 
+#: A residual beyond this (times the values' scale, at least 1) outside the range of its
+#: covariance is a disagreement of exactly known directions.
+EXACT_ATOL = 1e-12
+
+
+def unexplained(cls: type[Relationship], r: FloatArray, cov: FloatArray, cov_pinv: FloatArray,
+                params: FloatArray) -> Any:
+    """Where residuals ``r`` lie outside the range of their covariance ``cov`` (``cov_pinv``
+    its pseudo-inverse) beyond round-off at the values' scale (``params``): no uncertainty
+    explains them, a certain disagreement. For a curved type (its own ``difference``: a pose)
+    only when at least half of the residual lies there: the second order of the other errors
+    leaks a little outside their first-order range."""
+    outside = r - (cov @ (cov_pinv @ r[..., None]))[..., 0]
+    scale = max(1.0, float(np.max(np.abs(params)))) if params.size else 1.0
+    tol: Any = EXACT_ATOL * scale
+    if type(cls.core).difference is not RelationshipCore.difference:
+        tol = np.maximum(tol, 0.5 * np.linalg.norm(r, axis=-1))
+    return np.linalg.norm(outside, axis=-1) > tol
+
+
 def check_paths_agree(cls: type[Relationship], what: str) -> None:
     """Refuse ``what`` (fusion, a loop check) for a type whose paths are different routes,
     not estimates of one relationship (``core.paths_agree`` False: Link, Traversability)."""
@@ -110,12 +130,7 @@ def loop_residual(gsv: GraphView, start: str, hops: tuple[Hop, ...], t: Any = No
     # pseudo-inverse dropped it: 0.5° of exactly known attitudes scored d² 0.25); for a pose,
     # only when at least half of the residual lies there, as in fusion (the second order of
     # the other errors leaks a little outside)
-    outside = r - (cov @ (cinv @ r[..., None]))[..., 0]
-    scale = max(1.0, float(np.max(np.abs(v._params)))) if v._params.size else 1.0
-    tol = 1e-12 * scale
-    if type(cls.core).difference is not RelationshipCore.difference:
-        tol = np.maximum(tol, 0.5 * np.linalg.norm(r, axis=-1))
-    m2 = np.where(np.linalg.norm(outside, axis=-1) > tol, np.inf, m2)
+    m2 = np.where(unexplained(cls, r, cov, cinv, v._params), np.inf, m2)
     pv = chi2_sf(m2, max(rank, 1)) if rank else np.where(np.abs(m2) > 0, 0.0, 1.0)
     if rank == 0:
         exact = np.all(np.abs(r) < 1e-9, axis=-1)

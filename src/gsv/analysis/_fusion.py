@@ -13,18 +13,18 @@ from .._arrays import FloatArray
 from ..derive import Derivation, check_derivation, format_value, linearize
 from ..errors import ArgumentTypeError, InvalidArgumentError
 from ..graph import Edge, joint_covariance
-from ..relations import Relationship, RelationshipCore
+from ..relations import Relationship
 from ..relations._checks import scaled_pinv, scaled_rank
 from ..timelines import as_times
 from ._alpha import check_alpha
-from ._consistency import check_paths_agree, chi2_sf
+from ._consistency import EXACT_ATOL, check_paths_agree, chi2_sf, unexplained
 
 __all__ = ["FUSE_EXACT_ATOL", "Fusion", "fuse"]
 
 
 #: A residual of fused derivations beyond this (times the values' scale, at least 1) where their
 #: covariance is zero is a disagreement of exactly known estimates: chi² = inf.
-FUSE_EXACT_ATOL = 1e-12
+FUSE_EXACT_ATOL = EXACT_ATOL
 
 
 @dataclass
@@ -159,12 +159,7 @@ def fuse(derivations: list[Derivation], t: Any = None) -> Fusion:
     # disagree, chi² = inf. For a curved type (a pose), the second order of shared edges'
     # errors also falls outside the first-order range (several paths through one loop): only
     # a miss of at least half the residual counts there.
-    outside = resid - (t_mat @ (t_inv @ resid[..., None]))[..., 0]
-    scale = max(1.0, float(np.max(np.abs(ref_params)))) if ref_params.size else 1.0
-    tol = FUSE_EXACT_ATOL * scale
-    if type(cls.core).difference is not RelationshipCore.difference:
-        tol = np.maximum(tol, 0.5 * np.linalg.norm(resid, axis=-1))
-    chi = np.where(np.linalg.norm(outside, axis=-1) > tol, np.inf, chi)
+    chi = np.where(unexplained(cls, resid, t_mat, t_inv, ref_params), np.inf, chi)
     if coords is not None:  # back to the tangent coordinates
         delta = (c_inv @ delta[..., None])[..., 0]
         p = c_inv @ p @ np.swapaxes(c_inv, -1, -2)

@@ -51,6 +51,7 @@ __all__ = [
     "BoundPath",
     "evaluate_bound",
     "evaluate_bound_at",
+    "fixed_value",
     "python_value",
     "ranks_by_builtin_default",
 ]
@@ -200,11 +201,9 @@ def evaluate_bound_at(bound: BoundPath, t: float) -> Relationship:
         # every hop constant: the path has one value at every time (a sensor-to-sensor lookup
         # through static frames), computed once (a time is still checked as a derivation
         # checks it)
-        if bound.fixed is None:
-            bound.fixed = python_value(bound, None)
         if not math.isfinite(t):
             as_times(t, bound.what)  # its error
-        return bound.fixed
+        return fixed_value(bound)
     native = bound.native
     if native is not None and native_enabled() and (
             not bound.has_deps or _joint_known(bound) or _joint_at(bound, t)):
@@ -215,6 +214,14 @@ def evaluate_bound_at(bound: BoundPath, t: float) -> Relationship:
                 return _wrap_native(bound, native, got[0], got[1], t, snaps)
             return _wrap_native(bound, native, got, None, t, snaps)
     return python_value(bound, as_times(t, bound.what))
+
+
+def fixed_value(bound: BoundPath) -> Relationship:
+    """The one value of a path of constants, composed on first use and kept with the bound
+    path (for this version of the graph)."""
+    if bound.fixed is None:
+        bound.fixed = python_value(bound, None)
+    return bound.fixed
 
 
 def _kernel(bound: BoundPath, tt: FloatArray) -> Any:

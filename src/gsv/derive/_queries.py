@@ -55,7 +55,7 @@ from ._bound import (
     BoundPath,
     evaluate_bound,
     evaluate_bound_at,
-    python_value,
+    fixed_value,
     ranks_by_builtin_default,
 )
 from ._covariance import check_method
@@ -174,8 +174,7 @@ class DerivationQueries(Generic[R]):
                 return evaluate_bound(bound, as_times(t, bound.what))  # type: ignore[return-value]
             if bound is not None and bound.all_constant:
                 # one candidate, nothing to arbitrate: its value, kept for the next queries
-                bound.fixed = python_value(bound, None)
-                return bound.fixed  # type: ignore[return-value]
+                return fixed_value(bound)  # type: ignore[return-value]
         best = self.derivations(
             frm, to, t, n=1, accept=accept, utility=utility, max_paths=max_paths, **hints
         )[0]
@@ -354,9 +353,7 @@ class DerivationQueries(Generic[R]):
             if bound is not None:
                 t = latest_common_time(bound.hops)
                 if t is None:  # constants only: their one value, at no time
-                    if bound.fixed is None:
-                        bound.fixed = python_value(bound, None)
-                    return bound.fixed, None
+                    return fixed_value(bound), None
                 return evaluate_bound_at(bound, float(t)), float(t)
         d = self.derivations_latest(
             frm, to, 1, accept, utility, per_edge=per_edge, max_paths=max_paths

@@ -296,8 +296,9 @@ class TransformIngest:
 
     def _one(self, row: tuple[int, str, str, tuple[float, ...]]) -> int | None:
         """The streaming lane (one /tf transform of a known dynamic frame, same parent, a newer
-        stamp, valid): its matrix in Python floats and one ``update``, about 40 µs instead of
-        300; None for anything else (the general path decides, with its messages)."""
+        stamp, valid): its quaternion normalized, one pose made by ``from_components``' one-pose
+        lane and one ``update`` (60 µs instead of 300); None for anything else (the general
+        path decides, with its messages)."""
         ns, parent, child, vals = row
         frame = self._frames.get(child)
         if (frame is None or frame.static or frame.sv is None or frame.parent != parent
@@ -308,20 +309,15 @@ class TransformIngest:
         n2 = x * x + y * y + z * z + w * w
         if not abs(n2 - 1.0) < QUATERNION_TOLERANCE:
             return None
-        n = math.sqrt(n2)
-        x, y, z, w = x / n, y / n, z / n, w / n
-        m = np.array([
-            [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w), tx],
-            [2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * w), ty],
-            [2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y), tz],
-            [0.0, 0.0, 0.0, 1.0]])
+        n = math.sqrt(n2)  # (normalized as tf2 does: from_components' one-pose lane then)
+        value = Transform.from_components([tx, ty, tz], [x / n, y / n, z / n, w / n])
         d = ns - self.epoch_ns  # stamp_seconds' arithmetic on one Python int
         if abs(d) > 2**53:
             whole, part = divmod(d, 1_000_000_000)
             t = float(whole) + part / 1e9
         else:
             t = d / 1e9
-        frame.sv.update(t, trusted(m))
+        frame.sv.update(t, value)
         frame.last_ns = ns
         return 1
 
