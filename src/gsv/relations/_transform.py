@@ -618,14 +618,11 @@ def pose_uncertainty_to_xi(
     so ``Σ_xi = N diag(P, Q) Nᵀ`` with ``N = [[I, hat(t)], [0, I]]``. None when all zero."""
     p = _block(position_std, position_covariance, batch, "position", "m")
     q = _block(attitude_std, attitude_covariance, batch, "attitude", "rad")
-    h = _se3.hat(np.broadcast_to(t, batch + (3,)))
-    out = np.zeros(batch + (6, 6))
+    errors = np.zeros(batch + (6, 6))  # diag(P, Q), moved to the lever arm t
+    errors[..., :3, :3] = p
+    errors[..., 3:, 3:] = q
     with np.errstate(over="ignore", invalid="ignore"):
-        hq = h @ q
-        out[..., :3, :3] = p + hq @ np.swapaxes(h, -1, -2)
-    out[..., :3, 3:] = hq
-    out[..., 3:, :3] = np.swapaxes(hq, -1, -2)
-    out[..., 3:, 3:] = q
+        out = _moved_covariance(errors, np.broadcast_to(t, batch + (3,)))
     if not np.any(out):
         return None
     out = 0.5 * out + 0.5 * np.swapaxes(out, -1, -2)  # (no overflow near the float range)
