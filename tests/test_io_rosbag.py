@@ -12,6 +12,8 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 import gsv
@@ -158,26 +160,52 @@ def test_bag_equals_tf2_live(tmp_path):
     assert compare(g, data["lookups"]) <= 1e-9
 
 
+def _as_dicts(m):
+    return [{"header": {"stamp": {"sec": d["ns"] // 10**9, "nanosec": d["ns"] % 10**9},
+                        "frame_id": d["frame_id"]},
+             "child_frame_id": d["child_frame_id"],
+             "transform": {"translation": dict(zip("xyz", d["translation"], strict=True)),
+                           "rotation": dict(zip("xyzw", d["quat"], strict=True))}}
+            for d in m["transforms"]]
+
+
 def test_ingest_equals_tf2_fixture(reference):
     """The same messages fed live to TransformIngest (one TFMessage at a time, dicts shaped
-    like TransformStamped) give tf2's answers too, except the re-parented frame (refused live:
-    gsv keeps one parent per frame there)."""
+    like TransformStamped) give tf2's answers too, the re-parented frame included (obj:
+    parent tool, then world, then tool again; each episode an edge, the old parent's last
+    value held until the new parent's first message)."""
     ingest = gsv.io.TransformIngest()
     for m in reference["messages"]:
-        msgs = [{"header": {"stamp": {"sec": d["ns"] // 10**9, "nanosec": d["ns"] % 10**9},
-                            "frame_id": d["frame_id"]},
-                 "child_frame_id": d["child_frame_id"],
-                 "transform": {"translation": dict(zip("xyz", d["translation"], strict=True)),
-                               "rotation": dict(zip("xyzw", d["quat"], strict=True))}}
-                for d in m["transforms"] if d["child_frame_id"] != "obj"]
-        ingest.add({"transforms": msgs}, static=m["topic"] == "/tf_static")
-    lookups = [q for q in reference["lookups"] if "obj" not in (q["frm"], q["to"])]
-    assert compare(ingest.gsv, lookups) <= 1e-9
+        ingest.add({"transforms": _as_dicts(m)}, static=m["topic"] == "/tf_static")
+    assert compare(ingest.gsv, reference["lookups"]) <= 1e-9
+    obj = sorted(e.source.name for e in ingest.gsv.edges if e.to == "obj")
+    assert obj == ["tf:tool->obj", "tf:tool->obj#2", "tf:world->obj"]
+    # the latest value (tf2's Time(0)) goes through the current parent
+    d = ingest.gsv.derivations_latest("world", "obj")[0]
+    names = [getattr(h.edge.source, "name", None) for h in d.hops]
+    assert "tf:tool->obj#2" in names and "tf:tool->obj" not in names
+    value, t = ingest.gsv.relationship_latest("world", "obj")
+    assert t == d.t
+    assert np.allclose(value.as_matrix(), d.value.as_matrix(), atol=1e-12)
 
 
-def test_ingest_objects_and_reparent_refused():
+def test_ingest_of_the_fixture_in_one_batch_equals_tf2(reference):
+    """All dynamic messages in one call (a bag's worth): the runs of one parent are taken in
+    arrival order, as the messages would be one by one."""
+    ingest = gsv.io.TransformIngest()
+    static = [m for m in reference["messages"] if m["topic"] == "/tf_static"]
+    for m in static:
+        ingest.add({"transforms": _as_dicts(m)}, static=True)
+    ingest.add({"transforms": [d for m in reference["messages"] if m not in static
+                               for d in _as_dicts(m)]})
+    assert compare(ingest.gsv, reference["lookups"]) <= 1e-9
+
+
+def test_ingest_objects_and_a_new_parent_live():
     """Attribute-shaped messages (ROS 1 secs/nsecs), edges created on first sight, one
-    update_many per edge and batch; a new parent for a frame is refused, changing nothing."""
+    update_many per edge and batch; a new parent for a frame (tf2 re-parents) starts an
+    episode: a second edge, the old one holding its last value until 1 ns before the new
+    parent's first message, also when the change comes within one batch."""
     def ts(sec, parent, child, x):
         return SimpleNamespace(
             header=SimpleNamespace(stamp=SimpleNamespace(secs=sec, nsecs=0), frame_id=parent),
@@ -185,18 +213,142 @@ def test_ingest_objects_and_reparent_refused():
             transform=SimpleNamespace(translation=SimpleNamespace(x=x, y=0.0, z=0.0),
                                       rotation=SimpleNamespace(x=0.0, y=0.0, z=0.0, w=1.0)))
     ingest = gsv.io.TransformIngest()
+    g = ingest.gsv
     assert ingest.add(SimpleNamespace(transforms=[ts(1, "a", "b", 1.0), ts(3, "a", "b", 3.0),
                                                   ts(2, "b", "c", 5.0)])) == 3
     assert ingest.add([ts(2, "a", "b", 2.0), ts(2, "a", "b", 9.0), ts(3, "a", "b", 9.0)]) == 1
-    assert ingest.gsv.relationship("a", "b", t=2.5).translation[0] == pytest.approx(2.5)
-    before = len(ingest.gsv.edges)
-    with pytest.raises(gsv.InvalidArgumentError, match="one parent per frame"):
-        ingest.add([ts(4, "a", "d", 0.0), ts(4, "a", "c", 0.0)])
-    assert len(ingest.gsv.edges) == before
+    assert g.relationship("a", "b", t=2.5).translation[0] == pytest.approx(2.5)
+    ingest.add([ts(10, "a", "b", 3.0)])  # b held at x = 3 from 3 s on
+    # c: parent b, then a from t=4 (one batch: b's last message, then a's two)
+    assert ingest.add([ts(3, "b", "c", 6.0), ts(4, "a", "c", 10.0), ts(6, "a", "c", 12.0)]) == 3
+    assert sorted(e.source.name for e in g.edges if e.to == "c") == ["tf:a->c", "tf:b->c"]
+    assert g.relationship("b", "c", t=2.5).translation[0] == pytest.approx(5.5)
+    assert g.relationship("a", "c", t=5.0).translation[0] == pytest.approx(11.0)
+    # between b's last message (3 s) and a's first (4 s) tf2 holds b's: a->b->c at 3 s there
+    assert g.relationship("a", "c", t=3.5).translation[0] == pytest.approx(3.0 + 6.0)
+    # at 4 s c's parent is a: b -> c is b -> a -> c (the old edge ends 1 ns before)
+    assert g.relationship("b", "c", t=4.0).translation[0] == pytest.approx(10.0 - 3.0)
+    # back to b: a third episode (its own edge: b's first one must not interpolate across)
+    ingest.add([ts(8, "b", "c", 1.0), ts(9, "b", "c", 2.0)])
+    assert sorted(e.source.name for e in g.edges if e.to == "c") == [
+        "tf:a->c", "tf:b->c", "tf:b->c#2"]
+    assert g.relationship("a", "c", t=7.0).translation[0] == pytest.approx(12.0)  # a held
+    ts_ = np.array([2.5, 5.0, 8.5])
+    got = g.relationship("a", "c", t=ts_, per_time=True).translation[:, 0]
+    assert got == pytest.approx([2.5 + 5.5, 11.0, 3.0 + 1.5])
+    assert g.relationship_latest("b", "c")[1] == 9.0
     with pytest.raises(gsv.ArgumentTypeError, match="TransformStamped"):
         ingest.add([{"header": {}}])
     with pytest.raises(gsv.InvalidArgumentError, match="TF_NAN_INPUT"):
         ingest.add([ts(5, "a", "b", float("nan"))])
+
+
+def test_a_late_message_of_another_parent_inside_an_episode_is_refused_changing_nothing():
+    """A late message stamped inside an episode of another parent (tf2 would insert it, so
+    that the parent changes twice there) is refused before anything of its call is recorded,
+    or dropped and counted with invalid='skip'; a late message of the episode's own parent,
+    also one the next parent's first message overtook, is recorded (and its value held)."""
+    def at(t, parent, x):
+        return _tf_msg(parent, "c", x, sec=int(t), nanosec=round((t % 1) * 1e9))
+    for invalid in ("raise", "skip"):
+        ingest = gsv.io.TransformIngest(invalid=invalid)
+        g = ingest.gsv
+        ingest.add([at(1, "a", 1.0), at(2, "a", 2.0), at(4, "b", 4.0), at(5, "b", 5.0)])
+        ingest.add([at(3, "a", 3.0)])  # overtaken by b's first: a's, held from 3 s to 4 s
+        assert g.relationship("a", "c", t=3.5).translation[0] == pytest.approx(3.0)
+        assert g.relationship("b", "c", t=4.5).translation[0] == pytest.approx(4.5)
+        versions = [e.source.version for e in g.edges if e.to == "c"]
+        late = [_tf_msg("x", "d", 1.0), at(1.5, "b", 9.0)]
+        if invalid == "raise":
+            with pytest.raises(gsv.InvalidArgumentError,
+                               match=r"'c'.*parent 'b' stamped 1500000000 ns.*parent is 'a'"):
+                ingest.add(late)
+            assert "d" not in g.nodes
+        else:
+            assert ingest.add(late) == 1 and ingest.skipped == 1
+            assert "d" in g.nodes
+        assert [e.source.version for e in g.edges if e.to == "c"] == versions
+        assert g.relationship("a", "c", t=1.5).translation[0] == pytest.approx(1.5)
+
+
+def test_episodes_older_than_the_window_leave_the_graph():
+    """With window (tf2's cache time) an object picked and placed 200 times keeps the
+    episodes of its last window seconds, not 200 edges."""
+    ingest = gsv.io.TransformIngest(window=5.0)
+    for k in range(200):
+        parent = ("table", "gripper")[k % 2]
+        ingest.add([_tf_msg(parent, "obj", float(k), sec=k, nanosec=0),
+                    _tf_msg(parent, "obj", float(k), sec=k, nanosec=500_000_000)])
+    edges = [e for e in ingest.gsv.edges if e.to == "obj"]
+    assert 5 <= len(edges) <= 8
+    assert ingest.gsv.relationship("gripper", "obj", t=199.25).translation[0] == 199.0
+
+
+class _TimeCache:
+    """tf2's TimeCache for one child frame, as a reference (cache.cpp, getData): records
+    sorted by stamp, the first of a stamp kept; between two records interpolated when they
+    share a parent, else the older one held; outside them, no answer."""
+
+    def __init__(self):
+        self.records: dict[int, tuple[str, float]] = {}
+
+    def insert(self, ns, parent, x):
+        self.records.setdefault(ns, (parent, x))
+
+    def parent_x(self, ns):
+        stamps = sorted(self.records)
+        if not stamps or ns < stamps[0] or ns > stamps[-1]:
+            return None
+        k = int(np.searchsorted(stamps, ns, "right")) - 1
+        (p1, x1) = self.records[stamps[k]]
+        if stamps[k] == ns or k + 1 == len(stamps):
+            return p1, x1
+        (p2, x2) = self.records[stamps[k + 1]]
+        if p1 != p2:
+            return p1, x1
+        f = (ns - stamps[k]) / (stamps[k + 1] - stamps[k])
+        return p1, x1 + f * (x2 - x1)
+
+
+@given(st.lists(st.sampled_from(["a", "b", "a", "a", "b", "b"]), min_size=2, max_size=14),
+       st.lists(st.integers(0, 12), max_size=6), st.integers(0, 2**32 - 1))
+@settings(max_examples=40, deadline=None)
+def test_live_reparenting_against_tf2s_time_cache(parents, swaps, seed):
+    """A frame c whose parent changes between a and b (a -> b static), its messages one by
+    one in an order with some overtaking: every message that gsv records gives tf2's answer
+    at every stamp and between them; a refused one changes nothing and is left out of the
+    reference too."""
+    rng = np.random.default_rng(seed)
+    stamps = np.cumsum(rng.integers(1, 4, len(parents))) * 250_000_000
+    msgs = [(int(ns), p, float(rng.normal())) for ns, p in zip(stamps, parents, strict=True)]
+    for k in swaps:  # overtaking: message k+1 arrives before message k
+        if k + 1 < len(msgs):
+            msgs[k], msgs[k + 1] = msgs[k + 1], msgs[k]
+    ingest = gsv.io.TransformIngest()
+    ingest.add([_tf_msg("a", "b", 7.0)], static=True)
+    ref = _TimeCache()
+    for ns, p, x in msgs:
+        m = _tf_msg(p, "c", x, sec=ns // 10**9, nanosec=ns % 10**9)
+        before = [(e.frm, getattr(e.source, "version", 0)) for e in ingest.gsv.edges]
+        try:
+            ingest.add([m])
+        except gsv.InvalidArgumentError as e:
+            assert "arrived after newer ones" in str(e)
+            assert [(e.frm, getattr(e.source, "version", 0))
+                    for e in ingest.gsv.edges] == before
+            continue
+        ref.insert(ns, p, x)
+    probes = sorted(set(stamps.tolist()) | set((stamps[:-1] + stamps[1:]) // 2) | {
+        int(stamps[0]) - 1, int(stamps[-1]) + 1})
+    for ns in probes:
+        want = ref.parent_x(ns)
+        t = ns / 1e9  # the ingest's seconds, correctly rounded
+        if want is None:
+            assert not ingest.gsv.can_relate("a", "c", t)
+            continue
+        x = want[1] + (7.0 if want[0] == "b" else 0.0)
+        assert ingest.gsv.relationship("a", "c", t).translation[0] == pytest.approx(
+            x, abs=1e-9), (ns, want)
 
 
 def _tf_msg(parent, child, x, sec=1, nanosec=0):
@@ -204,6 +356,44 @@ def _tf_msg(parent, child, x, sec=1, nanosec=0):
             "child_frame_id": child, "transform": {
                 "translation": {"x": x, "y": 0.0, "z": 0.0},
                 "rotation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}}
+
+
+def test_a_tfmessage_of_many_frames_streams_each_and_stays_all_or_nothing():
+    """A TFMessage of several frames (a robot's /tf at 100 Hz) took the batch path per
+    frame (4 ms for 10 transforms); each transform that extends its frame now takes the
+    streaming lane (0.9 ms): the same samples as one batch per frame, and a message with one
+    invalid transform still records none of them."""
+    rng = np.random.default_rng(3)
+    chain = [("base", "f0"), ("f0", "f1"), ("f1", "f2")]
+    q = rng.normal(size=(40, 3, 4))
+    q /= np.linalg.norm(q, axis=2, keepdims=True)
+
+    def tf(k, j):
+        parent, child = chain[j]
+        return {"header": {"stamp": {"sec": k, "nanosec": 0}, "frame_id": parent},
+                "child_frame_id": child, "transform": {
+                    "translation": dict(zip("xyz", rng.normal(size=3).tolist(), strict=True)),
+                    "rotation": dict(zip("xyzw", q[k, j].tolist(), strict=True))}}
+
+    msgs = [[tf(k, j) for j in range(3)] for k in range(40)]
+    live, batch = gsv.io.TransformIngest(), gsv.io.TransformIngest()
+    for m in msgs:
+        assert live.add({"transforms": m}) == 3
+    for j in range(3):
+        batch.add([m[j] for m in msgs])
+    for a, b in zip(live.gsv.edges, batch.gsv.edges, strict=True):
+        assert a.source.name == b.source.name and np.array_equal(a.source.times,
+                                                                 b.source.times)
+        np.testing.assert_allclose(a.source.timeline.at(a.source.times).as_matrix(),
+                                   b.source.timeline.at(b.source.times).as_matrix(),
+                                   rtol=0, atol=1e-15)
+    bad = [tf(40 - 1, j) for j in range(3)]
+    for j, m in enumerate(bad):
+        m["header"]["stamp"]["sec"] = 50 + j
+    bad[2]["transform"]["rotation"]["w"] = float("nan")
+    with pytest.raises(gsv.InvalidArgumentError, match="TF_NAN_INPUT"):
+        live.add({"transforms": bad})
+    assert [len(e.source) for e in live.gsv.edges] == [40, 40, 40]
 
 
 def test_a_static_transform_received_again_never_breaks_a_concurrent_lookup():
@@ -246,14 +436,12 @@ def test_a_static_transform_received_again_never_breaks_a_concurrent_lookup():
 
 
 def test_a_frame_whose_edge_was_removed_is_new_again():
-    """The refusal of a second parent says to remove the edge first; the ingest kept the
-    removed edge's frame, refused the new parent still, and recorded the old parent's next
-    message into the orphaned state variable (lookups then found no path)."""
+    """The ingest kept a removed edge's frame and recorded its parent's next message into
+    the orphaned state variable (lookups then found no path); the frame is now new again.
+    A new parent at a later stamp is an episode beside the old edge, no removal needed."""
     ingest = gsv.io.TransformIngest()
     ingest.add([_tf_msg("odom", "base", 1.0, sec=1)])
     ingest.add([_tf_msg("base", "cam", 0.5)], static=True)
-    with pytest.raises(gsv.InvalidArgumentError, match="remove the edge first"):
-        ingest.add([_tf_msg("map", "base", 2.0, sec=2)])
     g = ingest.gsv
     g.remove_edge(next(e for e in g.edges if e.to == "base"))
     assert ingest.add([_tf_msg("map", "base", 2.0, sec=2)]) == 1
@@ -261,6 +449,11 @@ def test_a_frame_whose_edge_was_removed_is_new_again():
     g.remove_edge(next(e for e in g.edges if e.to == "cam"))
     assert ingest.add([_tf_msg("base", "cam", 0.7)], static=True) == 1
     assert float(g.relationship("map", "cam", t=2.0).translation[0]) == 2.7
+    # a static frame's new parent replaces the old one (tf2's StaticCache keeps the latest)
+    assert ingest.add([_tf_msg("map", "cam", 0.1)], static=True) == 1
+    assert [e.frm for e in g.edges if e.to == "cam"] == ["map"]
+    assert ingest.add([_tf_msg("odom", "base", 3.0, sec=3)]) == 1  # an episode, beside map's
+    assert sorted(e.frm for e in g.edges if e.to == "base") == ["map", "odom"]
 
 
 def test_ingest_seconds_of_one_unix_stamp_and_its_window():
@@ -675,8 +868,12 @@ def test_one_transform_at_a_time_records_what_a_batch_records():
     assert np.array_equal(a.times, b.times)
     np.testing.assert_allclose(a.timeline.at(a.times).as_matrix(),
                                b.timeline.at(b.times).as_matrix(), rtol=0, atol=1e-15)
-    with pytest.raises(gsv.InvalidArgumentError, match="has parent 'odom'"):
-        one.add(tf(49, parent="map"))
+    assert one.add(tf(49, parent="map")) == 0  # a stamp held: a repeat, whatever its parent
+    between = tf(48, parent="map")  # between two held stamps, inside odom's episode
+    mid = (int(stamps[47]) + int(stamps[48])) // 2
+    between["header"]["stamp"] = {"sec": mid // 10**9, "nanosec": mid % 10**9}
+    with pytest.raises(gsv.InvalidArgumentError, match="parent 'map' stamped .* is 'odom'"):
+        one.add(between)
     assert one.add(msgs[10]) == 0  # a stamp already held: kept as first received
     bad = tf(49)
     bad["header"]["stamp"]["sec"] += 1

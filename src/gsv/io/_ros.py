@@ -15,10 +15,20 @@ The rules are tf2's (geometry2 0.7.6, ``tf2/src/buffer_core.cpp`` and ``cache.cp
 - a second message for the same child frame and stamp is ignored (tf2's ``TF_REPEATED_DATA``:
   the first one received stays); older stamps are inserted in time order;
 - a child's first message makes it static or dynamic for good, as tf2 allocates its cache: the
-  latest message for a static child replaces the previous one whatever its stamp and topic; a
-  dynamic child takes every message (``/tf_static`` ones too) as a sample at its stamp.
+  latest message for a static child replaces the previous one whatever its stamp, topic and
+  parent; a dynamic child takes every message (``/tf_static`` ones too) as a sample at its
+  stamp;
+- a dynamic child re-parented (a message with a new parent, stamped after the child's latest)
+  gets a new edge from that parent, an *episode*; the previous episode's last value is held
+  until 1 ns before the new parent's first message (one sample added there), as tf2's
+  ``TimeCache::getData`` holds the older record between records of different parents. A late
+  message goes to the episode whose span holds its stamp; one naming another parent than
+  that episode's (tf2 would insert it, changing the parent twice) raises, or is skipped with
+  ``invalid="skip"``, unless its stamp is held already (a repeat, ignored).
 
-Unlike tf2 (whose cache keeps ``cache_time``, 10 s by default) the whole history is kept.
+Unlike tf2 (whose cache keeps ``cache_time``, 10 s by default) the whole history is kept
+unless ``window`` is given (then also episodes older than the window leave the graph at the
+next change of parent).
 Stamps become float seconds ``(stamp_ns - epoch_ns) / 1e9``, correctly rounded within 2**53 ns
 (104 days) of the epoch, so a query at ``15.0`` or ``0.29`` finds the sample stamped there: with
 today's Unix stamps (~1.7e9 s, where float64 resolves ~0.24 us) pass an ``epoch_ns`` near the
@@ -28,8 +38,8 @@ data to keep nanoseconds.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
@@ -145,19 +155,22 @@ def transform_fields(msg: Any) -> tuple[int, str, str, tuple[float, ...]]:
     return ns, parent, child, vals
 
 
-def invalid_reason(parent: str, child: str, vals: FloatArray) -> str | None:
-    """Why tf2 would drop this transform (None if it takes it)."""
+def invalid_reason(parent: str, child: str, vals: Sequence[float] | FloatArray) -> str | None:
+    """Why tf2 would drop this transform (None if it takes it); ``vals`` its seven numbers
+    (checked one by one: for one message, faster than numpy)."""
     if not child:
         return "child_frame_id is empty (tf2: TF_NO_CHILD_FRAME_ID)"
     if not parent:
         return "header.frame_id is empty (tf2: TF_NO_FRAME_ID)"
     if parent == child:
         return f"frame_id and child_frame_id are both {child!r} (tf2: TF_SELF_TRANSFORM)"
-    if not np.all(np.isfinite(vals)):
-        return f"a NaN or infinite number in the transform {vals.tolist()} (tf2: TF_NAN_INPUT)"
-    n2 = float(vals[3:] @ vals[3:])
+    numbers = [float(v) for v in vals]
+    if not all(math.isfinite(v) for v in numbers):
+        return f"a NaN or infinite number in the transform {numbers} (tf2: TF_NAN_INPUT)"
+    x, y, z, w = numbers[3:]
+    n2 = x * x + y * y + z * z + w * w
     if not abs(n2 - 1.0) < QUATERNION_TOLERANCE:
-        return (f"quaternion (x, y, z, w) = {vals[3:].tolist()} is not unit (squared norm "
+        return (f"quaternion (x, y, z, w) = {numbers[3:]} is not unit (squared norm "
                 f"{n2:.6g}; tf2 accepts within {QUATERNION_TOLERANCE:g}: "
                 "TF_DENORMALIZED_QUATERNION)")
     return None
@@ -192,13 +205,34 @@ def first_per_stamp(ns: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
 
 @dataclass
 class _Frame:
-    """What the ingest knows of one child frame: static or not, its parent and edge."""
+    """What the ingest knows of one child frame: static or not, its parent and edge; for a
+    dynamic frame, one *episode* of its parent (the frame re-parented live gets a new one)."""
 
     static: bool
     parent: str
     edge: Edge
     sv: StateVariable[Transform] | None = None
-    last_ns: int = -(2**63)
+    last_ns: int = -(2**63)  # the latest stamp received (of this episode)
+    first_ns: int = 2**63 - 1  # the earliest
+    #: the episodes before this one, oldest first (only the current episode holds them)
+    past: list[_Frame] = field(default_factory=list)
+    #: the held sample's time (this episode's last value held until 1 ns before the next
+    #: parent's first message, as tf2's TimeCache::getData holds it): None while current
+    held: float | None = None
+
+    def episodes(self) -> list[_Frame]:
+        return [*self.past, self]
+
+
+@dataclass
+class _Step:
+    """One change the ingest makes to a dynamic frame, planned before any is made."""
+
+    kind: Literal["new", "append", "late"]
+    parent: str
+    ns: np.ndarray[Any, Any]
+    vals: FloatArray
+    episode: int = -1  # for "late": the index in the frame's episodes
 
 
 class TransformIngest:
@@ -213,6 +247,14 @@ class TransformIngest:
     1
     >>> ingest.gsv.relationship("map", "base", t=1.0).translation.tolist()
     [1.0, 0.0, 0.0]
+
+    A dynamic frame whose messages name a new parent (tf2 re-parents) gets a new edge from
+    that parent, an *episode*, beside the old one: each answers where tf2 would use it (the
+    old one up to 1 ns before the new parent's first message, holding its last value there
+    with one added sample; the new one from that message on), so queries before the change
+    still go through the old parent. A query over many times across a change needs
+    ``per_time=True``; the latest value follows the current parent. With ``window``,
+    episodes older than the window leave the graph at the next change of parent.
     """
 
     def __init__(self, gsv: BasisGSV[Transform] | None = None, *, name: str = "tf",
@@ -244,6 +286,7 @@ class TransformIngest:
         self.window = window
         self.skipped = 0
         self._frames: dict[str, _Frame] = {}
+        self._labels: dict[str, int] = {}  # state variable names made, with their counts
 
     def seconds(self, ns: Any) -> FloatArray:
         """Float seconds of integer nanosecond stamps: ``(ns - epoch_ns) / 1e9`` (see
@@ -252,7 +295,8 @@ class TransformIngest:
 
     def add(self, messages: Any, *, static: bool = False) -> int:
         """Record a TFMessage (``.transforms``), a list of TransformStamped, or one; returns how
-        many transforms were recorded (duplicates of a stamp already held are not)."""
+        many transforms were recorded (duplicates of a stamp already held are not). A call
+        that raises records nothing."""
         msgs = _as_list(messages)
         if len(msgs) == 1 and not static:
             one = self._one(transform_fields(msgs[0]))
@@ -261,7 +305,7 @@ class TransformIngest:
         rows = [transform_fields(m) for m in msgs]
         by_child: dict[str, list[int]] = {}
         for i, (_, parent, child, vals) in enumerate(rows):
-            reason = invalid_reason(parent, child, np.array(vals))
+            reason = invalid_reason(parent, child, vals)
             if reason is not None:
                 if self.invalid == "skip":
                     self.skipped += 1
@@ -272,26 +316,27 @@ class TransformIngest:
                 # its edge was removed from the graph (to re-parent it, or to drop it): the
                 # frame is new again
                 del self._frames[child]
-                known = None
-            if known is not None and known.parent != parent:
-                raise InvalidArgumentError(
-                    f"transform {i}: frame {child!r} has parent {known.parent!r}; this message "
-                    f"gives {parent!r}. tf2 re-parents; gsv keeps one parent per frame: remove "
-                    "the edge first (gsv.remove_edge) to re-parent"
-                )
-            group = by_child.setdefault(child, [])
-            if group and rows[group[0]][1] != parent:
-                raise InvalidArgumentError(
-                    f"transform {i}: frame {child!r} gets two parents in one batch "
-                    f"({rows[group[0]][1]!r} and {parent!r}); gsv keeps one parent per frame"
-                )
-            group.append(i)
-        count = 0
+            by_child.setdefault(child, []).append(i)
+        # every step planned (and every refusal raised) before the first change; a static
+        # frame's plan is its last message (tf2's StaticCache keeps the latest received); a
+        # frame's one message that extends its current episode takes the streaming lane (a
+        # TFMessage of 10 transforms: 0.6 instead of 4 ms)
+        plans: list[tuple[str, int | None, list[_Step]]] = []
+        streamed: list[tuple[_Frame, int]] = []
         for child, idx in by_child.items():
-            parent = rows[idx[0]][1]
-            ns = np.array([rows[i][0] for i in idx], dtype=np.int64)
-            block = np.array([rows[i][3] for i in idx], dtype=float)
-            count += self._record(parent, child, ns, block, static)
+            frame = self._frames.get(child)
+            if (frame is None and static) or (frame is not None and frame.static):
+                plans.append((child, idx[-1], []))
+            elif len(idx) == 1 and not static and (lane := self._streaming(rows[idx[0]])):
+                streamed.append((lane, idx[0]))
+            else:
+                plans.append((child, None, self._plan(child, frame, rows, idx)))
+        count = sum(self._stream(frame, rows[i]) for frame, i in streamed)
+        for child, last, steps in plans:
+            if last is not None:
+                count += self._static(rows[last][1], child,
+                                      np.array([rows[last][3]], dtype=float))
+            count += sum(self._apply(child, step) for step in steps)
         return count
 
     def _one(self, row: tuple[int, str, str, tuple[float, ...]]) -> int | None:
@@ -299,17 +344,30 @@ class TransformIngest:
         stamp, valid): its quaternion normalized, one pose made by ``from_components``' one-pose
         lane and one ``update`` (60 µs instead of 300); None for anything else (the general
         path decides, with its messages)."""
-        ns, parent, child, vals = row
+        frame = self._streaming(row)
+        if frame is None or not all(math.isfinite(v) for v in row[3]):
+            return None
+        x, y, z, w = row[3][3:]
+        if not abs(x * x + y * y + z * z + w * w - 1.0) < QUATERNION_TOLERANCE:
+            return None
+        return self._stream(frame, row)
+
+    def _streaming(self, row: tuple[int, str, str, tuple[float, ...]]) -> _Frame | None:
+        """The frame whose current episode ``row`` extends (known, dynamic, the same parent,
+        a newer stamp), else None."""
+        ns, parent, child, _ = row
         frame = self._frames.get(child)
         if (frame is None or frame.static or frame.sv is None or frame.parent != parent
-                or ns <= frame.last_ns or frame.edge.gsv is None
-                or not all(math.isfinite(v) for v in vals)):
+                or ns <= frame.last_ns or frame.edge.gsv is None):
             return None
-        tx, ty, tz, x, y, z, w = vals
-        n2 = x * x + y * y + z * z + w * w
-        if not abs(n2 - 1.0) < QUATERNION_TOLERANCE:
-            return None
-        n = math.sqrt(n2)  # (normalized as tf2 does: from_components' one-pose lane then)
+        return frame
+
+    def _stream(self, frame: _Frame, row: tuple[int, str, str, tuple[float, ...]]) -> int:
+        """Record a valid ``row`` that extends ``frame``'s current episode."""
+        assert frame.sv is not None
+        ns = row[0]
+        tx, ty, tz, x, y, z, w = row[3]
+        n = math.sqrt(x * x + y * y + z * z + w * w)  # normalized as tf2 does
         value = Transform.from_components([tx, ty, tz], [x / n, y / n, z / n, w / n])
         d = ns - self.epoch_ns  # stamp_seconds' arithmetic on one Python int
         if abs(d) > 2**53:
@@ -321,55 +379,178 @@ class TransformIngest:
         frame.last_ns = ns
         return 1
 
-    def _record(self, parent: str, child: str, ns: np.ndarray[Any, Any], vals: FloatArray,
-                static: bool) -> int:
+    def _static(self, parent: str, child: str, vals: FloatArray) -> int:
+        """tf2's StaticCache: the latest message of a static frame replaces its value (and its
+        parent), whatever its stamp."""
+        m = matrices(vals[-1:])[0]
         frame = self._frames.get(child)
-        if frame is not None and frame.static:  # tf2's StaticCache: the latest replaces it
-            m = matrices(vals[-1:])[0]
-            current = frame.edge.source
-            if isinstance(current, Transform) and np.array_equal(current.params, m):
-                return 1  # a latched /tf_static received again: nothing changes
-            # the new edge first, then the old one out: a query in between finds one or the
-            # other (never no path, as between a removal and an addition)
+        if frame is None:
             edge = self.gsv.add_edge(parent, child, Transform.from_matrix(m))
-            self.gsv.remove_edge(frame.edge)
-            frame.edge = edge
-            return 1
-        if frame is None and static:
-            value = Transform.from_matrix(matrices(vals[-1:])[0])
-            edge = self.gsv.add_edge(parent, child, value)
             self._frames[child] = _Frame(True, parent, edge)
             return 1
-        keep = first_per_stamp(ns)
-        ns, vals = ns[keep], vals[keep]
-        if frame is None:
+        current = frame.edge.source
+        if (frame.parent == parent and isinstance(current, Transform)
+                and np.array_equal(current.params, m)):
+            return 1  # a latched /tf_static received again: nothing changes
+        # the new edge first, then the old one out: a query in between finds one or the
+        # other (never no path, as between a removal and an addition)
+        edge = self.gsv.add_edge(parent, child, Transform.from_matrix(m))
+        self.gsv.remove_edge(frame.edge)
+        frame.edge, frame.parent = edge, parent
+        return 1
+
+    def _plan(self, child: str, frame: _Frame | None, rows: list[Any],
+              idx: list[int]) -> list[_Step]:
+        """The steps that record a dynamic frame's messages ``rows[idx]`` (in arrival order),
+        runs of one parent at a time: stamps after the frame's latest extend its current
+        episode or, with another parent, start a new one; older stamps go to the episode whose
+        span holds them, and must name its parent (else refused, or skipped)."""
+        episodes = [] if frame is None else frame.episodes()
+        parents = [e.parent for e in episodes]
+        starts = [e.first_ns for e in episodes]
+        last = None if frame is None else frame.last_ns
+        steps: list[_Step] = []
+        runs: list[list[int]] = []
+        for i in idx:
+            if runs and rows[runs[-1][-1]][1] == rows[i][1]:
+                runs[-1].append(i)
+            else:
+                runs.append([i])
+        for run in runs:
+            parent = rows[run[0]][1]
+            ns = np.array([rows[i][0] for i in run], dtype=np.int64)
+            vals = np.array([rows[i][3] for i in run], dtype=float)
+            keep = first_per_stamp(ns)  # sorted by stamp, the first received of a stamp
+            ns, vals = ns[keep], vals[keep]
+            if last is None:
+                steps.append(_Step("new", parent, ns, vals))
+                parents.append(parent)
+                starts.append(int(ns[0]))
+                last = int(ns[-1])
+                continue
+            late = ns <= last
+            if np.any(late):
+                where = np.maximum(np.searchsorted(np.array(starts), ns[late], "right") - 1, 0)
+                for k in np.unique(where).tolist():
+                    sel = where == k
+                    if parents[k] != parent and k < len(episodes):
+                        # a stamp the episode holds is a repeat, ignored whatever its parent
+                        # (tf2's TF_REPEATED_DATA)
+                        sel &= ~self._holds(episodes[k], ns[late])
+                        if not np.any(sel):
+                            continue
+                    if parents[k] != parent:
+                        at = int(ns[late][sel][0])
+                        if self.invalid == "skip":
+                            self.skipped += int(np.count_nonzero(sel))
+                            continue
+                        raise InvalidArgumentError(
+                            f"frame {child!r}: a message with parent {parent!r} stamped {at} "
+                            f"ns arrived after newer ones, at a stamp where the frame's parent "
+                            f"is {parents[k]!r} (its episodes of one parent each start at their "
+                            "first message received; tf2 would insert it, gsv refuses it: "
+                            "pass invalid='skip' to drop such messages)")
+                    steps.append(_Step("late", parent, ns[late][sel], vals[late][sel], k))
+            if np.all(late):
+                continue
+            ns, vals = ns[~late], vals[~late]
+            if parent == parents[-1]:
+                steps.append(_Step("append", parent, ns, vals))
+            else:
+                steps.append(_Step("new", parent, ns, vals))
+                parents.append(parent)
+                starts.append(int(ns[0]))
+            last = int(ns[-1])
+        return steps
+
+    def _apply(self, child: str, step: _Step) -> int:
+        frame = self._frames.get(child)
+        ns, vals = step.ns, step.vals
+        if step.kind == "new":
+            label = f"tf:{step.parent}->{child}"
+            made = self._labels.get(label, 0)
+            self._labels[label] = made + 1
             sv: StateVariable[Transform] = StateVariable(
-                f"tf:{parent}->{child}", Transform, on_duplicate="replace", window=self.window)
+                label if not made else f"{label}#{made + 1}", Transform,
+                on_duplicate="replace", window=self.window)
             sv.update_many(self.seconds(ns), trusted(matrices(vals)))
-            edge = self.gsv.add_edge(parent, child, sv)
-            self._frames[child] = _Frame(False, parent, edge, sv, int(ns[-1]))
+            if frame is not None:
+                self._hold(frame, int(ns[0]))
+            edge = self.gsv.add_edge(step.parent, child, sv)
+            new = _Frame(False, step.parent, edge, sv, int(ns[-1]), int(ns[0]))
+            if frame is not None:
+                new.past, frame.past = [*frame.past, frame], []
+                self._prune(new)
+            self._frames[child] = new
             return len(ns)
-        assert frame.sv is not None
-        old = ns <= frame.last_ns
-        if np.any(old):  # drop stamps already held (tf2 keeps the first received)
-            held = frame.sv.times
-            ts_old = self.seconds(ns[old])
-            pos = np.clip(np.searchsorted(held, ts_old), 0, len(held) - 1)
-            dup = np.zeros(len(ns), dtype=bool)
-            dup[old] = held[pos] == ts_old
-            ns, vals = ns[~dup], vals[~dup]
+        assert frame is not None
+        if step.kind == "append":
+            assert frame.sv is not None
+            frame.sv.update_many(self.seconds(ns), trusted(matrices(vals)))
+            frame.last_ns = int(ns[-1])
+            return len(ns)
+        return self._late(frame.episodes()[step.episode], ns, vals)
+
+    def _late(self, ep: _Frame, ns: np.ndarray[Any, Any], vals: FloatArray) -> int:
+        """Older stamps into episode ``ep`` (in time order, O(history) each, as tf2's list
+        insert); a stamp already held is dropped (tf2 keeps the first received)."""
+        sv = ep.sv
+        assert sv is not None
+        if ep.edge.gsv is None:  # its edge was removed from the graph: nothing to record into
+            return 0
+        dup = self._holds(ep, ns)
+        ns, vals = ns[~dup], vals[~dup]
+        ts = self.seconds(ns)
         if not len(ns):
             return 0
         values = trusted(matrices(vals))
-        newer = ns > frame.last_ns
-        if np.all(newer):
-            frame.sv.update_many(self.seconds(ns), values)
-        else:  # out of order: inserted in time order (O(history) each, as tf2's list insert)
-            ts = self.seconds(ns)
-            for k in range(len(ns)):
-                frame.sv.update(float(ts[k]), values[k])
-        frame.last_ns = max(frame.last_ns, int(ns[-1]))
+        for k in range(len(ns)):
+            sv.update(float(ts[k]), values[k])
+        if ep.held is not None and int(ns[-1]) > ep.last_ns and ts[-1] < ep.held:
+            sv.update(ep.held, values[len(ns) - 1])  # the value held is the latest one's
+        ep.last_ns = max(ep.last_ns, int(ns[-1]))
+        ep.first_ns = min(ep.first_ns, int(ns[0]))
         return len(ns)
+
+    def _holds(self, ep: _Frame, ns: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
+        """Which of the stamps ``ns`` episode ``ep`` holds a message of (not its held sample)."""
+        assert ep.sv is not None
+        ts = self.seconds(ns)
+        held = ep.sv.times
+        if not len(held):
+            return np.zeros(len(ns), dtype=bool)
+        pos = np.clip(np.searchsorted(held, ts), 0, len(held) - 1)
+        out: np.ndarray[Any, Any] = (held[pos] == ts) & (ts != ep.held)
+        return out
+
+    def _hold(self, frame: _Frame, next_ns: int) -> None:
+        """End ``frame``'s episode before the next parent's first message at ``next_ns``: its
+        last value held until 1 ns before (at least the float before it: 1 ns vanishes in
+        float seconds far from the epoch), by one sample there."""
+        sv = frame.sv
+        assert sv is not None
+        nxt = float(self.seconds(np.array([next_ns]))[0])
+        stop = min(float(self.seconds(np.array([next_ns - 1]))[0]),
+                   float(np.nextafter(nxt, -np.inf)))
+        if frame.edge.gsv is not None and len(sv) and stop > sv.latest_time():
+            sv.update(stop, sv.latest())
+            frame.held = stop
+
+    def _prune(self, frame: _Frame) -> None:
+        """With a window, the episodes whose data all lie before the window leave the graph."""
+        if self.window is None:
+            return
+        horizon = float(self.seconds(np.array([frame.last_ns]))[0]) - self.window
+        keep = []
+        for ep in frame.past:
+            assert ep.sv is not None
+            end = ep.held if ep.held is not None else float(
+                self.seconds(np.array([ep.last_ns]))[0])
+            if end < horizon and ep.edge.gsv is not None:
+                self.gsv.remove_edge(ep.edge)
+            else:
+                keep.append(ep)
+        frame.past = keep
 
 
 def _as_list(messages: Any) -> list[Any]:
