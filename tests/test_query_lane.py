@@ -6,6 +6,7 @@ path fails."""
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
@@ -559,6 +560,49 @@ def test_can_relate_is_tf2s_can_transform():
     assert not g.can_relate("map", "odom", 0.5, accept=lambda d: False)
     with pytest.raises(gsv.InvalidTimeError):
         g.can_relate("map", "odom", "soon")
+
+
+def test_can_relate_with_a_timeout_waits_for_data_another_thread_records():
+    """tf2's can_transform(..., timeout): a /tf callback thread (TransformIngest) records the
+    data the query waits for; the wait ends when it is there (not at the timeout), a frame
+    that never comes gives False after the timeout, and latest=True asks about the latest
+    data (tf2's Time(0)). Bounded: the writer stops itself after 200 messages."""
+    import threading
+
+    import gsv.io
+
+    ingest = gsv.io.TransformIngest()
+    g = ingest.gsv
+    started = threading.Event()
+
+    def callback() -> None:
+        started.wait(5)
+        for k in range(200):
+            ingest.add([{"header": {"stamp": {"sec": k, "nanosec": 0}, "frame_id": "map"},
+                         "child_frame_id": "base", "transform": {
+                             "translation": {"x": float(k), "y": 0.0, "z": 0.0},
+                             "rotation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}}])
+            if k == 20:
+                time.sleep(0.05)  # the data for t = 25 comes after a pause
+
+    writer = threading.Thread(target=callback, daemon=True)
+    writer.start()
+    assert not g.can_relate("map", "base", 25.0)  # no wait: not yet
+    assert not g.can_relate("map", "base", latest=True)
+    started.set()
+    assert g.can_relate("map", "base", 25.0, timeout=30.0)
+    assert g.relationship("map", "base", 25.0).translation[0] == 25.0
+    assert g.can_relate("map", "base", latest=True, timeout=30.0)
+    writer.join(30)
+    assert not writer.is_alive()
+    assert not g.can_relate("map", "laser", 1.0, timeout=0.05)  # never comes: False
+    assert not g.can_relate("map", "base", 500.0, timeout=0.0)
+    for bad, err in (("1 s", gsv.ArgumentTypeError), (-1.0, gsv.InvalidArgumentError),
+                     (float("nan"), gsv.InvalidArgumentError), (True, gsv.ArgumentTypeError)):
+        with pytest.raises(err, match="timeout"):
+            g.can_relate("map", "base", 1.0, timeout=bad)
+    with pytest.raises(gsv.InvalidArgumentError, match="latest=True"):
+        g.can_relate("map", "base", 1.0, latest=True)
 
 
 def test_a_lookup_outside_the_data_names_its_frames():

@@ -12,7 +12,9 @@ with the same answers and errors.
 
 from __future__ import annotations
 
+import math
 import random
+import time
 from collections.abc import Callable, Iterable
 from typing import Any, Generic, TypeVar, cast
 
@@ -318,17 +320,53 @@ class DerivationQueries(Generic[R]):
         return arbitrate(view, frm, to, n, accept, utility, max_paths, build, paths,
                          tiebreak=_later_data_first)
 
-    def can_relate(self, frm: str, to: str, t: Any = None, **kwargs: Any) -> bool:
+    def can_relate(self, frm: str, to: str, t: Any = None, *, timeout: float | None = None,
+                   latest: bool = False, **kwargs: Any) -> bool:
         """Whether :meth:`relationship` answers for ``frm`` → ``to`` at ``t`` (tf2's
         ``can_transform``): False where it would raise because the relationship is not
         available (unknown node, no path, no data at ``t``, a time needed, no acceptable
-        derivation); a bad argument still raises. ``kwargs`` are :meth:`relationship`'s."""
-        try:
-            self.relationship(frm, to, t, **kwargs)
-        except (UnknownNodeError, NoPathError, TimelineRangeError, TimeRequiredError,
-                NoAcceptableDerivationError):
+        derivation); a bad argument still raises. ``kwargs`` are :meth:`relationship`'s.
+        ``latest=True`` asks the same of :meth:`relationship_latest` (tf2's ``Time(0)``; ``t``
+        then None).
+
+        ``timeout`` (seconds) waits up to that long for the answer to become available, as
+        tf2's ``can_transform(..., timeout)`` does: data recorded meanwhile by another thread
+        (a :class:`~gsv.io.TransformIngest` callback, a deployment's proxy, an estimator)
+        counts. It asks again after 1 ms, then at intervals doubling to 20 ms (tf2's Python
+        buffer polls at 20 Hz), and returns as soon as the answer is there. Then call
+        :meth:`relationship` (or :meth:`relationship_latest`) for the value."""
+        wait = _timeout(timeout)
+        if not isinstance(latest, bool | np.bool_):
+            raise ArgumentTypeError(f"latest must be True or False; got {show(latest)}")
+        if latest and t is not None:
+            raise InvalidArgumentError(
+                f"can_relate(latest=True) asks about the latest data, at no given time; got "
+                f"t={show(t)} (pass latest=False to ask about t)")
+
+        def ask() -> bool:
+            try:
+                if latest:
+                    self.relationship_latest(frm, to, **kwargs)
+                else:
+                    self.relationship(frm, to, t, **kwargs)
+            except _UNAVAILABLE:
+                return False
+            return True
+
+        if ask():
+            return True
+        if not wait:
             return False
-        return True
+        end = time.monotonic() + wait
+        pause = 0.001
+        while True:  # bounded by the deadline
+            left = end - time.monotonic()
+            if left <= 0:
+                return ask()
+            time.sleep(min(pause, left))
+            if ask():
+                return True
+            pause = min(2 * pause, 0.02)
 
     def relationship_latest(
         self,
@@ -485,3 +523,23 @@ def _later_data_first(d: Derivation) -> float:
         times = [s for s in d.stamps if s is not None]
         return -min(times) if times else 0.0
     return 0.0 if d.t is None else -float(d.t)
+
+
+#: what makes :meth:`DerivationQueries.can_relate` answer False (the relationship is not
+#: available, as opposed to a bad argument)
+_UNAVAILABLE = (UnknownNodeError, NoPathError, TimelineRangeError, TimeRequiredError,
+                NoAcceptableDerivationError)
+
+
+def _timeout(timeout: Any) -> float:
+    """``timeout`` (None, or a number of seconds >= 0) as seconds (None: 0)."""
+    if timeout is None:
+        return 0.0
+    if isinstance(timeout, bool) or not isinstance(timeout, int | float | np.integer
+                                                   | np.floating):
+        raise ArgumentTypeError(f"timeout must be a number of seconds or None; got "
+                                f"{show(timeout)}")
+    if not (math.isfinite(timeout) and timeout >= 0):
+        raise InvalidArgumentError(f"timeout must be a finite number of seconds >= 0; got "
+                                   f"{show(timeout)}")
+    return float(timeout)
