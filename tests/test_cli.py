@@ -279,8 +279,8 @@ def test_brief_hints_at_segments_the_readers_skip(tmp_path):
     res = CliRunner().invoke(app, ["brief", str(spk), str(ck), "--json"])
     assert res.exit_code == 0, res.output
     spk_rows, ck_rows = (t["rows"] for t in json.loads(res.output))
-    assert spk_rows[0]["note"] == ("not read: type 17 (read_spk reads 2, 3, 8, 9, 12, 13, 18, 20; "
-                                   "unsupported='skip' leaves it out)")
+    assert spk_rows[0]["note"] == ("not read: type 17 (read_spk reads 2, 3, 5, 8, 9, 12, 13, 18, "
+                                   "20; unsupported='skip' leaves it out)")
     assert spk_rows[1]["note"] == ""
     assert ck_rows[0]["note"].startswith("not read: type 1 (read_ck reads 2, 3; unsupported=")
 

@@ -20,7 +20,8 @@ REC = 1024
 
 def good_spk(path: Path) -> Path:
     """A small valid SPK (spiceypy): one type 2 segment, one type 3 segment, one type 9, one
-    type 18 (subtype 0, window 4), one type 20 (3 records of degree 2)."""
+    type 18 (subtype 0, window 4), one type 20 (3 records of degree 2), one type 5 (4
+    states)."""
     rng = np.random.default_rng(0)
     h = sp.spkopn(str(path), "gsv malformed", 0)
     try:
@@ -34,6 +35,10 @@ def good_spk(path: Path) -> Path:
                   rng.normal(size=(10, 12)) * 1e3, np.arange(10) * 100.0)
         sp.spkw20(h, -704, 10, "J2000", 0.0, 3 * 86400.0, "twenty", 1.0, 3, 2,
                   rng.normal(size=3 * 3 * 4), 1.0, 1.0, 2451545.0, 0.0)
+        sp.spkw05(h, -705, 10, "J2000", 0.0, 900.0, "five", 1.327e11, 4,
+                  [[1.5e8, 0, 0, 0, 30.0, 0], [1.5e8, 9e3, 0, -1.8e-3, 30.0, 0],
+                   [1.5e8, 1.8e4, 0, -3.6e-3, 30.0, 0], [1.5e8, 2.7e4, 10, -5.4e-3, 30.0, 0]],
+                  [0.0, 300.0, 600.0, 900.0])
     finally:
         sp.spkcls(h)
     return path
@@ -128,8 +133,27 @@ def _address_outside(d: Daf) -> None:
     d.set_int(0, 5, 10**8)
 
 
+def _type5_end(d: Daf) -> int:
+    """Byte offset of the last double (N) of the type 5 segment (the sixth)."""
+    return d.address(d.ints(5)[5])
+
+
+def _type5_gm(d: Daf) -> None:
+    d.set_double(_type5_end(d) - 8, -1.0)
+
+
+def _type5_count(d: Daf) -> None:
+    d.set_double(_type5_end(d), 3.0)
+
+
+def _type5_line(d: Daf) -> None:
+    start = d.address(d.ints(5)[4])  # state 2 (x, y, z, vx, vy, vz): velocity along position
+    for k, v in enumerate([1.5e8, 9e3, 0.0, 1.5, 9e-5, 0.0]):
+        d.set_double(start + 8 * (6 + k), v)
+
+
 def _unknown_type(d: Daf) -> None:
-    d.set_int(1, 3, 5)
+    d.set_int(1, 3, 17)  # equinoctial elements: not read
 
 
 def _backwards(d: Daf) -> None:
@@ -226,7 +250,7 @@ SPK_CASES = {
     "summary records loop": (_summary_loop, 2, "loop back"),
     "summary count": (_summary_count, 2, "a count of 0 to"),
     "summary points outside file": (_address_outside, 2, "outside the file"),
-    "unknown segment type": (_unknown_type, 2, "supported types: 2, 3, 8, 9, 12, 13"),
+    "unknown segment type": (_unknown_type, 2, "SPK type 17; supported types: 2, 3, 5, 8, 9"),
     "interval backwards": (_backwards, 2, "goes backwards"),
     "window not finite": (_nan_window, 2, "not finite"),
     "record counts inconsistent": (_record_count, 2, "record counts inconsistent"),
@@ -239,6 +263,9 @@ SPK_CASES = {
     "type 9 state count": (_state_count, 2, "record counts inconsistent"),
     "type 9 window too big": (_window_too_big, 2, "a window of 12 states"),
     "type 18 subtype": (_type18_subtype, 2, "expected 0 (Hermite, 12-element packets) or 1"),
+    "type 5 GM": (_type5_gm, 2, "GM -1.0 km^3/s^2; expected a finite number > 0"),
+    "type 5 state count": (_type5_count, 2, "3 states make 23 double words in a type 5"),
+    "type 5 rectilinear": (_type5_line, None, "state 2 is rectilinear or at the center"),
     "type 18 odd window": (_type18_window, 2, "window size 3; expected an even number"),
     "type 18 packet count": (_type18_count, 2, "11 packets of 12 doubles"),
     "type 18 epochs backwards": (_type18_epochs, None, "epochs go backwards at packet 7"),
@@ -273,13 +300,13 @@ def test_broken_spk(tmp_path, case):
 
 def test_the_good_file_reads(tmp_path):
     g = read_spk(good_spk(tmp_path / "good.bsp"))
-    assert len(g.edges) == 5
+    assert len(g.edges) == 6
 
 
 def test_unknown_type_can_be_skipped(tmp_path):
     path = edit(_unknown_type)(tmp_path)
     g = read_spk(path, unsupported="skip")
-    assert sorted(e.to for e in g.edges) == ["-700", "-702", "-703", "-704"]
+    assert sorted(e.to for e in g.edges) == ["-700", "-702", "-703", "-704", "-705"]
 
 
 # ---------------------------------------------------------------------------- CK

@@ -426,6 +426,56 @@ def test_discrete_state_kernels_match_spkgeo(tmp_path, spice, kind, degree):
     assert np.max(np.abs(back.translation + want[:, :3])) <= 1e-13 * scale
 
 
+def two_body_states(rng, epochs, gm, a=7_000.0, e=0.1):
+    """Noisy states (km, km/s) of an elliptical orbit at ``epochs``: no conic passes through
+    two of them, so the blend between them is what is tested."""
+    n_mean = np.sqrt(gm / a**3)
+    M = n_mean * np.asarray(epochs)
+    E = M.copy()
+    for _ in range(30):
+        E = E - (E - e * np.sin(E) - M) / (1 - e * np.cos(E))
+    b = a * np.sqrt(1 - e * e)
+    pos = np.stack([a * (np.cos(E) - e), b * np.sin(E), 0.3 * a * np.sin(E)], axis=1)
+    edot = n_mean / (1 - e * np.cos(E))
+    vel = np.stack([-a * np.sin(E) * edot, b * np.cos(E) * edot, 0.3 * a * np.cos(E) * edot],
+                   axis=1)
+    return np.ascontiguousarray(np.hstack([pos + rng.normal(size=pos.shape),
+                                           vel + rng.normal(size=vel.shape) * 1e-3]))
+
+
+@pytest.mark.parametrize(("n", "frame", "beyond"), [(1, "J2000", 600.0), (7, "J2000", 0.0),
+                                                    (250, "J2000", 3_000.0),
+                                                    (40, "ECLIPJ2000", 100.0)])
+def test_type5_two_body_states_match_spkgeo(tmp_path, spice, n, frame, beyond):
+    """SPK type 5 (spkw05: discrete states, each propagated on its conic and blended with
+    CSPICE's cosine weights), a window reaching past the first and last states (propagated
+    alone there), one state only, more than 100 states (the epoch directory), a segment in
+    ECLIPJ2000: against spkgeo, positions to 1e-13 relative, velocities to 1e-12 (measured
+    1.4e-15 and 3.5e-15 at most), at the states themselves too, both directions of the
+    query."""
+    rng = np.random.default_rng(n)
+    gm = 398_600.4418
+    epochs = 1_000.0 + np.cumsum(rng.uniform(60.0, 900.0, n))
+    first, last = float(epochs[0]) - beyond, float(epochs[-1]) + beyond
+    path = write_spk(tmp_path / "t5.bsp", [(5, dict(
+        body=-777, center=399, inframe=frame, first=first, last=last, segid="two-body",
+        gm=gm, n=n, states=two_body_states(rng, epochs, gm), epochs=epochs))])
+    spice.furnsh(str(path))
+    g = read_spk(path)
+    et = np.concatenate([rng.uniform(first, last, 400), epochs[:3], epochs[-3:],
+                         [first, last]])
+    want = spice_states(-777, 399, et)
+    got = g.relationship("EARTH", "-777", t=et)
+    scale = np.max(np.abs(want[:, :3]))
+    assert np.max(np.abs(got.translation - want[:, :3])) <= 1e-13 * scale
+    assert np.max(np.abs(got.velocity - want[:, 3:])) <= 1e-12 * np.max(np.abs(want[:, 3:]))
+    back = g.relationship("-777", "EARTH", t=et[:50])
+    assert np.max(np.abs(back.translation + want[:50, :3])) <= 1e-13 * scale
+    with pytest.raises(gsv.TimelineRangeError):
+        g.relationship("EARTH", "-777", t=last + 1.0)
+    assert [x.type for x in spk_summary(path)] == [5]
+
+
 def test_type9_over_type2_priority(tmp_path, spice):
     """Overlapping segments of different types (a long type 2 arc, type 9 and type 13
     updates over parts of it, in two files): the later-loaded one answers, as spkgeo."""

@@ -5,7 +5,8 @@ their number, ``"-82"``). Edge ``center -> target`` holds the target's position 
 (m/s) relative to the center in J2000 axes, identity rotation; times are TDB seconds past J2000
 (SPICE ET). Segment types: 2 and 3 (Chebyshev, planetary ephemerides: coefficients stay in the
 memory-mapped file, opening reads only the summary records and the first and last record of
-each segment), 8 and 9 (Lagrange), 12 and 13 (Hermite) over equally or unequally spaced states
+each segment), 5 (discrete states under two-body motion, blended as CSPICE's ``SPKE05``), 8
+and 9 (Lagrange), 12 and 13 (Hermite) over equally or unequally spaced states
 (spacecraft trajectories: :class:`~gsv.timelines.LagrangeTimeline`, windows as CSPICE's), 18
 (ESA's orbit files: Hermite or Lagrange packets, windows shrinking near the ends as CSPICE's
 ``SPKR18``: a :class:`~gsv.timelines.PiecewiseTimeline` of LagrangeTimelines) and 20 (Chebyshev
@@ -39,6 +40,8 @@ from ..api import BasisGSV
 from ..errors import ArgumentTypeError, InvalidArgumentError
 from ..relations import Relationship, Transform
 from ..timelines import ChebyshevTimeline, LagrangeTimeline, PiecewiseTimeline, Timeline
+from ..timelines._kepler import propagate
+from ..timelines._timeline import WindowedTimeline
 from ._daf import DAF, Descriptor, SegmentStack, open_daf
 from ._format import FormatError
 from ._naif import frame_name, inertial_to_j2000, naif_name
@@ -409,6 +412,96 @@ def _type18(daf: DAF, seg: SpkSegment, d: Descriptor) -> Timeline:
     return pieces[0] if len(pieces) == 1 else PiecewiseTimeline(pieces, name=label)
 
 
+class _TwoBodyStates(WindowedTimeline):
+    """SPK type 5: discrete states under two-body motion (CSPICE ``SPKR05``/``SPKE05``).
+    Between two states each is propagated to ``t`` (universal variables, the segment's GM)
+    and the two are blended with ``w = (1 + cos(pi (t - t1) / (t2 - t1))) / 2``: position
+    ``w p1 + (1 - w) p2``, velocity ``w v1 + (1 - w) v2 + dw/dt (p1 - p2)``; before the first
+    state or after the last (the segment's window may reach past them) the nearest state is
+    propagated alone. Positions and velocities in km and km/s, as stored; the Transform in m."""
+
+    def __init__(self, epochs: FloatArray, pos: FloatArray, vel: FloatArray, gm: float,
+                 start: float, end: float, name: str) -> None:
+        super().__init__(Transform, name=name)
+        self._set_window(start, end)
+        self.epochs, self.pos, self.vel, self.gm = epochs, pos, vel, gm
+
+    def _propagated(self, k: np.ndarray[Any, Any], tt: FloatArray) -> tuple[FloatArray, ...]:
+        """State ``k[i]`` propagated to ``tt[i]`` (one propagation per state used)."""
+        r = np.empty(tt.shape + (3,))
+        v = np.empty(tt.shape + (3,))
+        for j in np.unique(k).tolist():
+            sel = k == j
+            r[sel], v[sel] = propagate(self.pos[j], self.vel[j], self.gm,
+                                       tt[sel] - self.epochs[j])
+        return r, v
+
+    def _inside(self, tt: FloatArray) -> Transform:
+        shape = tt.shape
+        t = tt.reshape(-1)
+        n = len(self.epochs)
+        i = np.searchsorted(self.epochs, t, "right") - 1  # the last epoch at or before t
+        alone = (i < 0) | (i >= n - 1)
+        first = np.clip(i, 0, n - 1)  # before the first state: the first, after the last: it
+        r, v = self._propagated(first, t)
+        if not np.all(alone):
+            pair = ~alone
+            j = i[pair]
+            t1, t2 = self.epochs[j], self.epochs[j + 1]
+            r2, v2 = self._propagated(j + 1, t[pair])
+            darg = np.pi / (t2 - t1)
+            arg = (t[pair] - t1) * darg
+            w = (0.5 + 0.5 * np.cos(arg))[:, None]
+            dw = (-0.5 * darg * np.sin(arg))[:, None]
+            r1, v1 = r[pair], v[pair]
+            r[pair] = w * r1 + (1 - w) * r2
+            v[pair] = w * v1 + (1 - w) * v2 + dw * (r1 - r2)
+        m = np.zeros((len(t), 4, 4))
+        m[:, :3, :3] = np.eye(3)
+        m[:, :3, 3] = r * _KM
+        m[:, 3, 3] = 1.0
+        rate = np.concatenate([v * _KM, np.zeros_like(v)], axis=-1)
+        return Transform.core.new(m.reshape(shape + (4, 4)), None, True,
+                                  rate.reshape(shape + (6,)))
+
+
+def _type05(daf: DAF, seg: SpkSegment, d: Descriptor) -> Timeline:
+    """Type 5 (discrete states, two-body propagation): N states (km, km/s), N epochs, a
+    directory of every 100th epoch, then GM (km^3/s^2) and N."""
+    first, last = d.ints[-2], d.ints[-1]
+    size = last - first + 1
+    if size < 2:
+        raise FormatError(f"segment {seg.label}: {size} double words, expected at least 2",
+                          path=seg.file, record=d.record)
+    gm, n_f = (float(x) for x in daf.array(last - 1, last))
+    n = _whole(n_f, "the number of states N", seg, d, 1)
+    want = 7 * n + (n - 1) // 100 + 2
+    if want != size:
+        raise FormatError(
+            f"segment {seg.label}: record counts inconsistent: {n} states make {want} double "
+            f"words in a type 5 segment, but it has {size}", path=seg.file, record=d.record)
+    if not (np.isfinite(gm) and gm > 0):
+        raise FormatError(f"segment {seg.label}: GM {gm!r} km^3/s^2; expected a finite number "
+                          "> 0", path=seg.file, record=d.record)
+    data = daf.array(first, last)
+    states = np.asarray(data[: 6 * n], dtype=np.float64).reshape(n, 6)
+    epochs = np.asarray(data[6 * n : 7 * n], dtype=np.float64)
+    _check_epochs(seg, epochs, first - 1 + 6 * n, "state")
+    _check_states(seg, states, first - 1, "state")
+    pos, vel = states[:, :3], states[:, 3:]
+    if np.any(np.linalg.norm(np.cross(pos, vel), axis=1) == 0):
+        k = int(np.flatnonzero(np.linalg.norm(np.cross(pos, vel), axis=1) == 0)[0])
+        raise FormatError(f"segment {seg.label}: state {k + 1} is rectilinear or at the "
+                          "center (no conic through it)", path=seg.file,
+                          record=(first - 1 + 6 * k) // 128 + 1)
+    if seg.frame != 1:  # two-body motion commutes with a fixed rotation
+        rot = _frame_matrix(seg, d)
+        pos, vel = pos @ rot.T, vel @ rot.T
+    return _TwoBodyStates(
+        epochs, np.ascontiguousarray(pos), np.ascontiguousarray(vel), gm, seg.start, seg.end,
+        name=f"{seg.label}: {seg.center_name} -> {seg.target_name} (SPK type 5)")
+
+
 def _type20(daf: DAF, seg: SpkSegment, d: Descriptor) -> Timeline:
     """Type 20 (Chebyshev velocity only, some JPL ephemerides): records of, per component,
     the velocity's Chebyshev coefficients and the position at the record's midpoint; then
@@ -485,6 +578,7 @@ def _frame_matrix(seg: SpkSegment, d: Descriptor) -> FloatArray:
 _BUILDERS: dict[int, Callable[[DAF, SpkSegment, Descriptor], Timeline]] = {
     2: _chebyshev,
     3: _chebyshev,
+    5: _type05,
     8: _discrete,
     9: _discrete,
     12: _discrete,
