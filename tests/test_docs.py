@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import io
 import re
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -43,8 +44,15 @@ def run_block(code: str) -> str:
     return _PRINTED[code]
 
 
+@pytest.fixture
+def temporary_files_in(tmp_path, monkeypatch):
+    """The pages' tempfile.mkdtemp() folders inside the test's tmp_path (pytest keeps the last
+    few runs' and removes older ones), not left in /tmp by every run of the suite."""
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+
+
 @pytest.mark.parametrize("code", list(blocks()))
-def test_doc_block_runs(code):
+def test_doc_block_runs(code, temporary_files_in):
     run_block(code)
 
 
@@ -68,7 +76,7 @@ README_PRINTS = {
 
 
 @pytest.mark.parametrize("i", sorted(README_PRINTS))
-def test_readme_prints_what_it_says(i):
+def test_readme_prints_what_it_says(i, temporary_files_in):
     """The README's ``print(...)  # ...`` comments are what the blocks print: the comment is in
     the block as written, and the printed line matches it."""
     code = _readme_block(i)
