@@ -409,6 +409,72 @@ def test_a_basis_that_lost_its_store_starts_a_new_epoch_and_proxies_follow(tmp_p
     rover.close()
 
 
+class _Away(gsv.deploy.Transport):
+    """A memory transport whose questions to deployment 'ground' (away: a radio fade) wait
+    until the test lets them go, as a Zenoh get waits for its timeout; it counts the
+    heartbeats this side publishes."""
+
+    def __init__(self, inner) -> None:
+        import threading
+
+        self.inner = inner
+        self.release = threading.Event()
+        self.waiting = threading.Event()
+        self.beats = 0
+
+    def publish(self, key, payload) -> None:
+        if key.endswith("/hb"):
+            self.beats += 1
+        self.inner.publish(key, payload)
+
+    def subscribe(self, pattern, callback):
+        return self.inner.subscribe(pattern, callback)
+
+    def serve(self, pattern, handler):
+        return self.inner.serve(pattern, handler)
+
+    def query(self, key, parameters, timeout):
+        if key.startswith("gsv/ground/"):
+            self.waiting.set()
+            self.release.wait(min(timeout, 30.0))
+            return []
+        return self.inner.query(key, parameters, timeout)
+
+    def close(self) -> None:
+        self.release.set()
+        self.inner.close()
+
+
+def test_a_catch_up_question_to_a_source_away_never_stops_heartbeats_or_commits(tmp_path):
+    """The worker thread asked its catch-up questions itself: while one waited for a source
+    away (Zenoh's query timeout, 2 s by default, asked again every silence period), the
+    deployment sent no heartbeat and committed nothing of its own estimator's (commit_every
+    with max_delay), so its own proxies elsewhere went silent too. The questions now wait on
+    their own thread. Bounded: every wait below has a timeout; close() releases the question."""
+    import time
+
+    net = MemoryNetwork(0)
+    away = _Away(net.transport("rover"))
+    rover = Deployment("rover", away, store=tmp_path / "r.db", heartbeat=0.02,
+                       commit_every=100, max_delay=0.02, durability="off", query_timeout=30.0)
+    try:
+        w = rover.basis(gsv.StateVariable("pose", gsv.Offset))
+        rover.proxy("ground", "site", gsv.Offset)
+        assert away.waiting.wait(10), "the catch-up question was never asked"
+        beats = away.beats
+        w.update(1.0, gsv.Offset(1.0))
+        end = time.monotonic() + 20
+        while time.monotonic() < end and not (away.beats >= beats + 3 and
+                                               len(rover.store.samples("pose", committed=True).seqs)):
+            time.sleep(0.01)
+        assert away.beats >= beats + 3, "no heartbeat while a catch-up question waited"
+        assert len(rover.store.samples("pose", committed=True).seqs) == 1, "not committed"
+        assert not away.release.is_set()  # (all of it while the question still waited)
+    finally:
+        away.release.set()
+        rover.close()
+
+
 # ---------------------------------------------------------------------------------- faults
 _VALUES = [gsv.Offset(0.1 * k, variance=0.01 * (k % 2)) for k in range(8)]
 

@@ -122,6 +122,7 @@ class _Follow:
     pending: dict[int, ReplicationBatch] = field(default_factory=dict)
     want: bool = True  # a catch-up is due
     asked: float = -np.inf  # when it was last asked (time.monotonic)
+    inflight: bool = False  # a question is out (on the asker thread)
     #: what proxy() asked for explicitly (interpolation, window, extrapolation; None: not set)
     requested: tuple[str | None, float | None, str | None] = (None, None, None)
     #: whether a request the basis's spec overrides was warned about
@@ -138,6 +139,7 @@ class _FollowGraph:
     graph: ProxyGSV
     want: bool = True
     asked: float = -np.inf
+    inflight: bool = False
     #: whether the source's heartbeat was seen not listing this GSV (warned once)
     unlisted: bool = False
 
@@ -292,10 +294,17 @@ class Deployment:
         self._retry = 0.2 if threaded else 0.0
         self._received_commit = 0.0
         self._worker: threading.Thread | None = None
+        # catch-up questions wait (up to query_timeout for a source away) on their own thread,
+        # so that the worker's heartbeats, max_delay commits and arrivals never wait for them
+        self._asks: queue.Queue[tuple[_Follow | _FollowGraph, str] | None] = queue.Queue()
+        self._asker: threading.Thread | None = None
         if threaded:
             self._worker = threading.Thread(target=self._run, name=f"gsv-deploy-{name}",
                                             daemon=True)
+            self._asker = threading.Thread(target=self._run_asks,
+                                           name=f"gsv-deploy-{name}-catch-up", daemon=True)
             self._worker.start()
+            self._asker.start()
 
     # ================================================================== basis side
     def basis(self, sv: StateVariable[R], estimator: str | None = None) -> DeploymentWriter[R]:
@@ -1226,22 +1235,33 @@ class Deployment:
             self._check_silence(now)
             if not self.catch_up:
                 return
-            asks: list[tuple[_Follow | _FollowGraph, str, dict[str, str]]] = []
+            asks: list[tuple[_Follow | _FollowGraph, str]] = []
             for (src, name), fg in list(self._follow_graphs.items()):
-                if fg.want and now - fg.asked >= self._retry:
+                if fg.want and not fg.inflight and now - fg.asked >= self._retry:
                     fg.want = False
                     fg.asked = now
-                    asks.append((fg, f"gsv/{key_chunk(src)}/topo/{key_chunk(name)}", {}))
+                    asks.append((fg, f"gsv/{key_chunk(src)}/topo/{key_chunk(name)}"))
             for f in list(self._follows.values()):
-                if f.want and now - f.asked >= self._retry:
+                if f.want and not f.inflight and now - f.asked >= self._retry:
                     f.want = False
                     f.asked = now
                     self.stats["catch_ups"] += 1
-                    asks.append((f, f"gsv/{key_chunk(f.source)}/hist/{key_chunk(f.sv.name)}",
-                                 {"since": str(f.sv.received)}))
-        for what, key, params in asks:
+                    asks.append((f, f"gsv/{key_chunk(f.source)}/hist/{key_chunk(f.sv.name)}"))
+            if self._asker is not None:
+                for ask in asks:
+                    ask[0].inflight = True
+                    self._asks.put(ask)
+                return
+        for what, key in asks:
             if self._closed:
                 return
+            self._ask(what, key)
+
+    def _ask(self, what: _Follow | _FollowGraph, key: str) -> None:
+        """Ask one catch-up question and apply its answers (the question waits without
+        holding the proxies' lock)."""
+        try:
+            params: dict[str, str] = {}
             if isinstance(what, _Follow):  # ask for what it holds by now
                 with self._in:
                     params = {"since": str(what.sv.received)}
@@ -1254,6 +1274,20 @@ class Deployment:
                 src = what.source if isinstance(what, _Follow) else what.graph.source
                 if not replies and src not in self._silent:
                     what.want = True  # (a silent source is asked every ``silence`` seconds)
+        finally:
+            what.inflight = False
+
+    def _run_asks(self) -> None:
+        """The asker thread: catch-up questions, one at a time, until close()."""
+        while not self._closed:
+            item = self._asks.get()
+            if item is None or self._closed:
+                return
+            try:
+                self._ask(*item)
+            except Exception:  # the asker never dies of one bad answer
+                self.stats["worker_errors"] += 1
+                log.exception("%s: catch-up", self.name)
 
     def _query(self, key: str, params: dict[str, str]) -> list[tuple[str, bytes]]:
         try:
@@ -1303,8 +1337,7 @@ class Deployment:
             return
         self.flush()
         self._closed = True
-        if self._worker is not None:
-            self._worker.join(timeout=5)
+        self._stop_threads()
         for s in (*self._served, *self._sources.values()):
             s.close()
         with self._in:
@@ -1316,11 +1349,18 @@ class Deployment:
         more is committed or published (what was not committed is lost), the worker stops,
         the transport is closed. A new Deployment on the same store resumes from it."""
         self._closed = True
-        if self._worker is not None:
-            self._worker.join(timeout=5)
+        self._stop_threads()
         self.transport.close()
         with self._in, self._out:
             self.store.abandon()
+
+    def _stop_threads(self) -> None:
+        """Join the worker and the asker (once ``_closed`` is set); a question still waiting
+        for its answer ends at its timeout, the asker then stops."""
+        self._asks.put(None)
+        for thread in (self._worker, self._asker):
+            if thread is not None:
+                thread.join(timeout=5)
 
     def __enter__(self) -> Deployment:
         return self
