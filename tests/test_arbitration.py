@@ -342,3 +342,44 @@ def test_parallel_derivations_are_told_apart_by_their_hops():
     alone = gsv.BasisGSV("one", gsv.Offset)
     alone.add_edge("a", "b", gsv.Offset(1.0))
     assert "via" not in alone.derivations("a", "b").explain()
+
+
+def test_t_none_answers_from_a_path_of_constants_beside_time_varying_ones():
+    """CONVENTIONS: t=None is allowed where every edge on the path is constant. One
+    time-varying alternative made every t=None query of the pair raise TimeRequiredError (a
+    frame re-parented live gives such loops: map -> table, a static edge, then failed); now
+    the candidates that need a time are passed over, and TimeRequiredError remains when no
+    candidate is all constant."""
+    I = gsv.Transform.identity()
+    sv = gsv.StateVariable("sv", gsv.Transform)
+    sv.update_many([0.0, 1.0], gsv.Transform.from_components(np.zeros((2, 3))))
+    g = gsv.BasisGSV("g", gsv.Transform)
+    g.add_edge("A", "B", gsv.Transform.from_components([1.0, 0, 0],
+                                                       covariance=np.eye(6) * 1e-6))
+    g.add_edge("A", "C", sv)
+    g.add_edge("C", "B", gsv.Transform.from_components([2.0, 0, 0]))
+    assert g.relationship("A", "B").translation.tolist() == [1.0, 0.0, 0.0]
+    assert g.can_relate("A", "B") and g.can_relate("A", "C")  # A -> B -> C: constants
+    assert g.relationship("A", "B", t=0.5).translation.tolist() == [2.0, 0.0, 0.0]  # exact
+    found = g.derivations("A", "B", n=5)
+    assert [c.status for c in found.candidates] == ["accepted", "time-varying (no t)"]
+    h = gsv.BasisGSV("h", gsv.Transform)
+    h.add_edge("A", "C", sv)
+    h.add_edge("C", "B", I)
+    with pytest.raises(gsv.TimeRequiredError, match="time-varying"):
+        h.relationship("A", "B")
+
+
+def test_the_latest_value_ranks_a_path_of_constants_as_a_query_at_a_time_does():
+    """Among derivations of equal utility (no covariances, as tf data), the latest-data query
+    preferred any path with data over a path of constants (valid at every time), so it
+    answered unlike a query at a time (fewest hops first)."""
+    sv = gsv.StateVariable("sv", gsv.Transform)
+    sv.update_many([0.0, 1.0], gsv.Transform.from_components(np.zeros((2, 3))))
+    g = gsv.BasisGSV("g", gsv.Transform)
+    g.add_edge("A", "B", gsv.Transform.from_components([1.0, 0, 0]))
+    g.add_edge("A", "C", sv)
+    g.add_edge("C", "B", gsv.Transform.from_components([2.0, 0, 0]))
+    value, t = g.relationship_latest("A", "B")
+    assert value.translation.tolist() == [1.0, 0.0, 0.0] and t is None
+    assert g.relationship("A", "B", t=0.5).translation.tolist() == [1.0, 0.0, 0.0]

@@ -20,6 +20,7 @@ from ..errors import (
     NoAcceptableDerivationError,
     NoPathError,
     TimelineRangeError,
+    TimeRequiredError,
     UnknownEdgeError,
 )
 from ..graph import GraphView, Hop, show
@@ -54,7 +55,7 @@ class Candidate:
 
     path: tuple[str, ...]
     hops: tuple[Hop, ...]
-    status: str  # "accepted", "rejected by accept", "no data at t"
+    status: str  # "accepted", "rejected by accept", "no data at t", "time-varying (no t)"
     utility: float | None
     detail: str
     rank: int | None = None
@@ -204,6 +205,7 @@ def _rank(
     ranked: list[tuple[float, float, int, int, Derivation]] = []
     rejected = unavailable = 0
     first_range_error: TimelineRangeError | None = None
+    first_time_error: TimeRequiredError | None = None
     log: list[Candidate] = []
     for idx, hops in enumerate(paths):
         nodes = (frm, *(h.end for h in hops))
@@ -213,6 +215,11 @@ def _rank(
             unavailable += 1
             first_range_error = first_range_error or exc
             log.append(Candidate(nodes, hops, "no data at t", None, str(exc)))
+            continue
+        except TimeRequiredError as exc:  # t=None: a path of constants may still answer
+            unavailable += 1
+            first_time_error = first_time_error or exc
+            log.append(Candidate(nodes, hops, "time-varying (no t)", None, str(exc)))
             continue
         if accept is not None and not bool_result(accept(d), "accept", d):
             rejected += 1
@@ -225,6 +232,8 @@ def _rank(
     if not ranked:
         if rejected == 0 and first_range_error is not None:
             raise _with_per_time_advice(first_range_error, log, times)
+        if rejected == 0 and first_time_error is not None:
+            raise first_time_error
         more = "" if exhaustive else f" (the first {max_paths}; raise max_paths to try more)"
         skipped = f"; {unavailable} had no value at t" if unavailable else ""
         raise NoAcceptableDerivationError(

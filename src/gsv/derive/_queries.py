@@ -518,11 +518,13 @@ _EVICT = random.Random(0)
 
 def _later_data_first(d: Derivation) -> float:
     """The tie-break of latest-data queries: the later the data a derivation answers from (its
-    time, or its oldest per-hop stamp), the lower (the earlier it ranks); all constant: 0."""
+    time, or its oldest per-hop stamp), the lower (the earlier it ranks); all constant: valid
+    at every time, so the latest of all (-inf: as a query at a time ranks it, fewest hops
+    first among constants)."""
     if d.stamps is not None:
         times = [s for s in d.stamps if s is not None]
-        return -min(times) if times else 0.0
-    return 0.0 if d.t is None else -float(d.t)
+        return -min(times) if times else -math.inf
+    return -math.inf if d.t is None else -float(d.t)
 
 
 #: what makes :meth:`DerivationQueries.can_relate` answer False (the relationship is not
