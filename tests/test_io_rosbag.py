@@ -204,7 +204,7 @@ def test_ingest_of_the_fixture_in_one_batch_equals_tf2(reference):
 def test_ingest_objects_and_a_new_parent_live():
     """Attribute-shaped messages (ROS 1 secs/nsecs), edges created on first sight, one
     update_many per edge and batch; a new parent for a frame (tf2 re-parents) starts an
-    episode: a second edge, the old one holding its last value until 1 ns before the new
+    episode: a second edge, the old one holding its last value until just before the new
     parent's first message, also when the change comes within one batch."""
     def ts(sec, parent, child, x):
         return SimpleNamespace(
@@ -226,7 +226,7 @@ def test_ingest_objects_and_a_new_parent_live():
     assert g.relationship("a", "c", t=5.0).translation[0] == pytest.approx(11.0)
     # between b's last message (3 s) and a's first (4 s) tf2 holds b's: a->b->c at 3 s there
     assert g.relationship("a", "c", t=3.5).translation[0] == pytest.approx(3.0 + 6.0)
-    # at 4 s c's parent is a: b -> c is b -> a -> c (the old edge ends 1 ns before)
+    # at 4 s c's parent is a: b -> c is b -> a -> c (the old edge ends just before)
     assert g.relationship("b", "c", t=4.0).translation[0] == pytest.approx(10.0 - 3.0)
     # back to b: a third episode (its own edge: b's first one must not interpolate across)
     ingest.add([ts(8, "b", "c", 1.0), ts(9, "b", "c", 2.0)])
@@ -394,6 +394,42 @@ def test_a_tfmessage_of_many_frames_streams_each_and_stays_all_or_nothing():
     with pytest.raises(gsv.InvalidArgumentError, match="TF_NAN_INPUT"):
         live.add({"transforms": bad})
     assert [len(e.source) for e in live.gsv.edges] == [40, 40, 40]
+
+
+def test_a_negative_or_too_large_nanosecond_field_and_a_string_number_are_refused():
+    """A stamp's nanosec of -5 (or 10**9) and a coordinate given as the string "1" were
+    recorded (ROS's typed fields cannot hold them): now refused, naming the field."""
+    ingest = gsv.io.TransformIngest()
+    for nanosec in (-5, 1_000_000_000):
+        with pytest.raises(gsv.InvalidTimeError, match=r"stamp.nanosec must be in \[0, "):
+            ingest.add([_tf_msg("a", "b", 1.0, nanosec=nanosec)])
+    m = _tf_msg("a", "b", 1.0)
+    m["transform"]["translation"]["x"] = "1"
+    with pytest.raises(gsv.ArgumentTypeError, match="translation.x must be a number; got '1'"):
+        ingest.add([m])
+    assert ingest.gsv.edges == ()
+
+
+def test_a_message_that_would_close_a_loop_in_tf_is_refused():
+    """cam -> odom while odom -> base -> cam: tf2 takes the message and then refuses lookups
+    through the loop; gsv took it and answered the latest odom -> base through it (-0.2 at
+    t=5 instead of tf2's 3.0 at t=3). Now refused, changing nothing (or skipped)."""
+    ingest = gsv.io.TransformIngest()
+    for sec in (1, 2, 3):
+        ingest.add([_tf_msg("odom", "base", float(sec), sec=sec)])
+    ingest.add([_tf_msg("base", "cam", 0.2)], static=True)
+    before = len(ingest.gsv.edges)
+    below = r"'cam' is below 'odom' \(odom -> base -> cam\)"
+    with pytest.raises(gsv.InvalidArgumentError, match=below):
+        ingest.add([_tf_msg("cam", "odom", 1.0, sec=5)])
+    with pytest.raises(gsv.InvalidArgumentError, match="loop"):
+        ingest.add([_tf_msg("cam", "odom", 1.0)], static=True)
+    assert len(ingest.gsv.edges) == before
+    value, t = ingest.gsv.relationship_latest("odom", "base")
+    assert (value.translation[0], t) == (3.0, 3.0)
+    skipping = gsv.io.TransformIngest(invalid="skip")
+    skipping.add([_tf_msg("a", "b", 1.0)])
+    assert skipping.add([_tf_msg("b", "a", 1.0, sec=2)]) == 0 and skipping.skipped == 1
 
 
 def test_a_static_transform_received_again_never_breaks_a_concurrent_lookup():
@@ -653,8 +689,9 @@ def test_unix_stamps_a_float_cannot_tell_apart_are_refused_with_the_remedy(tmp_p
 
 def test_a_reparented_frame_at_unix_stamps_and_its_latest_value_follow_tf2(tmp_path):
     """tool's parent changes from arm to base at 2.5 s past a Unix epoch: at that instant the
-    new parent answers (the old one's "1 ns before" vanished in float seconds, so both covered
-    it and the old one won); the latest value (tf2's Time(0)) is through the current parent,
+    new parent answers (the old one's hold ended "1 ns before", which vanished in float
+    seconds, so both covered it and the old one won; it now ends at the float just before);
+    the latest value (tf2's Time(0)) is through the current parent,
     the later data, not the old parent's last sample (the two tie on utility without
     covariance)."""
     base = 1_700_000_000 * 10**9
@@ -671,6 +708,23 @@ def test_a_reparented_frame_at_unix_stamps_and_its_latest_value_follow_tf2(tmp_p
     assert g.relationship("arm", "tool", t=at).translation[0] == pytest.approx(1.5)
     value, t = g.relationship_latest("arm", "tool")
     assert t == 1_700_000_006.0 and value.translation[0] == pytest.approx(5.0)
+
+
+def test_no_time_between_two_parents_is_left_uncovered():
+    """The old parent's hold ended 1 ns before the new parent's first message: a float time
+    in that last nanosecond (tf2 truncates it to the nanosecond before: the old parent) had
+    no answer, and the error named only the old edge. Now the hold ends at the float just
+    before the new parent's first stamp, live and from a bag alike."""
+    ingest = gsv.io.TransformIngest()
+    ingest.add([_tf_msg("map", "table", 0.0)], static=True)
+    ingest.add([_tf_msg("map", "gripper", 5.0)], static=True)
+    for sec, parent, x in ((1, "table", 1.0), (2, "table", 2.0), (3, "gripper", 0.5),
+                           (4, "gripper", 0.5)):
+        ingest.add([_tf_msg(parent, "obj", x, sec=sec)])
+    g = ingest.gsv
+    for t in (2.9999999985, 2.9999999995, float(np.nextafter(3.0, 0.0))):
+        assert g.relationship("map", "obj", t=t).translation[0] == 2.0  # table's, held
+    assert g.relationship("map", "obj", t=3.0).translation[0] == 5.5
 
 
 def _header(ts, ns, frame):

@@ -20,7 +20,7 @@ The rules are tf2's (geometry2 0.7.6, ``tf2/src/buffer_core.cpp`` and ``cache.cp
   stamp;
 - a dynamic child re-parented (a message with a new parent, stamped after the child's latest)
   gets a new edge from that parent, an *episode*; the previous episode's last value is held
-  until 1 ns before the new parent's first message (one sample added there), as tf2's
+  until just before the new parent's first message (one sample added there), as tf2's
   ``TimeCache::getData`` holds the older record between records of different parents. A late
   message goes to the episode whose span holds its stamp; one naming another parent than
   that episode's (tf2 would insert it, changing the parent twice) raises, or is skipped with
@@ -40,7 +40,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, NoReturn
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -61,7 +61,7 @@ Invalid = Literal["raise", "skip"]
 
 
 def _get(obj: Any, name: str) -> Any:
-    if isinstance(obj, Mapping):
+    if type(obj) is dict or isinstance(obj, Mapping):
         return obj[name]
     return getattr(obj, name)
 
@@ -108,7 +108,11 @@ def _stamp_ns(stamp: Any) -> int:
             whole, part = _get(stamp, s), _get(stamp, n)
         except (KeyError, AttributeError):
             continue
-        return _whole(whole, f"stamp.{s}") * 1_000_000_000 + _whole(part, f"stamp.{n}")
+        frac = _whole(part, f"stamp.{n}")
+        if not 0 <= frac < 1_000_000_000:
+            raise InvalidTimeError(f"stamp.{n} must be in [0, 999999999] (a ROS stamp's "
+                                   f"nanoseconds past its seconds); got {frac}")
+        return _whole(whole, f"stamp.{s}") * 1_000_000_000 + frac
     to_nsec = getattr(stamp, "to_nsec", None)
     if callable(to_nsec):
         return int(to_nsec())
@@ -127,6 +131,17 @@ def _whole(x: Any, what: str) -> int:
     return int(x)
 
 
+def _number(x: Any, what: str) -> float:
+    """A float64 field of a message: a number (a string, as ``"1"``, or a bool is refused, as
+    ROS's typed fields would)."""
+    if type(x) is float:
+        return x
+    if isinstance(x, bool | np.bool_) or not isinstance(x, int | float | np.integer
+                                                        | np.floating):
+        raise ArgumentTypeError(f"{what} must be a number; got {x!r}")
+    return float(x)
+
+
 def strip_slash(frame: str) -> str:
     """tf2's ``stripSlash``: one leading ``/`` removed."""
     return frame[1:] if frame.startswith("/") else frame
@@ -142,8 +157,8 @@ def transform_fields(msg: Any) -> tuple[int, str, str, tuple[float, ...]]:
         child = strip_slash(str(_get(msg, "child_frame_id")))
         tr = _get(msg, "transform")
         p, r = _get(tr, "translation"), _get(tr, "rotation")
-        vals = tuple(float(_get(p, k)) for k in "xyz") + tuple(
-            float(_get(r, k)) for k in "xyzw")
+        vals = tuple(_number(_get(p, k), f"transform.translation.{k}") for k in "xyz") + tuple(
+            _number(_get(r, k), f"transform.rotation.{k}") for k in "xyzw")
     except GSVError:
         raise  # a bad stamp says what is wrong with it
     except (KeyError, AttributeError, TypeError, ValueError) as exc:
@@ -216,7 +231,7 @@ class _Frame:
     first_ns: int = 2**63 - 1  # the earliest
     #: the episodes before this one, oldest first (only the current episode holds them)
     past: list[_Frame] = field(default_factory=list)
-    #: the held sample's time (this episode's last value held until 1 ns before the next
+    #: the held sample's time (this episode's last value held until just before the next
     #: parent's first message, as tf2's TimeCache::getData holds it): None while current
     held: float | None = None
 
@@ -250,7 +265,7 @@ class TransformIngest:
 
     A dynamic frame whose messages name a new parent (tf2 re-parents) gets a new edge from
     that parent, an *episode*, beside the old one: each answers where tf2 would use it (the
-    old one up to 1 ns before the new parent's first message, holding its last value there
+    old one up to just before the new parent's first message, holding its last value there
     with one added sample; the new one from that message on), so queries before the change
     still go through the old parent. A query over many times across a change needs
     ``per_time=True``; the latest value follows the current parent. With ``window``,
@@ -326,6 +341,11 @@ class TransformIngest:
         for child, idx in by_child.items():
             frame = self._frames.get(child)
             if (frame is None and static) or (frame is not None and frame.static):
+                if self._loops(child, rows[idx[-1]][1]):
+                    if self.invalid == "skip":
+                        self.skipped += len(idx)
+                        continue
+                    self._refuse_loop(child, rows[idx[-1]][1])
                 plans.append((child, idx[-1], []))
             elif len(idx) == 1 and not static and (lane := self._streaming(rows[idx[0]])):
                 streamed.append((lane, idx[0]))
@@ -422,6 +442,11 @@ class TransformIngest:
             vals = np.array([rows[i][3] for i in run], dtype=float)
             keep = first_per_stamp(ns)  # sorted by stamp, the first received of a stamp
             ns, vals = ns[keep], vals[keep]
+            if (last is None or parent != parents[-1]) and self._loops(child, parent):
+                if self.invalid == "skip":
+                    self.skipped += len(run)
+                    continue
+                self._refuse_loop(child, parent)
             if last is None:
                 steps.append(_Step("new", parent, ns, vals))
                 parents.append(parent)
@@ -462,6 +487,25 @@ class TransformIngest:
                 starts.append(int(ns[0]))
             last = int(ns[-1])
         return steps
+
+    def _chain(self, frame: str) -> list[str]:
+        """``frame`` and its current parents up to a root (or back to a frame seen)."""
+        out = [frame]
+        while (up := self._frames.get(out[-1])) is not None and up.edge.gsv is not None:
+            out.append(up.parent)
+            if up.parent in out[:-1]:
+                break
+        return out[::-1]
+
+    def _refuse_loop(self, child: str, parent: str) -> NoReturn:
+        raise InvalidArgumentError(
+            f"frame {child!r}: a message makes {parent!r} its parent, but {parent!r} is below "
+            f"{child!r} ({' -> '.join(self._chain(parent))}): tf would hold a loop (tf2 "
+            "refuses lookups through it); pass invalid='skip' to drop such messages")
+
+    def _loops(self, child: str, parent: str) -> bool:
+        """Whether ``parent`` has ``child`` among its current ancestors (or is it)."""
+        return child in self._chain(parent)
 
     def _apply(self, child: str, step: _Step) -> int:
         frame = self._frames.get(child)
@@ -525,13 +569,12 @@ class TransformIngest:
 
     def _hold(self, frame: _Frame, next_ns: int) -> None:
         """End ``frame``'s episode before the next parent's first message at ``next_ns``: its
-        last value held until 1 ns before (at least the float before it: 1 ns vanishes in
-        float seconds far from the epoch), by one sample there."""
+        last value held until the float just before that stamp, by one sample there."""
         sv = frame.sv
         assert sv is not None
-        nxt = float(self.seconds(np.array([next_ns]))[0])
-        stop = min(float(self.seconds(np.array([next_ns - 1]))[0]),
-                   float(np.nextafter(nxt, -np.inf)))
+        # up to the float just before the next parent's first message: a query between the
+        # two stamps (tf2 truncates it to whole nanoseconds) finds the held value, no gap
+        stop = float(np.nextafter(self.seconds(np.array([next_ns]))[0], -np.inf))
         if frame.edge.gsv is not None and len(sv) and stop > sv.latest_time():
             sv.update(stop, sv.latest())
             frame.held = stop

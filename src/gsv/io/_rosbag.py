@@ -9,7 +9,7 @@ when its first message comes on a static topic); the answer of
 (with a cache time that holds the whole bag).
 
 A frame whose parent changes during the bag (tf2 re-parents) gets one edge per parent, each
-answering only where tf2 would use it: from a message with that parent up to (1 ns before) the
+answering only where tf2 would use it: from a message with that parent up to (just before) the
 next message with another parent, interpolating between messages with the same parent and
 holding the last one before a change, as tf2's ``TimeCache::getData`` does. A query across such
 a change at many times needs ``per_time=True`` (one derivation per time).
@@ -565,7 +565,7 @@ def _reparented(g: BasisGSV[Transform], child: str, names: list[str], pids: np.n
                 ns: np.ndarray[Any, Any], t: FloatArray, values: Transform,
                 epoch_ns: int) -> None:
     """One edge per parent of ``child``, each covering the runs of messages with that parent
-    (interpolated inside a run, the run's last value held until 1 ns before the next run)."""
+    (interpolated inside a run, the run's last value held until just before the next run)."""
     pieces: dict[str, list[Any]] = {}
     n = len(ns)
     change = np.flatnonzero(pids[1:] != pids[:-1]) + 1
@@ -579,10 +579,10 @@ def _reparented(g: BasisGSV[Transform], child: str, names: list[str], pids: np.n
             tl = SampledTimeline(Transform, name=f"{label} [{t[start]!r}, {t[end]!r}]")
             tl.extend(t[start:end + 1], values[start:end + 1])
             out.append(tl)
-        if end + 1 < n:  # held until 1 ns before the next parent's first message (at least
-            # the float before it: 1 ns vanishes in float seconds far from the epoch)
-            stop = min(float(stamp_seconds(ns[end + 1:end + 2] - 1, epoch_ns)[0]),
-                       float(np.nextafter(t[end + 1], -np.inf)))
+        if end + 1 < n:  # held up to the float just before the next parent's first message
+            # (a query between the two stamps, which tf2 truncates to whole nanoseconds,
+            # finds the held value: no gap)
+            stop = float(np.nextafter(t[end + 1], -np.inf))
             if end == start or stop > t[end]:
                 out.append(ConstantTimeline(values[end], start=float(t[end]),
                                             end=max(stop, float(t[end])), name=f"{label} held"))
