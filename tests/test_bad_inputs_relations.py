@@ -6,6 +6,7 @@ builtin a Python programmer expects, with a message saying what was expected and
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from catalogue import Row, check, rows_params
 from scipy.spatial.transform import Rotation
 
@@ -390,3 +391,17 @@ def test_one_plain_number_builds_what_its_array_builds() -> None:
             cases += 1
     assert cases > 500
     assert gsv.Gain(1e-300).params.tolist() == [float(np.log(1e-300))]
+
+
+@pytest.mark.parametrize("other", [np.eye(4), [[1.0]], 2.0, 3, np.float64(1.0)])
+def test_composing_with_a_plain_array_or_number_says_how_to_wrap_it(other):
+    """T @ np.eye(4) raised numpy's "operand 'Transform' does not support ufuncs", a plain
+    TypeError naming neither gsv nor from_matrix (a pytransform3d habit); now an
+    ArgumentTypeError (a TypeError too) on either side, saying how to wrap it."""
+    T = gsv.Transform.identity()
+    with pytest.raises(gsv.ArgumentTypeError, match=r"Transform\.from_matrix\(m\)"):
+        T @ other
+    with pytest.raises(gsv.ArgumentTypeError, match="left operand"):
+        other @ T
+    with pytest.raises(TypeError, match=r"wrap parameters as Offset\(\.\.\.\)"):
+        gsv.Offset(1.0) @ other

@@ -375,6 +375,8 @@ class Relationship:
                     f"cannot compose {_a(type(self).__name__)} with {_a(type(other).__name__)}: "
                     "both operands of @ must be of the same relationship type"
                 )
+            if isinstance(other, np.ndarray | list | tuple | int | float | np.number):
+                raise self._not_a_relationship(other, "right")
             return NotImplemented
         broadcast_batch(self.shape, other.shape, f"{type(self).__name__} @ {type(other).__name__}")
         cls = type(self)
@@ -387,6 +389,22 @@ class Relationship:
         if not known:
             out = out._mark_unknown(~self.known | ~other.known)
         return out
+
+    def __rmatmul__(self, other: object) -> Any:
+        if isinstance(other, np.ndarray | list | tuple | int | float | np.number):
+            raise self._not_a_relationship(other, "left")
+        return NotImplemented
+
+    def _not_a_relationship(self, other: object, side: str) -> ArgumentTypeError:
+        name = type(self).__name__
+        what = (f"an array of shape {other.shape}" if isinstance(other, np.ndarray)
+                else f"a {type(other).__name__}")
+        hint = (f"; wrap a matrix as {name}.from_matrix(m)" if name == "Transform" else
+                f"; wrap parameters as {name}(...)")
+        if name == "Transform":
+            hint += ", and map points with T.apply(points) (or express a gsv.Point)"
+        return ArgumentTypeError(
+            f"{name} @ composes with another {name}; the {side} operand is {what}{hint}")
 
     def _compose_with(
         self, other: Relationship
