@@ -350,7 +350,6 @@ def test_t_none_answers_from_a_path_of_constants_beside_time_varying_ones():
     frame re-parented live gives such loops: map -> table, a static edge, then failed); now
     the candidates that need a time are passed over, and TimeRequiredError remains when no
     candidate is all constant."""
-    I = gsv.Transform.identity()
     sv = gsv.StateVariable("sv", gsv.Transform)
     sv.update_many([0.0, 1.0], gsv.Transform.from_components(np.zeros((2, 3))))
     g = gsv.BasisGSV("g", gsv.Transform)
@@ -365,7 +364,7 @@ def test_t_none_answers_from_a_path_of_constants_beside_time_varying_ones():
     assert [c.status for c in found.candidates] == ["accepted", "time-varying (no t)"]
     h = gsv.BasisGSV("h", gsv.Transform)
     h.add_edge("A", "C", sv)
-    h.add_edge("C", "B", I)
+    h.add_edge("C", "B", gsv.Transform.identity())
     with pytest.raises(gsv.TimeRequiredError, match="time-varying"):
         h.relationship("A", "B")
 

@@ -393,11 +393,12 @@ def test_one_plain_number_builds_what_its_array_builds() -> None:
     assert gsv.Gain(1e-300).params.tolist() == [float(np.log(1e-300))]
 
 
-@pytest.mark.parametrize("other", [np.eye(4), [[1.0]], 2.0, 3, np.float64(1.0)])
-def test_composing_with_a_plain_array_or_number_says_how_to_wrap_it(other):
+@pytest.mark.parametrize("other", [np.eye(4), [[1.0]], np.float64(1.0), (1.0, 2.0)])
+def test_composing_with_a_plain_array_says_how_to_wrap_it(other):
     """T @ np.eye(4) raised numpy's "operand 'Transform' does not support ufuncs", a plain
     TypeError naming neither gsv nor from_matrix (a pytransform3d habit); now an
-    ArgumentTypeError (a TypeError too) on either side, saying how to wrap it."""
+    ArgumentTypeError (a TypeError too) on either side, saying how to wrap it. (A Python
+    number stays with the operator protocol: NotImplemented, Python's TypeError.)"""
     T = gsv.Transform.identity()
     with pytest.raises(gsv.ArgumentTypeError, match=r"Transform\.from_matrix\(m\)"):
         T @ other

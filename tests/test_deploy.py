@@ -463,12 +463,14 @@ def test_a_catch_up_question_to_a_source_away_never_stops_heartbeats_or_commits(
         assert away.waiting.wait(10), "the catch-up question was never asked"
         beats = away.beats
         w.update(1.0, gsv.Offset(1.0))
+        def committed() -> int:
+            return len(rover.store.samples("pose", committed=True).seqs)
+
         end = time.monotonic() + 20
-        while time.monotonic() < end and not (away.beats >= beats + 3 and
-                                               len(rover.store.samples("pose", committed=True).seqs)):
+        while time.monotonic() < end and not (away.beats >= beats + 3 and committed()):
             time.sleep(0.01)
         assert away.beats >= beats + 3, "no heartbeat while a catch-up question waited"
-        assert len(rover.store.samples("pose", committed=True).seqs) == 1, "not committed"
+        assert committed() == 1, "the update was not committed"
         assert not away.release.is_set()  # (all of it while the question still waited)
     finally:
         away.release.set()

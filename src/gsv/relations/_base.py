@@ -375,9 +375,9 @@ class Relationship:
                     f"cannot compose {_a(type(self).__name__)} with {_a(type(other).__name__)}: "
                     "both operands of @ must be of the same relationship type"
                 )
-            if isinstance(other, np.ndarray | list | tuple | int | float | np.number):
+            if isinstance(other, np.ndarray | np.generic | list | tuple):  # (numpy: "ufuncs")
                 raise self._not_a_relationship(other, "right")
-            return NotImplemented
+            return NotImplemented  # the operator protocol: other types may take it
         broadcast_batch(self.shape, other.shape, f"{type(self).__name__} @ {type(other).__name__}")
         cls = type(self)
         with np.errstate(over="ignore", invalid="ignore"):
@@ -391,7 +391,7 @@ class Relationship:
         return out
 
     def __rmatmul__(self, other: object) -> Any:
-        if isinstance(other, np.ndarray | list | tuple | int | float | np.number):
+        if isinstance(other, np.ndarray | np.generic | list | tuple):
             raise self._not_a_relationship(other, "left")
         return NotImplemented
 
