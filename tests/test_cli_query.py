@@ -53,3 +53,22 @@ def test_query_shows_the_attitude_itself():
         "quaternion_xyzw"]
     rpy = Rotation.from_quat(q).as_euler("xyz", degrees=True)
     assert np.array2string(rpy, precision=4).split()[1] in table.output
+
+
+def test_a_pose_at_gimbal_lock_is_shown_without_a_scipy_warning(tmp_path):
+    """The tutorial's lander (pitch -90 deg) made `gsv query` print SciPy's "UserWarning:
+    Gimbal lock detected" on stderr; the table now says so in the attitude's cell."""
+    import warnings
+
+    model = tmp_path / "lock.toml"
+    model.write_text('gsv_model = 1\nname = "lock"\n[deployments.d]\n[constants.c]\n'
+                     'type = "Transform"\ntranslation = [1, 0, 0]\n'
+                     'rotation = { rpy = [0, 90, 0], unit = "deg" }\n[gsvs.g]\n'
+                     'type = "Transform"\ndeployment = "d"\nestimator = "e"\n'
+                     'edges = [{ from = "A", to = "B", constant = "c" }]\n')
+    runner = CliRunner(env={"COLUMNS": "220"})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a warning would fail the command
+        res = runner.invoke(app, ["query", str(model), "A", "B", "--graph", "g"])
+    assert res.exit_code == 0, res.output
+    assert "gimbal lock: yaw 0, roll holds both" in res.output

@@ -247,3 +247,13 @@ def test_write_aem_refuses_bad_arguments(tmp_path, kw, error, match):
     with pytest.raises(error, match=match):
         gsv.io.write_aem(path, g, "A", "B", args.pop("times"), **args)
     assert not path.exists()
+
+
+def test_an_aem_in_xml_says_only_kvn_is_read(tmp_path):
+    """An AEM in NDM/XML failed with "expected the first line to be 'CCSDS_AEM_VERS = ...'",
+    which did not say that XML is the problem; it now does."""
+    path = tmp_path / "att.aem"
+    path.write_text('<?xml version="1.0" encoding="UTF-8"?>\n<aem id="CCSDS_AEM_VERS" '
+                    'version="2.0"></aem>\n')
+    with pytest.raises(gsv.io.FormatError, match="an XML message: this reader takes the KVN"):
+        gsv.io.read_aem(path)

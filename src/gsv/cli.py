@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Sequence
 from datetime import datetime, timedelta
 from pathlib import Path
@@ -754,10 +755,18 @@ def query(
             # the attitude itself (extrinsic x-y-z angles: roll, pitch, yaw), not only its σ
             from scipy.spatial.transform import Rotation
 
-            rpy = (Rotation.from_quat(row["quaternion_xyzw"]).as_euler("xyz", degrees=True)
-                   if "quaternion_xyzw" in row else None)
+            rpy, locked = None, False
+            if "quaternion_xyzw" in row:
+                # at pitch +-90 deg roll and yaw are one angle: SciPy warns and sets yaw to 0;
+                # the table says so instead of a UserWarning on stderr
+                with warnings.catch_warnings(record=True) as said:
+                    warnings.simplefilter("always")
+                    rpy = Rotation.from_quat(row["quaternion_xyzw"]).as_euler(
+                        "xyz", degrees=True)
+                locked = any("Gimbal lock" in str(w.message) for w in said)
             cells = [np.array2string(np.asarray(row["translation_m"]), precision=6),
-                     "-" if rpy is None else np.array2string(rpy, precision=4),
+                     "-" if rpy is None else np.array2string(rpy, precision=4)
+                     + (" (gimbal lock: yaw 0, roll holds both)" if locked else ""),
                      f"{row['position_sigma_m']:.6g}" if "position_sigma_m" in row else "0",
                      f"{row['attitude_sigma_deg']:.6g}" if "attitude_sigma_deg" in row else "0"]
             if moving:

@@ -136,8 +136,10 @@ def parse(path: Any, version_key: str, progress: Progress = None) -> RawMessage:
             if state == "start":
                 m = KEY_VALUE.match(text)
                 if m is None or m.group(1) != version_key:
+                    xml = (" (an XML message: this reader takes the KVN form only; convert it "
+                           "to KVN)" if text.startswith("<") else "")
                     raise fail(f"expected the first line to be '{version_key} = <version>', got "
-                               f"{text[:60]!r}")
+                               f"{text[:60]!r}{xml}")
                 header.keys[version_key] = Entry(m.group(2), m.group(3), lineno)
                 header.line = lineno
                 state = "header"
