@@ -527,3 +527,36 @@ def test_a_routes_tied_bottleneck_is_the_same_both_ways():
     h.add_edge("Y", "Z", gsv.Link(10.0, 1.0, symmetric=True))
     both = [h.relationship(a, b, [0.0, 1.0, 2.0]).variance for a, b in (("X", "Z"), ("Z", "X"))]
     assert both[0].tolist() == both[1].tolist() == [9.0, 4.0, 4.0]
+
+
+def test_set_edge_replaces_the_one_edge_between_two_nodes():
+    """pytransform3d's add_transform replaces; add_edge adds a parallel edge (an alternative
+    derivation), so a port that called add_edge to update kept answering with the first value
+    (the tie between exact edges goes to the first). set_edge replaces, in either direction;
+    it refuses, changing nothing, where several edges join the nodes or the old one has
+    dependencies; a composite holding the graph sees the change."""
+    g = gsv.BasisGSV("g", gsv.Transform)
+    comp = gsv.CompositeGSV("c", [g])
+    for x in (1.0, 2.0, 3.0):
+        g.set_edge("A", "B", gsv.Transform.from_components([x, 0.0, 0.0]))
+    assert len(g.edges) == 1 and g.relationship("A", "B").translation[0] == 3.0
+    assert comp.relationship("A", "B").translation[0] == 3.0
+    e = g.set_edge("B", "A", gsv.Transform.from_components([5.0, 0.0, 0.0]), name="back")
+    assert g.edges == (e,) and (e.frm, e.to, e.name) == ("B", "A", "back")
+    assert comp.relationship("A", "B").translation[0] == -5.0
+    g.add_edge("A", "B", gsv.Transform.from_components([9.0, 0.0, 0.0]))
+    version = g._version_key()
+    with pytest.raises(gsv.TopologyError, match="2 edges join these nodes"):
+        g.set_edge("A", "B", gsv.Transform.identity())
+    h = gsv.BasisGSV("h", gsv.Offset)
+    a = h.add_edge("x", "y", gsv.Offset(1.0, 0.1))
+    b = h.add_edge("y", "z", gsv.Offset(1.0, 0.1))
+    h.set_dependency(a, b, 0.01)
+    with pytest.raises(gsv.TopologyError, match="has dependencies"):
+        h.set_edge("x", "y", gsv.Offset(2.0, 0.1))
+    assert g._version_key() == version and h.edges == (a, b)
+    c = h.add_edge("z", "w", gsv.Offset(1.0))
+    with pytest.raises(gsv.InvalidRelationshipError):
+        h.set_edge("z", "w", gsv.Transform.identity())  # the wrong type: add_edge's checks
+    assert h.edges == (a, b, c)
+    assert h.set_edge("q", "r", gsv.Offset(4.0)).to == "r"  # none yet: added

@@ -161,6 +161,47 @@ class BasisGraph(Graph):
                 self._busy -= 1
         return edge
 
+    def set_edge(
+        self,
+        frm: str,
+        to: str,
+        source: Source,
+        *,
+        name: str | None = None,
+    ) -> Edge:
+        """Make ``source`` the one direct relationship between ``frm`` and ``to``
+        (pytransform3d's ``add_transform``, which replaces): the edge between the two nodes,
+        in either direction, is replaced by ``frm → to`` holding ``source``, or the edge is
+        added if there is none. :meth:`add_edge` instead adds another, parallel edge (an
+        alternative derivation, as two sensors of one relationship). One change of the graph:
+        a concurrent query finds the old edge or the new one. Refused, changing nothing,
+        where two or more edges join the nodes (which one?) or the old edge has dependencies
+        (they would be lost: remove them, or the edge, first)."""
+        check_node_name(frm)
+        check_node_name(to)
+        with self._lock:
+            old = list({id(e): e for e, _, _ in self._adj.get(frm, ())
+                        if {e.frm, e.to} == {frm, to}}.values())
+            if len(old) > 1:
+                raise TopologyError(
+                    f"set_edge {frm!r}→{to!r}: {len(old)} edges join these nodes "
+                    f"({', '.join(e.label() for e in old)}); remove_edge the ones to replace, "
+                    "or add_edge another")
+            if old and self._deps.keys_of(old[0].id):
+                raise TopologyError(
+                    f"set_edge {frm!r}→{to!r}: edge {old[0].label()} has dependencies, which "
+                    "replacing it would drop; remove them (remove_dependency) or the edge "
+                    "(remove_edge) first")
+            edge = self.add_edge(frm, to, source, name=name)
+            if old:
+                self._busy += 1
+                try:
+                    self._drop_edge(old[0])
+                finally:
+                    self._bump()
+                    self._busy -= 1
+        return edge
+
     def remove_edge(self, edge: Edge) -> None:
         """Remove an edge (and its dependencies); its nodes stay."""
         edge_arg(edge, "remove_edge")
