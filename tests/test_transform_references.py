@@ -233,6 +233,76 @@ def test_express_point_covariance_against_monte_carlo():
     assert np.allclose(got.covariance, mc, atol=0.05 * np.abs(mc).max())
 
 
+@pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
+def test_twists_and_wrenches_against_pytransform3d_and_power(shape):
+    """A twist moves by the adjoint, ``V_A = Ad(T_A_B) V_B`` (pytransform3d's
+    adjoint_from_transform, its ``(w, v)`` rows swapped to gsv's ``(v, w)``); a wrench by its
+    inverse transpose; the power ``F . V`` of a wrench on a twist is the same in every frame;
+    an exact transform moves a covariance by the same maps."""
+    import pytransform3d.transformations as pt
+
+    rng = np.random.default_rng(13)
+    T_A_B = random_transform(rng, shape, cov=False)
+    V_B = rng.normal(size=(*shape, 6))
+    F_B = rng.normal(size=(*shape, 6))
+    S_B = random_spd(rng, shape, 6, 0.5)
+    V_A = gsv.relations.express(gsv.Twist("B", V_B, S_B), T_A_B, "A")
+    F_A = gsv.relations.express(gsv.Wrench("B", F_B), T_A_B, "A")
+    swap = np.r_[3:6, 0:3]
+    for idx in np.ndindex(shape):
+        ad = pt.adjoint_from_transform(T_A_B.as_matrix()[idx])  # B2A: (w, v) twists of B in A
+        assert np.allclose(V_A.components[idx], (ad @ V_B[idx][swap])[swap], atol=1e-12)
+    assert np.allclose(np.sum(F_A.components * V_A.components, axis=-1),
+                       np.sum(F_B * V_B, axis=-1), atol=1e-10)
+    ad = T_A_B.adjoint()
+    assert np.allclose(V_A.covariance, ad @ S_B @ np.swapaxes(ad, -1, -2), atol=1e-10)
+    c, t = T_A_B.params[..., :3, :3], T_A_B.translation
+    f_A = np.einsum("...ij,...j->...i", c, F_B[..., :3])
+    assert np.allclose(F_A.components[..., :3], f_A, atol=1e-12)
+    assert np.allclose(F_A.components[..., 3:], np.einsum("...ij,...j->...i", c, F_B[..., 3:])
+                       + np.cross(t, f_A), atol=1e-12)
+
+
+@pytest.mark.parametrize("kind", [gsv.Twist, gsv.Wrench])
+def test_twist_and_wrench_covariance_is_the_exact_maps_derivative(kind):
+    """The uncertain transform's term (``J Σ_T Jᵀ``) against the numerical derivative of the
+    exact map ``x_A(Exp(d) T)`` in d (central differences), for a random Σ_T; and the whole
+    covariance by Monte Carlo."""
+    rng = np.random.default_rng(14)
+    sigma = random_spd(rng, (), 6, 0.01)
+    T_A_B = gsv.Transform.from_components([1.0, -2.0, 0.5], Rotation.from_rotvec([0.3, 0.1, -0.4]),
+                                          sigma)
+    x_B = rng.normal(size=6)
+    got = gsv.relations.express(kind("B", x_B), T_A_B, "A")
+    exact = gsv.Transform.from_matrix(T_A_B.as_matrix())
+
+    def moved(d):
+        return gsv.relations.express(kind("B", x_B), gsv.Transform.exp(d) @ exact,
+                                     "A").components
+
+    h = 1e-6
+    jac = np.stack([(moved(h * e) - moved(-h * e)) / (2 * h) for e in np.eye(6)], axis=-1)
+    assert np.allclose(got.covariance, jac @ sigma @ jac.T, atol=1e-8)
+    xi = rng.multivariate_normal(np.zeros(6), sigma, size=20_000)
+    samples = gsv.Transform.exp(xi) @ exact
+    out = gsv.relations.express(kind("B", np.broadcast_to(x_B, (20_000, 6))), samples,
+                                "A").components
+    mc = np.cov(out.T)
+    assert np.allclose(got.covariance, mc, atol=0.05 * np.abs(mc).max())
+
+
+def test_a_graph_expresses_a_twist_and_refuses_a_bad_one():
+    g = gsv.BasisGSV("g", gsv.Transform)
+    g.add_edge("world", "body", gsv.Transform.from_components([0.0, 1.0, 0.0]))
+    V = g.express(gsv.Twist("body", [0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), "world")
+    assert isinstance(V, gsv.Twist) and V.node == "world"
+    assert np.allclose(V.components, [1.0, 0.0, 0.0, 0.0, 0.0, 1.0])  # t x w = (1, 0, 0)
+    with pytest.raises(gsv.ShapeError, match=r"twist \(v, w\)"):
+        gsv.Twist("body", [1.0, 2.0, 3.0])
+    with pytest.raises(gsv.ArgumentTypeError, match="Twist or Wrench"):
+        g.express(np.zeros(6), "world")
+
+
 @pytest.mark.parametrize("scale", [1e-9, 1e-4, 1e-3, 0.02, 0.7])
 def test_monte_carlo_sampler_helpers_against_scipy(scale):
     """The numpy SE(3) the Monte Carlo references sample with (helpers.se3_exp, se3_log,

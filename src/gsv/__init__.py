@@ -64,7 +64,9 @@ from .relations import (
     Tensor,
     Transform,
     Traversability,
+    Twist,
     Vector,
+    Wrench,
     check_type,
 )
 from .timelines import (
@@ -145,10 +147,12 @@ __all__ = [
     "TopologyError",
     "Transform",
     "Traversability",
+    "Twist",
     "UnknownEdgeError",
     "UnknownNodeError",
     "UnsupportedOperationError",
     "Vector",
+    "Wrench",
     "WriteAccessError",
     "Writer",
     "__version__",

@@ -31,7 +31,17 @@ from ..errors import (
     UnknownNodeError,
 )
 from ..graph import GraphView, Hop, LRUCache, count, node_arg, show
-from ..relations import Point, Relationship, Tensor, Transform, Vector, check_quantity, express
+from ..relations import (
+    Point,
+    Relationship,
+    Tensor,
+    Transform,
+    Twist,
+    Vector,
+    Wrench,
+    check_quantity,
+    express,
+)
 from ..search import (
     DEFAULT_MAX_PATHS,
     DEFAULT_SEARCH_BUDGET,
@@ -64,8 +74,8 @@ from ._covariance import check_method
 from ._derivation import Accept, Derivation, Utility, across_times
 from ._sampling import edge_span, latest_common_time
 
-#: a Point, Vector or Tensor: express gives the same kind back
-Q = TypeVar("Q", Point, Vector, Tensor)
+#: a Point, Vector, Tensor, Twist or Wrench: express gives the same kind back
+Q = TypeVar("Q", Point, Vector, Tensor, Twist, Wrench)
 #: the relationship type of the GSV: what its queries give (``BasisGSV("arm", Transform)``
 #: answers Transforms, for type checkers too)
 R = TypeVar("R", bound=Relationship)
@@ -440,9 +450,10 @@ class DerivationQueries(Generic[R]):
         accept: Accept | None = None,
         utility: Utility | None = None,
     ) -> Q:
-        """A :class:`~gsv.Point`, :class:`~gsv.Vector` or :class:`~gsv.Tensor` given in its
-        node's frame, expressed in ``node``'s frame at ``t`` with its uncertainty (the transform
-        ``T_node_quantitynode`` comes from the best derivation)."""
+        """A :class:`~gsv.Point`, :class:`~gsv.Vector`, :class:`~gsv.Tensor`,
+        :class:`~gsv.Twist` or :class:`~gsv.Wrench` given in its node's frame, expressed in
+        ``node``'s frame at ``t`` with its uncertainty (the transform ``T_node_quantitynode``
+        comes from the best derivation)."""
         view = self._view()
         if view.relation_type is not Transform:
             raise InvalidRelationshipError(

@@ -7,7 +7,16 @@ from ._gain import Gain, GainCore
 from ._laws import check_type
 from ._link import Link, LinkCore
 from ._offset import Offset, OffsetCore
-from ._quantities import Point, Quantity, Tensor, Vector, check_quantity, express
+from ._quantities import (
+    Point,
+    Quantity,
+    Tensor,
+    Twist,
+    Vector,
+    Wrench,
+    check_quantity,
+    express,
+)
 from ._scalar import AdditiveScalarCore
 from ._transform import Transform, TransformCore
 from ._traversability import Traversability, TraversabilityCore
@@ -29,8 +38,10 @@ __all__ = [
     "TransformCore",
     "Traversability",
     "TraversabilityCore",
+    "Twist",
     "ValueFields",
     "Vector",
+    "Wrench",
     "check_quantity",
     "check_type",
     "express",

@@ -8,7 +8,13 @@ With ``T = T_A_B`` (left perturbation ``xi = (rho, phi)``) and a quantity given 
 - a free **vector** (a direction, a force) ``v_A = C v_B``; ``J = [0, -v_A^]``;
 - a **tensor** (an inertia tensor) ``M_A = C M_B Cᵀ``; its 9x9 covariance over ``vec(M)``
   (row-major) transforms by ``C ⊗ C`` and gains ``J_phi Σ_phiphi J_phiᵀ`` with
-  ``J_phi e_k = vec(e_k^ M_A - M_A e_k^)``.
+  ``J_phi e_k = vec(e_k^ M_A - M_A e_k^)``;
+- a **twist** ``V = (v, w)`` (the velocity of the point at the frame's origin, the angular
+  velocity; gsv's tangent order) ``V_A = Ad(T) V_B``, i.e. ``w_A = C w_B``,
+  ``v_A = C v_B + t x w_A``; ``J = -ad(V_A) = -[[w_A^, v_A^], [0, w_A^]]``;
+- a **wrench** ``F = (f, m)`` (a force and its moment about the frame's origin)
+  ``F_A = Ad(T)⁻ᵀ F_B``, i.e. ``f_A = C f_B``, ``m_A = C m_B + t x f_A``;
+  ``J = [[0, -f_A^], [-f_A^, -m_A^]]``.
 
 The point or vector and the transform are taken as independent.
 """
@@ -29,7 +35,7 @@ from ._checks import (
     check_trailing,
     fmt_shape,
 )
-from ._se3 import hat
+from ._se3 import adjoint, hat, inverse
 from ._transform import Transform
 
 
@@ -123,16 +129,55 @@ class Tensor:
                                                     "tensor covariance"))
 
 
-Quantity = Point | Vector | Tensor
-Q = TypeVar("Q", Point, Vector, Tensor)
+@dataclass(frozen=True)
+class Twist:
+    """A twist (spatial velocity) given in ``node``'s frame: ``(v, w)`` (..., 6), ``v`` the
+    velocity of the point at the frame's origin, ``w`` the angular velocity, both in its axes
+    (gsv's tangent order, translation first: pytransform3d and Lynch & Park write ``(w, v)``);
+    covariance (..., 6, 6). Expressed in another frame it is the same motion seen from there:
+    ``V_A = Ad(T_A_B) V_B``."""
+
+    node: str
+    components: FloatArray
+    covariance: FloatArray | None = None
+
+    def __init__(self, node: str, components: Any, covariance: Any = None) -> None:
+        object.__setattr__(self, "node", _node(node, "Twist"))
+        v = _arr(components, (6,), "twist (v, w)")
+        object.__setattr__(self, "components", v)
+        object.__setattr__(self, "covariance", _cov(covariance, 6, v.shape[:-1],
+                                                    "twist covariance"))
+
+
+@dataclass(frozen=True)
+class Wrench:
+    """A wrench given in ``node``'s frame: ``(f, m)`` (..., 6), a force and its moment about
+    the frame's origin, in its axes; covariance (..., 6, 6). Expressed in another frame:
+    ``F_A = Ad(T_A_B)⁻ᵀ F_B`` (the moment taken about that frame's origin)."""
+
+    node: str
+    components: FloatArray
+    covariance: FloatArray | None = None
+
+    def __init__(self, node: str, components: Any, covariance: Any = None) -> None:
+        object.__setattr__(self, "node", _node(node, "Wrench"))
+        v = _arr(components, (6,), "wrench (f, m)")
+        object.__setattr__(self, "components", v)
+        object.__setattr__(self, "covariance", _cov(covariance, 6, v.shape[:-1],
+                                                    "wrench covariance"))
+
+
+Quantity = Point | Vector | Tensor | Twist | Wrench
+Q = TypeVar("Q", Point, Vector, Tensor, Twist, Wrench)
 
 
 def check_quantity(quantity: Any) -> Quantity:
-    """``quantity`` if it is a Point, Vector or Tensor; ArgumentTypeError otherwise."""
-    if not isinstance(quantity, (Point, Vector, Tensor)):
+    """``quantity`` if it is a Point, Vector, Tensor, Twist or Wrench; ArgumentTypeError
+    otherwise."""
+    if not isinstance(quantity, (Point, Vector, Tensor, Twist, Wrench)):
         raise ArgumentTypeError(
-            "express takes a gsv Point, Vector or Tensor (e.g. gsv.Point('camera', [x, y, z])); "
-            f"got {type(quantity).__name__} {quantity!r:.80}"
+            "express takes a gsv Point, Vector, Tensor, Twist or Wrench (e.g. "
+            f"gsv.Point('camera', [x, y, z])); got {type(quantity).__name__} {quantity!r:.80}"
         )
     return quantity
 
@@ -158,8 +203,8 @@ def express(quantity: Quantity, T_A_B: Transform, node_A: str) -> Quantity:
     c = T_A_B.params[..., :3, :3]
     sig_t = T_A_B._cov
     tail = 2 if isinstance(quantity, Tensor) else 1
-    q_arr = (quantity.coords if isinstance(quantity, Point) else quantity.components
-             if isinstance(quantity, Vector) else quantity.matrix)
+    q_arr = (quantity.coords if isinstance(quantity, Point) else quantity.matrix
+             if isinstance(quantity, Tensor) else quantity.components)
     qb, tb = q_arr.shape[: q_arr.ndim - tail], c.shape[:-2]
     try:
         np.broadcast_shapes(qb, tb)
@@ -199,9 +244,44 @@ def express(quantity: Quantity, T_A_B: Transform, node_A: str) -> Quantity:
             cov9 = term if cov9 is None else cov9 + term
         sym = None if cov9 is None else 0.5 * (cov9 + np.swapaxes(cov9, -1, -2))
         return _result(Tensor, node_A, "matrix", m, sym)
+    if isinstance(quantity, Twist | Wrench):
+        t = T_A_B.translation
+        lin = np.einsum("...ij,...j->...i", c, quantity.components[..., :3])
+        ang = np.einsum("...ij,...j->...i", c, quantity.components[..., 3:])
+        twist = isinstance(quantity, Twist)
+        # the twist's angular part, the wrench's force, moves the other part by t x it
+        first, second = (lin + np.cross(t, ang), ang) if twist else (lin, ang + np.cross(t, lin))
+        out6 = np.concatenate([first, second], axis=-1)
+        cov6: FloatArray | None = None
+        if quantity.covariance is not None:
+            m6 = T_A_B.adjoint()  # Ad(T): the twist's map; the wrench's Ad(T)^-T
+            if not twist:
+                m6 = np.swapaxes(_se3_adjoint_inverse(T_A_B.params), -1, -2)
+            cov6 = m6 @ quantity.covariance @ np.swapaxes(m6, -1, -2)
+        if sig_t is not None:
+            j = np.zeros(out6.shape[:-1] + (6, 6))
+            if twist:  # -ad(V_A), V_A = (v, w)
+                j[..., :3, :3] = -hat(second)
+                j[..., :3, 3:] = -hat(first)
+                j[..., 3:, 3:] = -hat(second)
+            else:  # F_A = (f, m)
+                j[..., :3, 3:] = -hat(first)
+                j[..., 3:, :3] = -hat(first)
+                j[..., 3:, 3:] = -hat(second)
+            cov6 = _add(cov6, j @ sig_t @ np.swapaxes(j, -1, -2))
+        if twist:
+            return _result(Twist, node_A, "components", out6, cov6)
+        return _result(Wrench, node_A, "components", out6, cov6)
     raise ArgumentTypeError(
-        f"express takes a gsv Point, Vector or Tensor; got {type(quantity).__name__}"
+        f"express takes a gsv Point, Vector, Tensor, Twist or Wrench; got "
+        f"{type(quantity).__name__}"
     )
+
+
+def _se3_adjoint_inverse(m: FloatArray) -> FloatArray:
+    """``Ad(T)⁻¹ = Ad(T⁻¹)`` of (..., 4, 4) rigid transforms."""
+    out: FloatArray = adjoint(inverse(m))
+    return out
 
 
 def _result(cls: type[Q], node: str, field: str, value: FloatArray,
