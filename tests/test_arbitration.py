@@ -382,3 +382,20 @@ def test_the_latest_value_ranks_a_path_of_constants_as_a_query_at_a_time_does():
     value, t = g.relationship_latest("A", "B")
     assert value.translation.tolist() == [1.0, 0.0, 0.0] and t is None
     assert g.relationship("A", "B", t=0.5).translation.tolist() == [1.0, 0.0, 0.0]
+
+
+def test_no_data_at_one_time_names_what_the_other_candidates_cover():
+    """All candidates without data at t: the error named only the first one's coverage (it
+    read as if no data were near: a frame's old parent, while a new one held data later)."""
+    g = gsv.BasisGSV("g", gsv.Offset)
+    old = gsv.StateVariable("old", gsv.Offset)
+    old.update_many([0.0, 2.0], gsv.Offset([1.0, 1.0]))
+    new = gsv.StateVariable("new", gsv.Offset)
+    new.update_many([3.0, 5.0], gsv.Offset([2.0, 2.0]))
+    g.add_edge("a", "obj", old)
+    g.add_edge("a", "b", gsv.Offset(0.5))
+    g.add_edge("b", "obj", new)
+    with pytest.raises(gsv.TimelineRangeError, match=r"coverage \[0.0, 2.0\].*the 1 other "
+                       r"candidate derivation has no data there either.*a → b → obj "
+                       r"\[3.0, 5.0\]"):
+        g.relationship("a", "obj", t=8.0)

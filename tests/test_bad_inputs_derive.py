@@ -110,7 +110,7 @@ ROWS: list[Row] = [
         gsv.TimeRequiredError, "time-varying", ValueError),
     # ---------------------------------------------------------------- points and express
     Row("express a list", lambda w: w.g.express([1.0, 2.0, 3.0], "A", t=2.5),
-        gsv.ArgumentTypeError, "Point, Vector or Tensor", TypeError),
+        gsv.ArgumentTypeError, "Point, Vector, Tensor, Twist or Wrench", TypeError),
     Row("express a Transform", lambda w: w.g.express(gsv.Transform.identity(), "A"),
         gsv.ArgumentTypeError, "got Transform", TypeError),
     Row("express on an Offset GSV", lambda w: w.volts.express(P("bus", [0, 0, 0]), "load"),

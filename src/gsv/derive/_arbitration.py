@@ -17,6 +17,7 @@ import numpy as np
 from .._arrays import BoolArray, FloatArray
 from ..errors import (
     ArgumentTypeError,
+    GSVError,
     NoAcceptableDerivationError,
     NoPathError,
     TimelineRangeError,
@@ -37,6 +38,7 @@ from ..search import (
 )
 from ..timelines import merge
 from ._derivation import Accept, Derivation, Utility
+from ._sampling import edge_span
 from ._utility import mean_utility, scorer
 
 __all__ = [
@@ -272,7 +274,28 @@ def _with_per_time_advice(
 ) -> TimelineRangeError:
     """``exc`` (the first candidate's range error), saying so when no candidate has data at
     every time of a batch but together they cover them all: ``per_time=True`` is the answer
-    (a frame that changed parent, a relay that came up)."""
+    (a frame that changed parent, a relay that came up). At one time, with other candidates
+    (all without data there too), it says how many and what they cover: the first one's
+    coverage alone read as if no data were anywhere near."""
+    if len(log) >= 2 and times is not None and np.ndim(times) == 0:
+        spans = []
+        for c in log[1:4]:
+            try:
+                ends = [sp for h in c.hops if (sp := edge_span(h.edge)) is not None]
+            except GSVError:  # (an edge with no data yet)
+                continue
+            if ends:
+                lo, hi = max(s[0] for s in ends), min(s[1] for s in ends)
+                spans.append(f"{' → '.join(c.path)} [{lo!r}, {hi!r}]" if lo <= hi else
+                             f"{' → '.join(c.path)} (its edges' data do not overlap)")
+        more = "" if len(log) <= 4 else f", and {len(log) - 4} more"
+        out = type(exc)(
+            f"{exc}; the {len(log) - 1} other candidate "
+            f"{'derivation has' if len(log) == 2 else 'derivations have'} no data there either"
+            + (f" (their edges' common coverage: {'; '.join(spans)}{more})" if spans else ""),
+            timeline=exc.timeline, coverage=exc.coverage, times=exc.times)
+        out.__cause__ = exc
+        return out
     if times is None or np.ndim(times) == 0 or len(log) < 2:
         return exc
     tt = np.asarray(times, dtype=np.float64)
