@@ -242,7 +242,7 @@ ROWS: list[Row] = [
     # ---------------------------------------------------------------- express (quantities)
     Row("express a non-quantity", lambda w: gsv.relations.express([1.0, 2.0, 3.0], T(),
                                                                   "A"),
-        gsv.ArgumentTypeError, "Point, Vector or Tensor", TypeError),
+        gsv.ArgumentTypeError, "Point, Vector, Tensor, Twist or Wrench", TypeError),
     Row("express with an Offset", lambda w: gsv.relations.express(gsv.Point("B", [0, 0, 0]),
                                                                   gsv.Offset(1.0), "A"),
         gsv.ArgumentTypeError, "needs a gsv.Transform T_A_B; got Offset", TypeError),
