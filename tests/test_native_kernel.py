@@ -623,7 +623,10 @@ BAD_SET = [
     ("lo after hi", lambda: core.TransformPath(1).set_sampled(0, *_good(), 2, 1, 0, False),
      ValueError, "lo=2, hi=1"),
     ("interpolation", lambda: core.TransformPath(1).set_sampled(0, *_good(), 0, 3, 3, False),
-     ValueError, "0 \\(linear\\), 1 \\(hold\\) or 2 \\(hermite\\); got 3"),
+     ValueError, "0 \\(linear\\), 1 \\(hold\\) or 2 \\(hermite\\), optionally \\| 8 "
+     "\\(POSE_COVARIANCE\\); got 3"),
+    ("interpolation with the pose flag", lambda: core.TransformPath(1).set_sampled(
+        0, *_good(), 0, 3, 3 | core.POSE_COVARIANCE, False), ValueError, "got 3"),
     ("hermite without rates", lambda: core.TransformPath(1).set_sampled(
         0, *_good(), 0, 3, core.HERMITE, False), ValueError, "needs the samples' rates"),
     ("rate shape", lambda: core.TransformPath(1).set_constant(0, np.eye(4), False, np.zeros(3)),

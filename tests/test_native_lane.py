@@ -65,7 +65,8 @@ def poses(rng: np.random.Generator, n: int, cov: bool, rates: bool) -> gsv.Trans
 
 
 def chain(seed: int) -> tuple[gsv.BasisGSV, list[Any], int]:
-    """n0 → ... → n_k: random hops; returns the GSV, the state variables and k."""
+    """n0 → ... → n_k: random hops; returns the GSV, the state variables and k (odd seeds:
+    histories with covariance_interpolation="pose", which the kernel answers too)."""
     rng = np.random.default_rng(seed)
     k = int(rng.integers(2, 9))
     g = gsv.BasisGSV(f"native-{seed}", gsv.Transform)
@@ -85,8 +86,10 @@ def chain(seed: int) -> tuple[gsv.BasisGSV, list[Any], int]:
         else:
             interp = INTERPOLATIONS[int(rng.integers(3))]
             window = 40.0 if rng.random() < 0.3 else None
+            # odd seeds blend covariances in the pose errors (covariance_interpolation)
             src = gsv.StateVariable(f"sv{i}", gsv.Transform, interpolation=interp,
-                                    window=window)
+                                    window=window,
+                                    covariance_interpolation="pose" if seed % 2 else "linear")
             n = int(rng.integers(1, 12)) if interp != "hermite" else int(rng.integers(2, 12))
             if n == 1:  # one sample, at a time every other history covers
                 times = np.array([60.0])

@@ -252,7 +252,7 @@ def test_covariance_interpolation_pose_is_linear_in_the_pose_errors(interpolatio
     sample's (rho, phi) covariance moved to the interpolated pose's lever arm), where the
     convention's linear blend of (rho, phi) carries the samples' lever arms: 5 m fixes 2 km
     apart gave 18 m midway, 1 m orbit fixes 3700 km from Mars's centre 288 m. In a graph the
-    Python evaluation answers (no compiled kernel interpolates so)."""
+    compiled kernel answers the same (test_native_lane's odd seeds compare it with Python)."""
     r0, r1 = Rotation.from_euler("z", 10, degrees=True), Rotation.from_euler("xz", [40, 100],
                                                                               degrees=True)
     a = gsv.Transform.from_components([0, 0, 0], r0, np.eye(6) * 1.0, velocity=[1, 2, 0],

@@ -23,6 +23,8 @@ from numpy.typing import NDArray
 LINEAR: int
 HOLD: int
 HERMITE: int
+#: or-ed into an interpolation code: covariances blended in the position/attitude errors
+POSE_COVARIANCE: int
 #: batches of at least this many hop evaluations (times x hops) run on two threads
 THREAD_WORK: int
 

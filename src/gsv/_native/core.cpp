@@ -63,6 +63,9 @@ enum Kind : int {
     kChebyshev = 3, kPolynomial = 4, kSpin = 5,
 };
 enum Interp : int { kLinear = 0, kHold = 1, kHermite = 2 };
+// set_sampled's interpolation | kPoseCovariance: covariances blended linearly in the position
+// and attitude errors (gsv's covariance_interpolation="pose"), not in (rho, phi)
+constexpr int kPoseCovariance = 8;
 
 // The interpolation data of a sampled hop's intervals (phi = Log(C_a^T C_b) of interval j, the
 // samples j and j + 1 of the bound arrays), computed when first needed and kept with the arrays:
@@ -142,6 +145,7 @@ IntervalCaches &interval_caches() {
 struct Hop {
     int kind = kUnset;
     int interp = kLinear;
+    bool pose_cov = false;  // sampled: blend covariances in position/attitude errors
     bool inverted = false;
     double m[16] = {};             // a constant's matrix, already inverted when the hop is
     const double *times = nullptr; // sampled: times[lo:hi] ...
@@ -427,6 +431,54 @@ struct PathView {
     size_t nd;
 };
 
+// K c K^T with K = [[I, hat(d)], [0, I]] (6x6 row-major): a (rho, phi) covariance of a pose
+// with the same position and attitude errors at a pose displaced by d (rho = dp + t x phi)
+inline void moved_covariance(const double *c, const double d[3], double *out) {
+    const double h[9] = {0.0, -d[2], d[1], d[2], 0.0, -d[0], -d[1], d[0], 0.0};
+    double hq[9], hb[9];  // h Q and h B^T (B = c[:3, 3:], Q = c[3:, 3:])
+    for (int r = 0; r < 3; ++r) {
+        for (int q = 0; q < 3; ++q) {
+            double x = 0.0, y = 0.0;
+            for (int k = 0; k < 3; ++k) {
+                x += h[3 * r + k] * c[6 * (3 + k) + 3 + q];
+                y += h[3 * r + k] * c[6 * q + 3 + k];
+            }
+            hq[3 * r + q] = x;
+            hb[3 * r + q] = y;
+        }
+    }
+    for (int r = 0; r < 3; ++r) {
+        for (int q = 0; q < 3; ++q) {
+            double hqh = 0.0;
+            for (int k = 0; k < 3; ++k) hqh += hq[3 * r + k] * h[3 * q + k];
+            out[6 * r + q] = c[6 * r + q] + hb[3 * r + q] + hb[3 * q + r] + hqh;
+            const double b = c[6 * r + 3 + q] + hq[3 * r + q];
+            out[6 * r + 3 + q] = b;
+            out[6 * (3 + q) + r] = b;
+            out[6 * (3 + r) + 3 + q] = c[6 * (3 + r) + 3 + q];
+        }
+    }
+}
+
+// the covariance between samples k and k + 1 at fraction s, the interpolated stored pose p:
+// linear in (rho, phi) (the convention), or in the position/attitude errors (pose_cov)
+inline void blended_covariance(const Hop &h, int64_t k, double s, const double *p,
+                               double *cov) {
+    const double *c0 = h.covs + 36 * k;
+    if (!h.pose_cov) {
+        for (int q = 0; q < 36; ++q) cov[q] = c0[q] + s * (c0[36 + q] - c0[q]);
+        return;
+    }
+    const double *a = h.params + 16 * k;
+    const double *b = a + 16;
+    const double d0[3] = {p[3] - a[3], p[7] - a[7], p[11] - a[11]};
+    const double d1[3] = {p[3] - b[3], p[7] - b[7], p[11] - b[11]};
+    double m0[36], m1[36];
+    moved_covariance(c0, d0, m0);
+    moved_covariance(c0 + 36, d1, m1);
+    for (int q = 0; q < 36; ++q) cov[q] = m0[q] + s * (m1[q] - m0[q]);
+}
+
 template <int MODE>
 inline const double *hop_value(const Hop &h, double t, double *buf, double *tmp, int64_t k,
                                double *eta, double *cov, bool &has_cov) {
@@ -485,10 +537,7 @@ inline const double *hop_value(const Hop &h, double t, double *buf, double *tmp,
             hermite_transform(a, a + 16, h.rates + 6 * k, h.rates + 6 * (k + 1), phi, s, dt, dst,
                               stored_rate);
             src = dst;
-            if (COV && has_cov) {
-                const double *c0 = h.covs + 36 * k;
-                for (int q = 0; q < 36; ++q) cov[q] = c0[q] + s * (c0[36 + q] - c0[q]);
-            }
+            if (COV && has_cov) blended_covariance(h, k, s, dst, cov);
         } else {
             const double *a = P + 16 * k;
             double phi[3];
@@ -510,11 +559,9 @@ inline const double *hop_value(const Hop &h, double t, double *buf, double *tmp,
                 stored_rate[2] = v[2] - (w[0] * py - w[1] * px);
                 stored_rate[3] = w[0]; stored_rate[4] = w[1]; stored_rate[5] = w[2];
             }
-            if (COV && has_cov) {
-                // linear in covariance, as gsv's _blend: cov[k] + s (cov[k + 1] - cov[k])
-                const double *c0 = h.covs + 36 * k;
-                for (int q = 0; q < 36; ++q) cov[q] = c0[q] + s * (c0[36 + q] - c0[q]);
-            }
+            // linear in covariance, as gsv's _blend: cov[k] + s (cov[k + 1] - cov[k]), or in
+            // the pose errors
+            if (COV && has_cov) blended_covariance(h, k, s, dst, cov);
         }
     }
     if (!h.inverted) {
@@ -884,9 +931,12 @@ public:
                                    " (the arrays' length); got lo=" + std::to_string(lo) +
                                    ", hi=" + std::to_string(hi)).c_str());
         }
+        const bool pose_cov = (interpolation & kPoseCovariance) != 0;
+        interpolation &= ~kPoseCovariance;
         if (interpolation != kLinear && interpolation != kHold && interpolation != kHermite) {
             throw nb::value_error(("set_sampled: interpolation must be 0 (linear), 1 (hold) or "
-                                   "2 (hermite); got " + std::to_string(interpolation)).c_str());
+                                   "2 (hermite), optionally | 8 (POSE_COVARIANCE); got " +
+                                   std::to_string(interpolation)).c_str());
         }
         if (interpolation == kHermite && !rates) {
             throw nb::value_error("set_sampled: hermite interpolation (2) needs the samples' "
@@ -895,6 +945,7 @@ public:
         Hop h;
         h.kind = kSampled;
         h.interp = interpolation;
+        h.pose_cov = pose_cov;
         h.inverted = inverted;
         h.times0 = static_cast<const double *>(times.data());
         h.params0 = static_cast<const double *>(params.data());
@@ -1261,6 +1312,7 @@ NB_MODULE(_core, m) {
     m.attr("LINEAR") = static_cast<int>(kLinear);
     m.attr("HOLD") = static_cast<int>(kHold);
     m.attr("HERMITE") = static_cast<int>(kHermite);
+    m.attr("POSE_COVARIANCE") = kPoseCovariance;
     m.attr("THREAD_WORK") = kThreadWork;
 
     nb::class_<TransformPath>(m, "TransformPath",

@@ -67,6 +67,10 @@ _enabled = (_core is not None
 
 _CODES = {} if _core is None else {
     "linear": _core.LINEAR, "hold": _core.HOLD, "hermite": _core.HERMITE,
+    # covariance_interpolation="pose" (a held sample's covariance is its own either way)
+    "linear, pose": _core.LINEAR | _core.POSE_COVARIANCE,
+    "hermite, pose": _core.HERMITE | _core.POSE_COVARIANCE,
+    "hold, pose": _core.HOLD,
 }
 
 
@@ -281,7 +285,8 @@ def bind(
         code = _CODES[interpolation]
         snap = buffer.snapshot
         a = snap.arrays
-        if code == _CODES["hermite"] and a.rate is None and snap.hi > snap.lo + 1:
+        hermite = code & ~_core.POSE_COVARIANCE == _core.HERMITE
+        if hermite and a.rate is None and snap.hi > snap.lo + 1:
             return None
         kernel.set_sampled(i, a.times, a.params, snap.lo, snap.hi, code, not h.forward, a.rate,
                            a.cov)

@@ -431,6 +431,6 @@ class SampledTimeline(Timeline):
         """:class:`~gsv.timelines._protocol.TimeSource`: the live buffer and the
         interpolation (inside its samples, ``_query`` interpolates them whatever the policy
         and prediction outside)."""
-        if self._lookup.covariance != "linear":  # (no compiled kernel interpolates so)
+        if self._lookup.covariance != "linear":  # "linear, pose": the kernel's code for it
             return self._buffer, f"{self._lookup.interpolation}, {self._lookup.covariance}"
         return self._buffer, self._lookup.interpolation
