@@ -848,3 +848,39 @@ def test_a_gain_as_a_ratio_and_its_mistakes_have_their_place() -> None:
         loads(_GAINS.format(extra="", amp="{ value = 3.0 }"), "g.toml")
     assert any("'constant' names a [constants] table (a string" in p.message
                for p in info.value.problems)
+
+
+def test_angles_in_arcsec_arcmin_mrad_and_urad() -> None:
+    """A star tracker's arcseconds, a pointing budget's microradians: the model's angle units
+    were rad and deg only."""
+    text = '''gsv_model = 1
+name = "units"
+[deployments.d]
+[constants.tracker]
+type = "Transform"
+rotation = { rpy = [0, 0, 90], unit = "arcmin" }
+sigma = { position = 0.001, attitude = 5.0, rotation_unit = "arcsec" }
+[constants.mount]
+type = "Transform"
+rotation = { axis_angle = [0, 0, 1, 1000], unit = "mrad" }
+sigma = { position = 0.001, attitude = 50.0, rotation_unit = "urad" }
+[gsvs.g]
+type = "Transform"
+deployment = "d"
+estimator = "e"
+edges = [{ from = "body", to = "st", constant = "tracker" },
+         { from = "body", to = "cam", constant = "mount" }]
+'''
+    built = loads(text, "units.toml").build()
+    g = built.gsvs["g"]
+    st = g.relationship("body", "st")
+    assert st.rotation.magnitude() == pytest.approx(np.radians(1.5))
+    assert st.attitude_std() == pytest.approx(np.radians(5.0 / 3600.0) * np.ones(3))
+    cam = g.relationship("body", "cam")
+    assert cam.rotation.magnitude() == pytest.approx(1.0)
+    assert cam.attitude_std() == pytest.approx(50e-6 * np.ones(3))
+    with pytest.raises(ModelError, match="'rotation_unit' one of rad, deg, arcmin, arcsec, "
+                       "mrad, urad"):
+        loads(text.replace('rotation_unit = "arcsec"', 'rotation_unit = "as"'), "u.toml")
+    with pytest.raises(ModelError, match="'unit' is one of rad, deg, arcmin"):
+        loads(text.replace('unit = "arcmin"', 'unit = "grad"'), "u.toml")

@@ -39,7 +39,8 @@ FORMAT = 1
 _BUILTIN: dict[str, type[Relationship]] = {
     c.__name__: c for c in (Transform, Offset, Gain, Link, Traversability)}
 _UNITS = {"m": 1.0, "km": 1e3, "mm": 1e-3, "cm": 1e-2}
-_ANGLES = {"rad": 1.0, "deg": math.pi / 180.0}
+_ANGLES = {"rad": 1.0, "deg": math.pi / 180.0, "arcmin": math.pi / 10_800.0,
+           "arcsec": math.pi / 648_000.0, "mrad": 1e-3, "urad": 1e-6}
 
 _TOP = {"gsv_model", "name", "description", "deployments", "types", "state_variables",
         "constants", "sources", "gsvs", "composites", "policies"}
@@ -911,8 +912,8 @@ class _Checker:
             su = _UNITS.get(s.get("unit", "m"))
             au = _ANGLES.get(s.get("rotation_unit", "rad"))
             if su is None or au is None:
-                self.add((*path, "sigma"), "'unit' is m, km, mm or cm; 'rotation_unit' rad or "
-                         "deg")
+                self.add((*path, "sigma"), f"'unit' is one of {', '.join(_UNITS)}; "
+                         f"'rotation_unit' one of {', '.join(_ANGLES)}")
                 return None
             pose = "position" in s or "attitude" in s
             if pose and ("translation" in s or "rotation" in s):
@@ -972,7 +973,8 @@ class _Checker:
             return None
         unit = _ANGLES.get(r.get("unit", "rad"))
         if unit is None:
-            self.add((*path, "unit"), f"'unit' is rad or deg; got {r.get('unit')!r}")
+            self.add((*path, "unit"), f"'unit' is one of {', '.join(_ANGLES)}; got "
+                     f"{r.get('unit')!r}")
             return None
         form = forms[0]
         if form == "quaternion":
