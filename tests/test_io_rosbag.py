@@ -4,7 +4,9 @@ frames, a re-parented frame; pose covariance from PoseWithCovarianceStamped and 
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import itertools
 import json
 import subprocess
 from pathlib import Path
@@ -310,45 +312,91 @@ class _TimeCache:
         return p1, x1 + f * (x2 - x1)
 
 
-@given(st.lists(st.sampled_from(["a", "b", "a", "a", "b", "b"]), min_size=2, max_size=14),
-       st.lists(st.integers(0, 12), max_size=6), st.integers(0, 2**32 - 1))
-@settings(max_examples=40, deadline=None)
-def test_live_reparenting_against_tf2s_time_cache(parents, swaps, seed):
-    """A frame c whose parent changes between a and b (a -> b static), its messages one by
-    one in an order with some overtaking: every message that gsv records gives tf2's answer
-    at every stamp and between them; a refused one changes nothing and is left out of the
-    reference too."""
+#: c's parents: a, or b or d below it (a -> b -> d, static)
+_OFFSET = {"a": 0.0, "b": 7.0, "d": 7.5}
+
+
+def _feed(parents, swaps, seed, cuts, repeats, window=None):
+    """Messages of a frame c whose parent changes among a, b and d, in an order with some
+    overtaking and repeated stamps, fed in batches (``cuts``: where one call ends); returns
+    the ingest and tf2's TimeCache of what it recorded (a refused call left out of both)."""
     rng = np.random.default_rng(seed)
     stamps = np.cumsum(rng.integers(1, 4, len(parents))) * 250_000_000
     msgs = [(int(ns), p, float(rng.normal())) for ns, p in zip(stamps, parents, strict=True)]
     for k in swaps:  # overtaking: message k+1 arrives before message k
         if k + 1 < len(msgs):
             msgs[k], msgs[k + 1] = msgs[k + 1], msgs[k]
-    ingest = gsv.io.TransformIngest()
-    ingest.add([_tf_msg("a", "b", 7.0)], static=True)
+    for k in repeats:  # a message's stamp again, from another parent: a repeat, ignored
+        if k < len(msgs):
+            ns, p, _ = msgs[k]
+            msgs.insert(k + 1, (ns, "d" if p != "d" else "a", 99.0))
+    ingest = gsv.io.TransformIngest(window=window)
+    ingest.add([_tf_msg("a", "b", 7.0), _tf_msg("b", "d", 0.5)], static=True)
     ref = _TimeCache()
-    for ns, p, x in msgs:
-        m = _tf_msg(p, "c", x, sec=ns // 10**9, nanosec=ns % 10**9)
+    bounds = sorted({0, len(msgs), *(c for c in cuts if c < len(msgs))})
+    for lo, hi in itertools.pairwise(bounds):
+        batch = msgs[lo:hi]
+        call = [_tf_msg(p, "c", x, sec=ns // 10**9, nanosec=ns % 10**9) for ns, p, x in batch]
         before = [(e.frm, getattr(e.source, "version", 0)) for e in ingest.gsv.edges]
         try:
-            ingest.add([m])
+            ingest.add(call)
         except gsv.InvalidArgumentError as e:
             assert "arrived after newer ones" in str(e)
             assert [(e.frm, getattr(e.source, "version", 0))
                     for e in ingest.gsv.edges] == before
             continue
-        ref.insert(ns, p, x)
-    probes = sorted(set(stamps.tolist()) | set((stamps[:-1] + stamps[1:]) // 2) | {
+        for ns, p, x in batch:
+            ref.insert(ns, p, x)
+    return ingest, ref, stamps
+
+
+def _probes(stamps):
+    return sorted(set(stamps.tolist()) | set((stamps[:-1] + stamps[1:]) // 2) | {
         int(stamps[0]) - 1, int(stamps[-1]) + 1})
-    for ns in probes:
+
+
+_PARENTS = st.lists(st.sampled_from(["a", "b", "a", "d", "b", "b"]), min_size=2, max_size=14)
+
+
+@given(_PARENTS, st.lists(st.integers(0, 12), max_size=6), st.integers(0, 2**32 - 1),
+       st.lists(st.integers(1, 16), max_size=5), st.lists(st.integers(0, 12), max_size=2))
+@settings(max_examples=60, deadline=None)
+def test_live_reparenting_against_tf2s_time_cache(parents, swaps, seed, cuts, repeats):
+    """A frame c whose parent changes among a, b and d (a -> b -> d static), its messages in
+    an order with some overtaking and repeated stamps, one by one or in batches of any cut:
+    every message that gsv records gives tf2's answer at every stamp and between them; a
+    refused call changes nothing and is left out of the reference too."""
+    ingest, ref, stamps = _feed(parents, swaps, seed, cuts, repeats)
+    for ns in _probes(stamps):
         want = ref.parent_x(ns)
         t = ns / 1e9  # the ingest's seconds, correctly rounded
         if want is None:
             assert not ingest.gsv.can_relate("a", "c", t)
             continue
-        x = want[1] + (7.0 if want[0] == "b" else 0.0)
+        x = want[1] + _OFFSET[want[0]]
         assert ingest.gsv.relationship("a", "c", t).translation[0] == pytest.approx(
             x, abs=1e-9), (ns, want)
+
+
+@given(_PARENTS, st.lists(st.integers(0, 12), max_size=6), st.integers(0, 2**32 - 1),
+       st.lists(st.integers(1, 16), max_size=5))
+@settings(max_examples=30, deadline=None)
+def test_live_reparenting_with_a_window_in_batches(parents, swaps, seed, cuts):
+    """The same with window= (episodes older than it pruned after a call's steps: pruning
+    between them renumbered the episodes, sending a late message to another parent's edge,
+    or raised IndexError after changes): the latest stamps answer as tf2 does, and the
+    ingest keeps tracking every edge into c it made."""
+    ingest, ref, _ = _feed(parents, swaps, seed, cuts, [], window=0.6)
+    recorded = sorted(ref.records) or [0]
+    for ns in [x for x in recorded if x >= recorded[-1] - 600_000_000]:  # inside the window
+        want = ref.parent_x(ns)
+        if want is not None:
+            x = want[1] + _OFFSET[want[0]]
+            assert ingest.gsv.relationship("a", "c", ns / 1e9).translation[0] == pytest.approx(
+                x, abs=1e-9)
+    frame = ingest._frames.get("c")
+    tracked = set() if frame is None else {id(e.edge) for e in frame.episodes()}
+    assert all(id(e) in tracked for e in ingest.gsv.edges if e.to == "c")
 
 
 def _tf_msg(parent, child, x, sec=1, nanosec=0):
@@ -356,6 +404,117 @@ def _tf_msg(parent, child, x, sec=1, nanosec=0):
             "child_frame_id": child, "transform": {
                 "translation": {"x": x, "y": 0.0, "z": 0.0},
                 "rotation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}}
+
+
+def _m(parent, child, sec, nsec=0, x=0.0):
+    return _tf_msg(parent, child, float(x), sec=sec, nanosec=nsec)
+
+
+def test_pruning_waits_for_every_step_of_a_call():
+    """A call's steps name episodes by their place in the frame's list; pruning after a new
+    episode, before the call's later steps, renumbered them: a late message of q landed in
+    r's edge (r answered where it had no data), or a later step raised IndexError after the
+    graph had changed."""
+    ing = gsv.io.TransformIngest(window=5.0)
+    ing.add([_m("p", "c", 0, x=1), _m("p", "c", 1, x=1)])
+    ing.add([_m("q", "c", 10, x=2)])
+    ing.add([_m("q", "c", 17, x=2)])
+    ing.add([_m("q", "c", 18, x=2)])
+    assert ing.add({"transforms": [_m("r", "c", 20, x=3), _m("q", "c", 17, 500_000_000, x=2)]}
+                   ) == 2
+    times = {ep.parent: ep.sv.times.tolist() for ep in ing._frames["c"].episodes()}
+    assert 17.5 in times["q"] and times["r"] == [20.0]
+    with pytest.raises(gsv.TimelineRangeError):
+        ing.gsv.relationship("r", "c", t=17.75)  # r has no data there
+    ing2 = gsv.io.TransformIngest(window=5.0)
+    ing2.add([_m("p", "c", 0), _m("p", "c", 1)])
+    ing2.add([_m("q", "c", 2), _m("q", "c", 3)])
+    assert ing2.add({"transforms": [_m("r", "c", 20), _m("s", "c", 30), _m("r", "c", 25)]}) == 3
+    assert ing2._frames["c"].parent == "s" and sorted(  # r@25 went to r's episode, late
+        e.frm for e in ing2.gsv.edges if e.to == "c") == ["r", "s"]  # p, q: out of the window
+    assert 25.0 in next(ep for ep in ing2._frames["c"].episodes() if ep.parent == "r").sv.times
+
+
+def test_a_loop_closed_by_two_messages_of_one_call_is_refused():
+    """The loop check read the parents recorded before the call, not those its earlier
+    messages planned: [b -> a, a -> b] in one TFMessage stored the loop."""
+    ing = gsv.io.TransformIngest()
+    ing.add([_m("map", "a", 1), _m("map", "b", 1)])
+    ing.add([_m("map", "a", 2), _m("map", "b", 2)])
+    with pytest.raises(gsv.InvalidArgumentError, match=r"'a' is below 'b' \(map -> b -> a\)"):
+        ing.add({"transforms": [_m("b", "a", 3), _m("a", "b", 3)]})
+    assert {k: f.parent for k, f in ing._frames.items()} == {"a": "map", "b": "map"}
+
+
+def test_a_repeated_stamp_of_another_parent_in_one_call_is_ignored():
+    """The same stamp from two parents: one by one the second is a repeat (tf2 keeps the
+    first); in one call it was refused as "arrived after newer ones"."""
+    for batched in (False, True):
+        ing = gsv.io.TransformIngest()
+        ing.add([_m("p", "c", 1, x=1), _m("p", "c", 2, x=1)])
+        msgs = [_m("p", "c", 5, x=1), _m("q", "c", 5, x=2)]
+        n = ing.add({"transforms": msgs}) if batched else sum(ing.add([x]) for x in msgs)
+        assert n == 1 and [e.frm for e in ing.gsv.edges] == ["p"]
+
+
+def test_a_late_old_parent_message_in_the_last_float_step_stays_before_the_new_parent():
+    """Far from epoch_ns a float second spans ~240 ns: an old parent's late message 50 ns
+    before the new parent's first was recorded past the hold, at the new parent's time, and
+    answered there; it now takes the held sample's time."""
+    S = 1_700_000_000
+    ing = gsv.io.TransformIngest()
+    ing.add([_m("map", "p", S), _m("map", "q", S)], static=True)
+    ing.add([_m("p", "c", S, 0, x=1), _m("p", "c", S, 999_999_000, x=1)])
+    ing.add([_m("q", "c", S + 1, 0, x=2)])
+    ing.add([_m("p", "c", S, 999_999_950, x=5)])
+    assert ing.gsv.relationship("map", "c", t=float(S + 1)).translation[0] == 2.0
+    p = next(ep for ep in ing._frames["c"].episodes() if ep.parent == "p")
+    assert p.sv.times[-1] == p.held < float(S + 1)
+    assert ing.gsv.relationship("p", "c", t=p.held).translation[0] == 5.0  # held: the latest
+
+
+def test_removing_a_frames_current_edge_drops_its_older_episodes_too():
+    """The user removed the current edge (to drop the frame, as the old refusal advised); the
+    frame's older episodes stayed in the graph, untracked: never pruned, still answering."""
+    ing = gsv.io.TransformIngest(window=2.0)
+    ing.add([_m("p", "c", 0, x=1), _m("p", "c", 1, x=1)])
+    ing.add([_m("q", "c", 2, x=2), _m("q", "c", 3, x=2)])
+    ing.gsv.remove_edge(ing._frames["c"].edge)
+    ing.add([_m("r", "c", 10, x=3)])
+    assert [e.frm for e in ing.gsv.edges if e.to == "c"] == ["r"]
+
+
+def test_callbacks_of_two_threads_take_turns():
+    """TransformIngest.add had no lock: two callback threads re-parenting one frame at once
+    left an episode the ingest no longer tracked (p held twice, answering over q). Bounded:
+    30 trials of two short threads each."""
+    import sys
+    import threading
+
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)
+    try:
+        for _ in range(30):
+            ing = gsv.io.TransformIngest()
+            ing.add([_m("p", "c", 0), _m("p", "c", 1)])
+
+            def feed(parent, start, ing=ing):
+                # (the later of two re-parentings may find its stamps taken)
+                with contextlib.suppress(gsv.InvalidArgumentError):
+                    ing.add([_m(parent, "c", start), _m(parent, "c", start, 500_000_000)])
+
+            threads = [threading.Thread(target=feed, args=a) for a in (("q", 10), ("r", 20))]
+            for th in threads:
+                th.start()
+            for th in threads:
+                th.join(10)
+            tracked = {id(ep.edge) for ep in ing._frames["c"].episodes()}
+            assert all(id(e) in tracked for e in ing.gsv.edges if e.to == "c")
+            held = [ep for ep in ing._frames["c"].episodes() if ep.held is not None]
+            assert all(list(ep.sv.times).count(ep.held) == 1 for ep in held)
+            assert len(ing._frames["c"].episodes()[0].sv.times) <= 3
+    finally:
+        sys.setswitchinterval(old)
 
 
 def test_a_tfmessage_of_many_frames_streams_each_and_stays_all_or_nothing():

@@ -1349,18 +1349,22 @@ class Deployment:
         more is committed or published (what was not committed is lost), the worker stops,
         the transport is closed. A new Deployment on the same store resumes from it."""
         self._closed = True
-        self._stop_threads()
-        self.transport.close()
+        self._stop_threads(close_first=True)
         with self._in, self._out:
             self.store.abandon()
 
-    def _stop_threads(self) -> None:
+    def _stop_threads(self, close_first: bool = False) -> None:
         """Join the worker and the asker (once ``_closed`` is set); a question still waiting
-        for its answer ends at its timeout, the asker then stops."""
+        for its answer ends at its timeout (``query_timeout``), the asker then stops;
+        ``close_first`` (kill) closes the transport before waiting for the asker, which ends
+        a question at once where the transport can."""
         self._asks.put(None)
-        for thread in (self._worker, self._asker):
-            if thread is not None:
-                thread.join(timeout=5)
+        if self._worker is not None:
+            self._worker.join(timeout=5)
+        if close_first:
+            self.transport.close()
+        if self._asker is not None:
+            self._asker.join(timeout=self.query_timeout + 5)
 
     def __enter__(self) -> Deployment:
         return self

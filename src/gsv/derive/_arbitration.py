@@ -8,6 +8,7 @@ concurrent edge removal invalidated runs again on the new topology (a few times 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -242,6 +243,12 @@ def _rank(
             f"accept rejected all {rejected} derivations tried from {frm!r} to {to!r} in "
             f"GSV {view.name!r}{more}{skipped}"
         )
+    if tiebreak is not None and ranked:
+        # a tie-break of -inf (valid at every time: a path of constants) ties with the latest
+        # of the others, whose time it also covers: hop count then decides, as at that time
+        finite = [r[1] for r in ranked if math.isfinite(r[1])]
+        latest = min(finite) if finite else 0.0
+        ranked = [(r[0], latest if r[1] == -math.inf else r[1], *r[2:]) for r in ranked]
     ranked.sort(key=lambda r: r[:4])
     out = Derivations(r[4] for r in ranked[:n])
     out.tried, out.rejected, out.unavailable = len(paths), rejected, unavailable

@@ -530,8 +530,8 @@ _EVICT = random.Random(0)
 def _later_data_first(d: Derivation) -> float:
     """The tie-break of latest-data queries: the later the data a derivation answers from (its
     time, or its oldest per-hop stamp), the lower (the earlier it ranks); all constant: valid
-    at every time, so the latest of all (-inf: as a query at a time ranks it, fewest hops
-    first among constants)."""
+    at every time (-inf, which the ranking reads as the latest other candidate's time: the
+    two then rank by hops, as a query at that time ranks them)."""
     if d.stamps is not None:
         times = [s for s in d.stamps if s is not None]
         return -min(times) if times else -math.inf

@@ -38,6 +38,7 @@ data to keep nanoseconds.
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal, NoReturn
@@ -302,6 +303,7 @@ class TransformIngest:
         self.skipped = 0
         self._frames: dict[str, _Frame] = {}
         self._labels: dict[str, int] = {}  # state variable names made, with their counts
+        self._lock = threading.RLock()  # add() from several callback threads takes turns
 
     def seconds(self, ns: Any) -> FloatArray:
         """Float seconds of integer nanosecond stamps: ``(ns - epoch_ns) / 1e9`` (see
@@ -311,53 +313,80 @@ class TransformIngest:
     def add(self, messages: Any, *, static: bool = False) -> int:
         """Record a TFMessage (``.transforms``), a list of TransformStamped, or one; returns how
         many transforms were recorded (duplicates of a stamp already held are not). A call
-        that raises records nothing."""
+        that raises records nothing. Calls from several threads (callbacks) take turns, as
+        tf2's ``setTransform`` does under its mutex."""
         msgs = _as_list(messages)
-        if len(msgs) == 1 and not static:
-            one = self._one(transform_fields(msgs[0]))
-            if one is not None:
-                return one
-        rows = [transform_fields(m) for m in msgs]
+        with self._lock:
+            if len(msgs) == 1 and not static:
+                one = self._one(transform_fields(msgs[0]))
+                if one is not None:
+                    return one
+            return self._add([transform_fields(m) for m in msgs], static)
+
+    def _add(self, rows: list[Any], static: bool) -> int:
+        skipped = 0
         by_child: dict[str, list[int]] = {}
         for i, (_, parent, child, vals) in enumerate(rows):
             reason = invalid_reason(parent, child, vals)
             if reason is not None:
                 if self.invalid == "skip":
-                    self.skipped += 1
+                    skipped += 1
                     continue
                 raise InvalidArgumentError(f"transform {i} ({parent!r} -> {child!r}): {reason}")
-            known = self._frames.get(child)
-            if known is not None and known.edge.gsv is None:
-                # its edge was removed from the graph (to re-parent it, or to drop it): the
-                # frame is new again
-                del self._frames[child]
             by_child.setdefault(child, []).append(i)
         # every step planned (and every refusal raised) before the first change; a static
         # frame's plan is its last message (tf2's StaticCache keeps the latest received); a
         # frame's one message that extends its current episode takes the streaming lane (a
-        # TFMessage of 10 transforms: 0.6 instead of 4 ms)
+        # TFMessage of 10 transforms: 0.6 instead of 4 ms); the parents planned so far count
+        # for the loop check (two messages of one call can close a loop)
+        overlay: dict[str, str] = {}
         plans: list[tuple[str, int | None, list[_Step]]] = []
         streamed: list[tuple[_Frame, int]] = []
         for child, idx in by_child.items():
-            frame = self._frames.get(child)
+            frame = self._current(child)
             if (frame is None and static) or (frame is not None and frame.static):
-                if self._loops(child, rows[idx[-1]][1]):
+                parent = rows[idx[-1]][1]
+                if self._loops(child, parent, overlay):
                     if self.invalid == "skip":
-                        self.skipped += len(idx)
+                        skipped += len(idx)
                         continue
-                    self._refuse_loop(child, rows[idx[-1]][1])
+                    self._refuse_loop(child, parent, overlay)
+                overlay[child] = parent
                 plans.append((child, idx[-1], []))
             elif len(idx) == 1 and not static and (lane := self._streaming(rows[idx[0]])):
                 streamed.append((lane, idx[0]))
             else:
-                plans.append((child, None, self._plan(child, frame, rows, idx)))
+                steps, dropped = self._plan(child, frame, rows, idx, overlay)
+                skipped += dropped
+                plans.append((child, None, steps))
+        self.skipped += skipped
         count = sum(self._stream(frame, rows[i]) for frame, i in streamed)
         for child, last, steps in plans:
+            self._forget_removed(child)
             if last is not None:
                 count += self._static(rows[last][1], child,
                                       np.array([rows[last][3]], dtype=float))
             count += sum(self._apply(child, step) for step in steps)
+            if any(step.kind == "new" for step in steps):
+                self._prune(self._frames[child])  # (after every step: indices stay valid)
         return count
+
+    def _current(self, child: str) -> _Frame | None:
+        """The frame of ``child``, or None when it is new, or when its current edge was
+        removed from the graph (to re-parent it, or to drop it: the frame is new again)."""
+        frame = self._frames.get(child)
+        return None if frame is None or frame.edge.gsv is None else frame
+
+    def _forget_removed(self, child: str) -> None:
+        """A frame whose current edge was removed is dropped whole: its earlier episodes (the
+        ingest's own edges, which the user may not know of) leave the graph too."""
+        frame = self._frames.get(child)
+        if frame is None or frame.edge.gsv is not None:
+            return
+        for ep in frame.past:
+            if ep.edge.gsv is not None:
+                self.gsv.remove_edge(ep.edge)
+        del self._frames[child]
 
     def _one(self, row: tuple[int, str, str, tuple[float, ...]]) -> int | None:
         """The streaming lane (one /tf transform of a known dynamic frame, same parent, a newer
@@ -419,17 +448,21 @@ class TransformIngest:
         frame.edge, frame.parent = edge, parent
         return 1
 
-    def _plan(self, child: str, frame: _Frame | None, rows: list[Any],
-              idx: list[int]) -> list[_Step]:
+    def _plan(self, child: str, frame: _Frame | None, rows: list[Any], idx: list[int],
+              overlay: dict[str, str]) -> tuple[list[_Step], int]:
         """The steps that record a dynamic frame's messages ``rows[idx]`` (in arrival order),
-        runs of one parent at a time: stamps after the frame's latest extend its current
-        episode or, with another parent, start a new one; older stamps go to the episode whose
-        span holds them, and must name its parent (else refused, or skipped)."""
+        runs of one parent at a time, and how many messages were skipped: stamps after the
+        frame's latest extend its current episode or, with another parent, start a new one;
+        older stamps go to the episode whose span holds them, and must name its parent (else
+        refused, or skipped), unless that episode holds the stamp already, recorded or planned
+        in this call (a repeat, ignored whatever its parent: tf2's TF_REPEATED_DATA)."""
         episodes = [] if frame is None else frame.episodes()
         parents = [e.parent for e in episodes]
         starts = [e.first_ns for e in episodes]
+        planned: list[set[int]] = [set() for _ in episodes]
         last = None if frame is None else frame.last_ns
         steps: list[_Step] = []
+        skipped = 0
         runs: list[list[int]] = []
         for i in idx:
             if runs and rows[runs[-1][-1]][1] == rows[i][1]:
@@ -442,32 +475,35 @@ class TransformIngest:
             vals = np.array([rows[i][3] for i in run], dtype=float)
             keep = first_per_stamp(ns)  # sorted by stamp, the first received of a stamp
             ns, vals = ns[keep], vals[keep]
-            if (last is None or parent != parents[-1]) and self._loops(child, parent):
+            if (last is None or parent != parents[-1]) and self._loops(child, parent, overlay):
                 if self.invalid == "skip":
-                    self.skipped += len(run)
+                    skipped += len(run)
                     continue
-                self._refuse_loop(child, parent)
+                self._refuse_loop(child, parent, overlay)
             if last is None:
                 steps.append(_Step("new", parent, ns, vals))
                 parents.append(parent)
                 starts.append(int(ns[0]))
+                planned.append(set(ns.tolist()))
+                overlay[child] = parent
                 last = int(ns[-1])
                 continue
             late = ns <= last
             if np.any(late):
-                where = np.maximum(np.searchsorted(np.array(starts), ns[late], "right") - 1, 0)
+                late_ns, late_vals = ns[late], vals[late]
+                where = np.maximum(np.searchsorted(np.array(starts), late_ns, "right") - 1, 0)
                 for k in np.unique(where).tolist():
                     sel = where == k
-                    if parents[k] != parent and k < len(episodes):
-                        # a stamp the episode holds is a repeat, ignored whatever its parent
-                        # (tf2's TF_REPEATED_DATA)
-                        sel &= ~self._holds(episodes[k], ns[late])
+                    if parents[k] != parent:
+                        repeat = np.isin(late_ns, list(planned[k]))
+                        if k < len(episodes):
+                            repeat |= self._holds(episodes[k], late_ns)
+                        sel &= ~repeat
                         if not np.any(sel):
                             continue
-                    if parents[k] != parent:
-                        at = int(ns[late][sel][0])
+                        at = int(late_ns[sel][0])
                         if self.invalid == "skip":
-                            self.skipped += int(np.count_nonzero(sel))
+                            skipped += int(np.count_nonzero(sel))
                             continue
                         raise InvalidArgumentError(
                             f"frame {child!r}: a message with parent {parent!r} stamped {at} "
@@ -475,37 +511,49 @@ class TransformIngest:
                             f"is {parents[k]!r} (its episodes of one parent each start at their "
                             "first message received; tf2 would insert it, gsv refuses it: "
                             "pass invalid='skip' to drop such messages)")
-                    steps.append(_Step("late", parent, ns[late][sel], vals[late][sel], k))
+                    steps.append(_Step("late", parent, late_ns[sel], late_vals[sel], k))
+                    planned[k].update(late_ns[sel].tolist())
             if np.all(late):
                 continue
             ns, vals = ns[~late], vals[~late]
             if parent == parents[-1]:
                 steps.append(_Step("append", parent, ns, vals))
+                planned[-1].update(ns.tolist())
             else:
                 steps.append(_Step("new", parent, ns, vals))
                 parents.append(parent)
                 starts.append(int(ns[0]))
+                planned.append(set(ns.tolist()))
+                overlay[child] = parent
             last = int(ns[-1])
-        return steps
+        return steps, skipped
 
-    def _chain(self, frame: str) -> list[str]:
-        """``frame`` and its current parents up to a root (or back to a frame seen)."""
+    def _chain(self, frame: str, overlay: dict[str, str]) -> list[str]:
+        """``frame`` and its parents up to a root (or back to a frame seen): the parents
+        planned in this call (``overlay``) first, then the current ones."""
         out = [frame]
-        while (up := self._frames.get(out[-1])) is not None and up.edge.gsv is not None:
-            out.append(up.parent)
-            if up.parent in out[:-1]:
+        while True:
+            x = out[-1]
+            if x in overlay:
+                up = overlay[x]
+            elif (f := self._current(x)) is not None:
+                up = f.parent
+            else:
+                break
+            out.append(up)
+            if up in out[:-1]:
                 break
         return out[::-1]
 
-    def _refuse_loop(self, child: str, parent: str) -> NoReturn:
+    def _refuse_loop(self, child: str, parent: str, overlay: dict[str, str]) -> NoReturn:
         raise InvalidArgumentError(
             f"frame {child!r}: a message makes {parent!r} its parent, but {parent!r} is below "
-            f"{child!r} ({' -> '.join(self._chain(parent))}): tf would hold a loop (tf2 "
-            "refuses lookups through it); pass invalid='skip' to drop such messages")
+            f"{child!r} ({' -> '.join(self._chain(parent, overlay))}): tf would hold a loop "
+            "(tf2 refuses lookups through it); pass invalid='skip' to drop such messages")
 
-    def _loops(self, child: str, parent: str) -> bool:
-        """Whether ``parent`` has ``child`` among its current ancestors (or is it)."""
-        return child in self._chain(parent)
+    def _loops(self, child: str, parent: str, overlay: dict[str, str]) -> bool:
+        """Whether ``parent`` has ``child`` among its ancestors (or is it)."""
+        return child in self._chain(parent, overlay)
 
     def _apply(self, child: str, step: _Step) -> int:
         frame = self._frames.get(child)
@@ -524,7 +572,6 @@ class TransformIngest:
             new = _Frame(False, step.parent, edge, sv, int(ns[-1]), int(ns[0]))
             if frame is not None:
                 new.past, frame.past = [*frame.past, frame], []
-                self._prune(new)
             self._frames[child] = new
             return len(ns)
         assert frame is not None
@@ -544,13 +591,18 @@ class TransformIngest:
             return 0
         dup = self._holds(ep, ns)
         ns, vals = ns[~dup], vals[~dup]
-        ts = self.seconds(ns)
         if not len(ns):
             return 0
+        ts = self.seconds(ns)
         values = trusted(matrices(vals))
         for k in range(len(ns)):
-            sv.update(float(ts[k]), values[k])
-        if ep.held is not None and int(ns[-1]) > ep.last_ns and ts[-1] < ep.held:
+            t = float(ts[k])
+            if ep.held is not None and t >= ep.held:
+                # far from epoch_ns one float step spans ~240 ns: a stamp in the last one before
+                # the next parent's first message is the held sample's (never past it)
+                t = ep.held
+            sv.update(t, values[k])
+        if ep.held is not None and int(ns[-1]) > ep.last_ns:
             sv.update(ep.held, values[len(ns) - 1])  # the value held is the latest one's
         ep.last_ns = max(ep.last_ns, int(ns[-1]))
         ep.first_ns = min(ep.first_ns, int(ns[0]))
