@@ -477,6 +477,97 @@ def test_a_catch_up_question_to_a_source_away_never_stops_heartbeats_or_commits(
         rover.close()
 
 
+def _tf(parent, child, sec, x, nanosec=0):
+    return {"header": {"stamp": {"sec": sec, "nanosec": nanosec}, "frame_id": parent},
+            "child_frame_id": child, "transform": {
+                "translation": {"x": float(x), "y": 0.0, "z": 0.0},
+                "rotation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}}
+
+
+def test_a_deployments_ingest_replicates_tf_and_resumes_after_a_kill(tmp_path) -> None:
+    """TransformIngest's graph published by a deployment made the ingest's next message fail
+    (the deployment claimed the writers of its state variables: WriteAccessError), and a
+    bridge of about 50 lines was the workaround. Deployment.ingest() writes through the
+    deployment: new frames and a re-parented frame reach the planner's mirror; each
+    TFMessage is one transaction (a kill in the middle of one commits none of its frames);
+    after a kill -9 the restarted robot resumes every frame, episodes included, and the
+    planner loses nothing."""
+    net = MemoryNetwork(0)
+    robot = deployment(net, "robot", tmp_path / "robot.db")
+    planner = deployment(net, "planner", tmp_path / "planner.db")
+    ingest = robot.ingest()
+    ingest.add([_tf("map", "base", 0, 0.0)], static=True)
+    for k in range(10):  # obj: on the table, then in the gripper from k = 5
+        ingest.add({"transforms": [_tf("base", "arm", k, 0.1 * k),
+                                   _tf("table" if k < 5 else "arm", "obj", k, 1.0)]})
+    ingest.add([_tf("base", "table", 0, 2.0)], static=True)
+    mirror = planner.proxy_graph("robot", "tf", gsv.Transform)
+    settle(net, robot, planner)
+    for t in (2.5, 7.5):
+        want = ingest.gsv.relationship("map", "obj", t=t).translation
+        assert np.allclose(mirror.relationship("map", "obj", t=t).translation, want)
+    assert sorted(e.source.name for e in mirror.edges if e.to == "obj") == [
+        "tf:arm->obj", "tf:table->obj"]
+    with pytest.raises(gsv.InvalidArgumentError):  # a refused message: nothing recorded
+        ingest.add({"transforms": [_tf("base", "arm", 10, 1.0),
+                                   _tf("nope", "nope", 10, 1.0)]})
+    assert len(robot.state_variables["tf:base->arm"]) == 10
+    robot.kill()
+    robot = deployment(net, "robot", tmp_path / "robot.db")  # restarted on its store
+    ingest = robot.ingest()
+    obj = sorted(e.source.name for e in ingest.gsv.edges if e.to == "obj")
+    assert obj == ["tf:arm->obj", "tf:table->obj"]
+    ingest.add([_tf("map", "base", 0, 0.0)], static=True)  # (latched again)
+    ingest.add([_tf("base", "table", 0, 2.0)], static=True)
+    ingest.add({"transforms": [_tf("base", "arm", 10, 1.0), _tf("arm", "obj", 10, 1.0)]})
+    ingest.add([_tf("table", "obj", 12, 1.0)])  # put back: a new episode, its own name
+    assert "tf:table->obj#2" in {getattr(e.source, "name", "") for e in ingest.gsv.edges}
+    settle(net, robot, planner)
+    for t in (2.5, 7.5, 10.0, 12.0):
+        want = ingest.gsv.relationship("map", "obj", t=t, per_time=True).translation
+        assert np.allclose(mirror.relationship("map", "obj", t=t).translation, want), t
+    robot.close()
+    planner.close()
+
+
+def test_a_mirror_of_the_wrong_type_is_told_once_with_the_type_to_pass(tmp_path, caplog):
+    """proxy_graph(..., gsv.Offset) of a Transform GSV logged an unhelpful warning at every
+    topology message; now once, naming the type to pass (and counted)."""
+    net = MemoryNetwork(0)
+    robot = deployment(net, "robot", tmp_path / "r.db")
+    ingest = robot.ingest()
+    ingest.add([_tf("map", "base", 1, 0.0)])
+    planner = deployment(net, "planner", tmp_path / "p.db")
+    planner.proxy_graph("robot", "tf", gsv.Offset)
+    with caplog.at_level("WARNING", logger="gsv.deploy"):
+        for k in range(2, 6):
+            ingest.add([_tf("base", f"f{k}", k, 0.0)])  # a new topology each time
+            settle(net, robot, planner)
+    told = [r.getMessage() for r in caplog.records if "mirrors the GSV as" in r.getMessage()]
+    assert len(told) == 1 and "proxy_graph('robot', 'tf', gsv.Transform)" in told[0]
+    assert planner.stats["rejected_invalid"] >= 4
+    robot.close()
+    planner.close()
+
+
+def test_a_transaction_commits_all_its_updates_or_none(tmp_path) -> None:
+    net = MemoryNetwork(0)
+    robot = deployment(net, "robot", tmp_path / "r.db")
+    a = robot.basis(gsv.StateVariable("a", gsv.Offset))
+    b = robot.basis(gsv.StateVariable("b", gsv.Offset))
+    with robot.transaction():
+        a.update(1.0, gsv.Offset(1.0))
+        b.update(1.0, gsv.Offset(2.0))
+        assert robot.store.committed_seq("a") == 0  # not yet: at the end
+    assert robot.store.committed_seq("a") == robot.store.committed_seq("b") == 1
+    with robot.transaction():
+        a.update(2.0, gsv.Offset(1.0))
+        robot.kill()  # killed inside: nothing of it committed
+    again = deployment(net, "robot", tmp_path / "r.db")
+    assert again.store.committed_seq("a") == again.store.committed_seq("b") == 1
+    again.close()
+
+
 # ---------------------------------------------------------------------------------- faults
 _VALUES = [gsv.Offset(0.1 * k, variance=0.01 * (k % 2)) for k in range(8)]
 

@@ -31,6 +31,7 @@ whole story, docs/wire-format.md the bytes.
 from __future__ import annotations
 
 import collections
+import contextlib
 import difflib
 import logging
 import os
@@ -38,7 +39,7 @@ import queue
 import sqlite3
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any, Generic, TypeVar
 
@@ -46,6 +47,7 @@ import numpy as np
 
 from ..api import BasisGSV
 from ..errors import GSVError
+from ..io import TransformIngest
 from ..relations import Gain, Link, Offset, Relationship, Transform, Traversability
 from ..timelines import ProxyStateVariable, ReplicationBatch, SampledTimeline, StateVariable
 from ._proxy_graph import _MIRROR, ProxyGSV
@@ -271,6 +273,7 @@ class Deployment:
         self._probed: dict[str, float] = {}  # when a silent source was last asked
         self._inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._uncommitted = 0
+        self._holding = 0  # open transactions: their updates wait for the outermost's end
         self._oldest = 0.0
         self._last_beat = -np.inf
         self._closed = False
@@ -359,6 +362,49 @@ class Deployment:
                 self._record(b)
                 self.flush()
             return DeploymentWriter(self, b)
+
+    @contextlib.contextmanager
+    def transaction(self) -> Iterator[None]:
+        """Updates made inside are committed and published together at the end (one store
+        transaction, one message per state variable): a TFMessage of many frames, a
+        filter's whole state. A process killed inside commits none of them (frames never out
+        of step). Nested ones end with the outermost; the worker's timed commits wait."""
+        self._check_open("transaction")
+        with self._out:
+            self._holding += 1
+            try:
+                yield
+            finally:
+                self._holding -= 1
+                if not self._holding and self._uncommitted and not self._closed:
+                    self.flush()
+
+    def ingest(self, name: str = "tf", **kwargs: Any) -> TransformIngest:
+        """A :class:`~gsv.io.TransformIngest` whose graph this deployment publishes (other
+        deployments mirror it with ``proxy_graph(this name, name, gsv.Transform)``): every
+        state variable it makes is a basis of this deployment, each ``add`` is one
+        :meth:`transaction`, and after a restart on the same store its frames resume from
+        their histories (static frames come again from ``/tf_static``). ``kwargs`` are
+        TransformIngest's (``window``, ``epoch_ns``, ``invalid``)."""
+        self._check_open("ingest")
+        for bad in ("gsv", "writer"):
+            if bad in kwargs:
+                raise DeployError(f"Deployment.ingest makes the graph and its writers; it takes "
+                                  f"no {bad}=")
+        ingest = _DeployedIngest(self, name=name, writer=self.basis, **kwargs)
+        restored = []
+        for sv_name, (relation, _, _) in sorted(self.store.state_variables().items()):
+            if (relation != "Transform" or self.store.role(sv_name) != "basis"
+                    or not sv_name.startswith("tf:") or sv_name in self._basis):
+                continue
+            sv: StateVariable[Transform] = StateVariable(
+                sv_name, Transform, on_duplicate="replace", window=ingest.window)
+            self.basis(sv)  # its history from the store
+            if len(sv):
+                restored.append(sv)
+        ingest.resume(restored)
+        self.publish_graph(ingest.gsv)
+        return ingest
 
     def writer(self, name: str) -> DeploymentWriter[Any]:
         """The handle of basis state variable ``name`` (e.g. one a published graph holds)."""
@@ -492,7 +538,7 @@ class Deployment:
         b.noted = seq
         if self.commit_every == 1 or tl.window is not None:  # type: ignore[attr-defined]
             self._capture(b)
-        if self._uncommitted >= self.commit_every:
+        if self._uncommitted >= self.commit_every and not self._holding:
             self.flush()
 
     def _capture(self, b: _Basis) -> None:
@@ -1099,8 +1145,8 @@ class Deployment:
     def sources(self) -> dict[str, SourceStatus]:
         """What this deployment knows of each deployment it follows (a proxy or a mirrored
         GSV of it): when it was last heard, and whether it is silent (see ``silence``)."""
-        now = time.monotonic()
         with self._in:
+            now = time.monotonic()  # (read under the lock: the worker notes arrivals under it)
             return {src: SourceStatus(
                 src, None if src not in self._heard else now - self._heard[src],
                 src in self._silent, self._silences[src]) for src in self._followed}
@@ -1202,8 +1248,14 @@ class Deployment:
         for name, sp in top.state_variables.items():
             cls = self._types.get(sp.relation)
             if cls is None or cls is not pg.relation_type:
-                self._reject("invalid", "topology of %s/%s: state variable %r holds %r",
-                             top.deployment, top.graph, name, sp.relation)
+                # told once per mirror (then counted): the fix is the mirror's type
+                self._reject(
+                    "invalid", "topology of %s/%s: state variable %r holds %s, but this "
+                    "deployment mirrors the GSV as %s: mirror it as proxy_graph(%r, %r, "
+                    "gsv.%s)",
+                    top.deployment, top.graph, name, sp.relation, pg.relation_type.__name__,
+                    top.deployment, top.graph, sp.relation,
+                    once=("mirror type", top.deployment, top.graph))
                 return
         proxies: dict[str, ProxyStateVariable[Any]] = {}
         renew = set()
@@ -1485,3 +1537,13 @@ def _joined(batches: list[ReplicationBatch]) -> list[ReplicationBatch]:
                              cat("derivatives"), cat("seqs"))]
 
 
+class _DeployedIngest(TransformIngest):
+    """The ingest :meth:`Deployment.ingest` makes: each ``add`` one transaction."""
+
+    def __init__(self, deployment: Deployment, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self._deployment = deployment
+
+    def add(self, messages: Any, *, static: bool = False) -> int:
+        with self._deployment.transaction():
+            return super().add(messages, static=static)

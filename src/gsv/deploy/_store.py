@@ -197,6 +197,11 @@ class Store:
         """Every declared state variable: name -> (type name, parameter shape, dof)."""
         return dict(self._shapes)
 
+    def role(self, name: str) -> str | None:
+        """``"basis"`` or ``"proxy"``: how state variable ``name`` is stored here (None: not
+        declared)."""
+        return self._roles.get(name)
+
     # ------------------------------------------------------------------ samples
     def record(self, name: str, seqs: Any, times: Any, params: Any, covariances: Any = None,
                derivatives: Any = None, *, through: int | None = None) -> int:

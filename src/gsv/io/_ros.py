@@ -38,8 +38,9 @@ data to keep nanoseconds.
 from __future__ import annotations
 
 import math
+import re
 import threading
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal, NoReturn
 
@@ -54,6 +55,9 @@ from ..relations import Transform
 from ..timelines import StateVariable
 
 __all__ = ["TransformIngest", "transform_fields"]
+
+#: the names of the state variables the ingest makes: tf:PARENT->CHILD, #k for later episodes
+_LABEL = re.compile(r"tf:(.+)->(.+?)(?:#(\d+))?")
 
 #: tf2's QUATERNION_NORMALIZATION_TOLERANCE on |q|^2 - 1.
 QUATERNION_TOLERANCE = 10e-3
@@ -235,6 +239,9 @@ class _Frame:
     #: the held sample's time (this episode's last value held until just before the next
     #: parent's first message, as tf2's TimeCache::getData holds it): None while current
     held: float | None = None
+    #: what records into ``sv`` (``update``, ``update_many``): ``sv`` itself, or what the
+    #: ingest's ``writer`` returned for it (a deployment's writer)
+    out: Any = None
 
     def episodes(self) -> list[_Frame]:
         return [*self.past, self]
@@ -275,7 +282,8 @@ class TransformIngest:
 
     def __init__(self, gsv: BasisGSV[Transform] | None = None, *, name: str = "tf",
                  epoch_ns: int = 0, invalid: Invalid = "raise",
-                 window: float | None = None) -> None:
+                 window: float | None = None,
+                 writer: Callable[[StateVariable[Transform]], Any] | None = None) -> None:
         if gsv is None:
             gsv = BasisGSV(name, Transform)
         elif not isinstance(gsv, BasisGSV) or gsv.relation_type is not Transform:
@@ -304,6 +312,59 @@ class TransformIngest:
         self._frames: dict[str, _Frame] = {}
         self._labels: dict[str, int] = {}  # state variable names made, with their counts
         self._lock = threading.RLock()  # add() from several callback threads takes turns
+        #: called with each state variable the ingest makes, before its edge is added; returns
+        #: what records into it (a deployment's ``basis``: gsv.Deployment.ingest passes it)
+        self._writer = writer
+
+    def resume(self, state_variables: Iterable[StateVariable[Transform]]) -> int:
+        """Take up frames from state variables an earlier run of the ingest made (named
+        ``tf:PARENT->CHILD``, ``#k`` for a parent's later episodes) with their histories, as
+        a restarted process's store restores them (:meth:`gsv.Deployment.ingest` does this):
+        each child's episodes in the order of their first samples, the latest current, so
+        that new messages extend it or re-parent from it. Returns how many frames. Refused
+        (changing nothing) for a name of another form, an empty history, another type, or a
+        frame the ingest knows already."""
+        with self._lock:
+            groups: dict[str, list[tuple[float, str, StateVariable[Transform]]]] = {}
+            counts: dict[str, int] = {}
+            for sv in state_variables:
+                m = _LABEL.fullmatch(getattr(sv, "name", ""))
+                if not isinstance(sv, StateVariable) or m is None:
+                    raise InvalidArgumentError(
+                        f"TransformIngest.resume: {sv!r} is not a state variable named "
+                        "tf:PARENT->CHILD (or tf:PARENT->CHILD#k), as the ingest names them")
+                if sv.relation_type is not Transform or not len(sv):
+                    raise InvalidArgumentError(
+                        f"TransformIngest.resume: {sv.name!r} must be a Transform state "
+                        "variable with samples")
+                parent, child, k = m.group(1), m.group(2), int(m.group(3) or 1)
+                if self._current(child) is not None:
+                    raise InvalidArgumentError(
+                        f"TransformIngest.resume: frame {child!r} is known already")
+                groups.setdefault(child, []).append((float(sv.times[0]), parent, sv))
+                label = f"tf:{parent}->{child}"
+                counts[label] = max(counts.get(label, 0), k)
+            for label, k in counts.items():
+                self._labels[label] = max(self._labels.get(label, 0), k)
+            for child, eps in groups.items():
+                eps.sort(key=lambda e: e[0])
+                frames = []
+                for j, (_, parent, sv) in enumerate(eps):
+                    out = sv if self._writer is None else self._writer(sv)
+                    edge = self.gsv.add_edge(parent, child, sv)
+                    ts = sv.times
+                    frame = _Frame(False, parent, edge, sv, self._ns(float(ts[-1])),
+                                   self._ns(float(ts[0])), out=out)
+                    if j + 1 < len(eps):  # a past episode: its last sample is the hold
+                        frame.held = float(ts[-1])
+                    frames.append(frame)
+                frames[-1].past = frames[:-1]
+                self._frames[child] = frames[-1]
+            return len(groups)
+
+    def _ns(self, t: float) -> int:
+        """The stamp of float seconds ``t`` (to the float's resolution)."""
+        return self.epoch_ns + round(t * 1e9)
 
     def seconds(self, ns: Any) -> FloatArray:
         """Float seconds of integer nanosecond stamps: ``(ns - epoch_ns) / 1e9`` (see
@@ -424,7 +485,7 @@ class TransformIngest:
             t = float(whole) + part / 1e9
         else:
             t = d / 1e9
-        frame.sv.update(t, value)
+        frame.out.update(t, value)
         frame.last_ns = ns
         return 1
 
@@ -565,11 +626,12 @@ class TransformIngest:
             sv: StateVariable[Transform] = StateVariable(
                 label if not made else f"{label}#{made + 1}", Transform,
                 on_duplicate="replace", window=self.window)
-            sv.update_many(self.seconds(ns), trusted(matrices(vals)))
+            out = sv if self._writer is None else self._writer(sv)
+            out.update_many(self.seconds(ns), trusted(matrices(vals)))
             if frame is not None:
                 self._hold(frame, int(ns[0]))
             edge = self.gsv.add_edge(step.parent, child, sv)
-            new = _Frame(False, step.parent, edge, sv, int(ns[-1]), int(ns[0]))
+            new = _Frame(False, step.parent, edge, sv, int(ns[-1]), int(ns[0]), out=out)
             if frame is not None:
                 new.past, frame.past = [*frame.past, frame], []
             self._frames[child] = new
@@ -577,7 +639,7 @@ class TransformIngest:
         assert frame is not None
         if step.kind == "append":
             assert frame.sv is not None
-            frame.sv.update_many(self.seconds(ns), trusted(matrices(vals)))
+            frame.out.update_many(self.seconds(ns), trusted(matrices(vals)))
             frame.last_ns = int(ns[-1])
             return len(ns)
         return self._late(frame.episodes()[step.episode], ns, vals)
@@ -601,9 +663,9 @@ class TransformIngest:
                 # far from epoch_ns one float step spans ~240 ns: a stamp in the last one before
                 # the next parent's first message is the held sample's (never past it)
                 t = ep.held
-            sv.update(t, values[k])
+            ep.out.update(t, values[k])
         if ep.held is not None and int(ns[-1]) > ep.last_ns:
-            sv.update(ep.held, values[len(ns) - 1])  # the value held is the latest one's
+            ep.out.update(ep.held, values[len(ns) - 1])  # the value held is the latest one's
         ep.last_ns = max(ep.last_ns, int(ns[-1]))
         ep.first_ns = min(ep.first_ns, int(ns[0]))
         return len(ns)
@@ -628,7 +690,7 @@ class TransformIngest:
         # two stamps (tf2 truncates it to whole nanoseconds) finds the held value, no gap
         stop = float(np.nextafter(self.seconds(np.array([next_ns]))[0], -np.inf))
         if frame.edge.gsv is not None and len(sv) and stop > sv.latest_time():
-            sv.update(stop, sv.latest())
+            frame.out.update(stop, sv.latest())
             frame.held = stop
 
     def _prune(self, frame: _Frame) -> None:
