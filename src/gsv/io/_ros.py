@@ -524,6 +524,15 @@ class TransformIngest:
         last = None if frame is None else frame.last_ns
         steps: list[_Step] = []
         skipped = 0
+
+        def start(parent: str, ns: np.ndarray[Any, Any], vals: FloatArray) -> None:
+            """A new episode of ``parent`` from these stamps."""
+            steps.append(_Step("new", parent, ns, vals))
+            parents.append(parent)
+            starts.append(int(ns[0]))
+            planned.append(set(ns.tolist()))
+            overlay[child] = parent
+
         runs: list[list[int]] = []
         for i in idx:
             if runs and rows[runs[-1][-1]][1] == rows[i][1]:
@@ -542,11 +551,7 @@ class TransformIngest:
                     continue
                 self._refuse_loop(child, parent, overlay)
             if last is None:
-                steps.append(_Step("new", parent, ns, vals))
-                parents.append(parent)
-                starts.append(int(ns[0]))
-                planned.append(set(ns.tolist()))
-                overlay[child] = parent
+                start(parent, ns, vals)
                 last = int(ns[-1])
                 continue
             late = ns <= last
@@ -581,11 +586,7 @@ class TransformIngest:
                 steps.append(_Step("append", parent, ns, vals))
                 planned[-1].update(ns.tolist())
             else:
-                steps.append(_Step("new", parent, ns, vals))
-                parents.append(parent)
-                starts.append(int(ns[0]))
-                planned.append(set(ns.tolist()))
-                overlay[child] = parent
+                start(parent, ns, vals)
             last = int(ns[-1])
         return steps, skipped
 

@@ -218,17 +218,24 @@ def _chebyshev(daf: DAF, seg: SpkSegment, d: Descriptor) -> Timeline:
     )
 
 
-def _discrete(daf: DAF, seg: SpkSegment, d: Descriptor) -> Timeline:
-    """Types 8, 9 (Lagrange) and 12, 13 (Hermite): N states (km, km/s) at epochs, unequally
-    spaced (9, 13: N epochs and a directory of every 100th) or equally (8, 12: first epoch
-    and step); then the degree (8, 9) or the window size - 1 (12, 13), and N."""
+def _states_trailer(daf: DAF, seg: SpkSegment, d: Descriptor
+                    ) -> tuple[int, int, int, float, int]:
+    """A discrete-state segment's (types 5, 8, 9, 12, 13) first and last addresses, size, the
+    number before N in its trailer (GM, the degree, the window size - 1), and N."""
     first, last = d.ints[-2], d.ints[-1]
     size = last - first + 1
     if size < 2:
         raise FormatError(f"segment {seg.label}: {size} double words, expected at least 2",
                           path=seg.file, record=d.record)
-    stored_f, n_f = (float(x) for x in daf.array(last - 1, last))
-    n = _whole(n_f, "the number of states N", seg, d, 1)
+    stored, n_f = (float(x) for x in daf.array(last - 1, last))
+    return first, last, size, stored, _whole(n_f, "the number of states N", seg, d, 1)
+
+
+def _discrete(daf: DAF, seg: SpkSegment, d: Descriptor) -> Timeline:
+    """Types 8, 9 (Lagrange) and 12, 13 (Hermite): N states (km, km/s) at epochs, unequally
+    spaced (9, 13: N epochs and a directory of every 100th) or equally (8, 12: first epoch
+    and step); then the degree (8, 9) or the window size - 1 (12, 13), and N."""
+    first, last, size, stored_f, n = _states_trailer(daf, seg, d)
     hermite = seg.type in (12, 13)
     stored = _whole(stored_f, "the window size - 1" if hermite else "the polynomial degree",
                     seg, d, 0 if hermite else 1)
@@ -468,13 +475,7 @@ class _TwoBodyStates(WindowedTimeline):
 def _type05(daf: DAF, seg: SpkSegment, d: Descriptor) -> Timeline:
     """Type 5 (discrete states, two-body propagation): N states (km, km/s), N epochs, a
     directory of every 100th epoch, then GM (km^3/s^2) and N."""
-    first, last = d.ints[-2], d.ints[-1]
-    size = last - first + 1
-    if size < 2:
-        raise FormatError(f"segment {seg.label}: {size} double words, expected at least 2",
-                          path=seg.file, record=d.record)
-    gm, n_f = (float(x) for x in daf.array(last - 1, last))
-    n = _whole(n_f, "the number of states N", seg, d, 1)
+    first, last, size, gm, n = _states_trailer(daf, seg, d)
     want = 7 * n + (n - 1) // 100 + 2
     if want != size:
         raise FormatError(
