@@ -550,6 +550,39 @@ def test_a_mirror_of_the_wrong_type_is_told_once_with_the_type_to_pass(tmp_path,
     planner.close()
 
 
+def test_a_clean_close_is_told_apart_from_a_crash(tmp_path, caplog) -> None:
+    """After the robot's close() the planner said it was silent and asked it again every
+    silence period, as after a kill -9; close() now sends a last heartbeat saying so: the
+    source counts as closed (not silent, not asked) until it is heard from anew. A kill
+    still goes silent."""
+    import time
+
+    net = MemoryNetwork(0)
+    planner = deployment(net, "planner", tmp_path / "p.db", heartbeat=0.01)
+    for how in ("close", "kill", "close"):
+        robot = deployment(net, "robot", tmp_path / "r.db", heartbeat=0.01)
+        w = robot.basis(gsv.StateVariable("x", gsv.Offset)) if "x" not in robot.state_variables \
+            else robot.writer("x")
+        if not planner.proxies:
+            planner.proxy("robot", "x", gsv.Offset)
+        w.update(float(len(w.state_variable)), gsv.Offset(1.0))
+        robot.send_heartbeat()
+        settle(net, robot, planner)
+        assert not planner.sources["robot"].silent and not planner.sources["robot"].closed
+        getattr(robot, how)()
+        net.drain()
+        planner.pump()
+        asked = planner.stats["catch_ups"]
+        time.sleep(0.06)  # more than the planner's silence (4 heartbeats)
+        planner.tick()
+        planner.pump()
+        status = planner.sources["robot"]
+        assert status.closed == (how == "close") and status.silent == (how == "kill"), status
+        if how == "close":
+            assert planner.stats["catch_ups"] == asked  # not asked
+    planner.close()
+
+
 def test_a_transaction_commits_all_its_updates_or_none(tmp_path) -> None:
     net = MemoryNetwork(0)
     robot = deployment(net, "robot", tmp_path / "r.db")

@@ -88,12 +88,15 @@ class SourceStatus:
     heartbeat, topology, an answer to a query); None: never heard. ``silent``: nothing heard
     for ``silence`` seconds (or never, that long after following it began): its proxies may
     be behind, and the deployment asks it for catch-up every ``silence`` seconds until it
-    hears it again. ``silences``: how often it fell silent."""
+    hears it again. ``silences``: how often it fell silent. ``closed``: its last heartbeat
+    said it was closing (a clean close, not a crash: it is not counted silent nor asked
+    again until it is heard from anew)."""
 
     name: str
     last_heard: float | None
     silent: bool
     silences: int
+    closed: bool = False
 
 
 @dataclass
@@ -271,6 +274,7 @@ class Deployment:
         self._silent: set[str] = set()
         self._silences: collections.Counter[str] = collections.Counter()
         self._probed: dict[str, float] = {}  # when a silent source was last asked
+        self._gone: set[str] = set()  # sources whose last heartbeat said they were closing
         self._inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         self._uncommitted = 0
         self._holding = 0  # open transactions: their updates wait for the outermost's end
@@ -594,12 +598,14 @@ class Deployment:
             log.warning("%s: publishing on %s failed (%s); proxies will catch up", self.name,
                         key, exc)
 
-    def send_heartbeat(self) -> None:
-        """Publish a heartbeat now (the worker does every ``heartbeat`` seconds)."""
+    def send_heartbeat(self, *, closing: bool = False) -> None:
+        """Publish a heartbeat now (the worker does every ``heartbeat`` seconds); ``closing``:
+        the last one, which :meth:`close` sends."""
         with self._out:
             last = {name: b.committed for name, b in self._basis.items()}
             graphs = {name: p.tseq for name, p in self._graphs.items()}
-        self._publish(f"{self._prefix}/hb", encode_heartbeat(self.name, self.epoch, last, graphs))
+        self._publish(f"{self._prefix}/hb", encode_heartbeat(self.name, self.epoch, last, graphs,
+                                                             closing=closing))
         self._last_beat = time.monotonic()
 
     # ------------------------------------------------------------------ queryables
@@ -1092,6 +1098,7 @@ class Deployment:
         """A message from ``src`` was accepted: it is not silent (any more)."""
         now = time.monotonic()
         self._heard[src] = now
+        self._gone.discard(src)
         if src in self._silent:
             self._silent.discard(src)
             log.warning("%s: deployment %r heard again; catching up", self.name, src)
@@ -1115,6 +1122,8 @@ class Deployment:
         if self.silence is None:
             return
         for src, began in list(self._followed.items()):
+            if src in self._gone:
+                continue  # closed cleanly: not silent, not asked (until heard from anew)
             last = self._heard.get(src, began)
             if now - last < self.silence:
                 continue
@@ -1149,10 +1158,15 @@ class Deployment:
             now = time.monotonic()  # (read under the lock: the worker notes arrivals under it)
             return {src: SourceStatus(
                 src, None if src not in self._heard else now - self._heard[src],
-                src in self._silent, self._silences[src]) for src in self._followed}
+                src in self._silent, self._silences[src], src in self._gone)
+                for src in self._followed}
 
     def _on_heartbeat(self, hb: Heartbeat) -> None:
         src = hb.deployment
+        if hb.closing and src in self._followed:
+            self._gone.add(src)  # (after its _hear: a clean close, not silent)
+            self._silent.discard(src)
+            log.info("%s: deployment %r closed", self.name, src)
         now = time.monotonic()
         was = self._seen.get(src)
         self._seen[src] = now
@@ -1289,11 +1303,15 @@ class Deployment:
                 return
             asks: list[tuple[_Follow | _FollowGraph, str]] = []
             for (src, name), fg in list(self._follow_graphs.items()):
+                if src in self._gone:  # closed: asked when heard from anew
+                    continue
                 if fg.want and not fg.inflight and now - fg.asked >= self._retry:
                     fg.want = False
                     fg.asked = now
                     asks.append((fg, f"gsv/{key_chunk(src)}/topo/{key_chunk(name)}"))
             for f in list(self._follows.values()):
+                if f.source in self._gone:
+                    continue
                 if f.want and not f.inflight and now - f.asked >= self._retry:
                     f.want = False
                     f.asked = now
@@ -1388,6 +1406,8 @@ class Deployment:
         if self._closed:
             return
         self.flush()
+        if self._basis or self._graphs:  # followers tell a clean close from a crash
+            self.send_heartbeat(closing=True)
         self._closed = True
         self._stop_threads()
         for s in (*self._served, *self._sources.values()):

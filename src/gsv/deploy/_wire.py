@@ -95,6 +95,8 @@ class Heartbeat:
     epoch: int
     last: dict[str, int]
     graphs: dict[str, int] = field(default_factory=dict)
+    #: the sender is closing (its last heartbeat, from ``Deployment.close()``)
+    closing: bool = False
 
 
 @dataclass(frozen=True)
@@ -212,9 +214,10 @@ def _dof_of(relation: str, shape: list[int]) -> int:
 
 
 def encode_heartbeat(deployment: str, epoch: int, last: dict[str, int],
-                     graphs: dict[str, int] | None = None) -> bytes:
+                     graphs: dict[str, int] | None = None, *, closing: bool = False) -> bytes:
     """A ``heartbeat``: the last sequence number of each basis state variable, and the
-    topology number of each published graph."""
+    topology number of each published graph; ``closing``: the sender's last one (a clean
+    close, told apart from a crash)."""
     msg = _header("heartbeat", deployment, epoch)
     for key, table in (("last", last), ("graphs", graphs or {})):
         clean: dict[str, int] = {}
@@ -225,6 +228,8 @@ def encode_heartbeat(deployment: str, epoch: int, last: dict[str, int],
                                 f"got {name!r}: {seq!r}")
             clean[name] = int(seq)
         msg[key] = clean
+    if closing:
+        msg["closing"] = True
     out: bytes = _msgpack().packb(msg, use_bin_type=True)
     return out
 
@@ -277,8 +282,11 @@ def decode(data: Any) -> Samples | Heartbeat | Topology:
     deployment = _text(msg, "from")
     epoch = _integer(msg, "epoch", 1)
     if kind == "heartbeat":
+        closing = msg.get("closing", False)
+        if not isinstance(closing, bool):
+            raise WireError(f"a heartbeat's 'closing' is true or false; got {closing!r}")
         return Heartbeat(deployment, epoch, _seq_map(msg, "last", False),
-                         _seq_map(msg, "graphs", True))
+                         _seq_map(msg, "graphs", True), closing)
     if kind == "topology":
         return _topology(msg, deployment, epoch)
     return Samples(deployment, epoch, _batch(msg), kind == "history")
