@@ -347,3 +347,89 @@ def test_avoid_searches_only_the_blocks_between_the_ends(monkeypatch):
     assert [d.path for d in g.derivations("n0", "n7", n=5, avoid=["n1"])] == [
         ("n0", "root", "n7")]
     assert len(g.derivations("n4", "n7", n=5, avoid=["n1"])) == 1
+
+
+def _detour():
+    """s -> t costs 100 directly, 100 through x, 3 through a and b."""
+    T = gsv.Traversability
+    g = gsv.BasisGSV("g", T)
+    g.add_edge("s", "t", T(100.0))
+    g.add_edge("s", "x", T(50.0))
+    g.add_edge("x", "t", T(50.0))
+    g.add_edge("s", "a", T(1.0))
+    return g
+
+
+def test_avoid_and_screen_keep_the_cheapest_route_of_a_route_type():
+    """'Hints change what is explored, never the correctness': for a route type avoid= and
+    screen= switched off the best-route search, so the cheapest route that satisfies them was
+    missed (cost 100 instead of 3; on a 20 x 20 grid behind a wall 205.58 instead of
+    networkx's 130.57). The best route under the hints is now among the candidates."""
+    T = gsv.Traversability
+    g = _detour()
+    g.add_edge("a", "b", T(1.0))
+    g.add_edge("b", "t", T(1.0))
+    for hints in ({}, {"avoid": ["x"]}, {"screen": lambda p: p.node != "x"}):
+        d = g.derivation("s", "t", max_paths=1, **hints)
+        assert d.path == ("s", "a", "b", "t") and float(d.value.cost) == 3.0, hints
+    d = g.derivation("s", "t", max_paths=1, avoid=["a"])  # the hint still binds
+    assert "a" not in d.path and float(d.value.cost) == 100.0
+
+
+def test_per_time_searches_the_best_route_at_its_times():
+    """per_time=True dropped the best-route search: at t=0 it answered 100 where a query at
+    t=0 answers 3."""
+    T = gsv.Traversability
+    g = _detour()
+    ab = gsv.StateVariable("ab", T)
+    ab.update_many([0.0, 10.0], T([1.0, 200.0]))
+    g.add_edge("a", "b", ab)
+    g.add_edge("b", "t", T(1.0))
+    tt = np.array([0.0, 5.0, 10.0])
+    one = [float(g.relationship("s", "t", t=t, max_paths=1).cost) for t in tt]
+    assert one == [3.0, 100.0, 100.0]
+    per = g.relationship("s", "t", t=tt, max_paths=1, per_time=True)
+    assert per.cost.tolist() == one
+
+
+def test_the_hinted_cheapest_route_on_a_grid_against_dijkstra():
+    """A 12 x 12 grid of random costs behind a wall: avoid= and screen= against a plain
+    Dijkstra of the graph without the wall."""
+    import heapq
+
+    rng = np.random.default_rng(4)
+    n = 12
+    T = gsv.Traversability
+    g = gsv.BasisGSV("grid", T)
+    cost = {}
+    for i in range(n):
+        for j in range(n):
+            for di, dj in ((0, 1), (1, 0), (0, -1), (-1, 0)):
+                a, b = (i, j), (i + di, j + dj)
+                if 0 <= b[0] < n and 0 <= b[1] < n:
+                    c = float(rng.uniform(1, 10))
+                    cost[(a, b)] = c
+                    g.add_edge(f"{a[0]},{a[1]}", f"{b[0]},{b[1]}", T(c))
+    wall = {f"{i},6" for i in range(n - 1)}
+
+    def dijkstra(src, dst):
+        best, heap = {src: 0.0}, [(0.0, src)]
+        while heap:
+            c, u = heapq.heappop(heap)
+            if u == dst:
+                return c
+            if c > best[u]:
+                continue
+            for (a, b), w in cost.items():
+                if a == u and f"{b[0]},{b[1]}" not in wall and c + w < best.get(b, np.inf):
+                    best[b] = c + w
+                    heapq.heappush(heap, (c + w, b))
+        return None
+
+    want = dijkstra((0, 0), (0, n - 1))
+    # (the screened enumeration of every partial path runs out of its budget; the best route,
+    # each node expanded once, then answers)
+    for hints in ({"avoid": sorted(wall)}, {"screen": lambda p: p.node not in wall,
+                                            "search_budget": 2000}):
+        d = g.derivation("0,0", f"0,{n - 1}", **hints)
+        assert float(d.value.cost) == pytest.approx(want, abs=1e-9), hints

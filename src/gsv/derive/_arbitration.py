@@ -359,9 +359,13 @@ def per_time(
     max_paths: int,
     source: PathSource | None,
     cache: PathCache | None,
+    routes: Callable[[Any], float] | None = None,
 ) -> Relationship:
     """``R_frm_to`` at each time of ``tt`` along the best derivation with data at that time
-    (``accept`` and ``utility`` may answer per time); the chosen values merged."""
+    (``accept`` and ``utility`` may answer per time); the chosen values merged. ``routes``
+    (a route type's default utility, when the query has no user utility): the best route at
+    each of the times (at most ``PER_TIME_ROUTES`` of them, spread over the batch) is among the
+    candidates, as at one time."""
     check_callbacks(accept, utility)
     view._check_node(frm)
     view._check_node(to)
@@ -373,6 +377,8 @@ def per_time(
             paths, _ = candidate_paths(view, frm, to, max_paths, cache)
         else:
             paths = source()[0]
+        if routes is not None and utility is None:
+            paths = _with_routes(view, frm, to, tt, paths, routes)
         if not paths:
             view._raise_no_path(frm, to)
         choice, found = _choose_per_time(view, frm, to, tt, paths, accept, utility)
@@ -380,6 +386,30 @@ def per_time(
 
     result: Relationship = retrying(view, once)
     return result
+
+
+#: per-time queries of a route type search the best route at up to this many of their times
+PER_TIME_ROUTES = 64
+
+
+def _with_routes(view: GraphView, frm: str, to: str, tt: FloatArray,
+                 paths: list[tuple[Hop, ...]], utility: Callable[[Any], float]
+                 ) -> list[tuple[Hop, ...]]:
+    """``paths`` and the best route at each distinct time of ``tt`` (spread over at most
+    ``PER_TIME_ROUTES`` of them), each once."""
+    times = np.unique(np.asarray(tt, dtype=np.float64).reshape(-1))
+    if len(times) > PER_TIME_ROUTES:
+        times = times[np.linspace(0, len(times) - 1, PER_TIME_ROUTES).round().astype(int)]
+    seen = {tuple((h.edge.id, h.forward) for h in p) for p in paths}
+    out = list(paths)
+    for t in times.tolist():
+        best = best_route(view, frm, to, t, utility, DEFAULT_SEARCH_BUDGET)
+        if best is not None:
+            key = tuple((h.edge.id, h.forward) for h in best)
+            if key not in seen:
+                seen.add(key)
+                out.append(best)
+    return out
 
 
 def _choose_per_time(

@@ -73,6 +73,7 @@ from ._bound import (
 from ._covariance import check_method
 from ._derivation import Accept, Derivation, Utility, across_times
 from ._sampling import edge_span, latest_common_time
+from ._utility import mean_utility
 
 #: a Point, Vector, Tensor, Twist or Wrench: express gives the same kind back
 Q = TypeVar("Q", Point, Vector, Tensor, Twist, Wrench)
@@ -271,7 +272,7 @@ class DerivationQueries(Generic[R]):
 
         if hinted:
             source = hinted_paths(view, frm, to, t, max_paths, search, screen, priority, avoid,
-                                  prefer, search_budget)
+                                  prefer, search_budget, _route_utility(view))
             return arbitrate(view, frm, to, n, accept, utility, max_paths, build, source,
                              hinted=True, times=t)
         paths = unhinted(view, frm, to, max_paths, self._paths_cache(), t, search_budget)
@@ -518,9 +519,23 @@ class DerivationQueries(Generic[R]):
             source = hinted_paths(
                 view, frm, to, tt, max_paths, hints.get("search"), hints.get("screen"),
                 hints.get("priority"), hints.get("avoid", ()), hints.get("prefer", ()), budget,
+                _route_utility(view),
             )
         return per_time(view, frm, to, tt, accept, utility, max_paths, source,
-                        self._paths_cache())
+                        self._paths_cache(), routes=_route_utility(view))
+
+
+def _route_utility(view: GraphView) -> Callable[[Any], float] | None:
+    """A route type's default utility of a value, for a query's best-route search (as the
+    unhinted query searches it); None: not a route type."""
+    rt = view.relation_type
+    if not routes_by_utility(rt):
+        return None
+
+    def utility(value: Any) -> float:
+        return mean_utility(rt.core.default_utility(value))
+
+    return utility
 
 
 #: the bound-path cache's eviction draws (seeded: the same evictions in every run)

@@ -30,6 +30,7 @@ from ._best_first import PartialPath, SearchStats, best_first_paths, fewest_hop_
 from ._blocks import chain_paths
 from ._callbacks import bool_result, number_result
 from ._collect import take
+from ._routes import best_route
 from ._simple import SPUR_FACTOR, SPUR_FLOOR, VisitBudget, simple_paths
 
 __all__ = [
@@ -106,8 +107,12 @@ def hinted_paths(
     avoid: Iterable[Any],
     prefer: Iterable[Any],
     budget: int = DEFAULT_SEARCH_BUDGET,
+    route: Callable[[Any], float] | None = None,
 ) -> PathSource:
-    """The candidate paths of a hinted query, validated before any search starts."""
+    """The candidate paths of a hinted query, validated before any search starts. ``route``
+    (a route type's default utility of a value, for a query at a time without a user search
+    or priority): the best route that satisfies ``screen`` and ``avoid`` is among the
+    candidates (hints change what is explored, not which route is best)."""
     view._check_node(frm)
     view._check_node(to)
     if search is not None and not callable(getattr(search, "paths", None)):
@@ -140,7 +145,8 @@ def hinted_paths(
                 "touches it"
             )
     return _HintedSearch(view, frm, to, t, max_paths, search, _checked_screen(screen),
-                         _checked_priority(priority), banned, liked, budget)
+                         _checked_priority(priority), banned, liked, budget,
+                         route if search is None and priority is None else None)
 
 
 def _checked_screen(
@@ -188,6 +194,7 @@ class _HintedSearch:
     banned: HintSet
     liked: HintSet
     budget: int
+    route: Callable[[Any], float] | None = None
 
     def scr(self, p: PartialPath) -> bool:
         """The user's screen, and avoid: a partial path through an avoided item is dropped."""
@@ -205,6 +212,33 @@ class _HintedSearch:
         return base - p.bonus
 
     def __call__(self) -> tuple[list[tuple[Hop, ...]], bool, SearchStats]:
+        routed = self.route is not None and (self.screen is not None or bool(self.banned))
+        try:
+            paths, ended, stats = self._candidates()
+        except SearchBudgetError:
+            # the hinted enumeration ran out of budget: the best route may still be found
+            # (each node expanded once), and answers alone
+            best = self._best_route() if routed else None
+            if best is None:
+                raise
+            return [best], False, SearchStats(budget_hit=True)
+        if routed and not ended:
+            best = self._best_route()
+            if best is not None:
+                key = [(h.edge.id, h.forward) for h in best]
+                if not any([(h.edge.id, h.forward) for h in p] == key for p in paths):
+                    paths = [*paths, best]
+        return paths, ended, stats
+
+    def _best_route(self) -> tuple[Hop, ...] | None:
+        """The best route (of the route type's default utility) through what the screen and
+        avoid leave."""
+        assert self.route is not None
+        return best_route(self.view, self.frm, self.to, self.t, self.route, self.budget,
+                          screen=self.scr if self.banned else self.screen,
+                          banned_nodes=self.banned.nodes, banned_edges=self.banned.edge_ids)
+
+    def _candidates(self) -> tuple[list[tuple[Hop, ...]], bool, SearchStats]:
         stats = SearchStats()
         scr = self.scr if self.banned else self.screen
         prio = self.prio if self.liked else self.priority

@@ -30,11 +30,17 @@ def best_route(
     t: Any,
     utility: Callable[[Any], float],
     budget: int,
+    *,
+    screen: Callable[[PartialPath], bool] | None = None,
+    banned_nodes: frozenset[str] | set[str] = frozenset(),
+    banned_edges: frozenset[int] | set[int] = frozenset(),
 ) -> tuple[Hop, ...] | None:
     """The route from ``frm`` to ``to`` of highest ``utility(value)`` (a number; ``-inf``:
     unknown) at ``t``, found best first within ``budget`` expanded nodes; None when there is no
     route with a known value, or the budget ran out first. A hop without a value at ``t``
-    bars the routes through it."""
+    bars the routes through it; so do ``screen`` (a partial path it refuses is dropped with
+    what lies beyond: the best route whose every prefix passes it) and the banned nodes and
+    edges (a query's ``avoid``)."""
 
     core = view.relation_type.core
 
@@ -56,8 +62,9 @@ def best_route(
     stats = SearchStats()
     first: tuple[Hop, ...] | None = None
     for path in best_first_paths(view._adjacency(), frm, to, t=t, sample=sample,
-                                 priority=cost, stats=stats, max_expansions=budget,
-                                 first_visit_only=True, compose=compose):
+                                 screen=screen, priority=cost, stats=stats,
+                                 max_expansions=budget, first_visit_only=True, compose=compose,
+                                 banned_nodes=banned_nodes, banned_edges=banned_edges):
         first = path
         break
     if first is None:
