@@ -433,3 +433,25 @@ def test_the_hinted_cheapest_route_on_a_grid_against_dijkstra():
                                             "search_budget": 2000}):
         d = g.derivation("0,0", f"0,{n - 1}", **hints)
         assert float(d.value.cost) == pytest.approx(want, abs=1e-9), hints
+
+
+def test_a_priority_search_out_of_budget_suggests_max_paths_1():
+    """With a priority and the default max_paths the search extends every partial path; the
+    budget error told the user to give a priority (which they had), not max_paths=1 (A*)."""
+    T = gsv.Traversability
+    g = gsv.BasisGSV("grid", T)
+    n = 8
+    for i in range(n):
+        for j in range(n):
+            if i + 1 < n:
+                g.add_edge(f"{i},{j}", f"{i + 1},{j}", T(1.0))
+            if j + 1 < n:
+                g.add_edge(f"{i},{j}", f"{i},{j + 1}", T(1.0))
+
+    def cost(p):
+        return float(p.value.cost)
+
+    with pytest.raises(gsv.SearchBudgetError, match="pass max_paths=1: with max_paths=64"):
+        g.derivation("0,0", f"{n - 1},{n - 1}", priority=cost, search_budget=50)
+    d = g.derivation("0,0", f"{n - 1},{n - 1}", priority=cost, search_budget=5000, max_paths=1)
+    assert float(d.value.cost) == 2 * (n - 1)

@@ -343,11 +343,16 @@ class _HintedSearch:
         else:
             paths, ended = take(iterator, self.max_paths)
         if stats.budget_hit and not paths:
+            how = ("or give a priority that leads to the goal (an A* cost)"
+                   if self.priority is None else
+                   f"or pass max_paths=1: with max_paths={self.max_paths} the priority search "
+                   "extends every partial path (alternatives through a node included); with "
+                   "one it is A*, each node expanded once")
             raise SearchBudgetError(
                 f"the search from {frm!r} to {to!r} in GSV {view.name!r} stopped at its "
                 f"budget of {self.budget} expanded partial paths before finding a path "
                 f"({stats.screened} screened out); a path may exist: raise search_budget=, "
-                "or give a priority that leads to the goal (an A* cost)",
+                + how,
                 explored=stats.expanded, budget=self.budget,
             )
         return paths, ended and not stats.budget_hit, stats
