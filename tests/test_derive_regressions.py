@@ -96,11 +96,12 @@ def test_user_type_returning_the_wrong_shape_is_a_callback_error():
 
 @pytest.mark.parametrize("shape", BATCH_SHAPES, ids=str)
 def test_unknown_inputs_still_give_unknown_not_errors(shape):
-    """NaN from unknown inputs (a traversal walked backwards has no inverse) stays an explicit
-    unknown, never an error, never known."""
-    g = gsv.BasisGSV("costs", gsv.Traversability)
-    g.add_edge("a", "b", gsv.Traversability(2.0, 0.1))
-    g.add_edge("c", "b", gsv.Traversability(1.0, 0.1))
+    """NaN from unknown inputs (a one-way link walked backwards has no inverse) stays an
+    explicit unknown, never an error, never known. (A Traversability edge, which never has an
+    inverse, is walked forward only: there a -> c has no path.)"""
+    g = gsv.BasisGSV("links", gsv.Link)
+    g.add_edge("a", "b", gsv.Link(2.0, 0.1))
+    g.add_edge("c", "b", gsv.Link(1.0, 0.1))
     t = np.zeros(shape) if shape else None
     d = g.derivation("a", "c", t=t)
     v = d.evaluate(t)

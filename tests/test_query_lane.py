@@ -112,11 +112,16 @@ TIMES = [3.3, np.float64(7.25), np.array([1.5]), np.array([[0.25, 9.0], [4.0, 5.
 @pytest.mark.parametrize("rt", TYPES, ids=lambda r: r.__name__)
 def test_fast_lane_equals_generic_path(rt: type, lane_calls: list[Any]) -> None:
     g, edges, svs = chain(rt, seed=len(rt.__name__))
-    for frm, to in (("n0", "n5"), ("n5", "n1"), ("n2", "n4")):
+    pairs = [("n0", "n5"), ("n5", "n1"), ("n2", "n4")]
+    if not rt.core.invertible:  # walked forward only: n5 -> n1 has no path
+        pairs.remove(("n5", "n1"))
+        with pytest.raises(gsv.NoPathError, match="walking its edges forward"):
+            g.relationship("n5", "n1", TIMES[0])
+    for frm, to in pairs:
         for t in TIMES:
             for _ in range(2):  # binds on the first query, then answers from the bound path
                 assert_same(g.relationship(frm, to, t), generic(g, frm, to, t))
-    assert len(lane_calls) == 3 * len(TIMES) * 2
+    assert len(lane_calls) == len(pairs) * len(TIMES) * 2
 
     # a sample appended: the bound path reads the edge live (no version change)
     t_new = 11.0

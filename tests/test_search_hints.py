@@ -455,3 +455,30 @@ def test_a_priority_search_out_of_budget_suggests_max_paths_1():
         g.derivation("0,0", f"{n - 1},{n - 1}", priority=cost, search_budget=50)
     d = g.derivation("0,0", f"{n - 1},{n - 1}", priority=cost, search_budget=5000, max_paths=1)
     assert float(d.value.cost) == 2 * (n - 1)
+
+
+def test_traversability_edges_are_walked_forward_only():
+    """Traversability has no inverse: the search walked its edges backwards too, so most
+    candidates were unknown (a -> b beside b -> a gave a second, unknown, derivation; 62 of 64
+    on a two-way 10 x 10 grid) and a reversed one-way query answered "unknown"."""
+    T = gsv.Traversability
+    g = gsv.BasisGSV("g", T)
+    g.add_edge("a", "b", T(1.0))
+    g.add_edge("b", "a", T(2.0))
+    found = g.derivations("a", "b", n=2)
+    assert [(d.path, float(d.value.cost)) for d in found] == [(("a", "b"), 1.0)]
+    h = gsv.BasisGSV("h", T)
+    h.add_edge("a", "b", T(1.0))
+    with pytest.raises(gsv.NoPathError, match="walking its edges forward: Traversability has "
+                       "no inverse"):
+        h.relationship("b", "a")
+    n = 6
+    grid = gsv.BasisGSV("grid", T)
+    rng = np.random.default_rng(2)
+    for i in range(n):
+        for j in range(n):
+            for di, dj in ((0, 1), (1, 0), (0, -1), (-1, 0)):
+                if 0 <= i + di < n and 0 <= j + dj < n:
+                    grid.add_edge(f"{i},{j}", f"{i + di},{j + dj}", T(float(rng.uniform(1, 9))))
+    ds = grid.derivations("0,0", f"{n - 1},{n - 1}", n=8)
+    assert len(ds) == 8 and all(d.value.is_known for d in ds)

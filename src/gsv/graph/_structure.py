@@ -209,6 +209,15 @@ class Graph(ABC):
 
     def _raise_no_path(self, frm: str, to: str) -> None:
         adj = self._adjacency()
+        rt = self.relation_type
+        if not rt.core.invertible and not getattr(adj, "directed", False) and to in reachable(
+                adj, frm):
+            raise NoPathError(
+                f"No path from {frm!r} to {to!r} in GSV {self.name!r} walking its edges "
+                f"forward: {rt.__name__} has no inverse (an edge gives the way from its frm to "
+                f"its to only), and the edges joining them lead the other way; add an edge "
+                f"{frm!r}→... that leads to {to!r}"
+            )
         a = self._component_size(frm)
         if a is None:
             a = len(reachable(adj, frm))

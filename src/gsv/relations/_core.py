@@ -184,6 +184,10 @@ class RelationshipCore(Generic[V]):
     #: own value (Link's bottleneck rate, Traversability's cost): those are chosen among, by
     #: utility, never fused, and a loop need not close.
     paths_agree: ClassVar[bool] = True
+    #: False when no value has an inverse (``.inv()`` is always unknown: Traversability, uphill
+    #: is not downhill): path searches then walk this type's edges forward only (a path
+    #: walking one backwards would only ever be unknown).
+    invertible: ClassVar[bool] = True
     #: A line saying what ``default_utility`` prefers, for docs and ``explain()``.
     default_utility_doc: ClassVar[str] = "most certain (smallest covariance trace)"
     #: Largest finite magnitude of a parameter (``Gain``: ln of the largest float, beyond which

@@ -18,6 +18,7 @@ class TraversabilityCore(AdditiveScalarCore["Traversability"]):
 
     default_utility_doc: ClassVar[str] = "lowest cost"
     paths_agree: ClassVar[bool] = False  # each route has its own cost
+    invertible: ClassVar[bool] = False  # no inverse: searches walk edges forward only
 
     def default_utility(self, value: Relationship) -> FloatArray:
         """Minus the cost per time; ``-inf`` where unknown (impassable)."""
@@ -60,10 +61,11 @@ class Traversability(AdditiveScalar):
     """A batch of traversal costs ``C_A_B``: the cost of going from A to B.
 
     ``@`` adds costs along a route; the identity is 0. Traversability is direction-dependent
-    (downhill is not uphill), so there is no general inverse: ``.inv()`` is *unknown*. An
-    impassable move is unknown too, and a route through it is unknown. The variance is the cost's,
-    given as ``variance=`` or ``std=`` (never both). A derivation's default utility is minus its
-    cost: the cheapest route wins.
+    (downhill is not uphill), so there is no general inverse: ``.inv()`` is *unknown*, and path
+    searches walk its edges forward only (``core.invertible`` is False): a query against the
+    edges' direction has no path (``NoPathError``), not an unknown value. The variance is the
+    cost's, given as ``variance=`` or ``std=`` (never both). A derivation's default utility is
+    minus its cost: the cheapest route wins.
 
     Invariants: cost finite and >= 0, variance >= 0; read-only arrays.
     """

@@ -19,7 +19,7 @@ from ._best_first import fewest_hop_paths
 from ._blocks import blocks_known, chain_paths
 from ._collect import take
 from ._hints import DEFAULT_SEARCH_BUDGET, enumeration_budget
-from ._simple import VisitBudget, simple_paths
+from ._simple import VisitBudget, search_adjacency, simple_paths
 
 __all__ = ["DEFAULT_MAX_PATHS", "PathCache", "candidate_paths"]
 
@@ -49,6 +49,18 @@ def candidate_paths(
         hit = cache.get(key)
         if hit is not None and hit[0] == version:
             return hit[1], hit[2]
+    if not view.relation_type.core.invertible and not getattr(view._adjacency(), "directed",
+                                                              False):
+        # a type without an inverse: its edges walked forward only (a path walking one
+        # backwards would be unknown), Yen's algorithm over the forward adjacency
+        visits = VisitBudget(budget)
+        paths, exhaustive = take(simple_paths(search_adjacency(view), frm, to, budget=visits),
+                                 max_paths)
+        if visits.hit or visits.cut:
+            exhaustive = False
+        if cache is not None and view._version_key() == version:
+            cache[key] = (version, paths, exhaustive)
+        return paths, exhaustive
     tree = view._tree_path(frm, to) if cache is not None else None
     if tree is not None:
         found = [tree[0]] if tree[0] is not None else []

@@ -31,7 +31,7 @@ from ._blocks import chain_paths
 from ._callbacks import bool_result, number_result
 from ._collect import take
 from ._routes import best_route
-from ._simple import SPUR_FACTOR, SPUR_FLOOR, VisitBudget, simple_paths
+from ._simple import SPUR_FACTOR, SPUR_FLOOR, VisitBudget, search_adjacency, simple_paths
 
 __all__ = [
     "DEFAULT_SEARCH_BUDGET",
@@ -250,7 +250,7 @@ class _HintedSearch:
             # avoid only: exactly the paths through what it names are left out; fewest hops
             # first, by the A* enumeration (Yen's algorithm if that runs out of budget)
             # (within the blocks between frm and to, which hold every path: the same paths)
-            adj = view._adjacency()
+            adj = search_adjacency(view)
             fast = None
             if isinstance(adj, dict):
                 expansions = enumeration_budget(self.max_paths)
@@ -287,7 +287,7 @@ class _HintedSearch:
         prio: Callable[[PartialPath], float] | None,
         stats: SearchStats,
     ) -> Iterable[tuple[Hop, ...]]:
-        adj = self.view._adjacency()
+        adj = search_adjacency(self.view)
         both_ends = isinstance(adj, dict)
         liked = self.liked
         # prefer without a user priority: order by non-preferred hops, with an exact 0-1 lower

@@ -19,6 +19,7 @@ from typing import Any
 from ..errors import TimelineRangeError, TimeRequiredError
 from ..graph import GraphView, Hop
 from ._best_first import PartialPath, SearchStats, best_first_paths
+from ._simple import search_adjacency
 
 __all__ = ["best_route"]
 
@@ -61,7 +62,7 @@ def best_route(
 
     stats = SearchStats()
     first: tuple[Hop, ...] | None = None
-    for path in best_first_paths(view._adjacency(), frm, to, t=t, sample=sample,
+    for path in best_first_paths(search_adjacency(view), frm, to, t=t, sample=sample,
                                  screen=screen, priority=cost, stats=stats,
                                  max_expansions=budget, first_visit_only=True, compose=compose,
                                  banned_nodes=banned_nodes, banned_edges=banned_edges):

@@ -15,11 +15,44 @@ many cycles the graph has; it never lists all simple paths first.
 from __future__ import annotations
 
 import heapq
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from typing import Any
 
 from ..graph import Adjacency, Edge, Hop
 
-__all__ = ["VisitBudget", "shortest_path", "simple_paths"]
+__all__ = ["ForwardOnly", "VisitBudget", "search_adjacency", "shortest_path", "simple_paths"]
+
+
+class ForwardOnly(Mapping[str, Sequence[tuple[Edge, str, bool]]]):
+    """A graph's adjacency walked forward only (``directed``: each node lists the edges leaving
+    it), for a relationship type without an inverse, whose edges walked backwards would only
+    ever give unknown values."""
+
+    directed = True
+
+    def __init__(self, adj: Adjacency) -> None:
+        self._adj = adj
+
+    def __getitem__(self, node: str) -> list[tuple[Edge, str, bool]]:
+        return [entry for entry in self._adj[node] if entry[2]]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._adj)
+
+    def __len__(self) -> int:
+        return len(self._adj)
+
+    def __contains__(self, node: object) -> bool:
+        return node in self._adj
+
+
+def search_adjacency(view: Any) -> Any:
+    """What path searches walk in ``view``: its adjacency, forward only for a relationship
+    type without an inverse (``core.invertible`` False)."""
+    adj = view._adjacency()
+    if view.relation_type.core.invertible or getattr(adj, "directed", False):
+        return adj
+    return ForwardOnly(adj)
 
 
 class VisitBudget:
