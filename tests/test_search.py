@@ -130,8 +130,8 @@ def _cost_grid(n, seed):
 @pytest.mark.parametrize("seed", range(4))
 def test_the_default_route_of_least_cost_is_dijkstras(seed):
     """A route type's default query finds the route of best utility, not the best of the 64
-    fewest-hop candidates: on 6×6 grids of random costs (each move stored both ways, walked
-    backwards unknown) it equals scipy's Dijkstra (it was up to 20 % more expensive)."""
+    fewest-hop candidates: on 6×6 grids of random costs (each move stored both ways, edges
+    walked forward only) it equals scipy's Dijkstra (it was up to 20 % more expensive)."""
     from scipy.sparse.csgraph import dijkstra
 
     g, w = _cost_grid(6, seed)
@@ -139,8 +139,8 @@ def test_the_default_route_of_least_cost_is_dijkstras(seed):
     assert float(g.relationship("0,0", "5,5").cost) == pytest.approx(want, rel=1e-12)
     ds = g.derivations("0,0", "5,5", n=3)
     assert float(ds[0].value.cost) == pytest.approx(want, rel=1e-12)
-    # the 64 shortest, and the best when it is not among them
-    assert not ds.exhaustive and len(ds.candidates) in (64, 65)
+    # the 64 shortest, and the 3 best routes that are not among them
+    assert not ds.exhaustive and 64 <= len(ds.candidates) <= 67
 
 
 def test_the_default_link_route_is_the_widest():

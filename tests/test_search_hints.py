@@ -482,3 +482,40 @@ def test_traversability_edges_are_walked_forward_only():
                     grid.add_edge(f"{i},{j}", f"{i + di},{j + dj}", T(float(rng.uniform(1, 9))))
     ds = grid.derivations("0,0", f"{n - 1},{n - 1}", n=8)
     assert len(ds) == 8 and all(d.value.is_known for d in ds)
+
+
+def test_the_n_best_routes_are_the_n_cheapest_simple_paths():
+    """The n best derivations of a route type were the cheapest of the 64 fewest-hop
+    candidates (8x8 grid: 54.28, 71.42, 72.35 where the cheapest simple paths cost 54.28,
+    55.65, 56.26): Yen's algorithm over best-route spurs now puts the n best routes among the
+    candidates. Against every simple path of a 4 x 4 two-way grid, enumerated here."""
+    T = gsv.Traversability
+    n = 4
+    rng = np.random.default_rng(9)
+    g = gsv.BasisGSV("grid", T)
+    cost: dict[tuple[str, str], float] = {}
+    for i in range(n):
+        for j in range(n):
+            for di, dj in ((0, 1), (1, 0), (0, -1), (-1, 0)):
+                if 0 <= i + di < n and 0 <= j + dj < n:
+                    a, b = f"{i},{j}", f"{i + di},{j + dj}"
+                    cost[(a, b)] = float(rng.uniform(1, 9))
+                    g.add_edge(a, b, T(cost[(a, b)]))
+    out: dict[str, list[str]] = {}
+    for a, b in cost:
+        out.setdefault(a, []).append(b)
+    totals = []
+
+    def walk(node, seen, c):
+        if node == f"{n - 1},{n - 1}":
+            totals.append(c)
+            return
+        for nxt in out[node]:
+            if nxt not in seen:
+                walk(nxt, seen | {nxt}, c + cost[(node, nxt)])
+
+    walk("0,0", {"0,0"}, 0.0)
+    want = sorted(totals)[:6]
+    got = [float(d.value.cost) for d in g.derivations("0,0", f"{n - 1},{n - 1}", n=6,
+                                                       max_paths=4)]
+    assert got == pytest.approx(want, abs=1e-9)

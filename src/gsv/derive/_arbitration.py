@@ -33,6 +33,7 @@ from ..search import (
     PathSource,
     SearchStats,
     best_route,
+    best_routes,
     bool_result,
     candidate_paths,
     per_time_result,
@@ -324,12 +325,13 @@ def _with_per_time_advice(
 
 def unhinted(
     view: GraphView, frm: str, to: str, max_paths: int, cache: PathCache | None,
-    t: Any = _NO_TIME, budget: int = DEFAULT_SEARCH_BUDGET,
+    t: Any = _NO_TIME, budget: int = DEFAULT_SEARCH_BUDGET, n: int = 1,
 ) -> Callable[[], tuple[list[tuple[Hop, ...]], bool, None]]:
     """The candidates of a query without hints (see :func:`gsv.search.candidate_paths`); for
     a route type (:func:`routes_by_utility`) queried at ``t``, when they are not every path,
-    also the route of best default utility (:func:`gsv.search.best_route`): the best route
-    need not have the fewest hops, and is then among the candidates whatever ``max_paths``."""
+    also the ``n`` routes of best default utility (:func:`gsv.search.best_routes`): the best
+    routes need not have the fewest hops, and are then among the candidates whatever
+    ``max_paths``, so that the ``n`` best derivations are the ``n`` best routes."""
     rt = view.relation_type
     route = t is not _NO_TIME and routes_by_utility(rt)
 
@@ -339,11 +341,12 @@ def unhinted(
     def paths() -> tuple[list[tuple[Hop, ...]], bool, None]:
         found, exhaustive = candidate_paths(view, frm, to, max_paths, cache, budget)
         if route and not exhaustive:
-            best = best_route(view, frm, to, t, utility, budget)
-            if best is not None:
-                key = [(h.edge.id, h.forward) for h in best]
-                if not any([(h.edge.id, h.forward) for h in p] == key for p in found):
-                    found = [*found, best]
+            seen = {tuple((h.edge.id, h.forward) for h in p) for p in found}
+            best = ([] if (b := best_route(view, frm, to, t, utility, budget)) is None else [b]
+                    ) if n == 1 else best_routes(view, frm, to, t, utility, budget, n)
+            extra = [p for p in best if tuple((h.edge.id, h.forward) for h in p) not in seen]
+            if extra:
+                found = [*found, *extra]
         return found, exhaustive, None
 
     return paths

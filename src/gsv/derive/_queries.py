@@ -275,7 +275,7 @@ class DerivationQueries(Generic[R]):
                                   prefer, search_budget, _route_utility(view))
             return arbitrate(view, frm, to, n, accept, utility, max_paths, build, source,
                              hinted=True, times=t)
-        paths = unhinted(view, frm, to, max_paths, self._paths_cache(), t, search_budget)
+        paths = unhinted(view, frm, to, max_paths, self._paths_cache(), t, search_budget, n)
         if t is None and accept is None and utility is None and self.cache:
             # t=None means every candidate is constant: the answer changes only with the GSV's
             # version, so it is cached under it.

@@ -16,7 +16,7 @@ from ._hints import (
     hinted_paths,
     nonempty,
 )
-from ._routes import best_route
+from ._routes import best_route, best_routes
 from ._simple import shortest_path, simple_paths
 
 __all__ = [
@@ -29,6 +29,7 @@ __all__ = [
     "SearchStats",
     "best_first_paths",
     "best_route",
+    "best_routes",
     "bool_result",
     "candidate_paths",
     "check_hint_names",

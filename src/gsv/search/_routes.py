@@ -12,6 +12,7 @@ needs.
 
 from __future__ import annotations
 
+import heapq
 import math
 from collections.abc import Callable
 from typing import Any
@@ -21,7 +22,42 @@ from ..graph import GraphView, Hop
 from ._best_first import PartialPath, SearchStats, best_first_paths
 from ._simple import search_adjacency
 
-__all__ = ["best_route"]
+__all__ = ["best_route", "best_routes"]
+
+
+def _route_parts(view: GraphView, utility: Callable[[Any], float]) -> tuple[
+        Callable[[Hop, Any], Any], Callable[[Any, Any], Any], Callable[[PartialPath], float]]:
+    """How a route search samples a hop, composes values and scores a partial route."""
+    core = view.relation_type.core
+
+    def sample(hop: Hop, tt: Any) -> Any:
+        return hop.edge.value_at(tt, inverted=not hop.forward)
+
+    def compose(a: Any, f: Any) -> Any:
+        # on the parameters alone: a route utility reads no covariance
+        return core.new(core.compose_params(a.params, f.params), None,
+                        a.is_known and f.is_known)
+
+    def cost(p: PartialPath) -> float:
+        try:
+            u = utility(p.value)
+        except (TimelineRangeError, TimeRequiredError):
+            return math.inf
+        return math.inf if u == -math.inf or math.isnan(u) else -u
+
+    return sample, compose, cost
+
+
+def _route_cost(view: GraphView, frm: Any, path: tuple[Hop, ...], t: Any,
+                utility: Callable[[Any], float]) -> float:
+    """Minus the utility of route ``path`` from ``frm`` (inf: unknown)."""
+    sample, compose, cost = _route_parts(view, utility)
+    p = PartialPath(frm, None, None, t, sample, compose)
+    c = math.inf
+    for h in path:
+        p = PartialPath(frm, p, h, t, sample, compose)
+        c = cost(p)
+    return c
 
 
 def best_route(
@@ -42,24 +78,7 @@ def best_route(
     bars the routes through it; so do ``screen`` (a partial path it refuses is dropped with
     what lies beyond: the best route whose every prefix passes it) and the banned nodes and
     edges (a query's ``avoid``)."""
-
-    core = view.relation_type.core
-
-    def sample(hop: Hop, tt: Any) -> Any:
-        return hop.edge.value_at(tt, inverted=not hop.forward)
-
-    def compose(a: Any, f: Any) -> Any:
-        # on the parameters alone: a route utility reads no covariance
-        return core.new(core.compose_params(a.params, f.params), None,
-                        a.is_known and f.is_known)
-
-    def cost(p: PartialPath) -> float:
-        try:
-            u = utility(p.value)
-        except (TimelineRangeError, TimeRequiredError):
-            return math.inf
-        return math.inf if u == -math.inf or math.isnan(u) else -u
-
+    sample, compose, cost = _route_parts(view, utility)
     stats = SearchStats()
     first: tuple[Hop, ...] | None = None
     for path in best_first_paths(search_adjacency(view), frm, to, t=t, sample=sample,
@@ -71,9 +90,53 @@ def best_route(
     if first is None:
         return None
     # the first route popped is the best; with an infinite cost, none has a known value
-    p = PartialPath(frm, None, None, t, sample, compose)
-    c = math.inf
-    for h in first:
-        p = PartialPath(frm, p, h, t, sample, compose)
-        c = cost(p)
-    return None if c == math.inf else first
+    return None if _route_cost(view, frm, first, t, utility) == math.inf else first
+
+
+def best_routes(
+    view: GraphView,
+    frm: Any,
+    to: Any,
+    t: Any,
+    utility: Callable[[Any], float],
+    budget: int,
+    k: int,
+) -> list[tuple[Hop, ...]]:
+    """The ``k`` routes of highest utility, best first (Yen's algorithm with a
+    :func:`best_route` for each spur: exact where the best extension of a route does not
+    depend on how it got there, as for :func:`best_route`); fewer when fewer routes exist."""
+    first = best_route(view, frm, to, t, utility, budget)
+    if first is None:
+        return []
+
+    def key(path: tuple[Hop, ...]) -> tuple[tuple[int, bool], ...]:
+        return tuple((h.edge.id, h.forward) for h in path)
+
+    found = [first]
+    seen = {key(first)}
+    heap: list[tuple[float, int, tuple[Hop, ...]]] = []
+    order = 0
+    while len(found) < k:
+        last = found[-1]
+        nodes = [frm, *(h.end for h in last)]
+        for i in range(len(last)):
+            root = last[:i]
+            banned_edges = {p[i].edge.id for p in found if len(p) > i and key(p[:i]) == key(root)}
+            spur = best_route(view, nodes[i], to, t, utility, budget,
+                              banned_nodes=set(nodes[:i]), banned_edges=banned_edges)
+            if spur is None:
+                continue
+            candidate = root + spur
+            if key(candidate) in seen:
+                continue
+            seen.add(key(candidate))
+            heapq.heappush(heap, (_route_cost(view, frm, candidate, t, utility), order,
+                                  candidate))
+            order += 1
+        if not heap:
+            break
+        c, _, best = heapq.heappop(heap)
+        if c == math.inf:
+            break
+        found.append(best)
+    return found
