@@ -342,8 +342,12 @@ def unhinted(
         found, exhaustive = candidate_paths(view, frm, to, max_paths, cache, budget)
         if route and not exhaustive:
             seen = {tuple((h.edge.id, h.forward) for h in p) for p in found}
+            # (an implicit graph may be infinite: a spur search with no route left would
+            # spend its whole budget, so there only the best route)
+            implicit = getattr(view._adjacency(), "directed", False)
             best = ([] if (b := best_route(view, frm, to, t, utility, budget)) is None else [b]
-                    ) if n == 1 else best_routes(view, frm, to, t, utility, budget, n)
+                    ) if n == 1 or implicit else best_routes(view, frm, to, t, utility, budget,
+                                                             n)
             extra = [p for p in best if tuple((h.edge.id, h.forward) for h in p) not in seen]
             if extra:
                 found = [*found, *extra]
@@ -380,7 +384,10 @@ def per_time(
             paths, _ = candidate_paths(view, frm, to, max_paths, cache)
         else:
             paths = source()[0]
-        if routes is not None and utility is None:
+        if routes is not None and utility is None and not getattr(view._adjacency(),
+                                                                   "directed", False):
+            # (not in an implicit graph, perhaps infinite: a search per time could each spend
+            # the whole budget)
             paths = _with_routes(view, frm, to, tt, paths, routes)
         if not paths:
             view._raise_no_path(frm, to)
