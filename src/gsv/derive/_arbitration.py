@@ -37,6 +37,7 @@ from ..search import (
     bool_result,
     candidate_paths,
     per_time_result,
+    with_new_paths,
 )
 from ..timelines import merge
 from ._derivation import Accept, Derivation, Utility
@@ -341,16 +342,13 @@ def unhinted(
     def paths() -> tuple[list[tuple[Hop, ...]], bool, None]:
         found, exhaustive = candidate_paths(view, frm, to, max_paths, cache, budget)
         if route and not exhaustive:
-            seen = {tuple((h.edge.id, h.forward) for h in p) for p in found}
             # (an implicit graph may be infinite: a spur search with no route left would
             # spend its whole budget, so there only the best route)
             implicit = getattr(view._adjacency(), "directed", False)
             best = ([] if (b := best_route(view, frm, to, t, utility, budget)) is None else [b]
                     ) if n == 1 or implicit else best_routes(view, frm, to, t, utility, budget,
                                                              n)
-            extra = [p for p in best if tuple((h.edge.id, h.forward) for h in p) not in seen]
-            if extra:
-                found = [*found, *extra]
+            found = with_new_paths(found, best)
         return found, exhaustive, None
 
     return paths
@@ -410,16 +408,9 @@ def _with_routes(view: GraphView, frm: str, to: str, tt: FloatArray,
     times = np.unique(np.asarray(tt, dtype=np.float64).reshape(-1))
     if len(times) > PER_TIME_ROUTES:
         times = times[np.linspace(0, len(times) - 1, PER_TIME_ROUTES).round().astype(int)]
-    seen = {tuple((h.edge.id, h.forward) for h in p) for p in paths}
-    out = list(paths)
-    for t in times.tolist():
-        best = best_route(view, frm, to, t, utility, DEFAULT_SEARCH_BUDGET)
-        if best is not None:
-            key = tuple((h.edge.id, h.forward) for h in best)
-            if key not in seen:
-                seen.add(key)
-                out.append(best)
-    return out
+    routes = [best_route(view, frm, to, t, utility, DEFAULT_SEARCH_BUDGET)
+              for t in times.tolist()]
+    return with_new_paths(paths, [r for r in routes if r is not None])
 
 
 def _choose_per_time(

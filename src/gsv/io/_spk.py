@@ -187,13 +187,7 @@ def _chebyshev(daf: DAF, seg: SpkSegment, d: Descriptor) -> Timeline:
         raise FormatError(f"segment {seg.label}: INIT {init!r}, INTLEN {intlen!r}; expected "
                           "finite numbers, INTLEN > 0", path=seg.file, record=d.record)
     data = daf.array(first, last - 4).reshape(n, rsize)
-    span = intlen * n
-    tol = 1e-9 * max(abs(init), span, 1.0)
-    if seg.start < init - tol or seg.end > init + span + tol:
-        raise FormatError(
-            f"segment {seg.label}: window [{seg.start!r}, {seg.end!r}] is outside its records' "
-            f"coverage [{init!r}, {init + span!r}]", path=seg.file, record=d.record,
-        )
+    tol = _check_records_cover(seg, d, init, intlen * n)
     for r in (0, n - 1):
         mid, radius = float(data[r, 0]), float(data[r, 1])
         if not (abs(mid - (init + (r + 0.5) * intlen)) <= tol and abs(2 * radius - intlen) <= tol):
@@ -277,6 +271,18 @@ def _discrete(daf: DAF, seg: SpkSegment, d: Descriptor) -> Timeline:
         start=max(seg.start, float(epochs[0])), end=min(seg.end, float(epochs[-1])),
         name=f"{seg.label}: {seg.center_name} -> {seg.target_name} (SPK type {seg.type})",
     )
+
+
+def _check_records_cover(seg: SpkSegment, d: Descriptor, init: float, span: float) -> float:
+    """The descriptor's window inside the records' coverage ``[init, init + span]`` (to 1e-9
+    of their scale: the tolerance, returned)."""
+    tol = 1e-9 * max(abs(init), span, 1.0)
+    if seg.start < init - tol or seg.end > init + span + tol:
+        raise FormatError(
+            f"segment {seg.label}: window [{seg.start!r}, {seg.end!r}] is outside its records' "
+            f"coverage [{init!r}, {init + span!r}]", path=seg.file, record=d.record,
+        )
+    return tol
 
 
 def _check_epochs(seg: SpkSegment, epochs: FloatArray, offset: int, what: str) -> None:
@@ -539,13 +545,7 @@ def _type20(daf: DAF, seg: SpkSegment, d: Descriptor) -> Timeline:
         )
     init = ((initjd - _J2000_JD) + initfr) * _DAY
     step = intlen * _DAY
-    span = step * n
-    tol = 1e-9 * max(abs(init), span, 1.0)
-    if seg.start < init - tol or seg.end > init + span + tol:
-        raise FormatError(
-            f"segment {seg.label}: window [{seg.start!r}, {seg.end!r}] is outside its records' "
-            f"coverage [{init!r}, {init + span!r}]", path=seg.file, record=d.record,
-        )
+    _check_records_cover(seg, d, init, step * n)
     data = np.asarray(daf.array(first, last - 7), dtype=np.float64).reshape(n, 3, rsize // 3)
     if not np.all(np.isfinite(data)):
         r = int(np.flatnonzero(~np.all(np.isfinite(data), axis=(1, 2)))[0])

@@ -17,7 +17,7 @@ from ._hints import (
     nonempty,
 )
 from ._routes import best_route, best_routes
-from ._simple import shortest_path, simple_paths
+from ._simple import path_key, shortest_path, simple_paths, with_new_paths
 
 __all__ = [
     "DEFAULT_MAX_PATHS",
@@ -39,8 +39,10 @@ __all__ = [
     "hinted_paths",
     "nonempty",
     "number_result",
+    "path_key",
     "per_time_result",
     "shortest_path",
     "simple_paths",
     "take",
+    "with_new_paths",
 ]

@@ -31,7 +31,14 @@ from ._blocks import chain_paths
 from ._callbacks import bool_result, number_result
 from ._collect import take
 from ._routes import best_route
-from ._simple import SPUR_FACTOR, SPUR_FLOOR, VisitBudget, search_adjacency, simple_paths
+from ._simple import (
+    SPUR_FACTOR,
+    SPUR_FLOOR,
+    VisitBudget,
+    search_adjacency,
+    simple_paths,
+    with_new_paths,
+)
 
 __all__ = [
     "DEFAULT_SEARCH_BUDGET",
@@ -225,9 +232,7 @@ class _HintedSearch:
         if routed and not ended:
             best = self._best_route()
             if best is not None:
-                key = [(h.edge.id, h.forward) for h in best]
-                if not any([(h.edge.id, h.forward) for h in p] == key for p in paths):
-                    paths = [*paths, best]
+                paths = with_new_paths(paths, [best])
         return paths, ended, stats
 
     def _best_route(self) -> tuple[Hop, ...] | None:

@@ -20,13 +20,16 @@ from typing import Any
 from ..errors import TimelineRangeError, TimeRequiredError
 from ..graph import GraphView, Hop
 from ._best_first import PartialPath, SearchStats, best_first_paths
-from ._simple import search_adjacency
+from ._simple import path_key, search_adjacency
 
 __all__ = ["best_route", "best_routes"]
 
+#: how a route search samples a hop, composes values and scores a partial route
+_Parts = tuple[Callable[[Hop, Any], Any], Callable[[Any, Any], Any],
+               Callable[[PartialPath], float]]
 
-def _route_parts(view: GraphView, utility: Callable[[Any], float]) -> tuple[
-        Callable[[Hop, Any], Any], Callable[[Any, Any], Any], Callable[[PartialPath], float]]:
+
+def _route_parts(view: GraphView, utility: Callable[[Any], float]) -> _Parts:
     """How a route search samples a hop, composes values and scores a partial route."""
     core = view.relation_type.core
 
@@ -48,10 +51,10 @@ def _route_parts(view: GraphView, utility: Callable[[Any], float]) -> tuple[
     return sample, compose, cost
 
 
-def _route_cost(view: GraphView, frm: Any, path: tuple[Hop, ...], t: Any,
-                utility: Callable[[Any], float]) -> float:
-    """Minus the utility of route ``path`` from ``frm`` (inf: unknown)."""
-    sample, compose, cost = _route_parts(view, utility)
+def _route_cost(frm: Any, path: tuple[Hop, ...], t: Any, parts: _Parts) -> float:
+    """Minus the utility of route ``path`` from ``frm`` (inf: unknown); ``parts`` from
+    :func:`_route_parts`."""
+    sample, compose, cost = parts
     p = PartialPath(frm, None, None, t, sample, compose)
     c = math.inf
     for h in path:
@@ -78,7 +81,8 @@ def best_route(
     bars the routes through it; so do ``screen`` (a partial path it refuses is dropped with
     what lies beyond: the best route whose every prefix passes it) and the banned nodes and
     edges (a query's ``avoid``)."""
-    sample, compose, cost = _route_parts(view, utility)
+    parts = _route_parts(view, utility)
+    sample, compose, cost = parts
     stats = SearchStats()
     first: tuple[Hop, ...] | None = None
     for path in best_first_paths(search_adjacency(view), frm, to, t=t, sample=sample,
@@ -90,7 +94,7 @@ def best_route(
     if first is None:
         return None
     # the first route popped is the best; with an infinite cost, none has a known value
-    return None if _route_cost(view, frm, first, t, utility) == math.inf else first
+    return None if _route_cost(frm, first, t, parts) == math.inf else first
 
 
 def best_routes(
@@ -108,10 +112,8 @@ def best_routes(
     first = best_route(view, frm, to, t, utility, budget)
     if first is None:
         return []
-
-    def key(path: tuple[Hop, ...]) -> tuple[tuple[int, bool], ...]:
-        return tuple((h.edge.id, h.forward) for h in path)
-
+    parts = _route_parts(view, utility)
+    key = path_key
     found = [first]
     seen = {key(first)}
     heap: list[tuple[float, int, tuple[Hop, ...]]] = []
@@ -130,8 +132,7 @@ def best_routes(
             if key(candidate) in seen:
                 continue
             seen.add(key(candidate))
-            heapq.heappush(heap, (_route_cost(view, frm, candidate, t, utility), order,
-                                  candidate))
+            heapq.heappush(heap, (_route_cost(frm, candidate, t, parts), order, candidate))
             order += 1
         if not heap:
             break

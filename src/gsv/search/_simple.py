@@ -20,7 +20,8 @@ from typing import Any
 
 from ..graph import Adjacency, Edge, Hop
 
-__all__ = ["ForwardOnly", "VisitBudget", "search_adjacency", "shortest_path", "simple_paths"]
+__all__ = ["ForwardOnly", "VisitBudget", "path_key", "search_adjacency", "shortest_path",
+           "simple_paths", "with_new_paths"]
 
 
 class ForwardOnly(Mapping[str, Sequence[tuple[Edge, str, bool]]]):
@@ -207,8 +208,22 @@ def _back_to_root(parent: dict[str, tuple[str, Edge, bool] | None], node: str) -
     return hops
 
 
-def _key(hops: Sequence[Hop]) -> tuple[tuple[int, bool], ...]:
+def path_key(hops: Sequence[Hop]) -> tuple[tuple[int, bool], ...]:
+    """What tells one path from another: its edges and the direction each is walked."""
     return tuple((h.edge.id, h.forward) for h in hops)
+
+
+def with_new_paths(paths: list[tuple[Hop, ...]], more: Sequence[tuple[Hop, ...]]
+                   ) -> list[tuple[Hop, ...]]:
+    """``paths``, then each of ``more`` that is not among them yet."""
+    seen = {path_key(p) for p in paths}
+    out = list(paths)
+    for p in more:
+        key = path_key(p)
+        if key not in seen:
+            seen.add(key)
+            out.append(p)
+    return out
 
 
 def simple_paths(
@@ -236,12 +251,12 @@ def simple_paths(
     spur_cap = 0 if budget is None else max(SPUR_FLOOR, SPUR_FACTOR * budget.used)
     accepted: list[list[Hop]] = [first]
     deviation: list[int] = [0]
-    seen = {_key(first)}
+    seen = {path_key(first)}
     # root prefix (as a key) -> ids of the edges accepted paths take right after it
     after: dict[tuple[tuple[int, bool], ...], set[int]] = {}
 
     def record(path: list[Hop]) -> None:
-        key = _key(path)
+        key = path_key(path)
         for i in range(len(path)):
             after.setdefault(key[:i], set()).add(key[i][0])
 
@@ -253,7 +268,7 @@ def simple_paths(
     while True:
         prev = accepted[-1]
         nodes = [src] + [h.end for h in prev]
-        prev_key = _key(prev)
+        prev_key = path_key(prev)
         for i in range(deviation[-1], len(prev)):
             root = prev[:i]
             banned = set(after.get(prev_key[:i], ()))
@@ -267,7 +282,7 @@ def simple_paths(
             if spur is None:
                 continue
             path = root + spur
-            key = _key(path)
+            key = path_key(path)
             if key in seen:
                 continue
             seen.add(key)
